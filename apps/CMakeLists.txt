@@ -1,0 +1,5 @@
+include(GrPython)
+GR_PYTHON_INSTALL(
+    PROGRAMS gyrocopter
+    DESTINATION bin
+)

@@ -1,0 +1,101 @@
+/* -*- c++ -*- */
+/*
+ * Copyright 2026 gr-gyrocopter developers.
+ *
+ * SPDX-License-Identifier: GPL-3.0-or-later
+ */
+
+#ifndef INCLUDED_GYROCOPTER_PULSE_DETECTOR_H
+#define INCLUDED_GYROCOPTER_PULSE_DETECTOR_H
+
+#include <gnuradio/gyrocopter/api.h>
+#include <gnuradio/sync_block.h>
+#include <cstdint>
+#include <vector>
+
+namespace gr {
+namespace gyrocopter {
+
+/*!
+ * \brief Matched-filter OOK pulse detector for radio tags, with yaw tagging.
+ * \ingroup gyrocopter
+ *
+ * \details
+ * Complex baseband in; one message on port \p pulses per detected tag pulse.
+ * The band is channelised once by an FFT (overlap-save fast-convolution
+ * filter bank); each tag's channel is decimated and searched with a
+ * zero-padded sliding FFT whose window equals the pulse width: the matched
+ * filter of an unmodulated pulse of known duration at an unknown carrier
+ * (within +-freq_tolerance) and unknown phase. A robust (median-based)
+ * noise floor per tag channel sets the threshold; continuous carriers are
+ * masked per frequency cell and over-long events are rejected.
+ *
+ * Each pulse is tagged with the vehicle pose interpolated at the pulse
+ * time from the messages received on port \p pose (position linearly,
+ * heading on the circle), plus the antenna mounting offset. Pulse schema
+ * (PMT dict): tag, freq_hz, time, rssi_db, snr_db, noise_db, width_s,
+ * pose_valid and, when valid, x, y, z, yaw (docs/architecture.md).
+ */
+class GYROCOPTER_API pulse_detector : virtual public gr::sync_block
+{
+public:
+    typedef std::shared_ptr<pulse_detector> sptr;
+
+    /*!
+     * \param samp_rate          input sample rate (Hz), > 0
+     * \param center_freq        RF centre frequency of the input (Hz)
+     * \param tag_freqs          absolute carrier of each tag (Hz); the pulse's
+     *                           `tag` is the index into this list
+     * \param pulse_width        nominal pulse width (s), default 18 ms
+     * \param freq_tolerance     search +- this around each carrier (Hz)
+     * \param threshold_db       detection threshold on the matched-filter
+     *                           output, dB over the noise floor; <= 0 selects
+     *                           it from \p false_alarms_per_hour
+     * \param rssi_offset_db     calibration added to dBFS for rssi_db/noise_db
+     * \param mount_offset_deg   antenna boresight relative to the vehicle
+     *                           heading (deg, clockwise); added to the yaw
+     * \param start_time         receiver time of sample 0 (s) without rx_time
+     * \param max_pose_gap       poses bracketing a pulse further apart than
+     *                           this (s) give pose_valid = false
+     * \param false_alarms_per_hour  target false alarms per tag per hour when
+     *                           threshold_db <= 0 (default 6 = 1 per 10 min)
+     * \param min_width_factor   reject pulses shorter than this x pulse_width
+     * \param max_width_factor   reject pulses longer than this x pulse_width
+     * \param pose_wait          hold a pulse up to this long (s, stream time)
+     *                           for a pose after it before giving up
+     */
+    static sptr make(double samp_rate,
+                     double center_freq,
+                     const std::vector<double>& tag_freqs,
+                     double pulse_width = 0.018,
+                     double freq_tolerance = 2000.0,
+                     double threshold_db = 0.0,
+                     double rssi_offset_db = 0.0,
+                     double mount_offset_deg = 0.0,
+                     double start_time = 0.0,
+                     double max_pose_gap = 0.5,
+                     double false_alarms_per_hour = 6.0,
+                     double min_width_factor = 0.5,
+                     double max_width_factor = 2.0,
+                     double pose_wait = 1.0);
+
+    //! threshold in use (dB over the noise floor of the matched-filter output)
+    virtual double threshold_db() const = 0;
+    //! decimation of the channeliser (input samples per channel sample)
+    virtual int decimation() const = 0;
+    //! channel sample rate (Hz)
+    virtual double channel_rate() const = 0;
+    //! pulses emitted so far
+    virtual uint64_t pulses_detected() const = 0;
+    //! events rejected as continuous carriers / too long
+    virtual uint64_t rejected_long() const = 0;
+    //! events rejected for a width outside the allowed range
+    virtual uint64_t rejected_width() const = 0;
+    //! current noise floor of each tag channel (dB per input sample, with offset)
+    virtual std::vector<double> noise_floor_db() const = 0;
+};
+
+} // namespace gyrocopter
+} // namespace gr
+
+#endif /* INCLUDED_GYROCOPTER_PULSE_DETECTOR_H */

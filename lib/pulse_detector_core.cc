@@ -1,0 +1,512 @@
+/* -*- c++ -*- */
+/*
+ * Copyright 2026 gr-gyrocopter developers.
+ *
+ * SPDX-License-Identifier: GPL-3.0-or-later
+ */
+
+#include "pulse_detector_core.h"
+#include <volk/volk.h>
+#include <algorithm>
+#include <cmath>
+#include <complex>
+#include <cstring>
+#include <sstream>
+#include <stdexcept>
+
+namespace gr {
+namespace gyrocopter {
+
+namespace {
+
+constexpr double PI = 3.14159265358979323846;
+
+// zeroth-order modified Bessel function, for the Kaiser window
+double bessel_i0(double x)
+{
+    double sum = 1.0, term = 1.0, q = x * x / 4.0;
+    for (int k = 1; k < 64; k++) {
+        term *= q / (double(k) * double(k));
+        sum += term;
+        if (term < 1e-12 * sum)
+            break;
+    }
+    return sum;
+}
+
+int next_pow2(int64_t x)
+{
+    int p = 1;
+    while (p < x)
+        p <<= 1;
+    return p;
+}
+
+[[noreturn]] void bad_param(const std::string& name, const std::string& why)
+{
+    throw std::invalid_argument("pulse_detector: parameter '" + name + "' " + why);
+}
+
+} // namespace
+
+struct pulse_detector_core::tag_channel {
+    int index;
+    int64_t k0;      // big-FFT bin of the nominal carrier
+    double delta_f;  // nominal carrier relative to the bin centre (Hz)
+    std::vector<int> cell_bins; // stage-2 FFT bins inside the tolerance
+    std::vector<int> cell_q;    // the same as signed bin numbers
+
+    // channel samples, global index base + i
+    std::vector<gr_complex> buf;
+    int64_t base = 0;
+    int64_t next_hop_end; // global index (exclusive) of the next window end
+
+    // noise floor: mean |Y|^2 of noise-only cells
+    int64_t hops = 0;
+    double ln_nf = 0.0;
+    double nf = 0.0;
+    bool nf_init = false;
+
+    // CW mask: per-cell running median of |Y|^2
+    std::vector<float> cell_median;
+    std::vector<uint8_t> masked;
+
+    // current event
+    bool in_event = false;
+    int event_hops = 0;
+    double peak_gamma = 0.0;
+    int64_t peak_end = 0; // window end (inclusive global index)
+    int peak_cell = 0;
+
+    int64_t count() const { return base + int64_t(buf.size()); }
+    const gr_complex* at(int64_t g) const { return &buf[size_t(g - base)]; }
+};
+
+pulse_detector_core::pulse_detector_core(const detector_config& cfg) : d_cfg(cfg)
+{
+    // ---- parameter validation (errors name the parameter) ----
+    if (!(cfg.samp_rate > 0.0) || !std::isfinite(cfg.samp_rate))
+        bad_param("samp_rate", "must be a positive sample rate in Hz");
+    if (cfg.tag_freqs.empty())
+        bad_param("tag_freqs", "must list at least one tag carrier frequency (Hz)");
+    if (!(cfg.pulse_width > 0.0))
+        bad_param("pulse_width", "must be positive (seconds)");
+    if (cfg.pulse_width * cfg.samp_rate < 16.0)
+        bad_param("pulse_width", "is under 16 samples at this samp_rate");
+    if (!(cfg.freq_tolerance >= 0.0) || !std::isfinite(cfg.freq_tolerance))
+        bad_param("freq_tolerance", "must be >= 0 Hz");
+    if (cfg.threshold_db <= 0.0 && !(cfg.false_alarms_per_hour > 0.0))
+        bad_param("false_alarms_per_hour",
+                  "must be > 0 when threshold_db <= 0 selects the threshold from it");
+    if (!(cfg.min_width_factor >= 0.0) || !(cfg.min_width_factor < 1.0))
+        bad_param("min_width_factor", "must be in [0, 1)");
+    if (!(cfg.max_width_factor > 1.0) || cfg.max_width_factor > 10.0)
+        bad_param("max_width_factor", "must be in (1, 10]");
+
+    d_fs = cfg.samp_rate;
+    const double T = cfg.pulse_width;
+    // half-bandwidth a tag occupies: drift tolerance plus the pulse's main lobe
+    const double half_band = cfg.freq_tolerance + 2.0 / T;
+    for (size_t i = 0; i < cfg.tag_freqs.size(); i++) {
+        double off = cfg.tag_freqs[i] - cfg.center_freq;
+        if (!std::isfinite(off) || std::fabs(off) + half_band >= 0.5 * d_fs) {
+            std::ostringstream s;
+            s << "entry " << i << " (" << cfg.tag_freqs[i]
+              << " Hz) is outside the sampled band center_freq +- samp_rate/2 "
+                 "(with tolerance)";
+            bad_param("tag_freqs", s.str());
+        }
+    }
+
+    // ---- stage 1: decimation and prototype ----
+    d_decim = 1;
+    while (d_fs / (2.0 * d_decim) >= 4.0 * half_band)
+        d_decim *= 2;
+    d_fs_d = d_fs / d_decim;
+    const double stop_edge = 0.5 * d_fs_d;
+    const double trans = std::max(stop_edge - half_band, 0.05 * d_fs_d);
+    const double atten_db = 70.0;
+    const double beta = 0.1102 * (atten_db - 8.7);
+    int P = int(std::ceil((atten_db - 8.0) / (2.285 * 2.0 * PI * trans / d_fs))) + 1;
+    if (d_decim == 1)
+        P = 1; // the whole band is the channel: no filtering needed
+    if (P % 2 == 0)
+        P++;
+    d_P = P;
+    d_N = std::max({ next_pow2(4 * int64_t(P)), next_pow2(16 * int64_t(d_decim)), 1024 });
+    d_nsmall = d_N / d_decim;
+    d_L = ((d_N - P + 1) / d_decim) * d_decim;
+    d_V = d_N - d_L;
+
+    d_fwd = std::make_unique<gr::fft::fft_complex_fwd>(d_N);
+    d_rev_small = std::make_unique<gr::fft::fft_complex_rev>(d_nsmall);
+
+    // Kaiser-windowed sinc, cutoff midway through the transition band, unity DC gain
+    {
+        std::vector<double> h(P);
+        const double fc = (half_band + stop_edge) / 2.0 / d_fs; // cycles/sample
+        double sum = 0.0;
+        const double mid = (P - 1) / 2.0;
+        for (int n = 0; n < P; n++) {
+            double t = n - mid;
+            double sinc = (t == 0.0) ? 2.0 * fc : std::sin(2.0 * PI * fc * t) / (PI * t);
+            double r = (P > 1) ? (t / mid) : 0.0;
+            double w = (P > 1) ? bessel_i0(beta * std::sqrt(std::max(0.0, 1.0 - r * r))) /
+                                     bessel_i0(beta)
+                               : 1.0;
+            h[n] = sinc * w;
+            sum += h[n];
+        }
+        gr_complex* fin = d_fwd->get_inbuf();
+        std::fill(fin, fin + d_N, gr_complex(0, 0));
+        for (int n = 0; n < P; n++)
+            fin[n] = gr_complex(float(h[n] / sum), 0.0f);
+        d_fwd->execute();
+        const gr_complex* H = d_fwd->get_outbuf();
+        d_weights.resize(d_nsmall);
+        for (int k = -d_nsmall / 2; k < d_nsmall / 2; k++) {
+            int big = (k + d_N) % d_N;
+            int small = (k + d_nsmall) % d_nsmall;
+            d_weights[small] = H[big] / float(d_N);
+        }
+    }
+    d_inbuf.clear();
+    // start with V zeros of history so the first block yields output at sample 0
+    std::fill(d_fwd->get_inbuf(), d_fwd->get_inbuf() + d_N, gr_complex(0, 0));
+    d_fill = d_V;
+    d_block_index = 0;
+
+    // ---- stage 2 ----
+    d_N2 = int(std::lround(T * d_fs_d));
+    if (d_N2 < 4)
+        bad_param("pulse_width", "is too short for the channel rate");
+    d_M2 = next_pow2(int64_t(2) * d_N2);
+    d_hop2 = std::max(1, d_N2 / 8);
+    d_fft2 = std::make_unique<gr::fft::fft_complex_fwd>(d_M2);
+    const double hops_per_s = d_fs_d / d_hop2;
+    d_noise_alpha = 1.0 / std::max(1.0, cfg.noise_time_constant * hops_per_s);
+    d_warmup_hops = int(std::ceil(0.25 * hops_per_s));
+    // median tracker step: 0.7 s to climb 40 dB (a CW switching on)
+    d_cell_step = std::log(1e4) / (0.7 * hops_per_s);
+
+    for (size_t i = 0; i < cfg.tag_freqs.size(); i++) {
+        auto ch = std::make_unique<tag_channel>();
+        ch->index = int(i);
+        double off = cfg.tag_freqs[i] - cfg.center_freq;
+        ch->k0 = std::llround(off * d_N / d_fs);
+        ch->delta_f = off - double(ch->k0) * d_fs / d_N;
+        const double df2 = d_fs_d / d_M2;
+        int qlo = int(std::ceil((ch->delta_f - cfg.freq_tolerance) / df2));
+        int qhi = int(std::floor((ch->delta_f + cfg.freq_tolerance) / df2));
+        for (int q = qlo; q <= qhi; q++) {
+            ch->cell_q.push_back(q);
+            ch->cell_bins.push_back((q + d_M2) % d_M2);
+        }
+        ch->cell_median.assign(ch->cell_q.size(), 0.0f);
+        ch->masked.assign(ch->cell_q.size(), 0);
+        ch->next_hop_end = d_N2;
+        d_tags.push_back(std::move(ch));
+    }
+    d_scratch_pow.resize(d_M2);
+    d_scratch_med.resize(d_M2);
+
+    // ---- threshold ----
+    if (cfg.threshold_db > 0.0) {
+        d_threshold_db = cfg.threshold_db;
+    } else {
+        // Under noise alone |Y|^2 / floor is exponential(1) in each cell, and
+        // independent cells arrive at about the time-bandwidth rate of the
+        // searched band, B = 2 tol + 1/T per second; the dense search grid and
+        // the event clustering add a factor measured with bench_detector.py
+        // (CELL_RATE_FACTOR). P(false event per cell) = exp(-gamma).
+        const double CELL_RATE_FACTOR = 2.0;
+        double cells_per_hour =
+            CELL_RATE_FACTOR * (2.0 * cfg.freq_tolerance + 1.0 / T) * 3600.0;
+        double gamma = std::log(cells_per_hour / cfg.false_alarms_per_hour);
+        d_threshold_db = 10.0 * std::log10(std::max(gamma, 1.0));
+    }
+    d_threshold_lin = std::pow(10.0, d_threshold_db / 10.0);
+}
+
+pulse_detector_core::~pulse_detector_core() = default;
+
+double pulse_detector_core::latency_samples() const
+{
+    return double(d_N) + (d_cfg.max_width_factor + 2.0) * d_N2 * d_decim;
+}
+
+std::vector<double> pulse_detector_core::noise_floor_dbfs() const
+{
+    std::vector<double> out;
+    for (auto& ch : d_tags)
+        out.push_back(ch->nf_init ? 10.0 * std::log10(ch->nf * d_decim / d_N2) : NAN);
+    return out;
+}
+
+void pulse_detector_core::process(const gr_complex* in, size_t n, std::vector<detection>& out)
+{
+    gr_complex* buf = d_fwd->get_inbuf();
+    size_t used = 0;
+    while (used < n) {
+        size_t take = std::min(n - used, size_t(d_N - d_fill));
+        std::memcpy(buf + d_fill, in + used, take * sizeof(gr_complex));
+        d_fill += int(take);
+        used += take;
+        if (d_fill == d_N) {
+            run_block(out);
+            buf = d_fwd->get_inbuf();
+            std::memmove(buf, buf + d_L, size_t(d_V) * sizeof(gr_complex));
+            d_fill = d_V;
+            d_block_index++;
+        }
+    }
+}
+
+void pulse_detector_core::run_block(std::vector<detection>& out)
+{
+    d_fwd->execute(); // out-of-place: the input (history) is preserved
+    const gr_complex* X = d_fwd->get_outbuf();
+    const int64_t block_start = d_block_index * d_L - d_V; // input index of inbuf[0]
+    const int first = d_V / d_decim;
+    const int nout = d_L / d_decim;
+    gr_complex* sin = d_rev_small->get_inbuf();
+    for (auto& chp : d_tags) {
+        tag_channel& ch = *chp;
+        // gather the Nsmall bins around k0 and weight them by the prototype
+        for (int k = -d_nsmall / 2; k < d_nsmall / 2; k++) {
+            int64_t big = ((ch.k0 + k) % d_N + d_N) % d_N;
+            int small = (k + d_nsmall) % d_nsmall;
+            sin[small] = X[big] * d_weights[small];
+        }
+        d_rev_small->execute();
+        const gr_complex* z = d_rev_small->get_outbuf();
+        // overlap-save output is relative to the block start: rotate back to
+        // the global downconversion phase exp(-j 2 pi k0 n / N)
+        int64_t ph = ((ch.k0 % d_N) * (((block_start % d_N) + d_N) % d_N)) % d_N;
+        double ang = -2.0 * PI * double(ph) / d_N;
+        gr_complex rot(float(std::cos(ang)), float(std::sin(ang)));
+        size_t old = ch.buf.size();
+        ch.buf.resize(old + nout);
+        volk_32fc_s32fc_multiply_32fc(&ch.buf[old], z + first, rot, nout);
+        while (ch.count() >= ch.next_hop_end) {
+            stage2_hop(ch, out);
+            ch.next_hop_end += d_hop2;
+        }
+        // keep enough history for refinement and width estimation
+        const int64_t keep =
+            int64_t((3.0 + 2.0 * d_cfg.max_width_factor) * d_N2) + 4 * d_hop2 + nout;
+        if (int64_t(ch.buf.size()) > 2 * keep) {
+            int64_t drop = int64_t(ch.buf.size()) - keep;
+            ch.buf.erase(ch.buf.begin(), ch.buf.begin() + drop);
+            ch.base += drop;
+        }
+    }
+}
+
+void pulse_detector_core::stage2_hop(tag_channel& ch, std::vector<detection>& out)
+{
+    const int64_t end = ch.next_hop_end - 1; // inclusive window end
+    gr_complex* in2 = d_fft2->get_inbuf();
+    std::memcpy(in2, ch.at(end - d_N2 + 1), size_t(d_N2) * sizeof(gr_complex));
+    std::fill(in2 + d_N2, in2 + d_M2, gr_complex(0, 0));
+    d_fft2->execute();
+    volk_32fc_magnitude_squared_32f(d_scratch_pow.data(), d_fft2->get_outbuf(), d_M2);
+
+    const size_t nc = ch.cell_bins.size();
+    // noise floor: median over every other cell (adjacent zero-padded cells
+    // are correlated), median of exponential = ln 2 x mean
+    size_t nm = 0;
+    for (size_t c = 0; c < nc; c += 2)
+        d_scratch_med[nm++] = d_scratch_pow[ch.cell_bins[c]];
+    std::nth_element(d_scratch_med.begin(), d_scratch_med.begin() + nm / 2,
+                     d_scratch_med.begin() + nm);
+    double med = std::max(double(d_scratch_med[nm / 2]), 1e-30);
+    double ln_mean = std::log(med / std::log(2.0));
+    ch.hops++;
+    if (!ch.nf_init) {
+        ch.ln_nf = ln_mean;
+        ch.nf_init = true;
+    } else if (ch.hops <= d_warmup_hops) {
+        ch.ln_nf += (ln_mean - ch.ln_nf) / double(ch.hops); // running mean
+    } else {
+        // clamped step: a burst of strong pulses or a wideband click cannot
+        // drag the floor, slow gain changes are followed within ~1 s
+        double step = std::clamp(ln_mean - ch.ln_nf, -0.3, 0.3);
+        ch.ln_nf += d_noise_alpha * step;
+    }
+    ch.nf = std::exp(ch.ln_nf);
+    if (ch.hops < d_warmup_hops)
+        return;
+    if (ch.hops == d_warmup_hops) {
+        for (auto& m : ch.cell_median)
+            m = float(ch.nf * std::log(2.0));
+        return;
+    }
+
+    // CW mask: per-cell running median (sign-step tracker in the log domain)
+    const float up = float(std::exp(d_cell_step)), down = float(std::exp(-d_cell_step));
+    const float mask_level =
+        float(ch.nf * std::log(2.0) * std::pow(10.0, d_cfg.cw_mask_db / 10.0));
+    for (size_t c = 0; c < nc; c++) {
+        float p = d_scratch_pow[ch.cell_bins[c]];
+        ch.cell_median[c] *= (p > ch.cell_median[c]) ? up : down;
+        ch.masked[c] = ch.cell_median[c] > mask_level;
+    }
+    // best unmasked cell, keeping 2 cells of guard around masked ones
+    double best = 0.0;
+    int best_c = -1;
+    for (size_t c = 0; c < nc; c++) {
+        bool m = false;
+        for (int d = -2; d <= 2 && !m; d++) {
+            int j = int(c) + d;
+            if (j >= 0 && j < int(nc) && ch.masked[j])
+                m = true;
+        }
+        if (m)
+            continue;
+        double g = d_scratch_pow[ch.cell_bins[c]];
+        if (g > best) {
+            best = g;
+            best_c = int(c);
+        }
+    }
+    double gamma = best / ch.nf;
+    const int max_event_hops = int(std::ceil((d_cfg.max_width_factor + 1.0) * d_N2 / d_hop2)) + 2;
+    if (best_c >= 0 && gamma >= d_threshold_lin) {
+        if (!ch.in_event) {
+            ch.in_event = true;
+            ch.event_hops = 0;
+            ch.peak_gamma = 0.0;
+        }
+        ch.event_hops++;
+        if (gamma > ch.peak_gamma) {
+            ch.peak_gamma = gamma;
+            ch.peak_end = end;
+            ch.peak_cell = best_c;
+        }
+    } else if (ch.in_event) {
+        ch.in_event = false;
+        if (ch.event_hops > max_event_hops)
+            d_rejected_long++; // a carrier that stayed on: not a pulse
+        else
+            finish_event(ch, out);
+    }
+}
+
+double pulse_detector_core::window_power(const tag_channel& ch,
+                                         int64_t end,
+                                         double f,
+                                         gr_complex* sum_out) const
+{
+    const gr_complex* c = ch.at(end - d_N2 + 1);
+    std::complex<double> acc(0, 0);
+    std::complex<double> w(1, 0);
+    const double ang = -2.0 * PI * f / d_fs_d;
+    const std::complex<double> step(std::cos(ang), std::sin(ang));
+    for (int i = 0; i < d_N2; i++) {
+        acc += std::complex<double>(c[i].real(), c[i].imag()) * w;
+        w *= step;
+    }
+    if (sum_out)
+        *sum_out = gr_complex(float(acc.real()), float(acc.imag()));
+    return std::norm(acc);
+}
+
+void pulse_detector_core::finish_event(tag_channel& ch, std::vector<detection>& out)
+{
+    const double df2 = d_fs_d / d_M2;
+    double f0 = ch.cell_q[ch.peak_cell] * df2;
+
+    // 1. time: integer search around the coarse peak, parabolic vertex
+    int64_t lo = std::max(ch.peak_end - d_hop2, ch.base + d_N2 - 1);
+    int64_t hi = std::min(ch.peak_end + d_hop2, ch.count() - 1);
+    int64_t best_e = ch.peak_end;
+    double best_p = -1.0;
+    for (int64_t e = lo; e <= hi; e++) {
+        double p = window_power(ch, e, f0, nullptr);
+        if (p > best_p) {
+            best_p = p;
+            best_e = e;
+        }
+    }
+    // 2. frequency: parabola through log power at f0 - df2, f0, f0 + df2
+    double pm = window_power(ch, best_e, f0 - df2, nullptr);
+    double pp = window_power(ch, best_e, f0 + df2, nullptr);
+    double lm = std::log(pm + 1e-30), l0 = std::log(best_p + 1e-30), lp = std::log(pp + 1e-30);
+    double den = lm - 2.0 * l0 + lp;
+    double fshift = (den < 0.0) ? std::clamp(0.5 * (lm - lp) / den, -1.0, 1.0) : 0.0;
+    double fhat = f0 + fshift * df2;
+    // refine time once more at the refined frequency
+    double a = (best_e > lo) ? std::sqrt(window_power(ch, best_e - 1, fhat, nullptr)) : 0.0;
+    gr_complex S;
+    double pc = window_power(ch, best_e, fhat, &S);
+    double b = std::sqrt(pc);
+    double cc = (best_e < hi) ? std::sqrt(window_power(ch, best_e + 1, fhat, nullptr)) : 0.0;
+    double tden = a - 2.0 * b + cc;
+    double tshift = (tden < 0.0 && a > 0.0 && cc > 0.0)
+                        ? std::clamp(0.5 * (a - cc) / tden, -0.5, 0.5)
+                        : 0.0;
+
+    const double nf = ch.nf;
+    const double amp = std::sqrt(pc) / d_N2;
+
+    // 3. width: maximum-likelihood edges of a rectangle of amplitude amp in the
+    // in-phase component after removing carrier and phase (max-sum segment of
+    // r - amp/2, Kadane)
+    const int64_t start = best_e - d_N2 + 1;
+    const int64_t half_span = int64_t((0.5 * d_cfg.max_width_factor + 0.75) * d_N2) + d_hop2;
+    const int64_t centre = best_e - (d_N2 - 1) / 2;
+    int64_t s0 = std::max(centre - half_span, ch.base);
+    int64_t s1 = std::min(centre + half_span, ch.count() - 1);
+    std::complex<double> unit =
+        (pc > 0.0) ? std::complex<double>(S.real(), S.imag()) / std::sqrt(pc)
+                   : std::complex<double>(1, 0);
+    double best_sum = -1e300, run = 0.0;
+    int64_t run_start = s0, seg_lo = centre, seg_hi = centre;
+    for (int64_t g = s0; g <= s1; g++) {
+        double ph = -2.0 * PI * fhat * double(g - start) / d_fs_d;
+        std::complex<double> rot = std::conj(unit) * std::complex<double>(std::cos(ph), std::sin(ph));
+        const gr_complex& v = *ch.at(g);
+        double r = (std::complex<double>(v.real(), v.imag()) * rot).real() - 0.5 * amp;
+        if (run <= 0.0) {
+            run = r;
+            run_start = g;
+        } else {
+            run += r;
+        }
+        if (run > best_sum) {
+            best_sum = run;
+            seg_lo = run_start;
+            seg_hi = g;
+        }
+    }
+    const double width = double(seg_hi - seg_lo + 1) / d_fs_d;
+    const double T = d_cfg.pulse_width;
+    if (width < d_cfg.min_width_factor * T || width > d_cfg.max_width_factor * T) {
+        d_rejected_width++;
+        return;
+    }
+
+    // pulse centre: the matched-filter peak, unless the pulse is clearly
+    // longer/shorter than the template (flat-topped response): then the
+    // middle of the estimated edges
+    double centre_d = double(best_e) + tshift - 0.5 * (d_N2 - 1);
+    if (std::fabs(width - T) > 0.25 * T)
+        centre_d = 0.5 * double(seg_lo + seg_hi);
+
+    detection det;
+    det.tag = ch.index;
+    det.freq_hz = d_cfg.center_freq + double(ch.k0) * d_fs / d_N + fhat;
+    // channel sample m is the prototype's output at input sample m D, which is
+    // delayed by (P - 1) / 2 input samples
+    det.center_sample = centre_d * d_decim - 0.5 * (d_P - 1);
+    double sig_pow = std::max(pc - nf, 1e-3 * nf) / (double(d_N2) * d_N2);
+    det.rssi_dbfs = 10.0 * std::log10(sig_pow);
+    det.snr_db = 10.0 * std::log10(std::max(pc / nf - 1.0, 1e-3));
+    det.noise_dbfs = 10.0 * std::log10(nf * d_decim / d_N2);
+    det.width_s = width;
+    out.push_back(det);
+}
+
+} // namespace gyrocopter
+} // namespace gr

@@ -1,0 +1,119 @@
+/* -*- c++ -*- */
+/*
+ * Copyright 2026 gr-gyrocopter developers.
+ *
+ * SPDX-License-Identifier: GPL-3.0-or-later
+ */
+
+// The DSP of pulse_detector, with no dependency on the GNU Radio scheduler:
+// feed samples in, get detections (in sample indices) out.
+//
+// Stage 1, channeliser (overlap-save fast convolution): one forward FFT of
+//   size N per hop of L input samples; for each tag, the Nsmall = N / D bins
+//   around its carrier are weighted by a Kaiser low-pass prototype and
+//   inverse-transformed, giving that tag's channel decimated by D. The cost
+//   per input sample is one share of the big FFT, whatever the tag count.
+// Stage 2, matched filter per tag: every hop of h2 channel samples, the last
+//   N2 = pulse_width * fs_d samples are zero-padded to M2 and transformed;
+//   |Y(f)|^2 for f within +-freq_tolerance of the carrier is the
+//   noncoherent matched-filter statistic of a rectangular pulse of the
+//   nominal width at frequency f and unknown phase.
+// Noise floor: log-domain EMA (with a clamped step) of the per-hop median of
+//   |Y|^2 across frequency cells: robust to pulses and to a few CW cells.
+// CW mask: a per-cell running median (sign-step tracker); cells whose median
+//   sits above the noise floor are continuous carriers and are excluded.
+// Events: contiguous hops above threshold; the peak is refined on the
+//   buffered channel samples (integer time search, parabolic frequency), then
+//   width (maximum-likelihood edges) and RSSI are measured.
+
+#ifndef INCLUDED_GYROCOPTER_PULSE_DETECTOR_CORE_H
+#define INCLUDED_GYROCOPTER_PULSE_DETECTOR_CORE_H
+
+#include <gnuradio/fft/fft.h>
+#include <gnuradio/gr_complex.h>
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+namespace gr {
+namespace gyrocopter {
+
+struct detector_config {
+    double samp_rate = 0.0;
+    double center_freq = 0.0;
+    std::vector<double> tag_freqs;
+    double pulse_width = 0.018;
+    double freq_tolerance = 2000.0;
+    double threshold_db = 0.0; // <= 0: from false_alarms_per_hour
+    double false_alarms_per_hour = 6.0;
+    double min_width_factor = 0.5;
+    double max_width_factor = 2.0;
+    double noise_time_constant = 1.0; // s
+    double cw_mask_db = 6.0;          // cell median above noise median by this
+};
+
+struct detection {
+    int tag;
+    double freq_hz;        // absolute carrier estimate
+    double center_sample;  // pulse centre, fractional input-sample index
+    double rssi_dbfs;      // 10 log10 |A|^2
+    double snr_db;         // matched-filter output SNR (E/N0 estimate)
+    double noise_dbfs;     // noise power per complex input sample
+    double width_s;
+};
+
+class pulse_detector_core
+{
+public:
+    explicit pulse_detector_core(const detector_config& cfg);
+    ~pulse_detector_core();
+
+    //! Process n samples; detections are appended to out.
+    void process(const gr_complex* in, size_t n, std::vector<detection>& out);
+
+    double threshold_db() const { return d_threshold_db; }
+    int decimation() const { return d_decim; }
+    double channel_rate() const { return d_fs_d; }
+    int fft_size() const { return d_N; }
+    int prototype_taps() const { return d_P; }
+    //! input samples from a pulse's centre to the moment it is reported (max)
+    double latency_samples() const;
+    uint64_t rejected_long() const { return d_rejected_long; }
+    uint64_t rejected_width() const { return d_rejected_width; }
+    std::vector<double> noise_floor_dbfs() const;
+
+private:
+    struct tag_channel;
+
+    void run_block(std::vector<detection>& out);
+    void stage2_hop(tag_channel& ch, std::vector<detection>& out);
+    void finish_event(tag_channel& ch, std::vector<detection>& out);
+    double window_power(const tag_channel& ch, int64_t end, double f, gr_complex* sum) const;
+
+    detector_config d_cfg;
+    double d_fs, d_fs_d, d_threshold_db, d_threshold_lin;
+    int d_decim, d_N, d_P, d_L, d_V, d_nsmall;
+    int d_N2, d_M2, d_hop2, d_warmup_hops;
+    double d_noise_alpha, d_cell_step;
+
+    // stage 1
+    std::unique_ptr<gr::fft::fft_complex_fwd> d_fwd;
+    std::unique_ptr<gr::fft::fft_complex_rev> d_rev_small;
+    std::vector<gr_complex> d_inbuf; // N samples: overlap + new
+    int d_fill;                       // samples in d_inbuf
+    int64_t d_block_index;            // blocks processed
+    std::vector<gr_complex> d_weights; // Nsmall prototype weights (1/N folded in)
+
+    // stage 2
+    std::unique_ptr<gr::fft::fft_complex_fwd> d_fft2;
+    std::vector<std::unique_ptr<tag_channel>> d_tags;
+    std::vector<float> d_scratch_pow;
+    std::vector<float> d_scratch_med;
+
+    uint64_t d_rejected_long = 0, d_rejected_width = 0;
+};
+
+} // namespace gyrocopter
+} // namespace gr
+
+#endif

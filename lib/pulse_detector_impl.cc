@@ -1,0 +1,237 @@
+/* -*- c++ -*- */
+/*
+ * Copyright 2026 gr-gyrocopter developers.
+ *
+ * SPDX-License-Identifier: GPL-3.0-or-later
+ */
+
+#include "pulse_detector_impl.h"
+#include <gnuradio/io_signature.h>
+#include <cmath>
+#include <stdexcept>
+
+namespace gr {
+namespace gyrocopter {
+
+namespace {
+constexpr double PI = 3.14159265358979323846;
+
+bool dict_number(const pmt::pmt_t& dict, const char* key, double& out)
+{
+    pmt::pmt_t v = pmt::dict_ref(dict, pmt::intern(key), pmt::PMT_NIL);
+    if (pmt::is_null(v) || !pmt::is_number(v) || pmt::is_complex(v))
+        return false;
+    out = pmt::to_double(v);
+    return std::isfinite(out);
+}
+} // namespace
+
+pulse_detector::sptr pulse_detector::make(double samp_rate,
+                                          double center_freq,
+                                          const std::vector<double>& tag_freqs,
+                                          double pulse_width,
+                                          double freq_tolerance,
+                                          double threshold_db,
+                                          double rssi_offset_db,
+                                          double mount_offset_deg,
+                                          double start_time,
+                                          double max_pose_gap,
+                                          double false_alarms_per_hour,
+                                          double min_width_factor,
+                                          double max_width_factor,
+                                          double pose_wait)
+{
+    if (!std::isfinite(rssi_offset_db))
+        throw std::invalid_argument("pulse_detector: parameter 'rssi_offset_db' must be finite");
+    if (!std::isfinite(mount_offset_deg))
+        throw std::invalid_argument("pulse_detector: parameter 'mount_offset_deg' must be finite");
+    if (!std::isfinite(start_time))
+        throw std::invalid_argument("pulse_detector: parameter 'start_time' must be finite");
+    if (!(max_pose_gap > 0.0))
+        throw std::invalid_argument("pulse_detector: parameter 'max_pose_gap' must be > 0 s");
+    if (!(pose_wait >= 0.0))
+        throw std::invalid_argument("pulse_detector: parameter 'pose_wait' must be >= 0 s");
+    detector_config cfg;
+    cfg.samp_rate = samp_rate;
+    cfg.center_freq = center_freq;
+    cfg.tag_freqs = tag_freqs;
+    cfg.pulse_width = pulse_width;
+    cfg.freq_tolerance = freq_tolerance;
+    cfg.threshold_db = threshold_db;
+    cfg.false_alarms_per_hour = false_alarms_per_hour;
+    cfg.min_width_factor = min_width_factor;
+    cfg.max_width_factor = max_width_factor;
+    return gnuradio::make_block_sptr<pulse_detector_impl>(
+        cfg, rssi_offset_db, mount_offset_deg, start_time, max_pose_gap, pose_wait);
+}
+
+pulse_detector_impl::pulse_detector_impl(const detector_config& cfg,
+                                         double rssi_offset_db,
+                                         double mount_offset_deg,
+                                         double start_time,
+                                         double max_pose_gap,
+                                         double pose_wait)
+    : gr::sync_block("pulse_detector",
+                     gr::io_signature::make(1, 1, sizeof(gr_complex)),
+                     gr::io_signature::make(0, 0, 0)),
+      d_cfg(cfg),
+      d_core(cfg),
+      d_poses(max_pose_gap),
+      d_rssi_offset_db(rssi_offset_db),
+      d_mount_offset_rad(mount_offset_deg * PI / 180.0),
+      d_start_time(start_time),
+      d_pose_wait(pose_wait),
+      d_port_pulses(pmt::mp("pulses")),
+      d_port_pose(pmt::mp("pose"))
+{
+    message_port_register_out(d_port_pulses);
+    message_port_register_in(d_port_pose);
+    set_msg_handler(d_port_pose, [this](const pmt::pmt_t& msg) { this->handle_pose(msg); });
+    // rx_time tags must stay on our item count: no tag propagation (sink)
+    set_tag_propagation_policy(TPP_DONT);
+}
+
+pulse_detector_impl::~pulse_detector_impl() {}
+
+void pulse_detector_impl::handle_pose(const pmt::pmt_t& msg)
+{
+    if (!pmt::is_dict(msg)) {
+        d_logger->warn("pose message dropped: not a PMT dict");
+        return;
+    }
+    pose_sample p{};
+    const char* keys[] = { "time", "x", "y", "z", "yaw" };
+    double* dst[] = { &p.time, &p.x, &p.y, &p.z, &p.yaw };
+    for (int i = 0; i < 5; i++) {
+        if (!dict_number(msg, keys[i], *dst[i])) {
+            d_logger->warn("pose message dropped: key '{}' missing or not a finite number",
+                           keys[i]);
+            return;
+        }
+    }
+    p.has_yaw_rate = dict_number(msg, "yaw_rate", p.yaw_rate);
+    std::lock_guard<std::mutex> lock(d_mutex);
+    d_poses.add(p);
+    d_pose_seen = true;
+}
+
+double pulse_detector_impl::sample_time(double sample) const
+{
+    // the most recent rx_time at or before this sample defines the clock
+    for (auto it = d_time_refs.rbegin(); it != d_time_refs.rend(); ++it) {
+        if (double(it->offset) <= sample)
+            return it->time + (sample - double(it->offset)) / d_cfg.samp_rate;
+    }
+    return d_start_time + sample / d_cfg.samp_rate;
+}
+
+void pulse_detector_impl::emit(const pending_pulse& p)
+{
+    const detection& d = p.det;
+    pmt::pmt_t m = pmt::make_dict();
+    m = pmt::dict_add(m, pmt::mp("tag"), pmt::from_long(d.tag));
+    m = pmt::dict_add(m, pmt::mp("freq_hz"), pmt::from_double(d.freq_hz));
+    m = pmt::dict_add(m, pmt::mp("time"), pmt::from_double(p.time));
+    m = pmt::dict_add(m, pmt::mp("rssi_db"), pmt::from_double(d.rssi_dbfs + d_rssi_offset_db));
+    m = pmt::dict_add(m, pmt::mp("snr_db"), pmt::from_double(d.snr_db));
+    m = pmt::dict_add(m, pmt::mp("noise_db"), pmt::from_double(d.noise_dbfs + d_rssi_offset_db));
+    m = pmt::dict_add(m, pmt::mp("width_s"), pmt::from_double(d.width_s));
+    pose_sample ps;
+    bool valid = d_poses.at(p.time, ps);
+    m = pmt::dict_add(m, pmt::mp("pose_valid"), pmt::from_bool(valid));
+    if (valid) {
+        m = pmt::dict_add(m, pmt::mp("x"), pmt::from_double(ps.x));
+        m = pmt::dict_add(m, pmt::mp("y"), pmt::from_double(ps.y));
+        m = pmt::dict_add(m, pmt::mp("z"), pmt::from_double(ps.z));
+        // antenna heading = vehicle heading + mounting offset
+        m = pmt::dict_add(m, pmt::mp("yaw"), pmt::from_double(wrap_pi(ps.yaw + d_mount_offset_rad)));
+    }
+    message_port_pub(d_port_pulses, m);
+    d_pulses_out++;
+}
+
+void pulse_detector_impl::flush_pending(double stream_time, bool final)
+{
+    while (!d_pending.empty()) {
+        const pending_pulse& p = d_pending.front();
+        // wait for a pose at or after the pulse, unless there is no telemetry
+        // at all or the pose stream is late by more than pose_wait
+        bool ready = final || !d_pose_seen || d_poses.latest_time() >= p.time ||
+                     stream_time - p.time > d_pose_wait;
+        if (!ready)
+            break;
+        emit(p);
+        d_pending.pop_front();
+    }
+    if (d_pending.empty())
+        d_poses.prune_before(stream_time - d_pose_wait - 10.0);
+}
+
+int pulse_detector_impl::work(int noutput_items,
+                              gr_vector_const_void_star& input_items,
+                              gr_vector_void_star& output_items)
+{
+    const gr_complex* in = static_cast<const gr_complex*>(input_items[0]);
+    const uint64_t n0 = nitems_read(0);
+
+    std::vector<gr::tag_t> tags;
+    get_tags_in_window(tags, 0, 0, noutput_items, pmt::mp("rx_time"));
+
+    std::lock_guard<std::mutex> lock(d_mutex);
+    for (const auto& tag : tags) {
+        const pmt::pmt_t& v = tag.value;
+        if (pmt::is_tuple(v) && pmt::length(v) == 2 && pmt::is_number(pmt::tuple_ref(v, 0)) &&
+            pmt::is_number(pmt::tuple_ref(v, 1))) {
+            pmt::pmt_t s = pmt::tuple_ref(v, 0);
+            double secs = pmt::is_uint64(s) ? double(pmt::to_uint64(s)) : pmt::to_double(s);
+            double t = secs + pmt::to_double(pmt::tuple_ref(v, 1));
+            d_time_refs.push_back({ tag.offset, t });
+            while (d_time_refs.size() > 64)
+                d_time_refs.pop_front();
+        } else {
+            d_logger->warn("rx_time tag at sample {} ignored: expected (uint64 secs, double frac)",
+                           tag.offset);
+        }
+    }
+
+    d_dets.clear();
+    d_core.process(in, size_t(noutput_items), d_dets);
+    for (const auto& d : d_dets)
+        d_pending.push_back({ d, sample_time(std::max(0.0, d.center_sample)) });
+    flush_pending(sample_time(double(n0 + noutput_items)), false);
+    return noutput_items;
+}
+
+bool pulse_detector_impl::stop()
+{
+    std::lock_guard<std::mutex> lock(d_mutex);
+    flush_pending(0.0, true);
+    return true;
+}
+
+uint64_t pulse_detector_impl::pulses_detected() const
+{
+    std::lock_guard<std::mutex> lock(d_mutex);
+    return d_pulses_out;
+}
+uint64_t pulse_detector_impl::rejected_long() const
+{
+    std::lock_guard<std::mutex> lock(d_mutex);
+    return d_core.rejected_long();
+}
+uint64_t pulse_detector_impl::rejected_width() const
+{
+    std::lock_guard<std::mutex> lock(d_mutex);
+    return d_core.rejected_width();
+}
+std::vector<double> pulse_detector_impl::noise_floor_db() const
+{
+    std::lock_guard<std::mutex> lock(d_mutex);
+    auto v = d_core.noise_floor_dbfs();
+    for (auto& x : v)
+        x += d_rssi_offset_db;
+    return v;
+}
+
+} // namespace gyrocopter
+} // namespace gr

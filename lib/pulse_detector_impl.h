@@ -1,0 +1,75 @@
+/* -*- c++ -*- */
+/*
+ * Copyright 2026 gr-gyrocopter developers.
+ *
+ * SPDX-License-Identifier: GPL-3.0-or-later
+ */
+
+#ifndef INCLUDED_GYROCOPTER_PULSE_DETECTOR_IMPL_H
+#define INCLUDED_GYROCOPTER_PULSE_DETECTOR_IMPL_H
+
+#include "pose_interpolator.h"
+#include "pulse_detector_core.h"
+#include <gnuradio/gyrocopter/pulse_detector.h>
+#include <deque>
+#include <mutex>
+
+namespace gr {
+namespace gyrocopter {
+
+class pulse_detector_impl : public pulse_detector
+{
+private:
+    struct pending_pulse {
+        detection det;
+        double time;
+    };
+    struct time_ref {
+        uint64_t offset;
+        double time;
+    };
+
+    detector_config d_cfg;
+    pulse_detector_core d_core;
+    pose_interpolator d_poses;
+    double d_rssi_offset_db, d_mount_offset_rad, d_start_time, d_pose_wait;
+    bool d_pose_seen = false;
+    std::deque<time_ref> d_time_refs;
+    std::deque<pending_pulse> d_pending;
+    std::vector<detection> d_dets;
+    uint64_t d_pulses_out = 0;
+    mutable std::mutex d_mutex;
+    const pmt::pmt_t d_port_pulses, d_port_pose;
+
+    double sample_time(double sample) const;
+    void handle_pose(const pmt::pmt_t& msg);
+    void flush_pending(double stream_time, bool final);
+    void emit(const pending_pulse& p);
+
+public:
+    pulse_detector_impl(const detector_config& cfg,
+                        double rssi_offset_db,
+                        double mount_offset_deg,
+                        double start_time,
+                        double max_pose_gap,
+                        double pose_wait);
+    ~pulse_detector_impl() override;
+
+    bool stop() override;
+    int work(int noutput_items,
+             gr_vector_const_void_star& input_items,
+             gr_vector_void_star& output_items) override;
+
+    double threshold_db() const override { return d_core.threshold_db(); }
+    int decimation() const override { return d_core.decimation(); }
+    double channel_rate() const override { return d_core.channel_rate(); }
+    uint64_t pulses_detected() const override;
+    uint64_t rejected_long() const override;
+    uint64_t rejected_width() const override;
+    std::vector<double> noise_floor_db() const override;
+};
+
+} // namespace gyrocopter
+} // namespace gr
+
+#endif /* INCLUDED_GYROCOPTER_PULSE_DETECTOR_IMPL_H */

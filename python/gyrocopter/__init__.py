@@ -1,0 +1,33 @@
+#
+# Copyright 2026 gr-gyrocopter developers.
+#
+# SPDX-License-Identifier: GPL-3.0-or-later
+#
+"""gr-gyrocopter: find radio-tagged animals with a gyrating multirotor.
+
+Blocks (thin GNU Radio adapters over the algorithms in core/, sim/,
+estimation/, planning/ and analysis/, which import no GNU Radio):
+
+* pulse_detector (C++): matched-filter OOK pulse detector with yaw tagging
+* rssi_differencer, tracker, planner, mavlink_telemetry, mavlink_commander
+"""
+import importlib
+
+try:
+    from .gyrocopter_python import *  # noqa: F401,F403  (C++ blocks)
+except ModuleNotFoundError as _exc:  # pure-Python use from a source tree
+    if "gyrocopter_python" not in str(_exc):
+        raise
+
+# Python blocks: each module defines a block class of the same name. They are
+# imported lazily, so `import gnuradio.gyrocopter` stays cheap and a block
+# whose optional dependency is missing fails only when it is used.
+_PYTHON_BLOCKS = ("rssi_differencer", "tracker", "planner", "mavlink_telemetry",
+                  "mavlink_commander", "rf_simulator_source", "vehicle_simulator")
+
+
+def __getattr__(name):
+    if name in _PYTHON_BLOCKS:
+        module = importlib.import_module(f".{name}_block", __name__)
+        return getattr(module, name)
+    raise AttributeError(f"module 'gnuradio.gyrocopter' has no attribute '{name}'")

@@ -1,0 +1,483 @@
+"""Cramer-Rao lower bound for the rotation-speed study (paper section
+"Deriving the Optimal Rotation Speed").
+
+Setup (paper): a stationary source at the origin; the vehicle circles it at
+radius r = 50 m with angular speed V_r = 3.6 deg/s while self-rotating;
+one RSSI sample every Delta t = 1 s; windows of m = 2 samples, i.e. one
+finite difference per window (paper eq. diff_norm_eqn); 2-D state
+x = [p_x, p_y]; F = I; sigma = 4 dB.
+
+The bound is the inverse of the Fisher information matrix (FIM), built with
+the recursion of the paper, J_t = F^-T J_{t-1} F^-1 + H_t^T R_t^-1 H_t,
+which for F = I is a running sum. H_t is the Jacobian of the differenced
+gain with respect to the source position (paper eq. jacobian_h):
+
+    H_t = d/dp [G_r(Phi_t) - G_r(Phi_{t-1})] = a_t - a_{t-1},
+    a_k = dG_r/dPhi(Phi_k) * dPhi_k/dp,
+    dPhi/dp_x = (p_y - u_y) / rho^2,  dPhi/dp_y = -(p_x - u_x) / rho^2,
+
+from Phi = atan2(p_x - u_x, p_y - u_y) - theta (chain rule; rho the range).
+
+Two ways of counting the information of the differences are computed:
+
+``paper`` (default)
+    Every rolling window is one measurement with the tridiagonal covariance
+    of paper eq. (norm_likelihood) (2 sigma^2 on the diagonal, -sigma^2 off
+    it) and windows are added as if independent -- the recursion as the
+    paper writes it, and exactly the likelihood product the rolling-window
+    particle filter forms. Consecutive windows share samples, so this is not
+    the true information of the data; it is the information the filter
+    *uses*, and it is what makes the rotation speed matter.
+
+``exact``
+    The true FIM of all consecutive differences, with the correlation
+    between windows that share a sample (-sigma^2). Differencing a sequence
+    loses exactly one direction, the common offset, so per unbroken run of
+    samples the FIM is (1/sigma^2) * sum_k (a_k - mean a)(a_k - mean a)^T
+    (the projection D^T (D D^T)^-1 D = I - 11^T/n). It does not depend on m,
+    and it hardly depends on the rotation speed once the pattern is swept.
+
+Deep pattern nulls: the dB gradient of a null grows like 8.7/|Phi - Phi_null|
+dB/rad, so an ideal pattern (-120 dB nulls) puts almost all the "information"
+in the few samples taken a fraction of a degree from a null -- where the
+received power is far below the noise and no RSSI would be measured at all.
+The bound then only says how deep the null is. Samples whose gain is more
+than ``null_floor_db`` below the pattern's peak are therefore handled
+explicitly (``null_handling``): ``missing`` (default) drops them as
+undetected pulses (a difference needs both its samples; a run of samples
+is broken), ``clip`` clamps the gain at the floor (zero gradient there),
+``none`` keeps the raw pattern (degenerate for deep nulls).
+
+Steady state and the start phase: with exactly periodic sampling, a rotation
+per sample of 360 p/q degrees revisits only q relative bearings for ever
+(90 deg: four), and the bound at such speeds depends on where the pattern
+happens to be sampled -- spikes in the curve that any timing jitter removes.
+The steady-state curve therefore averages the information over ``n_phases``
+start bearings spread evenly over the circle (the expected FIM for a random
+start), measured over one orbit (360 / V_r samples, so the line-of-sight
+directions average out) and scaled to ``n_steady`` samples: J = n_steady *
+(mean information per sample). With F = I and no process noise J grows
+linearly, so det(CRLB) falls like 1/n^2; only comparisons at the same n mean
+anything. ``n_phases = 1`` gives the literal single trajectory of n_steady
+samples (the paper's "after 100,000 time steps").
+
+The antenna data used by default is the H antenna of
+AdelaideAuto-IDLab/ConservationBots, MIT, (c) 2023 Fei Chen.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from ..core.antenna import AntennaPattern
+
+DIFFERENCING = ("paper", "exact")
+NULL_HANDLING = ("missing", "clip", "none")
+ROTATION_FRAMES = ("line_of_sight", "inertial")
+
+
+@dataclass
+class CrlbSetup:
+    """The paper's CRLB scenario; every field can be changed.
+
+    ``rotation_frame``: ``line_of_sight`` (default) measures the rotation per
+    sample as the change of the relative bearing Phi between samples, the
+    paper's x-axis ("the change in relative bearing over a measurement
+    sampling period"); ``inertial`` measures the yaw rate against north, so
+    the relative bearing changes by (V_r - zeta) per second.
+    """
+    radius_m: float = 50.0
+    orbit_rate_deg_s: float = 3.6
+    sample_period_s: float = 1.0
+    sigma_db: float = 4.0
+    m: int = 2
+    differencing: str = "paper"
+    null_handling: str = "missing"
+    null_floor_db: float = 30.0
+    rotation_frame: str = "line_of_sight"
+    initial_bearing_deg: float = 0.0   # relative bearing Phi at t = 0
+    n_phases: int = 360                # start bearings averaged in the steady state
+    source_xy: tuple = field(default=(0.0, 0.0))
+
+    def validate(self):
+        if not self.radius_m > 0:
+            raise ValueError(f"radius_m must be > 0, got {self.radius_m}")
+        if not self.sample_period_s > 0:
+            raise ValueError(f"sample_period_s must be > 0, got {self.sample_period_s}")
+        if not self.sigma_db > 0:
+            raise ValueError(f"sigma_db must be > 0, got {self.sigma_db}")
+        if int(self.m) != self.m or self.m < 2:
+            raise ValueError(f"m (samples per window) must be an integer >= 2, got {self.m}")
+        if self.differencing not in DIFFERENCING:
+            raise ValueError(f"differencing must be one of {DIFFERENCING}, got {self.differencing!r}")
+        if self.null_handling not in NULL_HANDLING:
+            raise ValueError(f"null_handling must be one of {NULL_HANDLING}, got {self.null_handling!r}")
+        if self.null_handling != "none" and not self.null_floor_db > 0:
+            raise ValueError(f"null_floor_db must be > 0 dB below the peak, got {self.null_floor_db}")
+        if int(self.n_phases) != self.n_phases or self.n_phases < 1:
+            raise ValueError(f"n_phases must be an integer >= 1, got {self.n_phases}")
+        if self.rotation_frame not in ROTATION_FRAMES:
+            raise ValueError(f"rotation_frame must be one of {ROTATION_FRAMES}, got {self.rotation_frame!r}")
+        return self
+
+    def to_dict(self):
+        d = asdict(self)
+        d["source_xy"] = list(self.source_xy)
+        return d
+
+
+# --- geometry ------------------------------------------------------------
+
+def orbit_track(setup, rotation_deg_per_sample, n_samples, initial_bearings_deg=None):
+    """Vehicle positions and headings at the sample times, for one or more
+    start bearings.
+
+    The vehicle starts north of the source and circles it clockwise at V_r;
+    the heading is set so that the relative bearing starts at each of
+    ``initial_bearings_deg`` (default: the setup's) and then changes per
+    sample as ``rotation_frame`` says. Returns (ux, uy, heading), each of
+    shape (K, n) for K start bearings; metres and radians (heading
+    clockwise from north, the project's convention).
+    """
+    if initial_bearings_deg is None:
+        initial_bearings_deg = [setup.initial_bearing_deg]
+    phi0 = np.radians(np.atleast_1d(np.asarray(initial_bearings_deg, float)))[:, None]
+    k = np.arange(n_samples, dtype=float)[None, :]
+    sx, sy = setup.source_xy
+    alpha = np.radians(setup.orbit_rate_deg_s) * setup.sample_period_s * k
+    ux = np.broadcast_to(sx + setup.radius_m * np.sin(alpha), (phi0.shape[0], n_samples))
+    uy = np.broadcast_to(sy + setup.radius_m * np.cos(alpha), (phi0.shape[0], n_samples))
+    bearing_to_source = alpha + np.pi                    # compass bearing from the vehicle
+    step = np.radians(rotation_deg_per_sample)
+    if setup.rotation_frame == "line_of_sight":
+        # Phi_k = Phi_0 - step * k: the vehicle turns `step` clockwise
+        # relative to the line of sight every sample.
+        heading = bearing_to_source - phi0 + step * k
+    else:
+        heading = np.pi - phi0 + step * k                # Phi_0 at alpha = 0
+    return ux, uy, heading
+
+
+def bearing_and_gradient(ux, uy, heading, source_xy):
+    """Phi and dPhi/dp (..., 2) by the chain rule through
+    Phi = atan2(p_x - u_x, p_y - u_y) - theta."""
+    dx = source_xy[0] - ux
+    dy = source_xy[1] - uy
+    rho2 = dx * dx + dy * dy
+    phi = np.arctan2(dx, dy) - heading
+    dphi_dp = np.stack([dy / rho2, -dx / rho2], axis=-1)
+    return phi, dphi_dp
+
+
+def gain_samples(pattern, setup, phi):
+    """Gains the receiver can measure, their dB/rad slopes and a validity mask
+    after the explicit null handling (module docstring)."""
+    gain = pattern.gain_db(phi)
+    slope = pattern.dgain_db(phi)
+    valid = np.ones(gain.shape, dtype=bool)
+    if setup.null_handling != "none":
+        floor = pattern.max_gain_db - setup.null_floor_db
+        below = gain < floor
+        if setup.null_handling == "missing":
+            valid = ~below
+        else:  # clip: G_eff = max(G, floor), flat (no information) below it
+            gain = np.where(below, floor, gain)
+            slope = np.where(below, 0.0, slope)
+    return gain, slope, valid
+
+
+def gain_gradients(pattern, setup, rotation_deg_per_sample, n_samples,
+                   initial_bearings_deg=None):
+    """a_k = dG_r(Phi_k)/dp, shape (K, n, 2), and the detected-sample mask (K, n)."""
+    ux, uy, heading = orbit_track(setup, rotation_deg_per_sample, n_samples,
+                                  initial_bearings_deg)
+    phi, dphi_dp = bearing_and_gradient(ux, uy, heading, setup.source_xy)
+    _, slope, valid = gain_samples(pattern, setup, phi)
+    a = slope[..., None] * dphi_dp
+    a[~valid] = 0.0
+    return a, valid
+
+
+# --- information -------------------------------------------------------------
+
+def difference_covariance(m, sigma_db):
+    """Covariance of the m-1 differences of one window, paper eq.
+    (norm_likelihood): 2 sigma^2 on the diagonal, -sigma^2 next to it."""
+    n = m - 1
+    cov = 2.0 * np.eye(n) - np.eye(n, k=1) - np.eye(n, k=-1)
+    return sigma_db ** 2 * cov
+
+
+def paper_information_increments(a, valid, m, sigma_db):
+    """H_t^T R^-1 H_t for every rolling window of m samples ending at t,
+    windows counted as independent (the paper's recursion).
+
+    H_t's rows are a_k - a_{k-1}, k = t-m+2..t (paper eq. jacobian_h); a
+    window with an undetected sample carries no information. a: (K, n, 2),
+    valid: (K, n). Returns (K, n, 2, 2), zero where no window ends.
+    """
+    kk, n, _ = a.shape
+    out = np.zeros((kk, n, 2, 2))
+    if n < m:
+        return out
+    d = a[:, 1:] - a[:, :-1]                              # one row of H per difference
+    rinv = np.linalg.inv(difference_covariance(m, sigma_db))
+    idx = np.arange(n - m + 1)[:, None] + np.arange(m - 1)[None, :]
+    h = d[:, idx]                                         # (K, windows, m-1, 2)
+    info = np.einsum("kwia,ij,kwjb->kwab", h, rinv, h)
+    csum = np.concatenate([np.zeros((kk, 1), np.int64),
+                           np.cumsum(valid, axis=1, dtype=np.int64)], axis=1)
+    window_ok = (csum[:, m:] - csum[:, :-m]) == m
+    info[~window_ok] = 0.0
+    out[:, m - 1:] = info
+    return out
+
+
+def _run_cumsum(x, new_run):
+    """Cumulative sum along axis 0 that restarts wherever new_run is True."""
+    c = np.cumsum(x, axis=0)
+    before = np.concatenate([np.zeros((1,) + x.shape[1:]), c[:-1]])
+    run = np.cumsum(new_run) - 1
+    return c - before[np.flatnonzero(new_run)][run]
+
+
+def exact_cumulative_information(a, valid, sigma_db):
+    """True FIM of all consecutive differences of samples 0..t, for every t.
+
+    Per unbroken run of detected samples the differences lose only the common
+    offset: J = (1/sigma^2) sum_k (a_k - mean)(a_k - mean)^T; runs separated
+    by an undetected sample are independent and add. a: (K, n, 2), valid:
+    (K, n); each of the K trajectories is separate. Returns (K, n, 2, 2).
+    """
+    kk, n, _ = a.shape
+    a_flat = (a * valid[..., None]).reshape(kk * n, 2)
+    v_flat = valid.reshape(kk * n)
+    new_run = np.ones(kk * n, dtype=bool)
+    new_run[1:] = ~v_flat[:-1] | ~v_flat[1:]
+    new_run[::n] = True                                   # trajectories never join
+    cnt = _run_cumsum(v_flat.astype(float), new_run)
+    s1 = _run_cumsum(a_flat, new_run)
+    s2 = _run_cumsum(np.einsum("ka,kb->kab", a_flat, a_flat), new_run)
+    mean_part = np.einsum("ka,kb->kab", s1, s1) / np.maximum(cnt, 1.0)[:, None, None]
+    run_info = ((s2 - mean_part) / sigma_db ** 2).reshape(kk, n, 2, 2)
+    last_of_run = np.ones(kk * n, dtype=bool)
+    last_of_run[:-1] = new_run[1:]
+    last_of_run = last_of_run.reshape(kk, n)
+    completed = np.where(last_of_run[..., None, None], run_info, 0.0)
+    completed_before = np.cumsum(completed, axis=1) - completed
+    return completed_before + run_info
+
+
+def cumulative_information(pattern, setup, rotation_deg_per_sample, n_samples):
+    """J_t for t = 0..n-1 along the setup's single trajectory (F = I, no
+    prior: J_{-1} = 0). Shape (n, 2, 2)."""
+    setup.validate()
+    a, valid = gain_gradients(pattern, setup, rotation_deg_per_sample, n_samples)
+    if setup.differencing == "paper":
+        inc = paper_information_increments(a, valid, setup.m, setup.sigma_db)
+        return np.cumsum(inc, axis=1)[0]
+    return exact_cumulative_information(a, valid, setup.sigma_db)[0]
+
+
+def det_crlb(fim, rel_tol=1e-12):
+    """det(J^-1) = 1/det(J) of 2x2 FIMs (any leading shape); inf where J is
+    singular (no information in some direction: no finite bound)."""
+    fim = np.asarray(fim, dtype=float)
+    det = fim[..., 0, 0] * fim[..., 1, 1] - fim[..., 0, 1] * fim[..., 1, 0]
+    scale = np.abs(fim[..., 0, 0] * fim[..., 1, 1])
+    singular = (det <= rel_tol * scale) | (det <= 0)
+    return np.where(singular, np.inf, 1.0 / np.where(singular, 1.0, det))
+
+
+# --- the study -------------------------------------------------------------
+
+def det_crlb_over_time(pattern, setup, rotation_deg_per_s, n_samples):
+    """det(CRLB) after each sample for one rotation speed (deg/s), along the
+    trajectory that starts at the setup's initial bearing."""
+    per_sample = rotation_deg_per_s * setup.sample_period_s
+    return det_crlb(cumulative_information(pattern, setup, per_sample, n_samples))
+
+
+def samples_per_orbit(setup):
+    """Samples in one full orbit (at least 100 if the vehicle does not orbit)."""
+    per_sample = abs(setup.orbit_rate_deg_s) * setup.sample_period_s
+    if per_sample <= 0:
+        return 100
+    return max(setup.m + 1, int(np.ceil(360.0 / per_sample)))
+
+
+def start_bearings(setup):
+    """The n_phases start bearings (deg), evenly spread from the setup's."""
+    return setup.initial_bearing_deg + 360.0 * np.arange(setup.n_phases) / setup.n_phases
+
+
+def mean_information_per_sample(pattern, setup, rotation_deg_per_sample, n_samples=None):
+    """Average FIM contributed per sample, over the setup's start bearings
+    and n_samples (default one orbit) per start."""
+    setup.validate()
+    n = samples_per_orbit(setup) if n_samples is None else int(n_samples)
+    a, valid = gain_gradients(pattern, setup, rotation_deg_per_sample, n, start_bearings(setup))
+    if setup.differencing == "paper":
+        total = paper_information_increments(a, valid, setup.m, setup.sigma_db).sum(axis=(0, 1))
+        per_trajectory = n - setup.m + 1                 # windows per trajectory
+    else:
+        total = exact_cumulative_information(a, valid, setup.sigma_db)[:, -1].sum(axis=0)
+        per_trajectory = n - 1                            # differences per trajectory
+    return total / (setup.n_phases * per_trajectory)
+
+
+def steady_state_det_crlb(pattern, setup, rotation_deg_per_sample, n_steady=100_000):
+    """det(CRLB) after n_steady samples (the paper uses 100,000 steps): the
+    literal trajectory if n_phases == 1, else n_steady times the
+    phase-averaged information per sample (module docstring)."""
+    if setup.n_phases == 1:
+        rate = mean_information_per_sample(pattern, setup, rotation_deg_per_sample, n_steady)
+    else:
+        rate = mean_information_per_sample(pattern, setup, rotation_deg_per_sample)
+    return float(det_crlb(n_steady * rate))
+
+
+def rotation_sweep(pattern, setup, degrees_per_sample, n_steady=100_000, progress=None):
+    """Steady-state det(CRLB) for each rotation per sample."""
+    out = np.empty(len(degrees_per_sample))
+    for i, deg in enumerate(degrees_per_sample):
+        out[i] = steady_state_det_crlb(pattern, setup, float(deg), n_steady)
+        if progress is not None:
+            progress(1)
+    return out
+
+
+def dual_antenna_information_per_sample(pattern, setup, n_samples=None):
+    """The dual-antenna (PAOA) baseline's average FIM per sample.
+
+    One difference per sample, directional minus omni at the same instant:
+    H_t = a_t (the omni gain has no gradient), R = 2 sigma^2 (the noise of
+    two receivers) and samples are independent. The vehicle does not need to
+    rotate: its heading is fixed against north, so the relative bearing
+    drifts with the orbit (V_r per second). An undetected directional sample
+    (null handling) gives no measurement.
+    """
+    setup.validate()
+    n = samples_per_orbit(setup) if n_samples is None else int(n_samples)
+    fixed = CrlbSetup(**{**setup.to_dict(), "rotation_frame": "inertial",
+                         "source_xy": tuple(setup.source_xy)})
+    a, valid = gain_gradients(pattern, fixed, 0.0, n, start_bearings(setup))
+    a = a * valid[..., None]
+    total = np.einsum("kna,knb->ab", a, a) / (2.0 * setup.sigma_db ** 2)
+    return total / (setup.n_phases * n)
+
+
+def dual_antenna_det_crlb(pattern, setup, n_steady=100_000):
+    """det(CRLB) of the dual-antenna baseline after n_steady samples."""
+    if setup.n_phases == 1:
+        rate = dual_antenna_information_per_sample(pattern, setup, n_steady)
+    else:
+        rate = dual_antenna_information_per_sample(pattern, setup)
+    return float(det_crlb(n_steady * rate))
+
+
+def optimum(degrees, curve):
+    """(rotation per sample, det) at the sweep's minimum, refined by a
+    parabola in log det through the neighbours."""
+    degrees = np.asarray(degrees, float)
+    curve = np.asarray(curve, float)
+    finite = np.isfinite(curve)
+    if not finite.any():
+        raise ValueError("det(CRLB) is infinite at every rotation speed: no information")
+    i = int(np.argmin(np.where(finite, curve, np.inf)))
+    if 0 < i < len(curve) - 1 and np.all(np.isfinite(curve[i - 1:i + 2])):
+        y0, y1, y2 = np.log(curve[i - 1:i + 2])
+        denom = y0 - 2.0 * y1 + y2
+        if denom > 0:
+            shift = 0.5 * (y0 - y2) / denom
+            step = degrees[i + 1] - degrees[i]
+            return float(degrees[i] + shift * step), float(np.exp(y1 - 0.25 * (y0 - y2) * shift))
+    return float(degrees[i]), float(curve[i])
+
+
+def crossings(degrees, curve, level):
+    """Rotations per sample where the curve crosses `level` (log-linear
+    interpolation), as (deg, direction): -1 going below it, +1 above."""
+    degrees = np.asarray(degrees, float)
+    with np.errstate(divide="ignore"):
+        ly = np.log(np.asarray(curve, float)) - np.log(level)
+    out = []
+    for i in range(len(degrees) - 1):
+        a, b = ly[i], ly[i + 1]
+        if (a > 0) == (b > 0):
+            continue
+        if np.isfinite(a) and np.isfinite(b):
+            x = degrees[i] + (degrees[i + 1] - degrees[i]) * a / (a - b)
+        else:
+            x = degrees[i + 1] if not np.isfinite(a) else degrees[i]
+        out.append((float(x), -1 if b <= 0 else 1))
+    return out
+
+
+def dual_crossing(degrees, curve, dual_det):
+    """Lowest rotation per sample above which gyration beats the dual-antenna
+    bound (the first downward crossing); None if it never does."""
+    for x, direction in crossings(degrees, curve, dual_det):
+        if direction < 0:
+            return x
+    return None
+
+
+def null_statistics(pattern, setup, n=3600):
+    """Fraction of relative bearings whose samples the null handling affects."""
+    phi = np.arange(n) * 2.0 * np.pi / n
+    gain = pattern.gain_db(phi)
+    floor = pattern.max_gain_db - setup.null_floor_db
+    return {
+        "pattern_min_db_below_peak": float(pattern.max_gain_db - gain.min()),
+        "fraction_of_bearings_below_floor": float(np.mean(gain < floor))
+        if setup.null_handling != "none" else 0.0,
+    }
+
+
+def run_study(pattern_spec=None, setup=None, degrees=None, n_steady=100_000,
+              time_speeds_deg_s=(0.0, 10.0, 20.0, 40.0, 75.0), n_time=600,
+              refine=True, progress=None):
+    """The whole study as a dict (the CLI's JSON); see cli/crlb.py."""
+    setup = (setup or CrlbSetup()).validate()
+    pattern = AntennaPattern.load(pattern_spec)
+    if degrees is None:
+        degrees = np.arange(0.0, 361.0, 2.0)
+    degrees = np.asarray(degrees, float)
+    curve = rotation_sweep(pattern, setup, degrees, n_steady, progress)
+    dual = dual_antenna_det_crlb(pattern, setup, n_steady)
+    opt_deg, opt_det = optimum(degrees, curve)
+    if refine and np.isfinite(opt_det):
+        step = degrees[1] - degrees[0] if len(degrees) > 1 else 1.0
+        fine = np.linspace(max(degrees[0], opt_deg - step), min(degrees[-1], opt_deg + step), 21)
+        fine_curve = rotation_sweep(pattern, setup, fine, n_steady, progress)
+        opt_deg, opt_det = optimum(fine, fine_curve)
+    exact_setup = CrlbSetup(**{**setup.to_dict(), "differencing": "exact",
+                               "source_xy": tuple(setup.source_xy)})
+    other = "exact" if setup.differencing == "paper" else "paper"
+    other_setup = CrlbSetup(**{**setup.to_dict(), "differencing": other,
+                               "source_xy": tuple(setup.source_xy)})
+    del exact_setup
+    other_curve = rotation_sweep(pattern, other_setup, degrees, n_steady, progress)
+    time_curves = {}
+    for speed in time_speeds_deg_s:
+        time_curves[float(speed)] = det_crlb_over_time(pattern, setup, float(speed), n_time)
+    cross = dual_crossing(degrees, curve, dual)
+    return {
+        "pattern": pattern.name,
+        "setup": setup.to_dict(),
+        "n_steady_samples": int(n_steady),
+        "optimum_deg_per_sample": opt_deg,
+        "optimum_deg_per_s": opt_deg / setup.sample_period_s,
+        "optimum_det_crlb": opt_det,
+        "dual_crossing_deg_per_sample": cross,
+        "dual_crossings": crossings(degrees, curve, dual),
+        "dual_det_crlb": dual,
+        "curve": [[float(d), float(c)] for d, c in zip(degrees, curve)],
+        f"curve_{other}": [[float(d), float(c)] for d, c in zip(degrees, other_curve)],
+        "time_curves": {str(k): v.tolist() for k, v in time_curves.items()},
+        "null_handling": {"mode": setup.null_handling,
+                          "floor_db_below_peak": setup.null_floor_db,
+                          **null_statistics(pattern, setup)},
+    }

@@ -1,0 +1,1 @@
+"""The `gyrocopter` command: one module per subcommand."""

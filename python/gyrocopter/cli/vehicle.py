@@ -1,0 +1,74 @@
+"""Run a simulated multirotor that speaks MAVLink over UDP (real time).
+
+A kinematic vehicle (sim/vehicle.py) behind ArduCopter- or PX4-like MAVLink:
+it follows SET_POSITION_TARGET_LOCAL_NED velocity + yaw-rate setpoints in
+GUIDED / OFFBOARD and sends HEARTBEAT, ATTITUDE, LOCAL_POSITION_NED and
+GLOBAL_POSITION_INT. Point `mavlink_commander` (udpout:127.0.0.1:14550)
+and `mavlink_telemetry` at it, e.g.
+
+    gyrocopter vehicle --listen udpin:127.0.0.1:14550 --listen udpin:127.0.0.1:14551
+"""
+from __future__ import annotations
+
+import json
+import signal
+import sys
+
+
+def add_arguments(parser):
+    parser.add_argument("--listen", action="append", metavar="CONN",
+                        help="pymavlink connection string to serve (repeatable; "
+                             "default udpin:127.0.0.1:14550)")
+    parser.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot",
+                        help="mode numbers and setpoint-loss behaviour to imitate")
+    parser.add_argument("--x", type=float, default=0.0, help="initial east position (m)")
+    parser.add_argument("--y", type=float, default=0.0, help="initial north position (m)")
+    parser.add_argument("--z", type=float, default=30.0, help="initial height (m, up)")
+    parser.add_argument("--yaw-deg", type=float, default=0.0,
+                        help="initial heading (deg clockwise from north)")
+    parser.add_argument("--origin", default="-34.44,148.72,450",
+                        help="lat,lon,alt of the local origin (deg, deg, m)")
+    parser.add_argument("--disarmed", action="store_true",
+                        help="start disarmed (needs MAV_CMD_COMPONENT_ARM_DISARM)")
+    parser.add_argument("--telemetry-hz", type=float, default=10.0,
+                        help="ATTITUDE / LOCAL_POSITION_NED / GLOBAL_POSITION_INT rate (Hz)")
+    parser.add_argument("--step-hz", type=float, default=50.0, help="model integration rate (Hz)")
+    parser.add_argument("--duration", type=float, default=None,
+                        help="stop after this many wall-clock seconds (default: until Ctrl-C)")
+    parser.add_argument("--json", action="store_true",
+                        help="print a JSON summary (final pose, message counts) as the last line")
+
+
+def _origin(text):
+    try:
+        lat, lon, alt = (float(v) for v in text.split(","))
+    except ValueError:
+        raise ValueError(f"--origin must be lat,lon,alt, got {text!r}") from None
+    return lat, lon, alt
+
+
+def run(args) -> int:
+    from ..sim.mavlink_vehicle import MavlinkVehicle
+    import math
+    vehicle = MavlinkVehicle(connections=args.listen or ["udpin:127.0.0.1:14550"],
+                             autopilot=args.autopilot, x=args.x, y=args.y, z=args.z,
+                             yaw=math.radians(args.yaw_deg), armed=not args.disarmed,
+                             origin=_origin(args.origin), step_hz=args.step_hz,
+                             telemetry_hz=args.telemetry_hz)
+    print(f"vehicle ({args.autopilot}) serving {', '.join(args.listen or ['udpin:127.0.0.1:14550'])}",
+          file=sys.stderr, flush=True)
+    # SIGTERM (how tests and service managers stop it) ends the loop cleanly
+    signal.signal(signal.SIGTERM, lambda *_: vehicle.stop())
+    try:
+        vehicle.run(duration_s=args.duration)
+    except KeyboardInterrupt:
+        vehicle.close()
+    pose = vehicle.model.pose()
+    summary = {"pose": {k: float(v) for k, v in pose.items()}, "stats": vehicle.stats,
+               "custom_mode": vehicle.custom_mode, "armed": vehicle.armed}
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f"final pose x={pose['x']:.1f} y={pose['y']:.1f} z={pose['z']:.1f} m, "
+              f"{vehicle.stats['setpoints']} setpoints followed")
+    return 0

@@ -1,0 +1,220 @@
+"""Digital elevation models (DEM) and terrain profiles.
+
+A ``Terrain`` is a regular grid of ground heights (m) over the local ENU
+frame, with vectorised bilinear lookup and profile sampling between pairs of
+points (what the knife-edge loss of ``core.propagation`` needs).
+
+Sources:
+
+* ``synthetic``: seeded spectral (fractal, 1/f^beta) synthesis, the default:
+  hilly terrain with a given relief and no download.
+* ``jacksboro``: the real DEM that matplotlib ships as sample data
+  (``jacksboro_fault_dem.npz``, USGS 3 arc-second, Jacksboro fault, TN),
+  a window of it placed over the scenario's area.
+* ``geotiff``: a GeoTIFF read with rasterio, only if rasterio is importable
+  (it is not a dependency); the raster must be in a metric projection.
+* ``flat``: constant height (no terrain loss, for tests and baselines).
+
+Heights are relative to the DEM's value at the local origin (0, 0), so that
+ENU z (up from the origin's ground) and the DEM share one datum.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+TERRAIN_TYPES = ("synthetic", "flat", "jacksboro", "geotiff")
+
+
+class Terrain:
+    """Ground height grid.
+
+    Parameters
+    ----------
+    heights : (ny, nx) array, heights (m); row i at y = y0 + i * resolution,
+        column j at x = x0 + j * resolution.
+    x0, y0 : ENU coordinates (m) of heights[0, 0].
+    resolution_m : grid spacing (m).
+    name : label.
+    """
+
+    def __init__(self, heights, x0, y0, resolution_m, name="terrain"):
+        h = np.asarray(heights, dtype=float)
+        if h.ndim != 2 or min(h.shape) < 2:
+            raise ValueError(f"terrain '{name}': heights must be a 2-D grid of at least 2x2")
+        if not np.all(np.isfinite(h)):
+            raise ValueError(f"terrain '{name}': heights must be finite")
+        if resolution_m <= 0:
+            raise ValueError(f"terrain '{name}': resolution_m must be > 0")
+        self.heights = h
+        self.x0 = float(x0)
+        self.y0 = float(y0)
+        self.resolution_m = float(resolution_m)
+        self.name = name
+        self.ny, self.nx = h.shape
+
+    # -- lookup -----------------------------------------------------------
+    def height(self, x, y):
+        """Ground height (m) at ENU (x, y), bilinear, clamped at the grid edge."""
+        u = (np.asarray(x, dtype=float) - self.x0) / self.resolution_m
+        v = (np.asarray(y, dtype=float) - self.y0) / self.resolution_m
+        u = np.clip(u, 0.0, self.nx - 1.000001)
+        v = np.clip(v, 0.0, self.ny - 1.000001)
+        j = u.astype(np.intp)
+        i = v.astype(np.intp)
+        fu = u - j
+        fv = v - i
+        h = self.heights
+        top = h[i, j] + fu * (h[i, j + 1] - h[i, j])
+        bottom = h[i + 1, j] + fu * (h[i + 1, j + 1] - h[i + 1, j])
+        return top + fv * (bottom - top)
+
+    def profile(self, x0, y0, x1, y1, n_points=64):
+        """Ground heights at ``n_points`` interior points between (x0, y0) and
+        (x1, y1) (fractions (i + 1) / (n + 1)), vectorised over paths:
+        returns shape (..., n_points)."""
+        frac = (np.arange(n_points) + 1.0) / (n_points + 1.0)
+        x0 = np.asarray(x0, dtype=float)[..., None]
+        y0 = np.asarray(y0, dtype=float)[..., None]
+        xs = x0 + (np.asarray(x1, dtype=float)[..., None] - x0) * frac
+        ys = y0 + (np.asarray(y1, dtype=float)[..., None] - y0) * frac
+        return self.height(xs, ys)
+
+    @property
+    def extent(self):
+        """(xmin, xmax, ymin, ymax) covered by the grid (m)."""
+        return (self.x0, self.x0 + (self.nx - 1) * self.resolution_m,
+                self.y0, self.y0 + (self.ny - 1) * self.resolution_m)
+
+    @property
+    def relief_m(self):
+        """Highest minus lowest grid height (m)."""
+        return float(self.heights.max() - self.heights.min())
+
+    def _zero_at_origin(self):
+        self.heights = self.heights - float(self.height(0.0, 0.0))
+        return self
+
+    def __repr__(self):
+        return (f"Terrain({self.name!r}, {self.nx}x{self.ny} @ {self.resolution_m:g} m, "
+                f"relief {self.relief_m:.1f} m)")
+
+    # -- construction -------------------------------------------------------
+    @classmethod
+    def flat(cls, area, resolution_m=50.0):
+        """Constant height 0 over ``area`` (xmin, xmax, ymin, ymax)."""
+        xmin, xmax, ymin, ymax = area
+        nx = max(2, int(np.ceil((xmax - xmin) / resolution_m)) + 1)
+        ny = max(2, int(np.ceil((ymax - ymin) / resolution_m)) + 1)
+        return cls(np.zeros((ny, nx)), xmin, ymin, resolution_m, name="flat")
+
+    @classmethod
+    def synthetic(cls, area, seed=0, resolution_m=10.0, relief_m=60.0,
+                  spectral_exponent=3.2, margin_m=100.0):
+        """Seeded fractal terrain over ``area`` plus a margin.
+
+        Spectral synthesis: white Gaussian noise shaped in the 2-D Fourier
+        domain by |k|^(-beta/2), so the height power spectrum falls as
+        |k|^-beta (beta ~ 3 gives natural-looking rolling hills; larger is
+        smoother). The result is scaled so highest minus lowest = relief_m.
+        """
+        if relief_m < 0:
+            raise ValueError("terrain: relief_m must be >= 0")
+        xmin, xmax, ymin, ymax = area
+        x0, y0 = xmin - margin_m, ymin - margin_m
+        nx = int(np.ceil((xmax - xmin + 2 * margin_m) / resolution_m)) + 1
+        ny = int(np.ceil((ymax - ymin + 2 * margin_m) / resolution_m)) + 1
+        rng = np.random.default_rng(seed)
+        # synthesise on a 2x larger periodic grid and crop, so opposite
+        # edges of the area are not forced to match
+        big_y, big_x = 2 * ny, 2 * nx
+        ky = np.fft.fftfreq(big_y)[:, None]
+        kx = np.fft.rfftfreq(big_x)[None, :]
+        k = np.hypot(kx, ky)
+        k[0, 0] = 1.0
+        amplitude = k ** (-spectral_exponent / 2.0)
+        amplitude[0, 0] = 0.0
+        spectrum = (rng.standard_normal(amplitude.shape)
+                    + 1j * rng.standard_normal(amplitude.shape)) * amplitude
+        field = np.fft.irfft2(spectrum, s=(big_y, big_x))[:ny, :nx]
+        span = field.max() - field.min()
+        heights = field * (relief_m / span) if span > 0 else np.zeros_like(field)
+        return cls(heights, x0, y0, resolution_m, name=f"synthetic(seed={seed})")._zero_at_origin()
+
+    @classmethod
+    def jacksboro(cls, area, row=150, col=150, relief_scale=1.0):
+        """A window of matplotlib's sample DEM (jacksboro_fault_dem.npz) over ``area``.
+
+        The DEM is a 3 arc-second grid (about 75 m x 93 m at 36.6 N); it is
+        resampled to a square grid of its mean spacing with the window's
+        lower-left corner at grid (row, col) placed at (xmin, ymin) minus
+        one cell. ``relief_scale`` scales the heights (1 = real).
+        """
+        from matplotlib import cbook  # matplotlib is a Debian dependency
+        with np.load(cbook.get_sample_data("jacksboro_fault_dem.npz", asfileobj=False)) as dem:
+            elevation = dem["elevation"].astype(float)
+            dlat = float(dem["dy"])
+            dlon = float(dem["dx"])
+            lat_mid = 0.5 * (float(dem["ymin"]) + float(dem["ymax"]))
+        spacing_y = dlat * 111_320.0
+        spacing_x = dlon * 111_320.0 * np.cos(np.radians(lat_mid))
+        spacing = 0.5 * (spacing_x + spacing_y)
+        xmin, xmax, ymin, ymax = area
+        nx = int(np.ceil((xmax - xmin) / spacing)) + 3
+        ny = int(np.ceil((ymax - ymin) / spacing)) + 3
+        if row < 0 or col < 0 or row + ny > elevation.shape[0] or col + nx > elevation.shape[1]:
+            raise ValueError(f"terrain: jacksboro window (row={row}, col={col}, {ny}x{nx} cells) "
+                             f"does not fit the {elevation.shape} DEM; choose a smaller area or "
+                             f"other row/col")
+        window = elevation[row:row + ny, col:col + nx] * relief_scale
+        return cls(window, xmin - spacing, ymin - spacing, spacing,
+                   name=f"jacksboro(row={row}, col={col})")._zero_at_origin()
+
+    @classmethod
+    def from_geotiff(cls, path, x_origin_m=0.0, y_origin_m=0.0):
+        """A GeoTIFF DEM (metric CRS) via rasterio; raises ImportError without it.
+
+        The raster's projected coordinate (x_origin_m, y_origin_m) is placed at
+        the local origin; square pixels are required.
+        """
+        try:
+            import rasterio  # optional
+        except ImportError as exc:
+            raise ImportError(f"terrain: reading GeoTIFF {path} needs rasterio, which is "
+                              f"not installed") from exc
+        with rasterio.open(path) as src:
+            band = src.read(1).astype(float)
+            tr = src.transform
+            if abs(abs(tr.a) - abs(tr.e)) > 1e-6 * abs(tr.a):
+                raise ValueError(f"terrain: GeoTIFF {path} must have square pixels")
+        res = abs(tr.a)
+        if tr.e < 0:  # north-up raster: first row is the northern edge
+            band = band[::-1]
+            y_first = tr.f + tr.e * (band.shape[0] - 0.5)
+        else:
+            y_first = tr.f + 0.5 * tr.e
+        x_first = tr.c + 0.5 * tr.a
+        return cls(band, x_first - x_origin_m, y_first - y_origin_m, res,
+                   name=f"geotiff({path})")._zero_at_origin()
+
+
+def load_terrain(spec, area, seed=0):
+    """Build a Terrain from a scenario's ``terrain`` mapping.
+
+    ``spec`` keys: ``type`` (one of TERRAIN_TYPES) and the type's keyword
+    arguments (see the Terrain constructors). ``seed`` is used by
+    ``synthetic`` when the spec has none.
+    """
+    spec = dict(spec or {"type": "flat"})
+    kind = spec.pop("type", "synthetic")
+    spec.pop("profile_points", None)
+    if kind == "flat":
+        return Terrain.flat(area, **spec)
+    if kind == "synthetic":
+        spec.setdefault("seed", seed)
+        return Terrain.synthetic(area, **spec)
+    if kind == "jacksboro":
+        return Terrain.jacksboro(area, **spec)
+    if kind == "geotiff":
+        path = spec.pop("path")
+        return Terrain.from_geotiff(path, **spec)
+    raise ValueError(f"terrain: unknown type {kind!r}; use one of {TERRAIN_TYPES}")

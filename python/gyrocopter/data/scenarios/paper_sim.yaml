@@ -1,0 +1,96 @@
+# GyroCopter paper simulation study ("Simulation Based Comparisons"; DESIGN.md
+# "Scenario defaults"): 5 random-walking tags in 1 km x 1 km of hilly
+# terrain, 1 Hz pulses, 2 dB RSSI noise, sigma_Q = 2 m, P = 20 dBm, n = 3,
+# vehicle at 10 m/s gyrating at 40 deg/s. The project's default scenario.
+#
+# Units are in the key names; positions are ENU metres (x east, y north, z up)
+# about `origin`; headings clockwise from north. Every key is validated on
+# load (sim/scenario.py); docs/simulator.md is the reference.
+name: paper_sim
+description: >-
+  Paper simulation study: 5 mobile tags, 1 km x 1 km hilly terrain,
+  P = 20 dBm, n = 3, sigma = 2 dB, sigma_Q = 2 m, 10 m/s, 40 deg/s.
+seed: 1                 # master seed: terrain, tag tracks, noise (sim/pulse_level.py)
+duration_s: 300         # default length of a `gyrocopter simulate` recording (s)
+start_time: "2026-03-01T22:00:00Z"   # UTC of receiver time 0 (SigMF core:datetime, tlog clock)
+rssi_noise_db: 2.0      # sigma of the Gaussian RSSI noise w_t (paper eq. full_rssi_meas), dB
+
+origin:                 # geodetic origin of ENU (0, 0, 0); Boorowa NSW, the paper's DEM site
+  lat_deg: -34.4400
+  lon_deg: 148.7200
+  alt_m: 480.0          # AMSL of the origin's ground (m); GLOBAL_POSITION_INT alt = alt_m + z
+
+area: {xmin: 0.0, xmax: 1000.0, ymin: 0.0, ymax: 1000.0}   # search area, ENU m
+
+terrain:
+  type: synthetic       # synthetic | flat | jacksboro (matplotlib's real DEM) | geotiff (rasterio)
+  resolution_m: 10.0    # DEM grid spacing (m)
+  relief_m: 90.0        # highest minus lowest ground over the grid (m): hilly (max +51 m above origin)
+  spectral_exponent: 3.2  # height spectrum ~ |k|^-beta; larger = smoother hills
+  profile_points: 48    # terrain samples per tag-vehicle path for the knife-edge loss
+
+tag_defaults:           # applied to every tag unless the tag overrides the key
+  power_dbm: 20.0       # P_truth: reference power at ref_distance_m (dBm)
+  pathloss_n: 3.0       # n_truth, path-loss exponent
+  ref_distance_m: 1.0   # d0 (m)
+  height_m: 1.0         # antenna height above ground (collar on an animal), m
+  sigma_q_m: 2.0        # random-walk std per second (paper sigma_Q per 1 s step), m
+  pulse_width_s: 0.018  # OOK pulse length (s)
+  period_s: 1.0         # pulse period (s)
+  period_jitter_s: 0.005  # uniform +- jitter of each pulse time (s)
+  drift_hz_per_s: 0.2   # carrier drift (Hz/s; 60 Hz over 300 s)
+
+tags:                   # carriers must lie inside center_freq +- samp_rate/2
+  - {name: tag0, freq_hz: 150.020e6, x: 180.0, y: 820.0, freq_offset_hz: 310.0}
+  - {name: tag1, freq_hz: 150.050e6, x: 760.0, y: 870.0, freq_offset_hz: -420.0}
+  - {name: tag2, freq_hz: 150.080e6, x: 520.0, y: 480.0, freq_offset_hz: 150.0}
+  - {name: tag3, freq_hz: 150.130e6, x: 230.0, y: 240.0, freq_offset_hz: -90.0}
+  - {name: tag4, freq_hz: 150.170e6, x: 860.0, y: 180.0, freq_offset_hz: 560.0}
+
+receiver:               # USRP B200mini-like SDR; calibration in docs/simulator.md "Levels"
+  samp_rate: 250000.0   # complex samples per second
+  center_freq: 150.1e6  # tuned centre frequency (Hz)
+  full_scale_dbm: -20.0 # antenna-port power that reads 0 dBFS (= pulse_detector rssi_offset_db)
+  noise_floor_dbm: -59.5   # noise per complex sample over samp_rate (dBm); calibrated so the
+                           # scripted mission detects ~93.5% of pulses (docs/simulator.md)
+  noise_figure_db: 20.0    # used only when noise_floor_dbm is null: N = -174 + NF + 10 log10(fs)
+  sensitivity_dbm: null    # null: the power at which pulse E/N0 = detection_snr_db (-83.0 dBm here)
+  detection_snr_db: 13.0   # pulse E/N0 (dB) needed for a detection (pulse_detector auto threshold)
+  sample_format: ci16_le   # ci16_le | cf32_le (SigMF datatype)
+  freq_error_hz: 5.0    # std of the detector's carrier estimate (pulse level only), Hz
+
+antenna:
+  pattern: default      # default = H antenna (AdelaideAuto-IDLab/ConservationBots, MIT, (c) 2023 Fei Chen)
+  mount_offset_deg: 0.0 # antenna boresight minus vehicle heading (deg, clockwise)
+  omni_gain_db: 0.0     # gain of the omni antenna of the dual-antenna baseline (dBi)
+
+vehicle:
+  x: 100.0              # start position (ENU m)
+  y: 100.0
+  altitude_m: 80.0      # flight height above the origin's ground (m); ~30 m above the highest hill
+  yaw_deg: 0.0          # start heading (deg clockwise from north)
+  speed_m_s: 10.0       # cruise speed (paper: 10 m/s)
+  yaw_rate_deg_s: 40.0  # gyration rate (paper: 40 deg/s)
+  max_speed_m_s: 15.0
+  max_accel_m_s2: 4.0
+  velocity_tau_s: 0.6
+  yaw_rate_tau_s: 0.3
+  max_yaw_rate_deg_s: 200.0
+  telemetry_rate_hz: 25.0   # ATTITUDE/LOCAL_POSITION_NED/GLOBAL_POSITION_INT rate in the tlog
+  path:                 # open-loop lawnmower over the area (the planner closes the loop)
+    waypoints: [[100, 100], [900, 100], [900, 366], [100, 366], [100, 633],
+                [900, 633], [900, 900], [100, 900]]
+    loop: true
+    capture_radius_m: 5.0
+
+impairments:            # IQ-level realism; missed pulses also at pulse level
+  missed_pulse_prob: 0.0
+  cw_interferer: null   # e.g. {freq_hz: 150.1e6, power_dbm: -95}
+  impulsive: null       # e.g. {rate_hz: 5, power_dbm: -60, width_s: 1e-4}
+
+estimator:              # what the estimator assumes (not used by the simulator)
+  power_dbm: 10.0       # P_model (paper: mismatched on purpose)
+  pathloss_n: 2.0       # n_model
+  sigma_db: 2.0
+  sigma_q_m: 2.0
+  localized_det: 2.0e4  # det(cov_xy) threshold (m^4)

@@ -1,0 +1,234 @@
+"""Measurement models and their log-likelihoods, vectorised over particles.
+
+Every function takes particle positions ``px, py`` (arrays of shape (N,),
+metres, ENU) and returns log-likelihoods of shape (N,). Estimation is 2-D:
+the tag is at height ``tag_z`` (default 0 m, ground level) in distances.
+
+Models (paper section "Measurement and Likelihood" and the baselines of
+"Simulation Based Comparisons"):
+
+* pseudo-bearing: differenced RSSI window Z (eq. (diff_norm)), prediction
+  h_m = D g with g_k = G_r(Phi(x, u_k)) (eq. (meas_func)), Gaussian with the
+  tridiagonal covariance Sigma = sigma^2 D D^T (eq. (norm_likelihood)).
+  Evaluated exactly in closed form (``differenced_window_loglik``): with
+  e = z - g the raw residuals, D^T (D D^T)^-1 D is the projector onto the
+  complement of the all-ones vector, so
+      (Z - h)^T Sigma^-1 (Z - h) = sum_k (e_k - mean(e))^2 / sigma^2,
+  and det(D D^T) = m. No matrix is formed; the cost is O(N m).
+* the same differences, innovation form (``OffsetInnovations``): the unknown
+  offset b (transmit power - path loss + shadowing) is a per-particle Gaussian
+  nuisance drifting as a random walk; a scalar Kalman filter per particle
+  gives the exact likelihood of each new pulse given the earlier ones. With
+  zero drift this is exactly the MA(1) innovations form of the differences
+  (every pulse used once); the differencing of the paper is its limit.
+* rssi: log-distance model, eq. (rssi_meas), with given P (dB at d0) and n.
+* bearing: rotation-for-bearing baseline, von Mises or wrapped normal.
+* dual_antenna: directional minus omni RSSI at one instant (PAOA baseline).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..core.antenna import AntennaPattern
+
+LOG_2PI = math.log(2.0 * math.pi)
+GAIN_TABLE_BITS = 14  # 16384 bins: 0.022 deg, < 0.03 dB error on the H antenna's steepest slope
+
+
+class GainTable:
+    """G_r(Phi) on a power-of-two grid, nearest-bin lookup (speed).
+
+    ``AntennaPattern.gain_db`` interpolates linearly with a modulo; the
+    particle filter does 10^4 x m lookups per update, so this table is
+    resampled from the pattern once (with the pattern's own interpolation)
+    onto 2^14 bins and indexed with a bit mask. The rounding error is at most
+    half a bin (0.011 deg) times the pattern slope.
+    """
+
+    def __init__(self, pattern=None, bits=GAIN_TABLE_BITS):
+        self.pattern = AntennaPattern.load(pattern)
+        self.n = 1 << bits
+        self._mask = self.n - 1
+        self._scale = self.n / (2.0 * math.pi)
+        grid = np.arange(self.n) * (2.0 * math.pi / self.n)
+        self.table = np.ascontiguousarray(self.pattern.gain_db(grid), dtype=float)
+        # offset that makes every index positive before the mask (Phi >= -4 pi)
+        self._bias = 2.0 * self.n + 0.5
+
+    def gain_db(self, phi):
+        """G_r(phi) for relative bearings phi (rad) in [-4 pi, inf)."""
+        idx = (np.asarray(phi) * self._scale + self._bias).astype(np.intp)
+        idx &= self._mask
+        return self.table[idx]
+
+    __call__ = gain_db
+
+    def gain_from(self, px, py, ux, uy, yaw):
+        """Gain (dB) of a source at each particle seen from one pose (ux, uy, yaw).
+
+        Phi = atan2(p_x - u_x, p_y - u_y) - yaw (paper, after eq. (rssi_meas)),
+        with ``yaw`` the antenna heading. The bias folds -yaw into the index.
+        """
+        bearing = np.arctan2(px - ux, py - uy)
+        bearing *= self._scale
+        bearing += self._bias - yaw * self._scale
+        idx = bearing.astype(np.intp)
+        idx &= self._mask
+        return self.table[idx]
+
+
+def window_gains(table, px, py, x, y, yaw):
+    """g[k, i] = G_r(Phi(particle i, pose k)) for the m poses of a window, shape (m, N)."""
+    m = len(x)
+    out = np.empty((m, px.shape[0]))
+    for k in range(m):  # one contiguous row per pose: faster than (N, m) broadcasting
+        out[k] = table.gain_from(px, py, x[k], y[k], yaw[k])
+    return out
+
+
+# --- pseudo-bearing: the differenced window ------------------------------
+
+def differenced_loglik_constant(m, sigma_db):
+    """-1/2 log det(2 pi Sigma) for Sigma = sigma^2 tridiag(-1, 2, -1) of size m-1.
+
+    det tridiag(-1, 2, -1)_{m-1} = m, so log det(2 pi Sigma) =
+    (m-1) log(2 pi sigma^2) + log m.
+    """
+    return -0.5 * ((m - 1) * (LOG_2PI + 2.0 * math.log(sigma_db)) + math.log(m))
+
+
+def centered_sum_of_squares(e):
+    """sum_k (e[k] - mean_k e)^2 over axis 0 (e of shape (m, N))."""
+    mean = e.mean(axis=0)
+    ss = np.zeros(e.shape[1])
+    for k in range(e.shape[0]):
+        d = e[k] - mean
+        ss += d * d
+    return ss
+
+
+def differenced_window_loglik(diff_db, gains, sigma_db):
+    """Exact log N(Z; D g, sigma^2 D D^T) per particle (paper eq. (norm_likelihood)).
+
+    ``diff_db``: Z, shape (m-1,); ``gains``: g, shape (m, N). The cumulative
+    sums c_k = sum_{j<=k} Z_j rebuild the RSSI up to a constant, the residuals
+    e = c - g then give the quadratic form as their centered sum of squares
+    (module docstring), and the determinant is m sigma^(2(m-1)).
+    """
+    m = gains.shape[0]
+    cum = np.concatenate(([0.0], np.cumsum(diff_db)))
+    e = cum[:, None] - gains
+    return differenced_loglik_constant(m, sigma_db) - 0.5 * centered_sum_of_squares(e) / sigma_db ** 2
+
+
+def tridiagonal_precision_loglik(residual, sigma_db):
+    """Reference evaluation of log N(r; 0, sigma^2 tridiag(-1, 2, -1)) by a banded Cholesky.
+
+    ``residual``: Z - h, shape (m-1, N). Used by the tests and the benchmark
+    to check ``differenced_window_loglik``; O(N m) as well, but slower.
+    """
+    from scipy.linalg import cholesky_banded, solve_banded  # noqa: F401
+    k = residual.shape[0]
+    ab = np.zeros((2, k))
+    ab[0, 1:] = -sigma_db ** 2
+    ab[1, :] = 2.0 * sigma_db ** 2
+    chol = cholesky_banded(ab, lower=False)  # upper, banded: Sigma = U^T U
+    # solve U^T y = r (lower-triangular banded system)
+    lower = np.zeros((2, k))
+    lower[0, :] = chol[1, :]
+    lower[1, :-1] = chol[0, 1:]
+    y = solve_banded((1, 0), lower, residual)
+    logdet = 2.0 * np.sum(np.log(chol[1, :]))
+    return -0.5 * (k * LOG_2PI + logdet + np.sum(y * y, axis=0))
+
+
+class OffsetInnovations:
+    """Per-particle Kalman filter over the unknown RSSI offset b (Rao-Blackwellised).
+
+    Model per pulse k (paper eq. (full_rssi_meas) with h_d lumped into b):
+        z_k = b_k + G_r(Phi(x, u_k)) + w_k,  w_k ~ N(0, sigma^2),
+        b_k = b_{k-1} + nu_k,                nu_k ~ N(0, q^2 dt).
+    b has a flat prior at the start of a segment, so the first pulse carries
+    no position information (as with differencing) and sets b to z_1 - g_1.
+    The variance s^2 of b does not depend on the particle, so it is a scalar;
+    the mean is one number per particle (``offset`` in the particle filter's
+    auxiliary arrays, resampled with the particles).
+
+    With q = 0 the innovation e_k - mean(e_1..e_{k-1}) with variance
+    sigma^2 k/(k-1) is the exact conditional density of the newest difference
+    given all earlier ones (the differences are MA(1)); summed over a segment
+    it equals the differenced likelihood of the whole segment, each pulse used
+    once. q > 0 lets the offset follow the path-loss change as the vehicle
+    moves (about 1 dB/s at 100 m and 10 m/s for n = 3).
+    """
+
+    def __init__(self, sigma_db, drift_db_per_sqrt_s):
+        self.sigma2 = float(sigma_db) ** 2
+        self.q2 = float(drift_db_per_sqrt_s) ** 2
+        self.var = math.inf  # s^2, shared by all particles
+        self.time = None
+
+    def restart(self):
+        self.var = math.inf
+        self.time = None
+
+    def update(self, residual, offset, time):
+        """Log-likelihood per particle of residual e = z - g, and the new offset means.
+
+        ``offset`` is None at the start of a segment.
+        """
+        if self.time is None or offset is None or not math.isfinite(self.var):
+            self.var = self.sigma2
+            self.time = time
+            return np.zeros_like(residual), residual.copy()
+        dt = max(time - self.time, 0.0)
+        self.time = time
+        prior_var = self.var + self.q2 * dt
+        s = prior_var + self.sigma2                     # innovation variance
+        innovation = residual - offset
+        loglik = -0.5 * (LOG_2PI + math.log(s)) - 0.5 * innovation * innovation / s
+        gain = prior_var / s
+        self.var = (1.0 - gain) * prior_var
+        return loglik, offset + gain * innovation
+
+
+# --- baselines -------------------------------------------------------------
+
+def log_distance_rssi(px, py, ux, uy, uz, power_db, pathloss_n, d0=1.0, tag_z=0.0):
+    """P - 10 n log10(d / d0), paper eq. (rssi_meas) without the antenna term."""
+    d2 = (px - ux) ** 2 + (py - uy) ** 2 + (uz - tag_z) ** 2
+    d2 = np.maximum(d2, (0.1 * d0) ** 2)  # the model has no meaning inside d0/10
+    return power_db - 5.0 * pathloss_n * np.log10(d2 / d0 ** 2)
+
+
+def rssi_loglik(rssi_db, predicted_db, sigma_db):
+    """log N(z; h(x, u), sigma^2) per particle."""
+    r = (rssi_db - predicted_db) / sigma_db
+    return -0.5 * (LOG_2PI + 2.0 * math.log(sigma_db)) - 0.5 * r * r
+
+
+def dual_antenna_loglik(diff_db, gains_db, omni_gain_db, sigma_diff_db):
+    """log N(z_dir - z_omni; G_r(Phi) - G_omni, sigma_diff^2) per particle."""
+    return rssi_loglik(diff_db, gains_db - omni_gain_db, sigma_diff_db)
+
+
+def bearing_loglik(bearing_rad, px, py, ux, uy, sigma_rad, distribution="von_mises"):
+    """Log-density of a measured compass bearing (rad, clockwise from north) per particle.
+
+    von Mises with kappa = 1/sigma^2 (normalised with the scaled Bessel
+    function, exact for any kappa), or a wrapped normal summed over +-3 turns.
+    """
+    predicted = np.arctan2(px - ux, py - uy)
+    delta = bearing_rad - predicted
+    if distribution == "von_mises":
+        from scipy.special import i0e
+        kappa = 1.0 / sigma_rad ** 2
+        # log I0(kappa) = log(i0e(kappa)) + kappa
+        return kappa * (np.cos(delta) - 1.0) - LOG_2PI - math.log(i0e(kappa))
+    if distribution == "wrapped_normal":
+        delta = (delta + math.pi) % (2.0 * math.pi) - math.pi
+        terms = [-0.5 * ((delta + 2.0 * math.pi * k) / sigma_rad) ** 2 for k in range(-3, 4)]
+        return np.logaddexp.reduce(terms, axis=0) - 0.5 * LOG_2PI - math.log(sigma_rad)
+    raise ValueError(f"distribution must be 'von_mises' or 'wrapped_normal', got {distribution!r}")

@@ -1,0 +1,194 @@
+"""Bootstrap particle filter for one tag's 2-D position (paper eqs. (bayesian_predict), (bayesian_update)).
+
+* Initial particles uniform over the search area (or a given prior sample).
+* Prediction: random walk x_k = x_{k-1} + v, v ~ N(0, Q dt) with
+  Q = sigma_Q^2 diag(1, 1) per second (the paper's Q = sigma_Q^2 diag(1, 1, 0)
+  per 1 s pulse step; estimation is 2-D).
+* Update in the log domain: log w += log L, normalised by log-sum-exp, so
+  likelihoods far below double precision still rank particles correctly.
+* Recovery: if every log-likelihood is -inf or NaN (nothing survives) the
+  update is skipped and counted (``n_rejected``); weights stay normalised and
+  the filter never produces NaN.
+* Systematic resampling when the effective sample size 1 / sum w^2 drops
+  below ``resample_threshold * N``, followed by regularisation (roughening):
+  a Gaussian kernel jitter with covariance (h_opt * regularization)^2 * Cov,
+  h_opt = (4 / (N (d + 2)))^(1/(d + 4)) (the Gaussian-kernel optimal
+  bandwidth), so the cloud cannot collapse onto a few copies.
+* Auxiliary per-particle arrays (``aux``; e.g. the Rao-Blackwellised offset
+  mean) are resampled with the particles.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+STATE_DIM = 2
+
+
+def systematic_resample_indices(weights, rng):
+    """Indices of N systematic-resampling draws (one uniform offset, N strata)."""
+    n = weights.shape[0]
+    positions = (rng.random() + np.arange(n)) / n
+    cumulative = np.cumsum(weights)
+    cumulative[-1] = 1.0  # guard against round-off below the last position
+    return np.searchsorted(cumulative, positions, side="right")
+
+
+def uniform_particles(n, area, rng):
+    """N particles uniform over area = (xmin, xmax, ymin, ymax)."""
+    xmin, xmax, ymin, ymax = area
+    return np.column_stack((rng.uniform(xmin, xmax, n), rng.uniform(ymin, ymax, n)))
+
+
+def check_area(area):
+    """Validate area = (xmin, xmax, ymin, ymax); returns a tuple of floats."""
+    try:
+        a = tuple(float(v) for v in area)
+    except (TypeError, ValueError):
+        raise ValueError(f"area must be (xmin, xmax, ymin, ymax) in metres, got {area!r}") from None
+    if len(a) != 4 or not all(math.isfinite(v) for v in a) or not (a[0] < a[1] and a[2] < a[3]):
+        raise ValueError(f"area must be finite (xmin, xmax, ymin, ymax) with xmin < xmax and "
+                         f"ymin < ymax, got {area!r}")
+    return a
+
+
+class ParticleFilter:
+    """Weighted particle cloud over (x, y) with log-weights.
+
+    Parameters
+    ----------
+    n_particles : number of particles N.
+    area : (xmin, xmax, ymin, ymax) metres, for the uniform initial cloud.
+    sigma_q : random-walk standard deviation, metres per sqrt(second).
+    rng : numpy Generator.
+    prior : optional (N, 2) array of initial particles (replaces the uniform cloud).
+    resample_threshold : resample when ESS < threshold * N (0..1].
+    regularization : roughening kernel width as a fraction of the optimal
+        Gaussian-kernel bandwidth (0 disables it).
+    """
+
+    def __init__(self, n_particles, area, sigma_q=2.0, rng=None, prior=None,
+                 resample_threshold=0.5, regularization=0.5):
+        if isinstance(n_particles, bool) or int(n_particles) != n_particles or n_particles < 2:
+            raise ValueError(f"n_particles must be an integer >= 2, got {n_particles!r}")
+        if not (math.isfinite(sigma_q) and sigma_q >= 0):
+            raise ValueError(f"sigma_q must be >= 0 (m per sqrt(s)), got {sigma_q!r}")
+        if not 0.0 < resample_threshold <= 1.0:
+            raise ValueError(f"resample_threshold must be in (0, 1], got {resample_threshold!r}")
+        if not (math.isfinite(regularization) and regularization >= 0):
+            raise ValueError(f"regularization must be >= 0, got {regularization!r}")
+        self.n = int(n_particles)
+        self.area = check_area(area)
+        self.sigma_q = float(sigma_q)
+        self.rng = rng if rng is not None else np.random.default_rng()
+        self.resample_threshold = float(resample_threshold)
+        self.regularization = float(regularization)
+        # optimal Gaussian-kernel bandwidth factor for d = 2
+        self._h_opt = (4.0 / (self.n * (STATE_DIM + 2))) ** (1.0 / (STATE_DIM + 4))
+        self.reset(prior)
+
+    # -- state ----------------------------------------------------------
+    def reset(self, prior=None):
+        if prior is None:
+            self.particles = uniform_particles(self.n, self.area, self.rng)
+        else:
+            p = np.array(prior, dtype=float)
+            if p.shape != (self.n, STATE_DIM) or not np.all(np.isfinite(p)):
+                raise ValueError(f"prior must be a finite ({self.n}, 2) array of particles")
+            self.particles = p
+        self.log_weights = np.full(self.n, -math.log(self.n))
+        self.aux = {}
+        self.time = None
+        self.n_updates = 0
+        self.n_rejected = 0
+        self.n_resamples = 0
+        self.last_ess = float(self.n)
+
+    @property
+    def weights(self):
+        """Normalised weights (they sum to 1)."""
+        return np.exp(self.log_weights)
+
+    def ess(self):
+        """Effective sample size 1 / sum w^2, in [1, N]."""
+        w = self.weights
+        return float(1.0 / np.dot(w, w))
+
+    # -- prediction (paper eq. (bayesian_predict)) ------------------------
+    def predict(self, dt):
+        """Random-walk step over dt seconds: x += N(0, sigma_Q^2 dt I)."""
+        if dt > 0.0 and self.sigma_q > 0.0:
+            self.particles += self.rng.standard_normal((self.n, STATE_DIM)) * (self.sigma_q * math.sqrt(dt))
+
+    def predict_to(self, time):
+        """Predict to an absolute time (no-op if the filter has no time yet or time is older)."""
+        if self.time is not None and time > self.time:
+            self.predict(time - self.time)
+        if self.time is None or time > self.time:
+            self.time = float(time)
+
+    def predicted_particles(self, dt, rng=None):
+        """A copy of the particles propagated dt seconds ahead (the filter is unchanged)."""
+        rng = rng if rng is not None else self.rng
+        if dt <= 0.0 or self.sigma_q == 0.0:
+            return self.particles.copy()
+        return self.particles + rng.standard_normal((self.n, STATE_DIM)) * (self.sigma_q * math.sqrt(dt))
+
+    # -- update (paper eq. (bayesian_update)) ------------------------------
+    def update(self, loglik):
+        """log w += loglik; normalise; resample if ESS is low.
+
+        Returns False (and leaves the filter unchanged) when no particle has a
+        finite log-likelihood.
+        """
+        loglik = np.asarray(loglik, dtype=float)
+        if loglik.shape != (self.n,):
+            raise ValueError(f"loglik must have shape ({self.n},), got {loglik.shape}")
+        lw = self.log_weights + loglik
+        lw[np.isnan(lw)] = -np.inf
+        top = lw.max()
+        if not np.isfinite(top):
+            self.n_rejected += 1
+            return False
+        lw -= top
+        lw -= math.log(np.exp(lw).sum())
+        self.log_weights = lw
+        self.n_updates += 1
+        self.last_ess = self.ess()
+        if self.last_ess < self.resample_threshold * self.n:
+            self.resample()
+        return True
+
+    def resample(self):
+        """Systematic resampling to equal weights, then roughening."""
+        idx = systematic_resample_indices(self.weights, self.rng)
+        cov = self.covariance() if self.regularization > 0 else None
+        self.particles = self.particles[idx]
+        for key, value in self.aux.items():
+            self.aux[key] = value[idx]
+        self.log_weights = np.full(self.n, -math.log(self.n))
+        self.n_resamples += 1
+        if cov is not None:
+            self.roughen(cov)
+
+    def roughen(self, cov):
+        """Kernel jitter N(0, (h_opt * regularization)^2 cov) on every particle."""
+        h = self._h_opt * self.regularization
+        try:
+            chol = np.linalg.cholesky(cov + 1e-9 * np.eye(STATE_DIM))
+        except np.linalg.LinAlgError:
+            return
+        self.particles += (self.rng.standard_normal((self.n, STATE_DIM)) @ chol.T) * h
+
+    # -- summaries ----------------------------------------------------------
+    def mean(self):
+        return self.weights @ self.particles
+
+    def covariance(self):
+        w = self.weights
+        d = self.particles - w @ self.particles
+        return (d * w[:, None]).T @ d
+
+    def det_cov(self):
+        return float(np.linalg.det(self.covariance()))

@@ -1,0 +1,425 @@
+"""Per-tag particle filters and the multi-tag tracker (paper section "Object State Estimation").
+
+``MultiTagTracker`` keeps one ``TagFilter`` per tag, created on the tag's
+first message. Each tag filter is a ``ParticleFilter`` plus a *formulation*:
+how the tag's pulses become likelihoods. Formulations (``model=``):
+
+==========================  ===============================================
+``pseudo_bearing``          the project default: ``pseudo_bearing_offset``
+                            (chosen on NEES and error, docs/tracker.md)
+``pseudo_bearing_rolling``  the paper as written: a window of the last m
+                            pulses after every pulse, differenced likelihood
+                            eq. (norm_likelihood); overlapping windows reuse
+                            each pulse up to m-1 times
+``pseudo_bearing_disjoint`` the same likelihood on windows that do not
+                            overlap: every pulse used once
+``pseudo_bearing_offset``   every pulse once, exact innovation form: a
+                            per-particle Kalman filter over the drifting
+                            offset (Rao-Blackwellised; zero drift = the exact
+                            MA(1) conditional likelihood of each difference)
+``rssi``                    RSSI-only, log-distance with given P and n
+``bearing``                 rotation-for-bearing: bearing measurements
+``dual_antenna``            directional minus omni RSSI at one instant
+==========================  ===============================================
+
+Inputs (plain dicts, schemas in core.messages and docs/tracker.md):
+pulses (every model but ``bearing``; ``dual_antenna`` needs ``rssi_omni_db``),
+windows (the pseudo-bearing and rssi models), bearing measurements
+``{tag, time, x, y, bearing_rad, sigma_rad}`` (``bearing`` model).
+Malformed input raises ``MessageError`` before any state changes.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..core.messages import MessageError, validate, validate_pulse, validate_window
+from .measurement_models import (GainTable, OffsetInnovations, bearing_loglik,
+                                 differenced_window_loglik, dual_antenna_loglik,
+                                 log_distance_rssi, rssi_loglik, window_gains)
+from .particle_filter import ParticleFilter, check_area
+from .windows import DEFAULT_M, DEFAULT_MAX_GAP_S, RssiWindower, check_window_policy
+
+DEFAULT_MODEL = "pseudo_bearing_offset"
+MODELS = ("pseudo_bearing", "pseudo_bearing_rolling", "pseudo_bearing_disjoint",
+          "pseudo_bearing_offset", "rssi", "bearing", "dual_antenna")
+BEARING = {"tag": "int", "time": "float", "x": "float", "y": "float",
+           "bearing_rad": "float", "sigma_rad": "float"}
+DEFAULT_OFFSET_DRIFT = 0.5  # dB per sqrt(s), see docs/tracker.md
+DEFAULT_LOCALIZED_DET = 2e4  # m^4, the paper's N_th
+
+
+def validate_bearing(msg):
+    validate(msg, BEARING, "bearing")
+    if msg["sigma_rad"] <= 0:
+        raise MessageError(f"bearing: key 'sigma_rad' must be > 0, got {msg['sigma_rad']!r}")
+    return msg
+
+
+def validate_dual_pulse(msg):
+    validate_pulse(msg)
+    validate(msg, {"rssi_omni_db": "float"}, "pulse")
+    return msg
+
+
+def pulses_of_window(window):
+    """The m pulses (dicts with tag, time, rssi_db, x, y, z, yaw) a window was built from."""
+    return [{"tag": window["tag"], "time": float(window["time_s"][k]),
+             "rssi_db": float(window["rssi_db"][k]), "pose_valid": True,
+             "x": float(window["x"][k]), "y": float(window["y"][k]),
+             "z": float(window["z"][k]), "yaw": float(window["yaw"][k])}
+            for k in range(int(window["m"]))]
+
+
+def nees(estimate, truth_xy):
+    """Normalised estimation error squared (x - x_true)^T P^-1 (x - x_true), 2 dof."""
+    err = np.array([estimate["x"] - truth_xy[0], estimate["y"] - truth_xy[1]])
+    cov = np.reshape(np.asarray(estimate["cov"], dtype=float), (2, 2))
+    return float(err @ np.linalg.solve(cov, err))
+
+
+class TagFilter:
+    """One tag: a particle filter and the formulation that turns pulses into likelihoods."""
+
+    def __init__(self, tag, config, gain_table, rng):
+        self.tag = int(tag)
+        self.config = config
+        self.gain = gain_table
+        self.pf = ParticleFilter(config["n_particles"], config["area"], config["sigma_q"], rng,
+                                 prior=config.get("prior"),
+                                 resample_threshold=config["resample_threshold"],
+                                 regularization=config["regularization"])
+        self.localized_time = None
+        self._setup()
+
+    # -- formulation hooks (overridden) --------------------------------------
+    def _setup(self):
+        pass
+
+    def process_pulse(self, pulse):
+        raise MessageError(f"model '{self.config['model']}' does not take pulses")
+
+    def process_window(self, window):
+        raise MessageError(f"model '{self.config['model']}' does not take windows")
+
+    def process_bearing(self, meas):
+        raise MessageError(f"model '{self.config['model']}' does not take bearing measurements")
+
+    # -- shared ------------------------------------------------------------------
+    @property
+    def particles(self):
+        return self.pf.particles
+
+    @property
+    def weights(self):
+        return self.pf.weights
+
+    def _apply(self, time, loglik_fn):
+        """Predict to ``time``, then update with loglik_fn(px, py) (paper eqs. (bayesian_predict/update))."""
+        self.pf.predict_to(time)
+        px = self.pf.particles[:, 0]
+        py = self.pf.particles[:, 1]
+        ok = self.pf.update(loglik_fn(px, py))
+        if ok and self.localized_time is None and self.pf.det_cov() < self.config["localized_det"]:
+            self.localized_time = self.pf.time
+        return ok
+
+    def reset(self):
+        self.pf.reset(self.config.get("prior"))
+        self.localized_time = None
+        self._setup()
+
+    def estimate(self):
+        """Estimate-schema dict (DESIGN.md): mean, covariance, det, localized flag."""
+        mean = self.pf.mean()
+        cov = self.pf.covariance()
+        det = float(np.linalg.det(cov))
+        return {"tag": self.tag, "time": float(self.pf.time if self.pf.time is not None else 0.0),
+                "x": float(mean[0]), "y": float(mean[1]),
+                "cov": np.array([cov[0, 0], cov[0, 1], cov[1, 0], cov[1, 1]]),
+                "det_cov": det, "localized": self.localized_time is not None,
+                "n_eff": float(self.pf.last_ess), "n_updates": int(self.pf.n_updates)}
+
+
+class WindowTagFilter(TagFilter):
+    """Differenced windows, paper eq. (norm_likelihood): rolling (hop 1) or disjoint (hop m)."""
+
+    def _setup(self):
+        c = self.config
+        self.hop = 1 if c["model"] == "pseudo_bearing_rolling" else c["m"]
+        self.windower = RssiWindower(c["m"], c["max_gap"], self.hop)
+        self._last_used_time = -math.inf
+
+    def process_pulse(self, pulse):
+        validate_pulse(pulse)
+        updated = False
+        for window in self.windower.push(pulse):
+            updated |= self._update_window(window)
+        return updated
+
+    def process_window(self, window):
+        validate_window(window)
+        if self.hop > 1 and window["time_s"][0] <= self._last_used_time:
+            return False  # overlaps a window already used: skip, each pulse once
+        return self._update_window(window)
+
+    def _update_window(self, window):
+        self._last_used_time = float(window["time_s"][-1])
+        sigma = self.config["sigma_db"]
+        diff = np.asarray(window["diff_db"], dtype=float)
+        x, y, yaw = (np.asarray(window[k], dtype=float) for k in ("x", "y", "yaw"))
+        return self._apply(window["time"], lambda px, py: differenced_window_loglik(
+            diff, window_gains(self.gain, px, py, x, y, yaw), sigma))
+
+
+class PulseTagFilter(TagFilter):
+    """Base for per-pulse formulations; windows are unpacked into their new pulses."""
+
+    def _setup(self):
+        self._last_pulse_time = -math.inf
+
+    def process_window(self, window):
+        validate_window(window)
+        updated = False
+        for pulse in pulses_of_window(window):
+            if pulse["time"] > self._last_pulse_time:
+                updated |= self._update_pulse(pulse)
+        return updated
+
+    def process_pulse(self, pulse):
+        validate_pulse(pulse)
+        if not pulse["pose_valid"] or pulse["time"] <= self._last_pulse_time:
+            return False
+        return self._update_pulse(pulse)
+
+    def _update_pulse(self, pulse):
+        raise NotImplementedError
+
+
+class OffsetTagFilter(PulseTagFilter):
+    """Every pulse once: per-particle Kalman filter over the RSSI offset (measurement_models.OffsetInnovations)."""
+
+    def _setup(self):
+        super()._setup()
+        self.offset = OffsetInnovations(self.config["sigma_db"], self.config["offset_drift_db"])
+        self.pf.aux.pop("offset", None)
+
+    def _update_pulse(self, pulse):
+        t = pulse["time"]
+        if t - self._last_pulse_time > self.config["max_gap"]:
+            # restart: the offset is unknown again after a long gap
+            self.offset.restart()
+            self.pf.aux.pop("offset", None)
+        self._last_pulse_time = t
+        z = pulse["rssi_db"]
+
+        def loglik(px, py):
+            residual = z - self.gain.gain_from(px, py, pulse["x"], pulse["y"], pulse["yaw"])
+            ll, self.pf.aux["offset"] = self.offset.update(residual, self.pf.aux.get("offset"), t)
+            return ll
+
+        if "offset" not in self.pf.aux:
+            # first pulse of a segment: sets the offset, carries no position information
+            self.pf.predict_to(t)
+            loglik(self.pf.particles[:, 0], self.pf.particles[:, 1])
+            return False
+        return self._apply(t, loglik)
+
+
+class RssiTagFilter(PulseTagFilter):
+    """RSSI-only baseline: z ~ N(P - 10 n log10(d/d0) + G_r(Phi), sigma^2), paper eq. (rssi_meas)."""
+
+    def _update_pulse(self, pulse):
+        c = self.config
+        self._last_pulse_time = pulse["time"]
+        z = pulse["rssi_db"]
+        ux, uy, uz, yaw = pulse["x"], pulse["y"], pulse["z"], pulse["yaw"]
+
+        def loglik(px, py):
+            h = log_distance_rssi(px, py, ux, uy, uz, c["rssi_power_dbm"], c["rssi_pathloss_n"],
+                                  c["rssi_d0"], c["tag_z"]) + self.gain.gain_from(px, py, ux, uy, yaw)
+            return rssi_loglik(z, h, c["sigma_db"])
+
+        return self._apply(pulse["time"], loglik)
+
+
+class DualAntennaTagFilter(PulseTagFilter):
+    """Dual-antenna pseudo-bearing: z_dir - z_omni ~ N(G_r(Phi) - G_omni, 2 sigma^2)."""
+
+    def process_window(self, window):
+        raise MessageError("model 'dual_antenna' needs pulses with 'rssi_omni_db', not windows")
+
+    def process_pulse(self, pulse):
+        validate_dual_pulse(pulse)
+        return super().process_pulse(pulse)
+
+    def _update_pulse(self, pulse):
+        c = self.config
+        self._last_pulse_time = pulse["time"]
+        diff = pulse["rssi_db"] - pulse["rssi_omni_db"]
+        sigma_diff = math.sqrt(2.0) * c["sigma_db"]  # both receivers add sigma^2
+        return self._apply(pulse["time"], lambda px, py: dual_antenna_loglik(
+            diff, self.gain.gain_from(px, py, pulse["x"], pulse["y"], pulse["yaw"]),
+            c["omni_gain_db"], sigma_diff))
+
+
+class BearingTagFilter(TagFilter):
+    """Rotation-for-bearing baseline: compass bearing with von Mises / wrapped-normal noise."""
+
+    def process_bearing(self, meas):
+        validate_bearing(meas)
+        return self._apply(meas["time"], lambda px, py: bearing_loglik(
+            meas["bearing_rad"], px, py, meas["x"], meas["y"], meas["sigma_rad"],
+            self.config["bearing_distribution"]))
+
+
+FORMULATIONS = {
+    "pseudo_bearing_rolling": WindowTagFilter,
+    "pseudo_bearing_disjoint": WindowTagFilter,
+    "pseudo_bearing_offset": OffsetTagFilter,
+    "rssi": RssiTagFilter,
+    "bearing": BearingTagFilter,
+    "dual_antenna": DualAntennaTagFilter,
+}
+
+
+def _positive(name, value):
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) \
+            or not math.isfinite(value) or value <= 0:
+        raise ValueError(f"{name} must be a positive number, got {value!r}")
+    return float(value)
+
+
+class MultiTagTracker:
+    """One particle filter per tag, created on the tag's first message.
+
+    Parameters (units)
+    ------------------
+    model : one of MODELS; "pseudo_bearing" means the default formulation.
+    n_particles : particles per tag.
+    area : (xmin, xmax, ymin, ymax) m, the search area of the uniform prior.
+    sigma_db : RSSI noise standard deviation sigma (dB) of one pulse.
+    sigma_q : random-walk sigma_Q (m per sqrt(s); the paper's 2 m per 1 s step).
+    pattern : AntennaPattern or a spec for AntennaPattern.load (None = H antenna).
+    localized_det : det(cov_xy) threshold (m^4) below which a tag is localized (sticky until reset).
+    seed : int or None; tag k's filter uses np.random.default_rng([seed, k]).
+    m, max_gap : window policy (pulses, seconds) of the pseudo-bearing models;
+        max_gap also restarts the offset of ``pseudo_bearing_offset``.
+    offset_drift_db : drift of the RSSI offset, dB per sqrt(s) (pseudo_bearing_offset).
+    rssi_power_dbm, rssi_pathloss_n, rssi_d0 : the rssi model's P (dB at d0), n, d0 (m).
+    tag_z : tag height (m) used in distances.
+    omni_gain_db : omni antenna gain (dB) of the dual_antenna model.
+    bearing_distribution : "von_mises" or "wrapped_normal".
+    n_tags : if given, tags outside [0, n_tags) are rejected as unknown.
+    resample_threshold, regularization : see ParticleFilter.
+    prior : optional (n_particles, 2) initial particles for every tag.
+    """
+
+    def __init__(self, model="pseudo_bearing", n_particles=10000, area=(0.0, 1000.0, 0.0, 1000.0),
+                 sigma_db=2.0, sigma_q=2.0, pattern=None, localized_det=DEFAULT_LOCALIZED_DET,
+                 seed=None, m=DEFAULT_M, max_gap=DEFAULT_MAX_GAP_S,
+                 offset_drift_db=DEFAULT_OFFSET_DRIFT, rssi_power_dbm=10.0, rssi_pathloss_n=2.0,
+                 rssi_d0=1.0, tag_z=0.0, omni_gain_db=0.0, bearing_distribution="von_mises",
+                 n_tags=None, resample_threshold=0.5, regularization=0.5, prior=None):
+        if model not in MODELS:
+            raise ValueError(f"model must be one of {MODELS}, got {model!r}")
+        resolved = DEFAULT_MODEL if model == "pseudo_bearing" else model
+        check_window_policy(m, max_gap)
+        if bearing_distribution not in ("von_mises", "wrapped_normal"):
+            raise ValueError("bearing_distribution must be 'von_mises' or 'wrapped_normal', "
+                             f"got {bearing_distribution!r}")
+        if n_tags is not None and (isinstance(n_tags, bool) or int(n_tags) != n_tags or n_tags < 1):
+            raise ValueError(f"n_tags must be None or an integer >= 1, got {n_tags!r}")
+        if seed is not None and (isinstance(seed, bool) or int(seed) != seed or seed < 0):
+            raise ValueError(f"seed must be None or an integer >= 0, got {seed!r}")
+        if not (math.isfinite(offset_drift_db) and offset_drift_db >= 0):
+            raise ValueError(f"offset_drift_db must be >= 0 (dB per sqrt(s)), got {offset_drift_db!r}")
+        self.config = {
+            "model": resolved, "requested_model": model, "n_particles": int(n_particles),
+            "area": check_area(area), "sigma_db": _positive("sigma_db", sigma_db),
+            "sigma_q": float(sigma_q), "localized_det": _positive("localized_det", localized_det),
+            "m": int(m), "max_gap": float(max_gap), "offset_drift_db": float(offset_drift_db),
+            "rssi_power_dbm": float(rssi_power_dbm), "rssi_pathloss_n": float(rssi_pathloss_n),
+            "rssi_d0": _positive("rssi_d0", rssi_d0), "tag_z": float(tag_z),
+            "omni_gain_db": float(omni_gain_db), "bearing_distribution": bearing_distribution,
+            "resample_threshold": float(resample_threshold),
+            "regularization": float(regularization), "prior": prior,
+        }
+        self.model = resolved
+        self.n_tags = None if n_tags is None else int(n_tags)
+        self.seed = seed
+        self.gain = GainTable(pattern)
+        self.pattern = self.gain.pattern
+        self._filters = {}
+        # build one filter now so bad particle-filter parameters fail here, not on the first pulse
+        FORMULATIONS[resolved](0, self.config, self.gain, np.random.default_rng(0))
+
+    # -- filters -------------------------------------------------------------
+    def _check_tag(self, msg):
+        tag = msg.get("tag") if isinstance(msg, dict) else None
+        if isinstance(tag, bool) or not isinstance(tag, (int, np.integer)):
+            raise MessageError(f"key 'tag' must be an integer, got {tag!r}")
+        if tag < 0 or (self.n_tags is not None and tag >= self.n_tags):
+            raise MessageError(f"unknown tag {tag} (n_tags={self.n_tags})")
+        return int(tag)
+
+    def filter(self, tag, create=True):
+        """The TagFilter of a tag (``.particles``, ``.weights``, ``.pf``)."""
+        f = self._filters.get(tag)
+        if f is None and create:
+            rng = np.random.default_rng(None if self.seed is None else [self.seed, tag])
+            f = self._filters[tag] = FORMULATIONS[self.model](tag, self.config, self.gain, rng)
+        return f
+
+    @property
+    def tags(self):
+        return sorted(self._filters)
+
+    # -- inputs ----------------------------------------------------------------
+    def _process(self, msg, method):
+        tag = self._check_tag(msg)
+        existing = self._filters.get(tag)
+        f = existing if existing is not None else self.filter(tag)
+        try:
+            updated = getattr(f, method)(msg)
+        except MessageError:
+            if existing is None:
+                del self._filters[tag]  # a rejected first message leaves no trace
+            raise
+        return f.estimate() if updated else None
+
+    def process_pulse(self, pulse):
+        """Feed one pulse (DESIGN.md schema). Returns the new estimate, or None if no update."""
+        return self._process(pulse, "process_pulse")
+
+    def process_window(self, window):
+        """Feed one window (DESIGN.md schema). Returns the new estimate, or None if no update."""
+        return self._process(window, "process_window")
+
+    def process_bearing(self, meas):
+        """Feed one bearing measurement {tag, time, x, y, bearing_rad, sigma_rad}."""
+        return self._process(meas, "process_bearing")
+
+    # -- outputs and commands ----------------------------------------------------
+    def estimate(self, tag):
+        f = self._filters.get(tag)
+        return None if f is None else f.estimate()
+
+    def estimates(self):
+        return [self._filters[t].estimate() for t in self.tags]
+
+    def predict_to(self, time):
+        """Propagate every filter to an absolute time (random walk only)."""
+        for f in self._filters.values():
+            f.pf.predict_to(time)
+
+    def reset(self, tag):
+        """Restart a tag's filter from the prior (it keeps its place)."""
+        f = self._filters.get(tag)
+        if f is not None:
+            f.reset()
+
+    def forget(self, tag):
+        """Drop a tag's filter entirely."""
+        self._filters.pop(tag, None)

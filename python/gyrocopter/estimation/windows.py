@@ -1,0 +1,105 @@
+"""Window policy: m successive RSSI values of one tag (paper eq. (diff_norm)).
+
+A window is the set of m pulses of one tag, with valid poses, whose RSSI
+values are finite-differenced into the pseudo-bearing measurement
+``Z = [z_{t-m+2} - z_{t-m+1}, ..., z_t - z_{t-1}]``. The policy has three
+parameters:
+
+* ``m`` -- pulses per window (>= 2);
+* ``max_gap`` -- seconds; a longer gap between two pulses of a tag restarts
+  its window, because the transmit power, path loss and shadowing that the
+  differences cancel are only constant over a short time;
+* ``hop`` -- pulses between the starts of successive windows. ``hop = 1`` is
+  the paper's rolling window as written (each new pulse completes a window
+  sharing m-1 pulses with the previous one, so each pulse enters up to m-1
+  likelihoods); ``hop = m`` gives disjoint windows in which every pulse is
+  used once.
+
+Windows are plain dicts in the DESIGN.md window schema (``tag, time, m,
+rssi_db[m], diff_db[m-1], time_s[m], x[m], y[m], z[m], yaw[m]``).
+"""
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+
+from ..core.messages import validate_pulse
+
+DEFAULT_M = 4
+DEFAULT_MAX_GAP_S = 2.5  # one missed pulse at 1 Hz is bridged, two are not
+
+
+def check_window_policy(m, max_gap, hop=1):
+    """Raise ValueError naming the bad window-policy parameter."""
+    if isinstance(m, bool) or int(m) != m or m < 2:
+        raise ValueError(f"m must be an integer >= 2, got {m!r}")
+    if not (np.isfinite(max_gap) and max_gap > 0):
+        raise ValueError(f"max_gap must be a positive number of seconds, got {max_gap!r}")
+    if isinstance(hop, bool) or int(hop) != hop or not 1 <= hop <= m:
+        raise ValueError(f"hop must be an integer in [1, m={m}], got {hop!r}")
+
+
+def window_from_pulses(pulses, tag=None):
+    """Window dict (DESIGN.md schema) from a sequence of m >= 2 pulse dicts."""
+    if len(pulses) < 2:
+        raise ValueError("a window needs at least 2 pulses")
+    rssi = np.array([p["rssi_db"] for p in pulses], dtype=float)
+    return {
+        "tag": int(pulses[-1]["tag"] if tag is None else tag),
+        "time": float(pulses[-1]["time"]),
+        "m": len(pulses),
+        "rssi_db": rssi,
+        "diff_db": np.diff(rssi),  # paper eq. (diff_norm)
+        "time_s": np.array([p["time"] for p in pulses], dtype=float),
+        "x": np.array([p["x"] for p in pulses], dtype=float),
+        "y": np.array([p["y"] for p in pulses], dtype=float),
+        "z": np.array([p["z"] for p in pulses], dtype=float),
+        "yaw": np.array([p["yaw"] for p in pulses], dtype=float),
+    }
+
+
+class RssiWindower:
+    """Per-tag windows of m pulses with valid poses.
+
+    ``push(pulse)`` validates the pulse (core.messages.validate_pulse; raises
+    MessageError before touching any state), skips it if ``pose_valid`` is
+    false and returns the list of windows it completes (empty or one).
+    """
+
+    def __init__(self, m=DEFAULT_M, max_gap=DEFAULT_MAX_GAP_S, hop=1):
+        check_window_policy(m, max_gap, hop)
+        self.m = int(m)
+        self.max_gap = float(max_gap)
+        self.hop = int(hop)
+        self._buffers = {}   # tag -> deque of pulses
+        self._pending = {}   # tag -> pulses still to arrive before the next window
+
+    def push(self, pulse):
+        validate_pulse(pulse)
+        if not pulse["pose_valid"]:
+            return []
+        tag = int(pulse["tag"])
+        buf = self._buffers.get(tag)
+        if buf is None:
+            buf = self._buffers[tag] = deque(maxlen=self.m)
+        if buf and not 0.0 < pulse["time"] - buf[-1]["time"] <= self.max_gap:
+            # a gap (or a pulse out of order / repeated) restarts the window
+            buf.clear()
+        if not buf:
+            self._pending[tag] = self.m
+        buf.append(pulse)
+        self._pending[tag] -= 1
+        if self._pending[tag] > 0:
+            return []
+        self._pending[tag] = self.hop
+        return [window_from_pulses(list(buf), tag)]
+
+    def reset(self, tag=None):
+        """Forget the buffered pulses of one tag (or of every tag)."""
+        if tag is None:
+            self._buffers.clear()
+            self._pending.clear()
+        else:
+            self._buffers.pop(tag, None)
+            self._pending.pop(tag, None)

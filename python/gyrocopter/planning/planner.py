@@ -1,0 +1,371 @@
+"""Task-based planner: the paper's Algorithm 1 plus the safety layer a real
+vehicle needs.
+
+Algorithm 1 (paper, "Path Planning"):
+
+1. pick the nearest tag not yet localized, by the distance from the vehicle
+   to the mean of its belief;
+2. predict that belief ahead with the motion model (eq. bayesian_predict);
+3. choose the action that minimises the distance between the predicted mean
+   and the vehicle after the action (eq. planner_reward):
+
+   * discretized: 8 headings 45 deg apart, each flown at speed v for
+     Delta T (``step_s``, default 8 s); the argmin is held for Delta T and
+     replanned at the end of the action;
+   * continuous: the exact minimiser, a velocity of magnitude v pointing at
+     the predicted mean, replanned every ``replan_s`` (default 1 s).
+
+The yaw rate is constant (``yaw_rate_deg``, default 40 deg/s) while
+searching and tracking, whatever the travel direction: the gyration is what
+makes the pseudo-bearing measurement work, the planner only chooses where
+the vehicle goes.
+
+Around the paper's algorithm:
+
+* before any tag has been heard (no estimate with ``n_updates > 0``) the
+  vehicle flies a search pattern (``planning.search``);
+* geofence: no commanded velocity may carry the vehicle outside the search
+  area plus ``geofence_margin`` within the look-ahead time
+  ``max(speed / max_accel, replan_s)`` (per axis: the velocity is clipped so
+  that ``p + v T`` stays inside; outside the fence this forces it back in);
+* speed limit ``speed``, acceleration limit ``max_accel`` on the commanded
+  horizontal velocity, altitude hold at ``altitude`` (proportional climb
+  rate, limited to ``max_climb``);
+* all tags localized (``n_tags`` of them when given, else every tag heard):
+  hold for ``hold_s``, then return to launch when ``return_home`` (the first
+  pose seen), then hold there;
+* no pose for longer than ``pose_timeout_s``: hold (zero velocity, zero yaw
+  rate), since the planner no longer knows where the vehicle is.
+
+Everything is in the ENU frame (x east, y north, z up, metres, seconds,
+headings clockwise from north); setpoints follow the DESIGN.md schema.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..core.messages import validate_estimate, validate_pose
+from .search import SEARCH_PATTERNS, search_waypoints
+
+PLANNER_MODES = ("continuous", "discretized")
+
+# The 8 headings of the discretized action space (paper: {up, NE, right, ...}),
+# clockwise from north.
+DISCRETE_HEADINGS = np.radians(np.arange(8) * 45.0)
+
+
+def predict_gaussian(mean, cov, horizon_s, sigma_q):
+    """Moments of eq. bayesian_predict for the random walk F = I, Q = sigma_q^2 I.
+
+    The paper's motion model (sigma_q per 1 s step) leaves the mean where it
+    is and adds ``sigma_q^2`` per second to each horizontal variance.
+    """
+    mean = np.asarray(mean, dtype=float)
+    cov = np.asarray(cov, dtype=float).reshape(2, 2)
+    steps = max(0.0, float(horizon_s))
+    return mean.copy(), cov + (sigma_q ** 2) * steps * np.eye(2)
+
+
+def discretized_action(vehicle_xy, target_xy, speed, step_s, allowed=None):
+    """Index of the heading minimising eq. planner_reward after Delta T.
+
+    f_uav(u, a) = u + v Delta T (sin h, cos h) for heading h (clockwise from
+    north); ``allowed`` (bool per heading) removes actions the geofence
+    forbids, unless it forbids them all.
+    """
+    u = np.asarray(vehicle_xy, dtype=float)
+    reach = speed * step_s
+    ends = u + reach * np.column_stack((np.sin(DISCRETE_HEADINGS), np.cos(DISCRETE_HEADINGS)))
+    dist = np.hypot(*(ends - np.asarray(target_xy, dtype=float)).T)
+    if allowed is not None and np.any(allowed):
+        dist = np.where(allowed, dist, np.inf)
+    return int(np.argmin(dist))
+
+
+def continuous_action(vehicle_xy, target_xy, speed):
+    """Exact minimiser of eq. planner_reward: v (x* - u) / ||x* - u||."""
+    d = np.asarray(target_xy, dtype=float) - np.asarray(vehicle_xy, dtype=float)
+    norm = float(np.hypot(*d))
+    if norm < 1e-9:
+        return np.zeros(2)
+    return speed * d / norm
+
+
+def clip_to_geofence(velocity, position, fence, lookahead_s):
+    """Per-axis clip so that ``position + velocity * lookahead_s`` stays in ``fence``.
+
+    Outside the fence the allowed interval excludes zero, so the command
+    points back inside.
+    """
+    xmin, xmax, ymin, ymax = fence
+    vx = min(max(velocity[0], (xmin - position[0]) / lookahead_s), (xmax - position[0]) / lookahead_s)
+    vy = min(max(velocity[1], (ymin - position[1]) / lookahead_s), (ymax - position[1]) / lookahead_s)
+    return np.array([vx, vy])
+
+
+def limit_norm(vector, limit):
+    """Scale ``vector`` down (direction kept) so that its norm is at most ``limit``."""
+    n = float(np.hypot(*vector))
+    return vector * (limit / n) if n > limit else vector
+
+
+class _Belief:
+    __slots__ = ("tag", "mean", "cov", "time", "localized", "n_updates")
+
+    def __init__(self, est):
+        self.tag = int(est["tag"])
+        self.mean = np.array([float(est["x"]), float(est["y"])])
+        self.cov = np.asarray(est["cov"], dtype=float).reshape(2, 2)
+        self.time = float(est["time"])
+        self.localized = bool(est["localized"])
+        self.n_updates = int(est["n_updates"])
+
+
+def _positive(name, value):
+    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value) or value <= 0:
+        raise ValueError(f"{name} must be a positive number, got {value!r}")
+    return float(value)
+
+
+def _non_negative(name, value):
+    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value) or value < 0:
+        raise ValueError(f"{name} must be a non-negative number, got {value!r}")
+    return float(value)
+
+
+class Planner:
+    """Paper Algorithm 1 with search, geofence, limits and mission end.
+
+    Parameters (units in the name or below)
+    ----------
+    mode : "continuous" | "discretized"
+    speed : cruise and maximum horizontal speed v (m/s)
+    yaw_rate_deg : constant gyration rate (deg/s, clockwise positive)
+    step_s : Delta T, duration of a discretized action (s)
+    replan_s : replanning period of the continuous planner and search (s)
+    area : (xmin, xmax, ymin, ymax) search area, ENU metres
+    altitude : altitude to hold (m, ENU z); None holds the first pose's z
+    geofence_margin : metres the vehicle may go beyond ``area``
+    max_accel : limit on the change of commanded horizontal velocity (m/s^2)
+    max_climb : limit on the altitude-hold climb rate (m/s)
+    search : "lawnmower" | "expanding_square"
+    search_spacing_m : lane spacing / leg unit of the search pattern (m)
+    pose_timeout_s : hold when the latest pose is older than this (s)
+    return_home : after all tags are localized and ``hold_s`` has passed,
+        return to the first pose seen
+    hold_s : hover time after the last tag is localized (s)
+    sigma_q : random-walk standard deviation per second of the tags (m),
+        for the prediction step
+    n_tags : number of tags to localize; None = every tag heard
+    """
+
+    def __init__(self, mode="continuous", speed=10.0, yaw_rate_deg=40.0, step_s=8.0,
+                 replan_s=1.0, area=(0.0, 1000.0, 0.0, 1000.0), altitude=None,
+                 geofence_margin=50.0, max_accel=4.0, max_climb=2.5, search="lawnmower",
+                 search_spacing_m=200.0, pose_timeout_s=2.0, return_home=True, hold_s=5.0,
+                 sigma_q=2.0, n_tags=None):
+        if mode not in PLANNER_MODES:
+            raise ValueError(f"mode must be one of {PLANNER_MODES}, got {mode!r}")
+        if search not in SEARCH_PATTERNS:
+            raise ValueError(f"search must be one of {SEARCH_PATTERNS}, got {search!r}")
+        self.mode = mode
+        self.speed = _positive("speed", speed)
+        if not isinstance(yaw_rate_deg, (int, float)) or not math.isfinite(yaw_rate_deg):
+            raise ValueError(f"yaw_rate_deg must be a finite number, got {yaw_rate_deg!r}")
+        self.yaw_rate = math.radians(float(yaw_rate_deg))
+        self.step_s = _positive("step_s", step_s)
+        self.replan_s = _positive("replan_s", replan_s)
+        try:
+            xmin, xmax, ymin, ymax = (float(v) for v in area)
+        except (TypeError, ValueError):
+            raise ValueError(f"area must be (xmin, xmax, ymin, ymax), got {area!r}") from None
+        if not (xmin < xmax and ymin < ymax):
+            raise ValueError(f"area must have xmin < xmax and ymin < ymax, got {area!r}")
+        self.area = (xmin, xmax, ymin, ymax)
+        self.altitude = None if altitude is None else float(altitude)
+        self.geofence_margin = _non_negative("geofence_margin", geofence_margin)
+        m = self.geofence_margin
+        self.fence = (xmin - m, xmax + m, ymin - m, ymax + m)
+        self.max_accel = _positive("max_accel", max_accel)
+        self.max_climb = _positive("max_climb", max_climb)
+        self.search = search
+        self.search_spacing_m = _positive("search_spacing_m", search_spacing_m)
+        self.pose_timeout_s = _positive("pose_timeout_s", pose_timeout_s)
+        self.return_home = bool(return_home)
+        self.hold_s = _non_negative("hold_s", hold_s)
+        self.sigma_q = _non_negative("sigma_q", sigma_q)
+        if n_tags is not None and (not isinstance(n_tags, int) or n_tags < 1):
+            raise ValueError(f"n_tags must be a positive integer or None, got {n_tags!r}")
+        self.n_tags = n_tags
+        # Look-ahead of the geofence: long enough to stop from full speed at
+        # max_accel, and at least one replanning period.
+        self.fence_lookahead_s = max(self.speed / self.max_accel, self.replan_s)
+        self.altitude_gain = 0.5  # 1/s: climb rate per metre of altitude error
+        self.home_radius_m = 3.0
+        self.reset()
+
+    # -- state ---------------------------------------------------------
+    def reset(self):
+        self._beliefs = {}
+        self._home = None
+        self._hold_altitude = self.altitude
+        self._action = None          # (mode, target, velocity ndarray, replan_at)
+        self._last_cmd = None        # (time, velocity ndarray)
+        self._done_since = None
+        self._waypoints = None
+        self._waypoint_index = 0
+
+    @property
+    def home(self):
+        return self._home
+
+    def update_estimate(self, estimate):
+        """Take a tracker estimate dict (schema ``estimate``); MessageError if malformed."""
+        validate_estimate(estimate)
+        self._beliefs[int(estimate["tag"])] = _Belief(estimate)
+
+    def localized_tags(self):
+        return sorted(t for t, b in self._beliefs.items() if b.localized)
+
+    def mission_complete(self):
+        """All tags localized: ``n_tags`` of them if given, else every tag heard (>= 1)."""
+        n_loc = sum(b.localized for b in self._beliefs.values())
+        if self.n_tags is not None:
+            return n_loc >= self.n_tags
+        heard = [b for b in self._beliefs.values() if b.n_updates > 0 or b.localized]
+        return bool(heard) and all(b.localized for b in heard)
+
+    def _candidates(self):
+        """Tags heard but not localized: the set X of Algorithm 1."""
+        return [b for b in self._beliefs.values() if not b.localized and b.n_updates > 0]
+
+    # -- decisions -----------------------------------------------------
+    def nearest_target(self, position, now):
+        """Algorithm 1 line 1: the nearest unlocalized tag by predicted mean, or None."""
+        best, best_d = None, math.inf
+        for b in self._candidates():
+            mean, _ = predict_gaussian(b.mean, b.cov, now - b.time, self.sigma_q)
+            d = float(np.hypot(*(mean - position)))
+            if d < best_d or (d == best_d and best is not None and b.tag < best.tag):
+                best, best_d = b, d
+        return best
+
+    def predicted_target(self, belief, now, horizon_s):
+        """Algorithm 1 line 2: belief predicted to ``now + horizon_s`` (mean, cov)."""
+        return predict_gaussian(belief.mean, belief.cov, now + horizon_s - belief.time, self.sigma_q)
+
+    def _heading_allowed(self, position):
+        ends = position + self.speed * self.step_s * np.column_stack(
+            (np.sin(DISCRETE_HEADINGS), np.cos(DISCRETE_HEADINGS)))
+        xmin, xmax, ymin, ymax = self.fence
+        return (ends[:, 0] >= xmin) & (ends[:, 0] <= xmax) & (ends[:, 1] >= ymin) & (ends[:, 1] <= ymax)
+
+    def _plan_tracking(self, position, now, target):
+        if self.mode == "discretized":
+            mean, _ = self.predicted_target(target, now, self.step_s)
+            k = discretized_action(position, mean, self.speed, self.step_s,
+                                   self._heading_allowed(position))
+            h = DISCRETE_HEADINGS[k]
+            velocity = self.speed * np.array([math.sin(h), math.cos(h)])
+            return ("discretized", target.tag, velocity, now + self.step_s)
+        mean, _ = self.predicted_target(target, now, self.replan_s)
+        return ("continuous", target.tag, continuous_action(position, mean, self.speed),
+                now + self.replan_s)
+
+    def _plan_search(self, position, now):
+        if self._waypoints is None:
+            self._waypoints = search_waypoints(self.search, self.area, tuple(position),
+                                               self.search_spacing_m)
+            self._waypoint_index = 0
+        capture = max(self.speed * self.replan_s, 5.0)
+        for _ in range(len(self._waypoints)):
+            wp = np.asarray(self._waypoints[self._waypoint_index])
+            if np.hypot(*(wp - position)) > capture:
+                break
+            self._waypoint_index = (self._waypoint_index + 1) % len(self._waypoints)
+        wp = np.asarray(self._waypoints[self._waypoint_index])
+        return ("search", -1, continuous_action(position, wp, self.speed), now + self.replan_s)
+
+    def _plan_mission_end(self, position, now):
+        if self._done_since is None:
+            self._done_since = now
+        home = None if self._home is None else np.asarray(self._home[:2])
+        if (not self.return_home or home is None or now - self._done_since < self.hold_s
+                or np.hypot(*(home - position)) <= self.home_radius_m):
+            return ("hold", -1, np.zeros(2), now + self.replan_s)
+        # Slow down on the final approach so the vehicle stops at launch.
+        dist = float(np.hypot(*(home - position)))
+        speed = min(self.speed, dist / self.fence_lookahead_s)
+        return ("return", -1, continuous_action(position, home, speed), now + self.replan_s)
+
+    def _decide(self, position, now):
+        """Desired (mode, target, velocity, replan_at), replanning only when due."""
+        if self.mission_complete():
+            return self._plan_mission_end(position, now)
+        self._done_since = None
+        target = self.nearest_target(position, now)
+        current = self._action
+        if target is None:
+            if current is not None and current[0] == "search" and now < current[3]:
+                return current
+            return self._plan_search(position, now)
+        # Replan when the action has run its course, or at once when the task
+        # changed (new nearest tag, first tag heard, a tag just localized).
+        if (current is not None and current[0] == self.mode and current[1] == target.tag
+                and now < current[3]):
+            return current
+        return self._plan_tracking(position, now, target)
+
+    # -- the setpoint --------------------------------------------------
+    def hold_setpoint(self, now, target_tag=-1):
+        """Zero velocity, zero yaw rate: what to fly when nothing else is safe."""
+        self._last_cmd = (now, np.zeros(2))
+        return {"time": float(now), "vx": 0.0, "vy": 0.0, "vz": 0.0, "yaw_rate": 0.0,
+                "mode": "hold", "target_tag": int(target_tag)}
+
+    def setpoint(self, pose, now):
+        """Setpoint dict for time ``now`` given the latest pose dict (or None).
+
+        Raises MessageError for a malformed pose; returns a hold setpoint when
+        there is no pose or it is older than ``pose_timeout_s``.
+        """
+        now = float(now)
+        if pose is None:
+            return self.hold_setpoint(now)
+        validate_pose(pose)
+        if now - float(pose["time"]) > self.pose_timeout_s:
+            return self.hold_setpoint(now)
+        position = np.array([float(pose["x"]), float(pose["y"])])
+        z = float(pose["z"])
+        if self._home is None:
+            self._home = (position[0], position[1], z)
+        if self._hold_altitude is None:
+            self._hold_altitude = z
+
+        self._action = self._decide(position, now)
+        mode, target, desired, _ = self._action
+        velocity = self._limit(desired, position, now, pose)
+        vz = min(max(self.altitude_gain * (self._hold_altitude - z), -self.max_climb), self.max_climb)
+        gyrating = mode in ("search", "continuous", "discretized")
+        return {"time": now, "vx": float(velocity[0]), "vy": float(velocity[1]), "vz": float(vz),
+                "yaw_rate": self.yaw_rate if gyrating else 0.0, "mode": mode,
+                "target_tag": int(target)}
+
+    def _limit(self, desired, position, now, pose):
+        """Speed, acceleration and geofence limits, geofence last so it always holds."""
+        velocity = limit_norm(np.asarray(desired, dtype=float), self.speed)
+        if self._last_cmd is None:
+            # first command: start from the vehicle's own velocity, allow one
+            # 0.1 s step of acceleration
+            previous = np.array([float(pose.get("vx", 0.0)), float(pose.get("vy", 0.0))])
+            dt = 0.1
+        else:
+            previous = self._last_cmd[1]
+            dt = max(0.0, now - self._last_cmd[0])
+        velocity = previous + limit_norm(velocity - previous, self.max_accel * dt)
+        velocity = clip_to_geofence(velocity, position, self.fence, self.fence_lookahead_s)
+        velocity = limit_norm(velocity, self.speed)
+        self._last_cmd = (now, velocity)
+        return velocity

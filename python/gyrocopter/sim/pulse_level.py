@@ -1,0 +1,289 @@
+"""Pulse-level simulator: one RSSI value per tag pulse, fast.
+
+For every pulse a tag emits, the received power at the directional antenna
+(dBm at the antenna port, which is also the detector's ``rssi_db`` when it
+runs with ``rssi_offset_db = receiver.full_scale_dbm``) is
+
+    z = P - 10 n log10(d / d0) + G_r(Phi) - A_d + w,   w ~ N(0, sigma^2)
+
+paper eq. (rssi_meas)/(full_rssi_meas) with ``A_d`` the ITU knife-edge loss of
+the most significant terrain obstruction (paper eq. (terrainloss),
+core.propagation) and sigma = ``rssi_noise_db``. A pulse whose measured
+power is below ``the receiver's sensitivity
+(``receiver.sensitivity_dbm``, or the power at which the pulse's E/N0 reaches
+``receiver.detection_snr_db``) is lost (terrain shadowing and
+antenna nulls cost detections, as on real flights); a pulse the tag did not
+send (``impairments.missed_pulse_prob``) is lost too.
+
+Tags random-walk (paper: F = I, Q = sigma_Q^2 diag(1, 1, 0), sigma_Q per
+1 s step), reflected at the area's edges. Tracks and pulse times are drawn
+lazily from seeds derived from the scenario's seed, so they do not depend on
+how the caller slices time or flies, and measurement noise has its own stream
+(``rng``): 30 ground truths x 35 noise runs as in the paper are
+``track_seed`` x ``rng``.
+
+Everything is vectorised over the pulses of a call; a call for one second of
+a 5-tag scenario costs about 0.1 ms.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..core.antenna import AntennaPattern
+from ..core.frames import bearing_to, wrap_pi
+from ..core.propagation import log_distance_db, profile_terrain_loss_db
+from ..core.terrain import load_terrain
+from .trajectory import as_pose_function
+
+# pulse-message keys (DESIGN.md) and the ground-truth keys added beside them
+PULSE_KEYS = ("tag", "freq_hz", "time", "rssi_db", "snr_db", "noise_db", "width_s",
+              "pose_valid", "x", "y", "z", "yaw")
+TRUTH_KEYS = ("detected", "emitted", "true_x", "true_y", "true_z", "true_rssi_db",
+              "true_bearing", "true_azimuth", "distance_m", "terrain_loss_db", "gain_db",
+              "rssi_omni_db", "true_rssi_omni_db", "detected_omni", "vehicle_yaw")
+
+_BLOCK_PULSES = 512  # tracks are extended this many pulses at a time
+
+
+def _rng(seed_or_rng):
+    if isinstance(seed_or_rng, np.random.Generator):
+        return seed_or_rng
+    return np.random.default_rng(seed_or_rng)
+
+
+class TagTracks:
+    """Lazily generated pulse schedule and random-walk track of every tag.
+
+    For tag i: ``times[i]`` (pulse centres, s), ``xs[i]``, ``ys[i]`` (position
+    at each pulse, ENU m) and ``sent[i]`` (False where the tag skipped the
+    pulse). Extended on demand up to any time.
+    """
+
+    def __init__(self, scenario, seed, start_positions=None):
+        self.tags = scenario.tags
+        self.area = scenario.area.as_tuple()
+        self.missed_prob = scenario.impairments.missed_pulse_prob
+        self.start_positions = start_positions
+        n = len(self.tags)
+        base = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+        seqs = base.spawn(n + 1)
+        self._rngs = [np.random.default_rng(s) for s in seqs[:n]]
+        place = np.random.default_rng(seqs[n])
+        xmin, xmax, ymin, ymax = self.area
+        self.times, self.xs, self.ys, self.sent = [], [], [], []
+        for i, tag in enumerate(self.tags):
+            if start_positions is not None:
+                x0, y0 = (float(v) for v in start_positions[i])
+            else:
+                x0 = tag.x if tag.x is not None else place.uniform(xmin, xmax)
+                y0 = tag.y if tag.y is not None else place.uniform(ymin, ymax)
+            # first pulse at a random phase of the period, so tags do not pulse together
+            t_first = self._rngs[i].uniform(0.0, tag.period_s)
+            self.times.append(np.array([t_first]))
+            self.xs.append(np.array([x0]))
+            self.ys.append(np.array([y0]))
+            self.sent.append(np.array([self._rngs[i].random() >= self.missed_prob]))
+
+    def extend_to(self, t):
+        """Make sure every tag's schedule covers times up to ``t``."""
+        for i in range(len(self.tags)):
+            while self.times[i][-1] < t:
+                self._extend(i)
+
+    def _extend(self, i):
+        tag, rng = self.tags[i], self._rngs[i]
+        k0 = self.times[i].size
+        k = np.arange(k0, k0 + _BLOCK_PULSES)
+        t_nominal = self.times[i][0] + k * tag.period_s
+        times = t_nominal + rng.uniform(-tag.period_jitter_s, tag.period_jitter_s, k.size)
+        dt = np.diff(np.concatenate([self.times[i][-1:], times]))
+        step = tag.sigma_q_m * np.sqrt(dt)
+        x = self.xs[i][-1] + np.cumsum(step * rng.standard_normal(k.size))
+        y = self.ys[i][-1] + np.cumsum(step * rng.standard_normal(k.size))
+        xmin, xmax, ymin, ymax = self.area
+        self.times[i] = np.concatenate([self.times[i], times])
+        self.xs[i] = np.concatenate([self.xs[i], _reflect(x, xmin, xmax)])
+        self.ys[i] = np.concatenate([self.ys[i], _reflect(y, ymin, ymax)])
+        self.sent[i] = np.concatenate([self.sent[i], rng.random(k.size) >= self.missed_prob])
+
+    def positions(self, t):
+        """Tag positions (n_tags, 2) at time t (linear between pulses)."""
+        self.extend_to(float(np.max(t)) + 1.0)
+        return np.array([[np.interp(t, self.times[i], self.xs[i]),
+                          np.interp(t, self.times[i], self.ys[i])]
+                         for i in range(len(self.tags))])
+
+    def between(self, t0, t1):
+        """Pulses with t0 < time <= t1: (tag index, time, x, y, sent) arrays, time-sorted."""
+        self.extend_to(t1)
+        parts = []
+        for i in range(len(self.tags)):
+            a = np.searchsorted(self.times[i], t0, side="right")
+            b = np.searchsorted(self.times[i], t1, side="right")
+            if b > a:
+                parts.append((np.full(b - a, i), self.times[i][a:b], self.xs[i][a:b],
+                              self.ys[i][a:b], self.sent[i][a:b]))
+        if not parts:
+            e = np.empty(0)
+            return np.empty(0, dtype=int), e, e, e, np.empty(0, dtype=bool)
+        tag, t, x, y, s = (np.concatenate(c) for c in zip(*parts))
+        order = np.argsort(t, kind="stable")
+        return tag[order], t[order], x[order], y[order], s[order]
+
+
+def _reflect(v, lo, hi):
+    """Fold values back into [lo, hi] (a random walk reflected at the edges)."""
+    span = hi - lo
+    u = np.mod(v - lo, 2.0 * span)
+    return lo + np.where(u > span, 2.0 * span - u, u)
+
+
+class PulseLevelSimulator:
+    """Pulse-level RSSI simulator for a scenario.
+
+    Parameters
+    ----------
+    scenario : sim.scenario.Scenario
+    rng : seed or numpy Generator of the measurement noise (RSSI noise, carrier
+        estimate); default: derived from scenario.seed.
+    track_seed : seed of the tag tracks and pulse times; default derived from
+        scenario.seed.
+    start_positions : optional (n_tags, 2) start positions overriding the
+        scenario's (for randomised Monte Carlo ground truths).
+    terrain, pattern : optional prebuilt core.terrain.Terrain /
+        core.antenna.AntennaPattern (to share them between many simulators).
+    """
+
+    def __init__(self, scenario, rng=None, track_seed=None, start_positions=None,
+                 terrain=None, pattern=None):
+        self.scenario = sc = scenario
+        base = np.random.SeedSequence(sc.seed)
+        terrain_seq, track_seq, noise_seq = base.spawn(3)
+        if sc.terrain.seed is not None:
+            terrain_seq = sc.terrain.seed
+        self.terrain = terrain if terrain is not None else load_terrain(
+            sc.terrain.terrain_kwargs(), sc.area.as_tuple(),
+            seed=int(np.random.default_rng(terrain_seq).integers(2**31)))
+        self.pattern = pattern if pattern is not None else AntennaPattern.load(sc.antenna.pattern)
+        self.profile_points = sc.terrain.profile_points
+        self.rng = _rng(noise_seq if rng is None else rng)
+        self.tracks = TagTracks(sc, track_seq if track_seed is None else track_seed,
+                                start_positions)
+        tags = sc.tags
+        self.n_tags = len(tags)
+        self._power = np.array([t.power_dbm for t in tags])
+        self._n = np.array([t.pathloss_n for t in tags])
+        self._d0 = np.array([t.ref_distance_m for t in tags])
+        self._height = np.array([t.height_m for t in tags])
+        self._width = np.array([t.pulse_width_s for t in tags])
+        self._freq = np.array([t.freq_hz for t in tags])
+        self._freq_offset = np.array([t.freq_offset_hz for t in tags])
+        self._drift = np.array([t.drift_hz_per_s for t in tags])
+        rx = sc.receiver
+        self.noise_dbm = rx.noise_dbm()
+        self._sensitivity = np.array([rx.sensitivity_for(t.pulse_width_s) for t in tags])
+        self.samp_rate = rx.samp_rate
+        self.freq_error_hz = rx.freq_error_hz
+        self.sigma_db = sc.rssi_noise_db
+        self.mount_offset = math.radians(sc.antenna.mount_offset_deg)
+        self.omni_gain_db = sc.antenna.omni_gain_db
+        # matched-filter processing gain of each tag's pulse: E/N0 = P * w * fs / N
+        self._proc_gain_db = 10.0 * np.log10(self._width * self.samp_rate)
+
+    # -- truth ---------------------------------------------------------------
+    def tag_positions(self, t):
+        """True tag positions (n_tags, 3) at time t: x, y and z (ground + tag height)."""
+        xy = self.tracks.positions(float(t))
+        z = self.terrain.height(xy[:, 0], xy[:, 1]) + self._height
+        return np.column_stack([xy, z])
+
+    def carrier_hz(self, tag, t):
+        """True carrier of tag(s) at time(s) t: nominal + offset + drift * t."""
+        tag = np.asarray(tag)
+        return self._freq[tag] + self._freq_offset[tag] + self._drift[tag] * np.asarray(t)
+
+    def received_power_dbm(self, tag, tx, ty, tz, ux, uy, uz, antenna_heading, freq_hz=None):
+        """Noise-free received power (dBm), vectorised; also returns its parts.
+
+        Returns (power_dbm, gain_db, terrain_loss_db, distance_m, phi,
+        isotropic_dbm): ``isotropic_dbm`` is the power with a 0 dBi antenna.
+        """
+        tag = np.asarray(tag)
+        dx, dy = ux - tx, uy - ty
+        horizontal = np.hypot(dx, dy)
+        distance = np.sqrt(horizontal ** 2 + (uz - tz) ** 2)
+        isotropic = log_distance_db(self._power[tag], self._n[tag], distance, self._d0[tag])
+        phi = wrap_pi(bearing_to(tx, ty, ux, uy) - antenna_heading)
+        gain = self.pattern.gain_db(phi)
+        ground = self.terrain.profile(tx, ty, ux, uy, self.profile_points)
+        f = self._freq[tag] if freq_hz is None else freq_hz
+        loss = profile_terrain_loss_db(ground, tz, uz, horizontal, f)
+        isotropic = isotropic - loss
+        return isotropic + gain, gain, loss, distance, phi, isotropic
+
+    # -- simulation ------------------------------------------------------------
+    def simulate(self, t0, t1, pose):
+        """All pulses emitted in (t0, t1] as a dict of arrays (PULSE_KEYS + TRUTH_KEYS).
+
+        ``pose``: PoseTrack, pose dict (extrapolated with its velocities) or
+        callable f(times) -> (x, y, z, yaw) giving the *vehicle* pose; the
+        antenna heading is vehicle yaw + antenna.mount_offset_deg.
+        """
+        tag, t, tx, ty, sent = self.tracks.between(t0, t1)
+        ux, uy, uz, vehicle_yaw = (np.asarray(a, dtype=float) * np.ones_like(t)
+                                   for a in as_pose_function(pose)(t))
+        heading = wrap_pi(vehicle_yaw + self.mount_offset)
+        tz = self.terrain.height(tx, ty) + self._height[tag]
+        true_rssi, gain, loss, distance, phi, iso = self.received_power_dbm(
+            tag, tx, ty, tz, ux, uy, uz, heading)
+        n = t.size
+        noise = self.rng.standard_normal((2, n)) * self.sigma_db
+        rssi = true_rssi + noise[0]
+        true_omni = iso + self.omni_gain_db
+        rssi_omni = true_omni + noise[1]
+        sensitivity = self._sensitivity[tag]
+        detected = sent & (rssi >= sensitivity)
+        freq_est = self.carrier_hz(tag, t) + self.freq_error_hz * self.rng.standard_normal(n)
+        return {
+            "tag": tag, "freq_hz": freq_est, "time": t, "rssi_db": rssi,
+            "snr_db": rssi - self.noise_dbm + self._proc_gain_db[tag],
+            "noise_db": np.full(n, self.noise_dbm), "width_s": self._width[tag],
+            "pose_valid": np.ones(n, dtype=bool), "x": ux, "y": uy, "z": uz, "yaw": heading,
+            "detected": detected, "emitted": sent, "true_x": tx, "true_y": ty, "true_z": tz,
+            "true_rssi_db": true_rssi, "true_bearing": phi,
+            "true_azimuth": bearing_to(tx, ty, ux, uy), "distance_m": distance,
+            "terrain_loss_db": loss, "gain_db": gain, "rssi_omni_db": rssi_omni,
+            "true_rssi_omni_db": true_omni,
+            "detected_omni": sent & (rssi_omni >= sensitivity),
+            "vehicle_yaw": vehicle_yaw,
+        }
+
+    def pulses(self, t0, t1, pose, include_lost=False):
+        """Pulses emitted in (t0, t1] as pulse-message dicts with truth keys.
+
+        By default only detected pulses (what the pulse_detector would emit);
+        ``include_lost=True`` also returns the lost ones (``detected`` False).
+        Each dict has the DESIGN.md pulse keys plus TRUTH_KEYS.
+        """
+        batch = self.simulate(t0, t1, pose)
+        return batch_to_dicts(batch, None if include_lost else batch["detected"])
+
+
+def batch_to_dicts(batch, mask=None):
+    """Dict of arrays -> list of per-pulse dicts with Python scalars."""
+    idx = np.flatnonzero(mask) if mask is not None else np.arange(batch["time"].size)
+    cols = {k: np.asarray(v)[idx].tolist() for k, v in batch.items()}
+    return [dict(zip(cols, row)) for row in zip(*cols.values())]
+
+
+def mission_detection_rate(scenario, duration_s=None, rng=None, track=None):
+    """Fraction of emitted pulses detected on the scenario's scripted mission."""
+    from .vehicle import scripted_track
+    sim = PulseLevelSimulator(scenario, rng=rng)
+    duration = scenario.duration_s if duration_s is None else duration_s
+    track = scripted_track(scenario, duration) if track is None else track
+    batch = sim.simulate(0.0, duration, track)
+    sent = batch["emitted"]
+    return float(np.count_nonzero(batch["detected"]) / max(1, np.count_nonzero(sent)))

@@ -1,0 +1,446 @@
+"""Scenario files: everything a simulation needs, in one validated YAML file.
+
+``load_scenario(path)`` reads a YAML scenario into the ``Scenario``
+dataclass tree; every key is checked on load and an unknown key, a wrong
+type or an impossible value raises ``ScenarioError`` naming the key (with
+its path, e.g. ``tags[2].freq_hz``) and the file. ``default_scenario()``
+loads the paper's simulation setup (data/scenarios/paper_sim.yaml).
+
+Units are in the key names (``_m``, ``_s``, ``_hz``, ``_db``, ``_dbm``,
+``_deg``); ENU metres about ``origin`` (core.frames). Numbers may be written
+as YAML numbers or strings such as ``150.02e6`` (PyYAML reads those as text).
+The bundled files document every key; docs/simulator.md has the reference.
+"""
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+import os
+from dataclasses import dataclass, field
+from typing import List, Optional
+
+import yaml
+
+from ..core.paths import DEFAULT_SCENARIO, data_path
+
+SAMPLE_FORMATS = ("ci16_le", "cf32_le")
+TERRAIN_TYPES = ("synthetic", "flat", "jacksboro", "geotiff")
+
+
+class ScenarioError(ValueError):
+    """A scenario file that is not valid; the message names the key and the file."""
+
+
+def _spec(kind, *, default=dataclasses.MISSING, minimum=None, above=None, maximum=None,
+          choices=None, optional=False, doc=""):
+    """Dataclass field with validation metadata.
+
+    kind: 'float' | 'int' | 'bool' | 'str' | 'floats' (list of numbers) |
+    'waypoints' (list of [x, y] or [x, y, z]) | 'dict' (free-form mapping)
+    """
+    meta = {"kind": kind, "min": minimum, "above": above, "max": maximum,
+            "choices": choices, "optional": optional, "doc": doc}
+    if isinstance(default, (list, dict)):
+        return field(default_factory=lambda d=default: copy.deepcopy(d), metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+@dataclass
+class Area:
+    """Search area, ENU metres about the origin."""
+    xmin: float = _spec("float")
+    xmax: float = _spec("float")
+    ymin: float = _spec("float")
+    ymax: float = _spec("float")
+
+    def as_tuple(self):
+        return (self.xmin, self.xmax, self.ymin, self.ymax)
+
+    @property
+    def hectares(self):
+        return (self.xmax - self.xmin) * (self.ymax - self.ymin) / 1e4
+
+
+@dataclass
+class Origin:
+    """Geodetic origin of the local ENU frame (WGS-84)."""
+    lat_deg: float = _spec("float", minimum=-90.0, maximum=90.0)
+    lon_deg: float = _spec("float", minimum=-180.0, maximum=180.0)
+    alt_m: float = _spec("float", default=0.0)
+
+
+@dataclass
+class TerrainSpec:
+    """Terrain model (core.terrain); type-specific keys go beside ``type``."""
+    type: str = _spec("str", default="synthetic", choices=TERRAIN_TYPES)
+    resolution_m: float = _spec("float", default=10.0, above=0.0)
+    relief_m: float = _spec("float", default=60.0, minimum=0.0)
+    spectral_exponent: float = _spec("float", default=3.2, above=0.0)
+    seed: Optional[int] = _spec("int", default=None, optional=True)
+    row: int = _spec("int", default=150, minimum=0)
+    col: int = _spec("int", default=150, minimum=0)
+    relief_scale: float = _spec("float", default=1.0, minimum=0.0)
+    path: Optional[str] = _spec("str", default=None, optional=True)
+    profile_points: int = _spec("int", default=48, minimum=4, maximum=4096)
+
+    def terrain_kwargs(self):
+        """Keyword arguments for core.terrain.load_terrain."""
+        if self.type == "flat":
+            return {"type": "flat", "resolution_m": max(self.resolution_m, 10.0)}
+        if self.type == "synthetic":
+            out = {"type": "synthetic", "resolution_m": self.resolution_m,
+                   "relief_m": self.relief_m, "spectral_exponent": self.spectral_exponent}
+            if self.seed is not None:
+                out["seed"] = self.seed
+            return out
+        if self.type == "jacksboro":
+            return {"type": "jacksboro", "row": self.row, "col": self.col,
+                    "relief_scale": self.relief_scale}
+        return {"type": "geotiff", "path": self.path}
+
+
+@dataclass
+class TagSpec:
+    """One radio tag (collar): carrier, power, propagation and motion."""
+    freq_hz: float = _spec("float", above=0.0)
+    x: Optional[float] = _spec("float", default=None, optional=True)
+    y: Optional[float] = _spec("float", default=None, optional=True)
+    name: Optional[str] = _spec("str", default=None, optional=True)
+    power_dbm: float = _spec("float", default=20.0)
+    pathloss_n: float = _spec("float", default=3.0, above=0.0, maximum=10.0)
+    ref_distance_m: float = _spec("float", default=1.0, above=0.0)
+    height_m: float = _spec("float", default=1.0, minimum=0.0)
+    sigma_q_m: float = _spec("float", default=2.0, minimum=0.0)
+    pulse_width_s: float = _spec("float", default=0.018, above=0.0)
+    period_s: float = _spec("float", default=1.0, above=0.0)
+    period_jitter_s: float = _spec("float", default=0.0, minimum=0.0)
+    freq_offset_hz: float = _spec("float", default=0.0)
+    drift_hz_per_s: float = _spec("float", default=0.0)
+
+
+@dataclass
+class ReceiverSpec:
+    """SDR receiver and its calibration (see docs/simulator.md "Levels")."""
+    samp_rate: float = _spec("float", default=250e3, above=0.0)
+    center_freq: float = _spec("float", default=150.1e6, above=0.0)
+    full_scale_dbm: float = _spec("float", default=-20.0)
+    noise_floor_dbm: Optional[float] = _spec("float", default=None, optional=True)
+    noise_figure_db: float = _spec("float", default=20.0, minimum=0.0)
+    sensitivity_dbm: Optional[float] = _spec("float", default=None, optional=True)
+    detection_snr_db: float = _spec("float", default=13.0, above=0.0)
+    sample_format: str = _spec("str", default="ci16_le", choices=SAMPLE_FORMATS)
+    freq_error_hz: float = _spec("float", default=5.0, minimum=0.0)
+
+    def noise_dbm(self):
+        """Noise power per complex sample (dBm over samp_rate): the explicit
+        noise floor, else kTBF from the noise figure."""
+        if self.noise_floor_dbm is not None:
+            return self.noise_floor_dbm
+        return -173.977 + self.noise_figure_db + 10.0 * math.log10(self.samp_rate)
+
+    def sensitivity_for(self, pulse_width_s):
+        """Weakest pulse (dBm) that is detected: the explicit sensitivity_dbm,
+        else the power whose pulse E/N0 = P * w * fs / N equals
+        detection_snr_db (the pulse_detector's automatic threshold, ~12-13 dB)."""
+        if self.sensitivity_dbm is not None:
+            return self.sensitivity_dbm
+        return (self.noise_dbm() + self.detection_snr_db
+                - 10.0 * math.log10(pulse_width_s * self.samp_rate))
+
+
+@dataclass
+class AntennaSpec:
+    """Directional antenna (core.antenna spec) and its mounting."""
+    pattern: str = _spec("str", default="default")
+    mount_offset_deg: float = _spec("float", default=0.0)
+    omni_gain_db: float = _spec("float", default=0.0)
+
+
+@dataclass
+class PathSpec:
+    """Scripted open-loop path."""
+    waypoints: list = _spec("waypoints", default=[])
+    loop: bool = _spec("bool", default=True)
+    capture_radius_m: float = _spec("float", default=5.0, above=0.0)
+
+
+@dataclass
+class VehicleSpec:
+    """Multirotor start pose, flight parameters and scripted path."""
+    x: float = _spec("float", default=0.0)
+    y: float = _spec("float", default=0.0)
+    altitude_m: float = _spec("float", default=50.0)
+    yaw_deg: float = _spec("float", default=0.0)
+    speed_m_s: float = _spec("float", default=10.0, above=0.0)
+    yaw_rate_deg_s: float = _spec("float", default=40.0)
+    max_speed_m_s: float = _spec("float", default=15.0, above=0.0)
+    max_accel_m_s2: float = _spec("float", default=4.0, above=0.0)
+    velocity_tau_s: float = _spec("float", default=0.6, above=0.0)
+    yaw_rate_tau_s: float = _spec("float", default=0.3, above=0.0)
+    max_yaw_rate_deg_s: float = _spec("float", default=200.0, above=0.0)
+    telemetry_rate_hz: float = _spec("float", default=25.0, minimum=1.0, maximum=200.0)
+    path: PathSpec = field(default_factory=PathSpec, metadata={"kind": "section", "cls": PathSpec})
+
+
+@dataclass
+class CwInterferer:
+    freq_hz: float = _spec("float", above=0.0)
+    power_dbm: float = _spec("float")
+
+
+@dataclass
+class ImpulsiveNoise:
+    rate_hz: float = _spec("float", minimum=0.0)
+    power_dbm: float = _spec("float")
+    width_s: float = _spec("float", default=1e-4, above=0.0)
+
+
+@dataclass
+class Impairments:
+    """IQ-level impairments (missed pulses also apply at pulse level)."""
+    missed_pulse_prob: float = _spec("float", default=0.0, minimum=0.0, maximum=1.0)
+    cw_interferer: Optional[CwInterferer] = field(
+        default=None, metadata={"kind": "section", "cls": CwInterferer, "optional": True})
+    impulsive: Optional[ImpulsiveNoise] = field(
+        default=None, metadata={"kind": "section", "cls": ImpulsiveNoise, "optional": True})
+
+
+@dataclass
+class EstimatorSpec:
+    """What the estimator is told (not used by the simulator): the paper's
+    mismatched model P = 10 dBm, n = 2, and the localisation threshold."""
+    power_dbm: float = _spec("float", default=10.0)
+    pathloss_n: float = _spec("float", default=2.0, above=0.0)
+    sigma_db: float = _spec("float", default=2.0, above=0.0)
+    sigma_q_m: float = _spec("float", default=2.0, minimum=0.0)
+    localized_det: float = _spec("float", default=2e4, above=0.0)
+
+
+@dataclass
+class Scenario:
+    """A complete simulation scenario (see docs/simulator.md)."""
+    area: Area = field(metadata={"kind": "section", "cls": Area})
+    origin: Origin = field(metadata={"kind": "section", "cls": Origin})
+    tags: List[TagSpec] = field(metadata={"kind": "tags"})
+    name: str = _spec("str", default="scenario")
+    description: str = _spec("str", default="")
+    seed: int = _spec("int", default=0, minimum=0)
+    duration_s: float = _spec("float", default=300.0, above=0.0)
+    start_time: str = _spec("str", default="2026-01-01T00:00:00Z")
+    rssi_noise_db: float = _spec("float", default=2.0, minimum=0.0)
+    terrain: TerrainSpec = field(default_factory=TerrainSpec,
+                                 metadata={"kind": "section", "cls": TerrainSpec})
+    receiver: ReceiverSpec = field(default_factory=ReceiverSpec,
+                                   metadata={"kind": "section", "cls": ReceiverSpec})
+    antenna: AntennaSpec = field(default_factory=AntennaSpec,
+                                 metadata={"kind": "section", "cls": AntennaSpec})
+    vehicle: VehicleSpec = field(default_factory=VehicleSpec,
+                                 metadata={"kind": "section", "cls": VehicleSpec})
+    impairments: Impairments = field(default_factory=Impairments,
+                                     metadata={"kind": "section", "cls": Impairments})
+    estimator: EstimatorSpec = field(default_factory=EstimatorSpec,
+                                     metadata={"kind": "section", "cls": EstimatorSpec})
+    source: str = field(default="<memory>", metadata={"kind": "internal"})
+
+    # -- conveniences used by the simulators and other components ---------
+    @property
+    def tag_freqs(self):
+        """Nominal carrier of every tag (Hz): the pulse_detector's tag_freqs."""
+        return [t.freq_hz for t in self.tags]
+
+    @property
+    def start_epoch(self):
+        """Recording start as UNIX seconds (from ``start_time``)."""
+        return parse_utc(self.start_time)
+
+    def replace(self, **changes):
+        """A copy with top-level fields replaced (dataclasses.replace)."""
+        return dataclasses.replace(copy.deepcopy(self), **changes)
+
+    def to_dict(self):
+        d = dataclasses.asdict(self)
+        d.pop("source", None)
+        return d
+
+
+def parse_utc(text):
+    """ISO 8601 UTC time ('2026-01-01T00:00:00Z' or with offset) -> UNIX seconds."""
+    from datetime import datetime, timezone
+    s = text.strip()
+    if s.endswith("Z"):
+        s = s[:-1] + "+00:00"
+    dt = datetime.fromisoformat(s)
+    if dt.tzinfo is None:
+        dt = dt.replace(tzinfo=timezone.utc)
+    return dt.timestamp()
+
+
+# --- validation --------------------------------------------------------------
+
+def _fail(source, key, message):
+    raise ScenarioError(f"{source}: key '{key}': {message}")
+
+
+def _convert(value, meta, key, source):
+    kind = meta["kind"]
+    if value is None:
+        if meta.get("optional"):
+            return None
+        _fail(source, key, "must not be empty (null)")
+    if kind == "float":
+        if isinstance(value, bool):
+            _fail(source, key, f"must be a number, got {value!r}")
+        if isinstance(value, str):
+            try:
+                value = float(value)
+            except ValueError:
+                _fail(source, key, f"must be a number, got {value!r}")
+        if not isinstance(value, (int, float)) or not math.isfinite(value):
+            _fail(source, key, f"must be a finite number, got {value!r}")
+        value = float(value)
+    elif kind == "int":
+        if isinstance(value, bool) or not isinstance(value, int):
+            _fail(source, key, f"must be an integer, got {value!r}")
+    elif kind == "bool":
+        if not isinstance(value, bool):
+            _fail(source, key, f"must be true or false, got {value!r}")
+    elif kind == "str":
+        if not isinstance(value, str):
+            _fail(source, key, f"must be a string, got {value!r}")
+    elif kind == "waypoints":
+        if not isinstance(value, list):
+            _fail(source, key, "must be a list of [x, y] or [x, y, z] points")
+        pts = []
+        for i, p in enumerate(value):
+            if not isinstance(p, (list, tuple)) or len(p) not in (2, 3):
+                _fail(source, f"{key}[{i}]", f"must be [x, y] or [x, y, z], got {p!r}")
+            pts.append([_convert(c, {"kind": "float"}, f"{key}[{i}]", source) for c in p])
+        value = pts
+    if kind in ("float", "int"):
+        if meta.get("min") is not None and value < meta["min"]:
+            _fail(source, key, f"must be >= {meta['min']}, got {value!r}")
+        if meta.get("above") is not None and value <= meta["above"]:
+            _fail(source, key, f"must be > {meta['above']}, got {value!r}")
+        if meta.get("max") is not None and value > meta["max"]:
+            _fail(source, key, f"must be <= {meta['max']}, got {value!r}")
+    if meta.get("choices") and value not in meta["choices"]:
+        _fail(source, key, f"must be one of {list(meta['choices'])}, got {value!r}")
+    return value
+
+
+def _build(cls, mapping, prefix, source, defaults=None):
+    """Instantiate dataclass ``cls`` from ``mapping``, checking every key."""
+    if mapping is None:
+        mapping = {}
+    if not isinstance(mapping, dict):
+        _fail(source, prefix or "<top>", f"must be a mapping, got {type(mapping).__name__}")
+    merged = dict(defaults or {})
+    merged.update(mapping)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.metadata.get("kind") != "internal"}
+    for key in merged:
+        if key not in fields:
+            where = f"{prefix}.{key}" if prefix else str(key)
+            _fail(source, where, f"unknown key (allowed: {', '.join(sorted(fields))})")
+    kwargs = {}
+    for name, f in fields.items():
+        where = f"{prefix}.{name}" if prefix else name
+        meta = f.metadata
+        if name not in merged:
+            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+                _fail(source, where, "is required")
+            continue
+        value = merged[name]
+        kind = meta.get("kind")
+        if kind == "section":
+            if value is None and meta.get("optional"):
+                kwargs[name] = None
+            else:
+                kwargs[name] = _build(meta["cls"], value, where, source)
+        elif kind == "tags":
+            kwargs[name] = value  # handled by the caller
+        else:
+            kwargs[name] = _convert(value, meta, where, source)
+    return cls(**kwargs)
+
+
+def _check_consistency(sc, source):
+    a = sc.area
+    if a.xmax <= a.xmin:
+        _fail(source, "area.xmax", f"must be > area.xmin ({a.xmin}), got {a.xmax}")
+    if a.ymax <= a.ymin:
+        _fail(source, "area.ymax", f"must be > area.ymin ({a.ymin}), got {a.ymax}")
+    rx = sc.receiver
+    for i, t in enumerate(sc.tags):
+        offset = t.freq_hz - rx.center_freq
+        if abs(offset) >= 0.5 * rx.samp_rate:
+            _fail(source, f"tags[{i}].freq_hz",
+                  f"{t.freq_hz:.0f} Hz is outside the receiver band "
+                  f"{rx.center_freq:.0f} +- {rx.samp_rate / 2:.0f} Hz")
+        if t.pulse_width_s >= t.period_s:
+            _fail(source, f"tags[{i}].pulse_width_s", "must be shorter than period_s")
+        if t.period_jitter_s >= 0.5 * (t.period_s - t.pulse_width_s):
+            _fail(source, f"tags[{i}].period_jitter_s",
+                  "must be below half the gap between pulses (period_s - pulse_width_s)")
+        for axis, lo, hi in (("x", a.xmin, a.xmax), ("y", a.ymin, a.ymax)):
+            v = getattr(t, axis)
+            if v is not None and not lo <= v <= hi:
+                _fail(source, f"tags[{i}].{axis}", f"{v} is outside the area [{lo}, {hi}]")
+    freqs = sorted(t.freq_hz for t in sc.tags)
+    for f0, f1 in zip(freqs, freqs[1:]):
+        if f1 - f0 < 2e3:
+            _fail(source, "tags", f"carriers {f0:.0f} and {f1:.0f} Hz are closer than 2 kHz")
+    if sc.terrain.type == "geotiff" and not sc.terrain.path:
+        _fail(source, "terrain.path", "is required for terrain type geotiff")
+    try:
+        parse_utc(sc.start_time)
+    except ValueError:
+        _fail(source, "start_time", f"must be an ISO 8601 time such as 2026-01-01T00:00:00Z, "
+                                    f"got {sc.start_time!r}")
+
+
+def scenario_from_dict(data, source="<memory>"):
+    """Validate a parsed scenario mapping (as from YAML) into a Scenario."""
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{source}: the file must hold a mapping of scenario keys")
+    data = dict(data)
+    tag_defaults = data.pop("tag_defaults", {}) or {}
+    if not isinstance(tag_defaults, dict):
+        _fail(source, "tag_defaults", "must be a mapping")
+    tags_raw = data.get("tags")
+    if not isinstance(tags_raw, list) or not tags_raw:
+        _fail(source, "tags", "must be a non-empty list of tags")
+    sc = _build(Scenario, data, "", source)
+    sc.tags = [_build(TagSpec, t, f"tags[{i}]", source, defaults=tag_defaults)
+               for i, t in enumerate(tags_raw)]
+    for i, t in enumerate(sc.tags):
+        if t.name is None:
+            t.name = f"tag{i}"
+    sc.source = source
+    _check_consistency(sc, source)
+    return sc
+
+
+def load_scenario(path):
+    """Load and validate a scenario YAML file; ``ScenarioError`` names key and file.
+
+    ``path`` may also be the name of a bundled scenario ('paper_sim',
+    'field_trial').
+    """
+    if not os.path.isfile(path):
+        bundled = data_path("scenarios", f"{path}.yaml")
+        if os.path.isfile(bundled):
+            path = bundled
+        else:
+            raise FileNotFoundError(f"scenario file not found: {path}")
+    with open(path) as f:
+        try:
+            data = yaml.safe_load(f)
+        except yaml.YAMLError as exc:
+            raise ScenarioError(f"{path}: not valid YAML: {exc}") from exc
+    return scenario_from_dict(data, source=path)
+
+
+def default_scenario():
+    """The paper's simulation setup (data/scenarios/paper_sim.yaml)."""
+    return load_scenario(DEFAULT_SCENARIO)

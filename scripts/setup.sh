@@ -1,0 +1,53 @@
+#!/usr/bin/env bash
+# Idempotent setup for gr-gyrocopter on Debian 12:
+#   1. Debian packages (GNU Radio 3.10, build tools, numpy/scipy/zmq/yaml/...)
+#   2. a venv with --system-site-packages for what Debian lacks (pymavlink,
+#      sigmf), with numpy/scipy pinned to Debian's so pip never replaces them
+#   3. CMake build of the module, installed into ./install (no system install)
+# A second run only rebuilds what changed.
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$ROOT"
+
+APT_PACKAGES=(
+  gnuradio gnuradio-dev cmake g++ make pkg-config git
+  pybind11-dev python3-pybind11 python3-pygccxml
+  libspdlog-dev libfmt-dev libgmp-dev
+  python3-numpy python3-scipy python3-zmq python3-yaml python3-matplotlib
+  python3-tqdm python3-venv python3-pytest python3-pytest-timeout
+  python3-dask python3-distributed
+)
+
+missing=()
+for p in "${APT_PACKAGES[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  echo "[setup] installing Debian packages: ${missing[*]}"
+  SUDO=""; [ "$(id -u)" -eq 0 ] || SUDO="sudo"
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+fi
+
+# venv on Debian's python (the only python that imports Debian's gnuradio)
+VENV="$ROOT/.venv"
+if [ ! -x "$VENV/bin/python" ]; then
+  echo "[setup] creating venv $VENV (system site packages)"
+  /usr/bin/python3 -m venv --system-site-packages "$VENV"
+fi
+REQ_STAMP="$VENV/.requirements.sha"
+REQ_HASH="$(cat requirements-venv.txt | sha1sum | cut -d' ' -f1)"
+if [ ! -f "$REQ_STAMP" ] || [ "$(cat "$REQ_STAMP")" != "$REQ_HASH" ]; then
+  echo "[setup] pip install into venv (numpy/scipy pinned to Debian's)"
+  CONSTRAINTS="$VENV/constraints.txt"
+  /usr/bin/python3 - > "$CONSTRAINTS" <<'PY'
+import numpy, scipy
+print(f"numpy=={numpy.__version__}")
+print(f"scipy=={scipy.__version__}")
+PY
+  "$VENV/bin/pip" install -q --disable-pip-version-check -c "$CONSTRAINTS" -r requirements-venv.txt
+  echo "$REQ_HASH" > "$REQ_STAMP"
+fi
+
+# build + install into ./install
+bash "$ROOT/scripts/build.sh"
