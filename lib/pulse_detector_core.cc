@@ -55,6 +55,7 @@ struct pulse_detector_core::tag_channel {
     double delta_f;  // nominal carrier relative to the bin centre (Hz)
     std::vector<int> cell_bins; // stage-2 FFT bins inside the tolerance
     std::vector<int> cell_q;    // the same as signed bin numbers
+    int run1_start = 0, run1_len = 0, run2_start = 0, run2_len = 0; // bins as runs
 
     // channel samples, global index base + i
     std::vector<gr_complex> buf;
@@ -74,6 +75,7 @@ struct pulse_detector_core::tag_channel {
     // current event
     bool in_event = false;
     int event_hops = 0;
+    int quiet_hops = 0;
     double peak_gamma = 0.0;
     int64_t peak_end = 0; // window end (inclusive global index)
     int peak_cell = 0;
@@ -202,6 +204,17 @@ pulse_detector_core::pulse_detector_core(const detector_config& cfg) : d_cfg(cfg
             ch->cell_q.push_back(q);
             ch->cell_bins.push_back((q + d_M2) % d_M2);
         }
+        // the cells in FFT-bin order are one run, or two when they wrap past 0
+        ch->run1_start = ch->cell_bins.front();
+        ch->run1_len = int(ch->cell_bins.size());
+        for (size_t c = 1; c < ch->cell_bins.size(); c++) {
+            if (ch->cell_bins[c] != ch->cell_bins[c - 1] + 1) {
+                ch->run1_len = int(c);
+                ch->run2_start = ch->cell_bins[c];
+                ch->run2_len = int(ch->cell_bins.size() - c);
+                break;
+            }
+        }
         ch->cell_median.assign(ch->cell_q.size(), 0.0f);
         ch->masked.assign(ch->cell_q.size(), 0);
         ch->next_hop_end = d_N2;
@@ -214,15 +227,19 @@ pulse_detector_core::pulse_detector_core(const detector_config& cfg) : d_cfg(cfg
     if (cfg.threshold_db > 0.0) {
         d_threshold_db = cfg.threshold_db;
     } else {
-        // Under noise alone |Y|^2 / floor is exponential(1) in each cell, and
-        // independent cells arrive at about the time-bandwidth rate of the
-        // searched band, B = 2 tol + 1/T per second; the dense search grid and
-        // the event clustering add a factor measured with bench_detector.py
-        // (CELL_RATE_FACTOR). P(false event per cell) = exp(-gamma).
-        const double CELL_RATE_FACTOR = 2.0;
-        double cells_per_hour =
-            CELL_RATE_FACTOR * (2.0 * cfg.freq_tolerance + 1.0 / T) * 3600.0;
-        double gamma = std::log(cells_per_hour / cfg.false_alarms_per_hour);
+        // Under noise alone |Y|^2 / floor is exponential(1) in each cell. The
+        // searched band has B = 2 tol + 1/T independent time-frequency cells
+        // per second; the dense search grid (hop N2/8, zero padding >= 2x)
+        // samples the chi-square field finely, so exceedances of gamma arrive
+        // at about c gamma B exp(-gamma) per second, the up-crossing rate of a
+        // smooth field. c = 1.5 covers the rates measured with
+        // examples/bench_detector.py (1.0 at 3 MS/s, 1.44 at 250 kS/s).
+        const double c = 1.5;
+        const double B = 2.0 * cfg.freq_tolerance + 1.0 / T;
+        const double target_per_s = cfg.false_alarms_per_hour / 3600.0;
+        double gamma = 10.0;
+        for (int it = 0; it < 50; it++)
+            gamma = std::log(c * gamma * B / target_per_s);
         d_threshold_db = 10.0 * std::log10(std::max(gamma, 1.0));
     }
     d_threshold_lin = std::pow(10.0, d_threshold_db / 10.0);
@@ -310,14 +327,19 @@ void pulse_detector_core::stage2_hop(tag_channel& ch, std::vector<detection>& ou
     std::memcpy(in2, ch.at(end - d_N2 + 1), size_t(d_N2) * sizeof(gr_complex));
     std::fill(in2 + d_N2, in2 + d_M2, gr_complex(0, 0));
     d_fft2->execute();
-    volk_32fc_magnitude_squared_32f(d_scratch_pow.data(), d_fft2->get_outbuf(), d_M2);
-
+    // |Y|^2 of the in-band cells only: at most two contiguous runs of bins
     const size_t nc = ch.cell_bins.size();
+    float* pw = d_scratch_pow.data();
+    const gr_complex* Y = d_fft2->get_outbuf();
+    volk_32fc_magnitude_squared_32f(pw, Y + ch.run1_start, ch.run1_len);
+    if (ch.run2_len)
+        volk_32fc_magnitude_squared_32f(pw + ch.run1_len, Y + ch.run2_start, ch.run2_len);
+
     // noise floor: median over every other cell (adjacent zero-padded cells
     // are correlated), median of exponential = ln 2 x mean
     size_t nm = 0;
     for (size_t c = 0; c < nc; c += 2)
-        d_scratch_med[nm++] = d_scratch_pow[ch.cell_bins[c]];
+        d_scratch_med[nm++] = pw[c];
     std::nth_element(d_scratch_med.begin(), d_scratch_med.begin() + nm / 2,
                      d_scratch_med.begin() + nm);
     double med = std::max(double(d_scratch_med[nm / 2]), 1e-30);
@@ -347,27 +369,34 @@ void pulse_detector_core::stage2_hop(tag_channel& ch, std::vector<detection>& ou
     const float up = float(std::exp(d_cell_step)), down = float(std::exp(-d_cell_step));
     const float mask_level =
         float(ch.nf * std::log(2.0) * std::pow(10.0, d_cfg.cw_mask_db / 10.0));
+    float* cm = ch.cell_median.data();
+    int n_masked = 0;
     for (size_t c = 0; c < nc; c++) {
-        float p = d_scratch_pow[ch.cell_bins[c]];
-        ch.cell_median[c] *= (p > ch.cell_median[c]) ? up : down;
-        ch.masked[c] = ch.cell_median[c] > mask_level;
+        cm[c] *= (pw[c] > cm[c]) ? up : down;
+        n_masked += cm[c] > mask_level;
     }
-    // best unmasked cell, keeping 2 cells of guard around masked ones
     double best = 0.0;
     int best_c = -1;
-    for (size_t c = 0; c < nc; c++) {
-        bool m = false;
-        for (int d = -2; d <= 2 && !m; d++) {
-            int j = int(c) + d;
-            if (j >= 0 && j < int(nc) && ch.masked[j])
-                m = true;
-        }
-        if (m)
-            continue;
-        double g = d_scratch_pow[ch.cell_bins[c]];
-        if (g > best) {
-            best = g;
-            best_c = int(c);
+    if (n_masked == 0) {
+        uint32_t idx = 0;
+        volk_32f_index_max_32u(&idx, pw, uint32_t(nc));
+        best = pw[idx];
+        best_c = int(idx);
+    } else {
+        // continuous carriers present: skip masked cells and 2 cells of guard
+        for (size_t c = 0; c < nc; c++)
+            ch.masked[c] = cm[c] > mask_level;
+        for (size_t c = 0; c < nc; c++) {
+            bool m = false;
+            for (int d = -2; d <= 2 && !m; d++) {
+                int j = int(c) + d;
+                if (j >= 0 && j < int(nc) && ch.masked[j])
+                    m = true;
+            }
+            if (!m && pw[c] > best) {
+                best = pw[c];
+                best_c = int(c);
+            }
         }
     }
     double gamma = best / ch.nf;
@@ -378,18 +407,25 @@ void pulse_detector_core::stage2_hop(tag_channel& ch, std::vector<detection>& ou
             ch.event_hops = 0;
             ch.peak_gamma = 0.0;
         }
-        ch.event_hops++;
+        ch.event_hops += 1 + ch.quiet_hops; // a dip inside the event counts too
+        ch.quiet_hops = 0;
         if (gamma > ch.peak_gamma) {
             ch.peak_gamma = gamma;
             ch.peak_end = end;
             ch.peak_cell = best_c;
         }
     } else if (ch.in_event) {
-        ch.in_event = false;
-        if (ch.event_hops > max_event_hops)
-            d_rejected_long++; // a carrier that stayed on: not a pulse
-        else
-            finish_event(ch, out);
+        // near the threshold the statistic can dip below it inside one pulse:
+        // close the event only after half a pulse width of quiet, so each
+        // pulse gives one detection
+        if (++ch.quiet_hops > d_N2 / (2 * d_hop2)) {
+            ch.in_event = false;
+            ch.quiet_hops = 0;
+            if (ch.event_hops > max_event_hops)
+                d_rejected_long++; // a carrier that stayed on: not a pulse
+            else
+                finish_event(ch, out);
+        }
     }
 }
 
@@ -417,9 +453,11 @@ void pulse_detector_core::finish_event(tag_channel& ch, std::vector<detection>& 
     const double df2 = d_fs_d / d_M2;
     double f0 = ch.cell_q[ch.peak_cell] * df2;
 
-    // 1. time: integer search around the coarse peak, parabolic vertex
-    int64_t lo = std::max(ch.peak_end - d_hop2, ch.base + d_N2 - 1);
-    int64_t hi = std::min(ch.peak_end + d_hop2, ch.count() - 1);
+    // 1. time: integer search at the coarse frequency over half a pulse
+    // either side of the coarse peak (at low SNR the best hop can be a few
+    // hops off the true alignment), parabolic vertex below
+    int64_t lo = std::max(ch.peak_end - d_N2 / 2, ch.base + d_N2 - 1);
+    int64_t hi = std::min(ch.peak_end + d_N2 / 2, ch.count() - 1);
     int64_t best_e = ch.peak_end;
     double best_p = -1.0;
     for (int64_t e = lo; e <= hi; e++) {
@@ -491,7 +529,7 @@ void pulse_detector_core::finish_event(tag_channel& ch, std::vector<detection>& 
     // longer/shorter than the template (flat-topped response): then the
     // middle of the estimated edges
     double centre_d = double(best_e) + tshift - 0.5 * (d_N2 - 1);
-    if (std::fabs(width - T) > 0.25 * T)
+    if (std::fabs(width - T) > 0.3 * T)
         centre_d = 0.5 * double(seg_lo + seg_hi);
 
     detection det;

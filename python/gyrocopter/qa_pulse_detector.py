@@ -1,39 +1,274 @@
-#!/usr/bin/env python
-# -*- coding: utf-8 -*-
+#!/usr/bin/env python3
 #
 # Copyright 2026 gr-gyrocopter developers.
 #
 # SPDX-License-Identifier: GPL-3.0-or-later
 #
+"""QA of the C++ pulse_detector on synthetic IQ generated here.
 
-from gnuradio import gr, gr_unittest
-# from gnuradio import blocks
-try:
-  from gnuradio.gyrocopter import pulse_detector
-except ImportError:
-    import os
-    import sys
-    dirname, filename = os.path.split(os.path.abspath(__file__))
-    sys.path.append(os.path.join(dirname, "bindings"))
-    from gnuradio.gyrocopter import pulse_detector
+Statistical assertions use fixed seeds and margins taken from the theory of
+the ideal noncoherent detector (detection/theory.py): the ideal detector at
+the same threshold bounds P_d from above; a stated implementation loss
+(grid scalloping + hop misalignment, at most 1 dB) bounds it from below;
+binomial/Poisson spreads are added at 3 sigma.
+"""
+import math
+
+import numpy as np
+import pmt
+from gnuradio import blocks, gr, gr_unittest
+
+from gnuradio.gyrocopter import pulse_detector
+from gnuradio.gyrocopter.detect_flowgraph import detect_samples
+from gnuradio.gyrocopter.detection import synth, theory
+
+FS = 250e3
+CF = 150.0e6
+WIDTH = 0.018
+
+
+def tag_freqs(offsets):
+    return [CF + o for o in offsets]
+
 
 class qa_pulse_detector(gr_unittest.TestCase):
 
-    def setUp(self):
-        self.tb = gr.top_block()
+    def test_001_multi_tag_times_rssi_and_carrier(self):
+        rng = np.random.default_rng(11)
+        offsets = [-80e3, -5e3, 60e3]
+        amp = synth.amplitude_for_en0(25.0, WIDTH, FS)
+        x, truth = synth.pulse_train(FS, 8.0, offsets, [amp, amp / 2, amp * 2], rng,
+                                     drift_hz=1500.0, first_time_s=0.4)
+        pulses, det, _ = detect_samples(x, FS, CF, tag_freqs(offsets))
+        pairs, false = synth.match_detections(truth, pulses)
+        self.assertEqual(false, [], "false detections at 25 dB E/N0")
+        self.assertTrue(all(d is not None for _, d in pairs), "missed pulses at >= 19 dB")
+        time_errors = [d["time"] - p.center_time_s for p, d in pairs]
+        # matched-filter peak of a rectangular pulse: errors of a few channel
+        # samples (64 us), rare outliers of ~20 at 19 dB
+        self.assertLess(float(np.sqrt(np.mean(np.square(time_errors)))), 0.5e-3)
+        self.assertLess(float(np.max(np.abs(time_errors))), 3e-3)
+        for p, d in pairs:
+            en0_db = 10 * math.log10(p.amplitude ** 2 * WIDTH * FS)
+            # 5 x the amplitude bound, plus 0.1 dB for the finite search grid
+            self.assertLess(abs(d["rssi_db"] - p.rssi_dbfs), 5 * theory.rssi_std_bound_db(en0_db) + 0.1)
+            self.assertLess(abs(d["freq_hz"] - (CF + p.freq_offset_hz)), 20.0)
+            self.assertAlmostEqual(d["width_s"], WIDTH, delta=0.15 * WIDTH)
+            self.assertFalse(d["pose_valid"])
+            self.assertNotIn("x", d)
+            self.assertEqual(d["noise_db"], d["noise_db"])
+            self.assertAlmostEqual(d["noise_db"], 0.0, delta=0.5)  # unit noise power
+        self.assertEqual(set(pulses[0].keys()),
+                         {"tag", "freq_hz", "time", "rssi_db", "snr_db", "noise_db", "width_s",
+                          "pose_valid"})
 
-    def tearDown(self):
-        self.tb = None
+    def test_002_detection_probability_against_theory(self):
+        rng = np.random.default_rng(5)
+        offsets = list(np.linspace(-100e3, 100e3, 20))
+        en0_db = 15.0
+        amp = synth.amplitude_for_en0(en0_db, WIDTH, FS)
+        x, truth = synth.pulse_train(FS, 16.0, offsets, [amp], rng, drift_hz=1900.0,
+                                     first_time_s=0.4)
+        pulses, det, _ = detect_samples(x, FS, CF, tag_freqs(offsets))
+        pairs, false = synth.match_detections(truth, pulses, max_dt_s=0.005)
+        n = len(pairs)
+        pd = sum(d is not None for _, d in pairs) / n
+        gamma = 10 ** (det.threshold_db() / 10)
+        pd_hi = float(theory.detection_probability(en0_db, gamma))
+        pd_lo = float(theory.detection_probability(en0_db - 1.0, gamma))
+        spread = 3 * math.sqrt(0.25 / n)
+        self.assertGreaterEqual(pd, pd_lo - spread, f"Pd {pd:.3f} below ideal-1dB {pd_lo:.3f}")
+        self.assertLessEqual(pd, pd_hi + spread, f"Pd {pd:.3f} above the ideal {pd_hi:.3f}")
+        self.assertLessEqual(len(false), 3)
 
-    def test_instance(self):
-        # FIXME: Test will fail until you pass sensible arguments to the constructor
-        instance = pulse_detector()
+    def test_003_false_alarm_rate_follows_threshold_model(self):
+        # noise only, 20 tag channels, a low threshold so events are plentiful:
+        # the count must follow c gamma B exp(-gamma) with c in [0.8, 1.8]
+        # (the model behind the automatic threshold); a biased noise floor or
+        # statistic would move it by orders of magnitude.
+        rng = np.random.default_rng(3)
+        offsets = list(np.linspace(-100e3, 100e3, 20))
+        dur = 12.0
+        x = synth.complex_noise(int(dur * FS), 1.0, rng)
+        thr_db = 10.0
+        pulses, det, _ = detect_samples(x, FS, CF, tag_freqs(offsets), threshold_db=thr_db)
+        gamma = 10 ** (thr_db / 10)
+        B = theory.independent_cells_per_second(2000.0, WIDTH)
+        per_c = gamma * B * math.exp(-gamma) * 20 * (dur - 0.3)
+        n = len(pulses) + det.rejected_width()
+        self.assertGreater(n, 0.8 * per_c - 3 * math.sqrt(per_c))
+        self.assertLess(n, 1.8 * per_c + 3 * math.sqrt(per_c))
 
-    def test_001_descriptive_test_name(self):
-        # set up fg
-        self.tb.run()
-        # check data
+    def test_004_default_threshold_false_alarms(self):
+        rng = np.random.default_rng(4)
+        offsets = list(np.linspace(-100e3, 100e3, 20))
+        dur = 30.0
+        x = synth.complex_noise(int(dur * FS), 1.0, rng)
+        pulses, det, _ = detect_samples(x, FS, CF, tag_freqs(offsets))
+        expected = 6.0 * 20 * dur / 3600.0  # 6 per tag per hour budget: 1.0 here
+        # Poisson 99.9 % quantile of mean 1.0 is 5
+        self.assertLessEqual(len(pulses), 5)
+        self.assertGreater(det.threshold_db(), 10 * math.log10(theory.threshold_for_false_alarms(6.0, 2000.0, WIDTH)))
+        self.assertLess(expected, 2.0)
+
+    def test_005_cw_carrier_is_not_a_pulse(self):
+        rng = np.random.default_rng(6)
+        offsets = [20e3]
+        amp = synth.amplitude_for_en0(25.0, WIDTH, FS)
+        x, truth = synth.pulse_train(FS, 10.0, offsets, [amp], rng, drift_hz=0.0, first_time_s=0.4)
+        # a CW 1.2 kHz above the tag's carrier (inside its tolerance), 20 dB
+        # over the pulses' per-sample level, on from 2 s to the end
+        n = np.arange(len(x))
+        cw = (amp * 10.0) * np.exp(2j * np.pi * (offsets[0] + 1200.0) * n / FS)
+        cw[: int(2.0 * FS)] = 0
+        x = (x + cw).astype(np.complex64)
+        pulses, det, _ = detect_samples(x, FS, CF, tag_freqs(offsets))
+        near_cw = [d for d in pulses if abs(d["freq_hz"] - (CF + offsets[0] + 1200.0)) < 300.0]
+        self.assertEqual(near_cw, [], "a continuous carrier was reported as pulses")
+        self.assertGreaterEqual(det.rejected_long(), 1)
+        # the tag's own pulses (1.2 kHz away from the CW) are still found once
+        # the CW is masked: all but the ones during the masking transient
+        late = [p for p in truth if p.center_time_s > 4.0]
+        pairs, _ = synth.match_detections(late, pulses)
+        self.assertGreaterEqual(sum(d is not None for _, d in pairs), len(late) - 1)
+
+    def test_006_pulse_split_across_work_calls(self):
+        rng = np.random.default_rng(7)
+        offsets = [-30e3, 45e3]
+        amp = synth.amplitude_for_en0(22.0, WIDTH, FS)
+        x, truth = synth.pulse_train(FS, 6.0, offsets, [amp], rng, drift_hz=1000.0, first_time_s=0.4)
+
+        def run(max_items):
+            tb = gr.top_block()
+            src = blocks.vector_source_c(x, False)
+            det = pulse_detector(FS, CF, tag_freqs(offsets))
+            det.set_max_noutput_items(max_items)
+            dbg = blocks.message_debug()
+            tb.connect(src, det)
+            tb.msg_connect(det, "pulses", dbg, "store")
+            tb.run()
+            return [pmt.to_python(dbg.get_message(i)) for i in range(dbg.num_messages())]
+
+        small = run(997)   # a pulse (4500 samples) spans several work() calls
+        large = run(65536)
+        self.assertEqual(len(small), len(truth))
+        self.assertEqual(len(small), len(large))
+        for a, b in zip(small, large):
+            self.assertEqual(a["tag"], b["tag"])
+            self.assertAlmostEqual(a["time"], b["time"], places=9)
+            self.assertAlmostEqual(a["rssi_db"], b["rssi_db"], places=4)
+
+    def test_007_rx_time_tags_set_the_clock(self):
+        rng = np.random.default_rng(8)
+        offsets = [10e3]
+        amp = synth.amplitude_for_en0(25.0, WIDTH, FS)
+        x, truth = synth.pulse_train(FS, 8.0, offsets, [amp], rng, first_time_s=0.4, jitter_s=0.0)
+        jump = int(4.0 * FS)  # an overflow: the clock restarts 5 s later
+        tags = [gr.tag_utils.python_to_tag((0, pmt.intern("rx_time"),
+                                            pmt.make_tuple(pmt.from_uint64(1000), pmt.from_double(0.25)))),
+                gr.tag_utils.python_to_tag((jump, pmt.intern("rx_time"),
+                                            pmt.make_tuple(pmt.from_uint64(1009), pmt.from_double(0.25))))]
+        pulses, _, _ = detect_samples(x, FS, CF, tag_freqs(offsets), tags=tags, start_time=77.0)
+        self.assertEqual(len(pulses), len(truth))
+        for p, d in zip(truth, pulses):
+            expected = 1000.25 + p.center_time_s + (5.0 if p.center_time_s * FS >= jump else 0.0)
+            self.assertAlmostEqual(d["time"], expected, delta=1e-3)
+
+    def _single_pulse(self, t_pulse, seed=9):
+        rng = np.random.default_rng(seed)
+        x = synth.complex_noise(int(3.0 * FS), 1.0, rng)
+        p = synth.TruePulse(tag=0, center_time_s=t_pulse, freq_offset_hz=15e3,
+                            amplitude=synth.amplitude_for_en0(30.0, WIDTH, FS), phase_rad=0.3,
+                            width_s=WIDTH)
+        synth.add_pulse(x, FS, p)
+        return x
+
+    def test_008_heading_interpolated_across_the_wrap(self):
+        t = 1.5
+        x = self._single_pulse(t)
+        poses = [dict(time=t - 0.05, x=0.0, y=0.0, z=30.0, yaw=3.0),
+                 dict(time=t + 0.05, x=10.0, y=-4.0, z=32.0, yaw=-3.0)]
+        pulses, _, _ = detect_samples(x, FS, CF, [CF + 15e3], poses=poses, mount_offset_deg=10.0)
+        self.assertEqual(len(pulses), 1)
+        d = pulses[0]
+        self.assertTrue(d["pose_valid"])
+        frac = (d["time"] - (t - 0.05)) / 0.1
+        # shortest arc from 3.0 to -3.0 goes through pi (2 pi - 6 = 0.283 rad)
+        yaw_vehicle = 3.0 + frac * (2 * math.pi - 6.0)
+        expected = math.remainder(yaw_vehicle + math.radians(10.0), 2 * math.pi)
+        self.assertAlmostEqual(math.remainder(d["yaw"] - expected, 2 * math.pi), 0.0, delta=1e-3)
+        self.assertAlmostEqual(d["x"], 10.0 * frac, delta=0.02)
+        self.assertAlmostEqual(d["y"], -4.0 * frac, delta=0.01)
+        self.assertAlmostEqual(d["z"], 30.0 + 2.0 * frac, delta=0.01)
+
+    def test_009_yaw_rate_selects_the_long_way_round(self):
+        t = 1.5
+        x = self._single_pulse(t)
+        # spinning at +8 rad/s for 0.5 s = 4 rad: from 0 to 4 (seen as -2.28)
+        poses = [dict(time=t - 0.25, x=0.0, y=0.0, z=30.0, yaw=0.0, yaw_rate=8.0),
+                 dict(time=t + 0.25, x=0.0, y=0.0, z=30.0, yaw=math.remainder(4.0, 2 * math.pi), yaw_rate=8.0)]
+        pulses, _, _ = detect_samples(x, FS, CF, [CF + 15e3], poses=poses, max_pose_gap=1.0)
+        d = pulses[0]
+        frac = (d["time"] - (t - 0.25)) / 0.5
+        expected = math.remainder(4.0 * frac, 2 * math.pi)
+        self.assertAlmostEqual(math.remainder(d["yaw"] - expected, 2 * math.pi), 0.0, delta=1e-3)
+
+    def test_010_no_pose_stale_pose_and_outside_span(self):
+        t = 1.5
+        x = self._single_pulse(t)
+        cases = {
+            "stale": [dict(time=t - 0.4, x=0, y=0, z=0, yaw=0), dict(time=t + 0.4, x=0, y=0, z=0, yaw=0)],
+            "before_span": [dict(time=t + 0.1, x=0, y=0, z=0, yaw=0), dict(time=t + 0.2, x=0, y=0, z=0, yaw=0)],
+            "after_span": [dict(time=t - 0.2, x=0, y=0, z=0, yaw=0), dict(time=t - 0.1, x=0, y=0, z=0, yaw=0)],
+        }
+        for name, poses in cases.items():
+            pulses, _, _ = detect_samples(x, FS, CF, [CF + 15e3], poses=poses, max_pose_gap=0.5)
+            self.assertEqual(len(pulses), 1, name)
+            self.assertFalse(pulses[0]["pose_valid"], name)
+            self.assertNotIn("yaw", pulses[0], name)
+
+    def test_011_malformed_pose_messages_are_dropped(self):
+        t = 1.5
+        x = self._single_pulse(t)
+        tb = gr.top_block()
+        src = blocks.vector_source_c(x, False)
+        det = pulse_detector(FS, CF, [CF + 15e3])
+        dbg = blocks.message_debug()
+        tb.connect(src, det)
+        tb.msg_connect(det, "pulses", dbg, "store")
+        port = pmt.intern("pose")
+        bad = [pmt.intern("garbage"), pmt.PMT_NIL,
+               pmt.dict_add(pmt.make_dict(), pmt.intern("time"), pmt.from_double(t)),
+               pmt.dict_add(pmt.dict_add(pmt.dict_add(pmt.dict_add(pmt.dict_add(
+                   pmt.make_dict(), pmt.intern("time"), pmt.intern("soon")), pmt.intern("x"), pmt.from_double(0)),
+                   pmt.intern("y"), pmt.from_double(0)), pmt.intern("z"), pmt.from_double(0)),
+                   pmt.intern("yaw"), pmt.from_double(0))]
+        from gnuradio.gyrocopter.pmtdict import to_pmt
+        for m in bad:
+            det._post(port, m)
+        det._post(port, to_pmt(dict(time=t - 0.1, x=1.0, y=2.0, z=3.0, yaw=0.5)))
+        det._post(port, to_pmt(dict(time=t + 0.1, x=1.0, y=2.0, z=3.0, yaw=0.5)))
+        tb.run()
+        self.assertEqual(dbg.num_messages(), 1)
+        d = pmt.to_python(dbg.get_message(0))
+        self.assertTrue(d["pose_valid"])
+        self.assertAlmostEqual(d["x"], 1.0)
+
+    def test_012_bad_parameters_name_the_parameter(self):
+        cases = [
+            (dict(samp_rate=0.0, center_freq=CF, tag_freqs=[CF]), "samp_rate"),
+            (dict(samp_rate=-1.0, center_freq=CF, tag_freqs=[CF]), "samp_rate"),
+            (dict(samp_rate=FS, center_freq=CF, tag_freqs=[]), "tag_freqs"),
+            (dict(samp_rate=FS, center_freq=CF, tag_freqs=[CF + 0.6 * FS]), "tag_freqs"),
+            (dict(samp_rate=FS, center_freq=CF, tag_freqs=[CF], pulse_width=2e-5), "pulse_width"),
+            (dict(samp_rate=FS, center_freq=CF, tag_freqs=[CF], max_pose_gap=0.0), "max_pose_gap"),
+            (dict(samp_rate=FS, center_freq=CF, tag_freqs=[CF], freq_tolerance=-5.0), "freq_tolerance"),
+        ]
+        for kwargs, name in cases:
+            with self.assertRaises(ValueError) as ctx:
+                pulse_detector(**kwargs)
+            self.assertIn(name, str(ctx.exception))
 
 
-if __name__ == '__main__':
+if __name__ == "__main__":
     gr_unittest.run(qa_pulse_detector)

@@ -1,0 +1,48 @@
+"""Run pulse_detector over samples in memory or a file: the shared adapter
+used by the `detect` and `demo` commands, the QA tests and the benchmark."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pmt
+from gnuradio import blocks, gr
+
+from . import pulse_detector
+from .pmtdict import from_pmt
+
+
+class _collector(gr.basic_block):
+    """Message sink that keeps every message as a Python dict."""
+
+    def __init__(self):
+        gr.basic_block.__init__(self, name="gyrocopter_collector", in_sig=None, out_sig=None)
+        self.items = []
+        self.message_port_register_in(pmt.intern("in"))
+        self.set_msg_handler(pmt.intern("in"), self.handle)
+
+    def handle(self, msg):
+        self.items.append(from_pmt(msg))
+
+
+def detect_samples(samples, samp_rate, center_freq, tag_freqs, poses=None, tags=None,
+                   **detector_kwargs):
+    """Run the detector over ``samples`` (complex64 array); returns (pulses, detector, wall_s).
+
+    ``poses``: list of pose dicts delivered to the `pose` port before the run.
+    ``tags``: list of gr.tag_t put on the stream (e.g. rx_time).
+    """
+    tb = gr.top_block("gyrocopter_detect")
+    src = blocks.vector_source_c(np.asarray(samples, dtype=np.complex64), False, 1, tags or [])
+    det = pulse_detector(samp_rate, center_freq, list(tag_freqs), **detector_kwargs)
+    sink = _collector()
+    tb.connect(src, det)
+    tb.msg_connect(det, "pulses", sink, "in")
+    if poses:
+        from .pmtdict import to_pmt
+        for p in poses:
+            det._post(pmt.intern("pose"), to_pmt(p))
+    t0 = time.perf_counter()
+    tb.run()
+    wall = time.perf_counter() - t0
+    return sink.items, det, wall
