@@ -1,47 +1,121 @@
 id: gyrocopter_pulse_detector
-label: pulse_detector
-category: '[gyrocopter]'
+label: Pulse Detector (GyroCopter)
+category: '[GyroCopter]'
+flags: [python, cpp]
+
+parameters:
+- id: samp_rate
+  label: Sample Rate (Hz)
+  dtype: real
+  default: samp_rate
+- id: center_freq
+  label: Centre Frequency (Hz)
+  dtype: real
+  default: 150.0e6
+- id: tag_freqs
+  label: Tag Carriers (Hz)
+  dtype: real_vector
+  default: '[150.1e6, 150.2e6]'
+- id: pulse_width
+  label: Pulse Width (s)
+  dtype: real
+  default: '0.018'
+- id: freq_tolerance
+  label: Carrier Tolerance (Hz)
+  dtype: real
+  default: '2000.0'
+- id: threshold_db
+  label: Threshold (dB, 0 = auto)
+  dtype: real
+  default: '0.0'
+- id: false_alarms_per_hour
+  label: False Alarms per Tag per Hour
+  dtype: real
+  default: '6.0'
+- id: rssi_offset_db
+  label: RSSI Calibration Offset (dB)
+  dtype: real
+  default: '0.0'
+- id: mount_offset_deg
+  label: Antenna Mounting Offset (deg)
+  dtype: real
+  default: '0.0'
+- id: start_time
+  label: Start Time (s)
+  dtype: real
+  default: '0.0'
+- id: max_pose_gap
+  label: Max Pose Gap (s)
+  dtype: real
+  default: '0.5'
+- id: pose_wait
+  label: Pose Wait (s)
+  dtype: real
+  default: '1.0'
+  hide: part
+- id: min_width_factor
+  label: Min Width (x pulse width)
+  dtype: real
+  default: '0.5'
+  hide: part
+- id: max_width_factor
+  label: Max Width (x pulse width)
+  dtype: real
+  default: '2.0'
+  hide: part
+
+inputs:
+- label: in
+  domain: stream
+  dtype: complex
+- label: pose
+  domain: message
+  id: pose
+  optional: true
+
+outputs:
+- label: pulses
+  domain: message
+  id: pulses
+  optional: true
 
 templates:
   imports: from gnuradio import gyrocopter
-  make: gyrocopter.pulse_detector(${samp_rate}, ${center_freq}, ${tag_freqs})
+  make: gyrocopter.pulse_detector(${samp_rate}, ${center_freq}, ${tag_freqs}, pulse_width=${pulse_width},
+    freq_tolerance=${freq_tolerance}, threshold_db=${threshold_db}, rssi_offset_db=${rssi_offset_db},
+    mount_offset_deg=${mount_offset_deg}, start_time=${start_time}, max_pose_gap=${max_pose_gap},
+    false_alarms_per_hour=${false_alarms_per_hour}, min_width_factor=${min_width_factor},
+    max_width_factor=${max_width_factor}, pose_wait=${pose_wait})
 
-#  Make one 'parameters' list entry for every parameter you want settable from the GUI.
-#     Keys include:
-#     * id (makes the value accessible as keyname, e.g. in the make entry)
-#     * label (label shown in the GUI)
-#     * dtype (e.g. int, float, complex, byte, short, xxx_vector, ...)
-#     * default
-parameters:
-- id: parametername_replace_me
-  label: FIX ME:
-  dtype: string
-  default: You need to fill in your grc/gyrocopter_pulse_detector.block.yaml
-#- id: ...
-#  label: ...
-#  dtype: ...
+cpp_templates:
+  includes: ['#include <gnuradio/gyrocopter/pulse_detector.h>']
+  declarations: 'gr::gyrocopter::pulse_detector::sptr ${id};'
+  make: 'this->${id} = gr::gyrocopter::pulse_detector::make(${samp_rate}, ${center_freq},
+    std::vector<double>{${str(tag_freqs)[1:-1]}}, ${pulse_width}, ${freq_tolerance}, ${threshold_db},
+    ${rssi_offset_db}, ${mount_offset_deg}, ${start_time}, ${max_pose_gap}, ${false_alarms_per_hour},
+    ${min_width_factor}, ${max_width_factor}, ${pose_wait});'
+  link: ['gnuradio::gnuradio-gyrocopter']
 
-#  Make one 'inputs' list entry per input and one 'outputs' list entry per output.
-#  Keys include:
-#      * label (an identifier for the GUI)
-#      * domain (optional - stream or message. Default is stream)
-#      * dtype (e.g. int, float, complex, byte, short, xxx_vector, ...)
-#      * vlen (optional - data stream vector length. Default is 1)
-#      * optional (optional - set to 1 for optional inputs. Default is 0)
-inputs:
-#- label: ...
-#  domain: ...
-#  dtype: ...
-#  vlen: ...
-#  optional: ...
+documentation: |-
+  Matched-filter detector of radio-tag OOK pulses, with yaw tagging.
 
-outputs:
-#- label: ...
-#  domain: ...
-#  dtype: ...
-#  vlen: ...
-#  optional: ...
+  The band is channelised once with an FFT filter bank; each tag's channel is searched with a matched filter for an unmodulated pulse of the given width at an unknown carrier within +-tolerance and unknown phase (a zero-padded sliding FFT). A robust noise floor per channel (median-based, follows slow gain changes, not pulled up by pulses) sets the threshold; continuous carriers are masked and events far from the pulse width are rejected. Each pulse is stamped with the receiver time (UHD rx_time tags when present, else Start Time + sample / rate) and with the vehicle pose interpolated at that time from the 'pose' messages (position linearly, heading on the circle), plus the mounting offset.
 
-#  'file_format' specifies the version of the GRC yml format used in the file
-#  and should usually not be changed.
+  Parameters:
+  Sample Rate: input rate in Hz (> 0).
+  Centre Frequency: RF centre of the input in Hz.
+  Tag Carriers: list of absolute tag carrier frequencies in Hz; a pulse's 'tag' is the index into this list. Each must lie inside centre +- rate/2 with its tolerance.
+  Pulse Width: nominal pulse length in seconds (18 ms for common VHF collars).
+  Carrier Tolerance: search +- this many Hz around each carrier (tags drift with temperature).
+  Threshold: dB over the noise floor of the matched-filter output; 0 derives it from False Alarms per Tag per Hour (about 12.5 dB for 6/h with +-2 kHz).
+  RSSI Calibration Offset: dB added to dBFS in rssi_db and noise_db.
+  Antenna Mounting Offset: degrees, clockwise, from the vehicle's nose to the antenna boresight; added to the reported yaw.
+  Start Time: receiver time in seconds of sample 0 when there are no rx_time tags.
+  Max Pose Gap: if the two poses bracketing a pulse are further apart than this (s), or the pulse is outside the poses' span, pose_valid is false and no pose is invented.
+  Pose Wait: how long (s, stream time) a pulse is held waiting for a later pose before it is sent without one.
+  Min/Max Width: pulses whose estimated width is outside these multiples of Pulse Width are rejected.
+
+  Output message 'pulses' (PMT dict): tag (int), freq_hz, time (s, pulse centre), rssi_db (pulse amplitude, dBFS + offset), snr_db (matched-filter output SNR, an estimate of pulse E/N0; threshold on it for confidence), noise_db (noise power per input sample, dBFS + offset), width_s, pose_valid (bool) and, when valid, x, y, z (ENU m) and yaw (antenna heading, rad clockwise from north).
+  Input message 'pose' (PMT dict): time, x, y, z, yaw (optional yaw_rate, rad/s, used to unwrap fast spins). Malformed poses are dropped with a warning.
+
 file_format: 1

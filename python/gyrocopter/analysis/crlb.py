@@ -66,11 +66,13 @@ AdelaideAuto-IDLab/ConservationBots, MIT, (c) 2023 Fei Chen.
 """
 from __future__ import annotations
 
+import os
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
 from ..core.antenna import AntennaPattern
+from ..core.paths import DEFAULT_PATTERN, data_path
 
 DIFFERENCING = ("paper", "exact")
 NULL_HANDLING = ("missing", "clip", "none")
@@ -424,6 +426,17 @@ def dual_crossing(degrees, curve, dual_det):
     return None
 
 
+def pattern_source(spec):
+    """The file a pattern spec resolves to (as AntennaPattern.load does), or
+    the analytic pattern's name."""
+    if spec is None or spec in ("", "default"):
+        return DEFAULT_PATTERN
+    if spec in ("omni", "cardioid"):
+        return spec
+    bundled = data_path("antenna", f"{spec}.csv")
+    return bundled if os.path.isfile(bundled) else os.path.abspath(spec)
+
+
 def null_statistics(pattern, setup, n=3600):
     """Fraction of relative bearings whose samples the null handling affects."""
     phi = np.arange(n) * 2.0 * np.pi / n
@@ -436,34 +449,40 @@ def null_statistics(pattern, setup, n=3600):
     }
 
 
+def _with(setup, **changes):
+    """A copy of a setup with some fields changed."""
+    return CrlbSetup(**{**setup.to_dict(), "source_xy": tuple(setup.source_xy), **changes})
+
+
 def run_study(pattern_spec=None, setup=None, degrees=None, n_steady=100_000,
               time_speeds_deg_s=(0.0, 10.0, 20.0, 40.0, 75.0), n_time=600,
               refine=True, progress=None):
-    """The whole study as a dict (the CLI's JSON); see cli/crlb.py."""
+    """The whole study as a dict (the CLI's JSON; infinities are kept as
+    float('inf') here and written as null by the CLI).
+
+    ``degrees``: rotations per sample of the steady-state sweep (default
+    0..360 in 1 deg steps); the optimum is refined on a 0.1 deg grid around
+    the sweep's minimum. The other differencing (exact if the setup is the
+    paper's, and vice versa) is swept too, for comparison.
+    """
     setup = (setup or CrlbSetup()).validate()
     pattern = AntennaPattern.load(pattern_spec)
-    if degrees is None:
-        degrees = np.arange(0.0, 361.0, 2.0)
-    degrees = np.asarray(degrees, float)
+    degrees = np.arange(0.0, 361.0, 1.0) if degrees is None else np.asarray(degrees, float)
+    if degrees.ndim != 1 or degrees.size < 3:
+        raise ValueError("degrees: need at least 3 rotations per sample to sweep")
     curve = rotation_sweep(pattern, setup, degrees, n_steady, progress)
     dual = dual_antenna_det_crlb(pattern, setup, n_steady)
     opt_deg, opt_det = optimum(degrees, curve)
     if refine and np.isfinite(opt_det):
-        step = degrees[1] - degrees[0] if len(degrees) > 1 else 1.0
-        fine = np.linspace(max(degrees[0], opt_deg - step), min(degrees[-1], opt_deg + step), 21)
+        step = float(np.min(np.diff(degrees)))
+        fine = np.arange(opt_deg - step, opt_deg + step + 1e-9, min(0.1, step / 4.0))
         fine_curve = rotation_sweep(pattern, setup, fine, n_steady, progress)
         opt_deg, opt_det = optimum(fine, fine_curve)
-    exact_setup = CrlbSetup(**{**setup.to_dict(), "differencing": "exact",
-                               "source_xy": tuple(setup.source_xy)})
     other = "exact" if setup.differencing == "paper" else "paper"
-    other_setup = CrlbSetup(**{**setup.to_dict(), "differencing": other,
-                               "source_xy": tuple(setup.source_xy)})
-    del exact_setup
-    other_curve = rotation_sweep(pattern, other_setup, degrees, n_steady, progress)
-    time_curves = {}
-    for speed in time_speeds_deg_s:
-        time_curves[float(speed)] = det_crlb_over_time(pattern, setup, float(speed), n_time)
-    cross = dual_crossing(degrees, curve, dual)
+    other_curve = rotation_sweep(pattern, _with(setup, differencing=other), degrees,
+                                 n_steady, progress)
+    time_curves = {float(s): det_crlb_over_time(pattern, setup, float(s), n_time)
+                   for s in time_speeds_deg_s}
     return {
         "pattern": pattern.name,
         "setup": setup.to_dict(),
@@ -471,11 +490,12 @@ def run_study(pattern_spec=None, setup=None, degrees=None, n_steady=100_000,
         "optimum_deg_per_sample": opt_deg,
         "optimum_deg_per_s": opt_deg / setup.sample_period_s,
         "optimum_det_crlb": opt_det,
-        "dual_crossing_deg_per_sample": cross,
+        "dual_crossing_deg_per_sample": dual_crossing(degrees, curve, dual),
         "dual_crossings": crossings(degrees, curve, dual),
         "dual_det_crlb": dual,
         "curve": [[float(d), float(c)] for d, c in zip(degrees, curve)],
-        f"curve_{other}": [[float(d), float(c)] for d, c in zip(degrees, other_curve)],
+        "curve_" + other: [[float(d), float(c)] for d, c in zip(degrees, other_curve)],
+        "time_speeds_deg_s": [float(s) for s in time_speeds_deg_s],
         "time_curves": {str(k): v.tolist() for k, v in time_curves.items()},
         "null_handling": {"mode": setup.null_handling,
                           "floor_db_below_peak": setup.null_floor_db,

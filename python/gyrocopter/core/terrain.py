@@ -100,12 +100,12 @@ class Terrain:
 
     # -- construction -------------------------------------------------------
     @classmethod
-    def flat(cls, area, resolution_m=50.0):
-        """Constant height 0 over ``area`` (xmin, xmax, ymin, ymax)."""
+    def flat(cls, area, resolution_m=None):
+        """Height 0 everywhere: a 2x2 grid over ``area`` (lookups clamp at its
+        edges, so it is flat beyond the area too). ``resolution_m`` is ignored."""
         xmin, xmax, ymin, ymax = area
-        nx = max(2, int(np.ceil((xmax - xmin) / resolution_m)) + 1)
-        ny = max(2, int(np.ceil((ymax - ymin) / resolution_m)) + 1)
-        return cls(np.zeros((ny, nx)), xmin, ymin, resolution_m, name="flat")
+        span = max(xmax - xmin, ymax - ymin, 1.0)
+        return cls(np.zeros((2, 2)), xmin, ymin, span, name="flat")
 
     @classmethod
     def synthetic(cls, area, seed=0, resolution_m=10.0, relief_m=60.0,
@@ -146,12 +146,15 @@ class Terrain:
 
         The DEM is a 3 arc-second grid (about 75 m x 93 m at 36.6 N); it is
         resampled to a square grid of its mean spacing with the window's
-        lower-left corner at grid (row, col) placed at (xmin, ymin) minus
+        lower-left corner at grid (row, col) (counted from the DEM's south-west
+        corner) placed at (xmin, ymin) minus
         one cell. ``relief_scale`` scales the heights (1 = real).
         """
         from matplotlib import cbook  # matplotlib is a Debian dependency
         with np.load(cbook.get_sample_data("jacksboro_fault_dem.npz", asfileobj=False)) as dem:
-            elevation = dem["elevation"].astype(float)
+            # the file's first row is the northern edge (its "ymin" is the
+            # larger latitude); flip so that row index grows northward like y
+            elevation = dem["elevation"].astype(float)[::-1]
             dlat = float(dem["dy"])
             dlon = float(dem["dx"])
             lat_mid = 0.5 * (float(dem["ymin"]) + float(dem["ymax"]))

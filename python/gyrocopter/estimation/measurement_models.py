@@ -100,13 +100,22 @@ def differenced_loglik_constant(m, sigma_db):
 
 
 def centered_sum_of_squares(e):
-    """sum_k (e[k] - mean_k e)^2 over axis 0 (e of shape (m, N))."""
-    mean = e.mean(axis=0)
-    ss = np.zeros(e.shape[1])
-    for k in range(e.shape[0]):
-        d = e[k] - mean
-        ss += d * d
-    return ss
+    """sum_k (e[k] - mean_k e)^2 over axis 0 (e of shape (m, N)).
+
+    As sum e^2 - (sum e)^2 / m: residuals are tens of dB, so the cancellation
+    costs about 1e-12 relative, and it is one pass over the rows.
+    """
+    m = e.shape[0]
+    s1 = e[0].copy()
+    s2 = e[0] * e[0]
+    for k in range(1, m):
+        row = e[k]
+        s1 += row
+        s2 += row * row
+    s1 *= s1
+    s1 *= 1.0 / m
+    s2 -= s1
+    return s2
 
 
 def differenced_window_loglik(diff_db, gains, sigma_db):
@@ -119,8 +128,11 @@ def differenced_window_loglik(diff_db, gains, sigma_db):
     """
     m = gains.shape[0]
     cum = np.concatenate(([0.0], np.cumsum(diff_db)))
-    e = cum[:, None] - gains
-    return differenced_loglik_constant(m, sigma_db) - 0.5 * centered_sum_of_squares(e) / sigma_db ** 2
+    e = np.subtract(cum[:, None], gains, out=np.empty_like(gains))
+    ss = centered_sum_of_squares(e)
+    ss *= -0.5 / sigma_db ** 2
+    ss += differenced_loglik_constant(m, sigma_db)
+    return ss
 
 
 def tridiagonal_precision_loglik(residual, sigma_db):
@@ -129,19 +141,15 @@ def tridiagonal_precision_loglik(residual, sigma_db):
     ``residual``: Z - h, shape (m-1, N). Used by the tests and the benchmark
     to check ``differenced_window_loglik``; O(N m) as well, but slower.
     """
-    from scipy.linalg import cholesky_banded, solve_banded  # noqa: F401
+    from scipy.linalg import cho_solve_banded, cholesky_banded
     k = residual.shape[0]
     ab = np.zeros((2, k))
     ab[0, 1:] = -sigma_db ** 2
     ab[1, :] = 2.0 * sigma_db ** 2
-    chol = cholesky_banded(ab, lower=False)  # upper, banded: Sigma = U^T U
-    # solve U^T y = r (lower-triangular banded system)
-    lower = np.zeros((2, k))
-    lower[0, :] = chol[1, :]
-    lower[1, :-1] = chol[0, 1:]
-    y = solve_banded((1, 0), lower, residual)
+    chol = cholesky_banded(ab, lower=False)  # upper banded factor U, Sigma = U^T U
+    quad = np.sum(residual * cho_solve_banded((chol, False), residual), axis=0)
     logdet = 2.0 * np.sum(np.log(chol[1, :]))
-    return -0.5 * (k * LOG_2PI + logdet + np.sum(y * y, axis=0))
+    return -0.5 * (k * LOG_2PI + logdet + quad)
 
 
 class OffsetInnovations:

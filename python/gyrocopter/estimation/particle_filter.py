@@ -89,6 +89,28 @@ class ParticleFilter:
         self.reset(prior)
 
     # -- state ----------------------------------------------------------
+    @property
+    def particles(self):
+        """Particle positions, shape (N, 2) (a view of the (2, N) row storage)."""
+        return self._xy.T
+
+    @particles.setter
+    def particles(self, value):
+        value = np.asarray(value, dtype=float)
+        if value.shape != (self.n, STATE_DIM):
+            raise ValueError(f"particles must have shape ({self.n}, 2), got {value.shape}")
+        # rows x and y contiguous: every per-particle operation is 1-D and vectorised
+        self._xy = np.ascontiguousarray(value.T)
+        self._summary = None
+
+    @property
+    def px(self):
+        return self._xy[0]
+
+    @property
+    def py(self):
+        return self._xy[1]
+
     def reset(self, prior=None):
         if prior is None:
             self.particles = uniform_particles(self.n, self.area, self.rng)
@@ -98,6 +120,8 @@ class ParticleFilter:
                 raise ValueError(f"prior must be a finite ({self.n}, 2) array of particles")
             self.particles = p
         self.log_weights = np.full(self.n, -math.log(self.n))
+        self._weights = None
+        self._summary = None
         self.aux = {}
         self.time = None
         self.n_updates = 0
@@ -106,9 +130,21 @@ class ParticleFilter:
         self.last_ess = float(self.n)
 
     @property
+    def log_weights(self):
+        return self._log_weights
+
+    @log_weights.setter
+    def log_weights(self, value):
+        self._log_weights = value
+        self._weights = None
+        self._summary = None
+
+    @property
     def weights(self):
-        """Normalised weights (they sum to 1)."""
-        return np.exp(self.log_weights)
+        """Normalised weights (they sum to 1); cached until the next change."""
+        if self._weights is None:
+            self._weights = np.exp(self._log_weights)
+        return self._weights
 
     def ess(self):
         """Effective sample size 1 / sum w^2, in [1, N]."""
@@ -119,7 +155,10 @@ class ParticleFilter:
     def predict(self, dt):
         """Random-walk step over dt seconds: x += N(0, sigma_Q^2 dt I)."""
         if dt > 0.0 and self.sigma_q > 0.0:
-            self.particles += self.rng.standard_normal((self.n, STATE_DIM)) * (self.sigma_q * math.sqrt(dt))
+            step = self.rng.standard_normal((STATE_DIM, self.n))
+            step *= self.sigma_q * math.sqrt(dt)
+            self._xy += step
+            self._summary = None
 
     def predict_to(self, time):
         """Predict to an absolute time (no-op if the filter has no time yet or time is older)."""
@@ -164,7 +203,7 @@ class ParticleFilter:
         """Systematic resampling to equal weights, then roughening."""
         idx = systematic_resample_indices(self.weights, self.rng)
         cov = self.covariance() if self.regularization > 0 else None
-        self.particles = self.particles[idx]
+        self._xy = self._xy[:, idx]
         for key, value in self.aux.items():
             self.aux[key] = value[idx]
         self.log_weights = np.full(self.n, -math.log(self.n))
@@ -179,16 +218,29 @@ class ParticleFilter:
             chol = np.linalg.cholesky(cov + 1e-9 * np.eye(STATE_DIM))
         except np.linalg.LinAlgError:
             return
-        self.particles += (self.rng.standard_normal((self.n, STATE_DIM)) @ chol.T) * h
+        jitter = chol @ self.rng.standard_normal((STATE_DIM, self.n))
+        jitter *= h
+        self._xy += jitter
+        self._summary = None
 
     # -- summaries ----------------------------------------------------------
+    def _moments(self):
+        """Weighted mean and covariance, cached until particles or weights change."""
+        if self._summary is None:
+            w = self.weights
+            mx, my = float(np.dot(w, self._xy[0])), float(np.dot(w, self._xy[1]))
+            dx, dy = self._xy[0] - mx, self._xy[1] - my
+            wdx = w * dx
+            cxx, cxy, cyy = float(np.dot(wdx, dx)), float(np.dot(wdx, dy)), float(np.dot(w * dy, dy))
+            self._summary = (np.array([mx, my]), np.array([[cxx, cxy], [cxy, cyy]]))
+        return self._summary
+
     def mean(self):
-        return self.weights @ self.particles
+        return self._moments()[0].copy()
 
     def covariance(self):
-        w = self.weights
-        d = self.particles - w @ self.particles
-        return (d * w[:, None]).T @ d
+        return self._moments()[1].copy()
 
     def det_cov(self):
-        return float(np.linalg.det(self.covariance()))
+        c = self._moments()[1]
+        return float(c[0, 0] * c[1, 1] - c[0, 1] * c[1, 0])

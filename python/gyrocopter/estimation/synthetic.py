@@ -4,7 +4,8 @@ RSSI of a pulse (paper eq. (full_rssi_meas)):
     z = P - 10 n log10(d / 1 m) + G_r(Phi) + xi + w,   w ~ N(0, sigma^2),
 with Phi = atan2(p_x - u_x, p_y - u_y) - yaw (yaw = antenna heading), d the
 3-D distance to a tag at ground level, and xi an optional shadowing term
-drifting as a first-order Gauss-Markov process (a stand-in for terrain). The
+drifting as a first-order Gauss-Markov process and/or a random walk (stand-ins
+for terrain). The
 full simulator (sim/pulse_level.py, terrain and all) is the scenario
 engineer's; this module only exists so that estimation can be tested from
 the same equations without it.
@@ -43,7 +44,8 @@ class PulseSynth:
     """
 
     def __init__(self, pattern=None, power_db=20.0, pathloss_n=3.0, sigma_db=2.0, tag_z=0.0,
-                 shadow_sigma_db=0.0, shadow_tau_s=30.0, rng=None, omni_gain_db=0.0):
+                 shadow_sigma_db=0.0, shadow_tau_s=30.0, rng=None, omni_gain_db=0.0,
+                 shadow_drift_db=0.0):
         self.pattern = AntennaPattern.load(pattern)
         self.power_db = power_db
         self.pathloss_n = pathloss_n
@@ -52,6 +54,8 @@ class PulseSynth:
         self.shadow_sigma_db = shadow_sigma_db
         self.shadow_tau_s = shadow_tau_s
         self.omni_gain_db = omni_gain_db
+        self.shadow_drift_db = shadow_drift_db
+        self._walk = 0.0
         self.rng = rng if rng is not None else np.random.default_rng()
         self._shadow = 0.0
         self._shadow_time = None
@@ -71,15 +75,22 @@ class PulseSynth:
         return float(self.pattern.gain_db(np.array([phi]))[0])
 
     def shadowing(self, time):
+        """Shadowing xi(t): Gauss-Markov (shadow_sigma_db, shadow_tau_s) plus a random walk
+        (shadow_drift_db per sqrt(s), the drift model of pseudo_bearing_offset)."""
+        if self.shadow_drift_db > 0 and self._shadow_time is not None:
+            self._walk += self.rng.normal(0.0, self.shadow_drift_db
+                                          * math.sqrt(max(time - self._shadow_time, 0.0)))
         if self.shadow_sigma_db <= 0:
-            return 0.0
+            self._shadow_time = time
+            return self._walk
         if self._shadow_time is None:
             self._shadow = self.rng.normal(0.0, self.shadow_sigma_db)
         else:
+            # exact discretisation of an Ornstein-Uhlenbeck process with variance sigma^2
             a = math.exp(-max(time - self._shadow_time, 0.0) / self.shadow_tau_s)
             self._shadow = a * self._shadow + math.sqrt(1 - a * a) * self.rng.normal(0.0, self.shadow_sigma_db)
         self._shadow_time = time
-        return self._shadow
+        return self._shadow + self._walk
 
     def pulse(self, tag, time, tag_xy, pose, dual=False):
         """One pulse dict; with dual=True also ``rssi_omni_db`` (same offset, own noise)."""

@@ -46,7 +46,7 @@ MODELS = ("pseudo_bearing", "pseudo_bearing_rolling", "pseudo_bearing_disjoint",
           "pseudo_bearing_offset", "rssi", "bearing", "dual_antenna")
 BEARING = {"tag": "int", "time": "float", "x": "float", "y": "float",
            "bearing_rad": "float", "sigma_rad": "float"}
-DEFAULT_OFFSET_DRIFT = 0.5  # dB per sqrt(s), see docs/tracker.md
+DEFAULT_OFFSET_DRIFT = 1.3  # dB per sqrt(s): NEES-consistent on the default scenario, docs/tracker.md
 DEFAULT_LOCALIZED_DET = 2e4  # m^4, the paper's N_th
 
 
@@ -118,9 +118,7 @@ class TagFilter:
     def _apply(self, time, loglik_fn):
         """Predict to ``time``, then update with loglik_fn(px, py) (paper eqs. (bayesian_predict/update))."""
         self.pf.predict_to(time)
-        px = self.pf.particles[:, 0]
-        py = self.pf.particles[:, 1]
-        ok = self.pf.update(loglik_fn(px, py))
+        ok = self.pf.update(loglik_fn(self.pf.px, self.pf.py))
         if ok and self.localized_time is None and self.pf.det_cov() < self.config["localized_det"]:
             self.localized_time = self.pf.time
         return ok
@@ -134,7 +132,7 @@ class TagFilter:
         """Estimate-schema dict (DESIGN.md): mean, covariance, det, localized flag."""
         mean = self.pf.mean()
         cov = self.pf.covariance()
-        det = float(np.linalg.det(cov))
+        det = self.pf.det_cov()
         return {"tag": self.tag, "time": float(self.pf.time if self.pf.time is not None else 0.0),
                 "x": float(mean[0]), "y": float(mean[1]),
                 "cov": np.array([cov[0, 0], cov[0, 1], cov[1, 0], cov[1, 1]]),
@@ -160,12 +158,15 @@ class WindowTagFilter(TagFilter):
 
     def process_window(self, window):
         validate_window(window)
-        if self.hop > 1 and window["time_s"][0] <= self._last_used_time:
-            return False  # overlaps a window already used: skip, each pulse once
         return self._update_window(window)
 
     def _update_window(self, window):
-        self._last_used_time = float(window["time_s"][-1])
+        times = window["time_s"]
+        if times[-1] <= self._last_used_time:
+            return False  # already used (the same window via pulses and via windows)
+        if self.hop > 1 and times[0] <= self._last_used_time:
+            return False  # overlaps a window already used: skip, each pulse once
+        self._last_used_time = float(times[-1])
         sigma = self.config["sigma_db"]
         diff = np.asarray(window["diff_db"], dtype=float)
         x, y, yaw = (np.asarray(window[k], dtype=float) for k in ("x", "y", "yaw"))
@@ -222,7 +223,7 @@ class OffsetTagFilter(PulseTagFilter):
         if "offset" not in self.pf.aux:
             # first pulse of a segment: sets the offset, carries no position information
             self.pf.predict_to(t)
-            loglik(self.pf.particles[:, 0], self.pf.particles[:, 1])
+            loglik(self.pf.px, self.pf.py)
             return False
         return self._apply(t, loglik)
 

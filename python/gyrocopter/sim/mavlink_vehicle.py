@@ -260,8 +260,11 @@ class MavlinkVehicle:
             int(round(float(vd) * 100.0)), hdg)
 
     def _peer_known(self, link):
-        # a udpin endpoint can only answer once a peer has sent something
-        return getattr(link, "last_address", True) is not None
+        # a udpin endpoint answers every peer that has sent it something
+        # (pymavlink keeps them in ``clients``); before that it cannot send
+        if getattr(link, "udp_server", False):
+            return bool(getattr(link, "clients", None) or getattr(link, "last_address", None))
+        return True
 
     # -- main loop -----------------------------------------------------------
     def run(self, duration_s=None):

@@ -79,8 +79,10 @@ class TagTracks:
             else:
                 x0 = tag.x if tag.x is not None else place.uniform(xmin, xmax)
                 y0 = tag.y if tag.y is not None else place.uniform(ymin, ymax)
-            # first pulse at a random phase of the period, so tags do not pulse together
-            t_first = self._rngs[i].uniform(0.0, tag.period_s)
+            # first pulses staggered over the period (tag i in the i-th n-th of
+            # it, at a random point of the first half of that slot): tags of
+            # equal period would otherwise keep colliding in time for ever
+            t_first = tag.period_s * (i + self._rngs[i].uniform(0.0, 0.5)) / n
             self.times.append(np.array([t_first]))
             self.xs.append(np.array([x0]))
             self.ys.append(np.array([y0]))

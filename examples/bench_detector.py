@@ -1,0 +1,245 @@
+#!/usr/bin/env python3
+"""Benchmark of pulse_detector: speed beside a stock GNU Radio chain, and
+sensitivity beside the ideal noncoherent detector, in one run.
+
+    . scripts/env.sh && .venv/bin/python examples/bench_detector.py --json
+
+Throughput: samples/s through vector_source -> head -> pulse_detector at
+3 MS/s (a B200mini's rate) with 1, 5 and 20 tags, one core (the flowgraph
+has one busy block), beside vector_source -> head -> null_sink (what the
+source alone costs) and the stock single-tag chain freq_xlating_fir_filter_ccc
+-> complex_to_mag_squared -> moving_average_ff -> threshold_ff on the same
+samples (64k-item stream buffers for every chain), with firdes.low_pass (Hamming, GRC's default) and, as a harder
+reference, a Kaiser 70 dB design of the same selectivity as ours.
+
+Sensitivity: P_d against pulse E/N0 (20 tags, random carrier within the
++-2 kHz tolerance, random phase and time), false alarms on noise alone, RSSI
+and time errors; theory from gyrocopter.detection.theory. A PNG of P_d
+against E/N0 is written beside the JSON.
+"""
+import argparse
+import json
+import math
+import os
+import sys
+import time
+
+import numpy as np
+from gnuradio import analog, blocks, filter as grfilter, gr
+from gnuradio.fft import window
+from gnuradio.filter import firdes
+
+from gnuradio.gyrocopter import pulse_detector
+from gnuradio.gyrocopter.detect_flowgraph import _collector, detect_samples
+from gnuradio.gyrocopter.detection import synth, theory
+
+FS = 3e6
+CF = 150.0e6
+WIDTH = 0.018
+TOL = 2000.0
+
+
+def tag_offsets(n):
+    return [1e5] if n == 1 else list(np.linspace(-0.4 * FS, 0.4 * FS, n))
+
+
+def time_flowgraph(build, n_items, repeats):
+    """Median wall time of building and running a flowgraph over n_items."""
+    walls = []
+    for _ in range(repeats):
+        tb = build()
+        t0 = time.perf_counter()
+        tb.run()
+        walls.append(time.perf_counter() - t0)
+    return float(np.median(walls))
+
+
+BUFFER_ITEMS = 65536  # the same stream buffers for every chain measured
+
+
+def throughput(buf, n_items, repeats):
+    def source(tb):
+        src = blocks.vector_source_c(buf, True)
+        head = blocks.head(gr.sizeof_gr_complex, n_items)
+        src.set_min_output_buffer(BUFFER_ITEMS)
+        head.set_min_output_buffer(BUFFER_ITEMS)
+        tb.connect(src, head)
+        return head
+
+    def only_source():
+        tb = gr.top_block()
+        tb.connect(source(tb), blocks.null_sink(gr.sizeof_gr_complex))
+        return tb
+
+    def detector(ntags):
+        def build():
+            tb = gr.top_block()
+            det = pulse_detector(FS, CF, [CF + o for o in tag_offsets(ntags)])
+            tb.connect(source(tb), det)
+            tb._keep = det
+            return tb
+        return build
+
+    def stock(taps, decim):
+        def build():
+            tb = gr.top_block()
+            xlate = grfilter.freq_xlating_fir_filter_ccc(decim, taps, 1e5, FS)
+            mag = blocks.complex_to_mag_squared()
+            n_avg = max(1, int(round(WIDTH * FS / decim)))
+            avg = blocks.moving_average_ff(n_avg, 1.0 / n_avg, 4000)
+            thr = blocks.threshold_ff(2.0, 4.0)
+            tb.connect(source(tb), xlate, mag, avg, thr, blocks.null_sink(gr.sizeof_float))
+            return tb
+        return build
+
+    out = {}
+    out["msps_source_only"] = n_items / time_flowgraph(only_source, n_items, repeats) / 1e6
+    for ntags, key in [(1, "msps_1tag"), (5, "msps_5tags"), (20, "msps_20tags")]:
+        out[key] = n_items / time_flowgraph(detector(ntags), n_items, repeats) / 1e6
+    half_band = TOL + 1.0 / WIDTH
+    decim = 256  # the channel rate of our channeliser at 3 MS/s (11.7 kHz)
+    hamming = firdes.low_pass(1.0, FS, half_band + 500.0, 1000.0, window.WIN_HAMMING)
+    kaiser = firdes.low_pass_2(1.0, FS, (half_band + FS / decim / 2) / 2,
+                               FS / decim / 2 - half_band, 70.0)
+    out["msps_stock_1tag"] = n_items / time_flowgraph(stock(hamming, decim), n_items, repeats) / 1e6
+    out["msps_stock_1tag_kaiser"] = n_items / time_flowgraph(stock(kaiser, decim), n_items, repeats) / 1e6
+    out["stock_taps_hamming"] = len(hamming)
+    out["stock_taps_kaiser"] = len(kaiser)
+    return out
+
+
+def sensitivity(en0_grid, seconds_per_point, rng, progress):
+    offsets = tag_offsets(20)
+    rows = []
+    threshold_db = None
+    for en0_db in en0_grid:
+        amp = synth.amplitude_for_en0(en0_db, WIDTH, FS)
+        x, truth = synth.pulse_train(FS, seconds_per_point, offsets, [amp], rng,
+                                     drift_hz=TOL * 0.95, first_time_s=0.4)
+        pulses, det, _ = detect_samples(x, FS, CF, [CF + o for o in offsets])
+        threshold_db = det.threshold_db()
+        pairs, false = synth.match_detections(truth, pulses, max_dt_s=0.01)
+        found = [(p, d) for p, d in pairs if d is not None]
+        rssi_err = [d["rssi_db"] - p.rssi_dbfs for p, d in found]
+        time_err = [d["time"] - p.center_time_s for p, d in found]
+        rows.append(dict(en0_db=en0_db, n=len(pairs), pd=len(found) / len(pairs),
+                         rssi_bias_db=float(np.mean(rssi_err)) if found else None,
+                         rssi_std_db=float(np.std(rssi_err)) if found else None,
+                         time_rms_ms=float(np.sqrt(np.mean(np.square(time_err)))) * 1e3 if found else None,
+                         false_in_run=len(false)))
+        progress(f"E/N0 {en0_db:5.1f} dB: Pd {rows[-1]['pd']:.3f} ({len(pairs)} pulses)")
+    return rows, threshold_db
+
+
+def false_alarms(seconds, progress):
+    offsets = tag_offsets(20)
+    tb = gr.top_block()
+    src = analog.fastnoise_source_c(analog.GR_GAUSSIAN, 1.0, 12345, 2 ** 22)
+    head = blocks.head(gr.sizeof_gr_complex, int(seconds * FS))
+    det = pulse_detector(FS, CF, [CF + o for o in offsets])
+    col = _collector()
+    tb.connect(src, head, det)
+    tb.msg_connect(det, "pulses", col, "in")
+    t0 = time.perf_counter()
+    tb.run()
+    progress(f"noise only: {len(col.items)} false alarms in {20 * seconds / 60:.0f} tag-minutes "
+             f"({time.perf_counter() - t0:.1f} s)")
+    return len(col.items), det.rejected_long(), det.rejected_width()
+
+
+def en0_at_pd(rows, target):
+    en0 = np.array([r["en0_db"] for r in rows])
+    pd = np.array([r["pd"] for r in rows])
+    above = np.nonzero(pd >= target)[0]
+    if len(above) == 0 or above[0] == 0:
+        return None
+    i = above[0]
+    return float(en0[i - 1] + (target - pd[i - 1]) * (en0[i] - en0[i - 1]) / (pd[i] - pd[i - 1]))
+
+
+def plot(rows, threshold_db, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    en0 = np.array([r["en0_db"] for r in rows])
+    grid = np.linspace(en0.min(), en0.max(), 200)
+    g_ideal = theory.threshold_for_false_alarms(6.0, TOL, WIDTH)
+    g_ours = 10 ** (threshold_db / 10)
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    ax.plot(grid, theory.detection_probability(grid, g_ideal), "k-",
+            label=f"ideal detector, 1 FA/tag/10 min (gamma={g_ideal:.1f})")
+    ax.plot(grid, theory.detection_probability(grid, g_ours), "k--",
+            label=f"ideal at our threshold ({threshold_db:.2f} dB)")
+    ax.plot(en0, [r["pd"] for r in rows], "o-", color="C0", label="pulse_detector (measured)")
+    ax.axhline(0.9, color="0.7", lw=0.8)
+    ax.set_xlabel("pulse E/N0 (dB)")
+    ax.set_ylabel("probability of detection")
+    ax.set_title("gr-gyrocopter pulse_detector, 3 MS/s, 20 tags, +-2 kHz")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--json", action="store_true", help="print one JSON object as the last line")
+    ap.add_argument("--seconds", type=float, default=20.0, help="signal seconds per throughput run")
+    ap.add_argument("--repeats", type=int, default=3, help="runs per throughput figure (median)")
+    ap.add_argument("--fa-minutes", type=float, default=10.0,
+                    help="minutes of noise per tag channel for the false-alarm count (20 channels)")
+    ap.add_argument("--pd-seconds", type=float, default=12.0, help="signal seconds per E/N0 point")
+    ap.add_argument("--out", default="results/bench_detector", help="folder for the plot and JSON")
+    args = ap.parse_args()
+    os.makedirs(args.out, exist_ok=True)
+
+    def progress(msg):
+        print(f"[bench_detector] {msg}", file=sys.stderr, flush=True)
+
+    rng = np.random.default_rng(2026)
+    # throughput buffer: noise plus 20 tags' pulses at 20 dB (realistic work)
+    x, _ = synth.pulse_train(FS, 2 ** 22 / FS, tag_offsets(20),
+                             [synth.amplitude_for_en0(20.0, WIDTH, FS)], rng, drift_hz=1500.0)
+    n_items = int(args.seconds * FS)
+    progress("throughput ...")
+    result = throughput(x, n_items, args.repeats)
+    progress(", ".join(f"{k} {v:.1f}" for k, v in result.items()))
+
+    en0_grid = [10.0, 11.0, 12.0, 13.0, 13.5, 14.0, 14.5, 15.0, 16.0, 17.0, 18.0, 20.0]
+    rows, threshold_db = sensitivity(en0_grid, args.pd_seconds, rng, progress)
+    n_fa, n_long, n_width = false_alarms(args.fa_minutes * 60.0, progress)
+
+    g_ideal = theory.threshold_for_false_alarms(6.0, TOL, WIDTH)
+    by_en0 = {r["en0_db"]: r for r in rows}
+    result.update({
+        "threshold_db": threshold_db,
+        "pd_at_15db": by_en0[15.0]["pd"],
+        "false_alarms_per_tag_per_10min": n_fa / 20.0 / (args.fa_minutes / 10.0),
+        "false_alarm_tag_minutes": 20.0 * args.fa_minutes,
+        "noise_events_rejected_long": n_long,
+        "noise_events_rejected_width": n_width,
+        "en0_db_for_pd90": en0_at_pd(rows, 0.9),
+        "theory_en0_db_for_pd90": theory.en0_db_for_pd(0.9, g_ideal),
+        "theory_en0_db_for_pd90_at_our_threshold": theory.en0_db_for_pd(0.9, 10 ** (threshold_db / 10)),
+        "rssi_rms_error_db_at_20db": by_en0[20.0]["rssi_std_db"],
+        "rssi_bias_db_at_20db": by_en0[20.0]["rssi_bias_db"],
+        "rssi_bound_db_at_20db": float(theory.rssi_std_bound_db(20.0)),
+        "time_rms_error_ms_at_15db": by_en0[15.0]["time_rms_ms"],
+        "curve": rows,
+    })
+    png = os.path.join(args.out, "pd_vs_en0.png")
+    plot(rows, threshold_db, png)
+    with open(os.path.join(args.out, "bench_detector.json"), "w") as f:
+        json.dump(result, f, indent=1)
+    progress(f"wrote {png}")
+    summary = {k: v for k, v in result.items() if k != "curve"}
+    for k, v in summary.items():
+        print(f"{k:42s} {v:.3f}" if isinstance(v, float) else f"{k:42s} {v}")
+    if args.json:
+        print(json.dumps(result))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,110 @@
+id: gyrocopter_mavlink_telemetry
+label: MAVLink Telemetry (pose source)
+category: '[GyroCopter]'
+flags: [python]
+
+parameters:
+- id: connection
+  label: Connection or .tlog
+  dtype: string
+  default: udpin:0.0.0.0:14550
+- id: origin_lat
+  label: Origin latitude (deg, None = local NED)
+  dtype: raw
+  default: None
+- id: origin_lon
+  label: Origin longitude (deg, None = local NED)
+  dtype: raw
+  default: None
+- id: origin_alt
+  label: Origin altitude AMSL (m)
+  dtype: real
+  default: '0.0'
+- id: replay_start_time
+  label: Receiver time zero (UNIX s, SigMF path or None)
+  dtype: raw
+  default: None
+- id: pace
+  label: Replay pace (x real time, 0 = fast)
+  dtype: real
+  default: '1.0'
+- id: position_source
+  label: Position source
+  dtype: enum
+  default: auto
+  options: [auto, global, local]
+  option_labels: [Auto, GLOBAL_POSITION_INT, LOCAL_POSITION_NED]
+- id: link_timeout_s
+  label: Link timeout (s)
+  dtype: real
+  default: '2.0'
+  hide: part
+- id: max_lead_s
+  label: Max lead over clock (s)
+  dtype: real
+  default: '5.0'
+  hide: part
+- id: baud
+  label: Serial baud
+  dtype: int
+  default: '57600'
+  hide: part
+- id: source_system
+  label: Own MAVLink system id
+  dtype: int
+  default: '255'
+  hide: part
+- id: request_rate_hz
+  label: Request stream rate (Hz, 0 = no)
+  dtype: real
+  default: '0.0'
+  hide: part
+- id: finish_when_done
+  label: Finish when replay ends
+  dtype: bool
+  default: 'False'
+  hide: part
+
+inputs:
+- domain: message
+  id: clock
+  optional: true
+
+outputs:
+- domain: message
+  id: pose
+  optional: true
+
+templates:
+  imports: from gnuradio import gyrocopter
+  make: |-
+    gyrocopter.mavlink_telemetry(${connection}, origin_lat=${origin_lat}, origin_lon=${origin_lon},
+        origin_alt=${origin_alt}, replay_start_time=${replay_start_time}, pace=${pace},
+        position_source=${repr(position_source)}, link_timeout_s=${link_timeout_s},
+        max_lead_s=${max_lead_s}, baud=${baud}, source_system=${source_system},
+        request_rate_hz=${request_rate_hz}, finish_when_done=${finish_when_done})
+
+asserts:
+- ${ pace >= 0 }
+- ${ link_timeout_s > 0 }
+- ${ max_lead_s > 0 }
+
+documentation: |-
+  Reads vehicle telemetry from a live MAVLink link (a pymavlink connection string: udpin:/udpout:, tcp:, or a serial device) or replays a MAVLink .tlog, and publishes pose messages (time, x, y, z, yaw, vx, vy, vz, yaw_rate) in the local ENU frame: LOCAL_POSITION_NED is converted NED -> ENU, or GLOBAL_POSITION_INT geodetic -> local about the origin; yaw (rad, clockwise from north) and yaw rate come from ATTITUDE, one pose per ATTITUDE message, with the position extrapolated to its time. Times are on the receiver clock: autopilot time_boot_ms mapped to host time (live), or tlog record time minus the IQ recording's start time (replay), so poses and pulses share one clock. A replay can be paced to real time (or a multiple), and bounded by the clock port to stay within max_lead_s of the sample stream. A lost link, port errors and garbled bytes are reported in the log and survived. docs/simulator.md describes the conversions.
+
+  connection: pymavlink connection string or path of a .tlog file (replay).
+  origin_lat: latitude of the ENU origin in degrees (None: use LOCAL_POSITION_NED, the autopilot's EKF origin).
+  origin_lon: longitude of the ENU origin in degrees (None as above).
+  origin_alt: altitude of the origin in metres above mean sea level (z = AMSL altitude - origin_alt).
+  replay_start_time: receiver time zero as UNIX seconds, or the path of the SigMF recording whose core:datetime is time zero; None: the first tlog record (replay) or 0 = UNIX time (live).
+  pace: replay speed as a multiple of real time (1 = as recorded, 0 = as fast as possible); ignored on a live link.
+  position_source: auto (GLOBAL_POSITION_INT if an origin is given, else LOCAL_POSITION_NED), global or local.
+  link_timeout_s: seconds without any message after which a live link is reported lost.
+  max_lead_s: seconds a replay may run ahead of the latest clock message.
+  baud: serial baud rate (serial connections only).
+  source_system: MAVLink system id this block uses when it sends (stream requests).
+  request_rate_hz: if > 0, ask the autopilot (MAV_CMD_SET_MESSAGE_INTERVAL) for ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT and SYSTEM_TIME at this rate, Hz.
+  finish_when_done: when a replay ends, mark the block done so a headless flowgraph can finish.
+  Ports: clock (in, any message with a time key, e.g. pulses), pose (out).
+
+file_format: 1

@@ -1,0 +1,148 @@
+id: gyrocopter_planner
+label: Planner (task-based, Algorithm 1)
+category: '[GyroCopter]'
+flags: [python]
+
+parameters:
+- id: mode
+  label: Action space
+  dtype: enum
+  default: continuous
+  options: [continuous, discretized]
+  option_labels: [Continuous (velocity, 1 s replan), Discretized (8 headings, Delta T)]
+- id: speed
+  label: Speed (m/s)
+  dtype: real
+  default: '10.0'
+- id: yaw_rate_deg
+  label: Yaw rate (deg/s)
+  dtype: real
+  default: '40.0'
+- id: step_s
+  label: Delta T (s)
+  dtype: real
+  default: '8.0'
+- id: replan_s
+  label: Replan period (s)
+  dtype: real
+  default: '1.0'
+- id: area
+  label: Area (xmin, xmax, ymin, ymax) m
+  dtype: real_vector
+  default: (0.0, 1000.0, 0.0, 1000.0)
+- id: altitude
+  label: Altitude (m, -1 = hold first pose)
+  dtype: real
+  default: '-1.0'
+- id: geofence_margin
+  label: Geofence margin (m)
+  dtype: real
+  default: '50.0'
+- id: max_accel
+  label: Max acceleration (m/s^2)
+  dtype: real
+  default: '4.0'
+  hide: part
+- id: max_climb
+  label: Max climb rate (m/s)
+  dtype: real
+  default: '2.5'
+  hide: part
+- id: search
+  label: Search pattern
+  dtype: enum
+  default: lawnmower
+  options: [lawnmower, expanding_square]
+  option_labels: [Lawnmower, Expanding square]
+- id: search_spacing_m
+  label: Search spacing (m)
+  dtype: real
+  default: '200.0'
+  hide: part
+- id: pose_timeout_s
+  label: Pose timeout (s)
+  dtype: real
+  default: '2.0'
+- id: return_home
+  label: Return to launch
+  dtype: bool
+  default: 'True'
+- id: hold_s
+  label: Hold before return (s)
+  dtype: real
+  default: '5.0'
+  hide: part
+- id: sigma_q
+  label: Tag random walk sigma_Q (m/sqrt(s))
+  dtype: real
+  default: '2.0'
+  hide: part
+- id: n_tags
+  label: Number of tags (0 = every tag heard)
+  dtype: int
+  default: '0'
+- id: output_rate_hz
+  label: Max setpoint rate (Hz)
+  dtype: real
+  default: '10.0'
+  hide: part
+- id: watchdog
+  label: Wall-clock pose watchdog
+  dtype: bool
+  default: 'True'
+  hide: part
+
+inputs:
+- domain: message
+  id: estimates
+  optional: true
+- domain: message
+  id: pose
+  optional: true
+
+outputs:
+- domain: message
+  id: setpoints
+  optional: true
+
+templates:
+  imports: from gnuradio import gyrocopter
+  make: |-
+    gyrocopter.planner(mode=${repr(mode)}, speed=${speed}, yaw_rate_deg=${yaw_rate_deg},
+        step_s=${step_s}, replan_s=${replan_s}, area=${area}, altitude=${altitude},
+        geofence_margin=${geofence_margin}, max_accel=${max_accel}, max_climb=${max_climb},
+        search=${repr(search)}, search_spacing_m=${search_spacing_m},
+        pose_timeout_s=${pose_timeout_s}, return_home=${return_home}, hold_s=${hold_s},
+        sigma_q=${sigma_q}, n_tags=${n_tags}, output_rate_hz=${output_rate_hz},
+        watchdog=${watchdog})
+
+asserts:
+- ${ speed > 0 }
+- ${ step_s > 0 }
+- ${ replan_s > 0 }
+
+documentation: |-
+  Task-based planner of the GyroCopter paper (Algorithm 1): flies toward the nearest tag not yet localized (by the mean of its belief, predicted ahead with the random-walk motion model, eq. bayesian_predict) while the vehicle gyrates at a constant yaw rate whatever the travel direction. Continuous mode commands a velocity of magnitude v toward the predicted mean, replanned every replan_s; discretized mode picks the best of 8 headings 45 deg apart (argmin of eq. planner_reward) and holds it for Delta T. Before any tag is heard it flies a search pattern; it never commands a velocity that would leave the area plus the geofence margin, holds altitude, limits speed and acceleration; once all tags are localized it hovers, then returns to launch; without a fresh pose it commands hold (zero velocity, zero yaw rate). Each pose message yields a setpoint (time, vx, vy, vz in ENU m/s, yaw_rate in rad/s, mode, target_tag); the pose time is the planner's clock. Malformed messages are dropped with a warning. See docs/planner.md.
+
+  mode: continuous or discretized action space.
+  speed: cruise and maximum horizontal speed v, m/s.
+  yaw_rate_deg: constant gyration rate, deg/s, positive clockwise (paper 40).
+  step_s: Delta T, duration of a discretized action, s (paper 8).
+  replan_s: replanning period of the continuous planner and the search, s (paper 1).
+  area: search area (xmin, xmax, ymin, ymax), metres ENU.
+  altitude: altitude to hold, metres ENU z; -1 holds the first pose's altitude.
+  geofence_margin: metres the vehicle may go beyond the area.
+  max_accel: limit on the change of commanded horizontal velocity, m/s^2.
+  max_climb: limit on the altitude-hold climb rate, m/s.
+  search: lawnmower (parallel lanes) or expanding_square (square spiral from the start).
+  search_spacing_m: lane spacing / leg unit of the search pattern, metres.
+  pose_timeout_s: hold when the pose is older than this, seconds (also wall-clock silence with the watchdog).
+  return_home: after all tags are localized and hold_s has passed, return to the first pose.
+  hold_s: hover time after the last tag is localized, seconds.
+  sigma_q: tag random-walk standard deviation, metres per sqrt(second), for the prediction.
+  n_tags: number of tags to localize (0: every tag heard).
+  output_rate_hz: at most this many setpoints per second of pose time, Hz.
+  watchdog: publish hold setpoints when no pose arrives for pose_timeout_s of wall-clock time.
+  Ports: estimates (in), pose (in), setpoints (out).
+
+file_format: 1

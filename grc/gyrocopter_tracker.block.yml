@@ -1,0 +1,134 @@
+id: gyrocopter_tracker
+label: Tracker (per-tag particle filters)
+category: '[GyroCopter]'
+flags: [python]
+
+parameters:
+- id: model
+  label: Model
+  dtype: enum
+  default: pseudo_bearing
+  options: [pseudo_bearing, pseudo_bearing_rolling, pseudo_bearing_disjoint, pseudo_bearing_offset,
+            rssi, bearing, dual_antenna]
+  option_labels: [Pseudo-bearing (default), Pseudo-bearing rolling (paper), Pseudo-bearing disjoint,
+                  Pseudo-bearing offset filter, RSSI-only, Rotation-for-bearing, Dual antenna]
+- id: n_particles
+  label: Particles per tag
+  dtype: int
+  default: '10000'
+- id: area
+  label: Area (xmin, xmax, ymin, ymax) m
+  dtype: real_vector
+  default: (0.0, 1000.0, 0.0, 1000.0)
+- id: sigma_db
+  label: RSSI noise sigma (dB)
+  dtype: real
+  default: '2.0'
+- id: sigma_q
+  label: Random walk sigma_Q (m/sqrt(s))
+  dtype: real
+  default: '2.0'
+- id: pattern
+  label: Antenna pattern
+  dtype: string
+  default: default
+- id: localized_det
+  label: Localized det threshold (m^4)
+  dtype: real
+  default: '2e4'
+- id: seed
+  label: Seed (-1 random)
+  dtype: int
+  default: '-1'
+- id: m
+  label: Window length m (pulses)
+  dtype: int
+  default: '4'
+- id: max_gap
+  label: Max gap (s)
+  dtype: real
+  default: '2.5'
+- id: offset_drift_db
+  label: Offset drift (dB/sqrt(s))
+  dtype: real
+  default: '1.3'
+  hide: part
+- id: rssi_power_dbm
+  label: RSSI model P at 1 m (dB)
+  dtype: real
+  default: '10.0'
+  hide: part
+- id: rssi_pathloss_n
+  label: RSSI model path-loss n
+  dtype: real
+  default: '2.0'
+  hide: part
+- id: tag_z
+  label: Tag height (m)
+  dtype: real
+  default: '0.0'
+  hide: part
+- id: omni_gain_db
+  label: Omni gain (dB)
+  dtype: real
+  default: '0.0'
+  hide: part
+- id: n_tags
+  label: Number of tags (0 any)
+  dtype: int
+  default: '0'
+  hide: part
+
+inputs:
+- domain: message
+  id: windows
+  optional: true
+- domain: message
+  id: pulses
+  optional: true
+- domain: message
+  id: command
+  optional: true
+
+outputs:
+- domain: message
+  id: estimates
+  optional: true
+
+templates:
+  imports: from gnuradio import gyrocopter
+  make: |-
+    gyrocopter.tracker(model=${repr(model)}, n_particles=${n_particles}, area=${area},
+        sigma_db=${sigma_db}, sigma_q=${sigma_q}, pattern=${pattern},
+        localized_det=${localized_det}, seed=${seed}, m=${m}, max_gap=${max_gap},
+        offset_drift_db=${offset_drift_db}, rssi_power_dbm=${rssi_power_dbm},
+        rssi_pathloss_n=${rssi_pathloss_n}, tag_z=${tag_z}, omni_gain_db=${omni_gain_db},
+        n_tags=${n_tags})
+
+asserts:
+- ${ n_particles >= 2 }
+- ${ sigma_db > 0 }
+- ${ m >= 2 }
+
+documentation: |-
+  One particle filter per tag turns differenced-RSSI windows (or pulses) into a position belief and publishes the tag's estimate (tag, time, x, y, cov [xx, xy, yx, yy], det_cov, localized, n_eff, n_updates) after each update; a tag is localized once det(cov_xy) falls below the threshold (GyroCopter paper, "Object State Estimation"). Models: pseudo_bearing (the project default, every pulse used once through a per-particle filter over the unknown RSSI offset; docs/tracker.md has the measured comparison), pseudo_bearing_rolling (the paper's rolling window as written), pseudo_bearing_disjoint (non-overlapping windows), rssi (log-distance with given P and n), bearing (bearing measurements {tag, time, x, y, bearing_rad, sigma_rad} on the pulses port), dual_antenna (pulses with rssi_omni_db). Malformed messages are dropped with a warning and leave every filter unchanged. The command port takes {cmd: "reset" | "forget", tag: N} (tag -1: every tag).
+
+  model: measurement model (above).
+  n_particles: particles per tag.
+  area: search area (xmin, xmax, ymin, ymax) in metres ENU; the initial particles are uniform over it.
+  sigma_db: standard deviation of the RSSI noise of one pulse, dB.
+  sigma_q: random-walk standard deviation of a tag, metres per sqrt(second) (the paper's 2 m per 1 s step).
+  pattern: antenna gain table: default (bundled H antenna, AdelaideAuto-IDLab/ConservationBots, MIT, (c) 2023 Fei Chen), a bundled name, omni, cardioid or a CSV path.
+  localized_det: det(cov_xy) threshold in m^4 (paper: 2e4).
+  seed: random seed (-1: random); tag k uses default_rng([seed, k]).
+  m: pulses per window for the pseudo-bearing models.
+  max_gap: seconds; a longer gap restarts a tag's window / offset.
+  offset_drift_db: random-walk drift of the unknown RSSI offset, dB per sqrt(second) (pseudo_bearing, pseudo_bearing_offset).
+  rssi_power_dbm: rssi model's received power at 1 m, dB (the detector's rssi_db scale).
+  rssi_pathloss_n: rssi model's path-loss exponent.
+  tag_z: tag height in metres used in distances (estimation is 2-D).
+  omni_gain_db: dual_antenna model's omni antenna gain, dB.
+  n_tags: number of tags; tag indices outside [0, n_tags) are rejected as unknown (0: any index >= 0).
+  Ports: windows (in), pulses (in), command (in), estimates (out).
+
+file_format: 1

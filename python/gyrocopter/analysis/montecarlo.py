@@ -1,0 +1,394 @@
+"""Monte Carlo harness: the paper's method comparison, the mobility sweep and
+the rotation-speed study, run through the project's own closed-loop mission
+engine (sim/closed_loop.run_mission: pulse-level simulator, tracker,
+planner), on a local process pool or a Dask distributed cluster.
+
+Pairing and seeds. A run is identified by (set, run): ``truth_seed = seed +
+set`` fixes the ground-truth tag tracks and random start positions (the
+paper's "30 sets of ground truth paths with randomized initial locations"),
+``run_seed = seed + 1000 * set + run`` the measurement noise, particles and
+bearing noise (the paper's "35 Monte Carlo runs for each ground path").
+Every method gets the same (truth_seed, run_seed) pairs, so differences
+between methods are paired differences on the same ground truth and noise
+streams. A task's result depends only on the task, so the same tasks give
+bit-identical numbers serially, on a process pool or on Dask.
+
+Tasks are plain dicts (picklable, JSON-able) and ``run_task`` is a
+top-level function, so any executor can run them; identical tasks needed by
+more than one study (the sigma_Q = 2 m point of the mobility sweep is the
+main table's) are run once.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+# bench method -> (closed_loop method, planner_mode)
+METHODS = {
+    "gyrocopter_continuous": ("pseudo_bearing", "continuous"),
+    "gyrocopter_discretized": ("pseudo_bearing", "discretized"),
+    "gyrocopter_paper_rolling": ("pseudo_bearing_rolling", "continuous"),
+    "rssi_ideal": ("rssi", "continuous"),
+    "rssi_wrong_model": ("rssi_wrong_model", "continuous"),
+    "dual_antenna": ("dual_antenna", "continuous"),
+    "rotation_for_bearing": ("bearing", "continuous"),
+}
+MOBILITY_METHODS_DEFAULT = ("gyrocopter_continuous", "dual_antenna", "rotation_for_bearing",
+                            "rssi_ideal")
+NEES_95_2DOF = 5.991            # chi-square(2) 95% point: consistent estimates fall below it
+
+
+@dataclass
+class BenchConfig:
+    """Everything a bench run depends on (written into its report)."""
+    scenario: str = "default"                 # bundled name or YAML path
+    methods: tuple = tuple(METHODS)
+    sets: int = 5                             # ground-truth track sets
+    runs: int = 6                             # Monte Carlo runs per set
+    seed: int = 0
+    max_time_s: float = 1200.0
+    random_start: bool = True                 # tags start at random places per set
+    mobility_sigma_q: tuple = (0.0, 2.0, 4.0, 8.0)
+    mobility_methods: tuple = MOBILITY_METHODS_DEFAULT
+    sweep_sets: int = 3                       # sizes of the mobility and rotation sweeps
+    sweep_runs: int = 3
+    rotation_speeds: tuple = (10.0, 20.0, 40.0, 75.0, 120.0)
+    rotation_method: str = "gyrocopter_continuous"
+    rotation_scenario: str = ""               # "" -> scenario
+    control_dt_s: float = 0.1
+
+    def validate(self):
+        unknown = [m for m in tuple(self.methods) + tuple(self.mobility_methods)
+                   + (self.rotation_method,) if m not in METHODS]
+        if unknown:
+            raise ValueError(f"methods: unknown {unknown}; choose from {list(METHODS)}")
+        for name in ("sets", "runs", "sweep_sets", "sweep_runs"):
+            v = getattr(self, name)
+            if int(v) != v or v < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
+        if not self.max_time_s > 0:
+            raise ValueError(f"max_time_s must be > 0, got {self.max_time_s}")
+        if any(s < 0 for s in self.mobility_sigma_q):
+            raise ValueError(f"mobility_sigma_q values must be >= 0, got {self.mobility_sigma_q}")
+        if any(not math.isfinite(s) for s in self.rotation_speeds):
+            raise ValueError(f"rotation_speeds must be finite, got {self.rotation_speeds}")
+        return self
+
+    def to_dict(self):
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
+
+
+# --- tasks ------------------------------------------------------------------
+
+def make_task(config, method, set_index, run_index, sigma_q_m=None, yaw_rate_deg=None,
+              scenario=None):
+    """One mission to run, as a plain dict (see the module docstring for seeds)."""
+    engine_method, planner_mode = METHODS[method]
+    return {
+        "method": method, "engine_method": engine_method, "planner_mode": planner_mode,
+        "scenario": scenario or config.scenario,
+        "set": int(set_index), "run": int(run_index),
+        "truth_seed": int(config.seed + set_index),
+        "seed": int(config.seed + 1000 * set_index + run_index),
+        "sigma_q_m": None if sigma_q_m is None else float(sigma_q_m),
+        "yaw_rate_deg": None if yaw_rate_deg is None else float(yaw_rate_deg),
+        "max_time_s": float(config.max_time_s), "random_start": bool(config.random_start),
+        "control_dt_s": float(config.control_dt_s),
+    }
+
+
+def task_key(task):
+    """Identity of a task (two studies needing the same mission share it)."""
+    return tuple(sorted(task.items()))
+
+
+@dataclass
+class TaskPlan:
+    """The unique tasks of a bench and which study cells use each."""
+    tasks: list = field(default_factory=list)
+    table: dict = field(default_factory=dict)      # method -> [task index]
+    mobility: dict = field(default_factory=dict)   # (sigma_q, method) -> [task index]
+    rotation: dict = field(default_factory=dict)   # speed -> [task index]
+
+    def _add(self, task, index):
+        key = task_key(task)
+        if key not in index:
+            index[key] = len(self.tasks)
+            self.tasks.append(task)
+        return index[key]
+
+
+def plan_tasks(config, scenario_defaults=None):
+    """All tasks of the three studies, deduplicated.
+
+    ``scenario_defaults``: (sigma_q_m, yaw_rate_deg) of the scenario, so a
+    sweep point equal to the scenario's own setting reuses the main table's
+    missions instead of running them again.
+    """
+    config.validate()
+    plan, index = TaskPlan(), {}
+    default_sigma, default_yaw = scenario_defaults or (None, None)
+
+    def norm_sigma(s):
+        return None if default_sigma is not None and float(s) == float(default_sigma) else s
+
+    def norm_yaw(y):
+        return None if default_yaw is not None and float(y) == float(default_yaw) else y
+
+    for method in config.methods:
+        plan.table[method] = [plan._add(make_task(config, method, s, r), index)
+                              for s in range(config.sets) for r in range(config.runs)]
+    for sigma in config.mobility_sigma_q:
+        for method in config.mobility_methods:
+            plan.mobility[(float(sigma), method)] = [
+                plan._add(make_task(config, method, s, r, sigma_q_m=norm_sigma(sigma)), index)
+                for s in range(config.sweep_sets) for r in range(config.sweep_runs)]
+    rot_scenario = config.rotation_scenario or config.scenario
+    for speed in config.rotation_speeds:
+        yaw = norm_yaw(speed) if rot_scenario == config.scenario else speed
+        plan.rotation[float(speed)] = [
+            plan._add(make_task(config, config.rotation_method, s, r, yaw_rate_deg=yaw,
+                                scenario=rot_scenario), index)
+            for s in range(config.sweep_sets) for r in range(config.sweep_runs)]
+    return plan
+
+
+# --- running one task ----------------------------------------------------------
+
+_SCENARIOS = {}
+
+
+def load_bench_scenario(spec):
+    """Scenario by bundled name / path ('default' -> default_scenario()), cached
+    per process."""
+    from ..sim.scenario import default_scenario, load_scenario
+    if spec not in _SCENARIOS:
+        _SCENARIOS[spec] = default_scenario() if spec in (None, "", "default") \
+            else load_scenario(spec)
+    return _SCENARIOS[spec]
+
+
+def scenario_defaults(spec):
+    """(tag sigma_Q, yaw rate) of a scenario: the settings sweep points reuse."""
+    sc = load_bench_scenario(spec)
+    sigmas = {t.sigma_q_m for t in sc.tags}
+    return (sigmas.pop() if len(sigmas) == 1 else None, sc.vehicle.yaw_rate_deg_s)
+
+
+def with_mobility(scenario, sigma_q_m):
+    """A copy of the scenario whose tags random-walk with sigma_Q and whose
+    estimator is told the same sigma_Q (the paper's filter knows the motion
+    model)."""
+    import copy
+    sc = copy.deepcopy(scenario)
+    for tag in sc.tags:
+        tag.sigma_q_m = float(sigma_q_m)
+    sc.estimator.sigma_q_m = float(sigma_q_m)
+    return sc
+
+
+def summarize_mission(result):
+    """The numbers the bench needs from a MissionResult dict (no paths)."""
+    tags = result["tags"]
+    return {
+        "all_localized": bool(result["all_localized"]),
+        "time_all_localized_s": result["time_all_localized_s"],
+        "mission_time_s": result["mission_time_s"],
+        "tags_localized": int(result["tags_localized"]),
+        "n_tags": len(tags),
+        "errors_m": [t["error_m"] for t in tags if t["localized"]],
+        "nees": [t["nees"] for t in tags if t["localized"] and t["nees"] is not None],
+        "detection_rates": [t["detection_rate"] for t in tags],
+        "times_to_localize_s": [t["time_to_localize_s"] for t in tags],
+        "wall_time_s": result["wall_time_s"],
+    }
+
+
+def run_task(task):
+    """Run one bench task with the closed-loop engine; returns the task and
+    its summary. Top-level so process pools and Dask can pickle it."""
+    from ..sim.closed_loop import run_mission
+    scenario = load_bench_scenario(task["scenario"])
+    if task["sigma_q_m"] is not None:
+        scenario = with_mobility(scenario, task["sigma_q_m"])
+    result = run_mission(scenario, method=task["engine_method"],
+                         planner_mode=task["planner_mode"], seed=task["seed"],
+                         truth_seed=task["truth_seed"], max_time_s=task["max_time_s"],
+                         yaw_rate_deg=task["yaw_rate_deg"], random_start=task["random_start"],
+                         control_dt_s=task["control_dt_s"])
+    return {"task": task, "result": summarize_mission(result.to_dict())}
+
+
+# --- executors -------------------------------------------------------------
+
+def execute(tasks, task_fn=run_task, workers=1, scheduler=None, progress=None):
+    """Run every task; results in task order.
+
+    ``workers`` > 1: a local process pool; ``scheduler``: the address of a
+    Dask distributed scheduler (tcp://host:port) or a distributed.Client;
+    otherwise serially in this process. ``progress(n)`` is called as tasks
+    finish.
+    """
+    if scheduler is not None:
+        return _execute_dask(tasks, task_fn, scheduler, progress)
+    if workers is None or workers <= 1:
+        out = []
+        for t in tasks:
+            out.append(task_fn(t))
+            if progress:
+                progress(1)
+        return out
+    return _execute_pool(tasks, task_fn, int(workers), progress)
+
+
+def _execute_pool(tasks, task_fn, workers, progress):
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    out = [None] * len(tasks)
+    # fork is cheap and inherits the imported modules; the engine is pure
+    # numpy, so no threads are live in the parent at this point.
+    ctx = mp.get_context("fork")
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        futures = {pool.submit(task_fn, t): i for i, t in enumerate(tasks)}
+        try:
+            for fut in as_completed(futures):
+                out[futures[fut]] = fut.result()
+                if progress:
+                    progress(1)
+        except BaseException:
+            for f in futures:
+                f.cancel()
+            raise
+    return out
+
+
+def _execute_dask(tasks, task_fn, scheduler, progress):
+    from distributed import Client, as_completed
+    own = not isinstance(scheduler, Client)
+    client = Client(scheduler, set_as_default=False) if own else scheduler
+    try:
+        # pure=False: two equal dicts are still two submissions we track
+        futures = client.map(task_fn, tasks, pure=False)
+        index = {f.key: i for i, f in enumerate(futures)}
+        out = [None] * len(tasks)
+        for fut in as_completed(futures, loop=client.loop):   # not the default client
+            out[index[fut.key]] = fut.result()
+            if progress:
+                progress(1)
+            fut.release()
+        return out
+    finally:
+        if own:
+            client.close()
+
+
+# --- aggregation -------------------------------------------------------------
+
+def _mean_sd(values):
+    v = np.asarray([x for x in values if x is not None and math.isfinite(x)], float)
+    if v.size == 0:
+        return None, None
+    return float(v.mean()), float(v.std(ddof=1)) if v.size > 1 else 0.0
+
+
+def aggregate(results):
+    """Per-method statistics of a list of task summaries (one method's runs).
+
+    time: time to localize all tags, over the runs that localized all
+    (completion_rate says how many); error: every localized tag's error at
+    its moment of localization, pooled over runs; nees: mean NEES of those
+    estimates (2 degrees of freedom: 2 if consistent); detection_rate: mean
+    fraction of pulses detected per tag.
+    """
+    res = [r["result"] for r in results]
+    n = len(res)
+    times = [r["time_all_localized_s"] for r in res if r["all_localized"]]
+    censored = [r["time_all_localized_s"] if r["all_localized"] else r["mission_time_s"]
+                for r in res]
+    errors = [e for r in res for e in r["errors_m"] if e is not None]
+    nees = [x for r in res for x in r["nees"] if x is not None and math.isfinite(x)]
+    det = [d for r in res for d in r["detection_rates"]]
+    tm, ts = _mean_sd(times)
+    em, es = _mean_sd(errors)
+    tags_total = sum(r["n_tags"] for r in res)
+    return {
+        "runs": n,
+        "time_mean_s": tm, "time_sd_s": ts,
+        "error_mean_m": em, "error_sd_m": es,
+        "completion_rate": (len(times) / n) if n else None,
+        "nees_mean": float(np.mean(nees)) if nees else None,
+        "nees_median": float(np.median(nees)) if nees else None,
+        "nees_within_95": float(np.mean(np.asarray(nees) < NEES_95_2DOF)) if nees else None,
+        "detection_rate": float(np.mean(det)) if det else None,
+        "tags_localized_rate": (sum(r["tags_localized"] for r in res) / tags_total)
+        if tags_total else None,
+        "time_censored_mean_s": _mean_sd(censored)[0],
+        "wall_mean_s": _mean_sd([r["wall_time_s"] for r in res])[0],
+    }
+
+
+def targets(methods):
+    """The issue's targets, measured on this run's method statistics."""
+    def get(name, key):
+        return (methods.get(name) or {}).get(key)
+    out = {}
+    gc_t, rb_t, da_t = (get("gyrocopter_continuous", "time_mean_s"),
+                        get("rotation_for_bearing", "time_mean_s"),
+                        get("dual_antenna", "time_mean_s"))
+    gc_e, da_e = get("gyrocopter_continuous", "error_mean_m"), get("dual_antenna", "error_mean_m")
+    if gc_t is not None and rb_t:
+        r = gc_t / rb_t
+        out["time_ratio_vs_rotation_for_bearing"] = {"value": r, "target": "<= 0.45",
+                                                     "met": r <= 0.45}
+    if gc_t is not None and da_t:
+        r = gc_t / da_t - 1.0
+        out["time_vs_dual_antenna"] = {"value": r, "target": "within +-5% (or faster)",
+                                       "met": r <= 0.05}
+    if gc_e is not None and da_e is not None:
+        d = gc_e - da_e
+        out["error_minus_dual_antenna_m"] = {"value": d, "target": "<= 3 m", "met": d <= 3.0}
+    if gc_t is not None and gc_e is not None:
+        out["better_than_paper_row"] = {"value": [gc_t, gc_e], "target": "< 297 s and < 16.0 m",
+                                        "met": gc_t < 297.0 and gc_e < 16.0}
+    return out
+
+
+def _scheduler_address(scheduler):
+    if scheduler is None or isinstance(scheduler, str):
+        return scheduler
+    return getattr(getattr(scheduler, "scheduler", None), "address", str(scheduler))
+
+
+def run_bench(config, task_fn=run_task, workers=1, scheduler=None, progress=None,
+              on_plan=None):
+    """Plan, execute and aggregate a bench. Returns (summary dict, task results)."""
+    config.validate()
+    defaults = scenario_defaults(config.scenario) if task_fn is run_task else None
+    plan = plan_tasks(config, defaults)
+    if on_plan:
+        on_plan(plan)
+    t0 = time.time()
+    results = execute(plan.tasks, task_fn, workers=workers, scheduler=scheduler,
+                      progress=progress)
+    wall = time.time() - t0
+    methods = {m: aggregate([results[i] for i in idx]) for m, idx in plan.table.items()}
+    mobility = [{"sigma_q_m": s, "method": m, **aggregate([results[i] for i in idx])}
+                for (s, m), idx in plan.mobility.items()]
+    rotation = [{"yaw_rate_deg_s": s, "method": config.rotation_method,
+                 **aggregate([results[i] for i in idx])} for s, idx in plan.rotation.items()]
+    runs_per_method = config.sets * config.runs
+    summary = {
+        "runs_per_method": runs_per_method,
+        "wall_s": wall,
+        "methods": methods,
+        "targets": targets(methods),
+        "mobility": mobility,
+        "rotation": rotation,
+        "n_tasks": len(plan.tasks),
+        "config": config.to_dict(),
+        "executor": {"workers": workers, "scheduler": _scheduler_address(scheduler)},
+    }
+    return summary, results

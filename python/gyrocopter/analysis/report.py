@@ -1,0 +1,427 @@
+"""Reports of the analyses: Markdown tables, CSV files and PNG plots.
+
+Plots use matplotlib's Agg backend (no display needed). Nothing here
+overwrites a file silently: writers go through ``prepare_output_dir``, which
+refuses a non-empty folder unless ``force`` is given.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+
+import numpy as np
+
+# The paper's results (DESIGN.md and the paper's tables) printed beside ours.
+PAPER_SIM_TABLE = {
+    # method name in the bench: (time mean, time sd, error mean, error sd)
+    "rssi_ideal": (222.0, 48.0, 13.5, 8.1),
+    "gyrocopter_continuous": (297.0, 54.0, 16.0, 11.8),
+    "dual_antenna": (304.0, 54.0, 12.8, 9.0),
+    "rotation_for_bearing": (695.0, 114.0, 52.3, 37.0),
+}
+PAPER_ROTATION_TABLE = {40.0: (248.0, 17.0, 10.2, 6.8), 75.0: (238.0, 11.0, 11.3, 7.5)}
+PAPER_CRLB = {"optimum_deg_per_sample": 75.0, "dual_crossing_deg_per_sample": 20.0}
+
+
+def prepare_output_dir(path, force=False):
+    """Create `path`; refuse a folder that already holds files unless force."""
+    if os.path.exists(path) and not os.path.isdir(path):
+        raise ValueError(f"output folder {path} is an existing file")
+    if os.path.isdir(path) and os.listdir(path) and not force:
+        raise ValueError(f"output folder {path} is not empty; pass --force to "
+                         "overwrite or choose another --out")
+    os.makedirs(path, exist_ok=True)
+    return path
+
+
+def json_safe(obj):
+    """Replace inf/nan by None (JSON has no infinity) and numpy scalars by floats."""
+    if isinstance(obj, dict):
+        return {str(k): json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return json_safe(obj.tolist())
+    if isinstance(obj, (np.floating, float)):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    return obj
+
+
+def write_json(path, obj):
+    with open(path, "w") as f:
+        json.dump(json_safe(obj), f, indent=1)
+    return path
+
+
+def write_csv(path, header, rows):
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(header)
+        for r in rows:
+            w.writerow(["" if (isinstance(v, float) and not math.isfinite(v)) or v is None
+                        else v for v in r])
+    return path
+
+
+def markdown_table(header, rows):
+    """A GitHub-flavoured Markdown table."""
+    def cell(v):
+        return "" if v is None else str(v)
+    lines = ["| " + " | ".join(header) + " |",
+             "| " + " | ".join("---" for _ in header) + " |"]
+    lines += ["| " + " | ".join(cell(v) for v in r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def parse_markdown_table(text):
+    """Rows (dicts by header) of the first Markdown table in `text`."""
+    lines = [ln.strip() for ln in text.splitlines()]
+    start = next(i for i, ln in enumerate(lines) if ln.startswith("|"))
+    header = [c.strip() for c in lines[start].strip("|").split("|")]
+    rows = []
+    for ln in lines[start + 2:]:
+        if not ln.startswith("|"):
+            break
+        cells = [c.strip() for c in ln.strip("|").split("|")]
+        if len(cells) != len(header):
+            raise ValueError(f"malformed Markdown table row: {ln}")
+        rows.append(dict(zip(header, cells)))
+    return rows
+
+
+def mean_sd(mean, sd, digits=1):
+    if mean is None or not np.isfinite(mean):
+        return "-"
+    if sd is None or not np.isfinite(sd):
+        return f"{mean:.{digits}f}"
+    return f"{mean:.{digits}f} +- {sd:.{digits}f}"
+
+
+def _quiet_plot(fn):
+    """Cells without data are NaN; matplotlib warns about all-NaN series,
+    which is expected here (e.g. a method that never completed)."""
+    import functools
+    import warnings
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            warnings.simplefilter("ignore", RuntimeWarning)
+            return fn(*args, **kwargs)
+    return wrapper
+
+
+def _pyplot():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+# --- CRLB ----------------------------------------------------------------
+
+@_quiet_plot
+def plot_crlb_steady(study, path):
+    """Steady-state det(CRLB) against rotation per sample, with the
+    dual-antenna level (paper Fig. CRLB_result (b))."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    deg, val = np.array(study["curve"], dtype=float).T
+    ax.semilogy(deg, val, label=f"GyroCopter, {study['setup']['differencing']} differencing")
+    for key in ("curve_exact", "curve_paper"):
+        if key in study:
+            d2, v2 = np.array(study[key], dtype=float).T
+            ax.semilogy(d2, v2, ":", label=f"GyroCopter, {key[6:]} differencing")
+    ax.axhline(study["dual_det_crlb"], color="k", ls="--", label="dual antenna (PAOA)")
+    ax.axvline(study["optimum_deg_per_sample"], color="g", lw=0.8,
+               label=f"optimum {study['optimum_deg_per_sample']:.1f} deg/sample")
+    if study.get("dual_crossing_deg_per_sample") is not None:
+        ax.axvline(study["dual_crossing_deg_per_sample"], color="r", lw=0.8,
+                   label=f"beats dual above {study['dual_crossing_deg_per_sample']:.1f} deg")
+    ax.set_xlabel("rotation per sample (deg)")
+    ax.set_ylabel(f"det(CRLB) after {study['n_steady_samples']} samples (m^4)")
+    ax.set_xlim(0, 360)
+    ax.set_title(f"CRLB vs rotation, {os.path.basename(study['pattern'])}, null {study['null_handling']['mode']}"
+                 f" at -{study['null_handling']['floor_db_below_peak']:g} dB")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+@_quiet_plot
+def plot_crlb_time(study, path):
+    """det(CRLB) over time for the chosen rotation speeds (paper Fig.
+    CRLB_result (a))."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    dt = study["setup"]["sample_period_s"]
+    for speed, values in study["time_curves"].items():
+        v = np.array([np.inf if x is None else x for x in values], dtype=float)
+        t = np.arange(v.size) * dt
+        finite = np.isfinite(v)
+        label = f"{float(speed):g} deg/s"
+        if not finite.any():
+            label += " (no finite bound)"
+        ax.semilogy(t[finite], v[finite], label=label)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("det(CRLB) (m^4)")
+    ax.set_title(f"CRLB over time, {os.path.basename(study['pattern'])}")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def crlb_markdown(study):
+    """Summary of a CRLB study with the paper's figures beside it."""
+    nh = study["null_handling"]
+    cross = study["dual_crossing_deg_per_sample"]
+    rows = [
+        ["optimum rotation (deg per sample)", f"{study['optimum_deg_per_sample']:.1f}",
+         f"{PAPER_CRLB['optimum_deg_per_sample']:g}"],
+        ["gyration beats dual antenna above (deg per sample)",
+         "never" if cross is None else f"{cross:.1f}",
+         f"{PAPER_CRLB['dual_crossing_deg_per_sample']:g}"],
+        ["det(CRLB) at the optimum (m^4)", f"{study['optimum_det_crlb']:.3g}", ""],
+        ["det(CRLB) dual antenna (m^4)", f"{study['dual_det_crlb']:.3g}", ""],
+    ]
+    text = [f"# CRLB rotation-speed study: {study['pattern']}", "",
+            markdown_table(["quantity", "this run", "paper"], rows), "",
+            f"Null handling: {nh['mode']}, floor {nh['floor_db_below_peak']:g} dB below "
+            f"the peak; the pattern's deepest null is {nh['pattern_min_db_below_peak']:.1f} dB "
+            f"below the peak and {100 * nh['fraction_of_bearings_below_floor']:.1f}% of "
+            "bearings are below the floor.", "",
+            "Setup: " + ", ".join(f"{k} = {v}" for k, v in study["setup"].items()), ""]
+    return "\n".join(text)
+
+
+def write_crlb_report(study, out_dir, plots=True):
+    """crlb.json, crlb_curve.csv, crlb_time.csv, crlb.md and the PNG plots."""
+    files = {"json": write_json(os.path.join(out_dir, "crlb.json"), study)}
+    other = "curve_exact" if "curve_exact" in study else "curve_paper"
+    rows = [[d, c, o] for (d, c), (_, o) in zip(study["curve"], study[other])]
+    files["curve_csv"] = write_csv(os.path.join(out_dir, "crlb_curve.csv"),
+                                   ["deg_per_sample", "det_crlb", "det_crlb_" + other[6:]], rows)
+    speeds = list(study["time_curves"])
+    n = len(study["time_curves"][speeds[0]]) if speeds else 0
+    dt = study["setup"]["sample_period_s"]
+    trows = [[i * dt] + [study["time_curves"][s][i] for s in speeds] for i in range(n)]
+    files["time_csv"] = write_csv(os.path.join(out_dir, "crlb_time.csv"),
+                                  ["time_s"] + [f"det_crlb_{float(s):g}deg_s" for s in speeds], trows)
+    md = os.path.join(out_dir, "crlb.md")
+    with open(md, "w") as f:
+        f.write(crlb_markdown(study))
+    files["markdown"] = md
+    if plots:
+        files["steady_png"] = plot_crlb_steady(study, os.path.join(out_dir, "crlb_steady.png"))
+        files["time_png"] = plot_crlb_time(study, os.path.join(out_dir, "crlb_time.png"))
+    return files
+
+
+# --- Monte Carlo bench -------------------------------------------------------
+
+TABLE_HEADER = ["method", "runs", "time (s)", "error (m)", "completion", "NEES mean",
+                "NEES < 5.99", "detection", "paper time (s)", "paper error (m)"]
+
+
+def _pct(v):
+    return "-" if v is None else f"{100.0 * v:.0f}%"
+
+
+def _num(v, fmt="{:.2f}"):
+    return "-" if v is None else fmt.format(v)
+
+
+def bench_table_rows(summary):
+    rows = []
+    for name, s in summary["methods"].items():
+        paper = PAPER_SIM_TABLE.get(name)
+        rows.append([name, s["runs"], mean_sd(s["time_mean_s"], s["time_sd_s"], 0),
+                     mean_sd(s["error_mean_m"], s["error_sd_m"], 1), _pct(s["completion_rate"]),
+                     _num(s["nees_mean"]), _pct(s["nees_within_95"]), _pct(s["detection_rate"]),
+                     "" if paper is None else mean_sd(paper[0], paper[1], 0),
+                     "" if paper is None else mean_sd(paper[2], paper[3], 1)])
+    return rows
+
+
+def bench_markdown(summary):
+    cfg = summary["config"]
+    lines = ["# Monte Carlo bench", "",
+             f"{cfg['sets']} ground-truth sets x {cfg['runs']} runs per method "
+             f"(paired seeds, base seed {cfg['seed']}), scenario `{cfg['scenario']}`, "
+             f"max {cfg['max_time_s']:g} s per mission; {summary['n_tasks']} missions in "
+             f"{summary['wall_s']:.0f} s wall.", "",
+             "## Methods (paper table: time to localize all tags, error at localization)", "",
+             markdown_table(TABLE_HEADER, bench_table_rows(summary)), "",
+             "Time: mean +- sd over the runs that localized every tag (completion); "
+             "error: every localized tag, pooled. NEES: 2 degrees of freedom, 2 when the "
+             "covariance is consistent; `NEES < 5.99` the fraction inside the 95% bound.", ""]
+    if summary.get("targets"):
+        lines += ["## Targets (issue 7)", "",
+                  markdown_table(["target", "measured", "wanted", "met"],
+                                 [[k, json.dumps(json_safe(v["value"])), v["target"],
+                                   "yes" if v["met"] else "no"]
+                                  for k, v in summary["targets"].items()]), ""]
+    if summary.get("mobility"):
+        lines += ["## Mobility sweep (sigma_Q per second)", "",
+                  markdown_table(["sigma_Q (m)", "method", "runs", "time (s)", "error (m)",
+                                  "completion"],
+                                 [[f"{r['sigma_q_m']:g}", r["method"], r["runs"],
+                                   mean_sd(r["time_mean_s"], r["time_sd_s"], 0),
+                                   mean_sd(r["error_mean_m"], r["error_sd_m"], 1),
+                                   _pct(r["completion_rate"])] for r in summary["mobility"]]), ""]
+    if summary.get("rotation"):
+        rows = []
+        for r in summary["rotation"]:
+            paper = PAPER_ROTATION_TABLE.get(float(r["yaw_rate_deg_s"]))
+            rows.append([f"{r['yaw_rate_deg_s']:g}", r["runs"],
+                         mean_sd(r["time_mean_s"], r["time_sd_s"], 0),
+                         mean_sd(r["error_mean_m"], r["error_sd_m"], 1),
+                         _pct(r["completion_rate"]),
+                         "" if paper is None else mean_sd(paper[0], paper[1], 0),
+                         "" if paper is None else mean_sd(paper[2], paper[3], 1)])
+        scen = cfg.get("rotation_scenario") or cfg["scenario"]
+        lines += [f"## Rotation speed ({cfg['rotation_method']}, scenario `{scen}`)", "",
+                  markdown_table(["yaw rate (deg/s)", "runs", "time (s)", "error (m)",
+                                  "completion", "paper time (s)", "paper error (m)"], rows), "",
+                  "The paper's rotation table used 4 sources, 100 runs per speed.", ""]
+    return "\n".join(lines)
+
+
+def bench_csv_rows(summary):
+    keys = ["time_mean_s", "time_sd_s", "error_mean_m", "error_sd_m", "completion_rate",
+            "nees_mean", "nees_median", "nees_within_95", "detection_rate",
+            "tags_localized_rate", "time_censored_mean_s"]
+    table = [[name, s["runs"]] + [s[k] for k in keys]
+             + list(PAPER_SIM_TABLE.get(name, (None,) * 4))
+             for name, s in summary["methods"].items()]
+    mob = [[r["sigma_q_m"], r["method"], r["runs"]] + [r[k] for k in keys]
+           for r in summary.get("mobility", [])]
+    rot = [[r["yaw_rate_deg_s"], r["method"], r["runs"]] + [r[k] for k in keys]
+           + list(PAPER_ROTATION_TABLE.get(float(r["yaw_rate_deg_s"]), (None,) * 4))
+           for r in summary.get("rotation", [])]
+    paper_cols = ["paper_time_mean_s", "paper_time_sd_s", "paper_error_mean_m",
+                  "paper_error_sd_m"]
+    return (["method", "runs"] + keys + paper_cols, table,
+            ["sigma_q_m", "method", "runs"] + keys, mob,
+            ["yaw_rate_deg_s", "method", "runs"] + keys + paper_cols, rot)
+
+
+@_quiet_plot
+def plot_bench_table(summary, path):
+    """Time and error per method, ours beside the paper's."""
+    plt = _pyplot()
+    names = list(summary["methods"])
+    x = np.arange(len(names))
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for ax, (mk, sk, pi, label) in zip(axes, [("time_mean_s", "time_sd_s", 0, "time to localize all (s)"),
+                                              ("error_mean_m", "error_sd_m", 2, "error (m)")]):
+        ours = [summary["methods"][n][mk] or np.nan for n in names]
+        sd = [summary["methods"][n][sk] or 0.0 for n in names]
+        paper = [PAPER_SIM_TABLE[n][pi] if n in PAPER_SIM_TABLE else np.nan for n in names]
+        psd = [PAPER_SIM_TABLE[n][pi + 1] if n in PAPER_SIM_TABLE else 0.0 for n in names]
+        ax.bar(x - 0.2, ours, 0.4, yerr=sd, label="this project", capsize=3)
+        ax.bar(x + 0.2, paper, 0.4, yerr=psd, label="paper", capsize=3, alpha=0.6)
+        ax.set_xticks(x)
+        ax.set_xticklabels(names, rotation=35, ha="right", fontsize=8)
+        ax.set_ylabel(label)
+        ax.grid(True, axis="y", alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.suptitle(f"{summary['runs_per_method']} paired runs per method")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+@_quiet_plot
+def plot_bench_mobility(summary, path):
+    """Time and error against sigma_Q per method (paper Fig. var_WD_result)."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    methods = sorted({r["method"] for r in summary["mobility"]})
+    for m in methods:
+        rows = sorted((r for r in summary["mobility"] if r["method"] == m),
+                      key=lambda r: r["sigma_q_m"])
+        s = [r["sigma_q_m"] for r in rows]
+        for ax, mk, sk in ((axes[0], "time_mean_s", "time_sd_s"),
+                           (axes[1], "error_mean_m", "error_sd_m")):
+            y = np.array([np.nan if r[mk] is None else r[mk] for r in rows])
+            e = np.array([0.0 if r[sk] is None else r[sk] for r in rows])
+            ax.errorbar(s, y, yerr=e, marker="o", capsize=3, label=m)
+    axes[0].set_ylabel("time to localize all (s)")
+    axes[1].set_ylabel("error (m)")
+    for ax in axes:
+        ax.set_xlabel("sigma_Q (m per s)")
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+@_quiet_plot
+def plot_bench_rotation(summary, path):
+    """Time and error against the gyration rate."""
+    plt = _pyplot()
+    rows = sorted(summary["rotation"], key=lambda r: r["yaw_rate_deg_s"])
+    s = [r["yaw_rate_deg_s"] for r in rows]
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for ax, mk, sk, pi, label in ((axes[0], "time_mean_s", "time_sd_s", 0, "time to localize all (s)"),
+                                  (axes[1], "error_mean_m", "error_sd_m", 2, "error (m)")):
+        y = [np.nan if r[mk] is None else r[mk] for r in rows]
+        e = [0.0 if r[sk] is None else r[sk] for r in rows]
+        ax.errorbar(s, y, yerr=e, marker="o", capsize=3, label="this project")
+        ps = sorted(PAPER_ROTATION_TABLE)
+        ax.errorbar(ps, [PAPER_ROTATION_TABLE[p][pi] for p in ps],
+                    yerr=[PAPER_ROTATION_TABLE[p][pi + 1] for p in ps], fmt="s", capsize=3,
+                    label="paper (4 sources)")
+        ax.set_xlabel("yaw rate (deg/s)")
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def write_bench_report(summary, results, out_dir, plots=True):
+    """bench.md, bench.json, bench_*.csv, runs.jsonl and the PNG plots."""
+    files = {"json": write_json(os.path.join(out_dir, "bench.json"), summary)}
+    md = os.path.join(out_dir, "bench.md")
+    with open(md, "w") as f:
+        f.write(bench_markdown(summary))
+    files["markdown"] = md
+    th, tr, mh, mr, rh, rr = bench_csv_rows(summary)
+    files["table_csv"] = write_csv(os.path.join(out_dir, "bench_table.csv"), th, tr)
+    if mr:
+        files["mobility_csv"] = write_csv(os.path.join(out_dir, "bench_mobility.csv"), mh, mr)
+    if rr:
+        files["rotation_csv"] = write_csv(os.path.join(out_dir, "bench_rotation.csv"), rh, rr)
+    runs = os.path.join(out_dir, "runs.jsonl")
+    with open(runs, "w") as f:
+        for r in results:
+            f.write(json.dumps(json_safe(r)) + "\n")
+    files["runs"] = runs
+    if plots:
+        files["table_png"] = plot_bench_table(summary, os.path.join(out_dir, "bench_table.png"))
+        if mr:
+            files["mobility_png"] = plot_bench_mobility(summary, os.path.join(out_dir, "bench_mobility.png"))
+        if rr:
+            files["rotation_png"] = plot_bench_rotation(summary, os.path.join(out_dir, "bench_rotation.png"))
+    return files

@@ -1,0 +1,133 @@
+"""Monte Carlo comparison of methods: the paper's table, mobility and rotation sweeps.
+
+Runs closed-loop pulse-level missions (sim/closed_loop.run_mission) for
+every method on the same paired seeds: --sets ground-truth track sets x
+--runs Monte Carlo runs each (the paper: 30 x 35), plus a mobility sweep
+(--sigma-q) and a rotation-speed sweep (--rotation-speeds) on
+--sweep-sets x --sweep-runs. Writes bench.md (tables with the paper's
+numbers beside ours), bench_table.csv, bench_mobility.csv,
+bench_rotation.csv, runs.jsonl, bench.json and PNG plots into --out (a new
+folder). --workers N uses a local process pool; --scheduler ADDRESS a Dask
+distributed cluster, with results identical to the local run for the same
+seeds. With --json the last line of stdout is one JSON object
+{"runs_per_method", "wall_s", "methods": {NAME: {...}}, ...}.
+
+The default size (5 x 6 runs x 7 methods + sweeps, about 330 missions) takes
+about 10 minutes on 2 cores; see docs/analysis.md.
+"""
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+
+
+def _floats(text, name):
+    try:
+        return tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise ValueError(f"--{name}: expected comma-separated numbers, got {text!r}") from None
+
+
+def _names(text, name):
+    from ..analysis.montecarlo import METHODS
+    names = tuple(v.strip() for v in text.split(",") if v.strip())
+    bad = [n for n in names if n not in METHODS]
+    if bad:
+        raise ValueError(f"--{name}: unknown method(s) {bad}; choose from {list(METHODS)}")
+    return names
+
+
+def add_arguments(parser):
+    from ..analysis.montecarlo import METHODS, BenchConfig
+    d = BenchConfig()
+    parser.add_argument("--scenario", default=d.scenario,
+                        help="scenario: default (paper_sim), a bundled name or a YAML path")
+    parser.add_argument("--methods", default=",".join(d.methods),
+                        help=f"comma-separated, from {', '.join(METHODS)}")
+    parser.add_argument("--sets", type=int, default=d.sets, help="ground-truth track sets")
+    parser.add_argument("--runs", type=int, default=d.runs, help="Monte Carlo runs per set")
+    parser.add_argument("--seed", type=int, default=d.seed, help="base seed (paired for all methods)")
+    parser.add_argument("--max-time", type=float, default=d.max_time_s,
+                        help="simulated seconds before a mission gives up")
+    parser.add_argument("--sigma-q", default=",".join(f"{v:g}" for v in d.mobility_sigma_q),
+                        help="mobility sweep: tag random-walk sigma_Q values (m per s); '' skips")
+    parser.add_argument("--mobility-methods", default=",".join(d.mobility_methods),
+                        help="methods of the mobility sweep")
+    parser.add_argument("--rotation-speeds", default=",".join(f"{v:g}" for v in d.rotation_speeds),
+                        help="rotation sweep: gyration rates (deg/s); '' skips")
+    parser.add_argument("--rotation-method", default=d.rotation_method,
+                        help="method of the rotation sweep")
+    parser.add_argument("--rotation-scenario", default=d.rotation_scenario,
+                        help="scenario of the rotation sweep (default --scenario)")
+    parser.add_argument("--sweep-sets", type=int, default=d.sweep_sets,
+                        help="track sets of each sweep point")
+    parser.add_argument("--sweep-runs", type=int, default=d.sweep_runs,
+                        help="runs per set of each sweep point")
+    parser.add_argument("--fixed-start", action="store_true",
+                        help="tags start where the scenario puts them (default: random per set)")
+    parser.add_argument("--workers", type=int, default=1,
+                        help="local worker processes (1 = run in this process)")
+    parser.add_argument("--scheduler", default=None,
+                        help="Dask distributed scheduler address (tcp://host:port)")
+    parser.add_argument("--out", default=None,
+                        help="output folder (default bench-<UTC time>); must be new or empty "
+                             "unless --force")
+    parser.add_argument("--force", action="store_true", help="overwrite files in --out")
+    parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    parser.add_argument("--json", action="store_true",
+                        help="print the summary as one JSON object on the last line")
+
+
+def config_from_args(args):
+    from ..analysis.montecarlo import BenchConfig
+    return BenchConfig(
+        scenario=args.scenario, methods=_names(args.methods, "methods"), sets=args.sets,
+        runs=args.runs, seed=args.seed, max_time_s=args.max_time,
+        random_start=not args.fixed_start,
+        mobility_sigma_q=_floats(args.sigma_q, "sigma-q"),
+        mobility_methods=_names(args.mobility_methods, "mobility-methods"),
+        sweep_sets=args.sweep_sets, sweep_runs=args.sweep_runs,
+        rotation_speeds=_floats(args.rotation_speeds, "rotation-speeds"),
+        rotation_method=_names(args.rotation_method, "rotation-method")[0]
+        if args.rotation_method else "gyrocopter_continuous",
+        rotation_scenario=args.rotation_scenario).validate()
+
+
+def run(args) -> int:
+    from tqdm import tqdm
+
+    from ..analysis import montecarlo, report
+
+    config = config_from_args(args)
+    if args.workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {args.workers}")
+    # resolve the scenarios now, so a bad path fails before any work
+    montecarlo.load_bench_scenario(config.scenario)
+    if config.rotation_scenario:
+        montecarlo.load_bench_scenario(config.rotation_scenario)
+    out = args.out or time.strftime("bench-%Y%m%dT%H%M%SZ", time.gmtime())
+    report.prepare_output_dir(out, force=args.force)
+
+    bar = tqdm(total=0, desc="bench", unit="mission", file=sys.stderr, disable=False,
+               smoothing=0.05)
+
+    def on_plan(plan):
+        bar.total = len(plan.tasks)
+        bar.refresh()
+
+    try:
+        summary, results = montecarlo.run_bench(config, workers=args.workers,
+                                                scheduler=args.scheduler,
+                                                progress=bar.update, on_plan=on_plan)
+    finally:
+        bar.close()
+    files = report.write_bench_report(summary, results, out, plots=not args.no_plots)
+    summary["files"] = files
+    print(report.bench_markdown(summary))
+    print(f"\nresults in {os.path.abspath(out)}/ ({summary['n_tasks']} missions, "
+          f"{summary['wall_s']:.0f} s)")
+    if args.json:
+        print(json.dumps(report.json_safe(summary)))
+    return 0

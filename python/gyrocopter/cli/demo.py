@@ -1,0 +1,108 @@
+"""The README's main job: simulate, detect and fly the bundled default scenario.
+
+    gyrocopter demo [-o DIR] [--seconds 30] [--fidelity pulse|iq]
+
+1. `gyrocopter simulate`: a short IQ recording (SigMF + tlog + truth) of the
+   paper's scenario (5 tags, 1 km x 1 km, hilly terrain);
+2. `gyrocopter detect`: the C++ pulse_detector over it, checked against the
+   simulator's ground truth (detection rate, RSSI and time errors);
+3. `gyrocopter mission`: the closed-loop mission (planner + tracker +
+   gyrating vehicle) until every tag is localized; per-tag table, results
+   JSON and a map PNG.
+
+Everything goes to a new folder (default out/demo-<UTC time>), so nothing is
+ever overwritten.
+"""
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+
+import numpy as np
+
+
+def add_arguments(p):
+    p.add_argument("-o", "--output", default=None, help="output folder (default out/demo-<UTC time>)")
+    p.add_argument("--scenario", default="paper_sim", help="scenario YAML or bundled name")
+    p.add_argument("--seconds", type=float, default=30.0, help="length of the IQ recording (s)")
+    p.add_argument("--fidelity", choices=("pulse", "iq"), default="pulse",
+                   help="mission fidelity (default pulse: fastest)")
+    p.add_argument("--seed", type=int, default=0, help="mission seed")
+    p.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
+
+
+def compare_with_truth(pulses, truth_path, tolerance_s=0.01):
+    """Detection rate of detectable pulses, RSSI and time error against truth.json."""
+    with open(truth_path) as f:
+        truth = json.load(f)
+    true_pulses = [p for p in truth["pulses"] if p.get("emitted", True) and p.get("detected", True)]
+    by_tag = {}
+    for p in pulses:
+        by_tag.setdefault(p["tag"], []).append(p)
+    dt, drssi, found = [], [], 0
+    for t in true_pulses:
+        cands = by_tag.get(t["tag"], [])
+        if not cands:
+            continue
+        best = min(cands, key=lambda p: abs(p["time"] - t["time"]))
+        if abs(best["time"] - t["time"]) <= tolerance_s:
+            found += 1
+            dt.append(best["time"] - t["time"])
+            drssi.append(best["rssi_db"] - t["rssi_db"])
+    n = len(true_pulses)
+    return {"true_detectable": n, "matched": found,
+            "detection_rate": found / n if n else None,
+            "time_rms_ms": float(np.sqrt(np.mean(np.square(dt)))) * 1e3 if dt else None,
+            "rssi_bias_db": float(np.mean(drssi)) if drssi else None,
+            "rssi_std_db": float(np.std(drssi)) if drssi else None}
+
+
+def run(args):
+    from .main import main as gyro
+
+    out = args.output or os.path.join("out", time.strftime("demo-%Y%m%d-%H%M%S", time.gmtime()))
+    if os.path.exists(out) and os.listdir(out):
+        raise FileExistsError(f"{out} is not empty; choose another --output")
+    os.makedirs(out, exist_ok=True)
+    rec = os.path.join(out, "recording")
+    print(f"== 1/3 simulate {args.seconds:.0f} s of IQ ({args.scenario}) -> {rec}", flush=True)
+    rc = gyro(["simulate", args.scenario, "-o", rec, "--duration", str(args.seconds)])
+    if rc:
+        return rc
+
+    print("== 2/3 detect pulses with pulse_detector", flush=True)
+    pulses_csv = os.path.join(out, "pulses.csv")
+    from ..sim.recording import recording_paths
+    paths = recording_paths(rec)
+    rc = gyro(["detect", paths["meta"], "-o", pulses_csv, "--json"])
+    if rc:
+        return rc
+    import csv
+    with open(pulses_csv) as f:
+        pulses = [{"tag": int(r["tag"]), "time": float(r["time"]), "rssi_db": float(r["rssi_db"])}
+                  for r in csv.DictReader(f)]
+    from ..sim.sigmf_io import read_sigmf_meta, sigmf_start_epoch
+    start = sigmf_start_epoch(read_sigmf_meta(paths["meta"])) or 0.0
+    for p in pulses:
+        p["time"] -= start
+    check = compare_with_truth(pulses, paths["truth"])
+    print(f"detector vs truth: {check['matched']}/{check['true_detectable']} detectable pulses found "
+          f"({100 * (check['detection_rate'] or 0):.1f} %), time rms {check['time_rms_ms'] or float('nan'):.2f} ms, "
+          f"RSSI error {check['rssi_bias_db'] or float('nan'):+.2f} +- {check['rssi_std_db'] or float('nan'):.2f} dB",
+          flush=True)
+
+    print(f"== 3/3 closed-loop mission ({args.fidelity} level)", flush=True)
+    mission_dir = os.path.join(out, "mission")
+    argv = ["mission", args.scenario, "-o", mission_dir, "--fidelity", args.fidelity,
+            "--seed", str(args.seed)]
+    rc = gyro(argv)
+    summary = {"output": out, "detector": check, "mission_exit": rc}
+    mj = os.path.join(mission_dir, "mission.json")
+    if os.path.isfile(mj):
+        summary["mission_json"] = mj
+    print(f"demo outputs in {out}/ (recording/, pulses.csv, mission/)")
+    if args.json:
+        print(json.dumps(summary))
+    return rc

@@ -1,0 +1,98 @@
+"""Detect tag pulses in a SigMF recording and write them as CSV.
+
+    gyrocopter detect recording.sigmf-meta --tags 150.10e6,150.12e6 [-o pulses.csv]
+
+The tag carriers default to those annotated in the recording's metadata
+(gyrocopter:tag_freqs, written by `gyrocopter simulate`). No telemetry is
+used: pulses carry pose_valid = false (use `gyrocopter replay` for the
+whole chain with telemetry).
+"""
+from __future__ import annotations
+
+import csv
+import json
+import os
+import sys
+import time
+
+PULSE_COLUMNS = ("tag", "time", "freq_hz", "rssi_db", "snr_db", "noise_db", "width_s", "pose_valid",
+                 "x", "y", "z", "yaw")
+
+
+def add_arguments(p):
+    p.add_argument("recording", help="SigMF recording (base path, .sigmf-meta or .sigmf-data)")
+    p.add_argument("--tags", help="comma-separated absolute tag carriers in Hz")
+    p.add_argument("--pulse-width", type=float, default=0.018, help="pulse width (s)")
+    p.add_argument("--tolerance", type=float, default=2000.0, help="carrier tolerance (Hz)")
+    p.add_argument("--threshold-db", type=float, default=0.0, help="threshold (dB, 0 = auto)")
+    p.add_argument("--rssi-offset-db", type=float, default=None,
+                   help="calibration added to dBFS (default: gyrocopter:rssi_offset_db from the metadata, else 0)")
+    p.add_argument("-o", "--output", help="pulses CSV to write (refuses to overwrite without --force)")
+    p.add_argument("--force", action="store_true", help="overwrite the output")
+    p.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
+
+
+def write_pulses_csv(path, pulses, force=False):
+    if os.path.exists(path) and not force:
+        raise FileExistsError(f"{path} exists; refusing to overwrite it (use --force)")
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=PULSE_COLUMNS, extrasaction="ignore")
+        w.writeheader()
+        for p in pulses:
+            w.writerow({k: p.get(k, "") for k in PULSE_COLUMNS})
+
+
+def tag_freqs_from(args, meta):
+    if args.tags:
+        try:
+            return [float(v) for v in args.tags.split(",") if v.strip()]
+        except ValueError:
+            raise ValueError(f"--tags: expected comma-separated numbers in Hz, got {args.tags!r}")
+    freqs = meta.get("global", {}).get("gyrocopter:tag_freqs")
+    if not freqs:
+        raise ValueError(f"{args.recording}: no gyrocopter:tag_freqs in the metadata; give --tags")
+    return [float(f) for f in freqs]
+
+
+def run(args):
+    from gnuradio import gr
+
+    from .. import pulse_detector
+    from ..detect_flowgraph import _collector, sigmf_source
+    from ..sim.sigmf_io import sigmf_start_epoch
+
+    tb = gr.top_block("gyrocopter_detect")
+    src, meta, n = sigmf_source(tb, args.recording)
+    g = meta["global"]
+    fs = float(g["core:sample_rate"])
+    cf = float(meta.get("captures", [{}])[0].get("core:frequency", 0.0))
+    start = sigmf_start_epoch(meta) or 0.0
+    offset = args.rssi_offset_db if args.rssi_offset_db is not None else float(g.get("gyrocopter:rssi_offset_db", 0.0))
+    tags = tag_freqs_from(args, meta)
+    det = pulse_detector(fs, cf, tags, pulse_width=args.pulse_width, freq_tolerance=args.tolerance,
+                         threshold_db=args.threshold_db, rssi_offset_db=offset, start_time=start)
+    col = _collector()
+    tb.connect(src, det)
+    tb.msg_connect(det, "pulses", col, "in")
+    t0 = time.perf_counter()
+    tb.run()
+    wall = time.perf_counter() - t0
+    pulses = sorted(col.items, key=lambda p: p["time"])
+    if args.output:
+        write_pulses_csv(args.output, pulses, args.force)
+    print(f"{'tag':>3} {'time (s)':>14} {'carrier (Hz)':>14} {'RSSI (dB)':>9} {'SNR (dB)':>8} {'width (ms)':>10}")
+    for p in pulses[:50]:
+        print(f"{p['tag']:3d} {p['time'] - start:14.4f} {p['freq_hz']:14.1f} {p['rssi_db']:9.2f} "
+              f"{p['snr_db']:8.1f} {1e3 * p['width_s']:10.2f}")
+    if len(pulses) > 50:
+        print(f"... {len(pulses) - 50} more")
+    per_tag = {i: sum(1 for p in pulses if p["tag"] == i) for i in range(len(tags))}
+    summary = {"recording": args.recording, "samples": n, "duration_s": n / fs, "pulses": len(pulses),
+               "pulses_per_tag": per_tag, "threshold_db": det.threshold_db(),
+               "rejected_long": det.rejected_long(), "rejected_width": det.rejected_width(),
+               "realtime_factor": (n / fs) / wall if wall > 0 else None}
+    print(f"{len(pulses)} pulses from {len(tags)} tags in {n / fs:.1f} s of IQ "
+          f"({summary['realtime_factor']:.0f}x real time); per tag {per_tag}", file=sys.stderr)
+    if args.json:
+        print(json.dumps(summary))
+    return 0

@@ -1,0 +1,162 @@
+"""Run a closed-loop simulated mission: planner + tracker + simulated vehicle.
+
+The vehicle gyrates and flies where the task-based planner (paper Algorithm
+1) sends it; the tracker localizes every tag from the pulses it hears. Prints
+per tag the time to localize and the error, writes DIR/mission.json (every
+number, the vehicle path and the true tracks) and DIR/mission_map.png
+(terrain, true tracks, vehicle path, estimates with 2-sigma ellipses).
+
+  gyrocopter mission                              # bundled paper scenario
+  gyrocopter mission my.yaml --planner discretized --yaw-rate 60 -o out --json
+
+--fidelity pulse (default) runs the pure-Python pulse-level loop
+(sim/closed_loop.py); --fidelity iq runs the GNU Radio flowgraph
+rf_simulator_source -> pulse_detector -> rssi_differencer -> tracker ->
+planner -> vehicle_simulator on sample time.
+"""
+from __future__ import annotations
+
+import json
+import os
+import sys
+
+OUTPUT_FILES = ("mission.json", "mission_map.png")
+
+
+def add_arguments(parser):
+    parser.add_argument("scenario", nargs="?", default="paper_sim",
+                        help="scenario YAML file or bundled name (default paper_sim)")
+    parser.add_argument("--planner", choices=("continuous", "discretized"), default="continuous",
+                        help="action space of Algorithm 1 (default continuous)")
+    parser.add_argument("--method", default="pseudo_bearing",
+                        help="estimator: pseudo_bearing (default), pseudo_bearing_rolling, rssi, "
+                             "rssi_wrong_model, dual_antenna, bearing")
+    parser.add_argument("--yaw-rate", type=float, default=None, metavar="DEG_S",
+                        help="gyration rate (deg/s; default: the scenario's, paper 40)")
+    parser.add_argument("--speed", type=float, default=None, metavar="M_S",
+                        help="cruise speed (m/s; default: the scenario's, paper 10)")
+    parser.add_argument("--m", type=int, default=None,
+                        help="RSSI window length m (pulses; default: the tracker's)")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="seed of measurement noise and filters (default 0)")
+    parser.add_argument("--truth-seed", type=int, default=None,
+                        help="seed of the tag tracks (default: --seed)")
+    parser.add_argument("--random-start", action="store_true",
+                        help="draw the tags' start positions from --truth-seed")
+    parser.add_argument("--max-time", type=float, default=900.0, metavar="S",
+                        help="give up after this much simulated time (s, default 900)")
+    parser.add_argument("--particles", type=int, default=None,
+                        help="particles per tag (default: the tracker's)")
+    parser.add_argument("--fidelity", choices=("pulse", "iq"), default="pulse",
+                        help="pulse: pure-Python pulse level (fast); iq: GNU Radio flowgraph "
+                             "on IQ samples")
+    parser.add_argument("-o", "--output", default=None, metavar="DIR",
+                        help="output directory (default mission_<scenario>_<planner>_seed<N>)")
+    parser.add_argument("--force", action="store_true",
+                        help="overwrite mission.json / mission_map.png in DIR")
+    parser.add_argument("--no-map", action="store_true", help="do not draw the map PNG")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--json", action="store_true",
+                        help="print a JSON summary as the last line of stdout")
+
+
+def check_outputs(directory, force):
+    """Refuse to overwrite existing results unless ``force``."""
+    existing = [f for f in OUTPUT_FILES if os.path.exists(os.path.join(directory, f))]
+    if existing and not force:
+        raise FileExistsError(f"{directory} already holds {', '.join(existing)}; "
+                              "use --force to overwrite or -o to choose another directory")
+    os.makedirs(directory, exist_ok=True)
+
+
+def summary_of(d):
+    return {"scenario": d["scenario"], "method": d["method"], "planner": d["planner_mode"],
+            "fidelity": d["fidelity"], "seed": d["seed"], "truth_seed": d["truth_seed"],
+            "all_localized": d["all_localized"], "tags_localized": d["tags_localized"],
+            "time_all_localized_s": d["time_all_localized_s"], "mean_error_m": d["mean_error_m"],
+            "mission_time_s": d["mission_time_s"], "wall_time_s": d["wall_time_s"],
+            "realtime_factor": d["realtime_factor"],
+            "tags": [{"tag": t["tag"], "name": t["name"], "localized": t["localized"],
+                      "time_to_localize_s": t["time_to_localize_s"], "error_m": t["error_m"],
+                      "nees": t["nees"], "detection_rate": t["detection_rate"]}
+                     for t in d["tags"]]}
+
+
+def print_table(d, out=sys.stdout):
+    print(f"{d['scenario']}: {d['method']}, {d['planner_mode']} planner, {d['fidelity']} level, "
+          f"seed {d['seed']}", file=out)
+    print(f"{'tag':>4} {'name':<10} {'localized':>9} {'time (s)':>9} {'error (m)':>9} "
+          f"{'NEES':>6} {'det.':>5}", file=out)
+    for t in d["tags"]:
+        time_s = f"{t['time_to_localize_s']:.1f}" if t["localized"] else "-"
+        err = f"{t['error_m']:.1f}" if t["localized"] else "-"
+        nees = f"{t['nees']:.1f}" if t["localized"] else "-"
+        print(f"{t['tag']:>4} {str(t['name'] or ''):<10} {str(t['localized']):>9} {time_s:>9} "
+              f"{err:>9} {nees:>6} {t['detection_rate']:>5.2f}", file=out)
+    t_all = d["time_all_localized_s"]
+    mean = d["mean_error_m"]
+    print(f"all localized: {'%.1f s' % t_all if t_all is not None else 'no'}; mean error "
+          f"{'%.1f m' % mean if mean is not None else '-'}; {d['mission_time_s']:.0f} s simulated "
+          f"in {d['wall_time_s']:.1f} s ({d['realtime_factor']:.0f}x real time)", file=out)
+
+
+def run(args) -> int:
+    from ..sim.closed_loop import METHODS
+    from ..sim.scenario import load_scenario
+
+    if args.method not in METHODS:
+        raise ValueError(f"--method must be one of {METHODS}, got {args.method!r}")
+    scenario = load_scenario(args.scenario)
+    directory = args.output or f"mission_{scenario.name}_{args.planner}_seed{args.seed}"
+    try:
+        check_outputs(directory, args.force)
+    except FileExistsError as exc:
+        print(f"gyrocopter mission: error: {exc}", file=sys.stderr)
+        return 2
+    tracker_kwargs = {"n_particles": args.particles} if args.particles else None
+
+    bar = None
+    if not args.quiet:
+        from tqdm import tqdm
+        bar = tqdm(total=args.max_time, unit="sim s", desc="mission", file=sys.stderr,
+                   dynamic_ncols=True, bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} sim s "
+                                                  "[{elapsed}<{remaining}] {postfix}")
+
+    def progress(t, total, n_localized):
+        if bar is not None:
+            bar.set_postfix_str(f"{n_localized}/{len(scenario.tags)} localized", refresh=False)
+            bar.update(min(t, total) - bar.n)     # redraws at most every mininterval
+
+    kwargs = dict(method=args.method, planner_mode=args.planner, seed=args.seed,
+                  truth_seed=args.truth_seed, max_time_s=args.max_time,
+                  yaw_rate_deg=args.yaw_rate, speed=args.speed, m=args.m,
+                  tracker_kwargs=tracker_kwargs, progress=progress,
+                  random_start=args.random_start)
+    try:
+        if args.fidelity == "pulse":
+            from ..sim.closed_loop import run_mission
+            result = run_mission(scenario, **kwargs)
+        else:
+            from ..mission_flowgraph import run_iq_mission
+            result = run_iq_mission(scenario, **kwargs)
+    finally:
+        if bar is not None:
+            bar.close()
+    d = result.to_dict()
+    json_path = os.path.join(directory, "mission.json")
+    with open(json_path, "w") as f:
+        json.dump(d, f, indent=1)
+    files = [json_path]
+    if not args.no_map:
+        from ..sim.mission_map import plot_mission
+        terrain = getattr(result, "terrain", None)
+        png = plot_mission(d, os.path.join(directory, "mission_map.png"), terrain=terrain,
+                           area=scenario.area.as_tuple())
+        files.append(png)
+    print_table(d)
+    print("wrote " + ", ".join(files))
+    if args.json:
+        summary = summary_of(d)
+        summary["files"] = files
+        print(json.dumps(summary))
+    return 0

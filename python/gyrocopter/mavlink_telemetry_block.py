@@ -1,0 +1,106 @@
+"""GNU Radio block: MAVLink telemetry (live link or .tlog) -> `pose` messages.
+
+A thin adapter over ``sim.telemetry_source.TelemetrySource`` (reading,
+pacing, link supervision) and ``sim.tlog_io.PoseAssembler`` (NED -> ENU,
+geodetic -> local, autopilot clock -> receiver clock); see those for the
+reasons. Output port ``pose`` (DESIGN.md pose schema, ENU, heading clockwise
+from north). Optional input port ``clock``: any dict message with a
+``time`` key (for example the detector's pulses) bounds a replay to that
+receiver time plus ``max_lead_s``.
+"""
+from __future__ import annotations
+
+import math
+
+import pmt
+from gnuradio import gr
+
+from .pmtdict import from_pmt, to_pmt
+from .sim.telemetry_source import TelemetrySource
+
+
+def _origin(origin_lat, origin_lon, origin_alt):
+    if origin_lat is None and origin_lon is None:
+        return None
+    if origin_lat is None or origin_lon is None:
+        raise ValueError("origin_lat and origin_lon: give both or neither")
+    for name, v, lim in (("origin_lat", origin_lat, 90.0), ("origin_lon", origin_lon, 180.0)):
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and abs(v) <= lim):
+            raise ValueError(f"{name} must be a number within +-{lim:g} deg, got {v!r}")
+    if not (isinstance(origin_alt, (int, float)) and math.isfinite(origin_alt)):
+        raise ValueError(f"origin_alt must be a finite number (m AMSL), got {origin_alt!r}")
+    return (float(origin_lat), float(origin_lon), float(origin_alt))
+
+
+class mavlink_telemetry(gr.basic_block):
+    """Vehicle poses from MAVLink (live or .tlog replay) as `pose` messages.
+
+    Parameters
+    ----------
+    connection : pymavlink connection string (udpin:0.0.0.0:14550, tcp:host:port,
+        /dev/ttyACM0) or a .tlog path (replay).
+    origin_lat, origin_lon, origin_alt : ENU origin (deg, deg, m AMSL); with
+        it, positions come from GLOBAL_POSITION_INT, without it from
+        LOCAL_POSITION_NED (the autopilot's EKF origin).
+    replay_start_time : receiver time zero, UNIX s, or a SigMF recording
+        path (its core:datetime). Default: replay: the first tlog record;
+        live: 0 (UNIX time).
+    pace : replay speed, multiple of real time (1 = as recorded; 0 = as fast
+        as possible). Ignored live.
+    position_source : 'auto' | 'global' | 'local'.
+    link_timeout_s : live link silent this long is reported lost.
+    max_lead_s : with `clock` messages, how far (s) a replay may run ahead.
+    finish_when_done : tell the scheduler the block is done when a replay ends.
+    """
+
+    def __init__(self, connection, origin_lat=None, origin_lon=None, origin_alt=0.0,
+                 replay_start_time=None, pace=1.0, position_source="auto",
+                 link_timeout_s=2.0, max_lead_s=5.0, baud=57600, source_system=255,
+                 request_rate_hz=0.0, finish_when_done=False):
+        gr.basic_block.__init__(self, name="mavlink_telemetry", in_sig=None, out_sig=None)
+        self.port_pose = pmt.intern("pose")
+        self.port_clock = pmt.intern("clock")
+        self.message_port_register_out(self.port_pose)
+        self.message_port_register_in(self.port_clock)
+        self.set_msg_handler(self.port_clock, self._on_clock)
+        self.finish_when_done = bool(finish_when_done)
+        self.source = TelemetrySource(
+            connection, self._publish, origin=_origin(origin_lat, origin_lon, origin_alt),
+            start_time=replay_start_time, pace=pace, position_source=position_source,
+            link_timeout_s=link_timeout_s, max_lead_s=max_lead_s, baud=baud,
+            source_system=source_system, request_rate_hz=request_rate_hz,
+            log=self._log, on_done=self._done)
+
+    def _log(self, level, text):
+        getattr(self.logger, level if level in ("info", "warn", "error") else "info")(text)
+
+    def _publish(self, pose):
+        self.message_port_pub(self.port_pose, to_pmt(pose))
+
+    def _done(self):
+        if self.finish_when_done:
+            self._post(pmt.intern("system"), pmt.cons(pmt.intern("done"), pmt.from_long(1)))
+
+    def _on_clock(self, msg):
+        try:
+            d = from_pmt(msg)
+            t = float(d["time"])
+            if not math.isfinite(t):
+                raise ValueError("time is not finite")
+        except (ValueError, KeyError, TypeError) as exc:
+            self.logger.warn(f"dropping malformed clock message: {exc}")
+            return
+        self.source.advance_clock(t)
+
+    def start(self):
+        self.source.start()
+        return True
+
+    def stop(self):
+        self.source.stop()
+        return True
+
+    @property
+    def stats(self):
+        """Counters: messages, poses, bad_data, link_lost, reconnects, finished."""
+        return dict(self.source.stats)

@@ -1,0 +1,139 @@
+"""GNU Radio block: task-based planner (paper Algorithm 1); estimates + pose in, setpoints out.
+
+A thin adapter over ``planning.planner.Planner`` (docs/planner.md). Ports:
+
+* ``estimates`` in: tracker estimates (DESIGN.md schema);
+* ``pose`` in: vehicle poses (DESIGN.md schema); each pose produces a
+  setpoint, at most ``output_rate_hz`` per second of pose time (the pose's
+  ``time`` is the planner's clock, so a flowgraph on sample time plans on
+  sample time);
+* ``setpoints`` out: DESIGN.md setpoints (ENU velocity, yaw rate in rad/s).
+
+Pose timeout: the planner holds when the pose it plans from is older than
+``pose_timeout_s``; and when no pose message arrives for ``pose_timeout_s``
+of wall-clock time, a watchdog thread publishes hold setpoints every
+``replan_s`` until poses return (set ``watchdog=False`` for flowgraphs that
+run slower than real time on purpose).
+
+A malformed message is dropped with a warning and changes nothing.
+"""
+from __future__ import annotations
+
+import threading
+import time
+
+import pmt
+from gnuradio import gr
+
+from .core.messages import MessageError
+from .planning.planner import Planner
+from .pmtdict import from_pmt, to_pmt
+
+PORT_ESTIMATES = pmt.intern("estimates")
+PORT_POSE = pmt.intern("pose")
+PORT_SETPOINTS = pmt.intern("setpoints")
+
+
+class planner(gr.basic_block):
+    """Paper Algorithm 1 with search, geofence, limits and mission end (see Planner).
+
+    ``altitude`` < 0 holds the first pose's altitude; ``n_tags`` 0 means
+    "every tag heard".
+    """
+
+    def __init__(self, mode="continuous", speed=10.0, yaw_rate_deg=40.0, step_s=8.0,
+                 replan_s=1.0, area=(0.0, 1000.0, 0.0, 1000.0), altitude=-1.0,
+                 geofence_margin=50.0, max_accel=4.0, max_climb=2.5, search="lawnmower",
+                 search_spacing_m=200.0, pose_timeout_s=2.0, return_home=True, hold_s=5.0,
+                 sigma_q=2.0, n_tags=0, output_rate_hz=10.0, watchdog=True):
+        gr.basic_block.__init__(self, name="planner", in_sig=None, out_sig=None)
+        if not (output_rate_hz > 0):
+            raise ValueError(f"output_rate_hz must be > 0, got {output_rate_hz!r}")
+        self.planner = Planner(
+            mode=mode, speed=speed, yaw_rate_deg=yaw_rate_deg, step_s=step_s, replan_s=replan_s,
+            area=area, altitude=None if altitude is None or altitude < 0 else altitude,
+            geofence_margin=geofence_margin, max_accel=max_accel, max_climb=max_climb,
+            search=search, search_spacing_m=search_spacing_m, pose_timeout_s=pose_timeout_s,
+            return_home=return_home, hold_s=hold_s, sigma_q=sigma_q,
+            n_tags=None if not n_tags else int(n_tags))
+        self.output_period_s = 1.0 / float(output_rate_hz)
+        self.watchdog = bool(watchdog)
+        self._lock = threading.Lock()
+        self._last_output_time = None
+        self._last_pose = None
+        self._last_pose_wall = None
+        self._stop = threading.Event()
+        self._thread = None
+        self.n_dropped = 0
+        self.n_setpoints = 0
+        self.message_port_register_in(PORT_ESTIMATES)
+        self.message_port_register_in(PORT_POSE)
+        self.message_port_register_out(PORT_SETPOINTS)
+        self.set_msg_handler(PORT_ESTIMATES, self._on_estimate)
+        self.set_msg_handler(PORT_POSE, self._on_pose)
+
+    def _drop(self, what, exc):
+        self.n_dropped += 1
+        self.logger.warn(f"dropping malformed {what}: {exc}")
+
+    def _publish(self, setpoint):
+        self.n_setpoints += 1
+        self.message_port_pub(PORT_SETPOINTS, to_pmt(setpoint))
+
+    def _on_estimate(self, msg):
+        try:
+            estimate = from_pmt(msg)
+            with self._lock:
+                self.planner.update_estimate(estimate)
+        except (MessageError, ValueError, TypeError) as exc:
+            self._drop("estimate", exc)
+
+    def _on_pose(self, msg):
+        try:
+            pose = from_pmt(msg)
+            now = float(pose["time"]) if isinstance(pose.get("time"), (int, float)) else None
+            if now is None:
+                raise MessageError("pose: missing key 'time'")
+            with self._lock:
+                due = (self._last_output_time is None
+                       or now - self._last_output_time >= self.output_period_s - 1e-9
+                       or now < self._last_output_time)
+                setpoint = self.planner.setpoint(pose, now) if due else None
+                self._last_pose = pose
+                self._last_pose_wall = time.monotonic()
+                if due:
+                    self._last_output_time = now
+        except (MessageError, ValueError, TypeError) as exc:
+            self._drop("pose", exc)
+            return
+        if setpoint is not None:
+            self._publish(setpoint)
+
+    # -- pose watchdog (wall clock) --------------------------------------------
+    def _watch(self):
+        period = self.planner.replan_s
+        while not self._stop.wait(period):
+            with self._lock:
+                if self._last_pose_wall is None:
+                    continue
+                silent = time.monotonic() - self._last_pose_wall
+                if silent <= self.planner.pose_timeout_s:
+                    continue
+                now = float(self._last_pose["time"]) + silent
+                setpoint = self.planner.setpoint(self._last_pose, now)
+            self._publish(setpoint)
+
+    def start(self):
+        if self.watchdog:
+            self._stop.clear()
+            self._thread = threading.Thread(target=self._watch, name="planner-watchdog",
+                                            daemon=True)
+            self._thread.start()
+        return True
+
+    def stop(self):
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(2.0)
+            self._thread = None
+        return True

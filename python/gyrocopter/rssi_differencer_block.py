@@ -1,0 +1,50 @@
+"""GNU Radio block: pulses -> differenced RSSI windows, per tag (paper eq. (diff_norm)).
+
+A thin adapter over ``estimation.windows.RssiWindower``. Pulses arrive on the
+``pulses`` message port (DESIGN.md pulse schema); a pulse with ``pose_valid``
+false is skipped, a gap longer than ``max_gap`` restarts the tag's window, and
+each completed window is published on ``windows`` (DESIGN.md window schema).
+"""
+from __future__ import annotations
+
+import pmt
+from gnuradio import gr
+
+from .core.messages import MessageError
+from .estimation.windows import DEFAULT_M, DEFAULT_MAX_GAP_S, RssiWindower
+from .pmtdict import from_pmt, to_pmt
+
+PORT_IN = pmt.intern("pulses")
+PORT_OUT = pmt.intern("windows")
+
+
+class rssi_differencer(gr.basic_block):
+    """Windows of m successive pulses of one tag, with their RSSI differences.
+
+    Parameters
+    ----------
+    m : pulses per window (>= 2).
+    max_gap : seconds; a longer gap between two pulses of a tag restarts its window.
+    hop : pulses between the starts of successive windows: 1 = the paper's
+        rolling window (default), m = disjoint windows.
+    """
+
+    def __init__(self, m=DEFAULT_M, max_gap=DEFAULT_MAX_GAP_S, hop=1):
+        gr.basic_block.__init__(self, name="rssi_differencer", in_sig=None, out_sig=None)
+        self.windower = RssiWindower(m, max_gap, hop)  # raises ValueError naming the parameter
+        self.n_windows = 0
+        self.n_dropped = 0
+        self.message_port_register_in(PORT_IN)
+        self.message_port_register_out(PORT_OUT)
+        self.set_msg_handler(PORT_IN, self._on_pulse)
+
+    def _on_pulse(self, msg):
+        try:
+            windows = self.windower.push(from_pmt(msg))
+        except (MessageError, ValueError, TypeError) as exc:
+            self.n_dropped += 1
+            self.logger.warn(f"dropping malformed pulse: {exc}")
+            return
+        for window in windows:
+            self.n_windows += 1
+            self.message_port_pub(PORT_OUT, to_pmt(window))

@@ -1,0 +1,182 @@
+"""SigMF recordings (.sigmf-meta + .sigmf-data), written in chunks.
+
+Metadata follows SigMF 1.x: ``core:datatype`` (``ci16_le`` or ``cf32_le``),
+``core:sample_rate``, ``core:version``; one capture with
+``core:frequency`` (centre, Hz) and ``core:datetime`` (UTC of sample 0, the
+receiver clock's zero); one annotation per simulated pulse
+(``core:sample_start/count``, ``core:freq_lower/upper_edge``,
+``core:label`` = tag name) with ``gyrocopter:*`` truth fields (declared as
+an optional extension). ci16 samples are scaled so that 32767 is full scale
+(1.0); cf32 samples are in full-scale units directly.
+
+The writer uses only the standard library and numpy; the ``sigmf`` package
+(pip) validates the result in the tests.
+"""
+from __future__ import annotations
+
+import json
+import os
+from datetime import datetime, timezone
+
+import numpy as np
+
+from .iq_level import from_ci16, to_ci16
+
+SIGMF_VERSION = "1.2.0"
+DATATYPES = ("ci16_le", "cf32_le")
+
+
+def sigmf_paths(base):
+    """(meta, data) paths for a base path with or without a SigMF extension."""
+    for ext in (".sigmf-meta", ".sigmf-data", ".sigmf"):
+        if base.endswith(ext):
+            base = base[: -len(ext)]
+    return base + ".sigmf-meta", base + ".sigmf-data"
+
+
+def iso_utc(epoch_s):
+    """UNIX seconds -> 'YYYY-MM-DDTHH:MM:SS.ffffffZ' (SigMF core:datetime)."""
+    dt = datetime.fromtimestamp(epoch_s, tz=timezone.utc)
+    return dt.strftime("%Y-%m-%dT%H:%M:%S.%fZ")
+
+
+def parse_iso_utc(text):
+    """SigMF core:datetime -> UNIX seconds."""
+    s = text.strip()
+    if s.endswith("Z"):
+        s = s[:-1] + "+00:00"
+    dt = datetime.fromisoformat(s)
+    if dt.tzinfo is None:
+        dt = dt.replace(tzinfo=timezone.utc)
+    return dt.timestamp()
+
+
+class SigMFWriter:
+    """Stream samples into a SigMF recording; the metadata is written on close.
+
+    Refuses to overwrite an existing recording unless ``force``; data goes
+    to a ``.partial`` file renamed on close, so an interrupted run leaves no
+    half recording under the real name.
+    """
+
+    def __init__(self, base, samp_rate, center_freq, start_epoch, datatype="ci16_le",
+                 description="", force=False, hw="", extra_global=None):
+        if datatype not in DATATYPES:
+            raise ValueError(f"datatype must be one of {DATATYPES}, got {datatype!r}")
+        self.meta_path, self.data_path = sigmf_paths(base)
+        for p in (self.meta_path, self.data_path):
+            if os.path.exists(p) and not force:
+                raise FileExistsError(f"{p} exists; refusing to overwrite a recording (use --force)")
+        self.samp_rate = float(samp_rate)
+        self.center_freq = float(center_freq)
+        self.start_epoch = float(start_epoch)
+        self.datatype = datatype
+        self.description = description
+        self.hw = hw
+        self.extra_global = dict(extra_global or {})
+        self.annotations = []
+        self.n_written = 0
+        self.n_clipped = 0
+        self._tmp = self.data_path + ".partial"
+        self._f = open(self._tmp, "wb")
+
+    def write(self, samples):
+        """Append complex64 samples (full-scale units)."""
+        samples = np.asarray(samples, dtype=np.complex64)
+        if self.datatype == "ci16_le":
+            flat = samples.view(np.float32)
+            self.n_clipped += int(np.count_nonzero(np.abs(flat) > 1.0))
+            to_ci16(samples).tofile(self._f)
+        else:
+            samples.astype("<c8").tofile(self._f)
+        self.n_written += samples.size
+
+    def annotate(self, sample_start, sample_count, freq_lower, freq_upper, label, **extra):
+        ann = {"core:sample_start": int(sample_start), "core:sample_count": int(sample_count),
+               "core:freq_lower_edge": float(freq_lower), "core:freq_upper_edge": float(freq_upper),
+               "core:label": str(label)[:20], "core:generator": "gr-gyrocopter simulate"}
+        for k, v in extra.items():
+            ann[f"gyrocopter:{k}"] = v
+        self.annotations.append(ann)
+
+    def metadata(self):
+        glob = {
+            "core:datatype": self.datatype,
+            "core:sample_rate": self.samp_rate,
+            "core:version": SIGMF_VERSION,
+            "core:num_channels": 1,
+            "core:recorder": "gr-gyrocopter simulate",
+            "core:description": self.description,
+            "core:extensions": [{"name": "gyrocopter", "version": "0.1.0", "optional": True}],
+        }
+        if self.hw:
+            glob["core:hw"] = self.hw
+        glob.update(self.extra_global)
+        return {
+            "global": glob,
+            "captures": [{"core:sample_start": 0, "core:frequency": self.center_freq,
+                          "core:datetime": iso_utc(self.start_epoch)}],
+            "annotations": sorted(self.annotations, key=lambda a: a["core:sample_start"]),
+        }
+
+    def close(self):
+        if self._f is None:
+            return
+        self._f.close()
+        self._f = None
+        os.replace(self._tmp, self.data_path)
+        tmp = self.meta_path + ".partial"
+        with open(tmp, "w") as f:
+            json.dump(self.metadata(), f, indent=1)
+        os.replace(tmp, self.meta_path)
+
+    def abort(self):
+        """Close and remove the partial data file (after an error)."""
+        if self._f is not None:
+            self._f.close()
+            self._f = None
+            if os.path.exists(self._tmp):
+                os.remove(self._tmp)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
+
+
+def read_sigmf_meta(path):
+    """Parsed .sigmf-meta of a recording (base path or either file)."""
+    meta_path, _ = sigmf_paths(path)
+    if not os.path.isfile(meta_path):
+        raise FileNotFoundError(f"SigMF metadata not found: {meta_path}")
+    with open(meta_path) as f:
+        return json.load(f)
+
+
+def sigmf_start_epoch(meta):
+    """UNIX time of sample 0 from the first capture's core:datetime (None if absent)."""
+    caps = meta.get("captures") or []
+    if caps and "core:datetime" in caps[0]:
+        return parse_iso_utc(caps[0]["core:datetime"])
+    return None
+
+
+def read_sigmf_samples(path, start=0, count=None):
+    """complex64 samples [start, start + count) of a recording (memory-mapped)."""
+    meta = read_sigmf_meta(path)
+    _, data_path = sigmf_paths(path)
+    datatype = meta["global"]["core:datatype"]
+    if datatype == "ci16_le":
+        raw = np.memmap(data_path, dtype="<i2", mode="r")
+        n = raw.size // 2
+        stop = n if count is None else min(n, start + count)
+        return from_ci16(np.array(raw[2 * start:2 * stop]))
+    if datatype == "cf32_le":
+        raw = np.memmap(data_path, dtype="<c8", mode="r")
+        stop = raw.size if count is None else min(raw.size, start + count)
+        return np.array(raw[start:stop], dtype=np.complex64)
+    raise ValueError(f"{data_path}: unsupported core:datatype {datatype!r}")

@@ -1,0 +1,254 @@
+"""Telemetry source: a live MAVLink link or a .tlog replayed on the receiver clock.
+
+The logic behind the ``mavlink_telemetry`` block, without GNU Radio: a
+thread reads MAVLink messages, ``tlog_io.PoseAssembler`` turns them into
+ENU poses, and ``on_pose(pose)`` is called for each.
+
+* Live (``udpin:0.0.0.0:14550``, ``tcp:host:port``, ``/dev/ttyACM0``, any
+  pymavlink connection string): pose time = autopilot time_boot_ms mapped
+  to host time (PoseAssembler), minus ``start_time`` (default 0, i.e. UNIX
+  seconds, the clock UHD uses when its time is set from the host). A link
+  silent for ``link_timeout_s`` is reported lost (once) and restored when
+  messages return; errors from the port (unplugged serial, refused TCP)
+  are reported and the connection is reopened every ``reconnect_s``; a
+  garbled byte stream (BAD_DATA) is counted and reported, never fatal.
+* Replay (a path ending in .tlog): pose time = record timestamp minus
+  ``start_time`` (UNIX s of the IQ recording's first sample, from its
+  SigMF ``core:datetime``; a .sigmf-meta path is accepted; default: the
+  first record), so poses and pulses share the receiver clock. ``pace``
+  > 0 replays at that multiple of real time (1 = as recorded), 0 as fast as
+  possible. ``advance_clock(t)`` (the block's ``clock`` port) bounds the
+  replay to ``t + max_lead_s``, so a headless replay paced by the sample
+  stream does not race ahead of it.
+"""
+from __future__ import annotations
+
+import os
+import threading
+import time
+
+from .tlog_io import PoseAssembler
+
+os.environ.setdefault("MAVLINK20", "1")
+os.environ.setdefault("MAVLINK_DIALECT", "common")
+
+
+def is_replay(connection):
+    """True if the connection string names a telemetry log file."""
+    c = str(connection)
+    return c.lower().endswith((".tlog", ".mavlink")) or (os.path.isfile(c) and not c.startswith("/dev/"))
+
+
+def resolve_start_time(start_time):
+    """A number (UNIX s), None, or a SigMF recording path -> UNIX s or None."""
+    if start_time is None or isinstance(start_time, (int, float)):
+        return None if start_time is None else float(start_time)
+    from .sigmf_io import read_sigmf_meta, sigmf_start_epoch
+    epoch = sigmf_start_epoch(read_sigmf_meta(str(start_time)))
+    if epoch is None:
+        raise ValueError(f"replay_start_time: {start_time} has no core:datetime in its first capture")
+    return epoch
+
+
+class TelemetrySource:
+    """Read MAVLink (live or .tlog) in a thread and call ``on_pose`` with ENU poses.
+
+    Parameters (see the module docstring): connection, origin ((lat, lon,
+    alt) or None), start_time, pace, position_source, link_timeout_s,
+    max_lead_s, baud, source_system, request_rate_hz (live: ask the
+    autopilot for ATTITUDE/position/SYSTEM_TIME at this rate; 0 = don't),
+    reconnect_s, log (callable(level, text)), on_done (called when a replay
+    ends).
+    """
+
+    def __init__(self, connection, on_pose, origin=None, start_time=None, pace=1.0,
+                 position_source="auto", link_timeout_s=2.0, max_lead_s=5.0, baud=57600,
+                 source_system=255, request_rate_hz=0.0, reconnect_s=1.0, log=None,
+                 on_done=None):
+        if not connection:
+            raise ValueError("connection: give a pymavlink connection string or a .tlog path")
+        if pace < 0:
+            raise ValueError(f"pace must be >= 0 (0 = as fast as possible), got {pace}")
+        if link_timeout_s <= 0:
+            raise ValueError(f"link_timeout_s must be > 0, got {link_timeout_s}")
+        if max_lead_s <= 0:
+            raise ValueError(f"max_lead_s must be > 0, got {max_lead_s}")
+        self.connection = str(connection)
+        self.replay = is_replay(self.connection)
+        if self.replay and not os.path.isfile(self.connection):
+            raise FileNotFoundError(f"connection: telemetry log not found: {self.connection}")
+        self.on_pose = on_pose
+        self.origin = origin
+        self.start_time = resolve_start_time(start_time)
+        self.pace = float(pace)
+        self.position_source = position_source
+        self.assembler = PoseAssembler(origin, position_source)   # validates position_source
+        self.link_timeout_s = float(link_timeout_s)
+        self.max_lead_s = float(max_lead_s)
+        self.baud = int(baud)
+        self.source_system = int(source_system)
+        self.request_rate_hz = float(request_rate_hz)
+        self.reconnect_s = float(reconnect_s)
+        self.log = log or (lambda level, text: None)
+        self.on_done = on_done
+        self._stop = threading.Event()
+        self._clock = None
+        self._clock_cond = threading.Condition()
+        self._thread = None
+        self.stats = {"messages": 0, "poses": 0, "bad_data": 0, "link_lost": 0,
+                      "reconnects": 0, "finished": False}
+
+    # -- control -----------------------------------------------------------
+    def start(self):
+        if self._thread is not None:
+            return
+        self._stop.clear()
+        target = self._run_replay if self.replay else self._run_live
+        self._thread = threading.Thread(target=self._guard(target), name="mavlink_telemetry",
+                                        daemon=True)
+        self._thread.start()
+
+    def stop(self, timeout=2.0):
+        self._stop.set()
+        with self._clock_cond:
+            self._clock_cond.notify_all()
+        if self._thread is not None:
+            self._thread.join(timeout)
+            self._thread = None
+
+    def join(self, timeout=None):
+        if self._thread is not None:
+            self._thread.join(timeout)
+
+    def advance_clock(self, t):
+        """Receiver time (s) the consumer has reached; replay stays within max_lead_s of it."""
+        with self._clock_cond:
+            if self._clock is None or t > self._clock:
+                self._clock = float(t)
+            self._clock_cond.notify_all()
+
+    def _guard(self, target):
+        def run():
+            try:
+                target()
+            except Exception as exc:  # the thread must report, never die silently
+                self.log("error", f"telemetry thread stopped: {type(exc).__name__}: {exc}")
+        return run
+
+    # -- shared --------------------------------------------------------------
+    def _handle(self, msg, receipt_s, t0):
+        self.stats["messages"] += 1
+        if msg.get_type() == "BAD_DATA":
+            self.stats["bad_data"] += 1
+            n = self.stats["bad_data"]
+            if n == 1 or n % 100 == 0:
+                self.log("warn", f"garbled MAVLink data ({n} bad packets so far); skipping")
+            return None
+        pose = self.assembler.feed(msg, receipt_s)
+        if pose is None:
+            return None
+        pose["time"] -= t0
+        self.stats["poses"] += 1
+        self.on_pose(pose)
+        return pose
+
+    # -- replay ----------------------------------------------------------------
+    def _wait_for_clock(self, t):
+        with self._clock_cond:
+            while (not self._stop.is_set() and self._clock is not None
+                   and t > self._clock + self.max_lead_s):
+                self._clock_cond.wait(0.1)
+
+    def _run_replay(self):
+        from pymavlink import mavutil
+        conn = mavutil.mavlink_connection(self.connection, dialect="common", robust_parsing=True)
+        t0 = self.start_time
+        first = None
+        wall0 = time.monotonic()
+        try:
+            while not self._stop.is_set():
+                msg = conn.recv_match()
+                if msg is None:
+                    break
+                stamp = float(getattr(msg, "_timestamp", 0.0))
+                if t0 is None:
+                    t0 = stamp
+                if first is None:
+                    first = stamp
+                if self.pace > 0:
+                    delay = wall0 + (stamp - first) / self.pace - time.monotonic()
+                    if delay > 0 and self._stop.wait(delay):
+                        break
+                self._wait_for_clock(stamp - t0)
+                if self._stop.is_set():
+                    break
+                self._handle(msg, stamp, t0)
+        finally:
+            conn.close()
+        self.stats["finished"] = True
+        self.log("info", f"telemetry replay of {self.connection} finished: "
+                         f"{self.stats['poses']} poses, {self.stats['bad_data']} bad packets")
+        if self.on_done is not None and not self._stop.is_set():
+            self.on_done()
+
+    # -- live ------------------------------------------------------------------
+    def _open_live(self):
+        from pymavlink import mavutil
+        return mavutil.mavlink_connection(self.connection, baud=self.baud, dialect="common",
+                                          source_system=self.source_system, robust_parsing=True,
+                                          autoreconnect=True)
+
+    def _request_streams(self, conn, msg):
+        """MAV_CMD_SET_MESSAGE_INTERVAL (511) for the messages poses are made of."""
+        interval_us = int(1e6 / self.request_rate_hz)
+        for msg_id in (30, 32, 33, 2):  # ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT, SYSTEM_TIME
+            conn.mav.command_long_send(msg.get_srcSystem(), msg.get_srcComponent(),
+                                       511, 0, msg_id, interval_us, 0, 0, 0, 0, 0)
+
+    def _run_live(self):
+        t0 = self.start_time or 0.0
+        conn = None
+        last_rx = time.monotonic()
+        lost = False
+        requested = False
+        while not self._stop.is_set():
+            if conn is None:
+                try:
+                    conn = self._open_live()
+                except Exception as exc:  # noqa: BLE001  (pyserial, socket errors vary)
+                    self.log("warn", f"cannot open MAVLink connection {self.connection}: {exc}; "
+                                     f"retrying in {self.reconnect_s:g} s")
+                    self.stats["reconnects"] += 1
+                    self._stop.wait(self.reconnect_s)
+                    continue
+            try:
+                msg = conn.recv_match(blocking=True, timeout=0.2)
+            except Exception as exc:  # noqa: BLE001
+                self.log("warn", f"MAVLink connection {self.connection} failed: {exc}; reopening")
+                try:
+                    conn.close()
+                except Exception:  # noqa: BLE001
+                    pass
+                conn = None
+                self.stats["reconnects"] += 1
+                self._stop.wait(self.reconnect_s)
+                continue
+            now = time.monotonic()
+            if msg is None:
+                if not lost and now - last_rx > self.link_timeout_s:
+                    lost = True
+                    self.stats["link_lost"] += 1
+                    self.log("warn", f"MAVLink link lost: nothing from {self.connection} "
+                                     f"for {self.link_timeout_s:g} s")
+                continue
+            last_rx = now
+            if lost:
+                lost = False
+                self.log("info", f"MAVLink link restored ({self.connection})")
+            if (self.request_rate_hz > 0 and not requested and msg.get_type() == "HEARTBEAT"
+                    and msg.get_srcComponent() == 1):
+                self._request_streams(conn, msg)
+                requested = True
+            self._handle(msg, time.time(), t0)
+        if conn is not None:
+            conn.close()

@@ -1,0 +1,134 @@
+"""The commander against the simulated MAVLink vehicle process on loopback UDP."""
+import math
+import os
+import socket
+import subprocess
+import sys
+import time
+
+import pytest
+
+os.environ.setdefault("MAVLINK20", "1")
+os.environ.setdefault("MAVLINK_DIALECT", "common")
+from pymavlink import mavutil  # noqa: E402
+
+from gnuradio.gyrocopter.planning.commander import SetpointCommander  # noqa: E402
+
+
+def free_udp_port():
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def vehicle_process(request):
+    """`gyrocopter vehicle` as a separate process; yields (port, autopilot)."""
+    autopilot = getattr(request, "param", "ardupilot")
+    port = free_udp_port()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gnuradio.gyrocopter.cli.main", "vehicle",
+         "--listen", f"udpin:127.0.0.1:{port}", "--autopilot", autopilot,
+         "--x", "100", "--y", "200", "--z", "30", "--duration", "40", "--json"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(0.8)      # let it bind
+    assert proc.poll() is None, proc.stderr.read()
+    yield port, autopilot, proc
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(5)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(5)
+
+
+def local_ned(cmd, timeout=3.0):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        msg = cmd.vehicle.get("LOCAL_POSITION_NED")
+        if msg is not None:
+            return msg
+        time.sleep(0.05)
+    raise AssertionError("no LOCAL_POSITION_NED from the vehicle")
+
+
+def wait_for(predicate, timeout):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return time.monotonic()
+        time.sleep(0.05)
+    return None
+
+
+def test_setpoints_followed_then_hold_on_silence(vehicle_process):
+    port, _, proc = vehicle_process
+    cmd = SetpointCommander(f"udpout:127.0.0.1:{port}", enable=True, autopilot="ardupilot",
+                            setpoint_timeout_s=0.5, mode_delay_s=0.0).start()
+    try:
+        start = local_ned(cmd)
+        assert start.x == pytest.approx(200.0, abs=0.5) and start.y == pytest.approx(100.0, abs=0.5)
+        assert start.z == pytest.approx(-30.0, abs=0.5)
+        sp = {"time": 0.0, "vx": 4.0, "vy": 0.0, "vz": 0.0, "yaw_rate": math.radians(40.0),
+              "mode": "continuous", "target_tag": 0}
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 3.5:
+            cmd.submit(dict(sp, time=time.monotonic() - t0))
+            time.sleep(0.1)
+        hb = cmd.vehicle["HEARTBEAT"]
+        assert hb.custom_mode == 4                             # GUIDED accepted
+        moving = local_ned(cmd)
+        assert moving.vy == pytest.approx(4.0, abs=0.4)        # east in NED = ENU vx
+        assert abs(moving.vx) < 0.4
+        assert moving.y > start.y + 5.0
+        att = cmd.vehicle["ATTITUDE"]
+        assert att.yawspeed == pytest.approx(math.radians(40.0), abs=0.05)
+        gpi = cmd.vehicle["GLOBAL_POSITION_INT"]
+        assert gpi.relative_alt == pytest.approx(30000, abs=500)
+        # planner silence: the commander holds within 1 s, the vehicle stops
+        t_silent = time.monotonic()
+        t_hold = wait_for(lambda: cmd.stats["hold_sent"] > 0, 2.0)
+        assert t_hold is not None and t_hold - t_silent <= 1.0
+        t_stop = wait_for(lambda: math.hypot(cmd.vehicle["LOCAL_POSITION_NED"].vx,
+                                             cmd.vehicle["LOCAL_POSITION_NED"].vy) < 0.3, 4.0)
+        assert t_stop is not None
+        assert abs(cmd.vehicle["ATTITUDE"].yawspeed) < 0.1
+    finally:
+        cmd.stop()
+    proc.terminate()
+    out, _ = proc.communicate(timeout=5)
+    assert '"setpoints"' in out.strip().splitlines()[-1]
+
+
+@pytest.mark.parametrize("vehicle_process", ["px4"], indirect=True)
+def test_px4_offboard_entered_after_setpoint_stream(vehicle_process):
+    port, _, _ = vehicle_process
+    cmd = SetpointCommander(f"udpout:127.0.0.1:{port}", enable=True, autopilot="px4",
+                            mode_delay_s=1.2).start()
+    try:
+        ok = wait_for(lambda: "HEARTBEAT" in cmd.vehicle
+                      and cmd.vehicle["HEARTBEAT"].custom_mode == 0x00060000, 6.0)
+        assert ok is not None, cmd.acks
+    finally:
+        cmd.stop()
+
+
+def test_no_commands_without_enable(vehicle_process):
+    port, _, _ = vehicle_process
+    cmd = SetpointCommander(f"udpout:127.0.0.1:{port}", enable=False).start()
+    cmd.submit({"time": 0.0, "vx": 4.0, "vy": 0.0, "vz": 0.0, "yaw_rate": 0.5,
+                "mode": "continuous", "target_tag": 0})
+    # a passive listener sees the vehicle still in its start mode, hovering
+    link = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=200)
+    try:
+        link.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID,
+                                0, 0, 0)
+        hb = link.recv_match(type="HEARTBEAT", blocking=True, timeout=3.0)
+        time.sleep(1.0)
+        lp = link.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=3.0)
+    finally:
+        link.close()
+        cmd.stop()
+    assert hb is not None and hb.custom_mode != 4
+    assert lp is not None and math.hypot(lp.vx, lp.vy) < 0.05

@@ -1,0 +1,113 @@
+"""Closed-loop mission at pulse level: scenario -> vehicle -> pulses -> tracker -> planner."""
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import yaml
+
+from gnuradio.gyrocopter.sim.closed_loop import METHODS, ClosedLoopMission, run_mission
+from gnuradio.gyrocopter.sim.scenario import default_scenario
+
+FAST = {"n_particles": 2000}
+
+
+@pytest.fixture(scope="module")
+def two_tag_scenario():
+    sc = default_scenario()
+    return sc.replace(tags=sc.tags[2:4], name="two_tags")     # tag2 (520, 480), tag3 (230, 240)
+
+
+@pytest.fixture(scope="module")
+def two_tag_result(two_tag_scenario):
+    return run_mission(two_tag_scenario, seed=3, max_time_s=400.0, tracker_kwargs=FAST)
+
+
+def test_short_mission_localizes_both_tags(two_tag_result, two_tag_scenario):
+    r = two_tag_result
+    assert r.all_localized and r.tags_localized == 2
+    for tag in r.tags:
+        assert tag["error_m"] < 60.0
+        assert 0.5 < tag["detection_rate"] <= 1.0
+        assert tag["nees"] >= 0.0
+    # the mission ends when the last tag is localized
+    assert r.mission_time_s == pytest.approx(r.time_all_localized_s, abs=0.2)
+    # the vehicle flew from launch toward the tags (not a fixed script)
+    start = (two_tag_scenario.vehicle.x, two_tag_scenario.vehicle.y)
+    assert (r.vehicle_path["x"][0], r.vehicle_path["y"][0]) == pytest.approx(start)
+    end = np.array([r.vehicle_path["x"][-1], r.vehicle_path["y"][-1]])
+    last_tag = max(r.tags, key=lambda t: t["time_to_localize_s"])
+    assert np.hypot(*(end - np.array(last_tag["true_final"]))) < 300.0
+    assert r.realtime_factor > 10.0
+
+
+def test_result_is_json_serialisable(two_tag_result):
+    d = json.loads(json.dumps(two_tag_result.to_dict()))
+    assert d["tags_localized"] == 2 and len(d["true_tracks"]) == 2
+    assert set(d["vehicle_path"]) == {"time", "x", "y", "z", "yaw"}
+
+
+def test_truth_seed_pairs_ground_truth_independently_of_noise(two_tag_scenario):
+    a = ClosedLoopMission(two_tag_scenario, seed=1, truth_seed=7, tracker_kwargs=FAST)
+    b = ClosedLoopMission(two_tag_scenario, seed=2, truth_seed=7, tracker_kwargs=FAST)
+    c = ClosedLoopMission(two_tag_scenario, seed=1, truth_seed=8, tracker_kwargs=FAST)
+    t = 120.0
+    assert np.allclose(a.simulator.tag_positions(t), b.simulator.tag_positions(t))
+    assert not np.allclose(a.simulator.tag_positions(t), c.simulator.tag_positions(t))
+
+
+def test_vehicle_gyrates_at_the_commanded_rate(two_tag_scenario):
+    ms = ClosedLoopMission(two_tag_scenario, seed=0, yaw_rate_deg=60.0, max_time_s=20.0,
+                           tracker_kwargs=FAST)
+    while not ms.done:
+        ms.step()
+    assert ms.vehicle.yaw_rate == pytest.approx(math.radians(60.0), rel=1e-3)
+    assert ms.setpoint["yaw_rate"] == pytest.approx(math.radians(60.0))
+
+
+def test_rotation_for_bearing_stops_to_turn(two_tag_scenario):
+    ms = ClosedLoopMission(two_tag_scenario, method="bearing", seed=0, max_time_s=30.0,
+                           tracker_kwargs=FAST)
+    speeds = []
+    while not ms.done:
+        ms.step()
+        speeds.append((ms.t, math.hypot(ms.setpoint["vx"], ms.setpoint["vy"]),
+                       ms.setpoint["yaw_rate"]))
+    turning = [s for t, s, w in speeds if t <= 10.0]
+    assert max(turning) == 0.0
+    assert all(w == pytest.approx(2 * math.pi / 10.0) for t, s, w in speeds if t <= 10.0)
+    # after the turn: one bearing per tag heard, then it flies without spinning
+    assert any(ms.tracker.estimate(k) is not None for k in range(2))
+    assert any(s > 1.0 and w == 0.0 for t, s, w in speeds if 10.5 < t <= 18.0)
+
+
+def test_bad_method_is_named():
+    with pytest.raises(ValueError, match="method"):
+        run_mission(default_scenario(), method="magic", max_time_s=1.0)
+    assert "rssi_wrong_model" in METHODS and "dual_antenna" in METHODS
+
+
+def test_mission_cli_writes_results_and_refuses_to_overwrite(tmp_path, two_tag_scenario):
+    scenario_file = tmp_path / "two.yaml"
+    data = yaml.safe_load(open(default_scenario().source))
+    data["tags"] = data["tags"][2:4]
+    data["name"] = "two_tags"
+    scenario_file.write_text(yaml.safe_dump(data))
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "gnuradio.gyrocopter.cli.main", "mission", str(scenario_file),
+           "--seed", "3", "--max-time", "400", "--particles", "2000", "-o", str(out), "--json",
+           "--quiet"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert summary["tags_localized"] == 2
+    assert (out / "mission.json").stat().st_size > 0
+    png = (out / "mission_map.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+    for t in summary["tags"]:
+        assert "tag%d" % (t["tag"] + 2) == t["name"]
+        assert f"{t['error_m']:.1f}" in proc.stdout
+    again = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert again.returncode == 2 and "--force" in again.stderr

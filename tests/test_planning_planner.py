@@ -1,0 +1,208 @@
+"""Planner decisions on crafted beliefs (paper Algorithm 1 + safety layer)."""
+import math
+
+import numpy as np
+import pytest
+
+from gnuradio.gyrocopter.core.messages import MessageError, validate_setpoint
+from gnuradio.gyrocopter.planning import (DISCRETE_HEADINGS, Planner, clip_to_geofence,
+                                          discretized_action, expanding_square, lawnmower,
+                                          predict_gaussian)
+
+AREA = (0.0, 1000.0, 0.0, 1000.0)
+
+
+def estimate(tag, x, y, t=0.0, localized=False, n_updates=10, var=400.0):
+    return {"tag": tag, "time": t, "x": x, "y": y, "cov": [var, 0.0, 0.0, var],
+            "det_cov": var * var, "localized": localized, "n_eff": 100.0, "n_updates": n_updates}
+
+
+def pose(x, y, t, z=30.0, yaw=0.0, **extra):
+    return dict({"time": t, "x": x, "y": y, "z": z, "yaw": yaw}, **extra)
+
+
+def settle(planner, p, t0, seconds=5.0, dt=0.1):
+    """Call the planner at 10 Hz from a fixed pose until the acceleration limit has settled."""
+    sp = None
+    for k in range(int(seconds / dt)):
+        t = t0 + k * dt
+        sp = planner.setpoint(dict(p, time=t), t)
+    return sp
+
+
+def heading_of(sp):
+    return math.degrees(math.atan2(sp["vx"], sp["vy"])) % 360.0
+
+
+def test_nearest_unlocalized_target_is_chosen():
+    pl = Planner(area=AREA, altitude=30.0)
+    pl.update_estimate(estimate(0, 900.0, 500.0))          # 400 m east
+    pl.update_estimate(estimate(1, 500.0, 300.0))          # 200 m south: nearest
+    pl.update_estimate(estimate(2, 510.0, 510.0, localized=True))  # nearer but localized
+    pl.update_estimate(estimate(3, 500.0, 550.0, n_updates=0))     # prior only: not heard
+    sp = settle(pl, pose(500.0, 500.0, 0.0), 0.0)
+    assert sp["mode"] == "continuous" and sp["target_tag"] == 1
+    assert heading_of(sp) == pytest.approx(180.0, abs=1.0)
+    validate_setpoint(sp)
+
+
+def test_continuous_velocity_points_at_predicted_mean_with_speed_v():
+    pl = Planner(area=AREA, speed=7.0, altitude=30.0)
+    pl.update_estimate(estimate(0, 800.0, 900.0))
+    sp = settle(pl, pose(500.0, 500.0, 0.0), 0.0)
+    assert math.hypot(sp["vx"], sp["vy"]) == pytest.approx(7.0, rel=1e-6)
+    expected = math.degrees(math.atan2(300.0, 400.0)) % 360.0
+    assert heading_of(sp) == pytest.approx(expected, abs=0.5)
+
+
+def test_constant_yaw_rate_whatever_the_direction():
+    for target in ((900.0, 500.0), (100.0, 500.0), (500.0, 900.0)):
+        pl = Planner(area=AREA, yaw_rate_deg=40.0, altitude=30.0)
+        pl.update_estimate(estimate(0, *target))
+        sp = settle(pl, pose(500.0, 500.0, 0.0), 0.0, seconds=1.0)
+        assert sp["yaw_rate"] == pytest.approx(math.radians(40.0))
+
+
+def test_discretized_chooses_the_heading_minimising_eq_planner_reward():
+    # target at compass bearing 100 deg: of the 8 headings, E (90 deg) ends nearest
+    u = np.array([500.0, 500.0])
+    target = u + 300.0 * np.array([math.sin(math.radians(100)), math.cos(math.radians(100))])
+    k = discretized_action(u, target, speed=10.0, step_s=8.0)
+    assert math.degrees(DISCRETE_HEADINGS[k]) == pytest.approx(90.0)
+    # close target (40 m away, bearing 200 deg): 80 m legs overshoot; argmin of
+    # the end-point distance is still the heading nearest 200 deg
+    near = u + 40.0 * np.array([math.sin(math.radians(200)), math.cos(math.radians(200))])
+    k = discretized_action(u, near, speed=10.0, step_s=8.0)
+    assert math.degrees(DISCRETE_HEADINGS[k]) == pytest.approx(180.0)
+
+
+def test_discretized_action_is_held_for_delta_t_then_replanned():
+    pl = Planner(mode="discretized", area=AREA, step_s=8.0, altitude=30.0)
+    pl.update_estimate(estimate(0, 900.0, 500.0))           # east
+    sp = settle(pl, pose(500.0, 500.0, 0.0), 0.0, seconds=4.0)
+    assert sp["mode"] == "discretized" and heading_of(sp) == pytest.approx(90.0, abs=0.5)
+    # belief jumps north mid-action: the heading is kept until Delta T is over
+    pl.update_estimate(estimate(0, 500.0, 900.0, t=4.0))
+    sp = settle(pl, pose(500.0, 500.0, 4.0), 4.0, seconds=3.9)
+    assert heading_of(sp) == pytest.approx(90.0, abs=0.5)
+    sp = settle(pl, pose(500.0, 500.0, 8.05), 8.05, seconds=5.0)
+    assert heading_of(sp) == pytest.approx(0.0, abs=0.5) or heading_of(sp) == pytest.approx(360.0, abs=0.5)
+
+
+def test_prediction_adds_random_walk_variance():
+    mean, cov = predict_gaussian([1.0, 2.0], np.diag([10.0, 20.0]), 5.0, sigma_q=2.0)
+    assert np.allclose(mean, [1.0, 2.0])
+    assert np.allclose(cov, np.diag([10.0 + 20.0, 20.0 + 20.0]))
+
+
+def test_geofence_clips_velocity_that_would_leave_area_plus_margin():
+    pl = Planner(area=AREA, geofence_margin=50.0, speed=10.0, max_accel=4.0, altitude=30.0)
+    # the belief (wrongly) lies outside the area, east; vehicle 20 m from the fence
+    pl.update_estimate(estimate(0, 1400.0, 500.0))
+    p = pose(1030.0, 500.0, 0.0)
+    for k in range(60):
+        t = 0.1 * k
+        sp = pl.setpoint(dict(p, time=t), t)
+        assert p["x"] + sp["vx"] * pl.fence_lookahead_s <= 1050.0 + 1e-9
+    assert sp["vx"] == pytest.approx((1050.0 - 1030.0) / pl.fence_lookahead_s)
+    # outside the fence: the command points back inside
+    out = Planner(area=AREA, geofence_margin=50.0, altitude=30.0)
+    out.update_estimate(estimate(0, 1400.0, 500.0))
+    sp = settle(out, pose(1100.0, 500.0, 0.0), 0.0)
+    assert sp["vx"] < 0.0
+
+
+def test_clip_to_geofence_is_per_axis():
+    v = clip_to_geofence(np.array([10.0, 10.0]), np.array([990.0, 500.0]), (0, 1000, 0, 1000), 2.0)
+    assert v[0] == pytest.approx(5.0) and v[1] == pytest.approx(10.0)
+
+
+def test_search_pattern_flown_before_any_tag_is_heard():
+    pl = Planner(area=AREA, search="lawnmower", search_spacing_m=200.0, altitude=30.0)
+    sp = settle(pl, pose(0.0, 0.0, 0.0), 0.0)
+    assert sp["mode"] == "search" and sp["target_tag"] == -1
+    first = lawnmower(AREA, (0.0, 0.0), 200.0)[0]
+    assert heading_of(sp) == pytest.approx(math.degrees(math.atan2(first[0], first[1])), abs=0.5)
+    assert sp["yaw_rate"] == pytest.approx(math.radians(40.0))
+    # at the first waypoint it moves on to the second (north along the lane)
+    sp = settle(pl, pose(first[0], first[1], 10.0), 10.0)
+    assert heading_of(sp) == pytest.approx(0.0, abs=0.5)
+    # a tag heard: search ends
+    pl.update_estimate(estimate(0, 600.0, 100.0, t=15.0))
+    sp = settle(pl, pose(first[0], first[1], 15.0), 15.0)
+    assert sp["mode"] == "continuous"
+
+
+def test_search_patterns_cover_the_area():
+    lanes = lawnmower(AREA, (0.0, 0.0), 200.0)
+    xs = sorted({round(x) for x, _ in lanes})
+    assert xs[0] <= 100 and xs[-1] >= 900 and max(np.diff(xs)) <= 200
+    square = expanding_square(AREA, (500.0, 500.0), 100.0)
+    legs = [math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in zip(square, square[1:])]
+    assert legs[:4] == pytest.approx([100.0, 200.0, 200.0, 300.0])
+    pts = np.array(square)
+    assert pts[:, 0].min() <= 100 and pts[:, 0].max() >= 900
+    with pytest.raises(ValueError, match="search"):
+        Planner(search="spiral")
+
+
+def test_all_localized_holds_then_returns_to_launch():
+    pl = Planner(area=AREA, n_tags=2, hold_s=5.0, return_home=True, altitude=30.0)
+    settle(pl, pose(100.0, 100.0, 0.0), 0.0, seconds=0.5)        # launch at (100, 100)
+    pl.update_estimate(estimate(0, 600.0, 600.0, t=1.0, localized=True))
+    sp = settle(pl, pose(600.0, 600.0, 1.0), 1.0, seconds=1.0)
+    assert sp["mode"] != "hold"                                  # one tag left: keep searching
+    pl.update_estimate(estimate(1, 650.0, 600.0, t=2.0, localized=True))
+    sp = settle(pl, pose(600.0, 600.0, 2.0), 2.0, seconds=3.0)
+    assert sp["mode"] == "hold" and sp["vx"] == sp["vy"] == 0.0 and sp["yaw_rate"] == 0.0
+    sp = settle(pl, pose(600.0, 600.0, 8.0), 8.0, seconds=5.0)
+    assert sp["mode"] == "return"
+    assert heading_of(sp) == pytest.approx(225.0, abs=0.5)
+    sp = settle(pl, pose(100.5, 100.5, 30.0), 30.0, seconds=1.0)
+    assert sp["mode"] == "hold"
+    no_return = Planner(area=AREA, n_tags=1, hold_s=0.0, return_home=False, altitude=30.0)
+    no_return.update_estimate(estimate(0, 600.0, 600.0, localized=True))
+    assert settle(no_return, pose(600.0, 600.0, 0.0), 0.0)["mode"] == "hold"
+
+
+def test_pose_timeout_and_missing_pose_hold():
+    pl = Planner(area=AREA, pose_timeout_s=2.0, altitude=30.0)
+    pl.update_estimate(estimate(0, 900.0, 500.0))
+    sp = settle(pl, pose(500.0, 500.0, 0.0), 0.0)
+    assert sp["mode"] == "continuous"
+    stale = pl.setpoint(pose(500.0, 500.0, 10.0), 12.5)
+    assert stale["mode"] == "hold" and stale["vx"] == 0.0 and stale["yaw_rate"] == 0.0
+    assert pl.setpoint(None, 13.0)["mode"] == "hold"
+
+
+def test_acceleration_speed_and_altitude_limits():
+    pl = Planner(area=AREA, speed=10.0, max_accel=2.0, altitude=50.0, max_climb=1.5)
+    pl.update_estimate(estimate(0, 900.0, 500.0))
+    previous = np.zeros(2)
+    for k in range(40):
+        t = 0.1 * k
+        sp = pl.setpoint(pose(500.0, 500.0, t, z=30.0), t)
+        v = np.array([sp["vx"], sp["vy"]])
+        assert np.hypot(*(v - previous)) <= 2.0 * 0.1 + 1e-9
+        assert np.hypot(*v) <= 10.0 + 1e-9
+        previous = v
+        assert sp["vz"] == pytest.approx(1.5)                  # climbing, rate-limited
+    sp = pl.setpoint(pose(500.0, 500.0, 5.0, z=50.4), 5.0)
+    assert sp["vz"] == pytest.approx(0.5 * -0.4)
+
+
+def test_bad_parameters_and_messages_are_rejected_by_name():
+    with pytest.raises(ValueError, match="mode"):
+        Planner(mode="greedy")
+    with pytest.raises(ValueError, match="speed"):
+        Planner(speed=0.0)
+    with pytest.raises(ValueError, match="area"):
+        Planner(area=(10, 0, 0, 10))
+    with pytest.raises(ValueError, match="n_tags"):
+        Planner(n_tags=0)
+    pl = Planner(area=AREA)
+    with pytest.raises(MessageError, match="cov"):
+        pl.update_estimate(dict(estimate(0, 1.0, 2.0), cov=[1.0, 2.0]))
+    with pytest.raises(MessageError, match="x"):
+        pl.setpoint({"time": 0.0, "y": 1.0, "z": 1.0, "yaw": 0.0}, 0.0)
+    assert pl.localized_tags() == []

@@ -1,0 +1,195 @@
+"""MAVLink -> pose: conversions, replay on the receiver clock, pacing, clock
+gating, and a garbled or lost link survived (live UDP on loopback)."""
+import math
+import os
+import shutil
+import socket
+import threading
+import time
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("MAVLINK20", "1")
+os.environ.setdefault("MAVLINK_DIALECT", "common")
+
+from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
+
+from gnuradio.gyrocopter.core import frames  # noqa: E402
+from gnuradio.gyrocopter.sim import default_scenario, scripted_track  # noqa: E402
+from gnuradio.gyrocopter.sim.telemetry_source import TelemetrySource, is_replay  # noqa: E402
+from gnuradio.gyrocopter.sim.tlog_io import PoseAssembler, tlog_poses, write_tlog  # noqa: E402
+
+ORIGIN = (-34.44, 148.72, 480.0)
+START = 1_772_402_400.0          # 2026-03-01T22:00:00Z
+
+
+@pytest.fixture(scope="module")
+def tlog(tmp_path_factory):
+    sc = default_scenario()
+    track = scripted_track(sc, 4.0)
+    path = str(tmp_path_factory.mktemp("tlog") / "flight.tlog")
+    write_tlog(path, track, ORIGIN, START)
+    return path, track
+
+
+def _mav():
+    return mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+
+
+def test_assembler_ned_to_enu_and_yaw():
+    asm = PoseAssembler(origin=None)          # LOCAL_POSITION_NED
+    mav = _mav()
+    assert asm.feed(mav.attitude_encode(1000, 0, 0, 0.3, 0, 0, 0.1), 10.0) is None  # no position yet
+    asm.feed(mav.local_position_ned_encode(1000, 10.0, 20.0, -30.0, 1.0, 2.0, -0.5), 10.0)
+    pose = asm.feed(mav.attitude_encode(1200, 0.0, 0.0, 3.5, 0.0, 0.0, 0.7), 10.2)
+    # NED (10 N, 20 E, 30 up) -> ENU (20, 10, 30); extrapolated 0.2 s with v_ENU = (2, 1, 0.5)
+    assert pose["x"] == pytest.approx(20.0 + 2.0 * 0.2)
+    assert pose["y"] == pytest.approx(10.0 + 1.0 * 0.2)
+    assert pose["z"] == pytest.approx(30.0 + 0.5 * 0.2)
+    assert pose["yaw"] == pytest.approx(3.5 - 2 * math.pi, abs=1e-6)   # wrapped to [-pi, pi)
+    assert pose["yaw_rate"] == pytest.approx(0.7, abs=1e-6)
+    assert pose["time"] == pytest.approx(10.2)
+
+
+def test_assembler_global_about_origin_and_autopilot_clock():
+    asm = PoseAssembler(origin=ORIGIN)
+    mav = _mav()
+    lat, lon, alt = frames.enu_to_geodetic(150.0, -70.0, 55.0, *ORIGIN)
+    asm.feed(mav.global_position_int_encode(5000, int(round(float(lat) * 1e7)),
+                                            int(round(float(lon) * 1e7)),
+                                            int(round(float(alt) * 1000)), 55000, 0, 0, 0, 0), 100.08)
+    # the attitude arrives 50 ms late: its time comes from time_boot_ms, mapped
+    # with the least-delayed offset (100.08 - 5.0), not from its arrival
+    pose = asm.feed(mav.attitude_encode(5040, 0, 0, 0.0, 0, 0, 0), 100.17)
+    assert pose["x"] == pytest.approx(150.0, abs=0.02)
+    assert pose["y"] == pytest.approx(-70.0, abs=0.02)
+    assert pose["z"] == pytest.approx(55.0, abs=0.01)
+    assert pose["time"] == pytest.approx(100.12)
+
+
+def test_assembler_rejects_bad_position_source():
+    with pytest.raises(ValueError, match="position_source"):
+        PoseAssembler(position_source="gps")
+    with pytest.raises(ValueError, match="origin"):
+        PoseAssembler(origin=None, position_source="global")
+
+
+def test_is_replay():
+    assert is_replay("x.tlog") and not is_replay("udpin:0.0.0.0:14550")
+    assert not is_replay("/dev/ttyACM0")
+
+
+def test_replay_on_recording_clock(tlog):
+    path, track = tlog
+    poses = tlog_poses(path, origin=ORIGIN, start_time=START)
+    np.testing.assert_allclose([p["time"] for p in poses], track.time, atol=2e-6)
+    # default start time: the first record
+    shifted = tlog_poses(path, origin=ORIGIN, start_time=START - 2.5)
+    assert shifted[0]["time"] == pytest.approx(2.5, abs=2e-6)
+
+
+def _collect(source_kwargs, path):
+    got = []
+    src = TelemetrySource(path, lambda p: got.append((time.monotonic(), p)), **source_kwargs)
+    return src, got
+
+
+def test_paced_replay_is_never_early(tlog):
+    path, track = tlog
+    src, got = _collect({"origin": ORIGIN, "start_time": START, "pace": 4.0}, path)
+    wall0 = time.monotonic()
+    src.start()
+    src.join(10.0)
+    assert src.stats["finished"]
+    assert len(got) == len(track)
+    lag = np.array([w - wall0 - p["time"] / 4.0 for w, p in got])
+    # paced: a pose is never delivered before its (scaled) time; on this
+    # shared machine allow generous lateness
+    assert lag.min() > -0.02
+    assert np.median(lag) < 0.25
+    total = got[-1][0] - wall0
+    assert total == pytest.approx(track.time[-1] / 4.0, abs=0.5)
+
+
+def test_clock_gating_bounds_the_replay(tlog):
+    path, track = tlog
+    src, got = _collect({"origin": ORIGIN, "start_time": START, "pace": 0.0, "max_lead_s": 1.0},
+                        path)
+    src.advance_clock(0.0)
+    src.start()
+    time.sleep(0.4)
+    assert max(p["time"] for _, p in got) <= 1.0 + 1e-6
+    assert not src.stats["finished"]
+    src.advance_clock(2.0)
+    time.sleep(0.4)
+    assert 2.9 <= max(p["time"] for _, p in got) <= 3.0 + 1e-6
+    src.advance_clock(100.0)
+    src.join(5.0)
+    assert src.stats["finished"] and len(got) == len(track)
+    src.stop()
+
+
+def test_garbled_tlog_is_survived(tlog, tmp_path):
+    path, track = tlog
+    bad = str(tmp_path / "garbled.tlog")
+    shutil.copyfile(path, bad)
+    data = bytearray(open(bad, "rb").read())
+    rng = np.random.default_rng(0)
+    for pos in rng.integers(1000, len(data) - 1000, 8):
+        data[pos:pos + 40] = rng.integers(0, 256, 40, dtype=np.uint8).tobytes()
+    open(bad, "wb").write(bytes(data))
+    logs = []
+    src, got = _collect({"origin": ORIGIN, "start_time": START, "pace": 0.0,
+                         "log": lambda level, text: logs.append((level, text))}, bad)
+    src.start()
+    src.join(10.0)
+    assert src.stats["finished"]
+    assert len(got) >= 0.8 * len(track)
+    for _, p in got:
+        assert all(math.isfinite(v) for v in p.values())
+
+
+def _free_udp_port():
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+def test_live_udp_link_lost_garbled_and_restored():
+    port = _free_udp_port()
+    logs = []
+    got = []
+    src = TelemetrySource(f"udpin:127.0.0.1:{port}", got.append, origin=None,
+                          link_timeout_s=0.4,
+                          log=lambda level, text: logs.append((level, text)))
+    src.start()
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    mav = _mav()
+
+    def send_burst(n, boot_ms0):
+        for k in range(n):
+            ms = boot_ms0 + 40 * k
+            for msg in (mav.local_position_ned_encode(ms, 1.0 * k, 2.0, -30.0, 0, 0, 0),
+                        mav.attitude_encode(ms, 0, 0, 0.1 * k, 0, 0, 0.7)):
+                tx.sendto(msg.pack(mav), ("127.0.0.1", port))
+            time.sleep(0.01)
+
+    try:
+        time.sleep(0.3)
+        send_burst(20, 1000)
+        tx.sendto(b"\xfd\x09garbage-that-is-not-mavlink" * 4, ("127.0.0.1", port))
+        time.sleep(1.0)                       # silence: the link is reported lost
+        send_burst(20, 3000)
+        time.sleep(0.3)
+    finally:
+        src.stop()
+        tx.close()
+    assert len(got) >= 30
+    assert got[0]["z"] == pytest.approx(30.0)       # NED down -30 -> ENU up 30
+    assert src.stats["link_lost"] >= 1
+    texts = " ".join(t for _, t in logs)
+    assert "link lost" in texts and "restored" in texts
+    assert src.stats["bad_data"] >= 1 and "garbled" in texts
