@@ -269,6 +269,33 @@ class qa_pulse_detector(gr_unittest.TestCase):
                 pulse_detector(**kwargs)
             self.assertIn(name, str(ctx.exception))
 
+    def test_013_noise_floor_follows_gain_and_ignores_pulses(self):
+        rng = np.random.default_rng(13)
+        offsets = [-40e3, 40e3]
+        dur = 12.0
+        n = int(dur * FS)
+        # noise power ramps by +6 dB over the recording (a slow gain change);
+        # tag 1 sends strong pulses (40 dB E/N0) five times a second
+        ramp = 10 ** (6.0 / 10 * np.arange(n) / n)
+        x = synth.complex_noise(n, 1.0, rng) * np.sqrt(ramp).astype(np.float32)
+        amp = synth.amplitude_for_en0(40.0, WIDTH, FS)
+        t = 0.5
+        while t < dur - 0.1:
+            synth.add_pulse(x, FS, synth.TruePulse(1, t, offsets[1], amp, rng.uniform(0, 6.28), WIDTH))
+            t += 0.2
+        pulses, det, _ = detect_samples(x.astype(np.complex64), FS, CF, tag_freqs(offsets))
+        floor = det.noise_floor_db()
+        final_db = 10 * math.log10(ramp[-1])
+        # the EMA lags a ramp of 0.5 dB/s by about its 1 s time constant
+        self.assertAlmostEqual(floor[0], final_db, delta=0.8)
+        self.assertAlmostEqual(floor[1], final_db, delta=0.8)   # pulses do not lift it
+        self.assertEqual([d for d in pulses if d["tag"] == 0], [])
+        strong = [d for d in pulses if d["tag"] == 1]
+        self.assertGreaterEqual(len(strong), int((dur - 0.6) / 0.2) - 1)
+        for d in strong:
+            local_noise_db = 10 * math.log10(ramp[int(d["time"] * FS)])
+            self.assertAlmostEqual(d["noise_db"], local_noise_db, delta=1.0)
+
 
 if __name__ == "__main__":
     gr_unittest.run(qa_pulse_detector)
