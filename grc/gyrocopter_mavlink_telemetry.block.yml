@@ -59,6 +59,11 @@ parameters:
   dtype: real
   default: '0.0'
   hide: part
+- id: target_system
+  label: Vehicle system id (0 = first seen)
+  dtype: int
+  default: '0'
+  hide: part
 - id: finish_when_done
   label: Finish when replay ends
   dtype: bool
@@ -82,12 +87,14 @@ templates:
         origin_alt=${origin_alt}, replay_start_time=${replay_start_time}, pace=${pace},
         position_source=${repr(position_source)}, link_timeout_s=${link_timeout_s},
         max_lead_s=${max_lead_s}, baud=${baud}, source_system=${source_system},
-        request_rate_hz=${request_rate_hz}, finish_when_done=${finish_when_done})
+        request_rate_hz=${request_rate_hz}, finish_when_done=${finish_when_done},
+        target_system=${target_system})
 
 asserts:
 - ${ pace >= 0 }
 - ${ link_timeout_s > 0 }
 - ${ max_lead_s > 0 }
+- ${ 0 <= target_system <= 255 }
 
 documentation: |-
   Reads vehicle telemetry from a live MAVLink link (a pymavlink connection string: udpin:/udpout:, tcp:, or a serial device) or replays a MAVLink .tlog, and publishes pose messages (time, x, y, z, yaw, vx, vy, vz, yaw_rate) in the local ENU frame: LOCAL_POSITION_NED is converted NED -> ENU, or GLOBAL_POSITION_INT geodetic -> local about the origin; yaw (rad, clockwise from north) and yaw rate come from ATTITUDE, one pose per ATTITUDE message, with the position extrapolated to its time. Times are on the receiver clock: autopilot time_boot_ms mapped to host time (live), or tlog record time minus the IQ recording's start time (replay), so poses and pulses share one clock. A replay can be paced to real time (or a multiple), and bounded by the clock port to stay within max_lead_s of the sample stream. A lost link, port errors and garbled bytes are reported in the log and survived. docs/simulator.md describes the conversions.
@@ -105,6 +112,7 @@ documentation: |-
   source_system: MAVLink system id this block uses when it sends (stream requests).
   request_rate_hz: if > 0, ask the autopilot (MAV_CMD_SET_MESSAGE_INTERVAL) for ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT and SYSTEM_TIME at this rate, Hz.
   finish_when_done: when a replay ends, mark the block done so a headless flowgraph can finish.
+  target_system: MAVLink system id of the vehicle to follow (0: the first system that sends ATTITUDE or a position; messages of other systems are ignored).
   Ports: clock (in, any message with a time key, e.g. pulses), pose (out).
 
 file_format: 1

@@ -73,6 +73,11 @@ parameters:
   dtype: real
   default: '0.0'
   hide: part
+- id: outlier_prob
+  label: Outlier probability
+  dtype: real
+  default: '0.01'
+  hide: part
 - id: n_tags
   label: Number of tags (0 any)
   dtype: int
@@ -103,7 +108,7 @@ templates:
         localized_det=${localized_det}, seed=${seed}, m=${m}, max_gap=${max_gap},
         offset_drift_db=${offset_drift_db}, rssi_power_dbm=${rssi_power_dbm},
         rssi_pathloss_n=${rssi_pathloss_n}, tag_z=${tag_z}, omni_gain_db=${omni_gain_db},
-        n_tags=${n_tags})
+        n_tags=${n_tags}, outlier_prob=${outlier_prob})
 
 asserts:
 - ${ n_particles >= 2 }
@@ -128,6 +133,7 @@ documentation: |-
   rssi_pathloss_n: rssi model's path-loss exponent.
   tag_z: tag height in metres used in distances (estimation is 2-D).
   omni_gain_db: dual_antenna model's omni antenna gain, dB.
+  outlier_prob: pseudo_bearing / pseudo_bearing_offset: prior probability that a pulse's innovation comes from a 5x wider Gaussian (robust against offset jumps, e.g. terrain edges); 0 = plain Gaussian.
   n_tags: number of tags; tag indices outside [0, n_tags) are rejected as unknown (0: any index >= 0).
   Ports: windows (in), pulses (in), command (in), estimates (out).
 

@@ -165,3 +165,33 @@ def test_default_mission_detection_rate_is_calibrated():
     track = scripted_track(sc)
     rates = [mission_detection_rate(sc, rng=s, track=track) for s in range(3)]
     assert 0.92 <= np.mean(rates) <= 0.95
+
+
+def test_terrain_shadowing_costs_detections():
+    # same mission and noise over flat ground: fewer pulses lost, and the lost
+    # ones over hills have (on average) more terrain loss than the detected ones
+    sc = default_scenario()
+    track = scripted_track(sc)
+    hilly = PulseLevelSimulator(sc, rng=0).simulate(0.0, sc.duration_s, track)
+    flat_sc = default_scenario()
+    flat_sc.terrain.type = "flat"
+    flat = PulseLevelSimulator(flat_sc, rng=0).simulate(0.0, flat_sc.duration_s, track)
+    assert np.mean(flat["detected"]) > np.mean(hilly["detected"]) + 0.01
+    lost = ~hilly["detected"]
+    assert hilly["terrain_loss_db"][lost].mean() > hilly["terrain_loss_db"][~lost].mean() + 3.0
+
+
+def test_random_and_given_start_positions():
+    sc = default_scenario()
+    for t in sc.tags:
+        t.x = t.y = None
+    a = PulseLevelSimulator(sc, track_seed=1).tag_positions(0.0)
+    b = PulseLevelSimulator(sc, track_seed=1).tag_positions(0.0)
+    c = PulseLevelSimulator(sc, track_seed=2).tag_positions(0.0)
+    np.testing.assert_array_equal(a, b)
+    assert not np.allclose(a[:, :2], c[:, :2])
+    assert np.all((a[:, :2] >= 0.0) & (a[:, :2] <= 1000.0))
+    given = np.array([[10.0, 20.0], [30.0, 40.0], [50.0, 60.0], [70.0, 80.0], [90.0, 99.0]])
+    sim = PulseLevelSimulator(sc, start_positions=given)
+    first = [sim.tracks.xs[i][0] for i in range(5)], [sim.tracks.ys[i][0] for i in range(5)]
+    np.testing.assert_array_equal(np.column_stack(first), given)

@@ -66,6 +66,24 @@ def test_ci16_scaling_and_clipping():
     np.testing.assert_allclose(from_ci16(raw)[0], 0.5 + 0.25j, atol=1e-4)
 
 
+def test_cw_interferer_and_impulsive_noise():
+    from gnuradio.gyrocopter.sim.scenario import CwInterferer, ImpulsiveNoise
+    sc = default_scenario()
+    fs = sc.receiver.samp_rate
+    sc.impairments.cw_interferer = CwInterferer(freq_hz=sc.receiver.center_freq + 31_250.0,
+                                                power_dbm=-50.0)
+    x = IQSynthesizer(sc, rng=2, noise=False).render(0, 8000)
+    # a CW carrier of constant amplitude -30 dBFS at +31.25 kHz (bin 1000 of 8000)
+    np.testing.assert_allclose(np.abs(x), 10 ** (-30 / 20), rtol=1e-5)
+    assert np.argmax(np.abs(np.fft.fft(x))) == 1000
+    sc.impairments.cw_interferer = None
+    sc.impairments.impulsive = ImpulsiveNoise(rate_hz=50.0, power_dbm=-40.0, width_s=1e-4)
+    x = IQSynthesizer(sc, rng=3, noise=False).render(0, int(4 * fs))
+    bursts = np.count_nonzero(np.diff((np.abs(x) > 0).astype(int)) == 1)
+    # Poisson(200) bursts (a few may merge): 5 sd margin
+    assert abs(bursts - 200) < 5 * math.sqrt(200)
+
+
 # --- SigMF ---------------------------------------------------------------------
 
 def test_sigmf_metadata(recording):
@@ -77,6 +95,7 @@ def test_sigmf_metadata(recording):
     cap = meta["captures"][0]
     assert cap["core:frequency"] == sc.receiver.center_freq
     assert sigmf_start_epoch(meta) == pytest.approx(sc.start_epoch, abs=1e-6)
+    assert cap["core:geolocation"]["coordinates"][:2] == [sc.origin.lon_deg, sc.origin.lat_deg]
     assert len(meta["annotations"]) == summary["pulses_emitted"]
     starts = [a["core:sample_start"] for a in meta["annotations"]]
     assert starts == sorted(starts)
@@ -206,6 +225,26 @@ def test_cli_simulate_json_and_force(tmp_path, capsys):
     rc = cli_main(["simulate", "paper_sim", "-o", out, "--duration", "1", "--quiet", "--force"])
     assert rc == 0
     assert os.path.getsize(os.path.join(out, "recording.sigmf-data")) == 4 * 250_000
+
+
+def test_cli_no_iq_and_mavlogdump(tmp_path):
+    import shutil
+    import subprocess
+    import sys
+    out = str(tmp_path / "noiq")
+    assert cli_main(["simulate", "field_trial", "-o", out, "--duration", "3", "--no-iq",
+                     "--quiet"]) == 0
+    assert not os.path.exists(os.path.join(out, "recording.sigmf-data"))
+    assert len(load_truth(out)["tracks"]) == 4
+    tool = shutil.which("mavlogdump.py")
+    if tool is None:
+        pytest.skip("mavlogdump.py not on PATH")
+    res = subprocess.run([sys.executable, tool, "--types", "ATTITUDE", "--format", "csv",
+                          os.path.join(out, "recording.tlog")], capture_output=True, text=True,
+                         timeout=60)
+    assert res.returncode == 0
+    rows = [r for r in res.stdout.splitlines() if r.strip()]
+    assert len(rows) == 1 + 3 * 25 + 1            # header + 25 Hz for 3 s (start included)
 
 
 def test_cli_bad_scenario_names_the_file(tmp_path, capsys):

@@ -62,6 +62,8 @@ def _base():
     (lambda d: d.pop("origin"), "origin", "required"),
     (lambda d: d.update(tags=[]), "tags", "non-empty"),
     (lambda d: d["terrain"].update(type="lunar"), "terrain.type", "one of"),
+    (lambda d: d["tag_defaults"].update(powr=1.0), "tag_defaults.powr", "unknown key"),
+    (lambda d: d.update(terrain=5), "terrain", "mapping"),
     (lambda d: d.update(start_time="yesterday"), "start_time", "ISO 8601"),
 ])
 def test_errors_name_key_and_file(tmp_path, mutate, key, words):

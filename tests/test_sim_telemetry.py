@@ -68,6 +68,42 @@ def test_assembler_global_about_origin_and_autopilot_clock():
     assert pose["time"] == pytest.approx(100.12)
 
 
+def test_autopilot_clock_mapping_survives_jitter_and_drift():
+    # autopilot clock 50 ppm slow, link latency 5-60 ms: the least-delayed
+    # offset with its 200 ppm creep keeps the pose times within a few ms of
+    # the truth over an hour (stamping on receipt would be off by ~30 ms)
+    rng = np.random.default_rng(4)
+    asm = PoseAssembler(origin=None)
+    mav = _mav()
+    errors = []
+    for k in range(0, 3600 * 10, 7):          # ~5000 messages over an hour
+        true_t = 1000.0 + 0.1 * k
+        boot_ms = int(round(true_t * (1 - 50e-6) * 1000.0)) - 900_000
+        receipt = true_t + rng.uniform(0.005, 0.060)
+        asm.feed(mav.local_position_ned_encode(boot_ms, 0, 0, 0, 0, 0, 0), receipt)
+        pose = asm.feed(mav.attitude_encode(boot_ms, 0, 0, 0, 0, 0, 0), receipt)
+        errors.append(pose["time"] - true_t)
+    errors = np.array(errors[100:])
+    assert np.all(errors > 0.0)
+    assert np.max(errors) < 0.015
+
+
+def test_assembler_follows_one_system():
+    asm = PoseAssembler(origin=None)
+    ours = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    other = mavlink.MAVLink(None, srcSystem=2, srcComponent=1)
+
+    def packed(mav, msg):       # as received: the header carries the sender
+        return mav.decode(bytearray(msg.pack(mav)))
+
+    asm.feed(packed(ours, ours.local_position_ned_encode(100, 1.0, 2.0, -3.0, 0, 0, 0)), 1.0)
+    asm.feed(packed(other, other.local_position_ned_encode(100, 50.0, 50.0, -9.0, 0, 0, 0)), 1.0)
+    pose = asm.feed(packed(ours, ours.attitude_encode(100, 0, 0, 0.2, 0, 0, 0)), 1.0)
+    assert (pose["x"], pose["y"], pose["z"]) == (2.0, 1.0, 3.0)
+    assert asm.feed(packed(other, other.attitude_encode(100, 0, 0, 0.2, 0, 0, 0)), 1.0) is None
+    assert asm.n_other_system == 2
+
+
 def test_assembler_rejects_bad_position_source():
     with pytest.raises(ValueError, match="position_source"):
         PoseAssembler(position_source="gps")
@@ -103,13 +139,16 @@ def test_paced_replay_is_never_early(tlog):
     src.join(10.0)
     assert src.stats["finished"]
     assert len(got) == len(track)
-    lag = np.array([w - wall0 - p["time"] / 4.0 for w, p in got])
-    # paced: a pose is never delivered before its (scaled) time; on this
-    # shared machine allow generous lateness
+    # the schedule starts at the first record (after the thread has opened
+    # the log); relative to it, a paced pose is never delivered before its
+    # scaled time. On this shared 2-core machine allow generous lateness.
+    w0, p0 = got[0][0], got[0][1]["time"]
+    lag = np.array([(w - w0) - (p["time"] - p0) / 4.0 for w, p in got])
     assert lag.min() > -0.02
     assert np.median(lag) < 0.25
-    total = got[-1][0] - wall0
-    assert total == pytest.approx(track.time[-1] / 4.0, abs=0.5)
+    total = got[-1][0] - w0
+    assert total == pytest.approx((track.time[-1] - track.time[0]) / 4.0, abs=0.5)
+    assert w0 - wall0 < 5.0
 
 
 def test_clock_gating_bounds_the_replay(tlog):

@@ -51,12 +51,14 @@ class mavlink_telemetry(gr.basic_block):
     link_timeout_s : live link silent this long is reported lost.
     max_lead_s : with `clock` messages, how far (s) a replay may run ahead.
     finish_when_done : tell the scheduler the block is done when a replay ends.
+    target_system : MAVLink system id to follow (0: the first that sends
+        telemetry; others, e.g. a second vehicle, are ignored).
     """
 
     def __init__(self, connection, origin_lat=None, origin_lon=None, origin_alt=0.0,
                  replay_start_time=None, pace=1.0, position_source="auto",
                  link_timeout_s=2.0, max_lead_s=5.0, baud=57600, source_system=255,
-                 request_rate_hz=0.0, finish_when_done=False):
+                 request_rate_hz=0.0, finish_when_done=False, target_system=0):
         gr.basic_block.__init__(self, name="mavlink_telemetry", in_sig=None, out_sig=None)
         self.port_pose = pmt.intern("pose")
         self.port_clock = pmt.intern("clock")
@@ -69,7 +71,7 @@ class mavlink_telemetry(gr.basic_block):
             start_time=replay_start_time, pace=pace, position_source=position_source,
             link_timeout_s=link_timeout_s, max_lead_s=max_lead_s, baud=baud,
             source_system=source_system, request_rate_hz=request_rate_hz,
-            log=self._log, on_done=self._done)
+            log=self._log, on_done=self._done, target_system=target_system)
 
     def _log(self, level, text):
         getattr(self.logger, level if level in ("info", "warn", "error") else "info")(text)

@@ -22,6 +22,7 @@ detector has no omni channel and no bearing output).
 """
 from __future__ import annotations
 
+import inspect
 import math
 import threading
 import time
@@ -30,9 +31,11 @@ import numpy as np
 import pmt
 from gnuradio import gr
 
+from .estimation.windows import DEFAULT_M, DEFAULT_MAX_GAP_S
 from .pmtdict import from_pmt
 from .sim.closed_loop import MissionResult, tracker_settings
 
+SOURCE_BUFFER_ITEMS = 1 << 17
 IQ_METHODS = ("pseudo_bearing", "pseudo_bearing_rolling", "rssi", "rssi_wrong_model")
 
 
@@ -137,10 +140,14 @@ def build_mission_flowgraph(scenario, method="pseudo_bearing", planner_mode="con
                             velocity_tau_s=v.velocity_tau_s, yaw_rate_tau_s=v.yaw_rate_tau_s,
                             max_yaw_rate_deg=max(v.max_yaw_rate_deg_s, abs(yaw_rate)))
     tk = tracker_settings(sc, method, m, seed, tracker_kwargs)
-    pattern = tk.pop("pattern")
-    diff = rssi_differencer(m=tk.get("m", 4), max_gap=tk.get("max_gap", 2.5))
-    trk = tracker(pattern=pattern if isinstance(pattern, str) else "default",
-                  **{k: val for k, val in tk.items() if k not in ("prior",)})
+    tk.setdefault("m", DEFAULT_M)
+    tk.setdefault("max_gap", DEFAULT_MAX_GAP_S)
+    accepted = inspect.signature(tracker.__init__).parameters
+    ignored = sorted(k for k in tk if k not in accepted)
+    if [k for k in ignored if k != "rssi_d0" or tk[k] != 1.0]:
+        raise ValueError(f"tracker_kwargs {ignored} are not parameters of the tracker block")
+    diff = rssi_differencer(m=tk["m"], max_gap=tk["max_gap"])
+    trk = tracker(**{k: val for k, val in tk.items() if k in accepted})
     pk = {"mode": planner_mode, "speed": cruise, "yaw_rate_deg": yaw_rate,
           "area": sc.area.as_tuple(), "altitude": v.altitude_m, "max_accel": v.max_accel_m_s2,
           "sigma_q": sc.estimator.sigma_q_m, "n_tags": n_tags, "watchdog": False}
@@ -148,6 +155,12 @@ def build_mission_flowgraph(scenario, method="pseudo_bearing", planner_mode="con
     pl = planner(**pk)
     mon = _mission_monitor(n_tags, max_time_s, progress=progress)
 
+    # Large source buffers: the Python source's per-call overhead dominates
+    # with GNU Radio's default (measured 10x -> 54x real time for the source
+    # alone with 2^17 samples, 0.5 s). The vehicle then runs up to a buffer
+    # behind the source, which extrapolates the last pose with its velocity
+    # and (constant) yaw rate: at 4 m/s^2 that is < 1 m of position error.
+    src.set_min_output_buffer(SOURCE_BUFFER_ITEMS)
     tb = gr.top_block("gyrocopter_mission")
     tb.connect(src, det)
     tb.connect(src, veh)

@@ -18,7 +18,8 @@ import pmt
 from gnuradio import gr
 
 from .core.messages import MessageError
-from .estimation.tracker import (DEFAULT_LOCALIZED_DET, DEFAULT_OFFSET_DRIFT, MultiTagTracker)
+from .estimation.tracker import (DEFAULT_LOCALIZED_DET, DEFAULT_OFFSET_DRIFT, DEFAULT_OUTLIER_PROB,
+                                 MultiTagTracker)
 from .estimation.windows import DEFAULT_M, DEFAULT_MAX_GAP_S
 from .pmtdict import from_pmt, to_pmt
 
@@ -40,7 +41,7 @@ class tracker(gr.basic_block):
                  sigma_db=2.0, sigma_q=2.0, pattern="default", localized_det=DEFAULT_LOCALIZED_DET,
                  seed=-1, m=DEFAULT_M, max_gap=DEFAULT_MAX_GAP_S,
                  offset_drift_db=DEFAULT_OFFSET_DRIFT, rssi_power_dbm=10.0, rssi_pathloss_n=2.0,
-                 tag_z=0.0, omni_gain_db=0.0, n_tags=0):
+                 tag_z=0.0, omni_gain_db=0.0, n_tags=0, outlier_prob=DEFAULT_OUTLIER_PROB):
         gr.basic_block.__init__(self, name="tracker", in_sig=None, out_sig=None)
         self.tracker = MultiTagTracker(
             model=model, n_particles=n_particles, area=area, sigma_db=sigma_db, sigma_q=sigma_q,
@@ -48,7 +49,7 @@ class tracker(gr.basic_block):
             seed=None if seed is None or seed < 0 else int(seed), m=m, max_gap=max_gap,
             offset_drift_db=offset_drift_db, rssi_power_dbm=rssi_power_dbm,
             rssi_pathloss_n=rssi_pathloss_n, tag_z=tag_z, omni_gain_db=omni_gain_db,
-            n_tags=None if not n_tags else int(n_tags))
+            n_tags=None if not n_tags else int(n_tags), outlier_prob=outlier_prob)
         self.n_dropped = 0
         self.n_estimates = 0
         for port in (PORT_WINDOWS, PORT_PULSES, PORT_COMMAND):

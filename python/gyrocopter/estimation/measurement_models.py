@@ -172,9 +172,14 @@ class OffsetInnovations:
     moves (about 1 dB/s at 100 m and 10 m/s for n = 3).
     """
 
-    def __init__(self, sigma_db, drift_db_per_sqrt_s):
+    OUTLIER_SCALE = 5.0  # sd of the outlier component, in innovation sds
+
+    def __init__(self, sigma_db, drift_db_per_sqrt_s, outlier_prob=0.0):
         self.sigma2 = float(sigma_db) ** 2
         self.q2 = float(drift_db_per_sqrt_s) ** 2
+        # optional robust likelihood: a fraction of innovations come from a 5x wider
+        # Gaussian (offset jumps the random walk does not cover, e.g. a ridge line)
+        self.outlier_prob = float(outlier_prob)
         self.var = math.inf  # s^2, shared by all particles
         self.time = None
 
@@ -197,6 +202,11 @@ class OffsetInnovations:
         s = prior_var + self.sigma2                     # innovation variance
         innovation = residual - offset
         loglik = -0.5 * (LOG_2PI + math.log(s)) - 0.5 * innovation * innovation / s
+        if self.outlier_prob > 0.0:
+            k2 = self.OUTLIER_SCALE ** 2
+            wide = -0.5 * (LOG_2PI + math.log(s * k2)) - 0.5 * innovation * innovation / (s * k2)
+            loglik = np.logaddexp(loglik + math.log1p(-self.outlier_prob),
+                                  wide + math.log(self.outlier_prob))
         gain = prior_var / s
         self.var = (1.0 - gain) * prior_var
         return loglik, offset + gain * innovation

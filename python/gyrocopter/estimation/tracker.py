@@ -47,6 +47,7 @@ MODELS = ("pseudo_bearing", "pseudo_bearing_rolling", "pseudo_bearing_disjoint",
 BEARING = {"tag": "int", "time": "float", "x": "float", "y": "float",
            "bearing_rad": "float", "sigma_rad": "float"}
 DEFAULT_OFFSET_DRIFT = 1.3  # dB per sqrt(s): NEES-consistent on the default scenario, docs/tracker.md
+DEFAULT_OUTLIER_PROB = 0.01  # robust innovations, docs/tracker.md
 DEFAULT_LOCALIZED_DET = 2e4  # m^4, the paper's N_th
 
 
@@ -203,7 +204,8 @@ class OffsetTagFilter(PulseTagFilter):
 
     def _setup(self):
         super()._setup()
-        self.offset = OffsetInnovations(self.config["sigma_db"], self.config["offset_drift_db"])
+        self.offset = OffsetInnovations(self.config["sigma_db"], self.config["offset_drift_db"],
+                                        self.config["outlier_prob"])
         self.pf.aux.pop("offset", None)
 
     def _update_pulse(self, pulse):
@@ -308,6 +310,8 @@ class MultiTagTracker:
     m, max_gap : window policy (pulses, seconds) of the pseudo-bearing models;
         max_gap also restarts the offset of ``pseudo_bearing_offset``.
     offset_drift_db : drift of the RSSI offset, dB per sqrt(s) (pseudo_bearing_offset).
+    outlier_prob : pseudo_bearing_offset: prior probability that an innovation is an
+        outlier from a 5x wider Gaussian (robust likelihood; 0 = plain Gaussian).
     rssi_power_dbm, rssi_pathloss_n, rssi_d0 : the rssi model's P (dB at d0), n, d0 (m).
     tag_z : tag height (m) used in distances.
     omni_gain_db : omni antenna gain (dB) of the dual_antenna model.
@@ -322,7 +326,8 @@ class MultiTagTracker:
                  seed=None, m=DEFAULT_M, max_gap=DEFAULT_MAX_GAP_S,
                  offset_drift_db=DEFAULT_OFFSET_DRIFT, rssi_power_dbm=10.0, rssi_pathloss_n=2.0,
                  rssi_d0=1.0, tag_z=0.0, omni_gain_db=0.0, bearing_distribution="von_mises",
-                 n_tags=None, resample_threshold=0.5, regularization=0.5, prior=None):
+                 n_tags=None, resample_threshold=0.5, regularization=0.5, prior=None,
+                 outlier_prob=DEFAULT_OUTLIER_PROB):
         if model not in MODELS:
             raise ValueError(f"model must be one of {MODELS}, got {model!r}")
         resolved = DEFAULT_MODEL if model == "pseudo_bearing" else model
@@ -334,6 +339,8 @@ class MultiTagTracker:
             raise ValueError(f"n_tags must be None or an integer >= 1, got {n_tags!r}")
         if seed is not None and (isinstance(seed, bool) or int(seed) != seed or seed < 0):
             raise ValueError(f"seed must be None or an integer >= 0, got {seed!r}")
+        if not 0.0 <= outlier_prob < 1.0:
+            raise ValueError(f"outlier_prob must be in [0, 1), got {outlier_prob!r}")
         if not (math.isfinite(offset_drift_db) and offset_drift_db >= 0):
             raise ValueError(f"offset_drift_db must be >= 0 (dB per sqrt(s)), got {offset_drift_db!r}")
         self.config = {
@@ -346,6 +353,7 @@ class MultiTagTracker:
             "omni_gain_db": float(omni_gain_db), "bearing_distribution": bearing_distribution,
             "resample_threshold": float(resample_threshold),
             "regularization": float(regularization), "prior": prior,
+            "outlier_prob": float(outlier_prob),
         }
         self.model = resolved
         self.n_tags = None if n_tags is None else int(n_tags)

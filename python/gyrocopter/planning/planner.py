@@ -93,6 +93,32 @@ def continuous_action(vehicle_xy, target_xy, speed):
     return speed * d / norm
 
 
+def orbit_action(vehicle_xy, target_xy, speed, radius_m):
+    """Velocity of magnitude v that passes the target at ``radius_m``, then circles it.
+
+    The heading is turned from the line of sight by alpha = asin(r / d)
+    (clockwise around the target), the tangent to the circle of radius r
+    about the target, so the vehicle flies straight at long range (alpha ~
+    r / d) and settles on a circle of radius r near the target; inside the
+    circle it also steers outward. With r = 0 this is continuous_action.
+    """
+    u = np.asarray(vehicle_xy, dtype=float)
+    d_vec = np.asarray(target_xy, dtype=float) - u
+    d = float(np.hypot(*d_vec))
+    if radius_m <= 0.0 or d < 1e-9:
+        return continuous_action(u, target_xy, speed)
+    los = d_vec / d
+    if d >= radius_m:
+        alpha = math.asin(radius_m / d)
+    else:
+        alpha = 0.5 * math.pi + 0.25 * math.pi * (1.0 - d / radius_m)
+    # rotate the line of sight by -alpha (anticlockwise in x-y = clockwise
+    # around the target seen from above? keep one sense consistently)
+    c, s_ = math.cos(alpha), math.sin(alpha)
+    direction = np.array([c * los[0] + s_ * los[1], -s_ * los[0] + c * los[1]])
+    return speed * direction
+
+
 def clip_to_geofence(velocity, position, fence, lookahead_s):
     """Per-axis clip so that ``position + velocity * lookahead_s`` stays in ``fence``.
 
@@ -165,7 +191,7 @@ class Planner:
                  replan_s=1.0, area=(0.0, 1000.0, 0.0, 1000.0), altitude=None,
                  geofence_margin=50.0, max_accel=4.0, max_climb=2.5, search="lawnmower",
                  search_spacing_m=200.0, pose_timeout_s=2.0, return_home=True, hold_s=5.0,
-                 sigma_q=2.0, n_tags=None):
+                 sigma_q=2.0, n_tags=None, orbit_radius_m=0.0):
         if mode not in PLANNER_MODES:
             raise ValueError(f"mode must be one of {PLANNER_MODES}, got {mode!r}")
         if search not in SEARCH_PATTERNS:
@@ -199,6 +225,7 @@ class Planner:
         if n_tags is not None and (not isinstance(n_tags, int) or n_tags < 1):
             raise ValueError(f"n_tags must be a positive integer or None, got {n_tags!r}")
         self.n_tags = n_tags
+        self.orbit_radius_m = _non_negative("orbit_radius_m", orbit_radius_m)
         # Look-ahead of the geofence: long enough to stop from full speed at
         # max_accel, and at least one replanning period.
         self.fence_lookahead_s = max(self.speed / self.max_accel, self.replan_s)
@@ -271,8 +298,8 @@ class Planner:
             velocity = self.speed * np.array([math.sin(h), math.cos(h)])
             return ("discretized", target.tag, velocity, now + self.step_s)
         mean, _ = self.predicted_target(target, now, self.replan_s)
-        return ("continuous", target.tag, continuous_action(position, mean, self.speed),
-                now + self.replan_s)
+        velocity = orbit_action(position, mean, self.speed, self.orbit_radius_m)
+        return ("continuous", target.tag, velocity, now + self.replan_s)
 
     def _plan_search(self, position, now):
         if self._waypoints is None:

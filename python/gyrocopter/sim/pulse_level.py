@@ -23,7 +23,7 @@ how the caller slices time or flies, and measurement noise has its own stream
 ``track_seed`` x ``rng``.
 
 Everything is vectorised over the pulses of a call; a call for one second of
-a 5-tag scenario costs about 0.1 ms.
+a 5-tag scenario costs 0.1-0.3 ms (examples/bench_simulate.py).
 """
 from __future__ import annotations
 

@@ -92,6 +92,8 @@ def generate_recording(scenario, out_dir, duration_s=None, datatype=None, force=
                              description=f"gr-gyrocopter simulation of scenario "
                                          f"'{scenario.name}': {scenario.description}".strip(),
                              hw="simulated B200mini-like receiver, 2-element H antenna",
+                             geolocation=(scenario.origin.lat_deg, scenario.origin.lon_deg,
+                                          scenario.origin.alt_m),
                              extra_global={"gyrocopter:rssi_offset_db": rx.full_scale_dbm,
                                            "gyrocopter:tag_freqs": scenario.tag_freqs})
         with writer:

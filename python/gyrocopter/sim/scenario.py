@@ -407,6 +407,10 @@ def scenario_from_dict(data, source="<memory>"):
     tag_defaults = data.pop("tag_defaults", {}) or {}
     if not isinstance(tag_defaults, dict):
         _fail(source, "tag_defaults", "must be a mapping")
+    tag_keys = {f.name for f in dataclasses.fields(TagSpec)}
+    for key in tag_defaults:
+        if key not in tag_keys:
+            _fail(source, f"tag_defaults.{key}", f"unknown key (allowed: {', '.join(sorted(tag_keys))})")
     tags_raw = data.get("tags")
     if not isinstance(tags_raw, list) or not tags_raw:
         _fail(source, "tags", "must be a non-empty list of tags")

@@ -60,7 +60,7 @@ class SigMFWriter:
     """
 
     def __init__(self, base, samp_rate, center_freq, start_epoch, datatype="ci16_le",
-                 description="", force=False, hw="", extra_global=None):
+                 description="", force=False, hw="", extra_global=None, geolocation=None):
         if datatype not in DATATYPES:
             raise ValueError(f"datatype must be one of {DATATYPES}, got {datatype!r}")
         self.meta_path, self.data_path = sigmf_paths(base)
@@ -74,6 +74,7 @@ class SigMFWriter:
         self.description = description
         self.hw = hw
         self.extra_global = dict(extra_global or {})
+        self.geolocation = geolocation   # (lat_deg, lon_deg, alt_m) of the recording site
         self.annotations = []
         self.n_written = 0
         self.n_clipped = 0
@@ -112,10 +113,16 @@ class SigMFWriter:
         if self.hw:
             glob["core:hw"] = self.hw
         glob.update(self.extra_global)
+        capture = {"core:sample_start": 0, "core:frequency": self.center_freq,
+                   "core:datetime": iso_utc(self.start_epoch)}
+        if self.geolocation is not None:
+            lat, lon, alt = self.geolocation
+            # RFC 7946 point: longitude, latitude, altitude (WGS-84)
+            capture["core:geolocation"] = {"type": "Point",
+                                           "coordinates": [float(lon), float(lat), float(alt)]}
         return {
             "global": glob,
-            "captures": [{"core:sample_start": 0, "core:frequency": self.center_freq,
-                          "core:datetime": iso_utc(self.start_epoch)}],
+            "captures": [capture],
             "annotations": sorted(self.annotations, key=lambda a: a["core:sample_start"]),
         }
 

@@ -58,13 +58,14 @@ class TelemetrySource:
     max_lead_s, baud, source_system, request_rate_hz (live: ask the
     autopilot for ATTITUDE/position/SYSTEM_TIME at this rate; 0 = don't),
     reconnect_s, log (callable(level, text)), on_done (called when a replay
-    ends).
+    ends), target_system (MAVLink system to follow; 0 = the first one that
+    sends telemetry).
     """
 
     def __init__(self, connection, on_pose, origin=None, start_time=None, pace=1.0,
                  position_source="auto", link_timeout_s=2.0, max_lead_s=5.0, baud=57600,
                  source_system=255, request_rate_hz=0.0, reconnect_s=1.0, log=None,
-                 on_done=None):
+                 on_done=None, target_system=0):
         if not connection:
             raise ValueError("connection: give a pymavlink connection string or a .tlog path")
         if pace < 0:
@@ -82,7 +83,11 @@ class TelemetrySource:
         self.start_time = resolve_start_time(start_time)
         self.pace = float(pace)
         self.position_source = position_source
-        self.assembler = PoseAssembler(origin, position_source)   # validates position_source
+        if not (isinstance(target_system, int) and 0 <= target_system <= 255):
+            raise ValueError(f"target_system must be 0 (first seen) .. 255, got {target_system!r}")
+        # validates position_source
+        self.assembler = PoseAssembler(origin, position_source,
+                                       system_id=target_system or None)
         self.link_timeout_s = float(link_timeout_s)
         self.max_lead_s = float(max_lead_s)
         self.baud = int(baud)
@@ -185,10 +190,14 @@ class TelemetrySource:
                 self._handle(msg, stamp, t0)
         finally:
             conn.close()
+        if self._stop.is_set():
+            self.log("info", f"telemetry replay of {self.connection} stopped after "
+                             f"{self.stats['poses']} poses")
+            return
         self.stats["finished"] = True
         self.log("info", f"telemetry replay of {self.connection} finished: "
                          f"{self.stats['poses']} poses, {self.stats['bad_data']} bad packets")
-        if self.on_done is not None and not self._stop.is_set():
+        if self.on_done is not None:
             self.on_done()
 
     # -- live ------------------------------------------------------------------

@@ -142,7 +142,8 @@ class PoseAssembler:
     does not enter). At 40 deg/s a 25 ms stamp error is 1 deg, so times come
     from the autopilot clock: host time = time_boot_ms + offset, the offset
     being the running minimum of (receipt time - time_boot) (the least
-    delayed message), reset when the autopilot reboots.
+    delayed message), allowed to creep up by 200 ppm so it follows clock
+    drift, and reset when the autopilot reboots.
 
     Parameters
     ----------
@@ -151,11 +152,15 @@ class PoseAssembler:
         'global' (GLOBAL_POSITION_INT about the origin) or 'local'
         (LOCAL_POSITION_NED, whose origin is the autopilot's EKF origin).
     max_position_age_s : do not extrapolate a position older than this.
+    system_id : MAVLink system whose telemetry is used; None locks onto the
+        first system that sends ATTITUDE or a position (a link or log may
+        also carry a ground station's or another vehicle's messages).
     """
 
     POSITION_SOURCES = ("auto", "global", "local")
 
-    def __init__(self, origin=None, position_source="auto", max_position_age_s=1.0):
+    def __init__(self, origin=None, position_source="auto", max_position_age_s=1.0,
+                 system_id=None):
         if position_source not in self.POSITION_SOURCES:
             raise ValueError(f"position_source must be one of {self.POSITION_SOURCES}, "
                              f"got {position_source!r}")
@@ -168,16 +173,27 @@ class PoseAssembler:
         self.max_position_age_s = float(max_position_age_s)
         self._position = None       # (boot_s, x, y, z, vx, vy, vz)
         self._offset = None         # host time - boot time (s)
+        self._last_boot = None
+        self.system_id = system_id
         self.n_bad = 0
         self.n_stale = 0
         self.n_poses = 0
+        self.n_other_system = 0
+
+    # the two clocks may drift apart (autopilot crystals: tens of ppm); the
+    # offset estimate may creep up this fast (s per s) so the minimum tracks
+    # an autopilot clock running slow, while staying far below link jitter
+    OFFSET_CREEP = 2e-4
 
     def _host_time(self, receipt_s, boot_ms):
         boot_s = boot_ms / 1e3
         sample = receipt_s - boot_s
+        if self._offset is not None and self._last_boot is not None:
+            self._offset += self.OFFSET_CREEP * max(0.0, boot_s - self._last_boot)
         if self._offset is None or sample < self._offset or sample > self._offset + 5.0:
             # first message, a less delayed one, or a reboot / clock jump
             self._offset = sample
+        self._last_boot = boot_s
         return boot_s + self._offset
 
     def feed(self, msg, receipt_s):
@@ -185,6 +201,13 @@ class PoseAssembler:
         kind = msg.get_type()
         if kind == "BAD_DATA":
             self.n_bad += 1
+            return None
+        if kind not in ("ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT"):
+            return None
+        if self.system_id is None:
+            self.system_id = msg.get_srcSystem()
+        elif msg.get_srcSystem() != self.system_id:
+            self.n_other_system += 1
             return None
         if kind == "LOCAL_POSITION_NED" and self.position_source == "local":
             x, y, z = ned_to_enu(msg.x, msg.y, msg.z)
@@ -219,10 +242,10 @@ class PoseAssembler:
         return None
 
 
-def tlog_poses(path, origin=None, start_time=None, position_source="auto"):
+def tlog_poses(path, origin=None, start_time=None, position_source="auto", system_id=None):
     """All poses of a .tlog as a list of dicts, times minus ``start_time``
     (UNIX s; None: the first record's timestamp)."""
-    asm = PoseAssembler(origin, position_source)
+    asm = PoseAssembler(origin, position_source, system_id=system_id)
     out = []
     t0 = start_time
     for stamp, msg in read_tlog(path):

@@ -1,0 +1,218 @@
+"""The replay flowgraph: recorded IQ + tlog through detector, differencer, tracker.
+
+::
+
+    file_source (+ interleaved_short_to_complex for ci16_le)
+      -> pulse_detector --pulses--> rssi_differencer --windows--> tracker
+      -> stream_clock  --clock--> mavlink_telemetry --pose--> pulse_detector, stream_clock
+    pulses, estimates (and poses) -> collectors, optional zeromq.pub_msg_sink
+
+The same blocks as ``examples/gyrocopter_replay.grc``; this builder adds
+what a script needs: the recording checks (``replay.recording``), the
+telemetry scan (``replay.telemetry``) that makes the stream_clock's wait
+exact, collectors for the results and a progress callback.
+Receiver time 0 is the recording's first sample; the telemetry is aligned
+on the SigMF ``core:datetime`` (``Recording.start_epoch``).
+"""
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pmt
+from gnuradio import blocks, gr
+
+from .. import pulse_detector
+from ..pmtdict import from_pmt
+from ..sim.iq_level import FULL_SCALE_CI16
+
+# Stream buffer of the IQ source, in items. Large buffers cut the per-call
+# cost of the Python stream_clock; the clock's lookahead must exceed the
+# buffer's duration (a reader can lag the fastest reader by one buffer).
+SOURCE_BUFFER_ITEMS = 1 << 18
+BUFFER_TARGET_S = 0.25
+
+
+def default_buffer_items(samp_rate):
+    """About BUFFER_TARGET_S of samples as a power of two in [2^14, SOURCE_BUFFER_ITEMS]:
+    large enough to keep Python calls rare at 3 MS/s, short enough at low rates
+    that the detector never runs a pose_wait (1 s) ahead of the telemetry."""
+    n = 1 << max(14, int(round(np.log2(max(1.0, samp_rate * BUFFER_TARGET_S)))))
+    return min(n, SOURCE_BUFFER_ITEMS)
+
+
+class _collector(gr.basic_block):
+    """Message sink keeping every message as a dict (thread-safe list append)."""
+
+    def __init__(self, name):
+        gr.basic_block.__init__(self, name=f"replay_{name}", in_sig=None, out_sig=None)
+        self.items = []
+        self.n_bad = 0
+        self.message_port_register_in(pmt.intern("in"))
+        self.set_msg_handler(pmt.intern("in"), self._on_msg)
+
+    def _on_msg(self, msg):
+        try:
+            self.items.append(from_pmt(msg))
+        except ValueError:
+            self.n_bad += 1
+
+
+def iq_source(tb, rec, buffer_items=SOURCE_BUFFER_ITEMS):
+    """Complex64 source of a Recording's samples (full scale 1.0), exactly n_samples long."""
+    if rec.datatype == "ci16_le":
+        src = blocks.file_source(gr.sizeof_short, rec.data_path, False, 0, 2 * rec.n_samples)
+        conv = blocks.interleaved_short_to_complex(False, False, FULL_SCALE_CI16)
+        src.set_min_output_buffer(2 * buffer_items)
+        conv.set_min_output_buffer(buffer_items)
+        tb.connect(src, conv)
+        return conv
+    src = blocks.file_source(gr.sizeof_gr_complex, rec.data_path, False, 0, rec.n_samples)
+    src.set_min_output_buffer(buffer_items)
+    return src
+
+
+class ReplayFlowgraph:
+    """Build (``__init__``) and run (``run``) the replay of one recording.
+
+    Parameters
+    ----------
+    rec : replay.recording.Recording (tag_freqs must be set).
+    scan : replay.telemetry.TelemetryScan or None (no telemetry: pulses only).
+    pace : 0 = as fast as possible, > 0 = that multiple of real time.
+    detector : extra pulse_detector keyword arguments.
+    tracker : tracker block keyword arguments (model, n_particles, area, ...).
+    m, max_gap : rssi_differencer window policy.
+    zmq_endpoint : publish pulses, estimates and poses there (PUB, bind), or None.
+    buffer_items : IQ stream buffer (items; None: default_buffer_items).
+    """
+
+    def __init__(self, rec, scan=None, pace=0.0, detector=None, tracker=None, m=4, max_gap=2.5,
+                 zmq_endpoint=None, buffer_items=None):
+        from .. import mavlink_telemetry, rssi_differencer
+        from .. import tracker as tracker_block
+        from ..stream_clock_block import stream_clock
+
+        if not rec.tag_freqs:
+            raise ValueError(f"{rec.meta_path}: no tag frequencies (gyrocopter:tag_freqs, "
+                             f"scenario.yaml); give them with --tags")
+        self.rec = rec
+        self.scan = scan
+        tb = self.tb = gr.top_block("gyrocopter_replay")
+        buffer_items = int(buffer_items or default_buffer_items(rec.samp_rate))
+        src = iq_source(tb, rec, buffer_items)
+        det_kw = {"rssi_offset_db": rec.rssi_offset_db, "mount_offset_deg": rec.mount_offset_deg,
+                  "start_time": 0.0}
+        det_kw.update(detector or {})
+        self.detector = pulse_detector(rec.samp_rate, rec.center_freq, list(rec.tag_freqs),
+                                       **det_kw)
+        buffer_s = buffer_items / rec.samp_rate
+        lookahead = max(2.0, 1.5 * buffer_s)
+        use_tlog = scan is not None and scan.n_poses > 0
+        self.clock = stream_clock(rec.samp_rate, 0.0, lookahead_s=lookahead, pace=pace,
+                                  wait_for_poses=use_tlog,
+                                  expected_pose_times=scan.poses["time"] if use_tlog else None)
+        tb.connect(src, self.detector)
+        tb.connect(src, self.clock)
+
+        self.differencer = rssi_differencer(m=m, max_gap=max_gap)
+        trk_kw = dict(tracker or {})
+        trk_kw.setdefault("m", m)
+        trk_kw.setdefault("max_gap", max_gap)
+        trk_kw.setdefault("n_tags", len(rec.tag_freqs))
+        self.tracker = tracker_block(**trk_kw)
+        self.pulses = _collector("pulses")
+        self.estimates = _collector("estimates")
+        tb.msg_connect(self.detector, "pulses", self.differencer, "pulses")
+        tb.msg_connect(self.differencer, "windows", self.tracker, "windows")
+        tb.msg_connect(self.detector, "pulses", self.pulses, "in")
+        tb.msg_connect(self.tracker, "estimates", self.estimates, "in")
+
+        self.telemetry = None
+        if use_tlog:
+            origin = scan.origin or (None, None, 0.0)
+            self.telemetry = mavlink_telemetry(
+                scan.path, origin_lat=origin[0], origin_lon=origin[1], origin_alt=origin[2],
+                replay_start_time=scan.start_epoch, pace=0.0,
+                position_source=scan.position_source, max_lead_s=lookahead + 3.0)
+            tb.msg_connect(self.telemetry, "pose", self.detector, "pose")
+            tb.msg_connect(self.telemetry, "pose", self.clock, "pose")
+            tb.msg_connect(self.clock, "clock", self.telemetry, "clock")
+            # The detector emits pulses at once, without a pose, until it has seen
+            # one; the first IQ buffer can reach it before the telemetry thread
+            # has read anything. So it gets the first pose (exactly as the block
+            # will publish it: the duplicate replaces it) before the start.
+            from ..pmtdict import to_pmt
+            self.detector._post(pmt.intern("pose"), to_pmt(scan.first_pose))
+
+        self.zmq = None
+        if zmq_endpoint:
+            from gnuradio import zeromq
+            self.zmq = zeromq.pub_msg_sink(zmq_endpoint, 100, True)
+            tb.msg_connect(self.detector, "pulses", self.zmq, "in")
+            tb.msg_connect(self.tracker, "estimates", self.zmq, "in")
+            if self.telemetry is not None:
+                tb.msg_connect(self.telemetry, "pose", self.zmq, "in")
+        self.wall_s = None
+
+    def run(self, progress=None, poll_s=0.2):
+        """Run to the end of the recording; ``progress(stream_time_s)`` is called while it runs.
+
+        Returns the wall time (s). Ctrl-C stops the flowgraph cleanly.
+        """
+        done = threading.Event()
+
+        def wait():
+            self.tb.wait()
+            done.set()
+
+        t0 = time.perf_counter()
+        self.tb.start()
+        waiter = threading.Thread(target=wait, name="replay-wait", daemon=True)
+        waiter.start()
+        try:
+            while not done.wait(poll_s):
+                if progress is not None:
+                    progress(self.clock.stream_time)
+        except KeyboardInterrupt:
+            self.tb.stop()
+            waiter.join(10.0)
+            raise
+        waiter.join()
+        self.wall_s = time.perf_counter() - t0
+        if progress is not None:
+            progress(self.clock.stream_time)
+        return self.wall_s
+
+    # -- results -------------------------------------------------------------
+    def pulse_list(self):
+        return sorted(self.pulses.items, key=lambda p: (p["time"], p["tag"]))
+
+    def estimate_list(self):
+        return sorted(self.estimates.items, key=lambda e: (e["time"], e["tag"]))
+
+    def final_estimates(self):
+        """Last estimate of each tag (the tracker's current state), sorted by tag."""
+        return self.tracker.estimates()
+
+
+def final_by_tag(estimates):
+    """{tag: last estimate} of a list of estimate dicts."""
+    out = {}
+    for e in sorted(estimates, key=lambda e: e["time"]):
+        out[int(e["tag"])] = e
+    return out
+
+
+def localization_times(estimates):
+    """{tag: time of the first estimate with localized true}."""
+    out = {}
+    for e in sorted(estimates, key=lambda e: e["time"]):
+        if e.get("localized") and int(e["tag"]) not in out:
+            out[int(e["tag"])] = float(e["time"])
+    return out
+
+
+def as_array(pulses, key, default=np.nan):
+    return np.array([p.get(key, default) for p in pulses], dtype=float)

@@ -1,0 +1,294 @@
+"""One replay, start to finish: open, scan, run, summarise, write the outputs.
+
+``replay(path, ...)`` is what ``gyrocopter replay``, the benchmark and the
+tests run. It returns a ``ReplayResult`` (pulses, estimates, summary dict);
+``write_outputs(result, out_dir)`` writes
+
+* ``pulses.csv``: every detected pulse (DESIGN.md pulse keys);
+* ``estimates.json``: final estimate per tag (ENU and geodetic), the
+  localization time, the full estimate history and the replay summary;
+* ``map.png``: vehicle path, pulse positions, estimates with 2-sigma
+  ellipses (and the true tracks when the recording has ground truth);
+* ``estimates.geojson`` and ``estimates.kml`` (``export.py``).
+
+Nothing existing is overwritten unless ``force``.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .recording import open_recording
+from .telemetry import scan_tlog
+
+PULSE_COLUMNS = ("tag", "time", "freq_hz", "rssi_db", "snr_db", "noise_db", "width_s",
+                 "pose_valid", "x", "y", "z", "yaw")
+OUTPUT_FILES = {"pulses": "pulses.csv", "estimates": "estimates.json", "map": "map.png",
+                "geojson": "estimates.geojson", "kml": "estimates.kml"}
+AREA_MARGIN_M = 500.0
+
+
+@dataclass
+class ReplayResult:
+    recording: object
+    scan: object
+    pulses: list
+    estimates: list              # every estimate published, in time order
+    final: dict                  # tag -> last estimate (with error_m when there is truth)
+    summary: dict
+    truth: dict | None = None
+    outputs: dict = field(default_factory=dict)
+
+
+def _area_for(rec, scan):
+    if rec.area is not None:
+        return tuple(rec.area), "recording"
+    if scan is not None and scan.n_poses:
+        x, y = scan.poses["x"], scan.poses["y"]
+        m = AREA_MARGIN_M
+        return (float(x.min() - m), float(x.max() + m), float(y.min() - m),
+                float(y.max() + m)), f"vehicle path + {m:g} m"
+    return (-1000.0, 1000.0, -1000.0, 1000.0), "default +-1 km (no telemetry, no scenario)"
+
+
+def _true_position(truth, tag, t):
+    for tr in truth.get("tracks", []):
+        if int(tr["tag"]) == tag and tr.get("time"):
+            return (float(np.interp(t, tr["time"], tr["x"])), float(np.interp(t, tr["time"], tr["y"])))
+    return None
+
+
+def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_bearing",
+           seed=0, m=4, max_gap=2.5, sigma_db=None, area=None, zmq_endpoint=None,
+           progress=None, no_telemetry=False, detector=None):
+    """Replay a recording; see the module docstring. ``progress(t_s, duration_s)``."""
+    from .flowgraph import ReplayFlowgraph, localization_times
+
+    rec = open_recording(path, tlog=tlog)
+    if tags:
+        rec.tag_freqs = [float(f) for f in tags]
+    if not rec.tag_freqs:
+        raise ValueError(f"{rec.meta_path}: no tag frequencies in the metadata "
+                         f"(gyrocopter:tag_freqs) or a scenario.yaml beside it; give --tags")
+    scan = None
+    issues = list(rec.issues)
+    if rec.tlog_path and not no_telemetry:
+        scan = scan_tlog(rec.tlog_path, rec.start_epoch, rec.origin, rec.duration_s)
+        issues += scan.issues
+        if rec.origin is None and scan.origin is not None:
+            rec.origin = scan.origin
+    else:
+        issues.append(f"{rec.directory}: no telemetry ("
+                      f"{'--no-telemetry' if no_telemetry else 'no .tlog found'}): pulses only, "
+                      f"without poses, so no tag can be located")
+    area_val, area_from = (tuple(area), "--area") if area else _area_for(rec, scan)
+    est = rec.estimator
+    trk = {"model": model, "area": area_val, "seed": seed,
+           "sigma_db": float(sigma_db if sigma_db is not None else est.get("sigma_db", 2.0)),
+           "sigma_q": float(est.get("sigma_q", 2.0)),
+           "localized_det": float(est.get("localized_det", 2e4))}
+    if particles:
+        trk["n_particles"] = int(particles)
+    fg = ReplayFlowgraph(rec, scan, pace=pace, tracker=trk, m=m, max_gap=max_gap,
+                         zmq_endpoint=zmq_endpoint, detector=detector)
+    cb = None if progress is None else (lambda t: progress(t, rec.duration_s))
+    wall = fg.run(cb)
+
+    pulses = fg.pulse_list()
+    estimates = fg.estimate_list()
+    final = {int(e["tag"]): dict(e) for e in fg.final_estimates()}
+    t_loc = localization_times(estimates)
+    truth = None
+    if rec.truth_path:
+        from ..sim.truth import load_truth
+        truth = load_truth(rec.truth_path)
+        for tag, e in final.items():
+            p = _true_position(truth, tag, e["time"])
+            if p is not None:
+                e["true_x"], e["true_y"] = p
+                e["error_m"] = math.hypot(e["x"] - p[0], e["y"] - p[1])
+
+    n_tags = len(rec.tag_freqs)
+    valid = np.array([bool(p["pose_valid"]) for p in pulses], dtype=bool)
+    if pulses and scan is not None and (~valid).any():
+        t_bad = np.array([p["time"] for p in pulses])[~valid]
+        outside = ~scan.covered(t_bad, (detector or {}).get("max_pose_gap", 0.5))
+        issues.append(f"{int((~valid).sum())} of {len(pulses)} pulses have no pose "
+                      f"({int(outside.sum())} outside the telemetry's coverage)")
+    per_tag = []
+    for k in range(n_tags):
+        mine = [p for p in pulses if p["tag"] == k]
+        e = final.get(k)
+        row = {"tag": k, "name": rec.tag_names[k] if rec.tag_names and k < len(rec.tag_names)
+               else f"tag{k}", "freq_hz": rec.tag_freqs[k], "pulses": len(mine),
+               "pulses_with_pose": sum(1 for p in mine if p["pose_valid"]),
+               "mean_snr_db": float(np.mean([p["snr_db"] for p in mine])) if mine else None,
+               "estimate": None, "localized": False, "time_localized_s": t_loc.get(k),
+               "error_m": None}
+        if e is not None:
+            row["estimate"] = {key: (list(map(float, e[key])) if key == "cov" else e[key])
+                               for key in ("time", "x", "y", "cov", "det_cov", "localized",
+                                           "n_eff", "n_updates")}
+            row["localized"] = bool(e["localized"])
+            row["error_m"] = e.get("error_m")
+        per_tag.append(row)
+    duration = rec.duration_s
+    summary = {
+        "recording": rec.meta_path, "tlog": scan.path if scan else None,
+        "duration_s": duration, "samples": rec.n_samples, "samp_rate": rec.samp_rate,
+        "wall_s": wall, "replay_realtime_factor": duration / wall if wall > 0 else None,
+        "pace": pace, "pulses": len(pulses), "pulses_with_pose": int(valid.sum()),
+        "pulses_without_pose": int((~valid).sum()), "estimates": len(estimates),
+        "windows": fg.differencer.n_windows, "tags_localized": sum(r["localized"] for r in per_tag),
+        "n_tags": n_tags, "telemetry": scan.summary() if scan else None,
+        "telemetry_waits_s": fg.clock.wait_wall_s, "telemetry_stalls": fg.clock.n_stalls,
+        "threshold_db": fg.detector.threshold_db(), "area": list(area_val), "area_from": area_from,
+        "tracker": {k: (list(v) if isinstance(v, tuple) else v) for k, v in trk.items()},
+        "origin": list(rec.origin) if rec.origin else None, "start_epoch": rec.start_epoch,
+        "per_tag": per_tag, "issues": issues,
+    }
+    return ReplayResult(rec, scan, pulses, estimates, final, summary, truth)
+
+
+# -- outputs -----------------------------------------------------------------
+def output_paths(out_dir):
+    return {k: os.path.join(out_dir, v) for k, v in OUTPUT_FILES.items()}
+
+
+def check_outputs(out_dir, force=False):
+    """Raise FileExistsError if any output already exists (before a long run)."""
+    existing = [p for p in output_paths(out_dir).values() if os.path.exists(p)]
+    if existing and not force:
+        raise FileExistsError(f"{existing[0]} exists; refusing to overwrite replay outputs "
+                              f"in {out_dir} (use --force)")
+
+
+def write_pulses_csv(path, pulses):
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=PULSE_COLUMNS, extrasaction="ignore")
+        w.writeheader()
+        for p in pulses:
+            w.writerow({k: p.get(k, "") for k in PULSE_COLUMNS})
+
+
+def _jsonable(v):
+    if isinstance(v, dict):
+        return {k: _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    if isinstance(v, (np.floating, np.integer)):
+        return v.item()
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+def write_outputs(result, out_dir, force=False, map_png=True):
+    """Write pulses CSV, estimates JSON, map PNG, GeoJSON, KML; returns {kind: path}."""
+    from ..export import estimate_features, write_geojson, write_kml
+
+    os.makedirs(out_dir, exist_ok=True)
+    check_outputs(out_dir, force)
+    paths = output_paths(out_dir)
+    rec, scan = result.recording, result.scan
+    write_pulses_csv(paths["pulses"], result.pulses)
+    finals = [result.final[k] for k in sorted(result.final)]
+    geo = {}
+    path_xy = (scan.poses["x"][::10], scan.poses["y"][::10]) if scan is not None and scan.n_poses else None
+    if rec.origin is not None and finals:
+        for f in estimate_features(finals, rec.origin, tag_names=rec.tag_names):
+            geo[f["tag"]] = {"lat_deg": f["lat"], "lon_deg": f["lon"],
+                             "semi_major_m": f["semi_major_m"], "semi_minor_m": f["semi_minor_m"]}
+    doc = {"summary": result.summary,
+           "final": [dict(e, **({"geodetic": geo[int(e["tag"])]} if int(e["tag"]) in geo else {}))
+                     for e in finals],
+           "history": result.estimates}
+    with open(paths["estimates"], "w") as f:
+        json.dump(_jsonable(doc), f, indent=1)
+    out = {"pulses": paths["pulses"], "estimates": paths["estimates"]}
+    if rec.origin is not None:
+        write_geojson(paths["geojson"], finals, rec.origin, force=True, tag_names=rec.tag_names,
+                      vehicle_path=path_xy)
+        write_kml(paths["kml"], finals, rec.origin, force=True, tag_names=rec.tag_names,
+                  vehicle_path=path_xy, name=f"gr-gyrocopter replay of {os.path.basename(rec.meta_path)}")
+        out["geojson"], out["kml"] = paths["geojson"], paths["kml"]
+    else:
+        result.summary["issues"].append("no ENU origin (no scenario, no GPS fix in the telemetry): "
+                                        "GeoJSON and KML not written")
+    if map_png:
+        plot_replay(result, paths["map"])
+        out["map"] = paths["map"]
+    result.outputs = out
+    return out
+
+
+def plot_replay(result, path):
+    """PNG map: vehicle path, pulses at the vehicle position, estimates and ellipses."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..export import covariance_ellipse
+
+    rec, scan = result.recording, result.scan
+    fig, ax = plt.subplots(figsize=(8, 8))
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    xmin, xmax, ymin, ymax = result.summary["area"]
+    ax.add_patch(plt.Rectangle((xmin, ymin), xmax - xmin, ymax - ymin, fill=False, ls=":",
+                               color="0.5", label="search area"))
+    if scan is not None and scan.n_poses:
+        ax.plot(scan.poses["x"], scan.poses["y"], color="0.6", lw=0.8, label="vehicle")
+    for k in range(len(rec.tag_freqs)):
+        c = colors[k % len(colors)]
+        name = rec.tag_names[k] if rec.tag_names and k < len(rec.tag_names) else f"tag{k}"
+        ps = [p for p in result.pulses if p["tag"] == k and p["pose_valid"]]
+        if ps:
+            ax.scatter([p["x"] for p in ps], [p["y"] for p in ps], s=4, color=c, alpha=0.5)
+        if result.truth:
+            for tr in result.truth.get("tracks", []):
+                if int(tr["tag"]) == k:
+                    ax.plot(tr["x"], tr["y"], color=c, lw=1.0, ls="--")
+                    ax.plot(tr["x"][-1], tr["y"][-1], "x", color=c, ms=8)
+        e = result.final.get(k)
+        if e is not None:
+            ell = covariance_ellipse(e["cov"])
+            ax.plot(e["x"] + np.append(ell[0], ell[0, 0]), e["y"] + np.append(ell[1], ell[1, 0]),
+                    color=c, lw=2 if e["localized"] else 1, ls="-" if e["localized"] else "-.")
+            ax.plot(e["x"], e["y"], "o", color=c, ms=6,
+                    label=f"{name} {'localized' if e['localized'] else 'tracking'}")
+    ax.set_aspect("equal")
+    ax.set_xlabel("east (m)")
+    ax.set_ylabel("north (m)")
+    ax.set_title(f"replay of {os.path.basename(rec.meta_path)}: "
+                 f"{result.summary['tags_localized']}/{len(rec.tag_freqs)} localized "
+                 f"({result.summary['duration_s']:.0f} s)")
+    ax.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def format_table(summary):
+    """Per-tag text table for the end of the replay."""
+    lines = [f"{'tag':>3} {'name':<8} {'carrier (MHz)':>13} {'pulses':>6} {'w/ pose':>7} "
+             f"{'x (m)':>8} {'y (m)':>8} {'sqrt det (m^2)':>14} {'localized':>9} {'at (s)':>7} "
+             f"{'error (m)':>9}"]
+    for r in summary["per_tag"]:
+        e = r["estimate"]
+        if e is None:
+            est = f"{'-':>8} {'-':>8} {'-':>14}"
+        else:
+            est = f"{e['x']:8.1f} {e['y']:8.1f} {math.sqrt(max(e['det_cov'], 0.0)):14.1f}"
+        t = "-" if r["time_localized_s"] is None else f"{r['time_localized_s']:.1f}"
+        err = "-" if r["error_m"] is None else f"{r['error_m']:.1f}"
+        lines.append(f"{r['tag']:3d} {r['name'][:8]:<8} {r['freq_hz'] / 1e6:13.5f} "
+                     f"{r['pulses']:6d} {r['pulses_with_pose']:7d} {est} "
+                     f"{'yes' if r['localized'] else 'no':>9} {t:>7} {err:>9}")
+    return "\n".join(lines)

@@ -1,0 +1,151 @@
+"""Scan a telemetry log before replaying it: coverage, gaps, origin, pose times.
+
+The ``mavlink_telemetry`` block replays the .tlog in its own thread; this
+module reads the same log once beforehand with the same reader and the same
+``sim.tlog_io.PoseAssembler``, so the replay knows
+
+* which poses the block will publish and at what receiver times (the
+  ``stream_clock`` gate waits for exactly those, which makes an unthrottled
+  replay deterministic however the threads are scheduled);
+* whether the telemetry covers the IQ: late start, early end, gaps longer
+  than ``gap_s``, no overlap at all (each becomes a sentence in ``issues``,
+  and pulses outside the coverage are reported as having no pose);
+* an ENU origin when the recording has none (the first GLOBAL_POSITION_INT
+  fix), so a real flight log with no scenario beside it still gives
+  geodetic GeoJSON/KML.
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..sim.tlog_io import PoseAssembler, read_tlog
+
+
+class TelemetryError(ValueError):
+    """A telemetry log that cannot be used; the message names the file."""
+
+
+@dataclass
+class TelemetryScan:
+    path: str
+    origin: tuple | None            # what the poses are relative to (None: EKF local frame)
+    position_source: str            # 'global' or 'local' (PoseAssembler)
+    start_epoch: float              # UNIX s subtracted from record stamps
+    n_messages: int
+    n_bad: int
+    poses: dict                     # arrays time, x, y, z, yaw (receiver s, ENU m, rad)
+    first_pose: dict | None = None  # the first pose exactly as the block will publish it
+    gaps: list = field(default_factory=list)      # (start_s, end_s) of gaps > gap_s
+    issues: list = field(default_factory=list)
+
+    @property
+    def n_poses(self):
+        return int(self.poses["time"].size)
+
+    @property
+    def first(self):
+        return float(self.poses["time"][0]) if self.n_poses else None
+
+    @property
+    def last(self):
+        return float(self.poses["time"][-1]) if self.n_poses else None
+
+    def covered(self, t, max_gap_s):
+        """Boolean array: is each time inside the poses' span with neighbours <= max_gap_s apart?"""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        pt = self.poses["time"]
+        if pt.size < 2:
+            return np.zeros(t.shape, dtype=bool)
+        k = np.searchsorted(pt, t, side="right")
+        inside = (k > 0) & (k < pt.size)
+        ok = np.zeros(t.shape, dtype=bool)
+        kk = k[inside]
+        ok[inside] = (pt[kk] - pt[kk - 1]) <= max_gap_s
+        exact_end = t == pt[-1]
+        return ok | exact_end
+
+    def summary(self):
+        return {"path": self.path, "messages": self.n_messages, "bad_packets": self.n_bad,
+                "poses": self.n_poses, "first_pose_s": self.first, "last_pose_s": self.last,
+                "gaps": [list(g) for g in self.gaps], "origin": self.origin,
+                "position_source": self.position_source, "issues": list(self.issues)}
+
+
+def _first_fix(path):
+    for _, msg in read_tlog(path, types=["GLOBAL_POSITION_INT"]):
+        if msg.lat or msg.lon:
+            return (msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1e3)
+    return None
+
+
+def scan_tlog(path, start_epoch=None, origin=None, duration_s=None, gap_s=1.0):
+    """Read ``path`` as ``mavlink_telemetry`` will replay it; returns a TelemetryScan.
+
+    ``start_epoch``: UNIX s of receiver time 0 (the IQ's first sample; None:
+    the first record). ``origin``: (lat, lon, alt) or None (then the first
+    GPS fix, else the autopilot's local frame). ``duration_s``: length of
+    the IQ, to report coverage against it.
+    """
+    if not os.path.isfile(path):
+        raise TelemetryError(f"telemetry log not found: {path}")
+    if os.path.getsize(path) == 0:
+        raise TelemetryError(f"{path}: empty telemetry log")
+    issues = []
+    if origin is None:
+        origin = _first_fix(path)
+        if origin is not None:
+            issues.append(f"{path}: no ENU origin given; using the first GPS fix "
+                          f"({origin[0]:.6f}, {origin[1]:.6f}, {origin[2]:.1f} m) as the origin")
+    source = "global" if origin is not None else "local"
+    asm = PoseAssembler(origin, source)
+    rows = []
+    first_pose = None
+    t0 = start_epoch
+    n_msgs = 0
+    for stamp, msg in read_tlog(path):
+        n_msgs += 1
+        if t0 is None:
+            t0 = stamp
+        pose = asm.feed(msg, stamp)
+        if pose is not None:
+            pose["time"] -= t0
+            if first_pose is None:
+                first_pose = dict(pose)
+            rows.append((pose["time"], pose["x"], pose["y"], pose["z"], pose["yaw"]))
+    if n_msgs == 0:
+        raise TelemetryError(f"{path}: no MAVLink messages (not a .tlog?)")
+    arr = np.array(rows, dtype=float).reshape(-1, 5)
+    poses = {k: arr[:, i] for i, k in enumerate(("time", "x", "y", "z", "yaw"))}
+    scan = TelemetryScan(path=path, origin=origin, position_source=source,
+                         start_epoch=float(t0), n_messages=n_msgs, n_bad=asm.n_bad, poses=poses,
+                         first_pose=first_pose, issues=issues)
+    if asm.n_bad:
+        issues.append(f"{path}: {asm.n_bad} garbled MAVLink packets skipped")
+    if scan.n_poses == 0:
+        issues.append(f"{path}: {n_msgs} messages but no pose (needs ATTITUDE and "
+                      f"{'GLOBAL_POSITION_INT' if source == 'global' else 'LOCAL_POSITION_NED'})")
+        return scan
+    t = poses["time"]
+    d = np.diff(t)
+    for i in np.flatnonzero(d > gap_s):
+        scan.gaps.append((float(t[i]), float(t[i + 1])))
+    if scan.gaps:
+        worst = max(b - a for a, b in scan.gaps)
+        issues.append(f"{path}: {len(scan.gaps)} telemetry gap(s) longer than {gap_s:g} s "
+                      f"(longest {worst:.1f} s, first at {scan.gaps[0][0]:.1f} s); pulses in "
+                      f"them have no pose")
+    if duration_s is not None:
+        if t[-1] < 0 or t[0] > duration_s:
+            issues.append(f"{path}: telemetry ({t[0]:.1f} .. {t[-1]:.1f} s) does not overlap the "
+                          f"IQ recording (0 .. {duration_s:.1f} s): wrong log or clock?")
+        else:
+            if t[0] > gap_s:
+                issues.append(f"{path}: telemetry starts {t[0]:.1f} s after the IQ; pulses "
+                              f"before that have no pose")
+            if t[-1] < duration_s - gap_s:
+                issues.append(f"{path}: telemetry ends at {t[-1]:.1f} s, before the end of the "
+                              f"IQ ({duration_s:.1f} s); later pulses have no pose")
+    return scan
