@@ -112,8 +112,7 @@ class AntennaPattern:
         """G_r(Phi) in dB for relative bearings phi (rad, any range), vectorised."""
         u = np.asarray(phi, dtype=float) * self._scale
         u = np.mod(u, self.n)
-        i = u.astype(np.intp)
-        np.minimum(i, self.n - 1, out=i)
+        i = np.minimum(u.astype(np.intp), self.n - 1)
         frac = u - i
         return self._ext[i] + frac * (self._ext[i + 1] - self._ext[i])
 
