@@ -357,9 +357,12 @@ void pulse_detector_core::stage2_hop(tag_channel& ch, std::vector<detection>& ou
         ch.ln_nf += d_noise_alpha * step;
     }
     ch.nf = std::exp(ch.ln_nf);
-    if (ch.hops < d_warmup_hops)
+    // detections start once the running mean rests on 16 hops (about 0.1 dB
+    // of spread); the floor keeps averaging until the end of the warm-up
+    const int64_t first_detect_hop = std::min<int64_t>(16, d_warmup_hops);
+    if (ch.hops < first_detect_hop)
         return;
-    if (ch.hops == d_warmup_hops) {
+    if (ch.hops == first_detect_hop) {
         for (auto& m : ch.cell_median)
             m = float(ch.nf * std::log(2.0));
         return;
