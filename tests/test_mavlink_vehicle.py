@@ -24,12 +24,12 @@ def free_udp_port():
 @pytest.fixture
 def vehicle_process(request):
     """`gyrocopter vehicle` as a separate process; yields (port, autopilot)."""
-    autopilot = getattr(request, "param", "ardupilot")
+    autopilot, *extra = getattr(request, "param", "ardupilot").split()
     port = free_udp_port()
     proc = subprocess.Popen(
         [sys.executable, "-m", "gnuradio.gyrocopter.cli.main", "vehicle",
          "--listen", f"udpin:127.0.0.1:{port}", "--autopilot", autopilot,
-         "--x", "100", "--y", "200", "--z", "30", "--duration", "40", "--json"],
+         "--x", "100", "--y", "200", "--z", "30", "--duration", "40", "--json", *extra],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(0.8)      # let it bind
     assert proc.poll() is None, proc.stderr.read()
@@ -114,6 +114,22 @@ def test_px4_offboard_entered_after_setpoint_stream(vehicle_process):
         cmd.stop()
 
 
+@pytest.mark.parametrize("vehicle_process", ["ardupilot --disarmed"], indirect=True)
+def test_arm_only_when_asked(vehicle_process):
+    port, _, _ = vehicle_process
+    mav = mavutil.mavlink
+    cmd = SetpointCommander(f"udpout:127.0.0.1:{port}", enable=True, arm=True,
+                            mode_delay_s=0.0).start()
+    try:
+        armed = wait_for(lambda: "HEARTBEAT" in cmd.vehicle and
+                         cmd.vehicle["HEARTBEAT"].base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED, 6.0)
+        assert armed is not None, cmd.acks
+        assert cmd.acks.get(mav.MAV_CMD_COMPONENT_ARM_DISARM) == mav.MAV_RESULT_ACCEPTED
+        assert cmd.vehicle["HEARTBEAT"].custom_mode == 4
+    finally:
+        cmd.stop()
+
+
 def test_no_commands_without_enable(vehicle_process):
     port, _, _ = vehicle_process
     cmd = SetpointCommander(f"udpout:127.0.0.1:{port}", enable=False).start()
@@ -132,3 +148,22 @@ def test_no_commands_without_enable(vehicle_process):
         cmd.stop()
     assert hb is not None and hb.custom_mode != 4
     assert lp is not None and math.hypot(lp.vx, lp.vy) < 0.05
+
+
+def test_telemetry_on_udpout_reaches_a_udpin_vehicle(vehicle_process):
+    """TelemetrySource on `udpout` sends a heartbeat, so a `udpin` autopilot
+    learns its address and streams telemetry back on the same link."""
+    from gnuradio.gyrocopter.sim.telemetry_source import TelemetrySource
+
+    port, _, _ = vehicle_process
+    poses = []
+    src = TelemetrySource(f"udpout:127.0.0.1:{port}", poses.append, origin=None)
+    src.start()
+    try:
+        wait_for(lambda: len(poses) >= 3, 6.0)
+    finally:
+        src.stop()
+    assert len(poses) >= 3, "no poses: the vehicle never learned the telemetry address"
+    # the vehicle starts at ENU (100, 200, 30)
+    assert poses[-1]["x"] == pytest.approx(100.0, abs=2.0)
+    assert poses[-1]["y"] == pytest.approx(200.0, abs=2.0)

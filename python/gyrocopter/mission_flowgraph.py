@@ -49,8 +49,8 @@ class _mission_monitor(gr.basic_block):
         self.path_period_s = path_period_s
         self.progress = progress
         self.localized = {}                 # tag -> estimate dict at localization
-        self.detected = np.zeros(n_tags, dtype=int)
-        self.emitted = np.zeros(n_tags, dtype=int)
+        self.detected_times = [[] for _ in range(n_tags)]   # pulse times, per tag
+        self.emitted_times = [[] for _ in range(n_tags)]
         self.final = {}
         self.path = {"time": [], "x": [], "y": [], "z": [], "yaw": []}
         self.sim_time = 0.0
@@ -74,12 +74,12 @@ class _mission_monitor(gr.basic_block):
     def _on_pulse(self, msg):
         p = from_pmt(msg)
         if 0 <= p["tag"] < self.n_tags:
-            self.detected[p["tag"]] += 1
+            self.detected_times[p["tag"]].append(float(p["time"]))
 
     def _on_truth(self, msg):
         p = from_pmt(msg)
         if p.get("emitted", True):
-            self.emitted[int(p["tag"])] += 1
+            self.emitted_times[int(p["tag"])].append(float(p["time"]))
 
     def _on_pose(self, msg):
         p = from_pmt(msg)
@@ -116,7 +116,6 @@ def build_mission_flowgraph(scenario, method="pseudo_bearing", planner_mode="con
     yaw_rate = float(v.yaw_rate_deg_s if yaw_rate_deg is None else yaw_rate_deg)
     cruise = float(v.speed_m_s if speed is None else speed)
 
-    src = rf_simulator_source(sc, mode="pose", seed=seed, duration_s=max_time_s + 1.0)
     # Same ground truth and RSSI noise streams as the pulse-level loop
     # (sim/closed_loop.py), so the two fidelities are paired by truth_seed.
     noise_seq, _ = np.random.SeedSequence([seed, 0x6A11]).spawn(2)
@@ -126,10 +125,11 @@ def build_mission_flowgraph(scenario, method="pseudo_bearing", planner_mode="con
         rs = np.random.default_rng(np.random.SeedSequence([truth_seed, 0x57A7]))
         start_positions = np.column_stack([rs.uniform(xmin, xmax, n_tags),
                                            rs.uniform(ymin, ymax, n_tags)])
-    src.sim = PulseLevelSimulator(sc, rng=np.random.default_rng(noise_seq),
-                                  track_seed=np.random.SeedSequence([truth_seed, 0x7EAC]),
-                                  start_positions=start_positions, terrain=src.sim.terrain,
-                                  pattern=src.sim.pattern)
+    pulse_sim = PulseLevelSimulator(sc, rng=np.random.default_rng(noise_seq),
+                                    track_seed=np.random.SeedSequence([truth_seed, 0x7EAC]),
+                                    start_positions=start_positions)
+    src = rf_simulator_source(sc, mode="pose", seed=seed, duration_s=max_time_s + 1.0,
+                              simulator=pulse_sim)
     det = pulse_detector(rx.samp_rate, rx.center_freq, list(sc.tag_freqs),
                          pulse_width=max(t.pulse_width_s for t in sc.tags),
                          rssi_offset_db=rx.full_scale_dbm,
@@ -218,14 +218,20 @@ def _result(sc, method, planner_mode, parts, wall, max_time_s):
     if len(mon.localized) == n_tags:
         end_t = max(e["time"] for e in mon.localized.values())
     truth_end = sim.tag_positions(end_t)
+    # Detection rate over pulses older than 1 s at the end: the flowgraph is
+    # stopped with messages in flight, and the detector holds a pulse until
+    # the pose after it has arrived.
+    cutoff = end_t - 1.0
+    detected = [sum(t <= cutoff for t in ts) for ts in mon.detected_times]
+    emitted = [sum(t <= cutoff for t in ts) for ts in mon.emitted_times]
     tags = []
     for i in range(n_tags):
         est = mon.localized.get(i)
         entry = {"tag": i, "name": sc.tags[i].name, "localized": est is not None,
                  "time_to_localize_s": None, "error_m": None, "nees": None,
                  "estimate_at_localization": est,
-                 "detection_rate": float(mon.detected[i] / mon.emitted[i]) if mon.emitted[i] else 0.0,
-                 "n_pulses": int(mon.detected[i]), "final_estimate": mon.final.get(i),
+                 "detection_rate": float(detected[i] / emitted[i]) if emitted[i] else 0.0,
+                 "n_pulses": len(mon.detected_times[i]), "final_estimate": mon.final.get(i),
                  "true_final": [float(truth_end[i, 0]), float(truth_end[i, 1])]}
         if est is not None:
             truth = sim.tag_positions(est["time"])[i, :2]

@@ -52,10 +52,16 @@ class rf_simulator_source(gr.sync_block):
     duration_s : stop after this many seconds of samples (0: endless).
     realtime : throttle the stream to wall-clock time (needed when the poses
         come from something running in real time).
+    simulator : an existing sim.pulse_level.PulseLevelSimulator to draw the
+        pulses from (None: one built from the scenario and seed), so that an
+        IQ-level run shares its ground truth and RSSI noise with a
+        pulse-level run of the same seeds.
+    buffer_items : minimum output buffer (items); large buffers cut the
+        scheduler's per-call overhead (the source runs ~5x faster at 2^17).
     """
 
     def __init__(self, scenario="paper_sim", mode="pose", seed=-1, duration_s=0.0,
-                 realtime=False):
+                 realtime=False, simulator=None, buffer_items=1 << 17):
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
         if not (duration_s >= 0 and math.isfinite(duration_s)):
@@ -68,7 +74,10 @@ class rf_simulator_source(gr.sync_block):
         sc = self.scenario
         seed = sc.seed if seed < 0 else int(seed)
         noise_seq, iq_seq = np.random.SeedSequence([seed, 7]).spawn(2)
-        self.sim = PulseLevelSimulator(sc, rng=np.random.default_rng(noise_seq))
+        self.sim = simulator if simulator is not None else \
+            PulseLevelSimulator(sc, rng=np.random.default_rng(noise_seq))
+        if buffer_items > 0:
+            self.set_min_output_buffer(int(buffer_items))
         self.synth = IQSynthesizer(sc, rng=np.random.default_rng(iq_seq))
         self.samp_rate = sc.receiver.samp_rate
         self.mode = mode

@@ -67,8 +67,16 @@ class AntennaPattern:
             rows = [(float(r["angle_deg"]), float(r[column])) for r in reader]
         if len(rows) < 8:
             raise ValueError(f"antenna pattern file {path}: fewer than 8 rows")
-        ang = np.radians(np.array([r[0] for r in rows])) % TWO_PI
+        ang_deg = np.array([r[0] for r in rows])
         gain = np.array([r[1] for r in rows])
+        n = len(rows)
+        uniform_deg = np.arange(n) * 360.0 / n
+        if np.all(np.diff(ang_deg) >= 0) and np.max(np.abs(ang_deg - uniform_deg)) <= 0.05 + 1e-9:
+            # a uniform table whose angles were printed rounded to 0.1 deg (the
+            # bundled ones: 5000 rows, 0.072 deg apart): use the exact grid, or
+            # the rounding would bend the slope dG/dPhi by up to ~10 %
+            ang_deg = uniform_deg
+        ang = np.radians(ang_deg) % TWO_PI
         order = np.argsort(ang, kind="stable")
         ang, gain = ang[order], gain[order]
         uniq, inv = np.unique(np.round(ang, 9), return_inverse=True)

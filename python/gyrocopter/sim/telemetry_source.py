@@ -220,7 +220,17 @@ class TelemetrySource:
         last_rx = time.monotonic()
         lost = False
         requested = False
+        next_heartbeat = 0.0
         while not self._stop.is_set():
+            if conn is not None and time.monotonic() >= next_heartbeat:
+                # 1 Hz heartbeat as a companion computer: on a udpout link the
+                # autopilot (or a router) only learns where to send telemetry
+                # from what it receives
+                try:
+                    conn.mav.heartbeat_send(18, 8, 0, 0, 0)  # ONBOARD_CONTROLLER, AUTOPILOT_INVALID
+                except Exception as exc:  # noqa: BLE001
+                    self.log("warn", f"heartbeat to {self.connection} failed: {exc}")
+                next_heartbeat = time.monotonic() + 1.0
             if conn is None:
                 try:
                     conn = self._open_live()
