@@ -23,8 +23,13 @@ from typing import List, Optional
 import yaml
 
 from ..core.paths import DEFAULT_SCENARIO, data_path
+from ..core.timebase import parse_iso_utc
 
 SAMPLE_FORMATS = ("ci16_le", "cf32_le")
+# pulse-level detection: 'hard' = lost below the sensitivity; 'ideal' = the
+# ideal noncoherent detector's P_d at the pulse's E/N0 with threshold
+# detection_snr_db, plus its amplitude-estimate error (sim/pulse_level.py)
+DETECTOR_MODELS = ("hard", "ideal")
 TERRAIN_TYPES = ("synthetic", "flat", "jacksboro", "geotiff")
 
 
@@ -129,6 +134,7 @@ class ReceiverSpec:
     noise_figure_db: float = _spec("float", default=20.0, minimum=0.0)
     sensitivity_dbm: Optional[float] = _spec("float", default=None, optional=True)
     detection_snr_db: float = _spec("float", default=13.0, above=0.0)
+    detector_model: str = _spec("str", default="hard", choices=DETECTOR_MODELS)
     sample_format: str = _spec("str", default="ci16_le", choices=SAMPLE_FORMATS)
     freq_error_hz: float = _spec("float", default=5.0, minimum=0.0)
 
@@ -252,7 +258,7 @@ class Scenario:
     @property
     def start_epoch(self):
         """Recording start as UNIX seconds (from ``start_time``)."""
-        return parse_utc(self.start_time)
+        return parse_iso_utc(self.start_time)
 
     def replace(self, **changes):
         """A copy with top-level fields replaced (dataclasses.replace)."""
@@ -262,18 +268,6 @@ class Scenario:
         d = dataclasses.asdict(self)
         d.pop("source", None)
         return d
-
-
-def parse_utc(text):
-    """ISO 8601 UTC time ('2026-01-01T00:00:00Z' or with offset) -> UNIX seconds."""
-    from datetime import datetime, timezone
-    s = text.strip()
-    if s.endswith("Z"):
-        s = s[:-1] + "+00:00"
-    dt = datetime.fromisoformat(s)
-    if dt.tzinfo is None:
-        dt = dt.replace(tzinfo=timezone.utc)
-    return dt.timestamp()
 
 
 # --- validation --------------------------------------------------------------
@@ -393,7 +387,7 @@ def _check_consistency(sc, source):
     if sc.terrain.type == "geotiff" and not sc.terrain.path:
         _fail(source, "terrain.path", "is required for terrain type geotiff")
     try:
-        parse_utc(sc.start_time)
+        parse_iso_utc(sc.start_time)
     except ValueError:
         _fail(source, "start_time", f"must be an ISO 8601 time such as 2026-01-01T00:00:00Z, "
                                     f"got {sc.start_time!r}")

@@ -16,10 +16,10 @@ from __future__ import annotations
 
 import json
 import os
-from datetime import datetime, timezone
 
 import numpy as np
 
+from ..core.timebase import iso_utc, parse_iso_utc  # noqa: F401  (re-exported)
 from .iq_level import from_ci16, to_ci16
 
 SIGMF_VERSION = "1.2.0"
@@ -32,23 +32,6 @@ def sigmf_paths(base):
         if base.endswith(ext):
             base = base[: -len(ext)]
     return base + ".sigmf-meta", base + ".sigmf-data"
-
-
-def iso_utc(epoch_s):
-    """UNIX seconds -> 'YYYY-MM-DDTHH:MM:SS.ffffffZ' (SigMF core:datetime)."""
-    dt = datetime.fromtimestamp(epoch_s, tz=timezone.utc)
-    return dt.strftime("%Y-%m-%dT%H:%M:%S.%fZ")
-
-
-def parse_iso_utc(text):
-    """SigMF core:datetime -> UNIX seconds."""
-    s = text.strip()
-    if s.endswith("Z"):
-        s = s[:-1] + "+00:00"
-    dt = datetime.fromisoformat(s)
-    if dt.tzinfo is None:
-        dt = dt.replace(tzinfo=timezone.utc)
-    return dt.timestamp()
 
 
 class SigMFWriter:
