@@ -53,6 +53,11 @@ parameters:
   dtype: real
   default: '1.0'
   hide: part
+- id: expect_pose
+  label: Expect Telemetry
+  dtype: bool
+  default: 'False'
+  hide: part
 - id: min_width_factor
   label: Min Width (x pulse width)
   dtype: real
@@ -85,7 +90,7 @@ templates:
     freq_tolerance=${freq_tolerance}, threshold_db=${threshold_db}, rssi_offset_db=${rssi_offset_db},
     mount_offset_deg=${mount_offset_deg}, start_time=${start_time}, max_pose_gap=${max_pose_gap},
     false_alarms_per_hour=${false_alarms_per_hour}, min_width_factor=${min_width_factor},
-    max_width_factor=${max_width_factor}, pose_wait=${pose_wait})
+    max_width_factor=${max_width_factor}, pose_wait=${pose_wait}, expect_pose=${expect_pose})
 
 cpp_templates:
   includes: ['#include <gnuradio/gyrocopter/pulse_detector.h>']
@@ -93,7 +98,7 @@ cpp_templates:
   make: 'this->${id} = gr::gyrocopter::pulse_detector::make(${samp_rate}, ${center_freq},
     std::vector<double>{${str(tag_freqs)[1:-1]}}, ${pulse_width}, ${freq_tolerance}, ${threshold_db},
     ${rssi_offset_db}, ${mount_offset_deg}, ${start_time}, ${max_pose_gap}, ${false_alarms_per_hour},
-    ${min_width_factor}, ${max_width_factor}, ${pose_wait});'
+    ${min_width_factor}, ${max_width_factor}, ${pose_wait}, ${str(expect_pose).lower()});'
   link: ['gnuradio::gnuradio-gyrocopter']
 
 documentation: |-
@@ -113,6 +118,7 @@ documentation: |-
   Start Time: receiver time in seconds of sample 0 when there are no rx_time tags.
   Max Pose Gap: if the two poses bracketing a pulse are further apart than this (s), or the pulse is outside the poses' span, pose_valid is false and no pose is invented.
   Pose Wait: how long (s, stream time) a pulse is held waiting for a later pose before it is sent without one.
+  Expect Telemetry: hold pulses for poses (up to Pose Wait) even before the first pose has arrived; use it when the pose input is connected (replays, flights). Without it a detector that has never seen a pose sends pulses at once.
   Min/Max Width: pulses whose estimated width is outside these multiples of Pulse Width are rejected.
 
   Output message 'pulses' (PMT dict): tag (int), freq_hz, time (s, pulse centre), rssi_db (pulse amplitude, dBFS + offset), snr_db (matched-filter output SNR, an estimate of pulse E/N0; threshold on it for confidence), noise_db (noise power per input sample, dBFS + offset), width_s, pose_valid (bool) and, when valid, x, y, z (ENU m) and yaw (antenna heading, rad clockwise from north).

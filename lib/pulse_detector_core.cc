@@ -55,6 +55,8 @@ struct pulse_detector_core::tag_channel {
     double delta_f;  // nominal carrier relative to the bin centre (Hz)
     std::vector<int> cell_bins; // stage-2 FFT bins inside the tolerance
     std::vector<int> cell_q;    // the same as signed bin numbers
+    struct run { int small, big, len; };
+    std::vector<run> gather;    // big-FFT bins of the slice as contiguous runs
     int run1_start = 0, run1_len = 0, run2_start = 0, run2_len = 0; // bins as runs
 
     // channel samples, global index base + i
@@ -135,7 +137,10 @@ pulse_detector_core::pulse_detector_core(const detector_config& cfg) : d_cfg(cfg
     if (P % 2 == 0)
         P++;
     d_P = P;
-    d_N = std::max({ next_pow2(4 * int64_t(P)), next_pow2(16 * int64_t(d_decim)), 1024 });
+    // FFT size >= 8 P: 89 % of each transform is new samples (the overlap
+    // costs the rest), and FFTW is as fast per point at 32k as at 16k
+    // (measured 1.7 vs 2.5 ns per point here), so the cost per sample drops
+    d_N = std::max({ next_pow2(8 * int64_t(P)), next_pow2(16 * int64_t(d_decim)), 1024 });
     d_nsmall = d_N / d_decim;
     d_L = ((d_N - P + 1) / d_decim) * d_decim;
     d_V = d_N - d_L;
@@ -185,11 +190,13 @@ pulse_detector_core::pulse_detector_core(const detector_config& cfg) : d_cfg(cfg
     d_M2 = next_pow2(int64_t(2) * d_N2);
     d_hop2 = std::max(1, d_N2 / 8);
     d_fft2 = std::make_unique<gr::fft::fft_complex_fwd>(d_M2);
+    std::fill(d_fft2->get_inbuf(), d_fft2->get_inbuf() + d_M2, gr_complex(0, 0));
     const double hops_per_s = d_fs_d / d_hop2;
     d_noise_alpha = 1.0 / std::max(1.0, cfg.noise_time_constant * hops_per_s);
     d_warmup_hops = int(std::ceil(0.25 * hops_per_s));
     // median tracker step: 0.7 s to climb 40 dB (a CW switching on)
     d_cell_step = std::log(1e4) / (0.7 * hops_per_s);
+    d_mask_factor = std::log(2.0) * std::pow(10.0, cfg.cw_mask_db / 10.0);
 
     for (size_t i = 0; i < cfg.tag_freqs.size(); i++) {
         auto ch = std::make_unique<tag_channel>();
@@ -197,6 +204,15 @@ pulse_detector_core::pulse_detector_core(const detector_config& cfg) : d_cfg(cfg
         double off = cfg.tag_freqs[i] - cfg.center_freq;
         ch->k0 = std::llround(off * d_N / d_fs);
         ch->delta_f = off - double(ch->k0) * d_fs / d_N;
+        // slice bin k (-Nsmall/2 <= k < Nsmall/2) is big bin (k0 + k) mod N and
+        // small bin k mod Nsmall; split where either index wraps
+        for (int k = -d_nsmall / 2; k < d_nsmall / 2;) {
+            int big = int(((ch->k0 + k) % d_N + d_N) % d_N);
+            int small = (k + d_nsmall) % d_nsmall;
+            int len = std::min({ d_nsmall / 2 - k, d_N - big, d_nsmall - small });
+            ch->gather.push_back({ small, big, len });
+            k += len;
+        }
         const double df2 = d_fs_d / d_M2;
         int qlo = int(std::ceil((ch->delta_f - cfg.freq_tolerance) / df2));
         int qhi = int(std::floor((ch->delta_f + cfg.freq_tolerance) / df2));
@@ -289,12 +305,12 @@ void pulse_detector_core::run_block(std::vector<detection>& out)
     gr_complex* sin = d_rev_small->get_inbuf();
     for (auto& chp : d_tags) {
         tag_channel& ch = *chp;
-        // gather the Nsmall bins around k0 and weight them by the prototype
-        for (int k = -d_nsmall / 2; k < d_nsmall / 2; k++) {
-            int64_t big = ((ch.k0 + k) % d_N + d_N) % d_N;
-            int small = (k + d_nsmall) % d_nsmall;
-            sin[small] = X[big] * d_weights[small];
-        }
+        // gather the Nsmall bins around k0, weighted by the prototype: bins
+        // k0 .. k0 + Nsmall/2 - 1 go to 0 .. Nsmall/2 - 1, bins k0 - Nsmall/2 ..
+        // k0 - 1 to Nsmall/2 .. Nsmall - 1 (each run contiguous in X, see
+        // gather_runs), so the multiply is vectorised
+        for (const auto& r : ch.gather)
+            volk_32fc_x2_multiply_32fc(sin + r.small, X + r.big, d_weights.data() + r.small, r.len);
         d_rev_small->execute();
         const gr_complex* z = d_rev_small->get_outbuf();
         // overlap-save output is relative to the block start: rotate back to
@@ -324,8 +340,9 @@ void pulse_detector_core::stage2_hop(tag_channel& ch, std::vector<detection>& ou
 {
     const int64_t end = ch.next_hop_end - 1; // inclusive window end
     gr_complex* in2 = d_fft2->get_inbuf();
+    // the zero padding [N2, M2) was written once: the out-of-place plan
+    // leaves its input alone
     std::memcpy(in2, ch.at(end - d_N2 + 1), size_t(d_N2) * sizeof(gr_complex));
-    std::fill(in2 + d_N2, in2 + d_M2, gr_complex(0, 0));
     d_fft2->execute();
     // |Y|^2 of the in-band cells only: at most two contiguous runs of bins
     const size_t nc = ch.cell_bins.size();
@@ -337,26 +354,31 @@ void pulse_detector_core::stage2_hop(tag_channel& ch, std::vector<detection>& ou
 
     // noise floor: median over every other cell (adjacent zero-padded cells
     // are correlated), median of exponential = ln 2 x mean
-    size_t nm = 0;
-    for (size_t c = 0; c < nc; c += 2)
-        d_scratch_med[nm++] = pw[c];
-    std::nth_element(d_scratch_med.begin(), d_scratch_med.begin() + nm / 2,
-                     d_scratch_med.begin() + nm);
-    double med = std::max(double(d_scratch_med[nm / 2]), 1e-30);
-    double ln_mean = std::log(med / std::log(2.0));
     ch.hops++;
-    if (!ch.nf_init) {
-        ch.ln_nf = ln_mean;
-        ch.nf_init = true;
-    } else if (ch.hops <= d_warmup_hops) {
-        ch.ln_nf += (ln_mean - ch.ln_nf) / double(ch.hops); // running mean
-    } else {
-        // clamped step: a burst of strong pulses or a wideband click cannot
-        // drag the floor, slow gain changes are followed within ~1 s
-        double step = std::clamp(ln_mean - ch.ln_nf, -0.3, 0.3);
-        ch.ln_nf += d_noise_alpha * step;
+    // after the warm-up the floor is updated every NOISE_EVERY hops (it moves
+    // on a 1 s time constant; the median is the costliest step of a hop)
+    constexpr int NOISE_EVERY = 4;
+    if (ch.hops <= d_warmup_hops || ch.hops % NOISE_EVERY == 0) {
+        size_t nm = 0;
+        for (size_t c = 0; c < nc; c += 2)
+            d_scratch_med[nm++] = pw[c];
+        std::nth_element(d_scratch_med.begin(), d_scratch_med.begin() + nm / 2,
+                         d_scratch_med.begin() + nm);
+        double med = std::max(double(d_scratch_med[nm / 2]), 1e-30);
+        double ln_mean = std::log(med / std::log(2.0));
+        if (!ch.nf_init) {
+            ch.ln_nf = ln_mean;
+            ch.nf_init = true;
+        } else if (ch.hops <= d_warmup_hops) {
+            ch.ln_nf += (ln_mean - ch.ln_nf) / double(ch.hops); // running mean
+        } else {
+            // clamped step: a burst of strong pulses or a wideband click cannot
+            // drag the floor, slow gain changes are followed within ~1 s
+            double step = std::clamp(ln_mean - ch.ln_nf, -0.3, 0.3);
+            ch.ln_nf += NOISE_EVERY * d_noise_alpha * step;
+        }
+        ch.nf = std::exp(ch.ln_nf);
     }
-    ch.nf = std::exp(ch.ln_nf);
     // detections start once the running mean rests on 16 hops (about 0.1 dB
     // of spread); the floor keeps averaging until the end of the warm-up
     const int64_t first_detect_hop = std::min<int64_t>(16, d_warmup_hops);
@@ -370,8 +392,7 @@ void pulse_detector_core::stage2_hop(tag_channel& ch, std::vector<detection>& ou
 
     // CW mask: per-cell running median (sign-step tracker in the log domain)
     const float up = float(std::exp(d_cell_step)), down = float(std::exp(-d_cell_step));
-    const float mask_level =
-        float(ch.nf * std::log(2.0) * std::pow(10.0, d_cfg.cw_mask_db / 10.0));
+    const float mask_level = float(ch.nf * d_mask_factor);
     float* cm = ch.cell_median.data();
     int n_masked = 0;
     for (size_t c = 0; c < nc; c++) {

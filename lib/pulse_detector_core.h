@@ -94,7 +94,7 @@ private:
     double d_fs, d_fs_d, d_threshold_db, d_threshold_lin;
     int d_decim, d_N, d_P, d_L, d_V, d_nsmall;
     int d_N2, d_M2, d_hop2, d_warmup_hops;
-    double d_noise_alpha, d_cell_step;
+    double d_noise_alpha, d_cell_step, d_mask_factor;
 
     // stage 1
     std::unique_ptr<gr::fft::fft_complex_fwd> d_fwd;

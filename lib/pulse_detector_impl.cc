@@ -39,7 +39,8 @@ pulse_detector::sptr pulse_detector::make(double samp_rate,
                                           double false_alarms_per_hour,
                                           double min_width_factor,
                                           double max_width_factor,
-                                          double pose_wait)
+                                          double pose_wait,
+                                          bool expect_pose)
 {
     if (!std::isfinite(rssi_offset_db))
         throw std::invalid_argument("pulse_detector: parameter 'rssi_offset_db' must be finite");
@@ -62,7 +63,7 @@ pulse_detector::sptr pulse_detector::make(double samp_rate,
     cfg.min_width_factor = min_width_factor;
     cfg.max_width_factor = max_width_factor;
     return gnuradio::make_block_sptr<pulse_detector_impl>(
-        cfg, rssi_offset_db, mount_offset_deg, start_time, max_pose_gap, pose_wait);
+        cfg, rssi_offset_db, mount_offset_deg, start_time, max_pose_gap, pose_wait, expect_pose);
 }
 
 pulse_detector_impl::pulse_detector_impl(const detector_config& cfg,
@@ -70,7 +71,8 @@ pulse_detector_impl::pulse_detector_impl(const detector_config& cfg,
                                          double mount_offset_deg,
                                          double start_time,
                                          double max_pose_gap,
-                                         double pose_wait)
+                                         double pose_wait,
+                                         bool expect_pose)
     : gr::sync_block("pulse_detector",
                      gr::io_signature::make(1, 1, sizeof(gr_complex)),
                      gr::io_signature::make(0, 0, 0)),
@@ -81,6 +83,7 @@ pulse_detector_impl::pulse_detector_impl(const detector_config& cfg,
       d_mount_offset_rad(mount_offset_deg * PI / 180.0),
       d_start_time(start_time),
       d_pose_wait(pose_wait),
+      d_expect_pose(expect_pose),
       d_port_pulses(pmt::mp("pulses")),
       d_port_pose(pmt::mp("pose"))
 {
@@ -156,7 +159,7 @@ void pulse_detector_impl::flush_pending(double stream_time, bool final)
         const pending_pulse& p = d_pending.front();
         // wait for a pose at or after the pulse, unless there is no telemetry
         // at all or the pose stream is late by more than pose_wait
-        bool ready = final || !d_pose_seen || d_poses.latest_time() >= p.time ||
+        bool ready = final || !(d_pose_seen || d_expect_pose) || d_poses.latest_time() >= p.time ||
                      stream_time - p.time > d_pose_wait;
         if (!ready)
             break;

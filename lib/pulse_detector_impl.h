@@ -33,6 +33,7 @@ private:
     pulse_detector_core d_core;
     pose_interpolator d_poses;
     double d_rssi_offset_db, d_mount_offset_rad, d_start_time, d_pose_wait;
+    bool d_expect_pose;
     bool d_pose_seen = false;
     std::deque<time_ref> d_time_refs;
     std::deque<pending_pulse> d_pending;
@@ -52,7 +53,8 @@ public:
                         double mount_offset_deg,
                         double start_time,
                         double max_pose_gap,
-                        double pose_wait);
+                        double pose_wait,
+                        bool expect_pose);
     ~pulse_detector_impl() override;
 
     bool stop() override;

@@ -296,6 +296,48 @@ class qa_pulse_detector(gr_unittest.TestCase):
             local_noise_db = 10 * math.log10(ramp[int(d["time"] * FS)])
             self.assertAlmostEqual(d["noise_db"], local_noise_db, delta=1.0)
 
+    def test_014_expect_pose_waits_for_late_telemetry(self):
+        """Telemetry that starts after the first pulse: with expect_pose the
+        pulse waits (up to pose_wait) and gets its pose; without, a detector
+        that has never seen a pose sends it at once, without one."""
+        t = 1.5
+        x = self._single_pulse(t)
+        from gnuradio.gyrocopter.pmtdict import to_pmt
+
+        class late_telemetry_source(gr.sync_block):
+            # streams x in chunks and publishes two poses bracketing the pulse
+            # only once the stream is 0.6 s past it
+            def __init__(self):
+                gr.sync_block.__init__(self, "late_telemetry_source", None, [np.complex64])
+                self.message_port_register_out(pmt.intern("pose"))
+                self.sent = False
+
+            def work(self, input_items, output_items):
+                n0 = self.nitems_written(0)
+                n = min(len(output_items[0]), 2048, len(x) - n0)
+                if n <= 0:
+                    return -1
+                output_items[0][:n] = x[n0:n0 + n]
+                if not self.sent and (n0 + n) / FS > t + 0.6:
+                    for tp in (t - 0.05, t + 0.05):
+                        self.message_port_pub(pmt.intern("pose"),
+                                              to_pmt(dict(time=tp, x=5.0, y=6.0, z=7.0, yaw=0.25)))
+                    self.sent = True
+                return n
+
+        for expect, valid in ((True, True), (False, False)):
+            tb = gr.top_block()
+            src = late_telemetry_source()
+            det = pulse_detector(FS, CF, [CF + 15e3], expect_pose=expect, pose_wait=1.0)
+            dbg = blocks.message_debug()
+            tb.connect(src, det)
+            tb.msg_connect(src, "pose", det, "pose")
+            tb.msg_connect(det, "pulses", dbg, "store")
+            tb.run()
+            self.assertEqual(dbg.num_messages(), 1)
+            d = pmt.to_python(dbg.get_message(0))
+            self.assertEqual(d["pose_valid"], valid, f"expect_pose={expect}")
+
 
 if __name__ == "__main__":
     gr_unittest.run(qa_pulse_detector)

@@ -63,6 +63,9 @@ public:
      * \param max_width_factor   reject pulses longer than this x pulse_width
      * \param pose_wait          hold a pulse up to this long (s, stream time)
      *                           for a pose after it before giving up
+     * \param expect_pose        wait for poses (up to pose_wait) even before
+     *                           the first pose has arrived; otherwise, with no
+     *                           telemetry at all, pulses are sent at once
      */
     static sptr make(double samp_rate,
                      double center_freq,
@@ -77,7 +80,8 @@ public:
                      double false_alarms_per_hour = 6.0,
                      double min_width_factor = 0.5,
                      double max_width_factor = 2.0,
-                     double pose_wait = 1.0);
+                     double pose_wait = 1.0,
+                     bool expect_pose = false);
 
     //! threshold in use (dB over the noise floor of the matched-filter output)
     virtual double threshold_db() const = 0;

@@ -12,7 +12,7 @@
 /* BINDTOOL_GEN_AUTOMATIC(0)                                                       */
 /* BINDTOOL_USE_PYGCCXML(0)                                                        */
 /* BINDTOOL_HEADER_FILE(pulse_detector.h)                                        */
-/* BINDTOOL_HEADER_FILE_HASH(dda57ccbb04fab5059c3a3ef0a420b62)                     */
+/* BINDTOOL_HEADER_FILE_HASH(5f1608f1d779914d026ab8e6d7306ed8)                     */
 /***********************************************************************************/
 
 #include <pybind11/complex.h>
@@ -50,6 +50,7 @@ void bind_pulse_detector(py::module& m)
              py::arg("min_width_factor") = 0.5,
              py::arg("max_width_factor") = 2.0,
              py::arg("pose_wait") = 1.0,
+             py::arg("expect_pose") = false,
              D(pulse_detector, make))
         .def("threshold_db", &pulse_detector::threshold_db,
              "Threshold in use (dB over the noise floor of the matched-filter output).")
