@@ -6,7 +6,8 @@ pseudo_bearing, default seed) at IQ level (GNU Radio flowgraph:
 rf_simulator_source -> pulse_detector -> rssi_differencer -> tracker ->
 planner -> vehicle_simulator on sample time) and at pulse level
 (sim/closed_loop.py), then ``--mc`` further pulse-level missions with
-seeds 0..N-1 for the time/error statistics.
+seeds 0..N-1 (tag start positions random per truth seed unless
+``--fixed-start``) for the time/error statistics.
 
 Realtime factor = simulated seconds / wall seconds of the whole run
 (flowgraph construction included). Targets: IQ level >= 10x real time;
@@ -34,11 +35,14 @@ def main(argv=None):
     parser.add_argument("--planner", default="continuous", choices=("continuous", "discretized"))
     parser.add_argument("--method", default="pseudo_bearing")
     parser.add_argument("--seed", type=int, default=0, help="seed of the IQ and pulse runs")
+    parser.add_argument("--orbit-radius", type=float, default=0.0,
+                        help="continuous planner orbit radius (m; 0 = paper's straight approach)")
     parser.add_argument("--max-time", type=float, default=900.0, help="simulated seconds cap")
-    parser.add_argument("--mc", type=int, default=10,
+    parser.add_argument("--mc", type=int, default=20,
                         help="pulse-level missions (seeds 0..N-1) for time/error statistics")
-    parser.add_argument("--random-start", action="store_true",
-                        help="random tag start positions per truth seed in the --mc runs")
+    parser.add_argument("--fixed-start", action="store_true",
+                        help="--mc runs start the tags where the scenario puts them (default: "
+                             "uniformly random per truth seed, as in the paper's Monte Carlo)")
     parser.add_argument("--no-iq", action="store_true", help="skip the IQ-level run")
     parser.add_argument("--json", action="store_true", help="print the JSON summary last")
     args = parser.parse_args(argv)
@@ -48,7 +52,8 @@ def main(argv=None):
     from tqdm import tqdm
 
     scenario = load_scenario(args.scenario)
-    common = dict(method=args.method, planner_mode=args.planner, max_time_s=args.max_time)
+    common = dict(method=args.method, planner_mode=args.planner, max_time_s=args.max_time,
+                  planner_kwargs={"orbit_radius_m": args.orbit_radius})
     out = {"realtime_factor_iq": None, "realtime_factor_pulse": None, "mission_time_s": None,
            "mean_error_m": None, "tags_localized": None}
 
@@ -88,7 +93,7 @@ def main(argv=None):
     if args.mc > 0:
         times, errors, nees, n_all = [], [], [], 0
         for s in tqdm(range(args.mc), desc="pulse-level Monte Carlo", file=sys.stderr):
-            r = run_mission(scenario, seed=s, truth_seed=s, random_start=args.random_start,
+            r = run_mission(scenario, seed=s, truth_seed=s, random_start=not args.fixed_start,
                             **common)
             n_all += r.all_localized
             times.append(r.time_all_localized_s if r.all_localized else float("inf"))
@@ -104,6 +109,7 @@ def main(argv=None):
             "mc_sd_error_m": float(np.std(errors)) if errors else None,
             "mc_median_error_m": float(np.median(errors)) if errors else None,
             "mc_mean_nees": float(np.mean(nees)) if nees else None,
+            "mc_random_start": not args.fixed_start, "orbit_radius_m": args.orbit_radius,
             "targets": {"realtime_factor_iq_min": 10.0, "median_time_s_max": 297.0,
                         "mean_error_m_max": 16.0},
         })

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import sys
 import time
@@ -36,14 +35,13 @@ try:
     from gnuradio.gyrocopter.estimation import MultiTagTracker
     from gnuradio.gyrocopter.estimation.measurement_models import (differenced_window_loglik,
                                                                    window_gains)
-    from gnuradio.gyrocopter.estimation.synthetic import (PulseSynth, gyrating_line_poses,
-                                                          make_pulse)
+    from gnuradio.gyrocopter.estimation.synthetic import PulseSynth, gyrating_line_poses
     from gnuradio.gyrocopter.estimation.windows import window_from_pulses
 except ImportError:
     sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "python"))
     from gyrocopter.estimation import MultiTagTracker
     from gyrocopter.estimation.measurement_models import differenced_window_loglik, window_gains
-    from gyrocopter.estimation.synthetic import PulseSynth, gyrating_line_poses, make_pulse
+    from gyrocopter.estimation.synthetic import PulseSynth, gyrating_line_poses
     from gyrocopter.estimation.windows import window_from_pulses
 from scipy import stats
 
@@ -69,7 +67,7 @@ def time_windows(m, n_particles, repeats, warmup=30):
     tr = MultiTagTracker(model="pseudo_bearing_rolling", n_particles=n_particles, seed=1, m=m)
     windows = [window_from_pulses(pulses[k:k + m]) for k in range(len(pulses) - m + 1)]
     samples = []
-    for k, w in enumerate(windows[:repeats + warmup]):
+    for w in windows[:repeats + warmup]:
         t0 = time.perf_counter()
         tr.process_window(w)
         samples.append(time.perf_counter() - t0)

@@ -49,6 +49,10 @@ VARIANTS = {
     "pseudo_bearing_disjoint": {"model": "pseudo_bearing_disjoint", "m": 4},
     "pseudo_bearing_disjoint_m2": {"model": "pseudo_bearing_disjoint", "m": 2},
     "rssi_exact": {"model": "rssi", "exact": True},
+    # the simulator's own propagation (log-distance + knife-edge terrain + antenna) as the
+    # likelihood mean: the paper's "exact model" ideal baseline (a terrain profile per
+    # particle per pulse: about 14 ms per update of 10,000 particles)
+    "rssi_terrain": {"model": "rssi", "exact": "terrain"},
     "rssi_wrong": {"model": "rssi", "rssi_power_dbm": 10.0, "rssi_pathloss_n": 2.0},
     "dual_antenna": {"model": "dual_antenna"},
 }
@@ -75,6 +79,12 @@ def variant_kwargs(variant):
     return kwargs
 
 
+def exact_rssi_function(sim, scenario):
+    """f(px, py, pulse) -> noise-free RSSI the simulator would produce from each particle
+    (the simulator's own model, terrain included: PulseLevelSimulator.rssi_mean_function)."""
+    return sim.rssi_mean_function()
+
+
 def run_mission(scenario, variant, seed, n_particles, max_time_s, sim_cache):
     """One closed-loop mission; returns per-tag records at localization."""
     kwargs = variant_kwargs(variant)
@@ -97,6 +107,8 @@ def run_mission(scenario, variant, seed, n_particles, max_time_s, sim_cache):
     sim = PulseLevelSimulator(sc, rng=np.random.default_rng([seed, 11]), track_seed=seed,
                               start_positions=starts, terrain=sim_cache.get("terrain"),
                               pattern=sim_cache.get("pattern"))
+    if exact == "terrain":
+        tracker.config["rssi_mean_fn"] = exact_rssi_function(sim, sc)
     sim_cache.setdefault("terrain", sim.terrain)
     sim_cache.setdefault("pattern", sim.pattern)
     dual = kwargs.get("model") == "dual_antenna"

@@ -81,6 +81,11 @@ parameters:
   label: Number of tags (0 = every tag heard)
   dtype: int
   default: '0'
+- id: orbit_radius_m
+  label: Orbit radius (m, 0 = straight at the target)
+  dtype: real
+  default: '0.0'
+  hide: part
 - id: output_rate_hz
   label: Max setpoint rate (Hz)
   dtype: real
@@ -114,7 +119,7 @@ templates:
         search=${repr(search)}, search_spacing_m=${search_spacing_m},
         pose_timeout_s=${pose_timeout_s}, return_home=${return_home}, hold_s=${hold_s},
         sigma_q=${sigma_q}, n_tags=${n_tags}, output_rate_hz=${output_rate_hz},
-        watchdog=${watchdog})
+        watchdog=${watchdog}, orbit_radius_m=${orbit_radius_m})
 
 asserts:
 - ${ speed > 0 }
@@ -141,6 +146,7 @@ documentation: |-
   hold_s: hover time after the last tag is localized, seconds.
   sigma_q: tag random-walk standard deviation, metres per sqrt(second), for the prediction.
   n_tags: number of tags to localize (0: every tag heard).
+  orbit_radius_m: continuous mode only: turn right of the line of sight by asin(r/d) so the vehicle passes the target at this radius and then circles it, metres; 0 is the paper's straight approach (docs/planner.md has the measured effect).
   output_rate_hz: at most this many setpoints per second of pose time, Hz.
   watchdog: publish hold setpoints when no pose arrives for pose_timeout_s of wall-clock time.
   Ports: estimates (in), pose (in), setpoints (out).

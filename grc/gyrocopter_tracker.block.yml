@@ -63,6 +63,11 @@ parameters:
   dtype: real
   default: '2.0'
   hide: part
+- id: rssi_d0
+  label: RSSI model reference distance d0 (m)
+  dtype: real
+  default: '1.0'
+  hide: part
 - id: tag_z
   label: Tag height (m)
   dtype: real
@@ -107,16 +112,17 @@ templates:
         sigma_db=${sigma_db}, sigma_q=${sigma_q}, pattern=${pattern},
         localized_det=${localized_det}, seed=${seed}, m=${m}, max_gap=${max_gap},
         offset_drift_db=${offset_drift_db}, rssi_power_dbm=${rssi_power_dbm},
-        rssi_pathloss_n=${rssi_pathloss_n}, tag_z=${tag_z}, omni_gain_db=${omni_gain_db},
-        n_tags=${n_tags}, outlier_prob=${outlier_prob})
+        rssi_pathloss_n=${rssi_pathloss_n}, rssi_d0=${rssi_d0}, tag_z=${tag_z},
+        omni_gain_db=${omni_gain_db}, n_tags=${n_tags}, outlier_prob=${outlier_prob})
 
 asserts:
 - ${ n_particles >= 2 }
 - ${ sigma_db > 0 }
 - ${ m >= 2 }
+- ${ rssi_d0 > 0 }
 
 documentation: |-
-  One particle filter per tag turns differenced-RSSI windows (or pulses) into a position belief and publishes the tag's estimate (tag, time, x, y, cov [xx, xy, yx, yy], det_cov, localized, n_eff, n_updates) after each update; a tag is localized once det(cov_xy) falls below the threshold (GyroCopter paper, "Object State Estimation"). Models: pseudo_bearing (the project default, every pulse used once through a per-particle filter over the unknown RSSI offset; docs/tracker.md has the measured comparison), pseudo_bearing_rolling (the paper's rolling window as written), pseudo_bearing_disjoint (non-overlapping windows), rssi (log-distance with given P and n), bearing (bearing measurements {tag, time, x, y, bearing_rad, sigma_rad} on the pulses port), dual_antenna (pulses with rssi_omni_db). Malformed messages are dropped with a warning and leave every filter unchanged. The command port takes {cmd: "reset" | "forget", tag: N} (tag -1: every tag).
+  One particle filter per tag turns differenced-RSSI windows (or pulses) into a position belief and publishes the tag's estimate (tag, time, x, y, cov [xx, xy, yx, yy], det_cov, localized, n_eff, n_updates) after each update; a tag is localized once det(cov_xy) falls below the threshold (GyroCopter paper, "Object State Estimation"). Models: pseudo_bearing (the project default, every pulse used once through a per-particle filter over the unknown RSSI offset; docs/tracker.md has the measured comparison), pseudo_bearing_rolling (the paper's rolling window as written), pseudo_bearing_disjoint (non-overlapping windows), rssi (log-distance with given P, n and d0, no terrain; from Python the block also takes rssi_mean_fn, a per-particle predicted-RSSI function such as the simulator's exact model with terrain), bearing (bearing measurements {tag, time, x, y, bearing_rad, sigma_rad} on the pulses port), dual_antenna (pulses with rssi_omni_db). Malformed messages are dropped with a warning and leave every filter unchanged. The command port takes {cmd: "reset" | "forget", tag: N} (tag -1: every tag).
 
   model: measurement model (above).
   n_particles: particles per tag.
@@ -129,8 +135,9 @@ documentation: |-
   m: pulses per window for the pseudo-bearing models.
   max_gap: seconds; a longer gap restarts a tag's window / offset.
   offset_drift_db: random-walk drift of the unknown RSSI offset, dB per sqrt(second) (pseudo_bearing, pseudo_bearing_offset).
-  rssi_power_dbm: rssi model's received power at 1 m, dB (the detector's rssi_db scale).
+  rssi_power_dbm: rssi model's received power at the reference distance rssi_d0, dB (the detector's rssi_db scale).
   rssi_pathloss_n: rssi model's path-loss exponent.
+  rssi_d0: rssi model's reference distance d0, metres (> 0): predicted RSSI = rssi_power_dbm - 10 rssi_pathloss_n log10(d / rssi_d0) + antenna gain (distances below d0/10 count as d0/10).
   tag_z: tag height in metres used in distances (estimation is 2-D).
   omni_gain_db: dual_antenna model's omni antenna gain, dB.
   outlier_prob: pseudo_bearing / pseudo_bearing_offset: prior probability that a pulse's innovation comes from a 5x wider Gaussian (robust against offset jumps, e.g. terrain edges); 0 = plain Gaussian.

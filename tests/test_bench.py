@@ -44,7 +44,8 @@ def fake_mission(task):
 def test_every_method_gets_the_same_seeds_and_shared_tasks_run_once():
     cfg = mc.BenchConfig(sets=3, runs=2, mobility_sigma_q=(0.0, 2.0),
                          mobility_methods=("gyrocopter_continuous", "dual_antenna"),
-                         sweep_sets=2, sweep_runs=2, rotation_speeds=(40.0, 75.0))
+                         sweep_sets=2, sweep_runs=2, rotation_speeds=(40.0, 75.0),
+                         rotation_scenario="", rotation_sets=2, rotation_runs=1)
     plan = mc.plan_tasks(cfg, scenario_defaults=(2.0, 40.0))
     seeds = {m: sorted((plan.tasks[i]["truth_seed"], plan.tasks[i]["seed"]) for i in idx)
              for m, idx in plan.table.items()}
@@ -59,6 +60,13 @@ def test_every_method_gets_the_same_seeds_and_shared_tasks_run_once():
     assert set(plan.rotation[40.0]) <= set(plan.table["gyrocopter_continuous"])
     keys = [mc.task_key(t) for t in plan.tasks]
     assert len(keys) == len(set(keys))
+    # on its own scenario (the paper's 4-source rotation study) nothing is shared
+    other = mc.plan_tasks(mc.BenchConfig(sets=1, runs=1, mobility_sigma_q=(),
+                                         rotation_speeds=(40.0,), rotation_sets=2,
+                                         rotation_runs=2), scenario_defaults=(2.0, 40.0))
+    rot = [other.tasks[i] for i in other.rotation[40.0]]
+    assert len(rot) == 4 and all(t["scenario"] == "field_trial" and t["yaw_rate_deg"] == 40.0
+                                 for t in rot)
 
 
 def test_aggregate_matches_independent_statistics():
@@ -98,6 +106,7 @@ def test_tiny_bench_cli_completes_and_table_parses(tmp_path, capsys):
     argv = ["bench", "--out", str(out), "--sets", "2", "--runs", "2", "--max-time", "45",
             "--sigma-q", "0,2", "--mobility-methods", "gyrocopter_continuous",
             "--rotation-speeds", "40,75", "--sweep-sets", "1", "--sweep-runs", "1",
+            "--rotation-sets", "1", "--rotation-runs", "1",
             "--workers", "2", "--json"]
     assert main(argv) == 0
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
@@ -149,7 +158,8 @@ def test_dask_gives_the_same_numbers_as_local(local_cluster):
     cfg = mc.BenchConfig(sets=2, runs=1, methods=("gyrocopter_continuous", "rotation_for_bearing"),
                          max_time_s=40.0, mobility_sigma_q=(0.0,),
                          mobility_methods=("gyrocopter_continuous",), sweep_sets=1,
-                         sweep_runs=1, rotation_speeds=(75.0,))
+                         sweep_runs=1, rotation_speeds=(75.0,), rotation_sets=1,
+                         rotation_runs=1)
     local, rl = mc.run_bench(cfg, workers=1)
     dask, rd = mc.run_bench(cfg, scheduler=local_cluster.scheduler_address)
     assert [deterministic(r) for r in rl] == [deterministic(r) for r in rd]

@@ -213,3 +213,32 @@ def test_cli_rejects_missing_pattern_file(tmp_path, capsys):
     rc = main(["crlb", "--out", str(tmp_path / "x"), "--pattern", str(tmp_path / "nope.csv")])
     assert rc == 2
     assert "nope.csv" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("drift", [0.0, 0.5, 3.0])
+def test_offset_walk_fim_matches_dense_covariance(h_antenna, drift):
+    n, rotation = 90, 60.0
+    poses = scenario_poses(n, rotation)
+    jac = numerical_jacobian(lambda p: np.diff(gains(h_antenna, p, poses)), np.zeros(2))
+    d = difference_matrix(n)
+    cov = SIGMA ** 2 * d @ d.T + drift ** 2 * np.eye(n - 1)      # offset random walk, dt = 1 s
+    fim_ref = jac.T @ np.linalg.solve(cov, jac)
+    setup = crlb.CrlbSetup(n_phases=1, differencing="offset_walk", offset_drift_db=drift)
+    fim = crlb.cumulative_information(h_antenna, setup, rotation, n)
+    np.testing.assert_allclose(fim[-1], fim_ref, rtol=0.01, atol=1e-3 * np.abs(fim_ref).max())
+    # every prefix is the FIM of the first samples
+    k = 40
+    jk = jac[:k - 1]
+    cov_k = cov[:k - 1, :k - 1]
+    np.testing.assert_allclose(fim[k - 1], jk.T @ np.linalg.solve(cov_k, jk), rtol=0.01,
+                               atol=1e-3 * np.abs(fim_ref).max())
+
+
+def test_offset_drift_interpolates_between_exact_and_nothing():
+    pattern = AntennaPattern.load(None)
+    dets = [crlb.steady_state_det_crlb(pattern, crlb.CrlbSetup(
+        n_phases=36, differencing="offset_walk", offset_drift_db=q), 60.0)
+        for q in (0.0, 0.5, 2.0, 8.0)]
+    exact = crlb.steady_state_det_crlb(pattern, crlb.CrlbSetup(n_phases=36, differencing="exact"), 60.0)
+    assert dets[0] == pytest.approx(exact, rel=1e-6)
+    assert all(a < b for a, b in zip(dets, dets[1:]))       # more drift, less information

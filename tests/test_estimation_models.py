@@ -114,3 +114,18 @@ def test_bearing_density_normalised_and_peaked(distribution):
     total, _ = integrate.quad(density, -math.pi, math.pi, points=[math.pi / 2], limit=200)
     assert total == pytest.approx(1.0, abs=1e-6)
     assert density(math.pi / 2) > density(math.pi / 2 + 0.3)
+
+
+@pytest.mark.parametrize("eps", [0.0, 0.01, 0.2])
+def test_robust_innovation_density_is_normalised_and_heavier_tailed(eps):
+    from gnuradio.gyrocopter.estimation.measurement_models import robust_gaussian_loglik
+    s = 6.0
+    total, _ = integrate.quad(lambda v: math.exp(robust_gaussian_loglik(np.array([v]), s, eps)[0]),
+                              -200, 200, points=[0.0], limit=400)
+    assert total == pytest.approx(1.0, abs=1e-7)
+    far = robust_gaussian_loglik(np.array([8 * math.sqrt(s)]), s, eps)[0]
+    gauss = stats.norm(0, math.sqrt(s)).logpdf(8 * math.sqrt(s))
+    if eps == 0.0:
+        assert far == pytest.approx(gauss)
+    else:
+        assert far > gauss + 10  # an 8-sigma innovation costs far less: no collapse

@@ -108,6 +108,22 @@ def test_nees_at_localization_within_chi_square_band():
     assert lo <= np.mean(values) <= hi, (np.mean(values), lo, hi)
 
 
+def test_rolling_window_double_counts_and_is_overconfident():
+    """The paper's rolling window (m = 4) reuses each pulse up to 3 times: it is declared
+    localized sooner and its NEES is far above that of the every-pulse-once default."""
+    rolling, default, t_rolling, t_default = [], [], [], []
+    for seed in range(16):
+        pulses, track = flyby(200 + seed, sigma_q=2.0, shadow=SHADOW)
+        for model, values, times in (("pseudo_bearing_rolling", rolling, t_rolling),
+                                     ("pseudo_bearing", default, t_default)):
+            est, k = run(model, pulses, seed, 1000, offset_drift_db=SHADOW["shadow_drift_db"])
+            if k is not None:
+                values.append(nees(est, track[k]))
+                times.append(k)
+    assert np.mean(t_rolling) < np.mean(t_default)
+    assert np.mean(rolling) > 3.0 * np.mean(default)
+
+
 def test_rssi_model_converges_with_the_exact_model():
     errors = []
     for seed in range(4):
@@ -218,3 +234,26 @@ def test_reset_forget_and_estimates():
 def test_bad_parameters_name_the_parameter(kw, name):
     with pytest.raises(ValueError, match=name):
         MultiTagTracker(**kw)
+
+
+def test_rssi_model_accepts_a_caller_supplied_exact_mean():
+    """rssi_mean_fn replaces the log-distance mean (the benchmark's terrain-aware baseline)."""
+    from gnuradio.gyrocopter.estimation.measurement_models import GainTable, log_distance_rssi
+    pulses, _ = flyby(2, n_pulses=30)
+    table = GainTable()
+    calls = []
+
+    def mean(px, py, p):
+        calls.append(p["time"])
+        return (log_distance_rssi(px, py, p["x"], p["y"], p["z"], 20.0, 3.0)
+                + table.gain_from(px, py, p["x"], p["y"], p["yaw"]))
+
+    a = MultiTagTracker(model="rssi", n_particles=400, seed=5, rssi_power_dbm=20.0, rssi_pathloss_n=3.0)
+    b = MultiTagTracker(model="rssi", n_particles=400, seed=5, rssi_mean_fn=mean)
+    for p in pulses:
+        a.process_pulse(p)
+        b.process_pulse(p)
+    assert len(calls) == 30
+    np.testing.assert_allclose(a.filter(0).particles, b.filter(0).particles)
+    with pytest.raises(ValueError, match="rssi_mean_fn"):
+        MultiTagTracker(model="rssi", rssi_mean_fn=3)

@@ -111,3 +111,46 @@ def test_mission_cli_writes_results_and_refuses_to_overwrite(tmp_path, two_tag_s
         assert f"{t['error_m']:.1f}" in proc.stdout
     again = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert again.returncode == 2 and "--force" in again.stderr
+
+
+def test_same_seeds_same_mission(two_tag_scenario):
+    a = run_mission(two_tag_scenario, seed=4, max_time_s=60.0, tracker_kwargs=FAST)
+    b = run_mission(two_tag_scenario, seed=4, max_time_s=60.0, tracker_kwargs=FAST)
+    assert a.vehicle_path == b.vehicle_path
+    assert [t["final_estimate"]["x"] for t in a.tags if t["final_estimate"]] == \
+        [t["final_estimate"]["x"] for t in b.tags if t["final_estimate"]]
+
+
+def test_orbit_option_reaches_the_planner(two_tag_scenario):
+    ms = ClosedLoopMission(two_tag_scenario, seed=0, planner_kwargs={"orbit_radius_m": 60.0},
+                           tracker_kwargs=FAST)
+    assert ms.planner.orbit_radius_m == 60.0
+
+
+def test_ideal_rssi_baseline_knows_the_terrain(two_tag_scenario):
+    """method "rssi" (the bench's rssi_ideal) uses the simulator's own model,
+    terrain included: it localizes with errors like pseudo-bearing's, where
+    the wrong model (P = 10, n = 2, no terrain) is hundreds of metres off."""
+    errors = {m: [] for m in ("rssi", "pseudo_bearing", "rssi_wrong_model")}
+    for seed in range(3):
+        for method, errs in errors.items():
+            r = run_mission(two_tag_scenario, method=method, seed=seed, max_time_s=400.0,
+                            tracker_kwargs=FAST)
+            assert r.all_localized, (method, seed)
+            errs += [t["error_m"] for t in r.tags]
+            if method == "rssi":
+                assert r.settings["tracker"]["rssi_mean_fn"].startswith("simulator")
+                json.dumps(r.to_dict())
+    ideal, pb = np.mean(errors["rssi"]), np.mean(errors["pseudo_bearing"])
+    assert max(errors["rssi"]) < 80.0 and ideal < 40.0 and ideal < 1.5 * pb + 10.0, errors
+    assert np.mean(errors["rssi_wrong_model"]) > 300.0
+
+
+def test_same_seeds_same_ideal_rssi_mission(two_tag_scenario):
+    a = run_mission(two_tag_scenario, method="rssi", seed=4, max_time_s=40.0, tracker_kwargs=FAST)
+    b = run_mission(two_tag_scenario, method="rssi", seed=4, max_time_s=40.0, tracker_kwargs=FAST)
+    assert a.vehicle_path == b.vehicle_path
+    key = [(t["final_estimate"]["x"], t["final_estimate"]["y"], t["final_estimate"]["det_cov"])
+           for t in a.tags]
+    assert len(key) == 2 and key == [(t["final_estimate"]["x"], t["final_estimate"]["y"],
+                                      t["final_estimate"]["det_cov"]) for t in b.tags]

@@ -206,3 +206,31 @@ def test_bad_parameters_and_messages_are_rejected_by_name():
     with pytest.raises(MessageError, match="x"):
         pl.setpoint({"time": 0.0, "y": 1.0, "z": 1.0, "yaw": 0.0}, 0.0)
     assert pl.localized_tags() == []
+
+
+def test_orbit_action_flies_straight_far_and_tangent_near():
+    from gnuradio.gyrocopter.planning.planner import orbit_action
+    u = np.array([0.0, 0.0])
+    far = orbit_action(u, (0.0, 1000.0), speed=10.0, radius_m=50.0)
+    assert np.hypot(*far) == pytest.approx(10.0)
+    assert math.degrees(math.atan2(far[0], far[1])) == pytest.approx(
+        math.degrees(math.asin(50.0 / 1000.0)), abs=1e-6)          # turned right by asin(r/d)
+    tangent = orbit_action(u, (0.0, 50.0), speed=10.0, radius_m=50.0)
+    assert tangent == pytest.approx([10.0, 0.0], abs=1e-9)           # on the circle: tangent
+    inside = orbit_action(u, (0.0, 10.0), speed=10.0, radius_m=50.0)
+    assert inside[1] < 0.0                                           # inside: steer outward
+    assert orbit_action(u, (0.0, 10.0), 10.0, 0.0) == pytest.approx([0.0, 10.0])
+
+
+def test_orbit_radius_keeps_vehicle_near_the_circle():
+    pl = Planner(area=AREA, altitude=30.0, orbit_radius_m=60.0)
+    pl.update_estimate(estimate(0, 500.0, 500.0))
+    p = np.array([500.0, 300.0])
+    dists = []
+    for k in range(600):                     # 60 s, simple kinematics at the command
+        t = 0.1 * k
+        sp = pl.setpoint(pose(p[0], p[1], t), t)
+        p = p + 0.1 * np.array([sp["vx"], sp["vy"]])
+        dists.append(np.hypot(*(p - 500.0)))
+    late = np.array(dists[300:])
+    assert late.min() > 40.0 and late.max() < 85.0

@@ -195,3 +195,51 @@ def test_random_and_given_start_positions():
     sim = PulseLevelSimulator(sc, start_positions=given)
     first = [sim.tracks.xs[i][0] for i in range(5)], [sim.tracks.ys[i][0] for i in range(5)]
     np.testing.assert_array_equal(np.column_stack(first), given)
+
+
+def test_ideal_detector_model_follows_noncoherent_theory():
+    # 'ideal': P_d = Q(2 gamma; 2, 2 E/N0) per pulse, amplitude error with the
+    # Cramer-Rao sd (10/ln 10)/sqrt(2 E/N0); checked in E/N0 bins with
+    # binomial / chi-square margins (5 sd)
+    from scipy import stats
+    sc = _scenario(rssi_noise_db=3.0)
+    sc.receiver.detector_model = "ideal"
+    sc.receiver.noise_floor_dbm = -45.0          # weak pulses: E/N0 around the threshold
+    for t in sc.tags:
+        t.height_m = 30.0
+    sim = PulseLevelSimulator(sc, rng=21)
+    b = sim.simulate(0.0, 4000.0, {"time": 0.0, "x": 500.0, "y": 500.0, "z": 60.0,
+                                   "yaw": 0.0, "yaw_rate": math.radians(40.0)})
+    # the E/N0 the detector saw: from the true amplitude incl. w (not the estimate)
+    en0_db = b["rssi_db"] - sim.noise_dbm + 10 * math.log10(0.018 * sc.receiver.samp_rate)
+    gamma = 10 ** (sc.receiver.detection_snr_db / 10)
+    err = b["rssi_db"] - b["true_rssi_db"]
+    tested = 0
+    for lo in (10.0, 12.0, 14.0, 16.0):
+        m = (en0_db >= lo) & (en0_db < lo + 2.0)
+        if m.sum() < 200:
+            continue
+        pd = stats.ncx2.sf(2 * gamma, 2, 2 * 10 ** (en0_db[m] / 10)).mean()
+        rate = b["detected"][m].mean()
+        assert abs(rate - pd) < 5 * math.sqrt(pd * (1 - pd) / m.sum()) + 0.01
+        tested += 1
+    assert tested >= 2
+
+
+def test_ideal_detector_amplitude_error_is_the_cramer_rao_sd():
+    # without RSSI noise w the measured minus true RSSI is only the estimate
+    # error: normalised by (10/ln 10)/sqrt(2 E/N0) it is N(0, 1)
+    sc = _scenario(rssi_noise_db=0.0)
+    sc.receiver.detector_model = "ideal"
+    sc.receiver.noise_floor_dbm = -45.0
+    for t in sc.tags:
+        t.height_m = 30.0
+    sim = PulseLevelSimulator(sc, rng=22)
+    b = sim.simulate(0.0, 2000.0, {"time": 0.0, "x": 500.0, "y": 500.0, "z": 60.0,
+                                   "yaw": 0.0, "yaw_rate": math.radians(40.0)})
+    en0 = 10 ** ((b["true_rssi_db"] - sim.noise_dbm
+                  + 10 * math.log10(0.018 * sc.receiver.samp_rate)) / 10)
+    z = (b["rssi_db"] - b["true_rssi_db"]) / ((10 / math.log(10)) / np.sqrt(2 * en0))
+    n = z.size
+    assert np.var(z) == pytest.approx(1.0, abs=5 * math.sqrt(2 / n))
+    assert abs(np.mean(z)) < 5 / math.sqrt(n)

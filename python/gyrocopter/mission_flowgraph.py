@@ -33,7 +33,7 @@ from gnuradio import gr
 
 from .estimation.windows import DEFAULT_M, DEFAULT_MAX_GAP_S
 from .pmtdict import from_pmt
-from .sim.closed_loop import MissionResult, tracker_settings
+from .sim.closed_loop import MissionResult, recorded_tracker_settings, tracker_settings
 
 SOURCE_BUFFER_ITEMS = 1 << 17
 IQ_METHODS = ("pseudo_bearing", "pseudo_bearing_rolling", "rssi", "rssi_wrong_model")
@@ -139,15 +139,17 @@ def build_mission_flowgraph(scenario, method="pseudo_bearing", planner_mode="con
                             max_speed=max(v.max_speed_m_s, cruise), max_accel=v.max_accel_m_s2,
                             velocity_tau_s=v.velocity_tau_s, yaw_rate_tau_s=v.yaw_rate_tau_s,
                             max_yaw_rate_deg=max(v.max_yaw_rate_deg_s, abs(yaw_rate)))
-    tk = tracker_settings(sc, method, m, seed, tracker_kwargs)
+    # method "rssi" (the ideal baseline) gets the source's own propagation
+    # model, terrain included, as its likelihood mean (rssi_mean_fn)
+    tk = tracker_settings(sc, method, m, seed, tracker_kwargs, simulator=pulse_sim)
     tk.setdefault("m", DEFAULT_M)
     tk.setdefault("max_gap", DEFAULT_MAX_GAP_S)
     accepted = inspect.signature(tracker.__init__).parameters
     ignored = sorted(k for k in tk if k not in accepted)
-    if [k for k in ignored if k != "rssi_d0" or tk[k] != 1.0]:
+    if ignored:
         raise ValueError(f"tracker_kwargs {ignored} are not parameters of the tracker block")
     diff = rssi_differencer(m=tk["m"], max_gap=tk["max_gap"])
-    trk = tracker(**{k: val for k, val in tk.items() if k in accepted})
+    trk = tracker(**tk)
     pk = {"mode": planner_mode, "speed": cruise, "yaw_rate_deg": yaw_rate,
           "area": sc.area.as_tuple(), "altitude": v.altitude_m, "max_accel": v.max_accel_m_s2,
           "sigma_q": sc.estimator.sigma_q_m, "n_tags": n_tags, "watchdog": False}
@@ -249,7 +251,7 @@ def _result(sc, method, planner_mode, parts, wall, max_time_s):
     tk = parts["tracker_kwargs"]
     settings = {"yaw_rate_deg": parts["yaw_rate_deg"], "speed": parts["speed"],
                 "m": tk.get("m"), "max_time_s": max_time_s,
-                "tracker": {k: v for k, v in tk.items() if k not in ("pattern", "prior")}}
+                "tracker": recorded_tracker_settings(tk)}
     return MissionResult(method=method, planner_mode=planner_mode, seed=parts["seed"],
                          truth_seed=parts["truth_seed"], scenario=sc.name, settings=settings,
                          tags=tags, mission_time_s=float(end_t), wall_time_s=float(wall),

@@ -10,7 +10,6 @@ malformed messages dropped, and the two closing a loop on sample time."""
 import math
 import time
 
-import numpy as np
 import pmt
 from gnuradio import blocks, gr, gr_unittest
 
@@ -118,6 +117,35 @@ class qa_planner(gr_unittest.TestCase):
         self.assertGreater(last["y"], 500.0 + 200.0)
         self.assertLess(last["y"], 500.0 + 10.0 * duration_s + 1.0)
         self.assertAlmostEqual(last["yaw_rate"], math.radians(40.0), delta=0.01)
+
+    def test_vehicle_stops_after_setpoint_timeout_on_sample_time(self):
+        samp_rate = 1000.0
+        src = blocks.null_source(gr.sizeof_gr_complex)
+        head = blocks.head(gr.sizeof_gr_complex, int(10.0 * samp_rate))
+        throttle = blocks.throttle(gr.sizeof_gr_complex, 20 * samp_rate)
+        veh = vehicle_simulator(samp_rate=samp_rate, x=0.0, y=0.0, z=30.0, pose_rate_hz=10.0,
+                                setpoint_timeout_s=3.0)
+        dbg = blocks.message_debug()
+        self.tb.connect(src, head, throttle, veh)
+        self.tb.msg_connect(veh, "pose", dbg, "store")
+        self.tb.start()
+        self.post(veh, "setpoints", to_pmt({"time": 0.0, "vx": 5.0, "vy": 0.0, "vz": 0.0,
+                                            "yaw_rate": 0.5, "mode": "continuous",
+                                            "target_tag": 0}))
+        self.post(veh, "setpoints", to_pmt({"time": 0.0, "vx": "fast"}))      # malformed
+        self.tb.wait()
+        poses = [from_pmt(dbg.get_message(i)) for i in range(dbg.num_messages())]
+        t_sp = next(p["time"] for p in poses if p["vx"] > 0.1)        # setpoint arrived
+        moving = [p for p in poses if t_sp + 1.5 < p["time"] < t_sp + 2.9]
+        stopped = [p for p in poses if p["time"] > t_sp + 3.1 + 3.0]
+        self.assertTrue(moving and stopped)
+        self.assertAlmostEqual(moving[-1]["vx"], 5.0, delta=0.3)
+        self.assertLess(abs(stopped[-1]["vx"]), 0.05)
+        self.assertLess(abs(stopped[-1]["yaw_rate"]), 0.01)
+        self.assertEqual(veh.n_dropped, 1)
+        # it covered about 3 s at 5 m/s before stopping (lag and deceleration add ~3 m)
+        self.assertGreater(stopped[-1]["x"], 12.0)
+        self.assertLess(stopped[-1]["x"], 22.0)
 
     def test_bad_parameters_name_themselves(self):
         with self.assertRaisesRegex(ValueError, "mode"):

@@ -88,6 +88,23 @@ class qa_tracker(gr_unittest.TestCase):
         self.assertEqual(self.debug.num_messages(), len(pulses))
         self.assertEqual(trk.tracker.tags, [1])
 
+    def test_rssi_reference_distance_reaches_the_tracker(self):
+        # P at d0 = 10 m is P + 10 n log10(10) at 1 m: the same model, so the
+        # same estimates from the same seed; and rssi_mean_fn is passed through
+        a = tracker(model="rssi", n_particles=1000, seed=4, rssi_power_dbm=20.0,
+                    rssi_pathloss_n=3.0)
+        b = tracker(model="rssi", n_particles=1000, seed=4, rssi_power_dbm=-10.0,
+                    rssi_pathloss_n=3.0, rssi_d0=10.0)
+        self.assertEqual(b.tracker.config["rssi_d0"], 10.0)
+        for p in flyby(30):
+            ea, eb = a.tracker.process_pulse(p), b.tracker.process_pulse(p)
+        self.assertAlmostEqual(ea["x"], eb["x"], delta=1e-6)
+        self.assertAlmostEqual(ea["y"], eb["y"], delta=1e-6)
+        with self.assertRaisesRegex(ValueError, "rssi_d0"):
+            tracker(model="rssi", rssi_d0=0.0)
+        fn = lambda px, py, pulse: np.zeros_like(px)  # noqa: E731
+        self.assertIs(tracker(model="rssi", rssi_mean_fn=fn).tracker.config["rssi_mean_fn"], fn)
+
     def test_malformed_windows_dropped_and_filters_unchanged(self):
         trk = tracker(model="pseudo_bearing_rolling", n_particles=1000, seed=2, m=3, n_tags=4)
         self.start(trk)

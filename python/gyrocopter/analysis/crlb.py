@@ -36,6 +36,18 @@ Two ways of counting the information of the differences are computed:
     samples the FIM is (1/sigma^2) * sum_k (a_k - mean a)(a_k - mean a)^T
     (the projection D^T (D D^T)^-1 D = I - 11^T/n). It does not depend on m,
     and it hardly depends on the rotation speed once the pattern is swept.
+    It assumes the offset (transmit power - path loss + shadowing) stays
+    constant for the whole run, which is what differencing was meant not to
+    assume; it is the optimistic limit.
+
+``offset_walk``
+    The exact FIM when the offset drifts as a random walk of
+    ``offset_drift_db`` dB per sqrt(s) -- the model of the tracker's default
+    ``pseudo_bearing`` formulation (estimation/measurement_models.py,
+    OffsetInnovations, default 0.5 dB/sqrt(s)). The differences then have
+    covariance sigma^2 D D^T + q^2 dt I (tridiagonal), whitened by its LDL^T
+    factorisation sample by sample. q = 0 is ``exact``; q -> infinity leaves
+    nothing.
 
 Deep pattern nulls: the dB gradient of a null grows like 8.7/|Phi - Phi_null|
 dB/rad, so an ideal pattern (-120 dB nulls) puts almost all the "information"
@@ -53,10 +65,10 @@ per sample of 360 p/q degrees revisits only q relative bearings for ever
 (90 deg: four), and the bound at such speeds depends on where the pattern
 happens to be sampled -- spikes in the curve that any timing jitter removes.
 The steady-state curve therefore averages the information over ``n_phases``
-start bearings spread evenly over the circle (the expected FIM for a random
-start), measured over one orbit (360 / V_r samples, so the line-of-sight
-directions average out) and scaled to ``n_steady`` samples: J = n_steady *
-(mean information per sample). With F = I and no process noise J grows
+start bearings spread over the circle by a golden-ratio sequence (the
+expected FIM for a random start), measured over one orbit (360 / V_r
+samples, so the line-of-sight directions average out) and scaled to
+``n_steady`` samples: J = n_steady * (mean information per sample). With F = I and no process noise J grows
 linearly, so det(CRLB) falls like 1/n^2; only comparisons at the same n mean
 anything. ``n_phases = 1`` gives the literal single trajectory of n_steady
 samples (the paper's "after 100,000 time steps").
@@ -74,7 +86,7 @@ import numpy as np
 from ..core.antenna import AntennaPattern
 from ..core.paths import DEFAULT_PATTERN, data_path
 
-DIFFERENCING = ("paper", "exact")
+DIFFERENCING = ("paper", "exact", "offset_walk")
 NULL_HANDLING = ("missing", "clip", "none")
 ROTATION_FRAMES = ("line_of_sight", "inertial")
 
@@ -98,6 +110,7 @@ class CrlbSetup:
     null_handling: str = "missing"
     null_floor_db: float = 30.0
     rotation_frame: str = "line_of_sight"
+    offset_drift_db: float = 0.5       # offset_walk: dB per sqrt(s)
     initial_bearing_deg: float = 0.0   # relative bearing Phi at t = 0
     n_phases: int = 360                # start bearings averaged in the steady state
     source_xy: tuple = field(default=(0.0, 0.0))
@@ -119,6 +132,8 @@ class CrlbSetup:
             raise ValueError(f"null_floor_db must be > 0 dB below the peak, got {self.null_floor_db}")
         if int(self.n_phases) != self.n_phases or self.n_phases < 1:
             raise ValueError(f"n_phases must be an integer >= 1, got {self.n_phases}")
+        if not self.offset_drift_db >= 0:
+            raise ValueError(f"offset_drift_db must be >= 0, got {self.offset_drift_db}")
         if self.rotation_frame not in ROTATION_FRAMES:
             raise ValueError(f"rotation_frame must be one of {ROTATION_FRAMES}, got {self.rotation_frame!r}")
         return self
@@ -271,15 +286,58 @@ def exact_cumulative_information(a, valid, sigma_db):
     return completed_before + run_info
 
 
+def offset_walk_cumulative_information(a, valid, sigma_db, drift_db_per_sqrt_s, dt):
+    """Exact FIM of consecutive differences when the offset random-walks.
+
+    y_j = z_{j+1} - z_j = (g_{j+1} - g_j) + nu_j + (w_{j+1} - w_j): covariance
+    C = sigma^2 D D^T + q^2 dt I, tridiagonal with alpha = 2 sigma^2 + q^2 dt
+    on the diagonal and beta = -sigma^2 beside it. With C = L D L^T (L unit
+    lower bidiagonal: l_j = beta / d_{j-1}, d_j = alpha - beta l_j) the
+    whitened Jacobian rows b_j = h_j - l_j b_{j-1} add b_j b_j^T / d_j; the
+    factor of a leading block is the leading part of the factor, so the sum
+    up to j is the FIM of the first j differences. A missing sample breaks
+    the run (restart with a diffuse offset). Returns (K, n, 2, 2).
+    """
+    kk, n, _ = a.shape
+    h = a[:, 1:] - a[:, :-1]
+    ok = valid[:, 1:] & valid[:, :-1]
+    alpha = 2.0 * sigma_db ** 2 + drift_db_per_sqrt_s ** 2 * dt
+    beta = -sigma_db ** 2
+    out = np.zeros((kk, n, 2, 2))
+    fim = np.zeros((kk, 2, 2))
+    d = np.full(kk, alpha)
+    b = np.zeros((kk, 2))
+    prev_ok = np.zeros(kk, dtype=bool)
+    for j in range(n - 1):
+        l = np.where(prev_ok, beta / d, 0.0)
+        dj = alpha - beta * l
+        bj = h[:, j] - l[:, None] * b
+        okj = ok[:, j]
+        fim = fim + np.where(okj[:, None, None],
+                             np.einsum("ka,kb->kab", bj, bj) / dj[:, None, None], 0.0)
+        out[:, j + 1] = fim
+        d = np.where(okj, dj, alpha)
+        b = np.where(okj[:, None], bj, 0.0)
+        prev_ok = okj
+    return out
+
+
+def _cumulative(a, valid, setup):
+    """Cumulative FIM (K, n, 2, 2) of the setup's differencing."""
+    if setup.differencing == "paper":
+        return np.cumsum(paper_information_increments(a, valid, setup.m, setup.sigma_db), axis=1)
+    if setup.differencing == "exact":
+        return exact_cumulative_information(a, valid, setup.sigma_db)
+    return offset_walk_cumulative_information(a, valid, setup.sigma_db, setup.offset_drift_db,
+                                              setup.sample_period_s)
+
+
 def cumulative_information(pattern, setup, rotation_deg_per_sample, n_samples):
     """J_t for t = 0..n-1 along the setup's single trajectory (F = I, no
     prior: J_{-1} = 0). Shape (n, 2, 2)."""
     setup.validate()
     a, valid = gain_gradients(pattern, setup, rotation_deg_per_sample, n_samples)
-    if setup.differencing == "paper":
-        inc = paper_information_increments(a, valid, setup.m, setup.sigma_db)
-        return np.cumsum(inc, axis=1)[0]
-    return exact_cumulative_information(a, valid, setup.sigma_db)[0]
+    return _cumulative(a, valid, setup)[0]
 
 
 def det_crlb(fim, rel_tol=1e-12):
@@ -309,9 +367,17 @@ def samples_per_orbit(setup):
     return max(setup.m + 1, int(np.ceil(360.0 / per_sample)))
 
 
+GOLDEN_FRACTION = (np.sqrt(5.0) - 1.0) / 2.0
+
+
 def start_bearings(setup):
-    """The n_phases start bearings (deg), evenly spread from the setup's."""
-    return setup.initial_bearing_deg + 360.0 * np.arange(setup.n_phases) / setup.n_phases
+    """The n_phases start bearings (deg) from the setup's: a golden-ratio
+    (Weyl) sequence, not an even grid. At a resonant rotation (360 p/q deg
+    per sample) each trajectory sees only q bearings; an even 1-deg grid of
+    starts would put them all back on the same 1-deg grid, while the Weyl
+    sequence spreads the q * n_phases bearings over the circle."""
+    k = np.arange(setup.n_phases)
+    return setup.initial_bearing_deg + 360.0 * np.mod(k * GOLDEN_FRACTION, 1.0)
 
 
 def mean_information_per_sample(pattern, setup, rotation_deg_per_sample, n_samples=None):
@@ -324,7 +390,7 @@ def mean_information_per_sample(pattern, setup, rotation_deg_per_sample, n_sampl
         total = paper_information_increments(a, valid, setup.m, setup.sigma_db).sum(axis=(0, 1))
         per_trajectory = n - setup.m + 1                 # windows per trajectory
     else:
-        total = exact_cumulative_information(a, valid, setup.sigma_db)[:, -1].sum(axis=0)
+        total = _cumulative(a, valid, setup)[:, -1].sum(axis=0)
         per_trajectory = n - 1                            # differences per trajectory
     return total / (setup.n_phases * per_trajectory)
 
@@ -417,6 +483,31 @@ def crossings(degrees, curve, level):
     return out
 
 
+def mirror_symmetric(pattern, tol_db=0.1):
+    """True if G(Phi) == G(-Phi) within tol_db at 95% of the bearings (the
+    rest: table resolution inside deep nulls). Then rotating x per sample
+    and 360 - x (= -x, the other way round) give the same bound."""
+    phi = np.linspace(0.0, np.pi, 1801)
+    asym = np.abs(pattern.gain_db(phi) - pattern.gain_db(-phi))
+    return bool(np.percentile(asym, 95) <= tol_db)
+
+
+def near_optimum_range(degrees, curve, opt_deg, opt_det, tolerance=0.10):
+    """[lo, hi]: the contiguous sweep interval around the optimum whose
+    det(CRLB) is within `tolerance` (10%) of the optimum's."""
+    degrees = np.asarray(degrees, float)
+    ok = np.asarray(curve, float) <= (1.0 + tolerance) * opt_det
+    i = int(np.argmin(np.abs(degrees - opt_deg)))
+    if not ok[i]:
+        return [opt_deg, opt_deg]
+    lo = hi = i
+    while lo > 0 and ok[lo - 1]:
+        lo -= 1
+    while hi < len(ok) - 1 and ok[hi + 1]:
+        hi += 1
+    return [float(degrees[lo]), float(degrees[hi])]
+
+
 def dual_crossing(degrees, curve, dual_det):
     """Lowest rotation per sample above which gyration beats the dual-antenna
     bound (the first downward crossing); None if it never does."""
@@ -462,8 +553,8 @@ def run_study(pattern_spec=None, setup=None, degrees=None, n_steady=100_000,
 
     ``degrees``: rotations per sample of the steady-state sweep (default
     0..360 in 1 deg steps); the optimum is refined on a 0.1 deg grid around
-    the sweep's minimum. The other differencing (exact if the setup is the
-    paper's, and vice versa) is swept too, for comparison.
+    the sweep's minimum. The other differencings are swept too, for
+    comparison (``curve_<name>``).
     """
     setup = (setup or CrlbSetup()).validate()
     pattern = AntennaPattern.load(pattern_spec)
@@ -472,15 +563,20 @@ def run_study(pattern_spec=None, setup=None, degrees=None, n_steady=100_000,
         raise ValueError("degrees: need at least 3 rotations per sample to sweep")
     curve = rotation_sweep(pattern, setup, degrees, n_steady, progress)
     dual = dual_antenna_det_crlb(pattern, setup, n_steady)
-    opt_deg, opt_det = optimum(degrees, curve)
+    # A rotation of x per sample and one of 360 - x (= -x) differ only in
+    # direction; for a mirror-symmetric pattern the curve is symmetric and
+    # the optimum is reported as the clockwise one in [0, 180].
+    symmetric = mirror_symmetric(pattern)
+    search = degrees <= 180.0 if symmetric else np.ones(degrees.size, bool)
+    opt_deg, opt_det = optimum(degrees[search], curve[search])
     if refine and np.isfinite(opt_det):
         step = float(np.min(np.diff(degrees)))
         fine = np.arange(opt_deg - step, opt_deg + step + 1e-9, min(0.1, step / 4.0))
         fine_curve = rotation_sweep(pattern, setup, fine, n_steady, progress)
         opt_deg, opt_det = optimum(fine, fine_curve)
-    other = "exact" if setup.differencing == "paper" else "paper"
-    other_curve = rotation_sweep(pattern, _with(setup, differencing=other), degrees,
-                                 n_steady, progress)
+    others = {d: rotation_sweep(pattern, _with(setup, differencing=d), degrees, n_steady,
+                                progress)
+              for d in DIFFERENCING if d != setup.differencing}
     time_curves = {float(s): det_crlb_over_time(pattern, setup, float(s), n_time)
                    for s in time_speeds_deg_s}
     return {
@@ -490,11 +586,16 @@ def run_study(pattern_spec=None, setup=None, degrees=None, n_steady=100_000,
         "optimum_deg_per_sample": opt_deg,
         "optimum_deg_per_s": opt_deg / setup.sample_period_s,
         "optimum_det_crlb": opt_det,
+        "pattern_mirror_symmetric": symmetric,
+        "near_optimum_deg_per_sample": near_optimum_range(degrees, curve, opt_deg, opt_det),
+        "det_crlb_at_deg_per_sample": {f"{d:g}": steady_state_det_crlb(pattern, setup, d, n_steady)
+                                       for d in (20.0, 40.0, 75.0)},
         "dual_crossing_deg_per_sample": dual_crossing(degrees, curve, dual),
         "dual_crossings": crossings(degrees, curve, dual),
         "dual_det_crlb": dual,
         "curve": [[float(d), float(c)] for d, c in zip(degrees, curve)],
-        "curve_" + other: [[float(d), float(c)] for d, c in zip(degrees, other_curve)],
+        **{"curve_" + name: [[float(d), float(c)] for d, c in zip(degrees, other)]
+           for name, other in others.items()},
         "time_speeds_deg_s": [float(s) for s in time_speeds_deg_s],
         "time_curves": {str(k): v.tolist() for k, v in time_curves.items()},
         "null_handling": {"mode": setup.null_handling,

@@ -53,11 +53,14 @@ class BenchConfig:
     random_start: bool = True                 # tags start at random places per set
     mobility_sigma_q: tuple = (0.0, 2.0, 4.0, 8.0)
     mobility_methods: tuple = MOBILITY_METHODS_DEFAULT
-    sweep_sets: int = 3                       # sizes of the mobility and rotation sweeps
+    sweep_sets: int = 3                       # size of each mobility sweep point
     sweep_runs: int = 3
     rotation_speeds: tuple = (10.0, 20.0, 40.0, 75.0, 120.0)
     rotation_method: str = "gyrocopter_continuous"
-    rotation_scenario: str = ""               # "" -> scenario
+    # the paper's rotation table: 4 sources (its field-trial setting); "" -> scenario
+    rotation_scenario: str = "field_trial"
+    rotation_sets: int = 3                    # size of each rotation sweep point
+    rotation_runs: int = 3
     control_dt_s: float = 0.1
 
     def validate(self):
@@ -65,7 +68,8 @@ class BenchConfig:
                    + (self.rotation_method,) if m not in METHODS]
         if unknown:
             raise ValueError(f"methods: unknown {unknown}; choose from {list(METHODS)}")
-        for name in ("sets", "runs", "sweep_sets", "sweep_runs"):
+        for name in ("sets", "runs", "sweep_sets", "sweep_runs", "rotation_sets",
+                     "rotation_runs"):
             v = getattr(self, name)
             if int(v) != v or v < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
@@ -152,7 +156,7 @@ def plan_tasks(config, scenario_defaults=None):
         plan.rotation[float(speed)] = [
             plan._add(make_task(config, config.rotation_method, s, r, yaw_rate_deg=yaw,
                                 scenario=rot_scenario), index)
-            for s in range(config.sweep_sets) for r in range(config.sweep_runs)]
+            for s in range(config.rotation_sets) for r in range(config.rotation_runs)]
     return plan
 
 
@@ -268,7 +272,14 @@ def _execute_pool(tasks, task_fn, workers, progress):
 def _execute_dask(tasks, task_fn, scheduler, progress):
     from distributed import Client, as_completed
     own = not isinstance(scheduler, Client)
-    client = Client(scheduler, set_as_default=False) if own else scheduler
+    if own:
+        try:
+            client = Client(scheduler, set_as_default=False, timeout="20s")
+        except (OSError, TimeoutError) as exc:
+            raise ValueError(f"--scheduler {scheduler}: cannot connect to a Dask "
+                             f"scheduler there ({exc})") from None
+    else:
+        client = scheduler
     try:
         # pure=False: two equal dicts are still two submissions we track
         futures = client.map(task_fn, tasks, pure=False)

@@ -136,7 +136,7 @@ def plot_crlb_steady(study, path):
     fig, ax = plt.subplots(figsize=(7, 4.2))
     deg, val = np.array(study["curve"], dtype=float).T
     ax.semilogy(deg, val, label=f"GyroCopter, {study['setup']['differencing']} differencing")
-    for key in ("curve_exact", "curve_paper"):
+    for key in ("curve_paper", "curve_exact", "curve_offset_walk"):
         if key in study:
             d2, v2 = np.array(study[key], dtype=float).T
             ax.semilogy(d2, v2, ":", label=f"GyroCopter, {key[6:]} differencing")
@@ -211,10 +211,12 @@ def crlb_markdown(study):
 def write_crlb_report(study, out_dir, plots=True):
     """crlb.json, crlb_curve.csv, crlb_time.csv, crlb.md and the PNG plots."""
     files = {"json": write_json(os.path.join(out_dir, "crlb.json"), study)}
-    other = "curve_exact" if "curve_exact" in study else "curve_paper"
-    rows = [[d, c, o] for (d, c), (_, o) in zip(study["curve"], study[other])]
+    others = [k for k in ("curve_paper", "curve_exact", "curve_offset_walk") if k in study]
+    rows = [[d, c] + [study[k][i][1] for k in others]
+            for i, (d, c) in enumerate(study["curve"])]
     files["curve_csv"] = write_csv(os.path.join(out_dir, "crlb_curve.csv"),
-                                   ["deg_per_sample", "det_crlb", "det_crlb_" + other[6:]], rows)
+                                   ["deg_per_sample", "det_crlb"]
+                                   + ["det_crlb_" + k[6:] for k in others], rows)
     speeds = list(study["time_curves"])
     n = len(study["time_curves"][speeds[0]]) if speeds else 0
     dt = study["setup"]["sample_period_s"]
@@ -338,6 +340,8 @@ def plot_bench_table(summary, path):
         ax.set_xticks(x)
         ax.set_xticklabels(names, rotation=35, ha="right", fontsize=8)
         ax.set_ylabel(label)
+        if mk == "error_mean_m":
+            ax.set_yscale("log")          # failed methods' errors are 10-100x the rest
         ax.grid(True, axis="y", alpha=0.3)
     axes[0].legend(fontsize=8)
     fig.suptitle(f"{summary['runs_per_method']} paired runs per method")
@@ -364,6 +368,7 @@ def plot_bench_mobility(summary, path):
             ax.errorbar(s, y, yerr=e, marker="o", capsize=3, label=m)
     axes[0].set_ylabel("time to localize all (s)")
     axes[1].set_ylabel("error (m)")
+    axes[1].set_yscale("log")
     for ax in axes:
         ax.set_xlabel("sigma_Q (m per s)")
         ax.grid(True, alpha=0.3)

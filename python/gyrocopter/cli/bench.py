@@ -4,7 +4,8 @@ Runs closed-loop pulse-level missions (sim/closed_loop.run_mission) for
 every method on the same paired seeds: --sets ground-truth track sets x
 --runs Monte Carlo runs each (the paper: 30 x 35), plus a mobility sweep
 (--sigma-q) and a rotation-speed sweep (--rotation-speeds) on
---sweep-sets x --sweep-runs. Writes bench.md (tables with the paper's
+--sweep-sets x --sweep-runs (mobility) and --rotation-sets x
+--rotation-runs (rotation, on the 4-source field_trial scenario). Writes bench.md (tables with the paper's
 numbers beside ours), bench_table.csv, bench_mobility.csv,
 bench_rotation.csv, runs.jsonl, bench.json and PNG plots into --out (a new
 folder). --workers N uses a local process pool; --scheduler ADDRESS a Dask
@@ -12,8 +13,9 @@ distributed cluster, with results identical to the local run for the same
 seeds. With --json the last line of stdout is one JSON object
 {"runs_per_method", "wall_s", "methods": {NAME: {...}}, ...}.
 
-The default size (5 x 6 runs x 7 methods + sweeps, about 330 missions) takes
-about 10 minutes on 2 cores; see docs/analysis.md.
+The default size (5 x 6 runs x 7 methods + sweeps, 363 missions) takes
+8 to 12 minutes on the project's 2-core machine (one worker per CPU by
+default); see docs/analysis.md.
 """
 from __future__ import annotations
 
@@ -60,15 +62,21 @@ def add_arguments(parser):
     parser.add_argument("--rotation-method", default=d.rotation_method,
                         help="method of the rotation sweep")
     parser.add_argument("--rotation-scenario", default=d.rotation_scenario,
-                        help="scenario of the rotation sweep (default --scenario)")
+                        help="scenario of the rotation sweep (default field_trial: 4 sources, "
+                             "as the paper's rotation table; '' = --scenario)")
+    parser.add_argument("--rotation-sets", type=int, default=d.rotation_sets,
+                        help="track sets of each rotation sweep point")
+    parser.add_argument("--rotation-runs", type=int, default=d.rotation_runs,
+                        help="runs per set of each rotation sweep point")
     parser.add_argument("--sweep-sets", type=int, default=d.sweep_sets,
-                        help="track sets of each sweep point")
+                        help="track sets of each mobility sweep point")
     parser.add_argument("--sweep-runs", type=int, default=d.sweep_runs,
-                        help="runs per set of each sweep point")
+                        help="runs per set of each mobility sweep point")
     parser.add_argument("--fixed-start", action="store_true",
                         help="tags start where the scenario puts them (default: random per set)")
-    parser.add_argument("--workers", type=int, default=1,
-                        help="local worker processes (1 = run in this process)")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="local worker processes (default: the CPUs this process may "
+                             "use; 1 = run in this process)")
     parser.add_argument("--scheduler", default=None,
                         help="Dask distributed scheduler address (tcp://host:port)")
     parser.add_argument("--out", default=None,
@@ -78,6 +86,14 @@ def add_arguments(parser):
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument("--json", action="store_true",
                         help="print the summary as one JSON object on the last line")
+
+
+def default_workers():
+    """CPUs this process may run on (the default pool size)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:                       # not Linux
+        return max(1, os.cpu_count() or 1)
 
 
 def config_from_args(args):
@@ -92,7 +108,8 @@ def config_from_args(args):
         rotation_speeds=_floats(args.rotation_speeds, "rotation-speeds"),
         rotation_method=_names(args.rotation_method, "rotation-method")[0]
         if args.rotation_method else "gyrocopter_continuous",
-        rotation_scenario=args.rotation_scenario).validate()
+        rotation_scenario=args.rotation_scenario, rotation_sets=args.rotation_sets,
+        rotation_runs=args.rotation_runs).validate()
 
 
 def run(args) -> int:
@@ -101,8 +118,9 @@ def run(args) -> int:
     from ..analysis import montecarlo, report
 
     config = config_from_args(args)
-    if args.workers < 1:
-        raise ValueError(f"--workers must be >= 1, got {args.workers}")
+    workers = default_workers() if args.workers is None else args.workers
+    if workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {workers}")
     # resolve the scenarios now, so a bad path fails before any work
     montecarlo.load_bench_scenario(config.scenario)
     if config.rotation_scenario:
@@ -118,7 +136,7 @@ def run(args) -> int:
         bar.refresh()
 
     try:
-        summary, results = montecarlo.run_bench(config, workers=args.workers,
+        summary, results = montecarlo.run_bench(config, workers=workers,
                                                 scheduler=args.scheduler,
                                                 progress=bar.update, on_plan=on_plan)
     finally:

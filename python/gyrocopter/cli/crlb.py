@@ -47,7 +47,11 @@ def add_arguments(parser):
     parser.add_argument("--m", type=int, default=d.m, help="samples per window")
     parser.add_argument("--differencing", choices=DIFFERENCING, default=d.differencing,
                         help="paper: windows counted as independent (the paper's recursion, "
-                             "default); exact: correlation of overlapping windows included")
+                             "default); exact: correlation of overlapping windows included, "
+                             "constant offset; offset_walk: exact with the offset drifting "
+                             "(the tracker's default model)")
+    parser.add_argument("--offset-drift", type=float, default=d.offset_drift_db,
+                        help="offset_walk: offset random walk (dB per sqrt(s))")
     parser.add_argument("--null-handling", choices=NULL_HANDLING, default=d.null_handling,
                         help="samples more than --null-floor-db below the peak: missing "
                              "(undetected, default), clip (gain clamped) or none")
@@ -88,7 +92,8 @@ def run(args) -> int:
                            sample_period_s=args.sample_period, sigma_db=args.sigma, m=args.m,
                            differencing=args.differencing, null_handling=args.null_handling,
                            null_floor_db=args.null_floor_db,
-                           rotation_frame=args.rotation_frame, n_phases=args.phases).validate()
+                           rotation_frame=args.rotation_frame, n_phases=args.phases,
+                           offset_drift_db=args.offset_drift).validate()
     pattern = AntennaPattern.load(args.pattern)       # fails early, naming the file
     stem = os.path.splitext(pattern.name)[0]
     out = args.out or f"crlb-{stem}"
@@ -96,8 +101,9 @@ def run(args) -> int:
     degrees = np.arange(0.0, 360.0 + 1e-9, args.step_deg)
     speeds = _float_list(args.speeds, "speeds")
     t0 = time.time()
-    # sweep + refinement (about 2 x step / 0.1 + 1 points) + the other differencing
-    total = 2 * degrees.size + int(2 * args.step_deg / min(0.1, args.step_deg / 4.0)) + 1
+    # sweep + refinement (about 2 x step / 0.1 + 1 points) + the other differencings
+    n_diff = len(crlb.DIFFERENCING)
+    total = n_diff * degrees.size + int(2 * args.step_deg / min(0.1, args.step_deg / 4.0)) + 1
     with tqdm(total=total, desc="crlb", unit="speed", file=sys.stderr,
               disable=False) as bar:
         study = crlb.run_study(pattern, setup, degrees, n_steady=args.steady_samples,

@@ -37,6 +37,9 @@ def add_arguments(parser):
                         help="cruise speed (m/s; default: the scenario's, paper 10)")
     parser.add_argument("--m", type=int, default=None,
                         help="RSSI window length m (pulses; default: the tracker's)")
+    parser.add_argument("--orbit-radius", type=float, default=0.0, metavar="M",
+                        help="continuous planner: pass the target at this radius and circle "
+                             "it (m; 0 = the paper's straight approach, default)")
     parser.add_argument("--seed", type=int, default=0,
                         help="seed of measurement noise and filters (default 0)")
     parser.add_argument("--truth-seed", type=int, default=None,
@@ -114,6 +117,9 @@ def run(args) -> int:
         print(f"gyrocopter mission: error: {exc}", file=sys.stderr)
         return 2
     tracker_kwargs = {"n_particles": args.particles} if args.particles else None
+    if args.orbit_radius < 0:
+        raise ValueError(f"--orbit-radius must be >= 0, got {args.orbit_radius}")
+    planner_kwargs = {"orbit_radius_m": args.orbit_radius} if args.orbit_radius else None
 
     bar = None
     if not args.quiet:
@@ -130,7 +136,8 @@ def run(args) -> int:
     kwargs = dict(method=args.method, planner_mode=args.planner, seed=args.seed,
                   truth_seed=args.truth_seed, max_time_s=args.max_time,
                   yaw_rate_deg=args.yaw_rate, speed=args.speed, m=args.m,
-                  tracker_kwargs=tracker_kwargs, progress=progress,
+                  tracker_kwargs=tracker_kwargs, planner_kwargs=planner_kwargs,
+                  progress=progress,
                   random_start=args.random_start)
     try:
         if args.fidelity == "pulse":

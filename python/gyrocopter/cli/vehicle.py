@@ -3,10 +3,12 @@
 A kinematic vehicle (sim/vehicle.py) behind ArduCopter- or PX4-like MAVLink:
 it follows SET_POSITION_TARGET_LOCAL_NED velocity + yaw-rate setpoints in
 GUIDED / OFFBOARD and sends HEARTBEAT, ATTITUDE, LOCAL_POSITION_NED and
-GLOBAL_POSITION_INT. Point `mavlink_commander` (udpout:127.0.0.1:14550)
-and `mavlink_telemetry` at it, e.g.
+GLOBAL_POSITION_INT to every endpoint. An ``udpin`` endpoint answers every
+peer that has sent it something (e.g. `mavlink_commander` on
+udpout:127.0.0.1:14550); an ``udpout`` endpoint pushes telemetry to a
+listener (e.g. `mavlink_telemetry` on udpin:127.0.0.1:14551):
 
-    gyrocopter vehicle --listen udpin:127.0.0.1:14550 --listen udpin:127.0.0.1:14551
+    gyrocopter vehicle --listen udpin:127.0.0.1:14550 --listen udpout:127.0.0.1:14551
 """
 from __future__ import annotations
 

@@ -38,7 +38,7 @@ class Terrain:
     """
 
     def __init__(self, heights, x0, y0, resolution_m, name="terrain"):
-        h = np.asarray(heights, dtype=float)
+        h = np.ascontiguousarray(heights, dtype=float)   # height() gathers from its ravel
         if h.ndim != 2 or min(h.shape) < 2:
             raise ValueError(f"terrain '{name}': heights must be a 2-D grid of at least 2x2")
         if not np.all(np.isfinite(h)):
@@ -57,16 +57,33 @@ class Terrain:
         """Ground height (m) at ENU (x, y), bilinear, clamped at the grid edge."""
         u = (np.asarray(x, dtype=float) - self.x0) / self.resolution_m
         v = (np.asarray(y, dtype=float) - self.y0) / self.resolution_m
-        u = np.clip(u, 0.0, self.nx - 1.000001)
-        v = np.clip(v, 0.0, self.ny - 1.000001)
+        u = np.clip(u, 0.0, self.nx - 1.000001, out=u if isinstance(u, np.ndarray) else None)
+        v = np.clip(v, 0.0, self.ny - 1.000001, out=v if isinstance(v, np.ndarray) else None)
         j = u.astype(np.intp)
         i = v.astype(np.intp)
         fu = u - j
         fv = v - i
-        h = self.heights
-        top = h[i, j] + fu * (h[i, j + 1] - h[i, j])
-        bottom = h[i + 1, j] + fu * (h[i + 1, j + 1] - h[i + 1, j])
-        return top + fv * (bottom - top)
+        # flat gathers from the four corner-shifted views of the raveled grid
+        # (same values as h[i, j], h[i, j + 1], ...; 2-3x faster than 2-D
+        # fancy indexing, which the terrain loss per particle needs)
+        i *= self.nx
+        i += j
+        h = self.heights.ravel()
+        nx = self.nx
+        h00 = np.take(h, i)
+        top = np.take(h[1:], i)
+        top -= h00
+        top *= fu
+        top += h00
+        h10 = np.take(h[nx:], i)
+        bottom = np.take(h[nx + 1:], i)
+        bottom -= h10
+        bottom *= fu
+        bottom += h10
+        bottom -= top
+        bottom *= fv
+        bottom += top
+        return bottom
 
     def profile(self, x0, y0, x1, y1, n_points=64):
         """Ground heights at ``n_points`` interior points between (x0, y0) and
@@ -75,8 +92,10 @@ class Terrain:
         frac = (np.arange(n_points) + 1.0) / (n_points + 1.0)
         x0 = np.asarray(x0, dtype=float)[..., None]
         y0 = np.asarray(y0, dtype=float)[..., None]
-        xs = x0 + (np.asarray(x1, dtype=float)[..., None] - x0) * frac
-        ys = y0 + (np.asarray(y1, dtype=float)[..., None] - y0) * frac
+        xs = (np.asarray(x1, dtype=float)[..., None] - x0) * frac
+        xs += x0
+        ys = (np.asarray(y1, dtype=float)[..., None] - y0) * frac
+        ys += y0
         return self.height(xs, ys)
 
     @property

@@ -152,6 +152,17 @@ def tridiagonal_precision_loglik(residual, sigma_db):
     return -0.5 * (k * LOG_2PI + logdet + quad)
 
 
+def robust_gaussian_loglik(innovation, s, outlier_prob, outlier_scale=5.0):
+    """log[(1 - eps) N(v; 0, s) + eps N(v; 0, k^2 s)] per particle (s scalar or per particle)."""
+    log_s = np.log(s)  # s: innovation variance (scalar or per particle)
+    core = -0.5 * (LOG_2PI + log_s) - 0.5 * innovation * innovation / s
+    if outlier_prob <= 0.0:
+        return core
+    k2 = outlier_scale ** 2
+    wide = -0.5 * (LOG_2PI + log_s + math.log(k2)) - 0.5 * innovation * innovation / (s * k2)
+    return np.logaddexp(core + math.log1p(-outlier_prob), wide + math.log(outlier_prob))
+
+
 class OffsetInnovations:
     """Per-particle Kalman filter over the unknown RSSI offset b (Rao-Blackwellised).
 
@@ -201,12 +212,7 @@ class OffsetInnovations:
         prior_var = self.var + self.q2 * dt
         s = prior_var + self.sigma2                     # innovation variance
         innovation = residual - offset
-        loglik = -0.5 * (LOG_2PI + math.log(s)) - 0.5 * innovation * innovation / s
-        if self.outlier_prob > 0.0:
-            k2 = self.OUTLIER_SCALE ** 2
-            wide = -0.5 * (LOG_2PI + math.log(s * k2)) - 0.5 * innovation * innovation / (s * k2)
-            loglik = np.logaddexp(loglik + math.log1p(-self.outlier_prob),
-                                  wide + math.log(self.outlier_prob))
+        loglik = robust_gaussian_loglik(innovation, s, self.outlier_prob, self.OUTLIER_SCALE)
         gain = prior_var / s
         self.var = (1.0 - gain) * prior_var
         return loglik, offset + gain * innovation

@@ -240,8 +240,11 @@ class RssiTagFilter(PulseTagFilter):
         ux, uy, uz, yaw = pulse["x"], pulse["y"], pulse["z"], pulse["yaw"]
 
         def loglik(px, py):
-            h = log_distance_rssi(px, py, ux, uy, uz, c["rssi_power_dbm"], c["rssi_pathloss_n"],
-                                  c["rssi_d0"], c["tag_z"]) + self.gain.gain_from(px, py, ux, uy, yaw)
+            if c["rssi_mean_fn"] is not None:  # a caller-supplied exact model (e.g. with terrain)
+                h = c["rssi_mean_fn"](px, py, pulse)
+            else:
+                h = log_distance_rssi(px, py, ux, uy, uz, c["rssi_power_dbm"], c["rssi_pathloss_n"],
+                                      c["rssi_d0"], c["tag_z"]) + self.gain.gain_from(px, py, ux, uy, yaw)
             return rssi_loglik(z, h, c["sigma_db"])
 
         return self._apply(pulse["time"], loglik)
@@ -313,6 +316,9 @@ class MultiTagTracker:
     outlier_prob : pseudo_bearing_offset: prior probability that an innovation is an
         outlier from a 5x wider Gaussian (robust likelihood; 0 = plain Gaussian).
     rssi_power_dbm, rssi_pathloss_n, rssi_d0 : the rssi model's P (dB at d0), n, d0 (m).
+    rssi_mean_fn : optional f(px, py, pulse) -> predicted RSSI (dB) per particle, replacing
+        the log-distance model of ``rssi`` (e.g. the simulator's own propagation with
+        terrain, the paper's "exact model" baseline).
     tag_z : tag height (m) used in distances.
     omni_gain_db : omni antenna gain (dB) of the dual_antenna model.
     bearing_distribution : "von_mises" or "wrapped_normal".
@@ -327,7 +333,7 @@ class MultiTagTracker:
                  offset_drift_db=DEFAULT_OFFSET_DRIFT, rssi_power_dbm=10.0, rssi_pathloss_n=2.0,
                  rssi_d0=1.0, tag_z=0.0, omni_gain_db=0.0, bearing_distribution="von_mises",
                  n_tags=None, resample_threshold=0.5, regularization=0.5, prior=None,
-                 outlier_prob=DEFAULT_OUTLIER_PROB):
+                 outlier_prob=DEFAULT_OUTLIER_PROB, rssi_mean_fn=None):
         if model not in MODELS:
             raise ValueError(f"model must be one of {MODELS}, got {model!r}")
         resolved = DEFAULT_MODEL if model == "pseudo_bearing" else model
@@ -339,6 +345,8 @@ class MultiTagTracker:
             raise ValueError(f"n_tags must be None or an integer >= 1, got {n_tags!r}")
         if seed is not None and (isinstance(seed, bool) or int(seed) != seed or seed < 0):
             raise ValueError(f"seed must be None or an integer >= 0, got {seed!r}")
+        if rssi_mean_fn is not None and not callable(rssi_mean_fn):
+            raise ValueError("rssi_mean_fn must be None or a callable f(px, py, pulse)")
         if not 0.0 <= outlier_prob < 1.0:
             raise ValueError(f"outlier_prob must be in [0, 1), got {outlier_prob!r}")
         if not (math.isfinite(offset_drift_db) and offset_drift_db >= 0):
@@ -353,7 +361,7 @@ class MultiTagTracker:
             "omni_gain_db": float(omni_gain_db), "bearing_distribution": bearing_distribution,
             "resample_threshold": float(resample_threshold),
             "regularization": float(regularization), "prior": prior,
-            "outlier_prob": float(outlier_prob),
+            "outlier_prob": float(outlier_prob), "rssi_mean_fn": rssi_mean_fn,
         }
         self.model = resolved
         self.n_tags = None if n_tags is None else int(n_tags)

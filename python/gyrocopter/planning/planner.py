@@ -20,6 +20,13 @@ searching and tracking, whatever the travel direction: the gyration is what
 makes the pseudo-bearing measurement work, the planner only chooses where
 the vehicle goes.
 
+Option (off by default): ``orbit_radius_m`` > 0 turns the continuous
+action right of the line of sight by asin(r / d), so the vehicle passes the
+predicted mean at radius r and then circles it. Flying straight at a tag
+observes it from one direction, so the belief at localization is long along
+the line of sight (median axis ratio ~6 measured); circling sees it from
+all sides. docs/planner.md has the measured effect on error and time.
+
 Around the paper's algorithm:
 
 * before any tag has been heard (no estimate with ``n_updates > 0``) the
@@ -96,10 +103,11 @@ def continuous_action(vehicle_xy, target_xy, speed):
 def orbit_action(vehicle_xy, target_xy, speed, radius_m):
     """Velocity of magnitude v that passes the target at ``radius_m``, then circles it.
 
-    The heading is turned from the line of sight by alpha = asin(r / d)
-    (clockwise around the target), the tangent to the circle of radius r
-    about the target, so the vehicle flies straight at long range (alpha ~
-    r / d) and settles on a circle of radius r near the target; inside the
+    The heading is turned clockwise (to the right, seen from above) from the
+    line of sight by alpha = asin(r / d): the tangent to the circle of
+    radius r about the target. The vehicle flies nearly straight at long
+    range (alpha ~ r / d) and settles on the circle near the target, which it
+    then circles anticlockwise with the target on its left; inside the
     circle it also steers outward. With r = 0 this is continuous_action.
     """
     u = np.asarray(vehicle_xy, dtype=float)
@@ -112,8 +120,7 @@ def orbit_action(vehicle_xy, target_xy, speed, radius_m):
         alpha = math.asin(radius_m / d)
     else:
         alpha = 0.5 * math.pi + 0.25 * math.pi * (1.0 - d / radius_m)
-    # rotate the line of sight by -alpha (anticlockwise in x-y = clockwise
-    # around the target seen from above? keep one sense consistently)
+    # rotate the line of sight by -alpha in the x-y (east-north) plane
     c, s_ = math.cos(alpha), math.sin(alpha)
     direction = np.array([c * los[0] + s_ * los[1], -s_ * los[0] + c * los[1]])
     return speed * direction
@@ -185,6 +192,8 @@ class Planner:
     sigma_q : random-walk standard deviation per second of the tags (m),
         for the prediction step
     n_tags : number of tags to localize; None = every tag heard
+    orbit_radius_m : continuous mode: pass the target at this radius and
+        circle it (``orbit_action``); 0 = the paper's straight approach
     """
 
     def __init__(self, mode="continuous", speed=10.0, yaw_rate_deg=40.0, step_s=8.0,
@@ -346,6 +355,11 @@ class Planner:
         return self._plan_tracking(position, now, target)
 
     # -- the setpoint --------------------------------------------------
+    def override_command(self, now, vx, vy):
+        """Tell the planner that (vx, vy) was flown instead of its command at ``now``
+        (e.g. a rotation-for-bearing stop), so the acceleration limit starts from it."""
+        self._last_cmd = (float(now), np.array([float(vx), float(vy)]))
+
     def hold_setpoint(self, now, target_tag=-1):
         """Zero velocity, zero yaw rate: what to fly when nothing else is safe."""
         self._last_cmd = (now, np.zeros(2))

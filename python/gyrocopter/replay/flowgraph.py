@@ -21,16 +21,15 @@ import time
 
 import numpy as np
 import pmt
-from gnuradio import blocks, gr
+from gnuradio import gr
 
 from .. import pulse_detector
 from ..pmtdict import from_pmt
-from ..sim.iq_level import FULL_SCALE_CI16
 
 # Stream buffer of the IQ source, in items. Large buffers cut the per-call
 # cost of the Python stream_clock; the clock's lookahead must exceed the
 # buffer's duration (a reader can lag the fastest reader by one buffer).
-SOURCE_BUFFER_ITEMS = 1 << 18
+SOURCE_BUFFER_ITEMS = 1 << 20
 BUFFER_TARGET_S = 0.25
 
 
@@ -59,18 +58,11 @@ class _collector(gr.basic_block):
             self.n_bad += 1
 
 
-def iq_source(tb, rec, buffer_items=SOURCE_BUFFER_ITEMS):
-    """Complex64 source of a Recording's samples (full scale 1.0), exactly n_samples long."""
-    if rec.datatype == "ci16_le":
-        src = blocks.file_source(gr.sizeof_short, rec.data_path, False, 0, 2 * rec.n_samples)
-        conv = blocks.interleaved_short_to_complex(False, False, FULL_SCALE_CI16)
-        src.set_min_output_buffer(2 * buffer_items)
-        conv.set_min_output_buffer(buffer_items)
-        tb.connect(src, conv)
-        return conv
-    src = blocks.file_source(gr.sizeof_gr_complex, rec.data_path, False, 0, rec.n_samples)
-    src.set_min_output_buffer(buffer_items)
-    return src
+def iq_source(rec, buffer_items=SOURCE_BUFFER_ITEMS):
+    """Complex64 source of a Recording's samples (full scale 1.0), exactly n_samples
+    long: the SigMF Source block over the already checked recording."""
+    from ..sigmf_source_block import sigmf_source
+    return sigmf_source(rec, buffer_items=buffer_items)
 
 
 class ReplayFlowgraph:
@@ -86,10 +78,12 @@ class ReplayFlowgraph:
     m, max_gap : rssi_differencer window policy.
     zmq_endpoint : publish pulses, estimates and poses there (PUB, bind), or None.
     buffer_items : IQ stream buffer (items; None: default_buffer_items).
+    exact_wait : give stream_clock the scanned pose times (exact waiting);
+        False = its wall-clock stall heuristic, as in the GRC flowgraph.
     """
 
     def __init__(self, rec, scan=None, pace=0.0, detector=None, tracker=None, m=4, max_gap=2.5,
-                 zmq_endpoint=None, buffer_items=None):
+                 zmq_endpoint=None, buffer_items=None, exact_wait=True):
         from .. import mavlink_telemetry, rssi_differencer
         from .. import tracker as tracker_block
         from ..stream_clock_block import stream_clock
@@ -101,7 +95,7 @@ class ReplayFlowgraph:
         self.scan = scan
         tb = self.tb = gr.top_block("gyrocopter_replay")
         buffer_items = int(buffer_items or default_buffer_items(rec.samp_rate))
-        src = iq_source(tb, rec, buffer_items)
+        src = iq_source(rec, buffer_items)
         det_kw = {"rssi_offset_db": rec.rssi_offset_db, "mount_offset_deg": rec.mount_offset_deg,
                   "start_time": 0.0}
         det_kw.update(detector or {})
@@ -112,7 +106,8 @@ class ReplayFlowgraph:
         use_tlog = scan is not None and scan.n_poses > 0
         self.clock = stream_clock(rec.samp_rate, 0.0, lookahead_s=lookahead, pace=pace,
                                   wait_for_poses=use_tlog,
-                                  expected_pose_times=scan.poses["time"] if use_tlog else None)
+                                  expected_pose_times=(scan.poses["time"]
+                                                       if use_tlog and exact_wait else None))
         tb.connect(src, self.detector)
         tb.connect(src, self.clock)
 
@@ -197,14 +192,6 @@ class ReplayFlowgraph:
         return self.tracker.estimates()
 
 
-def final_by_tag(estimates):
-    """{tag: last estimate} of a list of estimate dicts."""
-    out = {}
-    for e in sorted(estimates, key=lambda e: e["time"]):
-        out[int(e["tag"])] = e
-    return out
-
-
 def localization_times(estimates):
     """{tag: time of the first estimate with localized true}."""
     out = {}
@@ -213,6 +200,3 @@ def localization_times(estimates):
             out[int(e["tag"])] = float(e["time"])
     return out
 
-
-def as_array(pulses, key, default=np.nan):
-    return np.array([p.get(key, default) for p in pulses], dtype=float)

@@ -226,6 +226,13 @@ def open_recording(path, tlog=None, require_tlog=False):
                     center_freq=fc, n_samples=n, start_epoch=start_epoch, issues=issues)
     if g.get("gyrocopter:tag_freqs"):
         rec.tag_freqs = [float(f) for f in g["gyrocopter:tag_freqs"]]
+    jumps = g.get("gyrocopter:time_jumps") or []
+    if jumps:
+        lost = sum(float(j[1]) for j in jumps)
+        issues.append(f"{meta_path}: the receiver clock jumps {len(jumps)} time(s) (first at "
+                      f"sample {int(jumps[0][0])}, {lost:+.3f} s in all: samples lost in "
+                      f"overflows); pulses after a jump are {lost:+.3f} s or less off the "
+                      f"telemetry")
     if "gyrocopter:rssi_offset_db" in g:
         rec.rssi_offset_db = _number(meta_path, g, "gyrocopter:rssi_offset_db", "global")
     meta_dir = os.path.dirname(os.path.abspath(meta_path))
@@ -245,3 +252,65 @@ def open_recording(path, tlog=None, require_tlog=False):
     if rec.tlog_path is None and require_tlog:
         raise RecordingError(f"{meta_dir}: no .tlog telemetry beside the recording (give --tlog)")
     return rec
+
+
+class RecordingInfo:
+    """What a GRC replay flowgraph reads from a recording when it is built.
+
+    GRC evaluates variables when it validates and compiles a flowgraph, long
+    before the recording it will replay exists. ``recording_info(path)``
+    therefore gives the recording's values when it can be opened and the
+    bundled default scenario's receiver otherwise (``exists`` False, ``error``
+    says why); the SigMF source then names the missing file when the
+    flowgraph runs.
+    """
+
+    def __init__(self, path):
+        self.path = str(path)
+        self.error = None
+        try:
+            rec = open_recording(self.path)
+        except (RecordingError, OSError, ValueError) as exc:
+            self.exists = False
+            self.error = str(exc)
+            from ..sim.scenario import default_scenario
+            sc = default_scenario()
+            self.samp_rate = float(sc.receiver.samp_rate)
+            self.center_freq = float(sc.receiver.center_freq)
+            self.tag_freqs = list(sc.tag_freqs)
+            self.rssi_offset_db = float(sc.receiver.full_scale_dbm)
+            self.start_epoch = None
+            self.tlog = sigmf_paths(self.path)[0][: -len(".sigmf-meta")] + ".tlog"
+            self.origin = (sc.origin.lat_deg, sc.origin.lon_deg, sc.origin.alt_m)
+            self.area = tuple(sc.area.as_tuple())
+            self.mount_offset_deg = float(sc.antenna.mount_offset_deg)
+            self.duration_s = 0.0
+            return
+        self.exists = True
+        self.samp_rate = rec.samp_rate
+        self.center_freq = rec.center_freq
+        self.tag_freqs = list(rec.tag_freqs or [])
+        self.rssi_offset_db = rec.rssi_offset_db
+        self.start_epoch = rec.start_epoch
+        self.tlog = rec.tlog_path or ""
+        self.origin = rec.origin
+        self.area = tuple(rec.area) if rec.area else (-1000.0, 1000.0, -1000.0, 1000.0)
+        self.mount_offset_deg = rec.mount_offset_deg
+        self.duration_s = rec.duration_s
+
+    @property
+    def origin_lat(self):
+        return None if self.origin is None else self.origin[0]
+
+    @property
+    def origin_lon(self):
+        return None if self.origin is None else self.origin[1]
+
+    @property
+    def origin_alt(self):
+        return 0.0 if self.origin is None else self.origin[2]
+
+
+def recording_info(path):
+    """RecordingInfo of ``path`` (for GRC variables; see RecordingInfo)."""
+    return RecordingInfo(path)

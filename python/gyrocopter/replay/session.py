@@ -19,6 +19,7 @@ import csv
 import json
 import math
 import os
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -65,10 +66,11 @@ def _true_position(truth, tag, t):
 
 def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_bearing",
            seed=0, m=4, max_gap=2.5, sigma_db=None, area=None, zmq_endpoint=None,
-           progress=None, no_telemetry=False, detector=None):
+           progress=None, no_telemetry=False, detector=None, exact_wait=True):
     """Replay a recording; see the module docstring. ``progress(t_s, duration_s)``."""
     from .flowgraph import ReplayFlowgraph, localization_times
 
+    t_begin = time.perf_counter()
     rec = open_recording(path, tlog=tlog)
     if tags:
         rec.tag_freqs = [float(f) for f in tags]
@@ -95,8 +97,9 @@ def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_b
     if particles:
         trk["n_particles"] = int(particles)
     fg = ReplayFlowgraph(rec, scan, pace=pace, tracker=trk, m=m, max_gap=max_gap,
-                         zmq_endpoint=zmq_endpoint, detector=detector)
+                         zmq_endpoint=zmq_endpoint, detector=detector, exact_wait=exact_wait)
     cb = None if progress is None else (lambda t: progress(t, rec.duration_s))
+    setup_s = time.perf_counter() - t_begin     # checks, tlog scan, flowgraph build
     wall = fg.run(cb)
 
     pulses = fg.pulse_list()
@@ -142,6 +145,7 @@ def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_b
         "recording": rec.meta_path, "tlog": scan.path if scan else None,
         "duration_s": duration, "samples": rec.n_samples, "samp_rate": rec.samp_rate,
         "wall_s": wall, "replay_realtime_factor": duration / wall if wall > 0 else None,
+        "setup_s": setup_s,
         "pace": pace, "pulses": len(pulses), "pulses_with_pose": int(valid.sum()),
         "pulses_without_pose": int((~valid).sum()), "estimates": len(estimates),
         "windows": fg.differencer.n_windows, "tags_localized": sum(r["localized"] for r in per_tag),
@@ -263,6 +267,10 @@ def plot_replay(result, path):
                     color=c, lw=2 if e["localized"] else 1, ls="-" if e["localized"] else "-.")
             ax.plot(e["x"], e["y"], "o", color=c, ms=6,
                     label=f"{name} {'localized' if e['localized'] else 'tracking'}")
+    if result.truth:
+        ax.plot([], [], color="0.3", lw=1.0, ls="--", label="true track (x: end)")
+    ax.plot([], [], color="0.3", lw=2, label="2-sigma, localized")
+    ax.plot([], [], color="0.3", lw=1, ls="-.", label="2-sigma, tracking")
     ax.set_aspect("equal")
     ax.set_xlabel("east (m)")
     ax.set_ylabel("north (m)")

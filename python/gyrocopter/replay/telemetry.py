@@ -81,13 +81,16 @@ def _first_fix(path):
     return None
 
 
-def scan_tlog(path, start_epoch=None, origin=None, duration_s=None, gap_s=1.0):
+def scan_tlog(path, start_epoch=None, origin=None, duration_s=None, gap_s=0.5):
     """Read ``path`` as ``mavlink_telemetry`` will replay it; returns a TelemetryScan.
 
     ``start_epoch``: UNIX s of receiver time 0 (the IQ's first sample; None:
     the first record). ``origin``: (lat, lon, alt) or None (then the first
     GPS fix, else the autopilot's local frame). ``duration_s``: length of
-    the IQ, to report coverage against it.
+    the IQ, to report coverage against it. ``gap_s``: poses further apart
+    than this are a gap (the pulse_detector's max_pose_gap, 0.5 s by default,
+    gives such pulses no pose); a start or end more than this away from the
+    IQ's is reported too.
     """
     if not os.path.isfile(path):
         raise TelemetryError(f"telemetry log not found: {path}")

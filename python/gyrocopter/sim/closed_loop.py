@@ -32,8 +32,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..core.frames import bearing_to, wrap_pi
+from ..estimation.tracker import MultiTagTracker, nees
 from ..planning.planner import Planner
-from .pulse_level import PulseLevelSimulator
+from .pulse_level import PulseLevelSimulator, batch_to_dicts
+from .scenario import load_scenario
 from .vehicle import MultirotorModel
 
 METHODS = ("pseudo_bearing", "pseudo_bearing_rolling", "rssi", "rssi_wrong_model",
@@ -117,12 +119,23 @@ def _jsonable(value):
     return value
 
 
-def tracker_settings(scenario, method, m=None, seed=0, tracker_kwargs=None):
+# what MissionResult.settings records in place of the exact model's callable
+EXACT_RSSI_MODEL = "simulator (PulseLevelSimulator.rssi_mean_function: true P, n, d0, height, terrain)"
+
+
+def tracker_settings(scenario, method, m=None, seed=0, tracker_kwargs=None, simulator=None):
     """MultiTagTracker keyword arguments for a method on a scenario.
 
     The estimator is told what the scenario's ``estimator`` section says
     (the paper's mismatched P = 10 dBm, n = 2) except for "rssi", the ideal
-    baseline, which gets the true P, n, d0 and tag height of the first tag.
+    baseline ("RSSI-only with the exact model"): given the mission's
+    ``simulator`` (sim.pulse_level.PulseLevelSimulator) it gets the
+    simulator's own noise-free received power as its likelihood mean
+    (``rssi_mean_fn``: each tag's true P, n, d0 and height, the antenna
+    pattern and the knife-edge terrain loss over the same DEM); the true P,
+    n, d0 and tag height of the first tag are passed too, and are the
+    whole model when no simulator is given (no terrain). "rssi_wrong_model"
+    keeps P = 10 dBm, n = 2 and no terrain.
     """
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
@@ -138,10 +151,21 @@ def tracker_settings(scenario, method, m=None, seed=0, tracker_kwargs=None):
         tag = scenario.tags[0]
         kwargs.update(rssi_power_dbm=tag.power_dbm, rssi_pathloss_n=tag.pathloss_n,
                       rssi_d0=tag.ref_distance_m, tag_z=tag.height_m)
+        if simulator is not None:
+            kwargs["rssi_mean_fn"] = simulator.rssi_mean_function()
     elif method == "rssi_wrong_model":
         kwargs.update(rssi_power_dbm=10.0, rssi_pathloss_n=2.0)
     kwargs.update(tracker_kwargs or {})
     return kwargs
+
+
+def recorded_tracker_settings(tracker_kwargs):
+    """The tracker keywords as MissionResult.settings["tracker"] records them
+    (JSON-able: no pattern table, prior or callable)."""
+    out = {k: v for k, v in tracker_kwargs.items() if k not in ("pattern", "prior", "rssi_mean_fn")}
+    if tracker_kwargs.get("rssi_mean_fn") is not None:
+        out["rssi_mean_fn"] = EXACT_RSSI_MODEL
+    return out
 
 
 class ClosedLoopMission:
@@ -155,7 +179,6 @@ class ClosedLoopMission:
                  truth_seed=None, max_time_s=900.0, yaw_rate_deg=None, speed=None, m=None,
                  tracker_kwargs=None, planner_kwargs=None, control_dt_s=0.1,
                  random_start=False, track_after_localized=False, path_rate_hz=1.0):
-        from ..estimation.tracker import MultiTagTracker  # heavy import, deferred
         if method not in METHODS:
             raise ValueError(f"method must be one of {METHODS}, got {method!r}")
         if not (max_time_s > 0):
@@ -190,7 +213,8 @@ class ClosedLoopMission:
                                              track_seed=track_seq,
                                              start_positions=start_positions)
         self._bearing_rng = np.random.default_rng(bearing_seq)
-        self.tracker_kwargs = tracker_settings(sc, method, m, self.seed, tracker_kwargs)
+        self.tracker_kwargs = tracker_settings(sc, method, m, self.seed, tracker_kwargs,
+                                               simulator=self.simulator)
         self.tracker = MultiTagTracker(**self.tracker_kwargs)
         self.vehicle = MultirotorModel(
             x=v.x, y=v.y, z=v.altitude_m, yaw=math.radians(v.yaw_deg),
@@ -238,7 +262,6 @@ class ClosedLoopMission:
 
     def _note_estimate(self, est):
         """Record localization (time, error, NEES against the truth at that time)."""
-        from ..estimation.tracker import nees
         tag = int(est["tag"])
         self.planner.update_estimate(est)
         if est["localized"] and self.localized[tag] is None:
@@ -256,7 +279,6 @@ class ClosedLoopMission:
         tags = batch["tag"]
         np.add.at(self.emitted, tags[batch["emitted"]], 1)
         np.add.at(self.detected, tags[batch["detected"]], 1)
-        from .pulse_level import batch_to_dicts
         return batch_to_dicts(batch, batch["detected"])
 
     def _feed_pulses(self, pulses):
@@ -283,7 +305,7 @@ class ClosedLoopMission:
         sp = self.planner.setpoint(pose, self.t)
         if self._bearing_phase == "rotate":
             sp = dict(sp, vx=0.0, vy=0.0, yaw_rate=2.0 * math.pi / BEARING_ROTATION_S)
-            self.planner._last_cmd = (self.t, np.zeros(2))
+            self.planner.override_command(self.t, 0.0, 0.0)
         else:
             sp = dict(sp, yaw_rate=0.0)
         return sp
@@ -358,8 +380,8 @@ class ClosedLoopMission:
             })
         settings = {"yaw_rate_deg": self.yaw_rate_deg, "speed": self.speed,
                     "m": self.tracker_kwargs.get("m"), "max_time_s": self.max_time_s,
-                    "control_dt_s": self.dt, "tracker": {k: v for k, v in self.tracker_kwargs.items()
-                                                         if k not in ("pattern", "prior")}}
+                    "control_dt_s": self.dt,
+                    "tracker": recorded_tracker_settings(self.tracker_kwargs)}
         return MissionResult(method=self.method, planner_mode=self.planner_mode, seed=self.seed,
                              truth_seed=self.truth_seed, scenario=self.scenario.name,
                              settings=settings, tags=tags, mission_time_s=float(self.t),
@@ -377,7 +399,6 @@ def run_mission(scenario, method="pseudo_bearing", planner_mode="continuous", se
     track_after_localized, path_rate_hz).
     """
     if isinstance(scenario, str):
-        from .scenario import load_scenario
         scenario = load_scenario(scenario)
     mission = ClosedLoopMission(scenario, method=method, planner_mode=planner_mode, seed=seed,
                                 truth_seed=truth_seed, max_time_s=max_time_s,

@@ -33,7 +33,7 @@ import numpy as np
 
 from ..core.antenna import AntennaPattern
 from ..core.frames import bearing_to, wrap_pi
-from ..core.propagation import log_distance_db, profile_terrain_loss_db
+from ..core.propagation import log_distance_db, terrain_loss_db
 from ..core.terrain import load_terrain
 from .trajectory import as_pose_function
 
@@ -189,6 +189,7 @@ class PulseLevelSimulator:
         self.samp_rate = rx.samp_rate
         self.freq_error_hz = rx.freq_error_hz
         self.sigma_db = sc.rssi_noise_db
+        self.detector_model = rx.detector_model
         self.mount_offset = math.radians(sc.antenna.mount_offset_deg)
         self.omni_gain_db = sc.antenna.omni_gain_db
         # matched-filter processing gain of each tag's pulse: E/N0 = P * w * fs / N
@@ -219,11 +220,41 @@ class PulseLevelSimulator:
         isotropic = log_distance_db(self._power[tag], self._n[tag], distance, self._d0[tag])
         phi = wrap_pi(bearing_to(tx, ty, ux, uy) - antenna_heading)
         gain = self.pattern.gain_db(phi)
-        ground = self.terrain.profile(tx, ty, ux, uy, self.profile_points)
         f = self._freq[tag] if freq_hz is None else freq_hz
-        loss = profile_terrain_loss_db(ground, tz, uz, horizontal, f)
+        loss = terrain_loss_db(self.terrain, tx, ty, tz, ux, uy, uz, f, self.profile_points)
         isotropic = isotropic - loss
         return isotropic + gain, gain, loss, distance, phi, isotropic
+
+    def mean_rssi_dbm(self, tag, px, py, x, y, z, antenna_heading):
+        """Noise-free RSSI (dBm) of tag ``tag`` if it were at (px, py), vectorised over px, py.
+
+        The simulator's own model of a pulse received at the pose (x, y, z,
+        antenna_heading): the tag's true P, n, d0 and carrier, its height
+        above the DEM at (px, py), the antenna pattern and the knife-edge
+        terrain loss over the same DEM profile (``received_power_dbm``, the
+        same code and profile points, not an approximation). About 9 ms for
+        10,000 positions (docs/tracker.md).
+        """
+        tag = int(tag)
+        px = np.asarray(px, dtype=float)
+        py = np.asarray(py, dtype=float)
+        tz = self.terrain.height(px, py) + self._height[tag]
+        return self.received_power_dbm(tag, px, py, tz, x, y, z, antenna_heading)[0]
+
+    def rssi_mean_function(self):
+        """f(px, py, pulse) -> ``mean_rssi_dbm`` at the pulse's tag and pose.
+
+        For ``MultiTagTracker(model="rssi", rssi_mean_fn=...)``: the "RSSI-only
+        with the exact model" (ideal) baseline, whose likelihood mean is the
+        simulator's truth minus the noise. ``pulse["yaw"]`` is the antenna
+        heading (as in the pulses this simulator and the pulse_detector
+        emit). Uses only the model (terrain, antenna, tag constants), never
+        the tag tracks.
+        """
+        def mean_rssi(px, py, pulse):
+            return self.mean_rssi_dbm(pulse["tag"], px, py, pulse["x"], pulse["y"], pulse["z"],
+                                      pulse["yaw"])
+        return mean_rssi
 
     # -- simulation ------------------------------------------------------------
     def simulate(self, t0, t1, pose):
@@ -246,7 +277,10 @@ class PulseLevelSimulator:
         true_omni = iso + self.omni_gain_db
         rssi_omni = true_omni + noise[1]
         sensitivity = self._sensitivity[tag]
-        detected = sent & (rssi >= sensitivity)
+        if self.detector_model == "ideal":
+            detected, rssi = self._ideal_detector(rssi, self._proc_gain_db[tag], sent)
+        else:
+            detected = sent & (rssi >= sensitivity)
         freq_est = self.carrier_hz(tag, t) + self.freq_error_hz * self.rng.standard_normal(n)
         return {
             "tag": tag, "freq_hz": freq_est, "time": t, "rssi_db": rssi,
@@ -261,6 +295,24 @@ class PulseLevelSimulator:
             "detected_omni": sent & (rssi_omni >= sensitivity),
             "vehicle_yaw": vehicle_yaw,
         }
+
+    def _ideal_detector(self, rssi, proc_gain_db, sent):
+        """Detection and measured RSSI of the ideal noncoherent detector.
+
+        |Y|^2 / N of the matched filter is noncentral chi-square (2 degrees
+        of freedom, noncentrality 2 E/N0) over 2, so P_d = Q(2 gamma; 2,
+        2 E/N0) with gamma = detection_snr_db as a threshold over the noise
+        mean (detection/theory.py; the pulse_detector's automatic threshold
+        is 12.6 dB). The amplitude estimate has the Cramer-Rao sd
+        (10 / ln 10) / sqrt(2 E/N0) dB.
+        """
+        from scipy import stats
+        en0 = 10.0 ** ((rssi - self.noise_dbm + proc_gain_db) / 10.0)
+        gamma = 10.0 ** (self.scenario.receiver.detection_snr_db / 10.0)
+        pd = stats.ncx2.sf(2.0 * gamma, df=2, nc=2.0 * en0)
+        u, z = self.rng.random(rssi.size), self.rng.standard_normal(rssi.size)
+        measured = rssi + z * (10.0 / math.log(10.0)) / np.sqrt(2.0 * en0)
+        return sent & (u < pd), measured
 
     def pulses(self, t0, t1, pose, include_lost=False):
         """Pulses emitted in (t0, t1] as pulse-message dicts with truth keys.

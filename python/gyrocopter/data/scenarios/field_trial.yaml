@@ -49,6 +49,7 @@ receiver:
   noise_figure_db: 20.0
   sensitivity_dbm: null    # from detection_snr_db
   detection_snr_db: 13.0
+  detector_model: hard     # hard | ideal (see paper_sim.yaml)
   sample_format: ci16_le
   freq_error_hz: 5.0
 

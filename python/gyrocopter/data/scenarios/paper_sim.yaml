@@ -56,6 +56,8 @@ receiver:               # USRP B200mini-like SDR; calibration in docs/simulator.
   noise_figure_db: 20.0    # used only when noise_floor_dbm is null: N = -174 + NF + 10 log10(fs)
   sensitivity_dbm: null    # null: the power at which pulse E/N0 = detection_snr_db (-83.0 dBm here)
   detection_snr_db: 13.0   # pulse E/N0 (dB) needed for a detection (pulse_detector auto threshold)
+  detector_model: hard     # pulse level: hard = lost below sensitivity; ideal = noncoherent P_d(E/N0)
+                           # with threshold detection_snr_db + amplitude-estimate error (docs/simulator.md)
   sample_format: ci16_le   # ci16_le | cf32_le (SigMF datatype)
   freq_error_hz: 5.0    # std of the detector's carrier estimate (pulse level only), Hz
 

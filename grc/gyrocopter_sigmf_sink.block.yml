@@ -1,0 +1,75 @@
+id: gyrocopter_sigmf_sink
+label: SigMF Sink (flight recording)
+category: '[GyroCopter]'
+flags: [python]
+
+parameters:
+- id: base
+  label: Recording path (no extension)
+  dtype: string
+  default: flight
+- id: samp_rate
+  label: Sample rate (Hz)
+  dtype: real
+  default: samp_rate
+- id: center_freq
+  label: Centre frequency (Hz)
+  dtype: real
+  default: center_freq
+- id: tag_freqs
+  label: Tag carriers (Hz)
+  dtype: real_vector
+  default: '[]'
+- id: datatype
+  label: Sample format
+  dtype: enum
+  default: ci16_le
+  options: [ci16_le, cf32_le]
+  option_labels: ['ci16_le (int16, half the disk)', 'cf32_le (float32)']
+- id: rssi_offset_db
+  label: RSSI offset (dB)
+  dtype: real
+  default: '0.0'
+- id: enable
+  label: Record
+  dtype: bool
+  default: 'True'
+  options: ['True', 'False']
+  option_labels: ['Yes', 'No']
+- id: force
+  label: Overwrite
+  dtype: bool
+  default: 'False'
+  options: ['True', 'False']
+  option_labels: ['Yes', 'No']
+  hide: part
+
+inputs:
+- label: in
+  domain: stream
+  dtype: complex
+
+templates:
+  imports: from gnuradio.gyrocopter.sigmf_sink_block import sigmf_sink
+  make: |-
+    sigmf_sink(${base}, ${samp_rate}, ${center_freq}, tag_freqs=${tag_freqs},
+        datatype=${repr(datatype)}, rssi_offset_db=${rssi_offset_db}, enable=${enable},
+        force=${force})
+
+asserts:
+- ${ samp_rate > 0 }
+
+documentation: |-
+  Records the IQ stream of a flight as a SigMF recording that `gyrocopter replay` reads directly: base.sigmf-data is written as the samples arrive and base.sigmf-meta when the flowgraph stops (core:sample_rate, the capture's core:frequency and core:datetime = UTC of the first sample, gyrocopter:tag_freqs and gyrocopter:rssi_offset_db), with the simulator's writer, so real and simulated recordings look alike. The datetime comes from the first rx_time tag (UHD; with Sync = PC Clock it is UNIX time, the clock the live telemetry uses), else from the host clock; later rx_time tags that disagree with the sample count (an overflow dropped samples) are logged and listed in gyrocopter:time_jumps, which the replay reports. Record the telemetry beside it with MAVProxy's --logfile (a .tlog). Nothing is overwritten unless Overwrite is set; an interrupted run leaves only a .partial data file.
+
+  base: output path without extension (flight -> flight.sigmf-meta and flight.sigmf-data); its directory is created.
+  samp_rate: sample rate of the stream, Hz.
+  center_freq: RF centre frequency, Hz.
+  tag_freqs: the tag carriers, Hz (stored for the replay).
+  datatype: ci16_le (int16 I/Q, 32767 = full scale, clipped; 4 bytes per sample) or cf32_le (8 bytes per sample).
+  rssi_offset_db: the pulse_detector's dBFS -> dBm calibration, dB (stored for the replay).
+  enable: No = record nothing (the block only consumes the samples).
+  force: overwrite an existing recording of that name.
+  Ports: in (complex stream).
+
+file_format: 1

@@ -1,0 +1,81 @@
+"""Closed-loop mission at IQ level: the GNU Radio flowgraph on sample time."""
+import json
+
+import numpy as np
+import pytest
+
+gyrocopter = pytest.importorskip("gnuradio.gyrocopter")
+if not hasattr(gyrocopter, "pulse_detector"):
+    pytest.skip("C++ pulse_detector not built", allow_module_level=True)
+
+from gnuradio.gyrocopter.mission_flowgraph import IQ_METHODS, run_iq_mission  # noqa: E402
+from gnuradio.gyrocopter.sim.closed_loop import ClosedLoopMission  # noqa: E402
+from gnuradio.gyrocopter.sim.scenario import default_scenario  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def two_tags():
+    sc = default_scenario()
+    return sc.replace(tags=sc.tags[2:4], name="two_tags")
+
+
+@pytest.fixture(scope="module")
+def iq_result(two_tags):
+    return run_iq_mission(two_tags, seed=1, max_time_s=200.0,
+                          tracker_kwargs={"n_particles": 2000})
+
+
+def test_iq_mission_localizes_both_tags_faster_than_real_time(iq_result):
+    r = iq_result
+    assert r.fidelity == "iq"
+    assert r.tags_localized == 2, [t["localized"] for t in r.tags]
+    for t in r.tags:
+        assert t["error_m"] < 60.0
+        assert 0.5 < t["detection_rate"] <= 1.0     # the detector found most pulses
+    assert r.realtime_factor > 3.0                # loose: the machine is shared
+    d = json.loads(json.dumps(r.to_dict()))
+    assert d["fidelity"] == "iq" and len(d["vehicle_path"]["x"]) > 10
+
+
+def test_iq_and_pulse_level_share_ground_truth(two_tags, iq_result):
+    pulse = ClosedLoopMission(two_tags, seed=1)
+    t = iq_result.vehicle_path["time"][-1]
+    k = -1
+    for i, tr in enumerate(iq_result.true_tracks):
+        assert tr["time"][k] == pytest.approx(t)
+        assert np.allclose([tr["x"][k], tr["y"][k]], pulse.simulator.tag_positions(t)[i, :2])
+
+
+def test_vehicle_flew_the_planner_path(iq_result, two_tags):
+    path = iq_result.vehicle_path
+    start = (two_tags.vehicle.x, two_tags.vehicle.y)
+    assert (path["x"][0], path["y"][0]) == pytest.approx(start, abs=1.0)
+    travelled = np.sum(np.hypot(np.diff(path["x"]), np.diff(path["y"])))
+    duration = path["time"][-1] - path["time"][0]
+    assert travelled / duration > 5.0          # cruising (10 m/s) most of the time
+
+
+def test_methods_without_directional_pulses_are_refused(two_tags):
+    with pytest.raises(ValueError, match="IQ level"):
+        run_iq_mission(two_tags, method="dual_antenna", max_time_s=1.0)
+    assert "pseudo_bearing" in IQ_METHODS
+
+
+def test_tracker_block_gets_rssi_d0_and_the_exact_model(two_tags):
+    """A non-default rssi_d0 reaches the tracker block (it used to be refused),
+    and method "rssi" gets the source simulator's exact model (terrain included)."""
+    from gnuradio.gyrocopter.mission_flowgraph import build_mission_flowgraph
+    _, parts = build_mission_flowgraph(two_tags, method="rssi_wrong_model", max_time_s=1.0,
+                                       tracker_kwargs={"rssi_d0": 2.5, "n_particles": 100})
+    cfg = parts["tracker"].tracker.config
+    assert cfg["rssi_d0"] == 2.5 and cfg["rssi_mean_fn"] is None
+    _, parts = build_mission_flowgraph(two_tags, method="rssi", max_time_s=1.0,
+                                       tracker_kwargs={"n_particles": 100})
+    fn = parts["tracker"].tracker.config["rssi_mean_fn"]
+    sim = parts["source"].sim
+    pulse = [p for p in sim.pulses(0.0, 3.0, {"time": 0.0, "x": 100.0, "y": 100.0, "z": 80.0,
+                                              "yaw": 0.0})][0]
+    assert fn(np.array([pulse["true_x"]]), np.array([pulse["true_y"]]), pulse)[0] == \
+        pytest.approx(pulse["true_rssi_db"], abs=1e-9)
+    with pytest.raises(ValueError, match="not parameters of the tracker block"):
+        build_mission_flowgraph(two_tags, max_time_s=1.0, tracker_kwargs={"bogus": 1})
