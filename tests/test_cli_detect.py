@@ -55,8 +55,9 @@ def test_detect_names_a_missing_file(tmp_path, capsys):
 def test_demo_runs_end_to_end(tmp_path, capsys):
     out = tmp_path / "demo"
     rc = gyro(["demo", "-o", str(out), "--seconds", "6", "--json"])
-    summary = last_json(capsys)
-    assert rc == 0
+    captured = capsys.readouterr()
+    assert rc == 0, captured.err[-3000:]
+    summary = json.loads([l for l in captured.out.splitlines() if l.strip()][-1])
     assert summary["detector"]["detection_rate"] >= 0.9
     with open(summary["mission_json"]) as f:
         mission = json.load(f)

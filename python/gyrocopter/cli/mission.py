@@ -85,7 +85,10 @@ def summary_of(d):
                      for t in d["tags"]]}
 
 
-def print_table(d, out=sys.stdout):
+def print_table(d, out=None):
+    # sys.stdout looked up at call time: a default bound at import would keep
+    # a stream that a caller (or a test's capture) has since replaced
+    out = sys.stdout if out is None else out
     print(f"{d['scenario']}: {d['method']}, {d['planner_mode']} planner, {d['fidelity']} level, "
           f"seed {d['seed']}", file=out)
     print(f"{'tag':>4} {'name':<10} {'localized':>9} {'time (s)':>9} {'error (m)':>9} "
