@@ -98,7 +98,7 @@ def test_mission_cli_writes_results_and_refuses_to_overwrite(tmp_path, two_tag_s
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "gnuradio.gyrocopter.cli.main", "mission", str(scenario_file),
            "--seed", "3", "--max-time", "400", "--particles", "2000", "-o", str(out), "--json",
-           "--quiet"]
+           "--quiet", "--fidelity", "pulse"]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     summary = json.loads(proc.stdout.strip().splitlines()[-1])

@@ -6,9 +6,10 @@
    paper's scenario (5 tags, 1 km x 1 km, hilly terrain);
 2. `gyrocopter detect`: the C++ pulse_detector over it, checked against the
    simulator's ground truth (detection rate, RSSI and time errors);
-3. `gyrocopter mission`: the closed-loop mission (planner + tracker +
-   gyrating vehicle) until every tag is localized; per-tag table, results
-   JSON and a map PNG.
+3. `gyrocopter mission`: the closed-loop mission until every tag is
+   localized, through the whole GNU Radio chain (RF simulator -> pulse_detector
+   -> rssi_differencer -> tracker -> planner -> simulated vehicle, on sample
+   time); per-tag table, results JSON and a map PNG.
 
 Everything goes to a new folder (default out/demo-<UTC time>), so nothing is
 ever overwritten.
@@ -27,8 +28,8 @@ def add_arguments(p):
     p.add_argument("-o", "--output", default=None, help="output folder (default out/demo-<UTC time>)")
     p.add_argument("--scenario", default="paper_sim", help="scenario YAML or bundled name")
     p.add_argument("--seconds", type=float, default=30.0, help="length of the IQ recording (s)")
-    p.add_argument("--fidelity", choices=("pulse", "iq"), default="pulse",
-                   help="mission fidelity (default pulse: fastest)")
+    p.add_argument("--fidelity", choices=("pulse", "iq"), default="iq",
+                   help="mission fidelity (default iq: the whole GNU Radio chain; pulse: faster)")
     p.add_argument("--seed", type=int, default=0, help="mission seed")
     p.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
 

@@ -9,10 +9,11 @@ number, the vehicle path and the true tracks) and DIR/mission_map.png
   gyrocopter mission                              # bundled paper scenario
   gyrocopter mission my.yaml --planner discretized --yaw-rate 60 -o out --json
 
---fidelity pulse (default) runs the pure-Python pulse-level loop
-(sim/closed_loop.py); --fidelity iq runs the GNU Radio flowgraph
-rf_simulator_source -> pulse_detector -> rssi_differencer -> tracker ->
-planner -> vehicle_simulator on sample time.
+--fidelity iq (default) runs the GNU Radio flowgraph rf_simulator_source ->
+pulse_detector -> rssi_differencer -> tracker -> planner -> vehicle_simulator
+on sample time (about 40x real time here); --fidelity pulse runs the
+pure-Python pulse-level loop (sim/closed_loop.py, the Monte Carlo engine,
+about 200x).
 """
 from __future__ import annotations
 
@@ -50,9 +51,10 @@ def add_arguments(parser):
                         help="give up after this much simulated time (s, default 900)")
     parser.add_argument("--particles", type=int, default=None,
                         help="particles per tag (default: the tracker's)")
-    parser.add_argument("--fidelity", choices=("pulse", "iq"), default="pulse",
-                        help="pulse: pure-Python pulse level (fast); iq: GNU Radio flowgraph "
-                             "on IQ samples")
+    parser.add_argument("--fidelity", choices=("pulse", "iq"), default="iq",
+                        help="iq (default): the whole GNU Radio chain on IQ samples (RF "
+                             "simulator -> pulse_detector -> tracker -> planner -> vehicle); "
+                             "pulse: pure-Python pulse level, several times faster")
     parser.add_argument("-o", "--output", default=None, metavar="DIR",
                         help="output directory (default mission_<scenario>_<planner>_seed<N>)")
     parser.add_argument("--force", action="store_true",
