@@ -42,33 +42,33 @@ def write_pulses_csv(path, pulses, force=False):
             w.writerow({k: p.get(k, "") for k in PULSE_COLUMNS})
 
 
-def tag_freqs_from(args, meta):
+def tag_freqs_from(args, rec):
     if args.tags:
         try:
             return [float(v) for v in args.tags.split(",") if v.strip()]
         except ValueError:
             raise ValueError(f"--tags: expected comma-separated numbers in Hz, got {args.tags!r}")
-    freqs = meta.get("global", {}).get("gyrocopter:tag_freqs")
-    if not freqs:
-        raise ValueError(f"{args.recording}: no gyrocopter:tag_freqs in the metadata; give --tags")
-    return [float(f) for f in freqs]
+    if not rec.tag_freqs:
+        raise ValueError(f"{args.recording}: no tag carriers in the metadata; give --tags")
+    return list(rec.tag_freqs)
 
 
 def run(args):
     from gnuradio import gr
 
-    from .. import pulse_detector
-    from ..detect_flowgraph import _collector, sigmf_source
-    from ..sim.sigmf_io import sigmf_start_epoch
+    from .. import pulse_detector, sigmf_source
+    from ..detect_flowgraph import _collector
+    from ..replay.recording import open_recording
 
+    rec = open_recording(args.recording)   # names the file; reports data defects
+    for issue in rec.issues:
+        print(f"gyrocopter detect: warning: {issue}", file=sys.stderr)
     tb = gr.top_block("gyrocopter_detect")
-    src, meta, n = sigmf_source(tb, args.recording)
-    g = meta["global"]
-    fs = float(g["core:sample_rate"])
-    cf = float(meta.get("captures", [{}])[0].get("core:frequency", 0.0))
-    start = sigmf_start_epoch(meta) or 0.0
-    offset = args.rssi_offset_db if args.rssi_offset_db is not None else float(g.get("gyrocopter:rssi_offset_db", 0.0))
-    tags = tag_freqs_from(args, meta)
+    src = sigmf_source(rec)
+    n, fs, cf = rec.n_samples, rec.samp_rate, rec.center_freq
+    start = rec.start_epoch or 0.0
+    offset = args.rssi_offset_db if args.rssi_offset_db is not None else rec.rssi_offset_db
+    tags = tag_freqs_from(args, rec)
     det = pulse_detector(fs, cf, tags, pulse_width=args.pulse_width, freq_tolerance=args.tolerance,
                          threshold_db=args.threshold_db, rssi_offset_db=offset, start_time=start)
     col = _collector()
