@@ -30,7 +30,8 @@ from gnuradio.fft import window
 from gnuradio.filter import firdes
 
 from gnuradio.gyrocopter import pulse_detector
-from gnuradio.gyrocopter.detect_flowgraph import _collector, detect_samples
+from gnuradio.gyrocopter.detect_flowgraph import detect_samples
+from gnuradio.gyrocopter.message_collector import message_collector
 from gnuradio.gyrocopter.detection import synth, theory
 
 FS = 3e6
@@ -137,7 +138,7 @@ def false_alarms(seconds, progress):
     src = analog.fastnoise_source_c(analog.GR_GAUSSIAN, 1.0, 12345, 2 ** 22)
     head = blocks.head(gr.sizeof_gr_complex, int(seconds * FS))
     det = pulse_detector(FS, CF, [CF + o for o in offsets])
-    col = _collector()
+    col = message_collector()
     tb.connect(src, head, det)
     tb.msg_connect(det, "pulses", col, "in")
     t0 = time.perf_counter()

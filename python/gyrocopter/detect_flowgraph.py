@@ -9,20 +9,7 @@ import pmt
 from gnuradio import blocks, gr
 
 from . import pulse_detector
-from .pmtdict import from_pmt
-
-
-class _collector(gr.basic_block):
-    """Message sink that keeps every message as a Python dict."""
-
-    def __init__(self):
-        gr.basic_block.__init__(self, name="gyrocopter_collector", in_sig=None, out_sig=None)
-        self.items = []
-        self.message_port_register_in(pmt.intern("in"))
-        self.set_msg_handler(pmt.intern("in"), self.handle)
-
-    def handle(self, msg):
-        self.items.append(from_pmt(msg))
+from .message_collector import message_collector
 
 
 def detect_samples(samples, samp_rate, center_freq, tag_freqs, poses=None, tags=None,
@@ -35,7 +22,7 @@ def detect_samples(samples, samp_rate, center_freq, tag_freqs, poses=None, tags=
     tb = gr.top_block("gyrocopter_detect")
     src = blocks.vector_source_c(np.asarray(samples, dtype=np.complex64), False, 1, tags or [])
     det = pulse_detector(samp_rate, center_freq, list(tag_freqs), **detector_kwargs)
-    sink = _collector()
+    sink = message_collector()
     tb.connect(src, det)
     tb.msg_connect(det, "pulses", sink, "in")
     if poses:

@@ -57,7 +57,7 @@ def run(args):
     from gnuradio import gr
 
     from .. import pulse_detector, sigmf_source
-    from ..detect_flowgraph import _collector
+    from ..message_collector import message_collector
     from ..replay.recording import open_recording
 
     rec = open_recording(args.recording)   # names the file; reports data defects
@@ -71,7 +71,7 @@ def run(args):
     tags = tag_freqs_from(args, rec)
     det = pulse_detector(fs, cf, tags, pulse_width=args.pulse_width, freq_tolerance=args.tolerance,
                          threshold_db=args.threshold_db, rssi_offset_db=offset, start_time=start)
-    col = _collector()
+    col = message_collector()
     tb.connect(src, det)
     tb.msg_connect(det, "pulses", col, "in")
     t0 = time.perf_counter()

@@ -24,7 +24,7 @@ import pmt
 from gnuradio import gr
 
 from .. import pulse_detector
-from ..pmtdict import from_pmt
+from ..message_collector import message_collector
 
 # Stream buffer of the IQ source, in items. Large buffers cut the per-call
 # cost of the Python stream_clock; the clock's lookahead must exceed the
@@ -39,23 +39,6 @@ def default_buffer_items(samp_rate):
     that the detector never runs a pose_wait (1 s) ahead of the telemetry."""
     n = 1 << max(14, int(round(np.log2(max(1.0, samp_rate * BUFFER_TARGET_S)))))
     return min(n, SOURCE_BUFFER_ITEMS)
-
-
-class _collector(gr.basic_block):
-    """Message sink keeping every message as a dict (thread-safe list append)."""
-
-    def __init__(self, name):
-        gr.basic_block.__init__(self, name=f"replay_{name}", in_sig=None, out_sig=None)
-        self.items = []
-        self.n_bad = 0
-        self.message_port_register_in(pmt.intern("in"))
-        self.set_msg_handler(pmt.intern("in"), self._on_msg)
-
-    def _on_msg(self, msg):
-        try:
-            self.items.append(from_pmt(msg))
-        except ValueError:
-            self.n_bad += 1
 
 
 def iq_source(rec, buffer_items=SOURCE_BUFFER_ITEMS):
@@ -117,8 +100,8 @@ class ReplayFlowgraph:
         trk_kw.setdefault("max_gap", max_gap)
         trk_kw.setdefault("n_tags", len(rec.tag_freqs))
         self.tracker = tracker_block(**trk_kw)
-        self.pulses = _collector("pulses")
-        self.estimates = _collector("estimates")
+        self.pulses = message_collector("replay_pulses")
+        self.estimates = message_collector("replay_estimates")
         tb.msg_connect(self.detector, "pulses", self.differencer, "pulses")
         tb.msg_connect(self.differencer, "windows", self.tracker, "windows")
         tb.msg_connect(self.detector, "pulses", self.pulses, "in")
