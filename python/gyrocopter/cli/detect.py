@@ -9,15 +9,10 @@ whole chain with telemetry).
 """
 from __future__ import annotations
 
-import csv
 import json
 import os
 import sys
 import time
-
-PULSE_COLUMNS = ("tag", "time", "freq_hz", "rssi_db", "snr_db", "noise_db", "width_s", "pose_valid",
-                 "x", "y", "z", "yaw")
-
 
 def add_arguments(p):
     p.add_argument("recording", help="SigMF recording (base path, .sigmf-meta or .sigmf-data)")
@@ -30,16 +25,6 @@ def add_arguments(p):
     p.add_argument("-o", "--output", help="pulses CSV to write (refuses to overwrite without --force)")
     p.add_argument("--force", action="store_true", help="overwrite the output")
     p.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
-
-
-def write_pulses_csv(path, pulses, force=False):
-    if os.path.exists(path) and not force:
-        raise FileExistsError(f"{path} exists; refusing to overwrite it (use --force)")
-    with open(path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=PULSE_COLUMNS, extrasaction="ignore")
-        w.writeheader()
-        for p in pulses:
-            w.writerow({k: p.get(k, "") for k in PULSE_COLUMNS})
 
 
 def tag_freqs_from(args, rec):
@@ -59,6 +44,7 @@ def run(args):
     from .. import pulse_detector, sigmf_source
     from ..message_collector import message_collector
     from ..replay.recording import open_recording
+    from ..replay.session import write_pulses_csv
 
     rec = open_recording(args.recording)   # names the file; reports data defects
     for issue in rec.issues:
@@ -79,7 +65,9 @@ def run(args):
     wall = time.perf_counter() - t0
     pulses = sorted(col.items, key=lambda p: p["time"])
     if args.output:
-        write_pulses_csv(args.output, pulses, args.force)
+        if os.path.exists(args.output) and not args.force:
+            raise FileExistsError(f"{args.output} exists; refusing to overwrite it (use --force)")
+        write_pulses_csv(args.output, pulses)  # the replay's columns
     print(f"{'tag':>3} {'time (s)':>14} {'carrier (Hz)':>14} {'RSSI (dB)':>9} {'SNR (dB)':>8} {'width (ms)':>10}")
     for p in pulses[:50]:
         print(f"{p['tag']:3d} {p['time'] - start:14.4f} {p['freq_hz']:14.1f} {p['rssi_db']:9.2f} "
