@@ -177,7 +177,6 @@ pulse_detector_core::pulse_detector_core(const detector_config& cfg) : d_cfg(cfg
             d_weights[small] = H[big] / float(d_N);
         }
     }
-    d_inbuf.clear();
     // start with V zeros of history so the first block yields output at sample 0
     std::fill(d_fwd->get_inbuf(), d_fwd->get_inbuf() + d_N, gr_complex(0, 0));
     d_fill = d_V;
@@ -262,11 +261,6 @@ pulse_detector_core::pulse_detector_core(const detector_config& cfg) : d_cfg(cfg
 }
 
 pulse_detector_core::~pulse_detector_core() = default;
-
-double pulse_detector_core::latency_samples() const
-{
-    return double(d_N) + (d_cfg.max_width_factor + 2.0) * d_N2 * d_decim;
-}
 
 std::vector<double> pulse_detector_core::noise_floor_dbfs() const
 {

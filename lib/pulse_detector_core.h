@@ -76,8 +76,6 @@ public:
     double channel_rate() const { return d_fs_d; }
     int fft_size() const { return d_N; }
     int prototype_taps() const { return d_P; }
-    //! input samples from a pulse's centre to the moment it is reported (max)
-    double latency_samples() const;
     uint64_t rejected_long() const { return d_rejected_long; }
     uint64_t rejected_width() const { return d_rejected_width; }
     std::vector<double> noise_floor_dbfs() const;
@@ -99,8 +97,7 @@ private:
     // stage 1
     std::unique_ptr<gr::fft::fft_complex_fwd> d_fwd;
     std::unique_ptr<gr::fft::fft_complex_rev> d_rev_small;
-    std::vector<gr_complex> d_inbuf; // N samples: overlap + new
-    int d_fill;                       // samples in d_inbuf
+    int d_fill;                       // samples in the forward FFT's input buffer
     int64_t d_block_index;            // blocks processed
     std::vector<gr_complex> d_weights; // Nsmall prototype weights (1/N folded in)
 
