@@ -14,7 +14,7 @@ reference, a Kaiser 70 dB design of the same selectivity as ours.
 
 Sensitivity: P_d against pulse E/N0 (20 tags, random carrier within the
 +-2 kHz tolerance, random phase and time), false alarms on noise alone, RSSI
-and time errors; theory from gyrocopter.detection.theory. A PNG of P_d
+and time errors; theory from gyrocopter.analysis.detection_theory. A PNG of P_d
 against E/N0 is written beside the JSON.
 """
 import argparse
@@ -30,9 +30,10 @@ from gnuradio.fft import window
 from gnuradio.filter import firdes
 
 from gnuradio.gyrocopter import pulse_detector
-from gnuradio.gyrocopter.detect_flowgraph import detect_samples
+from gnuradio.gyrocopter.testing.detect_flowgraph import detect_samples
 from gnuradio.gyrocopter.message_collector import message_collector
-from gnuradio.gyrocopter.detection import synth, theory
+from gnuradio.gyrocopter.analysis import detection_theory as theory
+from gnuradio.gyrocopter.testing import iq_pulses as synth
 
 FS = 3e6
 CF = 150.0e6

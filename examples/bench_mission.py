@@ -5,7 +5,7 @@ Runs the default mission (bundled paper scenario, continuous planner,
 pseudo_bearing, default seed) at IQ level (GNU Radio flowgraph:
 rf_simulator_source -> pulse_detector -> rssi_differencer -> tracker ->
 planner -> vehicle_simulator on sample time) and at pulse level
-(sim/closed_loop.py), then ``--mc`` further pulse-level missions with
+(mission/pulse_engine.py), then ``--mc`` further pulse-level missions with
 seeds 0..N-1 (tag start positions random per truth seed unless
 ``--fixed-start``) for the time/error statistics.
 
@@ -47,8 +47,8 @@ def main(argv=None):
     parser.add_argument("--json", action="store_true", help="print the JSON summary last")
     args = parser.parse_args(argv)
 
-    from gnuradio.gyrocopter.sim.closed_loop import run_mission
-    from gnuradio.gyrocopter.sim.scenario import load_scenario
+    from gnuradio.gyrocopter.mission.pulse_engine import run_mission
+    from gnuradio.gyrocopter.core.scenario import load_scenario
     from tqdm import tqdm
 
     scenario = load_scenario(args.scenario)
@@ -60,7 +60,7 @@ def main(argv=None):
     iq = None
     if not args.no_iq:
         try:
-            from gnuradio.gyrocopter.mission_flowgraph import run_iq_mission
+            from gnuradio.gyrocopter.mission.iq_engine import run_iq_mission
         except ImportError as exc:     # C++ pulse_detector not built
             print(f"IQ level unavailable: {exc}", file=sys.stderr)
         else:

@@ -37,7 +37,7 @@ DURATION_S = 120.0
 
 
 def bench_scenario(samp_rate):
-    from gnuradio.gyrocopter.sim.scenario import default_scenario, scenario_from_dict
+    from gnuradio.gyrocopter.core.scenario import default_scenario, scenario_from_dict
 
     sc = default_scenario()
     d = sc.to_dict()
@@ -72,7 +72,7 @@ def detector_only(rec_dir):
     from gnuradio import gr
 
     from gnuradio.gyrocopter import pulse_detector
-    from gnuradio.gyrocopter.replay import open_recording
+    from gnuradio.gyrocopter.recordings.recording import open_recording
     from gnuradio.gyrocopter.replay.flowgraph import default_buffer_items, iq_source
 
     rec = open_recording(rec_dir)

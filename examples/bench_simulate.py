@@ -29,7 +29,8 @@ def main(argv=None):
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
 
-    from gnuradio.gyrocopter.sim import PulseLevelSimulator, load_scenario, scripted_track
+    from gnuradio.gyrocopter.core.scenario import load_scenario
+    from gnuradio.gyrocopter.sim import PulseLevelSimulator, scripted_track
     from gnuradio.gyrocopter.sim.recording import generate_recording
 
     sc = load_scenario(args.scenario)

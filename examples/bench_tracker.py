@@ -35,7 +35,7 @@ try:
     from gnuradio.gyrocopter.estimation import MultiTagTracker
     from gnuradio.gyrocopter.estimation.measurement_models import (differenced_window_loglik,
                                                                    window_gains)
-    from gnuradio.gyrocopter.estimation.synthetic import PulseSynth, gyrating_line_poses
+    from gnuradio.gyrocopter.testing.pulses import PulseSynth, gyrating_line_poses
     from gnuradio.gyrocopter.estimation.windows import window_from_pulses
 except ImportError:
     sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "python"))

@@ -28,7 +28,7 @@ import numpy as np
 try:
     from gnuradio.gyrocopter.estimation import MultiTagTracker, nees
     from gnuradio.gyrocopter.sim.pulse_level import PulseLevelSimulator
-    from gnuradio.gyrocopter.sim.scenario import load_scenario
+    from gnuradio.gyrocopter.core.scenario import load_scenario
 except ImportError:  # run from a source tree without an install
     sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "python"))
     from gyrocopter.estimation import MultiTagTracker, nees

@@ -33,7 +33,7 @@ asserts:
 - ${ buffer_items >= 0 }
 
 documentation: |-
-  Plays the complex samples of a SigMF recording (.sigmf-meta + .sigmf-data, core:datatype ci16_le or cf32_le) as full-scale complex64 (ci16 32767 = 1.0, the convention of the simulator and of the pulse_detector's dBFS); sample 0 is receiver time 0. The metadata is checked when the flowgraph starts: a missing or unusable file raises an error naming it; a data file that ends inside a sample or is shorter than its metadata describes is played up to its last whole sample with a warning. Use it with the Recording Info helper (import from gnuradio.gyrocopter.replay.recording import recording_info; variable info = recording_info(recording)) to take the sample rate, centre frequency and tag carriers from the same metadata.
+  Plays the complex samples of a SigMF recording (.sigmf-meta + .sigmf-data, core:datatype ci16_le or cf32_le) as full-scale complex64 (ci16 32767 = 1.0, the convention of the simulator and of the pulse_detector's dBFS); sample 0 is receiver time 0. The metadata is checked when the flowgraph starts: a missing or unusable file raises an error naming it; a data file that ends inside a sample or is shorter than its metadata describes is played up to its last whole sample with a warning. Use it with the Recording Info helper (import from gnuradio.gyrocopter.recordings.recording import recording_info; variable info = recording_info(recording)) to take the sample rate, centre frequency and tag carriers from the same metadata.
 
   recording: SigMF base path, .sigmf-meta or .sigmf-data path, or a directory holding one recording.
   repeat: loop the file forever (demos); a replay plays it once.

@@ -12,9 +12,9 @@ from gnuradio.gyrocopter.core.frames import bearing_to, wrap_pi
 from gnuradio.gyrocopter.core.propagation import (TERRAIN_BLOCK_PATHS, fresnel_radius_m,
                                                   knife_edge_loss_db, log_distance_db,
                                                   profile_terrain_loss_db)
-from gnuradio.gyrocopter.sim.closed_loop import tracker_settings
+from gnuradio.gyrocopter.mission.pulse_engine import tracker_settings
 from gnuradio.gyrocopter.sim.pulse_level import PulseLevelSimulator, batch_to_dicts
-from gnuradio.gyrocopter.sim.scenario import default_scenario
+from gnuradio.gyrocopter.core.scenario import default_scenario
 
 TOL_DB = 1e-9      # the same model, evaluated in another order: rounding only
 POSE = {"time": 0.0, "x": 300.0, "y": 200.0, "z": 80.0, "yaw": 0.2, "vx": 8.0, "vy": 5.0,

@@ -1,5 +1,5 @@
 """The multi-tag tracker on pulse-level data drawn from the paper's equations
-(estimation.synthetic): localization of a stationary and a moving tag from a gyrating
+(testing.pulses): localization of a stationary and a moving tag from a gyrating
 fly-by, independence from the truth's P and n, consistency (NEES) over seeds, the
 baselines on their own data, and malformed input."""
 import math
@@ -10,7 +10,7 @@ from scipy import stats
 
 from gnuradio.gyrocopter.core.messages import MessageError, validate_estimate
 from gnuradio.gyrocopter.estimation import MultiTagTracker, nees
-from gnuradio.gyrocopter.estimation.synthetic import (PulseSynth, flyby_pulses,
+from gnuradio.gyrocopter.testing.pulses import (PulseSynth, flyby_pulses,
                                                       gyrating_line_poses, random_walk)
 from gnuradio.gyrocopter.estimation.windows import RssiWindower
 

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from gnuradio.gyrocopter.core.messages import MessageError, validate_window
-from gnuradio.gyrocopter.estimation.synthetic import make_pulse
+from gnuradio.gyrocopter.testing.pulses import make_pulse
 from gnuradio.gyrocopter.estimation.windows import RssiWindower
 
 

@@ -16,7 +16,7 @@ import yaml
 
 import gnuradio.gyrocopter as gyro
 from gnuradio.gyrocopter.core.messages import validate_estimate, validate_pulse, validate_setpoint
-from gnuradio.gyrocopter.sim import default_scenario
+from gnuradio.gyrocopter.core.scenario import default_scenario
 from gnuradio.gyrocopter.sim.recording import generate_recording
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

@@ -12,7 +12,7 @@ os.environ.setdefault("MAVLINK20", "1")
 os.environ.setdefault("MAVLINK_DIALECT", "common")
 from pymavlink import mavutil  # noqa: E402
 
-from gnuradio.gyrocopter.planning.commander import SetpointCommander  # noqa: E402
+from gnuradio.gyrocopter.mavlink.commander import SetpointCommander  # noqa: E402
 
 
 def free_udp_port():
@@ -153,7 +153,7 @@ def test_no_commands_without_enable(vehicle_process):
 def test_telemetry_on_udpout_reaches_a_udpin_vehicle(vehicle_process):
     """TelemetrySource on `udpout` sends a heartbeat, so a `udpin` autopilot
     learns its address and streams telemetry back on the same link."""
-    from gnuradio.gyrocopter.sim.telemetry_source import TelemetrySource
+    from gnuradio.gyrocopter.mavlink.telemetry_source import TelemetrySource
 
     port, _, _ = vehicle_process
     poses = []

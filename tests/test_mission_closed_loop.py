@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import yaml
 
-from gnuradio.gyrocopter.sim.closed_loop import METHODS, ClosedLoopMission, run_mission
-from gnuradio.gyrocopter.sim.scenario import default_scenario
+from gnuradio.gyrocopter.mission.pulse_engine import METHODS, ClosedLoopMission, run_mission
+from gnuradio.gyrocopter.core.scenario import default_scenario
 
 FAST = {"n_particles": 2000}
 

@@ -8,9 +8,9 @@ gyrocopter = pytest.importorskip("gnuradio.gyrocopter")
 if not hasattr(gyrocopter, "pulse_detector"):
     pytest.skip("C++ pulse_detector not built", allow_module_level=True)
 
-from gnuradio.gyrocopter.mission_flowgraph import IQ_METHODS, run_iq_mission  # noqa: E402
-from gnuradio.gyrocopter.sim.closed_loop import ClosedLoopMission  # noqa: E402
-from gnuradio.gyrocopter.sim.scenario import default_scenario  # noqa: E402
+from gnuradio.gyrocopter.mission.iq_engine import IQ_METHODS, run_iq_mission  # noqa: E402
+from gnuradio.gyrocopter.mission.pulse_engine import ClosedLoopMission  # noqa: E402
+from gnuradio.gyrocopter.core.scenario import default_scenario  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -64,7 +64,7 @@ def test_methods_without_directional_pulses_are_refused(two_tags):
 def test_tracker_block_gets_rssi_d0_and_the_exact_model(two_tags):
     """A non-default rssi_d0 reaches the tracker block (it used to be refused),
     and method "rssi" gets the source simulator's exact model (terrain included)."""
-    from gnuradio.gyrocopter.mission_flowgraph import build_mission_flowgraph
+    from gnuradio.gyrocopter.mission.iq_engine import build_mission_flowgraph
     _, parts = build_mission_flowgraph(two_tags, method="rssi_wrong_model", max_time_s=1.0,
                                        tracker_kwargs={"rssi_d0": 2.5, "n_particles": 100})
     cfg = parts["tracker"].tracker.config

@@ -8,13 +8,13 @@ import pmt
 import pytest
 from gnuradio import blocks, gr
 
-from gnuradio.gyrocopter.replay import open_recording
+from gnuradio.gyrocopter.recordings.recording import open_recording
 from gnuradio.gyrocopter.replay.session import replay
 from gnuradio.gyrocopter.sigmf_sink_block import sigmf_sink
 from gnuradio.gyrocopter.sigmf_source_block import sigmf_source
-from gnuradio.gyrocopter.sim import default_scenario
+from gnuradio.gyrocopter.core.scenario import default_scenario
 from gnuradio.gyrocopter.sim.recording import generate_recording
-from gnuradio.gyrocopter.sim.sigmf_io import read_sigmf_samples
+from gnuradio.gyrocopter.recordings.sigmf_io import read_sigmf_samples
 
 FS = 250e3
 

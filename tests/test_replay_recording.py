@@ -12,12 +12,14 @@ import pytest
 
 from gnuradio.gyrocopter.core.frames import geodetic_to_enu
 from gnuradio.gyrocopter.export import covariance_ellipse, to_geojson, to_kml, write_geojson
-from gnuradio.gyrocopter.replay import RecordingError, open_recording, scan_tlog
-from gnuradio.gyrocopter.replay.recording import recording_info
-from gnuradio.gyrocopter.sim import default_scenario, scripted_track
+from gnuradio.gyrocopter.recordings.recording import RecordingError, open_recording
+from gnuradio.gyrocopter.recordings.telemetry_scan import scan_tlog
+from gnuradio.gyrocopter.recordings.recording import recording_info
+from gnuradio.gyrocopter.core.scenario import default_scenario
+from gnuradio.gyrocopter.sim import scripted_track
 from gnuradio.gyrocopter.sim.recording import generate_recording
 from gnuradio.gyrocopter.sim.trajectory import PoseTrack
-from gnuradio.gyrocopter.sim.tlog_io import write_tlog
+from gnuradio.gyrocopter.recordings.tlog_io import write_tlog
 
 DURATION = 4.0
 

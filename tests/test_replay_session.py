@@ -15,10 +15,11 @@ import pytest
 
 from gnuradio.gyrocopter.cli.main import main as cli_main
 from gnuradio.gyrocopter.replay.session import replay
-from gnuradio.gyrocopter.sim import default_scenario, scripted_track
+from gnuradio.gyrocopter.core.scenario import default_scenario
+from gnuradio.gyrocopter.sim import scripted_track
 from gnuradio.gyrocopter.sim.recording import generate_recording
 from gnuradio.gyrocopter.sim.trajectory import PoseTrack
-from gnuradio.gyrocopter.sim.tlog_io import write_tlog
+from gnuradio.gyrocopter.recordings.tlog_io import write_tlog
 
 DURATION = 12.0
 PARTICLES = 2000

@@ -7,11 +7,11 @@ import os
 import numpy as np
 import pytest
 
-from gnuradio.gyrocopter.sim import default_scenario
+from gnuradio.gyrocopter.core.scenario import default_scenario
 from gnuradio.gyrocopter.sim.recording import generate_recording
-from gnuradio.gyrocopter.sim.sigmf_io import read_sigmf_meta, read_sigmf_samples, sigmf_start_epoch
-from gnuradio.gyrocopter.sim.tlog_io import tlog_poses
-from gnuradio.gyrocopter.sim.truth import load_truth
+from gnuradio.gyrocopter.recordings.sigmf_io import read_sigmf_meta, read_sigmf_samples, sigmf_start_epoch
+from gnuradio.gyrocopter.recordings.tlog_io import tlog_poses
+from gnuradio.gyrocopter.recordings.truth import load_truth
 
 DURATION = 8.0
 

@@ -8,9 +8,9 @@ import yaml
 from gnuradio.gyrocopter.core.antenna import AntennaPattern
 from gnuradio.gyrocopter.core.messages import validate_pulse
 from gnuradio.gyrocopter.core.paths import DEFAULT_SCENARIO
-from gnuradio.gyrocopter.sim import (PulseLevelSimulator, default_scenario,
-                                     mission_detection_rate, scripted_track)
-from gnuradio.gyrocopter.sim.scenario import scenario_from_dict
+from gnuradio.gyrocopter.core.scenario import default_scenario
+from gnuradio.gyrocopter.sim import PulseLevelSimulator, mission_detection_rate, scripted_track
+from gnuradio.gyrocopter.core.scenario import scenario_from_dict
 
 
 def _scenario(**changes):

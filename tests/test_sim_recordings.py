@@ -8,13 +8,15 @@ import numpy as np
 import pytest
 
 from gnuradio.gyrocopter.cli.main import main as cli_main
-from gnuradio.gyrocopter.sim import default_scenario, scripted_track
-from gnuradio.gyrocopter.sim.iq_level import IQSynthesizer, from_ci16, to_ci16
+from gnuradio.gyrocopter.core.scenario import default_scenario
+from gnuradio.gyrocopter.sim import scripted_track
+from gnuradio.gyrocopter.recordings.sigmf_io import from_ci16, to_ci16
+from gnuradio.gyrocopter.sim.iq_level import IQSynthesizer
 from gnuradio.gyrocopter.sim.recording import generate_recording
-from gnuradio.gyrocopter.sim.sigmf_io import (read_sigmf_meta, read_sigmf_samples,
+from gnuradio.gyrocopter.recordings.sigmf_io import (read_sigmf_meta, read_sigmf_samples,
                                               sigmf_start_epoch)
-from gnuradio.gyrocopter.sim.tlog_io import read_tlog, tlog_poses
-from gnuradio.gyrocopter.sim.truth import load_truth
+from gnuradio.gyrocopter.recordings.tlog_io import read_tlog, tlog_poses
+from gnuradio.gyrocopter.recordings.truth import load_truth
 
 DURATION = 6.0
 
@@ -67,7 +69,7 @@ def test_ci16_scaling_and_clipping():
 
 
 def test_cw_interferer_and_impulsive_noise():
-    from gnuradio.gyrocopter.sim.scenario import CwInterferer, ImpulsiveNoise
+    from gnuradio.gyrocopter.core.scenario import CwInterferer, ImpulsiveNoise
     sc = default_scenario()
     fs = sc.receiver.samp_rate
     sc.impairments.cw_interferer = CwInterferer(freq_hz=sc.receiver.center_freq + 31_250.0,

@@ -6,7 +6,7 @@ import pytest
 import yaml
 
 from gnuradio.gyrocopter.core.paths import DEFAULT_SCENARIO
-from gnuradio.gyrocopter.sim.scenario import (ScenarioError, default_scenario, load_scenario,
+from gnuradio.gyrocopter.core.scenario import (ScenarioError, default_scenario, load_scenario,
                                               scenario_from_dict)
 
 

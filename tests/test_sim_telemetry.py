@@ -16,9 +16,10 @@ os.environ.setdefault("MAVLINK_DIALECT", "common")
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
 from gnuradio.gyrocopter.core import frames  # noqa: E402
-from gnuradio.gyrocopter.sim import default_scenario, scripted_track  # noqa: E402
-from gnuradio.gyrocopter.sim.telemetry_source import TelemetrySource, is_replay  # noqa: E402
-from gnuradio.gyrocopter.sim.tlog_io import PoseAssembler, tlog_poses, write_tlog  # noqa: E402
+from gnuradio.gyrocopter.core.scenario import default_scenario
+from gnuradio.gyrocopter.sim import scripted_track  # noqa: E402
+from gnuradio.gyrocopter.mavlink.telemetry_source import TelemetrySource, is_replay  # noqa: E402
+from gnuradio.gyrocopter.recordings.tlog_io import PoseAssembler, tlog_poses, write_tlog  # noqa: E402
 
 ORIGIN = (-34.44, 148.72, 480.0)
 START = 1_772_402_400.0          # 2026-03-01T22:00:00Z

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from gnuradio.gyrocopter.core.messages import validate_pose
-from gnuradio.gyrocopter.sim import (MultirotorModel, ScriptedPath, default_scenario, fly,
-                                     scripted_track)
+from gnuradio.gyrocopter.core.scenario import default_scenario
+from gnuradio.gyrocopter.sim import MultirotorModel, ScriptedPath, fly, scripted_track
 
 
 def test_first_order_velocity_response():

@@ -20,7 +20,7 @@ from gnuradio.gyrocopter.cli.main import main as cli_main
 from gnuradio.gyrocopter.cli.monitor import MonitorState, classify, decode
 from gnuradio.gyrocopter.pmtdict import to_pmt
 from gnuradio.gyrocopter.replay.session import replay
-from gnuradio.gyrocopter.sim import default_scenario
+from gnuradio.gyrocopter.core.scenario import default_scenario
 from gnuradio.gyrocopter.sim.recording import generate_recording
 
 PULSE = {"tag": 2, "freq_hz": 150.08e6 + 151.5, "time": 12.25, "rssi_db": -71.5, "snr_db": 24.0,

@@ -1,6 +1,6 @@
 """GNU Radio block: planner setpoints -> MAVLink velocity + yaw-rate commands.
 
-A thin adapter over ``planning.commander.SetpointCommander`` (which holds the
+A thin adapter over ``mavlink.commander.SetpointCommander`` (which holds the
 MAVLink logic and its reasons): setpoint messages arrive on the ``setpoints``
 port, the commander's own thread streams them at ``rate_hz`` between
 ``start()`` and ``stop()`` of the flowgraph.
@@ -11,7 +11,7 @@ import pmt
 from gnuradio import gr
 
 from .core.messages import MessageError
-from .planning.commander import SetpointCommander
+from .mavlink.commander import SetpointCommander
 from .pmtdict import from_pmt
 
 

@@ -1,9 +1,9 @@
 """GNU Radio block: MAVLink telemetry (live link or .tlog) -> `pose` messages.
 
-A thin adapter over ``sim.telemetry_source.TelemetrySource`` (reading,
-pacing, link supervision) and ``sim.tlog_io.PoseAssembler`` (NED -> ENU,
+A thin adapter over ``mavlink.telemetry_source.TelemetrySource`` (reading,
+pacing, link supervision) and ``recordings.tlog_io.PoseAssembler`` (NED -> ENU,
 geodetic -> local, autopilot clock -> receiver clock); see those for the
-reasons. Output port ``pose`` (DESIGN.md pose schema, ENU, heading clockwise
+reasons. Output port ``pose`` (docs/architecture.md pose schema, ENU, heading clockwise
 from north). Optional input port ``clock``: any dict message with a
 ``time`` key (for example the detector's pulses) bounds a replay to that
 receiver time plus ``max_lead_s``.
@@ -16,7 +16,7 @@ import pmt
 from gnuradio import gr
 
 from .pmtdict import from_pmt, to_pmt
-from .sim.telemetry_source import TelemetrySource
+from .mavlink.telemetry_source import TelemetrySource
 
 
 def _origin(origin_lat, origin_lon, origin_alt):

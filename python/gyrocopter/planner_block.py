@@ -2,12 +2,12 @@
 
 A thin adapter over ``planning.planner.Planner`` (docs/planner.md). Ports:
 
-* ``estimates`` in: tracker estimates (DESIGN.md schema);
-* ``pose`` in: vehicle poses (DESIGN.md schema); each pose produces a
+* ``estimates`` in: tracker estimates (docs/architecture.md schema);
+* ``pose`` in: vehicle poses (docs/architecture.md schema); each pose produces a
   setpoint, at most ``output_rate_hz`` per second of pose time (the pose's
   ``time`` is the planner's clock, so a flowgraph on sample time plans on
   sample time);
-* ``setpoints`` out: DESIGN.md setpoints (ENU velocity, yaw rate in rad/s).
+* ``setpoints`` out: docs/architecture.md setpoints (ENU velocity, yaw rate in rad/s).
 
 Pose timeout: the planner holds when the pose it plans from is older than
 ``pose_timeout_s``; and when no pose message arrives for ``pose_timeout_s``

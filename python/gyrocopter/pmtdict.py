@@ -1,7 +1,7 @@
 """PMT dict <-> Python dict, the one place messages cross into GNU Radio.
 
 Keys are symbols; floats become doubles, ints longs, bools PMT bools,
-strings symbols and numpy/list vectors f64vectors (DESIGN.md "Messages").
+strings symbols and numpy/list vectors f64vectors (docs/architecture.md, "Messages").
 """
 from __future__ import annotations
 

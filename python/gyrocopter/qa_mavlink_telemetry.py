@@ -19,8 +19,9 @@ from gnuradio import blocks, gr, gr_unittest
 from gnuradio.gyrocopter import mavlink_telemetry
 from gnuradio.gyrocopter.core.messages import validate_pose
 from gnuradio.gyrocopter.pmtdict import from_pmt, to_pmt
-from gnuradio.gyrocopter.sim import default_scenario, scripted_track
-from gnuradio.gyrocopter.sim.tlog_io import write_tlog
+from gnuradio.gyrocopter.core.scenario import default_scenario
+from gnuradio.gyrocopter.sim import scripted_track
+from gnuradio.gyrocopter.recordings.tlog_io import write_tlog
 
 
 class qa_mavlink_telemetry(gr_unittest.TestCase):

@@ -7,7 +7,7 @@
 """QA of the C++ pulse_detector on synthetic IQ generated here.
 
 Statistical assertions use fixed seeds and margins taken from the theory of
-the ideal noncoherent detector (detection/theory.py): the ideal detector at
+the ideal noncoherent detector (analysis/detection_theory.py): the ideal detector at
 the same threshold bounds P_d from above; a stated implementation loss
 (grid scalloping + hop misalignment, at most 1 dB) bounds it from below;
 binomial/Poisson spreads are added at 3 sigma.
@@ -19,8 +19,9 @@ import pmt
 from gnuradio import blocks, gr, gr_unittest
 
 from gnuradio.gyrocopter import pulse_detector
-from gnuradio.gyrocopter.detect_flowgraph import detect_samples
-from gnuradio.gyrocopter.detection import synth, theory
+from gnuradio.gyrocopter.testing.detect_flowgraph import detect_samples
+from gnuradio.gyrocopter.analysis import detection_theory as theory
+from gnuradio.gyrocopter.testing import iq_pulses as synth
 
 FS = 250e3
 CF = 150.0e6

@@ -16,7 +16,7 @@ from gnuradio import blocks, gr, gr_unittest
 from gnuradio.gyrocopter import rf_simulator_source
 from gnuradio.gyrocopter.core.messages import validate_pose, validate_pulse
 from gnuradio.gyrocopter.pmtdict import from_pmt, to_pmt
-from gnuradio.gyrocopter.sim import default_scenario
+from gnuradio.gyrocopter.core.scenario import default_scenario
 
 
 class qa_rf_simulator_source(gr_unittest.TestCase):

@@ -14,7 +14,7 @@ from gnuradio import blocks, gr, gr_unittest
 
 from gnuradio.gyrocopter import rssi_differencer
 from gnuradio.gyrocopter.core.messages import validate_window
-from gnuradio.gyrocopter.estimation.synthetic import make_pulse
+from gnuradio.gyrocopter.testing.pulses import make_pulse
 from gnuradio.gyrocopter.pmtdict import from_pmt, to_pmt
 
 

@@ -16,7 +16,7 @@ from gnuradio import blocks, gr, gr_unittest
 
 from gnuradio.gyrocopter import rssi_differencer, tracker
 from gnuradio.gyrocopter.core.messages import validate_estimate
-from gnuradio.gyrocopter.estimation.synthetic import (PulseSynth, flyby_pulses,
+from gnuradio.gyrocopter.testing.pulses import (PulseSynth, flyby_pulses,
                                                       gyrating_line_poses)
 from gnuradio.gyrocopter.estimation.windows import RssiWindower
 from gnuradio.gyrocopter.pmtdict import from_pmt, to_pmt

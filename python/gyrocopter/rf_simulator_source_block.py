@@ -32,7 +32,7 @@ from .core.messages import MessageError, validate_pose
 from .pmtdict import from_pmt, to_pmt
 from .sim.iq_level import IQSynthesizer
 from .sim.pulse_level import PulseLevelSimulator, batch_to_dicts
-from .sim.scenario import Scenario, load_scenario
+from .core.scenario import Scenario, load_scenario
 from .sim.trajectory import PoseTrack
 from .sim.vehicle import scripted_path_from_scenario, vehicle_from_scenario
 
@@ -45,7 +45,7 @@ class rf_simulator_source(gr.sync_block):
     Parameters
     ----------
     scenario : scenario YAML path, bundled name ('paper_sim', 'field_trial')
-        or a sim.scenario.Scenario.
+        or a core.scenario.Scenario.
     mode : 'pose' (driven by `pose` messages) or 'scripted' (flies the
         scenario's path and publishes `telemetry`).
     seed : RNG seed of noise and phases (-1: the scenario's seed).

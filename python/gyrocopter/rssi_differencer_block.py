@@ -1,9 +1,9 @@
 """GNU Radio block: pulses -> differenced RSSI windows, per tag (paper eq. (diff_norm)).
 
 A thin adapter over ``estimation.windows.RssiWindower``. Pulses arrive on the
-``pulses`` message port (DESIGN.md pulse schema); a pulse with ``pose_valid``
+``pulses`` message port (docs/architecture.md pulse schema); a pulse with ``pose_valid``
 false is skipped, a gap longer than ``max_gap`` restarts the tag's window, and
-each completed window is published on ``windows`` (DESIGN.md window schema).
+each completed window is published on ``windows`` (docs/architecture.md window schema).
 """
 from __future__ import annotations
 

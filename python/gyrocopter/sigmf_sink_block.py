@@ -3,7 +3,7 @@
 A sink beside the pulse_detector on the UHD source. It writes
 ``<base>.sigmf-data`` as it goes (``ci16_le`` by default: half the disk of
 cf32, and a B200mini's ADC has 12 bits) and ``<base>.sigmf-meta`` when the
-flowgraph stops, through ``sim.sigmf_io.SigMFWriter`` (the simulator's
+flowgraph stops, through ``recordings.sigmf_io.SigMFWriter`` (the simulator's
 writer, so real and simulated recordings look the same): ``core:sample_rate``,
 the capture's ``core:frequency`` and ``core:datetime`` (UTC of the first
 sample), ``gyrocopter:tag_freqs`` and ``gyrocopter:rssi_offset_db``.
@@ -27,7 +27,7 @@ import numpy as np
 import pmt
 from gnuradio import gr
 
-from .sim.sigmf_io import SigMFWriter
+from .recordings.sigmf_io import SigMFWriter
 
 RX_TIME = pmt.intern("rx_time")
 

@@ -3,7 +3,7 @@
 A hierarchical block over blocks.file_source (+ interleaved_short_to_complex
 for ci16_le, scaled so 32767 is full scale 1.0, the convention of
 sim/iq_level.py and the pulse_detector's dBFS). The recording is checked by
-``replay.recording.open_recording`` when the block is made: a missing or
+``recordings.recording.open_recording`` when the block is made: a missing or
 unusable file raises an error naming it; defects that still leave usable
 samples (a data file ending inside a sample, metadata describing more
 samples than the data holds) are logged as warnings and exactly the whole
@@ -13,8 +13,8 @@ from __future__ import annotations
 
 from gnuradio import blocks, gr
 
-from .replay.recording import Recording, open_recording
-from .sim.iq_level import FULL_SCALE_CI16
+from .recordings.recording import Recording, open_recording
+from .recordings.sigmf_io import FULL_SCALE_CI16
 
 
 class sigmf_source(gr.hier_block2):
@@ -23,7 +23,7 @@ class sigmf_source(gr.hier_block2):
     Parameters
     ----------
     recording : SigMF base path, .sigmf-meta or .sigmf-data (or a directory
-        holding one recording), or a replay.recording.Recording.
+        holding one recording), or a recordings.recording.Recording.
     repeat : loop the file (for demos; a replay plays it once).
     buffer_items : minimum output buffer in items (0: GNU Radio's default).
     """

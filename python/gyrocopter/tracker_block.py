@@ -3,8 +3,8 @@
 A thin adapter over ``estimation.tracker.MultiTagTracker`` (docs/tracker.md).
 Ports:
 
-* ``windows`` in: DESIGN.md windows (from ``rssi_differencer``);
-* ``pulses`` in: DESIGN.md pulses (every model but ``bearing``;
+* ``windows`` in: docs/architecture.md windows (from ``rssi_differencer``);
+* ``pulses`` in: docs/architecture.md pulses (every model but ``bearing``;
   ``dual_antenna`` needs ``rssi_omni_db``) or bearing measurements
   ``{tag, time, x, y, bearing_rad, sigma_rad}`` for the ``bearing`` model;
 * ``command`` in: ``{cmd: "reset" | "forget", tag: N}`` (tag -1 = every tag);

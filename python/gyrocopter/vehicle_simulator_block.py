@@ -8,9 +8,9 @@ never runs more than a GNU Radio buffer ahead of or behind the RF simulator.
 
 Ports:
 
-* ``setpoints`` in: DESIGN.md setpoints (ENU m/s, yaw rate rad/s); a
+* ``setpoints`` in: docs/architecture.md setpoints (ENU m/s, yaw rate rad/s); a
   setpoint is followed from the sample time at which it arrives;
-* ``pose`` out: DESIGN.md pose (with vx, vy, vz, yaw_rate) every
+* ``pose`` out: docs/architecture.md pose (with vx, vy, vz, yaw_rate) every
   1 / ``pose_rate_hz`` seconds of sample time, at exact tick times.
 
 Like ArduCopter in GUIDED (GUID_TIMEOUT), the vehicle stops (zero velocity

@@ -1,6 +1,6 @@
 """Monte Carlo harness: the paper's method comparison, the mobility sweep and
 the rotation-speed study, run through the project's own closed-loop mission
-engine (sim/closed_loop.run_mission: pulse-level simulator, tracker,
+engine (mission/pulse_engine.run_mission: pulse-level simulator, tracker,
 planner), on a local process pool or a Dask distributed cluster.
 
 Pairing and seeds. A run is identified by (set, run): ``truth_seed = seed +
@@ -168,7 +168,7 @@ _SCENARIOS = {}
 def load_bench_scenario(spec):
     """Scenario by bundled name / path ('default' -> default_scenario()), cached
     per process."""
-    from ..sim.scenario import default_scenario, load_scenario
+    from ..core.scenario import default_scenario, load_scenario
     if spec not in _SCENARIOS:
         _SCENARIOS[spec] = default_scenario() if spec in (None, "", "default") \
             else load_scenario(spec)
@@ -214,7 +214,7 @@ def summarize_mission(result):
 def run_task(task):
     """Run one bench task with the closed-loop engine; returns the task and
     its summary. Top-level so process pools and Dask can pickle it."""
-    from ..sim.closed_loop import run_mission
+    from ..mission.pulse_engine import run_mission
     scenario = load_bench_scenario(task["scenario"])
     if task["sigma_q_m"] is not None:
         scenario = with_mobility(scenario, task["sigma_q_m"])

@@ -13,7 +13,7 @@ import os
 
 import numpy as np
 
-# The paper's results (DESIGN.md and the paper's tables) printed beside ours.
+# The paper's results (the paper's tables) printed beside ours.
 PAPER_SIM_TABLE = {
     # method name in the bench: (time mean, time sd, error mean, error sd)
     "rssi_ideal": (222.0, 48.0, 13.5, 8.1),

@@ -1,6 +1,6 @@
 """Monte Carlo comparison of methods: the paper's table, mobility and rotation sweeps.
 
-Runs closed-loop pulse-level missions (sim/closed_loop.run_mission) for
+Runs closed-loop pulse-level missions (mission/pulse_engine.run_mission) for
 every method on the same paired seeds: --sets ground-truth track sets x
 --runs Monte Carlo runs each (the paper: 30 x 35), plus a mobility sweep
 (--sigma-q) and a rotation-speed sweep (--rotation-speeds) on

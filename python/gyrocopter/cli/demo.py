@@ -84,7 +84,7 @@ def run(args):
     with open(pulses_csv) as f:
         pulses = [{"tag": int(r["tag"]), "time": float(r["time"]), "rssi_db": float(r["rssi_db"])}
                   for r in csv.DictReader(f)]
-    from ..sim.sigmf_io import read_sigmf_meta, sigmf_start_epoch
+    from ..recordings.sigmf_io import read_sigmf_meta, sigmf_start_epoch
     start = sigmf_start_epoch(read_sigmf_meta(paths["meta"])) or 0.0
     for p in pulses:
         p["time"] -= start

@@ -43,7 +43,7 @@ def run(args):
 
     from .. import pulse_detector, sigmf_source
     from ..message_collector import message_collector
-    from ..replay.recording import open_recording
+    from ..recordings.recording import open_recording
     from ..replay.session import write_pulses_csv
 
     rec = open_recording(args.recording)   # names the file; reports data defects

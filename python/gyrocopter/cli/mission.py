@@ -12,7 +12,7 @@ number, the vehicle path and the true tracks) and DIR/mission_map.png
 --fidelity iq (default) runs the GNU Radio flowgraph rf_simulator_source ->
 pulse_detector -> rssi_differencer -> tracker -> planner -> vehicle_simulator
 on sample time (about 40x real time here); --fidelity pulse runs the
-pure-Python pulse-level loop (sim/closed_loop.py, the Monte Carlo engine,
+pure-Python pulse-level loop (mission/pulse_engine.py, the Monte Carlo engine,
 about 200x).
 """
 from __future__ import annotations
@@ -109,8 +109,8 @@ def print_table(d, out=None):
 
 
 def run(args) -> int:
-    from ..sim.closed_loop import METHODS
-    from ..sim.scenario import load_scenario
+    from ..mission.pulse_engine import METHODS
+    from ..core.scenario import load_scenario
 
     if args.method not in METHODS:
         raise ValueError(f"--method must be one of {METHODS}, got {args.method!r}")
@@ -146,10 +146,10 @@ def run(args) -> int:
                   random_start=args.random_start)
     try:
         if args.fidelity == "pulse":
-            from ..sim.closed_loop import run_mission
+            from ..mission.pulse_engine import run_mission
             result = run_mission(scenario, **kwargs)
         else:
-            from ..mission_flowgraph import run_iq_mission
+            from ..mission.iq_engine import run_iq_mission
             result = run_iq_mission(scenario, **kwargs)
     finally:
         if bar is not None:
@@ -160,7 +160,7 @@ def run(args) -> int:
         json.dump(d, f, indent=1)
     files = [json_path]
     if not args.no_map:
-        from ..sim.mission_map import plot_mission
+        from ..mission.mission_map import plot_mission
         terrain = getattr(result, "terrain", None)
         png = plot_mission(d, os.path.join(directory, "mission_map.png"), terrain=terrain,
                            area=scenario.area.as_tuple())

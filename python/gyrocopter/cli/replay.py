@@ -66,7 +66,7 @@ def add_arguments(p):
 def run(args) -> int:
     from tqdm import tqdm
 
-    from ..replay.recording import open_recording
+    from ..recordings.recording import open_recording
     from ..replay.session import check_outputs, format_table, replay, write_outputs
 
     # check the recording and the output directory before the long part

@@ -38,7 +38,7 @@ def add_arguments(parser):
 def run(args) -> int:
     from tqdm import tqdm
     from ..sim.recording import check_writable, generate_recording
-    from ..sim.scenario import load_scenario
+    from ..core.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
     try:

@@ -50,7 +50,7 @@ def _origin(text):
 
 
 def run(args) -> int:
-    from ..sim.mavlink_vehicle import MavlinkVehicle
+    from ..mavlink.simulated_vehicle import MavlinkVehicle
     import math
     vehicle = MavlinkVehicle(connections=args.listen or ["udpin:127.0.0.1:14550"],
                              autopilot=args.autopilot, x=args.x, y=args.y, z=args.z,

@@ -1,6 +1,6 @@
 """Frames, headings and angles: the project's conventions in one place.
 
-Conventions (docs/architecture.md, DESIGN.md):
+Conventions (docs/architecture.md):
 
 * Local frame ENU in metres: x east, y north, z up.
 * Heading ``theta`` in radians, clockwise from north (as MAVLink yaw).

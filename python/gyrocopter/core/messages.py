@@ -1,4 +1,4 @@
-"""Message schemas (DESIGN.md "Messages"; docs/architecture.md).
+"""Message schemas (docs/architecture.md, "Messages").
 
 Messages travel as PMT dicts whose keys are symbols (see ``pmtdict``); in the
 algorithms they are plain Python dicts with these keys. ``validate`` checks a

@@ -130,7 +130,7 @@ class TagFilter:
         self._setup()
 
     def estimate(self):
-        """Estimate-schema dict (DESIGN.md): mean, covariance, det, localized flag."""
+        """Estimate-schema dict (docs/architecture.md): mean, covariance, det, localized flag."""
         mean = self.pf.mean()
         cov = self.pf.covariance()
         det = self.pf.det_cov()
@@ -407,11 +407,11 @@ class MultiTagTracker:
         return f.estimate() if updated else None
 
     def process_pulse(self, pulse):
-        """Feed one pulse (DESIGN.md schema). Returns the new estimate, or None if no update."""
+        """Feed one pulse (docs/architecture.md schema). Returns the new estimate, or None if no update."""
         return self._process(pulse, "process_pulse")
 
     def process_window(self, window):
-        """Feed one window (DESIGN.md schema). Returns the new estimate, or None if no update."""
+        """Feed one window (docs/architecture.md schema). Returns the new estimate, or None if no update."""
         return self._process(window, "process_window")
 
     def process_bearing(self, meas):

@@ -15,7 +15,7 @@ parameters:
   likelihoods); ``hop = m`` gives disjoint windows in which every pulse is
   used once.
 
-Windows are plain dicts in the DESIGN.md window schema (``tag, time, m,
+Windows are plain dicts in the docs/architecture.md window schema (``tag, time, m,
 rssi_db[m], diff_db[m-1], time_s[m], x[m], y[m], z[m], yaw[m]``).
 """
 from __future__ import annotations
@@ -41,7 +41,7 @@ def check_window_policy(m, max_gap, hop=1):
 
 
 def window_from_pulses(pulses, tag=None):
-    """Window dict (DESIGN.md schema) from a sequence of m >= 2 pulse dicts."""
+    """Window dict (docs/architecture.md schema) from a sequence of m >= 2 pulse dicts."""
     if len(pulses) < 2:
         raise ValueError("a window needs at least 2 pulses")
     rssi = np.array([p["rssi_db"] for p in pulses], dtype=float)

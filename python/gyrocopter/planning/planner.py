@@ -45,7 +45,7 @@ Around the paper's algorithm:
   rate), since the planner no longer knows where the vehicle is.
 
 Everything is in the ENU frame (x east, y north, z up, metres, seconds,
-headings clockwise from north); setpoints follow the DESIGN.md schema.
+headings clockwise from north); setpoints follow the docs/architecture.md schema.
 """
 from __future__ import annotations
 

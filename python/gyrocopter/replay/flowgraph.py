@@ -8,8 +8,8 @@
     pulses, estimates (and poses) -> collectors, optional zeromq.pub_msg_sink
 
 The same blocks as ``examples/gyrocopter_replay.grc``; this builder adds
-what a script needs: the recording checks (``replay.recording``), the
-telemetry scan (``replay.telemetry``) that makes the stream_clock's wait
+what a script needs: the recording checks (``recordings.recording``), the
+telemetry scan (``recordings.telemetry_scan``) that makes the stream_clock's wait
 exact, collectors for the results and a progress callback.
 Receiver time 0 is the recording's first sample; the telemetry is aligned
 on the SigMF ``core:datetime`` (``Recording.start_epoch``).
@@ -53,8 +53,8 @@ class ReplayFlowgraph:
 
     Parameters
     ----------
-    rec : replay.recording.Recording (tag_freqs must be set).
-    scan : replay.telemetry.TelemetryScan or None (no telemetry: pulses only).
+    rec : recordings.recording.Recording (tag_freqs must be set).
+    scan : recordings.telemetry_scan.TelemetryScan or None (no telemetry: pulses only).
     pace : 0 = as fast as possible, > 0 = that multiple of real time.
     detector : extra pulse_detector keyword arguments.
     tracker : tracker block keyword arguments (model, n_particles, area, ...).

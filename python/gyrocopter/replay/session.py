@@ -4,7 +4,7 @@
 tests run. It returns a ``ReplayResult`` (pulses, estimates, summary dict);
 ``write_outputs(result, out_dir)`` writes
 
-* ``pulses.csv``: every detected pulse (DESIGN.md pulse keys);
+* ``pulses.csv``: every detected pulse (docs/architecture.md pulse keys);
 * ``estimates.json``: final estimate per tag (ENU and geodetic), the
   localization time, the full estimate history and the replay summary;
 * ``map.png``: vehicle path, pulse positions, estimates with 2-sigma
@@ -24,8 +24,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .recording import open_recording
-from .telemetry import scan_tlog
+from ..recordings.recording import open_recording
+from ..recordings.telemetry_scan import scan_tlog
 
 PULSE_COLUMNS = ("tag", "time", "freq_hz", "rssi_db", "snr_db", "noise_db", "width_s",
                  "pose_valid", "x", "y", "z", "yaw")
@@ -108,7 +108,7 @@ def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_b
     t_loc = localization_times(estimates)
     truth = None
     if rec.truth_path:
-        from ..sim.truth import load_truth
+        from ..recordings.truth import load_truth
         truth = load_truth(rec.truth_path)
         for tag, e in final.items():
             p = _true_position(truth, tag, e["time"])

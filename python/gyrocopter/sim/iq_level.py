@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import numpy as np
 
-FULL_SCALE_CI16 = 32767.0
 
 
 class IQSynthesizer:
@@ -33,7 +32,7 @@ class IQSynthesizer:
 
     Parameters
     ----------
-    scenario : sim.scenario.Scenario
+    scenario : core.scenario.Scenario
     rng : seed or numpy Generator for noise, phases and impulses.
     noise : False to render pulses only (for tests).
     """
@@ -125,16 +124,3 @@ class IQSynthesizer:
                 burst = self.rng.standard_normal(2 * (e - s)).view(np.complex128) * (amp / np.sqrt(2))
                 buf[s:e] += burst.astype(np.complex64)
         return buf
-
-
-def to_ci16(samples):
-    """complex64 full-scale units -> interleaved int16 (ci16_le), clipping at
-    full scale like an ADC (the ci16 impairment)."""
-    flat = samples.view(np.float32) * np.float32(FULL_SCALE_CI16)
-    np.clip(flat, -32768.0, 32767.0, out=flat)
-    return np.rint(flat).astype("<i2")
-
-
-def from_ci16(raw):
-    """Interleaved int16 -> complex64 full-scale units."""
-    return (np.asarray(raw, dtype=np.float32) / np.float32(FULL_SCALE_CI16)).view(np.complex64)

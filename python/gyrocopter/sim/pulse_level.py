@@ -37,7 +37,7 @@ from ..core.propagation import log_distance_db, terrain_loss_db
 from ..core.terrain import load_terrain
 from .trajectory import as_pose_function
 
-# pulse-message keys (DESIGN.md) and the ground-truth keys added beside them
+# pulse-message keys (docs/architecture.md) and the ground-truth keys added beside them
 PULSE_KEYS = ("tag", "freq_hz", "time", "rssi_db", "snr_db", "noise_db", "width_s",
               "pose_valid", "x", "y", "z", "yaw")
 TRUTH_KEYS = ("detected", "emitted", "true_x", "true_y", "true_z", "true_rssi_db",
@@ -147,7 +147,7 @@ class PulseLevelSimulator:
 
     Parameters
     ----------
-    scenario : sim.scenario.Scenario
+    scenario : core.scenario.Scenario
     rng : seed or numpy Generator of the measurement noise (RSSI noise, carrier
         estimate); default: derived from scenario.seed.
     track_seed : seed of the tag tracks and pulse times; default derived from
@@ -302,7 +302,7 @@ class PulseLevelSimulator:
         |Y|^2 / N of the matched filter is noncentral chi-square (2 degrees
         of freedom, noncentrality 2 E/N0) over 2, so P_d = Q(2 gamma; 2,
         2 E/N0) with gamma = detection_snr_db as a threshold over the noise
-        mean (detection/theory.py; the pulse_detector's automatic threshold
+        mean (analysis/detection_theory.py; the pulse_detector's automatic threshold
         is 12.6 dB). The amplitude estimate has the Cramer-Rao sd
         (10 / ln 10) / sqrt(2 E/N0) dB.
         """
@@ -319,7 +319,7 @@ class PulseLevelSimulator:
 
         By default only detected pulses (what the pulse_detector would emit);
         ``include_lost=True`` also returns the lost ones (``detected`` False).
-        Each dict has the DESIGN.md pulse keys plus TRUTH_KEYS.
+        Each dict has the docs/architecture.md pulse keys plus TRUTH_KEYS.
         """
         batch = self.simulate(t0, t1, pose)
         return batch_to_dicts(batch, None if include_lost else batch["detected"])

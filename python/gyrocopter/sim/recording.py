@@ -3,9 +3,9 @@
 ``generate_recording(scenario, out_dir)`` is what ``gyrocopter simulate``
 runs. Layout of ``out_dir``:
 
-* ``recording.sigmf-meta`` / ``recording.sigmf-data``: IQ (sim/sigmf_io.py)
-* ``recording.tlog``: vehicle telemetry (sim/tlog_io.py)
-* ``truth.json``, ``pulses.csv``, ``tracks.csv``: ground truth (sim/truth.py)
+* ``recording.sigmf-meta`` / ``recording.sigmf-data``: IQ (recordings/sigmf_io.py)
+* ``recording.tlog``: vehicle telemetry (recordings/tlog_io.py)
+* ``truth.json``, ``pulses.csv``, ``tracks.csv``: ground truth (recordings/truth.py)
 * ``scenario.yaml``: the scenario file used
 
 Receiver time 0 is the first IQ sample, at ``scenario.start_time`` (UTC).
@@ -22,9 +22,9 @@ import yaml
 
 from .iq_level import IQSynthesizer
 from .pulse_level import PulseLevelSimulator
-from .sigmf_io import SigMFWriter
-from .tlog_io import write_tlog
-from .truth import pulse_table, track_table, write_truth
+from ..recordings.sigmf_io import SigMFWriter
+from ..recordings.tlog_io import write_tlog
+from ..recordings.truth import pulse_table, track_table, write_truth
 from .vehicle import scripted_track
 
 BASENAME = "recording"

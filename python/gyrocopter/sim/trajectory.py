@@ -6,7 +6,7 @@ of "pose source" are accepted wherever a simulator asks for one (see
 
 * a ``PoseTrack`` (sampled trajectory, interpolated; heading unwrapped
   first so a spinning vehicle interpolates the right way round);
-* a pose dict (DESIGN.md pose schema), extrapolated to nearby times with its
+* a pose dict (docs/architecture.md pose schema), extrapolated to nearby times with its
   optional vx, vy, vz, yaw_rate (what a closed loop stepping at 1 s has);
 * any callable ``f(times) -> (x, y, z, yaw)`` of arrays.
 """
@@ -61,7 +61,7 @@ class PoseTrack:
                 wrap_pi(np.interp(t, self.time, self._yaw_unwrapped)))
 
     def poses(self):
-        """Iterate pose dicts (DESIGN.md pose schema)."""
+        """Iterate pose dicts (docs/architecture.md pose schema)."""
         for k in range(len(self)):
             p = {"time": float(self.time[k]), "x": float(self.x[k]), "y": float(self.y[k]),
                  "z": float(self.z[k]), "yaw": float(self.yaw[k])}

@@ -118,7 +118,7 @@ class MultirotorModel:
 
     # -- output -----------------------------------------------------------
     def pose(self):
-        """Pose message dict (DESIGN.md pose schema, with velocities and yaw rate)."""
+        """Pose message dict (docs/architecture.md pose schema, with velocities and yaw rate)."""
         return {"time": self.t, "x": self.x, "y": self.y, "z": self.z, "yaw": self.yaw,
                 "vx": self.vx, "vy": self.vy, "vz": self.vz, "yaw_rate": self.yaw_rate}
 

@@ -1,11 +1,11 @@
-# GyroCopter paper simulation study ("Simulation Based Comparisons"; DESIGN.md
+# GyroCopter paper simulation study ("Simulation Based Comparisons"; docs/simulator.md
 # "Scenario defaults"): 5 random-walking tags in 1 km x 1 km of hilly
 # terrain, 1 Hz pulses, 2 dB RSSI noise, sigma_Q = 2 m, P = 20 dBm, n = 3,
 # vehicle at 10 m/s gyrating at 40 deg/s. The project's default scenario.
 #
 # Units are in the key names; positions are ENU metres (x east, y north, z up)
 # about `origin`; headings clockwise from north. Every key is validated on
-# load (sim/scenario.py); docs/simulator.md is the reference.
+# load (core/scenario.py); docs/simulator.md is the reference.
 name: paper_sim
 description: >-
   Paper simulation study: 5 mobile tags, 1 km x 1 km hilly terrain,

@@ -4,7 +4,7 @@ No ArduPilot or PX4 SITL can be installed on the project's machines, so this
 is the closed-loop MAVLink peer for ``mavlink_commander`` (and a telemetry
 source for ``mavlink_telemetry``): the kinematic ``MultirotorModel`` of
 ``sim/vehicle.py`` behind the subset of the autopilot protocol that the
-project uses (docs/planner.md, /work/shared/reference/mavlink-notes.md):
+project uses (docs/planner.md, docs/field.md, "MAVLink facts"):
 
 * accepts SET_POSITION_TARGET_LOCAL_NED in MAV_FRAME_LOCAL_NED with
   velocity + yaw rate (type_mask 0x5C7 = 1479) or position + yaw rate
@@ -34,7 +34,7 @@ import threading
 import time
 
 from ..core.frames import enu_to_geodetic, enu_to_ned, ned_to_enu, wrap_pi
-from .vehicle import MultirotorModel
+from ..sim.vehicle import MultirotorModel
 
 AUTOPILOTS = ("ardupilot", "px4")
 

@@ -27,7 +27,7 @@ import os
 import threading
 import time
 
-from .tlog_io import PoseAssembler
+from ..recordings.tlog_io import PoseAssembler
 
 os.environ.setdefault("MAVLINK20", "1")
 os.environ.setdefault("MAVLINK_DIALECT", "common")
@@ -43,7 +43,7 @@ def resolve_start_time(start_time):
     """A number (UNIX s), None, or a SigMF recording path -> UNIX s or None."""
     if start_time is None or isinstance(start_time, (int, float)):
         return None if start_time is None else float(start_time)
-    from .sigmf_io import read_sigmf_meta, sigmf_start_epoch
+    from ..recordings.sigmf_io import read_sigmf_meta, sigmf_start_epoch
     epoch = sigmf_start_epoch(read_sigmf_meta(str(start_time)))
     if epoch is None:
         raise ValueError(f"replay_start_time: {start_time} has no core:datetime in its first capture")

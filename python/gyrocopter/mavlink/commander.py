@@ -3,7 +3,7 @@
 ``SetpointCommander`` is what the ``mavlink_commander`` block wraps; it
 imports pymavlink but no GNU Radio, so it is tested directly too.
 
-What it does, and why (facts in /work/shared/reference/mavlink-notes.md):
+What it does, and why (facts in docs/field.md, "MAVLink facts"):
 
 * streams SET_POSITION_TARGET_LOCAL_NED, frame MAV_FRAME_LOCAL_NED (earth
   frame: in the body frames ArduCopter rotates the velocity with the heading,

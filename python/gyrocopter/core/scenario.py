@@ -22,8 +22,8 @@ from typing import List, Optional
 
 import yaml
 
-from ..core.paths import DEFAULT_SCENARIO, data_path
-from ..core.timebase import parse_iso_utc
+from .paths import DEFAULT_SCENARIO, data_path
+from .timebase import parse_iso_utc
 
 SAMPLE_FORMATS = ("ci16_le", "cf32_le")
 # pulse-level detection: 'hard' = lost below the sensitivity; 'ideal' = the

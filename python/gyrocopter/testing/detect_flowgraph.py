@@ -8,8 +8,8 @@ import numpy as np
 import pmt
 from gnuradio import blocks, gr
 
-from . import pulse_detector
-from .message_collector import message_collector
+from .. import pulse_detector
+from ..message_collector import message_collector
 
 
 def detect_samples(samples, samp_rate, center_freq, tag_freqs, poses=None, tags=None,
@@ -26,7 +26,7 @@ def detect_samples(samples, samp_rate, center_freq, tag_freqs, poses=None, tags=
     tb.connect(src, det)
     tb.msg_connect(det, "pulses", sink, "in")
     if poses:
-        from .pmtdict import to_pmt
+        from ..pmtdict import to_pmt
         for p in poses:
             det._post(pmt.intern("pose"), to_pmt(p))
     t0 = time.perf_counter()

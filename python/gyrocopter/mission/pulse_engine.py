@@ -34,9 +34,9 @@ import numpy as np
 from ..core.frames import bearing_to, wrap_pi
 from ..estimation.tracker import MultiTagTracker, nees
 from ..planning.planner import Planner
-from .pulse_level import PulseLevelSimulator, batch_to_dicts
-from .scenario import load_scenario
-from .vehicle import MultirotorModel
+from ..sim.pulse_level import PulseLevelSimulator, batch_to_dicts
+from ..core.scenario import load_scenario
+from ..sim.vehicle import MultirotorModel
 
 METHODS = ("pseudo_bearing", "pseudo_bearing_rolling", "rssi", "rssi_wrong_model",
            "dual_antenna", "bearing")
@@ -394,7 +394,7 @@ def run_mission(scenario, method="pseudo_bearing", planner_mode="continuous", se
                 tracker_kwargs=None, planner_kwargs=None, progress=None, **options):
     """Run one closed-loop mission at pulse level; returns a MissionResult.
 
-    ``scenario``: a sim.scenario.Scenario (or a path to a YAML file).
+    ``scenario``: a core.scenario.Scenario (or a path to a YAML file).
     Further ``options`` go to ClosedLoopMission (control_dt_s, random_start,
     track_after_localized, path_rate_hz).
     """

@@ -20,7 +20,7 @@ from ..core.antenna import AntennaPattern
 
 
 def make_pulse(tag, time, rssi_db, x, y, z, yaw, **extra):
-    """Pulse dict in the DESIGN.md schema (detector-only keys filled with plausible values)."""
+    """Pulse dict in the docs/architecture.md schema (detector-only keys filled with plausible values)."""
     p = {"tag": int(tag), "freq_hz": 150.0e6, "time": float(time), "rssi_db": float(rssi_db),
          "snr_db": 20.0, "noise_db": -100.0, "width_s": 0.018, "pose_valid": True,
          "x": float(x), "y": float(y), "z": float(z), "yaw": float(yaw)}

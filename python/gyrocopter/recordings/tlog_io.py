@@ -133,7 +133,7 @@ def read_tlog(path, types=None):
 
 
 class PoseAssembler:
-    """MAVLink messages -> pose dicts (DESIGN.md schema) in the local ENU frame.
+    """MAVLink messages -> pose dicts (docs/architecture.md schema) in the local ENU frame.
 
     A pose is emitted for every ATTITUDE message once a position is known:
     heading (and yaw rate) from ATTITUDE, position and velocity from the most

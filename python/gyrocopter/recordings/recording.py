@@ -34,7 +34,7 @@ import math
 import os
 from dataclasses import dataclass, field
 
-from ..sim.sigmf_io import parse_iso_utc, sigmf_paths
+from .sigmf_io import parse_iso_utc, sigmf_paths
 
 ITEM_BYTES = {"ci16_le": 4, "cf32_le": 8}
 
@@ -135,7 +135,7 @@ def _context(rec, meta_dir):
             rec.mount_offset_deg = float(info["mount_offset_deg"])
     scen = os.path.join(meta_dir, "scenario.yaml")
     if os.path.isfile(scen):
-        from ..sim.scenario import load_scenario
+        from ..core.scenario import load_scenario
         rec.scenario_path = scen
         sc = load_scenario(scen)   # ScenarioError names key and file
         if rec.tag_freqs is None:
@@ -273,7 +273,7 @@ class RecordingInfo:
         except (RecordingError, OSError, ValueError) as exc:
             self.exists = False
             self.error = str(exc)
-            from ..sim.scenario import default_scenario
+            from ..core.scenario import default_scenario
             sc = default_scenario()
             self.samp_rate = float(sc.receiver.samp_rate)
             self.center_freq = float(sc.receiver.center_freq)

@@ -20,10 +20,25 @@ import os
 import numpy as np
 
 from ..core.timebase import iso_utc, parse_iso_utc  # noqa: F401  (re-exported)
-from .iq_level import from_ci16, to_ci16
 
 SIGMF_VERSION = "1.2.0"
 DATATYPES = ("ci16_le", "cf32_le")
+# ci16_le: 32767 is full scale 1.0 (the pulse detector's amplitude convention).
+FULL_SCALE_CI16 = 32767.0
+
+
+def to_ci16(samples):
+    """complex64 full-scale units -> interleaved int16 (ci16_le), clipping at
+    full scale like an ADC (the ci16 impairment)."""
+    flat = samples.view(np.float32) * np.float32(FULL_SCALE_CI16)
+    np.clip(flat, -32768.0, 32767.0, out=flat)
+    return np.rint(flat).astype("<i2")
+
+
+def from_ci16(raw):
+    """Interleaved int16 -> complex64 full-scale units."""
+    return (np.asarray(raw, dtype=np.float32) / np.float32(FULL_SCALE_CI16)).view(np.complex64)
+
 
 
 def sigmf_paths(base):

@@ -12,7 +12,7 @@ allow; nothing is throttled. A collector block records the estimates, the
 pulses and the vehicle path and stops the flowgraph once every tag is
 localized (or at ``max_time_s`` of sample time). The ground truth (tag
 tracks) and the pulse-level RSSI noise use the same seeds as the pulse-level
-loop (sim/closed_loop.py), so both fidelities fly over the same truth for a
+loop (mission/pulse_engine.py), so both fidelities fly over the same truth for a
 given ``truth_seed``.
 
 Methods: those that need only the directional antenna's pulses
@@ -31,9 +31,9 @@ import numpy as np
 import pmt
 from gnuradio import gr
 
-from .estimation.windows import DEFAULT_M, DEFAULT_MAX_GAP_S
-from .pmtdict import from_pmt
-from .sim.closed_loop import MissionResult, recorded_tracker_settings, tracker_settings
+from ..estimation.windows import DEFAULT_M, DEFAULT_MAX_GAP_S
+from ..pmtdict import from_pmt
+from .pulse_engine import MissionResult, recorded_tracker_settings, tracker_settings
 
 SOURCE_BUFFER_ITEMS = 1 << 17
 IQ_METHODS = ("pseudo_bearing", "pseudo_bearing_rolling", "rssi", "rssi_wrong_model")
@@ -100,9 +100,9 @@ def build_mission_flowgraph(scenario, method="pseudo_bearing", planner_mode="con
                             speed=None, m=None, tracker_kwargs=None, planner_kwargs=None,
                             progress=None, random_start=False):
     """(top_block, parts dict) of the IQ-level closed loop; see module docstring."""
-    from . import planner, pulse_detector, rf_simulator_source, rssi_differencer, tracker, \
+    from .. import planner, pulse_detector, rf_simulator_source, rssi_differencer, tracker, \
         vehicle_simulator
-    from .sim.pulse_level import PulseLevelSimulator
+    from ..sim.pulse_level import PulseLevelSimulator
 
     if method not in IQ_METHODS:
         raise ValueError(f"method {method!r} is not available at IQ level; use one of "
@@ -117,7 +117,7 @@ def build_mission_flowgraph(scenario, method="pseudo_bearing", planner_mode="con
     cruise = float(v.speed_m_s if speed is None else speed)
 
     # Same ground truth and RSSI noise streams as the pulse-level loop
-    # (sim/closed_loop.py), so the two fidelities are paired by truth_seed.
+    # (mission/pulse_engine.py), so the two fidelities are paired by truth_seed.
     noise_seq, _ = np.random.SeedSequence([seed, 0x6A11]).spawn(2)
     start_positions = None
     if random_start:
@@ -186,7 +186,7 @@ def run_iq_mission(scenario, method="pseudo_bearing", planner_mode="continuous",
                    tracker_kwargs=None, planner_kwargs=None, progress=None, random_start=False):
     """Run the IQ-level closed loop; returns a MissionResult with fidelity "iq"."""
     if isinstance(scenario, str):
-        from .sim.scenario import load_scenario
+        from ..core.scenario import load_scenario
         scenario = load_scenario(scenario)
     tb, parts = build_mission_flowgraph(scenario, method, planner_mode, seed, truth_seed,
                                         max_time_s, yaw_rate_deg, speed, m, tracker_kwargs,
@@ -212,7 +212,7 @@ def run_iq_mission(scenario, method="pseudo_bearing", planner_mode="continuous",
 
 
 def _result(sc, method, planner_mode, parts, wall, max_time_s):
-    from .estimation.tracker import nees
+    from ..estimation.tracker import nees
     mon = parts["monitor"]
     sim = parts["source"].sim
     n_tags = len(sc.tags)

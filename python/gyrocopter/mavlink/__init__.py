@@ -1,0 +1,12 @@
+"""The MAVLink boundary (docs/architecture.md, "Packages"): the only package
+besides the ``*_block.py`` adapters that imports pymavlink.
+
+* ``link``: pymavlink import and dialect set-up, the autopilot boot clock,
+  the streaming-thread base;
+* ``codec``: pose <-> telemetry encoding (NED <-> ENU through core.frames),
+  the pose assembler;
+* ``commander``: setpoints to the autopilot (SET_POSITION_TARGET_LOCAL_NED);
+* ``telemetry_source``: live link or tlog -> ENU poses;
+* ``simulated_vehicle``: a multirotor speaking MAVLink over UDP
+  (``gyrocopter vehicle``).
+"""
