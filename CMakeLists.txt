@@ -136,16 +136,27 @@ else(ENABLE_PYTHON)
 endif(ENABLE_PYTHON)
 
 ########################################################################
-# Install cmake search helper for this library
+# The CMake package config (gnuradio-gyrocopterConfig.cmake, with its
+# GNU Radio and Volk dependencies) is written by GR_LIBRARY_FOO in lib/.
 ########################################################################
 
-install(FILES cmake/Modules/gnuradio-gyrocopterConfig.cmake
-    DESTINATION ${GR_CMAKE_DIR}
-)
-
-include(CMakePackageConfigHelpers)
-configure_package_config_file(
-    ${PROJECT_SOURCE_DIR}/cmake/Modules/targetConfig.cmake.in
-    ${CMAKE_CURRENT_BINARY_DIR}/cmake/Modules/${target}Config.cmake
-    INSTALL_DESTINATION ${GR_CMAKE_DIR}
-)
+########################################################################
+# Python dependencies that Debian 12 does not package (pymavlink, sigmf)
+# are checked against the interpreter that will RUN the module, which may
+# differ from the one that builds it (scripts/setup.sh builds with
+# /usr/bin/python3 and runs with the venv). A missing one warns; the build
+# goes on, since only the MAVLink and SigMF parts need them.
+########################################################################
+set(GYROCOPTER_RUNTIME_PYTHON "${PYTHON_EXECUTABLE}" CACHE FILEPATH
+    "Python interpreter that will run gnuradio.gyrocopter (checked for pymavlink and sigmf)")
+if(GYROCOPTER_RUNTIME_PYTHON)
+    foreach(pymod pymavlink sigmf)
+        execute_process(COMMAND ${GYROCOPTER_RUNTIME_PYTHON} -c "import ${pymod}"
+                        RESULT_VARIABLE _pymod_rc OUTPUT_QUIET ERROR_QUIET)
+        if(NOT _pymod_rc EQUAL 0)
+            message(WARNING "gr-gyrocopter: Python module '${pymod}' not importable by ${GYROCOPTER_RUNTIME_PYTHON}; install it (pip install -r requirements-venv.txt) or set -DGYROCOPTER_RUNTIME_PYTHON=<python>")
+        else()
+            message(STATUS "gr-gyrocopter: ${pymod} found by ${GYROCOPTER_RUNTIME_PYTHON}")
+        endif()
+    endforeach()
+endif()

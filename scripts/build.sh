@@ -9,7 +9,7 @@ flock 9
 if [ ! -f "$ROOT/build/CMakeCache.txt" ]; then
   cmake -S "$ROOT" -B "$ROOT/build" -DCMAKE_BUILD_TYPE=Release \
         -DCMAKE_INSTALL_PREFIX="$ROOT/install" \
-        -DPYTHON_EXECUTABLE=/usr/bin/python3 -DENABLE_DOXYGEN=OFF >"$ROOT/build/cmake.log" 2>&1 \
+        -DPYTHON_EXECUTABLE=/usr/bin/python3 -DGYROCOPTER_RUNTIME_PYTHON="$ROOT/.venv/bin/python" -DENABLE_DOXYGEN=OFF >"$ROOT/build/cmake.log" 2>&1 \
     || { cat "$ROOT/build/cmake.log"; exit 1; }
 fi
 cmake --build "$ROOT/build" -j"$(nproc)" 2>&1 | grep -E "error|warning: unused|Error" || true
