@@ -16,6 +16,14 @@ APT_PACKAGES=(
   python3-numpy python3-scipy python3-zmq python3-yaml python3-matplotlib
   python3-tqdm python3-venv python3-pytest python3-pytest-timeout
   python3-dask python3-distributed
+  # gnuradio-companion's GUI (GTK introspection data; --no-install-recommends
+  # leaves it out) and the QT GUI flowgraphs
+  gir1.2-gtk-3.0 gir1.2-pango-1.0 python3-gi python3-gi-cairo python3-pyqt5
+  # site terrain from GeoTIFF DEMs (core/terrain.py)
+  python3-rasterio
+  # tests of the GUIs under a virtual display, and of the web map in a
+  # headless browser; the map's Leaflet is served offline from Debian's copy
+  xvfb xauth x11-utils imagemagick chromium chromium-driver python3-selenium libjs-leaflet
 )
 
 missing=()
