@@ -110,14 +110,87 @@ def test_jacksboro_real_dem_loads():
         load_terrain({"type": "jacksboro", "row": 10_000, "col": 0}, (0, 600, 0, 600))
 
 
-def test_geotiff_needs_rasterio():
-    try:
-        import rasterio  # noqa: F401
-        pytest.skip("rasterio installed")
-    except ImportError:
-        pass
+def test_geotiff_without_rasterio_names_the_package(monkeypatch):
+    import sys
+    monkeypatch.setitem(sys.modules, "rasterio", None)   # as on a machine without it
     with pytest.raises(ImportError, match="rasterio"):
-        Terrain.from_geotiff("/nonexistent.tif")
+        Terrain.from_geotiff("/nonexistent.tif", (0, 100, 0, 100), (45.0, 7.0, 0.0))
+
+
+# A tilted bowl h = 100 + 0.02 E + 0.05 N + 1e-4 (E^2 + N^2) (metres east /
+# north of the site) written as a GeoTIFF in a projected (UTM 32N) and a
+# geographic (WGS-84) CRS: read back onto the scenario's ENU grid it must be
+# the same surface, zeroed at the origin, to bilinear accuracy. The curvature
+# makes a misplaced grid visible: half a 30 m pixel off costs ~1.5 m at the
+# area's edge, while bilinear steps cost h'' dx^2 / 8 = 0.02 m per axis.
+SITE = (45.0, 9.0, 0.0)   # lat, lon, alt: UTM zone 32 (central meridian 9 E)
+
+
+def _plane(e, n):
+    return 100.0 + 0.02 * e + 0.05 * n + 1e-4 * (e * e + n * n)
+
+
+def _write_plane_geotiff(path, crs):
+    rasterio = pytest.importorskip("rasterio")
+    from rasterio.transform import from_origin
+    from rasterio.warp import transform as warp_transform
+    from gnuradio.gyrocopter.core.frames import geodetic_to_enu
+    if crs == "EPSG:32632":
+        cx, cy = warp_transform("EPSG:4326", crs, [SITE[1]], [SITE[0]])
+        res, half = 30.0, 1500.0
+        tr = from_origin(cx[0] - half, cy[0] + half, res, res)
+    else:
+        res, half = 0.0003, 0.02        # degrees: ~33 m x 23 m pixels
+        tr = from_origin(SITE[1] - half, SITE[0] + half, res, res)
+    n = int(round(2 * half / res))
+    cols, rows = np.meshgrid(np.arange(n) + 0.5, np.arange(n) + 0.5)
+    px, py = tr * (cols, rows)
+    lon, lat = warp_transform(crs, "EPSG:4326", px.ravel(), py.ravel())
+    e, nn, _ = geodetic_to_enu(np.array(lat), np.array(lon), np.zeros(len(lat)), *SITE)
+    heights = _plane(np.asarray(e), np.asarray(nn)).reshape(n, n).astype("float32")
+    with rasterio.open(path, "w", driver="GTiff", height=n, width=n, count=1, dtype="float32",
+                       crs=crs, transform=tr, nodata=-9999.0) as dst:
+        dst.write(heights, 1)
+
+
+@pytest.mark.parametrize("crs", ["EPSG:32632", "EPSG:4326"], ids=["projected_utm", "geographic"])
+def test_geotiff_dem_is_reprojected_to_enu(tmp_path, crs):
+    path = str(tmp_path / "site.tif")
+    _write_plane_geotiff(path, crs)
+    area = (-500.0, 500.0, -400.0, 600.0)
+    t = load_terrain({"type": "geotiff", "path": path, "resolution_m": 10.0}, area, origin=SITE)
+    e = np.linspace(area[0], area[1], 17)
+    n = np.linspace(area[2], area[3], 13)
+    ge, gn = np.meshgrid(e, n)
+    expected = _plane(ge, gn) - _plane(0.0, 0.0)       # zeroed at the origin
+    got = t.height(ge.ravel(), gn.ravel()).reshape(ge.shape)
+    # two bilinear steps (raster, then ENU grid) of the curvature: < 0.1 m
+    np.testing.assert_allclose(got, expected, atol=0.1)
+    assert t.height(0.0, 0.0) == pytest.approx(0.0, abs=1e-6)
+
+
+def test_geotiff_that_misses_the_area_is_refused_naming_the_file(tmp_path):
+    path = str(tmp_path / "site.tif")
+    _write_plane_geotiff(path, "EPSG:32632")
+    with pytest.raises(ValueError, match="site.tif.*does not cover"):
+        load_terrain({"type": "geotiff", "path": path}, (0.0, 5000.0, 0.0, 5000.0), origin=SITE)
+
+
+def test_scenario_names_a_geotiff_relative_to_its_file(tmp_path):
+    from gnuradio.gyrocopter.core.scenario import ScenarioError, load_scenario
+    from gnuradio.gyrocopter.sim.pulse_level import PulseLevelSimulator
+    _write_plane_geotiff(str(tmp_path / "dem.tif"), "EPSG:4326")
+    text = (f"name: site\norigin: {{lat_deg: {SITE[0]}, lon_deg: {SITE[1]}}}\n"
+            "area: {xmin: -300, xmax: 300, ymin: -300, ymax: 300}\n"
+            "terrain: {type: geotiff, path: dem.tif}\n"
+            "tags: [{freq_hz: 150.1e6, x: 100, y: 100}]\n")
+    (tmp_path / "site.yaml").write_text(text)
+    sc = load_scenario(str(tmp_path / "site.yaml"))
+    sim = PulseLevelSimulator(sc)
+    assert sim.terrain.height(200.0, 0.0) == pytest.approx(0.02 * 200.0 + 1e-4 * 200.0**2, abs=0.1)
+    (tmp_path / "bad.yaml").write_text(text.replace("dem.tif", "missing.tif"))
+    with pytest.raises(ScenarioError, match="terrain.path"):
+        load_scenario(str(tmp_path / "bad.yaml"))
 
 
 # --- antenna ---------------------------------------------------------------------

@@ -102,7 +102,7 @@ class TerrainSpec:
         if self.type == "jacksboro":
             return {"type": "jacksboro", "row": self.row, "col": self.col,
                     "relief_scale": self.relief_scale}
-        return {"type": "geotiff", "path": self.path}
+        return {"type": "geotiff", "path": self.path, "resolution_m": self.resolution_m}
 
 
 @dataclass
@@ -384,8 +384,14 @@ def _check_consistency(sc, source):
     for f0, f1 in zip(freqs, freqs[1:]):
         if f1 - f0 < 2e3:
             _fail(source, "tags", f"carriers {f0:.0f} and {f1:.0f} Hz are closer than 2 kHz")
-    if sc.terrain.type == "geotiff" and not sc.terrain.path:
-        _fail(source, "terrain.path", "is required for terrain type geotiff")
+    if sc.terrain.type == "geotiff":
+        if not sc.terrain.path:
+            _fail(source, "terrain.path", "is required for terrain type geotiff")
+        # a relative DEM path is relative to the scenario file's folder
+        if not os.path.isabs(sc.terrain.path) and os.path.isfile(str(source)):
+            sc.terrain.path = os.path.join(os.path.dirname(os.path.abspath(source)), sc.terrain.path)
+        if not os.path.isfile(sc.terrain.path):
+            _fail(source, "terrain.path", f"GeoTIFF {sc.terrain.path} not found")
     try:
         parse_iso_utc(sc.start_time)
     except ValueError:

@@ -11,8 +11,10 @@ Sources:
 * ``jacksboro``: the real DEM that matplotlib ships as sample data
   (``jacksboro_fault_dem.npz``, USGS 3 arc-second, Jacksboro fault, TN),
   a window of it placed over the scenario's area.
-* ``geotiff``: a GeoTIFF read with rasterio, only if rasterio is importable
-  (it is not a dependency); the raster must be in a metric projection.
+* ``geotiff``: the field site's DEM (SRTM, a survey) as a GeoTIFF in any
+  CRS, projected or geographic, read with rasterio (Debian's
+  python3-rasterio, installed by scripts/setup.sh) and resampled onto a
+  regular ENU grid about the scenario's geodetic origin.
 * ``flat``: constant height (no terrain loss, for tests and baselines).
 
 Heights are relative to the DEM's value at the local origin (0, 0), so that
@@ -192,39 +194,67 @@ class Terrain:
                    name=f"jacksboro(row={row}, col={col})")._zero_at_origin()
 
     @classmethod
-    def from_geotiff(cls, path, x_origin_m=0.0, y_origin_m=0.0):
-        """A GeoTIFF DEM (metric CRS) via rasterio; raises ImportError without it.
+    def from_geotiff(cls, path, area, origin, resolution_m=10.0, margin_m=None):
+        """The DEM of a GeoTIFF resampled onto ENU about ``origin``.
 
-        The raster's projected coordinate (x_origin_m, y_origin_m) is placed at
-        the local origin; square pixels are required.
+        ``area`` (xmin, xmax, ymin, ymax) is covered with a margin (default
+        a tenth of its larger side) at ``resolution_m``; every grid node is
+        taken to geodetic coordinates (core.frames.enu_to_geodetic), then to
+        the raster's CRS (rasterio.warp.transform, so projected and
+        geographic rasters both work) and interpolated bilinearly between
+        pixel centres. The raster must cover the whole grid with valid
+        data; raises ImportError without rasterio, ValueError naming the
+        file otherwise.
         """
         try:
-            import rasterio  # optional
+            import rasterio  # Debian's python3-rasterio
+            from rasterio.warp import transform as warp_transform
         except ImportError as exc:
-            raise ImportError(f"terrain: reading GeoTIFF {path} needs rasterio, which is "
-                              f"not installed") from exc
-        with rasterio.open(path) as src:
-            band = src.read(1).astype(float)
-            tr = src.transform
-            if abs(abs(tr.a) - abs(tr.e)) > 1e-6 * abs(tr.a):
-                raise ValueError(f"terrain: GeoTIFF {path} must have square pixels")
-        res = abs(tr.a)
-        if tr.e < 0:  # north-up raster: first row is the northern edge
-            band = band[::-1]
-            y_first = tr.f + tr.e * (band.shape[0] - 0.5)
-        else:
-            y_first = tr.f + 0.5 * tr.e
-        x_first = tr.c + 0.5 * tr.a
-        return cls(band, x_first - x_origin_m, y_first - y_origin_m, res,
+            raise ImportError(f"terrain: reading GeoTIFF {path} needs rasterio "
+                              f"(apt-get install python3-rasterio)") from exc
+        from scipy.ndimage import map_coordinates
+
+        from .frames import enu_to_geodetic
+        lat0, lon0, alt0 = (float(v) for v in origin)
+        xmin, xmax, ymin, ymax = (float(v) for v in area)
+        margin = 0.1 * max(xmax - xmin, ymax - ymin) if margin_m is None else float(margin_m)
+        xs = np.arange(xmin - margin, xmax + margin + 0.5 * resolution_m, resolution_m)
+        ys = np.arange(ymin - margin, ymax + margin + 0.5 * resolution_m, resolution_m)
+        gx, gy = np.meshgrid(xs, ys)
+        lat, lon, _ = enu_to_geodetic(gx.ravel(), gy.ravel(), np.zeros(gx.size), lat0, lon0, alt0)
+        try:
+            src = rasterio.open(path)
+        except (rasterio.errors.RasterioIOError, OSError) as exc:
+            raise ValueError(f"terrain: cannot read GeoTIFF {path}: {exc}") from None
+        with src:
+            if src.crs is None:
+                raise ValueError(f"terrain: GeoTIFF {path} has no coordinate reference system")
+            band = src.read(1, masked=True).astype(float).filled(np.nan)
+            px, py = warp_transform("EPSG:4326", src.crs, lon, lat)
+            inv = ~src.transform
+            cols, rows = inv * (np.asarray(px), np.asarray(py))
+        # pixel (row, col) holds the value at its centre: index - 0.5
+        rows, cols = np.asarray(rows) - 0.5, np.asarray(cols) - 0.5
+        inside = (rows >= 0) & (rows <= band.shape[0] - 1) & (cols >= 0) & (cols <= band.shape[1] - 1)
+        heights = np.full(rows.shape, np.nan)
+        heights[inside] = map_coordinates(band, [rows[inside], cols[inside]], order=1,
+                                          mode="nearest", prefilter=False)
+        missing = ~np.isfinite(heights)
+        if missing.any():
+            raise ValueError(f"terrain: GeoTIFF {path} does not cover the scenario's area with valid "
+                             f"data ({missing.mean():.0%} of the grid, area {tuple(area)} m + "
+                             f"{margin:.0f} m margin about lat {lat0}, lon {lon0})")
+        return cls(heights.reshape(gx.shape), xs[0], ys[0], resolution_m,
                    name=f"geotiff({path})")._zero_at_origin()
 
 
-def load_terrain(spec, area, seed=0):
+def load_terrain(spec, area, seed=0, origin=None):
     """Build a Terrain from a scenario's ``terrain`` mapping.
 
     ``spec`` keys: ``type`` (one of TERRAIN_TYPES) and the type's keyword
     arguments (see the Terrain constructors). ``seed`` is used by
-    ``synthetic`` when the spec has none.
+    ``synthetic`` when the spec has none; ``origin`` (lat_deg, lon_deg,
+    alt_m) places a ``geotiff`` DEM.
     """
     spec = dict(spec or {"type": "flat"})
     kind = spec.pop("type", "synthetic")
@@ -238,5 +268,7 @@ def load_terrain(spec, area, seed=0):
         return Terrain.jacksboro(area, **spec)
     if kind == "geotiff":
         path = spec.pop("path")
-        return Terrain.from_geotiff(path, **spec)
+        if origin is None:
+            raise ValueError(f"terrain: GeoTIFF {path} needs the scenario's geodetic origin")
+        return Terrain.from_geotiff(path, area, origin, **spec)
     raise ValueError(f"terrain: unknown type {kind!r}; use one of {TERRAIN_TYPES}")

@@ -167,7 +167,8 @@ class PulseLevelSimulator:
             terrain_seq = sc.terrain.seed
         self.terrain = terrain if terrain is not None else load_terrain(
             sc.terrain.terrain_kwargs(), sc.area.as_tuple(),
-            seed=int(np.random.default_rng(terrain_seq).integers(2**31)))
+            seed=int(np.random.default_rng(terrain_seq).integers(2**31)),
+            origin=(sc.origin.lat_deg, sc.origin.lon_deg, sc.origin.alt_m))
         self.pattern = pattern if pattern is not None else AntennaPattern.load(sc.antenna.pattern)
         self.profile_points = sc.terrain.profile_points
         self.rng = _rng(noise_seq if rng is None else rng)
