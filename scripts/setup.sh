@@ -24,6 +24,8 @@ APT_PACKAGES=(
   # tests of the GUIs under a virtual display, and of the web map in a
   # headless browser; the map's Leaflet is served offline from Debian's copy
   xvfb xauth x11-utils imagemagick chromium chromium-driver python3-selenium libjs-leaflet
+  # what MAVProxy's router needs from Debian (MAVProxy itself: requirements-mavproxy.txt)
+  python3-serial python3-defusedxml
 )
 
 missing=()
@@ -44,7 +46,7 @@ if [ ! -x "$VENV/bin/python" ]; then
   /usr/bin/python3 -m venv --system-site-packages "$VENV"
 fi
 REQ_STAMP="$VENV/.requirements.sha"
-REQ_HASH="$(cat requirements-venv.txt | sha1sum | cut -d' ' -f1)"
+REQ_HASH="$(cat requirements-venv.txt requirements-mavproxy.txt | sha1sum | cut -d' ' -f1)"
 if [ ! -f "$REQ_STAMP" ] || [ "$(cat "$REQ_STAMP")" != "$REQ_HASH" ]; then
   echo "[setup] pip install into venv (numpy/scipy pinned to Debian's)"
   CONSTRAINTS="$VENV/constraints.txt"
@@ -54,6 +56,8 @@ print(f"numpy=={numpy.__version__}")
 print(f"scipy=={scipy.__version__}")
 PY
   "$VENV/bin/pip" install -q --disable-pip-version-check -c "$CONSTRAINTS" -r requirements-venv.txt
+  # MAVProxy without its GUI/3-D requirements (see requirements-mavproxy.txt)
+  "$VENV/bin/pip" install -q --disable-pip-version-check --no-deps -r requirements-mavproxy.txt
   echo "$REQ_HASH" > "$REQ_STAMP"
 fi
 
