@@ -6,16 +6,13 @@
  */
 
 #include "pose_interpolator.h"
+#include "math_constants.h"
 #include <algorithm>
 #include <cmath>
 #include <limits>
 
 namespace gr {
 namespace gyrocopter {
-
-namespace {
-constexpr double PI = 3.14159265358979323846;
-}
 
 double wrap_pi(double a)
 {

@@ -6,6 +6,7 @@
  */
 
 #include "pulse_detector_core.h"
+#include "math_constants.h"
 #include <volk/volk.h>
 #include <algorithm>
 #include <cmath>
@@ -19,7 +20,23 @@ namespace gyrocopter {
 
 namespace {
 
-constexpr double PI = 3.14159265358979323846;
+// Stopband attenuation of the channeliser's Kaiser prototype (docs/detector.md, step 1)
+constexpr double PROTOTYPE_ATTENUATION_DB = 70.0;
+// Time constant of the noise floor's log-domain EMA (docs/detector.md, step 3)
+constexpr double NOISE_TIME_CONSTANT_S = 1.0;
+// Largest step of the noise floor's EMA input per update (neper)
+constexpr double NOISE_MAX_STEP = 0.3;
+// The floor is a running mean over this first span of each channel
+constexpr double NOISE_WARMUP_S = 0.25;
+// After the warm-up the noise median is taken every NOISE_EVERY hops
+constexpr int NOISE_EVERY = 4;
+// A cell whose running median sits this far above the noise median is a
+// continuous carrier and is masked (docs/detector.md, step 4)
+constexpr double CW_MASK_DB = 6.0;
+// The cell medians climb 40 dB (a carrier switching on) in this time
+constexpr double CW_MASK_CLIMB_S = 0.7;
+// c in the false-alarm model c gamma B exp(-gamma) (docs/detector.md, step 7)
+constexpr double FALSE_ALARM_FIELD_FACTOR = 1.5;
 
 // zeroth-order modified Bessel function, for the Kaiser window
 double bessel_i0(double x)
@@ -86,9 +103,13 @@ struct pulse_detector_core::tag_channel {
     const gr_complex* at(int64_t g) const { return &buf[size_t(g - base)]; }
 };
 
-pulse_detector_core::pulse_detector_core(const detector_config& cfg) : d_cfg(cfg)
+namespace {
+
+// Tag band check shared by the constructor steps: each tag's band (carrier
+// +- half_band) must lie inside the sampled band.
+void check_config(const detector_config& cfg, double half_band)
 {
-    // ---- parameter validation (errors name the parameter) ----
+    // errors name the parameter
     if (!(cfg.samp_rate > 0.0) || !std::isfinite(cfg.samp_rate))
         bad_param("samp_rate", "must be a positive sample rate in Hz");
     if (cfg.tag_freqs.empty())
@@ -106,14 +127,9 @@ pulse_detector_core::pulse_detector_core(const detector_config& cfg) : d_cfg(cfg
         bad_param("min_width_factor", "must be in [0, 1)");
     if (!(cfg.max_width_factor > 1.0) || cfg.max_width_factor > 10.0)
         bad_param("max_width_factor", "must be in (1, 10]");
-
-    d_fs = cfg.samp_rate;
-    const double T = cfg.pulse_width;
-    // half-bandwidth a tag occupies: drift tolerance plus the pulse's main lobe
-    const double half_band = cfg.freq_tolerance + 2.0 / T;
     for (size_t i = 0; i < cfg.tag_freqs.size(); i++) {
         double off = cfg.tag_freqs[i] - cfg.center_freq;
-        if (!std::isfinite(off) || std::fabs(off) + half_band >= 0.5 * d_fs) {
+        if (!std::isfinite(off) || std::fabs(off) + half_band >= 0.5 * cfg.samp_rate) {
             std::ostringstream s;
             s << "entry " << i << " (" << cfg.tag_freqs[i]
               << " Hz) is outside the sampled band center_freq +- samp_rate/2 "
@@ -121,17 +137,37 @@ pulse_detector_core::pulse_detector_core(const detector_config& cfg) : d_cfg(cfg
             bad_param("tag_freqs", s.str());
         }
     }
+}
 
-    // ---- stage 1: decimation and prototype ----
+} // namespace
+
+pulse_detector_core::pulse_detector_core(const detector_config& cfg) : d_cfg(cfg)
+{
+    // half-bandwidth a tag occupies: drift tolerance plus the pulse's main lobe
+    const double half_band = cfg.freq_tolerance + 2.0 / cfg.pulse_width;
+    check_config(cfg, half_band);
+    d_fs = cfg.samp_rate;
+    design_prototype(half_band);
+    setup_matched_filter();
+    for (size_t i = 0; i < cfg.tag_freqs.size(); i++)
+        d_tags.push_back(setup_tag_channel(int(i)));
+    d_threshold_db = solve_threshold_db(cfg);
+    d_threshold_lin = std::pow(10.0, d_threshold_db / 10.0);
+}
+
+// Stage 1: the decimation D, the Kaiser low-pass prototype (P taps), the FFT
+// sizes of the overlap-save channeliser and the prototype's frequency
+// response on the Nsmall bins each channel keeps.
+void pulse_detector_core::design_prototype(double half_band)
+{
     d_decim = 1;
     while (d_fs / (2.0 * d_decim) >= 4.0 * half_band)
         d_decim *= 2;
     d_fs_d = d_fs / d_decim;
     const double stop_edge = 0.5 * d_fs_d;
     const double trans = std::max(stop_edge - half_band, 0.05 * d_fs_d);
-    const double atten_db = 70.0;
-    const double beta = 0.1102 * (atten_db - 8.7);
-    int P = int(std::ceil((atten_db - 8.0) / (2.285 * 2.0 * PI * trans / d_fs))) + 1;
+    const double beta = 0.1102 * (PROTOTYPE_ATTENUATION_DB - 8.7);
+    int P = int(std::ceil((PROTOTYPE_ATTENUATION_DB - 8.0) / (2.285 * 2.0 * PI * trans / d_fs))) + 1;
     if (d_decim == 1)
         P = 1; // the whole band is the channel: no filtering needed
     if (P % 2 == 0)
@@ -149,41 +185,43 @@ pulse_detector_core::pulse_detector_core(const detector_config& cfg) : d_cfg(cfg
     d_rev_small = std::make_unique<gr::fft::fft_complex_rev>(d_nsmall);
 
     // Kaiser-windowed sinc, cutoff midway through the transition band, unity DC gain
-    {
-        std::vector<double> h(P);
-        const double fc = (half_band + stop_edge) / 2.0 / d_fs; // cycles/sample
-        double sum = 0.0;
-        const double mid = (P - 1) / 2.0;
-        for (int n = 0; n < P; n++) {
-            double t = n - mid;
-            double sinc = (t == 0.0) ? 2.0 * fc : std::sin(2.0 * PI * fc * t) / (PI * t);
-            double r = (P > 1) ? (t / mid) : 0.0;
-            double w = (P > 1) ? bessel_i0(beta * std::sqrt(std::max(0.0, 1.0 - r * r))) /
-                                     bessel_i0(beta)
-                               : 1.0;
-            h[n] = sinc * w;
-            sum += h[n];
-        }
-        gr_complex* fin = d_fwd->get_inbuf();
-        std::fill(fin, fin + d_N, gr_complex(0, 0));
-        for (int n = 0; n < P; n++)
-            fin[n] = gr_complex(float(h[n] / sum), 0.0f);
-        d_fwd->execute();
-        const gr_complex* H = d_fwd->get_outbuf();
-        d_weights.resize(d_nsmall);
-        for (int k = -d_nsmall / 2; k < d_nsmall / 2; k++) {
-            int big = (k + d_N) % d_N;
-            int small = (k + d_nsmall) % d_nsmall;
-            d_weights[small] = H[big] / float(d_N);
-        }
+    std::vector<double> h(P);
+    const double fc = (half_band + stop_edge) / 2.0 / d_fs; // cycles/sample
+    double sum = 0.0;
+    const double mid = (P - 1) / 2.0;
+    for (int n = 0; n < P; n++) {
+        double t = n - mid;
+        double sinc = (t == 0.0) ? 2.0 * fc : std::sin(2.0 * PI * fc * t) / (PI * t);
+        double r = (P > 1) ? (t / mid) : 0.0;
+        double w = (P > 1) ? bessel_i0(beta * std::sqrt(std::max(0.0, 1.0 - r * r))) /
+                                 bessel_i0(beta)
+                           : 1.0;
+        h[n] = sinc * w;
+        sum += h[n];
+    }
+    gr_complex* fin = d_fwd->get_inbuf();
+    std::fill(fin, fin + d_N, gr_complex(0, 0));
+    for (int n = 0; n < P; n++)
+        fin[n] = gr_complex(float(h[n] / sum), 0.0f);
+    d_fwd->execute();
+    const gr_complex* H = d_fwd->get_outbuf();
+    d_weights.resize(d_nsmall);
+    for (int k = -d_nsmall / 2; k < d_nsmall / 2; k++) {
+        int big = (k + d_N) % d_N;
+        int small = (k + d_nsmall) % d_nsmall;
+        d_weights[small] = H[big] / float(d_N);
     }
     // start with V zeros of history so the first block yields output at sample 0
     std::fill(d_fwd->get_inbuf(), d_fwd->get_inbuf() + d_N, gr_complex(0, 0));
     d_fill = d_V;
     d_block_index = 0;
+}
 
-    // ---- stage 2 ----
-    d_N2 = int(std::lround(T * d_fs_d));
+// Stage 2: window N2, zero-padded transform M2, hop, and the rates of the
+// noise floor, CW mask and event logic (all in hops).
+void pulse_detector_core::setup_matched_filter()
+{
+    d_N2 = int(std::lround(d_cfg.pulse_width * d_fs_d));
     if (d_N2 < 4)
         bad_param("pulse_width", "is too short for the channel rate");
     d_M2 = next_pow2(int64_t(2) * d_N2);
@@ -191,73 +229,82 @@ pulse_detector_core::pulse_detector_core(const detector_config& cfg) : d_cfg(cfg
     d_fft2 = std::make_unique<gr::fft::fft_complex_fwd>(d_M2);
     std::fill(d_fft2->get_inbuf(), d_fft2->get_inbuf() + d_M2, gr_complex(0, 0));
     const double hops_per_s = d_fs_d / d_hop2;
-    d_noise_alpha = 1.0 / std::max(1.0, cfg.noise_time_constant * hops_per_s);
-    d_warmup_hops = int(std::ceil(0.25 * hops_per_s));
-    // median tracker step: 0.7 s to climb 40 dB (a CW switching on)
-    d_cell_step = std::log(1e4) / (0.7 * hops_per_s);
-    d_mask_factor = std::log(2.0) * std::pow(10.0, cfg.cw_mask_db / 10.0);
-
-    for (size_t i = 0; i < cfg.tag_freqs.size(); i++) {
-        auto ch = std::make_unique<tag_channel>();
-        ch->index = int(i);
-        double off = cfg.tag_freqs[i] - cfg.center_freq;
-        ch->k0 = std::llround(off * d_N / d_fs);
-        ch->delta_f = off - double(ch->k0) * d_fs / d_N;
-        // slice bin k (-Nsmall/2 <= k < Nsmall/2) is big bin (k0 + k) mod N and
-        // small bin k mod Nsmall; split where either index wraps
-        for (int k = -d_nsmall / 2; k < d_nsmall / 2;) {
-            int big = int(((ch->k0 + k) % d_N + d_N) % d_N);
-            int small = (k + d_nsmall) % d_nsmall;
-            int len = std::min({ d_nsmall / 2 - k, d_N - big, d_nsmall - small });
-            ch->gather.push_back({ small, big, len });
-            k += len;
-        }
-        const double df2 = d_fs_d / d_M2;
-        int qlo = int(std::ceil((ch->delta_f - cfg.freq_tolerance) / df2));
-        int qhi = int(std::floor((ch->delta_f + cfg.freq_tolerance) / df2));
-        for (int q = qlo; q <= qhi; q++) {
-            ch->cell_q.push_back(q);
-            ch->cell_bins.push_back((q + d_M2) % d_M2);
-        }
-        // the cells in FFT-bin order are one run, or two when they wrap past 0
-        ch->run1_start = ch->cell_bins.front();
-        ch->run1_len = int(ch->cell_bins.size());
-        for (size_t c = 1; c < ch->cell_bins.size(); c++) {
-            if (ch->cell_bins[c] != ch->cell_bins[c - 1] + 1) {
-                ch->run1_len = int(c);
-                ch->run2_start = ch->cell_bins[c];
-                ch->run2_len = int(ch->cell_bins.size() - c);
-                break;
-            }
-        }
-        ch->cell_median.assign(ch->cell_q.size(), 0.0f);
-        ch->masked.assign(ch->cell_q.size(), 0);
-        ch->next_hop_end = d_N2;
-        d_tags.push_back(std::move(ch));
-    }
+    d_noise_alpha = 1.0 / std::max(1.0, NOISE_TIME_CONSTANT_S * hops_per_s);
+    d_warmup_hops = int(std::ceil(NOISE_WARMUP_S * hops_per_s));
+    // median tracker step: CW_MASK_CLIMB_S to climb 40 dB (a CW switching on)
+    d_cell_step = std::log(1e4) / (CW_MASK_CLIMB_S * hops_per_s);
+    // a cell median this far above the noise median (ln 2 x the mean) is a carrier
+    d_mask_factor = std::log(2.0) * std::pow(10.0, CW_MASK_DB / 10.0);
+    // an event longer than (max_width_factor + 1) pulse widths is a carrier
+    d_max_event_hops =
+        int(std::ceil((d_cfg.max_width_factor + 1.0) * d_N2 / d_hop2)) + 2;
     d_scratch_pow.resize(d_M2);
     d_scratch_med.resize(d_M2);
+}
 
-    // ---- threshold ----
-    if (cfg.threshold_db > 0.0) {
-        d_threshold_db = cfg.threshold_db;
-    } else {
-        // Under noise alone |Y|^2 / floor is exponential(1) in each cell. The
-        // searched band has B = 2 tol + 1/T independent time-frequency cells
-        // per second; the dense search grid (hop N2/8, zero padding >= 2x)
-        // samples the chi-square field finely, so exceedances of gamma arrive
-        // at about c gamma B exp(-gamma) per second, the up-crossing rate of a
-        // smooth field. c = 1.5 covers the rates measured with
-        // examples/bench_detector.py (1.0 at 3 MS/s, 1.44 at 250 kS/s).
-        const double c = 1.5;
-        const double B = 2.0 * cfg.freq_tolerance + 1.0 / T;
-        const double target_per_s = cfg.false_alarms_per_hour / 3600.0;
-        double gamma = 10.0;
-        for (int it = 0; it < 50; it++)
-            gamma = std::log(c * gamma * B / target_per_s);
-        d_threshold_db = 10.0 * std::log10(std::max(gamma, 1.0));
+// One tag's slice of the big FFT (as contiguous runs of bins) and its
+// stage-2 frequency cells within +-freq_tolerance of the carrier.
+std::unique_ptr<pulse_detector_core::tag_channel>
+pulse_detector_core::setup_tag_channel(int index) const
+{
+    auto ch = std::make_unique<tag_channel>();
+    ch->index = index;
+    double off = d_cfg.tag_freqs[index] - d_cfg.center_freq;
+    ch->k0 = std::llround(off * d_N / d_fs);
+    ch->delta_f = off - double(ch->k0) * d_fs / d_N;
+    // slice bin k (-Nsmall/2 <= k < Nsmall/2) is big bin (k0 + k) mod N and
+    // small bin k mod Nsmall; split where either index wraps
+    for (int k = -d_nsmall / 2; k < d_nsmall / 2;) {
+        int big = int(((ch->k0 + k) % d_N + d_N) % d_N);
+        int small = (k + d_nsmall) % d_nsmall;
+        int len = std::min({ d_nsmall / 2 - k, d_N - big, d_nsmall - small });
+        ch->gather.push_back({ small, big, len });
+        k += len;
     }
-    d_threshold_lin = std::pow(10.0, d_threshold_db / 10.0);
+    const double df2 = d_fs_d / d_M2;
+    int qlo = int(std::ceil((ch->delta_f - d_cfg.freq_tolerance) / df2));
+    int qhi = int(std::floor((ch->delta_f + d_cfg.freq_tolerance) / df2));
+    for (int q = qlo; q <= qhi; q++) {
+        ch->cell_q.push_back(q);
+        ch->cell_bins.push_back((q + d_M2) % d_M2);
+    }
+    // the cells in FFT-bin order are one run, or two when they wrap past 0
+    ch->run1_start = ch->cell_bins.front();
+    ch->run1_len = int(ch->cell_bins.size());
+    for (size_t c = 1; c < ch->cell_bins.size(); c++) {
+        if (ch->cell_bins[c] != ch->cell_bins[c - 1] + 1) {
+            ch->run1_len = int(c);
+            ch->run2_start = ch->cell_bins[c];
+            ch->run2_len = int(ch->cell_bins.size() - c);
+            break;
+        }
+    }
+    ch->cell_median.assign(ch->cell_q.size(), 0.0f);
+    ch->masked.assign(ch->cell_q.size(), 0);
+    ch->next_hop_end = d_N2;
+    return ch;
+}
+
+// Threshold gamma (dB over the noise floor of |Y|^2): the configured one, or
+// the solution of false_alarms_per_hour = c gamma B exp(-gamma) x 3600.
+double pulse_detector_core::solve_threshold_db(const detector_config& cfg)
+{
+    if (cfg.threshold_db > 0.0)
+        return cfg.threshold_db;
+    // Under noise alone |Y|^2 / floor is exponential(1) in each cell. The
+    // searched band has B = 2 tol + 1/T independent time-frequency cells
+    // per second; the dense search grid (hop N2/8, zero padding >= 2x)
+    // samples the chi-square field finely, so exceedances of gamma arrive
+    // at about c gamma B exp(-gamma) per second, the up-crossing rate of a
+    // smooth field. c = 1.5 covers the rates measured with
+    // examples/bench_detector.py (1.0 at 3 MS/s, 1.44 at 250 kS/s).
+    const double c = FALSE_ALARM_FIELD_FACTOR;
+    const double B = 2.0 * cfg.freq_tolerance + 1.0 / cfg.pulse_width;
+    const double target_per_s = cfg.false_alarms_per_hour / 3600.0;
+    double gamma = 10.0;
+    for (int it = 0; it < 50; it++)
+        gamma = std::log(c * gamma * B / target_per_s);
+    return 10.0 * std::log10(std::max(gamma, 1.0));
 }
 
 pulse_detector_core::~pulse_detector_core() = default;
@@ -333,58 +380,87 @@ void pulse_detector_core::run_block(std::vector<detection>& out)
 void pulse_detector_core::stage2_hop(tag_channel& ch, std::vector<detection>& out)
 {
     const int64_t end = ch.next_hop_end - 1; // inclusive window end
+    const float* pw = cell_powers(ch, end);
+    ch.hops++;
+    update_noise_floor(ch, pw);
+    if (!detection_started(ch))
+        return;
+    const int best_c = update_cw_mask(ch, pw);
+    const double best = (best_c >= 0) ? double(pw[best_c]) : 0.0;
+    advance_event(ch, end, best_c, best / ch.nf, out);
+}
+
+// |Y|^2 of the in-band cells of the window ending at `end` (inclusive), in
+// cell order, in d_scratch_pow.
+const float* pulse_detector_core::cell_powers(const tag_channel& ch, int64_t end)
+{
     gr_complex* in2 = d_fft2->get_inbuf();
     // the zero padding [N2, M2) was written once: the out-of-place plan
     // leaves its input alone
     std::memcpy(in2, ch.at(end - d_N2 + 1), size_t(d_N2) * sizeof(gr_complex));
     d_fft2->execute();
-    // |Y|^2 of the in-band cells only: at most two contiguous runs of bins
-    const size_t nc = ch.cell_bins.size();
+    // at most two contiguous runs of bins
     float* pw = d_scratch_pow.data();
     const gr_complex* Y = d_fft2->get_outbuf();
     volk_32fc_magnitude_squared_32f(pw, Y + ch.run1_start, ch.run1_len);
     if (ch.run2_len)
         volk_32fc_magnitude_squared_32f(pw + ch.run1_len, Y + ch.run2_start, ch.run2_len);
+    return pw;
+}
 
-    // noise floor: median over every other cell (adjacent zero-padded cells
-    // are correlated), median of exponential = ln 2 x mean
-    ch.hops++;
+// Noise floor: median over every other cell (adjacent zero-padded cells are
+// correlated); the median of an exponential is ln 2 x its mean. A running
+// mean during the warm-up, then a log-domain EMA with a clamped step.
+void pulse_detector_core::update_noise_floor(tag_channel& ch, const float* pw)
+{
     // after the warm-up the floor is updated every NOISE_EVERY hops (it moves
     // on a 1 s time constant; the median is the costliest step of a hop)
-    constexpr int NOISE_EVERY = 4;
-    if (ch.hops <= d_warmup_hops || ch.hops % NOISE_EVERY == 0) {
-        size_t nm = 0;
-        for (size_t c = 0; c < nc; c += 2)
-            d_scratch_med[nm++] = pw[c];
-        std::nth_element(d_scratch_med.begin(), d_scratch_med.begin() + nm / 2,
-                         d_scratch_med.begin() + nm);
-        double med = std::max(double(d_scratch_med[nm / 2]), 1e-30);
-        double ln_mean = std::log(med / std::log(2.0));
-        if (!ch.nf_init) {
-            ch.ln_nf = ln_mean;
-            ch.nf_init = true;
-        } else if (ch.hops <= d_warmup_hops) {
-            ch.ln_nf += (ln_mean - ch.ln_nf) / double(ch.hops); // running mean
-        } else {
-            // clamped step: a burst of strong pulses or a wideband click cannot
-            // drag the floor, slow gain changes are followed within ~1 s
-            double step = std::clamp(ln_mean - ch.ln_nf, -0.3, 0.3);
-            ch.ln_nf += NOISE_EVERY * d_noise_alpha * step;
-        }
-        ch.nf = std::exp(ch.ln_nf);
+    if (!(ch.hops <= d_warmup_hops || ch.hops % NOISE_EVERY == 0))
+        return;
+    const size_t nc = ch.cell_bins.size();
+    size_t nm = 0;
+    for (size_t c = 0; c < nc; c += 2)
+        d_scratch_med[nm++] = pw[c];
+    std::nth_element(d_scratch_med.begin(), d_scratch_med.begin() + nm / 2,
+                     d_scratch_med.begin() + nm);
+    double med = std::max(double(d_scratch_med[nm / 2]), 1e-30);
+    double ln_mean = std::log(med / std::log(2.0));
+    if (!ch.nf_init) {
+        ch.ln_nf = ln_mean;
+        ch.nf_init = true;
+    } else if (ch.hops <= d_warmup_hops) {
+        ch.ln_nf += (ln_mean - ch.ln_nf) / double(ch.hops); // running mean
+    } else {
+        // clamped step: a burst of strong pulses or a wideband click cannot
+        // drag the floor, slow gain changes are followed within ~1 s
+        double step = std::clamp(ln_mean - ch.ln_nf, -NOISE_MAX_STEP, NOISE_MAX_STEP);
+        ch.ln_nf += NOISE_EVERY * d_noise_alpha * step;
     }
-    // detections start once the running mean rests on 16 hops (about 0.1 dB
-    // of spread); the floor keeps averaging until the end of the warm-up
+    ch.nf = std::exp(ch.ln_nf);
+}
+
+// Detections start once the running mean rests on 16 hops (about 0.1 dB of
+// spread); the floor keeps averaging until the end of the warm-up. At that
+// hop the CW mask's cell medians start from the noise median.
+bool pulse_detector_core::detection_started(tag_channel& ch) const
+{
     const int64_t first_detect_hop = std::min<int64_t>(16, d_warmup_hops);
     if (ch.hops < first_detect_hop)
-        return;
+        return false;
     if (ch.hops == first_detect_hop) {
         for (auto& m : ch.cell_median)
             m = float(ch.nf * std::log(2.0));
-        return;
+        return false;
     }
+    return true;
+}
 
-    // CW mask: per-cell running median (sign-step tracker in the log domain)
+// CW mask: per-cell running median (sign-step tracker in the log domain);
+// returns the strongest cell that is neither masked nor within two cells of
+// a masked one (-1 if there is none).
+int pulse_detector_core::update_cw_mask(tag_channel& ch, const float* pw)
+{
+    const size_t nc = ch.cell_bins.size();
     const float up = float(std::exp(d_cell_step)), down = float(std::exp(-d_cell_step));
     const float mask_level = float(ch.nf * d_mask_factor);
     float* cm = ch.cell_median.data();
@@ -393,32 +469,40 @@ void pulse_detector_core::stage2_hop(tag_channel& ch, std::vector<detection>& ou
         cm[c] *= (pw[c] > cm[c]) ? up : down;
         n_masked += cm[c] > mask_level;
     }
-    double best = 0.0;
-    int best_c = -1;
     if (n_masked == 0) {
         uint32_t idx = 0;
         volk_32f_index_max_32u(&idx, pw, uint32_t(nc));
-        best = pw[idx];
-        best_c = int(idx);
-    } else {
-        // continuous carriers present: skip masked cells and 2 cells of guard
-        for (size_t c = 0; c < nc; c++)
-            ch.masked[c] = cm[c] > mask_level;
-        for (size_t c = 0; c < nc; c++) {
-            bool m = false;
-            for (int d = -2; d <= 2 && !m; d++) {
-                int j = int(c) + d;
-                if (j >= 0 && j < int(nc) && ch.masked[j])
-                    m = true;
-            }
-            if (!m && pw[c] > best) {
-                best = pw[c];
-                best_c = int(c);
-            }
+        return int(idx);
+    }
+    // continuous carriers present: skip masked cells and 2 cells of guard
+    double best = 0.0;
+    int best_c = -1;
+    for (size_t c = 0; c < nc; c++)
+        ch.masked[c] = cm[c] > mask_level;
+    for (size_t c = 0; c < nc; c++) {
+        bool m = false;
+        for (int d = -2; d <= 2 && !m; d++) {
+            int j = int(c) + d;
+            if (j >= 0 && j < int(nc) && ch.masked[j])
+                m = true;
+        }
+        if (!m && pw[c] > best) {
+            best = pw[c];
+            best_c = int(c);
         }
     }
-    double gamma = best / ch.nf;
-    const int max_event_hops = int(std::ceil((d_cfg.max_width_factor + 1.0) * d_N2 / d_hop2)) + 2;
+    return best_c;
+}
+
+// Events: consecutive hops with the best cell above threshold; the event ends
+// after half a pulse width of quiet and is then measured (finish_event) or,
+// when it lasted too long for a pulse, rejected as a carrier.
+void pulse_detector_core::advance_event(tag_channel& ch,
+                                        int64_t end,
+                                        int best_c,
+                                        double gamma,
+                                        std::vector<detection>& out)
+{
     if (best_c >= 0 && gamma >= d_threshold_lin) {
         if (!ch.in_event) {
             ch.in_event = true;
@@ -439,7 +523,7 @@ void pulse_detector_core::stage2_hop(tag_channel& ch, std::vector<detection>& ou
         if (++ch.quiet_hops > d_N2 / (2 * d_hop2)) {
             ch.in_event = false;
             ch.quiet_hops = 0;
-            if (ch.event_hops > max_event_hops)
+            if (ch.event_hops > d_max_event_hops)
                 d_rejected_long++; // a carrier that stayed on: not a pulse
             else
                 finish_event(ch, out);

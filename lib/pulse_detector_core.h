@@ -48,8 +48,6 @@ struct detector_config {
     double false_alarms_per_hour = 6.0;
     double min_width_factor = 0.5;
     double max_width_factor = 2.0;
-    double noise_time_constant = 1.0; // s
-    double cw_mask_db = 6.0;          // cell median above noise median by this
 };
 
 struct detection {
@@ -74,8 +72,6 @@ public:
     double threshold_db() const { return d_threshold_db; }
     int decimation() const { return d_decim; }
     double channel_rate() const { return d_fs_d; }
-    int fft_size() const { return d_N; }
-    int prototype_taps() const { return d_P; }
     uint64_t rejected_long() const { return d_rejected_long; }
     uint64_t rejected_width() const { return d_rejected_width; }
     std::vector<double> noise_floor_dbfs() const;
@@ -83,15 +79,28 @@ public:
 private:
     struct tag_channel;
 
+    // construction steps
+    void design_prototype(double half_band);
+    void setup_matched_filter();
+    std::unique_ptr<tag_channel> setup_tag_channel(int index) const;
+    static double solve_threshold_db(const detector_config& cfg);
+
+    // streaming steps
     void run_block(std::vector<detection>& out);
     void stage2_hop(tag_channel& ch, std::vector<detection>& out);
+    const float* cell_powers(const tag_channel& ch, int64_t end);
+    void update_noise_floor(tag_channel& ch, const float* pw);
+    bool detection_started(tag_channel& ch) const;
+    int update_cw_mask(tag_channel& ch, const float* pw);
+    void advance_event(tag_channel& ch, int64_t end, int best_cell, double gamma,
+                       std::vector<detection>& out);
     void finish_event(tag_channel& ch, std::vector<detection>& out);
     double window_power(const tag_channel& ch, int64_t end, double f, gr_complex* sum) const;
 
     detector_config d_cfg;
     double d_fs, d_fs_d, d_threshold_db, d_threshold_lin;
     int d_decim, d_N, d_P, d_L, d_V, d_nsmall;
-    int d_N2, d_M2, d_hop2, d_warmup_hops;
+    int d_N2, d_M2, d_hop2, d_warmup_hops, d_max_event_hops;
     double d_noise_alpha, d_cell_step, d_mask_factor;
 
     // stage 1

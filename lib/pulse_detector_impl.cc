@@ -6,6 +6,7 @@
  */
 
 #include "pulse_detector_impl.h"
+#include "math_constants.h"
 #include <gnuradio/io_signature.h>
 #include <cmath>
 #include <stdexcept>
@@ -14,8 +15,6 @@ namespace gr {
 namespace gyrocopter {
 
 namespace {
-constexpr double PI = 3.14159265358979323846;
-
 bool dict_number(const pmt::pmt_t& dict, const char* key, double& out)
 {
     pmt::pmt_t v = pmt::dict_ref(dict, pmt::intern(key), pmt::PMT_NIL);
