@@ -199,6 +199,11 @@ def main():
     def progress(msg):
         print(f"[bench_detector] {msg}", file=sys.stderr, flush=True)
 
+    # the fixtures' unit noise power sits at full scale (0 dBFS), which the
+    # detector rightly reports on every run as clipping and samples beyond
+    # full scale (docs/detector.md, "Bad input"): keep the log to errors
+    gr.logging().set_default_level(gr.log_levels.error)
+
     rng = np.random.default_rng(2026)
     # throughput buffer: noise plus 20 tags' pulses at 20 dB (realistic work)
     x, _ = synth.pulse_train(FS, 2 ** 22 / FS, tag_offsets(20),

@@ -124,4 +124,6 @@ documentation: |-
   Output message 'pulses' (PMT dict): tag (int), freq_hz, time (s, pulse centre), rssi_db (pulse amplitude, dBFS + offset), snr_db (matched-filter output SNR, an estimate of pulse E/N0; threshold on it for confidence), noise_db (noise power per input sample, dBFS + offset), width_s, pose_valid (bool) and, when valid, x, y, z (ENU m) and yaw (antenna heading, rad clockwise from north).
   Input message 'pose' (PMT dict): time, x, y, z, yaw (optional yaw_rate, rad/s, used to unwrap fast spins). Malformed poses are dropped with a warning.
 
+  Bad input never stops detection: NaN/Inf samples are replaced by zero and, like runs of 64 or more exact zeros, suspend detection only over the windows they touch (pulses touching them are dropped); detection resumes right after. Samples at full scale (clipping) or beyond it (wrong format or scaling), a noise floor outside -140..+10 dBFS and pulses all rejected for their width (wrong sample rate) are counted and logged (at most every 10 s of stream, and in full at stop); the counters are the block's nonfinite_samples(), clipped_samples(), over_range_samples(), zero_samples(), zero_spans(), skipped_samples(), defect_counts() and defects().
+
 file_format: 1

@@ -12,6 +12,8 @@
 #include <cmath>
 #include <complex>
 #include <cstring>
+#include <iomanip>
+#include <limits>
 #include <sstream>
 #include <stdexcept>
 
@@ -37,6 +39,30 @@ constexpr double CW_MASK_DB = 6.0;
 constexpr double CW_MASK_CLIMB_S = 0.7;
 // c in the false-alarm model c gamma B exp(-gamma) (docs/detector.md, step 7)
 constexpr double FALSE_ALARM_FIELD_FACTOR = 1.5;
+
+// -- bad input (docs/detector.md, "Bad input"); full scale is 1.0 in every
+// format (ci16 is read as value / 32767, cf32 as UHD writes it) --
+// |I| or |Q| at or above this is at full scale: the receiver clips
+constexpr float CLIP_LEVEL = 0.99f;
+// above this a sample is beyond any format's full scale: a scaling error
+constexpr float OVER_RANGE_LEVEL = 1.01f;
+// above this a finite sample is replaced like a NaN: the float FFTs would
+// overflow to Inf a few stages later
+constexpr float ABSURD_LEVEL = 1e15f;
+// this many exact zeros in a row are a dead span (noise never does it: even
+// ci16 noise of 1 LSB rms gives 0 + 0j in ~10 % of samples, so 64 in a row
+// has a probability under 1e-60)
+constexpr int64_t ZERO_RUN_MIN = 64;
+// noise floor (per input sample) a receiver can show with full scale 1.0:
+// below ci16's quantisation noise (-101 dBFS) by 40 dB, or 10 dB over full
+// scale, the declared format or its scaling is wrong
+constexpr double NOISE_FLOOR_MIN_DBFS = -140.0;
+constexpr double NOISE_FLOOR_MAX_DBFS = 10.0;
+// at least this many events, and this fraction of them rejected for their
+// width, suggest a wrong sample rate (every pulse looks too short or long)
+constexpr uint64_t WIDTH_SIGN_MIN_EVENTS = 5;
+constexpr double WIDTH_SIGN_FRACTION = 0.9;
+
 
 // zeroth-order modified Bessel function, for the Kaiser window
 double bessel_i0(double x)
@@ -104,6 +130,20 @@ struct pulse_detector_core::tag_channel {
 };
 
 namespace {
+
+uint32_t float_bits(float v)
+{
+    uint32_t u;
+    std::memcpy(&u, &v, sizeof u);
+    return u;
+}
+
+float bits_float(uint32_t u)
+{
+    float v;
+    std::memcpy(&v, &u, sizeof v);
+    return v;
+}
 
 // Tag band check shared by the constructor steps: each tag's band (carrier
 // +- half_band) must lie inside the sampled band.
@@ -324,6 +364,8 @@ void pulse_detector_core::process(const gr_complex* in, size_t n, std::vector<de
     while (used < n) {
         size_t take = std::min(n - used, size_t(d_N - d_fill));
         std::memcpy(buf + d_fill, in + used, take * sizeof(gr_complex));
+        // input index of inbuf[d_fill]: the block starts at b L - V
+        screen_input(buf + d_fill, take, d_block_index * d_L - d_V + d_fill);
         d_fill += int(take);
         used += take;
         if (d_fill == d_N) {
@@ -375,11 +417,20 @@ void pulse_detector_core::run_block(std::vector<detection>& out)
             ch.base += drop;
         }
     }
+    // every channel shares the hop grid and the buffer: forget invalid ranges
+    // that end before the oldest buffered channel sample
+    const int64_t oldest = d_tags.front()->base;
+    while (!d_invalid.empty() && d_invalid.front().second < oldest)
+        d_invalid.pop_front();
 }
 
 void pulse_detector_core::stage2_hop(tag_channel& ch, std::vector<detection>& out)
 {
     const int64_t end = ch.next_hop_end - 1; // inclusive window end
+    if (!d_invalid.empty() && window_invalid(end)) {
+        skip_invalid_hop(ch, out);
+        return;
+    }
     const float* pw = cell_powers(ch, end);
     ch.hops++;
     update_noise_floor(ch, pw);
@@ -531,6 +582,246 @@ void pulse_detector_core::advance_event(tag_channel& ch,
     }
 }
 
+// Screen n input samples (input index first ...) in place, in the FFT's input
+// buffer: count each defect class; replace NaN/Inf/absurd samples by zero and
+// mark them, and runs of zeros, as invalid spans.
+void pulse_detector_core::screen_input(gr_complex* x, size_t n, int64_t first)
+{
+    const float* f = reinterpret_cast<const float*>(x);
+    // one branch-free pass, vectorised by the compiler: |v| of a float orders
+    // as its IEEE bits with the sign cleared (NaN and Inf above every finite
+    // value), and the larger of |I| and |Q| classifies a sample
+    constexpr uint32_t INF_BITS = 0x7f800000u;
+    const uint32_t absurd_bits = float_bits(ABSURD_LEVEL);
+    const uint32_t over_bits = float_bits(OVER_RANGE_LEVEL);
+    const uint32_t clip_bits = float_bits(CLIP_LEVEL);
+    uint32_t n_nonfinite = 0, n_bad = 0, n_over = 0, n_clip = 0, n_zero = 0, mx = 0;
+    for (size_t i = 0; i < n; i++) {
+        uint32_t a, b;
+        std::memcpy(&a, f + 2 * i, sizeof a);
+        std::memcpy(&b, f + 2 * i + 1, sizeof b);
+        a &= 0x7fffffffu;
+        b &= 0x7fffffffu;
+        const uint32_t m = std::max(a, b);
+        n_nonfinite += m >= INF_BITS;
+        n_bad += m > absurd_bits; // NaN, Inf or absurd: replaced below
+        n_over += m > over_bits;
+        n_clip += m >= clip_bits;
+        n_zero += m == 0;
+        mx = std::max(mx, m & (0u - uint32_t(m < INF_BITS))); // largest finite
+    }
+    d_samples_in += n;
+    d_nonfinite += n_nonfinite;
+    d_over_range += n_over - n_nonfinite;
+    d_clipped += n_clip - n_over;
+    d_max_abs = std::max(d_max_abs, bits_float(mx));
+    if (n_bad == 0 && n_zero == 0) {
+        if (d_zero_run)
+            end_zero_run(first);
+        return;
+    }
+    if (n_bad == 0 && n_zero == n) {
+        if (d_zero_run == 0)
+            d_zero_run_start = first;
+        d_zero_run += int64_t(n);
+    } else {
+        for (size_t i = 0; i < n; i++) {
+            const float ar = std::fabs(f[2 * i]), ai = std::fabs(f[2 * i + 1]);
+            const int64_t g = first + int64_t(i);
+            if (!(ar <= ABSURD_LEVEL && ai <= ABSURD_LEVEL)) { // NaN, Inf or absurd
+                x[i] = gr_complex(0.0f, 0.0f);
+                if (d_zero_run)
+                    end_zero_run(g);
+                mark_invalid_input(g, g + 1);
+            } else if (ar == 0.0f && ai == 0.0f) {
+                if (d_zero_run++ == 0)
+                    d_zero_run_start = g;
+            } else if (d_zero_run) {
+                end_zero_run(g);
+            }
+        }
+    }
+    // a run still open: what it covers so far is invalid (the block runs next)
+    if (d_zero_run >= ZERO_RUN_MIN)
+        mark_invalid_input(d_zero_run_start, first + int64_t(n));
+}
+
+// The current run of zeros ended before input index `end`.
+void pulse_detector_core::end_zero_run(int64_t end)
+{
+    if (d_zero_run >= ZERO_RUN_MIN) {
+        d_zero_samples += uint64_t(d_zero_run);
+        d_zero_spans++;
+        mark_invalid_input(d_zero_run_start, end);
+    }
+    d_zero_run = 0;
+}
+
+// Input samples [begin, end) are invalid: channel sample g is the prototype's
+// output at input g D, made of inputs g D - P + 1 .. g D, so the channel
+// samples ceil(begin / D) .. (end - 1 + P - 1) / D are affected.
+void pulse_detector_core::mark_invalid_input(int64_t begin, int64_t end)
+{
+    const int64_t g0 = (std::max<int64_t>(begin, 0) + d_decim - 1) / d_decim;
+    const int64_t g1 = (end - 1 + d_P - 1) / d_decim;
+    if (!d_invalid.empty() && g0 <= d_invalid.back().second + 1)
+        d_invalid.back().second = std::max(d_invalid.back().second, g1);
+    else
+        d_invalid.emplace_back(g0, g1);
+}
+
+// Does the window of channel samples [end - N2 + 1, end] touch an invalid range?
+bool pulse_detector_core::window_invalid(int64_t end) const
+{
+    return touches_invalid(end - d_N2 + 1, end);
+}
+
+// A hop over invalid input: the noise floor, the CW mask and the warm-up are
+// left as they are. An event in progress is measured on what precedes the
+// span; finish_event drops it if the pulse touches the span.
+void pulse_detector_core::skip_invalid_hop(tag_channel& ch, std::vector<detection>& out)
+{
+    if (ch.index == 0)
+        d_skipped_hops++;
+    if (!ch.in_event)
+        return;
+    ch.in_event = false;
+    ch.quiet_hops = 0;
+    if (ch.event_hops > d_max_event_hops)
+        d_rejected_long++;
+    else
+        finish_event(ch, out);
+}
+
+// Does any invalid channel sample lie in [lo, hi]?
+bool pulse_detector_core::touches_invalid(int64_t lo, int64_t hi) const
+{
+    // ranges are sorted and disjoint: the last one starting at or before hi decides
+    for (auto r = d_invalid.rbegin(); r != d_invalid.rend(); ++r) {
+        if (r->first <= hi)
+            return r->second >= lo;
+    }
+    return false;
+}
+
+uint64_t pulse_detector_core::zero_samples() const
+{
+    return d_zero_samples + (d_zero_run >= ZERO_RUN_MIN ? uint64_t(d_zero_run) : 0);
+}
+
+uint64_t pulse_detector_core::zero_spans() const
+{
+    return d_zero_spans + (d_zero_run >= ZERO_RUN_MIN ? 1 : 0);
+}
+
+uint64_t pulse_detector_core::skipped_samples() const
+{
+    return d_skipped_hops * uint64_t(d_hop2) * uint64_t(d_decim);
+}
+
+std::map<std::string, uint64_t> pulse_detector_core::defect_counts() const
+{
+    uint64_t implausible = 0;
+    for (double nf : noise_floor_dbfs())
+        implausible += std::isfinite(nf) &&
+                       (nf < NOISE_FLOOR_MIN_DBFS || nf > NOISE_FLOOR_MAX_DBFS);
+    return { { "samples", d_samples_in },
+             { "nonfinite_samples", d_nonfinite },
+             { "clipped_samples", d_clipped },
+             { "over_range_samples", d_over_range },
+             { "zero_samples", zero_samples() },
+             { "zero_spans", zero_spans() },
+             { "skipped_samples", skipped_samples() },
+             { "events_dropped_invalid", d_dropped_invalid },
+             { "rejected_width", d_rejected_width },
+             { "rejected_long", d_rejected_long },
+             { "implausible_noise_floor_channels", implausible } };
+}
+
+std::vector<std::string> pulse_detector_core::defects() const
+{
+    std::vector<std::string> out;
+    auto seconds = [this](uint64_t n) { return double(n) / d_fs; };
+    // a share of the input, as "0.42 %" (or "< 0.001 %")
+    auto percent = [this](uint64_t n) {
+        const double p = d_samples_in ? 100.0 * double(n) / double(d_samples_in) : 0.0;
+        std::ostringstream t;
+        if (p < 0.001)
+            t << "< 0.001 %";
+        else
+            t << std::setprecision(p < 1.0 ? 2 : 3) << p << " %";
+        return t.str();
+    };
+    std::ostringstream s;
+    s << std::setprecision(3);
+    auto flush = [&]() {
+        out.push_back(s.str());
+        s.str("");
+    };
+    if (d_nonfinite) {
+        s << d_nonfinite << " non-finite (NaN/Inf) IQ samples ("
+          << percent(d_nonfinite) << ") replaced by zero";
+        flush();
+    }
+    if (const uint64_t z = zero_samples()) {
+        s << z << " all-zero IQ samples (" << seconds(z) << " s) in "
+          << zero_spans() << " span(s) of >= " << ZERO_RUN_MIN
+          << " zeros: dead input (a stalled source, dropped samples zero-filled?)";
+        flush();
+    }
+    if (const uint64_t k = skipped_samples()) {
+        s << "detection skipped " << seconds(k)
+          << " s of input around the invalid samples and resumed after each span ("
+          << d_dropped_invalid << " pulse(s) touching them dropped)";
+        flush();
+    }
+    if (d_clipped) {
+        s << d_clipped << " IQ samples (" << percent(d_clipped)
+          << ") at full scale (|I| or |Q| >= " << CLIP_LEVEL
+          << "): the receiver clips; lower its gain (RSSI of strong pulses is too low)";
+        flush();
+    }
+    if (d_over_range) {
+        s << d_over_range << " IQ samples (" << percent(d_over_range)
+          << ") beyond full scale 1.0 (largest |I| or |Q| " << d_max_abs
+          << "): is the declared format (ci16_le / cf32_le) or its scaling right?";
+        flush();
+    }
+    const std::vector<double> nf = noise_floor_dbfs();
+    std::vector<size_t> odd;
+    bool any_floor = false;
+    for (size_t i = 0; i < nf.size(); i++) {
+        any_floor = any_floor || std::isfinite(nf[i]);
+        if (std::isfinite(nf[i]) && (nf[i] < NOISE_FLOOR_MIN_DBFS || nf[i] > NOISE_FLOOR_MAX_DBFS))
+            odd.push_back(i);
+    }
+    if (!odd.empty()) {
+        s << std::fixed << std::setprecision(1) << "noise floor of "
+          << odd.size() << " of " << nf.size() << " tag channel(s) at " << nf[odd.front()]
+          << " dBFS per sample, outside the " << NOISE_FLOOR_MIN_DBFS << " .. "
+          << NOISE_FLOOR_MAX_DBFS
+          << " dBFS a receiver with full scale 1.0 shows: is the declared format or its "
+             "scaling right?";
+        flush();
+        s << std::defaultfloat << std::setprecision(3);
+    } else if (!any_floor && d_samples_in >= uint64_t(d_N)) {
+        s << "no clean input to measure the noise floor on";
+        flush();
+    }
+    const uint64_t events = d_rejected_width + d_accepted;
+    if (d_rejected_width >= WIDTH_SIGN_MIN_EVENTS &&
+        double(d_rejected_width) >= WIDTH_SIGN_FRACTION * double(events)) {
+        const double ratio = std::exp(d_rejected_log_width / double(d_rejected_width));
+        s << d_rejected_width << " of " << events
+          << " events rejected for their width (typically " << 1e3 * ratio * d_cfg.pulse_width
+          << " ms, nominal " << 1e3 * d_cfg.pulse_width
+          << " ms): is the declared sample rate right? The widths fit about "
+          << ratio * d_fs << " samples/s";
+        flush();
+    }
+    return out;
+}
+
 double pulse_detector_core::window_power(const tag_channel& ch,
                                          int64_t end,
                                          double f,
@@ -620,10 +911,18 @@ void pulse_detector_core::finish_event(tag_channel& ch, std::vector<detection>& 
             seg_hi = g;
         }
     }
+    // a pulse (or the window that measured it) within a hop of invalid input
+    // is cut or corrupted there: dropped, never reported with a wrong RSSI
+    if (!d_invalid.empty() && touches_invalid(std::min(seg_lo, best_e - d_N2 + 1) - d_hop2,
+                                              std::max(seg_hi, best_e) + d_hop2)) {
+        d_dropped_invalid++;
+        return;
+    }
     const double width = double(seg_hi - seg_lo + 1) / d_fs_d;
     const double T = d_cfg.pulse_width;
     if (width < d_cfg.min_width_factor * T || width > d_cfg.max_width_factor * T) {
         d_rejected_width++;
+        d_rejected_log_width += std::log(std::max(width, 1e-9) / T);
         return;
     }
 
@@ -646,6 +945,7 @@ void pulse_detector_core::finish_event(tag_channel& ch, std::vector<detection>& 
     det.noise_dbfs = 10.0 * std::log10(nf * d_decim / d_N2);
     det.width_s = width;
     out.push_back(det);
+    d_accepted++;
 }
 
 } // namespace gyrocopter

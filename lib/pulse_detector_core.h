@@ -25,6 +25,13 @@
 // Events: contiguous hops above threshold; the peak is refined on the
 //   buffered channel samples (integer time search, parabolic frequency), then
 //   width (maximum-likelihood edges) and RSSI are measured.
+// Bad input (docs/detector.md, "Bad input"): every sample is screened as it
+//   enters. NaN/Inf (and absurd magnitudes) are replaced by zero; they and
+//   runs of exact zeros mark an invalid span, and stage-2 hops whose window
+//   touches one are skipped (no noise-floor, CW-mask or event update), so
+//   detection resumes at the first clean window after it. Clipped and
+//   over-range samples are counted; the noise floor and the width rejections
+//   are checked against what a right format and sample rate would give.
 
 #ifndef INCLUDED_GYROCOPTER_PULSE_DETECTOR_CORE_H
 #define INCLUDED_GYROCOPTER_PULSE_DETECTOR_CORE_H
@@ -32,7 +39,11 @@
 #include <gnuradio/fft/fft.h>
 #include <gnuradio/gr_complex.h>
 #include <cstdint>
+#include <deque>
+#include <map>
 #include <memory>
+#include <string>
+#include <utility>
 #include <vector>
 
 namespace gr {
@@ -76,6 +87,25 @@ public:
     uint64_t rejected_width() const { return d_rejected_width; }
     std::vector<double> noise_floor_dbfs() const;
 
+    // -- bad input (docs/detector.md, "Bad input") --
+    //! samples with a NaN or Inf component (replaced by zero)
+    uint64_t nonfinite_samples() const { return d_nonfinite; }
+    //! samples with |I| or |Q| in [0.99, 1.01]: at full scale (clipped)
+    uint64_t clipped_samples() const { return d_clipped; }
+    //! finite samples with |I| or |Q| > 1.01: beyond any format's full scale
+    uint64_t over_range_samples() const { return d_over_range; }
+    //! samples in runs of >= ZERO_RUN_MIN exact zeros, and the number of runs
+    uint64_t zero_samples() const;
+    uint64_t zero_spans() const;
+    //! input samples over which detection was suspended (invalid spans)
+    uint64_t skipped_samples() const;
+    //! input samples screened so far
+    uint64_t samples_in() const { return d_samples_in; }
+    //! one sentence per defect class present (empty when the input is clean)
+    std::vector<std::string> defects() const;
+    //! every bad-input counter by name (for JSON reports)
+    std::map<std::string, uint64_t> defect_counts() const;
+
 private:
     struct tag_channel;
 
@@ -86,6 +116,12 @@ private:
     static double solve_threshold_db(const detector_config& cfg);
 
     // streaming steps
+    void screen_input(gr_complex* x, size_t n, int64_t first);
+    void end_zero_run(int64_t end);
+    void mark_invalid_input(int64_t begin, int64_t end);
+    bool window_invalid(int64_t end) const;
+    bool touches_invalid(int64_t lo, int64_t hi) const;
+    void skip_invalid_hop(tag_channel& ch, std::vector<detection>& out);
     void run_block(std::vector<detection>& out);
     void stage2_hop(tag_channel& ch, std::vector<detection>& out);
     const float* cell_powers(const tag_channel& ch, int64_t end);
@@ -117,6 +153,19 @@ private:
     std::vector<float> d_scratch_med;
 
     uint64_t d_rejected_long = 0, d_rejected_width = 0;
+    uint64_t d_accepted = 0;            // events measured and emitted
+    double d_rejected_log_width = 0.0;  // sum of ln(width / T) of width rejections
+
+    // bad input
+    uint64_t d_samples_in = 0, d_nonfinite = 0, d_clipped = 0, d_over_range = 0;
+    uint64_t d_zero_samples = 0, d_zero_spans = 0; // closed runs
+    int64_t d_zero_run = 0, d_zero_run_start = 0;  // the current run of zeros
+    float d_max_abs = 0.0f;            // largest finite |I|, |Q|
+    uint64_t d_skipped_hops = 0;       // of tag channel 0 (all share the hop grid)
+    uint64_t d_dropped_invalid = 0;    // events dropped for touching invalid input
+    // invalid channel-sample ranges [first, last], sorted and disjoint, kept
+    // while the channel buffers hold them
+    std::deque<std::pair<int64_t, int64_t>> d_invalid;
 };
 
 } // namespace gyrocopter

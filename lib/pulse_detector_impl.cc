@@ -201,13 +201,40 @@ int pulse_detector_impl::work(int noutput_items,
     for (const auto& d : d_dets)
         d_pending.push_back({ d, sample_time(std::max(0.0, d.center_sample)) });
     flush_pending(sample_time(double(n0 + noutput_items)), false);
+    warn_bad_input(n0 + noutput_items);
     return noutput_items;
+}
+
+void pulse_detector_impl::warn_bad_input(uint64_t stream_samples)
+{
+    // at most one warning per BAD_INPUT_WARN_S of stream while bad samples
+    // keep coming; the whole account is logged at stop()
+    constexpr double BAD_INPUT_WARN_S = 10.0;
+    const uint64_t bad = d_core.nonfinite_samples() + d_core.zero_samples() +
+                         d_core.clipped_samples() + d_core.over_range_samples();
+    if (bad == d_warned_bad)
+        return;
+    if (d_warned && double(stream_samples - d_warned_at) < BAD_INPUT_WARN_S * d_cfg.samp_rate)
+        return;
+    d_logger->warn("bad IQ input so far: {} non-finite (replaced by zero), {} all-zero, {} "
+                   "clipped, {} beyond full scale of {} samples; detection skipped {} samples",
+                   d_core.nonfinite_samples(),
+                   d_core.zero_samples(),
+                   d_core.clipped_samples(),
+                   d_core.over_range_samples(),
+                   d_core.samples_in(),
+                   d_core.skipped_samples());
+    d_warned = true;
+    d_warned_bad = bad;
+    d_warned_at = stream_samples;
 }
 
 bool pulse_detector_impl::stop()
 {
     std::lock_guard<std::mutex> lock(d_mutex);
     flush_pending(0.0, true);
+    for (const auto& d : d_core.defects())
+        d_logger->warn("{}", d);
     return true;
 }
 
@@ -234,6 +261,23 @@ std::vector<double> pulse_detector_impl::noise_floor_db() const
         x += d_rssi_offset_db;
     return v;
 }
+
+#define GYRO_LOCKED_GETTER(type, name)        \
+    type pulse_detector_impl::name() const    \
+    {                                         \
+        std::lock_guard<std::mutex> lock(d_mutex); \
+        return d_core.name();                 \
+    }
+GYRO_LOCKED_GETTER(uint64_t, nonfinite_samples)
+GYRO_LOCKED_GETTER(uint64_t, clipped_samples)
+GYRO_LOCKED_GETTER(uint64_t, over_range_samples)
+GYRO_LOCKED_GETTER(uint64_t, zero_samples)
+GYRO_LOCKED_GETTER(uint64_t, zero_spans)
+GYRO_LOCKED_GETTER(uint64_t, skipped_samples)
+GYRO_LOCKED_GETTER(std::vector<std::string>, defects)
+using defect_map = std::map<std::string, uint64_t>;
+GYRO_LOCKED_GETTER(defect_map, defect_counts)
+#undef GYRO_LOCKED_GETTER
 
 } // namespace gyrocopter
 } // namespace gr

@@ -39,6 +39,9 @@ private:
     std::deque<pending_pulse> d_pending;
     std::vector<detection> d_dets;
     uint64_t d_pulses_out = 0;
+    // rate-limited warning about bad input: counts at the last warning
+    uint64_t d_warned_bad = 0, d_warned_at = 0;
+    bool d_warned = false;
     mutable std::mutex d_mutex;
     const pmt::pmt_t d_port_pulses, d_port_pose;
 
@@ -46,6 +49,7 @@ private:
     void handle_pose(const pmt::pmt_t& msg);
     void flush_pending(double stream_time, bool final);
     void emit(const pending_pulse& p);
+    void warn_bad_input(uint64_t stream_samples);
 
 public:
     pulse_detector_impl(const detector_config& cfg,
@@ -69,6 +73,14 @@ public:
     uint64_t rejected_long() const override;
     uint64_t rejected_width() const override;
     std::vector<double> noise_floor_db() const override;
+    uint64_t nonfinite_samples() const override;
+    uint64_t clipped_samples() const override;
+    uint64_t over_range_samples() const override;
+    uint64_t zero_samples() const override;
+    uint64_t zero_spans() const override;
+    uint64_t skipped_samples() const override;
+    std::vector<std::string> defects() const override;
+    std::map<std::string, uint64_t> defect_counts() const override;
 };
 
 } // namespace gyrocopter

@@ -339,6 +339,204 @@ class qa_pulse_detector(gr_unittest.TestCase):
             d = pmt.to_python(dbg.get_message(0))
             self.assertEqual(d["pose_valid"], valid, f"expect_pose={expect}")
 
+    # -- bad input (docs/detector.md, "Bad input"). Realistic levels here:
+    # noise at -60 dBFS, so full scale 1.0 means what it means for a radio.
+    NOISE = 1e-6
+    # the channeliser's FFT block at 250 kS/s: N = 2048 points, a 189-tap
+    # prototype, L = 1856 new samples, V = 192 samples of history
+    BLOCK_L, BLOCK_V = 1856, 192
+
+    def _bad_input_train(self, seed, dur=8.0, en0_db=25.0):
+        rng = np.random.default_rng(seed)
+        offsets = [-60e3, -10e3, 40e3]
+        amp = synth.amplitude_for_en0(en0_db, WIDTH, FS, noise_power=self.NOISE)
+        x, truth = synth.pulse_train(FS, dur, offsets, [amp], rng, noise_power=self.NOISE,
+                                     drift_hz=1500.0, first_time_s=0.4)
+        return x, truth, offsets
+
+    @staticmethod
+    def _overlaps(p, t0, t1):
+        return p.center_time_s + 0.5 * p.width_s > t0 and p.center_time_s - 0.5 * p.width_s < t1
+
+    def test_015_one_nan_costs_only_the_pulses_of_its_fft_block(self):
+        x, truth, offsets = self._bad_input_train(15)
+        i_nan = int(2.0 * FS)
+        # a pulse of tag 0 across the NaN, one of tag 1 just after its FFT block
+        block = i_nan // self.BLOCK_L
+        b0 = (block * self.BLOCK_L - self.BLOCK_V) / FS         # block's input span
+        b1 = (block + 1) * self.BLOCK_L / FS
+        amp = truth[0].amplitude
+        extra = [synth.TruePulse(0, 2.0 + 0.004, offsets[0], amp, 0.4, WIDTH),
+                 synth.TruePulse(1, b1 + 0.002 + WIDTH / 2, offsets[1], amp, 1.1, WIDTH)]
+        truth = [p for p in truth if not any(p.tag == e.tag and abs(p.center_time_s - e.center_time_s) < 0.1
+                                             for e in extra)]
+        for e in extra:
+            synth.add_pulse(x, FS, e)
+        truth += extra
+        x[i_nan] = complex(np.nan, np.nan)
+        pulses, det, _ = detect_samples(x, FS, CF, tag_freqs(offsets))
+        pairs, false = synth.match_detections(truth, pulses)
+        lost = [p for p, d in pairs if d is None]
+        in_block = [p for p in truth if self._overlaps(p, b0, b1)]
+        self.assertEqual(false, [])
+        self.assertLessEqual(len(lost), len(in_block))
+        self.assertTrue(all(self._overlaps(p, b0, b1) for p in lost), lost)
+        self.assertGreaterEqual(len(in_block), 1)
+        self.assertEqual(det.nonfinite_samples(), 1)
+        self.assertEqual(det.zero_samples(), 0)
+        self.assertEqual(det.clipped_samples(), 0)
+        # detection was suspended over about one pulse width plus a hop
+        self.assertLess(det.skipped_samples(), 2 * WIDTH * FS)
+        for nf in det.noise_floor_db():
+            self.assertAlmostEqual(nf, -60.0, delta=0.5)
+        text = " ".join(det.defects())
+        self.assertIn("1 non-finite", text)
+        self.assertEqual(det.defect_counts()["nonfinite_samples"], 1)
+
+    def test_016_a_one_second_nan_burst_costs_about_that_second(self):
+        x, truth, offsets = self._bad_input_train(16, dur=10.0)
+        i0, i1 = int(3.0 * FS), int(4.0 * FS)
+        burst = np.full(i1 - i0, complex(np.nan, 0.0), dtype=np.complex64)
+        burst[::7] = complex(np.inf, 1.0)          # Inf and NaN mixed
+        burst[::11] = complex(0.5, -np.inf)
+        x[i0:i1] = burst
+        pulses, det, _ = detect_samples(x, FS, CF, tag_freqs(offsets))
+        pairs, false = synth.match_detections(truth, pulses)
+        self.assertEqual(false, [])
+        # what is lost lies within the burst, widened by a pulse width and an
+        # FFT block either side; every pulse clear of that is found
+        margin = WIDTH + (self.BLOCK_L + self.BLOCK_V) / FS
+        for p, d in pairs:
+            near = self._overlaps(p, 3.0 - margin, 4.0 + margin)
+            inside = self._overlaps(p, 3.0, 4.0)
+            if not near:
+                self.assertIsNotNone(d, f"pulse at {p.center_time_s:.3f} s lost")
+            if inside:
+                self.assertIsNone(d, f"pulse at {p.center_time_s:.3f} s reported from NaNs")
+        after = [p for p, d in pairs if p.center_time_s > 4.0 + margin]
+        self.assertGreaterEqual(len(after), 15)                 # detection resumed
+        self.assertEqual(det.nonfinite_samples(), i1 - i0)
+        self.assertGreaterEqual(det.skipped_samples(), i1 - i0)
+        self.assertLess(det.skipped_samples(), i1 - i0 + 2 * WIDTH * FS)
+        for nf in det.noise_floor_db():
+            self.assertAlmostEqual(nf, -60.0, delta=0.5)
+        for d in pulses:
+            self.assertTrue(all(math.isfinite(d[k]) for k in ("time", "rssi_db", "snr_db", "freq_hz")))
+
+    def test_017_all_zero_input_is_reported_and_skipped(self):
+        # (a) nothing but zeros: no pulses, one span, no noise floor
+        n = int(3.0 * FS)
+        pulses, det, _ = detect_samples(np.zeros(n, np.complex64), FS, CF, [CF + 15e3])
+        self.assertEqual(pulses, [])
+        self.assertEqual(det.zero_samples(), n)
+        self.assertEqual(det.zero_spans(), 1)
+        self.assertTrue(all(math.isnan(v) for v in det.noise_floor_db()))
+        text = " ".join(det.defects())
+        self.assertIn("all-zero", text)
+        self.assertIn("no clean input", text)
+        # (b) a dead second (a stalled source zero-filled) inside a recording,
+        # and short zero runs (63 samples) that are not dead spans
+        x, truth, offsets = self._bad_input_train(17, dur=8.0)
+        i0, i1 = int(2.5 * FS), int(3.5 * FS)
+        x[i0:i1] = 0
+        for k in range(5):
+            j = int((5.0 + 0.5 * k) * FS)
+            x[j:j + 63] = 0
+        pulses, det, _ = detect_samples(x, FS, CF, tag_freqs(offsets))
+        self.assertEqual(det.zero_samples(), i1 - i0)
+        self.assertEqual(det.zero_spans(), 1)
+        self.assertEqual(det.nonfinite_samples(), 0)
+        pairs, false = synth.match_detections(truth, pulses)
+        self.assertEqual(false, [])
+        margin = WIDTH + (self.BLOCK_L + self.BLOCK_V) / FS
+        lost = [p for p, d in pairs if d is None]
+        self.assertTrue(all(self._overlaps(p, 2.5 - margin, 3.5 + margin) for p in lost), lost)
+        for nf in det.noise_floor_db():
+            self.assertAlmostEqual(nf, -60.0, delta=0.5)   # the dead span did not pull it down
+
+    def test_018_clipping_and_wrong_scaling_are_reported(self):
+        x, truth, offsets = self._bad_input_train(18, dur=6.0)
+        # strong pulses of tag 2 that saturate a 1.0 full-scale receiver
+        for p in truth:
+            if p.tag == 2:
+                synth.add_pulse(x, FS, synth.TruePulse(2, p.center_time_s, p.freq_offset_hz, 1.5,
+                                                       p.phase_rad, WIDTH))
+        clipped = (np.clip(x.real, -1, 1) + 1j * np.clip(x.imag, -1, 1)).astype(np.complex64)
+        m = np.maximum(np.abs(clipped.real), np.abs(clipped.imag))
+        expected = int(np.count_nonzero((m >= np.float32(0.99)) & (m <= np.float32(1.01))))
+        self.assertGreater(expected, 1000)
+        pulses, det, _ = detect_samples(clipped, FS, CF, tag_freqs(offsets))
+        self.assertEqual(det.clipped_samples(), expected)
+        self.assertEqual(det.over_range_samples(), 0)
+        self.assertIn("clips", " ".join(det.defects()))
+        self.assertGreaterEqual(len(pulses), len(truth) - 2)   # still detected
+        # the same recording scaled by 1e4 (a cf32 file not in UHD's scale):
+        # detection is scale-free, but the floor (+20 dBFS) and the samples
+        # beyond full scale are reported
+        x2, truth2, _ = self._bad_input_train(19, dur=6.0)
+        pulses, det, _ = detect_samples((x2 * 1e4).astype(np.complex64), FS, CF, tag_freqs(offsets))
+        pairs, false = synth.match_detections(truth2, pulses)
+        self.assertTrue(all(d is not None for _, d in pairs))
+        self.assertGreater(det.over_range_samples(), 0.5 * len(x2))
+        text = " ".join(det.defects())
+        self.assertIn("noise floor", text)
+        self.assertIn("beyond full scale", text)
+        self.assertEqual(det.defect_counts()["implausible_noise_floor_channels"], 3)
+        # ... and by 1e30 (absurd: replaced like NaN, nothing poisons the state)
+        pulses, det, _ = detect_samples((x2 * 1e30).astype(np.complex64), FS, CF, tag_freqs(offsets))
+        self.assertEqual(pulses, [])
+        self.assertEqual(det.over_range_samples(), len(x2))
+        self.assertIn("beyond full scale", " ".join(det.defects()))
+        # the clean, correctly scaled recording reports nothing
+        pulses, det, _ = detect_samples(x2, FS, CF, tag_freqs(offsets))
+        self.assertEqual(list(det.defects()), [])
+        self.assertEqual(det.defect_counts()["clipped_samples"], 0)
+
+    def test_019_wrong_sample_rate_shows_as_width_rejections(self):
+        # recorded at 100 kS/s, declared as 250 kS/s: every pulse lasts
+        # 0.4 x 18 ms in the declared time and its carrier sits 2.5 x further out
+        rng = np.random.default_rng(19)
+        true_fs = 100e3
+        declared = [-50e3, 50e3]
+        amp = synth.amplitude_for_en0(35.0, WIDTH, true_fs, noise_power=self.NOISE)
+        x, truth = synth.pulse_train(true_fs, 20.0, [o / 2.5 for o in declared], [amp], rng,
+                                     noise_power=self.NOISE, first_time_s=0.4)
+        pulses, det, _ = detect_samples(x, FS, CF, tag_freqs(declared))
+        self.assertLessEqual(len(pulses), 2)
+        self.assertGreaterEqual(det.rejected_width(), 0.8 * len(truth))
+        text = " ".join(det.defects())
+        self.assertIn("sample rate", text)
+        # the widths point at the true rate (within 15 %)
+        rate = float(text.split("fit about ")[1].split(" samples/s")[0])
+        self.assertAlmostEqual(rate / true_fs, 1.0, delta=0.15)
+
+    def test_020_detect_and_replay_report_the_defects(self):
+        import json
+        import os
+        import tempfile
+        from contextlib import redirect_stdout
+        from io import StringIO
+        from gnuradio.gyrocopter.cli.main import main as gyro
+        from gnuradio.gyrocopter.recordings.sigmf_io import SigMFWriter
+        from gnuradio.gyrocopter.replay.session import replay
+        x, truth, offsets = self._bad_input_train(20, dur=5.0)
+        x[int(2.0 * FS):int(2.0 * FS) + 10] = np.nan
+        with tempfile.TemporaryDirectory() as d:
+            base = os.path.join(d, "nan")
+            with SigMFWriter(base, FS, CF, 1.7e9, datatype="cf32_le",
+                             extra_global={"gyrocopter:tag_freqs": tag_freqs(offsets)}) as w:
+                w.write(x)
+            out = StringIO()
+            with redirect_stdout(out):
+                self.assertEqual(gyro(["detect", base + ".sigmf-meta", "--json"]), 0)
+            summary = json.loads(out.getvalue().strip().splitlines()[-1])
+            self.assertEqual(summary["detector_defects"]["nonfinite_samples"], 10)
+            self.assertTrue(any("10 non-finite" in t for t in summary["defects"]))
+            self.assertGreaterEqual(summary["pulses"], len(truth) - 3)
+            r = replay(base + ".sigmf-meta", no_telemetry=True, particles=200, area=(-500, 500, -500, 500))
+            self.assertTrue(any("10 non-finite" in t for t in r.summary["issues"]))
+            self.assertEqual(r.summary["detector_defects"]["nonfinite_samples"], 10)
+
 
 if __name__ == "__main__":
     gr_unittest.run(qa_pulse_detector)

@@ -11,6 +11,8 @@
 #include <gnuradio/gyrocopter/api.h>
 #include <gnuradio/sync_block.h>
 #include <cstdint>
+#include <map>
+#include <string>
 #include <vector>
 
 namespace gr {
@@ -35,6 +37,14 @@ namespace gyrocopter {
  * heading on the circle), plus the antenna mounting offset. Pulse schema
  * (PMT dict): tag, freq_hz, time, rssi_db, snr_db, noise_db, width_s,
  * pose_valid and, when valid, x, y, z, yaw (docs/architecture.md).
+ *
+ * Bad input never stops detection (docs/detector.md, "Bad input"): NaN/Inf
+ * samples are replaced by zero and, like runs of exact zeros, suspend the
+ * detection only over the windows they touch; clipped and over-range samples
+ * are counted; a noise floor or width rejections that point at a wrong
+ * format or sample rate are reported. The counters are the getters below;
+ * defects() words them (and is logged at stop, with a warning at most every
+ * 10 s of stream while they grow).
  */
 class GYROCOPTER_API pulse_detector : virtual public gr::sync_block
 {
@@ -97,6 +107,22 @@ public:
     virtual uint64_t rejected_width() const = 0;
     //! current noise floor of each tag channel (dB per input sample, with offset)
     virtual std::vector<double> noise_floor_db() const = 0;
+    //! input samples with a NaN or Inf component (replaced by zero)
+    virtual uint64_t nonfinite_samples() const = 0;
+    //! input samples at full scale (|I| or |Q| in [0.99, 1.01]): clipping
+    virtual uint64_t clipped_samples() const = 0;
+    //! finite input samples beyond full scale (|I| or |Q| > 1.01): wrong scaling
+    virtual uint64_t over_range_samples() const = 0;
+    //! input samples in runs of >= 64 exact zeros
+    virtual uint64_t zero_samples() const = 0;
+    //! number of such all-zero runs
+    virtual uint64_t zero_spans() const = 0;
+    //! input samples over which detection was suspended (invalid spans)
+    virtual uint64_t skipped_samples() const = 0;
+    //! one sentence per input defect found so far (empty: clean input)
+    virtual std::vector<std::string> defects() const = 0;
+    //! every bad-input counter by name
+    virtual std::map<std::string, uint64_t> defect_counts() const = 0;
 };
 
 } // namespace gyrocopter

@@ -12,7 +12,7 @@
 /* BINDTOOL_GEN_AUTOMATIC(0)                                                       */
 /* BINDTOOL_USE_PYGCCXML(0)                                                        */
 /* BINDTOOL_HEADER_FILE(pulse_detector.h)                                        */
-/* BINDTOOL_HEADER_FILE_HASH(5f1608f1d779914d026ab8e6d7306ed8)                     */
+/* BINDTOOL_HEADER_FILE_HASH(d0994a1f3117caa00cbc1b17adb4f7c0)                     */
 /***********************************************************************************/
 
 #include <pybind11/complex.h>
@@ -63,5 +63,20 @@ void bind_pulse_detector(py::module& m)
         .def("rejected_width", &pulse_detector::rejected_width,
              "Events rejected for a width outside [min, max] x pulse_width.")
         .def("noise_floor_db", &pulse_detector::noise_floor_db,
-             "Noise floor of each tag channel (dB per input sample, with rssi_offset_db).");
+             "Noise floor of each tag channel (dB per input sample, with rssi_offset_db).")
+        .def("nonfinite_samples", &pulse_detector::nonfinite_samples,
+             "Input samples with a NaN or Inf component (replaced by zero).")
+        .def("clipped_samples", &pulse_detector::clipped_samples,
+             "Input samples at full scale (|I| or |Q| in [0.99, 1.01]): clipping.")
+        .def("over_range_samples", &pulse_detector::over_range_samples,
+             "Finite input samples beyond full scale (|I| or |Q| > 1.01): wrong scaling.")
+        .def("zero_samples", &pulse_detector::zero_samples,
+             "Input samples in runs of >= 64 exact zeros.")
+        .def("zero_spans", &pulse_detector::zero_spans, "Number of all-zero runs.")
+        .def("skipped_samples", &pulse_detector::skipped_samples,
+             "Input samples over which detection was suspended (invalid spans).")
+        .def("defects", &pulse_detector::defects,
+             "One sentence per input defect found so far (empty: clean input).")
+        .def("defect_counts", &pulse_detector::defect_counts,
+             "Every bad-input counter by name (dict).");
 }

@@ -78,7 +78,11 @@ def run(args):
     summary = {"recording": args.recording, "samples": n, "duration_s": n / fs, "pulses": len(pulses),
                "pulses_per_tag": per_tag, "threshold_db": det.threshold_db(),
                "rejected_long": det.rejected_long(), "rejected_width": det.rejected_width(),
-               "realtime_factor": (n / fs) / wall if wall > 0 else None}
+               "realtime_factor": (n / fs) / wall if wall > 0 else None,
+               # bad IQ input (NaN, all-zero, clipping, wrong format/rate): docs/detector.md
+               "defects": list(det.defects()), "detector_defects": dict(det.defect_counts())}
+    for defect in summary["defects"]:
+        print(f"gyrocopter detect: warning: {args.recording}: {defect}", file=sys.stderr)
     print(f"{len(pulses)} pulses from {len(tags)} tags in {n / fs:.1f} s of IQ "
           f"({summary['realtime_factor']:.0f}x real time); per tag {per_tag}", file=sys.stderr)
     if args.json:

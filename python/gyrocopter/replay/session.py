@@ -116,6 +116,8 @@ def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_b
                 e["true_x"], e["true_y"] = p
                 e["error_m"] = math.hypot(e["x"] - p[0], e["y"] - p[1])
 
+    # bad IQ input the detector found (NaN, all-zero, clipping, wrong format/rate)
+    issues += [f"{rec.data_path}: {d}" for d in fg.detector.defects()]
     n_tags = len(rec.tag_freqs)
     valid = np.array([bool(p["pose_valid"]) for p in pulses], dtype=bool)
     if pulses and scan is not None and (~valid).any():
@@ -151,7 +153,8 @@ def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_b
         "windows": fg.differencer.n_windows, "tags_localized": sum(r["localized"] for r in per_tag),
         "n_tags": n_tags, "telemetry": scan.summary() if scan else None,
         "telemetry_waits_s": fg.clock.wait_wall_s, "telemetry_stalls": fg.clock.n_stalls,
-        "threshold_db": fg.detector.threshold_db(), "area": list(area_val), "area_from": area_from,
+        "threshold_db": fg.detector.threshold_db(),
+        "detector_defects": dict(fg.detector.defect_counts()), "area": list(area_val), "area_from": area_from,
         "tracker": {k: (list(v) if isinstance(v, tuple) else v) for k, v in trk.items()},
         "origin": list(rec.origin) if rec.origin else None, "start_epoch": rec.start_epoch,
         "per_tag": per_tag, "issues": issues,
