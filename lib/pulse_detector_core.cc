@@ -804,7 +804,8 @@ std::vector<std::string> pulse_detector_core::defects() const
              "scaling right?";
         flush();
         s << std::defaultfloat << std::setprecision(3);
-    } else if (!any_floor && d_samples_in >= uint64_t(d_N)) {
+    } else if (!any_floor && d_samples_in >= uint64_t(d_N2) * d_decim + uint64_t(d_N)) {
+        // (enough input for a first hop, yet none was clean)
         s << "no clean input to measure the noise floor on";
         flush();
     }
