@@ -6,11 +6,14 @@
  */
 
 #include "pulse_detector_core.h"
+#include "math_constants.h"
 #include <volk/volk.h>
 #include <algorithm>
 #include <cmath>
 #include <complex>
 #include <cstring>
+#include <iomanip>
+#include <limits>
 #include <sstream>
 #include <stdexcept>
 
@@ -19,7 +22,47 @@ namespace gyrocopter {
 
 namespace {
 
-constexpr double PI = 3.14159265358979323846;
+// Stopband attenuation of the channeliser's Kaiser prototype (docs/detector.md, step 1)
+constexpr double PROTOTYPE_ATTENUATION_DB = 70.0;
+// Time constant of the noise floor's log-domain EMA (docs/detector.md, step 3)
+constexpr double NOISE_TIME_CONSTANT_S = 1.0;
+// Largest step of the noise floor's EMA input per update (neper)
+constexpr double NOISE_MAX_STEP = 0.3;
+// The floor is a running mean over this first span of each channel
+constexpr double NOISE_WARMUP_S = 0.25;
+// After the warm-up the noise median is taken every NOISE_EVERY hops
+constexpr int NOISE_EVERY = 4;
+// A cell whose running median sits this far above the noise median is a
+// continuous carrier and is masked (docs/detector.md, step 4)
+constexpr double CW_MASK_DB = 6.0;
+// The cell medians climb 40 dB (a carrier switching on) in this time
+constexpr double CW_MASK_CLIMB_S = 0.7;
+// c in the false-alarm model c gamma B exp(-gamma) (docs/detector.md, step 7)
+constexpr double FALSE_ALARM_FIELD_FACTOR = 1.5;
+
+// -- bad input (docs/detector.md, "Bad input"); full scale is 1.0 in every
+// format (ci16 is read as value / 32767, cf32 as UHD writes it) --
+// |I| or |Q| at or above this is at full scale: the receiver clips
+constexpr float CLIP_LEVEL = 0.99f;
+// above this a sample is beyond any format's full scale: a scaling error
+constexpr float OVER_RANGE_LEVEL = 1.01f;
+// above this a finite sample is replaced like a NaN: the float FFTs would
+// overflow to Inf a few stages later
+constexpr float ABSURD_LEVEL = 1e15f;
+// this many exact zeros in a row are a dead span (noise never does it: even
+// ci16 noise of 1 LSB rms gives 0 + 0j in ~10 % of samples, so 64 in a row
+// has a probability under 1e-60)
+constexpr int64_t ZERO_RUN_MIN = 64;
+// noise floor (per input sample) a receiver can show with full scale 1.0:
+// below ci16's quantisation noise (-101 dBFS) by 40 dB, or 10 dB over full
+// scale, the declared format or its scaling is wrong
+constexpr double NOISE_FLOOR_MIN_DBFS = -140.0;
+constexpr double NOISE_FLOOR_MAX_DBFS = 10.0;
+// at least this many events, and this fraction of them rejected for their
+// width, suggest a wrong sample rate (every pulse looks too short or long)
+constexpr uint64_t WIDTH_SIGN_MIN_EVENTS = 5;
+constexpr double WIDTH_SIGN_FRACTION = 0.9;
+
 
 // zeroth-order modified Bessel function, for the Kaiser window
 double bessel_i0(double x)
@@ -86,9 +129,27 @@ struct pulse_detector_core::tag_channel {
     const gr_complex* at(int64_t g) const { return &buf[size_t(g - base)]; }
 };
 
-pulse_detector_core::pulse_detector_core(const detector_config& cfg) : d_cfg(cfg)
+namespace {
+
+uint32_t float_bits(float v)
 {
-    // ---- parameter validation (errors name the parameter) ----
+    uint32_t u;
+    std::memcpy(&u, &v, sizeof u);
+    return u;
+}
+
+float bits_float(uint32_t u)
+{
+    float v;
+    std::memcpy(&v, &u, sizeof v);
+    return v;
+}
+
+// Tag band check shared by the constructor steps: each tag's band (carrier
+// +- half_band) must lie inside the sampled band.
+void check_config(const detector_config& cfg, double half_band)
+{
+    // errors name the parameter
     if (!(cfg.samp_rate > 0.0) || !std::isfinite(cfg.samp_rate))
         bad_param("samp_rate", "must be a positive sample rate in Hz");
     if (cfg.tag_freqs.empty())
@@ -106,14 +167,9 @@ pulse_detector_core::pulse_detector_core(const detector_config& cfg) : d_cfg(cfg
         bad_param("min_width_factor", "must be in [0, 1)");
     if (!(cfg.max_width_factor > 1.0) || cfg.max_width_factor > 10.0)
         bad_param("max_width_factor", "must be in (1, 10]");
-
-    d_fs = cfg.samp_rate;
-    const double T = cfg.pulse_width;
-    // half-bandwidth a tag occupies: drift tolerance plus the pulse's main lobe
-    const double half_band = cfg.freq_tolerance + 2.0 / T;
     for (size_t i = 0; i < cfg.tag_freqs.size(); i++) {
         double off = cfg.tag_freqs[i] - cfg.center_freq;
-        if (!std::isfinite(off) || std::fabs(off) + half_band >= 0.5 * d_fs) {
+        if (!std::isfinite(off) || std::fabs(off) + half_band >= 0.5 * cfg.samp_rate) {
             std::ostringstream s;
             s << "entry " << i << " (" << cfg.tag_freqs[i]
               << " Hz) is outside the sampled band center_freq +- samp_rate/2 "
@@ -121,17 +177,37 @@ pulse_detector_core::pulse_detector_core(const detector_config& cfg) : d_cfg(cfg
             bad_param("tag_freqs", s.str());
         }
     }
+}
 
-    // ---- stage 1: decimation and prototype ----
+} // namespace
+
+pulse_detector_core::pulse_detector_core(const detector_config& cfg) : d_cfg(cfg)
+{
+    // half-bandwidth a tag occupies: drift tolerance plus the pulse's main lobe
+    const double half_band = cfg.freq_tolerance + 2.0 / cfg.pulse_width;
+    check_config(cfg, half_band);
+    d_fs = cfg.samp_rate;
+    design_prototype(half_band);
+    setup_matched_filter();
+    for (size_t i = 0; i < cfg.tag_freqs.size(); i++)
+        d_tags.push_back(setup_tag_channel(int(i)));
+    d_threshold_db = solve_threshold_db(cfg);
+    d_threshold_lin = std::pow(10.0, d_threshold_db / 10.0);
+}
+
+// Stage 1: the decimation D, the Kaiser low-pass prototype (P taps), the FFT
+// sizes of the overlap-save channeliser and the prototype's frequency
+// response on the Nsmall bins each channel keeps.
+void pulse_detector_core::design_prototype(double half_band)
+{
     d_decim = 1;
     while (d_fs / (2.0 * d_decim) >= 4.0 * half_band)
         d_decim *= 2;
     d_fs_d = d_fs / d_decim;
     const double stop_edge = 0.5 * d_fs_d;
     const double trans = std::max(stop_edge - half_band, 0.05 * d_fs_d);
-    const double atten_db = 70.0;
-    const double beta = 0.1102 * (atten_db - 8.7);
-    int P = int(std::ceil((atten_db - 8.0) / (2.285 * 2.0 * PI * trans / d_fs))) + 1;
+    const double beta = 0.1102 * (PROTOTYPE_ATTENUATION_DB - 8.7);
+    int P = int(std::ceil((PROTOTYPE_ATTENUATION_DB - 8.0) / (2.285 * 2.0 * PI * trans / d_fs))) + 1;
     if (d_decim == 1)
         P = 1; // the whole band is the channel: no filtering needed
     if (P % 2 == 0)
@@ -149,41 +225,43 @@ pulse_detector_core::pulse_detector_core(const detector_config& cfg) : d_cfg(cfg
     d_rev_small = std::make_unique<gr::fft::fft_complex_rev>(d_nsmall);
 
     // Kaiser-windowed sinc, cutoff midway through the transition band, unity DC gain
-    {
-        std::vector<double> h(P);
-        const double fc = (half_band + stop_edge) / 2.0 / d_fs; // cycles/sample
-        double sum = 0.0;
-        const double mid = (P - 1) / 2.0;
-        for (int n = 0; n < P; n++) {
-            double t = n - mid;
-            double sinc = (t == 0.0) ? 2.0 * fc : std::sin(2.0 * PI * fc * t) / (PI * t);
-            double r = (P > 1) ? (t / mid) : 0.0;
-            double w = (P > 1) ? bessel_i0(beta * std::sqrt(std::max(0.0, 1.0 - r * r))) /
-                                     bessel_i0(beta)
-                               : 1.0;
-            h[n] = sinc * w;
-            sum += h[n];
-        }
-        gr_complex* fin = d_fwd->get_inbuf();
-        std::fill(fin, fin + d_N, gr_complex(0, 0));
-        for (int n = 0; n < P; n++)
-            fin[n] = gr_complex(float(h[n] / sum), 0.0f);
-        d_fwd->execute();
-        const gr_complex* H = d_fwd->get_outbuf();
-        d_weights.resize(d_nsmall);
-        for (int k = -d_nsmall / 2; k < d_nsmall / 2; k++) {
-            int big = (k + d_N) % d_N;
-            int small = (k + d_nsmall) % d_nsmall;
-            d_weights[small] = H[big] / float(d_N);
-        }
+    std::vector<double> h(P);
+    const double fc = (half_band + stop_edge) / 2.0 / d_fs; // cycles/sample
+    double sum = 0.0;
+    const double mid = (P - 1) / 2.0;
+    for (int n = 0; n < P; n++) {
+        double t = n - mid;
+        double sinc = (t == 0.0) ? 2.0 * fc : std::sin(2.0 * PI * fc * t) / (PI * t);
+        double r = (P > 1) ? (t / mid) : 0.0;
+        double w = (P > 1) ? bessel_i0(beta * std::sqrt(std::max(0.0, 1.0 - r * r))) /
+                                 bessel_i0(beta)
+                           : 1.0;
+        h[n] = sinc * w;
+        sum += h[n];
+    }
+    gr_complex* fin = d_fwd->get_inbuf();
+    std::fill(fin, fin + d_N, gr_complex(0, 0));
+    for (int n = 0; n < P; n++)
+        fin[n] = gr_complex(float(h[n] / sum), 0.0f);
+    d_fwd->execute();
+    const gr_complex* H = d_fwd->get_outbuf();
+    d_weights.resize(d_nsmall);
+    for (int k = -d_nsmall / 2; k < d_nsmall / 2; k++) {
+        int big = (k + d_N) % d_N;
+        int small = (k + d_nsmall) % d_nsmall;
+        d_weights[small] = H[big] / float(d_N);
     }
     // start with V zeros of history so the first block yields output at sample 0
     std::fill(d_fwd->get_inbuf(), d_fwd->get_inbuf() + d_N, gr_complex(0, 0));
     d_fill = d_V;
     d_block_index = 0;
+}
 
-    // ---- stage 2 ----
-    d_N2 = int(std::lround(T * d_fs_d));
+// Stage 2: window N2, zero-padded transform M2, hop, and the rates of the
+// noise floor, CW mask and event logic (all in hops).
+void pulse_detector_core::setup_matched_filter()
+{
+    d_N2 = int(std::lround(d_cfg.pulse_width * d_fs_d));
     if (d_N2 < 4)
         bad_param("pulse_width", "is too short for the channel rate");
     d_M2 = next_pow2(int64_t(2) * d_N2);
@@ -191,73 +269,82 @@ pulse_detector_core::pulse_detector_core(const detector_config& cfg) : d_cfg(cfg
     d_fft2 = std::make_unique<gr::fft::fft_complex_fwd>(d_M2);
     std::fill(d_fft2->get_inbuf(), d_fft2->get_inbuf() + d_M2, gr_complex(0, 0));
     const double hops_per_s = d_fs_d / d_hop2;
-    d_noise_alpha = 1.0 / std::max(1.0, cfg.noise_time_constant * hops_per_s);
-    d_warmup_hops = int(std::ceil(0.25 * hops_per_s));
-    // median tracker step: 0.7 s to climb 40 dB (a CW switching on)
-    d_cell_step = std::log(1e4) / (0.7 * hops_per_s);
-    d_mask_factor = std::log(2.0) * std::pow(10.0, cfg.cw_mask_db / 10.0);
-
-    for (size_t i = 0; i < cfg.tag_freqs.size(); i++) {
-        auto ch = std::make_unique<tag_channel>();
-        ch->index = int(i);
-        double off = cfg.tag_freqs[i] - cfg.center_freq;
-        ch->k0 = std::llround(off * d_N / d_fs);
-        ch->delta_f = off - double(ch->k0) * d_fs / d_N;
-        // slice bin k (-Nsmall/2 <= k < Nsmall/2) is big bin (k0 + k) mod N and
-        // small bin k mod Nsmall; split where either index wraps
-        for (int k = -d_nsmall / 2; k < d_nsmall / 2;) {
-            int big = int(((ch->k0 + k) % d_N + d_N) % d_N);
-            int small = (k + d_nsmall) % d_nsmall;
-            int len = std::min({ d_nsmall / 2 - k, d_N - big, d_nsmall - small });
-            ch->gather.push_back({ small, big, len });
-            k += len;
-        }
-        const double df2 = d_fs_d / d_M2;
-        int qlo = int(std::ceil((ch->delta_f - cfg.freq_tolerance) / df2));
-        int qhi = int(std::floor((ch->delta_f + cfg.freq_tolerance) / df2));
-        for (int q = qlo; q <= qhi; q++) {
-            ch->cell_q.push_back(q);
-            ch->cell_bins.push_back((q + d_M2) % d_M2);
-        }
-        // the cells in FFT-bin order are one run, or two when they wrap past 0
-        ch->run1_start = ch->cell_bins.front();
-        ch->run1_len = int(ch->cell_bins.size());
-        for (size_t c = 1; c < ch->cell_bins.size(); c++) {
-            if (ch->cell_bins[c] != ch->cell_bins[c - 1] + 1) {
-                ch->run1_len = int(c);
-                ch->run2_start = ch->cell_bins[c];
-                ch->run2_len = int(ch->cell_bins.size() - c);
-                break;
-            }
-        }
-        ch->cell_median.assign(ch->cell_q.size(), 0.0f);
-        ch->masked.assign(ch->cell_q.size(), 0);
-        ch->next_hop_end = d_N2;
-        d_tags.push_back(std::move(ch));
-    }
+    d_noise_alpha = 1.0 / std::max(1.0, NOISE_TIME_CONSTANT_S * hops_per_s);
+    d_warmup_hops = int(std::ceil(NOISE_WARMUP_S * hops_per_s));
+    // median tracker step: CW_MASK_CLIMB_S to climb 40 dB (a CW switching on)
+    d_cell_step = std::log(1e4) / (CW_MASK_CLIMB_S * hops_per_s);
+    // a cell median this far above the noise median (ln 2 x the mean) is a carrier
+    d_mask_factor = std::log(2.0) * std::pow(10.0, CW_MASK_DB / 10.0);
+    // an event longer than (max_width_factor + 1) pulse widths is a carrier
+    d_max_event_hops =
+        int(std::ceil((d_cfg.max_width_factor + 1.0) * d_N2 / d_hop2)) + 2;
     d_scratch_pow.resize(d_M2);
     d_scratch_med.resize(d_M2);
+}
 
-    // ---- threshold ----
-    if (cfg.threshold_db > 0.0) {
-        d_threshold_db = cfg.threshold_db;
-    } else {
-        // Under noise alone |Y|^2 / floor is exponential(1) in each cell. The
-        // searched band has B = 2 tol + 1/T independent time-frequency cells
-        // per second; the dense search grid (hop N2/8, zero padding >= 2x)
-        // samples the chi-square field finely, so exceedances of gamma arrive
-        // at about c gamma B exp(-gamma) per second, the up-crossing rate of a
-        // smooth field. c = 1.5 covers the rates measured with
-        // examples/bench_detector.py (1.0 at 3 MS/s, 1.44 at 250 kS/s).
-        const double c = 1.5;
-        const double B = 2.0 * cfg.freq_tolerance + 1.0 / T;
-        const double target_per_s = cfg.false_alarms_per_hour / 3600.0;
-        double gamma = 10.0;
-        for (int it = 0; it < 50; it++)
-            gamma = std::log(c * gamma * B / target_per_s);
-        d_threshold_db = 10.0 * std::log10(std::max(gamma, 1.0));
+// One tag's slice of the big FFT (as contiguous runs of bins) and its
+// stage-2 frequency cells within +-freq_tolerance of the carrier.
+std::unique_ptr<pulse_detector_core::tag_channel>
+pulse_detector_core::setup_tag_channel(int index) const
+{
+    auto ch = std::make_unique<tag_channel>();
+    ch->index = index;
+    double off = d_cfg.tag_freqs[index] - d_cfg.center_freq;
+    ch->k0 = std::llround(off * d_N / d_fs);
+    ch->delta_f = off - double(ch->k0) * d_fs / d_N;
+    // slice bin k (-Nsmall/2 <= k < Nsmall/2) is big bin (k0 + k) mod N and
+    // small bin k mod Nsmall; split where either index wraps
+    for (int k = -d_nsmall / 2; k < d_nsmall / 2;) {
+        int big = int(((ch->k0 + k) % d_N + d_N) % d_N);
+        int small = (k + d_nsmall) % d_nsmall;
+        int len = std::min({ d_nsmall / 2 - k, d_N - big, d_nsmall - small });
+        ch->gather.push_back({ small, big, len });
+        k += len;
     }
-    d_threshold_lin = std::pow(10.0, d_threshold_db / 10.0);
+    const double df2 = d_fs_d / d_M2;
+    int qlo = int(std::ceil((ch->delta_f - d_cfg.freq_tolerance) / df2));
+    int qhi = int(std::floor((ch->delta_f + d_cfg.freq_tolerance) / df2));
+    for (int q = qlo; q <= qhi; q++) {
+        ch->cell_q.push_back(q);
+        ch->cell_bins.push_back((q + d_M2) % d_M2);
+    }
+    // the cells in FFT-bin order are one run, or two when they wrap past 0
+    ch->run1_start = ch->cell_bins.front();
+    ch->run1_len = int(ch->cell_bins.size());
+    for (size_t c = 1; c < ch->cell_bins.size(); c++) {
+        if (ch->cell_bins[c] != ch->cell_bins[c - 1] + 1) {
+            ch->run1_len = int(c);
+            ch->run2_start = ch->cell_bins[c];
+            ch->run2_len = int(ch->cell_bins.size() - c);
+            break;
+        }
+    }
+    ch->cell_median.assign(ch->cell_q.size(), 0.0f);
+    ch->masked.assign(ch->cell_q.size(), 0);
+    ch->next_hop_end = d_N2;
+    return ch;
+}
+
+// Threshold gamma (dB over the noise floor of |Y|^2): the configured one, or
+// the solution of false_alarms_per_hour = c gamma B exp(-gamma) x 3600.
+double pulse_detector_core::solve_threshold_db(const detector_config& cfg)
+{
+    if (cfg.threshold_db > 0.0)
+        return cfg.threshold_db;
+    // Under noise alone |Y|^2 / floor is exponential(1) in each cell. The
+    // searched band has B = 2 tol + 1/T independent time-frequency cells
+    // per second; the dense search grid (hop N2/8, zero padding >= 2x)
+    // samples the chi-square field finely, so exceedances of gamma arrive
+    // at about c gamma B exp(-gamma) per second, the up-crossing rate of a
+    // smooth field. c = 1.5 covers the rates measured with
+    // examples/bench_detector.py (1.0 at 3 MS/s, 1.44 at 250 kS/s).
+    const double c = FALSE_ALARM_FIELD_FACTOR;
+    const double B = 2.0 * cfg.freq_tolerance + 1.0 / cfg.pulse_width;
+    const double target_per_s = cfg.false_alarms_per_hour / 3600.0;
+    double gamma = 10.0;
+    for (int it = 0; it < 50; it++)
+        gamma = std::log(c * gamma * B / target_per_s);
+    return 10.0 * std::log10(std::max(gamma, 1.0));
 }
 
 pulse_detector_core::~pulse_detector_core() = default;
@@ -277,6 +364,8 @@ void pulse_detector_core::process(const gr_complex* in, size_t n, std::vector<de
     while (used < n) {
         size_t take = std::min(n - used, size_t(d_N - d_fill));
         std::memcpy(buf + d_fill, in + used, take * sizeof(gr_complex));
+        // input index of inbuf[d_fill]: the block starts at b L - V
+        screen_input(buf + d_fill, take, d_block_index * d_L - d_V + d_fill);
         d_fill += int(take);
         used += take;
         if (d_fill == d_N) {
@@ -328,63 +417,101 @@ void pulse_detector_core::run_block(std::vector<detection>& out)
             ch.base += drop;
         }
     }
+    // every channel shares the hop grid and the buffer: forget invalid ranges
+    // that end before the oldest buffered channel sample
+    const int64_t oldest = d_tags.front()->base;
+    while (!d_invalid.empty() && d_invalid.front().second < oldest)
+        d_invalid.pop_front();
 }
 
 void pulse_detector_core::stage2_hop(tag_channel& ch, std::vector<detection>& out)
 {
     const int64_t end = ch.next_hop_end - 1; // inclusive window end
+    if (!d_invalid.empty() && window_invalid(end)) {
+        skip_invalid_hop(ch, out);
+        return;
+    }
+    const float* pw = cell_powers(ch, end);
+    ch.hops++;
+    update_noise_floor(ch, pw);
+    if (!detection_started(ch))
+        return;
+    const int best_c = update_cw_mask(ch, pw);
+    const double best = (best_c >= 0) ? double(pw[best_c]) : 0.0;
+    advance_event(ch, end, best_c, best / ch.nf, out);
+}
+
+// |Y|^2 of the in-band cells of the window ending at `end` (inclusive), in
+// cell order, in d_scratch_pow.
+const float* pulse_detector_core::cell_powers(const tag_channel& ch, int64_t end)
+{
     gr_complex* in2 = d_fft2->get_inbuf();
     // the zero padding [N2, M2) was written once: the out-of-place plan
     // leaves its input alone
     std::memcpy(in2, ch.at(end - d_N2 + 1), size_t(d_N2) * sizeof(gr_complex));
     d_fft2->execute();
-    // |Y|^2 of the in-band cells only: at most two contiguous runs of bins
-    const size_t nc = ch.cell_bins.size();
+    // at most two contiguous runs of bins
     float* pw = d_scratch_pow.data();
     const gr_complex* Y = d_fft2->get_outbuf();
     volk_32fc_magnitude_squared_32f(pw, Y + ch.run1_start, ch.run1_len);
     if (ch.run2_len)
         volk_32fc_magnitude_squared_32f(pw + ch.run1_len, Y + ch.run2_start, ch.run2_len);
+    return pw;
+}
 
-    // noise floor: median over every other cell (adjacent zero-padded cells
-    // are correlated), median of exponential = ln 2 x mean
-    ch.hops++;
+// Noise floor: median over every other cell (adjacent zero-padded cells are
+// correlated); the median of an exponential is ln 2 x its mean. A running
+// mean during the warm-up, then a log-domain EMA with a clamped step.
+void pulse_detector_core::update_noise_floor(tag_channel& ch, const float* pw)
+{
     // after the warm-up the floor is updated every NOISE_EVERY hops (it moves
     // on a 1 s time constant; the median is the costliest step of a hop)
-    constexpr int NOISE_EVERY = 4;
-    if (ch.hops <= d_warmup_hops || ch.hops % NOISE_EVERY == 0) {
-        size_t nm = 0;
-        for (size_t c = 0; c < nc; c += 2)
-            d_scratch_med[nm++] = pw[c];
-        std::nth_element(d_scratch_med.begin(), d_scratch_med.begin() + nm / 2,
-                         d_scratch_med.begin() + nm);
-        double med = std::max(double(d_scratch_med[nm / 2]), 1e-30);
-        double ln_mean = std::log(med / std::log(2.0));
-        if (!ch.nf_init) {
-            ch.ln_nf = ln_mean;
-            ch.nf_init = true;
-        } else if (ch.hops <= d_warmup_hops) {
-            ch.ln_nf += (ln_mean - ch.ln_nf) / double(ch.hops); // running mean
-        } else {
-            // clamped step: a burst of strong pulses or a wideband click cannot
-            // drag the floor, slow gain changes are followed within ~1 s
-            double step = std::clamp(ln_mean - ch.ln_nf, -0.3, 0.3);
-            ch.ln_nf += NOISE_EVERY * d_noise_alpha * step;
-        }
-        ch.nf = std::exp(ch.ln_nf);
+    if (!(ch.hops <= d_warmup_hops || ch.hops % NOISE_EVERY == 0))
+        return;
+    const size_t nc = ch.cell_bins.size();
+    size_t nm = 0;
+    for (size_t c = 0; c < nc; c += 2)
+        d_scratch_med[nm++] = pw[c];
+    std::nth_element(d_scratch_med.begin(), d_scratch_med.begin() + nm / 2,
+                     d_scratch_med.begin() + nm);
+    double med = std::max(double(d_scratch_med[nm / 2]), 1e-30);
+    double ln_mean = std::log(med / std::log(2.0));
+    if (!ch.nf_init) {
+        ch.ln_nf = ln_mean;
+        ch.nf_init = true;
+    } else if (ch.hops <= d_warmup_hops) {
+        ch.ln_nf += (ln_mean - ch.ln_nf) / double(ch.hops); // running mean
+    } else {
+        // clamped step: a burst of strong pulses or a wideband click cannot
+        // drag the floor, slow gain changes are followed within ~1 s
+        double step = std::clamp(ln_mean - ch.ln_nf, -NOISE_MAX_STEP, NOISE_MAX_STEP);
+        ch.ln_nf += NOISE_EVERY * d_noise_alpha * step;
     }
-    // detections start once the running mean rests on 16 hops (about 0.1 dB
-    // of spread); the floor keeps averaging until the end of the warm-up
+    ch.nf = std::exp(ch.ln_nf);
+}
+
+// Detections start once the running mean rests on 16 hops (about 0.1 dB of
+// spread); the floor keeps averaging until the end of the warm-up. At that
+// hop the CW mask's cell medians start from the noise median.
+bool pulse_detector_core::detection_started(tag_channel& ch) const
+{
     const int64_t first_detect_hop = std::min<int64_t>(16, d_warmup_hops);
     if (ch.hops < first_detect_hop)
-        return;
+        return false;
     if (ch.hops == first_detect_hop) {
         for (auto& m : ch.cell_median)
             m = float(ch.nf * std::log(2.0));
-        return;
+        return false;
     }
+    return true;
+}
 
-    // CW mask: per-cell running median (sign-step tracker in the log domain)
+// CW mask: per-cell running median (sign-step tracker in the log domain);
+// returns the strongest cell that is neither masked nor within two cells of
+// a masked one (-1 if there is none).
+int pulse_detector_core::update_cw_mask(tag_channel& ch, const float* pw)
+{
+    const size_t nc = ch.cell_bins.size();
     const float up = float(std::exp(d_cell_step)), down = float(std::exp(-d_cell_step));
     const float mask_level = float(ch.nf * d_mask_factor);
     float* cm = ch.cell_median.data();
@@ -393,32 +520,40 @@ void pulse_detector_core::stage2_hop(tag_channel& ch, std::vector<detection>& ou
         cm[c] *= (pw[c] > cm[c]) ? up : down;
         n_masked += cm[c] > mask_level;
     }
-    double best = 0.0;
-    int best_c = -1;
     if (n_masked == 0) {
         uint32_t idx = 0;
         volk_32f_index_max_32u(&idx, pw, uint32_t(nc));
-        best = pw[idx];
-        best_c = int(idx);
-    } else {
-        // continuous carriers present: skip masked cells and 2 cells of guard
-        for (size_t c = 0; c < nc; c++)
-            ch.masked[c] = cm[c] > mask_level;
-        for (size_t c = 0; c < nc; c++) {
-            bool m = false;
-            for (int d = -2; d <= 2 && !m; d++) {
-                int j = int(c) + d;
-                if (j >= 0 && j < int(nc) && ch.masked[j])
-                    m = true;
-            }
-            if (!m && pw[c] > best) {
-                best = pw[c];
-                best_c = int(c);
-            }
+        return int(idx);
+    }
+    // continuous carriers present: skip masked cells and 2 cells of guard
+    double best = 0.0;
+    int best_c = -1;
+    for (size_t c = 0; c < nc; c++)
+        ch.masked[c] = cm[c] > mask_level;
+    for (size_t c = 0; c < nc; c++) {
+        bool m = false;
+        for (int d = -2; d <= 2 && !m; d++) {
+            int j = int(c) + d;
+            if (j >= 0 && j < int(nc) && ch.masked[j])
+                m = true;
+        }
+        if (!m && pw[c] > best) {
+            best = pw[c];
+            best_c = int(c);
         }
     }
-    double gamma = best / ch.nf;
-    const int max_event_hops = int(std::ceil((d_cfg.max_width_factor + 1.0) * d_N2 / d_hop2)) + 2;
+    return best_c;
+}
+
+// Events: consecutive hops with the best cell above threshold; the event ends
+// after half a pulse width of quiet and is then measured (finish_event) or,
+// when it lasted too long for a pulse, rejected as a carrier.
+void pulse_detector_core::advance_event(tag_channel& ch,
+                                        int64_t end,
+                                        int best_c,
+                                        double gamma,
+                                        std::vector<detection>& out)
+{
     if (best_c >= 0 && gamma >= d_threshold_lin) {
         if (!ch.in_event) {
             ch.in_event = true;
@@ -439,12 +574,253 @@ void pulse_detector_core::stage2_hop(tag_channel& ch, std::vector<detection>& ou
         if (++ch.quiet_hops > d_N2 / (2 * d_hop2)) {
             ch.in_event = false;
             ch.quiet_hops = 0;
-            if (ch.event_hops > max_event_hops)
+            if (ch.event_hops > d_max_event_hops)
                 d_rejected_long++; // a carrier that stayed on: not a pulse
             else
                 finish_event(ch, out);
         }
     }
+}
+
+// Screen n input samples (input index first ...) in place, in the FFT's input
+// buffer: count each defect class; replace NaN/Inf/absurd samples by zero and
+// mark them, and runs of zeros, as invalid spans.
+void pulse_detector_core::screen_input(gr_complex* x, size_t n, int64_t first)
+{
+    const float* f = reinterpret_cast<const float*>(x);
+    // one branch-free pass, vectorised by the compiler: |v| of a float orders
+    // as its IEEE bits with the sign cleared (NaN and Inf above every finite
+    // value), and the larger of |I| and |Q| classifies a sample
+    constexpr uint32_t INF_BITS = 0x7f800000u;
+    const uint32_t absurd_bits = float_bits(ABSURD_LEVEL);
+    const uint32_t over_bits = float_bits(OVER_RANGE_LEVEL);
+    const uint32_t clip_bits = float_bits(CLIP_LEVEL);
+    uint32_t n_nonfinite = 0, n_bad = 0, n_over = 0, n_clip = 0, n_zero = 0, mx = 0;
+    for (size_t i = 0; i < n; i++) {
+        uint32_t a, b;
+        std::memcpy(&a, f + 2 * i, sizeof a);
+        std::memcpy(&b, f + 2 * i + 1, sizeof b);
+        a &= 0x7fffffffu;
+        b &= 0x7fffffffu;
+        const uint32_t m = std::max(a, b);
+        n_nonfinite += m >= INF_BITS;
+        n_bad += m > absurd_bits; // NaN, Inf or absurd: replaced below
+        n_over += m > over_bits;
+        n_clip += m >= clip_bits;
+        n_zero += m == 0;
+        mx = std::max(mx, m & (0u - uint32_t(m < INF_BITS))); // largest finite
+    }
+    d_samples_in += n;
+    d_nonfinite += n_nonfinite;
+    d_over_range += n_over - n_nonfinite;
+    d_clipped += n_clip - n_over;
+    d_max_abs = std::max(d_max_abs, bits_float(mx));
+    if (n_bad == 0 && n_zero == 0) {
+        if (d_zero_run)
+            end_zero_run(first);
+        return;
+    }
+    if (n_bad == 0 && n_zero == n) {
+        if (d_zero_run == 0)
+            d_zero_run_start = first;
+        d_zero_run += int64_t(n);
+    } else {
+        for (size_t i = 0; i < n; i++) {
+            const float ar = std::fabs(f[2 * i]), ai = std::fabs(f[2 * i + 1]);
+            const int64_t g = first + int64_t(i);
+            if (!(ar <= ABSURD_LEVEL && ai <= ABSURD_LEVEL)) { // NaN, Inf or absurd
+                x[i] = gr_complex(0.0f, 0.0f);
+                if (d_zero_run)
+                    end_zero_run(g);
+                mark_invalid_input(g, g + 1);
+            } else if (ar == 0.0f && ai == 0.0f) {
+                if (d_zero_run++ == 0)
+                    d_zero_run_start = g;
+            } else if (d_zero_run) {
+                end_zero_run(g);
+            }
+        }
+    }
+    // a run still open: what it covers so far is invalid (the block runs next)
+    if (d_zero_run >= ZERO_RUN_MIN)
+        mark_invalid_input(d_zero_run_start, first + int64_t(n));
+}
+
+// The current run of zeros ended before input index `end`.
+void pulse_detector_core::end_zero_run(int64_t end)
+{
+    if (d_zero_run >= ZERO_RUN_MIN) {
+        d_zero_samples += uint64_t(d_zero_run);
+        d_zero_spans++;
+        mark_invalid_input(d_zero_run_start, end);
+    }
+    d_zero_run = 0;
+}
+
+// Input samples [begin, end) are invalid: channel sample g is the prototype's
+// output at input g D, made of inputs g D - P + 1 .. g D, so the channel
+// samples ceil(begin / D) .. (end - 1 + P - 1) / D are affected.
+void pulse_detector_core::mark_invalid_input(int64_t begin, int64_t end)
+{
+    const int64_t g0 = (std::max<int64_t>(begin, 0) + d_decim - 1) / d_decim;
+    const int64_t g1 = (end - 1 + d_P - 1) / d_decim;
+    if (!d_invalid.empty() && g0 <= d_invalid.back().second + 1)
+        d_invalid.back().second = std::max(d_invalid.back().second, g1);
+    else
+        d_invalid.emplace_back(g0, g1);
+}
+
+// Does the window of channel samples [end - N2 + 1, end] touch an invalid range?
+bool pulse_detector_core::window_invalid(int64_t end) const
+{
+    return touches_invalid(end - d_N2 + 1, end);
+}
+
+// A hop over invalid input: the noise floor, the CW mask and the warm-up are
+// left as they are. An event in progress is measured on what precedes the
+// span; finish_event drops it if the pulse touches the span.
+void pulse_detector_core::skip_invalid_hop(tag_channel& ch, std::vector<detection>& out)
+{
+    if (ch.index == 0)
+        d_skipped_hops++;
+    if (!ch.in_event)
+        return;
+    ch.in_event = false;
+    ch.quiet_hops = 0;
+    if (ch.event_hops > d_max_event_hops)
+        d_rejected_long++;
+    else
+        finish_event(ch, out);
+}
+
+// Does any invalid channel sample lie in [lo, hi]?
+bool pulse_detector_core::touches_invalid(int64_t lo, int64_t hi) const
+{
+    // ranges are sorted and disjoint: the last one starting at or before hi decides
+    for (auto r = d_invalid.rbegin(); r != d_invalid.rend(); ++r) {
+        if (r->first <= hi)
+            return r->second >= lo;
+    }
+    return false;
+}
+
+uint64_t pulse_detector_core::zero_samples() const
+{
+    return d_zero_samples + (d_zero_run >= ZERO_RUN_MIN ? uint64_t(d_zero_run) : 0);
+}
+
+uint64_t pulse_detector_core::zero_spans() const
+{
+    return d_zero_spans + (d_zero_run >= ZERO_RUN_MIN ? 1 : 0);
+}
+
+uint64_t pulse_detector_core::skipped_samples() const
+{
+    return d_skipped_hops * uint64_t(d_hop2) * uint64_t(d_decim);
+}
+
+std::map<std::string, uint64_t> pulse_detector_core::defect_counts() const
+{
+    uint64_t implausible = 0;
+    for (double nf : noise_floor_dbfs())
+        implausible += std::isfinite(nf) &&
+                       (nf < NOISE_FLOOR_MIN_DBFS || nf > NOISE_FLOOR_MAX_DBFS);
+    return { { "samples", d_samples_in },
+             { "nonfinite_samples", d_nonfinite },
+             { "clipped_samples", d_clipped },
+             { "over_range_samples", d_over_range },
+             { "zero_samples", zero_samples() },
+             { "zero_spans", zero_spans() },
+             { "skipped_samples", skipped_samples() },
+             { "events_dropped_invalid", d_dropped_invalid },
+             { "rejected_width", d_rejected_width },
+             { "rejected_long", d_rejected_long },
+             { "implausible_noise_floor_channels", implausible } };
+}
+
+std::vector<std::string> pulse_detector_core::defects() const
+{
+    std::vector<std::string> out;
+    auto seconds = [this](uint64_t n) { return double(n) / d_fs; };
+    // a share of the input, as "0.42 %" (or "< 0.001 %")
+    auto percent = [this](uint64_t n) {
+        const double p = d_samples_in ? 100.0 * double(n) / double(d_samples_in) : 0.0;
+        std::ostringstream t;
+        if (p < 0.001)
+            t << "< 0.001 %";
+        else
+            t << std::setprecision(p < 1.0 ? 2 : 3) << p << " %";
+        return t.str();
+    };
+    std::ostringstream s;
+    s << std::setprecision(3);
+    auto flush = [&]() {
+        out.push_back(s.str());
+        s.str("");
+    };
+    if (d_nonfinite) {
+        s << d_nonfinite << " non-finite (NaN/Inf) IQ samples ("
+          << percent(d_nonfinite) << ") replaced by zero";
+        flush();
+    }
+    if (const uint64_t z = zero_samples()) {
+        s << z << " all-zero IQ samples (" << seconds(z) << " s) in "
+          << zero_spans() << " span(s) of >= " << ZERO_RUN_MIN
+          << " zeros: dead input (a stalled source, dropped samples zero-filled?)";
+        flush();
+    }
+    if (const uint64_t k = skipped_samples()) {
+        s << "detection skipped " << seconds(k)
+          << " s of input around the invalid samples and resumed after each span ("
+          << d_dropped_invalid << " pulse(s) touching them dropped)";
+        flush();
+    }
+    if (d_clipped) {
+        s << d_clipped << " IQ samples (" << percent(d_clipped)
+          << ") at full scale (|I| or |Q| >= " << CLIP_LEVEL
+          << "): the receiver clips; lower its gain (RSSI of strong pulses is too low)";
+        flush();
+    }
+    if (d_over_range) {
+        s << d_over_range << " IQ samples (" << percent(d_over_range)
+          << ") beyond full scale 1.0 (largest |I| or |Q| " << d_max_abs
+          << "): is the declared format (ci16_le / cf32_le) or its scaling right?";
+        flush();
+    }
+    const std::vector<double> nf = noise_floor_dbfs();
+    std::vector<size_t> odd;
+    bool any_floor = false;
+    for (size_t i = 0; i < nf.size(); i++) {
+        any_floor = any_floor || std::isfinite(nf[i]);
+        if (std::isfinite(nf[i]) && (nf[i] < NOISE_FLOOR_MIN_DBFS || nf[i] > NOISE_FLOOR_MAX_DBFS))
+            odd.push_back(i);
+    }
+    if (!odd.empty()) {
+        s << std::fixed << std::setprecision(1) << "noise floor of "
+          << odd.size() << " of " << nf.size() << " tag channel(s) at " << nf[odd.front()]
+          << " dBFS per sample, outside the " << NOISE_FLOOR_MIN_DBFS << " .. "
+          << NOISE_FLOOR_MAX_DBFS
+          << " dBFS a receiver with full scale 1.0 shows: is the declared format or its "
+             "scaling right?";
+        flush();
+        s << std::defaultfloat << std::setprecision(3);
+    } else if (!any_floor && d_samples_in >= uint64_t(d_N2) * d_decim + uint64_t(d_N)) {
+        // (enough input for a first hop, yet none was clean)
+        s << "no clean input to measure the noise floor on";
+        flush();
+    }
+    const uint64_t events = d_rejected_width + d_accepted;
+    if (d_rejected_width >= WIDTH_SIGN_MIN_EVENTS &&
+        double(d_rejected_width) >= WIDTH_SIGN_FRACTION * double(events)) {
+        const double ratio = std::exp(d_rejected_log_width / double(d_rejected_width));
+        s << d_rejected_width << " of " << events
+          << " events rejected for their width (typically " << 1e3 * ratio * d_cfg.pulse_width
+          << " ms, nominal " << 1e3 * d_cfg.pulse_width
+          << " ms): is the declared sample rate right? The widths fit about "
+          << ratio * d_fs << " samples/s";
+        flush();
+    }
+    return out;
 }
 
 double pulse_detector_core::window_power(const tag_channel& ch,
@@ -536,10 +912,18 @@ void pulse_detector_core::finish_event(tag_channel& ch, std::vector<detection>& 
             seg_hi = g;
         }
     }
+    // a pulse (or the window that measured it) within a hop of invalid input
+    // is cut or corrupted there: dropped, never reported with a wrong RSSI
+    if (!d_invalid.empty() && touches_invalid(std::min(seg_lo, best_e - d_N2 + 1) - d_hop2,
+                                              std::max(seg_hi, best_e) + d_hop2)) {
+        d_dropped_invalid++;
+        return;
+    }
     const double width = double(seg_hi - seg_lo + 1) / d_fs_d;
     const double T = d_cfg.pulse_width;
     if (width < d_cfg.min_width_factor * T || width > d_cfg.max_width_factor * T) {
         d_rejected_width++;
+        d_rejected_log_width += std::log(std::max(width, 1e-9) / T);
         return;
     }
 
@@ -562,6 +946,7 @@ void pulse_detector_core::finish_event(tag_channel& ch, std::vector<detection>& 
     det.noise_dbfs = 10.0 * std::log10(nf * d_decim / d_N2);
     det.width_s = width;
     out.push_back(det);
+    d_accepted++;
 }
 
 } // namespace gyrocopter
