@@ -72,3 +72,32 @@ def test_heading_interpolation_takes_the_short_arc_or_the_rate_hint():
         frames.interpolate_heading(3.0, -3.0, 0.5) == pytest.approx(math.pi, abs=1e-9)
     # 0 -> 4 rad in 0.5 s at +8 rad/s: halfway is 2 rad, not the short way
     assert frames.interpolate_heading(0.0, 4.0 - 2 * math.pi, 0.5, yaw_rate_hint=8.0, dt=0.5) == pytest.approx(2.0)
+
+
+def test_heading_step_and_unwrap_follow_the_rate_hint():
+    # 170 deg -> -170 deg: the short way is +20 deg; at -700 deg/s over 0.5 s it is -340 deg
+    a, b = math.radians(170.0), math.radians(-170.0)
+    assert frames.heading_step(a, b) == pytest.approx(math.radians(20.0))
+    assert frames.heading_step(a, b, yaw_rate_hint=math.radians(-700.0), dt=0.5) == \
+        pytest.approx(math.radians(-340.0))
+    # a vehicle spinning at 8 rad/s sampled every 0.5 s (4 rad per sample, more than pi)
+    t = np.arange(6) * 0.5
+    true = 1.0 + 8.0 * t
+    yaw = frames.wrap_pi(true)
+    np.testing.assert_allclose(frames.unwrap_heading(yaw, t, np.full(t.size, 8.0)), true, atol=1e-12)
+    # without the rate, the shortest arc: the spin appears backwards (4 - 2 pi per sample)
+    np.testing.assert_allclose(np.diff(frames.unwrap_heading(yaw)), 4.0 - 2 * math.pi, atol=1e-12)
+
+
+def test_heading_unit_vector_and_centidegrees():
+    # north, east, south, west in ENU (east, north)
+    np.testing.assert_allclose(frames.heading_to_unit([0.0, math.pi / 2, -math.pi, -math.pi / 2]),
+                               [[0, 1], [1, 0], [0, -1], [-1, 0]], atol=1e-12)
+    # bearing_to inverts it
+    assert frames.bearing_to(*frames.heading_to_unit(2.5), 0.0, 0.0) == pytest.approx(2.5)
+    assert frames.heading_to_centidegrees(0.0) == 0
+    assert frames.heading_to_centidegrees(-math.pi / 2) == 27000
+    assert frames.heading_to_centidegrees(math.radians(359.996)) == 0   # rounds into [0, 36000)
+    assert isinstance(frames.heading_to_centidegrees(1.0), int)
+    np.testing.assert_array_equal(frames.heading_to_centidegrees(np.radians([90.0, 180.0, -0.01])),
+                                  [9000, 18000, 35999])

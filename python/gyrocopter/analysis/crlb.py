@@ -84,6 +84,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from ..core.antenna import AntennaPattern
+from ..core.frames import heading_to_unit, relative_bearing
 from ..core.paths import DEFAULT_PATTERN, data_path
 
 DIFFERENCING = ("paper", "exact", "offset_walk")
@@ -163,8 +164,10 @@ def orbit_track(setup, rotation_deg_per_sample, n_samples, initial_bearings_deg=
     k = np.arange(n_samples, dtype=float)[None, :]
     sx, sy = setup.source_xy
     alpha = np.radians(setup.orbit_rate_deg_s) * setup.sample_period_s * k
-    ux = np.broadcast_to(sx + setup.radius_m * np.sin(alpha), (phi0.shape[0], n_samples))
-    uy = np.broadcast_to(sy + setup.radius_m * np.cos(alpha), (phi0.shape[0], n_samples))
+    # alpha is the compass bearing of the vehicle seen from the source
+    east, north = np.moveaxis(heading_to_unit(alpha), -1, 0)
+    ux = np.broadcast_to(sx + setup.radius_m * east, (phi0.shape[0], n_samples))
+    uy = np.broadcast_to(sy + setup.radius_m * north, (phi0.shape[0], n_samples))
     bearing_to_source = alpha + np.pi                    # compass bearing from the vehicle
     step = np.radians(rotation_deg_per_sample)
     if setup.rotation_frame == "line_of_sight":
@@ -182,7 +185,7 @@ def bearing_and_gradient(ux, uy, heading, source_xy):
     dx = source_xy[0] - ux
     dy = source_xy[1] - uy
     rho2 = dx * dx + dy * dy
-    phi = np.arctan2(dx, dy) - heading
+    phi = relative_bearing(source_xy[0], source_xy[1], ux, uy, heading)
     dphi_dp = np.stack([dy / rho2, -dx / rho2], axis=-1)
     return phi, dphi_dp
 

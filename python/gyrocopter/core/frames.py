@@ -26,11 +26,6 @@ def wrap_pi(angle):
     return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
 
 
-def wrap_2pi(angle):
-    """Wrap angles (rad) to [0, 2 pi)."""
-    return np.asarray(angle) % (2.0 * np.pi)
-
-
 def bearing_to(px, py, ux, uy):
     """Compass bearing (rad, clockwise from north) from (ux, uy) to (px, py)."""
     return np.arctan2(np.asarray(px) - ux, np.asarray(py) - uy)
@@ -41,19 +36,53 @@ def relative_bearing(px, py, ux, uy, heading):
     return wrap_pi(bearing_to(px, py, ux, uy) - heading)
 
 
-def interpolate_heading(yaw0, yaw1, frac, yaw_rate_hint=None, dt=None):
-    """Heading between two samples, interpolated on the circle.
+def heading_to_unit(heading):
+    """Unit vector (east, north) of a heading: (sin theta, cos theta), shape (..., 2)."""
+    h = np.asarray(heading, dtype=float)
+    return np.stack([np.sin(h), np.cos(h)], axis=-1)
 
-    The shortest arc is used unless a yaw-rate hint (rad/s) and the time
-    between the samples are given: then the 2*pi branch closest to
-    ``yaw_rate_hint * dt`` is taken, so a vehicle spinning faster than half a
-    turn per pose interval is still interpolated the right way round.
+
+def heading_step(yaw0, yaw1, yaw_rate_hint=None, dt=None):
+    """Signed change of heading (rad) from ``yaw0`` to ``yaw1``.
+
+    The shortest arc, in [-pi, pi), unless a yaw-rate hint (rad/s) and the
+    time between the samples are given: then the 2*pi branch closest to
+    ``yaw_rate_hint * dt``, so a vehicle spinning faster than half a turn
+    per sample interval is still followed the right way round.
     """
-    delta = wrap_pi(yaw1 - yaw0)
+    delta = wrap_pi(np.asarray(yaw1) - yaw0)
     if yaw_rate_hint is not None and dt is not None:
         expected = yaw_rate_hint * dt
         delta = delta + 2.0 * np.pi * np.round((expected - delta) / (2.0 * np.pi))
-    return wrap_pi(yaw0 + frac * delta)
+    return delta
+
+
+def interpolate_heading(yaw0, yaw1, frac, yaw_rate_hint=None, dt=None):
+    """Heading a fraction ``frac`` of the way from ``yaw0`` to ``yaw1``, on the
+    circle (the step as ``heading_step`` chooses it), wrapped to [-pi, pi)."""
+    return wrap_pi(yaw0 + frac * heading_step(yaw0, yaw1, yaw_rate_hint, dt))
+
+
+def unwrap_heading(yaw, time=None, yaw_rate=None):
+    """A heading sequence made continuous (no 2*pi jumps), for interpolation.
+
+    Without rates, each step is the shortest arc (``numpy.unwrap``). With the
+    sample times and the yaw rate (rad/s) at each sample, each step is the
+    ``heading_step`` closest to the mean of the two rates times the interval.
+    """
+    yaw = np.asarray(yaw, dtype=float)
+    if yaw_rate is None or time is None or yaw.size < 2:
+        return np.unwrap(yaw)
+    rate = np.asarray(yaw_rate, dtype=float)
+    delta = heading_step(yaw[:-1], yaw[1:], 0.5 * (rate[1:] + rate[:-1]), np.diff(time))
+    return np.concatenate([[yaw[0]], yaw[0] + np.cumsum(delta)])
+
+
+def heading_to_centidegrees(heading):
+    """Heading (rad) -> MAVLink centidegrees, integers in [0, 36000) (e.g.
+    GLOBAL_POSITION_INT ``hdg``); an int for a scalar, an int64 array otherwise."""
+    cdeg = np.round(np.degrees(np.mod(heading, 2.0 * np.pi)) * 100.0).astype(np.int64) % 36000
+    return int(cdeg) if cdeg.ndim == 0 else cdeg
 
 
 # --- ENU <-> NED (MAVLink boundary) -------------------------------------
@@ -66,15 +95,6 @@ def ned_to_enu(n, e, d):
 def enu_to_ned(x, y, z):
     """ENU (east, north, up) -> LOCAL_NED (north, east, down)."""
     return y, x, -np.asarray(z)
-
-
-def mavlink_yaw_to_heading(yaw):
-    """MAVLink yaw (rad, clockwise from north, any range) -> heading in [-pi, pi).
-
-    MAVLink's yaw already follows the project's heading convention; only the
-    range is normalised.
-    """
-    return wrap_pi(yaw)
 
 
 # --- geodetic <-> local ENU about an origin --------------------------------

@@ -130,12 +130,6 @@ def terrain_loss_db(terrain, tx_m, ty_m, tx_height_m, rx_m, ry_m, rx_height_m, f
     return out.reshape(shape)
 
 
-def dbm_to_dbfs(power_dbm, full_scale_dbm):
-    """Antenna-port power (dBm) -> receiver level (dBFS) for a chain whose
-    0 dBFS corresponds to ``full_scale_dbm`` at the antenna port."""
-    return np.asarray(power_dbm, dtype=float) - full_scale_dbm
-
-
 def thermal_noise_dbm(noise_figure_db, bandwidth_hz):
     """Noise power kTB F (dBm) in a bandwidth, at 290 K: -174 dBm/Hz + NF + 10 log10 B."""
     return -173.977 + noise_figure_db + 10.0 * np.log10(bandwidth_hz)

@@ -32,6 +32,7 @@ import math
 import numpy as np
 
 from ..core.antenna import AntennaPattern
+from ..core.frames import bearing_to, wrap_pi
 
 LOG_2PI = math.log(2.0 * math.pi)
 GAIN_TABLE_BITS = 14  # 16384 bins: 0.022 deg, < 0.03 dB error on the H antenna's steepest slope
@@ -71,6 +72,8 @@ class GainTable:
         Phi = atan2(p_x - u_x, p_y - u_y) - yaw (paper, after eq. (rssi_meas)),
         with ``yaw`` the antenna heading. The bias folds -yaw into the index.
         """
+        # = frames.relative_bearing(px, py, ux, uy, yaw), in place and folded
+        # into the table index (the hot loop of every update)
         bearing = np.arctan2(px - ux, py - uy)
         bearing *= self._scale
         bearing += self._bias - yaw * self._scale
@@ -244,15 +247,14 @@ def bearing_loglik(bearing_rad, px, py, ux, uy, sigma_rad, distribution="von_mis
     von Mises with kappa = 1/sigma^2 (normalised with the scaled Bessel
     function, exact for any kappa), or a wrapped normal summed over +-3 turns.
     """
-    predicted = np.arctan2(px - ux, py - uy)
-    delta = bearing_rad - predicted
+    delta = bearing_rad - bearing_to(px, py, ux, uy)
     if distribution == "von_mises":
         from scipy.special import i0e
         kappa = 1.0 / sigma_rad ** 2
         # log I0(kappa) = log(i0e(kappa)) + kappa
         return kappa * (np.cos(delta) - 1.0) - LOG_2PI - math.log(i0e(kappa))
     if distribution == "wrapped_normal":
-        delta = (delta + math.pi) % (2.0 * math.pi) - math.pi
+        delta = wrap_pi(delta)
         terms = [-0.5 * ((delta + 2.0 * math.pi * k) / sigma_rad) ** 2 for k in range(-3, 4)]
         return np.logaddexp.reduce(terms, axis=0) - 0.5 * LOG_2PI - math.log(sigma_rad)
     raise ValueError(f"distribution must be 'von_mises' or 'wrapped_normal', got {distribution!r}")

@@ -32,7 +32,7 @@ import math
 import numpy as np
 
 from ..core.antenna import AntennaPattern
-from ..core.frames import bearing_to, wrap_pi
+from ..core.frames import bearing_to, relative_bearing, wrap_pi
 from ..core.propagation import log_distance_db, terrain_loss_db
 from ..core.terrain import load_terrain
 from .trajectory import as_pose_function
@@ -218,7 +218,7 @@ class PulseLevelSimulator:
         horizontal = np.hypot(dx, dy)
         distance = np.sqrt(horizontal ** 2 + (uz - tz) ** 2)
         isotropic = log_distance_db(self._power[tag], self._n[tag], distance, self._d0[tag])
-        phi = wrap_pi(bearing_to(tx, ty, ux, uy) - antenna_heading)
+        phi = relative_bearing(tx, ty, ux, uy, antenna_heading)
         gain = self.pattern.gain_db(phi)
         f = self._freq[tag] if freq_hz is None else freq_hz
         loss = terrain_loss_db(self.terrain, tx, ty, tz, ux, uy, uz, f, self.profile_points)

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..core.frames import wrap_pi
+from ..core.frames import unwrap_heading, wrap_pi
 
 
 class PoseTrack:
@@ -35,16 +35,9 @@ class PoseTrack:
         for name in ("x", "y", "z", "yaw"):
             if getattr(self, name).shape != (n,):
                 raise ValueError(f"PoseTrack: {name} must have the length of time ({n})")
-        if yaw_rate is not None and n > 1:
-            # unwrap with the rate as a hint, so turns faster than half a
-            # revolution per sample are still followed (core.frames idea)
-            dt = np.diff(self.time)
-            delta = wrap_pi(np.diff(self.yaw))
-            expect = 0.5 * (np.asarray(yaw_rate, float)[1:] + np.asarray(yaw_rate, float)[:-1]) * dt
-            delta = delta + 2 * np.pi * np.round((expect - delta) / (2 * np.pi))
-            self._yaw_unwrapped = np.concatenate([[self.yaw[0]], self.yaw[0] + np.cumsum(delta)])
-        else:
-            self._yaw_unwrapped = np.unwrap(self.yaw)
+        # unwrapped with the rate as a hint, so turns faster than half a
+        # revolution per sample are still followed
+        self._yaw_unwrapped = unwrap_heading(self.yaw, self.time, yaw_rate)
         self.vx = None if vx is None else np.asarray(vx, dtype=float)
         self.vy = None if vy is None else np.asarray(vy, dtype=float)
         self.vz = None if vz is None else np.asarray(vz, dtype=float)

@@ -17,6 +17,7 @@ import math
 import numpy as np
 
 from ..core.antenna import AntennaPattern
+from ..core.frames import relative_bearing, wrap_pi
 
 
 def make_pulse(tag, time, rssi_db, x, y, z, yaw, **extra):
@@ -66,8 +67,7 @@ class PulseSynth:
         d = math.sqrt((tag_xy[0] - x) ** 2 + (tag_xy[1] - y) ** 2 + (z - self.tag_z) ** 2)
         level = self.power_db - 10.0 * self.pathloss_n * math.log10(max(d, 0.1))
         if with_antenna:
-            phi = math.atan2(tag_xy[0] - x, tag_xy[1] - y) - yaw
-            level += self._gain(phi)
+            level += self._gain(relative_bearing(tag_xy[0], tag_xy[1], x, y, yaw))
         return level
 
     def _gain(self, phi):
@@ -96,7 +96,7 @@ class PulseSynth:
         """One pulse dict; with dual=True also ``rssi_omni_db`` (same offset, own noise)."""
         common = self.mean_rssi(tag_xy, pose, with_antenna=False) + self.shadowing(time)
         x, y, z, yaw = pose
-        phi = math.atan2(tag_xy[0] - x, tag_xy[1] - y) - yaw
+        phi = relative_bearing(tag_xy[0], tag_xy[1], x, y, yaw)
         rssi = common + self._gain(phi) + self.rng.normal(0.0, self.sigma_db)
         extra = {}
         if dual:
@@ -110,7 +110,7 @@ def gyrating_line_poses(times, start_xy, velocity_xy, altitude=30.0, yaw0=0.0,
     t = np.asarray(times, float)
     x = start_xy[0] + velocity_xy[0] * t
     y = start_xy[1] + velocity_xy[1] * t
-    yaw = (yaw0 + yaw_rate * t + math.pi) % (2 * math.pi) - math.pi
+    yaw = wrap_pi(yaw0 + yaw_rate * t)
     return [(x[k], y[k], altitude, yaw[k]) for k in range(t.size)]
 
 
