@@ -10,29 +10,13 @@ flowgraph runs; an existing file is refused unless ``overwrite``.
 from __future__ import annotations
 
 import json
-import math
 import os
 
-import numpy as np
 import pmt
 from gnuradio import gr
 
+from .core.jsonutil import to_jsonable
 from .pmtdict import from_pmt
-
-
-def _plain(v):
-    """JSON-ready value; non-finite numbers become null (JSON has no NaN)."""
-    if isinstance(v, np.ndarray):
-        return [_plain(x) for x in v.tolist()]
-    if isinstance(v, (list, tuple)):
-        return [_plain(x) for x in v]
-    if isinstance(v, dict):
-        return {k: _plain(x) for k, x in v.items()}
-    if isinstance(v, (np.floating, np.integer, np.bool_)):
-        v = v.item()
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    return v
 
 
 class jsonl_sink(gr.basic_block):
@@ -61,7 +45,7 @@ class jsonl_sink(gr.basic_block):
             self.n_dropped += 1
             self.logger.warn(f"dropping message: {exc}")
             return
-        self._f.write(json.dumps(_plain(d), default=str) + "\n")
+        self._f.write(json.dumps(to_jsonable(d), default=str) + "\n")
         self._f.flush()
         self.n_written += 1
 

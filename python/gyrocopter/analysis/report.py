@@ -13,6 +13,8 @@ import os
 
 import numpy as np
 
+from ..core.jsonutil import to_jsonable
+
 # The paper's results (the paper's tables) printed beside ours.
 PAPER_SIM_TABLE = {
     # method name in the bench: (time mean, time sd, error mean, error sd)
@@ -36,27 +38,9 @@ def prepare_output_dir(path, force=False):
     return path
 
 
-def json_safe(obj):
-    """Replace inf/nan by None (JSON has no infinity) and numpy scalars by floats."""
-    if isinstance(obj, dict):
-        return {str(k): json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [json_safe(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return json_safe(obj.tolist())
-    if isinstance(obj, (np.floating, float)):
-        v = float(obj)
-        return v if math.isfinite(v) else None
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, np.bool_):
-        return bool(obj)
-    return obj
-
-
 def write_json(path, obj):
     with open(path, "w") as f:
-        json.dump(json_safe(obj), f, indent=1)
+        json.dump(to_jsonable(obj), f, indent=1)
     return path
 
 
@@ -274,7 +258,7 @@ def bench_markdown(summary):
     if summary.get("targets"):
         lines += ["## Targets (issue 7)", "",
                   markdown_table(["target", "measured", "wanted", "met"],
-                                 [[k, json.dumps(json_safe(v["value"])), v["target"],
+                                 [[k, json.dumps(to_jsonable(v["value"])), v["target"],
                                    "yes" if v["met"] else "no"]
                                   for k, v in summary["targets"].items()]), ""]
     if summary.get("mobility"):
@@ -421,7 +405,7 @@ def write_bench_report(summary, results, out_dir, plots=True):
     runs = os.path.join(out_dir, "runs.jsonl")
     with open(runs, "w") as f:
         for r in results:
-            f.write(json.dumps(json_safe(r)) + "\n")
+            f.write(json.dumps(to_jsonable(r)) + "\n")
     files["runs"] = runs
     if plots:
         files["table_png"] = plot_bench_table(summary, os.path.join(out_dir, "bench_table.png"))

@@ -116,6 +116,7 @@ def run(args) -> int:
     from tqdm import tqdm
 
     from ..analysis import montecarlo, report
+    from ..core.jsonutil import to_jsonable
 
     config = config_from_args(args)
     workers = default_workers() if args.workers is None else args.workers
@@ -147,5 +148,5 @@ def run(args) -> int:
     print(f"\nresults in {os.path.abspath(out)}/ ({summary['n_tasks']} missions, "
           f"{summary['wall_s']:.0f} s)")
     if args.json:
-        print(json.dumps(report.json_safe(summary)))
+        print(json.dumps(to_jsonable(summary)))
     return 0

@@ -81,6 +81,7 @@ def run(args) -> int:
 
     from ..analysis import crlb, report
     from ..core.antenna import AntennaPattern
+    from ..core.jsonutil import to_jsonable
 
     if args.step_deg <= 0 or args.step_deg > 90:
         raise ValueError(f"--step-deg must be in (0, 90], got {args.step_deg}")
@@ -119,5 +120,5 @@ def run(args) -> int:
           f"{'never' if cross is None else f'{cross:.1f} deg/sample'}; "
           f"results in {out}/ ({time.time() - t0:.1f} s)")
     if args.json:
-        print(json.dumps(report.json_safe(study)))
+        print(json.dumps(to_jsonable(study)))
     return 0

@@ -202,6 +202,8 @@ def add_arguments(p):
 def run(args) -> int:
     import zmq
 
+    from ..core.jsonutil import to_jsonable
+
     if args.duration is not None and not args.duration > 0:
         raise ValueError(f"--duration must be > 0 s, got {args.duration}")
     if not args.interval > 0:
@@ -266,20 +268,5 @@ def run(args) -> int:
             live_map.save(args.save_map)
     print(state.table())
     if args.json:
-        print(json.dumps(_plain(state.to_dict())))
+        print(json.dumps(to_jsonable(state.to_dict())))
     return 0
-
-
-def _plain(v):
-    import numpy as np
-    if isinstance(v, dict):
-        return {k: _plain(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_plain(x) for x in v]
-    if isinstance(v, np.ndarray):
-        return [_plain(x) for x in v.tolist()]
-    if isinstance(v, (np.floating, np.integer, np.bool_)):
-        v = v.item()
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    return v

@@ -66,6 +66,7 @@ def add_arguments(p):
 def run(args) -> int:
     from tqdm import tqdm
 
+    from ..core.jsonutil import to_jsonable
     from ..recordings.recording import open_recording
     from ..replay.session import check_outputs, format_table, replay, write_outputs
 
@@ -120,5 +121,5 @@ def run(args) -> int:
     for kind, path in outputs.items():
         print(f"  {kind:9s} {path}")
     if args.json:
-        print(json.dumps(s, default=float))
+        print(json.dumps(to_jsonable(s)))
     return 0

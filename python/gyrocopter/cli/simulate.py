@@ -37,8 +37,9 @@ def add_arguments(parser):
 
 def run(args) -> int:
     from tqdm import tqdm
-    from ..sim.recording import check_writable, generate_recording
+    from ..core.jsonutil import to_jsonable
     from ..core.scenario import load_scenario
+    from ..sim.recording import check_writable, generate_recording
 
     scenario = load_scenario(args.scenario)
     try:
@@ -75,5 +76,5 @@ def run(args) -> int:
     print(f"  detector calibration: rssi_offset_db = {scenario.receiver.full_scale_dbm:g}")
     print(f"  took {summary['timing_s']['total']:.1f} s")
     if args.json:
-        print(json.dumps({k: v for k, v in summary.items()}, default=float))
+        print(json.dumps(to_jsonable(summary)))
     return 0

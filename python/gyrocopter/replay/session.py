@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..core.jsonutil import to_jsonable
 from ..recordings.recording import open_recording
 from ..recordings.telemetry_scan import scan_tlog
 
@@ -180,20 +181,6 @@ def write_pulses_csv(path, pulses):
             w.writerow({k: p.get(k, "") for k in PULSE_COLUMNS})
 
 
-def _jsonable(v):
-    if isinstance(v, dict):
-        return {k: _jsonable(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_jsonable(x) for x in v]
-    if isinstance(v, np.ndarray):
-        return v.tolist()
-    if isinstance(v, (np.floating, np.integer)):
-        return v.item()
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    return v
-
-
 def write_outputs(result, out_dir, force=False, map_png=True):
     """Write pulses CSV, estimates JSON, map PNG, GeoJSON, KML; returns {kind: path}."""
     from ..export import estimate_features, write_geojson, write_kml
@@ -215,7 +202,7 @@ def write_outputs(result, out_dir, force=False, map_png=True):
                      for e in finals],
            "history": result.estimates}
     with open(paths["estimates"], "w") as f:
-        json.dump(_jsonable(doc), f, indent=1)
+        json.dump(to_jsonable(doc), f, indent=1)
     out = {"pulses": paths["pulses"], "estimates": paths["estimates"]}
     if rec.origin is not None:
         write_geojson(paths["geojson"], finals, rec.origin, force=True, tag_names=rec.tag_names,
