@@ -207,7 +207,8 @@ def test_truth_files(recording):
 def test_refuses_to_overwrite(recording):
     sc, out, _ = recording
     before = os.path.getmtime(os.path.join(out, "recording.sigmf-data"))
-    with pytest.raises(FileExistsError, match="--force"):
+    # the library names its own option; the CLI's --force is checked below
+    with pytest.raises(FileExistsError, match="force=True"):
         generate_recording(sc, out, duration_s=1.0)
     assert os.path.getmtime(os.path.join(out, "recording.sigmf-data")) == before
 
@@ -223,7 +224,9 @@ def test_cli_simulate_json_and_force(tmp_path, capsys):
     assert os.path.getsize(os.path.join(out, "recording.sigmf-data")) == 8 * 500_000
     rc = cli_main(["simulate", "paper_sim", "-o", out, "--duration", "2", "--quiet"])
     assert rc == 2
-    assert "refusing to overwrite" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "refusing to overwrite" in err
+    assert "--force" in err          # the CLI quotes its own option
     rc = cli_main(["simulate", "paper_sim", "-o", out, "--duration", "1", "--quiet", "--force"])
     assert rc == 0
     assert os.path.getsize(os.path.join(out, "recording.sigmf-data")) == 4 * 250_000

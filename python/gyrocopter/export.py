@@ -13,11 +13,11 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from xml.sax.saxutils import escape
 
 import numpy as np
 
+from .core.files import refuse_overwrite
 from .core.frames import enu_to_geodetic
 
 DEFAULT_N_SIGMA = 2.0
@@ -145,20 +145,18 @@ def to_kml(estimates, origin, n_sigma=DEFAULT_N_SIGMA, tag_names=None, vehicle_p
     return "\n".join(parts) + "\n"
 
 
-def _refuse(path, force):
-    if os.path.exists(path) and not force:
-        raise FileExistsError(f"{path} exists; refusing to overwrite it (use --force)")
-
-
-def write_geojson(path, estimates, origin, force=False, **kwargs):
-    _refuse(path, force)
+def write_geojson(path, estimates, origin, force=False, allow="force=True", **kwargs):
+    """Write ``to_geojson``; an existing file is refused unless ``force``
+    (the error quotes ``allow``, the caller's way to permit it)."""
+    refuse_overwrite(path, force, allow)
     with open(path, "w") as f:
         json.dump(to_geojson(estimates, origin, **kwargs), f, indent=1)
     return path
 
 
-def write_kml(path, estimates, origin, force=False, **kwargs):
-    _refuse(path, force)
+def write_kml(path, estimates, origin, force=False, allow="force=True", **kwargs):
+    """Write ``to_kml``; an existing file is refused unless ``force``."""
+    refuse_overwrite(path, force, allow)
     with open(path, "w") as f:
         f.write(to_kml(estimates, origin, **kwargs))
     return path

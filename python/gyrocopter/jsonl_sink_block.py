@@ -15,6 +15,7 @@ import os
 import pmt
 from gnuradio import gr
 
+from .core.files import refuse_overwrite
 from .core.jsonutil import to_jsonable
 from .pmtdict import from_pmt
 
@@ -27,8 +28,7 @@ class jsonl_sink(gr.basic_block):
         path = str(path)
         if not path:
             raise ValueError("path: give the JSON-lines file to write")
-        if os.path.exists(path) and not overwrite:
-            raise FileExistsError(f"{path} exists; refusing to overwrite it (set overwrite)")
+        refuse_overwrite(path, overwrite, allow="the Overwrite parameter")
         parent = os.path.dirname(os.path.abspath(path))
         os.makedirs(parent, exist_ok=True)
         self.path = path

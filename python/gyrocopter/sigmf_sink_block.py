@@ -71,6 +71,7 @@ class sigmf_sink(gr.sync_block):
             os.makedirs(os.path.dirname(os.path.abspath(str(base))), exist_ok=True)
             self.writer = SigMFWriter(
                 base, samp_rate, center_freq, time.time(), datatype=datatype, force=force,
+                allow="the Overwrite parameter",
                 description=description or "gr-gyrocopter flight recording",
                 hw="USRP B200mini, 2-element H antenna",
                 extra_global={"gyrocopter:tag_freqs": [float(f) for f in tag_freqs],

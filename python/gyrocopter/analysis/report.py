@@ -27,13 +27,16 @@ PAPER_ROTATION_TABLE = {40.0: (248.0, 17.0, 10.2, 6.8), 75.0: (238.0, 11.0, 11.3
 PAPER_CRLB = {"optimum_deg_per_sample": 75.0, "dual_crossing_deg_per_sample": 20.0}
 
 
-def prepare_output_dir(path, force=False):
-    """Create `path`; refuse a folder that already holds files unless force."""
+def prepare_output_dir(path, force=False, allow="force=True"):
+    """Create `path`; refuse a folder that already holds files unless force.
+
+    ``allow`` is the caller's own way to permit it, quoted in the error
+    (the CLIs pass their ``--force``)."""
     if os.path.exists(path) and not os.path.isdir(path):
         raise ValueError(f"output folder {path} is an existing file")
     if os.path.isdir(path) and os.listdir(path) and not force:
-        raise ValueError(f"output folder {path} is not empty; pass --force to "
-                         "overwrite or choose another --out")
+        raise ValueError(f"output folder {path} is not empty; refusing to overwrite its files "
+                         f"(use {allow} or another folder)")
     os.makedirs(path, exist_ok=True)
     return path
 

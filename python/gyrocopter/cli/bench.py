@@ -127,7 +127,7 @@ def run(args) -> int:
     if config.rotation_scenario:
         montecarlo.load_bench_scenario(config.rotation_scenario)
     out = args.out or time.strftime("bench-%Y%m%dT%H%M%SZ", time.gmtime())
-    report.prepare_output_dir(out, force=args.force)
+    report.prepare_output_dir(out, force=args.force, allow="--force")
 
     bar = tqdm(total=0, desc="bench", unit="mission", file=sys.stderr, disable=False,
                smoothing=0.05)

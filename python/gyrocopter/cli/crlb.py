@@ -98,7 +98,7 @@ def run(args) -> int:
     pattern = AntennaPattern.load(args.pattern)       # fails early, naming the file
     stem = os.path.splitext(pattern.name)[0]
     out = args.out or f"crlb-{stem}"
-    report.prepare_output_dir(out, force=args.force)
+    report.prepare_output_dir(out, force=args.force, allow="--force")
     degrees = np.arange(0.0, 360.0 + 1e-9, args.step_deg)
     speeds = _float_list(args.speeds, "speeds")
     t0 = time.time()

@@ -74,7 +74,7 @@ def run(args) -> int:
     rec = open_recording(args.recording, tlog=args.tlog)
     out_dir = args.output or os.path.join(rec.directory, "replay")
     try:
-        check_outputs(out_dir, args.force)
+        check_outputs(out_dir, args.force, allow="--force")
     except FileExistsError as exc:
         print(f"gyrocopter replay: error: {exc}", file=sys.stderr)
         return 2
@@ -100,7 +100,8 @@ def run(args) -> int:
     finally:
         if bar is not None:
             bar.close()
-    outputs = write_outputs(result, out_dir, force=args.force, map_png=not args.no_map)
+    outputs = write_outputs(result, out_dir, force=args.force, map_png=not args.no_map,
+                            allow="--force")
     s = result.summary
     s["outputs"] = outputs
     print(f"replayed {s['duration_s']:.1f} s of IQ ({s['samples']} samples at "

@@ -43,7 +43,7 @@ def run(args) -> int:
 
     scenario = load_scenario(args.scenario)
     try:
-        check_writable(args.output, args.force)
+        check_writable(args.output, args.force, allow="--force")
     except FileExistsError as exc:
         print(f"gyrocopter simulate: error: {exc}", file=sys.stderr)
         return 2
@@ -59,7 +59,7 @@ def run(args) -> int:
 
     try:
         summary = generate_recording(scenario, args.output, duration_s=args.duration,
-                                     datatype=args.format, force=args.force,
+                                     datatype=args.format, force=args.force, allow="--force",
                                      progress=progress if bar is not None else None,
                                      rng_seed=args.seed, iq=not args.no_iq)
     finally:

@@ -34,7 +34,8 @@ import math
 import os
 from dataclasses import dataclass, field
 
-from .sigmf_io import parse_iso_utc, sigmf_paths
+from ..core.timebase import parse_iso_utc
+from .sigmf_io import sigmf_paths
 
 ITEM_BYTES = {"ci16_le": 4, "cf32_le": 8}
 

@@ -19,7 +19,8 @@ import os
 
 import numpy as np
 
-from ..core.timebase import iso_utc, parse_iso_utc  # noqa: F401  (re-exported)
+from ..core.files import refuse_overwrite
+from ..core.timebase import iso_utc, parse_iso_utc
 
 SIGMF_VERSION = "1.2.0"
 DATATYPES = ("ci16_le", "cf32_le")
@@ -52,19 +53,20 @@ def sigmf_paths(base):
 class SigMFWriter:
     """Stream samples into a SigMF recording; the metadata is written on close.
 
-    Refuses to overwrite an existing recording unless ``force``; data goes
+    Refuses to overwrite an existing recording unless ``force`` (the error
+    names the file and ``allow``, the caller's own way to permit it); data goes
     to a ``.partial`` file renamed on close, so an interrupted run leaves no
     half recording under the real name.
     """
 
     def __init__(self, base, samp_rate, center_freq, start_epoch, datatype="ci16_le",
-                 description="", force=False, hw="", extra_global=None, geolocation=None):
+                 description="", force=False, hw="", extra_global=None, geolocation=None,
+                 allow="force=True"):
         if datatype not in DATATYPES:
             raise ValueError(f"datatype must be one of {DATATYPES}, got {datatype!r}")
         self.meta_path, self.data_path = sigmf_paths(base)
         for p in (self.meta_path, self.data_path):
-            if os.path.exists(p) and not force:
-                raise FileExistsError(f"{p} exists; refusing to overwrite a recording (use --force)")
+            refuse_overwrite(p, force, allow, what="a recording")
         self.samp_rate = float(samp_rate)
         self.center_freq = float(center_freq)
         self.start_epoch = float(start_epoch)

@@ -16,16 +16,12 @@ import os
 
 import numpy as np
 
+from ..core.files import refuse_overwrite
+
 PULSE_COLUMNS = ("time", "tag", "freq_hz", "emitted", "detected", "rssi_db", "true_rssi_db",
                  "snr_db", "noise_db", "width_s", "true_bearing", "true_azimuth", "distance_m",
                  "terrain_loss_db", "gain_db", "rssi_omni_db", "true_x", "true_y", "true_z",
                  "x", "y", "z", "yaw", "vehicle_yaw", "carrier_hz", "sample_start", "sample_count")
-
-
-def _refuse(paths, force):
-    for p in paths:
-        if os.path.exists(p) and not force:
-            raise FileExistsError(f"{p} exists; refusing to overwrite a recording (use --force)")
 
 
 def pulse_table(batch, sim, samp_rate):
@@ -51,12 +47,14 @@ def track_table(sim, duration_s, step_s=1.0):
     return rows
 
 
-def write_truth(out_dir, info, table, tracks, force=False, basename="truth"):
-    """Write <basename>.json, pulses.csv and tracks.csv; returns their paths."""
+def write_truth(out_dir, info, table, tracks, force=False, basename="truth", allow="force=True"):
+    """Write <basename>.json, pulses.csv and tracks.csv; returns their paths.
+    An existing file is refused unless ``force`` (the error quotes ``allow``)."""
     json_path = os.path.join(out_dir, f"{basename}.json")
     pulses_csv = os.path.join(out_dir, "pulses.csv")
     tracks_csv = os.path.join(out_dir, "tracks.csv")
-    _refuse((json_path, pulses_csv, tracks_csv), force)
+    for p in (json_path, pulses_csv, tracks_csv):
+        refuse_overwrite(p, force, allow, what="a recording")
     cols = [c for c in PULSE_COLUMNS if c in table]
     lists = {c: np.asarray(table[c]).tolist() for c in cols}
     pulses = [dict(zip(cols, row)) for row in zip(*(lists[c] for c in cols))]

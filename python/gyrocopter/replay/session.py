@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..core.files import refuse_overwrite
 from ..core.jsonutil import to_jsonable
 from ..recordings.recording import open_recording
 from ..recordings.telemetry_scan import scan_tlog
@@ -165,12 +166,11 @@ def output_paths(out_dir):
     return {k: os.path.join(out_dir, v) for k, v in OUTPUT_FILES.items()}
 
 
-def check_outputs(out_dir, force=False):
-    """Raise FileExistsError if any output already exists (before a long run)."""
-    existing = [p for p in output_paths(out_dir).values() if os.path.exists(p)]
-    if existing and not force:
-        raise FileExistsError(f"{existing[0]} exists; refusing to overwrite replay outputs "
-                              f"in {out_dir} (use --force)")
+def check_outputs(out_dir, force=False, allow="force=True"):
+    """Raise FileExistsError if any output already exists (before a long run);
+    the error names the file and ``allow``, the caller's way to permit it."""
+    for p in output_paths(out_dir).values():
+        refuse_overwrite(p, force, allow, what="replay outputs")
 
 
 def write_pulses_csv(path, pulses):
@@ -181,12 +181,12 @@ def write_pulses_csv(path, pulses):
             w.writerow({k: p.get(k, "") for k in PULSE_COLUMNS})
 
 
-def write_outputs(result, out_dir, force=False, map_png=True):
+def write_outputs(result, out_dir, force=False, map_png=True, allow="force=True"):
     """Write pulses CSV, estimates JSON, map PNG, GeoJSON, KML; returns {kind: path}."""
     from ..export import estimate_features, write_geojson, write_kml
 
     os.makedirs(out_dir, exist_ok=True)
-    check_outputs(out_dir, force)
+    check_outputs(out_dir, force, allow)
     paths = output_paths(out_dir)
     rec, scan = result.recording, result.scan
     write_pulses_csv(paths["pulses"], result.pulses)

@@ -9,7 +9,8 @@ runs. Layout of ``out_dir``:
 * ``scenario.yaml``: the scenario file used
 
 Receiver time 0 is the first IQ sample, at ``scenario.start_time`` (UTC).
-Nothing existing is overwritten unless ``force``.
+Nothing existing is overwritten unless ``force``; the error names the file
+and ``allow``, the caller's own way to permit it (``--force`` for the CLI).
 """
 from __future__ import annotations
 
@@ -20,6 +21,7 @@ import time
 import numpy as np
 import yaml
 
+from ..core.files import refuse_overwrite
 from .iq_level import IQSynthesizer
 from .pulse_level import PulseLevelSimulator
 from ..recordings.sigmf_io import SigMFWriter
@@ -39,16 +41,14 @@ def recording_paths(out_dir):
             "scenario": os.path.join(out_dir, "scenario.yaml")}
 
 
-def check_writable(out_dir, force=False):
+def check_writable(out_dir, force=False, allow="force=True"):
     """Raise FileExistsError if out_dir already holds a recording and not force."""
-    existing = [p for p in recording_paths(out_dir).values() if os.path.exists(p)]
-    if existing and not force:
-        raise FileExistsError(f"{out_dir} already holds a recording ({os.path.basename(existing[0])} "
-                              f"...); refusing to overwrite it (use --force)")
+    for p in recording_paths(out_dir).values():
+        refuse_overwrite(p, force, allow, what="a recording")
 
 
 def generate_recording(scenario, out_dir, duration_s=None, datatype=None, force=False,
-                       chunk_s=1.0, progress=None, rng_seed=None, iq=True):
+                       chunk_s=1.0, progress=None, rng_seed=None, iq=True, allow="force=True"):
     """Simulate the scenario's scripted mission and write the recording.
 
     ``progress``: None, or a callable(samples_done, samples_total) (the CLI
@@ -61,7 +61,7 @@ def generate_recording(scenario, out_dir, duration_s=None, datatype=None, force=
     rx = scenario.receiver
     datatype = datatype or rx.sample_format
     os.makedirs(out_dir, exist_ok=True)
-    check_writable(out_dir, force)
+    check_writable(out_dir, force, allow)
     paths = recording_paths(out_dir)
     seed = scenario.seed if rng_seed is None else rng_seed
     iq_seq, noise_seq = np.random.SeedSequence([seed, 3]).spawn(2)
@@ -88,7 +88,7 @@ def generate_recording(scenario, out_dir, duration_s=None, datatype=None, force=
         synth = IQSynthesizer(scenario, rng=np.random.default_rng(iq_seq))
         synth.add_batch(batch, sim)
         writer = SigMFWriter(paths["meta"], rx.samp_rate, rx.center_freq, scenario.start_epoch,
-                             datatype=datatype, force=force,
+                             datatype=datatype, force=force, allow=allow,
                              description=f"gr-gyrocopter simulation of scenario "
                                          f"'{scenario.name}': {scenario.description}".strip(),
                              hw="simulated B200mini-like receiver, 2-element H antenna",
@@ -132,7 +132,7 @@ def generate_recording(scenario, out_dir, duration_s=None, datatype=None, force=
         "area": scenario.area.as_tuple(), "detection_rate": summary["detection_rate"],
         "files": {k: os.path.basename(v) for k, v in paths.items()},
     }
-    write_truth(out_dir, info, table, track_table(sim, duration), force=force)
+    write_truth(out_dir, info, table, track_table(sim, duration), force=force, allow=allow)
     if os.path.isfile(scenario.source):
         if os.path.abspath(scenario.source) != os.path.abspath(paths["scenario"]):
             shutil.copyfile(scenario.source, paths["scenario"])
