@@ -23,6 +23,8 @@ import math
 
 import numpy as np
 
+from ..core.validate import check_area
+
 STATE_DIM = 2
 
 
@@ -39,18 +41,6 @@ def uniform_particles(n, area, rng):
     """N particles uniform over area = (xmin, xmax, ymin, ymax)."""
     xmin, xmax, ymin, ymax = area
     return np.column_stack((rng.uniform(xmin, xmax, n), rng.uniform(ymin, ymax, n)))
-
-
-def check_area(area):
-    """Validate area = (xmin, xmax, ymin, ymax); returns a tuple of floats."""
-    try:
-        a = tuple(float(v) for v in area)
-    except (TypeError, ValueError):
-        raise ValueError(f"area must be (xmin, xmax, ymin, ymax) in metres, got {area!r}") from None
-    if len(a) != 4 or not all(math.isfinite(v) for v in a) or not (a[0] < a[1] and a[2] < a[3]):
-        raise ValueError(f"area must be finite (xmin, xmax, ymin, ymax) with xmin < xmax and "
-                         f"ymin < ymax, got {area!r}")
-    return a
 
 
 class ParticleFilter:

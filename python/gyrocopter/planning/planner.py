@@ -54,6 +54,7 @@ import math
 import numpy as np
 
 from ..core.messages import validate_estimate, validate_pose
+from ..core.validate import check_area, finite, non_negative, positive
 from .search import SEARCH_PATTERNS, search_waypoints
 
 PLANNER_MODES = ("continuous", "discretized")
@@ -156,18 +157,6 @@ class _Belief:
         self.n_updates = int(est["n_updates"])
 
 
-def _positive(name, value):
-    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value) or value <= 0:
-        raise ValueError(f"{name} must be a positive number, got {value!r}")
-    return float(value)
-
-
-def _non_negative(name, value):
-    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value) or value < 0:
-        raise ValueError(f"{name} must be a non-negative number, got {value!r}")
-    return float(value)
-
-
 class Planner:
     """Paper Algorithm 1 with search, geofence, limits and mission end.
 
@@ -206,35 +195,28 @@ class Planner:
         if search not in SEARCH_PATTERNS:
             raise ValueError(f"search must be one of {SEARCH_PATTERNS}, got {search!r}")
         self.mode = mode
-        self.speed = _positive("speed", speed)
-        if not isinstance(yaw_rate_deg, (int, float)) or not math.isfinite(yaw_rate_deg):
-            raise ValueError(f"yaw_rate_deg must be a finite number, got {yaw_rate_deg!r}")
-        self.yaw_rate = math.radians(float(yaw_rate_deg))
-        self.step_s = _positive("step_s", step_s)
-        self.replan_s = _positive("replan_s", replan_s)
-        try:
-            xmin, xmax, ymin, ymax = (float(v) for v in area)
-        except (TypeError, ValueError):
-            raise ValueError(f"area must be (xmin, xmax, ymin, ymax), got {area!r}") from None
-        if not (xmin < xmax and ymin < ymax):
-            raise ValueError(f"area must have xmin < xmax and ymin < ymax, got {area!r}")
-        self.area = (xmin, xmax, ymin, ymax)
+        self.speed = positive("speed", speed)
+        self.yaw_rate = math.radians(finite("yaw_rate_deg", yaw_rate_deg))
+        self.step_s = positive("step_s", step_s)
+        self.replan_s = positive("replan_s", replan_s)
+        self.area = check_area(area)
+        xmin, xmax, ymin, ymax = self.area
         self.altitude = None if altitude is None else float(altitude)
-        self.geofence_margin = _non_negative("geofence_margin", geofence_margin)
+        self.geofence_margin = non_negative("geofence_margin", geofence_margin)
         m = self.geofence_margin
         self.fence = (xmin - m, xmax + m, ymin - m, ymax + m)
-        self.max_accel = _positive("max_accel", max_accel)
-        self.max_climb = _positive("max_climb", max_climb)
+        self.max_accel = positive("max_accel", max_accel)
+        self.max_climb = positive("max_climb", max_climb)
         self.search = search
-        self.search_spacing_m = _positive("search_spacing_m", search_spacing_m)
-        self.pose_timeout_s = _positive("pose_timeout_s", pose_timeout_s)
+        self.search_spacing_m = positive("search_spacing_m", search_spacing_m)
+        self.pose_timeout_s = positive("pose_timeout_s", pose_timeout_s)
         self.return_home = bool(return_home)
-        self.hold_s = _non_negative("hold_s", hold_s)
-        self.sigma_q = _non_negative("sigma_q", sigma_q)
+        self.hold_s = non_negative("hold_s", hold_s)
+        self.sigma_q = non_negative("sigma_q", sigma_q)
         if n_tags is not None and (not isinstance(n_tags, int) or n_tags < 1):
             raise ValueError(f"n_tags must be a positive integer or None, got {n_tags!r}")
         self.n_tags = n_tags
-        self.orbit_radius_m = _non_negative("orbit_radius_m", orbit_radius_m)
+        self.orbit_radius_m = non_negative("orbit_radius_m", orbit_radius_m)
         # Look-ahead of the geofence: long enough to stop from full speed at
         # max_accel, and at least one replanning period.
         self.fence_lookahead_s = max(self.speed / self.max_accel, self.replan_s)
