@@ -4,8 +4,8 @@ Estimates are in the local ENU frame of the recording; they are converted
 about the recording's origin with ``core.frames.enu_to_geodetic`` (the only
 place, with the tlog, where the project touches geodetic coordinates). Each
 tag becomes a point at its estimate and a polygon: the ``n_sigma`` (default
-2, 86 % for two degrees of freedom, as the mission maps) covariance ellipse
-of x-y. GeoJSON follows RFC 7946 (WGS 84, [lon, lat] order, counter-
+2, 86 % for two degrees of freedom, as the maps) covariance ellipse of x-y
+(``core.ellipse``). GeoJSON follows RFC 7946 (WGS 84, [lon, lat] order, counter-
 clockwise exterior rings); KML 2.2 (lon,lat,alt tuples) opens in Google
 Earth and QGIS. No GNU Radio, no third-party packages.
 """
@@ -17,26 +17,9 @@ from xml.sax.saxutils import escape
 
 import numpy as np
 
+from .core.ellipse import DEFAULT_N_SIGMA, covariance_ellipse, ellipse_semi_axes
 from .core.files import refuse_overwrite
 from .core.frames import enu_to_geodetic
-
-DEFAULT_N_SIGMA = 2.0
-
-
-def covariance_ellipse(cov, n_sigma=DEFAULT_N_SIGMA, n_points=72):
-    """(2, n_points) outline of the n-sigma ellipse of a 2x2 covariance about 0,
-    counter-clockwise, first point not repeated."""
-    c = np.asarray(cov, dtype=float).reshape(2, 2)
-    vals, vecs = np.linalg.eigh(0.5 * (c + c.T))
-    vals = np.clip(vals, 0.0, None)
-    a = np.linspace(0.0, 2.0 * np.pi, n_points, endpoint=False)
-    circle = np.vstack([np.cos(a), np.sin(a)])
-    out = vecs @ (n_sigma * np.sqrt(vals)[:, None] * circle)
-    # eigh may return a reflection (det -1), which would turn the ring clockwise
-    if np.linalg.det(vecs) < 0:
-        out = out[:, ::-1]
-    return out
-
 
 def _check_origin(origin):
     if origin is None:
@@ -55,19 +38,17 @@ def estimate_features(estimates, origin, n_sigma=DEFAULT_N_SIGMA, tag_names=None
     for e in sorted(estimates, key=lambda e: e["tag"]):
         tag = int(e["tag"])
         name = tag_names[tag] if tag_names and tag < len(tag_names) else f"tag{tag}"
-        cov = np.asarray(e["cov"], dtype=float).reshape(2, 2)
-        ell = covariance_ellipse(cov, n_sigma, n_points)
-        xs = np.append(e["x"] + ell[0], e["x"] + ell[0, 0])
-        ys = np.append(e["y"] + ell[1], e["y"] + ell[1, 0])
+        ell = covariance_ellipse(e["cov"], n_sigma, n_points, closed=True)
+        xs = e["x"] + ell[0]
+        ys = e["y"] + ell[1]
         lat, lon, _ = enu_to_geodetic(np.array([e["x"]]), np.array([e["y"]]), np.zeros(1),
                                       lat0, lon0, alt0)
         rlat, rlon, _ = enu_to_geodetic(xs, ys, np.zeros_like(xs), lat0, lon0, alt0)
-        vals = np.clip(np.linalg.eigvalsh(0.5 * (cov + cov.T)), 0.0, None)
+        semi_major, semi_minor = ellipse_semi_axes(e["cov"], n_sigma)
         out.append({
             "tag": tag, "name": name, "lat": float(lat[0]), "lon": float(lon[0]), "alt": alt0,
             "ring": [(float(a), float(b)) for a, b in zip(rlon, rlat)],
-            "semi_major_m": float(n_sigma * math.sqrt(vals[-1])),
-            "semi_minor_m": float(n_sigma * math.sqrt(vals[0])),
+            "semi_major_m": semi_major, "semi_minor_m": semi_minor,
             "estimate": e,
         })
     return out
