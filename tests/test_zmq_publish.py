@@ -17,7 +17,9 @@ import zmq
 from gnuradio import gr, zeromq
 
 from gnuradio.gyrocopter.cli.main import main as cli_main
-from gnuradio.gyrocopter.cli.monitor import MonitorState, classify, decode
+from gnuradio.gyrocopter.cli.monitor import decode
+from gnuradio.gyrocopter.core.messages import classify
+from gnuradio.gyrocopter.monitor_state import MonitorState
 from gnuradio.gyrocopter.pmtdict import to_pmt
 from gnuradio.gyrocopter.replay.session import replay
 from gnuradio.gyrocopter.core.scenario import default_scenario

@@ -2,11 +2,12 @@
 
 For the QT GUI variants of the example flowgraphs: connect pulses,
 estimates, setpoints and poses to its one message input (messages are told
-apart by their keys, as in `gyrocopter monitor`, whose ``MonitorState`` it
-shares). The widget shows a table (per tag: pulses, pulses with a pose,
-last RSSI and SNR, estimate, sqrt det(cov), localized), the last setpoint,
-and a matplotlib map (vehicle path, pulses at the vehicle position,
-estimates with 2-sigma ellipses), redrawn every ``refresh_s`` by a QT timer
+apart by their keys, ``core.messages.classify``, in the ``MonitorState`` it
+shares with `gyrocopter monitor`). The widget shows a table (per tag:
+pulses, pulses with a pose, last RSSI and SNR, estimate, sqrt det(cov),
+localized), the last setpoint, and a matplotlib map (``analysis.maps``:
+vehicle path, pulses at the vehicle position, estimates with 2-sigma
+ellipses), redrawn every ``refresh_s`` by a QT timer
 in the GUI thread; messages are only recorded in the block's thread.
 """
 from __future__ import annotations
@@ -17,7 +18,7 @@ import threading
 import pmt
 from gnuradio import gr
 
-from .cli.monitor import MonitorState
+from .monitor_state import MonitorState
 from .pmtdict import from_pmt
 
 COLUMNS = ("tag", "pulses", "w/ pose", "RSSI (dB)", "SNR (dB)", "x (m)", "y (m)",
@@ -112,34 +113,9 @@ def _MonitorWidget(block, area, refresh_s, show_map):
                 self._draw(*snapshot)
 
         def _draw(self, path, pulses, estimates, t_last):
-            import numpy as np
-
-            from .export import covariance_ellipse
-            ax = self.ax
-            ax.clear()
-            colors = ["C%d" % i for i in range(10)]
-            if area is not None:
-                xmin, xmax, ymin, ymax = area
-                ax.plot([xmin, xmax, xmax, xmin, xmin], [ymin, ymin, ymax, ymax, ymin], ":",
-                        color="0.5")
-            if path:
-                xy = np.array(path)
-                ax.plot(xy[:, 0], xy[:, 1], color="0.6", lw=0.8)
-                ax.plot(xy[-1, 0], xy[-1, 1], "k^")
-            if pulses:
-                p = np.array(pulses, dtype=float)
-                ax.scatter(p[:, 1], p[:, 2], s=3, c=[colors[int(t) % 10] for t in p[:, 0]])
-            for k, e in sorted(estimates.items()):
-                ell = covariance_ellipse(e["cov"])
-                ell = np.hstack([ell, ell[:, :1]])            # closed outline
-                ax.plot(e["x"] + ell[0], e["y"] + ell[1], color=colors[k % 10],
-                        lw=2 if e["localized"] else 1)
-                ax.plot(e["x"], e["y"], "o", color=colors[k % 10])
-                ax.annotate(str(k), (e["x"], e["y"]))
-            if area is not None or path or pulses or estimates:
-                # (an equal aspect on empty axes makes matplotlib fail on NaN limits)
-                ax.set_aspect("equal", adjustable="box")
-            ax.set_title("" if t_last is None else f"t = {t_last:.1f} s")
+            from .analysis.maps import draw_feed
+            draw_feed(self.ax, path, pulses, estimates, area=area, labels=False,
+                      title="" if t_last is None else f"t = {t_last:.1f} s")
             self.canvas.draw_idle()
 
     return MonitorWidget()

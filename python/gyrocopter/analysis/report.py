@@ -14,6 +14,7 @@ import os
 import numpy as np
 
 from ..core.jsonutil import to_jsonable
+from .maps import agg_pyplot
 
 # The paper's results (the paper's tables) printed beside ours.
 PAPER_SIM_TABLE = {
@@ -106,20 +107,13 @@ def _quiet_plot(fn):
     return wrapper
 
 
-def _pyplot():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
-
-
 # --- CRLB ----------------------------------------------------------------
 
 @_quiet_plot
 def plot_crlb_steady(study, path):
     """Steady-state det(CRLB) against rotation per sample, with the
     dual-antenna level (paper Fig. CRLB_result (b))."""
-    plt = _pyplot()
+    plt = agg_pyplot()
     fig, ax = plt.subplots(figsize=(7, 4.2))
     deg, val = np.array(study["curve"], dtype=float).T
     ax.semilogy(deg, val, label=f"GyroCopter, {study['setup']['differencing']} differencing")
@@ -150,7 +144,7 @@ def plot_crlb_steady(study, path):
 def plot_crlb_time(study, path):
     """det(CRLB) over time for the chosen rotation speeds (paper Fig.
     CRLB_result (a))."""
-    plt = _pyplot()
+    plt = agg_pyplot()
     fig, ax = plt.subplots(figsize=(7, 4.2))
     dt = study["setup"]["sample_period_s"]
     for speed, values in study["time_curves"].items():
@@ -312,7 +306,7 @@ def bench_csv_rows(summary):
 @_quiet_plot
 def plot_bench_table(summary, path):
     """Time and error per method, ours beside the paper's."""
-    plt = _pyplot()
+    plt = agg_pyplot()
     names = list(summary["methods"])
     x = np.arange(len(names))
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
@@ -341,7 +335,7 @@ def plot_bench_table(summary, path):
 @_quiet_plot
 def plot_bench_mobility(summary, path):
     """Time and error against sigma_Q per method (paper Fig. var_WD_result)."""
-    plt = _pyplot()
+    plt = agg_pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     methods = sorted({r["method"] for r in summary["mobility"]})
     for m in methods:
@@ -369,7 +363,7 @@ def plot_bench_mobility(summary, path):
 @_quiet_plot
 def plot_bench_rotation(summary, path):
     """Time and error against the gyration rate."""
-    plt = _pyplot()
+    plt = agg_pyplot()
     rows = sorted(summary["rotation"], key=lambda r: r["yaw_rate_deg_s"])
     s = [r["yaw_rate_deg_s"] for r in rows]
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))

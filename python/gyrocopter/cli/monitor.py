@@ -5,9 +5,10 @@ messages with GNU Radio's zeromq.pub_msg_sink (the replay, simulator and
 B200mini examples, `gyrocopter replay --zmq`): each ZMQ frame is one
 serialized PMT dict, decoded with pmt.deserialize_str and pmtdict.from_pmt.
 Pulses, estimates, setpoints, poses and windows are told apart by their keys
-(docs/architecture.md "Messages"). The table is redrawn every --interval
+(``core.messages.classify``) and gathered in a ``monitor_state.MonitorState``
+(shared with the QT panel). The table is redrawn every --interval
 seconds; --map opens a live matplotlib map (vehicle path, pulses, estimates
-with 2-sigma ellipses), --save-map writes it as PNG (works without a
+with 2-sigma ellipses, drawn by ``analysis.maps``), --save-map writes it as PNG (works without a
 display). Stops on Ctrl-C or after --duration seconds.
 
   gyrocopter monitor tcp://127.0.0.1:5555 --map
@@ -15,104 +16,9 @@ display). Stops on Ctrl-C or after --duration seconds.
 from __future__ import annotations
 
 import json
-import math
 import os
 import sys
 import time
-from collections import deque
-
-KINDS = ("pulse", "estimate", "setpoint", "pose", "window", "unknown")
-
-
-def classify(d):
-    """Message kind from its keys (schemas in core/messages.py)."""
-    keys = set(d)
-    if {"mode", "yaw_rate", "target_tag"} <= keys:
-        return "setpoint"
-    if {"det_cov", "cov", "localized"} <= keys:
-        return "estimate"
-    if "diff_db" in keys:
-        return "window"
-    if {"rssi_db", "pose_valid", "tag"} <= keys:
-        return "pulse"
-    if {"time", "x", "y", "yaw"} <= keys:
-        return "pose"
-    return "unknown"
-
-
-class MonitorState:
-    """What the monitor has seen: per-tag pulses and estimate, vehicle path, setpoint."""
-
-    def __init__(self, path_len=5000, pulses_len=5000):
-        self.counts = {k: 0 for k in KINDS}
-        self.bad_frames = 0
-        self.tags = {}                      # tag -> dict(pulses, last_pulse, estimate)
-        self.pose = None
-        self.path = deque(maxlen=path_len)  # (x, y)
-        self.pulses = deque(maxlen=pulses_len)
-        self.setpoint = None
-        self.t_first = None
-        self.t_last = None
-
-    def _tag(self, k):
-        return self.tags.setdefault(int(k), {"pulses": 0, "with_pose": 0, "last_pulse": None,
-                                             "estimate": None})
-
-    def add(self, d):
-        kind = classify(d)
-        self.counts[kind] += 1
-        t = d.get("time")
-        if isinstance(t, (int, float)) and math.isfinite(t):
-            self.t_first = t if self.t_first is None else min(self.t_first, t)
-            self.t_last = t if self.t_last is None else max(self.t_last, t)
-        if kind == "pulse":
-            row = self._tag(d["tag"])
-            row["pulses"] += 1
-            row["last_pulse"] = d
-            if d.get("pose_valid"):
-                row["with_pose"] += 1
-                self.pulses.append((d["tag"], d["x"], d["y"]))
-        elif kind == "estimate":
-            self._tag(d["tag"])["estimate"] = d
-        elif kind == "setpoint":
-            self.setpoint = d
-        elif kind == "pose":
-            self.pose = d
-            self.path.append((d["x"], d["y"]))
-        return kind
-
-    def table(self):
-        lines = [f"messages: " + ", ".join(f"{k} {v}" for k, v in self.counts.items() if v)
-                 + (f", undecodable {self.bad_frames}" if self.bad_frames else "")]
-        if self.pose is not None:
-            p = self.pose
-            lines.append(f"vehicle t={p['time']:.1f} s  x={p['x']:.1f} y={p['y']:.1f} "
-                         f"z={p['z']:.1f} m  heading={math.degrees(p['yaw']) % 360:.0f} deg")
-        if self.setpoint is not None:
-            s = self.setpoint
-            lines.append(f"setpoint {s['mode']} target={s['target_tag']} v=({s['vx']:.1f}, "
-                         f"{s['vy']:.1f}, {s['vz']:.1f}) m/s yaw_rate="
-                         f"{math.degrees(s['yaw_rate']):.0f} deg/s")
-        lines.append(f"{'tag':>3} {'pulses':>6} {'w/pose':>6} {'RSSI dB':>8} {'SNR dB':>6} "
-                     f"{'x (m)':>8} {'y (m)':>8} {'sqrt det':>9} {'updates':>7} localized")
-        for k in sorted(self.tags):
-            r = self.tags[k]
-            lp, e = r["last_pulse"], r["estimate"]
-            rssi = f"{lp['rssi_db']:8.1f} {lp['snr_db']:6.1f}" if lp else f"{'-':>8} {'-':>6}"
-            if e:
-                est = (f"{e['x']:8.1f} {e['y']:8.1f} {math.sqrt(max(e['det_cov'], 0)):9.1f} "
-                       f"{e['n_updates']:7d} {'yes' if e['localized'] else 'no'}")
-            else:
-                est = f"{'-':>8} {'-':>8} {'-':>9} {'-':>7} -"
-            lines.append(f"{k:3d} {r['pulses']:6d} {r['with_pose']:6d} {rssi} {est}")
-        return "\n".join(lines)
-
-    def to_dict(self):
-        return {"counts": dict(self.counts), "bad_frames": self.bad_frames,
-                "time_span": [self.t_first, self.t_last], "pose": self.pose,
-                "setpoint": self.setpoint,
-                "tags": {str(k): {"pulses": r["pulses"], "pulses_with_pose": r["with_pose"],
-                                  "estimate": r["estimate"]} for k, r in sorted(self.tags.items())}}
 
 
 def decode(frame):
@@ -142,39 +48,11 @@ class LiveMap:
         self.fig, self.ax = plt.subplots(figsize=(7, 7))
 
     def update(self, state):
-        import numpy as np
-
-        from ..export import covariance_ellipse
-        ax = self.ax
-        ax.clear()
-        colors = self.plt.rcParams["axes.prop_cycle"].by_key()["color"]
-        if state.path:
-            xy = np.array(state.path)
-            ax.plot(xy[:, 0], xy[:, 1], color="0.6", lw=0.8, label="vehicle")
-            ax.plot(xy[-1, 0], xy[-1, 1], "k^", ms=8)
-        if state.pulses:
-            p = np.array(state.pulses, dtype=float)
-            ax.scatter(p[:, 1], p[:, 2], s=4, c=[colors[int(t) % len(colors)] for t in p[:, 0]],
-                       alpha=0.5)
-        for k, r in sorted(state.tags.items()):
-            e = r["estimate"]
-            if e is None:
-                continue
-            c = colors[k % len(colors)]
-            ell = covariance_ellipse(e["cov"])
-            ell = np.hstack([ell, ell[:, :1]])            # closed outline
-            ax.plot(e["x"] + ell[0], e["y"] + ell[1], color=c, lw=2 if e["localized"] else 1)
-            ax.plot(e["x"], e["y"], "o", color=c, label=f"tag {k}"
-                    + (" localized" if e["localized"] else ""))
-        if state.path or state.pulses or any(r["estimate"] for r in state.tags.values()):
-            # (an equal aspect on empty axes makes matplotlib fail on NaN limits)
-            ax.set_aspect("equal", adjustable="box")
-        ax.set_xlabel("east (m)")
-        ax.set_ylabel("north (m)")
+        from ..analysis.maps import draw_feed
         t = "" if state.t_last is None else f" t = {state.t_last:.1f} s"
-        ax.set_title(f"gyrocopter monitor{t}")
-        if ax.get_legend_handles_labels()[0]:
-            ax.legend(loc="upper right", fontsize=8)
+        draw_feed(self.ax, state.path, state.pulses,
+                  {k: r["estimate"] for k, r in state.tags.items() if r["estimate"]},
+                  title=f"gyrocopter monitor{t}")
         if self.interactive:
             self.plt.pause(0.001)
 
@@ -203,6 +81,7 @@ def run(args) -> int:
     import zmq
 
     from ..core.jsonutil import to_jsonable
+    from ..monitor_state import MonitorState
 
     if args.duration is not None and not args.duration > 0:
         raise ValueError(f"--duration must be > 0 s, got {args.duration}")

@@ -3,7 +3,8 @@
 Messages travel as PMT dicts whose keys are symbols (see ``pmtdict``); in the
 algorithms they are plain Python dicts with these keys. ``validate`` checks a
 dict against a schema and raises ``MessageError`` naming the bad key, so that
-blocks can drop malformed messages with a warning and keep running.
+blocks can drop malformed messages with a warning and keep running;
+``classify`` tells the kinds apart in a mixed stream (the monitors).
 """
 from __future__ import annotations
 
@@ -34,6 +35,30 @@ ESTIMATE = {"tag": "int", "time": "float", "x": "float", "y": "float", "cov": "v
 SETPOINT = {"time": "float", "vx": "float", "vy": "float", "vz": "float",
             "yaw_rate": "float", "mode": "str", "target_tag": "int"}
 SETPOINT_MODES = ("continuous", "discretized", "hold", "return", "search")
+
+
+# what a stream of mixed messages (a ZMQ feed, a JSON-lines file) can hold
+MESSAGE_KINDS = ("pulse", "estimate", "setpoint", "pose", "window", "unknown")
+
+
+def classify(msg):
+    """Kind of a message (one of MESSAGE_KINDS) from the keys only its schema
+    has, checked from the most specific: a setpoint's mode, yaw_rate and
+    target_tag; an estimate's cov, det_cov and localized; a window's
+    diff_db; a pulse's rssi_db, pose_valid and tag; a pose's time, x, y, yaw.
+    The values are not checked (``validate_*`` does that)."""
+    keys = set(msg)
+    if {"mode", "yaw_rate", "target_tag"} <= keys:
+        return "setpoint"
+    if {"det_cov", "cov", "localized"} <= keys:
+        return "estimate"
+    if "diff_db" in keys:
+        return "window"
+    if {"rssi_db", "pose_valid", "tag"} <= keys:
+        return "pulse"
+    if {"time", "x", "y", "yaw"} <= keys:
+        return "pose"
+    return "unknown"
 
 
 def _check(name, key, value, kind):

@@ -221,50 +221,32 @@ def write_outputs(result, out_dir, force=False, map_png=True, allow="force=True"
 
 
 def plot_replay(result, path):
-    """PNG map: vehicle path, pulses at the vehicle position, estimates and ellipses."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from ..export import covariance_ellipse
+    """PNG map: vehicle path, pulses at the vehicle position, estimates and ellipses
+    (``analysis.maps``), and the true tracks when the recording has ground truth."""
+    from ..analysis import maps
 
     rec, scan = result.recording, result.scan
+    plt = maps.agg_pyplot()
     fig, ax = plt.subplots(figsize=(8, 8))
-    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    xmin, xmax, ymin, ymax = result.summary["area"]
-    ax.add_patch(plt.Rectangle((xmin, ymin), xmax - xmin, ymax - ymin, fill=False, ls=":",
-                               color="0.5", label="search area"))
+    maps.draw_search_area(ax, result.summary["area"])
     if scan is not None and scan.n_poses:
-        ax.plot(scan.poses["x"], scan.poses["y"], color="0.6", lw=0.8, label="vehicle")
+        maps.draw_vehicle_path(ax, scan.poses["x"], scan.poses["y"])
+    with_pose = [p for p in result.pulses if p["pose_valid"]]
+    maps.draw_pulses(ax, [p["tag"] for p in with_pose], [p["x"] for p in with_pose],
+                     [p["y"] for p in with_pose])
+    for tr in (result.truth or {}).get("tracks", []):
+        if int(tr["tag"]) < len(rec.tag_freqs):
+            maps.draw_true_track(ax, int(tr["tag"]), tr["x"], tr["y"], mark="end")
     for k in range(len(rec.tag_freqs)):
-        c = colors[k % len(colors)]
         name = rec.tag_names[k] if rec.tag_names and k < len(rec.tag_names) else f"tag{k}"
-        ps = [p for p in result.pulses if p["tag"] == k and p["pose_valid"]]
-        if ps:
-            ax.scatter([p["x"] for p in ps], [p["y"] for p in ps], s=4, color=c, alpha=0.5)
-        if result.truth:
-            for tr in result.truth.get("tracks", []):
-                if int(tr["tag"]) == k:
-                    ax.plot(tr["x"], tr["y"], color=c, lw=1.0, ls="--")
-                    ax.plot(tr["x"][-1], tr["y"][-1], "x", color=c, ms=8)
         e = result.final.get(k)
         if e is not None:
-            ell = covariance_ellipse(e["cov"])
-            ax.plot(e["x"] + np.append(ell[0], ell[0, 0]), e["y"] + np.append(ell[1], ell[1, 0]),
-                    color=c, lw=2 if e["localized"] else 1, ls="-" if e["localized"] else "-.")
-            ax.plot(e["x"], e["y"], "o", color=c, ms=6,
-                    label=f"{name} {'localized' if e['localized'] else 'tracking'}")
-    if result.truth:
-        ax.plot([], [], color="0.3", lw=1.0, ls="--", label="true track (x: end)")
-    ax.plot([], [], color="0.3", lw=2, label="2-sigma, localized")
-    ax.plot([], [], color="0.3", lw=1, ls="-.", label="2-sigma, tracking")
-    ax.set_aspect("equal")
-    ax.set_xlabel("east (m)")
-    ax.set_ylabel("north (m)")
-    ax.set_title(f"replay of {os.path.basename(rec.meta_path)}: "
-                 f"{result.summary['tags_localized']}/{len(rec.tag_freqs)} localized "
-                 f"({result.summary['duration_s']:.0f} s)")
-    ax.legend(loc="upper right", fontsize=8)
+            maps.draw_estimate(ax, k, e,
+                               label=f"{name} {'localized' if e['localized'] else 'tracking'}")
+    maps.legend_entries(ax, "true track (x: end)" if result.truth else None)
+    maps.finish_map(ax, f"replay of {os.path.basename(rec.meta_path)}: "
+                        f"{result.summary['tags_localized']}/{len(rec.tag_freqs)} localized "
+                        f"({result.summary['duration_s']:.0f} s)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
