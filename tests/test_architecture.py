@@ -11,6 +11,8 @@ package, so a boundary cannot be crossed by way of another module:
 * only mavlink/, recordings/ and the ``*_block.py`` adapters import
   pymavlink themselves (the QA tests aside; tests/ is not scanned);
 * core/ imports nothing else of the package (everything builds on it);
+* only the QA tests import the fixtures of testing/ (benchmarks and tests/
+  are outside the package);
 * recordings/ and replay/ (a real flight's files) never reach sim/;
 * no file of the repository cites the reference design document or a path
   outside the repository (docs/*.md and the paper are what to cite).
@@ -108,6 +110,8 @@ def _imports(name):
                 sub = f"{base}.{alias.name}" if base else alias.name
                 if sub in MODULES:
                     add_internal(sub)
+                elif not base and f"{alias.name}_block" in MODULES:
+                    add_internal(f"{alias.name}_block")   # the package's lazy block names
     internal.discard(name)
     # the package root: its compiled blocks are optional (it imports without
     # them from a source tree) and its Python blocks load only on use
@@ -165,6 +169,13 @@ def test_algorithm_packages_reach_no_radio_or_mavlink(package):
 def test_core_builds_on_nothing_else_of_the_package():
     bad = [f"{name} imports {dep}" for name in sorted(MODULES) if _package(name) == "core"
            for dep in sorted(IMPORTS[name][0]) if _package(dep) != "core"]
+    assert not bad, "\n".join(bad)
+
+
+def test_the_product_does_not_import_the_test_fixtures():
+    bad = [f"{name} imports {dep}" for name in sorted(MODULES)
+           if _package(name) != "testing" and not name.split(".")[-1].startswith("qa_")
+           for dep in sorted(IMPORTS[name][0]) if _package(dep) == "testing"]
     assert not bad, "\n".join(bad)
 
 
