@@ -12,7 +12,6 @@ Earth and QGIS. No GNU Radio, no third-party packages.
 from __future__ import annotations
 
 import json
-import math
 from xml.sax.saxutils import escape
 
 import numpy as np
@@ -20,14 +19,17 @@ import numpy as np
 from .core.ellipse import DEFAULT_N_SIGMA, covariance_ellipse, ellipse_semi_axes
 from .core.files import refuse_overwrite
 from .core.frames import enu_to_geodetic
+from .core.validate import finite, in_range
 
 def _check_origin(origin):
     if origin is None:
         raise ValueError("export needs the recording's ENU origin (lat, lon, alt)")
-    lat, lon, alt = (float(v) for v in origin)
-    if not (abs(lat) <= 90 and abs(lon) <= 180 and math.isfinite(alt)):
-        raise ValueError(f"origin {origin!r} is not (lat_deg, lon_deg, alt_m)")
-    return lat, lon, alt
+    try:
+        lat, lon, alt = origin
+    except (TypeError, ValueError):
+        raise ValueError(f"origin {origin!r} is not (lat_deg, lon_deg, alt_m)") from None
+    return (in_range("origin lat_deg", lat, -90.0, 90.0),
+            in_range("origin lon_deg", lon, -180.0, 180.0), finite("origin alt_m", alt))
 
 
 def estimate_features(estimates, origin, n_sigma=DEFAULT_N_SIGMA, tag_names=None, n_points=72):

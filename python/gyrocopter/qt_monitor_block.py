@@ -18,6 +18,7 @@ import threading
 import pmt
 from gnuradio import gr
 
+from .core.validate import positive
 from .monitor_state import MonitorState
 from .pmtdict import from_pmt
 
@@ -37,8 +38,7 @@ class qt_monitor(gr.basic_block):
 
     def __init__(self, area=None, refresh_s=1.0, show_map=True):
         gr.basic_block.__init__(self, name="qt_monitor", in_sig=None, out_sig=None)
-        if not (refresh_s > 0):
-            raise ValueError(f"refresh_s must be > 0 s, got {refresh_s!r}")
+        positive("refresh_s (s)", refresh_s)
         self.state = MonitorState()
         self.lock = threading.Lock()
         self.n_dropped = 0

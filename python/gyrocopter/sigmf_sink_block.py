@@ -19,7 +19,6 @@ file, never a half recording under the real name.
 """
 from __future__ import annotations
 
-import math
 import os
 import time
 
@@ -27,6 +26,7 @@ import numpy as np
 import pmt
 from gnuradio import gr
 
+from .core.validate import positive
 from .recordings.sigmf_io import SigMFWriter
 
 RX_TIME = pmt.intern("rx_time")
@@ -60,9 +60,7 @@ class sigmf_sink(gr.sync_block):
     def __init__(self, base, samp_rate, center_freq, tag_freqs=(), datatype="ci16_le",
                  rssi_offset_db=0.0, enable=True, force=False, description=""):
         gr.sync_block.__init__(self, name="sigmf_sink", in_sig=[np.complex64], out_sig=None)
-        if not (samp_rate > 0 and math.isfinite(samp_rate)):
-            raise ValueError(f"samp_rate must be a positive number (Hz), got {samp_rate!r}")
-        self.samp_rate = float(samp_rate)
+        self.samp_rate = positive("samp_rate (Hz)", samp_rate)
         self.enable = bool(enable)
         self.writer = None
         if self.enable:

@@ -86,6 +86,7 @@ import numpy as np
 from ..core.antenna import AntennaPattern
 from ..core.frames import heading_to_unit, relative_bearing
 from ..core.paths import DEFAULT_PATTERN, data_path
+from ..core.validate import non_negative, positive
 
 DIFFERENCING = ("paper", "exact", "offset_walk")
 NULL_HANDLING = ("missing", "clip", "none")
@@ -117,24 +118,20 @@ class CrlbSetup:
     source_xy: tuple = field(default=(0.0, 0.0))
 
     def validate(self):
-        if not self.radius_m > 0:
-            raise ValueError(f"radius_m must be > 0, got {self.radius_m}")
-        if not self.sample_period_s > 0:
-            raise ValueError(f"sample_period_s must be > 0, got {self.sample_period_s}")
-        if not self.sigma_db > 0:
-            raise ValueError(f"sigma_db must be > 0, got {self.sigma_db}")
+        positive("radius_m", self.radius_m)
+        positive("sample_period_s", self.sample_period_s)
+        positive("sigma_db", self.sigma_db)
         if int(self.m) != self.m or self.m < 2:
             raise ValueError(f"m (samples per window) must be an integer >= 2, got {self.m}")
         if self.differencing not in DIFFERENCING:
             raise ValueError(f"differencing must be one of {DIFFERENCING}, got {self.differencing!r}")
         if self.null_handling not in NULL_HANDLING:
             raise ValueError(f"null_handling must be one of {NULL_HANDLING}, got {self.null_handling!r}")
-        if self.null_handling != "none" and not self.null_floor_db > 0:
-            raise ValueError(f"null_floor_db must be > 0 dB below the peak, got {self.null_floor_db}")
+        if self.null_handling != "none":
+            positive("null_floor_db (dB below the peak)", self.null_floor_db)
         if int(self.n_phases) != self.n_phases or self.n_phases < 1:
             raise ValueError(f"n_phases must be an integer >= 1, got {self.n_phases}")
-        if not self.offset_drift_db >= 0:
-            raise ValueError(f"offset_drift_db must be >= 0, got {self.offset_drift_db}")
+        non_negative("offset_drift_db", self.offset_drift_db)
         if self.rotation_frame not in ROTATION_FRAMES:
             raise ValueError(f"rotation_frame must be one of {ROTATION_FRAMES}, got {self.rotation_frame!r}")
         return self

@@ -30,11 +30,11 @@ from __future__ import annotations
 
 import glob
 import json
-import math
 import os
 from dataclasses import dataclass, field
 
 from ..core.timebase import parse_iso_utc
+from ..core.validate import finite
 from .sigmf_io import sigmf_paths
 
 ITEM_BYTES = {"ci16_le": 4, "cf32_le": 8}
@@ -112,10 +112,10 @@ def _load_json(path):
 def _number(meta_path, obj, key, where):
     if key not in obj:
         raise RecordingError(f"{meta_path}: required key '{key}' missing from {where}")
-    v = obj[key]
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise RecordingError(f"{meta_path}: {where} '{key}' must be a finite number, got {v!r}")
-    return float(v)
+    try:
+        return finite(f"{meta_path}: {where} '{key}'", obj[key])
+    except ValueError as exc:
+        raise RecordingError(str(exc)) from None
 
 
 def _context(rec, meta_dir):

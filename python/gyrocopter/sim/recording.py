@@ -22,6 +22,7 @@ import numpy as np
 import yaml
 
 from ..core.files import refuse_overwrite
+from ..core.validate import positive
 from .iq_level import IQSynthesizer
 from .pulse_level import PulseLevelSimulator
 from ..recordings.sigmf_io import SigMFWriter
@@ -55,9 +56,7 @@ def generate_recording(scenario, out_dir, duration_s=None, datatype=None, force=
     passes a tqdm updater). Returns a summary dict (paths, counts, timings).
     """
     t_start = time.perf_counter()
-    duration = float(scenario.duration_s if duration_s is None else duration_s)
-    if not duration > 0:
-        raise ValueError(f"duration must be > 0 s, got {duration}")
+    duration = positive("duration (s)", scenario.duration_s if duration_s is None else duration_s)
     rx = scenario.receiver
     datatype = datatype or rx.sample_format
     os.makedirs(out_dir, exist_ok=True)
