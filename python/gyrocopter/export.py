@@ -4,47 +4,32 @@ Estimates are in the local ENU frame of the recording; they are converted
 about the recording's origin with ``core.frames.enu_to_geodetic`` (the only
 place, with the tlog, where the project touches geodetic coordinates). Each
 tag becomes a point at its estimate and a polygon: the ``n_sigma`` (default
-2, 86 % for two degrees of freedom, as the mission maps) covariance ellipse
-of x-y. GeoJSON follows RFC 7946 (WGS 84, [lon, lat] order, counter-
+2, 86 % for two degrees of freedom, as the maps) covariance ellipse of x-y
+(``core.ellipse``). GeoJSON follows RFC 7946 (WGS 84, [lon, lat] order, counter-
 clockwise exterior rings); KML 2.2 (lon,lat,alt tuples) opens in Google
 Earth and QGIS. No GNU Radio, no third-party packages.
 """
 from __future__ import annotations
 
 import json
-import math
-import os
 from xml.sax.saxutils import escape
 
 import numpy as np
 
+from .core.ellipse import DEFAULT_N_SIGMA, covariance_ellipse, ellipse_semi_axes
+from .core.files import refuse_overwrite
 from .core.frames import enu_to_geodetic
-
-DEFAULT_N_SIGMA = 2.0
-
-
-def covariance_ellipse(cov, n_sigma=DEFAULT_N_SIGMA, n_points=72):
-    """(2, n_points) outline of the n-sigma ellipse of a 2x2 covariance about 0,
-    counter-clockwise, first point not repeated."""
-    c = np.asarray(cov, dtype=float).reshape(2, 2)
-    vals, vecs = np.linalg.eigh(0.5 * (c + c.T))
-    vals = np.clip(vals, 0.0, None)
-    a = np.linspace(0.0, 2.0 * np.pi, n_points, endpoint=False)
-    circle = np.vstack([np.cos(a), np.sin(a)])
-    out = vecs @ (n_sigma * np.sqrt(vals)[:, None] * circle)
-    # eigh may return a reflection (det -1), which would turn the ring clockwise
-    if np.linalg.det(vecs) < 0:
-        out = out[:, ::-1]
-    return out
-
+from .core.validate import finite, in_range
 
 def _check_origin(origin):
     if origin is None:
         raise ValueError("export needs the recording's ENU origin (lat, lon, alt)")
-    lat, lon, alt = (float(v) for v in origin)
-    if not (abs(lat) <= 90 and abs(lon) <= 180 and math.isfinite(alt)):
-        raise ValueError(f"origin {origin!r} is not (lat_deg, lon_deg, alt_m)")
-    return lat, lon, alt
+    try:
+        lat, lon, alt = origin
+    except (TypeError, ValueError):
+        raise ValueError(f"origin {origin!r} is not (lat_deg, lon_deg, alt_m)") from None
+    return (in_range("origin lat_deg", lat, -90.0, 90.0),
+            in_range("origin lon_deg", lon, -180.0, 180.0), finite("origin alt_m", alt))
 
 
 def estimate_features(estimates, origin, n_sigma=DEFAULT_N_SIGMA, tag_names=None, n_points=72):
@@ -55,19 +40,17 @@ def estimate_features(estimates, origin, n_sigma=DEFAULT_N_SIGMA, tag_names=None
     for e in sorted(estimates, key=lambda e: e["tag"]):
         tag = int(e["tag"])
         name = tag_names[tag] if tag_names and tag < len(tag_names) else f"tag{tag}"
-        cov = np.asarray(e["cov"], dtype=float).reshape(2, 2)
-        ell = covariance_ellipse(cov, n_sigma, n_points)
-        xs = np.append(e["x"] + ell[0], e["x"] + ell[0, 0])
-        ys = np.append(e["y"] + ell[1], e["y"] + ell[1, 0])
+        ell = covariance_ellipse(e["cov"], n_sigma, n_points, closed=True)
+        xs = e["x"] + ell[0]
+        ys = e["y"] + ell[1]
         lat, lon, _ = enu_to_geodetic(np.array([e["x"]]), np.array([e["y"]]), np.zeros(1),
                                       lat0, lon0, alt0)
         rlat, rlon, _ = enu_to_geodetic(xs, ys, np.zeros_like(xs), lat0, lon0, alt0)
-        vals = np.clip(np.linalg.eigvalsh(0.5 * (cov + cov.T)), 0.0, None)
+        semi_major, semi_minor = ellipse_semi_axes(e["cov"], n_sigma)
         out.append({
             "tag": tag, "name": name, "lat": float(lat[0]), "lon": float(lon[0]), "alt": alt0,
             "ring": [(float(a), float(b)) for a, b in zip(rlon, rlat)],
-            "semi_major_m": float(n_sigma * math.sqrt(vals[-1])),
-            "semi_minor_m": float(n_sigma * math.sqrt(vals[0])),
+            "semi_major_m": semi_major, "semi_minor_m": semi_minor,
             "estimate": e,
         })
     return out
@@ -145,20 +128,18 @@ def to_kml(estimates, origin, n_sigma=DEFAULT_N_SIGMA, tag_names=None, vehicle_p
     return "\n".join(parts) + "\n"
 
 
-def _refuse(path, force):
-    if os.path.exists(path) and not force:
-        raise FileExistsError(f"{path} exists; refusing to overwrite it (use --force)")
-
-
-def write_geojson(path, estimates, origin, force=False, **kwargs):
-    _refuse(path, force)
+def write_geojson(path, estimates, origin, force=False, allow="force=True", **kwargs):
+    """Write ``to_geojson``; an existing file is refused unless ``force``
+    (the error quotes ``allow``, the caller's way to permit it)."""
+    refuse_overwrite(path, force, allow)
     with open(path, "w") as f:
         json.dump(to_geojson(estimates, origin, **kwargs), f, indent=1)
     return path
 
 
-def write_kml(path, estimates, origin, force=False, **kwargs):
-    _refuse(path, force)
+def write_kml(path, estimates, origin, force=False, allow="force=True", **kwargs):
+    """Write ``to_kml``; an existing file is refused unless ``force``."""
+    refuse_overwrite(path, force, allow)
     with open(path, "w") as f:
         f.write(to_kml(estimates, origin, **kwargs))
     return path

@@ -84,7 +84,9 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from ..core.antenna import AntennaPattern
+from ..core.frames import heading_to_unit, relative_bearing
 from ..core.paths import DEFAULT_PATTERN, data_path
+from ..core.validate import non_negative, positive
 
 DIFFERENCING = ("paper", "exact", "offset_walk")
 NULL_HANDLING = ("missing", "clip", "none")
@@ -116,24 +118,20 @@ class CrlbSetup:
     source_xy: tuple = field(default=(0.0, 0.0))
 
     def validate(self):
-        if not self.radius_m > 0:
-            raise ValueError(f"radius_m must be > 0, got {self.radius_m}")
-        if not self.sample_period_s > 0:
-            raise ValueError(f"sample_period_s must be > 0, got {self.sample_period_s}")
-        if not self.sigma_db > 0:
-            raise ValueError(f"sigma_db must be > 0, got {self.sigma_db}")
+        positive("radius_m", self.radius_m)
+        positive("sample_period_s", self.sample_period_s)
+        positive("sigma_db", self.sigma_db)
         if int(self.m) != self.m or self.m < 2:
             raise ValueError(f"m (samples per window) must be an integer >= 2, got {self.m}")
         if self.differencing not in DIFFERENCING:
             raise ValueError(f"differencing must be one of {DIFFERENCING}, got {self.differencing!r}")
         if self.null_handling not in NULL_HANDLING:
             raise ValueError(f"null_handling must be one of {NULL_HANDLING}, got {self.null_handling!r}")
-        if self.null_handling != "none" and not self.null_floor_db > 0:
-            raise ValueError(f"null_floor_db must be > 0 dB below the peak, got {self.null_floor_db}")
+        if self.null_handling != "none":
+            positive("null_floor_db (dB below the peak)", self.null_floor_db)
         if int(self.n_phases) != self.n_phases or self.n_phases < 1:
             raise ValueError(f"n_phases must be an integer >= 1, got {self.n_phases}")
-        if not self.offset_drift_db >= 0:
-            raise ValueError(f"offset_drift_db must be >= 0, got {self.offset_drift_db}")
+        non_negative("offset_drift_db", self.offset_drift_db)
         if self.rotation_frame not in ROTATION_FRAMES:
             raise ValueError(f"rotation_frame must be one of {ROTATION_FRAMES}, got {self.rotation_frame!r}")
         return self
@@ -163,8 +161,10 @@ def orbit_track(setup, rotation_deg_per_sample, n_samples, initial_bearings_deg=
     k = np.arange(n_samples, dtype=float)[None, :]
     sx, sy = setup.source_xy
     alpha = np.radians(setup.orbit_rate_deg_s) * setup.sample_period_s * k
-    ux = np.broadcast_to(sx + setup.radius_m * np.sin(alpha), (phi0.shape[0], n_samples))
-    uy = np.broadcast_to(sy + setup.radius_m * np.cos(alpha), (phi0.shape[0], n_samples))
+    # alpha is the compass bearing of the vehicle seen from the source
+    east, north = np.moveaxis(heading_to_unit(alpha), -1, 0)
+    ux = np.broadcast_to(sx + setup.radius_m * east, (phi0.shape[0], n_samples))
+    uy = np.broadcast_to(sy + setup.radius_m * north, (phi0.shape[0], n_samples))
     bearing_to_source = alpha + np.pi                    # compass bearing from the vehicle
     step = np.radians(rotation_deg_per_sample)
     if setup.rotation_frame == "line_of_sight":
@@ -182,7 +182,7 @@ def bearing_and_gradient(ux, uy, heading, source_xy):
     dx = source_xy[0] - ux
     dy = source_xy[1] - uy
     rho2 = dx * dx + dy * dy
-    phi = np.arctan2(dx, dy) - heading
+    phi = relative_bearing(source_xy[0], source_xy[1], ux, uy, heading)
     dphi_dp = np.stack([dy / rho2, -dx / rho2], axis=-1)
     return phi, dphi_dp
 

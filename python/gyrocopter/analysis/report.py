@@ -13,6 +13,9 @@ import os
 
 import numpy as np
 
+from ..core.jsonutil import to_jsonable
+from .maps import agg_pyplot
+
 # The paper's results (the paper's tables) printed beside ours.
 PAPER_SIM_TABLE = {
     # method name in the bench: (time mean, time sd, error mean, error sd)
@@ -25,38 +28,23 @@ PAPER_ROTATION_TABLE = {40.0: (248.0, 17.0, 10.2, 6.8), 75.0: (238.0, 11.0, 11.3
 PAPER_CRLB = {"optimum_deg_per_sample": 75.0, "dual_crossing_deg_per_sample": 20.0}
 
 
-def prepare_output_dir(path, force=False):
-    """Create `path`; refuse a folder that already holds files unless force."""
+def prepare_output_dir(path, force=False, allow="force=True"):
+    """Create `path`; refuse a folder that already holds files unless force.
+
+    ``allow`` is the caller's own way to permit it, quoted in the error
+    (the CLIs pass their ``--force``)."""
     if os.path.exists(path) and not os.path.isdir(path):
         raise ValueError(f"output folder {path} is an existing file")
     if os.path.isdir(path) and os.listdir(path) and not force:
-        raise ValueError(f"output folder {path} is not empty; pass --force to "
-                         "overwrite or choose another --out")
+        raise ValueError(f"output folder {path} is not empty; refusing to overwrite its files "
+                         f"(use {allow} or another folder)")
     os.makedirs(path, exist_ok=True)
     return path
 
 
-def json_safe(obj):
-    """Replace inf/nan by None (JSON has no infinity) and numpy scalars by floats."""
-    if isinstance(obj, dict):
-        return {str(k): json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [json_safe(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return json_safe(obj.tolist())
-    if isinstance(obj, (np.floating, float)):
-        v = float(obj)
-        return v if math.isfinite(v) else None
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, np.bool_):
-        return bool(obj)
-    return obj
-
-
 def write_json(path, obj):
     with open(path, "w") as f:
-        json.dump(json_safe(obj), f, indent=1)
+        json.dump(to_jsonable(obj), f, indent=1)
     return path
 
 
@@ -119,20 +107,13 @@ def _quiet_plot(fn):
     return wrapper
 
 
-def _pyplot():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
-
-
 # --- CRLB ----------------------------------------------------------------
 
 @_quiet_plot
 def plot_crlb_steady(study, path):
     """Steady-state det(CRLB) against rotation per sample, with the
     dual-antenna level (paper Fig. CRLB_result (b))."""
-    plt = _pyplot()
+    plt = agg_pyplot()
     fig, ax = plt.subplots(figsize=(7, 4.2))
     deg, val = np.array(study["curve"], dtype=float).T
     ax.semilogy(deg, val, label=f"GyroCopter, {study['setup']['differencing']} differencing")
@@ -163,7 +144,7 @@ def plot_crlb_steady(study, path):
 def plot_crlb_time(study, path):
     """det(CRLB) over time for the chosen rotation speeds (paper Fig.
     CRLB_result (a))."""
-    plt = _pyplot()
+    plt = agg_pyplot()
     fig, ax = plt.subplots(figsize=(7, 4.2))
     dt = study["setup"]["sample_period_s"]
     for speed, values in study["time_curves"].items():
@@ -274,7 +255,7 @@ def bench_markdown(summary):
     if summary.get("targets"):
         lines += ["## Targets (issue 7)", "",
                   markdown_table(["target", "measured", "wanted", "met"],
-                                 [[k, json.dumps(json_safe(v["value"])), v["target"],
+                                 [[k, json.dumps(to_jsonable(v["value"])), v["target"],
                                    "yes" if v["met"] else "no"]
                                   for k, v in summary["targets"].items()]), ""]
     if summary.get("mobility"):
@@ -325,7 +306,7 @@ def bench_csv_rows(summary):
 @_quiet_plot
 def plot_bench_table(summary, path):
     """Time and error per method, ours beside the paper's."""
-    plt = _pyplot()
+    plt = agg_pyplot()
     names = list(summary["methods"])
     x = np.arange(len(names))
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
@@ -354,7 +335,7 @@ def plot_bench_table(summary, path):
 @_quiet_plot
 def plot_bench_mobility(summary, path):
     """Time and error against sigma_Q per method (paper Fig. var_WD_result)."""
-    plt = _pyplot()
+    plt = agg_pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     methods = sorted({r["method"] for r in summary["mobility"]})
     for m in methods:
@@ -382,7 +363,7 @@ def plot_bench_mobility(summary, path):
 @_quiet_plot
 def plot_bench_rotation(summary, path):
     """Time and error against the gyration rate."""
-    plt = _pyplot()
+    plt = agg_pyplot()
     rows = sorted(summary["rotation"], key=lambda r: r["yaw_rate_deg_s"])
     s = [r["yaw_rate_deg_s"] for r in rows]
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
@@ -421,7 +402,7 @@ def write_bench_report(summary, results, out_dir, plots=True):
     runs = os.path.join(out_dir, "runs.jsonl")
     with open(runs, "w") as f:
         for r in results:
-            f.write(json.dumps(json_safe(r)) + "\n")
+            f.write(json.dumps(to_jsonable(r)) + "\n")
     files["runs"] = runs
     if plots:
         files["table_png"] = plot_bench_table(summary, os.path.join(out_dir, "bench_table.png"))

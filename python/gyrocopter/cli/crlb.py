@@ -81,6 +81,7 @@ def run(args) -> int:
 
     from ..analysis import crlb, report
     from ..core.antenna import AntennaPattern
+    from ..core.jsonutil import to_jsonable
 
     if args.step_deg <= 0 or args.step_deg > 90:
         raise ValueError(f"--step-deg must be in (0, 90], got {args.step_deg}")
@@ -97,7 +98,7 @@ def run(args) -> int:
     pattern = AntennaPattern.load(args.pattern)       # fails early, naming the file
     stem = os.path.splitext(pattern.name)[0]
     out = args.out or f"crlb-{stem}"
-    report.prepare_output_dir(out, force=args.force)
+    report.prepare_output_dir(out, force=args.force, allow="--force")
     degrees = np.arange(0.0, 360.0 + 1e-9, args.step_deg)
     speeds = _float_list(args.speeds, "speeds")
     t0 = time.time()
@@ -119,5 +120,5 @@ def run(args) -> int:
           f"{'never' if cross is None else f'{cross:.1f} deg/sample'}; "
           f"results in {out}/ ({time.time() - t0:.1f} s)")
     if args.json:
-        print(json.dumps(report.json_safe(study)))
+        print(json.dumps(to_jsonable(study)))
     return 0

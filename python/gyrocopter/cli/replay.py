@@ -66,6 +66,7 @@ def add_arguments(p):
 def run(args) -> int:
     from tqdm import tqdm
 
+    from ..core.jsonutil import to_jsonable
     from ..recordings.recording import open_recording
     from ..replay.session import check_outputs, format_table, replay, write_outputs
 
@@ -73,7 +74,7 @@ def run(args) -> int:
     rec = open_recording(args.recording, tlog=args.tlog)
     out_dir = args.output or os.path.join(rec.directory, "replay")
     try:
-        check_outputs(out_dir, args.force)
+        check_outputs(out_dir, args.force, allow="--force")
     except FileExistsError as exc:
         print(f"gyrocopter replay: error: {exc}", file=sys.stderr)
         return 2
@@ -99,7 +100,8 @@ def run(args) -> int:
     finally:
         if bar is not None:
             bar.close()
-    outputs = write_outputs(result, out_dir, force=args.force, map_png=not args.no_map)
+    outputs = write_outputs(result, out_dir, force=args.force, map_png=not args.no_map,
+                            allow="--force")
     s = result.summary
     s["outputs"] = outputs
     print(f"replayed {s['duration_s']:.1f} s of IQ ({s['samples']} samples at "
@@ -120,5 +122,5 @@ def run(args) -> int:
     for kind, path in outputs.items():
         print(f"  {kind:9s} {path}")
     if args.json:
-        print(json.dumps(s, default=float))
+        print(json.dumps(to_jsonable(s)))
     return 0

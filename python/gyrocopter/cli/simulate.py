@@ -37,12 +37,13 @@ def add_arguments(parser):
 
 def run(args) -> int:
     from tqdm import tqdm
-    from ..sim.recording import check_writable, generate_recording
+    from ..core.jsonutil import to_jsonable
     from ..core.scenario import load_scenario
+    from ..sim.recording import check_writable, generate_recording
 
     scenario = load_scenario(args.scenario)
     try:
-        check_writable(args.output, args.force)
+        check_writable(args.output, args.force, allow="--force")
     except FileExistsError as exc:
         print(f"gyrocopter simulate: error: {exc}", file=sys.stderr)
         return 2
@@ -58,7 +59,7 @@ def run(args) -> int:
 
     try:
         summary = generate_recording(scenario, args.output, duration_s=args.duration,
-                                     datatype=args.format, force=args.force,
+                                     datatype=args.format, force=args.force, allow="--force",
                                      progress=progress if bar is not None else None,
                                      rng_seed=args.seed, iq=not args.no_iq)
     finally:
@@ -75,5 +76,5 @@ def run(args) -> int:
     print(f"  detector calibration: rssi_offset_db = {scenario.receiver.full_scale_dbm:g}")
     print(f"  took {summary['timing_s']['total']:.1f} s")
     if args.json:
-        print(json.dumps({k: v for k, v in summary.items()}, default=float))
+        print(json.dumps(to_jsonable(summary)))
     return 0
