@@ -15,7 +15,7 @@ parameters:
 - id: tag_freqs
   label: Tag Carriers (Hz)
   dtype: real_vector
-  default: '[150.1e6, 150.2e6]'
+  default: '[149.995e6, 150.005e6]'
 - id: pulse_width
   label: Pulse Width (s)
   dtype: real
@@ -96,10 +96,11 @@ cpp_templates:
   includes: ['#include <gnuradio/gyrocopter/pulse_detector.h>']
   declarations: 'gr::gyrocopter::pulse_detector::sptr ${id};'
   make: 'this->${id} = gr::gyrocopter::pulse_detector::make(${samp_rate}, ${center_freq},
-    std::vector<double>{${str(tag_freqs)[1:-1]}}, ${pulse_width}, ${freq_tolerance}, ${threshold_db},
+    ${("std::vector<double>{" + str(tag_freqs).strip()[1:-1] + "}") if str(tag_freqs).strip()[:1] in "[(" else tag_freqs}, ${pulse_width}, ${freq_tolerance}, ${threshold_db},
     ${rssi_offset_db}, ${mount_offset_deg}, ${start_time}, ${max_pose_gap}, ${false_alarms_per_hour},
     ${min_width_factor}, ${max_width_factor}, ${pose_wait}, ${str(expect_pose).lower()});'
   link: ['gnuradio::gnuradio-gyrocopter']
+  packages: ['gnuradio-gyrocopter']
 
 documentation: |-
   Matched-filter detector of radio-tag OOK pulses, with yaw tagging.
@@ -109,7 +110,7 @@ documentation: |-
   Parameters:
   Sample Rate: input rate in Hz (> 0).
   Centre Frequency: RF centre of the input in Hz.
-  Tag Carriers: list of absolute tag carrier frequencies in Hz; a pulse's 'tag' is the index into this list. Each must lie inside centre +- rate/2 with its tolerance.
+  Tag Carriers: list of absolute tag carrier frequencies in Hz; a pulse's 'tag' is the index into this list. Each must lie inside centre +- rate/2 with its tolerance. The defaults (150.0 MHz +- 5 kHz) fit the 32 kS/s samp_rate of a new flowgraph, so a flowgraph at its defaults runs; set them to your tags.
   Pulse Width: nominal pulse length in seconds (18 ms for common VHF collars).
   Carrier Tolerance: search +- this many Hz around each carrier (tags drift with temperature).
   Threshold: dB over the noise floor of the matched-filter output; 0 derives it from False Alarms per Tag per Hour (about 12.5 dB for 6/h with +-2 kHz).
