@@ -68,6 +68,30 @@ parameters:
   dtype: real
   default: '2.0'
   hide: part
+- id: fold_pulses
+  label: Fold K Pulses (1 = off)
+  dtype: int
+  default: '1'
+- id: fold_period_s
+  label: Fold Period (s)
+  dtype: real
+  default: '1.0'
+  hide: ${ ('part' if fold_pulses > 1 else 'all') }
+- id: fold_period_tolerance_s
+  label: Fold Period Tolerance (s)
+  dtype: real
+  default: '0.002'
+  hide: ${ ('part' if fold_pulses > 1 else 'all') }
+- id: fold_jitter_s
+  label: Fold Jitter (s)
+  dtype: real
+  default: '0.002'
+  hide: ${ ('part' if fold_pulses > 1 else 'all') }
+- id: fold_drift_hz
+  label: Fold Carrier Drift (Hz)
+  dtype: real
+  default: '5.0'
+  hide: ${ ('part' if fold_pulses > 1 else 'all') }
 
 inputs:
 - label: in
@@ -90,7 +114,9 @@ templates:
     freq_tolerance=${freq_tolerance}, threshold_db=${threshold_db}, rssi_offset_db=${rssi_offset_db},
     mount_offset_deg=${mount_offset_deg}, start_time=${start_time}, max_pose_gap=${max_pose_gap},
     false_alarms_per_hour=${false_alarms_per_hour}, min_width_factor=${min_width_factor},
-    max_width_factor=${max_width_factor}, pose_wait=${pose_wait}, expect_pose=${expect_pose})
+    max_width_factor=${max_width_factor}, pose_wait=${pose_wait}, expect_pose=${expect_pose},
+    fold_pulses=${fold_pulses}, fold_period_s=${fold_period_s}, fold_period_tolerance_s=${fold_period_tolerance_s},
+    fold_jitter_s=${fold_jitter_s}, fold_drift_hz=${fold_drift_hz})
 
 cpp_templates:
   includes: ['#include <gnuradio/gyrocopter/pulse_detector.h>']
@@ -98,7 +124,8 @@ cpp_templates:
   make: 'this->${id} = gr::gyrocopter::pulse_detector::make(${samp_rate}, ${center_freq},
     ${("std::vector<double>{" + str(tag_freqs).strip()[1:-1] + "}") if str(tag_freqs).strip()[:1] in "[(" else tag_freqs}, ${pulse_width}, ${freq_tolerance}, ${threshold_db},
     ${rssi_offset_db}, ${mount_offset_deg}, ${start_time}, ${max_pose_gap}, ${false_alarms_per_hour},
-    ${min_width_factor}, ${max_width_factor}, ${pose_wait}, ${str(expect_pose).lower()});'
+    ${min_width_factor}, ${max_width_factor}, ${pose_wait}, ${str(expect_pose).lower()}, ${fold_pulses},
+    ${fold_period_s}, ${fold_period_tolerance_s}, ${fold_jitter_s}, ${fold_drift_hz});'
   link: ['gnuradio::gnuradio-gyrocopter']
   packages: ['gnuradio-gyrocopter']
 
@@ -121,8 +148,10 @@ documentation: |-
   Pose Wait: how long (s, stream time) a pulse is held waiting for a later pose before it is sent without one.
   Expect Telemetry: hold pulses for poses (up to Pose Wait) even before the first pose has arrived; use it when the pose input is connected (replays, flights). Without it a detector that has never seen a pose sends pulses at once.
   Min/Max Width: pulses whose estimated width is outside these multiples of Pulse Width are rejected.
+  Fold K Pulses: K > 1 turns on the K-pulse mode for weak tags (docs/detector.md, "K-pulse mode"): per tag the matched-filter outputs of the last K periods are summed at the positions the period predicts, and a sum over its threshold (set from False Alarms per Tag per Hour, which the folds share with the single-pulse test, counting every hypothesis searched) emits each of its pulses not emitted before, flagged folded. K = 4 hears tags about 5 dB weaker than one pulse alone. Pulses strong enough alone are still emitted at once.
+  Fold Period: the tags' nominal pulse period (s). Fold Period Tolerance: the true period lies within +- this of it (s). Fold Jitter: each pulse lies within +- this of a regular train (s). Fold Carrier Drift: carrier change allowed across the K pulses (Hz; up to half a frequency cell, about 8 Hz, costs nothing). Larger tolerances test more hypotheses and need a higher threshold: keep them as small as the tags allow.
 
-  Output message 'pulses' (PMT dict): tag (int), freq_hz, time (s, pulse centre), rssi_db (pulse amplitude, dBFS + offset), snr_db (matched-filter output SNR, an estimate of pulse E/N0; threshold on it for confidence), noise_db (noise power per input sample, dBFS + offset), width_s, pose_valid (bool) and, when valid, x, y, z (ENU m) and yaw (antenna heading, rad clockwise from north).
+  Output message 'pulses' (PMT dict): tag (int), freq_hz, time (s, pulse centre), rssi_db (pulse amplitude, dBFS + offset, corrected for the noise bias), rssi_sigma_db (its standard deviation from the SNR, dB), folded (bool; fold_id, int, when true), snr_db (matched-filter output SNR, an estimate of pulse E/N0; threshold on it for confidence), noise_db (noise power per input sample, dBFS + offset), width_s, pose_valid (bool) and, when valid, x, y, z (ENU m) and yaw (antenna heading, rad clockwise from north).
   Input message 'pose' (PMT dict): time, x, y, z, yaw (optional yaw_rate, rad/s, used to unwrap fast spins). Malformed poses are dropped with a warning.
 
   Bad input never stops detection: NaN/Inf samples are replaced by zero and, like runs of 64 or more exact zeros, suspend detection only over the windows they touch (pulses touching them are dropped); detection resumes right after. Samples at full scale (clipping) or beyond it (wrong format or scaling), a noise floor outside -140..+10 dBFS and pulses all rejected for their width (wrong sample rate) are counted and logged (at most every 10 s of stream, and in full at stop); the counters are the block's nonfinite_samples(), clipped_samples(), over_range_samples(), zero_samples(), zero_spans(), skipped_samples(), defect_counts() and defects().

@@ -63,6 +63,46 @@ constexpr double NOISE_FLOOR_MAX_DBFS = 10.0;
 constexpr uint64_t WIDTH_SIGN_MIN_EVENTS = 5;
 constexpr double WIDTH_SIGN_FRACTION = 0.9;
 
+// RSSI at low SNR (set_rssi): the prior's lower end (E/N0 = 0 dB: no pulse
+// below it is detected) and the gain of the time/frequency search on |S|^2
+// under noise (x the noise mean), measured with the QA tests' fixtures
+constexpr double RSSI_PRIOR_MIN_SNR = 1.0;
+constexpr double RSSI_SEARCH_GAIN = 0.5;
+// dB per neper of amplitude (20 / ln 10): a relative amplitude error e is e x this in dB
+constexpr double DB_PER_NEPER_AMPLITUDE = 8.685889638065035;
+
+// -- K-pulse fold (docs/detector.md, "K-pulse mode") --
+// most pulses a fold may sum
+constexpr int FOLD_MAX_PULSES = 16;
+// share of false_alarms_per_hour given to the folds; the single-pulse test
+// keeps the rest, so both together stay within the budget
+constexpr double FOLD_BUDGET_SHARE = 0.5;
+// the folds' false-alarm model (setup_fold): c and a fitted to the false
+// folds counted on noise (docs/detector.md, "K-pulse mode")
+constexpr double FOLD_FIELD_FACTOR = 0.8;
+constexpr double FOLD_WINDOW_FACTOR = 0.41;
+// a hop with more than this share of its cells above this level (x the noise
+// mean; 13.5 % of them under noise alone, +-2 %) is broadband, an impulse or
+// a click lifting the whole band by 1.5 dB or more, not a tag: it is not
+// folded (a sum of K terms would turn even that into a detection)
+constexpr double BROADBAND_CELL_LEVEL = 2.0;
+constexpr double BROADBAND_FRACTION = 0.25;
+// a single-pulse event is broadband (an impulse, rejected) when at its peak
+// the median cell is over this (x the noise mean) and within this share of
+// the peak cell (a strong pulse's sidelobes fall off; docs/detector.md step 5)
+constexpr double BROADBAND_MEDIAN_LEVEL = 2.0;
+constexpr double BROADBAND_FLATNESS = 0.01;
+// a constituent of a fold is emitted only if its own cell power reaches this
+// (x the noise mean): a fold carried by its other pulses does not invent one
+// where a pulse is missing
+constexpr double FOLD_MIN_TERM = 3.0;
+// an anchored fold (the pulses before one emitted alone) is false with at
+// most this probability per pulse emitted alone
+constexpr double FOLD_ANCHOR_FALSE = 1e-3;
+// the per-cell floor of the folds (fold_row): a running median that climbs
+// 40 dB in this time (slow: its jitter, ~0.2 dB, costs ~0.1 dB of sensitivity)
+constexpr double FOLD_FLOOR_CLIMB_S = 5.0;
+
 
 // zeroth-order modified Bessel function, for the Kaiser window
 double bessel_i0(double x)
@@ -75,6 +115,17 @@ double bessel_i0(double x)
             break;
     }
     return sum;
+}
+
+// ln I0(x), without overflow for large x
+double log_bessel_i0(double x)
+{
+    if (x < 20.0)
+        return std::log(bessel_i0(x));
+    // asymptotic series: I0(x) ~ e^x / sqrt(2 pi x) (1 + 1/(8x) + 9/(128x^2) + 225/(3072 x^3))
+    const double r = 1.0 / x;
+    return x - 0.5 * std::log(2.0 * PI * x) +
+           std::log1p(r / 8.0 + 9.0 * r * r / 128.0 + 225.0 * r * r * r / 3072.0);
 }
 
 int next_pow2(int64_t x)
@@ -90,7 +141,49 @@ int next_pow2(int64_t x)
     throw std::invalid_argument("pulse_detector: parameter '" + name + "' " + why);
 }
 
+// ln P(Gamma(K, 1) > g): the sum of K exponential(1) cell powers (noise
+// alone, each normalised by its mean) exceeding g
+double log_gamma_sf(int K, double g)
+{
+    double term = 1.0, sum = 1.0;
+    for (int i = 1; i < K; i++) {
+        term *= g / double(i);
+        sum += term;
+    }
+    return -g + std::log(sum);
+}
+
 } // namespace
+
+// Rows (one per stage-2 hop, row r = window ending at channel sample
+// N2 - 1 + r h2) of one tag channel's fold search, in rings:
+//   s:  normalised cell powers |Y|^2 / floor (CW-masked cells 0), the newest term
+//   d:  s dilated over +-dc cells (carrier drift)
+//   d2: d dilated over +-w rows (jitter window), the K - 1 earlier terms
+// Rows over invalid input, broadband hops and single events are excluded
+// (zero). Row r is final (its exclusions known) LAG rows later.
+struct pulse_detector_core::fold_state {
+    int nc = 0;
+    int64_t rs = 0, rd = 0, rl = 0, rx = 0;
+    std::vector<float> s, d, d2;
+    std::vector<uint8_t> excl;
+    int64_t exclude_until = -1; // rows up to this are excluded when written
+    int64_t cap_until = -1;     // rows up to this are capped when written
+    std::vector<float> slow_median; // per-cell running median (FOLD_FLOOR_CLIMB_S)
+    bool slow_init = false;
+    int64_t rows = 0;           // rows written
+    // the fold event in progress
+    bool in_fold = false;
+    int quiet = 0, event_rows = 0;
+    double peak = 0.0;
+    int64_t peak_n = 0;
+    int peak_c = 0, peak_m = 0;
+
+    float* srow(int64_t r) { return &s[size_t(r % rs) * nc]; }
+    float* drow(int64_t r) { return &d[size_t(r % rd) * nc]; }
+    float* d2row(int64_t r) { return &d2[size_t(r % rl) * nc]; }
+    uint8_t& excluded(int64_t r) { return excl[size_t(r % rx)]; }
+};
 
 struct pulse_detector_core::tag_channel {
     int index;
@@ -116,6 +209,8 @@ struct pulse_detector_core::tag_channel {
     // CW mask: per-cell running median of |Y|^2
     std::vector<float> cell_median;
     std::vector<uint8_t> masked;
+    std::vector<uint8_t> guarded; // masked or within 2 cells of a masked cell
+    bool any_masked = false;
 
     // current event
     bool in_event = false;
@@ -124,6 +219,13 @@ struct pulse_detector_core::tag_channel {
     double peak_gamma = 0.0;
     int64_t peak_end = 0; // window end (inclusive global index)
     int peak_cell = 0;
+    int64_t event_start_row = 0;
+
+    // pulses emitted (single or folded): centres in channel samples, so a
+    // fold emits each pulse at most once and per tag in time order
+    std::deque<double> emitted;
+    double last_emitted = -1e300;
+    std::unique_ptr<fold_state> fold; // K-pulse mode only
 
     int64_t count() const { return base + int64_t(buf.size()); }
     const gr_complex* at(int64_t g) const { return &buf[size_t(g - base)]; }
@@ -167,6 +269,25 @@ void check_config(const detector_config& cfg, double half_band)
         bad_param("min_width_factor", "must be in [0, 1)");
     if (!(cfg.max_width_factor > 1.0) || cfg.max_width_factor > 10.0)
         bad_param("max_width_factor", "must be in (1, 10]");
+    if (cfg.fold_pulses < 1 || cfg.fold_pulses > FOLD_MAX_PULSES)
+        bad_param("fold_pulses", "must be in [1, " + std::to_string(FOLD_MAX_PULSES) +
+                                     "] (1: no folding)");
+    if (cfg.fold_pulses > 1) {
+        if (!std::isfinite(cfg.fold_period_s) ||
+            !(cfg.fold_period_s >= 4.0 * cfg.max_width_factor * cfg.pulse_width) ||
+            cfg.fold_period_s > 60.0)
+            bad_param("fold_period_s",
+                      "must be finite, at least 4 x max_width_factor x pulse_width and <= 60 s");
+        if (!std::isfinite(cfg.fold_period_tolerance_s) || !(cfg.fold_period_tolerance_s >= 0.0) ||
+            !(cfg.fold_period_tolerance_s <= 0.05 * cfg.fold_period_s))
+            bad_param("fold_period_tolerance_s", "must be in [0, 0.05 x fold_period_s] (s)");
+        if (!std::isfinite(cfg.fold_jitter_s) || !(cfg.fold_jitter_s >= 0.0) ||
+            !(cfg.fold_jitter_s <= 0.05 * cfg.fold_period_s))
+            bad_param("fold_jitter_s", "must be in [0, 0.05 x fold_period_s] (s)");
+        if (!std::isfinite(cfg.fold_drift_hz) || !(cfg.fold_drift_hz >= 0.0) ||
+            !(cfg.fold_drift_hz <= cfg.freq_tolerance + 1.0 / cfg.pulse_width))
+            bad_param("fold_drift_hz", "must be in [0, freq_tolerance + 1 / pulse_width] (Hz)");
+    }
     for (size_t i = 0; i < cfg.tag_freqs.size(); i++) {
         double off = cfg.tag_freqs[i] - cfg.center_freq;
         if (!std::isfinite(off) || std::fabs(off) + half_band >= 0.5 * cfg.samp_rate) {
@@ -189,9 +310,14 @@ pulse_detector_core::pulse_detector_core(const detector_config& cfg) : d_cfg(cfg
     d_fs = cfg.samp_rate;
     design_prototype(half_band);
     setup_matched_filter();
+    setup_fold();
     for (size_t i = 0; i < cfg.tag_freqs.size(); i++)
         d_tags.push_back(setup_tag_channel(int(i)));
-    d_threshold_db = solve_threshold_db(cfg);
+    // in K-pulse mode the folds take FOLD_BUDGET_SHARE of the false-alarm budget
+    detector_config single = cfg;
+    if (cfg.fold_pulses > 1)
+        single.false_alarms_per_hour *= 1.0 - FOLD_BUDGET_SHARE;
+    d_threshold_db = solve_threshold_db(single);
     d_threshold_lin = std::pow(10.0, d_threshold_db / 10.0);
 }
 
@@ -321,7 +447,22 @@ pulse_detector_core::setup_tag_channel(int index) const
     }
     ch->cell_median.assign(ch->cell_q.size(), 0.0f);
     ch->masked.assign(ch->cell_q.size(), 0);
+    ch->guarded.assign(ch->cell_q.size(), 0);
     ch->next_hop_end = d_N2;
+    if (d_cfg.fold_pulses > 1) {
+        auto f = std::make_unique<fold_state>();
+        f->nc = int(ch->cell_q.size());
+        f->rs = d_fold_lag + d_fold_w + 4;
+        f->rd = 2 * d_fold_w + 2;
+        f->rl = d_fold_rows;
+        f->rx = d_fold_rows + d_fold_lag + 2 * d_fold_w + d_N2 / d_hop2 + 16;
+        f->s.assign(size_t(f->rs) * f->nc, 0.0f);
+        f->d.assign(size_t(f->rd) * f->nc, 0.0f);
+        f->d2.assign(size_t(f->rl) * f->nc, 0.0f);
+        f->excl.assign(size_t(f->rx), 1);
+        f->slow_median.assign(size_t(f->nc), 0.0f);
+        ch->fold = std::move(f);
+    }
     return ch;
 }
 
@@ -345,6 +486,117 @@ double pulse_detector_core::solve_threshold_db(const detector_config& cfg)
     for (int it = 0; it < 50; it++)
         gamma = std::log(c * gamma * B / target_per_s);
     return 10.0 * std::log10(std::max(gamma, 1.0));
+}
+
+// K-pulse fold: the period hypotheses, the jitter window, the drift cells,
+// the ring lengths and the threshold from the counted hypotheses
+// (docs/detector.md, "K-pulse mode").
+void pulse_detector_core::setup_fold()
+{
+    const int K = d_cfg.fold_pulses;
+    if (K < 2)
+        return;
+    const double hop_dt = double(d_hop2) / d_fs_d;
+    const double T = d_cfg.pulse_width;
+    const double df2 = d_fs_d / d_M2;
+    // period grid: step delta puts the oldest pulse within half a hop of a
+    // hypothesis; enough steps to cover +-fold_period_tolerance_s
+    const double delta = hop_dt / double(K - 1);
+    const int M = std::max(0, int(std::ceil(d_cfg.fold_period_tolerance_s / delta - 0.5)));
+    // window of each earlier pulse: two pulses' jitter (2 j), the period
+    // grid's residual and the rounding to hops (half a hop each)
+    d_fold_w = int(std::ceil(2.0 * d_cfg.fold_jitter_s / hop_dt + 1.0 - 1e-9));
+    // drift cells: +-dc cells cover +-fold_drift_hz with half a cell to spare
+    d_fold_dc = std::max(0, int(std::ceil(d_cfg.fold_drift_hz / df2 - 0.5)));
+    int64_t max_off = 0;
+    d_fold_offsets.clear();
+    for (int m = -M; m <= M; m++) {
+        const double period = d_cfg.fold_period_s + m * delta;
+        std::vector<int64_t> off(K);
+        for (int k = 0; k < K; k++)
+            off[k] = std::llround(double(k) * period / hop_dt);
+        max_off = std::max(max_off, off[K - 1]);
+        d_fold_offsets.push_back(off);
+    }
+    // rows a pulse spans in the sliding window, and the lag after which a
+    // row's exclusions are known: the longest single event that is still a
+    // pulse, its closing quiet, and that span either side
+    d_fold_x = (d_N2 + d_hop2 - 1) / d_hop2;
+    d_fold_median_step = std::log(1e4) / (FOLD_FLOOR_CLIMB_S * d_fs_d / d_hop2);
+    d_fold_lag = d_max_event_hops + d_N2 / (2 * d_hop2) + 1 + d_fold_x + 2;
+    d_fold_rows = max_off + 2 * d_fold_w + 4;
+
+    // hypotheses per second, counted as independent trials: the newest
+    // pulse's time-frequency cells (B = 2 tol + 1/T per second, as for a
+    // single pulse), the period hypotheses (the span of the oldest pulse's
+    // position over them, in pulse widths) and for each earlier pulse the
+    // arrival times within its window and the carriers within the drift
+    // (spans in pulse widths and in 1/T)
+    const double B = 2.0 * d_cfg.freq_tolerance + 1.0 / T;
+    const double periods = 1.0 + 2.0 * M * (K - 1) * delta / T;
+    const double span_t = 2.0 * d_fold_w * hop_dt / T;
+    const double span_f = 2.0 * d_fold_dc * df2 * T;
+    d_fold_trials = B * periods * std::pow((1.0 + span_t) * (1.0 + span_f), K - 1);
+    // False folds per second on the dense search grid (docs/detector.md,
+    // "K-pulse mode"): c gamma B periods prod_k (1 + a span x)(...) P(Gamma(K) > gamma)
+    // with x = gamma / K, the level of one term when the sum reaches gamma;
+    // for K = 1 it is the single-pulse model c gamma B exp(-gamma)
+    auto log_rate = [&](double g) {
+        const double x = g / K;
+        return std::log(FOLD_FIELD_FACTOR * g * B * periods) +
+               (K - 1) * (std::log1p(FOLD_WINDOW_FACTOR * span_t * x) +
+                          std::log1p(FOLD_WINDOW_FACTOR * span_f * x)) +
+               log_gamma_sf(K, g);
+    };
+    double target;
+    if (d_cfg.threshold_db > 0.0) {
+        // a fixed single-pulse threshold: the folds keep its false-alarm rate
+        const double g1 = std::pow(10.0, d_cfg.threshold_db / 10.0);
+        target = std::log(FALSE_ALARM_FIELD_FACTOR * g1 * B) - g1;
+    } else {
+        target = std::log(FOLD_BUDGET_SHARE * d_cfg.false_alarms_per_hour / 3600.0);
+    }
+    double lo = double(K), hi = 500.0; // the rate falls with gamma above K
+    for (int it = 0; it < 200; it++) {
+        const double mid = 0.5 * (lo + hi);
+        (log_rate(mid) > target ? lo : hi) = mid;
+    }
+    d_fold_threshold_lin = 0.5 * (lo + hi);
+    // a pulse emitted alone counts in folds like a weak one at the threshold
+    d_fold_cap = d_fold_threshold_lin / K;
+    // anchored fold (anchored_fold): the K - 1 terms before a pulse emitted
+    // alone, the newest position and carrier known, false with probability
+    // FOLD_ANCHOR_FALSE per such pulse
+    auto log_p_anchor = [&](double g) {
+        const double x = g / (K - 1);
+        return std::log(periods) +
+               (K - 1) * (std::log1p(FOLD_WINDOW_FACTOR * span_t * x) +
+                          std::log1p(FOLD_WINDOW_FACTOR * span_f * x)) +
+               log_gamma_sf(K - 1, g);
+    };
+    lo = double(K - 1);
+    hi = 500.0;
+    for (int it = 0; it < 200; it++) {
+        const double mid = 0.5 * (lo + hi);
+        (log_p_anchor(mid) > std::log(FOLD_ANCHOR_FALSE) ? lo : hi) = mid;
+    }
+    d_fold_anchor = 0.5 * (lo + hi);
+    d_fold_threshold_db = 10.0 * std::log10(d_fold_threshold_lin);
+}
+
+std::map<std::string, uint64_t> pulse_detector_core::fold_counts() const
+{
+    return { { "folds", d_folds },
+             { "fold_pulses", d_fold_pulses_out },
+             { "fold_events_without_new_pulse", d_fold_empty },
+             { "constituents_too_weak", d_fold_weak },
+             { "constituents_already_emitted", d_fold_already },
+             { "constituents_dropped_out_of_order", d_fold_order },
+             { "constituents_excluded", d_fold_excluded },
+             { "fold_events_rejected_long", d_fold_long },
+             { "constituents_rejected_width", d_fold_width },
+             { "broadband_rows", d_broadband_rows },
+             { "anchored_folds", d_anchored } };
 }
 
 pulse_detector_core::~pulse_detector_core() = default;
@@ -409,8 +661,10 @@ void pulse_detector_core::run_block(std::vector<detection>& out)
             ch.next_hop_end += d_hop2;
         }
         // keep enough history for refinement and width estimation
-        const int64_t keep =
-            int64_t((3.0 + 2.0 * d_cfg.max_width_factor) * d_N2) + 4 * d_hop2 + nout;
+        // (in K-pulse mode also the K periods a fold measures its pulses in)
+        int64_t keep = int64_t((3.0 + 2.0 * d_cfg.max_width_factor) * d_N2) + 4 * d_hop2 + nout;
+        if (ch.fold)
+            keep += (d_fold_rows + d_fold_lag + 2 * d_fold_w + 16) * int64_t(d_hop2);
         if (int64_t(ch.buf.size()) > 2 * keep) {
             int64_t drop = int64_t(ch.buf.size()) - keep;
             ch.buf.erase(ch.buf.begin(), ch.buf.begin() + drop);
@@ -427,17 +681,27 @@ void pulse_detector_core::run_block(std::vector<detection>& out)
 void pulse_detector_core::stage2_hop(tag_channel& ch, std::vector<detection>& out)
 {
     const int64_t end = ch.next_hop_end - 1; // inclusive window end
+    const int64_t row = row_of(end);
     if (!d_invalid.empty() && window_invalid(end)) {
         skip_invalid_hop(ch, out);
+        if (ch.fold)
+            fold_row(ch, row, nullptr, out);
         return;
     }
     const float* pw = cell_powers(ch, end);
     ch.hops++;
     update_noise_floor(ch, pw);
-    if (!detection_started(ch))
+    if (!detection_started(ch)) {
+        if (ch.fold)
+            fold_row(ch, row, nullptr, out);
         return;
+    }
     const int best_c = update_cw_mask(ch, pw);
     const double best = (best_c >= 0) ? double(pw[best_c]) : 0.0;
+    // (both may recompute cell powers into the scratch pw points to: the
+    // fold row takes it first)
+    if (ch.fold)
+        fold_row(ch, row, pw, out);
     advance_event(ch, end, best_c, best / ch.nf, out);
 }
 
@@ -520,6 +784,7 @@ int pulse_detector_core::update_cw_mask(tag_channel& ch, const float* pw)
         cm[c] *= (pw[c] > cm[c]) ? up : down;
         n_masked += cm[c] > mask_level;
     }
+    ch.any_masked = n_masked > 0;
     if (n_masked == 0) {
         uint32_t idx = 0;
         volk_32f_index_max_32u(&idx, pw, uint32_t(nc));
@@ -537,6 +802,7 @@ int pulse_detector_core::update_cw_mask(tag_channel& ch, const float* pw)
             if (j >= 0 && j < int(nc) && ch.masked[j])
                 m = true;
         }
+        ch.guarded[c] = m;
         if (!m && pw[c] > best) {
             best = pw[c];
             best_c = int(c);
@@ -554,11 +820,13 @@ void pulse_detector_core::advance_event(tag_channel& ch,
                                         double gamma,
                                         std::vector<detection>& out)
 {
+    const int64_t row = row_of(end);
     if (best_c >= 0 && gamma >= d_threshold_lin) {
         if (!ch.in_event) {
             ch.in_event = true;
             ch.event_hops = 0;
             ch.peak_gamma = 0.0;
+            ch.event_start_row = row;
         }
         ch.event_hops += 1 + ch.quiet_hops; // a dip inside the event counts too
         ch.quiet_hops = 0;
@@ -567,17 +835,27 @@ void pulse_detector_core::advance_event(tag_channel& ch,
             ch.peak_end = end;
             ch.peak_cell = best_c;
         }
+        // a carrier in progress: its rows are not folded (K-pulse mode)
+        if (ch.fold && ch.event_hops > d_max_event_hops)
+            exclude_rows(ch, ch.event_start_row - d_fold_x, row + d_fold_x, ROW_EXCLUDED);
     } else if (ch.in_event) {
         // near the threshold the statistic can dip below it inside one pulse:
         // close the event only after half a pulse width of quiet, so each
         // pulse gives one detection
         if (++ch.quiet_hops > d_N2 / (2 * d_hop2)) {
+            // K-pulse mode: what the single-pulse test rejected (a carrier,
+            // a click of the wrong width) is not folded; a pulse it emitted
+            // counts in folds at most as much as a weak one (FOLD_CAP_SHARE)
+            const int64_t first = ch.event_start_row - d_fold_x;
+            const int64_t last = row - ch.quiet_hops + d_fold_x;
             ch.in_event = false;
             ch.quiet_hops = 0;
+            bool accepted = false;
             if (ch.event_hops > d_max_event_hops)
                 d_rejected_long++; // a carrier that stayed on: not a pulse
             else
-                finish_event(ch, out);
+                accepted = finish_event(ch, out);
+            exclude_rows(ch, first, last, accepted ? ROW_CAPPED : ROW_EXCLUDED);
         }
     }
 }
@@ -685,12 +963,16 @@ void pulse_detector_core::skip_invalid_hop(tag_channel& ch, std::vector<detectio
         d_skipped_hops++;
     if (!ch.in_event)
         return;
+    const int64_t first = ch.event_start_row - d_fold_x;
     ch.in_event = false;
     ch.quiet_hops = 0;
+    bool accepted = false;
     if (ch.event_hops > d_max_event_hops)
         d_rejected_long++;
     else
-        finish_event(ch, out);
+        accepted = finish_event(ch, out);
+    exclude_rows(ch, first, row_of(ch.next_hop_end - 1) + d_fold_x,
+                 accepted ? ROW_CAPPED : ROW_EXCLUDED);
 }
 
 // Does any invalid channel sample lie in [lo, hi]?
@@ -735,6 +1017,7 @@ std::map<std::string, uint64_t> pulse_detector_core::defect_counts() const
              { "events_dropped_invalid", d_dropped_invalid },
              { "rejected_width", d_rejected_width },
              { "rejected_long", d_rejected_long },
+             { "rejected_broadband", d_rejected_broadband },
              { "implausible_noise_floor_channels", implausible } };
 }
 
@@ -842,17 +1125,70 @@ double pulse_detector_core::window_power(const tag_channel& ch,
     return std::norm(acc);
 }
 
-void pulse_detector_core::finish_event(tag_channel& ch, std::vector<detection>& out)
+bool pulse_detector_core::finish_event(tag_channel& ch, std::vector<detection>& out)
+{
+    if (broadband_peak(ch, ch.peak_end)) {
+        d_rejected_broadband++;
+        return false;
+    }
+    detection det;
+    if (!measure_pulse(ch, ch.peak_end, ch.peak_cell, d_N2 / 2, true, det))
+        return false;
+    // K-pulse mode: the weak pulses before it, found by a fold anchored on
+    // it, leave first (per tag in time order)
+    if (ch.fold)
+        anchored_fold(ch, row_of(ch.peak_end), ch.peak_cell, out);
+    record_emitted(ch, det);
+    out.push_back(det);
+    d_accepted++;
+    return true;
+}
+
+// An impulse or a click lifts every cell of its hops about alike; a tag's
+// pulse lifts its own cells and, when very strong, its sidelobes, which fall
+// off from the peak: the event is broadband when the median cell sits over
+// BROADBAND_MEDIAN_LEVEL (x the noise mean) and within BROADBAND_FLATNESS of
+// the peak cell.
+bool pulse_detector_core::broadband_peak(const tag_channel& ch, int64_t end)
+{
+    if (end - d_N2 + 1 < ch.base || end >= ch.count())
+        return false;
+    const float* pw = cell_powers(ch, end);
+    const size_t nc = ch.cell_bins.size();
+    std::copy(pw, pw + nc, d_scratch_med.begin());
+    const float peak = *std::max_element(pw, pw + nc);
+    std::nth_element(d_scratch_med.begin(), d_scratch_med.begin() + nc / 2,
+                     d_scratch_med.begin() + nc);
+    const double median = d_scratch_med[nc / 2];
+    return median / std::log(2.0) > BROADBAND_MEDIAN_LEVEL * ch.nf &&
+           median > BROADBAND_FLATNESS * peak;
+}
+
+// Measure a pulse whose matched filter peaks near window end `peak_end` in
+// cell `peak_cell`: time (exhaustive search over +-search_half channel
+// samples, then a parabola), carrier (parabola over the cells either side),
+// amplitude, width; false when it touches invalid input or its width is
+// outside the allowed range. `single`: a single-pulse event (its width
+// rejections are the defect counters'; a pulse of the wrong width is centred
+// between its edges), else a fold's constituent.
+bool pulse_detector_core::measure_pulse(const tag_channel& ch,
+                                        int64_t peak_end,
+                                        int peak_cell,
+                                        int64_t search_half,
+                                        bool single,
+                                        detection& det)
 {
     const double df2 = d_fs_d / d_M2;
-    double f0 = ch.cell_q[ch.peak_cell] * df2;
+    double f0 = ch.cell_q[peak_cell] * df2;
 
-    // 1. time: integer search at the coarse frequency over half a pulse
-    // either side of the coarse peak (at low SNR the best hop can be a few
-    // hops off the true alignment), parabolic vertex below
-    int64_t lo = std::max(ch.peak_end - d_N2 / 2, ch.base + d_N2 - 1);
-    int64_t hi = std::min(ch.peak_end + d_N2 / 2, ch.count() - 1);
-    int64_t best_e = ch.peak_end;
+    // 1. time: integer search at the coarse frequency around the coarse peak
+    // (at low SNR the best hop can be a few hops off the true alignment),
+    // parabolic vertex below
+    int64_t lo = std::max(peak_end - search_half, ch.base + d_N2 - 1);
+    int64_t hi = std::min(peak_end + search_half, ch.count() - 1);
+    if (hi < lo)
+        return false;
+    int64_t best_e = std::clamp(peak_end, lo, hi);
     double best_p = -1.0;
     for (int64_t e = lo; e <= hi; e++) {
         double p = window_power(ch, e, f0, nullptr);
@@ -917,36 +1253,380 @@ void pulse_detector_core::finish_event(tag_channel& ch, std::vector<detection>& 
     if (!d_invalid.empty() && touches_invalid(std::min(seg_lo, best_e - d_N2 + 1) - d_hop2,
                                               std::max(seg_hi, best_e) + d_hop2)) {
         d_dropped_invalid++;
-        return;
+        return false;
     }
     const double width = double(seg_hi - seg_lo + 1) / d_fs_d;
     const double T = d_cfg.pulse_width;
     if (width < d_cfg.min_width_factor * T || width > d_cfg.max_width_factor * T) {
+        if (!single) {
+            // a fold's constituent of the wrong width: a carrier switching
+            // at the period, not a pulse (weak true pulses: ~1.5 % at 8 dB)
+            d_fold_width++;
+            return false;
+        }
         d_rejected_width++;
         d_rejected_log_width += std::log(std::max(width, 1e-9) / T);
-        return;
+        return false;
     }
 
     // pulse centre: the matched-filter peak, unless the pulse is clearly
     // longer/shorter than the template (flat-topped response): then the
-    // middle of the estimated edges
+    // middle of the estimated edges (not for a fold's weak constituents,
+    // whose width estimate is mostly noise)
     double centre_d = double(best_e) + tshift - 0.5 * (d_N2 - 1);
-    if (std::fabs(width - T) > 0.3 * T)
+    if (single && std::fabs(width - T) > 0.3 * T)
         centre_d = 0.5 * double(seg_lo + seg_hi);
 
-    detection det;
+    det = detection();
     det.tag = ch.index;
     det.freq_hz = d_cfg.center_freq + double(ch.k0) * d_fs / d_N + fhat;
     // channel sample m is the prototype's output at input sample m D, which is
     // delayed by (P - 1) / 2 input samples
     det.center_sample = centre_d * d_decim - 0.5 * (d_P - 1);
-    double sig_pow = std::max(pc - nf, 1e-3 * nf) / (double(d_N2) * d_N2);
-    det.rssi_dbfs = 10.0 * std::log10(sig_pow);
-    det.snr_db = 10.0 * std::log10(std::max(pc / nf - 1.0, 1e-3));
+    set_rssi(det, pc, nf);
     det.noise_dbfs = 10.0 * std::log10(nf * d_decim / d_N2);
     det.width_s = width;
-    out.push_back(det);
-    d_accepted++;
+    return true;
+}
+
+// RSSI and SNR of a pulse from the matched filter's |S|^2 = pc at its peak
+// and the noise mean nf of |S|^2 (docs/detector.md, step 6, "RSSI at low
+// SNR"). z = pc / nf given rho = E/N0 is Rician: p(z | rho) = exp(-(z + rho))
+// I0(2 sqrt(z rho)), i.e. E[z] = 1 + rho (the noise bias that power
+// subtraction removes) and var z = 1 + 2 rho. The RSSI is the posterior mean
+// of 10 log10 rho under a log-uniform prior on rho >= RSSI_PRIOR_MIN_SNR
+// (the scale-free prior of a tag seen from any distance), the search's own
+// gain RSSI_SEARCH_GAIN taken off z first; rssi_sigma_db is the posterior
+// standard deviation. At high SNR both tend to 10 log10(z - 1) and the
+// Cramer-Rao 8.69 / sqrt(2 rho); near the threshold they correct the upward
+// bias of noise-lucky detections and report their spread.
+void pulse_detector_core::set_rssi(detection& det, double pc, double nf) const
+{
+    const double z = pc / nf;
+    det.snr_db = 10.0 * std::log10(std::max(z - 1.0, 1e-3));
+    const double ze = std::max(z - RSSI_SEARCH_GAIN, 1e-3);
+    double mean_db, sd_db;
+    if (ze > 2000.0) {
+        // (the posterior is a narrow Gaussian: its moments in closed form)
+        const double rho = ze - 1.0;
+        mean_db = 10.0 * std::log10(rho);
+        sd_db = DB_PER_NEPER_AMPLITUDE / std::sqrt(2.0 * rho) * std::sqrt(1.0 + 0.5 / rho);
+    } else {
+        // posterior on a grid in ln rho (the prior is flat there)
+        constexpr int N = 256;
+        const double l0 = std::log(RSSI_PRIOR_MIN_SNR);
+        const double l1 = std::log(std::max(4.0 * ze + 40.0, 2.0 * RSSI_PRIOR_MIN_SNR));
+        double wmax = -1e300;
+        double ll[N];
+        for (int i = 0; i < N; i++) {
+            const double rho = std::exp(l0 + (l1 - l0) * i / (N - 1));
+            ll[i] = -(ze + rho) + log_bessel_i0(2.0 * std::sqrt(ze * rho));
+            wmax = std::max(wmax, ll[i]);
+        }
+        double sw = 0.0, s1 = 0.0, s2 = 0.0;
+        for (int i = 0; i < N; i++) {
+            const double w = std::exp(ll[i] - wmax);
+            const double db = 10.0 / std::log(10.0) * (l0 + (l1 - l0) * i / (N - 1));
+            sw += w;
+            s1 += w * db;
+            s2 += w * db * db;
+        }
+        mean_db = s1 / sw;
+        sd_db = std::sqrt(std::max(s2 / sw - mean_db * mean_db, 0.0));
+    }
+    // rho = |A|^2 N2^2 / nf
+    det.rssi_dbfs = mean_db + 10.0 * std::log10(nf / (double(d_N2) * d_N2));
+    det.rssi_sigma_db = sd_db;
+}
+
+// A pulse was emitted: remember its centre (channel samples) so that folds
+// emit it at most once and a tag's pulses leave in time order
+void pulse_detector_core::record_emitted(tag_channel& ch, const detection& det)
+{
+    const double c = (det.center_sample + 0.5 * (d_P - 1)) / d_decim;
+    ch.emitted.push_back(c);
+    ch.last_emitted = std::max(ch.last_emitted, c);
+    const double span = (d_fold_rows + d_fold_lag + 4 * d_fold_w + 8) * double(d_hop2) + 4.0 * d_N2;
+    while (!ch.emitted.empty() && ch.emitted.front() < ch.last_emitted - span)
+        ch.emitted.pop_front();
+}
+
+// -- K-pulse fold (docs/detector.md, "K-pulse mode") --
+
+// Rows first..last of a channel are excluded from folds (ROW_EXCLUDED) or
+// capped (ROW_CAPPED, a pulse the single-pulse test emitted): rows written
+// already are flagged (they are not final before LAG rows), later ones when
+// they are written. Exclusion wins over a cap.
+void pulse_detector_core::exclude_rows(tag_channel& ch, int64_t first, int64_t last, uint8_t mark)
+{
+    if (!ch.fold)
+        return;
+    fold_state& f = *ch.fold;
+    first = std::max<int64_t>({ first, 0, f.rows - f.rx + 1 });
+    for (int64_t r = first; r <= std::min(last, f.rows - 1); r++)
+        f.excluded(r) = std::max(f.excluded(r), mark);
+    if (last >= f.rows) {
+        if (mark == ROW_EXCLUDED)
+            f.exclude_until = std::max(f.exclude_until, last);
+        else
+            f.cap_until = std::max(f.cap_until, last);
+    }
+}
+
+// Write row `row` (pw: its cell powers, nullptr when the hop was skipped or
+// detection has not started), then advance the rows that became final: the
+// drift dilation LAG rows back, the window dilation w rows before that, and
+// the fold test with that row as the newest pulse.
+void pulse_detector_core::fold_row(tag_channel& ch,
+                                   int64_t row,
+                                   const float* pw,
+                                   std::vector<detection>& out)
+{
+    fold_state& f = *ch.fold;
+    const int nc = f.nc;
+    float* s = f.srow(row);
+    // (rows of the warm-up are not folded: a sum of K terms amplifies the
+    // error of a floor still settling)
+    bool excluded = pw == nullptr || row <= f.exclude_until || ch.hops <= d_warmup_hops;
+    if (!excluded) {
+        // each cell over its own floor: the noise mean, or the cell's slow
+        // running median when that is higher (weak persistent energy below
+        // the CW mask, e.g. a carrier's sidelobes, must not add up over K
+        // periods; a pulse train at ~2 % duty does not move a median)
+        float* sm = f.slow_median.data();
+        const float floor_median = float(ch.nf * std::log(2.0));
+        if (!f.slow_init) {
+            std::fill(sm, sm + nc, floor_median);
+            f.slow_init = true;
+        }
+        const float up = float(std::exp(d_fold_median_step)), down = float(1.0 / up);
+        const float inv_ln2 = float(1.0 / std::log(2.0));
+        for (int c = 0; c < nc; c++) {
+            sm[c] *= (pw[c] > sm[c]) ? up : down;
+            s[c] = pw[c] / (std::max(sm[c], floor_median) * inv_ln2);
+        }
+        if (ch.any_masked) {
+            for (int c = 0; c < nc; c++)
+                if (ch.guarded[c])
+                    s[c] = 0.0f;
+        }
+        // a click or an impulse lifts every cell; a tag's pulse a few
+        int above = 0;
+        for (int c = 0; c < nc; c++)
+            above += s[c] > float(BROADBAND_CELL_LEVEL);
+        excluded = above > BROADBAND_FRACTION * nc;
+        d_broadband_rows += excluded;
+    }
+    if (excluded)
+        std::fill(s, s + nc, 0.0f);
+    f.excluded(row) = excluded ? ROW_EXCLUDED : (row <= f.cap_until ? ROW_CAPPED : ROW_FREE);
+    f.rows = row + 1;
+
+    // the drift dilation of the row that has just become final
+    const int64_t q = row - d_fold_lag;
+    if (q < 0)
+        return;
+    float* d = f.drow(q);
+    const uint8_t mark = f.excluded(q);
+    if (mark == ROW_EXCLUDED) {
+        std::fill(d, d + nc, 0.0f);
+    } else {
+        const float* sq = f.srow(q);
+        const int dc = d_fold_dc;
+        const float cap = (mark == ROW_CAPPED) ? float(d_fold_cap) : 1e30f;
+        for (int c = 0; c < nc; c++) {
+            float m = sq[c];
+            for (int j = std::max(0, c - dc); j <= std::min(nc - 1, c + dc); j++)
+                m = std::max(m, sq[j]);
+            d[c] = std::min(m, cap);
+        }
+    }
+    // the window dilation of row p = q - w (rows p - w .. p + w = q)
+    const int64_t p = q - d_fold_w;
+    if (p < 0)
+        return;
+    float* d2 = f.d2row(p);
+    std::memcpy(d2, f.drow(q), sizeof(float) * size_t(nc));
+    for (int64_t r = std::max<int64_t>(0, p - d_fold_w); r < q; r++) {
+        const float* dr = f.drow(r);
+        for (int c = 0; c < nc; c++)
+            d2[c] = std::max(d2[c], dr[c]);
+    }
+    fold_test(ch, p, out);
+}
+
+// The fold test with row `newest` as the newest pulse: for each period
+// hypothesis m, acc[c] = s[newest][c] + sum_k d2[newest - off[m][k]][c]; the
+// best (m, c) feeds the fold event (contiguous rows above threshold, closed
+// after half a pulse width of quiet like a single event).
+void pulse_detector_core::fold_test(tag_channel& ch, int64_t newest, std::vector<detection>& out)
+{
+    fold_state& f = *ch.fold;
+    const int nc = f.nc;
+    const int K = d_cfg.fold_pulses;
+    double best = 0.0;
+    int best_c = 0, best_m = 0;
+    // (a newest row the single-pulse test emitted is left to anchored_fold)
+    if (f.excluded(newest) == ROW_FREE) {
+        d_fold_acc.resize(size_t(nc));
+        float* acc = d_fold_acc.data();
+        const float* s = f.srow(newest);
+        for (size_t m = 0; m < d_fold_offsets.size(); m++) {
+            const auto& off = d_fold_offsets[m];
+            if (newest - off[K - 1] - d_fold_w < 0)
+                continue; // not K periods of rows yet
+            std::memcpy(acc, s, sizeof(float) * size_t(nc));
+            for (int k = 1; k < K; k++) {
+                const float* d2 = f.d2row(newest - off[k]);
+                for (int c = 0; c < nc; c++)
+                    acc[c] += d2[c];
+            }
+            uint32_t idx = 0;
+            volk_32f_index_max_32u(&idx, acc, uint32_t(nc));
+            if (acc[idx] > best) {
+                best = acc[idx];
+                best_c = int(idx);
+                best_m = int(m);
+            }
+        }
+    }
+    if (best >= d_fold_threshold_lin) {
+        if (!f.in_fold) {
+            f.in_fold = true;
+            f.event_rows = 0;
+            f.peak = 0.0;
+        }
+        f.event_rows += 1 + f.quiet;
+        f.quiet = 0;
+        if (best > f.peak) {
+            f.peak = best;
+            f.peak_n = newest;
+            f.peak_c = best_c;
+            f.peak_m = best_m;
+        }
+    } else if (f.in_fold) {
+        if (++f.quiet > d_N2 / (2 * d_hop2)) {
+            f.in_fold = false;
+            f.quiet = 0;
+            if (f.event_rows > d_max_event_hops)
+                d_fold_long++; // a fold that stays up is no pulse train
+            else
+                emit_constituents(ch, f.peak_n, f.peak_c, f.peak_m, 0, out);
+        }
+    }
+}
+
+// A pulse the single-pulse test is about to emit at row `newest`, cell `cell`:
+// if the K - 1 rows before it (at the period hypotheses, within the windows)
+// sum over the anchored threshold, their pulses not emitted yet leave first.
+// The anchor fixes the newest position and carrier, so only the period
+// hypotheses and windows are searched (threshold d_fold_anchor).
+void pulse_detector_core::anchored_fold(tag_channel& ch, int64_t newest, int cell,
+                                        std::vector<detection>& out)
+{
+    fold_state& f = *ch.fold;
+    const int K = d_cfg.fold_pulses;
+    double best = 0.0;
+    int best_m = -1;
+    for (size_t m = 0; m < d_fold_offsets.size(); m++) {
+        const auto& off = d_fold_offsets[m];
+        // rows must be final (LAG) and still in the ring
+        if (newest - off[K - 1] - d_fold_w < 0 || newest - off[1] + d_fold_w + d_fold_lag >= f.rows)
+            continue;
+        double sum = 0.0;
+        for (int k = 1; k < K; k++)
+            sum += f.d2row(newest - off[k])[cell];
+        if (sum > best) {
+            best = sum;
+            best_m = int(m);
+        }
+    }
+    if (best_m < 0 || best < d_fold_anchor)
+        return;
+    d_anchored++;
+    emit_constituents(ch, newest, cell, best_m, 1, out);
+}
+
+// A fold crossed the threshold: find each constituent pulse (the best row
+// within its window and cell within the drift, recomputed from the buffered
+// channel), and emit, oldest first, those that were not emitted before, are
+// strong enough by themselves (FOLD_MIN_TERM) and come after the tag's last
+// emitted pulse.
+void pulse_detector_core::emit_constituents(tag_channel& ch, int64_t newest, int cell, int m,
+                                            int k_min, std::vector<detection>& out)
+{
+    fold_state& f = *ch.fold;
+    const int K = d_cfg.fold_pulses;
+    const int nc = f.nc;
+    const auto& off = d_fold_offsets[size_t(m)];
+    const double half = 0.5 * d_N2;
+    std::vector<detection> dets;
+    for (int k = K - 1; k >= k_min; k--) {
+        const int64_t r0 = newest - off[k];
+        const int64_t w = (k == 0) ? 0 : d_fold_w;
+        double best_z = 0.0;
+        int64_t best_r = -1;
+        int best_c = cell;
+        for (int64_t r = r0 - w; r <= r0 + w; r++) {
+            const int64_t e = end_of(r);
+            if (r < 0 || f.excluded(r) == ROW_EXCLUDED || e - d_N2 + 1 - d_hop2 < ch.base ||
+                e + d_hop2 >= ch.count())
+                continue;
+            const float* pw = cell_powers(ch, e);
+            const int c0 = std::max(0, cell - d_fold_dc);
+            const int c1 = std::min(nc - 1, cell + d_fold_dc);
+            for (int c = c0; c <= c1; c++) {
+                if (ch.any_masked && ch.guarded[c])
+                    continue;
+                const double z = pw[c] / ch.nf;
+                if (z > best_z) {
+                    best_z = z;
+                    best_r = r;
+                    best_c = c;
+                }
+            }
+        }
+        if (best_r < 0) {
+            d_fold_excluded++;
+            continue;
+        }
+        if (best_z < FOLD_MIN_TERM) {
+            d_fold_weak++;
+            continue;
+        }
+        const double centre = double(end_of(best_r)) - 0.5 * (d_N2 - 1);
+        bool seen = false;
+        for (double c : ch.emitted)
+            seen = seen || std::fabs(c - centre) < half;
+        if (seen) {
+            d_fold_already++;
+            continue;
+        }
+        const double last = dets.empty()
+                                ? ch.last_emitted
+                                : (dets.back().center_sample + 0.5 * (d_P - 1)) / d_decim;
+        if (centre < last + half) {
+            d_fold_order++;
+            continue;
+        }
+        detection det;
+        if (!measure_pulse(ch, end_of(best_r), best_c, d_hop2, false, det))
+            continue; // (counted by measure_pulse: invalid input or width)
+        det.folded = true;
+        dets.push_back(det);
+    }
+    if (dets.empty()) {
+        d_fold_empty++;
+        return;
+    }
+    const int64_t id = d_next_fold_id++;
+    d_folds++;
+    for (auto& det : dets) {
+        det.fold_id = id;
+        record_emitted(ch, det);
+        out.push_back(det);
+        d_fold_pulses_out++;
+    }
 }
 
 } // namespace gyrocopter

@@ -25,6 +25,14 @@
 // Events: contiguous hops above threshold; the peak is refined on the
 //   buffered channel samples (integer time search, parabolic frequency), then
 //   width (maximum-likelihood edges) and RSSI are measured.
+// K-pulse fold (docs/detector.md, "K-pulse mode"; off with fold_pulses = 1):
+//   per tag channel the normalised cell powers of every hop are kept over the
+//   last K periods (dilated over the jitter window and the carrier drift);
+//   at every hop the noncoherent sum of the newest cell power and the K - 1
+//   earlier ones at the positions of each period hypothesis is tested
+//   against a threshold set from the false-alarm budget counting every
+//   hypothesis. A fold emits its constituent pulses (measured like single
+//   ones, flagged folded) that were not emitted before, per tag in time order.
 // Bad input (docs/detector.md, "Bad input"): every sample is screened as it
 //   enters. NaN/Inf (and absurd magnitudes) are replaced by zero; they and
 //   runs of exact zeros mark an invalid span, and stage-2 hops whose window
@@ -59,6 +67,12 @@ struct detector_config {
     double false_alarms_per_hour = 6.0;
     double min_width_factor = 0.5;
     double max_width_factor = 2.0;
+    // K-pulse fold (docs/detector.md, "K-pulse mode"); fold_pulses = 1: off
+    int fold_pulses = 1;
+    double fold_period_s = 1.0;            // nominal pulse period
+    double fold_period_tolerance_s = 0.002; // |true period - nominal| at most this
+    double fold_jitter_s = 0.002;          // each pulse within +- this of a regular train
+    double fold_drift_hz = 5.0;           // carrier change across the K pulses
 };
 
 struct detection {
@@ -69,6 +83,9 @@ struct detection {
     double snr_db;         // matched-filter output SNR (E/N0 estimate)
     double noise_dbfs;     // noise power per complex input sample
     double width_s;
+    double rssi_sigma_db;  // standard deviation of rssi_dbfs expected from the SNR
+    bool folded = false;   // emitted by a K-pulse fold (not strong enough alone)
+    int64_t fold_id = -1;  // the fold that emitted it (-1: a single detection)
 };
 
 class pulse_detector_core
@@ -86,6 +103,23 @@ public:
     uint64_t rejected_long() const { return d_rejected_long; }
     uint64_t rejected_width() const { return d_rejected_width; }
     std::vector<double> noise_floor_dbfs() const;
+
+    // -- K-pulse fold (docs/detector.md, "K-pulse mode") --
+    int fold_pulses() const { return d_cfg.fold_pulses; }
+    //! threshold of the fold sum (dB over the noise mean of one term), 0 when off
+    double fold_threshold_db() const { return d_fold_threshold_db; }
+    //! independent hypotheses the fold search tests per second (the count the
+    //! threshold is set from: frequency cells x time positions x period
+    //! hypotheses x jitter windows and drift cells of the K - 1 earlier pulses)
+    double fold_trials_per_second() const { return d_fold_trials; }
+    //! period hypotheses tested, jitter window half-width (hops), drift (cells)
+    int fold_period_hypotheses() const { return int(d_fold_offsets.size()); }
+    int fold_window_hops() const { return d_fold_w; }
+    int fold_drift_cells() const { return d_fold_dc; }
+    //! seconds per hop of the matched filter (the time grid of the search)
+    double hop_seconds() const { return double(d_hop2) / d_fs_d; }
+    //! fold counters by name (folds, pulses emitted, skipped, dropped)
+    std::map<std::string, uint64_t> fold_counts() const;
 
     // -- bad input (docs/detector.md, "Bad input") --
     //! samples with a NaN or Inf component (replaced by zero)
@@ -108,12 +142,14 @@ public:
 
 private:
     struct tag_channel;
+    struct fold_state;
 
     // construction steps
     void design_prototype(double half_band);
     void setup_matched_filter();
     std::unique_ptr<tag_channel> setup_tag_channel(int index) const;
     static double solve_threshold_db(const detector_config& cfg);
+    void setup_fold();
 
     // streaming steps
     void screen_input(gr_complex* x, size_t n, int64_t first);
@@ -130,7 +166,24 @@ private:
     int update_cw_mask(tag_channel& ch, const float* pw);
     void advance_event(tag_channel& ch, int64_t end, int best_cell, double gamma,
                        std::vector<detection>& out);
-    void finish_event(tag_channel& ch, std::vector<detection>& out);
+    bool finish_event(tag_channel& ch, std::vector<detection>& out);
+    bool broadband_peak(const tag_channel& ch, int64_t end);
+    bool measure_pulse(const tag_channel& ch, int64_t peak_end, int peak_cell,
+                       int64_t search_half, bool single, detection& det);
+    void set_rssi(detection& det, double pc, double nf) const;
+    void record_emitted(tag_channel& ch, const detection& det);
+    // K-pulse fold steps
+    int64_t row_of(int64_t end) const { return (end - (d_N2 - 1)) / d_hop2; }
+    int64_t end_of(int64_t row) const { return d_N2 - 1 + row * d_hop2; }
+    // row marks: folded freely, capped (a pulse the single-pulse test
+    // emitted), excluded (invalid input, broadband, a rejected event)
+    static constexpr uint8_t ROW_FREE = 0, ROW_CAPPED = 1, ROW_EXCLUDED = 2;
+    void exclude_rows(tag_channel& ch, int64_t first, int64_t last, uint8_t mark);
+    void fold_row(tag_channel& ch, int64_t row, const float* pw, std::vector<detection>& out);
+    void fold_test(tag_channel& ch, int64_t newest, std::vector<detection>& out);
+    void anchored_fold(tag_channel& ch, int64_t newest, int cell, std::vector<detection>& out);
+    void emit_constituents(tag_channel& ch, int64_t newest, int cell, int m, int k_min,
+                           std::vector<detection>& out);
     double window_power(const tag_channel& ch, int64_t end, double f, gr_complex* sum) const;
 
     detector_config d_cfg;
@@ -152,7 +205,22 @@ private:
     std::vector<float> d_scratch_pow;
     std::vector<float> d_scratch_med;
 
-    uint64_t d_rejected_long = 0, d_rejected_width = 0;
+    // K-pulse fold (setup_fold): offsets[m][k] in hops of pulse k before the
+    // newest under period hypothesis m, window +-w hops, drift +-dc cells
+    std::vector<std::vector<int64_t>> d_fold_offsets;
+    int d_fold_w = 0, d_fold_dc = 0, d_fold_lag = 0, d_fold_x = 0;
+    int64_t d_fold_rows = 0; // rows of the long ring (the K periods)
+    double d_fold_threshold_db = 0.0, d_fold_threshold_lin = 0.0, d_fold_trials = 0.0;
+    double d_fold_cap = 0.0;    // a capped row's cell powers at most this
+    double d_fold_median_step = 0.0; // log step of the folds' per-cell floor
+    double d_fold_anchor = 0.0; // threshold of the K - 1 terms of an anchored fold
+    uint64_t d_anchored = 0, d_fold_width = 0, d_broadband_rows = 0;
+    int64_t d_next_fold_id = 0;
+    uint64_t d_folds = 0, d_fold_pulses_out = 0, d_fold_weak = 0, d_fold_order = 0,
+             d_fold_already = 0, d_fold_excluded = 0, d_fold_empty = 0, d_fold_long = 0;
+    std::vector<float> d_fold_acc;
+
+    uint64_t d_rejected_long = 0, d_rejected_width = 0, d_rejected_broadband = 0;
     uint64_t d_accepted = 0;            // events measured and emitted
     double d_rejected_log_width = 0.0;  // sum of ln(width / T) of width rejections
 

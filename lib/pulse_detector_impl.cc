@@ -39,7 +39,12 @@ pulse_detector::sptr pulse_detector::make(double samp_rate,
                                           double min_width_factor,
                                           double max_width_factor,
                                           double pose_wait,
-                                          bool expect_pose)
+                                          bool expect_pose,
+                                          int fold_pulses,
+                                          double fold_period_s,
+                                          double fold_period_tolerance_s,
+                                          double fold_jitter_s,
+                                          double fold_drift_hz)
 {
     if (!std::isfinite(rssi_offset_db))
         throw std::invalid_argument("pulse_detector: parameter 'rssi_offset_db' must be finite");
@@ -61,6 +66,11 @@ pulse_detector::sptr pulse_detector::make(double samp_rate,
     cfg.false_alarms_per_hour = false_alarms_per_hour;
     cfg.min_width_factor = min_width_factor;
     cfg.max_width_factor = max_width_factor;
+    cfg.fold_pulses = fold_pulses;
+    cfg.fold_period_s = fold_period_s;
+    cfg.fold_period_tolerance_s = fold_period_tolerance_s;
+    cfg.fold_jitter_s = fold_jitter_s;
+    cfg.fold_drift_hz = fold_drift_hz;
     return gnuradio::make_block_sptr<pulse_detector_impl>(
         cfg, rssi_offset_db, mount_offset_deg, start_time, max_pose_gap, pose_wait, expect_pose);
 }
@@ -82,6 +92,11 @@ pulse_detector_impl::pulse_detector_impl(const detector_config& cfg,
       d_mount_offset_rad(mount_offset_deg * PI / 180.0),
       d_start_time(start_time),
       d_pose_wait(pose_wait),
+      // a fold tags pulses up to K periods (plus its search lag) old
+      d_pose_keep(pose_wait + 10.0 +
+                  (cfg.fold_pulses > 1
+                       ? cfg.fold_pulses * (cfg.fold_period_s + cfg.fold_period_tolerance_s) + 1.0
+                       : 0.0)),
       d_expect_pose(expect_pose),
       d_port_pulses(pmt::mp("pulses")),
       d_port_pose(pmt::mp("pose"))
@@ -135,9 +150,13 @@ void pulse_detector_impl::emit(const pending_pulse& p)
     m = pmt::dict_add(m, pmt::mp("freq_hz"), pmt::from_double(d.freq_hz));
     m = pmt::dict_add(m, pmt::mp("time"), pmt::from_double(p.time));
     m = pmt::dict_add(m, pmt::mp("rssi_db"), pmt::from_double(d.rssi_dbfs + d_rssi_offset_db));
+    m = pmt::dict_add(m, pmt::mp("rssi_sigma_db"), pmt::from_double(d.rssi_sigma_db));
     m = pmt::dict_add(m, pmt::mp("snr_db"), pmt::from_double(d.snr_db));
     m = pmt::dict_add(m, pmt::mp("noise_db"), pmt::from_double(d.noise_dbfs + d_rssi_offset_db));
     m = pmt::dict_add(m, pmt::mp("width_s"), pmt::from_double(d.width_s));
+    m = pmt::dict_add(m, pmt::mp("folded"), pmt::from_bool(d.folded));
+    if (d.folded)
+        m = pmt::dict_add(m, pmt::mp("fold_id"), pmt::from_long(long(d.fold_id)));
     pose_sample ps;
     bool valid = d_poses.at(p.time, ps);
     m = pmt::dict_add(m, pmt::mp("pose_valid"), pmt::from_bool(valid));
@@ -166,7 +185,7 @@ void pulse_detector_impl::flush_pending(double stream_time, bool final)
         d_pending.pop_front();
     }
     if (d_pending.empty())
-        d_poses.prune_before(stream_time - d_pose_wait - 10.0);
+        d_poses.prune_before(stream_time - d_pose_keep);
 }
 
 int pulse_detector_impl::work(int noutput_items,
@@ -277,6 +296,8 @@ GYRO_LOCKED_GETTER(uint64_t, skipped_samples)
 GYRO_LOCKED_GETTER(std::vector<std::string>, defects)
 using defect_map = std::map<std::string, uint64_t>;
 GYRO_LOCKED_GETTER(defect_map, defect_counts)
+using count_map = std::map<std::string, uint64_t>;
+GYRO_LOCKED_GETTER(count_map, fold_counts)
 #undef GYRO_LOCKED_GETTER
 
 } // namespace gyrocopter

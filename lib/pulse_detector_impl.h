@@ -33,6 +33,7 @@ private:
     pulse_detector_core d_core;
     pose_interpolator d_poses;
     double d_rssi_offset_db, d_mount_offset_rad, d_start_time, d_pose_wait;
+    double d_pose_keep; // poses kept this long behind the stream (folds tag old pulses)
     bool d_expect_pose;
     bool d_pose_seen = false;
     std::deque<time_ref> d_time_refs;
@@ -81,6 +82,16 @@ public:
     uint64_t skipped_samples() const override;
     std::vector<std::string> defects() const override;
     std::map<std::string, uint64_t> defect_counts() const override;
+    int fold_pulses() const override { return d_cfg.fold_pulses; }
+    double fold_threshold_db() const override { return d_core.fold_threshold_db(); }
+    double fold_trials_per_second() const override { return d_core.fold_trials_per_second(); }
+    std::vector<int> fold_search_size() const override
+    {
+        return { d_core.fold_period_hypotheses(), d_core.fold_window_hops(),
+                 d_core.fold_drift_cells() };
+    }
+    double hop_seconds() const override { return d_core.hop_seconds(); }
+    std::map<std::string, uint64_t> fold_counts() const override;
 };
 
 } // namespace gyrocopter

@@ -60,8 +60,14 @@ class qa_pulse_detector(gr_unittest.TestCase):
             self.assertEqual(d["noise_db"], d["noise_db"])
             self.assertAlmostEqual(d["noise_db"], 0.0, delta=0.5)  # unit noise power
         self.assertEqual(set(pulses[0].keys()),
-                         {"tag", "freq_hz", "time", "rssi_db", "snr_db", "noise_db", "width_s",
-                          "pose_valid"})
+                         {"tag", "freq_hz", "time", "rssi_db", "rssi_sigma_db", "snr_db", "noise_db",
+                          "width_s", "folded", "pose_valid"})
+        self.assertFalse(any(d["folded"] for d in pulses))     # K = 1: nothing folded
+        for p, d in pairs:
+            # the reported RSSI spread follows the Cramer-Rao bound at this SNR
+            en0_db = 10 * math.log10(p.amplitude ** 2 * WIDTH * FS)
+            self.assertAlmostEqual(d["rssi_sigma_db"], theory.rssi_std_bound_db(en0_db),
+                                   delta=0.3 * theory.rssi_std_bound_db(en0_db))
 
     def test_002_detection_probability_against_theory(self):
         rng = np.random.default_rng(5)
@@ -536,6 +542,273 @@ class qa_pulse_detector(gr_unittest.TestCase):
             r = replay(base + ".sigmf-meta", no_telemetry=True, particles=200, area=(-500, 500, -500, 500))
             self.assertTrue(any("10 non-finite" in t for t in r.summary["issues"]))
             self.assertEqual(r.summary["detector_defects"]["nonfinite_samples"], 10)
+
+
+    # -- K-pulse mode (docs/detector.md, "K-pulse mode") --
+    K = 4
+    FOLD = dict(fold_pulses=4)
+    OFFSETS20 = list(np.linspace(-100e3, 100e3, 20))
+
+    def _weak_train(self, seed, en0_db, dur=20.0, offsets=None, **kw):
+        rng = np.random.default_rng(seed)
+        offsets = self.OFFSETS20 if offsets is None else offsets
+        amp = synth.amplitude_for_en0(en0_db, WIDTH, FS)
+        args = dict(drift_hz=1900.0, first_time_s=0.4, grid_jitter=True, jitter_s=0.001,
+                    carrier_walk_hz=1.0)
+        args.update(kw)
+        x, truth = synth.pulse_train(FS, dur, offsets, [amp], rng, **args)
+        return x, truth, offsets
+
+    def _steady(self, truth, dur, K=4, period=1.0):
+        """Pulses with K - 1 periods of their train before them and one after:
+        a fold can hold them as its newest or as an earlier pulse."""
+        first = {}
+        for p in truth:
+            first[p.tag] = min(first.get(p.tag, 1e9), p.center_time_s)
+        return [p for p in truth if p.center_time_s >= first[p.tag] + (K - 1) * period - 0.1
+                and p.center_time_s <= dur - 1.3]
+
+    def _steady_pd(self, truth, pulses, dur, period=1.0):
+        """(Pd over the steady pulses, their number, detections matching no true pulse)"""
+        steady = set(id(p) for p in self._steady(truth, dur, period=period))
+        pairs, false = synth.match_detections(truth, pulses)
+        found = [d is not None for p, d in pairs if id(p) in steady]
+        return sum(found) / len(found), len(found), false
+
+    @staticmethod
+    def _fold_ids(pulses):
+        return {d["fold_id"] for d in pulses if d["folded"]}
+
+    def test_021_k_pulse_detects_weak_trains_against_theory(self):
+        en0_db, dur = 9.5, 20.0
+        x, truth, offsets = self._weak_train(21, en0_db, dur)
+        pulses, det, _ = detect_samples(x, FS, CF, tag_freqs(offsets), **self.FOLD)
+        steady = set(id(p) for p in self._steady(truth, dur))
+        all_pairs, false = synth.match_detections(truth, pulses)
+        pairs = [(p, d) for p, d in all_pairs if id(p) in steady]
+        n = len(pairs)
+        pd = sum(d is not None for _, d in pairs) / n
+        spread = 3 * math.sqrt(0.25 / n)
+        gamma = 10 ** (det.fold_threshold_db() / 10)
+        # below: the ideal 4-pulse sum at the detector's threshold, one fold
+        # per pulse and 1 dB of implementation loss (each pulse is in K folds)
+        pd_lo = float(theory.k_pulse_detection_probability(en0_db - 1.0, gamma, 4))
+        self.assertGreaterEqual(pd, pd_lo - spread, f"Pd {pd:.3f} below {pd_lo:.3f}")
+        self.assertGreaterEqual(pd, 0.85)
+        # the detector alone on the same samples hears few of them
+        single, det1, _ = detect_samples(x, FS, CF, tag_freqs(offsets))
+        pairs1 = [(p, d) for p, d in synth.match_detections(truth, single)[0] if id(p) in steady]
+        pd1 = sum(d is not None for _, d in pairs1) / n
+        pd1_hi = float(theory.detection_probability(en0_db, 10 ** (det1.threshold_db() / 10)))
+        self.assertLessEqual(pd1, pd1_hi + spread)
+        self.assertGreater(pd, pd1 + 0.5)
+        self.assertGreater(sum(d["folded"] for d in pulses), 0.8 * len(pulses))
+        # false pulses: a handful at most (the matcher's 10 ms is ~ the jitter
+        # window's edge); no false fold from noise alone here
+        self.assertLessEqual(len(false), 4)
+        # the theory counts the search as the detector does
+        n_periods, w, dc = det.fold_search_size()
+        trials = theory.fold_trials_per_second(2000.0, WIDTH, 4, det.hop_seconds(), w, dc,
+                                               det.channel_rate() / 1024, 0.002)
+        self.assertAlmostEqual(trials / det.fold_trials_per_second(), 1.0, places=9)
+        self.assertEqual(n_periods, 2 * theory.fold_period_grid(4, det.hop_seconds(), 0.002)[1] + 1)
+        g_ideal = theory.k_pulse_threshold(6.0, trials, 4)
+        self.assertAlmostEqual(theory.k_pulse_en0_db_for_pd(0.9, g_ideal, 4), 8.9, delta=0.2)
+
+    def test_022_k_pulse_false_alarms_on_noise_and_cw(self):
+        # noise alone, 20 tag channels x 60 s: the folds' share of the budget
+        # and the single pulses' together keep 1 per tag per 10 min (mean 2
+        # here; Poisson 99.9 % quantile 7)
+        rng = np.random.default_rng(22)
+        dur = 60.0
+        x = synth.complex_noise(int(dur * FS), 1.0, rng)
+        pulses, det, _ = detect_samples(x, FS, CF, tag_freqs(self.OFFSETS20), **self.FOLD)
+        events = len(self._fold_ids(pulses)) + sum(not d["folded"] for d in pulses)
+        self.assertLessEqual(events, 7, det.fold_counts())
+        # CW carriers 1.2 kHz from each tag's carrier (inside its tolerance),
+        # as E/N0 of a pulse-long stretch: steady at 25 dB in 5 channels, at
+        # 8 dB (below the single-pulse threshold) in 5 and at 3 dB (below the
+        # CW mask: what a fold would sum) in 5; in 5 at 25 dB switching on and
+        # off at random (on 0.5-2 s, off 1-3 s)
+        dur = 20.0
+        x = synth.complex_noise(int(dur * FS), 1.0, rng)
+        t = np.arange(len(x)) / FS
+        for i, o in enumerate(self.OFFSETS20):
+            kind = i // 5
+            amp = synth.amplitude_for_en0((25.0, 8.0, 3.0, 25.0)[kind], WIDTH, FS)
+            tone = amp * np.exp(2j * np.pi * (o + 1200.0) * t)
+            if kind == 3:
+                gate = np.zeros(len(t), bool)
+                t_on = rng.uniform(0.0, 2.0)
+                while t_on < dur:
+                    t_off = t_on + rng.uniform(0.5, 2.0)
+                    gate[(t >= t_on) & (t < t_off)] = True
+                    t_on = t_off + rng.uniform(1.0, 3.0)
+                tone = tone * gate
+            x += tone.astype(np.complex64)
+        pulses, det, _ = detect_samples(x, FS, CF, tag_freqs(self.OFFSETS20), **self.FOLD)
+        folded = [d for d in pulses if d["folded"]]
+        self.assertEqual(folded, [], det.fold_counts())
+        self.assertLessEqual(len(pulses), 3)
+
+    def test_023_k_pulse_jitter_and_period_error_at_the_tolerance_edges(self):
+        en0_db, dur = 10.5, 16.0
+        offsets = self.OFFSETS20[::2]
+        j, e = 0.002, 0.002   # the defaults fold_jitter_s, fold_period_tolerance_s
+
+        def pd_of(seed, **kw):
+            x, truth, _ = self._weak_train(seed, en0_db, dur, offsets, **kw)
+            pulses, det, _ = detect_samples(x, FS, CF, tag_freqs(offsets), **self.FOLD)
+            pd, n, _ = self._steady_pd(truth, pulses, dur, kw.get("period_s", 1.0))
+            return pd, n
+
+        nominal, n = pd_of(231, jitter_s=0.0)
+        # every pulse at +-j, alternating (the largest difference, 2 j, between
+        # neighbours), and the true period e off the nominal one, either way
+        edge_jitter, _ = pd_of(232, jitter_s=lambda tag, k: j if k % 2 else -j)
+        long_period, _ = pd_of(233, jitter_s=0.0, period_s=1.0 + e)
+        short_period, _ = pd_of(234, jitter_s=0.0, period_s=1.0 - e)
+        spread = 3 * math.sqrt(0.25 / n)
+        self.assertGreaterEqual(nominal, 0.9)
+        for name, pd in (("jitter", edge_jitter), ("long", long_period), ("short", short_period)):
+            self.assertGreaterEqual(pd, nominal - spread - 0.05, name)
+        # well beyond the tolerances (the matched filter itself tolerates a
+        # fraction of a pulse width) the fold cannot line the pulses up: what
+        # single pulses find is left
+        off_period, _ = pd_of(235, jitter_s=0.0, period_s=1.0 + 10 * e)
+        self.assertLess(off_period, 0.5)
+
+    def test_024_k_pulse_train_with_a_missing_pulse(self):
+        en0_db, dur = 10.5, 16.0
+        x, truth, offsets = self._weak_train(24, en0_db, dur, skip=lambda tag, k: k == 7)
+        pulses, det, _ = detect_samples(x, FS, CF, tag_freqs(offsets), **self.FOLD)
+        pd, _, false = self._steady_pd(truth, pulses, dur)
+        self.assertGreaterEqual(pd, 0.9)
+        # where pulse 7 would have been (the train's own gap), a fold carried
+        # by its neighbours emits a pulse only if one is there by itself
+        # (FOLD_MIN_TERM): a few of the 20 at most
+        invented = 0
+        for tag in range(len(offsets)):
+            ts = sorted(p.center_time_s for p in truth if p.tag == tag)
+            gap = [a for a, b in zip(ts, ts[1:]) if b - a > 1.5]
+            self.assertEqual(len(gap), 1)
+            t_missing = gap[0] + 1.0
+            invented += any(abs(d["time"] - t_missing) < 0.01 for d in pulses if d["tag"] == tag)
+        self.assertLessEqual(invented, 4)
+        self.assertLessEqual(len(false), invented + 3)
+
+    def test_025_random_impulses_are_not_folded(self):
+        # noise plus wideband impulses (0.5 ms bursts, 3 per second at random
+        # times, from just audible to far over the noise): the hops they fill
+        # are broadband and never folded; the strong ones are rejected by the
+        # single-pulse test for their width
+        rng = np.random.default_rng(25)
+        dur = 30.0
+        x = synth.complex_noise(int(dur * FS), 1.0, rng)
+        n_imp = int(3 * dur)
+        starts = rng.integers(0, len(x) - 200, n_imp)
+        levels_db = rng.uniform(-5.0, 25.0, n_imp)   # per-sample power over the noise
+        for s0, lv in zip(starts, levels_db):
+            m = int(0.0005 * FS)
+            x[s0:s0 + m] += synth.complex_noise(m, 10 ** (lv / 10), rng)
+        pulses, det, _ = detect_samples(x, FS, CF, tag_freqs(self.OFFSETS20), **self.FOLD)
+        counts = det.fold_counts()
+        # no folded pulse at an impulse; folds overall no more than noise
+        # alone gives (budget: 0.5 per tag per 10 min, 10 tag-minutes here)
+        t_imp = starts / FS
+        at_impulse = [d for d in pulses if np.min(np.abs(t_imp - d["time"])) < 0.02]
+        self.assertEqual([d for d in at_impulse if d["folded"]], [], counts)
+        self.assertLessEqual(len(self._fold_ids(pulses)), 3, counts)
+        self.assertGreater(counts["broadband_rows"], 0)
+        # the single-pulse test rejects them too (broadband at the peak, or
+        # of the wrong width): a few of the 90 x 20 channel events pass
+        self.assertLessEqual(len(at_impulse), 4)
+        self.assertGreater(det.defect_counts()["rejected_broadband"], 100)
+        # and the same impulses beside a weak train do not stop its folds
+        x2, truth, offsets = self._weak_train(251, 10.5, dur)
+        for s0, lv in zip(starts, levels_db):
+            m = int(0.0005 * FS)
+            x2[s0:s0 + m] += synth.complex_noise(m, 10 ** (lv / 10), rng)
+        pulses, det, _ = detect_samples(x2, FS, CF, tag_freqs(offsets), **self.FOLD)
+        pd, _, false = self._steady_pd(truth, pulses, dur)
+        self.assertGreaterEqual(pd, 0.85)
+        self.assertLessEqual(len(false), 4)
+
+    def test_026_folded_pulses_once_in_time_order_with_their_pose(self):
+        # every 4th pulse strong (22 dB, emitted alone at once), the others
+        # weak (10 dB, emitted by folds up to 3 periods later); poses at 10 Hz
+        # of a vehicle spinning at 1 rad/s
+        dur = 16.0
+        strong = synth.amplitude_for_en0(22.0, WIDTH, FS)
+        weak = synth.amplitude_for_en0(10.0, WIDTH, FS)
+        offsets = self.OFFSETS20[::4]
+        rng = np.random.default_rng(26)
+        x, truth = synth.pulse_train(FS, dur, offsets, lambda tag, k: strong if k % 4 == 2 else weak,
+                                     rng, drift_hz=1900.0, first_time_s=0.4, grid_jitter=True,
+                                     jitter_s=0.001, carrier_walk_hz=1.0)
+        poses = [dict(time=0.1 * i, x=float(i), y=0.0, z=30.0,
+                      yaw=math.remainder(0.1 * i, 2 * math.pi), yaw_rate=1.0)
+                 for i in range(int(dur * 10) + 1)]
+        pulses, det, _ = detect_samples(x, FS, CF, tag_freqs(offsets), poses=poses, **self.FOLD)
+        for tag in range(len(offsets)):
+            ts = [d["time"] for d in pulses if d["tag"] == tag]
+            self.assertTrue(all(b > a + 0.5 for a, b in zip(ts, ts[1:])), f"tag {tag}: {ts}")
+        pd, _, false = self._steady_pd(truth, pulses, dur)
+        self.assertLessEqual(len(false), 2)
+        self.assertGreaterEqual(pd, 0.9)
+        found = [(p, d) for p, d in synth.match_detections(truth, pulses)[0] if d is not None]
+        for p, d in found:
+            if p.amplitude == strong:
+                self.assertFalse(d["folded"])      # emitted at once, alone
+            self.assertTrue(d["pose_valid"])
+            self.assertAlmostEqual(d["x"], d["time"] * 10.0, delta=1e-6)
+            self.assertAlmostEqual(math.remainder(d["yaw"] - d["time"], 2 * math.pi), 0.0, delta=1e-6)
+        weak_found = [d for p, d in found if p.amplitude == weak]
+        self.assertGreater(sum(d["folded"] for d in weak_found), 0.8 * len(weak_found))
+        self.assertGreater(det.fold_counts()["anchored_folds"], 0)
+
+    def test_027_fold_parameters_name_the_parameter(self):
+        base = dict(samp_rate=FS, center_freq=CF, tag_freqs=[CF])
+        cases = [(dict(fold_pulses=0), "fold_pulses"), (dict(fold_pulses=17), "fold_pulses"),
+                 (dict(fold_pulses=4, fold_period_s=0.05), "fold_period_s"),
+                 (dict(fold_pulses=4, fold_period_s=float("nan")), "fold_period_s"),
+                 (dict(fold_pulses=4, fold_period_tolerance_s=-1e-3), "fold_period_tolerance_s"),
+                 (dict(fold_pulses=4, fold_jitter_s=0.2), "fold_jitter_s"),
+                 (dict(fold_pulses=4, fold_drift_hz=-1.0), "fold_drift_hz")]
+        for kwargs, name in cases:
+            with self.assertRaises(ValueError) as ctx:
+                pulse_detector(**base, **kwargs)
+            self.assertIn(name, str(ctx.exception))
+        det = pulse_detector(**base)
+        self.assertEqual(det.fold_pulses(), 1)
+        self.assertEqual(det.fold_threshold_db(), 0.0)
+
+    def test_028_rssi_honest_at_low_snr(self):
+        # folded pulses at 8 dB: the noise-lucky ones that pass are corrected
+        # (posterior mean under a log-uniform prior, docs/detector.md "RSSI at
+        # low SNR"): bias within 0.5 dB and the reported sigma within 25 % of
+        # the error measured (both at 3 sigma of their sampling spread)
+        x, truth, offsets = self._weak_train(28, 8.0, 24.0)
+        pulses, det, _ = detect_samples(x, FS, CF, tag_freqs(offsets), **self.FOLD)
+        pairs, _ = synth.match_detections(truth, pulses)
+        err = np.array([d["rssi_db"] - p.rssi_dbfs for p, d in pairs if d is not None])
+        sig = np.array([d["rssi_sigma_db"] for p, d in pairs if d is not None])
+        n = len(err)
+        self.assertGreater(n, 150)
+        rms = float(np.sqrt(np.mean(err ** 2)))
+        self.assertLess(abs(float(err.mean())), 0.5 + 3 * err.std() / math.sqrt(n))
+        reported = float(np.sqrt(np.mean(sig ** 2)))
+        self.assertLess(abs(reported / rms - 1.0), 0.25 + 3 / math.sqrt(2 * n))
+        # the uncorrected power-subtraction estimate was ~1.3 dB high here
+        raw = np.array([d["snr_db"] for p, d in pairs if d is not None])
+        true_db = 8.0
+        self.assertGreater(float(np.mean(raw)) - true_db, float(err.mean()) + 0.5)
+        # the posterior is the detector's: the same numbers from theory
+        z = 1 + 10 ** (pulses[0]["snr_db"] / 10)
+        mean_db, sd_db = theory.rssi_posterior_db(z)
+        self.assertAlmostEqual(sd_db, pulses[0]["rssi_sigma_db"], delta=0.02)
+        self.assertAlmostEqual(mean_db + pulses[0]["noise_db"] - 10 * math.log10(WIDTH * FS),
+                               pulses[0]["rssi_db"], delta=0.05)
 
 
 if __name__ == "__main__":

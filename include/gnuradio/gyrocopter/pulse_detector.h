@@ -35,8 +35,18 @@ namespace gyrocopter {
  * Each pulse is tagged with the vehicle pose interpolated at the pulse
  * time from the messages received on port \p pose (position linearly,
  * heading on the circle), plus the antenna mounting offset. Pulse schema
- * (PMT dict): tag, freq_hz, time, rssi_db, snr_db, noise_db, width_s,
- * pose_valid and, when valid, x, y, z, yaw (docs/architecture.md).
+ * (PMT dict): tag, freq_hz, time, rssi_db, rssi_sigma_db, snr_db, noise_db,
+ * width_s, folded, pose_valid and, when valid, x, y, z, yaw; fold_id when
+ * folded (docs/architecture.md).
+ *
+ * K-pulse mode (fold_pulses = K > 1, docs/detector.md "K-pulse mode"):
+ * per tag, the matched-filter outputs of the last K periods are summed
+ * noncoherently at the positions a nominal period (with tolerances for
+ * period error, jitter and carrier drift) predicts; a sum over its
+ * threshold (from the false-alarm budget, every hypothesis counted) emits
+ * each constituent pulse not emitted before, with folded = true and the
+ * fold's fold_id, per tag in time order. Pulses strong enough alone are
+ * emitted at once as without folding.
  *
  * Bad input never stops detection (docs/detector.md, "Bad input"): NaN/Inf
  * samples are replaced by zero and, like runs of exact zeros, suspend the
@@ -76,6 +86,12 @@ public:
      * \param expect_pose        wait for poses (up to pose_wait) even before
      *                           the first pose has arrived; otherwise, with no
      *                           telemetry at all, pulses are sent at once
+     * \param fold_pulses        K pulses summed per fold (1: no folding)
+     * \param fold_period_s      nominal pulse period of the tags (s)
+     * \param fold_period_tolerance_s  the true period is within +- this of
+     *                           fold_period_s (s)
+     * \param fold_jitter_s      each pulse within +- this of a regular train (s)
+     * \param fold_drift_hz      carrier change allowed across a fold's pulses (Hz)
      */
     static sptr make(double samp_rate,
                      double center_freq,
@@ -91,7 +107,12 @@ public:
                      double min_width_factor = 0.5,
                      double max_width_factor = 2.0,
                      double pose_wait = 1.0,
-                     bool expect_pose = false);
+                     bool expect_pose = false,
+                     int fold_pulses = 1,
+                     double fold_period_s = 1.0,
+                     double fold_period_tolerance_s = 0.002,
+                     double fold_jitter_s = 0.002,
+                     double fold_drift_hz = 5.0);
 
     //! threshold in use (dB over the noise floor of the matched-filter output)
     virtual double threshold_db() const = 0;
@@ -123,6 +144,18 @@ public:
     virtual std::vector<std::string> defects() const = 0;
     //! every bad-input counter by name
     virtual std::map<std::string, uint64_t> defect_counts() const = 0;
+    //! K pulses per fold (1: folding off)
+    virtual int fold_pulses() const = 0;
+    //! threshold of the fold sum (dB over one term's noise mean; 0 when off)
+    virtual double fold_threshold_db() const = 0;
+    //! independent hypotheses the fold search tests per second (threshold basis)
+    virtual double fold_trials_per_second() const = 0;
+    //! period hypotheses, jitter window half-width (hops) and drift (cells)
+    virtual std::vector<int> fold_search_size() const = 0;
+    //! seconds per hop of the matched filter (the search's time grid)
+    virtual double hop_seconds() const = 0;
+    //! fold counters by name
+    virtual std::map<std::string, uint64_t> fold_counts() const = 0;
 };
 
 } // namespace gyrocopter

@@ -1,4 +1,5 @@
-"""The ideal noncoherent detector of a known-duration pulse, as a yardstick.
+"""The ideal noncoherent detector of a known-duration pulse (one pulse, or K
+summed noncoherently: the K-pulse fold), as a yardstick.
 
 A tag pulse is a tone of amplitude A, unknown phase, duration T. With complex
 white noise of variance sigma^2 per sample at rate fs, the matched filter
@@ -52,3 +53,75 @@ def rssi_std_bound_db(en0_db):
     """
     en0 = 10.0 ** (np.asarray(en0_db, dtype=float) / 10.0)
     return DB_PER_NEPER_AMPLITUDE / np.sqrt(2.0 * en0)
+
+
+# -- K-pulse fold (docs/detector.md, "K-pulse mode") ------------------------
+#
+# Summing the matched-filter outputs of K pulses noncoherently, each
+# normalised by its noise mean: under noise the sum is Gamma(K, 1), with
+# pulses of E/N0 each 2 x sum is noncentral chi-square with 2K degrees of
+# freedom and noncentrality 2 K E/N0 (Marcum Q_K). The search tests more
+# hypotheses than one pulse's time-frequency cells: the period hypotheses,
+# and for each earlier pulse the arrival times in its jitter window and the
+# carriers within the drift; fold_trials_per_second counts them as the
+# detector does (its fold_trials_per_second() getter returns the same number).
+
+
+def fold_period_grid(pulses, hop_s, period_tolerance_s):
+    """(step, M) of the detector's period hypotheses P + m step, |m| <= M:
+    the oldest pulse lies within half a hop of one of them."""
+    step = hop_s / (pulses - 1)
+    return step, max(0, math.ceil(period_tolerance_s / step - 0.5))
+
+
+def fold_trials_per_second(freq_tolerance_hz, pulse_width_s, pulses, hop_s, window_hops,
+                           drift_cells, cell_hz, period_tolerance_s):
+    """Independent hypotheses per second of the K-pulse search: B = 2 tol + 1/T
+    cells of the newest pulse, times the period hypotheses (the span of the
+    oldest pulse's position over them, in pulse widths), times, for each of
+    the K - 1 earlier pulses, the arrival times in its window of +-w hops and
+    the carriers in +-dc cells (spans in pulse widths and in 1/T)."""
+    K, T = pulses, pulse_width_s
+    step, M = fold_period_grid(K, hop_s, period_tolerance_s)
+    periods = 1.0 + 2.0 * M * (K - 1) * step / T
+    span_t = 2.0 * window_hops * hop_s / T
+    span_f = 2.0 * drift_cells * cell_hz * T
+    B = independent_cells_per_second(freq_tolerance_hz, T)
+    return B * periods * ((1.0 + span_t) * (1.0 + span_f)) ** (K - 1)
+
+
+def k_pulse_threshold(false_alarms_per_hour, trials_per_second, pulses):
+    """Threshold gamma (over one term's noise mean) of the ideal K-pulse
+    detector: P(Gamma(K, 1) > gamma) = F / (3600 x trials per second)."""
+    return float(stats.gamma(pulses).isf(false_alarms_per_hour / 3600.0 / trials_per_second))
+
+
+def k_pulse_detection_probability(en0_db, gamma, pulses):
+    """P_d of the ideal noncoherent sum of K pulses of E/N0 (dB) each, threshold gamma."""
+    en0 = 10.0 ** (np.asarray(en0_db, dtype=float) / 10.0)
+    return stats.ncx2.sf(2.0 * gamma, df=2 * pulses, nc=2.0 * pulses * en0)
+
+
+def k_pulse_en0_db_for_pd(pd, gamma, pulses):
+    """E/N0 per pulse (dB) at which the ideal K-pulse sum reaches P_d = pd."""
+    return optimize.brentq(lambda x: k_pulse_detection_probability(x, gamma, pulses) - pd,
+                           -15.0, 40.0)
+
+
+def rssi_posterior_db(z, prior_min_snr=1.0, search_gain=0.5, n=256):
+    """(mean, sd) of 10 log10 E/N0 given the matched filter's z = |S|^2 / noise
+    mean, as the detector reports rssi_db - noise and rssi_sigma_db
+    (docs/detector.md, "RSSI at low SNR"): Rician likelihood
+    exp(-(z + rho)) I0(2 sqrt(z rho)), log-uniform prior on rho >= prior_min_snr,
+    z lowered by the search's own gain first."""
+    from scipy import special
+    ze = max(float(z) - search_gain, 1e-3)
+    lr = np.linspace(math.log(prior_min_snr), math.log(max(4.0 * ze + 40.0, 2.0 * prior_min_snr)), n)
+    rho = np.exp(lr)
+    x = 2.0 * np.sqrt(ze * rho)
+    ll = -(ze + rho) + np.log(special.i0e(x)) + x
+    w = np.exp(ll - ll.max())
+    w /= w.sum()
+    db = 10.0 * lr / math.log(10.0)
+    mean = float(np.sum(w * db))
+    return mean, float(math.sqrt(max(np.sum(w * (db - mean) ** 2), 0.0)))

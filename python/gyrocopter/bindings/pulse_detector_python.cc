@@ -12,7 +12,7 @@
 /* BINDTOOL_GEN_AUTOMATIC(0)                                                       */
 /* BINDTOOL_USE_PYGCCXML(0)                                                        */
 /* BINDTOOL_HEADER_FILE(pulse_detector.h)                                        */
-/* BINDTOOL_HEADER_FILE_HASH(d0994a1f3117caa00cbc1b17adb4f7c0)                     */
+/* BINDTOOL_HEADER_FILE_HASH(4931428bf305dad15a79cc40486c5d84)                     */
 /***********************************************************************************/
 
 #include <pybind11/complex.h>
@@ -51,6 +51,11 @@ void bind_pulse_detector(py::module& m)
              py::arg("max_width_factor") = 2.0,
              py::arg("pose_wait") = 1.0,
              py::arg("expect_pose") = false,
+             py::arg("fold_pulses") = 1,
+             py::arg("fold_period_s") = 1.0,
+             py::arg("fold_period_tolerance_s") = 0.002,
+             py::arg("fold_jitter_s") = 0.002,
+             py::arg("fold_drift_hz") = 5.0,
              D(pulse_detector, make))
         .def("threshold_db", &pulse_detector::threshold_db,
              "Threshold in use (dB over the noise floor of the matched-filter output).")
@@ -78,5 +83,15 @@ void bind_pulse_detector(py::module& m)
         .def("defects", &pulse_detector::defects,
              "One sentence per input defect found so far (empty: clean input).")
         .def("defect_counts", &pulse_detector::defect_counts,
-             "Every bad-input counter by name (dict).");
+             "Every bad-input counter by name (dict).")
+        .def("fold_pulses", &pulse_detector::fold_pulses, "K pulses per fold (1: folding off).")
+        .def("fold_threshold_db", &pulse_detector::fold_threshold_db,
+             "Threshold of the fold sum (dB over one term's noise mean; 0 when off).")
+        .def("fold_trials_per_second", &pulse_detector::fold_trials_per_second,
+             "Independent hypotheses the fold search tests per second (its threshold's basis).")
+        .def("fold_search_size", &pulse_detector::fold_search_size,
+             "[period hypotheses, jitter window half-width (hops), drift (cells)].")
+        .def("hop_seconds", &pulse_detector::hop_seconds,
+             "Seconds per hop of the matched filter (the search's time grid).")
+        .def("fold_counts", &pulse_detector::fold_counts, "Fold counters by name (dict).");
 }
