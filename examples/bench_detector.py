@@ -16,6 +16,19 @@ Sensitivity: P_d against pulse E/N0 (20 tags, random carrier within the
 +-2 kHz tolerance, random phase and time), false alarms on noise alone, RSSI
 and time errors; theory from gyrocopter.analysis.detection_theory. A PNG of P_d
 against E/N0 is written beside the JSON.
+
+K-pulse mode (docs/detector.md, "K-pulse mode"), K = 2, 4, 8 with the block's
+default tolerances: P_d per pulse E/N0 down to 4 dB (tags pulsing every 1 s
+with 1 ms of jitter about a regular train and a carrier drifting 1 Hz per
+pulse; a pulse counts as detected when it is emitted, alone or folded, over
+the pulses a fold can hold, i.e. with K - 1 periods of their train before
+them), beside the ideal K-pulse sum with the search's hypotheses counted as
+the detector counts them (its fold_trials_per_second()); false alarms per tag
+per 10 minutes with K = 4 on noise and on noise with a CW carrier in every tag
+channel (a false fold counts once however many pulses it emits); throughput
+with K = 4 and 20 tags; the RSSI bias, rms error and reported sigma of the
+pulses found at 8 dB with K = 4. The fold runs stream their samples from a
+Python source (3 MS/s x 20 s does not fit in memory as one array).
 """
 import argparse
 import json
@@ -25,6 +38,7 @@ import sys
 import time
 
 import numpy as np
+import pmt
 from gnuradio import analog, blocks, filter as grfilter, gr
 from gnuradio.fft import window
 from gnuradio.filter import firdes
@@ -73,10 +87,10 @@ def throughput(buf, n_items, repeats):
         tb.connect(source(tb), blocks.null_sink(gr.sizeof_gr_complex))
         return tb
 
-    def detector(ntags):
+    def detector(ntags, **kw):
         def build():
             tb = gr.top_block()
-            det = pulse_detector(FS, CF, [CF + o for o in tag_offsets(ntags)])
+            det = pulse_detector(FS, CF, [CF + o for o in tag_offsets(ntags)], **kw)
             tb.connect(source(tb), det)
             tb._keep = det
             return tb
@@ -98,6 +112,7 @@ def throughput(buf, n_items, repeats):
     out["msps_source_only"] = n_items / time_flowgraph(only_source, n_items, repeats) / 1e6
     for ntags, key in [(1, "msps_1tag"), (5, "msps_5tags"), (20, "msps_20tags")]:
         out[key] = n_items / time_flowgraph(detector(ntags), n_items, repeats) / 1e6
+    out["msps_20tags_k4"] = n_items / time_flowgraph(detector(20, fold_pulses=4), n_items, repeats) / 1e6
     half_band = TOL + 1.0 / WIDTH
     decim = 256  # the channel rate of our channeliser at 3 MS/s (11.7 kHz)
     hamming = firdes.low_pass(1.0, FS, half_band + 500.0, 1000.0, window.WIN_HAMMING)
@@ -149,6 +164,110 @@ def false_alarms(seconds, progress):
     return len(col.items), det.rejected_long(), det.rejected_width()
 
 
+class plan_source(gr.sync_block):
+    """Noise plus the pulses of a plan (testing.iq_pulses.pulse_train_plan),
+    rendered block by block: the same samples whatever the scheduler's chunks."""
+    BLOCK = 65536
+
+    def __init__(self, truth, n_items, seed, extra=None):
+        gr.sync_block.__init__(self, "plan_source", None, [np.complex64])
+        n_items = -(-n_items // self.BLOCK) * self.BLOCK   # whole blocks
+        self.truth, self.n_items, self.seed, self.extra = truth, n_items, seed, extra
+        self.set_output_multiple(self.BLOCK)
+
+    def work(self, input_items, output_items):
+        out = output_items[0]
+        start = self.nitems_written(0)
+        if start >= self.n_items:
+            return -1
+        n = min(len(out), self.n_items - start)
+        for b0 in range(0, n, self.BLOCK):
+            g = start + b0
+            m = min(self.BLOCK, n - b0)
+            rng = np.random.default_rng([self.seed, g // self.BLOCK])
+            out[b0:b0 + m] = synth.render(self.truth, FS, g, m, rng)
+            if self.extra is not None:
+                out[b0:b0 + m] += self.extra(g, m)
+        return n
+
+
+def run_fold(truth, seconds, seed, fold_pulses, extra=None, offsets=None):
+    """Pulses of the detector over a planned stream; returns (pulses, detector)."""
+    offsets = tag_offsets(20) if offsets is None else offsets
+    tb = gr.top_block()
+    src = plan_source(truth, int(seconds * FS), seed, extra)
+    det = pulse_detector(FS, CF, [CF + o for o in offsets], fold_pulses=fold_pulses)
+    col = message_collector()
+    tb.connect(src, det)
+    tb.msg_connect(det, "pulses", col, "in")
+    tb.run()
+    return col.items, det
+
+
+def steady_pairs(truth, pulses, fold_pulses, seconds, period=1.0):
+    """(pairs over the pulses a fold can hold, detections matching no pulse)."""
+    first = {}
+    for p in truth:
+        first[p.tag] = min(first.get(p.tag, 1e9), p.center_time_s)
+    steady = {id(p) for p in truth
+              if first[p.tag] + (fold_pulses - 1) * period - 0.1 <= p.center_time_s <= seconds - 1.3}
+    pairs, false = synth.match_detections(truth, pulses, max_dt_s=0.01)
+    return [(p, d) for p, d in pairs if id(p) in steady], false
+
+
+def fold_sensitivity(fold_pulses, en0_grid, seconds, seed, progress):
+    """P_d against E/N0 with K-pulse folding (20 tags); rows and the detector."""
+    offsets = tag_offsets(20)
+    rows, det = [], None
+    for i, en0_db in enumerate(en0_grid):
+        rng = np.random.default_rng([seed, fold_pulses, i])
+        amp = synth.amplitude_for_en0(en0_db, WIDTH, FS)
+        truth = synth.pulse_train_plan(seconds, offsets, [amp], rng, drift_hz=TOL * 0.95,
+                                       first_time_s=0.4, grid_jitter=True, jitter_s=0.001,
+                                       carrier_walk_hz=1.0)
+        pulses, det = run_fold(truth, seconds, seed + 100 * fold_pulses + i, fold_pulses)
+        pairs, false = steady_pairs(truth, pulses, fold_pulses, seconds)
+        found = [(p, d) for p, d in pairs if d is not None]
+        err = np.array([d["rssi_db"] - p.rssi_dbfs for p, d in found])
+        sig = np.array([d["rssi_sigma_db"] for p, d in found])
+        false_ids = {id(d) for d in false}
+        folds = {}
+        for d in pulses:
+            if d["folded"]:
+                folds.setdefault(d["fold_id"], []).append(d)
+        rows.append(dict(en0_db=en0_db, n=len(pairs), pd=len(found) / len(pairs),
+                         folded_share=float(np.mean([d["folded"] for _, d in found])) if found else None,
+                         rssi_bias_db=float(err.mean()) if found else None,
+                         rssi_rms_error_db=float(np.sqrt(np.mean(err ** 2))) if found else None,
+                         rssi_sigma_reported_db=float(np.sqrt(np.mean(sig ** 2))) if found else None,
+                         false_pulses=len(false),
+                         false_folds=sum(all(id(d) in false_ids for d in v) for v in folds.values())))
+        progress(f"K={fold_pulses} E/N0 {en0_db:5.1f} dB: Pd {rows[-1]['pd']:.3f} ({len(pairs)} pulses)")
+    return rows, det
+
+
+def fold_false_alarms(seconds, fold_pulses, cw, progress):
+    """False alarms per tag per 10 min with folding: noise alone, or noise
+    with a steady CW carrier 1.2 kHz from every tag's carrier (inside its
+    tolerance: 25 dB over a pulse's E/N0 in half the channels, 3 dB, under
+    the CW mask, in the others)."""
+    offsets = tag_offsets(20)
+    extra = None
+    if cw:
+        amps = [synth.amplitude_for_en0(25.0 if i % 2 else 3.0, WIDTH, FS) for i in range(20)]
+        freqs = [o + 1200.0 for o in offsets]
+
+        def extra(g, m):
+            t = (g + np.arange(m)) / FS
+            return sum(a * np.exp(2j * np.pi * f * t) for a, f in zip(amps, freqs)).astype(np.complex64)
+    pulses, det = run_fold([], seconds, 4242 + int(cw), fold_pulses, extra=extra)
+    folds = {d["fold_id"] for d in pulses if d["folded"]}
+    singles = sum(not d["folded"] for d in pulses)
+    progress(f"K={fold_pulses} {'noise + CW' if cw else 'noise'}: {len(folds)} false folds, "
+             f"{singles} false single pulses in {20 * seconds / 60:.0f} tag-minutes")
+    return (len(folds) + singles) / 20.0 / (seconds / 600.0), det
+
+
 def en0_at_pd(rows, target):
     en0 = np.array([r["en0_db"] for r in rows])
     pd = np.array([r["pd"] for r in rows])
@@ -159,26 +278,33 @@ def en0_at_pd(rows, target):
     return float(en0[i - 1] + (target - pd[i - 1]) * (en0[i] - en0[i - 1]) / (pd[i] - pd[i - 1]))
 
 
-def plot(rows, threshold_db, path):
+def plot(rows, threshold_db, fold, path):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     en0 = np.array([r["en0_db"] for r in rows])
-    grid = np.linspace(en0.min(), en0.max(), 200)
+    grid = np.linspace(min(en0.min(), 4.0), en0.max(), 300)
     g_ideal = theory.threshold_for_false_alarms(6.0, TOL, WIDTH)
     g_ours = 10 ** (threshold_db / 10)
-    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    fig, ax = plt.subplots(figsize=(7.0, 4.6))
     ax.plot(grid, theory.detection_probability(grid, g_ideal), "k-",
-            label=f"ideal detector, 1 FA/tag/10 min (gamma={g_ideal:.1f})")
+            label=f"ideal, 1 pulse, 1 FA/tag/10 min (gamma={g_ideal:.1f})")
     ax.plot(grid, theory.detection_probability(grid, g_ours), "k--",
             label=f"ideal at our threshold ({threshold_db:.2f} dB)")
-    ax.plot(en0, [r["pd"] for r in rows], "o-", color="C0", label="pulse_detector (measured)")
+    ax.plot(en0, [r["pd"] for r in rows], "o-", color="C0", label="pulse_detector, K = 1")
+    for i, (K, f) in enumerate(sorted(fold.items())):
+        g = theory.k_pulse_threshold(6.0, f["trials_per_second"], K)
+        c = f"C{i + 1}"
+        ax.plot(grid, theory.k_pulse_detection_probability(grid, g, K), "-", color=c, lw=0.8,
+                label=f"ideal K = {K}, search counted")
+        ax.plot([r["en0_db"] for r in f["curve"]], [r["pd"] for r in f["curve"]], "s-", color=c,
+                label=f"pulse_detector, K = {K}")
     ax.axhline(0.9, color="0.7", lw=0.8)
     ax.set_xlabel("pulse E/N0 (dB)")
     ax.set_ylabel("probability of detection")
     ax.set_title("gr-gyrocopter pulse_detector, 3 MS/s, 20 tags, +-2 kHz")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="lower right")
+    ax.legend(fontsize=7, loc="lower right")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -191,7 +317,10 @@ def main():
     ap.add_argument("--repeats", type=int, default=3, help="runs per throughput figure (median)")
     ap.add_argument("--fa-minutes", type=float, default=10.0,
                     help="minutes of noise per tag channel for the false-alarm count (20 channels)")
-    ap.add_argument("--pd-seconds", type=float, default=12.0, help="signal seconds per E/N0 point")
+    ap.add_argument("--pd-seconds", type=float, default=12.0,
+                    help="signal seconds per E/N0 point (folds: + 2 (K - 1) s)")
+    ap.add_argument("--fold-grid", default="4,5,6,7,8,9,10,11,12,14",
+                    help="E/N0 grid (dB) of the K-pulse curves")
     ap.add_argument("--out", default="results/bench_detector", help="folder for the plot and JSON")
     args = ap.parse_args()
     os.makedirs(args.out, exist_ok=True)
@@ -213,9 +342,27 @@ def main():
     result = throughput(x, n_items, args.repeats)
     progress(", ".join(f"{k} {v:.1f}" for k, v in result.items()))
 
-    en0_grid = [10.0, 11.0, 12.0, 13.0, 13.5, 14.0, 14.5, 15.0, 16.0, 17.0, 18.0, 20.0]
+    en0_grid = [4.0, 6.0, 8.0, 10.0, 11.0, 12.0, 13.0, 13.5, 14.0, 14.5, 15.0, 16.0, 17.0, 18.0, 20.0]
     rows, threshold_db = sensitivity(en0_grid, args.pd_seconds, rng, progress)
     n_fa, n_long, n_width = false_alarms(args.fa_minutes * 60.0, progress)
+
+    # K-pulse mode
+    fold = {}
+    fold_grid = [float(v) for v in args.fold_grid.split(",")]
+    for K in (2, 4, 8):
+        seconds = args.pd_seconds + 2.0 * (K - 1)
+        frows, fdet = fold_sensitivity(K, fold_grid, seconds, 2026, progress)
+        trials = fdet.fold_trials_per_second()
+        g = theory.k_pulse_threshold(6.0, trials, K)
+        fold[K] = dict(curve=frows, threshold_db=fdet.fold_threshold_db(), trials_per_second=trials,
+                       search=list(fdet.fold_search_size()),
+                       en0_db_for_pd90=en0_at_pd(frows, 0.9),
+                       theory_en0_db_for_pd90=theory.k_pulse_en0_db_for_pd(0.9, g, K),
+                       ideal_en0_db_for_pd90_no_search=theory.k_pulse_en0_db_for_pd(
+                           0.9, theory.k_pulse_threshold(6.0, theory.independent_cells_per_second(TOL, WIDTH), K), K))
+    fa_k4 = fold_false_alarms(args.fa_minutes * 60.0, 4, False, progress)[0]
+    fa_k4_cw = fold_false_alarms(args.fa_minutes * 60.0, 4, True, progress)[0]
+    at8 = next(r for r in fold[4]["curve"] if r["en0_db"] == 8.0) if 8.0 in fold_grid else {}
 
     g_ideal = theory.threshold_for_false_alarms(6.0, TOL, WIDTH)
     by_en0 = {r["en0_db"]: r for r in rows}
@@ -235,12 +382,23 @@ def main():
         "time_rms_error_ms_at_15db": by_en0[15.0]["time_rms_ms"],
         "curve": rows,
     })
+    for K in (2, 4, 8):
+        result[f"en0_db_for_pd90_k{K}"] = fold[K]["en0_db_for_pd90"]
+        result[f"theory_en0_db_for_pd90_k{K}"] = fold[K]["theory_en0_db_for_pd90"]
+    result.update({
+        "false_alarms_per_tag_per_10min_k4": fa_k4,
+        "false_alarms_per_tag_per_10min_k4_cw": fa_k4_cw,
+        "rssi_bias_db_at_8db": at8.get("rssi_bias_db"),
+        "rssi_rms_error_db_at_8db": at8.get("rssi_rms_error_db"),
+        "rssi_sigma_reported_db_at_8db": at8.get("rssi_sigma_reported_db"),
+        "fold": {f"k{K}": v for K, v in fold.items()},
+    })
     png = os.path.join(args.out, "pd_vs_en0.png")
-    plot(rows, threshold_db, png)
+    plot(rows, threshold_db, fold, png)
     with open(os.path.join(args.out, "bench_detector.json"), "w") as f:
         json.dump(result, f, indent=1)
     progress(f"wrote {png}")
-    summary = {k: v for k, v in result.items() if k != "curve"}
+    summary = {k: v for k, v in result.items() if k not in ("curve", "fold")}
     for k, v in summary.items():
         print(f"{k:42s} {v:.3f}" if isinstance(v, float) else f"{k:42s} {v}")
     if args.json:

@@ -93,15 +93,23 @@ constexpr double BROADBAND_FRACTION = 0.25;
 constexpr double BROADBAND_MEDIAN_LEVEL = 2.0;
 constexpr double BROADBAND_FLATNESS = 0.01;
 // a constituent of a fold is emitted only if its own cell power reaches this
-// (x the noise mean): a fold carried by its other pulses does not invent one
-// where a pulse is missing
+// (x the noise mean), or the second when the fold's other pulses alone reach
+// the threshold: a fold carried by its other pulses does not invent one where
+// a pulse is missing (noise reaches 5 in ~2 % of windows)
 constexpr double FOLD_MIN_TERM = 3.0;
+constexpr double FOLD_MIN_TERM_CARRIED = 5.0;
 // an anchored fold (the pulses before one emitted alone) is false with at
 // most this probability per pulse emitted alone
 constexpr double FOLD_ANCHOR_FALSE = 1e-3;
-// the per-cell floor of the folds (fold_row): a running median that climbs
-// 40 dB in this time (slow: its jitter, ~0.2 dB, costs ~0.1 dB of sensitivity)
-constexpr double FOLD_FLOOR_CLIMB_S = 5.0;
+// the per-cell floor of the folds (fold_row): a running median that
+// climbs 40 dB in this time, and counts only above the noise mean by more
+// than FOLD_FLOOR_MARGIN (its own jitter, +-0.3 dB, would cost sensitivity)
+constexpr double FOLD_FLOOR_CLIMB_S = 20.0;
+constexpr int FOLD_FLOOR_EVERY = 4;
+constexpr double FOLD_FLOOR_MARGIN = 1.12;
+// a CW-masked cell L times the noise mean leaves out this x sqrt(L) cells
+// either side of the fold rows (its sidelobes, 2 / pi cells per sqrt(L))
+constexpr double FOLD_SIDELOBE_CELLS = 2.0 / PI;
 
 
 // zeroth-order modified Bessel function, for the Kaiser window
@@ -170,6 +178,7 @@ struct pulse_detector_core::fold_state {
     int64_t exclude_until = -1; // rows up to this are excluded when written
     int64_t cap_until = -1;     // rows up to this are capped when written
     std::vector<float> slow_median; // per-cell running median (FOLD_FLOOR_CLIMB_S)
+    std::vector<float> inv_floor;   // 1 / each cell's floor
     bool slow_init = false;
     int64_t rows = 0;           // rows written
     // the fold event in progress
@@ -461,6 +470,7 @@ pulse_detector_core::setup_tag_channel(int index) const
         f->d2.assign(size_t(f->rl) * f->nc, 0.0f);
         f->excl.assign(size_t(f->rx), 1);
         f->slow_median.assign(size_t(f->nc), 0.0f);
+        f->inv_floor.assign(size_t(f->nc), 0.0f);
         ch->fold = std::move(f);
     }
     return ch;
@@ -499,13 +509,14 @@ void pulse_detector_core::setup_fold()
     const double hop_dt = double(d_hop2) / d_fs_d;
     const double T = d_cfg.pulse_width;
     const double df2 = d_fs_d / d_M2;
-    // period grid: step delta puts the oldest pulse within half a hop of a
-    // hypothesis; enough steps to cover +-fold_period_tolerance_s
-    const double delta = hop_dt / double(K - 1);
+    // period grid: step delta puts the oldest pulse within a hop of a
+    // hypothesis; enough steps to cover +-fold_period_tolerance_s (few
+    // hypotheses: each costs a sum over the cells at every hop)
+    const double delta = 2.0 * hop_dt / double(K - 1);
     const int M = std::max(0, int(std::ceil(d_cfg.fold_period_tolerance_s / delta - 0.5)));
     // window of each earlier pulse: two pulses' jitter (2 j), the period
-    // grid's residual and the rounding to hops (half a hop each)
-    d_fold_w = int(std::ceil(2.0 * d_cfg.fold_jitter_s / hop_dt + 1.0 - 1e-9));
+    // grid's residual (a hop) and the rounding to hops (half a hop)
+    d_fold_w = int(std::ceil(2.0 * d_cfg.fold_jitter_s / hop_dt + 1.5 - 1e-9));
     // drift cells: +-dc cells cover +-fold_drift_hz with half a cell to spare
     d_fold_dc = std::max(0, int(std::ceil(d_cfg.fold_drift_hz / df2 - 0.5)));
     int64_t max_off = 0;
@@ -1257,13 +1268,15 @@ bool pulse_detector_core::measure_pulse(const tag_channel& ch,
     }
     const double width = double(seg_hi - seg_lo + 1) / d_fs_d;
     const double T = d_cfg.pulse_width;
-    if (width < d_cfg.min_width_factor * T || width > d_cfg.max_width_factor * T) {
-        if (!single) {
-            // a fold's constituent of the wrong width: a carrier switching
-            // at the period, not a pulse (weak true pulses: ~1.5 % at 8 dB)
-            d_fold_width++;
-            return false;
-        }
+    // (a fold's constituent is rejected when shorter than min_width_factor T
+    // (a switching transient) or longer than a carrier event, (max_width_factor
+    // + 1) T: the width of a weak pulse is noisy, and seldom that short)
+    if (!single && (width < d_cfg.min_width_factor * T ||
+                    width > (d_cfg.max_width_factor + 1.0) * T)) {
+        d_fold_width++;
+        return false;
+    }
+    if (single && (width < d_cfg.min_width_factor * T || width > d_cfg.max_width_factor * T)) {
         d_rejected_width++;
         d_rejected_log_width += std::log(std::max(width, 1e-9) / T);
         return false;
@@ -1393,22 +1406,38 @@ void pulse_detector_core::fold_row(tag_channel& ch,
         // running median when that is higher (weak persistent energy below
         // the CW mask, e.g. a carrier's sidelobes, must not add up over K
         // periods; a pulse train at ~2 % duty does not move a median)
+        // (updated every FOLD_FLOOR_EVERY hops with as many steps: it moves
+        // over seconds)
         float* sm = f.slow_median.data();
-        const float floor_median = float(ch.nf * std::log(2.0));
-        if (!f.slow_init) {
-            std::fill(sm, sm + nc, floor_median);
-            f.slow_init = true;
+        float* inv = f.inv_floor.data();
+        if (!f.slow_init || row % FOLD_FLOOR_EVERY == 0) {
+            const float floor_median = float(ch.nf * std::log(2.0));
+            if (!f.slow_init) {
+                std::fill(sm, sm + nc, floor_median);
+                f.slow_init = true;
+            }
+            const float up = float(std::exp(FOLD_FLOOR_EVERY * d_fold_median_step));
+            const float down = 1.0f / up;
+            const float ln2 = float(std::log(2.0));
+            for (int c = 0; c < nc; c++) {
+                sm[c] *= (pw[c] > sm[c]) ? up : down;
+                inv[c] = ln2 / std::max(sm[c] * float(1.0 / FOLD_FLOOR_MARGIN), floor_median);
+            }
         }
-        const float up = float(std::exp(d_fold_median_step)), down = float(1.0 / up);
-        const float inv_ln2 = float(1.0 / std::log(2.0));
-        for (int c = 0; c < nc; c++) {
-            sm[c] *= (pw[c] > sm[c]) ? up : down;
-            s[c] = pw[c] / (std::max(sm[c], floor_median) * inv_ln2);
-        }
+        volk_32f_x2_multiply_32f(s, pw, inv, unsigned(nc));
+        // CW-masked cells are left out with their sidelobes: a carrier L
+        // times the noise mean has sidelobes over the noise out to about
+        // sqrt(L) / pi bins (2 cells a bin), which would add up over K periods
         if (ch.any_masked) {
-            for (int c = 0; c < nc; c++)
-                if (ch.guarded[c])
-                    s[c] = 0.0f;
+            const float* cm = ch.cell_median.data();
+            const double inv_med = 1.0 / (ch.nf * std::log(2.0));
+            for (int c = 0; c < nc; c++) {
+                if (!ch.masked[c])
+                    continue;
+                const int g = std::max(2, int(std::ceil(FOLD_SIDELOBE_CELLS *
+                                                        std::sqrt(std::max(cm[c] * inv_med, 1.0)))));
+                std::fill(s + std::max(0, c - g), s + std::min(nc, c + g + 1), 0.0f);
+            }
         }
         // a click or an impulse lifts every cell; a tag's pulse a few
         int above = 0;
@@ -1433,12 +1462,20 @@ void pulse_detector_core::fold_row(tag_channel& ch,
     } else {
         const float* sq = f.srow(q);
         const int dc = d_fold_dc;
-        const float cap = (mark == ROW_CAPPED) ? float(d_fold_cap) : 1e30f;
-        for (int c = 0; c < nc; c++) {
-            float m = sq[c];
-            for (int j = std::max(0, c - dc); j <= std::min(nc - 1, c + dc); j++)
-                m = std::max(m, sq[j]);
-            d[c] = std::min(m, cap);
+        if (dc == 0) {
+            std::memcpy(d, sq, sizeof(float) * size_t(nc));
+        } else {
+            for (int c = 0; c < nc; c++) {
+                float m = sq[c];
+                for (int j = std::max(0, c - dc); j <= std::min(nc - 1, c + dc); j++)
+                    m = std::max(m, sq[j]);
+                d[c] = m;
+            }
+        }
+        if (mark == ROW_CAPPED) {
+            const float cap = float(d_fold_cap);
+            for (int c = 0; c < nc; c++)
+                d[c] = std::min(d[c], cap);
         }
     }
     // the window dilation of row p = q - w (rows p - w .. p + w = q)
@@ -1447,11 +1484,8 @@ void pulse_detector_core::fold_row(tag_channel& ch,
         return;
     float* d2 = f.d2row(p);
     std::memcpy(d2, f.drow(q), sizeof(float) * size_t(nc));
-    for (int64_t r = std::max<int64_t>(0, p - d_fold_w); r < q; r++) {
-        const float* dr = f.drow(r);
-        for (int c = 0; c < nc; c++)
-            d2[c] = std::max(d2[c], dr[c]);
-    }
+    for (int64_t r = std::max<int64_t>(0, p - d_fold_w); r < q; r++)
+        volk_32f_x2_max_32f(d2, d2, f.drow(r), unsigned(nc));
     fold_test(ch, p, out);
 }
 
@@ -1475,12 +1509,9 @@ void pulse_detector_core::fold_test(tag_channel& ch, int64_t newest, std::vector
             const auto& off = d_fold_offsets[m];
             if (newest - off[K - 1] - d_fold_w < 0)
                 continue; // not K periods of rows yet
-            std::memcpy(acc, s, sizeof(float) * size_t(nc));
-            for (int k = 1; k < K; k++) {
-                const float* d2 = f.d2row(newest - off[k]);
-                for (int c = 0; c < nc; c++)
-                    acc[c] += d2[c];
-            }
+            volk_32f_x2_add_32f(acc, s, f.d2row(newest - off[1]), unsigned(nc));
+            for (int k = 2; k < K; k++)
+                volk_32f_x2_add_32f(acc, acc, f.d2row(newest - off[k]), unsigned(nc));
             uint32_t idx = 0;
             volk_32f_index_max_32u(&idx, acc, uint32_t(nc));
             if (acc[idx] > best) {
@@ -1511,7 +1542,8 @@ void pulse_detector_core::fold_test(tag_channel& ch, int64_t newest, std::vector
             if (f.event_rows > d_max_event_hops)
                 d_fold_long++; // a fold that stays up is no pulse train
             else
-                emit_constituents(ch, f.peak_n, f.peak_c, f.peak_m, 0, out);
+                emit_constituents(ch, f.peak_n, f.peak_c, f.peak_m, 0, f.peak,
+                                  d_fold_threshold_lin, out);
         }
     }
 }
@@ -1544,7 +1576,7 @@ void pulse_detector_core::anchored_fold(tag_channel& ch, int64_t newest, int cel
     if (best_m < 0 || best < d_fold_anchor)
         return;
     d_anchored++;
-    emit_constituents(ch, newest, cell, best_m, 1, out);
+    emit_constituents(ch, newest, cell, best_m, 1, best, d_fold_anchor, out);
 }
 
 // A fold crossed the threshold: find each constituent pulse (the best row
@@ -1552,8 +1584,14 @@ void pulse_detector_core::anchored_fold(tag_channel& ch, int64_t newest, int cel
 // channel), and emit, oldest first, those that were not emitted before, are
 // strong enough by themselves (FOLD_MIN_TERM) and come after the tag's last
 // emitted pulse.
-void pulse_detector_core::emit_constituents(tag_channel& ch, int64_t newest, int cell, int m,
-                                            int k_min, std::vector<detection>& out)
+void pulse_detector_core::emit_constituents(tag_channel& ch,
+                                            int64_t newest,
+                                            int cell,
+                                            int m,
+                                            int k_min,
+                                            double sum,
+                                            double threshold,
+                                            std::vector<detection>& out)
 {
     fold_state& f = *ch.fold;
     const int K = d_cfg.fold_pulses;
@@ -1564,6 +1602,18 @@ void pulse_detector_core::emit_constituents(tag_channel& ch, int64_t newest, int
     for (int k = K - 1; k >= k_min; k--) {
         const int64_t r0 = newest - off[k];
         const int64_t w = (k == 0) ? 0 : d_fold_w;
+        // a pulse emitted already within the window: nothing to search
+        {
+            const double c_lo = double(end_of(r0 - w)) - 0.5 * (d_N2 - 1) - half;
+            const double c_hi = double(end_of(r0 + w)) - 0.5 * (d_N2 - 1) + half;
+            bool emitted = false;
+            for (double c : ch.emitted)
+                emitted = emitted || (c > c_lo && c < c_hi);
+            if (emitted) {
+                d_fold_already++;
+                continue;
+            }
+        }
         double best_z = 0.0;
         int64_t best_r = -1;
         int best_c = cell;
@@ -1590,7 +1640,12 @@ void pulse_detector_core::emit_constituents(tag_channel& ch, int64_t newest, int
             d_fold_excluded++;
             continue;
         }
-        if (best_z < FOLD_MIN_TERM) {
+        // its own evidence: a constituent the fold needed (the others alone
+        // stay under the threshold) from FOLD_MIN_TERM; one the others carry
+        // from FOLD_MIN_TERM_CARRIED (where a pulse is missing from a strong
+        // train, the fold would otherwise invent one from noise)
+        const bool carried = sum - best_z >= threshold;
+        if (best_z < (carried ? FOLD_MIN_TERM_CARRIED : FOLD_MIN_TERM)) {
             d_fold_weak++;
             continue;
         }

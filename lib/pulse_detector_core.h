@@ -183,7 +183,7 @@ private:
     void fold_test(tag_channel& ch, int64_t newest, std::vector<detection>& out);
     void anchored_fold(tag_channel& ch, int64_t newest, int cell, std::vector<detection>& out);
     void emit_constituents(tag_channel& ch, int64_t newest, int cell, int m, int k_min,
-                           std::vector<detection>& out);
+                           double sum, double threshold, std::vector<detection>& out);
     double window_power(const tag_channel& ch, int64_t end, double f, gr_complex* sum) const;
 
     detector_config d_cfg;

@@ -568,10 +568,14 @@ class qa_pulse_detector(gr_unittest.TestCase):
         return [p for p in truth if p.center_time_s >= first[p.tag] + (K - 1) * period - 0.1
                 and p.center_time_s <= dur - 1.3]
 
+    # a weak folded pulse is placed from its jitter window: times off by up to
+    # ~15 ms at 10 dB (the matched-filter peak of noise within the window)
+    FOLD_MATCH_S = 0.015
+
     def _steady_pd(self, truth, pulses, dur, period=1.0):
         """(Pd over the steady pulses, their number, detections matching no true pulse)"""
         steady = set(id(p) for p in self._steady(truth, dur, period=period))
-        pairs, false = synth.match_detections(truth, pulses)
+        pairs, false = synth.match_detections(truth, pulses, max_dt_s=self.FOLD_MATCH_S)
         found = [d is not None for p, d in pairs if id(p) in steady]
         return sum(found) / len(found), len(found), false
 
@@ -584,7 +588,7 @@ class qa_pulse_detector(gr_unittest.TestCase):
         x, truth, offsets = self._weak_train(21, en0_db, dur)
         pulses, det, _ = detect_samples(x, FS, CF, tag_freqs(offsets), **self.FOLD)
         steady = set(id(p) for p in self._steady(truth, dur))
-        all_pairs, false = synth.match_detections(truth, pulses)
+        all_pairs, false = synth.match_detections(truth, pulses, max_dt_s=self.FOLD_MATCH_S)
         pairs = [(p, d) for p, d in all_pairs if id(p) in steady]
         n = len(pairs)
         pd = sum(d is not None for _, d in pairs) / n
@@ -684,18 +688,23 @@ class qa_pulse_detector(gr_unittest.TestCase):
         pulses, det, _ = detect_samples(x, FS, CF, tag_freqs(offsets), **self.FOLD)
         pd, _, false = self._steady_pd(truth, pulses, dur)
         self.assertGreaterEqual(pd, 0.9)
-        # where pulse 7 would have been (the train's own gap), a fold carried
-        # by its neighbours emits a pulse only if one is there by itself
-        # (FOLD_MIN_TERM): a few of the 20 at most
-        invented = 0
+        # where pulse 7 would have been, a fold of its neighbours emits a pulse
+        # only from what is there by itself (FOLD_MIN_TERM, FOLD_MIN_TERM_CARRIED):
+        # noise that a weak pulse could be, in at most a third of the 20
+        # trains, and reported as weak (low SNR, a wide rssi_sigma_db)
+        invented = []
         for tag in range(len(offsets)):
             ts = sorted(p.center_time_s for p in truth if p.tag == tag)
             gap = [a for a, b in zip(ts, ts[1:]) if b - a > 1.5]
             self.assertEqual(len(gap), 1)
             t_missing = gap[0] + 1.0
-            invented += any(abs(d["time"] - t_missing) < 0.01 for d in pulses if d["tag"] == tag)
-        self.assertLessEqual(invented, 4)
-        self.assertLessEqual(len(false), invented + 3)
+            invented += [d for d in pulses if d["tag"] == tag and abs(d["time"] - t_missing) < 0.012]
+        self.assertLessEqual(len(invented), 7)
+        for d in invented:
+            self.assertTrue(d["folded"])
+            self.assertLess(d["snr_db"], 9.0)
+            self.assertGreater(d["rssi_sigma_db"], 1.8)
+        self.assertLessEqual(len(false), len(invented) + 3)
 
     def test_025_random_impulses_are_not_folded(self):
         # noise plus wideband impulses (0.5 ms bursts, 3 per second at random

@@ -69,8 +69,8 @@ def rssi_std_bound_db(en0_db):
 
 def fold_period_grid(pulses, hop_s, period_tolerance_s):
     """(step, M) of the detector's period hypotheses P + m step, |m| <= M:
-    the oldest pulse lies within half a hop of one of them."""
-    step = hop_s / (pulses - 1)
+    the oldest pulse lies within a hop of one of them."""
+    step = 2.0 * hop_s / (pulses - 1)
     return step, max(0, math.ceil(period_tolerance_s / step - 0.5))
 
 
