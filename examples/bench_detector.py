@@ -211,7 +211,8 @@ def steady_pairs(truth, pulses, fold_pulses, seconds, period=1.0):
         first[p.tag] = min(first.get(p.tag, 1e9), p.center_time_s)
     steady = {id(p) for p in truth
               if first[p.tag] + (fold_pulses - 1) * period - 0.1 <= p.center_time_s <= seconds - 1.3}
-    pairs, false = synth.match_detections(truth, pulses, max_dt_s=0.01)
+    # (a weak folded pulse is placed within its jitter window: 15 ms, as the QA tests)
+    pairs, false = synth.match_detections(truth, pulses, max_dt_s=0.015)
     return [(p, d) for p, d in pairs if id(p) in steady], false
 
 
@@ -254,12 +255,15 @@ def fold_false_alarms(seconds, fold_pulses, cw, progress):
     offsets = tag_offsets(20)
     extra = None
     if cw:
-        amps = [synth.amplitude_for_en0(25.0 if i % 2 else 3.0, WIDTH, FS) for i in range(20)]
-        freqs = [o + 1200.0 for o in offsets]
+        amps = np.array([synth.amplitude_for_en0(25.0 if i % 2 else 3.0, WIDTH, FS) for i in range(20)])
+        freqs = np.array([o + 1200.0 for o in offsets])
+        n = np.arange(plan_source.BLOCK)
+        tones = (amps[:, None] * np.exp(2j * np.pi * freqs[:, None] * n[None, :] / FS)).astype(np.complex64)
 
         def extra(g, m):
-            t = (g + np.arange(m)) / FS
-            return sum(a * np.exp(2j * np.pi * f * t) for a, f in zip(amps, freqs)).astype(np.complex64)
+            # each tone's block at its phase at sample g
+            phase = np.exp(2j * np.pi * freqs * (g / FS)).astype(np.complex64)
+            return (phase @ tones[:, :m]).astype(np.complex64)
     pulses, det = run_fold([], seconds, 4242 + int(cw), fold_pulses, extra=extra)
     folds = {d["fold_id"] for d in pulses if d["folded"]}
     singles = sum(not d["folded"] for d in pulses)

@@ -35,6 +35,16 @@ constexpr int NOISE_EVERY = 4;
 // A cell whose running median sits this far above the noise median is a
 // continuous carrier and is masked (docs/detector.md, step 4)
 constexpr double CW_MASK_DB = 6.0;
+// each cell's own floor (normalise_cells): a running median that climbs 40 dB
+// in this time, moved every CELL_FLOOR_EVERY hops, and counted only where it
+// is above the noise mean by more than CELL_FLOOR_MARGIN (its own jitter,
+// +-0.3 dB, would cost sensitivity)
+constexpr double CELL_FLOOR_CLIMB_S = 20.0;
+constexpr int CELL_FLOOR_EVERY = 4;
+constexpr double CELL_FLOOR_MARGIN = 1.12;
+// a masked cell L times the noise mean is guarded this x sqrt(L) cells
+// either side (its sidelobes: 1 / pi bins per sqrt(L), 2 cells a bin)
+constexpr double SIDELOBE_CELLS = 2.0 / PI;
 // The cell medians climb 40 dB (a carrier switching on) in this time
 constexpr double CW_MASK_CLIMB_S = 0.7;
 // c in the false-alarm model c gamma B exp(-gamma) (docs/detector.md, step 7)
@@ -101,15 +111,7 @@ constexpr double FOLD_MIN_TERM_CARRIED = 5.0;
 // an anchored fold (the pulses before one emitted alone) is false with at
 // most this probability per pulse emitted alone
 constexpr double FOLD_ANCHOR_FALSE = 1e-3;
-// the per-cell floor of the folds (fold_row): a running median that
-// climbs 40 dB in this time, and counts only above the noise mean by more
-// than FOLD_FLOOR_MARGIN (its own jitter, +-0.3 dB, would cost sensitivity)
-constexpr double FOLD_FLOOR_CLIMB_S = 20.0;
-constexpr int FOLD_FLOOR_EVERY = 4;
-constexpr double FOLD_FLOOR_MARGIN = 1.12;
-// a CW-masked cell L times the noise mean leaves out this x sqrt(L) cells
-// either side of the fold rows (its sidelobes, 2 / pi cells per sqrt(L))
-constexpr double FOLD_SIDELOBE_CELLS = 2.0 / PI;
+
 
 
 // zeroth-order modified Bessel function, for the Kaiser window
@@ -177,9 +179,6 @@ struct pulse_detector_core::fold_state {
     std::vector<uint8_t> excl;
     int64_t exclude_until = -1; // rows up to this are excluded when written
     int64_t cap_until = -1;     // rows up to this are capped when written
-    std::vector<float> slow_median; // per-cell running median (FOLD_FLOOR_CLIMB_S)
-    std::vector<float> inv_floor;   // 1 / each cell's floor
-    bool slow_init = false;
     int64_t rows = 0;           // rows written
     // the fold event in progress
     bool in_fold = false;
@@ -218,8 +217,12 @@ struct pulse_detector_core::tag_channel {
     // CW mask: per-cell running median of |Y|^2
     std::vector<float> cell_median;
     std::vector<uint8_t> masked;
-    std::vector<uint8_t> guarded; // masked or within 2 cells of a masked cell
+    std::vector<uint8_t> guarded; // masked, or within a masked cell's sidelobes
     bool any_masked = false;
+    // each cell's own floor (normalise_cells)
+    std::vector<float> slow_median; // running median (CELL_FLOOR_CLIMB_S)
+    std::vector<float> inv_floor;   // 1 / the cell's floor
+    bool slow_init = false;
 
     // current event
     bool in_event = false;
@@ -415,6 +418,8 @@ void pulse_detector_core::setup_matched_filter()
         int(std::ceil((d_cfg.max_width_factor + 1.0) * d_N2 / d_hop2)) + 2;
     d_scratch_pow.resize(d_M2);
     d_scratch_med.resize(d_M2);
+    d_scratch_norm.resize(d_M2);
+    d_floor_step = std::log(1e4) / (CELL_FLOOR_CLIMB_S * hops_per_s);
 }
 
 // One tag's slice of the big FFT (as contiguous runs of bins) and its
@@ -457,6 +462,8 @@ pulse_detector_core::setup_tag_channel(int index) const
     ch->cell_median.assign(ch->cell_q.size(), 0.0f);
     ch->masked.assign(ch->cell_q.size(), 0);
     ch->guarded.assign(ch->cell_q.size(), 0);
+    ch->slow_median.assign(ch->cell_q.size(), 0.0f);
+    ch->inv_floor.assign(ch->cell_q.size(), 0.0f);
     ch->next_hop_end = d_N2;
     if (d_cfg.fold_pulses > 1) {
         auto f = std::make_unique<fold_state>();
@@ -469,8 +476,6 @@ pulse_detector_core::setup_tag_channel(int index) const
         f->d.assign(size_t(f->rd) * f->nc, 0.0f);
         f->d2.assign(size_t(f->rl) * f->nc, 0.0f);
         f->excl.assign(size_t(f->rx), 1);
-        f->slow_median.assign(size_t(f->nc), 0.0f);
-        f->inv_floor.assign(size_t(f->nc), 0.0f);
         ch->fold = std::move(f);
     }
     return ch;
@@ -533,7 +538,6 @@ void pulse_detector_core::setup_fold()
     // row's exclusions are known: the longest single event that is still a
     // pulse, its closing quiet, and that span either side
     d_fold_x = (d_N2 + d_hop2 - 1) / d_hop2;
-    d_fold_median_step = std::log(1e4) / (FOLD_FLOOR_CLIMB_S * d_fs_d / d_hop2);
     d_fold_lag = d_max_event_hops + d_N2 / (2 * d_hop2) + 1 + d_fold_x + 2;
     d_fold_rows = max_off + 2 * d_fold_w + 4;
 
@@ -707,13 +711,45 @@ void pulse_detector_core::stage2_hop(tag_channel& ch, std::vector<detection>& ou
             fold_row(ch, row, nullptr, out);
         return;
     }
-    const int best_c = update_cw_mask(ch, pw);
-    const double best = (best_c >= 0) ? double(pw[best_c]) : 0.0;
+    const float* pn = normalise_cells(ch, pw, row);
+    const int best_c = update_cw_mask(ch, pw, pn);
+    const double best = (best_c >= 0) ? double(pn[best_c]) : 0.0;
     // (both may recompute cell powers into the scratch pw points to: the
-    // fold row takes it first)
+    // fold row takes its cells first)
     if (ch.fold)
-        fold_row(ch, row, pw, out);
-    advance_event(ch, end, best_c, best / ch.nf, out);
+        fold_row(ch, row, pn, out);
+    advance_event(ch, end, best_c, best, out);
+}
+
+// Each cell over its own floor: the noise mean, or the cell's slow running
+// median (/ ln 2) when that is higher by more than CELL_FLOOR_MARGIN. Weak
+// persistent energy below the CW mask (a weak carrier, a strong one's
+// sidelobes) then raises no detections, alone or summed over K periods; a
+// pulse train at a few % duty does not move a median. The median moves
+// FLOOR_EVERY hops at a time (it climbs 40 dB in CELL_FLOOR_CLIMB_S).
+const float* pulse_detector_core::normalise_cells(tag_channel& ch, const float* pw, int64_t row)
+{
+    const int nc = int(ch.cell_bins.size());
+    float* sm = ch.slow_median.data();
+    float* inv = ch.inv_floor.data();
+    if (!ch.slow_init || row % CELL_FLOOR_EVERY == 0) {
+        const float floor_median = float(ch.nf * std::log(2.0));
+        if (!ch.slow_init) {
+            std::fill(sm, sm + nc, floor_median);
+            ch.slow_init = true;
+        }
+        const float up = float(std::exp(CELL_FLOOR_EVERY * d_floor_step));
+        const float down = 1.0f / up;
+        const float ln2 = float(std::log(2.0));
+        const float margin = float(1.0 / CELL_FLOOR_MARGIN);
+        for (int c = 0; c < nc; c++) {
+            sm[c] *= (pw[c] > sm[c]) ? up : down;
+            inv[c] = ln2 / std::max(sm[c] * margin, floor_median);
+        }
+    }
+    float* pn = d_scratch_norm.data();
+    volk_32f_x2_multiply_32f(pn, pw, inv, unsigned(nc));
+    return pn;
 }
 
 // |Y|^2 of the in-band cells of the window ending at `end` (inclusive), in
@@ -784,7 +820,7 @@ bool pulse_detector_core::detection_started(tag_channel& ch) const
 // CW mask: per-cell running median (sign-step tracker in the log domain);
 // returns the strongest cell that is neither masked nor within two cells of
 // a masked one (-1 if there is none).
-int pulse_detector_core::update_cw_mask(tag_channel& ch, const float* pw)
+int pulse_detector_core::update_cw_mask(tag_channel& ch, const float* pw, const float* pn)
 {
     const size_t nc = ch.cell_bins.size();
     const float up = float(std::exp(d_cell_step)), down = float(std::exp(-d_cell_step));
@@ -798,24 +834,29 @@ int pulse_detector_core::update_cw_mask(tag_channel& ch, const float* pw)
     ch.any_masked = n_masked > 0;
     if (n_masked == 0) {
         uint32_t idx = 0;
-        volk_32f_index_max_32u(&idx, pw, uint32_t(nc));
+        volk_32f_index_max_32u(&idx, pn, uint32_t(nc));
         return int(idx);
     }
-    // continuous carriers present: skip masked cells and 2 cells of guard
+    // continuous carriers present: skip masked cells and their sidelobes: a
+    // carrier L times the noise mean has sidelobes over the noise out to
+    // about sqrt(L) / pi bins (2 cells a bin), at least 2 cells of guard
     double best = 0.0;
     int best_c = -1;
     for (size_t c = 0; c < nc; c++)
         ch.masked[c] = cm[c] > mask_level;
+    std::fill(ch.guarded.begin(), ch.guarded.end(), 0);
+    const double inv_med = 1.0 / (ch.nf * std::log(2.0));
+    for (int c = 0; c < int(nc); c++) {
+        if (!ch.masked[c])
+            continue;
+        const int g = std::max(2, int(std::ceil(SIDELOBE_CELLS * std::sqrt(std::max(cm[c] * inv_med, 1.0)))));
+        std::fill(ch.guarded.begin() + std::max(0, c - g),
+                  ch.guarded.begin() + std::min(int(nc), c + g + 1), 1);
+    }
     for (size_t c = 0; c < nc; c++) {
-        bool m = false;
-        for (int d = -2; d <= 2 && !m; d++) {
-            int j = int(c) + d;
-            if (j >= 0 && j < int(nc) && ch.masked[j])
-                m = true;
-        }
-        ch.guarded[c] = m;
-        if (!m && pw[c] > best) {
-            best = pw[c];
+        const bool m = ch.guarded[c];
+        if (!m && pn[c] > best) {
+            best = pn[c];
             best_c = int(c);
         }
     }
@@ -1386,13 +1427,13 @@ void pulse_detector_core::exclude_rows(tag_channel& ch, int64_t first, int64_t l
     }
 }
 
-// Write row `row` (pw: its cell powers, nullptr when the hop was skipped or
-// detection has not started), then advance the rows that became final: the
+// Write row `row` (pn: its cell powers over their floors, nullptr when the
+// hop was skipped or detection has not started), then advance the rows that became final: the
 // drift dilation LAG rows back, the window dilation w rows before that, and
 // the fold test with that row as the newest pulse.
 void pulse_detector_core::fold_row(tag_channel& ch,
                                    int64_t row,
-                                   const float* pw,
+                                   const float* pn,
                                    std::vector<detection>& out)
 {
     fold_state& f = *ch.fold;
@@ -1400,44 +1441,14 @@ void pulse_detector_core::fold_row(tag_channel& ch,
     float* s = f.srow(row);
     // (rows of the warm-up are not folded: a sum of K terms amplifies the
     // error of a floor still settling)
-    bool excluded = pw == nullptr || row <= f.exclude_until || ch.hops <= d_warmup_hops;
+    bool excluded = pn == nullptr || row <= f.exclude_until || ch.hops <= d_warmup_hops;
     if (!excluded) {
-        // each cell over its own floor: the noise mean, or the cell's slow
-        // running median when that is higher (weak persistent energy below
-        // the CW mask, e.g. a carrier's sidelobes, must not add up over K
-        // periods; a pulse train at ~2 % duty does not move a median)
-        // (updated every FOLD_FLOOR_EVERY hops with as many steps: it moves
-        // over seconds)
-        float* sm = f.slow_median.data();
-        float* inv = f.inv_floor.data();
-        if (!f.slow_init || row % FOLD_FLOOR_EVERY == 0) {
-            const float floor_median = float(ch.nf * std::log(2.0));
-            if (!f.slow_init) {
-                std::fill(sm, sm + nc, floor_median);
-                f.slow_init = true;
-            }
-            const float up = float(std::exp(FOLD_FLOOR_EVERY * d_fold_median_step));
-            const float down = 1.0f / up;
-            const float ln2 = float(std::log(2.0));
-            for (int c = 0; c < nc; c++) {
-                sm[c] *= (pw[c] > sm[c]) ? up : down;
-                inv[c] = ln2 / std::max(sm[c] * float(1.0 / FOLD_FLOOR_MARGIN), floor_median);
-            }
-        }
-        volk_32f_x2_multiply_32f(s, pw, inv, unsigned(nc));
-        // CW-masked cells are left out with their sidelobes: a carrier L
-        // times the noise mean has sidelobes over the noise out to about
-        // sqrt(L) / pi bins (2 cells a bin), which would add up over K periods
+        std::memcpy(s, pn, sizeof(float) * size_t(nc));
+        // CW-masked cells are left out with their sidelobes (update_cw_mask)
         if (ch.any_masked) {
-            const float* cm = ch.cell_median.data();
-            const double inv_med = 1.0 / (ch.nf * std::log(2.0));
-            for (int c = 0; c < nc; c++) {
-                if (!ch.masked[c])
-                    continue;
-                const int g = std::max(2, int(std::ceil(FOLD_SIDELOBE_CELLS *
-                                                        std::sqrt(std::max(cm[c] * inv_med, 1.0)))));
-                std::fill(s + std::max(0, c - g), s + std::min(nc, c + g + 1), 0.0f);
-            }
+            for (int c = 0; c < nc; c++)
+                if (ch.guarded[c])
+                    s[c] = 0.0f;
         }
         // a click or an impulse lifts every cell; a tag's pulse a few
         int above = 0;

@@ -163,7 +163,8 @@ private:
     const float* cell_powers(const tag_channel& ch, int64_t end);
     void update_noise_floor(tag_channel& ch, const float* pw);
     bool detection_started(tag_channel& ch) const;
-    int update_cw_mask(tag_channel& ch, const float* pw);
+    const float* normalise_cells(tag_channel& ch, const float* pw, int64_t row);
+    int update_cw_mask(tag_channel& ch, const float* pw, const float* pn);
     void advance_event(tag_channel& ch, int64_t end, int best_cell, double gamma,
                        std::vector<detection>& out);
     bool finish_event(tag_channel& ch, std::vector<detection>& out);
@@ -179,7 +180,7 @@ private:
     // emitted), excluded (invalid input, broadband, a rejected event)
     static constexpr uint8_t ROW_FREE = 0, ROW_CAPPED = 1, ROW_EXCLUDED = 2;
     void exclude_rows(tag_channel& ch, int64_t first, int64_t last, uint8_t mark);
-    void fold_row(tag_channel& ch, int64_t row, const float* pw, std::vector<detection>& out);
+    void fold_row(tag_channel& ch, int64_t row, const float* pn, std::vector<detection>& out);
     void fold_test(tag_channel& ch, int64_t newest, std::vector<detection>& out);
     void anchored_fold(tag_channel& ch, int64_t newest, int cell, std::vector<detection>& out);
     void emit_constituents(tag_channel& ch, int64_t newest, int cell, int m, int k_min,
@@ -204,6 +205,8 @@ private:
     std::vector<std::unique_ptr<tag_channel>> d_tags;
     std::vector<float> d_scratch_pow;
     std::vector<float> d_scratch_med;
+    std::vector<float> d_scratch_norm; // cell powers over their floors
+    double d_floor_step = 0.0;          // log step of the cells' floors
 
     // K-pulse fold (setup_fold): offsets[m][k] in hops of pulse k before the
     // newest under period hypothesis m, window +-w hops, drift +-dc cells
@@ -212,7 +215,6 @@ private:
     int64_t d_fold_rows = 0; // rows of the long ring (the K periods)
     double d_fold_threshold_db = 0.0, d_fold_threshold_lin = 0.0, d_fold_trials = 0.0;
     double d_fold_cap = 0.0;    // a capped row's cell powers at most this
-    double d_fold_median_step = 0.0; // log step of the folds' per-cell floor
     double d_fold_anchor = 0.0; // threshold of the K - 1 terms of an anchored fold
     uint64_t d_anchored = 0, d_fold_width = 0, d_broadband_rows = 0;
     int64_t d_next_fold_id = 0;
