@@ -12,6 +12,10 @@ starts late, has gaps or is missing) are reported, not fatal. See
 docs/replay.md.
 
   gyrocopter replay rec/ [--tlog flight.tlog] [-o out/] [--pace 1] [--json]
+                  [--mount-offset DEG] [--origin LAT,LON[,ALT]] [--tags F1,F2,...]
+
+Mounting offset, origin and tags come from the recording itself (the
+gyrocopter SigMF extension, docs/sigmf.md); the options override them.
 """
 from __future__ import annotations
 
@@ -44,6 +48,12 @@ def add_arguments(p):
                         "default: as fast as possible")
     p.add_argument("--tags", help="comma-separated tag carriers in Hz (default: from the metadata "
                                   "or scenario.yaml)")
+    p.add_argument("--mount-offset", type=float, default=None, metavar="DEG",
+                   help="antenna boresight minus vehicle nose, degrees clockwise (default: the "
+                        "recording's gyrocopter:mount_offset_deg, else the scenario's, else 0)")
+    p.add_argument("--origin", metavar="LAT,LON[,ALT]",
+                   help="geodetic origin of the ENU frame (default: the recording's "
+                        "gyrocopter:origin, else the scenario's, else the tlog's first fix)")
     p.add_argument("--particles", type=int, default=None,
                    help="particles per tag (default: the tracker's, 10000)")
     p.add_argument("--model", default="pseudo_bearing",
@@ -70,15 +80,17 @@ def run(args) -> int:
     from ..recordings.recording import open_recording
     from ..replay.session import check_outputs, format_table, replay, write_outputs
 
-    # check the recording and the output directory before the long part
-    rec = open_recording(args.recording, tlog=args.tlog)
+    # check the options, the recording and the output directory before the long part
+    tags = _floats(args.tags, "--tags") if args.tags else None
+    origin = _floats(args.origin, "--origin") if args.origin else None
+    rec = open_recording(args.recording, tlog=args.tlog, tag_freqs=tags,
+                         mount_offset_deg=args.mount_offset, origin=origin)
     out_dir = args.output or os.path.join(rec.directory, "replay")
     try:
         check_outputs(out_dir, args.force, allow="--force")
     except FileExistsError as exc:
         print(f"gyrocopter replay: error: {exc}", file=sys.stderr)
         return 2
-    tags = _floats(args.tags, "--tags") if args.tags else None
     area = _floats(args.area, "--area", 4) if args.area else None
 
     bar = None
@@ -96,7 +108,8 @@ def run(args) -> int:
                         particles=args.particles, model=args.model, seed=args.seed,
                         sigma_db=args.sigma_db, area=area, zmq_endpoint=args.zmq,
                         progress=progress if bar is not None else None,
-                        no_telemetry=args.no_telemetry)
+                        no_telemetry=args.no_telemetry, mount_offset_deg=args.mount_offset,
+                        origin=origin)
     finally:
         if bar is not None:
             bar.close()

@@ -10,10 +10,10 @@ without running anything:
   ``cf32_le``), the first capture's ``core:frequency`` (required) and
   ``core:datetime`` (UTC of that capture's first sample: receiver time 0 is
   the first sample of the file, so telemetry is aligned on it);
-* the tag carriers (``gyrocopter:tag_freqs`` in the metadata, else the
-  directory's ``scenario.yaml``), RSSI calibration
-  (``gyrocopter:rssi_offset_db``), ENU origin, search area and antenna
-  mounting offset (``truth.json`` / ``scenario.yaml`` beside the recording);
+* the ``gyrocopter`` extension (docs/sigmf.md): tag carriers and names,
+  RSSI calibration, antenna mounting offset and pattern, ENU origin; what
+  the metadata lacks comes from ``truth.json`` / ``scenario.yaml`` beside
+  the recording (the simulator's), and the replay's options override both;
 * the telemetry log: ``--tlog``, else the one ``*.tlog`` beside the data.
 
 Real files are imperfect, so defects are reported (``Recording.issues``,
@@ -58,7 +58,8 @@ class Recording:
     tag_freqs: list | None = None       # absolute carriers, Hz
     tag_names: list | None = None
     rssi_offset_db: float = 0.0
-    mount_offset_deg: float = 0.0
+    mount_offset_deg: float | None = None   # None: not recorded anywhere (replay assumes 0)
+    antenna_pattern: str | None = None
     origin: tuple | None = None         # (lat_deg, lon_deg, alt_m) of ENU (0, 0, 0)
     area: tuple | None = None           # (xmin, xmax, ymin, ymax), ENU m
     tlog_path: str | None = None
@@ -81,7 +82,9 @@ class Recording:
                 "samp_rate": self.samp_rate, "center_freq": self.center_freq,
                 "n_samples": self.n_samples, "duration_s": self.duration_s,
                 "start_epoch": self.start_epoch, "tag_freqs": self.tag_freqs,
-                "rssi_offset_db": self.rssi_offset_db, "origin": self.origin, "area": self.area,
+                "rssi_offset_db": self.rssi_offset_db, "mount_offset_deg": self.mount_offset_deg,
+                "antenna_pattern": self.antenna_pattern, "tag_names": self.tag_names,
+                "origin": self.origin, "area": self.area,
                 "tlog": self.tlog_path, "issues": list(self.issues)}
 
 
@@ -103,10 +106,12 @@ def _find_meta(path):
 
 def _load_json(path):
     try:
-        with open(path) as f:
+        with open(path, encoding="utf-8") as f:
             return json.load(f)
     except json.JSONDecodeError as exc:
         raise RecordingError(f"{path}: not valid JSON ({exc})") from None
+    except UnicodeDecodeError as exc:
+        raise RecordingError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
 
 
 def _number(meta_path, obj, key, where):
@@ -118,22 +123,83 @@ def _number(meta_path, obj, key, where):
         raise RecordingError(str(exc)) from None
 
 
+def _count(meta_path, obj, key, where):
+    """A sample index/count (integer >= 0; absent = 0), or RecordingError naming file and key."""
+    v = obj.get(key, 0) or 0
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or v != v or v < 0 \
+            or v != int(v) or v > 2**62:
+        raise RecordingError(f"{meta_path}: {where} '{key}' must be a whole number >= 0, got {v!r}")
+    return int(v)
+
+
+def _numbers(path, key, value, length=None):
+    """A list of finite numbers from a file's key, or RecordingError naming both."""
+    if not isinstance(value, (list, tuple)) or (length is not None and len(value) != length):
+        want = f"a list of {length} numbers" if length else "a list of numbers"
+        raise RecordingError(f"{path}: {key} must be {want}, got {value!r}")
+    try:
+        return [finite(f"{path}: {key}[{i}]", v) for i, v in enumerate(value)]
+    except ValueError as exc:
+        raise RecordingError(str(exc)) from None
+
+
+def _origin(path, key, value):
+    """(lat_deg, lon_deg, alt_m) from a mapping, or RecordingError naming file and key."""
+    if not isinstance(value, dict):
+        raise RecordingError(f"{path}: {key} must be an object with lat_deg, lon_deg[, alt_m]")
+    for k in ("lat_deg", "lon_deg"):
+        if k not in value:
+            raise RecordingError(f"{path}: {key}.{k} is missing")
+    try:
+        lat = finite(f"{path}: {key}.lat_deg", value["lat_deg"])
+        lon = finite(f"{path}: {key}.lon_deg", value["lon_deg"])
+        alt = finite(f"{path}: {key}.alt_m", value.get("alt_m", 0.0))
+    except ValueError as exc:
+        raise RecordingError(str(exc)) from None
+    if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+        raise RecordingError(f"{path}: {key} latitude/longitude out of range ({lat}, {lon})")
+    return (lat, lon, alt)
+
+
+def _extension(rec, meta_path, g):
+    """The gyrocopter extension's fields (docs/sigmf.md), each checked."""
+    if "gyrocopter:tag_freqs" in g and g["gyrocopter:tag_freqs"]:
+        rec.tag_freqs = _numbers(meta_path, "gyrocopter:tag_freqs", g["gyrocopter:tag_freqs"])
+        if any(f <= 0 for f in rec.tag_freqs):
+            raise RecordingError(f"{meta_path}: gyrocopter:tag_freqs must be positive (Hz)")
+    names = g.get("gyrocopter:tag_names")
+    if names:
+        if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+            raise RecordingError(f"{meta_path}: gyrocopter:tag_names must be a list of strings")
+        rec.tag_names = list(names)
+    if "gyrocopter:rssi_offset_db" in g:
+        rec.rssi_offset_db = _number(meta_path, g, "gyrocopter:rssi_offset_db", "global")
+    if "gyrocopter:mount_offset_deg" in g:
+        rec.mount_offset_deg = _number(meta_path, g, "gyrocopter:mount_offset_deg", "global")
+    if isinstance(g.get("gyrocopter:antenna_pattern"), str):
+        rec.antenna_pattern = g["gyrocopter:antenna_pattern"]
+    if "gyrocopter:origin" in g:
+        rec.origin = _origin(meta_path, "gyrocopter:origin", g["gyrocopter:origin"])
+
+
 def _context(rec, meta_dir):
-    """Tag list, origin, area, calibration from truth.json / scenario.yaml beside the data."""
+    """What the metadata lacks, from truth.json / scenario.yaml beside the data."""
     truth = os.path.join(meta_dir, "truth.json")
     if os.path.isfile(truth):
         rec.truth_path = truth
         info = _load_json(truth)
+        if not isinstance(info, dict):
+            raise RecordingError(f"{truth}: must hold a JSON object")
         if rec.tag_freqs is None and info.get("tag_freqs"):
-            rec.tag_freqs = [float(f) for f in info["tag_freqs"]]
-        rec.tag_names = info.get("tag_names") or rec.tag_names
-        o = info.get("origin")
-        if o and rec.origin is None:
-            rec.origin = (float(o["lat_deg"]), float(o["lon_deg"]), float(o.get("alt_m", 0.0)))
+            rec.tag_freqs = _numbers(truth, "tag_freqs", info["tag_freqs"])
+        if rec.tag_names is None and isinstance(info.get("tag_names"), list):
+            rec.tag_names = [str(n) for n in info["tag_names"]]
+        if info.get("origin") and rec.origin is None:
+            rec.origin = _origin(truth, "origin", info["origin"])
         if info.get("area") and rec.area is None:
-            rec.area = tuple(float(v) for v in info["area"])
-        if "mount_offset_deg" in info:
-            rec.mount_offset_deg = float(info["mount_offset_deg"])
+            rec.area = tuple(_numbers(truth, "area", info["area"], length=4))
+        if "mount_offset_deg" in info and rec.mount_offset_deg is None:
+            rec.mount_offset_deg = _number(truth, info, "mount_offset_deg", "the top level")
     scen = os.path.join(meta_dir, "scenario.yaml")
     if os.path.isfile(scen):
         from ..core.scenario import load_scenario
@@ -147,14 +213,45 @@ def _context(rec, meta_dir):
             rec.origin = (sc.origin.lat_deg, sc.origin.lon_deg, sc.origin.alt_m)
         if rec.area is None:
             rec.area = tuple(sc.area.as_tuple())
-        rec.mount_offset_deg = float(sc.antenna.mount_offset_deg)
+        if rec.mount_offset_deg is None:
+            rec.mount_offset_deg = float(sc.antenna.mount_offset_deg)
+        if rec.antenna_pattern is None:
+            rec.antenna_pattern = str(sc.antenna.pattern)
         est = sc.estimator
         rec.estimator = {"sigma_db": est.sigma_db, "sigma_q": est.sigma_q_m,
                          "localized_det": est.localized_det}
 
 
-def open_recording(path, tlog=None, require_tlog=False):
-    """Read and check a recording; returns a ``Recording`` (see the module docstring)."""
+def _apply_overrides(rec, tag_freqs, mount_offset_deg, origin):
+    """The caller's values win; an offset recorded nowhere is assumed 0 and said so."""
+    if tag_freqs is not None:
+        rec.tag_freqs = _numbers("--tags", "tag_freqs", list(tag_freqs))
+        if not rec.tag_freqs or any(f <= 0 for f in rec.tag_freqs):
+            raise RecordingError(f"--tags: give positive carrier frequencies in Hz, got {tag_freqs!r}")
+        if rec.tag_names is not None and len(rec.tag_names) != len(rec.tag_freqs):
+            rec.tag_names = None
+    if mount_offset_deg is not None:
+        rec.mount_offset_deg = _numbers("--mount-offset", "mount_offset_deg", [mount_offset_deg])[0]
+    if origin is not None:
+        o = list(origin)
+        if len(o) not in (2, 3):
+            raise RecordingError(f"--origin: give lat_deg,lon_deg[,alt_m], got {origin!r}")
+        rec.origin = _origin("--origin", "origin", dict(zip(("lat_deg", "lon_deg", "alt_m"), o)))
+    if rec.mount_offset_deg is None:
+        rec.mount_offset_deg = 0.0
+        rec.issues.append(f"{rec.meta_path}: no antenna mounting offset recorded "
+                          f"(gyrocopter:mount_offset_deg); 0 deg assumed: give --mount-offset if "
+                          f"the antenna is not aligned with the nose")
+
+
+def open_recording(path, tlog=None, require_tlog=False, tag_freqs=None, mount_offset_deg=None,
+                   origin=None):
+    """Read and check a recording; returns a ``Recording`` (see the module docstring).
+
+    ``tag_freqs`` (Hz), ``mount_offset_deg`` and ``origin`` (lat_deg,
+    lon_deg[, alt_m]) override what the recording says (the replay's
+    ``--tags``, ``--mount-offset``, ``--origin``).
+    """
     path = str(path)
     if not os.path.exists(path) and not os.path.exists(sigmf_paths(path)[0]):
         raise RecordingError(f"recording not found: {path}")
@@ -172,6 +269,9 @@ def open_recording(path, tlog=None, require_tlog=False):
     if fs <= 0:
         raise RecordingError(f"{meta_path}: core:sample_rate must be > 0, got {fs:g}")
     captures = meta.get("captures") or []
+    if not isinstance(captures, list):
+        raise RecordingError(f"{meta_path}: captures must be a list of objects, got "
+                             f"{type(captures).__name__}")
     if not captures or not isinstance(captures[0], dict):
         raise RecordingError(f"{meta_path}: no captures (core:frequency is needed)")
     cap = captures[0]
@@ -207,17 +307,21 @@ def open_recording(path, tlog=None, require_tlog=False):
 
     # how many samples the metadata describes, to catch a data file of another length
     described = 0
-    for c in captures:
+    for i, c in enumerate(captures):
         if isinstance(c, dict):
-            start = int(c.get("core:sample_start", 0))
-            described = max(described, start + int(c.get("core:sample_count", 0) or 0))
+            start = _count(meta_path, c, "core:sample_start", f"captures[{i}]")
+            described = max(described, start + _count(meta_path, c, "core:sample_count",
+                                                       f"captures[{i}]"))
             if start >= n:
                 issues.append(f"{meta_path}: a capture starts at sample {start}, past the end "
                               f"of the data ({n} samples)")
-    for a in meta.get("annotations") or []:
+    annotations = meta.get("annotations") or []
+    if not isinstance(annotations, list):
+        raise RecordingError(f"{meta_path}: annotations must be a list of objects")
+    for i, a in enumerate(annotations):
         if isinstance(a, dict) and "core:sample_start" in a:
-            described = max(described, int(a["core:sample_start"])
-                            + int(a.get("core:sample_count", 0) or 0))
+            described = max(described, _count(meta_path, a, "core:sample_start", f"annotations[{i}]")
+                            + _count(meta_path, a, "core:sample_count", f"annotations[{i}]"))
     if described > n:
         issues.append(f"{data_path}: the metadata describes at least {described} samples "
                       f"({described / fs:.2f} s) but the data holds {n} ({n / fs:.2f} s); "
@@ -225,19 +329,23 @@ def open_recording(path, tlog=None, require_tlog=False):
 
     rec = Recording(meta_path=meta_path, data_path=data_path, datatype=datatype, samp_rate=fs,
                     center_freq=fc, n_samples=n, start_epoch=start_epoch, issues=issues)
-    if g.get("gyrocopter:tag_freqs"):
-        rec.tag_freqs = [float(f) for f in g["gyrocopter:tag_freqs"]]
+    _extension(rec, meta_path, g)
     jumps = g.get("gyrocopter:time_jumps") or []
+    if not isinstance(jumps, list) or not all(isinstance(j, (list, tuple)) and len(j) == 2
+                                              for j in jumps):
+        raise RecordingError(f"{meta_path}: gyrocopter:time_jumps must be a list of "
+                             f"[sample, seconds] pairs, got {jumps!r}")
+    jumps = [_numbers(meta_path, f"gyrocopter:time_jumps[{i}]", j, length=2)
+             for i, j in enumerate(jumps)]
     if jumps:
         lost = sum(float(j[1]) for j in jumps)
         issues.append(f"{meta_path}: the receiver clock jumps {len(jumps)} time(s) (first at "
                       f"sample {int(jumps[0][0])}, {lost:+.3f} s in all: samples lost in "
                       f"overflows); pulses after a jump are {lost:+.3f} s or less off the "
                       f"telemetry")
-    if "gyrocopter:rssi_offset_db" in g:
-        rec.rssi_offset_db = _number(meta_path, g, "gyrocopter:rssi_offset_db", "global")
     meta_dir = os.path.dirname(os.path.abspath(meta_path))
     _context(rec, meta_dir)
+    _apply_overrides(rec, tag_freqs, mount_offset_deg, origin)
 
     if tlog is not None:
         if not os.path.isfile(tlog):

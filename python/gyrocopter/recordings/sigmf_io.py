@@ -1,13 +1,16 @@
 """SigMF recordings (.sigmf-meta + .sigmf-data), written in chunks.
 
 Metadata follows SigMF 1.x: ``core:datatype`` (``ci16_le`` or ``cf32_le``),
-``core:sample_rate``, ``core:version``; one capture with
-``core:frequency`` (centre, Hz) and ``core:datetime`` (UTC of sample 0, the
-receiver clock's zero); one annotation per simulated pulse
-(``core:sample_start/count``, ``core:freq_lower/upper_edge``,
-``core:label`` = tag name) with ``gyrocopter:*`` truth fields (declared as
-an optional extension). ci16 samples are scaled so that 32767 is full scale
-(1.0); cf32 samples are in full-scale units directly.
+``core:sample_rate``, ``core:version``, ``core:recorder`` (module and
+version), ``core:hw``, ``core:geolocation`` (the first GPS fix, a GeoJSON
+point); one capture with ``core:frequency`` (centre, Hz) and
+``core:datetime`` (UTC of sample 0, the receiver clock's zero); one
+annotation per simulated pulse (``core:sample_start/count``,
+``core:freq_lower/upper_edge``, ``core:label`` = tag name). Everything a
+replay needs beyond SigMF's core is in the ``gyrocopter`` extension
+(``EXTENSION_FIELDS``, described in docs/sigmf.md). ci16 samples are scaled
+so that 32767 is full scale (1.0); cf32 samples are in full-scale units
+directly.
 
 The writer uses only the standard library and numpy; the ``sigmf`` package
 (pip) validates the result in the tests.
@@ -21,8 +24,38 @@ import numpy as np
 
 from ..core.files import refuse_overwrite
 from ..core.timebase import iso_utc, parse_iso_utc
+from ..core.version import __version__
 
 SIGMF_VERSION = "1.2.0"
+RECORDER = f"gr-gyrocopter {__version__}"
+EXTENSION = {"name": "gyrocopter", "version": "1.0.0", "optional": True}
+# The gyrocopter SigMF extension (docs/sigmf.md): key -> (JSON type, unit,
+# where, description). All optional for SigMF readers; a replay needs the
+# tag carriers (here or in a scenario beside the recording).
+EXTENSION_FIELDS = {
+    "gyrocopter:tag_freqs": ("array of number", "Hz", "global",
+                             "absolute carrier of each tag; a pulse's tag is its index"),
+    "gyrocopter:tag_names": ("array of string", "-", "global", "a name per tag, same order"),
+    "gyrocopter:rssi_offset_db": ("number", "dB", "global",
+                                  "pulse_detector calibration: RSSI = dBFS + offset"),
+    "gyrocopter:gain_db": ("number", "dB", "global", "receiver RF gain"),
+    "gyrocopter:mount_offset_deg": ("number", "deg", "global",
+                                    "antenna boresight minus vehicle nose, clockwise"),
+    "gyrocopter:antenna_pattern": ("string", "-", "global",
+                                   "gain table of the antenna (bundled name or path)"),
+    "gyrocopter:origin": ("object {lat_deg, lon_deg, alt_m}", "deg, deg, m", "global",
+                          "geodetic origin of the local ENU frame (WGS-84)"),
+    "gyrocopter:time_jumps": ("array of [integer, number]", "sample, s", "global",
+                              "rx_time jumps (overflows): sample index, seconds lost"),
+    "gyrocopter:clock_offset_s": ("number", "s", "global",
+                                  "autopilot UTC minus receiver clock at the start"),
+    "gyrocopter:tag": ("integer", "-", "annotation", "tag index of a simulated pulse"),
+    "gyrocopter:rssi_db": ("number", "dB", "annotation", "true RSSI of a simulated pulse"),
+    "gyrocopter:true_bearing": ("number", "rad", "annotation",
+                                "true relative bearing of a simulated pulse"),
+    "gyrocopter:detectable": ("boolean", "-", "annotation",
+                              "the pulse-level model expects the pulse detected"),
+}
 DATATYPES = ("ci16_le", "cf32_le")
 # ci16_le: 32767 is full scale 1.0 (the pulse detector's amplitude convention).
 FULL_SCALE_CI16 = 32767.0
@@ -61,7 +94,7 @@ class SigMFWriter:
 
     def __init__(self, base, samp_rate, center_freq, start_epoch, datatype="ci16_le",
                  description="", force=False, hw="", extra_global=None, geolocation=None,
-                 allow="force=True"):
+                 allow="force=True", recorder=RECORDER):
         if datatype not in DATATYPES:
             raise ValueError(f"datatype must be one of {DATATYPES}, got {datatype!r}")
         self.meta_path, self.data_path = sigmf_paths(base)
@@ -73,6 +106,7 @@ class SigMFWriter:
         self.datatype = datatype
         self.description = description
         self.hw = hw
+        self.recorder = recorder
         self.extra_global = dict(extra_global or {})
         self.geolocation = geolocation   # (lat_deg, lon_deg, alt_m) of the recording site
         self.annotations = []
@@ -95,7 +129,7 @@ class SigMFWriter:
     def annotate(self, sample_start, sample_count, freq_lower, freq_upper, label, **extra):
         ann = {"core:sample_start": int(sample_start), "core:sample_count": int(sample_count),
                "core:freq_lower_edge": float(freq_lower), "core:freq_upper_edge": float(freq_upper),
-               "core:label": str(label)[:20], "core:generator": "gr-gyrocopter simulate"}
+               "core:label": str(label)[:20], "core:generator": f"{RECORDER} simulate"}
         for k, v in extra.items():
             ann[f"gyrocopter:{k}"] = v
         self.annotations.append(ann)
@@ -106,20 +140,20 @@ class SigMFWriter:
             "core:sample_rate": self.samp_rate,
             "core:version": SIGMF_VERSION,
             "core:num_channels": 1,
-            "core:recorder": "gr-gyrocopter simulate",
+            "core:recorder": self.recorder,
             "core:description": self.description,
-            "core:extensions": [{"name": "gyrocopter", "version": "0.1.0", "optional": True}],
+            "core:extensions": [dict(EXTENSION)],
         }
         if self.hw:
             glob["core:hw"] = self.hw
+        if self.geolocation is not None:
+            lat, lon, alt = self.geolocation
+            # SigMF core:geolocation is a GeoJSON point: longitude, latitude, altitude
+            glob["core:geolocation"] = {"type": "Point",
+                                        "coordinates": [float(lon), float(lat), float(alt)]}
         glob.update(self.extra_global)
         capture = {"core:sample_start": 0, "core:frequency": self.center_freq,
                    "core:datetime": iso_utc(self.start_epoch)}
-        if self.geolocation is not None:
-            lat, lon, alt = self.geolocation
-            # RFC 7946 point: longitude, latitude, altitude (WGS-84)
-            capture["core:geolocation"] = {"type": "Point",
-                                           "coordinates": [float(lon), float(lat), float(alt)]}
         return {
             "global": glob,
             "captures": [capture],

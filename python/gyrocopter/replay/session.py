@@ -68,14 +68,18 @@ def _true_position(truth, tag, t):
 
 def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_bearing",
            seed=0, m=4, max_gap=2.5, sigma_db=None, area=None, zmq_endpoint=None,
-           progress=None, no_telemetry=False, detector=None, exact_wait=True):
-    """Replay a recording; see the module docstring. ``progress(t_s, duration_s)``."""
+           progress=None, no_telemetry=False, detector=None, exact_wait=True,
+           mount_offset_deg=None, origin=None):
+    """Replay a recording; see the module docstring. ``progress(t_s, duration_s)``.
+
+    ``tags`` (Hz), ``mount_offset_deg`` and ``origin`` (lat, lon[, alt])
+    override the recording's own values (recordings.recording.open_recording).
+    """
     from .flowgraph import ReplayFlowgraph, localization_times
 
     t_begin = time.perf_counter()
-    rec = open_recording(path, tlog=tlog)
-    if tags:
-        rec.tag_freqs = [float(f) for f in tags]
+    rec = open_recording(path, tlog=tlog, tag_freqs=tags or None,
+                         mount_offset_deg=mount_offset_deg, origin=origin)
     if not rec.tag_freqs:
         raise ValueError(f"{rec.meta_path}: no tag frequencies in the metadata "
                          f"(gyrocopter:tag_freqs) or a scenario.yaml beside it; give --tags")

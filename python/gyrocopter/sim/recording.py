@@ -25,7 +25,7 @@ from ..core.files import refuse_overwrite
 from ..core.validate import positive
 from .iq_level import IQSynthesizer
 from .pulse_level import PulseLevelSimulator
-from ..recordings.sigmf_io import SigMFWriter
+from ..recordings.sigmf_io import RECORDER, SigMFWriter
 from ..recordings.tlog_io import write_tlog
 from ..recordings.truth import pulse_table, track_table, write_truth
 from .vehicle import scripted_track
@@ -93,8 +93,17 @@ def generate_recording(scenario, out_dir, duration_s=None, datatype=None, force=
                              hw="simulated B200mini-like receiver, 2-element H antenna",
                              geolocation=(scenario.origin.lat_deg, scenario.origin.lon_deg,
                                           scenario.origin.alt_m),
+                             recorder=f"{RECORDER} simulate",
                              extra_global={"gyrocopter:rssi_offset_db": rx.full_scale_dbm,
-                                           "gyrocopter:tag_freqs": scenario.tag_freqs})
+                                           "gyrocopter:tag_freqs": scenario.tag_freqs,
+                                           "gyrocopter:tag_names": [t.name for t in scenario.tags],
+                                           "gyrocopter:mount_offset_deg":
+                                               float(scenario.antenna.mount_offset_deg),
+                                           "gyrocopter:antenna_pattern": str(scenario.antenna.pattern),
+                                           "gyrocopter:origin": {
+                                               "lat_deg": scenario.origin.lat_deg,
+                                               "lon_deg": scenario.origin.lon_deg,
+                                               "alt_m": scenario.origin.alt_m}})
         with writer:
             for i in np.flatnonzero(batch["emitted"]):
                 tag = int(batch["tag"][i])
