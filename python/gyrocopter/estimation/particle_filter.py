@@ -16,6 +16,11 @@
   bandwidth), so the cloud cannot collapse onto a few copies.
 * Auxiliary per-particle arrays (``aux``; e.g. the Rao-Blackwellised offset
   mean) are resampled with the particles.
+* Snapshots: the arrays are never modified in place (every step builds new
+  ones), so ``snapshot()`` keeps references, costs nothing, and ``restore()``
+  returns the filter to that state exactly; ``is_finite()`` says whether the
+  cloud, its aux arrays and its moments are all finite (the tracker reverts
+  an update that breaks this, docs/tracker.md "Bad input").
 """
 from __future__ import annotations
 
@@ -157,7 +162,7 @@ class ParticleFilter:
         if dt > 0.0 and self.sigma_q > 0.0:
             step = self.rng.standard_normal((STATE_DIM, self.n))
             step *= self.sigma_q * math.sqrt(dt)
-            self._xy += step
+            self._xy = self._xy + step  # a new array: snapshots keep the old one
             self._summary = None
 
     def predict_to(self, time):
@@ -220,8 +225,35 @@ class ParticleFilter:
             return
         jitter = chol @ self.rng.standard_normal((STATE_DIM, self.n))
         jitter *= h
-        self._xy += jitter
+        self._xy = self._xy + jitter  # a new array: snapshots keep the old one
         self._summary = None
+
+    # -- snapshots (no array is modified in place, so references suffice) ----
+    def snapshot(self):
+        """The filter's state, for ``restore``: references, no copy."""
+        return (self._xy, self._log_weights, self._weights, self._summary, dict(self.aux),
+                self.time, self.n_updates, self.n_rejected, self.n_resamples, self.last_ess)
+
+    def restore(self, state):
+        (self._xy, self._log_weights, self._weights, self._summary, aux, self.time,
+         self.n_updates, self.n_rejected, self.n_resamples, self.last_ess) = state
+        self.aux = dict(aux)
+
+    def changed_since(self, state):
+        """True unless particles, weights, aux arrays and time are those of ``state``."""
+        return not (self._xy is state[0] and self._log_weights is state[1]
+                    and self.time == state[5] and self.aux.keys() == state[4].keys()
+                    and all(self.aux[k] is v for k, v in state[4].items()))
+
+    def is_finite(self):
+        """Particles, aux arrays, mean and covariance all finite (weights may be 0)."""
+        if not np.all(np.isfinite(self._xy)):
+            return False
+        if not all(np.all(np.isfinite(v)) for v in self.aux.values()):
+            return False
+        mean, cov = self._moments()
+        return bool(np.all(np.isfinite(mean)) and np.all(np.isfinite(cov))
+                    and math.isfinite(self.det_cov()) and math.isfinite(self.last_ess))
 
     # -- summaries ----------------------------------------------------------
     def _moments(self):

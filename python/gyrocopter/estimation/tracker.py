@@ -26,11 +26,18 @@ Inputs (plain dicts, schemas in core.messages and docs/tracker.md):
 pulses (every model but ``bearing``; ``dual_antenna`` needs ``rssi_omni_db``),
 windows (the pseudo-bearing and rssi models), bearing measurements
 ``{tag, time, x, y, bearing_rad, sigma_rad}`` (``bearing`` model).
-Malformed input raises ``MessageError`` before any state changes.
+Malformed input raises ``MessageError`` before any state changes. Schema-valid
+but absurd input (a time from another clock, an RSSI of 1e308 dB, a pose far
+outside the area, a tag past the filter cap) raises ``gates.ImplausibleMessage``
+(a ``MessageError`` with a ``reason``), counted per reason in
+``MultiTagTracker.rejections``; an update that would make a filter non-finite is
+reverted and rejected the same way, so no estimate is ever non-finite
+(estimation/gates.py, docs/tracker.md "Bad input").
 """
 from __future__ import annotations
 
 import math
+from collections import Counter, deque
 
 import numpy as np
 
@@ -38,6 +45,9 @@ from ..core.messages import MessageError, validate, validate_pulse, validate_win
 from .measurement_models import (GainTable, OffsetInnovations, bearing_loglik,
                                  differenced_window_loglik, dual_antenna_loglik,
                                  log_distance_rssi, rssi_loglik, window_gains)
+from .gates import (DEFAULT_MAX_AHEAD_S, DEFAULT_MAX_LATE_S, DEFAULT_MAX_TAGS,
+                    DEFAULT_POSITION_MARGIN_M, DEFAULT_RSSI_LIMITS_DB, ImplausibleMessage,
+                    TrackerClock, ValueGates)
 from .particle_filter import ParticleFilter, check_area
 from .windows import DEFAULT_M, DEFAULT_MAX_GAP_S, RssiWindower, check_window_policy
 
@@ -92,10 +102,21 @@ class TagFilter:
                                  resample_threshold=config["resample_threshold"],
                                  regularization=config["regularization"])
         self.localized_time = None
+        self.last_time = None  # time of the last accepted message with a pose (tracker's gates)
         self._setup()
 
     # -- formulation hooks (overridden) --------------------------------------
     def _setup(self):
+        pass
+
+    def _formulation_state(self):
+        """The formulation's own state beside the particle filter's (for snapshots)."""
+        return ()
+
+    def _restore_formulation(self, state):
+        pass
+
+    def _forget_formulation_time(self):
         pass
 
     def process_pulse(self, pulse):
@@ -127,7 +148,31 @@ class TagFilter:
     def reset(self):
         self.pf.reset(self.config.get("prior"))
         self.localized_time = None
+        self.last_time = None
         self._setup()
+
+    # -- snapshots (the tracker reverts an update that leaves the filter non-finite) --
+    def snapshot(self):
+        return (self.pf.snapshot(), self.localized_time, self.last_time,
+                self._formulation_state())
+
+    def restore(self, state):
+        pf_state, self.localized_time, self.last_time, formulation = state
+        self.pf.restore(pf_state)
+        self._restore_formulation(formulation)
+
+    def changed_since(self, state):
+        return self.pf.changed_since(state[0])
+
+    def is_finite(self):
+        return self.pf.is_finite()
+
+    def forget_time(self):
+        """Keep the belief, forget every time stamp (the tracker's clock was re-anchored):
+        the next message starts a new segment without a prediction over the jump."""
+        self.pf.time = None
+        self.last_time = None
+        self._forget_formulation_time()
 
     def estimate(self):
         """Estimate-schema dict (docs/architecture.md): mean, covariance, det, localized flag."""
@@ -148,6 +193,23 @@ class WindowTagFilter(TagFilter):
         c = self.config
         self.hop = 1 if c["model"] == "pseudo_bearing_rolling" else c["m"]
         self.windower = RssiWindower(c["m"], c["max_gap"], self.hop)
+        self._last_used_time = -math.inf
+
+    def _formulation_state(self):
+        w = self.windower
+        return (self._last_used_time, {k: list(v) for k, v in w._buffers.items()},
+                dict(w._pending))
+
+    def _restore_formulation(self, state):
+        self._last_used_time, buffers, pending = state
+        w = self.windower
+        w.reset()
+        for k, pulses in buffers.items():
+            w._buffers[k] = deque(pulses, maxlen=w.m)
+        w._pending.update(pending)
+
+    def _forget_formulation_time(self):
+        self.windower.reset()
         self._last_used_time = -math.inf
 
     def process_pulse(self, pulse):
@@ -181,6 +243,15 @@ class PulseTagFilter(TagFilter):
     def _setup(self):
         self._last_pulse_time = -math.inf
 
+    def _formulation_state(self):
+        return (self._last_pulse_time,)
+
+    def _restore_formulation(self, state):
+        (self._last_pulse_time,) = state
+
+    def _forget_formulation_time(self):
+        self._last_pulse_time = -math.inf
+
     def process_window(self, window):
         validate_window(window)
         updated = False
@@ -206,6 +277,17 @@ class OffsetTagFilter(PulseTagFilter):
         super()._setup()
         self.offset = OffsetInnovations(self.config["sigma_db"], self.config["offset_drift_db"],
                                         self.config["outlier_prob"])
+        self.pf.aux.pop("offset", None)
+
+    def _formulation_state(self):
+        return (self._last_pulse_time, self.offset.var, self.offset.time)
+
+    def _restore_formulation(self, state):
+        self._last_pulse_time, self.offset.var, self.offset.time = state
+
+    def _forget_formulation_time(self):
+        super()._forget_formulation_time()
+        self.offset.restart()
         self.pf.aux.pop("offset", None)
 
     def _update_pulse(self, pulse):
@@ -325,6 +407,16 @@ class MultiTagTracker:
     n_tags : if given, tags outside [0, n_tags) are rejected as unknown.
     resample_threshold, regularization : see ParticleFilter.
     prior : optional (n_particles, 2) initial particles for every tag.
+    max_tags : with ``n_tags`` unset, at most this many filters; a message for
+        a further tag is rejected ("tag_cap").
+    max_late_s, max_ahead_s : time window (s) around the tracker's clock (the
+        latest accepted time) outside which a message is rejected ("time_late",
+        "time_ahead"); late pulses of a folded K-pulse detection must fit.
+    rssi_limits_db : (low, high) dB outside which an RSSI is rejected ("rssi_range").
+    position_margin_m : a pose farther than this outside ``area`` is rejected
+        ("position_range").
+    The gates, their fixed bounds and the clock's re-anchoring are described
+    in estimation/gates.py; rejections are counted in ``rejections``.
     """
 
     def __init__(self, model="pseudo_bearing", n_particles=10000, area=(0.0, 1000.0, 0.0, 1000.0),
@@ -333,7 +425,10 @@ class MultiTagTracker:
                  offset_drift_db=DEFAULT_OFFSET_DRIFT, rssi_power_dbm=10.0, rssi_pathloss_n=2.0,
                  rssi_d0=1.0, tag_z=0.0, omni_gain_db=0.0, bearing_distribution="von_mises",
                  n_tags=None, resample_threshold=0.5, regularization=0.5, prior=None,
-                 outlier_prob=DEFAULT_OUTLIER_PROB, rssi_mean_fn=None):
+                 outlier_prob=DEFAULT_OUTLIER_PROB, rssi_mean_fn=None,
+                 max_tags=DEFAULT_MAX_TAGS, max_late_s=DEFAULT_MAX_LATE_S,
+                 max_ahead_s=DEFAULT_MAX_AHEAD_S, rssi_limits_db=DEFAULT_RSSI_LIMITS_DB,
+                 position_margin_m=DEFAULT_POSITION_MARGIN_M):
         if model not in MODELS:
             raise ValueError(f"model must be one of {MODELS}, got {model!r}")
         resolved = DEFAULT_MODEL if model == "pseudo_bearing" else model
@@ -371,6 +466,17 @@ class MultiTagTracker:
         self._filters = {}
         # build one filter now so bad particle-filter parameters fail here, not on the first pulse
         FORMULATIONS[resolved](0, self.config, self.gain, np.random.default_rng(0))
+        self._init_gates(max_tags, max_late_s, max_ahead_s, rssi_limits_db, position_margin_m)
+
+    def _init_gates(self, max_tags, max_late_s, max_ahead_s, rssi_limits_db, position_margin_m):
+        """Plausibility gates (estimation/gates.py); each bad bound raises ValueError naming it."""
+        if isinstance(max_tags, bool) or not isinstance(max_tags, (int, np.integer)) or max_tags < 1:
+            raise ValueError(f"max_tags must be an integer >= 1, got {max_tags!r}")
+        self.max_tags = int(max_tags)
+        self.clock = TrackerClock(max_late_s, max_ahead_s)
+        self.value_gates = ValueGates(self.config["area"], rssi_limits_db, position_margin_m)
+        self.rejections = Counter()  # reason (gates.REASONS) -> messages dropped
+        self.n_recovered = 0         # rejected messages used after the clock was re-anchored
 
     # -- filters -------------------------------------------------------------
     def _check_tag(self, msg):
@@ -378,7 +484,11 @@ class MultiTagTracker:
         if isinstance(tag, bool) or not isinstance(tag, (int, np.integer)):
             raise MessageError(f"key 'tag' must be an integer, got {tag!r}")
         if tag < 0 or (self.n_tags is not None and tag >= self.n_tags):
-            raise MessageError(f"unknown tag {tag} (n_tags={self.n_tags})")
+            raise ImplausibleMessage("unknown_tag", f"unknown tag {tag} (n_tags={self.n_tags})")
+        if self.n_tags is None and tag not in self._filters and len(self._filters) >= self.max_tags:
+            raise ImplausibleMessage("tag_cap", f"tag {tag}: already {len(self._filters)} tags "
+                                     f"tracked, the cap (max_tags={self.max_tags}; set n_tags "
+                                     "to the number of tags)")
         return int(tag)
 
     def filter(self, tag, create=True):
@@ -394,16 +504,104 @@ class MultiTagTracker:
         return sorted(self._filters)
 
     # -- inputs ----------------------------------------------------------------
+    def _validated_kind(self, msg, method):
+        """Schema check (MessageError naming the key); returns "pulse", "window" or "bearing"."""
+        if method == "process_pulse":
+            (validate_dual_pulse if self.model == "dual_antenna" else validate_pulse)(msg)
+            return "pulse"
+        if method == "process_window":
+            validate_window(msg)
+            return "window"
+        validate_bearing(msg)
+        return "bearing"
+
     def _process(self, msg, method):
-        tag = self._check_tag(msg)
+        try:
+            tag = self._check_tag(msg)
+            kind = self._validated_kind(msg, method)
+            self.value_gates.check(msg, kind, dual=self.model == "dual_antenna")
+            t = float(msg["time"])
+            if kind == "window" and not np.all(np.abs(np.asarray(msg["time_s"]) - t)
+                                               <= self.clock.max_ahead_s):
+                raise ImplausibleMessage("time_absurd", f"window of tag {tag}: key 'time_s' "
+                                         f"spans more than {self.clock.max_ahead_s:g} s")
+        except ImplausibleMessage as exc:
+            self.rejections[exc.reason] += 1
+            raise
+        except MessageError:
+            self.rejections["malformed"] += 1
+            raise
+        if kind == "pulse" and not msg["pose_valid"]:
+            return self._update(tag, msg, method, None)  # no pose: the filters skip it
+        reason = self.clock.judge(t)
+        if reason is None:
+            return self._update(tag, msg, method, t)
+        replay = None if reason == "time_absurd" else self.clock.dissent(t, (msg, method))
+        if replay is None:
+            self.rejections[reason] += 1
+            clock = "unset" if self.clock.time is None else f"{self.clock.time:.3f} s"
+            raise ImplausibleMessage(reason, f"{kind} of tag {tag}: time {t!r} s is implausible "
+                                     f"(tracker clock {clock}, window -{self.clock.max_late_s:g} "
+                                     f"/ +{self.clock.max_ahead_s:g} s)")
+        return self._reanchor(replay)
+
+    def _reanchor(self, replay):
+        """The last ``len(replay)`` messages agree with each other, not with the clock: the
+        clock was wrong (another time base). Filters whose last message is implausible
+        against the new clock forget their time; the messages are then used in order."""
+        anchor = float(replay[0][0]["time"])
+        for f in self._filters.values():
+            if f.last_time is not None and not self.clock.plausible_against(anchor, f.last_time):
+                f.forget_time()
+        estimate = None
+        for msg, method in replay:
+            try:
+                estimate = self._update(self._check_tag(msg), msg, method, float(msg["time"]))
+            except ImplausibleMessage as exc:
+                self.rejections[exc.reason] += 1
+                continue
+            except MessageError:
+                continue  # counted by _update
+            self.n_recovered += 1
+        # the first len(replay) - 1 were counted as rejected when they arrived
+        return estimate
+
+    def _update(self, tag, msg, method, t):
+        """Feed one checked message to its tag's filter; revert an update that leaves the
+        filter non-finite (ImplausibleMessage "non_finite_update"). ``t``: the message's
+        time for the clock, None for messages without a pose."""
         existing = self._filters.get(tag)
         f = existing if existing is not None else self.filter(tag)
+        before = f.snapshot()
         try:
             updated = getattr(f, method)(msg)
         except MessageError:
             if existing is None:
                 del self._filters[tag]  # a rejected first message leaves no trace
+            else:
+                f.restore(before)
+            self.rejections["malformed"] += 1
             raise
+        except Exception:
+            if existing is None:
+                del self._filters[tag]
+            else:
+                f.restore(before)
+            raise
+        if f.changed_since(before):
+            with np.errstate(all="ignore"):
+                finite = f.is_finite()
+            if not finite:
+                if existing is None:
+                    del self._filters[tag]
+                else:
+                    f.restore(before)
+                self.rejections["non_finite_update"] += 1
+                raise ImplausibleMessage("non_finite_update", f"tag {tag}: the update at time "
+                                         f"{msg['time']!r} s made the filter non-finite; reverted")
+        if t is not None:
+            self.clock.accept(t)
+            f.last_time = t if f.last_time is None else max(f.last_time, t)
         return f.estimate() if updated else None
 
     def process_pulse(self, pulse):
@@ -427,7 +625,12 @@ class MultiTagTracker:
         return [self._filters[t].estimate() for t in self.tags]
 
     def predict_to(self, time):
-        """Propagate every filter to an absolute time (random walk only)."""
+        """Propagate every filter to an absolute time (random walk only); ValueError if the
+        time is implausible against the tracker's clock (estimation/gates.py)."""
+        reason = self.clock.judge(time) if isinstance(time, (int, float)) and math.isfinite(time) \
+            else "time_absurd"
+        if reason is not None:
+            raise ValueError(f"predict_to: time {time!r} s is implausible ({reason})")
         for f in self._filters.values():
             f.pf.predict_to(time)
 
