@@ -83,6 +83,28 @@ class qa_rssi_differencer(gr_unittest.TestCase):
         self.assertEqual(block.n_dropped, len(bad))
         self.assertEqual(tuple(out[0]["time_s"]), (0.0, 1.0))
 
+    def test_absurd_pulses_cost_no_window_and_errors_do_not_stop_the_handler(self):
+        block = rssi_differencer(m=2, max_gap=2.5)
+        push = block.windower.push
+        calls = {"n": 0}
+
+        def flaky_push(p):  # the second call fails the way a bug deep inside would
+            calls["n"] += 1
+            if calls["n"] == 2:
+                raise RuntimeError("boom")
+            return push(p)
+
+        block.windower.push = flaky_push
+        good = [pulse(0, float(t)) for t in range(4)]
+        msgs = [to_pmt(good[0]), to_pmt(good[1]),                      # 2nd: RuntimeError
+                to_pmt(dict(good[1], rssi_db=1e308)), to_pmt(dict(good[1], time=1e308)),
+                to_pmt(good[1]), to_pmt(good[2]), to_pmt(good[3])]
+        self.expected = 3
+        out = self.run_messages(block, msgs)
+        self.assertEqual([tuple(w["time_s"]) for w in out], [(0.0, 1.0), (1.0, 2.0), (2.0, 3.0)])
+        self.assertEqual((block.n_dropped, block.n_errors), (3, 1))
+        self.assertEqual(block.windower.rejections, {"rssi_range": 1, "time_absurd": 1})
+
     def test_bad_parameters_raise(self):
         with self.assertRaisesRegex(ValueError, "m must"):
             rssi_differencer(m=1)

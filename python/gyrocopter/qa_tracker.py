@@ -135,7 +135,9 @@ class qa_tracker(gr_unittest.TestCase):
     def test_commands_reset_and_forget(self):
         trk = tracker(model="pseudo_bearing_offset", n_particles=1000, seed=4)
         self.start(trk)
-        pulses = flyby(30) + flyby(30, seed=2, tag=2)
+        # two tags heard together: their pulses interleaved in time, as a detector emits them
+        # (the tracker's clock admits pulses up to max_late_s late, estimation/gates.py)
+        pulses = sorted(flyby(30) + flyby(30, seed=2, tag=2), key=lambda p: p["time"])
         self.post(trk, "pulses", [to_pmt(p) for p in pulses])
         self.wait_for(lambda: trk.tracker.estimate(2) is not None
                       and trk.tracker.estimate(2)["n_updates"] == 29)
@@ -147,6 +149,45 @@ class qa_tracker(gr_unittest.TestCase):
         self.assertEqual(trk.tracker.tags, [0])
         self.assertEqual(trk.tracker.estimate(0)["n_updates"], 0)
         self.assertEqual(trk.n_dropped, 1)
+
+    def test_poison_pulses_dropped_and_the_next_valid_ones_used(self):
+        # one absurd pulse used to freeze the filter (or kill the handler with model=rssi)
+        trk = tracker(model="rssi", n_particles=1000, seed=1, rssi_power_dbm=20.0,
+                      rssi_pathloss_n=3.0)
+        self.start(trk)
+        pulses = flyby(50)
+        poisons = [dict(pulses[0], rssi_db=1e308), dict(pulses[0], rssi_db=-1e308),
+                   dict(pulses[0], time=1e308), dict(pulses[0], x=1e308)]
+        self.post(trk, "pulses", [to_pmt(p) for p in poisons + pulses[1:]])
+        self.wait_for(lambda: self.debug.num_messages() >= 49)
+        self.stop()
+        self.assertEqual(self.debug.num_messages(), 49)
+        self.assertEqual(trk.drop_counts(), {"rssi_range": 2, "time_absurd": 1,
+                                             "position_range": 1})
+        self.assertEqual(trk.n_dropped, 4)
+        for i in range(49):
+            est = validate_estimate(from_pmt(self.debug.get_message(i)))
+            self.assertTrue(np.all(np.isfinite(est["cov"])))
+        self.assertEqual(est["n_updates"], 49)
+        self.assertLess(math.hypot(est["x"] - TAG_XY[0], est["y"] - TAG_XY[1]), 60.0)
+
+    def test_an_exception_in_the_tracker_is_caught_and_the_handler_continues(self):
+        def mean_fn(px, py, pulse):
+            if pulse["snr_db"] == 99.0:
+                raise OverflowError("math range error")  # what the handler thread used to die of
+            return 20.0 - 30.0 * np.log10(np.hypot(px - pulse["x"], py - pulse["y"]) + 1.0)
+
+        trk = tracker(model="rssi", n_particles=500, seed=1, rssi_mean_fn=mean_fn)
+        self.start(trk)
+        pulses = flyby(20)
+        msgs = [to_pmt(pulses[0]), to_pmt(dict(pulses[1], snr_db=99.0)),
+                pmt.cons(pmt.intern("a"), pmt.intern("pair"))] + [to_pmt(p) for p in pulses[1:]]
+        self.post(trk, "pulses", msgs)
+        self.wait_for(lambda: self.debug.num_messages() >= 20)
+        self.stop()
+        self.assertEqual(self.debug.num_messages(), 20)
+        self.assertEqual(trk.drop_counts(), {"handler_error": 1, "malformed": 1})
+        self.assertEqual(trk.tracker.estimate(0)["n_updates"], 20)
 
     def test_bad_parameters_raise(self):
         with self.assertRaisesRegex(ValueError, "model"):

@@ -4,8 +4,14 @@ A thin adapter over ``estimation.windows.RssiWindower``. Pulses arrive on the
 ``pulses`` message port (docs/architecture.md pulse schema); a pulse with ``pose_valid``
 false is skipped, a gap longer than ``max_gap`` restarts the tag's window, and
 each completed window is published on ``windows`` (docs/architecture.md window schema).
+A malformed pulse, or one with an RSSI or time outside physical bounds
+(estimation/gates.py), is dropped with a warning and counted (``n_dropped``);
+any other exception in the handler is logged and counted, and the handler
+goes on with the next pulse.
 """
 from __future__ import annotations
+
+import traceback
 
 import pmt
 from gnuradio import gr
@@ -34,17 +40,26 @@ class rssi_differencer(gr.basic_block):
         self.windower = RssiWindower(m, max_gap, hop)  # raises ValueError naming the parameter
         self.n_windows = 0
         self.n_dropped = 0
+        self.n_errors = 0  # unexpected exceptions caught in the handler (also in n_dropped)
         self.message_port_register_in(PORT_IN)
         self.message_port_register_out(PORT_OUT)
         self.set_msg_handler(PORT_IN, self._on_pulse)
 
+    WARN_FIRST = 20   # warn on every one of the first drops, then on one in WARN_EVERY
+    WARN_EVERY = 100
+
     def _on_pulse(self, msg):
         try:
             windows = self.windower.push(from_pmt(msg))
+            for window in windows:
+                self.n_windows += 1
+                self.message_port_pub(PORT_OUT, to_pmt(window))
         except (MessageError, ValueError, TypeError) as exc:
             self.n_dropped += 1
-            self.logger.warn(f"dropping malformed pulse: {exc}")
-            return
-        for window in windows:
-            self.n_windows += 1
-            self.message_port_pub(PORT_OUT, to_pmt(window))
+            if self.n_dropped <= self.WARN_FIRST or self.n_dropped % self.WARN_EVERY == 0:
+                self.logger.warn(f"dropping malformed pulse ({self.n_dropped} so far): {exc}")
+        except Exception as exc:  # noqa: BLE001  (a handler must never die)
+            self.n_dropped += 1
+            self.n_errors += 1
+            tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__, limit=4))
+            self.logger.error(f"error handling a pulse (dropped, handler continues): {exc!r}\n{tb}")

@@ -10,12 +10,18 @@ Ports:
 * ``command`` in: ``{cmd: "reset" | "forget", tag: N}`` (tag -1 = every tag);
 * ``estimates`` out: the tag's estimate dict after each update.
 
-A malformed message is dropped with a warning and leaves every filter unchanged.
+A malformed or implausible message (estimation/gates.py: a time far from the
+tracker's clock, an RSSI or pose outside physical bounds, a tag past the cap) is
+dropped with a warning and leaves every filter unchanged; ``drop_counts()``
+gives the drops per reason. Any other exception inside a handler is caught,
+logged with its traceback and counted ("handler_error"): a handler never dies.
 """
 from __future__ import annotations
 
 import pmt
 from gnuradio import gr
+
+import traceback
 
 from .core.messages import MessageError
 from .estimation.tracker import (DEFAULT_LOCALIZED_DET, DEFAULT_OFFSET_DRIFT, DEFAULT_OUTLIER_PROB,
@@ -67,34 +73,79 @@ class tracker(gr.basic_block):
         self.set_msg_handler(PORT_PULSES, self._on_pulse)
         self.set_msg_handler(PORT_COMMAND, self._on_command)
 
-    def _drop(self, what, exc):
+    # warnings per drop reason: every one of the first WARN_FIRST, then one in WARN_EVERY
+    WARN_FIRST = 20
+    WARN_EVERY = 100
+
+    def _drop(self, what, exc, counted=False):
+        """Count (unless the tracker did: it counts every MessageError it raises) and warn."""
         self.n_dropped += 1
-        self.logger.warn(f"dropping malformed {what}: {exc}")
+        reason = getattr(exc, "reason", "malformed")
+        if not counted:
+            self.tracker.rejections[reason] += 1
+        n = self.tracker.rejections[reason]
+        if n <= self.WARN_FIRST or n % self.WARN_EVERY == 0:
+            kind = "malformed" if reason == "malformed" else f"implausible ({reason}, {n} so far)"
+            self.logger.warn(f"dropping {kind} {what}: {exc}")
+
+    def _fail(self, what, exc):
+        """An unexpected exception in a handler: log it with its traceback, keep running."""
+        self.n_dropped += 1
+        self.tracker.rejections["handler_error"] += 1
+        tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__, limit=4))
+        self.logger.error(f"error handling a {what} (dropped, handler continues): {exc!r}\n{tb}")
+
+    def drop_counts(self):
+        """Dropped messages per reason (estimation.gates.REASONS), for scripts and tests."""
+        return dict(self.tracker.rejections)
 
     def _publish(self, estimate):
+        if self.tracker.clock.n_reanchored != getattr(self, "_reanchors_logged", 0):
+            self._reanchors_logged = self.tracker.clock.n_reanchored
+            self.logger.warn(f"tracker clock re-anchored on {self.tracker.clock.corroboration} "
+                             f"agreeing messages (another time base?), which were then used; "
+                             f"{self.tracker.n_recovered} recovered so far")
         if estimate is not None:
             self.n_estimates += 1
             self.message_port_pub(PORT_ESTIMATES, to_pmt(estimate))
 
-    def _on_window(self, msg):
+    def _decode(self, what, msg):
         try:
-            self._publish(self.tracker.process_window(from_pmt(msg)))
-        except (MessageError, ValueError, TypeError) as exc:
-            self._drop("window", exc)
+            return from_pmt(msg)
+        except Exception as exc:  # noqa: BLE001  (not a PMT dict, or an unknown PMT type)
+            self._drop(what, exc)
+            return None
+
+    def _on_window(self, msg):
+        d = self._decode("window", msg)
+        if d is None:
+            return
+        try:
+            self._publish(self.tracker.process_window(d))
+        except MessageError as exc:
+            self._drop("window", exc, counted=True)
+        except Exception as exc:  # noqa: BLE001  (a handler must never die)
+            self._fail("window", exc)
 
     def _on_pulse(self, msg):
+        d = self._decode("pulse", msg)
+        if d is None:
+            return
         try:
-            d = from_pmt(msg)
             if "bearing_rad" in d:
                 self._publish(self.tracker.process_bearing(d))
             else:
                 self._publish(self.tracker.process_pulse(d))
-        except (MessageError, ValueError, TypeError) as exc:
-            self._drop("pulse", exc)
+        except MessageError as exc:
+            self._drop("pulse", exc, counted=True)
+        except Exception as exc:  # noqa: BLE001  (a handler must never die)
+            self._fail("pulse", exc)
 
     def _on_command(self, msg):
+        d = self._decode("command", msg)
+        if d is None:
+            return
         try:
-            d = from_pmt(msg)
             cmd, tag = d.get("cmd"), d.get("tag", -1)
             if cmd not in COMMANDS:
                 raise MessageError(f"command: key 'cmd' must be one of {COMMANDS}, got {cmd!r}")
@@ -103,9 +154,12 @@ class tracker(gr.basic_block):
         except (MessageError, ValueError, TypeError) as exc:
             self._drop("command", exc)
             return
-        tags = self.tracker.tags if tag < 0 else [tag]
-        for t in tags:
-            getattr(self.tracker, cmd)(t)
+        try:
+            tags = self.tracker.tags if tag < 0 else [tag]
+            for t in tags:
+                getattr(self.tracker, cmd)(t)
+        except Exception as exc:  # noqa: BLE001  (a handler must never die)
+            self._fail("command", exc)
 
     def estimates(self):
         """Current estimate dicts of every tracked tag (for scripts and tests)."""

@@ -219,6 +219,8 @@ class ParticleFilter:
     def roughen(self, cov):
         """Kernel jitter N(0, (h_opt * regularization)^2 cov) on every particle."""
         h = self._h_opt * self.regularization
+        if not np.all(np.isfinite(cov)):
+            return  # (the tracker reverts such an update: nothing to roughen)
         try:
             chol = np.linalg.cholesky(cov + 1e-9 * np.eye(STATE_DIM))
         except np.linalg.LinAlgError:

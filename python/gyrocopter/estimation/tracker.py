@@ -556,10 +556,12 @@ class MultiTagTracker:
         estimate = None
         for msg, method in replay:
             try:
-                estimate = self._update(self._check_tag(msg), msg, method, float(msg["time"]))
-            except ImplausibleMessage as exc:
-                self.rejections[exc.reason] += 1
+                tag = self._check_tag(msg)  # the cap may have been reached since
+            except MessageError as exc:
+                self.rejections[getattr(exc, "reason", "malformed")] += 1
                 continue
+            try:
+                estimate = self._update(tag, msg, method, float(msg["time"]))
             except MessageError:
                 continue  # counted by _update
             self.n_recovered += 1

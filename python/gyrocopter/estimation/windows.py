@@ -20,11 +20,12 @@ rssi_db[m], diff_db[m-1], time_s[m], x[m], y[m], z[m], yaw[m]``).
 """
 from __future__ import annotations
 
-from collections import deque
+from collections import Counter, deque
 
 import numpy as np
 
 from ..core.messages import validate_pulse
+from .gates import DEFAULT_MAX_ABS_TIME_S, DEFAULT_RSSI_LIMITS_DB, ImplausibleMessage
 
 DEFAULT_M = 4
 DEFAULT_MAX_GAP_S = 2.5  # one missed pulse at 1 Hz is bridged, two are not
@@ -64,21 +65,43 @@ class RssiWindower:
 
     ``push(pulse)`` validates the pulse (core.messages.validate_pulse; raises
     MessageError before touching any state), skips it if ``pose_valid`` is
-    false and returns the list of windows it completes (empty or one).
+    false and returns the list of windows it completes (empty or one). A pulse
+    whose RSSI lies outside ``rssi_limits_db`` or whose time is absurd
+    (estimation/gates.py) raises ``ImplausibleMessage`` and leaves the buffers
+    as they were, so one absurd pulse costs no window; ``rejections`` counts
+    them per reason.
     """
 
-    def __init__(self, m=DEFAULT_M, max_gap=DEFAULT_MAX_GAP_S, hop=1):
+    def __init__(self, m=DEFAULT_M, max_gap=DEFAULT_MAX_GAP_S, hop=1,
+                 rssi_limits_db=DEFAULT_RSSI_LIMITS_DB):
         check_window_policy(m, max_gap, hop)
         self.m = int(m)
         self.max_gap = float(max_gap)
         self.hop = int(hop)
+        lo, hi = (float(v) for v in rssi_limits_db)
+        if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
+            raise ValueError(f"rssi_limits_db must be finite (low, high), got {rssi_limits_db!r}")
+        self.rssi_limits_db = (lo, hi)
+        self.rejections = Counter()
         self._buffers = {}   # tag -> deque of pulses
         self._pending = {}   # tag -> pulses still to arrive before the next window
+
+    def _check_plausible(self, pulse):
+        lo, hi = self.rssi_limits_db
+        if not lo <= pulse["rssi_db"] <= hi:
+            self.rejections["rssi_range"] += 1
+            raise ImplausibleMessage("rssi_range", f"pulse: key 'rssi_db' outside the RSSI "
+                                     f"limits [{lo:g}, {hi:g}] dB: {pulse['rssi_db']!r}")
+        if not abs(pulse["time"]) <= DEFAULT_MAX_ABS_TIME_S:
+            self.rejections["time_absurd"] += 1
+            raise ImplausibleMessage("time_absurd", f"pulse: key 'time' beyond "
+                                     f"+-{DEFAULT_MAX_ABS_TIME_S:g} s: {pulse['time']!r}")
 
     def push(self, pulse):
         validate_pulse(pulse)
         if not pulse["pose_valid"]:
             return []
+        self._check_plausible(pulse)
         tag = int(pulse["tag"])
         buf = self._buffers.get(tag)
         if buf is None:
