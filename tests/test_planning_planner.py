@@ -234,3 +234,47 @@ def test_orbit_radius_keeps_vehicle_near_the_circle():
         dists.append(np.hypot(*(p - 500.0)))
     late = np.array(dists[300:])
     assert late.min() > 40.0 and late.max() < 85.0
+
+
+def finite_setpoint(sp):
+    validate_setpoint(sp)  # every number finite, mode known
+    return sp
+
+
+@pytest.mark.parametrize("mode", ["continuous", "discretized"])
+def test_an_absurd_estimate_never_gives_a_non_finite_setpoint(mode):
+    # x = y = 1e308 follows the estimate schema; it used to become a NaN setpoint
+    absurd = estimate(0, 1e308, 1e308)
+    pl = Planner(mode=mode, area=AREA, altitude=30.0)
+    with pytest.raises(MessageError, match="'x', 'y'"):
+        pl.update_estimate(absurd)                 # implausible: rejected by default
+    assert finite_setpoint(settle(pl, pose(500.0, 500.0, 0.0), 0.0))["mode"] == "search"
+    # with the plausibility box opened, the output guard still holds instead of NaN
+    wide = Planner(mode=mode, area=AREA, altitude=30.0, estimate_margin_m=1e308)
+    wide.update_estimate(absurd)
+    wide.update_estimate(estimate(1, -1e308, 1e308))
+    sps = [finite_setpoint(wide.setpoint(pose(500.0, 500.0, 0.1 * k), 0.1 * k)) for k in range(30)]
+    if mode == "continuous":
+        assert {sp["mode"] for sp in sps} == {"hold"} and wide.n_nonfinite_holds == 30
+    # and the planner is not stuck: real estimates give real commands again
+    wide.update_estimate(estimate(0, 900.0, 500.0))
+    wide.update_estimate(estimate(1, 900.0, 520.0))
+    sp = finite_setpoint(settle(wide, pose(500.0, 500.0, 3.0), 3.0, seconds=10.0))  # > step_s
+    assert sp["mode"] == mode and sp["target_tag"] == 0 and sp["vx"] > 5.0
+
+
+def test_absurd_poses_and_times_hold_or_are_rejected():
+    pl = Planner(area=AREA, altitude=30.0)
+    pl.update_estimate(estimate(0, 900.0, 500.0))
+    settle(pl, pose(500.0, 500.0, 0.0), 0.0)
+    for bad in (pose(1e308, -1e308, 5.0), pose(500.0, 500.0, 5.0, z=1e308),
+                pose(500.0, 500.0, 5.0, vx=1e308)):
+        sp = finite_setpoint(pl.setpoint(bad, 5.0))
+        assert sp["mode"] in ("hold", "continuous")
+    assert pl.n_implausible_poses == 2
+    with pytest.raises(ValueError, match="now"):
+        pl.setpoint(pose(500.0, 500.0, 5.0), float("nan"))
+    with pytest.raises(ValueError, match="estimate_margin_m"):
+        Planner(estimate_margin_m=-1.0)
+    sp = finite_setpoint(settle(pl, pose(500.0, 500.0, 6.0), 6.0))
+    assert sp["mode"] == "continuous" and sp["vx"] > 5.0

@@ -15,12 +15,20 @@ of wall-clock time, a watchdog thread publishes hold setpoints every
 ``replan_s`` until poses return (set ``watchdog=False`` for flowgraphs that
 run slower than real time on purpose).
 
-A malformed message is dropped with a warning and changes nothing.
+A malformed message (or an estimate implausibly far from the area) is dropped
+with a warning and changes nothing; any other exception in a handler or in the
+watchdog thread is logged with its traceback and counted (``n_errors``), and
+they go on. A setpoint is never non-finite: the planner holds instead
+(planning/planner.py). Setpoints are published under the block's lock, so the
+watchdog's holds and the pose handler's setpoints leave in the order they
+were decided.
 """
 from __future__ import annotations
 
+import math
 import threading
 import time
+import traceback
 
 import pmt
 from gnuradio import gr
@@ -65,6 +73,7 @@ class planner(gr.basic_block):
         self._stop = threading.Event()
         self._thread = None
         self.n_dropped = 0
+        self.n_errors = 0  # unexpected exceptions caught in a handler or the watchdog
         self.n_setpoints = 0
         self.message_port_register_in(PORT_ESTIMATES)
         self.message_port_register_in(PORT_POSE)
@@ -74,7 +83,14 @@ class planner(gr.basic_block):
 
     def _drop(self, what, exc):
         self.n_dropped += 1
-        self.logger.warn(f"dropping malformed {what}: {exc}")
+        if self.n_dropped <= 20 or self.n_dropped % 100 == 0:  # rate-limited warnings
+            self.logger.warn(f"dropping malformed {what} ({self.n_dropped} so far): {exc}")
+
+    def _fail(self, what, exc):
+        """An unexpected exception: log it with its traceback, count it, keep running."""
+        self.n_errors += 1
+        tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__, limit=4))
+        self.logger.error(f"error in the {what} (handler continues): {exc!r}\n{tb}")
 
     def _publish(self, setpoint):
         self.n_setpoints += 1
@@ -87,13 +103,16 @@ class planner(gr.basic_block):
                 self.planner.update_estimate(estimate)
         except (MessageError, ValueError, TypeError) as exc:
             self._drop("estimate", exc)
+        except Exception as exc:  # noqa: BLE001  (a handler must never die)
+            self._fail("estimate handler", exc)
 
     def _on_pose(self, msg):
         try:
             pose = from_pmt(msg)
-            now = float(pose["time"]) if isinstance(pose.get("time"), (int, float)) else None
-            if now is None:
-                raise MessageError("pose: missing key 'time'")
+            t = pose.get("time")
+            if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t):
+                raise MessageError(f"pose: key 'time' must be a finite number, got {t!r}")
+            now = float(t)
             with self._lock:
                 due = (self._last_output_time is None
                        or now - self._last_output_time >= self.output_period_s - 1e-9
@@ -103,25 +122,36 @@ class planner(gr.basic_block):
                 self._last_pose_wall = time.monotonic()
                 if due:
                     self._last_output_time = now
+                if setpoint is not None:
+                    self._publish(setpoint)
         except (MessageError, ValueError, TypeError) as exc:
             self._drop("pose", exc)
-            return
-        if setpoint is not None:
-            self._publish(setpoint)
+        except Exception as exc:  # noqa: BLE001  (a handler must never die)
+            self._fail("pose handler", exc)
 
     # -- pose watchdog (wall clock) --------------------------------------------
+    def _watchdog_tick(self, wall_now):
+        """One watchdog check at monotonic time ``wall_now``: publish a hold (the planner's
+        setpoint for a stale pose) when no pose arrived for ``pose_timeout_s``. Returns the
+        setpoint published, or None."""
+        with self._lock:
+            if self._last_pose_wall is None:
+                return None
+            silent = wall_now - self._last_pose_wall
+            if silent <= self.planner.pose_timeout_s:
+                return None
+            now = float(self._last_pose["time"]) + silent
+            setpoint = self.planner.setpoint(self._last_pose, now)
+            self._publish(setpoint)
+            return setpoint
+
     def _watch(self):
         period = self.planner.replan_s
         while not self._stop.wait(period):
-            with self._lock:
-                if self._last_pose_wall is None:
-                    continue
-                silent = time.monotonic() - self._last_pose_wall
-                if silent <= self.planner.pose_timeout_s:
-                    continue
-                now = float(self._last_pose["time"]) + silent
-                setpoint = self.planner.setpoint(self._last_pose, now)
-            self._publish(setpoint)
+            try:
+                self._watchdog_tick(time.monotonic())
+            except Exception as exc:  # noqa: BLE001  (the watchdog thread must never die)
+                self._fail("pose watchdog", exc)
 
     def start(self):
         if self.watchdog:

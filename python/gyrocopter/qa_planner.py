@@ -5,7 +5,13 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 #
 """QA for the planner and vehicle_simulator blocks: setpoints from estimates and poses,
-malformed messages dropped, and the two closing a loop on sample time."""
+malformed messages dropped, and the two closing a loop on sample time.
+
+No test depends on the order in which messages posted to two ports are handled, or
+on thread timing: messages meant for two ports are given to the block's handlers
+in order from the test thread (the flowgraph runs only to carry the outputs to a
+message_debug), and every wait is on an observable condition with a generous
+deadline, never a sleep."""
 
 import math
 import time
@@ -35,29 +41,41 @@ class qa_planner(gr_unittest.TestCase):
     def tearDown(self):
         self.tb = None
 
-    def wait_for(self, predicate, timeout=10.0):
-        deadline = time.time() + timeout
-        while time.time() < deadline and not predicate():
+    def wait_for(self, predicate, timeout=30.0):
+        """Wait on an observable condition (generous deadline: a loaded machine is slow)."""
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() > deadline:
+                self.fail(f"condition not met within {timeout} s")
             time.sleep(0.01)
 
     def post(self, block, port, msg):
         block.to_basic_block()._post(pmt.intern(port), msg)
 
-    def test_setpoints_toward_nearest_tag_and_malformed_dropped(self):
-        pl = planner(area=(0.0, 1000.0, 0.0, 1000.0), altitude=30.0, watchdog=False)
+    def collect(self, pl):
+        """Run a flowgraph that carries the planner's setpoints to a message_debug."""
         dbg = blocks.message_debug()
         self.tb.msg_connect(pl, "setpoints", dbg, "store")
         self.tb.start()
-        self.post(pl, "estimates", to_pmt(estimate(0, 900.0, 500.0)))   # 400 m east
-        self.post(pl, "estimates", to_pmt(estimate(1, 500.0, 200.0)))   # 300 m south
-        self.post(pl, "estimates", pmt.intern("not a dict"))
-        self.post(pl, "estimates", to_pmt({"tag": 2, "x": 1.0}))
-        for k in range(60):                                           # 6 s at 10 Hz
-            self.post(pl, "pose", to_pmt(pose(0.1 * k)))
-        self.post(pl, "pose", to_pmt({"time": 7.0, "x": 1.0}))        # malformed
-        self.wait_for(lambda: dbg.num_messages() >= 60)
+        return dbg
+
+    def stop(self):
         self.tb.stop()
         self.tb.wait()
+
+    def test_setpoints_toward_nearest_tag_and_malformed_dropped(self):
+        pl = planner(area=(0.0, 1000.0, 0.0, 1000.0), altitude=30.0, watchdog=False)
+        dbg = self.collect(pl)
+        # estimates and poses go to two ports: hand them to the handlers in order
+        pl._on_estimate(to_pmt(estimate(0, 900.0, 500.0)))             # 400 m east
+        pl._on_estimate(to_pmt(estimate(1, 500.0, 200.0)))             # 300 m south
+        pl._on_estimate(pmt.intern("not a dict"))
+        pl._on_estimate(to_pmt({"tag": 2, "x": 1.0}))
+        for k in range(60):                                           # 6 s at 10 Hz
+            pl._on_pose(to_pmt(pose(0.1 * k)))
+        pl._on_pose(to_pmt({"time": 7.0, "x": 1.0}))                  # malformed
+        self.wait_for(lambda: dbg.num_messages() >= 60)
+        self.stop()
         self.assertEqual(dbg.num_messages(), 60)
         self.assertEqual(pl.n_dropped, 3)
         last = validate_setpoint(from_pmt(dbg.get_message(59)))
@@ -66,38 +84,85 @@ class qa_planner(gr_unittest.TestCase):
         self.assertAlmostEqual(last["vy"], -10.0, places=3)            # south at v
         self.assertAlmostEqual(last["yaw_rate"], math.radians(40.0))
 
+    def test_setpoints_through_the_ports(self):
+        # the message ports themselves, one port at a time (no cross-port order)
+        pl = planner(area=(0.0, 1000.0, 0.0, 1000.0), altitude=30.0, watchdog=False)
+        dbg = self.collect(pl)
+        self.post(pl, "estimates", to_pmt(estimate(1, 500.0, 200.0)))
+        self.post(pl, "estimates", pmt.intern("not a dict"))
+        self.wait_for(lambda: pl.n_dropped == 1)     # same port: the estimate came first
+        for k in range(20):
+            self.post(pl, "pose", to_pmt(pose(0.1 * k)))
+        self.wait_for(lambda: dbg.num_messages() >= 20)
+        self.stop()
+        last = validate_setpoint(from_pmt(dbg.get_message(19)))
+        self.assertEqual((last["mode"], last["target_tag"]), ("continuous", 1))
+
     def test_output_rate_limits_setpoints_per_pose_time(self):
         pl = planner(output_rate_hz=2.0, watchdog=False)
-        dbg = blocks.message_debug()
-        self.tb.msg_connect(pl, "setpoints", dbg, "store")
-        self.tb.start()
+        dbg = self.collect(pl)
         for k in range(50):                                           # 2 s at 25 Hz
-            self.post(pl, "pose", to_pmt(pose(0.04 * k)))
-        time.sleep(0.3)
-        self.tb.stop()
-        self.tb.wait()
+            pl._on_pose(to_pmt(pose(0.04 * k)))
+        self.wait_for(lambda: dbg.num_messages() >= pl.n_setpoints)
+        self.stop()
         self.assertIn(dbg.num_messages(), (4, 5))
+        self.assertEqual(dbg.num_messages(), pl.n_setpoints)
 
     def test_watchdog_holds_when_poses_stop(self):
         pl = planner(pose_timeout_s=0.3, replan_s=0.1, watchdog=True)
-        dbg = blocks.message_debug()
-        self.tb.msg_connect(pl, "setpoints", dbg, "store")
-        self.tb.start()
-        self.post(pl, "estimates", to_pmt(estimate(0, 900.0, 500.0)))
-        self.post(pl, "pose", to_pmt(pose(0.0)))
-        self.wait_for(lambda: dbg.num_messages() >= 3, timeout=3.0)
-        self.tb.stop()
-        self.tb.wait()
+        dbg = self.collect(pl)
+        pl._on_estimate(to_pmt(estimate(0, 900.0, 500.0)))
+        pl._on_pose(to_pmt(pose(0.0)))    # its setpoint leaves before any watchdog hold
+        self.wait_for(lambda: dbg.num_messages() >= 3)
+        self.stop()
         modes = [from_pmt(dbg.get_message(i))["mode"] for i in range(dbg.num_messages())]
         self.assertEqual(modes[0], "continuous")
         self.assertEqual(modes[-1], "hold")
+        self.assertEqual(set(modes[1:]), {"hold"})
+
+    def test_watchdog_tick_on_explicit_wall_time(self):
+        # the watchdog's decision, without its thread: hold only after pose_timeout_s
+        pl = planner(pose_timeout_s=0.3, replan_s=0.1, watchdog=False)
+        self.assertIsNone(pl._watchdog_tick(time.monotonic()))        # no pose yet
+        pl._on_estimate(to_pmt(estimate(0, 900.0, 500.0)))
+        pl._on_pose(to_pmt(pose(4.0)))
+        t_pose = pl._last_pose_wall
+        self.assertIsNone(pl._watchdog_tick(t_pose + 0.2))
+        hold = validate_setpoint(pl._watchdog_tick(t_pose + 2.0))
+        self.assertEqual(hold["mode"], "hold")
+        self.assertAlmostEqual(hold["time"], 6.0)
+        self.assertEqual(pl.n_setpoints, 2)
+
+    def test_absurd_estimate_dropped_and_handler_errors_caught(self):
+        pl = planner(area=(0.0, 1000.0, 0.0, 1000.0), altitude=30.0, watchdog=False)
+        dbg = self.collect(pl)
+        pl._on_estimate(to_pmt(estimate(0, 1e308, 1e308)))   # schema-valid, absurd
+        real_setpoint = pl.planner.setpoint
+        calls = {"n": 0}
+
+        def flaky(p, now):
+            calls["n"] += 1
+            if calls["n"] == 3:
+                raise RuntimeError("boom")   # a bug deep inside must not kill the handler
+            return real_setpoint(p, now)
+
+        pl.planner.setpoint = flaky
+        for k in range(10):
+            pl._on_pose(to_pmt(pose(0.1 * k)))
+        self.wait_for(lambda: dbg.num_messages() >= 9)
+        self.stop()
+        self.assertEqual((pl.n_dropped, pl.n_errors, dbg.num_messages()), (1, 1, 9))
+        for i in range(9):
+            sp = validate_setpoint(from_pmt(dbg.get_message(i)))   # finite
+            self.assertEqual(sp["mode"], "search")
 
     def test_closed_loop_with_vehicle_simulator_on_sample_time(self):
         samp_rate = 1000.0
         duration_s = 30.0
         src = blocks.null_source(gr.sizeof_gr_complex)
         head = blocks.head(gr.sizeof_gr_complex, int(duration_s * samp_rate))
-        throttle = blocks.throttle(gr.sizeof_gr_complex, 30 * samp_rate)  # 30x real time
+        # 10x real time: the loop's latency is wall time, so keep its sample-time cost small
+        throttle = blocks.throttle(gr.sizeof_gr_complex, 10 * samp_rate)
         veh = vehicle_simulator(samp_rate=samp_rate, x=500.0, y=500.0, z=30.0,
                                 pose_rate_hz=10.0)
         pl = planner(area=(0.0, 1000.0, 0.0, 1000.0), altitude=30.0, watchdog=False)
@@ -106,8 +171,8 @@ class qa_planner(gr_unittest.TestCase):
         self.tb.msg_connect(veh, "pose", pl, "pose")
         self.tb.msg_connect(pl, "setpoints", veh, "setpoints")
         self.tb.msg_connect(veh, "pose", dbg, "store")
+        pl._on_estimate(to_pmt(estimate(0, 500.0, 900.0)))   # 400 m north, before any pose
         self.tb.start()
-        self.post(pl, "estimates", to_pmt(estimate(0, 500.0, 900.0)))   # 400 m north
         self.tb.wait()
         self.assertGreaterEqual(dbg.num_messages(), int(duration_s * 10.0))
         last = from_pmt(dbg.get_message(dbg.num_messages() - 1))
@@ -128,11 +193,11 @@ class qa_planner(gr_unittest.TestCase):
         dbg = blocks.message_debug()
         self.tb.connect(src, head, throttle, veh)
         self.tb.msg_connect(veh, "pose", dbg, "store")
+        # the setpoint arrives at sample time 0 whatever the thread timing
+        veh._on_setpoint(to_pmt({"time": 0.0, "vx": 5.0, "vy": 0.0, "vz": 0.0,
+                                 "yaw_rate": 0.5, "mode": "continuous", "target_tag": 0}))
+        veh._on_setpoint(to_pmt({"time": 0.0, "vx": "fast"}))                 # malformed
         self.tb.start()
-        self.post(veh, "setpoints", to_pmt({"time": 0.0, "vx": 5.0, "vy": 0.0, "vz": 0.0,
-                                            "yaw_rate": 0.5, "mode": "continuous",
-                                            "target_tag": 0}))
-        self.post(veh, "setpoints", to_pmt({"time": 0.0, "vx": "fast"}))      # malformed
         self.tb.wait()
         poses = [from_pmt(dbg.get_message(i)) for i in range(dbg.num_messages())]
         t_sp = next(p["time"] for p in poses if p["vx"] > 0.1)        # setpoint arrived

@@ -39,7 +39,7 @@ class qa_rssi_differencer(gr_unittest.TestCase):
         self.tb.start()
         for msg in msgs:
             block.to_basic_block()._post(pmt.intern("pulses"), msg)
-        deadline = time.time() + 5.0
+        deadline = time.time() + 30.0  # generous: a loaded machine is slow
         expected = getattr(self, "expected", None)
         while time.time() < deadline and (expected is None or debug.num_messages() < expected):
             time.sleep(0.01)

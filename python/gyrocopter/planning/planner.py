@@ -43,6 +43,12 @@ Around the paper's algorithm:
   pose seen), then hold there;
 * no pose for longer than ``pose_timeout_s``: hold (zero velocity, zero yaw
   rate), since the planner no longer knows where the vehicle is.
+* bad numbers (docs/planner.md): an estimate or a pose more than
+  ``estimate_margin_m`` (default ``DEFAULT_ESTIMATE_MARGIN_M``) outside the
+  area is implausible: the estimate is rejected (MessageError naming the key),
+  the pose gives a hold; and a setpoint is never non-finite: if any of its
+  numbers is (e.g. from a schema-valid estimate at x = y = 1e308), the planner
+  holds instead and counts it (``n_nonfinite_holds``).
 
 Everything is in the ENU frame (x east, y north, z up, metres, seconds,
 headings clockwise from north); setpoints follow the docs/architecture.md schema.
@@ -53,10 +59,14 @@ import math
 
 import numpy as np
 
-from ..core.messages import validate_estimate, validate_pose
+from ..core.messages import MessageError, validate_estimate, validate_pose
 from .search import SEARCH_PATTERNS, search_waypoints
 
 PLANNER_MODES = ("continuous", "discretized")
+
+# Estimates and poses farther than this outside the area are not of this mission
+# (the tracker's pose gate uses the same margin, estimation/gates.py).
+DEFAULT_ESTIMATE_MARGIN_M = 10000.0
 
 # The 8 headings of the discretized action space (paper: {up, NE, right, ...}),
 # clockwise from north.
@@ -194,13 +204,16 @@ class Planner:
     n_tags : number of tags to localize; None = every tag heard
     orbit_radius_m : continuous mode: pass the target at this radius and
         circle it (``orbit_action``); 0 = the paper's straight approach
+    estimate_margin_m : estimates and poses farther than this outside ``area``
+        are implausible (estimate rejected, pose -> hold)
     """
 
     def __init__(self, mode="continuous", speed=10.0, yaw_rate_deg=40.0, step_s=8.0,
                  replan_s=1.0, area=(0.0, 1000.0, 0.0, 1000.0), altitude=None,
                  geofence_margin=50.0, max_accel=4.0, max_climb=2.5, search="lawnmower",
                  search_spacing_m=200.0, pose_timeout_s=2.0, return_home=True, hold_s=5.0,
-                 sigma_q=2.0, n_tags=None, orbit_radius_m=0.0):
+                 sigma_q=2.0, n_tags=None, orbit_radius_m=0.0,
+                 estimate_margin_m=DEFAULT_ESTIMATE_MARGIN_M):
         if mode not in PLANNER_MODES:
             raise ValueError(f"mode must be one of {PLANNER_MODES}, got {mode!r}")
         if search not in SEARCH_PATTERNS:
@@ -235,11 +248,16 @@ class Planner:
             raise ValueError(f"n_tags must be a positive integer or None, got {n_tags!r}")
         self.n_tags = n_tags
         self.orbit_radius_m = _non_negative("orbit_radius_m", orbit_radius_m)
+        margin = _non_negative("estimate_margin_m", estimate_margin_m)
+        self.plausible_box = (xmin - margin, xmax + margin, ymin - margin, ymax + margin)
+        self.n_nonfinite_holds = 0   # setpoints replaced by a hold because a number was not finite
+        self.n_implausible_poses = 0  # poses outside the plausible box (a hold each)
         # Look-ahead of the geofence: long enough to stop from full speed at
         # max_accel, and at least one replanning period.
         self.fence_lookahead_s = max(self.speed / self.max_accel, self.replan_s)
         self.altitude_gain = 0.5  # 1/s: climb rate per metre of altitude error
         self.home_radius_m = 3.0
+        self.plausible_z_m = 10000.0  # |z| beyond this is not a multirotor's altitude
         self.reset()
 
     # -- state ---------------------------------------------------------
@@ -257,9 +275,17 @@ class Planner:
     def home(self):
         return self._home
 
+    def _plausible_xy(self, x, y):
+        xmin, xmax, ymin, ymax = self.plausible_box
+        return xmin <= x <= xmax and ymin <= y <= ymax
+
     def update_estimate(self, estimate):
-        """Take a tracker estimate dict (schema ``estimate``); MessageError if malformed."""
+        """Take a tracker estimate dict (schema ``estimate``); MessageError if malformed or
+        if its mean lies more than ``estimate_margin_m`` outside the area."""
         validate_estimate(estimate)
+        if not self._plausible_xy(estimate["x"], estimate["y"]):
+            raise MessageError(f"estimate: keys 'x', 'y' = ({estimate['x']!r}, {estimate['y']!r}) "
+                               f"lie outside the area plus estimate_margin_m {self.plausible_box}")
         self._beliefs[int(estimate["tag"])] = _Belief(estimate)
 
     def localized_tags(self):
@@ -369,15 +395,34 @@ class Planner:
     def setpoint(self, pose, now):
         """Setpoint dict for time ``now`` given the latest pose dict (or None).
 
-        Raises MessageError for a malformed pose; returns a hold setpoint when
-        there is no pose or it is older than ``pose_timeout_s``.
+        Raises MessageError for a malformed pose (ValueError for a non-finite
+        ``now``); returns a hold setpoint when there is no pose, it is older than
+        ``pose_timeout_s`` or implausibly far from the area, or when any number
+        of the setpoint would not be finite (module docstring).
         """
         now = float(now)
+        if not math.isfinite(now):
+            raise ValueError(f"now must be a finite time (s), got {now!r}")
         if pose is None:
             return self.hold_setpoint(now)
         validate_pose(pose)
         if now - float(pose["time"]) > self.pose_timeout_s:
             return self.hold_setpoint(now)
+        if not self._plausible_xy(pose["x"], pose["y"]) or not abs(pose["z"]) <= self.plausible_z_m:
+            self.n_implausible_poses += 1
+            return self.hold_setpoint(now)
+        try:
+            with np.errstate(all="ignore"):
+                sp = self._setpoint(pose, now)
+        except ArithmeticError:
+            sp = None
+        if sp is None or not all(math.isfinite(sp[k]) for k in ("vx", "vy", "vz", "yaw_rate")):
+            self.n_nonfinite_holds += 1
+            self._action = None  # replan from scratch next time
+            return self.hold_setpoint(now, -1 if sp is None else sp["target_tag"])
+        return sp
+
+    def _setpoint(self, pose, now):
         position = np.array([float(pose["x"]), float(pose["y"])])
         z = float(pose["z"])
         if self._home is None:
