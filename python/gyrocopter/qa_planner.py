@@ -16,6 +16,7 @@ deadline, never a sleep."""
 import math
 import time
 
+import numpy as np
 import pmt
 from gnuradio import blocks, gr, gr_unittest
 
@@ -31,6 +32,48 @@ def estimate(tag, x, y, localized=False):
 
 def pose(t, x=500.0, y=500.0):
     return {"time": t, "x": x, "y": y, "z": 30.0, "yaw": 0.0}
+
+
+class counting_vehicle(vehicle_simulator):
+    """vehicle_simulator that counts the setpoints its handler has taken."""
+
+    def __init__(self, **kw):
+        vehicle_simulator.__init__(self, **kw)
+        self.n_handled = 0
+
+    def _on_setpoint(self, msg):
+        vehicle_simulator._on_setpoint(self, msg)
+        self.n_handled += 1
+
+
+class lockstep(gr.sync_block):
+    """Back-pressure for a closed loop in a test: passes the stream one pose period at a
+    time, each only once ``ready()`` (the vehicle consumed everything passed and has
+    handled the answer to every pose), so sample time never runs ahead of the planner
+    and the result does not depend on thread timing or CPU speed."""
+
+    def __init__(self, samples_per_step, ready, timeout_s=60.0):
+        gr.sync_block.__init__(self, name="lockstep", in_sig=[np.complex64],
+                               out_sig=[np.complex64])
+        self.samples_per_step = int(samples_per_step)
+        self.ready = ready
+        self.timeout_s = timeout_s
+        self.passed = 0
+        self.timed_out = False
+
+    def work(self, input_items, output_items):
+        in_step = self.passed % self.samples_per_step
+        if in_step == 0:
+            deadline = time.monotonic() + self.timeout_s
+            while not self.ready():
+                if time.monotonic() > deadline:
+                    self.timed_out = True
+                    return -1  # end the flowgraph: the test fails on timed_out
+                time.sleep(0.0002)
+        n = min(len(input_items[0]), len(output_items[0]), self.samples_per_step - in_step)
+        output_items[0][:n] = input_items[0][:n]
+        self.passed += n
+        return n
 
 
 class qa_planner(gr_unittest.TestCase):
@@ -161,19 +204,21 @@ class qa_planner(gr_unittest.TestCase):
         duration_s = 30.0
         src = blocks.null_source(gr.sizeof_gr_complex)
         head = blocks.head(gr.sizeof_gr_complex, int(duration_s * samp_rate))
-        # 10x real time: the loop's latency is wall time, so keep its sample-time cost small
-        throttle = blocks.throttle(gr.sizeof_gr_complex, 10 * samp_rate)
-        veh = vehicle_simulator(samp_rate=samp_rate, x=500.0, y=500.0, z=30.0,
-                                pose_rate_hz=10.0)
+        veh = counting_vehicle(samp_rate=samp_rate, x=500.0, y=500.0, z=30.0,
+                               pose_rate_hz=10.0)
         pl = planner(area=(0.0, 1000.0, 0.0, 1000.0), altitude=30.0, watchdog=False)
+        # one setpoint per pose (both 10 Hz), handled by the vehicle before it goes on
+        gate = lockstep(samp_rate / 10.0, lambda: veh._samples == gate.passed
+                        and veh.n_handled >= veh.n_poses)
         dbg = blocks.message_debug()
-        self.tb.connect(src, head, throttle, veh)
+        self.tb.connect(src, head, gate, veh)
         self.tb.msg_connect(veh, "pose", pl, "pose")
         self.tb.msg_connect(pl, "setpoints", veh, "setpoints")
         self.tb.msg_connect(veh, "pose", dbg, "store")
         pl._on_estimate(to_pmt(estimate(0, 500.0, 900.0)))   # 400 m north, before any pose
         self.tb.start()
         self.tb.wait()
+        self.assertFalse(gate.timed_out)
         self.assertGreaterEqual(dbg.num_messages(), int(duration_s * 10.0))
         last = from_pmt(dbg.get_message(dbg.num_messages() - 1))
         self.assertAlmostEqual(last["time"], duration_s, delta=0.2)
