@@ -188,3 +188,106 @@ def test_replay_publishes_its_pulses_and_estimates(tmp_path):
     final = {e["tag"]: e for e in estimates}
     for tag, e in final.items():
         assert e["n_updates"] <= result.final[tag]["n_updates"]
+
+
+# -- hostile frames: the monitor in a subprocess with a memory limit -----------------------
+
+MEMORY_LIMIT_BYTES = 1 << 30   # the monitor peaks near 0.5 GB of address space; GNU
+                               # Radio's decoder wanted 6.3 GB for one 15-byte frame
+MONITOR = ("import sys, resource; "
+           "resource.setrlimit(resource.RLIMIT_AS, (int(sys.argv[1]),) * 2); "
+           "from gnuradio.gyrocopter.cli.main import main; raise SystemExit(main(sys.argv[2:]))")
+
+
+def hostile_monitor_frames():
+    """Frames an attacker (or a broken link) may send, and the good ones after them."""
+    rng = np.random.default_rng(12)
+    good = pmt.serialize_str(to_pmt(PULSE))
+    key = b"\x07\x02\x00\x01v"
+    frames = [b"\x09" * 20000,                                              # segfaulted
+              b"\x09" + key + b"\x08" + (400_000_000).to_bytes(4, "big") + b"\x06" * 4,  # 6.3 GB
+              b"\x09" + key + b"\x0a\x09" + (400_000_000).to_bytes(4, "big") + b"\x01\x00\x06",
+              b"\x09" + b"\x00" * 300_000,                                  # oversize
+              b"", b"[" * 100_000, b'{"tag": NaN}', b'{"a": ' * 30_000, b"{\xff}", b"[1, 2]"]
+    frames += [good[:n] for n in range(len(good))]                          # truncated
+    for i in range(len(good)):                                              # one byte flipped
+        flipped = bytearray(good)
+        flipped[i] ^= 0xFF
+        frames.append(bytes(flipped))
+    frames += [bytes(rng.integers(0, 256, rng.integers(1, 400), dtype=np.uint8))
+               for _ in range(200)]                                         # random bytes
+    frames += [pmt.serialize_str(to_pmt(dict(PULSE, tag=t))) for t in range(300)]  # tag flood
+    frames += [pmt.serialize_str(to_pmt(dict(PULSE, tag=-5)))]
+    frames += [pmt.serialize_str(to_pmt(m)) for m in MESSAGES]              # good, PMT
+    frames += [json.dumps(dict(ESTIMATE, tag=7)).encode()]                  # good, JSON
+    return frames
+
+
+def run_monitor_against(frames, duration_s, flood=None):
+    """Start `gyrocopter monitor` (memory-limited) on an XPUB socket, send ``frames`` once it
+    has subscribed (then ``flood()`` frames until it exits, if given); return
+    (returncode, final JSON state, seconds from subscription to exit, stderr)."""
+    import subprocess
+    import sys
+    ctx = zmq.Context.instance()
+    pub = ctx.socket(zmq.XPUB)
+    pub.setsockopt(zmq.LINGER, 0)
+    pub.setsockopt(zmq.SNDHWM, 0)           # never drop: the counts below are exact
+    port = pub.bind_to_random_port("tcp://127.0.0.1")
+    proc = subprocess.Popen(
+        [sys.executable, "-c", MONITOR, str(MEMORY_LIMIT_BYTES), "monitor",
+         f"tcp://127.0.0.1:{port}", "--duration", str(duration_s), "--quiet", "--json"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        # the XPUB socket hears the subscription: nothing is sent before the monitor listens
+        assert pub.poll(60_000), "the monitor never subscribed"
+        assert pub.recv() == b"\x01"
+        t_sub = time.monotonic()
+        for f in frames:
+            pub.send(f)
+        if flood is not None:
+            while proc.poll() is None and time.monotonic() - t_sub < duration_s + 60:
+                pub.send(flood())
+        out, err = proc.communicate(timeout=duration_s + 60)
+        elapsed = time.monotonic() - t_sub
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        pub.close()
+    state = json.loads(out.decode().strip().splitlines()[-1]) if out.strip() else None
+    return proc.returncode, state, elapsed, err.decode()
+
+
+def test_monitor_survives_hostile_frames_counts_them_and_ends_at_duration():
+    frames = hostile_monitor_frames()
+    # what an in-process monitor makes of the same frames (pmtwire is checked against GNU
+    # Radio's decoder in test_pmtwire.py): the subprocess must count exactly the same
+    expected = MonitorState()
+    for f in frames:
+        expected.ingest(f)
+    assert expected.bad_reasons["oversize"] == 1 and expected.bad_reasons["tag_cap"] == 300 + 2 - 256
+    assert expected.bad_frames > 600 and expected.counts["setpoint"] == 1
+    rc, state, elapsed, err = run_monitor_against(frames, duration_s=6.0)
+    assert rc == 0, err[-2000:]
+    assert "Traceback" not in err and "Segmentation" not in err
+    assert state["bad_frames"] == expected.bad_frames
+    assert state["bad_frame_reasons"] == expected.bad_reasons
+    assert state["counts"] == expected.counts
+    assert state["tags"]["7"]["estimate"]["x"] == ESTIMATE["x"]       # the JSON frame
+    assert state["setpoint"]["mode"] == "continuous"                  # the good PMT frames
+    assert 6.0 - 0.5 <= elapsed < 6.0 + 20.0
+
+
+def test_monitor_ends_at_duration_under_a_flood():
+    rng = np.random.default_rng(3)
+    giant = b"\x09" * (4 * (1 << 20))   # above ZMQ's MAXMSGSIZE: ZMQ drops the link
+    rc, state, elapsed, err = run_monitor_against(
+        [giant], duration_s=3.0,
+        flood=lambda: bytes(rng.integers(0, 256, 64, dtype=np.uint8)))
+    assert rc == 0, err[-2000:]
+    assert state["links_dropped"] == 1          # ... and the monitor reconnected it:
+    assert state["bad_frames"] > 100            # the flood's frames kept arriving, all bad
+    assert state["bad_frames"] == state["bad_frame_reasons"]["undecodable"] + \
+        state["bad_frame_reasons"]["invalid"]
+    assert 3.0 - 0.5 <= elapsed < 3.0 + 20.0

@@ -3,12 +3,23 @@
 Subscribes (pyzmq SUB) to one or more endpoints where a flowgraph publishes
 messages with GNU Radio's zeromq.pub_msg_sink (the replay, simulator and
 B200mini examples, `gyrocopter replay --zmq`): each ZMQ frame is one
-serialized PMT dict, decoded with pmt.deserialize_str and pmtdict.from_pmt.
-Pulses, estimates, setpoints, poses and windows are told apart by their keys
-(docs/architecture.md "Messages"). The table is redrawn every --interval
-seconds; --map opens a live matplotlib map (vehicle path, pulses, estimates
-with 2-sigma ellipses), --save-map writes it as PNG (works without a
-display). Stops on Ctrl-C or after --duration seconds.
+serialized PMT dict, or one JSON object with the same keys (a JSON
+publication for clients without GNU Radio). Pulses, estimates, setpoints,
+poses and windows are told apart by their keys (docs/architecture.md
+"Messages"). The table is redrawn every --interval seconds; --map opens a
+live matplotlib map (vehicle path, pulses, estimates with 2-sigma ellipses),
+--save-map writes it as PNG (works without a display). Stops on Ctrl-C or
+after --duration seconds, whatever arrives.
+
+Frames are untrusted (anyone who can reach the endpoint can send them): a
+frame longer than MAX_FRAME_BYTES is skipped before decoding, PMT frames are
+decoded by pmtwire (bounded, pure Python; GNU Radio's own decoder crashes or
+allocates gigabytes on hostile bytes), JSON by the json module, and every
+message is checked against its schema (core.messages) before it is used.
+Bad frames are counted per reason (oversize, undecodable, invalid, tag_cap)
+and skipped. ZMQ itself drops a connection that sends a frame above
+ZMQ_MAX_MSG_BYTES (so memory stays bounded) and would not reconnect after
+that protocol error: the monitor reconnects it and counts it (links_dropped).
 
   gyrocopter monitor tcp://127.0.0.1:5555 --map
 """
@@ -21,7 +32,18 @@ import sys
 import time
 from collections import deque
 
+from ..core.messages import (MessageError, validate_estimate, validate_pose, validate_pulse,
+                             validate_setpoint, validate_window)
+from ..pmtwire import MAX_FRAME_BYTES, FrameError, decode_dict
+
 KINDS = ("pulse", "estimate", "setpoint", "pose", "window", "unknown")
+BAD_FRAME_REASONS = ("oversize", "undecodable", "invalid", "tag_cap")
+ZMQ_MAX_MSG_BYTES = 2 * MAX_FRAME_BYTES  # larger: ZMQ drops the connection (not counted)
+ZMQ_RCV_HWM = 1000                       # frames queued at most (ZMQ drops beyond)
+MAX_TAGS = 256                           # tags shown; a frame for a further tag is bad
+MAX_FRAMES_PER_BATCH = 500               # then the clock is checked again: --duration holds
+VALIDATORS = {"pulse": validate_pulse, "estimate": validate_estimate,
+              "setpoint": validate_setpoint, "pose": validate_pose, "window": validate_window}
 
 
 def classify(d):
@@ -43,9 +65,12 @@ def classify(d):
 class MonitorState:
     """What the monitor has seen: per-tag pulses and estimate, vehicle path, setpoint."""
 
-    def __init__(self, path_len=5000, pulses_len=5000):
+    def __init__(self, path_len=5000, pulses_len=5000, max_tags=MAX_TAGS):
         self.counts = {k: 0 for k in KINDS}
         self.bad_frames = 0
+        self.bad_reasons = {k: 0 for k in BAD_FRAME_REASONS}
+        self.links_dropped = 0   # connections ZMQ closed (e.g. a frame above ZMQ_MAX_MSG_BYTES)
+        self.max_tags = int(max_tags)
         self.tags = {}                      # tag -> dict(pulses, last_pulse, estimate)
         self.pose = None
         self.path = deque(maxlen=path_len)  # (x, y)
@@ -58,8 +83,39 @@ class MonitorState:
         return self.tags.setdefault(int(k), {"pulses": 0, "with_pose": 0, "last_pulse": None,
                                              "estimate": None})
 
+    def ingest(self, frame, max_bytes=MAX_FRAME_BYTES):
+        """One untrusted frame: decode, check, add. Returns its kind, or None if it was bad
+        (counted in ``bad_frames`` and ``bad_reasons``)."""
+        if len(frame) > max_bytes:
+            return self._bad("oversize")
+        try:
+            d = decode(frame, max_bytes)
+        except ValueError:
+            return self._bad("undecodable")
+        try:
+            return self.add(d)
+        except TagCapError:
+            return self._bad("tag_cap")
+        except (MessageError, TypeError, ValueError):
+            return self._bad("invalid")
+
+    def _bad(self, reason):
+        self.bad_frames += 1
+        self.bad_reasons[reason] += 1
+        return None
+
     def add(self, d):
+        """Add one decoded message; MessageError (nothing changed) unless it follows the
+        schema of its kind."""
         kind = classify(d)
+        validator = VALIDATORS.get(kind)
+        if validator is not None:
+            validator(d)
+        if kind in ("pulse", "estimate") and d["tag"] < 0:
+            raise MessageError(f"{kind}: key 'tag' must be >= 0, got {d['tag']!r}")
+        if kind in ("pulse", "estimate") and int(d["tag"]) not in self.tags \
+                and len(self.tags) >= self.max_tags:
+            raise TagCapError(f"tag {d['tag']}: already {len(self.tags)} tags shown (max {self.max_tags})")
         self.counts[kind] += 1
         t = d.get("time")
         if isinstance(t, (int, float)) and math.isfinite(t):
@@ -83,7 +139,9 @@ class MonitorState:
 
     def table(self):
         lines = [f"messages: " + ", ".join(f"{k} {v}" for k, v in self.counts.items() if v)
-                 + (f", undecodable {self.bad_frames}" if self.bad_frames else "")]
+                 + (f", bad frames {self.bad_frames} ("
+                    + ", ".join(f"{k} {v}" for k, v in self.bad_reasons.items() if v) + ")"
+                    if self.bad_frames else "")]
         if self.pose is not None:
             p = self.pose
             lines.append(f"vehicle t={p['time']:.1f} s  x={p['x']:.1f} y={p['y']:.1f} "
@@ -109,22 +167,36 @@ class MonitorState:
 
     def to_dict(self):
         return {"counts": dict(self.counts), "bad_frames": self.bad_frames,
+                "bad_frame_reasons": dict(self.bad_reasons), "links_dropped": self.links_dropped,
                 "time_span": [self.t_first, self.t_last], "pose": self.pose,
                 "setpoint": self.setpoint,
                 "tags": {str(k): {"pulses": r["pulses"], "pulses_with_pose": r["with_pose"],
                                   "estimate": r["estimate"]} for k, r in sorted(self.tags.items())}}
 
 
-def decode(frame):
-    """One ZMQ frame (serialized PMT dict) -> dict; ValueError if it is not one."""
-    import pmt
+class TagCapError(MessageError):
+    """A message for one tag too many."""
 
-    from ..pmtdict import from_pmt
-    try:
-        msg = pmt.deserialize_str(frame)
-    except Exception as exc:  # noqa: BLE001  (pmt raises RuntimeError and others)
-        raise ValueError(f"not a serialized PMT ({exc})") from None
-    return from_pmt(msg)
+
+def _refuse_constant(name):
+    raise FrameError(f"JSON constant {name} is not a finite number")
+
+
+def decode(frame, max_bytes=MAX_FRAME_BYTES):
+    """One ZMQ frame -> dict: a JSON object (first byte '{'; a serialized PMT dict starts
+    with 0x09) or a serialized PMT dict (pmtwire, bounded). ValueError (FrameError) if it is
+    neither, or too long."""
+    if len(frame) > max_bytes:
+        raise FrameError(f"frame of {len(frame)} bytes exceeds the {max_bytes}-byte limit")
+    if bytes(frame[:1]) == b"{":
+        try:
+            d = json.loads(bytes(frame).decode("utf-8"), parse_constant=_refuse_constant)
+        except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+            raise FrameError(f"not a JSON object ({exc.__class__.__name__})") from None
+        if not isinstance(d, dict):
+            raise FrameError(f"the JSON frame is a {type(d).__name__}, not an object")
+        return d
+    return decode_dict(frame, max_bytes)
 
 
 class LiveMap:
@@ -218,6 +290,8 @@ def run(args) -> int:
     sock = ctx.socket(zmq.SUB)
     sock.setsockopt(zmq.SUBSCRIBE, b"")
     sock.setsockopt(zmq.LINGER, 0)
+    sock.setsockopt(zmq.MAXMSGSIZE, ZMQ_MAX_MSG_BYTES)  # bounded memory per frame
+    sock.setsockopt(zmq.RCVHWM, ZMQ_RCV_HWM)
     for ep in args.endpoints:
         try:
             sock.connect(ep)
@@ -228,21 +302,31 @@ def run(args) -> int:
     tty = sys.stdout.isatty()
     print(f"monitor: subscribed to {', '.join(args.endpoints)}", file=sys.stderr)
     t0 = time.monotonic()
+    end = None if args.duration is None else t0 + args.duration
     next_draw = t0 + args.interval
+    # ZMQ closes a link whose peer sent a frame above MAXMSGSIZE and does not reconnect it
+    links = sock.get_monitor_socket(zmq.EVENT_DISCONNECTED)
     poller = zmq.Poller()
     poller.register(sock, zmq.POLLIN)
+    poller.register(links, zmq.POLLIN)
+    warned = 0
     try:
-        while args.duration is None or time.monotonic() - t0 < args.duration:
-            for s, _ in poller.poll(timeout=100):
-                while True:
+        while end is None or time.monotonic() < end:
+            wait_ms = 100 if end is None else max(0, min(100, int((end - time.monotonic()) * 1e3)))
+            for s, _ in poller.poll(timeout=wait_ms):
+                if s is links:
+                    _reconnect(sock, links, args.endpoints, state)
+                    continue
+                # a bounded batch, so a flood of frames cannot keep --duration from ending it
+                for _ in range(MAX_FRAMES_PER_BATCH):
                     try:
                         frame = s.recv(zmq.NOBLOCK)
                     except zmq.Again:
                         break
-                    try:
-                        state.add(decode(frame))
-                    except ValueError:
-                        state.bad_frames += 1
+                    if state.ingest(frame) is None and warned < 10:
+                        warned += 1
+                        print(f"monitor: skipped a bad frame ({len(frame)} bytes; "
+                              f"{state.bad_frames} so far)", file=sys.stderr)
             now = time.monotonic()
             if now >= next_draw:
                 next_draw = now + args.interval
@@ -259,6 +343,8 @@ def run(args) -> int:
     except KeyboardInterrupt:
         pass
     finally:
+        sock.disable_monitor()
+        links.close()
         sock.close()
     if live_map is not None:
         live_map.update(state)
@@ -268,6 +354,29 @@ def run(args) -> int:
     if args.json:
         print(json.dumps(_plain(state.to_dict())))
     return 0
+
+
+def _reconnect(sock, links, endpoints, state):
+    """Reconnect the endpoints whose link ZMQ dropped (monitor events on ``links``)."""
+    import zmq
+    from zmq.utils.monitor import recv_monitor_message
+    while links.poll(0):
+        try:
+            event = recv_monitor_message(links, zmq.NOBLOCK)
+        except zmq.Again:
+            return
+        ep = event.get("endpoint", b"")
+        ep = ep.decode(errors="replace") if isinstance(ep, bytes) else str(ep)
+        if ep not in endpoints:
+            continue
+        state.links_dropped += 1
+        print(f"monitor: {ep} dropped the link (a frame above {ZMQ_MAX_MSG_BYTES} bytes?); "
+              "reconnecting", file=sys.stderr)
+        try:
+            sock.disconnect(ep)
+        except zmq.ZMQError:
+            pass
+        sock.connect(ep)
 
 
 def _plain(v):
