@@ -291,3 +291,64 @@ def test_monitor_ends_at_duration_under_a_flood():
     assert state["bad_frames"] == state["bad_frame_reasons"]["undecodable"] + \
         state["bad_frame_reasons"]["invalid"]
     assert 3.0 - 0.5 <= elapsed < 3.0 + 20.0
+
+
+# -- the JSON publication ----------------------------------------------------------------
+
+@contextlib.contextmanager
+def publishing_json(endpoint, messages=MESSAGES):
+    from gnuradio.gyrocopter import json_pub_sink
+    tb = gr.top_block()
+    src = _repeater(messages)
+    sink = json_pub_sink(endpoint)
+    tb.msg_connect(src, "out", sink, "in")
+    tb.start()
+    try:
+        yield sink
+    finally:
+        tb.stop()
+        tb.wait()
+        sink.close()
+
+
+def test_json_pub_sink_publishes_the_same_dicts_as_json():
+    from gnuradio.gyrocopter.core.jsonutil import to_jsonable
+    ep = free_endpoint()
+    got = {}
+    with subscriber(ep) as sock, publishing_json(ep):
+        deadline = time.monotonic() + 10.0
+        while len(got) < len(MESSAGES) and time.monotonic() < deadline:
+            if sock.poll(200):
+                frame = sock.recv()
+                assert frame[:1] == b"{"
+                d = json.loads(frame)
+                got.setdefault(classify(d), d)
+                assert decode(frame) == d            # the monitor reads it the same way
+    for m in MESSAGES:
+        assert got[classify(m)] == to_jsonable(m)
+
+
+def test_monitor_reads_the_json_publication():
+    ep = free_endpoint()
+    out = io.StringIO()
+    with publishing_json(ep), contextlib.redirect_stdout(out):
+        rc = cli_main(["monitor", ep, "--duration", "1.5", "--interval", "0.5", "--quiet",
+                       "--json"])
+    assert rc == 0
+    state = json.loads(out.getvalue().strip().splitlines()[-1])
+    assert state["bad_frames"] == 0
+    assert min(state["counts"][k] for k in ("pulse", "estimate", "setpoint", "pose")) > 0
+    assert state["tags"]["2"]["estimate"]["det_cov"] == ESTIMATE["det_cov"]
+
+
+def test_json_pub_sink_bad_endpoints_name_themselves():
+    from gnuradio.gyrocopter import json_pub_sink
+    with pytest.raises(ValueError, match="endpoint"):
+        json_pub_sink("notanendpoint")
+    ep = free_endpoint()
+    first = json_pub_sink(ep)
+    try:
+        with pytest.raises(ValueError, match=f"endpoint {ep}: cannot bind"):
+            json_pub_sink(ep)                     # in use
+    finally:
+        first.close()

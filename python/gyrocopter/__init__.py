@@ -11,7 +11,8 @@ estimation/, planning/ and analysis/, which import no GNU Radio):
 * pulse_detector (C++): matched-filter OOK pulse detector with yaw tagging
 * rssi_differencer, tracker, planner, mavlink_telemetry, mavlink_commander
 * simulation and replay: rf_simulator_source, vehicle_simulator,
-  sigmf_source, sigmf_sink, stream_clock, jsonl_sink, qt_monitor (Qt)
+  sigmf_source, sigmf_sink, stream_clock, jsonl_sink, json_pub_sink (JSON over ZMQ),
+  qt_monitor (Qt)
 """
 import importlib
 
@@ -26,7 +27,8 @@ except ModuleNotFoundError as _exc:  # pure-Python use from a source tree
 # whose optional dependency is missing fails only when it is used.
 _PYTHON_BLOCKS = ("rssi_differencer", "tracker", "planner", "mavlink_telemetry",
                   "mavlink_commander", "rf_simulator_source", "vehicle_simulator",
-                  "sigmf_source", "sigmf_sink", "stream_clock", "jsonl_sink", "qt_monitor")
+                  "sigmf_source", "sigmf_sink", "stream_clock", "jsonl_sink", "qt_monitor",
+                  "json_pub_sink")
 
 
 def __getattr__(name):
