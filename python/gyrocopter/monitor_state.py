@@ -1,24 +1,37 @@
 """What a live monitor has seen of a message feed: counts per kind, per-tag
-pulses and latest estimate, the vehicle path and the last setpoint.
+pulses and latest estimate, the vehicle path and the last setpoint; and the
+decoding of untrusted frames into it.
 
 Shared by `gyrocopter monitor` (cli/monitor.py) and the QT panel
-(qt_monitor_block.py); messages are told apart by ``core.messages.classify``.
-No GNU Radio.
+(qt_monitor_block.py); messages are told apart by ``core.messages.classify``
+and checked against their schema (``core.messages.validate_*``). Frames are
+decoded without GNU Radio (``pmtwire``, bounded; or JSON).
 """
 from __future__ import annotations
 
+import json
 import math
 from collections import deque
 
-from .core.messages import MESSAGE_KINDS, classify
+from .core.messages import (MESSAGE_KINDS, MessageError, classify, validate_estimate,
+                            validate_pose, validate_pulse, validate_setpoint, validate_window)
+from .pmtwire import MAX_FRAME_BYTES, FrameError, decode_dict
+
+BAD_FRAME_REASONS = ("oversize", "undecodable", "invalid", "tag_cap")
+MAX_TAGS = 256                           # tags shown; a frame for a further tag is bad
+VALIDATORS = {"pulse": validate_pulse, "estimate": validate_estimate,
+              "setpoint": validate_setpoint, "pose": validate_pose, "window": validate_window}
 
 
 class MonitorState:
     """What the monitor has seen: per-tag pulses and estimate, vehicle path, setpoint."""
 
-    def __init__(self, path_len=5000, pulses_len=5000):
+    def __init__(self, path_len=5000, pulses_len=5000, max_tags=MAX_TAGS):
         self.counts = {k: 0 for k in MESSAGE_KINDS}
         self.bad_frames = 0
+        self.bad_reasons = {k: 0 for k in BAD_FRAME_REASONS}
+        self.links_dropped = 0   # connections ZMQ closed (e.g. a frame above ZMQ_MAX_MSG_BYTES)
+        self.max_tags = int(max_tags)
         self.tags = {}                      # tag -> dict(pulses, last_pulse, estimate)
         self.pose = None
         self.path = deque(maxlen=path_len)  # (x, y)
@@ -31,8 +44,39 @@ class MonitorState:
         return self.tags.setdefault(int(k), {"pulses": 0, "with_pose": 0, "last_pulse": None,
                                              "estimate": None})
 
+    def ingest(self, frame, max_bytes=MAX_FRAME_BYTES):
+        """One untrusted frame: decode, check, add. Returns its kind, or None if it was bad
+        (counted in ``bad_frames`` and ``bad_reasons``)."""
+        if len(frame) > max_bytes:
+            return self._bad("oversize")
+        try:
+            d = decode(frame, max_bytes)
+        except ValueError:
+            return self._bad("undecodable")
+        try:
+            return self.add(d)
+        except TagCapError:
+            return self._bad("tag_cap")
+        except (MessageError, TypeError, ValueError):
+            return self._bad("invalid")
+
+    def _bad(self, reason):
+        self.bad_frames += 1
+        self.bad_reasons[reason] += 1
+        return None
+
     def add(self, d):
+        """Add one decoded message; MessageError (nothing changed) unless it follows the
+        schema of its kind."""
         kind = classify(d)
+        validator = VALIDATORS.get(kind)
+        if validator is not None:
+            validator(d)
+        if kind in ("pulse", "estimate") and d["tag"] < 0:
+            raise MessageError(f"{kind}: key 'tag' must be >= 0, got {d['tag']!r}")
+        if kind in ("pulse", "estimate") and int(d["tag"]) not in self.tags \
+                and len(self.tags) >= self.max_tags:
+            raise TagCapError(f"tag {d['tag']}: already {len(self.tags)} tags shown (max {self.max_tags})")
         self.counts[kind] += 1
         t = d.get("time")
         if isinstance(t, (int, float)) and math.isfinite(t):
@@ -56,7 +100,9 @@ class MonitorState:
 
     def table(self):
         lines = [f"messages: " + ", ".join(f"{k} {v}" for k, v in self.counts.items() if v)
-                 + (f", undecodable {self.bad_frames}" if self.bad_frames else "")]
+                 + (f", bad frames {self.bad_frames} ("
+                    + ", ".join(f"{k} {v}" for k, v in self.bad_reasons.items() if v) + ")"
+                    if self.bad_frames else "")]
         if self.pose is not None:
             p = self.pose
             lines.append(f"vehicle t={p['time']:.1f} s  x={p['x']:.1f} y={p['y']:.1f} "
@@ -82,7 +128,33 @@ class MonitorState:
 
     def to_dict(self):
         return {"counts": dict(self.counts), "bad_frames": self.bad_frames,
+                "bad_frame_reasons": dict(self.bad_reasons), "links_dropped": self.links_dropped,
                 "time_span": [self.t_first, self.t_last], "pose": self.pose,
                 "setpoint": self.setpoint,
                 "tags": {str(k): {"pulses": r["pulses"], "pulses_with_pose": r["with_pose"],
                                   "estimate": r["estimate"]} for k, r in sorted(self.tags.items())}}
+
+
+class TagCapError(MessageError):
+    """A message for one tag too many."""
+
+
+def _refuse_constant(name):
+    raise FrameError(f"JSON constant {name} is not a finite number")
+
+
+def decode(frame, max_bytes=MAX_FRAME_BYTES):
+    """One ZMQ frame -> dict: a JSON object (first byte '{'; a serialized PMT dict starts
+    with 0x09) or a serialized PMT dict (pmtwire, bounded). ValueError (FrameError) if it is
+    neither, or too long."""
+    if len(frame) > max_bytes:
+        raise FrameError(f"frame of {len(frame)} bytes exceeds the {max_bytes}-byte limit")
+    if bytes(frame[:1]) == b"{":
+        try:
+            d = json.loads(bytes(frame).decode("utf-8"), parse_constant=_refuse_constant)
+        except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+            raise FrameError(f"not a JSON object ({exc.__class__.__name__})") from None
+        if not isinstance(d, dict):
+            raise FrameError(f"the JSON frame is a {type(d).__name__}, not an object")
+        return d
+    return decode_dict(frame, max_bytes)

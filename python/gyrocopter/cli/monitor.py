@@ -3,13 +3,25 @@
 Subscribes (pyzmq SUB) to one or more endpoints where a flowgraph publishes
 messages with GNU Radio's zeromq.pub_msg_sink (the replay, simulator and
 B200mini examples, `gyrocopter replay --zmq`): each ZMQ frame is one
-serialized PMT dict, decoded with pmt.deserialize_str and pmtdict.from_pmt.
-Pulses, estimates, setpoints, poses and windows are told apart by their keys
-(``core.messages.classify``) and gathered in a ``monitor_state.MonitorState``
-(shared with the QT panel). The table is redrawn every --interval
-seconds; --map opens a live matplotlib map (vehicle path, pulses, estimates
-with 2-sigma ellipses, drawn by ``analysis.maps``), --save-map writes it as PNG (works without a
-display). Stops on Ctrl-C or after --duration seconds.
+serialized PMT dict, or one JSON object with the same keys (a JSON
+publication for clients without GNU Radio). Pulses, estimates, setpoints,
+poses and windows are told apart by their keys (docs/architecture.md
+"Messages", ``core.messages.classify``) and gathered in a
+``monitor_state.MonitorState`` (shared with the QT panel). The table is
+redrawn every --interval seconds; --map opens a live matplotlib map (vehicle
+path, pulses, estimates with 2-sigma ellipses, drawn by ``analysis.maps``),
+--save-map writes it as PNG (works without a display). Stops on Ctrl-C or
+after --duration seconds, whatever arrives.
+
+Frames are untrusted (anyone who can reach the endpoint can send them): a
+frame longer than MAX_FRAME_BYTES is skipped before decoding, PMT frames are
+decoded by pmtwire (bounded, pure Python; GNU Radio's own decoder crashes or
+allocates gigabytes on hostile bytes), JSON by the json module, and every
+message is checked against its schema (core.messages) before it is used.
+Bad frames are counted per reason (oversize, undecodable, invalid, tag_cap)
+and skipped. ZMQ itself drops a connection that sends a frame above
+ZMQ_MAX_MSG_BYTES (so memory stays bounded) and would not reconnect after
+that protocol error: the monitor reconnects it and counts it (links_dropped).
 
   gyrocopter monitor tcp://127.0.0.1:5555 --map
 """
@@ -20,17 +32,14 @@ import os
 import sys
 import time
 
+from ..core.jsonutil import to_jsonable
+from ..monitor_state import (BAD_FRAME_REASONS, MAX_TAGS, MonitorState, TagCapError,  # noqa: F401
+                             decode)
+from ..pmtwire import MAX_FRAME_BYTES
 
-def decode(frame):
-    """One ZMQ frame (serialized PMT dict) -> dict; ValueError if it is not one."""
-    import pmt
-
-    from ..pmtdict import from_pmt
-    try:
-        msg = pmt.deserialize_str(frame)
-    except Exception as exc:  # noqa: BLE001  (pmt raises RuntimeError and others)
-        raise ValueError(f"not a serialized PMT ({exc})") from None
-    return from_pmt(msg)
+ZMQ_MAX_MSG_BYTES = 2 * MAX_FRAME_BYTES  # larger: ZMQ drops the connection (not counted)
+ZMQ_RCV_HWM = 1000                       # frames queued at most (ZMQ drops beyond)
+MAX_FRAMES_PER_BATCH = 500               # then the clock is checked again: --duration holds
 
 
 class LiveMap:
@@ -80,9 +89,6 @@ def add_arguments(p):
 def run(args) -> int:
     import zmq
 
-    from ..core.jsonutil import to_jsonable
-    from ..monitor_state import MonitorState
-
     if args.duration is not None and not args.duration > 0:
         raise ValueError(f"--duration must be > 0 s, got {args.duration}")
     if not args.interval > 0:
@@ -99,6 +105,8 @@ def run(args) -> int:
     sock = ctx.socket(zmq.SUB)
     sock.setsockopt(zmq.SUBSCRIBE, b"")
     sock.setsockopt(zmq.LINGER, 0)
+    sock.setsockopt(zmq.MAXMSGSIZE, ZMQ_MAX_MSG_BYTES)  # bounded memory per frame
+    sock.setsockopt(zmq.RCVHWM, ZMQ_RCV_HWM)
     for ep in args.endpoints:
         try:
             sock.connect(ep)
@@ -109,21 +117,31 @@ def run(args) -> int:
     tty = sys.stdout.isatty()
     print(f"monitor: subscribed to {', '.join(args.endpoints)}", file=sys.stderr)
     t0 = time.monotonic()
+    end = None if args.duration is None else t0 + args.duration
     next_draw = t0 + args.interval
+    # ZMQ closes a link whose peer sent a frame above MAXMSGSIZE and does not reconnect it
+    links = sock.get_monitor_socket(zmq.EVENT_DISCONNECTED)
     poller = zmq.Poller()
     poller.register(sock, zmq.POLLIN)
+    poller.register(links, zmq.POLLIN)
+    warned = 0
     try:
-        while args.duration is None or time.monotonic() - t0 < args.duration:
-            for s, _ in poller.poll(timeout=100):
-                while True:
+        while end is None or time.monotonic() < end:
+            wait_ms = 100 if end is None else max(0, min(100, int((end - time.monotonic()) * 1e3)))
+            for s, _ in poller.poll(timeout=wait_ms):
+                if s is links:
+                    _reconnect(sock, links, args.endpoints, state)
+                    continue
+                # a bounded batch, so a flood of frames cannot keep --duration from ending it
+                for _ in range(MAX_FRAMES_PER_BATCH):
                     try:
                         frame = s.recv(zmq.NOBLOCK)
                     except zmq.Again:
                         break
-                    try:
-                        state.add(decode(frame))
-                    except ValueError:
-                        state.bad_frames += 1
+                    if state.ingest(frame) is None and warned < 10:
+                        warned += 1
+                        print(f"monitor: skipped a bad frame ({len(frame)} bytes; "
+                              f"{state.bad_frames} so far)", file=sys.stderr)
             now = time.monotonic()
             if now >= next_draw:
                 next_draw = now + args.interval
@@ -140,6 +158,8 @@ def run(args) -> int:
     except KeyboardInterrupt:
         pass
     finally:
+        sock.disable_monitor()
+        links.close()
         sock.close()
     if live_map is not None:
         live_map.update(state)
@@ -149,3 +169,26 @@ def run(args) -> int:
     if args.json:
         print(json.dumps(to_jsonable(state.to_dict())))
     return 0
+
+
+def _reconnect(sock, links, endpoints, state):
+    """Reconnect the endpoints whose link ZMQ dropped (monitor events on ``links``)."""
+    import zmq
+    from zmq.utils.monitor import recv_monitor_message
+    while links.poll(0):
+        try:
+            event = recv_monitor_message(links, zmq.NOBLOCK)
+        except zmq.Again:
+            return
+        ep = event.get("endpoint", b"")
+        ep = ep.decode(errors="replace") if isinstance(ep, bytes) else str(ep)
+        if ep not in endpoints:
+            continue
+        state.links_dropped += 1
+        print(f"monitor: {ep} dropped the link (a frame above {ZMQ_MAX_MSG_BYTES} bytes?); "
+              "reconnecting", file=sys.stderr)
+        try:
+            sock.disconnect(ep)
+        except zmq.ZMQError:
+            pass
+        sock.connect(ep)
