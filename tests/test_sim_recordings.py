@@ -97,7 +97,12 @@ def test_sigmf_metadata(recording):
     cap = meta["captures"][0]
     assert cap["core:frequency"] == sc.receiver.center_freq
     assert sigmf_start_epoch(meta) == pytest.approx(sc.start_epoch, abs=1e-6)
-    assert cap["core:geolocation"]["coordinates"][:2] == [sc.origin.lon_deg, sc.origin.lat_deg]
+    # SigMF core:geolocation is a global field (a GeoJSON point: lon, lat, alt)
+    assert g["core:geolocation"]["coordinates"][:2] == [sc.origin.lon_deg, sc.origin.lat_deg]
+    assert g["core:recorder"].startswith("gr-gyrocopter ") and "simulate" in g["core:recorder"]
+    assert g["gyrocopter:origin"] == {"lat_deg": sc.origin.lat_deg, "lon_deg": sc.origin.lon_deg,
+                                      "alt_m": sc.origin.alt_m}
+    assert g["gyrocopter:mount_offset_deg"] == sc.antenna.mount_offset_deg
     assert len(meta["annotations"]) == summary["pulses_emitted"]
     starts = [a["core:sample_start"] for a in meta["annotations"]]
     assert starts == sorted(starts)
