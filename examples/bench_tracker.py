@@ -32,16 +32,16 @@ import time
 import numpy as np
 
 try:
-    from gnuradio.gyrocopter.estimation import MultiTagTracker
+    from gnuradio.gyrocopter.estimation import MultiTagTracker, TrackerConfig
     from gnuradio.gyrocopter.estimation.measurement_models import (differenced_window_loglik,
                                                                    window_gains)
     from gnuradio.gyrocopter.testing.pulses import PulseSynth, gyrating_line_poses
     from gnuradio.gyrocopter.estimation.windows import window_from_pulses
 except ImportError:
     sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "python"))
-    from gyrocopter.estimation import MultiTagTracker
+    from gyrocopter.estimation import MultiTagTracker, TrackerConfig
     from gyrocopter.estimation.measurement_models import differenced_window_loglik, window_gains
-    from gyrocopter.estimation.synthetic import PulseSynth, gyrating_line_poses
+    from gyrocopter.testing.pulses import PulseSynth, gyrating_line_poses
     from gyrocopter.estimation.windows import window_from_pulses
 from scipy import stats
 
@@ -64,7 +64,8 @@ def percentiles_ms(samples):
 def time_windows(m, n_particles, repeats, warmup=30):
     """Median/p99 ms of process_window (+ estimate) on a rolling-window stream."""
     pulses = pulse_stream(repeats + warmup + m)
-    tr = MultiTagTracker(model="pseudo_bearing_rolling", n_particles=n_particles, seed=1, m=m)
+    tr = MultiTagTracker(TrackerConfig(model="pseudo_bearing_rolling", n_particles=n_particles,
+                                       seed=1, m=m))
     windows = [window_from_pulses(pulses[k:k + m]) for k in range(len(pulses) - m + 1)]
     samples = []
     for w in windows[:repeats + warmup]:
@@ -76,7 +77,7 @@ def time_windows(m, n_particles, repeats, warmup=30):
 
 def time_pulses(n_particles, repeats, warmup=30, model="pseudo_bearing"):
     pulses = pulse_stream(repeats + warmup)
-    tr = MultiTagTracker(model=model, n_particles=n_particles, seed=1)
+    tr = MultiTagTracker(TrackerConfig(model=model, n_particles=n_particles, seed=1))
     samples = []
     for p in pulses:
         t0 = time.perf_counter()
@@ -89,7 +90,7 @@ def time_closed_form(m, n_particles, repeats):
     """Our closed-form differenced likelihood, gains included (likelihood only)."""
     rng = np.random.default_rng(2)
     px, py = rng.uniform(0, 1000, n_particles), rng.uniform(0, 1000, n_particles)
-    tr = MultiTagTracker(n_particles=16)
+    tr = MultiTagTracker(TrackerConfig(n_particles=16))
     w = window_from_pulses(pulse_stream(m))
     samples = []
     for _ in range(repeats):
@@ -103,7 +104,7 @@ def time_dense_reference(m, n_particles, repeats):
     """scipy multivariate_normal.logpdf with the dense paper covariance (likelihood only)."""
     rng = np.random.default_rng(2)
     px, py = rng.uniform(0, 1000, n_particles), rng.uniform(0, 1000, n_particles)
-    tr = MultiTagTracker(n_particles=16)
+    tr = MultiTagTracker(TrackerConfig(n_particles=16))
     pulses = pulse_stream(m)
     w = window_from_pulses(pulses)
     k = m - 1
@@ -136,7 +137,7 @@ def main(argv=None):
     out["update_ms_offset"], out["update_p99_ms_offset"] = med, p99
     # mean cost per tag-second: one pulse per second per tag
     pulses = pulse_stream(200)
-    tr = MultiTagTracker(model="pseudo_bearing", n_particles=args.particles, seed=3)
+    tr = MultiTagTracker(TrackerConfig(model="pseudo_bearing", n_particles=args.particles, seed=3))
     t0 = time.perf_counter()
     for p in pulses:
         tr.process_pulse(p)

@@ -26,18 +26,18 @@ import time
 import numpy as np
 
 try:
-    from gnuradio.gyrocopter.estimation import MultiTagTracker, nees
+    from gnuradio.gyrocopter.estimation import MultiTagTracker, TrackerConfig, nees
     from gnuradio.gyrocopter.sim.pulse_level import PulseLevelSimulator
     from gnuradio.gyrocopter.core.scenario import load_scenario
 except ImportError:  # run from a source tree without an install
     sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "python"))
-    from gyrocopter.estimation import MultiTagTracker, nees
+    from gyrocopter.estimation import MultiTagTracker, TrackerConfig, nees
     from gyrocopter.sim.pulse_level import PulseLevelSimulator
-    from gyrocopter.sim.scenario import load_scenario
+    from gyrocopter.core.scenario import load_scenario
 
 from scipy import stats
 
-# name -> MultiTagTracker keyword arguments (beyond the shared ones)
+# name -> TrackerConfig fields (beyond the shared ones)
 VARIANTS = {
     "pseudo_bearing": {"model": "pseudo_bearing"},
     "pseudo_bearing_offset": {"model": "pseudo_bearing_offset"},
@@ -98,9 +98,6 @@ def run_mission(scenario, variant, seed, n_particles, max_time_s, sim_cache):
         kwargs.setdefault("rssi_power_dbm", est.power_dbm)
         kwargs.setdefault("rssi_pathloss_n", est.pathloss_n)
     area = sc.area.as_tuple()
-    tracker = MultiTagTracker(n_particles=n_particles, area=area, sigma_db=sigma_db,
-                              sigma_q=est.sigma_q_m, localized_det=est.localized_det,
-                              seed=seed, n_tags=len(sc.tags), **kwargs)
     rng = np.random.default_rng([seed, 7])
     starts = np.column_stack([rng.uniform(area[0] + 50, area[1] - 50, len(sc.tags)),
                               rng.uniform(area[2] + 50, area[3] - 50, len(sc.tags))])
@@ -108,7 +105,11 @@ def run_mission(scenario, variant, seed, n_particles, max_time_s, sim_cache):
                               start_positions=starts, terrain=sim_cache.get("terrain"),
                               pattern=sim_cache.get("pattern"))
     if exact == "terrain":
-        tracker.config["rssi_mean_fn"] = exact_rssi_function(sim, sc)
+        kwargs["rssi_mean_fn"] = exact_rssi_function(sim, sc)
+    config = TrackerConfig(n_particles=n_particles, area=area, sigma_db=sigma_db,
+                           sigma_q=est.sigma_q_m, localized_det=est.localized_det,
+                           seed=seed, n_tags=len(sc.tags), **kwargs)
+    tracker = MultiTagTracker(config)
     sim_cache.setdefault("terrain", sim.terrain)
     sim_cache.setdefault("pattern", sim.pattern)
     dual = kwargs.get("model") == "dual_antenna"

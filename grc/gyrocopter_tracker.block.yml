@@ -109,11 +109,14 @@ templates:
   imports: from gnuradio import gyrocopter
   make: |-
     gyrocopter.tracker(model=${repr(model)}, n_particles=${n_particles}, area=${area},
-        sigma_db=${sigma_db}, sigma_q=${sigma_q}, pattern=${pattern},
-        localized_det=${localized_det}, seed=${seed}, m=${m}, max_gap=${max_gap},
+        sigma_db=${sigma_db}, sigma_q=${sigma_q},
+        pattern=None if ${pattern} in ("", "default") else ${pattern},
+        localized_det=${localized_det}, seed=None if ${seed} < 0 else ${seed},
+        m=${m}, max_gap=${max_gap},
         offset_drift_db=${offset_drift_db}, rssi_power_dbm=${rssi_power_dbm},
         rssi_pathloss_n=${rssi_pathloss_n}, rssi_d0=${rssi_d0}, tag_z=${tag_z},
-        omni_gain_db=${omni_gain_db}, n_tags=${n_tags}, outlier_prob=${outlier_prob})
+        omni_gain_db=${omni_gain_db}, n_tags=None if ${n_tags} <= 0 else ${n_tags},
+        outlier_prob=${outlier_prob})
 
 asserts:
 - ${ n_particles >= 2 }
@@ -129,9 +132,9 @@ documentation: |-
   area: search area (xmin, xmax, ymin, ymax) in metres ENU; the initial particles are uniform over it.
   sigma_db: standard deviation of the RSSI noise of one pulse, dB.
   sigma_q: random-walk standard deviation of a tag, metres per sqrt(second) (the paper's 2 m per 1 s step).
-  pattern: antenna gain table: default (bundled H antenna, AdelaideAuto-IDLab/ConservationBots, MIT, (c) 2023 Fei Chen), a bundled name, omni, cardioid or a CSV path.
+  pattern: antenna gain table: default (passed to the block as None: the bundled H antenna, AdelaideAuto-IDLab/ConservationBots, MIT, (c) 2023 Fei Chen), a bundled name, omni, cardioid or a CSV path.
   localized_det: det(cov_xy) threshold in m^4 (paper: 2e4).
-  seed: random seed (-1: random); tag k uses default_rng([seed, k]).
+  seed: random seed (-1: random, passed to the block as None, TrackerConfig's "unset"); tag k uses default_rng([seed, k]).
   m: pulses per window for the pseudo-bearing models.
   max_gap: seconds; a longer gap restarts a tag's window / offset.
   offset_drift_db: random-walk drift of the unknown RSSI offset, dB per sqrt(second) (pseudo_bearing, pseudo_bearing_offset).
@@ -141,7 +144,7 @@ documentation: |-
   tag_z: tag height in metres used in distances (estimation is 2-D).
   omni_gain_db: dual_antenna model's omni antenna gain, dB.
   outlier_prob: pseudo_bearing / pseudo_bearing_offset: prior probability that a pulse's innovation comes from a 5x wider Gaussian (robust against offset jumps, e.g. terrain edges); 0 = plain Gaussian.
-  n_tags: number of tags; tag indices outside [0, n_tags) are rejected as unknown (0: any index >= 0).
+  n_tags: number of tags; tag indices outside [0, n_tags) are rejected as unknown (0: any index >= 0, passed to the block as None).
   Ports: windows (in), pulses (in), command (in), estimates (out).
 
 file_format: 1

@@ -12,7 +12,7 @@ from gnuradio.gyrocopter.core.frames import bearing_to, wrap_pi
 from gnuradio.gyrocopter.core.propagation import (TERRAIN_BLOCK_PATHS, fresnel_radius_m,
                                                   knife_edge_loss_db, log_distance_db,
                                                   profile_terrain_loss_db)
-from gnuradio.gyrocopter.mission.pulse_engine import tracker_settings
+from gnuradio.gyrocopter.mission.setup import tracker_config
 from gnuradio.gyrocopter.sim.pulse_level import PulseLevelSimulator, batch_to_dicts
 from gnuradio.gyrocopter.core.scenario import default_scenario
 
@@ -99,13 +99,13 @@ def test_separable_fresnel_form_matches_the_per_point_formula():
     assert expected.max() > 20.0 and np.mean(expected == 0.0) > 0.1
 
 
-def test_tracker_settings_give_the_ideal_baseline_the_exact_model(sim):
+def test_tracker_config_gives_the_ideal_baseline_the_exact_model(sim):
     sc = sim.scenario
-    ideal = tracker_settings(sc, "rssi", simulator=sim)
+    ideal = tracker_config(sc, "rssi", simulator=sim)
     pulse = batch_to_dicts(sim.simulate(0.0, 3.0, POSE))[0]
     px, py = np.array([pulse["true_x"]]), np.array([pulse["true_y"]])
-    assert abs(ideal["rssi_mean_fn"](px, py, pulse)[0] - pulse["true_rssi_db"]) <= TOL_DB
-    assert "rssi_mean_fn" not in tracker_settings(sc, "rssi")        # no simulator: no terrain
-    wrong = tracker_settings(sc, "rssi_wrong_model", simulator=sim)
-    assert "rssi_mean_fn" not in wrong
-    assert (wrong["rssi_power_dbm"], wrong["rssi_pathloss_n"]) == (10.0, 2.0)
+    assert abs(ideal.rssi_mean_fn(px, py, pulse)[0] - pulse["true_rssi_db"]) <= TOL_DB
+    assert tracker_config(sc, "rssi").rssi_mean_fn is None        # no simulator: no terrain
+    wrong = tracker_config(sc, "rssi_wrong_model", simulator=sim)
+    assert wrong.rssi_mean_fn is None
+    assert (wrong.rssi_power_dbm, wrong.rssi_pathloss_n) == (10.0, 2.0)

@@ -9,7 +9,7 @@ import pytest
 from scipy import stats
 
 from gnuradio.gyrocopter.core.messages import MessageError, validate_estimate
-from gnuradio.gyrocopter.estimation import MultiTagTracker, nees
+from gnuradio.gyrocopter.estimation import MultiTagTracker, TrackerConfig, nees
 from gnuradio.gyrocopter.testing.pulses import (PulseSynth, flyby_pulses,
                                                       gyrating_line_poses, random_walk)
 from gnuradio.gyrocopter.estimation.windows import RssiWindower
@@ -37,7 +37,8 @@ def flyby(seed, power_db=20.0, n=3.0, sigma_q=0.0, n_pulses=N_PULSES, dual=False
 
 def run(model, pulses, seed, n_particles=2000, **kw):
     """Feed pulses; return (estimate at first localization or last, index of that pulse)."""
-    tr = MultiTagTracker(model=model, n_particles=n_particles, area=AREA, seed=seed, **kw)
+    tr = MultiTagTracker(TrackerConfig(model=model, n_particles=n_particles, area=AREA, seed=seed,
+                                       **kw))
     for k, p in enumerate(pulses):
         est = tr.process_pulse(p)
         if est is not None and est["localized"]:
@@ -154,7 +155,7 @@ def test_dual_antenna_converges_on_its_own_data():
 def test_bearing_model_converges_on_its_own_data():
     """Rotation-for-bearing: one bearing per 10 s stop, 9 deg noise (paper's baseline)."""
     rng = np.random.default_rng(5)
-    tr = MultiTagTracker(model="bearing", n_particles=2000, area=AREA, seed=1)
+    tr = MultiTagTracker(TrackerConfig(model="bearing", n_particles=2000, area=AREA, seed=1))
     sigma = math.radians(9.0)
     stops = [(100.0 + 60.0 * k, 300.0) for k in range(12)] + [(800.0, 360.0 + 60.0 * k) for k in range(8)]
     for k, (ux, uy) in enumerate(stops):
@@ -168,8 +169,8 @@ def test_bearing_model_converges_on_its_own_data():
 
 def test_rolling_windows_equal_pulses_through_the_tracker_window_policy():
     pulses, _ = flyby(3, n_pulses=40)
-    a = MultiTagTracker(model="pseudo_bearing_rolling", n_particles=500, seed=9, m=4)
-    b = MultiTagTracker(model="pseudo_bearing_rolling", n_particles=500, seed=9, m=4)
+    a = MultiTagTracker(TrackerConfig(model="pseudo_bearing_rolling", n_particles=500, seed=9, m=4))
+    b = MultiTagTracker(TrackerConfig(model="pseudo_bearing_rolling", n_particles=500, seed=9, m=4))
     windower = RssiWindower(m=4)
     for p in pulses:
         a.process_pulse(p)
@@ -182,8 +183,8 @@ def test_rolling_windows_equal_pulses_through_the_tracker_window_policy():
 
 def test_offset_model_uses_each_pulse_once_from_windows():
     pulses, _ = flyby(4, n_pulses=30)
-    a = MultiTagTracker(model="pseudo_bearing", n_particles=500, seed=2)
-    b = MultiTagTracker(model="pseudo_bearing", n_particles=500, seed=2)
+    a = MultiTagTracker(TrackerConfig(model="pseudo_bearing", n_particles=500, seed=2))
+    b = MultiTagTracker(TrackerConfig(model="pseudo_bearing", n_particles=500, seed=2))
     windower = RssiWindower(m=4)
     for p in pulses:
         a.process_pulse(p)
@@ -196,7 +197,7 @@ def test_offset_model_uses_each_pulse_once_from_windows():
 
 def test_malformed_input_raises_and_changes_nothing():
     pulses, _ = flyby(1, n_pulses=10)
-    tr = MultiTagTracker(model="pseudo_bearing", n_particles=300, seed=1, n_tags=2)
+    tr = MultiTagTracker(TrackerConfig(model="pseudo_bearing", n_particles=300, seed=1, n_tags=2))
     for p in pulses:
         tr.process_pulse(p)
     before = tr.filter(0).particles.copy()
@@ -215,7 +216,7 @@ def test_malformed_input_raises_and_changes_nothing():
 
 
 def test_reset_forget_and_estimates():
-    tr = MultiTagTracker(model="pseudo_bearing", n_particles=300, seed=1)
+    tr = MultiTagTracker(TrackerConfig(model="pseudo_bearing", n_particles=300, seed=1))
     for tag in (0, 3):
         for p in flyby(tag, n_pulses=8, tag=tag)[0]:
             tr.process_pulse(p)
@@ -233,7 +234,7 @@ def test_reset_forget_and_estimates():
                                       ({"offset_drift_db": -1}, "offset_drift_db")])
 def test_bad_parameters_name_the_parameter(kw, name):
     with pytest.raises(ValueError, match=name):
-        MultiTagTracker(**kw)
+        TrackerConfig(**kw)
 
 
 def test_rssi_model_accepts_a_caller_supplied_exact_mean():
@@ -248,12 +249,40 @@ def test_rssi_model_accepts_a_caller_supplied_exact_mean():
         return (log_distance_rssi(px, py, p["x"], p["y"], p["z"], 20.0, 3.0)
                 + table.gain_from(px, py, p["x"], p["y"], p["yaw"]))
 
-    a = MultiTagTracker(model="rssi", n_particles=400, seed=5, rssi_power_dbm=20.0, rssi_pathloss_n=3.0)
-    b = MultiTagTracker(model="rssi", n_particles=400, seed=5, rssi_mean_fn=mean)
+    a = MultiTagTracker(TrackerConfig(model="rssi", n_particles=400, seed=5, rssi_power_dbm=20.0,
+                                      rssi_pathloss_n=3.0))
+    b = MultiTagTracker(TrackerConfig(model="rssi", n_particles=400, seed=5, rssi_mean_fn=mean))
     for p in pulses:
         a.process_pulse(p)
         b.process_pulse(p)
     assert len(calls) == 30
     np.testing.assert_allclose(a.filter(0).particles, b.filter(0).particles)
     with pytest.raises(ValueError, match="rssi_mean_fn"):
-        MultiTagTracker(model="rssi", rssi_mean_fn=3)
+        TrackerConfig(model="rssi", rssi_mean_fn=3)
+
+
+def test_tracker_config_is_one_typed_frozen_configuration():
+    """Every option in one frozen dataclass; None is the one "unset"; unknown names are refused."""
+    import dataclasses
+    import json
+    cfg = TrackerConfig(model="rssi", n_particles=300, seed=4, pattern="default")
+    assert cfg.seed == 4 and cfg.n_tags is None and cfg.pattern is None   # "default" is unset
+    assert TrackerConfig(pattern="").pattern is None and TrackerConfig().seed is None
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.n_particles = 10
+    with pytest.raises(ValueError, match="bogus"):
+        cfg.replace(bogus=1)
+    with pytest.raises(ValueError, match="seed"):
+        TrackerConfig(seed=-1)                       # -1 is not "unset": None is
+    with pytest.raises(ValueError, match="n_tags"):
+        TrackerConfig(n_tags=0)
+    assert cfg.replace(n_particles=500).n_particles == 500 and cfg.n_particles == 300
+    tr = MultiTagTracker(cfg)
+    assert tr.options is cfg and tr.config["n_particles"] == 300 and tr.seed == 4
+    assert MultiTagTracker(cfg, n_particles=400).options.n_particles == 400
+    assert MultiTagTracker(model="rssi", n_particles=300, seed=4).options == cfg
+    rec = json.loads(json.dumps(TrackerConfig(rssi_mean_fn=lambda px, py, p: px).to_record()))
+    assert rec["pattern"] == "default" and rec["rssi_mean_fn"] and rec["prior"] is None
+    assert set(rec) == set(TrackerConfig.option_names())
+    with pytest.raises(TypeError, match="TrackerConfig"):
+        MultiTagTracker("rssi")

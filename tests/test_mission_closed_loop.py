@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 import yaml
 
-from gnuradio.gyrocopter.mission.pulse_engine import METHODS, ClosedLoopMission, run_mission
+from gnuradio.gyrocopter.mission.pulse_engine import ClosedLoopMission, run_mission
+from gnuradio.gyrocopter.mission.setup import METHODS
 from gnuradio.gyrocopter.core.scenario import default_scenario
 
 FAST = {"n_particles": 2000}
@@ -22,7 +23,7 @@ def two_tag_scenario():
 
 @pytest.fixture(scope="module")
 def two_tag_result(two_tag_scenario):
-    return run_mission(two_tag_scenario, seed=3, max_time_s=400.0, tracker_kwargs=FAST)
+    return run_mission(two_tag_scenario, seed=3, max_time_s=400.0, tracker_overrides=FAST)
 
 
 def test_short_mission_localizes_both_tags(two_tag_result, two_tag_scenario):
@@ -50,9 +51,9 @@ def test_result_is_json_serialisable(two_tag_result):
 
 
 def test_truth_seed_pairs_ground_truth_independently_of_noise(two_tag_scenario):
-    a = ClosedLoopMission(two_tag_scenario, seed=1, truth_seed=7, tracker_kwargs=FAST)
-    b = ClosedLoopMission(two_tag_scenario, seed=2, truth_seed=7, tracker_kwargs=FAST)
-    c = ClosedLoopMission(two_tag_scenario, seed=1, truth_seed=8, tracker_kwargs=FAST)
+    a = ClosedLoopMission(two_tag_scenario, seed=1, truth_seed=7, tracker_overrides=FAST)
+    b = ClosedLoopMission(two_tag_scenario, seed=2, truth_seed=7, tracker_overrides=FAST)
+    c = ClosedLoopMission(two_tag_scenario, seed=1, truth_seed=8, tracker_overrides=FAST)
     t = 120.0
     assert np.allclose(a.simulator.tag_positions(t), b.simulator.tag_positions(t))
     assert not np.allclose(a.simulator.tag_positions(t), c.simulator.tag_positions(t))
@@ -60,7 +61,7 @@ def test_truth_seed_pairs_ground_truth_independently_of_noise(two_tag_scenario):
 
 def test_vehicle_gyrates_at_the_commanded_rate(two_tag_scenario):
     ms = ClosedLoopMission(two_tag_scenario, seed=0, yaw_rate_deg=60.0, max_time_s=20.0,
-                           tracker_kwargs=FAST)
+                           tracker_overrides=FAST)
     while not ms.done:
         ms.step()
     assert ms.vehicle.yaw_rate == pytest.approx(math.radians(60.0), rel=1e-3)
@@ -69,7 +70,7 @@ def test_vehicle_gyrates_at_the_commanded_rate(two_tag_scenario):
 
 def test_rotation_for_bearing_stops_to_turn(two_tag_scenario):
     ms = ClosedLoopMission(two_tag_scenario, method="bearing", seed=0, max_time_s=30.0,
-                           tracker_kwargs=FAST)
+                           tracker_overrides=FAST)
     speeds = []
     while not ms.done:
         ms.step()
@@ -114,8 +115,8 @@ def test_mission_cli_writes_results_and_refuses_to_overwrite(tmp_path, two_tag_s
 
 
 def test_same_seeds_same_mission(two_tag_scenario):
-    a = run_mission(two_tag_scenario, seed=4, max_time_s=60.0, tracker_kwargs=FAST)
-    b = run_mission(two_tag_scenario, seed=4, max_time_s=60.0, tracker_kwargs=FAST)
+    a = run_mission(two_tag_scenario, seed=4, max_time_s=60.0, tracker_overrides=FAST)
+    b = run_mission(two_tag_scenario, seed=4, max_time_s=60.0, tracker_overrides=FAST)
     assert a.vehicle_path == b.vehicle_path
     assert [t["final_estimate"]["x"] for t in a.tags if t["final_estimate"]] == \
         [t["final_estimate"]["x"] for t in b.tags if t["final_estimate"]]
@@ -123,7 +124,7 @@ def test_same_seeds_same_mission(two_tag_scenario):
 
 def test_orbit_option_reaches_the_planner(two_tag_scenario):
     ms = ClosedLoopMission(two_tag_scenario, seed=0, planner_kwargs={"orbit_radius_m": 60.0},
-                           tracker_kwargs=FAST)
+                           tracker_overrides=FAST)
     assert ms.planner.orbit_radius_m == 60.0
 
 
@@ -135,7 +136,7 @@ def test_ideal_rssi_baseline_knows_the_terrain(two_tag_scenario):
     for seed in range(3):
         for method, errs in errors.items():
             r = run_mission(two_tag_scenario, method=method, seed=seed, max_time_s=400.0,
-                            tracker_kwargs=FAST)
+                            tracker_overrides=FAST)
             assert r.all_localized, (method, seed)
             errs += [t["error_m"] for t in r.tags]
             if method == "rssi":
@@ -147,10 +148,54 @@ def test_ideal_rssi_baseline_knows_the_terrain(two_tag_scenario):
 
 
 def test_same_seeds_same_ideal_rssi_mission(two_tag_scenario):
-    a = run_mission(two_tag_scenario, method="rssi", seed=4, max_time_s=40.0, tracker_kwargs=FAST)
-    b = run_mission(two_tag_scenario, method="rssi", seed=4, max_time_s=40.0, tracker_kwargs=FAST)
+    a = run_mission(two_tag_scenario, method="rssi", seed=4, max_time_s=40.0, tracker_overrides=FAST)
+    b = run_mission(two_tag_scenario, method="rssi", seed=4, max_time_s=40.0, tracker_overrides=FAST)
     assert a.vehicle_path == b.vehicle_path
     key = [(t["final_estimate"]["x"], t["final_estimate"]["y"], t["final_estimate"]["det_cov"])
            for t in a.tags]
     assert len(key) == 2 and key == [(t["final_estimate"]["x"], t["final_estimate"]["y"],
                                       t["final_estimate"]["det_cov"]) for t in b.tags]
+
+
+def test_one_setup_for_both_fidelities(two_tag_scenario):
+    """Seeds, truth, vehicle, tracker and planner come from one set-up at either fidelity."""
+    from gnuradio.gyrocopter.mission.setup import MissionSetup
+    from gnuradio.gyrocopter.sim.vehicle import vehicle_from_scenario
+    kw = dict(seed=2, truth_seed=5, yaw_rate_deg=75.0, speed=18.0,
+              tracker_overrides={"n_particles": 500})
+    pulse = MissionSetup.from_scenario(two_tag_scenario, fidelity="pulse", **kw)
+    iq = MissionSetup.from_scenario(two_tag_scenario, fidelity="iq", **kw)
+    assert pulse.tracker == iq.tracker and pulse.tracker.n_particles == 500
+    assert pulse.tracker.seed == 2 and pulse.planner == iq.planner
+    assert pulse.planner["pose_timeout_s"] == 2.0
+    a, b = pulse.build_vehicle(), iq.build_vehicle()
+    assert (a.max_speed, a.max_yaw_rate) == (b.max_speed, b.max_yaw_rate)
+    assert a.max_speed == 18.0 and a.max_yaw_rate == pytest.approx(math.radians(200.0))
+    assert a.pose() == vehicle_from_scenario(two_tag_scenario).pose()
+    t = 77.0
+    assert np.array_equal(pulse.simulator.tag_positions(t), iq.simulator.tag_positions(t))
+    with pytest.raises(ValueError, match="IQ level"):
+        MissionSetup.from_scenario(two_tag_scenario, method="bearing", fidelity="iq")
+    with pytest.raises(ValueError, match="bogus"):
+        MissionSetup.from_scenario(two_tag_scenario, tracker_overrides={"bogus": 1})
+    # the rotation-for-bearing turn (360 deg in 10 s) is within the vehicle's limits
+    import dataclasses
+    slow = two_tag_scenario.replace(vehicle=dataclasses.replace(
+        two_tag_scenario.vehicle, max_yaw_rate_deg_s=20.0, yaw_rate_deg_s=10.0))
+    bearing = MissionSetup.from_scenario(slow, method="bearing")
+    assert bearing.build_vehicle().max_yaw_rate == pytest.approx(math.radians(36.0))
+    assert MissionSetup.from_scenario(slow).build_vehicle().max_yaw_rate == \
+        pytest.approx(math.radians(20.0))
+    assert MissionSetup.from_scenario(slow, yaw_rate_deg=-60.0).build_vehicle().max_yaw_rate \
+        == pytest.approx(math.radians(60.0))          # the commanded gyration rate
+
+
+def test_pulse_counts_are_over_the_pulses_sent(two_tag_result, two_tag_scenario):
+    """detection_rate = n_pulses / pulses sent up to counted_until_s (the end at pulse level)."""
+    r = two_tag_result
+    assert r.counted_until_s == r.mission_time_s
+    for tag in r.tags:
+        assert tag["n_pulses"] > 0
+        sent = tag["n_pulses"] / tag["detection_rate"]
+        period = two_tag_scenario.tags[tag["tag"]].period_s
+        assert abs(sent - r.mission_time_s / period) < 0.05 * r.mission_time_s / period + 2

@@ -8,7 +8,8 @@ gyrocopter = pytest.importorskip("gnuradio.gyrocopter")
 if not hasattr(gyrocopter, "pulse_detector"):
     pytest.skip("C++ pulse_detector not built", allow_module_level=True)
 
-from gnuradio.gyrocopter.mission.iq_engine import IQ_METHODS, run_iq_mission  # noqa: E402
+from gnuradio.gyrocopter.mission.iq_engine import run_iq_mission  # noqa: E402
+from gnuradio.gyrocopter.mission.setup import IQ_METHODS  # noqa: E402
 from gnuradio.gyrocopter.mission.pulse_engine import ClosedLoopMission  # noqa: E402
 from gnuradio.gyrocopter.core.scenario import default_scenario  # noqa: E402
 
@@ -22,7 +23,7 @@ def two_tags():
 @pytest.fixture(scope="module")
 def iq_result(two_tags):
     return run_iq_mission(two_tags, seed=1, max_time_s=200.0,
-                          tracker_kwargs={"n_particles": 2000})
+                          tracker_overrides={"n_particles": 2000})
 
 
 def test_iq_mission_localizes_both_tags_faster_than_real_time(iq_result):
@@ -66,11 +67,11 @@ def test_tracker_block_gets_rssi_d0_and_the_exact_model(two_tags):
     and method "rssi" gets the source simulator's exact model (terrain included)."""
     from gnuradio.gyrocopter.mission.iq_engine import build_mission_flowgraph
     _, parts = build_mission_flowgraph(two_tags, method="rssi_wrong_model", max_time_s=1.0,
-                                       tracker_kwargs={"rssi_d0": 2.5, "n_particles": 100})
+                                       tracker_overrides={"rssi_d0": 2.5, "n_particles": 100})
     cfg = parts["tracker"].tracker.config
     assert cfg["rssi_d0"] == 2.5 and cfg["rssi_mean_fn"] is None
     _, parts = build_mission_flowgraph(two_tags, method="rssi", max_time_s=1.0,
-                                       tracker_kwargs={"n_particles": 100})
+                                       tracker_overrides={"n_particles": 100})
     fn = parts["tracker"].tracker.config["rssi_mean_fn"]
     sim = parts["source"].sim
     pulse = [p for p in sim.pulses(0.0, 3.0, {"time": 0.0, "x": 100.0, "y": 100.0, "z": 80.0,
@@ -78,4 +79,4 @@ def test_tracker_block_gets_rssi_d0_and_the_exact_model(two_tags):
     assert fn(np.array([pulse["true_x"]]), np.array([pulse["true_y"]]), pulse)[0] == \
         pytest.approx(pulse["true_rssi_db"], abs=1e-9)
     with pytest.raises(ValueError, match="not parameters of the tracker block"):
-        build_mission_flowgraph(two_tags, max_time_s=1.0, tracker_kwargs={"bogus": 1})
+        build_mission_flowgraph(two_tags, max_time_s=1.0, tracker_overrides={"bogus": 1})

@@ -18,9 +18,7 @@ import pmt
 from gnuradio import gr
 
 from .core.messages import MessageError
-from .estimation.tracker import (DEFAULT_LOCALIZED_DET, DEFAULT_OFFSET_DRIFT, DEFAULT_OUTLIER_PROB,
-                                 MultiTagTracker)
-from .estimation.windows import DEFAULT_M, DEFAULT_MAX_GAP_S
+from .estimation.tracker import MultiTagTracker
 from .pmtdict import from_pmt, to_pmt
 
 PORT_WINDOWS = pmt.intern("windows")
@@ -31,33 +29,21 @@ COMMANDS = ("reset", "forget")
 
 
 class tracker(gr.basic_block):
-    """Per-tag particle filters (see MultiTagTracker for every parameter).
+    """Per-tag particle filters: ``tracker(config)`` with an
+    ``estimation.tracker.TrackerConfig``, or ``tracker(**options)`` with its
+    fields (or both: the options change the config).
 
-    ``seed`` < 0 means a random seed; ``n_tags`` 0 means any tag index >= 0;
-    ``pattern`` "" or "default" is the bundled H antenna. The rssi model's
-    received power is ``rssi_power_dbm - 10 rssi_pathloss_n log10(d /
-    rssi_d0)`` plus the antenna gain (``rssi_d0``: reference distance, m,
-    > 0). ``rssi_mean_fn`` (Python only, not a GRC parameter): an optional
-    f(px, py, pulse) -> predicted RSSI (dB) per particle replacing that
-    model, e.g. ``PulseLevelSimulator.rssi_mean_function()`` for the exact
-    model with terrain (the ideal baseline of ``gyrocopter mission``).
+    Every option, its unit and its "unset" value (None) is documented on
+    TrackerConfig; the GRC block's -1 seed, 0 tags and "default" pattern are
+    turned into None by its template. ``rssi_mean_fn`` (Python only, not a
+    GRC parameter): e.g. ``PulseLevelSimulator.rssi_mean_function()`` for the
+    exact model with terrain (the ideal baseline of ``gyrocopter mission``).
     """
 
-    def __init__(self, model="pseudo_bearing", n_particles=10000, area=(0.0, 1000.0, 0.0, 1000.0),
-                 sigma_db=2.0, sigma_q=2.0, pattern="default", localized_det=DEFAULT_LOCALIZED_DET,
-                 seed=-1, m=DEFAULT_M, max_gap=DEFAULT_MAX_GAP_S,
-                 offset_drift_db=DEFAULT_OFFSET_DRIFT, rssi_power_dbm=10.0, rssi_pathloss_n=2.0,
-                 tag_z=0.0, omni_gain_db=0.0, n_tags=0, outlier_prob=DEFAULT_OUTLIER_PROB,
-                 rssi_d0=1.0, rssi_mean_fn=None):
+    def __init__(self, config=None, **options):
         gr.basic_block.__init__(self, name="tracker", in_sig=None, out_sig=None)
-        self.tracker = MultiTagTracker(
-            model=model, n_particles=n_particles, area=area, sigma_db=sigma_db, sigma_q=sigma_q,
-            pattern=pattern or None, localized_det=localized_det,
-            seed=None if seed is None or seed < 0 else int(seed), m=m, max_gap=max_gap,
-            offset_drift_db=offset_drift_db, rssi_power_dbm=rssi_power_dbm,
-            rssi_pathloss_n=rssi_pathloss_n, rssi_d0=rssi_d0, tag_z=tag_z,
-            omni_gain_db=omni_gain_db, n_tags=None if not n_tags else int(n_tags),
-            outlier_prob=outlier_prob, rssi_mean_fn=rssi_mean_fn)
+        self.tracker = MultiTagTracker(config, **options)
+        self.options = self.tracker.options
         self.n_dropped = 0
         self.n_estimates = 0
         for port in (PORT_WINDOWS, PORT_PULSES, PORT_COMMAND):

@@ -40,11 +40,15 @@ class vehicle_simulator(gr.sync_block):
     pose x, y, z (ENU m) and yaw_deg (deg clockwise from north), pose_rate_hz,
     setpoint_timeout_s (s of sample time), max_speed (m/s), max_accel (m/s^2),
     velocity_tau_s and yaw_rate_tau_s (s), max_yaw_rate_deg (deg/s).
+    ``vehicle``: an existing MultirotorModel to fly instead (e.g.
+    ``sim.vehicle.vehicle_from_scenario``, the one construction the missions
+    use); its state and limits replace the pose and limit parameters and
+    ``start_time`` must be its time.
     """
 
     def __init__(self, samp_rate=250e3, start_time=0.0, x=0.0, y=0.0, z=30.0, yaw_deg=0.0,
                  pose_rate_hz=25.0, setpoint_timeout_s=3.0, max_speed=15.0, max_accel=4.0,
-                 velocity_tau_s=0.6, yaw_rate_tau_s=0.3, max_yaw_rate_deg=200.0):
+                 velocity_tau_s=0.6, yaw_rate_tau_s=0.3, max_yaw_rate_deg=200.0, vehicle=None):
         gr.sync_block.__init__(self, name="vehicle_simulator", in_sig=[np.complex64], out_sig=None)
         if not (samp_rate > 0 and math.isfinite(samp_rate)):
             raise ValueError(f"samp_rate must be a positive number (Hz), got {samp_rate!r}")
@@ -52,10 +56,19 @@ class vehicle_simulator(gr.sync_block):
             raise ValueError(f"pose_rate_hz must be a positive number (Hz), got {pose_rate_hz!r}")
         if not (setpoint_timeout_s > 0):
             raise ValueError(f"setpoint_timeout_s must be > 0 (s), got {setpoint_timeout_s!r}")
-        self.model = MultirotorModel(x=x, y=y, z=z, yaw=math.radians(yaw_deg),
-                                     max_speed=max_speed, max_accel=max_accel,
-                                     velocity_tau_s=velocity_tau_s, yaw_rate_tau_s=yaw_rate_tau_s,
-                                     max_yaw_rate_deg=max_yaw_rate_deg, t=start_time)
+        if vehicle is not None:
+            if not isinstance(vehicle, MultirotorModel):
+                raise ValueError(f"vehicle must be a MultirotorModel, got {vehicle!r}")
+            if vehicle.t != start_time:
+                raise ValueError(f"start_time ({start_time!r} s) must be the vehicle's time "
+                                 f"({vehicle.t!r} s)")
+            self.model = vehicle
+        else:
+            self.model = MultirotorModel(x=x, y=y, z=z, yaw=math.radians(yaw_deg),
+                                         max_speed=max_speed, max_accel=max_accel,
+                                         velocity_tau_s=velocity_tau_s,
+                                         yaw_rate_tau_s=yaw_rate_tau_s,
+                                         max_yaw_rate_deg=max_yaw_rate_deg, t=start_time)
         self.samp_rate = float(samp_rate)
         self.start_time = float(start_time)
         self.pose_period_s = 1.0 / float(pose_rate_hz)

@@ -109,8 +109,8 @@ def print_table(d, out=None):
 
 
 def run(args) -> int:
-    from ..mission.pulse_engine import METHODS
     from ..core.scenario import load_scenario
+    from ..mission.setup import METHODS
 
     if args.method not in METHODS:
         raise ValueError(f"--method must be one of {METHODS}, got {args.method!r}")
@@ -121,7 +121,8 @@ def run(args) -> int:
     except FileExistsError as exc:
         print(f"gyrocopter mission: error: {exc}", file=sys.stderr)
         return 2
-    tracker_kwargs = {"n_particles": args.particles} if args.particles else None
+    # TrackerConfig fields; an option left out (None) keeps the set-up's value
+    tracker_overrides = {"n_particles": args.particles} if args.particles is not None else None
     if args.orbit_radius < 0:
         raise ValueError(f"--orbit-radius must be >= 0, got {args.orbit_radius}")
     planner_kwargs = {"orbit_radius_m": args.orbit_radius} if args.orbit_radius else None
@@ -141,7 +142,7 @@ def run(args) -> int:
     kwargs = dict(method=args.method, planner_mode=args.planner, seed=args.seed,
                   truth_seed=args.truth_seed, max_time_s=args.max_time,
                   yaw_rate_deg=args.yaw_rate, speed=args.speed, m=args.m,
-                  tracker_kwargs=tracker_kwargs, planner_kwargs=planner_kwargs,
+                  tracker_overrides=tracker_overrides, planner_kwargs=planner_kwargs,
                   progress=progress,
                   random_start=args.random_start)
     try:

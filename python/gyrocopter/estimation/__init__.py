@@ -6,5 +6,6 @@ this code directly (interface: docs/tracker.md).
 """
 from .measurement_models import GainTable, differenced_window_loglik  # noqa: F401
 from .particle_filter import ParticleFilter  # noqa: F401
-from .tracker import DEFAULT_MODEL, MODELS, MultiTagTracker, TagFilter, nees  # noqa: F401
+from .tracker import (DEFAULT_MODEL, MODELS, MultiTagTracker, TagFilter,  # noqa: F401
+                      TrackerConfig, nees)
 from .windows import RssiWindower, window_from_pulses  # noqa: F401

@@ -30,15 +30,20 @@ Malformed input raises ``MessageError`` before any state changes.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
+import numbers
+from dataclasses import dataclass, field, fields
+from typing import Callable, Optional
 
 import numpy as np
 
+from ..core import validate as checks
 from ..core.messages import MessageError, validate, validate_pulse, validate_window
 from .measurement_models import (GainTable, OffsetInnovations, bearing_loglik,
                                  differenced_window_loglik, dual_antenna_loglik,
                                  log_distance_rssi, rssi_loglik, window_gains)
-from .particle_filter import ParticleFilter, check_area
+from .particle_filter import ParticleFilter
 from .windows import DEFAULT_M, DEFAULT_MAX_GAP_S, RssiWindower, check_window_policy
 
 DEFAULT_MODEL = "pseudo_bearing_offset"
@@ -49,6 +54,7 @@ BEARING = {"tag": "int", "time": "float", "x": "float", "y": "float",
 DEFAULT_OFFSET_DRIFT = 1.3  # dB per sqrt(s): NEES-consistent on the default scenario, docs/tracker.md
 DEFAULT_OUTLIER_PROB = 0.01  # robust innovations, docs/tracker.md
 DEFAULT_LOCALIZED_DET = 2e4  # m^4, the paper's N_th
+BEARING_DISTRIBUTIONS = ("von_mises", "wrapped_normal")
 
 
 def validate_bearing(msg):
@@ -290,83 +296,188 @@ FORMULATIONS = {
 }
 
 
-def _positive(name, value):
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) \
-            or not math.isfinite(value) or value <= 0:
-        raise ValueError(f"{name} must be a positive number, got {value!r}")
-    return float(value)
+def _integer(name, value, minimum, optional=False):
+    """An integral number >= minimum -> int (None passes when ``optional``)."""
+    if value is None and optional:
+        return None
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value) \
+            or int(value) != value or value < minimum:
+        unset = "None or " if optional else ""
+        raise ValueError(f"{name} must be {unset}an integer >= {minimum}, got {value!r}")
+    return int(value)
 
 
-class MultiTagTracker:
-    """One particle filter per tag, created on the tag's first message.
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Every option of ``MultiTagTracker``, typed and checked once (docs/tracker.md).
 
-    Parameters (units)
-    ------------------
+    The tracker block, ``gyrocopter mission``/``replay``, the mission set-up
+    (mission/setup.py) and the benchmarks all build one of these. ``None``
+    is the one meaning of "unset": ``seed`` None draws fresh entropy,
+    ``n_tags`` None accepts any tag index >= 0, ``pattern`` None is the
+    bundled H antenna, ``prior`` None is uniform over ``area`` and
+    ``rssi_mean_fn`` None is the log-distance model.
+
+    Fields (units)
+    --------------
     model : one of MODELS; "pseudo_bearing" means the default formulation.
     n_particles : particles per tag.
     area : (xmin, xmax, ymin, ymax) m, the search area of the uniform prior.
     sigma_db : RSSI noise standard deviation sigma (dB) of one pulse.
     sigma_q : random-walk sigma_Q (m per sqrt(s); the paper's 2 m per 1 s step).
-    pattern : AntennaPattern or a spec for AntennaPattern.load (None = H antenna).
-    localized_det : det(cov_xy) threshold (m^4) below which a tag is localized (sticky until reset).
-    seed : int or None; tag k's filter uses np.random.default_rng([seed, k]).
+    pattern : AntennaPattern or a spec for AntennaPattern.load ("default" and ""
+        are the same as None: the bundled H antenna).
+    localized_det : det(cov_xy) threshold (m^4) below which a tag is localized
+        (sticky until reset).
+    seed : int >= 0 or None; tag k's filter uses np.random.default_rng([seed, k]).
+    n_tags : if given, tags outside [0, n_tags) are rejected as unknown.
     m, max_gap : window policy (pulses, seconds) of the pseudo-bearing models;
         max_gap also restarts the offset of ``pseudo_bearing_offset``.
     offset_drift_db : drift of the RSSI offset, dB per sqrt(s) (pseudo_bearing_offset).
     outlier_prob : pseudo_bearing_offset: prior probability that an innovation is an
         outlier from a 5x wider Gaussian (robust likelihood; 0 = plain Gaussian).
     rssi_power_dbm, rssi_pathloss_n, rssi_d0 : the rssi model's P (dB at d0), n, d0 (m).
-    rssi_mean_fn : optional f(px, py, pulse) -> predicted RSSI (dB) per particle, replacing
-        the log-distance model of ``rssi`` (e.g. the simulator's own propagation with
-        terrain, the paper's "exact model" baseline).
     tag_z : tag height (m) used in distances.
+    rssi_mean_fn : optional f(px, py, pulse) -> predicted RSSI (dB) per particle,
+        replacing the log-distance model of ``rssi`` (e.g. the simulator's own
+        propagation with terrain, the paper's "exact model" baseline).
     omni_gain_db : omni antenna gain (dB) of the dual_antenna model.
     bearing_distribution : "von_mises" or "wrapped_normal".
-    n_tags : if given, tags outside [0, n_tags) are rejected as unknown.
     resample_threshold, regularization : see ParticleFilter.
     prior : optional (n_particles, 2) initial particles for every tag.
     """
 
-    def __init__(self, model="pseudo_bearing", n_particles=10000, area=(0.0, 1000.0, 0.0, 1000.0),
-                 sigma_db=2.0, sigma_q=2.0, pattern=None, localized_det=DEFAULT_LOCALIZED_DET,
-                 seed=None, m=DEFAULT_M, max_gap=DEFAULT_MAX_GAP_S,
-                 offset_drift_db=DEFAULT_OFFSET_DRIFT, rssi_power_dbm=10.0, rssi_pathloss_n=2.0,
-                 rssi_d0=1.0, tag_z=0.0, omni_gain_db=0.0, bearing_distribution="von_mises",
-                 n_tags=None, resample_threshold=0.5, regularization=0.5, prior=None,
-                 outlier_prob=DEFAULT_OUTLIER_PROB, rssi_mean_fn=None):
-        if model not in MODELS:
-            raise ValueError(f"model must be one of {MODELS}, got {model!r}")
-        resolved = DEFAULT_MODEL if model == "pseudo_bearing" else model
-        check_window_policy(m, max_gap)
-        if bearing_distribution not in ("von_mises", "wrapped_normal"):
-            raise ValueError("bearing_distribution must be 'von_mises' or 'wrapped_normal', "
-                             f"got {bearing_distribution!r}")
-        if n_tags is not None and (isinstance(n_tags, bool) or int(n_tags) != n_tags or n_tags < 1):
-            raise ValueError(f"n_tags must be None or an integer >= 1, got {n_tags!r}")
-        if seed is not None and (isinstance(seed, bool) or int(seed) != seed or seed < 0):
-            raise ValueError(f"seed must be None or an integer >= 0, got {seed!r}")
-        if rssi_mean_fn is not None and not callable(rssi_mean_fn):
+    model: str = "pseudo_bearing"
+    n_particles: int = 10000
+    area: tuple = (0.0, 1000.0, 0.0, 1000.0)
+    sigma_db: float = 2.0
+    sigma_q: float = 2.0
+    pattern: object = None
+    localized_det: float = DEFAULT_LOCALIZED_DET
+    seed: Optional[int] = None
+    n_tags: Optional[int] = None
+    m: int = DEFAULT_M
+    max_gap: float = DEFAULT_MAX_GAP_S
+    offset_drift_db: float = DEFAULT_OFFSET_DRIFT
+    outlier_prob: float = DEFAULT_OUTLIER_PROB
+    rssi_power_dbm: float = 10.0
+    rssi_pathloss_n: float = 2.0
+    rssi_d0: float = 1.0
+    tag_z: float = 0.0
+    rssi_mean_fn: Optional[Callable] = field(default=None, compare=False)
+    omni_gain_db: float = 0.0
+    bearing_distribution: str = "von_mises"
+    resample_threshold: float = 0.5
+    regularization: float = 0.5
+    prior: Optional[object] = field(default=None, compare=False, repr=False)
+
+    def __post_init__(self):
+        def put(name, value):
+            object.__setattr__(self, name, value)
+
+        if self.model not in MODELS:
+            raise ValueError(f"model must be one of {MODELS}, got {self.model!r}")
+        put("n_particles", _integer("n_particles", self.n_particles, 2))
+        put("area", checks.check_area(self.area))
+        put("sigma_db", checks.positive("sigma_db", self.sigma_db))
+        put("sigma_q", checks.non_negative("sigma_q", self.sigma_q))
+        if isinstance(self.pattern, str) and self.pattern in ("", "default"):
+            put("pattern", None)
+        put("localized_det", checks.positive("localized_det", self.localized_det))
+        put("seed", _integer("seed", self.seed, 0, optional=True))
+        put("n_tags", _integer("n_tags", self.n_tags, 1, optional=True))
+        check_window_policy(self.m, self.max_gap)
+        put("m", int(self.m))
+        put("max_gap", float(self.max_gap))
+        put("offset_drift_db", checks.non_negative("offset_drift_db (dB per sqrt(s))",
+                                                     self.offset_drift_db))
+        outlier = checks.finite("outlier_prob", self.outlier_prob)
+        if not 0.0 <= outlier < 1.0:
+            raise ValueError(f"outlier_prob must be in [0, 1), got {self.outlier_prob!r}")
+        put("outlier_prob", outlier)
+        for name in ("rssi_power_dbm", "rssi_pathloss_n", "tag_z", "omni_gain_db",
+                     "resample_threshold", "regularization"):
+            put(name, checks.finite(name, getattr(self, name)))
+        put("rssi_d0", checks.positive("rssi_d0", self.rssi_d0))
+        if self.rssi_mean_fn is not None and not callable(self.rssi_mean_fn):
             raise ValueError("rssi_mean_fn must be None or a callable f(px, py, pulse)")
-        if not 0.0 <= outlier_prob < 1.0:
-            raise ValueError(f"outlier_prob must be in [0, 1), got {outlier_prob!r}")
-        if not (math.isfinite(offset_drift_db) and offset_drift_db >= 0):
-            raise ValueError(f"offset_drift_db must be >= 0 (dB per sqrt(s)), got {offset_drift_db!r}")
+        if self.bearing_distribution not in BEARING_DISTRIBUTIONS:
+            raise ValueError(f"bearing_distribution must be one of {BEARING_DISTRIBUTIONS}, "
+                             f"got {self.bearing_distribution!r}")
+
+    @classmethod
+    def option_names(cls):
+        return tuple(f.name for f in fields(cls))
+
+    @classmethod
+    def from_options(cls, **options):
+        """TrackerConfig(**options), refusing unknown names with a ValueError naming them."""
+        return cls().replace(**options)
+
+    def replace(self, **changes):
+        """A copy with some options changed (checked like the constructor)."""
+        unknown = sorted(set(changes) - set(self.option_names()))
+        if unknown:
+            raise ValueError(f"{unknown} are not tracker options (TrackerConfig fields: "
+                             f"{', '.join(self.option_names())})")
+        return dataclasses.replace(self, **changes)
+
+    @property
+    def resolved_model(self):
+        """The formulation that runs: "pseudo_bearing" is DEFAULT_MODEL."""
+        return DEFAULT_MODEL if self.model == "pseudo_bearing" else self.model
+
+    def to_record(self):
+        """JSON-able dict of every option, for result files: the pattern by its
+        spec or name, a prior and an rssi_mean_fn by a description."""
+        out = {f.name: getattr(self, f.name) for f in fields(self)}
+        out["area"] = list(self.area)
+        p = self.pattern
+        out["pattern"] = "default" if p is None else (p if isinstance(p, str)
+                                                      else getattr(p, "name", repr(p)))
+        out["prior"] = None if self.prior is None else \
+            f"custom ({np.shape(self.prior)[0]} particles)"
+        fn = self.rssi_mean_fn
+        out["rssi_mean_fn"] = None if fn is None else getattr(fn, "__qualname__", repr(fn))
+        return out
+
+
+class MultiTagTracker:
+    """One particle filter per tag, created on the tag's first message.
+
+    ``MultiTagTracker(config)`` with a TrackerConfig (every option and its
+    unit is documented there); ``MultiTagTracker(**options)`` is the same as
+    ``MultiTagTracker(TrackerConfig(**options))`` and ``MultiTagTracker(config,
+    **options)`` as ``MultiTagTracker(config.replace(**options))``.
+    ``options`` is that TrackerConfig; ``config`` the resolved settings
+    the tag filters read.
+    """
+
+    def __init__(self, config=None, **options):
+        if config is None:
+            config = TrackerConfig.from_options(**options)
+        elif not isinstance(config, TrackerConfig):
+            raise TypeError(f"MultiTagTracker: config must be a TrackerConfig, got {config!r}")
+        elif options:
+            config = config.replace(**options)
+        self.options = config
+        resolved = config.resolved_model
         self.config = {
-            "model": resolved, "requested_model": model, "n_particles": int(n_particles),
-            "area": check_area(area), "sigma_db": _positive("sigma_db", sigma_db),
-            "sigma_q": float(sigma_q), "localized_det": _positive("localized_det", localized_det),
-            "m": int(m), "max_gap": float(max_gap), "offset_drift_db": float(offset_drift_db),
-            "rssi_power_dbm": float(rssi_power_dbm), "rssi_pathloss_n": float(rssi_pathloss_n),
-            "rssi_d0": _positive("rssi_d0", rssi_d0), "tag_z": float(tag_z),
-            "omni_gain_db": float(omni_gain_db), "bearing_distribution": bearing_distribution,
-            "resample_threshold": float(resample_threshold),
-            "regularization": float(regularization), "prior": prior,
-            "outlier_prob": float(outlier_prob), "rssi_mean_fn": rssi_mean_fn,
+            "model": resolved, "requested_model": config.model, "n_particles": config.n_particles,
+            "area": config.area, "sigma_db": config.sigma_db, "sigma_q": config.sigma_q,
+            "localized_det": config.localized_det, "m": config.m, "max_gap": config.max_gap,
+            "offset_drift_db": config.offset_drift_db, "rssi_power_dbm": config.rssi_power_dbm,
+            "rssi_pathloss_n": config.rssi_pathloss_n, "rssi_d0": config.rssi_d0,
+            "tag_z": config.tag_z, "omni_gain_db": config.omni_gain_db,
+            "bearing_distribution": config.bearing_distribution,
+            "resample_threshold": config.resample_threshold,
+            "regularization": config.regularization, "prior": config.prior,
+            "outlier_prob": config.outlier_prob, "rssi_mean_fn": config.rssi_mean_fn,
         }
         self.model = resolved
-        self.n_tags = None if n_tags is None else int(n_tags)
-        self.seed = seed
-        self.gain = GainTable(pattern)
+        self.n_tags = config.n_tags
+        self.seed = config.seed
+        self.gain = GainTable(config.pattern)
         self.pattern = self.gain.pattern
         self._filters = {}
         # build one filter now so bad particle-filter parameters fail here, not on the first pulse

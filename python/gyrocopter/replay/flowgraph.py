@@ -24,6 +24,7 @@ import pmt
 from gnuradio import gr
 
 from .. import pulse_detector
+from ..estimation.tracker import TrackerConfig
 from ..message_collector import message_collector
 
 # Stream buffer of the IQ source, in items. Large buffers cut the per-call
@@ -57,8 +58,11 @@ class ReplayFlowgraph:
     scan : recordings.telemetry_scan.TelemetryScan or None (no telemetry: pulses only).
     pace : 0 = as fast as possible, > 0 = that multiple of real time.
     detector : extra pulse_detector keyword arguments.
-    tracker : tracker block keyword arguments (model, n_particles, area, ...).
-    m, max_gap : rssi_differencer window policy.
+    tracker : the tracker's estimation.tracker.TrackerConfig, or a mapping of
+        its fields (model, n_particles, area, ...) where ``m``, ``max_gap``
+        and ``n_tags`` (the recording's tag count) fill in what is missing.
+    m, max_gap : rssi_differencer window policy when ``tracker`` is a mapping
+        (a TrackerConfig's own m and max_gap drive the differencer).
     zmq_endpoint : publish pulses, estimates and poses there (PUB, bind), or None.
     buffer_items : IQ stream buffer (items; None: default_buffer_items).
     exact_wait : give stream_clock the scanned pose times (exact waiting);
@@ -94,12 +98,14 @@ class ReplayFlowgraph:
         tb.connect(src, self.detector)
         tb.connect(src, self.clock)
 
-        self.differencer = rssi_differencer(m=m, max_gap=max_gap)
-        trk_kw = dict(tracker or {})
-        trk_kw.setdefault("m", m)
-        trk_kw.setdefault("max_gap", max_gap)
-        trk_kw.setdefault("n_tags", len(rec.tag_freqs))
-        self.tracker = tracker_block(**trk_kw)
+        if isinstance(tracker, TrackerConfig):
+            config = tracker
+        else:
+            config = TrackerConfig.from_options(**{"m": m, "max_gap": max_gap,
+                                                   "n_tags": len(rec.tag_freqs),
+                                                   **(tracker or {})})
+        self.differencer = rssi_differencer(m=config.m, max_gap=config.max_gap)
+        self.tracker = tracker_block(config)
         self.pulses = message_collector("replay_pulses")
         self.estimates = message_collector("replay_estimates")
         tb.msg_connect(self.detector, "pulses", self.differencer, "pulses")

@@ -220,13 +220,28 @@ def fly(vehicle, path, duration_s, dt=0.04):
 
 # --- from a scenario -----------------------------------------------------------
 
-def vehicle_from_scenario(scenario):
-    """A MultirotorModel at the scenario's start pose with its flight limits."""
+def vehicle_from_scenario(scenario, speed=None, yaw_rate_deg=None, min_yaw_rate_deg=0.0):
+    """The MultirotorModel of a scenario: at its start pose with its flight limits.
+
+    The one way the vehicle is built (open-loop recordings, both mission
+    engines, the RF simulator's start pose). The airframe's limits are
+    raised to what the flight commands, so a flight plan is never clipped by
+    the model: the horizontal speed limit to the cruise ``speed`` (default
+    the scenario's ``speed_m_s``), the yaw-rate limit to the gyration rate
+    ``yaw_rate_deg`` (default the scenario's ``yaw_rate_deg_s``) and to
+    ``min_yaw_rate_deg`` (e.g. the rotation-for-bearing baseline's full turn
+    in 10 s).
+    """
     v = scenario.vehicle
+    cruise = v.speed_m_s if speed is None else speed
+    gyration = v.yaw_rate_deg_s if yaw_rate_deg is None else yaw_rate_deg
     return MultirotorModel(x=v.x, y=v.y, z=v.altitude_m, yaw=math.radians(v.yaw_deg),
-                           max_speed=v.max_speed_m_s, max_accel=v.max_accel_m_s2,
-                           velocity_tau_s=v.velocity_tau_s, yaw_rate_tau_s=v.yaw_rate_tau_s,
-                           max_yaw_rate_deg=v.max_yaw_rate_deg_s, t=0.0)
+                           max_speed=max(v.max_speed_m_s, abs(float(cruise))),
+                           max_accel=v.max_accel_m_s2, velocity_tau_s=v.velocity_tau_s,
+                           yaw_rate_tau_s=v.yaw_rate_tau_s,
+                           max_yaw_rate_deg=max(v.max_yaw_rate_deg_s, abs(float(gyration)),
+                                                float(min_yaw_rate_deg)),
+                           t=0.0)
 
 
 def scripted_path_from_scenario(scenario):

@@ -1,0 +1,236 @@
+"""One set-up of a closed-loop mission from a scenario, for both engines.
+
+``MissionSetup.from_scenario`` turns a scenario and the mission options
+(method, planner mode, seeds, cruise speed, gyration rate, overrides) into
+everything a mission engine needs: the seeds of every random stream, the
+pulse-level simulator (ground truth and pulse-level RSSI), the vehicle
+(sim.vehicle.vehicle_from_scenario, the one construction), the tracker's
+TrackerConfig and the planner's arguments. The pulse-level engine
+(pulse_engine.py) and the IQ-level engine (iq_engine.py) both start from it
+and differ only in how pulses are produced; docs/planner.md documents the
+options.
+
+Seeds. Two user seeds drive a mission. ``truth_seed`` fixes the ground truth
+(tag tracks, pulse schedules and, with ``random_start``, the tags' start
+positions); ``seed`` fixes the measurement noise (pulse-level RSSI and
+detection draws, the rotation-for-bearing baseline's bearing noise) and the
+particle filters (TrackerConfig.seed). Each stream is a
+``numpy.random.SeedSequence([user seed, KEY])`` with its own constant KEY
+below, so no two streams overlap and runs of different methods (or of the two
+fidelities) with the same ``truth_seed`` fly over the same truth.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..estimation.tracker import TrackerConfig
+from ..sim.pulse_level import PulseLevelSimulator
+from ..sim.vehicle import vehicle_from_scenario
+
+# SeedSequence keys of the mission's random streams (see the module docstring)
+MEASUREMENT_SEED_KEY = 0x6A11     # seed -> (pulse-level RSSI/detection noise, bearing noise)
+TRUTH_TRACK_SEED_KEY = 0x7EAC     # truth_seed -> tag tracks and pulse schedules
+RANDOM_START_SEED_KEY = 0x57A7    # truth_seed -> random tag start positions
+
+METHODS = ("pseudo_bearing", "pseudo_bearing_rolling", "rssi", "rssi_wrong_model",
+           "dual_antenna", "bearing")
+# the IQ-level chain has the directional antenna's pulses only: no omni
+# channel (dual_antenna) and no bearing output (rotation-for-bearing)
+IQ_METHODS = ("pseudo_bearing", "pseudo_bearing_rolling", "rssi", "rssi_wrong_model")
+FIDELITIES = ("pulse", "iq")
+
+# rotation-for-bearing baseline (paper "Simulation Based Comparisons")
+BEARING_ROTATION_S = 10.0        # one full turn per bearing
+BEARING_SIGMA_DEG = 9.0          # bearing noise (1 sd)
+BEARING_MIN_PULSES = 3           # pulses heard during a turn to take a bearing
+
+# The planner holds when the pose it plans from is older than this, in the
+# mission's own clock (simulated time at pulse level, sample time at IQ
+# level). The planner block's wall-clock watchdog is off at IQ level: the
+# flowgraph runs on sample time, slower or faster than real time.
+PLANNER_POSE_TIMEOUT_S = 2.0
+
+# what MissionResult.settings records in place of the exact model's callable
+EXACT_RSSI_MODEL = "simulator (PulseLevelSimulator.rssi_mean_function: true P, n, d0, height, terrain)"
+
+
+def check_method(method, fidelity="pulse"):
+    """Raise ValueError naming ``method`` unless the fidelity runs it."""
+    if fidelity not in FIDELITIES:
+        raise ValueError(f"fidelity must be one of {FIDELITIES}, got {fidelity!r}")
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    if fidelity == "iq" and method not in IQ_METHODS:
+        raise ValueError(f"method {method!r} is not available at IQ level; use one of "
+                         f"{IQ_METHODS} or --fidelity pulse")
+    return method
+
+
+@dataclass(frozen=True)
+class MissionSeeds:
+    """The two user seeds and the streams derived from them (module docstring)."""
+    seed: int
+    truth_seed: int
+
+    @classmethod
+    def of(cls, seed=0, truth_seed=None):
+        for name, value in (("seed", seed), ("truth_seed", truth_seed)):
+            if value is not None and (isinstance(value, bool) or int(value) != value or value < 0):
+                raise ValueError(f"{name} must be an integer >= 0, got {value!r}")
+        seed = int(seed)
+        return cls(seed, seed if truth_seed is None else int(truth_seed))
+
+    def measurement_streams(self):
+        """(pulse-level noise, bearing noise) SeedSequences of ``seed``."""
+        noise, bearing = np.random.SeedSequence([self.seed, MEASUREMENT_SEED_KEY]).spawn(2)
+        return noise, bearing
+
+    def track_stream(self):
+        """SeedSequence of the tag tracks and pulse schedules (``truth_seed``)."""
+        return np.random.SeedSequence([self.truth_seed, TRUTH_TRACK_SEED_KEY])
+
+    def start_positions(self, scenario):
+        """(n_tags, 2) tag start positions drawn uniformly over the area."""
+        xmin, xmax, ymin, ymax = scenario.area.as_tuple()
+        n = len(scenario.tags)
+        rs = np.random.default_rng(np.random.SeedSequence([self.truth_seed,
+                                                           RANDOM_START_SEED_KEY]))
+        return np.column_stack([rs.uniform(xmin, xmax, n), rs.uniform(ymin, ymax, n)])
+
+
+def tracker_config(scenario, method, seed=0, simulator=None, m=None, overrides=None):
+    """The TrackerConfig of a method on a scenario.
+
+    The estimator is told what the scenario's ``estimator`` section says
+    (the paper's mismatched P = 10 dBm, n = 2) except for "rssi", the ideal
+    baseline ("RSSI-only with the exact model"): given the mission's
+    ``simulator`` (sim.pulse_level.PulseLevelSimulator) it gets the
+    simulator's own noise-free received power as its likelihood mean
+    (``rssi_mean_fn``: each tag's true P, n, d0 and height, the antenna
+    pattern and the knife-edge terrain loss over the same DEM); the true P,
+    n, d0 and tag height of the first tag are set too, and are the whole
+    model when no simulator is given (no terrain). "rssi_wrong_model" keeps
+    P = 10 dBm, n = 2 and no terrain. ``m`` (window length) and
+    ``overrides`` (a TrackerConfig's fields, e.g. ``{"n_particles": 2000}``)
+    come last.
+    """
+    check_method(method)
+    est = scenario.estimator
+    options = {"model": {"rssi_wrong_model": "rssi"}.get(method, method),
+               "area": scenario.area.as_tuple(), "sigma_db": est.sigma_db,
+               "sigma_q": est.sigma_q_m, "pattern": scenario.antenna.pattern,
+               "localized_det": est.localized_det, "seed": int(seed),
+               "n_tags": len(scenario.tags), "omni_gain_db": scenario.antenna.omni_gain_db}
+    if m is not None:
+        options["m"] = m
+    if method == "rssi":
+        tag = scenario.tags[0]
+        options.update(rssi_power_dbm=tag.power_dbm, rssi_pathloss_n=tag.pathloss_n,
+                       rssi_d0=tag.ref_distance_m, tag_z=tag.height_m)
+        if simulator is not None:
+            options["rssi_mean_fn"] = simulator.rssi_mean_function()
+    elif method == "rssi_wrong_model":
+        options.update(rssi_power_dbm=10.0, rssi_pathloss_n=2.0)
+    config = TrackerConfig.from_options(**options)
+    if overrides:
+        if isinstance(overrides, TrackerConfig):
+            raise ValueError("tracker overrides are a mapping of TrackerConfig fields, "
+                             "not a TrackerConfig")
+        unknown = sorted(set(overrides) - set(TrackerConfig.option_names()))
+        if unknown:
+            raise ValueError(f"tracker overrides {unknown} are not parameters of the tracker "
+                             f"block (TrackerConfig fields: "
+                             f"{', '.join(TrackerConfig.option_names())})")
+        config = config.replace(**overrides)
+    return config
+
+
+def tracker_record(config):
+    """TrackerConfig.to_record, naming the simulator's exact model when it is the mean."""
+    out = config.to_record()
+    if config.rssi_mean_fn is not None:
+        out["rssi_mean_fn"] = EXACT_RSSI_MODEL
+    return out
+
+
+@dataclass
+class MissionSetup:
+    """Everything a mission engine starts from (module docstring); built by ``from_scenario``.
+
+    ``planner`` holds planning.planner.Planner keyword arguments (the
+    planner block takes the same); ``simulator`` is the pulse-level
+    simulator that both engines draw the truth (and, at pulse level, the
+    pulses) from; ``build_vehicle()`` returns a new vehicle at the start pose.
+    """
+    scenario: object
+    method: str
+    planner_mode: str
+    fidelity: str
+    seeds: MissionSeeds
+    max_time_s: float
+    yaw_rate_deg: float
+    speed: float
+    random_start: bool
+    simulator: PulseLevelSimulator
+    tracker: TrackerConfig
+    planner: dict
+    bearing_rng: np.random.Generator
+
+    @classmethod
+    def from_scenario(cls, scenario, method="pseudo_bearing", planner_mode="continuous",
+                      fidelity="pulse", seed=0, truth_seed=None, max_time_s=900.0,
+                      yaw_rate_deg=None, speed=None, m=None, tracker_overrides=None,
+                      planner_kwargs=None, random_start=False):
+        check_method(method, fidelity)
+        if isinstance(max_time_s, bool) or not (isinstance(max_time_s, (int, float))
+                                                and 0 < max_time_s < float("inf")):
+            raise ValueError(f"max_time_s must be a positive number of seconds, "
+                             f"got {max_time_s!r}")
+        sc = scenario
+        v = sc.vehicle
+        seeds = MissionSeeds.of(seed, truth_seed)
+        noise_seq, bearing_seq = seeds.measurement_streams()
+        simulator = PulseLevelSimulator(
+            sc, rng=np.random.default_rng(noise_seq), track_seed=seeds.track_stream(),
+            start_positions=seeds.start_positions(sc) if random_start else None)
+        yaw_rate = float(v.yaw_rate_deg_s if yaw_rate_deg is None else yaw_rate_deg)
+        cruise = float(v.speed_m_s if speed is None else speed)
+        tracker = tracker_config(sc, method, seeds.seed, simulator, m, tracker_overrides)
+        planner = {"mode": planner_mode, "speed": cruise, "yaw_rate_deg": yaw_rate,
+                   "area": sc.area.as_tuple(), "altitude": v.altitude_m,
+                   "max_accel": v.max_accel_m_s2, "sigma_q": sc.estimator.sigma_q_m,
+                   "n_tags": len(sc.tags), "pose_timeout_s": PLANNER_POSE_TIMEOUT_S}
+        planner.update(planner_kwargs or {})
+        return cls(scenario=sc, method=method, planner_mode=planner_mode, fidelity=fidelity,
+                   seeds=seeds, max_time_s=float(max_time_s), yaw_rate_deg=yaw_rate,
+                   speed=cruise, random_start=bool(random_start), simulator=simulator,
+                   tracker=tracker, planner=planner,
+                   bearing_rng=np.random.default_rng(bearing_seq))
+
+    @property
+    def n_tags(self):
+        return len(self.scenario.tags)
+
+    @property
+    def min_yaw_rate_deg(self):
+        """Yaw rate the vehicle must reach beyond the gyration: a full turn in
+        BEARING_ROTATION_S for the rotation-for-bearing baseline."""
+        return 360.0 / BEARING_ROTATION_S if self.method == "bearing" else 0.0
+
+    def build_vehicle(self):
+        """A new MultirotorModel at the scenario's start pose (sim.vehicle.vehicle_from_scenario)."""
+        return vehicle_from_scenario(self.scenario, speed=self.speed,
+                                     yaw_rate_deg=self.yaw_rate_deg,
+                                     min_yaw_rate_deg=self.min_yaw_rate_deg)
+
+    def settings(self, **engine):
+        """What MissionResult.settings records: the set-up's options plus the engine's own."""
+        out = {"yaw_rate_deg": self.yaw_rate_deg, "speed": self.speed, "m": self.tracker.m,
+               "max_time_s": self.max_time_s, "random_start": self.random_start,
+               "tracker": tracker_record(self.tracker),
+               "planner": {k: (list(v) if isinstance(v, tuple) else v)
+                           for k, v in self.planner.items()}}
+        out.update(engine)
+        return out
