@@ -20,6 +20,13 @@ The last line of stdout is one JSON object: realtime_factor_iq,
 realtime_factor_pulse, mission_time_s, mean_error_m, tags_localized (of the
 IQ run; realtime_factor_iq is null if the IQ level cannot run), plus
 mc_* statistics of the pulse-level runs.
+
+``--many-tags N`` runs only an N-tag variant of the scenario at IQ level
+(the tags' carriers spread over the receiver's band, their start positions
+random from the seed; e.g. ``--many-tags 50 --particles 10000 --max-time
+600``, several minutes) and reports many_tags_* keys: tags localized, time
+and mean error, wall time, and the process's resident memory (RSS) after the
+first 10 s of the mission and at its end (growth = end - first).
 """
 import argparse
 import json
@@ -44,6 +51,10 @@ def main(argv=None):
                         help="--mc runs start the tags where the scenario puts them (default: "
                              "uniformly random per truth seed, as in the paper's Monte Carlo)")
     parser.add_argument("--no-iq", action="store_true", help="skip the IQ-level run")
+    parser.add_argument("--many-tags", type=int, default=0, metavar="N",
+                        help="run only an N-tag variant of the scenario at IQ level (see above)")
+    parser.add_argument("--particles", type=int, default=None,
+                        help="particles per tag (default: the tracker's)")
     parser.add_argument("--json", action="store_true", help="print the JSON summary last")
     args = parser.parse_args(argv)
 
@@ -54,6 +65,15 @@ def main(argv=None):
     scenario = load_scenario(args.scenario)
     common = dict(method=args.method, planner_mode=args.planner, max_time_s=args.max_time,
                   planner_kwargs={"orbit_radius_m": args.orbit_radius})
+    if args.particles is not None:
+        common["tracker_overrides"] = {"n_particles": args.particles}
+    if args.many_tags:
+        out = many_tags(scenario, args.many_tags, args.seed, common)
+        for k, v in out.items():
+            print(f"{k}: {v}")
+        if args.json:
+            print(json.dumps(out))
+        return 0
     out = {"realtime_factor_iq": None, "realtime_factor_pulse": None, "mission_time_s": None,
            "mean_error_m": None, "tags_localized": None}
 
@@ -119,6 +139,64 @@ def main(argv=None):
     if args.json:
         print(json.dumps(out))
     return 0
+
+
+def rss_mb():
+    """Resident memory of this process (MB), from /proc (None elsewhere)."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        return None
+
+
+def many_tag_variant(scenario, n_tags, band_fraction=0.88):
+    """The scenario with ``n_tags`` copies of its first tag: carriers evenly over
+    ``band_fraction`` of the receiver band, start positions left to the
+    simulator's random placement (from the truth seed)."""
+    import dataclasses
+    rx = scenario.receiver
+    span = band_fraction * rx.samp_rate
+    step = span / n_tags
+    tags = [dataclasses.replace(scenario.tags[0], name=f"tag{i}", x=None, y=None,
+                                freq_hz=rx.center_freq - span / 2 + (i + 0.5) * step,
+                                freq_offset_hz=0.0)
+            for i in range(n_tags)]
+    return scenario.replace(tags=tags, name=f"{scenario.name}_{n_tags}tags")
+
+
+def many_tags(scenario, n_tags, seed, common):
+    from gnuradio.gyrocopter.mission.iq_engine import run_iq_mission
+    from tqdm import tqdm
+    sc = many_tag_variant(scenario, n_tags)
+    bar = tqdm(total=common["max_time_s"], desc=f"IQ mission, {n_tags} tags", unit="sim s",
+               file=sys.stderr)
+    rss = {"first": None, "max": rss_mb()}
+
+    def progress(t, total, n_loc):
+        now = rss_mb()
+        rss["max"] = max(rss["max"] or 0.0, now or 0.0)
+        if t >= 10.0 and rss["first"] is None:
+            rss["first"] = now
+        bar.set_postfix_str(f"{n_loc}/{n_tags} localized, {now:.0f} MB", refresh=False)
+        bar.update(min(t, total) - bar.n)
+    wall0 = time.perf_counter()
+    r = run_iq_mission(sc, seed=seed, progress=progress, **common)
+    wall = time.perf_counter() - wall0
+    bar.close()
+    end = rss_mb()
+    return {"many_tags": n_tags, "many_tags_seed": seed,
+            "many_tags_particles": r.settings["tracker"]["n_particles"],
+            "many_tags_localized": r.tags_localized,
+            "many_tags_time_all_localized_s": r.time_all_localized_s,
+            "many_tags_mission_time_s": r.mission_time_s,
+            "many_tags_mean_error_m": r.mean_error_m,
+            "many_tags_wall_s": wall, "many_tags_realtime_factor": r.mission_time_s / wall,
+            "many_tags_rss_first_10s_mb": rss["first"], "many_tags_rss_end_mb": end,
+            "many_tags_rss_max_mb": rss["max"],
+            "many_tags_rss_growth_mb": (end - rss["first"]) if rss["first"] and end else None}
 
 
 if __name__ == "__main__":

@@ -65,13 +65,13 @@ def test_methods_without_directional_pulses_are_refused(two_tags):
 def test_tracker_block_gets_rssi_d0_and_the_exact_model(two_tags):
     """A non-default rssi_d0 reaches the tracker block (it used to be refused),
     and method "rssi" gets the source simulator's exact model (terrain included)."""
-    from gnuradio.gyrocopter.mission.iq_engine import build_mission_flowgraph
-    _, parts = build_mission_flowgraph(two_tags, method="rssi_wrong_model", max_time_s=1.0,
-                                       tracker_overrides={"rssi_d0": 2.5, "n_particles": 100})
+    from gnuradio.gyrocopter.mission.iq_engine import build_mission
+    parts = build_mission(two_tags, method="rssi_wrong_model", max_time_s=1.0,
+                          tracker_overrides={"rssi_d0": 2.5, "n_particles": 100}).parts
     cfg = parts["tracker"].tracker.config
     assert cfg["rssi_d0"] == 2.5 and cfg["rssi_mean_fn"] is None
-    _, parts = build_mission_flowgraph(two_tags, method="rssi", max_time_s=1.0,
-                                       tracker_overrides={"n_particles": 100})
+    parts = build_mission(two_tags, method="rssi", max_time_s=1.0,
+                          tracker_overrides={"n_particles": 100}).parts
     fn = parts["tracker"].tracker.config["rssi_mean_fn"]
     sim = parts["source"].sim
     pulse = [p for p in sim.pulses(0.0, 3.0, {"time": 0.0, "x": 100.0, "y": 100.0, "z": 80.0,
@@ -79,4 +79,55 @@ def test_tracker_block_gets_rssi_d0_and_the_exact_model(two_tags):
     assert fn(np.array([pulse["true_x"]]), np.array([pulse["true_y"]]), pulse)[0] == \
         pytest.approx(pulse["true_rssi_db"], abs=1e-9)
     with pytest.raises(ValueError, match="not parameters of the tracker block"):
-        build_mission_flowgraph(two_tags, max_time_s=1.0, tracker_overrides={"bogus": 1})
+        build_mission(two_tags, max_time_s=1.0, tracker_overrides={"bogus": 1})
+
+
+def test_same_seed_same_iq_mission(two_tags, iq_result):
+    """Back-pressure (mission/lockstep.py): sample time never runs ahead of the
+    tracker and planner, so the same seed gives the same mission, estimate for
+    estimate, whatever the CPU does meanwhile."""
+    again = run_iq_mission(two_tags, seed=1, max_time_s=200.0,
+                           tracker_overrides={"n_particles": 2000})
+    assert again.mission_time_s == iq_result.mission_time_s
+    assert again.vehicle_path == iq_result.vehicle_path
+    for a, b in zip(iq_result.tags, again.tags):
+        assert (a["time_to_localize_s"], a["error_m"], a["n_pulses"]) == \
+            (b["time_to_localize_s"], b["error_m"], b["n_pulses"])
+        ea, eb = a["final_estimate"], b["final_estimate"]
+        assert (ea["x"], ea["y"], ea["det_cov"], ea["n_updates"]) == \
+            (eb["x"], eb["y"], eb["det_cov"], eb["n_updates"])
+
+
+def test_iq_counts_mean_what_pulse_level_counts_mean(iq_result, two_tags):
+    """n_pulses and detection_rate over the pulses sent up to counted_until_s."""
+    r = iq_result
+    assert r.counted_until_s == pytest.approx(r.mission_time_s - 1.0)
+    for t in r.tags:
+        sent = t["n_pulses"] / t["detection_rate"]
+        period = two_tags.tags[t["tag"]].period_s
+        assert abs(sent - r.counted_until_s / period) < 0.05 * r.counted_until_s / period + 2
+
+
+def test_lockstep_names_what_it_waited_for_instead_of_hanging():
+    from gnuradio.gyrocopter.mission.lockstep import Waiter
+    with pytest.raises(RuntimeError, match="stalled.*the answer"):
+        Waiter(stall_s=0.05).until(lambda: False, lambda: "the answer")
+
+
+def test_interrupted_iq_mission_stops_its_flowgraph(two_tags):
+    """An exception in the driver (here from the progress callback) closes the
+    sample gate and stops the flowgraph: run() raises instead of hanging."""
+    from gnuradio.gyrocopter.mission.iq_engine import build_mission
+
+    class Stop(Exception):
+        pass
+
+    def progress(t, total, n):
+        if t >= 3.0:
+            raise Stop
+
+    mission = build_mission(two_tags, seed=1, max_time_s=60.0, progress=progress,
+                            tracker_overrides={"n_particles": 500})
+    with pytest.raises(Stop):
+        mission.run()
+    assert 3.0 <= mission.t < 3.1 and mission.gate.wait(0) is None

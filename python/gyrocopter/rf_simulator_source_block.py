@@ -108,10 +108,15 @@ class rf_simulator_source(gr.sync_block):
     # -- poses ---------------------------------------------------------------
     def _on_pose(self, msg):
         try:
-            pose = validate_pose(from_pmt(msg))
+            self.set_pose(from_pmt(msg))
         except (MessageError, ValueError) as exc:
             self.logger.warn(f"dropping malformed pose: {exc}")
-            return
+
+    def set_pose(self, pose):
+        """Use this pose (a pose dict, validated) from the next block of samples on:
+        what a `pose` message does, for a caller that must know when it takes
+        effect (the IQ-level mission's lockstep, mission/iq_engine.py)."""
+        pose = validate_pose(dict(pose))
         with self._lock:
             self._pose = dict(pose)
             self.n_poses_in += 1

@@ -11,9 +11,10 @@ number, the vehicle path and the true tracks) and DIR/mission_map.png
 
 --fidelity iq (default) runs the GNU Radio flowgraph rf_simulator_source ->
 pulse_detector -> rssi_differencer -> tracker -> planner -> vehicle_simulator
-on sample time (about 40x real time here); --fidelity pulse runs the
-pure-Python pulse-level loop (mission/pulse_engine.py, the Monte Carlo engine,
-about 200x).
+on sample time in lockstep, so a seed gives the same mission on any CPU
+(about 10x real time here); --fidelity pulse runs the pure-Python
+pulse-level loop (mission/pulse_engine.py, the Monte Carlo engine, about
+100-200x).
 """
 from __future__ import annotations
 

@@ -1,20 +1,29 @@
 """The closed-loop mission as one GNU Radio flowgraph on IQ samples (``--fidelity iq``).
 
-    rf_simulator_source (pose mode) --IQ--> pulse_detector --pulses--> rssi_differencer
-            ^        \\--IQ--> vehicle_simulator (clocked by the same samples)
-            |                     |  pose -> rf source, detector, planner
-      pose  |                     v
-            +------------- vehicle_simulator <--setpoints-- planner <--estimates-- tracker
-                                                                         ^-- windows --/
+    rf_simulator_source --IQ--> pulse_detector --pulses--> rssi_differencer --windows-->
+      (lockstep)         \\--IQ--> vehicle_simulator --pose--> (driver)     tracker
+          ^                           ^                        |            |
+          |  pose                     | setpoints              | pose       | estimates
+          +------------------------ driver ----> pulse_detector, planner <--+
+                                       planner --setpoints--> vehicle_simulator
 
-Everything runs on sample time (sample / samp_rate), as fast as the two cores
-allow; nothing is throttled. A collector block records the estimates, the
-pulses and the vehicle path and stops the flowgraph once every tag is
-localized (or at ``max_time_s`` of sample time). The set-up (seeds,
-ground truth, pulse-level RSSI noise, vehicle, tracker, planner) is
-mission.setup.MissionSetup's and the result mission.result.MissionLog's, as
-for the pulse-level loop (mission/pulse_engine.py), so both fidelities fly
-over the same truth for a given ``truth_seed`` and report the same keys.
+Everything runs on sample time (sample / samp_rate), as fast as the CPU
+allows, in lockstep (mission/lockstep.py): the engine's driver releases the
+samples of one vehicle pose period at a time, waits until the detector and
+the vehicle have consumed them and until every pulse, window and estimate
+they caused has been handled by the differencer, the tracker, the planner
+and the mission's log, then hands each new pose to the detector, the RF
+source and the planner and waits for the planner's setpoint to reach the
+vehicle, before it releases the next chunk. So the planner decides on every
+pulse up to one pose period before the pose it answers, the vehicle follows
+the setpoint from the pose's sample time, and a seed gives the same mission
+whatever the CPU and the load (tests/test_mission_iq.py runs one twice).
+The set-up (seeds, ground truth, pulse-level RSSI noise, vehicle, tracker,
+planner) is mission.setup.MissionSetup's and the result
+mission.result.MissionLog's, as for the pulse-level loop
+(mission/pulse_engine.py), so both fidelities fly over the same truth for a
+given ``truth_seed`` and report the same keys. The mission ends at the end
+of the chunk in which the last tag is localized, or at ``max_time_s``.
 
 Methods: those that need only the directional antenna's pulses
 (pseudo_bearing, pseudo_bearing_rolling, rssi, rssi_wrong_model); the
@@ -23,146 +32,262 @@ detector has no omni channel and no bearing output).
 """
 from __future__ import annotations
 
-import threading
+import itertools
 import time
 
 import pmt
 from gnuradio import gr
 
-from ..pmtdict import from_pmt
+from ..core.scenario import load_scenario
+from ..pmtdict import from_pmt, to_pmt
+from .lockstep import (STALL_S, HandledCounter, SampleGate, Waiter, lockstep_source, pose_tap,
+                       tick_samples)
 from .result import MissionLog
 from .setup import MissionSetup
 
+# Large source buffers: a chunk (one pose period, 10,000 samples at 250 kS/s)
+# must fit, and the Python source's per-call overhead is paid once per chunk.
 SOURCE_BUFFER_ITEMS = 1 << 17
-# The detector reports a pulse once the pose after it has arrived; pulses
-# emitted in the last second before the end are not counted (MissionLog.result)
+# A pulse reaches the log one chunk after its pose (the detector waits for the
+# pose after it) plus the detector's delay: pulses emitted in the last second
+# before the end are not counted at IQ level (MissionLog.result)
 REPORT_LATENCY_S = 1.0
+PORT_POSE = pmt.intern("pose")
+PORT_SETPOINTS = pmt.intern("setpoints")
+PORT_ESTIMATES = pmt.intern("estimates")
+
+
+def _nmsgs(block, port):
+    """Messages waiting in a block's input queue (C++ or Python block)."""
+    return block.to_basic_block().nmsgs(port)
 
 
 class _mission_monitor(gr.basic_block):
-    """Feeds the mission's MissionLog; signals when the mission is over."""
+    """Feeds the mission's MissionLog with the estimates and the detector's pulses."""
 
-    def __init__(self, log, max_time_s, progress=None):
+    def __init__(self, log, notify):
         gr.basic_block.__init__(self, name="mission_monitor", in_sig=None, out_sig=None)
         self.log = log
-        self.max_time_s = max_time_s
-        self.progress = progress
-        self.sim_time = 0.0
-        self.done = threading.Event()
-        self._next_report = 1.0
-        for port, handler in (("estimates", self._on_estimate), ("pulses", self._on_pulse),
-                              ("pose", self._on_pose)):
+        self.notify = notify
+        self.n_estimates = 0
+        self.n_pulses = 0
+        for port, handler in (("estimates", self._on_estimate), ("pulses", self._on_pulse)):
             self.message_port_register_in(pmt.intern(port))
             self.set_msg_handler(pmt.intern(port), handler)
 
     def _on_estimate(self, msg):
-        self.log.note_estimate(from_pmt(msg))
-        if self.log.all_localized:
-            self.done.set()
+        try:
+            self.log.note_estimate(from_pmt(msg))
+        finally:
+            self.n_estimates += 1
+            self.notify()
 
     def _on_pulse(self, msg):
-        p = from_pmt(msg)
-        self.log.note_detected(int(p["tag"]), p["time"])
-
-    def _on_pose(self, msg):
-        p = from_pmt(msg)
-        self.sim_time = float(p["time"])
-        self.log.note_pose(p)
-        if self.progress is not None and self.sim_time >= self._next_report:
-            self._next_report += 1.0
-            self.progress(self.sim_time, self.max_time_s, self.log.n_localized)
-        if self.sim_time >= self.max_time_s:
-            self.done.set()
+        try:
+            p = from_pmt(msg)
+            self.log.note_detected(int(p["tag"]), p["time"])
+        finally:
+            self.n_pulses += 1
+            self.notify()
 
 
-def build_mission_flowgraph(scenario, method="pseudo_bearing", planner_mode="continuous",
-                            seed=0, truth_seed=None, max_time_s=900.0, yaw_rate_deg=None,
-                            speed=None, m=None, tracker_overrides=None, planner_kwargs=None,
-                            progress=None, random_start=False):
-    """(top_block, parts dict) of the IQ-level closed loop; see module docstring.
+class _window_gate(gr.basic_block):
+    """Passes windows to the tracker except those of ``frozen`` tags (localized
+    ones when the mission does not track after localization, as at pulse
+    level); ``frozen`` changes only between lockstep chunks."""
 
-    The set-up (seeds, simulator, vehicle, tracker, planner) is
-    mission.setup.MissionSetup's, the same as the pulse-level engine's.
+    def __init__(self, notify):
+        gr.basic_block.__init__(self, name="window_gate", in_sig=None, out_sig=None)
+        self.frozen = frozenset()
+        self.notify = notify
+        self.n_handled = 0
+        self.n_passed = 0
+        self.message_port_register_in(pmt.intern("in"))
+        self.message_port_register_out(pmt.intern("out"))
+        self.set_msg_handler(pmt.intern("in"), self._on_window)
+
+    def _on_window(self, msg):
+        try:
+            tag = pmt.dict_ref(msg, pmt.intern("tag"), pmt.PMT_NIL) if pmt.is_dict(msg) else None
+            if tag is None or not pmt.is_integer(tag) or pmt.to_long(tag) not in self.frozen:
+                self.n_passed += 1
+                self.message_port_pub(pmt.intern("out"), msg)
+        finally:
+            self.n_handled += 1
+            self.notify()
+
+
+class IQMission:
+    """The IQ-level closed loop of one MissionSetup; ``run()`` flies it to the end.
+
+    ``parts``: the flowgraph's blocks (source, detector, vehicle, differencer,
+    tracker, planner, monitor) for tests and scripts.
     """
-    from .. import planner, pulse_detector, rf_simulator_source, rssi_differencer, tracker, \
-        vehicle_simulator
 
+    def __init__(self, setup, progress=None, track_after_localized=False, stall_s=STALL_S):
+        from .. import planner, pulse_detector, rssi_differencer, tracker, vehicle_simulator
+
+        if setup.fidelity != "iq":
+            raise ValueError(f"IQMission runs IQ-level set-ups, got {setup.fidelity!r}")
+        self.setup = setup
+        self.progress = progress
+        self.track_after_localized = bool(track_after_localized)
+        sc = setup.scenario
+        rx = sc.receiver
+        self.samp_rate = float(rx.samp_rate)
+        self.pose_period_s = 1.0 / float(sc.vehicle.telemetry_rate_hz)
+        self.waiter = Waiter(stall_s)
+        notify = self.waiter.notify
+        self.gate = SampleGate()
+        self.log = MissionLog(setup)
+
+        src = lockstep_source(sc, self.gate, notify=notify, seed=setup.seeds.seed,
+                              duration_s=setup.max_time_s + 1.0, simulator=setup.simulator,
+                              buffer_items=SOURCE_BUFFER_ITEMS)
+        # expect_pose: hold every pulse until the pose after it (never a pulse
+        # without a pose because the first pose came a moment late)
+        det = pulse_detector(rx.samp_rate, rx.center_freq, list(sc.tag_freqs),
+                             pulse_width=max(t.pulse_width_s for t in sc.tags),
+                             rssi_offset_db=rx.full_scale_dbm,
+                             mount_offset_deg=sc.antenna.mount_offset_deg, expect_pose=True)
+        veh = vehicle_simulator(samp_rate=rx.samp_rate, pose_rate_hz=sc.vehicle.telemetry_rate_hz,
+                                vehicle=setup.build_vehicle())
+        tap = pose_tap(notify)
+        diff = rssi_differencer(m=setup.tracker.m, max_gap=setup.tracker.max_gap)
+        wgate = _window_gate(notify)
+        # method "rssi" (the ideal baseline) gets the source's own propagation
+        # model, terrain included, as its likelihood mean (setup.tracker.rssi_mean_fn)
+        trk = tracker(setup.tracker)
+        pl = planner(watchdog=False, **setup.planner)
+        mon = _mission_monitor(self.log, notify)
+
+        tb = self.tb = gr.top_block("gyrocopter_mission")
+        tb.connect(src, det)
+        tb.connect(src, veh)
+        tb.msg_connect(veh, "pose", tap, "pose")
+        tb.msg_connect(det, "pulses", diff, "pulses")
+        tb.msg_connect(det, "pulses", mon, "pulses")
+        tb.msg_connect(diff, "windows", wgate, "in")
+        tb.msg_connect(wgate, "out", trk, "windows")
+        tb.msg_connect(trk, "estimates", pl, "estimates")
+        tb.msg_connect(trk, "estimates", mon, "estimates")
+        tb.msg_connect(pl, "setpoints", veh, "setpoints")
+        self._diff_handled = HandledCounter(diff, "pulses", notify)
+        self._trk_handled = HandledCounter(trk, "windows", notify)
+        self._pl_pose_handled = HandledCounter(pl, "pose", notify)
+        self.parts = {"source": src, "detector": det, "vehicle": veh, "differencer": diff,
+                      "tracker": trk, "planner": pl, "monitor": mon, "window_gate": wgate,
+                      "pose_tap": tap, "setup": setup, "log": self.log}
+        self.t = 0.0
+        self.n_chunks = 0
+        self._poses_delivered = 0
+
+    # -- one chunk ---------------------------------------------------------------
+    def _advance(self, n_end):
+        """Release samples up to n_end and wait until everything they caused is handled."""
+        p, until = self.parts, self.waiter.until
+        det, veh, tap, mon = p["detector"], p["vehicle"], p["pose_tap"], p["monitor"]
+        diff, wgate, trk = p["differencer"], p["window_gate"], p["tracker"]
+        self.gate.release(n_end)
+        until(lambda: det.nitems_read(0) >= n_end and veh.nitems_read(0) >= n_end,
+              lambda: f"the detector ({det.nitems_read(0)}) and the vehicle "
+                      f"({veh.nitems_read(0)}) to consume sample {n_end}")
+        until(lambda: len(tap.poses) + self._poses_delivered >= veh.n_poses,
+              lambda: f"{veh.n_poses} poses from the vehicle")
+        n_pulses = det.pulses_detected()
+        until(lambda: self._diff_handled.n >= n_pulses and mon.n_pulses >= n_pulses,
+              lambda: f"the differencer ({self._diff_handled.n}) and the log "
+                      f"({mon.n_pulses}) to handle {n_pulses} pulses")
+        until(lambda: wgate.n_handled >= diff.n_windows,
+              lambda: f"{diff.n_windows} windows")
+        until(lambda: self._trk_handled.n >= wgate.n_passed,
+              lambda: f"the tracker to handle {wgate.n_passed} windows")
+        until(lambda: mon.n_estimates >= trk.n_estimates
+              and _nmsgs(p["planner"], PORT_ESTIMATES) == 0,
+              lambda: f"the log and the planner to take {trk.n_estimates} estimates")
+        self.t = n_end / self.samp_rate
+        self.n_chunks += 1
+
+    def _deliver(self, pose):
+        """Hand one vehicle pose to the log, the RF source, the detector and the planner,
+        in that order, and wait until the planner's answer has reached the vehicle."""
+        p, until = self.parts, self.waiter.until
+        det, pl, veh = p["detector"], p["planner"], p["vehicle"]
+        self.log.note_pose(pose)
+        p["source"].set_pose(pose)
+        msg = to_pmt(pose)
+        det.to_basic_block()._post(PORT_POSE, msg)
+        pl.to_basic_block()._post(PORT_POSE, msg)
+        self._poses_delivered += 1
+        n = self._poses_delivered
+        until(lambda: self._pl_pose_handled.n >= n,
+              lambda: f"the planner to handle pose {n}")
+        until(lambda: _nmsgs(veh, PORT_SETPOINTS) == 0 and _nmsgs(det, PORT_POSE) == 0,
+              lambda: "the vehicle to take its setpoint and the detector its pose")
+
+    @property
+    def done(self):
+        return self.t >= self.setup.max_time_s - 1e-9 or self.log.all_localized
+
+    def run(self):
+        """Fly the mission to its end; returns the MissionResult (fidelity "iq")."""
+        setup = self.setup
+        tap, trk, wgate = self.parts["pose_tap"], self.parts["tracker"], self.parts["window_gate"]
+        # chunk 0 is one sample (the vehicle publishes its first pose there);
+        # then one chunk per pose period
+        chunk_ends = itertools.chain([1], tick_samples(self.samp_rate, self.pose_period_s))
+        wall0 = time.perf_counter()
+        next_report = 1.0
+        final = None
+        self.tb.start()
+        try:
+            for n_end in chunk_ends:
+                self._advance(n_end)
+                if self.done:
+                    break
+                poses = list(tap.poses)
+                tap.poses.clear()       # the tap is idle: every pose of the chunk is in
+                for pose in poses:
+                    self._deliver(pose)
+                if not self.track_after_localized:
+                    wgate.frozen = frozenset(i for i, x in enumerate(self.log.localized)
+                                             if x is not None)
+                if self.progress is not None and self.t >= next_report:
+                    next_report += 1.0
+                    self.progress(self.t, setup.max_time_s, self.log.n_localized)
+            final = trk.estimates()
+        finally:
+            self.gate.close()
+            self.tb.stop()
+            self.tb.wait()
+        wall = time.perf_counter() - wall0
+        self.log.note_pose(self.parts["vehicle"].model.pose())
+        return self.log.result(self.t, wall, final,
+                               counted_until_s=self.t - REPORT_LATENCY_S,
+                               lockstep_period_s=self.pose_period_s,
+                               track_after_localized=self.track_after_localized)
+
+
+def build_mission(scenario, method="pseudo_bearing", planner_mode="continuous", seed=0,
+                  truth_seed=None, max_time_s=900.0, yaw_rate_deg=None, speed=None, m=None,
+                  tracker_overrides=None, planner_kwargs=None, progress=None, random_start=False,
+                  track_after_localized=False):
+    """The IQMission of a scenario and the options of MissionSetup.from_scenario."""
+    if isinstance(scenario, str):
+        scenario = load_scenario(scenario)
     setup = MissionSetup.from_scenario(
         scenario, method=method, planner_mode=planner_mode, fidelity="iq", seed=seed,
         truth_seed=truth_seed, max_time_s=max_time_s, yaw_rate_deg=yaw_rate_deg, speed=speed,
         m=m, tracker_overrides=tracker_overrides, planner_kwargs=planner_kwargs,
         random_start=random_start)
-    sc = setup.scenario
-    rx = sc.receiver
-    src = rf_simulator_source(sc, mode="pose", seed=setup.seeds.seed,
-                              duration_s=setup.max_time_s + 1.0, simulator=setup.simulator)
-    det = pulse_detector(rx.samp_rate, rx.center_freq, list(sc.tag_freqs),
-                         pulse_width=max(t.pulse_width_s for t in sc.tags),
-                         rssi_offset_db=rx.full_scale_dbm,
-                         mount_offset_deg=sc.antenna.mount_offset_deg)
-    veh = vehicle_simulator(samp_rate=rx.samp_rate, pose_rate_hz=sc.vehicle.telemetry_rate_hz,
-                            vehicle=setup.build_vehicle())
-    # method "rssi" (the ideal baseline) gets the source's own propagation
-    # model, terrain included, as its likelihood mean (setup.tracker.rssi_mean_fn)
-    diff = rssi_differencer(m=setup.tracker.m, max_gap=setup.tracker.max_gap)
-    trk = tracker(setup.tracker)
-    pl = planner(watchdog=False, **setup.planner)
-    log = MissionLog(setup)
-    mon = _mission_monitor(log, setup.max_time_s, progress=progress)
-
-    # Large source buffers: the Python source's per-call overhead dominates
-    # with GNU Radio's default (measured 10x -> 54x real time for the source
-    # alone with 2^17 samples, 0.5 s). The vehicle then runs up to a buffer
-    # behind the source, which extrapolates the last pose with its velocity
-    # and (constant) yaw rate: at 4 m/s^2 that is < 1 m of position error.
-    src.set_min_output_buffer(SOURCE_BUFFER_ITEMS)
-    tb = gr.top_block("gyrocopter_mission")
-    tb.connect(src, det)
-    tb.connect(src, veh)
-    for sink, port in ((src, "pose"), (det, "pose"), (pl, "pose"), (mon, "pose")):
-        tb.msg_connect(veh, "pose", sink, port)
-    tb.msg_connect(det, "pulses", diff, "pulses")
-    tb.msg_connect(det, "pulses", mon, "pulses")
-    tb.msg_connect(diff, "windows", trk, "windows")
-    tb.msg_connect(trk, "estimates", pl, "estimates")
-    tb.msg_connect(trk, "estimates", mon, "estimates")
-    tb.msg_connect(pl, "setpoints", veh, "setpoints")
-    parts = {"source": src, "detector": det, "vehicle": veh, "differencer": diff,
-             "tracker": trk, "planner": pl, "monitor": mon, "setup": setup, "log": log}
-    return tb, parts
+    return IQMission(setup, progress=progress, track_after_localized=track_after_localized)
 
 
 def run_iq_mission(scenario, method="pseudo_bearing", planner_mode="continuous", seed=0,
                    truth_seed=None, max_time_s=900.0, yaw_rate_deg=None, speed=None, m=None,
-                   tracker_overrides=None, planner_kwargs=None, progress=None, random_start=False):
+                   tracker_overrides=None, planner_kwargs=None, progress=None, random_start=False,
+                   track_after_localized=False):
     """Run the IQ-level closed loop; returns a MissionResult with fidelity "iq"."""
-    if isinstance(scenario, str):
-        from ..core.scenario import load_scenario
-        scenario = load_scenario(scenario)
-    tb, parts = build_mission_flowgraph(scenario, method, planner_mode, seed, truth_seed,
-                                        max_time_s, yaw_rate_deg, speed, m, tracker_overrides,
-                                        planner_kwargs, progress, random_start)
-    mon = parts["monitor"]
-    finished = threading.Event()
-
-    def wait_flowgraph():
-        tb.wait()
-        finished.set()
-        mon.done.set()
-
-    wall0 = time.perf_counter()
-    tb.start()
-    waiter = threading.Thread(target=wait_flowgraph, daemon=True)
-    waiter.start()
-    mon.done.wait()
-    if not finished.is_set():
-        tb.stop()
-    waiter.join(30.0)
-    wall = time.perf_counter() - wall0
-    log = parts["log"]
-    setup = parts["setup"]
-    end_t = min(mon.sim_time, setup.max_time_s)
-    if log.all_localized:
-        end_t = max(x["time_to_localize_s"] for x in log.localized)
-    return log.result(end_t, wall, parts["tracker"].estimates(),
-                      counted_until_s=end_t - REPORT_LATENCY_S)
+    return build_mission(scenario, method, planner_mode, seed, truth_seed, max_time_s,
+                         yaw_rate_deg, speed, m, tracker_overrides, planner_kwargs, progress,
+                         random_start, track_after_localized).run()

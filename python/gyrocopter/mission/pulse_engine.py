@@ -28,8 +28,6 @@ from __future__ import annotations
 import math
 import time as _time
 
-import numpy as np
-
 from ..core.frames import bearing_to, wrap_pi
 from ..core.scenario import load_scenario
 from ..estimation.tracker import MultiTagTracker

@@ -220,7 +220,8 @@ class MissionSetup:
         return 360.0 / BEARING_ROTATION_S if self.method == "bearing" else 0.0
 
     def build_vehicle(self):
-        """A new MultirotorModel at the scenario's start pose (sim.vehicle.vehicle_from_scenario)."""
+        """A new MultirotorModel at the scenario's start pose
+        (sim.vehicle.vehicle_from_scenario)."""
         return vehicle_from_scenario(self.scenario, speed=self.speed,
                                      yaw_rate_deg=self.yaw_rate_deg,
                                      min_yaw_rate_deg=self.min_yaw_rate_deg)
