@@ -1,0 +1,41 @@
+"""The one confidence level of every table, export and map: 95 % ellipses.
+
+A tag estimate is a Gaussian summary (mean, 2x2 covariance P of x-y in ENU
+metres; docs/architecture.md "Messages"). For a 2-D Gaussian the squared
+Mahalanobis distance d^2 = e^T P^-1 e is chi-square with 2 degrees of
+freedom, whose quantile has the closed form -2 ln(1 - p). The region
+d^2 <= CHI2_2DOF_95 holds the tag with probability CONFIDENCE_LEVEL; its
+semi-axes are sqrt(CHI2_2DOF_95 * lambda_i) for the eigenvalues lambda_i of P
+(2.448 sigma, not the 2 sigma = 86 % drawn before).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+CONFIDENCE_LEVEL = 0.95
+# chi-square quantile, 2 dof, at CONFIDENCE_LEVEL: -2 ln(0.05) = 5.991
+CHI2_2DOF_95 = -2.0 * math.log(1.0 - CONFIDENCE_LEVEL)
+# the same as a number of standard deviations along each principal axis
+N_SIGMA_95 = math.sqrt(CHI2_2DOF_95)
+
+
+def ellipse_axes(cov, chi2=CHI2_2DOF_95):
+    """Semi-axes and orientation of the confidence ellipse of a 2x2 ENU covariance.
+
+    ``cov`` is [xx, xy, yx, yy] or a 2x2 array (m^2). Returns
+    (semi_major_m, semi_minor_m, orientation_rad), the orientation being that
+    of the major axis as a heading (radians clockwise from north, the
+    project's convention, core/frames.py) folded to [-pi/2, pi/2) since an
+    axis has no sign. Raises ValueError for a non-finite covariance.
+    """
+    c = np.asarray(cov, dtype=float).reshape(2, 2)
+    if not np.all(np.isfinite(c)):
+        raise ValueError(f"covariance must be finite, got {c.tolist()!r}")
+    vals, vecs = np.linalg.eigh(0.5 * (c + c.T))
+    vals = np.clip(vals, 0.0, None)
+    east, north = vecs[0, 1], vecs[1, 1]            # major axis (largest eigenvalue)
+    heading = math.atan2(east, north)
+    heading = (heading + math.pi / 2) % math.pi - math.pi / 2
+    return (math.sqrt(chi2 * vals[1]), math.sqrt(chi2 * vals[0]), heading)
