@@ -1,6 +1,7 @@
 # Python package gnuradio.gyrocopter.
 #
-# The pure-Python parts (algorithms, simulator, blocks, CLI) are installed as
+# The pure-Python parts (algorithms, simulator, blocks, CLI) and the web map's
+# page (.html, .js, .css) are installed as
 # a directory tree, so adding a module needs no edit here.  Every
 # qa_*.py file is registered with GR_ADD_TEST and runs under ctest against
 # the build tree (build/test_modules), as gr_modtool sets it up.
@@ -20,6 +21,9 @@ install(
     PATTERN "*.csv"
     PATTERN "*.yaml"
     PATTERN "*.md"
+    PATTERN "*.html"
+    PATTERN "*.js"
+    PATTERN "*.css"
     PATTERN "__pycache__" EXCLUDE
     PATTERN "bindings" EXCLUDE
     PATTERN "qa_*.py" EXCLUDE

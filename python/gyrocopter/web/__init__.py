@@ -1,0 +1,60 @@
+"""Live map in the browser (docs/web_map.md): feed state, read-only HTTP/SSE server, page.
+
+Used by ``gyrocopter monitor --web`` and the ``web_map`` GRC block. No GNU
+Radio here.
+"""
+from __future__ import annotations
+
+from .feed import Feed, check_origin, tag_status
+from .server import DEFAULT_BIND, DEFAULT_PORT, WebMapServer
+
+__all__ = ["Feed", "WebMapServer", "check_origin", "tag_status", "DEFAULT_BIND",
+           "DEFAULT_PORT", "parse_origin", "serve_monitor"]
+
+
+def parse_origin(text, option="--origin"):
+    """'LAT,LON[,ALT]' (deg, deg, m) -> checked tuple; ValueError naming the option."""
+    if not text:
+        raise ValueError(f"{option}: the web map needs the geodetic origin of the ENU frame "
+                         f"as LAT,LON[,ALT] (deg, deg, m), e.g. -35.47,138.47,150")
+    try:
+        return check_origin(str(text).split(","))
+    except ValueError:
+        raise ValueError(f"{option} must be LAT,LON[,ALT] with finite degrees in range, "
+                         f"got {text!r}") from None
+
+
+class _MonitorLink:
+    """Hands what the monitor decodes to a web map; ``close()`` ends it."""
+
+    def __init__(self, server):
+        self.server = server
+
+    @property
+    def url(self):
+        return self.server.url
+
+    def close(self):
+        self.server.close()
+
+
+def serve_monitor(state, origin, bind=DEFAULT_BIND, port=DEFAULT_PORT):
+    """Start a web map fed by a monitor's ``MonitorState``.
+
+    ``state.add(d)`` (the monitor's one entry point for a decoded message,
+    which returns the message kind) is wrapped so that every message it
+    records also reaches the page; the monitor's own decoding, counting and
+    table are untouched.
+    """
+    feed = Feed(parse_origin(origin) if origin is None or isinstance(origin, str)
+                else check_origin(origin))
+    server = WebMapServer(feed, bind=bind, port=port).start()
+    record = state.add
+
+    def add_and_publish(d):
+        kind = record(d)
+        feed.publish(kind, d)
+        return kind
+
+    state.add = add_and_publish
+    return _MonitorLink(server)

@@ -1,0 +1,289 @@
+"""What the live web map shows: the feed state and its JSON events (docs/web_map.md).
+
+Messages arrive as dicts in the schemas of docs/architecture.md "Messages"
+(ENU metres about a geodetic origin), with their kind given by whoever hands
+them over (a GRC port, or the monitor's classifier). Each is validated
+(core.messages) and checked for range, then turned into one JSON event: the
+message's own keys, ``"kind"``, and ``"lat_deg"``/``"lon_deg"`` where the
+message has a position, converted about the configured origin with
+core.frames.enu_to_geodetic: this is the only place the page's coordinates
+are made. Estimates also carry their status and 95 % ellipse
+(core.confidence). A malformed message is dropped with a logged warning and
+counted; nothing here raises for bad input.
+
+The events are fanned out to subscribers (one per browser), each a bounded
+queue: a subscriber that does not keep up is cut off (the page reconnects
+and starts again from a full snapshot) rather than slowing the flowgraph.
+No GNU Radio here: the GRC block and ``gyrocopter monitor --web`` feed it.
+"""
+from __future__ import annotations
+
+import collections
+import datetime
+import json
+import logging
+import math
+import queue
+import threading
+import time
+
+import numpy as np
+
+from ..core import messages
+from ..core.confidence import CONFIDENCE_LEVEL, N_SIGMA_95, ellipse_axes
+from ..core.frames import enu_to_geodetic, wrap_pi
+from ..core.jsonutil import to_jsonable
+from ..export import covariance_ellipse
+
+log = logging.getLogger("gyrocopter.web")
+
+KINDS = ("pulse", "estimate", "pose", "setpoint")
+# kinds that are valid messages but not drawn (the monitor also sees rssi windows)
+IGNORED_KINDS = ("window",)
+STATUSES = ("searching", "tracking", "localized")
+
+# Plausibility bounds where numbers enter: an ENU position or ellipse farther
+# than this from the origin is not a field site (the flat-origin conversion
+# would also be meaningless there).
+MAX_ENU_M = 1.0e6
+MAX_TAGS = 64
+ELLIPSE_POINTS = 48
+_VALIDATORS = {"pulse": messages.validate_pulse, "estimate": messages.validate_estimate,
+               "pose": messages.validate_pose, "setpoint": messages.validate_setpoint}
+
+
+def check_origin(origin):
+    """(lat_deg, lon_deg[, alt_m]) -> checked (lat, lon, alt) floats; ValueError naming it."""
+    try:
+        vals = [float(v) for v in origin]
+    except (TypeError, ValueError):
+        raise ValueError(f"origin must be (lat_deg, lon_deg[, alt_m]), got {origin!r}") from None
+    if len(vals) == 2:
+        vals.append(0.0)
+    if len(vals) != 3 or not all(math.isfinite(v) for v in vals) \
+            or not (-90.0 <= vals[0] <= 90.0 and -180.0 <= vals[1] <= 180.0):
+        raise ValueError(f"origin must be finite (lat_deg in [-90, 90], lon_deg in [-180, 180]"
+                         f"[, alt_m]), got {origin!r}")
+    return tuple(vals)
+
+
+def tag_status(estimate):
+    """searching (heard or expected, no estimate yet) | tracking | localized."""
+    if estimate is None:
+        return "searching"
+    return "localized" if estimate["localized"] else "tracking"
+
+
+def utc_iso(unix_s):
+    """UNIX seconds -> ISO 8601 UTC with milliseconds and a Z."""
+    dt = datetime.datetime.fromtimestamp(unix_s, tz=datetime.timezone.utc)
+    return dt.strftime("%Y-%m-%dT%H:%M:%S.") + f"{dt.microsecond // 1000:03d}Z"
+
+
+class Subscription:
+    """One client's bounded queue of JSON event strings."""
+
+    def __init__(self, maxsize):
+        self.queue = queue.Queue(maxsize=maxsize)
+        self.overflowed = False
+
+    def offer(self, line):
+        try:
+            self.queue.put_nowait(line)
+        except queue.Full:
+            self.overflowed = True
+
+
+class Feed:
+    """Feed state of the web map (see module docstring).
+
+    Parameters
+    ----------
+    origin : (lat_deg, lon_deg[, alt_m]) of the ENU frame of the messages.
+    tag_names : optional names by tag index (default "tag<k>"); named tags
+        are listed from the start, as searching.
+    track_len, pulses_len : how many track points / recent pulses are kept.
+    pose_interval_s : poses closer than this in message time are folded
+        into the state but not sent as events (the state snapshot still
+        carries the latest), so a 50 Hz telemetry does not flood a tablet.
+    queue_len : events buffered per client before it is cut off.
+    clock : UNIX-time source (the host clock), for "last heard".
+    """
+
+    def __init__(self, origin, tag_names=None, track_len=3000, pulses_len=1000,
+                 pose_interval_s=0.1, queue_len=2000, clock=time.time):
+        self.origin = check_origin(origin)
+        self.tag_names = list(tag_names) if tag_names else []
+        self.pose_interval_s = float(pose_interval_s)
+        self.queue_len = int(queue_len)
+        self.clock = clock
+        self._lock = threading.Lock()
+        self._subs = set()
+        self.seq = 0
+        self.received = {k: 0 for k in KINDS}
+        self.ignored = 0
+        self.dropped = collections.Counter()      # reason -> count
+        self.slow_clients = 0
+        self.tags = {}                            # tag -> row dict
+        self.estimates = {}                       # tag -> last estimate event
+        self.pose = None                          # last pose event
+        self.setpoint = None
+        self.track = collections.deque(maxlen=int(track_len))     # [lat, lon]
+        self.pulses = collections.deque(maxlen=int(pulses_len))   # pulse events with a position
+        self._last_pose_time = None
+        for k in range(min(len(self.tag_names), MAX_TAGS)):
+            self._tag_row(k)        # expected tags are listed, "searching", before first heard
+
+    # -- input ------------------------------------------------------------
+
+    @property
+    def n_dropped(self):
+        return sum(self.dropped.values())
+
+    def publish(self, kind, msg):
+        """Hand over one message; returns its event (dict) or None if it was not sent.
+
+        Never raises: malformed messages are dropped, logged and counted in
+        ``dropped`` (by reason); windows are counted in ``ignored``.
+        """
+        try:
+            with self._lock:
+                if kind in IGNORED_KINDS:
+                    self.ignored += 1
+                    return None
+                if kind not in KINDS:
+                    return self._drop("unknown kind", f"message of unknown kind {kind!r}")
+                try:
+                    event = self._event(kind, msg)
+                except (messages.MessageError, ValueError, TypeError, KeyError) as exc:
+                    return self._drop(f"malformed {kind}", f"dropping {kind}: {exc}")
+                self.received[kind] += 1
+                if event is None:              # folded in, not sent (decimated pose)
+                    return None
+                self.seq += 1
+                event["seq"] = self.seq
+                line = json.dumps(to_jsonable(event), allow_nan=False, separators=(",", ":"))
+                for sub in self._subs:
+                    sub.offer(line)
+                return event
+        except Exception as exc:  # noqa: BLE001  (never into a message handler)
+            return self._drop("internal error", f"dropping {kind}: {type(exc).__name__}: {exc}")
+
+    def _drop(self, reason, text):
+        self.dropped[reason] += 1
+        n = self.n_dropped
+        if n <= 10 or n % 100 == 0:
+            log.warning("web map: %s (%d dropped so far)", text, n)
+        return None
+
+    def _latlon(self, x, y, z=0.0):
+        for key, v in (("x", x), ("y", y), ("z", z)):
+            if abs(v) > MAX_ENU_M:
+                raise ValueError(f"key '{key}' = {v!r} m is beyond {MAX_ENU_M:g} m of the origin")
+        lat, lon, _ = enu_to_geodetic(np.array([x]), np.array([y]), np.array([z]), *self.origin)
+        return float(lat[0]), float(lon[0])
+
+    def _tag_row(self, tag):
+        if tag < 0:
+            raise ValueError(f"key 'tag' must be >= 0, got {tag}")
+        if tag not in self.tags:
+            if len(self.tags) >= MAX_TAGS:
+                raise ValueError(f"tag {tag}: more than {MAX_TAGS} tags")
+            name = self.tag_names[tag] if tag < len(self.tag_names) else f"tag{tag}"
+            self.tags[tag] = {"tag": tag, "name": name, "status": "searching",
+                              "lat_deg": None, "lon_deg": None, "semi_major_m": None,
+                              "semi_minor_m": None, "orientation_deg": None,
+                              "estimate_time": None, "n_updates": 0, "pulses": 0,
+                              "last_heard_unix_s": None, "last_heard_utc": None,
+                              "last_heard_time": None, "last_rssi_db": None}
+        return self.tags[tag]
+
+    def _event(self, kind, msg):
+        msg = _VALIDATORS[kind](msg)
+        event = {k: v for k, v in msg.items() if k != "kind"}
+        event["kind"] = kind
+        now = self.clock()
+        event["received_unix_s"] = now
+        if kind == "pulse":
+            if msg["pose_valid"]:
+                event["lat_deg"], event["lon_deg"] = self._latlon(msg["x"], msg["y"], msg["z"])
+            row = self._tag_row(int(msg["tag"]))
+            row["pulses"] += 1
+            row["last_heard_unix_s"] = now
+            row["last_heard_utc"] = utc_iso(now)
+            row["last_heard_time"] = float(msg["time"])
+            row["last_rssi_db"] = float(msg["rssi_db"])
+            if msg["pose_valid"]:
+                self.pulses.append(event)
+        elif kind == "estimate":
+            event["lat_deg"], event["lon_deg"] = self._latlon(msg["x"], msg["y"])
+            major, minor, heading = ellipse_axes(msg["cov"])
+            if not major <= MAX_ENU_M:
+                raise ValueError(f"key 'cov': 95 % semi-axis {major:g} m beyond {MAX_ENU_M:g} m")
+            ring = covariance_ellipse(msg["cov"], n_sigma=N_SIGMA_95, n_points=ELLIPSE_POINTS)
+            rlat, rlon, _ = enu_to_geodetic(msg["x"] + ring[0], msg["y"] + ring[1],
+                                            np.zeros(ring.shape[1]), *self.origin)
+            event.update(status=tag_status(msg), confidence=CONFIDENCE_LEVEL,
+                         semi_major_m=major, semi_minor_m=minor,
+                         orientation_deg=math.degrees(heading),
+                         ellipse=[[float(a), float(b)] for a, b in zip(rlat, rlon)])
+            row = self._tag_row(int(msg["tag"]))
+            row.update(status=event["status"], lat_deg=event["lat_deg"], lon_deg=event["lon_deg"],
+                       semi_major_m=major, semi_minor_m=minor,
+                       orientation_deg=event["orientation_deg"], estimate_time=float(msg["time"]),
+                       n_updates=int(msg["n_updates"]))
+            self.estimates[int(msg["tag"])] = event
+        elif kind == "pose":
+            event["lat_deg"], event["lon_deg"] = self._latlon(msg["x"], msg["y"], msg["z"])
+            event["heading_deg"] = math.degrees(float(wrap_pi(msg["yaw"]))) % 360.0
+            last = self._last_pose_time
+            self.pose = event
+            if last is not None and 0.0 <= msg["time"] - last < self.pose_interval_s:
+                return None
+            self._last_pose_time = float(msg["time"])
+            self.track.append([event["lat_deg"], event["lon_deg"]])
+        elif kind == "setpoint":
+            self.setpoint = event
+        return event
+
+    # -- output -----------------------------------------------------------
+
+    def subscribe(self):
+        sub = Subscription(self.queue_len)
+        with self._lock:
+            self._subs.add(sub)
+        return sub
+
+    def unsubscribe(self, sub):
+        with self._lock:
+            self._subs.discard(sub)
+            if sub.overflowed:
+                self.slow_clients += 1
+
+    @property
+    def n_subscribers(self):
+        with self._lock:
+            return len(self._subs)
+
+    def snapshot(self, full=False):
+        """The "state" event: tag table, counts, last pose and setpoint; with
+        ``full`` also the track, recent pulses and every estimate (a new client's start)."""
+        with self._lock:
+            now = self.clock()
+            lat, lon, alt = self.origin
+            snap = {"kind": "state", "seq": self.seq, "server_unix_s": now,
+                    "server_utc": utc_iso(now), "full": bool(full),
+                    "origin": {"lat_deg": lat, "lon_deg": lon, "alt_m": alt},
+                    "confidence": CONFIDENCE_LEVEL,
+                    "received": dict(self.received), "ignored": self.ignored,
+                    "dropped": self.n_dropped, "dropped_by_reason": dict(self.dropped),
+                    "tags": [dict(self.tags[k]) for k in sorted(self.tags)],
+                    "pose": self.pose, "setpoint": self.setpoint}
+            if full:
+                snap["track"] = [list(p) for p in self.track]
+                snap["pulses"] = list(self.pulses)
+                snap["estimates"] = [self.estimates[k] for k in sorted(self.estimates)]
+            return to_jsonable(snap)
+
+    def snapshot_json(self, full=False):
+        return json.dumps(self.snapshot(full), allow_nan=False, separators=(",", ":"))
