@@ -84,6 +84,16 @@ def add_arguments(p):
     p.add_argument("--force", action="store_true", help="overwrite an existing --save-map file")
     p.add_argument("--json", action="store_true",
                    help="print the final state as one JSON object on the last line")
+    # live web map (docs/web_map.md): read-only page fed by what the monitor decodes
+    p.add_argument("--web", action="store_true",
+                   help="serve a live map and tag table to a browser (read-only, docs/web_map.md)")
+    p.add_argument("--bind", default="127.0.0.1", metavar="ADDR",
+                   help="address the --web page listens on (default 127.0.0.1, this computer "
+                        "only; 0.0.0.0 lets anyone on the network read the positions)")
+    p.add_argument("--port", type=int, default=8080, help="--web TCP port (default 8080)")
+    p.add_argument("--origin", metavar="LAT,LON[,ALT]",
+                   help="--web: geodetic origin of the feed's ENU frame (deg, deg, m); "
+                        "with a negative latitude write --origin=-35.47,138.47,150")
 
 
 def run(args) -> int:
@@ -114,6 +124,15 @@ def run(args) -> int:
             sock.close()
             raise ValueError(f"cannot connect to {ep}: {exc}") from None
     state = MonitorState()
+    web = None
+    if getattr(args, "web", False):           # every message state.add records reaches the page
+        from ..web import serve_monitor
+        try:
+            web = serve_monitor(state, args.origin, bind=args.bind, port=args.port)
+        except ValueError:
+            sock.close()
+            raise
+        print(f"monitor: web map on {web.url}", file=sys.stderr)
     tty = sys.stdout.isatty()
     print(f"monitor: subscribed to {', '.join(args.endpoints)}", file=sys.stderr)
     t0 = time.monotonic()
@@ -161,6 +180,8 @@ def run(args) -> int:
         sock.disable_monitor()
         links.close()
         sock.close()
+    if web is not None:
+        web.close()
     if live_map is not None:
         live_map.update(state)
         if args.save_map:
