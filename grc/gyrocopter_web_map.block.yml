@@ -1,0 +1,66 @@
+id: gyrocopter_web_map
+label: Web Map (live map in the browser)
+category: '[GyroCopter]'
+flags: [python]
+
+parameters:
+- id: origin_lat
+  label: Origin latitude (deg)
+  dtype: real
+  default: '-35.47'
+- id: origin_lon
+  label: Origin longitude (deg)
+  dtype: real
+  default: '138.47'
+- id: origin_alt
+  label: Origin altitude AMSL (m)
+  dtype: real
+  default: '0.0'
+- id: bind
+  label: Listen on (address)
+  dtype: string
+  default: 127.0.0.1
+- id: port
+  label: Port
+  dtype: int
+  default: '8080'
+- id: tag_names
+  label: Tag names (list or None)
+  dtype: raw
+  default: None
+  hide: part
+
+inputs:
+- domain: message
+  id: pulses
+  optional: true
+- domain: message
+  id: estimates
+  optional: true
+- domain: message
+  id: pose
+  optional: true
+- domain: message
+  id: setpoints
+  optional: true
+
+templates:
+  imports: from gnuradio.gyrocopter.web_map_block import web_map
+  make: web_map(${origin_lat}, ${origin_lon}, origin_alt=${origin_alt}, bind=${bind}, port=${port},
+    tag_names=${tag_names})
+
+asserts:
+- ${ -90 <= origin_lat <= 90 }
+- ${ -180 <= origin_lon <= 180 }
+- ${ 0 <= port <= 65535 }
+
+documentation: |-
+  Serves a read-only live map to a browser (a tablet, or the companion computer itself) at http://<address>:<port>/ while the flowgraph runs: the vehicle with its antenna heading and track, pulses as they arrive coloured by RSSI, each tag's estimate with its 95 % confidence ellipse and status (searching / tracking / localized), and a table of tags with latitude, longitude, 95 % semi-axes, last heard (UTC) and RSSI. Updated over server-sent events (every message as it arrives, a full table at least once a second). Works offline: Leaflet comes from Debian's libjs-leaflet, and the map is a plain lat/lon grid with a scale bar (no tiles). The JSON feed (/events, /state) is documented in docs/web_map.md for other clients.
+
+  origin_lat, origin_lon, origin_alt: geodetic origin of the ENU frame of the messages (the scenario's or the recording's origin; the telemetry block's origin in a live flight).
+  bind: 127.0.0.1 = this computer only (default). To reach a tablet, give the companion computer's address on that network or 0.0.0.0: anyone on that network can then read the positions of the vehicle and of the tags (the page accepts no commands).
+  port: TCP port; 0 = any free port (the URL is logged when the block starts).
+  tag_names: names for the table by tag index, e.g. ['possum', 'quoll']; None = tag0, tag1, ...
+  Ports: pulses, estimates, pose, setpoints (message; connect any of them). A malformed message is dropped with a warning and counted.
+
+file_format: 1
