@@ -180,6 +180,8 @@ def run(args) -> int:
         sock.disable_monitor()
         links.close()
         sock.close()
+    if web is not None:
+        web.close()
     if live_map is not None:
         live_map.update(state)
         if args.save_map:
@@ -187,8 +189,6 @@ def run(args) -> int:
     print(state.table())
     if args.json:
         print(json.dumps(to_jsonable(state.to_dict())))
-    if web is not None:
-        web.close()
     return 0
 
 
