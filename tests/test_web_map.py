@@ -134,6 +134,10 @@ def test_confidence_constant_and_ellipse_axes():
     assert abs(heading) == pytest.approx(math.pi / 2)
     major, minor, heading = ellipse_axes([25.0, 0.0, 0.0, 100.0])   # major along north
     assert heading == pytest.approx(0.0, abs=1e-12)
+    # major axis 22.5 deg north of east = heading 67.5 deg (docs/web_map.md's example)
+    major, minor, heading = ellipse_axes([60.0, 10.0, 10.0, 40.0])
+    assert math.degrees(heading) == pytest.approx(67.5)
+    assert (round(major, 1), round(minor, 1)) == (19.6, 14.7)
     # a 95 % ellipse holds 95 % of Gaussian samples (fixed seed, 20000 draws: sd 0.15 %)
     cov = np.array([[900.0, -200.0], [-200.0, 400.0]])
     e = np.random.default_rng(3).multivariate_normal([0, 0], cov, 20000)
