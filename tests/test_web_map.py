@@ -245,6 +245,16 @@ def test_server_binds_loopback_by_default_and_refuses_other_methods():
         with pytest.raises(urllib.error.HTTPError) as exc:
             get(server.url + "leaflet/../../../etc/passwd")
         assert exc.value.code == 404
+        # a foreign host name (DNS rebinding) is refused; IP literals and localhost are not
+        for host, want in (("evil.example", 403), ("evil.example:8080", 403),
+                           (f"127.0.0.1:{server.port}", 200), (f"localhost:{server.port}", 200),
+                           (f"[::1]:{server.port}", 200)):
+            conn = http.client.HTTPConnection("127.0.0.1", server.port, timeout=5)
+            conn.request("GET", "/state", headers={"Host": host})
+            r = conn.getresponse()
+            r.read()
+            assert r.status == want, host
+            conn.close()
     # the monitor's --bind default is loopback too
     from gnuradio.gyrocopter.cli.main import build_parser
     args = build_parser().parse_args(["monitor", "tcp://127.0.0.1:1", "--web"])

@@ -14,11 +14,14 @@ Routes (GET only; every other method gets 405 and changes nothing):
 
 It binds 127.0.0.1 unless told otherwise: the page carries the position of
 the vehicle and of the tags, so exposing it on a network is the operator's
-explicit choice (``bind``). No exception leaves a handler thread; a client
+explicit choice (``bind``). Requests must name the server by an IP address,
+localhost or this computer's name (403 otherwise), so a web page elsewhere
+cannot read the feed through the browser by DNS rebinding. No exception leaves a handler thread; a client
 that goes away only ends its own stream.
 """
 from __future__ import annotations
 
+import ipaddress
 import logging
 import os
 import queue
@@ -112,6 +115,8 @@ class _Handler(BaseHTTPRequestHandler):
         self._send(404, (text + "\n").encode(), "text/plain; charset=utf-8")
 
     def do_GET(self):
+        if not self.app.host_allowed(self.headers.get("Host", "")):
+            return self._send(403, b"host not allowed\n", "text/plain; charset=utf-8")
         path = urlsplit(self.path).path
         if path in _STATIC:
             name, ctype = _STATIC[path]
@@ -193,6 +198,8 @@ class WebMapServer:
         self.handler_errors = 0
         self.refused = 0
         self._static_cache = {}
+        name = socket.gethostname().lower()
+        self._names = {"localhost", name, name + ".local", socket.getfqdn().lower()}
         try:
             self.httpd = _HTTPServer((bind, int(port_f)), _Handler)
         except (OSError, OverflowError) as exc:
@@ -235,6 +242,26 @@ class WebMapServer:
 
     def __exit__(self, *exc):
         self.close()
+
+    def host_allowed(self, host):
+        """The request's Host is an IP address, localhost or this computer's name (or absent).
+
+        A web page elsewhere could otherwise point a name of its own at
+        127.0.0.1 (DNS rebinding) and read the feed through the browser.
+        """
+        host = host.strip().lower()
+        if not host:                                   # HTTP/1.0 without Host: not a browser
+            return True
+        if host.startswith("["):                       # [IPv6]:port
+            host = host[1:host.find("]")] if "]" in host else host
+        elif host.count(":") == 1:
+            host = host.split(":", 1)[0]
+        try:
+            ipaddress.ip_address(host)
+            return True
+        except ValueError:
+            pass
+        return host in self._names
 
     def static_file(self, name):
         if name not in self._static_cache:
