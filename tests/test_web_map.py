@@ -145,6 +145,9 @@ def test_confidence_constant_and_ellipse_axes():
     assert np.mean(d2 <= CHI2_2DOF_95) == pytest.approx(0.95, abs=0.006)
     with pytest.raises(ValueError, match="finite"):
         ellipse_axes([float("nan"), 0, 0, 1])
+    # the same semi-axes as core.ellipse at 2.448 sigma
+    from gnuradio.gyrocopter.core.ellipse import ellipse_semi_axes
+    assert ellipse_axes(cov)[:2] == ellipse_semi_axes(cov, math.sqrt(CHI2_2DOF_95))
 
 
 def test_feed_events_carry_latlon_status_and_ellipse():
@@ -197,11 +200,15 @@ def test_feed_drops_and_counts_malformed_messages():
                          "mode": "warp", "target_tag": -1}),
            ("pulse", {"tag": -3, "freq_hz": 1.0, "time": 1.0, "rssi_db": -70.0, "snr_db": 1.0,
                       "noise_db": -90.0, "width_s": 0.02, "pose_valid": False}),
+           ("pose", {"tag": 1, "freq_hz": 1.0, "time": 1.0, "rssi_db": -70.0, "snr_db": 1.0,
+                     "noise_db": -90.0, "width_s": 0.02, "pose_valid": True, "x": 0.0,
+                     "y": 0.0, "z": 0.0, "yaw": 0.0}),                         # a pulse, wrong port
            ("unknown", {"a": 1}), (None, {})]
     for kind, msg in bad:
         assert feed.publish(kind, msg) is None
     assert feed.n_dropped == len(bad) and feed.seq == 0 and sub.queue.empty()
-    assert feed.dropped["malformed pose"] == 4 and feed.dropped["unknown kind"] == 2
+    assert feed.dropped["malformed pose"] == 3 and feed.dropped["unknown kind"] == 2
+    assert feed.dropped["not a pose"] == 2            # no yaw; a pulse on the pose port
     assert feed.publish("window", {"tag": 0}) is None and feed.ignored == 1
     # a good message after the bad ones goes through
     assert feed.publish("pose", pose)["seq"] == 1 and not sub.queue.empty()

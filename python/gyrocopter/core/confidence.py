@@ -14,6 +14,8 @@ import math
 
 import numpy as np
 
+from .ellipse import ellipse_semi_axes
+
 CONFIDENCE_LEVEL = 0.95
 # chi-square quantile, 2 dof, at CONFIDENCE_LEVEL: -2 ln(0.05) = 5.991
 CHI2_2DOF_95 = -2.0 * math.log(1.0 - CONFIDENCE_LEVEL)
@@ -21,21 +23,21 @@ CHI2_2DOF_95 = -2.0 * math.log(1.0 - CONFIDENCE_LEVEL)
 N_SIGMA_95 = math.sqrt(CHI2_2DOF_95)
 
 
-def ellipse_axes(cov, chi2=CHI2_2DOF_95):
+def ellipse_axes(cov, n_sigma=N_SIGMA_95):
     """Semi-axes and orientation of the confidence ellipse of a 2x2 ENU covariance.
 
     ``cov`` is [xx, xy, yx, yy] or a 2x2 array (m^2). Returns
-    (semi_major_m, semi_minor_m, orientation_rad), the orientation being that
-    of the major axis as a heading (radians clockwise from north, the
-    project's convention, core/frames.py) folded to [-pi/2, pi/2) since an
-    axis has no sign. Raises ValueError for a non-finite covariance.
+    (semi_major_m, semi_minor_m, orientation_rad): the semi-axes as
+    core.ellipse.ellipse_semi_axes gives them at ``n_sigma`` (95 % by
+    default), and the major axis as a heading (radians clockwise from north,
+    the project's convention, core/frames.py) folded to [-pi/2, pi/2) since
+    an axis has no sign. Raises ValueError for a non-finite covariance.
     """
     c = np.asarray(cov, dtype=float).reshape(2, 2)
     if not np.all(np.isfinite(c)):
         raise ValueError(f"covariance must be finite, got {c.tolist()!r}")
-    vals, vecs = np.linalg.eigh(0.5 * (c + c.T))
-    vals = np.clip(vals, 0.0, None)
+    major, minor = ellipse_semi_axes(c, n_sigma)
+    _, vecs = np.linalg.eigh(0.5 * (c + c.T))
     east, north = vecs[0, 1], vecs[1, 1]            # major axis (largest eigenvalue)
-    heading = math.atan2(east, north)
-    heading = (heading + math.pi / 2) % math.pi - math.pi / 2
-    return (math.sqrt(chi2 * vals[1]), math.sqrt(chi2 * vals[0]), heading)
+    heading = (math.atan2(east, north) + math.pi / 2) % math.pi - math.pi / 2
+    return major, minor, heading

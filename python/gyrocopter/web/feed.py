@@ -2,14 +2,15 @@
 
 Messages arrive as dicts in the schemas of docs/architecture.md "Messages"
 (ENU metres about a geodetic origin), with their kind given by whoever hands
-them over (a GRC port, or the monitor's classifier). Each is validated
-(core.messages) and checked for range, then turned into one JSON event: the
-message's own keys, ``"kind"``, and ``"lat_deg"``/``"lon_deg"`` where the
-message has a position, converted about the configured origin with
-core.frames.enu_to_geodetic: this is the only place the page's coordinates
-are made. Estimates also carry their status and 95 % ellipse
-(core.confidence). A malformed message is dropped with a logged warning and
-counted; nothing here raises for bad input.
+them over (a GRC port, or the monitor's classifier); it must be the kind
+core.messages.classify reads from the keys, so a message on the wrong port
+is dropped. Each is validated (core.messages) and checked for range, then
+turned into one JSON event: the message's own keys, ``"kind"``, and
+``"lat_deg"``/``"lon_deg"`` where the message has a position, converted
+about the configured origin with core.frames.enu_to_geodetic: this is the
+only place the page's coordinates are made. Estimates also carry their
+status and 95 % ellipse (core.confidence). A malformed message is dropped
+with a logged warning and counted; nothing here raises for bad input.
 
 The events are fanned out to subscribers (one per browser), each a bounded
 queue: a subscriber that does not keep up is cut off (the page reconnects
@@ -31,9 +32,9 @@ import numpy as np
 
 from ..core import messages
 from ..core.confidence import CONFIDENCE_LEVEL, N_SIGMA_95, ellipse_axes
+from ..core.ellipse import covariance_ellipse
 from ..core.frames import enu_to_geodetic, wrap_pi
 from ..core.jsonutil import to_jsonable
-from ..export import covariance_ellipse
 
 log = logging.getLogger("gyrocopter.web")
 
@@ -153,6 +154,12 @@ class Feed:
                     return None
                 if kind not in KINDS:
                     return self._drop("unknown kind", f"message of unknown kind {kind!r}")
+                if not isinstance(msg, dict):
+                    return self._drop(f"malformed {kind}", f"dropping {kind}: not a dict "
+                                      f"({type(msg).__name__})")
+                if messages.classify(msg) != kind:      # e.g. a pulse wired to the pose port
+                    return self._drop(f"not a {kind}", f"dropping a {messages.classify(msg)} "
+                                      f"handed over as a {kind}")
                 try:
                     event = self._event(kind, msg)
                 except (messages.MessageError, ValueError, TypeError, KeyError) as exc:
