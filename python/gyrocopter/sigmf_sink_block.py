@@ -97,12 +97,14 @@ class sigmf_sink(gr.sync_block):
         vehicle nose (deg, clockwise). antenna_pattern : the gain table's name.
     origin : (lat_deg, lon_deg, alt_m) of the ENU frame, or None; with it the
         first pose becomes core:geolocation.
+    start_epoch : UNIX time of sample 0 for a stream without rx_time tags
+        (a simulated radio); None: the host clock when the first samples arrive.
     """
 
     def __init__(self, base, samp_rate, center_freq, tag_freqs=(), datatype="ci16_le",
                  rssi_offset_db=0.0, enable=True, force=False, description="", hw="",
                  tag_names=(), gain_db=None, mount_offset_deg=0.0, antenna_pattern="default",
-                 origin=None):
+                 origin=None, start_epoch=None):
         gr.sync_block.__init__(self, name="sigmf_sink", in_sig=[np.complex64], out_sig=None)
         self.samp_rate = positive("samp_rate (Hz)", samp_rate)
         center_freq = positive("center_freq (Hz)", center_freq)
@@ -149,6 +151,7 @@ class sigmf_sink(gr.sync_block):
         self.data_path = self.writer.data_path if self.writer else None
         self.samples = 0
         self.start_epoch = None
+        self.default_start_epoch = None if start_epoch is None else finite("start_epoch", start_epoch)
         self.time_jumps = []
         self.message_port_register_in(pmt.intern("pose"))
         self.set_msg_handler(pmt.intern("pose"), self._handle_pose)
@@ -206,7 +209,8 @@ class sigmf_sink(gr.sync_block):
                     self.logger.warn(f"rx_time jumps by {jump:+.6f} s at sample {tag.offset} "
                                      f"(overflow: samples lost); recorded in gyrocopter:time_jumps")
         if self.start_epoch is None and n0 == 0 and n:
-            self.start_epoch = time.time()        # no rx_time: the host clock, now
+            # no rx_time: the given epoch, else the host clock, now
+            self.start_epoch = self.default_start_epoch or time.time()
         if self.writer is not None:
             self.writer.write(x)
         self.samples += n

@@ -33,6 +33,7 @@ detector has no omni channel and no bearing output).
 from __future__ import annotations
 
 import itertools
+import os
 import time
 
 import pmt
@@ -124,7 +125,11 @@ class IQMission:
     tracker, planner, monitor) for tests and scripts.
     """
 
-    def __init__(self, setup, progress=None, track_after_localized=False, stall_s=STALL_S):
+    def __init__(self, setup, progress=None, track_after_localized=False, stall_s=STALL_S,
+                 record_dir=None, record_datatype="cf32_le"):
+        """``record_dir``: also record the flight as a real one is recorded
+        (the sigmf_sink of the B200mini flowgraph on the simulated radio, and
+        the vehicle's poses as a MAVLink tlog), for ``gyrocopter replay``."""
         from .. import planner, pulse_detector, rssi_differencer, tracker, vehicle_simulator
 
         if setup.fidelity != "iq":
@@ -178,6 +183,24 @@ class IQMission:
         self.parts = {"source": src, "detector": det, "vehicle": veh, "differencer": diff,
                       "tracker": trk, "planner": pl, "monitor": mon, "window_gate": wgate,
                       "pose_tap": tap, "setup": setup, "log": self.log}
+        self.record_dir = None if record_dir is None else str(record_dir)
+        self.recorded_poses = []
+        if self.record_dir is not None:
+            from ..sigmf_sink_block import sigmf_sink
+            o = sc.origin
+            sink = sigmf_sink(os.path.join(self.record_dir, "recording"), rx.samp_rate,
+                              rx.center_freq, tag_freqs=list(sc.tag_freqs),
+                              tag_names=[t.name for t in sc.tags], datatype=record_datatype,
+                              rssi_offset_db=rx.full_scale_dbm,
+                              mount_offset_deg=sc.antenna.mount_offset_deg,
+                              antenna_pattern=str(sc.antenna.pattern),
+                              origin=(o.lat_deg, o.lon_deg, o.alt_m),
+                              start_epoch=sc.start_epoch,
+                              hw="gr-gyrocopter rf_simulator_source (simulated radio)",
+                              description=f"IQ-level mission of scenario '{sc.name}', seed "
+                                          f"{setup.seeds.seed}")
+            tb.connect(src, sink)
+            self.parts["recorder"] = sink
         self.t = 0.0
         self.n_chunks = 0
         self._poses_delivered = 0
@@ -214,6 +237,10 @@ class IQMission:
         p, until = self.parts, self.waiter.until
         det, pl, veh = p["detector"], p["planner"], p["vehicle"]
         self.log.note_pose(pose)
+        if self.record_dir is not None:
+            self.recorded_poses.append(dict(pose))
+            if len(self.recorded_poses) == 1:
+                p["recorder"]._handle_pose(to_pmt(pose))   # the first fix: core:geolocation
         p["source"].set_pose(pose)
         msg = to_pmt(pose)
         det.to_basic_block()._post(PORT_POSE, msg)
@@ -261,6 +288,8 @@ class IQMission:
             self.tb.stop()
             self.tb.wait()
         wall = time.perf_counter() - wall0
+        if self.record_dir is not None:
+            self._write_tlog()
         self.log.note_pose(self.parts["vehicle"].model.pose())
         return self.log.result(self.t, wall, final,
                                counted_until_s=self.t - REPORT_LATENCY_S,
@@ -268,11 +297,27 @@ class IQMission:
                                track_after_localized=self.track_after_localized)
 
 
+    def _write_tlog(self):
+        """The delivered poses as the autopilot's telemetry log beside the IQ."""
+        from ..recordings.tlog_io import write_tlog
+        from ..sim.trajectory import PoseTrack
+        sc, poses = self.setup.scenario, self.recorded_poses
+        if not poses:
+            return
+        cols = {k: [float(p.get(k, 0.0)) for p in poses]
+                for k in ("time", "x", "y", "z", "yaw", "vx", "vy", "vz", "yaw_rate")}
+        track = PoseTrack(**cols)
+        o = sc.origin
+        write_tlog(os.path.join(self.record_dir, "recording.tlog"), track,
+                   (o.lat_deg, o.lon_deg, o.alt_m), sc.start_epoch)
+
+
 def build_mission(scenario, method="pseudo_bearing", planner_mode="continuous", seed=0,
                   truth_seed=None, max_time_s=900.0, yaw_rate_deg=None, speed=None, m=None,
                   tracker_overrides=None, planner_kwargs=None, progress=None, random_start=False,
-                  track_after_localized=False):
-    """The IQMission of a scenario and the options of MissionSetup.from_scenario."""
+                  track_after_localized=False, record_dir=None):
+    """The IQMission of a scenario and the options of MissionSetup.from_scenario;
+    ``record_dir``: record the flight there (IQMission)."""
     if isinstance(scenario, str):
         scenario = load_scenario(scenario)
     setup = MissionSetup.from_scenario(
@@ -280,7 +325,8 @@ def build_mission(scenario, method="pseudo_bearing", planner_mode="continuous", 
         truth_seed=truth_seed, max_time_s=max_time_s, yaw_rate_deg=yaw_rate_deg, speed=speed,
         m=m, tracker_overrides=tracker_overrides, planner_kwargs=planner_kwargs,
         random_start=random_start)
-    return IQMission(setup, progress=progress, track_after_localized=track_after_localized)
+    return IQMission(setup, progress=progress, track_after_localized=track_after_localized,
+                     record_dir=record_dir)
 
 
 def run_iq_mission(scenario, method="pseudo_bearing", planner_mode="continuous", seed=0,
