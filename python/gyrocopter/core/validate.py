@@ -17,26 +17,25 @@ def finite(name, value):
     return v
 
 
-def positive(name, value):
-    """A finite number > 0 -> float."""
+def _finite_where(name, value, ok, what):
+    """finite(name, value) that also satisfies ok(v), else ValueError saying ``what``."""
     try:
         v = finite(name, value)
     except ValueError:
         v = None
-    if v is None or v <= 0:
-        raise ValueError(f"{name} must be a positive number, got {value!r}")
+    if v is None or not ok(v):
+        raise ValueError(f"{name} must be {what}, got {value!r}")
     return v
+
+
+def positive(name, value):
+    """A finite number > 0 -> float."""
+    return _finite_where(name, value, lambda v: v > 0, "a positive number")
 
 
 def non_negative(name, value):
     """A finite number >= 0 -> float."""
-    try:
-        v = finite(name, value)
-    except ValueError:
-        v = None
-    if v is None or v < 0:
-        raise ValueError(f"{name} must be a non-negative number, got {value!r}")
-    return v
+    return _finite_where(name, value, lambda v: v >= 0, "a non-negative number")
 
 
 def in_range(name, value, lo, hi):
