@@ -11,7 +11,8 @@ os.environ.setdefault("MAVLINK_DIALECT", "common")
 from pymavlink import mavutil  # noqa: E402
 
 from gnuradio.gyrocopter.core.messages import MessageError  # noqa: E402
-from gnuradio.gyrocopter.mavlink.commander import SetpointCommander, setpoint_to_ned  # noqa: E402
+from gnuradio.gyrocopter.mavlink.codec import setpoint_to_ned  # noqa: E402
+from gnuradio.gyrocopter.mavlink.commander import SetpointCommander  # noqa: E402
 
 MAV = mavutil.mavlink
 

@@ -19,7 +19,8 @@ from gnuradio.gyrocopter.core import frames  # noqa: E402
 from gnuradio.gyrocopter.core.scenario import default_scenario
 from gnuradio.gyrocopter.sim import scripted_track  # noqa: E402
 from gnuradio.gyrocopter.mavlink.telemetry_source import TelemetrySource, is_replay  # noqa: E402
-from gnuradio.gyrocopter.recordings.tlog_io import PoseAssembler, tlog_poses, write_tlog  # noqa: E402
+from gnuradio.gyrocopter.mavlink.codec import PoseAssembler  # noqa: E402
+from gnuradio.gyrocopter.recordings.tlog_io import tlog_poses, write_tlog  # noqa: E402
 
 ORIGIN = (-34.44, 148.72, 480.0)
 START = 1_772_402_400.0          # 2026-03-01T22:00:00Z

@@ -33,9 +33,12 @@ class mavlink_commander(gr.basic_block):
             mode_delay_s=mode_delay_s, target_system=target_system,
             target_component=target_component, source_system=source_system,
             source_component=source_component, baud=baud,
-            log=lambda text: self.logger.info(text))
+            log=self._log)
         self.message_port_register_in(pmt.intern("setpoints"))
         self.set_msg_handler(pmt.intern("setpoints"), self._on_setpoint)
+
+    def _log(self, level, text):
+        getattr(self.logger, level if level in ("info", "warn", "error") else "info")(text)
 
     def _on_setpoint(self, msg):
         try:

@@ -1,7 +1,7 @@
 """GNU Radio block: MAVLink telemetry (live link or .tlog) -> `pose` messages.
 
 A thin adapter over ``mavlink.telemetry_source.TelemetrySource`` (reading,
-pacing, link supervision) and ``recordings.tlog_io.PoseAssembler`` (NED -> ENU,
+pacing, link supervision) and ``mavlink.codec.PoseAssembler`` (NED -> ENU,
 geodetic -> local, autopilot clock -> receiver clock); see those for the
 reasons. Output port ``pose`` (docs/architecture.md pose schema, ENU, heading clockwise
 from north). Optional input port ``clock``: any dict message with a

@@ -77,6 +77,17 @@ def mavlink_yaw_to_heading(yaw):
     return wrap_pi(yaw)
 
 
+def heading_to_centidegrees(heading):
+    """Heading (rad, clockwise from north) -> integer centidegrees in [0, 36000)
+    (GLOBAL_POSITION_INT ``hdg``)."""
+    return np.round(np.degrees(wrap_2pi(heading)) * 100.0).astype(np.int64) % 36000
+
+
+def centidegrees_to_heading(cdeg):
+    """Centidegrees clockwise from north (any range) -> heading in [-pi, pi)."""
+    return wrap_pi(np.radians(np.asarray(cdeg, dtype=float) / 100.0))
+
+
 # --- geodetic <-> local ENU about an origin --------------------------------
 
 def geodetic_to_ecef(lat_deg, lon_deg, alt_m):

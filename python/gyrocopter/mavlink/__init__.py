@@ -4,7 +4,8 @@ besides the ``*_block.py`` adapters that imports pymavlink.
 * ``link``: pymavlink import and dialect set-up, the autopilot boot clock,
   the streaming-thread base;
 * ``codec``: pose <-> telemetry encoding (NED <-> ENU through core.frames),
-  the pose assembler;
+  the pose assembler, setpoint encoding;
+* ``modes``: ArduCopter / PX4 flight modes (GUIDED, OFFBOARD, LOITER, ...);
 * ``commander``: setpoints to the autopilot (SET_POSITION_TARGET_LOCAL_NED);
 * ``telemetry_source``: live link or tlog -> ENU poses;
 * ``simulated_vehicle``: a multirotor speaking MAVLink over UDP

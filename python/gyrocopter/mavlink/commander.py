@@ -33,38 +33,21 @@ from __future__ import annotations
 
 import math
 import threading
-import time
 
-from ..core.frames import enu_to_ned
 from ..core.messages import validate_setpoint
+from .codec import setpoint_to_ned
+from .link import BootClock, StreamingThread, import_mavutil
+from .modes import AUTOPILOTS, ARDUCOPTER_GUIDED, PX4_MAIN_OFFBOARD
 
-AUTOPILOTS = ("ardupilot", "px4")
 TYPE_MASK_VELOCITY_YAW_RATE = 0x5C7      # 1479: velocity + yaw rate
-ARDUCOPTER_GUIDED = 4
-PX4_MAIN_OFFBOARD = 6
 MIN_RATE_HZ = 5.0
-
-
-def import_mavutil():
-    """pymavlink's mavutil with MAVLink 2 and the common dialect chosen first."""
-    import os
-    os.environ.setdefault("MAVLINK20", "1")
-    os.environ.setdefault("MAVLINK_DIALECT", "common")
-    from pymavlink import mavutil
-    return mavutil
-
-
-def setpoint_to_ned(setpoint):
-    """(vn, ve, vd, yaw_rate) of an ENU setpoint dict: MAVLink LOCAL_NED velocity (m/s), rad/s."""
-    vn, ve, vd = enu_to_ned(float(setpoint["vx"]), float(setpoint["vy"]), float(setpoint["vz"]))
-    return float(vn), float(ve), float(vd), float(setpoint["yaw_rate"])
 
 
 HOLD = {"time": 0.0, "vx": 0.0, "vy": 0.0, "vz": 0.0, "yaw_rate": 0.0, "mode": "hold",
         "target_tag": -1}
 
 
-class SetpointCommander:
+class SetpointCommander(StreamingThread):
     """Stream the latest planner setpoint to an autopilot over MAVLink.
 
     Parameters
@@ -83,13 +66,14 @@ class SetpointCommander:
     source_system, source_component : ours (the vehicle's system id and the
         onboard-computer component, 191, by convention)
     baud : serial baud rate when ``connection`` is a serial device
-    log : callable(str) for warnings (the block passes its logger)
+    log : callable(level, text) for warnings (the block passes its logger)
+    clock : monotonic clock (s) of the streaming thread (tests drive ``step``)
     """
 
     def __init__(self, connection, enable=False, autopilot="ardupilot", rate_hz=10.0,
                  setpoint_timeout_s=0.5, set_mode=True, arm=False, mode_delay_s=1.2,
                  target_system=1, target_component=1, source_system=1,
-                 source_component=191, baud=57600, log=None):
+                 source_component=191, baud=57600, log=None, clock=None):
         if not isinstance(connection, str) or not connection:
             raise ValueError(f"connection must be a pymavlink connection string, got {connection!r}")
         if autopilot not in AUTOPILOTS:
@@ -101,6 +85,7 @@ class SetpointCommander:
             raise ValueError(f"setpoint_timeout_s must be > 0, got {setpoint_timeout_s!r}")
         if not (isinstance(mode_delay_s, (int, float)) and mode_delay_s >= 0):
             raise ValueError(f"mode_delay_s must be >= 0, got {mode_delay_s!r}")
+        super().__init__("mavlink-commander", 1.0 / float(rate_hz), clock=clock, log=log)
         self.connection = connection
         self.enable = bool(enable)
         self.autopilot = autopilot
@@ -114,29 +99,28 @@ class SetpointCommander:
         self.source_system = int(source_system)
         self.source_component = int(source_component)
         self.baud = int(baud)
-        self._log = log or (lambda text: None)
         self._lock = threading.Lock()
         self._latest = None            # (wall time received, setpoint dict)
-        self._stop = threading.Event()
-        self._thread = None
         self._link = None
-        self._boot = time.monotonic()
+        self._boot = None
+        self._state = None
         self.stats = {"received": 0, "sent": 0, "hold_sent": 0, "heartbeats": 0,
                       "mode_requests": 0, "arm_requests": 0}
         self.acks = {}                 # command id -> last MAV_RESULT
         self.vehicle = {}              # latest message of each type from the autopilot
 
     # -- input -------------------------------------------------------------
-    def submit(self, setpoint):
+    def submit(self, setpoint, now=None):
         """Take a planner setpoint dict; MessageError if malformed (nothing changes then)."""
         validate_setpoint(setpoint)
+        now = self.clock() if now is None else now
         with self._lock:
-            self._latest = (time.monotonic(), dict(setpoint))
+            self._latest = (now, dict(setpoint))
             self.stats["received"] += 1
 
     def current_setpoint(self, now=None):
         """The setpoint that would be streamed now: the latest, or hold once it is stale."""
-        now = time.monotonic() if now is None else now
+        now = self.clock() if now is None else now
         with self._lock:
             latest = self._latest
         if latest is None or now - latest[0] > self.setpoint_timeout_s:
@@ -146,23 +130,20 @@ class SetpointCommander:
     # -- life cycle ----------------------------------------------------------
     def start(self):
         if not self.enable:
-            self._log("mavlink_commander: enable=False, sending nothing")
+            self.log("info", "mavlink_commander: enable=False, sending nothing")
             return self
+        return super().start()
+
+    def open(self):
         mavutil = import_mavutil()
         self._mavlink = mavutil.mavlink
         self._link = mavutil.mavlink_connection(self.connection, baud=self.baud,
                                                 source_system=self.source_system,
                                                 source_component=self.source_component)
-        self._stop.clear()
-        self._thread = threading.Thread(target=self._run, name="mavlink-commander", daemon=True)
-        self._thread.start()
-        return self
+        self._boot = BootClock(self.clock)
+        self._state = None
 
-    def stop(self, timeout=2.0):
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout)
-            self._thread = None
+    def close(self):
         if self._link is not None:
             try:
                 self._link.close()
@@ -171,19 +152,16 @@ class SetpointCommander:
             self._link = None
 
     # -- the streaming thread ------------------------------------------------
-    def _time_boot_ms(self):
-        return int((time.monotonic() - self._boot) * 1000.0) & 0xFFFFFFFF
-
     def _send_heartbeat(self):
         m = self._mavlink
         self._link.mav.heartbeat_send(m.MAV_TYPE_ONBOARD_CONTROLLER, m.MAV_AUTOPILOT_INVALID,
                                       0, 0, m.MAV_STATE_ACTIVE)
         self.stats["heartbeats"] += 1
 
-    def _send_setpoint(self, setpoint):
+    def _send_setpoint(self, setpoint, now):
         vn, ve, vd, yaw_rate = setpoint_to_ned(setpoint)
         self._link.mav.set_position_target_local_ned_send(
-            self._time_boot_ms(), self.target_system, self.target_component,
+            self._boot.ms(now), self.target_system, self.target_component,
             self._mavlink.MAV_FRAME_LOCAL_NED, TYPE_MASK_VELOCITY_YAW_RATE,
             0.0, 0.0, 0.0, vn, ve, vd, 0.0, 0.0, 0.0, 0.0, yaw_rate)
         self.stats["sent"] += 1
@@ -234,27 +212,19 @@ class SetpointCommander:
                 state["arm_tries"] += 1
                 state["next_try"] = now + 1.0
 
-    def _run(self):
-        period = 1.0 / self.rate_hz
-        start = time.monotonic()
-        next_send = start
-        next_heartbeat = start
-        state = {"mode_done": False, "mode_tries": 0, "arm_done": False, "arm_tries": 0,
-                 "next_try": start}
-        while not self._stop.is_set():
-            now = time.monotonic()
-            try:
-                self._read_incoming()
-                if now >= next_heartbeat:
-                    self._send_heartbeat()
-                    next_heartbeat += 1.0
-                self._send_setpoint(self.current_setpoint(now))
-                self._mode_step(now - start, now, state)
-            except OSError as exc:   # e.g. nobody listening yet on a udpout port
-                self._log(f"mavlink_commander: send failed: {exc}")
-            next_send += period
-            delay = next_send - time.monotonic()
-            if delay < -period:      # fell behind (suspended): do not burst
-                next_send = time.monotonic()
-                delay = 0.0
-            self._stop.wait(max(0.0, delay))
+    def poll(self, now):
+        self._read_incoming()
+
+    def tick(self, now):
+        if self._state is None:
+            self._state = {"start": now, "next_heartbeat": now, "mode_done": False,
+                           "mode_tries": 0, "arm_done": False, "arm_tries": 0, "next_try": now}
+        state = self._state
+        try:
+            if now >= state["next_heartbeat"]:
+                self._send_heartbeat()
+                state["next_heartbeat"] += 1.0
+            self._send_setpoint(self.current_setpoint(now), now)
+            self._mode_step(now - state["start"], now, state)
+        except OSError as exc:   # e.g. nobody listening yet on a udpout port
+            self.log("warn", f"mavlink_commander: send failed: {exc}")

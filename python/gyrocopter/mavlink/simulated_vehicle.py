@@ -29,44 +29,20 @@ conversion happens.  Heading = MAVLink yaw (clockwise from north).
 from __future__ import annotations
 
 import math
-import os
-import threading
 import time
 
-from ..core.frames import enu_to_geodetic, enu_to_ned, ned_to_enu, wrap_pi
 from ..sim.vehicle import MultirotorModel
-
-AUTOPILOTS = ("ardupilot", "px4")
-
-ARDUCOPTER_GUIDED = 4
-ARDUCOPTER_LOITER = 5
-PX4_MAIN_POSCTL = 3
-PX4_MAIN_AUTO = 4
-PX4_MAIN_OFFBOARD = 6
-PX4_SUB_AUTO_LOITER = 3
+from .codec import TelemetryEncoder, position_from_ned, setpoint_from_ned, tilt_from_acceleration
+from .link import BootClock, StreamingThread, import_mavutil
+from .modes import (AUTOPILOTS, ARDUCOPTER_GUIDED, ARDUCOPTER_LOITER, PX4_MAIN_AUTO,
+                    PX4_MAIN_OFFBOARD, PX4_MAIN_POSCTL, PX4_SUB_AUTO_LOITER, is_control_mode,
+                    px4_custom_mode)
 
 TYPE_MASK_VELOCITY_YAW_RATE = 0x5C7   # 1479
 TYPE_MASK_POSITION_YAW_RATE = 0x5F8   # 1528
 
 
-def import_mavutil():
-    """pymavlink's mavutil, with MAVLink 2 and the common dialect selected first.
-
-    pymavlink reads MAVLINK20 and MAVLINK_DIALECT at import time; without them
-    it sends MAVLink 1 until it first receives a MAVLink 2 packet.
-    """
-    os.environ.setdefault("MAVLINK20", "1")
-    os.environ.setdefault("MAVLINK_DIALECT", "common")
-    from pymavlink import mavutil
-    return mavutil
-
-
-def px4_custom_mode(main_mode, sub_mode=0):
-    """PX4 custom_mode word of HEARTBEAT: main mode in byte 2, sub mode in byte 3."""
-    return (int(main_mode) << 16) | (int(sub_mode) << 24)
-
-
-class MavlinkVehicle:
+class MavlinkVehicle(StreamingThread):
     """Real-time kinematic multirotor behind MAVLink endpoints.
 
     Parameters
@@ -83,12 +59,14 @@ class MavlinkVehicle:
     guided_timeout_s : ArduCopter GUID_TIMEOUT (s)
     offboard_loss_s : PX4 COM_OF_LOSS_T (s)
     model_kwargs : extra MultirotorModel parameters (max_speed, max_accel, ...)
+    clock : monotonic clock (s); tests drive ``step`` with explicit times
     """
 
     def __init__(self, connections=("udpin:127.0.0.1:14550",), autopilot="ardupilot",
                  x=0.0, y=0.0, z=30.0, yaw=0.0, armed=True,
                  origin=(-34.4400, 148.7200, 450.0), step_hz=50.0, telemetry_hz=10.0,
-                 guided_timeout_s=3.0, offboard_loss_s=1.0, system_id=1, model_kwargs=None):
+                 guided_timeout_s=3.0, offboard_loss_s=1.0, system_id=1, model_kwargs=None,
+                 clock=None, log=None):
         if autopilot not in AUTOPILOTS:
             raise ValueError(f"autopilot must be one of {AUTOPILOTS}, got {autopilot!r}")
         if isinstance(connections, str):
@@ -100,8 +78,11 @@ class MavlinkVehicle:
                             ("offboard_loss_s", offboard_loss_s)):
             if not (value > 0 and math.isfinite(value)):
                 raise ValueError(f"{name} must be a positive number, got {value!r}")
+        super().__init__("mavlink-vehicle", 1.0 / float(step_hz), clock=clock, log=log)
         self.mavutil = import_mavutil()
         self.mavlink = self.mavutil.mavlink
+        self.connections = tuple(connections)
+        self.system_id = int(system_id)
         self.autopilot = autopilot
         self.model = MultirotorModel(x=x, y=y, z=z, yaw=yaw, **(model_kwargs or {}))
         self.origin = tuple(float(v) for v in origin)
@@ -112,39 +93,32 @@ class MavlinkVehicle:
         self.armed = bool(armed)
         self.custom_mode = (ARDUCOPTER_LOITER if autopilot == "ardupilot"
                             else px4_custom_mode(PX4_MAIN_POSCTL))
-        self.links = [self.mavutil.mavlink_connection(c, source_system=system_id,
-                                                      source_component=1)
-                      for c in connections]
+        self.links = []
         self.stats = {"setpoints": 0, "setpoints_ignored": 0, "commands": 0}
         self.last_setpoint = None          # (vx, vy, vz, yaw_rate) ENU, as followed
         self._setpoint_times = []          # wall times of recent setpoints (PX4 rule)
         self._last_setpoint_wall = None
         self._position_target = None       # ENU (x, y, z) for position setpoints
-        self._boot = time.monotonic()
-        self._stop = threading.Event()
-        self._thread = None
+        self.encoder = TelemetryEncoder(self.origin)
+        self._boot = None
+        self._times = None                 # next step / telemetry / heartbeat, last step
+        self._last_telemetry_v = None      # (time, vx, vy) for the reported tilt
 
     # -- modes -----------------------------------------------------------
     @property
     def in_control_mode(self):
         """True in GUIDED (ArduCopter) / OFFBOARD (PX4): setpoints are followed."""
-        if self.autopilot == "ardupilot":
-            return self.custom_mode == ARDUCOPTER_GUIDED
-        return (self.custom_mode >> 16) & 0xFF == PX4_MAIN_OFFBOARD
-
-    def _time_boot_ms(self):
-        return int((time.monotonic() - self._boot) * 1000.0) & 0xFFFFFFFF
+        return is_control_mode(self.autopilot, self.custom_mode)
 
     # -- incoming ----------------------------------------------------------
-    def _handle(self, link, msg):
+    def _handle(self, link, msg, now):
         kind = msg.get_type()
         if kind == "SET_POSITION_TARGET_LOCAL_NED":
-            self._on_setpoint(msg)
+            self._on_setpoint(msg, now)
         elif kind == "COMMAND_LONG":
-            self._on_command(link, msg)
+            self._on_command(link, msg, now)
 
-    def _on_setpoint(self, msg):
-        now = time.monotonic()
+    def _on_setpoint(self, msg, now):
         mask = int(msg.type_mask) & 0xFFF
         if msg.coordinate_frame != self.mavlink.MAV_FRAME_LOCAL_NED or \
                 mask not in (TYPE_MASK_VELOCITY_YAW_RATE, TYPE_MASK_POSITION_YAW_RATE):
@@ -156,20 +130,18 @@ class MavlinkVehicle:
         if not (self.in_control_mode and self.armed):
             return
         if mask == TYPE_MASK_VELOCITY_YAW_RATE:
-            ve, vn, vu = ned_to_enu(msg.vx, msg.vy, msg.vz)
             self._position_target = None
-            self.last_setpoint = (float(ve), float(vn), float(vu), float(msg.yaw_rate))
+            self.last_setpoint = setpoint_from_ned(msg.vx, msg.vy, msg.vz, msg.yaw_rate)
         else:
-            x, y, z = ned_to_enu(msg.x, msg.y, msg.z)
-            self._position_target = (float(x), float(y), float(z))
+            self._position_target = position_from_ned(msg.x, msg.y, msg.z)
             self.last_setpoint = (0.0, 0.0, 0.0, float(msg.yaw_rate))
 
-    def _on_command(self, link, msg):
+    def _on_command(self, link, msg, now):
         m = self.mavlink
         self.stats["commands"] += 1
         result = m.MAV_RESULT_ACCEPTED
         if msg.command == m.MAV_CMD_DO_SET_MODE:
-            result = self._set_mode(int(round(msg.param2)), int(round(msg.param3)))
+            result = self._set_mode(int(round(msg.param2)), int(round(msg.param3)), now)
         elif msg.command == m.MAV_CMD_COMPONENT_ARM_DISARM:
             self.armed = msg.param1 >= 0.5
             if not self.armed:
@@ -187,7 +159,7 @@ class MavlinkVehicle:
             result = m.MAV_RESULT_UNSUPPORTED
         link.mav.command_ack_send(msg.command, result)
 
-    def _set_mode(self, main_mode, sub_mode):
+    def _set_mode(self, main_mode, sub_mode, now):
         m = self.mavlink
         if self.autopilot == "ardupilot":
             self.custom_mode = main_mode
@@ -197,7 +169,6 @@ class MavlinkVehicle:
         if main_mode == PX4_MAIN_OFFBOARD:
             # PX4 refuses OFFBOARD unless setpoints have streamed above 2 Hz
             # for the last second.
-            now = time.monotonic()
             recent = [t for t in self._setpoint_times if now - t <= 1.0]
             if len(recent) < 3 or now - recent[0] < 0.5:
                 return m.MAV_RESULT_DENIED
@@ -234,30 +205,26 @@ class MavlinkVehicle:
         self.model.command(vx, vy, vz, yaw_rate)
 
     # -- outgoing ----------------------------------------------------------
-    def _heartbeat(self, link):
+    def _heartbeat(self, link, now):
         m = self.mavlink
         base = m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (m.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0)
         ap = m.MAV_AUTOPILOT_ARDUPILOTMEGA if self.autopilot == "ardupilot" else m.MAV_AUTOPILOT_PX4
         status = m.MAV_STATE_ACTIVE if self.armed else m.MAV_STATE_STANDBY
         link.mav.heartbeat_send(m.MAV_TYPE_QUADROTOR, ap, base, self.custom_mode, status)
-        link.mav.system_time_send(int(time.time() * 1e6), self._time_boot_ms())
+        unix_us = int((self._unix0 + self._boot.seconds(now)) * 1e6)
+        link.mav.system_time_send(unix_us, self._boot.ms(now))
 
-    def _telemetry(self, link):
+    def _telemetry_messages(self, now):
         mdl = self.model
-        t_ms = self._time_boot_ms()
-        n, e, d = enu_to_ned(mdl.x, mdl.y, mdl.z)
-        vn, ve, vd = enu_to_ned(mdl.vx, mdl.vy, mdl.vz)
-        yaw = float(wrap_pi(mdl.yaw))
-        link.mav.attitude_send(t_ms, 0.0, 0.0, yaw, 0.0, 0.0, float(mdl.yaw_rate))
-        link.mav.local_position_ned_send(t_ms, float(n), float(e), float(d),
-                                         float(vn), float(ve), float(vd))
-        lat, lon, alt = enu_to_geodetic(mdl.x, mdl.y, mdl.z, *self.origin)
-        hdg = int(round(math.degrees(yaw) % 360.0 * 100.0)) % 36000
-        link.mav.global_position_int_send(
-            t_ms, int(round(float(lat) * 1e7)), int(round(float(lon) * 1e7)),
-            int(round(float(alt) * 1000.0)), int(round(mdl.z * 1000.0)),
-            int(round(float(vn) * 100.0)), int(round(float(ve) * 100.0)),
-            int(round(float(vd) * 100.0)), hdg)
+        roll = pitch = 0.0
+        if self._last_telemetry_v is not None and now > self._last_telemetry_v[0]:
+            t0, vx0, vy0 = self._last_telemetry_v
+            roll, pitch = tilt_from_acceleration((mdl.vx - vx0) / (now - t0),
+                                                 (mdl.vy - vy0) / (now - t0), mdl.yaw)
+        self._last_telemetry_v = (now, mdl.vx, mdl.vy)
+        fields = self.encoder.fields(self._boot.ms(now), mdl.x, mdl.y, mdl.z, mdl.yaw, mdl.vx,
+                                     mdl.vy, mdl.vz, mdl.yaw_rate, roll, pitch)
+        return self.encoder.messages(fields)
 
     def _peer_known(self, link):
         # a udpin endpoint answers every peer that has sent it something
@@ -267,55 +234,13 @@ class MavlinkVehicle:
         return True
 
     # -- main loop -----------------------------------------------------------
-    def run(self, duration_s=None):
-        """Serve in the calling thread until ``stop()`` or ``duration_s`` (wall s)."""
-        start = time.monotonic()
-        next_step = start
-        next_telemetry = start
-        next_heartbeat = start
-        last = start
-        while not self._stop.is_set():
-            now = time.monotonic()
-            if duration_s is not None and now - start >= duration_s:
-                break
-            for link in self.links:
-                for _ in range(100):
-                    msg = link.recv_match(blocking=False)
-                    if msg is None:
-                        break
-                    self._handle(link, msg)
-            self._check_setpoint_loss(now)
-            self._command_model()
-            self.model.step(max(0.0, now - last))
-            last = now
-            if now >= next_heartbeat:
-                next_heartbeat += 1.0
-                for link in self.links:
-                    if self._peer_known(link):
-                        self._heartbeat(link)
-            if now >= next_telemetry:
-                next_telemetry = max(next_telemetry + self.telemetry_period_s, now - 1.0)
-                for link in self.links:
-                    if self._peer_known(link):
-                        self._telemetry(link)
-            next_step += self.step_s
-            delay = next_step - time.monotonic()
-            if delay > 0:
-                self._stop.wait(delay)
-            else:
-                next_step = time.monotonic()
-        self.close()
-
-    def start(self):
-        """Serve from a daemon thread; returns self."""
-        self._thread = threading.Thread(target=self.run, name="mavlink-vehicle", daemon=True)
-        self._thread.start()
-        return self
-
-    def stop(self, timeout=2.0):
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout)
+    def open(self):
+        self.links = [self.mavutil.mavlink_connection(c, source_system=self.system_id,
+                                                      source_component=1)
+                      for c in self.connections]
+        self._boot = BootClock(self.clock)
+        self._unix0 = time.time()
+        self._times = None
 
     def close(self):
         for link in self.links:
@@ -323,3 +248,37 @@ class MavlinkVehicle:
                 link.close()
             except OSError:
                 pass
+        self.links = []
+
+    def poll(self, now):
+        for link in self.links:
+            for _ in range(100):
+                msg = link.recv_match(blocking=False)
+                if msg is None:
+                    break
+                self._handle(link, msg, now)
+
+    def tick(self, now):
+        if self._times is None:
+            self._times = {"telemetry": now, "heartbeat": now, "last": now}
+        times = self._times
+        self._check_setpoint_loss(now)
+        self._command_model()
+        self.model.step(max(0.0, now - times["last"]))
+        times["last"] = now
+        if now >= times["heartbeat"]:
+            times["heartbeat"] += 1.0
+            for link in self.links:
+                if self._peer_known(link):
+                    self._heartbeat(link, now)
+        if now >= times["telemetry"]:
+            times["telemetry"] = max(times["telemetry"] + self.telemetry_period_s, now - 1.0)
+            messages = self._telemetry_messages(now)
+            for link in self.links:
+                if self._peer_known(link):
+                    for msg in messages:
+                        link.mav.send(msg)
+
+    def run(self, duration_s=None):
+        """Serve in the calling thread until ``stop()`` or ``duration_s`` (wall s)."""
+        self.serve(duration_s)

@@ -1,7 +1,7 @@
 """Telemetry source: a live MAVLink link or a .tlog replayed on the receiver clock.
 
 The logic behind the ``mavlink_telemetry`` block, without GNU Radio: a
-thread reads MAVLink messages, ``tlog_io.PoseAssembler`` turns them into
+thread reads MAVLink messages, ``codec.PoseAssembler`` turns them into
 ENU poses, and ``on_pose(pose)`` is called for each.
 
 * Live (``udpin:0.0.0.0:14550``, ``tcp:host:port``, ``/dev/ttyACM0``, any
@@ -27,10 +27,11 @@ import os
 import threading
 import time
 
-from ..recordings.tlog_io import PoseAssembler
+from .codec import PoseAssembler
+from .link import MAV_AUTOPILOT_INVALID, MAV_STATE_ACTIVE, MAV_TYPE_ONBOARD_CONTROLLER, \
+    StreamingThread, import_mavutil
 
-os.environ.setdefault("MAVLINK20", "1")
-os.environ.setdefault("MAVLINK_DIALECT", "common")
+HEARTBEAT_PERIOD_S = 1.0
 
 
 def is_replay(connection):
@@ -50,7 +51,7 @@ def resolve_start_time(start_time):
     return epoch
 
 
-class TelemetrySource:
+class TelemetrySource(StreamingThread):
     """Read MAVLink (live or .tlog) in a thread and call ``on_pose`` with ENU poses.
 
     Parameters (see the module docstring): connection, origin ((lat, lon,
@@ -59,13 +60,14 @@ class TelemetrySource:
     autopilot for ATTITUDE/position/SYSTEM_TIME at this rate; 0 = don't),
     reconnect_s, log (callable(level, text)), on_done (called when a replay
     ends), target_system (MAVLink system to follow; 0 = the first one that
-    sends telemetry).
+    sends telemetry), clock (monotonic s; live link supervision), receipt_clock
+    (UNIX s stamped on each received message).
     """
 
     def __init__(self, connection, on_pose, origin=None, start_time=None, pace=1.0,
                  position_source="auto", link_timeout_s=2.0, max_lead_s=5.0, baud=57600,
                  source_system=255, request_rate_hz=0.0, reconnect_s=1.0, log=None,
-                 on_done=None, target_system=0):
+                 on_done=None, target_system=0, clock=None, receipt_clock=None):
         if not connection:
             raise ValueError("connection: give a pymavlink connection string or a .tlog path")
         if pace < 0:
@@ -74,6 +76,7 @@ class TelemetrySource:
             raise ValueError(f"link_timeout_s must be > 0, got {link_timeout_s}")
         if max_lead_s <= 0:
             raise ValueError(f"max_lead_s must be > 0, got {max_lead_s}")
+        super().__init__("mavlink_telemetry", 0.05, clock=clock, log=log)
         self.connection = str(connection)
         self.replay = is_replay(self.connection)
         if self.replay and not os.path.isfile(self.connection):
@@ -94,32 +97,33 @@ class TelemetrySource:
         self.source_system = int(source_system)
         self.request_rate_hz = float(request_rate_hz)
         self.reconnect_s = float(reconnect_s)
-        self.log = log or (lambda level, text: None)
+        self.receipt_clock = receipt_clock or time.time
         self.on_done = on_done
-        self._stop = threading.Event()
+        self._stop = self._stop_event
         self._clock = None
         self._clock_cond = threading.Condition()
-        self._thread = None
+        self._conn = None
+        self._live = None
         self.stats = {"messages": 0, "poses": 0, "bad_data": 0, "link_lost": 0,
                       "reconnects": 0, "finished": False}
 
     # -- control -----------------------------------------------------------
     def start(self):
         if self._thread is not None:
-            return
+            return self
+        if not self.replay:
+            return super().start()
         self._stop.clear()
-        target = self._run_replay if self.replay else self._run_live
-        self._thread = threading.Thread(target=self._guard(target), name="mavlink_telemetry",
-                                        daemon=True)
+        self._thread = threading.Thread(target=self._guard(self._run_replay),
+                                        name="mavlink_telemetry", daemon=True)
         self._thread.start()
+        return self
 
     def stop(self, timeout=2.0):
-        self._stop.set()
         with self._clock_cond:
+            self._stop.set()
             self._clock_cond.notify_all()
-        if self._thread is not None:
-            self._thread.join(timeout)
-            self._thread = None
+        super().stop(timeout)
 
     def join(self, timeout=None):
         if self._thread is not None:
@@ -165,8 +169,7 @@ class TelemetrySource:
                 self._clock_cond.wait(0.1)
 
     def _run_replay(self):
-        from pymavlink import mavutil
-        conn = mavutil.mavlink_connection(self.connection, dialect="common", robust_parsing=True)
+        conn = import_mavutil().mavlink_connection(self.connection, robust_parsing=True)
         t0 = self.start_time
         first = None
         wall0 = time.monotonic()
@@ -201,11 +204,23 @@ class TelemetrySource:
             self.on_done()
 
     # -- live ------------------------------------------------------------------
+    def open(self):
+        self._conn = None
+        self._live = {"last_rx": None, "lost": False, "requested": False,
+                      "next_heartbeat": None, "next_open": None}
+
+    def close(self):
+        if self._conn is not None:
+            try:
+                self._conn.close()
+            except Exception:  # noqa: BLE001
+                pass
+            self._conn = None
+
     def _open_live(self):
-        from pymavlink import mavutil
-        return mavutil.mavlink_connection(self.connection, baud=self.baud, dialect="common",
-                                          source_system=self.source_system, robust_parsing=True,
-                                          autoreconnect=True)
+        return import_mavutil().mavlink_connection(
+            self.connection, baud=self.baud, source_system=self.source_system,
+            robust_parsing=True, autoreconnect=True)
 
     def _request_streams(self, conn, msg):
         """MAV_CMD_SET_MESSAGE_INTERVAL (511) for the messages poses are made of."""
@@ -214,60 +229,74 @@ class TelemetrySource:
             conn.mav.command_long_send(msg.get_srcSystem(), msg.get_srcComponent(),
                                        511, 0, msg_id, interval_us, 0, 0, 0, 0, 0)
 
-    def _run_live(self):
-        t0 = self.start_time or 0.0
-        conn = None
-        last_rx = time.monotonic()
-        lost = False
-        requested = False
-        next_heartbeat = 0.0
-        while not self._stop.is_set():
-            if conn is not None and time.monotonic() >= next_heartbeat:
-                # 1 Hz heartbeat as a companion computer: on a udpout link the
-                # autopilot (or a router) only learns where to send telemetry
-                # from what it receives
-                try:
-                    conn.mav.heartbeat_send(18, 8, 0, 0, 0)  # ONBOARD_CONTROLLER, AUTOPILOT_INVALID
-                except Exception as exc:  # noqa: BLE001
-                    self.log("warn", f"heartbeat to {self.connection} failed: {exc}")
-                next_heartbeat = time.monotonic() + 1.0
-            if conn is None:
-                try:
-                    conn = self._open_live()
-                except Exception as exc:  # noqa: BLE001  (pyserial, socket errors vary)
-                    self.log("warn", f"cannot open MAVLink connection {self.connection}: {exc}; "
-                                     f"retrying in {self.reconnect_s:g} s")
-                    self.stats["reconnects"] += 1
-                    self._stop.wait(self.reconnect_s)
-                    continue
+    def _link_failed(self, what, exc, now):
+        self.log("warn", f"MAVLink connection {self.connection} {what}: {exc}; "
+                         f"retrying in {self.reconnect_s:g} s")
+        self.close()
+        self.stats["reconnects"] += 1
+        self._live["next_open"] = now + self.reconnect_s
+
+    def _receive(self, msg, now):
+        """One message from the live link, received at monotonic ``now``."""
+        live = self._live
+        live["last_rx"] = now
+        if live["lost"]:
+            live["lost"] = False
+            self.log("info", f"MAVLink link restored ({self.connection})")
+        if (self.request_rate_hz > 0 and not live["requested"] and msg.get_type() == "HEARTBEAT"
+                and msg.get_srcComponent() == 1):
+            self._request_streams(self._conn, msg)
+            live["requested"] = True
+        self._handle(msg, self.receipt_clock(), self.start_time or 0.0)
+
+    def _drain(self, now, timeout):
+        """Read what has arrived (waiting up to ``timeout`` s for more)."""
+        end = self.clock() + timeout
+        while self._conn is not None and not self._stop.is_set():
+            left = end - self.clock()
             try:
-                msg = conn.recv_match(blocking=True, timeout=0.2)
-            except Exception as exc:  # noqa: BLE001
-                self.log("warn", f"MAVLink connection {self.connection} failed: {exc}; reopening")
-                try:
-                    conn.close()
-                except Exception:  # noqa: BLE001
-                    pass
-                conn = None
-                self.stats["reconnects"] += 1
-                self._stop.wait(self.reconnect_s)
-                continue
-            now = time.monotonic()
+                msg = self._conn.recv_match(blocking=left > 0, timeout=max(left, 0.0) or None)
+            except Exception as exc:  # noqa: BLE001  (pyserial, socket errors vary)
+                self._link_failed("failed", exc, self.clock())
+                return
             if msg is None:
-                if not lost and now - last_rx > self.link_timeout_s:
-                    lost = True
-                    self.stats["link_lost"] += 1
-                    self.log("warn", f"MAVLink link lost: nothing from {self.connection} "
-                                     f"for {self.link_timeout_s:g} s")
-                continue
-            last_rx = now
-            if lost:
-                lost = False
-                self.log("info", f"MAVLink link restored ({self.connection})")
-            if (self.request_rate_hz > 0 and not requested and msg.get_type() == "HEARTBEAT"
-                    and msg.get_srcComponent() == 1):
-                self._request_streams(conn, msg)
-                requested = True
-            self._handle(msg, time.time(), t0)
-        if conn is not None:
-            conn.close()
+                return
+            self.guarded("receive", lambda when, m=msg: self._receive(m, when), self.clock())
+
+    def poll(self, now):
+        self._drain(now, 0.0)
+
+    def idle(self, timeout):
+        if self._conn is None:
+            self._stop.wait(timeout)
+        elif timeout > 0:
+            self._drain(self.clock(), timeout)
+
+    def tick(self, now):
+        live = self._live
+        if live["last_rx"] is None:
+            live["last_rx"] = now
+        if self._conn is None:
+            if live["next_open"] is not None and now < live["next_open"]:
+                return
+            try:
+                self._conn = self._open_live()
+            except Exception as exc:  # noqa: BLE001  (pyserial, socket errors vary)
+                self._link_failed("cannot be opened", exc, now)
+                return
+            live["next_heartbeat"] = now
+        if now >= live["next_heartbeat"]:
+            # 1 Hz heartbeat as a companion computer: on a udpout link the
+            # autopilot (or a router) only learns where to send telemetry
+            # from what it receives
+            live["next_heartbeat"] = now + HEARTBEAT_PERIOD_S
+            try:
+                self._conn.mav.heartbeat_send(MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID,
+                                              0, 0, MAV_STATE_ACTIVE)
+            except Exception as exc:  # noqa: BLE001
+                self.log("warn", f"heartbeat to {self.connection} failed: {exc}")
+        if not live["lost"] and now - live["last_rx"] > self.link_timeout_s:
+            live["lost"] = True
+            self.stats["link_lost"] += 1
+            self.log("warn", f"MAVLink link lost: nothing from {self.connection} "
+                             f"for {self.link_timeout_s:g} s")

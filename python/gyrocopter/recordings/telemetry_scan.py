@@ -2,7 +2,7 @@
 
 The ``mavlink_telemetry`` block replays the .tlog in its own thread; this
 module reads the same log once beforehand with the same reader and the same
-``recordings.tlog_io.PoseAssembler``, so the replay knows
+``mavlink.codec.PoseAssembler``, so the replay knows
 
 * which poses the block will publish and at what receiver times (the
   ``stream_clock`` gate waits for exactly those, which makes an unthrottled
@@ -21,7 +21,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .tlog_io import PoseAssembler, read_tlog
+from ..mavlink.codec import PoseAssembler
+from .tlog_io import read_tlog
 
 
 class TelemetryError(ValueError):

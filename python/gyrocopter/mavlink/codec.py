@@ -1,0 +1,229 @@
+"""Pose <-> MAVLink telemetry, and setpoints -> MAVLink: the one encoding.
+
+Frames and angles go through core.frames (docs/architecture.md,
+"Conventions"): the project is ENU (x east, y north, z up) with headings in
+radians clockwise from north; MAVLink is LOCAL_NED (x north, y east, z
+down), geodetic 1e-7 deg / mm, velocities in cm/s (int16) in
+GLOBAL_POSITION_INT, heading in centidegrees; MAVLink yaw is already
+clockwise from north, so only its range is normalised.
+
+* ``TelemetryEncoder``: the ATTITUDE, LOCAL_POSITION_NED and
+  GLOBAL_POSITION_INT messages of a pose (``recordings.tlog_io.write_tlog``
+  and the simulated vehicle both use it). Integer fields are clamped to
+  their MAVLink type (int16 cm/s, int32 mm): a value out of range cannot be
+  packed, and a sender must never die of one. Roll and pitch are the tilt a
+  multirotor needs for its horizontal acceleration (small-angle model,
+  ``tilt_from_acceleration``), not zero: a real autopilot reports them.
+* ``PoseAssembler``: received messages -> ENU poses on the host clock.
+* ``setpoint_to_ned`` / ``setpoint_from_ned``: the commander's velocity +
+  yaw-rate setpoints.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..core.frames import (enu_to_geodetic, enu_to_ned, geodetic_to_enu,
+                           heading_to_centidegrees, mavlink_yaw_to_heading, ned_to_enu, wrap_pi)
+from .link import dialect
+
+GRAVITY = 9.80665
+INT16 = (-32768, 32767)
+INT32 = (-2 ** 31, 2 ** 31 - 1)
+
+
+def clamp_int(values, bounds):
+    """Round to integers clamped to ``bounds`` (non-finite -> 0): a field that always packs."""
+    v = np.nan_to_num(np.asarray(values, dtype=float), nan=0.0, posinf=bounds[1], neginf=bounds[0])
+    return np.clip(np.round(v), bounds[0], bounds[1]).astype(np.int64)
+
+
+def tilt_from_acceleration(accel_east, accel_north, heading):
+    """Roll and pitch (rad) of a multirotor accelerating horizontally: it tilts its
+    thrust vector (small-angle model; roll right-positive, pitch nose-up positive)."""
+    ae, an = np.asarray(accel_east, dtype=float), np.asarray(accel_north, dtype=float)
+    cy, sy = np.cos(heading), np.sin(heading)
+    forward = an * cy + ae * sy
+    right = -an * sy + ae * cy
+    return np.arctan2(right, GRAVITY), -np.arctan2(forward, GRAVITY)
+
+
+class TelemetryEncoder:
+    """Poses (ENU, receiver clock) -> MAVLink ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT.
+
+    ``origin``: (lat_deg, lon_deg, alt_m AMSL) of the ENU origin. ``fields``
+    converts arrays at once (a whole track); ``messages(fields, k)`` builds
+    the three messages of sample ``k``, position first so that a receiver's
+    pose for the ATTITUDE uses the position of the same instant.
+    """
+
+    def __init__(self, origin):
+        self.origin = tuple(float(v) for v in origin)
+        self.mavlink = dialect()
+
+    def fields(self, boot_ms, x, y, z, yaw, vx, vy, vz, yaw_rate, roll=0.0, pitch=0.0):
+        x, y, z, yaw, vx, vy, vz, yaw_rate, roll, pitch = np.broadcast_arrays(
+            *(np.atleast_1d(np.asarray(v, dtype=float))
+              for v in (x, y, z, yaw, vx, vy, vz, yaw_rate, roll, pitch)))
+        north, east, down = enu_to_ned(x, y, z)
+        vn, ve, vd = enu_to_ned(vx, vy, vz)
+        lat, lon, alt = enu_to_geodetic(x, y, z, *self.origin)
+        return {
+            "boot_ms": np.atleast_1d(np.asarray(boot_ms, dtype=np.int64)) & 0xFFFFFFFF,
+            "north": north, "east": east, "down": down, "vn": vn, "ve": ve, "vd": vd,
+            "lat": clamp_int(np.asarray(lat) * 1e7, INT32), "lon": clamp_int(np.asarray(lon) * 1e7, INT32),
+            "alt": clamp_int(np.asarray(alt) * 1000.0, INT32), "relative_alt": clamp_int(z * 1000.0, INT32),
+            "vn_cms": clamp_int(vn * 100.0, INT16), "ve_cms": clamp_int(ve * 100.0, INT16),
+            "vd_cms": clamp_int(vd * 100.0, INT16), "hdg": heading_to_centidegrees(yaw),
+            "roll": roll, "pitch": pitch, "yaw": wrap_pi(yaw), "yaw_rate": yaw_rate}
+
+    def messages(self, f, k=0):
+        m = self.mavlink
+        bm = int(f["boot_ms"][k])
+        return (
+            m.MAVLink_local_position_ned_message(
+                bm, float(f["north"][k]), float(f["east"][k]), float(f["down"][k]),
+                float(f["vn"][k]), float(f["ve"][k]), float(f["vd"][k])),
+            m.MAVLink_global_position_int_message(
+                bm, int(f["lat"][k]), int(f["lon"][k]), int(f["alt"][k]), int(f["relative_alt"][k]),
+                int(f["vn_cms"][k]), int(f["ve_cms"][k]), int(f["vd_cms"][k]), int(f["hdg"][k])),
+            m.MAVLink_attitude_message(
+                bm, float(f["roll"][k]), float(f["pitch"][k]), float(f["yaw"][k]), 0.0, 0.0,
+                float(f["yaw_rate"][k])))
+
+
+# --- setpoints -----------------------------------------------------------------
+
+def setpoint_to_ned(setpoint):
+    """(vn, ve, vd, yaw_rate) of an ENU setpoint dict: MAVLink LOCAL_NED velocity (m/s), rad/s.
+
+    The heading convention (clockwise from north) is MAVLink's, so the yaw
+    rate passes unchanged.
+    """
+    vn, ve, vd = enu_to_ned(float(setpoint["vx"]), float(setpoint["vy"]), float(setpoint["vz"]))
+    return float(vn), float(ve), float(vd), float(setpoint["yaw_rate"])
+
+
+def setpoint_from_ned(vn, ve, vd, yaw_rate):
+    """ENU (vx, vy, vz, yaw_rate) of a LOCAL_NED velocity setpoint."""
+    vx, vy, vz = ned_to_enu(float(vn), float(ve), float(vd))
+    return float(vx), float(vy), float(vz), float(yaw_rate)
+
+
+def position_from_ned(n, e, d):
+    """ENU (x, y, z) of a LOCAL_NED position."""
+    x, y, z = ned_to_enu(float(n), float(e), float(d))
+    return float(x), float(y), float(z)
+
+
+# --- telemetry -> poses --------------------------------------------------------------
+
+class PoseAssembler:
+    """MAVLink messages -> pose dicts (docs/architecture.md schema) in the local ENU frame.
+
+    A pose is emitted for every ATTITUDE message once a position is known:
+    heading (and yaw rate) from ATTITUDE, position and velocity from the most
+    recent LOCAL_POSITION_NED or GLOBAL_POSITION_INT, extrapolated to the
+    ATTITUDE time with its velocity (autopilot time_boot_ms, so link jitter
+    does not enter). At 40 deg/s a 25 ms stamp error is 1 deg, so times come
+    from the autopilot clock: host time = time_boot_ms + offset, the offset
+    being the running minimum of (receipt time - time_boot) (the least
+    delayed message), allowed to creep up by 200 ppm so it follows clock
+    drift, and reset when the autopilot reboots.
+
+    Parameters
+    ----------
+    origin : (lat_deg, lon_deg, alt_m) of the ENU origin or None.
+    position_source : 'auto' (global if an origin is given, else local),
+        'global' (GLOBAL_POSITION_INT about the origin) or 'local'
+        (LOCAL_POSITION_NED, whose origin is the autopilot's EKF origin).
+    max_position_age_s : do not extrapolate a position older than this.
+    system_id : MAVLink system whose telemetry is used; None locks onto the
+        first system that sends ATTITUDE or a position (a link or log may
+        also carry a ground station's or another vehicle's messages).
+    """
+
+    POSITION_SOURCES = ("auto", "global", "local")
+
+    def __init__(self, origin=None, position_source="auto", max_position_age_s=1.0,
+                 system_id=None):
+        if position_source not in self.POSITION_SOURCES:
+            raise ValueError(f"position_source must be one of {self.POSITION_SOURCES}, "
+                             f"got {position_source!r}")
+        if position_source == "global" and origin is None:
+            raise ValueError("position_source 'global' needs an origin (origin_lat, origin_lon)")
+        if position_source == "auto":
+            position_source = "global" if origin is not None else "local"
+        self.origin = origin
+        self.position_source = position_source
+        self.max_position_age_s = float(max_position_age_s)
+        self._position = None       # (boot_s, x, y, z, vx, vy, vz)
+        self._offset = None         # host time - boot time (s)
+        self._last_boot = None
+        self.system_id = system_id
+        self.n_bad = 0
+        self.n_stale = 0
+        self.n_poses = 0
+        self.n_other_system = 0
+
+    # the two clocks may drift apart (autopilot crystals: tens of ppm); the
+    # offset estimate may creep up this fast (s per s) so the minimum tracks
+    # an autopilot clock running slow, while staying far below link jitter
+    OFFSET_CREEP = 2e-4
+
+    def _host_time(self, receipt_s, boot_ms):
+        boot_s = boot_ms / 1e3
+        sample = receipt_s - boot_s
+        if self._offset is not None and self._last_boot is not None:
+            self._offset += self.OFFSET_CREEP * max(0.0, boot_s - self._last_boot)
+        if self._offset is None or sample < self._offset or sample > self._offset + 5.0:
+            # first message, a less delayed one, or a reboot / clock jump
+            self._offset = sample
+        self._last_boot = boot_s
+        return boot_s + self._offset
+
+    def feed(self, msg, receipt_s):
+        """Process one message received at ``receipt_s`` (s); returns a pose dict or None."""
+        kind = msg.get_type()
+        if kind == "BAD_DATA":
+            self.n_bad += 1
+            return None
+        if kind not in ("ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT"):
+            return None
+        if self.system_id is None:
+            self.system_id = msg.get_srcSystem()
+        elif msg.get_srcSystem() != self.system_id:
+            self.n_other_system += 1
+            return None
+        if kind == "LOCAL_POSITION_NED" and self.position_source == "local":
+            x, y, z = ned_to_enu(msg.x, msg.y, msg.z)
+            vx, vy, vz = ned_to_enu(msg.vx, msg.vy, msg.vz)
+            self._host_time(receipt_s, msg.time_boot_ms)
+            self._position = (msg.time_boot_ms / 1e3, float(x), float(y), float(z),
+                              float(vx), float(vy), float(vz))
+        elif kind == "GLOBAL_POSITION_INT" and self.position_source == "global":
+            lat0, lon0, alt0 = self.origin
+            e, n, u = geodetic_to_enu(msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1e3, lat0, lon0, alt0)
+            vx, vy, vz = ned_to_enu(msg.vx / 100.0, msg.vy / 100.0, msg.vz / 100.0)
+            self._host_time(receipt_s, msg.time_boot_ms)
+            self._position = (msg.time_boot_ms / 1e3, float(e), float(n), float(u),
+                              float(vx), float(vy), float(vz))
+        elif kind == "ATTITUDE":
+            t = self._host_time(receipt_s, msg.time_boot_ms)
+            if self._position is None:
+                return None
+            boot_s = msg.time_boot_ms / 1e3
+            p_boot, x, y, z, vx, vy, vz = self._position
+            age = boot_s - p_boot
+            if abs(age) > self.max_position_age_s:
+                self.n_stale += 1
+                return None
+            values = (t, x + vx * age, y + vy * age, z + vz * age,
+                      float(mavlink_yaw_to_heading(msg.yaw)), vx, vy, vz, float(msg.yawspeed))
+            if not all(math.isfinite(v) for v in values):
+                self.n_bad += 1
+                return None
+            self.n_poses += 1
+            return dict(zip(("time", "x", "y", "z", "yaw", "vx", "vy", "vz", "yaw_rate"), values))
+        return None
