@@ -104,6 +104,9 @@ inputs:
 - domain: message
   id: pose
   optional: true
+- domain: message
+  id: status
+  optional: true
 
 outputs:
 - domain: message
@@ -149,6 +152,6 @@ documentation: |-
   orbit_radius_m: continuous mode only: turn right of the line of sight by asin(r/d) so the vehicle passes the target at this radius and then circles it, metres; 0 is the paper's straight approach (docs/planner.md has the measured effect).
   output_rate_hz: at most this many setpoints per second of pose time, Hz.
   watchdog: publish hold setpoints when no pose arrives for pose_timeout_s of wall-clock time.
-  Ports: estimates (in), pose (in), setpoints (out).
+  Ports: estimates (in), pose (in), status (in: the MAVLink Commander's status; the plan is held while the companion is not in control), setpoints (out).
 
 file_format: 1

@@ -44,10 +44,14 @@ def test_planner_flies_the_mavlink_vehicle_toward_the_tag(vehicle):
     tel = gyrocopter.mavlink_telemetry(f"udpin:127.0.0.1:{telemetry_port}")
     pl = gyrocopter.planner(area=(0.0, 1000.0, 0.0, 1000.0), altitude=30.0)
     cmd = gyrocopter.mavlink_commander(f"udpout:127.0.0.1:{command_port}", enable=True,
-                                       mode_delay_s=0.0)
+                                       set_mode=True, mode_delay_s=0.0)
     poses = blocks.message_debug()
+    status = blocks.message_debug()
     tb.msg_connect(tel, "pose", pl, "pose")
+    tb.msg_connect(tel, "pose", cmd, "pose")
     tb.msg_connect(pl, "setpoints", cmd, "setpoints")
+    tb.msg_connect(cmd, "status", pl, "status")
+    tb.msg_connect(cmd, "status", status, "store")
     tb.msg_connect(tel, "pose", poses, "store")
     tb.start()
     try:
@@ -67,6 +71,8 @@ def test_planner_flies_the_mavlink_vehicle_toward_the_tag(vehicle):
     assert last["y"] > 100.0 + 20.0
     assert last["yaw_rate"] == pytest.approx(math.radians(40.0), abs=0.05)
     assert cmd.stats["received"] > 20
+    states = [from_pmt(status.get_message(i))["state"] for i in range(status.num_messages())]
+    assert states[-1] == "engaged" and "pilot" in states      # LOITER, then GUIDED once
     proc.terminate()
     out, _ = proc.communicate(timeout=5)
     summary = json.loads(out.strip().splitlines()[-1])

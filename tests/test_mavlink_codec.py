@@ -63,7 +63,6 @@ def test_roll_pitch_are_the_tilt_of_the_acceleration():
 
 def test_heading_centidegrees_in_frames():
     assert list(frames.heading_to_centidegrees([0.0, -math.pi, math.radians(359.996)])) == [0, 18000, 0]
-    assert float(frames.centidegrees_to_heading(27000)) == pytest.approx(-math.pi / 2)
 
 
 def test_setpoint_ned_round_trip():

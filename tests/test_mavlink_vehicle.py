@@ -1,4 +1,5 @@
 """The commander against the simulated MAVLink vehicle process on loopback UDP."""
+import json
 import math
 import os
 import socket
@@ -62,10 +63,17 @@ def wait_for(predicate, timeout):
     return None
 
 
+def pose_of(cmd):
+    """The commander's pose port fed from the vehicle's own LOCAL_POSITION_NED (ENU)."""
+    lp = cmd.vehicle["LOCAL_POSITION_NED"]
+    return {"time": 0.0, "x": lp.y, "y": lp.x, "z": -lp.z, "yaw": 0.0, "vx": lp.vy, "vy": lp.vx,
+            "vz": -lp.vz}
+
+
 def test_setpoints_followed_then_hold_on_silence(vehicle_process):
     port, _, proc = vehicle_process
     cmd = SetpointCommander(f"udpout:127.0.0.1:{port}", enable=True, autopilot="ardupilot",
-                            setpoint_timeout_s=0.5, mode_delay_s=0.0).start()
+                            setpoint_timeout_s=0.5, set_mode=True, mode_delay_s=0.0).start()
     try:
         start = local_ned(cmd)
         assert start.x == pytest.approx(200.0, abs=0.5) and start.y == pytest.approx(100.0, abs=0.5)
@@ -74,6 +82,7 @@ def test_setpoints_followed_then_hold_on_silence(vehicle_process):
               "mode": "continuous", "target_tag": 0}
         t0 = time.monotonic()
         while time.monotonic() - t0 < 3.5:
+            cmd.submit_pose(pose_of(cmd))
             cmd.submit(dict(sp, time=time.monotonic() - t0))
             time.sleep(0.1)
         hb = cmd.vehicle["HEARTBEAT"]
@@ -88,7 +97,7 @@ def test_setpoints_followed_then_hold_on_silence(vehicle_process):
         assert gpi.relative_alt == pytest.approx(30000, abs=500)
         # planner silence: the commander holds within 1 s, the vehicle stops
         t_silent = time.monotonic()
-        t_hold = wait_for(lambda: cmd.stats["hold_sent"] > 0, 2.0)
+        t_hold = wait_for(lambda: cmd.submit_pose(pose_of(cmd)) or cmd.stats["hold_sent"] > 0, 2.0)
         assert t_hold is not None and t_hold - t_silent <= 1.0
         t_stop = wait_for(lambda: math.hypot(cmd.vehicle["LOCAL_POSITION_NED"].vx,
                                              cmd.vehicle["LOCAL_POSITION_NED"].vy) < 0.3, 4.0)
@@ -105,7 +114,7 @@ def test_setpoints_followed_then_hold_on_silence(vehicle_process):
 def test_px4_offboard_entered_after_setpoint_stream(vehicle_process):
     port, _, _ = vehicle_process
     cmd = SetpointCommander(f"udpout:127.0.0.1:{port}", enable=True, autopilot="px4",
-                            mode_delay_s=1.2).start()
+                            set_mode=True, mode_delay_s=1.2).start()
     try:
         ok = wait_for(lambda: "HEARTBEAT" in cmd.vehicle
                       and cmd.vehicle["HEARTBEAT"].custom_mode == 0x00060000, 6.0)
@@ -115,19 +124,24 @@ def test_px4_offboard_entered_after_setpoint_stream(vehicle_process):
 
 
 @pytest.mark.parametrize("vehicle_process", ["ardupilot --disarmed"], indirect=True)
-def test_arm_only_when_asked(vehicle_process):
-    port, _, _ = vehicle_process
+def test_never_arms_nor_asks_a_disarmed_vehicle(vehicle_process):
+    port, _, proc = vehicle_process
     mav = mavutil.mavlink
-    cmd = SetpointCommander(f"udpout:127.0.0.1:{port}", enable=True, arm=True,
+    cmd = SetpointCommander(f"udpout:127.0.0.1:{port}", enable=True, set_mode=True,
                             mode_delay_s=0.0).start()
     try:
-        armed = wait_for(lambda: "HEARTBEAT" in cmd.vehicle and
-                         cmd.vehicle["HEARTBEAT"].base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED, 6.0)
-        assert armed is not None, cmd.acks
-        assert cmd.acks.get(mav.MAV_CMD_COMPONENT_ARM_DISARM) == mav.MAV_RESULT_ACCEPTED
-        assert cmd.vehicle["HEARTBEAT"].custom_mode == 4
+        seen = wait_for(lambda: "HEARTBEAT" in cmd.vehicle and cmd.state == "disarmed", 6.0)
+        assert seen is not None, cmd.status_log
+        time.sleep(1.5)
+        assert not cmd.vehicle["HEARTBEAT"].base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED
+        assert cmd.vehicle["HEARTBEAT"].custom_mode == 5                # still LOITER
+        assert cmd.stats["mode_requests"] == 0 and cmd.acks == {}
     finally:
         cmd.stop()
+    proc.terminate()
+    out, _ = proc.communicate(timeout=5)
+    summary = json.loads(out.strip().splitlines()[-1])
+    assert summary["armed"] is False and summary["stats"]["commands"] == 0
 
 
 def test_no_commands_without_enable(vehicle_process):

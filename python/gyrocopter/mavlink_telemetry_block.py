@@ -37,8 +37,9 @@ class mavlink_telemetry(gr.basic_block):
 
     Parameters
     ----------
-    connection : pymavlink connection string (udpin:0.0.0.0:14550, tcp:host:port,
-        /dev/ttyACM0) or a .tlog path (replay).
+    connection : pymavlink connection string (udpin:127.0.0.1:14550,
+        tcp:127.0.0.1:5760, /dev/ttyACM0) or a .tlog path (replay); network
+        links stay on 127.0.0.1 unless allow_remote.
     origin_lat, origin_lon, origin_alt : ENU origin (deg, deg, m AMSL); with
         it, positions come from GLOBAL_POSITION_INT, without it from
         LOCAL_POSITION_NED (the autopilot's EKF origin).
@@ -51,14 +52,21 @@ class mavlink_telemetry(gr.basic_block):
     link_timeout_s : live link silent this long is reported lost.
     max_lead_s : with `clock` messages, how far (s) a replay may run ahead.
     finish_when_done : tell the scheduler the block is done when a replay ends.
-    target_system : MAVLink system id to follow (0: the first that sends
-        telemetry; others, e.g. a second vehicle, are ignored).
+    target_system, target_component : the vehicle's MAVLink ids (live: 1, 1;
+        messages of any other system or component are counted and ignored);
+        a replay takes the vehicle's id from the log.
+    source_system : our system id in heartbeats and stream requests (0 = the
+        vehicle's; component 192, a companion computer).
+    allow_remote : allow a network connection beyond 127.0.0.1 (docs/field.md).
+    signing_key_file : file with the MAVLink 2 signing passphrase ("" = none):
+        unsigned or wrongly signed frames are then refused and counted.
     """
 
     def __init__(self, connection, origin_lat=None, origin_lon=None, origin_alt=0.0,
                  replay_start_time=None, pace=1.0, position_source="auto",
-                 link_timeout_s=2.0, max_lead_s=5.0, baud=57600, source_system=255,
-                 request_rate_hz=0.0, finish_when_done=False, target_system=0):
+                 link_timeout_s=2.0, max_lead_s=5.0, baud=57600, source_system=0,
+                 request_rate_hz=0.0, finish_when_done=False, target_system=1,
+                 target_component=1, allow_remote=False, signing_key_file=""):
         gr.basic_block.__init__(self, name="mavlink_telemetry", in_sig=None, out_sig=None)
         self.port_pose = pmt.intern("pose")
         self.port_clock = pmt.intern("clock")
@@ -71,7 +79,9 @@ class mavlink_telemetry(gr.basic_block):
             start_time=replay_start_time, pace=pace, position_source=position_source,
             link_timeout_s=link_timeout_s, max_lead_s=max_lead_s, baud=baud,
             source_system=source_system, request_rate_hz=request_rate_hz,
-            log=self._log, on_done=self._done, target_system=target_system)
+            log=self._log, on_done=self._done, target_system=target_system,
+            target_component=target_component, allow_remote=allow_remote,
+            signing_key_file=signing_key_file)
 
     def _log(self, level, text):
         getattr(self.logger, level if level in ("info", "warn", "error") else "info")(text)
@@ -104,5 +114,6 @@ class mavlink_telemetry(gr.basic_block):
 
     @property
     def stats(self):
-        """Counters: messages, poses, bad_data, link_lost, reconnects, finished."""
+        """Counters: messages, poses, bad_data, link_lost, reconnects, strangers,
+        unsigned, bad_signature, finished."""
         return dict(self.source.stats)

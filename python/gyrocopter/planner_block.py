@@ -7,6 +7,10 @@ A thin adapter over ``planning.planner.Planner`` (docs/planner.md). Ports:
   setpoint, at most ``output_rate_hz`` per second of pose time (the pose's
   ``time`` is the planner's clock, so a flowgraph on sample time plans on
   sample time);
+* ``status`` in (optional): the mavlink_commander's status; while its
+  ``state`` is anything but "engaged" (or "disabled": nothing is sent, the
+  plan is only shown) the planner holds its plan (``Planner.hold_plan``):
+  the pilot, not the planner, flies the vehicle;
 * ``setpoints`` out: docs/architecture.md setpoints (ENU velocity, yaw rate in rad/s).
 
 Pose timeout: the planner holds when the pose it plans from is older than
@@ -32,6 +36,8 @@ from .pmtdict import from_pmt, to_pmt
 PORT_ESTIMATES = pmt.intern("estimates")
 PORT_POSE = pmt.intern("pose")
 PORT_SETPOINTS = pmt.intern("setpoints")
+PORT_STATUS = pmt.intern("status")
+PLANNING_STATES = ("engaged", "disabled")
 
 
 class planner(gr.basic_block):
@@ -68,9 +74,12 @@ class planner(gr.basic_block):
         self.n_setpoints = 0
         self.message_port_register_in(PORT_ESTIMATES)
         self.message_port_register_in(PORT_POSE)
+        self.message_port_register_in(PORT_STATUS)
         self.message_port_register_out(PORT_SETPOINTS)
         self.set_msg_handler(PORT_ESTIMATES, self._on_estimate)
         self.set_msg_handler(PORT_POSE, self._on_pose)
+        self.set_msg_handler(PORT_STATUS, self._on_status)
+        self.n_status = 0
 
     def _drop(self, what, exc):
         self.n_dropped += 1
@@ -87,6 +96,24 @@ class planner(gr.basic_block):
                 self.planner.update_estimate(estimate)
         except (MessageError, ValueError, TypeError) as exc:
             self._drop("estimate", exc)
+
+    def _on_status(self, msg):
+        try:
+            status = from_pmt(msg)
+            state = status.get("state")
+            if not isinstance(state, str):
+                raise MessageError("status: missing key 'state'")
+            held = state not in PLANNING_STATES
+            with self._lock:
+                changed = held != self.planner.plan_held
+                self.planner.hold_plan(held)
+                self.n_status += 1
+        except (MessageError, ValueError, TypeError) as exc:
+            self._drop("status", exc)
+            return
+        if changed:
+            self.logger.info(f"{'holding the plan' if held else 'planning again'}: commander "
+                             f"says {status.get('text', state)}")
 
     def _on_pose(self, msg):
         try:

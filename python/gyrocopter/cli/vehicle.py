@@ -1,26 +1,33 @@
 """Run a simulated multirotor that speaks MAVLink over UDP (real time).
 
-A kinematic vehicle (sim/vehicle.py) behind ArduCopter- or PX4-like MAVLink:
-it follows SET_POSITION_TARGET_LOCAL_NED velocity + yaw-rate setpoints in
-GUIDED / OFFBOARD and sends HEARTBEAT, ATTITUDE, LOCAL_POSITION_NED and
+A kinematic vehicle (sim/vehicle.py) behind ArduCopter- or PX4-like MAVLink
+(mavlink/simulated_vehicle.py): it follows SET_POSITION_TARGET_LOCAL_NED
+velocity + yaw-rate setpoints in GUIDED / OFFBOARD from its own system or
+the ground station only, validates every field, stops 3 s after setpoints
+stop, and sends HEARTBEAT, ATTITUDE, LOCAL_POSITION_NED and
 GLOBAL_POSITION_INT to every endpoint. An ``udpin`` endpoint answers every
 peer that has sent it something (e.g. `mavlink_commander` on
 udpout:127.0.0.1:14550); an ``udpout`` endpoint pushes telemetry to a
-listener (e.g. `mavlink_telemetry` on udpin:127.0.0.1:14551):
+listener (e.g. `mavlink_telemetry` on udpin:127.0.0.1:14551). A scripted
+pilot (``--pilot``) switches modes or drops heartbeats or the link:
 
-    gyrocopter vehicle --listen udpin:127.0.0.1:14550 --listen udpout:127.0.0.1:14551
+    gyrocopter vehicle --listen udpin:127.0.0.1:14550 --listen udpout:127.0.0.1:14551 \\
+        --pilot 5:GUIDED --pilot 30:LOITER --pilot 40:heartbeat-loss:3
 """
 from __future__ import annotations
 
 import json
+import math
 import signal
 import sys
+
+DEFAULT_LISTEN = "udpin:127.0.0.1:14550"
 
 
 def add_arguments(parser):
     parser.add_argument("--listen", action="append", metavar="CONN",
-                        help="pymavlink connection string to serve (repeatable; "
-                             "default udpin:127.0.0.1:14550)")
+                        help=f"pymavlink connection string to serve (repeatable; default "
+                             f"{DEFAULT_LISTEN}; 127.0.0.1 only unless --allow-remote)")
     parser.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot",
                         help="mode numbers and setpoint-loss behaviour to imitate")
     parser.add_argument("--x", type=float, default=0.0, help="initial east position (m)")
@@ -30,8 +37,26 @@ def add_arguments(parser):
                         help="initial heading (deg clockwise from north)")
     parser.add_argument("--origin", default="-34.44,148.72,450",
                         help="lat,lon,alt of the local origin (deg, deg, m)")
+    parser.add_argument("--mode", default="",
+                        help="start mode (default LOITER / POSCTL; GUIDED / OFFBOARD to imitate "
+                             "a vehicle already handed over)")
     parser.add_argument("--disarmed", action="store_true",
                         help="start disarmed (needs MAV_CMD_COMPONENT_ARM_DISARM)")
+    parser.add_argument("--pilot", action="append", default=[], metavar="EVENT",
+                        help="scripted pilot, repeatable: T:MODE (switch at T s), "
+                             "T:heartbeat-loss:SECONDS, T:link-loss:SECONDS[:LINK+LINK]")
+    parser.add_argument("--system-id", type=int, default=1, help="MAVLink system id (default 1)")
+    parser.add_argument("--max-speed", type=float, default=15.0,
+                        help="airframe horizontal speed limit (m/s)")
+    parser.add_argument("--max-accel", type=float, default=4.0,
+                        help="airframe acceleration limit (m/s^2)")
+    parser.add_argument("--max-yaw-rate-deg", type=float, default=200.0,
+                        help="airframe yaw-rate limit (deg/s)")
+    parser.add_argument("--signing-key-file", default="",
+                        help="MAVLink 2 signing: file with the passphrase (unsigned frames refused)")
+    parser.add_argument("--allow-remote", action="store_true",
+                        help="allow --listen beyond 127.0.0.1 (anyone who can reach it can "
+                             "command the simulated vehicle)")
     parser.add_argument("--telemetry-hz", type=float, default=10.0,
                         help="ATTITUDE / LOCAL_POSITION_NED / GLOBAL_POSITION_INT rate (Hz)")
     parser.add_argument("--step-hz", type=float, default=50.0, help="model integration rate (Hz)")
@@ -46,31 +71,55 @@ def _origin(text):
         lat, lon, alt = (float(v) for v in text.split(","))
     except ValueError:
         raise ValueError(f"--origin must be lat,lon,alt, got {text!r}") from None
+    if not (math.isfinite(lat) and math.isfinite(lon) and math.isfinite(alt)
+            and abs(lat) <= 90.0 and abs(lon) <= 180.0):
+        raise ValueError(f"--origin must be finite, |lat| <= 90, |lon| <= 180, got {text!r}")
     return lat, lon, alt
 
 
+def _finite(option, value, positive=False):
+    if value is None or not math.isfinite(value) or (positive and value <= 0):
+        raise ValueError(f"{option} must be a {'positive' if positive else 'finite'} number, "
+                         f"got {value!r}")
+    return value
+
+
 def run(args) -> int:
-    from ..mavlink.simulated_vehicle import MavlinkVehicle
-    import math
-    vehicle = MavlinkVehicle(connections=args.listen or ["udpin:127.0.0.1:14550"],
-                             autopilot=args.autopilot, x=args.x, y=args.y, z=args.z,
-                             yaw=math.radians(args.yaw_deg), armed=not args.disarmed,
-                             origin=_origin(args.origin), step_hz=args.step_hz,
-                             telemetry_hz=args.telemetry_hz)
-    print(f"vehicle ({args.autopilot}) serving {', '.join(args.listen or ['udpin:127.0.0.1:14550'])}",
-          file=sys.stderr, flush=True)
+    from ..mavlink.simulated_vehicle import MavlinkVehicle, PilotEvent
+    for option in ("x", "y", "z", "yaw_deg"):
+        _finite("--" + option.replace("_", "-"), getattr(args, option))
+    for option in ("max_speed", "max_accel", "max_yaw_rate_deg", "telemetry_hz", "step_hz"):
+        _finite("--" + option.replace("_", "-"), getattr(args, option), positive=True)
+    if args.duration is not None:
+        _finite("--duration", args.duration, positive=True)
+    if not 1 <= args.system_id <= 255:
+        raise ValueError(f"--system-id must be 1..255, got {args.system_id}")
+    listen = args.listen or [DEFAULT_LISTEN]
+    vehicle = MavlinkVehicle(connections=listen, autopilot=args.autopilot, x=args.x, y=args.y,
+                             z=args.z, yaw=math.radians(args.yaw_deg), armed=not args.disarmed,
+                             mode=args.mode, origin=_origin(args.origin), step_hz=args.step_hz,
+                             telemetry_hz=args.telemetry_hz, system_id=args.system_id,
+                             max_speed=args.max_speed, max_accel=args.max_accel,
+                             max_yaw_rate_deg=args.max_yaw_rate_deg,
+                             pilot=[PilotEvent.parse(p) for p in args.pilot],
+                             allow_remote=args.allow_remote,
+                             signing_key_file=args.signing_key_file,
+                             log=lambda level, text: print(f"vehicle: {text}", file=sys.stderr,
+                                                           flush=True))
+    print(f"vehicle ({args.autopilot}, system {args.system_id}, {vehicle.mode}) serving "
+          f"{', '.join(listen)}", file=sys.stderr, flush=True)
     # SIGTERM (how tests and service managers stop it) ends the loop cleanly
     signal.signal(signal.SIGTERM, lambda *_: vehicle.stop())
     try:
         vehicle.run(duration_s=args.duration)
     except KeyboardInterrupt:
         vehicle.close()
-    pose = vehicle.model.pose()
-    summary = {"pose": {k: float(v) for k, v in pose.items()}, "stats": vehicle.stats,
-               "custom_mode": vehicle.custom_mode, "armed": vehicle.armed}
+    summary = vehicle.summary()
     if args.json:
         print(json.dumps(summary))
     else:
+        pose = summary["pose"]
         print(f"final pose x={pose['x']:.1f} y={pose['y']:.1f} z={pose['z']:.1f} m, "
-              f"{vehicle.stats['setpoints']} setpoints followed")
+              f"{vehicle.stats['setpoints']} setpoints, {vehicle.stats['strangers']} from "
+              f"strangers ignored, mode {vehicle.mode}")
     return 0

@@ -83,11 +83,6 @@ def heading_to_centidegrees(heading):
     return np.round(np.degrees(wrap_2pi(heading)) * 100.0).astype(np.int64) % 36000
 
 
-def centidegrees_to_heading(cdeg):
-    """Centidegrees clockwise from north (any range) -> heading in [-pi, pi)."""
-    return wrap_pi(np.radians(np.asarray(cdeg, dtype=float) / 100.0))
-
-
 # --- geodetic <-> local ENU about an origin --------------------------------
 
 def geodetic_to_ecef(lat_deg, lon_deg, alt_m):

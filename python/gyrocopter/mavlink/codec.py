@@ -25,12 +25,13 @@ import math
 import numpy as np
 
 from ..core.frames import (enu_to_geodetic, enu_to_ned, geodetic_to_enu,
-                           heading_to_centidegrees, mavlink_yaw_to_heading, ned_to_enu, wrap_pi)
-from .link import dialect
+                           heading_to_centidegrees, ned_to_enu, wrap_pi)
+from .link import MAV_AUTOPILOT_INVALID, dialect
 
 GRAVITY = 9.80665
 INT16 = (-32768, 32767)
 INT32 = (-2 ** 31, 2 ** 31 - 1)
+NOT_A_VEHICLE = (6, 18, 26, 27, 30)   # MAV_TYPE GCS, ONBOARD_CONTROLLER, GIMBAL, ADSB, CAMERA
 
 
 def clamp_int(values, bounds):
@@ -139,9 +140,11 @@ class PoseAssembler:
         'global' (GLOBAL_POSITION_INT about the origin) or 'local'
         (LOCAL_POSITION_NED, whose origin is the autopilot's EKF origin).
     max_position_age_s : do not extrapolate a position older than this.
-    system_id : MAVLink system whose telemetry is used; None locks onto the
-        first system that sends ATTITUDE or a position (a link or log may
-        also carry a ground station's or another vehicle's messages).
+    system_id : MAVLink system whose telemetry is used; None takes the
+        vehicle's own id from the stream: the first HEARTBEAT of an autopilot
+        (not a ground station or companion computer), or else the first
+        system that sends ATTITUDE or a position (a link or log may also
+        carry a ground station's or another vehicle's messages).
     """
 
     POSITION_SOURCES = ("auto", "global", "local")
@@ -189,6 +192,11 @@ class PoseAssembler:
         if kind == "BAD_DATA":
             self.n_bad += 1
             return None
+        if kind == "HEARTBEAT":
+            if (self.system_id is None and int(msg.autopilot) != MAV_AUTOPILOT_INVALID
+                    and int(msg.type) not in NOT_A_VEHICLE):
+                self.system_id = msg.get_srcSystem()
+            return None
         if kind not in ("ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT"):
             return None
         if self.system_id is None:
@@ -220,7 +228,7 @@ class PoseAssembler:
                 self.n_stale += 1
                 return None
             values = (t, x + vx * age, y + vy * age, z + vz * age,
-                      float(mavlink_yaw_to_heading(msg.yaw)), vx, vy, vz, float(msg.yawspeed))
+                      float(wrap_pi(msg.yaw)), vx, vy, vz, float(msg.yawspeed))
             if not all(math.isfinite(v) for v in values):
                 self.n_bad += 1
                 return None

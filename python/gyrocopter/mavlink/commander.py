@@ -1,147 +1,282 @@
-"""The planner's output stage: setpoints -> MAVLink velocity + yaw-rate commands.
+"""The planner's output stage: setpoints -> MAVLink velocity + yaw-rate commands,
+and the one owner of the companion computer's link to the autopilot.
 
 ``SetpointCommander`` is what the ``mavlink_commander`` block wraps; it
-imports pymavlink but no GNU Radio, so it is tested directly too.
+imports pymavlink (through ``mavlink.link``) but no GNU Radio. What it does
+and why (docs/field.md, "Flight safety" and "MAVLink facts"):
 
-What it does, and why (facts in docs/field.md, "MAVLink facts"):
-
-* streams SET_POSITION_TARGET_LOCAL_NED, frame MAV_FRAME_LOCAL_NED (earth
-  frame: in the body frames ArduCopter rotates the velocity with the heading,
-  so a gyrating vehicle would fly circles), type_mask 0x5C7 = 1479 (use
-  velocity and yaw rate, ignore position, acceleration and yaw), yaw rate in
-  rad/s, from its own thread at ``rate_hz`` (default 10 Hz, at least 5 Hz)
-  independent of the 1 Hz replanning: PX4 leaves OFFBOARD below 2 Hz and
-  ArduCopter stops after 3 s without setpoints;
-* converts the planner's ENU velocity to NED here and only here
-  (core.frames.enu_to_ned); the heading convention (clockwise from north) is
-  MAVLink's, so the yaw rate passes unchanged;
-* when the planner has been silent for ``setpoint_timeout_s`` it streams
-  zero velocity and zero yaw rate (hold) instead of repeating a stale
-  command;
-* sends HEARTBEAT as a companion computer (MAV_TYPE_ONBOARD_CONTROLLER,
-  component MAV_COMP_ID_ONBOARD_COMPUTER) at 1 Hz;
-* with ``set_mode`` requests GUIDED (ArduCopter custom mode 4) or OFFBOARD
-  (PX4 main mode 6, after ``mode_delay_s`` of streaming because PX4 refuses
-  OFFBOARD without a setpoint stream) via MAV_CMD_DO_SET_MODE, retrying until
-  acknowledged, and then never again: if the pilot takes the vehicle out of
-  GUIDED/OFFBOARD the commander does not fight the pilot; with ``arm`` it
-  also arms (MAV_CMD_COMPONENT_ARM_DISARM);
-* with ``enable=False`` (the default) it opens no connection and sends
-  nothing at all: no setpoints, no heartbeats, no mode or arm commands.
+* **Setpoints**: SET_POSITION_TARGET_LOCAL_NED, MAV_FRAME_LOCAL_NED (earth
+  frame: in the body frames ArduCopter rotates the velocity with the
+  heading, so a gyrating vehicle would fly circles), type_mask 0x5C7 = 1479
+  (velocity + yaw rate), yaw rate in rad/s, from its own thread at
+  ``rate_hz`` (>= 5 Hz) independent of the 1 Hz replanning (PX4 leaves
+  OFFBOARD below 2 Hz; ArduCopter stops after 3 s). ENU -> NED here only
+  (mavlink.codec).
+* **Mode gate**: motion setpoints are sent only while the target
+  autopilot's own HEARTBEAT (``target_system``/``target_component``)
+  reports armed and GUIDED (ArduCopter) / OFFBOARD (PX4) *and* the pilot
+  handed over while this commander was running (a hand-over is the
+  vehicle entering that mode, seen live). Outside it nothing is sent to
+  ArduCopter; PX4 gets zero-velocity holds above 2 Hz, because it refuses
+  OFFBOARD unless setpoints already stream (a hold cannot move it). When
+  the vehicle leaves the mode, or its heartbeat is missing for
+  ``heartbeat_timeout_s``, motion stops at once (within one heartbeat
+  period of the switch), the commander announces "pilot in control" /
+  "autopilot lost" (``on_status``, the log, a STATUSTEXT) and it never
+  requests the mode again: motion resumes only when the pilot engages the
+  mode again. A vehicle already in GUIDED/OFFBOARD when the commander
+  starts (a flowgraph restarted mid-flight) is not taken over either.
+* **Never arms.** ``set_mode`` (default False) requests GUIDED/OFFBOARD
+  once, at start only: only if the first heartbeat shows the vehicle armed
+  and in ``handover_mode`` (LOITER / POSCTL), retried while it stays there
+  (at most 5 times, PX4 after ``mode_delay_s`` of streaming), abandoned for
+  good if the pilot picks any other mode.
+* **Limits at the boundary** (mavlink.limits): setpoints are clamped to the
+  airframe's speed, climb and yaw-rate limits; non-finite ones become a
+  hold; the geofence (``area`` + ``geofence_margin``) is enforced again
+  against the latest pose (``submit_pose``) with the braking distance
+  v^2 / (2 ``max_decel``); without a pose fresher than ``pose_timeout_s``
+  only holds are sent. A planner silent for ``setpoint_timeout_s`` also
+  gives a hold.
+* **Never dies**: an exception in the streaming thread (a send that fails,
+  an absurd value) is logged and counted; the thread sends a hold and goes
+  on streaming and heart-beating (mavlink.link.StreamingThread).
+* **Knows its peer**: only the target's heartbeats and ACKs count (others
+  are counted in ``stats["strangers"]``); the link is loopback-only unless
+  ``allow_remote`` (a ``udpout`` socket is bound to 127.0.0.1 and
+  connected to its peer); optional MAVLink 2 signing with the key of
+  ``signing_key_file``. Heartbeats as a companion computer
+  (MAV_TYPE_ONBOARD_CONTROLLER, the vehicle's system id, component 191).
+* **Ground-station messages**: ``submit_gcs`` queues STATUSTEXT /
+  NAMED_VALUE_FLOAT for the ground station (sent at most ``gcs_rate_hz``
+  per second; the oldest are dropped past 20 waiting).
+* ``enable=False`` (the default): no connection, nothing sent at all.
 """
 from __future__ import annotations
 
+import collections
 import math
 import threading
+import time
 
-from ..core.messages import validate_setpoint
+from ..core.messages import MessageError, validate_pose, validate_setpoint
+from ..core.validate import non_negative, positive
 from .codec import setpoint_to_ned
-from .link import BootClock, StreamingThread, import_mavutil
-from .modes import AUTOPILOTS, ARDUCOPTER_GUIDED, PX4_MAIN_OFFBOARD
+from .limits import Airframe, Geofence, clamp_setpoint, is_finite_setpoint
+from .link import (MAV_AUTOPILOT_INVALID, MAV_STATE_ACTIVE, MAV_TYPE_ONBOARD_CONTROLLER,
+                   BootClock, PeerFilter, SigningPolicy, StreamingThread, bad_data_kind,
+                   open_connection)
+from .modes import (CONTROL_MODES, HANDOVER_MODES, MAV_AUTOPILOT, check_autopilot, custom_mode,
+                    is_control_mode, mode_name, same_mode, set_mode_params)
 
 TYPE_MASK_VELOCITY_YAW_RATE = 0x5C7      # 1479: velocity + yaw rate
 MIN_RATE_HZ = 5.0
-
+MAV_FRAME_LOCAL_NED = 1
+MAV_CMD_DO_SET_MODE = 176
+MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
+MAV_MODE_FLAG_SAFETY_ARMED = 128
+MAV_RESULT_ACCEPTED = 0
+MAV_SEVERITY = {"emergency": 0, "alert": 1, "critical": 2, "error": 3, "warning": 4,
+                "notice": 5, "info": 6, "debug": 7}
+STATUSTEXT_LEN = 50
+NAMED_VALUE_LEN = 10
+GCS_QUEUE = 20
+MODE_REQUEST_TRIES = 5
+MODE_REQUEST_WINDOW_S = 10.0     # after mode_delay_s: "at start" ends here
+# time before a new command takes effect, beyond one stream period and the pose's age:
+# link latency (0.2 s) and the multirotor's velocity response (about 0.6 s: ArduCopter's
+# position controller, the simulated vehicle's time constant)
+REACTION_MARGIN_S = 0.8
 
 HOLD = {"time": 0.0, "vx": 0.0, "vy": 0.0, "vz": 0.0, "yaw_rate": 0.0, "mode": "hold",
         "target_tag": -1}
 
+# gate states: what the commander is allowed to do, and what it says
+STATES = {
+    "disabled": "commander disabled: sending nothing",
+    "waiting": "waiting for the autopilot",
+    "engaged": "companion in control",
+    "pilot": "pilot in control",
+    "disarmed": "vehicle disarmed",
+    "standby": "not handed over",
+    "lost": "autopilot lost",
+}
+
 
 class SetpointCommander(StreamingThread):
-    """Stream the latest planner setpoint to an autopilot over MAVLink.
+    """Stream the latest planner setpoint to an autopilot over MAVLink, safely.
 
     Parameters
     ----------
     connection : pymavlink connection string (``udpout:127.0.0.1:14550``,
-        ``/dev/ttyACM0``, ``tcp:...``)
+        ``/dev/ttyACM0``, ``tcp:127.0.0.1:5760``); loopback only unless
+        ``allow_remote``
     enable : nothing is opened or sent unless True
     autopilot : "ardupilot" (GUIDED) | "px4" (OFFBOARD)
     rate_hz : setpoint stream rate (Hz, >= 5)
-    setpoint_timeout_s : planner silence after which zero velocity and yaw
-        rate are streamed (s)
-    set_mode : request GUIDED / OFFBOARD once streaming
-    arm : also send an arm command (off by default: the pilot arms and takes off)
-    mode_delay_s : stream this long before asking for the mode (s; PX4 needs >= 1)
-    target_system, target_component : the autopilot's MAVLink ids
-    source_system, source_component : ours (the vehicle's system id and the
-        onboard-computer component, 191, by convention)
+    setpoint_timeout_s : planner silence after which a hold is streamed (s)
+    set_mode : request GUIDED / OFFBOARD once at start (see the module docstring)
+    handover_mode : the mode the pilot hands over from ("" = LOITER / POSCTL)
+    mode_delay_s : PX4: stream this long before asking for OFFBOARD (s, >= 1 for PX4)
+    heartbeat_timeout_s : autopilot heartbeat silence that stops motion (s)
+    pose_timeout_s : pose age beyond which only holds are sent (s)
+    max_speed_h, max_speed_v, max_yaw_rate_deg, max_decel : airframe limits
+        (m/s, m/s, deg/s, m/s^2; mavlink.limits.Airframe has the defaults)
+    area, geofence_margin : the geofence, as the planner's (ENU m, m)
+    target_system, target_component : the autopilot's MAVLink ids (1, 1)
+    source_system, source_component : ours (0 = the vehicle's system id; 191)
     baud : serial baud rate when ``connection`` is a serial device
-    log : callable(level, text) for warnings (the block passes its logger)
+    allow_remote : allow a network connection beyond 127.0.0.1 (docs/field.md)
+    signing_key_file : file with the MAVLink 2 signing passphrase ("" = no signing)
+    gcs_rate_hz : ground-station messages per second at most
+    log : callable(level, text); on_status : callable(dict) for each gate change
     clock : monotonic clock (s) of the streaming thread (tests drive ``step``)
     """
 
-    def __init__(self, connection, enable=False, autopilot="ardupilot", rate_hz=10.0,
-                 setpoint_timeout_s=0.5, set_mode=True, arm=False, mode_delay_s=1.2,
-                 target_system=1, target_component=1, source_system=1,
-                 source_component=191, baud=57600, log=None, clock=None):
+    def __init__(self, connection="udpout:127.0.0.1:14550", enable=False, autopilot="ardupilot",
+                 rate_hz=10.0, setpoint_timeout_s=0.5, set_mode=False, handover_mode="",
+                 mode_delay_s=1.2, heartbeat_timeout_s=1.5, pose_timeout_s=0.8,
+                 max_speed_h=12.0, max_speed_v=2.5, max_yaw_rate_deg=90.0, max_decel=2.5,
+                 area=(0.0, 1000.0, 0.0, 1000.0), geofence_margin=50.0,
+                 target_system=1, target_component=1, source_system=0, source_component=191,
+                 baud=57600, allow_remote=False, signing_key_file="", gcs_rate_hz=1.0,
+                 log=None, on_status=None, clock=None):
         if not isinstance(connection, str) or not connection:
             raise ValueError(f"connection must be a pymavlink connection string, got {connection!r}")
-        if autopilot not in AUTOPILOTS:
-            raise ValueError(f"autopilot must be one of {AUTOPILOTS}, got {autopilot!r}")
+        check_autopilot(autopilot)
         if not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz) and rate_hz >= MIN_RATE_HZ):
             raise ValueError(f"rate_hz must be >= {MIN_RATE_HZ} (PX4 leaves OFFBOARD below 2 Hz), "
                              f"got {rate_hz!r}")
-        if not (isinstance(setpoint_timeout_s, (int, float)) and setpoint_timeout_s > 0):
-            raise ValueError(f"setpoint_timeout_s must be > 0, got {setpoint_timeout_s!r}")
-        if not (isinstance(mode_delay_s, (int, float)) and mode_delay_s >= 0):
-            raise ValueError(f"mode_delay_s must be >= 0, got {mode_delay_s!r}")
         super().__init__("mavlink-commander", 1.0 / float(rate_hz), clock=clock, log=log)
         self.connection = connection
         self.enable = bool(enable)
         self.autopilot = autopilot
         self.rate_hz = float(rate_hz)
-        self.setpoint_timeout_s = float(setpoint_timeout_s)
+        self.setpoint_timeout_s = positive("setpoint_timeout_s", setpoint_timeout_s)
         self.set_mode = bool(set_mode)
-        self.arm = bool(arm)
-        self.mode_delay_s = float(mode_delay_s)
-        self.target_system = int(target_system)
-        self.target_component = int(target_component)
-        self.source_system = int(source_system)
+        self.handover_mode = str(handover_mode or HANDOVER_MODES[autopilot]).upper()
+        self._handover_word = custom_mode(autopilot, self.handover_mode)   # validates
+        if is_control_mode(autopilot, self._handover_word):
+            raise ValueError(f"handover_mode must not be {CONTROL_MODES[autopilot]} itself")
+        self.mode_delay_s = non_negative("mode_delay_s", mode_delay_s)
+        self.heartbeat_timeout_s = positive("heartbeat_timeout_s", heartbeat_timeout_s)
+        self.pose_timeout_s = positive("pose_timeout_s", pose_timeout_s)
+        self.airframe = Airframe(max_speed_h, max_speed_v, max_yaw_rate_deg, max_decel)
+        self.geofence = Geofence.from_area(area, geofence_margin, self.airframe.max_decel)
+        self.peer = PeerFilter(target_system, target_component)
+        self.target_system = self.peer.system
+        self.target_component = self.peer.component
+        self.source_system = int(source_system) or self.target_system
         self.source_component = int(source_component)
+        for label, value in (("source_system", self.source_system),
+                             ("source_component", self.source_component)):
+            if not 1 <= value <= 255:
+                raise ValueError(f"{label} must be 1..255 (source_system 0 = the vehicle's)")
         self.baud = int(baud)
+        self.allow_remote = bool(allow_remote)
+        self.signing_key_file = str(signing_key_file or "")
+        self.gcs_rate_hz = positive("gcs_rate_hz", gcs_rate_hz)
+        self.on_status = on_status
         self._lock = threading.Lock()
-        self._latest = None            # (wall time received, setpoint dict)
+        self._latest = None            # (time received, setpoint dict)
+        self._pose = None              # (time received, pose dict)
+        self._gcs = collections.deque()
+        self._gcs_tokens = 1.0
+        self._gcs_last = None
         self._link = None
+        self._signing = None
         self._boot = None
-        self._state = None
-        self.stats = {"received": 0, "sent": 0, "hold_sent": 0, "heartbeats": 0,
-                      "mode_requests": 0, "arm_requests": 0}
-        self.acks = {}                 # command id -> last MAV_RESULT
-        self.vehicle = {}              # latest message of each type from the autopilot
+        self._reset_state()
+        self.state = "disabled" if not self.enable else "waiting"
+        self.status_log = []           # every status dict announced, in order
+        self.stats = {"received": 0, "sent": 0, "motion_sent": 0, "hold_sent": 0,
+                      "heartbeats": 0, "mode_requests": 0, "non_finite": 0, "malformed": 0,
+                      "clamped": 0, "fenced": 0, "pose_stale": 0, "poses": 0, "strangers": 0,
+                      "bad_data": 0, "unsigned": 0, "bad_signature": 0, "send_errors": 0,
+                      "statustext_sent": 0, "gcs_sent": 0, "gcs_dropped": 0,
+                      "autopilot_mismatch": 0}
+        self.acks = {}                 # command id -> last MAV_RESULT from the target
+        self.vehicle = {}              # latest message of each type from the target
 
-    # -- input -------------------------------------------------------------
+    def _reset_state(self):
+        self._hb = None                # (time received, custom_mode, armed, autopilot ok)
+        self._prev_in_control = None   # (armed, in control mode) of the previous heartbeat
+        self._handed_over = False
+        self._first_hb = None
+        self._mode_request = None      # None | dict(state, tries, next, not_before, until)
+        self._next_heartbeat = None
+        self._streaming_since = None
+        self._last_motion = None
+
+    # -- inputs (any thread) ----------------------------------------------------
     def submit(self, setpoint, now=None):
-        """Take a planner setpoint dict; MessageError if malformed (nothing changes then)."""
-        validate_setpoint(setpoint)
+        """Take a planner setpoint dict. Non-finite velocities -> a hold (counted);
+        otherwise MessageError if malformed (nothing changes then)."""
         now = self.clock() if now is None else now
+        if isinstance(setpoint, dict) and not is_finite_setpoint(setpoint) \
+                and all(k in setpoint for k in ("vx", "vy", "vz", "yaw_rate")):
+            with self._lock:
+                self._latest = (now, dict(HOLD, time=float(now)))
+                self.stats["non_finite"] += 1
+                n = self.stats["non_finite"]
+            if n == 1 or n % 100 == 0:
+                self.log("warn", f"mavlink_commander: non-finite setpoint replaced by a hold "
+                                 f"({n} so far)")
+            return
+        try:
+            validate_setpoint(setpoint)
+        except MessageError:
+            with self._lock:
+                self.stats["malformed"] += 1
+            raise
         with self._lock:
             self._latest = (now, dict(setpoint))
             self.stats["received"] += 1
 
-    def current_setpoint(self, now=None):
-        """The setpoint that would be streamed now: the latest, or hold once it is stale."""
+    def submit_pose(self, pose, now=None):
+        """The latest vehicle pose (ENU, docs/architecture.md schema) for the geofence;
+        MessageError if malformed."""
+        validate_pose(pose)
         now = self.clock() if now is None else now
         with self._lock:
-            latest = self._latest
-        if latest is None or now - latest[0] > self.setpoint_timeout_s:
-            return HOLD
-        return latest[1]
+            self._pose = (now, dict(pose))
+            self.stats["poses"] += 1
 
-    # -- life cycle ----------------------------------------------------------
+    def submit_gcs(self, message):
+        """Queue a message for the ground station: a string or {"text", "severity"}
+        (STATUSTEXT, cut to 50 characters) or {"name", "value"} (NAMED_VALUE_FLOAT,
+        name cut to 10 characters). MessageError if it is neither."""
+        item = _gcs_item(message)
+        with self._lock:
+            if not self.enable:
+                self.stats["gcs_dropped"] += 1
+                return
+            if len(self._gcs) >= GCS_QUEUE:
+                self._gcs.popleft()
+                self.stats["gcs_dropped"] += 1
+            self._gcs.append(item)
+
+    def current_setpoint(self, now=None):
+        """What would be streamed to an engaged vehicle now (after every limit)."""
+        now = self.clock() if now is None else now
+        return self._motion_setpoint(now, count=False)
+
+    # -- life cycle ----------------------------------------------------------------
     def start(self):
         if not self.enable:
             self.log("info", "mavlink_commander: enable=False, sending nothing")
+            self._announce("disabled", None)
             return self
         return super().start()
 
     def open(self):
-        mavutil = import_mavutil()
-        self._mavlink = mavutil.mavlink
-        self._link = mavutil.mavlink_connection(self.connection, baud=self.baud,
-                                                source_system=self.source_system,
-                                                source_component=self.source_component)
+        self._signing = SigningPolicy.from_file(self.signing_key_file, self.log)
+        self._link = open_connection(self.connection, self.source_system, self.source_component,
+                                     baud=self.baud, allow_remote=self.allow_remote,
+                                     signing=self._signing)
         self._boot = BootClock(self.clock)
-        self._state = None
+        self._reset_state()
+        self.state = None              # the first tick announces "waiting"
 
     def close(self):
         if self._link is not None:
@@ -151,80 +286,267 @@ class SetpointCommander(StreamingThread):
                 pass
             self._link = None
 
-    # -- the streaming thread ------------------------------------------------
-    def _send_heartbeat(self):
-        m = self._mavlink
-        self._link.mav.heartbeat_send(m.MAV_TYPE_ONBOARD_CONTROLLER, m.MAV_AUTOPILOT_INVALID,
-                                      0, 0, m.MAV_STATE_ACTIVE)
-        self.stats["heartbeats"] += 1
+    # -- incoming ----------------------------------------------------------------
+    def poll(self, now):
+        for _ in range(500):
+            msg = self._link.recv_match(blocking=False)
+            if msg is None:
+                break
+            self.deliver(msg, now)
+        if self._signing is not None:
+            self.stats["unsigned"] = self._signing.counts["unsigned"]
+            self.stats["bad_signature"] = self._signing.counts["bad_signature"]
+
+    def deliver(self, msg, now):
+        """Handle one received message (from ``poll``; tests may call it directly)."""
+        kind = msg.get_type()
+        if kind == "BAD_DATA":
+            if bad_data_kind(msg) == "garbled":
+                self.stats["bad_data"] += 1
+            return
+        if not self.peer.accept(msg):
+            self.stats["strangers"] = self.peer.strangers
+            return
+        if kind == "HEARTBEAT":
+            self._on_heartbeat(msg, now)
+        elif kind == "COMMAND_ACK":
+            self.acks[int(msg.command)] = int(msg.result)
+        self.vehicle[kind] = msg
+
+    def _on_heartbeat(self, msg, now):
+        ok = int(msg.autopilot) == MAV_AUTOPILOT[self.autopilot]
+        if not ok:
+            self.stats["autopilot_mismatch"] += 1
+            if self.stats["autopilot_mismatch"] == 1:
+                self.log("error", f"mavlink_commander: the target's heartbeat says autopilot "
+                                  f"{int(msg.autopilot)}, not {self.autopilot}; never commanding it")
+        word = int(msg.custom_mode)
+        armed = bool(int(msg.base_mode) & MAV_MODE_FLAG_SAFETY_ARMED)
+        in_control = ok and armed and is_control_mode(self.autopilot, word)
+        fresh = self._hb is not None and now - self._hb[0] <= self.heartbeat_timeout_s
+        if in_control and fresh and self._prev_in_control == (True, False):
+            # armed in another mode, then armed in GUIDED/OFFBOARD: the pilot handed over
+            self._handed_over = True
+        if not in_control:
+            self._handed_over = False
+        self._prev_in_control = (armed, in_control)
+        self._hb = (now, word, armed, ok)
+        if self._first_hb is None:
+            self._first_hb = (now, word, armed)
+            self._plan_mode_request(now, word, armed)
+        self._update_gate(now)
+
+    # -- the gate ----------------------------------------------------------------
+    def _gate(self, now):
+        hb = self._hb
+        if hb is None:
+            return "waiting"
+        t, word, armed, ok = hb
+        if now - t > self.heartbeat_timeout_s:
+            return "lost"
+        if not armed:
+            return "disarmed"
+        if not (ok and is_control_mode(self.autopilot, word)):
+            return "pilot"
+        return "engaged" if self._handed_over else "standby"
+
+    def _update_gate(self, now):
+        state = self._gate(now)
+        if state == "lost":
+            # a hand-over seen before the loss does not count after it
+            self._handed_over = False
+            self._prev_in_control = None
+        if state != self.state:
+            self._announce(state, now)
+
+    def _announce(self, state, now):
+        previous = self.state
+        self.state = state
+        hb = self._hb
+        mode = None if hb is None else mode_name(self.autopilot, hb[1])
+        text = STATES[state]
+        if state in ("engaged", "pilot") and mode:
+            text = f"{text} ({mode})"
+        elif state == "standby" and mode:
+            text = f"{mode} without a hand-over: switch out and back to hand over"
+        elif state == "lost":
+            text = f"autopilot lost: no heartbeat for {self.heartbeat_timeout_s:g} s"
+        elif state == "waiting":
+            text = f"waiting for the autopilot ({self.target_system}/{self.target_component})"
+        status = {"time": time.time(), "state": state, "previous": previous or "",
+                  "engaged": state == "engaged", "text": text, "mode": mode or "",
+                  "armed": bool(hb[2]) if hb is not None else False,
+                  "autopilot": self.autopilot}
+        self.status_log.append(status)
+        level = "info" if state in ("engaged", "waiting", "disabled") else "warn"
+        self.log(level, f"mavlink_commander: {text}")
+        if state != "disabled" and self._link is not None:
+            severity = MAV_SEVERITY["notice" if state == "engaged" else "warning"]
+            self.guarded("statustext", self._send_statustext, severity, "gyrocopter: " + text)
+        if self.on_status is not None:
+            try:
+                self.on_status(dict(status))
+            except Exception as exc:  # noqa: BLE001
+                self.log("error", f"mavlink_commander: status consumer failed: {exc}")
+
+    # -- mode request (set_mode) ----------------------------------------------------
+    def _plan_mode_request(self, now, word, armed):
+        if not self.set_mode:
+            return
+        target = CONTROL_MODES[self.autopilot]
+        if armed and same_mode(self.autopilot, word, self._handover_word):
+            delay = self.mode_delay_s if self.autopilot == "px4" else 0.0
+            self._mode_request = {"state": "pending", "tries": 0, "next": now + delay,
+                                  "until": now + delay + MODE_REQUEST_WINDOW_S}
+        else:
+            self._mode_request = {"state": "declined"}
+            self.log("warn", f"mavlink_commander: set_mode: the vehicle is "
+                             f"{'armed' if armed else 'disarmed'} in "
+                             f"{mode_name(self.autopilot, word)} at start, not armed in "
+                             f"{self.handover_mode}: not requesting {target}")
+
+    def _mode_step(self, now):
+        req = self._mode_request
+        if req is None or req["state"] != "pending" or self._hb is None:
+            return
+        _, word, armed, _ = self._hb
+        if is_control_mode(self.autopilot, word):
+            req["state"] = "done"
+            return
+        if self.state != "pilot" or not same_mode(self.autopilot, word, self._handover_word):
+            req["state"] = "abandoned"
+            self.log("warn", f"mavlink_commander: set_mode: the vehicle left {self.handover_mode} "
+                             f"({mode_name(self.autopilot, word)}); not requesting again")
+            return
+        if now > req["until"] or req["tries"] >= MODE_REQUEST_TRIES:
+            req["state"] = "abandoned"
+            self.log("warn", "mavlink_commander: set_mode: no hand-over after "
+                             f"{req['tries']} requests; the pilot must switch")
+            return
+        if now >= req["next"]:
+            p2, p3 = set_mode_params(self.autopilot, CONTROL_MODES[self.autopilot])
+            self._link.mav.command_long_send(self.target_system, self.target_component,
+                                             MAV_CMD_DO_SET_MODE, 0,
+                                             MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, p2, p3, 0, 0, 0, 0)
+            self.stats["mode_requests"] += 1
+            req["tries"] += 1
+            req["next"] = now + 1.0
+
+    # -- the setpoint ----------------------------------------------------------------
+    def _motion_setpoint(self, now, count=True):
+        with self._lock:
+            latest, pose = self._latest, self._pose
+        if latest is None or now - latest[0] > self.setpoint_timeout_s:
+            return HOLD
+        sp = latest[1]
+        if sp["mode"] == "hold":
+            return HOLD
+        if pose is None or now - pose[0] > self.pose_timeout_s:
+            if count:
+                self.stats["pose_stale"] += 1
+            return HOLD
+        sp, clamped = clamp_setpoint(sp, self.airframe)
+        age = max(0.0, now - pose[0])
+        p = pose[1]
+        x = float(p["x"]) + float(p.get("vx", 0.0)) * age
+        y = float(p["y"]) + float(p.get("vy", 0.0)) * age
+        reaction = self.period_s + age + REACTION_MARGIN_S
+        vx, vy, fenced = self.geofence.limit(sp["vx"], sp["vy"], x, y, reaction)
+        if fenced:
+            sp["vx"], sp["vy"] = vx, vy
+        if count:
+            self.stats["clamped"] += int(clamped)
+            self.stats["fenced"] += int(fenced)
+        return sp
 
     def _send_setpoint(self, setpoint, now):
         vn, ve, vd, yaw_rate = setpoint_to_ned(setpoint)
         self._link.mav.set_position_target_local_ned_send(
             self._boot.ms(now), self.target_system, self.target_component,
-            self._mavlink.MAV_FRAME_LOCAL_NED, TYPE_MASK_VELOCITY_YAW_RATE,
+            MAV_FRAME_LOCAL_NED, TYPE_MASK_VELOCITY_YAW_RATE,
             0.0, 0.0, 0.0, vn, ve, vd, 0.0, 0.0, 0.0, 0.0, yaw_rate)
         self.stats["sent"] += 1
         if setpoint is HOLD:
             self.stats["hold_sent"] += 1
+        else:
+            self.stats["motion_sent"] += 1
+            self._last_motion = now
 
-    def _send_command(self, command, *params):
-        p = list(params) + [0.0] * (7 - len(params))
-        self._link.mav.command_long_send(self.target_system, self.target_component,
-                                         command, 0, *p)
+    def _send_heartbeat(self, now):
+        self._link.mav.heartbeat_send(MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID,
+                                      0, 0, MAV_STATE_ACTIVE)
+        self.stats["heartbeats"] += 1
 
-    def _read_incoming(self):
-        for _ in range(200):
-            msg = self._link.recv_match(blocking=False)
-            if msg is None:
-                return
-            kind = msg.get_type()
-            if kind == "BAD_DATA":
-                continue
-            if msg.get_srcSystem() != self.target_system:
-                continue
-            if kind == "COMMAND_ACK":
-                self.acks[int(msg.command)] = int(msg.result)
-            self.vehicle[kind] = msg
+    def _send_statustext(self, severity, text):
+        data = str(text).encode("ascii", "replace")[:STATUSTEXT_LEN]
+        self._link.mav.statustext_send(int(severity), data)
+        self.stats["statustext_sent"] += 1
 
-    def _mode_step(self, streaming_s, now, state):
-        """Ask for GUIDED/OFFBOARD (then arm) until acknowledged; give up after 5 tries."""
-        m = self._mavlink
-        if self.set_mode and not state["mode_done"] and streaming_s >= self.mode_delay_s \
-                and now >= state["next_try"]:
-            if self.acks.get(m.MAV_CMD_DO_SET_MODE) == m.MAV_RESULT_ACCEPTED or state["mode_tries"] >= 5:
-                state["mode_done"] = True
+    def _send_gcs(self, now):
+        if self._gcs_last is not None:
+            burst = max(1.0, 2.0 * self.gcs_rate_hz)
+            self._gcs_tokens = min(burst, self._gcs_tokens + (now - self._gcs_last) * self.gcs_rate_hz)
+        self._gcs_last = now
+        while self._gcs_tokens >= 1.0:
+            with self._lock:
+                if not self._gcs:
+                    return
+                item = self._gcs.popleft()
+            self._gcs_tokens -= 1.0
+            if item[0] == "text":
+                self._send_statustext(item[2], item[1])
             else:
-                main = ARDUCOPTER_GUIDED if self.autopilot == "ardupilot" else PX4_MAIN_OFFBOARD
-                self._send_command(m.MAV_CMD_DO_SET_MODE,
-                                   m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main, 0)
-                self.stats["mode_requests"] += 1
-                state["mode_tries"] += 1
-                state["next_try"] = now + 1.0
-        mode_ready = state["mode_done"] or not self.set_mode
-        if self.arm and mode_ready and not state["arm_done"] and now >= state["next_try"]:
-            if self.acks.get(m.MAV_CMD_COMPONENT_ARM_DISARM) == m.MAV_RESULT_ACCEPTED \
-                    or state["arm_tries"] >= 5:
-                state["arm_done"] = True
-            else:
-                self._send_command(m.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
-                self.stats["arm_requests"] += 1
-                state["arm_tries"] += 1
-                state["next_try"] = now + 1.0
+                self._link.mav.named_value_float_send(self._boot.ms(now), item[1], item[2])
+            self.stats["gcs_sent"] += 1
 
-    def poll(self, now):
-        self._read_incoming()
+    def _stream(self, now):
+        if self.state == "engaged":
+            self._send_setpoint(self._motion_setpoint(now), now)
+        elif self.autopilot == "px4":
+            # PX4 enters OFFBOARD only with a setpoint stream already running
+            self._send_setpoint(HOLD, now)
 
     def tick(self, now):
-        if self._state is None:
-            self._state = {"start": now, "next_heartbeat": now, "mode_done": False,
-                           "mode_tries": 0, "arm_done": False, "arm_tries": 0, "next_try": now}
-        state = self._state
-        try:
-            if now >= state["next_heartbeat"]:
-                self._send_heartbeat()
-                state["next_heartbeat"] += 1.0
-            self._send_setpoint(self.current_setpoint(now), now)
-            self._mode_step(now - state["start"], now, state)
-        except OSError as exc:   # e.g. nobody listening yet on a udpout port
-            self.log("warn", f"mavlink_commander: send failed: {exc}")
+        if self._next_heartbeat is None:
+            self._next_heartbeat = now
+        if now >= self._next_heartbeat:
+            self._next_heartbeat = max(self._next_heartbeat + 1.0, now - 1.0)
+            self.guarded("heartbeat", self._send_heartbeat, now)
+        self._update_gate(now)
+        self.guarded("setpoint", self._stream, now)
+        self.guarded("mode request", self._mode_step, now)
+        self.guarded("ground-station message", self._send_gcs, now)
+
+    def on_fault(self, where, exc, now):
+        self.stats["send_errors"] += 1
+        if where == "setpoint" and now is not None and (self.state == "engaged"
+                                                         or self.autopilot == "px4"):
+            self._send_setpoint(HOLD, now)        # itself guarded by StreamingThread.fault
+
+
+def _gcs_item(message):
+    """("text", text, severity) or ("value", name, value) of a ground-station message."""
+    if isinstance(message, str):
+        message = {"text": message}
+    if not isinstance(message, dict):
+        raise MessageError(f"gcs: expected a string or a dict, got {type(message).__name__}")
+    if "text" in message:
+        text = message["text"]
+        if not isinstance(text, str) or not text:
+            raise MessageError("gcs: key 'text' must be a non-empty string")
+        severity = message.get("severity", MAV_SEVERITY["info"])
+        if isinstance(severity, str):
+            severity = MAV_SEVERITY.get(severity.lower(), None)
+        if isinstance(severity, bool) or not isinstance(severity, int) or not 0 <= severity <= 7:
+            raise MessageError("gcs: key 'severity' must be 0..7 or a MAV_SEVERITY name")
+        return ("text", text[:STATUSTEXT_LEN], int(severity))
+    if "name" in message and "value" in message:
+        name, value = message["name"], message["value"]
+        if not isinstance(name, str) or not name:
+            raise MessageError("gcs: key 'name' must be a non-empty string")
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise MessageError("gcs: key 'value' must be a finite number")
+        if abs(value) > 3.4e38:
+            raise MessageError("gcs: key 'value' is beyond a float32")
+        return ("value", name.encode("ascii", "replace")[:NAMED_VALUE_LEN], float(value))
+    raise MessageError("gcs: give 'text' (STATUSTEXT) or 'name' and 'value' (NAMED_VALUE_FLOAT)")

@@ -1,45 +1,98 @@
-"""A simulated multirotor that speaks real MAVLink over UDP, in real time.
+"""A simulated multirotor that speaks real MAVLink over UDP and behaves like an autopilot.
 
 No ArduPilot or PX4 SITL can be installed on the project's machines, so this
 is the closed-loop MAVLink peer for ``mavlink_commander`` (and a telemetry
 source for ``mavlink_telemetry``): the kinematic ``MultirotorModel`` of
-``sim/vehicle.py`` behind the subset of the autopilot protocol that the
-project uses (docs/planner.md, docs/field.md, "MAVLink facts"):
+``sim/vehicle.py`` behind the subset of the autopilot protocol the project
+uses (docs/field.md, "MAVLink facts" and "Flight safety"):
 
-* accepts SET_POSITION_TARGET_LOCAL_NED in MAV_FRAME_LOCAL_NED with
-  velocity + yaw rate (type_mask 0x5C7 = 1479) or position + yaw rate
-  (0x5F8 = 1528); other frames and masks are counted and ignored, as an
-  autopilot would; setpoints are only followed in GUIDED (ArduCopter) or
-  OFFBOARD (PX4) and while armed;
-* COMMAND_LONG: MAV_CMD_DO_SET_MODE (ArduCopter custom mode 4 = GUIDED;
-  PX4 main mode 6 = OFFBOARD, accepted only after >= 1 s of setpoints above
-  2 Hz, as PX4 does), MAV_CMD_COMPONENT_ARM_DISARM,
-  MAV_CMD_SET_MESSAGE_INTERVAL (rate changes), MAV_CMD_NAV_TAKEOFF; every
-  command is answered with COMMAND_ACK;
-* setpoint loss: ArduCopter stops (zero velocity, zero yaw rate) when
-  setpoints stop for ``guided_timeout_s`` (GUID_TIMEOUT, 3 s); PX4 fails
-  over from OFFBOARD to AUTO.LOITER after ``offboard_loss_s`` (COM_OF_LOSS_T);
+* SET_POSITION_TARGET_LOCAL_NED in MAV_FRAME_LOCAL_NED with velocity + yaw
+  rate (type_mask 1479) or position + yaw rate (1528), followed only in
+  GUIDED (ArduCopter) / OFFBOARD (PX4) while armed; other frames and masks
+  are counted and ignored, as an autopilot would;
+* COMMAND_LONG: MAV_CMD_DO_SET_MODE (PX4 OFFBOARD accepted only after >= 1 s
+  of setpoints above 2 Hz), MAV_CMD_COMPONENT_ARM_DISARM,
+  MAV_CMD_SET_MESSAGE_INTERVAL, MAV_CMD_NAV_TAKEOFF; each answered with a
+  COMMAND_ACK (DENIED for a non-finite or out-of-range parameter);
+* every field it uses is validated: a non-finite or absurd value is refused
+  and counted (``stats``), never fatal (an exception in a handler is a
+  counted fault of the streaming thread, which goes on);
+* it obeys only frames addressed to its system id and sent by its own
+  system (the companion computer) or ``gcs_system`` (ArduPilot's
+  SYSID_ENFORCE behaviour); others are counted in ``stats["strangers"]``;
+* setpoint loss: ArduCopter stops (zero velocity and yaw rate) after
+  ``guided_timeout_s`` (GUID_TIMEOUT, 3 s) without setpoints; PX4 fails
+  over from OFFBOARD to AUTO.LOITER after ``offboard_loss_s``
+  (COM_OF_LOSS_T);
+* a scripted pilot (``pilot``): mode switches at given times, heartbeat
+  loss, link loss (all links or some);
+* airframe limits (``max_speed``, ``max_accel``, ``max_yaw_rate_deg``) are
+  parameters of the model, so a planner can be checked against them
+  (mavlink.limits.planner_warnings);
+* optional MAVLink 2 signing (``signing_key_file``): unsigned or wrongly
+  signed frames are refused and counted;
 * sends HEARTBEAT and SYSTEM_TIME at 1 Hz, ATTITUDE, LOCAL_POSITION_NED and
-  GLOBAL_POSITION_INT at ``telemetry_hz``.
+  GLOBAL_POSITION_INT at ``telemetry_hz`` (mavlink.codec).
 
-Frames: the model is ENU (x east, y north, z up); LOCAL_NED and the geodetic
-position about ``origin`` are produced with core.frames, the only place the
-conversion happens.  Heading = MAVLink yaw (clockwise from north).
+Frames: the model is ENU; NED and geodetic telemetry come from
+mavlink.codec (core.frames). Heading = MAVLink yaw (clockwise from north).
 """
 from __future__ import annotations
 
+import collections
 import math
 import time
 
 from ..sim.vehicle import MultirotorModel
 from .codec import TelemetryEncoder, position_from_ned, setpoint_from_ned, tilt_from_acceleration
-from .link import BootClock, StreamingThread, import_mavutil
-from .modes import (AUTOPILOTS, ARDUCOPTER_GUIDED, ARDUCOPTER_LOITER, PX4_MAIN_AUTO,
-                    PX4_MAIN_OFFBOARD, PX4_MAIN_POSCTL, PX4_SUB_AUTO_LOITER, is_control_mode,
-                    px4_custom_mode)
+from .link import (BootClock, SigningPolicy, StreamingThread, bad_data_kind, import_mavutil,
+                   open_connection)
+from .modes import (CONTROL_MODES, PX4_MAIN_AUTO, PX4_MAIN_OFFBOARD, PX4_SUB_AUTO_LOITER,
+                    check_autopilot, custom_mode, is_control_mode, mode_name, px4_custom_mode)
 
 TYPE_MASK_VELOCITY_YAW_RATE = 0x5C7   # 1479
 TYPE_MASK_POSITION_YAW_RATE = 0x5F8   # 1528
+MAX_TAKEOFF_ALT_M = 1000.0
+MAX_POSITION_M = 1e6                  # a position setpoint further than this is refused
+LOG_LENGTH = 100_000                  # entries kept in each of the vehicle's logs
+PILOT_ACTIONS = ("mode", "heartbeat_loss", "link_loss")
+
+
+class PilotEvent:
+    """At ``time_s`` (s after the vehicle starts): switch to ``mode``, or lose
+    heartbeats / the link (``links``: indices, None = all) for ``duration_s``."""
+
+    __slots__ = ("time_s", "action", "mode", "duration_s", "links")
+
+    def __init__(self, time_s, action, mode=None, duration_s=0.0, links=None):
+        if action not in PILOT_ACTIONS:
+            raise ValueError(f"pilot action must be one of {PILOT_ACTIONS}, got {action!r}")
+        if not (isinstance(time_s, (int, float)) and math.isfinite(time_s) and time_s >= 0):
+            raise ValueError(f"pilot event time must be a number >= 0 s, got {time_s!r}")
+        if action == "mode" and not mode:
+            raise ValueError("a pilot 'mode' event needs a mode name")
+        if action != "mode" and not (math.isfinite(duration_s) and duration_s > 0):
+            raise ValueError(f"pilot {action}: duration must be > 0 s, got {duration_s!r}")
+        self.time_s = float(time_s)
+        self.action = action
+        self.mode = None if mode is None else str(mode).upper()
+        self.duration_s = float(duration_s)
+        self.links = None if links is None else tuple(int(i) for i in links)
+
+    @classmethod
+    def parse(cls, text):
+        """'T:MODE', 'T:heartbeat-loss:D' or 'T:link-loss:D[:i+j]' (the CLI's --pilot)."""
+        parts = str(text).split(":")
+        try:
+            t = float(parts[0])
+            if len(parts) == 2:
+                return cls(t, "mode", mode=parts[1])
+            action = parts[1].replace("-", "_")
+            links = None if len(parts) < 4 else [int(i) for i in parts[3].split("+")]
+            return cls(t, action, duration_s=float(parts[2]), links=links)
+        except (IndexError, ValueError) as exc:
+            raise ValueError(f"--pilot {text!r}: expected T:MODE, T:heartbeat-loss:SECONDS or "
+                             f"T:link-loss:SECONDS[:LINK+LINK] ({exc})") from None
 
 
 class MavlinkVehicle(StreamingThread):
@@ -48,27 +101,34 @@ class MavlinkVehicle(StreamingThread):
     Parameters
     ----------
     connections : pymavlink connection strings (e.g. ``udpin:127.0.0.1:14550``);
-        commands are accepted on all, telemetry goes to all.
+        commands are accepted on all, telemetry goes to all; loopback only
+        unless ``allow_remote``
     autopilot : "ardupilot" | "px4" (mode numbers and setpoint-loss rules)
     x, y, z, yaw : initial ENU position (m) and heading (rad); the vehicle
         starts airborne and hovering there
     armed : start armed (the pilot has taken off)
+    mode : start mode ("" = LOITER / POSCTL)
     origin : (lat_deg, lon_deg, alt_m) of the ENU origin, for GLOBAL_POSITION_INT
     step_hz : integration rate of the model (Hz)
     telemetry_hz : rate of ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT (Hz)
     guided_timeout_s : ArduCopter GUID_TIMEOUT (s)
     offboard_loss_s : PX4 COM_OF_LOSS_T (s)
-    model_kwargs : extra MultirotorModel parameters (max_speed, max_accel, ...)
+    system_id : its MAVLink system id; gcs_system : the ground station's
+    max_speed, max_accel, max_yaw_rate_deg : airframe limits of the model
+    pilot : PilotEvent list (a scripted pilot)
+    signing_key_file : MAVLink 2 signing passphrase file ("" = no signing)
+    model_kwargs : extra MultirotorModel parameters (velocity_tau_s, ...)
     clock : monotonic clock (s); tests drive ``step`` with explicit times
     """
 
     def __init__(self, connections=("udpin:127.0.0.1:14550",), autopilot="ardupilot",
-                 x=0.0, y=0.0, z=30.0, yaw=0.0, armed=True,
+                 x=0.0, y=0.0, z=30.0, yaw=0.0, armed=True, mode="",
                  origin=(-34.4400, 148.7200, 450.0), step_hz=50.0, telemetry_hz=10.0,
-                 guided_timeout_s=3.0, offboard_loss_s=1.0, system_id=1, model_kwargs=None,
-                 clock=None, log=None):
-        if autopilot not in AUTOPILOTS:
-            raise ValueError(f"autopilot must be one of {AUTOPILOTS}, got {autopilot!r}")
+                 guided_timeout_s=3.0, offboard_loss_s=1.0, system_id=1, gcs_system=255,
+                 max_speed=15.0, max_accel=4.0, max_yaw_rate_deg=200.0, pilot=(),
+                 allow_remote=False, signing_key_file="", model_kwargs=None, clock=None,
+                 log=None):
+        check_autopilot(autopilot)
         if isinstance(connections, str):
             connections = (connections,)
         if not connections:
@@ -76,33 +136,56 @@ class MavlinkVehicle(StreamingThread):
         for name, value in (("step_hz", step_hz), ("telemetry_hz", telemetry_hz),
                             ("guided_timeout_s", guided_timeout_s),
                             ("offboard_loss_s", offboard_loss_s)):
-            if not (value > 0 and math.isfinite(value)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive number, got {value!r}")
+        for name, value in (("x", x), ("y", y), ("z", z), ("yaw", yaw)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value)):
+                raise ValueError(f"{name} must be a finite number, got {value!r}")
         super().__init__("mavlink-vehicle", 1.0 / float(step_hz), clock=clock, log=log)
         self.mavutil = import_mavutil()
         self.mavlink = self.mavutil.mavlink
         self.connections = tuple(connections)
+        self.allow_remote = bool(allow_remote)
+        self.signing_key_file = str(signing_key_file or "")
         self.system_id = int(system_id)
+        self.gcs_system = int(gcs_system)
         self.autopilot = autopilot
-        self.model = MultirotorModel(x=x, y=y, z=z, yaw=yaw, **(model_kwargs or {}))
+        kwargs = dict(model_kwargs or {})
+        kwargs.update(max_speed=max_speed, max_accel=max_accel, max_yaw_rate_deg=max_yaw_rate_deg)
+        self.model = MultirotorModel(x=x, y=y, z=z, yaw=yaw, **kwargs)
         self.origin = tuple(float(v) for v in origin)
         self.step_s = 1.0 / float(step_hz)
         self.telemetry_period_s = 1.0 / float(telemetry_hz)
         self.guided_timeout_s = float(guided_timeout_s)
         self.offboard_loss_s = float(offboard_loss_s)
         self.armed = bool(armed)
-        self.custom_mode = (ARDUCOPTER_LOITER if autopilot == "ardupilot"
-                            else px4_custom_mode(PX4_MAIN_POSCTL))
+        self.custom_mode = custom_mode(autopilot, mode or
+                                       ("LOITER" if autopilot == "ardupilot" else "POSCTL"))
+        self.pilot = sorted((e if isinstance(e, PilotEvent) else PilotEvent(*e) for e in pilot),
+                            key=lambda e: e.time_s)
         self.links = []
-        self.stats = {"setpoints": 0, "setpoints_ignored": 0, "commands": 0}
+        self.signing = None
+        self.stats = {"setpoints": 0, "setpoints_ignored": 0, "setpoints_refused": 0,
+                      "commands": 0, "commands_refused": 0, "strangers": 0, "bad_data": 0,
+                      "unsigned": 0, "bad_signature": 0, "statustext": 0, "pilot_events": 0}
         self.last_setpoint = None          # (vx, vy, vz, yaw_rate) ENU, as followed
-        self._setpoint_times = []          # wall times of recent setpoints (PX4 rule)
-        self._last_setpoint_wall = None
+        log_of = lambda: collections.deque(maxlen=LOG_LENGTH)  # noqa: E731
+        self.setpoint_log = log_of()       # (time, sender (sys, comp), ENU tuple, followed)
+        self.mode_log = log_of()           # (time, custom_mode, why)
+        self.statustexts = log_of()        # (time, sender, severity, text)
+        self.commands_log = log_of()       # (time, sender, command, result)
+        self.received = collections.Counter()   # (type, system, component) of decoded frames
+        self.peers = {}                    # (system, component) -> (MAV_TYPE, MAV_AUTOPILOT)
+        self._setpoint_times = []          # times of recent setpoints (PX4 rule)
+        self._last_setpoint_time = None
         self._position_target = None       # ENU (x, y, z) for position setpoints
         self.encoder = TelemetryEncoder(self.origin)
         self._boot = None
-        self._times = None                 # next step / telemetry / heartbeat, last step
+        self._times = None
         self._last_telemetry_v = None      # (time, vx, vy) for the reported tilt
+        self._pilot_next = 0
+        self._heartbeat_loss_until = None
+        self._link_loss = []               # (until, link indices or None)
 
     # -- modes -----------------------------------------------------------
     @property
@@ -110,86 +193,176 @@ class MavlinkVehicle(StreamingThread):
         """True in GUIDED (ArduCopter) / OFFBOARD (PX4): setpoints are followed."""
         return is_control_mode(self.autopilot, self.custom_mode)
 
+    @property
+    def mode(self):
+        return mode_name(self.autopilot, self.custom_mode)
+
+    def _switch(self, word, now, why):
+        if word != self.custom_mode:
+            self.custom_mode = word
+            self.mode_log.append((now, word, why))
+            if not self.in_control_mode:
+                self._stop_motion()
+
     # -- incoming ----------------------------------------------------------
+    def _obeys(self, msg):
+        """Addressed to this vehicle and sent by its own system or the ground station."""
+        sender = msg.get_srcSystem()
+        ok = (int(getattr(msg, "target_system", -1)) == self.system_id
+              and sender in (self.system_id, self.gcs_system))
+        if not ok:
+            self.stats["strangers"] += 1
+        return ok
+
     def _handle(self, link, msg, now):
         kind = msg.get_type()
-        if kind == "SET_POSITION_TARGET_LOCAL_NED":
-            self._on_setpoint(msg, now)
+        if kind == "BAD_DATA":
+            if bad_data_kind(msg) == "garbled":
+                self.stats["bad_data"] += 1
+            return
+        self.received[(kind, msg.get_srcSystem(), msg.get_srcComponent())] += 1
+        if kind == "HEARTBEAT":
+            self.peers[(msg.get_srcSystem(), msg.get_srcComponent())] = (int(msg.type),
+                                                                           int(msg.autopilot))
+        elif kind == "SET_POSITION_TARGET_LOCAL_NED":
+            if self._obeys(msg):
+                self._on_setpoint(msg, now)
         elif kind == "COMMAND_LONG":
-            self._on_command(link, msg, now)
+            if self._obeys(msg):
+                self._on_command(link, msg, now)
+        elif kind == "STATUSTEXT":
+            text = msg.text.decode("ascii", "replace") if isinstance(msg.text, bytes) else str(msg.text)
+            self.statustexts.append((now, (msg.get_srcSystem(), msg.get_srcComponent()),
+                                     int(msg.severity), text))
+            self.stats["statustext"] += 1
 
     def _on_setpoint(self, msg, now):
         mask = int(msg.type_mask) & 0xFFF
+        sender = (msg.get_srcSystem(), msg.get_srcComponent())
         if msg.coordinate_frame != self.mavlink.MAV_FRAME_LOCAL_NED or \
                 mask not in (TYPE_MASK_VELOCITY_YAW_RATE, TYPE_MASK_POSITION_YAW_RATE):
             self.stats["setpoints_ignored"] += 1
             return
+        used = ((msg.vx, msg.vy, msg.vz) if mask == TYPE_MASK_VELOCITY_YAW_RATE
+                else (msg.x, msg.y, msg.z)) + (msg.yaw_rate,)
+        if not all(math.isfinite(v) for v in used) or (
+                mask == TYPE_MASK_POSITION_YAW_RATE and max(abs(v) for v in used[:3]) > MAX_POSITION_M):
+            self.stats["setpoints_refused"] += 1
+            return
         self.stats["setpoints"] += 1
         self._setpoint_times = [t for t in self._setpoint_times if now - t <= 1.0] + [now]
-        self._last_setpoint_wall = now
-        if not (self.in_control_mode and self.armed):
+        self._last_setpoint_time = now
+        followed = self.in_control_mode and self.armed
+        if mask == TYPE_MASK_VELOCITY_YAW_RATE:
+            enu = setpoint_from_ned(msg.vx, msg.vy, msg.vz, msg.yaw_rate)
+        else:
+            enu = position_from_ned(msg.x, msg.y, msg.z) + (float(msg.yaw_rate),)
+        self.setpoint_log.append((now, sender, enu, followed))
+        if not followed:
             return
         if mask == TYPE_MASK_VELOCITY_YAW_RATE:
             self._position_target = None
-            self.last_setpoint = setpoint_from_ned(msg.vx, msg.vy, msg.vz, msg.yaw_rate)
+            self.last_setpoint = enu
         else:
-            self._position_target = position_from_ned(msg.x, msg.y, msg.z)
-            self.last_setpoint = (0.0, 0.0, 0.0, float(msg.yaw_rate))
+            self._position_target = enu[:3]
+            self.last_setpoint = (0.0, 0.0, 0.0, enu[3])
 
     def _on_command(self, link, msg, now):
         m = self.mavlink
         self.stats["commands"] += 1
+        params = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
         result = m.MAV_RESULT_ACCEPTED
         if msg.command == m.MAV_CMD_DO_SET_MODE:
-            result = self._set_mode(int(round(msg.param2)), int(round(msg.param3)), now)
-        elif msg.command == m.MAV_CMD_COMPONENT_ARM_DISARM:
-            self.armed = msg.param1 >= 0.5
-            if not self.armed:
-                self._stop_motion()
-        elif msg.command == m.MAV_CMD_NAV_TAKEOFF:
-            if not (self.armed and self.in_control_mode):
+            if not all(math.isfinite(p) for p in params[:3]) or not 0 <= params[1] <= 255 \
+                    or not 0 <= params[2] <= 255:
                 result = m.MAV_RESULT_DENIED
             else:
-                self._position_target = (self.model.x, self.model.y, float(msg.param7))
+                result = self._set_mode(int(round(params[1])), int(round(params[2])), now)
+        elif msg.command == m.MAV_CMD_COMPONENT_ARM_DISARM:
+            if params[0] not in (0.0, 1.0):
+                result = m.MAV_RESULT_DENIED
+            else:
+                self.armed = params[0] == 1.0
+                if not self.armed:
+                    self._stop_motion()
+        elif msg.command == m.MAV_CMD_NAV_TAKEOFF:
+            alt = params[6]
+            if not (self.armed and self.in_control_mode):
+                result = m.MAV_RESULT_DENIED
+            elif not (math.isfinite(alt) and 0.0 < alt <= MAX_TAKEOFF_ALT_M):
+                result = m.MAV_RESULT_DENIED
+            else:
+                self._position_target = (self.model.x, self.model.y, float(alt))
         elif msg.command == m.MAV_CMD_SET_MESSAGE_INTERVAL:
-            if int(msg.param1) in (m.MAVLINK_MSG_ID_ATTITUDE, m.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
-                                   m.MAVLINK_MSG_ID_GLOBAL_POSITION_INT) and msg.param2 > 0:
-                self.telemetry_period_s = max(msg.param2 * 1e-6, 0.005)
+            if not (math.isfinite(params[0]) and math.isfinite(params[1])):
+                result = m.MAV_RESULT_DENIED
+            elif int(params[0]) in (m.MAVLINK_MSG_ID_ATTITUDE, m.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+                                    m.MAVLINK_MSG_ID_GLOBAL_POSITION_INT) and params[1] > 0:
+                self.telemetry_period_s = min(max(params[1] * 1e-6, 0.005), 10.0)
         else:
             result = m.MAV_RESULT_UNSUPPORTED
+        if result != m.MAV_RESULT_ACCEPTED:
+            self.stats["commands_refused"] += 1
+        self.commands_log.append((now, (msg.get_srcSystem(), msg.get_srcComponent()),
+                                  int(msg.command), int(result)))
         link.mav.command_ack_send(msg.command, result)
 
     def _set_mode(self, main_mode, sub_mode, now):
         m = self.mavlink
         if self.autopilot == "ardupilot":
-            self.custom_mode = main_mode
-            if main_mode != ARDUCOPTER_GUIDED:
-                self._stop_motion()
+            if mode_name("ardupilot", main_mode).startswith("mode "):
+                return m.MAV_RESULT_DENIED               # no such mode
+            self._switch(main_mode, now, "DO_SET_MODE")
             return m.MAV_RESULT_ACCEPTED
-        if main_mode == PX4_MAIN_OFFBOARD:
-            # PX4 refuses OFFBOARD unless setpoints have streamed above 2 Hz
-            # for the last second.
-            recent = [t for t in self._setpoint_times if now - t <= 1.0]
-            if len(recent) < 3 or now - recent[0] < 0.5:
-                return m.MAV_RESULT_DENIED
-        self.custom_mode = px4_custom_mode(main_mode, sub_mode)
-        if main_mode != PX4_MAIN_OFFBOARD:
-            self._stop_motion()
+        if main_mode == PX4_MAIN_OFFBOARD and not self._offboard_stream_ok(now):
+            return m.MAV_RESULT_DENIED
+        word = px4_custom_mode(main_mode, sub_mode)
+        if mode_name("px4", word).startswith("mode "):
+            return m.MAV_RESULT_DENIED
+        self._switch(word, now, "DO_SET_MODE")
         return m.MAV_RESULT_ACCEPTED
+
+    def _offboard_stream_ok(self, now):
+        # PX4 refuses OFFBOARD unless setpoints have streamed above 2 Hz for the last second
+        recent = [t for t in self._setpoint_times if now - t <= 1.0]
+        return len(recent) >= 3 and now - recent[0] >= 0.5
 
     def _stop_motion(self):
         self.last_setpoint = (0.0, 0.0, 0.0, 0.0)
         self._position_target = None
 
     def _check_setpoint_loss(self, now):
-        if not self.in_control_mode or self._last_setpoint_wall is None:
+        if not self.in_control_mode or self._last_setpoint_time is None:
             return
-        silent = now - self._last_setpoint_wall
+        silent = now - self._last_setpoint_time
         if self.autopilot == "ardupilot" and silent > self.guided_timeout_s:
             self._stop_motion()
         elif self.autopilot == "px4" and silent > self.offboard_loss_s:
-            self.custom_mode = px4_custom_mode(PX4_MAIN_AUTO, PX4_SUB_AUTO_LOITER)
-            self._stop_motion()
+            self._switch(px4_custom_mode(PX4_MAIN_AUTO, PX4_SUB_AUTO_LOITER), now,
+                         "offboard loss")
+
+    # -- the pilot ------------------------------------------------------------
+    def _run_pilot(self, now):
+        elapsed = self._boot.seconds(now)
+        while self._pilot_next < len(self.pilot) and self.pilot[self._pilot_next].time_s <= elapsed:
+            event = self.pilot[self._pilot_next]
+            self._pilot_next += 1
+            self.stats["pilot_events"] += 1
+            if event.action == "mode":
+                word = custom_mode(self.autopilot, event.mode)
+                if (self.autopilot == "px4" and is_control_mode("px4", word)
+                        and not self._offboard_stream_ok(now)):
+                    self.log("warn", "pilot: PX4 refuses OFFBOARD without a setpoint stream")
+                    continue
+                self._switch(word, now, "pilot")
+            elif event.action == "heartbeat_loss":
+                self._heartbeat_loss_until = now + event.duration_s
+            else:
+                self._link_loss.append((now + event.duration_s, event.links))
+
+    def _link_down(self, index, now):
+        self._link_loss = [(until, links) for until, links in self._link_loss if now < until]
+        return any(links is None or index in links for _, links in self._link_loss)
 
     # -- dynamics ----------------------------------------------------------
     def _command_model(self):
@@ -235,12 +408,21 @@ class MavlinkVehicle(StreamingThread):
 
     # -- main loop -----------------------------------------------------------
     def open(self):
-        self.links = [self.mavutil.mavlink_connection(c, source_system=self.system_id,
-                                                      source_component=1)
-                      for c in self.connections]
+        self.signing = SigningPolicy.from_file(self.signing_key_file, self.log)
+        links = []
+        try:
+            for c in self.connections:
+                links.append(open_connection(c, self.system_id, 1, allow_remote=self.allow_remote,
+                                             signing=self.signing, name="--listen"))
+        except Exception:
+            for link in links:
+                link.close()
+            raise
+        self.links = links
         self._boot = BootClock(self.clock)
         self._unix0 = time.time()
         self._times = None
+        self._pilot_next = 0
 
     def close(self):
         for link in self.links:
@@ -251,34 +433,49 @@ class MavlinkVehicle(StreamingThread):
         self.links = []
 
     def poll(self, now):
-        for link in self.links:
-            for _ in range(100):
+        for index, link in enumerate(self.links):
+            down = self._link_down(index, now)
+            for _ in range(200):
                 msg = link.recv_match(blocking=False)
                 if msg is None:
                     break
-                self._handle(link, msg, now)
+                if not down:
+                    self.guarded("message", lambda t, lk=link, mg=msg: self._handle(lk, mg, t), now)
+        if self.signing is not None:
+            self.stats["unsigned"] = self.signing.counts["unsigned"]
+            self.stats["bad_signature"] = self.signing.counts["bad_signature"]
 
     def tick(self, now):
         if self._times is None:
             self._times = {"telemetry": now, "heartbeat": now, "last": now}
         times = self._times
+        self._run_pilot(now)
         self._check_setpoint_loss(now)
         self._command_model()
         self.model.step(max(0.0, now - times["last"]))
         times["last"] = now
         if now >= times["heartbeat"]:
-            times["heartbeat"] += 1.0
-            for link in self.links:
-                if self._peer_known(link):
-                    self._heartbeat(link, now)
+            times["heartbeat"] = max(times["heartbeat"] + 1.0, now - 1.0)
+            if self._heartbeat_loss_until is None or now >= self._heartbeat_loss_until:
+                for i, link in enumerate(self.links):
+                    if self._peer_known(link) and not self._link_down(i, now):
+                        self._heartbeat(link, now)
         if now >= times["telemetry"]:
             times["telemetry"] = max(times["telemetry"] + self.telemetry_period_s, now - 1.0)
             messages = self._telemetry_messages(now)
-            for link in self.links:
-                if self._peer_known(link):
+            for i, link in enumerate(self.links):
+                if self._peer_known(link) and not self._link_down(i, now):
                     for msg in messages:
                         link.mav.send(msg)
 
     def run(self, duration_s=None):
         """Serve in the calling thread until ``stop()`` or ``duration_s`` (wall s)."""
         self.serve(duration_s)
+
+    def summary(self):
+        """Final pose, counters and mode (what ``gyrocopter vehicle --json`` prints)."""
+        pose = self.model.pose()
+        return {"pose": {k: float(v) for k, v in pose.items()}, "stats": dict(self.stats),
+                "custom_mode": self.custom_mode, "mode": self.mode, "armed": self.armed,
+                "faults": self.faults,
+                "control_mode": CONTROL_MODES[self.autopilot]}

@@ -4,18 +4,26 @@ The logic behind the ``mavlink_telemetry`` block, without GNU Radio: a
 thread reads MAVLink messages, ``codec.PoseAssembler`` turns them into
 ENU poses, and ``on_pose(pose)`` is called for each.
 
-* Live (``udpin:0.0.0.0:14550``, ``tcp:host:port``, ``/dev/ttyACM0``, any
-  pymavlink connection string): pose time = autopilot time_boot_ms mapped
-  to host time (PoseAssembler), minus ``start_time`` (default 0, i.e. UNIX
-  seconds, the clock UHD uses when its time is set from the host). A link
+* Live (``udpin:127.0.0.1:14550``, ``tcp:127.0.0.1:5760``, ``/dev/ttyACM0``,
+  any pymavlink connection string; loopback only unless ``allow_remote``):
+  only messages of the vehicle (``target_system``/``target_component``,
+  default 1/1) are used, the others are counted (``stats["strangers"]``);
+  with ``signing_key_file`` unsigned or wrongly signed frames are refused
+  and counted. Pose time = autopilot time_boot_ms mapped to host time
+  (PoseAssembler), minus ``start_time`` (default 0, i.e. UNIX seconds, the
+  clock UHD uses when its time is set from the host). The link heartbeats
+  as a companion computer (MAV_TYPE_ONBOARD_CONTROLLER, the vehicle's
+  system id, component 192), so a udpin autopilot or router learns where to
+  send, without posing as the ground station (system 255). A vehicle
   silent for ``link_timeout_s`` is reported lost (once) and restored when
-  messages return; errors from the port (unplugged serial, refused TCP)
-  are reported and the connection is reopened every ``reconnect_s``; a
-  garbled byte stream (BAD_DATA) is counted and reported, never fatal.
+  its messages return; errors from the port (unplugged serial, refused
+  TCP) are reported and the connection is reopened every ``reconnect_s``;
+  a garbled byte stream (BAD_DATA) is counted and reported, never fatal.
 * Replay (a path ending in .tlog): pose time = record timestamp minus
   ``start_time`` (UNIX s of the IQ recording's first sample, from its
   SigMF ``core:datetime``; a .sigmf-meta path is accepted; default: the
-  first record), so poses and pulses share the receiver clock. ``pace``
+  first record), so poses and pulses share the receiver clock; the
+  vehicle's system id comes from the log (its autopilot's HEARTBEAT). ``pace``
   > 0 replays at that multiple of real time (1 = as recorded), 0 as fast as
   possible. ``advance_clock(t)`` (the block's ``clock`` port) bounds the
   replay to ``t + max_lead_s``, so a headless replay paced by the sample
@@ -28,8 +36,9 @@ import threading
 import time
 
 from .codec import PoseAssembler
-from .link import MAV_AUTOPILOT_INVALID, MAV_STATE_ACTIVE, MAV_TYPE_ONBOARD_CONTROLLER, \
-    StreamingThread, import_mavutil
+from .link import (MAV_AUTOPILOT_INVALID, MAV_COMP_ID_ONBOARD_COMPUTER2, MAV_STATE_ACTIVE,
+                   MAV_TYPE_ONBOARD_CONTROLLER, PeerFilter, SigningPolicy, StreamingThread,
+                   bad_data_kind, import_mavutil, open_connection)
 
 HEARTBEAT_PERIOD_S = 1.0
 
@@ -59,15 +68,19 @@ class TelemetrySource(StreamingThread):
     max_lead_s, baud, source_system, request_rate_hz (live: ask the
     autopilot for ATTITUDE/position/SYSTEM_TIME at this rate; 0 = don't),
     reconnect_s, log (callable(level, text)), on_done (called when a replay
-    ends), target_system (MAVLink system to follow; 0 = the first one that
-    sends telemetry), clock (monotonic s; live link supervision), receipt_clock
-    (UNIX s stamped on each received message).
+    ends), target_system and target_component (live: the vehicle's MAVLink
+    ids, 1/1; a replay takes them from the log), source_system (0 = the
+    vehicle's) and source_component (192) of our heartbeats, allow_remote,
+    signing_key_file, clock (monotonic s; live link supervision),
+    receipt_clock (UNIX s stamped on each received message).
     """
 
     def __init__(self, connection, on_pose, origin=None, start_time=None, pace=1.0,
                  position_source="auto", link_timeout_s=2.0, max_lead_s=5.0, baud=57600,
-                 source_system=255, request_rate_hz=0.0, reconnect_s=1.0, log=None,
-                 on_done=None, target_system=0, clock=None, receipt_clock=None):
+                 source_system=0, request_rate_hz=0.0, reconnect_s=1.0, log=None,
+                 on_done=None, target_system=1, target_component=1,
+                 source_component=MAV_COMP_ID_ONBOARD_COMPUTER2, allow_remote=False,
+                 signing_key_file="", clock=None, receipt_clock=None):
         if not connection:
             raise ValueError("connection: give a pymavlink connection string or a .tlog path")
         if pace < 0:
@@ -86,15 +99,18 @@ class TelemetrySource(StreamingThread):
         self.start_time = resolve_start_time(start_time)
         self.pace = float(pace)
         self.position_source = position_source
-        if not (isinstance(target_system, int) and 0 <= target_system <= 255):
-            raise ValueError(f"target_system must be 0 (first seen) .. 255, got {target_system!r}")
-        # validates position_source
+        self.peer = PeerFilter(target_system, target_component)     # validates both
+        # validates position_source; a replay follows the log's own vehicle
         self.assembler = PoseAssembler(origin, position_source,
-                                       system_id=target_system or None)
+                                       system_id=None if self.replay else self.peer.system)
         self.link_timeout_s = float(link_timeout_s)
         self.max_lead_s = float(max_lead_s)
         self.baud = int(baud)
-        self.source_system = int(source_system)
+        self.source_system = int(source_system) or self.peer.system
+        self.source_component = int(source_component)
+        self.allow_remote = bool(allow_remote)
+        self.signing_key_file = str(signing_key_file or "")
+        self._signing = None
         self.request_rate_hz = float(request_rate_hz)
         self.reconnect_s = float(reconnect_s)
         self.receipt_clock = receipt_clock or time.time
@@ -105,7 +121,8 @@ class TelemetrySource(StreamingThread):
         self._conn = None
         self._live = None
         self.stats = {"messages": 0, "poses": 0, "bad_data": 0, "link_lost": 0,
-                      "reconnects": 0, "finished": False}
+                      "reconnects": 0, "strangers": 0, "unsigned": 0, "bad_signature": 0,
+                      "finished": False}
 
     # -- control -----------------------------------------------------------
     def start(self):
@@ -218,9 +235,11 @@ class TelemetrySource(StreamingThread):
             self._conn = None
 
     def _open_live(self):
-        return import_mavutil().mavlink_connection(
-            self.connection, baud=self.baud, source_system=self.source_system,
-            robust_parsing=True, autoreconnect=True)
+        if self._signing is None and self.signing_key_file:
+            self._signing = SigningPolicy.from_file(self.signing_key_file, self.log)
+        return open_connection(self.connection, self.source_system, self.source_component,
+                               baud=self.baud, allow_remote=self.allow_remote,
+                               signing=self._signing)
 
     def _request_streams(self, conn, msg):
         """MAV_CMD_SET_MESSAGE_INTERVAL (511) for the messages poses are made of."""
@@ -238,13 +257,27 @@ class TelemetrySource(StreamingThread):
 
     def _receive(self, msg, now):
         """One message from the live link, received at monotonic ``now``."""
+        if self._signing is not None:
+            self.stats["unsigned"] = self._signing.counts["unsigned"]
+            self.stats["bad_signature"] = self._signing.counts["bad_signature"]
+        if msg.get_type() == "BAD_DATA":
+            if bad_data_kind(msg) == "garbled":
+                self._handle(msg, 0.0, 0.0)          # counted and reported there
+            return
+        if not self.peer.accept(msg):
+            self.stats["strangers"] = self.peer.strangers
+            n = self.peer.strangers
+            if n == 1 or n % 1000 == 0:
+                self.log("warn", f"MAVLink messages from other systems ignored ({n} so far: "
+                                 f"{sorted(self.peer.stranger_ids)}); following "
+                                 f"{self.peer.system}/{self.peer.component}")
+            return
         live = self._live
         live["last_rx"] = now
         if live["lost"]:
             live["lost"] = False
             self.log("info", f"MAVLink link restored ({self.connection})")
-        if (self.request_rate_hz > 0 and not live["requested"] and msg.get_type() == "HEARTBEAT"
-                and msg.get_srcComponent() == 1):
+        if self.request_rate_hz > 0 and not live["requested"] and msg.get_type() == "HEARTBEAT":
             self._request_streams(self._conn, msg)
             live["requested"] = True
         self._handle(msg, self.receipt_clock(), self.start_time or 0.0)
@@ -273,6 +306,9 @@ class TelemetrySource(StreamingThread):
             self._drain(self.clock(), timeout)
 
     def tick(self, now):
+        if self._signing is not None:
+            self.stats["unsigned"] = self._signing.counts["unsigned"]
+            self.stats["bad_signature"] = self._signing.counts["bad_signature"]
         live = self._live
         if live["last_rx"] is None:
             live["last_rx"] = now

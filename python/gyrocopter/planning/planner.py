@@ -252,6 +252,21 @@ class Planner:
         self._done_since = None
         self._waypoints = None
         self._waypoint_index = 0
+        self._plan_held = False
+
+    def hold_plan(self, held=True):
+        """Hold the plan while the companion computer is not in control (the
+        commander's status: pilot takeover, autopilot lost; docs/field.md,
+        "Flight safety"): ``setpoint`` returns holds, beliefs and search
+        progress are kept, and on release the next action is planned afresh
+        with the acceleration limit starting from zero velocity."""
+        if held and not self._plan_held:
+            self._action = None
+        self._plan_held = bool(held)
+
+    @property
+    def plan_held(self):
+        return self._plan_held
 
     @property
     def home(self):
@@ -384,6 +399,8 @@ class Planner:
             self._home = (position[0], position[1], z)
         if self._hold_altitude is None:
             self._hold_altitude = z
+        if self._plan_held:
+            return self.hold_setpoint(now)
 
         self._action = self._decide(position, now)
         mode, target, desired, _ = self._action
