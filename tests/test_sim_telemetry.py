@@ -234,3 +234,120 @@ def test_live_udp_link_lost_garbled_and_restored():
     texts = " ".join(t for _, t in logs)
     assert "link lost" in texts and "restored" in texts
     assert src.stats["bad_data"] >= 1 and "garbled" in texts
+
+
+# --- bad time stamps and bytes never stall the source (issue: bad data) -----------------
+
+def _records(path):
+    from gnuradio.gyrocopter.recordings.tlog_io import TlogReader
+    return [(stamp, bytes(msg.get_msgbuf())) for stamp, msg in TlogReader(path)]
+
+
+def _write_records(path, records):
+    import struct
+    with open(path, "wb") as f:
+        for stamp, frame in records:
+            f.write(struct.pack(">Q", int(round(stamp * 1e6))) + frame)
+
+
+def _attitude_index(records, which):
+    dec = mavlink.MAVLink(None)
+    idx = [k for k, (_, fr) in enumerate(records) if dec.decode(bytearray(fr)).get_type() == "ATTITUDE"]
+    return idx[which]
+
+
+def _replay_gated(path, step=0.5, lead=1.0):
+    """Replay as the replay flowgraph does, bounded by a consumer clock that
+    advances only once the source has delivered everything up to it: a stall
+    is a failure (timeout), passing never depends on timing."""
+    got = []
+    src = TelemetrySource(path, got.append, origin=ORIGIN, start_time=START, pace=0.0,
+                          max_lead_s=lead)
+    src.advance_clock(0.0)
+    src.start()
+    t = 0.0
+    try:
+        while not src.stats["finished"]:
+            deadline = time.monotonic() + 10.0
+            while not (src.stats["finished"] or (got and got[-1]["time"] >= t + lead - 0.2)):
+                assert time.monotonic() < deadline, f"replay stalled with the clock at {t} s"
+                time.sleep(0.005)
+            t += step
+            src.advance_clock(t)
+    finally:
+        src.stop()
+    return src, got
+
+
+def test_one_future_record_is_skipped_and_never_stalls_the_replay(tlog, tmp_path):
+    from gnuradio.gyrocopter.recordings.telemetry_scan import scan_tlog
+    path, track = tlog
+    records = _records(path)
+    k = _attitude_index(records, len(track) // 2)
+    records[k] = (records[k][0] + 1e6, records[k][1])            # 11.6 days ahead
+    bad = str(tmp_path / "future.tlog")
+    _write_records(bad, records)
+    scan = scan_tlog(bad, START, ORIGIN, duration_s=4.0)
+    assert scan.n_poses == len(track) - 1
+    assert scan.defects["jump"] == 1 and sum(scan.defects.values()) == 1
+    assert scan.summary()["defects"]["jump"] == 1
+    assert any("1 record(s) more than 60 s ahead" in issue for issue in scan.issues)
+    src, got = _replay_gated(bad)
+    assert src.stats["finished"] and len(got) == len(track) - 1
+    assert src.stats["time_defects"]["jump"] == 1
+    np.testing.assert_allclose([p["time"] for p in got], scan.poses["time"], atol=1e-9)
+
+
+def test_backwards_and_garbage_time_stamps_are_skipped_and_counted(tlog, tmp_path):
+    path, track = tlog
+    records = _records(path)
+    k1, k2, k3 = (_attitude_index(records, n) for n in (10, 40, 70))
+    records[k1] = (records[k1][0] - 1e6, records[k1][1])          # backwards
+    records[k2] = (0.0, records[k2][1])                           # no date at all
+    records[k3] = (2.0 ** 63 / 1e6, records[k3][1])               # garbage
+    bad = str(tmp_path / "stamps.tlog")
+    _write_records(bad, records)
+    poses = tlog_poses(bad, origin=ORIGIN, start_time=START)
+    assert len(poses) == len(track) - 3
+    from gnuradio.gyrocopter.recordings.tlog_io import TlogReader
+    reader = TlogReader(bad)
+    list(reader)
+    assert reader.defects == {"garbled": 0, "garbage_time": 2, "backwards": 1, "jump": 0,
+                              "resync": 0}
+
+
+def test_a_real_clock_step_is_followed_after_a_few_records(tlog, tmp_path):
+    path, track = tlog
+    records = _records(path)
+    k = len(records) // 2
+    stepped = records[:k] + [(s + 3600.0, fr) for s, fr in records[k:]]
+    bad = str(tmp_path / "step.tlog")
+    _write_records(bad, stepped)
+    from gnuradio.gyrocopter.recordings.tlog_io import RESYNC_RECORDS, TlogReader
+    reader = TlogReader(bad)
+    out = list(reader)
+    assert reader.defects["resync"] == 1 and reader.defects["jump"] == RESYNC_RECORDS
+    assert len(out) == len(records) - RESYNC_RECORDS
+    assert out[-1][0] == pytest.approx(records[-1][0] + 3600.0)
+
+
+def test_random_bytes_inserted_cost_only_their_records(tlog, tmp_path):
+    from gnuradio.gyrocopter.recordings.telemetry_scan import scan_tlog
+    path, track = tlog
+    data = bytearray(open(path, "rb").read())
+    rng = np.random.default_rng(1)
+    for pos in sorted(rng.integers(100, len(data) - 100, 8), reverse=True):
+        data[pos:pos] = rng.integers(0, 256, int(rng.integers(5, 60)), dtype=np.uint8).tobytes()
+    bad = str(tmp_path / "inserted.tlog")
+    open(bad, "wb").write(bytes(data))
+    scan = scan_tlog(bad, START, ORIGIN, duration_s=4.0)
+    # each insertion breaks at most the record it lands in (and its pose)
+    assert scan.n_poses >= len(track) - 8
+    assert 1 <= scan.defects["garbled"] <= 8
+    src, got = _replay_gated(bad)
+    assert src.stats["finished"] and len(got) == scan.n_poses
+    times = np.array([p["time"] for p in got])
+    assert np.all(np.diff(times) > 0)
+    # every pose delivered is the truth at its time
+    np.testing.assert_allclose(times, track.time[np.searchsorted(track.time, times - 1e-6)],
+                               atol=2e-6)

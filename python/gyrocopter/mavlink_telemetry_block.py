@@ -115,5 +115,5 @@ class mavlink_telemetry(gr.basic_block):
     @property
     def stats(self):
         """Counters: messages, poses, bad_data, link_lost, reconnects, strangers,
-        unsigned, bad_signature, finished."""
+        unsigned, bad_signature, time_defects (replay: per defect class), finished."""
         return dict(self.source.stats)

@@ -94,6 +94,44 @@ class TelemetryEncoder:
                 float(f["yaw_rate"][k])))
 
 
+# --- raw frames ------------------------------------------------------------------
+
+MAGIC_V2, MAGIC_V1 = 0xFD, 0xFE
+
+
+def frame_length(buf, j):
+    """Length of the MAVLink frame whose magic byte is ``buf[j]`` (v2 with its signature,
+    v1), None if ``buf[j]`` is no magic byte or the header is not complete yet."""
+    if j >= len(buf):
+        return None
+    magic = buf[j]
+    if magic == MAGIC_V2:
+        if j + 3 > len(buf):
+            return None
+        return 12 + buf[j + 1] + (13 if buf[j + 2] & 0x01 else 0)
+    if magic == MAGIC_V1:
+        if j + 2 > len(buf):
+            return None
+        return 8 + buf[j + 1]
+    return None
+
+
+class FrameDecoder:
+    """Raw MAVLink frames (bytes) -> messages; None for a frame that does not
+    check out (CRC, length, flags), never an exception."""
+
+    def __init__(self):
+        self._mav = dialect().MAVLink(None)
+
+    def decode(self, frame):
+        if len(frame) < 3 or (frame[0] == MAGIC_V2 and frame[2] & ~0x01):
+            return None
+        try:
+            return self._mav.decode(bytearray(frame))
+        except Exception:  # noqa: BLE001  (pymavlink raises MAVError, struct.error, ...)
+            return None
+
+
 # --- setpoints -----------------------------------------------------------------
 
 def setpoint_to_ned(setpoint):

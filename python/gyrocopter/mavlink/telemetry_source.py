@@ -122,7 +122,7 @@ class TelemetrySource(StreamingThread):
         self._live = None
         self.stats = {"messages": 0, "poses": 0, "bad_data": 0, "link_lost": 0,
                       "reconnects": 0, "strangers": 0, "unsigned": 0, "bad_signature": 0,
-                      "finished": False}
+                      "time_defects": {}, "finished": False}
 
     # -- control -----------------------------------------------------------
     def start(self):
@@ -186,37 +186,39 @@ class TelemetrySource(StreamingThread):
                 self._clock_cond.wait(0.1)
 
     def _run_replay(self):
-        conn = import_mavutil().mavlink_connection(self.connection, robust_parsing=True)
+        from ..recordings.tlog_io import TlogReader
+        reader = TlogReader(self.connection)
         t0 = self.start_time
         first = None
         wall0 = time.monotonic()
-        try:
-            while not self._stop.is_set():
-                msg = conn.recv_match()
-                if msg is None:
+        for stamp, msg in reader:
+            if self._stop.is_set():
+                break
+            if t0 is None:
+                t0 = stamp
+            if first is None:
+                first = stamp
+            if self.pace > 0:
+                delay = wall0 + (stamp - first) / self.pace - time.monotonic()
+                if delay > 0 and self._stop.wait(delay):
                     break
-                stamp = float(getattr(msg, "_timestamp", 0.0))
-                if t0 is None:
-                    t0 = stamp
-                if first is None:
-                    first = stamp
-                if self.pace > 0:
-                    delay = wall0 + (stamp - first) / self.pace - time.monotonic()
-                    if delay > 0 and self._stop.wait(delay):
-                        break
-                self._wait_for_clock(stamp - t0)
-                if self._stop.is_set():
-                    break
-                self._handle(msg, stamp, t0)
-        finally:
-            conn.close()
+            self._wait_for_clock(stamp - t0)
+            if self._stop.is_set():
+                break
+            self.guarded("replay", lambda when, m=msg: self._handle(m, when, t0), stamp)
+            self.stats["bad_data"] = reader.defects["garbled"]
+            self.stats["time_defects"] = dict(reader.defects)
+        self.stats["bad_data"] = reader.defects["garbled"]
+        self.stats["time_defects"] = dict(reader.defects)
         if self._stop.is_set():
             self.log("info", f"telemetry replay of {self.connection} stopped after "
                              f"{self.stats['poses']} poses")
             return
         self.stats["finished"] = True
-        self.log("info", f"telemetry replay of {self.connection} finished: "
-                         f"{self.stats['poses']} poses, {self.stats['bad_data']} bad packets")
+        defects = reader.summary()
+        self.log("warn" if defects else "info",
+                 f"telemetry replay of {self.connection} finished: {self.stats['poses']} poses"
+                 + (f"; {defects}" if defects else ""))
         if self.on_done is not None:
             self.on_done()
 

@@ -10,6 +10,10 @@ module reads the same log once beforehand with the same reader and the same
 * whether the telemetry covers the IQ: late start, early end, gaps longer
   than ``gap_s``, no overlap at all (each becomes a sentence in ``issues``,
   and pulses outside the coverage are reported as having no pose);
+* the log's defects, counted per class (``defects``: garbled bytes, time
+  stamps that are no date, go backwards or jump ahead, clock steps
+  followed; recordings.tlog_io.TlogReader skips them, in the scan and in
+  the replay alike);
 * an ENU origin when the recording has none (the first GLOBAL_POSITION_INT
   fix), so a real flight log with no scenario beside it still gives
   geodetic GeoJSON/KML.
@@ -22,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..mavlink.codec import PoseAssembler
-from .tlog_io import read_tlog
+from .tlog_io import TlogReader, read_tlog
 
 
 class TelemetryError(ValueError):
@@ -41,6 +45,7 @@ class TelemetryScan:
     first_pose: dict | None = None  # the first pose exactly as the block will publish it
     gaps: list = field(default_factory=list)      # (start_s, end_s) of gaps > gap_s
     issues: list = field(default_factory=list)
+    defects: dict = field(default_factory=dict)   # TlogReader's counts, per defect class
 
     @property
     def n_poses(self):
@@ -72,7 +77,8 @@ class TelemetryScan:
         return {"path": self.path, "messages": self.n_messages, "bad_packets": self.n_bad,
                 "poses": self.n_poses, "first_pose_s": self.first, "last_pose_s": self.last,
                 "gaps": [list(g) for g in self.gaps], "origin": self.origin,
-                "position_source": self.position_source, "issues": list(self.issues)}
+                "position_source": self.position_source, "defects": dict(self.defects),
+                "issues": list(self.issues)}
 
 
 def _first_fix(path):
@@ -109,7 +115,8 @@ def scan_tlog(path, start_epoch=None, origin=None, duration_s=None, gap_s=0.5):
     first_pose = None
     t0 = start_epoch
     n_msgs = 0
-    for stamp, msg in read_tlog(path):
+    reader = TlogReader(path)
+    for stamp, msg in reader:
         n_msgs += 1
         if t0 is None:
             t0 = stamp
@@ -119,15 +126,21 @@ def scan_tlog(path, start_epoch=None, origin=None, duration_s=None, gap_s=0.5):
             if first_pose is None:
                 first_pose = dict(pose)
             rows.append((pose["time"], pose["x"], pose["y"], pose["z"], pose["yaw"]))
-    if n_msgs == 0:
-        raise TelemetryError(f"{path}: no MAVLink messages (not a .tlog?)")
     arr = np.array(rows, dtype=float).reshape(-1, 5)
     poses = {k: arr[:, i] for i, k in enumerate(("time", "x", "y", "z", "yaw"))}
+    if n_msgs == 0 and reader.n_records == 0:
+        raise TelemetryError(f"{path}: no MAVLink messages (not a .tlog?)")
+    if n_msgs == 0:
+        raise TelemetryError(f"{path}: {reader.n_records} MAVLink records but no usable time "
+                             f"stamp ({reader.summary()})")
     scan = TelemetryScan(path=path, origin=origin, position_source=source,
-                         start_epoch=float(t0), n_messages=n_msgs, n_bad=asm.n_bad, poses=poses,
-                         first_pose=first_pose, issues=issues)
+                         start_epoch=float(t0), n_messages=n_msgs,
+                         n_bad=asm.n_bad + reader.defects["garbled"], poses=poses,
+                         first_pose=first_pose, issues=issues, defects=dict(reader.defects))
+    if reader.summary():
+        issues.append(reader.summary())
     if asm.n_bad:
-        issues.append(f"{path}: {asm.n_bad} garbled MAVLink packets skipped")
+        issues.append(f"{path}: {asm.n_bad} MAVLink packets with non-finite values skipped")
     if scan.n_poses == 0:
         issues.append(f"{path}: {n_msgs} messages but no pose (needs ATTITUDE and "
                       f"{'GLOBAL_POSITION_INT' if source == 'global' else 'LOCAL_POSITION_NED'})")

@@ -5,7 +5,10 @@ each an 8-byte big-endian timestamp (microseconds since the UNIX epoch, the
 time the message was received) followed by the raw MAVLink packet
 (``msg.get_msgbuf()``). pymavlink's ``mavutil.mavlink_connection(path)``
 reads them (``msg._timestamp``), as do mavlogdump.py and MAVProxy
-(docs/field.md, "MAVLink facts").
+(docs/field.md, "MAVLink facts"); ``TlogReader`` reads them here, skipping
+and counting garbled bytes and time stamps that go backwards, jump ahead
+or are no date at all (a real log has them: a corrupted card, a clock
+step), so one bad record never stalls a replay.
 
 ``write_tlog`` writes a simulated flight (HEARTBEAT and SYSTEM_TIME at 1 Hz;
 ATTITUDE, LOCAL_POSITION_NED and GLOBAL_POSITION_INT at the track's rate,
@@ -24,8 +27,9 @@ import struct
 import numpy as np
 
 from ..core.files import refuse_overwrite
-from ..mavlink.codec import PoseAssembler, TelemetryEncoder, tilt_from_acceleration
-from ..mavlink.link import dialect, import_mavutil
+from ..mavlink.codec import FrameDecoder, PoseAssembler, TelemetryEncoder, frame_length, \
+    tilt_from_acceleration
+from ..mavlink.link import dialect
 from ..mavlink.modes import ARDUCOPTER_GUIDED
 
 def _track_tilt(track):
@@ -85,19 +89,139 @@ def write_tlog(path, track, origin, start_epoch, force=False, system_id=1, compo
     return count
 
 
-def read_tlog(path, types=None):
-    """Yield (timestamp_s, msg) from a .tlog (pymavlink), optionally only some types."""
-    if not os.path.isfile(path):
-        raise FileNotFoundError(f"tlog not found: {path}")
-    conn = import_mavutil().mavlink_connection(path, robust_parsing=True)
-    try:
-        while True:
-            msg = conn.recv_match(type=types)
-            if msg is None:
-                break
-            yield float(msg._timestamp), msg
-    finally:
-        conn.close()
+EPOCH_MIN_S = 946_684_800.0        # 2000-01-01: a tlog time stamp before this is garbage
+EPOCH_MAX_S = 4_102_444_800.0      # 2100-01-01
+MAX_GAP_S = 60.0                   # a record further ahead than this is a jump
+BACKWARDS_TOLERANCE_S = 1.0        # receipt stamps may wobble this much backwards
+RESYNC_RECORDS = 10                # consistent records after which a jump is believed
+DEFECTS = ("garbled", "garbage_time", "backwards", "jump", "resync")
+
+
+class TlogReader:
+    """Iterate (timestamp_s, msg) over a .tlog, skipping and counting bad records.
+
+    Records are found by their MAVLink frame (magic byte, length, CRC): bytes
+    that are no record (garbage inserted, a truncated or corrupted frame)
+    are skipped up to the next record that decodes (``defects["garbled"]``
+    counts the skipped runs). A record's time stamp must be a plausible
+    date (``garbage_time``), not more than ``BACKWARDS_TOLERANCE_S`` before
+    the last accepted one (``backwards``) and not more than ``max_gap_s``
+    after it (``jump``); such records are skipped, so one bad stamp can never
+    make a paced or clock-gated replay wait for ever. If
+    ``RESYNC_RECORDS`` records in a row are skipped for going backwards or
+    jumping but agree with each other, the log's clock really stepped: the
+    reader follows it (``resync``). ``types`` keeps only those message types.
+    The scan (recordings.telemetry_scan) and the replay
+    (mavlink.telemetry_source) read through this one reader, so they see the
+    same records.
+    """
+
+    CHUNK = 1 << 20
+
+    def __init__(self, path, types=None, max_gap_s=MAX_GAP_S):
+        if not os.path.isfile(path):
+            raise FileNotFoundError(f"tlog not found: {path}")
+        self.path = path
+        self.types = None if types is None else set([types] if isinstance(types, str) else types)
+        self.max_gap_s = float(max_gap_s)
+        self.defects = {k: 0 for k in DEFECTS}
+        self.n_records = 0
+        self._decoder = FrameDecoder()
+        self._last = None
+        self._pending = []          # stamps of consecutive skipped records (resync)
+
+    def _agree(self, earlier, later):
+        return earlier - BACKWARDS_TOLERANCE_S <= later <= earlier + self.max_gap_s
+
+    def _accept(self, stamp):
+        """Is the record stamped ``stamp`` accepted (once the first two have agreed)?"""
+        if not (EPOCH_MIN_S <= stamp <= EPOCH_MAX_S):
+            self.defects["garbage_time"] += 1
+            return False
+        last = self._last
+        if self._agree(last, stamp):
+            self._last = max(last, stamp)
+            self._pending = []
+            return True
+        self.defects["backwards" if stamp < last else "jump"] += 1
+        p = self._pending
+        if p and not self._agree(p[-1], stamp):
+            p.clear()
+        p.append(stamp)
+        if len(p) >= RESYNC_RECORDS:
+            self.defects["resync"] += 1
+            self._last = max(p)
+            p.clear()
+        return False
+
+    def __iter__(self):
+        buf = bytearray()
+        eof = False
+        in_garbage = False
+        held = None
+        with open(self.path, "rb") as f:
+            i = 0
+            while True:
+                if not eof and len(buf) - i < 8 + 280 + 13:
+                    del buf[:i]
+                    i = 0
+                    chunk = f.read(self.CHUNK)
+                    eof = not chunk
+                    buf += chunk
+                if len(buf) - i < 8 + 8:
+                    if len(buf) - i > 0 and not in_garbage:
+                        self.defects["garbled"] += 1       # a truncated last record
+                    return
+                n = frame_length(buf, i + 8)
+                msg = None
+                if n is not None and i + 8 + n <= len(buf):
+                    msg = self._decoder.decode(bytes(buf[i + 8:i + 8 + n]))
+                if msg is None:
+                    if not in_garbage:
+                        self.defects["garbled"] += 1
+                        in_garbage = True
+                    i += 1
+                    continue
+                in_garbage = False
+                stamp = int.from_bytes(buf[i:i + 8], "big") / 1e6
+                i += 8 + n
+                self.n_records += 1
+                if self._last is None:
+                    # the time base is set by the first two plausible records that agree
+                    # (a bad first stamp must not become the reference)
+                    if not (EPOCH_MIN_S <= stamp <= EPOCH_MAX_S):
+                        self.defects["garbage_time"] += 1
+                        continue
+                    if held is None or not self._agree(held[0], stamp):
+                        if held is not None:
+                            self.defects["jump" if held[0] > stamp else "backwards"] += 1
+                        held = (stamp, msg)
+                        continue
+                    self._last = held[0]
+                    yield from self._emit(*held)
+                if self._accept(stamp):
+                    yield from self._emit(stamp, msg)
+
+    def _emit(self, stamp, msg):
+        if self.types is None or msg.get_type() in self.types:
+            msg._timestamp = stamp
+            yield stamp, msg
+
+    def summary(self):
+        """One sentence for a report, or "" when the log had no defect."""
+        d = self.defects
+        parts = [f"{d['garbled']} run(s) of garbled bytes skipped" if d["garbled"] else "",
+                 f"{d['garbage_time']} record(s) with an implausible time stamp" if d["garbage_time"] else "",
+                 f"{d['backwards']} record(s) whose time stamp goes backwards" if d["backwards"] else "",
+                 f"{d['jump']} record(s) more than {self.max_gap_s:g} s ahead" if d["jump"] else "",
+                 f"{d['resync']} clock step(s) followed" if d["resync"] else ""]
+        parts = [p for p in parts if p]
+        return f"{self.path}: " + "; ".join(parts) + " (skipped)" if parts else ""
+
+
+def read_tlog(path, types=None, max_gap_s=MAX_GAP_S):
+    """Yield (timestamp_s, msg) from a .tlog, optionally only some types (TlogReader)."""
+    yield from TlogReader(path, types, max_gap_s)
 
 
 def tlog_poses(path, origin=None, start_time=None, position_source="auto", system_id=None):
