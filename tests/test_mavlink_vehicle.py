@@ -81,9 +81,15 @@ def test_setpoints_followed_then_hold_on_silence(vehicle_process):
         sp = {"time": 0.0, "vx": 4.0, "vy": 0.0, "vz": 0.0, "yaw_rate": math.radians(40.0),
               "mode": "continuous", "target_tag": 0}
         t0 = time.monotonic()
-        while time.monotonic() - t0 < 3.5:
+        engaged = None
+        # the commander requests GUIDED at the vehicle's first heartbeat and moves it
+        # from the heartbeat that shows GUIDED on: 3.5 s of motion from then
+        while engaged is None or time.monotonic() - engaged < 3.5:
             cmd.submit_pose(pose_of(cmd))
             cmd.submit(dict(sp, time=time.monotonic() - t0))
+            if engaged is None and cmd.state == "engaged":
+                engaged = time.monotonic()
+            assert time.monotonic() - t0 < 10.0, cmd.status_log
             time.sleep(0.1)
         hb = cmd.vehicle["HEARTBEAT"]
         assert hb.custom_mode == 4                             # GUIDED accepted
