@@ -59,6 +59,12 @@ def test_planner_flies_the_mavlink_vehicle_toward_the_tag(vehicle):
         pl.to_basic_block()._post(pmt.intern("estimates"), to_pmt(
             {"tag": 0, "time": 0.0, "x": 100.0, "y": 600.0, "cov": [400.0, 0.0, 0.0, 400.0],
              "det_cov": 1.6e5, "localized": False, "n_eff": 100.0, "n_updates": 5}))
+        # the commander asks for GUIDED at the vehicle's first heartbeat and flies
+        # from the heartbeat that shows it: 6 s from the hand-over
+        end = time.monotonic() + 10.0
+        while cmd.stats["state"] != "engaged" and time.monotonic() < end:
+            time.sleep(0.05)
+        assert cmd.stats["state"] == "engaged"
         time.sleep(6.0)
     finally:
         tb.stop()
