@@ -2,7 +2,11 @@
 
 Each subcommand lives in ``gnuradio.gyrocopter.cli.<name>`` and defines
 ``add_arguments(parser)`` and ``run(args) -> int``, plus a module docstring
-whose first line is the help text.
+whose first line is the help text. The grammar every subcommand follows
+(``-o/--output DIR``, the scenario positional, ``--quiet``, ``--json``, where
+outputs go) and how errors look are in docs/cli.md: a bad option, file or
+key is one line on stderr naming it, exit status 2, never a traceback; an
+unexpected exception is a bug and keeps its traceback.
 """
 from __future__ import annotations
 
@@ -22,6 +26,25 @@ SUBCOMMANDS = (
     "vehicle",    # simulated multirotor speaking MAVLink over UDP
 )
 
+# flags of earlier versions: a one-line hint instead of argparse's "unrecognized"
+RENAMED = {
+    "--seconds": "--duration",
+    "--scenario": "the SCENARIO positional (e.g. `gyrocopter bench field_trial`)",
+    "--save-map": "-o/--output DIR (the map is DIR/monitor_map.png)",
+}
+
+EXIT_USAGE = 2          # bad option, file, key or environment (argparse's own status)
+EXIT_INTERRUPTED = 130  # Ctrl-C (128 + SIGINT)
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with one-line errors: ``gyrocopter CMD: error: ... (see --help)``."""
+
+    def error(self, message):
+        from .options import one_line
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {one_line(message)} "
+                              f"(see {self.prog} --help)\n")
+
 
 def _load(name):
     try:
@@ -33,9 +56,10 @@ def _load(name):
 
 
 def build_parser():
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="gyrocopter",
-        description="gr-gyrocopter: localize radio tags with a gyrating multirotor.")
+        description="gr-gyrocopter: localize radio tags with a gyrating multirotor. "
+                    "Every command: -o/--output DIR, --quiet, --json (docs/cli.md).")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in SUBCOMMANDS:
         module = _load(name)
@@ -49,20 +73,65 @@ def build_parser():
     return parser
 
 
+def _renamed_flag(argv):
+    for arg in argv[1:]:
+        if arg == "--":
+            break
+        flag = arg.split("=", 1)[0]
+        if flag in RENAMED:
+            return flag
+    return None
+
+
+def known_errors():
+    """The exception classes that mean bad input or environment, not a bug."""
+    from ..core.scenario import ScenarioError
+    from ..recordings.recording import RecordingError
+    errors = [ValueError, ScenarioError, RecordingError, OSError]  # OSError: files, ports
+    try:
+        import zmq
+        errors.append(zmq.ZMQError)
+    except ImportError:                       # pragma: no cover - pyzmq is a dependency
+        pass
+    return tuple(errors)
+
+
+def describe_error(exc):
+    """One line for a known error: the file or endpoint, then what is wrong."""
+    from .options import one_line
+    if isinstance(exc, OSError) and exc.strerror:   # errno set: "[Errno 98] ..." reads badly
+        where = exc.filename if exc.filename is not None else None
+        return one_line(f"{where}: {exc.strerror}" if where else exc.strerror)
+    return one_line(exc) or type(exc).__name__
+
+
 def main(argv=None):
+    argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
+    if argv and argv[0] in SUBCOMMANDS:
+        old = _renamed_flag(argv)
+        if old is not None:
+            print(f"gyrocopter {argv[0]}: error: {old} is now {RENAMED[old]} "
+                  f"(see gyrocopter {argv[0]} --help)", file=sys.stderr)
+            return EXIT_USAGE
     args = parser.parse_args(argv)
     if not getattr(args, "_run", None):
         parser.print_help()
-        return 2
+        return EXIT_USAGE
     try:
         return int(args._run(args) or 0)
     except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
-    except (FileNotFoundError, FileExistsError, ValueError) as exc:
-        print(f"gyrocopter {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+        print(f"gyrocopter {args.command}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except Exception as exc:
+        # an ImportError raised on purpose (no module name: e.g. "reading a GeoTIFF
+        # needs rasterio (apt-get install python3-rasterio)") is the environment;
+        # one from the import system itself is a broken installation: traceback
+        optional_dependency = isinstance(exc, ImportError) and exc.name is None
+        if not (isinstance(exc, known_errors()) or optional_dependency):
+            raise
+        print(f"gyrocopter {args.command}: error: {describe_error(exc)}", file=sys.stderr)
+        return EXIT_USAGE
 
 
 if __name__ == "__main__":
