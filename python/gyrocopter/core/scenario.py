@@ -358,6 +358,33 @@ def _build(cls, mapping, prefix, source, defaults=None):
     return cls(**kwargs)
 
 
+def loop_can_finish(waypoints, capture_radius_m):
+    """True if a looping path always has a waypoint out of reach: two waypoints
+    more than 2 x capture_radius_m apart (horizontally) cannot both be within
+    capture_radius_m of the vehicle, so advancing to the next one ends
+    (sim/vehicle.py ScriptedPath). False for fewer than two waypoints."""
+    xy = [(float(p[0]), float(p[1])) for p in waypoints]
+    return any(math.hypot(a[0] - b[0], a[1] - b[1]) > 2.0 * capture_radius_m
+               for i, a in enumerate(xy) for b in xy[i + 1:])
+
+
+def _check_path(sc, path_raw, source):
+    """A scripted path must be able to finish: ``loop: true`` needs something to reach."""
+    path = sc.vehicle.path
+    loop_given = isinstance(path_raw, dict) and "loop" in path_raw
+    if not path.loop or (not path.waypoints and not loop_given):
+        return          # no waypoints and the default loop: hover in place (sim/vehicle.py)
+    if not path.waypoints:
+        _fail(source, "vehicle.path.waypoints",
+              "a looping path (loop: true) needs waypoints to fly to, got none; give at "
+              "least two, or set loop: false to hover in place")
+    if not loop_can_finish(path.waypoints, path.capture_radius_m):
+        _fail(source, "vehicle.path.waypoints",
+              f"a looping path needs two waypoints more than 2 x capture_radius_m = "
+              f"{2 * path.capture_radius_m:g} m apart, or it can loop forever without "
+              f"flying anywhere; got {path.waypoints!r}")
+
+
 def _check_consistency(sc, source):
     a = sc.area
     if a.xmax <= a.xmin:
@@ -422,6 +449,8 @@ def scenario_from_dict(data, source="<memory>"):
             t.name = f"tag{i}"
     sc.source = source
     _check_consistency(sc, source)
+    vehicle_raw = data.get("vehicle")
+    _check_path(sc, vehicle_raw.get("path") if isinstance(vehicle_raw, dict) else None, source)
     return sc
 
 

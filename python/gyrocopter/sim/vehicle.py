@@ -19,6 +19,7 @@ import math
 import numpy as np
 
 from ..core.frames import wrap_pi
+from ..core.scenario import loop_can_finish
 
 
 class MultirotorModel:
@@ -137,7 +138,10 @@ class ScriptedPath:
     speed : cruise ground speed (m/s).
     yaw_rate_deg : constant gyration rate (deg/s, positive clockwise).
     loop : after the last waypoint, start again at the first (else hover
-        there, still gyrating).
+        there, still gyrating). A looping path needs two waypoints more than
+        2 x ``capture_radius_m`` apart (``loop_can_finish``): otherwise the
+        vehicle can be within reach of every waypoint at once and the path
+        would advance forever without flying anywhere.
     capture_radius_m : a waypoint is reached within this distance.
     """
 
@@ -150,6 +154,10 @@ class ScriptedPath:
             raise ValueError(f"ScriptedPath: speed must be > 0, got {speed!r}")
         if not capture_radius_m > 0:
             raise ValueError("ScriptedPath: capture_radius_m must be > 0")
+        if loop and not loop_can_finish(pts, capture_radius_m):
+            raise ValueError(f"ScriptedPath: a looping path needs two waypoints more than "
+                             f"2 x capture_radius_m = {2 * capture_radius_m:g} m apart "
+                             f"(nothing to reach: it would loop forever)")
         self.waypoints = pts
         self.speed = float(speed)
         self.yaw_rate = math.radians(yaw_rate_deg)
@@ -245,11 +253,12 @@ def vehicle_from_scenario(scenario, speed=None, yaw_rate_deg=None, min_yaw_rate_
 
 
 def scripted_path_from_scenario(scenario):
-    """The scenario's open-loop path (hover and gyrate in place if it has no waypoints)."""
+    """The scenario's open-loop path (hover and gyrate in place if it has no waypoints:
+    there is nothing to loop over, core.scenario rejects ``loop: true`` with none)."""
     v = scenario.vehicle
     waypoints = v.path.waypoints or [[v.x, v.y]]
     return ScriptedPath(waypoints, speed=v.speed_m_s, yaw_rate_deg=v.yaw_rate_deg_s,
-                        loop=v.path.loop, capture_radius_m=v.path.capture_radius_m,
+                        loop=v.path.loop and bool(v.path.waypoints), capture_radius_m=v.path.capture_radius_m,
                         altitude_m=v.altitude_m)
 
 
