@@ -11,7 +11,10 @@ tests run. It returns a ``ReplayResult`` (pulses, estimates, summary dict);
   ellipses (and the true tracks when the recording has ground truth);
 * ``estimates.geojson`` and ``estimates.kml`` (``export.py``).
 
-Nothing existing is overwritten unless ``force``.
+Nothing existing is overwritten unless ``force``. A replay stopped before the
+end (Ctrl-C or an error while the flowgraph runs) raises ``ReplayIncomplete``
+holding the result of what was processed (summary ``"complete": false``,
+``"processed_s"``), which the CLI writes like any other (docs/cli.md).
 """
 from __future__ import annotations
 
@@ -34,6 +37,17 @@ PULSE_COLUMNS = ("tag", "time", "freq_hz", "rssi_db", "snr_db", "noise_db", "wid
 OUTPUT_FILES = {"pulses": "pulses.csv", "estimates": "estimates.json", "map": "map.png",
                 "geojson": "estimates.geojson", "kml": "estimates.kml"}
 AREA_MARGIN_M = 500.0
+
+
+class ReplayIncomplete(Exception):
+    """The replay stopped early; ``result`` (a ReplayResult marked incomplete) holds
+    what it processed and ``cause`` why it stopped (KeyboardInterrupt or an error)."""
+
+    def __init__(self, result, cause):
+        super().__init__(f"replay stopped at {result.summary['processed_s']:.1f} s: "
+                         f"{type(cause).__name__}: {cause}")
+        self.result = result
+        self.cause = cause
 
 
 @dataclass
@@ -106,7 +120,16 @@ def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_b
                          zmq_endpoint=zmq_endpoint, detector=detector, exact_wait=exact_wait)
     cb = None if progress is None else (lambda t: progress(t, rec.duration_s))
     setup_s = time.perf_counter() - t_begin     # checks, tlog scan, flowgraph build
-    wall = fg.run(cb)
+    t_run = time.perf_counter()
+    stopped = None
+    try:
+        wall = fg.run(cb)
+    except (KeyboardInterrupt, Exception) as exc:   # keep what was processed
+        stopped = exc
+        if not isinstance(exc, KeyboardInterrupt):  # run() stops the graph on Ctrl-C itself
+            fg.tb.stop()
+            fg.tb.wait()
+        wall = time.perf_counter() - t_run
 
     pulses = fg.pulse_list()
     estimates = fg.estimate_list()
@@ -164,8 +187,17 @@ def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_b
         "tracker": {k: (list(v) if isinstance(v, tuple) else v) for k, v in trk.items()},
         "origin": list(rec.origin) if rec.origin else None, "start_epoch": rec.start_epoch,
         "per_tag": per_tag, "issues": issues,
+        "complete": stopped is None,
+        "processed_s": duration if stopped is None else min(float(fg.clock.stream_time), duration),
     }
-    return ReplayResult(rec, scan, pulses, estimates, final, summary, truth)
+    result = ReplayResult(rec, scan, pulses, estimates, final, summary, truth)
+    if stopped is not None:
+        why = "interrupted (Ctrl-C)" if isinstance(stopped, KeyboardInterrupt) else \
+            f"stopped by an error ({type(stopped).__name__}: {stopped})"
+        issues.append(f"incomplete: {why} after {summary['processed_s']:.1f} of "
+                      f"{duration:.1f} s; the results cover only that part")
+        raise ReplayIncomplete(result, stopped) from stopped
+    return result
 
 
 # -- outputs -----------------------------------------------------------------
