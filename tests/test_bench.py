@@ -103,7 +103,7 @@ def test_bad_config_names_the_parameter():
 
 def test_tiny_bench_cli_completes_and_table_parses(tmp_path, capsys):
     out = tmp_path / "bench"
-    argv = ["bench", "--out", str(out), "--sets", "2", "--runs", "2", "--max-time", "45",
+    argv = ["bench", "-o", str(out), "--sets", "2", "--runs", "2", "--max-time", "45",
             "--sigma-q", "0,2", "--mobility-methods", "gyrocopter_continuous",
             "--rotation-speeds", "40,75", "--sweep-sets", "1", "--sweep-runs", "1",
             "--rotation-sets", "1", "--rotation-runs", "1",

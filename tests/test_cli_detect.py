@@ -22,8 +22,8 @@ def last_json(capsys):
 
 
 def test_detect_finds_the_detectable_pulses(recording, tmp_path, capsys):
-    out_csv = tmp_path / "pulses.csv"
-    assert gyro(["detect", recording["meta"], "-o", str(out_csv), "--json"]) == 0
+    out_csv = tmp_path / "pulses.csv"                 # -o names the folder
+    assert gyro(["detect", recording["meta"], "-o", str(tmp_path), "--json"]) == 0
     summary = last_json(capsys)
     with open(recording["truth"]) as f:
         truth = json.load(f)
@@ -41,7 +41,7 @@ def test_detect_finds_the_detectable_pulses(recording, tmp_path, capsys):
 def test_detect_refuses_to_overwrite(recording, tmp_path, capsys):
     out_csv = tmp_path / "pulses.csv"
     out_csv.write_text("keep me\n")
-    assert gyro(["detect", recording["meta"], "-o", str(out_csv)]) == 2
+    assert gyro(["detect", recording["meta"], "-o", str(tmp_path)]) == 2
     assert "refusing to overwrite" in capsys.readouterr().err
     assert out_csv.read_text() == "keep me\n"
 
@@ -54,7 +54,7 @@ def test_detect_names_a_missing_file(tmp_path, capsys):
 
 def test_demo_runs_end_to_end(tmp_path, capsys):
     out = tmp_path / "demo"
-    rc = gyro(["demo", "-o", str(out), "--seconds", "6", "--json"])
+    rc = gyro(["demo", "-o", str(out), "--duration", "6", "--json"])
     captured = capsys.readouterr()
     assert rc == 0, captured.err[-3000:]
     summary = json.loads([l for l in captured.out.splitlines() if l.strip()][-1])
@@ -64,4 +64,4 @@ def test_demo_runs_end_to_end(tmp_path, capsys):
     assert os.path.isfile(out / "mission" / "mission_map.png")
     assert mission  # the mission's own tests check its content
     # a second demo into the same, now non-empty, folder is refused
-    assert gyro(["demo", "-o", str(out), "--seconds", "6"]) == 2
+    assert gyro(["demo", "-o", str(out), "--duration", "6"]) == 2

@@ -190,7 +190,7 @@ def test_bad_setup_names_the_parameter():
 
 def test_cli_json_plots_and_no_silent_overwrite(tmp_path, capsys):
     out = tmp_path / "crlb"
-    argv = ["crlb", "--out", str(out), "--step-deg", "10", "--phases", "24",
+    argv = ["crlb", "-o", str(out), "--step-deg", "10", "--phases", "24",
             "--time-samples", "60", "--json"]
     assert main(argv) == 0
     result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
@@ -210,7 +210,7 @@ def test_cli_json_plots_and_no_silent_overwrite(tmp_path, capsys):
 
 
 def test_cli_rejects_missing_pattern_file(tmp_path, capsys):
-    rc = main(["crlb", "--out", str(tmp_path / "x"), "--pattern", str(tmp_path / "nope.csv")])
+    rc = main(["crlb", "-o", str(tmp_path / "x"), "--pattern", str(tmp_path / "nope.csv")])
     assert rc == 2
     assert "nope.csv" in capsys.readouterr().err
 

@@ -141,11 +141,12 @@ def test_decode_rejects_garbage_and_state_tracks_messages():
 
 def test_monitor_command_receives_a_flowgraph(tmp_path):
     ep = free_endpoint()
-    png = str(tmp_path / "map.png")
+    out_dir = str(tmp_path / "monitor")
+    png = os.path.join(out_dir, "monitor_map.png")
     out = io.StringIO()
     with publishing(ep), contextlib.redirect_stdout(out):
         rc = cli_main(["monitor", ep, "--duration", "1.5", "--interval", "0.5", "--quiet",
-                       "--save-map", png, "--json"])
+                       "-o", out_dir, "--json"])
     assert rc == 0
     state = json.loads(out.getvalue().strip().splitlines()[-1])
     assert state["counts"]["pulse"] > 0 and state["counts"]["setpoint"] > 0
@@ -155,7 +156,7 @@ def test_monitor_command_receives_a_flowgraph(tmp_path):
     assert os.path.getsize(png) > 0
     err = io.StringIO()
     with contextlib.redirect_stderr(err):
-        rc = cli_main(["monitor", ep, "--duration", "0.1", "--save-map", png])
+        rc = cli_main(["monitor", ep, "--duration", "0.1", "-o", out_dir])
     assert rc == 2 and "refusing to overwrite" in err.getvalue()
 
 

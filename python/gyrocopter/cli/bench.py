@@ -7,8 +7,8 @@ every method on the same paired seeds: --sets ground-truth track sets x
 --sweep-sets x --sweep-runs (mobility) and --rotation-sets x
 --rotation-runs (rotation, on the 4-source field_trial scenario). Writes bench.md (tables with the paper's
 numbers beside ours), bench_table.csv, bench_mobility.csv,
-bench_rotation.csv, runs.jsonl, bench.json and PNG plots into --out (a new
-folder). --workers N uses a local process pool; --scheduler ADDRESS a Dask
+bench_rotation.csv, runs.jsonl, bench.json and PNG plots into -o DIR (a new
+folder, default out/bench-<UTC time>/: docs/cli.md). --workers N uses a local process pool; --scheduler ADDRESS a Dask
 distributed cluster, with results identical to the local run for the same
 seeds. With --json the last line of stdout is one JSON object
 {"runs_per_method", "wall_s", "methods": {NAME: {...}}, ...}.
@@ -22,14 +22,8 @@ from __future__ import annotations
 import json
 import os
 import sys
-import time
 
-
-def _floats(text, name):
-    try:
-        return tuple(float(v) for v in text.split(",") if v.strip())
-    except ValueError:
-        raise ValueError(f"--{name}: expected comma-separated numbers, got {text!r}") from None
+from . import options
 
 
 def _names(text, name):
@@ -44,48 +38,50 @@ def _names(text, name):
 def add_arguments(parser):
     from ..analysis.montecarlo import METHODS, BenchConfig
     d = BenchConfig()
-    parser.add_argument("--scenario", default=d.scenario,
+    parser.add_argument("scenario", nargs="?", default=d.scenario, metavar="SCENARIO",
                         help="scenario: default (paper_sim), a bundled name or a YAML path")
     parser.add_argument("--methods", default=",".join(d.methods),
                         help=f"comma-separated, from {', '.join(METHODS)}")
-    parser.add_argument("--sets", type=int, default=d.sets, help="ground-truth track sets")
-    parser.add_argument("--runs", type=int, default=d.runs, help="Monte Carlo runs per set")
-    parser.add_argument("--seed", type=int, default=d.seed, help="base seed (paired for all methods)")
-    parser.add_argument("--max-time", type=float, default=d.max_time_s,
+    parser.add_argument("--sets", type=options.count, default=d.sets,
+                        help="ground-truth track sets")
+    parser.add_argument("--runs", type=options.count, default=d.runs,
+                        help="Monte Carlo runs per set")
+    parser.add_argument("--seed", type=options.seed, default=d.seed,
+                        help="base seed (paired for all methods)")
+    parser.add_argument("--max-time", type=options.positive, default=d.max_time_s,
                         help="simulated seconds before a mission gives up")
-    parser.add_argument("--sigma-q", default=",".join(f"{v:g}" for v in d.mobility_sigma_q),
+    parser.add_argument("--sigma-q", type=options.optional_numbers(lo=0.0),
+                        default=",".join(f"{v:g}" for v in d.mobility_sigma_q),
                         help="mobility sweep: tag random-walk sigma_Q values (m per s); '' skips")
     parser.add_argument("--mobility-methods", default=",".join(d.mobility_methods),
                         help="methods of the mobility sweep")
-    parser.add_argument("--rotation-speeds", default=",".join(f"{v:g}" for v in d.rotation_speeds),
+    parser.add_argument("--rotation-speeds", type=options.optional_numbers(),
+                        default=",".join(f"{v:g}" for v in d.rotation_speeds),
                         help="rotation sweep: gyration rates (deg/s); '' skips")
     parser.add_argument("--rotation-method", default=d.rotation_method,
                         help="method of the rotation sweep")
     parser.add_argument("--rotation-scenario", default=d.rotation_scenario,
                         help="scenario of the rotation sweep (default field_trial: 4 sources, "
-                             "as the paper's rotation table; '' = --scenario)")
-    parser.add_argument("--rotation-sets", type=int, default=d.rotation_sets,
+                             "as the paper's rotation table; '' = SCENARIO)")
+    parser.add_argument("--rotation-sets", type=options.count, default=d.rotation_sets,
                         help="track sets of each rotation sweep point")
-    parser.add_argument("--rotation-runs", type=int, default=d.rotation_runs,
+    parser.add_argument("--rotation-runs", type=options.count, default=d.rotation_runs,
                         help="runs per set of each rotation sweep point")
-    parser.add_argument("--sweep-sets", type=int, default=d.sweep_sets,
+    parser.add_argument("--sweep-sets", type=options.count, default=d.sweep_sets,
                         help="track sets of each mobility sweep point")
-    parser.add_argument("--sweep-runs", type=int, default=d.sweep_runs,
+    parser.add_argument("--sweep-runs", type=options.count, default=d.sweep_runs,
                         help="runs per set of each mobility sweep point")
     parser.add_argument("--fixed-start", action="store_true",
                         help="tags start where the scenario puts them (default: random per set)")
-    parser.add_argument("--workers", type=int, default=None,
+    parser.add_argument("--workers", type=options.count, default=None,
                         help="local worker processes (default: the CPUs this process may "
                              "use; 1 = run in this process)")
     parser.add_argument("--scheduler", default=None,
                         help="Dask distributed scheduler address (tcp://host:port)")
-    parser.add_argument("--out", default=None,
-                        help="output folder (default bench-<UTC time>); must be new or empty "
-                             "unless --force")
-    parser.add_argument("--force", action="store_true", help="overwrite files in --out")
+    options.add_output(parser, "out/bench-<UTC time>/; must be new or empty unless --force")
+    parser.add_argument("--force", action="store_true", help="overwrite files in DIR")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
-    parser.add_argument("--json", action="store_true",
-                        help="print the summary as one JSON object on the last line")
+    options.add_quiet_json(parser, "print the summary as one JSON object on the last line")
 
 
 def default_workers():
@@ -102,10 +98,10 @@ def config_from_args(args):
         scenario=args.scenario, methods=_names(args.methods, "methods"), sets=args.sets,
         runs=args.runs, seed=args.seed, max_time_s=args.max_time,
         random_start=not args.fixed_start,
-        mobility_sigma_q=_floats(args.sigma_q, "sigma-q"),
+        mobility_sigma_q=tuple(args.sigma_q),
         mobility_methods=_names(args.mobility_methods, "mobility-methods"),
         sweep_sets=args.sweep_sets, sweep_runs=args.sweep_runs,
-        rotation_speeds=_floats(args.rotation_speeds, "rotation-speeds"),
+        rotation_speeds=tuple(args.rotation_speeds),
         rotation_method=_names(args.rotation_method, "rotation-method")[0]
         if args.rotation_method else "gyrocopter_continuous",
         rotation_scenario=args.rotation_scenario, rotation_sets=args.rotation_sets,
@@ -120,16 +116,14 @@ def run(args) -> int:
 
     config = config_from_args(args)
     workers = default_workers() if args.workers is None else args.workers
-    if workers < 1:
-        raise ValueError(f"--workers must be >= 1, got {workers}")
     # resolve the scenarios now, so a bad path fails before any work
     montecarlo.load_bench_scenario(config.scenario)
     if config.rotation_scenario:
         montecarlo.load_bench_scenario(config.rotation_scenario)
-    out = args.out or time.strftime("bench-%Y%m%dT%H%M%SZ", time.gmtime())
+    out = args.output or options.default_output_dir("bench")
     report.prepare_output_dir(out, force=args.force, allow="--force")
 
-    bar = tqdm(total=0, desc="bench", unit="mission", file=sys.stderr, disable=False,
+    bar = tqdm(total=0, desc="bench", unit="mission", file=sys.stderr, disable=args.quiet,
                smoothing=0.05)
 
     def on_plan(plan):

@@ -1,6 +1,6 @@
 """The README's main job: simulate, detect and fly the bundled default scenario.
 
-    gyrocopter demo [-o DIR] [--seconds 30] [--fidelity pulse|iq]
+    gyrocopter demo [SCENARIO] [-o DIR] [--duration 30] [--fidelity pulse|iq]
 
 1. `gyrocopter simulate`: a short IQ recording (SigMF + tlog + truth) of the
    paper's scenario (5 tags, 1 km x 1 km, hilly terrain);
@@ -11,27 +11,30 @@
    -> rssi_differencer -> tracker -> planner -> simulated vehicle, on sample
    time); per-tag table, results JSON and a map PNG.
 
-Everything goes to a new folder (default out/demo-<UTC time>), so nothing is
-ever overwritten.
+Everything goes to a new folder (-o, default out/demo-<UTC time>/; docs/cli.md),
+so nothing is ever overwritten.
 """
 from __future__ import annotations
 
 import json
 import os
 import sys
-import time
 
 import numpy as np
 
+from . import options
+
 
 def add_arguments(p):
-    p.add_argument("-o", "--output", default=None, help="output folder (default out/demo-<UTC time>)")
-    p.add_argument("--scenario", default="paper_sim", help="scenario YAML or bundled name")
-    p.add_argument("--seconds", type=float, default=30.0, help="length of the IQ recording (s)")
+    p.add_argument("scenario", nargs="?", default="paper_sim", metavar="SCENARIO",
+                   help="scenario YAML file or bundled name (default paper_sim)")
+    options.add_output(p, "out/demo-<UTC time>/")
+    p.add_argument("--duration", type=options.positive, default=30.0, metavar="S",
+                   help="length of the IQ recording (s, default 30)")
     p.add_argument("--fidelity", choices=("pulse", "iq"), default="iq",
                    help="mission fidelity (default iq: the whole GNU Radio chain; pulse: faster)")
-    p.add_argument("--seed", type=int, default=0, help="mission seed")
-    p.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
+    p.add_argument("--seed", type=options.seed, default=0, help="mission seed")
+    options.add_quiet_json(p)
 
 
 def compare_with_truth(pulses, truth_path, tolerance_s=0.01):
@@ -63,21 +66,26 @@ def compare_with_truth(pulses, truth_path, tolerance_s=0.01):
 def run(args):
     from .main import main as gyro
 
-    out = args.output or os.path.join("out", time.strftime("demo-%Y%m%d-%H%M%S", time.gmtime()))
+    from ..core.scenario import load_scenario
+    from .simulate import check_duration
+
+    check_duration(args.duration, load_scenario(args.scenario))   # before any folder is made
+    out = args.output or options.default_output_dir("demo")
     if os.path.exists(out) and os.listdir(out):
-        raise FileExistsError(f"{out} is not empty; choose another --output")
+        raise FileExistsError(f"{out} is not empty; choose another -o/--output")
     os.makedirs(out, exist_ok=True)
+    quiet = ["--quiet"] if args.quiet else []
     rec = os.path.join(out, "recording")
-    print(f"== 1/3 simulate {args.seconds:.0f} s of IQ ({args.scenario}) -> {rec}", flush=True)
-    rc = gyro(["simulate", args.scenario, "-o", rec, "--duration", str(args.seconds)])
+    print(f"== 1/3 simulate {args.duration:.0f} s of IQ ({args.scenario}) -> {rec}", flush=True)
+    rc = gyro(["simulate", args.scenario, "-o", rec, "--duration", repr(args.duration), *quiet])
     if rc:
         return rc
 
     print("== 2/3 detect pulses with pulse_detector", flush=True)
-    pulses_csv = os.path.join(out, "pulses.csv")
+    pulses_csv = os.path.join(out, "pulses.csv")      # detect -o OUT writes OUT/pulses.csv
     from ..sim.recording import recording_paths
     paths = recording_paths(rec)
-    rc = gyro(["detect", paths["meta"], "-o", pulses_csv, "--json"])
+    rc = gyro(["detect", paths["meta"], "-o", out, "--json", *quiet])
     if rc:
         return rc
     import csv
@@ -97,7 +105,7 @@ def run(args):
     print(f"== 3/3 closed-loop mission ({args.fidelity} level)", flush=True)
     mission_dir = os.path.join(out, "mission")
     argv = ["mission", args.scenario, "-o", mission_dir, "--fidelity", args.fidelity,
-            "--seed", str(args.seed)]
+            "--seed", str(args.seed), *quiet]
     rc = gyro(argv)
     summary = {"output": out, "detector": check, "mission_exit": rc}
     mj = os.path.join(mission_dir, "mission.json")

@@ -1,6 +1,10 @@
 """Detect tag pulses in a SigMF recording and write them as CSV.
 
-    gyrocopter detect recording.sigmf-meta --tags 150.10e6,150.12e6 [-o pulses.csv]
+    gyrocopter detect recording.sigmf-meta --tags 150.10e6,150.12e6 [-o DIR]
+
+Writes DIR/pulses.csv (DIR: -o, default <recording folder>/detect/, as for
+every command that reads a recording: docs/cli.md); an existing CSV is
+never overwritten unless --force.
 
 The tag carriers default to those annotated in the recording's metadata
 (gyrocopter:tag_freqs, written by `gyrocopter simulate`). No telemetry is
@@ -14,25 +18,32 @@ import os
 import sys
 import time
 
+from . import options
+
+OUTPUT_CSV = "pulses.csv"
+
+
 def add_arguments(p):
-    p.add_argument("recording", help="SigMF recording (base path, .sigmf-meta or .sigmf-data)")
-    p.add_argument("--tags", help="comma-separated absolute tag carriers in Hz")
-    p.add_argument("--pulse-width", type=float, default=0.018, help="pulse width (s)")
-    p.add_argument("--tolerance", type=float, default=2000.0, help="carrier tolerance (Hz)")
-    p.add_argument("--threshold-db", type=float, default=0.0, help="threshold (dB, 0 = auto)")
-    p.add_argument("--rssi-offset-db", type=float, default=None,
+    p.add_argument("recording", metavar="RECORDING",
+                   help="SigMF recording (folder, base path, .sigmf-meta or .sigmf-data)")
+    p.add_argument("--tags", type=options.numbers(lo=0.0, lo_open=True), metavar="F1,F2,...",
+                   help="comma-separated absolute tag carriers in Hz")
+    p.add_argument("--pulse-width", type=options.number(0.0, 1.0, lo_open=True), default=0.018,
+                   metavar="S", help="pulse width (s, default 0.018)")
+    p.add_argument("--tolerance", type=options.positive, default=2000.0, metavar="HZ",
+                   help="carrier tolerance (Hz, default 2000)")
+    p.add_argument("--threshold-db", type=options.number(0.0, 100.0), default=0.0, metavar="DB",
+                   help="detection threshold (dB; 0, the default, = set from the false-alarm rate)")
+    p.add_argument("--rssi-offset-db", type=options.finite, default=None, metavar="DB",
                    help="calibration added to dBFS (default: gyrocopter:rssi_offset_db from the metadata, else 0)")
-    p.add_argument("-o", "--output", help="pulses CSV to write (refuses to overwrite without --force)")
-    p.add_argument("--force", action="store_true", help="overwrite the output")
-    p.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
+    options.add_output(p, "<recording folder>/detect/")
+    p.add_argument("--force", action="store_true", help=f"overwrite DIR/{OUTPUT_CSV}")
+    options.add_quiet_json(p)
 
 
 def tag_freqs_from(args, rec):
     if args.tags:
-        try:
-            return [float(v) for v in args.tags.split(",") if v.strip()]
-        except ValueError:
-            raise ValueError(f"--tags: expected comma-separated numbers in Hz, got {args.tags!r}")
+        return list(args.tags)
     if not rec.tag_freqs:
         raise ValueError(f"{args.recording}: no tag carriers in the metadata; give --tags")
     return list(rec.tag_freqs)
@@ -44,9 +55,13 @@ def run(args):
     from .. import pulse_detector, sigmf_source
     from ..message_collector import message_collector
     from ..recordings.recording import open_recording
+    from ..core.files import refuse_overwrite
     from ..replay.session import write_pulses_csv
 
     rec = open_recording(args.recording)   # names the file; reports data defects
+    out_dir = args.output or options.beside_recording(rec.directory, "detect")
+    out_csv = os.path.join(out_dir, OUTPUT_CSV)
+    refuse_overwrite(out_csv, args.force, "--force", what="detected pulses")
     for issue in rec.issues:
         print(f"gyrocopter detect: warning: {issue}", file=sys.stderr)
     tb = gr.top_block("gyrocopter_detect")
@@ -64,10 +79,9 @@ def run(args):
     tb.run()
     wall = time.perf_counter() - t0
     pulses = sorted(col.items, key=lambda p: p["time"])
-    if args.output:
-        if os.path.exists(args.output) and not args.force:
-            raise FileExistsError(f"{args.output} exists; refusing to overwrite it (use --force)")
-        write_pulses_csv(args.output, pulses)  # the replay's columns
+    os.makedirs(out_dir, exist_ok=True)
+    refuse_overwrite(out_csv, args.force, "--force", what="detected pulses")
+    write_pulses_csv(out_csv, pulses)  # the replay's columns
     print(f"{'tag':>3} {'time (s)':>14} {'carrier (Hz)':>14} {'RSSI (dB)':>9} {'SNR (dB)':>8} {'width (ms)':>10}")
     for p in pulses[:50]:
         print(f"{p['tag']:3d} {p['time'] - start:14.4f} {p['freq_hz']:14.1f} {p['rssi_db']:9.2f} "
@@ -75,7 +89,7 @@ def run(args):
     if len(pulses) > 50:
         print(f"... {len(pulses) - 50} more")
     per_tag = {i: sum(1 for p in pulses if p["tag"] == i) for i in range(len(tags))}
-    summary = {"recording": args.recording, "samples": n, "duration_s": n / fs, "pulses": len(pulses),
+    summary = {"recording": args.recording, "output": out_csv, "samples": n, "duration_s": n / fs, "pulses": len(pulses),
                "pulses_per_tag": per_tag, "threshold_db": det.threshold_db(),
                "rejected_long": det.rejected_long(), "rejected_width": det.rejected_width(),
                "realtime_factor": (n / fs) / wall if wall > 0 else None,
@@ -83,8 +97,10 @@ def run(args):
                "defects": list(det.defects()), "detector_defects": dict(det.defect_counts())}
     for defect in summary["defects"]:
         print(f"gyrocopter detect: warning: {args.recording}: {defect}", file=sys.stderr)
-    print(f"{len(pulses)} pulses from {len(tags)} tags in {n / fs:.1f} s of IQ "
-          f"({summary['realtime_factor']:.0f}x real time); per tag {per_tag}", file=sys.stderr)
+    if not args.quiet:
+        print(f"{len(pulses)} pulses from {len(tags)} tags in {n / fs:.1f} s of IQ "
+              f"({summary['realtime_factor']:.0f}x real time); per tag {per_tag}; "
+              f"wrote {out_csv}", file=sys.stderr)
     if args.json:
         print(json.dumps(summary))
     return 0

@@ -4,7 +4,8 @@ The vehicle gyrates and flies where the task-based planner (paper Algorithm
 1) sends it; the tracker localizes every tag from the pulses it hears. Prints
 per tag the time to localize and the error, writes DIR/mission.json (every
 number, the vehicle path and the true tracks) and DIR/mission_map.png
-(terrain, true tracks, vehicle path, estimates with 2-sigma ellipses).
+(terrain, true tracks, vehicle path, estimates with 2-sigma ellipses); DIR is
+-o, default out/mission-<UTC time>/ (docs/cli.md).
 
   gyrocopter mission                              # bundled paper scenario
   gyrocopter mission my.yaml --planner discretized --yaw-rate 60 -o out --json
@@ -22,48 +23,47 @@ import json
 import os
 import sys
 
+from . import options
+
 OUTPUT_FILES = ("mission.json", "mission_map.png")
 
 
 def add_arguments(parser):
-    parser.add_argument("scenario", nargs="?", default="paper_sim",
+    parser.add_argument("scenario", nargs="?", default="paper_sim", metavar="SCENARIO",
                         help="scenario YAML file or bundled name (default paper_sim)")
     parser.add_argument("--planner", choices=("continuous", "discretized"), default="continuous",
                         help="action space of Algorithm 1 (default continuous)")
     parser.add_argument("--method", default="pseudo_bearing",
                         help="estimator: pseudo_bearing (default), pseudo_bearing_rolling, rssi, "
                              "rssi_wrong_model, dual_antenna, bearing")
-    parser.add_argument("--yaw-rate", type=float, default=None, metavar="DEG_S",
+    parser.add_argument("--yaw-rate", type=options.number(-720.0, 720.0), default=None, metavar="DEG_S",
                         help="gyration rate (deg/s; default: the scenario's, paper 40)")
-    parser.add_argument("--speed", type=float, default=None, metavar="M_S",
+    parser.add_argument("--speed", type=options.number(0.0, 50.0, lo_open=True), default=None, metavar="M_S",
                         help="cruise speed (m/s; default: the scenario's, paper 10)")
-    parser.add_argument("--m", type=int, default=None,
+    parser.add_argument("--m", type=options.integer(2, 1000), default=None,
                         help="RSSI window length m (pulses; default: the tracker's)")
-    parser.add_argument("--orbit-radius", type=float, default=0.0, metavar="M",
+    parser.add_argument("--orbit-radius", type=options.non_negative, default=0.0, metavar="M",
                         help="continuous planner: pass the target at this radius and circle "
                              "it (m; 0 = the paper's straight approach, default)")
-    parser.add_argument("--seed", type=int, default=0,
+    parser.add_argument("--seed", type=options.seed, default=0,
                         help="seed of measurement noise and filters (default 0)")
-    parser.add_argument("--truth-seed", type=int, default=None,
+    parser.add_argument("--truth-seed", type=options.seed, default=None,
                         help="seed of the tag tracks (default: --seed)")
     parser.add_argument("--random-start", action="store_true",
                         help="draw the tags' start positions from --truth-seed")
-    parser.add_argument("--max-time", type=float, default=900.0, metavar="S",
+    parser.add_argument("--max-time", type=options.positive, default=900.0, metavar="S",
                         help="give up after this much simulated time (s, default 900)")
-    parser.add_argument("--particles", type=int, default=None,
-                        help="particles per tag (default: the tracker's)")
+    parser.add_argument("--particles", type=options.particles, default=None,
+                        help="particles per tag, 2 to 10^7 (default: the tracker's)")
     parser.add_argument("--fidelity", choices=("pulse", "iq"), default="iq",
                         help="iq (default): the whole GNU Radio chain on IQ samples (RF "
                              "simulator -> pulse_detector -> tracker -> planner -> vehicle); "
                              "pulse: pure-Python pulse level, several times faster")
-    parser.add_argument("-o", "--output", default=None, metavar="DIR",
-                        help="output directory (default mission_<scenario>_<planner>_seed<N>)")
+    options.add_output(parser, "out/mission-<UTC time>/")
     parser.add_argument("--force", action="store_true",
                         help="overwrite mission.json / mission_map.png in DIR")
     parser.add_argument("--no-map", action="store_true", help="do not draw the map PNG")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
-    parser.add_argument("--json", action="store_true",
-                        help="print a JSON summary as the last line of stdout")
+    options.add_quiet_json(parser)
 
 
 def check_outputs(directory, force):
@@ -116,26 +116,24 @@ def run(args) -> int:
     if args.method not in METHODS:
         raise ValueError(f"--method must be one of {METHODS}, got {args.method!r}")
     scenario = load_scenario(args.scenario)
-    directory = args.output or f"mission_{scenario.name}_{args.planner}_seed{args.seed}"
-    try:
-        check_outputs(directory, args.force)
-    except FileExistsError as exc:
-        print(f"gyrocopter mission: error: {exc}", file=sys.stderr)
-        return 2
+    # the scenario's name (user data) is never part of a path: docs/cli.md
+    directory = args.output or options.default_output_dir("mission")
+    check_outputs(directory, args.force)
     # TrackerConfig fields; an option left out (None) keeps the set-up's value
     tracker_overrides = {"n_particles": args.particles} if args.particles is not None else None
-    if args.orbit_radius < 0:
-        raise ValueError(f"--orbit-radius must be >= 0, got {args.orbit_radius}")
     planner_kwargs = {"orbit_radius_m": args.orbit_radius} if args.orbit_radius else None
 
     bar = None
-    if not args.quiet:
-        from tqdm import tqdm
-        bar = tqdm(total=args.max_time, unit="sim s", desc="mission", file=sys.stderr,
-                   dynamic_ncols=True, bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} sim s "
-                                                  "[{elapsed}<{remaining}] {postfix}")
 
     def progress(t, total, n_localized):
+        nonlocal bar
+        if args.quiet:
+            return
+        if bar is None:                 # made at the first step: set-up errors stay one line
+            from tqdm import tqdm
+            bar = tqdm(total=args.max_time, unit="sim s", desc="mission", file=sys.stderr,
+                       dynamic_ncols=True, bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} sim s "
+                                                      "[{elapsed}<{remaining}] {postfix}")
         if bar is not None:
             bar.set_postfix_str(f"{n_localized}/{len(scenario.tags)} localized", refresh=False)
             bar.update(min(t, total) - bar.n)     # redraws at most every mininterval

@@ -9,8 +9,9 @@ poses and windows are told apart by their keys (docs/architecture.md
 "Messages", ``core.messages.classify``) and gathered in a
 ``monitor_state.MonitorState`` (shared with the QT panel). The table is
 redrawn every --interval seconds; --map opens a live matplotlib map (vehicle
-path, pulses, estimates with 2-sigma ellipses, drawn by ``analysis.maps``),
---save-map writes it as PNG (works without a display). Stops on Ctrl-C or
+path, pulses, estimates with 2-sigma ellipses, drawn by ``analysis.maps``);
+-o DIR writes it as DIR/monitor_map.png at every refresh (works without a
+display) and the final state as DIR/monitor.json (docs/cli.md). Stops on Ctrl-C or
 after --duration seconds, whatever arrives.
 
 Frames are untrusted (anyone who can reach the endpoint can send them): a
@@ -33,10 +34,12 @@ import sys
 import time
 
 from ..core.jsonutil import to_jsonable
+from . import options
 from ..monitor_state import (BAD_FRAME_REASONS, MAX_TAGS, MonitorState, TagCapError,  # noqa: F401
                              decode)
 from ..pmtwire import MAX_FRAME_BYTES
 
+OUTPUT_FILES = ("monitor_map.png", "monitor.json")   # in -o DIR
 ZMQ_MAX_MSG_BYTES = 2 * MAX_FRAME_BYTES  # larger: ZMQ drops the connection (not counted)
 ZMQ_RCV_HWM = 1000                       # frames queued at most (ZMQ drops beyond)
 MAX_FRAMES_PER_BATCH = 500               # then the clock is checked again: --duration holds
@@ -70,18 +73,19 @@ class LiveMap:
 
 
 def add_arguments(p):
-    p.add_argument("endpoints", nargs="+", metavar="ENDPOINT",
+    p.add_argument("endpoints", nargs="+", metavar="ENDPOINT", type=options.zmq_endpoint,
                    help="ZMQ endpoint(s) a zeromq.pub_msg_sink publishes on, "
                         "e.g. tcp://127.0.0.1:5555")
     p.add_argument("--map", action="store_true", help="live matplotlib map (needs a display)")
-    p.add_argument("--save-map", metavar="PNG",
-                   help="write the map to this PNG at every refresh (no display needed)")
-    p.add_argument("--duration", type=float, default=None, metavar="S",
+    options.add_output(p, "none: nothing is written; DIR gets monitor_map.png at every "
+                          "refresh, no display needed, and monitor.json at the end")
+    p.add_argument("--duration", type=options.positive, default=None, metavar="S",
                    help="stop after S seconds (default: until Ctrl-C)")
-    p.add_argument("--interval", type=float, default=1.0, metavar="S",
+    p.add_argument("--interval", type=options.positive, default=1.0, metavar="S",
                    help="table / map refresh period (s, default 1)")
-    p.add_argument("--quiet", action="store_true", help="no table while running (only at the end)")
-    p.add_argument("--force", action="store_true", help="overwrite an existing --save-map file")
+    p.add_argument("--force", action="store_true", help="overwrite the files in DIR")
+    p.add_argument("--quiet", action="store_true",
+                   help="no table while running (only at the end), no status on stderr")
     p.add_argument("--json", action="store_true",
                    help="print the final state as one JSON object on the last line")
     # live web map (docs/web_map.md): read-only page fed by what the monitor decodes
@@ -99,17 +103,21 @@ def add_arguments(p):
 def run(args) -> int:
     import zmq
 
-    if args.duration is not None and not args.duration > 0:
-        raise ValueError(f"--duration must be > 0 s, got {args.duration}")
-    if not args.interval > 0:
-        raise ValueError(f"--interval must be > 0 s, got {args.interval}")
-    if args.save_map and os.path.exists(args.save_map) and not args.force:
-        raise FileExistsError(f"{args.save_map} exists; refusing to overwrite it (use --force)")
+    from ..core.files import refuse_overwrite
+
+    save_map = state_json = None
+    if args.output:                    # nothing is written without -o (docs/cli.md)
+        save_map, state_json = (os.path.join(args.output, f) for f in OUTPUT_FILES)
+        for path in (save_map, state_json):
+            refuse_overwrite(path, args.force, "--force", what="monitor output")
     interactive = bool(args.map)
     if interactive and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
                             or sys.platform == "darwin" or os.name == "nt"):
-        raise ValueError("--map needs a display (none found: DISPLAY unset); use --save-map PNG")
-    live_map = LiveMap(interactive) if (args.map or args.save_map) else None
+        raise ValueError("--map needs a display (none found: DISPLAY unset); use -o DIR for "
+                         "a PNG map")
+    if args.output:
+        os.makedirs(args.output, exist_ok=True)
+    live_map = LiveMap(interactive) if (args.map or save_map) else None
 
     ctx = zmq.Context.instance()
     sock = ctx.socket(zmq.SUB)
@@ -134,7 +142,8 @@ def run(args) -> int:
             raise
         print(f"monitor: web map on {web.url}", file=sys.stderr)
     tty = sys.stdout.isatty()
-    print(f"monitor: subscribed to {', '.join(args.endpoints)}", file=sys.stderr)
+    if not args.quiet:
+        print(f"monitor: subscribed to {', '.join(args.endpoints)}", file=sys.stderr)
     t0 = time.monotonic()
     end = None if args.duration is None else t0 + args.duration
     next_draw = t0 + args.interval
@@ -172,8 +181,8 @@ def run(args) -> int:
                         print(flush=True)
                 if live_map is not None:
                     live_map.update(state)
-                    if args.save_map:
-                        live_map.save(args.save_map)
+                    if save_map:
+                        live_map.save(save_map)
     except KeyboardInterrupt:
         pass
     finally:
@@ -184,8 +193,11 @@ def run(args) -> int:
         web.close()
     if live_map is not None:
         live_map.update(state)
-        if args.save_map:
-            live_map.save(args.save_map)
+        if save_map:
+            live_map.save(save_map)
+    if state_json:
+        with open(state_json, "w") as f:
+            json.dump(to_jsonable(state.to_dict()), f, indent=1)
     print(state.table())
     if args.json:
         print(json.dumps(to_jsonable(state.to_dict())))

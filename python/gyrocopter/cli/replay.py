@@ -8,8 +8,9 @@ flight gives it, and writes to OUT (default DIR/replay):
   pulses.csv, estimates.json, map.png, estimates.geojson, estimates.kml
 
 Defects (truncated data, metadata/data length mismatch, telemetry that
-starts late, has gaps or is missing) are reported, not fatal. See
-docs/replay.md.
+starts late, has gaps or is missing) are reported, not fatal. A replay
+stopped early (Ctrl-C or an error) still writes what it processed, marked
+"complete": false in estimates.json. See docs/replay.md and docs/cli.md.
 
   gyrocopter replay rec/ [--tlog flight.tlog] [-o out/] [--pace 1] [--json]
                   [--mount-offset DEG] [--origin LAT,LON[,ALT]] [--tags F1,F2,...]
@@ -21,100 +22,117 @@ from __future__ import annotations
 
 import json
 import os
+import socket
 import sys
 
+from . import options
 
-def _floats(text, what, n=None):
+
+def check_zmq_bind(endpoint, option="--zmq"):
+    """Fail before the replay if a tcp:// endpoint cannot be bound (port in use,
+    address not on this computer), naming the option and the endpoint."""
+    if not endpoint.startswith("tcp://"):
+        return
+    host, _, port = endpoint[len("tcp://"):].rpartition(":")
+    host = "" if host == "*" else host.strip("[]")
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
     try:
-        vals = [float(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise ValueError(f"{what}: expected comma-separated numbers, got {text!r}") from None
-    if n is not None and len(vals) != n:
-        raise ValueError(f"{what}: expected {n} numbers, got {len(vals)}")
-    return vals
+        with socket.socket(family, socket.SOCK_STREAM) as s:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)   # as ZMQ's listener
+            s.bind((host, int(port)))
+    except OSError as exc:
+        raise ValueError(f"{option} {endpoint}: cannot bind: {exc.strerror or exc}") from None
 
 
 def add_arguments(p):
-    p.add_argument("recording", metavar="DIR_OR_SIGMF",
+    p.add_argument("recording", metavar="RECORDING",
                    help="recording directory, SigMF base path, .sigmf-meta or .sigmf-data")
-    p.add_argument("--tlog", metavar="FILE",
+    p.add_argument("--tlog", metavar="FILE", type=options.existing_file,
                    help="MAVLink telemetry log (default: the .tlog beside the recording)")
     p.add_argument("--no-telemetry", action="store_true",
                    help="ignore any telemetry: pulses only (no poses, no estimates)")
-    p.add_argument("-o", "--output", metavar="OUT",
-                   help="output directory (default: DIR/replay)")
-    p.add_argument("--pace", nargs="?", type=float, const=1.0, default=0.0, metavar="X",
+    options.add_output(p, "<recording folder>/replay/")
+    p.add_argument("--pace", nargs="?", type=options.non_negative, const=1.0, default=0.0, metavar="X",
                    help="replay at X times real time (--pace alone: 1 = as recorded); "
                         "default: as fast as possible")
-    p.add_argument("--tags", help="comma-separated tag carriers in Hz (default: from the metadata "
+    p.add_argument("--tags", type=options.numbers(lo=0.0, lo_open=True), metavar="F1,F2,...",
+                   help="comma-separated tag carriers in Hz (default: from the metadata "
                                   "or scenario.yaml)")
-    p.add_argument("--mount-offset", type=float, default=None, metavar="DEG",
+    p.add_argument("--mount-offset", type=options.number(-360.0, 360.0), default=None, metavar="DEG",
                    help="antenna boresight minus vehicle nose, degrees clockwise (default: the "
                         "recording's gyrocopter:mount_offset_deg, else the scenario's, else 0)")
-    p.add_argument("--origin", metavar="LAT,LON[,ALT]",
+    p.add_argument("--origin", metavar="LAT,LON[,ALT]", type=options.geodetic,
                    help="geodetic origin of the ENU frame (default: the recording's "
                         "gyrocopter:origin, else the scenario's, else the tlog's first fix)")
-    p.add_argument("--particles", type=int, default=None,
-                   help="particles per tag (default: the tracker's, 10000)")
+    p.add_argument("--particles", type=options.particles, default=None,
+                   help="particles per tag, 2 to 10^7 (default: the tracker's, 10000)")
     p.add_argument("--model", default="pseudo_bearing",
                    help="tracker measurement model (docs/tracker.md; default pseudo_bearing)")
-    p.add_argument("--sigma-db", type=float, default=None,
+    p.add_argument("--sigma-db", type=options.positive, default=None,
                    help="RSSI noise per pulse, dB (default: the scenario's, else 2)")
-    p.add_argument("--area", help="search area xmin,xmax,ymin,ymax in ENU m (default: the "
+    p.add_argument("--area", type=options.area, metavar="XMIN,XMAX,YMIN,YMAX",
+                   help="search area xmin,xmax,ymin,ymax in ENU m (default: the "
                                   "scenario's, else the vehicle path + 500 m)")
-    p.add_argument("--seed", type=int, default=0, help="tracker seed (default 0: reproducible)")
-    p.add_argument("--zmq", metavar="ENDPOINT",
+    p.add_argument("--seed", type=options.seed, default=0, help="tracker seed (default 0: reproducible)")
+    p.add_argument("--zmq", metavar="ENDPOINT", type=options.zmq_endpoint,
                    help="also publish pulses, estimates and poses on this ZMQ PUB endpoint "
                         "(e.g. tcp://127.0.0.1:5555; watch with `gyrocopter monitor`)")
     p.add_argument("--no-map", action="store_true", help="skip map.png")
-    p.add_argument("--force", action="store_true", help="overwrite existing outputs in OUT")
-    p.add_argument("--json", action="store_true",
-                   help="print a JSON summary as the last line of stdout")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--force", action="store_true", help="overwrite existing outputs in DIR")
+    options.add_quiet_json(p)
 
 
 def run(args) -> int:
-    from tqdm import tqdm
-
     from ..core.jsonutil import to_jsonable
     from ..recordings.recording import open_recording
-    from ..replay.session import check_outputs, format_table, replay, write_outputs
+    from ..replay.session import ReplayIncomplete, check_outputs, format_table, replay, write_outputs
 
     # check the options, the recording and the output directory before the long part
-    tags = _floats(args.tags, "--tags") if args.tags else None
-    origin = _floats(args.origin, "--origin") if args.origin else None
+    tags = args.tags or None
+    origin = args.origin
     rec = open_recording(args.recording, tlog=args.tlog, tag_freqs=tags,
                          mount_offset_deg=args.mount_offset, origin=origin)
-    out_dir = args.output or os.path.join(rec.directory, "replay")
-    try:
-        check_outputs(out_dir, args.force, allow="--force")
-    except FileExistsError as exc:
-        print(f"gyrocopter replay: error: {exc}", file=sys.stderr)
-        return 2
-    area = _floats(args.area, "--area", 4) if args.area else None
+    out_dir = args.output or options.beside_recording(rec.directory, "replay")
+    check_outputs(out_dir, args.force, allow="--force")
+    if args.zmq:
+        check_zmq_bind(args.zmq)
 
     bar = None
-    if not args.quiet:
-        bar = tqdm(total=round(rec.duration_s, 1), unit="s", desc="replay", file=sys.stderr,
-                   dynamic_ncols=True, bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s "
-                                                  "[{elapsed}<{remaining}, {rate_fmt}]")
 
     def progress(t, duration):
+        nonlocal bar
+        if bar is None:                 # made once it runs: set-up errors stay one line
+            from tqdm import tqdm
+            bar = tqdm(total=round(duration, 1), unit="s", desc="replay", file=sys.stderr,
+                       dynamic_ncols=True, bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s "
+                                                      "[{elapsed}<{remaining}, {rate_fmt}]")
         bar.n = round(min(max(t, 0.0), duration), 1)
         bar.refresh()
 
+    stopped = None
     try:
         result = replay(args.recording, tlog=args.tlog, pace=args.pace, tags=tags,
                         particles=args.particles, model=args.model, seed=args.seed,
-                        sigma_db=args.sigma_db, area=area, zmq_endpoint=args.zmq,
-                        progress=progress if bar is not None else None,
+                        sigma_db=args.sigma_db, area=args.area, zmq_endpoint=args.zmq,
+                        progress=None if args.quiet else progress,
                         no_telemetry=args.no_telemetry, mount_offset_deg=args.mount_offset,
                         origin=origin)
+    except ReplayIncomplete as incomplete:     # Ctrl-C or an error: keep what was processed
+        result, stopped = incomplete.result, incomplete.cause
     finally:
         if bar is not None:
             bar.close()
     outputs = write_outputs(result, out_dir, force=args.force, map_png=not args.no_map,
                             allow="--force")
+    if stopped is not None:
+        s = result.summary
+        print(f"gyrocopter replay: stopped at {s['processed_s']:.1f} of {s['duration_s']:.1f} s "
+              f"({'interrupted' if isinstance(stopped, KeyboardInterrupt) else 'error'}); "
+              f"wrote what it had, marked incomplete, to {out_dir}", file=sys.stderr)
+        if isinstance(stopped, KeyboardInterrupt):
+            from .main import EXIT_INTERRUPTED
+            return EXIT_INTERRUPTED
+        raise stopped                   # main: one line and exit 2, or a bug's traceback
     s = result.summary
     s["outputs"] = outputs
     print(f"replayed {s['duration_s']:.1f} s of IQ ({s['samples']} samples at "
