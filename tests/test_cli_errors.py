@@ -329,3 +329,28 @@ def test_complete_replay_says_so(recording, tmp_path):
     assert proc.returncode == 0, proc.stderr
     summary = json.loads(proc.stdout.strip().splitlines()[-1])
     assert summary["complete"] is True and summary["processed_s"] == summary["duration_s"]
+
+
+def test_replay_stopped_by_an_error_writes_what_it_has(recording, tmp_path, monkeypatch, capsys):
+    """An error while the flowgraph runs (here: the disk fills up after the run
+    started) still leaves the outputs of the part processed, marked incomplete."""
+    from gnuradio.gyrocopter.replay import flowgraph
+    original = flowgraph.ReplayFlowgraph.run
+
+    def run_then_fail(self, progress=None, **kw):
+        original(self, progress, **kw)
+        raise OSError(28, "No space left on device")
+    monkeypatch.setattr(flowgraph.ReplayFlowgraph, "run", run_then_fail)
+    out = tmp_path / "replay"
+    assert cli.main(["replay", recording, "-o", str(out), "--quiet", "--no-map"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1] == "gyrocopter replay: error: No space left on device"
+    assert "marked incomplete" in err[0]
+    with open(out / "estimates.json") as f:
+        summary = json.load(f)["summary"]
+    assert summary["complete"] is False
+    assert "OSError" in summary["issues"][-1]
+    # the library keeps raising the original exception unless asked for the partial result
+    from gnuradio.gyrocopter.replay.session import replay
+    with pytest.raises(OSError, match="No space"):
+        replay(recording, particles=200)

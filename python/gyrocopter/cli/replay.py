@@ -116,7 +116,7 @@ def run(args) -> int:
                         sigma_db=args.sigma_db, area=args.area, zmq_endpoint=args.zmq,
                         progress=None if args.quiet else progress,
                         no_telemetry=args.no_telemetry, mount_offset_deg=args.mount_offset,
-                        origin=origin)
+                        origin=origin, keep_partial=True)
     except ReplayIncomplete as incomplete:     # Ctrl-C or an error: keep what was processed
         result, stopped = incomplete.result, incomplete.cause
     finally:

@@ -11,10 +11,12 @@ tests run. It returns a ``ReplayResult`` (pulses, estimates, summary dict);
   ellipses (and the true tracks when the recording has ground truth);
 * ``estimates.geojson`` and ``estimates.kml`` (``export.py``).
 
-Nothing existing is overwritten unless ``force``. A replay stopped before the
-end (Ctrl-C or an error while the flowgraph runs) raises ``ReplayIncomplete``
-holding the result of what was processed (summary ``"complete": false``,
-``"processed_s"``), which the CLI writes like any other (docs/cli.md).
+Nothing existing is overwritten unless ``force``. With ``keep_partial=True``
+(the CLI), a replay stopped before the end (Ctrl-C or an error while the
+flowgraph runs) raises ``ReplayIncomplete`` holding the result of what was
+processed (summary ``"complete": false``, ``"processed_s"``), which the CLI
+writes like any other (docs/cli.md); otherwise the original exception
+propagates.
 """
 from __future__ import annotations
 
@@ -83,11 +85,12 @@ def _true_position(truth, tag, t):
 def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_bearing",
            seed=0, m=4, max_gap=2.5, sigma_db=None, area=None, zmq_endpoint=None,
            progress=None, no_telemetry=False, detector=None, exact_wait=True,
-           mount_offset_deg=None, origin=None):
+           mount_offset_deg=None, origin=None, keep_partial=False):
     """Replay a recording; see the module docstring. ``progress(t_s, duration_s)``.
 
     ``tags`` (Hz), ``mount_offset_deg`` and ``origin`` (lat, lon[, alt])
     override the recording's own values (recordings.recording.open_recording).
+    ``keep_partial``: see the module docstring (ReplayIncomplete).
     """
     from .flowgraph import ReplayFlowgraph, localization_times
 
@@ -125,6 +128,8 @@ def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_b
     try:
         wall = fg.run(cb)
     except (KeyboardInterrupt, Exception) as exc:   # keep what was processed
+        if not keep_partial:
+            raise
         stopped = exc
         if not isinstance(exc, KeyboardInterrupt):  # run() stops the graph on Ctrl-C itself
             fg.tb.stop()
