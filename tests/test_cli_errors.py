@@ -141,6 +141,7 @@ def test_geotiff_terrain_without_rasterio_names_the_file_and_the_package(tmp_pat
     (["crlb", "--step-deg", "0"], "--step-deg"),
     (["bench", "--sets", "0"], "--sets"),
     (["bench", "--workers", "0"], "--workers"),
+    (["bench", "--scheduler", "notanaddress"], "--scheduler"),
 ])
 def test_numbers_are_finite_and_in_range(argv, option):
     line = assert_one_line_error(gyrocopter(*argv, timeout=30), f"argument {option}")

@@ -76,7 +76,7 @@ def add_arguments(parser):
     parser.add_argument("--workers", type=options.count, default=None,
                         help="local worker processes (default: the CPUs this process may "
                              "use; 1 = run in this process)")
-    parser.add_argument("--scheduler", default=None,
+    parser.add_argument("--scheduler", type=options.scheduler_address, default=None,
                         help="Dask distributed scheduler address (tcp://host:port)")
     options.add_output(parser, "out/bench-<UTC time>/; must be new or empty unless --force")
     parser.add_argument("--force", action="store_true", help="overwrite files in DIR")

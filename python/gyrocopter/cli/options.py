@@ -83,7 +83,7 @@ def integer(lo=None, hi=None):
 finite = number()
 positive = number(0.0, lo_open=True)
 non_negative = number(0.0)
-seed = integer(0, 2 ** 63 - 1)
+seed = integer(0)
 count = integer(1)
 particles = integer(2, 10_000_000)      # TrackerConfig needs >= 2
 
@@ -161,6 +161,16 @@ def zmq_endpoint(text):
         return text
     raise argparse.ArgumentTypeError(f"must be a ZMQ endpoint such as tcp://127.0.0.1:5555 or "
                                      f"ipc:///tmp/gyrocopter, got {text!r}")
+
+
+def scheduler_address(text):
+    """argparse type: a Dask scheduler address, [SCHEME://]HOST:PORT."""
+    m = re.fullmatch(rf"(?:(tcp|tls|inproc|ucx)://)?{_HOST}:(\w+)", text)
+    if not m:
+        raise argparse.ArgumentTypeError(f"must be a scheduler address such as "
+                                         f"tcp://10.0.0.5:8786, got {text!r}")
+    _port(m.group(3), text)
+    return text
 
 
 MAVLINK_NET = ("udpin", "udpout", "udp", "udpbcast", "tcp", "tcpin")
