@@ -92,6 +92,11 @@ def test_renamed_flags_say_what_replaced_them():
     assert proc.returncode == 2
     assert proc.stderr.strip() == ("gyrocopter demo: error: --seconds is now --duration "
                                    "(see gyrocopter demo --help)")
+    # an option a command never had is reported by that command, in one line
+    proc = run("mission", "--seconds", "5")
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == ("gyrocopter mission: error: unrecognized arguments: "
+                                   "--seconds (see gyrocopter mission --help)")
 
 
 # -- where outputs go ----------------------------------------------------------

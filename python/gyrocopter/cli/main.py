@@ -27,10 +27,11 @@ SUBCOMMANDS = (
 )
 
 # flags of earlier versions: a one-line hint instead of argparse's "unrecognized"
+SCENARIO_POSITIONAL = "the SCENARIO positional (e.g. `gyrocopter {} field_trial`)"
 RENAMED = {
-    "--seconds": "--duration",
-    "--scenario": "the SCENARIO positional (e.g. `gyrocopter bench field_trial`)",
-    "--save-map": "-o/--output DIR (the map is DIR/monitor_map.png)",
+    "demo": {"--seconds": "--duration", "--scenario": SCENARIO_POSITIONAL.format("demo")},
+    "bench": {"--scenario": SCENARIO_POSITIONAL.format("bench")},
+    "monitor": {"--save-map": "-o/--output DIR (the map is DIR/monitor_map.png)"},
 }
 
 EXIT_USAGE = 2          # bad option, file, key or environment (argparse's own status)
@@ -61,6 +62,7 @@ def build_parser():
         description="gr-gyrocopter: localize radio tags with a gyrating multirotor. "
                     "Every command: -o/--output DIR, --quiet, --json (docs/cli.md).")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    parser.commands = {}
     for name in SUBCOMMANDS:
         module = _load(name)
         if module is None:
@@ -70,16 +72,18 @@ def build_parser():
                            formatter_class=argparse.RawDescriptionHelpFormatter)
         module.add_arguments(p)
         p.set_defaults(_run=module.run)
+        parser.commands[name] = p
     return parser
 
 
 def _renamed_flag(argv):
+    renamed = RENAMED.get(argv[0], {})
     for arg in argv[1:]:
         if arg == "--":
             break
         flag = arg.split("=", 1)[0]
-        if flag in RENAMED:
-            return flag
+        if flag in renamed:
+            return flag, renamed[flag]
     return None
 
 
@@ -109,12 +113,15 @@ def main(argv=None):
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
     if argv and argv[0] in SUBCOMMANDS:
-        old = _renamed_flag(argv)
-        if old is not None:
-            print(f"gyrocopter {argv[0]}: error: {old} is now {RENAMED[old]} "
+        renamed = _renamed_flag(argv)
+        if renamed is not None:
+            print(f"gyrocopter {argv[0]}: error: {renamed[0]} is now {renamed[1]} "
                   f"(see gyrocopter {argv[0]} --help)", file=sys.stderr)
             return EXIT_USAGE
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra:                           # reported by the subcommand, naming it
+        command = parser.commands.get(getattr(args, "command", None), parser)
+        command.error(f"unrecognized arguments: {' '.join(extra)}")
     if not getattr(args, "_run", None):
         parser.print_help()
         return EXIT_USAGE
