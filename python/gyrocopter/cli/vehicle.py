@@ -13,6 +13,8 @@ pilot (``--pilot``) switches modes or drops heartbeats or the link:
 
     gyrocopter vehicle --listen udpin:127.0.0.1:14550 --listen udpout:127.0.0.1:14551 \\
         --pilot 5:GUIDED --pilot 30:LOITER --pilot 40:heartbeat-loss:3
+
+It writes no files (so it has no -o/--output; docs/cli.md).
 """
 from __future__ import annotations
 
@@ -21,22 +23,26 @@ import math
 import signal
 import sys
 
+from . import options
+
 DEFAULT_LISTEN = "udpin:127.0.0.1:14550"
 
 
 def add_arguments(parser):
     parser.add_argument("--listen", action="append", metavar="CONN",
+                        type=options.mavlink_connection,
                         help=f"pymavlink connection string to serve (repeatable; default "
                              f"{DEFAULT_LISTEN}; 127.0.0.1 only unless --allow-remote)")
     parser.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot",
                         help="mode numbers and setpoint-loss behaviour to imitate")
-    parser.add_argument("--x", type=float, default=0.0, help="initial east position (m)")
-    parser.add_argument("--y", type=float, default=0.0, help="initial north position (m)")
-    parser.add_argument("--z", type=float, default=30.0, help="initial height (m, up)")
-    parser.add_argument("--yaw-deg", type=float, default=0.0,
+    parser.add_argument("--x", type=options.finite, default=0.0, help="initial east position (m)")
+    parser.add_argument("--y", type=options.finite, default=0.0, help="initial north position (m)")
+    parser.add_argument("--z", type=options.finite, default=30.0, help="initial height (m, up)")
+    parser.add_argument("--yaw-deg", type=options.number(-360.0, 360.0), default=0.0,
                         help="initial heading (deg clockwise from north)")
-    parser.add_argument("--origin", default="-34.44,148.72,450",
-                        help="lat,lon,alt of the local origin (deg, deg, m)")
+    parser.add_argument("--origin", type=options.geodetic, default="-34.44,148.72,450",
+                        help="lat,lon,alt of the local origin (deg, deg, m); with a negative "
+                             "latitude write --origin=-34.44,148.72,450")
     parser.add_argument("--mode", default="",
                         help="start mode (default LOITER / POSCTL; GUIDED / OFFBOARD to imitate "
                              "a vehicle already handed over)")
@@ -45,69 +51,51 @@ def add_arguments(parser):
     parser.add_argument("--pilot", action="append", default=[], metavar="EVENT",
                         help="scripted pilot, repeatable: T:MODE (switch at T s), "
                              "T:heartbeat-loss:SECONDS, T:link-loss:SECONDS[:LINK+LINK]")
-    parser.add_argument("--system-id", type=int, default=1, help="MAVLink system id (default 1)")
-    parser.add_argument("--max-speed", type=float, default=15.0,
+    parser.add_argument("--system-id", type=options.integer(1, 255), default=1, help="MAVLink system id (default 1)")
+    parser.add_argument("--max-speed", type=options.number(0.0, 100.0, lo_open=True), default=15.0,
                         help="airframe horizontal speed limit (m/s)")
-    parser.add_argument("--max-accel", type=float, default=4.0,
+    parser.add_argument("--max-accel", type=options.number(0.0, 100.0, lo_open=True), default=4.0,
                         help="airframe acceleration limit (m/s^2)")
-    parser.add_argument("--max-yaw-rate-deg", type=float, default=200.0,
+    parser.add_argument("--max-yaw-rate-deg", type=options.number(0.0, 2000.0, lo_open=True), default=200.0,
                         help="airframe yaw-rate limit (deg/s)")
     parser.add_argument("--signing-key-file", default="",
                         help="MAVLink 2 signing: file with the passphrase (unsigned frames refused)")
     parser.add_argument("--allow-remote", action="store_true",
                         help="allow --listen beyond 127.0.0.1 (anyone who can reach it can "
                              "command the simulated vehicle)")
-    parser.add_argument("--telemetry-hz", type=float, default=10.0,
+    parser.add_argument("--telemetry-hz", type=options.number(0.0, 200.0, lo_open=True), default=10.0,
                         help="ATTITUDE / LOCAL_POSITION_NED / GLOBAL_POSITION_INT rate (Hz)")
-    parser.add_argument("--step-hz", type=float, default=50.0, help="model integration rate (Hz)")
-    parser.add_argument("--duration", type=float, default=None,
+    parser.add_argument("--step-hz", type=options.number(1.0, 1000.0), default=50.0, help="model integration rate (Hz)")
+    parser.add_argument("--duration", type=options.positive, default=None,
                         help="stop after this many wall-clock seconds (default: until Ctrl-C)")
-    parser.add_argument("--json", action="store_true",
-                        help="print a JSON summary (final pose, message counts) as the last line")
-
-
-def _origin(text):
-    try:
-        lat, lon, alt = (float(v) for v in text.split(","))
-    except ValueError:
-        raise ValueError(f"--origin must be lat,lon,alt, got {text!r}") from None
-    if not (math.isfinite(lat) and math.isfinite(lon) and math.isfinite(alt)
-            and abs(lat) <= 90.0 and abs(lon) <= 180.0):
-        raise ValueError(f"--origin must be finite, |lat| <= 90, |lon| <= 180, got {text!r}")
-    return lat, lon, alt
-
-
-def _finite(option, value, positive=False):
-    if value is None or not math.isfinite(value) or (positive and value <= 0):
-        raise ValueError(f"{option} must be a {'positive' if positive else 'finite'} number, "
-                         f"got {value!r}")
-    return value
+    options.add_quiet_json(
+        parser, "print a JSON summary (final pose, message counts) as the last line")
 
 
 def run(args) -> int:
     from ..mavlink.simulated_vehicle import MavlinkVehicle, PilotEvent
-    for option in ("x", "y", "z", "yaw_deg"):
-        _finite("--" + option.replace("_", "-"), getattr(args, option))
-    for option in ("max_speed", "max_accel", "max_yaw_rate_deg", "telemetry_hz", "step_hz"):
-        _finite("--" + option.replace("_", "-"), getattr(args, option), positive=True)
-    if args.duration is not None:
-        _finite("--duration", args.duration, positive=True)
-    if not 1 <= args.system_id <= 255:
-        raise ValueError(f"--system-id must be 1..255, got {args.system_id}")
     listen = args.listen or [DEFAULT_LISTEN]
-    vehicle = MavlinkVehicle(connections=listen, autopilot=args.autopilot, x=args.x, y=args.y,
-                             z=args.z, yaw=math.radians(args.yaw_deg), armed=not args.disarmed,
-                             mode=args.mode, origin=_origin(args.origin), step_hz=args.step_hz,
-                             telemetry_hz=args.telemetry_hz, system_id=args.system_id,
-                             max_speed=args.max_speed, max_accel=args.max_accel,
-                             max_yaw_rate_deg=args.max_yaw_rate_deg,
-                             pilot=[PilotEvent.parse(p) for p in args.pilot],
-                             allow_remote=args.allow_remote,
-                             signing_key_file=args.signing_key_file,
-                             log=lambda level, text: print(f"vehicle: {text}", file=sys.stderr,
-                                                           flush=True))
-    print(f"vehicle ({args.autopilot}, system {args.system_id}, {vehicle.mode}) serving "
-          f"{', '.join(listen)}", file=sys.stderr, flush=True)
+    try:
+        pilot = [PilotEvent.parse(p) for p in args.pilot]
+    except ValueError as exc:
+        raise ValueError(f"--pilot: {exc}") from None
+    quiet = getattr(args, "quiet", False)
+    try:
+        vehicle = MavlinkVehicle(
+            connections=listen, autopilot=args.autopilot, x=args.x, y=args.y, z=args.z,
+            yaw=math.radians(args.yaw_deg), armed=not args.disarmed, mode=args.mode,
+            origin=args.origin, step_hz=args.step_hz, telemetry_hz=args.telemetry_hz,
+            system_id=args.system_id, max_speed=args.max_speed, max_accel=args.max_accel,
+            max_yaw_rate_deg=args.max_yaw_rate_deg, pilot=pilot,
+            allow_remote=args.allow_remote, signing_key_file=args.signing_key_file,
+            log=(lambda level, text: None) if quiet else
+                (lambda level, text: print(f"vehicle: {text}", file=sys.stderr, flush=True)))
+    except OSError as exc:             # a port in use, an address not on this computer
+        raise ValueError(f"--listen {' '.join(listen)}: cannot open: "
+                         f"{exc.strerror or exc}") from None
+    if not quiet:
+        print(f"vehicle ({args.autopilot}, system {args.system_id}, {vehicle.mode}) serving "
+              f"{', '.join(listen)}", file=sys.stderr, flush=True)
     # SIGTERM (how tests and service managers stop it) ends the loop cleanly
     signal.signal(signal.SIGTERM, lambda *_: vehicle.stop())
     try:
