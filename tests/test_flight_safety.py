@@ -896,6 +896,10 @@ def test_vehicle_cli_refuses_bad_options(capsys):
     for argv in (["--x", "nan"], ["--origin", "nan,nan,0"], ["--listen", "udpin:127.0.0.1:99999"],
                  ["--listen", "udpin:0.0.0.0:14550"], ["--pilot", "soon:GUIDED"],
                  ["--max-accel", "-1"], ["--duration", "inf"]):
-        assert cli_main(["vehicle", "--duration", "0.1", *argv]) == 2, argv
+        try:                   # an option error exits 2 from argparse; a later one returns 2
+            code = cli_main(["vehicle", "--duration", "0.1", *argv])
+        except SystemExit as exc:
+            code = exc.code
+        assert code == 2, argv
         err = capsys.readouterr().err
         assert "Traceback" not in err and err.strip(), argv

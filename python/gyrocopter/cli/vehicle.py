@@ -90,6 +90,7 @@ def run(args) -> int:
             allow_remote=args.allow_remote, signing_key_file=args.signing_key_file,
             log=(lambda level, text: None) if quiet else
                 (lambda level, text: print(f"vehicle: {text}", file=sys.stderr, flush=True)))
+        vehicle.open()                 # a port in use fails here, before "serving"
     except OSError as exc:             # a port in use, an address not on this computer
         raise ValueError(f"--listen {' '.join(listen)}: cannot open: "
                          f"{exc.strerror or exc}") from None

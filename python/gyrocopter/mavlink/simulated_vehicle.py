@@ -408,6 +408,9 @@ class MavlinkVehicle(StreamingThread):
 
     # -- main loop -----------------------------------------------------------
     def open(self):
+        """Open the links (once: opened already, it does nothing; ``close`` undoes it)."""
+        if self.links:
+            return
         self.signing = SigningPolicy.from_file(self.signing_key_file, self.log)
         links = []
         try:
