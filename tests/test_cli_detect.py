@@ -33,7 +33,7 @@ def test_detect_finds_the_detectable_pulses(recording, tmp_path, capsys):
     with open(out_csv) as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == summary["pulses"]
-    assert {"tag", "time", "rssi_db", "snr_db", "pose_valid"} <= set(rows[0])
+    assert {"tag", "utc", "time_s", "rssi_db", "snr_db", "pose_valid"} <= set(rows[0])
     # tags are indices into the recording's tag list
     assert {int(r["tag"]) for r in rows} <= set(range(len(truth["tag_freqs"])))
 

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from gnuradio.gyrocopter.core.frames import geodetic_to_enu
+from gnuradio.gyrocopter.core.confidence import CHI2_2DOF_95, N_SIGMA_95
 from gnuradio.gyrocopter.export import covariance_ellipse, to_geojson, to_kml, write_geojson
 from gnuradio.gyrocopter.recordings.recording import RecordingError, open_recording
 from gnuradio.gyrocopter.recordings.telemetry_scan import scan_tlog
@@ -228,9 +229,10 @@ def test_geojson_and_kml_are_geodetic_about_the_origin(tmp_path):
         re, rn, _ = geodetic_to_enu(ring[:, 1], ring[:, 0], np.full(len(ring), origin[2]), *origin)
         cov = np.reshape(est["cov"], (2, 2))
         d = np.vstack([re - est["x"], rn - est["y"]])
-        np.testing.assert_allclose(np.einsum("in,ij,jn->n", d, np.linalg.inv(cov), d), 4.0,
-                                   rtol=1e-3)
-    assert points[0]["properties"]["semi_major_m"] == pytest.approx(60.0, abs=0.01)
+        # the 95 % ellipse (core.confidence): Mahalanobis distance^2 = 5.991
+        np.testing.assert_allclose(np.einsum("in,ij,jn->n", d, np.linalg.inv(cov), d),
+                                   CHI2_2DOF_95, rtol=1e-3)
+    assert points[0]["properties"]["semi_major_m"] == pytest.approx(30.0 * N_SIGMA_95, abs=0.01)
     root = ET.fromstring(to_kml(ests, origin, tag_names=["alpha", "beta"]))
     ns = {"k": "http://www.opengis.net/kml/2.2"}
     marks = root.findall(".//k:Placemark", ns)

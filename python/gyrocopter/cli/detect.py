@@ -67,7 +67,8 @@ def run(args):
     if args.output:
         if os.path.exists(args.output) and not args.force:
             raise FileExistsError(f"{args.output} exists; refusing to overwrite it (use --force)")
-        write_pulses_csv(args.output, pulses)  # the replay's columns
+        # the replay's columns and time base (time_s from the first sample, utc)
+        write_pulses_csv(args.output, pulses, start_epoch=rec.start_epoch, first_sample_time_s=start)
     print(f"{'tag':>3} {'time (s)':>14} {'carrier (Hz)':>14} {'RSSI (dB)':>9} {'SNR (dB)':>8} {'width (ms)':>10}")
     for p in pulses[:50]:
         print(f"{p['tag']:3d} {p['time'] - start:14.4f} {p['freq_hz']:14.1f} {p['rssi_db']:9.2f} "

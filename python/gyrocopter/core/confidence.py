@@ -14,8 +14,6 @@ import math
 
 import numpy as np
 
-from .ellipse import ellipse_semi_axes
-
 CONFIDENCE_LEVEL = 0.95
 # chi-square quantile, 2 dof, at CONFIDENCE_LEVEL: -2 ln(0.05) = 5.991
 CHI2_2DOF_95 = -2.0 * math.log(1.0 - CONFIDENCE_LEVEL)
@@ -33,6 +31,8 @@ def ellipse_axes(cov, n_sigma=N_SIGMA_95):
     the project's convention, core/frames.py) folded to [-pi/2, pi/2) since
     an axis has no sign. Raises ValueError for a non-finite covariance.
     """
+    from .ellipse import ellipse_semi_axes     # core.ellipse takes its default from here
+
     c = np.asarray(cov, dtype=float).reshape(2, 2)
     if not np.all(np.isfinite(c)):
         raise ValueError(f"covariance must be finite, got {c.tolist()!r}")

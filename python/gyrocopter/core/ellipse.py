@@ -2,16 +2,20 @@
 
 One definition for every map, GeoJSON/KML export and table. For an
 estimate's 2x2 covariance C the n-sigma ellipse is {p : p^T C^-1 p = n^2};
-with two degrees of freedom it holds 1 - exp(-n^2 / 2) of the probability
-(n = 2: 86 %). The outline is counter-clockwise in ENU (east, north), which
-is also counter-clockwise in (lon, lat): RFC 7946 wants exterior rings that
-way.
+with two degrees of freedom it holds 1 - exp(-n^2 / 2) of the probability.
+The default is the project's one confidence level, 95 % (n = 2.448,
+core.confidence.N_SIGMA_95; the 2 sigma drawn before held only 86 %). The
+outline is counter-clockwise in ENU (east, north), which is also
+counter-clockwise in (lon, lat): RFC 7946 wants exterior rings that way.
 """
 from __future__ import annotations
 
 import numpy as np
 
-DEFAULT_N_SIGMA = 2.0
+from .confidence import N_SIGMA_95
+
+# every map, export and table draws this ellipse (core/confidence.py)
+DEFAULT_N_SIGMA = N_SIGMA_95
 
 
 def _eig(cov):

@@ -85,7 +85,7 @@ class _mission_monitor(gr.basic_block):
     def _on_pulse(self, msg):
         try:
             p = from_pmt(msg)
-            self.log.note_detected(int(p["tag"]), p["time"])
+            self.log.note_detected(int(p["tag"]), p["time"], p.get("rssi_db"))
         finally:
             self.n_pulses += 1
             self.notify()

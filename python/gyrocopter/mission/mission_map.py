@@ -1,71 +1,67 @@
 """Map of a closed-loop mission: terrain, true tracks, vehicle path, estimates.
 
-Uses matplotlib's Agg backend (no display needed). The covariance ellipses
-are 2-sigma (86 % for 2 degrees of freedom) of each tag's estimate at
-localization (solid) or final estimate if never localized (dashed).
+Drawn with analysis.maps (the conventions every map of the module shares;
+matplotlib's Agg backend, no display needed): each tag's truth as a thin
+dashed track with a cross where the tag was at the time of the estimate
+shown; the estimate (the tracker's at the end, as in the tag table) as a
+dot with its 95 % ellipse (core.confidence), solid once localized, dashed
+while tracking; the vehicle path and the launch point. With the mission's
+geodetic origin the axes carry latitude/longitude ticks and a scale bar;
+the legend names truth, estimate and ellipse.
 """
 from __future__ import annotations
 
 import numpy as np
 
+from ..analysis import maps
 
-def covariance_ellipse(cov, n_sigma=2.0, n_points=72):
-    """(2, n_points) outline of the n-sigma ellipse of a 2x2 covariance, centred at 0."""
-    cov = np.asarray(cov, dtype=float).reshape(2, 2)
-    vals, vecs = np.linalg.eigh(0.5 * (cov + cov.T))
-    vals = np.clip(vals, 0.0, None)
-    a = np.linspace(0.0, 2.0 * np.pi, n_points)
-    circle = np.vstack([np.cos(a), np.sin(a)])
-    return vecs @ (n_sigma * np.sqrt(vals)[:, None] * circle)
+
+def _tag_label(tag, rec):
+    label = tag.get("name") or f"tag {tag['tag']}"
+    if tag["localized"]:
+        err = rec.get("error_m") if rec else None
+        label += f": localized at {tag['time_to_localize_s']:.0f} s"
+        if err is not None:
+            label += f", error {err:.1f} m"
+    else:
+        label += ": tracking" if tag.get("final_estimate") else ": not heard"
+    return label
 
 
 def plot_mission(result, path, terrain=None, area=None):
     """Write a PNG map of a MissionResult (or its to_dict()) to ``path``."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = maps.agg_pyplot()
     d = result if isinstance(result, dict) else result.to_dict()
-    fig, ax = plt.subplots(figsize=(8, 7), dpi=110)
+    o = d.get("origin")
+    origin = None if not o else (o["lat_deg"], o["lon_deg"], o.get("alt_m", 0.0))
+    records = {r["tag"]: r for r in d.get("results") or []}
+    fig, ax = plt.subplots(figsize=(8.5, 9.0), dpi=110)
     if terrain is not None:
-        x0, x1, y0, y1 = terrain.extent
-        im = ax.imshow(terrain.heights, origin="lower", extent=(x0, x1, y0, y1), cmap="terrain",
-                       alpha=0.75)
-        fig.colorbar(im, ax=ax, shrink=0.8, label="ground height (m)")
+        maps.draw_terrain(ax, terrain)
     if area is not None:
-        xmin, xmax, ymin, ymax = area
-        ax.plot([xmin, xmax, xmax, xmin, xmin], [ymin, ymin, ymax, ymax, ymin], "k--", lw=0.8,
-                label="search area")
-    colors = plt.cm.tab10(np.arange(max(1, len(d["tags"]))) % 10)
-    for tr, tag, c in zip(d["true_tracks"], d["tags"], colors):
-        ax.plot(tr["x"], tr["y"], "-", color=c, lw=1.2)
-        ax.plot(tr["x"][:1], tr["y"][:1], "o", color=c, ms=5, mfc="none")
-        est = tag["estimate_at_localization"] or tag["final_estimate"]
+        maps.draw_search_area(ax, area)
+    for tr, tag in zip(d["true_tracks"], d["tags"]):
+        k = int(tag["tag"])
+        est = tag["final_estimate"] or tag["estimate_at_localization"]
+        x, y, t = (np.asarray(tr[key], dtype=float) for key in ("x", "y", "time"))
+        maps.draw_true_track(ax, k, x, y, mark=None)
+        if x.size and est is not None:          # where the tag was when it was estimated
+            ax.plot([np.interp(est["time"], t, x)], [np.interp(est["time"], t, y)], "x",
+                    color=maps.tag_color(k), ms=8, mew=1.5)
         if est is not None:
-            e = covariance_ellipse(est["cov"])
-            style = "-" if tag["localized"] else "--"
-            ax.plot(est["x"] + e[0], est["y"] + e[1], style, color=c, lw=1.5)
-            ax.plot(est["x"], est["y"], "x", color=c, ms=8, mew=2)
-        label = tag.get("name") or f"tag {tag['tag']}"
-        if tag["localized"]:
-            label += f": {tag['time_to_localize_s']:.0f} s, {tag['error_m']:.1f} m"
-        else:
-            label += ": not localized"
-        ax.plot([], [], "-", color=c, label=label)
+            maps.draw_estimate(ax, k, dict(est, localized=tag["localized"]))
+        ax.plot([], [], "o-", color=maps.tag_color(k), ms=5,
+                label=_tag_label(tag, records.get(k)))
     vp = d["vehicle_path"]
     if vp.get("x"):
-        ax.plot(vp["x"], vp["y"], "k-", lw=0.9, alpha=0.8, label="vehicle")
-        ax.plot(vp["x"][:1], vp["y"][:1], "ks", ms=7, mfc="none", label="launch")
+        maps.draw_vehicle_path(ax, vp["x"], vp["y"], mark_start=True)
+    maps.legend_entries(ax, "truth: track, x at the estimate's time")
     t_all = d.get("time_all_localized_s")
     title = f"{d['method']} / {d['planner_mode']} planner, seed {d['seed']}"
     title += f": all localized in {t_all:.0f} s" if t_all is not None else \
         f": {d['tags_localized']}/{len(d['tags'])} localized"
-    ax.set_title(title, fontsize=10)
-    ax.set_xlabel("east (m)")
-    ax.set_ylabel("north (m)")
-    ax.set_aspect("equal")
-    ax.legend(loc="upper left", fontsize=7, framealpha=0.8)
+    maps.finish_map(ax, title, legend_loc="below", fontsize=7, origin=origin)
     fig.tight_layout()
-    fig.savefig(path)
+    fig.savefig(path, bbox_inches="tight")          # the legend below the map included
     plt.close(fig)
     return path

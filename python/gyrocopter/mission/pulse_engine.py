@@ -106,8 +106,9 @@ class ClosedLoopMission:
         if batch["time"].size == 0:
             return []
         detected = batch["detected"]
-        for tag, t in zip(batch["tag"][detected].tolist(), batch["time"][detected].tolist()):
-            self.log.note_detected(tag, t)
+        for tag, t, rssi in zip(batch["tag"][detected].tolist(), batch["time"][detected].tolist(),
+                                batch["rssi_db"][detected].tolist()):
+            self.log.note_detected(tag, t, rssi)
         return batch_to_dicts(batch, detected)
 
     def _feed_pulses(self, pulses):

@@ -17,6 +17,20 @@ means the same at pulse and at IQ level (docs/planner.md lists them):
   reports a pulse only after the samples and the pose that follow it);
 * ``mission_time_s``: simulated time when the engine stopped (the end of the
   control step in which the last tag was localized, or the time cap).
+
+The operator's record of a tag. ``tag_result`` builds the one record per
+tag that every table, export and map shows (mission, replay, demo,
+``gyrocopter monitor``, the QT panel; CSV, GeoJSON and KML in export.py):
+name, carrier, status (searching / tracking / localized), latitude and
+longitude, the 95 % ellipse's semi-axes (m) and the direction of its major
+axis (degrees clockwise from north, in [-90, 90), as the web map's feed),
+the UTC and receiver time of the estimate, the UTC, receiver time and RSSI
+of the last pulse heard, and the pulses used; in simulation also the error
+against the truth. ENU stays the internal frame: positions are converted
+with core.frames.enu_to_geodetic about the scenario's or recording's origin
+only here, and the ENU mean and covariance ride along (``x_m``, ``y_m``,
+``cov_m2``) for the exports' ellipse polygons. docs/replay.md "Tag table"
+lists the keys and the time base.
 """
 from __future__ import annotations
 
@@ -25,8 +39,180 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..core.confidence import CONFIDENCE_LEVEL, ellipse_axes
+from ..core.frames import enu_to_geodetic
 from ..core.jsonutil import to_jsonable
+from ..core.timebase import iso_utc
+from ..core.validate import finite, in_range
 from ..estimation.tracker import nees
+
+TAG_STATUSES = ("searching", "tracking", "localized")
+# the record's keys in table / CSV order (docs/replay.md "Tag table")
+RESULT_KEYS = ("tag", "name", "freq_hz", "status", "lat_deg", "lon_deg", "semi_major_m",
+               "semi_minor_m", "orientation_deg", "estimate_utc", "estimate_time_s",
+               "last_heard_utc", "last_heard_time_s", "last_rssi_db", "pulses_used")
+# added when the truth is known (simulation): the shown estimate's error against the
+# truth at the estimate's time, and when the tag was declared localized
+SIMULATION_KEYS = ("error_m", "localized_time_s")
+
+
+def check_origin(origin, name="origin"):
+    """(lat_deg, lon_deg[, alt_m]) -> checked (lat, lon, alt) floats, or None for None."""
+    if origin is None:
+        return None
+    try:
+        vals = [v for v in origin]
+    except TypeError:
+        raise ValueError(f"{name} must be (lat_deg, lon_deg[, alt_m]), got {origin!r}") from None
+    if len(vals) not in (2, 3):
+        raise ValueError(f"{name} must be (lat_deg, lon_deg[, alt_m]), got {origin!r}")
+    lat = in_range(f"{name} lat_deg", vals[0], -90.0, 90.0)
+    lon = in_range(f"{name} lon_deg", vals[1], -180.0, 180.0)
+    alt = finite(f"{name} alt_m", vals[2]) if len(vals) == 3 else 0.0
+    return (lat, lon, alt)
+
+
+def utc_of(time_s, start_epoch):
+    """Receiver time (s) -> ISO 8601 UTC with milliseconds ('2026-03-01T22:03:12.345Z').
+
+    ``start_epoch``: UNIX seconds of receiver time 0 (a recording's first
+    sample, a mission's start); 0.0 when the receiver clock is UNIX time
+    itself (UHD rx_time from the PC clock, docs/field.md). None (unknown) or
+    no time gives None.
+    """
+    if time_s is None or start_epoch is None:
+        return None
+    ms = int(round((float(start_epoch) + float(time_s)) * 1000.0))   # rounded, as time_s
+    text = iso_utc(ms // 1000)                                          # ...SS.000000Z
+    return f"{text[:19]}.{ms % 1000:03d}Z"
+
+
+def tag_status(estimate, localized=None):
+    """searching (no estimate yet) | tracking | localized (``localized``
+    overrides the estimate's own flag, e.g. a mission's first localization)."""
+    if estimate is None:
+        return "searching"
+    flag = estimate["localized"] if localized is None else localized
+    return "localized" if flag else "tracking"
+
+
+def _round(v, digits):
+    return None if v is None else round(float(v), digits)
+
+
+def tag_result(tag, name=None, freq_hz=None, estimate=None, origin=None, start_epoch=None,
+               last_pulse=None, pulses_used=0, localized=None, localized_time_s=None,
+               true_xy=None):
+    """The operator's record of one tag (module docstring; a JSON-ready dict).
+
+    ``estimate``: the tracker's estimate dict (docs/architecture.md: x, y,
+    cov, time, localized) or None (never estimated: searching);
+    ``origin``: (lat, lon[, alt]) of the ENU frame, or None (lat/lon None);
+    ``start_epoch``: see ``utc_of``; ``last_pulse``: the last pulse heard
+    (a dict with ``time`` and ``rssi_db``) or None; ``pulses_used``: the
+    tag's pulses the tracker had (with a pose) up to the estimate, None if
+    unknown; ``localized``: overrides the
+    estimate's flag; ``localized_time_s`` and ``true_xy`` (the truth at the
+    estimate's time, ENU m) add the simulation keys. Numbers are rounded to
+    what they mean (lat/lon 1e-7 deg = 1 cm, metres to cm, times to ms).
+    """
+    origin = check_origin(origin)
+    tag = int(tag)
+    rec = {"tag": tag, "name": name or f"tag{tag}",
+           "freq_hz": None if freq_hz is None else float(freq_hz),
+           "status": tag_status(estimate, localized), "lat_deg": None, "lon_deg": None,
+           "semi_major_m": None, "semi_minor_m": None, "orientation_deg": None,
+           "estimate_utc": None, "estimate_time_s": None, "last_heard_utc": None,
+           "last_heard_time_s": None, "last_rssi_db": None,
+           "pulses_used": None if pulses_used is None else int(pulses_used),
+           "confidence": CONFIDENCE_LEVEL, "x_m": None, "y_m": None, "cov_m2": None}
+    if estimate is not None:
+        x = finite(f"tag {tag} estimate x", estimate["x"])
+        y = finite(f"tag {tag} estimate y", estimate["y"])
+        cov = [float(v) for v in np.ravel(estimate["cov"])]
+        major, minor, heading = ellipse_axes(cov)        # 95 % (core.confidence)
+        t = finite(f"tag {tag} estimate time", estimate["time"])
+        rec.update(semi_major_m=_round(major, 2), semi_minor_m=_round(minor, 2),
+                   orientation_deg=_round(math.degrees(heading), 1),
+                   estimate_time_s=_round(t, 3), estimate_utc=utc_of(t, start_epoch),
+                   x_m=_round(x, 3), y_m=_round(y, 3), cov_m2=cov)
+        if origin is not None:
+            lat, lon, _ = enu_to_geodetic(np.array([x]), np.array([y]), np.zeros(1), *origin)
+            rec["lat_deg"], rec["lon_deg"] = _round(lat[0], 7), _round(lon[0], 7)
+    if last_pulse is not None:
+        t = finite(f"tag {tag} last pulse time", last_pulse["time"])
+        rec.update(last_heard_time_s=_round(t, 3), last_heard_utc=utc_of(t, start_epoch))
+        if last_pulse.get("rssi_db") is not None:
+            rec["last_rssi_db"] = _round(finite(f"tag {tag} last pulse rssi_db",
+                                                last_pulse["rssi_db"]), 2)
+    if true_xy is not None or localized_time_s is not None:
+        rec["error_m"] = None
+        if true_xy is not None and estimate is not None:
+            rec["error_m"] = _round(math.hypot(estimate["x"] - true_xy[0],
+                                               estimate["y"] - true_xy[1]), 2)
+        rec["localized_time_s"] = _round(localized_time_s, 3)
+    return rec
+
+
+def _hms(utc):
+    return utc[11:19] if utc else None
+
+
+def table_cells(rec):
+    """{column: text} of one record for the tag tables (text, QT panel)."""
+    geo = rec["lat_deg"] is not None
+    cells = {"tag": str(rec["tag"]), "name": str(rec["name"]),
+             "carrier (MHz)": "-" if rec["freq_hz"] is None else f"{rec['freq_hz'] / 1e6:.5f}",
+             "status": rec["status"]}
+    if geo:
+        cells["latitude"] = f"{rec['lat_deg']:.5f}"
+        cells["longitude"] = f"{rec['lon_deg']:.5f}"
+    else:
+        cells["east (m)"] = "-" if rec["x_m"] is None else f"{rec['x_m']:.1f}"
+        cells["north (m)"] = "-" if rec["y_m"] is None else f"{rec['y_m']:.1f}"
+    if rec["semi_major_m"] is None:
+        cells["95% axes (m)"], cells["axis (deg)"] = "-", "-"
+    else:
+        cells["95% axes (m)"] = f"{rec['semi_major_m']:.0f} x {rec['semi_minor_m']:.0f}"
+        cells["axis (deg)"] = f"{rec['orientation_deg']:.0f}"
+    for key, col, t in (("estimate_utc", "estimate", "estimate_time_s"),
+                        ("last_heard_utc", "last heard", "last_heard_time_s")):
+        if rec[key]:
+            cells[col + " (UTC)"] = _hms(rec[key])
+        else:
+            cells[col + " (UTC)"] = "-" if rec[t] is None else f"t={rec[t]:.1f}s"
+    cells["RSSI (dB)"] = "-" if rec["last_rssi_db"] is None else f"{rec['last_rssi_db']:.1f}"
+    cells["pulses used"] = "-" if rec["pulses_used"] is None else str(rec["pulses_used"])
+    if "error_m" in rec:
+        cells["error (m)"] = "-" if rec["error_m"] is None else f"{rec['error_m']:.1f}"
+        cells["localized at (s)"] = ("-" if rec["localized_time_s"] is None
+                                     else f"{rec['localized_time_s']:.1f}")
+    return cells
+
+
+def format_tag_table(records, title=None):
+    """The tag table as text: one line per record (``table_cells``), a header,
+    and a line naming the UTC date and the confidence level."""
+    if not records:
+        return (title + "\n" if title else "") + "no tags"
+    rows = [table_cells(r) for r in records]
+    cols = list(rows[0])
+    for r in rows[1:]:
+        cols += [c for c in r if c not in cols]
+    left = {"name", "status"}
+    width = {c: max(len(c), *(len(r.get(c, "-")) for r in rows)) for c in cols}
+    fmt = lambda c, text: text.ljust(width[c]) if c in left else text.rjust(width[c])
+    lines = [title] if title else []
+    lines.append("  ".join(fmt(c, c) for c in cols))
+    lines += ["  ".join(fmt(c, r.get(c, "-")) for c in cols) for r in rows]
+    dates = sorted({u[:10] for r in records for u in (r["estimate_utc"], r["last_heard_utc"]) if u})
+    note = f"ellipse: {100 * CONFIDENCE_LEVEL:.0f} % confidence, axis clockwise from north"
+    if dates:
+        note = f"times UTC on {', '.join(dates)}; " + note
+    if records and records[0]["lat_deg"] is None and records[0]["x_m"] is not None:
+        note += "; positions ENU metres (no geodetic origin)"
+    lines.append(note)
+    return "\n".join(lines)
 
 
 @dataclass
@@ -46,6 +232,9 @@ class MissionResult:
     fidelity: str = "pulse"
     terrain: object = field(default=None, repr=False, compare=False)   # for maps; not serialised
     counted_until_s: float = None
+    origin: tuple = None          # (lat, lon, alt) of the ENU frame (the scenario's)
+    start_epoch: float = None     # UNIX seconds of mission time 0 (the scenario's start_time)
+    results: list = field(default_factory=list)   # tag_result records, one per tag
 
     @property
     def all_localized(self):
@@ -81,6 +270,10 @@ class MissionResult:
             "counted_until_s": self.counted_until_s,
             "wall_time_s": self.wall_time_s, "realtime_factor": self.realtime_factor,
             "vehicle_path": self.vehicle_path, "true_tracks": self.true_tracks,
+            "origin": None if self.origin is None else {
+                "lat_deg": self.origin[0], "lon_deg": self.origin[1], "alt_m": self.origin[2]},
+            "start_epoch": self.start_epoch,
+            "start_utc": utc_of(0.0, self.start_epoch), "results": self.results,
         })
 
 
@@ -100,6 +293,7 @@ class MissionLog:
         n = setup.n_tags
         self.localized = [None] * n        # per tag: record at the moment of localization
         self.detected_times = [[] for _ in range(n)]
+        self.last_pulse = [None] * n        # per tag: {"time", "rssi_db"} of the latest heard
         self.path = {"time": [], "x": [], "y": [], "z": [], "yaw": []}
         self.track_times = []
         self.path_period_s = 1.0 / path_rate_hz
@@ -127,10 +321,15 @@ class MissionLog:
             "nees": nees(est, truth), "estimate": dict(est)}
         return True
 
-    def note_detected(self, tag, time):
-        """One pulse of ``tag`` reported by the receiver at ``time``."""
+    def note_detected(self, tag, time, rssi_db=None):
+        """One pulse of ``tag`` reported by the receiver at ``time`` (RSSI
+        ``rssi_db`` dB, for the record's "last heard")."""
         if 0 <= tag < len(self.detected_times):
             self.detected_times[tag].append(float(time))
+            last = self.last_pulse[tag]
+            if last is None or float(time) >= last["time"]:
+                self.last_pulse[tag] = {"time": float(time),
+                                        "rssi_db": None if rssi_db is None else float(rssi_db)}
 
     def note_pose(self, pose, t=None):
         """Keep the pose (and the truth time ``t``, default its own) at the path rate."""
@@ -187,10 +386,27 @@ class MissionLog:
                 tr["time"].append(t)
                 tr["x"].append(float(pos[i, 0]))
                 tr["y"].append(float(pos[i, 1]))
+        origin = (sc.origin.lat_deg, sc.origin.lon_deg, sc.origin.alt_m)
+        start_epoch = sc.start_epoch
+        results = []
+        for i, t in enumerate(tags):
+            # what the user gets: the tracker's estimate at the end (the one at
+            # localization if the tracker has none), against the truth at its time
+            est = t["final_estimate"] or t["estimate_at_localization"]
+            true_xy = None if est is None else self.truth.tag_positions(est["time"])[i, :2]
+            # pulses the estimate could use: those heard up to its time
+            used = 0 if est is None else sum(1 for p in self.detected_times[i]
+                                             if p <= est["time"] + 1e-9)
+            results.append(tag_result(
+                i, name=sc.tags[i].name, freq_hz=sc.tags[i].freq_hz, estimate=est,
+                origin=origin, start_epoch=start_epoch, last_pulse=self.last_pulse[i],
+                pulses_used=used, localized=t["localized"],
+                localized_time_s=t["time_to_localize_s"], true_xy=true_xy))
         return MissionResult(method=setup.method, planner_mode=setup.planner_mode,
                              seed=setup.seeds.seed, truth_seed=setup.seeds.truth_seed,
                              scenario=sc.name, settings=setup.settings(**engine_settings),
                              tags=tags, mission_time_s=end, wall_time_s=float(wall_time_s),
                              vehicle_path=self.path, true_tracks=tracks,
                              fidelity=setup.fidelity, terrain=self.truth.terrain,
-                             counted_until_s=until)
+                             counted_until_s=until, origin=origin, start_epoch=start_epoch,
+                             results=results)

@@ -4,12 +4,15 @@
 tests run. It returns a ``ReplayResult`` (pulses, estimates, summary dict);
 ``write_outputs(result, out_dir)`` writes
 
-* ``pulses.csv``: every detected pulse (docs/architecture.md pulse keys);
+* ``pulses.csv``: every detected pulse (docs/architecture.md pulse keys),
+  its time as ``utc`` (ISO 8601) and ``time_s`` (s from the first sample);
 * ``estimates.json``: final estimate per tag (ENU and geodetic), the
-  localization time, the full estimate history and the replay summary;
-* ``map.png``: vehicle path, pulse positions, estimates with 2-sigma
-  ellipses (and the true tracks when the recording has ground truth);
-* ``estimates.geojson`` and ``estimates.kml`` (``export.py``).
+  localization time, the full estimate history and the replay summary
+  (with ``results``: the tag records of mission.result.tag_result);
+* ``map.png``: vehicle path, pulse positions, estimates with 95 %
+  ellipses (and the true tracks when the recording has ground truth),
+  latitude/longitude ticks and a scale bar;
+* ``estimates.geojson``, ``estimates.kml`` and ``tags.csv`` (``export.py``).
 
 Nothing existing is overwritten unless ``force``.
 """
@@ -26,13 +29,19 @@ import numpy as np
 
 from ..core.files import refuse_overwrite
 from ..core.jsonutil import to_jsonable
+from ..mission.result import format_tag_table, tag_result, utc_of
 from ..recordings.recording import open_recording
 from ..recordings.telemetry_scan import scan_tlog
 
-PULSE_COLUMNS = ("tag", "time", "freq_hz", "rssi_db", "snr_db", "noise_db", "width_s",
+# the time base of every CSV (docs/replay.md "Time in the outputs"): UTC and
+# seconds from the recording's first sample, both named
+PULSE_COLUMNS = ("tag", "utc", "time_s", "freq_hz", "rssi_db", "snr_db", "noise_db", "width_s",
                  "pose_valid", "x", "y", "z", "yaw")
+# decimals written per column: what the numbers resolve (0.1 Hz, 1 mdB, 1 us, 1 mm, 1e-5 rad)
+PULSE_DECIMALS = {"time_s": 6, "freq_hz": 1, "rssi_db": 3, "snr_db": 3, "noise_db": 3,
+                  "width_s": 6, "x": 3, "y": 3, "z": 3, "yaw": 5}
 OUTPUT_FILES = {"pulses": "pulses.csv", "estimates": "estimates.json", "map": "map.png",
-                "geojson": "estimates.geojson", "kml": "estimates.kml"}
+                "geojson": "estimates.geojson", "kml": "estimates.kml", "csv": "tags.csv"}
 AREA_MARGIN_M = 500.0
 
 
@@ -131,10 +140,18 @@ def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_b
         outside = ~scan.covered(t_bad, (detector or {}).get("max_pose_gap", 0.5))
         issues.append(f"{int((~valid).sum())} of {len(pulses)} pulses have no pose "
                       f"({int(outside.sum())} outside the telemetry's coverage)")
-    per_tag = []
+    per_tag, results = [], []
     for k in range(n_tags):
         mine = [p for p in pulses if p["tag"] == k]
         e = final.get(k)
+        results.append(tag_result(
+            k, name=rec.tag_names[k] if rec.tag_names and k < len(rec.tag_names) else None,
+            freq_hz=rec.tag_freqs[k], estimate=e, origin=rec.origin, start_epoch=rec.start_epoch,
+            last_pulse=max(mine, key=lambda p: p["time"]) if mine else None,
+            pulses_used=sum(1 for p in mine if p["pose_valid"] and e is not None
+                            and p["time"] <= e["time"] + 1e-9),
+            localized_time_s=t_loc.get(k) if truth is not None else None,
+            true_xy=(e["true_x"], e["true_y"]) if e is not None and "true_x" in e else None))
         row = {"tag": k, "name": rec.tag_names[k] if rec.tag_names and k < len(rec.tag_names)
                else f"tag{k}", "freq_hz": rec.tag_freqs[k], "pulses": len(mine),
                "pulses_with_pose": sum(1 for p in mine if p["pose_valid"]),
@@ -163,7 +180,8 @@ def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_b
         "detector_defects": dict(fg.detector.defect_counts()), "area": list(area_val), "area_from": area_from,
         "tracker": {k: (list(v) if isinstance(v, tuple) else v) for k, v in trk.items()},
         "origin": list(rec.origin) if rec.origin else None, "start_epoch": rec.start_epoch,
-        "per_tag": per_tag, "issues": issues,
+        "start_utc": utc_of(0.0, rec.start_epoch),
+        "per_tag": per_tag, "results": results, "issues": issues,
     }
     return ReplayResult(rec, scan, pulses, estimates, final, summary, truth)
 
@@ -180,30 +198,45 @@ def check_outputs(out_dir, force=False, allow="force=True"):
         refuse_overwrite(p, force, allow, what="replay outputs")
 
 
-def write_pulses_csv(path, pulses):
+def write_pulses_csv(path, pulses, start_epoch=None, first_sample_time_s=0.0):
+    """Every pulse as a CSV row (PULSE_COLUMNS) on the one time base of the
+    project's CSVs: ``time_s`` seconds from the recording's first sample and
+    ``utc`` (ISO 8601, when ``start_epoch``, the UNIX time of that sample, is
+    known). ``first_sample_time_s``: the pulses' receiver time of the first
+    sample (the pulse_detector's start_time: 0 in the replay; the recording's
+    UNIX start when `gyrocopter detect` gives the detector that)."""
+    t0 = float(first_sample_time_s)
     with open(path, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=PULSE_COLUMNS, extrasaction="ignore")
         w.writeheader()
         for p in pulses:
-            w.writerow({k: p.get(k, "") for k in PULSE_COLUMNS})
+            row = {k: (round(p[k], PULSE_DECIMALS[k])
+                       if k in PULSE_DECIMALS and isinstance(p.get(k), float) else p.get(k, ""))
+                   for k in PULSE_COLUMNS}
+            t = float(p["time"]) - t0
+            row["time_s"] = round(t, PULSE_DECIMALS["time_s"])
+            row["utc"] = utc_of(t, start_epoch) or ""
+            w.writerow(row)
 
 
 def write_outputs(result, out_dir, force=False, map_png=True, allow="force=True"):
-    """Write pulses CSV, estimates JSON, map PNG, GeoJSON, KML; returns {kind: path}."""
-    from ..export import estimate_features, write_geojson, write_kml
+    """Write pulses CSV, estimates JSON, map PNG, GeoJSON, KML and the tag
+    table CSV; returns {kind: path}."""
+    from ..export import write_exports
 
     os.makedirs(out_dir, exist_ok=True)
     check_outputs(out_dir, force, allow)
     paths = output_paths(out_dir)
     rec, scan = result.recording, result.scan
-    write_pulses_csv(paths["pulses"], result.pulses)
+    write_pulses_csv(paths["pulses"], result.pulses, start_epoch=rec.start_epoch)
     finals = [result.final[k] for k in sorted(result.final)]
+    records = {r["tag"]: r for r in result.summary["results"]}
     geo = {}
-    path_xy = (scan.poses["x"][::10], scan.poses["y"][::10]) if scan is not None and scan.n_poses else None
-    if rec.origin is not None and finals:
-        for f in estimate_features(finals, rec.origin, tag_names=rec.tag_names):
-            geo[f["tag"]] = {"lat_deg": f["lat"], "lon_deg": f["lon"],
-                             "semi_major_m": f["semi_major_m"], "semi_minor_m": f["semi_minor_m"]}
+    for k, r in records.items():
+        if r["lat_deg"] is not None:
+            geo[k] = {"lat_deg": r["lat_deg"], "lon_deg": r["lon_deg"],
+                      "semi_major_m": r["semi_major_m"], "semi_minor_m": r["semi_minor_m"],
+                      "orientation_deg": r["orientation_deg"], "confidence": r["confidence"]}
     doc = {"summary": result.summary,
            "final": [dict(e, **({"geodetic": geo[int(e["tag"])]} if int(e["tag"]) in geo else {}))
                      for e in finals],
@@ -211,13 +244,14 @@ def write_outputs(result, out_dir, force=False, map_png=True, allow="force=True"
     with open(paths["estimates"], "w") as f:
         json.dump(to_jsonable(doc), f, indent=1)
     out = {"pulses": paths["pulses"], "estimates": paths["estimates"]}
-    if rec.origin is not None:
-        write_geojson(paths["geojson"], finals, rec.origin, force=True, tag_names=rec.tag_names,
-                      vehicle_path=path_xy)
-        write_kml(paths["kml"], finals, rec.origin, force=True, tag_names=rec.tag_names,
-                  vehicle_path=path_xy, name=f"gr-gyrocopter replay of {os.path.basename(rec.meta_path)}")
-        out["geojson"], out["kml"] = paths["geojson"], paths["kml"]
-    else:
+    has_poses = scan is not None and scan.n_poses
+    out.update(write_exports(
+        out_dir, result.summary["results"], rec.origin,
+        vehicle_path=(scan.poses["x"][::10], scan.poses["y"][::10]) if has_poses else None,
+        vehicle_times=scan.poses["time"][::10] if has_poses else None,
+        start_epoch=rec.start_epoch, force=True,
+        name=f"gr-gyrocopter replay of {os.path.basename(rec.meta_path)}"))
+    if rec.origin is None:
         result.summary["issues"].append("no ENU origin (no scenario, no GPS fix in the telemetry): "
                                         "GeoJSON and KML not written")
     if map_png:
@@ -234,7 +268,7 @@ def plot_replay(result, path):
 
     rec, scan = result.recording, result.scan
     plt = maps.agg_pyplot()
-    fig, ax = plt.subplots(figsize=(8, 8))
+    fig, ax = plt.subplots(figsize=(8, 8.6))
     maps.draw_search_area(ax, result.summary["area"])
     if scan is not None and scan.n_poses:
         maps.draw_vehicle_path(ax, scan.poses["x"], scan.poses["y"])
@@ -250,29 +284,16 @@ def plot_replay(result, path):
         if e is not None:
             maps.draw_estimate(ax, k, e,
                                label=f"{name} {'localized' if e['localized'] else 'tracking'}")
-    maps.legend_entries(ax, "true track (x: end)" if result.truth else None)
+    maps.legend_entries(ax, "truth: track, x at the end" if result.truth else None)
     maps.finish_map(ax, f"replay of {os.path.basename(rec.meta_path)}: "
                         f"{result.summary['tags_localized']}/{len(rec.tag_freqs)} localized "
-                        f"({result.summary['duration_s']:.0f} s)")
+                        f"({result.summary['duration_s']:.0f} s)", legend_loc="below",
+                    origin=rec.origin)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, bbox_inches="tight")      # the legend below the map included
     plt.close(fig)
 
 
 def format_table(summary):
-    """Per-tag text table for the end of the replay."""
-    lines = [f"{'tag':>3} {'name':<8} {'carrier (MHz)':>13} {'pulses':>6} {'w/ pose':>7} "
-             f"{'x (m)':>8} {'y (m)':>8} {'sqrt det (m^2)':>14} {'localized':>9} {'at (s)':>7} "
-             f"{'error (m)':>9}"]
-    for r in summary["per_tag"]:
-        e = r["estimate"]
-        if e is None:
-            est = f"{'-':>8} {'-':>8} {'-':>14}"
-        else:
-            est = f"{e['x']:8.1f} {e['y']:8.1f} {math.sqrt(max(e['det_cov'], 0.0)):14.1f}"
-        t = "-" if r["time_localized_s"] is None else f"{r['time_localized_s']:.1f}"
-        err = "-" if r["error_m"] is None else f"{r['error_m']:.1f}"
-        lines.append(f"{r['tag']:3d} {r['name'][:8]:<8} {r['freq_hz'] / 1e6:13.5f} "
-                     f"{r['pulses']:6d} {r['pulses_with_pose']:7d} {est} "
-                     f"{'yes' if r['localized'] else 'no':>9} {t:>7} {err:>9}")
-    return "\n".join(lines)
+    """The tag table (mission.result.format_tag_table) at the end of the replay."""
+    return format_tag_table(summary["results"])
