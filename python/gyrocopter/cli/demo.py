@@ -1,6 +1,6 @@
 """The README's main job: simulate, detect and fly the bundled default scenario.
 
-    gyrocopter demo [-o DIR] [--seconds 30] [--fidelity pulse|iq]
+    gyrocopter demo [-o DIR] [--seconds 30] [--fidelity pulse|iq] [--verbose]
 
 1. `gyrocopter simulate`: a short IQ recording (SigMF + tlog + truth) of the
    paper's scenario (5 tags, 1 km x 1 km, hilly terrain);
@@ -9,13 +9,18 @@
 3. `gyrocopter mission`: the closed-loop mission until every tag is
    localized, through the whole GNU Radio chain (RF simulator -> pulse_detector
    -> rssi_differencer -> tracker -> planner -> simulated vehicle, on sample
-   time); per-tag table, results JSON and a map PNG.
+   time); results JSON, a map PNG and the exports (GeoJSON, KML, CSV).
 
-Everything goes to a new folder (default out/demo-<UTC time>), so nothing is
-ever overwritten.
+The last screen is the tag table: latitude/longitude, 95 % ellipse, status,
+UTC of the estimate and of the last pulse heard, pulses used, and (this
+being a simulation) the error against the truth. --verbose also shows each
+step's own output (the detector's pulse rows). Everything goes to a new
+folder (default out/demo-<UTC time>), so nothing is ever overwritten.
 """
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import os
 import sys
@@ -31,6 +36,8 @@ def add_arguments(p):
     p.add_argument("--fidelity", choices=("pulse", "iq"), default="iq",
                    help="mission fidelity (default iq: the whole GNU Radio chain; pulse: faster)")
     p.add_argument("--seed", type=int, default=0, help="mission seed")
+    p.add_argument("--verbose", action="store_true",
+                   help="also show each step's own output (the detector's pulse rows, tables)")
     p.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
 
 
@@ -60,7 +67,21 @@ def compare_with_truth(pulses, truth_path, tolerance_s=0.01):
             "rssi_std_db": float(np.std(drssi)) if drssi else None}
 
 
+def _quietly(verbose, fn, *a):
+    """Run ``fn(*a)``; unless ``verbose`` its stdout (tables, pulse rows, JSON) is
+    kept back and shown only if it fails. Returns (exit status, captured text)."""
+    if verbose:
+        return fn(*a), ""
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        rc = fn(*a)
+    if rc:
+        sys.stdout.write(buf.getvalue())
+    return rc, buf.getvalue()
+
+
 def run(args):
+    from ..mission.result import format_tag_table
     from .main import main as gyro
 
     out = args.output or os.path.join("out", time.strftime("demo-%Y%m%d-%H%M%S", time.gmtime()))
@@ -69,7 +90,8 @@ def run(args):
     os.makedirs(out, exist_ok=True)
     rec = os.path.join(out, "recording")
     print(f"== 1/3 simulate {args.seconds:.0f} s of IQ ({args.scenario}) -> {rec}", flush=True)
-    rc = gyro(["simulate", args.scenario, "-o", rec, "--duration", str(args.seconds)])
+    rc, _ = _quietly(args.verbose, gyro,
+                     ["simulate", args.scenario, "-o", rec, "--duration", str(args.seconds)])
     if rc:
         return rc
 
@@ -77,17 +99,14 @@ def run(args):
     pulses_csv = os.path.join(out, "pulses.csv")
     from ..sim.recording import recording_paths
     paths = recording_paths(rec)
-    rc = gyro(["detect", paths["meta"], "-o", pulses_csv, "--json"])
+    rc, _ = _quietly(args.verbose, gyro, ["detect", paths["meta"], "-o", pulses_csv])
     if rc:
         return rc
     import csv
+    # the CSV's time base (docs/replay.md): time_s from the first sample, as truth.json
     with open(pulses_csv) as f:
-        pulses = [{"tag": int(r["tag"]), "time": float(r["time"]), "rssi_db": float(r["rssi_db"])}
+        pulses = [{"tag": int(r["tag"]), "time": float(r["time_s"]), "rssi_db": float(r["rssi_db"])}
                   for r in csv.DictReader(f)]
-    from ..recordings.sigmf_io import read_sigmf_meta, sigmf_start_epoch
-    start = sigmf_start_epoch(read_sigmf_meta(paths["meta"])) or 0.0
-    for p in pulses:
-        p["time"] -= start
     check = compare_with_truth(pulses, paths["truth"])
     print(f"detector vs truth: {check['matched']}/{check['true_detectable']} detectable pulses found "
           f"({100 * (check['detection_rate'] or 0):.1f} %), time rms {check['time_rms_ms'] or float('nan'):.2f} ms, "
@@ -98,12 +117,25 @@ def run(args):
     mission_dir = os.path.join(out, "mission")
     argv = ["mission", args.scenario, "-o", mission_dir, "--fidelity", args.fidelity,
             "--seed", str(args.seed)]
-    rc = gyro(argv)
+    rc, _ = _quietly(args.verbose, gyro, argv)
     summary = {"output": out, "detector": check, "mission_exit": rc}
     mj = os.path.join(mission_dir, "mission.json")
-    if os.path.isfile(mj):
-        summary["mission_json"] = mj
-    print(f"demo outputs in {out}/ (recording/, pulses.csv, mission/)")
+    if not os.path.isfile(mj):
+        return rc or 1
+    summary["mission_json"] = mj
+    with open(mj) as f:
+        mission = json.load(f)
+    files = [os.path.join(mission_dir, n) for n in ("mission_map.png", "estimates.geojson",
+                                                    "estimates.kml", "tags.csv")]
+    summary["files"] = [p for p in files if os.path.isfile(p)]
+    print(f"demo outputs in {out}/: recording/, pulses.csv, mission/ (mission.json, "
+          + ", ".join(os.path.basename(p) for p in summary["files"]) + ")")
+    t_all, mean = mission["time_all_localized_s"], mission["mean_error_m"]
+    print(f"\n{mission['tags_localized']}/{len(mission['tags'])} tags localized"
+          + (f" in {t_all:.0f} s" if t_all is not None else f" in {mission['mission_time_s']:.0f} s")
+          + (f", mean error {mean:.1f} m" if mean is not None else "")
+          + " (simulation: the error is against the simulated truth)")
+    print(format_tag_table(mission["results"]))
     if args.json:
         print(json.dumps(summary))
     return rc

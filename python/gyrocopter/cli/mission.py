@@ -2,9 +2,12 @@
 
 The vehicle gyrates and flies where the task-based planner (paper Algorithm
 1) sends it; the tracker localizes every tag from the pulses it hears. Prints
-per tag the time to localize and the error, writes DIR/mission.json (every
-number, the vehicle path and the true tracks) and DIR/mission_map.png
-(terrain, true tracks, vehicle path, estimates with 2-sigma ellipses).
+the tag table (latitude/longitude, 95 % ellipse, status, UTC of the
+estimate and of the last pulse, pulses used, the error against the truth),
+writes DIR/mission.json (every number, the vehicle path and the true
+tracks), DIR/mission_map.png (terrain, true tracks, vehicle path, estimates
+with 95 % ellipses) and the exports DIR/estimates.geojson, estimates.kml
+and tags.csv (docs/replay.md "Exports").
 
   gyrocopter mission                              # bundled paper scenario
   gyrocopter mission my.yaml --planner discretized --yaw-rate 60 -o out --json
@@ -22,7 +25,7 @@ import json
 import os
 import sys
 
-OUTPUT_FILES = ("mission.json", "mission_map.png")
+OUTPUT_FILES = ("mission.json", "mission_map.png", "estimates.geojson", "estimates.kml", "tags.csv")
 
 
 def add_arguments(parser):
@@ -92,16 +95,11 @@ def print_table(d, out=None):
     # sys.stdout looked up at call time: a default bound at import would keep
     # a stream that a caller (or a test's capture) has since replaced
     out = sys.stdout if out is None else out
-    print(f"{d['scenario']}: {d['method']}, {d['planner_mode']} planner, {d['fidelity']} level, "
-          f"seed {d['seed']}", file=out)
-    print(f"{'tag':>4} {'name':<10} {'localized':>9} {'time (s)':>9} {'error (m)':>9} "
-          f"{'NEES':>6} {'det.':>5}", file=out)
-    for t in d["tags"]:
-        time_s = f"{t['time_to_localize_s']:.1f}" if t["localized"] else "-"
-        err = f"{t['error_m']:.1f}" if t["localized"] else "-"
-        nees = f"{t['nees']:.1f}" if t["localized"] else "-"
-        print(f"{t['tag']:>4} {str(t['name'] or ''):<10} {str(t['localized']):>9} {time_s:>9} "
-              f"{err:>9} {nees:>6} {t['detection_rate']:>5.2f}", file=out)
+    from ..mission.result import format_tag_table
+
+    print(format_tag_table(d["results"], title=f"{d['scenario']}: {d['method']}, "
+                           f"{d['planner_mode']} planner, {d['fidelity']} level, seed {d['seed']}"),
+          file=out)
     t_all = d["time_all_localized_s"]
     mean = d["mean_error_m"]
     print(f"all localized: {'%.1f s' % t_all if t_all is not None else 'no'}; mean error "
@@ -161,6 +159,13 @@ def run(args) -> int:
     with open(json_path, "w") as f:
         json.dump(d, f, indent=1)
     files = [json_path]
+    from ..export import write_exports
+    vp = d["vehicle_path"]
+    files += write_exports(directory, d["results"], result.origin,
+                           vehicle_path=(vp["x"], vp["y"]) if vp.get("x") else None,
+                           vehicle_times=vp.get("time"), start_epoch=result.start_epoch,
+                           name=f"gr-gyrocopter mission {os.path.basename(directory)}",
+                           force=True).values()
     if not args.no_map:
         from ..mission.mission_map import plot_mission
         terrain = getattr(result, "terrain", None)
