@@ -230,8 +230,11 @@ def test_qt_monitor_panel_shows_the_messages():
     app.processEvents()
     assert panel.n_dropped >= 1
     assert w.table.rowCount() == 1
-    cells = [w.table.item(0, j).text() for j in range(w.table.columnCount())]
-    assert cells[:3] == ["1", "1", "1"] and "612.5" in cells and "yes" in cells
-    assert "-70.2" in cells[3] or "-70.3" in cells[3]
+    # the tag record's columns (mission.result.table_cells); no origin: east/north metres
+    header = [w.table.horizontalHeaderItem(j).text() for j in range(w.table.columnCount())]
+    cells = dict(zip(header, (w.table.item(0, j).text() for j in range(w.table.columnCount()))))
+    assert cells["tag"] == "1" and cells["pulses used"] == "1" and cells["status"] == "localized"
+    assert cells["east (m)"] == "612.5" and cells["north (m)"] == "433.0"
+    assert cells["RSSI (dB)"] in ("-70.2", "-70.3")
     assert len(w.ax.lines) >= 3              # area, path, ellipse, estimate
     w.close()

@@ -13,6 +13,8 @@ import json
 import math
 from collections import deque
 
+from .core.validate import finite
+from .mission.result import check_origin, format_tag_table, tag_result
 from .core.messages import (MESSAGE_KINDS, MessageError, classify, validate_estimate,
                             validate_pose, validate_pulse, validate_setpoint, validate_window)
 from .pmtwire import MAX_FRAME_BYTES, FrameError, decode_dict
@@ -24,9 +26,23 @@ VALIDATORS = {"pulse": validate_pulse, "estimate": validate_estimate,
 
 
 class MonitorState:
-    """What the monitor has seen: per-tag pulses and estimate, vehicle path, setpoint."""
+    """What the monitor has seen: per-tag pulses and estimate, vehicle path, setpoint.
 
-    def __init__(self, path_len=5000, pulses_len=5000, max_tags=MAX_TAGS):
+    ``origin`` (lat, lon[, alt] of the feed's ENU frame), ``start_epoch``
+    (UNIX seconds of receiver time 0; 0.0 when the receiver clock is UNIX
+    time, as UHD's rx_time from the PC clock) and ``tag_names`` only serve
+    the tag table (``records``, mission.result.tag_result): without an origin
+    it shows ENU metres, without a start epoch receiver seconds. With
+    ``tag_freqs`` (the expected tags' carriers, Hz) every expected tag is
+    listed from the start, as searching, with its nominal carrier.
+    """
+
+    def __init__(self, path_len=5000, pulses_len=5000, max_tags=MAX_TAGS, origin=None,
+                 start_epoch=None, tag_names=None, tag_freqs=None):
+        self.origin = check_origin(origin)
+        self.start_epoch = None if start_epoch is None else finite("start_epoch", start_epoch)
+        self.tag_names = list(tag_names) if tag_names else []
+        self.tag_freqs = [finite(f"tag_freqs[{k}]", f) for k, f in enumerate(tag_freqs or [])]
         self.counts = {k: 0 for k in MESSAGE_KINDS}
         self.bad_frames = 0
         self.bad_reasons = {k: 0 for k in BAD_FRAME_REASONS}
@@ -39,6 +55,8 @@ class MonitorState:
         self.setpoint = None
         self.t_first = None
         self.t_last = None
+        for k in range(min(len(self.tag_freqs), self.max_tags)):
+            self._tag(k)
 
     def _tag(self, k):
         return self.tags.setdefault(int(k), {"pulses": 0, "with_pose": 0, "last_pulse": None,
@@ -98,7 +116,22 @@ class MonitorState:
             self.path.append((d["x"], d["y"]))
         return kind
 
-    def table(self):
+    def records(self):
+        """The tag table's records (mission.result.tag_result), by tag."""
+        out = []
+        for k in sorted(self.tags):
+            r = self.tags[k]
+            freq = self.tag_freqs[k] if k < len(self.tag_freqs) else \
+                (r["last_pulse"] or {}).get("freq_hz")       # nominal, else as last measured
+            out.append(tag_result(k, name=self.tag_names[k] if k < len(self.tag_names) else None,
+                                  freq_hz=freq,
+                                  estimate=r["estimate"], origin=self.origin,
+                                  start_epoch=self.start_epoch, last_pulse=r["last_pulse"],
+                                  pulses_used=r["with_pose"]))
+        return out
+
+    def status_lines(self):
+        """Message counts, the vehicle pose and the last setpoint (text lines)."""
         lines = [f"messages: " + ", ".join(f"{k} {v}" for k, v in self.counts.items() if v)
                  + (f", bad frames {self.bad_frames} ("
                     + ", ".join(f"{k} {v}" for k, v in self.bad_reasons.items() if v) + ")"
@@ -112,18 +145,13 @@ class MonitorState:
             lines.append(f"setpoint {s['mode']} target={s['target_tag']} v=({s['vx']:.1f}, "
                          f"{s['vy']:.1f}, {s['vz']:.1f}) m/s yaw_rate="
                          f"{math.degrees(s['yaw_rate']):.0f} deg/s")
-        lines.append(f"{'tag':>3} {'pulses':>6} {'w/pose':>6} {'RSSI dB':>8} {'SNR dB':>6} "
-                     f"{'x (m)':>8} {'y (m)':>8} {'sqrt det':>9} {'updates':>7} localized")
-        for k in sorted(self.tags):
-            r = self.tags[k]
-            lp, e = r["last_pulse"], r["estimate"]
-            rssi = f"{lp['rssi_db']:8.1f} {lp['snr_db']:6.1f}" if lp else f"{'-':>8} {'-':>6}"
-            if e:
-                est = (f"{e['x']:8.1f} {e['y']:8.1f} {math.sqrt(max(e['det_cov'], 0)):9.1f} "
-                       f"{e['n_updates']:7d} {'yes' if e['localized'] else 'no'}")
-            else:
-                est = f"{'-':>8} {'-':>8} {'-':>9} {'-':>7} -"
-            lines.append(f"{k:3d} {r['pulses']:6d} {r['with_pose']:6d} {rssi} {est}")
+        return lines
+
+    def table(self):
+        """The status lines and the tag table (mission.result.format_tag_table)."""
+        lines = self.status_lines()
+        if self.tags:
+            lines.append(format_tag_table(self.records()))
         return "\n".join(lines)
 
     def to_dict(self):

@@ -193,12 +193,13 @@ def scale_bar(ax, loc="lower right"):
     return length
 
 
-def finish_map(ax, title=None, legend_loc="upper right", fontsize=8, origin=None):
+def finish_map(ax, title=None, legend_loc="upper right", fontsize=8, origin=None, max_ticks=7):
     """Axis labels, equal aspect (only once something is drawn: on empty axes
     matplotlib fails on NaN limits), title and legend (when there are entries);
     with ``origin`` (lat, lon[, alt] of the ENU frame) latitude/longitude
-    ticks and a scale bar instead of metre ticks. ``legend_loc`` "below" puts
-    the legend under the map (it then hides nothing)."""
+    ticks (about ``max_ticks`` a side) and a scale bar instead of metre
+    ticks. ``legend_loc`` "below" puts the legend under the map (it then
+    hides nothing)."""
     ax.set_xlabel("east (m)")
     ax.set_ylabel("north (m)")
     drawn = np.isfinite(ax.dataLim.get_points()).all()
@@ -213,14 +214,15 @@ def finish_map(ax, title=None, legend_loc="upper right", fontsize=8, origin=None
     elif legend_loc and ax.get_legend_handles_labels()[0]:
         ax.legend(loc=legend_loc, fontsize=fontsize, framealpha=0.8)
     if origin is not None and drawn:
-        geodetic_ticks(ax, origin)
+        geodetic_ticks(ax, origin, max_ticks)
         scale_bar(ax)
 
 
-def draw_feed(ax, path, pulses, estimates, area=None, title=None, labels=True):
+def draw_feed(ax, path, pulses, estimates, area=None, title=None, labels=True, origin=None):
     """What a live monitor has seen (``monitor_state.MonitorState``): the
     vehicle path [(x, y)], pulses [(tag, x, y)], {tag: latest estimate}.
-    ``labels``: a legend entry per tag, else the tag number beside its estimate."""
+    ``labels``: a legend entry per tag, else the tag number beside its estimate;
+    ``origin``: latitude/longitude ticks and a scale bar (``finish_map``)."""
     ax.clear()
     if area is not None:
         draw_search_area(ax, area)
@@ -233,4 +235,5 @@ def draw_feed(ax, path, pulses, estimates, area=None, title=None, labels=True):
     for k, e in sorted(estimates.items()):
         label = f"tag {k}" + (" localized" if e["localized"] else "") if labels else None
         draw_estimate(ax, k, e, label=label, annotate=not labels)
-    finish_map(ax, title, legend_loc="upper right" if labels else None)
+    # a live panel is small: fewer ticks, so that the longitudes do not run together
+    finish_map(ax, title, legend_loc="upper right" if labels else None, origin=origin, max_ticks=4)
