@@ -21,6 +21,8 @@ APT_PACKAGES=(
   gir1.2-gtk-3.0 gir1.2-pango-1.0 python3-gi python3-gi-cairo python3-pyqt5
   # site terrain from GeoTIFF DEMs (core/terrain.py)
   python3-rasterio
+  # the tests check the GeoJSON exports' geometries with it (tests/test_exports.py)
+  python3-geojson
   # tests of the GUIs under a virtual display, and of the web map in a
   # headless browser; the map's Leaflet is served offline from Debian's copy
   xvfb xauth x11-utils imagemagick chromium chromium-driver python3-selenium libjs-leaflet

@@ -123,11 +123,13 @@ class MonitorState:
             r = self.tags[k]
             freq = self.tag_freqs[k] if k < len(self.tag_freqs) else \
                 (r["last_pulse"] or {}).get("freq_hz")       # nominal, else as last measured
-            out.append(tag_result(k, name=self.tag_names[k] if k < len(self.tag_names) else None,
-                                  freq_hz=freq,
-                                  estimate=r["estimate"], origin=self.origin,
-                                  start_epoch=self.start_epoch, last_pulse=r["last_pulse"],
-                                  pulses_used=r["with_pose"]))
+            kw = dict(name=self.tag_names[k] if k < len(self.tag_names) else None, freq_hz=freq,
+                      origin=self.origin, start_epoch=self.start_epoch,
+                      last_pulse=r["last_pulse"], pulses_used=r["with_pose"])
+            try:
+                out.append(tag_result(k, estimate=r["estimate"], **kw))
+            except ValueError:          # an estimate the table cannot place: shown without it
+                out.append(tag_result(k, **kw))
         return out
 
     def status_lines(self):

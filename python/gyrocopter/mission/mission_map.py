@@ -31,6 +31,15 @@ def _tag_label(tag, rec):
 def plot_mission(result, path, terrain=None, area=None):
     """Write a PNG map of a MissionResult (or its to_dict()) to ``path``."""
     plt = maps.agg_pyplot()
+    fig = mission_figure(result, terrain, area)
+    fig.savefig(path, bbox_inches="tight")          # the legend below the map included
+    plt.close(fig)
+    return path
+
+
+def mission_figure(result, terrain=None, area=None):
+    """The mission map as a matplotlib Figure (Agg); ``plot_mission`` saves it."""
+    plt = maps.agg_pyplot()
     d = result if isinstance(result, dict) else result.to_dict()
     o = d.get("origin")
     origin = None if not o else (o["lat_deg"], o["lon_deg"], o.get("alt_m", 0.0))
@@ -62,6 +71,4 @@ def plot_mission(result, path, terrain=None, area=None):
         f": {d['tags_localized']}/{len(d['tags'])} localized"
     maps.finish_map(ax, title, legend_loc="below", fontsize=7, origin=origin)
     fig.tight_layout()
-    fig.savefig(path, bbox_inches="tight")          # the legend below the map included
-    plt.close(fig)
-    return path
+    return fig

@@ -266,6 +266,16 @@ def plot_replay(result, path):
     (``analysis.maps``), and the true tracks when the recording has ground truth."""
     from ..analysis import maps
 
+    plt = maps.agg_pyplot()
+    fig = replay_figure(result)
+    fig.savefig(path, dpi=110, bbox_inches="tight")      # the legend below the map included
+    plt.close(fig)
+
+
+def replay_figure(result):
+    """The replay map as a matplotlib Figure (Agg); ``plot_replay`` saves it."""
+    from ..analysis import maps
+
     rec, scan = result.recording, result.scan
     plt = maps.agg_pyplot()
     fig, ax = plt.subplots(figsize=(8, 8.6))
@@ -290,8 +300,7 @@ def plot_replay(result, path):
                         f"({result.summary['duration_s']:.0f} s)", legend_loc="below",
                     origin=rec.origin)
     fig.tight_layout()
-    fig.savefig(path, dpi=110, bbox_inches="tight")      # the legend below the map included
-    plt.close(fig)
+    return fig
 
 
 def format_table(summary):
