@@ -2,6 +2,7 @@
 exit status 2, never a traceback (docs/cli.md "Errors"). One test per case the
 robustness and field issues list; each runs `gyrocopter` as a subprocess.
 """
+import csv
 import json
 import os
 import re
@@ -106,7 +107,10 @@ def test_scenario_name_cannot_put_outputs_outside_the_working_folder(tmp_path):
     assert proc.returncode == 0, proc.stderr
     made = [os.path.relpath(os.path.join(d, f), work)
             for d, _, files in os.walk(work) for f in files]
-    assert len(made) == 1 and re.fullmatch(r"out/mission-\d{8}T\d{6}Z/mission\.json", made[0]), made
+    # everything in one new folder out/mission-<UTC>/ inside the working folder
+    assert made and all(re.fullmatch(r"out/mission-\d{8}T\d{6}Z/[a-z_]+\.[a-z]+", m) for m in made), made
+    assert len({os.path.dirname(m) for m in made}) == 1
+    assert "out/" + os.path.basename(os.path.dirname(made[0])) + "/mission.json" in made
     assert sorted(os.listdir(tmp_path)) == ["evil.yaml", "work"]
 
 
@@ -317,10 +321,10 @@ def test_interrupted_replay_writes_what_it_has_marked_incomplete(long_recording,
     assert 2.0 <= summary["processed_s"] < 20.0
     assert any(i.startswith("incomplete: interrupted") for i in summary["issues"])
     with open(out / "pulses.csv") as f:
-        rows = f.read().splitlines()[1:]
+        rows = list(csv.DictReader(f))
     assert len(rows) == summary["pulses"] > 0
-    # every pulse written lies in the processed part
-    assert max(float(r.split(",")[1]) for r in rows) <= summary["processed_s"] + 1.0
+    # every pulse written lies in the processed part (time_s: seconds from the first sample)
+    assert max(float(r["time_s"]) for r in rows) <= summary["processed_s"] + 1.0
 
 
 def test_complete_replay_says_so(recording, tmp_path):

@@ -130,7 +130,7 @@ def test_detect_writes_its_csv_beside_the_recording_by_default(recording):
     assert proc.returncode == 0, proc.stderr
     with open(csv) as f:
         rows = f.read().splitlines()
-    assert rows[0].startswith("tag,time,") and len(rows) > 5
+    assert rows[0].startswith("tag,utc,time_s,") and len(rows) > 5
     # a second run refuses to overwrite it, naming the file and --force
     before = os.path.getmtime(csv)
     again = run("detect", recording, "--quiet")

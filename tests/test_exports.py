@@ -238,8 +238,8 @@ def test_detect_csv_has_seconds_from_the_first_sample(tmp_path):
     rec = tmp_path / "rec"
     assert gyro(["simulate", "paper_sim", "-o", str(rec), "--duration", "4"]) == 0
     paths = recording_paths(str(rec))
-    out = tmp_path / "pulses.csv"
-    assert gyro(["detect", paths["meta"], "-o", str(out)]) == 0
+    assert gyro(["detect", paths["meta"], "-o", str(tmp_path / "detect")]) == 0
+    out = tmp_path / "detect" / "pulses.csv"          # detect -o DIR writes DIR/pulses.csv
     rows = list(csv.DictReader(open(out)))
     truth = json.load(open(paths["truth"]))
     start = open_recording(paths["meta"]).start_epoch

@@ -177,7 +177,7 @@ def test_demo_ends_with_the_tag_table(tmp_path):
     from gnuradio.gyrocopter.cli.main import main as gyro
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
-        rc = gyro(["demo", "-o", str(tmp_path / "demo"), "--seconds", "4", "--fidelity", "pulse"])
+        rc = gyro(["demo", "-o", str(tmp_path / "demo"), "--duration", "4", "--fidelity", "pulse"])
     assert rc == 0
     lines = [l for l in out.getvalue().splitlines() if l.strip()]
     # the last screen: header, one row per tag (with the error against the truth), the note
