@@ -14,7 +14,8 @@ clockwise from north, so only its range is normalised.
   packed, and a sender must never die of one. Roll and pitch are the tilt a
   multirotor needs for its horizontal acceleration (small-angle model,
   ``tilt_from_acceleration``), not zero: a real autopilot reports them.
-* ``PoseAssembler``: received messages -> ENU poses on the host clock.
+* ``PoseAssembler``: received messages -> ENU poses on the receiver clock
+  (mavlink.clock).
 * ``setpoint_to_ned`` / ``setpoint_from_ned``: the commander's velocity +
   yaw-rate setpoints.
 """
@@ -26,6 +27,7 @@ import numpy as np
 
 from ..core.frames import (enu_to_geodetic, enu_to_ned, geodetic_to_enu,
                            heading_to_centidegrees, ned_to_enu, wrap_pi)
+from .clock import LinkClock
 from .link import MAV_AUTOPILOT_INVALID, dialect
 
 GRAVITY = 9.80665
@@ -166,10 +168,15 @@ class PoseAssembler:
     recent LOCAL_POSITION_NED or GLOBAL_POSITION_INT, extrapolated to the
     ATTITUDE time with its velocity (autopilot time_boot_ms, so link jitter
     does not enter). At 40 deg/s a 25 ms stamp error is 1 deg, so times come
-    from the autopilot clock: host time = time_boot_ms + offset, the offset
-    being the running minimum of (receipt time - time_boot) (the least
-    delayed message), allowed to creep up by 200 ppm so it follows clock
-    drift, and reset when the autopilot reboots.
+    from the autopilot clock mapped onto the receiver clock by ``clock``
+    (mavlink.clock.LinkClock: TIMESYNC round trips where the autopilot
+    answers them, else the least-delayed message; SYSTEM_TIME gives the
+    autopilot's UTC beside it; docs/field.md, "One clock").
+
+    Every number is checked before use: non-finite values, positions beyond
+    ``MAX_POSITION_M``, speeds beyond ``MAX_SPEED``, a yaw outside +-2 pi or a
+    yaw rate beyond ``MAX_YAW_RATE``, a latitude/longitude outside the globe
+    are counted in ``n_bad`` and give no pose.
 
     Parameters
     ----------
@@ -183,12 +190,17 @@ class PoseAssembler:
         (not a ground station or companion computer), or else the first
         system that sends ATTITUDE or a position (a link or log may also
         carry a ground station's or another vehicle's messages).
+    clock : the LinkClock (None: a new one, which maps with the receipt
+        times alone unless TIMESYNC requests are registered with it).
     """
 
     POSITION_SOURCES = ("auto", "global", "local")
+    MAX_POSITION_M = 1e6          # 1000 km from the origin
+    MAX_SPEED = 500.0             # m/s
+    MAX_YAW_RATE = 50.0           # rad/s
 
     def __init__(self, origin=None, position_source="auto", max_position_age_s=1.0,
-                 system_id=None):
+                 system_id=None, clock=None):
         if position_source not in self.POSITION_SOURCES:
             raise ValueError(f"position_source must be one of {self.POSITION_SOURCES}, "
                              f"got {position_source!r}")
@@ -199,30 +211,23 @@ class PoseAssembler:
         self.origin = origin
         self.position_source = position_source
         self.max_position_age_s = float(max_position_age_s)
+        self.clock = clock if clock is not None else LinkClock()
         self._position = None       # (boot_s, x, y, z, vx, vy, vz)
-        self._offset = None         # host time - boot time (s)
-        self._last_boot = None
         self.system_id = system_id
         self.n_bad = 0
         self.n_stale = 0
         self.n_poses = 0
         self.n_other_system = 0
 
-    # the two clocks may drift apart (autopilot crystals: tens of ppm); the
-    # offset estimate may creep up this fast (s per s) so the minimum tracks
-    # an autopilot clock running slow, while staying far below link jitter
-    OFFSET_CREEP = 2e-4
+    def _receiver_time(self, receipt_s, boot_ms):
+        self.clock.observe(boot_ms, receipt_s)
+        return self.clock.receiver_time(boot_ms)
 
-    def _host_time(self, receipt_s, boot_ms):
-        boot_s = boot_ms / 1e3
-        sample = receipt_s - boot_s
-        if self._offset is not None and self._last_boot is not None:
-            self._offset += self.OFFSET_CREEP * max(0.0, boot_s - self._last_boot)
-        if self._offset is None or sample < self._offset or sample > self._offset + 5.0:
-            # first message, a less delayed one, or a reboot / clock jump
-            self._offset = sample
-        self._last_boot = boot_s
-        return boot_s + self._offset
+    def _plausible(self, x, y, z, vx, vy, vz):
+        if not all(math.isfinite(v) for v in (x, y, z, vx, vy, vz)):
+            return False
+        return (max(abs(x), abs(y), abs(z)) <= self.MAX_POSITION_M
+                and max(abs(vx), abs(vy), abs(vz)) <= self.MAX_SPEED)
 
     def feed(self, msg, receipt_s):
         """Process one message received at ``receipt_s`` (s); returns a pose dict or None."""
@@ -235,7 +240,17 @@ class PoseAssembler:
                     and int(msg.type) not in NOT_A_VEHICLE):
                 self.system_id = msg.get_srcSystem()
             return None
-        if kind not in ("ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT"):
+        if kind not in ("ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "SYSTEM_TIME",
+                        "TIMESYNC"):
+            return None
+        if kind in ("SYSTEM_TIME", "TIMESYNC"):
+            # the vehicle's clocks (once it is known); they never move the
+            # receipt minimum, so a replay maps times exactly as without them
+            if self.system_id is not None and msg.get_srcSystem() == self.system_id:
+                if kind == "SYSTEM_TIME":
+                    self.clock.on_system_time(msg.time_unix_usec, msg.time_boot_ms, receipt_s)
+                else:
+                    self.clock.on_timesync(msg.tc1, msg.ts1, receipt_s)
             return None
         if self.system_id is None:
             self.system_id = msg.get_srcSystem()
@@ -245,19 +260,33 @@ class PoseAssembler:
         if kind == "LOCAL_POSITION_NED" and self.position_source == "local":
             x, y, z = ned_to_enu(msg.x, msg.y, msg.z)
             vx, vy, vz = ned_to_enu(msg.vx, msg.vy, msg.vz)
-            self._host_time(receipt_s, msg.time_boot_ms)
+            if not self._plausible(x, y, z, vx, vy, vz):
+                self.n_bad += 1
+                return None
+            self._receiver_time(receipt_s, msg.time_boot_ms)
             self._position = (msg.time_boot_ms / 1e3, float(x), float(y), float(z),
                               float(vx), float(vy), float(vz))
         elif kind == "GLOBAL_POSITION_INT" and self.position_source == "global":
+            lat, lon = msg.lat / 1e7, msg.lon / 1e7
+            if not (abs(lat) <= 90.0 and abs(lon) <= 180.0):
+                self.n_bad += 1
+                return None
             lat0, lon0, alt0 = self.origin
-            e, n, u = geodetic_to_enu(msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1e3, lat0, lon0, alt0)
+            e, n, u = geodetic_to_enu(lat, lon, msg.alt / 1e3, lat0, lon0, alt0)
             vx, vy, vz = ned_to_enu(msg.vx / 100.0, msg.vy / 100.0, msg.vz / 100.0)
-            self._host_time(receipt_s, msg.time_boot_ms)
+            if not self._plausible(e, n, u, vx, vy, vz):
+                self.n_bad += 1
+                return None
+            self._receiver_time(receipt_s, msg.time_boot_ms)
             self._position = (msg.time_boot_ms / 1e3, float(e), float(n), float(u),
                               float(vx), float(vy), float(vz))
         elif kind == "ATTITUDE":
-            t = self._host_time(receipt_s, msg.time_boot_ms)
-            if self._position is None:
+            t = self._receiver_time(receipt_s, msg.time_boot_ms)
+            if self._position is None or t is None:
+                return None
+            if not (math.isfinite(msg.yaw) and abs(msg.yaw) <= 2.0 * math.pi + 1e-3
+                    and math.isfinite(msg.yawspeed) and abs(msg.yawspeed) <= self.MAX_YAW_RATE):
+                self.n_bad += 1
                 return None
             boot_s = msg.time_boot_ms / 1e3
             p_boot, x, y, z, vx, vy, vz = self._position

@@ -32,7 +32,14 @@ uses (docs/field.md, "MAVLink facts" and "Flight safety"):
 * optional MAVLink 2 signing (``signing_key_file``): unsigned or wrongly
   signed frames are refused and counted;
 * sends HEARTBEAT and SYSTEM_TIME at 1 Hz, ATTITUDE, LOCAL_POSITION_NED and
-  GLOBAL_POSITION_INT at ``telemetry_hz`` (mavlink.codec).
+  GLOBAL_POSITION_INT at ``telemetry_hz`` (mavlink.codec);
+* its clocks are an autopilot's (docs/field.md, "One clock"): ``time_boot_ms``
+  from its start; SYSTEM_TIME's UTC is this computer's clock plus
+  ``utc_offset_s`` (imitates a companion computer whose clock is that far
+  off its GPS: UAV-RT reports 22 min in the field), or 0 without a GPS fix
+  (``gps_time=False``); it answers TIMESYNC requests (tc1 = 0) as ArduPilot
+  and PX4 do, with its boot time in ns and the request's ts1 (unless
+  ``answer_timesync=False``, like an autopilot that does not).
 
 Frames: the model is ENU; NED and geodetic telemetry come from
 mavlink.codec (core.frames). Heading = MAVLink yaw (clockwise from north).
@@ -119,6 +126,11 @@ class MavlinkVehicle(StreamingThread):
     signing_key_file : MAVLink 2 signing passphrase file ("" = no signing)
     model_kwargs : extra MultirotorModel parameters (velocity_tau_s, ...)
     clock : monotonic clock (s); tests drive ``step`` with explicit times
+    utc_offset_s : its GPS UTC minus this computer's clock (s)
+    gps_time : False: SYSTEM_TIME carries time_unix_usec = 0 (no GPS time yet)
+    answer_timesync : answer TIMESYNC requests
+    host_clock : callable(now) -> this computer's UNIX time at vehicle time
+        ``now`` (default: the wall clock read at open, advanced with ``clock``)
     """
 
     def __init__(self, connections=("udpin:127.0.0.1:14550",), autopilot="ardupilot",
@@ -127,7 +139,8 @@ class MavlinkVehicle(StreamingThread):
                  guided_timeout_s=3.0, offboard_loss_s=1.0, system_id=1, gcs_system=255,
                  max_speed=15.0, max_accel=4.0, max_yaw_rate_deg=200.0, pilot=(),
                  allow_remote=False, signing_key_file="", model_kwargs=None, clock=None,
-                 log=None):
+                 log=None, utc_offset_s=0.0, gps_time=True, answer_timesync=True,
+                 host_clock=None):
         check_autopilot(autopilot)
         if isinstance(connections, str):
             connections = (connections,)
@@ -141,7 +154,15 @@ class MavlinkVehicle(StreamingThread):
         for name, value in (("x", x), ("y", y), ("z", z), ("yaw", yaw)):
             if not (isinstance(value, (int, float)) and math.isfinite(value)):
                 raise ValueError(f"{name} must be a finite number, got {value!r}")
+        if not (isinstance(utc_offset_s, (int, float)) and math.isfinite(utc_offset_s)
+                and abs(utc_offset_s) < 1e9):
+            raise ValueError(f"utc_offset_s must be a finite number of seconds, got {utc_offset_s!r}")
         super().__init__("mavlink-vehicle", 1.0 / float(step_hz), clock=clock, log=log)
+        self.utc_offset_s = float(utc_offset_s)
+        self.gps_time = bool(gps_time)
+        self.answer_timesync = bool(answer_timesync)
+        self.host_clock = host_clock
+        self._pilot_queue = collections.deque()   # events from pilot_now (any thread)
         self.mavutil = import_mavutil()
         self.mavlink = self.mavutil.mavlink
         self.connections = tuple(connections)
@@ -167,7 +188,8 @@ class MavlinkVehicle(StreamingThread):
         self.signing = None
         self.stats = {"setpoints": 0, "setpoints_ignored": 0, "setpoints_refused": 0,
                       "commands": 0, "commands_refused": 0, "strangers": 0, "bad_data": 0,
-                      "unsigned": 0, "bad_signature": 0, "statustext": 0, "pilot_events": 0}
+                      "unsigned": 0, "bad_signature": 0, "statustext": 0, "pilot_events": 0,
+                      "timesync": 0}
         self.last_setpoint = None          # (vx, vy, vz, yaw_rate) ENU, as followed
         log_of = lambda: collections.deque(maxlen=LOG_LENGTH)  # noqa: E731
         self.setpoint_log = log_of()       # (time, sender (sys, comp), ENU tuple, followed)
@@ -230,6 +252,8 @@ class MavlinkVehicle(StreamingThread):
         elif kind == "COMMAND_LONG":
             if self._obeys(msg):
                 self._on_command(link, msg, now)
+        elif kind == "TIMESYNC":
+            self._on_timesync(link, msg, now)
         elif kind == "STATUSTEXT":
             text = msg.text.decode("ascii", "replace") if isinstance(msg.text, bytes) else str(msg.text)
             self.statustexts.append((now, (msg.get_srcSystem(), msg.get_srcComponent()),
@@ -266,6 +290,14 @@ class MavlinkVehicle(StreamingThread):
         else:
             self._position_target = enu[:3]
             self.last_setpoint = (0.0, 0.0, 0.0, enu[3])
+
+    def _on_timesync(self, link, msg, now):
+        # a request (tc1 = 0) is answered with our boot time in ns and its ts1,
+        # whoever sends it (as ArduPilot and PX4 do); answers are not ours to use
+        if not self.answer_timesync or int(msg.tc1) != 0:
+            return
+        self.stats["timesync"] += 1
+        link.mav.timesync_send(int(round(self._boot.seconds(now) * 1e9)), int(msg.ts1))
 
     def _on_command(self, link, msg, now):
         m = self.mavlink
@@ -342,7 +374,20 @@ class MavlinkVehicle(StreamingThread):
                          "offboard loss")
 
     # -- the pilot ------------------------------------------------------------
+    def pilot_now(self, mode):
+        """The pilot switches to ``mode`` at the next step (from any thread)."""
+        custom_mode(self.autopilot, mode)        # validates the name
+        self._pilot_queue.append(str(mode).upper())
+
     def _run_pilot(self, now):
+        while self._pilot_queue:
+            word = custom_mode(self.autopilot, self._pilot_queue.popleft())
+            self.stats["pilot_events"] += 1
+            if (self.autopilot == "px4" and is_control_mode("px4", word)
+                    and not self._offboard_stream_ok(now)):
+                self.log("warn", "pilot: PX4 refuses OFFBOARD without a setpoint stream")
+                continue
+            self._switch(word, now, "pilot")
         elapsed = self._boot.seconds(now)
         while self._pilot_next < len(self.pilot) and self.pilot[self._pilot_next].time_s <= elapsed:
             event = self.pilot[self._pilot_next]
@@ -384,8 +429,16 @@ class MavlinkVehicle(StreamingThread):
         ap = m.MAV_AUTOPILOT_ARDUPILOTMEGA if self.autopilot == "ardupilot" else m.MAV_AUTOPILOT_PX4
         status = m.MAV_STATE_ACTIVE if self.armed else m.MAV_STATE_STANDBY
         link.mav.heartbeat_send(m.MAV_TYPE_QUADROTOR, ap, base, self.custom_mode, status)
-        unix_us = int((self._unix0 + self._boot.seconds(now)) * 1e6)
-        link.mav.system_time_send(unix_us, self._boot.ms(now))
+        link.mav.system_time_send(self._utc_us(now), self._boot.ms(now))
+
+    def _utc_us(self, now):
+        """SYSTEM_TIME time_unix_usec: its GPS time (this computer's clock plus
+        utc_offset_s), 0 without GPS time."""
+        if not self.gps_time:
+            return 0
+        host = (self.host_clock(now) if self.host_clock is not None
+                else self._unix0 + self._boot.seconds(now))
+        return int(round((host + self.utc_offset_s) * 1e6))
 
     def _telemetry_messages(self, now):
         mdl = self.model

@@ -10,8 +10,14 @@ ENU poses, and ``on_pose(pose)`` is called for each.
   default 1/1) are used, the others are counted (``stats["strangers"]``);
   with ``signing_key_file`` unsigned or wrongly signed frames are refused
   and counted. Pose time = autopilot time_boot_ms mapped to host time
-  (PoseAssembler), minus ``start_time`` (default 0, i.e. UNIX seconds, the
-  clock UHD uses when its time is set from the host). The link heartbeats
+  (PoseAssembler and mavlink.clock.LinkClock: TIMESYNC round trips, sent
+  once a second, where the autopilot answers them, else the least-delayed
+  message), minus ``start_time`` (default 0, i.e. UNIX seconds of the
+  receiver clock: the host clock read once and then advanced without steps,
+  as UHD's ``rx_time`` is with Sync = PC Clock). SYSTEM_TIME gives the
+  autopilot's GPS UTC; ``on_clock`` receives the clock's state (UTC minus
+  receiver clock, how it was measured; docs/field.md, "One clock") when it
+  changes and every 10 s. Poses are emitted in time order. The link heartbeats
   as a companion computer (MAV_TYPE_ONBOARD_CONTROLLER, the vehicle's
   system id, component 192), so a udpin autopilot or router learns where to
   send, without posing as the ground station (system 255). A vehicle
@@ -35,12 +41,14 @@ import os
 import threading
 import time
 
+from .clock import LinkClock, SteadyUnixClock
 from .codec import PoseAssembler
 from .link import (MAV_AUTOPILOT_INVALID, MAV_COMP_ID_ONBOARD_COMPUTER2, MAV_STATE_ACTIVE,
                    MAV_TYPE_ONBOARD_CONTROLLER, PeerFilter, SigningPolicy, StreamingThread,
                    bad_data_kind, import_mavutil, open_connection)
 
 HEARTBEAT_PERIOD_S = 1.0
+CLOCK_REPORT_PERIOD_S = 10.0
 
 
 def is_replay(connection):
@@ -72,7 +80,10 @@ class TelemetrySource(StreamingThread):
     ids, 1/1; a replay takes them from the log), source_system (0 = the
     vehicle's) and source_component (192) of our heartbeats, allow_remote,
     signing_key_file, clock (monotonic s; live link supervision),
-    receipt_clock (UNIX s stamped on each received message).
+    receipt_clock (receiver-clock UNIX s stamped on each received message;
+    default a SteadyUnixClock), on_clock (callable(dict): the LinkClock's
+    report, live), utc_timeout_s (no GPS time after this: warn, host clock
+    stands for UTC).
     """
 
     def __init__(self, connection, on_pose, origin=None, start_time=None, pace=1.0,
@@ -80,7 +91,8 @@ class TelemetrySource(StreamingThread):
                  source_system=0, request_rate_hz=0.0, reconnect_s=1.0, log=None,
                  on_done=None, target_system=1, target_component=1,
                  source_component=MAV_COMP_ID_ONBOARD_COMPUTER2, allow_remote=False,
-                 signing_key_file="", clock=None, receipt_clock=None):
+                 signing_key_file="", clock=None, receipt_clock=None, on_clock=None,
+                 utc_timeout_s=10.0):
         if not connection:
             raise ValueError("connection: give a pymavlink connection string or a .tlog path")
         if pace < 0:
@@ -100,9 +112,11 @@ class TelemetrySource(StreamingThread):
         self.pace = float(pace)
         self.position_source = position_source
         self.peer = PeerFilter(target_system, target_component)     # validates both
+        self.link_clock = LinkClock(log=self.log, utc_timeout_s=utc_timeout_s)
         # validates position_source; a replay follows the log's own vehicle
         self.assembler = PoseAssembler(origin, position_source,
-                                       system_id=None if self.replay else self.peer.system)
+                                       system_id=None if self.replay else self.peer.system,
+                                       clock=self.link_clock)
         self.link_timeout_s = float(link_timeout_s)
         self.max_lead_s = float(max_lead_s)
         self.baud = int(baud)
@@ -113,7 +127,8 @@ class TelemetrySource(StreamingThread):
         self._signing = None
         self.request_rate_hz = float(request_rate_hz)
         self.reconnect_s = float(reconnect_s)
-        self.receipt_clock = receipt_clock or time.time
+        self.receipt_clock = receipt_clock or SteadyUnixClock()
+        self.on_clock = on_clock
         self.on_done = on_done
         self._stop = self._stop_event
         self._clock = None
@@ -122,7 +137,11 @@ class TelemetrySource(StreamingThread):
         self._live = None
         self.stats = {"messages": 0, "poses": 0, "bad_data": 0, "link_lost": 0,
                       "reconnects": 0, "strangers": 0, "unsigned": 0, "bad_signature": 0,
-                      "time_defects": {}, "finished": False}
+                      "time_defects": {}, "finished": False, "out_of_order": 0,
+                      "timesync": 0, "timesync_rejected": 0, "clock_offset_s": None,
+                      "sync": None, "utc_source": "host"}
+        self._last_pose_time = None
+        self._clock_reported = None     # (time, utc_source, sync, offset) of the last report
 
     # -- control -----------------------------------------------------------
     def start(self):
@@ -162,7 +181,7 @@ class TelemetrySource(StreamingThread):
         return run
 
     # -- shared --------------------------------------------------------------
-    def _handle(self, msg, receipt_s, t0):
+    def _handle(self, msg, receipt_s, t0, in_order=False):
         self.stats["messages"] += 1
         if msg.get_type() == "BAD_DATA":
             self.stats["bad_data"] += 1
@@ -174,6 +193,13 @@ class TelemetrySource(StreamingThread):
         if pose is None:
             return None
         pose["time"] -= t0
+        if in_order:
+            # a better clock estimate (the first TIMESYNC answer) may move
+            # times back by the link's delay: never publish a pose out of order
+            if self._last_pose_time is not None and pose["time"] <= self._last_pose_time:
+                self.stats["out_of_order"] += 1
+                return None
+            self._last_pose_time = pose["time"]
         self.stats["poses"] += 1
         self.on_pose(pose)
         return pose
@@ -246,9 +272,10 @@ class TelemetrySource(StreamingThread):
     def _request_streams(self, conn, msg):
         """MAV_CMD_SET_MESSAGE_INTERVAL (511) for the messages poses are made of."""
         interval_us = int(1e6 / self.request_rate_hz)
-        for msg_id in (30, 32, 33, 2):  # ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT, SYSTEM_TIME
+        for msg_id, us in ((30, interval_us), (32, interval_us), (33, interval_us),
+                           (2, 1_000_000)):  # ATTITUDE, LOCAL_/GLOBAL_POSITION, SYSTEM_TIME 1 Hz
             conn.mav.command_long_send(msg.get_srcSystem(), msg.get_srcComponent(),
-                                       511, 0, msg_id, interval_us, 0, 0, 0, 0, 0)
+                                       511, 0, msg_id, us, 0, 0, 0, 0, 0)
 
     def _link_failed(self, what, exc, now):
         self.log("warn", f"MAVLink connection {self.connection} {what}: {exc}; "
@@ -282,7 +309,7 @@ class TelemetrySource(StreamingThread):
         if self.request_rate_hz > 0 and not live["requested"] and msg.get_type() == "HEARTBEAT":
             self._request_streams(self._conn, msg)
             live["requested"] = True
-        self._handle(msg, self.receipt_clock(), self.start_time or 0.0)
+        self._handle(msg, self.receipt_clock(), self.start_time or 0.0, in_order=True)
 
     def _drain(self, now, timeout):
         """Read what has arrived (waiting up to ``timeout`` s for more)."""
@@ -306,6 +333,34 @@ class TelemetrySource(StreamingThread):
             self._stop.wait(timeout)
         elif timeout > 0:
             self._drain(self.clock(), timeout)
+
+    def _report_clock(self, now):
+        """Log the clock's fall-backs; hand its state to ``on_clock`` when it
+        changes (source, method, or offset by > 1 ms) and every 10 s."""
+        clock = self.link_clock
+        receipt = self.receipt_clock()
+        clock.supervise(receipt)
+        self.stats.update(timesync=clock.counts["timesync"],
+                          timesync_rejected=clock.counts["timesync_rejected"],
+                          clock_offset_s=clock.clock_offset_s, sync=clock.sync,
+                          utc_source=clock.utc_source)
+        if clock.sync is None:
+            return                       # nothing heard yet
+        offset = clock.clock_offset_s
+        last = self._clock_reported
+        changed = (last is None or (last[1], last[2]) != (clock.utc_source, clock.sync)
+                   or (offset is not None and last[3] is not None and abs(offset - last[3]) > 1e-3)
+                   or now - last[0] >= CLOCK_REPORT_PERIOD_S)
+        if not changed:
+            return
+        self._clock_reported = (now, clock.utc_source, clock.sync, offset)
+        if self.on_clock is not None:
+            report = clock.report(receipt)
+            report["time"] -= self.start_time or 0.0
+            try:
+                self.on_clock(report)
+            except Exception as exc:  # noqa: BLE001
+                self.log("error", f"telemetry: clock consumer failed: {exc}")
 
     def tick(self, now):
         if self._signing is not None:
@@ -331,8 +386,13 @@ class TelemetrySource(StreamingThread):
             try:
                 self._conn.mav.heartbeat_send(MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID,
                                               0, 0, MAV_STATE_ACTIVE)
+                # and a TIMESYNC request: the answer maps the autopilot's boot
+                # clock with the link's latency removed (mavlink.clock)
+                ts1 = self.link_clock.timesync_request(self.receipt_clock())
+                self._conn.mav.timesync_send(0, ts1)
             except Exception as exc:  # noqa: BLE001
                 self.log("warn", f"heartbeat to {self.connection} failed: {exc}")
+        self._report_clock(now)
         if not live["lost"] and now - live["last_rx"] > self.link_timeout_s:
             live["lost"] = True
             self.stats["link_lost"] += 1
