@@ -94,6 +94,9 @@ outputs:
 - domain: message
   id: pose
   optional: true
+- domain: message
+  id: clock_offset
+  optional: true
 
 templates:
   imports: from gnuradio import gyrocopter
@@ -113,7 +116,7 @@ asserts:
 - ${ 1 <= target_system <= 255 and 1 <= target_component <= 255 }
 
 documentation: |-
-  Reads vehicle telemetry from a live MAVLink link (a pymavlink connection string: udpin:/udpout:, tcp:, or a serial device) or replays a MAVLink .tlog, and publishes pose messages (time, x, y, z, yaw, vx, vy, vz, yaw_rate) in the local ENU frame: LOCAL_POSITION_NED is converted NED -> ENU, or GLOBAL_POSITION_INT geodetic -> local about the origin; yaw (rad, clockwise from north) and yaw rate come from ATTITUDE, one pose per ATTITUDE message, with the position extrapolated to its time. Times are on the receiver clock: autopilot time_boot_ms mapped to host time (live), or tlog record time minus the IQ recording's start time (replay), so poses and pulses share one clock. A replay can be paced to real time (or a multiple), and bounded by the clock port to stay within max_lead_s of the sample stream. A lost link, port errors and garbled bytes are reported in the log and survived. Live, only the vehicle's own messages (target system/component, default 1/1) are used and others are counted; the link stays on 127.0.0.1 unless Allow remote; with a signing passphrase file, unsigned or wrongly signed frames are refused and counted. It heartbeats as a companion computer (MAV_TYPE_ONBOARD_CONTROLLER, the vehicle's system id, component 192), never as a ground station. A replay takes the vehicle's system id from the log. docs/simulator.md describes the conversions, docs/field.md the safety rules.
+  Reads vehicle telemetry from a live MAVLink link (a pymavlink connection string: udpin:/udpout:, tcp:, or a serial device) or replays a MAVLink .tlog, and publishes pose messages (time, x, y, z, yaw, vx, vy, vz, yaw_rate) in the local ENU frame: LOCAL_POSITION_NED is converted NED -> ENU, or GLOBAL_POSITION_INT geodetic -> local about the origin; yaw (rad, clockwise from north) and yaw rate come from ATTITUDE, one pose per ATTITUDE message, with the position extrapolated to its time. Times are on the receiver clock: autopilot time_boot_ms mapped onto the host clock read once and advanced without steps, as UHD's rx_time is with Sync = PC Clock (live: TIMESYNC round trips where the autopilot answers them, else the least-delayed message; SYSTEM_TIME gives the autopilot's GPS UTC, and the offset between it and the receiver clock is reported and recorded; docs/field.md, One clock), or tlog record time minus the IQ recording's start time (replay), so poses and pulses share one clock. A replay can be paced to real time (or a multiple), and bounded by the clock port to stay within max_lead_s of the sample stream. A lost link, port errors and garbled bytes are reported in the log and survived. Live, only the vehicle's own messages (target system/component, default 1/1) are used and others are counted; the link stays on 127.0.0.1 unless Allow remote; with a signing passphrase file, unsigned or wrongly signed frames are refused and counted. It heartbeats as a companion computer (MAV_TYPE_ONBOARD_CONTROLLER, the vehicle's system id, component 192), never as a ground station. A replay takes the vehicle's system id from the log. docs/simulator.md describes the conversions, docs/field.md the safety rules.
 
   connection: pymavlink connection string (udpin:127.0.0.1:PORT from a router such as MAVProxy, tcp:127.0.0.1:PORT, a serial device) or path of a .tlog file (replay).
   origin_lat: latitude of the ENU origin in degrees (None: use LOCAL_POSITION_NED, the autopilot's EKF origin).
@@ -131,6 +134,6 @@ documentation: |-
   target_system, target_component: MAVLink ids of the vehicle to follow on a live link (messages of other systems and components are counted and ignored).
   allow_remote: allow a network connection beyond this computer (anyone who can reach the port could inject poses; prefer a router on 127.0.0.1).
   signing_key_file: path of a file (chmod 600) with the MAVLink 2 signing passphrase, the same as set on the autopilot; '' = no signing.
-  Ports: clock (in, any message with a time key, e.g. pulses), pose (out).
+  Ports: clock (in, any message with a time key, e.g. pulses), pose (out), clock_offset (out, live: the clock's state when it changes and every 10 s: clock_offset_s = the autopilot's GPS UTC minus the receiver clock, utc_source autopilot | host, sync timesync | receipt, latency_s; connect it to the SigMF Sink's clock_offset port).
 
 file_format: 1

@@ -79,6 +79,10 @@ inputs:
   domain: message
   id: pose
   optional: true
+- label: clock_offset
+  domain: message
+  id: clock_offset
+  optional: true
 
 templates:
   imports: from gnuradio.gyrocopter.sigmf_sink_block import sigmf_sink
@@ -107,6 +111,7 @@ documentation: |-
   origin: (lat_deg, lon_deg, alt_m) of the local ENU frame the poses use (e.g. the EKF origin / home), or None. With it the replay needs no --origin, and the first pose on the pose port becomes core:geolocation (the first GPS fix).
   hw: core:hw: a text, or an expression giving the device information, e.g. lambda: self.usrp.get_usrp_info() (called when the flowgraph starts, so it may name a block made later).
   pose (message in, optional): the telemetry's poses; the first one gives the recording's geolocation.
+  clock_offset (message in, optional): the MAVLink Telemetry block's clock reports; the first whose UTC is the autopilot's GPS time gives gyrocopter:clock_offset_s (autopilot UTC minus the receiver clock, s; absent when the UTC was the host clock's).
   enable: No = record nothing (the block only consumes the samples).
   force: overwrite an existing recording of that name.
   Ports: in (complex stream).

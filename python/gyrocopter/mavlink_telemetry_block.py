@@ -2,11 +2,17 @@
 
 A thin adapter over ``mavlink.telemetry_source.TelemetrySource`` (reading,
 pacing, link supervision) and ``mavlink.codec.PoseAssembler`` (NED -> ENU,
-geodetic -> local, autopilot clock -> receiver clock); see those for the
-reasons. Output port ``pose`` (docs/architecture.md pose schema, ENU, heading clockwise
-from north). Optional input port ``clock``: any dict message with a
-``time`` key (for example the detector's pulses) bounds a replay to that
-receiver time plus ``max_lead_s``.
+geodetic -> local) and ``mavlink.clock.LinkClock`` (autopilot clock ->
+receiver clock; docs/field.md, "One clock"); see those for the reasons.
+Output port ``pose`` (docs/architecture.md pose schema, ENU, heading clockwise
+from north). Output port ``clock_offset`` (live): the clock's state, when it
+changes and every 10 s: ``{"time", "clock_offset_s"`` (autopilot GPS UTC
+minus the receiver clock, s; 0 when ``utc_source`` is "host")``,
+"utc_source"`` ("autopilot" | "host")``, "sync"`` ("timesync" | "receipt")``,
+"utc"[, "latency_s"]}``; connect it to ``sigmf_sink``'s ``clock_offset`` port
+so the recording stores ``gyrocopter:clock_offset_s``. Optional input port
+``clock``: any dict message with a ``time`` key (for example the detector's
+pulses) bounds a replay to that receiver time plus ``max_lead_s``.
 """
 from __future__ import annotations
 
@@ -70,7 +76,9 @@ class mavlink_telemetry(gr.basic_block):
         gr.basic_block.__init__(self, name="mavlink_telemetry", in_sig=None, out_sig=None)
         self.port_pose = pmt.intern("pose")
         self.port_clock = pmt.intern("clock")
+        self.port_clock_offset = pmt.intern("clock_offset")
         self.message_port_register_out(self.port_pose)
+        self.message_port_register_out(self.port_clock_offset)
         self.message_port_register_in(self.port_clock)
         self.set_msg_handler(self.port_clock, self._on_clock)
         self.finish_when_done = bool(finish_when_done)
@@ -81,13 +89,16 @@ class mavlink_telemetry(gr.basic_block):
             source_system=source_system, request_rate_hz=request_rate_hz,
             log=self._log, on_done=self._done, target_system=target_system,
             target_component=target_component, allow_remote=allow_remote,
-            signing_key_file=signing_key_file)
+            signing_key_file=signing_key_file, on_clock=self._publish_clock)
 
     def _log(self, level, text):
         getattr(self.logger, level if level in ("info", "warn", "error") else "info")(text)
 
     def _publish(self, pose):
         self.message_port_pub(self.port_pose, to_pmt(pose))
+
+    def _publish_clock(self, report):
+        self.message_port_pub(self.port_clock_offset, to_pmt(report))
 
     def _done(self):
         if self.finish_when_done:
@@ -115,5 +126,7 @@ class mavlink_telemetry(gr.basic_block):
     @property
     def stats(self):
         """Counters: messages, poses, bad_data, link_lost, reconnects, strangers,
-        unsigned, bad_signature, time_defects (replay: per defect class), finished."""
+        unsigned, bad_signature, time_defects (replay: per defect class), finished,
+        out_of_order, timesync, timesync_rejected; the clock's clock_offset_s, sync
+        and utc_source."""
         return dict(self.source.stats)

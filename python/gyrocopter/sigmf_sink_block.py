@@ -24,6 +24,13 @@ logged and listed in ``gyrocopter:time_jumps`` ([sample, seconds], seconds
 > 0 = samples lost), which the replay reports. Nothing existing is
 overwritten unless ``force``; an interrupted run leaves a ``.partial`` data
 file, never a half recording under the real name.
+
+The ``clock_offset`` port takes ``mavlink_telemetry``'s clock reports: the
+first whose UTC comes from the autopilot's GPS gives
+``gyrocopter:clock_offset_s`` (autopilot UTC minus the receiver clock, s:
+the UTC of receiver time t is t + offset; docs/field.md, "One clock").
+Reports whose UTC is the host clock's are not recorded (the offset is then
+unknown, and the key absent); a later report more than 50 ms away is logged.
 """
 from __future__ import annotations
 
@@ -41,6 +48,7 @@ from .pmtdict import from_pmt
 from .recordings.sigmf_io import SigMFWriter
 
 RX_TIME = pmt.intern("rx_time")
+MAX_CLOCK_OFFSET_S = 5e9      # a host clock at 1970 against a GPS time before 2100
 
 
 def _tag_time(value):
@@ -153,8 +161,13 @@ class sigmf_sink(gr.sync_block):
         self.start_epoch = None
         self.default_start_epoch = None if start_epoch is None else finite("start_epoch", start_epoch)
         self.time_jumps = []
+        self.clock_offset_s = None
+        self.n_bad_clock = 0
+        self._clock_warned = False
         self.message_port_register_in(pmt.intern("pose"))
         self.set_msg_handler(pmt.intern("pose"), self._handle_pose)
+        self.message_port_register_in(pmt.intern("clock_offset"))
+        self.set_msg_handler(pmt.intern("clock_offset"), self._handle_clock_offset)
 
     def start(self):
         if self.writer is not None and not isinstance(self.hw, str) and self.hw is not None:
@@ -191,6 +204,29 @@ class sigmf_sink(gr.sync_block):
             self.n_bad_poses += 1
             self.logger.warn(f"dropping a pose that gives no fix: {exc}")
 
+    def _handle_clock_offset(self, msg):
+        """A clock report from mavlink_telemetry -> gyrocopter:clock_offset_s."""
+        try:
+            d = from_pmt(msg)
+            if not isinstance(d, dict):
+                raise ValueError(f"expected a dict, got {type(d).__name__}")
+            if d.get("utc_source") != "autopilot":
+                return                      # UTC is the host clock's: offset unknown
+            offset = finite("clock_offset_s", d.get("clock_offset_s"))
+            if abs(offset) > MAX_CLOCK_OFFSET_S:
+                raise ValueError(f"clock_offset_s {offset!r} beyond +-{MAX_CLOCK_OFFSET_S:g} s")
+            if self.clock_offset_s is None:
+                self.clock_offset_s = offset
+                self.logger.info(f"autopilot UTC - receiver clock = {offset:+.3f} s "
+                                 f"(gyrocopter:clock_offset_s)")
+            elif abs(offset - self.clock_offset_s) > 0.05 and not self._clock_warned:
+                self._clock_warned = True
+                self.logger.warn(f"clock offset now {offset:+.3f} s, {offset - self.clock_offset_s:+.3f} s "
+                                 f"from the recorded one (a clock stepped?); the start value is kept")
+        except Exception as exc:   # a bad message is dropped, never fatal
+            self.n_bad_clock += 1
+            self.logger.warn(f"dropping a malformed clock_offset message: {exc}")
+
     def work(self, input_items, output_items):
         x = input_items[0]
         n = len(x)
@@ -222,6 +258,8 @@ class sigmf_sink(gr.sync_block):
                 self.writer.start_epoch = self.start_epoch
             if self.time_jumps:
                 self.writer.extra_global["gyrocopter:time_jumps"] = [list(j) for j in self.time_jumps]
+            if self.clock_offset_s is not None:
+                self.writer.extra_global["gyrocopter:clock_offset_s"] = float(self.clock_offset_s)
             self.writer.close()
             self.writer = None
         return True

@@ -220,6 +220,8 @@ class LinkClock:
             self._once("timesync", "info", f"clock: the autopilot answers TIMESYNC (round trip "
                                            f"{rtt * 1e3:.1f} ms): link latency compensated")
         self._timesync.append((rtt, offset, receipt))
+        self._last_receipt = receipt if self._last_receipt is None else max(self._last_receipt,
+                                                                             receipt)
         self.counts["timesync"] += 1
         return True
 
