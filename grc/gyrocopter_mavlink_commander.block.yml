@@ -117,6 +117,11 @@ parameters:
   dtype: real
   default: '1.0'
   hide: part
+- id: gcs_when_disabled
+  label: Ground-station messages while disabled
+  dtype: bool
+  default: 'False'
+  hide: part
 
 inputs:
 - domain: message
@@ -146,7 +151,8 @@ templates:
         geofence_margin=${geofence_margin}, target_system=${target_system},
         target_component=${target_component}, source_system=${source_system},
         source_component=${source_component}, baud=${baud}, allow_remote=${allow_remote},
-        signing_key_file=${signing_key_file}, gcs_rate_hz=${gcs_rate_hz})
+        signing_key_file=${signing_key_file}, gcs_rate_hz=${gcs_rate_hz},
+        gcs_when_disabled=${gcs_when_disabled})
 
 asserts:
 - ${ rate_hz >= 5 }
@@ -184,7 +190,8 @@ documentation: |-
   baud: baud rate when the connection is a serial device.
   allow_remote: allow a network connection beyond this computer (anyone who can reach the port could read the link; prefer a router on 127.0.0.1).
   signing_key_file: path of a file (chmod 600) with the MAVLink 2 signing passphrase, the same as set on the autopilot; '' = no signing.
-  gcs_rate_hz: ground-station messages (gcs port) per second at most.
+  gcs_rate_hz: ground-station messages (gcs port) per second at most, in bursts of 2; a value of a name already waiting is replaced by the newer one; past 20 waiting the oldest value, else the oldest text, is dropped.
+  gcs_when_disabled: with Enable = No, still open the link for the ground-station messages (the tag reports) and heartbeats as a companion computer; no setpoint, hold or mode request is ever sent.
   Ports: setpoints (in), pose (in), gcs (in: text -> STATUSTEXT, {name, value} -> NAMED_VALUE_FLOAT), status (out).
 
 file_format: 1

@@ -9,7 +9,8 @@ Blocks (thin GNU Radio adapters over the algorithms in core/, sim/,
 estimation/, planning/ and analysis/, which import no GNU Radio):
 
 * pulse_detector (C++): matched-filter OOK pulse detector with yaw tagging
-* rssi_differencer, tracker, planner, mavlink_telemetry, mavlink_commander
+* rssi_differencer, tracker, planner, mavlink_telemetry, mavlink_commander,
+  gcs_reporter (tag reports for the ground station)
 * simulation and replay: rf_simulator_source, vehicle_simulator,
   sigmf_source, sigmf_sink, stream_clock, jsonl_sink, json_pub_sink (JSON over ZMQ),
   qt_monitor (Qt), web_map (live map in the browser)
@@ -28,7 +29,7 @@ except ModuleNotFoundError as _exc:  # pure-Python use from a source tree
 _PYTHON_BLOCKS = ("rssi_differencer", "tracker", "planner", "mavlink_telemetry",
                   "mavlink_commander", "rf_simulator_source", "vehicle_simulator",
                   "sigmf_source", "sigmf_sink", "stream_clock", "jsonl_sink", "qt_monitor",
-                  "json_pub_sink", "web_map")
+                  "json_pub_sink", "web_map", "gcs_reporter")
 
 
 def __getattr__(name):

@@ -8,7 +8,9 @@ MAVLink logic and its reasons; docs/field.md, "Flight safety"). Ports:
   motion is sent without a fresh pose);
 * ``gcs`` in: messages for the ground station (a string, {"text",
   "severity"} -> STATUSTEXT, {"name", "value"} -> NAMED_VALUE_FLOAT),
-  rate-limited; the commander owns the link to the autopilot;
+  rate-limited; the commander owns the link to the autopilot (with
+  ``gcs_when_disabled`` these are sent even while ``enable`` is False,
+  never a setpoint);
 * ``status`` out: each change of who is in control ({"state": "engaged" |
   "pilot" | "lost" | "standby" | "disarmed" | "waiting" | "disabled",
   "engaged", "text", "mode", "armed", ...}); connect it to the planner's
@@ -46,7 +48,8 @@ class mavlink_commander(gr.basic_block):
                  max_speed_h=12.0, max_speed_v=2.5, max_yaw_rate_deg=90.0, max_decel=2.5,
                  area=(0.0, 1000.0, 0.0, 1000.0), geofence_margin=50.0,
                  target_system=1, target_component=1, source_system=0, source_component=191,
-                 baud=57600, allow_remote=False, signing_key_file="", gcs_rate_hz=1.0):
+                 baud=57600, allow_remote=False, signing_key_file="", gcs_rate_hz=1.0,
+                 gcs_when_disabled=False):
         gr.basic_block.__init__(self, name="mavlink_commander", in_sig=None, out_sig=None)
         self.n_dropped = 0
         self.message_port_register_out(PORT_STATUS)
@@ -60,7 +63,8 @@ class mavlink_commander(gr.basic_block):
             target_system=target_system, target_component=target_component,
             source_system=source_system, source_component=source_component, baud=baud,
             allow_remote=allow_remote, signing_key_file=signing_key_file,
-            gcs_rate_hz=gcs_rate_hz, log=self._log, on_status=self._publish_status)
+            gcs_rate_hz=gcs_rate_hz, gcs_when_disabled=gcs_when_disabled, log=self._log,
+            on_status=self._publish_status)
         for port, handler in ((PORT_SETPOINTS, self._on_setpoint), (PORT_POSE, self._on_pose),
                               (PORT_GCS, self._on_gcs)):
             self.message_port_register_in(port)

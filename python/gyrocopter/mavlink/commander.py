@@ -48,9 +48,15 @@ and why (docs/field.md, "Flight safety" and "MAVLink facts"):
   ``signing_key_file``. Heartbeats as a companion computer
   (MAV_TYPE_ONBOARD_CONTROLLER, the vehicle's system id, component 191).
 * **Ground-station messages**: ``submit_gcs`` queues STATUSTEXT /
-  NAMED_VALUE_FLOAT for the ground station (sent at most ``gcs_rate_hz``
-  per second; the oldest are dropped past 20 waiting).
-* ``enable=False`` (the default): no connection, nothing sent at all.
+  NAMED_VALUE_FLOAT for the ground station (the tag reports of
+  mavlink.gcs_reports), sent at most ``gcs_rate_hz`` per second in bursts
+  of 2; a value of a name already waiting replaces it (the plot wants the
+  latest), and past 20 waiting the oldest value, else the oldest text, is
+  dropped.
+* ``enable=False`` (the default): no connection, nothing sent at all;
+  unless ``gcs_when_disabled``: then the link is opened for the
+  ground-station messages alone (with heartbeats as a companion computer),
+  and no setpoint, hold or mode request is ever sent.
 """
 from __future__ import annotations
 
@@ -129,6 +135,8 @@ class SetpointCommander(StreamingThread):
     allow_remote : allow a network connection beyond 127.0.0.1 (docs/field.md)
     signing_key_file : file with the MAVLink 2 signing passphrase ("" = no signing)
     gcs_rate_hz : ground-station messages per second at most
+    gcs_when_disabled : with enable=False, still send ground-station messages
+        (and heartbeats), never a setpoint
     log : callable(level, text); on_status : callable(dict) for each gate change
     clock : monotonic clock (s) of the streaming thread (tests drive ``step``)
     """
@@ -140,7 +148,7 @@ class SetpointCommander(StreamingThread):
                  area=(0.0, 1000.0, 0.0, 1000.0), geofence_margin=50.0,
                  target_system=1, target_component=1, source_system=0, source_component=191,
                  baud=57600, allow_remote=False, signing_key_file="", gcs_rate_hz=1.0,
-                 log=None, on_status=None, clock=None):
+                 log=None, on_status=None, clock=None, gcs_when_disabled=False):
         if not isinstance(connection, str) or not connection:
             raise ValueError(f"connection must be a pymavlink connection string, got {connection!r}")
         check_autopilot(autopilot)
@@ -150,6 +158,7 @@ class SetpointCommander(StreamingThread):
         super().__init__("mavlink-commander", 1.0 / float(rate_hz), clock=clock, log=log)
         self.connection = connection
         self.enable = bool(enable)
+        self.gcs_when_disabled = bool(gcs_when_disabled)
         self.autopilot = autopilot
         self.rate_hz = float(rate_hz)
         self.setpoint_timeout_s = positive("setpoint_timeout_s", setpoint_timeout_s)
@@ -194,7 +203,7 @@ class SetpointCommander(StreamingThread):
                       "clamped": 0, "fenced": 0, "pose_stale": 0, "poses": 0, "strangers": 0,
                       "bad_data": 0, "unsigned": 0, "bad_signature": 0, "send_errors": 0,
                       "statustext_sent": 0, "gcs_sent": 0, "gcs_dropped": 0,
-                      "autopilot_mismatch": 0}
+                      "gcs_replaced": 0, "autopilot_mismatch": 0}
         self.acks = {}                 # command id -> last MAV_RESULT from the target
         self.vehicle = {}              # latest message of each type from the target
 
@@ -248,11 +257,18 @@ class SetpointCommander(StreamingThread):
         name cut to 10 characters). MessageError if it is neither."""
         item = _gcs_item(message)
         with self._lock:
-            if not self.enable:
+            if not (self.enable or self.gcs_when_disabled):
                 self.stats["gcs_dropped"] += 1
                 return
+            if item[0] == "value":
+                for k, queued in enumerate(self._gcs):
+                    if queued[0] == "value" and queued[1] == item[1]:
+                        self._gcs[k] = item         # the latest value of that name
+                        self.stats["gcs_replaced"] += 1
+                        return
             if len(self._gcs) >= GCS_QUEUE:
-                self._gcs.popleft()
+                victim = next((k for k, q in enumerate(self._gcs) if q[0] == "value"), 0)
+                del self._gcs[victim]               # a value first: texts are events
                 self.stats["gcs_dropped"] += 1
             self._gcs.append(item)
 
@@ -264,6 +280,11 @@ class SetpointCommander(StreamingThread):
     # -- life cycle ----------------------------------------------------------------
     def start(self):
         if not self.enable:
+            if self.gcs_when_disabled:
+                self.log("info", "mavlink_commander: enable=False: ground-station messages "
+                                 "only, never a setpoint")
+                self._announce("disabled", None)
+                return super().start()
             self.log("info", "mavlink_commander: enable=False, sending nothing")
             self._announce("disabled", None)
             return self
@@ -276,7 +297,8 @@ class SetpointCommander(StreamingThread):
                                      signing=self._signing)
         self._boot = BootClock(self.clock)
         self._reset_state()
-        self.state = None              # the first tick announces "waiting"
+        # the first tick announces "waiting"; a disabled commander stays disabled
+        self.state = None if self.enable else "disabled"
 
     def close(self):
         if self._link is not None:
@@ -333,7 +355,8 @@ class SetpointCommander(StreamingThread):
         self._hb = (now, word, armed, ok)
         if self._first_hb is None:
             self._first_hb = (now, word, armed)
-            self._plan_mode_request(now, word, armed)
+            if self.enable:
+                self._plan_mode_request(now, word, armed)
         self._update_gate(now)
 
     # -- the gate ----------------------------------------------------------------
@@ -351,6 +374,8 @@ class SetpointCommander(StreamingThread):
         return "engaged" if self._handed_over else "standby"
 
     def _update_gate(self, now):
+        if not self.enable:
+            return                       # ground-station messages only: never engaged
         state = self._gate(now)
         if state == "lost":
             # a hand-over seen before the loss does not count after it
@@ -512,6 +537,11 @@ class SetpointCommander(StreamingThread):
         if now >= self._next_heartbeat:
             self._next_heartbeat = max(self._next_heartbeat + 1.0, now - 1.0)
             self.guarded("heartbeat", self._send_heartbeat, now)
+        if not self.enable:
+            # gcs_when_disabled: the ground station hears the tag reports, the
+            # autopilot never a setpoint
+            self.guarded("ground-station message", self._send_gcs, now)
+            return
         self._update_gate(now)
         self.guarded("setpoint", self._stream, now)
         self.guarded("mode request", self._mode_step, now)
@@ -519,8 +549,8 @@ class SetpointCommander(StreamingThread):
 
     def on_fault(self, where, exc, now):
         self.stats["send_errors"] += 1
-        if where == "setpoint" and now is not None and (self.state == "engaged"
-                                                         or self.autopilot == "px4"):
+        if where == "setpoint" and now is not None and self.enable and (
+                self.state == "engaged" or self.autopilot == "px4"):
             self._send_setpoint(HOLD, now)        # itself guarded by StreamingThread.fault
 
 
