@@ -313,3 +313,31 @@ def test_gcs_reporter_block_into_the_commander_block(ground_station):
     assert reporter.stats["dropped_by_reason"] == {"position": 1, "malformed": 1}
     assert reporter.stats["errors"] == 0
     assert not gs.of_type("SET_POSITION_TARGET_LOCAL_NED", "COMMAND_LONG")
+
+
+# --- wired in the live flowgraphs ---------------------------------------------------------
+
+@pytest.mark.parametrize("example", ["gyrocopter_b200mini.grc", "gyrocopter_b200mini_gui.grc"])
+def test_b200mini_flowgraphs_wire_the_reports_and_the_clock(example):
+    import os
+
+    import yaml
+    root = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
+    with open(os.path.join(root, "examples", example)) as fh:
+        graph = yaml.safe_load(fh)
+    blocks = {b["name"]: b for b in graph["blocks"]}
+    links = {tuple(c[:4]) for c in graph["connections"]}
+    reporter = [n for n, b in blocks.items() if b["id"] == "gyrocopter_gcs_reporter"]
+    assert len(reporter) == 1
+    r = reporter[0]
+    assert {("detector", "pulses", r, "pulses"), ("tracker", "estimates", r, "estimates"),
+            (r, "gcs", "commander", "gcs"),
+            ("telemetry", "clock_offset", "recorder", "clock_offset")} <= links
+    # one origin for the telemetry's frame, the reports and the recording
+    assert blocks[r]["parameters"]["origin"] == "origin"
+    assert blocks["recorder"]["parameters"]["origin"] == "origin"
+    assert "origin[0]" in blocks["telemetry"]["parameters"]["origin_lat"]
+    assert blocks["origin"]["parameters"]["value"] == "None"        # the EKF origin by default
+    # the reports reach the ground station while the commander is disabled
+    assert blocks["commander"]["parameters"]["gcs_when_disabled"] == "True"
+    assert blocks["enable_commander"]["parameters"]["value"] == "False"
