@@ -504,3 +504,31 @@ def test_sigmf_sink_without_gps_time_records_no_offset(tmp_path):
     with open(base + ".sigmf-meta") as fh:
         meta = json.load(fh)
     assert "gyrocopter:clock_offset_s" not in meta["global"] and sink.n_bad_clock == 0
+
+
+def test_a_better_clock_never_publishes_poses_out_of_order():
+    # the first TIMESYNC answer moves the mapping 0.25 s earlier (the link's
+    # delay, no longer in it): a pose that would go back in time is held back
+    poses = []
+    src = TelemetrySource("udpin:127.0.0.1:14550", poses.append)
+    mav = MAV.MAVLink(None, srcSystem=1, srcComponent=1)
+
+    def msg(m):
+        return mav.decode(bytearray(m.pack(mav)))
+
+    boot0 = UNIX0 - 0.95                     # the true receiver - boot offset
+    src._handle(msg(MAV.MAVLink_local_position_ned_message(1000, 0, 0, -30, 0, 0, 0)),
+                UNIX0 + 0.3, 0.0, in_order=True)
+    for boot_ms, receipt in ((1000, 0.3), (1100, 0.4)):     # 0.25 s late
+        src._handle(msg(MAV.MAVLink_attitude_message(boot_ms, 0, 0, 0.1, 0, 0, 0)),
+                    UNIX0 + receipt, 0.0, in_order=True)
+    assert [round(p["time"] - UNIX0, 6) for p in poses] == [0.3, 0.4]
+    ts1 = src.link_clock.timesync_request(UNIX0 + 0.5)
+    tc1 = int(round((UNIX0 + 0.51 - boot0) * 1e9))
+    src._handle(msg(MAV.MAVLink_timesync_message(tc1, ts1)), UNIX0 + 0.52, 0.0, in_order=True)
+    assert src.link_clock.sync == "timesync"
+    for boot_ms, receipt in ((1200, 0.85), (1400, 1.05)):
+        src._handle(msg(MAV.MAVLink_attitude_message(boot_ms, 0, 0, 0.1, 0, 0, 0)),
+                    UNIX0 + receipt, 0.0, in_order=True)
+    assert [round(p["time"] - UNIX0, 6) for p in poses] == [0.3, 0.4, 0.45]
+    assert src.stats["out_of_order"] == 1
