@@ -10,7 +10,6 @@ sending), so every time and count asserted is exact whatever the load.
 """
 import collections
 import math
-import os
 import select
 import socket
 import time

@@ -45,7 +45,7 @@ from .clock import LinkClock, SteadyUnixClock
 from .codec import PoseAssembler
 from .link import (MAV_AUTOPILOT_INVALID, MAV_COMP_ID_ONBOARD_COMPUTER2, MAV_STATE_ACTIVE,
                    MAV_TYPE_ONBOARD_CONTROLLER, PeerFilter, SigningPolicy, StreamingThread,
-                   bad_data_kind, import_mavutil, open_connection)
+                   bad_data_kind, open_connection)
 
 HEARTBEAT_PERIOD_S = 1.0
 CLOCK_REPORT_PERIOD_S = 10.0
