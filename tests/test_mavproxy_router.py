@@ -189,13 +189,11 @@ def test_mavproxy_routes_poses_and_setpoints_and_its_tlog_replays(router):
     assert len(replayed) >= len(live) - 5
     t_rep = [p["time"] for p in replayed]
     matched = 0
-    diffs = []
     for p in live[::10]:
         k = min(range(len(t_rep)), key=lambda i: abs(t_rep[i] - p["time"]))
         q = replayed[k]
         # both on this computer's clock: MAVProxy stamps receipt, the block maps boot
         # time with TIMESYNC (measured: within 8 ms of each other)
-        diffs.append(q["time"] - p["time"])
         assert abs(q["time"] - p["time"]) < 0.05
         assert math.hypot(q["x"] - p["x"], q["y"] - p["y"]) < 0.5
         matched += 1
