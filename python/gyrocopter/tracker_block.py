@@ -103,29 +103,24 @@ class tracker(gr.basic_block):
             return None
 
     def _on_window(self, msg):
-        d = self._decode("window", msg)
-        if d is None:
-            return
-        try:
-            self._publish(self.tracker.process_window(d))
-        except MessageError as exc:
-            self._drop("window", exc, counted=True)
-        except Exception as exc:  # noqa: BLE001  (a handler must never die)
-            self._fail("window", exc)
+        self._update("window", msg, self.tracker.process_window)
 
     def _on_pulse(self, msg):
-        d = self._decode("pulse", msg)
+        # the pulses port also carries bearing measurements (docs/tracker.md)
+        self._update("pulse", msg, lambda d: (self.tracker.process_bearing(d) if "bearing_rad" in d
+                                              else self.tracker.process_pulse(d)))
+
+    def _update(self, kind, msg, process):
+        """Decode, update the tracker, publish; a bad message is dropped and counted."""
+        d = self._decode(kind, msg)
         if d is None:
             return
         try:
-            if "bearing_rad" in d:
-                self._publish(self.tracker.process_bearing(d))
-            else:
-                self._publish(self.tracker.process_pulse(d))
+            self._publish(process(d))
         except MessageError as exc:
-            self._drop("pulse", exc, counted=True)
+            self._drop(kind, exc, counted=True)
         except Exception as exc:  # noqa: BLE001  (a handler must never die)
-            self._fail("pulse", exc)
+            self._fail(kind, exc)
 
     def _on_command(self, msg):
         d = self._decode("command", msg)
