@@ -44,10 +44,14 @@ def test_planner_flies_the_mavlink_vehicle_toward_the_tag(vehicle):
     tel = gyrocopter.mavlink_telemetry(f"udpin:127.0.0.1:{telemetry_port}")
     pl = gyrocopter.planner(area=(0.0, 1000.0, 0.0, 1000.0), altitude=30.0)
     cmd = gyrocopter.mavlink_commander(f"udpout:127.0.0.1:{command_port}", enable=True,
-                                       mode_delay_s=0.0)
+                                       set_mode=True, mode_delay_s=0.0)
     poses = blocks.message_debug()
+    status = blocks.message_debug()
     tb.msg_connect(tel, "pose", pl, "pose")
+    tb.msg_connect(tel, "pose", cmd, "pose")
     tb.msg_connect(pl, "setpoints", cmd, "setpoints")
+    tb.msg_connect(cmd, "status", pl, "status")
+    tb.msg_connect(cmd, "status", status, "store")
     tb.msg_connect(tel, "pose", poses, "store")
     tb.start()
     try:
@@ -55,6 +59,12 @@ def test_planner_flies_the_mavlink_vehicle_toward_the_tag(vehicle):
         pl.to_basic_block()._post(pmt.intern("estimates"), to_pmt(
             {"tag": 0, "time": 0.0, "x": 100.0, "y": 600.0, "cov": [400.0, 0.0, 0.0, 400.0],
              "det_cov": 1.6e5, "localized": False, "n_eff": 100.0, "n_updates": 5}))
+        # the commander asks for GUIDED at the vehicle's first heartbeat and flies
+        # from the heartbeat that shows it: 6 s from the hand-over
+        end = time.monotonic() + 10.0
+        while cmd.stats["state"] != "engaged" and time.monotonic() < end:
+            time.sleep(0.05)
+        assert cmd.stats["state"] == "engaged"
         time.sleep(6.0)
     finally:
         tb.stop()
@@ -67,6 +77,8 @@ def test_planner_flies_the_mavlink_vehicle_toward_the_tag(vehicle):
     assert last["y"] > 100.0 + 20.0
     assert last["yaw_rate"] == pytest.approx(math.radians(40.0), abs=0.05)
     assert cmd.stats["received"] > 20
+    states = [from_pmt(status.get_message(i))["state"] for i in range(status.num_messages())]
+    assert states[-1] == "engaged" and "pilot" in states      # LOITER, then GUIDED once
     proc.terminate()
     out, _ = proc.communicate(timeout=5)
     summary = json.loads(out.strip().splitlines()[-1])

@@ -7,6 +7,10 @@ A thin adapter over ``planning.planner.Planner`` (docs/planner.md). Ports:
   setpoint, at most ``output_rate_hz`` per second of pose time (the pose's
   ``time`` is the planner's clock, so a flowgraph on sample time plans on
   sample time);
+* ``status`` in (optional): the mavlink_commander's status; while its
+  ``state`` is anything but "engaged" (or "disabled": nothing is sent, the
+  plan is only shown) the planner holds its plan (``Planner.hold_plan``):
+  the pilot, not the planner, flies the vehicle;
 * ``setpoints`` out: docs/architecture.md setpoints (ENU velocity, yaw rate in rad/s).
 
 Pose timeout: the planner holds when the pose it plans from is older than
@@ -15,12 +19,20 @@ of wall-clock time, a watchdog thread publishes hold setpoints every
 ``replan_s`` until poses return (set ``watchdog=False`` for flowgraphs that
 run slower than real time on purpose).
 
-A malformed message is dropped with a warning and changes nothing.
+A malformed message (or an estimate implausibly far from the area) is dropped
+with a warning and changes nothing; any other exception in a handler or in the
+watchdog thread is logged with its traceback and counted (``n_errors``), and
+they go on. A setpoint is never non-finite: the planner holds instead
+(planning/planner.py). Setpoints are published under the block's lock, so the
+watchdog's holds and the pose handler's setpoints leave in the order they
+were decided.
 """
 from __future__ import annotations
 
+import math
 import threading
 import time
+import traceback
 
 import pmt
 from gnuradio import gr
@@ -32,6 +44,8 @@ from .pmtdict import from_pmt, to_pmt
 PORT_ESTIMATES = pmt.intern("estimates")
 PORT_POSE = pmt.intern("pose")
 PORT_SETPOINTS = pmt.intern("setpoints")
+PORT_STATUS = pmt.intern("status")
+PLANNING_STATES = ("engaged", "disabled")
 
 
 class planner(gr.basic_block):
@@ -65,16 +79,27 @@ class planner(gr.basic_block):
         self._stop = threading.Event()
         self._thread = None
         self.n_dropped = 0
+        self.n_errors = 0  # unexpected exceptions caught in a handler or the watchdog
         self.n_setpoints = 0
         self.message_port_register_in(PORT_ESTIMATES)
         self.message_port_register_in(PORT_POSE)
+        self.message_port_register_in(PORT_STATUS)
         self.message_port_register_out(PORT_SETPOINTS)
         self.set_msg_handler(PORT_ESTIMATES, self._on_estimate)
         self.set_msg_handler(PORT_POSE, self._on_pose)
+        self.set_msg_handler(PORT_STATUS, self._on_status)
+        self.n_status = 0
 
     def _drop(self, what, exc):
         self.n_dropped += 1
-        self.logger.warn(f"dropping malformed {what}: {exc}")
+        if self.n_dropped <= 20 or self.n_dropped % 100 == 0:  # rate-limited warnings
+            self.logger.warn(f"dropping malformed {what} ({self.n_dropped} so far): {exc}")
+
+    def _fail(self, what, exc):
+        """An unexpected exception: log it with its traceback, count it, keep running."""
+        self.n_errors += 1
+        tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__, limit=4))
+        self.logger.error(f"error in the {what} (handler continues): {exc!r}\n{tb}")
 
     def _publish(self, setpoint):
         self.n_setpoints += 1
@@ -87,13 +112,34 @@ class planner(gr.basic_block):
                 self.planner.update_estimate(estimate)
         except (MessageError, ValueError, TypeError) as exc:
             self._drop("estimate", exc)
+        except Exception as exc:  # noqa: BLE001  (a handler must never die)
+            self._fail("estimate handler", exc)
+
+    def _on_status(self, msg):
+        try:
+            status = from_pmt(msg)
+            state = status.get("state")
+            if not isinstance(state, str):
+                raise MessageError("status: missing key 'state'")
+            held = state not in PLANNING_STATES
+            with self._lock:
+                changed = held != self.planner.plan_held
+                self.planner.hold_plan(held)
+                self.n_status += 1
+        except (MessageError, ValueError, TypeError) as exc:
+            self._drop("status", exc)
+            return
+        if changed:
+            self.logger.info(f"{'holding the plan' if held else 'planning again'}: commander "
+                             f"says {status.get('text', state)}")
 
     def _on_pose(self, msg):
         try:
             pose = from_pmt(msg)
-            now = float(pose["time"]) if isinstance(pose.get("time"), (int, float)) else None
-            if now is None:
-                raise MessageError("pose: missing key 'time'")
+            t = pose.get("time")
+            if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t):
+                raise MessageError(f"pose: key 'time' must be a finite number, got {t!r}")
+            now = float(t)
             with self._lock:
                 due = (self._last_output_time is None
                        or now - self._last_output_time >= self.output_period_s - 1e-9
@@ -103,25 +149,36 @@ class planner(gr.basic_block):
                 self._last_pose_wall = time.monotonic()
                 if due:
                     self._last_output_time = now
+                if setpoint is not None:
+                    self._publish(setpoint)
         except (MessageError, ValueError, TypeError) as exc:
             self._drop("pose", exc)
-            return
-        if setpoint is not None:
-            self._publish(setpoint)
+        except Exception as exc:  # noqa: BLE001  (a handler must never die)
+            self._fail("pose handler", exc)
 
     # -- pose watchdog (wall clock) --------------------------------------------
+    def _watchdog_tick(self, wall_now):
+        """One watchdog check at monotonic time ``wall_now``: publish a hold (the planner's
+        setpoint for a stale pose) when no pose arrived for ``pose_timeout_s``. Returns the
+        setpoint published, or None."""
+        with self._lock:
+            if self._last_pose_wall is None:
+                return None
+            silent = wall_now - self._last_pose_wall
+            if silent <= self.planner.pose_timeout_s:
+                return None
+            now = float(self._last_pose["time"]) + silent
+            setpoint = self.planner.setpoint(self._last_pose, now)
+            self._publish(setpoint)
+            return setpoint
+
     def _watch(self):
         period = self.planner.replan_s
         while not self._stop.wait(period):
-            with self._lock:
-                if self._last_pose_wall is None:
-                    continue
-                silent = time.monotonic() - self._last_pose_wall
-                if silent <= self.planner.pose_timeout_s:
-                    continue
-                now = float(self._last_pose["time"]) + silent
-                setpoint = self.planner.setpoint(self._last_pose, now)
-            self._publish(setpoint)
+            try:
+                self._watchdog_tick(time.monotonic())
+            except Exception as exc:  # noqa: BLE001  (the watchdog thread must never die)
+                self._fail("pose watchdog", exc)
 
     def start(self):
         if self.watchdog:

@@ -10,17 +10,21 @@ Ports:
 * ``command`` in: ``{cmd: "reset" | "forget", tag: N}`` (tag -1 = every tag);
 * ``estimates`` out: the tag's estimate dict after each update.
 
-A malformed message is dropped with a warning and leaves every filter unchanged.
+A malformed or implausible message (estimation/gates.py: a time far from the
+tracker's clock, an RSSI or pose outside physical bounds, a tag past the cap) is
+dropped with a warning and leaves every filter unchanged; ``drop_counts()``
+gives the drops per reason. Any other exception inside a handler is caught,
+logged with its traceback and counted ("handler_error"): a handler never dies.
 """
 from __future__ import annotations
 
 import pmt
 from gnuradio import gr
 
+import traceback
+
 from .core.messages import MessageError
-from .estimation.tracker import (DEFAULT_LOCALIZED_DET, DEFAULT_OFFSET_DRIFT, DEFAULT_OUTLIER_PROB,
-                                 MultiTagTracker)
-from .estimation.windows import DEFAULT_M, DEFAULT_MAX_GAP_S
+from .estimation.tracker import MultiTagTracker
 from .pmtdict import from_pmt, to_pmt
 
 PORT_WINDOWS = pmt.intern("windows")
@@ -31,33 +35,21 @@ COMMANDS = ("reset", "forget")
 
 
 class tracker(gr.basic_block):
-    """Per-tag particle filters (see MultiTagTracker for every parameter).
+    """Per-tag particle filters: ``tracker(config)`` with an
+    ``estimation.tracker.TrackerConfig``, or ``tracker(**options)`` with its
+    fields (or both: the options change the config).
 
-    ``seed`` < 0 means a random seed; ``n_tags`` 0 means any tag index >= 0;
-    ``pattern`` "" or "default" is the bundled H antenna. The rssi model's
-    received power is ``rssi_power_dbm - 10 rssi_pathloss_n log10(d /
-    rssi_d0)`` plus the antenna gain (``rssi_d0``: reference distance, m,
-    > 0). ``rssi_mean_fn`` (Python only, not a GRC parameter): an optional
-    f(px, py, pulse) -> predicted RSSI (dB) per particle replacing that
-    model, e.g. ``PulseLevelSimulator.rssi_mean_function()`` for the exact
-    model with terrain (the ideal baseline of ``gyrocopter mission``).
+    Every option, its unit and its "unset" value (None) is documented on
+    TrackerConfig; the GRC block's -1 seed, 0 tags and "default" pattern are
+    turned into None by its template. ``rssi_mean_fn`` (Python only, not a
+    GRC parameter): e.g. ``PulseLevelSimulator.rssi_mean_function()`` for the
+    exact model with terrain (the ideal baseline of ``gyrocopter mission``).
     """
 
-    def __init__(self, model="pseudo_bearing", n_particles=10000, area=(0.0, 1000.0, 0.0, 1000.0),
-                 sigma_db=2.0, sigma_q=2.0, pattern="default", localized_det=DEFAULT_LOCALIZED_DET,
-                 seed=-1, m=DEFAULT_M, max_gap=DEFAULT_MAX_GAP_S,
-                 offset_drift_db=DEFAULT_OFFSET_DRIFT, rssi_power_dbm=10.0, rssi_pathloss_n=2.0,
-                 tag_z=0.0, omni_gain_db=0.0, n_tags=0, outlier_prob=DEFAULT_OUTLIER_PROB,
-                 rssi_d0=1.0, rssi_mean_fn=None):
+    def __init__(self, config=None, **options):
         gr.basic_block.__init__(self, name="tracker", in_sig=None, out_sig=None)
-        self.tracker = MultiTagTracker(
-            model=model, n_particles=n_particles, area=area, sigma_db=sigma_db, sigma_q=sigma_q,
-            pattern=pattern or None, localized_det=localized_det,
-            seed=None if seed is None or seed < 0 else int(seed), m=m, max_gap=max_gap,
-            offset_drift_db=offset_drift_db, rssi_power_dbm=rssi_power_dbm,
-            rssi_pathloss_n=rssi_pathloss_n, rssi_d0=rssi_d0, tag_z=tag_z,
-            omni_gain_db=omni_gain_db, n_tags=None if not n_tags else int(n_tags),
-            outlier_prob=outlier_prob, rssi_mean_fn=rssi_mean_fn)
+        self.tracker = MultiTagTracker(config, **options)
+        self.options = self.tracker.options
         self.n_dropped = 0
         self.n_estimates = 0
         for port in (PORT_WINDOWS, PORT_PULSES, PORT_COMMAND):
@@ -67,34 +59,74 @@ class tracker(gr.basic_block):
         self.set_msg_handler(PORT_PULSES, self._on_pulse)
         self.set_msg_handler(PORT_COMMAND, self._on_command)
 
-    def _drop(self, what, exc):
+    # warnings per drop reason: every one of the first WARN_FIRST, then one in WARN_EVERY
+    WARN_FIRST = 20
+    WARN_EVERY = 100
+
+    def _drop(self, what, exc, counted=False):
+        """Count (unless the tracker did: it counts every MessageError it raises) and warn."""
         self.n_dropped += 1
-        self.logger.warn(f"dropping malformed {what}: {exc}")
+        reason = getattr(exc, "reason", "malformed")
+        if not counted:
+            self.tracker.rejections[reason] += 1
+        n = self.tracker.rejections[reason]
+        if n <= self.WARN_FIRST or n % self.WARN_EVERY == 0:
+            kind = "malformed" if reason == "malformed" else f"implausible ({reason}, {n} so far)"
+            self.logger.warn(f"dropping {kind} {what}: {exc}")
+
+    def _fail(self, what, exc):
+        """An unexpected exception in a handler: log it with its traceback, keep running."""
+        self.n_dropped += 1
+        self.tracker.rejections["handler_error"] += 1
+        tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__, limit=4))
+        self.logger.error(f"error handling a {what} (dropped, handler continues): {exc!r}\n{tb}")
+
+    def drop_counts(self):
+        """Dropped messages per reason (estimation.gates.REASONS), for scripts and tests."""
+        return dict(self.tracker.rejections)
 
     def _publish(self, estimate):
+        if self.tracker.clock.n_reanchored != getattr(self, "_reanchors_logged", 0):
+            self._reanchors_logged = self.tracker.clock.n_reanchored
+            self.logger.warn(f"tracker clock re-anchored on {self.tracker.clock.corroboration} "
+                             f"agreeing messages (another time base?), which were then used; "
+                             f"{self.tracker.n_recovered} recovered so far")
         if estimate is not None:
             self.n_estimates += 1
             self.message_port_pub(PORT_ESTIMATES, to_pmt(estimate))
 
-    def _on_window(self, msg):
+    def _decode(self, what, msg):
         try:
-            self._publish(self.tracker.process_window(from_pmt(msg)))
-        except (MessageError, ValueError, TypeError) as exc:
-            self._drop("window", exc)
+            return from_pmt(msg)
+        except Exception as exc:  # noqa: BLE001  (not a PMT dict, or an unknown PMT type)
+            self._drop(what, exc)
+            return None
+
+    def _on_window(self, msg):
+        self._update("window", msg, self.tracker.process_window)
 
     def _on_pulse(self, msg):
+        # the pulses port also carries bearing measurements (docs/tracker.md)
+        self._update("pulse", msg, lambda d: (self.tracker.process_bearing(d) if "bearing_rad" in d
+                                              else self.tracker.process_pulse(d)))
+
+    def _update(self, kind, msg, process):
+        """Decode, update the tracker, publish; a bad message is dropped and counted."""
+        d = self._decode(kind, msg)
+        if d is None:
+            return
         try:
-            d = from_pmt(msg)
-            if "bearing_rad" in d:
-                self._publish(self.tracker.process_bearing(d))
-            else:
-                self._publish(self.tracker.process_pulse(d))
-        except (MessageError, ValueError, TypeError) as exc:
-            self._drop("pulse", exc)
+            self._publish(process(d))
+        except MessageError as exc:
+            self._drop(kind, exc, counted=True)
+        except Exception as exc:  # noqa: BLE001  (a handler must never die)
+            self._fail(kind, exc)
 
     def _on_command(self, msg):
+        d = self._decode("command", msg)
+        if d is None:
+            return
         try:
-            d = from_pmt(msg)
             cmd, tag = d.get("cmd"), d.get("tag", -1)
             if cmd not in COMMANDS:
                 raise MessageError(f"command: key 'cmd' must be one of {COMMANDS}, got {cmd!r}")
@@ -103,9 +135,12 @@ class tracker(gr.basic_block):
         except (MessageError, ValueError, TypeError) as exc:
             self._drop("command", exc)
             return
-        tags = self.tracker.tags if tag < 0 else [tag]
-        for t in tags:
-            getattr(self.tracker, cmd)(t)
+        try:
+            tags = self.tracker.tags if tag < 0 else [tag]
+            for t in tags:
+                getattr(self.tracker, cmd)(t)
+        except Exception as exc:  # noqa: BLE001  (a handler must never die)
+            self._fail("command", exc)
 
     def estimates(self):
         """Current estimate dicts of every tracked tag (for scripts and tests)."""

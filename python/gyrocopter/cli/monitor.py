@@ -3,13 +3,26 @@
 Subscribes (pyzmq SUB) to one or more endpoints where a flowgraph publishes
 messages with GNU Radio's zeromq.pub_msg_sink (the replay, simulator and
 B200mini examples, `gyrocopter replay --zmq`): each ZMQ frame is one
-serialized PMT dict, decoded with pmt.deserialize_str and pmtdict.from_pmt.
-Pulses, estimates, setpoints, poses and windows are told apart by their keys
-(``core.messages.classify``) and gathered in a ``monitor_state.MonitorState``
-(shared with the QT panel). The table is redrawn every --interval
-seconds; --map opens a live matplotlib map (vehicle path, pulses, estimates
-with 2-sigma ellipses, drawn by ``analysis.maps``), --save-map writes it as PNG (works without a
-display). Stops on Ctrl-C or after --duration seconds.
+serialized PMT dict, or one JSON object with the same keys (a JSON
+publication for clients without GNU Radio). Pulses, estimates, setpoints,
+poses and windows are told apart by their keys (docs/architecture.md
+"Messages", ``core.messages.classify``) and gathered in a
+``monitor_state.MonitorState`` (shared with the QT panel). The table is
+redrawn every --interval seconds; --map opens a live matplotlib map (vehicle
+path, pulses, estimates with 2-sigma ellipses, drawn by ``analysis.maps``);
+-o DIR writes it as DIR/monitor_map.png at every refresh (works without a
+display) and the final state as DIR/monitor.json (docs/cli.md). Stops on Ctrl-C or
+after --duration seconds, whatever arrives.
+
+Frames are untrusted (anyone who can reach the endpoint can send them): a
+frame longer than MAX_FRAME_BYTES is skipped before decoding, PMT frames are
+decoded by pmtwire (bounded, pure Python; GNU Radio's own decoder crashes or
+allocates gigabytes on hostile bytes), JSON by the json module, and every
+message is checked against its schema (core.messages) before it is used.
+Bad frames are counted per reason (oversize, undecodable, invalid, tag_cap)
+and skipped. ZMQ itself drops a connection that sends a frame above
+ZMQ_MAX_MSG_BYTES (so memory stays bounded) and would not reconnect after
+that protocol error: the monitor reconnects it and counts it (links_dropped).
 
   gyrocopter monitor tcp://127.0.0.1:5555 --map
 """
@@ -20,17 +33,16 @@ import os
 import sys
 import time
 
+from ..core.jsonutil import to_jsonable
+from . import options
+from ..monitor_state import (BAD_FRAME_REASONS, MAX_TAGS, MonitorState, TagCapError,  # noqa: F401
+                             decode)
+from ..pmtwire import MAX_FRAME_BYTES
 
-def decode(frame):
-    """One ZMQ frame (serialized PMT dict) -> dict; ValueError if it is not one."""
-    import pmt
-
-    from ..pmtdict import from_pmt
-    try:
-        msg = pmt.deserialize_str(frame)
-    except Exception as exc:  # noqa: BLE001  (pmt raises RuntimeError and others)
-        raise ValueError(f"not a serialized PMT ({exc})") from None
-    return from_pmt(msg)
+OUTPUT_FILES = ("monitor_map.png", "monitor.json")   # in -o DIR
+ZMQ_MAX_MSG_BYTES = 2 * MAX_FRAME_BYTES  # larger: ZMQ drops the connection (not counted)
+ZMQ_RCV_HWM = 1000                       # frames queued at most (ZMQ drops beyond)
+MAX_FRAMES_PER_BATCH = 500               # then the clock is checked again: --duration holds
 
 
 class LiveMap:
@@ -61,44 +73,58 @@ class LiveMap:
 
 
 def add_arguments(p):
-    p.add_argument("endpoints", nargs="+", metavar="ENDPOINT",
+    p.add_argument("endpoints", nargs="+", metavar="ENDPOINT", type=options.zmq_endpoint,
                    help="ZMQ endpoint(s) a zeromq.pub_msg_sink publishes on, "
                         "e.g. tcp://127.0.0.1:5555")
     p.add_argument("--map", action="store_true", help="live matplotlib map (needs a display)")
-    p.add_argument("--save-map", metavar="PNG",
-                   help="write the map to this PNG at every refresh (no display needed)")
-    p.add_argument("--duration", type=float, default=None, metavar="S",
+    options.add_output(p, "none: nothing is written; DIR gets monitor_map.png at every "
+                          "refresh, no display needed, and monitor.json at the end")
+    p.add_argument("--duration", type=options.positive, default=None, metavar="S",
                    help="stop after S seconds (default: until Ctrl-C)")
-    p.add_argument("--interval", type=float, default=1.0, metavar="S",
+    p.add_argument("--interval", type=options.positive, default=1.0, metavar="S",
                    help="table / map refresh period (s, default 1)")
-    p.add_argument("--quiet", action="store_true", help="no table while running (only at the end)")
-    p.add_argument("--force", action="store_true", help="overwrite an existing --save-map file")
+    p.add_argument("--force", action="store_true", help="overwrite the files in DIR")
+    p.add_argument("--quiet", action="store_true",
+                   help="no table while running (only at the end), no status on stderr")
     p.add_argument("--json", action="store_true",
                    help="print the final state as one JSON object on the last line")
+    # live web map (docs/web_map.md): read-only page fed by what the monitor decodes
+    p.add_argument("--web", action="store_true",
+                   help="serve a live map and tag table to a browser (read-only, docs/web_map.md)")
+    p.add_argument("--bind", default="127.0.0.1", metavar="ADDR",
+                   help="address the --web page listens on (default 127.0.0.1, this computer "
+                        "only; 0.0.0.0 lets anyone on the network read the positions)")
+    p.add_argument("--port", type=int, default=8080, help="--web TCP port (default 8080)")
+    p.add_argument("--origin", metavar="LAT,LON[,ALT]",
+                   help="--web: geodetic origin of the feed's ENU frame (deg, deg, m); "
+                        "with a negative latitude write --origin=-35.47,138.47,150")
 
 
 def run(args) -> int:
     import zmq
 
-    from ..core.jsonutil import to_jsonable
-    from ..monitor_state import MonitorState
+    from ..core.files import refuse_overwrite
 
-    if args.duration is not None and not args.duration > 0:
-        raise ValueError(f"--duration must be > 0 s, got {args.duration}")
-    if not args.interval > 0:
-        raise ValueError(f"--interval must be > 0 s, got {args.interval}")
-    if args.save_map and os.path.exists(args.save_map) and not args.force:
-        raise FileExistsError(f"{args.save_map} exists; refusing to overwrite it (use --force)")
+    save_map = state_json = None
+    if args.output:                    # nothing is written without -o (docs/cli.md)
+        save_map, state_json = (os.path.join(args.output, f) for f in OUTPUT_FILES)
+        for path in (save_map, state_json):
+            refuse_overwrite(path, args.force, "--force", what="monitor output")
     interactive = bool(args.map)
     if interactive and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
                             or sys.platform == "darwin" or os.name == "nt"):
-        raise ValueError("--map needs a display (none found: DISPLAY unset); use --save-map PNG")
-    live_map = LiveMap(interactive) if (args.map or args.save_map) else None
+        raise ValueError("--map needs a display (none found: DISPLAY unset); use -o DIR for "
+                         "a PNG map")
+    if args.output:
+        os.makedirs(args.output, exist_ok=True)
+    live_map = LiveMap(interactive) if (args.map or save_map) else None
 
     ctx = zmq.Context.instance()
     sock = ctx.socket(zmq.SUB)
     sock.setsockopt(zmq.SUBSCRIBE, b"")
     sock.setsockopt(zmq.LINGER, 0)
+    sock.setsockopt(zmq.MAXMSGSIZE, ZMQ_MAX_MSG_BYTES)  # bounded memory per frame
+    sock.setsockopt(zmq.RCVHWM, ZMQ_RCV_HWM)
     for ep in args.endpoints:
         try:
             sock.connect(ep)
@@ -106,24 +132,44 @@ def run(args) -> int:
             sock.close()
             raise ValueError(f"cannot connect to {ep}: {exc}") from None
     state = MonitorState()
+    web = None
+    if getattr(args, "web", False):           # every message state.add records reaches the page
+        from ..web import serve_monitor
+        try:
+            web = serve_monitor(state, args.origin, bind=args.bind, port=args.port)
+        except ValueError:
+            sock.close()
+            raise
+        print(f"monitor: web map on {web.url}", file=sys.stderr)
     tty = sys.stdout.isatty()
-    print(f"monitor: subscribed to {', '.join(args.endpoints)}", file=sys.stderr)
+    if not args.quiet:
+        print(f"monitor: subscribed to {', '.join(args.endpoints)}", file=sys.stderr)
     t0 = time.monotonic()
+    end = None if args.duration is None else t0 + args.duration
     next_draw = t0 + args.interval
+    # ZMQ closes a link whose peer sent a frame above MAXMSGSIZE and does not reconnect it
+    links = sock.get_monitor_socket(zmq.EVENT_DISCONNECTED)
     poller = zmq.Poller()
     poller.register(sock, zmq.POLLIN)
+    poller.register(links, zmq.POLLIN)
+    warned = 0
     try:
-        while args.duration is None or time.monotonic() - t0 < args.duration:
-            for s, _ in poller.poll(timeout=100):
-                while True:
+        while end is None or time.monotonic() < end:
+            wait_ms = 100 if end is None else max(0, min(100, int((end - time.monotonic()) * 1e3)))
+            for s, _ in poller.poll(timeout=wait_ms):
+                if s is links:
+                    _reconnect(sock, links, args.endpoints, state)
+                    continue
+                # a bounded batch, so a flood of frames cannot keep --duration from ending it
+                for _ in range(MAX_FRAMES_PER_BATCH):
                     try:
                         frame = s.recv(zmq.NOBLOCK)
                     except zmq.Again:
                         break
-                    try:
-                        state.add(decode(frame))
-                    except ValueError:
-                        state.bad_frames += 1
+                    if state.ingest(frame) is None and warned < 10:
+                        warned += 1
+                        print(f"monitor: skipped a bad frame ({len(frame)} bytes; "
+                              f"{state.bad_frames} so far)", file=sys.stderr)
             now = time.monotonic()
             if now >= next_draw:
                 next_draw = now + args.interval
@@ -135,17 +181,47 @@ def run(args) -> int:
                         print(flush=True)
                 if live_map is not None:
                     live_map.update(state)
-                    if args.save_map:
-                        live_map.save(args.save_map)
+                    if save_map:
+                        live_map.save(save_map)
     except KeyboardInterrupt:
         pass
     finally:
+        sock.disable_monitor()
+        links.close()
         sock.close()
+    if web is not None:
+        web.close()
     if live_map is not None:
         live_map.update(state)
-        if args.save_map:
-            live_map.save(args.save_map)
+        if save_map:
+            live_map.save(save_map)
+    if state_json:
+        with open(state_json, "w") as f:
+            json.dump(to_jsonable(state.to_dict()), f, indent=1)
     print(state.table())
     if args.json:
         print(json.dumps(to_jsonable(state.to_dict())))
     return 0
+
+
+def _reconnect(sock, links, endpoints, state):
+    """Reconnect the endpoints whose link ZMQ dropped (monitor events on ``links``)."""
+    import zmq
+    from zmq.utils.monitor import recv_monitor_message
+    while links.poll(0):
+        try:
+            event = recv_monitor_message(links, zmq.NOBLOCK)
+        except zmq.Again:
+            return
+        ep = event.get("endpoint", b"")
+        ep = ep.decode(errors="replace") if isinstance(ep, bytes) else str(ep)
+        if ep not in endpoints:
+            continue
+        state.links_dropped += 1
+        print(f"monitor: {ep} dropped the link (a frame above {ZMQ_MAX_MSG_BYTES} bytes?); "
+              "reconnecting", file=sys.stderr)
+        try:
+            sock.disconnect(ep)
+        except zmq.ZMQError:
+            pass
+        sock.connect(ep)

@@ -26,19 +26,34 @@ Inputs (plain dicts, schemas in core.messages and docs/tracker.md):
 pulses (every model but ``bearing``; ``dual_antenna`` needs ``rssi_omni_db``),
 windows (the pseudo-bearing and rssi models), bearing measurements
 ``{tag, time, x, y, bearing_rad, sigma_rad}`` (``bearing`` model).
-Malformed input raises ``MessageError`` before any state changes.
+Malformed input raises ``MessageError`` before any state changes. Schema-valid
+but absurd input (a time from another clock, an RSSI of 1e308 dB, a pose far
+outside the area, a tag past the filter cap) raises ``gates.ImplausibleMessage``
+(a ``MessageError`` with a ``reason``), counted per reason in
+``MultiTagTracker.rejections``; an update that would make a filter non-finite is
+reverted and rejected the same way, so no estimate is ever non-finite
+(estimation/gates.py, docs/tracker.md "Bad input").
 """
 from __future__ import annotations
 
+import dataclasses
 import math
+import numbers
+from collections import Counter, deque
+from dataclasses import dataclass, field, fields
+from typing import Callable, Optional
 
 import numpy as np
 
+from ..core import validate as checks
 from ..core.messages import MessageError, validate, validate_pulse, validate_window
 from .measurement_models import (GainTable, OffsetInnovations, bearing_loglik,
                                  differenced_window_loglik, dual_antenna_loglik,
                                  log_distance_rssi, rssi_loglik, window_gains)
-from .particle_filter import ParticleFilter, check_area
+from .gates import (DEFAULT_MAX_AHEAD_S, DEFAULT_MAX_LATE_S, DEFAULT_MAX_TAGS,
+                    DEFAULT_POSITION_MARGIN_M, DEFAULT_RSSI_LIMITS_DB, ImplausibleMessage,
+                    TrackerClock, ValueGates)
+from .particle_filter import ParticleFilter
 from .windows import DEFAULT_M, DEFAULT_MAX_GAP_S, RssiWindower, check_window_policy
 
 DEFAULT_MODEL = "pseudo_bearing_offset"
@@ -49,6 +64,7 @@ BEARING = {"tag": "int", "time": "float", "x": "float", "y": "float",
 DEFAULT_OFFSET_DRIFT = 1.3  # dB per sqrt(s): NEES-consistent on the default scenario, docs/tracker.md
 DEFAULT_OUTLIER_PROB = 0.01  # robust innovations, docs/tracker.md
 DEFAULT_LOCALIZED_DET = 2e4  # m^4, the paper's N_th
+BEARING_DISTRIBUTIONS = ("von_mises", "wrapped_normal")
 
 
 def validate_bearing(msg):
@@ -92,10 +108,21 @@ class TagFilter:
                                  resample_threshold=config["resample_threshold"],
                                  regularization=config["regularization"])
         self.localized_time = None
+        self.last_time = None  # time of the last accepted message with a pose (tracker's gates)
         self._setup()
 
     # -- formulation hooks (overridden) --------------------------------------
     def _setup(self):
+        pass
+
+    def _formulation_state(self):
+        """The formulation's own state beside the particle filter's (for snapshots)."""
+        return ()
+
+    def _restore_formulation(self, state):
+        pass
+
+    def _forget_formulation_time(self):
         pass
 
     def process_pulse(self, pulse):
@@ -127,7 +154,31 @@ class TagFilter:
     def reset(self):
         self.pf.reset(self.config.get("prior"))
         self.localized_time = None
+        self.last_time = None
         self._setup()
+
+    # -- snapshots (the tracker reverts an update that leaves the filter non-finite) --
+    def snapshot(self):
+        return (self.pf.snapshot(), self.localized_time, self.last_time,
+                self._formulation_state())
+
+    def restore(self, state):
+        pf_state, self.localized_time, self.last_time, formulation = state
+        self.pf.restore(pf_state)
+        self._restore_formulation(formulation)
+
+    def changed_since(self, state):
+        return self.pf.changed_since(state[0])
+
+    def is_finite(self):
+        return self.pf.is_finite()
+
+    def forget_time(self):
+        """Keep the belief, forget every time stamp (the tracker's clock was re-anchored):
+        the next message starts a new segment without a prediction over the jump."""
+        self.pf.time = None
+        self.last_time = None
+        self._forget_formulation_time()
 
     def estimate(self):
         """Estimate-schema dict (docs/architecture.md): mean, covariance, det, localized flag."""
@@ -148,6 +199,23 @@ class WindowTagFilter(TagFilter):
         c = self.config
         self.hop = 1 if c["model"] == "pseudo_bearing_rolling" else c["m"]
         self.windower = RssiWindower(c["m"], c["max_gap"], self.hop)
+        self._last_used_time = -math.inf
+
+    def _formulation_state(self):
+        w = self.windower
+        return (self._last_used_time, {k: list(v) for k, v in w._buffers.items()},
+                dict(w._pending))
+
+    def _restore_formulation(self, state):
+        self._last_used_time, buffers, pending = state
+        w = self.windower
+        w.reset()
+        for k, pulses in buffers.items():
+            w._buffers[k] = deque(pulses, maxlen=w.m)
+        w._pending.update(pending)
+
+    def _forget_formulation_time(self):
+        self.windower.reset()
         self._last_used_time = -math.inf
 
     def process_pulse(self, pulse):
@@ -181,6 +249,15 @@ class PulseTagFilter(TagFilter):
     def _setup(self):
         self._last_pulse_time = -math.inf
 
+    def _formulation_state(self):
+        return (self._last_pulse_time,)
+
+    def _restore_formulation(self, state):
+        (self._last_pulse_time,) = state
+
+    def _forget_formulation_time(self):
+        self._last_pulse_time = -math.inf
+
     def process_window(self, window):
         validate_window(window)
         updated = False
@@ -206,6 +283,17 @@ class OffsetTagFilter(PulseTagFilter):
         super()._setup()
         self.offset = OffsetInnovations(self.config["sigma_db"], self.config["offset_drift_db"],
                                         self.config["outlier_prob"])
+        self.pf.aux.pop("offset", None)
+
+    def _formulation_state(self):
+        return (self._last_pulse_time, self.offset.var, self.offset.time)
+
+    def _restore_formulation(self, state):
+        self._last_pulse_time, self.offset.var, self.offset.time = state
+
+    def _forget_formulation_time(self):
+        super()._forget_formulation_time()
+        self.offset.restart()
         self.pf.aux.pop("offset", None)
 
     def _update_pulse(self, pulse):
@@ -290,87 +378,219 @@ FORMULATIONS = {
 }
 
 
-def _positive(name, value):
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) \
-            or not math.isfinite(value) or value <= 0:
-        raise ValueError(f"{name} must be a positive number, got {value!r}")
-    return float(value)
+def _integer(name, value, minimum, optional=False):
+    """An integral number >= minimum -> int (None passes when ``optional``)."""
+    if value is None and optional:
+        return None
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value) \
+            or int(value) != value or value < minimum:
+        unset = "None or " if optional else ""
+        raise ValueError(f"{name} must be {unset}an integer >= {minimum}, got {value!r}")
+    return int(value)
 
 
-class MultiTagTracker:
-    """One particle filter per tag, created on the tag's first message.
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Every option of ``MultiTagTracker``, typed and checked once (docs/tracker.md).
 
-    Parameters (units)
-    ------------------
+    The tracker block, ``gyrocopter mission``/``replay``, the mission set-up
+    (mission/setup.py) and the benchmarks all build one of these. ``None``
+    is the one meaning of "unset": ``seed`` None draws fresh entropy,
+    ``n_tags`` None accepts any tag index >= 0, ``pattern`` None is the
+    bundled H antenna, ``prior`` None is uniform over ``area`` and
+    ``rssi_mean_fn`` None is the log-distance model.
+
+    Fields (units)
+    --------------
     model : one of MODELS; "pseudo_bearing" means the default formulation.
     n_particles : particles per tag.
     area : (xmin, xmax, ymin, ymax) m, the search area of the uniform prior.
     sigma_db : RSSI noise standard deviation sigma (dB) of one pulse.
     sigma_q : random-walk sigma_Q (m per sqrt(s); the paper's 2 m per 1 s step).
-    pattern : AntennaPattern or a spec for AntennaPattern.load (None = H antenna).
-    localized_det : det(cov_xy) threshold (m^4) below which a tag is localized (sticky until reset).
-    seed : int or None; tag k's filter uses np.random.default_rng([seed, k]).
+    pattern : AntennaPattern or a spec for AntennaPattern.load ("default" and ""
+        are the same as None: the bundled H antenna).
+    localized_det : det(cov_xy) threshold (m^4) below which a tag is localized
+        (sticky until reset).
+    seed : int >= 0 or None; tag k's filter uses np.random.default_rng([seed, k]).
+    n_tags : if given, tags outside [0, n_tags) are rejected as unknown.
     m, max_gap : window policy (pulses, seconds) of the pseudo-bearing models;
         max_gap also restarts the offset of ``pseudo_bearing_offset``.
     offset_drift_db : drift of the RSSI offset, dB per sqrt(s) (pseudo_bearing_offset).
     outlier_prob : pseudo_bearing_offset: prior probability that an innovation is an
         outlier from a 5x wider Gaussian (robust likelihood; 0 = plain Gaussian).
     rssi_power_dbm, rssi_pathloss_n, rssi_d0 : the rssi model's P (dB at d0), n, d0 (m).
-    rssi_mean_fn : optional f(px, py, pulse) -> predicted RSSI (dB) per particle, replacing
-        the log-distance model of ``rssi`` (e.g. the simulator's own propagation with
-        terrain, the paper's "exact model" baseline).
     tag_z : tag height (m) used in distances.
+    rssi_mean_fn : optional f(px, py, pulse) -> predicted RSSI (dB) per particle,
+        replacing the log-distance model of ``rssi`` (e.g. the simulator's own
+        propagation with terrain, the paper's "exact model" baseline).
     omni_gain_db : omni antenna gain (dB) of the dual_antenna model.
     bearing_distribution : "von_mises" or "wrapped_normal".
-    n_tags : if given, tags outside [0, n_tags) are rejected as unknown.
     resample_threshold, regularization : see ParticleFilter.
     prior : optional (n_particles, 2) initial particles for every tag.
+    max_tags : with ``n_tags`` unset, at most this many filters; a message for
+        a further tag is rejected ("tag_cap").
+    max_late_s, max_ahead_s : time window (s) around the tracker's clock (the
+        latest accepted time) outside which a message is rejected ("time_late",
+        "time_ahead"); late pulses of a folded K-pulse detection must fit.
+    rssi_limits_db : (low, high) dB outside which an RSSI is rejected ("rssi_range").
+    position_margin_m : a pose farther than this outside ``area`` is rejected
+        ("position_range"). The gates, their fixed bounds and the clock's
+        re-anchoring are described in estimation/gates.py.
     """
 
-    def __init__(self, model="pseudo_bearing", n_particles=10000, area=(0.0, 1000.0, 0.0, 1000.0),
-                 sigma_db=2.0, sigma_q=2.0, pattern=None, localized_det=DEFAULT_LOCALIZED_DET,
-                 seed=None, m=DEFAULT_M, max_gap=DEFAULT_MAX_GAP_S,
-                 offset_drift_db=DEFAULT_OFFSET_DRIFT, rssi_power_dbm=10.0, rssi_pathloss_n=2.0,
-                 rssi_d0=1.0, tag_z=0.0, omni_gain_db=0.0, bearing_distribution="von_mises",
-                 n_tags=None, resample_threshold=0.5, regularization=0.5, prior=None,
-                 outlier_prob=DEFAULT_OUTLIER_PROB, rssi_mean_fn=None):
-        if model not in MODELS:
-            raise ValueError(f"model must be one of {MODELS}, got {model!r}")
-        resolved = DEFAULT_MODEL if model == "pseudo_bearing" else model
-        check_window_policy(m, max_gap)
-        if bearing_distribution not in ("von_mises", "wrapped_normal"):
-            raise ValueError("bearing_distribution must be 'von_mises' or 'wrapped_normal', "
-                             f"got {bearing_distribution!r}")
-        if n_tags is not None and (isinstance(n_tags, bool) or int(n_tags) != n_tags or n_tags < 1):
-            raise ValueError(f"n_tags must be None or an integer >= 1, got {n_tags!r}")
-        if seed is not None and (isinstance(seed, bool) or int(seed) != seed or seed < 0):
-            raise ValueError(f"seed must be None or an integer >= 0, got {seed!r}")
-        if rssi_mean_fn is not None and not callable(rssi_mean_fn):
+    model: str = "pseudo_bearing"
+    n_particles: int = 10000
+    area: tuple = (0.0, 1000.0, 0.0, 1000.0)
+    sigma_db: float = 2.0
+    sigma_q: float = 2.0
+    pattern: object = None
+    localized_det: float = DEFAULT_LOCALIZED_DET
+    seed: Optional[int] = None
+    n_tags: Optional[int] = None
+    m: int = DEFAULT_M
+    max_gap: float = DEFAULT_MAX_GAP_S
+    offset_drift_db: float = DEFAULT_OFFSET_DRIFT
+    outlier_prob: float = DEFAULT_OUTLIER_PROB
+    rssi_power_dbm: float = 10.0
+    rssi_pathloss_n: float = 2.0
+    rssi_d0: float = 1.0
+    tag_z: float = 0.0
+    rssi_mean_fn: Optional[Callable] = field(default=None, compare=False)
+    omni_gain_db: float = 0.0
+    bearing_distribution: str = "von_mises"
+    resample_threshold: float = 0.5
+    regularization: float = 0.5
+    prior: Optional[object] = field(default=None, compare=False, repr=False)
+    max_tags: int = DEFAULT_MAX_TAGS
+    max_late_s: float = DEFAULT_MAX_LATE_S
+    max_ahead_s: float = DEFAULT_MAX_AHEAD_S
+    rssi_limits_db: tuple = DEFAULT_RSSI_LIMITS_DB
+    position_margin_m: float = DEFAULT_POSITION_MARGIN_M
+
+    def __post_init__(self):
+        def put(name, value):
+            object.__setattr__(self, name, value)
+
+        if self.model not in MODELS:
+            raise ValueError(f"model must be one of {MODELS}, got {self.model!r}")
+        put("n_particles", _integer("n_particles", self.n_particles, 2))
+        put("area", checks.check_area(self.area))
+        put("sigma_db", checks.positive("sigma_db", self.sigma_db))
+        put("sigma_q", checks.non_negative("sigma_q", self.sigma_q))
+        if isinstance(self.pattern, str) and self.pattern in ("", "default"):
+            put("pattern", None)
+        put("localized_det", checks.positive("localized_det", self.localized_det))
+        put("seed", _integer("seed", self.seed, 0, optional=True))
+        put("n_tags", _integer("n_tags", self.n_tags, 1, optional=True))
+        check_window_policy(self.m, self.max_gap)
+        put("m", int(self.m))
+        put("max_gap", float(self.max_gap))
+        put("offset_drift_db", checks.non_negative("offset_drift_db (dB per sqrt(s))",
+                                                     self.offset_drift_db))
+        outlier = checks.finite("outlier_prob", self.outlier_prob)
+        if not 0.0 <= outlier < 1.0:
+            raise ValueError(f"outlier_prob must be in [0, 1), got {self.outlier_prob!r}")
+        put("outlier_prob", outlier)
+        for name in ("rssi_power_dbm", "rssi_pathloss_n", "tag_z", "omni_gain_db",
+                     "resample_threshold", "regularization"):
+            put(name, checks.finite(name, getattr(self, name)))
+        put("rssi_d0", checks.positive("rssi_d0", self.rssi_d0))
+        if self.rssi_mean_fn is not None and not callable(self.rssi_mean_fn):
             raise ValueError("rssi_mean_fn must be None or a callable f(px, py, pulse)")
-        if not 0.0 <= outlier_prob < 1.0:
-            raise ValueError(f"outlier_prob must be in [0, 1), got {outlier_prob!r}")
-        if not (math.isfinite(offset_drift_db) and offset_drift_db >= 0):
-            raise ValueError(f"offset_drift_db must be >= 0 (dB per sqrt(s)), got {offset_drift_db!r}")
+        if self.bearing_distribution not in BEARING_DISTRIBUTIONS:
+            raise ValueError(f"bearing_distribution must be one of {BEARING_DISTRIBUTIONS}, "
+                             f"got {self.bearing_distribution!r}")
+
+    @classmethod
+    def option_names(cls):
+        return tuple(f.name for f in fields(cls))
+
+    @classmethod
+    def from_options(cls, **options):
+        """TrackerConfig(**options), refusing unknown names with a ValueError naming them."""
+        return cls().replace(**options)
+
+    def replace(self, **changes):
+        """A copy with some options changed (checked like the constructor)."""
+        unknown = sorted(set(changes) - set(self.option_names()))
+        if unknown:
+            raise ValueError(f"{unknown} are not tracker options (TrackerConfig fields: "
+                             f"{', '.join(self.option_names())})")
+        return dataclasses.replace(self, **changes)
+
+    @property
+    def resolved_model(self):
+        """The formulation that runs: "pseudo_bearing" is DEFAULT_MODEL."""
+        return DEFAULT_MODEL if self.model == "pseudo_bearing" else self.model
+
+    def to_record(self):
+        """JSON-able dict of every option, for result files: the pattern by its
+        spec or name, a prior and an rssi_mean_fn by a description."""
+        out = {f.name: getattr(self, f.name) for f in fields(self)}
+        out["area"] = list(self.area)
+        p = self.pattern
+        out["pattern"] = "default" if p is None else (p if isinstance(p, str)
+                                                      else getattr(p, "name", repr(p)))
+        out["prior"] = None if self.prior is None else \
+            f"custom ({np.shape(self.prior)[0]} particles)"
+        fn = self.rssi_mean_fn
+        out["rssi_mean_fn"] = None if fn is None else getattr(fn, "__qualname__", repr(fn))
+        return out
+
+
+class MultiTagTracker:
+    """One particle filter per tag, created on the tag's first message.
+
+    ``MultiTagTracker(config)`` with a TrackerConfig (every option and its
+    unit is documented there); ``MultiTagTracker(**options)`` is the same as
+    ``MultiTagTracker(TrackerConfig(**options))`` and ``MultiTagTracker(config,
+    **options)`` as ``MultiTagTracker(config.replace(**options))``.
+    ``options`` is that TrackerConfig; ``config`` the resolved settings
+    the tag filters read. Messages pass the plausibility gates of
+    estimation/gates.py first; rejections are counted in ``rejections``.
+    """
+
+    def __init__(self, config=None, **options):
+        if config is None:
+            config = TrackerConfig.from_options(**options)
+        elif not isinstance(config, TrackerConfig):
+            raise TypeError(f"MultiTagTracker: config must be a TrackerConfig, got {config!r}")
+        elif options:
+            config = config.replace(**options)
+        self.options = config
+        resolved = config.resolved_model
         self.config = {
-            "model": resolved, "requested_model": model, "n_particles": int(n_particles),
-            "area": check_area(area), "sigma_db": _positive("sigma_db", sigma_db),
-            "sigma_q": float(sigma_q), "localized_det": _positive("localized_det", localized_det),
-            "m": int(m), "max_gap": float(max_gap), "offset_drift_db": float(offset_drift_db),
-            "rssi_power_dbm": float(rssi_power_dbm), "rssi_pathloss_n": float(rssi_pathloss_n),
-            "rssi_d0": _positive("rssi_d0", rssi_d0), "tag_z": float(tag_z),
-            "omni_gain_db": float(omni_gain_db), "bearing_distribution": bearing_distribution,
-            "resample_threshold": float(resample_threshold),
-            "regularization": float(regularization), "prior": prior,
-            "outlier_prob": float(outlier_prob), "rssi_mean_fn": rssi_mean_fn,
+            "model": resolved, "requested_model": config.model, "n_particles": config.n_particles,
+            "area": config.area, "sigma_db": config.sigma_db, "sigma_q": config.sigma_q,
+            "localized_det": config.localized_det, "m": config.m, "max_gap": config.max_gap,
+            "offset_drift_db": config.offset_drift_db, "rssi_power_dbm": config.rssi_power_dbm,
+            "rssi_pathloss_n": config.rssi_pathloss_n, "rssi_d0": config.rssi_d0,
+            "tag_z": config.tag_z, "omni_gain_db": config.omni_gain_db,
+            "bearing_distribution": config.bearing_distribution,
+            "resample_threshold": config.resample_threshold,
+            "regularization": config.regularization, "prior": config.prior,
+            "outlier_prob": config.outlier_prob, "rssi_mean_fn": config.rssi_mean_fn,
         }
         self.model = resolved
-        self.n_tags = None if n_tags is None else int(n_tags)
-        self.seed = seed
-        self.gain = GainTable(pattern)
+        self.n_tags = config.n_tags
+        self.seed = config.seed
+        self.gain = GainTable(config.pattern)
         self.pattern = self.gain.pattern
         self._filters = {}
         # build one filter now so bad particle-filter parameters fail here, not on the first pulse
         FORMULATIONS[resolved](0, self.config, self.gain, np.random.default_rng(0))
+        self._init_gates(config.max_tags, config.max_late_s, config.max_ahead_s,
+                         config.rssi_limits_db, config.position_margin_m)
+
+    def _init_gates(self, max_tags, max_late_s, max_ahead_s, rssi_limits_db, position_margin_m):
+        """Plausibility gates (estimation/gates.py); each bad bound raises ValueError naming it."""
+        if isinstance(max_tags, bool) or not isinstance(max_tags, (int, np.integer)) or max_tags < 1:
+            raise ValueError(f"max_tags must be an integer >= 1, got {max_tags!r}")
+        self.max_tags = int(max_tags)
+        self.clock = TrackerClock(max_late_s, max_ahead_s)
+        self.value_gates = ValueGates(self.config["area"], rssi_limits_db, position_margin_m)
+        self.rejections = Counter()  # reason (gates.REASONS) -> messages dropped
+        self.n_recovered = 0         # rejected messages used after the clock was re-anchored
 
     # -- filters -------------------------------------------------------------
     def _check_tag(self, msg):
@@ -378,7 +598,11 @@ class MultiTagTracker:
         if isinstance(tag, bool) or not isinstance(tag, (int, np.integer)):
             raise MessageError(f"key 'tag' must be an integer, got {tag!r}")
         if tag < 0 or (self.n_tags is not None and tag >= self.n_tags):
-            raise MessageError(f"unknown tag {tag} (n_tags={self.n_tags})")
+            raise ImplausibleMessage("unknown_tag", f"unknown tag {tag} (n_tags={self.n_tags})")
+        if self.n_tags is None and tag not in self._filters and len(self._filters) >= self.max_tags:
+            raise ImplausibleMessage("tag_cap", f"tag {tag}: already {len(self._filters)} tags "
+                                     f"tracked, the cap (max_tags={self.max_tags}; set n_tags "
+                                     "to the number of tags)")
         return int(tag)
 
     def filter(self, tag, create=True):
@@ -394,16 +618,106 @@ class MultiTagTracker:
         return sorted(self._filters)
 
     # -- inputs ----------------------------------------------------------------
+    def _validated_kind(self, msg, method):
+        """Schema check (MessageError naming the key); returns "pulse", "window" or "bearing"."""
+        if method == "process_pulse":
+            (validate_dual_pulse if self.model == "dual_antenna" else validate_pulse)(msg)
+            return "pulse"
+        if method == "process_window":
+            validate_window(msg)
+            return "window"
+        validate_bearing(msg)
+        return "bearing"
+
     def _process(self, msg, method):
-        tag = self._check_tag(msg)
+        try:
+            tag = self._check_tag(msg)
+            kind = self._validated_kind(msg, method)
+            self.value_gates.check(msg, kind, dual=self.model == "dual_antenna")
+            t = float(msg["time"])
+            if kind == "window" and not np.all(np.abs(np.asarray(msg["time_s"]) - t)
+                                               <= self.clock.max_ahead_s):
+                raise ImplausibleMessage("time_absurd", f"window of tag {tag}: key 'time_s' "
+                                         f"spans more than {self.clock.max_ahead_s:g} s")
+        except ImplausibleMessage as exc:
+            self.rejections[exc.reason] += 1
+            raise
+        except MessageError:
+            self.rejections["malformed"] += 1
+            raise
+        if kind == "pulse" and not msg["pose_valid"]:
+            return self._update(tag, msg, method, None)  # no pose: the filters skip it
+        reason = self.clock.judge(t)
+        if reason is None:
+            return self._update(tag, msg, method, t)
+        replay = None if reason == "time_absurd" else self.clock.dissent(t, (msg, method))
+        if replay is None:
+            self.rejections[reason] += 1
+            clock = "unset" if self.clock.time is None else f"{self.clock.time:.3f} s"
+            raise ImplausibleMessage(reason, f"{kind} of tag {tag}: time {t!r} s is implausible "
+                                     f"(tracker clock {clock}, window -{self.clock.max_late_s:g} "
+                                     f"/ +{self.clock.max_ahead_s:g} s)")
+        return self._reanchor(replay)
+
+    def _reanchor(self, replay):
+        """The last ``len(replay)`` messages agree with each other, not with the clock: the
+        clock was wrong (another time base). Filters whose last message is implausible
+        against the new clock forget their time; the messages are then used in order."""
+        anchor = float(replay[0][0]["time"])
+        for f in self._filters.values():
+            if f.last_time is not None and not self.clock.plausible_against(anchor, f.last_time):
+                f.forget_time()
+        estimate = None
+        for msg, method in replay:
+            try:
+                tag = self._check_tag(msg)  # the cap may have been reached since
+            except MessageError as exc:
+                self.rejections[getattr(exc, "reason", "malformed")] += 1
+                continue
+            try:
+                estimate = self._update(tag, msg, method, float(msg["time"]))
+            except MessageError:
+                continue  # counted by _update
+            self.n_recovered += 1
+        # the first len(replay) - 1 were counted as rejected when they arrived
+        return estimate
+
+    def _update(self, tag, msg, method, t):
+        """Feed one checked message to its tag's filter; revert an update that leaves the
+        filter non-finite (ImplausibleMessage "non_finite_update"). ``t``: the message's
+        time for the clock, None for messages without a pose."""
         existing = self._filters.get(tag)
         f = existing if existing is not None else self.filter(tag)
+        before = f.snapshot()
         try:
             updated = getattr(f, method)(msg)
         except MessageError:
             if existing is None:
                 del self._filters[tag]  # a rejected first message leaves no trace
+            else:
+                f.restore(before)
+            self.rejections["malformed"] += 1
             raise
+        except Exception:
+            if existing is None:
+                del self._filters[tag]
+            else:
+                f.restore(before)
+            raise
+        if f.changed_since(before):
+            with np.errstate(all="ignore"):
+                finite = f.is_finite()
+            if not finite:
+                if existing is None:
+                    del self._filters[tag]
+                else:
+                    f.restore(before)
+                self.rejections["non_finite_update"] += 1
+                raise ImplausibleMessage("non_finite_update", f"tag {tag}: the update at time "
+                                         f"{msg['time']!r} s made the filter non-finite; reverted")
+        if t is not None:
+            self.clock.accept(t)
+            f.last_time = t if f.last_time is None else max(f.last_time, t)
         return f.estimate() if updated else None
 
     def process_pulse(self, pulse):
@@ -427,7 +741,12 @@ class MultiTagTracker:
         return [self._filters[t].estimate() for t in self.tags]
 
     def predict_to(self, time):
-        """Propagate every filter to an absolute time (random walk only)."""
+        """Propagate every filter to an absolute time (random walk only); ValueError if the
+        time is implausible against the tracker's clock (estimation/gates.py)."""
+        reason = self.clock.judge(time) if isinstance(time, (int, float)) and math.isfinite(time) \
+            else "time_absurd"
+        if reason is not None:
+            raise ValueError(f"predict_to: time {time!r} s is implausible ({reason})")
         for f in self._filters.values():
             f.pf.predict_to(time)
 
