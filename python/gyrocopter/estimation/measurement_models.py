@@ -201,19 +201,22 @@ class OffsetInnovations:
         self.var = math.inf
         self.time = None
 
-    def update(self, residual, offset, time):
+    def update(self, residual, offset, time, pulse_var=0.0):
         """Log-likelihood per particle of residual e = z - g, and the new offset means.
 
-        ``offset`` is None at the start of a segment.
+        ``offset`` is None at the start of a segment. ``pulse_var``: the
+        pulse's own RSSI variance (its rssi_sigma_db squared, from its SNR;
+        docs/detector.md "RSSI at low SNR"), added to sigma^2 for this pulse.
         """
+        r2 = self.sigma2 + pulse_var                    # this pulse's measurement variance
         if self.time is None or offset is None or not math.isfinite(self.var):
-            self.var = self.sigma2
+            self.var = r2
             self.time = time
             return np.zeros_like(residual), residual.copy()
         dt = max(time - self.time, 0.0)
         self.time = time
         prior_var = self.var + self.q2 * dt
-        s = prior_var + self.sigma2                     # innovation variance
+        s = prior_var + r2                              # innovation variance
         innovation = residual - offset
         loglik = robust_gaussian_loglik(innovation, s, self.outlier_prob, self.OUTLIER_SCALE)
         gain = prior_var / s

@@ -243,6 +243,19 @@ class WindowTagFilter(TagFilter):
             diff, window_gains(self.gain, px, py, x, y, yaw), sigma))
 
 
+def pulse_rssi_var(pulse):
+    """The pulse's own RSSI variance (dB^2): its rssi_sigma_db squared when the
+    detector provides it (from the SNR, docs/detector.md "RSSI at low SNR"),
+    else 0. The tracker's sigma_db stays the rest of the measurement noise
+    (fading, the antenna model); the per-pulse part adds to it."""
+    s = pulse.get("rssi_sigma_db")
+    if s is None:
+        return 0.0
+    if isinstance(s, bool) or not isinstance(s, numbers.Real) or not (math.isfinite(s) and s >= 0.0):
+        raise MessageError(f"pulse: key 'rssi_sigma_db' must be a finite number >= 0, got {s!r}")
+    return float(s) ** 2
+
+
 class PulseTagFilter(TagFilter):
     """Base for per-pulse formulations; windows are unpacked into their new pulses."""
 
@@ -298,6 +311,7 @@ class OffsetTagFilter(PulseTagFilter):
 
     def _update_pulse(self, pulse):
         t = pulse["time"]
+        pulse_var = pulse_rssi_var(pulse)  # (checked before any state changes)
         if t - self._last_pulse_time > self.config["max_gap"]:
             # restart: the offset is unknown again after a long gap
             self.offset.restart()
@@ -305,9 +319,11 @@ class OffsetTagFilter(PulseTagFilter):
         self._last_pulse_time = t
         z = pulse["rssi_db"]
 
+
         def loglik(px, py):
             residual = z - self.gain.gain_from(px, py, pulse["x"], pulse["y"], pulse["yaw"])
-            ll, self.pf.aux["offset"] = self.offset.update(residual, self.pf.aux.get("offset"), t)
+            ll, self.pf.aux["offset"] = self.offset.update(residual, self.pf.aux.get("offset"), t,
+                                                           pulse_var)
             return ll
 
         if "offset" not in self.pf.aux:
@@ -323,6 +339,7 @@ class RssiTagFilter(PulseTagFilter):
 
     def _update_pulse(self, pulse):
         c = self.config
+        sigma = math.sqrt(c["sigma_db"] ** 2 + pulse_rssi_var(pulse))  # (checked first)
         self._last_pulse_time = pulse["time"]
         z = pulse["rssi_db"]
         ux, uy, uz, yaw = pulse["x"], pulse["y"], pulse["z"], pulse["yaw"]
@@ -333,7 +350,7 @@ class RssiTagFilter(PulseTagFilter):
             else:
                 h = log_distance_rssi(px, py, ux, uy, uz, c["rssi_power_dbm"], c["rssi_pathloss_n"],
                                       c["rssi_d0"], c["tag_z"]) + self.gain.gain_from(px, py, ux, uy, yaw)
-            return rssi_loglik(z, h, c["sigma_db"])
+            return rssi_loglik(z, h, sigma)
 
         return self._apply(pulse["time"], loglik)
 
