@@ -55,6 +55,11 @@ def main(argv=None):
                         help="run only an N-tag variant of the scenario at IQ level (see above)")
     parser.add_argument("--particles", type=int, default=None,
                         help="particles per tag (default: the tracker's)")
+    parser.add_argument("--weak-tags", type=int, default=0, metavar="SEEDS",
+                        help="run only the weak-tag scenario (weak_tags.yaml) at IQ level on "
+                             "SEEDS seeds without and with K = 4 folding (docs/detector.md)")
+    parser.add_argument("--weak-spacing", type=float, default=750.0,
+                        help="search lane spacing (m) of the weak-tag runs")
     parser.add_argument("--json", action="store_true", help="print the JSON summary last")
     args = parser.parse_args(argv)
 
@@ -67,6 +72,14 @@ def main(argv=None):
                   planner_kwargs={"orbit_radius_m": args.orbit_radius})
     if args.particles is not None:
         common["tracker_overrides"] = {"n_particles": args.particles}
+    if args.weak_tags:
+        out = weak_tags(args.weak_tags, args.max_time, args.weak_spacing, args.method,
+                        args.planner, args.particles)
+        for k, v in out.items():
+            print(f"{k}: {v}")
+        if args.json:
+            print(json.dumps(out))
+        return 0
     if args.many_tags:
         out = many_tags(scenario, args.many_tags, args.seed, common)
         for k, v in out.items():
@@ -139,6 +152,48 @@ def main(argv=None):
     if args.json:
         print(json.dumps(out))
     return 0
+
+
+def weak_tags(n_seeds, max_time_s, spacing_m, method, planner_mode, particles):
+    """The weak-tag scenario at IQ level, seeds 0 .. n_seeds - 1, K = 1 and K = 4
+    on the same seeds (issue 16): mean time to first detection (over the tags,
+    a tag never heard counted at the cap), mission time (the time all tags are
+    localized; a run that hits the cap counts at the cap) and the mean error
+    at localization of the tags localized."""
+    from gnuradio.gyrocopter.mission.iq_engine import build_mission
+    from gnuradio.gyrocopter.core.scenario import load_scenario
+    scenario = load_scenario("weak_tags")
+    out = {"weak_tag_seeds": n_seeds, "weak_tag_max_time_s": max_time_s,
+           "weak_tag_search_spacing_m": spacing_m, "weak_tag_runs": []}
+    for K in (1, 4):
+        first, mission, errors = [], [], []
+        for seed in range(n_seeds):
+            wall0 = time.perf_counter()
+            m = build_mission(scenario, method=method, planner_mode=planner_mode, seed=seed,
+                              max_time_s=max_time_s, fold_pulses=K,
+                              planner_kwargs={"search_spacing_m": spacing_m},
+                              tracker_overrides={"n_particles": particles} if particles else None)
+            r = m.run()
+            heard = [min(ts) if ts else max_time_s for ts in m.log.detected_times]
+            t_all = r.time_all_localized_s
+            run = {"K": K, "seed": seed, "first_detection_s": float(np.mean(heard)),
+                   "mission_time_s": float(t_all) if t_all is not None else float(max_time_s),
+                   "tags_localized": r.tags_localized, "pulses": [len(ts) for ts in m.log.detected_times],
+                   "errors_m": [t["error_m"] for t in r.tags if t["localized"]],
+                   "wall_s": time.perf_counter() - wall0}
+            out["weak_tag_runs"].append(run)
+            first.append(run["first_detection_s"])
+            mission.append(run["mission_time_s"])
+            errors += run["errors_m"]
+            print(f"weak tags K={K} seed {seed}: first detection {run['first_detection_s']:.0f} s, "
+                  f"mission {run['mission_time_s']:.0f} s, {r.tags_localized} localized, "
+                  f"pulses {run['pulses']}, wall {run['wall_s']:.0f} s", file=sys.stderr, flush=True)
+        out[f"weak_tag_time_to_first_detection_s_k{K}"] = float(np.mean(first))
+        out[f"weak_tag_mission_time_s_k{K}"] = float(np.mean(mission))
+        out[f"weak_tag_mean_error_m_k{K}"] = float(np.mean(errors)) if errors else None
+    out["targets"] = {"weak_tag_mission_time_ratio_k4_k1_max": 0.7,
+                      "weak_tag_mean_error_no_worse": True}
+    return out
 
 
 def rss_mb():

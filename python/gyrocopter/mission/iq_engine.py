@@ -126,10 +126,12 @@ class IQMission:
     """
 
     def __init__(self, setup, progress=None, track_after_localized=False, stall_s=STALL_S,
-                 record_dir=None, record_datatype="cf32_le"):
+                 record_dir=None, record_datatype="cf32_le", fold_pulses=1):
         """``record_dir``: also record the flight as a real one is recorded
         (the sigmf_sink of the B200mini flowgraph on the simulated radio, and
-        the vehicle's poses as a MAVLink tlog), for ``gyrocopter replay``."""
+        the vehicle's poses as a MAVLink tlog), for ``gyrocopter replay``.
+        ``fold_pulses``: the detector's K-pulse mode (docs/detector.md), with
+        the tags' period and jitter as its tolerances."""
         from .. import planner, pulse_detector, rssi_differencer, tracker, vehicle_simulator
 
         if setup.fidelity != "iq":
@@ -151,10 +153,16 @@ class IQMission:
                               buffer_items=SOURCE_BUFFER_ITEMS)
         # expect_pose: hold every pulse until the pose after it (never a pulse
         # without a pose because the first pose came a moment late)
+        fold = {}
+        if fold_pulses > 1:
+            fold = dict(fold_pulses=int(fold_pulses),
+                        fold_period_s=float(sorted(t.period_s for t in sc.tags)[len(sc.tags) // 2]),
+                        fold_jitter_s=max(max(t.period_jitter_s for t in sc.tags), 1e-4))
         det = pulse_detector(rx.samp_rate, rx.center_freq, list(sc.tag_freqs),
                              pulse_width=max(t.pulse_width_s for t in sc.tags),
                              rssi_offset_db=rx.full_scale_dbm,
-                             mount_offset_deg=sc.antenna.mount_offset_deg, expect_pose=True)
+                             mount_offset_deg=sc.antenna.mount_offset_deg, expect_pose=True,
+                             **fold)
         veh = vehicle_simulator(samp_rate=rx.samp_rate, pose_rate_hz=sc.vehicle.telemetry_rate_hz,
                                 vehicle=setup.build_vehicle())
         tap = pose_tap(notify)
@@ -315,9 +323,10 @@ class IQMission:
 def build_mission(scenario, method="pseudo_bearing", planner_mode="continuous", seed=0,
                   truth_seed=None, max_time_s=900.0, yaw_rate_deg=None, speed=None, m=None,
                   tracker_overrides=None, planner_kwargs=None, progress=None, random_start=False,
-                  track_after_localized=False, record_dir=None):
+                  track_after_localized=False, record_dir=None, fold_pulses=1):
     """The IQMission of a scenario and the options of MissionSetup.from_scenario;
-    ``record_dir``: record the flight there (IQMission)."""
+    ``record_dir``: record the flight there, ``fold_pulses``: the detector's
+    K-pulse mode (IQMission)."""
     if isinstance(scenario, str):
         scenario = load_scenario(scenario)
     setup = MissionSetup.from_scenario(
@@ -326,14 +335,14 @@ def build_mission(scenario, method="pseudo_bearing", planner_mode="continuous", 
         m=m, tracker_overrides=tracker_overrides, planner_kwargs=planner_kwargs,
         random_start=random_start)
     return IQMission(setup, progress=progress, track_after_localized=track_after_localized,
-                     record_dir=record_dir)
+                     record_dir=record_dir, fold_pulses=fold_pulses)
 
 
 def run_iq_mission(scenario, method="pseudo_bearing", planner_mode="continuous", seed=0,
                    truth_seed=None, max_time_s=900.0, yaw_rate_deg=None, speed=None, m=None,
                    tracker_overrides=None, planner_kwargs=None, progress=None, random_start=False,
-                   track_after_localized=False):
+                   track_after_localized=False, fold_pulses=1):
     """Run the IQ-level closed loop; returns a MissionResult with fidelity "iq"."""
     return build_mission(scenario, method, planner_mode, seed, truth_seed, max_time_s,
                          yaw_rate_deg, speed, m, tracker_overrides, planner_kwargs, progress,
-                         random_start, track_after_localized).run()
+                         random_start, track_after_localized, fold_pulses=fold_pulses).run()
