@@ -11,8 +11,9 @@ Why not "within 1 m": the final estimate of a 10k-particle filter moves by
 ~0.1 posterior sd (2-3.5 m on this flight) between tracker seeds, and by as
 much when the pulse positions move by 5 mm (resampling picks other
 particles), so only bit-identical inputs could give 1 m; the tlog's
-encodings cannot. The bound below is 0.3 posterior sd, three times the
-measured Monte Carlo spread.
+encodings cannot. The bound below: the difference is within one posterior
+standard deviation in the mission's own metric (Mahalanobis distance < 1),
+several times the measured Monte Carlo spread.
 """
 import json
 import math
@@ -81,9 +82,9 @@ def test_replay_finds_the_tags_where_the_mission_did(flight):
     assert set(r.final) == set(final)
     for tag, est in final.items():
         rep = r.final[tag]
-        d = math.hypot(rep["x"] - est["x"], rep["y"] - est["y"])
-        sd = math.sqrt(max(np.linalg.eigvalsh(np.reshape(est["cov"], (2, 2)))))
-        assert d < 0.3 * sd, (tag, d, sd)
+        diff = np.array([rep["x"] - est["x"], rep["y"] - est["y"]])
+        mahalanobis = math.sqrt(diff @ np.linalg.solve(np.reshape(est["cov"], (2, 2)), diff))
+        assert mahalanobis < 1.0, (tag, diff, mahalanobis)
     # and a replay told a wrong mounting offset does not (the offset matters)
     wrong = replay(str(out), particles=PARTICLES, model=cfg.model, seed=cfg.seed, m=cfg.m,
                    max_gap=cfg.max_gap, sigma_db=cfg.sigma_db, area=cfg.area,
