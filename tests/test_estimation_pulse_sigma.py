@@ -85,3 +85,24 @@ def test_bad_pulse_sigma_is_refused_before_any_state_changes():
     a, b = tr.estimate(0), ref.estimate(0)
     for key in ("x", "y", "det_cov", "n_updates"):
         assert a[key] == pytest.approx(b[key], rel=1e-12), key
+
+
+def test_windows_carry_the_pulse_sigma_and_skip_pulses_too_weak_to_tell():
+    from gnuradio.gyrocopter.estimation.tracker import pulses_of_window
+    from gnuradio.gyrocopter.estimation.windows import RssiWindower
+    pulses = flyby(7)[:6]
+    w = RssiWindower(m=4)
+    sig = [0.4, 1.0, 9.0, 2.0, 2.5, 0.7]   # the third: a fold's noise-level pulse
+    out = []
+    for p, s in zip(pulses, sig):
+        out += w.push(dict(p, rssi_sigma_db=s))
+    assert w.rejections["rssi_sigma"] == 1
+    assert len(out) == 2   # pulses 1, 2, 4, 5 and 2, 4, 5, 6 (a gap of 2 s is bridged)
+    assert list(out[0]["rssi_sigma_db"]) == [0.4, 1.0, 2.0, 2.5]
+    assert [p["rssi_sigma_db"] for p in pulses_of_window(out[1])] == [1.0, 2.0, 2.5, 0.7]
+    # pulses without the key (other sources) are used as before, with sigma 0 in windows
+    w2 = RssiWindower(m=4)
+    out2 = [win for p in pulses for win in w2.push(p)]
+    assert len(out2) == 3 and all(list(win["rssi_sigma_db"]) == [0.0] * 4 for win in out2)
+    with pytest.raises(ValueError, match="max_pulse_sigma_db"):
+        RssiWindower(max_pulse_sigma_db=0.0)

@@ -81,12 +81,18 @@ def validate_dual_pulse(msg):
 
 
 def pulses_of_window(window):
-    """The m pulses (dicts with tag, time, rssi_db, x, y, z, yaw) a window was built from."""
-    return [{"tag": window["tag"], "time": float(window["time_s"][k]),
-             "rssi_db": float(window["rssi_db"][k]), "pose_valid": True,
-             "x": float(window["x"][k]), "y": float(window["y"][k]),
-             "z": float(window["z"][k]), "yaw": float(window["yaw"][k])}
-            for k in range(int(window["m"]))]
+    """The m pulses (dicts with tag, time, rssi_db, x, y, z, yaw and, when the
+    window carries it, rssi_sigma_db) a window was built from."""
+    sig = window.get("rssi_sigma_db")
+    out = [{"tag": window["tag"], "time": float(window["time_s"][k]),
+            "rssi_db": float(window["rssi_db"][k]), "pose_valid": True,
+            "x": float(window["x"][k]), "y": float(window["y"][k]),
+            "z": float(window["z"][k]), "yaw": float(window["yaw"][k])}
+           for k in range(int(window["m"]))]
+    if sig is not None and len(sig) == len(out):
+        for p, s in zip(out, sig):
+            p["rssi_sigma_db"] = float(s)
+    return out
 
 
 def nees(estimate, truth_xy):

@@ -29,6 +29,11 @@ from .gates import DEFAULT_MAX_ABS_TIME_S, DEFAULT_RSSI_LIMITS_DB, ImplausibleMe
 
 DEFAULT_M = 4
 DEFAULT_MAX_GAP_S = 2.5  # one missed pulse at 1 Hz is bridged, two are not
+# a pulse whose own RSSI sigma (rssi_sigma_db, from its SNR) is over this is
+# skipped like one without a pose: about 7 dB of SNR, where a K-pulse fold's
+# weakest pulses lie (the noise at an antenna null, its RSSI floor-limited
+# and biased up); with them a weak-tag mission localized nothing (docs/detector.md)
+DEFAULT_MAX_PULSE_SIGMA_DB = 3.0
 
 
 def check_window_policy(m, max_gap, hop=1):
@@ -57,6 +62,9 @@ def window_from_pulses(pulses, tag=None):
         "y": np.array([p["y"] for p in pulses], dtype=float),
         "z": np.array([p["z"] for p in pulses], dtype=float),
         "yaw": np.array([p["yaw"] for p in pulses], dtype=float),
+        # the pulses' own RSSI sigma (pulse_detector, docs/detector.md "RSSI at
+        # low SNR"), 0 where a pulse has none: the tracker adds it to sigma_db
+        "rssi_sigma_db": np.array([p.get("rssi_sigma_db", 0.0) for p in pulses], dtype=float),
     }
 
 
@@ -65,7 +73,8 @@ class RssiWindower:
 
     ``push(pulse)`` validates the pulse (core.messages.validate_pulse; raises
     MessageError before touching any state), skips it if ``pose_valid`` is
-    false and returns the list of windows it completes (empty or one). A pulse
+    false or its own RSSI sigma exceeds ``max_pulse_sigma_db`` and returns the
+    list of windows it completes (empty or one). A pulse
     whose RSSI lies outside ``rssi_limits_db`` or whose time is absurd
     (estimation/gates.py) raises ``ImplausibleMessage`` and leaves the buffers
     as they were, so one absurd pulse costs no window; ``rejections`` counts
@@ -73,8 +82,11 @@ class RssiWindower:
     """
 
     def __init__(self, m=DEFAULT_M, max_gap=DEFAULT_MAX_GAP_S, hop=1,
-                 rssi_limits_db=DEFAULT_RSSI_LIMITS_DB):
+                 rssi_limits_db=DEFAULT_RSSI_LIMITS_DB, max_pulse_sigma_db=DEFAULT_MAX_PULSE_SIGMA_DB):
         check_window_policy(m, max_gap, hop)
+        if not (np.isfinite(max_pulse_sigma_db) and max_pulse_sigma_db > 0):
+            raise ValueError(f"max_pulse_sigma_db must be a positive number of dB, got {max_pulse_sigma_db!r}")
+        self.max_pulse_sigma_db = float(max_pulse_sigma_db)
         self.m = int(m)
         self.max_gap = float(max_gap)
         self.hop = int(hop)
@@ -102,6 +114,10 @@ class RssiWindower:
         if not pulse["pose_valid"]:
             return []
         self._check_plausible(pulse)
+        sigma = pulse.get("rssi_sigma_db")
+        if sigma is not None and not sigma <= self.max_pulse_sigma_db:
+            self.rejections["rssi_sigma"] += 1   # (NaN too) too weak to tell its RSSI
+            return []
         tag = int(pulse["tag"])
         buf = self._buffers.get(tag)
         if buf is None:

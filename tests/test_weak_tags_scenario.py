@@ -1,0 +1,30 @@
+"""The weak-tag scenario (issue 16): the paper's set-up in 3 km x 3 km with
+tags 10 dB weaker, and the IQ-level mission running its detector in K-pulse
+mode with the tags' period and jitter as tolerances (docs/detector.md)."""
+import pytest
+
+from gnuradio.gyrocopter.core.scenario import load_scenario
+
+
+def test_weak_tags_are_10_db_weaker_in_a_3_km_area():
+    weak, paper = load_scenario("weak_tags"), load_scenario("paper_sim")
+    a = weak.area
+    assert (a.xmax - a.xmin, a.ymax - a.ymin) == (3000.0, 3000.0)
+    assert all(t.power_dbm == pytest.approx(paper.tags[0].power_dbm - 10.0) for t in weak.tags)
+    assert all(a.xmin < t.x < a.xmax and a.ymin < t.y < a.ymax for t in weak.tags)
+    # within the detector's default jitter tolerance (2 ms) and period
+    assert all(t.period_jitter_s <= 0.002 and t.period_s == 1.0 for t in weak.tags)
+
+
+def test_iq_mission_folds_with_the_tags_tolerances():
+    pytest.importorskip("gnuradio.gyrocopter.mission.iq_engine")
+    from gnuradio.gyrocopter.mission.iq_engine import build_mission
+    sc = load_scenario("weak_tags")
+    m1 = build_mission(sc, seed=0, max_time_s=5.0)
+    m4 = build_mission(sc, seed=0, max_time_s=5.0, fold_pulses=4)
+    assert m1.parts["detector"].fold_pulses() == 1
+    det = m4.parts["detector"]
+    assert det.fold_pulses() == 4
+    assert det.fold_threshold_db() > det.threshold_db()
+    r = m4.run()
+    assert r.mission_time_s == pytest.approx(5.0, abs=0.1)
