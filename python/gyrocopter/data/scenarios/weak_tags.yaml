@@ -1,10 +1,10 @@
 # Weak tags (issue 16; docs/detector.md "K-pulse mode"): the paper's set-up
 # stretched to 3 km x 3 km over flat ground, with tags 10 dB weaker (10 dBm)
-# and 1 ms of pulse jitter. A single pulse is heard out to about 1.2 km at
-# boresight (E/N0 13 dB at -83 dBm, n = 3), so from the search lanes part of
-# the area is out of reach; K = 4 folding (about 4 dB less per pulse) hears
-# about 35 % farther. Run it with and without folding
-# (examples/bench_mission.py --weak-tags).
+# and 1 ms of pulse jitter: single pulses reach only part of the area from
+# the search lanes (750 m apart in examples/bench_mission.py --weak-tags; the
+# IQ-level missions there heard 1-3 of the 4 tags in their first 120 s, K = 4
+# folding (4.6 dB less per pulse, docs/detector.md) 2-3 of them, 3x the
+# pulses). Run it with and without folding (bench_mission.py --weak-tags).
 #
 # Units are in the key names; positions are ENU metres (x east, y north, z up)
 # about `origin`; headings clockwise from north. Every key is validated on
