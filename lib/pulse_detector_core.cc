@@ -75,9 +75,12 @@ constexpr double WIDTH_SIGN_FRACTION = 0.9;
 
 // RSSI at low SNR (set_rssi): the prior's lower end (E/N0 = 0 dB: no pulse
 // below it is detected) and the gain of the time/frequency search on |S|^2
-// under noise (x the noise mean), measured with the QA tests' fixtures
+// (x the noise mean): z is maximised over the arrival time and the carrier,
+// two parameters beyond the complex amplitude, and by Wilks' theorem each
+// adds 1/2 to E[z] (2 z is the likelihood-ratio statistic; docs/detector.md
+// "RSSI at low SNR": measured 0.97 at 16-20 dB, single pulses)
 constexpr double RSSI_PRIOR_MIN_SNR = 1.0;
-constexpr double RSSI_SEARCH_GAIN = 0.5;
+constexpr double RSSI_SEARCH_GAIN = 1.0;
 // dB per neper of amplitude (20 / ln 10): a relative amplitude error e is e x this in dB
 constexpr double DB_PER_NEPER_AMPLITUDE = 8.685889638065035;
 
@@ -551,6 +554,8 @@ void pulse_detector_core::setup_fold()
     const double periods = 1.0 + 2.0 * M * (K - 1) * delta / T;
     const double span_t = 2.0 * d_fold_w * hop_dt / T;
     const double span_f = 2.0 * d_fold_dc * df2 * T;
+    d_fold_span_t = span_t;
+    d_fold_span_f = span_f;
     d_fold_trials = B * periods * std::pow((1.0 + span_t) * (1.0 + span_f), K - 1);
     // False folds per second on the dense search grid (docs/detector.md,
     // "K-pulse mode"): c gamma B periods prod_k (1 + a span x)(...) P(Gamma(K) > gamma)
@@ -1391,6 +1396,9 @@ void pulse_detector_core::set_rssi(detection& det, double pc, double nf) const
     // rho = |A|^2 N2^2 / nf
     det.rssi_dbfs = mean_db + 10.0 * std::log10(nf / (double(d_N2) * d_N2));
     det.rssi_sigma_db = sd_db;
+    // (a single pulse at its own position: noise reaches z there with e^-z;
+    // a fold's constituent replaces it with its search's, emit_constituents)
+    det.noise_p = std::exp(-z);
 }
 
 // A pulse was emitted: remember its centre (channel samples) so that folds
@@ -1679,6 +1687,14 @@ void pulse_detector_core::emit_constituents(tag_channel& ch,
         if (!measure_pulse(ch, end_of(best_r), best_c, d_hop2, false, det))
             continue; // (counted by measure_pulse: invalid input or width)
         det.folded = true;
+        // the chance that noise alone reaches best_z somewhere in the
+        // constituent's search (its window rows and drift cells), the folds'
+        // own false-alarm model for one term (setup_fold, log_p_anchor): a
+        // constituent at an antenna null is emitted (the others carry the
+        // fold) but its RSSI is the noise's (docs/detector.md "RSSI at low SNR")
+        det.noise_p = std::min(1.0, (1.0 + FOLD_WINDOW_FACTOR * d_fold_span_t * best_z) *
+                                        (1.0 + FOLD_WINDOW_FACTOR * d_fold_span_f * best_z) *
+                                        std::exp(-best_z));
         dets.push_back(det);
     }
     if (dets.empty()) {

@@ -84,6 +84,7 @@ struct detection {
     double noise_dbfs;     // noise power per complex input sample
     double width_s;
     double rssi_sigma_db;  // standard deviation of rssi_dbfs expected from the SNR
+    double noise_p = 0.0;  // probability that noise alone reaches its power in its search
     bool folded = false;   // emitted by a K-pulse fold (not strong enough alone)
     int64_t fold_id = -1;  // the fold that emitted it (-1: a single detection)
 };
@@ -212,6 +213,7 @@ private:
     // newest under period hypothesis m, window +-w hops, drift +-dc cells
     std::vector<std::vector<int64_t>> d_fold_offsets;
     int d_fold_w = 0, d_fold_dc = 0, d_fold_lag = 0, d_fold_x = 0;
+    double d_fold_span_t = 0.0, d_fold_span_f = 0.0; // a constituent's search (pulse widths, 1/T)
     int64_t d_fold_rows = 0; // rows of the long ring (the K periods)
     double d_fold_threshold_db = 0.0, d_fold_threshold_lin = 0.0, d_fold_trials = 0.0;
     double d_fold_cap = 0.0;    // a capped row's cell powers at most this

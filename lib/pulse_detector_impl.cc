@@ -151,6 +151,7 @@ void pulse_detector_impl::emit(const pending_pulse& p)
     m = pmt::dict_add(m, pmt::mp("time"), pmt::from_double(p.time));
     m = pmt::dict_add(m, pmt::mp("rssi_db"), pmt::from_double(d.rssi_dbfs + d_rssi_offset_db));
     m = pmt::dict_add(m, pmt::mp("rssi_sigma_db"), pmt::from_double(d.rssi_sigma_db));
+    m = pmt::dict_add(m, pmt::mp("noise_p"), pmt::from_double(d.noise_p));
     m = pmt::dict_add(m, pmt::mp("snr_db"), pmt::from_double(d.snr_db));
     m = pmt::dict_add(m, pmt::mp("noise_db"), pmt::from_double(d.noise_dbfs + d_rssi_offset_db));
     m = pmt::dict_add(m, pmt::mp("width_s"), pmt::from_double(d.width_s));

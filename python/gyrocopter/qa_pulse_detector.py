@@ -61,7 +61,11 @@ class qa_pulse_detector(gr_unittest.TestCase):
             self.assertAlmostEqual(d["noise_db"], 0.0, delta=0.5)  # unit noise power
         self.assertEqual(set(pulses[0].keys()),
                          {"tag", "freq_hz", "time", "rssi_db", "rssi_sigma_db", "snr_db", "noise_db",
-                          "width_s", "folded", "pose_valid"})
+                          "width_s", "folded", "pose_valid", "noise_p"})
+        # a single pulse at its own position: noise reaches its z with e^-z
+        for d in pulses:
+            self.assertAlmostEqual(d["noise_p"], math.exp(-(1 + 10 ** (d["snr_db"] / 10))),
+                                   delta=1e-12)
         self.assertFalse(any(d["folded"] for d in pulses))     # K = 1: nothing folded
         for p, d in pairs:
             # the reported RSSI spread follows the Cramer-Rao bound at this SNR
@@ -704,6 +708,15 @@ class qa_pulse_detector(gr_unittest.TestCase):
             self.assertTrue(d["folded"])
             self.assertLess(d["snr_db"], 9.0)
             self.assertGreater(d["rssi_sigma_db"], 1.8)
+            # and noise explains it: the windower does not take its RSSI
+            # (estimation/windows.py DEFAULT_MAX_NOISE_P)
+            self.assertGreater(d["noise_p"], 1e-3)
+        # the true pulses' constituents mostly pass that test at 10.5 dB (their
+        # median z ~ 1 + 11; noise_p 1e-3 is z ~ 8.3 for this search)
+        real = [d for d in pulses if d["folded"] and d not in invented]
+        kept = np.mean([d["noise_p"] <= 1e-3 for d in real])
+        print(f"kept {kept:.3f} of {len(real)}, invented {len(invented)}")
+        self.assertGreater(kept, 0.7)
         self.assertLessEqual(len(false), len(invented) + 3)
 
     def test_025_random_impulses_are_not_folded(self):

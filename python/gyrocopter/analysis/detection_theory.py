@@ -108,12 +108,13 @@ def k_pulse_en0_db_for_pd(pd, gamma, pulses):
                            -15.0, 40.0)
 
 
-def rssi_posterior_db(z, prior_min_snr=1.0, search_gain=0.5, n=256):
+def rssi_posterior_db(z, prior_min_snr=1.0, search_gain=1.0, n=256):
     """(mean, sd) of 10 log10 E/N0 given the matched filter's z = |S|^2 / noise
     mean, as the detector reports rssi_db - noise and rssi_sigma_db
     (docs/detector.md, "RSSI at low SNR"): Rician likelihood
     exp(-(z + rho)) I0(2 sqrt(z rho)), log-uniform prior on rho >= prior_min_snr,
-    z lowered by the search's own gain first."""
+    z lowered by the search's own gain first: 1, half a noise mean for each of
+    the two parameters (arrival time, carrier) z is maximised over (Wilks)."""
     from scipy import special
     ze = max(float(z) - search_gain, 1e-3)
     lr = np.linspace(math.log(prior_min_snr), math.log(max(4.0 * ze + 40.0, 2.0 * prior_min_snr)), n)
