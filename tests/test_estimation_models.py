@@ -129,3 +129,23 @@ def test_robust_innovation_density_is_normalised_and_heavier_tailed(eps):
         assert far == pytest.approx(gauss)
     else:
         assert far > gauss + 10  # an 8-sigma innovation costs far less: no collapse
+
+
+@pytest.mark.parametrize("m", [2, 4, 6])
+def test_differenced_loglik_with_pulse_variances_equals_dense_normal(m):
+    # each pulse's own RSSI variance (rssi_sigma_db^2) added to sigma^2: Z = D r
+    # with r ~ N(g + c, diag(v)) has covariance D diag(v) D^T (docs/tracker.md)
+    rng = np.random.default_rng(40 + m)
+    sigma, n = 2.0, 30
+    gains = rng.uniform(-20, 6, size=(m, n))
+    diff = rng.normal(0, 4, size=m - 1)
+    var = rng.uniform(0.0, 9.0, size=m)
+    ours = differenced_window_loglik(diff, gains, sigma, var)
+    D = np.diff(np.eye(m), axis=0)
+    cov = D @ np.diag(sigma ** 2 + var) @ D.T
+    h = np.diff(gains, axis=0)
+    dense = np.array([stats.multivariate_normal(h[:, i], cov).logpdf(diff) for i in range(n)])
+    np.testing.assert_allclose(ours, dense, rtol=1e-10, atol=1e-9)
+    # zero variances: the paper's form exactly
+    np.testing.assert_allclose(differenced_window_loglik(diff, gains, sigma, np.zeros(m)),
+                               differenced_window_loglik(diff, gains, sigma), rtol=1e-12)

@@ -106,3 +106,44 @@ def test_windows_carry_the_pulse_sigma_and_skip_pulses_too_weak_to_tell():
     assert len(out2) == 3 and all(list(win["rssi_sigma_db"]) == [0.0] * 4 for win in out2)
     with pytest.raises(ValueError, match="max_pulse_sigma_db"):
         RssiWindower(max_pulse_sigma_db=0.0)
+
+
+def test_windows_skip_pulses_that_noise_explains():
+    # a K-pulse fold's constituent at an antenna null: heard (emitted), but its
+    # power is what noise alone reaches in its search (noise_p, pulse_detector)
+    from gnuradio.gyrocopter.estimation.windows import DEFAULT_MAX_NOISE_P, RssiWindower
+    pulses = flyby(7)[:6]
+    w = RssiWindower(m=4)
+    noise_p = [1e-9, 1e-5, 0.02, 5e-4, 1e-3, 1e-8]   # the third: noise-like
+    out = [win for p, q in zip(pulses, noise_p) for win in w.push(dict(p, noise_p=q))]
+    assert w.rejections["noise_like"] == 1 and DEFAULT_MAX_NOISE_P == 1e-3
+    assert len(out) == 2
+    assert [t for t in out[0]["time_s"]] == [pulses[k]["time"] for k in (0, 1, 3, 4)]
+    w2 = RssiWindower(m=4, max_noise_p=0.05)
+    assert len([win for p, q in zip(pulses, noise_p) for win in w2.push(dict(p, noise_p=q))]) == 3
+    with pytest.raises(ValueError, match="max_noise_p"):
+        RssiWindower(max_noise_p=0.0)
+
+
+def test_window_filter_uses_the_pulses_sigma():
+    # the rolling-window model weighs a window's pulses by their own RSSI
+    # variance: the same windows with wide sigmas move the cloud less
+    from gnuradio.gyrocopter.estimation.tracker import MultiTagTracker
+    from gnuradio.gyrocopter.estimation.windows import RssiWindower
+    pulses = flyby(11)
+    spread = {}
+    for s in (0.0, 6.0):
+        tr = MultiTagTracker(model="pseudo_bearing_rolling", area=AREA, n_particles=3000, seed=3)
+        w = RssiWindower(m=4, max_pulse_sigma_db=10.0)
+        for p in pulses:
+            for win in w.push(dict(p, rssi_sigma_db=s)):
+                tr.process_window(win)
+        spread[s] = tr.estimate(0)["det_cov"]
+    assert spread[6.0] > 1.5 * spread[0.0]   # measured 2.3x (overlapping windows, 3000 particles)
+    w = RssiWindower(m=2)
+    w.push(pulses[0])
+    win = w.push(pulses[1])[0]
+    win["rssi_sigma_db"] = [1.0, float("nan")]
+    tr = MultiTagTracker(model="pseudo_bearing_rolling", area=AREA, n_particles=500, seed=3)
+    with pytest.raises(MessageError, match="rssi_sigma_db"):
+        tr.process_window(win)

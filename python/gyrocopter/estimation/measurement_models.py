@@ -121,21 +121,49 @@ def centered_sum_of_squares(e):
     return s2
 
 
-def differenced_window_loglik(diff_db, gains, sigma_db):
-    """Exact log N(Z; D g, sigma^2 D D^T) per particle (paper eq. (norm_likelihood)).
+def differenced_window_loglik(diff_db, gains, sigma_db, pulse_var_db2=None):
+    """Exact log N(Z; D g, D V D^T) per particle (paper eq. (norm_likelihood)).
 
     ``diff_db``: Z, shape (m-1,); ``gains``: g, shape (m, N). The cumulative
     sums c_k = sum_{j<=k} Z_j rebuild the RSSI up to a constant, the residuals
     e = c - g then give the quadratic form as their centered sum of squares
-    (module docstring), and the determinant is m sigma^(2(m-1)).
+    (module docstring), and the determinant is m sigma^(2(m-1)): V = sigma^2 I.
+
+    ``pulse_var_db2`` (shape (m,), dB^2; None or all zero: the paper's form):
+    each pulse's own RSSI variance (its rssi_sigma_db squared, from its SNR,
+    docs/detector.md "RSSI at low SNR") added to sigma^2, V = diag(v). The
+    differences are then those of RSSI values with independent errors of
+    variance v_k about g_k plus an unknown constant, and with w = 1 / v
+        (Z - h)^T (D V D^T)^-1 (Z - h) = sum_k w_k (e_k - ebar_w)^2,
+        ebar_w = sum_k w_k e_k / sum_k w_k,
+        det(D V D^T) = prod_k v_k sum_k w_k
+    (the constant's flat-prior marginal; V = sigma^2 I gives the form above):
+    a pulse too weak to tell its RSSI weighs in by how little it says
+    (docs/tracker.md "Models").
     """
     m = gains.shape[0]
     cum = np.concatenate(([0.0], np.cumsum(diff_db)))
     e = np.subtract(cum[:, None], gains, out=np.empty_like(gains))
-    ss = centered_sum_of_squares(e)
-    ss *= -0.5 / sigma_db ** 2
-    ss += differenced_loglik_constant(m, sigma_db)
-    return ss
+    if pulse_var_db2 is None or not np.any(np.asarray(pulse_var_db2) > 0.0):
+        ss = centered_sum_of_squares(e)
+        ss *= -0.5 / sigma_db ** 2
+        ss += differenced_loglik_constant(m, sigma_db)
+        return ss
+    v = sigma_db ** 2 + np.asarray(pulse_var_db2, dtype=float)
+    if v.shape != (m,):
+        raise ValueError(f"pulse_var_db2 must have shape ({m},), got {v.shape}")
+    w = 1.0 / v
+    sw = float(np.sum(w))
+    s1 = w[0] * e[0]
+    s2 = s1 * e[0]
+    for k in range(1, m):
+        we = w[k] * e[k]
+        s1 += we
+        s2 += we * e[k]
+    s2 -= s1 * s1 / sw
+    s2 *= -0.5
+    s2 -= 0.5 * ((m - 1) * LOG_2PI + float(np.sum(np.log(v))) + math.log(sw))
+    return s2
 
 
 def tridiagonal_precision_loglik(residual, sigma_db):

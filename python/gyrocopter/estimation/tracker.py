@@ -245,8 +245,9 @@ class WindowTagFilter(TagFilter):
         sigma = self.config["sigma_db"]
         diff = np.asarray(window["diff_db"], dtype=float)
         x, y, yaw = (np.asarray(window[k], dtype=float) for k in ("x", "y", "yaw"))
+        pulse_var = window_rssi_var(window)
         return self._apply(window["time"], lambda px, py: differenced_window_loglik(
-            diff, window_gains(self.gain, px, py, x, y, yaw), sigma))
+            diff, window_gains(self.gain, px, py, x, y, yaw), sigma, pulse_var))
 
 
 def pulse_rssi_var(pulse):
@@ -260,6 +261,19 @@ def pulse_rssi_var(pulse):
     if isinstance(s, bool) or not isinstance(s, numbers.Real) or not (math.isfinite(s) and s >= 0.0):
         raise MessageError(f"pulse: key 'rssi_sigma_db' must be a finite number >= 0, got {s!r}")
     return float(s) ** 2
+
+
+def window_rssi_var(window):
+    """The window's pulses' own RSSI variances (dB^2, shape (m,)) from its
+    ``rssi_sigma_db`` when it carries them (estimation/windows.py), else None."""
+    s = window.get("rssi_sigma_db")
+    if s is None:
+        return None
+    v = np.asarray(s, dtype=float)
+    if v.shape != (int(window["m"]),) or not np.all(np.isfinite(v) & (v >= 0.0)):
+        raise MessageError(f"window: key 'rssi_sigma_db' must be m={window['m']} finite "
+                           f"numbers >= 0, got {s!r}")
+    return v ** 2
 
 
 class PulseTagFilter(TagFilter):

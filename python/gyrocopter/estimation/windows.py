@@ -30,10 +30,17 @@ from .gates import DEFAULT_MAX_ABS_TIME_S, DEFAULT_RSSI_LIMITS_DB, ImplausibleMe
 DEFAULT_M = 4
 DEFAULT_MAX_GAP_S = 2.5  # one missed pulse at 1 Hz is bridged, two are not
 # a pulse whose own RSSI sigma (rssi_sigma_db, from its SNR) is over this is
-# skipped like one without a pose: about 7 dB of SNR, where a K-pulse fold's
-# weakest pulses lie (the noise at an antenna null, its RSSI floor-limited
-# and biased up); with them a weak-tag mission localized nothing (docs/detector.md)
+# skipped like one without a pose (the pulse_detector's posterior sd stays
+# under 2.7 dB: its prior starts at 0 dB; other sources may report more)
 DEFAULT_MAX_PULSE_SIGMA_DB = 3.0
+# a pulse whose noise_p (the chance that noise alone reaches its power in its
+# search, pulse_detector) is over this is skipped too: a K-pulse fold's
+# constituent at an antenna null, emitted because the fold's other pulses
+# carry it, whose RSSI is the noise's (measured in the weak-tag missions:
+# 10-17 dB above the truth, docs/detector.md "RSSI at low SNR"). The level
+# is the detector's own per-pulse false-evidence level (its anchored folds'
+# FOLD_ANCHOR_FALSE): a pulse that noise explains as often is not a measurement
+DEFAULT_MAX_NOISE_P = 1e-3
 
 
 def check_window_policy(m, max_gap, hop=1):
@@ -73,7 +80,8 @@ class RssiWindower:
 
     ``push(pulse)`` validates the pulse (core.messages.validate_pulse; raises
     MessageError before touching any state), skips it if ``pose_valid`` is
-    false or its own RSSI sigma exceeds ``max_pulse_sigma_db`` and returns the
+    false, its own RSSI sigma exceeds ``max_pulse_sigma_db`` or its ``noise_p``
+    exceeds ``max_noise_p`` (heard, but not a measurement of the tag's RSSI) and returns the
     list of windows it completes (empty or one). A pulse
     whose RSSI lies outside ``rssi_limits_db`` or whose time is absurd
     (estimation/gates.py) raises ``ImplausibleMessage`` and leaves the buffers
@@ -82,11 +90,15 @@ class RssiWindower:
     """
 
     def __init__(self, m=DEFAULT_M, max_gap=DEFAULT_MAX_GAP_S, hop=1,
-                 rssi_limits_db=DEFAULT_RSSI_LIMITS_DB, max_pulse_sigma_db=DEFAULT_MAX_PULSE_SIGMA_DB):
+                 rssi_limits_db=DEFAULT_RSSI_LIMITS_DB, max_pulse_sigma_db=DEFAULT_MAX_PULSE_SIGMA_DB,
+                 max_noise_p=DEFAULT_MAX_NOISE_P):
         check_window_policy(m, max_gap, hop)
         if not (np.isfinite(max_pulse_sigma_db) and max_pulse_sigma_db > 0):
             raise ValueError(f"max_pulse_sigma_db must be a positive number of dB, got {max_pulse_sigma_db!r}")
+        if not (np.isfinite(max_noise_p) and 0.0 < max_noise_p <= 1.0):
+            raise ValueError(f"max_noise_p must be a probability in (0, 1], got {max_noise_p!r}")
         self.max_pulse_sigma_db = float(max_pulse_sigma_db)
+        self.max_noise_p = float(max_noise_p)
         self.m = int(m)
         self.max_gap = float(max_gap)
         self.hop = int(hop)
@@ -117,6 +129,10 @@ class RssiWindower:
         sigma = pulse.get("rssi_sigma_db")
         if sigma is not None and not sigma <= self.max_pulse_sigma_db:
             self.rejections["rssi_sigma"] += 1   # (NaN too) too weak to tell its RSSI
+            return []
+        noise_p = pulse.get("noise_p")
+        if noise_p is not None and not noise_p <= self.max_noise_p:
+            self.rejections["noise_like"] += 1   # (NaN too) noise explains its power
             return []
         tag = int(pulse["tag"])
         buf = self._buffers.get(tag)
