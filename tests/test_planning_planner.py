@@ -278,3 +278,31 @@ def test_absurd_poses_and_times_hold_or_are_rejected():
         Planner(estimate_margin_m=-1.0)
     sp = finite_setpoint(settle(pl, pose(500.0, 500.0, 6.0), 6.0))
     assert sp["mode"] == "continuous" and sp["vx"] > 5.0
+
+
+def test_a_silent_target_is_set_aside_until_its_next_update():
+    # the vehicle sits at tag 0's estimate and hears nothing of it: after
+    # silent_timeout_s the belief is taken to be wrong and the next tag (or the
+    # search) is flown; a new update of tag 0 makes it a target again
+    pl = Planner(area=AREA, altitude=30.0, silent_timeout_s=30.0, silent_radius_m=100.0)
+    pl.update_estimate(estimate(0, 500.0, 520.0, t=0.0))     # 20 m away
+    pl.update_estimate(estimate(1, 900.0, 500.0, t=0.0))     # 400 m east
+    here = pose(500.0, 500.0, 0.0)
+    sp = settle(pl, here, 0.0, seconds=29.0)
+    assert sp["target_tag"] == 0 and pl.n_silent == 0
+    sp = settle(pl, here, 29.0, seconds=3.0)
+    assert sp["target_tag"] == 1 and pl.n_silent == 1
+    pl.update_estimate(estimate(0, 500.0, 520.0, t=32.0))    # heard again
+    sp = settle(pl, here, 32.0, seconds=2.0)
+    assert sp["target_tag"] == 0
+    # time spent far from the estimate does not count; tag 1 alone, set aside: search
+    pl2 = Planner(area=AREA, altitude=30.0, silent_timeout_s=30.0, silent_radius_m=100.0)
+    pl2.update_estimate(estimate(1, 900.0, 500.0, t=0.0))
+    assert settle(pl2, here, 0.0, seconds=40.0)["target_tag"] == 1
+    assert settle(pl2, pose(880.0, 500.0, 40.0), 40.0, seconds=31.0)["mode"] == "search"
+    # off by default (the paper's Algorithm 1)
+    pl3 = Planner(area=AREA, altitude=30.0)
+    pl3.update_estimate(estimate(0, 500.0, 520.0, t=0.0))
+    assert settle(pl3, here, 0.0, seconds=60.0)["target_tag"] == 0
+    with pytest.raises(ValueError, match="silent_timeout_s"):
+        Planner(area=AREA, silent_timeout_s=0.0)

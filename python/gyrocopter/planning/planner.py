@@ -195,6 +195,13 @@ class Planner:
         circle it (``orbit_action``); 0 = the paper's straight approach
     estimate_margin_m : estimates and poses farther than this outside ``area``
         are implausible (estimate rejected, pose -> hold)
+    silent_timeout_s : a tag whose predicted mean the vehicle has been within
+        ``silent_radius_m`` of for this long without the tag's estimate being
+        updated is set aside (no longer a target) until its next update: its
+        belief is wrong (a weak tag's first pulses from afar can put it
+        kilometres off, and then nothing corrects it, docs/planner.md
+        "Silent targets"); None (default) = never (the paper's Algorithm 1)
+    silent_radius_m : see ``silent_timeout_s``
     """
 
     def __init__(self, mode="continuous", speed=10.0, yaw_rate_deg=40.0, step_s=8.0,
@@ -202,7 +209,8 @@ class Planner:
                  geofence_margin=50.0, max_accel=4.0, max_climb=2.5, search="lawnmower",
                  search_spacing_m=200.0, pose_timeout_s=2.0, return_home=True, hold_s=5.0,
                  sigma_q=2.0, n_tags=None, orbit_radius_m=0.0,
-                 estimate_margin_m=DEFAULT_ESTIMATE_MARGIN_M):
+                 estimate_margin_m=DEFAULT_ESTIMATE_MARGIN_M, silent_timeout_s=None,
+                 silent_radius_m=100.0):
         if mode not in PLANNER_MODES:
             raise ValueError(f"mode must be one of {PLANNER_MODES}, got {mode!r}")
         if search not in SEARCH_PATTERNS:
@@ -230,6 +238,9 @@ class Planner:
             raise ValueError(f"n_tags must be a positive integer or None, got {n_tags!r}")
         self.n_tags = n_tags
         self.orbit_radius_m = non_negative("orbit_radius_m", orbit_radius_m)
+        self.silent_timeout_s = (None if silent_timeout_s is None
+                                 else positive("silent_timeout_s", silent_timeout_s))
+        self.silent_radius_m = positive("silent_radius_m", silent_radius_m)
         margin = non_negative("estimate_margin_m", estimate_margin_m)
         self.plausible_box = (xmin - margin, xmax + margin, ymin - margin, ymax + margin)
         self.n_nonfinite_holds = 0   # setpoints replaced by a hold because a number was not finite
@@ -253,6 +264,9 @@ class Planner:
         self._waypoints = None
         self._waypoint_index = 0
         self._plan_held = False
+        self._near_since = {}        # tag -> time the vehicle came within silent_radius_m
+        self._silent = {}            # tag -> belief time when it was set aside
+        self.n_silent = 0            # targets set aside (silent_timeout_s)
 
     def hold_plan(self, held=True):
         """Hold the plan while the companion computer is not in control (the
@@ -297,8 +311,26 @@ class Planner:
         return bool(heard) and all(b.localized for b in heard)
 
     def _candidates(self):
-        """Tags heard but not localized: the set X of Algorithm 1."""
-        return [b for b in self._beliefs.values() if not b.localized and b.n_updates > 0]
+        """Tags heard but not localized: the set X of Algorithm 1, less those set
+        aside as silent (``silent_timeout_s``) and not updated since."""
+        return [b for b in self._beliefs.values() if not b.localized and b.n_updates > 0
+                and not b.time <= self._silent.get(b.tag, -math.inf)]
+
+    def _set_aside_silent(self, position, now):
+        """Set aside the candidates whose predicted mean the vehicle has been near
+        for ``silent_timeout_s`` without an update of their estimate."""
+        if self.silent_timeout_s is None:
+            return
+        for b in self._candidates():
+            mean, _ = predict_gaussian(b.mean, b.cov, now - b.time, self.sigma_q)
+            if float(np.hypot(*(mean - position))) > self.silent_radius_m:
+                self._near_since.pop(b.tag, None)
+                continue
+            since = max(self._near_since.setdefault(b.tag, now), b.time)
+            if now - since >= self.silent_timeout_s:
+                self._silent[b.tag] = b.time
+                self._near_since.pop(b.tag, None)
+                self.n_silent += 1
 
     # -- decisions -----------------------------------------------------
     def nearest_target(self, position, now):
@@ -364,6 +396,7 @@ class Planner:
         if self.mission_complete():
             return self._plan_mission_end(position, now)
         self._done_since = None
+        self._set_aside_silent(position, now)
         target = self.nearest_target(position, now)
         current = self._action
         if target is None:
