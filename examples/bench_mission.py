@@ -60,6 +60,9 @@ def main(argv=None):
                              "SEEDS seeds without and with K = 4 folding (docs/detector.md)")
     parser.add_argument("--weak-spacing", type=float, default=750.0,
                         help="search lane spacing (m) of the weak-tag runs")
+    parser.add_argument("--weak-silent-timeout", type=float, default=30.0,
+                        help="planner silent_timeout_s of the weak-tag runs (s; 0 = off; "
+                             "docs/planner.md \"Silent targets\")")
     parser.add_argument("--json", action="store_true", help="print the JSON summary last")
     args = parser.parse_args(argv)
 
@@ -74,7 +77,7 @@ def main(argv=None):
         common["tracker_overrides"] = {"n_particles": args.particles}
     if args.weak_tags:
         out = weak_tags(args.weak_tags, args.max_time, args.weak_spacing, args.method,
-                        args.planner, args.particles)
+                        args.planner, args.particles, args.weak_silent_timeout)
         for k, v in out.items():
             print(f"{k}: {v}")
         if args.json:
@@ -154,7 +157,8 @@ def main(argv=None):
     return 0
 
 
-def weak_tags(n_seeds, max_time_s, spacing_m, method, planner_mode, particles):
+def weak_tags(n_seeds, max_time_s, spacing_m, method, planner_mode, particles,
+              silent_timeout_s=30.0):
     """The weak-tag scenario at IQ level, seeds 0 .. n_seeds - 1, K = 1 and K = 4
     on the same seeds (issue 16): mean time to first detection (over the tags,
     a tag never heard counted at the cap), mission time (the time all tags are
@@ -164,14 +168,18 @@ def weak_tags(n_seeds, max_time_s, spacing_m, method, planner_mode, particles):
     from gnuradio.gyrocopter.core.scenario import load_scenario
     scenario = load_scenario("weak_tags")
     out = {"weak_tag_seeds": n_seeds, "weak_tag_max_time_s": max_time_s,
-           "weak_tag_search_spacing_m": spacing_m, "weak_tag_runs": []}
+           "weak_tag_search_spacing_m": spacing_m, "weak_tag_silent_timeout_s": silent_timeout_s,
+           "weak_tag_runs": []}
+    planner_kwargs = {"search_spacing_m": spacing_m}
+    if silent_timeout_s:
+        planner_kwargs["silent_timeout_s"] = silent_timeout_s
     for K in (1, 4):
         first, mission, errors = [], [], []
         for seed in range(n_seeds):
             wall0 = time.perf_counter()
             m = build_mission(scenario, method=method, planner_mode=planner_mode, seed=seed,
                               max_time_s=max_time_s, fold_pulses=K,
-                              planner_kwargs={"search_spacing_m": spacing_m},
+                              planner_kwargs=planner_kwargs,
                               tracker_overrides={"n_particles": particles} if particles else None)
             r = m.run()
             heard = [min(ts) if ts else max_time_s for ts in m.log.detected_times]
