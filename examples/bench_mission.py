@@ -58,11 +58,16 @@ def main(argv=None):
     parser.add_argument("--weak-tags", type=int, default=0, metavar="SEEDS",
                         help="run only the weak-tag scenario (weak_tags.yaml) at IQ level on "
                              "SEEDS seeds without and with K = 4 folding (docs/detector.md)")
-    parser.add_argument("--weak-spacing", type=float, default=750.0,
-                        help="search lane spacing (m) of the weak-tag runs")
+    parser.add_argument("--weak-spacing", type=float, default=0.0,
+                        help="search lane spacing (m) of the weak-tag runs; 0 (default): twice "
+                             "the range at which the detector mode windows a pulse through the "
+                             "antenna's median gain (weak_tag_spacing, docs/planner.md)")
     parser.add_argument("--weak-silent-timeout", type=float, default=30.0,
                         help="planner silent_timeout_s of the weak-tag runs (s; 0 = off; "
                              "docs/planner.md \"Silent targets\")")
+    parser.add_argument("--weak-any-target", action="store_true",
+                        help="weak-tag runs: any heard tag is a target (default: only once its "
+                             "belief's sd is under half the lane spacing, planner target_max_sd_m)")
     parser.add_argument("--json", action="store_true", help="print the JSON summary last")
     args = parser.parse_args(argv)
 
@@ -77,7 +82,8 @@ def main(argv=None):
         common["tracker_overrides"] = {"n_particles": args.particles}
     if args.weak_tags:
         out = weak_tags(args.weak_tags, args.max_time, args.weak_spacing, args.method,
-                        args.planner, args.particles, args.weak_silent_timeout)
+                        args.planner, args.particles, args.weak_silent_timeout,
+                        not args.weak_any_target)
         for k, v in out.items():
             print(f"{k}: {v}")
         if args.json:
@@ -157,8 +163,44 @@ def main(argv=None):
     return 0
 
 
+def weak_tag_spacing(scenario, fold_pulses, pd=0.9):
+    """Lane spacing (m) for a detector mode (docs/planner.md "Search spacing"):
+    twice the range at which a pulse through the antenna's median gain over
+    the circle is windowed with probability pd (analysis/detection_theory.py:
+    the detector's own thresholds and search, the windower's noise_p level,
+    the scenario's link budget); the lanes of the lawnmower follow from it."""
+    from gnuradio.gyrocopter import pulse_detector
+    from gnuradio.gyrocopter.analysis import detection_theory as theory
+    from gnuradio.gyrocopter.core.antenna import AntennaPattern
+    from gnuradio.gyrocopter.estimation.windows import DEFAULT_MAX_NOISE_P
+    rx, tag = scenario.receiver, scenario.tags[0]
+    width = max(t.pulse_width_s for t in scenario.tags)
+    fold = {}
+    if fold_pulses > 1:
+        fold = dict(fold_pulses=fold_pulses, fold_period_s=tag.period_s,
+                    fold_jitter_s=max(max(t.period_jitter_s for t in scenario.tags), 1e-4))
+    det = pulse_detector(rx.samp_rate, rx.center_freq, list(scenario.tag_freqs), pulse_width=width,
+                         **fold)
+    if fold_pulses == 1:
+        need = theory.windowed_en0_db(pd, 1, 10 ** (det.threshold_db() / 10))
+    else:
+        _, w, dc = det.fold_search_size()
+        if dc:
+            raise ValueError("weak_tag_spacing: a drift search over cells is not modelled")
+        span_t = 2.0 * w * det.hop_seconds() / width
+        need = theory.windowed_en0_db(pd, fold_pulses, 10 ** (det.fold_threshold_db() / 10),
+                                      DEFAULT_MAX_NOISE_P, span_t, 0.0)
+    gains = AntennaPattern.load(scenario.antenna.pattern).gain_db(
+        np.linspace(0.0, 2.0 * np.pi, 3600, endpoint=False))
+    weakest = min(scenario.tags, key=lambda t: t.power_dbm)
+    r = theory.detection_range_m(need, weakest.power_dbm, weakest.pathloss_n, weakest.ref_distance_m,
+                                 rx.sensitivity_for(width), rx.detection_snr_db,
+                                 float(np.median(gains)))
+    return 2.0 * r
+
+
 def weak_tags(n_seeds, max_time_s, spacing_m, method, planner_mode, particles,
-              silent_timeout_s=30.0):
+              silent_timeout_s=30.0, broad_targets_searched=True):
     """The weak-tag scenario at IQ level, seeds 0 .. n_seeds - 1, K = 1 and K = 4
     on the same seeds (issue 16): mean time to first detection (over the tags,
     a tag never heard counted at the cap), mission time (the time all tags are
@@ -168,12 +210,17 @@ def weak_tags(n_seeds, max_time_s, spacing_m, method, planner_mode, particles,
     from gnuradio.gyrocopter.core.scenario import load_scenario
     scenario = load_scenario("weak_tags")
     out = {"weak_tag_seeds": n_seeds, "weak_tag_max_time_s": max_time_s,
-           "weak_tag_search_spacing_m": spacing_m, "weak_tag_silent_timeout_s": silent_timeout_s,
+           "weak_tag_silent_timeout_s": silent_timeout_s,
+           "weak_tag_target_max_sd": "spacing / 2" if broad_targets_searched else None,
            "weak_tag_runs": []}
-    planner_kwargs = {"search_spacing_m": spacing_m}
-    if silent_timeout_s:
-        planner_kwargs["silent_timeout_s"] = silent_timeout_s
     for K in (1, 4):
+        spacing = spacing_m if spacing_m > 0 else weak_tag_spacing(scenario, K)
+        out[f"weak_tag_search_spacing_m_k{K}"] = spacing
+        planner_kwargs = {"search_spacing_m": spacing}
+        if silent_timeout_s:
+            planner_kwargs["silent_timeout_s"] = silent_timeout_s
+        if broad_targets_searched:
+            planner_kwargs["target_max_sd_m"] = spacing / 2.0
         first, mission, errors = [], [], []
         for seed in range(n_seeds):
             wall0 = time.perf_counter()

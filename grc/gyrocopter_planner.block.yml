@@ -96,6 +96,11 @@ parameters:
   dtype: real
   default: '100.0'
   hide: part
+- id: target_max_sd_m
+  label: Target max belief sd (m, 0 = any)
+  dtype: real
+  default: '0.0'
+  hide: part
 - id: output_rate_hz
   label: Max setpoint rate (Hz)
   dtype: real
@@ -133,7 +138,8 @@ templates:
         pose_timeout_s=${pose_timeout_s}, return_home=${return_home}, hold_s=${hold_s},
         sigma_q=${sigma_q}, n_tags=${n_tags}, output_rate_hz=${output_rate_hz},
         watchdog=${watchdog}, orbit_radius_m=${orbit_radius_m},
-        silent_timeout_s=${silent_timeout_s}, silent_radius_m=${silent_radius_m})
+        silent_timeout_s=${silent_timeout_s}, silent_radius_m=${silent_radius_m},
+        target_max_sd_m=${target_max_sd_m})
 
 asserts:
 - ${ speed > 0 }
@@ -163,6 +169,7 @@ documentation: |-
   orbit_radius_m: continuous mode only: turn right of the line of sight by asin(r/d) so the vehicle passes the target at this radius and then circles it, metres; 0 is the paper's straight approach (docs/planner.md has the measured effect).
   silent_timeout_s: a tag whose predicted mean the vehicle has been within silent_radius_m of for this long without an update of its estimate is no longer a target until its next update (its belief is wrong); 0 never (the paper's Algorithm 1). docs/planner.md "Silent targets".
   silent_radius_m: see silent_timeout_s, metres.
+  target_max_sd_m: a heard tag becomes a target only once its belief's larger standard deviation is under this, metres (a broader belief says no more than the search); 0 any heard tag (the paper).
   output_rate_hz: at most this many setpoints per second of pose time, Hz.
   watchdog: publish hold setpoints when no pose arrives for pose_timeout_s of wall-clock time.
   Ports: estimates (in), pose (in), status (in: the MAVLink Commander's status; the plan is held while the companion is not in control), setpoints (out).

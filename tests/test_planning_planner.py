@@ -306,3 +306,22 @@ def test_a_silent_target_is_set_aside_until_its_next_update():
     assert settle(pl3, here, 0.0, seconds=60.0)["target_tag"] == 0
     with pytest.raises(ValueError, match="silent_timeout_s"):
         Planner(area=AREA, silent_timeout_s=0.0)
+
+
+def test_a_belief_broader_than_target_max_sd_is_left_to_the_search():
+    # a tag heard once from afar: its cloud is still most of the area, its mean
+    # says nothing (the area's middle); with target_max_sd_m the search goes on
+    # until the belief is narrower than that
+    pl = Planner(area=AREA, altitude=30.0, search_spacing_m=200.0, target_max_sd_m=100.0)
+    pl.update_estimate(estimate(0, 500.0, 500.0, t=0.0, var=300.0 ** 2))
+    sp = settle(pl, pose(100.0, 100.0, 0.0), 0.0)
+    assert sp["mode"] == "search"
+    pl.update_estimate(estimate(0, 500.0, 500.0, t=5.0, var=60.0 ** 2))
+    sp = settle(pl, pose(100.0, 100.0, 5.0), 5.0)
+    assert sp["mode"] == "continuous" and sp["target_tag"] == 0
+    # elongated: the larger axis decides
+    pl.update_estimate({**estimate(0, 500.0, 500.0, t=9.0), "cov": [150.0 ** 2, 0.0, 0.0, 10.0 ** 2]})
+    assert settle(pl, pose(100.0, 100.0, 9.0), 9.0)["mode"] == "search"
+    assert settle(Planner(area=AREA, altitude=30.0), pose(100.0, 100.0, 0.0), 0.0)["mode"] == "search"
+    with pytest.raises(ValueError, match="target_max_sd_m"):
+        Planner(area=AREA, target_max_sd_m=-1.0)

@@ -60,7 +60,7 @@ class planner(gr.basic_block):
                  geofence_margin=50.0, max_accel=4.0, max_climb=2.5, search="lawnmower",
                  search_spacing_m=200.0, pose_timeout_s=2.0, return_home=True, hold_s=5.0,
                  sigma_q=2.0, n_tags=0, output_rate_hz=10.0, watchdog=True, orbit_radius_m=0.0,
-                 silent_timeout_s=0.0, silent_radius_m=100.0):
+                 silent_timeout_s=0.0, silent_radius_m=100.0, target_max_sd_m=0.0):
         gr.basic_block.__init__(self, name="planner", in_sig=None, out_sig=None)
         if not (output_rate_hz > 0):
             raise ValueError(f"output_rate_hz must be > 0, got {output_rate_hz!r}")
@@ -72,7 +72,8 @@ class planner(gr.basic_block):
             return_home=return_home, hold_s=hold_s, sigma_q=sigma_q,
             n_tags=None if not n_tags else int(n_tags), orbit_radius_m=orbit_radius_m,
             silent_timeout_s=None if not silent_timeout_s else silent_timeout_s,
-            silent_radius_m=silent_radius_m)
+            silent_radius_m=silent_radius_m,
+            target_max_sd_m=None if not target_max_sd_m else target_max_sd_m)
         self.output_period_s = 1.0 / float(output_rate_hz)
         self.watchdog = bool(watchdog)
         self._lock = threading.Lock()

@@ -126,3 +126,48 @@ def rssi_posterior_db(z, prior_min_snr=1.0, search_gain=1.0, n=256):
     db = 10.0 * lr / math.log(10.0)
     mean = float(np.sum(w * db))
     return mean, float(math.sqrt(max(np.sum(w * (db - mean) ** 2), 0.0)))
+
+
+# -- search lanes from the link budget (docs/planner.md "Search spacing") --
+#
+# A lawnmower covers the area when no tag lies more than a detection range R
+# from a lane (lanes 2 R apart, planning/search.py). For the closed loop a tag
+# is "heard" when the tracker gets windows of its pulses: m pulses in a row
+# with at most one missed (estimation/windows.py), so over most of a
+# gyration, not only at the antenna's boresight. R is therefore taken where a
+# pulse through the antenna's median gain over the circle is windowed with
+# probability 0.9: emitted (the single-pulse test, or a fold of K) and, for
+# a fold's constituent, over the windower's noise_p level.
+
+def constituent_power_for_noise_p(noise_p, span_t, span_f, window_factor=0.41):
+    """Cell power z (x the noise mean) at which a fold constituent's noise_p
+    (1 + a s_t z)(1 + a s_f z) e^-z (the detector's model, docs/detector.md
+    "RSSI at low SNR") equals noise_p."""
+    def f(z):
+        return (math.log1p(window_factor * span_t * z) + math.log1p(window_factor * span_f * z)
+                - z - math.log(noise_p))
+    return optimize.brentq(f, 1e-6, 200.0)
+
+
+def windowed_en0_db(pd, pulses, gamma, noise_p=None, span_t=0.0, span_f=0.0):
+    """E/N0 per pulse (dB) at which a pulse is emitted with probability pd: the
+    single-pulse test at gamma (pulses = 1) or the K-pulse sum at gamma; for
+    K > 1 also at least the E/N0 at which one term reaches the power of the
+    windower's noise_p level with probability pd (P(z >= x) = Q_1)."""
+    if pulses == 1:
+        return en0_db_for_pd(pd, gamma)
+    need = k_pulse_en0_db_for_pd(pd, gamma, pulses)
+    if noise_p is not None:
+        x = constituent_power_for_noise_p(noise_p, span_t, span_f)
+        need = max(need, en0_db_for_pd(pd, x))
+    return need
+
+
+def detection_range_m(en0_db, power_dbm, pathloss_n, ref_distance_m, sensitivity_dbm,
+                      sensitivity_en0_db, gain_db):
+    """Distance (m) at which a tag's pulse arrives with en0_db E/N0 through an
+    antenna gain gain_db, on the log-distance model P - 10 n log10(d / d0)
+    (docs/simulator.md) and a receiver whose sensitivity_dbm is the power of
+    a pulse of sensitivity_en0_db E/N0."""
+    margin = power_dbm + gain_db - (sensitivity_dbm + en0_db - sensitivity_en0_db)
+    return float(ref_distance_m * 10.0 ** (margin / (10.0 * pathloss_n)))

@@ -202,6 +202,11 @@ class Planner:
         kilometres off, and then nothing corrects it, docs/planner.md
         "Silent targets"); None (default) = never (the paper's Algorithm 1)
     silent_radius_m : see ``silent_timeout_s``
+    target_max_sd_m : a heard tag is a target only once its belief's larger
+        standard deviation is under this (m): a belief broader than what the
+        search itself covers (half its lane spacing) says no more about where
+        to fly than the search does (docs/planner.md "Silent targets"); None
+        (default) = any heard tag (the paper's Algorithm 1)
     """
 
     def __init__(self, mode="continuous", speed=10.0, yaw_rate_deg=40.0, step_s=8.0,
@@ -210,7 +215,7 @@ class Planner:
                  search_spacing_m=200.0, pose_timeout_s=2.0, return_home=True, hold_s=5.0,
                  sigma_q=2.0, n_tags=None, orbit_radius_m=0.0,
                  estimate_margin_m=DEFAULT_ESTIMATE_MARGIN_M, silent_timeout_s=None,
-                 silent_radius_m=100.0):
+                 silent_radius_m=100.0, target_max_sd_m=None):
         if mode not in PLANNER_MODES:
             raise ValueError(f"mode must be one of {PLANNER_MODES}, got {mode!r}")
         if search not in SEARCH_PATTERNS:
@@ -241,6 +246,8 @@ class Planner:
         self.silent_timeout_s = (None if silent_timeout_s is None
                                  else positive("silent_timeout_s", silent_timeout_s))
         self.silent_radius_m = positive("silent_radius_m", silent_radius_m)
+        self.target_max_sd_m = (None if target_max_sd_m is None
+                                else positive("target_max_sd_m", target_max_sd_m))
         margin = non_negative("estimate_margin_m", estimate_margin_m)
         self.plausible_box = (xmin - margin, xmax + margin, ymin - margin, ymax + margin)
         self.n_nonfinite_holds = 0   # setpoints replaced by a hold because a number was not finite
@@ -312,9 +319,12 @@ class Planner:
 
     def _candidates(self):
         """Tags heard but not localized: the set X of Algorithm 1, less those set
-        aside as silent (``silent_timeout_s``) and not updated since."""
+        aside as silent (``silent_timeout_s``) and not updated since and those
+        whose belief is broader than ``target_max_sd_m``."""
         return [b for b in self._beliefs.values() if not b.localized and b.n_updates > 0
-                and not b.time <= self._silent.get(b.tag, -math.inf)]
+                and not b.time <= self._silent.get(b.tag, -math.inf)
+                and (self.target_max_sd_m is None
+                     or float(np.linalg.eigvalsh(b.cov)[-1]) < self.target_max_sd_m ** 2)]
 
     def _set_aside_silent(self, position, now):
         """Set aside the candidates whose predicted mean the vehicle has been near
