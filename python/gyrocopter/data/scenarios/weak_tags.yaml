@@ -1,10 +1,10 @@
 # Weak tags (issue 16; docs/detector.md "K-pulse mode"): the paper's set-up
 # stretched to 3 km x 3 km over flat ground, with tags 10 dB weaker (10 dBm)
 # and 1 ms of pulse jitter: single pulses reach only part of the area from
-# the search lanes (750 m apart in examples/bench_mission.py --weak-tags; the
-# IQ-level missions there heard 1-3 of the 4 tags in their first 120 s, K = 4
-# folding (4.6 dB less per pulse, docs/detector.md) 2-3 of them, 3x the
-# pulses). Run it with and without folding (bench_mission.py --weak-tags).
+# the search lanes (examples/bench_mission.py --weak-tags derives their
+# spacing from the link budget for each detector mode, docs/planner.md
+# "Search spacing"; K = 4 folding needs 4.6 dB less per pulse,
+# docs/detector.md). Run it with and without folding (bench_mission.py --weak-tags).
 #
 # Units are in the key names; positions are ENU metres (x east, y north, z up)
 # about `origin`; headings clockwise from north. Every key is validated on
