@@ -268,3 +268,21 @@ class ParticleFilter:
     def det_cov(self):
         c = self._moments()[1]
         return float(c[0, 0] * c[1, 1] - c[0, 1] * c[1, 0])
+
+    def bimodality(self):
+        """Sarle's bimodality coefficient (g^2 + 1) / k of the weighted cloud projected on
+        its major axis (g skewness, k kurtosis): 1/3 for a Gaussian, 5/9 for a uniform
+        distribution and for an exponential one, towards 1 for two separated modes. The
+        tracker's localization test uses it (docs/tracker.md "Localization")."""
+        mean, cov = self._moments()
+        _, vectors = np.linalg.eigh(cov)
+        axis = vectors[:, 1]
+        u = axis[0] * (self._xy[0] - mean[0]) + axis[1] * (self._xy[1] - mean[1])
+        w = self.weights
+        u2 = u * u
+        m2 = float(np.dot(w, u2))
+        if not m2 > 0.0:
+            return 1.0 / 3.0            # a point: no second mode
+        m3 = float(np.dot(w, u2 * u))
+        m4 = float(np.dot(w, u2 * u2))
+        return (m3 * m3 / m2 ** 3 + 1.0) / (m4 / m2 ** 2)

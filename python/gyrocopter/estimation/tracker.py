@@ -64,6 +64,12 @@ BEARING = {"tag": "int", "time": "float", "x": "float", "y": "float",
 DEFAULT_OFFSET_DRIFT = 1.3  # dB per sqrt(s): NEES-consistent on the default scenario, docs/tracker.md
 DEFAULT_OUTLIER_PROB = 0.01  # robust innovations, docs/tracker.md
 DEFAULT_LOCALIZED_DET = 2e4  # m^4, the paper's N_th
+# Localization decision (docs/tracker.md "Localization"): det(cov) < N_th must hold on this
+# many consecutive updates of a cloud that is not bimodal along its major axis (bimodality
+# coefficient at most that of a uniform distribution, 5/9), so neither a transient dip of
+# det(cov) nor a cloud split over two lobes declares a tag localized.
+DEFAULT_LOCALIZE_UPDATES = 3
+DEFAULT_LOCALIZE_MAX_BIMODALITY = 5.0 / 9.0
 BEARING_DISTRIBUTIONS = ("von_mises", "wrapped_normal")
 
 
@@ -109,6 +115,7 @@ class TagFilter:
                                  regularization=config["regularization"])
         self.localized_time = None
         self.last_time = None  # time of the last accepted message with a pose (tracker's gates)
+        self._n_below = 0      # consecutive updates meeting the localization criterion
         self._setup()
 
     # -- formulation hooks (overridden) --------------------------------------
@@ -147,23 +154,36 @@ class TagFilter:
         """Predict to ``time``, then update with loglik_fn(px, py) (paper eqs. (bayesian_predict/update))."""
         self.pf.predict_to(time)
         ok = self.pf.update(loglik_fn(self.pf.px, self.pf.py))
-        if ok and self.localized_time is None and self.pf.det_cov() < self.config["localized_det"]:
-            self.localized_time = self.pf.time
+        if ok and self.localized_time is None:
+            self._judge_localized()
         return ok
+
+    def _judge_localized(self):
+        """Localized once det(cov) < N_th on ``localize_updates`` consecutive updates of a
+        unimodal cloud (DEFAULT_LOCALIZE_UPDATES; the paper's test is one update)."""
+        c = self.config
+        if (self.pf.det_cov() < c["localized_det"]
+                and self.pf.bimodality() <= c["localize_max_bimodality"]):
+            self._n_below += 1
+        else:
+            self._n_below = 0
+        if self._n_below >= c["localize_updates"]:
+            self.localized_time = self.pf.time
 
     def reset(self):
         self.pf.reset(self.config.get("prior"))
         self.localized_time = None
         self.last_time = None
+        self._n_below = 0
         self._setup()
 
     # -- snapshots (the tracker reverts an update that leaves the filter non-finite) --
     def snapshot(self):
         return (self.pf.snapshot(), self.localized_time, self.last_time,
-                self._formulation_state())
+                self._formulation_state(), self._n_below)
 
     def restore(self, state):
-        pf_state, self.localized_time, self.last_time, formulation = state
+        pf_state, self.localized_time, self.last_time, formulation, self._n_below = state
         self.pf.restore(pf_state)
         self._restore_formulation(formulation)
 
@@ -410,7 +430,9 @@ class TrackerConfig:
     pattern : AntennaPattern or a spec for AntennaPattern.load ("default" and ""
         are the same as None: the bundled H antenna).
     localized_det : det(cov_xy) threshold (m^4) below which a tag is localized
-        (sticky until reset).
+        (sticky until reset), once it has held on ``localize_updates`` consecutive
+        updates of a cloud whose bimodality coefficient along its major axis is at
+        most ``localize_max_bimodality`` (docs/tracker.md "Localization").
     seed : int >= 0 or None; tag k's filter uses np.random.default_rng([seed, k]).
     n_tags : if given, tags outside [0, n_tags) are rejected as unknown.
     m, max_gap : window policy (pulses, seconds) of the pseudo-bearing models;
@@ -445,6 +467,8 @@ class TrackerConfig:
     sigma_q: float = 2.0
     pattern: object = None
     localized_det: float = DEFAULT_LOCALIZED_DET
+    localize_updates: int = DEFAULT_LOCALIZE_UPDATES
+    localize_max_bimodality: float = DEFAULT_LOCALIZE_MAX_BIMODALITY
     seed: Optional[int] = None
     n_tags: Optional[int] = None
     m: int = DEFAULT_M
@@ -480,6 +504,9 @@ class TrackerConfig:
         if isinstance(self.pattern, str) and self.pattern in ("", "default"):
             put("pattern", None)
         put("localized_det", checks.positive("localized_det", self.localized_det))
+        put("localize_updates", _integer("localize_updates", self.localize_updates, 1))
+        put("localize_max_bimodality", checks.positive("localize_max_bimodality",
+                                                       self.localize_max_bimodality))
         put("seed", _integer("seed", self.seed, 0, optional=True))
         put("n_tags", _integer("n_tags", self.n_tags, 1, optional=True))
         check_window_policy(self.m, self.max_gap)
@@ -563,6 +590,8 @@ class MultiTagTracker:
             "model": resolved, "requested_model": config.model, "n_particles": config.n_particles,
             "area": config.area, "sigma_db": config.sigma_db, "sigma_q": config.sigma_q,
             "localized_det": config.localized_det, "m": config.m, "max_gap": config.max_gap,
+            "localize_updates": config.localize_updates,
+            "localize_max_bimodality": config.localize_max_bimodality,
             "offset_drift_db": config.offset_drift_db, "rssi_power_dbm": config.rssi_power_dbm,
             "rssi_pathloss_n": config.rssi_pathloss_n, "rssi_d0": config.rssi_d0,
             "tag_z": config.tag_z, "omni_gain_db": config.omni_gain_db,
