@@ -602,3 +602,73 @@ def run_study(pattern_spec=None, setup=None, degrees=None, n_steady=100_000,
                           "floor_db_below_peak": setup.null_floor_db,
                           **null_statistics(pattern, setup)},
     }
+
+
+# --- what the information-driven planner needs (planning/informative.py) -------------
+
+def bearing_information_per_sample(pattern, sigma_db=2.0, rotation_deg_per_sample=40.0,
+                                   offset_drift_db=1.3, sample_period_s=1.0, n_phases=36):
+    """kappa (rad^-2): the Fisher information one pulse carries about the relative bearing
+    of a far source, for the tracker's default formulation (offset random walk,
+    ``offset_walk`` differencing) at this rotation per sample.
+
+    The per-sample FIM of a source at range rho is then kappa / rho^2 across the line of
+    sight (dPhi/dp has norm 1/rho, module docstring): it is measured here on the paper's
+    orbit (r = 50 m, V_r = 3.6 deg/s, where the line of sight turns slowly and every
+    direction is averaged, J = kappa / (2 r^2) I) as kappa = r^2 trace(J).
+    """
+    setup = CrlbSetup(sigma_db=sigma_db, differencing="offset_walk",
+                      offset_drift_db=offset_drift_db, sample_period_s=sample_period_s,
+                      n_phases=n_phases).validate()
+    pattern = pattern if isinstance(pattern, AntennaPattern) else AntennaPattern.load(pattern)
+    rate = mean_information_per_sample(pattern, setup, float(rotation_deg_per_sample))
+    return float(setup.radius_m ** 2 * np.trace(rate))
+
+
+def most_informative_rotation(pattern, max_deg_per_sample, sigma_db=2.0, offset_drift_db=1.3,
+                              min_deg_per_sample=10.0, step_deg=5.0):
+    """(rotation per sample, kappa) maximising ``bearing_information_per_sample`` within
+    [min, max] deg per sample (e.g. the airframe's yaw-rate limit times the pulse period).
+    The curve is flat from about 20 to 150 deg for the bundled H antenna (docs/analysis.md),
+    so the gain over the paper's 40 deg/s is a few per cent at most."""
+    grid = np.arange(float(min_deg_per_sample), float(max_deg_per_sample) + 1e-9, step_deg)
+    if grid.size == 0:
+        raise ValueError(f"max_deg_per_sample ({max_deg_per_sample}) is below "
+                         f"min_deg_per_sample ({min_deg_per_sample})")
+    kappas = [bearing_information_per_sample(pattern, sigma_db, d, offset_drift_db) for d in grid]
+    i = int(np.argmax(kappas))
+    return float(grid[i]), float(kappas[i])
+
+
+def standoff_bearing_information(kappa, dx, dy, spread_m):
+    """FIMs (..., 2, 2) of one pulse of a source believed at (dx, dy) from the vehicle
+    (metres, ENU) with belief spread ``spread_m`` (the belief's major-axis sd):
+
+        J = kappa d_perp d_perp^T / (rho^2 + s^2)^2,   d_perp = (dy, -dx),
+
+    i.e. the bearing FIM kappa / rho^2 across the line of sight, attenuated by
+    (rho^2 / (rho^2 + s^2))^2. The attenuation is where the linearised bound stops
+    holding: within a few belief sds of the vehicle the belief subtends a wide angle and
+    one bearing cuts a wedge out of it rather than a thin strip. Its form was fitted to
+    the information the tracker really gains per pulse in the closed loop against rho / s
+    (docs/planner.md "Informative planner"): 4 % of kappa / rho^2 below 0.5 s, 10 %
+    at 0.75 s, 40 % at 1.25 s, 55 % at 1.75 s, full beyond 2-3 s. The information per
+    pulse, kappa rho^2 / (rho^2 + s^2)^2, is largest at rho = s: the most informative
+    stand-off distance is the belief's own spread.
+    """
+    dx = np.asarray(dx, float)
+    dy = np.asarray(dy, float)
+    s2 = np.asarray(spread_m, float) ** 2
+    scale = kappa / (dx * dx + dy * dy + s2) ** 2
+    out = np.empty(np.broadcast(dx, dy, s2).shape + (2, 2))
+    out[..., 0, 0] = scale * dy * dy
+    out[..., 0, 1] = out[..., 1, 0] = -scale * dx * dy
+    out[..., 1, 1] = scale * dx * dx
+    return out
+
+
+def most_informative_standoff_m(spread_m, min_radius_m=0.0):
+    """The stand-off distance maximising ``standoff_bearing_information``'s information
+    per pulse: the belief's spread, at least ``min_radius_m`` (e.g. the turn radius
+    v^2 / a_max the vehicle can circle at cruise speed)."""
+    return max(float(spread_m), float(min_radius_m))

@@ -31,10 +31,15 @@ import time as _time
 from ..core.frames import bearing_to, wrap_pi
 from ..core.scenario import load_scenario
 from ..estimation.tracker import MultiTagTracker
-from ..planning.planner import Planner
+from ..planning.informative import make_planner
 from ..sim.pulse_level import batch_to_dicts
 from .result import MissionLog
 from .setup import BEARING_MIN_PULSES, BEARING_ROTATION_S, BEARING_SIGMA_DEG, MissionSetup
+
+# Localized tags keep being refined by their pulses received this close to their
+# estimate (m): passing near a tag costs a few updates and keeps its estimate fresh
+# for the end of the mission (MissionResult "final_estimate"; docs/planner.md).
+REFINE_LOCALIZED_M = 150.0
 
 
 class ClosedLoopMission:
@@ -49,7 +54,8 @@ class ClosedLoopMission:
     def __init__(self, scenario=None, method="pseudo_bearing", planner_mode="continuous", seed=0,
                  truth_seed=None, max_time_s=900.0, yaw_rate_deg=None, speed=None, m=None,
                  tracker_overrides=None, planner_kwargs=None, control_dt_s=0.1,
-                 random_start=False, track_after_localized=False, path_rate_hz=1.0, setup=None):
+                 random_start=False, track_after_localized=False, path_rate_hz=1.0, setup=None,
+                 refine_localized_m=REFINE_LOCALIZED_M):
         if not (0 < control_dt_s <= 1.0):
             raise ValueError(f"control_dt_s must be in (0, 1] s, got {control_dt_s!r}")
         if setup is None:
@@ -69,6 +75,10 @@ class ClosedLoopMission:
         self.max_time_s = setup.max_time_s
         self.dt = float(control_dt_s)
         self.track_after_localized = bool(track_after_localized)
+        if not (refine_localized_m >= 0.0 and math.isfinite(refine_localized_m)):
+            raise ValueError(f"refine_localized_m must be a distance >= 0 (m), "
+                             f"got {refine_localized_m!r}")
+        self.refine_localized_m = float(refine_localized_m)
         self.yaw_rate_deg = setup.yaw_rate_deg
         self.speed = setup.speed
         self.n_tags = setup.n_tags
@@ -76,7 +86,7 @@ class ClosedLoopMission:
         self._bearing_rng = setup.bearing_rng
         self.tracker = MultiTagTracker(setup.tracker)
         self.vehicle = setup.build_vehicle()
-        self.planner = Planner(**setup.planner)
+        self.planner = make_planner(**setup.planner)
         self.log = MissionLog(setup, path_rate_hz)
 
         self.t = 0.0
@@ -110,10 +120,20 @@ class ClosedLoopMission:
             self.log.note_detected(tag, t)
         return batch_to_dicts(batch, detected)
 
+    def _refines(self, tag, pulse):
+        """A localized tag's pulse is still used when the vehicle is within
+        ``refine_localized_m`` of its estimate (cheap: only when passing near it)."""
+        if self.refine_localized_m <= 0.0:
+            return False
+        est = self.tracker.estimate(tag)
+        return est is not None and math.hypot(est["x"] - pulse["x"], est["y"] - pulse["y"]) \
+            <= self.refine_localized_m
+
     def _feed_pulses(self, pulses):
         for pulse in pulses:
             tag = pulse["tag"]
-            if self.localized[tag] is not None and not self.track_after_localized:
+            if (self.localized[tag] is not None and not self.track_after_localized
+                    and not self._refines(tag, pulse)):
                 continue
             est = self.tracker.process_pulse(pulse)
             if est is not None:
@@ -191,9 +211,12 @@ class ClosedLoopMission:
 
     def result(self, wall_time_s):
         """The MissionResult so far (mission.result.MissionLog.result)."""
+        decisions = getattr(self.planner, "decision_ms", None)
+        extra = {} if decisions is None else {"planner_decision_ms": list(decisions)}
         return self.log.result(self.t, wall_time_s, self.tracker.estimates(),
                                control_dt_s=self.dt,
-                               track_after_localized=self.track_after_localized)
+                               track_after_localized=self.track_after_localized,
+                               refine_localized_m=self.refine_localized_m, **extra)
 
 
 def run_mission(scenario, method="pseudo_bearing", planner_mode="continuous", seed=0,

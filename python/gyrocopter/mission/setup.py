@@ -202,6 +202,12 @@ class MissionSetup:
                    "area": sc.area.as_tuple(), "altitude": v.altitude_m,
                    "max_accel": v.max_accel_m_s2, "sigma_q": sc.estimator.sigma_q_m,
                    "n_tags": len(sc.tags), "pose_timeout_s": PLANNER_POSE_TIMEOUT_S}
+        if planner_mode == "informative":
+            # the information-driven planner scores flights with the tracker's own
+            # model: its threshold, noise, offset drift and antenna (planning/informative.py)
+            planner.update(localized_det=tracker.localized_det, sigma_db=tracker.sigma_db,
+                           offset_drift_db=tracker.offset_drift_db,
+                           pattern=sc.antenna.pattern)
         planner.update(planner_kwargs or {})
         return cls(scenario=sc, method=method, planner_mode=planner_mode, fidelity=fidelity,
                    seeds=seeds, max_time_s=float(max_time_s), yaw_rate_deg=yaw_rate,

@@ -63,7 +63,12 @@ from ..core.messages import MessageError, validate_estimate, validate_pose
 from ..core.validate import check_area, finite, non_negative, positive
 from .search import SEARCH_PATTERNS, search_waypoints
 
-PLANNER_MODES = ("continuous", "discretized")
+ALGORITHM1_MODES = ("continuous", "discretized")
+# every mode a mission or the planner block can ask for; "informative" is
+# planning/informative.py's InformativePlanner (built by informative.make_planner)
+PLANNER_MODES = ALGORITHM1_MODES + ("informative",)
+# modes whose setpoints gyrate at the constant yaw rate (hold and return do not)
+GYRATING_MODES = ("search",) + PLANNER_MODES
 
 # Estimates and poses farther than this outside the area are not of this mission
 # (the tracker's pose gate uses the same margin, estimation/gates.py).
@@ -197,14 +202,16 @@ class Planner:
         are implausible (estimate rejected, pose -> hold)
     """
 
+    MODES = ALGORITHM1_MODES   # what this class implements (subclasses add theirs)
+
     def __init__(self, mode="continuous", speed=10.0, yaw_rate_deg=40.0, step_s=8.0,
                  replan_s=1.0, area=(0.0, 1000.0, 0.0, 1000.0), altitude=None,
                  geofence_margin=50.0, max_accel=4.0, max_climb=2.5, search="lawnmower",
                  search_spacing_m=200.0, pose_timeout_s=2.0, return_home=True, hold_s=5.0,
                  sigma_q=2.0, n_tags=None, orbit_radius_m=0.0,
                  estimate_margin_m=DEFAULT_ESTIMATE_MARGIN_M):
-        if mode not in PLANNER_MODES:
-            raise ValueError(f"mode must be one of {PLANNER_MODES}, got {mode!r}")
+        if mode not in self.MODES:
+            raise ValueError(f"mode must be one of {self.MODES}, got {mode!r}")
         if search not in SEARCH_PATTERNS:
             raise ValueError(f"search must be one of {SEARCH_PATTERNS}, got {search!r}")
         self.mode = mode
@@ -416,7 +423,7 @@ class Planner:
         mode, target, desired, _ = self._action
         velocity = self._limit(desired, position, now, pose)
         vz = min(max(self.altitude_gain * (self._hold_altitude - z), -self.max_climb), self.max_climb)
-        gyrating = mode in ("search", "continuous", "discretized")
+        gyrating = mode in GYRATING_MODES
         return {"time": now, "vx": float(velocity[0]), "vy": float(velocity[1]), "vz": float(vz),
                 "yaw_rate": self.yaw_rate if gyrating else 0.0, "mode": mode,
                 "target_tag": int(target)}
