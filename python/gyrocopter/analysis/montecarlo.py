@@ -30,6 +30,7 @@ import numpy as np
 METHODS = {
     "gyrocopter_continuous": ("pseudo_bearing", "continuous"),
     "gyrocopter_discretized": ("pseudo_bearing", "discretized"),
+    "gyrocopter_informative": ("pseudo_bearing", "informative"),
     "gyrocopter_paper_rolling": ("pseudo_bearing_rolling", "continuous"),
     "rssi_ideal": ("rssi", "continuous"),
     "rssi_wrong_model": ("rssi_wrong_model", "continuous"),
@@ -39,6 +40,13 @@ METHODS = {
 MOBILITY_METHODS_DEFAULT = ("gyrocopter_continuous", "dual_antenna", "rotation_for_bearing",
                             "rssi_ideal")
 NEES_95_2DOF = 5.991            # chi-square(2) 95% point: consistent estimates fall below it
+NEES_999_2DOF = 13.816          # chi-square(2) 99.9% point: above it is a confident miss
+PAPER_NTH_M4 = 2e4              # the paper's localization threshold N_th (m^4)
+PARETO_METHODS_DEFAULT = ("gyrocopter_continuous", "gyrocopter_informative", "dual_antenna")
+PARETO_THRESHOLDS_DEFAULT = (PAPER_NTH_M4, PAPER_NTH_M4 / 4.0)
+# methods whose filters must be consistent on their own data (issue 15 "fair baselines")
+FAIR_METHODS = ("gyrocopter_continuous", "gyrocopter_discretized", "gyrocopter_informative",
+                "dual_antenna", "rssi_ideal", "rotation_for_bearing")
 
 
 @dataclass
@@ -61,11 +69,15 @@ class BenchConfig:
     rotation_scenario: str = "field_trial"
     rotation_sets: int = 3                    # size of each rotation sweep point
     rotation_runs: int = 3
+    # Pareto view: these methods at these localization thresholds (m^4), on the main
+    # table's sets x runs; a threshold equal to the scenario's reuses the table's missions
+    pareto_methods: tuple = PARETO_METHODS_DEFAULT
+    pareto_thresholds: tuple = PARETO_THRESHOLDS_DEFAULT
     control_dt_s: float = 0.1
 
     def validate(self):
         unknown = [m for m in tuple(self.methods) + tuple(self.mobility_methods)
-                   + (self.rotation_method,) if m not in METHODS]
+                   + tuple(self.pareto_methods) + (self.rotation_method,) if m not in METHODS]
         if unknown:
             raise ValueError(f"methods: unknown {unknown}; choose from {list(METHODS)}")
         for name in ("sets", "runs", "sweep_sets", "sweep_runs", "rotation_sets",
@@ -79,6 +91,9 @@ class BenchConfig:
             raise ValueError(f"mobility_sigma_q values must be >= 0, got {self.mobility_sigma_q}")
         if any(not math.isfinite(s) for s in self.rotation_speeds):
             raise ValueError(f"rotation_speeds must be finite, got {self.rotation_speeds}")
+        if any(not (math.isfinite(d) and d > 0) for d in self.pareto_thresholds):
+            raise ValueError(f"pareto_thresholds must be positive numbers (m^4), "
+                             f"got {self.pareto_thresholds}")
         return self
 
     def to_dict(self):
@@ -88,8 +103,9 @@ class BenchConfig:
 # --- tasks ------------------------------------------------------------------
 
 def make_task(config, method, set_index, run_index, sigma_q_m=None, yaw_rate_deg=None,
-              scenario=None):
-    """One mission to run, as a plain dict (see the module docstring for seeds)."""
+              scenario=None, localized_det=None):
+    """One mission to run, as a plain dict (see the module docstring for seeds);
+    ``localized_det`` None is the scenario's threshold."""
     engine_method, planner_mode = METHODS[method]
     return {
         "method": method, "engine_method": engine_method, "planner_mode": planner_mode,
@@ -99,6 +115,7 @@ def make_task(config, method, set_index, run_index, sigma_q_m=None, yaw_rate_deg
         "seed": int(config.seed + 1000 * set_index + run_index),
         "sigma_q_m": None if sigma_q_m is None else float(sigma_q_m),
         "yaw_rate_deg": None if yaw_rate_deg is None else float(yaw_rate_deg),
+        "localized_det": None if localized_det is None else float(localized_det),
         "max_time_s": float(config.max_time_s), "random_start": bool(config.random_start),
         "control_dt_s": float(config.control_dt_s),
     }
@@ -116,6 +133,7 @@ class TaskPlan:
     table: dict = field(default_factory=dict)      # method -> [task index]
     mobility: dict = field(default_factory=dict)   # (sigma_q, method) -> [task index]
     rotation: dict = field(default_factory=dict)   # speed -> [task index]
+    pareto: dict = field(default_factory=dict)     # (method, threshold) -> [task index]
 
     def _add(self, task, index):
         key = task_key(task)
@@ -128,13 +146,14 @@ class TaskPlan:
 def plan_tasks(config, scenario_defaults=None):
     """All tasks of the three studies, deduplicated.
 
-    ``scenario_defaults``: (sigma_q_m, yaw_rate_deg) of the scenario, so a
-    sweep point equal to the scenario's own setting reuses the main table's
-    missions instead of running them again.
+    ``scenario_defaults``: (sigma_q_m, yaw_rate_deg, localized_det) of the
+    scenario, so a sweep point equal to the scenario's own setting reuses the
+    main table's missions instead of running them again.
     """
     config.validate()
     plan, index = TaskPlan(), {}
-    default_sigma, default_yaw = scenario_defaults or (None, None)
+    default_sigma, default_yaw, default_det = (tuple(scenario_defaults) + (None,) * 3)[:3] \
+        if scenario_defaults else (None, None, None)
 
     def norm_sigma(s):
         return None if default_sigma is not None and float(s) == float(default_sigma) else s
@@ -142,9 +161,17 @@ def plan_tasks(config, scenario_defaults=None):
     def norm_yaw(y):
         return None if default_yaw is not None and float(y) == float(default_yaw) else y
 
+    def norm_det(d):
+        return None if default_det is not None and float(d) == float(default_det) else d
+
     for method in config.methods:
         plan.table[method] = [plan._add(make_task(config, method, s, r), index)
                               for s in range(config.sets) for r in range(config.runs)]
+    for method in config.pareto_methods:
+        for det in config.pareto_thresholds:
+            plan.pareto[(method, float(det))] = [
+                plan._add(make_task(config, method, s, r, localized_det=norm_det(det)), index)
+                for s in range(config.sets) for r in range(config.runs)]
     for sigma in config.mobility_sigma_q:
         for method in config.mobility_methods:
             plan.mobility[(float(sigma), method)] = [
@@ -176,10 +203,12 @@ def load_bench_scenario(spec):
 
 
 def scenario_defaults(spec):
-    """(tag sigma_Q, yaw rate) of a scenario: the settings sweep points reuse."""
+    """(tag sigma_Q, yaw rate, localization threshold) of a scenario: the settings
+    sweep points reuse."""
     sc = load_bench_scenario(spec)
     sigmas = {t.sigma_q_m for t in sc.tags}
-    return (sigmas.pop() if len(sigmas) == 1 else None, sc.vehicle.yaw_rate_deg_s)
+    return (sigmas.pop() if len(sigmas) == 1 else None, sc.vehicle.yaw_rate_deg_s,
+            sc.estimator.localized_det)
 
 
 def with_mobility(scenario, sigma_q_m):
@@ -194,9 +223,18 @@ def with_mobility(scenario, sigma_q_m):
     return sc
 
 
+def _end_error(tag):
+    """Distance (m) of a tag's final estimate from its true final position, or None."""
+    est, truth = tag.get("final_estimate"), tag.get("true_final")
+    if not est or truth is None:
+        return None
+    return float(math.hypot(est["x"] - truth[0], est["y"] - truth[1]))
+
+
 def summarize_mission(result):
     """The numbers the bench needs from a MissionResult dict (no paths)."""
     tags = result["tags"]
+    decisions = (result.get("settings") or {}).get("planner_decision_ms")
     return {
         "all_localized": bool(result["all_localized"]),
         "time_all_localized_s": result["time_all_localized_s"],
@@ -207,6 +245,9 @@ def summarize_mission(result):
         "nees": [t["nees"] for t in tags if t["localized"] and t["nees"] is not None],
         "detection_rates": [t["detection_rate"] for t in tags],
         "times_to_localize_s": [t["time_to_localize_s"] for t in tags],
+        # what the user gets: every localized tag's estimate at the mission's end
+        "errors_end_m": [_end_error(t) for t in tags if t["localized"]],
+        "decision_ms": None if decisions is None else [round(float(x), 3) for x in decisions],
         "wall_time_s": result["wall_time_s"],
     }
 
@@ -218,7 +259,9 @@ def run_task(task):
     scenario = load_bench_scenario(task["scenario"])
     if task["sigma_q_m"] is not None:
         scenario = with_mobility(scenario, task["sigma_q_m"])
+    det = task.get("localized_det")
     result = run_mission(scenario, method=task["engine_method"],
+                         tracker_overrides=None if det is None else {"localized_det": det},
                          planner_mode=task["planner_mode"], seed=task["seed"],
                          truth_seed=task["truth_seed"], max_time_s=task["max_time_s"],
                          yaw_rate_deg=task["yaw_rate_deg"], random_start=task["random_start"],
@@ -310,9 +353,13 @@ def aggregate(results):
 
     time: time to localize all tags, over the runs that localized all
     (completion_rate says how many); error: every localized tag's error at
-    its moment of localization, pooled over runs; nees: mean NEES of those
-    estimates (2 degrees of freedom: 2 if consistent); detection_rate: mean
-    fraction of pulses detected per tag.
+    its moment of localization, pooled over runs (error_p95_m its 95th
+    percentile), error_end: the same tags' estimates at the mission's end (what
+    the user gets); nees: mean NEES of the estimates at localization (2
+    degrees of freedom: 2 if consistent), frac_nees_gt_13_8 the fraction above
+    the chi-square 99.9 % point (confident misses); detection_rate: mean
+    fraction of pulses detected per tag; decision_ms_p95: the planner's
+    decision wall time, pooled over runs (informative planner only).
     """
     res = [r["result"] for r in results]
     n = len(res)
@@ -322,6 +369,8 @@ def aggregate(results):
     errors = [e for r in res for e in r["errors_m"] if e is not None]
     nees = [x for r in res for x in r["nees"] if x is not None and math.isfinite(x)]
     det = [d for r in res for d in r["detection_rates"]]
+    errors_end = [e for r in res for e in r.get("errors_end_m", []) if e is not None]
+    decisions = [x for r in res for x in (r.get("decision_ms") or [])]
     tm, ts = _mean_sd(times)
     em, es = _mean_sd(errors)
     tags_total = sum(r["n_tags"] for r in res)
@@ -329,8 +378,11 @@ def aggregate(results):
         "runs": n,
         "time_mean_s": tm, "time_sd_s": ts,
         "error_mean_m": em, "error_sd_m": es,
+        "error_p95_m": float(np.percentile(errors, 95)) if errors else None,
+        "error_end_mean_m": _mean_sd(errors_end)[0],
         "completion_rate": (len(times) / n) if n else None,
         "nees_mean": float(np.mean(nees)) if nees else None,
+        "frac_nees_gt_13_8": float(np.mean(np.asarray(nees) > NEES_999_2DOF)) if nees else None,
         "nees_median": float(np.median(nees)) if nees else None,
         "nees_within_95": float(np.mean(np.asarray(nees) < NEES_95_2DOF)) if nees else None,
         "detection_rate": float(np.mean(det)) if det else None,
@@ -338,33 +390,110 @@ def aggregate(results):
         if tags_total else None,
         "time_censored_mean_s": _mean_sd(censored)[0],
         "wall_mean_s": _mean_sd([r["wall_time_s"] for r in res])[0],
+        "decision_ms_p95": float(np.percentile(decisions, 95)) if decisions else None,
     }
 
 
-def targets(methods):
-    """The issue's targets, measured on this run's method statistics."""
+PAPER_ROW = (297.0, 16.0)          # the paper's GyroCopter row: time (s), error (m)
+NO_WORSE_M = 1.0                   # "no worse" allows +1 m (about a standard error)
+BENCH_WALL_MAX_S = 900.0           # default bench under 15 minutes on 2 cores
+DECISION_MS_MAX = 50.0             # informative planner: per decision, 5 tags, one core
+
+
+def _pareto_point(pareto, method, det):
+    for p in pareto:
+        if p["method"] == method and math.isclose(p["localized_det_m4"], det, rel_tol=1e-9):
+            return p
+    return None
+
+
+def targets(methods, pareto=(), wall_s=None, nth=PAPER_NTH_M4):
+    """Issue 15's targets, measured on this run (every entry: value, target, met).
+
+    A time target counts only when the runs it compares all completed
+    (completion_rate 1.0): time_mean_s averages completed runs, so incomplete
+    ones must not hide there.
+    """
     def get(name, key):
         return (methods.get(name) or {}).get(key)
+
+    def complete(*names):
+        return all(get(n, "completion_rate") == 1.0 for n in names)
+
     out = {}
-    gc_t, rb_t, da_t = (get("gyrocopter_continuous", "time_mean_s"),
-                        get("rotation_for_bearing", "time_mean_s"),
-                        get("dual_antenna", "time_mean_s"))
-    gc_e, da_e = get("gyrocopter_continuous", "error_mean_m"), get("dual_antenna", "error_mean_m")
-    if gc_t is not None and rb_t:
-        r = gc_t / rb_t
-        out["time_ratio_vs_rotation_for_bearing"] = {"value": r, "target": "<= 0.45",
-                                                     "met": r <= 0.45}
-    if gc_t is not None and da_t:
-        r = gc_t / da_t - 1.0
-        out["time_vs_dual_antenna"] = {"value": r, "target": "within +-5% (or faster)",
-                                       "met": r <= 0.05}
-    if gc_e is not None and da_e is not None:
-        d = gc_e - da_e
-        out["error_minus_dual_antenna_m"] = {"value": d, "target": "<= 3 m", "met": d <= 3.0}
-    if gc_t is not None and gc_e is not None:
-        out["better_than_paper_row"] = {"value": [gc_t, gc_e], "target": "< 297 s and < 16.0 m",
-                                        "met": gc_t < 297.0 and gc_e < 16.0}
+    inf_t, inf_e = get("gyrocopter_informative", "time_mean_s"), get("gyrocopter_informative", "error_mean_m")
+    gc_t, gc_e = get("gyrocopter_continuous", "time_mean_s"), get("gyrocopter_continuous", "error_mean_m")
+    da_t, da_e = get("dual_antenna", "time_mean_s"), get("dual_antenna", "error_mean_m")
+    if None not in (inf_t, inf_e, gc_t, gc_e):
+        ratio = inf_t / gc_t
+        out["informative_vs_continuous"] = {
+            "value": {"time_ratio": ratio, "error_informative_m": inf_e,
+                      "error_continuous_m": gc_e},
+            "target": f"time <= 0.8 x gyrocopter_continuous, error <= continuous + "
+                      f"{NO_WORSE_M:g} m, both complete, at N_th = {nth:g} m^4",
+            "met": bool(ratio <= 0.8 and inf_e <= gc_e + NO_WORSE_M
+                        and complete("gyrocopter_informative", "gyrocopter_continuous"))}
+    best = None
+    for m in ("gyrocopter_continuous", "gyrocopter_discretized", "gyrocopter_informative"):
+        p = _pareto_point(pareto, m, nth / 4.0)
+        if p is None or p["time_mean_s"] is None or p["error_mean_m"] is None:
+            continue
+        ok = p["error_mean_m"] <= 11.0 and p["time_mean_s"] < PAPER_ROW[0] \
+            and p["completion_rate"] == 1.0
+        if best is None or (ok, -p["error_mean_m"]) > (best[0], -best[1]["error_mean_m"]):
+            best = (ok, p)
+    if best is not None:
+        out["dominates_paper_at_nth_over_4"] = {
+            "value": {"method": best[1]["method"], "time_mean_s": best[1]["time_mean_s"],
+                      "error_mean_m": best[1]["error_mean_m"],
+                      "completion_rate": best[1]["completion_rate"]},
+            "target": f"a GyroCopter method at N_th/4 = {nth / 4.0:g} m^4: error <= 11 m and "
+                      f"time < {PAPER_ROW[0]:g} s, complete (the paper: {PAPER_ROW[0]:g} s, "
+                      f"{PAPER_ROW[1]:g} m)",
+            "met": bool(best[0])}
+    if None not in (inf_t, inf_e, da_t, da_e):
+        ratio = inf_t / da_t
+        out["informative_vs_dual_antenna"] = {
+            "value": {"time_ratio": ratio, "error_informative_m": inf_e,
+                      "error_dual_antenna_m": da_e},
+            "target": f"time <= 0.95 x dual_antenna and error <= dual_antenna's, both "
+                      f"complete, at N_th = {nth:g} m^4",
+            "met": bool(ratio <= 0.95 and inf_e <= da_e
+                        and complete("gyrocopter_informative", "dual_antenna"))}
+    fair = [m for m in FAIR_METHODS if m in methods]
+    misses = {m: get(m, "frac_nees_gt_13_8") for m in fair}
+    if misses:
+        out["confident_misses"] = {
+            "value": misses, "target": "frac_nees_gt_13_8 <= 0.02 for every method named",
+            "met": all(v is not None and v <= 0.02 for v in misses.values())}
+    nees = {m: get(m, "nees_mean") for m in fair}
+    if nees:
+        out["fair_baselines_nees"] = {
+            "value": nees, "target": "mean NEES in [1, 3] for every method named",
+            "met": all(v is not None and 1.0 <= v <= 3.0 for v in nees.values())}
+    named = [m for m in ("gyrocopter_continuous", "gyrocopter_informative", "dual_antenna")
+             if m in methods]
+    if named:
+        out["completion"] = {"value": {m: get(m, "completion_rate") for m in named},
+                             "target": "completion_rate 1.0", "met": complete(*named)}
+    dec = get("gyrocopter_informative", "decision_ms_p95")
+    if dec is not None:
+        out["decision_ms_p95"] = {"value": dec, "target": f"<= {DECISION_MS_MAX:g} ms per "
+                                  "decision (5 tags, one core, wall time on this machine)",
+                                  "met": dec <= DECISION_MS_MAX}
+    if wall_s is not None:
+        out["bench_wall_s"] = {"value": wall_s, "target": f"< {BENCH_WALL_MAX_S:g} s on 2 cores",
+                               "met": wall_s < BENCH_WALL_MAX_S}
     return out
+
+
+def pareto_point(method, localized_det, stats):
+    """One point of the Pareto view: {method, localized_det_m4, time_mean_s,
+    error_mean_m, completion_rate, runs} plus the rest of the method's statistics."""
+    head = {"method": method, "localized_det_m4": float(localized_det),
+            "time_mean_s": stats["time_mean_s"], "error_mean_m": stats["error_mean_m"],
+            "completion_rate": stats["completion_rate"], "runs": stats["runs"]}
+    return {**head, **{k: v for k, v in stats.items() if k not in head}}
 
 
 def _scheduler_address(scheduler):
@@ -390,12 +519,15 @@ def run_bench(config, task_fn=run_task, workers=1, scheduler=None, progress=None
                 for (s, m), idx in plan.mobility.items()]
     rotation = [{"yaw_rate_deg_s": s, "method": config.rotation_method,
                  **aggregate([results[i] for i in idx])} for s, idx in plan.rotation.items()]
+    pareto = [pareto_point(m, d, aggregate([results[i] for i in idx]))
+              for (m, d), idx in plan.pareto.items()]
     runs_per_method = config.sets * config.runs
     summary = {
         "runs_per_method": runs_per_method,
         "wall_s": wall,
         "methods": methods,
-        "targets": targets(methods),
+        "targets": targets(methods, pareto, wall, nth=defaults[2] if defaults else PAPER_NTH_M4),
+        "pareto": pareto,
         "mobility": mobility,
         "rotation": rotation,
         "n_tasks": len(plan.tasks),

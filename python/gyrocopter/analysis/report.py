@@ -217,7 +217,10 @@ def write_crlb_report(study, out_dir, plots=True):
 # --- Monte Carlo bench -------------------------------------------------------
 
 TABLE_HEADER = ["method", "runs", "time (s)", "error (m)", "completion", "NEES mean",
-                "NEES < 5.99", "detection", "paper time (s)", "paper error (m)"]
+                "NEES < 5.99", "detection", "paper time (s)", "paper error (m)",
+                "error p95 (m)", "error at end (m)", "NEES > 13.8"]
+PARETO_HEADER = ["method", "N_th (m^4)", "runs", "time (s)", "error (m)", "completion",
+                 "error p95 (m)", "error at end (m)", "NEES mean", "NEES > 13.8"]
 
 
 def _pct(v):
@@ -236,8 +239,23 @@ def bench_table_rows(summary):
                      mean_sd(s["error_mean_m"], s["error_sd_m"], 1), _pct(s["completion_rate"]),
                      _num(s["nees_mean"]), _pct(s["nees_within_95"]), _pct(s["detection_rate"]),
                      "" if paper is None else mean_sd(paper[0], paper[1], 0),
-                     "" if paper is None else mean_sd(paper[2], paper[3], 1)])
+                     "" if paper is None else mean_sd(paper[2], paper[3], 1),
+                     _num(s.get("error_p95_m"), "{:.1f}"), _num(s.get("error_end_mean_m"), "{:.1f}"),
+                     _pct1(s.get("frac_nees_gt_13_8"))])
     return rows
+
+
+def _pct1(v):
+    return "-" if v is None else f"{100.0 * v:.1f}%"
+
+
+def pareto_rows(summary):
+    return [[p["method"], f"{p['localized_det_m4']:g}", p["runs"],
+             mean_sd(p["time_mean_s"], p.get("time_sd_s"), 0),
+             mean_sd(p["error_mean_m"], p.get("error_sd_m"), 1), _pct(p["completion_rate"]),
+             _num(p.get("error_p95_m"), "{:.1f}"), _num(p.get("error_end_mean_m"), "{:.1f}"),
+             _num(p.get("nees_mean")), _pct1(p.get("frac_nees_gt_13_8"))]
+            for p in summary.get("pareto", [])]
 
 
 def bench_markdown(summary):
@@ -252,8 +270,12 @@ def bench_markdown(summary):
              "Time: mean +- sd over the runs that localized every tag (completion); "
              "error: every localized tag, pooled. NEES: 2 degrees of freedom, 2 when the "
              "covariance is consistent; `NEES < 5.99` the fraction inside the 95% bound.", ""]
+    if summary.get("pareto"):
+        lines += ["## Pareto view (localization threshold sweep)", "",
+                  markdown_table(PARETO_HEADER, pareto_rows(summary)), "",
+                  "The paper's GyroCopter row (N_th = 2e4 m^4): 297 +- 54 s, 16.0 +- 11.8 m.", ""]
     if summary.get("targets"):
-        lines += ["## Targets (issue 7)", "",
+        lines += ["## Targets (issue 15)", "",
                   markdown_table(["target", "measured", "wanted", "met"],
                                  [[k, json.dumps(to_jsonable(v["value"])), v["target"],
                                    "yes" if v["met"] else "no"]
@@ -288,17 +310,19 @@ def bench_csv_rows(summary):
     keys = ["time_mean_s", "time_sd_s", "error_mean_m", "error_sd_m", "completion_rate",
             "nees_mean", "nees_median", "nees_within_95", "detection_rate",
             "tags_localized_rate", "time_censored_mean_s"]
-    table = [[name, s["runs"]] + [s[k] for k in keys]
-             + list(PAPER_SIM_TABLE.get(name, (None,) * 4))
-             for name, s in summary["methods"].items()]
     mob = [[r["sigma_q_m"], r["method"], r["runs"]] + [r[k] for k in keys]
            for r in summary.get("mobility", [])]
     rot = [[r["yaw_rate_deg_s"], r["method"], r["runs"]] + [r[k] for k in keys]
            + list(PAPER_ROTATION_TABLE.get(float(r["yaw_rate_deg_s"]), (None,) * 4))
            for r in summary.get("rotation", [])]
+    table_keys = keys + ["error_p95_m", "error_end_mean_m", "frac_nees_gt_13_8",
+                         "decision_ms_p95"]
+    table = [[name, s["runs"]] + [s.get(k) for k in table_keys]
+             + list(PAPER_SIM_TABLE.get(name, (None,) * 4))
+             for name, s in summary["methods"].items()]
     paper_cols = ["paper_time_mean_s", "paper_time_sd_s", "paper_error_mean_m",
                   "paper_error_sd_m"]
-    return (["method", "runs"] + keys + paper_cols, table,
+    return (["method", "runs"] + table_keys + paper_cols, table,
             ["sigma_q_m", "method", "runs"] + keys, mob,
             ["yaw_rate_deg_s", "method", "runs"] + keys + paper_cols, rot)
 
@@ -386,6 +410,45 @@ def plot_bench_rotation(summary, path):
     return path
 
 
+def pareto_csv_rows(summary):
+    keys = ["time_mean_s", "time_sd_s", "error_mean_m", "error_sd_m", "completion_rate",
+            "error_p95_m", "error_end_mean_m", "nees_mean", "frac_nees_gt_13_8"]
+    return (["method", "localized_det_m4", "runs"] + keys,
+            [[p["method"], p["localized_det_m4"], p["runs"]] + [p.get(k) for k in keys]
+             for p in summary.get("pareto", [])])
+
+
+@_quiet_plot
+def plot_bench_pareto(summary, path):
+    """Time to localize all tags against the error at localization, one line per method
+    through its localization thresholds, the paper's GyroCopter row marked."""
+    plt = agg_pyplot()
+    fig, ax = plt.subplots(figsize=(7, 5))
+    for i, m in enumerate(sorted({p["method"] for p in summary["pareto"]})):
+        pts = sorted((p for p in summary["pareto"] if p["method"] == m),
+                     key=lambda p: -p["localized_det_m4"])
+        x = [np.nan if p["time_mean_s"] is None else p["time_mean_s"] for p in pts]
+        y = [np.nan if p["error_mean_m"] is None else p["error_mean_m"] for p in pts]
+        ax.plot(x, y, "o-", color=f"C{i}", label=m)
+        for p, xi, yi in zip(pts, x, y):
+            done = "" if p["completion_rate"] == 1.0 else f", {100 * (p['completion_rate'] or 0):.0f}% done"
+            ax.annotate(f"{p['localized_det_m4']:g}{done}", (xi, yi), fontsize=7,
+                        textcoords="offset points", xytext=(4, 4))
+    t, _, e, _ = PAPER_SIM_TABLE["gyrocopter_continuous"]
+    ax.plot([t], [e], "k*", ms=14, label=f"paper GyroCopter ({t:g} s, {e:g} m)")
+    ax.axvline(t, color="k", lw=0.5, ls=":")
+    ax.axhline(e, color="k", lw=0.5, ls=":")
+    ax.set_xlabel("time to localize all tags (s, mean of completed runs)")
+    ax.set_ylabel("error at localization (m, mean)")
+    ax.set_title("Pareto view: the localization threshold N_th (m^4) swept")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def write_bench_report(summary, results, out_dir, plots=True):
     """bench.md, bench.json, bench_*.csv, runs.jsonl and the PNG plots."""
     files = {"json": write_json(os.path.join(out_dir, "bench.json"), summary)}
@@ -399,6 +462,9 @@ def write_bench_report(summary, results, out_dir, plots=True):
         files["mobility_csv"] = write_csv(os.path.join(out_dir, "bench_mobility.csv"), mh, mr)
     if rr:
         files["rotation_csv"] = write_csv(os.path.join(out_dir, "bench_rotation.csv"), rh, rr)
+    if summary.get("pareto"):
+        files["pareto_csv"] = write_csv(os.path.join(out_dir, "bench_pareto.csv"),
+                                        *pareto_csv_rows(summary))
     runs = os.path.join(out_dir, "runs.jsonl")
     with open(runs, "w") as f:
         for r in results:
@@ -410,4 +476,6 @@ def write_bench_report(summary, results, out_dir, plots=True):
             files["mobility_png"] = plot_bench_mobility(summary, os.path.join(out_dir, "bench_mobility.png"))
         if rr:
             files["rotation_png"] = plot_bench_rotation(summary, os.path.join(out_dir, "bench_rotation.png"))
+        if summary.get("pareto"):
+            files["pareto_png"] = plot_bench_pareto(summary, os.path.join(out_dir, "bench_pareto.png"))
     return files

@@ -7,7 +7,9 @@ every method on the same paired seeds: --sets ground-truth track sets x
 --sweep-sets x --sweep-runs (mobility) and --rotation-sets x
 --rotation-runs (rotation, on the 4-source field_trial scenario). Writes bench.md (tables with the paper's
 numbers beside ours), bench_table.csv, bench_mobility.csv,
-bench_rotation.csv, runs.jsonl, bench.json and PNG plots into --out (a new
+bench_rotation.csv, bench_pareto.csv (--pareto-methods at --pareto-thresholds:
+time against error, the paper's point marked), runs.jsonl, bench.json and PNG
+plots into --out (a new
 folder). --workers N uses a local process pool; --scheduler ADDRESS a Dask
 distributed cluster, with results identical to the local run for the same
 seeds. With --json the last line of stdout is one JSON object
@@ -72,6 +74,12 @@ def add_arguments(parser):
                         help="track sets of each mobility sweep point")
     parser.add_argument("--sweep-runs", type=int, default=d.sweep_runs,
                         help="runs per set of each mobility sweep point")
+    parser.add_argument("--pareto-methods", default=",".join(d.pareto_methods),
+                        help="methods of the Pareto view (localization threshold sweep); "
+                             "'' skips it")
+    parser.add_argument("--pareto-thresholds",
+                        default=",".join(f"{v:g}" for v in d.pareto_thresholds),
+                        help="localization thresholds N_th (m^4) of the Pareto view")
     parser.add_argument("--fixed-start", action="store_true",
                         help="tags start where the scenario puts them (default: random per set)")
     parser.add_argument("--workers", type=int, default=None,
@@ -109,7 +117,9 @@ def config_from_args(args):
         rotation_method=_names(args.rotation_method, "rotation-method")[0]
         if args.rotation_method else "gyrocopter_continuous",
         rotation_scenario=args.rotation_scenario, rotation_sets=args.rotation_sets,
-        rotation_runs=args.rotation_runs).validate()
+        rotation_runs=args.rotation_runs,
+        pareto_methods=_names(args.pareto_methods, "pareto-methods"),
+        pareto_thresholds=_floats(args.pareto_thresholds, "pareto-thresholds")).validate()
 
 
 def run(args) -> int:
