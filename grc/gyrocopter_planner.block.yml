@@ -1,5 +1,5 @@
 id: gyrocopter_planner
-label: Planner (task-based, Algorithm 1)
+label: Planner (Algorithm 1 or informative)
 category: '[GyroCopter]'
 flags: [python]
 
@@ -8,8 +8,8 @@ parameters:
   label: Action space
   dtype: enum
   default: continuous
-  options: [continuous, discretized]
-  option_labels: [Continuous (velocity, 1 s replan), Discretized (8 headings, Delta T)]
+  options: [continuous, discretized, informative]
+  option_labels: [Continuous (velocity, 1 s replan), Discretized (8 headings, Delta T), Informative (Fisher information, tour, stand-off)]
 - id: speed
   label: Speed (m/s)
   dtype: real
@@ -86,6 +86,31 @@ parameters:
   dtype: real
   default: '0.0'
   hide: part
+- id: localized_det
+  label: Tracker N_th (m^4, informative)
+  dtype: real
+  default: '2e4'
+  hide: ${ ('part' if mode == 'informative' else 'all') }
+- id: sigma_db
+  label: RSSI noise sigma (dB, informative)
+  dtype: real
+  default: '2.0'
+  hide: ${ ('part' if mode == 'informative' else 'all') }
+- id: offset_drift_db
+  label: Offset drift (dB/sqrt(s), informative)
+  dtype: real
+  default: '1.3'
+  hide: ${ ('part' if mode == 'informative' else 'all') }
+- id: pattern
+  label: Antenna pattern (informative)
+  dtype: string
+  default: default
+  hide: ${ ('part' if mode == 'informative' else 'all') }
+- id: horizon_s
+  label: Candidate look-ahead (s, informative)
+  dtype: real
+  default: '20.0'
+  hide: ${ ('part' if mode == 'informative' else 'all') }
 - id: output_rate_hz
   label: Max setpoint rate (Hz)
   dtype: real
@@ -119,17 +144,23 @@ templates:
         search=${repr(search)}, search_spacing_m=${search_spacing_m},
         pose_timeout_s=${pose_timeout_s}, return_home=${return_home}, hold_s=${hold_s},
         sigma_q=${sigma_q}, n_tags=${n_tags}, output_rate_hz=${output_rate_hz},
-        watchdog=${watchdog}, orbit_radius_m=${orbit_radius_m})
+        watchdog=${watchdog}, orbit_radius_m=${orbit_radius_m},
+        localized_det=${localized_det}, sigma_db=${sigma_db},
+        offset_drift_db=${offset_drift_db}, pattern=${repr(pattern)}, horizon_s=${horizon_s})
 
 asserts:
 - ${ speed > 0 }
 - ${ step_s > 0 }
 - ${ replan_s > 0 }
+- ${ localized_det > 0 }
+- ${ horizon_s > 0 }
 
 documentation: |-
-  Task-based planner of the GyroCopter paper (Algorithm 1): flies toward the nearest tag not yet localized (by the mean of its belief, predicted ahead with the random-walk motion model, eq. bayesian_predict) while the vehicle gyrates at a constant yaw rate whatever the travel direction. Continuous mode commands a velocity of magnitude v toward the predicted mean, replanned every replan_s; discretized mode picks the best of 8 headings 45 deg apart (argmin of eq. planner_reward) and holds it for Delta T. Before any tag is heard it flies a search pattern; it never commands a velocity that would leave the area plus the geofence margin, holds altitude, limits speed and acceleration; once all tags are localized it hovers, then returns to launch; without a fresh pose it commands hold (zero velocity, zero yaw rate). Each pose message yields a setpoint (time, vx, vy, vz in ENU m/s, yaw_rate in rad/s, mode, target_tag); the pose time is the planner's clock. Malformed messages are dropped with a warning. See docs/planner.md.
+  Planner. Continuous and discretized modes are the task-based planner of the GyroCopter paper (Algorithm 1): it flies toward the nearest tag not yet localized (by the mean of its belief, predicted ahead with the random-walk motion model, eq. bayesian_predict) while the vehicle gyrates at a constant yaw rate whatever the travel direction. Continuous mode commands a velocity of magnitude v toward the predicted mean, replanned every replan_s; discretized mode picks the best of 8 headings 45 deg apart (argmin of eq. planner_reward) and holds it for Delta T. Before any tag is heard it flies a search pattern; it never commands a velocity that would leave the area plus the geofence margin, holds altitude, limits speed and acceleration; once all tags are localized it hovers, then returns to launch; without a fresh pose it commands hold (zero velocity, zero yaw rate). Each pose message yields a setpoint (time, vx, vy, vz in ENU m/s, yaw_rate in rad/s, mode, target_tag); the pose time is the planner's clock. Malformed messages are dropped with a warning. See docs/planner.md.
 
-  mode: continuous or discretized action space.
+  Informative mode (docs/planner.md "Informative planner") instead scores a few candidate velocities by the Fisher information their next pulses carry about every tag still unlocalized (the CRLB machinery for this antenna, noise, offset drift and rotation), plans a short tour over stand-off circles (the most informative distance: each belief's spread, at least the cruise turn radius) and picks the candidate with the earliest predicted completion; the same safety layer, yaw rate and setpoint stream. It takes the tracker's N_th, RSSI noise, offset drift and antenna pattern.
+
+  mode: continuous, discretized (Algorithm 1) or informative.
   speed: cruise and maximum horizontal speed v, m/s.
   yaw_rate_deg: constant gyration rate, deg/s, positive clockwise (paper 40).
   step_s: Delta T, duration of a discretized action, s (paper 8).
@@ -147,6 +178,11 @@ documentation: |-
   sigma_q: tag random-walk standard deviation, metres per sqrt(second), for the prediction.
   n_tags: number of tags to localize (0: every tag heard).
   orbit_radius_m: continuous mode only: turn right of the line of sight by asin(r/d) so the vehicle passes the target at this radius and then circles it, metres; 0 is the paper's straight approach (docs/planner.md has the measured effect).
+  localized_det: informative mode: the tracker's localization threshold N_th, m^4.
+  sigma_db: informative mode: the tracker's RSSI noise sigma, dB.
+  offset_drift_db: informative mode: the tracker's offset drift, dB per sqrt(s).
+  pattern: informative mode: the antenna pattern spec (default = the bundled H antenna).
+  horizon_s: informative mode: seconds each candidate velocity is flown before the predicted tour takes over.
   output_rate_hz: at most this many setpoints per second of pose time, Hz.
   watchdog: publish hold setpoints when no pose arrives for pose_timeout_s of wall-clock time.
   Ports: estimates (in), pose (in), setpoints (out).

@@ -1,6 +1,9 @@
-"""GNU Radio block: task-based planner (paper Algorithm 1); estimates + pose in, setpoints out.
+"""GNU Radio block: the planner; estimates + pose in, setpoints out.
 
-A thin adapter over ``planning.planner.Planner`` (docs/planner.md). Ports:
+A thin adapter over ``planning.planner.Planner`` (paper Algorithm 1, modes
+``continuous`` and ``discretized``) and ``planning.informative.InformativePlanner``
+(mode ``informative``: information-driven, docs/planner.md "Informative planner"),
+built by ``planning.informative.make_planner``. Ports:
 
 * ``estimates`` in: tracker estimates (docs/architecture.md schema);
 * ``pose`` in: vehicle poses (docs/architecture.md schema); each pose produces a
@@ -34,7 +37,7 @@ import pmt
 from gnuradio import gr
 
 from .core.messages import MessageError
-from .planning.planner import Planner
+from .planning.informative import INFORMATIVE_MODE, make_planner
 from .pmtdict import from_pmt, to_pmt
 
 PORT_ESTIMATES = pmt.intern("estimates")
@@ -43,27 +46,39 @@ PORT_SETPOINTS = pmt.intern("setpoints")
 
 
 class planner(gr.basic_block):
-    """Paper Algorithm 1 with search, geofence, limits and mission end (see Planner).
+    """Paper Algorithm 1 or the informative planner, with search, geofence, limits and
+    mission end (see Planner, InformativePlanner).
 
     ``altitude`` < 0 holds the first pose's altitude; ``n_tags`` 0 means
-    "every tag heard".
+    "every tag heard". ``localized_det``, ``sigma_db``, ``offset_drift_db``,
+    ``pattern`` and ``horizon_s`` are the informative planner's (the tracker's
+    threshold, RSSI noise, offset drift and antenna; the candidates' look-ahead) and
+    are ignored by Algorithm 1.
     """
 
     def __init__(self, mode="continuous", speed=10.0, yaw_rate_deg=40.0, step_s=8.0,
                  replan_s=1.0, area=(0.0, 1000.0, 0.0, 1000.0), altitude=-1.0,
                  geofence_margin=50.0, max_accel=4.0, max_climb=2.5, search="lawnmower",
                  search_spacing_m=200.0, pose_timeout_s=2.0, return_home=True, hold_s=5.0,
-                 sigma_q=2.0, n_tags=0, output_rate_hz=10.0, watchdog=True, orbit_radius_m=0.0):
+                 sigma_q=2.0, n_tags=0, output_rate_hz=10.0, watchdog=True, orbit_radius_m=0.0,
+                 localized_det=2e4, sigma_db=2.0, offset_drift_db=1.3, pattern="default",
+                 horizon_s=20.0):
         gr.basic_block.__init__(self, name="planner", in_sig=None, out_sig=None)
         if not (output_rate_hz > 0):
             raise ValueError(f"output_rate_hz must be > 0, got {output_rate_hz!r}")
-        self.planner = Planner(
+        options = dict(
             mode=mode, speed=speed, yaw_rate_deg=yaw_rate_deg, step_s=step_s, replan_s=replan_s,
             area=area, altitude=None if altitude is None or altitude < 0 else altitude,
             geofence_margin=geofence_margin, max_accel=max_accel, max_climb=max_climb,
             search=search, search_spacing_m=search_spacing_m, pose_timeout_s=pose_timeout_s,
             return_home=return_home, hold_s=hold_s, sigma_q=sigma_q,
             n_tags=None if not n_tags else int(n_tags), orbit_radius_m=orbit_radius_m)
+        if mode == INFORMATIVE_MODE:
+            options.update(localized_det=localized_det, sigma_db=sigma_db,
+                           offset_drift_db=offset_drift_db,
+                           pattern=None if pattern in (None, "", "default") else pattern,
+                           horizon_s=horizon_s)
+        self.planner = make_planner(**options)
         self.output_period_s = 1.0 / float(output_rate_hz)
         self.watchdog = bool(watchdog)
         self._lock = threading.Lock()

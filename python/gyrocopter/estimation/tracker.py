@@ -69,6 +69,9 @@ DEFAULT_LOCALIZED_DET = 2e4  # m^4, the paper's N_th
 # coefficient at most that of a uniform distribution, 5/9), so neither a transient dip of
 # det(cov) nor a cloud split over two lobes declares a tag localized.
 DEFAULT_LOCALIZE_UPDATES = 3
+# ... except for rotation-for-bearing, whose every update is a whole 10 s turn's bearing
+# (no per-pulse dip to guard against; three of them would cost some 40 s per tag)
+BEARING_LOCALIZE_UPDATES = 1
 DEFAULT_LOCALIZE_MAX_BIMODALITY = 5.0 / 9.0
 BEARING_DISTRIBUTIONS = ("von_mises", "wrapped_normal")
 
@@ -431,8 +434,9 @@ class TrackerConfig:
         are the same as None: the bundled H antenna).
     localized_det : det(cov_xy) threshold (m^4) below which a tag is localized
         (sticky until reset), once it has held on ``localize_updates`` consecutive
-        updates of a cloud whose bimodality coefficient along its major axis is at
-        most ``localize_max_bimodality`` (docs/tracker.md "Localization").
+        updates (None: 3, or 1 for "bearing") of a cloud whose bimodality coefficient
+        along its major axis is at most ``localize_max_bimodality`` (docs/tracker.md
+        "Localization").
     seed : int >= 0 or None; tag k's filter uses np.random.default_rng([seed, k]).
     n_tags : if given, tags outside [0, n_tags) are rejected as unknown.
     m, max_gap : window policy (pulses, seconds) of the pseudo-bearing models;
@@ -467,7 +471,7 @@ class TrackerConfig:
     sigma_q: float = 2.0
     pattern: object = None
     localized_det: float = DEFAULT_LOCALIZED_DET
-    localize_updates: int = DEFAULT_LOCALIZE_UPDATES
+    localize_updates: Optional[int] = None
     localize_max_bimodality: float = DEFAULT_LOCALIZE_MAX_BIMODALITY
     seed: Optional[int] = None
     n_tags: Optional[int] = None
@@ -504,7 +508,8 @@ class TrackerConfig:
         if isinstance(self.pattern, str) and self.pattern in ("", "default"):
             put("pattern", None)
         put("localized_det", checks.positive("localized_det", self.localized_det))
-        put("localize_updates", _integer("localize_updates", self.localize_updates, 1))
+        put("localize_updates", _integer("localize_updates", self.localize_updates, 1,
+                                         optional=True))
         put("localize_max_bimodality", checks.positive("localize_max_bimodality",
                                                        self.localize_max_bimodality))
         put("seed", _integer("seed", self.seed, 0, optional=True))
@@ -544,6 +549,14 @@ class TrackerConfig:
             raise ValueError(f"{unknown} are not tracker options (TrackerConfig fields: "
                              f"{', '.join(self.option_names())})")
         return dataclasses.replace(self, **changes)
+
+    @property
+    def resolved_localize_updates(self):
+        """``localize_updates``, or when unset 1 for "bearing" and DEFAULT_LOCALIZE_UPDATES
+        for every other model."""
+        if self.localize_updates is not None:
+            return self.localize_updates
+        return BEARING_LOCALIZE_UPDATES if self.model == "bearing" else DEFAULT_LOCALIZE_UPDATES
 
     @property
     def resolved_model(self):
@@ -590,7 +603,7 @@ class MultiTagTracker:
             "model": resolved, "requested_model": config.model, "n_particles": config.n_particles,
             "area": config.area, "sigma_db": config.sigma_db, "sigma_q": config.sigma_q,
             "localized_det": config.localized_det, "m": config.m, "max_gap": config.max_gap,
-            "localize_updates": config.localize_updates,
+            "localize_updates": config.resolved_localize_updates,
             "localize_max_bimodality": config.localize_max_bimodality,
             "offset_drift_db": config.offset_drift_db, "rssi_power_dbm": config.rssi_power_dbm,
             "rssi_pathloss_n": config.rssi_pathloss_n, "rssi_d0": config.rssi_d0,

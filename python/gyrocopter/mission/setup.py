@@ -52,6 +52,14 @@ BEARING_MIN_PULSES = 3           # pulses heard during a turn to take a bearing
 # flowgraph runs on sample time, slower or faster than real time.
 PLANNER_POSE_TIMEOUT_S = 2.0
 
+# The ideal RSSI baseline's likelihood is tempered: sigma x 1.625 (the exponent
+# beta = 1 / 1.625^2 = 0.38 on the exact Gaussian), because the knife-edge terrain loss
+# is rough at the DEM's 10 m scale, finer than 10,000 particles over the area resolve:
+# with the true 2 dB the cloud locks onto a wrong lobe (mean NEES 8.6, 6.7 % of tags
+# above 13.8 in the default bench); measured 3.0 / 3.25 / 3.5 / 4.0 dB: NEES 3.7 / 1.9
+# / 1.3 / 1.1 (docs/tracker.md "Consistency of the baselines").
+RSSI_IDEAL_SIGMA_SCALE = 1.625
+
 # what MissionResult.settings records in place of the exact model's callable
 EXACT_RSSI_MODEL = "simulator (PulseLevelSimulator.rssi_mean_function: true P, n, d0, height, terrain)"
 
@@ -131,6 +139,7 @@ def tracker_config(scenario, method, seed=0, simulator=None, m=None, overrides=N
                        rssi_d0=tag.ref_distance_m, tag_z=tag.height_m)
         if simulator is not None:
             options["rssi_mean_fn"] = simulator.rssi_mean_function()
+            options["sigma_db"] = est.sigma_db * RSSI_IDEAL_SIGMA_SCALE
     elif method == "rssi_wrong_model":
         options.update(rssi_power_dbm=10.0, rssi_pathloss_n=2.0)
     config = TrackerConfig.from_options(**options)

@@ -159,16 +159,18 @@ def lambda_max2(m):
     return 0.5 * (a + b) + np.sqrt(0.25 * (a - b) ** 2 + c * c)
 
 
-def orbit_directions(positions, centres, radii):
+def orbit_directions(positions, centres, radii, sides=1.0):
     """(P, 2) unit vectors of planning.planner.orbit_action for many vehicles at once:
     the line of sight to each centre turned right by asin(r / d) (the tangent to the
-    circle of radius r), steering outward inside the circle."""
+    circle of radius r), steering outward inside the circle; ``sides`` -1 turns left
+    instead (circling clockwise)."""
     d_vec = centres - positions
     d = np.maximum(np.hypot(d_vec[:, 0], d_vec[:, 1]), 1e-9)
     los = d_vec / d[:, None]
     ratio = np.minimum(radii / d, 1.0)
     alpha = np.where(d >= radii, np.arcsin(ratio),
                      0.5 * math.pi + 0.25 * math.pi * (1.0 - d / np.maximum(radii, 1e-9)))
+    alpha = alpha * sides
     c, s_ = np.cos(alpha), np.sin(alpha)
     return np.column_stack((c * los[:, 0] + s_ * los[:, 1], -s_ * los[:, 0] + c * los[:, 1]))
 
@@ -223,8 +225,8 @@ class InformativePlanner(Planner):
                  standoff_min_m=None, pattern=None, sigma_db=2.0, offset_drift_db=1.3,
                  bearing_kappa=None, choose_yaw_rate=False, max_yaw_rate_deg=200.0,
                  objective="maxeig", standoff_sigmas=1.0, done_nats=0.05,
-                 rollout_s=120.0, rollout_step_s=2.0, rollout_done="trace", rollout_done_scale=1.0,
-                 shape_weight_s=1.0, **base):
+                 rollout_s=120.0, rollout_step_s=2.0, rollout_done="trace", rollout_done_scale=0.8,
+                 shape_weight_s=1.0, rollout_live_radii=True, both_sides=False, **base):
         super().__init__(mode=mode, **base)
         if objective not in OBJECTIVES:
             raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
@@ -238,6 +240,8 @@ class InformativePlanner(Planner):
         self.rollout_done = rollout_done
         self.shape_weight_s = non_negative("shape_weight_s", shape_weight_s)
         self.rollout_done_scale = positive("rollout_done_scale", rollout_done_scale)
+        self.rollout_live_radii = bool(rollout_live_radii)
+        self.both_sides = bool(both_sides)
         self.localized_det = positive("localized_det", localized_det)
         self.horizon_s = positive("horizon_s", horizon_s)
         self.sample_period_s = positive("sample_period_s", sample_period_s)
@@ -400,7 +404,7 @@ class InformativePlanner(Planner):
         travel_s = (sit["tours"].cost(ends, still_open) - sit["tour_now"]) / self.speed
         return gain - self.time_value * travel_s
 
-    def rollout(self, position, velocities, sit):
+    def rollout(self, position, velocities, sit, sides=1.0):
         """(C,) predicted seconds until every open tag is localized when each candidate
         velocity is flown for ``horizon_s`` and then the base policy: the shortest tour
         over the stand-off circles of the tags not yet (predicted) localized, orbiting
@@ -435,6 +439,7 @@ class InformativePlanner(Planner):
         steps = [self.rollout_step_s] * h_steps + [base_dt] * n_base
         order = None
         t_end = 0.0
+        spread_now = np.repeat(sit["spreads"][None, :] ** 2, n_c, axis=0)
         level = self.rollout_done_scale * (self.localized_det if self.rollout_done == "logdet"
                                            else math.sqrt(self.localized_det))
         for k, dt in enumerate(steps):
@@ -451,8 +456,14 @@ class InformativePlanner(Planner):
                     order = tours.orders(circle_distance(pos, means, radii), masks)
                 pending = (order >= 0) & ~done[rows[:, None], np.maximum(order, 0)]
                 target = order[rows, np.argmax(pending, axis=1)]
-                direction = orbit_directions(np.column_stack((px, py)), means[target],
-                                             radii[target])
+                if self.rollout_live_radii:
+                    # the circle shrinks with the predicted belief (standoff)
+                    live = np.maximum(self.standoff_sigmas * np.sqrt(spread_now[rows, target]),
+                                      self.standoff_min_m)
+                else:
+                    live = radii[target]
+                direction = orbit_directions(np.column_stack((px, py)), means[target], live,
+                                             sides)
                 cx, cy = self.speed * direction[:, 0], self.speed * direction[:, 1]
             dvx, dvy = cx - vx, cy - vy
             scale = np.minimum(1.0, max_dv / np.maximum(np.hypot(dvx, dvy), 1e-12))
@@ -467,6 +478,7 @@ class InformativePlanner(Planner):
             axx, ayy = cxx + q, cyy + q
             half = 0.5 * (axx + ayy)
             spread2 = half + np.sqrt(0.25 * (axx - ayy) ** 2 + cxy * cxy)
+            spread_now = spread2
             dx = mx[None, :] - midx[:, None]
             dy = my[None, :] - midy[:, None]
             w = kappa / (dx * dx + dy * dy + spread2) ** 2
@@ -504,8 +516,11 @@ class InformativePlanner(Planner):
         first = sit["first"]
         velocities = self.candidate_velocities(position, means[first], sit["radii"][first])
         if self.rollout_s > 0:
-            # fastest predicted completion; the one-horizon score breaks ties
+            # fastest predicted completion (circling the tour's tags either way round
+            # after the candidate's segment); the one-horizon score breaks ties
             finish = self.rollout(position, velocities, sit)
+            if self.both_sides:
+                finish = np.minimum(finish, self.rollout(position, velocities, sit, -1.0))
             scores = -finish + self.shape_weight_s * self.score(position, velocities, sit)
         else:
             scores = self.score(position, velocities, sit)
