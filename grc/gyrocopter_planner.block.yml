@@ -129,6 +129,9 @@ inputs:
 - domain: message
   id: pose
   optional: true
+- domain: message
+  id: status
+  optional: true
 
 outputs:
 - domain: message
@@ -185,6 +188,6 @@ documentation: |-
   horizon_s: informative mode: seconds each candidate velocity is flown before the predicted tour takes over.
   output_rate_hz: at most this many setpoints per second of pose time, Hz.
   watchdog: publish hold setpoints when no pose arrives for pose_timeout_s of wall-clock time.
-  Ports: estimates (in), pose (in), setpoints (out).
+  Ports: estimates (in), pose (in), status (in: the MAVLink Commander's status; the plan is held while the companion is not in control), setpoints (out).
 
 file_format: 1

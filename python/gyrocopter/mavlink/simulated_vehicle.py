@@ -1,96 +1,147 @@
-"""A simulated multirotor that speaks real MAVLink over UDP, in real time.
+"""A simulated multirotor that speaks real MAVLink over UDP and behaves like an autopilot.
 
 No ArduPilot or PX4 SITL can be installed on the project's machines, so this
 is the closed-loop MAVLink peer for ``mavlink_commander`` (and a telemetry
 source for ``mavlink_telemetry``): the kinematic ``MultirotorModel`` of
-``sim/vehicle.py`` behind the subset of the autopilot protocol that the
-project uses (docs/planner.md, docs/field.md, "MAVLink facts"):
+``sim/vehicle.py`` behind the subset of the autopilot protocol the project
+uses (docs/field.md, "MAVLink facts" and "Flight safety"):
 
-* accepts SET_POSITION_TARGET_LOCAL_NED in MAV_FRAME_LOCAL_NED with
-  velocity + yaw rate (type_mask 0x5C7 = 1479) or position + yaw rate
-  (0x5F8 = 1528); other frames and masks are counted and ignored, as an
-  autopilot would; setpoints are only followed in GUIDED (ArduCopter) or
-  OFFBOARD (PX4) and while armed;
-* COMMAND_LONG: MAV_CMD_DO_SET_MODE (ArduCopter custom mode 4 = GUIDED;
-  PX4 main mode 6 = OFFBOARD, accepted only after >= 1 s of setpoints above
-  2 Hz, as PX4 does), MAV_CMD_COMPONENT_ARM_DISARM,
-  MAV_CMD_SET_MESSAGE_INTERVAL (rate changes), MAV_CMD_NAV_TAKEOFF; every
-  command is answered with COMMAND_ACK;
-* setpoint loss: ArduCopter stops (zero velocity, zero yaw rate) when
-  setpoints stop for ``guided_timeout_s`` (GUID_TIMEOUT, 3 s); PX4 fails
-  over from OFFBOARD to AUTO.LOITER after ``offboard_loss_s`` (COM_OF_LOSS_T);
+* SET_POSITION_TARGET_LOCAL_NED in MAV_FRAME_LOCAL_NED with velocity + yaw
+  rate (type_mask 1479) or position + yaw rate (1528), followed only in
+  GUIDED (ArduCopter) / OFFBOARD (PX4) while armed; other frames and masks
+  are counted and ignored, as an autopilot would;
+* COMMAND_LONG: MAV_CMD_DO_SET_MODE (PX4 OFFBOARD accepted only after >= 1 s
+  of setpoints above 2 Hz), MAV_CMD_COMPONENT_ARM_DISARM,
+  MAV_CMD_SET_MESSAGE_INTERVAL, MAV_CMD_NAV_TAKEOFF; each answered with a
+  COMMAND_ACK (DENIED for a non-finite or out-of-range parameter);
+* every field it uses is validated: a non-finite or absurd value is refused
+  and counted (``stats``), never fatal (an exception in a handler is a
+  counted fault of the streaming thread, which goes on);
+* it obeys only frames addressed to its system id and sent by its own
+  system (the companion computer) or ``gcs_system`` (ArduPilot's
+  SYSID_ENFORCE behaviour); others are counted in ``stats["strangers"]``;
+* setpoint loss: ArduCopter stops (zero velocity and yaw rate) after
+  ``guided_timeout_s`` (GUID_TIMEOUT, 3 s) without setpoints; PX4 fails
+  over from OFFBOARD to AUTO.LOITER after ``offboard_loss_s``
+  (COM_OF_LOSS_T);
+* a scripted pilot (``pilot``): mode switches at given times, heartbeat
+  loss, link loss (all links or some);
+* airframe limits (``max_speed``, ``max_accel``, ``max_yaw_rate_deg``) are
+  parameters of the model, so a planner can be checked against them
+  (mavlink.limits.planner_warnings);
+* optional MAVLink 2 signing (``signing_key_file``): unsigned or wrongly
+  signed frames are refused and counted;
 * sends HEARTBEAT and SYSTEM_TIME at 1 Hz, ATTITUDE, LOCAL_POSITION_NED and
-  GLOBAL_POSITION_INT at ``telemetry_hz``.
+  GLOBAL_POSITION_INT at ``telemetry_hz`` (mavlink.codec);
+* its clocks are an autopilot's (docs/field.md, "One clock"): ``time_boot_ms``
+  from its start; SYSTEM_TIME's UTC is this computer's clock plus
+  ``utc_offset_s`` (imitates a companion computer whose clock is that far
+  off its GPS: UAV-RT reports 22 min in the field), or 0 without a GPS fix
+  (``gps_time=False``); it answers TIMESYNC requests (tc1 = 0) as ArduPilot
+  and PX4 do, with its boot time in ns and the request's ts1 (unless
+  ``answer_timesync=False``, like an autopilot that does not).
 
-Frames: the model is ENU (x east, y north, z up); LOCAL_NED and the geodetic
-position about ``origin`` are produced with core.frames, the only place the
-conversion happens.  Heading = MAVLink yaw (clockwise from north).
+Frames: the model is ENU; NED and geodetic telemetry come from
+mavlink.codec (core.frames). Heading = MAVLink yaw (clockwise from north).
 """
 from __future__ import annotations
 
+import collections
 import math
-import os
-import threading
 import time
 
-from ..core.frames import enu_to_geodetic, enu_to_ned, ned_to_enu, wrap_pi
 from ..sim.vehicle import MultirotorModel
-
-AUTOPILOTS = ("ardupilot", "px4")
-
-ARDUCOPTER_GUIDED = 4
-ARDUCOPTER_LOITER = 5
-PX4_MAIN_POSCTL = 3
-PX4_MAIN_AUTO = 4
-PX4_MAIN_OFFBOARD = 6
-PX4_SUB_AUTO_LOITER = 3
+from .codec import TelemetryEncoder, position_from_ned, setpoint_from_ned, tilt_from_acceleration
+from .link import (BootClock, SigningPolicy, StreamingThread, bad_data_kind, import_mavutil,
+                   open_connection)
+from .modes import (CONTROL_MODES, PX4_MAIN_AUTO, PX4_MAIN_OFFBOARD, PX4_SUB_AUTO_LOITER,
+                    check_autopilot, custom_mode, is_control_mode, mode_name, px4_custom_mode)
 
 TYPE_MASK_VELOCITY_YAW_RATE = 0x5C7   # 1479
 TYPE_MASK_POSITION_YAW_RATE = 0x5F8   # 1528
+MAX_TAKEOFF_ALT_M = 1000.0
+MAX_POSITION_M = 1e6                  # a position setpoint further than this is refused
+LOG_LENGTH = 100_000                  # entries kept in each of the vehicle's logs
+PILOT_ACTIONS = ("mode", "heartbeat_loss", "link_loss")
 
 
-def import_mavutil():
-    """pymavlink's mavutil, with MAVLink 2 and the common dialect selected first.
+class PilotEvent:
+    """At ``time_s`` (s after the vehicle starts): switch to ``mode``, or lose
+    heartbeats / the link (``links``: indices, None = all) for ``duration_s``."""
 
-    pymavlink reads MAVLINK20 and MAVLINK_DIALECT at import time; without them
-    it sends MAVLink 1 until it first receives a MAVLink 2 packet.
-    """
-    os.environ.setdefault("MAVLINK20", "1")
-    os.environ.setdefault("MAVLINK_DIALECT", "common")
-    from pymavlink import mavutil
-    return mavutil
+    __slots__ = ("time_s", "action", "mode", "duration_s", "links")
+
+    def __init__(self, time_s, action, mode=None, duration_s=0.0, links=None):
+        if action not in PILOT_ACTIONS:
+            raise ValueError(f"pilot action must be one of {PILOT_ACTIONS}, got {action!r}")
+        if not (isinstance(time_s, (int, float)) and math.isfinite(time_s) and time_s >= 0):
+            raise ValueError(f"pilot event time must be a number >= 0 s, got {time_s!r}")
+        if action == "mode" and not mode:
+            raise ValueError("a pilot 'mode' event needs a mode name")
+        if action != "mode" and not (math.isfinite(duration_s) and duration_s > 0):
+            raise ValueError(f"pilot {action}: duration must be > 0 s, got {duration_s!r}")
+        self.time_s = float(time_s)
+        self.action = action
+        self.mode = None if mode is None else str(mode).upper()
+        self.duration_s = float(duration_s)
+        self.links = None if links is None else tuple(int(i) for i in links)
+
+    @classmethod
+    def parse(cls, text):
+        """'T:MODE', 'T:heartbeat-loss:D' or 'T:link-loss:D[:i+j]' (the CLI's --pilot)."""
+        parts = str(text).split(":")
+        try:
+            t = float(parts[0])
+            if len(parts) == 2:
+                return cls(t, "mode", mode=parts[1])
+            action = parts[1].replace("-", "_")
+            links = None if len(parts) < 4 else [int(i) for i in parts[3].split("+")]
+            return cls(t, action, duration_s=float(parts[2]), links=links)
+        except (IndexError, ValueError) as exc:
+            raise ValueError(f"--pilot {text!r}: expected T:MODE, T:heartbeat-loss:SECONDS or "
+                             f"T:link-loss:SECONDS[:LINK+LINK] ({exc})") from None
 
 
-def px4_custom_mode(main_mode, sub_mode=0):
-    """PX4 custom_mode word of HEARTBEAT: main mode in byte 2, sub mode in byte 3."""
-    return (int(main_mode) << 16) | (int(sub_mode) << 24)
-
-
-class MavlinkVehicle:
+class MavlinkVehicle(StreamingThread):
     """Real-time kinematic multirotor behind MAVLink endpoints.
 
     Parameters
     ----------
     connections : pymavlink connection strings (e.g. ``udpin:127.0.0.1:14550``);
-        commands are accepted on all, telemetry goes to all.
+        commands are accepted on all, telemetry goes to all; loopback only
+        unless ``allow_remote``
     autopilot : "ardupilot" | "px4" (mode numbers and setpoint-loss rules)
     x, y, z, yaw : initial ENU position (m) and heading (rad); the vehicle
         starts airborne and hovering there
     armed : start armed (the pilot has taken off)
+    mode : start mode ("" = LOITER / POSCTL)
     origin : (lat_deg, lon_deg, alt_m) of the ENU origin, for GLOBAL_POSITION_INT
     step_hz : integration rate of the model (Hz)
     telemetry_hz : rate of ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT (Hz)
     guided_timeout_s : ArduCopter GUID_TIMEOUT (s)
     offboard_loss_s : PX4 COM_OF_LOSS_T (s)
-    model_kwargs : extra MultirotorModel parameters (max_speed, max_accel, ...)
+    system_id : its MAVLink system id; gcs_system : the ground station's
+    max_speed, max_accel, max_yaw_rate_deg : airframe limits of the model
+    pilot : PilotEvent list (a scripted pilot)
+    signing_key_file : MAVLink 2 signing passphrase file ("" = no signing)
+    model_kwargs : extra MultirotorModel parameters (velocity_tau_s, ...)
+    clock : monotonic clock (s); tests drive ``step`` with explicit times
+    utc_offset_s : its GPS UTC minus this computer's clock (s)
+    gps_time : False: SYSTEM_TIME carries time_unix_usec = 0 (no GPS time yet)
+    answer_timesync : answer TIMESYNC requests
+    host_clock : callable(now) -> this computer's UNIX time at vehicle time
+        ``now`` (default: the wall clock read at open, advanced with ``clock``)
     """
 
     def __init__(self, connections=("udpin:127.0.0.1:14550",), autopilot="ardupilot",
-                 x=0.0, y=0.0, z=30.0, yaw=0.0, armed=True,
+                 x=0.0, y=0.0, z=30.0, yaw=0.0, armed=True, mode="",
                  origin=(-34.4400, 148.7200, 450.0), step_hz=50.0, telemetry_hz=10.0,
-                 guided_timeout_s=3.0, offboard_loss_s=1.0, system_id=1, model_kwargs=None):
-        if autopilot not in AUTOPILOTS:
-            raise ValueError(f"autopilot must be one of {AUTOPILOTS}, got {autopilot!r}")
+                 guided_timeout_s=3.0, offboard_loss_s=1.0, system_id=1, gcs_system=255,
+                 max_speed=15.0, max_accel=4.0, max_yaw_rate_deg=200.0, pilot=(),
+                 allow_remote=False, signing_key_file="", model_kwargs=None, clock=None,
+                 log=None, utc_offset_s=0.0, gps_time=True, answer_timesync=True,
+                 host_clock=None):
+        check_autopilot(autopilot)
         if isinstance(connections, str):
             connections = (connections,)
         if not connections:
@@ -98,127 +149,265 @@ class MavlinkVehicle:
         for name, value in (("step_hz", step_hz), ("telemetry_hz", telemetry_hz),
                             ("guided_timeout_s", guided_timeout_s),
                             ("offboard_loss_s", offboard_loss_s)):
-            if not (value > 0 and math.isfinite(value)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive number, got {value!r}")
+        for name, value in (("x", x), ("y", y), ("z", z), ("yaw", yaw)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value)):
+                raise ValueError(f"{name} must be a finite number, got {value!r}")
+        if not (isinstance(utc_offset_s, (int, float)) and math.isfinite(utc_offset_s)
+                and abs(utc_offset_s) < 1e9):
+            raise ValueError(f"utc_offset_s must be a finite number of seconds, got {utc_offset_s!r}")
+        super().__init__("mavlink-vehicle", 1.0 / float(step_hz), clock=clock, log=log)
+        self.utc_offset_s = float(utc_offset_s)
+        self.gps_time = bool(gps_time)
+        self.answer_timesync = bool(answer_timesync)
+        self.host_clock = host_clock
+        self._pilot_queue = collections.deque()   # events from pilot_now (any thread)
         self.mavutil = import_mavutil()
         self.mavlink = self.mavutil.mavlink
+        self.connections = tuple(connections)
+        self.allow_remote = bool(allow_remote)
+        self.signing_key_file = str(signing_key_file or "")
+        self.system_id = int(system_id)
+        self.gcs_system = int(gcs_system)
         self.autopilot = autopilot
-        self.model = MultirotorModel(x=x, y=y, z=z, yaw=yaw, **(model_kwargs or {}))
+        kwargs = dict(model_kwargs or {})
+        kwargs.update(max_speed=max_speed, max_accel=max_accel, max_yaw_rate_deg=max_yaw_rate_deg)
+        self.model = MultirotorModel(x=x, y=y, z=z, yaw=yaw, **kwargs)
         self.origin = tuple(float(v) for v in origin)
         self.step_s = 1.0 / float(step_hz)
         self.telemetry_period_s = 1.0 / float(telemetry_hz)
         self.guided_timeout_s = float(guided_timeout_s)
         self.offboard_loss_s = float(offboard_loss_s)
         self.armed = bool(armed)
-        self.custom_mode = (ARDUCOPTER_LOITER if autopilot == "ardupilot"
-                            else px4_custom_mode(PX4_MAIN_POSCTL))
-        self.links = [self.mavutil.mavlink_connection(c, source_system=system_id,
-                                                      source_component=1)
-                      for c in connections]
-        self.stats = {"setpoints": 0, "setpoints_ignored": 0, "commands": 0}
+        self.custom_mode = custom_mode(autopilot, mode or
+                                       ("LOITER" if autopilot == "ardupilot" else "POSCTL"))
+        self.pilot = sorted((e if isinstance(e, PilotEvent) else PilotEvent(*e) for e in pilot),
+                            key=lambda e: e.time_s)
+        self.links = []
+        self.signing = None
+        self.stats = {"setpoints": 0, "setpoints_ignored": 0, "setpoints_refused": 0,
+                      "commands": 0, "commands_refused": 0, "strangers": 0, "bad_data": 0,
+                      "unsigned": 0, "bad_signature": 0, "statustext": 0, "pilot_events": 0,
+                      "timesync": 0}
         self.last_setpoint = None          # (vx, vy, vz, yaw_rate) ENU, as followed
-        self._setpoint_times = []          # wall times of recent setpoints (PX4 rule)
-        self._last_setpoint_wall = None
+        log_of = lambda: collections.deque(maxlen=LOG_LENGTH)  # noqa: E731
+        self.setpoint_log = log_of()       # (time, sender (sys, comp), ENU tuple, followed)
+        self.mode_log = log_of()           # (time, custom_mode, why)
+        self.statustexts = log_of()        # (time, sender, severity, text)
+        self.commands_log = log_of()       # (time, sender, command, result)
+        self.received = collections.Counter()   # (type, system, component) of decoded frames
+        self.peers = {}                    # (system, component) -> (MAV_TYPE, MAV_AUTOPILOT)
+        self._setpoint_times = []          # times of recent setpoints (PX4 rule)
+        self._last_setpoint_time = None
         self._position_target = None       # ENU (x, y, z) for position setpoints
-        self._boot = time.monotonic()
-        self._stop = threading.Event()
-        self._thread = None
+        self.encoder = TelemetryEncoder(self.origin)
+        self._boot = None
+        self._times = None
+        self._last_telemetry_v = None      # (time, vx, vy) for the reported tilt
+        self._pilot_next = 0
+        self._heartbeat_loss_until = None
+        self._link_loss = []               # (until, link indices or None)
 
     # -- modes -----------------------------------------------------------
     @property
     def in_control_mode(self):
         """True in GUIDED (ArduCopter) / OFFBOARD (PX4): setpoints are followed."""
-        if self.autopilot == "ardupilot":
-            return self.custom_mode == ARDUCOPTER_GUIDED
-        return (self.custom_mode >> 16) & 0xFF == PX4_MAIN_OFFBOARD
+        return is_control_mode(self.autopilot, self.custom_mode)
 
-    def _time_boot_ms(self):
-        return int((time.monotonic() - self._boot) * 1000.0) & 0xFFFFFFFF
+    @property
+    def mode(self):
+        return mode_name(self.autopilot, self.custom_mode)
+
+    def _switch(self, word, now, why):
+        if word != self.custom_mode:
+            self.custom_mode = word
+            self.mode_log.append((now, word, why))
+            if not self.in_control_mode:
+                self._stop_motion()
 
     # -- incoming ----------------------------------------------------------
-    def _handle(self, link, msg):
-        kind = msg.get_type()
-        if kind == "SET_POSITION_TARGET_LOCAL_NED":
-            self._on_setpoint(msg)
-        elif kind == "COMMAND_LONG":
-            self._on_command(link, msg)
+    def _obeys(self, msg):
+        """Addressed to this vehicle and sent by its own system or the ground station."""
+        sender = msg.get_srcSystem()
+        ok = (int(getattr(msg, "target_system", -1)) == self.system_id
+              and sender in (self.system_id, self.gcs_system))
+        if not ok:
+            self.stats["strangers"] += 1
+        return ok
 
-    def _on_setpoint(self, msg):
-        now = time.monotonic()
+    def _handle(self, link, msg, now):
+        kind = msg.get_type()
+        if kind == "BAD_DATA":
+            if bad_data_kind(msg) == "garbled":
+                self.stats["bad_data"] += 1
+            return
+        self.received[(kind, msg.get_srcSystem(), msg.get_srcComponent())] += 1
+        if kind == "HEARTBEAT":
+            self.peers[(msg.get_srcSystem(), msg.get_srcComponent())] = (int(msg.type),
+                                                                           int(msg.autopilot))
+        elif kind == "SET_POSITION_TARGET_LOCAL_NED":
+            if self._obeys(msg):
+                self._on_setpoint(msg, now)
+        elif kind == "COMMAND_LONG":
+            if self._obeys(msg):
+                self._on_command(link, msg, now)
+        elif kind == "TIMESYNC":
+            self._on_timesync(link, msg, now)
+        elif kind == "STATUSTEXT":
+            text = msg.text.decode("ascii", "replace") if isinstance(msg.text, bytes) else str(msg.text)
+            self.statustexts.append((now, (msg.get_srcSystem(), msg.get_srcComponent()),
+                                     int(msg.severity), text))
+            self.stats["statustext"] += 1
+
+    def _on_setpoint(self, msg, now):
         mask = int(msg.type_mask) & 0xFFF
+        sender = (msg.get_srcSystem(), msg.get_srcComponent())
         if msg.coordinate_frame != self.mavlink.MAV_FRAME_LOCAL_NED or \
                 mask not in (TYPE_MASK_VELOCITY_YAW_RATE, TYPE_MASK_POSITION_YAW_RATE):
             self.stats["setpoints_ignored"] += 1
             return
+        used = ((msg.vx, msg.vy, msg.vz) if mask == TYPE_MASK_VELOCITY_YAW_RATE
+                else (msg.x, msg.y, msg.z)) + (msg.yaw_rate,)
+        if not all(math.isfinite(v) for v in used) or (
+                mask == TYPE_MASK_POSITION_YAW_RATE and max(abs(v) for v in used[:3]) > MAX_POSITION_M):
+            self.stats["setpoints_refused"] += 1
+            return
         self.stats["setpoints"] += 1
         self._setpoint_times = [t for t in self._setpoint_times if now - t <= 1.0] + [now]
-        self._last_setpoint_wall = now
-        if not (self.in_control_mode and self.armed):
+        self._last_setpoint_time = now
+        followed = self.in_control_mode and self.armed
+        if mask == TYPE_MASK_VELOCITY_YAW_RATE:
+            enu = setpoint_from_ned(msg.vx, msg.vy, msg.vz, msg.yaw_rate)
+        else:
+            enu = position_from_ned(msg.x, msg.y, msg.z) + (float(msg.yaw_rate),)
+        self.setpoint_log.append((now, sender, enu, followed))
+        if not followed:
             return
         if mask == TYPE_MASK_VELOCITY_YAW_RATE:
-            ve, vn, vu = ned_to_enu(msg.vx, msg.vy, msg.vz)
             self._position_target = None
-            self.last_setpoint = (float(ve), float(vn), float(vu), float(msg.yaw_rate))
+            self.last_setpoint = enu
         else:
-            x, y, z = ned_to_enu(msg.x, msg.y, msg.z)
-            self._position_target = (float(x), float(y), float(z))
-            self.last_setpoint = (0.0, 0.0, 0.0, float(msg.yaw_rate))
+            self._position_target = enu[:3]
+            self.last_setpoint = (0.0, 0.0, 0.0, enu[3])
 
-    def _on_command(self, link, msg):
+    def _on_timesync(self, link, msg, now):
+        # a request (tc1 = 0) is answered with our boot time in ns and its ts1,
+        # whoever sends it (as ArduPilot and PX4 do); answers are not ours to use
+        if not self.answer_timesync or int(msg.tc1) != 0:
+            return
+        self.stats["timesync"] += 1
+        link.mav.timesync_send(int(round(self._boot.seconds(now) * 1e9)), int(msg.ts1))
+
+    def _on_command(self, link, msg, now):
         m = self.mavlink
         self.stats["commands"] += 1
+        params = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
         result = m.MAV_RESULT_ACCEPTED
         if msg.command == m.MAV_CMD_DO_SET_MODE:
-            result = self._set_mode(int(round(msg.param2)), int(round(msg.param3)))
-        elif msg.command == m.MAV_CMD_COMPONENT_ARM_DISARM:
-            self.armed = msg.param1 >= 0.5
-            if not self.armed:
-                self._stop_motion()
-        elif msg.command == m.MAV_CMD_NAV_TAKEOFF:
-            if not (self.armed and self.in_control_mode):
+            if not all(math.isfinite(p) for p in params[:3]) or not 0 <= params[1] <= 255 \
+                    or not 0 <= params[2] <= 255:
                 result = m.MAV_RESULT_DENIED
             else:
-                self._position_target = (self.model.x, self.model.y, float(msg.param7))
+                result = self._set_mode(int(round(params[1])), int(round(params[2])), now)
+        elif msg.command == m.MAV_CMD_COMPONENT_ARM_DISARM:
+            if params[0] not in (0.0, 1.0):
+                result = m.MAV_RESULT_DENIED
+            else:
+                self.armed = params[0] == 1.0
+                if not self.armed:
+                    self._stop_motion()
+        elif msg.command == m.MAV_CMD_NAV_TAKEOFF:
+            alt = params[6]
+            if not (self.armed and self.in_control_mode):
+                result = m.MAV_RESULT_DENIED
+            elif not (math.isfinite(alt) and 0.0 < alt <= MAX_TAKEOFF_ALT_M):
+                result = m.MAV_RESULT_DENIED
+            else:
+                self._position_target = (self.model.x, self.model.y, float(alt))
         elif msg.command == m.MAV_CMD_SET_MESSAGE_INTERVAL:
-            if int(msg.param1) in (m.MAVLINK_MSG_ID_ATTITUDE, m.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
-                                   m.MAVLINK_MSG_ID_GLOBAL_POSITION_INT) and msg.param2 > 0:
-                self.telemetry_period_s = max(msg.param2 * 1e-6, 0.005)
+            if not (math.isfinite(params[0]) and math.isfinite(params[1])):
+                result = m.MAV_RESULT_DENIED
+            elif int(params[0]) in (m.MAVLINK_MSG_ID_ATTITUDE, m.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+                                    m.MAVLINK_MSG_ID_GLOBAL_POSITION_INT) and params[1] > 0:
+                self.telemetry_period_s = min(max(params[1] * 1e-6, 0.005), 10.0)
         else:
             result = m.MAV_RESULT_UNSUPPORTED
+        if result != m.MAV_RESULT_ACCEPTED:
+            self.stats["commands_refused"] += 1
+        self.commands_log.append((now, (msg.get_srcSystem(), msg.get_srcComponent()),
+                                  int(msg.command), int(result)))
         link.mav.command_ack_send(msg.command, result)
 
-    def _set_mode(self, main_mode, sub_mode):
+    def _set_mode(self, main_mode, sub_mode, now):
         m = self.mavlink
         if self.autopilot == "ardupilot":
-            self.custom_mode = main_mode
-            if main_mode != ARDUCOPTER_GUIDED:
-                self._stop_motion()
+            if mode_name("ardupilot", main_mode).startswith("mode "):
+                return m.MAV_RESULT_DENIED               # no such mode
+            self._switch(main_mode, now, "DO_SET_MODE")
             return m.MAV_RESULT_ACCEPTED
-        if main_mode == PX4_MAIN_OFFBOARD:
-            # PX4 refuses OFFBOARD unless setpoints have streamed above 2 Hz
-            # for the last second.
-            now = time.monotonic()
-            recent = [t for t in self._setpoint_times if now - t <= 1.0]
-            if len(recent) < 3 or now - recent[0] < 0.5:
-                return m.MAV_RESULT_DENIED
-        self.custom_mode = px4_custom_mode(main_mode, sub_mode)
-        if main_mode != PX4_MAIN_OFFBOARD:
-            self._stop_motion()
+        if main_mode == PX4_MAIN_OFFBOARD and not self._offboard_stream_ok(now):
+            return m.MAV_RESULT_DENIED
+        word = px4_custom_mode(main_mode, sub_mode)
+        if mode_name("px4", word).startswith("mode "):
+            return m.MAV_RESULT_DENIED
+        self._switch(word, now, "DO_SET_MODE")
         return m.MAV_RESULT_ACCEPTED
+
+    def _offboard_stream_ok(self, now):
+        # PX4 refuses OFFBOARD unless setpoints have streamed above 2 Hz for the last second
+        recent = [t for t in self._setpoint_times if now - t <= 1.0]
+        return len(recent) >= 3 and now - recent[0] >= 0.5
 
     def _stop_motion(self):
         self.last_setpoint = (0.0, 0.0, 0.0, 0.0)
         self._position_target = None
 
     def _check_setpoint_loss(self, now):
-        if not self.in_control_mode or self._last_setpoint_wall is None:
+        if not self.in_control_mode or self._last_setpoint_time is None:
             return
-        silent = now - self._last_setpoint_wall
+        silent = now - self._last_setpoint_time
         if self.autopilot == "ardupilot" and silent > self.guided_timeout_s:
             self._stop_motion()
         elif self.autopilot == "px4" and silent > self.offboard_loss_s:
-            self.custom_mode = px4_custom_mode(PX4_MAIN_AUTO, PX4_SUB_AUTO_LOITER)
-            self._stop_motion()
+            self._switch(px4_custom_mode(PX4_MAIN_AUTO, PX4_SUB_AUTO_LOITER), now,
+                         "offboard loss")
+
+    # -- the pilot ------------------------------------------------------------
+    def pilot_now(self, mode):
+        """The pilot switches to ``mode`` at the next step (from any thread)."""
+        custom_mode(self.autopilot, mode)        # validates the name
+        self._pilot_queue.append(str(mode).upper())
+
+    def _run_pilot(self, now):
+        while self._pilot_queue:
+            word = custom_mode(self.autopilot, self._pilot_queue.popleft())
+            self.stats["pilot_events"] += 1
+            if (self.autopilot == "px4" and is_control_mode("px4", word)
+                    and not self._offboard_stream_ok(now)):
+                self.log("warn", "pilot: PX4 refuses OFFBOARD without a setpoint stream")
+                continue
+            self._switch(word, now, "pilot")
+        elapsed = self._boot.seconds(now)
+        while self._pilot_next < len(self.pilot) and self.pilot[self._pilot_next].time_s <= elapsed:
+            event = self.pilot[self._pilot_next]
+            self._pilot_next += 1
+            self.stats["pilot_events"] += 1
+            if event.action == "mode":
+                word = custom_mode(self.autopilot, event.mode)
+                if (self.autopilot == "px4" and is_control_mode("px4", word)
+                        and not self._offboard_stream_ok(now)):
+                    self.log("warn", "pilot: PX4 refuses OFFBOARD without a setpoint stream")
+                    continue
+                self._switch(word, now, "pilot")
+            elif event.action == "heartbeat_loss":
+                self._heartbeat_loss_until = now + event.duration_s
+            else:
+                self._link_loss.append((now + event.duration_s, event.links))
+
+    def _link_down(self, index, now):
+        self._link_loss = [(until, links) for until, links in self._link_loss if now < until]
+        return any(links is None or index in links for _, links in self._link_loss)
 
     # -- dynamics ----------------------------------------------------------
     def _command_model(self):
@@ -234,30 +423,34 @@ class MavlinkVehicle:
         self.model.command(vx, vy, vz, yaw_rate)
 
     # -- outgoing ----------------------------------------------------------
-    def _heartbeat(self, link):
+    def _heartbeat(self, link, now):
         m = self.mavlink
         base = m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (m.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0)
         ap = m.MAV_AUTOPILOT_ARDUPILOTMEGA if self.autopilot == "ardupilot" else m.MAV_AUTOPILOT_PX4
         status = m.MAV_STATE_ACTIVE if self.armed else m.MAV_STATE_STANDBY
         link.mav.heartbeat_send(m.MAV_TYPE_QUADROTOR, ap, base, self.custom_mode, status)
-        link.mav.system_time_send(int(time.time() * 1e6), self._time_boot_ms())
+        link.mav.system_time_send(self._utc_us(now), self._boot.ms(now))
 
-    def _telemetry(self, link):
+    def _utc_us(self, now):
+        """SYSTEM_TIME time_unix_usec: its GPS time (this computer's clock plus
+        utc_offset_s), 0 without GPS time."""
+        if not self.gps_time:
+            return 0
+        host = (self.host_clock(now) if self.host_clock is not None
+                else self._unix0 + self._boot.seconds(now))
+        return int(round((host + self.utc_offset_s) * 1e6))
+
+    def _telemetry_messages(self, now):
         mdl = self.model
-        t_ms = self._time_boot_ms()
-        n, e, d = enu_to_ned(mdl.x, mdl.y, mdl.z)
-        vn, ve, vd = enu_to_ned(mdl.vx, mdl.vy, mdl.vz)
-        yaw = float(wrap_pi(mdl.yaw))
-        link.mav.attitude_send(t_ms, 0.0, 0.0, yaw, 0.0, 0.0, float(mdl.yaw_rate))
-        link.mav.local_position_ned_send(t_ms, float(n), float(e), float(d),
-                                         float(vn), float(ve), float(vd))
-        lat, lon, alt = enu_to_geodetic(mdl.x, mdl.y, mdl.z, *self.origin)
-        hdg = int(round(math.degrees(yaw) % 360.0 * 100.0)) % 36000
-        link.mav.global_position_int_send(
-            t_ms, int(round(float(lat) * 1e7)), int(round(float(lon) * 1e7)),
-            int(round(float(alt) * 1000.0)), int(round(mdl.z * 1000.0)),
-            int(round(float(vn) * 100.0)), int(round(float(ve) * 100.0)),
-            int(round(float(vd) * 100.0)), hdg)
+        roll = pitch = 0.0
+        if self._last_telemetry_v is not None and now > self._last_telemetry_v[0]:
+            t0, vx0, vy0 = self._last_telemetry_v
+            roll, pitch = tilt_from_acceleration((mdl.vx - vx0) / (now - t0),
+                                                 (mdl.vy - vy0) / (now - t0), mdl.yaw)
+        self._last_telemetry_v = (now, mdl.vx, mdl.vy)
+        fields = self.encoder.fields(self._boot.ms(now), mdl.x, mdl.y, mdl.z, mdl.yaw, mdl.vx,
+                                     mdl.vy, mdl.vz, mdl.yaw_rate, roll, pitch)
+        return self.encoder.messages(fields)
 
     def _peer_known(self, link):
         # a udpin endpoint answers every peer that has sent it something
@@ -267,55 +460,25 @@ class MavlinkVehicle:
         return True
 
     # -- main loop -----------------------------------------------------------
-    def run(self, duration_s=None):
-        """Serve in the calling thread until ``stop()`` or ``duration_s`` (wall s)."""
-        start = time.monotonic()
-        next_step = start
-        next_telemetry = start
-        next_heartbeat = start
-        last = start
-        while not self._stop.is_set():
-            now = time.monotonic()
-            if duration_s is not None and now - start >= duration_s:
-                break
-            for link in self.links:
-                for _ in range(100):
-                    msg = link.recv_match(blocking=False)
-                    if msg is None:
-                        break
-                    self._handle(link, msg)
-            self._check_setpoint_loss(now)
-            self._command_model()
-            self.model.step(max(0.0, now - last))
-            last = now
-            if now >= next_heartbeat:
-                next_heartbeat += 1.0
-                for link in self.links:
-                    if self._peer_known(link):
-                        self._heartbeat(link)
-            if now >= next_telemetry:
-                next_telemetry = max(next_telemetry + self.telemetry_period_s, now - 1.0)
-                for link in self.links:
-                    if self._peer_known(link):
-                        self._telemetry(link)
-            next_step += self.step_s
-            delay = next_step - time.monotonic()
-            if delay > 0:
-                self._stop.wait(delay)
-            else:
-                next_step = time.monotonic()
-        self.close()
-
-    def start(self):
-        """Serve from a daemon thread; returns self."""
-        self._thread = threading.Thread(target=self.run, name="mavlink-vehicle", daemon=True)
-        self._thread.start()
-        return self
-
-    def stop(self, timeout=2.0):
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout)
+    def open(self):
+        """Open the links (once: opened already, it does nothing; ``close`` undoes it)."""
+        if self.links:
+            return
+        self.signing = SigningPolicy.from_file(self.signing_key_file, self.log)
+        links = []
+        try:
+            for c in self.connections:
+                links.append(open_connection(c, self.system_id, 1, allow_remote=self.allow_remote,
+                                             signing=self.signing, name="--listen"))
+        except Exception:
+            for link in links:
+                link.close()
+            raise
+        self.links = links
+        self._boot = BootClock(self.clock)
+        self._unix0 = time.time()
+        self._times = None
+        self._pilot_next = 0
 
     def close(self):
         for link in self.links:
@@ -323,3 +486,52 @@ class MavlinkVehicle:
                 link.close()
             except OSError:
                 pass
+        self.links = []
+
+    def poll(self, now):
+        for index, link in enumerate(self.links):
+            down = self._link_down(index, now)
+            for _ in range(200):
+                msg = link.recv_match(blocking=False)
+                if msg is None:
+                    break
+                if not down:
+                    self.guarded("message", lambda t, lk=link, mg=msg: self._handle(lk, mg, t), now)
+        if self.signing is not None:
+            self.stats["unsigned"] = self.signing.counts["unsigned"]
+            self.stats["bad_signature"] = self.signing.counts["bad_signature"]
+
+    def tick(self, now):
+        if self._times is None:
+            self._times = {"telemetry": now, "heartbeat": now, "last": now}
+        times = self._times
+        self._run_pilot(now)
+        self._check_setpoint_loss(now)
+        self._command_model()
+        self.model.step(max(0.0, now - times["last"]))
+        times["last"] = now
+        if now >= times["heartbeat"]:
+            times["heartbeat"] = max(times["heartbeat"] + 1.0, now - 1.0)
+            if self._heartbeat_loss_until is None or now >= self._heartbeat_loss_until:
+                for i, link in enumerate(self.links):
+                    if self._peer_known(link) and not self._link_down(i, now):
+                        self._heartbeat(link, now)
+        if now >= times["telemetry"]:
+            times["telemetry"] = max(times["telemetry"] + self.telemetry_period_s, now - 1.0)
+            messages = self._telemetry_messages(now)
+            for i, link in enumerate(self.links):
+                if self._peer_known(link) and not self._link_down(i, now):
+                    for msg in messages:
+                        link.mav.send(msg)
+
+    def run(self, duration_s=None):
+        """Serve in the calling thread until ``stop()`` or ``duration_s`` (wall s)."""
+        self.serve(duration_s)
+
+    def summary(self):
+        """Final pose, counters and mode (what ``gyrocopter vehicle --json`` prints)."""
+        pose = self.model.pose()
+        return {"pose": {k: float(v) for k, v in pose.items()}, "stats": dict(self.stats),
+                "custom_mode": self.custom_mode, "mode": self.mode, "armed": self.armed,
+                "faults": self.faults,
+                "control_mode": CONTROL_MODES[self.autopilot]}
