@@ -76,7 +76,7 @@ def add_arguments(parser):
     parser.add_argument("--pareto-methods", default=",".join(d.pareto_methods),
                         help="methods of the Pareto view (localization threshold sweep); "
                              "'' skips it")
-    parser.add_argument("--pareto-thresholds",
+    parser.add_argument("--pareto-thresholds", type=options.numbers(lo=0.0, lo_open=True),
                         default=",".join(f"{v:g}" for v in d.pareto_thresholds),
                         help="localization thresholds N_th (m^4) of the Pareto view")
     parser.add_argument("--fixed-start", action="store_true",
@@ -115,7 +115,7 @@ def config_from_args(args):
         rotation_scenario=args.rotation_scenario, rotation_sets=args.rotation_sets,
         rotation_runs=args.rotation_runs,
         pareto_methods=_names(args.pareto_methods, "pareto-methods"),
-        pareto_thresholds=_floats(args.pareto_thresholds, "pareto-thresholds")).validate()
+        pareto_thresholds=tuple(args.pareto_thresholds)).validate()
 
 
 def run(args) -> int:
