@@ -23,6 +23,7 @@ def deterministic(result):
     """A task result without its wall-clock timing."""
     r = dict(result["result"])
     r.pop("wall_time_s")
+    r.pop("decision_ms", None)          # the informative planner's wall time per decision
     return result["task"], r
 
 
@@ -73,7 +74,9 @@ def test_aggregate_matches_independent_statistics():
     cfg = mc.BenchConfig(sets=4, runs=5, mobility_sigma_q=(), rotation_speeds=())
     summary, results = mc.run_bench(cfg, task_fn=fake_mission)
     for name, stats in summary["methods"].items():
-        mine = [r["result"] for r in results if r["task"]["method"] == name]
+        # the main table: the scenario's own threshold (the Pareto view adds others)
+        mine = [r["result"] for r in results if r["task"]["method"] == name
+                and r["task"]["localized_det"] is None]
         done = [r["time_all_localized_s"] for r in mine if r["all_localized"]]
         errs = [e for r in mine for e in r["errors_m"]]
         assert stats["runs"] == cfg.sets * cfg.runs == len(mine)
@@ -163,7 +166,8 @@ def test_dask_gives_the_same_numbers_as_local(local_cluster):
     local, rl = mc.run_bench(cfg, workers=1)
     dask, rd = mc.run_bench(cfg, scheduler=local_cluster.scheduler_address)
     assert [deterministic(r) for r in rl] == [deterministic(r) for r in rd]
-    strip = lambda stats: {k: v for k, v in stats.items() if k != "wall_mean_s"}
+    strip = lambda stats: {k: v for k, v in stats.items()
+                           if k not in ("wall_mean_s", "decision_ms_p95")}
     for name in cfg.methods:
         assert strip(local["methods"][name]) == strip(dask["methods"][name])
     assert dask["executor"]["scheduler"] == local_cluster.scheduler_address

@@ -109,7 +109,7 @@ def test_mission_cli_writes_results_and_refuses_to_overwrite(tmp_path, two_tag_s
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
     for t in summary["tags"]:
         assert "tag%d" % (t["tag"] + 2) == t["name"]
-        assert f"{t['error_m']:.1f}" in proc.stdout
+        assert f"{t['error_end_m']:.1f}" in proc.stdout      # the table: the final estimate
     again = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert again.returncode == 2 and "--force" in again.stderr
 

@@ -32,7 +32,11 @@ def test_iq_mission_localizes_both_tags_faster_than_real_time(iq_result):
     assert r.tags_localized == 2, [t["localized"] for t in r.tags]
     for t in r.tags:
         assert t["error_m"] < 60.0
-        assert 0.5 < t["detection_rate"] <= 1.0     # the detector found most pulses
+        # the detector found most pulses; n_pulses counts false alarms on the tag's
+        # channel too (docs/detector.md: 0.35 per tag per 10 min, so more than 2 in
+        # 200 s has probability < 1e-3)
+        emitted = round(t["n_pulses"] / t["detection_rate"])
+        assert 0.5 * emitted < t["n_pulses"] <= emitted + 2
     assert r.realtime_factor > 3.0                # loose: the machine is shared
     d = json.loads(json.dumps(r.to_dict()))
     assert d["fidelity"] == "iq" and len(d["vehicle_path"]["x"]) > 10

@@ -95,8 +95,9 @@ def test_mission_result_carries_the_records(mission):
     for rec, tag in zip(d["results"], d["tags"]):
         assert rec["name"] == tag["name"] and rec["status"] == "localized"
         assert rec["freq_hz"] == sc.tags[2 + rec["tag"]].freq_hz
-        # the final estimate is the localization's (the tag is left alone after it)
-        assert rec["error_m"] == pytest.approx(tag["error_m"], abs=0.01)
+        # the record shows the final estimate (refined after localization when the
+        # vehicle passes near) and its error against the truth at the end
+        assert rec["error_m"] == pytest.approx(tag["error_end_m"], abs=0.01)
         assert rec["localized_time_s"] == pytest.approx(tag["time_to_localize_s"], abs=1e-3)
         assert 0 < rec["pulses_used"] <= tag["n_pulses"]
         assert rec["last_heard_time_s"] <= d["mission_time_s"] and rec["last_rssi_db"] < 0

@@ -223,14 +223,6 @@ def with_mobility(scenario, sigma_q_m):
     return sc
 
 
-def _end_error(tag):
-    """Distance (m) of a tag's final estimate from its true final position, or None."""
-    est, truth = tag.get("final_estimate"), tag.get("true_final")
-    if not est or truth is None:
-        return None
-    return float(math.hypot(est["x"] - truth[0], est["y"] - truth[1]))
-
-
 def summarize_mission(result):
     """The numbers the bench needs from a MissionResult dict (no paths)."""
     tags = result["tags"]
@@ -246,7 +238,7 @@ def summarize_mission(result):
         "detection_rates": [t["detection_rate"] for t in tags],
         "times_to_localize_s": [t["time_to_localize_s"] for t in tags],
         # what the user gets: every localized tag's estimate at the mission's end
-        "errors_end_m": [_end_error(t) for t in tags if t["localized"]],
+        "errors_end_m": [t.get("error_end_m") for t in tags if t["localized"]],
         "decision_ms": None if decisions is None else [round(float(x), 3) for x in decisions],
         "wall_time_s": result["wall_time_s"],
     }

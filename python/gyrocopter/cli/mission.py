@@ -87,6 +87,7 @@ def summary_of(d):
             "realtime_factor": d["realtime_factor"],
             "tags": [{"tag": t["tag"], "name": t["name"], "localized": t["localized"],
                       "time_to_localize_s": t["time_to_localize_s"], "error_m": t["error_m"],
+                      "error_end_m": t.get("error_end_m"),
                       "nees": t["nees"], "detection_rate": t["detection_rate"]}
                      for t in d["tags"]]}
 

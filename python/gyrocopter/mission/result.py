@@ -7,7 +7,10 @@ means the same at pulse and at IQ level (docs/planner.md lists them):
 * ``time_to_localize_s``, ``error_m``, ``nees``: at the first estimate of the
   tag that is localized (det(cov) below the threshold), against the truth at
   that estimate's time;
-* ``final_estimate``: the tracker's state of the tag when the mission ends;
+* ``final_estimate``: the tracker's state of the tag when the mission ends
+  (localized tags keep being refined by pulses heard near them);
+* ``error_end_m``: that estimate's distance from the tag's true position at
+  the end (what the user gets; a tag that moved since its last update counts);
 * ``n_pulses``: pulses of the tag the receiver reported (pulse level: the
   simulated detection; IQ level: pulse_detector's pulses, false alarms on
   the tag's channel included) among those emitted up to ``counted_until_s``;
@@ -277,6 +280,18 @@ class MissionResult:
         })
 
 
+def end_error_m(tag):
+    """Distance (m) of a tag's estimate at the mission's end (``final_estimate``, else
+    the one at localization) from its true position at the end (``true_final``), or
+    None: the error of what the user gets, beside ``error_m`` at the localization
+    instant (the paper's figure)."""
+    est = tag.get("final_estimate") or tag.get("estimate_at_localization")
+    truth = tag.get("true_final")
+    if not est or truth is None:
+        return None
+    return float(math.hypot(est["x"] - truth[0], est["y"] - truth[1]))
+
+
 class MissionLog:
     """The record of one mission: localizations, detected pulses, the vehicle path.
 
@@ -379,6 +394,7 @@ class MissionLog:
                 "final_estimate": final.get(i),
                 "true_final": [float(truth_end[i, 0]), float(truth_end[i, 1])],
             })
+            tags[-1]["error_end_m"] = end_error_m(tags[-1])
         tracks = [{"time": [], "x": [], "y": []} for _ in range(setup.n_tags)]
         for t in self.track_times:
             pos = self.truth.tag_positions(t)
@@ -391,9 +407,10 @@ class MissionLog:
         results = []
         for i, t in enumerate(tags):
             # what the user gets: the tracker's estimate at the end (the one at
-            # localization if the tracker has none), against the truth at its time
+            # localization if the tracker has none), against the truth at the end
+            # (a moving tag's estimate ages: error_end_m)
             est = t["final_estimate"] or t["estimate_at_localization"]
-            true_xy = None if est is None else self.truth.tag_positions(est["time"])[i, :2]
+            true_xy = None if est is None else truth_end[i, :2]
             # pulses the estimate could use: those heard up to its time
             used = 0 if est is None else sum(1 for p in self.detected_times[i]
                                              if p <= est["time"] + 1e-9)
