@@ -31,8 +31,6 @@ import numpy as np
 from ..core.validate import check_area
 
 STATE_DIM = 2
-TEMPER_BISECTIONS = 12      # beta to 1/4096: plenty for an ESS floor
-DEFAULT_TEMPER_ESS = 0.0    # fraction of N below which an update is tempered (0: never)
 
 
 def systematic_resample_indices(weights, rng):
@@ -42,17 +40,6 @@ def systematic_resample_indices(weights, rng):
     cumulative = np.cumsum(weights)
     cumulative[-1] = 1.0  # guard against round-off below the last position
     return np.searchsorted(cumulative, positions, side="right")
-
-
-def _ess_of(log_weights):
-    """Effective sample size of normalised log-weights."""
-    w = np.exp(log_weights)
-    return float(1.0 / np.dot(w, w))
-
-
-def _normalised(lw):
-    lw = lw - lw.max()
-    return lw - math.log(np.exp(lw).sum())
 
 
 def uniform_particles(n, area, rng):
@@ -77,7 +64,7 @@ class ParticleFilter:
     """
 
     def __init__(self, n_particles, area, sigma_q=2.0, rng=None, prior=None,
-                 resample_threshold=0.5, regularization=0.5, temper_ess=None):
+                 resample_threshold=0.5, regularization=0.5):
         if isinstance(n_particles, bool) or int(n_particles) != n_particles or n_particles < 2:
             raise ValueError(f"n_particles must be an integer >= 2, got {n_particles!r}")
         if not (math.isfinite(sigma_q) and sigma_q >= 0):
@@ -92,10 +79,6 @@ class ParticleFilter:
         self.rng = rng if rng is not None else np.random.default_rng()
         self.resample_threshold = float(resample_threshold)
         self.regularization = float(regularization)
-        temper_ess = DEFAULT_TEMPER_ESS if temper_ess is None else temper_ess
-        if not (math.isfinite(temper_ess) and 0.0 <= temper_ess < 1.0):
-            raise ValueError(f"temper_ess must be in [0, 1), got {temper_ess!r}")
-        self.temper_ess = float(temper_ess)
         # optimal Gaussian-kernel bandwidth factor for d = 2
         self._h_opt = (4.0 / (self.n * (STATE_DIM + 2))) ** (1.0 / (STATE_DIM + 4))
         self.reset(prior)
@@ -139,8 +122,6 @@ class ParticleFilter:
         self.n_updates = 0
         self.n_rejected = 0
         self.n_resamples = 0
-        self.n_tempered = 0      # updates applied in part (``_tempered``)
-        self.last_temper = 1.0
         self.last_ess = float(self.n)
 
     @property
@@ -206,36 +187,12 @@ class ParticleFilter:
             return False
         lw -= top
         lw -= math.log(np.exp(lw).sum())
-        if self.temper_ess > 0.0 and _ess_of(lw) < self.temper_ess * self.n:
-            lw = self._tempered(loglik)
         self.log_weights = lw
         self.n_updates += 1
         self.last_ess = self.ess()
         if self.last_ess < self.resample_threshold * self.n:
             self.resample()
         return True
-
-    def _tempered(self, loglik):
-        """log w + beta log L, normalised, with the largest beta in (0, 1] that keeps the
-        effective sample size at ``temper_ess * N`` (bisection). A likelihood so sharp
-        that one update would leave a few particles carrying the cloud is applied only
-        in part: the filter forgoes some information rather than collapse onto whichever
-        particles happen to lie in the peak (sample impoverishment; docs/tracker.md
-        "Consistency of the baselines")."""
-        target = self.temper_ess * self.n
-        base = self.log_weights
-        with np.errstate(invalid="ignore"):
-            ll = np.where(np.isnan(loglik), -np.inf, loglik)
-        lo, hi = 0.0, 1.0
-        for _ in range(TEMPER_BISECTIONS):
-            mid = 0.5 * (lo + hi)
-            if _ess_of(_normalised(base + mid * ll)) >= target:
-                lo = mid
-            else:
-                hi = mid
-        self.n_tempered += 1
-        self.last_temper = lo
-        return _normalised(base + lo * ll) if lo > 0.0 else _normalised(base + hi * ll)
 
     def resample(self):
         """Systematic resampling to equal weights, then roughening."""
