@@ -2,10 +2,10 @@
 """Benchmark the closed-loop mission (issue 5 targets).
 
 Runs the default mission (bundled paper scenario, continuous planner,
-pseudo_bearing, default seed) at IQ level (GNU Radio flowgraph:
+pseudo_bearing) on ``--iq-seeds`` seeds (default 5) at IQ level (GNU Radio flowgraph:
 rf_simulator_source -> pulse_detector -> rssi_differencer -> tracker ->
 planner -> vehicle_simulator on sample time) and at pulse level
-(mission/pulse_engine.py), then ``--mc`` further pulse-level missions with
+(mission/pulse_engine.py) on the same seeds, then ``--mc`` further pulse-level missions with
 seeds 0..N-1 (tag start positions random per truth seed unless
 ``--fixed-start``) for the time/error statistics.
 
@@ -18,8 +18,11 @@ mean error below 16 m (the paper's GyroCopter row).
 
 The last line of stdout is one JSON object: realtime_factor_iq,
 realtime_factor_pulse, mission_time_s, mean_error_m, tags_localized (of the
-IQ run; realtime_factor_iq is null if the IQ level cannot run), plus
-mc_* statistics of the pulse-level runs.
+first IQ run; realtime_factor_iq, over all IQ runs, is null if the IQ level
+cannot run), iq_seeds, iq_mean_time_s, iq_mean_error_m (mean over the IQ
+runs; a run that did not localize every tag counts at the cap) beside
+pulse_mean_time_s_same_seeds and pulse_mean_error_m_same_seeds, plus mc_*
+statistics of the pulse-level runs.
 
 ``--many-tags N`` runs only an N-tag variant of the scenario at IQ level
 (the tags' carriers spread over the receiver's band, their start positions
@@ -39,7 +42,8 @@ import numpy as np
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     parser.add_argument("--scenario", default="paper_sim", help="scenario file or bundled name")
-    parser.add_argument("--planner", default="continuous", choices=("continuous", "discretized"))
+    parser.add_argument("--planner", default="continuous",
+                        choices=("continuous", "discretized", "informative"))
     parser.add_argument("--method", default="pseudo_bearing")
     parser.add_argument("--seed", type=int, default=0, help="seed of the IQ and pulse runs")
     parser.add_argument("--orbit-radius", type=float, default=0.0,
@@ -50,7 +54,10 @@ def main(argv=None):
     parser.add_argument("--fixed-start", action="store_true",
                         help="--mc runs start the tags where the scenario puts them (default: "
                              "uniformly random per truth seed, as in the paper's Monte Carlo)")
-    parser.add_argument("--no-iq", action="store_true", help="skip the IQ-level run")
+    parser.add_argument("--no-iq", action="store_true", help="skip the IQ-level runs")
+    parser.add_argument("--iq-seeds", type=int, default=5, metavar="N",
+                        help="IQ-level missions on seeds SEED .. SEED+N-1 (the first is the "
+                             "headline run), each also run at pulse level on the same seed")
     parser.add_argument("--many-tags", type=int, default=0, metavar="N",
                         help="run only an N-tag variant of the scenario at IQ level (see above)")
     parser.add_argument("--particles", type=int, default=None,
@@ -91,25 +98,34 @@ def main(argv=None):
            "mean_error_m": None, "tags_localized": None}
 
     iq = None
-    if not args.no_iq:
+    iq_runs = []
+    if not args.no_iq and args.iq_seeds > 0:
         try:
             from gnuradio.gyrocopter.mission.iq_engine import run_iq_mission
         except ImportError as exc:     # C++ pulse_detector not built
             print(f"IQ level unavailable: {exc}", file=sys.stderr)
         else:
-            bar = tqdm(total=args.max_time, desc="IQ mission", unit="sim s", file=sys.stderr)
+            iq_sim_s = iq_wall = 0.0
+            for seed in range(args.seed, args.seed + args.iq_seeds):
+                bar = tqdm(total=args.max_time, desc=f"IQ mission seed {seed}", unit="sim s",
+                           file=sys.stderr)
 
-            def progress(t, total, n_loc):
-                bar.set_postfix_str(f"{n_loc} localized", refresh=False)
-                bar.update(min(t, total) - bar.n)
-            wall0 = time.perf_counter()
-            iq = run_iq_mission(scenario, seed=args.seed, progress=progress, **common)
-            iq_wall = time.perf_counter() - wall0
-            bar.close()
-            out["realtime_factor_iq"] = iq.mission_time_s / iq_wall
-            print(f"IQ level: {iq.tags_localized}/{len(iq.tags)} localized, mission "
-                  f"{iq.mission_time_s:.1f} s in {iq_wall:.1f} s wall "
-                  f"({out['realtime_factor_iq']:.1f}x real time)", file=sys.stderr)
+                def progress(t, total, n_loc):
+                    bar.set_postfix_str(f"{n_loc} localized", refresh=False)
+                    bar.update(min(t, total) - bar.n)
+                wall0 = time.perf_counter()
+                r = run_iq_mission(scenario, seed=seed, progress=progress, **common)
+                wall = time.perf_counter() - wall0
+                bar.close()
+                iq_sim_s += r.mission_time_s
+                iq_wall += wall
+                iq_runs.append(r)
+                print(f"IQ level seed {seed}: {r.tags_localized}/{len(r.tags)} localized, "
+                      f"mission {r.mission_time_s:.1f} s in {wall:.1f} s wall "
+                      f"({r.mission_time_s / wall:.1f}x real time)", file=sys.stderr)
+            iq = iq_runs[0]
+            # simulated over wall seconds of all the IQ runs (flowgraph construction included)
+            out["realtime_factor_iq"] = iq_sim_s / iq_wall
 
     wall0 = time.perf_counter()
     pulse = run_mission(scenario, seed=args.seed, **common)
@@ -122,6 +138,17 @@ def main(argv=None):
     out["tags_localized"] = headline.tags_localized
     out["pulse_mission_time_s"] = pulse.mission_time_s
     out["pulse_mean_error_m"] = pulse.mean_error_m
+    if iq_runs:
+        # the same seeds at pulse level: what the IQ chain (detector, differencer,
+        # lockstep) changes against the pulse-level simulator
+        same = [pulse] + [run_mission(scenario, seed=r.seed, **common) for r in iq_runs[1:]]
+        out.update(iq_seeds=[int(r.seed) for r in iq_runs],
+                   iq_mean_time_s=mean_mission_time(iq_runs),
+                   iq_mean_error_m=mean_tag_error(iq_runs),
+                   iq_tags_localized=[int(r.tags_localized) for r in iq_runs],
+                   pulse_mean_time_s_same_seeds=mean_mission_time(same),
+                   pulse_mean_error_m_same_seeds=mean_tag_error(same),
+                   pulse_tags_localized_same_seeds=[int(r.tags_localized) for r in same])
 
     if args.mc > 0:
         times, errors, nees, n_all = [], [], [], 0
@@ -152,6 +179,20 @@ def main(argv=None):
     if args.json:
         print(json.dumps(out))
     return 0
+
+
+def mean_mission_time(results):
+    """Mean over missions of the time to localize every tag; a mission that did not
+    is counted at its end (the time cap), so incomplete runs cannot hide."""
+    return float(np.mean([r.time_all_localized_s if r.all_localized else r.mission_time_s
+                          for r in results]))
+
+
+def mean_tag_error(results):
+    """Mean error (m) at the localization instant over every localized tag of the
+    missions (None if none was)."""
+    errors = [t["error_m"] for r in results for t in r.tags if t["localized"]]
+    return float(np.mean(errors)) if errors else None
 
 
 def weak_tags(n_seeds, max_time_s, spacing_m, method, planner_mode, particles):
