@@ -34,8 +34,10 @@ OUTPUT_FILES = ("mission.json", "mission_map.png", "estimates.geojson", "estimat
 def add_arguments(parser):
     parser.add_argument("scenario", nargs="?", default="paper_sim", metavar="SCENARIO",
                         help="scenario YAML file or bundled name (default paper_sim)")
-    parser.add_argument("--planner", choices=("continuous", "discretized"), default="continuous",
-                        help="action space of Algorithm 1 (default continuous)")
+    parser.add_argument("--planner", choices=("continuous", "discretized", "informative"),
+                        default="continuous",
+                        help="planner: Algorithm 1 continuous (default) or discretized, or the "
+                             "information-driven planner (informative; docs/planner.md)")
     parser.add_argument("--method", default="pseudo_bearing",
                         help="estimator: pseudo_bearing (default), pseudo_bearing_rolling, rssi, "
                              "rssi_wrong_model, dual_antenna, bearing")

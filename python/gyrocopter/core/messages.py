@@ -34,7 +34,7 @@ ESTIMATE = {"tag": "int", "time": "float", "x": "float", "y": "float", "cov": "v
 
 SETPOINT = {"time": "float", "vx": "float", "vy": "float", "vz": "float",
             "yaw_rate": "float", "mode": "str", "target_tag": "int"}
-SETPOINT_MODES = ("continuous", "discretized", "hold", "return", "search")
+SETPOINT_MODES = ("continuous", "discretized", "informative", "hold", "return", "search")
 
 
 # what a stream of mixed messages (a ZMQ feed, a JSON-lines file) can hold

@@ -33,6 +33,7 @@ detector has no omni channel and no bearing output).
 from __future__ import annotations
 
 import itertools
+import math
 import os
 import time
 
@@ -43,8 +44,8 @@ from ..core.scenario import load_scenario
 from ..pmtdict import from_pmt, to_pmt
 from .lockstep import (STALL_S, HandledCounter, SampleGate, Waiter, lockstep_source, pose_tap,
                        tick_samples)
-from .result import MissionLog
-from .setup import MissionSetup
+from .result import MissionLog, check_refine_distance
+from .setup import REFINE_LOCALIZED_M, MissionSetup
 
 # Large source buffers: a chunk (one pose period, 10,000 samples at 250 kS/s)
 # must fit, and the Python source's per-call overhead is paid once per chunk.
@@ -72,13 +73,16 @@ class _mission_monitor(gr.basic_block):
         self.notify = notify
         self.n_estimates = 0
         self.n_pulses = 0
+        self.latest = {}        # tag -> (x, y) of its latest estimate
         for port, handler in (("estimates", self._on_estimate), ("pulses", self._on_pulse)):
             self.message_port_register_in(pmt.intern(port))
             self.set_msg_handler(pmt.intern(port), handler)
 
     def _on_estimate(self, msg):
         try:
-            self.log.note_estimate(from_pmt(msg))
+            est = from_pmt(msg)
+            self.latest[int(est["tag"])] = (float(est["x"]), float(est["y"]))
+            self.log.note_estimate(est)
         finally:
             self.n_estimates += 1
             self.notify()
@@ -95,11 +99,13 @@ class _mission_monitor(gr.basic_block):
 class _window_gate(gr.basic_block):
     """Passes windows to the tracker except those of ``frozen`` tags (localized
     ones when the mission does not track after localization, as at pulse
-    level); ``frozen`` changes only between lockstep chunks."""
+    level) heard farther than ``refine_m`` from the tag's latest estimate
+    (``frozen``: tag -> (x, y)); ``frozen`` changes only between lockstep chunks."""
 
-    def __init__(self, notify):
+    def __init__(self, notify, refine_m=0.0):
         gr.basic_block.__init__(self, name="window_gate", in_sig=None, out_sig=None)
-        self.frozen = frozenset()
+        self.frozen = {}
+        self.refine_m = float(refine_m)
         self.notify = notify
         self.n_handled = 0
         self.n_passed = 0
@@ -110,12 +116,29 @@ class _window_gate(gr.basic_block):
     def _on_window(self, msg):
         try:
             tag = pmt.dict_ref(msg, pmt.intern("tag"), pmt.PMT_NIL) if pmt.is_dict(msg) else None
-            if tag is None or not pmt.is_integer(tag) or pmt.to_long(tag) not in self.frozen:
+            if tag is None or not pmt.is_integer(tag) or self._refines(pmt.to_long(tag), msg):
                 self.n_passed += 1
                 self.message_port_pub(pmt.intern("out"), msg)
         finally:
             self.n_handled += 1
             self.notify()
+
+
+    def _refines(self, tag, msg):
+        """A window of a tag not frozen, or of a frozen one heard (its newest pulse)
+        within ``refine_m`` of the tag's estimate (the pulse engine's rule)."""
+        centre = self.frozen.get(tag)
+        if centre is None:
+            return True
+        if self.refine_m <= 0.0:
+            return False
+        xs = pmt.dict_ref(msg, pmt.intern("x"), pmt.PMT_NIL)
+        ys = pmt.dict_ref(msg, pmt.intern("y"), pmt.PMT_NIL)
+        if not (pmt.is_f64vector(xs) and pmt.is_f64vector(ys)) or pmt.length(xs) == 0:
+            return True                 # the tracker's own validation drops it, counted
+        x = pmt.f64vector_ref(xs, pmt.length(xs) - 1)
+        y = pmt.f64vector_ref(ys, pmt.length(ys) - 1)
+        return math.hypot(x - centre[0], y - centre[1]) <= self.refine_m
 
 
 class IQMission:
@@ -126,7 +149,8 @@ class IQMission:
     """
 
     def __init__(self, setup, progress=None, track_after_localized=False, stall_s=STALL_S,
-                 record_dir=None, record_datatype="cf32_le", fold_pulses=1):
+                 record_dir=None, record_datatype="cf32_le", fold_pulses=1,
+                 refine_localized_m=REFINE_LOCALIZED_M):
         """``record_dir``: also record the flight as a real one is recorded
         (the sigmf_sink of the B200mini flowgraph on the simulated radio, and
         the vehicle's poses as a MAVLink tlog), for ``gyrocopter replay``.
@@ -139,6 +163,7 @@ class IQMission:
         self.setup = setup
         self.progress = progress
         self.track_after_localized = bool(track_after_localized)
+        self.refine_localized_m = check_refine_distance(refine_localized_m)
         sc = setup.scenario
         rx = sc.receiver
         self.samp_rate = float(rx.samp_rate)
@@ -167,7 +192,7 @@ class IQMission:
                                 vehicle=setup.build_vehicle())
         tap = pose_tap(notify)
         diff = rssi_differencer(m=setup.tracker.m, max_gap=setup.tracker.max_gap)
-        wgate = _window_gate(notify)
+        wgate = _window_gate(notify, self.refine_localized_m)
         # method "rssi" (the ideal baseline) gets the source's own propagation
         # model, terrain included, as its likelihood mean (setup.tracker.rssi_mean_fn)
         trk = tracker(setup.tracker)
@@ -285,8 +310,9 @@ class IQMission:
                 for pose in poses:
                     self._deliver(pose)
                 if not self.track_after_localized:
-                    wgate.frozen = frozenset(i for i, x in enumerate(self.log.localized)
-                                             if x is not None)
+                    latest = self.parts["monitor"].latest
+                    wgate.frozen = {i: latest[i] for i, x in enumerate(self.log.localized)
+                                    if x is not None and i in latest}
                 if self.progress is not None and self.t >= next_report:
                     next_report += 1.0
                     self.progress(self.t, setup.max_time_s, self.log.n_localized)
@@ -302,7 +328,8 @@ class IQMission:
         return self.log.result(self.t, wall, final,
                                counted_until_s=self.t - REPORT_LATENCY_S,
                                lockstep_period_s=self.pose_period_s,
-                               track_after_localized=self.track_after_localized)
+                               track_after_localized=self.track_after_localized,
+                               refine_localized_m=self.refine_localized_m)
 
 
     def _write_tlog(self):

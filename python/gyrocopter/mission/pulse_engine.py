@@ -33,13 +33,10 @@ from ..core.scenario import load_scenario
 from ..estimation.tracker import MultiTagTracker
 from ..planning.informative import make_planner
 from ..sim.pulse_level import batch_to_dicts
-from .result import MissionLog
-from .setup import BEARING_MIN_PULSES, BEARING_ROTATION_S, BEARING_SIGMA_DEG, MissionSetup
+from .result import MissionLog, check_refine_distance
+from .setup import (BEARING_MIN_PULSES, BEARING_ROTATION_S, BEARING_SIGMA_DEG,
+                    REFINE_LOCALIZED_M, MissionSetup)
 
-# Localized tags keep being refined by their pulses received this close to their
-# estimate (m): passing near a tag costs a few updates and keeps its estimate fresh
-# for the end of the mission (MissionResult "final_estimate"; docs/planner.md).
-REFINE_LOCALIZED_M = 150.0
 
 
 class ClosedLoopMission:
@@ -75,10 +72,7 @@ class ClosedLoopMission:
         self.max_time_s = setup.max_time_s
         self.dt = float(control_dt_s)
         self.track_after_localized = bool(track_after_localized)
-        if not (refine_localized_m >= 0.0 and math.isfinite(refine_localized_m)):
-            raise ValueError(f"refine_localized_m must be a distance >= 0 (m), "
-                             f"got {refine_localized_m!r}")
-        self.refine_localized_m = float(refine_localized_m)
+        self.refine_localized_m = check_refine_distance(refine_localized_m)
         self.yaw_rate_deg = setup.yaw_rate_deg
         self.speed = setup.speed
         self.n_tags = setup.n_tags

@@ -52,6 +52,12 @@ BEARING_MIN_PULSES = 3           # pulses heard during a turn to take a bearing
 # flowgraph runs on sample time, slower or faster than real time.
 PLANNER_POSE_TIMEOUT_S = 2.0
 
+# Localized tags keep being refined by their pulses heard while the vehicle is this
+# close to their latest estimate (m), in both engines: passing near a tag costs a few
+# updates and keeps its estimate fresh for the end of the mission (MissionResult
+# "final_estimate", "error_end_m"; docs/planner.md "Informative planner").
+REFINE_LOCALIZED_M = 150.0
+
 # The ideal RSSI baseline's likelihood is tempered: sigma x 1.625 (the exponent
 # beta = 1 / 1.625^2 = 0.38 on the exact Gaussian), because the knife-edge terrain loss
 # is rough at the DEM's 10 m scale, finer than 10,000 particles over the area resolve:
