@@ -97,6 +97,29 @@ def test_process_pool_equals_serial():
     assert serial["methods"] == pooled["methods"]
 
 
+def test_pareto_points_aggregate_their_own_threshold_and_targets_say_what_is_met():
+    cfg = mc.BenchConfig(sets=2, runs=3, mobility_sigma_q=(), rotation_speeds=(),
+                         pareto_thresholds=(2e4, 5e3))
+    summary, results = mc.run_bench(cfg, task_fn=fake_mission)
+    points = {(p["method"], p["localized_det_m4"]): p for p in summary["pareto"]}
+    assert set(points) == {(m, d) for m in cfg.pareto_methods for d in (2e4, 5e3)}
+    for (method, det), p in points.items():
+        mine = [r["result"] for r in results if r["task"]["method"] == method
+                and r["task"]["localized_det"] == det]
+        done = [r["time_all_localized_s"] for r in mine if r["all_localized"]]
+        assert p["runs"] == cfg.sets * cfg.runs == len(mine)
+        assert p["completion_rate"] == pytest.approx(len(done) / len(mine))
+        assert p["time_mean_s"] == pytest.approx(np.mean(done))
+        assert p["error_mean_m"] == pytest.approx(np.mean([e for r in mine for e in r["errors_m"]]))
+    t = summary["targets"]
+    ratio = (summary["methods"]["gyrocopter_informative"]["time_mean_s"]
+             / summary["methods"]["gyrocopter_continuous"]["time_mean_s"])
+    assert t["informative_vs_continuous"]["value"]["time_ratio"] == pytest.approx(ratio)
+    # the stand-in completes 80 % of runs: a completion target cannot be met
+    assert t["completion"]["met"] is False
+    assert all(isinstance(v["met"], bool) and "target" in v for v in t.values())
+
+
 def test_bad_config_names_the_parameter():
     with pytest.raises(ValueError, match="methods"):
         mc.BenchConfig(methods=("gyrocopter_fast",)).validate()
