@@ -412,19 +412,26 @@ def targets(methods, pareto=(), wall_s=None, nth=PAPER_NTH_M4):
     def complete(*names):
         return all(get(n, "completion_rate") == 1.0 for n in names)
 
+    def faster(method, reference, max_ratio, slack_m, key, target):
+        """Target "method's time <= max_ratio x reference's, error <= reference's +
+        slack_m, both complete" (None when either lacks a figure)."""
+        t, e = get(method, "time_mean_s"), get(method, "error_mean_m")
+        t_ref, e_ref = get(reference, "time_mean_s"), get(reference, "error_mean_m")
+        if None in (t, e, t_ref, e_ref):
+            return
+        ratio = t / t_ref
+        out[key] = {"value": {"time_ratio": ratio,
+                              f"error_{method.removeprefix('gyrocopter_')}_m": e,
+                              f"error_{reference.removeprefix('gyrocopter_')}_m": e_ref},
+                    "target": target,
+                    "met": bool(ratio <= max_ratio and e <= e_ref + slack_m
+                                and complete(method, reference))}
+
     out = {}
-    inf_t, inf_e = get("gyrocopter_informative", "time_mean_s"), get("gyrocopter_informative", "error_mean_m")
-    gc_t, gc_e = get("gyrocopter_continuous", "time_mean_s"), get("gyrocopter_continuous", "error_mean_m")
-    da_t, da_e = get("dual_antenna", "time_mean_s"), get("dual_antenna", "error_mean_m")
-    if None not in (inf_t, inf_e, gc_t, gc_e):
-        ratio = inf_t / gc_t
-        out["informative_vs_continuous"] = {
-            "value": {"time_ratio": ratio, "error_informative_m": inf_e,
-                      "error_continuous_m": gc_e},
-            "target": f"time <= 0.8 x gyrocopter_continuous, error <= continuous + "
-                      f"{NO_WORSE_M:g} m, both complete, at N_th = {nth:g} m^4",
-            "met": bool(ratio <= 0.8 and inf_e <= gc_e + NO_WORSE_M
-                        and complete("gyrocopter_informative", "gyrocopter_continuous"))}
+    faster("gyrocopter_informative", "gyrocopter_continuous", 0.8, NO_WORSE_M,
+           "informative_vs_continuous",
+           f"time <= 0.8 x gyrocopter_continuous, error <= continuous + {NO_WORSE_M:g} m, "
+           f"both complete, at N_th = {nth:g} m^4")
     best = None
     for m in ("gyrocopter_continuous", "gyrocopter_discretized", "gyrocopter_informative"):
         p = _pareto_point(pareto, m, nth / 4.0)
@@ -443,15 +450,9 @@ def targets(methods, pareto=(), wall_s=None, nth=PAPER_NTH_M4):
                       f"time < {PAPER_ROW[0]:g} s, complete (the paper: {PAPER_ROW[0]:g} s, "
                       f"{PAPER_ROW[1]:g} m)",
             "met": bool(best[0])}
-    if None not in (inf_t, inf_e, da_t, da_e):
-        ratio = inf_t / da_t
-        out["informative_vs_dual_antenna"] = {
-            "value": {"time_ratio": ratio, "error_informative_m": inf_e,
-                      "error_dual_antenna_m": da_e},
-            "target": f"time <= 0.95 x dual_antenna and error <= dual_antenna's, both "
-                      f"complete, at N_th = {nth:g} m^4",
-            "met": bool(ratio <= 0.95 and inf_e <= da_e
-                        and complete("gyrocopter_informative", "dual_antenna"))}
+    faster("gyrocopter_informative", "dual_antenna", 0.95, 0.0, "informative_vs_dual_antenna",
+           f"time <= 0.95 x dual_antenna and error <= dual_antenna's, both complete, at "
+           f"N_th = {nth:g} m^4")
     fair = [m for m in FAIR_METHODS if m in methods]
     misses = {m: get(m, "frac_nees_gt_13_8") for m in fair}
     if misses:
