@@ -8,8 +8,13 @@ from gnuradio.gyrocopter.core.messages import MessageError, validate_setpoint
 from gnuradio.gyrocopter.planning import (DISCRETE_HEADINGS, Planner, clip_to_geofence,
                                           discretized_action, expanding_square, lawnmower,
                                           predict_gaussian)
+from gnuradio.gyrocopter.planning.informative import make_planner
 
 AREA = (0.0, 1000.0, 0.0, 1000.0)
+# the safety layer (search, geofence, limits, mission end, holds) is the base Planner's:
+# the informative planner (planning/informative.py) must keep every bit of it
+TRACKING_MODES = ["continuous", "informative"]
+ALL_MODES = ["continuous", "discretized", "informative"]
 
 
 def estimate(tag, x, y, t=0.0, localized=False, n_updates=10, var=400.0):
@@ -55,11 +60,13 @@ def test_continuous_velocity_points_at_predicted_mean_with_speed_v():
     assert heading_of(sp) == pytest.approx(expected, abs=0.5)
 
 
-def test_constant_yaw_rate_whatever_the_direction():
+@pytest.mark.parametrize("mode", ALL_MODES)
+def test_constant_yaw_rate_whatever_the_direction(mode):
     for target in ((900.0, 500.0), (100.0, 500.0), (500.0, 900.0)):
-        pl = Planner(area=AREA, yaw_rate_deg=40.0, altitude=30.0)
+        pl = make_planner(mode, area=AREA, yaw_rate_deg=40.0, altitude=30.0)
         pl.update_estimate(estimate(0, *target))
         sp = settle(pl, pose(500.0, 500.0, 0.0), 0.0, seconds=1.0)
+        assert sp["mode"] == mode
         assert sp["yaw_rate"] == pytest.approx(math.radians(40.0))
 
 
@@ -95,8 +102,10 @@ def test_prediction_adds_random_walk_variance():
     assert np.allclose(cov, np.diag([10.0 + 20.0, 20.0 + 20.0]))
 
 
-def test_geofence_clips_velocity_that_would_leave_area_plus_margin():
-    pl = Planner(area=AREA, geofence_margin=50.0, speed=10.0, max_accel=4.0, altitude=30.0)
+@pytest.mark.parametrize("mode", TRACKING_MODES)
+def test_geofence_clips_velocity_that_would_leave_area_plus_margin(mode):
+    pl = make_planner(mode, area=AREA, geofence_margin=50.0, speed=10.0, max_accel=4.0,
+                      altitude=30.0)
     # the belief (wrongly) lies outside the area, east; vehicle 20 m from the fence
     pl.update_estimate(estimate(0, 1400.0, 500.0))
     p = pose(1030.0, 500.0, 0.0)
@@ -104,9 +113,10 @@ def test_geofence_clips_velocity_that_would_leave_area_plus_margin():
         t = 0.1 * k
         sp = pl.setpoint(dict(p, time=t), t)
         assert p["x"] + sp["vx"] * pl.fence_lookahead_s <= 1050.0 + 1e-9
-    assert sp["vx"] == pytest.approx((1050.0 - 1030.0) / pl.fence_lookahead_s)
+    if mode == "continuous":      # straight at it: exactly the clipped speed
+        assert sp["vx"] == pytest.approx((1050.0 - 1030.0) / pl.fence_lookahead_s)
     # outside the fence: the command points back inside
-    out = Planner(area=AREA, geofence_margin=50.0, altitude=30.0)
+    out = make_planner(mode, area=AREA, geofence_margin=50.0, altitude=30.0)
     out.update_estimate(estimate(0, 1400.0, 500.0))
     sp = settle(out, pose(1100.0, 500.0, 0.0), 0.0)
     assert sp["vx"] < 0.0
@@ -117,8 +127,9 @@ def test_clip_to_geofence_is_per_axis():
     assert v[0] == pytest.approx(5.0) and v[1] == pytest.approx(10.0)
 
 
-def test_search_pattern_flown_before_any_tag_is_heard():
-    pl = Planner(area=AREA, search="lawnmower", search_spacing_m=200.0, altitude=30.0)
+@pytest.mark.parametrize("mode", TRACKING_MODES)
+def test_search_pattern_flown_before_any_tag_is_heard(mode):
+    pl = make_planner(mode, area=AREA, search="lawnmower", search_spacing_m=200.0, altitude=30.0)
     sp = settle(pl, pose(0.0, 0.0, 0.0), 0.0)
     assert sp["mode"] == "search" and sp["target_tag"] == -1
     first = lawnmower(AREA, (0.0, 0.0), 200.0)[0]
@@ -130,7 +141,7 @@ def test_search_pattern_flown_before_any_tag_is_heard():
     # a tag heard: search ends
     pl.update_estimate(estimate(0, 600.0, 100.0, t=15.0))
     sp = settle(pl, pose(first[0], first[1], 15.0), 15.0)
-    assert sp["mode"] == "continuous"
+    assert sp["mode"] == mode
 
 
 def test_search_patterns_cover_the_area():
@@ -146,8 +157,9 @@ def test_search_patterns_cover_the_area():
         Planner(search="spiral")
 
 
-def test_all_localized_holds_then_returns_to_launch():
-    pl = Planner(area=AREA, n_tags=2, hold_s=5.0, return_home=True, altitude=30.0)
+@pytest.mark.parametrize("mode", TRACKING_MODES)
+def test_all_localized_holds_then_returns_to_launch(mode):
+    pl = make_planner(mode, area=AREA, n_tags=2, hold_s=5.0, return_home=True, altitude=30.0)
     settle(pl, pose(100.0, 100.0, 0.0), 0.0, seconds=0.5)        # launch at (100, 100)
     pl.update_estimate(estimate(0, 600.0, 600.0, t=1.0, localized=True))
     sp = settle(pl, pose(600.0, 600.0, 1.0), 1.0, seconds=1.0)
@@ -160,23 +172,30 @@ def test_all_localized_holds_then_returns_to_launch():
     assert heading_of(sp) == pytest.approx(225.0, abs=0.5)
     sp = settle(pl, pose(100.5, 100.5, 30.0), 30.0, seconds=1.0)
     assert sp["mode"] == "hold"
-    no_return = Planner(area=AREA, n_tags=1, hold_s=0.0, return_home=False, altitude=30.0)
+    no_return = make_planner(mode, area=AREA, n_tags=1, hold_s=0.0, return_home=False,
+                             altitude=30.0)
     no_return.update_estimate(estimate(0, 600.0, 600.0, localized=True))
     assert settle(no_return, pose(600.0, 600.0, 0.0), 0.0)["mode"] == "hold"
 
 
-def test_pose_timeout_and_missing_pose_hold():
-    pl = Planner(area=AREA, pose_timeout_s=2.0, altitude=30.0)
+@pytest.mark.parametrize("mode", ALL_MODES)
+def test_pose_timeout_and_missing_pose_hold(mode):
+    pl = make_planner(mode, area=AREA, pose_timeout_s=2.0, altitude=30.0)
     pl.update_estimate(estimate(0, 900.0, 500.0))
     sp = settle(pl, pose(500.0, 500.0, 0.0), 0.0)
-    assert sp["mode"] == "continuous"
+    assert sp["mode"] == mode and math.hypot(sp["vx"], sp["vy"]) > 5.0
     stale = pl.setpoint(pose(500.0, 500.0, 10.0), 12.5)
-    assert stale["mode"] == "hold" and stale["vx"] == 0.0 and stale["yaw_rate"] == 0.0
+    assert stale["mode"] == "hold" and stale["vx"] == stale["vy"] == stale["vz"] == 0.0
+    assert stale["yaw_rate"] == 0.0
     assert pl.setpoint(None, 13.0)["mode"] == "hold"
+    # a fresh pose again: it flies again, from the hold's zero velocity
+    sp = pl.setpoint(pose(500.0, 500.0, 13.1), 13.1)
+    assert sp["mode"] == mode and math.hypot(sp["vx"], sp["vy"]) <= pl.max_accel * 0.1 + 1e-9
 
 
-def test_acceleration_speed_and_altitude_limits():
-    pl = Planner(area=AREA, speed=10.0, max_accel=2.0, altitude=50.0, max_climb=1.5)
+@pytest.mark.parametrize("mode", ALL_MODES)
+def test_acceleration_speed_and_altitude_limits(mode):
+    pl = make_planner(mode, area=AREA, speed=10.0, max_accel=2.0, altitude=50.0, max_climb=1.5)
     pl.update_estimate(estimate(0, 900.0, 500.0))
     previous = np.zeros(2)
     for k in range(40):
@@ -241,19 +260,21 @@ def finite_setpoint(sp):
     return sp
 
 
-@pytest.mark.parametrize("mode", ["continuous", "discretized"])
+@pytest.mark.parametrize("mode", ALL_MODES)
 def test_an_absurd_estimate_never_gives_a_non_finite_setpoint(mode):
     # x = y = 1e308 follows the estimate schema; it used to become a NaN setpoint
     absurd = estimate(0, 1e308, 1e308)
-    pl = Planner(mode=mode, area=AREA, altitude=30.0)
+    pl = make_planner(mode, area=AREA, altitude=30.0)
     with pytest.raises(MessageError, match="'x', 'y'"):
         pl.update_estimate(absurd)                 # implausible: rejected by default
     assert finite_setpoint(settle(pl, pose(500.0, 500.0, 0.0), 0.0))["mode"] == "search"
     # with the plausibility box opened, the output guard still holds instead of NaN
-    wide = Planner(mode=mode, area=AREA, altitude=30.0, estimate_margin_m=1e308)
+    wide = make_planner(mode, area=AREA, altitude=30.0, estimate_margin_m=1e308)
     wide.update_estimate(absurd)
     wide.update_estimate(estimate(1, -1e308, 1e308))
     sps = [finite_setpoint(wide.setpoint(pose(500.0, 500.0, 0.1 * k), 0.1 * k)) for k in range(30)]
+    # (a discretized heading, or an informative candidate, is finite whatever the means:
+    # only the continuous direction to the mean overflows)
     if mode == "continuous":
         assert {sp["mode"] for sp in sps} == {"hold"} and wide.n_nonfinite_holds == 30
     # and the planner is not stuck: real estimates give real commands again
@@ -263,18 +284,35 @@ def test_an_absurd_estimate_never_gives_a_non_finite_setpoint(mode):
     assert sp["mode"] == mode and sp["target_tag"] == 0 and sp["vx"] > 5.0
 
 
-def test_absurd_poses_and_times_hold_or_are_rejected():
-    pl = Planner(area=AREA, altitude=30.0)
+@pytest.mark.parametrize("mode", TRACKING_MODES)
+def test_absurd_poses_and_times_hold_or_are_rejected(mode):
+    pl = make_planner(mode, area=AREA, altitude=30.0)
     pl.update_estimate(estimate(0, 900.0, 500.0))
     settle(pl, pose(500.0, 500.0, 0.0), 0.0)
     for bad in (pose(1e308, -1e308, 5.0), pose(500.0, 500.0, 5.0, z=1e308),
                 pose(500.0, 500.0, 5.0, vx=1e308)):
         sp = finite_setpoint(pl.setpoint(bad, 5.0))
-        assert sp["mode"] in ("hold", "continuous")
+        assert sp["mode"] in ("hold", mode)
     assert pl.n_implausible_poses == 2
     with pytest.raises(ValueError, match="now"):
         pl.setpoint(pose(500.0, 500.0, 5.0), float("nan"))
     with pytest.raises(ValueError, match="estimate_margin_m"):
         Planner(estimate_margin_m=-1.0)
     sp = finite_setpoint(settle(pl, pose(500.0, 500.0, 6.0), 6.0))
-    assert sp["mode"] == "continuous" and sp["vx"] > 5.0
+    assert sp["mode"] == mode and sp["vx"] > 5.0
+
+
+@pytest.mark.parametrize("mode", ALL_MODES)
+def test_non_finite_estimates_are_rejected_and_change_nothing(mode):
+    pl = make_planner(mode, area=AREA, altitude=30.0)
+    good = estimate(0, 900.0, 500.0)
+    for bad in (dict(good, x=float("nan")), dict(good, y=float("inf")),
+                dict(good, cov=[400.0, 0.0, 0.0, float("nan")]),
+                dict(good, time=float("nan")), dict(good, cov=[1.0, 2.0])):
+        with pytest.raises(MessageError):
+            pl.update_estimate(bad)
+    sp = finite_setpoint(settle(pl, pose(500.0, 500.0, 0.0), 0.0))
+    assert sp["mode"] == "search" and pl._candidates() == []
+    pl.update_estimate(good)
+    sp = finite_setpoint(settle(pl, pose(500.0, 500.0, 5.0), 5.0, seconds=10.0))
+    assert sp["mode"] == mode and sp["target_tag"] == 0 and sp["vx"] > 5.0
