@@ -115,3 +115,47 @@ def test_bad_parameters_name_the_parameter():
         ParticleFilter(10, AREA, resample_threshold=0)
     with pytest.raises(ValueError, match="prior"):
         ParticleFilter(10, AREA, prior=np.zeros((3, 2)))
+
+
+# --- Sarle's bimodality coefficient (the tracker's localization test) ---------------------
+# Its sampling sd at N = 20000 (delta method): Gaussian sqrt(24 / N) / 9 = 0.004 (kurtosis
+# sd sqrt(24 / N)); uniform 1.15 / sqrt(N) / 1.8^2 = 0.0025. Margins are 5 sd.
+N_BC = 20000
+
+
+def pf_with(cloud, log_weights=None):
+    pf = make_pf(len(cloud))
+    pf.particles = cloud
+    if log_weights is not None:
+        pf.log_weights = log_weights - np.logaddexp.reduce(log_weights)
+    return pf
+
+
+def test_bimodality_of_a_gaussian_cloud_is_one_third():
+    cloud = np.random.default_rng(1).normal((300.0, -100.0), (40.0, 10.0), (N_BC, 2))
+    assert pf_with(cloud).bimodality() == pytest.approx(1.0 / 3.0, abs=5 * 0.004)
+
+
+def test_bimodality_of_a_uniform_cloud_is_five_ninths():
+    rng = np.random.default_rng(2)
+    cloud = np.column_stack((rng.uniform(0.0, 200.0, N_BC), rng.uniform(0.0, 20.0, N_BC)))
+    assert pf_with(cloud).bimodality() == pytest.approx(5.0 / 9.0, abs=5 * 0.0025)
+
+
+def test_bimodality_of_two_separated_lobes_is_near_one():
+    """Equal lobes at +-a with sd s along the axis: kurtosis (a^4 + 6 a^2 s^2 + 3 s^4) /
+    (a^2 + s^2)^2, skewness 0."""
+    rng = np.random.default_rng(3)
+    a, s = 100.0, 10.0
+    half = N_BC // 2
+    cloud = np.concatenate([rng.normal((500.0 - a, 0.0), (s, 5.0), (half, 2)),
+                            rng.normal((500.0 + a, 0.0), (s, 5.0), (half, 2))])
+    kurtosis = (a ** 4 + 6 * a * a * s * s + 3 * s ** 4) / (a * a + s * s) ** 2
+    bc = pf_with(cloud).bimodality()
+    assert bc == pytest.approx(1.0 / kurtosis, abs=0.01) and bc > 5.0 / 9.0 + 0.3
+    # the coefficient is of the weighted cloud: a lobe of negligible weight is no mode
+    lw = np.concatenate([np.zeros(half), np.full(half, -50.0)])
+    assert pf_with(cloud, lw).bimodality() == pytest.approx(1.0 / 3.0, abs=0.03)
+    # a cloud collapsed to a point has no second mode
+    assert pf_with(np.full((100, 2), 7.0)).bimodality() == pytest.approx(1.0 / 3.0)
+    assert pf_with(np.full((100, 2), 500.0 + 1.0 / 3.0)).bimodality() == pytest.approx(1.0 / 3.0)

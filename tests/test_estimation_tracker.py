@@ -286,3 +286,99 @@ def test_tracker_config_is_one_typed_frozen_configuration():
     assert set(rec) == set(TrackerConfig.option_names())
     with pytest.raises(TypeError, match="TrackerConfig"):
         MultiTagTracker("rssi")
+
+
+# --- the localization decision (docs/tracker.md "Localization") ---------------------------
+
+N_JUDGE = 4000
+
+
+def judged_filter(localize_updates, model="pseudo_bearing"):
+    """A tag filter whose cloud the test sets before each update (sigma_q = 0: the
+    prediction leaves it as set; a flat likelihood: the update leaves it as set)."""
+    tr = MultiTagTracker(TrackerConfig(model=model, n_particles=N_JUDGE, seed=0, sigma_q=0.0,
+                                       localize_updates=localize_updates))
+    return tr.filter(0)
+
+
+def gaussian_cloud(sd, seed, centre=(500.0, 500.0)):
+    return np.random.default_rng(seed).normal(centre, sd, (N_JUDGE, 2))
+
+
+def update_with(f, cloud, t):
+    """One update of filter ``f`` whose cloud is ``cloud``; True when it is then localized."""
+    f.pf.particles = cloud
+    f.pf.log_weights = np.full(N_JUDGE, -math.log(N_JUDGE))
+    assert f._apply(t, lambda px, py: np.zeros_like(px))
+    return f.localized_time is not None
+
+
+TIGHT_SD, WIDE_SD = 5.0, 50.0         # det = sd^4: 625 and 6.25e6 m^4 against N_th = 2e4
+
+
+def test_a_transient_dip_below_n_th_does_not_localize():
+    f = judged_filter(3)
+    for k in range(12):                              # tight, wide, tight, wide, ...
+        sd = TIGHT_SD if k % 2 == 0 else WIDE_SD
+        assert not update_with(f, gaussian_cloud(sd, k), float(k))
+        assert (f.pf.det_cov() < 2e4) == (sd == TIGHT_SD)
+    # two dips in a row are still one short
+    for k in (12, 13):
+        assert not update_with(f, gaussian_cloud(TIGHT_SD, k), float(k))
+    assert update_with(f, gaussian_cloud(TIGHT_SD, 14), 14.0)
+    assert f.localized_time == 14.0 and f.estimate()["localized"]
+    # sticky: a wide cloud afterwards does not undo it
+    assert update_with(f, gaussian_cloud(WIDE_SD, 15), 15.0)
+
+
+def test_one_update_below_n_th_localizes_with_localize_updates_1():
+    f = judged_filter(1)
+    assert not update_with(f, gaussian_cloud(WIDE_SD, 0), 0.0)
+    assert update_with(f, gaussian_cloud(TIGHT_SD, 1), 1.0) and f.localized_time == 1.0
+
+
+def test_a_bimodal_cloud_with_a_small_det_is_not_localized():
+    """Two tight lobes 200 m apart: det(cov) = (100^2 + 1) * 1 ~ 1e4 m^4 < N_th, yet the tag
+    is in one of two places 200 m apart."""
+    f = judged_filter(1)
+    lobes = np.concatenate([gaussian_cloud(1.0, 1, (400.0, 500.0))[:N_JUDGE // 2],
+                            gaussian_cloud(1.0, 2, (600.0, 500.0))[:N_JUDGE // 2]])
+    for k in range(5):
+        assert not update_with(f, lobes, float(k))
+        assert f.pf.det_cov() < 2e4 and f.pf.bimodality() > 0.9
+    # the same spread in one lobe (a Gaussian elongated 100 x 1 m) is localized
+    one = np.random.default_rng(3).normal((500.0, 500.0), (100.0, 1.0), (N_JUDGE, 2))
+    assert update_with(f, one, 5.0) and f.pf.bimodality() < 5.0 / 9.0
+
+
+def test_localize_updates_default_per_model_and_checks():
+    assert TrackerConfig().resolved_localize_updates == 3
+    assert TrackerConfig(model="bearing").resolved_localize_updates == 1
+    assert TrackerConfig(model="bearing", localize_updates=4).resolved_localize_updates == 4
+    assert TrackerConfig(localize_updates=1).resolved_localize_updates == 1
+    assert MultiTagTracker(model="bearing", n_particles=100).config["localize_updates"] == 1
+    assert MultiTagTracker(model="rssi", n_particles=100).config["localize_updates"] == 3
+    assert TrackerConfig().localize_max_bimodality == pytest.approx(5.0 / 9.0)
+    for bad in (0, -1, 1.5, True, "3", float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="localize_updates"):
+            TrackerConfig(localize_updates=bad)
+    for bad in (0.0, -0.5, float("nan"), None):
+        with pytest.raises(ValueError, match="localize_max_bimodality"):
+            TrackerConfig(localize_max_bimodality=bad)
+
+
+def test_a_cloud_collapsed_onto_one_particle_is_localized():
+    """Without roughening, resampling after a likelihood only one particle survives leaves
+    copies of it: det(cov) = 0, a point, localized (its bimodality must not read the
+    round-off of the mean as a second mode)."""
+    tr = MultiTagTracker(TrackerConfig(n_particles=500, seed=0, sigma_q=0.0, regularization=0.0,
+                                       localize_updates=1))
+    f = tr.filter(0)
+
+    def one_survivor(px, py):
+        out = np.full_like(px, -np.inf)
+        out[123] = 0.0
+        return out
+    assert f._apply(1.0, one_survivor)
+    assert f.pf.n_resamples == 1 and f.pf.det_cov() < 1e-12
+    assert f.localized_time == 1.0

@@ -281,8 +281,12 @@ class ParticleFilter:
         w = self.weights
         u2 = u * u
         m2 = float(np.dot(w, u2))
-        if not m2 > 0.0:
-            return 1.0 / 3.0            # a point: no second mode
+        # a point: no second mode. Copies of one particle (resampled without roughening)
+        # still spread by the round-off of the mean, ~1e-16 of the coordinates, into a
+        # "cloud" of one value: g^2 = k = 1 there, a coefficient of 2.
+        scale = 1.0 + float(np.max(np.abs(mean)))
+        if not m2 > (1e-9 * scale) ** 2:
+            return 1.0 / 3.0
         m3 = float(np.dot(w, u2 * u))
         m4 = float(np.dot(w, u2 * u2))
         return (m3 * m3 / m2 ** 3 + 1.0) / (m4 / m2 ** 2)
