@@ -309,13 +309,22 @@ def edge_scenario():
                       name="edge")
 
 
-def fly(mission):
-    """Step a mission to its end; (poses after each step, setpoints)."""
+def fly(mission, trace=None):
+    """Step a mission to its end; (poses after each step, setpoints). ``trace`` (a list)
+    gets per step (pose before it, {tag: (estimate before, n_updates after, localized
+    before)})."""
     poses, setpoints = [], []
     while not mission.done:
+        before = mission.vehicle.pose()
+        ests = {k: mission.tracker.estimate(k) for k in range(mission.n_tags)}
+        localized = [mission.localized[k] is not None for k in range(mission.n_tags)]
         mission.step()
         poses.append(mission.vehicle.pose())
         setpoints.append(mission.setpoint)
+        if trace is not None:
+            trace.append((before, {k: (ests[k], (mission.tracker.estimate(k) or {})
+                                       .get("n_updates", 0), localized[k])
+                                   for k in ests}))
     return poses, setpoints
 
 
@@ -323,12 +332,13 @@ def fly(mission):
 def edge_flight(edge_scenario):
     ms = ClosedLoopMission(edge_scenario, planner_mode="informative", seed=0, max_time_s=250.0,
                            tracker_overrides=FAST)
-    poses, setpoints = fly(ms)
-    return ms, poses, setpoints
+    trace = []
+    poses, setpoints = fly(ms, trace)
+    return ms, poses, setpoints, trace
 
 
 def test_closed_loop_stays_inside_the_fence_below_the_speed_limit(edge_flight):
-    ms, poses, setpoints = edge_flight
+    ms, poses, setpoints, _ = edge_flight
     xmin, xmax, ymin, ymax = ms.planner.fence
     area = ms.scenario.area
     assert (xmin, xmax) == (area.xmin - 50.0, area.xmax + 50.0)
@@ -343,7 +353,7 @@ def test_closed_loop_stays_inside_the_fence_below_the_speed_limit(edge_flight):
 
 
 def test_closed_loop_gyrates_at_the_scenario_rate(edge_flight):
-    ms, poses, setpoints = edge_flight
+    ms, poses, setpoints, _ = edge_flight
     rate = math.radians(ms.scenario.vehicle.yaw_rate_deg_s)
     modes = {s["mode"] for s in setpoints}
     assert "informative" in modes
@@ -356,12 +366,45 @@ def test_closed_loop_gyrates_at_the_scenario_rate(edge_flight):
 
 
 def test_closed_loop_records_decision_times(edge_flight):
-    ms, _, setpoints = edge_flight
+    ms, _, setpoints, _ = edge_flight
     r = ms.result(0.0)
     decisions = r.settings["planner_decision_ms"]
     assert decisions == ms.planner.decision_ms and len(decisions) >= 10
     assert all(d > 0.0 and math.isfinite(d) for d in decisions)
     assert all(math.isfinite(t["error_end_m"]) for t in r.tags)
+
+
+def test_localized_tags_are_refined_only_near_their_estimate(edge_flight, edge_scenario):
+    ms, _, _, trace = edge_flight
+    limit = ms.refine_localized_m
+    assert limit == 150.0
+    refined = 0
+    for step, (pose_before, tags) in enumerate(trace[1:], start=1):
+        for tag, (est, n_after, was_localized) in tags.items():
+            n_before = trace[step - 1][1][tag][1]
+            if not was_localized or n_after == n_before:
+                continue
+            refined += 1
+            # pulses of this step were heard within 1 m (one 0.1 s step at 10 m/s) of here
+            gap = math.hypot(est["x"] - pose_before["x"], est["y"] - pose_before["y"])
+            assert gap <= limit + 1.0
+    assert refined > 0
+    # without refinement a localized tag's estimate is frozen at localization
+    frozen = ClosedLoopMission(edge_scenario, planner_mode="informative", seed=0,
+                               max_time_s=250.0, tracker_overrides=FAST, refine_localized_m=0.0)
+    frozen_trace = []
+    fly(frozen, frozen_trace)
+    for step in range(1, len(frozen_trace)):
+        for tag, (_, n_after, was_localized) in frozen_trace[step][1].items():
+            if was_localized:
+                assert n_after == frozen_trace[step - 1][1][tag][1]
+    r = frozen.result(0.0)
+    for tag in r.tags:             # error_end_m: the final estimate against the final truth
+        est = tag["final_estimate"]
+        assert tag["error_end_m"] == pytest.approx(math.hypot(
+            est["x"] - tag["true_final"][0], est["y"] - tag["true_final"][1]))
+    with pytest.raises(ValueError, match="refine_localized_m"):
+        ClosedLoopMission(edge_scenario, refine_localized_m=-1.0)
 
 
 WALL_KEYS = ("wall_time_s", "realtime_factor", "planner_decision_ms")
@@ -406,3 +449,68 @@ def test_before_any_tag_is_heard_it_searches_like_algorithm_1():
     for m in missions:
         m.step()
     assert missions[1].setpoint["mode"] == "informative"
+
+
+# --- the planner block and its GRC description ---------------------------------------------
+
+def test_planner_block_in_informative_mode():
+    from gnuradio import gyrocopter
+    from gnuradio.gyrocopter.core.messages import validate_setpoint
+    from gnuradio.gyrocopter.pmtdict import to_pmt
+
+    pl = gyrocopter.planner(mode="informative", area=AREA, altitude=30.0, watchdog=False,
+                            localized_det=1e4, sigma_db=3.0, offset_drift_db=1.0,
+                            horizon_s=10.0, pattern="default")
+    inner = pl.planner
+    assert type(inner) is InformativePlanner
+    assert inner.localized_det == 1e4 and inner.horizon_s == 10.0
+    assert inner.kappa == pytest.approx(crlb.bearing_information_per_sample(None, 3.0, 40.0, 1.0))
+    published = []
+    pl._publish = published.append          # the handlers, called directly: no threads
+    pl._on_estimate(to_pmt(estimate(0, 500.0, 900.0, var=2500.0)))
+    for k in range(30):
+        pl._on_pose(to_pmt(pose(500.0, 200.0, 0.1 * k)))
+    assert len(published) == 30 and pl.n_dropped == 0 and pl.n_errors == 0
+    sp = validate_setpoint(published[-1])
+    assert sp["mode"] == "informative" and sp["target_tag"] == 0 and sp["vy"] > 0.0
+    assert len(inner.decision_ms) >= 3
+    # Algorithm 1 modes ignore the informative options; a bad mode or option is named
+    a1 = gyrocopter.planner(mode="discretized", localized_det=1e4, horizon_s=0.5, watchdog=False)
+    assert type(a1.planner) is Planner and a1.planner.mode == "discretized"
+    with pytest.raises(ValueError, match="mode"):
+        gyrocopter.planner(mode="greedy", watchdog=False)
+    with pytest.raises(ValueError, match="horizon_s"):
+        gyrocopter.planner(mode="informative", horizon_s=0.0, watchdog=False)
+    with pytest.raises(ValueError, match="localized_det"):
+        gyrocopter.planner(mode="informative", localized_det=-1.0, watchdog=False)
+
+
+def test_grc_planner_block_offers_every_mode_and_builds_it():
+    """The .block.yml's mode options are the planner's modes, every parameter reaches the
+    block's constructor, and its make template (rendered as GRC does, with Mako) builds an
+    informative planner."""
+    import inspect
+    import os
+
+    import yaml
+    from mako.template import Template
+    from gnuradio import gyrocopter
+    from gnuradio.gyrocopter.planning.planner import PLANNER_MODES
+
+    root = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
+    with open(os.path.join(root, "grc", "gyrocopter_planner.block.yml")) as fh:
+        desc = yaml.safe_load(fh)
+    params = {p["id"]: p for p in desc["parameters"]}
+    assert tuple(params["mode"]["options"]) == PLANNER_MODES
+    signature = inspect.signature(gyrocopter.planner.__init__).parameters
+    make = desc["templates"]["make"]
+    for pid in params:
+        assert pid in signature, f"GRC parameter {pid} is not a planner() argument"
+        assert f"{pid}=" in make, f"GRC parameter {pid} is not passed by the make template"
+    # GRC substitutes each parameter's expression; enums and strings as their text
+    values = {pid: str(p["default"]) for pid, p in params.items()}
+    values.update(mode="informative", watchdog="False", horizon_s="12.0")
+    code = Template(make).render(**values)
+    block = eval(code, {"gyrocopter": gyrocopter})
+    assert type(block.planner) is InformativePlanner and block.planner.horizon_s == 12.0
+    assert block.planner.localized_det == float(params["localized_det"]["default"])
