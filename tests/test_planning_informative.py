@@ -108,6 +108,15 @@ def test_heuristic_order_is_a_permutation_no_longer_than_nearest_neighbour(n):
         row = tours.orders(starts, [full])[0]
         assert sorted(row.tolist()) == list(range(n))          # every circle, once
         assert tours.first(starts[0], full) == row[0]
+        # cost() is the length of the tour orders() gives, for any subset
+        _, many = random_instance(rng, n, n_starts=6)
+        masks = rng.integers(1, 1 << n, size=6)
+        for start, mask, order in zip(many, masks, tours.orders(many, masks)):
+            order = [int(j) for j in order if j >= 0]
+            assert sorted(order) == members_of(int(mask), n)
+            assert tours.cost(start[None, :], [mask])[0] == \
+                pytest.approx(tour_length(start, between, order), rel=1e-12)
+            assert tours.first(start, int(mask)) == order[0]
 
 
 # --- geometry ------------------------------------------------------------------------
@@ -294,6 +303,20 @@ def test_a_new_tag_replans_at_once():
     pl.update_estimate(estimate(1, 500.0, 100.0, t=0.2))
     pl.setpoint(pose(500.0, 500.0, 0.2), 0.2)
     assert len(pl.decision_ms) == 2                     # the task changed
+
+
+def test_more_tags_than_the_exact_tours_take_still_plan():
+    """Beyond EXACT_TOUR_MAX tags the heuristic tour is used throughout (situation, score,
+    rollout): the decisions stay finite and go for a tag."""
+    pl = InformativePlanner(area=AREA, altitude=30.0)
+    rng = np.random.default_rng(11)
+    for tag, (x, y) in enumerate(rng.uniform(100.0, 900.0, (EXACT_TOUR_MAX + 3, 2))):
+        pl.update_estimate(estimate(tag, float(x), float(y), var=900.0))
+    for k in range(25):
+        sp = pl.setpoint(pose(500.0, 500.0, 0.1 * k), 0.1 * k)
+        assert all(math.isfinite(sp[key]) for key in ("vx", "vy", "vz", "yaw_rate"))
+    assert sp["mode"] == "informative" and 0 <= sp["target_tag"] < EXACT_TOUR_MAX + 3
+    assert math.hypot(sp["vx"], sp["vy"]) > 0.5 * pl.speed and pl.n_nonfinite_holds == 0
 
 
 # --- closed loop at pulse level ----------------------------------------------------------

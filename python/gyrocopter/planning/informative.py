@@ -88,9 +88,9 @@ class SubsetTours:
             return np.where(masks == 0, 0.0, out)
         out = np.zeros(len(masks))
         for i, mask in enumerate(masks):
-            keep = [j for j in self.order if (mask >> j) & 1]
+            keep = self._heuristic_tour(start[i], mask)
             if keep:
-                out[i] = start[i, keep].min() + sum(self.between[a, b] for a, b in zip(keep, keep[1:]))
+                out[i] = start[i, keep[0]] + sum(self.between[a, b] for a, b in zip(keep, keep[1:]))
         return out
 
     def orders(self, start, masks):
@@ -102,11 +102,8 @@ class SubsetTours:
         out = np.full((p, self.n), -1, dtype=np.intp)
         if not self.exact:
             for i, mask in enumerate(masks):
-                keep = [j for j in self.order if (mask >> j) & 1]
-                if keep:
-                    k0 = int(np.argmin(start[i, keep]))
-                    keep = keep[k0:] + keep[:k0][::-1]
-                    out[i, :len(keep)] = keep
+                keep = self._heuristic_tour(start[i], mask)
+                out[i, :len(keep)] = keep
             return out
         cost = start
         for k in range(self.n):
@@ -124,8 +121,18 @@ class SubsetTours:
         start = np.asarray(start, float)
         if self.exact:
             return int(np.argmin(start + self.table[mask]))
-        keep = [j for j in self.order if (mask >> j) & 1]
-        return int(keep[int(np.argmin(start[keep]))]) if keep else 0
+        keep = self._heuristic_tour(start, mask)
+        return int(keep[0]) if keep else 0
+
+    def _heuristic_tour(self, start, mask):
+        """Beyond EXACT_TOUR_MAX: the circles of ``mask`` in the heuristic order, begun at
+        the one nearest ``start`` (T distances), on to the end, then back through the
+        ones before it. ``cost``, ``orders`` and ``first`` all describe this tour."""
+        keep = [int(j) for j in self.order if (mask >> j) & 1]
+        if not keep:
+            return keep
+        k0 = int(np.argmin(start[keep]))
+        return keep[k0:] + keep[:k0][::-1]
 
 
 def heuristic_order(start_cost, between):
