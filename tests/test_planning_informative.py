@@ -305,6 +305,55 @@ def test_a_new_tag_replans_at_once():
     assert len(pl.decision_ms) == 2                     # the task changed
 
 
+def test_candidate_velocities_headings_direct_and_tangents():
+    pl = InformativePlanner(area=AREA, n_headings=8, speed=10.0)
+    here, tag, r = np.array([100.0, 100.0]), np.array([100.0, 600.0]), 100.0
+    c = pl.candidate_velocities(here, tag, r)
+    assert c.shape == (8 + 1 + 2, 2) and np.allclose(np.hypot(c[:, 0], c[:, 1]), 10.0)
+    headings = np.degrees(np.arctan2(c[:, 0], c[:, 1])) % 360.0
+    assert np.allclose(headings[:8], np.arange(8) * 45.0)
+    assert headings[8] == pytest.approx(0.0)                      # straight at it (north)
+    alpha = math.degrees(math.asin(r / 500.0))
+    assert sorted(np.round(((headings[9:] + 180.0) % 360.0) - 180.0, 9)) == \
+        pytest.approx([-alpha, alpha])                            # the two tangents
+    # inside the circle (or no radius) there is no tangent
+    assert len(pl.candidate_velocities(here, tag, 600.0)) == 9
+    assert len(pl.candidate_velocities(here, tag, 0.0)) == 9
+
+
+def test_predicted_paths_ramp_at_max_accel_and_stay_in_the_fence():
+    pl = InformativePlanner(area=AREA, speed=10.0, max_accel=4.0, horizon_s=10.0)
+    here = np.array([500.0, 500.0])
+    v = np.array([[0.0, 10.0], [10.0, 0.0]])
+    paths = pl.predicted_paths(here, v)                           # from rest (no command yet)
+    t = np.arange(1, 11, dtype=float)
+    ramp = 10.0 / 4.0
+    along = np.where(t >= ramp, 10.0 * (t - ramp / 2.0), 0.5 * 4.0 * t * t)
+    assert paths.shape == (2, 10, 2)
+    assert np.allclose(paths[0, :, 1] - 500.0, along) and np.allclose(paths[0, :, 0], 500.0)
+    assert np.allclose(paths[1, :, 0] - 500.0, along)
+    # already flying the velocity: a straight line; and the fence clips the rest
+    pl.override_command(0.0, 10.0, 0.0)
+    near_edge = pl.predicted_paths(np.array([1000.0, 500.0]), v[1:])
+    assert np.allclose(near_edge[0, :, 0], np.minimum(1000.0 + 10.0 * t, pl.fence[1]))
+
+
+def test_rollout_prefers_flying_to_the_tag():
+    pl = InformativePlanner(area=AREA, altitude=30.0)
+    here = np.array([500.0, 100.0])
+    means = np.array([[500.0, 800.0]])
+    covs = np.array([np.diag([3600.0, 3600.0])])
+    sit = pl.situation(here, means, covs)
+    finish = pl.rollout(here, np.array([[0.0, 10.0], [0.0, -10.0], [10.0, 0.0]]), sit)
+    assert np.all(np.isfinite(finish)) and finish[0] < finish[2] < finish[1]
+    spreads, radii = pl.standoff(covs)
+    assert spreads[0] == pytest.approx(60.0) and radii[0] == pytest.approx(60.0)
+    assert pl.standoff(np.array([np.eye(2)]))[1][0] == pl.standoff_min_m
+    # a belief already below N_th has no deficit left
+    assert pl.deficit(np.array([np.eye(2) * 10.0]))[0] == 0.0
+    assert pl.deficit(covs, "logdet")[0] == pytest.approx(math.log(3600.0 ** 2 / 2e4))
+
+
 def test_more_tags_than_the_exact_tours_take_still_plan():
     """Beyond EXACT_TOUR_MAX tags the heuristic tour is used throughout (situation, score,
     rollout): the decisions stay finite and go for a tag."""
