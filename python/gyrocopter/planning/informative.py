@@ -34,6 +34,7 @@ Every decision's wall time is kept (``decision_ms``).
 from __future__ import annotations
 
 import math
+import numbers
 import time
 
 import numpy as np
@@ -87,9 +88,9 @@ class SubsetTours:
             return np.where(masks == 0, 0.0, out)
         out = np.zeros(len(masks))
         for i, mask in enumerate(masks):
-            keep = [j for j in self.order if (mask >> j) & 1]
+            keep = self._heuristic_tour(start[i], mask)
             if keep:
-                out[i] = start[i, keep].min() + sum(self.between[a, b] for a, b in zip(keep, keep[1:]))
+                out[i] = start[i, keep[0]] + sum(self.between[a, b] for a, b in zip(keep, keep[1:]))
         return out
 
     def orders(self, start, masks):
@@ -101,11 +102,8 @@ class SubsetTours:
         out = np.full((p, self.n), -1, dtype=np.intp)
         if not self.exact:
             for i, mask in enumerate(masks):
-                keep = [j for j in self.order if (mask >> j) & 1]
-                if keep:
-                    k0 = int(np.argmin(start[i, keep]))
-                    keep = keep[k0:] + keep[:k0][::-1]
-                    out[i, :len(keep)] = keep
+                keep = self._heuristic_tour(start[i], mask)
+                out[i, :len(keep)] = keep
             return out
         cost = start
         for k in range(self.n):
@@ -123,8 +121,18 @@ class SubsetTours:
         start = np.asarray(start, float)
         if self.exact:
             return int(np.argmin(start + self.table[mask]))
-        keep = [j for j in self.order if (mask >> j) & 1]
-        return int(keep[int(np.argmin(start[keep]))]) if keep else 0
+        keep = self._heuristic_tour(start, mask)
+        return int(keep[0]) if keep else 0
+
+    def _heuristic_tour(self, start, mask):
+        """Beyond EXACT_TOUR_MAX: the circles of ``mask`` in the heuristic order, begun at
+        the one nearest ``start`` (T distances), on to the end, then back through the
+        ones before it. ``cost``, ``orders`` and ``first`` all describe this tour."""
+        keep = [int(j) for j in self.order if (mask >> j) & 1]
+        if not keep:
+            return keep
+        k0 = int(np.argmin(start[keep]))
+        return keep[k0:] + keep[:k0][::-1]
 
 
 def heuristic_order(start_cost, between):
@@ -245,7 +253,9 @@ class InformativePlanner(Planner):
         self.localized_det = positive("localized_det", localized_det)
         self.horizon_s = positive("horizon_s", horizon_s)
         self.sample_period_s = positive("sample_period_s", sample_period_s)
-        if isinstance(n_headings, bool) or int(n_headings) != n_headings or n_headings < 4:
+        if (isinstance(n_headings, bool) or not isinstance(n_headings, numbers.Real)
+                or not math.isfinite(n_headings) or int(n_headings) != n_headings
+                or n_headings < 4):
             raise ValueError(f"n_headings must be an integer >= 4, got {n_headings!r}")
         self.n_headings = int(n_headings)
         self.time_value = non_negative("time_value", time_value)
