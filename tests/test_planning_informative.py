@@ -293,6 +293,21 @@ def test_one_far_tag_is_approached_at_speed_and_every_decision_is_timed():
     assert 5 <= len(pl.decision_ms) <= 7 and all(ms > 0 for ms in pl.decision_ms)
 
 
+def test_beliefs_too_wide_to_score_fly_algorithm_1s_action_not_candidate_0():
+    # a schema-valid covariance of 1e308 makes every candidate's score NaN; np.argmax
+    # would then pick the first heading (north) whatever the tag's bearing
+    pl = InformativePlanner(area=AREA, altitude=30.0)
+    wide = estimate(0, 900.0, 200.0, var=1e308)
+    wide["det_cov"] = 1e300                        # finite, as the schema asks
+    pl.update_estimate(wide)
+    for k in range(30):
+        sp = pl.setpoint(pose(200.0, 200.0, 0.1 * k), 0.1 * k)
+        assert all(math.isfinite(sp[key]) for key in ("vx", "vy", "vz", "yaw_rate"))
+    assert pl.n_unscored >= 1
+    # the tag is due east: Algorithm 1's heading, not north
+    assert sp["mode"] == "informative" and sp["vx"] > 0.8 * pl.speed and abs(sp["vy"]) < 1.0
+
+
 def test_a_new_tag_replans_at_once():
     pl = InformativePlanner(area=AREA, altitude=30.0, replan_s=5.0)
     pl.update_estimate(estimate(0, 500.0, 900.0))

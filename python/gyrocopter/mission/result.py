@@ -282,7 +282,8 @@ class MissionResult:
 
 def check_refine_distance(refine_localized_m):
     """``refine_localized_m`` of either engine: a finite distance >= 0 (m)."""
-    if not (isinstance(refine_localized_m, (int, float)) and math.isfinite(refine_localized_m)
+    if not (isinstance(refine_localized_m, (int, float))
+            and not isinstance(refine_localized_m, bool) and math.isfinite(refine_localized_m)
             and refine_localized_m >= 0.0):
         raise ValueError(f"refine_localized_m must be a distance >= 0 (m), "
                          f"got {refine_localized_m!r}")

@@ -281,6 +281,7 @@ class InformativePlanner(Planner):
         angles = np.arange(self.n_headings) * (2.0 * math.pi / self.n_headings)
         self._unit_headings = np.column_stack((np.sin(angles), np.cos(angles)))
         self.decision_ms = []       # wall time of every informative decision (ms)
+        self.n_unscored = 0         # decisions where no candidate had a finite score
 
     def reset(self):
         super().reset()
@@ -534,6 +535,15 @@ class InformativePlanner(Planner):
             scores = -finish + self.shape_weight_s * self.score(position, velocities, sit)
         else:
             scores = self.score(position, velocities, sit)
+        with np.errstate(invalid="ignore"):
+            scores = np.where(np.isfinite(scores), scores, -np.inf)
+        if not np.isfinite(scores).any():
+            # beliefs too extreme to score (e.g. a schema-valid 1e308 covariance): fly
+            # Algorithm 1's action toward the tour's first tag rather than an arbitrary
+            # candidate (np.argmax of NaNs is candidate 0)
+            self.n_unscored += 1
+            return (INFORMATIVE_MODE, beliefs[first].tag,
+                    continuous_action(position, means[first], self.speed), now + self.replan_s)
         best = int(np.argmax(scores))
         return (INFORMATIVE_MODE, beliefs[first].tag, velocities[best], now + self.replan_s)
 
