@@ -181,8 +181,12 @@ def test_silence_streams_hold_within_timeout(fake):
         ap.set_mode(4)                      # the pilot hands over (GUIDED)
         assert wait_for(lambda: cmd.state == "engaged", 5.0)
         cmd.submit(setpoint(vx=5.0, vy=0.0, vz=0.0))
-        t_last = time.monotonic()
-        time.sleep(1.5)
+        # how soon the hold comes is tested on a virtual clock (tests/test_flight_safety.py,
+        # planner silence); here wall time only bounds the wait on a loaded machine
+        assert wait_for(lambda: cmd.stats["motion_sent"] > 0, 10.0)
+        holds_before = cmd.stats["hold_sent"]
+        assert wait_for(lambda: cmd.stats["hold_sent"] > holds_before, 10.0)
+        time.sleep(0.5)                     # a few more 10 Hz ticks of holding
     finally:
         cmd.stop()
     msgs = ap.messages(["SET_POSITION_TARGET_LOCAL_NED"])
@@ -190,7 +194,6 @@ def test_silence_streams_hold_within_timeout(fake):
     holding = [t for t, m in msgs if m.vx == m.vy == m.vz == 0.0 and m.yaw_rate == 0.0
                and moving and t > min(moving)]
     assert moving and holding
-    assert min(holding) - t_last <= 1.0
     assert max(moving) < min(holding)      # once holding, the stale command is never resent
 
 

@@ -89,7 +89,8 @@ def test_setpoints_followed_then_hold_on_silence(vehicle_process):
             cmd.submit(dict(sp, time=time.monotonic() - t0))
             if engaged is None and cmd.state == "engaged":
                 engaged = time.monotonic()
-            assert time.monotonic() - t0 < 10.0, cmd.status_log
+            # generous: a loaded machine delays the process, not the logic
+            assert time.monotonic() - t0 < 30.0, cmd.status_log
             time.sleep(0.1)
         hb = cmd.vehicle["HEARTBEAT"]
         assert hb.custom_mode == 4                             # GUIDED accepted
@@ -101,12 +102,13 @@ def test_setpoints_followed_then_hold_on_silence(vehicle_process):
         assert att.yawspeed == pytest.approx(math.radians(40.0), abs=0.05)
         gpi = cmd.vehicle["GLOBAL_POSITION_INT"]
         assert gpi.relative_alt == pytest.approx(30000, abs=500)
-        # planner silence: the commander holds within 1 s, the vehicle stops
-        t_silent = time.monotonic()
-        t_hold = wait_for(lambda: cmd.submit_pose(pose_of(cmd)) or cmd.stats["hold_sent"] > 0, 2.0)
-        assert t_hold is not None and t_hold - t_silent <= 1.0
+        # planner silence: the commander holds, the vehicle stops (how soon, on a
+        # virtual clock, is tests/test_flight_safety.py's: wall time here only bounds
+        # the wait, so a loaded machine cannot fail it)
+        t_hold = wait_for(lambda: cmd.submit_pose(pose_of(cmd)) or cmd.stats["hold_sent"] > 0, 10.0)
+        assert t_hold is not None
         t_stop = wait_for(lambda: math.hypot(cmd.vehicle["LOCAL_POSITION_NED"].vx,
-                                             cmd.vehicle["LOCAL_POSITION_NED"].vy) < 0.3, 4.0)
+                                             cmd.vehicle["LOCAL_POSITION_NED"].vy) < 0.3, 10.0)
         assert t_stop is not None
         assert abs(cmd.vehicle["ATTITUDE"].yawspeed) < 0.1
     finally:
@@ -157,12 +159,22 @@ def test_no_commands_without_enable(vehicle_process):
                 "mode": "continuous", "target_tag": 0})
     # a passive listener sees the vehicle still in its start mode, hovering
     link = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=200)
+
+    def receive(kind):
+        # a udpin vehicle answers whichever peer sent to it last, and the commander's
+        # heartbeats also reach it: keep announcing ourselves until one arrives
+        end = time.monotonic() + 15.0
+        while time.monotonic() < end:
+            link.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS,
+                                    mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            msg = link.recv_match(type=kind, blocking=True, timeout=0.3)
+            if msg is not None:
+                return msg
+        return None
     try:
-        link.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID,
-                                0, 0, 0)
-        hb = link.recv_match(type="HEARTBEAT", blocking=True, timeout=3.0)
+        hb = receive("HEARTBEAT")
         time.sleep(1.0)
-        lp = link.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=3.0)
+        lp = receive("LOCAL_POSITION_NED")
     finally:
         link.close()
         cmd.stop()
