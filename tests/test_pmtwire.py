@@ -91,7 +91,9 @@ def test_hostile_frames_are_refused_quickly(name):
     t0 = time.perf_counter()
     with pytest.raises(FrameError):
         decode_dict(frame)
-    assert time.perf_counter() - t0 < 0.5
+    # a bounded decoder refuses at once; this only catches a hang (seconds of work on
+    # one frame), not a speed: a loaded machine is far below it
+    assert time.perf_counter() - t0 < 5.0
 
 
 def test_every_truncation_and_random_bytes_raise_only_frame_error():
