@@ -467,16 +467,17 @@ def test_page_without_leaflet_says_so_and_keeps_the_table(tmp_path):
 
 # --- gyrocopter monitor --web -------------------------------------------------------------
 
+def free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
 def test_monitor_web_serves_what_it_decodes():
     zmq = pytest.importorskip("zmq")
     import pmt  # noqa: F401
     from gnuradio.gyrocopter.cli.main import main as cli_main
     from gnuradio.gyrocopter.pmtdict import to_pmt
-
-    def free_port():
-        with socket.socket() as s:
-            s.bind(("127.0.0.1", 0))
-            return s.getsockname()[1]
 
     zport, wport = free_port(), free_port()
     ctx = zmq.Context.instance()
@@ -523,6 +524,46 @@ def test_monitor_web_serves_what_it_decodes():
     with contextlib.redirect_stderr(err2):
         assert cli_main(["monitor", f"tcp://127.0.0.1:{zport}", "--web", "--duration", "1"]) == 2
     assert "--origin" in err2.getvalue() and "Traceback" not in err2.getvalue()
+
+
+def test_monitor_table_shows_latitude_longitude_with_origin():
+    """`gyrocopter monitor --origin` (no --web): the text table is geodetic too."""
+    import pmt
+    import zmq
+
+    from gnuradio.gyrocopter.cli.main import main as cli_main
+    from gnuradio.gyrocopter.pmtdict import to_pmt
+
+    zport = free_port()
+    ctx = zmq.Context.instance()
+    pub = ctx.socket(zmq.PUB)
+    pub.setsockopt(zmq.LINGER, 0)
+    pub.bind(f"tcp://127.0.0.1:{zport}")
+    est = dict(FINAL[0], tag=0, time=1.0, det_cov=2300.0, n_eff=1.0, n_updates=3)
+    out, err, rc = io.StringIO(), io.StringIO(), {}
+
+    def run():
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            rc["rc"] = cli_main(["monitor", f"tcp://127.0.0.1:{zport}", "--interval", "0.2",
+                                 "--origin=" + ",".join(map(str, ORIGIN)), "--duration", "3"])
+
+    t = threading.Thread(target=run)
+    t.start()
+    try:
+        while t.is_alive():                 # a SUB joins late: keep publishing until it ends
+            pub.send(pmt.serialize_str(to_pmt(est)))
+            time.sleep(0.1)
+    finally:
+        t.join(10)
+        pub.close()
+    assert rc.get("rc") == 0, err.getvalue()
+    lat, lon = expected_latlon(FINAL[0]["x"], FINAL[0]["y"])[:2]
+    assert f"{lat:.5f}" in out.getvalue() and f"{lon:.5f}" in out.getvalue()
+    # a bad origin is refused naming the option
+    with contextlib.redirect_stderr(io.StringIO()) as bad:
+        with pytest.raises(SystemExit):
+            cli_main(["monitor", f"tcp://127.0.0.1:{zport}", "--origin", "91,0"])
+    assert "--origin" in bad.getvalue()
 
 
 # --- the GRC block ----------------------------------------------------------------------

@@ -95,9 +95,10 @@ def add_arguments(p):
                    help="address the --web page listens on (default 127.0.0.1, this computer "
                         "only; 0.0.0.0 lets anyone on the network read the positions)")
     p.add_argument("--port", type=int, default=8080, help="--web TCP port (default 8080)")
-    p.add_argument("--origin", metavar="LAT,LON[,ALT]",
-                   help="--web: geodetic origin of the feed's ENU frame (deg, deg, m); "
-                        "with a negative latitude write --origin=-35.47,138.47,150")
+    p.add_argument("--origin", metavar="LAT,LON[,ALT]", type=options.geodetic,
+                   help="geodetic origin of the feed's ENU frame (deg, deg, m): the table "
+                        "shows latitude/longitude, and --web needs it; with a negative "
+                        "latitude write --origin=-35.47,138.47,150")
 
 
 def run(args) -> int:
@@ -131,7 +132,7 @@ def run(args) -> int:
         except zmq.ZMQError as exc:
             sock.close()
             raise ValueError(f"cannot connect to {ep}: {exc}") from None
-    state = MonitorState()
+    state = MonitorState(origin=args.origin)
     web = None
     if getattr(args, "web", False):           # every message state.add records reaches the page
         from ..web import serve_monitor
