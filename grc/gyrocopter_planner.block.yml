@@ -5,8 +5,8 @@ flags: [python]
 
 parameters:
 - id: mode
-  label: Action space
-  dtype: enum
+  label: Planner mode
+  dtype: string
   default: continuous
   options: [continuous, discretized, informative]
   option_labels: [Continuous (velocity, 1 s replan), Discretized (8 headings, Delta T), Informative (Fisher information, tour, stand-off)]
@@ -141,7 +141,7 @@ outputs:
 templates:
   imports: from gnuradio import gyrocopter
   make: |-
-    gyrocopter.planner(mode=${repr(mode)}, speed=${speed}, yaw_rate_deg=${yaw_rate_deg},
+    gyrocopter.planner(mode=${mode}, speed=${speed}, yaw_rate_deg=${yaw_rate_deg},
         step_s=${step_s}, replan_s=${replan_s}, area=${area}, altitude=${altitude},
         geofence_margin=${geofence_margin}, max_accel=${max_accel}, max_climb=${max_climb},
         search=${repr(search)}, search_spacing_m=${search_spacing_m},
@@ -149,7 +149,7 @@ templates:
         sigma_q=${sigma_q}, n_tags=${n_tags}, output_rate_hz=${output_rate_hz},
         watchdog=${watchdog}, orbit_radius_m=${orbit_radius_m},
         localized_det=${localized_det}, sigma_db=${sigma_db},
-        offset_drift_db=${offset_drift_db}, pattern=${repr(pattern)}, horizon_s=${horizon_s})
+        offset_drift_db=${offset_drift_db}, pattern=${pattern}, horizon_s=${horizon_s})
 
 asserts:
 - ${ speed > 0 }

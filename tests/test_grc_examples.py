@@ -106,12 +106,13 @@ def test_replay_flowgraph_runs_headless_and_produces_estimates(compiled, tmp_pat
     assert max(p["time"] for p in pulses) < 10.0
 
 
-def test_sim_flowgraph_closes_the_loop(compiled, tmp_path):
+@pytest.mark.parametrize("planner_mode", ["continuous", "informative"])
+def test_sim_flowgraph_closes_the_loop(compiled, tmp_path, planner_mode):
     out, _ = compiled
     results = str(tmp_path / "sim")
     run_script(os.path.join(out, "gyrocopter_sim.py"),
                ["--duration-s", "20", "--out-dir", results, "--n-particles", "2000",
-                "--zmq-endpoint", "tcp://127.0.0.1:0"])
+                "--zmq-endpoint", "tcp://127.0.0.1:0", "--planner-mode", planner_mode])
     estimates = read_jsonl(os.path.join(results, "estimates.jsonl"))
     setpoints = read_jsonl(os.path.join(results, "setpoints.jsonl"))
     pulses = read_jsonl(os.path.join(results, "pulses.jsonl"))
@@ -128,6 +129,8 @@ def test_sim_flowgraph_closes_the_loop(compiled, tmp_path):
     assert len(posed) >= 0.9 * len(pulses)
     assert max(p["x"] for p in posed) - min(p["x"] for p in posed) > 20.0
     assert max(s["time"] for s in setpoints) <= 20.0 + 1e-6
+    # the -m parameter reaches the planner block (once a tag is heard it plans in it)
+    assert planner_mode in {s["mode"] for s in setpoints}
 
 
 def test_b200mini_commander_is_disabled_and_times_from_the_pc_clock(compiled):

@@ -594,9 +594,11 @@ def test_grc_planner_block_offers_every_mode_and_builds_it():
     for pid in params:
         assert pid in signature, f"GRC parameter {pid} is not a planner() argument"
         assert f"{pid}=" in make, f"GRC parameter {pid} is not passed by the make template"
-    # GRC substitutes each parameter's expression; enums and strings as their text
-    values = {pid: str(p["default"]) for pid, p in params.items()}
-    values.update(mode="informative", watchdog="False", horizon_s="12.0")
+    # GRC substitutes each parameter's expression: enums as their text, strings as
+    # Python code (a quoted literal, or a flowgraph variable such as planner_mode)
+    values = {pid: repr(str(p["default"])) if p["dtype"] == "string" else str(p["default"])
+              for pid, p in params.items()}
+    values.update(mode=repr("informative"), watchdog="False", horizon_s="12.0")
     code = Template(make).render(**values)
     block = eval(code, {"gyrocopter": gyrocopter})
     assert type(block.planner) is InformativePlanner and block.planner.horizon_s == 12.0
