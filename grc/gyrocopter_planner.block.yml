@@ -1,15 +1,15 @@
 id: gyrocopter_planner
-label: Planner (task-based, Algorithm 1)
+label: Planner (Algorithm 1 or informative)
 category: '[GyroCopter]'
 flags: [python]
 
 parameters:
 - id: mode
-  label: Action space
-  dtype: enum
+  label: Planner mode
+  dtype: string
   default: continuous
-  options: [continuous, discretized]
-  option_labels: [Continuous (velocity, 1 s replan), Discretized (8 headings, Delta T)]
+  options: [continuous, discretized, informative]
+  option_labels: [Continuous (velocity, 1 s replan), Discretized (8 headings, Delta T), Informative (Fisher information, tour, stand-off)]
 - id: speed
   label: Speed (m/s)
   dtype: real
@@ -101,6 +101,31 @@ parameters:
   dtype: real
   default: '0.0'
   hide: part
+- id: localized_det
+  label: Tracker N_th (m^4, informative)
+  dtype: real
+  default: '2e4'
+  hide: ${ ('part' if mode == 'informative' else 'all') }
+- id: sigma_db
+  label: RSSI noise sigma (dB, informative)
+  dtype: real
+  default: '2.0'
+  hide: ${ ('part' if mode == 'informative' else 'all') }
+- id: offset_drift_db
+  label: Offset drift (dB/sqrt(s), informative)
+  dtype: real
+  default: '1.3'
+  hide: ${ ('part' if mode == 'informative' else 'all') }
+- id: pattern
+  label: Antenna pattern (informative)
+  dtype: string
+  default: default
+  hide: ${ ('part' if mode == 'informative' else 'all') }
+- id: horizon_s
+  label: Candidate look-ahead (s, informative)
+  dtype: real
+  default: '20.0'
+  hide: ${ ('part' if mode == 'informative' else 'all') }
 - id: output_rate_hz
   label: Max setpoint rate (Hz)
   dtype: real
@@ -131,7 +156,7 @@ outputs:
 templates:
   imports: from gnuradio import gyrocopter
   make: |-
-    gyrocopter.planner(mode=${repr(mode)}, speed=${speed}, yaw_rate_deg=${yaw_rate_deg},
+    gyrocopter.planner(mode=${mode}, speed=${speed}, yaw_rate_deg=${yaw_rate_deg},
         step_s=${step_s}, replan_s=${replan_s}, area=${area}, altitude=${altitude},
         geofence_margin=${geofence_margin}, max_accel=${max_accel}, max_climb=${max_climb},
         search=${repr(search)}, search_spacing_m=${search_spacing_m},
@@ -139,17 +164,23 @@ templates:
         sigma_q=${sigma_q}, n_tags=${n_tags}, output_rate_hz=${output_rate_hz},
         watchdog=${watchdog}, orbit_radius_m=${orbit_radius_m},
         silent_timeout_s=${silent_timeout_s}, silent_radius_m=${silent_radius_m},
-        target_max_sd_m=${target_max_sd_m})
+        target_max_sd_m=${target_max_sd_m},
+        localized_det=${localized_det}, sigma_db=${sigma_db},
+        offset_drift_db=${offset_drift_db}, pattern=${pattern}, horizon_s=${horizon_s})
 
 asserts:
 - ${ speed > 0 }
 - ${ step_s > 0 }
 - ${ replan_s > 0 }
+- ${ localized_det > 0 }
+- ${ horizon_s > 0 }
 
 documentation: |-
-  Task-based planner of the GyroCopter paper (Algorithm 1): flies toward the nearest tag not yet localized (by the mean of its belief, predicted ahead with the random-walk motion model, eq. bayesian_predict) while the vehicle gyrates at a constant yaw rate whatever the travel direction. Continuous mode commands a velocity of magnitude v toward the predicted mean, replanned every replan_s; discretized mode picks the best of 8 headings 45 deg apart (argmin of eq. planner_reward) and holds it for Delta T. Before any tag is heard it flies a search pattern; it never commands a velocity that would leave the area plus the geofence margin, holds altitude, limits speed and acceleration; once all tags are localized it hovers, then returns to launch; without a fresh pose it commands hold (zero velocity, zero yaw rate). Each pose message yields a setpoint (time, vx, vy, vz in ENU m/s, yaw_rate in rad/s, mode, target_tag); the pose time is the planner's clock. Malformed messages are dropped with a warning. See docs/planner.md.
+  Planner. Continuous and discretized modes are the task-based planner of the GyroCopter paper (Algorithm 1): it flies toward the nearest tag not yet localized (by the mean of its belief, predicted ahead with the random-walk motion model, eq. bayesian_predict) while the vehicle gyrates at a constant yaw rate whatever the travel direction. Continuous mode commands a velocity of magnitude v toward the predicted mean, replanned every replan_s; discretized mode picks the best of 8 headings 45 deg apart (argmin of eq. planner_reward) and holds it for Delta T. Before any tag is heard it flies a search pattern; it never commands a velocity that would leave the area plus the geofence margin, holds altitude, limits speed and acceleration; once all tags are localized it hovers, then returns to launch; without a fresh pose it commands hold (zero velocity, zero yaw rate). Each pose message yields a setpoint (time, vx, vy, vz in ENU m/s, yaw_rate in rad/s, mode, target_tag); the pose time is the planner's clock. Malformed messages are dropped with a warning. See docs/planner.md.
 
-  mode: continuous or discretized action space.
+  Informative mode (docs/planner.md "Informative planner") instead scores a few candidate velocities by the Fisher information their next pulses carry about every tag still unlocalized (the CRLB machinery for this antenna, noise, offset drift and rotation), plans a short tour over stand-off circles (the most informative distance: each belief's spread, at least the cruise turn radius) and picks the candidate with the earliest predicted completion; the same safety layer, yaw rate and setpoint stream. It takes the tracker's N_th, RSSI noise, offset drift and antenna pattern.
+
+  mode: continuous, discretized (Algorithm 1) or informative.
   speed: cruise and maximum horizontal speed v, m/s.
   yaw_rate_deg: constant gyration rate, deg/s, positive clockwise (paper 40).
   step_s: Delta T, duration of a discretized action, s (paper 8).
@@ -170,6 +201,11 @@ documentation: |-
   silent_timeout_s: a tag whose predicted mean the vehicle has been within silent_radius_m of for this long without an update of its estimate is no longer a target until its next update (its belief is wrong); 0 never (the paper's Algorithm 1). docs/planner.md "Silent targets".
   silent_radius_m: see silent_timeout_s, metres.
   target_max_sd_m: a heard tag becomes a target only once its belief's larger standard deviation is under this, metres (a broader belief says no more than the search); 0 any heard tag (the paper).
+  localized_det: informative mode: the tracker's localization threshold N_th, m^4.
+  sigma_db: informative mode: the tracker's RSSI noise sigma, dB.
+  offset_drift_db: informative mode: the tracker's offset drift, dB per sqrt(s).
+  pattern: informative mode: the antenna pattern spec (default = the bundled H antenna).
+  horizon_s: informative mode: seconds each candidate velocity is flown before the predicted tour takes over.
   output_rate_hz: at most this many setpoints per second of pose time, Hz.
   watchdog: publish hold setpoints when no pose arrives for pose_timeout_s of wall-clock time.
   Ports: estimates (in), pose (in), status (in: the MAVLink Commander's status; the plan is held while the companion is not in control), setpoints (out).

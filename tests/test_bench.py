@@ -23,6 +23,7 @@ def deterministic(result):
     """A task result without its wall-clock timing."""
     r = dict(result["result"])
     r.pop("wall_time_s")
+    r.pop("decision_ms", None)          # the informative planner's wall time per decision
     return result["task"], r
 
 
@@ -73,7 +74,9 @@ def test_aggregate_matches_independent_statistics():
     cfg = mc.BenchConfig(sets=4, runs=5, mobility_sigma_q=(), rotation_speeds=())
     summary, results = mc.run_bench(cfg, task_fn=fake_mission)
     for name, stats in summary["methods"].items():
-        mine = [r["result"] for r in results if r["task"]["method"] == name]
+        # the main table: the scenario's own threshold (the Pareto view adds others)
+        mine = [r["result"] for r in results if r["task"]["method"] == name
+                and r["task"]["localized_det"] is None]
         done = [r["time_all_localized_s"] for r in mine if r["all_localized"]]
         errs = [e for r in mine for e in r["errors_m"]]
         assert stats["runs"] == cfg.sets * cfg.runs == len(mine)
@@ -92,6 +95,29 @@ def test_process_pool_equals_serial():
     pooled, rp = mc.run_bench(cfg, task_fn=fake_mission, workers=2)
     assert [deterministic(r) for r in rs] == [deterministic(r) for r in rp]
     assert serial["methods"] == pooled["methods"]
+
+
+def test_pareto_points_aggregate_their_own_threshold_and_targets_say_what_is_met():
+    cfg = mc.BenchConfig(sets=2, runs=3, mobility_sigma_q=(), rotation_speeds=(),
+                         pareto_thresholds=(2e4, 5e3))
+    summary, results = mc.run_bench(cfg, task_fn=fake_mission)
+    points = {(p["method"], p["localized_det_m4"]): p for p in summary["pareto"]}
+    assert set(points) == {(m, d) for m in cfg.pareto_methods for d in (2e4, 5e3)}
+    for (method, det), p in points.items():
+        mine = [r["result"] for r in results if r["task"]["method"] == method
+                and r["task"]["localized_det"] == det]
+        done = [r["time_all_localized_s"] for r in mine if r["all_localized"]]
+        assert p["runs"] == cfg.sets * cfg.runs == len(mine)
+        assert p["completion_rate"] == pytest.approx(len(done) / len(mine))
+        assert p["time_mean_s"] == pytest.approx(np.mean(done))
+        assert p["error_mean_m"] == pytest.approx(np.mean([e for r in mine for e in r["errors_m"]]))
+    t = summary["targets"]
+    ratio = (summary["methods"]["gyrocopter_informative"]["time_mean_s"]
+             / summary["methods"]["gyrocopter_continuous"]["time_mean_s"])
+    assert t["informative_vs_continuous"]["value"]["time_ratio"] == pytest.approx(ratio)
+    # the stand-in completes 80 % of runs: a completion target cannot be met
+    assert t["completion"]["met"] is False
+    assert all(isinstance(v["met"], bool) and "target" in v for v in t.values())
 
 
 def test_bad_config_names_the_parameter():
@@ -163,7 +189,8 @@ def test_dask_gives_the_same_numbers_as_local(local_cluster):
     local, rl = mc.run_bench(cfg, workers=1)
     dask, rd = mc.run_bench(cfg, scheduler=local_cluster.scheduler_address)
     assert [deterministic(r) for r in rl] == [deterministic(r) for r in rd]
-    strip = lambda stats: {k: v for k, v in stats.items() if k != "wall_mean_s"}
+    strip = lambda stats: {k: v for k, v in stats.items()
+                           if k not in ("wall_mean_s", "decision_ms_p95")}
     for name in cfg.methods:
         assert strip(local["methods"][name]) == strip(dask["methods"][name])
     assert dask["executor"]["scheduler"] == local_cluster.scheduler_address
