@@ -86,6 +86,21 @@ parameters:
   dtype: real
   default: '0.0'
   hide: part
+- id: silent_timeout_s
+  label: Silent target timeout (s, 0 = never)
+  dtype: real
+  default: '0.0'
+  hide: part
+- id: silent_radius_m
+  label: Silent target radius (m)
+  dtype: real
+  default: '100.0'
+  hide: part
+- id: target_max_sd_m
+  label: Target max belief sd (m, 0 = any)
+  dtype: real
+  default: '0.0'
+  hide: part
 - id: localized_det
   label: Tracker N_th (m^4, informative)
   dtype: real
@@ -148,6 +163,8 @@ templates:
         pose_timeout_s=${pose_timeout_s}, return_home=${return_home}, hold_s=${hold_s},
         sigma_q=${sigma_q}, n_tags=${n_tags}, output_rate_hz=${output_rate_hz},
         watchdog=${watchdog}, orbit_radius_m=${orbit_radius_m},
+        silent_timeout_s=${silent_timeout_s}, silent_radius_m=${silent_radius_m},
+        target_max_sd_m=${target_max_sd_m},
         localized_det=${localized_det}, sigma_db=${sigma_db},
         offset_drift_db=${offset_drift_db}, pattern=${pattern}, horizon_s=${horizon_s})
 
@@ -181,6 +198,9 @@ documentation: |-
   sigma_q: tag random-walk standard deviation, metres per sqrt(second), for the prediction.
   n_tags: number of tags to localize (0: every tag heard).
   orbit_radius_m: continuous mode only: turn right of the line of sight by asin(r/d) so the vehicle passes the target at this radius and then circles it, metres; 0 is the paper's straight approach (docs/planner.md has the measured effect).
+  silent_timeout_s: a tag whose predicted mean the vehicle has been within silent_radius_m of for this long without an update of its estimate is no longer a target until its next update (its belief is wrong); 0 never (the paper's Algorithm 1). docs/planner.md "Silent targets".
+  silent_radius_m: see silent_timeout_s, metres.
+  target_max_sd_m: a heard tag becomes a target only once its belief's larger standard deviation is under this, metres (a broader belief says no more than the search); 0 any heard tag (the paper).
   localized_det: informative mode: the tracker's localization threshold N_th, m^4.
   sigma_db: informative mode: the tracker's RSSI noise sigma, dB.
   offset_drift_db: informative mode: the tracker's offset drift, dB per sqrt(s).

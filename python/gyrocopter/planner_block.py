@@ -68,7 +68,7 @@ class planner(gr.basic_block):
                  search_spacing_m=200.0, pose_timeout_s=2.0, return_home=True, hold_s=5.0,
                  sigma_q=2.0, n_tags=0, output_rate_hz=10.0, watchdog=True, orbit_radius_m=0.0,
                  localized_det=2e4, sigma_db=2.0, offset_drift_db=1.3, pattern="default",
-                 horizon_s=20.0):
+                 horizon_s=20.0, silent_timeout_s=0.0, silent_radius_m=100.0, target_max_sd_m=0.0):
         gr.basic_block.__init__(self, name="planner", in_sig=None, out_sig=None)
         if not (output_rate_hz > 0):
             raise ValueError(f"output_rate_hz must be > 0, got {output_rate_hz!r}")
@@ -78,7 +78,10 @@ class planner(gr.basic_block):
             geofence_margin=geofence_margin, max_accel=max_accel, max_climb=max_climb,
             search=search, search_spacing_m=search_spacing_m, pose_timeout_s=pose_timeout_s,
             return_home=return_home, hold_s=hold_s, sigma_q=sigma_q,
-            n_tags=None if not n_tags else int(n_tags), orbit_radius_m=orbit_radius_m)
+            n_tags=None if not n_tags else int(n_tags), orbit_radius_m=orbit_radius_m,
+            silent_timeout_s=None if not silent_timeout_s else silent_timeout_s,
+            silent_radius_m=silent_radius_m,
+            target_max_sd_m=None if not target_max_sd_m else target_max_sd_m)
         if mode == INFORMATIVE_MODE:
             options.update(localized_det=localized_det, sigma_db=sigma_db,
                            offset_drift_db=offset_drift_db,
