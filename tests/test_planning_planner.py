@@ -330,6 +330,21 @@ def test_a_silent_target_is_set_aside_until_its_next_update():
         Planner(area=AREA, silent_timeout_s=0.0)
 
 
+@pytest.mark.parametrize("mode", ALL_MODES)
+def test_every_mode_sets_a_silent_target_aside(mode):
+    # the rule lives in the planner's shared decision order, so each mode obeys it
+    pl = make_planner(mode, area=AREA, altitude=30.0, silent_timeout_s=30.0,
+                      silent_radius_m=100.0)
+    pl.update_estimate(estimate(0, 500.0, 520.0, t=0.0))     # 20 m away, never heard again
+    here = pose(500.0, 500.0, 0.0)
+    sp = settle(pl, here, 0.0, seconds=29.0)
+    assert sp["mode"] == mode and sp["target_tag"] == 0 and pl.n_silent == 0
+    sp = settle(pl, here, 29.0, seconds=3.0)
+    assert sp["mode"] == "search" and pl.n_silent == 1
+    pl.update_estimate(estimate(0, 500.0, 520.0, t=32.0))    # heard again: a target again
+    assert settle(pl, here, 32.0, seconds=2.0)["mode"] == mode
+
+
 def test_a_belief_broader_than_target_max_sd_is_left_to_the_search():
     # a tag heard once from afar: its cloud is still most of the area, its mean
     # says nothing (the area's middle); with target_max_sd_m the search goes on

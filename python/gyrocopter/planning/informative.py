@@ -288,16 +288,14 @@ class InformativePlanner(Planner):
         self._task = None
 
     # -- decisions ---------------------------------------------------------------
-    def _decide(self, position, now):
-        if self.mission_complete():
-            return self._plan_mission_end(position, now)
-        self._done_since = None
+    def _track(self, position, now):
+        """The informative action over every candidate, or None without one (the base
+        planner's ``_decide`` then searches); replanned every ``replan_s`` and at once
+        when the set of candidates changes."""
         candidates = sorted(self._candidates(), key=lambda b: b.tag)
-        current = self._action
         if not candidates:
-            if current is not None and current[0] == "search" and now < current[3]:
-                return current
-            return self._plan_search(position, now)
+            return None
+        current = self._action
         task = tuple(b.tag for b in candidates)
         if (current is not None and current[0] == INFORMATIVE_MODE and now < current[3]
                 and task == self._task):

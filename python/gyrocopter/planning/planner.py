@@ -409,19 +409,29 @@ class Planner:
         return ("return", -1, continuous_action(position, home, speed), now + self.replan_s)
 
     def _decide(self, position, now):
-        """Desired (mode, target, velocity, replan_at), replanning only when due."""
+        """Desired (mode, target, velocity, replan_at), replanning only when due:
+        the mission end, else the tracking action of the mode (``_track``), else
+        the search. Every mode shares this order and the silent-target rule."""
         if self.mission_complete():
             return self._plan_mission_end(position, now)
         self._done_since = None
         self._set_aside_silent(position, now)
-        target = self.nearest_target(position, now)
+        action = self._track(position, now)
+        if action is not None:
+            return action
         current = self._action
+        if current is not None and current[0] == "search" and now < current[3]:
+            return current
+        return self._plan_search(position, now)
+
+    def _track(self, position, now):
+        """Algorithm 1's action toward the nearest target, or None without one.
+        Replanned when the action has run its course, or at once when the task
+        changed (new nearest tag, first tag heard, a tag just localized)."""
+        target = self.nearest_target(position, now)
         if target is None:
-            if current is not None and current[0] == "search" and now < current[3]:
-                return current
-            return self._plan_search(position, now)
-        # Replan when the action has run its course, or at once when the task
-        # changed (new nearest tag, first tag heard, a tag just localized).
+            return None
+        current = self._action
         if (current is not None and current[0] == self.mode and current[1] == target.tag
                 and now < current[3]):
             return current
