@@ -234,7 +234,7 @@ class InformativePlanner(Planner):
                  bearing_kappa=None, choose_yaw_rate=False, max_yaw_rate_deg=200.0,
                  objective="maxeig", standoff_sigmas=1.0, done_nats=0.05,
                  rollout_s=120.0, rollout_step_s=2.0, rollout_done="trace", rollout_done_scale=0.8,
-                 shape_weight_s=1.0, rollout_live_radii=True, both_sides=False, **base):
+                 shape_weight_s=1.0, **base):
         super().__init__(mode=mode, **base)
         if objective not in OBJECTIVES:
             raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
@@ -248,8 +248,6 @@ class InformativePlanner(Planner):
         self.rollout_done = rollout_done
         self.shape_weight_s = non_negative("shape_weight_s", shape_weight_s)
         self.rollout_done_scale = positive("rollout_done_scale", rollout_done_scale)
-        self.rollout_live_radii = bool(rollout_live_radii)
-        self.both_sides = bool(both_sides)
         self.localized_det = positive("localized_det", localized_det)
         self.horizon_s = positive("horizon_s", horizon_s)
         self.sample_period_s = positive("sample_period_s", sample_period_s)
@@ -360,12 +358,10 @@ class InformativePlanner(Planner):
         objective = self.objective if objective is None else objective
         if objective == "logdet":
             level = log_det2(covs)
+        elif objective == "maxeig":
+            level = 2.0 * np.log(lambda_max2(covs))
         else:
-            a, b, c = covs[..., 0, 0], covs[..., 1, 1], covs[..., 0, 1]
-            half = 0.5 * (a + b)
-            if objective == "maxeig":
-                half = half + np.sqrt(0.25 * (a - b) ** 2 + c * c)
-            level = 2.0 * np.log(half)
+            level = 2.0 * np.log(0.5 * (covs[..., 0, 0] + covs[..., 1, 1]))
         return np.maximum(level - self._log_threshold, 0.0)
 
     def standoff(self, covs):
@@ -413,7 +409,7 @@ class InformativePlanner(Planner):
         travel_s = (sit["tours"].cost(ends, still_open) - sit["tour_now"]) / self.speed
         return gain - self.time_value * travel_s
 
-    def rollout(self, position, velocities, sit, sides=1.0):
+    def rollout(self, position, velocities, sit):
         """(C,) predicted seconds until every open tag is localized when each candidate
         velocity is flown for ``horizon_s`` and then the base policy: the shortest tour
         over the stand-off circles of the tags not yet (predicted) localized, orbiting
@@ -465,14 +461,10 @@ class InformativePlanner(Planner):
                     order = tours.orders(circle_distance(pos, means, radii), masks)
                 pending = (order >= 0) & ~done[rows[:, None], np.maximum(order, 0)]
                 target = order[rows, np.argmax(pending, axis=1)]
-                if self.rollout_live_radii:
-                    # the circle shrinks with the predicted belief (standoff)
-                    live = np.maximum(self.standoff_sigmas * np.sqrt(spread_now[rows, target]),
-                                      self.standoff_min_m)
-                else:
-                    live = radii[target]
-                direction = orbit_directions(np.column_stack((px, py)), means[target], live,
-                                             sides)
+                # the circle shrinks with the predicted belief (standoff)
+                live = np.maximum(self.standoff_sigmas * np.sqrt(spread_now[rows, target]),
+                                  self.standoff_min_m)
+                direction = orbit_directions(np.column_stack((px, py)), means[target], live)
                 cx, cy = self.speed * direction[:, 0], self.speed * direction[:, 1]
             dvx, dvy = cx - vx, cy - vy
             scale = np.minimum(1.0, max_dv / np.maximum(np.hypot(dvx, dvy), 1e-12))
@@ -525,11 +517,8 @@ class InformativePlanner(Planner):
         first = sit["first"]
         velocities = self.candidate_velocities(position, means[first], sit["radii"][first])
         if self.rollout_s > 0:
-            # fastest predicted completion (circling the tour's tags either way round
-            # after the candidate's segment); the one-horizon score breaks ties
+            # fastest predicted completion; the one-horizon score breaks ties
             finish = self.rollout(position, velocities, sit)
-            if self.both_sides:
-                finish = np.minimum(finish, self.rollout(position, velocities, sit, -1.0))
             scores = -finish + self.shape_weight_s * self.score(position, velocities, sit)
         else:
             scores = self.score(position, velocities, sit)
