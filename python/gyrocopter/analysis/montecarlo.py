@@ -26,6 +26,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from ..core.confidence import CHI2_2DOF_95, CHI2_2DOF_999
+
 # bench method -> (closed_loop method, planner_mode)
 METHODS = {
     "gyrocopter_continuous": ("pseudo_bearing", "continuous"),
@@ -39,8 +41,10 @@ METHODS = {
 }
 MOBILITY_METHODS_DEFAULT = ("gyrocopter_continuous", "dual_antenna", "rotation_for_bearing",
                             "rssi_ideal")
-NEES_95_2DOF = 5.991            # chi-square(2) 95% point: consistent estimates fall below it
-NEES_999_2DOF = 13.816          # chi-square(2) 99.9% point: above it is a confident miss
+# chi-square(2) points (core.confidence): consistent estimates fall below the 95 %
+# one; above the 99.9 % one (13.816) an estimate is a confident miss
+NEES_95_2DOF = CHI2_2DOF_95
+NEES_999_2DOF = CHI2_2DOF_999
 PAPER_NTH_M4 = 2e4              # the paper's localization threshold N_th (m^4)
 PARETO_METHODS_DEFAULT = ("gyrocopter_continuous", "gyrocopter_informative", "dual_antenna")
 PARETO_THRESHOLDS_DEFAULT = (PAPER_NTH_M4, PAPER_NTH_M4 / 4.0)
@@ -152,17 +156,11 @@ def plan_tasks(config, scenario_defaults=None):
     """
     config.validate()
     plan, index = TaskPlan(), {}
-    default_sigma, default_yaw, default_det = (tuple(scenario_defaults) + (None,) * 3)[:3] \
-        if scenario_defaults else (None, None, None)
+    default_sigma, default_yaw, default_det = (tuple(scenario_defaults or ()) + (None,) * 3)[:3]
 
-    def norm_sigma(s):
-        return None if default_sigma is not None and float(s) == float(default_sigma) else s
-
-    def norm_yaw(y):
-        return None if default_yaw is not None and float(y) == float(default_yaw) else y
-
-    def norm_det(d):
-        return None if default_det is not None and float(d) == float(default_det) else d
+    def unless_default(value, default):
+        """None (the scenario's own setting: the table's task) when value is it."""
+        return None if default is not None and float(value) == float(default) else value
 
     for method in config.methods:
         plan.table[method] = [plan._add(make_task(config, method, s, r), index)
@@ -170,16 +168,18 @@ def plan_tasks(config, scenario_defaults=None):
     for method in config.pareto_methods:
         for det in config.pareto_thresholds:
             plan.pareto[(method, float(det))] = [
-                plan._add(make_task(config, method, s, r, localized_det=norm_det(det)), index)
+                plan._add(make_task(config, method, s, r,
+                                    localized_det=unless_default(det, default_det)), index)
                 for s in range(config.sets) for r in range(config.runs)]
     for sigma in config.mobility_sigma_q:
         for method in config.mobility_methods:
             plan.mobility[(float(sigma), method)] = [
-                plan._add(make_task(config, method, s, r, sigma_q_m=norm_sigma(sigma)), index)
+                plan._add(make_task(config, method, s, r,
+                                    sigma_q_m=unless_default(sigma, default_sigma)), index)
                 for s in range(config.sweep_sets) for r in range(config.sweep_runs)]
     rot_scenario = config.rotation_scenario or config.scenario
     for speed in config.rotation_speeds:
-        yaw = norm_yaw(speed) if rot_scenario == config.scenario else speed
+        yaw = unless_default(speed, default_yaw) if rot_scenario == config.scenario else speed
         plan.rotation[float(speed)] = [
             plan._add(make_task(config, config.rotation_method, s, r, yaw_rate_deg=yaw,
                                 scenario=rot_scenario), index)

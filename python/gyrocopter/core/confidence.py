@@ -15,8 +15,17 @@ import math
 import numpy as np
 
 CONFIDENCE_LEVEL = 0.95
-# chi-square quantile, 2 dof, at CONFIDENCE_LEVEL: -2 ln(0.05) = 5.991
-CHI2_2DOF_95 = -2.0 * math.log(1.0 - CONFIDENCE_LEVEL)
+
+
+def chi2_2dof_quantile(p):
+    """The chi-square quantile with 2 degrees of freedom at probability p: -2 ln(1 - p)."""
+    return -2.0 * math.log(1.0 - p)
+
+
+# at CONFIDENCE_LEVEL: -2 ln(0.05) = 5.991
+CHI2_2DOF_95 = chi2_2dof_quantile(CONFIDENCE_LEVEL)
+# at 99.9 %: -2 ln(0.001) = 13.816, above which a NEES is a confident miss (the bench)
+CHI2_2DOF_999 = chi2_2dof_quantile(0.999)
 # the same as a number of standard deviations along each principal axis
 N_SIGMA_95 = math.sqrt(CHI2_2DOF_95)
 
