@@ -85,7 +85,7 @@ class planner(gr.basic_block):
         if mode == INFORMATIVE_MODE:
             options.update(localized_det=localized_det, sigma_db=sigma_db,
                            offset_drift_db=offset_drift_db,
-                           pattern=None if pattern in (None, "", "default") else pattern,
+                           pattern=pattern,    # AntennaPattern.load reads "default"
                            horizon_s=horizon_s)
         self.planner = make_planner(**options)
         self.output_period_s = 1.0 / float(output_rate_hz)

@@ -33,7 +33,6 @@ detector has no omni channel and no bearing output).
 from __future__ import annotations
 
 import itertools
-import math
 import os
 import time
 
@@ -44,8 +43,8 @@ from ..core.scenario import load_scenario
 from ..pmtdict import from_pmt, to_pmt
 from .lockstep import (STALL_S, HandledCounter, SampleGate, Waiter, lockstep_source, pose_tap,
                        tick_samples)
-from .result import MissionLog, check_refine_distance
-from .setup import REFINE_LOCALIZED_M, MissionSetup
+from .result import MissionLog
+from .setup import REFINE_LOCALIZED_M, MissionSetup, check_refine_distance, refines_localized
 
 # Large source buffers: a chunk (one pose period, 10,000 samples at 250 kS/s)
 # must fit, and the Python source's per-call overhead is paid once per chunk.
@@ -123,7 +122,6 @@ class _window_gate(gr.basic_block):
             self.n_handled += 1
             self.notify()
 
-
     def _refines(self, tag, msg):
         """A window of a tag not frozen, or of a frozen one heard (its newest pulse)
         within ``refine_m`` of the tag's estimate (the pulse engine's rule)."""
@@ -136,9 +134,9 @@ class _window_gate(gr.basic_block):
         ys = pmt.dict_ref(msg, pmt.intern("y"), pmt.PMT_NIL)
         if not (pmt.is_f64vector(xs) and pmt.is_f64vector(ys)) or pmt.length(xs) == 0:
             return True                 # the tracker's own validation drops it, counted
-        x = pmt.f64vector_ref(xs, pmt.length(xs) - 1)
-        y = pmt.f64vector_ref(ys, pmt.length(ys) - 1)
-        return math.hypot(x - centre[0], y - centre[1]) <= self.refine_m
+        last = pmt.length(xs) - 1
+        return refines_localized(self.refine_m, centre,
+                                 (pmt.f64vector_ref(xs, last), pmt.f64vector_ref(ys, last)))
 
 
 class IQMission:

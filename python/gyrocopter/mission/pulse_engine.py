@@ -33,10 +33,9 @@ from ..core.scenario import load_scenario
 from ..estimation.tracker import MultiTagTracker
 from ..planning.informative import make_planner
 from ..sim.pulse_level import batch_to_dicts
-from .result import MissionLog, check_refine_distance
+from .result import MissionLog
 from .setup import (BEARING_MIN_PULSES, BEARING_ROTATION_S, BEARING_SIGMA_DEG,
-                    REFINE_LOCALIZED_M, MissionSetup)
-
+                    REFINE_LOCALIZED_M, MissionSetup, check_refine_distance, refines_localized)
 
 
 class ClosedLoopMission:
@@ -118,11 +117,9 @@ class ClosedLoopMission:
     def _refines(self, tag, pulse):
         """A localized tag's pulse is still used when the vehicle is within
         ``refine_localized_m`` of its estimate (cheap: only when passing near it)."""
-        if self.refine_localized_m <= 0.0:
-            return False
         est = self.tracker.estimate(tag)
-        return est is not None and math.hypot(est["x"] - pulse["x"], est["y"] - pulse["y"]) \
-            <= self.refine_localized_m
+        return est is not None and refines_localized(self.refine_localized_m,
+                                                     (est["x"], est["y"]), (pulse["x"], pulse["y"]))
 
     def _feed_pulses(self, pulses):
         for pulse in pulses:

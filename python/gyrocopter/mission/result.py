@@ -280,16 +280,6 @@ class MissionResult:
         })
 
 
-def check_refine_distance(refine_localized_m):
-    """``refine_localized_m`` of either engine: a finite distance >= 0 (m)."""
-    if not (isinstance(refine_localized_m, (int, float))
-            and not isinstance(refine_localized_m, bool) and math.isfinite(refine_localized_m)
-            and refine_localized_m >= 0.0):
-        raise ValueError(f"refine_localized_m must be a distance >= 0 (m), "
-                         f"got {refine_localized_m!r}")
-    return float(refine_localized_m)
-
-
 def end_error_m(tag):
     """Distance (m) of a tag's estimate at the mission's end (``final_estimate``, else
     the one at localization) from its true position at the end (``true_final``), or

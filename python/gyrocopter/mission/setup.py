@@ -21,6 +21,7 @@ fidelities) with the same ``truth_seed`` fly over the same truth.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -57,6 +58,24 @@ PLANNER_POSE_TIMEOUT_S = 2.0
 # updates and keeps its estimate fresh for the end of the mission (MissionResult
 # "final_estimate", "error_end_m"; docs/planner.md "Informative planner").
 REFINE_LOCALIZED_M = 150.0
+
+
+def check_refine_distance(refine_localized_m):
+    """``refine_localized_m`` of either engine: a finite distance >= 0 (m)."""
+    if not (isinstance(refine_localized_m, (int, float))
+            and not isinstance(refine_localized_m, bool) and math.isfinite(refine_localized_m)
+            and refine_localized_m >= 0.0):
+        raise ValueError(f"refine_localized_m must be a distance >= 0 (m), "
+                         f"got {refine_localized_m!r}")
+    return float(refine_localized_m)
+
+
+def refines_localized(refine_localized_m, estimate_xy, heard_xy):
+    """The engines' one refinement rule: a localized tag's measurement heard at
+    ``heard_xy`` (the vehicle, m) is still used when it lies within
+    ``refine_localized_m`` (> 0) of the tag's latest estimate ``estimate_xy``."""
+    return refine_localized_m > 0.0 and math.hypot(
+        heard_xy[0] - estimate_xy[0], heard_xy[1] - estimate_xy[1]) <= refine_localized_m
 
 # The ideal RSSI baseline's likelihood is tempered: sigma x 1.625 (the exponent
 # beta = 1 / 1.625^2 = 0.38 on the exact Gaussian), because the knife-edge terrain loss
