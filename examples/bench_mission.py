@@ -110,22 +110,13 @@ def main(argv=None):
     iq_runs = []
     if not args.no_iq and args.iq_seeds > 0:
         try:
-            from gnuradio.gyrocopter.mission.iq_engine import run_iq_mission
+            from gnuradio.gyrocopter.mission import iq_engine  # noqa: F401 (can it run?)
         except ImportError as exc:     # C++ pulse_detector not built
             print(f"IQ level unavailable: {exc}", file=sys.stderr)
         else:
             iq_sim_s = iq_wall = 0.0
             for seed in range(args.seed, args.seed + args.iq_seeds):
-                bar = tqdm(total=args.max_time, desc=f"IQ mission seed {seed}", unit="sim s",
-                           file=sys.stderr)
-
-                def progress(t, total, n_loc):
-                    bar.set_postfix_str(f"{n_loc} localized", refresh=False)
-                    bar.update(min(t, total) - bar.n)
-                wall0 = time.perf_counter()
-                r = run_iq_mission(scenario, seed=seed, progress=progress, **common)
-                wall = time.perf_counter() - wall0
-                bar.close()
+                r, wall = iq_mission_with_bar(scenario, seed, common, f"IQ mission seed {seed}")
                 iq_sim_s += r.mission_time_s
                 iq_wall += wall
                 iq_runs.append(r)
@@ -188,6 +179,24 @@ def main(argv=None):
     if args.json:
         print(json.dumps(out))
     return 0
+
+
+def iq_mission_with_bar(scenario, seed, common, desc, note=None):
+    """(MissionResult, wall seconds) of one IQ-level mission, with a tqdm bar in
+    simulated seconds whose postfix is ``note(t, n_localized)`` (default: the
+    tags localized)."""
+    from gnuradio.gyrocopter.mission.iq_engine import run_iq_mission
+    from tqdm import tqdm
+    bar = tqdm(total=common["max_time_s"], desc=desc, unit="sim s", file=sys.stderr)
+
+    def progress(t, total, n_loc):
+        bar.set_postfix_str(note(t, n_loc) if note else f"{n_loc} localized", refresh=False)
+        bar.update(min(t, total) - bar.n)
+    wall0 = time.perf_counter()
+    r = run_iq_mission(scenario, seed=seed, progress=progress, **common)
+    wall = time.perf_counter() - wall0
+    bar.close()
+    return r, wall
 
 
 def mean_mission_time(results):
@@ -319,24 +328,16 @@ def many_tag_variant(scenario, n_tags, band_fraction=0.88):
 
 
 def many_tags(scenario, n_tags, seed, common):
-    from gnuradio.gyrocopter.mission.iq_engine import run_iq_mission
-    from tqdm import tqdm
     sc = many_tag_variant(scenario, n_tags)
-    bar = tqdm(total=common["max_time_s"], desc=f"IQ mission, {n_tags} tags", unit="sim s",
-               file=sys.stderr)
     rss = {"first": None, "max": rss_mb()}
 
-    def progress(t, total, n_loc):
+    def note(t, n_loc):
         now = rss_mb()
         rss["max"] = max(rss["max"] or 0.0, now or 0.0)
         if t >= 10.0 and rss["first"] is None:
             rss["first"] = now
-        bar.set_postfix_str(f"{n_loc}/{n_tags} localized, {now:.0f} MB", refresh=False)
-        bar.update(min(t, total) - bar.n)
-    wall0 = time.perf_counter()
-    r = run_iq_mission(sc, seed=seed, progress=progress, **common)
-    wall = time.perf_counter() - wall0
-    bar.close()
+        return f"{n_loc}/{n_tags} localized, {now:.0f} MB"
+    r, wall = iq_mission_with_bar(sc, seed, common, f"IQ mission, {n_tags} tags", note)
     end = rss_mb()
     return {"many_tags": n_tags, "many_tags_seed": seed,
             "many_tags_particles": r.settings["tracker"]["n_particles"],
