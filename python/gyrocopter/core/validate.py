@@ -38,6 +38,17 @@ def non_negative(name, value):
     return _finite_where(name, value, lambda v: v >= 0, "a non-negative number")
 
 
+def integer(name, value, minimum, optional=False):
+    """An integral number >= minimum -> int (None passes when ``optional``)."""
+    if value is None and optional:
+        return None
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value) \
+            or int(value) != value or value < minimum:
+        unset = "None or " if optional else ""
+        raise ValueError(f"{name} must be {unset}an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
 def in_range(name, value, lo, hi):
     """A finite number in [lo, hi] -> float."""
     v = finite(name, value)

@@ -438,17 +438,6 @@ FORMULATIONS = {
 }
 
 
-def _integer(name, value, minimum, optional=False):
-    """An integral number >= minimum -> int (None passes when ``optional``)."""
-    if value is None and optional:
-        return None
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value) \
-            or int(value) != value or value < minimum:
-        unset = "None or " if optional else ""
-        raise ValueError(f"{name} must be {unset}an integer >= {minimum}, got {value!r}")
-    return int(value)
-
-
 @dataclass(frozen=True)
 class TrackerConfig:
     """Every option of ``MultiTagTracker``, typed and checked once (docs/tracker.md).
@@ -538,19 +527,19 @@ class TrackerConfig:
 
         if self.model not in MODELS:
             raise ValueError(f"model must be one of {MODELS}, got {self.model!r}")
-        put("n_particles", _integer("n_particles", self.n_particles, 2))
+        put("n_particles", checks.integer("n_particles", self.n_particles, 2))
         put("area", checks.check_area(self.area))
         put("sigma_db", checks.positive("sigma_db", self.sigma_db))
         put("sigma_q", checks.non_negative("sigma_q", self.sigma_q))
         if isinstance(self.pattern, str) and self.pattern in ("", "default"):
             put("pattern", None)
         put("localized_det", checks.positive("localized_det", self.localized_det))
-        put("localize_updates", _integer("localize_updates", self.localize_updates, 1,
+        put("localize_updates", checks.integer("localize_updates", self.localize_updates, 1,
                                          optional=True))
         put("localize_max_bimodality", checks.positive("localize_max_bimodality",
                                                        self.localize_max_bimodality))
-        put("seed", _integer("seed", self.seed, 0, optional=True))
-        put("n_tags", _integer("n_tags", self.n_tags, 1, optional=True))
+        put("seed", checks.integer("seed", self.seed, 0, optional=True))
+        put("n_tags", checks.integer("n_tags", self.n_tags, 1, optional=True))
         check_window_policy(self.m, self.max_gap)
         put("m", int(self.m))
         put("max_gap", float(self.max_gap))

@@ -34,13 +34,12 @@ Every decision's wall time is kept (``decision_ms``).
 from __future__ import annotations
 
 import math
-import numbers
 import time
 
 import numpy as np
 
 from ..analysis import crlb
-from ..core.validate import finite, non_negative, positive
+from ..core.validate import finite, integer, non_negative, positive
 from .planner import ALGORITHM1_MODES, Planner, continuous_action, predict_gaussian
 
 INFORMATIVE_MODE = "informative"
@@ -251,11 +250,7 @@ class InformativePlanner(Planner):
         self.localized_det = positive("localized_det", localized_det)
         self.horizon_s = positive("horizon_s", horizon_s)
         self.sample_period_s = positive("sample_period_s", sample_period_s)
-        if (isinstance(n_headings, bool) or not isinstance(n_headings, numbers.Real)
-                or not math.isfinite(n_headings) or int(n_headings) != n_headings
-                or n_headings < 4):
-            raise ValueError(f"n_headings must be an integer >= 4, got {n_headings!r}")
-        self.n_headings = int(n_headings)
+        self.n_headings = integer("n_headings", n_headings, 4)
         self.time_value = non_negative("time_value", time_value)
         self.tour_discount = finite("tour_discount", tour_discount)
         if not 0.0 < self.tour_discount <= 1.0:
