@@ -72,6 +72,11 @@ def main(argv=None):
     parser.add_argument("--weak-silent-timeout", type=float, default=30.0,
                         help="planner silent_timeout_s of the weak-tag runs (s; 0 = off; "
                              "docs/planner.md \"Silent targets\")")
+    parser.add_argument("--weak-fold-period", choices=("gyration", "tag"), default="gyration",
+                        help="weak-tag K = 4 runs: fold pulses one gyration apart (default: the "
+                             "whole number of tag periods nearest 360 / yaw rate, where each "
+                             "meets the antenna at one angle) or one tag period apart "
+                             "(docs/detector.md \"Folding one gyration apart\")")
     parser.add_argument("--weak-any-target", action="store_true",
                         help="weak-tag runs: any heard tag is a target (default: only once its "
                              "belief's sd is under half the lane spacing, planner target_max_sd_m)")
@@ -90,7 +95,7 @@ def main(argv=None):
     if args.weak_tags:
         out = weak_tags(args.weak_tags, args.max_time, args.weak_spacing, args.method,
                         args.planner, args.particles, args.weak_silent_timeout,
-                        not args.weak_any_target)
+                        not args.weak_any_target, args.weak_fold_period)
         for k, v in out.items():
             print(f"{k}: {v}")
         if args.json:
@@ -250,19 +255,33 @@ def weak_tag_spacing(scenario, fold_pulses, pd=0.9):
 
 
 def weak_tags(n_seeds, max_time_s, spacing_m, method, planner_mode, particles,
-              silent_timeout_s=30.0, broad_targets_searched=True):
+              silent_timeout_s=30.0, broad_targets_searched=True, fold_period="gyration"):
     """The weak-tag scenario at IQ level, seeds 0 .. n_seeds - 1, K = 1 and K = 4
     on the same seeds (issue 16): mean time to first detection (over the tags,
     a tag never heard counted at the cap), mission time (the time all tags are
     localized; a run that hits the cap counts at the cap) and the mean error
-    at localization of the tags localized."""
+    at localization of the tags localized. K = 4 folds pulses one gyration
+    apart unless ``fold_period`` is "tag". Beside them the tour bound: a
+    mission that localizes each tag from no farther than the farthest any of
+    these runs did is no shorter than the flight within that distance of
+    every tag, at cruise speed
+    (planning.informative.tour_lower_bound_m; docs/detector.md)."""
+    from gnuradio.gyrocopter.analysis.detection_theory import gyration_fold_period_s
     from gnuradio.gyrocopter.mission.iq_engine import build_mission
     from gnuradio.gyrocopter.core.scenario import load_scenario
+    from gnuradio.gyrocopter.planning.informative import tour_lower_bound_m
     scenario = load_scenario("weak_tags")
+    tag_period = scenario.tags[0].period_s
+    if fold_period == "gyration":
+        period_k4, slip = gyration_fold_period_s(tag_period, scenario.vehicle.yaw_rate_deg_s)
+    else:
+        period_k4, slip = tag_period, None
     out = {"weak_tag_seeds": n_seeds, "weak_tag_max_time_s": max_time_s,
            "weak_tag_silent_timeout_s": silent_timeout_s,
            "weak_tag_target_max_sd": "spacing / 2" if broad_targets_searched else None,
+           "weak_tag_fold_period_s_k4": period_k4, "weak_tag_fold_slip_deg_k4": slip,
            "weak_tag_runs": []}
+    starts = {}
     for K in (1, 4):
         spacing = spacing_m if spacing_m > 0 else weak_tag_spacing(scenario, K)
         out[f"weak_tag_search_spacing_m_k{K}"] = spacing
@@ -271,33 +290,70 @@ def weak_tags(n_seeds, max_time_s, spacing_m, method, planner_mode, particles,
             planner_kwargs["silent_timeout_s"] = silent_timeout_s
         if broad_targets_searched:
             planner_kwargs["target_max_sd_m"] = spacing / 2.0
-        first, mission, errors = [], [], []
+        first, came_first, mission, errors = [], [], [], []
         for seed in range(n_seeds):
             wall0 = time.perf_counter()
             m = build_mission(scenario, method=method, planner_mode=planner_mode, seed=seed,
                               max_time_s=max_time_s, fold_pulses=K,
+                              fold_period_s=period_k4 if K > 1 else None,
                               planner_kwargs=planner_kwargs,
                               tracker_overrides={"n_particles": particles} if particles else None)
             r = m.run()
-            heard = [min(ts) if ts else max_time_s for ts in m.log.detected_times]
+            # when the first pulse of each tag was heard (a fold's, up to K - 1
+            # fold periods after the pulse itself: its time is first_pulse_s)
+            heard = [min(ts) if ts else max_time_s for ts in m.log.received_times]
+            came = [min(ts) if ts else max_time_s for ts in m.log.detected_times]
             t_all = r.time_all_localized_s
             run = {"K": K, "seed": seed, "first_detection_s": float(np.mean(heard)),
+                   "first_pulse_s": float(np.mean(came)),
                    "mission_time_s": float(t_all) if t_all is not None else float(max_time_s),
                    "tags_localized": r.tags_localized, "pulses": [len(ts) for ts in m.log.detected_times],
                    "errors_m": [t["error_m"] for t in r.tags if t["localized"]],
+                   "localization_distance_m": localization_distances(m.log, r),
                    "wall_s": time.perf_counter() - wall0}
+            starts[seed] = (m.log.path["x"][0], m.log.path["y"][0]), m.log.truth.tag_positions(0.0)[:, :2]
             out["weak_tag_runs"].append(run)
             first.append(run["first_detection_s"])
+            came_first.append(run["first_pulse_s"])
             mission.append(run["mission_time_s"])
             errors += run["errors_m"]
-            print(f"weak tags K={K} seed {seed}: first detection {run['first_detection_s']:.0f} s, "
+            print(f"weak tags K={K} seed {seed}: first detection {run['first_detection_s']:.0f} s "
+                  f"(its pulse {run['first_pulse_s']:.0f} s), "
                   f"mission {run['mission_time_s']:.0f} s, {r.tags_localized} localized, "
                   f"pulses {run['pulses']}, wall {run['wall_s']:.0f} s", file=sys.stderr, flush=True)
         out[f"weak_tag_time_to_first_detection_s_k{K}"] = float(np.mean(first))
+        out[f"weak_tag_time_of_first_pulse_s_k{K}"] = float(np.mean(came_first))
         out[f"weak_tag_mission_time_s_k{K}"] = float(np.mean(mission))
         out[f"weak_tag_mean_error_m_k{K}"] = float(np.mean(errors)) if errors else None
+    # the tour bound at the farthest any run localized a tag from (the smallest bound)
+    radius = max((d for run in out["weak_tag_runs"] for d in run["localization_distance_m"]),
+                 default=0.0)
+    speed = scenario.vehicle.speed_m_s
+    bounds = [tour_lower_bound_m(start, tags, radius) / speed for start, tags in starts.values()]
+    k1, k4 = out["weak_tag_mission_time_s_k1"], out["weak_tag_mission_time_s_k4"]
+    out.update(weak_tag_tour_bound_radius_m=radius, weak_tag_tour_bound_s=float(np.mean(bounds)),
+               weak_tag_mission_time_ratio_k4_k1=k4 / k1,
+               weak_tag_mission_time_ratio_bound=float(np.mean(bounds)) / k1)
     out["targets"] = {"weak_tag_mission_time_ratio_k4_k1_max": 0.7,
-                      "weak_tag_mean_error_no_worse": True}
+                      "weak_tag_mean_error_no_worse": True,
+                      "met": bool(k4 / k1 <= 0.7 and out["weak_tag_mean_error_m_k4"] is not None
+                                  and out["weak_tag_mean_error_m_k1"] is not None
+                                  and out["weak_tag_mean_error_m_k4"] <= out["weak_tag_mean_error_m_k1"])}
+    return out
+
+
+def localization_distances(log, result):
+    """Per localized tag, the vehicle's distance (m) from the tag's true position
+    at the moment it was localized (the path is kept at 1 Hz: the nearest sample)."""
+    t = np.asarray(log.path["time"])
+    out = []
+    for i, tag in enumerate(result.tags):
+        if not tag["localized"] or t.size == 0:
+            continue
+        when = tag["time_to_localize_s"]
+        j = int(np.clip(np.searchsorted(t, when), 0, t.size - 1))
+        truth = log.truth.tag_positions(when)[i, :2]
+        out.append(float(np.hypot(log.path["x"][j] - truth[0], log.path["y"][j] - truth[1])))
     return out
 
 

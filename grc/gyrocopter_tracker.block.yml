@@ -88,6 +88,11 @@ parameters:
   dtype: int
   default: '0'
   hide: part
+- id: max_late_s
+  label: Max lateness (s)
+  dtype: real
+  default: '10.0'
+  hide: part
 
 inputs:
 - domain: message
@@ -116,13 +121,14 @@ templates:
         offset_drift_db=${offset_drift_db}, rssi_power_dbm=${rssi_power_dbm},
         rssi_pathloss_n=${rssi_pathloss_n}, rssi_d0=${rssi_d0}, tag_z=${tag_z},
         omni_gain_db=${omni_gain_db}, n_tags=None if ${n_tags} <= 0 else ${n_tags},
-        outlier_prob=${outlier_prob})
+        outlier_prob=${outlier_prob}, max_late_s=${max_late_s})
 
 asserts:
 - ${ n_particles >= 2 }
 - ${ sigma_db > 0 }
 - ${ m >= 2 }
 - ${ rssi_d0 > 0 }
+- ${ max_late_s >= 0 }
 
 documentation: |-
   One particle filter per tag turns differenced-RSSI windows (or pulses) into a position belief and publishes the tag's estimate (tag, time, x, y, cov [xx, xy, yx, yy], det_cov, localized, n_eff, n_updates) after each update; a tag is localized once det(cov_xy) falls below the threshold (GyroCopter paper, "Object State Estimation"). Models: pseudo_bearing (the project default, every pulse used once through a per-particle filter over the unknown RSSI offset; docs/tracker.md has the measured comparison), pseudo_bearing_rolling (the paper's rolling window as written), pseudo_bearing_disjoint (non-overlapping windows), rssi (log-distance with given P, n and d0, no terrain; from Python the block also takes rssi_mean_fn, a per-particle predicted-RSSI function such as the simulator's exact model with terrain), bearing (bearing measurements {tag, time, x, y, bearing_rad, sigma_rad} on the pulses port), dual_antenna (pulses with rssi_omni_db). Malformed messages are dropped with a warning and leave every filter unchanged. The command port takes {cmd: "reset" | "forget", tag: N} (tag -1: every tag).
@@ -145,6 +151,7 @@ documentation: |-
   omni_gain_db: dual_antenna model's omni antenna gain, dB.
   outlier_prob: pseudo_bearing / pseudo_bearing_offset: prior probability that a pulse's innovation comes from a 5x wider Gaussian (robust against offset jumps, e.g. terrain edges); 0 = plain Gaussian.
   n_tags: number of tags; tag indices outside [0, n_tags) are rejected as unknown (0: any index >= 0, passed to the block as None).
+  max_late_s: how old (s) a message may be against the tracker's clock (the latest accepted time) and still be used; older ones are dropped and counted (time_late). With the pulse detector in K-pulse mode its folded pulses arrive up to (K - 1) fold periods late: at least (K - 1) x (fold period + tolerance) + 2 s, 29 s for K = 4 folded one gyration (9 s) apart (docs/detector.md "Folding one gyration apart"). Default 10 s.
   Ports: windows (in), pulses (in), command (in), estimates (out).
 
 file_format: 1

@@ -26,3 +26,31 @@ def test_bench_mission_reports_every_iq_seed_beside_the_pulse_level(planner):
     assert out["realtime_factor_iq"] > 0 and out["mc_runs"] == 1
     for key in ("iq_mean_error_m", "pulse_mean_error_m_same_seeds"):
         assert key in out and (out[key] is None or out[key] >= 0.0)
+
+
+def test_bench_mission_weak_tags_folds_one_gyration_apart_and_prints_the_tour_bound():
+    import math
+    proc = subprocess.run([sys.executable, SCRIPT, "--weak-tags", "1", "--max-time", "40", "--json"],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    # 40 deg/s and 1 s pulses: one gyration is 9 pulse periods
+    assert out["weak_tag_fold_period_s_k4"] == pytest.approx(9.0)
+    assert out["weak_tag_fold_slip_deg_k4"] == pytest.approx(0.0)
+    runs = {r["K"]: r for r in out["weak_tag_runs"]}
+    assert set(runs) == {1, 4}
+    for run in runs.values():
+        # a pulse is heard when it came or later (a fold's up to 27 s later)
+        assert run["first_detection_s"] >= run["first_pulse_s"] - 1e-6
+        assert run["mission_time_s"] == pytest.approx(40.0)         # the cap: nothing localized
+    # nothing localized: the bound is the shortest tour through the tags themselves
+    # (start (250, 250), the 4 tags of weak_tags.yaml, 10 m/s)
+    tags = [(900.0, 2300.0), (2400.0, 2500.0), (1700.0, 1200.0), (2600.0, 500.0)]
+    import itertools
+    best = min(sum(math.dist(a, b) for a, b in zip([(250.0, 250.0)] + [tags[i] for i in o[:-1]],
+                                                     [tags[i] for i in o]))
+               for o in itertools.permutations(range(4)))
+    assert out["weak_tag_tour_bound_radius_m"] == 0.0
+    assert out["weak_tag_tour_bound_s"] == pytest.approx(best / 10.0, rel=1e-3)
+    assert out["weak_tag_mission_time_ratio_k4_k1"] == pytest.approx(1.0)
+    assert out["targets"]["met"] is False

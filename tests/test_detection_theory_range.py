@@ -33,3 +33,18 @@ def test_windowed_en0_single_fold_and_the_constituents_gate():
     rho = 10 ** (strict / 10)
     assert stats.ncx2.sf(2 * z, 2, 2 * rho) == pytest.approx(0.9, abs=1e-6)
     assert strict > fold_only
+
+
+def test_gyration_fold_period_is_the_whole_number_of_periods_nearest_a_turn():
+    from gnuradio.gyrocopter.analysis.detection_theory import gyration_fold_period_s
+    assert gyration_fold_period_s(1.0, 40.0) == (pytest.approx(9.0), pytest.approx(0.0))
+    # 1.1 s pulses at 40 deg/s: 8 of them (8.8 s) leave the antenna 8 deg short of a turn
+    period, slip = gyration_fold_period_s(1.1, 40.0)
+    assert period == pytest.approx(8.8) and slip == pytest.approx(-8.0)
+    # the sense of the turn does not matter; a turn shorter than a period folds every pulse
+    assert gyration_fold_period_s(1.0, -40.0)[0] == pytest.approx(9.0)
+    assert gyration_fold_period_s(1.0, 720.0)[0] == pytest.approx(1.0)
+    for args, name in (((0.0, 40.0), "period_s"), ((1.0, 0.0), "yaw_rate_deg_s"),
+                       ((1.0, float("inf")), "yaw_rate_deg_s")):
+        with pytest.raises(ValueError, match=name):
+            gyration_fold_period_s(*args)

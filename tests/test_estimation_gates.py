@@ -229,3 +229,34 @@ def test_make_pulse_fixture_passes_the_gates():
     tr = MultiTagTracker(n_particles=100, area=AREA, seed=0)
     tr.process_pulse(make_pulse(0, 0.0, -60.0, 10.0, 20.0, 30.0, 0.5))
     assert sum(tr.rejections.values()) == 0
+
+
+def test_max_late_for_fold_covers_the_oldest_pulse_of_a_fold():
+    from gnuradio.gyrocopter.estimation.gates import DEFAULT_MAX_LATE_S, max_late_for_fold_s
+    # one gyration apart (9 s): the oldest of 4 pulses leaves 27 s after it came
+    assert max_late_for_fold_s(4, 9.0, 0.002, 0.001) == pytest.approx(3 * 9.002 + 0.001 + 2.0)
+    # one period apart the default window already covers it
+    assert max_late_for_fold_s(4, 1.0) == DEFAULT_MAX_LATE_S
+    assert max_late_for_fold_s(1, 9.0) == DEFAULT_MAX_LATE_S
+    for kw, name in ((dict(fold_pulses=0), "fold_pulses"), (dict(fold_period_s=float("nan")), "fold_period_s"),
+                     (dict(fold_period_tolerance_s=-1.0), "fold_period_tolerance_s")):
+        args = dict(fold_pulses=4, fold_period_s=9.0)
+        args.update(kw)
+        with pytest.raises(ValueError, match=name):
+            max_late_for_fold_s(**args)
+
+
+def test_a_tracker_with_the_fold_window_admits_pulses_one_gyration_late():
+    from gnuradio.gyrocopter.estimation.gates import max_late_for_fold_s
+    pulses = valid_pulses(40)
+    late = dict(pulses[8], tag=1)          # 4 pulses one gyration (9 s) apart: 27 s late
+    strict = MultiTagTracker(n_particles=500, area=AREA, seed=0)
+    feed(strict, pulses[:36])
+    with pytest.raises(MessageError, match="tracker clock"):
+        strict.process_pulse(late)
+    assert strict.rejections["time_late"] == 1
+    folded = MultiTagTracker(n_particles=500, area=AREA, seed=0,
+                             max_late_s=max_late_for_fold_s(4, 9.0))
+    feed(folded, pulses[:36])
+    assert folded.process_pulse(late) is None    # accepted (first pulse of tag 1: sets its offset)
+    assert sum(folded.rejections.values()) == 0

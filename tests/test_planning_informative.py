@@ -603,3 +603,23 @@ def test_grc_planner_block_offers_every_mode_and_builds_it():
     block = eval(code, {"gyrocopter": gyrocopter})
     assert type(block.planner) is InformativePlanner and block.planner.horizon_s == 12.0
     assert block.planner.localized_det == float(params["localized_det"]["default"])
+
+
+def test_tour_lower_bound_is_the_shortest_tour_less_the_radius_per_leg_end():
+    from gnuradio.gyrocopter.planning.informative import tour_lower_bound_m
+    rng = np.random.default_rng(5)
+    centres = rng.uniform(0.0, 3000.0, (5, 2))
+    start = np.array([250.0, 250.0])
+    lengths = [sum(np.hypot(*(b - a)) for a, b in zip([start] + [centres[i] for i in o[:-1]],
+                                                      [centres[i] for i in o]))
+               for o in itertools.permutations(range(5))]
+    assert tour_lower_bound_m(start, centres, 0.0) == pytest.approx(min(lengths))
+    # legs far apart: each loses the radius at both ends, the first at one
+    r = 50.0
+    assert tour_lower_bound_m(start, centres, r) == pytest.approx(min(lengths) - 9 * r, rel=1e-3)
+    # collinear points on a line from the start: the last is all that counts
+    line = np.array([[1000.0, 0.0], [2000.0, 0.0], [3000.0, 0.0]])
+    assert tour_lower_bound_m((0.0, 0.0), line, 100.0) == pytest.approx(3000.0 - 5 * 100.0)
+    assert tour_lower_bound_m((0.0, 0.0), line, 2000.0) == 0.0
+    with pytest.raises(ValueError, match="centres"):
+        tour_lower_bound_m(start, rng.uniform(0.0, 1.0, (EXACT_TOUR_MAX + 1, 2)), 1.0)

@@ -833,5 +833,59 @@ class qa_pulse_detector(gr_unittest.TestCase):
                                pulses[0]["rssi_db"], delta=0.05)
 
 
+    def test_029_fold_one_gyration_apart_hears_the_antenna_peak(self):
+        # a tag seen through the H antenna turning 40 deg per pulse period
+        # (docs/detector.md "Folding one gyration apart"): consecutive pulses
+        # sum the pattern over 120 deg, pulses 9 s apart share one gain. The
+        # pulse of each gyration nearest boresight, at 11 dB there:
+        from gnuradio.gyrocopter.core.antenna import AntennaPattern
+        rng = np.random.default_rng(29)
+        offsets = self.OFFSETS20[::2]
+        pattern = AntennaPattern.load("default")
+        peak_db = float(np.max(pattern.gain_db(np.linspace(0, 2 * np.pi, 3600, endpoint=False))))
+        phase_deg = rng.uniform(0.0, 360.0, len(offsets))
+        period, step_deg, en0_peak_db, dur = 9.0, 40.0, 11.0, 64.0
+
+        def gain_db(tag, k):
+            return float(pattern.gain_db(np.radians(phase_deg[tag] + step_deg * k))) - peak_db
+
+        amp = synth.amplitude_for_en0(en0_peak_db, WIDTH, FS)
+        x, truth = synth.pulse_train(FS, dur, offsets, lambda tag, k: amp * 10 ** (gain_db(tag, k) / 20),
+                                     rng, drift_hz=1900.0, first_time_s=0.4, grid_jitter=True,
+                                     jitter_s=0.001, carrier_walk_hz=1.0)
+        first = {}
+        for p in truth:
+            first.setdefault(p.tag, p.center_time_s)
+        best, gains = [], []
+        for p in truth:
+            k = round(p.center_time_s - first[p.tag])
+            g = gain_db(p.tag, k)
+            if (g >= max(gain_db(p.tag, k + d) for d in range(-4, 5))
+                    and first[p.tag] + 3 * period - 0.1 <= p.center_time_s <= dur - 1.3):
+                best.append(id(p))
+                gains.append(g)
+        n = len(best)
+        self.assertGreaterEqual(n, 30)
+
+        def pd_of(**kw):
+            pulses, det, _ = detect_samples(x, FS, CF, tag_freqs(offsets), **kw)
+            pairs, _ = synth.match_detections(truth, pulses, max_dt_s=self.FOLD_MATCH_S)
+            return sum(d is not None for p, d in pairs if id(p) in best) / n, det
+
+        pd_gyration, det = pd_of(fold_pulses=4, fold_period_s=period)
+        pd_consecutive, _ = pd_of(fold_pulses=4)
+        # below: the ideal 4-pulse sum at the pulses' own E/N0 less 1 dB of
+        # implementation loss (test 021), averaged over them
+        gamma = 10 ** (det.fold_threshold_db() / 10)
+        pd_lo = float(np.mean(theory.k_pulse_detection_probability(
+            en0_peak_db + np.array(gains) - 1.0, gamma, 4)))
+        spread = 3 * math.sqrt(0.25 / n)
+        self.assertGreaterEqual(pd_gyration, pd_lo - spread, f"Pd {pd_gyration:.3f} below {pd_lo:.3f}")
+        self.assertGreaterEqual(pd_gyration, 0.85)
+        # the consecutive fold sums those pulses with weaker ones (0.6 here):
+        # 3 sigma of the difference of two binomials is 0.25 at n = 40
+        self.assertGreater(pd_gyration - pd_consecutive, 0.1)
+        self.assertAlmostEqual(theory.gyration_fold_period_s(1.0, step_deg)[0], period)
+
 if __name__ == "__main__":
     gr_unittest.run(qa_pulse_detector)

@@ -20,6 +20,8 @@ import math
 import numpy as np
 from scipy import optimize, stats
 
+from ..core import validate as check
+
 DB_PER_NEPER_AMPLITUDE = 20.0 / math.log(10.0)
 
 
@@ -88,6 +90,22 @@ def fold_trials_per_second(freq_tolerance_hz, pulse_width_s, pulses, hop_s, wind
     span_f = 2.0 * drift_cells * cell_hz * T
     B = independent_cells_per_second(freq_tolerance_hz, T)
     return B * periods * ((1.0 + span_t) * (1.0 + span_f)) ** (K - 1)
+
+
+def gyration_fold_period_s(period_s, yaw_rate_deg_s):
+    """The fold period that meets the antenna at one angle (docs/detector.md
+    "Folding one gyration apart"): the whole number of tag periods nearest the
+    gyration period 360 / yaw rate (9 s: 9 pulses of 1 s at 40 deg/s).
+    Consecutive pulses meet the turning antenna 40 deg apart, so a fold of K of
+    them sums the pattern over (K - 1) x 40 deg; pulses one gyration apart share
+    its gain. Returns (period, slip): slip is how far (deg) the antenna angle
+    moves from one folded pulse to the next, 0 when the gyration is a whole
+    number of tag periods."""
+    period = check.positive("period_s", period_s)
+    rate = check.positive("yaw_rate_deg_s", abs(float(yaw_rate_deg_s)))
+    n = max(1, round(360.0 / rate / period))
+    slip = (n * period * rate) % 360.0
+    return n * period, (slip - 360.0 if slip > 180.0 else slip)
 
 
 def k_pulse_threshold(false_alarms_per_hour, trials_per_second, pulses):

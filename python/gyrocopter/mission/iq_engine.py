@@ -32,6 +32,7 @@ detector has no omni channel and no bearing output).
 """
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import os
 import time
@@ -40,6 +41,7 @@ import pmt
 from gnuradio import gr
 
 from ..core.scenario import load_scenario
+from ..estimation.gates import max_late_for_fold_s
 from ..pmtdict import from_pmt, to_pmt
 from .lockstep import (STALL_S, HandledCounter, SampleGate, Waiter, lockstep_source, pose_tap,
                        tick_samples)
@@ -66,10 +68,11 @@ def _nmsgs(block, port):
 class _mission_monitor(gr.basic_block):
     """Feeds the mission's MissionLog with the estimates and the detector's pulses."""
 
-    def __init__(self, log, notify):
+    def __init__(self, log, notify, clock=None):
         gr.basic_block.__init__(self, name="mission_monitor", in_sig=None, out_sig=None)
         self.log = log
         self.notify = notify
+        self.clock = clock      # () -> the mission's time (s): when a pulse is heard
         self.n_estimates = 0
         self.n_pulses = 0
         self.latest = {}        # tag -> (x, y) of its latest estimate
@@ -89,7 +92,8 @@ class _mission_monitor(gr.basic_block):
     def _on_pulse(self, msg):
         try:
             p = from_pmt(msg)
-            self.log.note_detected(int(p["tag"]), p["time"], p.get("rssi_db"))
+            self.log.note_detected(int(p["tag"]), p["time"], p.get("rssi_db"),
+                                   received_s=None if self.clock is None else self.clock())
         finally:
             self.n_pulses += 1
             self.notify()
@@ -148,12 +152,16 @@ class IQMission:
 
     def __init__(self, setup, progress=None, track_after_localized=False, stall_s=STALL_S,
                  record_dir=None, record_datatype="cf32_le", fold_pulses=1,
-                 refine_localized_m=REFINE_LOCALIZED_M):
+                 fold_period_s=None, refine_localized_m=REFINE_LOCALIZED_M):
         """``record_dir``: also record the flight as a real one is recorded
         (the sigmf_sink of the B200mini flowgraph on the simulated radio, and
         the vehicle's poses as a MAVLink tlog), for ``gyrocopter replay``.
         ``fold_pulses``: the detector's K-pulse mode (docs/detector.md), with
-        the tags' period and jitter as its tolerances."""
+        the tags' jitter as its tolerance; ``fold_period_s`` the fold's period
+        (None: the tags' own; analysis.detection_theory.gyration_fold_period_s
+        gives the one that folds pulses one gyration apart). The tracker then
+        admits pulses as late as the folds emit them (estimation.gates.
+        max_late_for_fold_s) unless its config asks for more."""
         from .. import planner, pulse_detector, rssi_differencer, tracker, vehicle_simulator
 
         if setup.fidelity != "iq":
@@ -177,10 +185,16 @@ class IQMission:
         # expect_pose: hold every pulse until the pose after it (never a pulse
         # without a pose because the first pose came a moment late)
         fold = {}
+        tracker_config = setup.tracker
         if fold_pulses > 1:
-            fold = dict(fold_pulses=int(fold_pulses),
-                        fold_period_s=float(sorted(t.period_s for t in sc.tags)[len(sc.tags) // 2]),
+            if fold_period_s is None:
+                fold_period_s = sorted(t.period_s for t in sc.tags)[len(sc.tags) // 2]
+            fold = dict(fold_pulses=int(fold_pulses), fold_period_s=float(fold_period_s),
                         fold_jitter_s=max(max(t.period_jitter_s for t in sc.tags), 1e-4))
+            late = max_late_for_fold_s(fold["fold_pulses"], fold["fold_period_s"],
+                                       fold_jitter_s=fold["fold_jitter_s"])
+            if tracker_config.max_late_s < late:
+                tracker_config = dataclasses.replace(tracker_config, max_late_s=late)
         det = pulse_detector(rx.samp_rate, rx.center_freq, list(sc.tag_freqs),
                              pulse_width=max(t.pulse_width_s for t in sc.tags),
                              rssi_offset_db=rx.full_scale_dbm,
@@ -193,9 +207,12 @@ class IQMission:
         wgate = _window_gate(notify, self.refine_localized_m)
         # method "rssi" (the ideal baseline) gets the source's own propagation
         # model, terrain included, as its likelihood mean (setup.tracker.rssi_mean_fn)
-        trk = tracker(setup.tracker)
+        trk = tracker(tracker_config)
         pl = planner(watchdog=False, **setup.planner)
-        mon = _mission_monitor(self.log, notify)
+        # a folded pulse is heard (K - 1) fold periods after it came: the
+        # released samples bound the stream's time when its message arrives
+        mon = _mission_monitor(self.log, notify,
+                               clock=lambda: self.gate.released / self.samp_rate)
 
         tb = self.tb = gr.top_block("gyrocopter_mission")
         tb.connect(src, det)
@@ -348,10 +365,11 @@ class IQMission:
 def build_mission(scenario, method="pseudo_bearing", planner_mode="continuous", seed=0,
                   truth_seed=None, max_time_s=900.0, yaw_rate_deg=None, speed=None, m=None,
                   tracker_overrides=None, planner_kwargs=None, progress=None, random_start=False,
-                  track_after_localized=False, record_dir=None, fold_pulses=1):
+                  track_after_localized=False, record_dir=None, fold_pulses=1,
+                  fold_period_s=None):
     """The IQMission of a scenario and the options of MissionSetup.from_scenario;
-    ``record_dir``: record the flight there, ``fold_pulses``: the detector's
-    K-pulse mode (IQMission)."""
+    ``record_dir``: record the flight there, ``fold_pulses``, ``fold_period_s``:
+    the detector's K-pulse mode (IQMission)."""
     if isinstance(scenario, str):
         scenario = load_scenario(scenario)
     setup = MissionSetup.from_scenario(
@@ -360,7 +378,7 @@ def build_mission(scenario, method="pseudo_bearing", planner_mode="continuous", 
         m=m, tracker_overrides=tracker_overrides, planner_kwargs=planner_kwargs,
         random_start=random_start)
     return IQMission(setup, progress=progress, track_after_localized=track_after_localized,
-                     record_dir=record_dir, fold_pulses=fold_pulses)
+                     record_dir=record_dir, fold_pulses=fold_pulses, fold_period_s=fold_period_s)
 
 
 def run_iq_mission(scenario, method="pseudo_bearing", planner_mode="continuous", seed=0,

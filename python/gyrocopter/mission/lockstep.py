@@ -61,6 +61,12 @@ class SampleGate:
             self._released = max(self._released, int(n_samples))
             self._cond.notify_all()
 
+    @property
+    def released(self):
+        """Samples released so far: the stream has reached at most this far."""
+        with self._cond:
+            return self._released
+
     def close(self):
         with self._cond:
             self._closed = True

@@ -308,6 +308,7 @@ class MissionLog:
         n = setup.n_tags
         self.localized = [None] * n        # per tag: record at the moment of localization
         self.detected_times = [[] for _ in range(n)]
+        self.received_times = [[] for _ in range(n)]   # when each was heard (folds: later)
         self.last_pulse = [None] * n        # per tag: {"time", "rssi_db"} of the latest heard
         self.path = {"time": [], "x": [], "y": [], "z": [], "yaw": []}
         self.track_times = []
@@ -336,11 +337,14 @@ class MissionLog:
             "nees": nees(est, truth), "estimate": dict(est)}
         return True
 
-    def note_detected(self, tag, time, rssi_db=None):
+    def note_detected(self, tag, time, rssi_db=None, received_s=None):
         """One pulse of ``tag`` reported by the receiver at ``time`` (RSSI
-        ``rssi_db`` dB, for the record's "last heard")."""
+        ``rssi_db`` dB, for the record's "last heard"), heard at mission time
+        ``received_s`` (default ``time``; a folded pulse is heard up to K - 1
+        fold periods after it came, docs/detector.md)."""
         if 0 <= tag < len(self.detected_times):
             self.detected_times[tag].append(float(time))
+            self.received_times[tag].append(float(time if received_s is None else received_s))
             last = self.last_pulse[tag]
             if last is None or float(time) >= last["time"]:
                 self.last_pulse[tag] = {"time": float(time),

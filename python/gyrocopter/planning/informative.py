@@ -188,6 +188,25 @@ def circle_distance(points, centres, radii):
     return np.maximum(d - radii[None, :], 0.0)
 
 
+def tour_lower_bound_m(start, centres, radius_m):
+    """A lower bound (m) on any flight from ``start`` (x, y) that comes within
+    ``radius_m`` of every centre (T, 2), in any order: the exact shortest
+    open tour (Held-Karp) over legs shortened by the radius at each end (by
+    the triangle inequality no leg between two such points is shorter). With
+    radius 0 it is the shortest tour through the centres."""
+    centres = np.asarray(centres, float).reshape(-1, 2)
+    n = len(centres)
+    if n > EXACT_TOUR_MAX:
+        raise ValueError(f"tour_lower_bound_m: at most {EXACT_TOUR_MAX} centres, got {n}")
+    if n == 0:
+        return 0.0
+    radius = np.full(n, float(radius_m))
+    start_d = circle_distance(np.asarray(start, float).reshape(1, 2), centres, radius)
+    between = np.maximum(circle_distance(centres, centres, radius) - radius[None, :], 0.0)
+    np.fill_diagonal(between, 0.0)
+    return float(SubsetTours(between).cost(start_d, [(1 << n) - 1])[0])
+
+
 def log_det2(m):
     """log det of (..., 2, 2) symmetric positive-definite matrices."""
     return np.log(m[..., 0, 0] * m[..., 1, 1] - m[..., 0, 1] * m[..., 1, 0])
