@@ -113,6 +113,10 @@ def throughput(buf, n_items, repeats):
     for ntags, key in [(1, "msps_1tag"), (5, "msps_5tags"), (20, "msps_20tags")]:
         out[key] = n_items / time_flowgraph(detector(ntags), n_items, repeats) / 1e6
     out["msps_20tags_k4"] = n_items / time_flowgraph(detector(20, fold_pulses=4), n_items, repeats) / 1e6
+    # folded one gyration (9 s at 40 deg/s) apart: the same additions per hop over
+    # 9 x more rows kept (docs/detector.md "Folding one gyration apart")
+    out["msps_20tags_k4_gyration"] = n_items / time_flowgraph(
+        detector(20, fold_pulses=4, fold_period_s=9.0), n_items, repeats) / 1e6
     half_band = TOL + 1.0 / WIDTH
     decim = 256  # the channel rate of our channeliser at 3 MS/s (11.7 kHz)
     hamming = firdes.low_pass(1.0, FS, half_band + 500.0, 1000.0, window.WIN_HAMMING)

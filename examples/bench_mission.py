@@ -24,6 +24,14 @@ runs; a run that did not localize every tag counts at the cap) beside
 pulse_mean_time_s_same_seeds and pulse_mean_error_m_same_seeds, plus mc_*
 statistics of the pulse-level runs.
 
+``--weak-tags N`` runs only the weak-tag scenario (issue 16) at IQ level on
+seeds 0..N-1 without and with K = 4 folding (one gyration apart unless
+``--weak-fold-period tag``) and reports weak_tag_* keys: per K the mean time
+to first detection (when heard; ``..._of_first_pulse_s``: when that pulse
+came), mission time and error, and beside them the tour bound
+(weak_tag_tour_bound_s: the shortest flight within the farthest localization
+distance of any run from every tag) and the ratios against K = 1.
+
 ``--many-tags N`` runs only an N-tag variant of the scenario at IQ level
 (the tags' carriers spread over the receiver's band, their start positions
 random from the seed; e.g. ``--many-tags 50 --particles 10000 --max-time

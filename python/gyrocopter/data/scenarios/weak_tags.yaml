@@ -4,7 +4,9 @@
 # the search lanes (examples/bench_mission.py --weak-tags derives their
 # spacing from the link budget for each detector mode, docs/planner.md
 # "Search spacing"; K = 4 folding needs 4.6 dB less per pulse,
-# docs/detector.md). Run it with and without folding (bench_mission.py --weak-tags).
+# docs/detector.md; the benchmark folds pulses one gyration, 9 s at
+# 40 deg/s, apart, "Folding one gyration apart"). Run it with and without
+# folding (bench_mission.py --weak-tags).
 #
 # Units are in the key names; positions are ENU metres (x east, y north, z up)
 # about `origin`; headings clockwise from north. Every key is validated on
