@@ -11,7 +11,8 @@ import pytest
 from gnuradio.gyrocopter.core.messages import MessageError, validate_estimate
 from gnuradio.gyrocopter.estimation import MultiTagTracker, RssiWindower
 from gnuradio.gyrocopter.estimation.gates import (DEFAULT_MAX_LATE_S, DEFAULT_MAX_TAGS,
-                                                  ImplausibleMessage, TrackerClock)
+                                                  ImplausibleMessage, TrackerClock,
+                                                  max_late_for_fold_s)
 from gnuradio.gyrocopter.testing.pulses import (PulseSynth, flyby_pulses, gyrating_line_poses,
                                                 make_pulse)
 
@@ -229,3 +230,19 @@ def test_make_pulse_fixture_passes_the_gates():
     tr = MultiTagTracker(n_particles=100, area=AREA, seed=0)
     tr.process_pulse(make_pulse(0, 0.0, -60.0, 10.0, 20.0, 30.0, 0.5))
     assert sum(tr.rejections.values()) == 0
+
+
+def test_max_late_for_fold_covers_the_oldest_constituent():
+    # docs/detector.md "K-pulse mode": a fold emits its oldest pulse (K - 1) periods
+    # (each up to the tolerance long) plus a jitter after it arrived; 2 s of margin
+    assert max_late_for_fold_s(1, 1.0) == DEFAULT_MAX_LATE_S       # no folding
+    assert max_late_for_fold_s(8, 1.0) == DEFAULT_MAX_LATE_S       # 9.016 s: the default covers it
+    assert max_late_for_fold_s(16, 1.0) == pytest.approx(15 * 1.002 + 0.002 + 2.0)
+    # pulses one gyration apart (9 s at 40 deg/s): 3 x 9.01 + 0.005 + 2
+    assert max_late_for_fold_s(4, 9.0, 0.01, 0.005) == pytest.approx(29.035)
+    for args, name in [((0, 1.0), "fold_pulses"), ((2.5, 1.0), "fold_pulses"),
+                       ((4, 0.0), "fold_period_s"), ((4, float("nan")), "fold_period_s"),
+                       ((4, 1.0, -1e-3), "fold_period_tolerance_s"),
+                       ((4, 1.0, 0.002, float("inf")), "fold_jitter_s")]:
+        with pytest.raises(ValueError, match=name):
+            max_late_for_fold_s(*args)

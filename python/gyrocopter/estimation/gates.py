@@ -53,6 +53,19 @@ DEFAULT_MAX_ABS_Z_M = 10000.0
 DEFAULT_MAX_ABS_YAW_RAD = 4.0 * math.pi
 DEFAULT_MAX_TAGS = 64            # filters when n_tags is unset
 
+def max_late_for_fold_s(fold_pulses, fold_period_s, fold_period_tolerance_s=0.002,
+                        fold_jitter_s=0.002):
+    """The tracker's ``max_late_s`` for a detector folding K pulses (docs/detector.md
+    "K-pulse mode"): a fold emits its oldest pulse (K - 1) fold periods (each up to
+    the period tolerance long) after it arrived, plus a pulse's jitter, and 2 s of
+    margin; never less than DEFAULT_MAX_LATE_S."""
+    k = check.integer("fold_pulses", fold_pulses, 1)
+    period = check.positive("fold_period_s", fold_period_s)
+    tol = check.non_negative("fold_period_tolerance_s", fold_period_tolerance_s)
+    jitter = check.non_negative("fold_jitter_s", fold_jitter_s)
+    return max(DEFAULT_MAX_LATE_S, (k - 1) * (period + tol) + jitter + 2.0)
+
+
 # why a message was dropped (keys of MultiTagTracker.rejections)
 REASONS = ("malformed", "unknown_tag", "tag_cap", "time_absurd", "time_late", "time_ahead",
            "rssi_range", "position_range", "non_finite_update", "handler_error")
