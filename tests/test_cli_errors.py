@@ -141,6 +141,13 @@ def test_geotiff_terrain_without_rasterio_names_the_file_and_the_package(tmp_pat
     (["replay", "rec", "--origin", "1e400,0"], "--origin"),
     (["replay", "rec", "--area", "0,0,0,1"], "--area"),
     (["replay", "rec", "--pace", "nan"], "--pace"),
+    (["detect", "rec", "--fold-pulses", "0"], "--fold-pulses"),
+    (["detect", "rec", "--fold-pulses", "17"], "--fold-pulses"),     # the block's K <= 16
+    (["detect", "rec", "--fold-period", "inf"], "--fold-period"),
+    (["replay", "rec", "--fold-period", "0"], "--fold-period"),
+    (["replay", "rec", "--fold-tolerance", "-0.001"], "--fold-tolerance"),
+    (["replay", "rec", "--fold-jitter", "nan"], "--fold-jitter"),
+    (["detect", "rec", "--fold-drift", "-1"], "--fold-drift"),
     (["monitor", "tcp://127.0.0.1:5555", "--duration", "inf"], "--duration"),
     (["crlb", "--step-deg", "0"], "--step-deg"),
     (["bench", "--sets", "0"], "--sets"),
@@ -157,6 +164,22 @@ def test_duration_shorter_than_a_pulse_period_is_refused(tmp_path):
     proc = gyrocopter("simulate", "-o", str(out), "--duration", "1e-9")
     assert_one_line_error(proc, "--duration", "pulse period")
     assert not os.path.exists(out)           # no empty recording
+
+
+@pytest.mark.parametrize("command, argv, option", [
+    ("detect", ["--fold-tolerance", "0.1"], "--fold-tolerance"),       # > 0.05 x period
+    ("detect", ["--fold-period", "0.1"], "--fold-period"),            # < 4 x 2 x pulse width
+    ("detect", ["--fold-drift", "3000"], "--fold-drift"),
+    ("replay", ["--fold-jitter", "0.06"], "--fold-jitter"),
+])
+def test_fold_settings_the_detector_refuses_name_the_option(recording, tmp_path, command,
+                                                            argv, option):
+    # checks that depend on several values are the block's own; the CLI names the option
+    proc = gyrocopter(command, recording, "--fold-pulses", "4", *argv, "-o", str(tmp_path),
+                      "--quiet")
+    line = assert_one_line_error(proc, f"argument {option}", "must be")
+    assert "pulse_detector: parameter" not in line
+    assert not os.listdir(tmp_path)          # refused before any output
 
 
 # -- endpoints -------------------------------------------------------------------

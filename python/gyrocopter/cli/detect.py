@@ -9,7 +9,8 @@ never overwritten unless --force.
 The tag carriers default to those annotated in the recording's metadata
 (gyrocopter:tag_freqs, written by `gyrocopter simulate`). No telemetry is
 used: pulses carry pose_valid = false (use `gyrocopter replay` for the
-whole chain with telemetry).
+whole chain with telemetry). --fold-pulses K > 1 turns on the detector's
+K-pulse mode for weak tags (docs/detector.md "K-pulse mode", docs/cli.md).
 """
 from __future__ import annotations
 
@@ -21,6 +22,8 @@ import time
 from . import options
 
 OUTPUT_CSV = "pulses.csv"
+# options of this command that are pulse_detector parameters (its errors name them)
+DETECTOR_OPTIONS = {"--pulse-width": "pulse_width", "--tolerance": "freq_tolerance"}
 
 
 def add_arguments(p):
@@ -36,6 +39,7 @@ def add_arguments(p):
                    help="detection threshold (dB; 0, the default, = set from the false-alarm rate)")
     p.add_argument("--rssi-offset-db", type=options.finite, default=None, metavar="DB",
                    help="calibration added to dBFS (default: gyrocopter:rssi_offset_db from the metadata, else 0)")
+    options.add_fold(p)
     options.add_output(p, "<recording folder>/detect/")
     p.add_argument("--force", action="store_true", help=f"overwrite DIR/{OUTPUT_CSV}")
     options.add_quiet_json(p)
@@ -56,7 +60,7 @@ def run(args):
     from ..message_collector import message_collector
     from ..recordings.recording import open_recording
     from ..core.files import refuse_overwrite
-    from ..replay.session import write_pulses_csv
+    from ..replay.session import fold_summary, write_pulses_csv
 
     rec = open_recording(args.recording)   # names the file; reports data defects
     out_dir = args.output or options.beside_recording(rec.directory, "detect")
@@ -70,8 +74,14 @@ def run(args):
     start = rec.start_epoch or 0.0
     offset = args.rssi_offset_db if args.rssi_offset_db is not None else rec.rssi_offset_db
     tags = tag_freqs_from(args, rec)
-    det = pulse_detector(fs, cf, tags, pulse_width=args.pulse_width, freq_tolerance=args.tolerance,
-                         threshold_db=args.threshold_db, rssi_offset_db=offset, start_time=start)
+    for option in options.unused_fold_options(args):
+        print(f"gyrocopter detect: warning: {option} does nothing without --fold-pulses K > 1",
+              file=sys.stderr)
+    fold = options.fold_detector_kwargs(args)
+    with options.naming_detector_options(args, DETECTOR_OPTIONS):
+        det = pulse_detector(fs, cf, tags, pulse_width=args.pulse_width,
+                             freq_tolerance=args.tolerance, threshold_db=args.threshold_db,
+                             rssi_offset_db=offset, start_time=start, **fold)
     col = message_collector()
     tb.connect(src, det)
     tb.msg_connect(det, "pulses", col, "in")
@@ -95,12 +105,15 @@ def run(args):
                "rejected_long": det.rejected_long(), "rejected_width": det.rejected_width(),
                "realtime_factor": (n / fs) / wall if wall > 0 else None,
                # bad IQ input (NaN, all-zero, clipping, wrong format/rate): docs/detector.md
-               "defects": list(det.defects()), "detector_defects": dict(det.defect_counts())}
+               "defects": list(det.defects()), "detector_defects": dict(det.defect_counts()),
+               **fold_summary(det, fold)}
     for defect in summary["defects"]:
         print(f"gyrocopter detect: warning: {args.recording}: {defect}", file=sys.stderr)
     if not args.quiet:
+        folded = (f"K = {summary['fold_pulses']}: {summary['fold_counts']['fold_pulses']} "
+                  f"folded; " if summary["fold_pulses"] > 1 else "")
         print(f"{len(pulses)} pulses from {len(tags)} tags in {n / fs:.1f} s of IQ "
-              f"({summary['realtime_factor']:.0f}x real time); per tag {per_tag}; "
+              f"({summary['realtime_factor']:.0f}x real time); {folded}per tag {per_tag}; "
               f"wrote {out_csv}", file=sys.stderr)
     if args.json:
         print(json.dumps(summary))

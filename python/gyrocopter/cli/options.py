@@ -16,6 +16,7 @@ holds user data (scenario or tag names), so nothing can point outside.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import os
 import re
@@ -139,6 +140,86 @@ def area(text):
         raise argparse.ArgumentTypeError(f"must be xmin,xmax,ymin,ymax with xmin < xmax and "
                                          f"ymin < ymax, got {text!r}")
     return vals
+
+
+# -- the detector's K-pulse mode ---------------------------------------------------
+# The pulse_detector block's fold parameters (docs/detector.md "K-pulse mode"),
+# as `gyrocopter detect` and `gyrocopter replay` give them: option -> (block
+# parameter, the block's default). tests/test_cli_fold.py checks the defaults
+# against the GRC block and the bounds against the block's constructor.
+FOLD_OPTIONS = {
+    "--fold-pulses": ("fold_pulses", 1),
+    "--fold-period": ("fold_period_s", 1.0),
+    "--fold-tolerance": ("fold_period_tolerance_s", 0.002),
+    "--fold-jitter": ("fold_jitter_s", 0.002),
+    "--fold-drift": ("fold_drift_hz", 5.0),
+}
+FOLD_MAX_PULSES = 16        # the block's largest K
+FOLD_MAX_PERIOD_S = 60.0    # the block's longest fold period
+
+
+def _dest(option):
+    return option[2:].replace("-", "_")
+
+
+def add_fold(parser):
+    """The K-pulse mode options (docs/cli.md "K-pulse mode"), one argument group."""
+    d = {opt: default for opt, (_, default) in FOLD_OPTIONS.items()}
+    g = parser.add_argument_group(
+        "K-pulse mode (weak tags; docs/detector.md \"K-pulse mode\")")
+    g.add_argument("--fold-pulses", type=integer(1, FOLD_MAX_PULSES), default=d["--fold-pulses"],
+                   metavar="K", help=f"sum K pulses of a tag before deciding, 2 to "
+                                     f"{FOLD_MAX_PULSES} (default 1: off)")
+    g.add_argument("--fold-period", type=number(0.0, FOLD_MAX_PERIOD_S, lo_open=True),
+                   default=d["--fold-period"], metavar="S",
+                   help="the tags' pulse period, or a whole number of them equal to the "
+                        "gyration period 360 / yaw rate to fold pulses that meet the antenna "
+                        f"at one angle (s, default {_fmt(d['--fold-period'])})")
+    g.add_argument("--fold-tolerance", type=non_negative, default=d["--fold-tolerance"],
+                   metavar="S", help="the true period within +- this of --fold-period "
+                                     f"(s, default {_fmt(d['--fold-tolerance'])})")
+    g.add_argument("--fold-jitter", type=non_negative, default=d["--fold-jitter"], metavar="S",
+                   help="each pulse within +- this of a regular train "
+                        f"(s, default {_fmt(d['--fold-jitter'])})")
+    g.add_argument("--fold-drift", type=non_negative, default=d["--fold-drift"], metavar="HZ",
+                   help="carrier change allowed across the K pulses "
+                        f"(Hz, default {_fmt(d['--fold-drift'])})")
+
+
+def fold_detector_kwargs(args):
+    """The pulse_detector keyword arguments of the --fold-* options: {} when K = 1
+    (the block's defaults, folding off)."""
+    if args.fold_pulses <= 1:
+        return {}
+    return {param: getattr(args, _dest(opt)) for opt, (param, _) in FOLD_OPTIONS.items()}
+
+
+def unused_fold_options(args):
+    """The --fold-* options set away from their defaults while K = 1 (they do nothing)."""
+    if args.fold_pulses > 1:
+        return []
+    return [opt for opt, (_, default) in FOLD_OPTIONS.items()
+            if opt != "--fold-pulses" and getattr(args, _dest(opt)) != default]
+
+
+@contextlib.contextmanager
+def naming_detector_options(args, options=None):
+    """Turn the pulse_detector's ``parameter 'fold_period_s' ...`` ValueError (the
+    block's own checks, which depend on several values at once) into one that
+    names the command-line option and its value. ``options``: more
+    {option: block parameter} pairs of the command (e.g. --pulse-width)."""
+    names = {param: opt for opt, (param, _) in FOLD_OPTIONS.items()}
+    names.update({param: opt for opt, param in (options or {}).items()})
+    try:
+        yield
+    except ValueError as exc:
+        m = re.match(r"pulse_detector: parameter '(\w+)' (.*)", str(exc), re.S)
+        if not m or m.group(1) not in names:
+            raise
+        option = names[m.group(1)]
+        why = re.sub(r"\b(\w+)\b", lambda w: names.get(w.group(1), w.group(1)), m.group(2))
+        raise ValueError(f"argument {option}: {why}, got "
+                         f"{_fmt(getattr(args, _dest(option)))}") from None
 
 
 # -- endpoints and paths ---------------------------------------------------------

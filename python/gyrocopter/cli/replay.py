@@ -14,6 +14,11 @@ stopped early (Ctrl-C or an error) still writes what it processed, marked
 
   gyrocopter replay rec/ [--tlog flight.tlog] [-o out/] [--pace 1] [--json]
                   [--mount-offset DEG] [--origin LAT,LON[,ALT]] [--tags F1,F2,...]
+                  [--fold-pulses K [--fold-period S] ...]
+
+--fold-pulses K > 1 turns on the detector's K-pulse mode for weak tags
+(docs/detector.md); the tracker then admits pulses up to
+max_late_for_fold_s late (docs/replay.md "Folding in a replay").
 
 Mounting offset, origin and tags come from the recording itself (the
 gyrocopter SigMF extension, docs/sigmf.md); the options override them.
@@ -74,6 +79,7 @@ def add_arguments(p):
                    help="search area xmin,xmax,ymin,ymax in ENU m (default: the "
                                   "scenario's, else the vehicle path + 500 m)")
     p.add_argument("--seed", type=options.seed, default=0, help="tracker seed (default 0: reproducible)")
+    options.add_fold(p)
     p.add_argument("--zmq", metavar="ENDPOINT", type=options.zmq_endpoint,
                    help="also publish pulses, estimates and poses on this ZMQ PUB endpoint "
                         "(e.g. tcp://127.0.0.1:5555; watch with `gyrocopter monitor`)")
@@ -96,6 +102,9 @@ def run(args) -> int:
     check_outputs(out_dir, args.force, allow="--force")
     if args.zmq:
         check_zmq_bind(args.zmq)
+    for option in options.unused_fold_options(args):
+        print(f"gyrocopter replay: warning: {option} does nothing without --fold-pulses K > 1",
+              file=sys.stderr)
 
     bar = None
 
@@ -111,12 +120,14 @@ def run(args) -> int:
 
     stopped = None
     try:
-        result = replay(args.recording, tlog=args.tlog, pace=args.pace, tags=tags,
-                        particles=args.particles, model=args.model, seed=args.seed,
-                        sigma_db=args.sigma_db, area=args.area, zmq_endpoint=args.zmq,
-                        progress=None if args.quiet else progress,
-                        no_telemetry=args.no_telemetry, mount_offset_deg=args.mount_offset,
-                        origin=origin, keep_partial=True)
+        with options.naming_detector_options(args):
+            result = replay(args.recording, tlog=args.tlog, pace=args.pace, tags=tags,
+                            particles=args.particles, model=args.model, seed=args.seed,
+                            sigma_db=args.sigma_db, area=args.area, zmq_endpoint=args.zmq,
+                            progress=None if args.quiet else progress,
+                            no_telemetry=args.no_telemetry, mount_offset_deg=args.mount_offset,
+                            origin=origin, keep_partial=True,
+                            detector=options.fold_detector_kwargs(args))
     except ReplayIncomplete as incomplete:     # Ctrl-C or an error: keep what was processed
         result, stopped = incomplete.result, incomplete.cause
     finally:
@@ -147,6 +158,11 @@ def run(args) -> int:
               if tel["poses"] else f"telemetry: {tel['path']} has no poses")
     print(f"pulses: {s['pulses']} ({s['pulses_with_pose']} with a pose), windows: {s['windows']}, "
           f"estimates: {s['estimates']}, localized: {s['tags_localized']}/{s['n_tags']}")
+    if s["fold_pulses"] > 1:
+        print(f"K-pulse mode: K = {s['fold_pulses']}, period {s['fold_period_s']:g} s, fold "
+              f"threshold {s['fold_threshold_db']:.2f} dB, {s['fold_counts']['fold_pulses']} "
+              f"pulses from {s['fold_counts']['folds']} folds; tracker admits pulses "
+              f"{s['tracker']['max_late_s']:g} s late")
     for issue in s["issues"]:
         print(f"warning: {issue}")
     print(format_table(s))

@@ -24,6 +24,7 @@ import pmt
 from gnuradio import gr
 
 from .. import pulse_detector
+from ..estimation.gates import max_late_for_fold_s
 from ..estimation.tracker import TrackerConfig
 from ..message_collector import message_collector
 
@@ -57,7 +58,11 @@ class ReplayFlowgraph:
     rec : recordings.recording.Recording (tag_freqs must be set).
     scan : recordings.telemetry_scan.TelemetryScan or None (no telemetry: pulses only).
     pace : 0 = as fast as possible, > 0 = that multiple of real time.
-    detector : extra pulse_detector keyword arguments.
+    detector : extra pulse_detector keyword arguments. With ``fold_pulses`` > 1
+        (K-pulse mode, docs/detector.md) the tracker admits pulses as late as
+        the folds emit them: its ``max_late_s`` is raised to
+        estimation.gates.max_late_for_fold_s unless it asks for more
+        (docs/replay.md "Folding in a replay").
     tracker : the tracker's estimation.tracker.TrackerConfig, or a mapping of
         its fields (model, n_particles, area, ...) where ``m``, ``max_gap``
         and ``n_tags`` (the recording's tag count) fill in what is missing.
@@ -82,12 +87,14 @@ class ReplayFlowgraph:
         self.scan = scan
         tb = self.tb = gr.top_block("gyrocopter_replay")
         buffer_items = int(buffer_items or default_buffer_items(rec.samp_rate))
-        src = iq_source(rec, buffer_items)
         det_kw = {"rssi_offset_db": rec.rssi_offset_db, "mount_offset_deg": rec.mount_offset_deg,
                   "start_time": 0.0}
         det_kw.update(detector or {})
+        # the detector first: a parameter it refuses is then the only message (the
+        # source logs its buffer size when made)
         self.detector = pulse_detector(rec.samp_rate, rec.center_freq, list(rec.tag_freqs),
                                        **det_kw)
+        src = iq_source(rec, buffer_items)
         buffer_s = buffer_items / rec.samp_rate
         lookahead = max(2.0, 1.5 * buffer_s)
         use_tlog = scan is not None and scan.n_poses > 0
@@ -104,6 +111,14 @@ class ReplayFlowgraph:
             config = TrackerConfig.from_options(**{"m": m, "max_gap": max_gap,
                                                    "n_tags": len(rec.tag_freqs),
                                                    **(tracker or {})})
+        fold_pulses = int(det_kw.get("fold_pulses", 1))
+        if fold_pulses > 1:            # what is not given is the block's default
+            late = max_late_for_fold_s(fold_pulses, det_kw.get("fold_period_s", 1.0),
+                                       det_kw.get("fold_period_tolerance_s", 0.002),
+                                       det_kw.get("fold_jitter_s", 0.002))
+            if config.max_late_s < late:
+                config = config.replace(max_late_s=late)
+        self.tracker_config = config
         self.differencer = rssi_differencer(m=config.m, max_gap=config.max_gap)
         self.tracker = tracker_block(config)
         self.pulses = message_collector("replay_pulses")

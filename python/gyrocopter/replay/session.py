@@ -206,7 +206,9 @@ def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_b
         "telemetry_waits_s": fg.clock.wait_wall_s, "telemetry_stalls": fg.clock.n_stalls,
         "threshold_db": fg.detector.threshold_db(),
         "detector_defects": dict(fg.detector.defect_counts()), "area": list(area_val), "area_from": area_from,
-        "tracker": {k: (list(v) if isinstance(v, tuple) else v) for k, v in trk.items()},
+        **fold_summary(fg.detector, detector),
+        "tracker": {**{k: (list(v) if isinstance(v, tuple) else v) for k, v in trk.items()},
+                    "max_late_s": fg.tracker_config.max_late_s},
         "origin": list(rec.origin) if rec.origin else None, "start_epoch": rec.start_epoch,
         "start_utc": utc_of(0.0, rec.start_epoch),
         "per_tag": per_tag, "results": results, "issues": issues,
@@ -221,6 +223,20 @@ def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_b
                       f"{duration:.1f} s; the results cover only that part")
         raise ReplayIncomplete(result, stopped) from stopped
     return result
+
+
+def fold_summary(det, detector_kwargs=None):
+    """The detector's K-pulse mode (docs/detector.md) in a JSON summary:
+    ``fold_pulses`` as the block has it and, when it folds, the fold settings
+    given (``fold_period_s``, ...), its threshold ``fold_threshold_db`` (dB
+    over one term's noise mean) and its counters ``fold_counts``."""
+    out = {"fold_pulses": int(det.fold_pulses())}
+    if out["fold_pulses"] > 1:
+        out.update({k: v for k, v in (detector_kwargs or {}).items()
+                    if k.startswith("fold_") and k != "fold_pulses"})
+        out["fold_threshold_db"] = float(det.fold_threshold_db())
+        out["fold_counts"] = {k: int(v) for k, v in dict(det.fold_counts()).items()}
+    return out
 
 
 # -- outputs -----------------------------------------------------------------
