@@ -168,7 +168,7 @@ def add_fold(parser):
     g = parser.add_argument_group(
         "K-pulse mode (weak tags; docs/detector.md \"K-pulse mode\")")
     g.add_argument("--fold-pulses", type=integer(1, FOLD_MAX_PULSES), default=d["--fold-pulses"],
-                   metavar="K", help=f"sum K pulses of a tag before deciding, 2 to "
+                   metavar="K", help=f"sum K pulses of a tag before deciding, 1 to "
                                      f"{FOLD_MAX_PULSES} (default 1: off)")
     g.add_argument("--fold-period", type=number(0.0, FOLD_MAX_PERIOD_S, lo_open=True),
                    default=d["--fold-period"], metavar="S",
