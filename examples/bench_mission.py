@@ -85,6 +85,10 @@ def main(argv=None):
                              "whole number of tag periods nearest 360 / yaw rate, where each "
                              "meets the antenna at one angle) or one tag period apart "
                              "(docs/detector.md \"Folding one gyration apart\")")
+    parser.add_argument("--weak-scale", type=float, default=1.0, metavar="S",
+                        help="weak-tag runs: the area and the tags' positions scaled by S >= 1 "
+                             "(2: 6 km x 6 km, where the search rather than the tour of the tags "
+                             "is the mission; give --max-time to match)")
     parser.add_argument("--weak-any-target", action="store_true",
                         help="weak-tag runs: any heard tag is a target (default: only once its "
                              "belief's sd is under half the lane spacing, planner target_max_sd_m)")
@@ -103,7 +107,7 @@ def main(argv=None):
     if args.weak_tags:
         out = weak_tags(args.weak_tags, args.max_time, args.weak_spacing, args.method,
                         args.planner, args.particles, args.weak_silent_timeout,
-                        not args.weak_any_target, args.weak_fold_period)
+                        not args.weak_any_target, args.weak_fold_period, args.weak_scale)
         for k, v in out.items():
             print(f"{k}: {v}")
         if args.json:
@@ -263,7 +267,8 @@ def weak_tag_spacing(scenario, fold_pulses, pd=0.9):
 
 
 def weak_tags(n_seeds, max_time_s, spacing_m, method, planner_mode, particles,
-              silent_timeout_s=30.0, broad_targets_searched=True, fold_period="gyration"):
+              silent_timeout_s=30.0, broad_targets_searched=True, fold_period="gyration",
+              scale=1.0):
     """The weak-tag scenario at IQ level, seeds 0 .. n_seeds - 1, K = 1 and K = 4
     on the same seeds (issue 16): mean time to first detection (over the tags,
     a tag never heard counted at the cap), mission time (the time all tags are
@@ -278,7 +283,7 @@ def weak_tags(n_seeds, max_time_s, spacing_m, method, planner_mode, particles,
     from gnuradio.gyrocopter.mission.iq_engine import build_mission
     from gnuradio.gyrocopter.core.scenario import load_scenario
     from gnuradio.gyrocopter.planning.informative import tour_lower_bound_m
-    scenario = load_scenario("weak_tags")
+    scenario = scaled_area(load_scenario("weak_tags"), scale)
     tag_period = scenario.tags[0].period_s
     if fold_period == "gyration":
         period_k4, slip = gyration_fold_period_s(tag_period, scenario.vehicle.yaw_rate_deg_s)
@@ -288,6 +293,7 @@ def weak_tags(n_seeds, max_time_s, spacing_m, method, planner_mode, particles,
            "weak_tag_silent_timeout_s": silent_timeout_s,
            "weak_tag_target_max_sd": "spacing / 2" if broad_targets_searched else None,
            "weak_tag_fold_period_s_k4": period_k4, "weak_tag_fold_slip_deg_k4": slip,
+           "weak_tag_area_scale": scale,
            "weak_tag_runs": []}
     starts = {}
     for K in (1, 4):
@@ -348,6 +354,21 @@ def weak_tags(n_seeds, max_time_s, spacing_m, method, planner_mode, particles,
                                   and out["weak_tag_mean_error_m_k1"] is not None
                                   and out["weak_tag_mean_error_m_k4"] <= out["weak_tag_mean_error_m_k1"])}
     return out
+
+
+def scaled_area(scenario, scale):
+    """The scenario with its search area and its tags' positions scaled by
+    ``scale`` (>= 1) about the ENU origin; the vehicle starts where it did."""
+    import dataclasses
+    if not (np.isfinite(scale) and scale >= 1.0):
+        raise ValueError(f"--weak-scale must be a number >= 1, got {scale!r}")
+    if scale == 1.0:
+        return scenario
+    a = scenario.area
+    area = dataclasses.replace(a, xmin=a.xmin * scale, xmax=a.xmax * scale,
+                               ymin=a.ymin * scale, ymax=a.ymax * scale)
+    tags = [dataclasses.replace(t, x=t.x * scale, y=t.y * scale) for t in scenario.tags]
+    return scenario.replace(area=area, tags=tags, name=f"{scenario.name}_x{scale:g}")
 
 
 def localization_distances(log, result):

@@ -54,3 +54,21 @@ def test_bench_mission_weak_tags_folds_one_gyration_apart_and_prints_the_tour_bo
     assert out["weak_tag_tour_bound_s"] == pytest.approx(best / 10.0, rel=1e-3)
     assert out["weak_tag_mission_time_ratio_k4_k1"] == pytest.approx(1.0)
     assert out["targets"]["met"] is False
+
+
+def test_weak_scale_stretches_the_area_and_the_tags_not_the_start():
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("bench_mission", SCRIPT)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    from gnuradio.gyrocopter.core.scenario import load_scenario
+    base = load_scenario("weak_tags")
+    big = bench.scaled_area(base, 2.0)
+    assert big.area.as_tuple() == tuple(2.0 * v for v in base.area.as_tuple())
+    assert [(t.x, t.y) for t in big.tags] == [(2.0 * t.x, 2.0 * t.y) for t in base.tags]
+    assert (big.vehicle.x, big.vehicle.y) == (base.vehicle.x, base.vehicle.y)
+    assert [(t.x, t.y) for t in base.tags][0] == (900.0, 2300.0)    # the original untouched
+    assert bench.scaled_area(base, 1.0) is base
+    for bad in (0.5, float("nan")):
+        with pytest.raises(ValueError, match="--weak-scale"):
+            bench.scaled_area(base, bad)
