@@ -261,3 +261,17 @@ def test_a_tracker_with_the_fold_window_admits_pulses_one_gyration_late():
     feed(folded, pulses[:36])
     assert folded.process_pulse(late) is None    # accepted (first pulse of tag 1: sets its offset)
     assert sum(folded.rejections.values()) == 0
+
+
+def test_tracker_config_admits_what_a_folding_detector_emits_late():
+    from gnuradio.gyrocopter.estimation.tracker import TrackerConfig
+    base = TrackerConfig()
+    assert base.admitting_folds({}) is base
+    assert base.admitting_folds({"fold_pulses": 1, "fold_period_s": 9.0}) is base
+    det = {"fold_pulses": 4, "fold_period_s": 9.0, "fold_jitter_s": 0.001, "fold_drift_hz": 5.0}
+    raised = base.admitting_folds(det)
+    assert raised.max_late_s == pytest.approx(max_late_for_fold_s(4, 9.0, fold_jitter_s=0.001))
+    assert raised.n_particles == base.n_particles
+    # a config that admits more already is kept
+    wide = base.replace(max_late_s=60.0)
+    assert wide.admitting_folds(det) is wide

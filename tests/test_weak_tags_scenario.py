@@ -28,3 +28,19 @@ def test_iq_mission_folds_with_the_tags_tolerances():
     assert det.fold_threshold_db() > det.threshold_db()
     r = m4.run()
     assert r.mission_time_s == pytest.approx(5.0, abs=0.1)
+
+
+def test_iq_mission_folding_one_gyration_apart_admits_its_late_pulses():
+    pytest.importorskip("gnuradio.gyrocopter.mission.iq_engine")
+    from gnuradio.gyrocopter.analysis.detection_theory import gyration_fold_period_s
+    from gnuradio.gyrocopter.estimation.gates import DEFAULT_MAX_LATE_S, max_late_for_fold_s
+    from gnuradio.gyrocopter.mission.iq_engine import build_mission
+    sc = load_scenario("weak_tags")
+    period, slip = gyration_fold_period_s(sc.tags[0].period_s, sc.vehicle.yaw_rate_deg_s)
+    assert (period, slip) == (pytest.approx(9.0), pytest.approx(0.0))
+    m9 = build_mission(sc, seed=0, max_time_s=5.0, fold_pulses=4, fold_period_s=period)
+    m1 = build_mission(sc, seed=0, max_time_s=5.0, fold_pulses=4)
+    late = m9.parts["tracker"].tracker.options.max_late_s
+    assert late == pytest.approx(max_late_for_fold_s(4, 9.0, fold_jitter_s=sc.tags[0].period_jitter_s))
+    assert late > 27.0
+    assert m1.parts["tracker"].tracker.options.max_late_s == DEFAULT_MAX_LATE_S

@@ -53,12 +53,17 @@ DEFAULT_MAX_ABS_Z_M = 10000.0
 DEFAULT_MAX_ABS_YAW_RAD = 4.0 * math.pi
 DEFAULT_MAX_TAGS = 64            # filters when n_tags is unset
 
-def max_late_for_fold_s(fold_pulses, fold_period_s, fold_period_tolerance_s=0.002,
+# the pulse_detector keyword arguments max_late_for_fold_s reads
+FOLD_LATENESS_KEYS = ("fold_pulses", "fold_period_s", "fold_period_tolerance_s", "fold_jitter_s")
+
+
+def max_late_for_fold_s(fold_pulses, fold_period_s=1.0, fold_period_tolerance_s=0.002,
                         fold_jitter_s=0.002):
     """The tracker's ``max_late_s`` for a detector folding K pulses (docs/detector.md
     "K-pulse mode"): a fold emits its oldest pulse (K - 1) fold periods (each up to
     the period tolerance long) after it arrived, plus a pulse's jitter, and 2 s of
-    margin; never less than DEFAULT_MAX_LATE_S."""
+    margin; never less than DEFAULT_MAX_LATE_S. The defaults are the pulse_detector
+    block's."""
     k = check.integer("fold_pulses", fold_pulses, 1)
     period = check.positive("fold_period_s", fold_period_s)
     tol = check.non_negative("fold_period_tolerance_s", fold_period_tolerance_s)

@@ -51,8 +51,8 @@ from .measurement_models import (GainTable, OffsetInnovations, bearing_loglik,
                                  differenced_window_loglik, dual_antenna_loglik,
                                  log_distance_rssi, rssi_loglik, window_gains)
 from .gates import (DEFAULT_MAX_AHEAD_S, DEFAULT_MAX_LATE_S, DEFAULT_MAX_TAGS,
-                    DEFAULT_POSITION_MARGIN_M, DEFAULT_RSSI_LIMITS_DB, ImplausibleMessage,
-                    TrackerClock, ValueGates)
+                    DEFAULT_POSITION_MARGIN_M, DEFAULT_RSSI_LIMITS_DB, FOLD_LATENESS_KEYS,
+                    ImplausibleMessage, TrackerClock, ValueGates, max_late_for_fold_s)
 from .particle_filter import ParticleFilter
 from .windows import DEFAULT_M, DEFAULT_MAX_GAP_S, RssiWindower, check_window_policy
 
@@ -575,6 +575,18 @@ class TrackerConfig:
             raise ValueError(f"{unknown} are not tracker options (TrackerConfig fields: "
                              f"{', '.join(self.option_names())})")
         return dataclasses.replace(self, **changes)
+
+    def admitting_folds(self, detector_kwargs):
+        """This config, its ``max_late_s`` raised to what a pulse detector built with
+        ``detector_kwargs`` (its keyword arguments: ``fold_pulses``, ``fold_period_s``,
+        ``fold_period_tolerance_s``, ``fold_jitter_s``, the block's defaults where
+        missing; the rest ignored) emits late (estimation.gates.max_late_for_fold_s),
+        unless it admits more already."""
+        if int(detector_kwargs.get("fold_pulses", 1)) <= 1:
+            return self
+        late = max_late_for_fold_s(**{k: detector_kwargs[k] for k in FOLD_LATENESS_KEYS
+                                      if k in detector_kwargs})
+        return self if self.max_late_s >= late else self.replace(max_late_s=late)
 
     @property
     def resolved_localize_updates(self):

@@ -32,7 +32,6 @@ detector has no omni channel and no bearing output).
 """
 from __future__ import annotations
 
-import dataclasses
 import itertools
 import os
 import time
@@ -41,7 +40,6 @@ import pmt
 from gnuradio import gr
 
 from ..core.scenario import load_scenario
-from ..estimation.gates import max_late_for_fold_s
 from ..pmtdict import from_pmt, to_pmt
 from .lockstep import (STALL_S, HandledCounter, SampleGate, Waiter, lockstep_source, pose_tap,
                        tick_samples)
@@ -160,8 +158,8 @@ class IQMission:
         the tags' jitter as its tolerance; ``fold_period_s`` the fold's period
         (None: the tags' own; analysis.detection_theory.gyration_fold_period_s
         gives the one that folds pulses one gyration apart). The tracker then
-        admits pulses as late as the folds emit them (estimation.gates.
-        max_late_for_fold_s) unless its config asks for more."""
+        admits pulses as late as the folds emit them (TrackerConfig.
+        admitting_folds) unless its config asks for more."""
         from .. import planner, pulse_detector, rssi_differencer, tracker, vehicle_simulator
 
         if setup.fidelity != "iq":
@@ -191,10 +189,7 @@ class IQMission:
                 fold_period_s = sorted(t.period_s for t in sc.tags)[len(sc.tags) // 2]
             fold = dict(fold_pulses=int(fold_pulses), fold_period_s=float(fold_period_s),
                         fold_jitter_s=max(max(t.period_jitter_s for t in sc.tags), 1e-4))
-            late = max_late_for_fold_s(fold["fold_pulses"], fold["fold_period_s"],
-                                       fold_jitter_s=fold["fold_jitter_s"])
-            if tracker_config.max_late_s < late:
-                tracker_config = dataclasses.replace(tracker_config, max_late_s=late)
+            tracker_config = tracker_config.admitting_folds(fold)
         det = pulse_detector(rx.samp_rate, rx.center_freq, list(sc.tag_freqs),
                              pulse_width=max(t.pulse_width_s for t in sc.tags),
                              rssi_offset_db=rx.full_scale_dbm,

@@ -24,7 +24,6 @@ import pmt
 from gnuradio import gr
 
 from .. import pulse_detector
-from ..estimation.gates import max_late_for_fold_s
 from ..estimation.tracker import TrackerConfig
 from ..message_collector import message_collector
 
@@ -60,9 +59,9 @@ class ReplayFlowgraph:
     pace : 0 = as fast as possible, > 0 = that multiple of real time.
     detector : extra pulse_detector keyword arguments. With ``fold_pulses`` > 1
         (K-pulse mode, docs/detector.md) the tracker admits pulses as late as
-        the folds emit them: its ``max_late_s`` is raised to
-        estimation.gates.max_late_for_fold_s unless it asks for more
-        (docs/replay.md "Folding in a replay").
+        the folds emit them (TrackerConfig.admitting_folds: its ``max_late_s``
+        raised to estimation.gates.max_late_for_fold_s unless it asks for more;
+        docs/replay.md "Folding in a replay").
     tracker : the tracker's estimation.tracker.TrackerConfig, or a mapping of
         its fields (model, n_particles, area, ...) where ``m``, ``max_gap``
         and ``n_tags`` (the recording's tag count) fill in what is missing.
@@ -111,14 +110,7 @@ class ReplayFlowgraph:
             config = TrackerConfig.from_options(**{"m": m, "max_gap": max_gap,
                                                    "n_tags": len(rec.tag_freqs),
                                                    **(tracker or {})})
-        fold_pulses = int(det_kw.get("fold_pulses", 1))
-        if fold_pulses > 1:            # what is not given is the block's default
-            late = max_late_for_fold_s(fold_pulses, det_kw.get("fold_period_s", 1.0),
-                                       det_kw.get("fold_period_tolerance_s", 0.002),
-                                       det_kw.get("fold_jitter_s", 0.002))
-            if config.max_late_s < late:
-                config = config.replace(max_late_s=late)
-        self.tracker_config = config
+        self.tracker_config = config = config.admitting_folds(det_kw)
         self.differencer = rssi_differencer(m=config.m, max_gap=config.max_gap)
         self.tracker = tracker_block(config)
         self.pulses = message_collector("replay_pulses")
