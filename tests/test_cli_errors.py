@@ -148,6 +148,8 @@ def test_geotiff_terrain_without_rasterio_names_the_file_and_the_package(tmp_pat
     (["replay", "rec", "--fold-tolerance", "-0.001"], "--fold-tolerance"),
     (["replay", "rec", "--fold-jitter", "nan"], "--fold-jitter"),
     (["detect", "rec", "--fold-drift", "-1"], "--fold-drift"),
+    (["mission", "--fold-pulses", "0"], "--fold-pulses"),
+    (["mission", "--fold-period", "spin"], "--fold-period"),
     (["monitor", "tcp://127.0.0.1:5555", "--duration", "inf"], "--duration"),
     (["crlb", "--step-deg", "0"], "--step-deg"),
     (["bench", "--sets", "0"], "--sets"),
@@ -157,6 +159,13 @@ def test_geotiff_terrain_without_rasterio_names_the_file_and_the_package(tmp_pat
 def test_numbers_are_finite_and_in_range(argv, option):
     line = assert_one_line_error(gyrocopter(*argv, timeout=30), f"argument {option}")
     assert "must be" in line
+
+
+def test_mission_folds_only_at_iq_level(tmp_path):
+    proc = gyrocopter("mission", "weak_tags", "--fidelity", "pulse", "--fold-pulses", "4",
+                      "-o", str(tmp_path / "m"))
+    assert_one_line_error(proc, "--fold-pulses", "--fidelity iq")
+    assert not os.path.exists(tmp_path / "m")
 
 
 def test_duration_shorter_than_a_pulse_period_is_refused(tmp_path):

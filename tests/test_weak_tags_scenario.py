@@ -44,3 +44,22 @@ def test_iq_mission_folding_one_gyration_apart_admits_its_late_pulses():
     assert late == pytest.approx(max_late_for_fold_s(4, 9.0, fold_jitter_s=sc.tags[0].period_jitter_s))
     assert late > 27.0
     assert m1.parts["tracker"].tracker.options.max_late_s == DEFAULT_MAX_LATE_S
+
+
+def test_gyrocopter_mission_folds_one_gyration_apart(tmp_path):
+    pytest.importorskip("gnuradio.gyrocopter.mission.iq_engine")
+    import json
+    from gnuradio.gyrocopter.cli.main import main as gyrocopter
+    out = tmp_path / "m"
+    assert gyrocopter(["mission", "weak_tags", "--fold-pulses", "4", "--fold-period", "gyration",
+                       "--max-time", "3", "--no-map", "--quiet", "-o", str(out)]) == 0
+    with open(out / "mission.json") as f:
+        d = json.load(f)
+    # 1 s pulses at the scenario's 40 deg/s: one gyration is 9 periods
+    assert d["detector_fold"] == {"fold_pulses": 4, "fold_period_s": pytest.approx(9.0)}
+    out2 = tmp_path / "m2"
+    assert gyrocopter(["mission", "weak_tags", "--fold-pulses", "4", "--fold-period", "gyration",
+                       "--yaw-rate", "30", "--max-time", "3", "--no-map", "--quiet",
+                       "-o", str(out2)]) == 0
+    with open(out2 / "mission.json") as f:
+        assert json.load(f)["detector_fold"]["fold_period_s"] == pytest.approx(12.0)

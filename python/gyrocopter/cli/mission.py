@@ -64,6 +64,14 @@ def add_arguments(parser):
                         help="iq (default): the whole GNU Radio chain on IQ samples (RF "
                              "simulator -> pulse_detector -> tracker -> planner -> vehicle); "
                              "pulse: pure-Python pulse level, several times faster")
+    parser.add_argument("--fold-pulses", type=options.integer(1, options.FOLD_MAX_PULSES), default=1,
+                        metavar="K", help="--fidelity iq: the detector sums K pulses of a tag "
+                                          "before deciding, for weak tags (docs/detector.md "
+                                          "\"K-pulse mode\"; default 1: off)")
+    parser.add_argument("--fold-period", type=fold_period, default=None, metavar="S|gyration",
+                        help="with --fold-pulses: the fold's period in s, or 'gyration': the whole "
+                             "number of tag periods nearest 360 / yaw rate, so folded pulses meet "
+                             "the antenna at one angle (default: the tags' period)")
     options.add_output(parser, "out/mission-<UTC time>/")
     parser.add_argument("--force", action="store_true",
                         help="overwrite mission.json / mission_map.png in DIR")
@@ -110,6 +118,31 @@ def print_table(d, out=None):
           f"in {d['wall_time_s']:.1f} s ({d['realtime_factor']:.0f}x real time)", file=out)
 
 
+def fold_period(text):
+    """argparse type of --fold-period: 'gyration' or a period in (0, 60] s."""
+    if text.strip().lower() == "gyration":
+        return "gyration"
+    return options.number(0.0, options.FOLD_MAX_PERIOD_S, lo_open=True)(text)
+
+
+def fold_settings(args, scenario):
+    """(fold_pulses, fold_period_s or None) of the IQ mission's detector."""
+    if args.fold_pulses > 1 and args.fidelity != "iq":
+        raise ValueError("--fold-pulses: the K-pulse mode is the IQ-level detector's; "
+                         "use --fidelity iq")
+    if args.fold_pulses == 1:
+        if args.fold_period is not None:
+            print("gyrocopter mission: warning: --fold-period does nothing without "
+                  "--fold-pulses K > 1", file=sys.stderr)
+        return 1, None
+    if args.fold_period != "gyration":
+        return args.fold_pulses, args.fold_period
+    from ..analysis.detection_theory import gyration_fold_period_s
+    periods = sorted(t.period_s for t in scenario.tags)
+    rate = args.yaw_rate if args.yaw_rate is not None else scenario.vehicle.yaw_rate_deg_s
+    return args.fold_pulses, gyration_fold_period_s(periods[len(periods) // 2], rate)[0]
+
+
 def run(args) -> int:
     from ..core.scenario import load_scenario
     from ..mission.setup import METHODS
@@ -119,6 +152,7 @@ def run(args) -> int:
     scenario = load_scenario(args.scenario)
     # the scenario's name (user data) is never part of a path: docs/cli.md
     directory = args.output or options.default_output_dir("mission")
+    fold_pulses, fold_period_s = fold_settings(args, scenario)
     check_outputs(directory, args.force)
     # TrackerConfig fields; an option left out (None) keeps the set-up's value
     tracker_overrides = {"n_particles": args.particles} if args.particles is not None else None
@@ -151,11 +185,13 @@ def run(args) -> int:
             result = run_mission(scenario, **kwargs)
         else:
             from ..mission.iq_engine import run_iq_mission
-            result = run_iq_mission(scenario, **kwargs)
+            result = run_iq_mission(scenario, fold_pulses=fold_pulses,
+                                    fold_period_s=fold_period_s, **kwargs)
     finally:
         if bar is not None:
             bar.close()
     d = result.to_dict()
+    d["detector_fold"] = {"fold_pulses": fold_pulses, "fold_period_s": fold_period_s}
     json_path = os.path.join(directory, "mission.json")
     with open(json_path, "w") as f:
         json.dump(d, f, indent=1)

@@ -379,8 +379,9 @@ def build_mission(scenario, method="pseudo_bearing", planner_mode="continuous", 
 def run_iq_mission(scenario, method="pseudo_bearing", planner_mode="continuous", seed=0,
                    truth_seed=None, max_time_s=900.0, yaw_rate_deg=None, speed=None, m=None,
                    tracker_overrides=None, planner_kwargs=None, progress=None, random_start=False,
-                   track_after_localized=False, fold_pulses=1):
+                   track_after_localized=False, fold_pulses=1, fold_period_s=None):
     """Run the IQ-level closed loop; returns a MissionResult with fidelity "iq"."""
     return build_mission(scenario, method, planner_mode, seed, truth_seed, max_time_s,
                          yaw_rate_deg, speed, m, tracker_overrides, planner_kwargs, progress,
-                         random_start, track_after_localized, fold_pulses=fold_pulses).run()
+                         random_start, track_after_localized, fold_pulses=fold_pulses,
+                         fold_period_s=fold_period_s).run()
