@@ -314,8 +314,12 @@ def long_recording(tmp_path_factory):
 
 def test_interrupted_replay_writes_what_it_has_marked_incomplete(long_recording, tmp_path):
     out = tmp_path / "replay"
+    # the child hears Ctrl-C as a terminal's foreground job does, however the
+    # test runner was started (a shell's background job, e.g. `nohup ... &`,
+    # passes SIGINT on ignored, and Python then installs no KeyboardInterrupt)
     proc = subprocess.Popen([*CLI, "replay", long_recording, "--pace", "1", "-o", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     progressed = threading.Event()
     err = []
 
