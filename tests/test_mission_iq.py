@@ -1,5 +1,6 @@
 """Closed-loop mission at IQ level: the GNU Radio flowgraph on sample time."""
 import json
+import math
 
 import numpy as np
 import pytest
@@ -135,3 +136,12 @@ def test_interrupted_iq_mission_stops_its_flowgraph(two_tags):
     with pytest.raises(Stop):
         mission.run()
     assert 3.0 <= mission.t < 3.1 and mission.gate.wait(0) is None
+
+
+def test_iq_mission_records_the_informative_planners_decision_times():
+    r = run_iq_mission("paper_sim", planner_mode="informative", seed=0, max_time_s=20.0)
+    decisions = r.settings["planner_decision_ms"]
+    assert len(decisions) > 0 and all(math.isfinite(x) and x > 0 for x in decisions)
+    # Algorithm 1 keeps no decision times: the key is absent, as at pulse level
+    r1 = run_iq_mission("paper_sim", seed=0, max_time_s=5.0)
+    assert "planner_decision_ms" not in r1.settings

@@ -43,7 +43,7 @@ from ..core.scenario import load_scenario
 from ..pmtdict import from_pmt, to_pmt
 from .lockstep import (STALL_S, HandledCounter, SampleGate, Waiter, lockstep_source, pose_tap,
                        tick_samples)
-from .result import MissionLog
+from .result import MissionLog, planner_settings
 from .setup import REFINE_LOCALIZED_M, MissionSetup, check_refine_distance, refines_localized
 
 # Large source buffers: a chunk (one pose period, 10,000 samples at 250 kS/s)
@@ -339,7 +339,8 @@ class IQMission:
                                counted_until_s=self.t - REPORT_LATENCY_S,
                                lockstep_period_s=self.pose_period_s,
                                track_after_localized=self.track_after_localized,
-                               refine_localized_m=self.refine_localized_m)
+                               refine_localized_m=self.refine_localized_m,
+                               **planner_settings(self.parts["planner"].planner))
 
 
     def _write_tlog(self):

@@ -33,7 +33,7 @@ from ..core.scenario import load_scenario
 from ..estimation.tracker import MultiTagTracker
 from ..planning.informative import make_planner
 from ..sim.pulse_level import batch_to_dicts
-from .result import MissionLog
+from .result import MissionLog, planner_settings
 from .setup import (BEARING_MIN_PULSES, BEARING_ROTATION_S, BEARING_SIGMA_DEG,
                     REFINE_LOCALIZED_M, MissionSetup, check_refine_distance, refines_localized)
 
@@ -203,12 +203,11 @@ class ClosedLoopMission:
 
     def result(self, wall_time_s):
         """The MissionResult so far (mission.result.MissionLog.result)."""
-        decisions = getattr(self.planner, "decision_ms", None)
-        extra = {} if decisions is None else {"planner_decision_ms": list(decisions)}
         return self.log.result(self.t, wall_time_s, self.tracker.estimates(),
                                control_dt_s=self.dt,
                                track_after_localized=self.track_after_localized,
-                               refine_localized_m=self.refine_localized_m, **extra)
+                               refine_localized_m=self.refine_localized_m,
+                               **planner_settings(self.planner))
 
 
 def run_mission(scenario, method="pseudo_bearing", planner_mode="continuous", seed=0,

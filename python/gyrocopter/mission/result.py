@@ -292,6 +292,14 @@ def end_error_m(tag):
     return float(math.hypot(est["x"] - truth[0], est["y"] - truth[1]))
 
 
+def planner_settings(planner):
+    """What a mission result records of its planner: the wall time of every
+    decision (``planner_decision_ms``) where the planner keeps them (the
+    informative planner, docs/planner.md)."""
+    decisions = getattr(planner, "decision_ms", None)
+    return {} if decisions is None else {"planner_decision_ms": list(decisions)}
+
+
 class MissionLog:
     """The record of one mission: localizations, detected pulses, the vehicle path.
 
