@@ -74,9 +74,7 @@ def run(args):
     start = rec.start_epoch or 0.0
     offset = args.rssi_offset_db if args.rssi_offset_db is not None else rec.rssi_offset_db
     tags = tag_freqs_from(args, rec)
-    for option in options.unused_fold_options(args):
-        print(f"gyrocopter detect: warning: {option} does nothing without --fold-pulses K > 1",
-              file=sys.stderr)
+    options.warn_unused_fold_options(args, "gyrocopter detect")
     fold = options.fold_detector_kwargs(args)
     with options.naming_detector_options(args, DETECTOR_OPTIONS):
         det = pulse_detector(fs, cf, tags, pulse_width=args.pulse_width,

@@ -20,6 +20,7 @@ import contextlib
 import math
 import os
 import re
+import sys
 import time
 
 OUT_ROOT = "out"
@@ -194,12 +195,15 @@ def fold_detector_kwargs(args):
     return {param: getattr(args, _dest(opt)) for opt, (param, _) in FOLD_OPTIONS.items()}
 
 
-def unused_fold_options(args):
-    """The --fold-* options set away from their defaults while K = 1 (they do nothing)."""
+def warn_unused_fold_options(args, command):
+    """A warning on stderr, from ``command``, for each --fold-* option set away from
+    its default while K = 1 (it does nothing)."""
     if args.fold_pulses > 1:
-        return []
-    return [opt for opt, (_, default) in FOLD_OPTIONS.items()
-            if opt != "--fold-pulses" and getattr(args, _dest(opt)) != default]
+        return
+    for option, (_, default) in FOLD_OPTIONS.items():
+        if option != "--fold-pulses" and getattr(args, _dest(option)) != default:
+            print(f"{command}: warning: {option} does nothing without --fold-pulses K > 1",
+                  file=sys.stderr)
 
 
 @contextlib.contextmanager

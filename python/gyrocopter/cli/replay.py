@@ -102,9 +102,7 @@ def run(args) -> int:
     check_outputs(out_dir, args.force, allow="--force")
     if args.zmq:
         check_zmq_bind(args.zmq)
-    for option in options.unused_fold_options(args):
-        print(f"gyrocopter replay: warning: {option} does nothing without --fold-pulses K > 1",
-              file=sys.stderr)
+    options.warn_unused_fold_options(args, "gyrocopter replay")
 
     bar = None
 
