@@ -216,11 +216,16 @@ def iq_mission_with_bar(scenario, seed, common, desc, note=None):
     return r, wall
 
 
+def mission_time(result):
+    """The time a mission localized every tag, or its end (the time cap) if it did
+    not, so incomplete runs cannot hide."""
+    t_all = result.time_all_localized_s
+    return float(result.mission_time_s if t_all is None else t_all)
+
+
 def mean_mission_time(results):
-    """Mean over missions of the time to localize every tag; a mission that did not
-    is counted at its end (the time cap), so incomplete runs cannot hide."""
-    return float(np.mean([r.time_all_localized_s if r.all_localized else r.mission_time_s
-                          for r in results]))
+    """Mean over missions of ``mission_time``."""
+    return float(np.mean([mission_time(r) for r in results]))
 
 
 def mean_tag_error(results):
@@ -240,12 +245,10 @@ def weak_tag_spacing(scenario, fold_pulses, pd=0.9):
     from gnuradio.gyrocopter.analysis import detection_theory as theory
     from gnuradio.gyrocopter.core.antenna import AntennaPattern
     from gnuradio.gyrocopter.estimation.windows import DEFAULT_MAX_NOISE_P
-    rx, tag = scenario.receiver, scenario.tags[0]
+    from gnuradio.gyrocopter.mission.setup import detector_fold_kwargs
+    rx = scenario.receiver
     width = max(t.pulse_width_s for t in scenario.tags)
-    fold = {}
-    if fold_pulses > 1:
-        fold = dict(fold_pulses=fold_pulses, fold_period_s=tag.period_s,
-                    fold_jitter_s=max(max(t.period_jitter_s for t in scenario.tags), 1e-4))
+    fold = detector_fold_kwargs(scenario, fold_pulses)
     det = pulse_detector(rx.samp_rate, rx.center_freq, list(scenario.tag_freqs), pulse_width=width,
                          **fold)
     if fold_pulses == 1:
@@ -281,10 +284,11 @@ def weak_tags(n_seeds, max_time_s, spacing_m, method, planner_mode, particles,
     (planning.informative.tour_lower_bound_m; docs/detector.md)."""
     from gnuradio.gyrocopter.analysis.detection_theory import gyration_fold_period_s
     from gnuradio.gyrocopter.mission.iq_engine import build_mission
+    from gnuradio.gyrocopter.mission.setup import tags_period_s
     from gnuradio.gyrocopter.core.scenario import load_scenario
     from gnuradio.gyrocopter.planning.informative import tour_lower_bound_m
     scenario = scaled_area(load_scenario("weak_tags"), scale)
-    tag_period = scenario.tags[0].period_s
+    tag_period = tags_period_s(scenario)
     if fold_period == "gyration":
         period_k4, slip = gyration_fold_period_s(tag_period, scenario.vehicle.yaw_rate_deg_s)
     else:
@@ -317,10 +321,9 @@ def weak_tags(n_seeds, max_time_s, spacing_m, method, planner_mode, particles,
             # fold periods after the pulse itself: its time is first_pulse_s)
             heard = [min(ts) if ts else max_time_s for ts in m.log.received_times]
             came = [min(ts) if ts else max_time_s for ts in m.log.detected_times]
-            t_all = r.time_all_localized_s
             run = {"K": K, "seed": seed, "first_detection_s": float(np.mean(heard)),
                    "first_pulse_s": float(np.mean(came)),
-                   "mission_time_s": float(t_all) if t_all is not None else float(max_time_s),
+                   "mission_time_s": mission_time(r),
                    "tags_localized": r.tags_localized, "pulses": [len(ts) for ts in m.log.detected_times],
                    "errors_m": [t["error_m"] for t in r.tags if t["localized"]],
                    "localization_distance_m": localization_distances(m.log, r),

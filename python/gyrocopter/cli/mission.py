@@ -126,21 +126,17 @@ def fold_period(text):
 
 
 def fold_settings(args, scenario):
-    """(fold_pulses, fold_period_s or None) of the IQ mission's detector."""
+    """(fold_pulses, fold_period_s or None) of the IQ mission's detector, the
+    period resolved as the mission resolves it (mission.setup.detector_fold_kwargs)."""
+    from ..mission.setup import detector_fold_kwargs
     if args.fold_pulses > 1 and args.fidelity != "iq":
         raise ValueError("--fold-pulses: the K-pulse mode is the IQ-level detector's; "
                          "use --fidelity iq")
-    if args.fold_pulses == 1:
-        if args.fold_period is not None:
-            print("gyrocopter mission: warning: --fold-period does nothing without "
-                  "--fold-pulses K > 1", file=sys.stderr)
-        return 1, None
-    if args.fold_period != "gyration":
-        return args.fold_pulses, args.fold_period
-    from ..analysis.detection_theory import gyration_fold_period_s
-    periods = sorted(t.period_s for t in scenario.tags)
-    rate = args.yaw_rate if args.yaw_rate is not None else scenario.vehicle.yaw_rate_deg_s
-    return args.fold_pulses, gyration_fold_period_s(periods[len(periods) // 2], rate)[0]
+    if args.fold_pulses == 1 and args.fold_period is not None:
+        print("gyrocopter mission: warning: --fold-period does nothing without "
+              "--fold-pulses K > 1", file=sys.stderr)
+    fold = detector_fold_kwargs(scenario, args.fold_pulses, args.fold_period, args.yaw_rate)
+    return args.fold_pulses, fold.get("fold_period_s")
 
 
 def run(args) -> int:

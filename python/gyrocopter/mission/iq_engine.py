@@ -40,11 +40,12 @@ import pmt
 from gnuradio import gr
 
 from ..core.scenario import load_scenario
+from ..core.validate import non_negative
 from ..pmtdict import from_pmt, to_pmt
 from .lockstep import (STALL_S, HandledCounter, SampleGate, Waiter, lockstep_source, pose_tap,
                        tick_samples)
 from .result import MissionLog, planner_settings
-from .setup import REFINE_LOCALIZED_M, MissionSetup, check_refine_distance, refines_localized
+from .setup import REFINE_LOCALIZED_M, MissionSetup, detector_fold_kwargs, refines_localized
 
 # Large source buffers: a chunk (one pose period, 10,000 samples at 250 kS/s)
 # must fit, and the Python source's per-call overhead is paid once per chunk.
@@ -156,8 +157,8 @@ class IQMission:
         the vehicle's poses as a MAVLink tlog), for ``gyrocopter replay``.
         ``fold_pulses``: the detector's K-pulse mode (docs/detector.md), with
         the tags' jitter as its tolerance; ``fold_period_s`` the fold's period
-        (None: the tags' own; analysis.detection_theory.gyration_fold_period_s
-        gives the one that folds pulses one gyration apart). The tracker then
+        (None: the tags' own; "gyration": one turn at the mission's yaw rate;
+        mission.setup.detector_fold_kwargs). The tracker then
         admits pulses as late as the folds emit them (TrackerConfig.
         admitting_folds) unless its config asks for more."""
         from .. import planner, pulse_detector, rssi_differencer, tracker, vehicle_simulator
@@ -167,7 +168,7 @@ class IQMission:
         self.setup = setup
         self.progress = progress
         self.track_after_localized = bool(track_after_localized)
-        self.refine_localized_m = check_refine_distance(refine_localized_m)
+        self.refine_localized_m = non_negative("refine_localized_m", refine_localized_m)
         sc = setup.scenario
         rx = sc.receiver
         self.samp_rate = float(rx.samp_rate)
@@ -182,14 +183,8 @@ class IQMission:
                               buffer_items=SOURCE_BUFFER_ITEMS)
         # expect_pose: hold every pulse until the pose after it (never a pulse
         # without a pose because the first pose came a moment late)
-        fold = {}
-        tracker_config = setup.tracker
-        if fold_pulses > 1:
-            if fold_period_s is None:
-                fold_period_s = sorted(t.period_s for t in sc.tags)[len(sc.tags) // 2]
-            fold = dict(fold_pulses=int(fold_pulses), fold_period_s=float(fold_period_s),
-                        fold_jitter_s=max(max(t.period_jitter_s for t in sc.tags), 1e-4))
-            tracker_config = tracker_config.admitting_folds(fold)
+        fold = detector_fold_kwargs(sc, fold_pulses, fold_period_s, setup.yaw_rate_deg)
+        tracker_config = setup.tracker.admitting_folds(fold)
         det = pulse_detector(rx.samp_rate, rx.center_freq, list(sc.tag_freqs),
                              pulse_width=max(t.pulse_width_s for t in sc.tags),
                              rssi_offset_db=rx.full_scale_dbm,

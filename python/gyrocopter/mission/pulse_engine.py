@@ -30,12 +30,13 @@ import time as _time
 
 from ..core.frames import bearing_to, wrap_pi
 from ..core.scenario import load_scenario
+from ..core.validate import non_negative
 from ..estimation.tracker import MultiTagTracker
 from ..planning.informative import make_planner
 from ..sim.pulse_level import batch_to_dicts
 from .result import MissionLog, planner_settings
 from .setup import (BEARING_MIN_PULSES, BEARING_ROTATION_S, BEARING_SIGMA_DEG,
-                    REFINE_LOCALIZED_M, MissionSetup, check_refine_distance, refines_localized)
+                    REFINE_LOCALIZED_M, MissionSetup, refines_localized)
 
 
 class ClosedLoopMission:
@@ -71,7 +72,7 @@ class ClosedLoopMission:
         self.max_time_s = setup.max_time_s
         self.dt = float(control_dt_s)
         self.track_after_localized = bool(track_after_localized)
-        self.refine_localized_m = check_refine_distance(refine_localized_m)
+        self.refine_localized_m = non_negative("refine_localized_m", refine_localized_m)
         self.yaw_rate_deg = setup.yaw_rate_deg
         self.speed = setup.speed
         self.n_tags = setup.n_tags

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..analysis.detection_theory import gyration_fold_period_s
 from ..estimation.tracker import TrackerConfig
 from ..sim.pulse_level import PulseLevelSimulator
 from ..sim.vehicle import vehicle_from_scenario
@@ -60,14 +61,29 @@ PLANNER_POSE_TIMEOUT_S = 2.0
 REFINE_LOCALIZED_M = 150.0
 
 
-def check_refine_distance(refine_localized_m):
-    """``refine_localized_m`` of either engine: a finite distance >= 0 (m)."""
-    if not (isinstance(refine_localized_m, (int, float))
-            and not isinstance(refine_localized_m, bool) and math.isfinite(refine_localized_m)
-            and refine_localized_m >= 0.0):
-        raise ValueError(f"refine_localized_m must be a distance >= 0 (m), "
-                         f"got {refine_localized_m!r}")
-    return float(refine_localized_m)
+def tags_period_s(scenario):
+    """The tags' pulse period (s) a K-pulse detector folds at: the median of the
+    scenario's tags' periods."""
+    periods = sorted(t.period_s for t in scenario.tags)
+    return periods[len(periods) // 2]
+
+
+def detector_fold_kwargs(scenario, fold_pulses, fold_period_s=None, yaw_rate_deg_s=None):
+    """pulse_detector keyword arguments of the K-pulse mode for a scenario's tags
+    (docs/detector.md "K-pulse mode"): {} for ``fold_pulses`` 1; else the fold
+    period ``fold_period_s`` (None: the tags' period; "gyration": the whole number
+    of tag periods nearest one turn at ``yaw_rate_deg_s``, default the scenario's,
+    analysis.detection_theory.gyration_fold_period_s) and the tags' largest
+    jitter (at least 0.1 ms) as the fold's jitter."""
+    if int(fold_pulses) <= 1:
+        return {}
+    if fold_period_s is None:
+        fold_period_s = tags_period_s(scenario)
+    elif fold_period_s == "gyration":
+        rate = scenario.vehicle.yaw_rate_deg_s if yaw_rate_deg_s is None else yaw_rate_deg_s
+        fold_period_s = gyration_fold_period_s(tags_period_s(scenario), rate)[0]
+    return dict(fold_pulses=int(fold_pulses), fold_period_s=float(fold_period_s),
+                fold_jitter_s=max(max(t.period_jitter_s for t in scenario.tags), 1e-4))
 
 
 def refines_localized(refine_localized_m, estimate_xy, heard_xy):
