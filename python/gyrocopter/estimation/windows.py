@@ -24,6 +24,7 @@ from collections import Counter, deque
 
 import numpy as np
 
+from ..core import validate as check
 from ..core.messages import validate_pulse
 from .gates import DEFAULT_MAX_ABS_TIME_S, DEFAULT_RSSI_LIMITS_DB, ImplausibleMessage
 
@@ -93,12 +94,10 @@ class RssiWindower:
                  rssi_limits_db=DEFAULT_RSSI_LIMITS_DB, max_pulse_sigma_db=DEFAULT_MAX_PULSE_SIGMA_DB,
                  max_noise_p=DEFAULT_MAX_NOISE_P):
         check_window_policy(m, max_gap, hop)
-        if not (np.isfinite(max_pulse_sigma_db) and max_pulse_sigma_db > 0):
-            raise ValueError(f"max_pulse_sigma_db must be a positive number of dB, got {max_pulse_sigma_db!r}")
-        if not (np.isfinite(max_noise_p) and 0.0 < max_noise_p <= 1.0):
+        self.max_pulse_sigma_db = check.positive("max_pulse_sigma_db", max_pulse_sigma_db)
+        self.max_noise_p = check.positive("max_noise_p", max_noise_p)
+        if self.max_noise_p > 1.0:
             raise ValueError(f"max_noise_p must be a probability in (0, 1], got {max_noise_p!r}")
-        self.max_pulse_sigma_db = float(max_pulse_sigma_db)
-        self.max_noise_p = float(max_noise_p)
         self.m = int(m)
         self.max_gap = float(max_gap)
         self.hop = int(hop)
