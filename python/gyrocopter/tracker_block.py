@@ -7,6 +7,9 @@ Ports:
 * ``pulses`` in: docs/architecture.md pulses (every model but ``bearing``;
   ``dual_antenna`` needs ``rssi_omni_db``) or bearing measurements
   ``{tag, time, x, y, bearing_rad, sigma_rad}`` for the ``bearing`` model;
+* ``pose`` in: docs/architecture.md poses of the vehicle, for the missed-detection
+  likelihood (``silence_range_m``; estimation/silence.py): a tag not heard where
+  its belief says it would be is moved away; ignored without the model;
 * ``command`` in: ``{cmd: "reset" | "forget", tag: N}`` (tag -1 = every tag);
 * ``estimates`` out: the tag's estimate dict after each update.
 
@@ -30,6 +33,7 @@ from .pmtdict import from_pmt, to_pmt
 PORT_WINDOWS = pmt.intern("windows")
 PORT_PULSES = pmt.intern("pulses")
 PORT_COMMAND = pmt.intern("command")
+PORT_POSE = pmt.intern("pose")
 PORT_ESTIMATES = pmt.intern("estimates")
 COMMANDS = ("reset", "forget")
 
@@ -52,12 +56,14 @@ class tracker(gr.basic_block):
         self.options = self.tracker.options
         self.n_dropped = 0
         self.n_estimates = 0
-        for port in (PORT_WINDOWS, PORT_PULSES, PORT_COMMAND):
+        for port in (PORT_WINDOWS, PORT_PULSES, PORT_COMMAND, PORT_POSE):
             self.message_port_register_in(port)
         self.message_port_register_out(PORT_ESTIMATES)
         self.set_msg_handler(PORT_WINDOWS, self._on_window)
         self.set_msg_handler(PORT_PULSES, self._on_pulse)
         self.set_msg_handler(PORT_COMMAND, self._on_command)
+        self.set_msg_handler(PORT_POSE, self._on_pose)
+        self.n_poses = 0
 
     # warnings per drop reason: every one of the first WARN_FIRST, then one in WARN_EVERY
     WARN_FIRST = 20
@@ -109,6 +115,18 @@ class tracker(gr.basic_block):
         # the pulses port also carries bearing measurements (docs/tracker.md)
         self._update("pulse", msg, lambda d: (self.tracker.process_bearing(d) if "bearing_rad" in d
                                               else self.tracker.process_pulse(d)))
+
+    def _on_pose(self, msg):
+        d = self._decode("pose", msg)
+        if d is not None:
+            try:
+                for estimate in self.tracker.note_pose(d):
+                    self._publish(estimate)
+            except MessageError as exc:
+                self._drop("pose", exc, counted=True)
+            except Exception as exc:  # noqa: BLE001  (a handler must never die)
+                self._fail("pose", exc)
+        self.n_poses += 1
 
     def _update(self, kind, msg, process):
         """Decode, update the tracker, publish; a bad message is dropped and counted."""

@@ -229,12 +229,16 @@ class OffsetInnovations:
         self.var = math.inf
         self.time = None
 
-    def update(self, residual, offset, time, pulse_var=0.0):
+    def update(self, residual, offset, time, pulse_var=0.0, scale=1.0, on_innovation=None):
         """Log-likelihood per particle of residual e = z - g, and the new offset means.
 
         ``offset`` is None at the start of a segment. ``pulse_var``: the
         pulse's own RSSI variance (its rssi_sigma_db squared, from its SNR;
         docs/detector.md "RSSI at low SNR"), added to sigma^2 for this pulse.
+        ``scale``: the noise scale lambda >= 1 (estimation/consistency.py) that
+        widens the innovation variance in the likelihood; the offset's Kalman
+        gain, the same for every lambda, is unchanged. ``on_innovation(v, s)``,
+        if given, sees the innovations and their unscaled variance first.
         """
         r2 = self.sigma2 + pulse_var                    # this pulse's measurement variance
         if self.time is None or offset is None or not math.isfinite(self.var):
@@ -246,7 +250,10 @@ class OffsetInnovations:
         prior_var = self.var + self.q2 * dt
         s = prior_var + r2                              # innovation variance
         innovation = residual - offset
-        loglik = robust_gaussian_loglik(innovation, s, self.outlier_prob, self.OUTLIER_SCALE)
+        if on_innovation is not None:
+            on_innovation(innovation, s)
+        loglik = robust_gaussian_loglik(innovation, scale * s, self.outlier_prob,
+                                        self.OUTLIER_SCALE)
         gain = prior_var / s
         self.var = (1.0 - gain) * prior_var
         return loglik, offset + gain * innovation

@@ -33,9 +33,9 @@ from ..core.validate import check_area
 STATE_DIM = 2
 
 
-def systematic_resample_indices(weights, rng):
-    """Indices of N systematic-resampling draws (one uniform offset, N strata)."""
-    n = weights.shape[0]
+def systematic_resample_indices(weights, rng, n=None):
+    """Indices of ``n`` (default N) systematic-resampling draws (one uniform offset, n strata)."""
+    n = weights.shape[0] if n is None else int(n)
     positions = (rng.random() + np.arange(n)) / n
     cumulative = np.cumsum(weights)
     cumulative[-1] = 1.0  # guard against round-off below the last position
@@ -205,6 +205,23 @@ class ParticleFilter:
         self.n_resamples += 1
         if cov is not None:
             self.roughen(cov)
+
+    def mix_in(self, new_particles):
+        """Keep N - k particles of the cloud (systematic resampling) and add the k
+        ``new_particles`` (k, 2), every weight 1/N: the cloud then gives the
+        share k / N to where the new particles are (estimation/silence.py).
+        Auxiliary arrays are dropped (the new particles have no values)."""
+        new = np.asarray(new_particles, dtype=float).reshape(-1, STATE_DIM)
+        k = len(new)
+        if k == 0:
+            return
+        if k >= self.n:
+            raise ValueError(f"mix_in: {k} new particles for a cloud of {self.n}")
+        idx = systematic_resample_indices(self.weights, self.rng, self.n - k)
+        self._xy = np.concatenate([self._xy[:, idx], new.T], axis=1)
+        self.aux = {}
+        self.log_weights = np.full(self.n, -math.log(self.n))
+        self.n_resamples += 1
 
     def roughen(self, cov):
         """Kernel jitter N(0, (h_opt * regularization)^2 cov) on every particle."""

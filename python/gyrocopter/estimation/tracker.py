@@ -46,7 +46,9 @@ from typing import Callable, Optional
 import numpy as np
 
 from ..core import validate as checks
-from ..core.messages import MessageError, validate, validate_pulse, validate_window
+from ..core.messages import (MessageError, validate, validate_pose, validate_pulse,
+                             validate_window)
+from .consistency import ConsistencyTest, NoiseScale, predictive_normal_score
 from .measurement_models import (GainTable, OffsetInnovations, bearing_loglik,
                                  differenced_window_loglik, dual_antenna_loglik,
                                  log_distance_rssi, rssi_loglik, window_gains)
@@ -54,6 +56,7 @@ from .gates import (DEFAULT_MAX_AHEAD_S, DEFAULT_MAX_LATE_S, DEFAULT_MAX_TAGS,
                     DEFAULT_POSITION_MARGIN_M, DEFAULT_RSSI_LIMITS_DB, FOLD_LATENESS_KEYS,
                     ImplausibleMessage, TrackerClock, ValueGates, max_late_for_fold_s)
 from .particle_filter import ParticleFilter
+from .silence import SilenceModel, draw_outside_heard
 from .windows import DEFAULT_M, DEFAULT_MAX_GAP_S, RssiWindower, check_window_policy
 
 DEFAULT_MODEL = "pseudo_bearing_offset"
@@ -125,6 +128,9 @@ class TagFilter:
         self.localized_time = None
         self.last_time = None  # time of the last accepted message with a pose (tracker's gates)
         self._n_below = 0      # consecutive updates meeting the localization criterion
+        self.suspect = False   # meets the localization criterion, but the model does not explain the data
+        self.n_silences = 0    # silent periods weighed (process_silence)
+        self.silence_time = None  # the last one's time
         self._setup()
 
     # -- formulation hooks (overridden) --------------------------------------
@@ -141,8 +147,40 @@ class TagFilter:
     def _forget_formulation_time(self):
         pass
 
+    def explains_data(self):
+        """Whether the model explains the tag's recent data (estimation/consistency.py);
+        formulations without a consistency test always do."""
+        return True
+
+    def consistency(self):
+        """{noise_scale, consistency_nis}: the formulation's consistency figures, or {}."""
+        return {}
+
     def process_pulse(self, pulse):
         raise MessageError(f"model '{self.config['model']}' does not take pulses")
+
+    def _restart_segment(self):
+        """The formulation's per-particle state is unknown again (new particles)."""
+
+    def process_silence(self, time, x, y, model):
+        """No pulse of the tag during one period while the vehicle was at (x, y)
+        (estimation/silence.py): weigh each particle by 1 - P_d, then re-draw the
+        share of the cloud the silence says is elsewhere. True if the belief changed."""
+        pf = self.pf
+        pf.predict_to(time)
+        p_d = model.detection_probability(np.hypot(pf.px - x, pf.py - y))
+        p_belief = float(np.dot(pf.weights, p_d))
+        if p_belief < 1e-6:
+            return False
+        pf.update(np.log1p(-p_d))
+        share = model.wrong_share(p_belief, model.uniform_detection_probability(pf.area))
+        k = int(round(share * pf.n))
+        if k >= 1:
+            pf.mix_in(draw_outside_heard(min(k, pf.n - 1), pf.area, model, x, y, pf.rng))
+            self._restart_segment()
+        self.n_silences += 1
+        self._n_below = 0
+        return True
 
     def process_window(self, window):
         raise MessageError(f"model '{self.config['model']}' does not take windows")
@@ -159,23 +197,42 @@ class TagFilter:
     def weights(self):
         return self.pf.weights
 
-    def _apply(self, time, loglik_fn):
-        """Predict to ``time``, then update with loglik_fn(px, py) (paper eqs. (bayesian_predict/update))."""
+    def _apply(self, time, loglik_fn, heard_at=None):
+        """Predict to ``time``, then update with loglik_fn(px, py) (paper eqs.
+        (bayesian_predict/update)); ``heard_at``: the vehicle's (x, y) when the
+        measurement was taken, for the confirmation range of the localization."""
         self.pf.predict_to(time)
         ok = self.pf.update(loglik_fn(self.pf.px, self.pf.py))
         if ok and self.localized_time is None:
-            self._judge_localized()
+            self._judge_localized(heard_at)
         return ok
 
-    def _judge_localized(self):
+    def _confirmed(self, heard_at):
+        """The measurement was taken within ``confirm_range_m`` of the estimate (or no
+        range is set): a fix is confirmed only from near it, where the collar is in
+        line of sight and a wrong belief is refuted by what is heard, or by silence
+        (docs/tracker.md "Localization")."""
+        r = self.config.get("confirm_range_m")
+        if r is None or heard_at is None:
+            return True
+        mean = self.pf.mean()
+        return math.hypot(mean[0] - heard_at[0], mean[1] - heard_at[1]) <= r
+
+    def _judge_localized(self, heard_at=None):
         """Localized once det(cov) < N_th on ``localize_updates`` consecutive updates of a
-        unimodal cloud (DEFAULT_LOCALIZE_UPDATES; the paper's test is one update)."""
+        unimodal cloud (DEFAULT_LOCALIZE_UPDATES; the paper's test is one update), each
+        heard within ``confirm_range_m`` of the estimate, while the model explains the
+        data (else the tag is ``suspect``)."""
         c = self.config
         if (self.pf.det_cov() < c["localized_det"]
-                and self.pf.bimodality() <= c["localize_max_bimodality"]):
-            self._n_below += 1
+                and self.pf.bimodality() <= c["localize_max_bimodality"]
+                and self._confirmed(heard_at)):
+            # a tight, unimodal cloud the model cannot explain is suspect, never localized
+            self.suspect = not self.explains_data()
+            self._n_below = 0 if self.suspect else self._n_below + 1
         else:
             self._n_below = 0
+            self.suspect = False
         if self._n_below >= c["localize_updates"]:
             self.localized_time = self.pf.time
 
@@ -184,15 +241,19 @@ class TagFilter:
         self.localized_time = None
         self.last_time = None
         self._n_below = 0
+        self.suspect = False
+        self.n_silences = 0
+        self.silence_time = None
         self._setup()
 
     # -- snapshots (the tracker reverts an update that leaves the filter non-finite) --
     def snapshot(self):
         return (self.pf.snapshot(), self.localized_time, self.last_time,
-                self._formulation_state(), self._n_below)
+                self._formulation_state(), self._n_below, self.suspect)
 
     def restore(self, state):
-        pf_state, self.localized_time, self.last_time, formulation, self._n_below = state
+        (pf_state, self.localized_time, self.last_time, formulation, self._n_below,
+         self.suspect) = state
         self.pf.restore(pf_state)
         self._restore_formulation(formulation)
 
@@ -218,7 +279,9 @@ class TagFilter:
                 "x": float(mean[0]), "y": float(mean[1]),
                 "cov": np.array([cov[0, 0], cov[0, 1], cov[1, 0], cov[1, 1]]),
                 "det_cov": det, "localized": self.localized_time is not None,
-                "n_eff": float(self.pf.last_ess), "n_updates": int(self.pf.n_updates)}
+                "n_eff": float(self.pf.last_ess), "n_updates": int(self.pf.n_updates),
+                "suspect": bool(self.suspect and self.localized_time is None),
+                **self.consistency()}
 
 
 class WindowTagFilter(TagFilter):
@@ -270,7 +333,8 @@ class WindowTagFilter(TagFilter):
         x, y, yaw = (np.asarray(window[k], dtype=float) for k in ("x", "y", "yaw"))
         pulse_var = window_rssi_var(window)
         return self._apply(window["time"], lambda px, py: differenced_window_loglik(
-            diff, window_gains(self.gain, px, py, x, y, yaw), sigma, pulse_var))
+            diff, window_gains(self.gain, px, py, x, y, yaw), sigma, pulse_var),
+            (float(x[-1]), float(y[-1])))
 
 
 def pulse_rssi_var(pulse):
@@ -337,15 +401,59 @@ class OffsetTagFilter(PulseTagFilter):
 
     def _setup(self):
         super()._setup()
-        self.offset = OffsetInnovations(self.config["sigma_db"], self.config["offset_drift_db"],
-                                        self.config["outlier_prob"])
+        c = self.config
+        self.offset = OffsetInnovations(c["sigma_db"], c["offset_drift_db"], c["outlier_prob"])
         self.pf.aux.pop("offset", None)
+        self.noise_scale = (NoiseScale(c["noise_scale_window"], c["noise_scale_max"])
+                            if c["noise_scale_window"] else None)
+        self.test = (ConsistencyTest(c["consistency_window"], c["consistency_alpha"])
+                     if c["consistency_window"] else None)
 
     def _formulation_state(self):
-        return (self._last_pulse_time, self.offset.var, self.offset.time)
+        return (self._last_pulse_time, self.offset.var, self.offset.time,
+                None if self.noise_scale is None else self.noise_scale.state(),
+                None if self.test is None else self.test.state())
 
     def _restore_formulation(self, state):
-        self._last_pulse_time, self.offset.var, self.offset.time = state
+        (self._last_pulse_time, self.offset.var, self.offset.time, scale, test) = state
+        if self.noise_scale is not None:
+            self.noise_scale.restore(scale)
+        if self.test is not None:
+            self.test.restore(test)
+
+    def explains_data(self):
+        return self.test is None or self.test.consistent
+
+    def _restart_segment(self):
+        self.offset.restart()
+        self.pf.aux.pop("offset", None)
+
+    def consistency(self):
+        out = {}
+        if self.noise_scale is not None:
+            out["noise_scale"] = self.noise_scale.value
+        if self.test is not None:
+            total, n = self.test.statistic
+            out["consistency_nis"] = total / n if n else 1.0
+        return out
+
+    def _score(self, lam):
+        """on_innovation hook: the pulse's predictive normal scores, before the update
+        (estimation/consistency.py): at lambda = 1 for the noise scale, at the
+        lambda in use for the test."""
+        if self.noise_scale is None and self.test is None:
+            return None
+        eps, k = self.config["outlier_prob"], OffsetInnovations.OUTLIER_SCALE
+
+        def push(innovation, s):
+            w = self.pf.weights
+            q1 = predictive_normal_score(innovation, s, w, eps, k)
+            if self.noise_scale is not None:
+                self.noise_scale.push(q1)
+            if self.test is not None:
+                self.test.push(q1 if lam == 1.0 else
+                               predictive_normal_score(innovation, lam * s, w, eps, k))
+        return push
 
     def _forget_formulation_time(self):
         super()._forget_formulation_time()
@@ -363,10 +471,12 @@ class OffsetTagFilter(PulseTagFilter):
         z = pulse["rssi_db"]
 
 
+        lam = 1.0 if self.noise_scale is None else self.noise_scale.value
+
         def loglik(px, py):
             residual = z - self.gain.gain_from(px, py, pulse["x"], pulse["y"], pulse["yaw"])
-            ll, self.pf.aux["offset"] = self.offset.update(residual, self.pf.aux.get("offset"), t,
-                                                           pulse_var)
+            ll, self.pf.aux["offset"] = self.offset.update(
+                residual, self.pf.aux.get("offset"), t, pulse_var, lam, self._score(lam))
             return ll
 
         if "offset" not in self.pf.aux:
@@ -374,7 +484,7 @@ class OffsetTagFilter(PulseTagFilter):
             self.pf.predict_to(t)
             loglik(self.pf.px, self.pf.py)
             return False
-        return self._apply(t, loglik)
+        return self._apply(t, loglik, (pulse["x"], pulse["y"]))
 
 
 class RssiTagFilter(PulseTagFilter):
@@ -395,7 +505,7 @@ class RssiTagFilter(PulseTagFilter):
                                       c["rssi_d0"], c["tag_z"]) + self.gain.gain_from(px, py, ux, uy, yaw)
             return rssi_loglik(z, h, sigma)
 
-        return self._apply(pulse["time"], loglik)
+        return self._apply(pulse["time"], loglik, (pulse["x"], pulse["y"]))
 
 
 class DualAntennaTagFilter(PulseTagFilter):
@@ -415,7 +525,7 @@ class DualAntennaTagFilter(PulseTagFilter):
         sigma_diff = math.sqrt(2.0) * c["sigma_db"]  # both receivers add sigma^2
         return self._apply(pulse["time"], lambda px, py: dual_antenna_loglik(
             diff, self.gain.gain_from(px, py, pulse["x"], pulse["y"], pulse["yaw"]),
-            c["omni_gain_db"], sigma_diff))
+            c["omni_gain_db"], sigma_diff), (pulse["x"], pulse["y"]))
 
 
 class BearingTagFilter(TagFilter):
@@ -425,7 +535,7 @@ class BearingTagFilter(TagFilter):
         validate_bearing(meas)
         return self._apply(meas["time"], lambda px, py: bearing_loglik(
             meas["bearing_rad"], px, py, meas["x"], meas["y"], meas["sigma_rad"],
-            self.config["bearing_distribution"]))
+            self.config["bearing_distribution"]), (meas["x"], meas["y"]))
 
 
 FORMULATIONS = {
@@ -520,6 +630,17 @@ class TrackerConfig:
     max_ahead_s: float = DEFAULT_MAX_AHEAD_S
     rssi_limits_db: tuple = DEFAULT_RSSI_LIMITS_DB
     position_margin_m: float = DEFAULT_POSITION_MARGIN_M
+    noise_scale_window: int = 0
+    noise_scale_max: float = 25.0
+    consistency_window: int = 0
+    consistency_alpha: float = 0.01
+    silence_range_m: Optional[float] = None
+    silence_pd: float = 0.7
+    silence_width_m: float = 30.0
+    silence_period_s: float = 1.0
+    silence_delay_s: float = 2.0
+    silence_wrong_prior: float = 0.01
+    confirm_range_m: Optional[float] = None
 
     def __post_init__(self):
         def put(name, value):
@@ -558,6 +679,41 @@ class TrackerConfig:
         if self.bearing_distribution not in BEARING_DISTRIBUTIONS:
             raise ValueError(f"bearing_distribution must be one of {BEARING_DISTRIBUTIONS}, "
                              f"got {self.bearing_distribution!r}")
+        for name in ("noise_scale_window", "consistency_window"):
+            n = checks.integer(name, getattr(self, name), 0)
+            if n == 1:
+                raise ValueError(f"{name} must be 0 (off) or >= 2, got 1")
+            put(name, n)
+        put("noise_scale_max", checks.finite("noise_scale_max", self.noise_scale_max))
+        if self.noise_scale_max < 1.0:
+            raise ValueError(f"noise_scale_max must be >= 1, got {self.noise_scale_max!r}")
+        alpha = checks.finite("consistency_alpha", self.consistency_alpha)
+        if not 0.0 < alpha < 1.0:
+            raise ValueError(f"consistency_alpha must be in (0, 1), got {self.consistency_alpha!r}")
+        put("consistency_alpha", alpha)
+        if self.silence_range_m is not None:
+            # the model checks its own bounds; say which option broke one
+            names = {"p_max": "silence_pd", "range_m": "silence_range_m",
+                     "width_m": "silence_width_m", "period_s": "silence_period_s",
+                     "delay_s": "silence_delay_s", "wrong_prior": "silence_wrong_prior"}
+            try:
+                self.silence_model()
+            except ValueError as exc:
+                text = str(exc)
+                for field_name, option in names.items():
+                    text = text.replace(f"silence {field_name} ", f"{option} ")
+                raise ValueError(text) from None
+        if self.confirm_range_m is not None:
+            put("confirm_range_m", checks.positive("confirm_range_m", self.confirm_range_m))
+
+    def silence_model(self):
+        """The missed-detection model (estimation/silence.py), or None when
+        ``silence_range_m`` is None (off)."""
+        if self.silence_range_m is None:
+            return None
+        return SilenceModel(p_max=self.silence_pd, range_m=self.silence_range_m,
+                            width_m=self.silence_width_m, period_s=self.silence_period_s,
+                            delay_s=self.silence_delay_s, wrong_prior=self.silence_wrong_prior)
 
     @classmethod
     def option_names(cls):
@@ -650,6 +806,11 @@ class MultiTagTracker:
             "resample_threshold": config.resample_threshold,
             "regularization": config.regularization, "prior": config.prior,
             "outlier_prob": config.outlier_prob, "rssi_mean_fn": config.rssi_mean_fn,
+            "noise_scale_window": config.noise_scale_window,
+            "noise_scale_max": config.noise_scale_max,
+            "consistency_window": config.consistency_window,
+            "consistency_alpha": config.consistency_alpha,
+            "confirm_range_m": config.confirm_range_m,
         }
         self.model = resolved
         self.n_tags = config.n_tags
@@ -661,6 +822,8 @@ class MultiTagTracker:
         FORMULATIONS[resolved](0, self.config, self.gain, np.random.default_rng(0))
         self._init_gates(config.max_tags, config.max_late_s, config.max_ahead_s,
                          config.rssi_limits_db, config.position_margin_m)
+        self.silence = config.silence_model()
+        self._poses = deque()  # (time, x, y) of the last silence_delay_s + a margin
 
     def _init_gates(self, max_tags, max_late_s, max_ahead_s, rssi_limits_db, position_margin_m):
         """Plausibility gates (estimation/gates.py); each bad bound raises ValueError naming it."""
@@ -811,6 +974,55 @@ class MultiTagTracker:
     def process_bearing(self, meas):
         """Feed one bearing measurement {tag, time, x, y, bearing_rad, sigma_rad}."""
         return self._process(meas, "process_bearing")
+
+    def note_pose(self, pose):
+        """The vehicle's pose (docs/architecture.md schema), for the missed-detection
+        likelihood (estimation/silence.py): every tag not localized that has not
+        been heard for ``window_periods`` periods before the pose of
+        ``silence_delay_s`` ago gets one silence update per period there.
+        Returns the estimates that changed. A malformed pose raises MessageError
+        and an implausible one ImplausibleMessage (counted), before any change;
+        without a silence model (``silence_range_m`` None) the pose is ignored."""
+        if self.silence is None:
+            return []
+        try:
+            validate_pose(pose)
+            self.value_gates._poses(pose)
+        except ImplausibleMessage as exc:
+            self.rejections[exc.reason] += 1
+            raise
+        except MessageError:
+            self.rejections["malformed"] += 1
+            raise
+        t = float(pose["time"])
+        if self.clock.time is None or self.clock.judge(t) is not None:
+            return []  # nothing heard yet, or a time from another clock: nothing to weigh
+        model = self.silence
+        self._poses.append((t, float(pose["x"]), float(pose["y"])))
+        while len(self._poses) > 1 and self._poses[1][0] <= t - model.delay_s:
+            self._poses.popleft()
+        t_e, x, y = self._poses[0]
+        if t_e > t - model.delay_s:
+            return []  # no pose old enough yet
+        out = []
+        for tag in self.tags:
+            f = self._filters[tag]
+            if (f.localized_time is not None or f.last_time is None
+                    or t_e - f.last_time < model.window_periods * model.period_s
+                    or (f.silence_time is not None and t_e - f.silence_time < model.period_s)):
+                continue
+            before = f.snapshot()
+            f.silence_time = t_e
+            with np.errstate(all="ignore"):
+                changed = f.process_silence(t_e, x, y, model)
+                finite = f.is_finite()
+            if not finite:
+                f.restore(before)
+                self.rejections["non_finite_update"] += 1
+                continue
+            if changed:
+                out.append(f.estimate())
+        return out
 
     # -- outputs and commands ----------------------------------------------------
     def estimate(self, tag):

@@ -218,6 +218,7 @@ class IQMission:
         self._diff_handled = HandledCounter(diff, "pulses", notify)
         self._trk_handled = HandledCounter(trk, "windows", notify)
         self._pl_pose_handled = HandledCounter(pl, "pose", notify)
+        self._trk_pose_handled = HandledCounter(trk, "pose", notify)
         self.parts = {"source": src, "detector": det, "vehicle": veh, "differencer": diff,
                       "tracker": trk, "planner": pl, "monitor": mon, "window_gate": wgate,
                       "pose_tap": tap, "setup": setup, "log": self.log}
@@ -273,7 +274,7 @@ class IQMission:
         """Hand one vehicle pose to the log, the RF source, the detector and the planner,
         in that order, and wait until the planner's answer has reached the vehicle."""
         p, until = self.parts, self.waiter.until
-        det, pl, veh = p["detector"], p["planner"], p["vehicle"]
+        det, pl, veh, trk = p["detector"], p["planner"], p["vehicle"], p["tracker"]
         self.log.note_pose(pose)
         if self.record_dir is not None:
             self.recorded_poses.append(dict(pose))
@@ -282,9 +283,17 @@ class IQMission:
         p["source"].set_pose(pose)
         msg = to_pmt(pose)
         det.to_basic_block()._post(PORT_POSE, msg)
-        pl.to_basic_block()._post(PORT_POSE, msg)
         self._poses_delivered += 1
         n = self._poses_delivered
+        # the tracker first (not hearing is information, estimation/silence.py), and the
+        # planner only once the estimates that pose moved have reached it
+        trk.to_basic_block()._post(PORT_POSE, msg)
+        until(lambda: self._trk_pose_handled.n >= n,
+              lambda: f"the tracker to handle pose {n}")
+        until(lambda: p["monitor"].n_estimates >= trk.n_estimates
+              and _nmsgs(pl, PORT_ESTIMATES) == 0,
+              lambda: f"the log and the planner to take {trk.n_estimates} estimates")
+        pl.to_basic_block()._post(PORT_POSE, msg)
         until(lambda: self._pl_pose_handled.n >= n,
               lambda: f"the planner to handle pose {n}")
         until(lambda: _nmsgs(veh, PORT_SETPOINTS) == 0 and _nmsgs(det, PORT_POSE) == 0,

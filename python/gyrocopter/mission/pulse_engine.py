@@ -188,6 +188,9 @@ class ClosedLoopMission:
                     self._turn_pulses[p["tag"]].append(p)
         else:
             self._feed_pulses(pulses)
+            # not hearing is information (estimation/silence.py; a no-op without the model)
+            for est in self.tracker.note_pose(pose):
+                self._note_estimate(est)
         self.vehicle.step(t1 - t0)
         self.t = t1
 

@@ -252,8 +252,9 @@ class InformativePlanner(Planner):
                  bearing_kappa=None, choose_yaw_rate=False, max_yaw_rate_deg=200.0,
                  objective="maxeig", standoff_sigmas=1.0, done_nats=0.05,
                  rollout_s=120.0, rollout_step_s=2.0, rollout_done="trace", rollout_done_scale=0.8,
-                 shape_weight_s=1.0, **base):
+                 shape_weight_s=1.0, stall_s=60.0, **base):
         super().__init__(mode=mode, **base)
+        self.stall_s = None if stall_s is None else positive("stall_s", stall_s)
         if objective not in OBJECTIVES:
             raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
         self.objective = objective
@@ -298,6 +299,17 @@ class InformativePlanner(Planner):
     def reset(self):
         super().reset()
         self._task = None
+        self._first_since = (None, 0.0)   # (tour's first tag, since when it has been first)
+        self.n_stalled = 0                # decisions that flew at a stalled tag's mean
+
+    def stalled(self, tag, now):
+        """The tour's first tag has been first for ``stall_s`` without being localized:
+        the model's information is not reaching the tracker (a fast tag, terrain), so
+        the planner flies Algorithm 1's action at its mean, where one pass says most
+        (docs/planner.md "Stalled tags")."""
+        if self._first_since[0] != tag:
+            self._first_since = (tag, now)
+        return self.stall_s is not None and now - self._first_since[1] >= self.stall_s
 
     # -- decisions ---------------------------------------------------------------
     def _track(self, position, now):
@@ -543,6 +555,10 @@ class InformativePlanner(Planner):
             # Algorithm 1's action toward the tour's first tag rather than an arbitrary
             # candidate (np.argmax of NaNs is candidate 0)
             self.n_unscored += 1
+            return (INFORMATIVE_MODE, beliefs[first].tag,
+                    continuous_action(position, means[first], self.speed), now + self.replan_s)
+        if self.stalled(beliefs[first].tag, now):
+            self.n_stalled += 1
             return (INFORMATIVE_MODE, beliefs[first].tag,
                     continuous_action(position, means[first], self.speed), now + self.replan_s)
         best = int(np.argmax(scores))
