@@ -42,7 +42,8 @@ from .mission.result import (RESULT_KEYS, SIMULATION_KEYS, TAG_STATUSES, check_o
 
 EXPORT_FILES = {"geojson": "estimates.geojson", "kml": "estimates.kml", "csv": "tags.csv"}
 # KML colours are aabbggrr
-STATUS_COLORS_KML = {"localized": "ff00b400", "tracking": "ff0090ff", "searching": "ffa0a0a0"}
+STATUS_COLORS_KML = {"localized": "ff00b400", "tracking": "ff0090ff", "searching": "ffa0a0a0",
+                     "suspect": "ff2b39c0"}
 ELLIPSE_POINTS = 72
 COORD_DIGITS = 7            # 1e-7 deg = 1 cm: more digits carry no information
 
@@ -145,9 +146,12 @@ def describe(rec):
     if rec["lat_deg"] is not None:
         lines.append(f"position {rec['lat_deg']:.6f}, {rec['lon_deg']:.6f} (lat, lon)")
     if rec["semi_major_m"] is not None:
+        at = rec.get("ellipse_utc") or (None if rec.get("ellipse_time_s") is None
+                                        else f"t = {rec['ellipse_time_s']:.1f} s")
         lines.append(f"{100 * CONFIDENCE_LEVEL:.0f} % ellipse {rec['semi_major_m']:.1f} m x "
                      f"{rec['semi_minor_m']:.1f} m, major axis {rec['orientation_deg']:.0f} deg "
-                     f"from north")
+                     f"from north" + (f", grown to {at.replace('T', ' ').replace('Z', ' UTC')}"
+                                      if at else ""))
     if rec["estimate_time_s"] is not None:
         when = rec["estimate_utc"].replace("T", " ").replace("Z", " UTC") if rec["estimate_utc"] \
             else f"t = {rec['estimate_time_s']:.1f} s"
@@ -181,7 +185,7 @@ def to_kml(items, origin, tag_names=None, vehicle_path=None, vehicle_times=None,
              '<kml xmlns="http://www.opengis.net/kml/2.2">', "<Document>",
              f"<name>{escape(name)}</name>",
              f"<description>{escape(f'Tag estimates with {100 * CONFIDENCE_LEVEL:.0f} % ellipses; ')}"
-             f"{escape('green: localized, orange: tracking, grey: searching')}</description>"]
+             f"{escape('green: localized, orange: tracking, red: suspect (the model does not explain the pulses), grey: searching')}</description>"]
     parts += [_kml_style(s) for s in TAG_STATUSES]
     parts.append('<Style id="vehicle"><LineStyle><color>ffff7f00</color><width>2</width>'
                  '</LineStyle></Style>')

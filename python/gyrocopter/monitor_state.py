@@ -125,7 +125,8 @@ class MonitorState:
                 (r["last_pulse"] or {}).get("freq_hz")       # nominal, else as last measured
             kw = dict(name=self.tag_names[k] if k < len(self.tag_names) else None, freq_hz=freq,
                       origin=self.origin, start_epoch=self.start_epoch,
-                      last_pulse=r["last_pulse"], pulses_used=r["with_pose"])
+                      last_pulse=r["last_pulse"], pulses_used=r["with_pose"],
+                      shown_time_s=self.t_last)   # ellipses grown to the feed's latest time
             try:
                 out.append(tag_result(k, estimate=r["estimate"], **kw))
             except ValueError:          # an estimate the table cannot place: shown without it

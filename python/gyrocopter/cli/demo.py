@@ -29,6 +29,7 @@ import sys
 import numpy as np
 
 from . import options
+from .mission import mean_errors_text
 
 
 def add_arguments(p):
@@ -138,11 +139,11 @@ def run(args):
     summary["files"] = [p for p in files if os.path.isfile(p)]
     print(f"demo outputs in {out}/: recording/, pulses.csv, mission/ (mission.json, "
           + ", ".join(os.path.basename(p) for p in summary["files"]) + ")")
-    t_all, mean = mission["time_all_localized_s"], mission["mean_error_m"]
+    t_all = mission["time_all_localized_s"]
     print(f"\n{mission['tags_localized']}/{len(mission['tags'])} tags localized"
           + (f" in {t_all:.0f} s" if t_all is not None else f" in {mission['mission_time_s']:.0f} s")
-          + (f", mean error {mean:.1f} m" if mean is not None else "")
-          + " (simulation: the error is against the simulated truth)")
+          + f"; {mean_errors_text(mission)}"
+          + " (simulation: errors against the simulated truth)")
     print(format_tag_table(mission["results"]))
     if args.json:
         print(json.dumps(summary))

@@ -93,6 +93,7 @@ def summary_of(d):
             "fidelity": d["fidelity"], "seed": d["seed"], "truth_seed": d["truth_seed"],
             "all_localized": d["all_localized"], "tags_localized": d["tags_localized"],
             "time_all_localized_s": d["time_all_localized_s"], "mean_error_m": d["mean_error_m"],
+            "mean_error_end_m": d.get("mean_error_end_m"),
             "mission_time_s": d["mission_time_s"], "wall_time_s": d["wall_time_s"],
             "realtime_factor": d["realtime_factor"],
             "tags": [{"tag": t["tag"], "name": t["name"], "localized": t["localized"],
@@ -112,10 +113,18 @@ def print_table(d, out=None):
                            f"{d['planner_mode']} planner, {d['fidelity']} level, seed {d['seed']}"),
           file=out)
     t_all = d["time_all_localized_s"]
-    mean = d["mean_error_m"]
-    print(f"all localized: {'%.1f s' % t_all if t_all is not None else 'no'}; mean error "
-          f"{'%.1f m' % mean if mean is not None else '-'}; {d['mission_time_s']:.0f} s simulated "
+    print(f"all localized: {'%.1f s' % t_all if t_all is not None else 'no'}; "
+          f"{mean_errors_text(d)}; {d['mission_time_s']:.0f} s simulated "
           f"in {d['wall_time_s']:.1f} s ({d['realtime_factor']:.0f}x real time)", file=out)
+
+
+def mean_errors_text(d):
+    """The two mean errors of a mission result dict, each under its own name: at each
+    tag's localization (the paper's figure) and at the end (what the table shows)."""
+    def m(v):
+        return "-" if v is None else f"{v:.1f} m"
+    return (f"mean error at localization {m(d.get('mean_error_m'))}, "
+            f"at the end {m(d.get('mean_error_end_m'))} (the table's)")
 
 
 def fold_period(text):

@@ -50,3 +50,21 @@ def ellipse_axes(cov, n_sigma=N_SIGMA_95):
     east, north = vecs[0, 1], vecs[1, 1]            # major axis (largest eigenvalue)
     heading = (math.atan2(east, north) + math.pi / 2) % math.pi - math.pi / 2
     return major, minor, heading
+
+
+def grown_covariance(cov, sigma_q_m, age_s):
+    """The covariance of an estimate ``age_s`` seconds old at the time it is shown:
+    the tag's random walk (``sigma_q_m`` m per sqrt(s), paper eq. bayesian_predict)
+    adds sigma_q^2 * age to each axis (docs/architecture.md "Uncertainty"). A
+    negative age (shown before the estimate's time) grows nothing. Returns a 2x2
+    array."""
+    c = np.array(cov, dtype=float).reshape(2, 2)
+    q = float(sigma_q_m)
+    if not (math.isfinite(q) and q >= 0.0):
+        raise ValueError(f"sigma_q_m must be finite and >= 0, got {sigma_q_m!r}")
+    age = float(age_s)
+    if not math.isfinite(age):
+        raise ValueError(f"age_s must be finite, got {age_s!r}")
+    if age > 0.0:
+        c += (q * q * age) * np.eye(2)
+    return c

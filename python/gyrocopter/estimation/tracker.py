@@ -281,6 +281,7 @@ class TagFilter:
                 "det_cov": det, "localized": self.localized_time is not None,
                 "n_eff": float(self.pf.last_ess), "n_updates": int(self.pf.n_updates),
                 "suspect": bool(self.suspect and self.localized_time is None),
+                "sigma_q": float(self.config["sigma_q"]),
                 **self.consistency()}
 
 

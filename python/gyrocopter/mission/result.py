@@ -42,17 +42,19 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..core.confidence import CONFIDENCE_LEVEL, ellipse_axes
+from ..core.confidence import CONFIDENCE_LEVEL, ellipse_axes, grown_covariance
 from ..core.frames import enu_to_geodetic
 from ..core.jsonutil import to_jsonable
 from ..core.timebase import iso_utc
 from ..core.validate import finite, in_range
 from ..estimation.tracker import nees
 
-TAG_STATUSES = ("searching", "tracking", "localized")
+# suspect: the belief is tight, but the model does not explain the tag's pulses
+# (estimation/consistency.py): never to be taken for a fix (docs/tracker.md)
+TAG_STATUSES = ("searching", "tracking", "suspect", "localized")
 # the record's keys in table / CSV order (docs/replay.md "Tag table")
 RESULT_KEYS = ("tag", "name", "freq_hz", "status", "lat_deg", "lon_deg", "semi_major_m",
-               "semi_minor_m", "orientation_deg", "estimate_utc", "estimate_time_s",
+               "semi_minor_m", "orientation_deg", "ellipse_utc", "estimate_utc", "estimate_time_s",
                "last_heard_utc", "last_heard_time_s", "last_rssi_db", "pulses_used")
 # added when the truth is known (simulation): the shown estimate's error against the
 # truth at the estimate's time, and when the tag was declared localized
@@ -91,12 +93,15 @@ def utc_of(time_s, start_epoch):
 
 
 def tag_status(estimate, localized=None):
-    """searching (no estimate yet) | tracking | localized (``localized``
-    overrides the estimate's own flag, e.g. a mission's first localization)."""
+    """searching (no estimate yet) | tracking | suspect | localized (``localized``
+    overrides the estimate's own flag, e.g. a mission's first localization; a
+    ``suspect`` estimate, estimation/consistency.py, is never localized)."""
     if estimate is None:
         return "searching"
     flag = estimate["localized"] if localized is None else localized
-    return "localized" if flag else "tracking"
+    if flag:
+        return "localized"
+    return "suspect" if estimate.get("suspect") else "tracking"
 
 
 def _round(v, digits):
@@ -105,7 +110,7 @@ def _round(v, digits):
 
 def tag_result(tag, name=None, freq_hz=None, estimate=None, origin=None, start_epoch=None,
                last_pulse=None, pulses_used=0, localized=None, localized_time_s=None,
-               true_xy=None):
+               true_xy=None, shown_time_s=None):
     """The operator's record of one tag (module docstring; a JSON-ready dict).
 
     ``estimate``: the tracker's estimate dict (docs/architecture.md: x, y,
@@ -116,7 +121,11 @@ def tag_result(tag, name=None, freq_hz=None, estimate=None, origin=None, start_e
     tag's pulses the tracker had (with a pose) up to the estimate, None if
     unknown; ``localized``: overrides the
     estimate's flag; ``localized_time_s`` and ``true_xy`` (the truth at the
-    estimate's time, ENU m) add the simulation keys. Numbers are rounded to
+    estimate's time, ENU m) add the simulation keys. ``shown_time_s``: the
+    receiver time the record is shown for (default the estimate's own); the
+    ellipse and ``cov_m2`` are then the covariance grown by the tag's random
+    walk (the estimate's ``sigma_q``, core.confidence.grown_covariance) to that
+    time, which ``ellipse_time_s`` / ``ellipse_utc`` give. Numbers are rounded to
     what they mean (lat/lon 1e-7 deg = 1 cm, metres to cm, times to ms).
     """
     origin = check_origin(origin)
@@ -128,17 +137,24 @@ def tag_result(tag, name=None, freq_hz=None, estimate=None, origin=None, start_e
            "estimate_utc": None, "estimate_time_s": None, "last_heard_utc": None,
            "last_heard_time_s": None, "last_rssi_db": None,
            "pulses_used": None if pulses_used is None else int(pulses_used),
-           "confidence": CONFIDENCE_LEVEL, "x_m": None, "y_m": None, "cov_m2": None}
+           "confidence": CONFIDENCE_LEVEL, "x_m": None, "y_m": None, "cov_m2": None,
+           "ellipse_time_s": None, "ellipse_utc": None}
     if estimate is not None:
         x = finite(f"tag {tag} estimate x", estimate["x"])
         y = finite(f"tag {tag} estimate y", estimate["y"])
-        cov = [float(v) for v in np.ravel(estimate["cov"])]
-        major, minor, heading = ellipse_axes(cov)        # 95 % (core.confidence)
         t = finite(f"tag {tag} estimate time", estimate["time"])
+        shown = t if shown_time_s is None else finite(f"tag {tag} shown time", shown_time_s)
+        sigma_q = estimate.get("sigma_q")
+        cov = np.ravel(estimate["cov"]) if sigma_q is None else \
+            grown_covariance(estimate["cov"], sigma_q, shown - t)
+        cov = [float(v) for v in np.ravel(cov)]
+        major, minor, heading = ellipse_axes(cov)        # 95 % (core.confidence)
         rec.update(semi_major_m=_round(major, 2), semi_minor_m=_round(minor, 2),
                    orientation_deg=_round(math.degrees(heading), 1),
                    estimate_time_s=_round(t, 3), estimate_utc=utc_of(t, start_epoch),
-                   x_m=_round(x, 3), y_m=_round(y, 3), cov_m2=cov)
+                   x_m=_round(x, 3), y_m=_round(y, 3), cov_m2=cov,
+                   ellipse_time_s=_round(max(shown, t), 3),
+                   ellipse_utc=utc_of(max(shown, t), start_epoch))
         if origin is not None:
             lat, lon, _ = enu_to_geodetic(np.array([x]), np.array([y]), np.zeros(1), *origin)
             rec["lat_deg"], rec["lon_deg"] = _round(lat[0], 7), _round(lon[0], 7)
@@ -178,6 +194,10 @@ def table_cells(rec):
     else:
         cells["95% axes (m)"] = f"{rec['semi_major_m']:.0f} x {rec['semi_minor_m']:.0f}"
         cells["axis (deg)"] = f"{rec['orientation_deg']:.0f}"
+    # the ellipse is the one grown to this time (core.confidence.grown_covariance)
+    t_ell = rec.get("ellipse_time_s")
+    cells["ellipse at (UTC)"] = (_hms(rec.get("ellipse_utc")) if rec.get("ellipse_utc")
+                                 else "-" if t_ell is None else f"t={t_ell:.1f}s")
     for key, col, t in (("estimate_utc", "estimate", "estimate_time_s"),
                         ("last_heard_utc", "last heard", "last_heard_time_s")):
         if rec[key]:
@@ -259,6 +279,15 @@ class MissionResult:
         return float(np.mean(errors)) if errors else None
 
     @property
+    def mean_error_end_m(self):
+        """Mean over localized tags of ``error_end_m``: what the tag table shows (the
+        estimate at the end against the truth at the end), beside ``mean_error_m``
+        at each tag's localization (the paper's figure)."""
+        errors = [t["error_end_m"] for t in self.tags
+                  if t["localized"] and t.get("error_end_m") is not None]
+        return float(np.mean(errors)) if errors else None
+
+    @property
     def realtime_factor(self):
         return self.mission_time_s / self.wall_time_s if self.wall_time_s > 0 else None
 
@@ -270,6 +299,7 @@ class MissionResult:
             "all_localized": self.all_localized, "tags_localized": self.tags_localized,
             "time_all_localized_s": self.time_all_localized_s,
             "mission_time_s": self.mission_time_s, "mean_error_m": self.mean_error_m,
+            "mean_error_end_m": self.mean_error_end_m,
             "counted_until_s": self.counted_until_s,
             "wall_time_s": self.wall_time_s, "realtime_factor": self.realtime_factor,
             "vehicle_path": self.vehicle_path, "true_tracks": self.true_tracks,
@@ -430,7 +460,7 @@ class MissionLog:
                 i, name=sc.tags[i].name, freq_hz=sc.tags[i].freq_hz, estimate=est,
                 origin=origin, start_epoch=start_epoch, last_pulse=self.last_pulse[i],
                 pulses_used=used, localized=t["localized"],
-                localized_time_s=t["time_to_localize_s"], true_xy=true_xy))
+                localized_time_s=t["time_to_localize_s"], true_xy=true_xy, shown_time_s=end))
         return MissionResult(method=setup.method, planner_mode=setup.planner_mode,
                              seed=setup.seeds.seed, truth_seed=setup.seeds.truth_seed,
                              scenario=sc.name, settings=setup.settings(**engine_settings),

@@ -169,6 +169,9 @@ def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_b
         issues.append(f"{int((~valid).sum())} of {len(pulses)} pulses have no pose "
                       f"({int(outside.sum())} outside the telemetry's coverage)")
     per_tag, results = [], []
+    # the table shows every ellipse grown to the flight's last data (core.confidence)
+    shown_time = max([p["time"] for p in pulses] + [e["time"] for e in final.values()],
+                     default=None)
     for k in range(n_tags):
         mine = [p for p in pulses if p["tag"] == k]
         e = final.get(k)
@@ -179,7 +182,8 @@ def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_b
             pulses_used=sum(1 for p in mine if p["pose_valid"] and e is not None
                             and p["time"] <= e["time"] + 1e-9),
             localized_time_s=t_loc.get(k) if truth is not None else None,
-            true_xy=(e["true_x"], e["true_y"]) if e is not None and "true_x" in e else None))
+            true_xy=(e["true_x"], e["true_y"]) if e is not None and "true_x" in e else None,
+            shown_time_s=shown_time))
         row = {"tag": k, "name": rec.tag_names[k] if rec.tag_names and k < len(rec.tag_names)
                else f"tag{k}", "freq_hz": rec.tag_freqs[k], "pulses": len(mine),
                "pulses_with_pose": sum(1 for p in mine if p["pose_valid"]),

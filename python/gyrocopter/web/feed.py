@@ -69,10 +69,9 @@ def check_origin(origin):
 
 
 def tag_status(estimate):
-    """searching (heard or expected, no estimate yet) | tracking | localized."""
-    if estimate is None:
-        return "searching"
-    return "localized" if estimate["localized"] else "tracking"
+    """searching | tracking | suspect | localized (mission.result.tag_status, the one rule)."""
+    from ..mission.result import tag_status as record_status
+    return record_status(estimate)
 
 
 def utc_iso(unix_s):

@@ -6,7 +6,7 @@
  * server converts from ENU), so no geodesy is done here. */
 "use strict";
 (function () {
-  var STATUS_COLOR = { searching: "#6b6b6b", tracking: "#d35400", localized: "#1a7f37" };
+  var STATUS_COLOR = { searching: "#6b6b6b", tracking: "#d35400", localized: "#1a7f37", suspect: "#c0392b" };
   var VIRIDIS = [[68, 1, 84], [59, 82, 139], [33, 145, 140], [94, 201, 98], [253, 231, 37]];
   var MAX_PULSES = 1000;
   var STALE_S = 5;
