@@ -41,11 +41,11 @@ def predictive_normal_score(innovation, s, weights, outlier_prob=0.0, outlier_sc
     """Phi^-1 of the predictive CDF of one observation under a particle mixture.
 
     ``innovation``: observation minus each particle's prediction (N,);
-    ``s``: innovation variance (scalar); ``weights``: normalised particle
+    ``s``: innovation variance (scalar, or one per particle); ``weights``: normalised particle
     weights before the update; the innovation's law is (1 - eps) N(0, s) +
     eps N(0, k^2 s) as in measurement_models.robust_gaussian_loglik.
     """
-    z = np.asarray(innovation, dtype=float) / math.sqrt(s)
+    z = np.asarray(innovation, dtype=float) / np.sqrt(s)
     cdf = ndtr(z)
     if outlier_prob > 0.0:
         cdf = (1.0 - outlier_prob) * cdf + outlier_prob * ndtr(z / outlier_scale)

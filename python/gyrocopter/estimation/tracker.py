@@ -474,10 +474,18 @@ class OffsetTagFilter(PulseTagFilter):
 
         lam = 1.0 if self.noise_scale is None else self.noise_scale.value
 
+        position_sd = self.config["bearing_position_sd_m"]
+
         def loglik(px, py):
-            residual = z - self.gain.gain_from(px, py, pulse["x"], pulse["y"], pulse["yaw"])
+            if position_sd:
+                gain, gain_var = self.gain.gain_and_bearing_var_from(
+                    px, py, pulse["x"], pulse["y"], pulse["yaw"], position_sd)
+            else:
+                gain = self.gain.gain_from(px, py, pulse["x"], pulse["y"], pulse["yaw"])
+                gain_var = None
             ll, self.pf.aux["offset"] = self.offset.update(
-                residual, self.pf.aux.get("offset"), t, pulse_var, lam, self._score(lam))
+                z - gain, self.pf.aux.get("offset"), t, pulse_var, lam, self._score(lam),
+                gain_var)
             return ll
 
         if "offset" not in self.pf.aux:
@@ -642,6 +650,7 @@ class TrackerConfig:
     silence_delay_s: float = 2.0
     silence_wrong_prior: float = 0.01
     confirm_range_m: Optional[float] = None
+    bearing_position_sd_m: float = 0.0
 
     def __post_init__(self):
         def put(name, value):
@@ -704,6 +713,8 @@ class TrackerConfig:
                 for field_name, option in names.items():
                     text = text.replace(f"silence {field_name} ", f"{option} ")
                 raise ValueError(text) from None
+        put("bearing_position_sd_m", checks.non_negative("bearing_position_sd_m",
+                                                         self.bearing_position_sd_m))
         if self.confirm_range_m is not None:
             put("confirm_range_m", checks.positive("confirm_range_m", self.confirm_range_m))
 
@@ -812,6 +823,7 @@ class MultiTagTracker:
             "consistency_window": config.consistency_window,
             "consistency_alpha": config.consistency_alpha,
             "confirm_range_m": config.confirm_range_m,
+            "bearing_position_sd_m": config.bearing_position_sd_m,
         }
         self.model = resolved
         self.n_tags = config.n_tags
