@@ -126,6 +126,8 @@ add_subdirectory(include/gnuradio/gyrocopter)
 add_subdirectory(lib)
 add_subdirectory(apps)
 add_subdirectory(docs)
+# the module's licence (GPL-3.0-or-later) beside its documentation
+install(FILES LICENSE DESTINATION ${GR_PKG_DOC_DIR})
 # NOTE: manually update below to use GRC to generate C++ flowgraphs w/o python
 if(ENABLE_PYTHON)
   message(STATUS "PYTHON and GRC components are enabled")

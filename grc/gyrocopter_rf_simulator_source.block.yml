@@ -1,7 +1,9 @@
 id: gyrocopter_rf_simulator_source
 label: RF Simulator Source (scenario IQ)
 category: '[GyroCopter]'
-flags: [python]
+# throttle: it paces its flowgraph (its realtime option, or lockstep with the poses),
+# so grcc does not ask for a Throttle block
+flags: [python, throttle]
 
 parameters:
 - id: scenario

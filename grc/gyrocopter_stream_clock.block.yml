@@ -1,7 +1,9 @@
 id: gyrocopter_stream_clock
 label: Stream Clock (replay pacing)
 category: '[GyroCopter]'
-flags: [python]
+# throttle: it paces a file replay against its telemetry, so grcc does not ask
+# for a Throttle block
+flags: [python, throttle]
 
 parameters:
 - id: samp_rate

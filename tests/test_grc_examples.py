@@ -73,6 +73,13 @@ def test_every_example_compiles(compiled):
         compile(open(script).read(), script, "exec")
 
 
+def test_no_example_draws_a_grcc_warning(compiled):
+    # stream_clock paces the replays (flags: [throttle]); the live ones have UHD
+    out, proc = compiled
+    log = proc.stdout + proc.stderr
+    assert "Warning" not in log, log
+
+
 def run_script(script, args, timeout=240):
     proc = subprocess.run([sys.executable, script] + args, env=grc_env(), capture_output=True,
                           text=True, timeout=timeout)

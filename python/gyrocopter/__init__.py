@@ -17,6 +17,8 @@ estimation/, planning/ and analysis/, which import no GNU Radio):
 """
 import importlib
 
+from .core.version import __version__  # noqa: F401  (CMakeLists.txt's VERSION_MAJOR.API.ABI)
+
 try:
     from .gyrocopter_python import *  # noqa: F401,F403  (C++ blocks)
 except ModuleNotFoundError as _exc:  # pure-Python use from a source tree

@@ -61,6 +61,9 @@ def build_parser():
         prog="gyrocopter",
         description="gr-gyrocopter: localize radio tags with a gyrating multirotor. "
                     "Every command: -o/--output DIR, --quiet, --json (docs/cli.md).")
+    from ..core.version import __version__
+    parser.add_argument("--version", action="version", version=f"gyrocopter {__version__}",
+                        help="print the module's version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     parser.commands = {}
     for name in SUBCOMMANDS:

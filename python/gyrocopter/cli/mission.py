@@ -139,6 +139,17 @@ def fold_settings(args, scenario):
     return args.fold_pulses, fold.get("fold_period_s")
 
 
+def kml_layer_name(directory):
+    """The exports' layer name: the run's folder (``mission-<UTC>``), or for a
+    mission inside a demo (``demo-<UTC>/mission``) the demo's folder, so the
+    name never repeats the kind ("gr-gyrocopter mission mission")."""
+    folder = os.path.abspath(directory)
+    name = os.path.basename(folder)
+    if name == "mission" and os.path.basename(os.path.dirname(folder)):
+        name = os.path.basename(os.path.dirname(folder))
+    return f"gr-gyrocopter {name}"
+
+
 def run(args) -> int:
     from ..core.scenario import load_scenario
     from ..mission.setup import METHODS
@@ -197,7 +208,7 @@ def run(args) -> int:
     files += write_exports(directory, d["results"], result.origin,
                            vehicle_path=(vp["x"], vp["y"]) if vp.get("x") else None,
                            vehicle_times=vp.get("time"), start_epoch=result.start_epoch,
-                           name=f"gr-gyrocopter mission {os.path.basename(directory)}",
+                           name=kml_layer_name(directory),
                            force=True).values()
     if not args.no_map:
         from ..mission.mission_map import plot_mission
