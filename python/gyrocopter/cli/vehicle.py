@@ -9,7 +9,11 @@ GLOBAL_POSITION_INT to every endpoint. An ``udpin`` endpoint answers every
 peer that has sent it something (e.g. `mavlink_commander` on
 udpout:127.0.0.1:14550); an ``udpout`` endpoint pushes telemetry to a
 listener (e.g. `mavlink_telemetry` on udpin:127.0.0.1:14551). A scripted
-pilot (``--pilot``) switches modes or drops heartbeats or the link:
+pilot (``--pilot``) switches modes or drops heartbeats or the link. For a
+rehearsal with a ground station it answers parameter requests, reports an
+empty mission, refuses FTP cleanly and sends GPS and battery status;
+``--param``, ``--gps-fix``, ``--battery-pct`` and ``--no-heartbeat`` make
+the pre-flight check fail on purpose (docs/site.md):
 
     gyrocopter vehicle --listen udpin:127.0.0.1:14550 --listen udpout:127.0.0.1:14551 \\
         --pilot 5:GUIDED --pilot 30:LOITER --pilot 40:heartbeat-loss:3
@@ -66,6 +70,17 @@ def add_arguments(parser):
     parser.add_argument("--telemetry-hz", type=options.number(0.0, 200.0, lo_open=True), default=10.0,
                         help="ATTITUDE / LOCAL_POSITION_NED / GLOBAL_POSITION_INT rate (Hz)")
     parser.add_argument("--step-hz", type=options.number(1.0, 1000.0), default=50.0, help="model integration rate (Hz)")
+    rehearsal = parser.add_argument_group(
+        "rehearsal (docs/site.md): what the pre-flight check reads, and how to make it fail")
+    rehearsal.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                           help="set an autopilot parameter the vehicle reports (repeatable; "
+                                "e.g. GUID_TIMEOUT=10 to fail the check)")
+    rehearsal.add_argument("--gps-fix", type=options.integer(0, 8), default=3,
+                           help="GPS_RAW_INT fix type (default 3: 3D; 0 or 1: no fix)")
+    rehearsal.add_argument("--battery-pct", type=options.number(0.0, 100.0), default=100.0,
+                           help="battery level in SYS_STATUS (%%, default 100)")
+    rehearsal.add_argument("--no-heartbeat", action="store_true",
+                           help="send no HEARTBEAT at all (an autopilot that is not there)")
     parser.add_argument("--duration", type=options.positive, default=None,
                         help="stop after this many wall-clock seconds (default: until Ctrl-C)")
     options.add_quiet_json(
@@ -79,6 +94,8 @@ def run(args) -> int:
         pilot = [PilotEvent.parse(p) for p in args.pilot]
     except ValueError as exc:
         raise ValueError(f"--pilot: {exc}") from None
+    from ..mavlink.params import parse_assignment
+    params = dict(parse_assignment(p) for p in args.param)
     quiet = getattr(args, "quiet", False)
     try:
         vehicle = MavlinkVehicle(
@@ -88,6 +105,8 @@ def run(args) -> int:
             system_id=args.system_id, max_speed=args.max_speed, max_accel=args.max_accel,
             max_yaw_rate_deg=args.max_yaw_rate_deg, pilot=pilot,
             allow_remote=args.allow_remote, signing_key_file=args.signing_key_file,
+            params=params, gps_fix=args.gps_fix, battery_pct=args.battery_pct,
+            heartbeat=not args.no_heartbeat,
             log=(lambda level, text: None) if quiet else
                 (lambda level, text: print(f"vehicle: {text}", file=sys.stderr, flush=True)))
         vehicle.open()                 # a port in use fails here, before "serving"

@@ -31,6 +31,16 @@ uses (docs/field.md, "MAVLink facts" and "Flight safety"):
   (mavlink.limits.planner_warnings);
 * optional MAVLink 2 signing (``signing_key_file``): unsigned or wrongly
   signed frames are refused and counted;
+* rehearsal with a ground station (docs/site.md, "The pre-flight check"):
+  it answers PARAM_REQUEST_LIST / PARAM_REQUEST_READ / PARAM_SET for the
+  parameters of ``mavlink.params`` (``params`` overrides them),
+  MAV_CMD_REQUEST_MESSAGE for AUTOPILOT_VERSION and HOME_POSITION, an empty
+  mission, fence and rally list (MISSION_COUNT 0), refuses MAVLink FTP with
+  a NAK (so MAVProxy and QGroundControl fall back to the parameter protocol
+  instead of timing out), sends GPS_RAW_INT (``gps_fix``) and a battery
+  level in SYS_STATUS (``battery_pct``), and answers a new peer's first
+  heartbeat at once so a ground station detects it without waiting;
+  ``heartbeat=False`` imitates an autopilot whose heartbeat never arrives;
 * sends HEARTBEAT and SYSTEM_TIME at 1 Hz, ATTITUDE, LOCAL_POSITION_NED and
   GLOBAL_POSITION_INT at ``telemetry_hz`` (mavlink.codec);
 * its clocks are an autopilot's (docs/field.md, "One clock"): ``time_boot_ms``
@@ -63,6 +73,10 @@ MAX_TAKEOFF_ALT_M = 1000.0
 MAX_POSITION_M = 1e6                  # a position setpoint further than this is refused
 LOG_LENGTH = 100_000                  # entries kept in each of the vehicle's logs
 PILOT_ACTIONS = ("mode", "heartbeat_loss", "link_loss")
+REHEARSAL_MESSAGES = ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET",
+                      "MISSION_REQUEST_LIST", "FILE_TRANSFER_PROTOCOL")
+FTP_OP_NAK = 129
+FTP_ERR_UNKNOWN_COMMAND = 7
 
 
 class PilotEvent:
@@ -131,6 +145,10 @@ class MavlinkVehicle(StreamingThread):
     answer_timesync : answer TIMESYNC requests
     host_clock : callable(now) -> this computer's UNIX time at vehicle time
         ``now`` (default: the wall clock read at open, advanced with ``clock``)
+    params : {NAME: value} over the parameters of ``mavlink.params.DEFAULTS``
+    gps_fix : GPS_RAW_INT fix_type (0-1 no fix, 2 2D, 3 3D, ...)
+    battery_pct : SYS_STATUS battery_remaining (%, 0-100)
+    heartbeat : False: send no HEARTBEAT at all (a check must fail)
     """
 
     def __init__(self, connections=("udpin:127.0.0.1:14550",), autopilot="ardupilot",
@@ -140,7 +158,7 @@ class MavlinkVehicle(StreamingThread):
                  max_speed=15.0, max_accel=4.0, max_yaw_rate_deg=200.0, pilot=(),
                  allow_remote=False, signing_key_file="", model_kwargs=None, clock=None,
                  log=None, utc_offset_s=0.0, gps_time=True, answer_timesync=True,
-                 host_clock=None):
+                 host_clock=None, params=None, gps_fix=3, battery_pct=100.0, heartbeat=True):
         check_autopilot(autopilot)
         if isinstance(connections, str):
             connections = (connections,)
@@ -208,6 +226,7 @@ class MavlinkVehicle(StreamingThread):
         self._pilot_next = 0
         self._heartbeat_loss_until = None
         self._link_loss = []               # (until, link indices or None)
+        self._init_rehearsal(params, gps_fix, battery_pct, heartbeat)
 
     # -- modes -----------------------------------------------------------
     @property
@@ -228,9 +247,11 @@ class MavlinkVehicle(StreamingThread):
 
     # -- incoming ----------------------------------------------------------
     def _obeys(self, msg):
-        """Addressed to this vehicle and sent by its own system or the ground station."""
+        """Addressed to this vehicle (or broadcast, target 0, as ArduPilot and PX4
+        accept: a ground station sends so before it has seen a heartbeat) and
+        sent by its own system or the ground station."""
         sender = msg.get_srcSystem()
-        ok = (int(getattr(msg, "target_system", -1)) == self.system_id
+        ok = (int(getattr(msg, "target_system", -1)) in (0, self.system_id)
               and sender in (self.system_id, self.gcs_system))
         if not ok:
             self.stats["strangers"] += 1
@@ -244,8 +265,14 @@ class MavlinkVehicle(StreamingThread):
             return
         self.received[(kind, msg.get_srcSystem(), msg.get_srcComponent())] += 1
         if kind == "HEARTBEAT":
-            self.peers[(msg.get_srcSystem(), msg.get_srcComponent())] = (int(msg.type),
-                                                                           int(msg.autopilot))
+            peer = (msg.get_srcSystem(), msg.get_srcComponent())
+            new_peer = peer not in self.peers
+            self.peers[peer] = (int(msg.type), int(msg.autopilot))
+            if new_peer and self._boot is not None:
+                self._greet(link, now)
+        elif kind in REHEARSAL_MESSAGES:
+            if self._obeys(msg):
+                self._on_rehearsal(link, msg, kind, now)
         elif kind == "SET_POSITION_TARGET_LOCAL_NED":
             if self._obeys(msg):
                 self._on_setpoint(msg, now)
@@ -325,6 +352,8 @@ class MavlinkVehicle(StreamingThread):
                 result = m.MAV_RESULT_DENIED
             else:
                 self._position_target = (self.model.x, self.model.y, float(alt))
+        elif msg.command in (m.MAV_CMD_REQUEST_MESSAGE, m.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES):
+            result = self._on_request_message(link, msg.command, params[0], now)
         elif msg.command == m.MAV_CMD_SET_MESSAGE_INTERVAL:
             if not (math.isfinite(params[0]) and math.isfinite(params[1])):
                 result = m.MAV_RESULT_DENIED
@@ -459,6 +488,168 @@ class MavlinkVehicle(StreamingThread):
             return bool(getattr(link, "clients", None) or getattr(link, "last_address", None))
         return True
 
+    # -- rehearsal: parameters, mission list, FTP, version, GPS, battery ---
+    def _init_rehearsal(self, params, gps_fix, battery_pct, heartbeat):
+        from .params import DEFAULTS, PARAM_TYPE_REAL32
+        table = {name: [float(v), t] for name, (v, t) in DEFAULTS[self.autopilot].items()}
+        for name, value in dict(params or {}).items():
+            value = float(value)
+            if not math.isfinite(value):
+                raise ValueError(f"params: {name} must be a finite number, got {value!r}")
+            key = str(name).upper()
+            table.setdefault(key, [value, PARAM_TYPE_REAL32])[0] = value
+        if self.autopilot == "ardupilot" and "GUID_TIMEOUT" in table:
+            self.guided_timeout_s = max(0.1, table["GUID_TIMEOUT"][0])
+        self.params = table
+        self._param_names = sorted(table)
+        if not (isinstance(gps_fix, int) and 0 <= gps_fix <= 8):
+            raise ValueError(f"gps_fix must be a GPS_FIX_TYPE 0..8, got {gps_fix!r}")
+        if not (isinstance(battery_pct, (int, float)) and 0.0 <= battery_pct <= 100.0):
+            raise ValueError(f"battery_pct must be 0..100 %, got {battery_pct!r}")
+        self.gps_fix = int(gps_fix)
+        self.battery_pct = float(battery_pct)
+        self.send_heartbeat = bool(heartbeat)
+        for key in ("params_sent", "params_set", "params_unknown", "missions", "ftp_refused",
+                    "versions"):
+            self.stats[key] = 0
+
+    def _greet(self, link, now):
+        # a ground station (MAVProxy, QGroundControl) detects the vehicle by its
+        # heartbeat: answer a new peer's first one at once, so a command typed
+        # right after connecting ("mode GUIDED") finds the vehicle known
+        if self.send_heartbeat and (self._heartbeat_loss_until is None
+                                    or now >= self._heartbeat_loss_until):
+            self._heartbeat(link, now)
+
+    def _on_rehearsal(self, link, msg, kind, now):
+        if kind == "PARAM_REQUEST_LIST":
+            for index in range(len(self._param_names)):
+                self._send_param(link, index)
+        elif kind == "PARAM_REQUEST_READ":
+            self._on_param_read(link, msg)
+        elif kind == "PARAM_SET":
+            self._on_param_set(link, msg)
+        elif kind == "MISSION_REQUEST_LIST":
+            # no mission, fence or rally points stored: an empty list of the asked type
+            self.stats["missions"] += 1
+            link.mav.mission_count_send(msg.get_srcSystem(), msg.get_srcComponent(), 0,
+                                        int(getattr(msg, "mission_type", 0)))
+        elif kind == "FILE_TRANSFER_PROTOCOL":
+            self._refuse_ftp(link, msg)
+
+    def _param_id(self, msg):
+        raw = msg.param_id
+        text = raw.decode("ascii", "replace") if isinstance(raw, bytes) else str(raw)
+        return text.split("\x00", 1)[0].strip().upper()
+
+    def _send_param(self, link, index):
+        name = self._param_names[index]
+        value, ptype = self.params[name]
+        self.stats["params_sent"] += 1
+        link.mav.param_value_send(name.encode("ascii"), value, ptype, len(self._param_names),
+                                  index)
+
+    def _on_param_read(self, link, msg):
+        index = int(msg.param_index)
+        if index < 0:
+            name = self._param_id(msg)
+            index = self._param_names.index(name) if name in self.params else -1
+        if 0 <= index < len(self._param_names):
+            self._send_param(link, index)
+        else:                          # an autopilot does not answer an unknown name
+            self.stats["params_unknown"] += 1
+
+    def _on_param_set(self, link, msg):
+        name = self._param_id(msg)
+        value = float(msg.param_value)
+        if name not in self.params:
+            self.stats["params_unknown"] += 1
+            return
+        if not math.isfinite(value):
+            self.stats["bad_data"] += 1
+            self._send_param(link, self._param_names.index(name))   # unchanged value
+            return
+        self.params[name][0] = value
+        if name == "GUID_TIMEOUT" and self.autopilot == "ardupilot":
+            self.guided_timeout_s = max(0.1, value)
+        self.stats["params_set"] += 1
+        self._send_param(link, self._param_names.index(name))
+
+    def _refuse_ftp(self, link, msg):
+        # MAVLink FTP header: seq u16, session, opcode, size, req_opcode,
+        # burst_complete, padding, offset u32; a NAK (129) with one data byte,
+        # the error (7 UnknownCommand), answers seq + 1: clients give up at once
+        payload = bytes(msg.payload)
+        if len(payload) < 12:
+            self.stats["bad_data"] += 1
+            return
+        seq = payload[0] | (payload[1] << 8)
+        reply = bytearray(251)
+        reply[0:2] = ((seq + 1) & 0xFFFF).to_bytes(2, "little")
+        reply[2] = payload[2]                 # session
+        reply[3] = FTP_OP_NAK
+        reply[4] = 1                          # size of the data: the error code
+        reply[5] = payload[3]                 # the refused request's opcode
+        reply[12] = FTP_ERR_UNKNOWN_COMMAND
+        self.stats["ftp_refused"] += 1
+        link.mav.file_transfer_protocol_send(0, msg.get_srcSystem(), msg.get_srcComponent(),
+                                             list(reply))
+
+    def _on_request_message(self, link, command, message_id, now):
+        m = self.mavlink
+        if command == m.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+            message_id = m.MAVLINK_MSG_ID_AUTOPILOT_VERSION
+        if not math.isfinite(message_id):
+            return m.MAV_RESULT_DENIED
+        message_id = int(message_id)
+        if message_id == m.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            self._autopilot_version(link)
+        elif message_id == m.MAVLINK_MSG_ID_HOME_POSITION:
+            lat, lon, alt = self.origin
+            link.mav.home_position_send(int(round(lat * 1e7)), int(round(lon * 1e7)),
+                                        int(round(alt * 1000.0)), 0.0, 0.0, 0.0,
+                                        [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0)
+        elif message_id == m.MAVLINK_MSG_ID_GPS_RAW_INT:
+            self._gps_raw(link, now)
+        else:
+            return m.MAV_RESULT_UNSUPPORTED
+        return m.MAV_RESULT_ACCEPTED
+
+    def _autopilot_version(self, link):
+        m = self.mavlink
+        # no FTP capability advertised: ground stations use the parameter protocol
+        caps = (m.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | m.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+                | m.MAV_PROTOCOL_CAPABILITY_MISSION_INT | m.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+                | m.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED)
+        version = (4 << 24) | (5 << 16) | (0 << 8) | 255     # 4.5.0 official (FIRMWARE_VERSION_TYPE)
+        self.stats["versions"] += 1
+        link.mav.autopilot_version_send(caps, version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8,
+                                        0, 0, self.system_id)
+
+    def _gps_raw(self, link, now):
+        mdl = self.model
+        f = self.encoder.fields(self._boot.ms(now), mdl.x, mdl.y, mdl.z, mdl.yaw, mdl.vx,
+                                mdl.vy, mdl.vz, mdl.yaw_rate)
+        fixed = self.gps_fix >= 2
+        link.mav.gps_raw_int_send(int(self._boot.seconds(now) * 1e6), self.gps_fix,
+                                  int(f["lat"]) if fixed else 0, int(f["lon"]) if fixed else 0,
+                                  int(f["alt"]) if fixed else 0, 80 if fixed else 9999,
+                                  120 if fixed else 9999, 65535, 65535, 12 if fixed else 0)
+
+    def _battery_message(self, link):
+        # a fixed level (battery_pct); the battery's drain model is the flight record's
+        m = self.mavlink
+        sensors = m.MAV_SYS_STATUS_SENSOR_GPS | m.MAV_SYS_STATUS_SENSOR_BATTERY
+        if self.params.get("FENCE_ENABLE", [0])[0] == 1 or self.params.get("GF_ACTION", [0])[0]:
+            sensors |= m.MAV_SYS_STATUS_GEOFENCE       # present, enabled and not breached
+        link.mav.sys_status_send(sensors, sensors, sensors, 0, 22800, -1,
+                                 int(round(self.battery_pct)), 0, 0, 0, 0, 0, 0)
+
+    def _status_messages(self, link, now):
+        """What an autopilot streams at 1 Hz besides its heartbeat (GPS, battery)."""
+        self._gps_raw(link, now)
+        self._battery_message(link)
+
     # -- main loop -----------------------------------------------------------
     def open(self):
         """Open the links (once: opened already, it does nothing; ``close`` undoes it)."""
@@ -512,10 +703,12 @@ class MavlinkVehicle(StreamingThread):
         times["last"] = now
         if now >= times["heartbeat"]:
             times["heartbeat"] = max(times["heartbeat"] + 1.0, now - 1.0)
-            if self._heartbeat_loss_until is None or now >= self._heartbeat_loss_until:
-                for i, link in enumerate(self.links):
-                    if self._peer_known(link) and not self._link_down(i, now):
+            for i, link in enumerate(self.links):
+                if self._peer_known(link) and not self._link_down(i, now):
+                    if self.send_heartbeat and (self._heartbeat_loss_until is None
+                                                or now >= self._heartbeat_loss_until):
                         self._heartbeat(link, now)
+                    self._status_messages(link, now)
         if now >= times["telemetry"]:
             times["telemetry"] = max(times["telemetry"] + self.telemetry_period_s, now - 1.0)
             messages = self._telemetry_messages(now)
