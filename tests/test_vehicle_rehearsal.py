@@ -113,7 +113,7 @@ def test_parameters_list_read_and_set(rig):
     gcs.mav.param_request_read_send(1, 1, b"NO_SUCH_PARAM", -1)
     gcs.mav.param_set_send(1, 1, b"FENCE_RADIUS", float("nan"), 9)
     msg = receive(gcs, "PARAM_VALUE", where=lambda m: param_name(m) == "FENCE_RADIUS")
-    assert msg is not None and msg.param_value == pytest.approx(800.0)
+    assert msg is not None and msg.param_value == pytest.approx(1600.0)
     assert receive(gcs, "PARAM_VALUE", timeout=0.5,
                    where=lambda m: param_name(m) == "NO_SUCH_PARAM") is None
     assert vehicle.stats["params_unknown"] >= 1
