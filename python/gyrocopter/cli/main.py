@@ -24,6 +24,7 @@ SUBCOMMANDS = (
     "crlb",       # CRLB rotation-speed study
     "bench",      # Monte Carlo comparison of methods
     "vehicle",    # simulated multirotor speaking MAVLink over UDP
+    "fly",        # site file: pre-flight check, live flowgraph
 )
 
 # flags of earlier versions: a one-line hint instead of argparse's "unrecognized"

@@ -1,0 +1,93 @@
+"""`gyrocopter fly SITE --check` against the simulated vehicle and the
+simulated radio: every item reported, and each failing condition (no GPS
+fix, GUID_TIMEOUT out of range, a CW carrier on a channel, no heartbeat, low
+battery, a PX4 parameter) flips its own item to fail while the others stay."""
+import json
+import os
+import socket
+
+import pytest
+
+from gnuradio.gyrocopter.cli.main import main
+from gnuradio.gyrocopter.mavlink.simulated_vehicle import MavlinkVehicle
+
+ITEMS = {"streaming", "heartbeat", "mode", "GPS", "battery", "GUID_TIMEOUT", "ATC_SLEW_YAW",
+         "ATC_RATE_Y_MAX", "FENCE_ENABLE", "FENCE_TYPE", "FENCE_ACTION", "FENCE_ALT_MAX",
+         "FENCE_RADIUS", "home", "polygon fence", "area", "no-fly 0", "flight time"}
+
+
+def free_udp_port():
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def check(tmp_path, capsys, vehicle_kw=None, extra=(), site="example"):
+    port = free_udp_port()
+    vehicle = MavlinkVehicle(connections=(f"udpin:127.0.0.1:{port}",), **(vehicle_kw or {}))
+    vehicle.start()
+    try:
+        rc = main(["fly", site, "--check", "--radio", "sim", "--link",
+                   f"udpout:127.0.0.1:{port}", "--heartbeat-timeout", "3", "-o",
+                   str(tmp_path / "check"), "--json", *extra])
+    finally:
+        vehicle.stop()
+    out = capsys.readouterr().out
+    result = json.loads(out.strip().splitlines()[-1])
+    return rc, result, {it["item"]: it for it in result["items"]}
+
+
+def test_check_reports_every_item_and_passes_on_a_ready_vehicle(tmp_path, capsys):
+    rc, result, items = check(tmp_path, capsys)
+    assert rc == 0 and result["status"] in ("pass", "warn")
+    assert ITEMS <= set(items), ITEMS - set(items)
+    assert sum(1 for k in items if k.startswith("channel ")) == 5
+    assert result["counts"]["fail"] == 0, [i for i in result["items"] if i["status"] == "fail"]
+    for name in ("streaming", "heartbeat", "GPS", "battery", "GUID_TIMEOUT", "FENCE_RADIUS"):
+        assert items[name]["status"] == "pass", items[name]
+    for name in ("check.json", "check.txt", "scan.png"):
+        assert os.path.getsize(tmp_path / "check" / name) > 0
+    with open(tmp_path / "check" / "check.json") as f:
+        assert json.load(f)["status"] == result["status"]
+
+
+FLIPS = [
+    ({"gps_fix": 1}, (), "GPS"),
+    ({"params": {"GUID_TIMEOUT": 10.0}}, (), "GUID_TIMEOUT"),
+    ({"params": {"FENCE_RADIUS": 500.0}}, (), "FENCE_RADIUS"),     # the area sticks out
+    ({}, ("--sim-cw-hz", "150.0805e6"), "channel tag2 150.0800 MHz"),
+    ({"heartbeat": False}, (), "heartbeat"),
+    ({"battery_pct": 15.0}, (), "battery"),
+]
+
+
+@pytest.mark.parametrize("vehicle_kw, extra, failing", FLIPS, ids=[f[2] for f in FLIPS])
+def test_each_failing_condition_fails_its_item(tmp_path, capsys, vehicle_kw, extra, failing):
+    rc, result, items = check(tmp_path, capsys, vehicle_kw, extra)
+    assert rc == 1 and result["status"] == "fail"
+    assert items[failing]["status"] == "fail", items[failing]
+    others = [i["item"] for i in result["items"] if i["status"] == "fail"]
+    assert others == [failing], others         # nothing else fails with it
+
+
+def test_px4_vehicle_is_checked_against_px4_parameters(tmp_path, capsys):
+    site = tmp_path / "px4.yaml"
+    from gnuradio.gyrocopter.core.paths import data_path
+    text = open(data_path("sites", "example.yaml")).read().replace("autopilot: ardupilot",
+                                                                    "autopilot: px4")
+    site.write_text(text)
+    rc, result, items = check(tmp_path, capsys, {"autopilot": "px4",
+                                                 "params": {"COM_RC_OVERRIDE": 1}},
+                              site=str(site))
+    assert "COM_OF_LOSS_T" in items and "GUID_TIMEOUT" not in items
+    assert items["COM_RC_OVERRIDE"]["status"] == "fail"
+    assert items["COM_OF_LOSS_T"]["status"] == "pass"
+
+
+def test_bad_site_is_one_line_and_status_2(tmp_path, capsys):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("origin: {lat_deg: -34.44, lon_deg: 148.72}\ntags: []\n")
+    rc = main(["fly", str(bad), "--check", "--radio", "sim", "-o", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and "key 'tags'" in err and len(err.splitlines()) == 1
+    assert not os.path.exists(tmp_path / "o")
