@@ -128,6 +128,9 @@ add_subdirectory(apps)
 add_subdirectory(docs)
 # the module's licence (GPL-3.0-or-later) beside its documentation
 install(FILES LICENSE DESTINATION ${GR_PKG_DOC_DIR})
+# the flowgraphs, so an installed `gyrocopter fly SITE` finds gyrocopter_b200mini.grc
+file(GLOB GYROCOPTER_EXAMPLE_GRC ${CMAKE_CURRENT_SOURCE_DIR}/examples/*.grc)
+install(FILES ${GYROCOPTER_EXAMPLE_GRC} examples/README DESTINATION ${GR_PKG_DATA_DIR}/examples)
 # NOTE: manually update below to use GRC to generate C++ flowgraphs w/o python
 if(ENABLE_PYTHON)
   message(STATUS "PYTHON and GRC components are enabled")

@@ -28,7 +28,7 @@ def check(tmp_path, capsys, vehicle_kw=None, extra=(), site="example"):
     vehicle.start()
     try:
         rc = main(["fly", site, "--check", "--radio", "sim", "--link",
-                   f"udpout:127.0.0.1:{port}", "--heartbeat-timeout", "3", "-o",
+                   f"udpout:127.0.0.1:{port}", "--heartbeat-wait", "3", "-o",
                    str(tmp_path / "check"), "--json", *extra])
     finally:
         vehicle.stop()

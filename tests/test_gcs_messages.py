@@ -337,7 +337,8 @@ def test_b200mini_flowgraphs_wire_the_reports_and_the_clock(example):
     assert blocks[r]["parameters"]["origin"] == "origin"
     assert blocks["recorder"]["parameters"]["origin"] == "origin"
     assert "origin[0]" in blocks["telemetry"]["parameters"]["origin_lat"]
-    assert blocks["origin"]["parameters"]["value"] == "None"        # the EKF origin by default
+    assert blocks["origin_lla"]["parameters"]["value"] == ""        # the EKF origin by default
+    assert "else None" in blocks["origin"]["parameters"]["value"]
     # the reports reach the ground station while the commander is disabled
     assert blocks["commander"]["parameters"]["gcs_when_disabled"] == "True"
-    assert blocks["enable_commander"]["parameters"]["value"] == "False"
+    assert blocks["enable_commander"]["parameters"]["value"] == "0"

@@ -146,8 +146,10 @@ def test_b200mini_commander_is_disabled_and_times_from_the_pc_clock(compiled):
     with open(path) as f:
         fg = yaml.safe_load(f)
     blocks = {b["name"]: b for b in fg["blocks"]}
-    assert blocks["enable_commander"]["parameters"]["value"] == "False"
-    assert blocks["commander"]["parameters"]["enable"] == "enable_commander"
+    # a GRC Parameter (the script's --enable-commander), 0 unless set for a flight
+    assert blocks["enable_commander"]["id"] == "parameter"
+    assert blocks["enable_commander"]["parameters"]["value"] == "0"
+    assert blocks["commander"]["parameters"]["enable"] == "bool(enable_commander)"
     assert blocks["usrp"]["parameters"]["sync"] == "pc_clock"
     script = open(os.path.join(out, "gyrocopter_b200mini.py")).read()
     assert "uhd.usrp_source" in script and "set_time_now" in script

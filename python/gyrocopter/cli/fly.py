@@ -42,7 +42,7 @@ def add_arguments(parser):
                              "mavlink.telemetry_link)")
     parser.add_argument("--scan-seconds", type=options.number(0.5, 20.0), default=2.0,
                         help="length of the channel scan (s, default 2)")
-    parser.add_argument("--heartbeat-timeout", type=options.number(0.5, 60.0), default=5.0,
+    parser.add_argument("--heartbeat-wait", type=options.number(0.5, 60.0), default=5.0,
                         help="how long to wait for the autopilot's heartbeat (s, default 5)")
     parser.add_argument("--sim-cw-hz", type=options.number(30e6, 6e9), default=None,
                         help="--radio sim: add a CW carrier at this frequency (Hz)")
@@ -53,6 +53,9 @@ def add_arguments(parser):
                         help="allow a MAVLink link beyond 127.0.0.1")
     options.add_output(parser, "out/check-<UTC time>/ (the check), out/fly-<UTC time>/ (a flight)")
     parser.add_argument("--force", action="store_true", help="write into an existing folder")
+    parser.add_argument("--dry-run", action="store_true",
+                        help="without --check: compile the flowgraph and print its command line, "
+                             "do not run it")
     options.add_quiet_json(parser, "print the checklist as JSON (last line of stdout)")
 
 
@@ -188,7 +191,7 @@ def run_check(args, site):
     names = [r.name for r in requirements(site.mavlink["autopilot"])]
     obs = read_autopilot(args.link or site.mavlink["telemetry_link"], names,
                          target_system=site.mavlink["target_system"],
-                         autopilot=site.mavlink["autopilot"], timeout_s=args.heartbeat_timeout,
+                         autopilot=site.mavlink["autopilot"], timeout_s=args.heartbeat_wait,
                          allow_remote=args.allow_remote,
                          signing_key_file=site.mavlink["signing_key_file"])
     result = checklist(site, radio, scan, obs)
@@ -217,22 +220,23 @@ def run_check(args, site):
 
 # -- the flight -------------------------------------------------------------------
 def flowgraph_options(site, record_base):
-    """The site as gyrocopter_b200mini.py's options (its GRC Parameter blocks)."""
+    """The site as gyrocopter_b200mini.py's options (its GRC Parameter blocks), each
+    ``--name=value`` so a negative latitude or an empty value stays one argument."""
     r, m, p = site.radio, site.mavlink, site.planner
-    area = ",".join(f"{v:.3f}" for v in site.area)
-    return ["--samp-rate", f"{r['samp_rate']:g}", "--center-freq", f"{r['center_freq_hz']:.1f}",
-            "--tag-freqs", ",".join(f"{f:.1f}" for f in site.tag_freqs),
-            "--gain-db", f"{r['gain_db']:g}", "--antenna", r["antenna"],
-            "--mount-offset-deg", f"{r['mount_offset_deg']:g}",
-            "--rssi-offset-db", f"{r['rssi_offset_db']:g}",
-            "--telemetry-link", m["telemetry_link"], "--command-link", m["command_link"],
-            "--enable-commander", "1" if m["enable_commander"] else "0",
-            "--autopilot", m["autopilot"], "--area", area,
-            "--origin", ",".join(f"{v:.7f}" for v in site.origin),
-            "--speed", f"{p['speed']:g}", "--yaw-rate-deg", f"{p['yaw_rate_deg']:g}",
-            "--altitude", f"{site.altitude_m:g}",
-            "--signing-key-file", m["signing_key_file"],
-            "--record-base", record_base]
+    values = {
+        "samp-rate": f"{r['samp_rate']:g}", "center-freq": f"{r['center_freq_hz']:.1f}",
+        "carriers": ",".join(f"{f:.1f}" for f in site.tag_freqs),
+        "gain-db": f"{r['gain_db']:g}", "antenna": r["antenna"],
+        "mount-offset-deg": f"{r['mount_offset_deg']:g}",
+        "rssi-offset-db": f"{r['rssi_offset_db']:g}",
+        "telemetry-link": m["telemetry_link"], "command-link": m["command_link"],
+        "enable-commander": "1" if m["enable_commander"] else "0",
+        "autopilot": m["autopilot"], "area-enu": ",".join(f"{v:.3f}" for v in site.area),
+        "origin-lla": ",".join(f"{v:.7f}" for v in site.origin),
+        "speed": f"{p['speed']:g}", "yaw-rate-deg": f"{p['yaw_rate_deg']:g}",
+        "altitude": f"{site.altitude_m:g}", "signing-key-file": m["signing_key_file"],
+        "record-to": record_base}
+    return [f"--{k}={v}" for k, v in values.items()]
 
 
 def installed_flowgraph():
@@ -268,9 +272,13 @@ def run_flight(args, site):
     print(f"site {site.name}: {len(site.tags)} tags, area {site.area[1] - site.area[0]:.0f} x "
           f"{site.area[3] - site.area[2]:.0f} m, commander "
           f"{'ENABLED' if site.mavlink['enable_commander'] else 'disabled'}", flush=True)
-    print("running " + " ".join(argv[2:3]) + " (Ctrl-C to stop)", flush=True)
-    with open(os.path.join(out, "command.txt"), "w") as f:
-        f.write(" ".join(argv) + "\n")
+    if not args.dry_run:
+        print("running " + " ".join(argv[2:3]) + " (Ctrl-C to stop)", flush=True)
+    import shlex
+    write_atomically(os.path.join(out, "command.txt"), shlex.join(argv) + "\n")
+    if args.dry_run:
+        print(shlex.join(argv))
+        return 0
     return subprocess.call(argv)
 
 
