@@ -4,22 +4,19 @@ fix, GUID_TIMEOUT out of range, a CW carrier on a channel, no heartbeat, low
 battery, a PX4 parameter) flips its own item to fail while the others stay."""
 import json
 import os
-import socket
+import sys
 
 import pytest
 
 from gnuradio.gyrocopter.cli.main import main
 from gnuradio.gyrocopter.mavlink.simulated_vehicle import MavlinkVehicle
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from test_mavlink_vehicle import free_udp_port  # noqa: E402
+
 ITEMS = {"streaming", "heartbeat", "mode", "GPS", "battery", "GUID_TIMEOUT", "ATC_SLEW_YAW",
          "ATC_RATE_Y_MAX", "FENCE_ENABLE", "FENCE_TYPE", "FENCE_ACTION", "FENCE_ALT_MAX",
          "FENCE_RADIUS", "home", "polygon fence", "area", "no-fly 0", "flight time"}
-
-
-def free_udp_port():
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def check(tmp_path, capsys, vehicle_kw=None, extra=(), site="example"):

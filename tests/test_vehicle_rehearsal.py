@@ -5,7 +5,6 @@ options that make each pre-flight check fail. pymavlink over loopback UDP
 (and MAVProxy, when requirements-mavproxy.txt is installed)."""
 import os
 import shutil
-import socket
 import subprocess
 import sys
 import time
@@ -19,13 +18,10 @@ from pymavlink import mavutil  # noqa: E402
 from gnuradio.gyrocopter.mavlink.params import DEFAULTS, parse_assignment  # noqa: E402
 from gnuradio.gyrocopter.mavlink.simulated_vehicle import MavlinkVehicle  # noqa: E402
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from test_mavlink_vehicle import free_udp_port  # noqa: E402
+
 GCS = 255
-
-
-def free_udp_port():
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @pytest.fixture
