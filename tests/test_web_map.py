@@ -180,7 +180,9 @@ def test_feed_events_carry_latlon_status_and_ellipse():
     rows = {r["tag"]: r for r in feed.snapshot()["tags"]}
     assert rows[0]["status"] == "localized" and rows[0]["name"] == "possum"
     assert rows[2]["status"] == "searching" and rows[2]["last_rssi_db"] == -71.5
-    assert rows[2]["last_heard_utc"] == "2023-11-14T22:13:20.000Z"
+    # last heard in the flight's UTC (receiver time 41.0 s), not the host clock's
+    assert rows[2]["last_heard_utc"] == "1970-01-01T00:00:41.000Z"
+    assert rows[2]["freq_hz"] == 150.3e6 and rows[2]["snr_db"] == 20.0
     snap = json.loads(feed.snapshot_json(full=True))      # strict JSON (no NaN)
     assert len(snap["track"]) == 1 and len(snap["pulses"]) == 1 and len(snap["estimates"]) == 1
 
@@ -631,7 +633,8 @@ def test_web_map_block_yaml_compiles_with_grcc(tmp_path):
     assert proc.returncode == 0, log
     script = (tmp_path / "web_map_fg.py").read_text()
     assert ("web_map((-35.47), 138.47, origin_alt=150.0, bind='127.0.0.1', port=0, "
-            "tag_names=['possum'])") in script
+            "tag_names=['possum'], tag_freqs=None, actions=False, token_file='', "
+            "utc_offset_s=0.0)") in script
     # the generated flowgraph runs: starts the server, drops the strobe's non-dict, stops
     run = subprocess.run([sys.executable, str(tmp_path / "web_map_fg.py")], env=grc_env(),
                          stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=120)

@@ -4,9 +4,16 @@ Message inputs ``pulses``, ``estimates``, ``pose`` and ``setpoints`` (PMT
 dicts, docs/architecture.md "Messages"): the port says what a message is.
 Each is converted to a dict (pmtdict.from_pmt) and handed to the web map's
 feed, which validates it, converts ENU to lat/lon about the configured
-origin and pushes it to every open page over server-sent events. The page
-is read-only. The server binds when the block is made (a port in use is an
-error naming it), serves from ``start()`` and stops in ``stop()``.
+origin and pushes it to every open page over server-sent events. The
+``status`` input takes the commander's status (who is in control, mode,
+armed) and vehicle status (battery_pct, gps_fix) for the page's vehicle line.
+The page is read-only unless ``actions`` is set: then the operator may
+forget or reset a tag (published on ``commands``, for the tracker's
+``command`` port), each action announced on ``gcs`` (for the commander's
+``gcs`` port: STATUSTEXT) and logged; the token the page needs is printed
+at start (or read from ``token_file``; web/actions.py). The server binds
+when the block is made (a port in use is an error naming it), serves from
+``start()`` and stops in ``stop()``.
 A malformed message is dropped with a warning and counted
 (``n_dropped``); no exception leaves a message handler.
 """
@@ -15,9 +22,14 @@ from __future__ import annotations
 import pmt
 from gnuradio import gr
 
-from .pmtdict import from_pmt
+from .pmtdict import from_pmt, to_pmt
 from .web import Feed, WebMapServer
+from .web.actions import Actions, token_notice
 from .web.server import DEFAULT_BIND, DEFAULT_PORT
+
+PORT_STATUS = pmt.intern("status")
+PORT_COMMANDS = pmt.intern("commands")
+PORT_GCS = pmt.intern("gcs")
 
 class web_map(gr.basic_block):
     """Live map in the browser (see module docstring).
@@ -31,13 +43,20 @@ class web_map(gr.basic_block):
         or 0.0.0.0: anyone on that network can read the positions).
     port : TCP port (0 = any free port, see ``url``).
     tag_names : optional names by tag index for the table.
+    tag_freqs : optional carriers (Hz) by tag index.
+    actions : accept the operator's actions (token-protected POST).
+    token_file : read the token from this file ("" = make one and print it).
+    utc_offset_s : flight UTC minus receiver time (0: the receiver clock is UNIX time).
     """
 
     def __init__(self, origin_lat, origin_lon, origin_alt=0.0, bind=DEFAULT_BIND,
-                 port=DEFAULT_PORT, tag_names=None):
+                 port=DEFAULT_PORT, tag_names=None, tag_freqs=None, actions=False,
+                 token_file="", utc_offset_s=0.0):
         gr.basic_block.__init__(self, name="web_map", in_sig=None, out_sig=None)
-        self.feed = Feed((origin_lat, origin_lon, origin_alt), tag_names=tag_names)
-        self.server = WebMapServer(self.feed, bind=bind, port=port)
+        self.feed = Feed((origin_lat, origin_lon, origin_alt), tag_names=tag_names,
+                         tag_freqs=tag_freqs, utc_offset_s=utc_offset_s)
+        self.actions = self._make_actions(token_file, tag_freqs, tag_names) if actions else None
+        self.server = WebMapServer(self.feed, bind=bind, port=port, actions=self.actions)
         self.n_undecodable = 0
         # (GNU Radio calls a Python handler by its method name: one method per port)
         for port_name, handler in (("pulses", self._on_pulse), ("estimates", self._on_estimate),
@@ -45,7 +64,13 @@ class web_map(gr.basic_block):
             p = pmt.intern(port_name)
             self.message_port_register_in(p)
             self.set_msg_handler(p, handler)
+        self.message_port_register_in(PORT_STATUS)
+        self.set_msg_handler(PORT_STATUS, self._on_status)
+        self.message_port_register_out(PORT_COMMANDS)
+        self.message_port_register_out(PORT_GCS)
         self.logger.info(f"web map on {self.server.url}")
+        if self.actions is not None:
+            self.logger.info(token_notice(self.actions, self.server.url))
 
     @property
     def n_dropped(self):
@@ -77,6 +102,27 @@ class web_map(gr.basic_block):
 
     def _on_setpoint(self, msg):
         self.handle("setpoint", msg)
+
+    def _on_status(self, msg):
+        try:
+            self.feed.update_vehicle(from_pmt(msg))
+        except Exception as exc:  # noqa: BLE001  (no exception leaves a handler)
+            self.n_undecodable += 1
+            self.logger.warn(f"dropping status message: {exc}")
+
+    # -- operator actions: the tracker's command port, STATUSTEXT through the commander
+    def _make_actions(self, token_file, tag_freqs, tag_names):
+        n = len(tag_freqs or []) or len(tag_names or []) or None
+        return Actions({"forget": lambda tag: self._command("forget", tag),
+                        "reset": lambda tag: self._command("reset", tag)},
+                       token_file=token_file, announce=self._announce, n_tags=n)
+
+    def _command(self, cmd, tag):
+        self.message_port_pub(PORT_COMMANDS, to_pmt({"cmd": cmd, "tag": int(tag)}))
+
+    def _announce(self, text):
+        self.message_port_pub(PORT_GCS, to_pmt({"text": "gyrocopter: " + text,
+                                                "severity": "notice"}))
 
     def start(self):
         self.server.start()

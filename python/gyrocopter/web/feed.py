@@ -108,12 +108,19 @@ class Feed:
         into the state but not sent as events (the state snapshot still
         carries the latest), so a 50 Hz telemetry does not flood a tablet.
     queue_len : events buffered per client before it is cut off.
-    clock : UNIX-time source (the host clock), for "last heard".
+    clock : UNIX-time source (the host clock), for when a message arrived.
+    tag_freqs : optional carriers (Hz) by tag index, shown before a tag is heard.
+    utc_offset_s : flight UTC minus the messages' receiver time (0: the
+        receiver clock is UNIX time, as live and in the project's recordings);
+        "last heard" is the flight's UTC of the pulse, not the host's clock,
+        so a paced replay shows when the tag was heard in the flight.
     """
 
     def __init__(self, origin, tag_names=None, track_len=3000, pulses_len=1000,
-                 pose_interval_s=0.1, queue_len=2000, clock=time.time):
+                 pose_interval_s=0.1, queue_len=2000, clock=time.time, tag_freqs=None,
+                 utc_offset_s=0.0):
         self.origin = check_origin(origin)
+        self._init_operator(tag_freqs, utc_offset_s)
         self.tag_names = list(tag_names) if tag_names else []
         self.pose_interval_s = float(pose_interval_s)
         self.queue_len = int(queue_len)
@@ -202,7 +209,10 @@ class Feed:
                               "semi_minor_m": None, "orientation_deg": None,
                               "estimate_time": None, "n_updates": 0, "pulses": 0,
                               "last_heard_unix_s": None, "last_heard_utc": None,
-                              "last_heard_time": None, "last_rssi_db": None}
+                              "last_heard_time": None, "last_rssi_db": None,
+                              "freq_hz": (self.tag_freqs[tag] if tag < len(self.tag_freqs)
+                                          else None),
+                              "snr_db": None, "age_s": None}
         return self.tags[tag]
 
     def _event(self, kind, msg):
@@ -211,15 +221,19 @@ class Feed:
         event["kind"] = kind
         now = self.clock()
         event["received_unix_s"] = now
+        self._note_flight_time(msg["time"])
         if kind == "pulse":
             if msg["pose_valid"]:
                 event["lat_deg"], event["lon_deg"] = self._latlon(msg["x"], msg["y"], msg["z"])
             row = self._tag_row(int(msg["tag"]))
             row["pulses"] += 1
             row["last_heard_unix_s"] = now
-            row["last_heard_utc"] = utc_iso(now)
+            event["flight_utc"] = self._flight_utc(msg["time"])
+            row["last_heard_utc"] = event["flight_utc"]
             row["last_heard_time"] = float(msg["time"])
             row["last_rssi_db"] = float(msg["rssi_db"])
+            row["snr_db"] = float(msg["snr_db"])
+            row["freq_hz"] = float(msg["freq_hz"])
             if msg["pose_valid"]:
                 self.pulses.append(event)
         elif kind == "estimate":
@@ -284,8 +298,9 @@ class Feed:
                     "confidence": CONFIDENCE_LEVEL,
                     "received": dict(self.received), "ignored": self.ignored,
                     "dropped": self.n_dropped, "dropped_by_reason": dict(self.dropped),
-                    "tags": [dict(self.tags[k]) for k in sorted(self.tags)],
+                    "tags": [self._row_now(self.tags[k]) for k in sorted(self.tags)],
                     "pose": self.pose, "setpoint": self.setpoint}
+            snap.update(self._operator_snapshot())
             if full:
                 snap["track"] = [list(p) for p in self.track]
                 snap["pulses"] = list(self.pulses)
@@ -294,3 +309,88 @@ class Feed:
 
     def snapshot_json(self, full=False):
         return json.dumps(self.snapshot(full), allow_nan=False, separators=(",", ":"))
+
+
+    # -- the operator's view: flight time, vehicle, commander, actions ------------------
+    # (kept apart from the map's state above; docs/web_map.md "Operator")
+
+    def _init_operator(self, tag_freqs, utc_offset_s):
+        self.tag_freqs = [float(f) for f in (tag_freqs or [])]
+        if not all(math.isfinite(f) and f > 0 for f in self.tag_freqs):
+            raise ValueError(f"tag_freqs must be positive finite Hz, got {tag_freqs!r}")
+        if not (isinstance(utc_offset_s, (int, float)) and math.isfinite(utc_offset_s)):
+            raise ValueError(f"utc_offset_s must be a finite number, got {utc_offset_s!r}")
+        self.utc_offset_s = float(utc_offset_s)
+        self.flight_time = None                   # latest receiver time of any message
+        self.vehicle = {"mode": None, "armed": None, "battery_pct": None, "gps_fix": None,
+                        "commander_state": None, "commander_text": None}
+        self.actions_enabled = False
+        self.action_log = collections.deque(maxlen=50)
+
+    def _flight_utc(self, t):
+        try:
+            return utc_iso(float(t) + self.utc_offset_s)
+        except (OverflowError, OSError, ValueError):
+            return None
+
+    def _note_flight_time(self, t):
+        t = float(t)
+        if math.isfinite(t) and (self.flight_time is None or t > self.flight_time):
+            self.flight_time = t
+
+    def _row_now(self, row):
+        out = dict(row)
+        if row["last_heard_time"] is not None and self.flight_time is not None:
+            out["age_s"] = max(0.0, self.flight_time - row["last_heard_time"])
+        return out
+
+    def _operator_snapshot(self):
+        return {"flight_time": self.flight_time,
+                "flight_utc": None if self.flight_time is None
+                else self._flight_utc(self.flight_time),
+                "vehicle": dict(self.vehicle), "actions_enabled": self.actions_enabled,
+                "actions": list(self.action_log)}
+
+    def update_vehicle(self, status):
+        """Vehicle status (any of mode, armed, battery_pct, gps_fix) or the
+        commander's status message (state, text, mode, armed); never raises:
+        a bad value is dropped and counted like a bad message."""
+        try:
+            with self._lock:
+                if not isinstance(status, dict):
+                    raise ValueError(f"not a dict ({type(status).__name__})")
+                v = dict(self.vehicle)
+                if "state" in status:                       # mavlink_commander's status port
+                    v["commander_state"] = str(status["state"])[:32]
+                    v["commander_text"] = str(status.get("text", ""))[:120]
+                if status.get("mode"):
+                    v["mode"] = str(status["mode"])[:32]
+                if "armed" in status:
+                    v["armed"] = bool(status["armed"])
+                if status.get("battery_pct") is not None:
+                    pct = float(status["battery_pct"])
+                    if not (math.isfinite(pct) and 0.0 <= pct <= 100.0):
+                        raise ValueError(f"key 'battery_pct' = {pct!r} is not 0..100 %")
+                    v["battery_pct"] = pct
+                if status.get("gps_fix") is not None:
+                    fix = status["gps_fix"]
+                    if isinstance(fix, bool) or not isinstance(fix, int) or not 0 <= fix <= 8:
+                        raise ValueError(f"key 'gps_fix' = {fix!r} is not a GPS fix type 0..8")
+                    v["gps_fix"] = fix
+                self.vehicle = v
+            return True
+        except (ValueError, TypeError) as exc:
+            with self._lock:
+                self._drop("malformed vehicle status", f"dropping vehicle status: {exc}")
+            return False
+
+    def note_action(self, record):
+        """An operator action (web/actions.py) for the page's log, fanned out as an event."""
+        with self._lock:
+            self.action_log.append(dict(record))
+            self.seq += 1
+            event = dict(record, kind="action", seq=self.seq)
+            line = json.dumps(to_jsonable(event), allow_nan=False, separators=(",", ":"))
+            for sub in self._subs:
+                sub.offer(line)
+            return event

@@ -22,6 +22,7 @@ that goes away only ends its own stream.
 from __future__ import annotations
 
 import ipaddress
+import json
 import logging
 import os
 import queue
@@ -45,7 +46,9 @@ MAX_CLIENTS = 16
 _STATIC = {"/": ("index.html", "text/html; charset=utf-8"),
            "/index.html": ("index.html", "text/html; charset=utf-8"),
            "/app.js": ("app.js", "text/javascript; charset=utf-8"),
-           "/style.css": ("style.css", "text/css; charset=utf-8")}
+           "/style.css": ("style.css", "text/css; charset=utf-8"),
+           "/actions.js": ("actions.js", "text/javascript; charset=utf-8")}
+MAX_ACTION_BODY = 4096
 _TYPES = {".js": "text/javascript; charset=utf-8", ".css": "text/css; charset=utf-8",
           ".png": "image/png", ".svg": "image/svg+xml"}
 _LEAFLET_NAME = re.compile(r"^/leaflet/((?:images/)?[A-Za-z0-9_-]+(?:\.[A-Za-z0-9]+)+)$")
@@ -98,7 +101,29 @@ class _Handler(BaseHTTPRequestHandler):
         self.end_headers()
         self.close_connection = True
 
-    do_POST = do_PUT = do_DELETE = do_PATCH = do_OPTIONS = do_HEAD = _refuse
+    do_PUT = do_DELETE = do_PATCH = do_OPTIONS = do_HEAD = _refuse
+
+    def do_POST(self):
+        """Operator actions (web/actions.py); without them the page is read-only (405)."""
+        actions = self.app.actions
+        if actions is None or urlsplit(self.path).path != "/action":
+            return self._refuse()
+        host = self.headers.get("Host", "")
+        if not self.app.host_allowed(host):
+            return self._send(403, b"host not allowed\n", "text/plain; charset=utf-8")
+        refused = actions.authorise(self.headers, host.strip().lower())
+        if refused is None:
+            length = self.headers.get("Content-Length", "")
+            if not length.isdigit() or int(length) > MAX_ACTION_BODY:
+                refused = actions._refuse(413, f"body over {MAX_ACTION_BODY} bytes or unsized")
+        if refused is not None:
+            status, reply = refused
+        else:
+            status, reply = actions.perform(self.rfile.read(int(length)))
+            if status == 200:
+                self.app.feed.note_action(reply)
+        self.close_connection = True
+        self._send(status, json.dumps(reply).encode(), "application/json")
     do_CONNECT = do_TRACE = do_PROPFIND = _refuse
 
     def _send(self, status, body, ctype, extra=None):
@@ -128,6 +153,9 @@ class _Handler(BaseHTTPRequestHandler):
             return self._events()
         if path == "/state":
             return self._send(200, self.app.feed.snapshot_json(full=True).encode(),
+                              "application/json")
+        if path == "/status":               # the state without track and pulses (the panel)
+            return self._send(200, self.app.feed.snapshot_json(full=False).encode(),
                               "application/json")
         m = _LEAFLET_NAME.match(path)
         if m:
@@ -184,7 +212,7 @@ class WebMapServer:
     """
 
     def __init__(self, feed, bind=DEFAULT_BIND, port=DEFAULT_PORT, state_period_s=1.0,
-                 leaflet_dir=LEAFLET_DIR, static_dir=STATIC_DIR):
+                 leaflet_dir=LEAFLET_DIR, static_dir=STATIC_DIR, actions=None):
         port_f = validate.in_range("port", port, 0, 65535)
         if port_f != int(port_f):
             raise ValueError(f"port must be an integer in [0, 65535], got {port!r}")
@@ -192,6 +220,8 @@ class WebMapServer:
             raise ValueError(f"bind must be a host address such as 127.0.0.1, got {bind!r}")
         self.state_period_s = validate.in_range("state_period_s", state_period_s, 0.05, 1.0)
         self.feed = feed
+        self.actions = actions              # web.actions.Actions, or None: read-only
+        feed.actions_enabled = actions is not None
         self.leaflet_dir = leaflet_dir
         self.static_dir = static_dir
         self.closing = threading.Event()
