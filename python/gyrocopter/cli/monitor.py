@@ -95,6 +95,9 @@ def add_arguments(p):
                    help="address the --web page listens on (default 127.0.0.1, this computer "
                         "only; 0.0.0.0 lets anyone on the network read the positions)")
     p.add_argument("--port", type=int, default=8080, help="--web TCP port (default 8080)")
+    p.add_argument("--utc-offset", type=options.finite, default=0.0, metavar="S",
+                   help="--web: flight UTC minus the feed's receiver time (s); 0 live, a "
+                        "replay's recording start (UNIX s) so last heard is the flight's UTC")
     p.add_argument("--origin", metavar="LAT,LON[,ALT]", type=options.geodetic,
                    help="geodetic origin of the feed's ENU frame (deg, deg, m): the table "
                         "shows latitude/longitude, and --web needs it; with a negative "
@@ -137,7 +140,8 @@ def run(args) -> int:
     if getattr(args, "web", False):           # every message state.add records reaches the page
         from ..web import serve_monitor
         try:
-            web = serve_monitor(state, args.origin, bind=args.bind, port=args.port)
+            web = serve_monitor(state, args.origin, bind=args.bind, port=args.port,
+                                utc_offset_s=args.utc_offset)
         except ValueError:
             sock.close()
             raise

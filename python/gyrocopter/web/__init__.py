@@ -38,16 +38,17 @@ class _MonitorLink:
         self.server.close()
 
 
-def serve_monitor(state, origin, bind=DEFAULT_BIND, port=DEFAULT_PORT):
+def serve_monitor(state, origin, bind=DEFAULT_BIND, port=DEFAULT_PORT, utc_offset_s=0.0):
     """Start a web map fed by a monitor's ``MonitorState``.
 
     ``state.add(d)`` (the monitor's one entry point for a decoded message,
     which returns the message kind) is wrapped so that every message it
     records also reaches the page; the monitor's own decoding, counting and
-    table are untouched.
+    table are untouched. ``utc_offset_s``: flight UTC minus the feed's
+    receiver time (a replay's recording start; 0 live), for "last heard".
     """
     feed = Feed(parse_origin(origin) if origin is None or isinstance(origin, str)
-                else check_origin(origin))
+                else check_origin(origin), utc_offset_s=utc_offset_s)
     server = WebMapServer(feed, bind=bind, port=port).start()
     record = state.add
 

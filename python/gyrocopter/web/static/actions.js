@@ -58,6 +58,7 @@
     var body = { action: name };
     if (["pause", "resume"].indexOf(name) < 0) body.tag = Number(select.value);
     op.sent++;
+    op.clickedAt = performance.now();
     fetch("action", {
       method: "POST", credentials: "same-origin", cache: "no-store",
       headers: (function () { var h = { "Content-Type": "application/json" };
@@ -67,6 +68,7 @@
       return r.json().then(function (j) { return { status: r.status, body: j }; },
                            function () { return { status: r.status, body: {} }; });
     }).then(function (res) {
+      op.repliedAt = performance.now();     // the server replies after the action was done
       op.lastReply = res;
       reply.textContent = res.body.ok ? res.body.text : "refused (" + res.status + "): " +
         (res.body.error || "");

@@ -280,7 +280,8 @@
         noteData(ev);
         var r = rowOf(ev.tag);
         r.pulses += 1; r.last_rssi_db = ev.rssi_db; r.last_heard_unix_s = ev.received_unix_s;
-        r.last_heard_utc = new Date(ev.received_unix_s * 1000).toISOString();
+        // the flight's UTC of the pulse (feed.py), not when it reached this page
+        r.last_heard_utc = ev.flight_utc || new Date(ev.received_unix_s * 1000).toISOString();
         addPulse(ev); renderTable(); break;
       case "estimate":
         noteData(ev);
