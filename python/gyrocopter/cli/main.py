@@ -25,6 +25,7 @@ SUBCOMMANDS = (
     "bench",      # Monte Carlo comparison of methods
     "vehicle",    # simulated multirotor speaking MAVLink over UDP
     "fly",        # site file: pre-flight check, live flowgraph
+    "clip",       # confirmation clip: a tag's channel as audio + spectrogram
 )
 
 # flags of earlier versions: a one-line hint instead of argparse's "unrecognized"
