@@ -156,6 +156,12 @@ def requirements(autopilot, yaw_rate_deg=40.0, altitude_m=30.0, reach_m=0.0):
     raise ValueError(f"autopilot must be 'ardupilot' or 'px4', got {autopilot!r}")
 
 
+def param_name(raw):
+    """PARAM_VALUE / PARAM_SET ``param_id`` (char[16], NUL-padded, bytes or str) -> the name."""
+    text = raw.decode("ascii", "replace") if isinstance(raw, (bytes, bytearray)) else str(raw)
+    return text.split("\x00", 1)[0].strip()
+
+
 def parse_assignment(text):
     """'NAME=VALUE' (the vehicle's --param) -> (NAME, float); one-line errors."""
     name, sep, value = str(text).partition("=")

@@ -19,16 +19,11 @@ import time
 
 from .link import import_mavutil, open_connection
 from .modes import mode_name
+from .params import param_name
 
 CHECK_COMPONENT = 193            # MAV_COMP_ID_ONBOARD_COMPUTER3
 PARAM_TRIES = 3
 PARAM_WAIT_S = 0.4
-
-
-def _param_id(msg):
-    raw = msg.param_id
-    text = raw.decode("ascii", "replace") if isinstance(raw, bytes) else str(raw)
-    return text.split("\x00", 1)[0].strip()
 
 
 class AutopilotReader:
@@ -90,7 +85,7 @@ class AutopilotReader:
         elif kind == "PARAM_VALUE":
             value = float(msg.param_value)
             if math.isfinite(value):
-                self.obs["params"][_param_id(msg)] = value
+                self.obs["params"][param_name(msg.param_id)] = value
         elif kind == "HOME_POSITION":
             lat, lon = msg.latitude * 1e-7, msg.longitude * 1e-7
             if -90 <= lat <= 90 and -180 <= lon <= 180:

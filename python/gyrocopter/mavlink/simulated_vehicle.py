@@ -538,9 +538,8 @@ class MavlinkVehicle(StreamingThread):
             self._refuse_ftp(link, msg)
 
     def _param_id(self, msg):
-        raw = msg.param_id
-        text = raw.decode("ascii", "replace") if isinstance(raw, bytes) else str(raw)
-        return text.split("\x00", 1)[0].strip().upper()
+        from .params import param_name
+        return param_name(msg.param_id).upper()
 
     def _send_param(self, link, index):
         name = self._param_names[index]
