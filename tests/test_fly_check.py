@@ -88,3 +88,37 @@ def test_bad_site_is_one_line_and_status_2(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert rc == 2 and "key 'tags'" in err and len(err.splitlines()) == 1
     assert not os.path.exists(tmp_path / "o")
+
+
+def test_check_through_the_mavproxy_router(tmp_path, capsys):
+    # the field's wiring (docs/field.md "The router"): the autopilot on MAVProxy's
+    # master, the check on a udpin port MAVProxy pushes to, as the telemetry block
+    import subprocess
+    import time
+    from test_vehicle_rehearsal import MAVPROXY
+    if MAVPROXY is None:
+        pytest.skip("MAVProxy (requirements-mavproxy.txt) not installed")
+    master, out = free_udp_port(), free_udp_port()
+    vehicle = MavlinkVehicle(connections=(f"udpin:127.0.0.1:{master}",))
+    vehicle.start()
+    proc = subprocess.Popen([sys.executable, MAVPROXY, f"--master=udpout:127.0.0.1:{master}",
+                             f"--out=udpout:127.0.0.1:{out}", "--daemon", "--non-interactive",
+                             "--streamrate=-1", f"--state-basedir={tmp_path}"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            cwd=str(tmp_path))
+    try:
+        deadline = time.monotonic() + 20
+        while not vehicle.peers and time.monotonic() < deadline:   # MAVProxy is up
+            time.sleep(0.1)
+        rc = main(["fly", "example", "--check", "--radio", "sim", "--link",
+                   f"udpin:127.0.0.1:{out}", "--heartbeat-wait", "10", "-o",
+                   str(tmp_path / "check"), "--json"])
+    finally:
+        proc.terminate()
+        proc.wait(20)
+        vehicle.stop()
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    items = {it["item"]: it for it in result["items"]}
+    assert rc == 0 and result["counts"]["fail"] == 0, result["items"]
+    for name in ("heartbeat", "GPS", "battery", "GUID_TIMEOUT", "FENCE_RADIUS", "home"):
+        assert items[name]["status"] == "pass", items[name]
