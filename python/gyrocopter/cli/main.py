@@ -24,6 +24,8 @@ SUBCOMMANDS = (
     "crlb",       # CRLB rotation-speed study
     "bench",      # Monte Carlo comparison of methods
     "vehicle",    # simulated multirotor speaking MAVLink over UDP
+    "fly",        # site file: pre-flight check, live flowgraph
+    "clip",       # confirmation clip: a tag's channel as audio + spectrogram
 )
 
 # flags of earlier versions: a one-line hint instead of argparse's "unrecognized"
@@ -61,6 +63,9 @@ def build_parser():
         prog="gyrocopter",
         description="gr-gyrocopter: localize radio tags with a gyrating multirotor. "
                     "Every command: -o/--output DIR, --quiet, --json (docs/cli.md).")
+    from ..core.version import __version__
+    parser.add_argument("--version", action="version", version=f"gyrocopter {__version__}",
+                        help="print the module's version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     parser.commands = {}
     for name in SUBCOMMANDS:
