@@ -116,6 +116,14 @@ void pulse_detector_impl::handle_pose(const pmt::pmt_t& msg)
         d_logger->warn("pose message dropped: not a PMT dict");
         return;
     }
+    if (pmt::dict_has_key(msg, pmt::mp("telemetry_end"))) {
+        // the telemetry has ended (a replay read its whole log): pulses held
+        // for a pose are published now, with one where a pose covers them
+        std::lock_guard<std::mutex> lock(d_mutex);
+        d_pose_ended = true;
+        flush_pending(d_stream_time, false);
+        return;
+    }
     pose_sample p{};
     const char* keys[] = { "time", "x", "y", "z", "yaw" };
     double* dst[] = { &p.time, &p.x, &p.y, &p.z, &p.yaw };
@@ -130,6 +138,7 @@ void pulse_detector_impl::handle_pose(const pmt::pmt_t& msg)
     std::lock_guard<std::mutex> lock(d_mutex);
     d_poses.add(p);
     d_pose_seen = true;
+    d_pose_ended = false;
 }
 
 double pulse_detector_impl::sample_time(double sample) const
@@ -178,7 +187,8 @@ void pulse_detector_impl::flush_pending(double stream_time, bool final)
         const pending_pulse& p = d_pending.front();
         // wait for a pose at or after the pulse, unless there is no telemetry
         // at all or the pose stream is late by more than pose_wait
-        bool ready = final || !(d_pose_seen || d_expect_pose) || d_poses.latest_time() >= p.time ||
+        bool ready = final || d_pose_ended || !(d_pose_seen || d_expect_pose) ||
+                     d_poses.latest_time() >= p.time ||
                      stream_time - p.time > d_pose_wait;
         if (!ready)
             break;
@@ -220,7 +230,8 @@ int pulse_detector_impl::work(int noutput_items,
     d_core.process(in, size_t(noutput_items), d_dets);
     for (const auto& d : d_dets)
         d_pending.push_back({ d, sample_time(std::max(0.0, d.center_sample)) });
-    flush_pending(sample_time(double(n0 + noutput_items)), false);
+    d_stream_time = sample_time(double(n0 + noutput_items));
+    flush_pending(d_stream_time, false);
     warn_bad_input(n0 + noutput_items);
     return noutput_items;
 }

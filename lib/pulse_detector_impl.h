@@ -36,6 +36,8 @@ private:
     double d_pose_keep; // poses kept this long behind the stream (folds tag old pulses)
     bool d_expect_pose;
     bool d_pose_seen = false;
+    bool d_pose_ended = false;   // a {telemetry_end: true} message: no pose will come
+    double d_stream_time = 0.0;  // receiver time of the last sample processed
     std::deque<time_ref> d_time_refs;
     std::deque<pending_pulse> d_pending;
     std::vector<detection> d_dets;

@@ -57,6 +57,11 @@ def add_arguments(p):
     p.add_argument("--no-telemetry", action="store_true",
                    help="ignore any telemetry: pulses only (no poses, no estimates)")
     options.add_output(p, "<recording folder>/replay/")
+    p.add_argument("--target-system", type=options.integer(1, 255), default=None, metavar="ID",
+                   help="MAVLink system id of the vehicle in the tlog (default: the autopilot "
+                        "that sends the most position messages, announced)")
+    p.add_argument("--target-component", type=options.integer(1, 255), default=None, metavar="ID",
+                   help="its component id (default 1 with --target-system, the autopilot's)")
     p.add_argument("--pace", nargs="?", type=options.non_negative, const=1.0, default=0.0, metavar="X",
                    help="replay at X times real time (--pace alone: 1 = as recorded); "
                         "default: as fast as possible")
@@ -103,6 +108,8 @@ def run(args) -> int:
     if args.zmq:
         check_zmq_bind(args.zmq)
     options.warn_unused_fold_options(args, "gyrocopter replay")
+    if args.target_component is not None and args.target_system is None:
+        raise ValueError("--target-component needs --target-system")
 
     bar = None
 
@@ -125,6 +132,8 @@ def run(args) -> int:
                             progress=None if args.quiet else progress,
                             no_telemetry=args.no_telemetry, mount_offset_deg=args.mount_offset,
                             origin=origin, keep_partial=True,
+                            target_system=args.target_system,
+                            target_component=args.target_component,
                             detector=options.fold_detector_kwargs(args))
     except ReplayIncomplete as incomplete:     # Ctrl-C or an error: keep what was processed
         result, stopped = incomplete.result, incomplete.cause

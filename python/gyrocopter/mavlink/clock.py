@@ -56,6 +56,7 @@ UTC_MAX = 4102444800.0        # 2100-01-01T00:00:00Z
 UTC_STEP_S = 1.0              # a UTC sample this far from the median restarts the window
 MAX_BOOT_S = 1e8              # an autopilot up for more than ~3 years is not believed
 RESTART_JUMP_S = 5.0          # receipt - boot grew this much: the autopilot rebooted
+REBOOT_BACK_S = 1.0           # time_boot_ms this far below the last one: the autopilot rebooted
 # the autopilot's crystal may run slow by tens of ppm: the receipt minimum may
 # creep up this fast (s per s), far below link jitter
 OFFSET_CREEP = 2e-4
@@ -156,9 +157,12 @@ class LinkClock:
         sample = receipt - boot_s
         if self._receipt_offset is not None and self._last_boot is not None:
             self._receipt_offset += OFFSET_CREEP * max(0.0, boot_s - self._last_boot)
-        if self._receipt_offset is not None and sample > self._receipt_offset + RESTART_JUMP_S:
-            # the autopilot rebooted (or its clock jumped): everything measured
-            # against the old boot clock is void
+        rebooted = self._last_boot is not None and boot_s < self._last_boot - REBOOT_BACK_S
+        if self._receipt_offset is not None and (rebooted or
+                                                 sample > self._receipt_offset + RESTART_JUMP_S):
+            # the autopilot rebooted (or its clock jumped; a boot clock never
+            # runs backwards otherwise): everything measured against the old
+            # boot clock is void, and the new one is anchored afresh
             self.counts["restarts"] += 1
             n = self.counts["restarts"]
             if n <= 3 or n % 100 == 0:

@@ -21,6 +21,7 @@ clockwise from north, so only its range is normalised.
 """
 from __future__ import annotations
 
+import collections
 import math
 
 import numpy as np
@@ -29,6 +30,7 @@ from ..core.frames import (enu_to_geodetic, enu_to_ned, geodetic_to_enu,
                            heading_to_centidegrees, ned_to_enu, wrap_pi)
 from .clock import LinkClock
 from .link import MAV_AUTOPILOT_INVALID, dialect
+from .motion_gate import MotionGate
 
 GRAVITY = 9.80665
 INT16 = (-32768, 32767)
@@ -176,7 +178,10 @@ class PoseAssembler:
     Every number is checked before use: non-finite values, positions beyond
     ``MAX_POSITION_M``, speeds beyond ``MAX_SPEED``, a yaw outside +-2 pi or a
     yaw rate beyond ``MAX_YAW_RATE``, a latitude/longitude outside the globe
-    are counted in ``n_bad`` and give no pose.
+    are counted in ``n_bad`` and give no pose. A position that the vehicle
+    cannot have reached from the last one (mavlink.motion_gate.MotionGate:
+    the jump against the reported velocity and the airframe's limits, with
+    GPS error) is a glitch: counted in ``gate.n_glitches`` and not used.
 
     Parameters
     ----------
@@ -185,11 +190,15 @@ class PoseAssembler:
         'global' (GLOBAL_POSITION_INT about the origin) or 'local'
         (LOCAL_POSITION_NED, whose origin is the autopilot's EKF origin).
     max_position_age_s : do not extrapolate a position older than this.
-    system_id : MAVLink system whose telemetry is used; None takes the
-        vehicle's own id from the stream: the first HEARTBEAT of an autopilot
-        (not a ground station or companion computer), or else the first
-        system that sends ATTITUDE or a position (a link or log may also
-        carry a ground station's or another vehicle's messages).
+    system_id, component_id : the MAVLink sender whose telemetry is used
+        (both are compared, as the live link's PeerFilter does; a
+        component_id of None accepts any component of the system). A
+        system_id of None takes the vehicle's ids from the stream: the first
+        HEARTBEAT of an autopilot (not a ground station or companion
+        computer), or else the first sender of ATTITUDE or a position. A
+        replay chooses them beforehand (recordings.telemetry_scan.select_vehicle).
+        Messages of every other sender are counted per (system, component)
+        in ``others``.
     clock : the LinkClock (None: a new one, which maps with the receipt
         times alone unless TIMESYNC requests are registered with it).
     """
@@ -200,7 +209,7 @@ class PoseAssembler:
     MAX_YAW_RATE = 50.0           # rad/s
 
     def __init__(self, origin=None, position_source="auto", max_position_age_s=1.0,
-                 system_id=None, clock=None):
+                 system_id=None, clock=None, component_id=None, gate=None):
         if position_source not in self.POSITION_SOURCES:
             raise ValueError(f"position_source must be one of {self.POSITION_SOURCES}, "
                              f"got {position_source!r}")
@@ -214,10 +223,22 @@ class PoseAssembler:
         self.clock = clock if clock is not None else LinkClock()
         self._position = None       # (boot_s, x, y, z, vx, vy, vz)
         self.system_id = system_id
+        self.component_id = component_id
+        self.gate = gate if gate is not None else MotionGate()
         self.n_bad = 0
         self.n_stale = 0
         self.n_poses = 0
-        self.n_other_system = 0
+        self.n_other_system = 0      # messages of other senders (any system or component)
+        self.others = collections.Counter()   # (system, component) -> messages ignored
+
+    def _from_vehicle(self, msg):
+        """Is ``msg`` from the vehicle (counting it in ``others`` if not)?"""
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        if src[0] == self.system_id and self.component_id in (None, src[1]):
+            return True
+        self.n_other_system += 1
+        self.others[src] += 1
+        return False
 
     def _receiver_time(self, receipt_s, boot_ms):
         self.clock.observe(boot_ms, receipt_s)
@@ -229,6 +250,13 @@ class PoseAssembler:
         return (max(abs(x), abs(y), abs(z)) <= self.MAX_POSITION_M
                 and max(abs(vx), abs(vy), abs(vz)) <= self.MAX_SPEED)
 
+    def _use_position(self, receipt_s, boot_ms, x, y, z, vx, vy, vz):
+        """A range-checked position: through the clock, then the motion gate."""
+        self._receiver_time(receipt_s, boot_ms)
+        sample = (boot_ms / 1e3, float(x), float(y), float(z), float(vx), float(vy), float(vz))
+        if self.gate.accept(sample):
+            self._position = sample
+
     def feed(self, msg, receipt_s):
         """Process one message received at ``receipt_s`` (s); returns a pose dict or None."""
         kind = msg.get_type()
@@ -238,7 +266,9 @@ class PoseAssembler:
         if kind == "HEARTBEAT":
             if (self.system_id is None and int(msg.autopilot) != MAV_AUTOPILOT_INVALID
                     and int(msg.type) not in NOT_A_VEHICLE):
-                self.system_id = msg.get_srcSystem()
+                self.system_id, self.component_id = msg.get_srcSystem(), msg.get_srcComponent()
+            elif self.system_id is not None:
+                self._from_vehicle(msg)          # another sender's heartbeat is counted
             return None
         if kind not in ("ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "SYSTEM_TIME",
                         "TIMESYNC"):
@@ -246,16 +276,15 @@ class PoseAssembler:
         if kind in ("SYSTEM_TIME", "TIMESYNC"):
             # the vehicle's clocks (once it is known); they never move the
             # receipt minimum, so a replay maps times exactly as without them
-            if self.system_id is not None and msg.get_srcSystem() == self.system_id:
+            if self.system_id is not None and self._from_vehicle(msg):
                 if kind == "SYSTEM_TIME":
                     self.clock.on_system_time(msg.time_unix_usec, msg.time_boot_ms, receipt_s)
                 else:
                     self.clock.on_timesync(msg.tc1, msg.ts1, receipt_s)
             return None
         if self.system_id is None:
-            self.system_id = msg.get_srcSystem()
-        elif msg.get_srcSystem() != self.system_id:
-            self.n_other_system += 1
+            self.system_id, self.component_id = msg.get_srcSystem(), msg.get_srcComponent()
+        elif not self._from_vehicle(msg):
             return None
         if kind == "LOCAL_POSITION_NED" and self.position_source == "local":
             x, y, z = ned_to_enu(msg.x, msg.y, msg.z)
@@ -263,9 +292,7 @@ class PoseAssembler:
             if not self._plausible(x, y, z, vx, vy, vz):
                 self.n_bad += 1
                 return None
-            self._receiver_time(receipt_s, msg.time_boot_ms)
-            self._position = (msg.time_boot_ms / 1e3, float(x), float(y), float(z),
-                              float(vx), float(vy), float(vz))
+            self._use_position(receipt_s, msg.time_boot_ms, x, y, z, vx, vy, vz)
         elif kind == "GLOBAL_POSITION_INT" and self.position_source == "global":
             lat, lon = msg.lat / 1e7, msg.lon / 1e7
             if not (abs(lat) <= 90.0 and abs(lon) <= 180.0):
@@ -277,9 +304,7 @@ class PoseAssembler:
             if not self._plausible(e, n, u, vx, vy, vz):
                 self.n_bad += 1
                 return None
-            self._receiver_time(receipt_s, msg.time_boot_ms)
-            self._position = (msg.time_boot_ms / 1e3, float(e), float(n), float(u),
-                              float(vx), float(vy), float(vz))
+            self._use_position(receipt_s, msg.time_boot_ms, e, n, u, vx, vy, vz)
         elif kind == "ATTITUDE":
             t = self._receiver_time(receipt_s, msg.time_boot_ms)
             if self._position is None or t is None:

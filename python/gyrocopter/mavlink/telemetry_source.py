@@ -29,7 +29,11 @@ ENU poses, and ``on_pose(pose)`` is called for each.
   ``start_time`` (UNIX s of the IQ recording's first sample, from its
   SigMF ``core:datetime``; a .sigmf-meta path is accepted; default: the
   first record), so poses and pulses share the receiver clock; the
-  vehicle's system id comes from the log (its autopilot's HEARTBEAT). ``pace``
+  vehicle is chosen as live, by ``target_system``/``target_component``
+  (system and component compared; every other sender counted per id in
+  ``stats["others"]``), or with ``target_system`` 0 the autopilot that sends
+  the most position messages (recordings.telemetry_scan.select_vehicle,
+  announced in the log). ``pace``
   > 0 replays at that multiple of real time (1 = as recorded), 0 as fast as
   possible. ``advance_clock(t)`` (the block's ``clock`` port) bounds the
   replay to ``t + max_lead_s``, so a headless replay paced by the sample
@@ -111,11 +115,13 @@ class TelemetrySource(StreamingThread):
         self.start_time = resolve_start_time(start_time)
         self.pace = float(pace)
         self.position_source = position_source
+        if self.replay and target_system == 0:
+            target_system, target_component = self._select_vehicle()
         self.peer = PeerFilter(target_system, target_component)     # validates both
         self.link_clock = LinkClock(log=self.log, utc_timeout_s=utc_timeout_s)
-        # validates position_source; a replay follows the log's own vehicle
-        self.assembler = PoseAssembler(origin, position_source,
-                                       system_id=None if self.replay else self.peer.system,
+        # validates position_source; live and replay alike follow the one vehicle
+        self.assembler = PoseAssembler(origin, position_source, system_id=self.peer.system,
+                                       component_id=self.peer.component,
                                        clock=self.link_clock)
         self.link_timeout_s = float(link_timeout_s)
         self.max_lead_s = float(max_lead_s)
@@ -139,9 +145,31 @@ class TelemetrySource(StreamingThread):
                       "reconnects": 0, "strangers": 0, "unsigned": 0, "bad_signature": 0,
                       "time_defects": {}, "finished": False, "out_of_order": 0,
                       "timesync": 0, "timesync_rejected": 0, "clock_offset_s": None,
-                      "sync": None, "utc_source": "host"}
+                      "sync": None, "utc_source": "host", "others": {},
+                      "position_glitches": 0}
         self._last_pose_time = None
         self._clock_reported = None     # (time, utc_source, sync, offset) of the last report
+
+    def _select_vehicle(self):
+        """(system, component) of the log's most prolific autopilot (target_system 0)."""
+        from ..recordings.telemetry_scan import select_vehicle
+        chosen = select_vehicle(self.connection)
+        if chosen is None:
+            self.log("warn", f"telemetry: {self.connection} has no position messages; "
+                             f"following 1/1")
+            return 1, 1
+        self.log("warn" if chosen[2] else "info",
+                 chosen[2] or f"telemetry: following {chosen[0]}/{chosen[1]} in {self.connection}")
+        return chosen[0], chosen[1]
+
+    def _report_others(self):
+        """Every other sender seen, with its message count, in ``stats["others"]``."""
+        others = dict(self.peer.stranger_ids)
+        for src, n in self.assembler.others.items():
+            others[src] = others.get(src, 0) + n
+        self.stats["others"] = {f"{s}/{c}": n for (s, c), n in sorted(others.items())}
+        self.stats["position_glitches"] = self.assembler.gate.n_glitches
+        return others
 
     # -- control -----------------------------------------------------------
     def start(self):
@@ -189,7 +217,14 @@ class TelemetrySource(StreamingThread):
             if n == 1 or n % 100 == 0:
                 self.log("warn", f"garbled MAVLink data ({n} bad packets so far); skipping")
             return None
+        glitches = self.assembler.gate.n_glitches
         pose = self.assembler.feed(msg, receipt_s)
+        if self.assembler.gate.n_glitches != glitches:
+            n = self.assembler.gate.n_glitches
+            self.stats["position_glitches"] = n
+            if n == 1 or n % 100 == 0:
+                self.log("warn", f"telemetry: position jump the reported velocity and the "
+                                 f"airframe cannot make dropped ({n} so far; GPS glitch?)")
         if pose is None:
             return None
         pose["time"] -= t0
@@ -242,6 +277,12 @@ class TelemetrySource(StreamingThread):
             return
         self.stats["finished"] = True
         defects = reader.summary()
+        others = self._report_others()
+        if others:
+            from ..recordings.telemetry_scan import format_senders
+            defects = "; ".join(d for d in (defects, f"other senders ignored (following "
+                                f"{self.peer.system}/{self.peer.component}): "
+                                f"{format_senders(others)}") if d)
         self.log("warn" if defects else "info",
                  f"telemetry replay of {self.connection} finished: {self.stats['poses']} poses"
                  + (f"; {defects}" if defects else ""))
@@ -296,9 +337,11 @@ class TelemetrySource(StreamingThread):
         if not self.peer.accept(msg):
             self.stats["strangers"] = self.peer.strangers
             n = self.peer.strangers
+            others = self._report_others()
             if n == 1 or n % 1000 == 0:
-                self.log("warn", f"MAVLink messages from other systems ignored ({n} so far: "
-                                 f"{sorted(self.peer.stranger_ids)}); following "
+                from ..recordings.telemetry_scan import format_senders
+                self.log("warn", f"MAVLink messages from other systems or components ignored "
+                                 f"({n} so far: {format_senders(others)}); following "
                                  f"{self.peer.system}/{self.peer.component}")
             return
         live = self._live

@@ -16,16 +16,23 @@ module reads the same log once beforehand with the same reader and the same
   the replay alike);
 * an ENU origin when the recording has none (the first GLOBAL_POSITION_INT
   fix), so a real flight log with no scenario beside it still gives
-  geodetic GeoJSON/KML.
+  geodetic GeoJSON/KML;
+* which sender is the vehicle (``select_vehicle``): the one given
+  (``target_system``/``target_component``, as the live link is configured),
+  or else the autopilot that sends the most position messages, announced;
+  every other sender is reported with its message count, and the motion
+  gate's glitches (mavlink.motion_gate) are counted.
 """
 from __future__ import annotations
 
+import collections
 import os
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..mavlink.codec import PoseAssembler
+from ..mavlink.codec import NOT_A_VEHICLE, PoseAssembler
+from ..mavlink.link import MAV_AUTOPILOT_INVALID
 from .tlog_io import TlogReader, read_tlog
 
 
@@ -46,6 +53,10 @@ class TelemetryScan:
     gaps: list = field(default_factory=list)      # (start_s, end_s) of gaps > gap_s
     issues: list = field(default_factory=list)
     defects: dict = field(default_factory=dict)   # TlogReader's counts, per defect class
+    vehicle: tuple | None = None    # (system, component) whose telemetry is used
+    others: dict = field(default_factory=dict)    # "system/component" -> messages ignored
+    glitches: int = 0               # positions the motion gate dropped
+    restarts: int = 0               # autopilot boot-clock restarts followed
 
     @property
     def n_poses(self):
@@ -78,17 +89,77 @@ class TelemetryScan:
                 "poses": self.n_poses, "first_pose_s": self.first, "last_pose_s": self.last,
                 "gaps": [list(g) for g in self.gaps], "origin": self.origin,
                 "position_source": self.position_source, "defects": dict(self.defects),
-                "issues": list(self.issues)}
+                "vehicle": list(self.vehicle) if self.vehicle else None,
+                "other_senders": dict(self.others), "position_glitches": self.glitches,
+                "autopilot_restarts": self.restarts, "issues": list(self.issues)}
 
 
-def _first_fix(path):
+POSITION_TYPES = ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED")
+
+
+def sender_label(src):
+    return f"{src[0]}/{src[1]}"
+
+
+def format_senders(counts):
+    """'2/1: 120 messages, 1/191: 40 messages' for {(system, component): n}."""
+    return ", ".join(f"{sender_label(k)}: {n} messages"
+                     for k, n in sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])))
+
+
+def select_vehicle(path, target_system=None, target_component=None):
+    """(system, component, note) of the vehicle whose telemetry a replay uses.
+
+    With ``target_system`` (and ``target_component``, default 1, the
+    autopilot's) given, that sender, which must have sent position messages
+    (else TelemetryError naming the option). Without, the sender of the most
+    position messages (GLOBAL_POSITION_INT, LOCAL_POSITION_NED) among those
+    whose HEARTBEAT, if any, is an autopilot's (not a ground station,
+    companion computer, gimbal, ...). ``note`` announces the choice when the
+    log has other senders of positions ("" otherwise). None when no sender
+    sent a position (the scan reports that).
+    """
+    positions = collections.Counter()
+    not_vehicle = set()
+    for _, msg in read_tlog(path, types=POSITION_TYPES + ("HEARTBEAT",)):
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        if msg.get_type() == "HEARTBEAT":
+            if int(msg.autopilot) == MAV_AUTOPILOT_INVALID or int(msg.type) in NOT_A_VEHICLE:
+                not_vehicle.add(src)
+        else:
+            positions[src] += 1
+    if target_system is not None:
+        src = (int(target_system), int(target_component if target_component is not None else 1))
+        if positions[src] == 0:
+            raise TelemetryError(
+                f"target_system/target_component {sender_label(src)}: no position messages from "
+                f"that sender in {path} (senders of positions: "
+                f"{format_senders(positions) or 'none'})")
+        return src[0], src[1], ""
+    candidates = {k: n for k, n in positions.items() if k not in not_vehicle} or dict(positions)
+    if not candidates:
+        return None
+    best = max(candidates, key=lambda k: (candidates[k], -k[0], -k[1]))
+    rest = {k: n for k, n in positions.items() if k != best}
+    note = ""
+    if rest:
+        note = (f"{path}: several senders of positions; following {sender_label(best)} "
+                f"({candidates[best]} position messages, the most; give target_system/"
+                f"target_component to choose another): also {format_senders(rest)}")
+    return best[0], best[1], note
+
+
+def _first_fix(path, vehicle=None):
     for _, msg in read_tlog(path, types=["GLOBAL_POSITION_INT"]):
+        if vehicle is not None and (msg.get_srcSystem(), msg.get_srcComponent()) != vehicle:
+            continue
         if msg.lat or msg.lon:
             return (msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1e3)
     return None
 
 
-def scan_tlog(path, start_epoch=None, origin=None, duration_s=None, gap_s=0.5):
+def scan_tlog(path, start_epoch=None, origin=None, duration_s=None, gap_s=0.5,
+              target_system=None, target_component=None):
     """Read ``path`` as ``mavlink_telemetry`` will replay it; returns a TelemetryScan.
 
     ``start_epoch``: UNIX s of receiver time 0 (the IQ's first sample; None:
@@ -97,20 +168,28 @@ def scan_tlog(path, start_epoch=None, origin=None, duration_s=None, gap_s=0.5):
     the IQ, to report coverage against it. ``gap_s``: poses further apart
     than this are a gap (the pulse_detector's max_pose_gap, 0.5 s by default,
     gives such pulses no pose); a start or end more than this away from the
-    IQ's is reported too.
+    IQ's is reported too. ``target_system``/``target_component``: the
+    vehicle (``select_vehicle``; None: the most prolific autopilot).
     """
     if not os.path.isfile(path):
         raise TelemetryError(f"telemetry log not found: {path}")
     if os.path.getsize(path) == 0:
         raise TelemetryError(f"{path}: empty telemetry log")
     issues = []
+    chosen = select_vehicle(path, target_system, target_component)
+    vehicle = None
+    if chosen is not None:
+        vehicle = chosen[:2]
+        if chosen[2]:
+            issues.append(chosen[2])
     if origin is None:
-        origin = _first_fix(path)
+        origin = _first_fix(path, vehicle)
         if origin is not None:
             issues.append(f"{path}: no ENU origin given; using the first GPS fix "
                           f"({origin[0]:.6f}, {origin[1]:.6f}, {origin[2]:.1f} m) as the origin")
     source = "global" if origin is not None else "local"
-    asm = PoseAssembler(origin, source)
+    asm = PoseAssembler(origin, source, system_id=vehicle[0] if vehicle else None,
+                        component_id=vehicle[1] if vehicle else None)
     rows = []
     first_pose = None
     t0 = start_epoch
@@ -136,11 +215,27 @@ def scan_tlog(path, start_epoch=None, origin=None, duration_s=None, gap_s=0.5):
     scan = TelemetryScan(path=path, origin=origin, position_source=source,
                          start_epoch=float(t0), n_messages=n_msgs,
                          n_bad=asm.n_bad + reader.defects["garbled"], poses=poses,
-                         first_pose=first_pose, issues=issues, defects=dict(reader.defects))
+                         first_pose=first_pose, issues=issues, defects=dict(reader.defects),
+                         vehicle=(asm.system_id, asm.component_id) if asm.system_id else None,
+                         others={sender_label(k): n for k, n in asm.others.items()},
+                         glitches=asm.gate.n_glitches, restarts=asm.clock.counts["restarts"])
     if reader.summary():
         issues.append(reader.summary())
+    if asm.others:
+        issues.append(f"{path}: messages of other MAVLink senders ignored (the vehicle is "
+                      f"{sender_label(scan.vehicle)}): {format_senders(asm.others)}")
     if asm.n_bad:
-        issues.append(f"{path}: {asm.n_bad} MAVLink packets with non-finite values skipped")
+        issues.append(f"{path}: {asm.n_bad} MAVLink packets with values out of range or "
+                      f"non-finite skipped")
+    if asm.gate.n_glitches:
+        issues.append(f"{path}: {asm.gate.n_glitches} position(s) dropped by the motion gate "
+                      f"(a jump of up to {asm.gate.worst_jump_m:.0f} m the reported velocity and "
+                      f"the airframe cannot make; GPS glitch?)"
+                      + (f"; {asm.gate.n_resets} re-anchoring(s) on positions that kept agreeing"
+                         if asm.gate.n_resets else ""))
+    if scan.restarts:
+        issues.append(f"{path}: the autopilot's boot clock restarted {scan.restarts} time(s) "
+                      f"(a reboot?); poses re-anchored on the new boot clock")
     if scan.n_poses == 0:
         issues.append(f"{path}: {n_msgs} messages but no pose (needs ATTITUDE and "
                       f"{'GLOBAL_POSITION_INT' if source == 'global' else 'LOCAL_POSITION_NED'})")

@@ -123,10 +123,17 @@ class ReplayFlowgraph:
         self.telemetry = None
         if use_tlog:
             origin = scan.origin or (None, None, 0.0)
+            vehicle = scan.vehicle or (1, 1)
             self.telemetry = mavlink_telemetry(
                 scan.path, origin_lat=origin[0], origin_lon=origin[1], origin_alt=origin[2],
                 replay_start_time=scan.start_epoch, pace=0.0,
-                position_source=scan.position_source, max_lead_s=lookahead + 3.0)
+                position_source=scan.position_source, max_lead_s=lookahead + 3.0,
+                target_system=vehicle[0], target_component=vehicle[1])
+            # once the log is read, no pose can come: the detector then publishes
+            # the pulses it holds for one at once (without a pose when none
+            # covers them) instead of at stop(), when nothing receives them
+            block_done = self.telemetry.source.on_done
+            self.telemetry.source.on_done = lambda: (self._telemetry_ended(), block_done())
             tb.msg_connect(self.telemetry, "pose", self.detector, "pose")
             tb.msg_connect(self.telemetry, "pose", self.clock, "pose")
             tb.msg_connect(self.clock, "clock", self.telemetry, "clock")
@@ -146,6 +153,10 @@ class ReplayFlowgraph:
             if self.telemetry is not None:
                 tb.msg_connect(self.telemetry, "pose", self.zmq, "in")
         self.wall_s = None
+
+    def _telemetry_ended(self):
+        from ..pmtdict import to_pmt
+        self.detector._post(pmt.intern("pose"), to_pmt({"telemetry_end": True}))
 
     def run(self, progress=None, poll_s=0.2):
         """Run to the end of the recording; ``progress(stream_time_s)`` is called while it runs.

@@ -94,12 +94,16 @@ def _true_position(truth, tag, t):
 def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_bearing",
            seed=0, m=4, max_gap=2.5, sigma_db=None, area=None, zmq_endpoint=None,
            progress=None, no_telemetry=False, detector=None, exact_wait=True,
-           mount_offset_deg=None, origin=None, keep_partial=False):
+           mount_offset_deg=None, origin=None, keep_partial=False, target_system=None,
+           target_component=None):
     """Replay a recording; see the module docstring. ``progress(t_s, duration_s)``.
 
     ``tags`` (Hz), ``mount_offset_deg`` and ``origin`` (lat, lon[, alt])
     override the recording's own values (recordings.recording.open_recording).
     ``keep_partial``: see the module docstring (ReplayIncomplete).
+    ``target_system``/``target_component``: the vehicle in the tlog
+    (recordings.telemetry_scan.select_vehicle; None: the autopilot that sends
+    the most position messages).
     """
     from .flowgraph import ReplayFlowgraph, localization_times
 
@@ -112,7 +116,8 @@ def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_b
     scan = None
     issues = list(rec.issues)
     if rec.tlog_path and not no_telemetry:
-        scan = scan_tlog(rec.tlog_path, rec.start_epoch, rec.origin, rec.duration_s)
+        scan = scan_tlog(rec.tlog_path, rec.start_epoch, rec.origin, rec.duration_s,
+                         target_system=target_system, target_component=target_component)
         issues += scan.issues
         if rec.origin is None and scan.origin is not None:
             rec.origin = scan.origin
@@ -166,8 +171,12 @@ def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_b
     if pulses and scan is not None and (~valid).any():
         t_bad = np.array([p["time"] for p in pulses])[~valid]
         outside = ~scan.covered(t_bad, (detector or {}).get("max_pose_gap", 0.5))
+        after = np.array([p["time"] for p in pulses])[~valid] > (scan.last if scan.n_poses
+                                                                  else -math.inf)
         issues.append(f"{int((~valid).sum())} of {len(pulses)} pulses have no pose "
-                      f"({int(outside.sum())} outside the telemetry's coverage)")
+                      f"({int(outside.sum())} outside the telemetry's coverage"
+                      + (f", {int(after.sum())} after the telemetry ends; kept without a pose"
+                         if after.any() else "") + ")")
     per_tag, results = [], []
     for k in range(n_tags):
         mine = [p for p in pulses if p["tag"] == k]
@@ -200,7 +209,10 @@ def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_b
         "wall_s": wall, "replay_realtime_factor": duration / wall if wall > 0 else None,
         "setup_s": setup_s,
         "pace": pace, "pulses": len(pulses), "pulses_with_pose": int(valid.sum()),
-        "pulses_without_pose": int((~valid).sum()), "estimates": len(estimates),
+        "pulses_without_pose": int((~valid).sum()),
+        "pulses_after_telemetry": (sum(1 for p in pulses if p["time"] > scan.last)
+                                   if scan is not None and scan.n_poses else 0),
+        "estimates": len(estimates),
         "windows": fg.differencer.n_windows, "tags_localized": sum(r["localized"] for r in per_tag),
         "n_tags": n_tags, "telemetry": scan.summary() if scan else None,
         "telemetry_waits_s": fg.clock.wait_wall_s, "telemetry_stalls": fg.clock.n_stalls,

@@ -1,0 +1,244 @@
+"""Bad data, round three (issue 24): the wrong vehicle in a tlog, GPS glitches,
+an autopilot reboot, telemetry that ends early, coinciding carriers, absurd
+detector parameters, malformed recordings and scenarios, injections.
+
+Each test reproduces one defect on a 2-tag, 10 s flat-terrain recording (as
+the issue did) and asserts the correct result with the defect reported, or
+the one-line error naming the file, key or parameter.
+"""
+import copy
+import json
+import math
+import os
+import shutil
+import sys
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, os.path.dirname(__file__))
+from tlog_edit import keep, rewrite_tlog  # noqa: E402
+
+from gnuradio.gyrocopter.core.scenario import load_scenario  # noqa: E402
+from gnuradio.gyrocopter.mavlink.codec import PoseAssembler, TelemetryEncoder  # noqa: E402
+from gnuradio.gyrocopter.recordings.recording import open_recording  # noqa: E402
+from gnuradio.gyrocopter.recordings.telemetry_scan import TelemetryError, scan_tlog  # noqa: E402
+from gnuradio.gyrocopter.sim.recording import generate_recording  # noqa: E402
+
+SCENARIO = {
+    "name": "two", "seed": 3, "duration_s": 10.0, "start_time": "2026-03-01T22:00:00Z",
+    "origin": {"lat_deg": -34.44, "lon_deg": 148.72, "alt_m": 480.0},
+    "area": {"xmin": 0.0, "xmax": 400.0, "ymin": 0.0, "ymax": 400.0},
+    "terrain": {"type": "flat"},
+    "tags": [{"name": "tag0", "freq_hz": 150.020e6, "x": 100.0, "y": 200.0},
+             {"name": "tag1", "freq_hz": 150.080e6, "x": 300.0, "y": 150.0}],
+    "receiver": {"samp_rate": 250000.0, "center_freq": 150.05e6},
+    "vehicle": {"x": 150.0, "y": 100.0, "altitude_m": 50.0},
+}
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    import yaml
+    out = str(tmp_path_factory.mktemp("rec"))
+    path = os.path.join(str(tmp_path_factory.mktemp("scenario")), "two.yaml")
+    with open(path, "w") as f:
+        yaml.safe_dump(SCENARIO, f)
+    generate_recording(load_scenario(path), out)
+    return out
+
+
+@pytest.fixture(scope="module")
+def rec(recording):
+    return open_recording(recording)
+
+
+@pytest.fixture(scope="module")
+def clean_scan(rec):
+    return scan_tlog(rec.tlog_path, rec.start_epoch, rec.origin, rec.duration_s)
+
+
+def edited(recording, tmp_path, edit, name="edited"):
+    """A copy of the recording whose tlog is rewritten by ``edit`` (tlog_edit)."""
+    d = str(tmp_path / name)
+    shutil.copytree(recording, d)
+    rewrite_tlog(os.path.join(recording, "recording.tlog"), os.path.join(d, "recording.tlog"),
+                 edit)
+    return d
+
+
+def scan_of(d):
+    r = open_recording(d)
+    return scan_tlog(r.tlog_path, r.start_epoch, r.origin, r.duration_s)
+
+
+def since_start(rec, stamp):
+    return stamp - rec.start_epoch
+
+
+# -- 1, 2: which vehicle ---------------------------------------------------------
+
+def test_stray_heartbeat_of_another_system_does_not_hide_the_vehicle(recording, rec, clean_scan,
+                                                                     tmp_path):
+    first = []
+
+    def edit(stamp, msg):
+        out = []
+        if not first and msg.get_type() == "HEARTBEAT":
+            first.append(1)
+            out.append((stamp - 0.01, msg, 2, 1))        # system 2 speaks first
+        return out + keep(stamp, msg)
+
+    scan = scan_of(edited(recording, tmp_path, edit))
+    assert scan.n_poses == clean_scan.n_poses
+    np.testing.assert_allclose(scan.poses["x"], clean_scan.poses["x"])
+    assert scan.vehicle == (1, 1)
+    assert scan.others == {"2/1": 1}
+    assert any("other MAVLink senders" in i and "2/1: 1 messages" in i for i in scan.issues)
+
+
+def _other_vehicle(offset_east_m, every=2):
+    """Edit: system 2 also sends telemetry, ``offset_east_m`` east of the vehicle,
+    every ``every``-th position (fewer position messages than the vehicle)."""
+    n = [0]
+
+    def edit(stamp, msg):
+        out = keep(stamp, msg)
+        kind = msg.get_type()
+        if kind in ("GLOBAL_POSITION_INT", "ATTITUDE", "HEARTBEAT"):
+            n[0] += kind == "GLOBAL_POSITION_INT"
+            if kind != "GLOBAL_POSITION_INT" or n[0] % every == 0:
+                m = copy.copy(msg)
+                if kind == "GLOBAL_POSITION_INT":
+                    m.lon = int(msg.lon + offset_east_m / (111320.0 * math.cos(math.radians(
+                        msg.lat / 1e7))) * 1e7)
+                out.append((stamp + 0.001, m, 2, 1))
+        return out
+    return edit
+
+
+def test_replay_follows_the_vehicle_with_most_positions_and_reports_the_other(
+        recording, rec, clean_scan, tmp_path):
+    d = edited(recording, tmp_path, _other_vehicle(400.0))
+    scan = scan_of(d)
+    assert scan.vehicle == (1, 1)
+    np.testing.assert_allclose(scan.poses["x"], clean_scan.poses["x"])
+    text = " ".join(scan.issues)
+    assert "following 1/1" in text and "2/1" in text
+    # the option chooses the other one, as the live link's target_system does
+    r = open_recording(d)
+    other = scan_tlog(r.tlog_path, r.start_epoch, r.origin, r.duration_s, target_system=2,
+                      target_component=1)
+    assert other.vehicle == (2, 1) and other.n_poses > 0
+    assert np.median(other.poses["x"]) - np.median(clean_scan.poses["x"]) == pytest.approx(
+        400.0, abs=30.0)
+    with pytest.raises(TelemetryError, match="target_system/target_component 7/1"):
+        scan_tlog(r.tlog_path, r.start_epoch, r.origin, r.duration_s, target_system=7)
+
+
+def test_replay_end_to_end_uses_the_vehicle_not_the_other_system(recording, tmp_path):
+    from gnuradio.gyrocopter.replay.session import replay
+    clean = replay(recording, particles=1000)
+    d = edited(recording, tmp_path, _other_vehicle(400.0))
+    res = replay(d, particles=1000)
+    assert res.summary["telemetry"]["vehicle"] == [1, 1]
+    assert [t["error_m"] for t in res.summary["per_tag"]] == pytest.approx(
+        [t["error_m"] for t in clean.summary["per_tag"]], abs=1e-6)
+    assert res.summary["telemetry"]["other_senders"]["2/1"] > 0
+
+
+def test_attitude_of_another_component_is_not_used(recording, clean_scan, tmp_path):
+    def edit(stamp, msg):
+        out = keep(stamp, msg)
+        if msg.get_type() == "ATTITUDE":
+            m = copy.copy(msg)
+            m.yaw = float(msg.yaw + math.pi / 2)
+            out.append((stamp, m, 1, 191))               # the companion computer's
+        return out
+
+    scan = scan_of(edited(recording, tmp_path, edit))
+    assert scan.n_poses == clean_scan.n_poses
+    np.testing.assert_allclose(scan.poses["yaw"], clean_scan.poses["yaw"])
+    assert scan.others["1/191"] == clean_scan.n_poses
+    assert any("1/191" in i for i in scan.issues)
+
+
+# -- 3: the motion gate -------------------------------------------------------------
+
+def test_gps_jump_is_dropped_and_counted_in_replay(recording, rec, clean_scan, tmp_path):
+    def edit(stamp, msg):
+        t = since_start(rec, stamp)
+        if msg.get_type() == "GLOBAL_POSITION_INT" and 4.0 <= t < 6.0:
+            m = copy.copy(msg)
+            m.lat = int(msg.lat + 1000.0 / 111320.0 * 1e7)        # 1 km north, same velocity
+            return [(stamp, m, 1, 1)]
+        return keep(stamp, msg)
+
+    scan = scan_of(edited(recording, tmp_path, edit))
+    assert scan.glitches > 0
+    # every pose still lies on the vehicle's true path (where there is one)
+    for k, t in enumerate(scan.poses["time"]):
+        j = int(np.argmin(abs(clean_scan.poses["time"] - t)))
+        assert abs(scan.poses["y"][k] - clean_scan.poses["y"][j]) < 20.0, t
+    assert any("motion gate" in i for i in scan.issues)
+
+
+def test_live_local_position_teleport_never_becomes_a_pose():
+    enc = TelemetryEncoder((-34.44, 148.72, 480.0))
+    asm = PoseAssembler(None, "local", system_id=1, component_id=1)
+    ys = []
+    for k in range(100):                 # 10 s at 10 Hz, flying north at 5 m/s
+        t = k * 0.1
+        y = 5.0 * t + (900e3 if 3.0 <= t < 3.8 else 0.0)     # 900 km for 0.8 s
+        f = enc.fields(int(t * 1e3) + 30000, 0.0, y, 50.0, 0.0, 0.0, 5.0, 0.0, 0.0)
+        for msg in enc.messages(f):
+            msg.pack(enc.mavlink.MAVLink(None, 1, 1))
+            pose = asm.feed(_decoded(msg), 1.7e9 + t)
+            if pose is not None:
+                ys.append(pose["y"])
+    assert ys and max(ys) < 60.0
+    assert asm.gate.n_glitches == 8
+    assert len(ys) >= 90              # the poses of the glitch's 0.8 s extrapolate, then go stale
+
+
+def _decoded(msg):
+    from gnuradio.gyrocopter.mavlink.codec import FrameDecoder
+    return FrameDecoder().decode(bytes(msg.get_msgbuf()))
+
+
+# -- 4: reboot, time_boot_ms going back, telemetry that ends early ----------------------
+
+@pytest.mark.parametrize("back_s,outage_s", [(35.0, 1.0), (2.0, 0.0)])
+def test_autopilot_reboot_reanchors_the_boot_clock(recording, rec, clean_scan, tmp_path,
+                                                   back_s, outage_s):
+    """time_boot_ms back to 0 at 5.2 s (a reboot, 1 s without messages), or back 2 s."""
+    def edit(stamp, msg):
+        t = since_start(rec, stamp)
+        if 5.2 <= t < 5.2 + outage_s:
+            return []
+        if t >= 5.2 and hasattr(msg, "time_boot_ms"):
+            msg = copy.copy(msg)
+            msg.time_boot_ms = int(msg.time_boot_ms - back_s * 1e3)
+        return keep(stamp, msg)
+
+    scan = scan_of(edited(recording, tmp_path, edit))
+    assert scan.last == pytest.approx(clean_scan.last, abs=0.05)
+    assert scan.restarts == 1
+    assert not any("telemetry ends" in i for i in scan.issues)
+    later = scan.poses["time"] > 5.3 + outage_s
+    j = np.searchsorted(clean_scan.poses["time"], scan.poses["time"][later] - 1e-6)
+    np.testing.assert_allclose(scan.poses["time"][later], clean_scan.poses["time"][j], atol=0.03)
+    np.testing.assert_allclose(scan.poses["y"][later], clean_scan.poses["y"][j], atol=1.0)
+
+
+def test_pulses_after_the_telemetry_ends_are_kept_without_pose(recording, rec, tmp_path):
+    from gnuradio.gyrocopter.replay.session import replay
+    clean = replay(recording, particles=500)
+    d = edited(recording, tmp_path, lambda s, m: keep(s, m) if since_start(rec, s) < 7.0 else [])
+    res = replay(d, particles=500)
+    s = res.summary
+    assert s["pulses"] == clean.summary["pulses"]
+    late = [p for p in res.pulses if p["time"] > 7.05]
+    assert late and not any(p["pose_valid"] for p in late)
+    assert s["pulses_after_telemetry"] == len(late)
+    assert any("after the telemetry ends" in i for i in s["issues"])
