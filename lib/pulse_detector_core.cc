@@ -49,6 +49,15 @@ constexpr double SIDELOBE_CELLS = 2.0 / PI;
 constexpr double CW_MASK_CLIMB_S = 0.7;
 // c in the false-alarm model c gamma B exp(-gamma) (docs/detector.md, step 7)
 constexpr double FALSE_ALARM_FIELD_FACTOR = 1.5;
+// Parameter bounds (docs/detector.md "Parameter bounds"): the fastest SDR the
+// project targets samples 200 MS/s (USRP X310); an FFT of more than 2^22
+// points (32 MiB a buffer, several buffers) is more than a companion
+// computer should be asked to hold
+constexpr double MAX_SAMP_RATE = 2e8;
+constexpr double MAX_CENTER_FREQ = 1e11;
+constexpr double MAX_PULSE_WIDTH_S = 1.0;
+constexpr double MAX_THRESHOLD_DB = 60.0;
+constexpr int64_t MAX_FFT_POINTS = int64_t(1) << 22;
 
 // -- bad input (docs/detector.md, "Bad input"); full scale is 1.0 in every
 // format (ci16 is read as value / 32767, cf32 as UHD writes it) --
@@ -141,10 +150,11 @@ double log_bessel_i0(double x)
            std::log1p(r / 8.0 + 9.0 * r * r / 128.0 + 225.0 * r * r * r / 3072.0);
 }
 
-int next_pow2(int64_t x)
+// 64-bit: an int here overflowed (and looped for ever) past 2^30
+int64_t next_pow2(int64_t x)
 {
-    int p = 1;
-    while (p < x)
+    int64_t p = 1;
+    while (p < x && p < (int64_t(1) << 62))
         p <<= 1;
     return p;
 }
@@ -152,6 +162,13 @@ int next_pow2(int64_t x)
 [[noreturn]] void bad_param(const std::string& name, const std::string& why)
 {
     throw std::invalid_argument("pulse_detector: parameter '" + name + "' " + why);
+}
+
+std::string fmt_g(double v)
+{
+    std::ostringstream s;
+    s << std::setprecision(12) << v;
+    return s.str();
 }
 
 // ln P(Gamma(K, 1) > g): the sum of K exponential(1) cell powers (noise
@@ -275,11 +292,42 @@ void check_config(const detector_config& cfg, double half_band)
         bad_param("pulse_width", "must be positive (seconds)");
     if (cfg.pulse_width * cfg.samp_rate < 16.0)
         bad_param("pulse_width", "is under 16 samples at this samp_rate");
-    if (!(cfg.freq_tolerance >= 0.0) || !std::isfinite(cfg.freq_tolerance))
-        bad_param("freq_tolerance", "must be >= 0 Hz");
-    if (cfg.threshold_db <= 0.0 && !(cfg.false_alarms_per_hour > 0.0))
-        bad_param("false_alarms_per_hour",
-                  "must be > 0 when threshold_db <= 0 selects the threshold from it");
+    // the host must hold the channeliser: beyond MAX_SAMP_RATE its FFT size
+    // (16 x the decimation, docs/detector.md "Parameter bounds") runs into GiB
+    if (cfg.samp_rate > MAX_SAMP_RATE)
+        bad_param("samp_rate", "must be at most " + fmt_g(MAX_SAMP_RATE) +
+                                   " samples/s (the channeliser's FFT would not fit in memory)");
+    if (!std::isfinite(cfg.center_freq) || !(cfg.center_freq >= 0.0) ||
+        cfg.center_freq > MAX_CENTER_FREQ)
+        bad_param("center_freq", "must be in [0, " + fmt_g(MAX_CENTER_FREQ) + "] Hz");
+    if (!std::isfinite(cfg.pulse_width) || cfg.pulse_width > MAX_PULSE_WIDTH_S)
+        bad_param("pulse_width", "must be at most " + fmt_g(MAX_PULSE_WIDTH_S) + " s");
+    // the stage-2 FFT's cells are fs_d / M2 <= 1 / (2 pulse_width - 1 / fs_d)
+    // apart: a search band of +-1/(2 pulse_width) always holds one, a
+    // narrower one may hold none (the empty cell list segfaulted)
+    if (!std::isfinite(cfg.freq_tolerance) || !(cfg.freq_tolerance >= 0.5 / cfg.pulse_width) ||
+        !(cfg.freq_tolerance <= 0.25 * cfg.samp_rate))
+        bad_param("freq_tolerance",
+                  "must be in [1 / (2 pulse_width), samp_rate / 4] = [" +
+                      fmt_g(0.5 / cfg.pulse_width) + ", " + fmt_g(0.25 * cfg.samp_rate) +
+                      "] Hz (at least the FFT's frequency resolution)");
+    if (cfg.threshold_db > 0.0 && !(cfg.threshold_db <= MAX_THRESHOLD_DB))
+        bad_param("threshold_db", "must be <= " + fmt_g(MAX_THRESHOLD_DB) +
+                                      " dB (<= 0: from false_alarms_per_hour)");
+    if (!std::isfinite(cfg.threshold_db))
+        bad_param("threshold_db", "must be finite");
+    if (cfg.threshold_db <= 0.0) {
+        // the threshold solves r = c gamma B exp(-gamma) (solve_threshold_db);
+        // a solution gamma >= 1 exists only for r <= c B / e per second
+        const double B = 2.0 * cfg.freq_tolerance + 1.0 / cfg.pulse_width;
+        const double max_per_hour = 3600.0 * FALSE_ALARM_FIELD_FACTOR * B / std::exp(1.0);
+        if (!(cfg.false_alarms_per_hour > 0.0) || !(cfg.false_alarms_per_hour <= max_per_hour))
+            bad_param("false_alarms_per_hour",
+                      "must be in (0, " + fmt_g(max_per_hour) +
+                          "] (3600 x 1.5 B / e, B = 2 freq_tolerance + 1/pulse_width: more "
+                          "gives no finite threshold) when threshold_db <= 0 selects the "
+                          "threshold from it");
+    }
     if (!(cfg.min_width_factor >= 0.0) || !(cfg.min_width_factor < 1.0))
         bad_param("min_width_factor", "must be in [0, 1)");
     if (!(cfg.max_width_factor > 1.0) || cfg.max_width_factor > 10.0)
@@ -302,6 +350,29 @@ void check_config(const detector_config& cfg, double half_band)
         if (!std::isfinite(cfg.fold_drift_hz) || !(cfg.fold_drift_hz >= 0.0) ||
             !(cfg.fold_drift_hz <= cfg.freq_tolerance + 1.0 / cfg.pulse_width))
             bad_param("fold_drift_hz", "must be in [0, freq_tolerance + 1 / pulse_width] (Hz)");
+    }
+    // the carrier rule of core/carriers.py (docs/detector.md "Carriers"): two
+    // search bands plus a pulse lobe between any two carriers
+    {
+        std::vector<size_t> order(cfg.tag_freqs.size());
+        for (size_t i = 0; i < order.size(); i++)
+            order[i] = i;
+        std::sort(order.begin(), order.end(),
+                  [&](size_t a, size_t b) { return cfg.tag_freqs[a] < cfg.tag_freqs[b]; });
+        const double need = 2.0 * cfg.freq_tolerance + 2.0 / cfg.pulse_width;
+        for (size_t k = 1; k < order.size(); k++) {
+            const size_t a = order[k - 1], b = order[k];
+            const double gap = cfg.tag_freqs[b] - cfg.tag_freqs[a];
+            if (gap < need) {
+                std::ostringstream s;
+                s << (gap == 0.0 ? "duplicate carriers: " : "carriers too close: ") << "entries "
+                  << a << " (" << fmt_g(cfg.tag_freqs[a]) << " Hz) and " << b << " ("
+                  << fmt_g(cfg.tag_freqs[b]) << " Hz) are " << fmt_g(gap)
+                  << " Hz apart; they must be at least 2 x freq_tolerance + 2 / pulse_width = "
+                  << fmt_g(need) << " Hz apart";
+                bad_param("tag_freqs", s.str());
+            }
+        }
     }
     for (size_t i = 0; i < cfg.tag_freqs.size(); i++) {
         double off = cfg.tag_freqs[i] - cfg.center_freq;
@@ -357,7 +428,15 @@ void pulse_detector_core::design_prototype(double half_band)
     // FFT size >= 8 P: 89 % of each transform is new samples (the overlap
     // costs the rest), and FFTW is as fast per point at 32k as at 16k
     // (measured 1.7 vs 2.5 ns per point here), so the cost per sample drops
-    d_N = std::max({ next_pow2(8 * int64_t(P)), next_pow2(16 * int64_t(d_decim)), 1024 });
+    const int64_t n_fft =
+        std::max({ next_pow2(8 * int64_t(P)), next_pow2(16 * int64_t(d_decim)), int64_t(1024) });
+    if (n_fft > MAX_FFT_POINTS)
+        bad_param("samp_rate", fmt_g(d_fs) + " samples/s with freq_tolerance " +
+                                   fmt_g(d_cfg.freq_tolerance) + " Hz needs a " +
+                                   std::to_string(n_fft) + "-point channeliser FFT (at most " +
+                                   std::to_string(MAX_FFT_POINTS) +
+                                   "): lower samp_rate or widen freq_tolerance");
+    d_N = int(n_fft);
     d_nsmall = d_N / d_decim;
     d_L = ((d_N - P + 1) / d_decim) * d_decim;
     d_V = d_N - d_L;
@@ -405,7 +484,11 @@ void pulse_detector_core::setup_matched_filter()
     d_N2 = int(std::lround(d_cfg.pulse_width * d_fs_d));
     if (d_N2 < 4)
         bad_param("pulse_width", "is too short for the channel rate");
-    d_M2 = next_pow2(int64_t(2) * d_N2);
+    if (next_pow2(int64_t(2) * d_N2) > MAX_FFT_POINTS)
+        bad_param("pulse_width", fmt_g(d_cfg.pulse_width) + " s at the channel rate " +
+                                     fmt_g(d_fs_d) + " samples/s needs a matched-filter FFT of "
+                                     "more than " + std::to_string(MAX_FFT_POINTS) + " points");
+    d_M2 = int(next_pow2(int64_t(2) * d_N2));
     d_hop2 = std::max(1, d_N2 / 8);
     d_fft2 = std::make_unique<gr::fft::fft_complex_fwd>(d_M2);
     std::fill(d_fft2->get_inbuf(), d_fft2->get_inbuf() + d_M2, gr_complex(0, 0));
@@ -451,6 +534,9 @@ pulse_detector_core::setup_tag_channel(int index) const
         ch->cell_q.push_back(q);
         ch->cell_bins.push_back((q + d_M2) % d_M2);
     }
+    if (ch->cell_q.empty()) // excluded by check_config's freq_tolerance bound
+        bad_param("freq_tolerance", "leaves no frequency cell to search around tag " +
+                                        std::to_string(index));
     // the cells in FFT-bin order are one run, or two when they wrap past 0
     ch->run1_start = ch->cell_bins.front();
     ch->run1_len = int(ch->cell_bins.size());

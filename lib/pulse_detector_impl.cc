@@ -46,16 +46,23 @@ pulse_detector::sptr pulse_detector::make(double samp_rate,
                                           double fold_jitter_s,
                                           double fold_drift_hz)
 {
-    if (!std::isfinite(rssi_offset_db))
-        throw std::invalid_argument("pulse_detector: parameter 'rssi_offset_db' must be finite");
-    if (!std::isfinite(mount_offset_deg))
-        throw std::invalid_argument("pulse_detector: parameter 'mount_offset_deg' must be finite");
-    if (!std::isfinite(start_time))
-        throw std::invalid_argument("pulse_detector: parameter 'start_time' must be finite");
-    if (!(max_pose_gap > 0.0))
-        throw std::invalid_argument("pulse_detector: parameter 'max_pose_gap' must be > 0 s");
-    if (!(pose_wait >= 0.0))
-        throw std::invalid_argument("pulse_detector: parameter 'pose_wait' must be >= 0 s");
+    // bounds of docs/detector.md "Parameter bounds": a calibration beyond
+    // +-300 dB, an offset beyond a turn, a time beyond 2100 or waits beyond a
+    // minute are typing errors, never settings
+    if (!std::isfinite(rssi_offset_db) || std::fabs(rssi_offset_db) > 300.0)
+        throw std::invalid_argument(
+            "pulse_detector: parameter 'rssi_offset_db' must be in [-300, 300] dB");
+    if (!std::isfinite(mount_offset_deg) || std::fabs(mount_offset_deg) > 360.0)
+        throw std::invalid_argument(
+            "pulse_detector: parameter 'mount_offset_deg' must be in [-360, 360] deg");
+    if (!std::isfinite(start_time) || std::fabs(start_time) > 4102444800.0)
+        throw std::invalid_argument("pulse_detector: parameter 'start_time' must be within "
+                                    "+-4102444800 s (receiver seconds, UNIX time up to 2100)");
+    if (!(max_pose_gap > 0.0) || !(max_pose_gap <= 3600.0))
+        throw std::invalid_argument(
+            "pulse_detector: parameter 'max_pose_gap' must be in (0, 3600] s");
+    if (!(pose_wait >= 0.0) || !(pose_wait <= 60.0))
+        throw std::invalid_argument("pulse_detector: parameter 'pose_wait' must be in [0, 60] s");
     detector_config cfg;
     cfg.samp_rate = samp_rate;
     cfg.center_freq = center_freq;

@@ -242,3 +242,135 @@ def test_pulses_after_the_telemetry_ends_are_kept_without_pose(recording, rec, t
     assert late and not any(p["pose_valid"] for p in late)
     assert s["pulses_after_telemetry"] == len(late)
     assert any("after the telemetry ends" in i for i in s["issues"])
+
+
+# -- 5, 6: the carrier rule -------------------------------------------------------
+
+from gnuradio.gyrocopter.core.carriers import CarrierError, check_carriers, min_spacing_hz  # noqa: E402
+from gnuradio.gyrocopter.core.scenario import ScenarioError, scenario_from_dict  # noqa: E402
+
+
+def scenario_with(**changes):
+    data = copy.deepcopy(SCENARIO)
+    for path, value in changes.items():
+        node = data
+        keys = path.split("__")
+        for k in keys[:-1]:
+            node = node[int(k)] if isinstance(node, list) else node[k]
+        node[int(keys[-1]) if isinstance(node, list) else keys[-1]] = value
+    return data
+
+
+def test_tags_whose_real_carriers_coincide_are_refused_naming_the_tag():
+    data = scenario_with(tags=[{"name": "a", "freq_hz": 150.020e6, "x": 100.0, "y": 200.0},
+                               {"name": "b", "freq_hz": 150.0225e6, "x": 300.0, "y": 150.0,
+                                "freq_offset_hz": -2500.0}])
+    with pytest.raises(ScenarioError, match=r"tags\[1\]\.freq_hz.*beyond the detector"):
+        scenario_from_dict(data)
+    # and 2.5 kHz apart without the offset: the search bands overlap
+    data["tags"][1]["freq_offset_hz"] = 0.0
+    with pytest.raises(ScenarioError, match=r"tags\[0\]\.freq_hz.*tags\[1\]\.freq_hz.*2500 Hz apart"):
+        scenario_from_dict(data)
+    # a drift that carries the tag out of its band over the scenario's duration
+    data["tags"][1].update(freq_hz=150.080e6, drift_hz_per_s=300.0)
+    with pytest.raises(ScenarioError, match=r"tags\[1\]\.freq_hz.*3000 Hz"):
+        scenario_from_dict(data)
+
+
+@pytest.mark.parametrize("gap_hz", [0.0, 50.0, 100.0, 4000.0])
+def test_duplicate_and_near_duplicate_carriers_are_refused_everywhere(recording, tmp_path, gap_hz):
+    freqs = [150.02e6, 150.02e6 + gap_hz]
+    with pytest.raises(CarrierError, match="tag_freqs.*\\[0\\].*\\[1\\]"):
+        check_carriers(freqs, 150.05e6, 250e3)
+    # the CLI's --tags
+    with pytest.raises(Exception, match="--tags"):
+        open_recording(recording, tag_freqs=freqs)
+    # the recording's gyrocopter:tag_freqs
+    d = str(tmp_path / "r")
+    shutil.copytree(recording, d)
+    meta = os.path.join(d, "recording.sigmf-meta")
+    with open(meta) as f:
+        m = json.load(f)
+    m["global"]["gyrocopter:tag_freqs"] = freqs
+    with open(meta, "w") as f:
+        json.dump(m, f)
+    with pytest.raises(Exception, match="gyrocopter:tag_freqs.*\\[0\\].*\\[1\\]"):
+        open_recording(d)
+    # the block
+    from gnuradio.gyrocopter import pulse_detector
+    with pytest.raises(ValueError, match="tag_freqs.*entries 0.*and 1"):
+        pulse_detector(250e3, 150.05e6, freqs)
+
+
+def test_the_block_and_the_rule_agree_on_spacing_and_band():
+    from gnuradio.gyrocopter import pulse_detector
+    need = min_spacing_hz(2000.0, 0.018)
+    for gap in (need - 1.0, need + 1.0):
+        for cf_off in (0.0, 125e3 - 2000.0 - 2 / 0.018 - 1.0, 125e3 - 2000.0 - 2 / 0.018 + 1.0):
+            freqs = [150.0e6 + cf_off - gap, 150.0e6 + cf_off]
+            try:
+                check_carriers(freqs, 150.0e6, 250e3)
+                ok_py = True
+            except CarrierError:
+                ok_py = False
+            try:
+                pulse_detector(250e3, 150.0e6, freqs)
+                ok_cc = True
+            except ValueError:
+                ok_cc = False
+            assert ok_py == ok_cc, (gap, cf_off)
+
+
+# -- 7, 8: detector parameters -------------------------------------------------------
+
+@pytest.mark.parametrize("kwargs,name", [
+    *[(dict(freq_tolerance=t), "freq_tolerance") for t in (0.3, 0.2, 0.1, 0.01, 0.001, 0.0, 1e-300)],
+    (dict(samp_rate=1e12), "samp_rate"),
+    (dict(samp_rate=2e8, freq_tolerance=28.0), "samp_rate"),
+    (dict(false_alarms_per_hour=1e12), "false_alarms_per_hour"),
+    (dict(threshold_db=1e300), "threshold_db"),
+    (dict(rssi_offset_db=1e308), "rssi_offset_db"),
+    (dict(mount_offset_deg=1e300), "mount_offset_deg"),
+    (dict(mount_offset_deg=1e20), "mount_offset_deg"),
+    (dict(start_time=1e300), "start_time"),
+    (dict(pose_wait=1e9), "pose_wait"),
+    (dict(pulse_width=1e3), "pulse_width"),
+])
+def test_no_detector_parameter_crashes_or_hangs_the_constructor(kwargs, name):
+    """Each ran in a child process: a segfault or a hang fails the test instead of the run."""
+    import subprocess
+    kw = {**dict(samp_rate=250e3, center_freq=150.05e6, tag_freqs=[150.02e6, 150.08e6]), **kwargs}
+    code = ("from gnuradio.gyrocopter import pulse_detector\n"
+            f"kw = {kw!r}\n"
+            "try:\n"
+            "    pulse_detector(kw.pop('samp_rate'), kw.pop('center_freq'), kw.pop('tag_freqs'), **kw)\n"
+            "    print('ACCEPTED')\n"
+            "except ValueError as e:\n"
+            "    print(e)\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr[-500:]
+    assert f"parameter '{name}'" in r.stdout
+
+
+def test_detector_bound_on_tolerance_still_detects_at_the_bound(recording, rec):
+    """freq_tolerance at its bound 1/(2 pulse_width) builds and finds the pulses
+    (the simulated carriers have no offset)."""
+    from gnuradio.gyrocopter import pulse_detector
+    det = pulse_detector(rec.samp_rate, rec.center_freq, rec.tag_freqs, freq_tolerance=0.5 / 0.018)
+    assert det.threshold_db() > 0
+
+
+def test_recording_with_absurd_sample_rate_or_offsets_is_refused_naming_the_key(recording, tmp_path):
+    for key, where, value in (("core:sample_rate", "global", 1e12),
+                              ("gyrocopter:rssi_offset_db", "global", 1e308),
+                              ("gyrocopter:mount_offset_deg", "global", 1e20)):
+        d = str(tmp_path / key.replace(":", "_"))
+        shutil.copytree(recording, d)
+        meta = os.path.join(d, "recording.sigmf-meta")
+        with open(meta) as f:
+            m = json.load(f)
+        m[where][key] = value
+        with open(meta, "w") as f:
+            json.dump(m, f)
+        with pytest.raises(Exception, match=key):
+            open_recording(d)

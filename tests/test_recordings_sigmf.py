@@ -128,9 +128,9 @@ def test_replay_takes_offset_origin_and_tags_from_the_recording(tmp_path):
     assert rec.mount_offset_deg == 45.0 and rec.origin == (10.0, 20.0, 0.0)
     assert rec.tag_freqs == [150.05e6] and rec.tag_names == ["q"]
     assert not any("mounting offset" in i for i in rec.issues)
-    rec = open_recording(base, mount_offset_deg=-30.0, origin=(11.0, 21.0, 5.0), tag_freqs=[150.2e6, 150.3e6])
+    rec = open_recording(base, mount_offset_deg=-30.0, origin=(11.0, 21.0, 5.0), tag_freqs=[150.15e6, 150.2e6])
     assert rec.mount_offset_deg == -30.0 and rec.origin == (11.0, 21.0, 5.0)
-    assert rec.tag_freqs == [150.2e6, 150.3e6] and rec.tag_names is None
+    assert rec.tag_freqs == [150.15e6, 150.2e6] and rec.tag_names is None
 
 
 def test_replay_reports_an_unrecorded_mounting_offset(tmp_path):

@@ -104,7 +104,7 @@ def test_missing_datetime_and_extra_captures_are_reported(recording, tmp_path):
     (lambda m: m["global"].pop("core:sample_rate"), "core:sample_rate"),
     (lambda m: m["global"].update({"core:datatype": "ri8"}), "core:datatype"),
     (lambda m: m["captures"][0].pop("core:frequency"), "core:frequency"),
-    (lambda m: m["global"].update({"core:sample_rate": -1.0}), "must be > 0"),
+    (lambda m: m["global"].update({"core:sample_rate": -1.0}), "core:sample_rate must be in (0"),
 ])
 def test_unusable_metadata_raises_naming_file_and_key(recording, tmp_path, edit, message):
     d = copy_recording(recording, tmp_path / "r")

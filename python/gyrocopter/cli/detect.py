@@ -62,7 +62,9 @@ def run(args):
     from ..core.files import refuse_overwrite
     from ..replay.session import fold_summary, write_pulses_csv
 
-    rec = open_recording(args.recording)   # names the file; reports data defects
+    # names the file; reports data defects; the carriers checked for this tolerance
+    rec = open_recording(args.recording, tag_freqs=args.tags or None,
+                         freq_tolerance=args.tolerance, pulse_width=args.pulse_width)
     out_dir = args.output or options.beside_recording(rec.directory, "detect")
     out_csv = os.path.join(out_dir, OUTPUT_CSV)
     refuse_overwrite(out_csv, args.force, "--force", what="detected pulses")

@@ -22,6 +22,8 @@ from typing import List, Optional
 
 import yaml
 
+from .carriers import CarrierError, check_carriers
+
 from .paths import DEFAULT_SCENARIO, data_path
 from .timebase import parse_iso_utc
 
@@ -385,19 +387,29 @@ def _check_path(sc, path_raw, source):
               f"flying anywhere; got {path.waypoints!r}")
 
 
+def _check_carriers(sc, source):
+    """The carrier rule (core.carriers) with the pulse_detector's default tolerance:
+    the tags' carriers with their offsets and drift over duration_s, apart and
+    inside the receiver band."""
+    rx = sc.receiver
+    try:
+        check_carriers([t.freq_hz for t in sc.tags], rx.center_freq, rx.samp_rate,
+                       pulse_width_s=min(t.pulse_width_s for t in sc.tags), key="tags",
+                       offsets=[abs(t.freq_offset_hz) + abs(t.drift_hz_per_s) * sc.duration_s
+                                for t in sc.tags],
+                       labels=[f"tags[{i}].freq_hz" for i in range(len(sc.tags))])
+    except CarrierError as exc:
+        _fail(source, exc.key, exc.text)
+
+
 def _check_consistency(sc, source):
     a = sc.area
     if a.xmax <= a.xmin:
         _fail(source, "area.xmax", f"must be > area.xmin ({a.xmin}), got {a.xmax}")
     if a.ymax <= a.ymin:
         _fail(source, "area.ymax", f"must be > area.ymin ({a.ymin}), got {a.ymax}")
-    rx = sc.receiver
+    _check_carriers(sc, source)
     for i, t in enumerate(sc.tags):
-        offset = t.freq_hz - rx.center_freq
-        if abs(offset) >= 0.5 * rx.samp_rate:
-            _fail(source, f"tags[{i}].freq_hz",
-                  f"{t.freq_hz:.0f} Hz is outside the receiver band "
-                  f"{rx.center_freq:.0f} +- {rx.samp_rate / 2:.0f} Hz")
         if t.pulse_width_s >= t.period_s:
             _fail(source, f"tags[{i}].pulse_width_s", "must be shorter than period_s")
         if t.period_jitter_s >= 0.5 * (t.period_s - t.pulse_width_s):
@@ -407,10 +419,6 @@ def _check_consistency(sc, source):
             v = getattr(t, axis)
             if v is not None and not lo <= v <= hi:
                 _fail(source, f"tags[{i}].{axis}", f"{v} is outside the area [{lo}, {hi}]")
-    freqs = sorted(t.freq_hz for t in sc.tags)
-    for f0, f1 in zip(freqs, freqs[1:]):
-        if f1 - f0 < 2e3:
-            _fail(source, "tags", f"carriers {f0:.0f} and {f1:.0f} Hz are closer than 2 kHz")
     if sc.terrain.type == "geotiff":
         if not sc.terrain.path:
             _fail(source, "terrain.path", "is required for terrain type geotiff")

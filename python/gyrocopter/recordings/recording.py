@@ -34,6 +34,8 @@ import os
 from dataclasses import dataclass, field
 
 from ..core.timebase import parse_iso_utc
+from ..core.carriers import (DEFAULT_PULSE_WIDTH_S, DEFAULT_TOLERANCE_HZ, MAX_MOUNT_OFFSET_DEG,
+                             MAX_RSSI_OFFSET_DB, MAX_SAMP_RATE, CarrierError, check_carriers)
 from ..core.validate import finite
 from .sigmf_io import sigmf_paths
 
@@ -123,6 +125,15 @@ def _number(meta_path, obj, key, where):
         raise RecordingError(str(exc)) from None
 
 
+def _bounded(meta_path, obj, key, where, lo, hi):
+    """_number within [lo, hi], or RecordingError naming file, key and range."""
+    v = _number(meta_path, obj, key, where)
+    if not lo <= v <= hi:
+        raise RecordingError(f"{meta_path}: {where} '{key}' must be in [{lo:g}, {hi:g}], "
+                             f"got {v:g}")
+    return v
+
+
 def _count(meta_path, obj, key, where):
     """A sample index/count (integer >= 0; absent = 0), or RecordingError naming file and key."""
     v = obj.get(key, 0) or 0
@@ -173,9 +184,11 @@ def _extension(rec, meta_path, g):
             raise RecordingError(f"{meta_path}: gyrocopter:tag_names must be a list of strings")
         rec.tag_names = list(names)
     if "gyrocopter:rssi_offset_db" in g:
-        rec.rssi_offset_db = _number(meta_path, g, "gyrocopter:rssi_offset_db", "global")
+        rec.rssi_offset_db = _bounded(meta_path, g, "gyrocopter:rssi_offset_db", "global",
+                                      -MAX_RSSI_OFFSET_DB, MAX_RSSI_OFFSET_DB)
     if "gyrocopter:mount_offset_deg" in g:
-        rec.mount_offset_deg = _number(meta_path, g, "gyrocopter:mount_offset_deg", "global")
+        rec.mount_offset_deg = _bounded(meta_path, g, "gyrocopter:mount_offset_deg", "global",
+                                        -MAX_MOUNT_OFFSET_DEG, MAX_MOUNT_OFFSET_DEG)
     if isinstance(g.get("gyrocopter:antenna_pattern"), str):
         rec.antenna_pattern = g["gyrocopter:antenna_pattern"]
     if "gyrocopter:origin" in g:
@@ -245,12 +258,15 @@ def _apply_overrides(rec, tag_freqs, mount_offset_deg, origin):
 
 
 def open_recording(path, tlog=None, require_tlog=False, tag_freqs=None, mount_offset_deg=None,
-                   origin=None):
+                   origin=None, freq_tolerance=DEFAULT_TOLERANCE_HZ,
+                   pulse_width=DEFAULT_PULSE_WIDTH_S):
     """Read and check a recording; returns a ``Recording`` (see the module docstring).
 
     ``tag_freqs`` (Hz), ``mount_offset_deg`` and ``origin`` (lat_deg,
     lon_deg[, alt_m]) override what the recording says (the replay's
-    ``--tags``, ``--mount-offset``, ``--origin``).
+    ``--tags``, ``--mount-offset``, ``--origin``). The carriers, wherever
+    they come from, must satisfy the carrier rule (core.carriers) for the
+    detector's ``freq_tolerance`` and ``pulse_width``.
     """
     path = str(path)
     if not os.path.exists(path) and not os.path.exists(sigmf_paths(path)[0]):
@@ -266,8 +282,9 @@ def open_recording(path, tlog=None, require_tlog=False, tag_freqs=None, mount_of
         raise RecordingError(f"{meta_path}: core:datatype {datatype!r} is not supported "
                              f"(use ci16_le or cf32_le)")
     fs = _number(meta_path, g, "core:sample_rate", "global")
-    if fs <= 0:
-        raise RecordingError(f"{meta_path}: core:sample_rate must be > 0, got {fs:g}")
+    if not 0 < fs <= MAX_SAMP_RATE:
+        raise RecordingError(f"{meta_path}: core:sample_rate must be in (0, {MAX_SAMP_RATE:g}] "
+                             f"samples/s (the pulse_detector's bound), got {fs:g}")
     captures = meta.get("captures") or []
     if not isinstance(captures, list):
         raise RecordingError(f"{meta_path}: captures must be a list of objects, got "
@@ -275,7 +292,7 @@ def open_recording(path, tlog=None, require_tlog=False, tag_freqs=None, mount_of
     if not captures or not isinstance(captures[0], dict):
         raise RecordingError(f"{meta_path}: no captures (core:frequency is needed)")
     cap = captures[0]
-    fc = _number(meta_path, cap, "core:frequency", "captures[0]")
+    fc = _bounded(meta_path, cap, "core:frequency", "captures[0]", 0.0, 1e11)
     if not os.path.isfile(data_path):
         raise RecordingError(f"SigMF data file not found: {data_path}")
     issues = []
@@ -346,6 +363,15 @@ def open_recording(path, tlog=None, require_tlog=False, tag_freqs=None, mount_of
     meta_dir = os.path.dirname(os.path.abspath(meta_path))
     _context(rec, meta_dir)
     _apply_overrides(rec, tag_freqs, mount_offset_deg, origin)
+    if rec.tag_freqs:
+        key = ("--tags" if tag_freqs is not None else
+               f"{meta_path}: gyrocopter:tag_freqs" if g.get("gyrocopter:tag_freqs") else
+               f"{meta_dir}: tag_freqs (truth.json / scenario.yaml)")
+        try:
+            check_carriers(rec.tag_freqs, rec.center_freq, rec.samp_rate, freq_tolerance,
+                           pulse_width, key=key)
+        except CarrierError as exc:
+            raise RecordingError(str(exc)) from None
 
     if tlog is not None:
         if not os.path.isfile(tlog):
