@@ -374,3 +374,131 @@ def test_recording_with_absurd_sample_rate_or_offsets_is_refused_naming_the_key(
             json.dump(m, f)
         with pytest.raises(Exception, match=key):
             open_recording(d)
+
+
+# -- 9, 10, 11: recordings --------------------------------------------------------------
+
+from gnuradio.gyrocopter.recordings.recording import RecordingError  # noqa: E402
+
+
+def with_meta(recording, tmp_path, edit, name="m"):
+    d = str(tmp_path / name)
+    shutil.copytree(recording, d)
+    meta = os.path.join(d, "recording.sigmf-meta")
+    with open(meta) as f:
+        m = json.load(f)
+    edit(m)
+    with open(meta, "w") as f:
+        json.dump(m, f)
+    return d
+
+
+def set_global(key, value):
+    return lambda m: m["global"].__setitem__(key, value)
+
+
+@pytest.mark.parametrize("value,cause", [
+    ("no_such_pattern", "not found"), (5, "must be a string"), ("/etc/passwd", "not an antenna"),
+    ("/dev/zero", "is a device"), ("", "must be a string")])
+def test_bad_antenna_pattern_is_an_error_naming_the_key(recording, tmp_path, value, cause):
+    d = with_meta(recording, tmp_path, set_global("gyrocopter:antenna_pattern", value))
+    with pytest.raises(RecordingError, match=f"gyrocopter:antenna_pattern.*{cause}"):
+        open_recording(d)
+
+
+def test_replay_uses_the_recorded_antenna_pattern(recording, tmp_path):
+    from gnuradio.gyrocopter.replay.session import replay
+    clean = replay(recording, particles=500)
+    d = with_meta(recording, tmp_path, set_global("gyrocopter:antenna_pattern", "omni"))
+    res = replay(d, particles=500)
+    assert res.summary["tracker"]["pattern"] == "omni"
+    assert clean.summary["tracker"]["pattern"] != "omni"
+    # an omni antenna carries no bearing: the estimates are not the default pattern's
+    assert [t["error_m"] for t in res.summary["per_tag"]] != pytest.approx(
+        [t["error_m"] for t in clean.summary["per_tag"]], abs=1e-3)
+
+
+def test_capture_gap_and_sample_count_mismatch_are_reported(recording, tmp_path):
+    def gap(m):
+        c0 = m["captures"][0]
+        m["captures"].append({"core:sample_start": 1250000, "core:frequency": c0["core:frequency"],
+                              "core:datetime": "2026-03-01T22:00:35.000000Z"})   # 5 s + 30 s
+    r = open_recording(with_meta(recording, tmp_path, gap, "gap"))
+    assert any("captures[1]" in i and "+30.000 s" in i for i in r.issues)
+    r = open_recording(with_meta(recording, tmp_path,
+                                 lambda m: m["captures"][0].__setitem__("core:sample_count", 100),
+                                 "count"))
+    assert any("describe 100 samples" in i and "2500000" in i for i in r.issues)
+
+
+@pytest.mark.parametrize("edit,key", [
+    (set_global("gyrocopter:clock_offset_s", "abc"), "gyrocopter:clock_offset_s"),
+    (set_global("gyrocopter:clock_offset_s", 1e30), "gyrocopter:clock_offset_s"),
+    (set_global("core:geolocation", {"type": "Point", "coordinates": [500.0, 12.0]}),
+     "core:geolocation"),
+    (set_global("core:geolocation", "here"), "core:geolocation"),
+    (set_global("gyrocopter:origin", {"lat_deg": -34.4, "lon_deg": 148.7, "alt_m": 1e30}),
+     "gyrocopter:origin.alt_m"),
+])
+def test_malformed_extension_fields_are_errors(recording, tmp_path, edit, key):
+    with pytest.raises(RecordingError, match=key.replace(".", r"\.")):
+        open_recording(with_meta(recording, tmp_path, edit))
+
+
+def test_truth_origin_without_latitude_is_an_error(recording, tmp_path):
+    d = str(tmp_path / "t")
+    shutil.copytree(recording, d)
+    path = os.path.join(d, "truth.json")
+    with open(path) as f:
+        truth = json.load(f)
+    truth["origin"].pop("lat_deg")
+    with open(path, "w") as f:
+        json.dump(truth, f)
+    with pytest.raises(RecordingError, match="truth.json: origin.lat_deg is missing"):
+        open_recording(d)
+
+
+def test_no_gps_fix_and_a_wrong_origin_are_named(recording, rec, tmp_path):
+    def nofix(stamp, msg):
+        if msg.get_type() == "GLOBAL_POSITION_INT" and since_start(rec, stamp) < 3.0:
+            m = copy.copy(msg)
+            m.lat = m.lon = 0
+            return [(stamp, m, 1, 1)]
+        return keep(stamp, msg)
+    scan = scan_of(edited(recording, tmp_path, nofix))
+    assert any("without a GPS fix" in i for i in scan.issues)
+    assert not any("non-finite" in i for i in scan.issues)
+    far = scan_tlog(rec.tlog_path, rec.start_epoch, (0.0, 0.0, 0.0), rec.duration_s)
+    assert any("from the ENU origin (0.000000, 0.000000" in i and "wrong origin" in i
+               for i in far.issues)
+
+
+def test_deeply_nested_metadata_is_an_error_not_a_traceback(recording, tmp_path):
+    d = str(tmp_path / "deep")
+    shutil.copytree(recording, d)
+    with open(os.path.join(d, "recording.sigmf-meta")) as f:
+        m = json.load(f)
+    text = json.dumps(m)[:-1] + ', "x": ' + "[" * 100000 + "]" * 100000 + "}"
+    with open(os.path.join(d, "recording.sigmf-meta"), "w") as f:
+        f.write(text)
+    with pytest.raises(RecordingError, match="recording.sigmf-meta: JSON nested deeper than 64"):
+        open_recording(d)
+
+
+@pytest.mark.parametrize("kind,cause", [("dir", "is a directory"), ("fifo", "is a FIFO"),
+                                        ("loop", "is a symlink loop"), ("zero", "is a device")])
+def test_data_file_that_is_no_file_is_named_with_its_cause(recording, tmp_path, kind, cause):
+    d = str(tmp_path / kind)
+    shutil.copytree(recording, d)
+    data = os.path.join(d, "recording.sigmf-data")
+    os.remove(data)
+    if kind == "dir":
+        os.mkdir(data)
+    elif kind == "fifo":
+        os.mkfifo(data)
+    elif kind == "loop":
+        os.symlink(data, data)
+    else:
+        os.symlink("/dev/zero", data)
+    with pytest.raises(RecordingError, match=f"recording.sigmf-data: {cause}"):
+        open_recording(d)

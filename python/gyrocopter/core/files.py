@@ -16,3 +16,35 @@ def refuse_overwrite(path, force, allow="force=True", what="it"):
     """
     if not force and os.path.lexists(path):
         raise FileExistsError(f"{path} exists; refusing to overwrite {what} (use {allow})")
+
+
+def not_a_file(path):
+    """Why ``path`` cannot be read as a regular file ("not found", "is a
+    directory", "is a FIFO", "is a device", "is a symlink loop", ...), or
+    None when it is one. Inputs name the real cause instead of "not found"
+    (a FIFO or /dev/zero would otherwise block or read for ever)."""
+    import errno
+    import stat
+
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        return "is a dangling symlink" if os.path.islink(path) else "not found"
+    except PermissionError:
+        return "cannot be read (permission denied)"
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            return "is a symlink loop"
+        return f"cannot be read ({exc.strerror or exc})"
+    mode = st.st_mode
+    if stat.S_ISREG(mode):
+        return None
+    if stat.S_ISDIR(mode):
+        return "is a directory, not a file"
+    if stat.S_ISFIFO(mode):
+        return "is a FIFO (named pipe), not a file"
+    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
+        return "is a device, not a file"
+    if stat.S_ISSOCK(mode):
+        return "is a socket, not a file"
+    return "is not a regular file"

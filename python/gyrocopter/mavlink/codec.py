@@ -228,6 +228,8 @@ class PoseAssembler:
         self.n_bad = 0
         self.n_stale = 0
         self.n_poses = 0
+        self.n_far = 0               # positions beyond MAX_POSITION_M of the origin (in n_bad)
+        self.n_no_fix = 0            # GLOBAL_POSITION_INT at lat = lon = 0: no GPS fix yet
         self.n_other_system = 0      # messages of other senders (any system or component)
         self.others = collections.Counter()   # (system, component) -> messages ignored
 
@@ -247,8 +249,10 @@ class PoseAssembler:
     def _plausible(self, x, y, z, vx, vy, vz):
         if not all(math.isfinite(v) for v in (x, y, z, vx, vy, vz)):
             return False
-        return (max(abs(x), abs(y), abs(z)) <= self.MAX_POSITION_M
-                and max(abs(vx), abs(vy), abs(vz)) <= self.MAX_SPEED)
+        if max(abs(x), abs(y), abs(z)) > self.MAX_POSITION_M:
+            self.n_far += 1          # finite but far: a wrong origin more likely than bad data
+            return False
+        return max(abs(vx), abs(vy), abs(vz)) <= self.MAX_SPEED
 
     def _use_position(self, receipt_s, boot_ms, x, y, z, vx, vy, vz):
         """A range-checked position: through the clock, then the motion gate."""
@@ -295,6 +299,9 @@ class PoseAssembler:
             self._use_position(receipt_s, msg.time_boot_ms, x, y, z, vx, vy, vz)
         elif kind == "GLOBAL_POSITION_INT" and self.position_source == "global":
             lat, lon = msg.lat / 1e7, msg.lon / 1e7
+            if msg.lat == 0 and msg.lon == 0:
+                self.n_no_fix += 1       # what an autopilot sends before its first fix
+                return None
             if not (abs(lat) <= 90.0 and abs(lon) <= 180.0):
                 self.n_bad += 1
                 return None

@@ -29,13 +29,14 @@ samples.
 from __future__ import annotations
 
 import glob
-import json
 import os
 from dataclasses import dataclass, field
 
 from ..core.timebase import parse_iso_utc
 from ..core.carriers import (DEFAULT_PULSE_WIDTH_S, DEFAULT_TOLERANCE_HZ, MAX_MOUNT_OFFSET_DEG,
                              MAX_RSSI_OFFSET_DB, MAX_SAMP_RATE, CarrierError, check_carriers)
+from ..core.files import not_a_file
+from ..core.jsonutil import load_json_file
 from ..core.validate import finite
 from .sigmf_io import sigmf_paths
 
@@ -61,7 +62,9 @@ class Recording:
     tag_names: list | None = None
     rssi_offset_db: float = 0.0
     mount_offset_deg: float | None = None   # None: not recorded anywhere (replay assumes 0)
-    antenna_pattern: str | None = None
+    antenna_pattern: str | None = None  # checked spec (antenna_pattern_spec); None: default
+    clock_offset_s: float | None = None  # gyrocopter:clock_offset_s (UTC - receiver), if recorded
+    geolocation: tuple | None = None     # core:geolocation (lon, lat[, alt]), if recorded
     origin: tuple | None = None         # (lat_deg, lon_deg, alt_m) of ENU (0, 0, 0)
     area: tuple | None = None           # (xmin, xmax, ymin, ymax), ENU m
     tlog_path: str | None = None
@@ -107,13 +110,13 @@ def _find_meta(path):
 
 
 def _load_json(path):
+    why = not_a_file(path)
+    if why:
+        raise RecordingError(f"{path}: {why}")
     try:
-        with open(path, encoding="utf-8") as f:
-            return json.load(f)
-    except json.JSONDecodeError as exc:
-        raise RecordingError(f"{path}: not valid JSON ({exc})") from None
-    except UnicodeDecodeError as exc:
-        raise RecordingError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+        return load_json_file(path)
+    except ValueError as exc:
+        raise RecordingError(str(exc)) from None
 
 
 def _number(meta_path, obj, key, where):
@@ -169,7 +172,86 @@ def _origin(path, key, value):
         raise RecordingError(str(exc)) from None
     if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
         raise RecordingError(f"{path}: {key} latitude/longitude out of range ({lat}, {lon})")
+    if abs(alt) > MAX_ALT_M:
+        raise RecordingError(f"{path}: {key}.alt_m must be within +-{MAX_ALT_M:g} m, got {alt:g}")
     return (lat, lon, alt)
+
+
+MAX_CLOCK_OFFSET_S = 4102444800.0   # |UTC - receiver|: at most the receiver's UNIX seconds to 2100
+MAX_ALT_M = 1e5                     # |alt_m| of an origin: 100 km (no tag flies higher)
+MAX_PATTERN_BYTES = 16 << 20        # an antenna table is kilobytes
+
+
+def antenna_pattern_spec(key, value, base_dir):
+    """The antenna pattern a recording names, checked and loaded once: a
+    bundled name ('default', 'omni', 'cardioid', 'h_antenna_ideal', ...) or
+    a CSV table (a relative path is relative to ``base_dir``). Returns the
+    spec the tracker loads (the name, or the table's absolute path);
+    RecordingError naming ``key`` if it is not a string, not found, not a
+    regular file, or not a gain table. Never a silent fall-back to the
+    default pattern."""
+    from ..core.antenna import AntennaPattern
+    from ..core.paths import data_path
+    if not isinstance(value, str) or not value.strip():
+        raise RecordingError(f"{key} must be a string (a bundled pattern name or a CSV file), "
+                             f"got {value!r}")
+    spec = value.strip()
+    if spec in ("default", "omni", "cardioid") or os.path.isfile(data_path("antenna",
+                                                                            f"{spec}.csv")):
+        return spec
+    path = spec if os.path.isabs(spec) else os.path.join(base_dir, spec)
+    why = not_a_file(path)
+    if why is None and os.path.getsize(path) > MAX_PATTERN_BYTES:
+        why = f"is {os.path.getsize(path)} bytes, not an antenna table"
+    if why:
+        raise RecordingError(f"{key}: {spec!r} is no bundled pattern and the file {path} {why}")
+    try:
+        AntennaPattern.load(path)
+    except (ValueError, OSError, KeyError, TypeError) as exc:
+        raise RecordingError(f"{key}: {path} is not an antenna gain table ({exc})") from None
+    return os.path.abspath(path)
+
+
+def _geolocation(path, value):
+    """core:geolocation, a GeoJSON Point [lon, lat(, alt)], checked (docs/sigmf.md)."""
+    key = "core:geolocation"
+    if not isinstance(value, dict) or value.get("type") != "Point" or not isinstance(
+            value.get("coordinates"), list) or len(value["coordinates"]) not in (2, 3):
+        raise RecordingError(f"{path}: {key} must be a GeoJSON Point "
+                             f"{{type: Point, coordinates: [lon, lat(, alt)]}}, got {value!r}")
+    c = _numbers(path, f"{key}.coordinates", value["coordinates"])
+    if not (-180.0 <= c[0] <= 180.0 and -90.0 <= c[1] <= 90.0) or (
+            len(c) == 3 and abs(c[2]) > MAX_ALT_M):
+        raise RecordingError(f"{path}: {key}.coordinates out of range: {c}")
+    return tuple(c)
+
+
+CAPTURE_GAP_S = 1e-3      # a later capture dated this far off the sample clock is a gap
+
+
+def _capture_gaps(meta_path, captures, start_epoch, fs):
+    """Issues for later captures whose core:datetime is not where the continuous
+    sample clock puts them (samples lost between captures: a gap; the replay's
+    receiver time counts samples, so pulses after it are off the telemetry)."""
+    out = []
+    if start_epoch is None:
+        return out
+    for i, c in enumerate(captures[1:], 1):
+        if not isinstance(c, dict) or "core:datetime" not in c:
+            continue
+        start = _count(meta_path, c, "core:sample_start", f"captures[{i}]")
+        try:
+            dated = parse_iso_utc(str(c["core:datetime"]))
+        except ValueError:
+            out.append(f"{meta_path}: captures[{i}] core:datetime {c['core:datetime']!r} is not "
+                       f"ISO 8601; ignored")
+            continue
+        gap = dated - (start_epoch + start / fs)
+        if abs(gap) > max(CAPTURE_GAP_S, 2.0 / fs):
+            out.append(f"{meta_path}: captures[{i}] (sample {start}) is dated {gap:+.3f} s off "
+                       f"the continuous sample clock: a capture gap; pulses after it are "
+                       f"{gap:+.3f} s off the telemetry (receiver time counts samples)")
+    return out
 
 
 def _extension(rec, meta_path, g):
@@ -189,8 +271,15 @@ def _extension(rec, meta_path, g):
     if "gyrocopter:mount_offset_deg" in g:
         rec.mount_offset_deg = _bounded(meta_path, g, "gyrocopter:mount_offset_deg", "global",
                                         -MAX_MOUNT_OFFSET_DEG, MAX_MOUNT_OFFSET_DEG)
-    if isinstance(g.get("gyrocopter:antenna_pattern"), str):
-        rec.antenna_pattern = g["gyrocopter:antenna_pattern"]
+    if "gyrocopter:antenna_pattern" in g:
+        rec.antenna_pattern = antenna_pattern_spec(
+            f"{meta_path}: gyrocopter:antenna_pattern", g["gyrocopter:antenna_pattern"],
+            os.path.dirname(os.path.abspath(meta_path)))
+    if "gyrocopter:clock_offset_s" in g:
+        rec.clock_offset_s = _bounded(meta_path, g, "gyrocopter:clock_offset_s", "global",
+                                      -MAX_CLOCK_OFFSET_S, MAX_CLOCK_OFFSET_S)
+    if "core:geolocation" in g:
+        rec.geolocation = _geolocation(meta_path, g["core:geolocation"])
     if "gyrocopter:origin" in g:
         rec.origin = _origin(meta_path, "gyrocopter:origin", g["gyrocopter:origin"])
 
@@ -207,8 +296,10 @@ def _context(rec, meta_dir):
             rec.tag_freqs = _numbers(truth, "tag_freqs", info["tag_freqs"])
         if rec.tag_names is None and isinstance(info.get("tag_names"), list):
             rec.tag_names = [str(n) for n in info["tag_names"]]
-        if info.get("origin") and rec.origin is None:
-            rec.origin = _origin(truth, "origin", info["origin"])
+        if "origin" in info:
+            truth_origin = _origin(truth, "origin", info["origin"])    # checked even if unused
+            if rec.origin is None:
+                rec.origin = truth_origin
         if info.get("area") and rec.area is None:
             rec.area = tuple(_numbers(truth, "area", info["area"], length=4))
         if "mount_offset_deg" in info and rec.mount_offset_deg is None:
@@ -229,7 +320,8 @@ def _context(rec, meta_dir):
         if rec.mount_offset_deg is None:
             rec.mount_offset_deg = float(sc.antenna.mount_offset_deg)
         if rec.antenna_pattern is None:
-            rec.antenna_pattern = str(sc.antenna.pattern)
+            rec.antenna_pattern = antenna_pattern_spec(f"{scen}: antenna.pattern",
+                                                       sc.antenna.pattern, meta_dir)
         est = sc.estimator
         rec.estimator = {"sigma_db": est.sigma_db, "sigma_q": est.sigma_q_m,
                          "localized_det": est.localized_det}
@@ -293,8 +385,9 @@ def open_recording(path, tlog=None, require_tlog=False, tag_freqs=None, mount_of
         raise RecordingError(f"{meta_path}: no captures (core:frequency is needed)")
     cap = captures[0]
     fc = _bounded(meta_path, cap, "core:frequency", "captures[0]", 0.0, 1e11)
-    if not os.path.isfile(data_path):
-        raise RecordingError(f"SigMF data file not found: {data_path}")
+    why = not_a_file(data_path)
+    if why:
+        raise RecordingError(f"SigMF data file {data_path}: {why}")
     issues = []
     item = ITEM_BYTES[datatype]
     size = os.path.getsize(data_path)
@@ -321,6 +414,7 @@ def open_recording(path, tlog=None, require_tlog=False, tag_freqs=None, mount_of
     if len(captures) > 1:
         issues.append(f"{meta_path}: {len(captures)} captures; only the first one's "
                       f"core:frequency ({fc:g} Hz) is used")
+        issues += _capture_gaps(meta_path, captures, start_epoch, fs)
 
     # how many samples the metadata describes, to catch a data file of another length
     described = 0
@@ -339,6 +433,16 @@ def open_recording(path, tlog=None, require_tlog=False, tag_freqs=None, mount_of
         if isinstance(a, dict) and "core:sample_start" in a:
             described = max(described, _count(meta_path, a, "core:sample_start", f"annotations[{i}]")
                             + _count(meta_path, a, "core:sample_count", f"annotations[{i}]"))
+    last = captures[-1] if isinstance(captures[-1], dict) else {}
+    if "core:sample_count" in last:
+        by_captures = (_count(meta_path, last, "core:sample_start", f"captures[{len(captures) - 1}]")
+                       + _count(meta_path, last, "core:sample_count",
+                                f"captures[{len(captures) - 1}]"))
+        if by_captures < n:
+            issues.append(f"{meta_path}: the captures describe {by_captures} samples "
+                          f"({by_captures / fs:.3g} s) but the data holds {n} ({n / fs:.3g} s): "
+                          f"metadata of another recording, or a longer data file? replaying "
+                          f"all {n}")
     if described > n:
         issues.append(f"{data_path}: the metadata describes at least {described} samples "
                       f"({described / fs:.2f} s) but the data holds {n} ({n / fs:.2f} s); "

@@ -22,7 +22,8 @@ import os
 
 import numpy as np
 
-from ..core.files import refuse_overwrite
+from ..core.files import not_a_file, refuse_overwrite
+from ..core.jsonutil import load_json_file
 from ..core.timebase import iso_utc, parse_iso_utc
 from ..core.version import __version__
 
@@ -192,10 +193,10 @@ class SigMFWriter:
 def read_sigmf_meta(path):
     """Parsed .sigmf-meta of a recording (base path or either file)."""
     meta_path, _ = sigmf_paths(path)
-    if not os.path.isfile(meta_path):
-        raise FileNotFoundError(f"SigMF metadata not found: {meta_path}")
-    with open(meta_path) as f:
-        return json.load(f)
+    why = not_a_file(meta_path)
+    if why:
+        raise FileNotFoundError(f"SigMF metadata {meta_path}: {why}")
+    return load_json_file(meta_path)     # ValueError naming it: no JSON, too deep
 
 
 def sigmf_start_epoch(meta):

@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..core.files import not_a_file
 from ..mavlink.codec import NOT_A_VEHICLE, PoseAssembler
 from ..mavlink.link import MAV_AUTOPILOT_INVALID
 from .tlog_io import TlogReader, read_tlog
@@ -171,8 +172,9 @@ def scan_tlog(path, start_epoch=None, origin=None, duration_s=None, gap_s=0.5,
     IQ's is reported too. ``target_system``/``target_component``: the
     vehicle (``select_vehicle``; None: the most prolific autopilot).
     """
-    if not os.path.isfile(path):
-        raise TelemetryError(f"telemetry log not found: {path}")
+    why = not_a_file(path)
+    if why:
+        raise TelemetryError(f"telemetry log {path}: {why}")
     if os.path.getsize(path) == 0:
         raise TelemetryError(f"{path}: empty telemetry log")
     issues = []
@@ -224,9 +226,17 @@ def scan_tlog(path, start_epoch=None, origin=None, duration_s=None, gap_s=0.5,
     if asm.others:
         issues.append(f"{path}: messages of other MAVLink senders ignored (the vehicle is "
                       f"{sender_label(scan.vehicle)}): {format_senders(asm.others)}")
-    if asm.n_bad:
-        issues.append(f"{path}: {asm.n_bad} MAVLink packets with values out of range or "
-                      f"non-finite skipped")
+    if asm.n_no_fix:
+        issues.append(f"{path}: {asm.n_no_fix} GLOBAL_POSITION_INT without a GPS fix "
+                      f"(lat = lon = 0) skipped")
+    if asm.n_far:
+        o = "the autopilot's EKF origin" if origin is None else \
+            f"the ENU origin ({origin[0]:.6f}, {origin[1]:.6f}, {origin[2]:.1f} m)"
+        issues.append(f"{path}: {asm.n_far} positions more than "
+                      f"{asm.MAX_POSITION_M / 1e3:.0f} km from {o} skipped: a wrong origin?")
+    if asm.n_bad - asm.n_far:
+        issues.append(f"{path}: {asm.n_bad - asm.n_far} MAVLink packets with non-finite or "
+                      f"out-of-range values skipped")
     if asm.gate.n_glitches:
         issues.append(f"{path}: {asm.gate.n_glitches} position(s) dropped by the motion gate "
                       f"(a jump of up to {asm.gate.worst_jump_m:.0f} m the reported velocity and "

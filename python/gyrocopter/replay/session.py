@@ -130,7 +130,9 @@ def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_b
     trk = {"model": model, "area": area_val, "seed": seed,
            "sigma_db": float(sigma_db if sigma_db is not None else est.get("sigma_db", 2.0)),
            "sigma_q": float(est.get("sigma_q", 2.0)),
-           "localized_det": float(est.get("localized_det", 2e4))}
+           "localized_det": float(est.get("localized_det", 2e4)),
+           # the recording's antenna (checked by open_recording), never silently the default
+           "pattern": rec.antenna_pattern or "default"}
     if particles:
         trk["n_particles"] = int(particles)
     fg = ReplayFlowgraph(rec, scan, pace=pace, tracker=trk, m=m, max_gap=max_gap,
