@@ -502,3 +502,162 @@ def test_data_file_that_is_no_file_is_named_with_its_cause(recording, tmp_path, 
         os.symlink("/dev/zero", data)
     with pytest.raises(RecordingError, match=f"recording.sigmf-data: {cause}"):
         open_recording(d)
+
+
+# -- 12, 13: scenarios -------------------------------------------------------------------
+
+@pytest.mark.parametrize("changes,key", [
+    (dict(start_time="1900-01-01T00:00:00Z"), "start_time"),
+    (dict(start_time="9999-01-01T00:00:00Z"), "start_time"),
+    (dict(receiver__noise_floor_dbm=1e300), "receiver.noise_floor_dbm"),
+    (dict(terrain={"type": "synthetic", "resolution_m": 0.01}), "terrain.resolution_m"),
+    (dict(terrain={"type": "synthetic"}, area={"xmin": 0.0, "xmax": 1e7, "ymin": 0.0,
+                                              "ymax": 1e7}), "area.xmax"),
+    (dict(terrain={"type": "synthetic", "resolution_m": 1.0},
+          area={"xmin": 0.0, "xmax": 5e3, "ymin": 0.0, "ymax": 5e3}), "terrain.resolution_m"),
+    (dict(receiver__samp_rate=1e12), "receiver.samp_rate"),
+    (dict(impairments={"impulsive": {"rate_hz": 1e6, "width_s": 1.0, "power_dbm": -30.0}}),
+     "impairments.impulsive.rate_hz"),
+    (dict(impairments={"impulsive": {"rate_hz": 1e3, "width_s": 0.01, "power_dbm": -30.0}}),
+     "impairments.impulsive"),
+    (dict(vehicle__altitude_m=-20.0), "vehicle.altitude_m"),
+    (dict(receiver__full_scale_dbm=30.0, receiver__noise_floor_dbm=-150.0),
+     "receiver.noise_floor_dbm"),
+    (dict(tags__1__freq_hz=150.05e6 + 124e3), r"tags\[1\]\.freq_hz"),
+])
+def test_absurd_scenario_values_are_refused_naming_the_key(changes, key):
+    with pytest.raises(ScenarioError, match=f"key '{key}'"):
+        scenario_from_dict(scenario_with(**changes))
+
+
+def test_iq_cost_is_estimated_before_simulating(tmp_path):
+    from gnuradio.gyrocopter.core.scenario import check_cost
+    sc = scenario_from_dict(scenario_with(receiver__samp_rate=5e7))   # valid at pulse level
+    with pytest.raises(ScenarioError, match="key 'receiver.samp_rate'.*IQ chunk bytes"):
+        check_cost(sc, iq=True)
+    out = tmp_path / "never"
+    with pytest.raises(ScenarioError, match="receiver.samp_rate"):
+        generate_recording(sc, str(out))
+    assert not out.exists()
+
+
+def test_duplicate_yaml_keys_are_refused(tmp_path):
+    import yaml
+    path = tmp_path / "dup.yaml"
+    path.write_text(yaml.safe_dump(SCENARIO) + "seed: 4\n")
+    with pytest.raises(ScenarioError, match="duplicate key 'seed'"):
+        load_scenario(str(path))
+    nested = yaml.safe_dump(SCENARIO).replace("altitude_m: 50.0", "altitude_m: 50.0\n  altitude_m: 60.0")
+    path.write_text(nested)
+    with pytest.raises(ScenarioError, match="duplicate key 'altitude_m'"):
+        load_scenario(str(path))
+
+
+def test_cli_simulate_refuses_with_one_line_and_writes_nothing(tmp_path):
+    import subprocess
+    import yaml
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump(scenario_with(start_time="1900-01-01T00:00:00Z")))
+    out = tmp_path / "out"
+    r = subprocess.run([sys.executable, "-m", "gnuradio.gyrocopter.cli.main", "simulate", str(path),
+                        "-o", str(out), "--quiet"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2
+    assert len(r.stderr.strip().splitlines()) == 1 and "start_time" in r.stderr
+    assert not out.exists() or not os.listdir(out)
+
+
+# -- 14, 15: injection -------------------------------------------------------------------
+
+FORMULA = '=HYPERLINK("http://evil","x")'
+
+
+@pytest.mark.parametrize("name", [FORMULA, "+1", "-2", "@SUM(A1)", "\tx", "\rx"])
+def test_tags_csv_cells_never_start_a_formula(tmp_path, name):
+    import csv as csvmod
+    from gnuradio.gyrocopter.export import write_exports
+    from gnuradio.gyrocopter.mission.result import tag_result
+    cov = [100.0, 0.0, 0.0, 100.0]
+    recs = [tag_result(0, name=name, freq_hz=150.02e6,
+                       estimate={"tag": 0, "time": 5.0, "x": -10.0, "y": 20.0, "cov": cov,
+                                 "det_cov": 1e4, "localized": True, "n_eff": 900.0,
+                                 "n_updates": 9},
+                       origin=(-34.44, 148.72, 480.0), start_epoch=1.77e9)]
+    out = write_exports(str(tmp_path), recs, (-34.44, 148.72, 480.0), force=True)
+    with open(out["csv"], newline="") as f:
+        rows = list(csvmod.DictReader(f))
+    assert rows[0]["name"] == "'" + name
+    assert float(rows[0]["lat_deg"]) < 0          # numbers stay numbers (no quote on -34.4)
+
+
+def test_recorded_formula_name_reaches_tags_csv_quoted(recording, tmp_path):
+    import csv as csvmod
+    from gnuradio.gyrocopter.replay.session import replay, write_outputs
+    d = with_meta(recording, tmp_path, set_global("gyrocopter:tag_names", [FORMULA, "@x"]))
+    res = replay(d, particles=300)
+    out = write_outputs(res, str(tmp_path / "out"), map_png=False)
+    with open(out["csv"], newline="") as f:
+        names = [r["name"] for r in csvmod.DictReader(f)]
+    assert names == ["'" + FORMULA, "'@x"]
+
+
+def test_names_with_control_characters_are_refused_where_they_enter(recording, tmp_path):
+    data = scenario_with(tags__0__name="bad\x00name")
+    with pytest.raises(ScenarioError, match=r"tags\[0\]\.name.*control characters"):
+        scenario_from_dict(data)
+    d = with_meta(recording, tmp_path, set_global("gyrocopter:tag_names", ["a", "b\x1bc"]))
+    with pytest.raises(RecordingError, match=r"gyrocopter:tag_names\[1\].*control characters"):
+        open_recording(d)
+
+
+def test_every_export_stays_valid_and_feature_ids_are_unique(tmp_path):
+    import xml.etree.ElementTree as ET
+    from gnuradio.gyrocopter.export import write_exports
+    from gnuradio.gyrocopter.mission.result import tag_result
+    cov = [100.0, 0.0, 0.0, 100.0]
+    recs = [tag_result(k, name=n, freq_hz=150.02e6 + 3e4 * k,
+                       estimate={"tag": k, "time": 5.0, "x": 10.0 * k, "y": 20.0, "cov": cov,
+                                 "det_cov": 1e4, "localized": True, "n_eff": 900.0,
+                                 "n_updates": 9},
+                       origin=(-34.44, 148.72, 480.0), start_epoch=1.77e9)
+            for k, n in enumerate(["same", "same", "nul\x00<&>"])]
+    out = write_exports(str(tmp_path), recs, (-34.44, 148.72, 480.0), force=True)
+    ET.parse(out["kml"])                                   # well-formed XML
+    with open(out["geojson"]) as f:
+        ids = [feat["id"] for feat in json.load(f)["features"]]
+    assert len(ids) == len(set(ids)) == 6
+
+
+def test_web_page_renders_names_as_text_and_forbids_inline_styles():
+    from test_web_map import ORIGIN as WEB_ORIGIN, _chrome, count, get, serving, wait_for
+    from gnuradio.gyrocopter.web import Feed
+    evil = ['<img src=x id=inj1><a id=inj2 href="http://evil">x</a>',
+            "<style id=inj3>body{display:none}</style>"]
+    feed = Feed(WEB_ORIGIN, tag_names=evil)
+    cov = [60.0, 10.0, 10.0, 40.0]
+    with serving(feed) as server:
+        _, headers, _ = get(server.url + "state")
+        csp = headers["Content-Security-Policy"]
+        assert "unsafe-inline" not in csp and "style-src 'self'" in csp
+        feed.publish("pose", {"time": 1.0, "x": 0.0, "y": 0.0, "z": 50.0, "yaw": 0.0})
+        for tag in (0, 1):
+            feed.publish("pulse", {"tag": tag, "freq_hz": 150.1e6, "time": 1.5, "rssi_db": -70.0,
+                                   "snr_db": 20.0, "pose_valid": True, "x": 5.0, "y": 5.0,
+                                   "z": 50.0, "yaw": 0.0})
+            feed.publish("estimate", {"tag": tag, "time": 2.0, "x": 100.0 * (tag + 1), "y": 50.0,
+                                      "cov": cov, "det_cov": 2300.0, "localized": False,
+                                      "n_eff": 900.0, "n_updates": 5})
+        driver = _chrome()
+        try:
+            driver.get(server.url)
+            wait_for(driver, f"return window.gc && window.gc.shown[{feed.seq}] !== undefined",
+                     what="the last event")
+            assert driver.execute_script("return window.gc.leaflet") is True
+            assert count(driver, "path.gc-estimate") == 2          # the map still draws
+            for sel in ("#inj1", "#inj2", "#inj3"):
+                assert count(driver, sel) == 0, sel
+            labels = driver.execute_script(
+                "return Array.from(document.querySelectorAll('.gc-tag-label'))"
+                ".map(function (e) { return e.textContent; });")
+            assert sorted(labels) == sorted(evil)
+        finally:
+            driver.quit()

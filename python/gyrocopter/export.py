@@ -37,6 +37,7 @@ from .core.confidence import CONFIDENCE_LEVEL, N_SIGMA_95
 from .core.ellipse import covariance_ellipse, ellipse_semi_axes  # noqa: F401 (re-exported)
 from .core.files import refuse_overwrite
 from .core.frames import enu_to_geodetic
+from .core.text import csv_cell, xml_text
 from .mission.result import (RESULT_KEYS, SIMULATION_KEYS, TAG_STATUSES, check_origin,
                              tag_result, utc_of)
 
@@ -111,12 +112,13 @@ def to_geojson(items, origin, tag_names=None, vehicle_path=None, vehicle_times=N
         props = _properties(rec)
         if rec["lat_deg"] is None:
             continue                                # searching: nothing to place
-        feats.append({"type": "Feature", "id": f"{rec['name']}-estimate",
+        # ids by tag index: names may repeat (RFC 7946 ids should be unique)
+        feats.append({"type": "Feature", "id": f"tag{rec['tag']}-estimate",
                       "geometry": {"type": "Point", "coordinates": [rec["lon_deg"], rec["lat_deg"]]},
                       "properties": dict(props, kind="estimate")})
         ring = _ring(rec, origin)
         if ring is not None:
-            feats.append({"type": "Feature", "id": f"{rec['name']}-ellipse",
+            feats.append({"type": "Feature", "id": f"tag{rec['tag']}-ellipse",
                           "geometry": {"type": "Polygon", "coordinates": [[list(p) for p in ring]]},
                           "properties": dict(props, kind="covariance_ellipse")})
     track = _track(vehicle_path, origin)
@@ -179,7 +181,7 @@ def to_kml(items, origin, tag_names=None, vehicle_path=None, vehicle_times=None,
     origin = _check_origin(origin)
     parts = ['<?xml version="1.0" encoding="UTF-8"?>',
              '<kml xmlns="http://www.opengis.net/kml/2.2">', "<Document>",
-             f"<name>{escape(name)}</name>",
+             f"<name>{escape(xml_text(name))}</name>",
              f"<description>{escape(f'Tag estimates with {100 * CONFIDENCE_LEVEL:.0f} % ellipses; ')}"
              f"{escape('green: localized, orange: tracking, grey: searching')}</description>"]
     parts += [_kml_style(s) for s in TAG_STATUSES]
@@ -188,17 +190,17 @@ def to_kml(items, origin, tag_names=None, vehicle_path=None, vehicle_times=None,
     for rec in as_records(items, origin, tag_names, start_epoch):
         if rec["lat_deg"] is None:
             continue
-        desc = "<br/>".join(escape(line) for line in describe(rec))
+        desc = "<br/>".join(escape(xml_text(line)) for line in describe(rec))
         when = (f"<TimeStamp><when>{rec['estimate_utc']}</when></TimeStamp>"
                 if rec["estimate_utc"] else "")
-        parts.append(f"<Placemark><name>{escape(rec['name'])}</name>{when}"
+        parts.append(f"<Placemark><name>{escape(xml_text(rec['name']))}</name>{when}"
                      f"<description><![CDATA[{desc}]]></description>"
                      f"<styleUrl>#{rec['status']}</styleUrl><Point><coordinates>"
                      f"{rec['lon_deg']:.7f},{rec['lat_deg']:.7f},0</coordinates></Point></Placemark>")
         ring = _ring(rec, origin)
         if ring is not None:
             coords = " ".join(f"{lo:.7f},{la:.7f},0" for lo, la in ring)
-            parts.append(f"<Placemark><name>{escape(rec['name'])} "
+            parts.append(f"<Placemark><name>{escape(xml_text(rec['name']))} "
                          f"{100 * CONFIDENCE_LEVEL:.0f} % ellipse</name>{when}"
                          f"<styleUrl>#{rec['status']}</styleUrl><Polygon><tessellate>1</tessellate>"
                          f"<outerBoundaryIs><LinearRing><coordinates>{coords}</coordinates>"
@@ -229,7 +231,7 @@ def write_csv(path, records, force=False, allow="force=True"):
         w = csv.writer(f)
         w.writerow(cols)
         for r in records:
-            w.writerow(["" if r.get(k) is None else r.get(k) for k in cols])
+            w.writerow(["" if r.get(k) is None else csv_cell(r.get(k)) for k in cols])
     return path
 
 

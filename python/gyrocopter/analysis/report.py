@@ -14,6 +14,7 @@ import os
 import numpy as np
 
 from ..core.jsonutil import to_jsonable
+from ..core.text import csv_cell
 from .maps import agg_pyplot
 
 # The paper's results (the paper's tables) printed beside ours.
@@ -54,7 +55,7 @@ def write_csv(path, header, rows):
         w.writerow(header)
         for r in rows:
             w.writerow(["" if (isinstance(v, float) and not math.isfinite(v)) or v is None
-                        else v for v in r])
+                        else csv_cell(v) for v in r])
     return path
 
 

@@ -25,6 +25,7 @@ import yaml
 from .carriers import CarrierError, check_carriers
 
 from .paths import DEFAULT_SCENARIO, data_path
+from .text import check_name
 from .timebase import parse_iso_utc
 
 SAMPLE_FORMATS = ("ci16_le", "cf32_le")
@@ -434,6 +435,162 @@ def _check_consistency(sc, source):
                                     f"got {sc.start_time!r}")
 
 
+# --- ranges and cost (issue 24; docs/simulator.md "Ranges and cost") -----------
+
+UTC_2000 = 946684800.0     # the tlog reader refuses record stamps before 2000 (recordings.tlog_io)
+UTC_2100 = 4102444800.0
+# (key, lo, hi): every numeric key a scenario may set beyond its type's checks.
+# None bounds are open; the why is in docs/simulator.md.
+RANGES = (
+    ("duration_s", 0.0, 86400.0),
+    ("rssi_noise_db", 0.0, 60.0),
+    ("origin.alt_m", -500.0, 9000.0),
+    ("area.xmin", -1e6, 1e6), ("area.xmax", -1e6, 1e6),
+    ("area.ymin", -1e6, 1e6), ("area.ymax", -1e6, 1e6),
+    ("terrain.resolution_m", 0.5, 1000.0), ("terrain.relief_m", 0.0, 9000.0),
+    ("terrain.spectral_exponent", 0.0, 10.0), ("terrain.relief_scale", 0.0, 100.0),
+    ("receiver.samp_rate", 1e3, 2e8), ("receiver.center_freq", 1e3, 1e11),
+    ("receiver.full_scale_dbm", -150.0, 30.0), ("receiver.noise_floor_dbm", -200.0, 30.0),
+    ("receiver.noise_figure_db", 0.0, 60.0), ("receiver.sensitivity_dbm", -200.0, 30.0),
+    ("receiver.detection_snr_db", 0.0, 60.0), ("receiver.freq_error_hz", 0.0, 1e4),
+    ("antenna.mount_offset_deg", -360.0, 360.0), ("antenna.omni_gain_db", -50.0, 50.0),
+    ("vehicle.x", -1e6, 1e6), ("vehicle.y", -1e6, 1e6),
+    ("vehicle.altitude_m", 0.5, 10000.0), ("vehicle.yaw_deg", -360.0, 360.0),
+    ("vehicle.speed_m_s", 0.0, 100.0), ("vehicle.yaw_rate_deg_s", -1000.0, 1000.0),
+    ("vehicle.max_speed_m_s", 0.0, 100.0), ("vehicle.max_accel_m_s2", 0.0, 100.0),
+    ("vehicle.velocity_tau_s", 0.0, 60.0), ("vehicle.yaw_rate_tau_s", 0.0, 60.0),
+    ("vehicle.max_yaw_rate_deg_s", 0.0, 1000.0),
+    ("impairments.cw_interferer.power_dbm", -200.0, 60.0),
+    ("impairments.impulsive.rate_hz", 0.0, 1e4),
+    ("impairments.impulsive.power_dbm", -200.0, 60.0),
+    ("impairments.impulsive.width_s", 0.0, 0.1),
+    ("estimator.power_dbm", -50.0, 60.0), ("estimator.pathloss_n", 0.0, 10.0),
+    ("estimator.sigma_db", 0.0, 60.0), ("estimator.sigma_q_m", 0.0, 1000.0),
+)
+TAG_RANGES = (
+    ("x", -1e6, 1e6), ("y", -1e6, 1e6), ("power_dbm", -50.0, 60.0), ("pathloss_n", 0.0, 10.0),
+    ("ref_distance_m", 0.0, 1000.0), ("height_m", 0.0, 1000.0), ("sigma_q_m", 0.0, 1000.0),
+    ("pulse_width_s", 1e-4, 1.0), ("period_s", 0.01, 3600.0), ("period_jitter_s", 0.0, 3600.0),
+    ("freq_offset_hz", -1e5, 1e5), ("drift_hz_per_s", -1000.0, 1000.0),
+)
+# memory and time bounds of what a scenario makes the simulator allocate
+MAX_TERRAIN_CELLS = 4_000_000         # a synthetic DEM grid (~80 B a cell while it is made)
+MAX_IQ_CHUNK_BYTES = 1 << 30          # one IQ chunk (1 s) of complex samples and temporaries
+IQ_BYTES_PER_SAMPLE = 64              # complex64 buffers and complex128 temporaries per sample
+MAX_IQ_SAMPLES = 2e10                 # samples of one simulated recording (~hours of CPU)
+MAX_PULSES = 5e6                      # pulses of one scenario (tags x duration / period)
+
+
+def _value(obj, path):
+    for part in path.split("."):
+        obj = getattr(obj, part, None)
+        if obj is None:
+            return None
+    return obj
+
+
+def _check_ranges(sc, source):
+    """Every numeric key within RANGES / TAG_RANGES, the start time within
+    2000..2100 (what the tlog reader and SigMF times accept), the noise floor
+    inside the sample format's range; one line naming the key."""
+    def check(key, v, lo, hi):
+        if v is not None and not (lo <= float(v) <= hi):
+            _fail(source, key, f"must be in [{lo:g}, {hi:g}], got {v:g}")
+    for key, lo, hi in RANGES:
+        check(key, _value(sc, key), lo, hi)
+    for i, t in enumerate(sc.tags):
+        for key, lo, hi in TAG_RANGES:
+            check(f"tags[{i}].{key}", getattr(t, key), lo, hi)
+    try:
+        t0 = parse_iso_utc(sc.start_time)
+    except ValueError:
+        return                                      # named by _check_consistency
+    if not (UTC_2000 <= t0 and t0 + sc.duration_s < UTC_2100):
+        _fail(source, "start_time", f"must lie in 2000-01-01 .. 2100-01-01 with the "
+                                    f"recording (the tlog and SigMF times), got {sc.start_time!r}")
+    rx = sc.receiver
+    noise = rx.noise_dbm()
+    dbfs = noise - rx.full_scale_dbm
+    lo = -80.0 if rx.sample_format == "ci16_le" else -250.0
+    if not lo <= dbfs <= -3.0:
+        key = "receiver.noise_floor_dbm" if rx.noise_floor_dbm is not None else \
+            "receiver.noise_figure_db"
+        _fail(source, key,
+              f"the noise floor {noise:g} dBm is {dbfs:+.1f} dB from full scale "
+              f"(receiver.full_scale_dbm {rx.full_scale_dbm:g}); it must be within "
+              f"[{lo:g}, -3] dBFS for {rx.sample_format}, or the IQ is all zero "
+              f"(below one LSB) or clipped")
+
+
+def _check_names(sc, source):
+    """Tag names without control characters (core.text.check_name): every export stays valid."""
+    for i, t in enumerate(sc.tags):
+        try:
+            check_name(f"tags[{i}].name", t.name)
+        except ValueError as exc:
+            _fail(source, f"tags[{i}].name", str(exc).split(": ", 1)[1])
+
+
+def scenario_cost(sc, iq=True):
+    """Estimated cost of simulating ``sc``: {what: (amount, bound, key)} for the
+    terrain grid, the pulses and, with ``iq``, the IQ chunk and total samples."""
+    a = sc.area
+    out = {}
+    if sc.terrain.type == "synthetic":
+        r = sc.terrain.resolution_m
+        cells = ((a.xmax - a.xmin + 200.0) / r + 1) * ((a.ymax - a.ymin + 200.0) / r + 1)
+        out["terrain cells"] = (cells, MAX_TERRAIN_CELLS, "terrain.resolution_m")
+    pulses = sum(sc.duration_s / t.period_s for t in sc.tags)
+    out["pulses"] = (pulses, MAX_PULSES, "tags[].period_s")
+    if iq:
+        fs = sc.receiver.samp_rate
+        out["IQ chunk bytes"] = (fs * IQ_BYTES_PER_SAMPLE, MAX_IQ_CHUNK_BYTES, "receiver.samp_rate")
+        out["IQ samples"] = (fs * sc.duration_s, MAX_IQ_SAMPLES, "duration_s")
+    imp = sc.impairments.impulsive
+    if imp is not None and imp.rate_hz > 0:
+        out["impulsive duty cycle"] = (imp.rate_hz * imp.width_s, 0.5, "impairments.impulsive")
+    return out
+
+
+def check_cost(sc, iq=True, source=None):
+    """ScenarioError naming the key when an estimate of ``scenario_cost`` is past
+    its bound: refused before anything is allocated or simulated."""
+    for what, (amount, bound, key) in scenario_cost(sc, iq).items():
+        if amount > bound:
+            _fail(source or sc.source, key, f"the scenario needs {amount:.3g} {what} "
+                                            f"(at most {bound:.3g}; docs/simulator.md "
+                                            f"\"Ranges and cost\")")
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """SafeLoader that refuses a mapping with the same key twice (YAML keeps the
+    last silently)."""
+
+
+def _unique_mapping(loader, node, deep=False):
+    seen = {}
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=deep)
+        try:
+            hash(key)
+        except TypeError:
+            continue
+        if key in seen:
+            raise yaml.constructor.ConstructorError(
+                None, None, f"duplicate key {key!r} (first on line {seen[key] + 1})",
+                key_node.start_mark)
+        seen[key] = key_node.start_mark.line
+    return loader.construct_mapping(node, deep=deep)
+
+
+_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _unique_mapping)
+
+
+def load_yaml_unique(stream):
+    """yaml.safe_load that refuses duplicate keys (yaml.YAMLError naming the line)."""
+    return yaml.load(stream, Loader=_UniqueKeyLoader)  # noqa: S506  (a SafeLoader subclass)
+
+
 def scenario_from_dict(data, source="<memory>"):
     """Validate a parsed scenario mapping (as from YAML) into a Scenario."""
     if not isinstance(data, dict):
@@ -456,7 +613,10 @@ def scenario_from_dict(data, source="<memory>"):
         if t.name is None:
             t.name = f"tag{i}"
     sc.source = source
+    _check_ranges(sc, source)
+    _check_names(sc, source)
     _check_consistency(sc, source)
+    check_cost(sc, iq=False, source=source)
     vehicle_raw = data.get("vehicle")
     _check_path(sc, vehicle_raw.get("path") if isinstance(vehicle_raw, dict) else None, source)
     return sc
@@ -476,7 +636,7 @@ def load_scenario(path):
             raise FileNotFoundError(f"scenario file not found: {path}")
     with open(path) as f:
         try:
-            data = yaml.safe_load(f)
+            data = load_yaml_unique(f)
         except yaml.YAMLError as exc:
             raise ScenarioError(f"{path}: not valid YAML: {exc}") from exc
     return scenario_from_dict(data, source=path)

@@ -37,6 +37,7 @@ from ..core.carriers import (DEFAULT_PULSE_WIDTH_S, DEFAULT_TOLERANCE_HZ, MAX_MO
                              MAX_RSSI_OFFSET_DB, MAX_SAMP_RATE, CarrierError, check_carriers)
 from ..core.files import not_a_file
 from ..core.jsonutil import load_json_file
+from ..core.text import check_name
 from ..core.validate import finite
 from .sigmf_io import sigmf_paths
 
@@ -254,6 +255,14 @@ def _capture_gaps(meta_path, captures, start_epoch, fs):
     return out
 
 
+def _names(key, names):
+    """Tag names checked by core.text.check_name (no control characters), or RecordingError."""
+    try:
+        return [check_name(f"{key}[{i}]", n) for i, n in enumerate(names)]
+    except ValueError as exc:
+        raise RecordingError(str(exc)) from None
+
+
 def _extension(rec, meta_path, g):
     """The gyrocopter extension's fields (docs/sigmf.md), each checked."""
     if "gyrocopter:tag_freqs" in g and g["gyrocopter:tag_freqs"]:
@@ -264,7 +273,7 @@ def _extension(rec, meta_path, g):
     if names:
         if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
             raise RecordingError(f"{meta_path}: gyrocopter:tag_names must be a list of strings")
-        rec.tag_names = list(names)
+        rec.tag_names = _names(f"{meta_path}: gyrocopter:tag_names", names)
     if "gyrocopter:rssi_offset_db" in g:
         rec.rssi_offset_db = _bounded(meta_path, g, "gyrocopter:rssi_offset_db", "global",
                                       -MAX_RSSI_OFFSET_DB, MAX_RSSI_OFFSET_DB)
@@ -295,7 +304,7 @@ def _context(rec, meta_dir):
         if rec.tag_freqs is None and info.get("tag_freqs"):
             rec.tag_freqs = _numbers(truth, "tag_freqs", info["tag_freqs"])
         if rec.tag_names is None and isinstance(info.get("tag_names"), list):
-            rec.tag_names = [str(n) for n in info["tag_names"]]
+            rec.tag_names = _names(f"{truth}: tag_names", [str(n) for n in info["tag_names"]])
         if "origin" in info:
             truth_origin = _origin(truth, "origin", info["origin"])    # checked even if unused
             if rec.origin is None:

@@ -17,6 +17,7 @@ import os
 import numpy as np
 
 from ..core.files import refuse_overwrite
+from ..core.text import csv_cell
 
 PULSE_COLUMNS = ("time", "tag", "freq_hz", "emitted", "detected", "rssi_db", "true_rssi_db",
                  "snr_db", "noise_db", "width_s", "true_bearing", "true_azimuth", "distance_m",
@@ -72,11 +73,11 @@ def write_truth(out_dir, info, table, tracks, force=False, basename="truth", all
         w = csv.writer(f)
         w.writerow(cols)
         for row in zip(*(lists[c] for c in cols)):
-            w.writerow(row)
+            w.writerow([csv_cell(v) for v in row])
     with open(tracks_csv, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(("time", "tag", "name", "x", "y", "z"))
-        w.writerows(tracks)
+        w.writerows([csv_cell(v) for v in row] for row in tracks)
     return json_path, pulses_csv, tracks_csv
 
 

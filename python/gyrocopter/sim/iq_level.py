@@ -25,6 +25,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..core.scenario import check_cost
+
 
 
 class IQSynthesizer:
@@ -38,6 +40,7 @@ class IQSynthesizer:
     """
 
     def __init__(self, scenario, rng=None, noise=True):
+        check_cost(scenario, iq=True)      # the IQ chunk's memory, before allocating it
         rx = scenario.receiver
         self.samp_rate = float(rx.samp_rate)
         self.center_freq = float(rx.center_freq)

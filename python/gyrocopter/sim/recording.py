@@ -22,6 +22,7 @@ import numpy as np
 import yaml
 
 from ..core.files import refuse_overwrite
+from ..core.scenario import check_cost
 from ..core.validate import positive
 from .iq_level import IQSynthesizer
 from .pulse_level import PulseLevelSimulator
@@ -59,6 +60,8 @@ def generate_recording(scenario, out_dir, duration_s=None, datatype=None, force=
     duration = positive("duration (s)", scenario.duration_s if duration_s is None else duration_s)
     rx = scenario.receiver
     datatype = datatype or rx.sample_format
+    # memory and time estimated from the keys before anything is made (ScenarioError)
+    check_cost(scenario.replace(duration_s=duration), iq=iq)
     os.makedirs(out_dir, exist_ok=True)
     check_writable(out_dir, force, allow)
     paths = recording_paths(out_dir)

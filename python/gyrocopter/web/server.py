@@ -50,7 +50,7 @@ _TYPES = {".js": "text/javascript; charset=utf-8", ".css": "text/css; charset=ut
           ".png": "image/png", ".svg": "image/svg+xml"}
 _LEAFLET_NAME = re.compile(r"^/leaflet/((?:images/)?[A-Za-z0-9_-]+(?:\.[A-Za-z0-9]+)+)$")
 _HEADERS = {"Content-Security-Policy": "default-src 'self'; img-src 'self' data:; "
-                                       "style-src 'self' 'unsafe-inline'; connect-src 'self'",
+                                       "style-src 'self'; connect-src 'self'",
             "X-Content-Type-Options": "nosniff", "Referrer-Policy": "no-referrer"}
 # ordinary disconnects of a browser (tab closed, tablet asleep, network gone)
 _GONE = (BrokenPipeError, ConnectionResetError, ConnectionAbortedError, socket.timeout, TimeoutError)

@@ -120,7 +120,9 @@
     var m = L.circleMarker([ev.lat_deg, ev.lon_deg], {
       className: "gc-pulse", radius: 4.5, weight: 0.6, color: "#222", fillOpacity: 0.95,
       fillColor: rssiColor(ev.rssi_db) }).addTo(pulseLayer);
-    m.bindTooltip((tags[ev.tag] ? tags[ev.tag].name : "tag" + ev.tag) + ": " + ev.rssi_db.toFixed(1) + " dB");
+    // names come from data: a text node, never HTML (Leaflet renders a string as HTML)
+    m.bindTooltip(textElement((tags[ev.tag] ? tags[ev.tag].name : "tag" + ev.tag) + ": " +
+                              ev.rssi_db.toFixed(1) + " dB"));
     m._rssi = ev.rssi_db;
     pulseMarks.push(m);
     while (pulseMarks.length > MAX_PULSES) pulseLayer.removeLayer(pulseMarks.shift());
@@ -143,7 +145,7 @@
       e = estMarks[ev.tag] = {
         ring: L.polygon(ev.ellipse, ringStyle).addTo(estLayer),
         dot: L.circleMarker([ev.lat_deg, ev.lon_deg], dotStyle).addTo(estLayer) };
-      e.dot.bindTooltip(name, { permanent: true, direction: "right", offset: [10, 0],
+      e.dot.bindTooltip(textElement(name), { permanent: true, direction: "right", offset: [10, 0],
                                 className: "gc-tag-label" });
     } else {
       e.ring.setLatLngs(ev.ellipse); e.ring.setStyle(ringStyle);
@@ -203,18 +205,24 @@
       }
       var axes = (r.semi_major_m === null || r.semi_major_m === undefined) ? "\u2013" :
         r.semi_major_m.toFixed(0) + " \u00d7 " + r.semi_minor_m.toFixed(0);
-      html += '<tr data-tag="' + k + '" data-status="' + r.status + '">' +
+      var st = escapeHtml(r.status);
+      html += '<tr data-tag="' + escapeHtml(k) + '" data-status="' + st + '">' +
         '<td class="tagcell"><span class="name">' + escapeHtml(r.name) + "</span><br>" +
-        '<span class="status badge st-' + r.status + '">' + r.status + "</span></td>" +
+        '<span class="status badge st-' + st + '">' + st + "</span></td>" +
         '<td class="pos num"><span class="lat">' + fmt(r.lat_deg, 5) + '</span><br><span class="lon">' +
         fmt(r.lon_deg, 5) + "</span></td>" +
         '<td class="axes num">' + axes + "</td>" +
-        '<td class="heard' + cls + '" title="' + (r.last_heard_utc || "") + '"><span class="hms">' +
-        hms(r.last_heard_utc) + "</span>" + (ago ? '<br><span class="ago">' + ago + " ago</span>" : "") +
+        '<td class="heard' + cls + '" title="' + escapeHtml(r.last_heard_utc || "") + '"><span class="hms">' +
+        escapeHtml(hms(r.last_heard_utc)) + "</span>" + (ago ? '<br><span class="ago">' + ago + " ago</span>" : "") +
         "</td>" +
         '<td class="rssi num">' + fmt(r.last_rssi_db, 1) + "</td></tr>";
     });
     body.innerHTML = html;
+  }
+  function textElement(s) {
+    var el = document.createElement("span");
+    el.textContent = String(s);
+    return el;
   }
   function escapeHtml(s) {
     return String(s).replace(/[&<>"']/g, function (c) {
