@@ -32,6 +32,8 @@ def not_a_file(path):
         return "is a dangling symlink" if os.path.islink(path) else "not found"
     except PermissionError:
         return "cannot be read (permission denied)"
+    except ValueError:
+        return "is no valid path (it holds a NUL character)"
     except OSError as exc:
         if exc.errno == errno.ELOOP:
             return "is a symlink loop"

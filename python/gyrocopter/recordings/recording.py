@@ -142,7 +142,7 @@ def _count(meta_path, obj, key, where):
     """A sample index/count (integer >= 0; absent = 0), or RecordingError naming file and key."""
     v = obj.get(key, 0) or 0
     if isinstance(v, bool) or not isinstance(v, (int, float)) or v != v or v < 0 \
-            or v != int(v) or v > 2**62:
+            or v > 2**62 or v != int(v):          # (range first: int(inf) raises)
         raise RecordingError(f"{meta_path}: {where} '{key}' must be a whole number >= 0, got {v!r}")
     return int(v)
 
@@ -379,7 +379,7 @@ def open_recording(path, tlog=None, require_tlog=False, tag_freqs=None, mount_of
         raise RecordingError(f"{meta_path}: no 'global' object (not SigMF metadata)")
     g = meta["global"]
     datatype = g.get("core:datatype")
-    if datatype not in ITEM_BYTES:
+    if not isinstance(datatype, str) or datatype not in ITEM_BYTES:
         raise RecordingError(f"{meta_path}: core:datatype {datatype!r} is not supported "
                              f"(use ci16_le or cf32_le)")
     fs = _number(meta_path, g, "core:sample_rate", "global")
@@ -416,7 +416,7 @@ def open_recording(path, tlog=None, require_tlog=False, tag_freqs=None, mount_of
                           f"not ISO 8601; telemetry is aligned on its first record instead")
         else:
             # the datetime is that of the capture's first sample
-            start_epoch -= float(cap.get("core:sample_start", 0)) / fs
+            start_epoch -= _count(meta_path, cap, "core:sample_start", "captures[0]") / fs
     else:
         issues.append(f"{meta_path}: captures[0] has no core:datetime; telemetry is aligned "
                       f"on its first record instead")
