@@ -137,9 +137,9 @@ documentation: |-
   Parameters:
   Sample Rate: input rate in Hz (> 0).
   Centre Frequency: RF centre of the input in Hz.
-  Tag Carriers: list of absolute tag carrier frequencies in Hz; a pulse's 'tag' is the index into this list. Each must lie inside centre +- rate/2 with its tolerance. The defaults (150.0 MHz +- 5 kHz) fit the 32 kS/s samp_rate of a new flowgraph, so a flowgraph at its defaults runs; set them to your tags.
+  Tag Carriers: list of absolute tag carrier frequencies in Hz; a pulse's 'tag' is the index into this list. Each must lie inside centre +- rate/2 with its tolerance and 2 / pulse width, and any two must be at least 2 x tolerance + 2 / pulse width apart (docs/detector.md, Carriers): closer or duplicate carriers are refused, naming both entries. The defaults (150.0 MHz +- 5 kHz) fit the 32 kS/s samp_rate of a new flowgraph, so a flowgraph at its defaults runs; set them to your tags.
   Pulse Width: nominal pulse length in seconds (18 ms for common VHF collars).
-  Carrier Tolerance: search +- this many Hz around each carrier (tags drift with temperature).
+  Carrier Tolerance: search +- this many Hz around each carrier (tags drift with temperature); at least 1 / (2 x pulse width) (27.8 Hz at 18 ms, the matched filter's frequency resolution) and at most rate / 4. Every parameter has a bound checked when the block is made (docs/detector.md, Parameter bounds): rate <= 200 MS/s, false alarms per hour giving a finite threshold, |rssi offset| <= 300 dB, |mounting offset| <= 360 deg, pose wait <= 60 s.
   Threshold: dB over the noise floor of the matched-filter output; 0 derives it from False Alarms per Tag per Hour (about 12.5 dB for 6/h with +-2 kHz).
   RSSI Calibration Offset: dB added to dBFS in rssi_db and noise_db.
   Antenna Mounting Offset: degrees, clockwise, from the vehicle's nose to the antenna boresight; added to the reported yaw.

@@ -661,3 +661,18 @@ def test_web_page_renders_names_as_text_and_forbids_inline_styles():
             assert sorted(labels) == sorted(evil)
         finally:
             driver.quit()
+
+
+def test_vehicle_below_the_terrain_is_refused_naming_the_altitude():
+    from gnuradio.gyrocopter.sim.pulse_level import PulseLevelSimulator
+    for seed in range(1, 40):
+        data = scenario_with(seed=seed, terrain={"type": "synthetic", "relief_m": 400.0},
+                             vehicle__altitude_m=20.0)
+        sc = scenario_from_dict(data)
+        try:
+            sim = PulseLevelSimulator(sc)
+        except ScenarioError as exc:
+            assert "key 'vehicle.altitude_m'" in str(exc) and "above the terrain" in str(exc)
+            return
+        assert float(sim.terrain.height(sc.vehicle.x, sc.vehicle.y)) < 20.0 - 0.5
+    pytest.fail("no seed put the start below the ground")

@@ -34,6 +34,7 @@ import numpy as np
 from ..core.antenna import AntennaPattern
 from ..core.frames import bearing_to, relative_bearing, wrap_pi
 from ..core.propagation import log_distance_db, terrain_loss_db
+from ..core.scenario import ScenarioError
 from ..core.terrain import load_terrain
 from .trajectory import as_pose_function
 
@@ -158,6 +159,16 @@ class PulseLevelSimulator:
         core.antenna.AntennaPattern (to share them between many simulators).
     """
 
+    def _check_above_ground(self, sc):
+        """The vehicle's start must be above the ground there (a negative or low
+        altitude flew underground, hearing nothing, without a word)."""
+        v = sc.vehicle
+        ground = float(self.terrain.height(v.x, v.y))
+        if v.altitude_m <= ground + 0.5:
+            raise ScenarioError(f"{sc.source}: key 'vehicle.altitude_m': {v.altitude_m:g} m is "
+                                f"not above the terrain at the start ({ground:.1f} m above the "
+                                f"origin's ground at x={v.x:g}, y={v.y:g})")
+
     def __init__(self, scenario, rng=None, track_seed=None, start_positions=None,
                  terrain=None, pattern=None):
         self.scenario = sc = scenario
@@ -169,6 +180,7 @@ class PulseLevelSimulator:
             sc.terrain.terrain_kwargs(), sc.area.as_tuple(),
             seed=int(np.random.default_rng(terrain_seq).integers(2**31)),
             origin=(sc.origin.lat_deg, sc.origin.lon_deg, sc.origin.alt_m))
+        self._check_above_ground(sc)
         self.pattern = pattern if pattern is not None else AntennaPattern.load(sc.antenna.pattern)
         self.profile_points = sc.terrain.profile_points
         self.rng = _rng(noise_seq if rng is None else rng)
