@@ -676,3 +676,52 @@ def test_vehicle_below_the_terrain_is_refused_naming_the_altitude():
             return
         assert float(sim.terrain.height(sc.vehicle.x, sc.vehicle.y)) < 20.0 - 0.5
     pytest.fail("no seed put the start below the ground")
+
+
+# -- the live path: the same identity and motion checks, with counts -------------------------
+
+def _live_source(poses):
+    from gnuradio.gyrocopter.mavlink.telemetry_source import TelemetrySource
+    src = TelemetrySource("udpin:127.0.0.1:14550", poses.append, target_system=1,
+                          target_component=1, receipt_clock=lambda: 1.7e9 + len(poses) * 0.1)
+    src.open()
+    return src
+
+
+def _packed(msg, sysid, compid):
+    from gnuradio.gyrocopter.mavlink.link import dialect
+    msg.pack(dialect().MAVLink(None, sysid, compid))
+    return _decoded(msg)
+
+
+def test_live_link_reports_every_other_sender_with_counts_and_drops_jumps():
+    enc = TelemetryEncoder((-34.44, 148.72, 480.0))
+    poses = []
+    src = _live_source(poses)
+    for k in range(60):
+        t = k * 0.1
+        y = 5.0 * t + (900e3 if 2.0 <= t < 2.8 else 0.0)
+        f = enc.fields(int(t * 1e3) + 30000, 0.0, y, 50.0, 0.0, 0.0, 5.0, 0.0, 0.0)
+        for msg in enc.messages(f):
+            src._receive(_packed(msg, 1, 1), 0.0)
+        if k % 3 == 0:
+            src._receive(_packed(enc.messages(f)[2], 1, 191), 0.0)     # companion's ATTITUDE
+        if k % 5 == 0:
+            src._receive(_packed(enc.messages(f)[1], 2, 1), 0.0)       # another vehicle
+    assert src.stats["others"] == {"1/191": 20, "2/1": 12}
+    assert src.stats["position_glitches"] == 8
+    assert poses and max(p["y"] for p in poses) < 40.0
+
+
+def test_cli_replay_with_an_absent_target_system_is_one_line_exit_2(recording, tmp_path):
+    out = tmp_path / "out"
+    r = subprocess_cli(["replay", recording, "--target-system", "7", "-o", str(out), "--quiet"])
+    assert r.returncode == 2, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and "7/1" in r.stderr
+    assert not out.exists() or not os.listdir(out)
+
+
+def subprocess_cli(argv):
+    import subprocess
+    return subprocess.run([sys.executable, "-m", "gnuradio.gyrocopter.cli.main", *argv],
+                          capture_output=True, text=True, timeout=300)
