@@ -725,3 +725,14 @@ def subprocess_cli(argv):
     import subprocess
     return subprocess.run([sys.executable, "-m", "gnuradio.gyrocopter.cli.main", *argv],
                           capture_output=True, text=True, timeout=300)
+
+
+def test_recording_time_beyond_2100_and_a_fifo_tlog_are_named(recording, rec, tmp_path):
+    d = with_meta(recording, tmp_path, lambda m: m["captures"][0].__setitem__(
+        "core:datetime", "9999-01-01T00:00:00Z"), "late")
+    with pytest.raises(RecordingError, match="core:datetime.*1970..2100"):
+        open_recording(d)
+    fifo = str(tmp_path / "t.tlog")
+    os.mkfifo(fifo)
+    with pytest.raises(TelemetryError, match="is a FIFO"):
+        scan_tlog(fifo, rec.start_epoch, rec.origin, rec.duration_s)

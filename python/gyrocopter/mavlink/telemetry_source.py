@@ -45,6 +45,7 @@ import os
 import threading
 import time
 
+from ..core.files import not_a_file
 from .clock import LinkClock, SteadyUnixClock
 from .codec import PoseAssembler
 from .link import (MAV_AUTOPILOT_INVALID, MAV_COMP_ID_ONBOARD_COMPUTER2, MAV_STATE_ACTIVE,
@@ -108,8 +109,9 @@ class TelemetrySource(StreamingThread):
         super().__init__("mavlink_telemetry", 0.05, clock=clock, log=log)
         self.connection = str(connection)
         self.replay = is_replay(self.connection)
-        if self.replay and not os.path.isfile(self.connection):
-            raise FileNotFoundError(f"connection: telemetry log not found: {self.connection}")
+        if self.replay and not_a_file(self.connection):
+            raise FileNotFoundError(f"connection: telemetry log {self.connection} "
+                                    f"{not_a_file(self.connection)}")
         self.on_pose = on_pose
         self.origin = origin
         self.start_time = resolve_start_time(start_time)

@@ -415,6 +415,10 @@ def open_recording(path, tlog=None, require_tlog=False, tag_freqs=None, mount_of
             issues.append(f"{meta_path}: captures[0] core:datetime {cap['core:datetime']!r} is "
                           f"not ISO 8601; telemetry is aligned on its first record instead")
         else:
+            if not 0.0 <= start_epoch < MAX_CLOCK_OFFSET_S:
+                raise RecordingError(f"{meta_path}: captures[0] core:datetime "
+                                     f"{cap['core:datetime']!r} must lie in 1970..2100 (the "
+                                     f"receiver clock's UNIX time)")
             # the datetime is that of the capture's first sample
             start_epoch -= _count(meta_path, cap, "core:sample_start", "captures[0]") / fs
     else:

@@ -26,7 +26,7 @@ import struct
 
 import numpy as np
 
-from ..core.files import refuse_overwrite
+from ..core.files import not_a_file, refuse_overwrite
 from ..mavlink.codec import FrameDecoder, PoseAssembler, TelemetryEncoder, frame_length, \
     tilt_from_acceleration
 from ..mavlink.link import dialect
@@ -119,8 +119,9 @@ class TlogReader:
     CHUNK = 1 << 20
 
     def __init__(self, path, types=None, max_gap_s=MAX_GAP_S):
-        if not os.path.isfile(path):
-            raise FileNotFoundError(f"tlog not found: {path}")
+        why = not_a_file(path)
+        if why:
+            raise FileNotFoundError(f"tlog {path}: {why}")
         self.path = path
         self.types = None if types is None else set([types] if isinstance(types, str) else types)
         self.max_gap_s = float(max_gap_s)
