@@ -382,14 +382,10 @@ from gnuradio.gyrocopter.recordings.recording import RecordingError  # noqa: E40
 
 
 def with_meta(recording, tmp_path, edit, name="m"):
-    d = str(tmp_path / name)
-    shutil.copytree(recording, d)
-    meta = os.path.join(d, "recording.sigmf-meta")
-    with open(meta) as f:
-        m = json.load(f)
-    edit(m)
-    with open(meta, "w") as f:
-        json.dump(m, f)
+    """A copy of the recording whose metadata ``edit(meta)`` changed."""
+    from test_replay_recording import copy_recording, edit_meta
+    d = copy_recording(recording, tmp_path / name)
+    edit_meta(d, edit)
     return d
 
 
