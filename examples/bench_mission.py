@@ -50,8 +50,10 @@ import numpy as np
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     parser.add_argument("--scenario", default="paper_sim", help="scenario file or bundled name")
-    parser.add_argument("--planner", default="continuous",
-                        choices=("continuous", "discretized", "informative"))
+    parser.add_argument("--planner", default="informative",
+                        choices=("continuous", "discretized", "informative"),
+                        help="planner (default informative, the measured best; continuous: "
+                             "the paper's Algorithm 1)")
     parser.add_argument("--method", default="pseudo_bearing")
     parser.add_argument("--seed", type=int, default=0, help="seed of the IQ and pulse runs")
     parser.add_argument("--orbit-radius", type=float, default=0.0,

@@ -7,7 +7,7 @@ parameters:
 - id: mode
   label: Planner mode
   dtype: string
-  default: continuous
+  default: informative
   options: [continuous, discretized, informative]
   option_labels: [Continuous (velocity, 1 s replan), Discretized (8 headings, Delta T), Informative (Fisher information, tour, stand-off)]
 - id: speed

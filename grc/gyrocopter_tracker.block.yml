@@ -93,6 +93,31 @@ parameters:
   dtype: real
   default: '10.0'
   hide: part
+- id: noise_scale_window
+  label: Noise scale window (pulses, 0 off)
+  dtype: int
+  default: '30'
+  hide: part
+- id: consistency_window
+  label: Consistency test window (pulses, 0 off)
+  dtype: int
+  default: '20'
+  hide: part
+- id: silence_range_m
+  label: Not-heard half-detection range (m, 0 off)
+  dtype: real
+  default: '200.0'
+  hide: part
+- id: silence_period_s
+  label: Tag pulse period for not-heard (s)
+  dtype: real
+  default: '1.0'
+  hide: part
+- id: silence_delay_s
+  label: Not-heard delay after a pose (s)
+  dtype: real
+  default: '2.0'
+  hide: part
 
 inputs:
 - domain: message
@@ -103,6 +128,9 @@ inputs:
   optional: true
 - domain: message
   id: command
+  optional: true
+- domain: message
+  id: pose
   optional: true
 
 outputs:
@@ -121,7 +149,10 @@ templates:
         offset_drift_db=${offset_drift_db}, rssi_power_dbm=${rssi_power_dbm},
         rssi_pathloss_n=${rssi_pathloss_n}, rssi_d0=${rssi_d0}, tag_z=${tag_z},
         omni_gain_db=${omni_gain_db}, n_tags=None if ${n_tags} <= 0 else ${n_tags},
-        outlier_prob=${outlier_prob}, max_late_s=${max_late_s})
+        outlier_prob=${outlier_prob}, max_late_s=${max_late_s},
+        noise_scale_window=${noise_scale_window}, consistency_window=${consistency_window},
+        silence_range_m=None if ${silence_range_m} <= 0 else ${silence_range_m},
+        silence_period_s=${silence_period_s}, silence_delay_s=${silence_delay_s})
 
 asserts:
 - ${ n_particles >= 2 }
@@ -129,6 +160,10 @@ asserts:
 - ${ m >= 2 }
 - ${ rssi_d0 > 0 }
 - ${ max_late_s >= 0 }
+- ${ noise_scale_window == 0 or noise_scale_window >= 2 }
+- ${ consistency_window == 0 or consistency_window >= 2 }
+- ${ silence_period_s > 0 }
+- ${ silence_delay_s >= 0 }
 
 documentation: |-
   One particle filter per tag turns differenced-RSSI windows (or pulses) into a position belief and publishes the tag's estimate (tag, time, x, y, cov [xx, xy, yx, yy], det_cov, localized, n_eff, n_updates) after each update; a tag is localized once det(cov_xy) falls below the threshold (GyroCopter paper, "Object State Estimation"). Models: pseudo_bearing (the project default, every pulse used once through a per-particle filter over the unknown RSSI offset; docs/tracker.md has the measured comparison), pseudo_bearing_rolling (the paper's rolling window as written), pseudo_bearing_disjoint (non-overlapping windows), rssi (log-distance with given P, n and d0, no terrain; from Python the block also takes rssi_mean_fn, a per-particle predicted-RSSI function such as the simulator's exact model with terrain), bearing (bearing measurements {tag, time, x, y, bearing_rad, sigma_rad} on the pulses port), dual_antenna (pulses with rssi_omni_db). Malformed messages are dropped with a warning and leave every filter unchanged. The command port takes {cmd: "reset" | "forget", tag: N} (tag -1: every tag).
@@ -152,6 +187,12 @@ documentation: |-
   outlier_prob: pseudo_bearing / pseudo_bearing_offset: prior probability that a pulse's innovation comes from a 5x wider Gaussian (robust against offset jumps, e.g. terrain edges); 0 = plain Gaussian.
   n_tags: number of tags; tag indices outside [0, n_tags) are rejected as unknown (0: any index >= 0, passed to the block as None).
   max_late_s: how old (s) a message may be against the tracker's clock (the latest accepted time) and still be used; older ones are dropped and counted (time_late). With the pulse detector in K-pulse mode its folded pulses arrive up to (K - 1) fold periods late: at least (K - 1) x (fold period + tolerance) + 2 s, 29 s for K = 4 folded one gyration (9 s) apart (docs/detector.md "Folding one gyration apart"). Default 10 s.
-  Ports: windows (in), pulses (in), command (in), estimates (out).
+  noise_scale_window: pulses over which the noise scale lambda >= 1 is estimated from the innovations' predictive scores; where the terrain changes the RSSI faster than the offset drift allows, lambda widens the likelihood so the jumps are not read as bearings (docs/tracker.md "Honest in rough terrain"); 0 = off.
+  consistency_window: pulses of the chi-square consistency test; a tag whose cloud meets the localization threshold while the test rejects (alpha 0.01) is published with suspect = true and is never localized; 0 = off.
+  silence_range_m: the missed-detection likelihood's half-detection range, metres: a tag not heard for 1.5 periods while the vehicle is where its belief says it would be heard moves away from there (docs/tracker.md "Not hearing"); needs the pose port connected; 0 = off.
+  silence_period_s: the tags' pulse period, seconds (one not-heard update per period at most).
+  silence_delay_s: a pose is judged for silence only this long after it came, seconds: at least the detector's latency (K-pulse folds: their lateness, set automatically).
+  Estimates also carry suspect (bool), sigma_q (the random walk, for growing the ellipse to the time it is shown), noise_scale and consistency_nis.
+  Ports: windows (in), pulses (in), command (in), pose (in: the vehicle's poses, for the missed-detection likelihood), estimates (out).
 
 file_format: 1

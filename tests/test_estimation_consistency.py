@@ -86,9 +86,8 @@ def _parked_flyby_tracker(silence, seed=0):
     poses = gyrating_line_poses(times, (200.0, 400.0), (10.0, 0.0), yaw0=0.3)
     track = np.tile([500.0, 520.0], (len(times), 1))
     pulses = flyby_pulses(track, poses, times, PulseSynth(sigma_db=2.0, rng=rng))
-    options = dict(n_particles=3000, area=AREA, seed=seed, localized_det=1.0)  # never localizes
-    if silence:
-        options.update(silence_range_m=200.0)
+    options = dict(n_particles=3000, area=AREA, seed=seed, localized_det=1.0,  # never localizes
+                   silence_range_m=200.0 if silence else None)
     tr = MultiTagTracker(**options)
     for p in pulses:
         tr.process_pulse(p)
@@ -133,7 +132,7 @@ def test_a_tag_that_keeps_being_heard_is_not_pushed_away():
     poses = gyrating_line_poses(times, (200.0, 400.0), (8.0, 0.0), yaw0=0.1)
     track = np.tile([500.0, 520.0], (len(times), 1))
     pulses = flyby_pulses(track, poses, times, PulseSynth(sigma_db=2.0, rng=rng))
-    a = MultiTagTracker(n_particles=2000, area=AREA, seed=4)
+    a = MultiTagTracker(n_particles=2000, area=AREA, seed=4, silence_range_m=None)
     b = MultiTagTracker(n_particles=2000, area=AREA, seed=4, silence_range_m=200.0)
     for p in pulses:
         a.process_pulse(p)

@@ -62,7 +62,7 @@ class planner(gr.basic_block):
     are ignored by Algorithm 1.
     """
 
-    def __init__(self, mode="continuous", speed=10.0, yaw_rate_deg=40.0, step_s=8.0,
+    def __init__(self, mode="informative", speed=10.0, yaw_rate_deg=40.0, step_s=8.0,
                  replan_s=1.0, area=(0.0, 1000.0, 0.0, 1000.0), altitude=-1.0,
                  geofence_margin=50.0, max_accel=4.0, max_climb=2.5, search="lawnmower",
                  search_spacing_m=200.0, pose_timeout_s=2.0, return_home=True, hold_s=5.0,

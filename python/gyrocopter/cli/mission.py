@@ -1,7 +1,9 @@
 """Run a closed-loop simulated mission: planner + tracker + simulated vehicle.
 
-The vehicle gyrates and flies where the task-based planner (paper Algorithm
-1) sends it; the tracker localizes every tag from the pulses it hears. Prints
+The vehicle gyrates and flies where the planner sends it (the information-driven
+planner by default; --planner continuous is the paper's Algorithm 1); the
+tracker localizes every tag from the pulses it hears, and moves a tag's belief
+away from where it is not heard (docs/tracker.md). Prints
 the tag table (latitude/longitude, 95 % ellipse, status, UTC of the
 estimate and of the last pulse, pulses used, the error against the truth),
 writes DIR/mission.json (every number, the vehicle path and the true
@@ -27,6 +29,7 @@ import os
 import sys
 
 from . import options
+from ..mission.setup import DEFAULT_PLANNER_MODE
 
 OUTPUT_FILES = ("mission.json", "mission_map.png", "estimates.geojson", "estimates.kml", "tags.csv")
 
@@ -35,9 +38,10 @@ def add_arguments(parser):
     parser.add_argument("scenario", nargs="?", default="paper_sim", metavar="SCENARIO",
                         help="scenario YAML file or bundled name (default paper_sim)")
     parser.add_argument("--planner", choices=("continuous", "discretized", "informative"),
-                        default="continuous",
-                        help="planner: Algorithm 1 continuous (default) or discretized, or the "
-                             "information-driven planner (informative; docs/planner.md)")
+                        default=DEFAULT_PLANNER_MODE,
+                        help="planner: the information-driven planner (informative, the "
+                             "default: measured best, docs/planner.md), or the paper's "
+                             "Algorithm 1 (continuous, discretized)")
     parser.add_argument("--method", default="pseudo_bearing",
                         help="estimator: pseudo_bearing (default), pseudo_bearing_rolling, rssi, "
                              "rssi_wrong_model, dual_antenna, bearing")

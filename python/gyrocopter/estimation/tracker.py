@@ -67,6 +67,13 @@ BEARING = {"tag": "int", "time": "float", "x": "float", "y": "float",
 DEFAULT_OFFSET_DRIFT = 1.3  # dB per sqrt(s): NEES-consistent on the default scenario, docs/tracker.md
 DEFAULT_OUTLIER_PROB = 0.01  # robust innovations, docs/tracker.md
 DEFAULT_LOCALIZED_DET = 2e4  # m^4, the paper's N_th
+# Consistency and not hearing (docs/tracker.md "Honest in rough terrain"), chosen on
+# rough-terrain, fast-tag and paper_sim missions: the noise scale over the last 30
+# pulses, the chi-square test over the last 20, the missed-detection likelihood with
+# a 200 m half-detection range (estimation/consistency.py, estimation/silence.py)
+DEFAULT_NOISE_SCALE_WINDOW = 30
+DEFAULT_CONSISTENCY_WINDOW = 20
+DEFAULT_SILENCE_RANGE_M = 200.0
 # Localization decision (docs/tracker.md "Localization"): det(cov) < N_th must hold on this
 # many consecutive updates of a cloud that is not bimodal along its major axis (bimodality
 # coefficient at most that of a uniform distribution, 5/9), so neither a transient dip of
@@ -77,6 +84,9 @@ DEFAULT_LOCALIZE_UPDATES = 3
 BEARING_LOCALIZE_UPDATES = 1
 DEFAULT_LOCALIZE_MAX_BIMODALITY = 5.0 / 9.0
 BEARING_DISTRIBUTIONS = ("von_mises", "wrapped_normal")
+# poses held for the missed-detection likelihood while the pulses of their time may
+# still come (note_pose): 10 minutes at 25 Hz; older ones are dropped unjudged
+MAX_POSES_HELD = 15000
 
 
 def validate_bearing(msg):
@@ -639,11 +649,11 @@ class TrackerConfig:
     max_ahead_s: float = DEFAULT_MAX_AHEAD_S
     rssi_limits_db: tuple = DEFAULT_RSSI_LIMITS_DB
     position_margin_m: float = DEFAULT_POSITION_MARGIN_M
-    noise_scale_window: int = 0
+    noise_scale_window: int = DEFAULT_NOISE_SCALE_WINDOW
     noise_scale_max: float = 25.0
-    consistency_window: int = 0
+    consistency_window: int = DEFAULT_CONSISTENCY_WINDOW
     consistency_alpha: float = 0.01
-    silence_range_m: Optional[float] = None
+    silence_range_m: Optional[float] = DEFAULT_SILENCE_RANGE_M
     silence_pd: float = 0.7
     silence_width_m: float = 30.0
     silence_period_s: float = 1.0
@@ -754,7 +764,11 @@ class TrackerConfig:
             return self
         late = max_late_for_fold_s(**{k: detector_kwargs[k] for k in FOLD_LATENESS_KEYS
                                       if k in detector_kwargs})
-        return self if self.max_late_s >= late else self.replace(max_late_s=late)
+        out = self if self.max_late_s >= late else self.replace(max_late_s=late)
+        # a fold's pulse is heard that late: silence is judged only after it
+        if out.silence_range_m is not None and out.silence_delay_s < late:
+            out = out.replace(silence_delay_s=late)
+        return out
 
     @property
     def resolved_localize_updates(self):
@@ -990,9 +1004,13 @@ class MultiTagTracker:
 
     def note_pose(self, pose):
         """The vehicle's pose (docs/architecture.md schema), for the missed-detection
-        likelihood (estimation/silence.py): every tag not localized that has not
-        been heard for ``window_periods`` periods before the pose of
-        ``silence_delay_s`` ago gets one silence update per period there.
+        likelihood (estimation/silence.py). Poses wait until the pulses of their
+        time have had the chance to arrive: a pose is judged once it is
+        ``silence_delay_s`` older than the newest pose, which must cover the
+        detector's latency and, in a replay, how far the telemetry may run ahead
+        of the IQ (replay/flowgraph.py sets it), so neither reads as silence.
+        Then every tag not localized that has not been heard for
+        ``window_periods`` periods gets one silence update per period there.
         Returns the estimates that changed. A malformed pose raises MessageError
         and an implausible one ImplausibleMessage (counted), before any change;
         without a silence model (``silence_range_m`` None) the pose is ignored."""
@@ -1010,24 +1028,33 @@ class MultiTagTracker:
         t = float(pose["time"])
         if self.clock.time is None or self.clock.judge(t) is not None:
             return []  # nothing heard yet, or a time from another clock: nothing to weigh
-        model = self.silence
+        if self._poses and t < self._poses[-1][0]:
+            return []  # out of order: the pose history runs forward
         self._poses.append((t, float(pose["x"]), float(pose["y"])))
-        while len(self._poses) > 1 and self._poses[1][0] <= t - model.delay_s:
+        while len(self._poses) > MAX_POSES_HELD:
             self._poses.popleft()
-        t_e, x, y = self._poses[0]
-        if t_e > t - model.delay_s:
-            return []  # no pose old enough yet
+        horizon = t - self.silence.delay_s
+        out = {}
+        while self._poses and self._poses[0][0] <= horizon:
+            for est in self._weigh_silences(*self._poses.popleft()):
+                out[est["tag"]] = est
+        return [out[k] for k in sorted(out)]
+
+    def _weigh_silences(self, t, x, y):
+        """One silence update at the vehicle's (x, y) at time ``t`` for every tag not
+        localized and not heard for ``window_periods`` periods (note_pose)."""
+        model = self.silence
         out = []
         for tag in self.tags:
             f = self._filters[tag]
             if (f.localized_time is not None or f.last_time is None
-                    or t_e - f.last_time < model.window_periods * model.period_s
-                    or (f.silence_time is not None and t_e - f.silence_time < model.period_s)):
+                    or t - f.last_time < model.window_periods * model.period_s
+                    or (f.silence_time is not None and t - f.silence_time < model.period_s)):
                 continue
             before = f.snapshot()
-            f.silence_time = t_e
+            f.silence_time = t
             with np.errstate(all="ignore"):
-                changed = f.process_silence(t_e, x, y, model)
+                changed = f.process_silence(t, x, y, model)
                 finite = f.is_finite()
             if not finite:
                 f.restore(before)

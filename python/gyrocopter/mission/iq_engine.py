@@ -45,7 +45,8 @@ from ..pmtdict import from_pmt, to_pmt
 from .lockstep import (STALL_S, HandledCounter, SampleGate, Waiter, lockstep_source, pose_tap,
                        tick_samples)
 from .result import MissionLog, planner_settings
-from .setup import REFINE_LOCALIZED_M, MissionSetup, detector_fold_kwargs, refines_localized
+from .setup import (DEFAULT_PLANNER_MODE, REFINE_LOCALIZED_M, MissionSetup,
+                    detector_fold_kwargs, refines_localized)
 
 # Large source buffers: a chunk (one pose period, 10,000 samples at 250 kS/s)
 # must fit, and the Python source's per-call overhead is paid once per chunk.
@@ -362,7 +363,7 @@ class IQMission:
                    (o.lat_deg, o.lon_deg, o.alt_m), sc.start_epoch)
 
 
-def build_mission(scenario, method="pseudo_bearing", planner_mode="continuous", seed=0,
+def build_mission(scenario, method="pseudo_bearing", planner_mode=DEFAULT_PLANNER_MODE, seed=0,
                   truth_seed=None, max_time_s=900.0, yaw_rate_deg=None, speed=None, m=None,
                   tracker_overrides=None, planner_kwargs=None, progress=None, random_start=False,
                   track_after_localized=False, record_dir=None, fold_pulses=1,
@@ -381,7 +382,7 @@ def build_mission(scenario, method="pseudo_bearing", planner_mode="continuous", 
                      record_dir=record_dir, fold_pulses=fold_pulses, fold_period_s=fold_period_s)
 
 
-def run_iq_mission(scenario, method="pseudo_bearing", planner_mode="continuous", seed=0,
+def run_iq_mission(scenario, method="pseudo_bearing", planner_mode=DEFAULT_PLANNER_MODE, seed=0,
                    truth_seed=None, max_time_s=900.0, yaw_rate_deg=None, speed=None, m=None,
                    tracker_overrides=None, planner_kwargs=None, progress=None, random_start=False,
                    track_after_localized=False, fold_pulses=1, fold_period_s=None):

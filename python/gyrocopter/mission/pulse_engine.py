@@ -35,7 +35,7 @@ from ..estimation.tracker import MultiTagTracker
 from ..planning.informative import make_planner
 from ..sim.pulse_level import batch_to_dicts
 from .result import MissionLog, planner_settings
-from .setup import (BEARING_MIN_PULSES, BEARING_ROTATION_S, BEARING_SIGMA_DEG,
+from .setup import (BEARING_MIN_PULSES, BEARING_ROTATION_S, BEARING_SIGMA_DEG, DEFAULT_PLANNER_MODE,
                     REFINE_LOCALIZED_M, MissionSetup, refines_localized)
 
 
@@ -48,7 +48,7 @@ class ClosedLoopMission:
     ``log`` (mission.result.MissionLog), ``t``.
     """
 
-    def __init__(self, scenario=None, method="pseudo_bearing", planner_mode="continuous", seed=0,
+    def __init__(self, scenario=None, method="pseudo_bearing", planner_mode=DEFAULT_PLANNER_MODE, seed=0,
                  truth_seed=None, max_time_s=900.0, yaw_rate_deg=None, speed=None, m=None,
                  tracker_overrides=None, planner_kwargs=None, control_dt_s=0.1,
                  random_start=False, track_after_localized=False, path_rate_hz=1.0, setup=None,
@@ -214,7 +214,7 @@ class ClosedLoopMission:
                                **planner_settings(self.planner))
 
 
-def run_mission(scenario, method="pseudo_bearing", planner_mode="continuous", seed=0,
+def run_mission(scenario, method="pseudo_bearing", planner_mode=DEFAULT_PLANNER_MODE, seed=0,
                 truth_seed=None, max_time_s=900.0, yaw_rate_deg=None, speed=None, m=None,
                 tracker_overrides=None, planner_kwargs=None, progress=None, **options):
     """Run one closed-loop mission at pulse level; returns a MissionResult.

@@ -42,6 +42,9 @@ METHODS = ("pseudo_bearing", "pseudo_bearing_rolling", "rssi", "rssi_wrong_model
 # channel (dual_antenna) and no bearing output (rotation-for-bearing)
 IQ_METHODS = ("pseudo_bearing", "pseudo_bearing_rolling", "rssi", "rssi_wrong_model")
 FIDELITIES = ("pulse", "iq")
+# The default planner: the information-driven one, measured best on the scenario suite
+# and paper_sim (docs/planner.md); the paper's Algorithm 1 stays as "continuous"
+DEFAULT_PLANNER_MODE = "informative"
 
 # rotation-for-bearing baseline (paper "Simulation Based Comparisons")
 BEARING_ROTATION_S = 10.0        # one full turn per bearing
@@ -171,7 +174,9 @@ def tracker_config(scenario, method, seed=0, simulator=None, m=None, overrides=N
                "area": scenario.area.as_tuple(), "sigma_db": est.sigma_db,
                "sigma_q": est.sigma_q_m, "pattern": scenario.antenna.pattern,
                "localized_det": est.localized_det, "seed": int(seed),
-               "n_tags": len(scenario.tags), "omni_gain_db": scenario.antenna.omni_gain_db}
+               "n_tags": len(scenario.tags), "omni_gain_db": scenario.antenna.omni_gain_db,
+               # not hearing a tag for a period is information (estimation/silence.py)
+               "silence_period_s": tags_period_s(scenario)}
     if m is not None:
         options["m"] = m
     if method == "rssi":
@@ -229,7 +234,7 @@ class MissionSetup:
     bearing_rng: np.random.Generator
 
     @classmethod
-    def from_scenario(cls, scenario, method="pseudo_bearing", planner_mode="continuous",
+    def from_scenario(cls, scenario, method="pseudo_bearing", planner_mode=DEFAULT_PLANNER_MODE,
                       fidelity="pulse", seed=0, truth_seed=None, max_time_s=900.0,
                       yaw_rate_deg=None, speed=None, m=None, tracker_overrides=None,
                       planner_kwargs=None, random_start=False):
