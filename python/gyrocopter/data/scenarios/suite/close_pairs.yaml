@@ -1,0 +1,67 @@
+# Scenario suite (docs/simulator.md "Scenario suite"): close pairs, antenna mounted sideways
+# Eight tags, two pairs of them 40 m and 60 m apart (a den, a mother and young), the
+# antenna mounted 90 deg off the nose and the vehicle gyrating at 30 deg/s (paper: 0
+# deg, 40 deg/s), paper_sim's hills.
+name: close_pairs
+description: >-
+  Suite: 8 tags with two pairs 40 m and 60 m apart; antenna 90 deg off the nose at 30 deg/s.
+seed: 34
+duration_s: 1200         # the suite's mission time cap (gyrocopter bench --suite)
+start_time: "2026-03-01T22:00:00Z"
+rssi_noise_db: 2.0
+
+origin: {lat_deg: -34.4400, lon_deg: 148.7200, alt_m: 480.0}
+area: {xmin: 0.0, xmax: 1000.0, ymin: 0.0, ymax: 1000.0}
+
+terrain:
+  type: synthetic
+  resolution_m: 10.0
+  relief_m: 90.0
+  spectral_exponent: 3.2
+  seed: 3401
+  profile_points: 48
+
+tag_defaults:
+  power_dbm: 20.0
+  pathloss_n: 3.0
+  ref_distance_m: 1.0
+  height_m: 1.0
+  sigma_q_m: 0.5
+  pulse_width_s: 0.018
+  period_s: 1.0
+  period_jitter_s: 0.005
+  drift_hz_per_s: 0.2
+
+tags:
+  - {name: tag0, freq_hz: 150.020e6, x: 300.0, y: 700.0, freq_offset_hz: 310.0}
+  - {name: tag1, freq_hz: 150.045e6, x: 340.0, y: 700.0, freq_offset_hz: -420.0}
+  - {name: tag2, freq_hz: 150.070e6, x: 700.0, y: 300.0, freq_offset_hz: 150.0}
+  - {name: tag3, freq_hz: 150.095e6, x: 742.0, y: 342.0, freq_offset_hz: -90.0}
+  - {name: tag4, freq_hz: 150.120e6, x: 150.0, y: 150.0, freq_offset_hz: 560.0}
+  - {name: tag5, freq_hz: 150.145e6, x: 850.0, y: 850.0, freq_offset_hz: -260.0}
+  - {name: tag6, freq_hz: 150.170e6, x: 500.0, y: 500.0, freq_offset_hz: 80.0}
+  - {name: tag7, freq_hz: 150.190e6, x: 150.0, y: 880.0, freq_offset_hz: 200.0}
+
+receiver:
+  samp_rate: 250000.0
+  center_freq: 150.1e6
+  full_scale_dbm: -20.0
+  noise_floor_dbm: -59.5
+  detection_snr_db: 13.0
+  detector_model: hard
+
+antenna: {pattern: default, mount_offset_deg: 90.0}
+
+vehicle:
+  x: 500.0
+  y: 20.0
+  altitude_m: 50.0
+  speed_m_s: 10.0
+  yaw_rate_deg_s: 30.0
+
+estimator:
+  power_dbm: 10.0
+  pathloss_n: 2.0
+  sigma_db: 2.0
+  sigma_q_m: 0.5
+  localized_det: 2.0e4
