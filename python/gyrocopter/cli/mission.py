@@ -35,9 +35,10 @@ def add_arguments(parser):
     parser.add_argument("scenario", nargs="?", default="paper_sim", metavar="SCENARIO",
                         help="scenario YAML file or bundled name (default paper_sim)")
     parser.add_argument("--planner", choices=("continuous", "discretized", "informative"),
-                        default="continuous",
-                        help="planner: Algorithm 1 continuous (default) or discretized, or the "
-                             "information-driven planner (informative; docs/planner.md)")
+                        default=None,
+                        help="planner: Algorithm 1 continuous or discretized, or the "
+                             "information-driven planner (informative; docs/planner.md); "
+                             "default: the scenario's planner.name, else continuous")
     parser.add_argument("--method", default="pseudo_bearing",
                         help="estimator: pseudo_bearing (default), pseudo_bearing_rolling, rssi, "
                              "rssi_wrong_model, dual_antenna, bearing")
@@ -47,9 +48,10 @@ def add_arguments(parser):
                         help="cruise speed (m/s; default: the scenario's, paper 10)")
     parser.add_argument("--m", type=options.integer(2, 1000), default=None,
                         help="RSSI window length m (pulses; default: the tracker's)")
-    parser.add_argument("--orbit-radius", type=options.non_negative, default=0.0, metavar="M",
+    parser.add_argument("--orbit-radius", type=options.non_negative, default=None, metavar="M",
                         help="continuous planner: pass the target at this radius and circle "
-                             "it (m; 0 = the paper's straight approach, default)")
+                             "it (m; 0 = the paper's straight approach; default: the "
+                             "scenario's planner.orbit_radius_m, else 0)")
     parser.add_argument("--seed", type=options.seed, default=0,
                         help="seed of measurement noise and filters (default 0)")
     parser.add_argument("--truth-seed", type=options.seed, default=None,
@@ -152,7 +154,10 @@ def run(args) -> int:
     check_outputs(directory, args.force)
     # TrackerConfig fields; an option left out (None) keeps the set-up's value
     tracker_overrides = {"n_particles": args.particles} if args.particles is not None else None
-    planner_kwargs = {"orbit_radius_m": args.orbit_radius} if args.orbit_radius else None
+    # the scenario's planner and estimator sections apply (mission.setup); options
+    # given here override them
+    planner_kwargs = ({"orbit_radius_m": args.orbit_radius}
+                      if args.orbit_radius is not None else None)
 
     bar = None
 

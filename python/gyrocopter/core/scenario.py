@@ -51,20 +51,216 @@ def _spec(kind, *, default=dataclasses.MISSING, minimum=None, above=None, maximu
     return field(default=default, metadata=meta)
 
 
+# --- survey conditions (issue 21; docs/simulator.md "Survey conditions") --------
+# Sections the scenario suite needs beyond the paper's setup: tag motion models,
+# vehicle attitude, shadowing and fading, telemetry errors, tracker and planner
+# options. Each default leaves the simulation exactly as without the section.
+
+MOTION_MODELS = ("random_walk", "stop_and_go", "home_range")
+FADING_MODELS = ("none", "rician", "rayleigh")
+PLANNER_NAMES = ("continuous", "discretized", "informative")
+# the tracker formulations a scenario may choose for the default method
+# (estimation.tracker.MODELS, the pseudo-bearing ones)
+TRACKER_MODELS = ("pseudo_bearing", "pseudo_bearing_rolling", "pseudo_bearing_disjoint",
+                  "pseudo_bearing_offset")
+
+
+@dataclass
+class MotionSpec:
+    """A tag's motion (sim/pulse_level.py TagTracks); the step sigma is the tag's sigma_q_m.
+
+    random_walk: the paper's walk, sigma_q_m per sqrt(s). stop_and_go: the same walk
+    in moving bouts of mean ``move_s`` between resting bouts of mean ``stop_s``
+    (both exponential; the tag starts resting with probability stop_s / (move_s +
+    stop_s)). home_range: an Ornstein-Uhlenbeck walk pulled back to (home_x, home_y)
+    (default: the start position) with time constant ``home_tau_s``; its spread
+    about the centre is sigma_q_m sqrt(home_tau_s / 2) per axis.
+    """
+    model: str = _spec("str", default="random_walk", choices=MOTION_MODELS)
+    move_s: float = _spec("float", default=60.0, above=0.0)
+    stop_s: float = _spec("float", default=120.0, above=0.0)
+    home_x: Optional[float] = _spec("float", default=None, optional=True)
+    home_y: Optional[float] = _spec("float", default=None, optional=True)
+    home_tau_s: float = _spec("float", default=300.0, above=0.0)
+
+
+@dataclass
+class AttitudeSpec:
+    """The airframe's tilt and the antenna's elevation pattern (sim/pulse_level.py).
+
+    A multirotor holding speed v leans into it: tan(tilt) = tan(tilt_at_cruise_deg)
+    (v / cruise_speed_m_s)^2 (drag ~ v^2), at most max_tilt_deg, tilting the
+    antenna's pattern plane with it. The gain of a direction is the pattern's at
+    its azimuth in the tilted plane plus 10 elevation_exponent log10(cos e) for its
+    elevation e off that plane (at least -elevation_floor_db); the estimator
+    keeps its level, azimuth-only pattern.
+    """
+    tilt_at_cruise_deg: float = _spec("float", default=0.0, minimum=0.0, maximum=45.0)
+    cruise_speed_m_s: Optional[float] = _spec("float", default=None, optional=True, above=0.0)
+    max_tilt_deg: float = _spec("float", default=35.0, minimum=0.0, maximum=60.0)
+    elevation_exponent: float = _spec("float", default=2.0, minimum=0.0, maximum=20.0)
+    elevation_floor_db: float = _spec("float", default=25.0, minimum=0.0)
+
+
+@dataclass
+class PropagationSpec:
+    """Channel effects beyond the knife-edge loss (sim/pulse_level.py).
+
+    Shadowing: a log-normal term of sd ``shadowing_sigma_db``, one Gaussian random
+    field per tag over the receiver's position with correlation length
+    ``shadowing_corr_m`` (fixed by the scenario's seed, like the terrain). Fading:
+    per pulse, the power of a Rician (K = ``rician_k_db``) or Rayleigh channel of
+    unit mean power.
+    """
+    shadowing_sigma_db: float = _spec("float", default=0.0, minimum=0.0, maximum=30.0)
+    shadowing_corr_m: float = _spec("float", default=50.0, above=0.0)
+    fading: str = _spec("str", default="none", choices=FADING_MODELS)
+    rician_k_db: float = _spec("float", default=6.0, minimum=-30.0, maximum=40.0)
+
+
+@dataclass
+class TelemetrySpec:
+    """Errors of the pose the estimator sees (sim/pulse_level.py "reported pose").
+
+    Each pulse is stamped with the vehicle pose ``latency_s`` earlier, its yaw off
+    by ``yaw_bias_deg`` plus white noise of sd ``yaw_noise_deg`` and its position
+    by white noise of sd ``position_noise_m`` per axis; the radio sees the truth.
+    """
+    latency_s: float = _spec("float", default=0.0, minimum=0.0, maximum=5.0)
+    yaw_bias_deg: float = _spec("float", default=0.0, minimum=-180.0, maximum=180.0)
+    yaw_noise_deg: float = _spec("float", default=0.0, minimum=0.0, maximum=90.0)
+    position_noise_m: float = _spec("float", default=0.0, minimum=0.0, maximum=100.0)
+
+
+@dataclass
+class PlannerSpec:
+    """Planner options of a scenario (planning.planner.Planner and
+    planning.informative.InformativePlanner arguments; null = the planner's
+    default). ``name`` chooses the planner when the command line does not; the
+    options configure the planner the section names (all of them when it names
+    none), so a command line choosing another planner gets that one's defaults.
+    """
+    name: Optional[str] = _spec("str", default=None, optional=True, choices=PLANNER_NAMES)
+    silent_timeout_s: Optional[float] = _spec("float", default=None, optional=True, above=0.0)
+    silent_radius_m: Optional[float] = _spec("float", default=None, optional=True, above=0.0)
+    target_max_sd_m: Optional[float] = _spec("float", default=None, optional=True, above=0.0)
+    orbit_radius_m: Optional[float] = _spec("float", default=None, optional=True, minimum=0.0)
+    search_spacing_m: Optional[float] = _spec("float", default=None, optional=True, above=0.0)
+    geofence_margin: Optional[float] = _spec("float", default=None, optional=True, minimum=0.0)
+    estimate_margin_m: Optional[float] = _spec("float", default=None, optional=True,
+                                               minimum=0.0)
+    replan_s: Optional[float] = _spec("float", default=None, optional=True, above=0.0)
+    step_s: Optional[float] = _spec("float", default=None, optional=True, above=0.0)
+    hold_s: Optional[float] = _spec("float", default=None, optional=True, minimum=0.0)
+    return_home: Optional[bool] = _spec("bool", default=None, optional=True)
+    horizon_s: Optional[float] = _spec("float", default=None, optional=True, above=0.0)
+    time_value: Optional[float] = _spec("float", default=None, optional=True, minimum=0.0)
+    n_headings: Optional[int] = _spec("int", default=None, optional=True, minimum=2,
+                                      maximum=360)
+
+    def options(self):
+        """The planner keyword arguments set here (``name`` and nulls left out)."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
+                if f.name != "name" and getattr(self, f.name) is not None}
+
+
+def polygon_area_m2(polygon):
+    """Area (m^2) of a simple polygon [[x, y], ...] (shoelace formula)."""
+    p = [(float(a[0]), float(a[1])) for a in polygon]
+    return 0.5 * abs(sum(x0 * y1 - x1 * y0 for (x0, y0), (x1, y1) in zip(p, p[1:] + p[:1])))
+
+
+def _segments_cross(a, b, c, d):
+    """True if the segments a-b and c-d properly intersect (cross each other)."""
+    def side(p, q, r):
+        return (q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0])
+    return (side(a, b, c) * side(a, b, d) < 0) and (side(c, d, a) * side(c, d, b) < 0)
+
+
+def _check_polygon(polygon, source):
+    """A polygon area: >= 3 [x, y] vertices, no crossing edges, a positive area."""
+    key = "area.polygon"
+    if len(polygon) < 3:
+        _fail(source, key, f"needs at least 3 [x, y] vertices, got {len(polygon)}")
+    for i, v in enumerate(polygon):
+        if len(v) != 2:
+            _fail(source, f"{key}[{i}]", f"must be [x, y] (ENU m), got {v!r}")
+    n = len(polygon)
+    edges = [(polygon[i], polygon[(i + 1) % n]) for i in range(n)]
+    for i in range(n):
+        for j in range(i + 2, n):
+            if i == 0 and j == n - 1:
+                continue                       # neighbours through the closing vertex
+            if _segments_cross(*edges[i], *edges[j]):
+                _fail(source, key, f"edges {i} and {j} cross: the polygon must be simple")
+    if polygon_area_m2(polygon) <= 0.0:
+        _fail(source, key, "has zero area")
+
+
+def _check_area_shape(sc, area_raw, source):
+    """A rectangle (xmin..ymax, all required) or a polygon, whose bounding box is
+    filled in as xmin..ymax (everything that takes a rectangle uses that)."""
+    a = sc.area
+    given = [k for k in ("xmin", "xmax", "ymin", "ymax")
+             if isinstance(area_raw, dict) and k in area_raw]
+    if a.polygon is not None:
+        _check_polygon(a.polygon, source)
+        xs, ys = [v[0] for v in a.polygon], [v[1] for v in a.polygon]
+        box = {"xmin": min(xs), "xmax": max(xs), "ymin": min(ys), "ymax": max(ys)}
+        for k in given:       # a saved scenario (Scenario.to_dict) repeats the box
+            if not math.isclose(getattr(a, k), box[k], abs_tol=1e-6):
+                _fail(source, f"area.{k}", f"{getattr(a, k)} is not the polygon's bounding "
+                                           f"box ({box[k]}); give area.polygon alone")
+        a.xmin, a.xmax, a.ymin, a.ymax = box["xmin"], box["xmax"], box["ymin"], box["ymax"]
+        return
+    for k in ("xmin", "xmax", "ymin", "ymax"):
+        if getattr(a, k) is None:
+            _fail(source, f"area.{k}", "is required (or give area.polygon)")
+
+
+def _check_survey_conditions(sc, source):
+    """Cross-key checks of the issue-21 sections."""
+    a = sc.area
+    if a.polygon is not None:
+        from .polygon import in_polygon_or_margin
+        for i, t in enumerate(sc.tags):
+            if t.x is not None and t.y is not None and not in_polygon_or_margin(
+                    t.x, t.y, a.polygon, a.tag_margin_m):
+                _fail(source, f"tags[{i}].x", f"({t.x}, {t.y}) is outside area.polygon"
+                      + (f" by more than area.tag_margin_m {a.tag_margin_m:g}"
+                         if a.tag_margin_m else ""))
+    for i, t in enumerate(sc.tags):
+        m = t.motion
+        if m.model == "home_range" and (m.home_x is None) != (m.home_y is None):
+            _fail(source, f"tags[{i}].motion.home_x", "give both home_x and home_y, or neither "
+                                                      "(the start position)")
+
+
 @dataclass
 class Area:
-    """Search area, ENU metres about the origin."""
-    xmin: float = _spec("float")
-    xmax: float = _spec("float")
-    ymin: float = _spec("float")
-    ymax: float = _spec("float")
+    """Search area, ENU metres about the origin: a rectangle, or a ``polygon``
+    whose bounding box becomes xmin..ymax (_check_area_shape)."""
+    xmin: float = _spec("float", default=None, optional=True)
+    xmax: float = _spec("float", default=None, optional=True)
+    ymin: float = _spec("float", default=None, optional=True)
+    ymax: float = _spec("float", default=None, optional=True)
+    # issue 21: a non-rectangular area and tags just outside it (_check_area_shape)
+    polygon: Optional[list] = _spec("waypoints", default=None, optional=True)
+    tag_margin_m: float = _spec("float", default=0.0, minimum=0.0)
 
     def as_tuple(self):
         return (self.xmin, self.xmax, self.ymin, self.ymax)
 
     @property
     def hectares(self):
+        if self.polygon:
+            return polygon_area_m2(self.polygon) / 1e4
         return (self.xmax - self.xmin) * (self.ymax - self.ymin) / 1e4
+
+    def tag_bounds(self):
+        """(xmin, xmax, ymin, ymax) a tag may be in: the bounding box grown by tag_margin_m."""
+        m = self.tag_margin_m
+        return (self.xmin - m, self.xmax + m, self.ymin - m, self.ymax + m)
 
 
 @dataclass
@@ -122,6 +318,8 @@ class TagSpec:
     period_jitter_s: float = _spec("float", default=0.0, minimum=0.0)
     freq_offset_hz: float = _spec("float", default=0.0)
     drift_hz_per_s: float = _spec("float", default=0.0)
+    motion: MotionSpec = field(default_factory=MotionSpec,
+                               metadata={"kind": "section", "cls": MotionSpec})
 
 
 @dataclass
@@ -187,6 +385,8 @@ class VehicleSpec:
     max_yaw_rate_deg_s: float = _spec("float", default=200.0, above=0.0)
     telemetry_rate_hz: float = _spec("float", default=25.0, minimum=1.0, maximum=200.0)
     path: PathSpec = field(default_factory=PathSpec, metadata={"kind": "section", "cls": PathSpec})
+    attitude: Optional[AttitudeSpec] = field(
+        default=None, metadata={"kind": "section", "cls": AttitudeSpec, "optional": True})
 
 
 @dataclass
@@ -221,6 +421,23 @@ class EstimatorSpec:
     sigma_db: float = _spec("float", default=2.0, above=0.0)
     sigma_q_m: float = _spec("float", default=2.0, minimum=0.0)
     localized_det: float = _spec("float", default=2e4, above=0.0)
+    # issue 21: mismatch and tracker options (null: the tracker's default)
+    mount_offset_deg: Optional[float] = _spec("float", default=None, optional=True,
+                                              minimum=-360.0, maximum=360.0)
+    model: Optional[str] = _spec("str", default=None, optional=True, choices=TRACKER_MODELS)
+    n_particles: Optional[int] = _spec("int", default=None, optional=True, minimum=100,
+                                       maximum=1000000)
+    m: Optional[int] = _spec("int", default=None, optional=True, minimum=2, maximum=1000)
+    offset_drift_db: Optional[float] = _spec("float", default=None, optional=True, minimum=0.0)
+    outlier_prob: Optional[float] = _spec("float", default=None, optional=True, minimum=0.0,
+                                          maximum=1.0)
+    localize_updates: Optional[int] = _spec("int", default=None, optional=True, minimum=1)
+
+    def tracker_options(self):
+        """TrackerConfig fields this section sets beyond the paper's model (nulls left out)."""
+        names = ("model", "n_particles", "m", "offset_drift_db", "outlier_prob",
+                 "localize_updates")
+        return {k: getattr(self, k) for k in names if getattr(self, k) is not None}
 
 
 @dataclass
@@ -247,6 +464,12 @@ class Scenario:
                                      metadata={"kind": "section", "cls": Impairments})
     estimator: EstimatorSpec = field(default_factory=EstimatorSpec,
                                      metadata={"kind": "section", "cls": EstimatorSpec})
+    propagation: PropagationSpec = field(default_factory=PropagationSpec,
+                                         metadata={"kind": "section", "cls": PropagationSpec})
+    telemetry: TelemetrySpec = field(default_factory=TelemetrySpec,
+                                     metadata={"kind": "section", "cls": TelemetrySpec})
+    planner: PlannerSpec = field(default_factory=PlannerSpec,
+                                 metadata={"kind": "section", "cls": PlannerSpec})
     source: str = field(default="<memory>", metadata={"kind": "internal"})
 
     # -- conveniences used by the simulators and other components ---------
@@ -403,10 +626,13 @@ def _check_consistency(sc, source):
         if t.period_jitter_s >= 0.5 * (t.period_s - t.pulse_width_s):
             _fail(source, f"tags[{i}].period_jitter_s",
                   "must be below half the gap between pulses (period_s - pulse_width_s)")
-        for axis, lo, hi in (("x", a.xmin, a.xmax), ("y", a.ymin, a.ymax)):
+        bxmin, bxmax, bymin, bymax = a.tag_bounds()
+        for axis, lo, hi in (("x", bxmin, bxmax), ("y", bymin, bymax)):
             v = getattr(t, axis)
             if v is not None and not lo <= v <= hi:
-                _fail(source, f"tags[{i}].{axis}", f"{v} is outside the area [{lo}, {hi}]")
+                _fail(source, f"tags[{i}].{axis}", f"{v} is outside the area [{lo}, {hi}]"
+                      + (f" (area.tag_margin_m {a.tag_margin_m:g} included)"
+                         if a.tag_margin_m else ""))
     freqs = sorted(t.freq_hz for t in sc.tags)
     for f0, f1 in zip(freqs, freqs[1:]):
         if f1 - f0 < 2e3:
@@ -448,7 +674,9 @@ def scenario_from_dict(data, source="<memory>"):
         if t.name is None:
             t.name = f"tag{i}"
     sc.source = source
+    _check_area_shape(sc, data.get("area"), source)
     _check_consistency(sc, source)
+    _check_survey_conditions(sc, source)
     vehicle_raw = data.get("vehicle")
     _check_path(sc, vehicle_raw.get("path") if isinstance(vehicle_raw, dict) else None, source)
     return sc

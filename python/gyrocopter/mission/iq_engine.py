@@ -36,12 +36,14 @@ import itertools
 import os
 import time
 
+import numpy as np
 import pmt
 from gnuradio import gr
 
 from ..core.scenario import load_scenario
 from ..core.validate import non_negative
 from ..pmtdict import from_pmt, to_pmt
+from ..sim.conditions import PoseReporter, believed_mount_offset_deg, telemetry_active
 from .lockstep import (STALL_S, HandledCounter, SampleGate, Waiter, lockstep_source, pose_tap,
                        tick_samples)
 from .result import MissionLog, planner_settings
@@ -55,6 +57,8 @@ SOURCE_BUFFER_ITEMS = 1 << 17
 # before the end are not counted at IQ level (MissionLog.result)
 REPORT_LATENCY_S = 1.0
 PORT_POSE = pmt.intern("pose")
+# SeedSequence([seed, key]) of the detector's telemetry errors (sim.conditions.PoseReporter)
+TELEMETRY_SEED_KEY = 0x7E1E
 PORT_SETPOINTS = pmt.intern("setpoints")
 PORT_ESTIMATES = pmt.intern("estimates")
 
@@ -188,7 +192,7 @@ class IQMission:
         det = pulse_detector(rx.samp_rate, rx.center_freq, list(sc.tag_freqs),
                              pulse_width=max(t.pulse_width_s for t in sc.tags),
                              rssi_offset_db=rx.full_scale_dbm,
-                             mount_offset_deg=sc.antenna.mount_offset_deg, expect_pose=True,
+                             mount_offset_deg=believed_mount_offset_deg(sc), expect_pose=True,
                              **fold)
         veh = vehicle_simulator(samp_rate=rx.samp_rate, pose_rate_hz=sc.vehicle.telemetry_rate_hz,
                                 vehicle=setup.build_vehicle())
@@ -242,6 +246,10 @@ class IQMission:
         self.t = 0.0
         self.n_chunks = 0
         self._poses_delivered = 0
+        # telemetry errors of the scenario (sim.conditions): the detector stamps pulses
+        # with a late, biased pose; the RF source, the planner and the log see the truth
+        self._pose_reporter = (PoseReporter(sc, np.random.SeedSequence(
+            [setup.seeds.seed, TELEMETRY_SEED_KEY])) if telemetry_active(sc) else None)
 
     # -- one chunk ---------------------------------------------------------------
     def _advance(self, n_end):
@@ -281,7 +289,8 @@ class IQMission:
                 p["recorder"]._handle_pose(to_pmt(pose))   # the first fix: core:geolocation
         p["source"].set_pose(pose)
         msg = to_pmt(pose)
-        det.to_basic_block()._post(PORT_POSE, msg)
+        det.to_basic_block()._post(PORT_POSE, msg if self._pose_reporter is None
+                                   else to_pmt(self._pose_reporter.report(pose)))
         pl.to_basic_block()._post(PORT_POSE, msg)
         self._poses_delivered += 1
         n = self._poses_delivered
@@ -353,7 +362,7 @@ class IQMission:
                    (o.lat_deg, o.lon_deg, o.alt_m), sc.start_epoch)
 
 
-def build_mission(scenario, method="pseudo_bearing", planner_mode="continuous", seed=0,
+def build_mission(scenario, method="pseudo_bearing", planner_mode=None, seed=0,
                   truth_seed=None, max_time_s=900.0, yaw_rate_deg=None, speed=None, m=None,
                   tracker_overrides=None, planner_kwargs=None, progress=None, random_start=False,
                   track_after_localized=False, record_dir=None, fold_pulses=1,
@@ -372,7 +381,7 @@ def build_mission(scenario, method="pseudo_bearing", planner_mode="continuous", 
                      record_dir=record_dir, fold_pulses=fold_pulses, fold_period_s=fold_period_s)
 
 
-def run_iq_mission(scenario, method="pseudo_bearing", planner_mode="continuous", seed=0,
+def run_iq_mission(scenario, method="pseudo_bearing", planner_mode=None, seed=0,
                    truth_seed=None, max_time_s=900.0, yaw_rate_deg=None, speed=None, m=None,
                    tracker_overrides=None, planner_kwargs=None, progress=None, random_start=False,
                    track_after_localized=False, fold_pulses=1, fold_period_s=None):

@@ -48,7 +48,7 @@ class ClosedLoopMission:
     ``log`` (mission.result.MissionLog), ``t``.
     """
 
-    def __init__(self, scenario=None, method="pseudo_bearing", planner_mode="continuous", seed=0,
+    def __init__(self, scenario=None, method="pseudo_bearing", planner_mode=None, seed=0,
                  truth_seed=None, max_time_s=900.0, yaw_rate_deg=None, speed=None, m=None,
                  tracker_overrides=None, planner_kwargs=None, control_dt_s=0.1,
                  random_start=False, track_after_localized=False, path_rate_hz=1.0, setup=None,
@@ -211,7 +211,7 @@ class ClosedLoopMission:
                                **planner_settings(self.planner))
 
 
-def run_mission(scenario, method="pseudo_bearing", planner_mode="continuous", seed=0,
+def run_mission(scenario, method="pseudo_bearing", planner_mode=None, seed=0,
                 truth_seed=None, max_time_s=900.0, yaw_rate_deg=None, speed=None, m=None,
                 tracker_overrides=None, planner_kwargs=None, progress=None, **options):
     """Run one closed-loop mission at pulse level; returns a MissionResult.

@@ -101,6 +101,34 @@ def refines_localized(refine_localized_m, estimate_xy, heard_xy):
 # / 1.3 / 1.1 (docs/tracker.md "Consistency of the baselines").
 RSSI_IDEAL_SIGMA_SCALE = 1.625
 
+# the planner of a mission that neither its caller nor its scenario's planner section
+# names (gyrocopter mission, bench_mission.py; issue 21 chooses it on the suite)
+DEFAULT_PLANNER_MODE = "continuous"
+
+
+def scenario_planner(scenario, planner_mode=None):
+    """(planner mode, keyword arguments) a scenario's ``planner`` section gives a mission.
+
+    The mode is ``planner_mode`` if given, else the section's ``name``, else
+    DEFAULT_PLANNER_MODE. The section's options configure the planner it names
+    (every planner when it names none): a caller choosing another planner gets
+    that planner's defaults (core.scenario.PlannerSpec).
+    """
+    spec = scenario.planner
+    mode = planner_mode or spec.name or DEFAULT_PLANNER_MODE
+    return mode, (spec.options() if spec.name in (None, mode) else {})
+
+
+def scenario_tracker_options(scenario, method):
+    """TrackerConfig fields a scenario's ``estimator`` section sets beyond the paper's
+    model (core.scenario.EstimatorSpec.tracker_options); its formulation (``model``)
+    only for the default method, pseudo_bearing (the baselines keep their own)."""
+    options = scenario.estimator.tracker_options()
+    if method != "pseudo_bearing":
+        options.pop("model", None)
+    return options
+
+
 # what MissionResult.settings records in place of the exact model's callable
 EXACT_RSSI_MODEL = "simulator (PulseLevelSimulator.rssi_mean_function: true P, n, d0, height, terrain)"
 
@@ -141,12 +169,21 @@ class MissionSeeds:
         return np.random.SeedSequence([self.truth_seed, TRUTH_TRACK_SEED_KEY])
 
     def start_positions(self, scenario):
-        """(n_tags, 2) tag start positions drawn uniformly over the area."""
+        """(n_tags, 2) tag start positions drawn uniformly over the area (inside a polygon area)."""
         xmin, xmax, ymin, ymax = scenario.area.as_tuple()
         n = len(scenario.tags)
         rs = np.random.default_rng(np.random.SeedSequence([self.truth_seed,
                                                            RANDOM_START_SEED_KEY]))
-        return np.column_stack([rs.uniform(xmin, xmax, n), rs.uniform(ymin, ymax, n)])
+        xy = np.column_stack([rs.uniform(xmin, xmax, n), rs.uniform(ymin, ymax, n)])
+        polygon = scenario.area.polygon
+        if polygon is not None:             # a polygon area: redraw the ones outside it
+            from ..core.polygon import point_in_polygon
+            out = ~point_in_polygon(xy[:, 0], xy[:, 1], polygon)
+            while np.any(out):
+                k = int(np.count_nonzero(out))
+                xy[out] = np.column_stack([rs.uniform(xmin, xmax, k), rs.uniform(ymin, ymax, k)])
+                out = ~point_in_polygon(xy[:, 0], xy[:, 1], polygon)
+        return xy
 
 
 def tracker_config(scenario, method, seed=0, simulator=None, m=None, overrides=None):
@@ -172,6 +209,7 @@ def tracker_config(scenario, method, seed=0, simulator=None, m=None, overrides=N
                "sigma_q": est.sigma_q_m, "pattern": scenario.antenna.pattern,
                "localized_det": est.localized_det, "seed": int(seed),
                "n_tags": len(scenario.tags), "omni_gain_db": scenario.antenna.omni_gain_db}
+    options.update(scenario_tracker_options(scenario, method))
     if m is not None:
         options["m"] = m
     if method == "rssi":
@@ -229,7 +267,7 @@ class MissionSetup:
     bearing_rng: np.random.Generator
 
     @classmethod
-    def from_scenario(cls, scenario, method="pseudo_bearing", planner_mode="continuous",
+    def from_scenario(cls, scenario, method="pseudo_bearing", planner_mode=None,
                       fidelity="pulse", seed=0, truth_seed=None, max_time_s=900.0,
                       yaw_rate_deg=None, speed=None, m=None, tracker_overrides=None,
                       planner_kwargs=None, random_start=False):
@@ -240,6 +278,8 @@ class MissionSetup:
                              f"got {max_time_s!r}")
         sc = scenario
         v = sc.vehicle
+        # planner_mode None: the scenario's planner section, else the default
+        planner_mode, scenario_planner_kwargs = scenario_planner(sc, planner_mode)
         seeds = MissionSeeds.of(seed, truth_seed)
         noise_seq, bearing_seq = seeds.measurement_streams()
         simulator = PulseLevelSimulator(
@@ -258,6 +298,7 @@ class MissionSetup:
             planner.update(localized_det=tracker.localized_det, sigma_db=tracker.sigma_db,
                            offset_drift_db=tracker.offset_drift_db,
                            pattern=sc.antenna.pattern)
+        planner.update(scenario_planner_kwargs)
         planner.update(planner_kwargs or {})
         return cls(scenario=sc, method=method, planner_mode=planner_mode, fidelity=fidelity,
                    seeds=seeds, max_time_s=float(max_time_s), yaw_rate_deg=yaw_rate,

@@ -35,16 +35,19 @@ from ..core.antenna import AntennaPattern
 from ..core.frames import bearing_to, relative_bearing, wrap_pi
 from ..core.propagation import log_distance_db, terrain_loss_db
 from ..core.terrain import load_terrain
-from .trajectory import as_pose_function
+from . import conditions
+from .trajectory import as_pose_function, pose_velocity
 
 # pulse-message keys (docs/architecture.md) and the ground-truth keys added beside them
 PULSE_KEYS = ("tag", "freq_hz", "time", "rssi_db", "snr_db", "noise_db", "width_s",
               "pose_valid", "x", "y", "z", "yaw")
 TRUTH_KEYS = ("detected", "emitted", "true_x", "true_y", "true_z", "true_rssi_db",
               "true_bearing", "true_azimuth", "distance_m", "terrain_loss_db", "gain_db",
-              "rssi_omni_db", "true_rssi_omni_db", "detected_omni", "vehicle_yaw")
+              "rssi_omni_db", "true_rssi_omni_db", "detected_omni", "vehicle_yaw",
+              "true_x_rx", "true_y_rx", "true_yaw")
 
 _BLOCK_PULSES = 512  # tracks are extended this many pulses at a time
+SHADOWING_SEED_KEY = 0x5AD0  # SeedSequence([scenario seed, key]) of the shadowing fields
 
 
 def _rng(seed_or_rng):
@@ -63,14 +66,18 @@ class TagTracks:
 
     def __init__(self, scenario, seed, start_positions=None):
         self.tags = scenario.tags
-        self.area = scenario.area.as_tuple()
+        # where tags may be: the area grown by area.tag_margin_m (a polygon area:
+        # inside it or near its edge, sim.conditions.TagRegion)
+        self.area = scenario.area.tag_bounds()
+        self.region = conditions.TagRegion(scenario.area)
         self.missed_prob = scenario.impairments.missed_pulse_prob
         self.start_positions = start_positions
         n = len(self.tags)
         base = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
-        seqs = base.spawn(n + 1)
+        seqs = base.spawn(n + 2)
         self._rngs = [np.random.default_rng(s) for s in seqs[:n]]
         place = np.random.default_rng(seqs[n])
+        motion_rngs = [np.random.default_rng(s) for s in seqs[n + 1].spawn(n)]
         xmin, xmax, ymin, ymax = self.area
         self.times, self.xs, self.ys, self.sent = [], [], [], []
         for i, tag in enumerate(self.tags):
@@ -87,6 +94,13 @@ class TagTracks:
             self.xs.append(np.array([x0]))
             self.ys.append(np.array([y0]))
             self.sent.append(np.array([self._rngs[i].random() >= self.missed_prob]))
+        # the paper's random walk in a rectangle keeps its vectorised reflection;
+        # other motion models and polygon areas step in sim.conditions
+        self._motion = [None if (tag.motion.model == "random_walk"
+                                 and scenario.area.polygon is None)
+                        else conditions.MotionState(tag, self.xs[i][0], self.ys[i][0],
+                                                    motion_rngs[i])
+                        for i, tag in enumerate(self.tags)]
 
     def extend_to(self, t):
         """Make sure every tag's schedule covers times up to ``t``."""
@@ -101,13 +115,18 @@ class TagTracks:
         t_nominal = self.times[i][0] + k * tag.period_s
         times = t_nominal + rng.uniform(-tag.period_jitter_s, tag.period_jitter_s, k.size)
         dt = np.diff(np.concatenate([self.times[i][-1:], times]))
-        step = tag.sigma_q_m * np.sqrt(dt)
-        x = self.xs[i][-1] + np.cumsum(step * rng.standard_normal(k.size))
-        y = self.ys[i][-1] + np.cumsum(step * rng.standard_normal(k.size))
-        xmin, xmax, ymin, ymax = self.area
+        nx, ny = rng.standard_normal(k.size), rng.standard_normal(k.size)
+        if self._motion[i] is None:
+            step = tag.sigma_q_m * np.sqrt(dt)
+            xmin, xmax, ymin, ymax = self.area
+            x = _reflect(self.xs[i][-1] + np.cumsum(step * nx), xmin, xmax)
+            y = _reflect(self.ys[i][-1] + np.cumsum(step * ny), ymin, ymax)
+        else:
+            x, y = conditions.walk_track(self._motion[i], self.region, self.xs[i][-1],
+                                         self.ys[i][-1], dt, nx, ny)
         self.times[i] = np.concatenate([self.times[i], times])
-        self.xs[i] = np.concatenate([self.xs[i], _reflect(x, xmin, xmax)])
-        self.ys[i] = np.concatenate([self.ys[i], _reflect(y, ymin, ymax)])
+        self.xs[i] = np.concatenate([self.xs[i], x])
+        self.ys[i] = np.concatenate([self.ys[i], y])
         self.sent[i] = np.concatenate([self.sent[i], rng.random(k.size) >= self.missed_prob])
 
     def positions(self, t):
@@ -195,6 +214,13 @@ class PulseLevelSimulator:
         self.omni_gain_db = sc.antenna.omni_gain_db
         # matched-filter processing gain of each tag's pulse: E/N0 = P * w * fs / N
         self._proc_gain_db = 10.0 * np.log10(self._width * self.samp_rate)
+        # survey conditions (sim.conditions; docs/simulator.md "Survey conditions"):
+        # the shadowing fields are fixed by the scenario's seed, like the terrain
+        self.attitude = sc.vehicle.attitude
+        self.shadowing = conditions.shadowing_fields(
+            sc.propagation, sc.area.as_tuple(), self.n_tags,
+            np.random.SeedSequence([sc.seed, SHADOWING_SEED_KEY]))
+        self.telemetry_errors = conditions.telemetry_active(sc)
 
     # -- truth ---------------------------------------------------------------
     def tag_positions(self, t):
@@ -208,11 +234,14 @@ class PulseLevelSimulator:
         tag = np.asarray(tag)
         return self._freq[tag] + self._freq_offset[tag] + self._drift[tag] * np.asarray(t)
 
-    def received_power_dbm(self, tag, tx, ty, tz, ux, uy, uz, antenna_heading, freq_hz=None):
+    def received_power_dbm(self, tag, tx, ty, tz, ux, uy, uz, antenna_heading, freq_hz=None,
+                           gain_db=None):
         """Noise-free received power (dBm), vectorised; also returns its parts.
 
         Returns (power_dbm, gain_db, terrain_loss_db, distance_m, phi,
         isotropic_dbm): ``isotropic_dbm`` is the power with a 0 dBi antenna.
+        ``gain_db`` replaces the level pattern's gain (the tilted airframe's,
+        sim.conditions.tilted_gain_db).
         """
         tag = np.asarray(tag)
         dx, dy = ux - tx, uy - ty
@@ -220,7 +249,7 @@ class PulseLevelSimulator:
         distance = np.sqrt(horizontal ** 2 + (uz - tz) ** 2)
         isotropic = log_distance_db(self._power[tag], self._n[tag], distance, self._d0[tag])
         phi = relative_bearing(tx, ty, ux, uy, antenna_heading)
-        gain = self.pattern.gain_db(phi)
+        gain = self.pattern.gain_db(phi) if gain_db is None else gain_db
         f = self._freq[tag] if freq_hz is None else freq_hz
         loss = terrain_loss_db(self.terrain, tx, ty, tz, ux, uy, uz, f, self.profile_points)
         isotropic = isotropic - loss
@@ -266,14 +295,24 @@ class PulseLevelSimulator:
         antenna heading is vehicle yaw + antenna.mount_offset_deg.
         """
         tag, t, tx, ty, sent = self.tracks.between(t0, t1)
+        pose_fn = as_pose_function(pose)
         ux, uy, uz, vehicle_yaw = (np.asarray(a, dtype=float) * np.ones_like(t)
-                                   for a in as_pose_function(pose)(t))
+                                   for a in pose_fn(t))
         heading = wrap_pi(vehicle_yaw + self.mount_offset)
         tz = self.terrain.height(tx, ty) + self._height[tag]
+        tilted = None
+        if self.attitude is not None:
+            vx, vy = pose_velocity(pose, t)
+            tilted = conditions.tilted_gain_db(
+                self.pattern, self.attitude, self.scenario.vehicle.speed_m_s,
+                tx, ty, tz, ux, uy, uz, heading, vx, vy)
         true_rssi, gain, loss, distance, phi, iso = self.received_power_dbm(
-            tag, tx, ty, tz, ux, uy, uz, heading)
+            tag, tx, ty, tz, ux, uy, uz, heading, gain_db=tilted)
         n = t.size
         noise = self.rng.standard_normal((2, n)) * self.sigma_db
+        channel = self._channel_db(tag, ux, uy, n)
+        if channel is not None:             # shadowing and fading reach both antennas
+            true_rssi, iso = true_rssi + channel, iso + channel
         rssi = true_rssi + noise[0]
         true_omni = iso + self.omni_gain_db
         rssi_omni = true_omni + noise[1]
@@ -283,19 +322,33 @@ class PulseLevelSimulator:
         else:
             detected = sent & (rssi >= sensitivity)
         freq_est = self.carrier_hz(tag, t) + self.freq_error_hz * self.rng.standard_normal(n)
+        px, py, pz, pyaw = ux, uy, uz, heading          # the pose each pulse is stamped with
+        if self.telemetry_errors:
+            px, py, pz, pyaw = conditions.reported_pose(self.scenario, pose_fn, t, self.rng)
         return {
             "tag": tag, "freq_hz": freq_est, "time": t, "rssi_db": rssi,
             "snr_db": rssi - self.noise_dbm + self._proc_gain_db[tag],
             "noise_db": np.full(n, self.noise_dbm), "width_s": self._width[tag],
-            "pose_valid": np.ones(n, dtype=bool), "x": ux, "y": uy, "z": uz, "yaw": heading,
+            "pose_valid": np.ones(n, dtype=bool), "x": px, "y": py, "z": pz, "yaw": pyaw,
             "detected": detected, "emitted": sent, "true_x": tx, "true_y": ty, "true_z": tz,
             "true_rssi_db": true_rssi, "true_bearing": phi,
             "true_azimuth": bearing_to(tx, ty, ux, uy), "distance_m": distance,
             "terrain_loss_db": loss, "gain_db": gain, "rssi_omni_db": rssi_omni,
             "true_rssi_omni_db": true_omni,
             "detected_omni": sent & (rssi_omni >= sensitivity),
-            "vehicle_yaw": vehicle_yaw,
+            "vehicle_yaw": vehicle_yaw, "true_x_rx": ux, "true_y_rx": uy, "true_yaw": heading,
         }
+
+    def _channel_db(self, tag, ux, uy, n):
+        """Shadowing plus fading (dB) of each pulse (sim.conditions), None without them."""
+        prop = self.scenario.propagation
+        if self.shadowing is None and prop.fading == "none":
+            return None
+        out = conditions.fading_db(self.rng, n, prop.fading, prop.rician_k_db)
+        if self.shadowing is not None:
+            out = out + conditions.shadowing_db(self.shadowing, prop.shadowing_sigma_db,
+                                                tag, ux, uy)
+        return out
 
     def _ideal_detector(self, rssi, proc_gain_db, sent):
         """Detection and measured RSSI of the ideal noncoherent detector.

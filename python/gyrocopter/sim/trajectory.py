@@ -96,3 +96,20 @@ def as_pose_function(source):
     if callable(source):
         return source
     raise TypeError("pose source must be a PoseTrack, a pose dict or a callable f(t) -> (x, y, z, yaw)")
+
+
+def pose_velocity(source, t, h=0.05):
+    """Horizontal velocity (vx, vy) of a pose source at times t (m/s): a pose dict's
+    vx, vy; a PoseTrack's ``velocity``; else central differences over +-h s (the
+    vehicle attitude of sim/pulse_level.py needs it)."""
+    t = np.asarray(t, dtype=float)
+    if isinstance(source, dict):
+        return (np.full(t.shape, float(source.get("vx", 0.0))),
+                np.full(t.shape, float(source.get("vy", 0.0))))
+    if isinstance(source, PoseTrack):
+        vx, vy, _, _ = source.velocity(t)
+        return vx, vy
+    f = as_pose_function(source)
+    x1, y1, _, _ = f(t + h)
+    x0, y0, _, _ = f(t - h)
+    return (np.asarray(x1) - np.asarray(x0)) / (2 * h), (np.asarray(y1) - np.asarray(y0)) / (2 * h)

@@ -1,17 +1,18 @@
 # Scenario suite (docs/simulator.md "Scenario suite"): tags at the edges and corners
-# Five tags at the area's edges and corners random-walking at 5 m per sqrt(s) (the
-# issue's table), reflected at the area's edges; the estimator is told the walk's
-# sigma.
+# Five tags at and just outside the area's edges and corners (up to area.tag_margin_m
+# = 40 m out: the animal does not know the survey's boundary), random-walking at 5 m
+# per sqrt(s) (the issue's table), reflected at the area's edges grown by that margin;
+# the estimator is told the walk's sigma.
 name: edge_tags
 description: >-
-  Suite: 5 tags at edges and corners, random walk 5 m per sqrt(s).
+  Suite: 5 tags at and just outside the edges and corners, random walk 5 m per sqrt(s).
 seed: 33
 duration_s: 900         # the suite's mission time cap (gyrocopter bench --suite)
 start_time: "2026-03-01T22:00:00Z"
 rssi_noise_db: 2.0
 
 origin: {lat_deg: -34.4400, lon_deg: 148.7200, alt_m: 480.0}
-area: {xmin: 0.0, xmax: 1000.0, ymin: 0.0, ymax: 1000.0}
+area: {xmin: 0.0, xmax: 1000.0, ymin: 0.0, ymax: 1000.0, tag_margin_m: 40.0}
 
 terrain:
   type: synthetic
@@ -33,10 +34,10 @@ tag_defaults:
   drift_hz_per_s: 0.2
 
 tags:
-  - {name: tag0, freq_hz: 150.020e6, x: 5.0, y: 995.0, freq_offset_hz: 310.0}
+  - {name: tag0, freq_hz: 150.020e6, x: -20.0, y: 1015.0, freq_offset_hz: 310.0}
   - {name: tag1, freq_hz: 150.045e6, x: 995.0, y: 990.0, freq_offset_hz: -420.0}
-  - {name: tag2, freq_hz: 150.070e6, x: 500.0, y: 3.0, freq_offset_hz: 150.0}
-  - {name: tag3, freq_hz: 150.095e6, x: 997.0, y: 420.0, freq_offset_hz: -90.0}
+  - {name: tag2, freq_hz: 150.070e6, x: 500.0, y: -25.0, freq_offset_hz: 150.0}
+  - {name: tag3, freq_hz: 150.095e6, x: 1030.0, y: 420.0, freq_offset_hz: -90.0}
   - {name: tag4, freq_hz: 150.120e6, x: 8.0, y: 10.0, freq_offset_hz: 560.0}
 
 receiver:
