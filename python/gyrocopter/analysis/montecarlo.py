@@ -528,3 +528,254 @@ def run_bench(config, task_fn=run_task, workers=1, scheduler=None, progress=None
         "executor": {"workers": workers, "scheduler": _scheduler_address(scheduler)},
     }
     return summary, results
+
+
+# --- the scenario suite (issue 21: gyrocopter bench --suite) ------------------------
+#
+# Every bundled suite scenario (data/scenarios/suite/) with the default configuration
+# and with the paper's Algorithm 1, on paired seeds at pulse level, plus IQ-level
+# seeds of the default configuration. Pure planning and metrics here; the task
+# function (it may run the GNU Radio IQ engine) is mission.suite.run_suite_task.
+
+# suite method -> planner mode: "default" is the mission's default configuration
+# (the scenario's planner section, else mission.setup.DEFAULT_PLANNER_MODE, as
+# gyrocopter mission), "continuous" the paper's Algorithm 1 (the scenario's planner
+# options left out unless its section names that planner); "informative" on request
+SUITE_METHODS = {"default": None, "continuous": "continuous", "informative": "informative"}
+SUITE_METHODS_DEFAULT = ("default", "continuous")
+SUITE_DIR = "suite"
+# the suite's per scenario and method metrics (docs/analysis.md "Scenario suite")
+SUITE_METRICS = ("completion_rate", "time_mean_s", "error_mean_m", "error_end_mean_m",
+                 "nees_mean", "frac_nees_gt_13_8", "coverage95_at_localization",
+                 "coverage95_at_end", "suspect_rate")
+
+
+def suite_scenario_names():
+    """Names of the bundled suite scenarios ('suite/<name>', sorted), loadable by
+    core.scenario.load_scenario."""
+    import glob
+    import os
+
+    from ..core.paths import data_path
+    return [f"{SUITE_DIR}/{os.path.basename(p)[:-5]}"
+            for p in sorted(glob.glob(data_path("scenarios", SUITE_DIR, "*.yaml")))]
+
+
+@dataclass
+class SuiteConfig:
+    """A suite run: scenarios x methods x ``sets`` paired pulse-level seeds, plus
+    ``iq_sets`` IQ-level seeds (the first sets' seeds) of ``iq_methods``."""
+    scenarios: tuple = ()                     # () = every bundled suite scenario
+    methods: tuple = SUITE_METHODS_DEFAULT
+    sets: int = 3
+    iq_sets: int = 1
+    iq_methods: tuple = ("default",)
+    seed: int = 0
+    control_dt_s: float = 0.1
+    panels: bool = True                       # keep set 0's missions for the map panels
+
+    def validate(self):
+        unknown = [m for m in tuple(self.methods) + tuple(self.iq_methods)
+                   if m not in SUITE_METHODS]
+        if unknown:
+            raise ValueError(f"suite methods: unknown {unknown}; choose from "
+                             f"{list(SUITE_METHODS)}")
+        for name, lo in (("sets", 1), ("iq_sets", 0)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or int(v) != v or v < lo:
+                raise ValueError(f"{name} must be an integer >= {lo}, got {v!r}")
+        return self
+
+    def scenario_names(self):
+        return tuple(self.scenarios) or tuple(suite_scenario_names())
+
+    def to_dict(self):
+        out = {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
+        out["scenarios"] = list(self.scenario_names())
+        return out
+
+
+def suite_key(scenario):
+    """'suite/rough_ridges' -> 'rough_ridges' (the JSON key of a suite scenario)."""
+    return scenario.rsplit("/", 1)[-1][:-5] if scenario.endswith(".yaml") \
+        else scenario.rsplit("/", 1)[-1]
+
+
+def make_suite_task(config, scenario, method, set_index, fidelity="pulse"):
+    """One suite mission as a plain dict: truth_seed = seed + set, seed = seed + 1000
+    set (the bench's pairing, one run per set), the scenario's own tag start
+    positions and its ``duration_s`` as the time cap."""
+    return {"kind": "suite", "scenario": scenario, "method": method,
+            "planner_mode": SUITE_METHODS[method], "fidelity": fidelity,
+            "set": int(set_index), "truth_seed": int(config.seed + set_index),
+            "seed": int(config.seed + 1000 * set_index),
+            "control_dt_s": float(config.control_dt_s),
+            "panel": bool(config.panels and set_index == 0 and fidelity == "pulse")}
+
+
+def plan_suite_tasks(config):
+    """(tasks, {(scenario key, row name): task indices}); IQ rows are '<method>_iq'."""
+    config.validate()
+    tasks, rows = [], {}
+    for scenario in config.scenario_names():
+        key = suite_key(scenario)
+        for method in config.methods:
+            rows[(key, method)] = []
+            for s in range(config.sets):
+                rows[(key, method)].append(len(tasks))
+                tasks.append(make_suite_task(config, scenario, method, s))
+        for method in config.iq_methods:
+            rows[(key, f"{method}_iq")] = []
+            for s in range(config.iq_sets):
+                rows[(key, f"{method}_iq")].append(len(tasks))
+                tasks.append(make_suite_task(config, scenario, method, s, fidelity="iq"))
+    return tasks, rows
+
+
+def tag_status(estimate):
+    """The status a tag estimate reports: 'suspect' (the tracker's ``status:
+    "suspect"`` or ``suspect: true``), 'localized', 'tracking', or 'searching'
+    (no estimate)."""
+    if not estimate:
+        return "searching"
+    if estimate.get("status") == "suspect" or estimate.get("suspect"):
+        return "suspect"
+    if estimate.get("status") is not None:
+        return str(estimate["status"])
+    return "localized" if estimate.get("localized") else "tracking"
+
+
+def grown_covariance(cov, sigma_q_m, age_s):
+    """A position covariance (2x2 or [xx, xy, yx, yy], m^2) grown by a random walk of
+    sigma_q_m per sqrt(s) over age_s s: cov + sigma_q^2 age I (the tracker's motion
+    model between the estimate's time and the time it is shown for)."""
+    c = np.asarray(cov, dtype=float).reshape(2, 2)
+    return c + (float(sigma_q_m) ** 2) * max(0.0, float(age_s)) * np.eye(2)
+
+
+def inside_95(estimate_xy, cov, truth_xy):
+    """True if truth_xy lies inside the 95 % ellipse of (estimate_xy, cov):
+    squared Mahalanobis distance <= CHI2_2DOF_95 (core.confidence)."""
+    from ..core.confidence import CHI2_2DOF_95
+    e = np.asarray(truth_xy, dtype=float)[:2] - np.asarray(estimate_xy, dtype=float)[:2]
+    c = np.asarray(cov, dtype=float).reshape(2, 2)
+    return bool(float(e @ np.linalg.solve(c, e)) <= CHI2_2DOF_95)
+
+
+def suite_tag_record(tag, sigma_q_m, end_time_s):
+    """One tag of a MissionResult dict as the suite counts it: status at the end,
+    error / NEES / 95 % coverage at localization, and at the end the estimate's error
+    and coverage with its covariance grown by sigma_q_m to the end (``grown_covariance``)
+    if the estimate is older than the truth."""
+    final = tag.get("final_estimate") or tag.get("estimate_at_localization")
+    status = tag_status(final)
+    rec = {"status_end": status, "localized_once": bool(tag.get("localized")),
+           "error_m": tag.get("error_m"), "nees": tag.get("nees"),
+           "covered_at_localization": None, "error_end_m": None, "covered_at_end": None,
+           "detection_rate": tag.get("detection_rate")}
+    if tag.get("localized") and tag.get("nees") is not None:
+        from ..core.confidence import CHI2_2DOF_95
+        rec["covered_at_localization"] = bool(tag["nees"] <= CHI2_2DOF_95)
+    truth = tag.get("true_final")
+    if final is not None and truth is not None:
+        age = float(end_time_s) - float(final["time"])
+        cov = grown_covariance(final["cov"], sigma_q_m, age)
+        rec["error_end_m"] = float(math.hypot(final["x"] - truth[0], final["y"] - truth[1]))
+        rec["covered_at_end"] = inside_95((final["x"], final["y"]), cov, truth)
+    return rec
+
+
+def summarize_suite_mission(result):
+    """The numbers the suite needs from a MissionResult dict: every tag's
+    ``suite_tag_record``, completion (every tag LOCALIZED at the end, none
+    suspect) and the time it took."""
+    tracker = (result.get("settings") or {}).get("tracker") or {}
+    sigma_q = float(tracker.get("sigma_q", 0.0) or 0.0)
+    end = float(result["mission_time_s"])
+    tags = [suite_tag_record(t, sigma_q, end) for t in result["tags"]]
+    complete = bool(tags) and all(t["status_end"] == "localized" for t in tags)
+    return {"complete": complete,
+            "time_all_localized_s": result["time_all_localized_s"] if complete else None,
+            "mission_time_s": end, "tags": tags, "sigma_q_m": sigma_q,
+            "wall_time_s": result["wall_time_s"], "n_tags": len(tags)}
+
+
+def _se(sd, n):
+    return None if sd is None or n < 2 else sd / math.sqrt(n)
+
+
+def _frac(flags):
+    flags = [bool(f) for f in flags if f is not None]
+    return float(np.mean(flags)) if flags else None
+
+
+def aggregate_suite(results):
+    """Per scenario and method statistics of suite task results (``SUITE_METRICS``,
+    with sd and standard errors of time and errors, and the counts behind them).
+
+    completion_rate: runs whose every tag is LOCALIZED at the end (a suspect tag is
+    not complete); time: over complete runs; error_mean_m, nees_mean,
+    frac_nees_gt_13_8, coverage95_at_localization: every tag localized during the
+    mission, at its localization; error_end_mean_m, coverage95_at_end: every tag
+    LOCALIZED at the end, its estimate against the truth at the end with the grown
+    covariance; suspect_rate: tags ending suspect over all tags.
+    """
+    res = [r["result"] for r in results]
+    n = len(res)
+    times = [r["time_all_localized_s"] for r in res if r["complete"]]
+    tags = [t for r in res for t in r["tags"]]
+    loc = [t for t in tags if t["localized_once"]]
+    end = [t for t in tags if t["status_end"] == "localized"]
+    errors = [t["error_m"] for t in loc if t["error_m"] is not None]
+    nees = [t["nees"] for t in loc if t["nees"] is not None and math.isfinite(t["nees"])]
+    errors_end = [t["error_end_m"] for t in end if t["error_end_m"] is not None]
+    tm, ts = _mean_sd(times)
+    em, es = _mean_sd(errors)
+    eem, ees = _mean_sd(errors_end)
+    return {
+        "runs": n, "tags": len(tags), "tags_localized": len(loc), "tags_localized_end": len(end),
+        "completion_rate": (len(times) / n) if n else None,
+        "time_mean_s": tm, "time_sd_s": ts, "time_se_s": _se(ts, len(times)),
+        "error_mean_m": em, "error_sd_m": es, "error_se_m": _se(es, len(errors)),
+        "error_max_m": max(errors) if errors else None,
+        "error_end_mean_m": eem, "error_end_sd_m": ees, "error_end_se_m": _se(ees, len(errors_end)),
+        "nees_mean": float(np.mean(nees)) if nees else None,
+        "frac_nees_gt_13_8": float(np.mean(np.asarray(nees) > NEES_999_2DOF)) if nees else None,
+        "coverage95_at_localization": _frac(t["covered_at_localization"] for t in loc),
+        "coverage95_at_end": _frac(t["covered_at_end"] for t in end),
+        "suspect_rate": (sum(t["status_end"] == "suspect" for t in tags) / len(tags))
+        if tags else None,
+        "detection_rate": _frac_mean([t["detection_rate"] for t in tags]),
+        "wall_mean_s": _mean_sd([r["wall_time_s"] for r in res])[0],
+    }
+
+
+def _frac_mean(values):
+    v = [x for x in values if x is not None]
+    return float(np.mean(v)) if v else None
+
+
+SUITE_WALL_MAX_S = 1800.0           # --suite under 30 minutes on 2 cores (issue 21)
+
+
+def run_suite(config, task_fn, workers=1, scheduler=None, progress=None, on_plan=None):
+    """Plan, execute (``execute``: serial, process pool or Dask) and aggregate a suite.
+    Returns (summary, task results); summary["suite"][scenario][row] holds the
+    ``aggregate_suite`` statistics (rows: the methods and '<method>_iq')."""
+    tasks, rows = plan_suite_tasks(config)
+    if on_plan:
+        on_plan(tasks)
+    t0 = time.time()
+    results = execute(tasks, task_fn, workers=workers, scheduler=scheduler, progress=progress)
+    wall = time.time() - t0
+    suite = {}
+    for (key, row), idx in rows.items():
+        if idx:
+            suite.setdefault(key, {})[row] = aggregate_suite([results[i] for i in idx])
+    summary = {"suite": suite, "wall_s": wall, "n_tasks": len(tasks),
+               "config": config.to_dict(),
+               "targets": {"suite_wall_s": {"value": wall,
+                                            "target": f"< {SUITE_WALL_MAX_S:g} s on 2 cores",
+                                            "met": wall < SUITE_WALL_MAX_S}},
+               "executor": {"workers": workers, "scheduler": _scheduler_address(scheduler)}}
+    return summary, results

@@ -479,3 +479,72 @@ def write_bench_report(summary, results, out_dir, plots=True):
         if summary.get("pareto"):
             files["pareto_png"] = plot_bench_pareto(summary, os.path.join(out_dir, "bench_pareto.png"))
     return files
+
+
+# --- the scenario suite (gyrocopter bench --suite) ----------------------------------
+
+SUITE_HEADER = ["scenario", "method", "runs", "completion", "time (s)", "error loc (m)",
+                "error end (m)", "max error (m)", "NEES", "NEES > 13.8", "cov95 loc",
+                "cov95 end", "suspect", "detection"]
+
+
+def suite_rows(summary):
+    """One row per scenario and method of a suite summary (montecarlo.run_suite)."""
+    rows = []
+    for scenario, methods in summary["suite"].items():
+        for method, s in methods.items():
+            rows.append([scenario, method, s["runs"], _pct(s["completion_rate"]),
+                         mean_sd(s["time_mean_s"], s["time_se_s"], 0),
+                         mean_sd(s["error_mean_m"], s["error_se_m"], 1),
+                         mean_sd(s["error_end_mean_m"], s["error_end_se_m"], 1),
+                         _num(s["error_max_m"], "{:.0f}"), _num(s["nees_mean"]),
+                         _pct1(s["frac_nees_gt_13_8"]), _pct(s["coverage95_at_localization"]),
+                         _pct(s["coverage95_at_end"]), _pct(s["suspect_rate"]),
+                         _pct(s["detection_rate"])])
+    return rows
+
+
+def suite_markdown(summary):
+    cfg = summary["config"]
+    return "\n".join([
+        "# Scenario suite", "",
+        f"{len(cfg['scenarios'])} scenarios x {cfg['sets']} paired pulse-level seeds of "
+        f"{', '.join(cfg['methods'])}, {cfg['iq_sets']} IQ-level seed(s) of "
+        f"{', '.join(cfg['iq_methods']) or '-'} (base seed {cfg['seed']}); "
+        f"{summary['n_tasks']} missions in {summary['wall_s']:.0f} s wall.", "",
+        markdown_table(SUITE_HEADER, suite_rows(summary)), "",
+        "Completion: runs whose every tag is LOCALIZED at the end (suspect is not). Time: "
+        "mean +- standard error over complete runs. Error loc, NEES, NEES > 13.8, cov95 loc: "
+        "every tag localized during the mission, at its localization; error end, cov95 end: "
+        "tags LOCALIZED at the end against the truth at the end, the covariance grown by the "
+        "tracker's random walk to that time. cov95: fraction inside the 95 % ellipse.", ""])
+
+
+def suite_csv_rows(summary):
+    from .montecarlo import SUITE_METRICS
+    keys = list(SUITE_METRICS) + ["time_se_s", "error_se_m", "error_end_se_m", "error_max_m",
+                                  "detection_rate", "tags", "tags_localized", "runs"]
+    rows = [[scenario, method] + [s.get(k) for k in keys]
+            for scenario, methods in summary["suite"].items() for method, s in methods.items()]
+    return ["scenario", "method"] + keys, rows
+
+
+def write_suite_report(summary, results, out_dir, plots=True):
+    """suite.md, suite.json, suite_table.csv, suite_runs.jsonl and one map panel per
+    scenario (mission.suite.write_suite_panels, passed in by the caller as
+    ``plots``: a callable (results, out_dir) -> paths, or False)."""
+    files = {"json": write_json(os.path.join(out_dir, "suite.json"), summary)}
+    md = os.path.join(out_dir, "suite.md")
+    with open(md, "w") as f:
+        f.write(suite_markdown(summary))
+    files["markdown"] = md
+    files["table_csv"] = write_csv(os.path.join(out_dir, "suite_table.csv"),
+                                   *suite_csv_rows(summary))
+    runs = os.path.join(out_dir, "suite_runs.jsonl")
+    with open(runs, "w") as f:
+        for r in results:
+            f.write(json.dumps(to_jsonable({k: v for k, v in r.items() if k != "panel"})) + "\n")
+    files["runs"] = runs
+    if plots:
+        files["panels"] = plots(results, out_dir)
+    return files

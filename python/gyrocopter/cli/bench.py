@@ -18,6 +18,15 @@ seeds. With --json the last line of stdout is one JSON object
 The default size (5 x 6 runs x 7 methods + sweeps, 363 missions) takes
 8 to 12 minutes on the project's 2-core machine (one worker per CPU by
 default); see docs/analysis.md.
+
+--suite runs the scenario suite instead (docs/analysis.md "Scenario suite"):
+every bundled suite scenario (data/scenarios/suite/, or --suite-scenarios)
+with the default configuration and with the paper's Algorithm 1
+(``continuous``) on --suite-sets paired pulse-level seeds, plus
+--suite-iq-sets IQ-level seeds of the default configuration (--no-iq: none),
+on the same executors. Writes suite.md, suite.json, suite_table.csv,
+suite_runs.jsonl and one map panel per scenario (suite_<name>.png); --json
+prints {"suite": {SCENARIO: {METHOD: {completion_rate, time_mean_s, ...}}}}.
 """
 from __future__ import annotations
 
@@ -86,6 +95,25 @@ def add_arguments(parser):
                              "use; 1 = run in this process)")
     parser.add_argument("--scheduler", type=options.scheduler_address, default=None,
                         help="Dask distributed scheduler address (tcp://host:port)")
+    from ..analysis.montecarlo import SuiteConfig
+    sd = SuiteConfig()
+    parser.add_argument("--suite", action="store_true",
+                        help="run the scenario suite (data/scenarios/suite/) with the default "
+                             "configuration and Algorithm 1 instead of the paper's bench")
+    parser.add_argument("--suite-scenarios", default="",
+                        help="with --suite: comma-separated suite scenarios (names as "
+                             "'rough_ridges' or 'suite/rough_ridges', or YAML paths; "
+                             "default: every bundled one)")
+    parser.add_argument("--suite-methods", default=",".join(sd.methods),
+                        help="with --suite: comma-separated, from default (the mission's "
+                             "default configuration), continuous (Algorithm 1), informative")
+    parser.add_argument("--suite-sets", type=options.count, default=sd.sets,
+                        help="with --suite: paired pulse-level seeds per scenario and method")
+    parser.add_argument("--suite-iq-sets", type=options.integer(0, 100), default=sd.iq_sets,
+                        help="with --suite: IQ-level seeds of the default configuration per "
+                             "scenario (0 = none)")
+    parser.add_argument("--no-iq", action="store_true",
+                        help="with --suite: skip the IQ-level runs (same as --suite-iq-sets 0)")
     options.add_output(parser, "out/bench-<UTC time>/; must be new or empty unless --force")
     parser.add_argument("--force", action="store_true", help="overwrite files in DIR")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
@@ -118,14 +146,72 @@ def config_from_args(args):
         pareto_thresholds=tuple(args.pareto_thresholds)).validate()
 
 
+def suite_config_from_args(args):
+    """The SuiteConfig of ``gyrocopter bench --suite``; scenario names are checked by
+    loading them (a bad one fails before any work)."""
+    from ..analysis.montecarlo import SUITE_DIR, SuiteConfig, load_bench_scenario
+    names = []
+    for name in (v.strip() for v in args.suite_scenarios.split(",") if v.strip()):
+        if not name.endswith(".yaml") and "/" not in name:
+            name = f"{SUITE_DIR}/{name}"
+        try:
+            load_bench_scenario(name)
+        except FileNotFoundError:
+            raise ValueError(f"--suite-scenarios: no scenario {name!r}") from None
+        names.append(name)
+    methods = tuple(v.strip() for v in args.suite_methods.split(",") if v.strip())
+    return SuiteConfig(scenarios=tuple(names), methods=methods, sets=args.suite_sets,
+                       seed=args.seed,
+                       iq_sets=0 if args.no_iq else args.suite_iq_sets).validate()
+
+
+def run_suite(args, workers) -> int:
+    """gyrocopter bench --suite (module docstring)."""
+    from tqdm import tqdm
+
+    from ..analysis import montecarlo, report
+    from ..core.jsonutil import to_jsonable
+    from ..mission.suite import run_suite_task, write_suite_panels
+
+    config = suite_config_from_args(args)
+    for name in config.scenario_names():
+        montecarlo.load_bench_scenario(name)
+    out = args.output or options.default_output_dir("bench")
+    report.prepare_output_dir(out, force=args.force, allow="--force")
+    bar = tqdm(total=0, desc="suite", unit="mission", file=sys.stderr, disable=args.quiet,
+               smoothing=0.05)
+
+    def on_plan(tasks):
+        bar.total = len(tasks)
+        bar.refresh()
+
+    try:
+        summary, results = montecarlo.run_suite(config, run_suite_task, workers=workers,
+                                                scheduler=args.scheduler,
+                                                progress=bar.update, on_plan=on_plan)
+    finally:
+        bar.close()
+    files = report.write_suite_report(summary, results, out,
+                                      plots=False if args.no_plots else write_suite_panels)
+    summary["files"] = files
+    print(report.suite_markdown(summary))
+    print(f"\nresults in {os.path.abspath(out)}/ ({summary['n_tasks']} missions, "
+          f"{summary['wall_s']:.0f} s)")
+    if args.json:
+        print(json.dumps(to_jsonable(summary)))
+    return 0
+
+
 def run(args) -> int:
     from tqdm import tqdm
 
     from ..analysis import montecarlo, report
     from ..core.jsonutil import to_jsonable
 
-    config = config_from_args(args)
     workers = default_workers() if args.workers is None else args.workers
+    if args.suite:
+        return run_suite(args, workers)
+    config = config_from_args(args)
     # resolve the scenarios now, so a bad path fails before any work
     montecarlo.load_bench_scenario(config.scenario)
     if config.rotation_scenario:

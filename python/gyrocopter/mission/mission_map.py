@@ -40,15 +40,26 @@ def plot_mission(result, path, terrain=None, area=None):
 def mission_figure(result, terrain=None, area=None):
     """The mission map as a matplotlib Figure (Agg); ``plot_mission`` saves it."""
     plt = maps.agg_pyplot()
+    fig, ax = plt.subplots(figsize=(8.5, 9.0), dpi=110)
+    draw_mission(ax, result, terrain, area)
+    fig.tight_layout()
+    return fig
+
+
+def draw_mission(ax, result, terrain=None, area=None, title=None, polygon=None):
+    """Draw the mission map (module docstring) on a matplotlib Axes; ``polygon``:
+    a polygon search area's [[x, y], ...] drawn beside its bounding box ``area``."""
     d = result if isinstance(result, dict) else result.to_dict()
     o = d.get("origin")
     origin = None if not o else (o["lat_deg"], o["lon_deg"], o.get("alt_m", 0.0))
     records = {r["tag"]: r for r in d.get("results") or []}
-    fig, ax = plt.subplots(figsize=(8.5, 9.0), dpi=110)
     if terrain is not None:
         maps.draw_terrain(ax, terrain)
     if area is not None:
         maps.draw_search_area(ax, area)
+    if polygon is not None:
+        xs, ys = [float(v[0]) for v in polygon], [float(v[1]) for v in polygon]
+        ax.plot(xs + xs[:1], ys + ys[:1], color="black", lw=1.2, label="search area (polygon)")
     for tr, tag in zip(d["true_tracks"], d["tags"]):
         k = int(tag["tag"])
         est = tag["final_estimate"] or tag["estimate_at_localization"]
@@ -66,9 +77,8 @@ def mission_figure(result, terrain=None, area=None):
         maps.draw_vehicle_path(ax, vp["x"], vp["y"], mark_start=True)
     maps.legend_entries(ax, "truth: track, x at the estimate's time")
     t_all = d.get("time_all_localized_s")
-    title = f"{d['method']} / {d['planner_mode']} planner, seed {d['seed']}"
+    if title is None:
+        title = f"{d['method']} / {d['planner_mode']} planner, seed {d['seed']}"
     title += f": all localized in {t_all:.0f} s" if t_all is not None else \
         f": {d['tags_localized']}/{len(d['tags'])} localized"
     maps.finish_map(ax, title, legend_loc="below", fontsize=7, origin=origin)
-    fig.tight_layout()
-    return fig

@@ -1,8 +1,8 @@
 # Scenario suite (docs/simulator.md "Scenario suite"): moderately rough terrain
 # Hills rougher than paper_sim's (spectral exponent 3.0, relief ~120 m inside the
 # area), five tags at the deepest local minima of this DEM (picked once with
-# scripts/suite_valley_tags.py and written here). The vehicle flies 40 m above the
-# highest ground.
+# scripts/suite_valley_tags.py and written here). The vehicle flies about 30 m above
+# the highest ground within 100 m of the area.
 name: rough_moderate
 description: >-
   Suite: moderately rough hills (exponent 3.0), 5 tags in valleys.
@@ -53,7 +53,7 @@ antenna: {pattern: default, mount_offset_deg: 0.0}
 vehicle:
   x: 500.0
   y: 20.0
-  altitude_m: 135.0
+  altitude_m: 145.0       # ENU z: ~30 m or more above the highest ground near the area
   speed_m_s: 10.0
   yaw_rate_deg_s: 40.0
 

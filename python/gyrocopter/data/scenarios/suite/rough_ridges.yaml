@@ -1,8 +1,8 @@
 # Scenario suite (docs/simulator.md "Scenario suite"): rough terrain, the issue's condition
 # Hills of ~180 m relief over 1 km with more short-wavelength roughness (spectral
 # exponent 2.6), four tags at the deepest local minima of this DEM, in radio shadow of
-# the ridges (picked once with scripts/suite_valley_tags.py). The vehicle flies 40 m
-# above the highest ground.
+# the ridges (picked once with scripts/suite_valley_tags.py). The vehicle flies about
+# 30 m above the highest ground within 100 m of the area.
 name: rough_ridges
 description: >-
   Suite: rough hills (relief ~180 m over 1 km, exponent 2.6), 4 tags in valleys.
@@ -52,7 +52,7 @@ antenna: {pattern: default, mount_offset_deg: 0.0}
 vehicle:
   x: 500.0
   y: 20.0
-  altitude_m: 110.0
+  altitude_m: 105.0       # ENU z: ~30 m or more above the highest ground near the area
   speed_m_s: 10.0
   yaw_rate_deg_s: 40.0
 

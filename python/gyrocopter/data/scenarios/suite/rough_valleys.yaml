@@ -2,7 +2,8 @@
 # Steep hills with much short-wavelength roughness (relief over 200 m inside the 1 km
 # area, spectral exponent 2.5; paper_sim: 90 m, 3.2), four tags at the deepest local
 # minima of this DEM, in radio shadow of the ridges around them (picked once with
-# scripts/suite_valley_tags.py). The vehicle flies 40 m above the highest ground.
+# scripts/suite_valley_tags.py). The vehicle flies about 30 m above the highest ground
+# within 100 m of the area.
 name: rough_valleys
 description: >-
   Suite: steep rough hills (relief > 200 m over 1 km, exponent 2.5), 4 tags in valleys.
@@ -52,7 +53,7 @@ antenna: {pattern: default, mount_offset_deg: 0.0}
 vehicle:
   x: 500.0
   y: 20.0
-  altitude_m: 115.0
+  altitude_m: 140.0       # ENU z: ~30 m or more above the highest ground near the area
   speed_m_s: 10.0
   yaw_rate_deg_s: 40.0
 
