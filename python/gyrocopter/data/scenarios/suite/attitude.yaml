@@ -52,7 +52,7 @@ antenna: {pattern: default, mount_offset_deg: 0.0}
 vehicle:
   x: 500.0
   y: 20.0
-  altitude_m: 80.0       # ENU z: ~30 m or more above the highest ground near the area
+  altitude_m: 80.0       # ENU z: ~30 m or more above the highest ground near the area       # ENU z: ~30 m or more above the highest ground near the area
   speed_m_s: 10.0
   yaw_rate_deg_s: 40.0
   attitude: {tilt_at_cruise_deg: 15.0, max_tilt_deg: 30.0, elevation_exponent: 3.0}

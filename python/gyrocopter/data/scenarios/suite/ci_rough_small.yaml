@@ -1,10 +1,11 @@
 # Scenario suite (docs/simulator.md "Scenario suite"): small rough terrain for CI
 # Small variant of rough_ridges for the CI test (tests/test_suite_scenarios.py): 500 m
-# x 500 m of rough hills (spectral exponent 2.6), two tags at the deepest local minima
-# of this DEM (scripts/suite_valley_tags.py), a short mission.
+# x 500 m of rough hills (spectral exponent 2.5), two tags in the deepest valleys of
+# this DEM (local minima), a short mission; the DEM's seed was chosen among six so
+# that Algorithm 1 today reports a confident miss on some seeds (the CI test's case).
 name: ci_rough_small
 description: >-
-  Suite (CI): 500 m x 500 m rough hills (exponent 2.6), 2 tags in valleys, short mission.
+  Suite (CI): 500 m x 500 m rough hills (exponent 2.5), 2 tags in valleys, short mission.
 seed: 41
 duration_s: 400         # the suite's mission time cap (gyrocopter bench --suite)
 start_time: "2026-03-01T22:00:00Z"
@@ -16,9 +17,9 @@ area: {xmin: 0.0, xmax: 500.0, ymin: 0.0, ymax: 500.0}
 terrain:
   type: synthetic
   resolution_m: 10.0
-  relief_m: 120.0
-  spectral_exponent: 2.6
-  seed: 4101
+  relief_m: 160.0
+  spectral_exponent: 2.5
+  seed: 4107
   profile_points: 48
 
 tag_defaults:
@@ -33,8 +34,8 @@ tag_defaults:
   drift_hz_per_s: 0.2
 
 tags:
-  - {name: valley0, freq_hz: 150.020e6, x: 160.0, y: 450.0, freq_offset_hz: 310.0}
-  - {name: valley1, freq_hz: 150.045e6, x: 340.0, y: 120.0, freq_offset_hz: -420.0}
+  - {name: valley0, freq_hz: 150.020e6, x: 400.0, y: 290.0, freq_offset_hz: 310.0}
+  - {name: valley1, freq_hz: 150.045e6, x: 180.0, y: 300.0, freq_offset_hz: -420.0}
 
 receiver:
   samp_rate: 250000.0
@@ -49,7 +50,7 @@ antenna: {pattern: default, mount_offset_deg: 0.0}
 vehicle:
   x: 250.0
   y: 10.0
-  altitude_m: 80.0       # ENU z: ~30 m or more above the highest ground near the area
+  altitude_m: 125.0       # ENU z: ~30 m or more above the highest ground near the area
   speed_m_s: 10.0
   yaw_rate_deg_s: 40.0
 

@@ -53,7 +53,7 @@ antenna: {pattern: default, mount_offset_deg: 0.0}
 vehicle:
   x: 450.0
   y: 40.0
-  altitude_m: 85.0       # ENU z: ~30 m or more above the highest ground near the area
+  altitude_m: 85.0       # ENU z: ~30 m or more above the highest ground near the area       # ENU z: ~30 m or more above the highest ground near the area
   speed_m_s: 10.0
   yaw_rate_deg_s: 40.0
 
