@@ -167,34 +167,42 @@ def suite_config_from_args(args):
 
 def run_suite(args, workers) -> int:
     """gyrocopter bench --suite (module docstring)."""
-    from tqdm import tqdm
-
     from ..analysis import montecarlo, report
-    from ..core.jsonutil import to_jsonable
     from ..mission.suite import run_suite_task, write_suite_panels
 
     config = suite_config_from_args(args)
-    for name in config.scenario_names():
-        montecarlo.load_bench_scenario(name)
     out = args.output or options.default_output_dir("bench")
     report.prepare_output_dir(out, force=args.force, allow="--force")
-    bar = tqdm(total=0, desc="suite", unit="mission", file=sys.stderr, disable=args.quiet,
+    return _run_and_report(
+        args, out, "suite", len,
+        lambda **kw: montecarlo.run_suite(config, run_suite_task, workers=workers,
+                                          scheduler=args.scheduler, **kw),
+        lambda summary, results: report.write_suite_report(
+            summary, results, out, plots=False if args.no_plots else write_suite_panels),
+        report.suite_markdown)
+
+
+def _run_and_report(args, out, desc, count, start, write, markdown):
+    """Run a planned study with a progress bar (``count(plan)`` missions), write its
+    files (``write(summary, results)``), print its Markdown and, with --json, the
+    summary as the last line."""
+    from tqdm import tqdm
+
+    from ..core.jsonutil import to_jsonable
+
+    bar = tqdm(total=0, desc=desc, unit="mission", file=sys.stderr, disable=args.quiet,
                smoothing=0.05)
 
-    def on_plan(tasks):
-        bar.total = len(tasks)
+    def on_plan(plan):
+        bar.total = count(plan)
         bar.refresh()
 
     try:
-        summary, results = montecarlo.run_suite(config, run_suite_task, workers=workers,
-                                                scheduler=args.scheduler,
-                                                progress=bar.update, on_plan=on_plan)
+        summary, results = start(progress=bar.update, on_plan=on_plan)
     finally:
         bar.close()
-    files = report.write_suite_report(summary, results, out,
-                                      plots=False if args.no_plots else write_suite_panels)
-    summary["files"] = files
-    print(report.suite_markdown(summary))
+    summary["files"] = write(summary, results)
+    print(markdown(summary))
     print(f"\nresults in {os.path.abspath(out)}/ ({summary['n_tasks']} missions, "
           f"{summary['wall_s']:.0f} s)")
     if args.json:
@@ -203,10 +211,7 @@ def run_suite(args, workers) -> int:
 
 
 def run(args) -> int:
-    from tqdm import tqdm
-
     from ..analysis import montecarlo, report
-    from ..core.jsonutil import to_jsonable
 
     workers = default_workers() if args.workers is None else args.workers
     if args.suite:
@@ -218,25 +223,10 @@ def run(args) -> int:
         montecarlo.load_bench_scenario(config.rotation_scenario)
     out = args.output or options.default_output_dir("bench")
     report.prepare_output_dir(out, force=args.force, allow="--force")
-
-    bar = tqdm(total=0, desc="bench", unit="mission", file=sys.stderr, disable=args.quiet,
-               smoothing=0.05)
-
-    def on_plan(plan):
-        bar.total = len(plan.tasks)
-        bar.refresh()
-
-    try:
-        summary, results = montecarlo.run_bench(config, workers=workers,
-                                                scheduler=args.scheduler,
-                                                progress=bar.update, on_plan=on_plan)
-    finally:
-        bar.close()
-    files = report.write_bench_report(summary, results, out, plots=not args.no_plots)
-    summary["files"] = files
-    print(report.bench_markdown(summary))
-    print(f"\nresults in {os.path.abspath(out)}/ ({summary['n_tasks']} missions, "
-          f"{summary['wall_s']:.0f} s)")
-    if args.json:
-        print(json.dumps(to_jsonable(summary)))
-    return 0
+    return _run_and_report(
+        args, out, "bench", lambda plan: len(plan.tasks),
+        lambda **kw: montecarlo.run_bench(config, workers=workers, scheduler=args.scheduler,
+                                          **kw),
+        lambda summary, results: report.write_bench_report(summary, results, out,
+                                                           plots=not args.no_plots),
+        report.bench_markdown)
