@@ -150,6 +150,7 @@ def test_tracker_models_a_scenario_may_choose_are_the_trackers():
     ({"telemetry": {"yaw_noise": 3}}, "telemetry.yaw_noise"),
     ({"planner": {"name": "greedy"}}, "planner.name"),
     ({"planner": {"silent_timeout_s": 0}}, "planner.silent_timeout_s"),
+    ({"planner": {"name": "continuous", "horizon_s": 10}}, "planner.horizon_s"),
     ({"estimator": {"model": "rssi"}}, "estimator.model"),
     ({"estimator": {"n_particles": 10}}, "estimator.n_particles"),
 ])
@@ -342,6 +343,12 @@ def test_scenario_tracker_and_planner_options_apply_and_callers_override():
     d2 = with_keys(planner={"silent_timeout_s": 25.0})
     s2 = MissionSetup.from_scenario(scenario_from_dict(d2), planner_mode="continuous")
     assert s2.planner["silent_timeout_s"] == 25.0
+    # an informative-only option without a planner name cannot reach Algorithm 1
+    d4 = with_keys(planner={"horizon_s": 12.0})
+    assert MissionSetup.from_scenario(scenario_from_dict(d4),
+                                      planner_mode="informative").planner["horizon_s"] == 12.0
+    with pytest.raises(ValueError, match="planner.horizon_s"):
+        MissionSetup.from_scenario(scenario_from_dict(d4), planner_mode="continuous")
     # the formulation is the default method's only
     d3 = paper_dict()
     d3["estimator"] = dict(d3["estimator"], model="pseudo_bearing_rolling")

@@ -158,6 +158,9 @@ class PlannerSpec:
     n_headings: Optional[int] = _spec("int", default=None, optional=True, minimum=2,
                                       maximum=360)
 
+    # options only the information-driven planner takes (planning/informative.py)
+    INFORMATIVE_ONLY = ("horizon_s", "time_value", "n_headings")
+
     def options(self):
         """The planner keyword arguments set here (``name`` and nulls left out)."""
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
@@ -229,6 +232,12 @@ def _check_survey_conditions(sc, source):
                 _fail(source, f"tags[{i}].x", f"({t.x}, {t.y}) is outside area.polygon"
                       + (f" by more than area.tag_margin_m {a.tag_margin_m:g}"
                          if a.tag_margin_m else ""))
+    p = sc.planner
+    if p.name in ("continuous", "discretized"):
+        for k in p.INFORMATIVE_ONLY:
+            if getattr(p, k) is not None:
+                _fail(source, f"planner.{k}", f"is an option of the informative planner, not "
+                                              f"of planner.name {p.name!r}")
     for i, t in enumerate(sc.tags):
         m = t.motion
         if m.model == "home_range" and (m.home_x is None) != (m.home_y is None):

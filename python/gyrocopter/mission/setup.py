@@ -116,7 +116,14 @@ def scenario_planner(scenario, planner_mode=None):
     """
     spec = scenario.planner
     mode = planner_mode or spec.name or DEFAULT_PLANNER_MODE
-    return mode, (spec.options() if spec.name in (None, mode) else {})
+    options = spec.options() if spec.name in (None, mode) else {}
+    if mode != "informative":
+        wrong = [k for k in spec.INFORMATIVE_ONLY if k in options]
+        if wrong:
+            raise ValueError(f"scenario {scenario.source}: planner.{wrong[0]} is an option of "
+                             f"the informative planner, not of the {mode} planner; name the "
+                             f"planner in the section (planner.name: informative)")
+    return mode, options
 
 
 def scenario_tracker_options(scenario, method):
