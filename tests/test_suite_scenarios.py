@@ -427,7 +427,16 @@ def test_suite_plan_pairs_seeds_across_methods():
     cfg = mc.SuiteConfig(scenarios=("suite/ci_fast_small", "suite/ci_rough_small"), sets=3,
                          iq_sets=1)
     tasks, rows = mc.plan_suite_tasks(cfg)
-    assert len(tasks) == 2 * (2 * 3 + 1)
+    # "default" flies Algorithm 1 today (no planner section): the two share missions
+    shared = mc.suite_planner("suite/ci_fast_small", "default") == \
+        mc.suite_planner("suite/ci_fast_small", "continuous")
+    assert len(tasks) == 2 * ((1 if shared else 2) * 3 + 1)
+    three = mc.SuiteConfig(scenarios=("suite/ci_fast_small",), sets=2, iq_sets=0,
+                           methods=("default", "continuous", "informative"))
+    t3, r3 = mc.plan_suite_tasks(three)
+    assert len(t3) == (2 if shared else 3) * 2
+    assert {t3[i]["planner_mode"] for i in r3[("ci_fast_small", "informative")]} == \
+        {"informative"}
     for key in ("ci_fast_small", "ci_rough_small"):
         pairs = {m: [(tasks[i]["truth_seed"], tasks[i]["seed"]) for i in rows[(key, m)]]
                  for m in ("default", "continuous")}
@@ -437,6 +446,29 @@ def test_suite_plan_pairs_seeds_across_methods():
         assert (iq[0]["truth_seed"], iq[0]["seed"]) == pairs["default"][0]
     with pytest.raises(ValueError, match="unknown"):
         mc.SuiteConfig(methods=("greedy",)).validate()
+
+
+def test_suite_on_dask_gives_the_numbers_of_a_serial_run():
+    distributed = pytest.importorskip("distributed")
+    cfg = mc.SuiteConfig(scenarios=("suite/ci_fast_small",), sets=2, iq_sets=0,
+                         methods=("continuous",), panels=False)
+    serial, rs = mc.run_suite(cfg, run_suite_task, workers=1)
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                       host="127.0.0.1", dashboard_address=None,
+                                       memory_limit="1GiB", silence_logs=40)
+    try:
+        dask, rd = mc.run_suite(cfg, run_suite_task, scheduler=cluster.scheduler_address)
+    finally:
+        cluster.close()
+
+    def numbers(results):
+        return [[(t["error_m"], t["nees"], t["status_end"]) for t in r["result"]["tags"]]
+                for r in results]
+    assert numbers(rs) == numbers(rd)
+    assert dask["executor"]["scheduler"].startswith("tcp://127.0.0.1")
+    a = serial["suite"]["ci_fast_small"]["continuous"]
+    b = dask["suite"]["ci_fast_small"]["continuous"]
+    assert {k: a[k] for k in mc.SUITE_METRICS} == {k: b[k] for k in mc.SUITE_METRICS}
 
 
 # --- the small CI scenarios at pulse level -------------------------------------------
@@ -458,7 +490,8 @@ def test_small_suite_scenarios_run_at_pulse_level(name):
     assert "panel" in out[0] and "panel" not in out[1]      # the first seed's map
     assert out[0]["panel"]["true_tracks"] and out[0]["panel"]["vehicle_path"]["x"]
     again = run_suite_task(tasks[0])["result"]               # fixed seeds: reproducible
-    assert [t["error_m"] for t in again["tags"]] == [t["error_m"] for t in out[0]["result"]["tags"]]
+    first = out[0]["result"]["tags"]
+    assert [t["error_m"] for t in again["tags"]] == [t["error_m"] for t in first]
 
 
 # Measured with today's tracker (before the maintainer's consistency work), Algorithm 1,

@@ -613,22 +613,38 @@ def make_suite_task(config, scenario, method, set_index, fidelity="pulse"):
             "panel": bool(config.panels and set_index == 0 and fidelity == "pulse")}
 
 
+def suite_planner(scenario, method):
+    """(planner mode, options) a suite method flies on a scenario
+    (mission.setup.scenario_planner): two methods that fly the same share missions."""
+    from ..mission.setup import scenario_planner
+    mode, options = scenario_planner(load_bench_scenario(scenario), SUITE_METHODS[method])
+    return mode, tuple(sorted(options.items()))
+
+
 def plan_suite_tasks(config):
-    """(tasks, {(scenario key, row name): task indices}); IQ rows are '<method>_iq'."""
+    """(tasks, {(scenario key, row name): task indices}); IQ rows are '<method>_iq'.
+
+    Methods that fly the same planner with the same options on a scenario (today
+    ``default`` is Algorithm 1) share their missions: each runs once, both rows
+    report it.
+    """
     config.validate()
-    tasks, rows = [], {}
+    tasks, rows, index = [], {}, {}
+
+    def add(scenario, method, s, fidelity):
+        key = (scenario, suite_planner(scenario, method), s, fidelity)
+        if key not in index:
+            index[key] = len(tasks)
+            tasks.append(make_suite_task(config, scenario, method, s, fidelity))
+        return index[key]
+
     for scenario in config.scenario_names():
         key = suite_key(scenario)
         for method in config.methods:
-            rows[(key, method)] = []
-            for s in range(config.sets):
-                rows[(key, method)].append(len(tasks))
-                tasks.append(make_suite_task(config, scenario, method, s))
+            rows[(key, method)] = [add(scenario, method, s, "pulse") for s in range(config.sets)]
         for method in config.iq_methods:
-            rows[(key, f"{method}_iq")] = []
-            for s in range(config.iq_sets):
-                rows[(key, f"{method}_iq")].append(len(tasks))
-                tasks.append(make_suite_task(config, scenario, method, s, fidelity="iq"))
+            rows[(key, f"{method}_iq")] = [add(scenario, method, s, "iq")
+                                          for s in range(config.iq_sets)]
     return tasks, rows
 
 
@@ -738,7 +754,8 @@ def aggregate_suite(results):
         "time_mean_s": tm, "time_sd_s": ts, "time_se_s": _se(ts, len(times)),
         "error_mean_m": em, "error_sd_m": es, "error_se_m": _se(es, len(errors)),
         "error_max_m": max(errors) if errors else None,
-        "error_end_mean_m": eem, "error_end_sd_m": ees, "error_end_se_m": _se(ees, len(errors_end)),
+        "error_end_mean_m": eem, "error_end_sd_m": ees,
+        "error_end_se_m": _se(ees, len(errors_end)),
         "nees_mean": float(np.mean(nees)) if nees else None,
         "frac_nees_gt_13_8": float(np.mean(np.asarray(nees) > NEES_999_2DOF)) if nees else None,
         "coverage95_at_localization": _frac(t["covered_at_localization"] for t in loc),

@@ -176,7 +176,8 @@ class MissionSeeds:
         return np.random.SeedSequence([self.truth_seed, TRUTH_TRACK_SEED_KEY])
 
     def start_positions(self, scenario):
-        """(n_tags, 2) tag start positions drawn uniformly over the area (inside a polygon area)."""
+        """(n_tags, 2) tag start positions drawn uniformly over the area (a polygon area:
+        inside the polygon)."""
         xmin, xmax, ymin, ymax = scenario.area.as_tuple()
         n = len(scenario.tags)
         rs = np.random.default_rng(np.random.SeedSequence([self.truth_seed,
