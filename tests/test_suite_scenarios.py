@@ -125,8 +125,11 @@ def test_the_other_conditions_are_in_the_suite():
     assert tm.latency_s > 0 and tm.yaw_bias_deg != 0 and tm.yaw_noise_deg > 0
 
 
-def test_tracker_models_a_scenario_may_choose_are_the_trackers():
+def test_tracker_options_a_scenario_may_set_are_the_trackers():
+    from gnuradio.gyrocopter.core.scenario import EstimatorSpec
+    from gnuradio.gyrocopter.estimation.tracker import TrackerConfig
     assert set(TRACKER_MODELS) <= set(MODELS)
+    assert set(EstimatorSpec.TRACKER_OPTIONS) <= set(TrackerConfig.option_names())
 
 
 # --- validation -------------------------------------------------------------------

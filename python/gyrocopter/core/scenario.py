@@ -441,11 +441,17 @@ class EstimatorSpec:
     outlier_prob: Optional[float] = _spec("float", default=None, optional=True, minimum=0.0,
                                           maximum=1.0)
     localize_updates: Optional[int] = _spec("int", default=None, optional=True, minimum=1)
+    localize_max_bimodality: Optional[float] = _spec("float", default=None, optional=True,
+                                                     above=0.0, maximum=1.0)
+    max_gap: Optional[float] = _spec("float", default=None, optional=True, above=0.0)
+
+    # the TrackerConfig fields a scenario may set (estimation.tracker.TrackerConfig)
+    TRACKER_OPTIONS = ("model", "n_particles", "m", "max_gap", "offset_drift_db",
+                       "outlier_prob", "localize_updates", "localize_max_bimodality")
 
     def tracker_options(self):
         """TrackerConfig fields this section sets beyond the paper's model (nulls left out)."""
-        names = ("model", "n_particles", "m", "offset_drift_db", "outlier_prob",
-                 "localize_updates")
+        names = self.TRACKER_OPTIONS
         return {k: getattr(self, k) for k in names if getattr(self, k) is not None}
 
 
