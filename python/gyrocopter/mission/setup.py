@@ -42,8 +42,10 @@ METHODS = ("pseudo_bearing", "pseudo_bearing_rolling", "rssi", "rssi_wrong_model
 # channel (dual_antenna) and no bearing output (rotation-for-bearing)
 IQ_METHODS = ("pseudo_bearing", "pseudo_bearing_rolling", "rssi", "rssi_wrong_model")
 FIDELITIES = ("pulse", "iq")
-# The default planner: the information-driven one, measured best on the scenario suite
-# and paper_sim (docs/planner.md); the paper's Algorithm 1 stays as "continuous"
+# The planner of a mission that neither its caller nor its scenario's planner section
+# names (gyrocopter mission, bench_mission.py, the engines): the information-driven
+# one, measured best on the scenario suite and paper_sim (docs/planner.md); the
+# paper's Algorithm 1 stays selectable as "continuous"
 DEFAULT_PLANNER_MODE = "informative"
 
 # rotation-for-bearing baseline (paper "Simulation Based Comparisons")
@@ -104,6 +106,37 @@ def refines_localized(refine_localized_m, estimate_xy, heard_xy):
 # / 1.3 / 1.1 (docs/tracker.md "Consistency of the baselines").
 RSSI_IDEAL_SIGMA_SCALE = 1.625
 
+
+def scenario_planner(scenario, planner_mode=None):
+    """(planner mode, keyword arguments) a scenario's ``planner`` section gives a mission.
+
+    The mode is ``planner_mode`` if given, else the section's ``name``, else
+    DEFAULT_PLANNER_MODE. The section's options configure the planner it names
+    (every planner when it names none): a caller choosing another planner gets
+    that planner's defaults (core.scenario.PlannerSpec).
+    """
+    spec = scenario.planner
+    mode = planner_mode or spec.name or DEFAULT_PLANNER_MODE
+    options = spec.options() if spec.name in (None, mode) else {}
+    if mode != "informative":
+        wrong = [k for k in spec.INFORMATIVE_ONLY if k in options]
+        if wrong:
+            raise ValueError(f"scenario {scenario.source}: planner.{wrong[0]} is an option of "
+                             f"the informative planner, not of the {mode} planner; name the "
+                             f"planner in the section (planner.name: informative)")
+    return mode, options
+
+
+def scenario_tracker_options(scenario, method):
+    """TrackerConfig fields a scenario's ``estimator`` section sets beyond the paper's
+    model (core.scenario.EstimatorSpec.tracker_options); its formulation (``model``)
+    only for the default method, pseudo_bearing (the baselines keep their own)."""
+    options = scenario.estimator.tracker_options()
+    if method != "pseudo_bearing":
+        options.pop("model", None)
+    return options
+
+
 # what MissionResult.settings records in place of the exact model's callable
 EXACT_RSSI_MODEL = "simulator (PulseLevelSimulator.rssi_mean_function: true P, n, d0, height, terrain)"
 
@@ -144,12 +177,22 @@ class MissionSeeds:
         return np.random.SeedSequence([self.truth_seed, TRUTH_TRACK_SEED_KEY])
 
     def start_positions(self, scenario):
-        """(n_tags, 2) tag start positions drawn uniformly over the area."""
+        """(n_tags, 2) tag start positions drawn uniformly over the area (a polygon area:
+        inside the polygon)."""
         xmin, xmax, ymin, ymax = scenario.area.as_tuple()
         n = len(scenario.tags)
         rs = np.random.default_rng(np.random.SeedSequence([self.truth_seed,
                                                            RANDOM_START_SEED_KEY]))
-        return np.column_stack([rs.uniform(xmin, xmax, n), rs.uniform(ymin, ymax, n)])
+        xy = np.column_stack([rs.uniform(xmin, xmax, n), rs.uniform(ymin, ymax, n)])
+        polygon = scenario.area.polygon
+        if polygon is not None:             # a polygon area: redraw the ones outside it
+            from ..core.polygon import point_in_polygon
+            out = ~point_in_polygon(xy[:, 0], xy[:, 1], polygon)
+            while np.any(out):
+                k = int(np.count_nonzero(out))
+                xy[out] = np.column_stack([rs.uniform(xmin, xmax, k), rs.uniform(ymin, ymax, k)])
+                out = ~point_in_polygon(xy[:, 0], xy[:, 1], polygon)
+        return xy
 
 
 def tracker_config(scenario, method, seed=0, simulator=None, m=None, overrides=None):
@@ -177,6 +220,7 @@ def tracker_config(scenario, method, seed=0, simulator=None, m=None, overrides=N
                "n_tags": len(scenario.tags), "omni_gain_db": scenario.antenna.omni_gain_db,
                # not hearing a tag for a period is information (estimation/silence.py)
                "silence_period_s": tags_period_s(scenario)}
+    options.update(scenario_tracker_options(scenario, method))
     if m is not None:
         options["m"] = m
     if method == "rssi":
@@ -234,7 +278,7 @@ class MissionSetup:
     bearing_rng: np.random.Generator
 
     @classmethod
-    def from_scenario(cls, scenario, method="pseudo_bearing", planner_mode=DEFAULT_PLANNER_MODE,
+    def from_scenario(cls, scenario, method="pseudo_bearing", planner_mode=None,
                       fidelity="pulse", seed=0, truth_seed=None, max_time_s=900.0,
                       yaw_rate_deg=None, speed=None, m=None, tracker_overrides=None,
                       planner_kwargs=None, random_start=False):
@@ -245,6 +289,8 @@ class MissionSetup:
                              f"got {max_time_s!r}")
         sc = scenario
         v = sc.vehicle
+        # planner_mode None: the scenario's planner section, else the default
+        planner_mode, scenario_planner_kwargs = scenario_planner(sc, planner_mode)
         seeds = MissionSeeds.of(seed, truth_seed)
         noise_seq, bearing_seq = seeds.measurement_streams()
         simulator = PulseLevelSimulator(
@@ -263,6 +309,7 @@ class MissionSetup:
             planner.update(localized_det=tracker.localized_det, sigma_db=tracker.sigma_db,
                            offset_drift_db=tracker.offset_drift_db,
                            pattern=sc.antenna.pattern)
+        planner.update(scenario_planner_kwargs)
         planner.update(planner_kwargs or {})
         return cls(scenario=sc, method=method, planner_mode=planner_mode, fidelity=fidelity,
                    seeds=seeds, max_time_s=float(max_time_s), yaw_rate_deg=yaw_rate,
