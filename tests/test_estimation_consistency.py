@@ -209,3 +209,36 @@ def test_a_tag_whose_rssi_the_model_cannot_explain_is_suspect_not_localized():
     status, seen = run(True)
     assert status != "localized" and seen
     assert run(False)[0] == "localized"
+
+
+def test_a_replays_pose_track_is_judged_in_message_order():
+    """set_pose_track: the silences a replay applies depend only on the messages'
+    order, not on when its telemetry thread delivered the poses: two trackers fed
+    the same pulses give identical particles; a bad track is refused."""
+    rng = np.random.default_rng(8)
+    times = np.arange(90, dtype=float)
+    poses = gyrating_line_poses(times, (200.0, 400.0), (8.0, 0.0), yaw0=0.2)
+    # tag 0 heard for the first 40 s, tag 1 throughout: tag 0's silence is judged at
+    # tag 1's messages
+    pulses = []
+    for k, t in enumerate(times):
+        pose = poses[k]
+        if t < 40:
+            pulses.append(PulseSynth(sigma_db=2.0, rng=rng).pulse(0, t, (420.0, 480.0), pose))
+        pulses.append(PulseSynth(sigma_db=2.0, rng=rng).pulse(1, t + 0.5, (700.0, 600.0), pose))
+    track_t = np.arange(0.0, 90.0, 0.1)
+    xy = np.array([gyrating_line_poses([t], (200.0, 400.0), (8.0, 0.0), yaw0=0.2)[0][:2]
+                   for t in track_t])
+    runs = []
+    for _ in range(2):
+        tr = MultiTagTracker(n_particles=2000, area=AREA, seed=3, localized_det=1.0)
+        tr.set_pose_track(track_t, xy[:, 0], xy[:, 1])
+        for p in pulses:
+            tr.process_pulse(p)
+        runs.append(tr)
+    assert runs[0].filter(0).n_silences > 10
+    np.testing.assert_array_equal(runs[0].filter(0).particles, runs[1].filter(0).particles)
+    with pytest.raises(ValueError, match="decrease"):
+        runs[0].set_pose_track([0.0, 2.0, 1.0], [0.0] * 3, [0.0] * 3)
+    with pytest.raises(ValueError, match="finite"):
+        runs[0].set_pose_track([0.0, 1.0], [0.0, float("nan")], [0.0, 0.0])

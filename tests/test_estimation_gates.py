@@ -272,6 +272,8 @@ def test_tracker_config_admits_what_a_folding_detector_emits_late():
     raised = base.admitting_folds(det)
     assert raised.max_late_s == pytest.approx(max_late_for_fold_s(4, 9.0, fold_jitter_s=0.001))
     assert raised.n_particles == base.n_particles
+    # silence is judged only once a fold's late pulses are in (estimation/silence.py)
+    assert raised.silence_delay_s == pytest.approx(raised.max_late_s)
     # a config that admits more already is kept
-    wide = base.replace(max_late_s=60.0)
+    wide = base.replace(max_late_s=60.0, silence_delay_s=60.0)
     assert wide.admitting_folds(det) is wide

@@ -143,5 +143,5 @@ def test_iq_mission_records_the_informative_planners_decision_times():
     decisions = r.settings["planner_decision_ms"]
     assert len(decisions) > 0 and all(math.isfinite(x) and x > 0 for x in decisions)
     # Algorithm 1 keeps no decision times: the key is absent, as at pulse level
-    r1 = run_iq_mission("paper_sim", seed=0, max_time_s=5.0)
+    r1 = run_iq_mission("paper_sim", planner_mode="continuous", seed=0, max_time_s=5.0)
     assert "planner_decision_ms" not in r1.settings

@@ -430,16 +430,20 @@ def test_suite_plan_pairs_seeds_across_methods():
     cfg = mc.SuiteConfig(scenarios=("suite/ci_fast_small", "suite/ci_rough_small"), sets=3,
                          iq_sets=1)
     tasks, rows = mc.plan_suite_tasks(cfg)
-    # "default" flies Algorithm 1 today (no planner section): the two share missions
-    shared = mc.suite_planner("suite/ci_fast_small", "default") == \
-        mc.suite_planner("suite/ci_fast_small", "continuous")
-    assert len(tasks) == 2 * ((1 if shared else 2) * 3 + 1)
+    # methods that fly the same planner with the same options share their missions
+    # ("default" is the informative planner, a scenario without a planner section)
+    def distinct(methods):
+        return len({mc.suite_planner("suite/ci_fast_small", m) for m in methods})
+    assert distinct(("default", "informative")) == 1
+    assert len(tasks) == 2 * (distinct(("default", "continuous")) * 3 + 1)
     three = mc.SuiteConfig(scenarios=("suite/ci_fast_small",), sets=2, iq_sets=0,
                            methods=("default", "continuous", "informative"))
     t3, r3 = mc.plan_suite_tasks(three)
-    assert len(t3) == (2 if shared else 3) * 2
-    assert {t3[i]["planner_mode"] for i in r3[("ci_fast_small", "informative")]} == \
-        {"informative"}
+    assert len(t3) == distinct(("default", "continuous", "informative")) * 2 == 4
+    # None: the scenario's planner, else mission.setup.DEFAULT_PLANNER_MODE
+    from gnuradio.gyrocopter.mission.setup import DEFAULT_PLANNER_MODE
+    assert {t3[i]["planner_mode"] or DEFAULT_PLANNER_MODE
+            for i in r3[("ci_fast_small", "informative")]} == {"informative"}
     for key in ("ci_fast_small", "ci_rough_small"):
         pairs = {m: [(tasks[i]["truth_seed"], tasks[i]["seed"]) for i in rows[(key, m)]]
                  for m in ("default", "continuous")}

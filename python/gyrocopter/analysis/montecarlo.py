@@ -624,9 +624,9 @@ def suite_planner(scenario, method):
 def plan_suite_tasks(config):
     """(tasks, {(scenario key, row name): task indices}); IQ rows are '<method>_iq'.
 
-    Methods that fly the same planner with the same options on a scenario (today
-    ``default`` is Algorithm 1) share their missions: each runs once, both rows
-    report it.
+    Methods that fly the same planner with the same options on a scenario (``default``
+    and ``informative`` where the scenario names no planner) share their missions:
+    each runs once, both rows report it.
     """
     config.validate()
     tasks, rows, index = [], {}, {}

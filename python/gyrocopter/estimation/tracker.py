@@ -851,6 +851,8 @@ class MultiTagTracker:
                          config.rssi_limits_db, config.position_margin_m)
         self.silence = config.silence_model()
         self._poses = deque()  # (time, x, y) of the last silence_delay_s + a margin
+        self._track = None     # a whole flight's pose track (set_pose_track), and
+        self._track_next = 0   # the index of its first pose not judged yet
 
     def _init_gates(self, max_tags, max_late_s, max_ahead_s, rssi_limits_db, position_margin_m):
         """Plausibility gates (estimation/gates.py); each bad bound raises ValueError naming it."""
@@ -919,6 +921,8 @@ class MultiTagTracker:
             return self._update(tag, msg, method, None)  # no pose: the filters skip it
         reason = self.clock.judge(t)
         if reason is None:
+            if self._track is not None and self.silence is not None:
+                self._judge_track(t)
             return self._update(tag, msg, method, t)
         replay = None if reason == "time_absurd" else self.clock.dissent(t, (msg, method))
         if replay is None:
@@ -1007,8 +1011,9 @@ class MultiTagTracker:
         likelihood (estimation/silence.py). Poses wait until the pulses of their
         time have had the chance to arrive: a pose is judged once it is
         ``silence_delay_s`` older than the newest pose, which must cover the
-        detector's latency and, in a replay, how far the telemetry may run ahead
-        of the IQ (replay/flowgraph.py sets it), so neither reads as silence.
+        detector's latency, so it does not read as silence. (A replay, whose
+        telemetry runs ahead of the IQ by a varying amount, gives the tracker the
+        whole track instead: ``set_pose_track``.)
         Then every tag not localized that has not been heard for
         ``window_periods`` periods gets one silence update per period there.
         Returns the estimates that changed. A malformed pose raises MessageError
@@ -1039,6 +1044,31 @@ class MultiTagTracker:
             for est in self._weigh_silences(*self._poses.popleft()):
                 out[est["tag"]] = est
         return [out[k] for k in sorted(out)]
+
+    def set_pose_track(self, times, x, y):
+        """The whole flight's vehicle track (s, m, m; a replay reads it from the tlog
+        first), for the missed-detection likelihood instead of ``note_pose``: the
+        poses are then judged in the order of the messages, at each message's time
+        minus ``silence_delay_s``, so a replay gives the same result whatever its
+        threads do (docs/tracker.md "Not hearing"). ValueError on a track that is
+        not finite, of unequal lengths or not in time order."""
+        t, px, py = (np.asarray(v, dtype=float).ravel() for v in (times, x, y))
+        if not (t.shape == px.shape == py.shape):
+            raise ValueError("pose track: times, x and y must have the same length")
+        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(px)) and np.all(np.isfinite(py))):
+            raise ValueError("pose track: times, x and y must be finite")
+        if t.size > 1 and np.any(np.diff(t) < 0):
+            raise ValueError("pose track: times must not decrease")
+        self._track = (t, px, py)
+        self._track_next = 0
+
+    def _judge_track(self, now):
+        """Silence updates at the track's poses up to ``now - silence_delay_s``."""
+        t, px, py = self._track
+        end = int(np.searchsorted(t, now - self.silence.delay_s, side="right"))
+        for k in range(self._track_next, end):
+            self._weigh_silences(float(t[k]), float(px[k]), float(py[k]))
+        self._track_next = max(self._track_next, end)
 
     def _weigh_silences(self, t, x, y):
         """One silence update at the vehicle's (x, y) at time ``t`` for every tag not

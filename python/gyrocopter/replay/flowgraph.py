@@ -111,16 +111,13 @@ class ReplayFlowgraph:
                                                    "n_tags": len(rec.tag_freqs),
                                                    **(tracker or {})})
         config = config.admitting_folds(det_kw)
-        if use_tlog and config.silence_range_m is not None:
-            # the telemetry may run up to the clock's lookahead plus its own max_lead_s
-            # ahead of the stream, and the detector reports a pulse after its pose: a
-            # pose is judged for silence only once the pulses of its time are in
-            lead = 2.0 * lookahead + 3.0 + 2.0
-            if config.silence_delay_s < lead:
-                config = config.replace(silence_delay_s=lead)
         self.tracker_config = config
         self.differencer = rssi_differencer(m=config.m, max_gap=config.max_gap)
         self.tracker = tracker_block(config)
+        if use_tlog and config.silence_range_m is not None:
+            # the tlog's whole track, judged in message order (deterministic replays)
+            self.tracker.tracker.set_pose_track(scan.poses["time"], scan.poses["x"],
+                                                scan.poses["y"])
         self.pulses = message_collector("replay_pulses")
         self.estimates = message_collector("replay_estimates")
         tb.msg_connect(self.detector, "pulses", self.differencer, "pulses")
@@ -143,7 +140,6 @@ class ReplayFlowgraph:
             block_done = self.telemetry.source.on_done
             self.telemetry.source.on_done = lambda: (self._telemetry_ended(), block_done())
             tb.msg_connect(self.telemetry, "pose", self.detector, "pose")
-            tb.msg_connect(self.telemetry, "pose", self.tracker, "pose")
             tb.msg_connect(self.telemetry, "pose", self.clock, "pose")
             tb.msg_connect(self.clock, "clock", self.telemetry, "clock")
             # The detector emits pulses at once, without a pose, until it has seen
