@@ -242,3 +242,43 @@ def test_a_replays_pose_track_is_judged_in_message_order():
         runs[0].set_pose_track([0.0, 2.0, 1.0], [0.0] * 3, [0.0] * 3)
     with pytest.raises(ValueError, match="finite"):
         runs[0].set_pose_track([0.0, 1.0], [0.0, float("nan")], [0.0, 0.0])
+
+
+def test_one_overwhelming_update_is_tempered_to_the_ess_floor():
+    """ParticleFilter(min_ess_fraction): a measurement that would leave a handful of
+    particles moves the cloud only as far as the cloud can represent (the rough-terrain
+    collapse: one terrain null read as a bearing took a 25 m cloud to 5 m)."""
+    from gnuradio.gyrocopter.estimation.particle_filter import ParticleFilter
+    def cloud(frac):
+        pf = ParticleFilter(4000, AREA, 0.0, np.random.default_rng(9), min_ess_fraction=frac,
+                            resample_threshold=0.5)
+        d2 = (pf.px - 300.0) ** 2 + (pf.py - 700.0) ** 2
+        pf.update(-d2 / 2.0)      # a 1 m-sd "measurement": a few particles at most
+        return pf
+    sharp, floored = cloud(0.0), cloud(0.02)
+    assert sharp.n_tempered == 0 and floored.n_tempered == 1
+    assert 0.0 < floored.last_beta < 1.0
+    # the ESS kept before resampling: at the floor (bisection to 2^-30 in beta)
+    assert floored.last_ess == pytest.approx(0.02 * 4000, rel=0.05)
+    assert sharp.last_ess < 5
+    # an ordinary update is not touched
+    calm = ParticleFilter(4000, AREA, 0.0, np.random.default_rng(9), min_ess_fraction=0.02)
+    calm.update(-((calm.px - 300.0) ** 2) / (2 * 200.0 ** 2))
+    assert calm.n_tempered == 0
+    with pytest.raises(ValueError, match="min_ess_fraction"):
+        ParticleFilter(100, AREA, min_ess_fraction=0.6, resample_threshold=0.5)
+
+
+def test_a_tag_is_localized_only_on_a_full_tested_window():
+    """ConsistencyTest.verdict: None until a window of scores is in, False as soon as
+    the scores in exceed a full window's limit, else True."""
+    t = ConsistencyTest(window=20, alpha=0.01)
+    for _ in range(19):
+        t.push(1.0)
+    assert t.verdict is None
+    t.push(1.0)
+    assert t.verdict is True
+    wild = ConsistencyTest(window=20, alpha=0.01)
+    for _ in range(4):
+        wild.push(4.0)                # 64 > chi2_0.99(20) = 37.6 after four pulses
+    assert wild.verdict is False

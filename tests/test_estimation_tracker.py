@@ -295,9 +295,12 @@ N_JUDGE = 4000
 
 def judged_filter(localize_updates, model="pseudo_bearing"):
     """A tag filter whose cloud the test sets before each update (sigma_q = 0: the
-    prediction leaves it as set; a flat likelihood: the update leaves it as set)."""
+    prediction leaves it as set; a flat likelihood: the update leaves it as set). The
+    consistency test, which needs pulses, is off: these tests are about the cloud's
+    shape (test_estimation_consistency.py tests the model's verdict)."""
     tr = MultiTagTracker(TrackerConfig(model=model, n_particles=N_JUDGE, seed=0, sigma_q=0.0,
-                                       localize_updates=localize_updates))
+                                       localize_updates=localize_updates,
+                                       consistency_window=0))
     return tr.filter(0)
 
 
@@ -372,7 +375,7 @@ def test_a_cloud_collapsed_onto_one_particle_is_localized():
     copies of it: det(cov) = 0, a point, localized (its bimodality must not read the
     round-off of the mean as a second mode)."""
     tr = MultiTagTracker(TrackerConfig(n_particles=500, seed=0, sigma_q=0.0, regularization=0.0,
-                                       localize_updates=1))
+                                       localize_updates=1, consistency_window=0))
     f = tr.filter(0)
 
     def one_survivor(px, py):

@@ -116,6 +116,17 @@ class ConsistencyTest:
             return True
         return total <= self.limit(n)
 
+    @property
+    def verdict(self):
+        """True (the last full window passes), False (the scores in so far already
+        exceed the limit of a full window: no later pulse can lower the sum of these)
+        or None (fewer than a window in, not yet rejected): a tag is localized only
+        on a tested model (estimation/tracker.py)."""
+        total, n = self.statistic
+        if total > self.limit(self.window) or (n >= self.window // 2 and total > self.limit(n)):
+            return False
+        return True if n >= self.window else None
+
     def state(self):
         return tuple(self.scores2)
 

@@ -42,6 +42,12 @@ def systematic_resample_indices(weights, rng, n=None):
     return np.searchsorted(cumulative, positions, side="right")
 
 
+def _ess_of(log_weights):
+    """1 / sum w^2 of normalised log-weights."""
+    w = np.exp(log_weights)
+    return float(1.0 / np.dot(w, w))
+
+
 def uniform_particles(n, area, rng):
     """N particles uniform over area = (xmin, xmax, ymin, ymax)."""
     xmin, xmax, ymin, ymax = area
@@ -59,12 +65,14 @@ class ParticleFilter:
     rng : numpy Generator.
     prior : optional (N, 2) array of initial particles (replaces the uniform cloud).
     resample_threshold : resample when ESS < threshold * N (0..1].
+    min_ess_fraction : an update that would leave an ESS below this fraction of N is
+        tempered to it (``_tempered``; 0 = never).
     regularization : roughening kernel width as a fraction of the optimal
         Gaussian-kernel bandwidth (0 disables it).
     """
 
     def __init__(self, n_particles, area, sigma_q=2.0, rng=None, prior=None,
-                 resample_threshold=0.5, regularization=0.5):
+                 resample_threshold=0.5, regularization=0.5, min_ess_fraction=0.0):
         if isinstance(n_particles, bool) or int(n_particles) != n_particles or n_particles < 2:
             raise ValueError(f"n_particles must be an integer >= 2, got {n_particles!r}")
         if not (math.isfinite(sigma_q) and sigma_q >= 0):
@@ -79,6 +87,12 @@ class ParticleFilter:
         self.rng = rng if rng is not None else np.random.default_rng()
         self.resample_threshold = float(resample_threshold)
         self.regularization = float(regularization)
+        if not (math.isfinite(min_ess_fraction) and 0.0 <= min_ess_fraction < resample_threshold):
+            raise ValueError(f"min_ess_fraction must be in [0, resample_threshold), got "
+                             f"{min_ess_fraction!r}")
+        self.min_ess_fraction = float(min_ess_fraction)
+        self.n_tempered = 0      # updates tempered to keep min_ess_fraction N (``_tempered``)
+        self.last_beta = 1.0
         # optimal Gaussian-kernel bandwidth factor for d = 2
         self._h_opt = (4.0 / (self.n * (STATE_DIM + 2))) ** (1.0 / (STATE_DIM + 4))
         self.reset(prior)
@@ -187,12 +201,41 @@ class ParticleFilter:
             return False
         lw -= top
         lw -= math.log(np.exp(lw).sum())
+        if self.min_ess_fraction > 0.0 and _ess_of(lw) < self.min_ess_fraction * self.n:
+            lw = self._tempered(loglik)
         self.log_weights = lw
         self.n_updates += 1
         self.last_ess = self.ess()
         if self.last_ess < self.resample_threshold * self.n:
             self.resample()
         return True
+
+    def _tempered(self, loglik):
+        """log w + beta loglik, normalised, with the largest beta in (0, 1) whose ESS is
+        ``min_ess_fraction`` N (bisection): one measurement that would leave a handful
+        of particles (a terrain null read as a bearing) moves the cloud only as far as
+        the cloud can represent; the rest of its information is not used (a
+        conservative likelihood tempering, docs/tracker.md "Honest in rough terrain")."""
+        base = self.log_weights
+        ll = np.where(np.isnan(loglik), -np.inf, loglik)
+        possible = np.isfinite(ll)   # an impossible particle stays impossible
+        target = self.min_ess_fraction * self.n
+
+        def weights_at(beta):
+            lw = np.where(possible, base + beta * np.where(possible, ll, 0.0), -np.inf)
+            lw = lw - lw.max()
+            return lw - math.log(np.exp(lw).sum())
+
+        lo, hi = 0.0, 1.0
+        for _ in range(30):
+            mid = 0.5 * (lo + hi)
+            if _ess_of(weights_at(mid)) >= target:
+                lo = mid
+            else:
+                hi = mid
+        self.n_tempered += 1
+        self.last_beta = lo
+        return weights_at(lo)
 
     def resample(self):
         """Systematic resampling to equal weights, then roughening."""

@@ -73,7 +73,10 @@ DEFAULT_LOCALIZED_DET = 2e4  # m^4, the paper's N_th
 # a 200 m half-detection range (estimation/consistency.py, estimation/silence.py)
 DEFAULT_NOISE_SCALE_WINDOW = 30
 DEFAULT_CONSISTENCY_WINDOW = 20
+DEFAULT_CONSISTENCY_ALPHA = 0.01
 DEFAULT_SILENCE_RANGE_M = 200.0
+# one pulse may not leave fewer than 2 % of the particles effective (ParticleFilter._tempered)
+DEFAULT_MIN_ESS_FRACTION = 0.02
 # Localization decision (docs/tracker.md "Localization"): det(cov) < N_th must hold on this
 # many consecutive updates of a cloud that is not bimodal along its major axis (bimodality
 # coefficient at most that of a uniform distribution, 5/9), so neither a transient dip of
@@ -134,7 +137,8 @@ class TagFilter:
         self.pf = ParticleFilter(config["n_particles"], config["area"], config["sigma_q"], rng,
                                  prior=config.get("prior"),
                                  resample_threshold=config["resample_threshold"],
-                                 regularization=config["regularization"])
+                                 regularization=config["regularization"],
+                                 min_ess_fraction=config.get("min_ess_fraction", 0.0))
         self.localized_time = None
         self.last_time = None  # time of the last accepted message with a pose (tracker's gates)
         self._n_below = 0      # consecutive updates meeting the localization criterion
@@ -158,7 +162,8 @@ class TagFilter:
         pass
 
     def explains_data(self):
-        """Whether the model explains the tag's recent data (estimation/consistency.py);
+        """Whether the model explains the tag's recent data: True, False, or None while
+        too few pulses have been tested to say (estimation/consistency.py);
         formulations without a consistency test always do."""
         return True
 
@@ -237,9 +242,11 @@ class TagFilter:
         if (self.pf.det_cov() < c["localized_det"]
                 and self.pf.bimodality() <= c["localize_max_bimodality"]
                 and self._confirmed(heard_at)):
-            # a tight, unimodal cloud the model cannot explain is suspect, never localized
-            self.suspect = not self.explains_data()
-            self._n_below = 0 if self.suspect else self._n_below + 1
+            # a tight, unimodal cloud the model cannot explain is suspect, never
+            # localized; one it has not been tested on a full window yet waits
+            verdict = self.explains_data()
+            self.suspect = verdict is False
+            self._n_below = self._n_below + 1 if verdict else 0
         else:
             self._n_below = 0
             self.suspect = False
@@ -433,7 +440,7 @@ class OffsetTagFilter(PulseTagFilter):
             self.test.restore(test)
 
     def explains_data(self):
-        return self.test is None or self.test.consistent
+        return True if self.test is None else self.test.verdict
 
     def _restart_segment(self):
         self.offset.restart()
@@ -652,7 +659,7 @@ class TrackerConfig:
     noise_scale_window: int = DEFAULT_NOISE_SCALE_WINDOW
     noise_scale_max: float = 25.0
     consistency_window: int = DEFAULT_CONSISTENCY_WINDOW
-    consistency_alpha: float = 0.01
+    consistency_alpha: float = DEFAULT_CONSISTENCY_ALPHA
     silence_range_m: Optional[float] = DEFAULT_SILENCE_RANGE_M
     silence_pd: float = 0.7
     silence_width_m: float = 30.0
@@ -661,6 +668,7 @@ class TrackerConfig:
     silence_wrong_prior: float = 0.01
     confirm_range_m: Optional[float] = None
     bearing_position_sd_m: float = 0.0
+    min_ess_fraction: float = DEFAULT_MIN_ESS_FRACTION
 
     def __post_init__(self):
         def put(name, value):
@@ -838,6 +846,7 @@ class MultiTagTracker:
             "consistency_alpha": config.consistency_alpha,
             "confirm_range_m": config.confirm_range_m,
             "bearing_position_sd_m": config.bearing_position_sd_m,
+            "min_ess_fraction": config.min_ess_fraction,
         }
         self.model = resolved
         self.n_tags = config.n_tags
