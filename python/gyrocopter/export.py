@@ -35,7 +35,7 @@ import numpy as np
 
 from .core.confidence import CONFIDENCE_LEVEL, N_SIGMA_95
 from .core.ellipse import covariance_ellipse, ellipse_semi_axes  # noqa: F401 (re-exported)
-from .core.files import refuse_overwrite
+from .core.files import atomic_write, refuse_overwrite
 from .core.frames import enu_to_geodetic
 from .mission.result import (RESULT_KEYS, SIMULATION_KEYS, TAG_STATUSES, check_origin,
                              tag_result, utc_of)
@@ -225,7 +225,7 @@ def write_csv(path, records, force=False, allow="force=True"):
     """The result table as CSV (``csv_columns``; empty cells for None)."""
     refuse_overwrite(path, force, allow)
     cols = csv_columns(records)
-    with open(path, "w", newline="") as f:
+    with atomic_write(path, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(cols)
         for r in records:
@@ -237,7 +237,7 @@ def write_geojson(path, items, origin, force=False, allow="force=True", **kwargs
     """Write ``to_geojson``; an existing file is refused unless ``force``
     (the error quotes ``allow``, the caller's way to permit it)."""
     refuse_overwrite(path, force, allow)
-    with open(path, "w") as f:
+    with atomic_write(path, "w") as f:
         json.dump(to_geojson(items, origin, **kwargs), f, indent=1, allow_nan=False)
     return path
 
@@ -245,7 +245,7 @@ def write_geojson(path, items, origin, force=False, allow="force=True", **kwargs
 def write_kml(path, items, origin, force=False, allow="force=True", **kwargs):
     """Write ``to_kml``; an existing file is refused unless ``force``."""
     refuse_overwrite(path, force, allow)
-    with open(path, "w") as f:
+    with atomic_write(path, "w") as f:
         f.write(to_kml(items, origin, **kwargs))
     return path
 

@@ -2,9 +2,12 @@
 
 A sink beside the pulse_detector on the UHD source. It writes
 ``<base>.sigmf-data`` as it goes (``ci16_le`` by default: half the disk of
-cf32, and a B200mini's ADC has 12 bits) and ``<base>.sigmf-meta`` when the
-flowgraph stops, through ``recordings.sigmf_io.SigMFWriter`` (the simulator's
-writer, so real and simulated recordings look the same). The recording
+cf32, and a B200mini's ADC has 12 bits) and ``<base>.sigmf-meta`` from the
+first samples on, rewritten atomically every second and when the flowgraph
+stops, through ``recordings.sigmf_io.SigMFWriter`` (the simulator's writer,
+so real and simulated recordings look the same). The recording is valid at
+every instant: one cut short by a kill or a power cut replays to its last
+complete sample and says it was cut (docs/sigmf.md). The recording
 stands alone (docs/sigmf.md): ``core:sample_rate``, ``core:recorder``
 (module and version), ``core:hw`` (what the flowgraph passes: the B200mini
 flowgraph hands over the UHD source's device information), the capture's
@@ -22,8 +25,10 @@ arrive. Later ``rx_time`` tags that disagree with the sample count (UHD
 restarts the clock tag after an overflow, i.e. samples were dropped) are
 logged and listed in ``gyrocopter:time_jumps`` ([sample, seconds], seconds
 > 0 = samples lost), which the replay reports. Nothing existing is
-overwritten unless ``force``; an interrupted run leaves a ``.partial`` data
-file, never a half recording under the real name.
+overwritten unless ``force``. A write error (a full disk) is logged naming
+the file; the recording then stops, valid up to its last checkpoint and
+marked cut short, and the block goes on consuming samples so the rest of
+the flowgraph keeps running.
 
 The ``clock_offset`` port takes ``mavlink_telemetry``'s clock reports: the
 first whose UTC comes from the autopilot's GPS gives
@@ -134,6 +139,7 @@ class sigmf_sink(gr.sync_block):
         self.enable = bool(enable)
         self.hw = hw
         self.writer = None
+        self.write_error = None
         self.n_bad_poses = 0
         if self.enable:
             if not base:
@@ -248,18 +254,41 @@ class sigmf_sink(gr.sync_block):
             # no rx_time: the given epoch, else the host clock, now
             self.start_epoch = self.default_start_epoch or time.time()
         if self.writer is not None:
-            self.writer.write(x)
+            self._record(x)
         self.samples += n
         return n
 
+    def _sync_metadata(self):
+        """What the block learnt since the start, into the writer's next checkpoint."""
+        if self.start_epoch is not None:
+            self.writer.start_epoch = self.start_epoch
+        if self.time_jumps:
+            self.writer.extra_global["gyrocopter:time_jumps"] = [list(j) for j in self.time_jumps]
+        if self.clock_offset_s is not None:
+            self.writer.extra_global["gyrocopter:clock_offset_s"] = float(self.clock_offset_s)
+
+    def _record(self, x):
+        """Append samples; a write error stops the recording (logged, never fatal)."""
+        try:
+            first = self.writer.n_written == 0
+            self._sync_metadata()
+            self.writer.write(x)
+            if first:                     # the metadata with the real start time at once
+                self.writer.checkpoint()
+        except OSError as exc:
+            self.write_error = f"{exc.filename}: {exc.strerror or exc}"
+            self.logger.error(f"recording stopped: {self.write_error}; the recording is valid "
+                              f"up to its last checkpoint and marked cut short")
+            self.writer.abort()
+            self.writer = None
+
     def stop(self):
         if self.writer is not None:
-            if self.start_epoch is not None:
-                self.writer.start_epoch = self.start_epoch
-            if self.time_jumps:
-                self.writer.extra_global["gyrocopter:time_jumps"] = [list(j) for j in self.time_jumps]
-            if self.clock_offset_s is not None:
-                self.writer.extra_global["gyrocopter:clock_offset_s"] = float(self.clock_offset_s)
-            self.writer.close()
+            self._sync_metadata()
+            try:
+                self.writer.close()
+            except OSError as exc:
+                self.write_error = f"{exc.filename}: {exc.strerror or exc}"
+                self.logger.error(f"closing the recording: {self.write_error}")
             self.writer = None
         return True

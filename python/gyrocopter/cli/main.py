@@ -14,6 +14,8 @@ import argparse
 import importlib
 import sys
 
+from .signals import EXIT_INTERRUPTED  # noqa: F401  (Ctrl-C: 128 + SIGINT; callers import it here)
+
 SUBCOMMANDS = (
     "demo",       # the README's main job on the bundled default
     "detect",     # pulse_detector over a SigMF recording
@@ -24,6 +26,7 @@ SUBCOMMANDS = (
     "crlb",       # CRLB rotation-speed study
     "bench",      # Monte Carlo comparison of methods
     "vehicle",    # simulated multirotor speaking MAVLink over UDP
+    "recover",    # metadata for a .sigmf-data.partial of an older version
 )
 
 # flags of earlier versions: a one-line hint instead of argparse's "unrecognized"
@@ -35,7 +38,6 @@ RENAMED = {
 }
 
 EXIT_USAGE = 2          # bad option, file, key or environment (argparse's own status)
-EXIT_INTERRUPTED = 130  # Ctrl-C (128 + SIGINT)
 
 
 class Parser(argparse.ArgumentParser):
@@ -125,11 +127,13 @@ def main(argv=None):
     if not getattr(args, "_run", None):
         parser.print_help()
         return EXIT_USAGE
+    from .signals import install_stop_signals, interrupted_by, interrupted_status
+    install_stop_signals()
     try:
         return int(args._run(args) or 0)
-    except KeyboardInterrupt:
-        print(f"gyrocopter {args.command}: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except KeyboardInterrupt as exc:
+        print(f"gyrocopter {args.command}: interrupted ({interrupted_by(exc)})", file=sys.stderr)
+        return interrupted_status(exc)
     except Exception as exc:
         # an ImportError raised on purpose (no module name: e.g. "reading a GeoTIFF
         # needs rasterio (apt-get install python3-rasterio)") is the environment;
@@ -138,6 +142,11 @@ def main(argv=None):
         if not (isinstance(exc, known_errors()) or optional_dependency):
             raise
         print(f"gyrocopter {args.command}: error: {describe_error(exc)}", file=sys.stderr)
+        from ..core.files import OutputWriteError
+        if isinstance(exc, OutputWriteError):
+            print(f"gyrocopter {args.command}: the outputs are incomplete; free some space (or "
+                  f"raise the file-size limit) and rerun the same command with --force, or "
+                  f"with -o another folder", file=sys.stderr)
         return EXIT_USAGE
 
 

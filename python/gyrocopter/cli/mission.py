@@ -94,7 +94,7 @@ def summary_of(d):
             "all_localized": d["all_localized"], "tags_localized": d["tags_localized"],
             "time_all_localized_s": d["time_all_localized_s"], "mean_error_m": d["mean_error_m"],
             "mission_time_s": d["mission_time_s"], "wall_time_s": d["wall_time_s"],
-            "realtime_factor": d["realtime_factor"],
+            "realtime_factor": d["realtime_factor"], "complete": d["complete"],
             "tags": [{"tag": t["tag"], "name": t["name"], "localized": t["localized"],
                       "time_to_localize_s": t["time_to_localize_s"], "error_m": t["error_m"],
                       "error_end_m": t.get("error_end_m"),
@@ -140,6 +140,7 @@ def fold_settings(args, scenario):
 
 
 def run(args) -> int:
+    from ..core.files import atomic_write
     from ..core.scenario import load_scenario
     from ..mission.setup import METHODS
 
@@ -175,6 +176,8 @@ def run(args) -> int:
                   tracker_overrides=tracker_overrides, planner_kwargs=planner_kwargs,
                   progress=progress,
                   random_start=args.random_start)
+    from ..mission.result import MissionIncomplete
+    stopped = None
     try:
         if args.fidelity == "pulse":
             from ..mission.pulse_engine import run_mission
@@ -183,13 +186,15 @@ def run(args) -> int:
             from ..mission.iq_engine import run_iq_mission
             result = run_iq_mission(scenario, fold_pulses=fold_pulses,
                                     fold_period_s=fold_period_s, **kwargs)
+    except MissionIncomplete as incomplete:   # Ctrl-C, SIGTERM, SIGHUP: keep what was flown
+        result, stopped = incomplete.result, incomplete.cause
     finally:
         if bar is not None:
             bar.close()
     d = result.to_dict()
     d["detector_fold"] = {"fold_pulses": fold_pulses, "fold_period_s": fold_period_s}
     json_path = os.path.join(directory, "mission.json")
-    with open(json_path, "w") as f:
+    with atomic_write(json_path, "w") as f:
         json.dump(d, f, indent=1)
     files = [json_path]
     from ..export import write_exports
@@ -211,4 +216,10 @@ def run(args) -> int:
         summary = summary_of(d)
         summary["files"] = files
         print(json.dumps(summary))
+    if stopped is not None:
+        from .signals import interrupted_by, interrupted_status
+        print(f"gyrocopter mission: stopped at {result.mission_time_s:.1f} s (interrupted: "
+              f"{interrupted_by(stopped)}); wrote what it had, marked incomplete, to "
+              f"{directory}", file=sys.stderr)
+        return interrupted_status(stopped)
     return 0

@@ -31,6 +31,7 @@ import socket
 import sys
 
 from . import options
+from .signals import interrupted_by, interrupted_status
 
 
 def check_zmq_bind(endpoint, option="--zmq"):
@@ -135,12 +136,13 @@ def run(args) -> int:
                             allow="--force")
     if stopped is not None:
         s = result.summary
+        why = ("interrupted: " + interrupted_by(stopped)
+               if isinstance(stopped, KeyboardInterrupt) else "error")
         print(f"gyrocopter replay: stopped at {s['processed_s']:.1f} of {s['duration_s']:.1f} s "
-              f"({'interrupted' if isinstance(stopped, KeyboardInterrupt) else 'error'}); "
+              f"({why}); "
               f"wrote what it had, marked incomplete, to {out_dir}", file=sys.stderr)
         if isinstance(stopped, KeyboardInterrupt):
-            from .main import EXIT_INTERRUPTED
-            return EXIT_INTERRUPTED
+            return interrupted_status(stopped)
         raise stopped                   # main: one line and exit 2, or a bug's traceback
     s = result.summary
     s["outputs"] = outputs

@@ -44,7 +44,7 @@ from ..core.validate import non_negative
 from ..pmtdict import from_pmt, to_pmt
 from .lockstep import (STALL_S, HandledCounter, SampleGate, Waiter, lockstep_source, pose_tap,
                        tick_samples)
-from .result import MissionLog, planner_settings
+from .result import MissionLog, planner_settings, stopped_early
 from .setup import REFINE_LOCALIZED_M, MissionSetup, detector_fold_kwargs, refines_localized
 
 # Large source buffers: a chunk (one pose period, 10,000 samples at 250 kS/s)
@@ -304,6 +304,7 @@ class IQMission:
         wall0 = time.perf_counter()
         next_report = 1.0
         final = None
+        stopped = None
         self.tb.start()
         try:
             for n_end in chunk_ends:
@@ -321,21 +322,26 @@ class IQMission:
                 if self.progress is not None and self.t >= next_report:
                     next_report += 1.0
                     self.progress(self.t, setup.max_time_s, self.log.n_localized)
-            final = trk.estimates()
+        except KeyboardInterrupt as exc:     # keep what was flown (MissionIncomplete)
+            stopped = exc
         finally:
             self.gate.close()
             self.tb.stop()
             self.tb.wait()
+        final = trk.estimates()
         wall = time.perf_counter() - wall0
         if self.record_dir is not None:
             self._write_tlog()
         self.log.note_pose(self.parts["vehicle"].model.pose())
-        return self.log.result(self.t, wall, final,
+        result = self.log.result(self.t, wall, final,
                                counted_until_s=self.t - REPORT_LATENCY_S,
                                lockstep_period_s=self.pose_period_s,
                                track_after_localized=self.track_after_localized,
                                refine_localized_m=self.refine_localized_m,
                                **planner_settings(self.parts["planner"].planner))
+        if stopped is not None:
+            stopped_early(result, stopped)
+        return result
 
 
     def _write_tlog(self):

@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..analysis import maps
+from ..core.files import atomic_write
 
 
 def _tag_label(tag, rec):
@@ -32,7 +33,8 @@ def plot_mission(result, path, terrain=None, area=None):
     """Write a PNG map of a MissionResult (or its to_dict()) to ``path``."""
     plt = maps.agg_pyplot()
     fig = mission_figure(result, terrain, area)
-    fig.savefig(path, bbox_inches="tight")          # the legend below the map included
+    with atomic_write(path, "wb") as f:
+        fig.savefig(f, format="png", bbox_inches="tight")   # the legend below the map included
     plt.close(fig)
     return path
 

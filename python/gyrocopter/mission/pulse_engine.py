@@ -34,7 +34,7 @@ from ..core.validate import non_negative
 from ..estimation.tracker import MultiTagTracker
 from ..planning.informative import make_planner
 from ..sim.pulse_level import batch_to_dicts
-from .result import MissionLog, planner_settings
+from .result import MissionLog, planner_settings, stopped_early
 from .setup import (BEARING_MIN_PULSES, BEARING_ROTATION_S, BEARING_SIGMA_DEG,
                     REFINE_LOCALIZED_M, MissionSetup, refines_localized)
 
@@ -192,13 +192,19 @@ class ClosedLoopMission:
         self.t = t1
 
     def run(self, progress=None):
+        """Fly to the end; Ctrl-C (or SIGTERM/SIGHUP in the CLI) raises
+        MissionIncomplete holding the result of what was flown."""
         wall0 = _time.perf_counter()
         next_report = 1.0
-        while not self.done:
-            self.step()
-            if progress is not None and self.t >= next_report:
-                next_report += 1.0
-                progress(self.t, self.max_time_s, self.log.n_localized)
+        try:
+            while not self.done:
+                self.step()
+                if progress is not None and self.t >= next_report:
+                    next_report += 1.0
+                    progress(self.t, self.max_time_s, self.log.n_localized)
+        except KeyboardInterrupt as exc:
+            self.log.note_pose(self.vehicle.pose(), self.t)
+            stopped_early(self.result(_time.perf_counter() - wall0), exc)
         self.log.note_pose(self.vehicle.pose(), self.t)
         return self.result(_time.perf_counter() - wall0)
 

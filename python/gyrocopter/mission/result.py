@@ -238,6 +238,8 @@ class MissionResult:
     origin: tuple = None          # (lat, lon, alt) of the ENU frame (the scenario's)
     start_epoch: float = None     # UNIX seconds of mission time 0 (the scenario's start_time)
     results: list = field(default_factory=list)   # tag_result records, one per tag
+    complete: bool = True         # False: stopped early (Ctrl-C, SIGTERM, SIGHUP)
+    stopped_by: str = None        # why it stopped early ("Ctrl-C", "SIGTERM", ...)
 
     @property
     def all_localized(self):
@@ -277,7 +279,27 @@ class MissionResult:
                 "lat_deg": self.origin[0], "lon_deg": self.origin[1], "alt_m": self.origin[2]},
             "start_epoch": self.start_epoch,
             "start_utc": utc_of(0.0, self.start_epoch), "results": self.results,
+            "complete": self.complete, "stopped_by": self.stopped_by,
         })
+
+
+class MissionIncomplete(Exception):
+    """A mission stopped early (Ctrl-C, SIGTERM, SIGHUP); ``result`` is the
+    MissionResult of what it flew (``complete`` False, ``mission_time_s`` the
+    time reached) and ``cause`` the KeyboardInterrupt."""
+
+    def __init__(self, result, cause):
+        super().__init__(f"mission stopped at {result.mission_time_s:.1f} s "
+                         f"({result.stopped_by})")
+        self.result = result
+        self.cause = cause
+
+
+def stopped_early(result, cause):
+    """Mark ``result`` incomplete and raise MissionIncomplete from ``cause``."""
+    result.complete = False
+    result.stopped_by = str(cause) or "Ctrl-C"
+    raise MissionIncomplete(result, cause) from cause
 
 
 def end_error_m(tag):

@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 
 from ..core.timebase import parse_iso_utc
 from ..core.validate import finite
-from .sigmf_io import sigmf_paths
+from .sigmf_io import COMPLETE_KEY, sigmf_paths
 
 ITEM_BYTES = {"ci16_le": 4, "cf32_le": 8}
 
@@ -93,15 +93,28 @@ def _find_meta(path):
     if os.path.isdir(path):
         metas = sorted(glob.glob(os.path.join(path, "*.sigmf-meta")))
         if not metas:
-            raise RecordingError(f"{path}: no .sigmf-meta file in this directory")
+            partials = sorted(glob.glob(os.path.join(path, "*.sigmf-data.partial")))
+            raise RecordingError(f"{path}: no .sigmf-meta file in this directory"
+                                 + (legacy_partial_hint(partials[0]) if partials else ""))
         if len(metas) > 1:
             names = ", ".join(os.path.basename(m) for m in metas)
             raise RecordingError(f"{path}: several recordings ({names}); name one of them")
         return metas[0]
-    meta, _ = sigmf_paths(path)
+    meta, data = sigmf_paths(path)
     if not os.path.isfile(meta):
-        raise RecordingError(f"SigMF metadata not found: {meta}")
+        raise RecordingError(f"SigMF metadata not found: {meta}"
+                             + legacy_partial_hint(data + ".partial"))
     return meta
+
+
+def legacy_partial_hint(partial):
+    """What to do with a ``.sigmf-data.partial`` (the IQ of a recording that
+    versions before the always-valid writer left when killed), or ''."""
+    if not os.path.isfile(partial):
+        return ""
+    return (f"; {partial} is the IQ of an interrupted recording of an older version: "
+            f"recover it with `gyrocopter recover {partial} --samp-rate HZ --center-freq HZ "
+            f"--tags F1,F2,...` (docs/sigmf.md)")
 
 
 def _load_json(path):
@@ -254,7 +267,8 @@ def open_recording(path, tlog=None, require_tlog=False, tag_freqs=None, mount_of
     """
     path = str(path)
     if not os.path.exists(path) and not os.path.exists(sigmf_paths(path)[0]):
-        raise RecordingError(f"recording not found: {path}")
+        raise RecordingError(f"recording not found: {path}"
+                             + legacy_partial_hint(sigmf_paths(path)[1] + ".partial"))
     meta_path = _find_meta(path)
     meta = _load_json(meta_path)
     _, data_path = sigmf_paths(meta_path)
@@ -330,6 +344,10 @@ def open_recording(path, tlog=None, require_tlog=False, tag_freqs=None, mount_of
     rec = Recording(meta_path=meta_path, data_path=data_path, datatype=datatype, samp_rate=fs,
                     center_freq=fc, n_samples=n, start_epoch=start_epoch, issues=issues)
     _extension(rec, meta_path, g)
+    if g.get(COMPLETE_KEY) is False:
+        issues.append(f"{meta_path}: the recording was cut short (the recorder stopped without "
+                      f"closing it: a kill or a power cut); replaying its {n} complete samples "
+                      f"({n / fs:.2f} s)")
     jumps = g.get("gyrocopter:time_jumps") or []
     if not isinstance(jumps, list) or not all(isinstance(j, (list, tuple)) and len(j) == 2
                                               for j in jumps):

@@ -19,10 +19,11 @@ from __future__ import annotations
 
 import json
 import os
+import time
 
 import numpy as np
 
-from ..core.files import refuse_overwrite
+from ..core.files import OutputWriteError, atomic_write, flush_to_disk, refuse_overwrite
 from ..core.timebase import iso_utc, parse_iso_utc
 from ..core.version import __version__
 
@@ -49,6 +50,9 @@ EXTENSION_FIELDS = {
                               "rx_time jumps (overflows): sample index, seconds lost"),
     "gyrocopter:clock_offset_s": ("number", "s", "global",
                                   "autopilot UTC minus receiver clock at the start"),
+    "gyrocopter:recording_complete": ("boolean", "-", "global",
+                                      "false while recording (a recording cut short keeps "
+                                      "false), true once closed"),
     "gyrocopter:tag": ("integer", "-", "annotation", "tag index of a simulated pulse"),
     "gyrocopter:rssi_db": ("number", "dB", "annotation", "true RSSI of a simulated pulse"),
     "gyrocopter:true_bearing": ("number", "rad", "annotation",
@@ -83,18 +87,34 @@ def sigmf_paths(base):
     return base + ".sigmf-meta", base + ".sigmf-data"
 
 
+# the metadata is rewritten at most this often while a recording grows
+CHECKPOINT_S = 1.0
+# gyrocopter:recording_complete: False while recording, True once closed
+COMPLETE_KEY = "gyrocopter:recording_complete"
+
+
 class SigMFWriter:
-    """Stream samples into a SigMF recording; the metadata is written on close.
+    """Stream samples into a SigMF recording that is valid at every instant.
+
+    The metadata is written (atomically: write, flush, fsync, rename) when
+    the recording opens, again at least every ``checkpoint_s`` seconds of
+    wall time while samples arrive (after the data written so far has been
+    flushed and fsync'ed, so the metadata never describes samples the disk
+    lacks) and on close. The data file grows under its final name. Until
+    ``close`` the metadata holds ``gyrocopter:recording_complete: false``:
+    a recording cut short (a kill, a power cut) replays to its last
+    complete sample and the replay says it was cut (docs/sigmf.md).
 
     Refuses to overwrite an existing recording unless ``force`` (the error
-    names the file and ``allow``, the caller's own way to permit it); data goes
-    to a ``.partial`` file renamed on close, so an interrupted run leaves no
-    half recording under the real name.
+    names the file and ``allow``, the caller's own way to permit it). A
+    write error raises ``core.files.OutputWriteError`` naming the file; the
+    recording stays valid up to its last checkpoint.
     """
 
     def __init__(self, base, samp_rate, center_freq, start_epoch, datatype="ci16_le",
                  description="", force=False, hw="", extra_global=None, geolocation=None,
-                 allow="force=True", recorder=RECORDER):
+                 allow="force=True", recorder=RECORDER, checkpoint_s=CHECKPOINT_S,
+                 clock=time.monotonic):
         if datatype not in DATATYPES:
             raise ValueError(f"datatype must be one of {DATATYPES}, got {datatype!r}")
         self.meta_path, self.data_path = sigmf_paths(base)
@@ -112,19 +132,34 @@ class SigMFWriter:
         self.annotations = []
         self.n_written = 0
         self.n_clipped = 0
-        self._tmp = self.data_path + ".partial"
-        self._f = open(self._tmp, "wb")
+        self.complete = False
+        self.checkpoint_s = float(checkpoint_s)
+        self._clock = clock
+        try:
+            self._f = open(self.data_path, "wb")
+        except OSError as exc:
+            raise OutputWriteError(exc.errno, exc.strerror, self.data_path) from exc
+        self.checkpoint()
 
     def write(self, samples):
-        """Append complex64 samples (full-scale units)."""
+        """Append complex64 samples (full-scale units); checkpoints the metadata
+        when ``checkpoint_s`` has passed since the last one."""
         samples = np.asarray(samples, dtype=np.complex64)
         if self.datatype == "ci16_le":
             flat = samples.view(np.float32)
             self.n_clipped += int(np.count_nonzero(np.abs(flat) > 1.0))
-            to_ci16(samples).tofile(self._f)
+            raw = to_ci16(samples)
         else:
-            samples.astype("<c8").tofile(self._f)
+            raw = samples.astype("<c8")
+        try:
+            raw.tofile(self._f)
+        except OSError as exc:
+            raise OutputWriteError(exc.errno, f"{exc.strerror or exc} while recording; the "
+                                              f"recording is valid up to its last checkpoint",
+                                   self.data_path) from exc
         self.n_written += samples.size
+        if self._clock() - self._last_checkpoint >= self.checkpoint_s:
+            self.checkpoint()
 
     def annotate(self, sample_start, sample_count, freq_lower, freq_upper, label, **extra):
         ann = {"core:sample_start": int(sample_start), "core:sample_count": int(sample_count),
@@ -152,6 +187,7 @@ class SigMFWriter:
             glob["core:geolocation"] = {"type": "Point",
                                         "coordinates": [float(lon), float(lat), float(alt)]}
         glob.update(self.extra_global)
+        glob[COMPLETE_KEY] = bool(self.complete)
         capture = {"core:sample_start": 0, "core:frequency": self.center_freq,
                    "core:datetime": iso_utc(self.start_epoch)}
         return {
@@ -160,24 +196,42 @@ class SigMFWriter:
             "annotations": sorted(self.annotations, key=lambda a: a["core:sample_start"]),
         }
 
+    def checkpoint(self):
+        """Flush and fsync the data written so far, then rewrite the metadata
+        atomically (only annotations inside the data on disk)."""
+        self._last_checkpoint = self._clock()
+        if self._f is not None:
+            try:
+                flush_to_disk(self._f)
+            except OSError as exc:
+                raise OutputWriteError(exc.errno, f"{exc.strerror or exc} while recording",
+                                       self.data_path) from exc
+        meta = self.metadata()
+        if not self.complete:    # annotations of samples not yet on disk wait for the next one
+            meta["annotations"] = [a for a in meta["annotations"]
+                                   if a["core:sample_start"] + a["core:sample_count"]
+                                   <= self.n_written]
+        with atomic_write(self.meta_path, "w") as f:
+            json.dump(meta, f, indent=1)
+
     def close(self):
         if self._f is None:
             return
+        self.checkpoint()        # the data on disk, the metadata of all of it
         self._f.close()
         self._f = None
-        os.replace(self._tmp, self.data_path)
-        tmp = self.meta_path + ".partial"
-        with open(tmp, "w") as f:
-            json.dump(self.metadata(), f, indent=1)
-        os.replace(tmp, self.meta_path)
+        self.complete = True
+        self.checkpoint()
 
     def abort(self):
-        """Close and remove the partial data file (after an error)."""
+        """Stop after an error: close the data file and leave the recording as
+        its last checkpoint describes it (marked incomplete)."""
         if self._f is not None:
-            self._f.close()
-            self._f = None
-            if os.path.exists(self._tmp):
-                os.remove(self._tmp)
+            f, self._f = self._f, None
+            try:
+                f.close()
+            except OSError:
+                pass
 
     def __enter__(self):
         return self

@@ -26,7 +26,7 @@ import struct
 
 import numpy as np
 
-from ..core.files import refuse_overwrite
+from ..core.files import atomic_write, refuse_overwrite
 from ..mavlink.codec import FrameDecoder, PoseAssembler, TelemetryEncoder, frame_length, \
     tilt_from_acceleration
 from ..mavlink.link import dialect
@@ -65,8 +65,7 @@ def write_tlog(path, track, origin, start_epoch, force=False, system_id=1, compo
     fields = encoder.fields(boot_ms, track.x, track.y, track.z, track.yaw, vx, vy, vz, yaw_rate,
                             roll, pitch)
     count = 0
-    tmp = path + ".partial"
-    with open(tmp, "wb") as f:
+    with atomic_write(path, "wb") as f:
         def put(stamp_us, msg):
             nonlocal count
             msg.pack(mav)
@@ -85,7 +84,6 @@ def write_tlog(path, track, origin, start_epoch, force=False, system_id=1, compo
                 next_second += 1
             for msg in encoder.messages(fields, k):
                 put(stamps[k], msg)
-    os.replace(tmp, path)
     return count
 
 

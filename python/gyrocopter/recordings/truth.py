@@ -16,7 +16,7 @@ import os
 
 import numpy as np
 
-from ..core.files import refuse_overwrite
+from ..core.files import atomic_write, refuse_overwrite
 
 PULSE_COLUMNS = ("time", "tag", "freq_hz", "emitted", "detected", "rssi_db", "true_rssi_db",
                  "snr_db", "noise_db", "width_s", "true_bearing", "true_azimuth", "distance_m",
@@ -66,14 +66,14 @@ def write_truth(out_dir, info, table, tracks, force=False, basename="truth", all
     doc = dict(info)
     doc["tracks"] = [by_tag[i] for i in sorted(by_tag)]
     doc["pulses"] = pulses
-    with open(json_path, "w") as f:
+    with atomic_write(json_path, "w") as f:
         json.dump(doc, f, indent=None, separators=(",", ":"))
-    with open(pulses_csv, "w", newline="") as f:
+    with atomic_write(pulses_csv, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(cols)
         for row in zip(*(lists[c] for c in cols)):
             w.writerow(row)
-    with open(tracks_csv, "w", newline="") as f:
+    with atomic_write(tracks_csv, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(("time", "tag", "name", "x", "y", "z"))
         w.writerows(tracks)

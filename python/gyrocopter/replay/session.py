@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..core.files import refuse_overwrite
+from ..core.files import atomic_write, refuse_overwrite
 from ..core.jsonutil import to_jsonable
 from ..mission.result import format_tag_table, tag_result, utc_of
 from ..recordings.recording import open_recording
@@ -217,7 +217,7 @@ def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_b
     }
     result = ReplayResult(rec, scan, pulses, estimates, final, summary, truth)
     if stopped is not None:
-        why = "interrupted (Ctrl-C)" if isinstance(stopped, KeyboardInterrupt) else \
+        why = f"interrupted ({str(stopped) or 'Ctrl-C'})" if isinstance(stopped, KeyboardInterrupt) else \
             f"stopped by an error ({type(stopped).__name__}: {stopped})"
         issues.append(f"incomplete: {why} after {summary['processed_s']:.1f} of "
                       f"{duration:.1f} s; the results cover only that part")
@@ -259,7 +259,7 @@ def write_pulses_csv(path, pulses, start_epoch=None, first_sample_time_s=0.0):
     sample (the pulse_detector's start_time: 0 in the replay; the recording's
     UNIX start when `gyrocopter detect` gives the detector that)."""
     t0 = float(first_sample_time_s)
-    with open(path, "w", newline="") as f:
+    with atomic_write(path, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=PULSE_COLUMNS, extrasaction="ignore")
         w.writeheader()
         for p in pulses:
@@ -274,7 +274,9 @@ def write_pulses_csv(path, pulses, start_epoch=None, first_sample_time_s=0.0):
 
 def write_outputs(result, out_dir, force=False, map_png=True, allow="force=True"):
     """Write pulses CSV, estimates JSON, map PNG, GeoJSON, KML and the tag
-    table CSV; returns {kind: path}."""
+    table CSV; returns {kind: path}. Each file is written all or nothing
+    (``core.files.atomic_write``) and estimates.json last: a folder whose
+    estimates.json is missing is incomplete (a write error stopped it)."""
     from ..export import write_exports
 
     os.makedirs(out_dir, exist_ok=True)
@@ -294,9 +296,7 @@ def write_outputs(result, out_dir, force=False, map_png=True, allow="force=True"
            "final": [dict(e, **({"geodetic": geo[int(e["tag"])]} if int(e["tag"]) in geo else {}))
                      for e in finals],
            "history": result.estimates}
-    with open(paths["estimates"], "w") as f:
-        json.dump(to_jsonable(doc), f, indent=1)
-    out = {"pulses": paths["pulses"], "estimates": paths["estimates"]}
+    out = {"pulses": paths["pulses"]}
     has_poses = scan is not None and scan.n_poses
     out.update(write_exports(
         out_dir, result.summary["results"], rec.origin,
@@ -310,6 +310,9 @@ def write_outputs(result, out_dir, force=False, map_png=True, allow="force=True"
     if map_png:
         plot_replay(result, paths["map"])
         out["map"] = paths["map"]
+    with atomic_write(paths["estimates"], "w") as f:
+        json.dump(to_jsonable(doc), f, indent=1)
+    out["estimates"] = paths["estimates"]
     result.outputs = out
     return out
 
@@ -321,7 +324,8 @@ def plot_replay(result, path):
 
     plt = maps.agg_pyplot()
     fig = replay_figure(result)
-    fig.savefig(path, dpi=110, bbox_inches="tight")      # the legend below the map included
+    with atomic_write(path, "wb") as f:
+        fig.savefig(f, format="png", dpi=110, bbox_inches="tight")   # the legend below the map
     plt.close(fig)
 
 
