@@ -17,7 +17,8 @@ from gnuradio.gyrocopter.sim.recording import generate_recording
 from gnuradio.gyrocopter.core.scenario import default_scenario
 
 # commands that write no files and so have no -o/--output (docs/cli.md)
-WRITE_NOTHING = {"vehicle"}
+# no -o: vehicle writes nothing; recover writes the metadata beside the data it names
+WRITE_NOTHING = {"vehicle", "recover"}
 TAKE_SCENARIO = {"demo", "simulate", "mission", "bench"}
 TAKE_RECORDING = {"detect", "replay"}
 
@@ -60,7 +61,7 @@ def test_every_subcommand_is_walked(helps):
     top = run("--help").stdout
     for c in SUBCOMMANDS:
         assert re.search(rf"^\s+{c}\s", top, re.M), c
-    assert len(helps) == 9
+    assert len(helps) == len(SUBCOMMANDS) == 10
 
 
 @pytest.mark.parametrize("command", SUBCOMMANDS)

@@ -21,7 +21,8 @@ from gnuradio.gyrocopter.sim.recording import generate_recording
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 EXAMPLES = sorted(glob.glob(os.path.join(ROOT, "examples", "*.grc")))
-MY_BLOCKS = ("stream_clock", "sigmf_source", "sigmf_sink", "jsonl_sink", "json_pub_sink")
+MY_BLOCKS = ("stream_clock", "sigmf_source", "sigmf_sink", "jsonl_sink", "json_pub_sink",
+             "flight_record")
 
 
 def grc_env():

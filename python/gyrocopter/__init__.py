@@ -12,7 +12,7 @@ estimation/, planning/ and analysis/, which import no GNU Radio):
 * rssi_differencer, tracker, planner, mavlink_telemetry, mavlink_commander,
   gcs_reporter (tag reports for the ground station)
 * simulation and replay: rf_simulator_source, vehicle_simulator,
-  sigmf_source, sigmf_sink, stream_clock, jsonl_sink, json_pub_sink (JSON over ZMQ),
+  sigmf_source, sigmf_sink, flight_record (one folder per flight), stream_clock, jsonl_sink, json_pub_sink (JSON over ZMQ),
   qt_monitor (Qt), web_map (live map in the browser)
 """
 import importlib
@@ -29,7 +29,7 @@ except ModuleNotFoundError as _exc:  # pure-Python use from a source tree
 _PYTHON_BLOCKS = ("rssi_differencer", "tracker", "planner", "mavlink_telemetry",
                   "mavlink_commander", "rf_simulator_source", "vehicle_simulator",
                   "sigmf_source", "sigmf_sink", "stream_clock", "jsonl_sink", "qt_monitor",
-                  "json_pub_sink", "web_map", "gcs_reporter")
+                  "json_pub_sink", "web_map", "gcs_reporter", "flight_record")
 
 
 def __getattr__(name):

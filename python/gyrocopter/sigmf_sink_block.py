@@ -114,11 +114,13 @@ class sigmf_sink(gr.sync_block):
         (a simulated radio); None: the host clock when the first samples arrive.
     """
 
+    BLOCK_NAME = "sigmf_sink"
+
     def __init__(self, base, samp_rate, center_freq, tag_freqs=(), datatype="ci16_le",
                  rssi_offset_db=0.0, enable=True, force=False, description="", hw="",
                  tag_names=(), gain_db=None, mount_offset_deg=0.0, antenna_pattern="default",
                  origin=None, start_epoch=None):
-        gr.sync_block.__init__(self, name="sigmf_sink", in_sig=[np.complex64], out_sig=None)
+        gr.sync_block.__init__(self, name=self.BLOCK_NAME, in_sig=[np.complex64], out_sig=None)
         self.samp_rate = positive("samp_rate (Hz)", samp_rate)
         center_freq = positive("center_freq (Hz)", center_freq)
         tag_freqs = [positive("tag_freqs (Hz)", f) for f in tag_freqs]

@@ -8,7 +8,11 @@ writes DIR/mission.json (every number, the vehicle path and the true
 tracks), DIR/mission_map.png (terrain, true tracks, vehicle path, estimates
 with 95 % ellipses) and the exports DIR/estimates.geojson, estimates.kml
 and tags.csv (docs/replay.md "Exports"); DIR is -o, default
-out/mission-<UTC time>/ (docs/cli.md).
+out/mission-<UTC time>/ (docs/cli.md). At IQ level DIR is also the
+flight's record, written as a live flight's is (docs/field.md "The flight
+record"): recording.sigmf-* (unless --no-iq-record), recording.tlog,
+pulses/estimates/setpoints.jsonl, flight.log and flight.json, valid at
+every instant, so `gyrocopter replay DIR` replays it like a flight.
 
   gyrocopter mission                              # bundled paper scenario
   gyrocopter mission my.yaml --planner discretized --yaw-rate 60 -o out --json
@@ -28,7 +32,8 @@ import sys
 
 from . import options
 
-OUTPUT_FILES = ("mission.json", "mission_map.png", "estimates.geojson", "estimates.kml", "tags.csv")
+OUTPUT_FILES = ("mission.json", "mission_map.png", "estimates.geojson", "estimates.kml", "tags.csv",
+                "flight.json")
 
 
 def add_arguments(parser):
@@ -76,6 +81,10 @@ def add_arguments(parser):
     parser.add_argument("--force", action="store_true",
                         help="overwrite mission.json / mission_map.png in DIR")
     parser.add_argument("--no-map", action="store_true", help="do not draw the map PNG")
+    parser.add_argument("--no-iq-record", action="store_true",
+                        help="--fidelity iq: keep the flight record (DIR/flight.json, tlog, "
+                             "pulses, estimates, setpoints, log) without its IQ (about 1 MB per "
+                             "second of flight at 250 kS/s)")
     options.add_quiet_json(parser)
 
 
@@ -184,8 +193,12 @@ def run(args) -> int:
             result = run_mission(scenario, **kwargs)
         else:
             from ..mission.iq_engine import run_iq_mission
+            # the output folder is the flight's record (docs/field.md), as a live flight's
             result = run_iq_mission(scenario, fold_pulses=fold_pulses,
-                                    fold_period_s=fold_period_s, **kwargs)
+                                    fold_period_s=fold_period_s, record_dir=directory,
+                                    record_options={"record_iq": not args.no_iq_record,
+                                                    "record_datatype": "ci16_le",
+                                                    "record_force": args.force}, **kwargs)
     except MissionIncomplete as incomplete:   # Ctrl-C, SIGTERM, SIGHUP: keep what was flown
         result, stopped = incomplete.result, incomplete.cause
     finally:

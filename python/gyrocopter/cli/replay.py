@@ -5,7 +5,10 @@ Runs the replay flowgraph (file source -> pulse_detector -> rssi_differencer
 samples) over a recording as `gyrocopter simulate` writes it or a real
 flight gives it, and writes to OUT (default DIR/replay):
 
-  pulses.csv, estimates.json, map.png, estimates.geojson, estimates.kml
+  pulses.csv, estimates.json, map.png, estimates.geojson, estimates.kml,
+  and while it runs pulses.jsonl, estimates.jsonl, flight.json, flight.log
+  (the flight record's writer, docs/field.md: a replay killed midway keeps
+  every pulse and estimate it published)
 
 Defects (truncated data, metadata/data length mismatch, telemetry that
 starts late, has gaps or is missing) are reported, not fatal. A replay
@@ -125,7 +128,8 @@ def run(args) -> int:
                             sigma_db=args.sigma_db, area=args.area, zmq_endpoint=args.zmq,
                             progress=None if args.quiet else progress,
                             no_telemetry=args.no_telemetry, mount_offset_deg=args.mount_offset,
-                            origin=origin, keep_partial=True,
+                            origin=origin, keep_partial=True, record_dir=out_dir,
+                            force=args.force,
                             detector=options.fold_detector_kwargs(args))
     except ReplayIncomplete as incomplete:     # Ctrl-C or an error: keep what was processed
         result, stopped = incomplete.result, incomplete.cause

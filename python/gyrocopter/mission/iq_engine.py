@@ -151,10 +151,14 @@ class IQMission:
 
     def __init__(self, setup, progress=None, track_after_localized=False, stall_s=STALL_S,
                  record_dir=None, record_datatype="cf32_le", fold_pulses=1,
-                 fold_period_s=None, refine_localized_m=REFINE_LOCALIZED_M):
-        """``record_dir``: also record the flight as a real one is recorded
-        (the sigmf_sink of the B200mini flowgraph on the simulated radio, and
-        the vehicle's poses as a MAVLink tlog), for ``gyrocopter replay``.
+                 fold_period_s=None, refine_localized_m=REFINE_LOCALIZED_M, record_iq=True,
+                 record_force=False):
+        """``record_dir``: write the flight record there as a real flight's is
+        written (the flight_record block of the B200mini flowgraph on the
+        simulated radio: IQ unless not ``record_iq``, the vehicle's poses as a
+        MAVLink tlog pose by pose, pulses, estimates, setpoints, the log and
+        the configuration; docs/field.md), for ``gyrocopter replay``;
+        ``record_force`` overwrites an earlier record there.
         ``fold_pulses``: the detector's K-pulse mode (docs/detector.md), with
         the tags' jitter as its tolerance; ``fold_period_s`` the fold's period
         (None: the tags' own; "gyration": one turn at the mission's yaw rate;
@@ -222,23 +226,9 @@ class IQMission:
                       "tracker": trk, "planner": pl, "monitor": mon, "window_gate": wgate,
                       "pose_tap": tap, "setup": setup, "log": self.log}
         self.record_dir = None if record_dir is None else str(record_dir)
-        self.recorded_poses = []
         if self.record_dir is not None:
-            from ..sigmf_sink_block import sigmf_sink
-            o = sc.origin
-            sink = sigmf_sink(os.path.join(self.record_dir, "recording"), rx.samp_rate,
-                              rx.center_freq, tag_freqs=list(sc.tag_freqs),
-                              tag_names=[t.name for t in sc.tags], datatype=record_datatype,
-                              rssi_offset_db=rx.full_scale_dbm,
-                              mount_offset_deg=sc.antenna.mount_offset_deg,
-                              antenna_pattern=str(sc.antenna.pattern),
-                              origin=(o.lat_deg, o.lon_deg, o.alt_m),
-                              start_epoch=sc.start_epoch,
-                              hw="gr-gyrocopter rf_simulator_source (simulated radio)",
-                              description=f"IQ-level mission of scenario '{sc.name}', seed "
-                                          f"{setup.seeds.seed}")
-            tb.connect(src, sink)
-            self.parts["recorder"] = sink
+            self.parts["recorder"] = self._flight_record(record_datatype, record_iq, record_force)
+
         self.t = 0.0
         self.n_chunks = 0
         self._poses_delivered = 0
@@ -275,12 +265,10 @@ class IQMission:
         p, until = self.parts, self.waiter.until
         det, pl, veh = p["detector"], p["planner"], p["vehicle"]
         self.log.note_pose(pose)
-        if self.record_dir is not None:
-            self.recorded_poses.append(dict(pose))
-            if len(self.recorded_poses) == 1:
-                p["recorder"]._handle_pose(to_pmt(pose))   # the first fix: core:geolocation
         p["source"].set_pose(pose)
         msg = to_pmt(pose)
+        if self.record_dir is not None:     # the tlog (and the first fix: core:geolocation)
+            p["recorder"].to_basic_block()._post(PORT_POSE, msg)
         det.to_basic_block()._post(PORT_POSE, msg)
         pl.to_basic_block()._post(PORT_POSE, msg)
         self._poses_delivered += 1
@@ -322,6 +310,8 @@ class IQMission:
                 if self.progress is not None and self.t >= next_report:
                     next_report += 1.0
                     self.progress(self.t, setup.max_time_s, self.log.n_localized)
+            if self.record_dir is not None:
+                self._drain_record()
         except KeyboardInterrupt as exc:     # keep what was flown (MissionIncomplete)
             stopped = exc
         finally:
@@ -330,8 +320,6 @@ class IQMission:
             self.tb.wait()
         final = trk.estimates()
         wall = time.perf_counter() - wall0
-        if self.record_dir is not None:
-            self._write_tlog()
         self.log.note_pose(self.parts["vehicle"].model.pose())
         result = self.log.result(self.t, wall, final,
                                counted_until_s=self.t - REPORT_LATENCY_S,
@@ -339,33 +327,58 @@ class IQMission:
                                track_after_localized=self.track_after_localized,
                                refine_localized_m=self.refine_localized_m,
                                **planner_settings(self.parts["planner"].planner))
+        if self.record_dir is not None:
+            self.parts["recorder"].record.note(summary={
+                "complete": stopped is None, "mission_time_s": self.t,
+                "tags_localized": result.tags_localized, "mean_error_m": result.mean_error_m})
         if stopped is not None:
             stopped_early(result, stopped)
         return result
 
 
-    def _write_tlog(self):
-        """The delivered poses as the autopilot's telemetry log beside the IQ."""
-        from ..recordings.tlog_io import write_tlog
-        from ..sim.trajectory import PoseTrack
-        sc, poses = self.setup.scenario, self.recorded_poses
-        if not poses:
-            return
-        cols = {k: [float(p.get(k, 0.0)) for p in poses]
-                for k in ("time", "x", "y", "z", "yaw", "vx", "vy", "vz", "yaw_rate")}
-        track = PoseTrack(**cols)
-        o = sc.origin
-        write_tlog(os.path.join(self.record_dir, "recording.tlog"), track,
-                   (o.lat_deg, o.lon_deg, o.alt_m), sc.start_epoch)
+    def _flight_record(self, datatype, record_iq, force):
+        """The flight_record block on the simulated radio, fed like the live flowgraph's."""
+        from ..flight_record_block import flight_record
+        setup, p, tb = self.setup, self.parts, self.tb
+        sc = setup.scenario
+        rx, o = sc.receiver, sc.origin
+        config = {"mission": {"engine": "iq", "scenario": sc.to_dict(), "method": setup.method,
+                              "planner_mode": setup.planner_mode, "seed": setup.seeds.seed,
+                              "truth_seed": setup.seeds.truth_seed, "settings": setup.settings()}}
+        rec = flight_record(rx.samp_rate, rx.center_freq, tag_freqs=list(sc.tag_freqs),
+                            folder=self.record_dir, record_iq=record_iq, write_tlog=True,
+                            config=config, datatype=datatype, force=force,
+                            tag_names=[t.name for t in sc.tags], rssi_offset_db=rx.full_scale_dbm,
+                            mount_offset_deg=sc.antenna.mount_offset_deg,
+                            antenna_pattern=str(sc.antenna.pattern),
+                            origin=(o.lat_deg, o.lon_deg, o.alt_m), start_epoch=sc.start_epoch,
+                            hw="gr-gyrocopter rf_simulator_source (simulated radio)",
+                            description=f"IQ-level mission of scenario '{sc.name}', seed "
+                                        f"{setup.seeds.seed}")
+        tb.connect(p["source"], rec)
+        tb.msg_connect(p["detector"], "pulses", rec, "pulses")
+        tb.msg_connect(p["tracker"], "estimates", rec, "estimates")
+        tb.msg_connect(p["planner"], "setpoints", rec, "setpoints")
+        return rec
+
+    def _drain_record(self):
+        """Wait until the record has every pulse, estimate and pose of the mission
+        (its queue is not part of the lockstep)."""
+        rec, mon = self.parts["recorder"], self.parts["monitor"]
+        self.waiter.until(lambda: rec.record.counts["pulses"] >= mon.n_pulses
+                          and rec.record.counts["estimates"] >= mon.n_estimates
+                          and rec.record.n_poses >= self._poses_delivered,
+                          lambda: "the flight record to take every message")
 
 
 def build_mission(scenario, method="pseudo_bearing", planner_mode="continuous", seed=0,
                   truth_seed=None, max_time_s=900.0, yaw_rate_deg=None, speed=None, m=None,
                   tracker_overrides=None, planner_kwargs=None, progress=None, random_start=False,
                   track_after_localized=False, record_dir=None, fold_pulses=1,
-                  fold_period_s=None):
+                  fold_period_s=None, record_options=None):
     """The IQMission of a scenario and the options of MissionSetup.from_scenario;
-    ``record_dir``: record the flight there, ``fold_pulses``, ``fold_period_s``:
+    ``record_dir``: write the flight record there (``record_options``: IQMission's
+    record_iq, record_datatype, record_force), ``fold_pulses``, ``fold_period_s``:
     the detector's K-pulse mode (IQMission)."""
     if isinstance(scenario, str):
         scenario = load_scenario(scenario)
@@ -375,15 +388,19 @@ def build_mission(scenario, method="pseudo_bearing", planner_mode="continuous", 
         m=m, tracker_overrides=tracker_overrides, planner_kwargs=planner_kwargs,
         random_start=random_start)
     return IQMission(setup, progress=progress, track_after_localized=track_after_localized,
-                     record_dir=record_dir, fold_pulses=fold_pulses, fold_period_s=fold_period_s)
+                     record_dir=record_dir, fold_pulses=fold_pulses, fold_period_s=fold_period_s,
+                     **(record_options or {}))
 
 
 def run_iq_mission(scenario, method="pseudo_bearing", planner_mode="continuous", seed=0,
                    truth_seed=None, max_time_s=900.0, yaw_rate_deg=None, speed=None, m=None,
                    tracker_overrides=None, planner_kwargs=None, progress=None, random_start=False,
-                   track_after_localized=False, fold_pulses=1, fold_period_s=None):
-    """Run the IQ-level closed loop; returns a MissionResult with fidelity "iq"."""
+                   track_after_localized=False, fold_pulses=1, fold_period_s=None,
+                   record_dir=None, record_options=None):
+    """Run the IQ-level closed loop; returns a MissionResult with fidelity "iq"
+    (``record_dir``, ``record_options``: the flight record, build_mission)."""
     return build_mission(scenario, method, planner_mode, seed, truth_seed, max_time_s,
                          yaw_rate_deg, speed, m, tracker_overrides, planner_kwargs, progress,
-                         random_start, track_after_localized, fold_pulses=fold_pulses,
-                         fold_period_s=fold_period_s).run()
+                         random_start, track_after_localized, record_dir=record_dir,
+                         fold_pulses=fold_pulses, fold_period_s=fold_period_s,
+                         record_options=record_options).run()

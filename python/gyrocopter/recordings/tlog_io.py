@@ -42,10 +42,58 @@ def _track_tilt(track):
                                   track.yaw)
 
 
+class TlogWriter:
+    """Append a flight's poses to an open binary file as MAVLink 2 .tlog records.
+
+    The records of ``write_tlog`` (HEARTBEAT and SYSTEM_TIME once a second,
+    then LOCAL_POSITION_NED, GLOBAL_POSITION_INT and ATTITUDE per pose), so
+    a log written pose by pose while a simulated flight goes on (the flight
+    record, recordings/flight_record.py) reads like a recorded one. ``count``
+    is the number of messages written.
+    """
+
+    def __init__(self, f, origin, start_epoch, system_id=1, component_id=1, boot_offset_s=30.0):
+        self.f = f
+        self.mavlink = dialect()
+        self.mav = self.mavlink.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
+        self.encoder = TelemetryEncoder(origin)
+        self.start_epoch = float(start_epoch)
+        self.boot_offset_s = float(boot_offset_s)
+        self.next_second = None
+        self.count = 0
+
+    def _put(self, stamp_us, msg):
+        msg.pack(self.mav)
+        self.f.write(struct.pack(">Q", int(stamp_us)) + msg.get_msgbuf())
+        self.count += 1
+
+    def write(self, t, x, y, z, yaw, vx, vy, vz, yaw_rate, roll, pitch):
+        """Append the poses at receiver times ``t`` (arrays or scalars, ENU, SI)."""
+        mavlink = self.mavlink
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        boot_ms = np.round((t + self.boot_offset_s) * 1000.0).astype(np.int64)
+        stamps = np.round((self.start_epoch + t) * 1e6).astype(np.int64)
+        fields = self.encoder.fields(boot_ms, x, y, z, yaw, vx, vy, vz, yaw_rate, roll, pitch)
+        if self.next_second is None and t.size:
+            self.next_second = math.floor(t[0])
+        for k in range(t.size):
+            if t[k] >= self.next_second:
+                self._put(stamps[k], mavlink.MAVLink_heartbeat_message(
+                    mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                    mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+                    | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED,
+                    ARDUCOPTER_GUIDED, mavlink.MAV_STATE_ACTIVE, 3))
+                self._put(stamps[k], mavlink.MAVLink_system_time_message(int(stamps[k]),
+                                                                         int(boot_ms[k])))
+                self.next_second = math.floor(t[k]) + 1
+            for msg in self.encoder.messages(fields, k):
+                self._put(stamps[k], msg)
+
+
 def write_tlog(path, track, origin, start_epoch, force=False, system_id=1, component_id=1,
                boot_offset_s=30.0):
     """Write the PoseTrack ``track`` (times on the receiver clock, 0 = recording
-    start) as a MAVLink 2 .tlog.
+    start) as a MAVLink 2 .tlog (all or nothing, ``core.files.atomic_write``).
 
     ``origin``: (lat_deg, lon_deg, alt_m) of the ENU origin (alt AMSL).
     ``start_epoch``: UNIX time of receiver time 0; record timestamps are
@@ -54,37 +102,13 @@ def write_tlog(path, track, origin, start_epoch, force=False, system_id=1, compo
     Returns the number of messages written.
     """
     refuse_overwrite(path, force, what="a telemetry log")
-    mavlink = dialect()
-    mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
     t = track.time
     vx, vy, vz, yaw_rate = track.velocity(t)
     roll, pitch = _track_tilt(track)
-    boot_ms = np.round((t + boot_offset_s) * 1000.0).astype(np.int64)
-    stamps = np.round((start_epoch + t) * 1e6).astype(np.int64)
-    encoder = TelemetryEncoder(origin)
-    fields = encoder.fields(boot_ms, track.x, track.y, track.z, track.yaw, vx, vy, vz, yaw_rate,
-                            roll, pitch)
-    count = 0
     with atomic_write(path, "wb") as f:
-        def put(stamp_us, msg):
-            nonlocal count
-            msg.pack(mav)
-            f.write(struct.pack(">Q", int(stamp_us)) + msg.get_msgbuf())
-            count += 1
-
-        next_second = math.floor(t[0])
-        for k in range(t.size):
-            if t[k] >= next_second:
-                put(stamps[k], mavlink.MAVLink_heartbeat_message(
-                    mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
-                    mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_SAFETY_ARMED
-                    | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED,
-                    ARDUCOPTER_GUIDED, mavlink.MAV_STATE_ACTIVE, 3))
-                put(stamps[k], mavlink.MAVLink_system_time_message(int(stamps[k]), int(boot_ms[k])))
-                next_second += 1
-            for msg in encoder.messages(fields, k):
-                put(stamps[k], msg)
-    return count
+        writer = TlogWriter(f, origin, start_epoch, system_id, component_id, boot_offset_s)
+        writer.write(t, track.x, track.y, track.z, track.yaw, vx, vy, vz, yaw_rate, roll, pitch)
+    return writer.count
 
 
 EPOCH_MIN_S = 946_684_800.0        # 2000-01-01: a tlog time stamp before this is garbage

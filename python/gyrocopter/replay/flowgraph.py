@@ -71,10 +71,13 @@ class ReplayFlowgraph:
     buffer_items : IQ stream buffer (items; None: default_buffer_items).
     exact_wait : give stream_clock the scanned pose times (exact waiting);
         False = its wall-clock stall heuristic, as in the GRC flowgraph.
+    record : a recordings.flight_record.FlightRecord that takes the pulses and
+        estimates as JSON lines while the replay runs (the output folder's),
+        or None.
     """
 
     def __init__(self, rec, scan=None, pace=0.0, detector=None, tracker=None, m=4, max_gap=2.5,
-                 zmq_endpoint=None, buffer_items=None, exact_wait=True):
+                 zmq_endpoint=None, buffer_items=None, exact_wait=True, record=None):
         from .. import mavlink_telemetry, rssi_differencer
         from .. import tracker as tracker_block
         from ..stream_clock_block import stream_clock
@@ -136,6 +139,13 @@ class ReplayFlowgraph:
             # will publish it: the duplicate replaces it) before the start.
             from ..pmtdict import to_pmt
             self.detector._post(pmt.intern("pose"), to_pmt(scan.first_pose))
+
+        self.record = None
+        if record is not None:
+            from ..flight_record_block import flight_record_messages
+            self.record = flight_record_messages(record)
+            tb.msg_connect(self.detector, "pulses", self.record, "pulses")
+            tb.msg_connect(self.tracker, "estimates", self.record, "estimates")
 
         self.zmq = None
         if zmq_endpoint:

@@ -94,12 +94,17 @@ def _true_position(truth, tag, t):
 def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_bearing",
            seed=0, m=4, max_gap=2.5, sigma_db=None, area=None, zmq_endpoint=None,
            progress=None, no_telemetry=False, detector=None, exact_wait=True,
-           mount_offset_deg=None, origin=None, keep_partial=False):
+           mount_offset_deg=None, origin=None, keep_partial=False, record_dir=None,
+           force=False):
     """Replay a recording; see the module docstring. ``progress(t_s, duration_s)``.
 
     ``tags`` (Hz), ``mount_offset_deg`` and ``origin`` (lat, lon[, alt])
     override the recording's own values (recordings.recording.open_recording).
     ``keep_partial``: see the module docstring (ReplayIncomplete).
+    ``record_dir``: write the pulses and estimates there as JSON lines while
+    the replay runs (recordings.flight_record, the output folder's
+    pulses.jsonl / estimates.jsonl / flight.json / flight.log; ``force``
+    overwrites them), so a replay killed midway keeps what it found.
     """
     from .flowgraph import ReplayFlowgraph, localization_times
 
@@ -128,8 +133,19 @@ def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_b
            "localized_det": float(est.get("localized_det", 2e4))}
     if particles:
         trk["n_particles"] = int(particles)
+    record = None
+    if record_dir is not None:
+        from ..recordings.flight_record import FlightRecord
+        record = FlightRecord(record_dir, streams=("pulses", "estimates"), force=force,
+                              allow="--force", config={"replay": {
+                                  "recording": rec.meta_path, "tlog": rec.tlog_path,
+                                  "tracker": trk, "m": m, "max_gap": max_gap, "pace": pace,
+                                  "detector": detector or {}, "no_telemetry": no_telemetry,
+                                  "tags": rec.tag_freqs, "origin": rec.origin,
+                                  "mount_offset_deg": rec.mount_offset_deg}})
     fg = ReplayFlowgraph(rec, scan, pace=pace, tracker=trk, m=m, max_gap=max_gap,
-                         zmq_endpoint=zmq_endpoint, detector=detector, exact_wait=exact_wait)
+                         zmq_endpoint=zmq_endpoint, detector=detector, exact_wait=exact_wait,
+                         record=record)
     cb = None if progress is None else (lambda t: progress(t, rec.duration_s))
     setup_s = time.perf_counter() - t_begin     # checks, tlog scan, flowgraph build
     t_run = time.perf_counter()
@@ -138,12 +154,16 @@ def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_b
         wall = fg.run(cb)
     except (KeyboardInterrupt, Exception) as exc:   # keep what was processed
         if not keep_partial:
+            if record is not None:
+                record.close(complete=False)
             raise
         stopped = exc
         if not isinstance(exc, KeyboardInterrupt):  # run() stops the graph on Ctrl-C itself
             fg.tb.stop()
             fg.tb.wait()
         wall = time.perf_counter() - t_run
+    if record is not None:
+        record.close(complete=stopped is None)
 
     pulses = fg.pulse_list()
     estimates = fg.estimate_list()

@@ -1,0 +1,155 @@
+"""GNU Radio block: the flight record, one folder per flight (docs/field.md "The flight record").
+
+A thin adapter over ``recordings.flight_record.FlightRecord``: the
+``sigmf_sink`` (which it is: the IQ on its stream input, valid at every
+instant, docs/sigmf.md) plus message ports whose messages become JSON lines
+in the same folder:
+
+* ``pulses`` (pulse_detector), ``estimates`` (tracker), ``setpoints``
+  (planner), ``commander`` (mavlink_commander's ``status``: its states and
+  mode changes) -> ``<port>.jsonl``;
+* ``pose`` (mavlink_telemetry or vehicle_simulator): the first fix becomes
+  ``core:geolocation``; with ``write_tlog`` (simulation) every pose is also
+  written to ``recording.tlog``, so the record replays like a flight (in
+  the field MAVProxy writes the autopilot's tlog);
+* ``clock_offset`` (mavlink_telemetry): ``gyrocopter:clock_offset_s``.
+
+The folder is ``folder`` when given (the mission's output folder), else a
+new ``<base_dir>/flights/<UTC>/`` (``base_dir`` absolute, default
+``~/gyrocopter``); ``flight.json`` holds the module version, the block's
+parameters and ``config`` (the flowgraph's settings), and says whether the
+flight ended normally. Malformed messages are dropped with a warning and
+counted (``n_dropped``); a write error is logged and noted, never fatal.
+"""
+from __future__ import annotations
+
+import os
+
+import pmt
+from gnuradio import gr
+
+from .pmtdict import from_pmt
+from .recordings.flight_record import DEFAULT_BASE, RECORDING, STREAMS, FlightRecord, \
+    new_flight_dir
+from .sigmf_sink_block import sigmf_sink
+
+PORT_POSE = pmt.intern("pose")
+
+
+class _RecordPorts:
+    """The JSON-lines message ports of a flight record (shared by both blocks)."""
+
+    def _register_streams(self):
+        self.n_dropped = 0
+        # GNU Radio's Python gateway calls a handler by its name on the block,
+        # so each port gets a named method (no lambda)
+        for kind in STREAMS:
+            self.message_port_register_in(pmt.intern(kind))
+            self.set_msg_handler(pmt.intern(kind), getattr(self, f"_on_{kind}"))
+
+    def _on_pulses(self, msg):
+        self._on_stream("pulses", msg)
+
+    def _on_estimates(self, msg):
+        self._on_stream("estimates", msg)
+
+    def _on_setpoints(self, msg):
+        self._on_stream("setpoints", msg)
+
+    def _on_commander(self, msg):
+        self._on_stream("commander", msg)
+
+    def _on_stream(self, kind, msg):
+        try:
+            d = from_pmt(msg)
+            if not isinstance(d, dict):
+                raise ValueError(f"expected a dict, got {type(d).__name__}")
+            self.record.write(kind, d)
+        except Exception as exc:   # a bad message is dropped, never fatal
+            self.n_dropped += 1
+            self.logger.warn(f"{kind}: dropping a message: {exc}")
+
+
+class flight_record(sigmf_sink, _RecordPorts):
+    """Record a flight: IQ, telemetry (simulation), pulses, estimates, setpoints,
+    commander states, log, version and configuration (see the module docstring).
+
+    Parameters (beside sigmf_sink's: samp_rate, center_freq, tag_freqs,
+    tag_names, datatype, rssi_offset_db, gain_db, mount_offset_deg,
+    antenna_pattern, origin, hw, start_epoch)
+    ----------
+    base_dir : absolute folder whose ``flights/<UTC>/`` receives the flight.
+    folder : the flight's folder itself (overrides base_dir), or ''.
+    record_iq : record the IQ as SigMF (False: the samples are only consumed).
+    write_tlog : write the poses as ``recording.tlog`` (simulation; needs
+        origin and start_epoch). In the field MAVProxy writes the tlog.
+    config : mapping of the flowgraph's settings, stored in flight.json.
+    force : overwrite an existing record in ``folder``.
+    """
+
+    BLOCK_NAME = "flight_record"
+
+    def __init__(self, samp_rate, center_freq, tag_freqs=(), base_dir=DEFAULT_BASE, folder="",
+                 record_iq=True, write_tlog=False, config=None, datatype="ci16_le",
+                 rssi_offset_db=0.0, force=False, description="", hw="", tag_names=(),
+                 gain_db=None, mount_offset_deg=0.0, antenna_pattern="default", origin=None,
+                 start_epoch=None):
+        if folder:
+            directory = os.path.abspath(os.path.expanduser(str(folder)))
+        else:
+            directory = new_flight_dir(base_dir)
+        if write_tlog and (origin is None or len(tuple(origin)) == 0 or start_epoch is None):
+            raise ValueError("write_tlog: needs origin (lat, lon, alt) and start_epoch")
+        sigmf_sink.__init__(self, os.path.join(directory, RECORDING), samp_rate, center_freq,
+                            tag_freqs=tag_freqs, datatype=datatype, rssi_offset_db=rssi_offset_db,
+                            enable=record_iq, force=force, hw=hw, tag_names=tag_names,
+                            gain_db=gain_db, mount_offset_deg=mount_offset_deg,
+                            antenna_pattern=antenna_pattern, origin=origin,
+                            start_epoch=start_epoch,
+                            description=description or "gr-gyrocopter flight record")
+        params = {"samp_rate": samp_rate, "center_freq": center_freq,
+                  "tag_freqs": list(tag_freqs), "tag_names": list(tag_names),
+                  "datatype": datatype, "rssi_offset_db": rssi_offset_db, "gain_db": gain_db,
+                  "mount_offset_deg": mount_offset_deg, "antenna_pattern": antenna_pattern,
+                  "origin": None if self.origin is None else list(self.origin),
+                  "record_iq": bool(record_iq), "write_tlog": bool(write_tlog),
+                  "start_epoch": start_epoch}
+        tlog = (self.origin, float(start_epoch)) if write_tlog else None
+        self.record = FlightRecord(directory, config={"flight_record": params,
+                                                      **dict(config or {})},
+                                   tlog=tlog, iq=bool(record_iq), force=force,
+                                   allow="the Overwrite parameter")
+        self.directory = directory
+        self.logger.info(f"flight record: {directory}")
+        self._register_streams()
+        self.set_msg_handler(PORT_POSE, self._on_pose)
+
+    def _on_pose(self, msg):
+        self._handle_pose(msg)               # the first fix: core:geolocation
+        if self.record._tlog is None:
+            return
+        try:
+            d = from_pmt(msg)
+            if not isinstance(d, dict) or "time" not in d or "x" not in d or "y" not in d:
+                raise ValueError("a pose needs time, x and y")
+            self.record.pose(d)
+        except Exception as exc:   # a bad message is dropped, never fatal
+            self.n_bad_poses += 1
+            self.logger.warn(f"pose: not written to the tlog: {exc}")
+
+    def stop(self):
+        sigmf_sink.stop(self)
+        if self.write_error:
+            self.record.errors.append(self.write_error)
+        self.record.close(complete=True)
+        return True
+
+
+class flight_record_messages(gr.basic_block, _RecordPorts):
+    """The JSON-lines part of a flight record alone (no IQ, no tlog): the replay's
+    output folder. ``record``: an open FlightRecord, closed by the caller."""
+
+    def __init__(self, record):
+        gr.basic_block.__init__(self, name="flight_record_messages", in_sig=None, out_sig=None)
+        self.record = record
+        self._register_streams()
