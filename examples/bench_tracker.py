@@ -17,7 +17,15 @@ compute the estimate (mean, covariance, det). Measured:
   tridiagonal covariance on the (N, m-1) residuals (likelihood only);
 * ``tags_per_core_at_1hz``: 1000 ms / (cost per tag-second of the default
   formulation: one pulse update + estimate), the number of tags at 1 pulse/s
-  one core sustains.
+  one core sustains;
+* ``checkpoint_ms``: median wall time of writing the checkpoint of 5 tags x
+  ``--particles`` (recordings.checkpoint.write_tracker_checkpoint: npz,
+  write + fsync + rename; the worker thread's cost), beside
+  ``checkpoint_update_ms``, one tracker update of the same particle count;
+* ``checkpoint_block_ms``: the most the tracker's message handler spends on
+  a checkpoint (MultiTagTracker.checkpoint_state + CheckpointWriter.submit:
+  references only), over ``--repeats`` updates with a checkpoint each;
+  targets 50 ms and 5 ms (issue 22).
 
 Usage: bench_tracker.py [--particles 10000] [--repeats 300] [--json]
 """
@@ -119,6 +127,47 @@ def time_dense_reference(m, n_particles, repeats):
     return percentiles_ms(samples)
 
 
+def time_checkpoints(n_particles, repeats, n_tags=5):
+    """checkpoint_ms (the worker's write), checkpoint_block_ms (the handler's part)."""
+    import tempfile
+
+    from gnuradio.gyrocopter.recordings.checkpoint import CheckpointWriter, write_tracker_checkpoint
+    tr = MultiTagTracker(TrackerConfig(model="pseudo_bearing", n_particles=n_particles, seed=4))
+    pulses = pulse_stream(40)
+    for p in pulses:
+        for tag in range(n_tags):
+            tr.process_pulse(dict(p, tag=tag))
+    out = {}
+    with tempfile.TemporaryDirectory() as d:
+        path = os.path.join(d, "checkpoint_tracker.npz")
+        writes = []
+        for _ in range(max(5, min(30, repeats // 10))):
+            t0 = time.perf_counter()
+            write_tracker_checkpoint(path, tr.checkpoint_state(), 0.0)
+            writes.append(time.perf_counter() - t0)
+        out["checkpoint_ms"], out["checkpoint_p99_ms"] = percentiles_ms(writes)
+        out["checkpoint_bytes"] = os.path.getsize(path)
+        writer = CheckpointWriter(path, lambda p, s: write_tracker_checkpoint(p, s, 0.0),
+                                  period_s=1e-9)
+        block, updates = [], []
+        stream = pulse_stream(repeats, seed=9)
+        for k, p in enumerate(stream):
+            t0 = time.perf_counter()
+            tr.process_pulse(dict(p, tag=k % n_tags, time=p["time"] + 40.0))
+            t1 = time.perf_counter()
+            writer.submit(tr.checkpoint_state())       # what the handler does
+            block.append(time.perf_counter() - t1)
+            updates.append(t1 - t0)
+        writer.close()
+    out["checkpoint_block_ms"] = float(np.max(block) * 1e3)
+    out["checkpoint_block_median_ms"] = float(np.median(block) * 1e3)
+    out["checkpoint_update_ms"] = percentiles_ms(updates)[0]
+    out["checkpoint_tags"] = n_tags
+    out["target_checkpoint_ms"] = 50.0
+    out["target_checkpoint_block_ms"] = 5.0
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--particles", type=int, default=10000)
@@ -144,6 +193,7 @@ def main(argv=None):
     per_tag_second = (time.perf_counter() - t0) / len(pulses)
     out["mean_ms_per_tag_second"] = per_tag_second * 1e3
     out["tags_per_core_at_1hz"] = int(1.0 / per_tag_second)
+    out.update(time_checkpoints(args.particles, args.repeats))
     out["target_update_ms_m4"] = 1.0
     out["target_tags_per_core_at_1hz"] = 200
     if not args.json:

@@ -136,6 +136,26 @@ parameters:
   dtype: bool
   default: 'True'
   hide: part
+- id: resume_from
+  label: Resume from (record or file)
+  dtype: string
+  default: ''
+  hide: part
+- id: checkpoint_path
+  label: Checkpoint file
+  dtype: string
+  default: ''
+  hide: part
+- id: checkpoint_s
+  label: Checkpoint period (s)
+  dtype: real
+  default: '5.0'
+  hide: part
+- id: clock_epoch
+  label: Clock epoch (UNIX s of time 0)
+  dtype: real
+  default: '0.0'
+  hide: part
 
 inputs:
 - domain: message
@@ -166,10 +186,13 @@ templates:
         silent_timeout_s=${silent_timeout_s}, silent_radius_m=${silent_radius_m},
         target_max_sd_m=${target_max_sd_m},
         localized_det=${localized_det}, sigma_db=${sigma_db},
-        offset_drift_db=${offset_drift_db}, pattern=${pattern}, horizon_s=${horizon_s})
+        offset_drift_db=${offset_drift_db}, pattern=${pattern}, horizon_s=${horizon_s},
+        resume_from=${resume_from}, checkpoint_path=${checkpoint_path},
+        checkpoint_s=${checkpoint_s}, clock_epoch=${clock_epoch})
 
 asserts:
 - ${ speed > 0 }
+- ${ checkpoint_s > 0 }
 - ${ step_s > 0 }
 - ${ replan_s > 0 }
 - ${ localized_det > 0 }
@@ -208,6 +231,10 @@ documentation: |-
   horizon_s: informative mode: seconds each candidate velocity is flown before the predicted tour takes over.
   output_rate_hz: at most this many setpoints per second of pose time, Hz.
   watchdog: publish hold setpoints when no pose arrives for pose_timeout_s of wall-clock time.
+  resume_from: a checkpoint file (checkpoint_planner.json) or a flight record's folder holding one: start from the saved planner's state (home, beliefs, set-aside tags, search progress, last pose), its times moved onto this flight's receiver clock through clock_epoch (docs/field.md "Resume"); empty = start fresh.
+  checkpoint_path: write the planner's state (home, beliefs, set-aside tags, search progress, last pose) there (atomically, by a worker thread: the handler only hands over references) at most every checkpoint_s seconds and when the flowgraph stops; empty = no checkpoints. In a flight record: <folder>/checkpoint_planner.json.
+  checkpoint_s: wall seconds between checkpoints.
+  clock_epoch: UNIX time (UTC) of receiver time 0; 0 when the receiver clock is UNIX time (UHD with PC-clock sync, as in the B200mini flowgraphs); the simulator's start_epoch in a simulation.
   Ports: estimates (in), pose (in), status (in: the MAVLink Commander's status; the plan is held while the companion is not in control), setpoints (out).
 
 file_format: 1

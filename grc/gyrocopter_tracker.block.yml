@@ -93,6 +93,26 @@ parameters:
   dtype: real
   default: '10.0'
   hide: part
+- id: resume_from
+  label: Resume from (record or file)
+  dtype: string
+  default: ''
+  hide: part
+- id: checkpoint_path
+  label: Checkpoint file
+  dtype: string
+  default: ''
+  hide: part
+- id: checkpoint_s
+  label: Checkpoint period (s)
+  dtype: real
+  default: '5.0'
+  hide: part
+- id: clock_epoch
+  label: Clock epoch (UNIX s of time 0)
+  dtype: real
+  default: '0.0'
+  hide: part
 
 inputs:
 - domain: message
@@ -121,7 +141,9 @@ templates:
         offset_drift_db=${offset_drift_db}, rssi_power_dbm=${rssi_power_dbm},
         rssi_pathloss_n=${rssi_pathloss_n}, rssi_d0=${rssi_d0}, tag_z=${tag_z},
         omni_gain_db=${omni_gain_db}, n_tags=None if ${n_tags} <= 0 else ${n_tags},
-        outlier_prob=${outlier_prob}, max_late_s=${max_late_s})
+        outlier_prob=${outlier_prob}, max_late_s=${max_late_s},
+        resume_from=${resume_from}, checkpoint_path=${checkpoint_path},
+        checkpoint_s=${checkpoint_s}, clock_epoch=${clock_epoch})
 
 asserts:
 - ${ n_particles >= 2 }
@@ -152,6 +174,10 @@ documentation: |-
   outlier_prob: pseudo_bearing / pseudo_bearing_offset: prior probability that a pulse's innovation comes from a 5x wider Gaussian (robust against offset jumps, e.g. terrain edges); 0 = plain Gaussian.
   n_tags: number of tags; tag indices outside [0, n_tags) are rejected as unknown (0: any index >= 0, passed to the block as None).
   max_late_s: how old (s) a message may be against the tracker's clock (the latest accepted time) and still be used; older ones are dropped and counted (time_late). With the pulse detector in K-pulse mode its folded pulses arrive up to (K - 1) fold periods late: at least (K - 1) x (fold period + tolerance) + 2 s, 29 s for K = 4 folded one gyration (9 s) apart (docs/detector.md "Folding one gyration apart"). Default 10 s.
+  resume_from: a checkpoint file (checkpoint_tracker.npz) or a flight record's folder holding one: start from the saved tag beliefs (particles, localized flags), its times moved onto this flight's receiver clock through clock_epoch (docs/field.md "Resume"); empty = start fresh.
+  checkpoint_path: write the tag beliefs (particles, localized flags) there (atomically, by a worker thread: the handler only hands over references) at most every checkpoint_s seconds and when the flowgraph stops; empty = no checkpoints. In a flight record: <folder>/checkpoint_tracker.npz.
+  checkpoint_s: wall seconds between checkpoints.
+  clock_epoch: UNIX time (UTC) of receiver time 0; 0 when the receiver clock is UNIX time (UHD with PC-clock sync, as in the B200mini flowgraphs); the simulator's start_epoch in a simulation.
   Ports: windows (in), pulses (in), command (in), estimates (out).
 
 file_format: 1

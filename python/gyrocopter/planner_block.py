@@ -16,6 +16,12 @@ built by ``planning.informative.make_planner``. Ports:
   the pilot, not the planner, flies the vehicle;
 * ``setpoints`` out: docs/architecture.md setpoints (ENU velocity, yaw rate in rad/s).
 
+Checkpoints (docs/field.md "Resume"): ``checkpoint_path``, ``checkpoint_s``,
+``clock_epoch`` and ``resume_from`` as the tracker block's: the planner's
+home, beliefs, set-aside tags, search progress and last pose, written by a
+worker thread at most every ``checkpoint_s`` seconds and when the flowgraph
+stops (``recordings.checkpoint``).
+
 Pose timeout: the planner holds when the pose it plans from is older than
 ``pose_timeout_s``; and when no pose message arrives for ``pose_timeout_s``
 of wall-clock time, a watchdog thread publishes hold setpoints every
@@ -68,7 +74,8 @@ class planner(gr.basic_block):
                  search_spacing_m=200.0, pose_timeout_s=2.0, return_home=True, hold_s=5.0,
                  sigma_q=2.0, n_tags=0, output_rate_hz=10.0, watchdog=True, orbit_radius_m=0.0,
                  localized_det=2e4, sigma_db=2.0, offset_drift_db=1.3, pattern="default",
-                 horizon_s=20.0, silent_timeout_s=0.0, silent_radius_m=100.0, target_max_sd_m=0.0):
+                 horizon_s=20.0, silent_timeout_s=0.0, silent_radius_m=100.0, target_max_sd_m=0.0,
+                 checkpoint_path="", checkpoint_s=5.0, clock_epoch=0.0, resume_from=""):
         gr.basic_block.__init__(self, name="planner", in_sig=None, out_sig=None)
         if not (output_rate_hz > 0):
             raise ValueError(f"output_rate_hz must be > 0, got {output_rate_hz!r}")
@@ -107,6 +114,24 @@ class planner(gr.basic_block):
         self.set_msg_handler(PORT_POSE, self._on_pose)
         self.set_msg_handler(PORT_STATUS, self._on_status)
         self.n_status = 0
+        self._init_checkpoints(checkpoint_path, checkpoint_s, clock_epoch, resume_from)
+
+    def _init_checkpoints(self, checkpoint_path, checkpoint_s, clock_epoch, resume_from):
+        """resume_from / checkpoint_path: as the tracker block's (docs/field.md "Resume")."""
+        from .recordings.checkpoint import block_checkpoints
+        self.resumed, self.checkpointer = block_checkpoints(
+            "planner", checkpoint_path, checkpoint_s, clock_epoch, resume_from,
+            self.planner.restore_state)
+
+    def _checkpoint(self):
+        """Hand the planner's state to the checkpoint worker when one is due (under the lock)."""
+        c = self.checkpointer
+        if c is not None and c.due():
+            state = self.planner.checkpoint_state()
+            if self._last_pose is not None:
+                state["last_pose"] = {k: self._last_pose.get(k) for k in
+                                      ("time", "x", "y", "z", "yaw")}
+            c.submit(state)
 
     def _drop(self, what, exc):
         self.n_dropped += 1
@@ -169,6 +194,7 @@ class planner(gr.basic_block):
                     self._last_output_time = now
                 if setpoint is not None:
                     self._publish(setpoint)
+                    self._checkpoint()
         except (MessageError, ValueError, TypeError) as exc:
             self._drop("pose", exc)
         except Exception as exc:  # noqa: BLE001  (a handler must never die)
@@ -211,4 +237,9 @@ class planner(gr.basic_block):
         if self._thread is not None:
             self._thread.join(2.0)
             self._thread = None
+        if self.checkpointer is not None:
+            with self._lock:
+                self.checkpointer._last_submit = -float("inf")   # the last state, whatever the period
+                self._checkpoint()
+            self.checkpointer.close()
         return True

@@ -10,6 +10,15 @@ Ports:
 * ``command`` in: ``{cmd: "reset" | "forget", tag: N}`` (tag -1 = every tag);
 * ``estimates`` out: the tag's estimate dict after each update.
 
+Checkpoints (docs/field.md "Resume"): with ``checkpoint_path`` the beliefs
+are written there (``recordings.checkpoint``) at most every
+``checkpoint_s`` seconds and when the flowgraph stops, by a worker thread
+(the handler only takes references, well under a millisecond);
+``resume_from`` (a checkpoint file or a flight record's folder) starts every
+tag from its saved belief, the times moved from the saved flight's receiver
+clock to this one's through ``clock_epoch`` (UNIX time of receiver time 0;
+0 when the receiver clock is UNIX time).
+
 A malformed or implausible message (estimation/gates.py: a time far from the
 tracker's clock, an RSSI or pose outside physical bounds, a tag past the cap) is
 dropped with a warning and leaves every filter unchanged; ``drop_counts()``
@@ -46,12 +55,14 @@ class tracker(gr.basic_block):
     exact model with terrain (the ideal baseline of ``gyrocopter mission``).
     """
 
-    def __init__(self, config=None, **options):
+    def __init__(self, config=None, checkpoint_path="", checkpoint_s=5.0, clock_epoch=0.0,
+                 resume_from="", **options):
         gr.basic_block.__init__(self, name="tracker", in_sig=None, out_sig=None)
         self.tracker = MultiTagTracker(config, **options)
         self.options = self.tracker.options
         self.n_dropped = 0
         self.n_estimates = 0
+        self._init_checkpoints(checkpoint_path, checkpoint_s, clock_epoch, resume_from)
         for port in (PORT_WINDOWS, PORT_PULSES, PORT_COMMAND):
             self.message_port_register_in(port)
         self.message_port_register_out(PORT_ESTIMATES)
@@ -85,6 +96,23 @@ class tracker(gr.basic_block):
         """Dropped messages per reason (estimation.gates.REASONS), for scripts and tests."""
         return dict(self.tracker.rejections)
 
+    def _init_checkpoints(self, checkpoint_path, checkpoint_s, clock_epoch, resume_from):
+        from .recordings.checkpoint import block_checkpoints
+        self.resumed, self.checkpointer = block_checkpoints(
+            "tracker", checkpoint_path, checkpoint_s, clock_epoch, resume_from,
+            self.tracker.restore_state)
+
+    def _checkpoint(self):
+        """Hand the beliefs to the checkpoint worker when one is due (references only)."""
+        c = self.checkpointer
+        if c is not None and c.due():
+            c.submit(self.tracker.checkpoint_state())
+
+    def stop(self):
+        if self.checkpointer is not None:
+            self.checkpointer.close(self.tracker.checkpoint_state())
+        return True
+
     def _publish(self, estimate):
         if self.tracker.clock.n_reanchored != getattr(self, "_reanchors_logged", 0):
             self._reanchors_logged = self.tracker.clock.n_reanchored
@@ -94,6 +122,7 @@ class tracker(gr.basic_block):
         if estimate is not None:
             self.n_estimates += 1
             self.message_port_pub(PORT_ESTIMATES, to_pmt(estimate))
+            self._checkpoint()
 
     def _decode(self, what, msg):
         try:

@@ -32,6 +32,7 @@ import sys
 
 from . import options
 
+DEFAULT_MAX_TIME_S = 900.0
 OUTPUT_FILES = ("mission.json", "mission_map.png", "estimates.geojson", "estimates.kml", "tags.csv",
                 "flight.json")
 
@@ -61,8 +62,9 @@ def add_arguments(parser):
                         help="seed of the tag tracks (default: --seed)")
     parser.add_argument("--random-start", action="store_true",
                         help="draw the tags' start positions from --truth-seed")
-    parser.add_argument("--max-time", type=options.positive, default=900.0, metavar="S",
-                        help="give up after this much simulated time (s, default 900)")
+    parser.add_argument("--max-time", type=options.positive, default=None, metavar="S",
+                        help="give up after this much simulated time (s, default 900; with "
+                             "--resume: what the resumed mission had left)")
     parser.add_argument("--particles", type=options.particles, default=None,
                         help="particles per tag, 2 to 10^7 (default: the tracker's)")
     parser.add_argument("--fidelity", choices=("pulse", "iq"), default="iq",
@@ -81,6 +83,11 @@ def add_arguments(parser):
     parser.add_argument("--force", action="store_true",
                         help="overwrite mission.json / mission_map.png in DIR")
     parser.add_argument("--no-map", action="store_true", help="do not draw the map PNG")
+    parser.add_argument("--resume", metavar="DIR", type=options.output_dir, default=None,
+                        help="continue the IQ-level mission whose flight record is DIR (after a "
+                             "kill, a reboot or a landing) from its newest checkpoint, into a new "
+                             "-o folder; its scenario, seeds and options come from DIR/flight.json "
+                             "(docs/field.md \"Resume\")")
     parser.add_argument("--no-iq-record", action="store_true",
                         help="--fidelity iq: keep the flight record (DIR/flight.json, tlog, "
                              "pulses, estimates, setpoints, log) without its IQ (about 1 MB per "
@@ -155,9 +162,22 @@ def run(args) -> int:
 
     if args.method not in METHODS:
         raise ValueError(f"--method must be one of {METHODS}, got {args.method!r}")
-    scenario = load_scenario(args.scenario)
+    resume = None
+    if args.resume is not None:
+        if args.fidelity != "iq":
+            raise ValueError("--resume: only IQ-level missions write checkpoints; use --fidelity iq")
+        from ..mission.resume import resume_arguments
+        scenario, resumed_kwargs, resume = resume_arguments(args.resume, args.max_time)
+        args.max_time = resumed_kwargs["max_time_s"]
+    else:
+        scenario = load_scenario(args.scenario)
+        if args.max_time is None:
+            args.max_time = DEFAULT_MAX_TIME_S
     # the scenario's name (user data) is never part of a path: docs/cli.md
     directory = args.output or options.default_output_dir("mission")
+    if resume is not None and os.path.abspath(directory) == os.path.abspath(args.resume):
+        raise ValueError(f"--resume {args.resume}: the resumed flight is a new record; give -o "
+                         f"another folder")
     fold_pulses, fold_period_s = fold_settings(args, scenario)
     check_outputs(directory, args.force)
     # TrackerConfig fields; an option left out (None) keeps the set-up's value
@@ -185,6 +205,9 @@ def run(args) -> int:
                   tracker_overrides=tracker_overrides, planner_kwargs=planner_kwargs,
                   progress=progress,
                   random_start=args.random_start)
+    if resume is not None:          # the record's own settings, not this command line's
+        fold_pulses, fold_period_s = resumed_kwargs.pop("fold_pulses"), resumed_kwargs.pop("fold_period_s")
+        kwargs = dict(resumed_kwargs, progress=progress)
     from ..mission.result import MissionIncomplete
     stopped = None
     try:
@@ -198,7 +221,8 @@ def run(args) -> int:
                                     fold_period_s=fold_period_s, record_dir=directory,
                                     record_options={"record_iq": not args.no_iq_record,
                                                     "record_datatype": "ci16_le",
-                                                    "record_force": args.force}, **kwargs)
+                                                    "record_force": args.force},
+                                    resume_from=args.resume, resume=resume, **kwargs)
     except MissionIncomplete as incomplete:   # Ctrl-C, SIGTERM, SIGHUP: keep what was flown
         result, stopped = incomplete.result, incomplete.cause
     finally:
@@ -206,6 +230,7 @@ def run(args) -> int:
             bar.close()
     d = result.to_dict()
     d["detector_fold"] = {"fold_pulses": fold_pulses, "fold_period_s": fold_period_s}
+    d["resume"] = resume
     json_path = os.path.join(directory, "mission.json")
     with atomic_write(json_path, "w") as f:
         json.dump(d, f, indent=1)

@@ -839,3 +839,53 @@ class MultiTagTracker:
     def forget(self, tag):
         """Drop a tag's filter entirely."""
         self._filters.pop(tag, None)
+
+    # -- checkpoints (resume across a reboot or a battery swap, docs/tracker.md) --------
+    def checkpoint_state(self):
+        """Each tag's belief, cheap enough for a message handler: the particle
+        arrays are taken by reference (the filter replaces them, never writes
+        into them, so a worker thread may serialise them later). Returns
+        {"model", "n_particles", "area", "tags": {tag: {"xy" (2, N), "log_weights"
+        (N,), "time", "last_time", "localized_time", "n_updates", "n_below"}}}."""
+        tags = {}
+        for tag, f in self._filters.items():
+            pf = f.pf
+            tags[int(tag)] = {"xy": pf._xy, "log_weights": pf.log_weights, "time": pf.time,
+                              "last_time": f.last_time, "localized_time": f.localized_time,
+                              "n_updates": int(pf.n_updates), "n_below": int(f._n_below)}
+        return {"model": self.model, "n_particles": int(self.config["n_particles"]),
+                "area": list(self.config["area"]), "tags": tags}
+
+    def restore_state(self, state, time_shift_s=0.0):
+        """Start each tag of a ``checkpoint_state`` from its saved belief, its times
+        moved by ``time_shift_s`` (the new receiver clock minus the old one, from
+        their UTC). The next message predicts the belief over the gap with the
+        motion model. A checkpoint of another particle count is resampled."""
+        shift = float(time_shift_s)
+        for tag, t in state["tags"].items():
+            tag = int(tag)
+            if self.n_tags is not None and not 0 <= tag < self.n_tags:
+                raise ValueError(f"checkpoint: tag {tag} is not one of this tracker's "
+                                 f"{self.n_tags} tags")
+            f = self.filter(tag)
+            xy = np.asarray(t["xy"], dtype=float)
+            lw = np.asarray(t["log_weights"], dtype=float)
+            if xy.ndim != 2 or xy.shape[0] != 2 or lw.shape != (xy.shape[1],) \
+                    or not (np.all(np.isfinite(xy)) and not np.any(np.isnan(lw))):
+                raise ValueError(f"checkpoint: tag {tag}: particles must be 2 x N finite "
+                                 f"numbers with N log-weights")
+            pf = f.pf
+            if xy.shape[1] != pf.n:      # another particle count: resample to this one
+                from .particle_filter import systematic_resample_indices
+                w = np.exp(lw - lw.max())
+                idx = systematic_resample_indices(w / w.sum(), pf.rng) if pf.n <= w.size \
+                    else pf.rng.choice(w.size, pf.n, p=w / w.sum())
+                xy, lw = xy[:, idx[:pf.n]], np.full(pf.n, -math.log(pf.n))
+            pf.particles = xy.T
+            pf.log_weights = lw
+            moved = (lambda v: None if v is None else float(v) + shift)
+            pf.time = moved(t["time"])
+            pf.n_updates = int(t["n_updates"])
+            f.last_time = moved(t["last_time"])
+            f.localized_time = moved(t["localized_time"])
+            f._n_below = int(t["n_below"])

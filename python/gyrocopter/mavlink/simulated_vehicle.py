@@ -33,6 +33,10 @@ uses (docs/field.md, "MAVLink facts" and "Flight safety"):
   signed frames are refused and counted;
 * sends HEARTBEAT and SYSTEM_TIME at 1 Hz, ATTITUDE, LOCAL_POSITION_NED and
   GLOBAL_POSITION_INT at ``telemetry_hz`` (mavlink.codec);
+* has a battery (sim.vehicle.Battery, 1200 s of hover unless
+  ``model_kwargs["battery"]`` gives another) that drains with flight time,
+  speed and yaw rate, reported at 1 Hz in SYS_STATUS and
+  BATTERY_STATUS (voltage, current, remaining %, time remaining);
 * its clocks are an autopilot's (docs/field.md, "One clock"): ``time_boot_ms``
   from its start; SYSTEM_TIME's UTC is this computer's clock plus
   ``utc_offset_s`` (imitates a companion computer whose clock is that far
@@ -50,7 +54,7 @@ import collections
 import math
 import time
 
-from ..sim.vehicle import MultirotorModel
+from ..sim.vehicle import Battery, MultirotorModel
 from .codec import TelemetryEncoder, position_from_ned, setpoint_from_ned, tilt_from_acceleration
 from .link import (BootClock, SigningPolicy, StreamingThread, bad_data_kind, import_mavutil,
                    open_connection)
@@ -173,6 +177,7 @@ class MavlinkVehicle(StreamingThread):
         self.autopilot = autopilot
         kwargs = dict(model_kwargs or {})
         kwargs.update(max_speed=max_speed, max_accel=max_accel, max_yaw_rate_deg=max_yaw_rate_deg)
+        kwargs.setdefault("battery", Battery())
         self.model = MultirotorModel(x=x, y=y, z=z, yaw=yaw, **kwargs)
         self.origin = tuple(float(v) for v in origin)
         self.step_s = 1.0 / float(step_hz)
@@ -431,6 +436,31 @@ class MavlinkVehicle(StreamingThread):
         link.mav.heartbeat_send(m.MAV_TYPE_QUADROTOR, ap, base, self.custom_mode, status)
         link.mav.system_time_send(self._utc_us(now), self._boot.ms(now))
 
+    # -- battery (SYS_STATUS, BATTERY_STATUS; issue 22) ------------------------
+    def _battery_fields(self):
+        """(voltage mV, current cA, remaining %, consumed mAh, time remaining s) or None."""
+        b = self.model.battery
+        if b is None:
+            return None
+        speed = math.hypot(self.model.vx, self.model.vy)
+        return (int(round(b.voltage_v * 1000.0)), int(round(b.current_a * 100.0)),
+                int(round(100.0 * b.fraction)), int(round(b.consumed_as / 3.6)),
+                int(b.time_left_s(speed, self.model.yaw_rate)))
+
+    def _battery_status(self, link):
+        fields = self._battery_fields()
+        if fields is None:
+            return
+        m = self.mavlink
+        mv, ca, pct, mah, left = fields
+        battery = m.MAV_SYS_STATUS_SENSOR_BATTERY
+        link.mav.sys_status_send(battery, battery, battery, 0, mv, ca, pct, 0, 0, 0, 0, 0, 0)
+        state = (m.MAV_BATTERY_CHARGE_STATE_OK if pct > 30 else m.MAV_BATTERY_CHARGE_STATE_LOW
+                 if pct > 15 else m.MAV_BATTERY_CHARGE_STATE_CRITICAL)
+        cells = [min(mv, 65534)] + [65535] * 9        # the pack's voltage; no cell voltages
+        link.mav.battery_status_send(0, m.MAV_BATTERY_FUNCTION_ALL, m.MAV_BATTERY_TYPE_LIPO,
+                                     32767, cells, ca, mah, -1, pct, left, state)
+
     def _utc_us(self, now):
         """SYSTEM_TIME time_unix_usec: its GPS time (this computer's clock plus
         utc_offset_s), 0 without GPS time."""
@@ -516,6 +546,7 @@ class MavlinkVehicle(StreamingThread):
                 for i, link in enumerate(self.links):
                     if self._peer_known(link) and not self._link_down(i, now):
                         self._heartbeat(link, now)
+                        self._battery_status(link)
         if now >= times["telemetry"]:
             times["telemetry"] = max(times["telemetry"] + self.telemetry_period_s, now - 1.0)
             messages = self._telemetry_messages(now)

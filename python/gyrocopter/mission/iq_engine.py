@@ -40,6 +40,7 @@ import pmt
 from gnuradio import gr
 
 from ..core.scenario import load_scenario
+from ..core.files import refuse_overwrite
 from ..core.validate import non_negative
 from ..pmtdict import from_pmt, to_pmt
 from .lockstep import (STALL_S, HandledCounter, SampleGate, Waiter, lockstep_source, pose_tap,
@@ -54,6 +55,8 @@ SOURCE_BUFFER_ITEMS = 1 << 17
 # pose after it) plus the detector's delay: pulses emitted in the last second
 # before the end are not counted at IQ level (MissionLog.result)
 REPORT_LATENCY_S = 1.0
+# wall seconds between checkpoints of an IQ mission (~10 s of mission time at its pace)
+CHECKPOINT_S = 1.0
 PORT_POSE = pmt.intern("pose")
 PORT_SETPOINTS = pmt.intern("setpoints")
 PORT_ESTIMATES = pmt.intern("estimates")
@@ -152,13 +155,17 @@ class IQMission:
     def __init__(self, setup, progress=None, track_after_localized=False, stall_s=STALL_S,
                  record_dir=None, record_datatype="cf32_le", fold_pulses=1,
                  fold_period_s=None, refine_localized_m=REFINE_LOCALIZED_M, record_iq=True,
-                 record_force=False):
+                 record_force=False, checkpoint_s=CHECKPOINT_S, resume_from=None, resume=None):
         """``record_dir``: write the flight record there as a real flight's is
         written (the flight_record block of the B200mini flowgraph on the
         simulated radio: IQ unless not ``record_iq``, the vehicle's poses as a
         MAVLink tlog pose by pose, pulses, estimates, setpoints, the log and
         the configuration; docs/field.md), for ``gyrocopter replay``;
-        ``record_force`` overwrites an earlier record there.
+        ``record_force`` overwrites an earlier record there. With a record,
+        the tracker and the planner checkpoint into it every ``checkpoint_s``
+        wall seconds (recordings/checkpoint.py); ``resume_from``: a record
+        whose checkpoints they start from (mission/resume.py builds the
+        continued scenario; ``resume`` is its description, for the record).
         ``fold_pulses``: the detector's K-pulse mode (docs/detector.md), with
         the tags' jitter as its tolerance; ``fold_period_s`` the fold's period
         (None: the tags' own; "gyration": one turn at the mission's yaw rate;
@@ -201,8 +208,24 @@ class IQMission:
         wgate = _window_gate(notify, self.refine_localized_m)
         # method "rssi" (the ideal baseline) gets the source's own propagation
         # model, terrain included, as its likelihood mean (setup.tracker.rssi_mean_fn)
-        trk = tracker(tracker_config)
-        pl = planner(watchdog=False, **setup.planner)
+        self.fold = {"fold_pulses": int(fold_pulses), "fold_period_s": fold_period_s}
+        self.resume = dict(resume or {})
+        ckpt_kw = {}
+        if record_dir is not None:
+            from ..recordings import checkpoint as ckpt
+            ckpt_kw = {"checkpoint_s": checkpoint_s, "clock_epoch": sc.start_epoch}
+            trk_ckpt = os.path.join(str(record_dir), ckpt.TRACKER_FILE)
+            pl_ckpt = os.path.join(str(record_dir), ckpt.PLANNER_FILE)
+            for path in (trk_ckpt, pl_ckpt):
+                if not record_force:
+                    refuse_overwrite(path, False, "--force", what="a checkpoint")
+        elif resume_from is not None:
+            ckpt_kw = {"clock_epoch": sc.start_epoch}
+        resume_kw = {} if resume_from is None else {"resume_from": str(resume_from)}
+        trk = tracker(tracker_config, **({"checkpoint_path": trk_ckpt} if record_dir else {}),
+                      **ckpt_kw, **resume_kw)
+        pl = planner(watchdog=False, **({"checkpoint_path": pl_ckpt} if record_dir else {}),
+                     **ckpt_kw, **resume_kw, **setup.planner)
         # a folded pulse is heard (K - 1) fold periods after it came: the
         # released samples bound the stream's time when its message arrives
         mon = _mission_monitor(self.log, notify,
@@ -232,6 +255,16 @@ class IQMission:
         self.t = 0.0
         self.n_chunks = 0
         self._poses_delivered = 0
+        if resume_from is not None:
+            self._note_resumed(trk, mon)
+
+    def _note_resumed(self, trk, mon):
+        """Tags the checkpoint had localized are localized from the start (time 0 of
+        this flight), and frozen like those localized in flight."""
+        for est in trk.estimates():
+            mon.latest[int(est["tag"])] = (float(est["x"]), float(est["y"]))
+            if est["localized"]:
+                self.log.note_estimate(dict(est, time=max(0.0, float(est["time"]))))
 
     # -- one chunk ---------------------------------------------------------------
     def _advance(self, n_end):
@@ -342,9 +375,16 @@ class IQMission:
         setup, p, tb = self.setup, self.parts, self.tb
         sc = setup.scenario
         rx, o = sc.receiver, sc.origin
+        options = {"max_time_s": setup.max_time_s, "random_start": setup.random_start,
+                   "yaw_rate_deg": setup.yaw_rate_deg, "speed": setup.speed,
+                   "m": setup.tracker.m, "n_particles": setup.tracker.n_particles,
+                   "planner_kwargs": setup.planner,
+                   "track_after_localized": self.track_after_localized, **self.fold,
+                   "flown_before_s": float(self.resume.get("flown_before_s", 0.0))}
         config = {"mission": {"engine": "iq", "scenario": sc.to_dict(), "method": setup.method,
                               "planner_mode": setup.planner_mode, "seed": setup.seeds.seed,
-                              "truth_seed": setup.seeds.truth_seed, "settings": setup.settings()}}
+                              "truth_seed": setup.seeds.truth_seed, "options": options,
+                              "resume": self.resume or None, "settings": setup.settings()}}
         rec = flight_record(rx.samp_rate, rx.center_freq, tag_freqs=list(sc.tag_freqs),
                             folder=self.record_dir, record_iq=record_iq, write_tlog=True,
                             config=config, datatype=datatype, force=force,
@@ -375,11 +415,12 @@ def build_mission(scenario, method="pseudo_bearing", planner_mode="continuous", 
                   truth_seed=None, max_time_s=900.0, yaw_rate_deg=None, speed=None, m=None,
                   tracker_overrides=None, planner_kwargs=None, progress=None, random_start=False,
                   track_after_localized=False, record_dir=None, fold_pulses=1,
-                  fold_period_s=None, record_options=None):
+                  fold_period_s=None, record_options=None, resume_from=None, resume=None):
     """The IQMission of a scenario and the options of MissionSetup.from_scenario;
     ``record_dir``: write the flight record there (``record_options``: IQMission's
     record_iq, record_datatype, record_force), ``fold_pulses``, ``fold_period_s``:
-    the detector's K-pulse mode (IQMission)."""
+    the detector's K-pulse mode, ``resume_from``, ``resume``: the checkpoints to
+    start from (IQMission)."""
     if isinstance(scenario, str):
         scenario = load_scenario(scenario)
     setup = MissionSetup.from_scenario(
@@ -389,18 +430,20 @@ def build_mission(scenario, method="pseudo_bearing", planner_mode="continuous", 
         random_start=random_start)
     return IQMission(setup, progress=progress, track_after_localized=track_after_localized,
                      record_dir=record_dir, fold_pulses=fold_pulses, fold_period_s=fold_period_s,
-                     **(record_options or {}))
+                     resume_from=resume_from, resume=resume, **(record_options or {}))
 
 
 def run_iq_mission(scenario, method="pseudo_bearing", planner_mode="continuous", seed=0,
                    truth_seed=None, max_time_s=900.0, yaw_rate_deg=None, speed=None, m=None,
                    tracker_overrides=None, planner_kwargs=None, progress=None, random_start=False,
                    track_after_localized=False, fold_pulses=1, fold_period_s=None,
-                   record_dir=None, record_options=None):
+                   record_dir=None, record_options=None, resume_from=None, resume=None):
     """Run the IQ-level closed loop; returns a MissionResult with fidelity "iq"
-    (``record_dir``, ``record_options``: the flight record, build_mission)."""
+    (``record_dir``, ``record_options``: the flight record; ``resume_from``,
+    ``resume``: the checkpoints to start from; build_mission)."""
     return build_mission(scenario, method, planner_mode, seed, truth_seed, max_time_s,
                          yaw_rate_deg, speed, m, tracker_overrides, planner_kwargs, progress,
                          random_start, track_after_localized, record_dir=record_dir,
                          fold_pulses=fold_pulses, fold_period_s=fold_period_s,
-                         record_options=record_options).run()
+                         record_options=record_options, resume_from=resume_from,
+                         resume=resume).run()

@@ -282,6 +282,43 @@ class Planner:
         self._silent = {}            # tag -> belief time when it was set aside
         self.n_silent = 0            # targets set aside (silent_timeout_s)
 
+    # -- checkpoints (resume across a reboot or a battery swap, docs/planner.md) ---------
+    def checkpoint_state(self):
+        """What the planner knows beyond the tracker's beliefs, JSON-ready: home,
+        the beliefs it plans on, the tags set aside, the search pattern and how
+        far it got (the searched ground), the last pose time and position."""
+        return {"home": None if self._home is None else [float(v) for v in self._home],
+                "beliefs": {str(t): {"tag": b.tag, "x": float(b.mean[0]), "y": float(b.mean[1]),
+                                     "cov": [float(v) for v in b.cov.ravel()],
+                                     "time": b.time, "localized": b.localized,
+                                     "n_updates": b.n_updates}
+                            for t, b in self._beliefs.items()},
+                "silent": {str(t): float(v) for t, v in self._silent.items()},
+                "n_silent": int(self.n_silent),
+                "waypoints": None if self._waypoints is None
+                else [[float(v) for v in w] for w in self._waypoints],
+                "waypoint_index": int(self._waypoint_index),
+                "last_cmd": None if self._last_cmd is None else
+                [float(self._last_cmd[0]), float(self._last_cmd[1][0]), float(self._last_cmd[1][1])]}
+
+    def restore_state(self, state, time_shift_s=0.0):
+        """Continue from a ``checkpoint_state``, its times moved by ``time_shift_s``
+        (new receiver clock minus old, from their UTC)."""
+        shift = float(time_shift_s)
+        self.reset()
+        if state.get("home") is not None:
+            self._home = tuple(float(v) for v in state["home"])
+        for b in (state.get("beliefs") or {}).values():
+            cov = np.asarray(b["cov"], dtype=float)
+            self.update_estimate(dict(b, time=float(b["time"]) + shift, cov=cov,
+                                      det_cov=float(np.linalg.det(cov.reshape(2, 2))),
+                                      n_eff=0.0))
+        self._silent = {int(t): float(v) + shift for t, v in (state.get("silent") or {}).items()}
+        self.n_silent = int(state.get("n_silent", 0))
+        if state.get("waypoints"):
+            self._waypoints = [np.array(w, dtype=float) for w in state["waypoints"]]
+            self._waypoint_index = int(state.get("waypoint_index", 0)) % len(self._waypoints)
+
     def hold_plan(self, held=True):
         """Hold the plan while the companion computer is not in control (the
         commander's status: pilot takeover, autopilot lost; docs/field.md,

@@ -142,10 +142,7 @@ class ReplayFlowgraph:
 
         self.record = None
         if record is not None:
-            from ..flight_record_block import flight_record_messages
-            self.record = flight_record_messages(record)
-            tb.msg_connect(self.detector, "pulses", self.record, "pulses")
-            tb.msg_connect(self.tracker, "estimates", self.record, "estimates")
+            self.attach_record(record)
 
         self.zmq = None
         if zmq_endpoint:
@@ -156,6 +153,14 @@ class ReplayFlowgraph:
             if self.telemetry is not None:
                 tb.msg_connect(self.telemetry, "pose", self.zmq, "in")
         self.wall_s = None
+
+    def attach_record(self, record):
+        """Write the pulses and estimates to ``record`` (a FlightRecord) as they come;
+        before ``run``."""
+        from ..flight_record_block import flight_record_messages
+        self.record = flight_record_messages(record)
+        self.tb.msg_connect(self.detector, "pulses", self.record, "pulses")
+        self.tb.msg_connect(self.tracker, "estimates", self.record, "estimates")
 
     def run(self, progress=None, poll_s=0.2):
         """Run to the end of the recording; ``progress(stream_time_s)`` is called while it runs.

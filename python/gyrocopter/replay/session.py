@@ -133,8 +133,10 @@ def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_b
            "localized_det": float(est.get("localized_det", 2e4))}
     if particles:
         trk["n_particles"] = int(particles)
+    fg = ReplayFlowgraph(rec, scan, pace=pace, tracker=trk, m=m, max_gap=max_gap,
+                         zmq_endpoint=zmq_endpoint, detector=detector, exact_wait=exact_wait)
     record = None
-    if record_dir is not None:
+    if record_dir is not None:         # after the flowgraph: a bad option leaves no file
         from ..recordings.flight_record import FlightRecord
         record = FlightRecord(record_dir, streams=("pulses", "estimates"), force=force,
                               allow="--force", config={"replay": {
@@ -143,9 +145,7 @@ def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_b
                                   "detector": detector or {}, "no_telemetry": no_telemetry,
                                   "tags": rec.tag_freqs, "origin": rec.origin,
                                   "mount_offset_deg": rec.mount_offset_deg}})
-    fg = ReplayFlowgraph(rec, scan, pace=pace, tracker=trk, m=m, max_gap=max_gap,
-                         zmq_endpoint=zmq_endpoint, detector=detector, exact_wait=exact_wait,
-                         record=record)
+        fg.attach_record(record)
     cb = None if progress is None else (lambda t: progress(t, rec.duration_s))
     setup_s = time.perf_counter() - t_begin     # checks, tlog scan, flowgraph build
     t_run = time.perf_counter()

@@ -22,11 +22,88 @@ from ..core.frames import wrap_pi
 from ..core.scenario import loop_can_finish
 
 
+class Battery:
+    """A flight battery that drains with flight time, speed and yaw rate.
+
+    Its charge is counted in seconds of hover (``capacity_s`` when full): a
+    second of flight at horizontal speed v and yaw rate r costs
+    ``1 + speed_coeff (v / ref_speed)^2 + yaw_coeff |r| / ref_yaw_rate``
+    hover-seconds (forward flight and the gyration both need more thrust than
+    a hover; defaults: +15 % at 10 m/s, +10 % at 40 deg/s). The pack's
+    voltage falls linearly from ``full_v`` to ``empty_v`` with the charge and
+    its current is ``hover_current_a`` times the drain rate, so the
+    autopilot's messages (SYS_STATUS, BATTERY_STATUS) can be filled in.
+    """
+
+    def __init__(self, capacity_s=1200.0, speed_coeff=0.15, ref_speed=10.0, yaw_coeff=0.10,
+                 ref_yaw_rate_deg=40.0, full_v=16.8, empty_v=13.2, hover_current_a=18.0,
+                 remaining_s=None):
+        for name, value in (("capacity_s", capacity_s), ("ref_speed", ref_speed),
+                            ("ref_yaw_rate_deg", ref_yaw_rate_deg), ("full_v", full_v),
+                            ("hover_current_a", hover_current_a)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"Battery: {name} must be a positive number, got {value!r}")
+        for name, value in (("speed_coeff", speed_coeff), ("yaw_coeff", yaw_coeff),
+                            ("empty_v", empty_v)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise ValueError(f"Battery: {name} must be a number >= 0, got {value!r}")
+        if not empty_v < full_v:
+            raise ValueError(f"Battery: empty_v ({empty_v}) must be below full_v ({full_v})")
+        self.capacity_s = float(capacity_s)
+        self.speed_coeff, self.ref_speed = float(speed_coeff), float(ref_speed)
+        self.yaw_coeff, self.ref_yaw_rate = float(yaw_coeff), math.radians(ref_yaw_rate_deg)
+        self.full_v, self.empty_v = float(full_v), float(empty_v)
+        self.hover_current_a = float(hover_current_a)
+        self.remaining_s = self.capacity_s if remaining_s is None else \
+            min(max(float(remaining_s), 0.0), self.capacity_s)
+        self.rate = 1.0               # hover-seconds per second, at the last step
+        self.consumed_as = 0.0        # charge drawn, ampere-seconds
+
+    def drain_rate(self, speed, yaw_rate):
+        """Hover-seconds of charge per second of flight at ``speed`` (m/s), ``yaw_rate`` (rad/s)."""
+        return (1.0 + self.speed_coeff * (float(speed) / self.ref_speed) ** 2
+                + self.yaw_coeff * abs(float(yaw_rate)) / self.ref_yaw_rate)
+
+    def drain(self, dt, speed, yaw_rate):
+        """Fly ``dt`` seconds at ``speed`` and ``yaw_rate``."""
+        self.rate = self.drain_rate(speed, yaw_rate)
+        used = self.rate * float(dt)
+        self.remaining_s = max(0.0, self.remaining_s - used)
+        self.consumed_as += self.hover_current_a * used
+
+    @property
+    def fraction(self):
+        """Charge left, 0 to 1."""
+        return self.remaining_s / self.capacity_s
+
+    @property
+    def voltage_v(self):
+        return self.empty_v + (self.full_v - self.empty_v) * self.fraction
+
+    @property
+    def current_a(self):
+        return self.hover_current_a * self.rate
+
+    def time_left_s(self, speed=0.0, yaw_rate=0.0):
+        """Seconds of flight left at ``speed`` and ``yaw_rate``."""
+        return self.remaining_s / self.drain_rate(speed, yaw_rate)
+
+    def swap(self):
+        """A full pack (a battery swap on the ground)."""
+        self.remaining_s = self.capacity_s
+        self.consumed_as = 0.0
+
+
 class MultirotorModel:
-    """Kinematic multirotor (ENU, heading clockwise from north)."""
+    """Kinematic multirotor (ENU, heading clockwise from north).
+
+    ``battery``: a ``Battery`` drained by ``step`` with the flight's mean
+    horizontal speed and yaw rate over the step, or None (endless).
+    """
 
     def __init__(self, x=0.0, y=0.0, z=30.0, yaw=0.0, max_speed=15.0, max_accel=4.0,
-                 velocity_tau_s=0.6, yaw_rate_tau_s=0.3, max_yaw_rate_deg=200.0, t=0.0):
+                 velocity_tau_s=0.6, yaw_rate_tau_s=0.3, max_yaw_rate_deg=200.0, t=0.0,
+                 battery=None):
         for name, value in (("max_speed", max_speed), ("max_accel", max_accel),
                             ("velocity_tau_s", velocity_tau_s),
                             ("yaw_rate_tau_s", yaw_rate_tau_s),
@@ -45,6 +122,7 @@ class MultirotorModel:
         self.max_yaw_rate = math.radians(max_yaw_rate_deg)
         self._cmd = np.zeros(3)
         self._cmd_yaw_rate = 0.0
+        self.battery = battery
 
     # -- setpoints --------------------------------------------------------
     def command(self, vx, vy, vz, yaw_rate):
@@ -77,11 +155,15 @@ class MultirotorModel:
             return self.pose()
         v = np.array([self.vx, self.vy, self.vz])
         pos = np.array([self.x, self.y, self.z])
+        start = (pos[:2].copy(), self.yaw_rate)
         pos, v = self._advance_velocity(pos, v, self._cmd, dt)
         self.x, self.y, self.z = pos.tolist()
         self.vx, self.vy, self.vz = v.tolist()
         self._advance_yaw(dt)
         self.t += dt
+        if self.battery is not None:     # the step's mean speed and mean yaw rate
+            speed = float(np.hypot(*(pos[:2] - start[0]))) / dt
+            self.battery.drain(dt, speed, 0.5 * (abs(start[1]) + abs(self.yaw_rate)))
         return self.pose()
 
     def _advance_velocity(self, pos, v, cmd, dt):
