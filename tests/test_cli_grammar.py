@@ -61,7 +61,7 @@ def test_every_subcommand_is_walked(helps):
     top = run("--help").stdout
     for c in SUBCOMMANDS:
         assert re.search(rf"^\s+{c}\s", top, re.M), c
-    assert len(helps) == len(SUBCOMMANDS) == 10
+    assert len(helps) == len(SUBCOMMANDS) == 11
 
 
 @pytest.mark.parametrize("command", SUBCOMMANDS)

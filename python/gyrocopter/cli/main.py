@@ -27,6 +27,7 @@ SUBCOMMANDS = (
     "bench",      # Monte Carlo comparison of methods
     "vehicle",    # simulated multirotor speaking MAVLink over UDP
     "recover",    # metadata for a .sigmf-data.partial of an older version
+    "survey",     # sorties with battery swaps until every tag is localized
 )
 
 # flags of earlier versions: a one-line hint instead of argparse's "unrecognized"

@@ -212,6 +212,10 @@ class Planner:
         search itself covers (half its lane spacing) says no more about where
         to fly than the search does (docs/planner.md "Silent targets"); None
         (default) = any heard tag (the paper's Algorithm 1)
+    flight_time_s : the sortie's flight-time budget (s; None = endless): with
+        ``reserve_s`` it sends the vehicle home in time (``_plan_reserve``);
+        ``update_battery`` refines it with the autopilot's own time remaining
+    reserve_s : flight time to land with (s), over the flight home at cruise
     """
 
     MODES = ALGORITHM1_MODES   # what this class implements (subclasses add theirs)
@@ -222,7 +226,8 @@ class Planner:
                  search_spacing_m=200.0, pose_timeout_s=2.0, return_home=True, hold_s=5.0,
                  sigma_q=2.0, n_tags=None, orbit_radius_m=0.0,
                  estimate_margin_m=DEFAULT_ESTIMATE_MARGIN_M, silent_timeout_s=None,
-                 silent_radius_m=100.0, target_max_sd_m=None):
+                 silent_radius_m=100.0, target_max_sd_m=None, flight_time_s=None,
+                 reserve_s=60.0):
         if mode not in self.MODES:
             raise ValueError(f"mode must be one of {self.MODES}, got {mode!r}")
         if search not in SEARCH_PATTERNS:
@@ -265,6 +270,9 @@ class Planner:
         self.altitude_gain = 0.5  # 1/s: climb rate per metre of altitude error
         self.home_radius_m = 3.0
         self.plausible_z_m = 10000.0  # |z| beyond this is not a multirotor's altitude
+        self.flight_time_s = None if flight_time_s is None else positive("flight_time_s",
+                                                                         flight_time_s)
+        self.reserve_s = non_negative("reserve_s", reserve_s)
         self.reset()
 
     # -- state ---------------------------------------------------------
@@ -281,6 +289,10 @@ class Planner:
         self._near_since = {}        # tag -> time the vehicle came within silent_radius_m
         self._silent = {}            # tag -> belief time when it was set aside
         self.n_silent = 0            # targets set aside (silent_timeout_s)
+        self._sortie_start = None    # endurance: time of the sortie's first pose
+        self._battery = None         # (time, flight seconds left) from the autopilot
+        self.reserve_since = None    # time the reserve was reached (flying home since)
+        self._at_home = False
 
     # -- checkpoints (resume across a reboot or a battery swap, docs/planner.md) ---------
     def checkpoint_state(self):
@@ -449,6 +461,9 @@ class Planner:
         """Desired (mode, target, velocity, replan_at), replanning only when due:
         the mission end, else the tracking action of the mode (``_track``), else
         the search. Every mode shares this order and the silent-target rule."""
+        reserve = self._plan_reserve(position, now)
+        if reserve is not None:
+            return reserve
         if self.mission_complete():
             return self._plan_mission_end(position, now)
         self._done_since = None
@@ -460,6 +475,59 @@ class Planner:
         if current is not None and current[0] == "search" and now < current[3]:
             return current
         return self._plan_search(position, now)
+
+    # -- endurance: the flight-time budget and its reserve (issue 22) ---------------
+    def new_sortie(self, now=None):
+        """A new battery: the budget starts again (at the next pose, or ``now``)."""
+        self._sortie_start = None if now is None else float(now)
+        self._battery = None
+        self.reserve_since = None
+        self._at_home = False
+
+    def update_battery(self, now, time_left_s):
+        """The autopilot's flight time remaining (BATTERY_STATUS time_remaining, s) at ``now``."""
+        self._battery = (finite("now", now), non_negative("time_left_s", time_left_s))
+
+    def flight_time_left_s(self, now):
+        """Seconds of flight left: the budget less the sortie's flight time, or the
+        battery's own figure when lower; None without either."""
+        left = []
+        if self.flight_time_s is not None and self._sortie_start is not None:
+            left.append(self.flight_time_s - (now - self._sortie_start))
+        if self._battery is not None:
+            left.append(self._battery[1] - (now - self._battery[0]))
+        return min(left) if left else None
+
+    def reserve_left_s(self, position, now):
+        """Flight time left once home at cruise speed, minus nothing: what the
+        reserve is compared with (None without a budget or a home)."""
+        left = self.flight_time_left_s(now)
+        if left is None or self._home is None:
+            return None
+        return left - float(np.hypot(*(np.asarray(self._home[:2]) - position))) / self.speed
+
+    @property
+    def sortie_over(self):
+        """Home again after the reserve was reached: time to land and swap the battery."""
+        return self.reserve_since is not None and self._at_home
+
+    def _plan_reserve(self, position, now):
+        """Fly home when the flight time left would leave less than ``reserve_s``
+        after the flight home (latched until ``new_sortie``); hold at home."""
+        if self._sortie_start is None:
+            self._sortie_start = float(now)
+        if self.reserve_since is None:
+            reserve = self.reserve_left_s(position, now)
+            if reserve is None or reserve > self.reserve_s:
+                return None
+            self.reserve_since = float(now)
+        home = np.asarray(self._home[:2])
+        dist = float(np.hypot(*(home - position)))
+        self._at_home = dist <= self.home_radius_m
+        if self._at_home:
+            return ("hold", -1, np.zeros(2), now + self.replan_s)
+        speed = min(self.speed, dist / self.fence_lookahead_s)
+        return ("return", -1, continuous_action(position, home, speed), now + self.replan_s)
 
     def _track(self, position, now):
         """Algorithm 1's action toward the nearest target, or None without one.

@@ -1,0 +1,86 @@
+"""Fly a survey in simulation: sorties with battery swaps until every tag is localized.
+
+Each sortie flies on one battery (--flight-time S of hover; forward flight
+and the gyration drain it faster, sim.vehicle.Battery); the planner keeps
+enough to fly home at cruise speed with --reserve S left, flies home when
+that is reached, and the battery is swapped at home (--swap S) before the
+next sortie, which continues with everything the tracker and the planner
+knew (mission/survey.py). Ends when every tag is localized, after
+--max-flights sorties, or at --max-time. Prints one tag table for the
+survey with the flight in which each tag was localized, and writes
+DIR/survey.json (DIR: -o, default out/survey-<UTC time>/). Pulse level only.
+
+  gyrocopter survey paper_sim --flight-time 300 --reserve 60 --json
+"""
+from __future__ import annotations
+
+import json
+import os
+import sys
+
+from . import options
+
+
+def add_arguments(parser):
+    parser.add_argument("scenario", nargs="?", default="paper_sim", metavar="SCENARIO",
+                        help="scenario YAML file or bundled name (default paper_sim)")
+    parser.add_argument("--flight-time", type=options.positive, required=True, metavar="S",
+                        help="flight time of one battery in hover (s)")
+    parser.add_argument("--reserve", type=options.non_negative, default=60.0, metavar="S",
+                        help="flight time to land with, after the flight home (s, default 60)")
+    parser.add_argument("--swap", type=options.non_negative, default=120.0, metavar="S",
+                        help="time on the ground for a battery swap (s, default 120)")
+    parser.add_argument("--max-flights", type=options.integer(1, 100), default=10, metavar="N",
+                        help="give up after this many sorties (default 10)")
+    parser.add_argument("--max-time", type=options.positive, default=20000.0, metavar="S",
+                        help="give up after this much simulated time, swaps included (s)")
+    parser.add_argument("--seed", type=options.seed, default=0, help="seed (default 0)")
+    parser.add_argument("--particles", type=options.particles, default=None,
+                        help="particles per tag (default: the tracker's)")
+    parser.add_argument("--fidelity", choices=("pulse",), default="pulse",
+                        help="pulse (the only one so far)")
+    options.add_output(parser, "out/survey-<UTC time>/")
+    parser.add_argument("--force", action="store_true", help="overwrite DIR/survey.json")
+    options.add_quiet_json(parser)
+
+
+def run(args) -> int:
+    from ..core.files import atomic_write, refuse_overwrite
+    from ..core.jsonutil import to_jsonable
+    from ..core.scenario import load_scenario
+    from ..mission.result import format_tag_table
+    from ..mission.survey import run_survey
+
+    scenario = load_scenario(args.scenario)
+    directory = args.output or options.default_output_dir("survey")
+    path = os.path.join(directory, "survey.json")
+    refuse_overwrite(path, args.force, "--force", what="a survey")
+    os.makedirs(directory, exist_ok=True)
+    overrides = {"n_particles": args.particles} if args.particles else None
+    result, survey = run_survey(scenario, args.flight_time, reserve_s=args.reserve,
+                                swap_s=args.swap, max_flights=args.max_flights,
+                                max_time_s=args.max_time, seed=args.seed,
+                                tracker_overrides=overrides)
+    d = result.to_dict()
+    d["survey"] = survey
+    for rec, flight in zip(d["results"], survey["tag_flight"]):
+        rec["flight"] = flight
+    with atomic_write(path, "w") as f:
+        json.dump(to_jsonable(d), f, indent=1)
+    if not args.quiet:
+        print(format_tag_table(d["results"], title=f"{d['scenario']}: survey, "
+                               f"{survey['n_flights']} flights of {args.flight_time:g} s"))
+        print("tag  flight")
+        for rec in d["results"]:
+            print(f"{rec['tag']:3d}  {rec['flight'] if rec['flight'] is not None else '-'}")
+        for fl in survey["flights"]:
+            print(f"flight {fl['flight']}: {fl['airborne_s']:.0f} s airborne, "
+                  f"{fl['reserve_left_s']:.0f} s left on landing")
+        print(f"wrote {path}")
+    if args.json:
+        print(json.dumps(to_jsonable({
+            "all_localized": survey["all_localized"], "n_flights": survey["n_flights"],
+            "airborne_s": survey["airborne_s"], "min_reserve_left_s": survey["min_reserve_left_s"],
+            "mean_error_m": d["mean_error_m"], "tag_flight": survey["tag_flight"],
+            "file": path})))
+    return 0

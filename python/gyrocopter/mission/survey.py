@@ -1,0 +1,96 @@
+"""A survey in simulation: sorties with battery swaps until every tag is localized.
+
+``run_survey`` flies the pulse-level closed loop (mission/pulse_engine.py)
+with a battery on the vehicle (sim.vehicle.Battery, ``flight_time_s`` of
+hover) and the planner's flight-time budget and reserve
+(planning.planner.Planner ``flight_time_s``, ``reserve_s``; the battery's
+time remaining reaches the planner each step, as BATTERY_STATUS would):
+when the reserve is reached the planner flies home and holds; the sortie
+ends there, the battery is swapped during ``swap_s`` (the vehicle waits at
+home with the plan held; that time is not airborne), and the next sortie
+starts with everything the tracker and the planner knew. The survey ends
+when every tag is localized, after ``max_flights`` sorties or at
+``max_time_s``. The result is the mission's, plus ``survey``: the flights
+(airborne time, reserve left on landing), and each tag's flight.
+"""
+from __future__ import annotations
+
+import time as _time
+
+from ..core.validate import non_negative, positive
+from ..sim.vehicle import Battery
+from .pulse_engine import ClosedLoopMission
+
+DEFAULT_RESERVE_S = 60.0
+DEFAULT_SWAP_S = 120.0
+
+
+def run_survey(scenario, flight_time_s, reserve_s=DEFAULT_RESERVE_S, swap_s=DEFAULT_SWAP_S,
+               max_flights=10, max_time_s=20000.0, progress=None, planner_kwargs=None,
+               **mission_kwargs):
+    """Fly the survey; returns (MissionResult, survey dict). ``mission_kwargs``:
+    ClosedLoopMission's (method, seed, truth_seed, tracker_overrides, ...)."""
+    flight_time_s = positive("flight_time_s", flight_time_s)
+    reserve_s = non_negative("reserve_s", reserve_s)
+    swap_s = non_negative("swap_s", swap_s)
+    if reserve_s >= flight_time_s:
+        raise ValueError(f"reserve_s ({reserve_s:g} s) must be below flight_time_s "
+                         f"({flight_time_s:g} s)")
+    if int(max_flights) < 1:
+        raise ValueError(f"max_flights must be >= 1, got {max_flights!r}")
+    planner_kwargs = dict(planner_kwargs or {}, flight_time_s=flight_time_s, reserve_s=reserve_s)
+    mission = ClosedLoopMission(scenario, max_time_s=max_time_s, planner_kwargs=planner_kwargs,
+                                **mission_kwargs)
+    battery = mission.vehicle.battery = Battery(capacity_s=flight_time_s)
+    planner, vehicle = mission.planner, mission.vehicle
+    flights = [{"flight": 1, "start_s": 0.0}]
+    tag_flight = {}
+    wall0 = _time.perf_counter()
+    airborne = 0.0
+    next_report = 1.0
+    while not mission.done:
+        pose = vehicle.pose()
+        planner.update_battery(mission.t, battery.time_left_s(
+            (pose["vx"] ** 2 + pose["vy"] ** 2) ** 0.5, pose["yaw_rate"]))
+        mission.step()
+        airborne += mission.dt
+        for i, loc in enumerate(mission.localized):
+            if loc is not None and i not in tag_flight:
+                tag_flight[i] = len(flights)
+        if progress is not None and mission.t >= next_report:
+            next_report += 1.0
+            progress(mission.t, max_time_s, mission.log.n_localized)
+        if planner.sortie_over and not mission.done:
+            f = flights[-1]
+            f.update(end_s=mission.t, airborne_s=airborne, reserve_left_s=battery.remaining_s,
+                     reserve_reached_s=planner.reserve_since)
+            if len(flights) >= int(max_flights):
+                break
+            _swap(mission, swap_s)
+            battery.swap()
+            planner.new_sortie(mission.t)
+            airborne = 0.0
+            flights.append({"flight": len(flights) + 1, "start_s": mission.t})
+    last = flights[-1]
+    last.setdefault("end_s", mission.t)
+    last.setdefault("airborne_s", airborne)
+    last.setdefault("reserve_left_s", battery.remaining_s)
+    last.setdefault("reserve_reached_s", planner.reserve_since)
+    result = mission.result(_time.perf_counter() - wall0)
+    survey = {"flight_time_s": flight_time_s, "reserve_s": reserve_s, "swap_s": swap_s,
+              "flights": flights, "n_flights": len(flights),
+              "airborne_s": sum(f["airborne_s"] for f in flights),
+              "min_reserve_left_s": min(f["reserve_left_s"] for f in flights),
+              "tag_flight": [tag_flight.get(i) for i in range(mission.n_tags)],
+              "all_localized": mission.log.all_localized}
+    return result, survey
+
+
+def _swap(mission, swap_s):
+    """The battery swap: ``swap_s`` at home with the plan held (the tags go on moving)."""
+    planner = mission.planner
+    planner.hold_plan(True)
+    end = mission.t + swap_s
+    while mission.t < end - 1e-9 and mission.t < mission.max_time_s - 1e-9:
+        mission.step()
+    planner.hold_plan(False)

@@ -1,0 +1,100 @@
+"""Endurance (issue 22): the planner's flight-time budget and reserve, and a survey
+of sorties with battery swaps (mission/survey.py, `gyrocopter survey`)."""
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from gnuradio.gyrocopter.core.scenario import default_scenario
+from gnuradio.gyrocopter.mission.pulse_engine import run_mission
+from gnuradio.gyrocopter.mission.survey import run_survey
+from gnuradio.gyrocopter.planning.planner import Planner
+
+CLI = [sys.executable, "-m", "gnuradio.gyrocopter.cli.main"]
+
+
+def pose(t, x, y):
+    return {"time": t, "x": x, "y": y, "z": 50.0, "yaw": 0.0, "vx": 0.0, "vy": 0.0, "vz": 0.0,
+            "yaw_rate": 0.0}
+
+
+def test_the_planner_flies_home_when_the_reserve_would_be_reached():
+    pl = Planner(area=(0.0, 2000.0, 0.0, 2000.0), flight_time_s=300.0, reserve_s=60.0,
+                 speed=10.0)
+    pl.setpoint(pose(0.0, 100.0, 100.0), 0.0)            # home, the sortie starts
+    # 1000 m from home (100 s back): 300 - t - 100 <= 60 from t = 140 s
+    sp = pl.setpoint(pose(139.0, 100.0, 1100.0), 139.0)
+    assert sp["mode"] == "search" and pl.reserve_since is None
+    sp = pl.setpoint(pose(141.0, 100.0, 1100.0), 141.0)
+    assert sp["mode"] == "return" and pl.reserve_since == 141.0
+    sp = pl.setpoint(pose(146.0, 100.0, 1100.0), 146.0)  # latched; heading home (south)
+    assert sp["mode"] == "return" and sp["vy"] == pytest.approx(-10.0)
+    assert pl.reserve_left_s(np.array([100.0, 1100.0]), 141.0) == pytest.approx(59.0)
+    assert not pl.sortie_over
+    sp = pl.setpoint(pose(250.0, 100.0, 101.0), 250.0)  # home again: hold, sortie over
+    assert sp["mode"] == "hold" and pl.sortie_over
+    pl.new_sortie(260.0)                                 # a fresh battery
+    assert not pl.sortie_over and pl.flight_time_left_s(260.0) == pytest.approx(300.0)
+    # the autopilot's own figure wins when lower
+    pl.update_battery(270.0, 50.0)
+    assert pl.flight_time_left_s(280.0) == pytest.approx(40.0)
+    assert pl.setpoint(pose(280.0, 100.0, 400.0), 280.0)["mode"] == "return"
+
+
+def test_without_a_budget_the_planner_never_returns_for_a_reserve():
+    pl = Planner(area=(0.0, 2000.0, 0.0, 2000.0))
+    pl.setpoint(pose(0.0, 100.0, 100.0), 0.0)
+    assert pl.setpoint(pose(5000.0, 100.0, 1900.0), 5000.0)["mode"] == "search"
+    assert pl.flight_time_left_s(5000.0) is None
+
+
+@pytest.fixture(scope="module")
+def survey():
+    sc = default_scenario()
+    return run_survey(sc, flight_time_s=400.0, reserve_s=60.0, swap_s=60.0, seed=0,
+                      tracker_overrides={"n_particles": 2000})
+
+
+def test_a_survey_flies_sorties_until_every_tag_is_localized(survey):
+    result, s = survey
+    assert s["all_localized"] and result.all_localized
+    assert s["n_flights"] >= 2                      # one battery is not enough here
+    landed = s["flights"][:-1]                      # the last one ends with the survey
+    assert all(f["reserve_left_s"] >= 60.0 for f in landed), landed
+    assert all(f["reserve_reached_s"] is not None for f in landed)
+    assert all(f["airborne_s"] <= 400.0 for f in s["flights"])
+    assert sorted(set(s["tag_flight"])) == list(range(1, s["n_flights"] + 1))[:len(set(s["tag_flight"]))]
+
+
+def test_a_survey_finds_the_tags_as_well_as_one_endless_flight(survey):
+    """Error within 3 m of the single flight's; the survey's extra airborne time
+    (the flights home and back out) is measured, not bounded here: 1.41 x on
+    paper_sim with 400 s batteries, above the issue's 1.3 x target for its
+    survey scenario (docs/planner.md "Endurance")."""
+    result, s = survey
+    single = run_mission(default_scenario(), seed=0, tracker_overrides={"n_particles": 2000})
+    assert single.all_localized
+    print(f"survey: {s['n_flights']} flights, {s['airborne_s']:.0f} s airborne, error "
+          f"{result.mean_error_m:.1f} m; single flight {single.mission_time_s:.0f} s, error "
+          f"{single.mean_error_m:.1f} m")
+    # the sorties fly home and back out: more airborne time than one flight, never less
+    assert single.mission_time_s < s["airborne_s"]
+    assert result.mean_error_m <= single.mean_error_m + 3.0
+
+
+def test_the_survey_command_prints_each_tags_flight(tmp_path):
+    proc = subprocess.run([*CLI, "survey", "--flight-time", "400", "--swap", "60",
+                           "--particles", "2000", "-o", str(tmp_path / "s"), "--json"],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert summary["all_localized"] and summary["n_flights"] >= 2
+    assert "tag  flight" in proc.stdout and "left on landing" in proc.stdout
+    with open(tmp_path / "s" / "survey.json") as f:
+        d = json.load(f)
+    assert [r["flight"] for r in d["results"]] == summary["tag_flight"]
+    bad = subprocess.run([*CLI, "survey", "--flight-time", "50", "--reserve", "60"],
+                         capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "reserve_s" in bad.stderr
