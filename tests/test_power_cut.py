@@ -222,6 +222,22 @@ def test_stop_signals_end_a_mission_with_its_partial_result(tmp_path, sig):
     assert os.path.isfile(out / "tags.csv")
 
 
+def test_sigterm_ends_an_iq_mission_with_its_record_marked_incomplete(tmp_path):
+    out = tmp_path / "mission"
+    code, stderr = run_until_progress(
+        [*CLI, "mission", "--fidelity", "iq", "--max-time", "100000", "--particles", "300",
+         "--no-iq-record", "-o", str(out), "--no-map"], r"(\d+)/100000 sim s", 5.0,
+        signal.SIGTERM)
+    assert code == 128 + signal.SIGTERM, stderr[-2000:]
+    with open(out / "mission.json") as f:
+        d = json.load(f)
+    assert d["complete"] is False and d["stopped_by"] == "SIGTERM"
+    with open(out / "flight.json") as f:
+        record = json.load(f)
+    assert record["complete"] is False and record["ended_utc"]
+    assert "stopped early: SIGTERM" in (out / "flight.log").read_text()
+
+
 # -- write errors ----------------------------------------------------------------------
 def limit_file_size(nbytes):
     return lambda: resource.setrlimit(resource.RLIMIT_FSIZE, (nbytes, nbytes))

@@ -120,6 +120,7 @@ class flight_record(sigmf_sink, _RecordPorts):
                                    tlog=tlog, iq=bool(record_iq), force=force,
                                    allow="the Overwrite parameter")
         self.directory = directory
+        self.stopped_early = None    # why the flight was cut short (set before stop), or None
         self.logger.info(f"flight record: {directory}")
         self._register_streams()
         self.set_msg_handler(PORT_POSE, self._on_pose)
@@ -141,7 +142,9 @@ class flight_record(sigmf_sink, _RecordPorts):
         sigmf_sink.stop(self)
         if self.write_error:
             self.record.errors.append(self.write_error)
-        self.record.close(complete=True)
+        if self.stopped_early:
+            self.record.log(f"stopped early: {self.stopped_early}", level="warn")
+        self.record.close(complete=not self.stopped_early)
         return True
 
 

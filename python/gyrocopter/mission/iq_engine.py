@@ -347,6 +347,8 @@ class IQMission:
                 self._drain_record()
         except KeyboardInterrupt as exc:     # keep what was flown (MissionIncomplete)
             stopped = exc
+            if self.record_dir is not None:  # the record says it was cut short
+                self.parts["recorder"].stopped_early = str(exc) or "Ctrl-C"
         finally:
             self.gate.close()
             self.tb.stop()
