@@ -157,6 +157,16 @@ parameters:
   default: '0.0'
   hide: part
 
+- id: flight_time_s
+  label: Flight-time budget (s, 0 none)
+  dtype: real
+  default: '0.0'
+  hide: part
+- id: reserve_s
+  label: Reserve (s)
+  dtype: real
+  default: '60.0'
+  hide: part
 inputs:
 - domain: message
   id: estimates
@@ -171,6 +181,9 @@ inputs:
 outputs:
 - domain: message
   id: setpoints
+  optional: true
+- domain: message
+  id: gcs
   optional: true
 
 templates:
@@ -188,7 +201,8 @@ templates:
         localized_det=${localized_det}, sigma_db=${sigma_db},
         offset_drift_db=${offset_drift_db}, pattern=${pattern}, horizon_s=${horizon_s},
         resume_from=${resume_from}, checkpoint_path=${checkpoint_path},
-        checkpoint_s=${checkpoint_s}, clock_epoch=${clock_epoch})
+        checkpoint_s=${checkpoint_s}, clock_epoch=${clock_epoch},
+        flight_time_s=${flight_time_s}, reserve_s=${reserve_s})
 
 asserts:
 - ${ speed > 0 }
@@ -235,6 +249,8 @@ documentation: |-
   checkpoint_path: write the planner's state (home, beliefs, set-aside tags, search progress, last pose) there (atomically, by a worker thread: the handler only hands over references) at most every checkpoint_s seconds and when the flowgraph stops; empty = no checkpoints. In a flight record: <folder>/checkpoint_planner.json.
   checkpoint_s: wall seconds between checkpoints.
   clock_epoch: UNIX time (UTC) of receiver time 0; 0 when the receiver clock is UNIX time (UHD with PC-clock sync, as in the B200mini flowgraphs); the simulator's start_epoch in a simulation.
-  Ports: estimates (in), pose (in), status (in: the MAVLink Commander's status; the plan is held while the companion is not in control), setpoints (out).
+  flight_time_s: the sortie's flight-time budget, s (0: none, the paper's planner): the planner flies home in time to land with reserve_s left, measured from the first pose; the autopilot's BATTERY_STATUS time remaining (the MAVLink Commander's battery reports on the status port) refines it (docs/planner.md "Endurance").
+  reserve_s: flight time to land with, s, after the flight home at cruise speed; reaching it sends the vehicle home (return, then hold at home) and publishes "flight-time reserve reached, flying home" on the gcs port (connect it to the commander's gcs: a STATUSTEXT).
+  Ports: estimates (in), pose (in), status (in: the MAVLink Commander's status; the plan is held while the companion is not in control), setpoints (out), gcs (out: the reserve announcement).
 
 file_format: 1

@@ -98,3 +98,53 @@ def test_the_survey_command_prints_each_tags_flight(tmp_path):
     bad = subprocess.run([*CLI, "survey", "--flight-time", "50", "--reserve", "60"],
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "reserve_s" in bad.stderr
+
+
+def test_the_commander_reports_the_battery_and_the_planner_block_announces_the_reserve():
+    """BATTERY_STATUS -> the commander's status port -> the planner block's budget;
+    the reserve sends the vehicle home with one STATUSTEXT for the ground station."""
+    import pmt
+    from gnuradio import gr
+
+    from gnuradio.gyrocopter import planner
+    from gnuradio.gyrocopter.mavlink.commander import battery_report
+    from gnuradio.gyrocopter.mavlink.link import dialect
+    from gnuradio.gyrocopter.message_collector import message_collector
+    from gnuradio.gyrocopter.pmtdict import to_pmt
+    m = dialect()
+    msg = m.MAVLink_battery_status_message(0, 0, 0, 0, [15800] + [65535] * 9, 1800, 500, -1,
+                                           72, 95, 1)
+    assert battery_report(msg) == {"time_left_s": 95.0, "remaining_pct": 72.0, "voltage_v": 15.8}
+    assert battery_report(m.MAVLink_battery_status_message(
+        0, 0, 0, 0, [0] * 10, 0, 0, -1, 120, 0, 0)) is None           # 120 % is no battery
+    blk = planner(area=(0.0, 2000.0, 0.0, 2000.0), flight_time_s=1000.0, reserve_s=60.0,
+                  watchdog=False)
+    gcs = message_collector()
+    setpoints = message_collector()
+    tb = gr.top_block()
+    tb.msg_connect(blk, "gcs", gcs, "in")
+    tb.msg_connect(blk, "setpoints", setpoints, "in")
+    tb.start()
+    post = blk.to_basic_block()._post
+    import time
+
+    def wait_for(condition):                 # poll: never the order of two ports
+        deadline = time.monotonic() + 30
+        while not condition() and time.monotonic() < deadline:
+            time.sleep(0.02)
+    post(pmt.intern("pose"), to_pmt(pose(0.0, 100.0, 100.0)))
+    post(pmt.intern("pose"), to_pmt(pose(10.0, 100.0, 900.0)))
+    wait_for(lambda: len(setpoints.items) == 2)
+    # the autopilot says 120 s left: 800 m home at 10 m/s leaves 40 s < 60 s
+    post(pmt.intern("status"), to_pmt({"state": "engaged", "battery": battery_report(
+        m.MAVLink_battery_status_message(0, 0, 0, 0, [15800] + [65535] * 9, 1800, 500, -1,
+                                         40, 120, 1))}))
+    wait_for(lambda: blk.n_status == 1)
+    for k in range(5):
+        post(pmt.intern("pose"), to_pmt(pose(11.0 + k, 100.0, 900.0)))
+    wait_for(lambda: len(setpoints.items) == 7 and len(gcs.items) == 1)
+    tb.stop()
+    tb.wait()
+    modes = [s["mode"] for s in setpoints.items]
+    assert modes[:2] == ["search", "search"] and modes[-1] == "return", modes
+    assert [g["text"] for g in gcs.items] == ["gyrocopter: flight-time reserve reached, flying home"]

@@ -14,7 +14,13 @@ built by ``planning.informative.make_planner``. Ports:
   ``state`` is anything but "engaged" (or "disabled": nothing is sent, the
   plan is only shown) the planner holds its plan (``Planner.hold_plan``):
   the pilot, not the planner, flies the vehicle;
-* ``setpoints`` out: docs/architecture.md setpoints (ENU velocity, yaw rate in rad/s).
+* ``setpoints`` out: docs/architecture.md setpoints (ENU velocity, yaw rate in rad/s);
+* ``gcs`` out (optional): "flight-time reserve reached, flying home", once per
+  sortie, for the commander's ``gcs`` port (a STATUSTEXT). With
+  ``flight_time_s`` > 0 the planner keeps ``reserve_s`` of flight after the
+  flight home (docs/planner.md "Endurance"); battery reports of the commander
+  (``{"battery": {"time_left_s", ...}}`` on the ``status`` port, from the
+  autopilot's BATTERY_STATUS) refine the budget.
 
 Checkpoints (docs/field.md "Resume"): ``checkpoint_path``, ``checkpoint_s``,
 ``clock_epoch`` and ``resume_from`` as the tracker block's: the planner's
@@ -54,6 +60,7 @@ PORT_ESTIMATES = pmt.intern("estimates")
 PORT_POSE = pmt.intern("pose")
 PORT_SETPOINTS = pmt.intern("setpoints")
 PORT_STATUS = pmt.intern("status")
+PORT_GCS = pmt.intern("gcs")
 PLANNING_STATES = ("engaged", "disabled")
 
 
@@ -75,7 +82,8 @@ class planner(gr.basic_block):
                  sigma_q=2.0, n_tags=0, output_rate_hz=10.0, watchdog=True, orbit_radius_m=0.0,
                  localized_det=2e4, sigma_db=2.0, offset_drift_db=1.3, pattern="default",
                  horizon_s=20.0, silent_timeout_s=0.0, silent_radius_m=100.0, target_max_sd_m=0.0,
-                 checkpoint_path="", checkpoint_s=5.0, clock_epoch=0.0, resume_from=""):
+                 checkpoint_path="", checkpoint_s=5.0, clock_epoch=0.0, resume_from="",
+                 flight_time_s=0.0, reserve_s=60.0):
         gr.basic_block.__init__(self, name="planner", in_sig=None, out_sig=None)
         if not (output_rate_hz > 0):
             raise ValueError(f"output_rate_hz must be > 0, got {output_rate_hz!r}")
@@ -88,7 +96,8 @@ class planner(gr.basic_block):
             n_tags=None if not n_tags else int(n_tags), orbit_radius_m=orbit_radius_m,
             silent_timeout_s=None if not silent_timeout_s else silent_timeout_s,
             silent_radius_m=silent_radius_m,
-            target_max_sd_m=None if not target_max_sd_m else target_max_sd_m)
+            target_max_sd_m=None if not target_max_sd_m else target_max_sd_m,
+            flight_time_s=None if not flight_time_s else flight_time_s, reserve_s=reserve_s)
         if mode == INFORMATIVE_MODE:
             options.update(localized_det=localized_det, sigma_db=sigma_db,
                            offset_drift_db=offset_drift_db,
@@ -110,6 +119,8 @@ class planner(gr.basic_block):
         self.message_port_register_in(PORT_POSE)
         self.message_port_register_in(PORT_STATUS)
         self.message_port_register_out(PORT_SETPOINTS)
+        self.message_port_register_out(PORT_GCS)
+        self._reserve_announced = None
         self.set_msg_handler(PORT_ESTIMATES, self._on_estimate)
         self.set_msg_handler(PORT_POSE, self._on_pose)
         self.set_msg_handler(PORT_STATUS, self._on_status)
@@ -161,6 +172,8 @@ class planner(gr.basic_block):
     def _on_status(self, msg):
         try:
             status = from_pmt(msg)
+            if isinstance(status, dict) and isinstance(status.get("battery"), dict):
+                self._on_battery(status["battery"])
             state = status.get("state")
             if not isinstance(state, str):
                 raise MessageError("status: missing key 'state'")
@@ -195,10 +208,31 @@ class planner(gr.basic_block):
                 if setpoint is not None:
                     self._publish(setpoint)
                     self._checkpoint()
+                    self._announce_reserve()
         except (MessageError, ValueError, TypeError) as exc:
             self._drop("pose", exc)
         except Exception as exc:  # noqa: BLE001  (a handler must never die)
             self._fail("pose handler", exc)
+
+    # -- endurance (docs/planner.md "Endurance") ---------------------------------
+    def _on_battery(self, battery):
+        """A battery report of the commander: its time remaining refines the budget."""
+        left = battery.get("time_left_s")
+        if left is None or self._last_pose is None:
+            return
+        with self._lock:
+            self.planner.update_battery(float(self._last_pose["time"]), float(left))
+
+    def _announce_reserve(self):
+        """Once per sortie, when the reserve sends the vehicle home: a STATUSTEXT (through
+        the commander's ``gcs`` port) and the log."""
+        since = self.planner.reserve_since
+        if since is None or since == self._reserve_announced:
+            return
+        self._reserve_announced = since
+        text = "gyrocopter: flight-time reserve reached, flying home"
+        self.logger.warn(text)
+        self.message_port_pub(PORT_GCS, to_pmt({"text": text, "severity": "warning"}))
 
     # -- pose watchdog (wall clock) --------------------------------------------
     def _watchdog_tick(self, wall_now):

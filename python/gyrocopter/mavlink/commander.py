@@ -206,6 +206,7 @@ class SetpointCommander(StreamingThread):
                       "gcs_replaced": 0, "autopilot_mismatch": 0}
         self.acks = {}                 # command id -> last MAV_RESULT from the target
         self.vehicle = {}              # latest message of each type from the target
+        self.battery = None            # the latest battery_report, or None
 
     def _reset_state(self):
         self._hb = None                # (time received, custom_mode, armed, autopilot ok)
@@ -333,6 +334,8 @@ class SetpointCommander(StreamingThread):
             self._on_heartbeat(msg, now)
         elif kind == "COMMAND_ACK":
             self.acks[int(msg.command)] = int(msg.result)
+        elif kind == "BATTERY_STATUS":
+            self._on_battery(msg)
         self.vehicle[kind] = msg
 
     def _on_heartbeat(self, msg, now):
@@ -358,6 +361,23 @@ class SetpointCommander(StreamingThread):
             if self.enable:
                 self._plan_mode_request(now, word, armed)
         self._update_gate(now)
+
+    # -- the battery (issue 22): BATTERY_STATUS -> a battery report on the status port --
+    def _on_battery(self, msg):
+        """The autopilot's battery as ``{"state": <the gate's>, "battery": {time_left_s,
+        remaining_pct, voltage_v}}`` for ``on_status`` (the planner's budget); fields
+        the autopilot does not know (time_remaining 0, remaining -1) are None."""
+        report = battery_report(msg)
+        if report is None:
+            self.stats["bad_battery"] = self.stats.get("bad_battery", 0) + 1
+            return
+        self.battery = report
+        if self.on_status is not None:
+            try:
+                self.on_status({"time": time.time(), "state": self.state or "waiting",
+                                "battery": dict(report)})
+            except Exception as exc:  # noqa: BLE001
+                self.log("error", f"mavlink_commander: status consumer failed: {exc}")
 
     # -- the gate ----------------------------------------------------------------
     def _gate(self, now):
@@ -552,6 +572,18 @@ class SetpointCommander(StreamingThread):
         if where == "setpoint" and now is not None and self.enable and (
                 self.state == "engaged" or self.autopilot == "px4"):
             self._send_setpoint(HOLD, now)        # itself guarded by StreamingThread.fault
+
+
+def battery_report(msg):
+    """{time_left_s, remaining_pct, voltage_v} of a BATTERY_STATUS (unknown: None), or
+    None when a field is out of its range."""
+    left, pct = int(msg.time_remaining), int(msg.battery_remaining)
+    volts = int(msg.voltages[0]) if len(msg.voltages) else 65535
+    if left < 0 or left > 86400 or pct < -1 or pct > 100:
+        return None
+    return {"time_left_s": float(left) if left > 0 else None,
+            "remaining_pct": None if pct < 0 else float(pct),
+            "voltage_v": None if volts in (0, 65535) else volts / 1000.0}
 
 
 def _gcs_item(message):
