@@ -13,6 +13,7 @@ import os
 
 import numpy as np
 
+from ..core.files import atomic_write
 from ..core.jsonutil import to_jsonable
 from .maps import agg_pyplot
 
@@ -43,13 +44,13 @@ def prepare_output_dir(path, force=False, allow="force=True"):
 
 
 def write_json(path, obj):
-    with open(path, "w") as f:
+    with atomic_write(path, "w") as f:
         json.dump(to_jsonable(obj), f, indent=1)
     return path
 
 
 def write_csv(path, header, rows):
-    with open(path, "w", newline="") as f:
+    with atomic_write(path, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(header)
         for r in rows:
