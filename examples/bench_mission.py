@@ -38,6 +38,17 @@ random from the seed; e.g. ``--many-tags 50 --particles 10000 --max-time
 600``, several minutes) and reports many_tags_* keys: tags localized, time
 and mean error, wall time, and the process's resident memory (RSS) after the
 first 10 s of the mission and at its end (growth = end - first).
+
+``--survey`` runs only the survey benchmark (issue 22): on ``--survey-seeds``
+seeds (default 3) of ``--survey-scenario`` (default survey_ring), the
+pulse-level survey (mission/survey.py: sorties of ``--flight-time`` s with
+``--reserve`` s left on landing and ``--swap`` s swaps) beside the same
+mission in one endless flight, and reports survey_completion_rate,
+survey_flights_mean, survey_flight_time_s (airborne, all flights, mean over
+the seeds), survey_min_reserve_s (the least left on any landing),
+survey_error_mean_m, single_mission_time_s, single_error_mean_m and their
+ratio survey_airborne_ratio (issue targets: 1.0, -, <= 1.3 x single, >=
+the reserve, <= single + 3 m).
 """
 import argparse
 import json
@@ -45,6 +56,40 @@ import sys
 import time
 
 import numpy as np
+
+
+def survey_benchmark(scenario, seeds, flight_time_s, reserve_s, swap_s, particles):
+    """The survey keys (module docstring) over seeds 0..seeds-1, pulse level."""
+    from gnuradio.gyrocopter.mission.pulse_engine import run_mission
+    from gnuradio.gyrocopter.mission.survey import run_survey
+    import numpy as np
+    overrides = {"n_particles": int(particles)}
+    rows = []
+    for seed in range(int(seeds)):
+        single = run_mission(scenario, seed=seed, max_time_s=20000.0, tracker_overrides=overrides)
+        result, s = run_survey(scenario, flight_time_s, reserve_s=reserve_s, swap_s=swap_s,
+                               seed=seed, tracker_overrides=overrides)
+        landings = [f["reserve_left_s"] for f in s["flights"][:-1]] or [s["flights"][-1]["reserve_left_s"]]
+        rows.append({"seed": seed, "complete": bool(s["all_localized"]), "flights": s["n_flights"],
+                     "airborne_s": s["airborne_s"], "min_reserve_s": min(landings),
+                     "error_m": result.mean_error_m, "single_s": single.mission_time_s,
+                     "single_error_m": single.mean_error_m,
+                     "single_complete": bool(single.all_localized),
+                     "tag_flight": s["tag_flight"]})
+    mean = lambda key: float(np.mean([r[key] for r in rows if r[key] is not None]))  # noqa: E731
+    out = {"survey_scenario": scenario.name, "survey_seeds": int(seeds),
+           "survey_flight_time_budget_s": flight_time_s, "survey_reserve_s": reserve_s,
+           "survey_swap_s": swap_s, "survey_particles": int(particles),
+           "survey_completion_rate": float(np.mean([r["complete"] for r in rows])),
+           "survey_flights_mean": mean("flights"), "survey_flight_time_s": mean("airborne_s"),
+           "survey_min_reserve_s": float(min(r["min_reserve_s"] for r in rows)),
+           "survey_error_mean_m": mean("error_m"), "single_mission_time_s": mean("single_s"),
+           "single_error_mean_m": mean("single_error_m"),
+           "single_completion_rate": float(np.mean([r["single_complete"] for r in rows]))}
+    out["survey_airborne_ratio"] = out["survey_flight_time_s"] / out["single_mission_time_s"]
+    out["single_over_flight_time"] = out["single_mission_time_s"] / flight_time_s
+    out["survey_runs"] = rows
+    return out
 
 
 def main(argv=None):
@@ -92,6 +137,13 @@ def main(argv=None):
     parser.add_argument("--weak-any-target", action="store_true",
                         help="weak-tag runs: any heard tag is a target (default: only once its "
                              "belief's sd is under half the lane spacing, planner target_max_sd_m)")
+    parser.add_argument("--survey", action="store_true",
+                        help="run only the survey benchmark (sorties with battery swaps)")
+    parser.add_argument("--survey-seeds", type=int, default=3, metavar="N")
+    parser.add_argument("--survey-scenario", default="survey_ring")
+    parser.add_argument("--flight-time", type=float, default=240.0, metavar="S")
+    parser.add_argument("--reserve", type=float, default=30.0, metavar="S")
+    parser.add_argument("--swap", type=float, default=60.0, metavar="S")
     parser.add_argument("--json", action="store_true", help="print the JSON summary last")
     args = parser.parse_args(argv)
 
@@ -104,6 +156,15 @@ def main(argv=None):
                   planner_kwargs={"orbit_radius_m": args.orbit_radius})
     if args.particles is not None:
         common["tracker_overrides"] = {"n_particles": args.particles}
+    if args.survey:
+        out = survey_benchmark(load_scenario(args.survey_scenario), args.survey_seeds,
+                               args.flight_time, args.reserve, args.swap,
+                               args.particles or 2000)
+        for k, v in out.items():
+            print(f"{k}: {v}")
+        if args.json:
+            print(json.dumps(out))
+        return 0
     if args.weak_tags:
         out = weak_tags(args.weak_tags, args.max_time, args.weak_spacing, args.method,
                         args.planner, args.particles, args.weak_silent_timeout,
