@@ -72,3 +72,18 @@ def test_weak_scale_stretches_the_area_and_the_tags_not_the_start():
     for bad in (0.5, float("nan")):
         with pytest.raises(ValueError, match="--weak-scale"):
             bench.scaled_area(base, bad)
+
+
+def test_bench_mission_survey_reports_the_issue_keys_from_its_runs():
+    proc = subprocess.run([sys.executable, SCRIPT, "--survey", "--survey-seeds", "1", "--json"],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    (run,) = out["survey_runs"]
+    assert out["survey_completion_rate"] == float(run["complete"])
+    assert out["survey_flights_mean"] == run["flights"] >= 2       # 240 s batteries: 2 sorties
+    assert out["survey_flight_time_s"] == pytest.approx(run["airborne_s"])
+    assert out["survey_min_reserve_s"] == pytest.approx(run["min_reserve_s"])
+    assert out["survey_min_reserve_s"] >= out["survey_reserve_s"]
+    assert out["survey_airborne_ratio"] == pytest.approx(run["airborne_s"] / run["single_s"])
+    assert out["survey_error_mean_m"] == pytest.approx(run["error_m"])
