@@ -46,16 +46,23 @@ pulse_detector::sptr pulse_detector::make(double samp_rate,
                                           double fold_jitter_s,
                                           double fold_drift_hz)
 {
-    if (!std::isfinite(rssi_offset_db))
-        throw std::invalid_argument("pulse_detector: parameter 'rssi_offset_db' must be finite");
-    if (!std::isfinite(mount_offset_deg))
-        throw std::invalid_argument("pulse_detector: parameter 'mount_offset_deg' must be finite");
-    if (!std::isfinite(start_time))
-        throw std::invalid_argument("pulse_detector: parameter 'start_time' must be finite");
-    if (!(max_pose_gap > 0.0))
-        throw std::invalid_argument("pulse_detector: parameter 'max_pose_gap' must be > 0 s");
-    if (!(pose_wait >= 0.0))
-        throw std::invalid_argument("pulse_detector: parameter 'pose_wait' must be >= 0 s");
+    // bounds of docs/detector.md "Parameter bounds": a calibration beyond
+    // +-300 dB, an offset beyond a turn, a time beyond 2100 or waits beyond a
+    // minute are typing errors, never settings
+    if (!std::isfinite(rssi_offset_db) || std::fabs(rssi_offset_db) > 300.0)
+        throw std::invalid_argument(
+            "pulse_detector: parameter 'rssi_offset_db' must be in [-300, 300] dB");
+    if (!std::isfinite(mount_offset_deg) || std::fabs(mount_offset_deg) > 360.0)
+        throw std::invalid_argument(
+            "pulse_detector: parameter 'mount_offset_deg' must be in [-360, 360] deg");
+    if (!std::isfinite(start_time) || std::fabs(start_time) > 4102444800.0)
+        throw std::invalid_argument("pulse_detector: parameter 'start_time' must be within "
+                                    "+-4102444800 s (receiver seconds, UNIX time up to 2100)");
+    if (!(max_pose_gap > 0.0) || !(max_pose_gap <= 3600.0))
+        throw std::invalid_argument(
+            "pulse_detector: parameter 'max_pose_gap' must be in (0, 3600] s");
+    if (!(pose_wait >= 0.0) || !(pose_wait <= 60.0))
+        throw std::invalid_argument("pulse_detector: parameter 'pose_wait' must be in [0, 60] s");
     detector_config cfg;
     cfg.samp_rate = samp_rate;
     cfg.center_freq = center_freq;
@@ -116,6 +123,14 @@ void pulse_detector_impl::handle_pose(const pmt::pmt_t& msg)
         d_logger->warn("pose message dropped: not a PMT dict");
         return;
     }
+    if (pmt::dict_has_key(msg, pmt::mp("telemetry_end"))) {
+        // the telemetry has ended (a replay read its whole log): pulses held
+        // for a pose are published now, with one where a pose covers them
+        std::lock_guard<std::mutex> lock(d_mutex);
+        d_pose_ended = true;
+        flush_pending(d_stream_time, false);
+        return;
+    }
     pose_sample p{};
     const char* keys[] = { "time", "x", "y", "z", "yaw" };
     double* dst[] = { &p.time, &p.x, &p.y, &p.z, &p.yaw };
@@ -130,6 +145,7 @@ void pulse_detector_impl::handle_pose(const pmt::pmt_t& msg)
     std::lock_guard<std::mutex> lock(d_mutex);
     d_poses.add(p);
     d_pose_seen = true;
+    d_pose_ended = false;
 }
 
 double pulse_detector_impl::sample_time(double sample) const
@@ -178,7 +194,8 @@ void pulse_detector_impl::flush_pending(double stream_time, bool final)
         const pending_pulse& p = d_pending.front();
         // wait for a pose at or after the pulse, unless there is no telemetry
         // at all or the pose stream is late by more than pose_wait
-        bool ready = final || !(d_pose_seen || d_expect_pose) || d_poses.latest_time() >= p.time ||
+        bool ready = final || d_pose_ended || !(d_pose_seen || d_expect_pose) ||
+                     d_poses.latest_time() >= p.time ||
                      stream_time - p.time > d_pose_wait;
         if (!ready)
             break;
@@ -220,7 +237,8 @@ int pulse_detector_impl::work(int noutput_items,
     d_core.process(in, size_t(noutput_items), d_dets);
     for (const auto& d : d_dets)
         d_pending.push_back({ d, sample_time(std::max(0.0, d.center_sample)) });
-    flush_pending(sample_time(double(n0 + noutput_items)), false);
+    d_stream_time = sample_time(double(n0 + noutput_items));
+    flush_pending(d_stream_time, false);
     warn_bad_input(n0 + noutput_items);
     return noutput_items;
 }

@@ -37,12 +37,14 @@ from .core.confidence import CONFIDENCE_LEVEL, N_SIGMA_95
 from .core.ellipse import covariance_ellipse, ellipse_semi_axes  # noqa: F401 (re-exported)
 from .core.files import atomic_write, refuse_overwrite
 from .core.frames import enu_to_geodetic
+from .core.text import csv_cell, xml_text
 from .mission.result import (RESULT_KEYS, SIMULATION_KEYS, TAG_STATUSES, check_origin,
                              tag_result, utc_of)
 
 EXPORT_FILES = {"geojson": "estimates.geojson", "kml": "estimates.kml", "csv": "tags.csv"}
 # KML colours are aabbggrr
-STATUS_COLORS_KML = {"localized": "ff00b400", "tracking": "ff0090ff", "searching": "ffa0a0a0"}
+STATUS_COLORS_KML = {"localized": "ff00b400", "tracking": "ff0090ff", "searching": "ffa0a0a0",
+                     "suspect": "ff2b39c0"}
 ELLIPSE_POINTS = 72
 COORD_DIGITS = 7            # 1e-7 deg = 1 cm: more digits carry no information
 
@@ -111,12 +113,13 @@ def to_geojson(items, origin, tag_names=None, vehicle_path=None, vehicle_times=N
         props = _properties(rec)
         if rec["lat_deg"] is None:
             continue                                # searching: nothing to place
-        feats.append({"type": "Feature", "id": f"{rec['name']}-estimate",
+        # ids by tag index: names may repeat (RFC 7946 ids should be unique)
+        feats.append({"type": "Feature", "id": f"tag{rec['tag']}-estimate",
                       "geometry": {"type": "Point", "coordinates": [rec["lon_deg"], rec["lat_deg"]]},
                       "properties": dict(props, kind="estimate")})
         ring = _ring(rec, origin)
         if ring is not None:
-            feats.append({"type": "Feature", "id": f"{rec['name']}-ellipse",
+            feats.append({"type": "Feature", "id": f"tag{rec['tag']}-ellipse",
                           "geometry": {"type": "Polygon", "coordinates": [[list(p) for p in ring]]},
                           "properties": dict(props, kind="covariance_ellipse")})
     track = _track(vehicle_path, origin)
@@ -145,9 +148,12 @@ def describe(rec):
     if rec["lat_deg"] is not None:
         lines.append(f"position {rec['lat_deg']:.6f}, {rec['lon_deg']:.6f} (lat, lon)")
     if rec["semi_major_m"] is not None:
+        at = rec.get("ellipse_utc") or (None if rec.get("ellipse_time_s") is None
+                                        else f"t = {rec['ellipse_time_s']:.1f} s")
         lines.append(f"{100 * CONFIDENCE_LEVEL:.0f} % ellipse {rec['semi_major_m']:.1f} m x "
                      f"{rec['semi_minor_m']:.1f} m, major axis {rec['orientation_deg']:.0f} deg "
-                     f"from north")
+                     f"from north" + (f", grown to {at.replace('T', ' ').replace('Z', ' UTC')}"
+                                      if at else ""))
     if rec["estimate_time_s"] is not None:
         when = rec["estimate_utc"].replace("T", " ").replace("Z", " UTC") if rec["estimate_utc"] \
             else f"t = {rec['estimate_time_s']:.1f} s"
@@ -179,26 +185,26 @@ def to_kml(items, origin, tag_names=None, vehicle_path=None, vehicle_times=None,
     origin = _check_origin(origin)
     parts = ['<?xml version="1.0" encoding="UTF-8"?>',
              '<kml xmlns="http://www.opengis.net/kml/2.2">', "<Document>",
-             f"<name>{escape(name)}</name>",
+             f"<name>{escape(xml_text(name))}</name>",
              f"<description>{escape(f'Tag estimates with {100 * CONFIDENCE_LEVEL:.0f} % ellipses; ')}"
-             f"{escape('green: localized, orange: tracking, grey: searching')}</description>"]
+             f"{escape('green: localized, orange: tracking, red: suspect (the model does not explain the pulses), grey: searching')}</description>"]
     parts += [_kml_style(s) for s in TAG_STATUSES]
     parts.append('<Style id="vehicle"><LineStyle><color>ffff7f00</color><width>2</width>'
                  '</LineStyle></Style>')
     for rec in as_records(items, origin, tag_names, start_epoch):
         if rec["lat_deg"] is None:
             continue
-        desc = "<br/>".join(escape(line) for line in describe(rec))
+        desc = "<br/>".join(escape(xml_text(line)) for line in describe(rec))
         when = (f"<TimeStamp><when>{rec['estimate_utc']}</when></TimeStamp>"
                 if rec["estimate_utc"] else "")
-        parts.append(f"<Placemark><name>{escape(rec['name'])}</name>{when}"
+        parts.append(f"<Placemark><name>{escape(xml_text(rec['name']))}</name>{when}"
                      f"<description><![CDATA[{desc}]]></description>"
                      f"<styleUrl>#{rec['status']}</styleUrl><Point><coordinates>"
                      f"{rec['lon_deg']:.7f},{rec['lat_deg']:.7f},0</coordinates></Point></Placemark>")
         ring = _ring(rec, origin)
         if ring is not None:
             coords = " ".join(f"{lo:.7f},{la:.7f},0" for lo, la in ring)
-            parts.append(f"<Placemark><name>{escape(rec['name'])} "
+            parts.append(f"<Placemark><name>{escape(xml_text(rec['name']))} "
                          f"{100 * CONFIDENCE_LEVEL:.0f} % ellipse</name>{when}"
                          f"<styleUrl>#{rec['status']}</styleUrl><Polygon><tessellate>1</tessellate>"
                          f"<outerBoundaryIs><LinearRing><coordinates>{coords}</coordinates>"
@@ -229,7 +235,7 @@ def write_csv(path, records, force=False, allow="force=True"):
         w = csv.writer(f)
         w.writerow(cols)
         for r in records:
-            w.writerow(["" if r.get(k) is None else r.get(k) for k in cols])
+            w.writerow(["" if r.get(k) is None else csv_cell(r.get(k)) for k in cols])
     return path
 
 

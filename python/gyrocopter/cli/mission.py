@@ -109,6 +109,7 @@ def summary_of(d):
             "fidelity": d["fidelity"], "seed": d["seed"], "truth_seed": d["truth_seed"],
             "all_localized": d["all_localized"], "tags_localized": d["tags_localized"],
             "time_all_localized_s": d["time_all_localized_s"], "mean_error_m": d["mean_error_m"],
+            "mean_error_end_m": d.get("mean_error_end_m"),
             "mission_time_s": d["mission_time_s"], "wall_time_s": d["wall_time_s"],
             "realtime_factor": d["realtime_factor"], "complete": d["complete"],
             "tags": [{"tag": t["tag"], "name": t["name"], "localized": t["localized"],
@@ -128,10 +129,18 @@ def print_table(d, out=None):
                            f"{d['planner_mode']} planner, {d['fidelity']} level, seed {d['seed']}"),
           file=out)
     t_all = d["time_all_localized_s"]
-    mean = d["mean_error_m"]
-    print(f"all localized: {'%.1f s' % t_all if t_all is not None else 'no'}; mean error "
-          f"{'%.1f m' % mean if mean is not None else '-'}; {d['mission_time_s']:.0f} s simulated "
+    print(f"all localized: {'%.1f s' % t_all if t_all is not None else 'no'}; "
+          f"{mean_errors_text(d)}; {d['mission_time_s']:.0f} s simulated "
           f"in {d['wall_time_s']:.1f} s ({d['realtime_factor']:.0f}x real time)", file=out)
+
+
+def mean_errors_text(d):
+    """The two mean errors of a mission result dict, each under its own name: at each
+    tag's localization (the paper's figure) and at the end (what the table shows)."""
+    def m(v):
+        return "-" if v is None else f"{v:.1f} m"
+    return (f"mean error at localization {m(d.get('mean_error_m'))}, "
+            f"at the end {m(d.get('mean_error_end_m'))} (the table's)")
 
 
 def fold_period(text):
@@ -153,6 +162,17 @@ def fold_settings(args, scenario):
               "--fold-pulses K > 1", file=sys.stderr)
     fold = detector_fold_kwargs(scenario, args.fold_pulses, args.fold_period, args.yaw_rate)
     return args.fold_pulses, fold.get("fold_period_s")
+
+
+def kml_layer_name(directory):
+    """The exports' layer name: the run's folder (``mission-<UTC>``), or for a
+    mission inside a demo (``demo-<UTC>/mission``) the demo's folder, so the
+    name never repeats the kind ("gr-gyrocopter mission mission")."""
+    folder = os.path.abspath(directory)
+    name = os.path.basename(folder)
+    if name == "mission" and os.path.basename(os.path.dirname(folder)):
+        name = os.path.basename(os.path.dirname(folder))
+    return f"gr-gyrocopter {name}"
 
 
 def run(args) -> int:
@@ -240,7 +260,7 @@ def run(args) -> int:
     files += write_exports(directory, d["results"], result.origin,
                            vehicle_path=(vp["x"], vp["y"]) if vp.get("x") else None,
                            vehicle_times=vp.get("time"), start_epoch=result.start_epoch,
-                           name=f"gr-gyrocopter mission {os.path.basename(directory)}",
+                           name=kml_layer_name(directory),
                            force=True).values()
     if not args.no_map:
         from ..mission.mission_map import plot_mission
