@@ -46,12 +46,15 @@ def test_the_mavlink_vehicle_reports_its_battery():
         port = s.getsockname()[1]
     mavutil = import_mavutil()
     gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255)
+    clock = [0.0]                                  # the vehicle's own clock, stepped here
     vehicle = MavlinkVehicle(connections=(f"udpout:127.0.0.1:{port}",), mode="GUIDED",
-                             model_kwargs={"battery": Battery(capacity_s=600.0)})
+                             model_kwargs={"battery": Battery(capacity_s=600.0)},
+                             clock=lambda: clock[0])
     vehicle.open()
     try:
         got = {}
         for k in range(121):                       # 120 s of hover, 1 s steps
+            clock[0] = float(k)
             vehicle.tick(float(k))
             while True:
                 msg = gcs.recv_match(type=["SYS_STATUS", "BATTERY_STATUS"], blocking=True,

@@ -83,7 +83,7 @@ def test_the_block_records_messages_and_iq_in_a_new_flight_folder(tmp_path):
     fs = 100e3
     tb = gr.top_block()
     src = blocks.vector_source_c(np.ones(1000, np.complex64).tolist(), True)   # endless
-    rec = flight_record(fs, 150e6, tag_freqs=[150.1e6], base_dir=str(tmp_path),
+    rec = flight_record(fs, 150e6, tag_freqs=[150.01e6], base_dir=str(tmp_path),
                         config={"speed": 8.0}, origin=(47.0, 8.0, 500.0), write_tlog=True,
                         start_epoch=1797318946.0, datatype="cf32_le")
     tb.connect(src, rec)
