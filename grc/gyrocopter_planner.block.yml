@@ -136,7 +136,37 @@ parameters:
   dtype: bool
   default: 'True'
   hide: part
+- id: resume_from
+  label: Resume from (record or file)
+  dtype: string
+  default: ''
+  hide: part
+- id: checkpoint_path
+  label: Checkpoint file
+  dtype: string
+  default: ''
+  hide: part
+- id: checkpoint_s
+  label: Checkpoint period (s)
+  dtype: real
+  default: '5.0'
+  hide: part
+- id: clock_epoch
+  label: Clock epoch (UNIX s of time 0)
+  dtype: real
+  default: '0.0'
+  hide: part
 
+- id: flight_time_s
+  label: Flight-time budget (s, 0 none)
+  dtype: real
+  default: '0.0'
+  hide: part
+- id: reserve_s
+  label: Reserve (s)
+  dtype: real
+  default: '60.0'
+  hide: part
 inputs:
 - domain: message
   id: estimates
@@ -152,6 +182,9 @@ outputs:
 - domain: message
   id: setpoints
   optional: true
+- domain: message
+  id: gcs
+  optional: true
 
 templates:
   imports: from gnuradio import gyrocopter
@@ -166,10 +199,14 @@ templates:
         silent_timeout_s=${silent_timeout_s}, silent_radius_m=${silent_radius_m},
         target_max_sd_m=${target_max_sd_m},
         localized_det=${localized_det}, sigma_db=${sigma_db},
-        offset_drift_db=${offset_drift_db}, pattern=${pattern}, horizon_s=${horizon_s})
+        offset_drift_db=${offset_drift_db}, pattern=${pattern}, horizon_s=${horizon_s},
+        resume_from=${resume_from}, checkpoint_path=${checkpoint_path},
+        checkpoint_s=${checkpoint_s}, clock_epoch=${clock_epoch},
+        flight_time_s=${flight_time_s}, reserve_s=${reserve_s})
 
 asserts:
 - ${ speed > 0 }
+- ${ checkpoint_s > 0 }
 - ${ step_s > 0 }
 - ${ replan_s > 0 }
 - ${ localized_det > 0 }
@@ -208,6 +245,12 @@ documentation: |-
   horizon_s: informative mode: seconds each candidate velocity is flown before the predicted tour takes over.
   output_rate_hz: at most this many setpoints per second of pose time, Hz.
   watchdog: publish hold setpoints when no pose arrives for pose_timeout_s of wall-clock time.
-  Ports: estimates (in), pose (in), status (in: the MAVLink Commander's status; the plan is held while the companion is not in control), setpoints (out).
+  resume_from: a checkpoint file (checkpoint_planner.json) or a flight record's folder holding one: start from the saved planner's state (home, beliefs, set-aside tags, search progress, last pose), its times moved onto this flight's receiver clock through clock_epoch (docs/field.md "Resume"); empty = start fresh.
+  checkpoint_path: write the planner's state (home, beliefs, set-aside tags, search progress, last pose) there (atomically, by a worker thread: the handler only hands over references) at most every checkpoint_s seconds and when the flowgraph stops; empty = no checkpoints. In a flight record: <folder>/checkpoint_planner.json.
+  checkpoint_s: wall seconds between checkpoints.
+  clock_epoch: UNIX time (UTC) of receiver time 0; 0 when the receiver clock is UNIX time (UHD with PC-clock sync, as in the B200mini flowgraphs); the simulator's start_epoch in a simulation.
+  flight_time_s: the sortie's flight-time budget, s (0: none, the paper's planner): the planner flies home in time to land with reserve_s left, measured from the first pose; the autopilot's BATTERY_STATUS time remaining (the MAVLink Commander's battery reports on the status port) refines it (docs/planner.md "Endurance").
+  reserve_s: flight time to land with, s, after the flight home at cruise speed; reaching it sends the vehicle home (return, then hold at home) and publishes "flight-time reserve reached, flying home" on the gcs port (connect it to the commander's gcs: a STATUSTEXT).
+  Ports: estimates (in), pose (in), status (in: the MAVLink Commander's status; the plan is held while the companion is not in control), setpoints (out), gcs (out: the reserve announcement).
 
 file_format: 1

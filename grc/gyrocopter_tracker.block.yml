@@ -118,6 +118,26 @@ parameters:
   dtype: real
   default: '2.0'
   hide: part
+- id: resume_from
+  label: Resume from (record or file)
+  dtype: string
+  default: ''
+  hide: part
+- id: checkpoint_path
+  label: Checkpoint file
+  dtype: string
+  default: ''
+  hide: part
+- id: checkpoint_s
+  label: Checkpoint period (s)
+  dtype: real
+  default: '5.0'
+  hide: part
+- id: clock_epoch
+  label: Clock epoch (UNIX s of time 0)
+  dtype: real
+  default: '0.0'
+  hide: part
 
 inputs:
 - domain: message
@@ -152,7 +172,9 @@ templates:
         outlier_prob=${outlier_prob}, max_late_s=${max_late_s},
         noise_scale_window=${noise_scale_window}, consistency_window=${consistency_window},
         silence_range_m=None if ${silence_range_m} <= 0 else ${silence_range_m},
-        silence_period_s=${silence_period_s}, silence_delay_s=${silence_delay_s})
+        silence_period_s=${silence_period_s}, silence_delay_s=${silence_delay_s},
+        resume_from=${resume_from}, checkpoint_path=${checkpoint_path},
+        checkpoint_s=${checkpoint_s}, clock_epoch=${clock_epoch})
 
 asserts:
 - ${ n_particles >= 2 }
@@ -193,6 +215,10 @@ documentation: |-
   silence_period_s: the tags' pulse period, seconds (one not-heard update per period at most).
   silence_delay_s: a pose is judged for silence only this long after it came, seconds: at least the detector's latency (K-pulse folds: their lateness, set automatically).
   Estimates also carry suspect (bool), sigma_q (the random walk, for growing the ellipse to the time it is shown), noise_scale and consistency_nis.
+  resume_from: a checkpoint file (checkpoint_tracker.npz) or a flight record's folder holding one: start from the saved tag beliefs (particles, localized flags), its times moved onto this flight's receiver clock through clock_epoch (docs/field.md "Resume"); empty = start fresh.
+  checkpoint_path: write the tag beliefs (particles, localized flags) there (atomically, by a worker thread: the handler only hands over references) at most every checkpoint_s seconds and when the flowgraph stops; empty = no checkpoints. In a flight record: <folder>/checkpoint_tracker.npz.
+  checkpoint_s: wall seconds between checkpoints.
+  clock_epoch: UNIX time (UTC) of receiver time 0; 0 when the receiver clock is UNIX time (UHD with PC-clock sync, as in the B200mini flowgraphs); the simulator's start_epoch in a simulation.
   Ports: windows (in), pulses (in), command (in), pose (in: the vehicle's poses, for the missed-detection likelihood), estimates (out).
 
 file_format: 1

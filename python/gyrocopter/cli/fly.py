@@ -163,12 +163,8 @@ def capture(args, site):
 
 # -- the check --------------------------------------------------------------------
 def write_atomically(path, text):
-    tmp = path + ".tmp"
-    with open(tmp, "w") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    from ..core.files import write_text_atomic   # all or nothing, the write error named
+    write_text_atomic(path, text)
 
 
 def prepare_output(args, command):

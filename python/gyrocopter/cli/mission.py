@@ -10,7 +10,11 @@ writes DIR/mission.json (every number, the vehicle path and the true
 tracks), DIR/mission_map.png (terrain, true tracks, vehicle path, estimates
 with 95 % ellipses) and the exports DIR/estimates.geojson, estimates.kml
 and tags.csv (docs/replay.md "Exports"); DIR is -o, default
-out/mission-<UTC time>/ (docs/cli.md).
+out/mission-<UTC time>/ (docs/cli.md). At IQ level DIR is also the
+flight's record, written as a live flight's is (docs/field.md "The flight
+record"): recording.sigmf-* (unless --no-iq-record), recording.tlog,
+pulses/estimates/setpoints.jsonl, flight.log and flight.json, valid at
+every instant, so `gyrocopter replay DIR` replays it like a flight.
 
   gyrocopter mission                              # bundled paper scenario
   gyrocopter mission my.yaml --planner discretized --yaw-rate 60 -o out --json
@@ -30,7 +34,9 @@ import sys
 
 from . import options
 
-OUTPUT_FILES = ("mission.json", "mission_map.png", "estimates.geojson", "estimates.kml", "tags.csv")
+DEFAULT_MAX_TIME_S = 900.0
+OUTPUT_FILES = ("mission.json", "mission_map.png", "estimates.geojson", "estimates.kml", "tags.csv",
+                "flight.json")
 
 
 def add_arguments(parser):
@@ -60,8 +66,9 @@ def add_arguments(parser):
                         help="seed of the tag tracks (default: --seed)")
     parser.add_argument("--random-start", action="store_true",
                         help="draw the tags' start positions from --truth-seed")
-    parser.add_argument("--max-time", type=options.positive, default=900.0, metavar="S",
-                        help="give up after this much simulated time (s, default 900)")
+    parser.add_argument("--max-time", type=options.positive, default=None, metavar="S",
+                        help="give up after this much simulated time (s, default 900; with "
+                             "--resume: what the resumed mission had left)")
     parser.add_argument("--particles", type=options.particles, default=None,
                         help="particles per tag, 2 to 10^7 (default: the tracker's)")
     parser.add_argument("--fidelity", choices=("pulse", "iq"), default="iq",
@@ -80,6 +87,15 @@ def add_arguments(parser):
     parser.add_argument("--force", action="store_true",
                         help="overwrite mission.json / mission_map.png in DIR")
     parser.add_argument("--no-map", action="store_true", help="do not draw the map PNG")
+    parser.add_argument("--resume", metavar="DIR", type=options.output_dir, default=None,
+                        help="continue the IQ-level mission whose flight record is DIR (after a "
+                             "kill, a reboot or a landing) from its newest checkpoint, into a new "
+                             "-o folder; its scenario, seeds and options come from DIR/flight.json "
+                             "(docs/field.md \"Resume\")")
+    parser.add_argument("--no-iq-record", action="store_true",
+                        help="--fidelity iq: keep the flight record (DIR/flight.json, tlog, "
+                             "pulses, estimates, setpoints, log) without its IQ (about 1 MB per "
+                             "second of flight at 250 kS/s)")
     options.add_quiet_json(parser)
 
 
@@ -99,7 +115,7 @@ def summary_of(d):
             "time_all_localized_s": d["time_all_localized_s"], "mean_error_m": d["mean_error_m"],
             "mean_error_end_m": d.get("mean_error_end_m"),
             "mission_time_s": d["mission_time_s"], "wall_time_s": d["wall_time_s"],
-            "realtime_factor": d["realtime_factor"],
+            "realtime_factor": d["realtime_factor"], "complete": d["complete"],
             "tags": [{"tag": t["tag"], "name": t["name"], "localized": t["localized"],
                       "time_to_localize_s": t["time_to_localize_s"], "error_m": t["error_m"],
                       "error_end_m": t.get("error_end_m"),
@@ -164,14 +180,28 @@ def kml_layer_name(directory):
 
 
 def run(args) -> int:
+    from ..core.files import atomic_write
     from ..core.scenario import load_scenario
     from ..mission.setup import METHODS
 
     if args.method not in METHODS:
         raise ValueError(f"--method must be one of {METHODS}, got {args.method!r}")
-    scenario = load_scenario(args.scenario)
+    resume = None
+    if args.resume is not None:
+        if args.fidelity != "iq":
+            raise ValueError("--resume: only IQ-level missions write checkpoints; use --fidelity iq")
+        from ..mission.resume import resume_arguments
+        scenario, resumed_kwargs, resume = resume_arguments(args.resume, args.max_time)
+        args.max_time = resumed_kwargs["max_time_s"]
+    else:
+        scenario = load_scenario(args.scenario)
+        if args.max_time is None:
+            args.max_time = DEFAULT_MAX_TIME_S
     # the scenario's name (user data) is never part of a path: docs/cli.md
     directory = args.output or options.default_output_dir("mission")
+    if resume is not None and os.path.abspath(directory) == os.path.abspath(args.resume):
+        raise ValueError(f"--resume {args.resume}: the resumed flight is a new record; give -o "
+                         f"another folder")
     fold_pulses, fold_period_s = fold_settings(args, scenario)
     check_outputs(directory, args.force)
     # TrackerConfig fields; an option left out (None) keeps the set-up's value
@@ -202,21 +232,34 @@ def run(args) -> int:
                   tracker_overrides=tracker_overrides, planner_kwargs=planner_kwargs,
                   progress=progress,
                   random_start=args.random_start)
+    if resume is not None:          # the record's own settings, not this command line's
+        fold_pulses, fold_period_s = resumed_kwargs.pop("fold_pulses"), resumed_kwargs.pop("fold_period_s")
+        kwargs = dict(resumed_kwargs, progress=progress)
+    from ..mission.result import MissionIncomplete
+    stopped = None
     try:
         if args.fidelity == "pulse":
             from ..mission.pulse_engine import run_mission
             result = run_mission(scenario, **kwargs)
         else:
             from ..mission.iq_engine import run_iq_mission
+            # the output folder is the flight's record (docs/field.md), as a live flight's
             result = run_iq_mission(scenario, fold_pulses=fold_pulses,
-                                    fold_period_s=fold_period_s, **kwargs)
+                                    fold_period_s=fold_period_s, record_dir=directory,
+                                    record_options={"record_iq": not args.no_iq_record,
+                                                    "record_datatype": "ci16_le",
+                                                    "record_force": args.force},
+                                    resume_from=args.resume, resume=resume, **kwargs)
+    except MissionIncomplete as incomplete:   # Ctrl-C, SIGTERM, SIGHUP: keep what was flown
+        result, stopped = incomplete.result, incomplete.cause
     finally:
         if bar is not None:
             bar.close()
     d = result.to_dict()
     d["detector_fold"] = {"fold_pulses": fold_pulses, "fold_period_s": fold_period_s}
+    d["resume"] = resume
     json_path = os.path.join(directory, "mission.json")
-    with open(json_path, "w") as f:
+    with atomic_write(json_path, "w") as f:
         json.dump(d, f, indent=1)
     files = [json_path]
     from ..export import write_exports
@@ -238,4 +281,10 @@ def run(args) -> int:
         summary = summary_of(d)
         summary["files"] = files
         print(json.dumps(summary))
+    if stopped is not None:
+        from .signals import interrupted_by, interrupted_status
+        print(f"gyrocopter mission: stopped at {result.mission_time_s:.1f} s (interrupted: "
+              f"{interrupted_by(stopped)}); wrote what it had, marked incomplete, to "
+              f"{directory}", file=sys.stderr)
+        return interrupted_status(stopped)
     return 0

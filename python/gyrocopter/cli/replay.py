@@ -5,7 +5,10 @@ Runs the replay flowgraph (file source -> pulse_detector -> rssi_differencer
 samples) over a recording as `gyrocopter simulate` writes it or a real
 flight gives it, and writes to OUT (default DIR/replay):
 
-  pulses.csv, estimates.json, map.png, estimates.geojson, estimates.kml
+  pulses.csv, estimates.json, map.png, estimates.geojson, estimates.kml,
+  and while it runs pulses.jsonl, estimates.jsonl, flight.json, flight.log
+  (the flight record's writer, docs/field.md: a replay killed midway keeps
+  every pulse and estimate it published)
 
 Defects (truncated data, metadata/data length mismatch, telemetry that
 starts late, has gaps or is missing) are reported, not fatal. A replay
@@ -31,6 +34,7 @@ import socket
 import sys
 
 from . import options
+from .signals import interrupted_by, interrupted_status
 
 
 def check_zmq_bind(endpoint, option="--zmq"):
@@ -131,7 +135,8 @@ def run(args) -> int:
                             sigma_db=args.sigma_db, area=args.area, zmq_endpoint=args.zmq,
                             progress=None if args.quiet else progress,
                             no_telemetry=args.no_telemetry, mount_offset_deg=args.mount_offset,
-                            origin=origin, keep_partial=True,
+                            origin=origin, keep_partial=True, record_dir=out_dir,
+                            force=args.force,
                             target_system=args.target_system,
                             target_component=args.target_component,
                             detector=options.fold_detector_kwargs(args))
@@ -144,12 +149,13 @@ def run(args) -> int:
                             allow="--force")
     if stopped is not None:
         s = result.summary
+        why = ("interrupted: " + interrupted_by(stopped)
+               if isinstance(stopped, KeyboardInterrupt) else "error")
         print(f"gyrocopter replay: stopped at {s['processed_s']:.1f} of {s['duration_s']:.1f} s "
-              f"({'interrupted' if isinstance(stopped, KeyboardInterrupt) else 'error'}); "
+              f"({why}); "
               f"wrote what it had, marked incomplete, to {out_dir}", file=sys.stderr)
         if isinstance(stopped, KeyboardInterrupt):
-            from .main import EXIT_INTERRUPTED
-            return EXIT_INTERRUPTED
+            return interrupted_status(stopped)
         raise stopped                   # main: one line and exit 2, or a bug's traceback
     s = result.summary
     s["outputs"] = outputs

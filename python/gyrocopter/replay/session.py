@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..core.files import refuse_overwrite
+from ..core.files import atomic_write, refuse_overwrite
 from ..core.jsonutil import to_jsonable
 from ..mission.result import format_tag_table, tag_result, utc_of
 from ..recordings.recording import open_recording
@@ -95,12 +95,16 @@ def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_b
            seed=0, m=4, max_gap=2.5, sigma_db=None, area=None, zmq_endpoint=None,
            progress=None, no_telemetry=False, detector=None, exact_wait=True,
            mount_offset_deg=None, origin=None, keep_partial=False, target_system=None,
-           target_component=None):
+           target_component=None, record_dir=None, force=False):
     """Replay a recording; see the module docstring. ``progress(t_s, duration_s)``.
 
     ``tags`` (Hz), ``mount_offset_deg`` and ``origin`` (lat, lon[, alt])
     override the recording's own values (recordings.recording.open_recording).
     ``keep_partial``: see the module docstring (ReplayIncomplete).
+    ``record_dir``: write the pulses and estimates there as JSON lines while
+    the replay runs (recordings.flight_record, the output folder's
+    pulses.jsonl / estimates.jsonl / flight.json / flight.log; ``force``
+    overwrites them), so a replay killed midway keeps what it found.
     ``target_system``/``target_component``: the vehicle in the tlog
     (recordings.telemetry_scan.select_vehicle; None: the autopilot that sends
     the most position messages).
@@ -137,6 +141,17 @@ def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_b
         trk["n_particles"] = int(particles)
     fg = ReplayFlowgraph(rec, scan, pace=pace, tracker=trk, m=m, max_gap=max_gap,
                          zmq_endpoint=zmq_endpoint, detector=detector, exact_wait=exact_wait)
+    record = None
+    if record_dir is not None:         # after the flowgraph: a bad option leaves no file
+        from ..recordings.flight_record import FlightRecord
+        record = FlightRecord(record_dir, streams=("pulses", "estimates"), force=force,
+                              allow="--force", config={"replay": {
+                                  "recording": rec.meta_path, "tlog": rec.tlog_path,
+                                  "tracker": trk, "m": m, "max_gap": max_gap, "pace": pace,
+                                  "detector": detector or {}, "no_telemetry": no_telemetry,
+                                  "tags": rec.tag_freqs, "origin": rec.origin,
+                                  "mount_offset_deg": rec.mount_offset_deg}})
+        fg.attach_record(record)
     cb = None if progress is None else (lambda t: progress(t, rec.duration_s))
     setup_s = time.perf_counter() - t_begin     # checks, tlog scan, flowgraph build
     t_run = time.perf_counter()
@@ -145,12 +160,16 @@ def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_b
         wall = fg.run(cb)
     except (KeyboardInterrupt, Exception) as exc:   # keep what was processed
         if not keep_partial:
+            if record is not None:
+                record.close(complete=False)
             raise
         stopped = exc
         if not isinstance(exc, KeyboardInterrupt):  # run() stops the graph on Ctrl-C itself
             fg.tb.stop()
             fg.tb.wait()
         wall = time.perf_counter() - t_run
+    if record is not None:
+        record.close(complete=stopped is None)
 
     pulses = fg.pulse_list()
     estimates = fg.estimate_list()
@@ -235,7 +254,7 @@ def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_b
     }
     result = ReplayResult(rec, scan, pulses, estimates, final, summary, truth)
     if stopped is not None:
-        why = "interrupted (Ctrl-C)" if isinstance(stopped, KeyboardInterrupt) else \
+        why = f"interrupted ({str(stopped) or 'Ctrl-C'})" if isinstance(stopped, KeyboardInterrupt) else \
             f"stopped by an error ({type(stopped).__name__}: {stopped})"
         issues.append(f"incomplete: {why} after {summary['processed_s']:.1f} of "
                       f"{duration:.1f} s; the results cover only that part")
@@ -277,7 +296,7 @@ def write_pulses_csv(path, pulses, start_epoch=None, first_sample_time_s=0.0):
     sample (the pulse_detector's start_time: 0 in the replay; the recording's
     UNIX start when `gyrocopter detect` gives the detector that)."""
     t0 = float(first_sample_time_s)
-    with open(path, "w", newline="") as f:
+    with atomic_write(path, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=PULSE_COLUMNS, extrasaction="ignore")
         w.writeheader()
         for p in pulses:
@@ -292,7 +311,9 @@ def write_pulses_csv(path, pulses, start_epoch=None, first_sample_time_s=0.0):
 
 def write_outputs(result, out_dir, force=False, map_png=True, allow="force=True"):
     """Write pulses CSV, estimates JSON, map PNG, GeoJSON, KML and the tag
-    table CSV; returns {kind: path}."""
+    table CSV; returns {kind: path}. Each file is written all or nothing
+    (``core.files.atomic_write``) and estimates.json last: a folder whose
+    estimates.json is missing is incomplete (a write error stopped it)."""
     from ..export import write_exports
 
     os.makedirs(out_dir, exist_ok=True)
@@ -312,9 +333,7 @@ def write_outputs(result, out_dir, force=False, map_png=True, allow="force=True"
            "final": [dict(e, **({"geodetic": geo[int(e["tag"])]} if int(e["tag"]) in geo else {}))
                      for e in finals],
            "history": result.estimates}
-    with open(paths["estimates"], "w") as f:
-        json.dump(to_jsonable(doc), f, indent=1)
-    out = {"pulses": paths["pulses"], "estimates": paths["estimates"]}
+    out = {"pulses": paths["pulses"]}
     has_poses = scan is not None and scan.n_poses
     out.update(write_exports(
         out_dir, result.summary["results"], rec.origin,
@@ -328,6 +347,9 @@ def write_outputs(result, out_dir, force=False, map_png=True, allow="force=True"
     if map_png:
         plot_replay(result, paths["map"])
         out["map"] = paths["map"]
+    with atomic_write(paths["estimates"], "w") as f:
+        json.dump(to_jsonable(doc), f, indent=1)
+    out["estimates"] = paths["estimates"]
     result.outputs = out
     return out
 
@@ -339,7 +361,8 @@ def plot_replay(result, path):
 
     plt = maps.agg_pyplot()
     fig = replay_figure(result)
-    fig.savefig(path, dpi=110, bbox_inches="tight")      # the legend below the map included
+    with atomic_write(path, "wb") as f:
+        fig.savefig(f, format="png", dpi=110, bbox_inches="tight")   # the legend below the map
     plt.close(fig)
 
 
