@@ -282,3 +282,20 @@ def test_a_tag_is_localized_only_on_a_full_tested_window():
     for _ in range(4):
         wild.push(4.0)                # 64 > chi2_0.99(20) = 37.6 after four pulses
     assert wild.verdict is False
+
+
+def test_a_checkpoint_keeps_the_tags_judgement():
+    """checkpoint_state / restore_state carry the noise scale's and the test's scores,
+    suspect and the last silence, so a resumed flight judges a tag as it was judged."""
+    tr = _parked_flyby_tracker(True)
+    for k in range(50):
+        tr.note_pose({"time": 60.0 + 0.1 * k, "x": 500.0, "y": 500.0, "z": 80.0, "yaw": 0.0})
+    f = tr.filter(0)
+    state = tr.checkpoint_state()
+    back = MultiTagTracker(n_particles=3000, area=AREA, seed=0, localized_det=1.0)
+    back.restore_state(state, time_shift_s=100.0)
+    g = back.filter(0)
+    assert g.noise_scale.value == f.noise_scale.value and f.noise_scale.value > 1.0
+    assert g.test.statistic == f.test.statistic
+    assert g.silence_time == pytest.approx(f.silence_time + 100.0)
+    assert g.n_silences == f.n_silences > 0

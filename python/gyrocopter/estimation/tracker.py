@@ -171,6 +171,25 @@ class TagFilter:
         """{noise_scale, consistency_nis}: the formulation's consistency figures, or {}."""
         return {}
 
+    def judgement_state(self):
+        """What a checkpoint keeps of the tag's judgement beside its particles (JSON-able):
+        suspect, the last silence update, and the formulation's scores."""
+        return {"suspect": bool(self.suspect), "silence_time": self.silence_time,
+                "n_silences": int(self.n_silences), **self._scores_state()}
+
+    def restore_judgement(self, state, time_shift_s=0.0):
+        self.suspect = bool(state.get("suspect", False))
+        t = state.get("silence_time")
+        self.silence_time = None if t is None else float(t) + time_shift_s
+        self.n_silences = int(state.get("n_silences", 0))
+        self._restore_scores(state)
+
+    def _scores_state(self):
+        return {}
+
+    def _restore_scores(self, state):
+        pass
+
     def process_pulse(self, pulse):
         raise MessageError(f"model '{self.config['model']}' does not take pulses")
 
@@ -441,6 +460,16 @@ class OffsetTagFilter(PulseTagFilter):
 
     def explains_data(self):
         return True if self.test is None else self.test.verdict
+
+    def _scores_state(self):
+        return {"noise_scores2": [] if self.noise_scale is None else list(self.noise_scale.state()),
+                "test_scores2": [] if self.test is None else list(self.test.state())}
+
+    def _restore_scores(self, state):
+        if self.noise_scale is not None:
+            self.noise_scale.restore([float(v) for v in state.get("noise_scores2", [])])
+        if self.test is not None:
+            self.test.restore([float(v) for v in state.get("test_scores2", [])])
 
     def _restart_segment(self):
         self.offset.restart()
@@ -1143,7 +1172,8 @@ class MultiTagTracker:
             pf = f.pf
             tags[int(tag)] = {"xy": pf._xy, "log_weights": pf.log_weights, "time": pf.time,
                               "last_time": f.last_time, "localized_time": f.localized_time,
-                              "n_updates": int(pf.n_updates), "n_below": int(f._n_below)}
+                              "n_updates": int(pf.n_updates), "n_below": int(f._n_below),
+                              "judgement": f.judgement_state()}
         return {"model": self.model, "n_particles": int(self.config["n_particles"]),
                 "area": list(self.config["area"]), "tags": tags}
 
@@ -1180,3 +1210,4 @@ class MultiTagTracker:
             f.last_time = moved(t["last_time"])
             f.localized_time = moved(t["localized_time"])
             f._n_below = int(t["n_below"])
+            f.restore_judgement(t.get("judgement") or {}, shift)
