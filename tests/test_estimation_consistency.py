@@ -295,7 +295,7 @@ def test_a_checkpoint_keeps_the_tags_judgement():
     back = MultiTagTracker(n_particles=3000, area=AREA, seed=0, localized_det=1.0)
     back.restore_state(state, time_shift_s=100.0)
     g = back.filter(0)
-    assert g.noise_scale.value == f.noise_scale.value and f.noise_scale.value > 1.0
-    assert g.test.statistic == f.test.statistic
+    assert g.noise_scale.state() == f.noise_scale.state() and len(f.noise_scale.state()) > 10
+    assert g.test.statistic == f.test.statistic and f.test.statistic[1] > 10
     assert g.silence_time == pytest.approx(f.silence_time + 100.0)
     assert g.n_silences == f.n_silences > 0
