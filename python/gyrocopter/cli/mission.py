@@ -28,7 +28,9 @@ pulse-level loop (mission/pulse_engine.py, the Monte Carlo engine, about
 """
 from __future__ import annotations
 
+import argparse
 import json
+import math
 import os
 import sys
 
@@ -84,6 +86,16 @@ def add_arguments(parser):
                              "number of tag periods nearest 360 / yaw rate, so folded pulses meet "
                              "the antenna at one angle (default: the tags' period)")
     options.add_output(parser, "out/mission-<UTC time>/")
+    parser.add_argument("--tracker-option", action="append", type=key_value, default=[],
+                        metavar="KEY=VALUE",
+                        help="a tracker option (a TrackerConfig field, docs/tracker.md), e.g. "
+                             "silence_range_m=null or consistency_window=0; repeatable; "
+                             "overrides the scenario's estimator section")
+    parser.add_argument("--planner-option", action="append", type=key_value, default=[],
+                        metavar="KEY=VALUE",
+                        help="a planner option (docs/planner.md), e.g. stall_s=90 or "
+                             "silent_timeout_s=30; repeatable; overrides the scenario's "
+                             "planner section")
     parser.add_argument("--force", action="store_true",
                         help="overwrite mission.json / mission_map.png in DIR")
     parser.add_argument("--no-map", action="store_true", help="do not draw the map PNG")
@@ -147,6 +159,25 @@ def mean_errors_text(d):
             f"at the end {m(d.get('mean_error_end_m'))} (the table's)")
 
 
+def key_value(text):
+    """argparse type of --tracker-option / --planner-option: KEY=VALUE, the value read
+    as YAML (a number, true/false, null, a list); the key is checked by the tracker or
+    the planner, which name it when they refuse it."""
+    import yaml
+    key, sep, value = text.partition("=")
+    key = key.strip()
+    if not sep or not key.isidentifier():
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    try:
+        parsed = yaml.safe_load(value)
+    except yaml.YAMLError:
+        raise argparse.ArgumentTypeError(f"{key}: value {value!r} is not a number, "
+                                         f"true/false, null or a list") from None
+    if isinstance(parsed, float) and not math.isfinite(parsed):
+        raise argparse.ArgumentTypeError(f"{key}: value {value!r} is not finite")
+    return key, parsed
+
+
 def fold_period(text):
     """argparse type of --fold-period: 'gyration' or a period in (0, 60] s."""
     if text.strip().lower() == "gyration":
@@ -205,11 +236,16 @@ def run(args) -> int:
     fold_pulses, fold_period_s = fold_settings(args, scenario)
     check_outputs(directory, args.force)
     # TrackerConfig fields; an option left out (None) keeps the set-up's value
-    tracker_overrides = {"n_particles": args.particles} if args.particles is not None else None
+    tracker_overrides = dict(args.tracker_option)
+    if args.particles is not None:
+        tracker_overrides["n_particles"] = args.particles
+    tracker_overrides = tracker_overrides or None
     # the scenario's planner and estimator sections apply (mission.setup); options
     # given here override them
-    planner_kwargs = ({"orbit_radius_m": args.orbit_radius}
-                      if args.orbit_radius is not None else None)
+    planner_kwargs = dict(args.planner_option)
+    if args.orbit_radius is not None:
+        planner_kwargs["orbit_radius_m"] = args.orbit_radius
+    planner_kwargs = planner_kwargs or None
 
     bar = None
 
