@@ -172,7 +172,7 @@ class ValueGates:
 
     def check(self, msg, kind, dual=False):
         """kind: "pulse" (pose only if pose_valid; ``rssi_omni_db`` too if ``dual``),
-        "window" or "bearing". The message must already follow its schema."""
+        "window", "bearing" or "pose". The message must already follow its schema."""
         if kind == "pulse":
             self._rssi("rssi_db", msg["rssi_db"])
             if dual:
@@ -188,4 +188,6 @@ class ValueGates:
             self._poses(msg)
         elif kind == "bearing":
             self._poses(msg, ("x", "y"))
+        elif kind == "pose":
+            self._poses(msg)
         return msg

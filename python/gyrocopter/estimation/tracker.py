@@ -949,11 +949,8 @@ class MultiTagTracker:
                                                <= self.clock.max_ahead_s):
                 raise ImplausibleMessage("time_absurd", f"window of tag {tag}: key 'time_s' "
                                          f"spans more than {self.clock.max_ahead_s:g} s")
-        except ImplausibleMessage as exc:
-            self.rejections[exc.reason] += 1
-            raise
-        except MessageError:
-            self.rejections["malformed"] += 1
+        except MessageError as exc:
+            self._count_rejection(exc)
             raise
         if kind == "pulse" and not msg["pose_valid"]:
             return self._update(tag, msg, method, None)  # no pose: the filters skip it
@@ -970,6 +967,11 @@ class MultiTagTracker:
                                      f"(tracker clock {clock}, window -{self.clock.max_late_s:g} "
                                      f"/ +{self.clock.max_ahead_s:g} s)")
         return self._reanchor(replay)
+
+    def _count_rejection(self, exc):
+        """Count a refused message: by its gate's reason (ImplausibleMessage), else as
+        malformed."""
+        self.rejections[exc.reason if isinstance(exc, ImplausibleMessage) else "malformed"] += 1
 
     def _reanchor(self, replay):
         """The last ``len(replay)`` messages agree with each other, not with the clock: the
@@ -1060,13 +1062,9 @@ class MultiTagTracker:
         if self.silence is None:
             return []
         try:
-            validate_pose(pose)
-            self.value_gates._poses(pose)
-        except ImplausibleMessage as exc:
-            self.rejections[exc.reason] += 1
-            raise
-        except MessageError:
-            self.rejections["malformed"] += 1
+            self.value_gates.check(validate_pose(pose), "pose")
+        except MessageError as exc:
+            self._count_rejection(exc)
             raise
         t = float(pose["time"])
         if self.clock.time is None or self.clock.judge(t) is not None:
