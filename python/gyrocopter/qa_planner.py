@@ -107,7 +107,7 @@ class qa_planner(gr_unittest.TestCase):
         self.tb.wait()
 
     def test_setpoints_toward_nearest_tag_and_malformed_dropped(self):
-        pl = planner(area=(0.0, 1000.0, 0.0, 1000.0), altitude=30.0, watchdog=False)
+        pl = planner(mode="continuous", area=(0.0, 1000.0, 0.0, 1000.0), altitude=30.0, watchdog=False)
         dbg = self.collect(pl)
         # estimates and poses go to two ports: hand them to the handlers in order
         pl._on_estimate(to_pmt(estimate(0, 900.0, 500.0)))             # 400 m east
@@ -129,7 +129,7 @@ class qa_planner(gr_unittest.TestCase):
 
     def test_setpoints_through_the_ports(self):
         # the message ports themselves, one port at a time (no cross-port order)
-        pl = planner(area=(0.0, 1000.0, 0.0, 1000.0), altitude=30.0, watchdog=False)
+        pl = planner(mode="continuous", area=(0.0, 1000.0, 0.0, 1000.0), altitude=30.0, watchdog=False)
         dbg = self.collect(pl)
         self.post(pl, "estimates", to_pmt(estimate(1, 500.0, 200.0)))
         self.post(pl, "estimates", pmt.intern("not a dict"))
@@ -152,7 +152,7 @@ class qa_planner(gr_unittest.TestCase):
         self.assertEqual(dbg.num_messages(), pl.n_setpoints)
 
     def test_watchdog_holds_when_poses_stop(self):
-        pl = planner(pose_timeout_s=0.3, replan_s=0.1, watchdog=True)
+        pl = planner(mode="continuous", pose_timeout_s=0.3, replan_s=0.1, watchdog=True)
         dbg = self.collect(pl)
         pl._on_estimate(to_pmt(estimate(0, 900.0, 500.0)))
         pl._on_pose(to_pmt(pose(0.0)))    # its setpoint leaves before any watchdog hold
@@ -258,6 +258,8 @@ class qa_planner(gr_unittest.TestCase):
         self.assertLess(stopped[-1]["x"], 22.0)
 
     def test_bad_parameters_name_themselves(self):
+        # the default planner is the information-driven one (docs/planner.md "The default")
+        self.assertEqual(planner(watchdog=False).planner.mode, "informative")
         with self.assertRaisesRegex(ValueError, "mode"):
             planner(mode="fastest")
         with self.assertRaisesRegex(ValueError, "output_rate_hz"):
