@@ -11,9 +11,28 @@
 ########################################################################
 include(GrPlatform) #define LIB_SUFFIX
 
+# The pulse detector's units (docs/detector.md "Units"): an object library
+# linked into the module and into their C++ unit tests (qa_*.cc below)
+set(gyrocopter_detector_units
+    prototype_filter.cc
+    channeliser.cc
+    input_screen.cc
+    matched_filter.cc
+    noise_floor.cc
+    cw_mask.cc
+    pulse_measure.cc
+    rssi_posterior.cc
+    false_alarm_model.cc
+    fold_search.cc
+    pulse_detector_core.cc
+)
+add_library(gyrocopter-detector-units OBJECT ${gyrocopter_detector_units})
+set_target_properties(gyrocopter-detector-units PROPERTIES POSITION_INDEPENDENT_CODE ON)
+target_link_libraries(gyrocopter-detector-units PUBLIC gnuradio::gnuradio-runtime
+                      gnuradio::gnuradio-fft Volk::volk)
+
 list(APPEND gyrocopter_sources
     pulse_detector_impl.cc
-    pulse_detector_core.cc
     pose_interpolator.cc
 )
 
@@ -23,7 +42,8 @@ if(NOT gyrocopter_sources)
     return()
 endif(NOT gyrocopter_sources)
 
-add_library(gnuradio-gyrocopter SHARED ${gyrocopter_sources})
+add_library(gnuradio-gyrocopter SHARED ${gyrocopter_sources}
+            $<TARGET_OBJECTS:gyrocopter-detector-units>)
 target_link_libraries(gnuradio-gyrocopter gnuradio::gnuradio-runtime gnuradio::gnuradio-fft Volk::volk)
 target_include_directories(gnuradio-gyrocopter
     PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/../include>
@@ -56,11 +76,24 @@ include(GrTest)
 
 # If your unit tests require special include paths, add them here
 #include_directories()
-# List all files that contain Boost.UTF unit tests here
+# List all files that contain Boost.UTF unit tests here (one per unit of the
+# pulse detector, docs/detector.md "Units"; run with `ctest -R gyrocopter_qa_`)
+find_package(Boost REQUIRED COMPONENTS unit_test_framework)
 list(APPEND test_gyrocopter_sources
+    qa_prototype_filter.cc
+    qa_channeliser.cc
+    qa_input_screen.cc
+    qa_matched_filter.cc
+    qa_noise_floor.cc
+    qa_cw_mask.cc
+    qa_pulse_measure.cc
+    qa_rssi_posterior.cc
+    qa_false_alarm_model.cc
+    qa_fold_search.cc
 )
-# Anything we need to link to for the unit tests go here
-list(APPEND GR_TEST_TARGET_DEPS gnuradio-gyrocopter)
+# Anything we need to link to for the unit tests go here: the units' objects
+# (the module's shared library hides them)
+list(APPEND GR_TEST_TARGET_DEPS gyrocopter-detector-units)
 
 if(NOT test_gyrocopter_sources)
     MESSAGE(STATUS "No C++ unit tests... skipping")
@@ -68,7 +101,8 @@ if(NOT test_gyrocopter_sources)
 endif(NOT test_gyrocopter_sources)
 
 foreach(qa_file ${test_gyrocopter_sources})
-    GR_ADD_CPP_TEST("gyrocopter_${qa_file}"
+    get_filename_component(qa_name ${qa_file} NAME_WE)
+    GR_ADD_CPP_TEST("gyrocopter_${qa_name}"
         ${CMAKE_CURRENT_SOURCE_DIR}/${qa_file}
     )
 endforeach(qa_file)

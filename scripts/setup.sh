@@ -28,6 +28,8 @@ APT_PACKAGES=(
   xvfb xauth x11-utils imagemagick chromium chromium-driver python3-selenium libjs-leaflet
   # what MAVProxy's router needs from Debian (MAVProxy itself: requirements-mavproxy.txt)
   python3-serial python3-defusedxml
+  # the pulse detector units' C++ tests (lib/qa_*.cc, Boost.Test)
+  libboost-test-dev
 )
 
 missing=()

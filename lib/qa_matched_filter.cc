@@ -1,0 +1,70 @@
+/* -*- c++ -*- */
+/*
+ * Copyright 2026 gr-gyrocopter developers.
+ *
+ * SPDX-License-Identifier: GPL-3.0-or-later
+ */
+
+// Unit tests of the stage-2 matched filter.
+
+#include "matched_filter.h"
+#include "math_constants.h"
+#include <boost/test/unit_test.hpp>
+#include <cmath>
+#include <complex>
+#include <vector>
+
+using namespace gr::gyrocopter;
+
+namespace {
+const double FS_D = 250e3 / 16, T = 0.018, TOL = 2000.0;
+}
+
+BOOST_AUTO_TEST_CASE(cells_cover_the_tolerance_in_one_or_two_runs)
+{
+    matched_filter mf(FS_D, T);
+    BOOST_CHECK_EQUAL(mf.window(), int(std::lround(T * FS_D)));
+    BOOST_CHECK_GE(mf.transform(), 2 * mf.window());
+    BOOST_CHECK_EQUAL(mf.hop(), mf.window() / 8);
+    for (double delta_f : { 0.0, 37.0, -400.0 }) {
+        const cell_set c = mf.cells(delta_f, TOL);
+        BOOST_CHECK_GE(c.q.front() * mf.cell_hz(), delta_f - TOL);
+        BOOST_CHECK_LT(c.q.front() * mf.cell_hz() - mf.cell_hz(), delta_f - TOL);
+        BOOST_CHECK_LE(c.q.back() * mf.cell_hz(), delta_f + TOL);
+        BOOST_CHECK_EQUAL(c.run1_len + c.run2_len, c.size());
+        for (int i = 0; i < c.size(); i++)
+            BOOST_CHECK_EQUAL(c.bins[size_t(i)], (c.q[size_t(i)] + mf.transform()) % mf.transform());
+    }
+}
+
+BOOST_AUTO_TEST_CASE(a_tone_on_a_cell_peaks_there_with_the_coherent_gain)
+{
+    matched_filter mf(FS_D, T);
+    const cell_set c = mf.cells(0.0, TOL);
+    const int N2 = mf.window();
+    const int target = c.size() / 3; // a negative frequency cell: the second run
+    const double f = c.q[size_t(target)] * mf.cell_hz();
+    const float A = 0.1f;
+    std::vector<gr_complex> x(static_cast<size_t>(N2) + 0);
+    for (int i = 0; i < N2; i++)
+        x[size_t(i)] = std::polar(A, float(2.0 * PI * f * i / FS_D + 0.3));
+    std::vector<float> pw(size_t(c.size()));
+    mf.cell_powers(x.data(), c, pw.data());
+    int best = 0;
+    for (int i = 0; i < c.size(); i++)
+        if (pw[size_t(i)] > pw[size_t(best)])
+            best = i;
+    BOOST_CHECK_EQUAL(best, target);
+    const double coherent = double(A) * A * N2 * N2;
+    BOOST_CHECK_CLOSE(double(pw[size_t(target)]), coherent, 0.01);
+    // the direct sum agrees with the FFT at the cell, and falls off beside it
+    gr_complex S;
+    BOOST_CHECK_CLOSE(mf.window_power(x.data(), f, &S), coherent, 0.01);
+    BOOST_CHECK_CLOSE(double(std::norm(S)), coherent, 0.01);
+    BOOST_CHECK_LT(mf.window_power(x.data(), f + FS_D / N2, nullptr), 1e-6 * coherent);
+}
+
+BOOST_AUTO_TEST_CASE(too_short_a_pulse_names_the_parameter)
+{
+    BOOST_CHECK_THROW(matched_filter(FS_D, 2.0 / FS_D), std::invalid_argument);
+}
