@@ -126,7 +126,26 @@ def throughput(buf, n_items, repeats):
     out["msps_stock_1tag_kaiser"] = n_items / time_flowgraph(stock(kaiser, decim), n_items, repeats) / 1e6
     out["stock_taps_hamming"] = len(hamming)
     out["stock_taps_kaiser"] = len(kaiser)
+    # the ratios the targets are set on, within this run (docs/detector.md "Units")
+    out["ratio_20tags_to_stock"] = out["msps_20tags"] / out["msps_stock_1tag"]
+    out["ratio_20tags_k4_to_stock"] = out["msps_20tags_k4"] / out["msps_stock_1tag"]
+    out.update(unit_costs(source, n_items, ""))
+    out.update(unit_costs(source, n_items, "_k4", fold_pulses=4))
     return out
+
+
+def unit_costs(source, n_items, suffix, **kw):
+    """Wall ns per input sample spent in each unit of the detector with 20
+    tags (its own clock, docs/detector.md "Units"): ns_per_sample_<unit><suffix>."""
+    tb = gr.top_block()
+    det = pulse_detector(FS, CF, [CF + o for o in tag_offsets(20)], **kw)
+    tb.connect(source(tb), det)
+    det.set_unit_timing(True)
+    tb.run()
+    costs = {f"ns_per_sample_{unit}{suffix}": 1e9 * s / n_items
+             for unit, s in sorted(det.unit_seconds().items())}
+    costs[f"ns_per_sample_units_total{suffix}"] = sum(costs.values())
+    return costs
 
 
 def sensitivity(en0_grid, seconds_per_point, rng, progress):
@@ -330,6 +349,8 @@ def main():
     ap.add_argument("--fold-grid", default="4,5,6,7,8,9,10,11,12,14",
                     help="E/N0 grid (dB) of the K-pulse curves")
     ap.add_argument("--out", default="results/bench_detector", help="folder for the plot and JSON")
+    ap.add_argument("--throughput-only", action="store_true",
+                    help="measure the throughput figures and unit costs only (no sensitivity runs)")
     args = ap.parse_args()
     os.makedirs(args.out, exist_ok=True)
 
@@ -349,6 +370,12 @@ def main():
     progress("throughput ...")
     result = throughput(x, n_items, args.repeats)
     progress(", ".join(f"{k} {v:.1f}" for k, v in result.items()))
+    if args.throughput_only:
+        for k, v in result.items():
+            print(f"{k:42s} {v:.3f}" if isinstance(v, float) else f"{k:42s} {v}")
+        if args.json:
+            print(json.dumps(result))
+        return 0
 
     en0_grid = [4.0, 6.0, 8.0, 10.0, 11.0, 12.0, 13.0, 13.5, 14.0, 14.5, 15.0, 16.0, 17.0, 18.0, 20.0]
     rows, threshold_db = sensitivity(en0_grid, args.pd_seconds, rng, progress)

@@ -14,6 +14,42 @@
 namespace gr {
 namespace gyrocopter {
 
+namespace {
+
+// the hot loops, in forms the compiler vectorises (AVX2 where the CPU has
+// it; the same IEEE operations either way, so the same bits)
+
+// cm[c] x up where pw[c] is above it, else x down; the cells over `level` counted
+__attribute__((target_clones("avx2", "default"))) int
+track_medians(float* cm, const float* pw, size_t nc, float up, float down, float level)
+{
+    int n = 0;
+    for (size_t c = 0; c < nc; c++) {
+        cm[c] *= (pw[c] > cm[c]) ? up : down;
+        n += cm[c] > level;
+    }
+    return n;
+}
+
+// the cells' slow medians moved, and their floors' inverses
+__attribute__((target_clones("avx2", "default"))) void move_cell_floors(float* sm,
+                                                                         float* inv,
+                                                                         const float* pw,
+                                                                         int nc,
+                                                                         float up,
+                                                                         float down,
+                                                                         float ln2,
+                                                                         float margin,
+                                                                         float floor_median)
+{
+    for (int c = 0; c < nc; c++) {
+        sm[c] *= (pw[c] > sm[c]) ? up : down;
+        inv[c] = ln2 / std::max(sm[c] * margin, floor_median);
+    }
+}
+
+} // namespace
+
 cw_mask::cw_mask(int nc, double hops_per_s)
     : d_nc(nc),
       // median tracker step: CW_MASK_CLIMB_S to climb 40 dB (a CW switching on)
@@ -54,10 +90,7 @@ void cw_mask::normalise(const float* pw, double noise_mean, int64_t row, float* 
         const float down = 1.0f / up;
         const float ln2 = float(std::log(2.0));
         const float margin = float(1.0 / CELL_FLOOR_MARGIN);
-        for (int c = 0; c < nc; c++) {
-            sm[c] *= (pw[c] > sm[c]) ? up : down;
-            inv[c] = ln2 / std::max(sm[c] * margin, floor_median);
-        }
+        move_cell_floors(sm, inv, pw, nc, up, down, ln2, margin, floor_median);
     }
     volk_32f_x2_multiply_32f(pn, pw, inv, unsigned(nc));
 }
@@ -68,11 +101,7 @@ int cw_mask::update(const float* pw, const float* pn, double noise_mean)
     const float up = float(std::exp(d_cell_step)), down = float(std::exp(-d_cell_step));
     const float mask_level = float(noise_mean * d_mask_factor);
     float* cm = d_cell_median.data();
-    int n_masked = 0;
-    for (size_t c = 0; c < nc; c++) {
-        cm[c] *= (pw[c] > cm[c]) ? up : down;
-        n_masked += cm[c] > mask_level;
-    }
+    const int n_masked = track_medians(cm, pw, nc, up, down, mask_level);
     d_any_masked = n_masked > 0;
     d_n_masked = n_masked;
     if (n_masked == 0) {

@@ -84,5 +84,26 @@ double matched_filter::window_power(const gr_complex* c, double f, gr_complex* s
     return std::norm(acc);
 }
 
+std::vector<std::complex<double>> matched_filter::phasors(double f) const
+{
+    std::vector<std::complex<double>> w(static_cast<size_t>(d_N2) + 0);
+    std::complex<double> v(1, 0);
+    const double ang = -2.0 * PI * f / d_fs_d;
+    const std::complex<double> step(std::cos(ang), std::sin(ang));
+    for (int i = 0; i < d_N2; i++) {
+        w[size_t(i)] = v;
+        v *= step;
+    }
+    return w;
+}
+
+double matched_filter::window_power(const gr_complex* c, const std::complex<double>* w) const
+{
+    std::complex<double> acc(0, 0);
+    for (int i = 0; i < d_N2; i++)
+        acc += std::complex<double>(c[i].real(), c[i].imag()) * w[i];
+    return std::norm(acc);
+}
+
 } // namespace gyrocopter
 } // namespace gr

@@ -16,6 +16,7 @@
 
 #include <gnuradio/fft/fft.h>
 #include <gnuradio/gr_complex.h>
+#include <complex>
 #include <memory>
 #include <vector>
 
@@ -51,6 +52,11 @@ public:
     //! |sum_i x[i] exp(-j 2 pi f i / fs_d)|^2 over the window starting at x;
     //! the sum itself into sum_out when not null
     double window_power(const gr_complex* x, double f, gr_complex* sum_out) const;
+    //! the phasors window_power multiplies the window by at f (N2 of them, by
+    //! the same recurrence), and the power with them: the same bits, half
+    //! the work when many windows are searched at one frequency
+    std::vector<std::complex<double>> phasors(double f) const;
+    double window_power(const gr_complex* x, const std::complex<double>* phasors) const;
 
 private:
     double d_fs_d;

@@ -244,7 +244,10 @@ void pulse_detector_core::process(const gr_complex* in, size_t n, std::vector<de
     size_t used = 0;
     while (used < n) {
         const size_t take = std::min(n - used, d_chan.room());
-        d_screen.screen(in + used, d_chan.input_slot(), take, d_chan.next_input_index());
+        {
+            unit_clock::scope t(d_clock, unit_clock::SCREEN);
+            d_screen.screen(in + used, d_chan.input_slot(), take, d_chan.next_input_index());
+        }
         d_chan.commit(take);
         used += take;
         if (d_chan.full()) {
@@ -256,13 +259,19 @@ void pulse_detector_core::process(const gr_complex* in, size_t n, std::vector<de
 
 void pulse_detector_core::run_block(std::vector<detection>& out)
 {
-    d_chan.transform();
+    {
+        unit_clock::scope t(d_clock, unit_clock::CHANNELISER);
+        d_chan.transform();
+    }
     const int nout = d_chan.outputs_per_block();
     for (auto& chp : d_tags) {
         tag_channel& ch = *chp;
-        size_t old = ch.buf.size();
-        ch.buf.resize(old + nout);
-        d_chan.extract(ch.slice, &ch.buf[old]);
+        {
+            unit_clock::scope t(d_clock, unit_clock::CHANNELISER);
+            size_t old = ch.buf.size();
+            ch.buf.resize(old + nout);
+            d_chan.extract(ch.slice, &ch.buf[old]);
+        }
         while (ch.count() >= ch.next_hop_end) {
             stage2_hop(ch, out);
             ch.next_hop_end += d_hop2;
@@ -293,9 +302,16 @@ void pulse_detector_core::stage2_hop(tag_channel& ch, std::vector<detection>& ou
             fold_row(ch, row, nullptr, out);
         return;
     }
-    const float* pw = cell_powers(ch, end);
+    const float* pw;
+    {
+        unit_clock::scope t(d_clock, unit_clock::MATCHED_FILTER);
+        pw = cell_powers(ch, end);
+    }
     ch.hops++;
-    ch.floor.update(pw, size_t(ch.cells.size()), ch.hops);
+    {
+        unit_clock::scope t(d_clock, unit_clock::NOISE_FLOOR);
+        ch.floor.update(pw, size_t(ch.cells.size()), ch.hops);
+    }
     // Detections start once the running mean rests on 16 hops (about 0.1 dB
     // of spread); the floor keeps averaging until the end of the warm-up. At
     // that hop the CW mask's cell medians start from the noise median.
@@ -308,13 +324,20 @@ void pulse_detector_core::stage2_hop(tag_channel& ch, std::vector<detection>& ou
         return;
     }
     float* pn = d_scratch_norm.data();
-    ch.mask.normalise(pw, ch.floor.mean(), row, pn);
-    const int best_c = ch.mask.update(pw, pn, ch.floor.mean());
+    int best_c;
+    {
+        unit_clock::scope t(d_clock, unit_clock::CW_MASK);
+        ch.mask.normalise(pw, ch.floor.mean(), row, pn);
+        best_c = ch.mask.update(pw, pn, ch.floor.mean());
+    }
     const double best = (best_c >= 0) ? double(pn[best_c]) : 0.0;
     // (both may recompute cell powers into the scratch pw points to: the
     // fold row takes its cells first)
-    if (ch.fold)
+    if (ch.fold) {
+        unit_clock::scope t(d_clock, unit_clock::FOLD);
         fold_row(ch, row, pn, out);
+    }
+    unit_clock::scope t(d_clock, unit_clock::EVENTS);
     advance_event(ch, end, best_c, best, out);
 }
 

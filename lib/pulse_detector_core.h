@@ -29,6 +29,7 @@
 #include "input_screen.h"
 #include "matched_filter.h"
 #include "noise_floor.h"
+#include "unit_clock.h"
 #include <gnuradio/gr_complex.h>
 #include <cstdint>
 #include <deque>
@@ -92,6 +93,12 @@ public:
     //! every bad-input counter by name (for JSON reports)
     std::map<std::string, uint64_t> defect_counts() const;
 
+    // -- cost per unit (docs/detector.md "Units"), off by default --
+    void set_unit_timing(bool on) { d_clock.enable(on); }
+    //! wall seconds spent per unit since timing was enabled (events and fold
+    //! include the pulse measurements they start)
+    std::map<std::string, double> unit_seconds() const { return d_clock.seconds(); }
+
 private:
     struct tag_channel;
 
@@ -146,6 +153,8 @@ private:
     uint64_t d_rejected_long = 0, d_rejected_width = 0, d_rejected_broadband = 0;
     uint64_t d_accepted = 0;            // events measured and emitted
     double d_rejected_log_width = 0.0;  // sum of ln(width / T) of width rejections
+
+    unit_clock d_clock;
 
     // bad input (the screen's counters are its own)
     uint64_t d_skipped_hops = 0;       // of tag channel 0 (all share the hop grid)

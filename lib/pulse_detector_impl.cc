@@ -299,7 +299,15 @@ using defect_map = std::map<std::string, uint64_t>;
 GYRO_LOCKED_GETTER(defect_map, defect_counts)
 using count_map = std::map<std::string, uint64_t>;
 GYRO_LOCKED_GETTER(count_map, fold_counts)
+using seconds_map = std::map<std::string, double>;
+GYRO_LOCKED_GETTER(seconds_map, unit_seconds)
 #undef GYRO_LOCKED_GETTER
+
+void pulse_detector_impl::set_unit_timing(bool on)
+{
+    std::lock_guard<std::mutex> lock(d_mutex);
+    d_core.set_unit_timing(on);
+}
 
 } // namespace gyrocopter
 } // namespace gr

@@ -92,6 +92,8 @@ public:
     }
     double hop_seconds() const override { return d_core.hop_seconds(); }
     std::map<std::string, uint64_t> fold_counts() const override;
+    void set_unit_timing(bool on) override;
+    std::map<std::string, double> unit_seconds() const override;
 };
 
 } // namespace gyrocopter

@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <cmath>
 #include <complex>
+#include <vector>
 
 namespace gr {
 namespace gyrocopter {
@@ -42,8 +43,9 @@ pulse_measurement measure_pulse(const matched_filter& mf,
         return out;
     int64_t best_e = std::clamp(peak_end, lo, hi);
     double best_p = -1.0;
+    const std::vector<std::complex<double>> w0 = mf.phasors(f0);
     for (int64_t e = lo; e <= hi; e++) {
-        double p = power(e, f0, nullptr);
+        double p = mf.window_power(ch.at(e - N2 + 1), w0.data());
         if (p > best_p) {
             best_p = p;
             best_e = e;

@@ -95,3 +95,52 @@ BOOST_AUTO_TEST_CASE(clipped_and_over_range_are_told_apart)
     BOOST_CHECK_EQUAL(s.nonfinite(), 0u);
     BOOST_CHECK_CLOSE(s.max_abs(), 1.5f, 1e-5);
 }
+
+BOOST_AUTO_TEST_CASE(counts_agree_with_the_rules_sample_by_sample)
+{
+    // every class mixed at random positions, screened in uneven pieces, against
+    // the rules of docs/detector.md "Bad input" applied one sample at a time
+    std::vector<gr_complex> x(5003);
+    uint32_t state = 12345;
+    auto next = [&state]() { return (state = state * 1664525u + 1013904223u) >> 8; };
+    const float levels[] = { 0.3f, 0.995f, 1.0f, 1.005f, 2.0f, 1e16f, 0.0f };
+    for (auto& v : x) {
+        const uint32_t r = next();
+        float re = levels[r % 7] * ((r & 64) ? -1.0f : 1.0f), im = 0.1f;
+        if (r % 97 == 0)
+            re = std::numeric_limits<float>::infinity();
+        if (r % 89 == 0)
+            im = std::numeric_limits<float>::quiet_NaN();
+        if (r % 7 == 6)
+            im = 0.0f;
+        v = gr_complex(re, im);
+    }
+    uint64_t nonfinite = 0, over = 0, clip = 0;
+    for (const auto& v : x) {
+        const float a = std::fabs(v.real()), b = std::fabs(v.imag());
+        if (!std::isfinite(a) || !std::isfinite(b))
+            nonfinite++;
+        else if (std::max(a, b) > OVER_RANGE_LEVEL)
+            over++;
+        else if (std::max(a, b) >= CLIP_LEVEL)
+            clip++;
+    }
+    input_screen s(4, 9);
+    std::vector<gr_complex> y(x.size());
+    for (size_t i = 0, step = 1; i < x.size(); i += step, step = step * 3 % 1001 + 1) {
+        const size_t n = std::min(step, x.size() - i);
+        s.screen(x.data() + i, y.data() + i, n, int64_t(i));
+    }
+    BOOST_CHECK_EQUAL(s.nonfinite(), nonfinite);
+    BOOST_CHECK_EQUAL(s.over_range(), over);
+    BOOST_CHECK_EQUAL(s.clipped(), clip);
+    BOOST_CHECK_CLOSE(s.max_abs(), 1e16f, 1e-4);
+    // the copy: every sample as it was, but the non-finite and absurd ones zero
+    for (size_t i = 0; i < x.size(); i++) {
+        const float a = std::fabs(x[i].real()), b = std::fabs(x[i].imag());
+        if (a <= ABSURD_LEVEL && b <= ABSURD_LEVEL)
+            BOOST_CHECK(y[i] == x[i]);
+        else
+            BOOST_CHECK(y[i] == gr_complex(0, 0));
+    }
+}

@@ -68,3 +68,15 @@ BOOST_AUTO_TEST_CASE(too_short_a_pulse_names_the_parameter)
 {
     BOOST_CHECK_THROW(matched_filter(FS_D, 2.0 / FS_D), std::invalid_argument);
 }
+
+BOOST_AUTO_TEST_CASE(phasor_table_gives_the_same_bits)
+{
+    matched_filter mf(FS_D, T);
+    std::vector<gr_complex> x(static_cast<size_t>(mf.window()) + 0);
+    for (size_t i = 0; i < x.size(); i++)
+        x[i] = gr_complex(std::sin(0.37f * float(i)), std::cos(1.3f * float(i * i % 17)));
+    for (double f : { 0.0, 13.7, -1234.5 }) {
+        const auto w = mf.phasors(f);
+        BOOST_CHECK_EQUAL(mf.window_power(x.data(), w.data()), mf.window_power(x.data(), f, nullptr));
+    }
+}

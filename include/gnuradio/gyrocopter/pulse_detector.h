@@ -156,6 +156,10 @@ public:
     virtual double hop_seconds() const = 0;
     //! fold counters by name
     virtual std::map<std::string, uint64_t> fold_counts() const = 0;
+    //! time each unit of the detector from now on (docs/detector.md "Units"; off by default)
+    virtual void set_unit_timing(bool on) = 0;
+    //! wall seconds spent per unit since timing was enabled, by unit name
+    virtual std::map<std::string, double> unit_seconds() const = 0;
 };
 
 } // namespace gyrocopter

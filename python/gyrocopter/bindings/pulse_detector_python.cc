@@ -12,7 +12,7 @@
 /* BINDTOOL_GEN_AUTOMATIC(0)                                                       */
 /* BINDTOOL_USE_PYGCCXML(0)                                                        */
 /* BINDTOOL_HEADER_FILE(pulse_detector.h)                                        */
-/* BINDTOOL_HEADER_FILE_HASH(4931428bf305dad15a79cc40486c5d84)                     */
+/* BINDTOOL_HEADER_FILE_HASH(1ca69e5d1168278b0ac256f33c6e8384)                     */
 /***********************************************************************************/
 
 #include <pybind11/complex.h>
@@ -93,5 +93,9 @@ void bind_pulse_detector(py::module& m)
              "[period hypotheses, jitter window half-width (hops), drift (cells)].")
         .def("hop_seconds", &pulse_detector::hop_seconds,
              "Seconds per hop of the matched filter (the search's time grid).")
-        .def("fold_counts", &pulse_detector::fold_counts, "Fold counters by name (dict).");
+        .def("fold_counts", &pulse_detector::fold_counts, "Fold counters by name (dict).")
+        .def("set_unit_timing", &pulse_detector::set_unit_timing, py::arg("on"),
+             "Time each unit of the detector from now on (off by default).")
+        .def("unit_seconds", &pulse_detector::unit_seconds,
+             "Wall seconds spent per unit since timing was enabled (dict).");
 }
