@@ -182,6 +182,7 @@ def false_alarms(seconds, progress):
     tb.msg_connect(det, "pulses", col, "in")
     t0 = time.perf_counter()
     tb.run()
+    col.drain()
     progress(f"noise only: {len(col.items)} false alarms in {20 * seconds / 60:.0f} tag-minutes "
              f"({time.perf_counter() - t0:.1f} s)")
     return len(col.items), det.rejected_long(), det.rejected_width()
@@ -224,6 +225,7 @@ def run_fold(truth, seconds, seed, fold_pulses, extra=None, offsets=None):
     tb.connect(src, det)
     tb.msg_connect(det, "pulses", col, "in")
     tb.run()
+    col.drain()  # what the detector published at stop (held folds)
     return col.items, det
 
 

@@ -300,6 +300,7 @@ def weak_tags(n_seeds, max_time_s, spacing_m, method, planner_mode, particles,
            "weak_tag_area_scale": scale,
            "weak_tag_runs": []}
     starts = {}
+    fold_totals = {}
     for K in (1, 4):
         spacing = spacing_m if spacing_m > 0 else weak_tag_spacing(scenario, K)
         out[f"weak_tag_search_spacing_m_k{K}"] = spacing
@@ -317,6 +318,10 @@ def weak_tags(n_seeds, max_time_s, spacing_m, method, planner_mode, particles,
                               planner_kwargs=planner_kwargs,
                               tracker_overrides={"n_particles": particles} if particles else None)
             r = m.run()
+            if K > 1:
+                # the detector's fold counters (docs/detector.md "Held folds")
+                for name, v in dict(m.parts["detector"].fold_counts()).items():
+                    fold_totals[name] = fold_totals.get(name, 0) + int(v)
             # when the first pulse of each tag was heard (a fold's, up to K - 1
             # fold periods after the pulse itself: its time is first_pulse_s)
             heard = [min(ts) if ts else max_time_s for ts in m.log.received_times]
@@ -342,6 +347,14 @@ def weak_tags(n_seeds, max_time_s, spacing_m, method, planner_mode, particles,
         out[f"weak_tag_time_of_first_pulse_s_k{K}"] = float(np.mean(came_first))
         out[f"weak_tag_mission_time_s_k{K}"] = float(np.mean(mission))
         out[f"weak_tag_mean_error_m_k{K}"] = float(np.mean(errors)) if errors else None
+    # constituents of the K = 4 folds lost to the per-tag time order, over those
+    # the folds emitted and lost (docs/detector.md "Held folds"); the other
+    # reasons a constituent is not emitted are in weak_tag_fold_counts_k4
+    dropped = fold_totals.get("constituents_dropped_out_of_order", 0)
+    emitted = fold_totals.get("fold_pulses", 0)
+    out["weak_tag_fold_counts_k4"] = fold_totals
+    out["fold_constituents_dropped_fraction"] = (dropped / (dropped + emitted)
+                                                 if dropped + emitted else None)
     # the tour bound at the farthest any run localized a tag from (the smallest bound)
     radius = max((d for run in out["weak_tag_runs"] for d in run["localization_distance_m"]),
                  default=0.0)

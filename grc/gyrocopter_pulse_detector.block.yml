@@ -107,6 +107,10 @@ outputs:
   domain: message
   id: pulses
   optional: true
+- label: channel_state
+  domain: message
+  id: channel_state
+  optional: true
 
 templates:
   imports: from gnuradio import gyrocopter
@@ -133,6 +137,8 @@ documentation: |-
   Matched-filter detector of radio-tag OOK pulses, with yaw tagging.
 
   The band is channelised once with an FFT filter bank; each tag's channel is searched with a matched filter for an unmodulated pulse of the given width at an unknown carrier within +-tolerance and unknown phase (a zero-padded sliding FFT). A robust noise floor per channel (median-based, follows slow gain changes, not pulled up by pulses) sets the threshold; continuous carriers are masked and events far from the pulse width are rejected. Each pulse is stamped with the receiver time (UHD rx_time tags when present, else Start Time + sample / rate) and with the vehicle pose interpolated at that time from the 'pose' messages (position linearly, heading on the circle), plus the mounting offset.
+
+  Ports: 'pulses' sends one message per pulse; 'channel_state' one per tag channel once a second of input: its noise floor (noise_db, once detecting), the cells masked as continuous carriers (masked, masked_cells), the pulses heard (pulses, pulses_last_s) and the threshold crossings it rejected against what the false-alarm budget allows (rejected_events, false_alarm_budget_used), docs/detector.md "Channel state".
 
   Parameters:
   Sample Rate: input rate in Hz (> 0).

@@ -49,6 +49,20 @@ struct detection {
     int64_t fold_id = -1;  // the fold that emitted it (-1: a single detection)
 };
 
+//! One tag channel's state, reported once a second of input (docs/detector.md
+//! "Channel state"; the block's channel_state port).
+struct channel_state {
+    int tag = 0;
+    double sample = 0.0;            // input sample index of the report
+    bool detecting = false;         // the noise floor is measured (warm-up over)
+    double noise_dbfs = 0.0;        // noise power per complex input sample (when detecting)
+    int masked_cells = 0;           // cells masked as continuous carriers (CW)
+    uint64_t pulses = 0;            // pulses emitted so far (single and folded)
+    uint64_t pulses_last = 0;       // of which since the last report
+    uint64_t rejected_events = 0;   // threshold crossings rejected (long, width, broadband)
+    double false_alarm_budget_used = 0.0; // rejected_events / what false_alarms_per_hour allows
+};
+
 } // namespace gyrocopter
 } // namespace gr
 

@@ -143,6 +143,12 @@ struct pulse_detector_core::tag_channel {
     // fold emits each pulse at most once and per tag in time order
     std::deque<double> emitted;
     double last_emitted = -1e300;
+    // K-pulse mode: pulses held until no fold can emit an older one (in time
+    // order when released), and the latest centre out
+    std::vector<detection> held;
+    double last_released = -1e300;
+    // channel state (report_channel_states)
+    uint64_t pulses_out = 0, pulses_reported = 0, rejected = 0;
     std::unique_ptr<fold_rows> fold; // K-pulse mode only
 
     tag_channel(int nc, double hops_per_s) : floor(hops_per_s), mask(nc, hops_per_s) {}
@@ -173,6 +179,15 @@ pulse_detector_core::pulse_detector_core(const detector_config& cfg)
                            d_max_event_hops);
         d_fold_trials = d_fold.model.trials_per_second();
         d_fold_threshold_db = 10.0 * std::log10(d_fold.threshold);
+        // K-pulse mode: a pulse is held until every fold that could emit a
+        // constituent before it has been tested: the fold's reach (its oldest
+        // pulse's offset and window), the rows' lag and a fold event's
+        // length and closing quiet (docs/detector.md "Held folds")
+        int64_t max_off = 0;
+        for (const auto& off : d_fold.offsets)
+            max_off = std::max(max_off, off.back());
+        d_hold_rows = max_off + 2 * d_fold.w + d_fold.lag + d_max_event_hops +
+                      d_N2 / (2 * d_hop2) + 4;
     }
     for (size_t i = 0; i < cfg.tag_freqs.size(); i++)
         d_tags.push_back(setup_tag_channel(int(i)));
@@ -224,7 +239,8 @@ std::map<std::string, uint64_t> pulse_detector_core::fold_counts() const
              { "fold_events_rejected_long", d_fold_long },
              { "constituents_rejected_width", d_fold_width },
              { "broadband_rows", d_broadband_rows },
-             { "anchored_folds", d_anchored } };
+             { "anchored_folds", d_anchored },
+             { "pulses_held", d_held_groups } };
 }
 
 pulse_detector_core::~pulse_detector_core() = default;
@@ -274,6 +290,8 @@ void pulse_detector_core::run_block(std::vector<detection>& out)
         }
         while (ch.count() >= ch.next_hop_end) {
             stage2_hop(ch, out);
+            if (!ch.held.empty())
+                release_held(ch, row_of(ch.next_hop_end - 1), false, out);
             ch.next_hop_end += d_hop2;
         }
         // keep enough history for refinement and width estimation
@@ -290,6 +308,42 @@ void pulse_detector_core::run_block(std::vector<detection>& out)
     // every channel shares the hop grid and the buffer: forget invalid ranges
     // that end before the oldest buffered channel sample
     d_screen.forget_before(d_tags.front()->base);
+    // once a second of input, each channel's state
+    const int64_t block_end = d_chan.next_input_index();
+    if (double(block_end) >= double(d_reports + 1) * d_plan.fs) {
+        d_reports++;
+        report_channel_states(block_end);
+    }
+}
+
+void pulse_detector_core::report_channel_states(int64_t sample)
+{
+    // what false_alarms_per_hour allows since the start (at least a minute of it)
+    const double hours = std::max(double(sample) / d_plan.fs, 60.0) / 3600.0;
+    const double allowed = d_cfg.false_alarms_per_hour * hours;
+    for (auto& chp : d_tags) {
+        tag_channel& ch = *chp;
+        channel_state s;
+        s.tag = ch.index;
+        s.sample = double(sample);
+        s.detecting = ch.floor.ready() && ch.hops > std::min<int64_t>(16, d_warmup_hops);
+        s.noise_dbfs = ch.floor.ready()
+                           ? 10.0 * std::log10(ch.floor.mean() * d_plan.decim / d_N2)
+                           : 0.0;
+        s.masked_cells = ch.mask.any_masked() ? ch.mask.masked_cells() : 0;
+        s.pulses = ch.pulses_out;
+        s.pulses_last = ch.pulses_out - ch.pulses_reported;
+        ch.pulses_reported = ch.pulses_out;
+        s.rejected_events = ch.rejected;
+        s.false_alarm_budget_used = allowed > 0.0 ? double(ch.rejected) / allowed : 0.0;
+        d_states.push_back(s);
+    }
+}
+
+void pulse_detector_core::take_channel_states(std::vector<channel_state>& out)
+{
+    out.insert(out.end(), d_states.begin(), d_states.end());
+    d_states.clear();
 }
 
 void pulse_detector_core::stage2_hop(tag_channel& ch, std::vector<detection>& out)
@@ -404,10 +458,12 @@ void pulse_detector_core::close_event(tag_channel& ch, int64_t last_row,
     ch.in_event = false;
     ch.quiet_hops = 0;
     bool accepted = false;
-    if (ch.event_hops > d_max_event_hops)
+    if (ch.event_hops > d_max_event_hops) {
         d_rejected_long++; // a carrier that stayed on: not a pulse
-    else
+        ch.rejected++;
+    } else {
         accepted = finish_event(ch, out);
+    }
     exclude_rows(ch, first, last, accepted ? fold_rows::CAPPED : fold_rows::EXCLUDED);
 }
 
@@ -536,6 +592,7 @@ bool pulse_detector_core::finish_event(tag_channel& ch, std::vector<detection>& 
 {
     if (broadband_peak(ch, ch.peak_end)) {
         d_rejected_broadband++;
+        ch.rejected++;
         return false;
     }
     detection det;
@@ -545,8 +602,7 @@ bool pulse_detector_core::finish_event(tag_channel& ch, std::vector<detection>& 
     // it, leave first (per tag in time order)
     if (ch.fold)
         anchored_fold(ch, row_of(ch.peak_end), ch.peak_cell, out);
-    record_emitted(ch, det);
-    out.push_back(det);
+    emit(ch, det, out);
     d_accepted++;
     return true;
 }
@@ -574,7 +630,7 @@ bool pulse_detector_core::broadband_peak(const tag_channel& ch, int64_t end)
 // Measure a pulse whose matched filter peaks near window end `peak_end` in
 // cell `peak_cell` (pulse_measure), count what rejects it, and fill the
 // detection: absolute carrier, centre in input samples, RSSI (rssi_posterior).
-bool pulse_detector_core::measure_pulse(const tag_channel& ch,
+bool pulse_detector_core::measure_pulse(tag_channel& ch,
                                         int64_t peak_end,
                                         int peak_cell,
                                         int64_t search_half,
@@ -597,6 +653,7 @@ bool pulse_detector_core::measure_pulse(const tag_channel& ch,
         return false;
     case pulse_measurement::WIDTH_SINGLE:
         d_rejected_width++;
+        ch.rejected++;
         d_rejected_log_width += std::log(std::max(m.width_s, 1e-9) / d_cfg.pulse_width);
         return false;
     default:
@@ -764,8 +821,10 @@ void pulse_detector_core::emit_constituents(tag_channel& ch,
             d_fold_already++;
             continue;
         }
+        // (the pulses held are not out yet: a constituent joins them in time
+        // order; only what has left bounds it)
         const double last =
-            dets.empty() ? ch.last_emitted
+            dets.empty() ? ch.last_released
                          : (dets.back().center_sample + 0.5 * (d_plan.P - 1)) / d_plan.decim;
         if (centre < last + half) {
             d_fold_order++;
@@ -791,10 +850,55 @@ void pulse_detector_core::emit_constituents(tag_channel& ch,
     d_folds++;
     for (auto& det : dets) {
         det.fold_id = id;
-        record_emitted(ch, det);
-        out.push_back(det);
+        emit(ch, det, out);
         d_fold_pulses_out++;
     }
+}
+
+// A pulse leaves: at once, or (K-pulse mode) held until release_held
+void pulse_detector_core::emit(tag_channel& ch, const detection& det, std::vector<detection>& out)
+{
+    record_emitted(ch, det);
+    if (ch.fold) {
+        ch.held.push_back(det);
+        d_held_groups++;
+        return;
+    }
+    output(ch, det, out);
+}
+
+// A pulse leaves the core: per tag in time order
+void pulse_detector_core::output(tag_channel& ch, const detection& det, std::vector<detection>& out)
+{
+    ch.last_released =
+        std::max(ch.last_released, (det.center_sample + 0.5 * (d_plan.P - 1)) / d_plan.decim);
+    ch.pulses_out++;
+    out.push_back(det);
+}
+
+// The held pulses leave in time order once their hold has run out at row
+// `row` (or `all`, at the end of the stream).
+void pulse_detector_core::release_held(tag_channel& ch, int64_t row, bool all,
+                                       std::vector<detection>& out)
+{
+    // (input samples of the pulses' centres; what is older than the bound
+    // can no longer be preceded by a constituent of a fold still to come)
+    const double bound = (double(end_of(row - d_hold_rows)) - 0.5 * (d_N2 - 1)) * d_plan.decim -
+                         0.5 * (d_plan.P - 1);
+    std::stable_sort(ch.held.begin(), ch.held.end(), [](const detection& a, const detection& b) {
+        return a.center_sample < b.center_sample;
+    });
+    size_t n = 0;
+    while (n < ch.held.size() && (all || ch.held[n].center_sample <= bound))
+        output(ch, ch.held[n++], out);
+    ch.held.erase(ch.held.begin(), ch.held.begin() + long(n));
+}
+
+void pulse_detector_core::flush(std::vector<detection>& out)
+{
+    for (auto& ch : d_tags)
+        if (!ch->held.empty())
+            release_held(*ch, 0, true, out);
 }
 
 } // namespace gyrocopter

@@ -49,6 +49,11 @@ public:
 
     //! Process n samples; detections are appended to out.
     void process(const gr_complex* in, size_t n, std::vector<detection>& out);
+    //! The end of the stream: the pulses still held (K-pulse mode) to out.
+    void flush(std::vector<detection>& out);
+    //! the channel states reported since the last call (one per tag channel
+    //! once a second of input), appended to out
+    void take_channel_states(std::vector<channel_state>& out);
 
     double threshold_db() const { return d_threshold_db; }
     int decimation() const { return d_plan.decim; }
@@ -117,9 +122,13 @@ private:
     void close_event(tag_channel& ch, int64_t last_row, std::vector<detection>& out);
     bool finish_event(tag_channel& ch, std::vector<detection>& out);
     bool broadband_peak(const tag_channel& ch, int64_t end);
-    bool measure_pulse(const tag_channel& ch, int64_t peak_end, int peak_cell,
+    bool measure_pulse(tag_channel& ch, int64_t peak_end, int peak_cell,
                        int64_t search_half, bool single, detection& det);
     void record_emitted(tag_channel& ch, const detection& det);
+    void emit(tag_channel& ch, const detection& det, std::vector<detection>& out);
+    void output(tag_channel& ch, const detection& det, std::vector<detection>& out);
+    void report_channel_states(int64_t sample);
+    void release_held(tag_channel& ch, int64_t row, bool all, std::vector<detection>& out);
     // K-pulse fold steps
     int64_t row_of(int64_t end) const { return (end - (d_N2 - 1)) / d_hop2; }
     int64_t end_of(int64_t row) const { return d_N2 - 1 + row * d_hop2; }
@@ -147,6 +156,8 @@ private:
     double d_fold_threshold_db = 0.0, d_fold_trials = 0.0;
     uint64_t d_anchored = 0, d_fold_width = 0, d_broadband_rows = 0;
     int64_t d_next_fold_id = 0;
+    int64_t d_hold_rows = 0; // how long a fold's pulses are held for overlapping folds
+    uint64_t d_held_groups = 0; // pulses held (K-pulse mode)
     uint64_t d_folds = 0, d_fold_pulses_out = 0, d_fold_weak = 0, d_fold_order = 0,
              d_fold_already = 0, d_fold_excluded = 0, d_fold_empty = 0, d_fold_long = 0;
 
@@ -155,6 +166,8 @@ private:
     double d_rejected_log_width = 0.0;  // sum of ln(width / T) of width rejections
 
     unit_clock d_clock;
+    std::vector<channel_state> d_states; // reported, not yet taken
+    int64_t d_reports = 0;                // channel-state reports so far
 
     // bad input (the screen's counters are its own)
     uint64_t d_skipped_hops = 0;       // of tag channel 0 (all share the hop grid)

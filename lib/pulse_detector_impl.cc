@@ -99,9 +99,11 @@ pulse_detector_impl::pulse_detector_impl(const detector_config& cfg,
                        : 0.0)),
       d_expect_pose(expect_pose),
       d_port_pulses(pmt::mp("pulses")),
-      d_port_pose(pmt::mp("pose"))
+      d_port_pose(pmt::mp("pose")),
+      d_port_channel_state(pmt::mp("channel_state"))
 {
     message_port_register_out(d_port_pulses);
+    message_port_register_out(d_port_channel_state);
     message_port_register_in(d_port_pose);
     set_msg_handler(d_port_pose, [this](const pmt::pmt_t& msg) { this->handle_pose(msg); });
     // rx_time tags must stay on our item count: no tag propagation (sink)
@@ -172,6 +174,33 @@ void pulse_detector_impl::emit(const pending_pulse& p)
     d_pulses_out++;
 }
 
+// Each tag channel's state once a second (docs/architecture.md "Messages",
+// channel_state): the noise floor, the CW mask, the pulses heard and the
+// false-alarm budget the rejected threshold crossings used.
+void pulse_detector_impl::publish_channel_states()
+{
+    d_states.clear();
+    d_core.take_channel_states(d_states);
+    for (const auto& s : d_states) {
+        pmt::pmt_t m = pmt::make_dict();
+        m = pmt::dict_add(m, pmt::mp("tag"), pmt::from_long(s.tag));
+        m = pmt::dict_add(m, pmt::mp("time"), pmt::from_double(sample_time(s.sample)));
+        m = pmt::dict_add(m, pmt::mp("detecting"), pmt::from_bool(s.detecting));
+        if (s.detecting)
+            m = pmt::dict_add(
+                m, pmt::mp("noise_db"), pmt::from_double(s.noise_dbfs + d_rssi_offset_db));
+        m = pmt::dict_add(m, pmt::mp("masked"), pmt::from_bool(s.masked_cells > 0));
+        m = pmt::dict_add(m, pmt::mp("masked_cells"), pmt::from_long(s.masked_cells));
+        m = pmt::dict_add(m, pmt::mp("pulses"), pmt::from_long(long(s.pulses)));
+        m = pmt::dict_add(m, pmt::mp("pulses_last_s"), pmt::from_long(long(s.pulses_last)));
+        m = pmt::dict_add(m, pmt::mp("rejected_events"), pmt::from_long(long(s.rejected_events)));
+        m = pmt::dict_add(m,
+                          pmt::mp("false_alarm_budget_used"),
+                          pmt::from_double(s.false_alarm_budget_used));
+        message_port_pub(d_port_channel_state, m);
+    }
+}
+
 void pulse_detector_impl::flush_pending(double stream_time, bool final)
 {
     while (!d_pending.empty()) {
@@ -221,6 +250,7 @@ int pulse_detector_impl::work(int noutput_items,
     for (const auto& d : d_dets)
         d_pending.push_back({ d, sample_time(std::max(0.0, d.center_sample)) });
     flush_pending(sample_time(double(n0 + noutput_items)), false);
+    publish_channel_states();
     warn_bad_input(n0 + noutput_items);
     return noutput_items;
 }
@@ -252,6 +282,11 @@ void pulse_detector_impl::warn_bad_input(uint64_t stream_samples)
 bool pulse_detector_impl::stop()
 {
     std::lock_guard<std::mutex> lock(d_mutex);
+    // the pulses the folds still hold (K-pulse mode), then all that waits for poses
+    d_dets.clear();
+    d_core.flush(d_dets);
+    for (const auto& d : d_dets)
+        d_pending.push_back({ d, sample_time(std::max(0.0, d.center_sample)) });
     flush_pending(0.0, true);
     for (const auto& d : d_core.defects())
         d_logger->warn("{}", d);

@@ -39,17 +39,19 @@ private:
     std::deque<time_ref> d_time_refs;
     std::deque<pending_pulse> d_pending;
     std::vector<detection> d_dets;
+    std::vector<channel_state> d_states;
     uint64_t d_pulses_out = 0;
     // rate-limited warning about bad input: counts at the last warning
     uint64_t d_warned_bad = 0, d_warned_at = 0;
     bool d_warned = false;
     mutable std::mutex d_mutex;
-    const pmt::pmt_t d_port_pulses, d_port_pose;
+    const pmt::pmt_t d_port_pulses, d_port_pose, d_port_channel_state;
 
     double sample_time(double sample) const;
     void handle_pose(const pmt::pmt_t& msg);
     void flush_pending(double stream_time, bool final);
     void emit(const pending_pulse& p);
+    void publish_channel_states();
     void warn_bad_input(uint64_t stream_samples);
 
 public:

@@ -23,6 +23,19 @@ class message_collector(gr.basic_block):
         # a bound method: the block gateway cannot dispatch to a lambda
         self.set_msg_handler(pmt.intern("in"), self._on_msg)
 
+    def drain(self):
+        """Handle the messages still queued when the flowgraph stopped: a
+        block's stop() can publish (the pulse detector's held folds and
+        pose-waiting pulses), after this block's thread has ended. Call it
+        once tb.run() (or wait()) has returned; returns the number handled."""
+        bb = self.to_basic_block()
+        port = pmt.intern("in")
+        n = 0
+        while bb.nmsgs(port):
+            self._on_msg(bb.delete_head_nowait(port))
+            n += 1
+        return n
+
     def _on_msg(self, msg):
         try:
             self.items.append(from_pmt(msg))

@@ -789,6 +789,75 @@ class qa_pulse_detector(gr_unittest.TestCase):
         self.assertGreater(sum(d["folded"] for d in weak_found), 0.8 * len(weak_found))
         self.assertGreater(det.fold_counts()["anchored_folds"], 0)
 
+    def test_030_overlapping_folds_keep_every_constituent(self):
+        # folds one long period (3 s) apart: a fold's oldest pulse is 6 s old
+        # when it fires, older than pulses other folds (and single pulses)
+        # emitted before; every pulse is held until no fold can emit an older
+        # one (docs/detector.md "Held folds"), so the per-tag time order drops
+        # (almost) no constituent: 24 of 59 were dropped before, on this stream
+        dur, period = 16.0, 3.0
+        x, truth, offsets = self._weak_train(30, 10.0, dur, offsets=self.OFFSETS20[::5])
+        pulses, det, _ = detect_samples(x, FS, CF, tag_freqs(offsets), fold_pulses=3,
+                                        fold_period_s=period, fold_period_tolerance_s=0.006)
+        counts = det.fold_counts()
+        dropped = counts["constituents_dropped_out_of_order"]
+        self.assertLessEqual(dropped, 0.02 * (counts["fold_pulses"] + dropped), counts)
+        self.assertEqual(counts["pulses_held"], len(pulses))   # every pulse, held then out
+        for tag in range(len(offsets)):
+            ts = [d["time"] for d in pulses if d["tag"] == tag]
+            self.assertTrue(all(b > a + 0.5 for a, b in zip(ts, ts[1:])), f"tag {tag}: {ts}")
+        _, false = synth.match_detections(truth, pulses, max_dt_s=self.FOLD_MATCH_S)
+        self.assertLessEqual(len(false), 2)
+
+    def test_031_channel_state_once_a_second(self):
+        # 3 tags, 8 s: a carrier at the noise's power per sample (36 dB over
+        # it in the matched filter) on tag 1 from 3 s on;
+        # each channel reports its state once a second (docs/detector.md
+        # "Channel state"), as core.messages validates and classifies it
+        from gnuradio.gyrocopter.core import messages
+        from gnuradio.gyrocopter.message_collector import message_collector
+        rng = np.random.default_rng(31)
+        offsets = [-60e3, 0.0, 45e3]
+        dur = 8.0
+        amp = synth.amplitude_for_en0(25.0, WIDTH, FS)
+        x, truth = synth.pulse_train(FS, dur, offsets, [amp], rng, first_time_s=0.4)
+        n = np.arange(len(x))
+        cw = np.exp(2j * np.pi * (offsets[1] + 700.0) * n / FS)   # 0 dB per sample
+        x = (x + np.where(n >= int(3.0 * FS), cw, 0)).astype(np.complex64)
+        tb = gr.top_block()
+        det = pulse_detector(FS, CF, tag_freqs(offsets))
+        pulses, states = message_collector(), message_collector("states")
+        tb.connect(blocks.vector_source_c(x, False), det)
+        tb.msg_connect(det, "pulses", pulses, "in")
+        tb.msg_connect(det, "channel_state", states, "in")
+        tb.run()
+        pulses.drain()
+        states.drain()
+        for tag in range(3):
+            st = [m for m in states.items if m["tag"] == tag]
+            self.assertIn(len(st), (int(dur) - 1, int(dur)))   # (the last partial block)
+            times = [m["time"] for m in st]
+            self.assertTrue(all(0.9 < b - a < 1.1 for a, b in zip(times, times[1:])), times)
+            for m in st:
+                self.assertEqual(messages.classify(m), "channel_state")
+                messages.validate_channel_state(m)
+            late = [m for m in st if m["time"] > 4.5]
+            self.assertTrue(all(m["detecting"] for m in st[1:]))
+            # unit noise; the carrier's sidelobes (a rectangular window's fall
+            # off slowly) lift its channel's floor: the state shows it deafened
+            self.assertTrue(all(abs(m["noise_db"]) < 0.5 for m in st[1:] if m["time"] < 3.0))
+            for m in late:
+                self.assertEqual(abs(m["noise_db"]) > 1.0, tag == 1, late)
+            # the carrier's channel is masked once its medians have climbed
+            self.assertTrue(all(m["masked"] == (tag == 1) for m in late), late)
+            # pulses heard: the running count and the count since the last report agree
+            self.assertEqual(sum(m["pulses_last_s"] for m in st), st[-1]["pulses"])
+            self.assertLessEqual(st[-1]["pulses"], sum(1 for d in pulses.items if d["tag"] == tag))
+            self.assertGreaterEqual(st[-1]["pulses"], 5)
+        self.assertEqual(messages.classify(pulses.items[0]), "pulse")
+        with self.assertRaises(messages.MessageError):
+            messages.validate_channel_state(dict(states.items[-1], masked_cells=-1))
+
     def test_027_fold_parameters_name_the_parameter(self):
         base = dict(samp_rate=FS, center_freq=CF, tag_freqs=[CF])
         cases = [(dict(fold_pulses=0), "fold_pulses"), (dict(fold_pulses=17), "fold_pulses"),

@@ -86,6 +86,7 @@ def run(args):
     t0 = time.perf_counter()
     tb.run()
     wall = time.perf_counter() - t0
+    col.drain()  # what the detector published at stop (held folds)
     pulses = sorted(col.items, key=lambda p: p["time"])
     os.makedirs(out_dir, exist_ok=True)
     refuse_overwrite(out_csv, args.force, "--force", what="detected pulses")

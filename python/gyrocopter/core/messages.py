@@ -36,16 +36,24 @@ SETPOINT = {"time": "float", "vx": "float", "vy": "float", "vz": "float",
             "yaw_rate": "float", "mode": "str", "target_tag": "int"}
 SETPOINT_MODES = ("continuous", "discretized", "informative", "hold", "return", "search")
 
+# one tag channel of the pulse detector, once a second (docs/detector.md
+# "Channel state"); noise_db only while detecting (the floor is measured)
+CHANNEL_STATE = {"tag": "int", "time": "float", "detecting": "bool", "masked": "bool",
+                 "masked_cells": "int", "pulses": "int", "pulses_last_s": "int",
+                 "rejected_events": "int", "false_alarm_budget_used": "float"}
+CHANNEL_STATE_OPTIONAL = {"noise_db": "float"}
+
 
 # what a stream of mixed messages (a ZMQ feed, a JSON-lines file) can hold
-MESSAGE_KINDS = ("pulse", "estimate", "setpoint", "pose", "window", "unknown")
+MESSAGE_KINDS = ("pulse", "estimate", "setpoint", "pose", "window", "channel_state", "unknown")
 
 
 def classify(msg):
     """Kind of a message (one of MESSAGE_KINDS) from the keys only its schema
     has, checked from the most specific: a setpoint's mode, yaw_rate and
     target_tag; an estimate's cov, det_cov and localized; a window's
-    diff_db; a pulse's rssi_db, pose_valid and tag; a pose's time, x, y, yaw.
+    diff_db; a channel state's false_alarm_budget_used, masked and tag; a
+    pulse's rssi_db, pose_valid and tag; a pose's time, x, y, yaw.
     The values are not checked (``validate_*`` does that)."""
     keys = set(msg)
     if {"mode", "yaw_rate", "target_tag"} <= keys:
@@ -54,6 +62,8 @@ def classify(msg):
         return "estimate"
     if "diff_db" in keys:
         return "window"
+    if {"false_alarm_budget_used", "masked", "tag"} <= keys:
+        return "channel_state"
     if {"rssi_db", "pose_valid", "tag"} <= keys:
         return "pulse"
     if {"time", "x", "y", "yaw"} <= keys:
@@ -122,6 +132,21 @@ def validate_estimate(msg):
     validate(msg, ESTIMATE, "estimate")
     if len(msg["cov"]) != 4:
         raise MessageError("estimate: key 'cov' must have 4 elements (xx, xy, yx, yy)")
+    return msg
+
+
+def validate_channel_state(msg):
+    validate(msg, CHANNEL_STATE, "channel_state", CHANNEL_STATE_OPTIONAL)
+    for key in ("masked_cells", "pulses", "pulses_last_s", "rejected_events"):
+        if msg[key] < 0:
+            raise MessageError(f"channel_state: key '{key}' must be >= 0, got {msg[key]}")
+    if msg["false_alarm_budget_used"] < 0:
+        raise MessageError("channel_state: key 'false_alarm_budget_used' must be >= 0, "
+                           f"got {msg['false_alarm_budget_used']}")
+    if msg["masked"] != (msg["masked_cells"] > 0):
+        raise MessageError("channel_state: key 'masked' must be true exactly when masked_cells > 0")
+    if msg["detecting"] and "noise_db" not in msg:
+        raise MessageError("channel_state: missing key 'noise_db' (detecting)")
     return msg
 
 

@@ -178,6 +178,7 @@ class ReplayFlowgraph:
 
     # -- results -------------------------------------------------------------
     def pulse_list(self):
+        self.pulses.drain()  # what the detector published at stop (held folds)
         return sorted(self.pulses.items, key=lambda p: (p["time"], p["tag"]))
 
     def estimate_list(self):

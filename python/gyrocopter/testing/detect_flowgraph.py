@@ -32,5 +32,6 @@ def detect_samples(samples, samp_rate, center_freq, tag_freqs, poses=None, tags=
     t0 = time.perf_counter()
     tb.run()
     wall = time.perf_counter() - t0
+    sink.drain()  # what the detector published at stop (held folds)
     return sink.items, det, wall
 
