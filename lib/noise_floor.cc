@@ -12,43 +12,13 @@
 namespace gr {
 namespace gyrocopter {
 
-namespace {
-
-// how many of x[0 .. n) are below v, and how many at or below it (vectorised)
-__attribute__((target_clones("avx2", "default"))) void
-rank_of(const float* x, size_t n, float v, int& below, int& at_or_below)
-{
-    int lt = 0, le = 0;
-    for (size_t j = 0; j < n; j++) {
-        lt += x[j] < v;
-        le += x[j] <= v;
-    }
-    below = lt;
-    at_or_below = le;
-}
-
-} // namespace
-
-// The element of rank n / 2 (what std::nth_element puts there): the value v
-// with fewer than n / 2 + 1 values below it and more than n / 2 at or below
-// it. Counting ranks costs n^2 / 2 vectorised compares on average, without
-// the branch mispredictions of a partition (the costliest step of the noise
-// floor: docs/detector.md "Units"); the value is the same.
 float median_of_every_other(const float* pw, size_t nc, float* scratch)
 {
     size_t nm = 0;
     for (size_t c = 0; c < nc; c += 2)
         scratch[nm++] = pw[c];
-    const int k = int(nm / 2);
-    for (size_t i = 0; i < nm; i++) {
-        int below, at_or_below;
-        rank_of(scratch, nm, scratch[i], below, at_or_below);
-        if (below <= k && k < at_or_below)
-            return scratch[i];
-    }
-    // (NaN cells order with nothing: the partition's answer)
-    std::nth_element(scratch, scratch + k, scratch + nm);
-    return scratch[k];
+    std::nth_element(scratch, scratch + nm / 2, scratch + nm);
+    return scratch[nm / 2];
 }
 
 noise_floor::noise_floor(double hops_per_s)

@@ -74,22 +74,3 @@ BOOST_AUTO_TEST_CASE(pulses_cannot_drag_the_floor_and_gain_changes_are_followed)
     }
     BOOST_CHECK_CLOSE(nf.mean(), 2.0, 6.0);
 }
-
-BOOST_AUTO_TEST_CASE(median_is_the_partition_element_with_ties_too)
-{
-    std::mt19937 rng(9);
-    std::exponential_distribution<float> e(1.0f);
-    std::uniform_int_distribution<int> small(0, 4);
-    for (int trial = 0; trial < 300; trial++) {
-        const size_t nc = 1 + size_t(trial % 190);
-        std::vector<float> pw(nc), every_other, scratch(nc);
-        for (auto& v : pw)
-            v = (trial % 3 == 0) ? float(small(rng)) : e(rng); // ties in a third
-        for (size_t c = 0; c < nc; c += 2)
-            every_other.push_back(pw[c]);
-        std::nth_element(every_other.begin(), every_other.begin() + every_other.size() / 2,
-                         every_other.end());
-        BOOST_CHECK_EQUAL(median_of_every_other(pw.data(), nc, scratch.data()),
-                          every_other[every_other.size() / 2]);
-    }
-}
