@@ -31,6 +31,10 @@ set_target_properties(gyrocopter-detector-units PROPERTIES POSITION_INDEPENDENT_
 target_link_libraries(gyrocopter-detector-units PUBLIC gnuradio::gnuradio-runtime
                       gnuradio::gnuradio-fft Volk::volk)
 
+# the core alone over noise, for callgrind (not installed; docs/detector.md "Units")
+add_executable(gyrocopter_profile_detector profile_detector.cc)
+target_link_libraries(gyrocopter_profile_detector gyrocopter-detector-units)
+
 list(APPEND gyrocopter_sources
     pulse_detector_impl.cc
     pose_interpolator.cc
