@@ -147,10 +147,16 @@ inputs:
 - domain: message
   id: status
   optional: true
+- domain: message
+  id: command
+  optional: true
 
 outputs:
 - domain: message
   id: setpoints
+  optional: true
+- domain: message
+  id: state
   optional: true
 
 templates:
@@ -208,6 +214,6 @@ documentation: |-
   horizon_s: informative mode: seconds each candidate velocity is flown before the predicted tour takes over.
   output_rate_hz: at most this many setpoints per second of pose time, Hz.
   watchdog: publish hold setpoints when no pose arrives for pose_timeout_s of wall-clock time.
-  Ports: estimates (in), pose (in), status (in: the MAVLink Commander's status; the plan is held while the companion is not in control), setpoints (out).
+  Ports: estimates (in), pose (in), status (in: the MAVLink Commander's status; the plan is held while the companion is not in control), command (in: the operator's commands, e.g. from the Web Map's planner_commands: {cmd: set_aside | bring_back | choose | forget, tag: N} or {cmd: pause | resume}; a set-aside tag is no target until brought back, pause holds in place until resume (resume never overrides the commander's hold), a chosen tag is the target until it is localized or set aside; a malformed command is dropped with a warning and counted, one that cannot be done is refused with a warning; docs/planner.md "Operator commands"), setpoints (out), state (out: after each command and whenever it changes, paused / held / chosen / set_aside / silent and the command's answer, for the Web Map's planner_state).
 
 file_format: 1

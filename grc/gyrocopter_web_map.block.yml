@@ -66,6 +66,9 @@ inputs:
 - domain: message
   id: status
   optional: true
+- domain: message
+  id: planner_state
+  optional: true
 
 outputs:
 - domain: message
@@ -73,6 +76,9 @@ outputs:
   optional: true
 - domain: message
   id: gcs
+  optional: true
+- domain: message
+  id: planner_commands
   optional: true
 
 templates:
@@ -94,9 +100,9 @@ documentation: |-
   port: TCP port; 0 = any free port (the URL is logged when the block starts).
   tag_names: names for the table by tag index, e.g. ['possum', 'quoll']; None = tag0, tag1, ...
   tag_freqs: the carriers (Hz) by tag index, shown before a tag is heard (the pulses carry theirs).
-  actions: False = read-only page (default). True = the operator may forget or reset a tag from the page; the request needs the token printed when the flowgraph starts (or read from token_file), sent by POST in a header, from the page itself (another site's page is refused). Connect commands to the tracker's command port and gcs to the commander's gcs port (each action is announced as STATUSTEXT).
+  actions: False = read-only page (default). True = the operator may forget or reset a tag, set a tag aside or bring it back, pause or resume the planner and choose the next tag from the page (the planner's actions only while planner_commands is connected to the Planner's command port; its answers come back on planner_state); the request needs the token printed when the flowgraph starts (or read from token_file), sent by POST in a header, from the page itself (another site's page is refused). Connect commands to the tracker's command port and gcs to the commander's gcs port (each action is announced as STATUSTEXT).
   token_file: a file whose first line is the token (at least 16 characters); '' = a new random token each run, printed in the log.
   utc_offset_s: flight UTC minus the messages' receiver time; 0 when the receiver clock is UNIX time (live, and the project's recordings). Last heard is shown in the flight's UTC.
-  Ports: pulses, estimates, pose, setpoints, status (message; connect any of them; status takes the commander's status port). Outputs commands (tracker) and gcs (commander). A malformed message is dropped with a warning and counted.
+  Ports: pulses, estimates, pose, setpoints, status (message; connect any of them; status takes the commander's status port), planner_state (the Planner's state port). Outputs commands (tracker's command port), planner_commands (the Planner's command port) and gcs (commander's gcs port). A malformed message is dropped with a warning and counted.
 
 file_format: 1

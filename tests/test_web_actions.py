@@ -236,3 +236,170 @@ def test_page_actions_in_headless_chromium(tmp_path):
             assert actions.counts["accepted"] == 1
         finally:
             driver.quit()
+
+
+# -- the planner's actions, through a flowgraph: web_map -> planner -> web_map -----------
+
+def poll_until(predicate, timeout=10.0, what="condition"):
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what}")
+        time.sleep(0.02)
+
+
+@contextlib.contextmanager
+def planner_flowgraph(tmp_path, connect_planner=True):
+    """A web_map with actions and a planner (two tags heard, tag 2 not), wired
+    planner_commands -> command and state -> planner_state; gcs to a message_debug."""
+    from gnuradio import blocks, gr
+    from gnuradio.gyrocopter.pmtdict import to_pmt
+    from gnuradio.gyrocopter.planner_block import planner
+    from gnuradio.gyrocopter.web_map_block import web_map
+    token_file = tmp_path / "token"
+    token_file.write_text(TOKEN + "\n")
+    wm = web_map(*ORIGIN, port=0, tag_names=["possum", "quoll", "bandicoot"],
+                 tag_freqs=[150.02e6, 150.05e6, 150.08e6], actions=True,
+                 token_file=str(token_file))
+    pl = planner(mode="continuous", area=(0.0, 1000.0, 0.0, 1000.0), n_tags=3, watchdog=False)
+    for tag, (x, y) in enumerate(((560.0, 500.0), (500.0, 900.0))):
+        pl._on_estimate(to_pmt({"tag": tag, "time": 0.0, "x": x, "y": y,
+                                "cov": [400.0, 0.0, 0.0, 400.0], "det_cov": 1.6e5,
+                                "localized": False, "n_eff": 100.0, "n_updates": 10}))
+    gcs = blocks.message_debug()
+    tb = gr.top_block()
+    if connect_planner:
+        tb.msg_connect(wm, "planner_commands", pl, "command")
+        tb.msg_connect(pl, "state", wm, "planner_state")
+    tb.msg_connect(wm, "gcs", gcs, "store")
+    tb.start()
+    try:
+        yield wm, pl, gcs
+    finally:
+        tb.stop()
+        tb.wait()
+        wm.close()
+
+
+def gcs_texts(gcs):
+    import pmt
+    return [pmt.symbol_to_string(pmt.dict_ref(gcs.get_message(i), pmt.intern("text"), pmt.PMT_NIL))
+            for i in range(gcs.num_messages())]
+
+
+def test_planner_actions_over_http_reach_the_planner_and_are_answered(tmp_path):
+    with planner_flowgraph(tmp_path) as (wm, pl, gcs):
+        good = {TOKEN_HEADER: TOKEN}
+        status, reply = post(wm.url, {"action": "choose", "tag": 1}, good)
+        assert status == 200 and reply["ok"] and reply["id"] == 1
+        poll_until(lambda: pl.planner.chosen == 1, what="the planner's choice")
+        poll_until(lambda: (wm.feed.snapshot()["planner"] or {}).get("command"),
+                   what="the planner's answer on the page's state")
+        snap = wm.feed.snapshot()
+        assert snap["planner"]["command"] == {"id": 1, "cmd": "choose", "tag": 1, "ok": True,
+                                              "text": "tag1 chosen: the target until "
+                                                      "localized or set aside"}
+        assert [r["planner"] for r in snap["tags"]] == [None, "chosen", None]
+        # a valid action the planner cannot do: answered, refused, counted
+        status, reply = post(wm.url, {"action": "choose", "tag": 2}, good)
+        assert status == 200
+        poll_until(lambda: wm.feed.snapshot()["planner"]["command"]["id"] == reply["id"],
+                   what="the refusal")
+        answer = wm.feed.snapshot()["planner"]["command"]
+        assert answer["ok"] is False and "not heard" in answer["text"] and pl.n_refused == 1
+        for action, check in (("set_aside", lambda: pl.planner.set_aside_tags() == [0]),
+                              ("pause", lambda: pl.planner.paused),
+                              ("resume", lambda: not pl.planner.paused),
+                              ("bring_back", lambda: pl.planner.set_aside_tags() == [])):
+            status, _ = post(wm.url, {"action": action, "tag": 0}, good)
+            assert status == 200
+            poll_until(check, what=action)
+        # forget goes to the tracker's port and makes the planner drop its belief
+        assert post(wm.url, {"action": "forget", "tag": 1}, good)[0] == 200
+        poll_until(lambda: pl.planner.chosen is None, what="the planner forgetting tag 1")
+        poll_until(lambda: len(gcs_texts(gcs)) == 7, what="7 STATUSTEXTs")
+        assert gcs_texts(gcs) == ["gyrocopter: operator: " + t for t in (
+            "choose tag1", "choose tag2", "set aside tag0", "pause", "resume",
+            "bring back tag0", "forget tag1")]
+        # malformed commands straight to the planner's port: dropped, counted, never raised
+        import pmt
+        from gnuradio.gyrocopter.pmtdict import to_pmt
+        before = pl.n_dropped
+        for bad in (pmt.intern("pause"), to_pmt({"cmd": "fly_away"}),
+                    to_pmt({"cmd": "choose", "tag": 99}), to_pmt({"cmd": "pause", "id": "x"})):
+            pl._on_command(bad)
+        assert pl.n_dropped == before + 4 and pl.n_errors == 0 and not pl.planner.paused
+
+
+def test_planner_actions_are_refused_while_no_planner_is_wired(tmp_path):
+    with planner_flowgraph(tmp_path, connect_planner=False) as (wm, pl, gcs):
+        good = {TOKEN_HEADER: TOKEN}
+        for body in ({"action": "pause"}, {"action": "choose", "tag": 1},
+                     {"action": "set_aside", "tag": 0}):
+            status, reply = post(wm.url, body, good)
+            assert status == 501 and "this flowgraph cannot" in reply["error"]
+        assert post(wm.url, {"action": "pause"})[0] == 401          # no token first
+        assert not pl.planner.paused and pl.planner.chosen is None
+        assert gcs_texts(gcs) == []
+        # a bad planner state on the web map's input is dropped and counted
+        from gnuradio.gyrocopter.pmtdict import to_pmt
+        before = wm.n_dropped
+        wm._on_planner_state(to_pmt({"paused": 1, "held": False}))
+        wm._on_planner_state(to_pmt({"paused": True, "held": False, "chosen": 70}))
+        assert wm.n_dropped == before + 2 and wm.feed.snapshot()["planner"] is None
+
+
+def test_planner_action_round_trip_in_headless_chromium(tmp_path):
+    with planner_flowgraph(tmp_path) as (wm, pl, gcs):
+        driver = _chrome()
+        try:
+            driver.get(wm.url)
+            wait_for(driver, "return !document.getElementById('op-actions').hidden",
+                     what="the actions shown")
+
+            def click(action, tag, token=TOKEN):
+                driver.execute_script(
+                    "var t = document.getElementById('op-token'); t.value = arguments[0];"
+                    "document.getElementById('op-tag').value = arguments[1];"
+                    "window.gcOperator.lastReply = null; window.gcOperator.answer = null;",
+                    token, str(tag))
+                driver.find_element("id", f"op-{action}").click()
+                wait_for(driver, "return window.gcOperator.lastReply !== null", what="a reply")
+                return driver.execute_script("return window.gcOperator.lastReply.status")
+
+            # refused without the token and with a wrong one: the planner unchanged
+            assert click("pause", 0, "") == 401
+            assert click("pause", 0, "wrong-token-wrong-token") == 403
+            assert "refused" in driver.find_element("id", "op-reply").text
+            assert not pl.planner.paused
+
+            # pause: the planner holds, and the page shows its answer and state
+            assert click("pause", 0) == 200
+            wait_for(driver, "return window.gcOperator.answer !== null", what="the answer")
+            assert pl.planner.paused
+            round_trip = driver.execute_script(
+                "return (window.gcOperator.answeredAt - window.gcOperator.clickedAt) / 1000;")
+            print(f"\nplanner action round trip (click -> planner paused -> its answer shown "
+                  f"in the page): {round_trip * 1e3:.0f} ms")
+            assert 0 < round_trip < 1.0
+            assert "planner did it: planner paused" in driver.find_element("id", "op-reply").text
+            wait_for(driver, "return document.getElementById('op-planner').textContent"
+                     ".indexOf('PAUSED') >= 0", what="PAUSED on the page")
+
+            # choose a tag not heard yet: the planner refuses, the page says why
+            assert click("choose", 2) == 200
+            wait_for(driver, "return window.gcOperator.answer !== null", what="the refusal")
+            assert "planner refused: tag2 not heard yet" in \
+                driver.find_element("id", "op-reply").text and pl.planner.chosen is None
+            # choose tag 1: the row says so
+            assert click("choose", 1) == 200
+            wait_for(driver, "return window.gcOperator.answer !== null", what="the choice")
+            assert pl.planner.chosen == 1
+            wait_for(driver, "var td = document.querySelector('#op-tags tr[data-tag=\"1\"] "
+                     ".op-role'); return td && td.textContent === 'chosen'", what="the row")
+            assert click("resume", 0) == 200
+            wait_for(driver, "return window.gcOperator.answer !== null", what="resumed")
+            assert not pl.planner.paused
+            assert "PAUSED" not in driver.find_element("id", "op-planner").text
+        finally:
+            driver.quit()

@@ -14,6 +14,16 @@ built by ``planning.informative.make_planner``. Ports:
   ``state`` is anything but "engaged" (or "disabled": nothing is sent, the
   plan is only shown) the planner holds its plan (``Planner.hold_plan``):
   the pilot, not the planner, flies the vehicle;
+* ``command`` in (optional): the operator's commands (``{cmd: "set_aside" |
+  "bring_back" | "choose" | "forget", tag: N}`` or ``{cmd: "pause" | "resume"}``,
+  optional ``id``; ``Planner.command``, docs/planner.md "Operator commands"),
+  e.g. from the web_map block's ``planner_commands``; a malformed one is dropped
+  with a warning and counted (``n_dropped``), one that cannot be done (choose a
+  tag not heard yet) is refused with a warning (``n_refused``);
+* ``state`` out: after each command, the planner's operator state
+  (``Planner.operator_state``: paused, held, chosen, set_aside, silent) with the
+  command's answer (``command``: id, cmd, tag, ok, text), for the web_map block's
+  ``planner_state`` input;
 * ``setpoints`` out: docs/architecture.md setpoints (ENU velocity, yaw rate in rad/s).
 
 Pose timeout: the planner holds when the pose it plans from is older than
@@ -48,6 +58,8 @@ PORT_ESTIMATES = pmt.intern("estimates")
 PORT_POSE = pmt.intern("pose")
 PORT_SETPOINTS = pmt.intern("setpoints")
 PORT_STATUS = pmt.intern("status")
+PORT_COMMAND = pmt.intern("command")
+PORT_STATE = pmt.intern("state")
 PLANNING_STATES = ("engaged", "disabled")
 
 
@@ -107,6 +119,11 @@ class planner(gr.basic_block):
         self.set_msg_handler(PORT_POSE, self._on_pose)
         self.set_msg_handler(PORT_STATUS, self._on_status)
         self.n_status = 0
+        self.message_port_register_in(PORT_COMMAND)
+        self.message_port_register_out(PORT_STATE)
+        self.set_msg_handler(PORT_COMMAND, self._on_command)
+        self.n_refused = 0      # valid operator commands that could not be carried out
+        self._last_state = self.planner.operator_state()
 
     def _drop(self, what, exc):
         self.n_dropped += 1
@@ -128,6 +145,7 @@ class planner(gr.basic_block):
             estimate = from_pmt(msg)
             with self._lock:
                 self.planner.update_estimate(estimate)
+                self._state_changed()
         except (MessageError, ValueError, TypeError) as exc:
             self._drop("estimate", exc)
         except Exception as exc:  # noqa: BLE001  (a handler must never die)
@@ -144,12 +162,53 @@ class planner(gr.basic_block):
                 changed = held != self.planner.plan_held
                 self.planner.hold_plan(held)
                 self.n_status += 1
+                self._state_changed()
         except (MessageError, ValueError, TypeError) as exc:
             self._drop("status", exc)
             return
         if changed:
             self.logger.info(f"{'holding the plan' if held else 'planning again'}: commander "
                              f"says {status.get('text', state)}")
+
+    def _on_command(self, msg):
+        """One operator command (module docstring); never raises."""
+        try:
+            command = from_pmt(msg)
+            cid = command.get("id", 0)
+            if isinstance(cid, float) and cid.is_integer():
+                cid = int(cid)
+            if isinstance(cid, bool) or not isinstance(cid, int):
+                raise MessageError(f"command: key 'id' must be an integer, got {cid!r}")
+            with self._lock:
+                ok, text = self.planner.command(command)
+                state = self.planner.operator_state()
+        except (MessageError, ValueError, TypeError) as exc:
+            self._drop("command", exc)
+            return
+        except Exception as exc:  # noqa: BLE001  (a handler must never die)
+            self._fail("command handler", exc)
+            return
+        if ok:
+            self.logger.info(f"operator command {command['cmd']}: {text}")
+        else:
+            self.n_refused += 1
+            self.logger.warn(f"operator command {command['cmd']} refused: {text}")
+        tag = command.get("tag", -1)
+        state["command"] = {"id": cid, "cmd": command["cmd"],
+                            "tag": int(tag) if isinstance(tag, (int, float)) else -1,
+                            "ok": bool(ok), "text": text}
+        with self._lock:
+            self._last_state = {k: v for k, v in state.items() if k != "command"}
+            self.message_port_pub(PORT_STATE, to_pmt(state))
+
+    def _state_changed(self):
+        """Under the lock: publish the operator state when it changed without a
+        command (a chosen tag localized, a tag set aside as silent, the commander's
+        hold), so the page never shows a stale choice."""
+        state = self.planner.operator_state()
+        if state != self._last_state:
+            self._last_state = state
+            self.message_port_pub(PORT_STATE, to_pmt(state))
 
     def _on_pose(self, msg):
         try:
@@ -169,6 +228,7 @@ class planner(gr.basic_block):
                     self._last_output_time = now
                 if setpoint is not None:
                     self._publish(setpoint)
+                    self._state_changed()
         except (MessageError, ValueError, TypeError) as exc:
             self._drop("pose", exc)
         except Exception as exc:  # noqa: BLE001  (a handler must never die)

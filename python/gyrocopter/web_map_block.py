@@ -9,8 +9,14 @@ origin and pushes it to every open page over server-sent events. The
 armed) and vehicle status (battery_pct, gps_fix) for the page's vehicle line.
 The page is read-only unless ``actions`` is set: then the operator may
 forget or reset a tag (published on ``commands``, for the tracker's
-``command`` port), each action announced on ``gcs`` (for the commander's
-``gcs`` port: STATUSTEXT) and logged; the token the page needs is printed
+``command`` port, and as ``forget`` on ``planner_commands``, so the planner
+drops its copy of the belief), set a tag aside or bring it back, pause or
+resume the planner and choose the next tag (published on
+``planner_commands``, for the planner's ``command`` port, with an ``id``;
+refused with 501 while that port is not connected); the planner's answer
+and state come back on ``planner_state`` and are shown on the page. Each
+action is announced on ``gcs`` (for the commander's ``gcs`` port:
+STATUSTEXT) and logged; the token the page needs is printed
 at start (or read from ``token_file``; web/actions.py). The server binds
 when the block is made (a port in use is an error naming it), serves from
 ``start()`` and stops in ``stop()``.
@@ -19,17 +25,21 @@ A malformed message is dropped with a warning and counted
 """
 from __future__ import annotations
 
+import itertools
+
 import pmt
 from gnuradio import gr
 
 from .pmtdict import from_pmt, to_pmt
 from .web import Feed, WebMapServer
-from .web.actions import Actions, token_notice
+from .web.actions import PLANNER_ACTIONS, Actions, token_notice
 from .web.server import DEFAULT_BIND, DEFAULT_PORT
 
 PORT_STATUS = pmt.intern("status")
 PORT_COMMANDS = pmt.intern("commands")
 PORT_GCS = pmt.intern("gcs")
+PORT_PLANNER_COMMANDS = pmt.intern("planner_commands")
+PORT_PLANNER_STATE = pmt.intern("planner_state")
 
 class web_map(gr.basic_block):
     """Live map in the browser (see module docstring).
@@ -68,6 +78,9 @@ class web_map(gr.basic_block):
         self.set_msg_handler(PORT_STATUS, self._on_status)
         self.message_port_register_out(PORT_COMMANDS)
         self.message_port_register_out(PORT_GCS)
+        self.message_port_register_in(PORT_PLANNER_STATE)
+        self.set_msg_handler(PORT_PLANNER_STATE, self._on_planner_state)
+        self.message_port_register_out(PORT_PLANNER_COMMANDS)
         self.logger.info(f"web map on {self.server.url}")
         if self.actions is not None:
             self.logger.info(token_notice(self.actions, self.server.url))
@@ -110,15 +123,46 @@ class web_map(gr.basic_block):
             self.n_undecodable += 1
             self.logger.warn(f"dropping status message: {exc}")
 
-    # -- operator actions: the tracker's command port, STATUSTEXT through the commander
+    def _on_planner_state(self, msg):
+        try:
+            self.feed.update_planner(from_pmt(msg))
+        except Exception as exc:  # noqa: BLE001  (no exception leaves a handler)
+            self.n_undecodable += 1
+            self.logger.warn(f"dropping planner state message: {exc}")
+
+    # -- operator actions: the tracker's and the planner's command ports, STATUSTEXT
+    # through the commander
     def _make_actions(self, token_file, tag_freqs, tag_names):
         n = len(tag_freqs or []) or len(tag_names or []) or None
-        return Actions({"forget": lambda tag: self._command("forget", tag),
-                        "reset": lambda tag: self._command("reset", tag)},
-                       token_file=token_file, announce=self._announce, n_tags=n)
+        self._command_ids = itertools.count(1)     # (next() is atomic: HTTP threads)
+        handlers = {"forget": lambda tag: self._command("forget", tag),
+                    "reset": lambda tag: self._command("reset", tag)}
+        for name in PLANNER_ACTIONS:
+            handlers[name] = (lambda name: lambda tag: self._planner_command(name, tag))(name)
+        return Actions(handlers, token_file=token_file, announce=self._announce, n_tags=n,
+                       can=self._can)
+
+    def _connected(self, port):
+        return pmt.length(self.message_subscribers(port)) > 0
+
+    def _can(self, name):
+        """A planner action needs the planner's command port connected (else 501)."""
+        return name not in PLANNER_ACTIONS or self._connected(PORT_PLANNER_COMMANDS)
 
     def _command(self, cmd, tag):
         self.message_port_pub(PORT_COMMANDS, to_pmt({"cmd": cmd, "tag": int(tag)}))
+        if self._connected(PORT_PLANNER_COMMANDS):
+            # the tracker drops (forget) or restarts (reset) the filter: the planner's
+            # copy of the belief goes too, until the tracker's next estimate
+            self._planner_command("forget", tag)
+
+    def _planner_command(self, cmd, tag):
+        cid = next(self._command_ids)
+        d = {"cmd": cmd, "id": cid}
+        if tag is not None:
+            d["tag"] = int(tag)
+        self.message_port_pub(PORT_PLANNER_COMMANDS, to_pmt(d))
+        return {"id": cid}
 
     def _announce(self, text):
         self.message_port_pub(PORT_GCS, to_pmt({"text": "gyrocopter: " + text,

@@ -74,6 +74,12 @@ GYRATING_MODES = ("search",) + PLANNER_MODES
 # (the tracker's pose gate uses the same margin, estimation/gates.py).
 DEFAULT_ESTIMATE_MARGIN_M = 10000.0
 
+# The operator's commands (docs/planner.md "Operator commands"): the web page's
+# actions, through the planner block's ``command`` port.
+OPERATOR_COMMANDS = ("set_aside", "bring_back", "pause", "resume", "choose", "forget")
+TAG_COMMANDS = ("set_aside", "bring_back", "choose", "forget")
+MAX_TAG_INDEX = 63          # tags are 0..63 (the web feed's limit)
+
 # The 8 headings of the discretized action space (paper: {up, NE, right, ...}),
 # clockwise from north.
 DISCRETE_HEADINGS = np.radians(np.arange(8) * 45.0)
@@ -281,6 +287,7 @@ class Planner:
         self._near_since = {}        # tag -> time the vehicle came within silent_radius_m
         self._silent = {}            # tag -> belief time when it was set aside
         self.n_silent = 0            # targets set aside (silent_timeout_s)
+        self._reset_operator()
 
     def hold_plan(self, held=True):
         """Hold the plan while the companion computer is not in control (the
@@ -326,8 +333,12 @@ class Planner:
 
     def _candidates(self):
         """Tags heard but not localized: the set X of Algorithm 1, less those set
-        aside as silent (``silent_timeout_s``) and not updated since and those
-        whose belief is broader than ``target_max_sd_m``."""
+        aside as silent (``silent_timeout_s``) and not updated since, or by the
+        operator, and those whose belief is broader than ``target_max_sd_m``;
+        only the operator's chosen tag while there is one (``command``)."""
+        chosen = self._chosen_target()
+        if chosen is not None:
+            return [chosen]
         return [b for b in self._beliefs.values() if not b.localized and b.n_updates > 0
                 and not b.time <= self._silent.get(b.tag, -math.inf)
                 and (self.target_max_sd_m is None
@@ -412,7 +423,7 @@ class Planner:
         """Desired (mode, target, velocity, replan_at), replanning only when due:
         the mission end, else the tracking action of the mode (``_track``), else
         the search. Every mode shares this order and the silent-target rule."""
-        if self.mission_complete():
+        if self.mission_complete() or self._only_set_aside_left():
             return self._plan_mission_end(position, now)
         self._done_since = None
         self._set_aside_silent(position, now)
@@ -486,7 +497,7 @@ class Planner:
             self._home = (position[0], position[1], z)
         if self._hold_altitude is None:
             self._hold_altitude = z
-        if self._plan_held:
+        if self._plan_held or self._paused:
             return self.hold_setpoint(now)
 
         self._action = self._decide(position, now)
@@ -514,3 +525,152 @@ class Planner:
         velocity = limit_norm(velocity, self.speed)
         self._last_cmd = (now, velocity)
         return velocity
+
+    # -- the operator's commands (docs/planner.md "Operator commands") ----------
+    def _reset_operator(self):
+        self._paused = False         # the operator's pause: hold in place until resume
+        self._chosen = None          # the operator's chosen target, or None
+        self.choice_ended = None     # why the last choice ended (text), or None
+        self.n_commands = 0          # commands carried out
+        self.n_refused = 0           # valid commands that could not be carried out
+
+    @property
+    def paused(self):
+        return self._paused
+
+    @property
+    def chosen(self):
+        """The operator's chosen tag while it is the target, else None."""
+        return None if self._chosen_target() is None else self._chosen
+
+    def set_aside_tags(self):
+        """Tags the operator set aside (until brought back)."""
+        return sorted(t for t, v in self._silent.items() if v == math.inf)
+
+    def silent_tags(self):
+        """Tags set aside as silent (``silent_timeout_s``) and not updated since."""
+        return sorted(t for t, v in self._silent.items() if v != math.inf
+                      and t in self._beliefs and self._beliefs[t].time <= v)
+
+    def _chosen_target(self):
+        """The chosen tag's belief while it can be the target; the choice ends (for
+        good) once the tag is localized or set aside (by the operator or as silent)."""
+        tag = self._chosen
+        if tag is None:
+            return None
+        b = self._beliefs.get(tag)
+        ended = ("its estimate was dropped" if b is None else "it is localized" if b.localized
+                 else "it was set aside" if b.time <= self._silent.get(tag, -math.inf) else None)
+        if ended is not None:
+            self._chosen = None
+            self.choice_ended = f"tag{tag}: {ended}"
+            return None
+        return b
+
+    def _only_set_aside_left(self):
+        """Every heard tag is localized or set aside by the operator, at least one of
+        them set aside, and with ``n_tags`` that many are localized or set aside: the
+        mission ends (the operator gave up on those tags) instead of searching on."""
+        aside = set(self.set_aside_tags())
+        if not aside:
+            return False
+        heard = [b for b in self._beliefs.values() if b.n_updates > 0 or b.localized]
+        if not all(b.localized or b.tag in aside for b in heard):
+            return False
+        n_loc = sum(b.localized for b in self._beliefs.values())
+        done = n_loc + sum(1 for t in aside
+                           if t not in self._beliefs or not self._beliefs[t].localized)
+        return self.n_tags is None or done >= self.n_tags
+
+    @staticmethod
+    def check_command(command):
+        """(cmd, tag) of a command dict ``{cmd: ..., tag: N}`` (tag only for the tag
+        commands); MessageError naming the key if malformed."""
+        if not isinstance(command, dict):
+            raise MessageError(f"command: expected a dict, got {type(command).__name__}")
+        cmd = command.get("cmd")
+        if cmd not in OPERATOR_COMMANDS:
+            raise MessageError(f"command: key 'cmd' must be one of {', '.join(OPERATOR_COMMANDS)}, "
+                               f"got {cmd!r}")
+        if cmd not in TAG_COMMANDS:
+            return cmd, None
+        tag = command.get("tag")
+        if isinstance(tag, float) and tag.is_integer():
+            tag = int(tag)          # (a PMT vector or a JSON reader may make it a float)
+        if isinstance(tag, bool) or not isinstance(tag, int) or not 0 <= tag <= MAX_TAG_INDEX:
+            raise MessageError(f"command {cmd}: key 'tag' must be a tag index "
+                               f"0..{MAX_TAG_INDEX}, got {tag!r}")
+        return cmd, tag
+
+    def command(self, command):
+        """Carry out one operator command (``check_command``); returns (ok, text):
+        ok False when it cannot be done (e.g. choose a tag not heard yet), with why.
+        MessageError if malformed. Never takes control from the pilot: pause holds
+        the plan, resume only lifts the pause (the commander's hold stays)."""
+        cmd, tag = self.check_command(command)
+        if tag is not None and self.n_tags is not None and tag >= self.n_tags:
+            raise MessageError(f"command {cmd}: key 'tag' = {tag} is not one of the "
+                               f"{self.n_tags} tags")
+        ok, text = getattr(self, "_cmd_" + cmd)(tag)
+        if ok:
+            self.n_commands += 1
+        else:
+            self.n_refused += 1
+        return ok, text
+
+    def _cmd_pause(self, _tag):
+        if not self._paused:
+            self._action = None
+        self._paused = True
+        return True, "planner paused: holding in place"
+
+    def _cmd_resume(self, _tag):
+        was = self._paused
+        self._paused = False
+        if self._plan_held:
+            return True, "pause lifted; the plan stays held: the companion is not in control"
+        return True, "planner resumed" if was else "planner was not paused"
+
+    def _cmd_set_aside(self, tag):
+        self._silent[tag] = math.inf
+        self._near_since.pop(tag, None)
+        self._action = None
+        return True, f"tag{tag} set aside: not a target until brought back"
+
+    def _cmd_bring_back(self, tag):
+        if tag not in self._silent:
+            return False, f"tag{tag} was not set aside"
+        del self._silent[tag]
+        self._action = None
+        return True, f"tag{tag} brought back"
+
+    def _cmd_choose(self, tag):
+        b = self._beliefs.get(tag)
+        if b is None or b.n_updates <= 0:
+            return False, f"tag{tag} not heard yet: no belief to fly to"
+        if b.localized:
+            return False, f"tag{tag} is already localized"
+        self._silent.pop(tag, None)          # choosing a set-aside tag brings it back
+        self._chosen = tag
+        self.choice_ended = None
+        self._action = None
+        return True, f"tag{tag} chosen: the target until localized or set aside"
+
+    def _cmd_forget(self, tag):
+        """The tracker forgot or reset the tag: its last belief is no longer the
+        tracker's, so it is dropped here too (a new estimate brings the tag back)."""
+        self._beliefs.pop(tag, None)
+        self._near_since.pop(tag, None)
+        self._action = None
+        return True, f"tag{tag} forgotten by the planner"
+
+    def operator_state(self):
+        """The planner's state for the operator's page: paused, held (by the
+        commander), the chosen tag (-1 none), the tags set aside by the operator and
+        as silent, and why the last choice ended."""
+        chosen = self.chosen
+        return {"paused": self._paused, "held": self._plan_held,
+                "chosen": -1 if chosen is None else int(chosen),
+                "set_aside": [int(t) for t in self.set_aside_tags()],
+                "silent": [int(t) for t in self.silent_tags()],
+                "choice_ended": self.choice_ended or ""}

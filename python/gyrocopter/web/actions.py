@@ -7,9 +7,10 @@ then it may ask, by POST to ``/action`` with a JSON body
 * ``forget`` / ``reset`` a tag: the tracker's ``command`` port (drop its
   filter / restart it from the prior);
 * ``set_aside`` / ``bring_back`` a tag, ``pause`` / ``resume`` the planner,
-  ``choose`` the next tag: the planner's, where the flowgraph provides them
-  (a handler registered for the name); otherwise refused with 501, so the
-  page says what this flowgraph cannot do.
+  ``choose`` the next tag: the planner's ``command`` port, where the flowgraph
+  provides it (a handler registered for the name, and ``can`` says yes: the
+  web_map block asks whether its ``planner_commands`` port is connected);
+  otherwise refused with 501, so the page says what this flowgraph cannot do.
 
 Every request must carry the token in the ``X-Gyrocopter-Token`` header
 (never in a URL: it would be logged and leak through Referer), as
@@ -64,11 +65,14 @@ class Actions:
     token : the secret (default: a new random one); token_file : read it from there
     announce : callable(text) for each accepted action (e.g. STATUSTEXT)
     n_tags : tag indices accepted are 0 .. n_tags - 1 (None: any >= 0 below 64)
+    can : callable(name) -> bool, asked at each request: False refuses it (501)
+        as though it had no handler (e.g. the planner's port is not connected)
     """
 
     def __init__(self, handlers, token=None, token_file="", announce=None, n_tags=None,
-                 clock=time.time):
+                 clock=time.time, can=None):
         self.handlers = dict(handlers)
+        self.can = can
         for name in self.handlers:
             if name not in ACTIONS:
                 raise ValueError(f"unknown action {name!r} (known: {', '.join(ACTIONS)})")
@@ -128,10 +132,12 @@ class Actions:
         else:
             tag = None
         handler = self.handlers.get(name)
+        if handler is not None and self.can is not None and not self._can(name):
+            handler = None
         if handler is None:
             return self._refuse(501, f"this flowgraph cannot {name.replace('_', ' ')}")
         try:
-            handler(tag)
+            extra = handler(tag)
         except Exception as exc:  # noqa: BLE001  (nothing escapes a handler thread)
             log.warning("web map: action %s failed: %s", name, exc)
             return self._refuse(500, f"{name} failed: {type(exc).__name__}")
@@ -144,10 +150,19 @@ class Actions:
             except Exception as exc:  # noqa: BLE001
                 log.warning("web map: announcing %r failed: %s", text, exc)
         record = {"action": name, "tag": tag, "unix_s": self.clock(), "text": text}
+        if isinstance(extra, dict):         # e.g. the id the planner's answer will carry
+            record.update(extra)
         return 200, {"ok": True, **record}
+
+    def _can(self, name):
+        try:
+            return bool(self.can(name))
+        except Exception as exc:  # noqa: BLE001
+            log.warning("web map: cannot tell whether %s is available: %s", name, exc)
+            return False
 
 
 def token_notice(actions, url):
     """The line the flowgraph prints at start."""
     return (f"web map actions: token {actions.token} (paste it into the page at {url}; "
-            f"actions available: {', '.join(actions.available) or 'none'})")
+            f"actions: {', '.join(actions.available) or 'none'})")

@@ -325,6 +325,7 @@ class Feed:
                         "commander_state": None, "commander_text": None}
         self.actions_enabled = False
         self.action_log = collections.deque(maxlen=50)
+        self.planner = None                       # the planner's operator state (update_planner)
 
     def _flight_utc(self, t):
         try:
@@ -341,14 +342,26 @@ class Feed:
         out = dict(row)
         if row["last_heard_time"] is not None and self.flight_time is not None:
             out["age_s"] = max(0.0, self.flight_time - row["last_heard_time"])
+        out["planner"] = self._planner_role(row["tag"])
         return out
+
+    def _planner_role(self, tag):
+        """What the planner makes of the tag: "chosen", "set aside", "silent" or None."""
+        p = self.planner
+        if p is None:
+            return None
+        if p["chosen"] == tag:
+            return "chosen"
+        if tag in p["set_aside"]:
+            return "set aside"
+        return "silent" if tag in p["silent"] else None
 
     def _operator_snapshot(self):
         return {"flight_time": self.flight_time,
                 "flight_utc": None if self.flight_time is None
                 else self._flight_utc(self.flight_time),
                 "vehicle": dict(self.vehicle), "actions_enabled": self.actions_enabled,
-                "actions": list(self.action_log)}
+                "actions": list(self.action_log), "planner": self.planner}
 
     def update_vehicle(self, status):
         """Vehicle status (any of mode, armed, battery_pct, gps_fix) or the
@@ -393,3 +406,69 @@ class Feed:
             for sub in self._subs:
                 sub.offer(line)
             return event
+
+    def update_planner(self, state):
+        """The planner's operator state (planner block ``state`` port: paused, held,
+        chosen, set_aside, silent, choice_ended, and the answer to a command);
+        checked, kept for the page and fanned out as a ``planner`` event; never
+        raises: a bad one is dropped and counted like a bad message."""
+        try:
+            p = check_planner_state(state)
+        except (ValueError, TypeError) as exc:
+            with self._lock:
+                self._drop("malformed planner state", f"dropping planner state: {exc}")
+            return False
+        with self._lock:
+            if p["command"] is None and self.planner is not None:
+                p["command"] = self.planner["command"]      # keep the last answer shown
+            self.planner = p
+            self.seq += 1
+            line = json.dumps(to_jsonable(dict(p, kind="planner", seq=self.seq)),
+                              allow_nan=False, separators=(",", ":"))
+            for sub in self._subs:
+                sub.offer(line)
+        return True
+
+
+def _tag_index(key, v, allow_none=False):
+    if isinstance(v, float) and v.is_integer():
+        v = int(v)
+    if isinstance(v, bool) or not isinstance(v, int) or not (-1 if allow_none else 0) <= v < MAX_TAGS:
+        raise ValueError(f"key '{key}' must be a tag index, got {v!r}")
+    return v
+
+
+def check_planner_state(state):
+    """The planner block's state dict -> a checked copy (ValueError naming the key)."""
+    if not isinstance(state, dict):
+        raise ValueError(f"not a dict ({type(state).__name__})")
+    out = {}
+    for key in ("paused", "held"):
+        if not isinstance(state.get(key), (bool, np.bool_)):
+            raise ValueError(f"key '{key}' must be a bool, got {state.get(key)!r}")
+        out[key] = bool(state[key])
+    out["chosen"] = _tag_index("chosen", state.get("chosen", -1), allow_none=True)
+    for key in ("set_aside", "silent"):
+        values = state.get(key, [])
+        if isinstance(values, (str, bytes, dict)) or not hasattr(values, "__len__") \
+                or len(values) > MAX_TAGS:
+            raise ValueError(f"key '{key}' must be a list of tag indices")
+        out[key] = sorted(_tag_index(key, float(v)) for v in values)
+    out["choice_ended"] = str(state.get("choice_ended", ""))[:120]
+    cmd = state.get("command")
+    if cmd is None:
+        out["command"] = None
+    else:
+        if not isinstance(cmd, dict):
+            raise ValueError("key 'command' must be a dict")
+        cid = cmd.get("id", 0)
+        if isinstance(cid, float) and cid.is_integer():
+            cid = int(cid)
+        if isinstance(cid, bool) or not isinstance(cid, int) or cid < 0:
+            raise ValueError(f"key 'command.id' must be an integer >= 0, got {cid!r}")
+        if not isinstance(cmd.get("ok"), (bool, np.bool_)):
+            raise ValueError(f"key 'command.ok' must be a bool, got {cmd.get('ok')!r}")
+        out["command"] = {"id": cid, "cmd": str(cmd.get("cmd", ""))[:32],
+                          "tag": _tag_index("command.tag", cmd.get("tag", -1), allow_none=True),
+                          "ok": bool(cmd["ok"]), "text": str(cmd.get("text", ""))[:160]}
+    return out

@@ -4,7 +4,7 @@
 (function () {
   "use strict";
   var TOKEN_HEADER = "X-Gyrocopter-Token";
-  var op = window.gcOperator = { polls: 0, lastReply: null, sent: 0 };
+  var op = window.gcOperator = { polls: 0, lastReply: null, sent: 0, answer: null };
   var panel = document.getElementById("operator");
   if (!panel) return;
 
@@ -20,12 +20,15 @@
 
   var vehicle = el("div", "op-vehicle", "Vehicle: \u2013");
   vehicle.id = "op-vehicle";
+  var planner = el("div", "op-planner", "Planner: \u2013");
+  planner.id = "op-planner";
   var details = el("table", "op-tags");
   details.id = "op-tags";
   var actions = el("div", "op-actions");
   actions.id = "op-actions";
   actions.hidden = true;
   panel.appendChild(vehicle);
+  panel.appendChild(planner);
   panel.appendChild(details);
   panel.appendChild(actions);
   panel.hidden = false;
@@ -72,6 +75,13 @@
       op.lastReply = res;
       reply.textContent = res.body.ok ? res.body.text : "refused (" + res.status + "): " +
         (res.body.error || "");
+      // a planner action: its answer comes with the planner's state; look sooner
+      if (res.body.ok && typeof res.body.id === "number") {
+        op.awaiting = res.body.id;
+        op.answer = null;
+        reply.textContent = res.body.text + " \u2013 waiting for the planner";
+        schedule(20);
+      }
     }, function (err) {
       op.lastReply = { status: 0, body: { error: String(err) } };
       reply.textContent = "not sent: " + err;
@@ -87,9 +97,10 @@
       " \u00b7 commander " + (v.commander_state || "\u2013") +
       (v.commander_text ? " (" + v.commander_text + ")" : "") +
       (st.flight_utc ? " \u00b7 flight " + st.flight_utc.slice(11, 19) + " UTC" : "");
+    renderPlanner(st);
     while (details.firstChild) details.removeChild(details.firstChild);
     var head = el("tr");
-    ["Tag", "MHz", "SNR dB", "Pulses", "Age s"].forEach(function (h) { head.appendChild(el("th", "", h)); });
+    ["Tag", "MHz", "SNR dB", "Pulses", "Age s", "Planner"].forEach(function (h) { head.appendChild(el("th", "", h)); });
     details.appendChild(head);
     var keep = select.value;
     while (select.firstChild) select.removeChild(select.firstChild);
@@ -101,6 +112,7 @@
       tr.appendChild(el("td", "op-snr num", fmt(r.snr_db, 1)));
       tr.appendChild(el("td", "op-pulses num", String(r.pulses)));
       tr.appendChild(el("td", "op-age num", fmt(r.age_s, 0)));
+      tr.appendChild(el("td", "op-role", r.planner || ""));
       details.appendChild(tr);
       var o = el("option", "", r.name);
       o.value = String(r.tag);
@@ -110,10 +122,46 @@
     actions.hidden = !st.actions_enabled;
   }
 
+  function tagName(st, tag) {
+    var r = (st.tags || []).filter(function (x) { return x.tag === tag; })[0];
+    return r ? r.name : "tag" + tag;
+  }
+  function renderPlanner(st) {
+    var p = st.planner;
+    if (!p) { planner.textContent = "Planner: \u2013"; return; }
+    var parts = [p.paused ? "PAUSED (holding)" : (p.held ? "held: companion not in control" : "planning")];
+    if (p.chosen >= 0) parts.push("chosen " + tagName(st, p.chosen));
+    if (p.set_aside.length) parts.push("set aside " + p.set_aside.map(function (t) { return tagName(st, t); }).join(", "));
+    if (p.silent.length) parts.push("silent " + p.silent.map(function (t) { return tagName(st, t); }).join(", "));
+    if (p.choice_ended) parts.push("choice ended: " + p.choice_ended);
+    planner.textContent = "Planner: " + parts.join(" \u00b7 ");
+    planner.className = "op-planner" + (p.paused ? " op-paused" : "");
+    var c = p.command;
+    if (c && op.awaiting !== undefined && c.id >= op.awaiting && op.answer === null) {
+      op.answer = c;
+      op.answeredAt = performance.now();
+      reply.textContent = "planner " + (c.ok ? "did it: " : "refused: ") + c.text;
+    }
+  }
+
+  // one chain of polls: every second, every 0.1 s while a planner answer is awaited
+  var timer = null, polling = false;
+  function schedule(ms) {
+    if (timer !== null) clearTimeout(timer);
+    timer = setTimeout(poll, ms);
+  }
   function poll() {
+    timer = null;
+    if (polling) return;
+    polling = true;
     fetch("status", { cache: "no-store" }).then(function (r) { return r.json(); })
       .then(function (st) { op.polls++; op.state = st; render(st); }, function () { /* retry */ })
-      .then(function () { setTimeout(poll, 1000); });
+      .then(function () {
+        polling = false;
+        var waiting = op.awaiting !== undefined && op.answer === null &&
+          performance.now() - op.repliedAt < 5000;
+        if (timer === null) schedule(waiting ? 100 : 1000);
+      });
   }
   poll();
 })();
