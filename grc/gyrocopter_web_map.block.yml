@@ -5,12 +5,12 @@ flags: [python]
 
 parameters:
 - id: origin_lat
-  label: Origin latitude (deg)
-  dtype: real
+  label: Origin latitude (deg, None = off)
+  dtype: raw
   default: '-35.47'
 - id: origin_lon
-  label: Origin longitude (deg)
-  dtype: real
+  label: Origin longitude (deg, None = off)
+  dtype: raw
   default: '138.47'
 - id: origin_alt
   label: Origin altitude AMSL (m)
@@ -88,14 +88,14 @@ templates:
     utc_offset_s=${utc_offset_s})
 
 asserts:
-- ${ -90 <= origin_lat <= 90 }
-- ${ -180 <= origin_lon <= 180 }
+- ${ origin_lat is None or -90 <= origin_lat <= 90 }
+- ${ origin_lon is None or -180 <= origin_lon <= 180 }
 - ${ 0 <= port <= 65535 }
 
 documentation: |-
   Serves a read-only live map to a browser (a tablet, or the companion computer itself) at http://<address>:<port>/ while the flowgraph runs: the vehicle with its antenna heading and track, pulses as they arrive coloured by RSSI, each tag's estimate with its 95 % confidence ellipse and status (searching / tracking / localized), and a table of tags with latitude, longitude, 95 % semi-axes, last heard (UTC) and RSSI. Updated over server-sent events (every message as it arrives, a full table at least once a second). Works offline: Leaflet comes from Debian's libjs-leaflet, and the map is a plain lat/lon grid with a scale bar (no tiles). The JSON feed (/events, /state) is documented in docs/web_map.md for other clients.
 
-  origin_lat, origin_lon, origin_alt: geodetic origin of the ENU frame of the messages (the scenario's or the recording's origin; the telemetry block's origin in a live flight).
+  origin_lat, origin_lon, origin_alt: geodetic origin of the ENU frame of the messages (the scenario's or the recording's origin; the telemetry block's origin in a live flight). None (latitude or longitude): the map is off, with a warning in the log (a flight about the autopilot's EKF origin, whose lat/lon the flowgraph does not know).
   bind: 127.0.0.1 = this computer only (default). To reach a tablet, give the companion computer's address on that network or 0.0.0.0: anyone on that network can then read the positions of the vehicle and of the tags (the page accepts no commands unless actions is on, and then only with the token).
   port: TCP port; 0 = any free port (the URL is logged when the block starts).
   tag_names: names for the table by tag index, e.g. ['possum', 'quoll']; None = tag0, tag1, ...

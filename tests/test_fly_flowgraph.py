@@ -53,3 +53,84 @@ def test_fly_passes_the_site_to_the_flowgraph(compiled):
     assert args.telemetry_link == site.mavlink["telemetry_link"]
     assert args.yaw_rate_deg == 40.0 and args.altitude == 40.0
     assert args.record_to == str(compiled / "recording") and args.signing_key_file == ""
+
+
+def test_fly_passes_the_operator_page_options(compiled, tmp_path):
+    command = shlex.split((compiled / "command.txt").read_text())
+    argv = command[command.index(str(compiled / "gyrocopter_b200mini.py")) + 1:]
+    spec = importlib.util.spec_from_file_location("b200w", compiled / "gyrocopter_b200mini.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    args = module.argument_parser().parse_args(argv)
+    # by default: on loopback, read-only
+    assert args.web_bind == "127.0.0.1" and args.web_port == 8080
+    assert args.web_token_file == "" and args.web_actions == 0
+    token = tmp_path / "token"
+    token.write_text("a-token-of-twenty-chars\n")
+    out = tmp_path / "flight"
+    assert main(["fly", "example", "--dry-run", "-o", str(out), "--quiet", "--web-port", "8181",
+                 "--web-token-file", str(token)]) == 0
+    argv = shlex.split((out / "command.txt").read_text())
+    argv = argv[argv.index(str(out / "gyrocopter_b200mini.py")) + 1:]
+    args = module.argument_parser().parse_args(argv)
+    assert args.web_port == 8181 and args.web_token_file == str(token) and args.web_actions == 0
+
+
+@pytest.mark.parametrize("bad", [["--web-token-file", "/nonexistent/token"],
+                                 ["--web-port", "0"], ["--web-port", "70000"],
+                                 ["--web-bind", ""]])
+def test_bad_operator_page_options_are_one_line_errors(bad, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["fly", "example", "--dry-run", "-o", str(tmp_path / "f"), *bad])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and bad[0] in err
+    assert not (tmp_path / "f").exists()
+
+
+def test_a_short_token_file_is_refused(tmp_path, capsys):
+    token = tmp_path / "token"
+    token.write_text("short\n")
+    with pytest.raises(SystemExit) as exc:
+        main(["fly", "example", "--dry-run", "-o", str(tmp_path / "f"),
+              "--web-token-file", str(token)])
+    assert exc.value.code == 2 and "at least 16 characters" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("name", ["gyrocopter_b200mini.grc", "gyrocopter_b200mini_gui.grc"])
+def test_the_b200mini_flowgraphs_serve_the_operator_page(name):
+    """The live flowgraphs' web map: on loopback, actions off unless a token file or
+    web_actions, its actions wired to the tracker, the planner and the commander."""
+    import yaml
+    here = os.path.dirname(os.path.abspath(__file__))
+    with open(os.path.join(here, os.pardir, "examples", name)) as f:
+        grc = yaml.safe_load(f)
+    blocks = {b["name"]: b for b in grc["blocks"]}
+    page = blocks["web_page"]
+    assert page["id"] == "gyrocopter_web_map" and page["parameters"]["bind"] == "web_bind"
+    assert blocks["web_bind"]["parameters"]["value"] == "127.0.0.1"
+    assert blocks["web_token_file"]["parameters"]["value"] == ""
+    assert blocks["web_actions"]["parameters"]["value"] == "0"
+    actions = page["parameters"]["actions"]
+    for web_actions, token_file, on in ((0, "", False), (1, "", True), (0, "/tok", True)):
+        assert eval(actions, {"web_actions": web_actions, "web_token_file": token_file}) is on
+    conns = {tuple(c) for c in grc["connections"]}
+    for c in (("web_page", "commands", "tracker", "command"),
+              ("web_page", "planner_commands", "planner", "command"),
+              ("planner", "state", "web_page", "planner_state"),
+              ("web_page", "gcs", "commander", "gcs"),
+              ("commander", "status", "web_page", "status"),
+              ("tracker", "estimates", "web_page", "estimates"),
+              ("detector", "pulses", "web_page", "pulses"),
+              ("telemetry", "pose", "web_page", "pose")):
+        assert c in conns, c
+
+
+def test_the_web_map_is_off_without_an_origin():
+    from gnuradio.gyrocopter.web_map_block import web_map
+    wm = web_map(None, None, port=0, actions=True)
+    assert wm.off and wm.url is None and wm.start() and wm.stop()
+    from gnuradio.gyrocopter.pmtdict import to_pmt
+    wm._on_pose(to_pmt({"time": 1.0, "x": 0.0, "y": 0.0, "z": 0.0, "yaw": 0.0}))
+    assert wm.n_dropped == 0
+    wm.close()

@@ -47,7 +47,8 @@ class web_map(gr.basic_block):
     Parameters
     ----------
     origin_lat, origin_lon, origin_alt : geodetic origin (deg, deg, m) of the
-        ENU frame of the messages.
+        ENU frame of the messages; origin_lat or origin_lon None: the map is off
+        (no server; a warning says why), as when a flight uses the EKF origin.
     bind : address to listen on; 127.0.0.1 (this computer only) unless the
         page must reach a tablet on the network (then the network's address
         or 0.0.0.0: anyone on that network can read the positions).
@@ -63,11 +64,17 @@ class web_map(gr.basic_block):
                  port=DEFAULT_PORT, tag_names=None, tag_freqs=None, actions=False,
                  token_file="", utc_offset_s=0.0):
         gr.basic_block.__init__(self, name="web_map", in_sig=None, out_sig=None)
-        self.feed = Feed((origin_lat, origin_lon, origin_alt), tag_names=tag_names,
-                         tag_freqs=tag_freqs, utc_offset_s=utc_offset_s)
-        self.actions = self._make_actions(token_file, tag_freqs, tag_names) if actions else None
-        self.server = WebMapServer(self.feed, bind=bind, port=port, actions=self.actions)
         self.n_undecodable = 0
+        # no origin (a flowgraph flying about the autopilot's EKF origin, whose
+        # lat/lon it does not know): no page rather than a page of wrong positions
+        self.off = origin_lat is None or origin_lon is None
+        self.feed = None if self.off else Feed((origin_lat, origin_lon, origin_alt),
+                                               tag_names=tag_names, tag_freqs=tag_freqs,
+                                               utc_offset_s=utc_offset_s)
+        self.actions = (self._make_actions(token_file, tag_freqs, tag_names)
+                        if actions and not self.off else None)
+        self.server = None if self.off else WebMapServer(self.feed, bind=bind, port=port,
+                                                         actions=self.actions)
         # (GNU Radio calls a Python handler by its method name: one method per port)
         for port_name, handler in (("pulses", self._on_pulse), ("estimates", self._on_estimate),
                                    ("pose", self._on_pose), ("setpoints", self._on_setpoint)):
@@ -81,6 +88,10 @@ class web_map(gr.basic_block):
         self.message_port_register_in(PORT_PLANNER_STATE)
         self.set_msg_handler(PORT_PLANNER_STATE, self._on_planner_state)
         self.message_port_register_out(PORT_PLANNER_COMMANDS)
+        if self.off:
+            self.logger.warn("web map off: no origin (give the ENU origin's latitude and "
+                             "longitude, e.g. origin_lla, to serve the page)")
+            return
         self.logger.info(f"web map on {self.server.url}")
         if self.actions is not None:
             self.logger.info(token_notice(self.actions, self.server.url))
@@ -88,14 +99,17 @@ class web_map(gr.basic_block):
     @property
     def n_dropped(self):
         """Messages dropped: not a PMT dict, or refused by the feed (by reason in feed.dropped)."""
-        return self.n_undecodable + self.feed.n_dropped
+        return self.n_undecodable + (0 if self.off else self.feed.n_dropped)
 
     @property
     def url(self):
-        return self.server.url
+        """The page's address, None when the map is off (no origin)."""
+        return None if self.off else self.server.url
 
     def handle(self, kind, msg):
         """One message of ``kind`` (pulse, estimate, pose, setpoint) as a PMT; never raises."""
+        if self.off:
+            return
         try:
             d = from_pmt(msg)
         except Exception as exc:  # noqa: BLE001  (no exception leaves a handler)
@@ -117,6 +131,8 @@ class web_map(gr.basic_block):
         self.handle("setpoint", msg)
 
     def _on_status(self, msg):
+        if self.off:
+            return
         try:
             self.feed.update_vehicle(from_pmt(msg))
         except Exception as exc:  # noqa: BLE001  (no exception leaves a handler)
@@ -124,6 +140,8 @@ class web_map(gr.basic_block):
             self.logger.warn(f"dropping status message: {exc}")
 
     def _on_planner_state(self, msg):
+        if self.off:
+            return
         try:
             self.feed.update_planner(from_pmt(msg))
         except Exception as exc:  # noqa: BLE001  (no exception leaves a handler)
@@ -169,13 +187,16 @@ class web_map(gr.basic_block):
                                                 "severity": "notice"}))
 
     def start(self):
-        self.server.start()
+        if not self.off:
+            self.server.start()
         return True
 
     def stop(self):
-        self.server.stop()
+        if not self.off:
+            self.server.stop()
         return True
 
     def close(self):
         """Free the port (the flowgraph can no longer serve the page)."""
-        self.server.close()
+        if not self.off:
+            self.server.close()

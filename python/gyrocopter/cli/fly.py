@@ -51,12 +51,43 @@ def add_arguments(parser):
     parser.add_argument("--seed", type=options.seed, default=0, help="--radio sim: noise seed")
     parser.add_argument("--allow-remote", action="store_true",
                         help="allow a MAVLink link beyond 127.0.0.1")
+    parser.add_argument("--web-port", type=options.integer(1, 65535), default=8080,
+                        help="the flight's operator page (docs/web_map.md): TCP port "
+                             "(default 8080)")
+    parser.add_argument("--web-bind", default="127.0.0.1", type=web_bind,
+                        help="the page's address (default 127.0.0.1, this computer only; a "
+                             "tablet needs the field network's address)")
+    parser.add_argument("--web-token-file", type=web_token_file, default="",
+                        help="the operator token's file (first line, >= 16 characters): turns "
+                             "the page's actions on")
+    parser.add_argument("--web-actions", action="store_true",
+                        help="turn the page's actions on with a new token printed at start")
     options.add_output(parser, "out/check-<UTC time>/ (the check), out/fly-<UTC time>/ (a flight)")
     parser.add_argument("--force", action="store_true", help="write into an existing folder")
     parser.add_argument("--dry-run", action="store_true",
                         help="without --check: compile the flowgraph and print its command line, "
                              "do not run it")
     options.add_quiet_json(parser, "print the checklist as JSON (last line of stdout)")
+
+
+def web_bind(text):
+    import argparse
+    if not text.strip() or any(c.isspace() for c in text):
+        raise argparse.ArgumentTypeError(f"must be an address such as 127.0.0.1, got {text!r}")
+    return text
+
+
+def web_token_file(text):
+    """argparse type: a readable token file (web/actions.py read_token's rule)."""
+    import argparse
+    from ..web.actions import read_token
+    if text == "":
+        return ""             # (argparse also parses the default: no file, no actions)
+    try:
+        read_token(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc).replace("token_file ", "", 1)) from None
+    return os.path.abspath(text)
 
 
 def radio_source(text):
@@ -219,9 +250,10 @@ def run_check(args, site):
 
 
 # -- the flight -------------------------------------------------------------------
-def flowgraph_options(site, record_base):
+def flowgraph_options(site, record_base, web=None):
     """The site as gyrocopter_b200mini.py's options (its GRC Parameter blocks), each
-    ``--name=value`` so a negative latitude or an empty value stays one argument."""
+    ``--name=value`` so a negative latitude or an empty value stays one argument;
+    ``web``: the operator page's {bind, port, token_file, actions} (fly's --web-*)."""
     r, m, p = site.radio, site.mavlink, site.planner
     values = {
         "samp-rate": f"{r['samp_rate']:g}", "center-freq": f"{r['center_freq_hz']:.1f}",
@@ -236,6 +268,10 @@ def flowgraph_options(site, record_base):
         "speed": f"{p['speed']:g}", "yaw-rate-deg": f"{p['yaw_rate_deg']:g}",
         "altitude": f"{site.altitude_m:g}", "signing-key-file": m["signing_key_file"],
         "record-to": record_base}
+    web = web or {}
+    values.update({"web-bind": web.get("bind", "127.0.0.1"), "web-port": str(web.get("port", 8080)),
+                   "web-token-file": web.get("token_file", ""),
+                   "web-actions": "1" if web.get("actions") else "0"})
     return [f"--{k}={v}" for k, v in values.items()]
 
 
@@ -267,11 +303,15 @@ def compile_flowgraph(grc, out):
 def run_flight(args, site):
     out = prepare_output(args, "fly")
     script = compile_flowgraph(installed_flowgraph(), out)
+    web = {"bind": args.web_bind, "port": args.web_port, "token_file": args.web_token_file,
+           "actions": args.web_actions}
     argv = [sys.executable, "-u", script] + flowgraph_options(
-        site, os.path.join(out, "recording"))
+        site, os.path.join(out, "recording"), web)
     print(f"site {site.name}: {len(site.tags)} tags, area {site.area[1] - site.area[0]:.0f} x "
           f"{site.area[3] - site.area[2]:.0f} m, commander "
-          f"{'ENABLED' if site.mavlink['enable_commander'] else 'disabled'}", flush=True)
+          f"{'ENABLED' if site.mavlink['enable_commander'] else 'disabled'}; operator page "
+          f"http://{args.web_bind}:{args.web_port}/ (actions "
+          f"{'on' if args.web_actions or args.web_token_file else 'off'})", flush=True)
     if not args.dry_run:
         print("running " + " ".join(argv[2:3]) + " (Ctrl-C to stop)", flush=True)
     import shlex
