@@ -403,3 +403,88 @@ def test_planner_action_round_trip_in_headless_chromium(tmp_path):
             assert "PAUSED" not in driver.find_element("id", "op-planner").text
         finally:
             driver.quit()
+
+
+# -- the ellipse grown to now, and suspect tags -----------------------------------------
+
+def estimate_msg(tag, t, x=100.0, y=200.0, var=100.0, **extra):
+    return dict({"tag": tag, "time": t, "x": x, "y": y, "cov": [var, 0.0, 0.0, var],
+                 "det_cov": var * var, "localized": False, "n_eff": 500.0, "n_updates": 30},
+                **extra)
+
+
+def test_rows_carry_the_ellipse_grown_to_the_flight_time():
+    from gnuradio.gyrocopter.mission.result import tag_result
+    feed = Feed(ORIGIN, clock=lambda: T0 + 86400.0)
+    est = estimate_msg(0, T0 + 10.0, var=100.0, sigma_q=2.0)
+    assert feed.publish("estimate", est) is not None
+    feed.publish("estimate", estimate_msg(1, T0 + 10.0, var=100.0))          # no sigma_q
+    row0, row1 = feed.snapshot()["tags"]
+    assert row0["grown_s"] == 0.0 and row0["ellipse_time"] == T0 + 10.0
+    feed.publish("pose", {"time": T0 + 110.0, "x": 0.0, "y": 0.0, "z": 30.0, "yaw": 0.0})
+    row0, row1 = feed.snapshot()["tags"]
+    # 100 s of a 2 m / sqrt(s) walk: 100 + 4 * 100 m^2 per axis, 95 %: sqrt(5.991 * 500)
+    assert row0["semi_major_m"] == pytest.approx((5.991 * 500.0) ** 0.5, rel=1e-3)
+    assert row0["grown_s"] == pytest.approx(100.0)
+    assert row0["ellipse_time"] == pytest.approx(T0 + 110.0)
+    assert row0["ellipse_utc"] == "2026-03-01T22:01:50.000Z"
+    # the same as the exported record shown at that time (one rule, core.confidence)
+    rec = tag_result(0, estimate=est, origin=ORIGIN, shown_time_s=T0 + 110.0)
+    assert row0["semi_major_m"] == pytest.approx(rec["semi_major_m"], abs=0.01)
+    assert len(row0["ellipse"]) == 48
+    lat_span = max(p[0] for p in row0["ellipse"]) - min(p[0] for p in row0["ellipse"])
+    assert lat_span * 111.2e3 == pytest.approx(2 * row0["semi_major_m"], rel=0.02)
+    # without sigma_q the ellipse is the estimate's own
+    assert row1["semi_major_m"] == pytest.approx((5.991 * 100.0) ** 0.5, rel=1e-3)
+    assert row1["grown_s"] == 0.0 and row1["ellipse_time"] == T0 + 10.0
+    # the estimate event itself keeps its own time's ellipse
+    assert feed.estimates[0]["semi_major_m"] == pytest.approx((5.991 * 100.0) ** 0.5, rel=1e-3)
+
+
+def test_bad_sigma_q_or_suspect_drops_the_estimate_and_suspect_is_never_localized():
+    feed = Feed(ORIGIN)
+    for bad in ({"sigma_q": float("nan")}, {"sigma_q": -1.0}, {"sigma_q": 1e4},
+                {"sigma_q": True}, {"suspect": 1}):
+        assert feed.publish("estimate", estimate_msg(0, T0, **bad)) is None
+    assert feed.n_dropped == 5 and 0 not in feed.estimates
+    ev = feed.publish("estimate", estimate_msg(0, T0, suspect=True, localized=True))
+    assert ev["status"] == "suspect"
+    assert feed.snapshot()["tags"][0]["status"] == "suspect"
+
+
+def test_suspect_and_grown_ellipses_in_headless_chromium():
+    feed = Feed(ORIGIN, tag_names=["possum", "quoll"])
+    feed.publish("estimate", estimate_msg(0, T0 + 10.0, sigma_q=2.0))
+    feed.publish("estimate", estimate_msg(1, T0 + 10.0, x=300.0, suspect=True, sigma_q=2.0))
+    feed.publish("pose", {"time": T0 + 110.0, "x": 0.0, "y": 0.0, "z": 30.0, "yaw": 0.0})
+    with serving(feed) as server:
+        driver = _chrome()
+        try:
+            driver.get(server.url)
+            wait_for(driver, "return document.querySelectorAll('#tagrows tr[data-tag]')"
+                     ".length === 2", what="two rows")
+            cells = driver.execute_script("""
+                var out = {};
+                document.querySelectorAll('#tagrows tr[data-tag]').forEach(function (tr) {
+                  out[tr.dataset.tag] = [tr.querySelector('.badge').textContent,
+                                         getComputedStyle(tr.querySelector('.badge')).backgroundColor,
+                                         tr.querySelector('.axes').textContent]; });
+                return out;""")
+            assert cells["1"][0] == "suspect \u2013 not localized"
+            assert cells["1"][1] == "rgb(192, 57, 43)"                  # red
+            assert cells["0"][0] == "tracking"
+            # the axes are the grown ones, with the flight time they are grown to
+            assert "at 22:01:50" in cells["0"][2] and cells["0"][2].startswith("55 \u00d7 55")
+            if driver.execute_script("return window.gc.leaflet"):
+                wait_for(driver, "return document.querySelectorAll('path.gc-ellipse').length === 2",
+                         what="two ellipses")
+                strokes = driver.execute_script(
+                    "return Array.from(document.querySelectorAll('path.gc-ellipse'))"
+                    ".map(function (p) { return p.getAttribute('stroke'); });")
+                assert sorted(strokes) == ["#c0392b", "#d35400"]
+                labels = driver.execute_script(
+                    "return Array.from(document.querySelectorAll('.gc-tag-label'))"
+                    ".map(function (e) { return e.textContent; });")
+                assert "quoll \u2013 SUSPECT" in labels
+        finally:
+            driver.quit()

@@ -31,7 +31,7 @@ import time
 import numpy as np
 
 from ..core import messages
-from ..core.confidence import CONFIDENCE_LEVEL, N_SIGMA_95, ellipse_axes
+from ..core.confidence import CONFIDENCE_LEVEL, N_SIGMA_95, ellipse_axes, grown_covariance
 from ..core.ellipse import covariance_ellipse
 from ..core.frames import enu_to_geodetic, wrap_pi
 from ..core.jsonutil import to_jsonable
@@ -48,6 +48,7 @@ STATUSES = ("searching", "tracking", "localized")
 # would also be meaningless there).
 MAX_ENU_M = 1.0e6
 MAX_TAGS = 64
+MAX_SIGMA_Q = 100.0          # m per sqrt(s): a random walk beyond this is no animal's
 ELLIPSE_POINTS = 48
 _VALIDATORS = {"pulse": messages.validate_pulse, "estimate": messages.validate_estimate,
                "pose": messages.validate_pose, "setpoint": messages.validate_setpoint}
@@ -69,8 +70,12 @@ def check_origin(origin):
 
 
 def tag_status(estimate):
-    """searching | tracking | suspect | localized (mission.result.tag_status, the one rule)."""
+    """searching | tracking | suspect | localized (mission.result.tag_status, the one rule);
+    an estimate flagged ``suspect`` is shown suspect even if it says localized: the
+    page never shows a belief the model does not explain as localized."""
     from ..mission.result import tag_status as record_status
+    if estimate is not None and estimate.get("suspect"):
+        return "suspect"
     return record_status(estimate)
 
 
@@ -236,6 +241,7 @@ class Feed:
             if msg["pose_valid"]:
                 self.pulses.append(event)
         elif kind == "estimate":
+            growth = _checked_growth(msg)
             event["lat_deg"], event["lon_deg"] = self._latlon(msg["x"], msg["y"])
             major, minor, heading = ellipse_axes(msg["cov"])
             if not major <= MAX_ENU_M:
@@ -252,6 +258,9 @@ class Feed:
                        semi_major_m=major, semi_minor_m=minor,
                        orientation_deg=event["orientation_deg"], estimate_time=float(msg["time"]),
                        n_updates=int(msg["n_updates"]))
+            self._grown[int(msg["tag"])] = dict(growth, x=float(msg["x"]), y=float(msg["y"]),
+                                                cov=[float(v) for v in msg["cov"]],
+                                                time=float(msg["time"]))
             self.estimates[int(msg["tag"])] = event
         elif kind == "pose":
             event["lat_deg"], event["lon_deg"] = self._latlon(msg["x"], msg["y"], msg["z"])
@@ -326,6 +335,7 @@ class Feed:
         self.actions_enabled = False
         self.action_log = collections.deque(maxlen=50)
         self.planner = None                       # the planner's operator state (update_planner)
+        self._grown = {}                          # tag -> what its ellipse is grown from
 
     def _flight_utc(self, t):
         try:
@@ -343,6 +353,31 @@ class Feed:
         if row["last_heard_time"] is not None and self.flight_time is not None:
             out["age_s"] = max(0.0, self.flight_time - row["last_heard_time"])
         out["planner"] = self._planner_role(row["tag"])
+        out.update(self._grown_ellipse(row["tag"]))
+        return out
+
+    def _grown_ellipse(self, tag):
+        """The tag's 95 % ellipse grown by its random walk (the estimate's
+        ``sigma_q``, core.confidence.grown_covariance) from the estimate's time to
+        the flight clock (``flight_time``): semi-axes, orientation, the ring in
+        lat/lon and the time it is grown to (receiver s, flight UTC). Without
+        ``sigma_q`` it is the estimate's own; no estimate: nothing."""
+        g = self._grown.get(tag)
+        if g is None:
+            return {"ellipse": None, "ellipse_time": None, "ellipse_utc": None, "grown_s": None}
+        shown = g["time"] if self.flight_time is None else max(g["time"], self.flight_time)
+        age = shown - g["time"] if g["sigma_q"] is not None else 0.0
+        cov = grown_covariance(g["cov"], g["sigma_q"] or 0.0, age).ravel()
+        major, minor, heading = ellipse_axes(cov)
+        out = {"ellipse_time": g["time"] + age, "ellipse_utc": self._flight_utc(g["time"] + age),
+               "grown_s": age, "ellipse": None}
+        if major <= MAX_ENU_M:
+            ring = covariance_ellipse(cov, n_sigma=N_SIGMA_95, n_points=ELLIPSE_POINTS)
+            rlat, rlon, _ = enu_to_geodetic(g["x"] + ring[0], g["y"] + ring[1],
+                                            np.zeros(ring.shape[1]), *self.origin)
+            out.update(semi_major_m=major, semi_minor_m=minor,
+                       orientation_deg=math.degrees(heading),
+                       ellipse=[[float(a), float(b)] for a, b in zip(rlat, rlon)])
         return out
 
     def _planner_role(self, tag):
@@ -428,6 +463,21 @@ class Feed:
             for sub in self._subs:
                 sub.offer(line)
         return True
+
+
+def _checked_growth(msg):
+    """The estimate's optional ``sigma_q`` (m per sqrt(s), finite, 0..MAX_SIGMA_Q)
+    and ``suspect`` (bool), checked where they enter; ValueError naming the key."""
+    q = msg.get("sigma_q")
+    if q is not None:
+        if isinstance(q, bool) or not isinstance(q, (int, float, np.floating)) \
+                or not (math.isfinite(q) and 0.0 <= q <= MAX_SIGMA_Q):
+            raise ValueError(f"key 'sigma_q' must be 0..{MAX_SIGMA_Q:g} m per sqrt(s), got {q!r}")
+        q = float(q)
+    suspect = msg.get("suspect", False)
+    if not isinstance(suspect, (bool, np.bool_)):
+        raise ValueError(f"key 'suspect' must be a bool, got {suspect!r}")
+    return {"sigma_q": q}
 
 
 def _tag_index(key, v, allow_none=False):

@@ -133,6 +133,8 @@
   function setEstimate(ev) {
     if (!map) return;
     var color = STATUS_COLOR[ev.status] || "#444", name = (tags[ev.tag] || {}).name || ("tag" + ev.tag);
+    // a suspect belief is tight but the model does not explain the pulses: say so on the map
+    if (ev.status === "suspect") name += " \u2013 SUSPECT";
     var e = estMarks[ev.tag];
     var ringStyle = { className: "gc-ellipse", color: color, weight: 3, fillColor: color,
                       fillOpacity: ev.status === "localized" ? 0.18 : 0.1,
@@ -148,7 +150,9 @@
     } else {
       e.ring.setLatLngs(ev.ellipse); e.ring.setStyle(ringStyle);
       e.dot.setLatLng([ev.lat_deg, ev.lon_deg]); e.dot.setStyle(dotStyle);
+      e.dot.setTooltipContent(name);
     }
+    e.ring._gcStatus = ev.status;
   }
 
   var VEHICLE_SVG =
@@ -203,9 +207,15 @@
       }
       var axes = (r.semi_major_m === null || r.semi_major_m === undefined) ? "\u2013" :
         r.semi_major_m.toFixed(0) + " \u00d7 " + r.semi_minor_m.toFixed(0);
+      // the ellipse is grown by the tag's random walk to this flight time (feed.py)
+      if (r.ellipse_utc && r.grown_s > 0) axes += '<br><span class="grown" title="grown ' + fmt(r.grown_s, 0) +
+        ' s from the estimate">at ' + hms(r.ellipse_utc) + "</span>";
+      var why = r.status === "suspect" ? ' title="SUSPECT: the belief is tight but the model ' +
+        'does not explain the pulses; not localized"' : "";
       html += '<tr data-tag="' + k + '" data-status="' + r.status + '">' +
         '<td class="tagcell"><span class="name">' + escapeHtml(r.name) + "</span><br>" +
-        '<span class="status badge st-' + r.status + '">' + r.status + "</span></td>" +
+        '<span class="status badge st-' + r.status + '"' + why + ">" +
+        (r.status === "suspect" ? "suspect \u2013 not localized" : r.status) + "</span></td>" +
         '<td class="pos num"><span class="lat">' + fmt(r.lat_deg, 5) + '</span><br><span class="lon">' +
         fmt(r.lon_deg, 5) + "</span></td>" +
         '<td class="axes num">' + axes + "</td>" +
@@ -268,6 +278,8 @@
       updateRssiLegend();
       st.estimates.forEach(function (e) { setEstimate(e); noteData(e); });
     }
+    // every state: each ellipse grown to the flight time (the rows' ellipse, feed.py)
+    st.tags.forEach(function (r) { if (r.ellipse && r.lat_deg !== null) setEstimate(r); });
     if (st.pose) { setPose(st.pose); showPose(st.pose); noteData(st.pose); }
     showSetpoint(st.setpoint);
     renderTable();
