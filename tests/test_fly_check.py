@@ -3,6 +3,7 @@ simulated radio: every item reported, and each failing condition (no GPS
 fix, GUID_TIMEOUT out of range, a CW carrier on a channel, no heartbeat, low
 battery, a PX4 parameter) flips its own item to fail while the others stay."""
 import json
+import math
 import os
 import sys
 
@@ -65,6 +66,67 @@ def test_each_failing_condition_fails_its_item(tmp_path, capsys, vehicle_kw, ext
     assert items[failing]["status"] == "fail", items[failing]
     others = [i["item"] for i in result["items"] if i["status"] == "fail"]
     assert others == [failing], others         # nothing else fails with it
+
+
+# -- the polygon fence, vertex by vertex --------------------------------------------------
+
+SITE_POLYGON = [(-34.4400, 148.7200), (-34.4400, 148.7309), (-34.4310, 148.7309),
+                (-34.4310, 148.7200)]           # example.yaml's area
+
+
+def grown(polygon, metres):
+    """The rectangle's corners moved out diagonally by ``metres`` along each axis."""
+    lat0 = sum(p[0] for p in polygon) / len(polygon)
+    lon0 = sum(p[1] for p in polygon) / len(polygon)
+    dlat = metres / 111_195.0
+    dlon = dlat / math.cos(math.radians(lat0))
+    return [(lat + math.copysign(1.0, lat - lat0) * dlat,
+             lon + math.copysign(1.0, lon - lon0) * dlon) for lat, lon in polygon]
+
+
+def fence_items(polygon, command=5001):
+    return {k: {"seq": k, "command": command, "param1": float(len(polygon)), "lat": lat,
+                "lon": lon} for k, (lat, lon) in enumerate(polygon)}
+
+
+def test_fence_compared_vertex_by_vertex():
+    from gnuradio.gyrocopter.analysis.preflight import fence_check
+    from gnuradio.gyrocopter.core.paths import data_path
+    from gnuradio.gyrocopter.core.site import load_site
+    site = load_site(data_path("sites", "example.yaml"))
+    # the site's own polygon, in any start and direction: pass
+    for poly in (SITE_POLYGON, SITE_POLYGON[2:] + SITE_POLYGON[:2], SITE_POLYGON[::-1]):
+        status, detail = fence_check(site, 4, fence_items(poly))
+        assert status == "pass" and "within 0 m" in detail, detail
+    # grown by docs/field.md's 70 m: each corner 99 m out, within the tolerance
+    status, detail = fence_check(site, 4, fence_items(grown(SITE_POLYGON, 70.0)))
+    assert status == "pass" and "within 99 m" in detail, detail
+    # one corner 300 m out: holds the area, but not the site's polygon: warn, naming it
+    moved = list(SITE_POLYGON)
+    moved[2] = grown(SITE_POLYGON, 300.0)[2]
+    status, detail = fence_check(site, 4, fence_items(moved))
+    assert status == "warn" and "vertex 2 is 424 m" in detail, detail
+    # one corner 100 m in: the fence cuts the area
+    moved[2] = grown(SITE_POLYGON, -100.0)[2]
+    status, detail = fence_check(site, 4, fence_items(moved))
+    assert status == "fail" and "site vertex 2" in detail and "cuts" in detail, detail
+    # another shape (5 vertices, holding the area), items lost, circles only, none
+    five = grown(SITE_POLYGON, 70.0) + [(-34.4355, 148.7150)]
+    five = five[:4] + [five[4]]
+    assert fence_check(site, 5, fence_items(five))[0] == "warn"
+    assert "2 read" in fence_check(site, 4, dict(list(fence_items(SITE_POLYGON).items())[:2]))[1]
+    assert "no inclusion polygon" in fence_check(site, 4, fence_items(SITE_POLYGON, 5003))[1]
+    assert fence_check(site, 0, {})[0] == "warn"
+
+
+def test_check_reads_the_uploaded_fence_over_mavlink(tmp_path, capsys):
+    rc, result, items = check(tmp_path, capsys, {"fence": grown(SITE_POLYGON, 70.0)})
+    assert items["polygon fence"]["status"] == "pass", items["polygon fence"]
+    shrunk = list(SITE_POLYGON)
+    shrunk[1] = grown(SITE_POLYGON, -100.0)[1]
+    rc, result, items = check(tmp_path / "2", capsys, {"fence": shrunk})
+    assert rc == 1 and items["polygon fence"]["status"] == "fail", items["polygon fence"]
+    assert [i["item"] for i in result["items"] if i["status"] == "fail"] == ["polygon fence"]
 
 
 def test_px4_vehicle_is_checked_against_px4_parameters(tmp_path, capsys):

@@ -5,8 +5,9 @@ signing), heartbeats as a companion component (193: the commander is 191,
 the telemetry 192), and collects, within ``timeout_s``: the heartbeat (mode,
 armed, autopilot), GPS_RAW_INT (fix type, satellites), SYS_STATUS (battery
 remaining), the named parameters read one by one with PARAM_REQUEST_READ
-(retried), HOME_POSITION (MAV_CMD_REQUEST_MESSAGE) and the number of fence
-items (MISSION_REQUEST_LIST, mission type FENCE). It only asks: it sends
+(retried), HOME_POSITION (MAV_CMD_REQUEST_MESSAGE) and the fence items
+(MISSION_REQUEST_LIST, mission type FENCE, then each item with
+MISSION_REQUEST_INT, retried, and a MISSION_ACK: the download protocol). It only asks: it sends
 no command that changes the vehicle (no mode, no arming, no parameter set).
 Only messages from ``target_system`` / component 1 count; each received
 value is checked for range before it is kept (docs/architecture.md,
@@ -24,6 +25,8 @@ from .params import param_name
 CHECK_COMPONENT = 193            # MAV_COMP_ID_ONBOARD_COMPUTER3
 PARAM_TRIES = 3
 PARAM_WAIT_S = 0.4
+MAX_FENCE_ITEMS = 250            # more than any ground station uploads for one site
+FENCE_ITEM_TRIES = 3
 
 
 class AutopilotReader:
@@ -44,7 +47,7 @@ class AutopilotReader:
                                     allow_remote=allow_remote, signing=signing,
                                     name="mavlink.telemetry_link")
         self.obs = {"connection": connection, "heartbeat": None, "gps": None, "battery_pct": None, "params": {},
-                    "home": None, "fence_items": None, "ignored": 0}
+                    "home": None, "fence_items": None, "fence": {}, "ignored": 0}
         self._last_hb_sent = -1e9
 
     def close(self):
@@ -93,6 +96,13 @@ class AutopilotReader:
         elif kind == "MISSION_COUNT":
             if int(getattr(msg, "mission_type", 0)) == self.m.MAV_MISSION_TYPE_FENCE:
                 self.obs["fence_items"] = int(msg.count)
+        elif kind == "MISSION_ITEM_INT":
+            if int(getattr(msg, "mission_type", 0)) == self.m.MAV_MISSION_TYPE_FENCE:
+                lat, lon, p1 = msg.x * 1e-7, msg.y * 1e-7, float(msg.param1)
+                if -90 <= lat <= 90 and -180 <= lon <= 180 and math.isfinite(p1):
+                    self.obs["fence"][int(msg.seq)] = {"seq": int(msg.seq),
+                                                       "command": int(msg.command),
+                                                       "param1": p1, "lat": lat, "lon": lon}
 
     def pump(self, seconds):
         end = self.clock() + seconds
@@ -130,7 +140,22 @@ class AutopilotReader:
         self.link.mav.mission_request_list_send(ts, 1, self.m.MAV_MISSION_TYPE_FENCE)
         self.wait_for(lambda: self.obs["home"] is not None and self.obs["fence_items"] is not None,
                       1.5)
+        self.read_fence()
         return self.obs
+
+    def read_fence(self):
+        """Each fence item in turn (MISSION_REQUEST_INT), then MISSION_ACK; what
+        arrived is in ``obs["fence"]`` by seq (fewer than ``fence_items``: lost)."""
+        n = self.obs["fence_items"] or 0
+        if n <= 0:
+            return
+        ts, fence = self.target_system, self.m.MAV_MISSION_TYPE_FENCE
+        for seq in range(min(n, MAX_FENCE_ITEMS)):
+            for _ in range(FENCE_ITEM_TRIES):
+                self.link.mav.mission_request_int_send(ts, 1, seq, fence)
+                if self.wait_for(lambda s=seq: s in self.obs["fence"], PARAM_WAIT_S):
+                    break
+        self.link.mav.mission_ack_send(ts, 1, self.m.MAV_MISSION_ACCEPTED, fence)
 
 
 def read_autopilot(connection, names, target_system=1, autopilot="ardupilot", timeout_s=5.0,

@@ -74,7 +74,9 @@ MAX_POSITION_M = 1e6                  # a position setpoint further than this is
 LOG_LENGTH = 100_000                  # entries kept in each of the vehicle's logs
 PILOT_ACTIONS = ("mode", "heartbeat_loss", "link_loss")
 REHEARSAL_MESSAGES = ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET",
-                      "MISSION_REQUEST_LIST", "FILE_TRANSFER_PROTOCOL")
+                      "MISSION_REQUEST_LIST", "FILE_TRANSFER_PROTOCOL", "MISSION_REQUEST_INT",
+                      "MISSION_REQUEST")
+FENCE_POLYGON_VERTEX_INCLUSION = 5001   # MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION
 FTP_OP_NAK = 129
 FTP_ERR_UNKNOWN_COMMAND = 7
 
@@ -149,6 +151,8 @@ class MavlinkVehicle(StreamingThread):
     gps_fix : GPS_RAW_INT fix_type (0-1 no fix, 2 2D, 3 3D, ...)
     battery_pct : SYS_STATUS battery_remaining (%, 0-100)
     heartbeat : False: send no HEARTBEAT at all (a check must fail)
+    fence : the uploaded polygon fence, [(lat_deg, lon_deg), ...] (one inclusion
+        polygon, served as the fence mission list); None: no fence
     """
 
     def __init__(self, connections=("udpin:127.0.0.1:14550",), autopilot="ardupilot",
@@ -158,7 +162,8 @@ class MavlinkVehicle(StreamingThread):
                  max_speed=15.0, max_accel=4.0, max_yaw_rate_deg=200.0, pilot=(),
                  allow_remote=False, signing_key_file="", model_kwargs=None, clock=None,
                  log=None, utc_offset_s=0.0, gps_time=True, answer_timesync=True,
-                 host_clock=None, params=None, gps_fix=3, battery_pct=100.0, heartbeat=True):
+                 host_clock=None, params=None, gps_fix=3, battery_pct=100.0, heartbeat=True,
+                 fence=None):
         check_autopilot(autopilot)
         if isinstance(connections, str):
             connections = (connections,)
@@ -227,6 +232,7 @@ class MavlinkVehicle(StreamingThread):
         self._heartbeat_loss_until = None
         self._link_loss = []               # (until, link indices or None)
         self._init_rehearsal(params, gps_fix, battery_pct, heartbeat)
+        self.fence = self._check_fence(fence)
 
     # -- modes -----------------------------------------------------------
     @property
@@ -530,12 +536,40 @@ class MavlinkVehicle(StreamingThread):
         elif kind == "PARAM_SET":
             self._on_param_set(link, msg)
         elif kind == "MISSION_REQUEST_LIST":
-            # no mission, fence or rally points stored: an empty list of the asked type
+            # no mission or rally points stored: an empty list of the asked type; the
+            # fence's vertices when one was given
             self.stats["missions"] += 1
-            link.mav.mission_count_send(msg.get_srcSystem(), msg.get_srcComponent(), 0,
-                                        int(getattr(msg, "mission_type", 0)))
+            mtype = int(getattr(msg, "mission_type", 0))
+            n = len(self.fence) if mtype == self.mavlink.MAV_MISSION_TYPE_FENCE else 0
+            link.mav.mission_count_send(msg.get_srcSystem(), msg.get_srcComponent(), n, mtype)
+        elif kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+            self._send_fence_item(link, msg)
         elif kind == "FILE_TRANSFER_PROTOCOL":
             self._refuse_ftp(link, msg)
+
+    @staticmethod
+    def _check_fence(fence):
+        if fence is None:
+            return []
+        points = [(float(lat), float(lon)) for lat, lon in fence]
+        if len(points) < 3 or not all(math.isfinite(a) and math.isfinite(b) and abs(a) <= 90
+                                      and abs(b) <= 180 for a, b in points):
+            raise ValueError("fence: at least 3 finite (lat_deg, lon_deg) vertices")
+        return points
+
+    def _send_fence_item(self, link, msg):
+        """One vertex of the fence (MISSION_ITEM_INT, an inclusion polygon's vertex:
+        param1 = its vertex count); a request beyond the list is not answered."""
+        m = self.mavlink
+        seq = int(msg.seq)
+        if int(getattr(msg, "mission_type", 0)) != m.MAV_MISSION_TYPE_FENCE \
+                or not 0 <= seq < len(self.fence):
+            return
+        lat, lon = self.fence[seq]
+        link.mav.mission_item_int_send(
+            msg.get_srcSystem(), msg.get_srcComponent(), seq, m.MAV_FRAME_GLOBAL,
+            FENCE_POLYGON_VERTEX_INCLUSION, 0, 1, float(len(self.fence)), 0.0, 0.0, 0.0,
+            int(round(lat * 1e7)), int(round(lon * 1e7)), 0.0, m.MAV_MISSION_TYPE_FENCE)
 
     def _param_id(self, msg):
         from .params import param_name
