@@ -131,22 +131,20 @@ class web_map(gr.basic_block):
         self.handle("setpoint", msg)
 
     def _on_status(self, msg):
-        if self.off:
-            return
-        try:
-            self.feed.update_vehicle(from_pmt(msg))
-        except Exception as exc:  # noqa: BLE001  (no exception leaves a handler)
-            self.n_undecodable += 1
-            self.logger.warn(f"dropping status message: {exc}")
+        self._to_feed("status", self.feed.update_vehicle if not self.off else None, msg)
 
     def _on_planner_state(self, msg):
-        if self.off:
+        self._to_feed("planner state", self.feed.update_planner if not self.off else None, msg)
+
+    def _to_feed(self, what, update, msg):
+        """Hand a status-like message to the feed's ``update``; never raises."""
+        if update is None:          # the map is off
             return
         try:
-            self.feed.update_planner(from_pmt(msg))
+            update(from_pmt(msg))
         except Exception as exc:  # noqa: BLE001  (no exception leaves a handler)
             self.n_undecodable += 1
-            self.logger.warn(f"dropping planner state message: {exc}")
+            self.logger.warn(f"dropping {what} message: {exc}")
 
     # -- operator actions: the tracker's and the planner's command ports, STATUSTEXT
     # through the commander

@@ -35,7 +35,9 @@ uses (docs/field.md, "MAVLink facts" and "Flight safety"):
   it answers PARAM_REQUEST_LIST / PARAM_REQUEST_READ / PARAM_SET for the
   parameters of ``mavlink.params`` (``params`` overrides them),
   MAV_CMD_REQUEST_MESSAGE for AUTOPILOT_VERSION and HOME_POSITION, an empty
-  mission, fence and rally list (MISSION_COUNT 0), refuses MAVLink FTP with
+  mission and rally list (MISSION_COUNT 0), the fence list empty or, with
+  ``fence``, one inclusion polygon served item by item (MISSION_REQUEST_INT ->
+  MISSION_ITEM_INT), refuses MAVLink FTP with
   a NAK (so MAVProxy and QGroundControl fall back to the parameter protocol
   instead of timing out), sends GPS_RAW_INT (``gps_fix``) and a battery
   level in SYS_STATUS (``battery_pct``), and answers a new peer's first
