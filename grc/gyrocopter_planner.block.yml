@@ -177,6 +177,9 @@ inputs:
 - domain: message
   id: status
   optional: true
+- domain: message
+  id: command
+  optional: true
 
 outputs:
 - domain: message
@@ -184,6 +187,9 @@ outputs:
   optional: true
 - domain: message
   id: gcs
+  optional: true
+- domain: message
+  id: state
   optional: true
 
 templates:
@@ -251,6 +257,6 @@ documentation: |-
   clock_epoch: UNIX time (UTC) of receiver time 0; 0 when the receiver clock is UNIX time (UHD with PC-clock sync, as in the B200mini flowgraphs); the simulator's start_epoch in a simulation.
   flight_time_s: the sortie's flight-time budget, s (0: none, the paper's planner): the planner flies home in time to land with reserve_s left, measured from the first pose; the autopilot's BATTERY_STATUS time remaining (the MAVLink Commander's battery reports on the status port) refines it (docs/planner.md "Endurance").
   reserve_s: flight time to land with, s, after the flight home at cruise speed; reaching it sends the vehicle home (return, then hold at home) and publishes "flight-time reserve reached, flying home" on the gcs port (connect it to the commander's gcs: a STATUSTEXT).
-  Ports: estimates (in), pose (in), status (in: the MAVLink Commander's status; the plan is held while the companion is not in control), setpoints (out), gcs (out: the reserve announcement).
+  Ports: estimates (in), pose (in), status (in: the MAVLink Commander's status; the plan is held while the companion is not in control), command (in: the operator's commands, e.g. from the Web Map's planner_commands: {cmd: set_aside | bring_back | choose | forget, tag: N} or {cmd: pause | resume}; a set-aside tag is no target until brought back, pause holds in place until resume (resume never overrides the commander's hold), a chosen tag is the target until it is localized or set aside; a malformed command is dropped with a warning and counted, one that cannot be done is refused with a warning; docs/planner.md "Operator commands"), setpoints (out), gcs (out: the reserve announcement), state (out: after each command and whenever it changes, paused / held / chosen / set_aside / silent and the command's answer, for the Web Map's planner_state).
 
 file_format: 1

@@ -236,3 +236,255 @@ def test_page_actions_in_headless_chromium(tmp_path):
             assert actions.counts["accepted"] == 1
         finally:
             driver.quit()
+
+
+# -- the planner's actions, through a flowgraph: web_map -> planner -> web_map -----------
+
+def poll_until(predicate, timeout=10.0, what="condition"):
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what}")
+        time.sleep(0.02)
+
+
+@contextlib.contextmanager
+def planner_flowgraph(tmp_path, connect_planner=True):
+    """A web_map with actions and a planner (two tags heard, tag 2 not), wired
+    planner_commands -> command and state -> planner_state; gcs to a message_debug."""
+    from gnuradio import blocks, gr
+    from gnuradio.gyrocopter.pmtdict import to_pmt
+    from gnuradio.gyrocopter.planner_block import planner
+    from gnuradio.gyrocopter.web_map_block import web_map
+    token_file = tmp_path / "token"
+    token_file.write_text(TOKEN + "\n")
+    wm = web_map(*ORIGIN, port=0, tag_names=["possum", "quoll", "bandicoot"],
+                 tag_freqs=[150.02e6, 150.05e6, 150.08e6], actions=True,
+                 token_file=str(token_file))
+    pl = planner(mode="continuous", area=(0.0, 1000.0, 0.0, 1000.0), n_tags=3, watchdog=False)
+    for tag, (x, y) in enumerate(((560.0, 500.0), (500.0, 900.0))):
+        pl._on_estimate(to_pmt({"tag": tag, "time": 0.0, "x": x, "y": y,
+                                "cov": [400.0, 0.0, 0.0, 400.0], "det_cov": 1.6e5,
+                                "localized": False, "n_eff": 100.0, "n_updates": 10}))
+    gcs = blocks.message_debug()
+    tb = gr.top_block()
+    if connect_planner:
+        tb.msg_connect(wm, "planner_commands", pl, "command")
+        tb.msg_connect(pl, "state", wm, "planner_state")
+    tb.msg_connect(wm, "gcs", gcs, "store")
+    tb.start()
+    try:
+        yield wm, pl, gcs
+    finally:
+        tb.stop()
+        tb.wait()
+        wm.close()
+
+
+def gcs_texts(gcs):
+    import pmt
+    return [pmt.symbol_to_string(pmt.dict_ref(gcs.get_message(i), pmt.intern("text"), pmt.PMT_NIL))
+            for i in range(gcs.num_messages())]
+
+
+def test_planner_actions_over_http_reach_the_planner_and_are_answered(tmp_path):
+    with planner_flowgraph(tmp_path) as (wm, pl, gcs):
+        good = {TOKEN_HEADER: TOKEN}
+        status, reply = post(wm.url, {"action": "choose", "tag": 1}, good)
+        assert status == 200 and reply["ok"] and reply["id"] == 1
+        poll_until(lambda: pl.planner.chosen == 1, what="the planner's choice")
+        poll_until(lambda: (wm.feed.snapshot()["planner"] or {}).get("command"),
+                   what="the planner's answer on the page's state")
+        snap = wm.feed.snapshot()
+        assert snap["planner"]["command"] == {"id": 1, "cmd": "choose", "tag": 1, "ok": True,
+                                              "text": "tag1 chosen: the target until "
+                                                      "localized or set aside"}
+        assert [r["planner"] for r in snap["tags"]] == [None, "chosen", None]
+        # a valid action the planner cannot do: answered, refused, counted
+        status, reply = post(wm.url, {"action": "choose", "tag": 2}, good)
+        assert status == 200
+        poll_until(lambda: wm.feed.snapshot()["planner"]["command"]["id"] == reply["id"],
+                   what="the refusal")
+        answer = wm.feed.snapshot()["planner"]["command"]
+        assert answer["ok"] is False and "not heard" in answer["text"] and pl.n_refused == 1
+        for action, check in (("set_aside", lambda: pl.planner.set_aside_tags() == [0]),
+                              ("pause", lambda: pl.planner.paused),
+                              ("resume", lambda: not pl.planner.paused),
+                              ("bring_back", lambda: pl.planner.set_aside_tags() == [])):
+            status, _ = post(wm.url, {"action": action, "tag": 0}, good)
+            assert status == 200
+            poll_until(check, what=action)
+        # forget goes to the tracker's port and makes the planner drop its belief
+        assert post(wm.url, {"action": "forget", "tag": 1}, good)[0] == 200
+        poll_until(lambda: pl.planner.chosen is None, what="the planner forgetting tag 1")
+        poll_until(lambda: len(gcs_texts(gcs)) == 7, what="7 STATUSTEXTs")
+        assert gcs_texts(gcs) == ["gyrocopter: operator: " + t for t in (
+            "choose tag1", "choose tag2", "set aside tag0", "pause", "resume",
+            "bring back tag0", "forget tag1")]
+        # malformed commands straight to the planner's port: dropped, counted, never raised
+        import pmt
+        from gnuradio.gyrocopter.pmtdict import to_pmt
+        before = pl.n_dropped
+        for bad in (pmt.intern("pause"), to_pmt({"cmd": "fly_away"}),
+                    to_pmt({"cmd": "choose", "tag": 99}), to_pmt({"cmd": "pause", "id": "x"})):
+            pl._on_command(bad)
+        assert pl.n_dropped == before + 4 and pl.n_errors == 0 and not pl.planner.paused
+
+
+def test_planner_actions_are_refused_while_no_planner_is_wired(tmp_path):
+    with planner_flowgraph(tmp_path, connect_planner=False) as (wm, pl, gcs):
+        good = {TOKEN_HEADER: TOKEN}
+        for body in ({"action": "pause"}, {"action": "choose", "tag": 1},
+                     {"action": "set_aside", "tag": 0}):
+            status, reply = post(wm.url, body, good)
+            assert status == 501 and "this flowgraph cannot" in reply["error"]
+        assert post(wm.url, {"action": "pause"})[0] == 401          # no token first
+        assert not pl.planner.paused and pl.planner.chosen is None
+        assert gcs_texts(gcs) == []
+        # a bad planner state on the web map's input is dropped and counted
+        from gnuradio.gyrocopter.pmtdict import to_pmt
+        before = wm.n_dropped
+        wm._on_planner_state(to_pmt({"paused": 1, "held": False}))
+        wm._on_planner_state(to_pmt({"paused": True, "held": False, "chosen": 70}))
+        assert wm.n_dropped == before + 2 and wm.feed.snapshot()["planner"] is None
+
+
+def test_planner_action_round_trip_in_headless_chromium(tmp_path):
+    with planner_flowgraph(tmp_path) as (wm, pl, gcs):
+        driver = _chrome()
+        try:
+            driver.get(wm.url)
+            wait_for(driver, "return !document.getElementById('op-actions').hidden",
+                     what="the actions shown")
+
+            def click(action, tag, token=TOKEN):
+                driver.execute_script(
+                    "var t = document.getElementById('op-token'); t.value = arguments[0];"
+                    "document.getElementById('op-tag').value = arguments[1];"
+                    "window.gcOperator.lastReply = null; window.gcOperator.answer = null;",
+                    token, str(tag))
+                driver.find_element("id", f"op-{action}").click()
+                wait_for(driver, "return window.gcOperator.lastReply !== null", what="a reply")
+                return driver.execute_script("return window.gcOperator.lastReply.status")
+
+            # refused without the token and with a wrong one: the planner unchanged
+            assert click("pause", 0, "") == 401
+            assert click("pause", 0, "wrong-token-wrong-token") == 403
+            assert "refused" in driver.find_element("id", "op-reply").text
+            assert not pl.planner.paused
+
+            # pause: the planner holds, and the page shows its answer and state
+            assert click("pause", 0) == 200
+            wait_for(driver, "return window.gcOperator.answer !== null", what="the answer")
+            assert pl.planner.paused
+            round_trip = driver.execute_script(
+                "return (window.gcOperator.answeredAt - window.gcOperator.clickedAt) / 1000;")
+            print(f"\nplanner action round trip (click -> planner paused -> its answer shown "
+                  f"in the page): {round_trip * 1e3:.0f} ms")
+            assert 0 < round_trip < 1.0
+            assert "planner did it: planner paused" in driver.find_element("id", "op-reply").text
+            wait_for(driver, "return document.getElementById('op-planner').textContent"
+                     ".indexOf('PAUSED') >= 0", what="PAUSED on the page")
+
+            # choose a tag not heard yet: the planner refuses, the page says why
+            assert click("choose", 2) == 200
+            wait_for(driver, "return window.gcOperator.answer !== null", what="the refusal")
+            assert "planner refused: tag2 not heard yet" in \
+                driver.find_element("id", "op-reply").text and pl.planner.chosen is None
+            # choose tag 1: the row says so
+            assert click("choose", 1) == 200
+            wait_for(driver, "return window.gcOperator.answer !== null", what="the choice")
+            assert pl.planner.chosen == 1
+            wait_for(driver, "var td = document.querySelector('#op-tags tr[data-tag=\"1\"] "
+                     ".op-role'); return td && td.textContent === 'chosen'", what="the row")
+            assert click("resume", 0) == 200
+            wait_for(driver, "return window.gcOperator.answer !== null", what="resumed")
+            assert not pl.planner.paused
+            assert "PAUSED" not in driver.find_element("id", "op-planner").text
+        finally:
+            driver.quit()
+
+
+# -- the ellipse grown to now, and suspect tags -----------------------------------------
+
+def estimate_msg(tag, t, x=100.0, y=200.0, var=100.0, **extra):
+    return dict({"tag": tag, "time": t, "x": x, "y": y, "cov": [var, 0.0, 0.0, var],
+                 "det_cov": var * var, "localized": False, "n_eff": 500.0, "n_updates": 30},
+                **extra)
+
+
+def test_rows_carry_the_ellipse_grown_to_the_flight_time():
+    from gnuradio.gyrocopter.mission.result import tag_result
+    feed = Feed(ORIGIN, clock=lambda: T0 + 86400.0)
+    est = estimate_msg(0, T0 + 10.0, var=100.0, sigma_q=2.0)
+    assert feed.publish("estimate", est) is not None
+    feed.publish("estimate", estimate_msg(1, T0 + 10.0, var=100.0))          # no sigma_q
+    row0, row1 = feed.snapshot()["tags"]
+    assert row0["grown_s"] == 0.0 and row0["ellipse_time"] == T0 + 10.0
+    feed.publish("pose", {"time": T0 + 110.0, "x": 0.0, "y": 0.0, "z": 30.0, "yaw": 0.0})
+    row0, row1 = feed.snapshot()["tags"]
+    # 100 s of a 2 m / sqrt(s) walk: 100 + 4 * 100 m^2 per axis, 95 %: sqrt(5.991 * 500)
+    assert row0["semi_major_m"] == pytest.approx((5.991 * 500.0) ** 0.5, rel=1e-3)
+    assert row0["grown_s"] == pytest.approx(100.0)
+    assert row0["ellipse_time"] == pytest.approx(T0 + 110.0)
+    assert row0["ellipse_utc"] == "2026-03-01T22:01:50.000Z"
+    # the same as the exported record shown at that time (one rule, core.confidence)
+    rec = tag_result(0, estimate=est, origin=ORIGIN, shown_time_s=T0 + 110.0)
+    assert row0["semi_major_m"] == pytest.approx(rec["semi_major_m"], abs=0.01)
+    assert len(row0["ellipse"]) == 48
+    lat_span = max(p[0] for p in row0["ellipse"]) - min(p[0] for p in row0["ellipse"])
+    assert lat_span * 111.2e3 == pytest.approx(2 * row0["semi_major_m"], rel=0.02)
+    # without sigma_q the ellipse is the estimate's own
+    assert row1["semi_major_m"] == pytest.approx((5.991 * 100.0) ** 0.5, rel=1e-3)
+    assert row1["grown_s"] == 0.0 and row1["ellipse_time"] == T0 + 10.0
+    # the estimate event itself keeps its own time's ellipse
+    assert feed.estimates[0]["semi_major_m"] == pytest.approx((5.991 * 100.0) ** 0.5, rel=1e-3)
+
+
+def test_bad_sigma_q_or_suspect_drops_the_estimate_and_suspect_is_never_localized():
+    feed = Feed(ORIGIN)
+    for bad in ({"sigma_q": float("nan")}, {"sigma_q": -1.0}, {"sigma_q": 1e4},
+                {"sigma_q": True}, {"suspect": 1}):
+        assert feed.publish("estimate", estimate_msg(0, T0, **bad)) is None
+    assert feed.n_dropped == 5 and 0 not in feed.estimates
+    ev = feed.publish("estimate", estimate_msg(0, T0, suspect=True, localized=True))
+    assert ev["status"] == "suspect"
+    assert feed.snapshot()["tags"][0]["status"] == "suspect"
+
+
+def test_suspect_and_grown_ellipses_in_headless_chromium():
+    feed = Feed(ORIGIN, tag_names=["possum", "quoll"])
+    feed.publish("estimate", estimate_msg(0, T0 + 10.0, sigma_q=2.0))
+    feed.publish("estimate", estimate_msg(1, T0 + 10.0, x=300.0, suspect=True, sigma_q=2.0))
+    feed.publish("pose", {"time": T0 + 110.0, "x": 0.0, "y": 0.0, "z": 30.0, "yaw": 0.0})
+    with serving(feed) as server:
+        driver = _chrome()
+        try:
+            driver.get(server.url)
+            wait_for(driver, "return document.querySelectorAll('#tagrows tr[data-tag]')"
+                     ".length === 2", what="two rows")
+            cells = driver.execute_script("""
+                var out = {};
+                document.querySelectorAll('#tagrows tr[data-tag]').forEach(function (tr) {
+                  out[tr.dataset.tag] = [tr.querySelector('.badge').textContent,
+                                         getComputedStyle(tr.querySelector('.badge')).backgroundColor,
+                                         tr.querySelector('.axes').textContent]; });
+                return out;""")
+            assert cells["1"][0] == "suspect \u2013 not localized"
+            assert cells["1"][1] == "rgb(192, 57, 43)"                  # red
+            assert cells["0"][0] == "tracking"
+            # the axes are the grown ones, with the flight time they are grown to
+            assert "at 22:01:50" in cells["0"][2] and cells["0"][2].startswith("55 \u00d7 55")
+            if driver.execute_script("return window.gc.leaflet"):
+                wait_for(driver, "return document.querySelectorAll('path.gc-ellipse').length === 2",
+                         what="two ellipses")
+                strokes = driver.execute_script(
+                    "return Array.from(document.querySelectorAll('path.gc-ellipse'))"
+                    ".map(function (p) { return p.getAttribute('stroke'); });")
+                assert sorted(strokes) == ["#c0392b", "#d35400"]
+                labels = driver.execute_script(
+                    "return Array.from(document.querySelectorAll('.gc-tag-label'))"
+                    ".map(function (e) { return e.textContent; });")
+                assert "quoll \u2013 SUSPECT" in labels
+        finally:
+            driver.quit()

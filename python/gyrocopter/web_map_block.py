@@ -9,8 +9,14 @@ origin and pushes it to every open page over server-sent events. The
 armed) and vehicle status (battery_pct, gps_fix) for the page's vehicle line.
 The page is read-only unless ``actions`` is set: then the operator may
 forget or reset a tag (published on ``commands``, for the tracker's
-``command`` port), each action announced on ``gcs`` (for the commander's
-``gcs`` port: STATUSTEXT) and logged; the token the page needs is printed
+``command`` port, and as ``forget`` on ``planner_commands``, so the planner
+drops its copy of the belief), set a tag aside or bring it back, pause or
+resume the planner and choose the next tag (published on
+``planner_commands``, for the planner's ``command`` port, with an ``id``;
+refused with 501 while that port is not connected); the planner's answer
+and state come back on ``planner_state`` and are shown on the page. Each
+action is announced on ``gcs`` (for the commander's ``gcs`` port:
+STATUSTEXT) and logged; the token the page needs is printed
 at start (or read from ``token_file``; web/actions.py). The server binds
 when the block is made (a port in use is an error naming it), serves from
 ``start()`` and stops in ``stop()``.
@@ -19,17 +25,21 @@ A malformed message is dropped with a warning and counted
 """
 from __future__ import annotations
 
+import itertools
+
 import pmt
 from gnuradio import gr
 
 from .pmtdict import from_pmt, to_pmt
 from .web import Feed, WebMapServer
-from .web.actions import Actions, token_notice
+from .web.actions import PLANNER_ACTIONS, Actions, token_notice
 from .web.server import DEFAULT_BIND, DEFAULT_PORT
 
 PORT_STATUS = pmt.intern("status")
 PORT_COMMANDS = pmt.intern("commands")
 PORT_GCS = pmt.intern("gcs")
+PORT_PLANNER_COMMANDS = pmt.intern("planner_commands")
+PORT_PLANNER_STATE = pmt.intern("planner_state")
 
 class web_map(gr.basic_block):
     """Live map in the browser (see module docstring).
@@ -37,7 +47,8 @@ class web_map(gr.basic_block):
     Parameters
     ----------
     origin_lat, origin_lon, origin_alt : geodetic origin (deg, deg, m) of the
-        ENU frame of the messages.
+        ENU frame of the messages; origin_lat or origin_lon None: the map is off
+        (no server; a warning says why), as when a flight uses the EKF origin.
     bind : address to listen on; 127.0.0.1 (this computer only) unless the
         page must reach a tablet on the network (then the network's address
         or 0.0.0.0: anyone on that network can read the positions).
@@ -53,11 +64,17 @@ class web_map(gr.basic_block):
                  port=DEFAULT_PORT, tag_names=None, tag_freqs=None, actions=False,
                  token_file="", utc_offset_s=0.0):
         gr.basic_block.__init__(self, name="web_map", in_sig=None, out_sig=None)
-        self.feed = Feed((origin_lat, origin_lon, origin_alt), tag_names=tag_names,
-                         tag_freqs=tag_freqs, utc_offset_s=utc_offset_s)
-        self.actions = self._make_actions(token_file, tag_freqs, tag_names) if actions else None
-        self.server = WebMapServer(self.feed, bind=bind, port=port, actions=self.actions)
         self.n_undecodable = 0
+        # no origin (a flowgraph flying about the autopilot's EKF origin, whose
+        # lat/lon it does not know): no page rather than a page of wrong positions
+        self.off = origin_lat is None or origin_lon is None
+        self.feed = None if self.off else Feed((origin_lat, origin_lon, origin_alt),
+                                               tag_names=tag_names, tag_freqs=tag_freqs,
+                                               utc_offset_s=utc_offset_s)
+        self.actions = (self._make_actions(token_file, tag_freqs, tag_names)
+                        if actions and not self.off else None)
+        self.server = None if self.off else WebMapServer(self.feed, bind=bind, port=port,
+                                                         actions=self.actions)
         # (GNU Radio calls a Python handler by its method name: one method per port)
         for port_name, handler in (("pulses", self._on_pulse), ("estimates", self._on_estimate),
                                    ("pose", self._on_pose), ("setpoints", self._on_setpoint)):
@@ -68,6 +85,13 @@ class web_map(gr.basic_block):
         self.set_msg_handler(PORT_STATUS, self._on_status)
         self.message_port_register_out(PORT_COMMANDS)
         self.message_port_register_out(PORT_GCS)
+        self.message_port_register_in(PORT_PLANNER_STATE)
+        self.set_msg_handler(PORT_PLANNER_STATE, self._on_planner_state)
+        self.message_port_register_out(PORT_PLANNER_COMMANDS)
+        if self.off:
+            self.logger.warn("web map off: no origin (give the ENU origin's latitude and "
+                             "longitude, e.g. origin_lla, to serve the page)")
+            return
         self.logger.info(f"web map on {self.server.url}")
         if self.actions is not None:
             self.logger.info(token_notice(self.actions, self.server.url))
@@ -75,14 +99,17 @@ class web_map(gr.basic_block):
     @property
     def n_dropped(self):
         """Messages dropped: not a PMT dict, or refused by the feed (by reason in feed.dropped)."""
-        return self.n_undecodable + self.feed.n_dropped
+        return self.n_undecodable + (0 if self.off else self.feed.n_dropped)
 
     @property
     def url(self):
-        return self.server.url
+        """The page's address, None when the map is off (no origin)."""
+        return None if self.off else self.server.url
 
     def handle(self, kind, msg):
         """One message of ``kind`` (pulse, estimate, pose, setpoint) as a PMT; never raises."""
+        if self.off:
+            return
         try:
             d = from_pmt(msg)
         except Exception as exc:  # noqa: BLE001  (no exception leaves a handler)
@@ -104,34 +131,70 @@ class web_map(gr.basic_block):
         self.handle("setpoint", msg)
 
     def _on_status(self, msg):
+        self._to_feed("status", self.feed.update_vehicle if not self.off else None, msg)
+
+    def _on_planner_state(self, msg):
+        self._to_feed("planner state", self.feed.update_planner if not self.off else None, msg)
+
+    def _to_feed(self, what, update, msg):
+        """Hand a status-like message to the feed's ``update``; never raises."""
+        if update is None:          # the map is off
+            return
         try:
-            self.feed.update_vehicle(from_pmt(msg))
+            update(from_pmt(msg))
         except Exception as exc:  # noqa: BLE001  (no exception leaves a handler)
             self.n_undecodable += 1
-            self.logger.warn(f"dropping status message: {exc}")
+            self.logger.warn(f"dropping {what} message: {exc}")
 
-    # -- operator actions: the tracker's command port, STATUSTEXT through the commander
+    # -- operator actions: the tracker's and the planner's command ports, STATUSTEXT
+    # through the commander
     def _make_actions(self, token_file, tag_freqs, tag_names):
         n = len(tag_freqs or []) or len(tag_names or []) or None
-        return Actions({"forget": lambda tag: self._command("forget", tag),
-                        "reset": lambda tag: self._command("reset", tag)},
-                       token_file=token_file, announce=self._announce, n_tags=n)
+        self._command_ids = itertools.count(1)     # (next() is atomic: HTTP threads)
+        handlers = {"forget": lambda tag: self._command("forget", tag),
+                    "reset": lambda tag: self._command("reset", tag)}
+        for name in PLANNER_ACTIONS:
+            handlers[name] = (lambda name: lambda tag: self._planner_command(name, tag))(name)
+        return Actions(handlers, token_file=token_file, announce=self._announce, n_tags=n,
+                       can=self._can)
+
+    def _connected(self, port):
+        return pmt.length(self.message_subscribers(port)) > 0
+
+    def _can(self, name):
+        """A planner action needs the planner's command port connected (else 501)."""
+        return name not in PLANNER_ACTIONS or self._connected(PORT_PLANNER_COMMANDS)
 
     def _command(self, cmd, tag):
         self.message_port_pub(PORT_COMMANDS, to_pmt({"cmd": cmd, "tag": int(tag)}))
+        if self._connected(PORT_PLANNER_COMMANDS):
+            # the tracker drops (forget) or restarts (reset) the filter: the planner's
+            # copy of the belief goes too, until the tracker's next estimate
+            self._planner_command("forget", tag)
+
+    def _planner_command(self, cmd, tag):
+        cid = next(self._command_ids)
+        d = {"cmd": cmd, "id": cid}
+        if tag is not None:
+            d["tag"] = int(tag)
+        self.message_port_pub(PORT_PLANNER_COMMANDS, to_pmt(d))
+        return {"id": cid}
 
     def _announce(self, text):
         self.message_port_pub(PORT_GCS, to_pmt({"text": "gyrocopter: " + text,
                                                 "severity": "notice"}))
 
     def start(self):
-        self.server.start()
+        if not self.off:
+            self.server.start()
         return True
 
     def stop(self):
-        self.server.stop()
+        if not self.off:
+            self.server.stop()
         return True
 
     def close(self):
         """Free the port (the flowgraph can no longer serve the page)."""
-        self.server.close()
+        if not self.off:
+            self.server.close()
