@@ -52,9 +52,13 @@ def test_without_a_budget_the_planner_never_returns_for_a_reserve():
 
 @pytest.fixture(scope="module")
 def survey():
+    # Algorithm 1: 400 s batteries are not enough for its mission here. (The informative
+    # planner, the default, localizes every tag within one 400 s battery; with shorter
+    # ones its sorties after the first swap localize nothing yet: a known limitation,
+    # docs/planner.md "Endurance".)
     sc = default_scenario()
     return run_survey(sc, flight_time_s=400.0, reserve_s=60.0, swap_s=60.0, seed=0,
-                      tracker_overrides={"n_particles": 2000})
+                      planner_mode="continuous", tracker_overrides={"n_particles": 2000})
 
 
 def test_a_survey_flies_sorties_until_every_tag_is_localized(survey):
@@ -86,6 +90,7 @@ def test_a_survey_finds_the_tags_as_well_as_one_endless_flight(survey):
 
 def test_the_survey_command_prints_each_tags_flight(tmp_path):
     proc = subprocess.run([*CLI, "survey", "--flight-time", "400", "--swap", "60",
+                           "--planner", "continuous",
                            "--particles", "2000", "-o", str(tmp_path / "s"), "--json"],
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr

@@ -34,6 +34,11 @@ def add_arguments(parser):
                         help="give up after this many sorties (default 10)")
     parser.add_argument("--max-time", type=options.positive, default=20000.0, metavar="S",
                         help="give up after this much simulated time, swaps included (s)")
+    parser.add_argument("--planner", choices=("continuous", "discretized", "informative"),
+                        default=None,
+                        help="planner (default: the scenario's, else informative; the "
+                             "survey across batteries is measured with continuous, "
+                             "docs/planner.md \"Endurance\")")
     parser.add_argument("--seed", type=options.seed, default=0, help="seed (default 0)")
     parser.add_argument("--particles", type=options.particles, default=None,
                         help="particles per tag (default: the tracker's)")
@@ -60,7 +65,7 @@ def run(args) -> int:
     result, survey = run_survey(scenario, args.flight_time, reserve_s=args.reserve,
                                 swap_s=args.swap, max_flights=args.max_flights,
                                 max_time_s=args.max_time, seed=args.seed,
-                                tracker_overrides=overrides)
+                                planner_mode=args.planner, tracker_overrides=overrides)
     d = result.to_dict()
     d["survey"] = survey
     for rec, flight in zip(d["results"], survey["tag_flight"]):
