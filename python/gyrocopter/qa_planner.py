@@ -206,7 +206,7 @@ class qa_planner(gr_unittest.TestCase):
         head = blocks.head(gr.sizeof_gr_complex, int(duration_s * samp_rate))
         veh = counting_vehicle(samp_rate=samp_rate, x=500.0, y=500.0, z=30.0,
                                pose_rate_hz=10.0)
-        pl = planner(area=(0.0, 1000.0, 0.0, 1000.0), altitude=30.0, watchdog=False)
+        pl = planner(mode="continuous", area=(0.0, 1000.0, 0.0, 1000.0), altitude=30.0, watchdog=False)
         # one setpoint per pose (both 10 Hz), handled by the vehicle before it goes on
         gate = lockstep(samp_rate / 10.0, lambda: veh._samples == gate.passed
                         and veh.n_handled >= veh.n_poses)
