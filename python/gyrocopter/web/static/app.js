@@ -152,7 +152,7 @@
     } else {
       e.ring.setLatLngs(ev.ellipse); e.ring.setStyle(ringStyle);
       e.dot.setLatLng([ev.lat_deg, ev.lon_deg]); e.dot.setStyle(dotStyle);
-      e.dot.setTooltipContent(name);
+      e.dot.setTooltipContent(textElement(name));   // names are text, never HTML
     }
     e.ring._gcStatus = ev.status;
   }
@@ -211,7 +211,7 @@
         r.semi_major_m.toFixed(0) + " \u00d7 " + r.semi_minor_m.toFixed(0);
       // the ellipse is grown by the tag's random walk to this flight time (feed.py)
       if (r.ellipse_utc && r.grown_s > 0) axes += '<br><span class="grown" title="grown ' + fmt(r.grown_s, 0) +
-        ' s from the estimate">at ' + hms(r.ellipse_utc) + "</span>";
+        ' s from the estimate">at ' + escapeHtml(hms(r.ellipse_utc)) + "</span>";
       var why = r.status === "suspect" ? ' title="SUSPECT: the belief is tight but the model ' +
         'does not explain the pulses; not localized"' : "";
       var st = escapeHtml(r.status);
