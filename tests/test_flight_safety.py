@@ -825,7 +825,7 @@ def test_planner_block_status_port():
     from gnuradio.gyrocopter.pmtdict import from_pmt, to_pmt
 
     tb = gr.top_block()
-    pl = planner_block(area=(0.0, 1000.0, 0.0, 1000.0), altitude=30.0, watchdog=False)
+    pl = planner_block(mode="continuous", area=(0.0, 1000.0, 0.0, 1000.0), altitude=30.0, watchdog=False)
     sink = blocks.message_debug()
     tb.msg_connect(pl, "setpoints", sink, "store")
     tb.start()

@@ -10,6 +10,7 @@ sending), so every time and count asserted is exact whatever the load.
 """
 import collections
 import math
+import re
 import select
 import socket
 import time
@@ -400,17 +401,18 @@ def test_poses_land_on_the_receiver_clock_with_timesync_despite_a_host_22_min_of
     # heard it first at 1000.03 s: its first SYSTEM_TIME left at 1001.0 s)
     assert t.stats["timesync"] == t.link_clock.counts["timesync_requests"] == 12
     assert f.vehicle.stats["timesync"] == 12 and t.stats["timesync_rejected"] == 0
-    # the clock reports: the mapping alone (UTC = the host's), then with the
-    # autopilot's UTC, then every 10 s
+    # the clock reports: the first with the autopilot's UTC already (the vehicle
+    # greets a new peer at once, its SYSTEM_TIME with it), then every 10 s
     times = [round(r["time"] - UNIX0 - 1000.0, 6) for r in f.reports]
-    assert times == [0.06, 1.03, 11.03]
-    assert [r["utc_source"] for r in f.reports] == ["host", "autopilot", "autopilot"]
-    gps = f.reports[1]
+    assert times == [0.06, 10.06]
+    assert [r["utc_source"] for r in f.reports] == ["autopilot", "autopilot"]
+    gps = f.reports[0]
     assert gps["clock_offset_s"] == pytest.approx(HOST_BEHIND_S, abs=0.0015)
     assert gps["latency_s"] == pytest.approx(LATENCY_S, abs=1e-6)
     assert gps["utc"] - gps["time"] == pytest.approx(HOST_BEHIND_S, abs=0.0015)
     assert all(r["sync"] == "timesync" for r in f.reports)
-    assert any("1320.000 s behind" in text for level, text in f.logs if level == "warn")
+    # (the first estimate, from one SYSTEM_TIME, is within the 1 ms of time_boot_ms)
+    assert any(re.search(r"1320\.00\d s behind", text) for level, text in f.logs if level == "warn")
 
 
 def test_without_timesync_poses_are_late_by_the_link_delay_and_it_says_so(clock_flight):

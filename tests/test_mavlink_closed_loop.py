@@ -42,7 +42,7 @@ def test_planner_flies_the_mavlink_vehicle_toward_the_tag(vehicle):
     command_port, telemetry_port, proc = vehicle
     tb = gr.top_block()
     tel = gyrocopter.mavlink_telemetry(f"udpin:127.0.0.1:{telemetry_port}")
-    pl = gyrocopter.planner(area=(0.0, 1000.0, 0.0, 1000.0), altitude=30.0)
+    pl = gyrocopter.planner(mode="continuous", area=(0.0, 1000.0, 0.0, 1000.0), altitude=30.0)
     cmd = gyrocopter.mavlink_commander(f"udpout:127.0.0.1:{command_port}", enable=True,
                                        set_mode=True, mode_delay_s=0.0)
     poses = blocks.message_debug()
