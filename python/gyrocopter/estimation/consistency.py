@@ -53,28 +53,15 @@ def predictive_normal_score(innovation, s, weights, outlier_prob=0.0, outlier_sc
     return float(ndtri(min(max(u, SCORE_CLIP), 1.0 - SCORE_CLIP)))
 
 
-class NoiseScale:
-    """lambda: how much wider the innovations are than the model's s: the mean
-    square of the last ``window`` normal scores taken at lambda = 1, with
-    ``prior_scores`` pseudo-scores of 1 (so the first wild pulses widen s at
-    once, and a few calm ones cannot sharpen it), clipped to [1, max_scale]."""
+class ScoreWindow:
+    """The squares of the last ``window`` normal scores (push / state / restore)."""
 
-    def __init__(self, window=30, max_scale=25.0, prior_scores=3.0):
-        if window < 2 or prior_scores < 0 or max_scale < 1.0:
-            raise ValueError("NoiseScale: window >= 2, prior_scores >= 0, max_scale >= 1")
+    def __init__(self, window):
         self.window = int(window)
-        self.max_scale = float(max_scale)
-        self.prior_scores = float(prior_scores)
         self.scores2 = deque(maxlen=self.window)
 
     def push(self, score):
         self.scores2.append(score * score)
-
-    @property
-    def value(self):
-        total = self.prior_scores + sum(self.scores2)
-        n = self.prior_scores + len(self.scores2)
-        return 1.0 if n <= 0 else min(max(total / n, 1.0), self.max_scale)
 
     def state(self):
         return tuple(self.scores2)
@@ -83,19 +70,35 @@ class NoiseScale:
         self.scores2 = deque(state, maxlen=self.window)
 
 
-class ConsistencyTest:
+class NoiseScale(ScoreWindow):
+    """lambda: how much wider the innovations are than the model's s: the mean
+    square of the last ``window`` normal scores taken at lambda = 1, with
+    ``prior_scores`` pseudo-scores of 1 (so the first wild pulses widen s at
+    once, and a few calm ones cannot sharpen it), clipped to [1, max_scale]."""
+
+    def __init__(self, window=30, max_scale=25.0, prior_scores=3.0):
+        if window < 2 or prior_scores < 0 or max_scale < 1.0:
+            raise ValueError("NoiseScale: window >= 2, prior_scores >= 0, max_scale >= 1")
+        super().__init__(window)
+        self.max_scale = float(max_scale)
+        self.prior_scores = float(prior_scores)
+
+    @property
+    def value(self):
+        total = self.prior_scores + sum(self.scores2)
+        n = self.prior_scores + len(self.scores2)
+        return 1.0 if n <= 0 else min(max(total / n, 1.0), self.max_scale)
+
+
+class ConsistencyTest(ScoreWindow):
     """Chi-square test on the sum of the last ``window`` squared normal scores."""
 
     def __init__(self, window=20, alpha=0.01):
         if window < 2 or not 0.0 < alpha < 1.0:
             raise ValueError("ConsistencyTest: window >= 2 and alpha in (0, 1)")
-        self.window = int(window)
+        super().__init__(window)
         self.alpha = float(alpha)
-        self.scores2 = deque(maxlen=self.window)
         self._limit = {}
-
-    def push(self, score):
-        self.scores2.append(score * score)
 
     def limit(self, n):
         """The chi-square(n) 1 - alpha point."""
@@ -126,9 +129,3 @@ class ConsistencyTest:
         if total > self.limit(self.window) or (n >= self.window // 2 and total > self.limit(n)):
             return False
         return True if n >= self.window else None
-
-    def state(self):
-        return tuple(self.scores2)
-
-    def restore(self, state):
-        self.scores2 = deque(state, maxlen=self.window)

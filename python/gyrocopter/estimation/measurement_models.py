@@ -55,7 +55,6 @@ class GainTable:
         self._scale = self.n / (2.0 * math.pi)
         grid = np.arange(self.n) * (2.0 * math.pi / self.n)
         self.table = np.ascontiguousarray(self.pattern.gain_db(grid), dtype=float)
-        self._slope2 = None   # (dG/dPhi)^2 on the same grid, built when first asked for
         # offset that makes every index positive before the mask (Phi >= -4 pi)
         self._bias = 2.0 * self.n + 0.5
 
@@ -81,35 +80,6 @@ class GainTable:
         idx = bearing.astype(np.intp)
         idx &= self._mask
         return self.table[idx]
-
-
-    def gain_and_bearing_var_from(self, px, py, ux, uy, yaw, position_sd_m, min_range_m=1.0):
-        """(gain, variance of the gain from the bearing's uncertainty) per particle.
-
-        A horizontal position uncertainty ``position_sd_m`` (GPS, the tag's
-        motion within a period, the particle's kernel) moves the relative
-        bearing of a source at horizontal range r by about position_sd / r
-        rad, so the predicted gain is uncertain by (dG/dPhi)^2 (sd / r)^2
-        (dB^2): negligible far away, large for particles within a few metres
-        of the vehicle, whose bearing the model cannot predict (without it,
-        those particles fit any RSSI sequence and the belief follows the
-        vehicle; docs/tracker.md "Near the vehicle")."""
-        if self._slope2 is None:
-            grid = np.arange(self.n) * (2.0 * math.pi / self.n)
-            self._slope2 = np.ascontiguousarray(self.pattern.dgain_db(grid) ** 2)
-        dx = px - ux
-        dy = py - uy
-        bearing = np.arctan2(dx, dy)
-        bearing *= self._scale
-        bearing += self._bias - yaw * self._scale
-        idx = bearing.astype(np.intp)
-        idx &= self._mask
-        r2 = dx * dx
-        r2 += dy * dy
-        np.maximum(r2, min_range_m * min_range_m, out=r2)
-        var = self._slope2[idx] * (position_sd_m * position_sd_m)
-        var /= r2
-        return self.table[idx], var
 
 
 def window_gains(table, px, py, x, y, yaw):
@@ -259,8 +229,7 @@ class OffsetInnovations:
         self.var = math.inf
         self.time = None
 
-    def update(self, residual, offset, time, pulse_var=0.0, scale=1.0, on_innovation=None,
-               particle_var=None):
+    def update(self, residual, offset, time, pulse_var=0.0, scale=1.0, on_innovation=None):
         """Log-likelihood per particle of residual e = z - g, and the new offset means.
 
         ``offset`` is None at the start of a segment. ``pulse_var``: the
@@ -268,13 +237,8 @@ class OffsetInnovations:
         docs/detector.md "RSSI at low SNR"), added to sigma^2 for this pulse.
         ``scale``: the noise scale lambda >= 1 (estimation/consistency.py) that
         widens the innovation variance in the likelihood; the offset's Kalman
-        gain, the same for every lambda, is unchanged. ``particle_var``: an
-        extra variance per particle (the gain's own uncertainty,
-        GainTable.gain_and_bearing_var_from) added to the likelihood's s; the
-        offset's gain keeps the shared variance (an approximation: it is large
-        only for the few particles next to the vehicle). ``on_innovation(v, s)``,
-        if given, sees the innovations and their unscaled variance (s per
-        particle with ``particle_var``) first.
+        gain, the same for every lambda, is unchanged. ``on_innovation(v, s)``,
+        if given, sees the innovations and their unscaled variance first.
         """
         r2 = self.sigma2 + pulse_var                    # this pulse's measurement variance
         if self.time is None or offset is None or not math.isfinite(self.var):
@@ -286,10 +250,9 @@ class OffsetInnovations:
         prior_var = self.var + self.q2 * dt
         s = prior_var + r2                              # innovation variance
         innovation = residual - offset
-        s_like = s if particle_var is None else s + particle_var
         if on_innovation is not None:
-            on_innovation(innovation, s_like)
-        loglik = robust_gaussian_loglik(innovation, scale * s_like, self.outlier_prob,
+            on_innovation(innovation, s)
+        loglik = robust_gaussian_loglik(innovation, scale * s, self.outlier_prob,
                                         self.OUTLIER_SCALE)
         gain = prior_var / s
         self.var = (1.0 - gain) * prior_var

@@ -231,36 +231,21 @@ class TagFilter:
     def weights(self):
         return self.pf.weights
 
-    def _apply(self, time, loglik_fn, heard_at=None):
-        """Predict to ``time``, then update with loglik_fn(px, py) (paper eqs.
-        (bayesian_predict/update)); ``heard_at``: the vehicle's (x, y) when the
-        measurement was taken, for the confirmation range of the localization."""
+    def _apply(self, time, loglik_fn):
+        """Predict to ``time``, then update with loglik_fn(px, py) (paper eqs. (bayesian_predict/update))."""
         self.pf.predict_to(time)
         ok = self.pf.update(loglik_fn(self.pf.px, self.pf.py))
         if ok and self.localized_time is None:
-            self._judge_localized(heard_at)
+            self._judge_localized()
         return ok
 
-    def _confirmed(self, heard_at):
-        """The measurement was taken within ``confirm_range_m`` of the estimate (or no
-        range is set): a fix is confirmed only from near it, where the collar is in
-        line of sight and a wrong belief is refuted by what is heard, or by silence
-        (docs/tracker.md "Localization")."""
-        r = self.config.get("confirm_range_m")
-        if r is None or heard_at is None:
-            return True
-        mean = self.pf.mean()
-        return math.hypot(mean[0] - heard_at[0], mean[1] - heard_at[1]) <= r
-
-    def _judge_localized(self, heard_at=None):
+    def _judge_localized(self):
         """Localized once det(cov) < N_th on ``localize_updates`` consecutive updates of a
-        unimodal cloud (DEFAULT_LOCALIZE_UPDATES; the paper's test is one update), each
-        heard within ``confirm_range_m`` of the estimate, while the model explains the
-        data (else the tag is ``suspect``)."""
+        unimodal cloud (DEFAULT_LOCALIZE_UPDATES; the paper's test is one update), while
+        the model explains the data (else the tag is ``suspect``)."""
         c = self.config
         if (self.pf.det_cov() < c["localized_det"]
-                and self.pf.bimodality() <= c["localize_max_bimodality"]
-                and self._confirmed(heard_at)):
+                and self.pf.bimodality() <= c["localize_max_bimodality"]):
             # a tight, unimodal cloud the model cannot explain is suspect, never
             # localized; one it has not been tested on a full window yet waits
             verdict = self.explains_data()
@@ -370,8 +355,7 @@ class WindowTagFilter(TagFilter):
         x, y, yaw = (np.asarray(window[k], dtype=float) for k in ("x", "y", "yaw"))
         pulse_var = window_rssi_var(window)
         return self._apply(window["time"], lambda px, py: differenced_window_loglik(
-            diff, window_gains(self.gain, px, py, x, y, yaw), sigma, pulse_var),
-            (float(x[-1]), float(y[-1])))
+            diff, window_gains(self.gain, px, py, x, y, yaw), sigma, pulse_var))
 
 
 def pulse_rssi_var(pulse):
@@ -472,6 +456,7 @@ class OffsetTagFilter(PulseTagFilter):
             self.test.restore([float(v) for v in state.get("test_scores2", [])])
 
     def _restart_segment(self):
+        """A new segment: the offset is unknown again (flat prior; no per-particle means)."""
         self.offset.restart()
         self.pf.aux.pop("offset", None)
 
@@ -504,34 +489,23 @@ class OffsetTagFilter(PulseTagFilter):
 
     def _forget_formulation_time(self):
         super()._forget_formulation_time()
-        self.offset.restart()
-        self.pf.aux.pop("offset", None)
+        self._restart_segment()
 
     def _update_pulse(self, pulse):
         t = pulse["time"]
         pulse_var = pulse_rssi_var(pulse)  # (checked before any state changes)
         if t - self._last_pulse_time > self.config["max_gap"]:
-            # restart: the offset is unknown again after a long gap
-            self.offset.restart()
-            self.pf.aux.pop("offset", None)
+            self._restart_segment()   # the offset is unknown again after a long gap
         self._last_pulse_time = t
         z = pulse["rssi_db"]
 
 
         lam = 1.0 if self.noise_scale is None else self.noise_scale.value
 
-        position_sd = self.config["bearing_position_sd_m"]
-
         def loglik(px, py):
-            if position_sd:
-                gain, gain_var = self.gain.gain_and_bearing_var_from(
-                    px, py, pulse["x"], pulse["y"], pulse["yaw"], position_sd)
-            else:
-                gain = self.gain.gain_from(px, py, pulse["x"], pulse["y"], pulse["yaw"])
-                gain_var = None
+            residual = z - self.gain.gain_from(px, py, pulse["x"], pulse["y"], pulse["yaw"])
             ll, self.pf.aux["offset"] = self.offset.update(
-                z - gain, self.pf.aux.get("offset"), t, pulse_var, lam, self._score(lam),
-                gain_var)
+                residual, self.pf.aux.get("offset"), t, pulse_var, lam, self._score(lam))
             return ll
 
         if "offset" not in self.pf.aux:
@@ -539,7 +513,7 @@ class OffsetTagFilter(PulseTagFilter):
             self.pf.predict_to(t)
             loglik(self.pf.px, self.pf.py)
             return False
-        return self._apply(t, loglik, (pulse["x"], pulse["y"]))
+        return self._apply(t, loglik)
 
 
 class RssiTagFilter(PulseTagFilter):
@@ -560,7 +534,7 @@ class RssiTagFilter(PulseTagFilter):
                                       c["rssi_d0"], c["tag_z"]) + self.gain.gain_from(px, py, ux, uy, yaw)
             return rssi_loglik(z, h, sigma)
 
-        return self._apply(pulse["time"], loglik, (pulse["x"], pulse["y"]))
+        return self._apply(pulse["time"], loglik)
 
 
 class DualAntennaTagFilter(PulseTagFilter):
@@ -580,7 +554,7 @@ class DualAntennaTagFilter(PulseTagFilter):
         sigma_diff = math.sqrt(2.0) * c["sigma_db"]  # both receivers add sigma^2
         return self._apply(pulse["time"], lambda px, py: dual_antenna_loglik(
             diff, self.gain.gain_from(px, py, pulse["x"], pulse["y"], pulse["yaw"]),
-            c["omni_gain_db"], sigma_diff), (pulse["x"], pulse["y"]))
+            c["omni_gain_db"], sigma_diff))
 
 
 class BearingTagFilter(TagFilter):
@@ -590,7 +564,7 @@ class BearingTagFilter(TagFilter):
         validate_bearing(meas)
         return self._apply(meas["time"], lambda px, py: bearing_loglik(
             meas["bearing_rad"], px, py, meas["x"], meas["y"], meas["sigma_rad"],
-            self.config["bearing_distribution"]), (meas["x"], meas["y"]))
+            self.config["bearing_distribution"]))
 
 
 FORMULATIONS = {
@@ -695,8 +669,6 @@ class TrackerConfig:
     silence_period_s: float = 1.0
     silence_delay_s: float = 2.0
     silence_wrong_prior: float = 0.01
-    confirm_range_m: Optional[float] = None
-    bearing_position_sd_m: float = 0.0
     min_ess_fraction: float = DEFAULT_MIN_ESS_FRACTION
 
     def __post_init__(self):
@@ -760,10 +732,6 @@ class TrackerConfig:
                 for field_name, option in names.items():
                     text = text.replace(f"silence {field_name} ", f"{option} ")
                 raise ValueError(text) from None
-        put("bearing_position_sd_m", checks.non_negative("bearing_position_sd_m",
-                                                         self.bearing_position_sd_m))
-        if self.confirm_range_m is not None:
-            put("confirm_range_m", checks.positive("confirm_range_m", self.confirm_range_m))
 
     def silence_model(self):
         """The missed-detection model (estimation/silence.py), or None when
@@ -873,8 +841,6 @@ class MultiTagTracker:
             "noise_scale_max": config.noise_scale_max,
             "consistency_window": config.consistency_window,
             "consistency_alpha": config.consistency_alpha,
-            "confirm_range_m": config.confirm_range_m,
-            "bearing_position_sd_m": config.bearing_position_sd_m,
             "min_ess_fraction": config.min_ess_fraction,
         }
         self.model = resolved
