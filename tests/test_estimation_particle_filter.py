@@ -159,3 +159,45 @@ def test_bimodality_of_two_separated_lobes_is_near_one():
     # a cloud collapsed to a point has no second mode
     assert pf_with(np.full((100, 2), 7.0)).bimodality() == pytest.approx(1.0 / 3.0)
     assert pf_with(np.full((100, 2), 500.0 + 1.0 / 3.0)).bimodality() == pytest.approx(1.0 / 3.0)
+
+
+def test_a_static_state_is_drawn_at_reset_kept_through_resampling_and_roughened():
+    pf = make_pf(20000, seed=6, resample_threshold=1.0, regularization=1.0)
+    pf.add_state("b", lambda k, rng: rng.normal(0.0, 0.1, k))
+    assert pf.aux["b"].shape == (pf.n,)
+    # a likelihood on x only: b stays its prior N(0, 0.1^2), roughened by h
+    pf.update(-0.5 * ((pf.particles[:, 0] - 300.0) / 50.0) ** 2)
+    assert pf.n_resamples == 1
+    h = (4.0 / (pf.n * 4)) ** (1 / 6)
+    sd_sample = 0.1 * math.sqrt(2.0 / pf.n)     # sd of a sample sd of N values
+    assert abs(np.std(pf.aux["b"]) - 0.1 * math.sqrt(1 + h * h)) < 5 * sd_sample
+    # prediction never moves it
+    before = pf.aux["b"].copy()
+    pf.predict(10.0)
+    np.testing.assert_array_equal(pf.aux["b"], before)
+    # a reset draws it again from its prior; other aux arrays go
+    pf.aux["offset"] = np.zeros(pf.n)
+    pf.reset()
+    assert set(pf.aux) == {"b"} and not np.array_equal(pf.aux["b"], before)
+
+
+def test_a_static_state_follows_its_particles_through_resampling():
+    pf = make_pf(400, resample_threshold=1.0, regularization=0.0)
+    pf.add_state("b", lambda k, rng: np.zeros(k))
+    pf.aux["b"] = np.arange(pf.n, dtype=float)      # each particle's own label
+    start = pf.particles.copy()
+    pf.update(-0.5 * ((pf.particles[:, 0] - 300) / 50) ** 2)
+    np.testing.assert_array_equal(pf.particles, start[pf.aux["b"].astype(int)])
+
+
+def test_mix_in_keeps_the_static_state_of_kept_particles_and_draws_the_new_ones():
+    pf = make_pf(1000, seed=7)
+    pf.add_state("b", lambda k, rng: np.full(k, -1.0))
+    pf.aux["b"] = np.arange(pf.n, dtype=float)
+    pf.aux["offset"] = np.zeros(pf.n)
+    start = pf.particles.copy()
+    pf.mix_in(np.full((100, 2), 500.0))
+    b = pf.aux["b"]
+    assert set(pf.aux) == {"b"} and b.shape == (pf.n,)
+    np.testing.assert_array_equal(b[900:], -1.0)                 # the new particles' prior
+    np.testing.assert_array_equal(pf.particles[:900], start[b[:900].astype(int)])

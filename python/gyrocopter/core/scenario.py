@@ -447,10 +447,17 @@ class EstimatorSpec:
     localize_max_bimodality: Optional[float] = _spec("float", default=None, optional=True,
                                                      above=0.0, maximum=1.0)
     max_gap: Optional[float] = _spec("float", default=None, optional=True, above=0.0)
+    # the prior sd of the antenna's heading error the tracker estimates, and the part
+    # of it that differs between tags (docs/tracker.md "Boresight error")
+    boresight_sd_deg: Optional[float] = _spec("float", default=None, optional=True,
+                                              minimum=0.0, maximum=45.0)
+    boresight_tag_sd_deg: Optional[float] = _spec("float", default=None, optional=True,
+                                                  minimum=0.0, maximum=45.0)
 
     # the TrackerConfig fields a scenario may set (estimation.tracker.TrackerConfig)
     TRACKER_OPTIONS = ("model", "n_particles", "m", "max_gap", "offset_drift_db",
-                       "outlier_prob", "localize_updates", "localize_max_bimodality")
+                       "outlier_prob", "localize_updates", "localize_max_bimodality",
+                       "boresight_sd_deg", "boresight_tag_sd_deg")
 
     def tracker_options(self):
         """TrackerConfig fields this section sets beyond the paper's model (nulls left out)."""

@@ -16,6 +16,12 @@
   bandwidth), so the cloud cannot collapse onto a few copies.
 * Auxiliary per-particle arrays (``aux``; e.g. the Rao-Blackwellised offset
   mean) are resampled with the particles.
+* Static states (``add_state``; e.g. the boresight error of the tracker,
+  docs/tracker.md "Boresight error"): further per-particle components that
+  never move in prediction, drawn from their prior at reset and for every
+  particle ``mix_in`` adds, roughened with the same kernel factor after a
+  resample (so the cloud keeps exploring them), marginalised out of every
+  summary (mean and covariance stay those of x, y).
 * Snapshots: the arrays are never modified in place (every step builds new
   ones), so ``snapshot()`` keeps references, costs nothing, and ``restore()``
   returns the filter to that state exactly; ``is_finite()`` says whether the
@@ -95,6 +101,7 @@ class ParticleFilter:
         self.last_beta = 1.0
         # optimal Gaussian-kernel bandwidth factor for d = 2
         self._h_opt = (4.0 / (self.n * (STATE_DIM + 2))) ** (1.0 / (STATE_DIM + 4))
+        self.state_draws = {}    # static state name -> draw(k, rng), see add_state
         self.reset(prior)
 
     # -- state ----------------------------------------------------------
@@ -131,7 +138,7 @@ class ParticleFilter:
         self.log_weights = np.full(self.n, -math.log(self.n))
         self._weights = None
         self._summary = None
-        self.aux = {}
+        self.aux = {name: draw(self.n, self.rng) for name, draw in self.state_draws.items()}
         self.time = None
         self.n_updates = 0
         self.n_rejected = 0
@@ -159,6 +166,12 @@ class ParticleFilter:
         """Effective sample size 1 / sum w^2, in [1, N]."""
         w = self.weights
         return float(1.0 / np.dot(w, w))
+
+    def add_state(self, name, draw):
+        """A static per-particle state ``aux[name]``, drawn now by ``draw(k, rng)``
+        (k values from its prior) and again at reset and for new particles."""
+        self.state_draws[name] = draw
+        self.aux[name] = np.asarray(draw(self.n, self.rng), dtype=float)
 
     # -- prediction (paper eq. (bayesian_predict)) ------------------------
     def predict(self, dt):
@@ -248,12 +261,24 @@ class ParticleFilter:
         self.n_resamples += 1
         if cov is not None:
             self.roughen(cov)
+            self._roughen_states()
+
+    def _roughen_states(self):
+        """The kernel jitter of ``roughen`` on each static state, scaled by its own spread."""
+        h = self._h_opt * self.regularization
+        for name in self.state_draws:
+            value = self.aux[name]
+            sd = float(np.std(value))
+            if sd > 0.0 and math.isfinite(sd):
+                self.aux[name] = value + (h * sd) * self.rng.standard_normal(self.n)
 
     def mix_in(self, new_particles):
         """Keep N - k particles of the cloud (systematic resampling) and add the k
         ``new_particles`` (k, 2), every weight 1/N: the cloud then gives the
         share k / N to where the new particles are (estimation/silence.py).
-        Auxiliary arrays are dropped (the new particles have no values)."""
+        Static states are kept for the kept particles and drawn from their prior
+        for the new ones; other auxiliary arrays are dropped (the new particles
+        have no values)."""
         new = np.asarray(new_particles, dtype=float).reshape(-1, STATE_DIM)
         k = len(new)
         if k == 0:
@@ -262,7 +287,8 @@ class ParticleFilter:
             raise ValueError(f"mix_in: {k} new particles for a cloud of {self.n}")
         idx = systematic_resample_indices(self.weights, self.rng, self.n - k)
         self._xy = np.concatenate([self._xy[:, idx], new.T], axis=1)
-        self.aux = {}
+        self.aux = {name: np.concatenate([self.aux[name][idx], draw(k, self.rng)])
+                    for name, draw in self.state_draws.items()}
         self.log_weights = np.full(self.n, -math.log(self.n))
         self.n_resamples += 1
 

@@ -48,6 +48,7 @@ import numpy as np
 from ..core import validate as checks
 from ..core.messages import (MessageError, validate, validate_pose, validate_pulse,
                              validate_window)
+from .boresight import BoresightBelief, gaussian_log_ratio
 from .consistency import ConsistencyTest, NoiseScale, predictive_normal_score
 from .measurement_models import (GainTable, OffsetInnovations, bearing_loglik,
                                  differenced_window_loglik, dual_antenna_loglik,
@@ -77,6 +78,10 @@ DEFAULT_CONSISTENCY_ALPHA = 0.01
 DEFAULT_SILENCE_RANGE_M = 200.0
 # one pulse may not leave fewer than 2 % of the particles effective (ParticleFilter._tempered)
 DEFAULT_MIN_ESS_FRACTION = 0.02
+# prior sd (deg) of the boresight error of pseudo_bearing_offset (docs/tracker.md
+# "Boresight error"): an antenna heading error common to all of a tag's pulses
+DEFAULT_BORESIGHT_SD_DEG = 0.0
+DEFAULT_BORESIGHT_TAG_SD_DEG = 2.0  # tau: the part of it that differs between tags
 # Localization decision (docs/tracker.md "Localization"): det(cov) < N_th must hold on this
 # many consecutive updates of a cloud that is not bimodal along its major axis (bimodality
 # coefficient at most that of a uniform distribution, 5/9), so neither a transient dip of
@@ -429,6 +434,36 @@ class OffsetTagFilter(PulseTagFilter):
                             if c["noise_scale_window"] else None)
         self.test = (ConsistencyTest(c["consistency_window"], c["consistency_alpha"])
                      if c["consistency_window"] else None)
+        sd = math.radians(c["boresight_sd_deg"])
+        self.boresight_prior = (0.0, sd)
+        if sd > 0.0:
+            # the antenna's true heading is the pose's yaw plus an unknown error b
+            # common to the tag's pulses, each particle carrying its own b
+            # (estimation/boresight.py, docs/tracker.md "Boresight error")
+            self.pf.add_state("boresight", lambda k, rng: rng.normal(*self.boresight_prior, k))
+
+    def set_boresight_prior(self, mean, sd, fresh=False):
+        """Replace the prior of the tag's boresight error b by N(mean, sd^2): the
+        weights are multiplied by the ratio of the new prior to the old one under
+        the data seen (estimation/boresight.py); ``fresh``: a filter that has seen
+        nothing draws its b anew instead."""
+        if "boresight" not in self.pf.aux or not sd > 0.0:
+            return
+        new = (float(mean), float(sd))
+        old, self.boresight_prior = self.boresight_prior, new
+        if fresh:
+            self.pf.aux["boresight"] = self.pf.rng.normal(*new, self.pf.n)
+        elif new != old:
+            self.pf.update(gaussian_log_ratio(self.pf.aux["boresight"], new, old))
+
+    def boresight_summary(self):
+        """(mean, sd) rad of the tag's b under its particles, or None without the state."""
+        b = self.pf.aux.get("boresight")
+        if b is None:
+            return None
+        w = self.pf.weights
+        mean = float(np.dot(w, b))
+        return mean, math.sqrt(max(float(np.dot(w, (b - mean) ** 2)), 0.0))
 
     def _formulation_state(self):
         return (self._last_pulse_time, self.offset.var, self.offset.time,
@@ -503,7 +538,10 @@ class OffsetTagFilter(PulseTagFilter):
         lam = 1.0 if self.noise_scale is None else self.noise_scale.value
 
         def loglik(px, py):
-            residual = z - self.gain.gain_from(px, py, pulse["x"], pulse["y"], pulse["yaw"])
+            yaw = pulse["yaw"]
+            if "boresight" in self.pf.aux:
+                yaw = yaw + self.pf.aux["boresight"]
+            residual = z - self.gain.gain_from(px, py, pulse["x"], pulse["y"], yaw)
             ll, self.pf.aux["offset"] = self.offset.update(
                 residual, self.pf.aux.get("offset"), t, pulse_var, lam, self._score(lam))
             return ll
@@ -670,6 +708,9 @@ class TrackerConfig:
     silence_delay_s: float = 2.0
     silence_wrong_prior: float = 0.01
     min_ess_fraction: float = DEFAULT_MIN_ESS_FRACTION
+    boresight_sd_deg: float = DEFAULT_BORESIGHT_SD_DEG
+    boresight_tag_sd_deg: float = DEFAULT_BORESIGHT_TAG_SD_DEG
+    boresight_shared: bool = True
 
     def __post_init__(self):
         def put(name, value):
@@ -713,6 +754,13 @@ class TrackerConfig:
             if n == 1:
                 raise ValueError(f"{name} must be 0 (off) or >= 2, got 1")
             put(name, n)
+        for name in ("boresight_sd_deg", "boresight_tag_sd_deg"):
+            put(name, checks.non_negative(name, getattr(self, name)))
+            if getattr(self, name) > 45.0:
+                raise ValueError(f"{name} must be in [0, 45] deg, got {getattr(self, name)!r}")
+        if not isinstance(self.boresight_shared, (bool, np.bool_)):
+            raise ValueError(f"boresight_shared must be true or false, got {self.boresight_shared!r}")
+        put("boresight_shared", bool(self.boresight_shared))
         put("noise_scale_max", checks.finite("noise_scale_max", self.noise_scale_max))
         if self.noise_scale_max < 1.0:
             raise ValueError(f"noise_scale_max must be >= 1, got {self.noise_scale_max!r}")
@@ -842,7 +890,13 @@ class MultiTagTracker:
             "consistency_window": config.consistency_window,
             "consistency_alpha": config.consistency_alpha,
             "min_ess_fraction": config.min_ess_fraction,
+            "boresight_sd_deg": config.boresight_sd_deg,
         }
+        # the vehicle's boresight error, shared between tags (estimation/boresight.py)
+        self.boresight = (BoresightBelief(math.radians(config.boresight_sd_deg),
+                                          math.radians(config.boresight_tag_sd_deg))
+                          if config.boresight_sd_deg > 0.0 and config.boresight_shared
+                          and resolved == "pseudo_bearing_offset" else None)
         self.model = resolved
         self.n_tags = config.n_tags
         self.seed = config.seed
@@ -887,7 +941,25 @@ class MultiTagTracker:
         if f is None and create:
             rng = np.random.default_rng(None if self.seed is None else [self.seed, tag])
             f = self._filters[tag] = FORMULATIONS[self.model](tag, self.config, self.gain, rng)
+            if self.boresight is not None:
+                f.set_boresight_prior(*self.boresight.tag_prior(), fresh=True)
         return f
+
+    def _share_boresight(self, tag, f):
+        """A tag just localized: its boresight error informs the vehicle's, and every
+        tag not localized yet takes the new prior (estimation/boresight.py)."""
+        if self.boresight is None or tag in self.boresight.contributions:
+            return
+        b = f.pf.aux.get("boresight")
+        if b is None or not self.boresight.contribute(tag, b, f.pf.weights, f.boresight_prior):
+            return
+        self._spread_boresight()
+
+    def _spread_boresight(self):
+        prior = self.boresight.tag_prior()
+        for other, g in self._filters.items():
+            if g.localized_time is None and other not in self.boresight.contributions:
+                g.set_boresight_prior(*prior)
 
     @property
     def tags(self):
@@ -998,6 +1070,8 @@ class MultiTagTracker:
         if t is not None:
             self.clock.accept(t)
             f.last_time = t if f.last_time is None else max(f.last_time, t)
+        if updated and f.localized_time is not None:
+            self._share_boresight(tag, f)
         return f.estimate() if updated else None
 
     def process_pulse(self, pulse):
@@ -1119,10 +1193,20 @@ class MultiTagTracker:
         f = self._filters.get(tag)
         if f is not None:
             f.reset()
+            self._unshare_boresight(tag)
+            if self.boresight is not None:
+                f.set_boresight_prior(*self.boresight.tag_prior(), fresh=True)
 
     def forget(self, tag):
         """Drop a tag's filter entirely."""
         self._filters.pop(tag, None)
+        self._unshare_boresight(tag)
+
+    def _unshare_boresight(self, tag):
+        """An operator's reset or forget: what the tag said of the boresight goes too."""
+        if self.boresight is not None and tag in self.boresight.contributions:
+            self.boresight.forget(tag)
+            self._spread_boresight()
 
     # -- checkpoints (resume across a reboot or a battery swap, docs/tracker.md) --------
     def checkpoint_state(self):
@@ -1130,7 +1214,10 @@ class MultiTagTracker:
         arrays are taken by reference (the filter replaces them, never writes
         into them, so a worker thread may serialise them later). Returns
         {"model", "n_particles", "area", "tags": {tag: {"xy" (2, N), "log_weights"
-        (N,), "time", "last_time", "localized_time", "n_updates", "n_below"}}}."""
+        (N,), "time", "last_time", "localized_time", "n_updates", "n_below"}},
+        "boresight"}; with a boresight state (docs/tracker.md "Boresight error")
+        each tag also has "boresight" (N,) and "boresight_prior" [mean, sd], and
+        "boresight" is the vehicle's belief (``BoresightBelief.state``)."""
         tags = {}
         for tag, f in self._filters.items():
             pf = f.pf
@@ -1138,8 +1225,12 @@ class MultiTagTracker:
                               "last_time": f.last_time, "localized_time": f.localized_time,
                               "n_updates": int(pf.n_updates), "n_below": int(f._n_below),
                               "judgement": f.judgement_state()}
+            if "boresight" in pf.aux:
+                tags[int(tag)].update(boresight=pf.aux["boresight"],
+                                      boresight_prior=list(f.boresight_prior))
         return {"model": self.model, "n_particles": int(self.config["n_particles"]),
-                "area": list(self.config["area"]), "tags": tags}
+                "area": list(self.config["area"]), "tags": tags,
+                "boresight": None if self.boresight is None else self.boresight.state()}
 
     def restore_state(self, state, time_shift_s=0.0):
         """Start each tag of a ``checkpoint_state`` from its saved belief, its times
@@ -1160,14 +1251,30 @@ class MultiTagTracker:
                 raise ValueError(f"checkpoint: tag {tag}: particles must be 2 x N finite "
                                  f"numbers with N log-weights")
             pf = f.pf
+            b = t.get("boresight")
+            if b is not None:
+                b = np.asarray(b, dtype=float)
+                if b.shape != lw.shape or not np.all(np.isfinite(b)):
+                    raise ValueError(f"checkpoint: tag {tag}: boresight must be N finite "
+                                     f"numbers, one per particle")
             if xy.shape[1] != pf.n:      # another particle count: resample to this one
                 from .particle_filter import systematic_resample_indices
                 w = np.exp(lw - lw.max())
                 idx = systematic_resample_indices(w / w.sum(), pf.rng) if pf.n <= w.size \
                     else pf.rng.choice(w.size, pf.n, p=w / w.sum())
-                xy, lw = xy[:, idx[:pf.n]], np.full(pf.n, -math.log(pf.n))
+                idx = idx[:pf.n]
+                xy, lw = xy[:, idx], np.full(pf.n, -math.log(pf.n))
+                b = None if b is None else b[idx]
             pf.particles = xy.T
             pf.log_weights = lw
+            if "boresight" in pf.aux:
+                # a checkpoint without the state (boresight off when it was written)
+                # keeps the b this filter drew from its prior
+                if b is not None:
+                    pf.aux["boresight"] = b
+                    prior = t.get("boresight_prior")
+                    if prior is not None:
+                        f.boresight_prior = (float(prior[0]), float(prior[1]))
             moved = (lambda v: None if v is None else float(v) + shift)
             pf.time = moved(t["time"])
             pf.n_updates = int(t["n_updates"])
@@ -1175,3 +1282,5 @@ class MultiTagTracker:
             f.localized_time = moved(t["localized_time"])
             f._n_below = int(t["n_below"])
             f.restore_judgement(t.get("judgement") or {}, shift)
+        if self.boresight is not None:
+            self.boresight.restore(state.get("boresight"))

@@ -50,16 +50,23 @@ def newest_time(tracker_state):
     return max(times) if times else None
 
 
+# per-particle arrays of a tag's checkpoint -> their .npz name prefix (the boresight
+# error only with the tracker's boresight_sd_deg > 0, docs/tracker.md "Boresight error")
+_PARTICLE_ARRAYS = {"xy": "xy", "log_weights": "lw", "boresight": "bs"}
+
+
 def write_tracker_checkpoint(path, state, clock_epoch):
     """The tracker's ``checkpoint_state`` as one .npz (arrays + a JSON header)."""
     header = _header("tracker", clock_epoch, newest_time(state))
     header.update(model=state["model"], n_particles=state["n_particles"], area=state["area"],
-                  tags={str(k): {kk: v for kk, v in t.items() if kk not in ("xy", "log_weights")}
+                  boresight=state.get("boresight"),
+                  tags={str(k): {kk: v for kk, v in t.items() if kk not in _PARTICLE_ARRAYS}
                         for k, t in state["tags"].items()})
     arrays = {}
     for k, t in state["tags"].items():
-        arrays[f"xy_{k}"] = np.asarray(t["xy"], dtype=np.float64)
-        arrays[f"lw_{k}"] = np.asarray(t["log_weights"], dtype=np.float64)
+        for key, prefix in _PARTICLE_ARRAYS.items():
+            if t.get(key) is not None:
+                arrays[f"{prefix}_{k}"] = np.asarray(t[key], dtype=np.float64)
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     buf = io.BytesIO()
     np.savez(buf, header=np.frombuffer(json.dumps(to_jsonable(header)).encode(), dtype=np.uint8),
@@ -75,13 +82,15 @@ def read_tracker_checkpoint(path):
             header = json.loads(bytes(z["header"]).decode())
             tags = {}
             for k, t in header["tags"].items():
-                tags[int(k)] = dict(t, xy=np.array(z[f"xy_{k}"]), log_weights=np.array(z[f"lw_{k}"]))
+                tags[int(k)] = dict(t, **{key: np.array(z[f"{prefix}_{k}"])
+                                          for key, prefix in _PARTICLE_ARRAYS.items()
+                                          if f"{prefix}_{k}" in z.files})
     except (OSError, ValueError, KeyError) as exc:
         raise ValueError(f"{path}: not a tracker checkpoint ({exc})") from None
     if header.get("format") != FORMAT or header.get("kind") != "tracker":
         raise ValueError(f"{path}: not a {FORMAT} tracker checkpoint")
     state = {"model": header["model"], "n_particles": header["n_particles"],
-             "area": header["area"], "tags": tags}
+             "area": header["area"], "tags": tags, "boresight": header.get("boresight")}
     return state, header
 
 
