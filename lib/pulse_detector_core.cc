@@ -184,10 +184,29 @@ const detector_config& checked(const detector_config& cfg)
 
 } // namespace
 
+// the tag_state fed back (docs/detector.md "Tags characterized in flight"): a
+// channel is retuned when the predicted carrier is this share of the
+// tolerance off the channel's centre, only in the first half of the period
+// after a pulse (no pulse then straddles the retune); a tracked period beyond
+// this factor of fold_period_s is ignored (the fold's rings grow with it)
+constexpr double RETUNE_TOLERANCE_SHARE = 0.25;
+constexpr double RETUNE_QUIET_SHARE = 0.5;
+constexpr double FOLD_MAX_PERIOD_FACTOR = 4.0;
+
 struct pulse_detector_core::tag_channel {
     int index;
     channel_slice slice; // its bins of the big FFT
     cell_set cells;      // its stage-2 cells inside the tolerance
+    // the tag_state fed back: the slice's bin at the nominal carrier, its shift
+    // (whole big-FFT bins), the carrier's track (offset from the nominal at an
+    // input sample, drift) and the period measured (0: not yet)
+    int64_t k0_nominal = 0;
+    int64_t shift_bins = 0;
+    bool tracked = false;
+    double trk_offset_hz = 0.0, trk_drift = 0.0, trk_sample = 0.0;
+    double trk_period_s = 0.0;
+    double plan_period_s = 0.0;      // the period the fold's plan assumes
+    std::unique_ptr<fold_plan> plan; // K-pulse mode: the fold's plan at that period
 
     // channel samples, global index base + i
     std::vector<gr_complex> buf;
@@ -251,11 +270,7 @@ pulse_detector_core::pulse_detector_core(const detector_config& cfg)
         // constituent before it has been tested: the fold's reach (its oldest
         // pulse's offset and window), the rows' lag and a fold event's
         // length and closing quiet (docs/detector.md "Held folds")
-        int64_t max_off = 0;
-        for (const auto& off : d_fold.offsets)
-            max_off = std::max(max_off, off.back());
-        d_hold_rows = max_off + 2 * d_fold.w + d_fold.lag + d_max_event_hops +
-                      d_N2 / (2 * d_hop2) + 4;
+        d_hold_rows = hold_rows_of(d_fold);
     }
     for (size_t i = 0; i < cfg.tag_freqs.size(); i++)
         d_tags.push_back(setup_tag_channel(int(i)));
@@ -265,6 +280,17 @@ pulse_detector_core::pulse_detector_core(const detector_config& cfg)
         single.false_alarms_per_hour *= 1.0 - FOLD_BUDGET_SHARE;
     d_threshold_db = solve_threshold_db(single);
     d_threshold_lin = std::pow(10.0, d_threshold_db / 10.0);
+}
+
+// How long a pulse is held in K-pulse mode for a fold plan: its reach (the
+// oldest pulse's offset and window), the rows' lag and a fold event's length
+// and closing quiet (docs/detector.md "Held folds")
+int64_t pulse_detector_core::hold_rows_of(const fold_plan& plan) const
+{
+    int64_t max_off = 0;
+    for (const auto& off : plan.offsets)
+        max_off = std::max(max_off, off.back());
+    return max_off + 2 * plan.w + plan.lag + d_max_event_hops + d_N2 / (2 * d_hop2) + 4;
 }
 
 // One tag's slice of the big FFT and its stage-2 frequency cells within
@@ -283,8 +309,12 @@ pulse_detector_core::setup_tag_channel(int index) const
     ch->slice = std::move(slice);
     ch->cells = std::move(cells);
     ch->next_hop_end = d_N2;
-    if (d_cfg.fold_pulses > 1)
-        ch->fold = std::make_unique<fold_rows>(d_fold, ch->cells.size());
+    ch->k0_nominal = ch->slice.k0;
+    ch->plan_period_s = d_cfg.fold_period_s;
+    if (d_cfg.fold_pulses > 1) {
+        ch->plan = std::make_unique<fold_plan>(d_fold);
+        ch->fold = std::make_unique<fold_rows>(*ch->plan, ch->cells.size());
+    }
     return ch;
 }
 
@@ -353,6 +383,8 @@ void pulse_detector_core::run_block(std::vector<detection>& out)
     const int nout = d_chan.outputs_per_block();
     for (auto& chp : d_tags) {
         tag_channel& ch = *chp;
+        if (ch.tracked)
+            follow_carrier(ch);
         {
             unit_clock::scope t(d_clock, unit_clock::CHANNELISER);
             size_t old = ch.buf.size();
@@ -369,7 +401,7 @@ void pulse_detector_core::run_block(std::vector<detection>& out)
         // (in K-pulse mode also the K periods a fold measures its pulses in)
         int64_t keep = int64_t((3.0 + 2.0 * d_cfg.max_width_factor) * d_N2) + 4 * d_hop2 + nout;
         if (ch.fold)
-            keep += (d_fold.rows + d_fold.lag + 2 * d_fold.w + 16) * int64_t(d_hop2);
+            keep += (ch.plan->rows + d_fold.lag + 2 * d_fold.w + 16) * int64_t(d_hop2);
         if (int64_t(ch.buf.size()) > 2 * keep) {
             int64_t drop = int64_t(ch.buf.size()) - keep;
             ch.buf.erase(ch.buf.begin(), ch.buf.begin() + drop);
@@ -758,7 +790,9 @@ void pulse_detector_core::record_emitted(tag_channel& ch, const detection& det)
     ch.emitted.push_back(c);
     ch.last_emitted = std::max(ch.last_emitted, c);
     const double span =
-        (d_fold.rows + d_fold.lag + 4 * d_fold.w + 8) * double(d_hop2) + 4.0 * d_N2;
+        ((ch.plan ? ch.plan->rows : d_fold.rows) + d_fold.lag + 4 * d_fold.w + 8) *
+            double(d_hop2) +
+        4.0 * d_N2;
     while (!ch.emitted.empty() && ch.emitted.front() < ch.last_emitted - span)
         ch.emitted.pop_front();
 }
@@ -831,7 +865,7 @@ void pulse_detector_core::emit_constituents(tag_channel& ch,
     fold_rows& f = *ch.fold;
     const int K = d_cfg.fold_pulses;
     const int nc = ch.cells.size();
-    const auto& off = d_fold.offsets[size_t(m)];
+    const auto& off = ch.plan->offsets[size_t(m)];
     const double half = 0.5 * d_N2;
     std::vector<detection> dets;
     for (int k = K - 1; k >= k_min; k--) {
@@ -963,6 +997,129 @@ void pulse_detector_core::release_held(tag_channel& ch, int64_t row, bool all,
     while (n < ch.held.size() && (all || ch.held[n].center_sample <= bound))
         output(ch, ch.held[n++], out);
     ch.held.erase(ch.held.begin(), ch.held.begin() + long(n));
+}
+
+// -- the tag_state fed back (docs/detector.md "Tags characterized in flight") --
+
+bool pulse_detector_core::set_tracked_carrier(int tag,
+                                              double offset_hz,
+                                              double drift_hz_per_s,
+                                              double at_sample)
+{
+    // an offset beyond the sampled band or a drift beyond 1 kHz/s is no collar's
+    if (tag < 0 || size_t(tag) >= d_tags.size() || !std::isfinite(offset_hz) ||
+        !std::isfinite(drift_hz_per_s) || !std::isfinite(at_sample) ||
+        std::fabs(offset_hz) > 0.5 * d_plan.fs || std::fabs(drift_hz_per_s) > 1000.0)
+        return false;
+    tag_channel& ch = *d_tags[size_t(tag)];
+    ch.tracked = true;
+    ch.trk_offset_hz = offset_hz;
+    ch.trk_drift = drift_hz_per_s;
+    ch.trk_sample = at_sample;
+    return true;
+}
+
+bool pulse_detector_core::set_tracked_period(int tag, double period_s)
+{
+    if (tag < 0 || size_t(tag) >= d_tags.size() || !std::isfinite(period_s) ||
+        !(period_s > 2.0 * d_cfg.pulse_width) ||
+        period_s > FOLD_MAX_PERIOD_FACTOR * d_cfg.fold_period_s)
+        return false;
+    tag_channel& ch = *d_tags[size_t(tag)];
+    ch.trk_period_s = period_s;
+    if (!ch.fold)
+        return true;
+    // the fold's hypotheses around the period measured: re-planned (its rows
+    // start again) when it moves by more than half the period tolerance;
+    // the fold's threshold does not depend on the period
+    const double planned = fold_period_s(tag);
+    if (std::fabs(period_s - planned) <= 0.5 * d_cfg.fold_period_tolerance_s)
+        return true;
+    detector_config cfg = d_cfg;
+    cfg.fold_period_s = period_s;
+    *ch.plan = plan_fold(cfg, double(d_hop2) / d_plan.fs_d, d_mf.cell_hz(), d_N2, d_hop2,
+                         d_max_event_hops);
+    ch.fold = std::make_unique<fold_rows>(*ch.plan, ch.cells.size());
+    ch.plan_period_s = period_s;
+    d_hold_rows = 0;
+    for (const auto& c : d_tags)
+        d_hold_rows = std::max(d_hold_rows, hold_rows_of(*c->plan));
+    d_fold_replans++;
+    return true;
+}
+
+double pulse_detector_core::channel_shift_hz(int tag) const
+{
+    if (tag < 0 || size_t(tag) >= d_tags.size())
+        return 0.0;
+    return double(d_tags[size_t(tag)]->shift_bins) * d_plan.fs / d_plan.N;
+}
+
+double pulse_detector_core::fold_period_s(int tag) const
+{
+    if (tag < 0 || size_t(tag) >= d_tags.size())
+        return d_cfg.fold_period_s;
+    return d_tags[size_t(tag)]->plan_period_s;
+}
+
+// Would the channel shifted by `bins` keep its search band and lobe inside the
+// sampled band and clear of every other channel's (the carrier rule,
+// docs/detector.md "Carriers")?
+bool pulse_detector_core::shift_allowed(const tag_channel& ch, int64_t bins) const
+{
+    const double bin = d_plan.fs / d_plan.N;
+    const double f = d_cfg.tag_freqs[size_t(ch.index)] + double(bins) * bin;
+    if (std::fabs(f - d_cfg.center_freq) + d_plan.half_band >= 0.5 * d_cfg.samp_rate)
+        return false;
+    const double need = 2.0 * d_cfg.freq_tolerance + 2.0 / d_cfg.pulse_width;
+    for (const auto& o : d_tags) {
+        if (o->index == ch.index)
+            continue;
+        const double g = d_cfg.tag_freqs[size_t(o->index)] + double(o->shift_bins) * bin;
+        if (std::fabs(f - g) < need)
+            return false;
+    }
+    return true;
+}
+
+// Before this block's channel samples are extracted: retune the channel to the
+// carrier the tag_state predicts, by whole bins (the cells keep their place
+// relative to the slice), when it is RETUNE_TOLERANCE_SHARE of the tolerance
+// off and the channel is quiet: no event, and within the first half period
+// after the last pulse (well past it: 2 pulse widths), so no pulse is measured
+// across the retune. In K-pulse mode the rows before it are excluded (their
+// cells lie elsewhere now).
+void pulse_detector_core::follow_carrier(tag_channel& ch)
+{
+    const double bin = d_plan.fs / d_plan.N;
+    const double here = double(ch.count()) * d_plan.decim; // input sample of the next output
+    const double predicted = ch.trk_offset_hz + ch.trk_drift * (here - ch.trk_sample) / d_plan.fs;
+    if (std::fabs(predicted - double(ch.shift_bins) * bin) <=
+        RETUNE_TOLERANCE_SHARE * d_cfg.freq_tolerance)
+        return;
+    if (ch.in_event || ch.last_emitted < -1e299)
+        return;
+    const double since = double(ch.count()) - ch.last_emitted; // channel samples
+    const double period = ch.trk_period_s > 0.0 ? ch.trk_period_s : d_cfg.fold_period_s;
+    if (since < 2.0 * d_N2 || since > RETUNE_QUIET_SHARE * period * d_plan.fs_d)
+        return;
+    int64_t bins = std::llround(predicted / bin);
+    // as far toward the prediction as the band and the neighbours allow
+    while (bins != ch.shift_bins && !shift_allowed(ch, bins))
+        bins += bins > ch.shift_bins ? -1 : 1;
+    if (bins == ch.shift_bins)
+        return;
+    channel_slice s =
+        d_chan.slice(d_cfg.tag_freqs[size_t(ch.index)] - d_cfg.center_freq + double(bins) * bin);
+    if (s.k0 != ch.k0_nominal + bins)
+        return; // (a rounding tie: the next block)
+    ch.slice = std::move(s);
+    ch.shift_bins = bins;
+    d_retunes++;
+    if (ch.fold) {
+        const int64_t now_row = row_of(ch.count() + d_N2 + d_hop2);
+        exclude_rows(ch, ch.fold->oldest_markable(), now_row, fold_rows::EXCLUDED);
+    }
 }
 
 void pulse_detector_core::flush(std::vector<detection>& out)

@@ -98,6 +98,26 @@ public:
     //! every bad-input counter by name (for JSON reports)
     std::map<std::string, uint64_t> defect_counts() const;
 
+    // -- tags characterized in flight (docs/detector.md "Tags characterized in
+    // flight"): the tag_state fed back --
+    //! the tag's carrier measured offset_hz from its nominal at input sample
+    //! at_sample, drifting drift_hz_per_s: its channel follows the carrier
+    //! predicted from them, retuned by whole bins of the channeliser between
+    //! pulses; false (ignored) for an unknown tag or numbers out of range
+    bool set_tracked_carrier(int tag, double offset_hz, double drift_hz_per_s, double at_sample);
+    //! the tag's pulse period measured (s): the quiet time for retuning and,
+    //! in K-pulse mode, the fold's period hypotheses (re-planned when it moves
+    //! by more than half fold_period_tolerance_s); false (ignored) when out of
+    //! range (0 .. FOLD_MAX_PERIOD_FACTOR x fold_period_s)
+    bool set_tracked_period(int tag, double period_s);
+    //! how far the tag's channel is tuned from its nominal carrier (Hz)
+    double channel_shift_hz(int tag) const;
+    //! the period the tag's folds assume (s)
+    double fold_period_s(int tag) const;
+    //! channels retuned and folds re-planned so far
+    uint64_t retunes() const { return d_retunes; }
+    uint64_t fold_replans() const { return d_fold_replans; }
+
     // -- cost per unit (docs/detector.md "Units"), off by default --
     void set_unit_timing(bool on) { d_clock.enable(on); }
     //! wall seconds spent per unit since timing was enabled (events and fold
@@ -128,6 +148,9 @@ private:
     void emit(tag_channel& ch, const detection& det, std::vector<detection>& out);
     void output(tag_channel& ch, const detection& det, std::vector<detection>& out);
     void report_channel_states(int64_t sample);
+    void follow_carrier(tag_channel& ch);
+    bool shift_allowed(const tag_channel& ch, int64_t bins) const;
+    int64_t hold_rows_of(const fold_plan& plan) const;
     void release_held(tag_channel& ch, int64_t row, bool all, std::vector<detection>& out);
     // K-pulse fold steps
     int64_t row_of(int64_t end) const { return (end - (d_N2 - 1)) / d_hop2; }
@@ -168,6 +191,8 @@ private:
     unit_clock d_clock;
     std::vector<channel_state> d_states; // reported, not yet taken
     int64_t d_reports = 0;                // channel-state reports so far
+
+    uint64_t d_retunes = 0, d_fold_replans = 0; // the tag_state fed back
 
     // bad input (the screen's counters are its own)
     uint64_t d_skipped_hops = 0;       // of tag channel 0 (all share the hop grid)

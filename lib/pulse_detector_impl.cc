@@ -107,12 +107,16 @@ pulse_detector_impl::pulse_detector_impl(const detector_config& cfg,
       d_expect_pose(expect_pose),
       d_port_pulses(pmt::mp("pulses")),
       d_port_pose(pmt::mp("pose")),
-      d_port_channel_state(pmt::mp("channel_state"))
+      d_port_channel_state(pmt::mp("channel_state")),
+      d_port_tag_state(pmt::mp("tag_state"))
 {
     message_port_register_out(d_port_pulses);
     message_port_register_out(d_port_channel_state);
     message_port_register_in(d_port_pose);
     set_msg_handler(d_port_pose, [this](const pmt::pmt_t& msg) { this->handle_pose(msg); });
+    message_port_register_in(d_port_tag_state);
+    set_msg_handler(d_port_tag_state,
+                    [this](const pmt::pmt_t& msg) { this->handle_tag_state(msg); });
     // rx_time tags must stay on our item count: no tag propagation (sink)
     set_tag_propagation_policy(TPP_DONT);
 }
@@ -148,6 +152,72 @@ void pulse_detector_impl::handle_pose(const pmt::pmt_t& msg)
     d_poses.add(p);
     d_pose_seen = true;
     d_pose_ended = false;
+}
+
+// A tag_state (docs/architecture.md "Messages", from the tag_state block): the
+// tag's channel follows its carrier, its folds its period (docs/detector.md
+// "Tags characterized in flight"). Unlocked states (too few pulses yet) are
+// not used; malformed ones are dropped, counted and warned about.
+void pulse_detector_impl::handle_tag_state(const pmt::pmt_t& msg)
+{
+    if (!pmt::is_dict(msg)) {
+        drop_tag_state("not a PMT dict");
+        return;
+    }
+    pmt::pmt_t tag_v = pmt::dict_ref(msg, pmt::mp("tag"), pmt::PMT_NIL);
+    if (!pmt::is_integer(tag_v)) {
+        drop_tag_state("key 'tag' missing or not an integer");
+        return;
+    }
+    const long tag = pmt::to_long(tag_v);
+    pmt::pmt_t locked = pmt::dict_ref(msg, pmt::mp("locked"), pmt::PMT_NIL);
+    if (!pmt::is_bool(locked)) {
+        drop_tag_state("key 'locked' missing or not a bool");
+        return;
+    }
+    double time, offset, drift, period;
+    const char* keys[] = { "time", "carrier_offset_hz", "drift_hz_per_s", "period_s" };
+    double* dst[] = { &time, &offset, &drift, &period };
+    for (int i = 0; i < 4; i++) {
+        if (!dict_number(msg, keys[i], *dst[i])) {
+            drop_tag_state(std::string("key '") + keys[i] + "' missing or not a finite number");
+            return;
+        }
+    }
+    std::lock_guard<std::mutex> lock(d_mutex);
+    d_states_received++;
+    if (!pmt::to_bool(locked))
+        return; // a track of too few pulses: not fed back yet
+    if (tag < 0 || tag >= long(d_cfg.tag_freqs.size()) ||
+        !d_core.set_tracked_carrier(int(tag), offset, drift, time_to_sample(time))) {
+        d_states_dropped++;
+        d_logger->warn("tag_state dropped: tag {} unknown, or its carrier offset {} Hz or drift "
+                       "{} Hz/s out of range ({} dropped so far)",
+                       tag, offset, drift, d_states_dropped);
+        return;
+    }
+    // a period the folds cannot take (beyond their bound) leaves them as they are
+    d_core.set_tracked_period(int(tag), period);
+    d_states_used++;
+}
+
+void pulse_detector_impl::drop_tag_state(const std::string& why)
+{
+    std::lock_guard<std::mutex> lock(d_mutex);
+    d_states_received++;
+    d_states_dropped++;
+    if (d_states_dropped <= 10 || d_states_dropped % 100 == 0)
+        d_logger->warn("tag_state message dropped: {} ({} dropped so far)", why, d_states_dropped);
+}
+
+// the input sample of a receiver time: the inverse of sample_time, by the most
+// recent rx_time tag
+double pulse_detector_impl::time_to_sample(double time) const
+{
+    if (d_time_refs.empty())
+        return (time - d_start_time) * d_cfg.samp_rate;
+    const time_ref& r = d_time_refs.back();
+    return double(r.offset) + (time - r.time) * d_cfg.samp_rate;
 }
 
 double pulse_detector_impl::sample_time(double sample) const
@@ -355,6 +425,34 @@ GYRO_LOCKED_GETTER(count_map, fold_counts)
 using seconds_map = std::map<std::string, double>;
 GYRO_LOCKED_GETTER(seconds_map, unit_seconds)
 #undef GYRO_LOCKED_GETTER
+
+std::vector<double> pulse_detector_impl::channel_shift_hz() const
+{
+    std::lock_guard<std::mutex> lock(d_mutex);
+    std::vector<double> out;
+    for (size_t i = 0; i < d_cfg.tag_freqs.size(); i++)
+        out.push_back(d_core.channel_shift_hz(int(i)));
+    return out;
+}
+
+std::vector<double> pulse_detector_impl::tracked_fold_period_s() const
+{
+    std::lock_guard<std::mutex> lock(d_mutex);
+    std::vector<double> out;
+    for (size_t i = 0; i < d_cfg.tag_freqs.size(); i++)
+        out.push_back(d_core.fold_period_s(int(i)));
+    return out;
+}
+
+std::map<std::string, uint64_t> pulse_detector_impl::tracking_counts() const
+{
+    std::lock_guard<std::mutex> lock(d_mutex);
+    return { { "tag_states_received", d_states_received },
+             { "tag_states_used", d_states_used },
+             { "tag_states_dropped", d_states_dropped },
+             { "channel_retunes", d_core.retunes() },
+             { "fold_replans", d_core.fold_replans() } };
+}
 
 void pulse_detector_impl::set_unit_timing(bool on)
 {

@@ -47,10 +47,15 @@ private:
     uint64_t d_warned_bad = 0, d_warned_at = 0;
     bool d_warned = false;
     mutable std::mutex d_mutex;
-    const pmt::pmt_t d_port_pulses, d_port_pose, d_port_channel_state;
+    // tag_state messages fed back: all, used, dropped as malformed or out of range
+    uint64_t d_states_received = 0, d_states_used = 0, d_states_dropped = 0;
+    const pmt::pmt_t d_port_pulses, d_port_pose, d_port_channel_state, d_port_tag_state;
 
     double sample_time(double sample) const;
     void handle_pose(const pmt::pmt_t& msg);
+    void handle_tag_state(const pmt::pmt_t& msg);
+    void drop_tag_state(const std::string& why);
+    double time_to_sample(double time) const;
     void flush_pending(double stream_time, bool final);
     void emit(const pending_pulse& p);
     void publish_channel_states();
@@ -96,6 +101,9 @@ public:
     }
     double hop_seconds() const override { return d_core.hop_seconds(); }
     std::map<std::string, uint64_t> fold_counts() const override;
+    std::vector<double> channel_shift_hz() const override;
+    std::vector<double> tracked_fold_period_s() const override;
+    std::map<std::string, uint64_t> tracking_counts() const override;
     void set_unit_timing(bool on) override;
     std::map<std::string, double> unit_seconds() const override;
 };

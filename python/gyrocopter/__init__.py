@@ -9,6 +9,7 @@ Blocks (thin GNU Radio adapters over the algorithms in core/, sim/,
 estimation/, planning/ and analysis/, which import no GNU Radio):
 
 * pulse_detector (C++): matched-filter OOK pulse detector with yaw tagging
+* tag_state (each tag's carrier, drift, period and collar rate from its pulses)
 * rssi_differencer, tracker, planner, mavlink_telemetry, mavlink_commander,
   gcs_reporter (tag reports for the ground station)
 * simulation and replay: rf_simulator_source, vehicle_simulator,
@@ -31,7 +32,7 @@ except ModuleNotFoundError as _exc:  # pure-Python use from a source tree
 _PYTHON_BLOCKS = ("rssi_differencer", "tracker", "planner", "mavlink_telemetry",
                   "mavlink_commander", "rf_simulator_source", "vehicle_simulator",
                   "sigmf_source", "sigmf_sink", "stream_clock", "jsonl_sink", "qt_monitor",
-                  "json_pub_sink", "web_map", "gcs_reporter", "flight_record")
+                  "json_pub_sink", "web_map", "gcs_reporter", "flight_record", "tag_state")
 
 
 def __getattr__(name):

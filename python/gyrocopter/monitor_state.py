@@ -16,13 +16,15 @@ from collections import deque
 from .core.validate import finite
 from .mission.result import check_origin, format_tag_table, tag_result
 from .core.messages import (MESSAGE_KINDS, MessageError, classify, validate_estimate,
-                            validate_pose, validate_pulse, validate_setpoint, validate_window)
+                            validate_pose, validate_pulse, validate_setpoint, validate_tag_state,
+                            validate_window)
 from .pmtwire import MAX_FRAME_BYTES, FrameError, decode_dict
 
 BAD_FRAME_REASONS = ("oversize", "undecodable", "invalid", "tag_cap")
 MAX_TAGS = 256                           # tags shown; a frame for a further tag is bad
 VALIDATORS = {"pulse": validate_pulse, "estimate": validate_estimate,
-              "setpoint": validate_setpoint, "pose": validate_pose, "window": validate_window}
+              "setpoint": validate_setpoint, "pose": validate_pose, "window": validate_window,
+              "tag_state": validate_tag_state}
 
 
 class MonitorState:
@@ -90,9 +92,9 @@ class MonitorState:
         validator = VALIDATORS.get(kind)
         if validator is not None:
             validator(d)
-        if kind in ("pulse", "estimate") and d["tag"] < 0:
+        if kind in ("pulse", "estimate", "tag_state") and d["tag"] < 0:
             raise MessageError(f"{kind}: key 'tag' must be >= 0, got {d['tag']!r}")
-        if kind in ("pulse", "estimate") and int(d["tag"]) not in self.tags \
+        if kind in ("pulse", "estimate", "tag_state") and int(d["tag"]) not in self.tags \
                 and len(self.tags) >= self.max_tags:
             raise TagCapError(f"tag {d['tag']}: already {len(self.tags)} tags shown (max {self.max_tags})")
         self.counts[kind] += 1
@@ -109,6 +111,8 @@ class MonitorState:
                 self.pulses.append((d["tag"], d["x"], d["y"]))
         elif kind == "estimate":
             self._tag(d["tag"])["estimate"] = d
+        elif kind == "tag_state":
+            self._tag(d["tag"])["tag_state"] = d      # carrier, period, rate (docs/detector.md)
         elif kind == "setpoint":
             self.setpoint = d
         elif kind == "pose":

@@ -48,6 +48,13 @@ namespace gyrocopter {
  * fold's fold_id, per tag in time order. Pulses strong enough alone are
  * emitted at once as without folding.
  *
+ * Tags characterized in flight (docs/detector.md): a tag_state message on
+ * port \p tag_state (tag, time, carrier_offset_hz, drift_hz_per_s, period_s,
+ * locked; from the tag_state block) makes the tag's channel follow the
+ * carrier predicted from it, retuned by whole channeliser bins between
+ * pulses, and, in K-pulse mode, its folds' period hypotheses follow the
+ * period measured. Malformed or unlocked states are dropped and counted.
+ *
  * Bad input never stops detection (docs/detector.md, "Bad input"): NaN/Inf
  * samples are replaced by zero and, like runs of exact zeros, suspend the
  * detection only over the windows they touch; clipped and over-range samples
@@ -156,6 +163,15 @@ public:
     virtual double hop_seconds() const = 0;
     //! fold counters by name
     virtual std::map<std::string, uint64_t> fold_counts() const = 0;
+    //! per tag, how far its channel is tuned from its nominal carrier (Hz),
+    //! following the tag_state fed back (docs/detector.md "Tags characterized
+    //! in flight")
+    virtual std::vector<double> channel_shift_hz() const = 0;
+    //! per tag, the period its folds assume (s): fold_period_s until a
+    //! tag_state moves it
+    virtual std::vector<double> tracked_fold_period_s() const = 0;
+    //! tag_state messages used and dropped, channels retuned, folds re-planned
+    virtual std::map<std::string, uint64_t> tracking_counts() const = 0;
     //! time each unit of the detector from now on (docs/detector.md "Units"; off by default)
     virtual void set_unit_timing(bool on) = 0;
     //! wall seconds spent per unit since timing was enabled, by unit name

@@ -12,7 +12,7 @@
 /* BINDTOOL_GEN_AUTOMATIC(0)                                                       */
 /* BINDTOOL_USE_PYGCCXML(0)                                                        */
 /* BINDTOOL_HEADER_FILE(pulse_detector.h)                                        */
-/* BINDTOOL_HEADER_FILE_HASH(1ca69e5d1168278b0ac256f33c6e8384)                     */
+/* BINDTOOL_HEADER_FILE_HASH(4ab838a608a8815544e0aa5682d2526b)                     */
 /***********************************************************************************/
 
 #include <pybind11/complex.h>
@@ -94,6 +94,12 @@ void bind_pulse_detector(py::module& m)
         .def("hop_seconds", &pulse_detector::hop_seconds,
              "Seconds per hop of the matched filter (the search's time grid).")
         .def("fold_counts", &pulse_detector::fold_counts, "Fold counters by name (dict).")
+        .def("channel_shift_hz", &pulse_detector::channel_shift_hz,
+             "Per tag, its channel's tuning from the nominal carrier (Hz), following tag_state.")
+        .def("tracked_fold_period_s", &pulse_detector::tracked_fold_period_s,
+             "Per tag, the period its folds assume (s).")
+        .def("tracking_counts", &pulse_detector::tracking_counts,
+             "tag_state messages used and dropped, retunes, fold re-plans (dict).")
         .def("set_unit_timing", &pulse_detector::set_unit_timing, py::arg("on"),
              "Time each unit of the detector from now on (off by default).")
         .def("unit_seconds", &pulse_detector::unit_seconds,

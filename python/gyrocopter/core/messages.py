@@ -43,9 +43,25 @@ CHANNEL_STATE = {"tag": "int", "time": "float", "detecting": "bool", "masked": "
                  "rejected_events": "int", "false_alarm_budget_used": "float"}
 CHANNEL_STATE_OPTIONAL = {"noise_db": "float"}
 
+# one tag's characterization, per pulse it uses (estimation.tag_state,
+# docs/detector.md "Tags characterized in flight")
+TAG_STATE = {"tag": "int", "time": "float", "carrier_hz": "float",
+             "carrier_offset_hz": "float", "carrier_sd_hz": "float",
+             "drift_hz_per_s": "float", "drift_sd_hz_per_s": "float",
+             "period_s": "float", "period_sd_s": "float", "jitter_s": "float",
+             "rate_period_s": "float", "pulses": "int", "missed_pulses": "int",
+             "outliers": "int", "locked": "bool", "off_nominal": "bool", "switched": "bool"}
+TAG_STATE_OPTIONAL = {"switch_from_s": "float", "switch_since": "float"}
+# bounds of a tag_state's numbers: a carrier within 1 MHz of its nominal, a
+# drift under 1 kHz/s, a period of 10 ms to an hour (the scenario's ranges)
+TAG_STATE_MAX_OFFSET_HZ = 1e6
+TAG_STATE_MAX_DRIFT_HZ_PER_S = 1e3
+TAG_STATE_PERIOD_S = (0.01, 3600.0)
+
 
 # what a stream of mixed messages (a ZMQ feed, a JSON-lines file) can hold
-MESSAGE_KINDS = ("pulse", "estimate", "setpoint", "pose", "window", "channel_state", "unknown")
+MESSAGE_KINDS = ("pulse", "estimate", "setpoint", "pose", "window", "channel_state", "tag_state",
+                 "unknown")
 
 
 def classify(msg):
@@ -53,7 +69,7 @@ def classify(msg):
     has, checked from the most specific: a setpoint's mode, yaw_rate and
     target_tag; an estimate's cov, det_cov and localized; a window's
     diff_db; a channel state's false_alarm_budget_used, masked and tag; a
-    pulse's rssi_db, pose_valid and tag; a pose's time, x, y, yaw.
+    tag state's carrier_offset_hz, rate_period_s and tag; a pulse's rssi_db, pose_valid and tag; a pose's time, x, y, yaw.
     The values are not checked (``validate_*`` does that)."""
     keys = set(msg)
     if {"mode", "yaw_rate", "target_tag"} <= keys:
@@ -64,6 +80,8 @@ def classify(msg):
         return "window"
     if {"false_alarm_budget_used", "masked", "tag"} <= keys:
         return "channel_state"
+    if {"carrier_offset_hz", "rate_period_s", "tag"} <= keys:
+        return "tag_state"
     if {"rssi_db", "pose_valid", "tag"} <= keys:
         return "pulse"
     if {"time", "x", "y", "yaw"} <= keys:
@@ -154,4 +172,30 @@ def validate_setpoint(msg):
     validate(msg, SETPOINT, "setpoint")
     if msg["mode"] not in SETPOINT_MODES:
         raise MessageError(f"setpoint: key 'mode' must be one of {SETPOINT_MODES}, got {msg['mode']!r}")
+    return msg
+
+
+def validate_tag_state(msg):
+    validate(msg, TAG_STATE, "tag_state", TAG_STATE_OPTIONAL)
+    if msg["tag"] < 0:
+        raise MessageError(f"tag_state: key 'tag' must be >= 0, got {msg['tag']}")
+    for key in ("pulses", "missed_pulses", "outliers"):
+        if msg[key] < 0:
+            raise MessageError(f"tag_state: key '{key}' must be >= 0, got {msg[key]}")
+    for key in ("carrier_sd_hz", "drift_sd_hz_per_s", "period_sd_s", "jitter_s"):
+        if msg[key] < 0:
+            raise MessageError(f"tag_state: key '{key}' must be >= 0, got {msg[key]}")
+    if abs(msg["carrier_offset_hz"]) > TAG_STATE_MAX_OFFSET_HZ:
+        raise MessageError(f"tag_state: key 'carrier_offset_hz' must be within "
+                           f"+-{TAG_STATE_MAX_OFFSET_HZ:g} Hz, got {msg['carrier_offset_hz']}")
+    if abs(msg["drift_hz_per_s"]) > TAG_STATE_MAX_DRIFT_HZ_PER_S:
+        raise MessageError(f"tag_state: key 'drift_hz_per_s' must be within "
+                           f"+-{TAG_STATE_MAX_DRIFT_HZ_PER_S:g} Hz/s, got {msg['drift_hz_per_s']}")
+    lo, hi = TAG_STATE_PERIOD_S
+    for key in ("period_s", "rate_period_s") + (("switch_from_s",) if "switch_from_s" in msg else ()):
+        if not lo <= msg[key] <= hi:
+            raise MessageError(f"tag_state: key '{key}' must be in [{lo:g}, {hi:g}] s, "
+                               f"got {msg[key]}")
+    if msg["switched"] and "switch_from_s" not in msg:
+        raise MessageError("tag_state: missing key 'switch_from_s' (switched)")
     return msg

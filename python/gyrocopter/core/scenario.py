@@ -20,6 +20,7 @@ import os
 from dataclasses import dataclass, field
 from typing import List, Optional
 
+import numpy as np
 import yaml
 
 from .carriers import CarrierError, check_carriers
@@ -330,8 +331,51 @@ class TagSpec:
     period_jitter_s: float = _spec("float", default=0.0, minimum=0.0)
     freq_offset_hz: float = _spec("float", default=0.0)
     drift_hz_per_s: float = _spec("float", default=0.0)
+    # a collar that switches pulse rate and drifts non-linearly (docs/simulator.md
+    # "Collars that switch rate and drift"): [[time_s, period_s], ...] from each
+    # time on; the carrier's curvature (Hz/s^2) and a piecewise-linear curve
+    # [[time_s, offset_hz], ...] added to freq_offset_hz + drift_hz_per_s t;
+    # the periods the collar may switch between (its model's rates)
+    period_changes: list = _spec("waypoints", default=[])
+    drift_hz_per_s2: float = _spec("float", default=0.0)
+    drift_curve: list = _spec("waypoints", default=[])
+    collar: Optional[str] = _spec("str", default=None, optional=True)
+    rates: list = _spec("floats", default=[])
     motion: MotionSpec = field(default_factory=MotionSpec,
                                metadata={"kind": "section", "cls": MotionSpec})
+
+    def period_at(self, t):
+        """The pulse period (s) the collar runs at from time ``t`` on (its
+        period_changes, else period_s)."""
+        period = self.period_s
+        for t_change, p in self.period_changes:
+            if t >= t_change:
+                period = p
+        return period
+
+    def carrier_offset_hz(self, t):
+        """The carrier's offset from freq_hz at time(s) t (Hz): freq_offset_hz +
+        drift_hz_per_s t + drift_hz_per_s2 t^2 / 2 + drift_curve(t) (linear
+        between its points, its first and last value outside them)."""
+        t = np.asarray(t, dtype=float)
+        out = self.freq_offset_hz + self.drift_hz_per_s * t
+        if self.drift_hz_per_s2:
+            out = out + 0.5 * self.drift_hz_per_s2 * t * t
+        if self.drift_curve:
+            ct = [p[0] for p in self.drift_curve]
+            cf = [p[1] for p in self.drift_curve]
+            out = out + np.interp(t, ct, cf)
+        return out
+
+    def allowed_periods(self):
+        """The periods the collar may pulse at (s): its ``rates``, else its collar
+        model's, else the periods it is given (period_s and period_changes)."""
+        if self.rates:
+            return sorted(float(r) for r in self.rates)
+        if self.collar is not None:
+            from .site import load_collars
+            return sorted(float(r) for r in load_collars()[self.collar]["rates"].values())
+        return sorted({float(self.period_s)} | {float(p[1]) for p in self.period_changes})
 
 
 @dataclass
@@ -552,6 +596,10 @@ def _convert(value, meta, key, source):
                 _fail(source, f"{key}[{i}]", f"must be [x, y] or [x, y, z], got {p!r}")
             pts.append([_convert(c, {"kind": "float"}, f"{key}[{i}]", source) for c in p])
         value = pts
+    elif kind == "floats":
+        if not isinstance(value, list):
+            _fail(source, key, "must be a list of numbers")
+        value = [_convert(c, {"kind": "float"}, f"{key}[{i}]", source) for i, c in enumerate(value)]
     if kind in ("float", "int"):
         if meta.get("min") is not None and value < meta["min"]:
             _fail(source, key, f"must be >= {meta['min']}, got {value!r}")
@@ -626,6 +674,64 @@ def _check_path(sc, path_raw, source):
               f"flying anywhere; got {path.waypoints!r}")
 
 
+def max_carrier_offset_hz(tag, duration_s):
+    """Largest |offset| of the tag's carrier from its nominal over [0, duration_s]
+    (Hz): its curve sampled at every breakpoint and 2001 points between."""
+    t = np.linspace(0.0, float(duration_s), 2001)
+    knots = [p[0] for p in tag.drift_curve if 0.0 <= p[0] <= duration_s]
+    t = np.concatenate([t, knots])
+    return float(np.max(np.abs(tag.carrier_offset_hz(t))))
+
+
+def _check_collar_behaviour(sc, source):
+    """period_changes, drift_curve, collar and rates (docs/simulator.md "Collars
+    that switch rate and drift"): pairs in time order, periods the collar has."""
+    collars = None
+    for i, t in enumerate(sc.tags):
+        for name in ("period_changes", "drift_curve"):
+            last = None
+            for j, p in enumerate(getattr(t, name)):
+                key = f"tags[{i}].{name}[{j}]"
+                if len(p) != 2:
+                    what = "[time_s, period_s]" if name == "period_changes" else "[time_s, offset_hz]"
+                    _fail(source, key, f"must be {what}, got {p!r}")
+                if not 0.0 <= p[0] <= 86400.0:
+                    _fail(source, key, f"time {p[0]:g} s must be in [0, 86400]")
+                if last is not None and p[0] <= last:
+                    _fail(source, key, f"times must increase, {p[0]:g} s follows {last:g} s")
+                last = p[0]
+                if name == "drift_curve" and abs(p[1]) > 1e5:
+                    _fail(source, key, f"offset {p[1]:g} Hz must be within +-1e5 Hz")
+        periods = [t.period_s]
+        for j, (_, period) in enumerate(t.period_changes):
+            key = f"tags[{i}].period_changes[{j}]"
+            if not 0.01 <= period <= 3600.0:
+                _fail(source, key, f"period {period:g} s must be in [0.01, 3600]")
+            if t.pulse_width_s >= period:
+                _fail(source, key, f"period {period:g} s must be longer than pulse_width_s")
+            if t.period_jitter_s >= 0.5 * (period - t.pulse_width_s):
+                _fail(source, key, f"period {period:g} s: period_jitter_s must be below half "
+                                   "the gap between pulses")
+            periods.append(period)
+        for j, r in enumerate(t.rates):
+            if not 0.01 <= r <= 3600.0:
+                _fail(source, f"tags[{i}].rates[{j}]", f"period {r:g} s must be in [0.01, 3600]")
+        if t.collar is not None:
+            if collars is None:
+                from .site import load_collars
+                collars = load_collars()
+            if t.collar not in collars:
+                _fail(source, f"tags[{i}].collar", f"unknown collar model {t.collar!r} "
+                                                   f"(bundled: {', '.join(sorted(collars))})")
+        if t.rates or t.collar is not None:
+            allowed = t.allowed_periods()
+            key = f"tags[{i}].rates" if t.rates else f"tags[{i}].collar"
+            for period in periods:
+                if min(abs(period - a) for a in allowed) > 1e-6 * period:
+                    _fail(source, key, f"the collar pulses at {period:g} s, not one of its "
+                                       f"rates {allowed}")
+
+
 def _check_carriers(sc, source):
     """The carrier rule (core.carriers) with the pulse_detector's default tolerance:
     the tags' carriers with their offsets and drift over duration_s, apart and
@@ -634,8 +740,7 @@ def _check_carriers(sc, source):
     try:
         check_carriers([t.freq_hz for t in sc.tags], rx.center_freq, rx.samp_rate,
                        pulse_width_s=min(t.pulse_width_s for t in sc.tags), key="tags",
-                       offsets=[abs(t.freq_offset_hz) + abs(t.drift_hz_per_s) * sc.duration_s
-                                for t in sc.tags],
+                       offsets=[max_carrier_offset_hz(t, sc.duration_s) for t in sc.tags],
                        labels=[f"tags[{i}].freq_hz" for i in range(len(sc.tags))])
     except CarrierError as exc:
         _fail(source, exc.key, exc.text)
@@ -647,6 +752,7 @@ def _check_consistency(sc, source):
         _fail(source, "area.xmax", f"must be > area.xmin ({a.xmin}), got {a.xmax}")
     if a.ymax <= a.ymin:
         _fail(source, "area.ymax", f"must be > area.ymin ({a.ymin}), got {a.ymax}")
+    _check_collar_behaviour(sc, source)
     _check_carriers(sc, source)
     for i, t in enumerate(sc.tags):
         if t.pulse_width_s >= t.period_s:
@@ -713,6 +819,7 @@ TAG_RANGES = (
     ("ref_distance_m", 0.0, 1000.0), ("height_m", 0.0, 1000.0), ("sigma_q_m", 0.0, 1000.0),
     ("pulse_width_s", 1e-4, 1.0), ("period_s", 0.01, 3600.0), ("period_jitter_s", 0.0, 3600.0),
     ("freq_offset_hz", -1e5, 1e5), ("drift_hz_per_s", -1000.0, 1000.0),
+    ("drift_hz_per_s2", -10.0, 10.0),
 )
 # memory and time bounds of what a scenario makes the simulator allocate
 MAX_TERRAIN_CELLS = 4_000_000         # a synthetic DEM grid (~80 B a cell while it is made)

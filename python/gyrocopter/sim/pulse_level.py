@@ -81,6 +81,7 @@ class TagTracks:
         motion_rngs = [np.random.default_rng(s) for s in seqs[n + 1].spawn(n)]
         xmin, xmax, ymin, ymax = self.area
         self.times, self.xs, self.ys, self.sent = [], [], [], []
+        self._nominal_last = {}  # tags that switch rate: the last nominal pulse time
         for i, tag in enumerate(self.tags):
             if start_positions is not None:
                 x0, y0 = (float(v) for v in start_positions[i])
@@ -113,7 +114,10 @@ class TagTracks:
         tag, rng = self.tags[i], self._rngs[i]
         k0 = self.times[i].size
         k = np.arange(k0, k0 + _BLOCK_PULSES)
-        t_nominal = self.times[i][0] + k * tag.period_s
+        if tag.period_changes:
+            t_nominal = self._switching_schedule(i, k.size)
+        else:
+            t_nominal = self.times[i][0] + k * tag.period_s
         times = t_nominal + rng.uniform(-tag.period_jitter_s, tag.period_jitter_s, k.size)
         dt = np.diff(np.concatenate([self.times[i][-1:], times]))
         nx, ny = rng.standard_normal(k.size), rng.standard_normal(k.size)
@@ -129,6 +133,19 @@ class TagTracks:
         self.xs[i] = np.concatenate([self.xs[i], x])
         self.ys[i] = np.concatenate([self.ys[i], y])
         self.sent[i] = np.concatenate([self.sent[i], rng.random(k.size) >= self.missed_prob])
+
+    def _switching_schedule(self, i, count):
+        """The next ``count`` nominal pulse times of a collar that switches rate:
+        each pulse one period (``TagSpec.period_at`` the pulse before) after the
+        previous nominal time."""
+        tag = self.tags[i]
+        t = self._nominal_last.get(i, self.times[i][0])
+        out = np.empty(count)
+        for j in range(count):
+            t += tag.period_at(t)
+            out[j] = t
+        self._nominal_last[i] = t
+        return out
 
     def positions(self, t):
         """Tag positions (n_tags, 2) at time t (linear between pulses)."""
@@ -215,6 +232,7 @@ class PulseLevelSimulator:
         self._freq = np.array([t.freq_hz for t in tags])
         self._freq_offset = np.array([t.freq_offset_hz for t in tags])
         self._drift = np.array([t.drift_hz_per_s for t in tags])
+        self._curved = np.array([bool(t.drift_hz_per_s2 or t.drift_curve) for t in tags])
         rx = sc.receiver
         self.noise_dbm = rx.noise_dbm()
         self._sensitivity = np.array([rx.sensitivity_for(t.pulse_width_s) for t in tags])
@@ -242,9 +260,18 @@ class PulseLevelSimulator:
         return np.column_stack([xy, z])
 
     def carrier_hz(self, tag, t):
-        """True carrier of tag(s) at time(s) t: nominal + offset + drift * t."""
+        """True carrier of tag(s) at time(s) t: nominal + offset + drift * t, and
+        for a collar that drifts non-linearly its curve (TagSpec.carrier_offset_hz)."""
         tag = np.asarray(tag)
-        return self._freq[tag] + self._freq_offset[tag] + self._drift[tag] * np.asarray(t)
+        if not self._curved.any():
+            return self._freq[tag] + self._freq_offset[tag] + self._drift[tag] * np.asarray(t)
+        tag, t = np.broadcast_arrays(tag, np.asarray(t, dtype=float))
+        out = self._freq[tag] + self._freq_offset[tag] + self._drift[tag] * t
+        for i in np.flatnonzero(self._curved):
+            sel = tag == i
+            if np.any(sel):
+                out = np.where(sel, self._freq[i] + self.scenario.tags[i].carrier_offset_hz(t), out)
+        return out
 
     def received_power_dbm(self, tag, tx, ty, tz, ux, uy, uz, antenna_heading, freq_hz=None,
                            gain_db=None):

@@ -38,7 +38,7 @@ from ..core.jsonutil import to_jsonable
 
 log = logging.getLogger("gyrocopter.web")
 
-KINDS = ("pulse", "estimate", "pose", "setpoint")
+KINDS = ("pulse", "estimate", "pose", "setpoint", "tag_state")
 # kinds that are valid messages but not drawn (the monitor also sees rssi windows)
 IGNORED_KINDS = ("window",)
 STATUSES = ("searching", "tracking", "localized")
@@ -51,7 +51,8 @@ MAX_TAGS = 64
 MAX_SIGMA_Q = 100.0          # m per sqrt(s): a random walk beyond this is no animal's
 ELLIPSE_POINTS = 48
 _VALIDATORS = {"pulse": messages.validate_pulse, "estimate": messages.validate_estimate,
-               "pose": messages.validate_pose, "setpoint": messages.validate_setpoint}
+               "pose": messages.validate_pose, "setpoint": messages.validate_setpoint,
+               "tag_state": messages.validate_tag_state}
 
 
 def check_origin(origin):
@@ -273,6 +274,12 @@ class Feed:
             self.track.append([event["lat_deg"], event["lon_deg"]])
         elif kind == "setpoint":
             self.setpoint = event
+        elif kind == "tag_state":
+            # the tag's measured carrier and rate in its row (docs/detector.md
+            # "Tags characterized in flight")
+            row = self._tag_row(int(msg["tag"]))
+            row.update(carrier_offset_hz=float(msg["carrier_offset_hz"]),
+                       period_s=float(msg["period_s"]), off_nominal=bool(msg["off_nominal"]))
         return event
 
     # -- output -----------------------------------------------------------
