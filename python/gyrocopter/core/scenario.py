@@ -46,7 +46,8 @@ def _spec(kind, *, default=dataclasses.MISSING, minimum=None, above=None, maximu
     """Dataclass field with validation metadata.
 
     kind: 'float' | 'int' | 'bool' | 'str' | 'floats' (list of numbers) |
-    'waypoints' (list of [x, y] or [x, y, z]) | 'dict' (free-form mapping)
+    'waypoints' (list of [x, y] or [x, y, z]) | 'pairs' (list of two numbers
+    each, named by ``doc``) | 'dict' (free-form mapping)
     """
     meta = {"kind": kind, "min": minimum, "above": above, "max": maximum,
             "choices": choices, "optional": optional, "doc": doc}
@@ -336,9 +337,9 @@ class TagSpec:
     # time on; the carrier's curvature (Hz/s^2) and a piecewise-linear curve
     # [[time_s, offset_hz], ...] added to freq_offset_hz + drift_hz_per_s t;
     # the periods the collar may switch between (its model's rates)
-    period_changes: list = _spec("waypoints", default=[])
+    period_changes: list = _spec("pairs", default=[], doc="[time_s, period_s]")
     drift_hz_per_s2: float = _spec("float", default=0.0)
-    drift_curve: list = _spec("waypoints", default=[])
+    drift_curve: list = _spec("pairs", default=[], doc="[time_s, offset_hz]")
     collar: Optional[str] = _spec("str", default=None, optional=True)
     rates: list = _spec("floats", default=[])
     motion: MotionSpec = field(default_factory=MotionSpec,
@@ -596,6 +597,15 @@ def _convert(value, meta, key, source):
                 _fail(source, f"{key}[{i}]", f"must be [x, y] or [x, y, z], got {p!r}")
             pts.append([_convert(c, {"kind": "float"}, f"{key}[{i}]", source) for c in p])
         value = pts
+    elif kind == "pairs":
+        if not isinstance(value, list):
+            _fail(source, key, f"must be a list of {meta['doc']} pairs")
+        pts = []
+        for i, p in enumerate(value):
+            if not isinstance(p, (list, tuple)) or len(p) != 2:
+                _fail(source, f"{key}[{i}]", f"must be {meta['doc']}, got {p!r}")
+            pts.append([_convert(c, {"kind": "float"}, f"{key}[{i}]", source) for c in p])
+        value = pts
     elif kind == "floats":
         if not isinstance(value, list):
             _fail(source, key, "must be a list of numbers")
@@ -692,9 +702,6 @@ def _check_collar_behaviour(sc, source):
             last = None
             for j, p in enumerate(getattr(t, name)):
                 key = f"tags[{i}].{name}[{j}]"
-                if len(p) != 2:
-                    what = "[time_s, period_s]" if name == "period_changes" else "[time_s, offset_hz]"
-                    _fail(source, key, f"must be {what}, got {p!r}")
                 if not 0.0 <= p[0] <= 86400.0:
                     _fail(source, key, f"time {p[0]:g} s must be in [0, 86400]")
                 if last is not None and p[0] <= last:
