@@ -1022,25 +1022,32 @@ bool pulse_detector_core::set_tracked_carrier(int tag,
 bool pulse_detector_core::set_tracked_period(int tag, double period_s)
 {
     if (tag < 0 || size_t(tag) >= d_tags.size() || !std::isfinite(period_s) ||
-        !(period_s > 2.0 * d_cfg.pulse_width) ||
-        period_s > FOLD_MAX_PERIOD_FACTOR * d_cfg.fold_period_s)
+        !(period_s > 2.0 * d_cfg.pulse_width) || period_s > 3600.0)
         return false;
     tag_channel& ch = *d_tags[size_t(tag)];
     ch.trk_period_s = period_s;
     if (!ch.fold)
         return true;
-    // the fold's hypotheses around the period measured: re-planned (its rows
-    // start again) when it moves by more than half the period tolerance;
-    // the fold's threshold does not depend on the period
+    // the fold's period: the whole number of the tag's periods nearest the
+    // configured one (1 for folds one period apart; for folds one gyration
+    // apart, the gyration), its hypotheses around it; re-planned (its rows
+    // start again) when it moves by more than half the period tolerance (the
+    // fold's threshold does not depend on the period). Beyond
+    // FOLD_MAX_PERIOD_FACTOR x the configured period the rows would grow too
+    // long: left as it is.
+    const double multiple = std::max(1.0, std::round(d_cfg.fold_period_s / period_s));
+    const double fold_period = multiple * period_s;
+    if (fold_period > FOLD_MAX_PERIOD_FACTOR * d_cfg.fold_period_s)
+        return false;
     const double planned = fold_period_s(tag);
-    if (std::fabs(period_s - planned) <= 0.5 * d_cfg.fold_period_tolerance_s)
+    if (std::fabs(fold_period - planned) <= 0.5 * d_cfg.fold_period_tolerance_s)
         return true;
     detector_config cfg = d_cfg;
-    cfg.fold_period_s = period_s;
+    cfg.fold_period_s = fold_period;
     *ch.plan = plan_fold(cfg, double(d_hop2) / d_plan.fs_d, d_mf.cell_hz(), d_N2, d_hop2,
                          d_max_event_hops);
     ch.fold = std::make_unique<fold_rows>(*ch.plan, ch.cells.size());
-    ch.plan_period_s = period_s;
+    ch.plan_period_s = fold_period;
     d_hold_rows = 0;
     for (const auto& c : d_tags)
         d_hold_rows = std::max(d_hold_rows, hold_rows_of(*c->plan));

@@ -106,9 +106,10 @@ public:
     //! pulses; false (ignored) for an unknown tag or numbers out of range
     bool set_tracked_carrier(int tag, double offset_hz, double drift_hz_per_s, double at_sample);
     //! the tag's pulse period measured (s): the quiet time for retuning and,
-    //! in K-pulse mode, the fold's period hypotheses (re-planned when it moves
-    //! by more than half fold_period_tolerance_s); false (ignored) when out of
-    //! range (0 .. FOLD_MAX_PERIOD_FACTOR x fold_period_s)
+    //! in K-pulse mode, the fold's period (the whole number of these periods
+    //! nearest fold_period_s) and its hypotheses, re-planned when it moves by
+    //! more than half fold_period_tolerance_s; false (ignored) when out of
+    //! range (a fold period beyond FOLD_MAX_PERIOD_FACTOR x fold_period_s)
     bool set_tracked_period(int tag, double period_s);
     //! how far the tag's channel is tuned from its nominal carrier (Hz)
     double channel_shift_hz(int tag) const;

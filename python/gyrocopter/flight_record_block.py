@@ -7,7 +7,7 @@ in the same folder:
 
 * ``pulses`` (pulse_detector), ``estimates`` (tracker), ``setpoints``
   (planner), ``commander`` (mavlink_commander's ``status``: its states and
-  mode changes) -> ``<port>.jsonl``;
+  mode changes), ``tag_states`` (the tag_state block's) -> ``<port>.jsonl``;
 * ``pose`` (mavlink_telemetry or vehicle_simulator): the first fix becomes
   ``core:geolocation``; with ``write_tlog`` (simulation) every pose is also
   written to ``recording.tlog``, so the record replays like a flight (in
@@ -58,6 +58,9 @@ class _RecordPorts:
 
     def _on_commander(self, msg):
         self._on_stream("commander", msg)
+
+    def _on_tag_states(self, msg):
+        self._on_stream("tag_states", msg)
 
     def _on_stream(self, kind, msg):
         try:

@@ -16,7 +16,9 @@ A ``FlightRecord`` is the writer every flight shares: the live flowgraph
   simulation the record writes the simulated vehicle's poses itself, pose
   by pose (``pose``), so an IQ-level mission's record replays like a flight;
 * ``pulses.jsonl``, ``estimates.jsonl``, ``setpoints.jsonl``,
-  ``commander.jsonl`` (the commander's states and mode changes): one JSON
+  ``commander.jsonl`` (the commander's states and mode changes),
+  ``tag_states.jsonl`` (each tag's carrier, period and collar rate, the
+  tag_state block's; docs/detector.md "Tags characterized in flight"): one JSON
   object per message (core.jsonlines: flushed per line, fsync'ed every
   second, a torn last line skipped on reading);
 * ``flight.log``: the record's log, one line per event, UTC first.
@@ -43,7 +45,7 @@ META = "flight.json"
 LOG = "flight.log"
 RECORDING = "recording"            # SigMF base name inside the folder
 TLOG = "recording.tlog"
-STREAMS = ("pulses", "estimates", "setpoints", "commander")
+STREAMS = ("pulses", "estimates", "setpoints", "commander", "tag_states")
 # the live flowgraph's flights: <base>/flights/<UTC>/ (docs/field.md)
 DEFAULT_BASE = "~/gyrocopter"
 SYNC_S = 1.0
