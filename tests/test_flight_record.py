@@ -136,10 +136,18 @@ def test_an_iq_mission_writes_its_flight_record(mission_record):
     assert meta["config"]["mission"]["scenario"]["tags"]
     assert meta["notes"]["summary"]["mission_time_s"] == pytest.approx(40.0, abs=1.0)
     assert len(streams["pulses"]) > 20 and streams["estimates"] and streams["setpoints"]
+    # each tag's characterization (docs/detector.md "Tags characterized in flight")
+    from gnuradio.gyrocopter.core.messages import classify, validate_tag_state
+    states = streams["tag_states"]
+    assert len(states) > 10 and all(classify(s) == "tag_state" for s in states)
+    for s in states:
+        validate_tag_state(s)
+    assert {s["tag"] for s in states} <= {p["tag"] for p in streams["pulses"]}
+    assert any(s["locked"] and abs(s["period_s"] - 1.0) < 0.01 for s in states)
     names = set(os.listdir(mission_record))
     assert {"flight.json", "flight.log", "recording.sigmf-meta", "recording.sigmf-data",
             "recording.tlog", "pulses.jsonl", "estimates.jsonl", "setpoints.jsonl",
-            "mission.json"} <= names
+            "tag_states.jsonl", "mission.json"} <= names
     with open(mission_record / "recording.sigmf-meta") as f:
         assert json.load(f)["global"]["gyrocopter:recording_complete"] is True
 
@@ -161,3 +169,14 @@ def test_an_iq_mission_record_replays_like_a_flight(mission_record, tmp_path):
     assert len(a) == len(b) > 20
     assert [t for _, t in a] == [t for _, t in b]
     assert np.abs(np.array([t for t, _ in a]) - [t for t, _ in b]).max() < 1e-4
+    # the same pulses give the same tag states (docs/detector.md "Tags
+    # characterized in flight"): as many, and each tag's last one alike
+    assert len(replayed["tag_states"]) == len(mission["tag_states"]) > 10
+
+    def last(states):
+        return {s["tag"]: s for s in states}
+    for tag, s in last(mission["tag_states"]).items():
+        r = last(replayed["tag_states"])[tag]
+        assert r["pulses"] == s["pulses"] and r["rate_period_s"] == s["rate_period_s"]
+        assert abs(r["period_s"] - s["period_s"]) < 1e-4
+        assert abs(r["carrier_hz"] - s["carrier_hz"]) < 5.0

@@ -364,3 +364,10 @@ def models_for(tag_freqs, rates, tolerance_hz=DEFAULT_TOLERANCE_HZ):
     if len(rates) != len(freqs):
         raise ValueError(f"rates: {len(rates)} lists of periods for {len(freqs)} tags")
     return [TagModel(f, r, tolerance_hz) for f, r in zip(freqs, rates)]
+
+
+def collar_rates(tags):
+    """Per tag, the periods it may pulse at with the one it starts at first,
+    from scenario tags (core.scenario.TagSpec: period_s and allowed_periods())."""
+    return [[float(t.period_s)] + [p for p in t.allowed_periods() if p != float(t.period_s)]
+            for t in tags]

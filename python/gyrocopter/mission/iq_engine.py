@@ -43,6 +43,7 @@ from gnuradio import gr
 from ..core.scenario import load_scenario
 from ..core.files import refuse_overwrite
 from ..core.validate import non_negative
+from ..estimation.tag_state import collar_rates
 from ..pmtdict import from_pmt, to_pmt
 from ..sim.conditions import PoseReporter, believed_mount_offset_deg, telemetry_active
 from .lockstep import (STALL_S, HandledCounter, SampleGate, Waiter, lockstep_source, pose_tap,
@@ -176,7 +177,8 @@ class IQMission:
         mission.setup.detector_fold_kwargs). The tracker then
         admits pulses as late as the folds emit them (TrackerConfig.
         admitting_folds) unless its config asks for more."""
-        from .. import planner, pulse_detector, rssi_differencer, tracker, vehicle_simulator
+        from .. import (planner, pulse_detector, rssi_differencer, tag_state, tracker,
+                        vehicle_simulator)
 
         if setup.fidelity != "iq":
             raise ValueError(f"IQMission runs IQ-level set-ups, got {setup.fidelity!r}")
@@ -246,13 +248,19 @@ class IQMission:
         tb.msg_connect(trk, "estimates", pl, "estimates")
         tb.msg_connect(trk, "estimates", mon, "estimates")
         tb.msg_connect(pl, "setpoints", veh, "setpoints")
+        # each tag's carrier, period and rate (docs/detector.md "Tags
+        # characterized in flight"), recorded; not fed back into the detector
+        # here: the feedback's timing is not part of the lockstep, and a seed
+        # must give the same mission
+        ts = tag_state(list(sc.tag_freqs), collar_rates(sc.tags))
+        tb.msg_connect(det, "pulses", ts, "pulses")
         self._diff_handled = HandledCounter(diff, "pulses", notify)
         self._trk_handled = HandledCounter(trk, "windows", notify)
         self._pl_pose_handled = HandledCounter(pl, "pose", notify)
         self._trk_pose_handled = HandledCounter(trk, "pose", notify)
         self.parts = {"source": src, "detector": det, "vehicle": veh, "differencer": diff,
                       "tracker": trk, "planner": pl, "monitor": mon, "window_gate": wgate,
-                      "pose_tap": tap, "setup": setup, "log": self.log}
+                      "pose_tap": tap, "setup": setup, "log": self.log, "tag_state": ts}
         self.record_dir = None if record_dir is None else str(record_dir)
         if self.record_dir is not None:
             self.parts["recorder"] = self._flight_record(record_datatype, record_iq, record_force)
@@ -420,14 +428,18 @@ class IQMission:
         tb.msg_connect(p["detector"], "pulses", rec, "pulses")
         tb.msg_connect(p["tracker"], "estimates", rec, "estimates")
         tb.msg_connect(p["planner"], "setpoints", rec, "setpoints")
+        tb.msg_connect(p["tag_state"], "tag_state", rec, "tag_states")
         return rec
 
     def _drain_record(self):
-        """Wait until the record has every pulse, estimate and pose of the mission
-        (its queue is not part of the lockstep)."""
+        """Wait until the record has every pulse, estimate, tag state and pose of
+        the mission (its queue is not part of the lockstep)."""
         rec, mon = self.parts["recorder"], self.parts["monitor"]
+        ts = self.parts["tag_state"]
         self.waiter.until(lambda: rec.record.counts["pulses"] >= mon.n_pulses
                           and rec.record.counts["estimates"] >= mon.n_estimates
+                          and ts.n_pulses >= mon.n_pulses
+                          and rec.record.counts["tag_states"] >= ts.n_states
                           and rec.record.n_poses >= self._poses_delivered,
                           lambda: "the flight record to take every message")
 

@@ -49,6 +49,20 @@ def iq_source(rec, buffer_items=SOURCE_BUFFER_ITEMS):
     return sigmf_source(rec, buffer_items=buffer_items)
 
 
+def _tag_rates(rec, rates, det_kw):
+    """The tag_state block's collar periods: given, the simulated recording's
+    scenario's (its tags' period_s first), else the detector's fold period."""
+    if rates is not None:
+        return rates
+    if rec.scenario_path:
+        from ..core.scenario import load_scenario
+        from ..estimation.tag_state import collar_rates
+        sc = load_scenario(rec.scenario_path)
+        if len(sc.tags) == len(rec.tag_freqs):
+            return collar_rates(sc.tags)
+    return [float(det_kw.get("fold_period_s", 1.0))]
+
+
 class ReplayFlowgraph:
     """Build (``__init__``) and run (``run``) the replay of one recording.
 
@@ -72,13 +86,21 @@ class ReplayFlowgraph:
     exact_wait : give stream_clock the scanned pose times (exact waiting);
         False = its wall-clock stall heuristic, as in the GRC flowgraph.
     record : a recordings.flight_record.FlightRecord that takes the pulses and
-        estimates as JSON lines while the replay runs (the output folder's),
-        or None.
+        estimates (and tag states, when it keeps them) as JSON lines while the
+        replay runs (the output folder's), or None.
+    tag_rates : the periods (s) each tag's collar may pulse at, for the
+        tag_state block (docs/detector.md "Tags characterized in flight");
+        None: the simulated recording's scenario's, else the fold period.
+    tag_feedback : feed the tag states back into the detector (its channel
+        follows the carrier, its folds the period). Off by default: the
+        feedback's timing depends on the threads, so a replay with it is not
+        reproducible to the bit.
     """
 
     def __init__(self, rec, scan=None, pace=0.0, detector=None, tracker=None, m=4, max_gap=2.5,
-                 zmq_endpoint=None, buffer_items=None, exact_wait=True, record=None):
-        from .. import mavlink_telemetry, rssi_differencer
+                 zmq_endpoint=None, buffer_items=None, exact_wait=True, record=None,
+                 tag_rates=None, tag_feedback=False):
+        from .. import mavlink_telemetry, rssi_differencer, tag_state
         from .. import tracker as tracker_block
         from ..stream_clock_block import stream_clock
 
@@ -127,6 +149,14 @@ class ReplayFlowgraph:
         tb.msg_connect(self.differencer, "windows", self.tracker, "windows")
         tb.msg_connect(self.detector, "pulses", self.pulses, "in")
         tb.msg_connect(self.tracker, "estimates", self.estimates, "in")
+        # each tag's carrier, period and collar rate from its pulses
+        self.tag_state = tag_state(list(rec.tag_freqs), _tag_rates(rec, tag_rates, det_kw),
+                                   det_kw.get("freq_tolerance", 2000.0))
+        self.tag_states = message_collector("replay_tag_states")
+        tb.msg_connect(self.detector, "pulses", self.tag_state, "pulses")
+        tb.msg_connect(self.tag_state, "tag_state", self.tag_states, "in")
+        if tag_feedback:
+            tb.msg_connect(self.tag_state, "tag_state", self.detector, "tag_state")
 
         self.telemetry = None
         if use_tlog:
@@ -173,6 +203,8 @@ class ReplayFlowgraph:
         self.record = flight_record_messages(record)
         self.tb.msg_connect(self.detector, "pulses", self.record, "pulses")
         self.tb.msg_connect(self.tracker, "estimates", self.record, "estimates")
+        if "tag_states" in record.streams:
+            self.tb.msg_connect(self.tag_state, "tag_state", self.record, "tag_states")
 
     def _telemetry_ended(self):
         from ..pmtdict import to_pmt

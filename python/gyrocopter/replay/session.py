@@ -144,7 +144,8 @@ def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_b
     record = None
     if record_dir is not None:         # after the flowgraph: a bad option leaves no file
         from ..recordings.flight_record import FlightRecord
-        record = FlightRecord(record_dir, streams=("pulses", "estimates"), force=force,
+        record = FlightRecord(record_dir, streams=("pulses", "estimates", "tag_states"),
+                              force=force,
                               allow="--force", config={"replay": {
                                   "recording": rec.meta_path, "tlog": rec.tlog_path,
                                   "tracker": trk, "m": m, "max_gap": max_gap, "pace": pace,
