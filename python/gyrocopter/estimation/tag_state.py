@@ -17,6 +17,12 @@ characterized in flight"):
   interval (its best count of periods, Gaussian timing error, a missed-pulse
   prior), each interval's ratio clipped to +-LLR_CLIP so that one stray
   pulse cannot switch; over SWITCH_THRESHOLD the switch is announced;
+* a pulse that noise alone explains too often (its ``noise_p`` over the
+  windower's DEFAULT_MAX_NOISE_P, 1e-3: a K-pulse fold's weak constituent,
+  placed where the fold's period hypothesis puts it) is not used: its time
+  is the fold's assumption, not a measurement, and would hold the rate
+  against a switch (measured: at 12 dB E/N0, K = 4, every constituent that
+  was noise had noise_p > 5e-3, 7 % of the real ones over 1e-3);
 * ``off_nominal``: the carrier runs more than half the detector's tolerance
   off its nominal (logged once by the block, flagged in every message).
 
@@ -31,6 +37,8 @@ from dataclasses import dataclass, field
 from typing import List, Optional, Sequence
 
 import numpy as np
+
+from .windows import DEFAULT_MAX_NOISE_P
 
 DEFAULT_TOLERANCE_HZ = 2000.0   # the pulse_detector's freq_tolerance
 MEAS_FLOOR_HZ = 5.0             # the carrier measurement's sd never below this (Hz)
@@ -181,6 +189,7 @@ class TagTracker:
         self.pulses = 0
         self.missed = 0
         self.outliers = 0
+        self.weak = 0            # pulses noise explains too often (noise_p), not used
         self._outlier_run = []
         self.interval_lls = []   # (start, ll of the rate, {other rate: ll}) per interval
         self.recent = []         # the newest pulse times (a switch's train is rebuilt from them)
@@ -292,10 +301,18 @@ class TagTracker:
     # -- one pulse -----------------------------------------------------------------
     def update(self, pulse):
         """Fold one pulse in; the tag_state message, or None when the pulse is
-        not used (no carrier, out of the carrier gate, the same pulse twice)."""
+        not used (noise explains it too often, out of the carrier gate, the
+        same pulse twice)."""
         t = float(pulse["time"])
         if self.last_time is not None and t <= self.last_time:
             return None                     # out of order or repeated
+        noise_p = pulse.get("noise_p")
+        if noise_p is not None and not 0.0 <= float(noise_p) <= 1.0:
+            raise ValueError(f"pulse: key 'noise_p' must be a probability in [0, 1], "
+                             f"got {noise_p!r}")
+        if noise_p is not None and float(noise_p) > DEFAULT_MAX_NOISE_P:
+            self.weak += 1
+            return None
         offset = float(pulse["freq_hz"]) - self.model.nominal_hz
         width = float(pulse.get("width_s", 0.018) or 0.018)
         sd = carrier_sd_hz(pulse.get("snr_db"), width)
