@@ -339,6 +339,9 @@ def plot(rows, threshold_db, fold, path):
     plt.close(fig)
 
 
+PARTS = ("throughput", "single", "fa", "fold")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--json", action="store_true", help="print one JSON object as the last line")
@@ -352,8 +355,22 @@ def main():
                     help="E/N0 grid (dB) of the K-pulse curves")
     ap.add_argument("--out", default="results/bench_detector", help="folder for the plot and JSON")
     ap.add_argument("--throughput-only", action="store_true",
-                    help="measure the throughput figures and unit costs only (no sensitivity runs)")
+                    help="measure the throughput figures and unit costs only (--parts throughput)")
+    ap.add_argument("--parts", default=",".join(PARTS),
+                    help="comma-separated parts to run, of " + ", ".join(PARTS) +
+                         " (single: the K = 1 curve; fa: K = 1 false alarms on noise and"
+                         " noise + CW; fold: the K = 2, 4, 8 curves and their false alarms)")
     args = ap.parse_args()
+    parts = ["throughput"] if args.throughput_only else [p for p in args.parts.split(",") if p]
+    unknown = sorted(set(parts) - set(PARTS))
+    if unknown:
+        ap.error(f"--parts: unknown part(s) {', '.join(unknown)} (known: {', '.join(PARTS)})")
+    for name in ("seconds", "fa_minutes", "pd_seconds"):
+        v = getattr(args, name)
+        if not (math.isfinite(v) and v > 0):
+            ap.error(f"--{name.replace('_', '-')} must be a positive number of seconds/minutes, got {v}")
+    if args.repeats < 1:
+        ap.error(f"--repeats must be at least 1, got {args.repeats}")
     os.makedirs(args.out, exist_ok=True)
 
     def progress(msg):
@@ -365,82 +382,93 @@ def main():
     gr.logging().set_default_level(gr.log_levels.error)
 
     rng = np.random.default_rng(2026)
-    # throughput buffer: noise plus 20 tags' pulses at 20 dB (realistic work)
+    # throughput buffer: noise plus 20 tags' pulses at 20 dB (realistic work);
+    # drawn whatever the parts, so the K = 1 curve has the same seeds
     x, _ = synth.pulse_train(FS, 2 ** 22 / FS, tag_offsets(20),
                              [synth.amplitude_for_en0(20.0, WIDTH, FS)], rng, drift_hz=1500.0)
-    n_items = int(args.seconds * FS)
-    progress("throughput ...")
-    result = throughput(x, n_items, args.repeats)
-    progress(", ".join(f"{k} {v:.1f}" for k, v in result.items()))
-    if args.throughput_only:
-        for k, v in result.items():
-            print(f"{k:42s} {v:.3f}" if isinstance(v, float) else f"{k:42s} {v}")
-        if args.json:
-            print(json.dumps(result))
-        return 0
+    result = {}
+    if "throughput" in parts:
+        n_items = int(args.seconds * FS)
+        progress("throughput ...")
+        result.update(throughput(x, n_items, args.repeats))
+        progress(", ".join(f"{k} {v:.1f}" for k, v in result.items()))
 
-    en0_grid = [4.0, 6.0, 8.0, 10.0, 11.0, 12.0, 13.0, 13.5, 14.0, 14.5, 15.0, 16.0, 17.0, 18.0, 20.0]
-    rows, threshold_db = sensitivity(en0_grid, args.pd_seconds, rng, progress)
-    n_fa, n_long, n_width = false_alarms(args.fa_minutes * 60.0, progress)
-
-    # K-pulse mode
-    fold = {}
-    fold_grid = [float(v) for v in args.fold_grid.split(",")]
-    for K in (2, 4, 8):
-        seconds = args.pd_seconds + 2.0 * (K - 1)
-        frows, fdet = fold_sensitivity(K, fold_grid, seconds, 2026, progress)
-        trials = fdet.fold_trials_per_second()
-        g = theory.k_pulse_threshold(6.0, trials, K)
-        fold[K] = dict(curve=frows, threshold_db=fdet.fold_threshold_db(), trials_per_second=trials,
-                       search=list(fdet.fold_search_size()),
-                       en0_db_for_pd90=en0_at_pd(frows, 0.9),
-                       theory_en0_db_for_pd90=theory.k_pulse_en0_db_for_pd(0.9, g, K),
-                       ideal_en0_db_for_pd90_no_search=theory.k_pulse_en0_db_for_pd(
-                           0.9, theory.k_pulse_threshold(6.0, theory.independent_cells_per_second(TOL, WIDTH), K), K))
-    fa_k4 = fold_false_alarms(args.fa_minutes * 60.0, 4, False, progress)[0]
-    fa_k4_cw = fold_false_alarms(args.fa_minutes * 60.0, 4, True, progress)[0]
-    at8 = next(r for r in fold[4]["curve"] if r["en0_db"] == 8.0) if 8.0 in fold_grid else {}
-
-    g_ideal = theory.threshold_for_false_alarms(6.0, TOL, WIDTH)
-    by_en0 = {r["en0_db"]: r for r in rows}
-    result.update({
-        "threshold_db": threshold_db,
-        "pd_at_15db": by_en0[15.0]["pd"],
-        "false_alarms_per_tag_per_10min": n_fa / 20.0 / (args.fa_minutes / 10.0),
-        "false_alarm_tag_minutes": 20.0 * args.fa_minutes,
-        "noise_events_rejected_long": n_long,
-        "noise_events_rejected_width": n_width,
-        "en0_db_for_pd90": en0_at_pd(rows, 0.9),
-        "theory_en0_db_for_pd90": theory.en0_db_for_pd(0.9, g_ideal),
-        "theory_en0_db_for_pd90_at_our_threshold": theory.en0_db_for_pd(0.9, 10 ** (threshold_db / 10)),
-        "rssi_rms_error_db_at_20db": by_en0[20.0]["rssi_std_db"],
-        "rssi_bias_db_at_20db": by_en0[20.0]["rssi_bias_db"],
-        "rssi_bound_db_at_20db": float(theory.rssi_std_bound_db(20.0)),
-        "time_rms_error_ms_at_15db": by_en0[15.0]["time_rms_ms"],
-        "curve": rows,
-    })
-    for K in (2, 4, 8):
-        result[f"en0_db_for_pd90_k{K}"] = fold[K]["en0_db_for_pd90"]
-        result[f"theory_en0_db_for_pd90_k{K}"] = fold[K]["theory_en0_db_for_pd90"]
-    result.update({
-        "false_alarms_per_tag_per_10min_k4": fa_k4,
-        "false_alarms_per_tag_per_10min_k4_cw": fa_k4_cw,
-        "rssi_bias_db_at_8db": at8.get("rssi_bias_db"),
-        "rssi_rms_error_db_at_8db": at8.get("rssi_rms_error_db"),
-        "rssi_sigma_reported_db_at_8db": at8.get("rssi_sigma_reported_db"),
-        "fold": {f"k{K}": v for K, v in fold.items()},
-    })
-    png = os.path.join(args.out, "pd_vs_en0.png")
-    plot(rows, threshold_db, fold, png)
-    with open(os.path.join(args.out, "bench_detector.json"), "w") as f:
-        json.dump(result, f, indent=1)
-    progress(f"wrote {png}")
+    rows, threshold_db, fold = None, None, {}
+    if "single" in parts:
+        en0_grid = [4.0, 6.0, 8.0, 10.0, 11.0, 12.0, 13.0, 13.5, 14.0, 14.5, 15.0, 16.0, 17.0, 18.0, 20.0]
+        rows, threshold_db = sensitivity(en0_grid, args.pd_seconds, rng, progress)
+        g_ideal = theory.threshold_for_false_alarms(6.0, TOL, WIDTH)
+        by_en0 = {r["en0_db"]: r for r in rows}
+        result.update({
+            "threshold_db": threshold_db,
+            "pd_at_15db": by_en0[15.0]["pd"],
+            "en0_db_for_pd90": en0_at_pd(rows, 0.9),
+            "theory_en0_db_for_pd90": theory.en0_db_for_pd(0.9, g_ideal),
+            "theory_en0_db_for_pd90_at_our_threshold": theory.en0_db_for_pd(0.9, 10 ** (threshold_db / 10)),
+            "rssi_rms_error_db_at_20db": by_en0[20.0]["rssi_std_db"],
+            "rssi_bias_db_at_20db": by_en0[20.0]["rssi_bias_db"],
+            "rssi_bound_db_at_20db": float(theory.rssi_std_bound_db(20.0)),
+            "time_rms_error_ms_at_15db": by_en0[15.0]["time_rms_ms"],
+            "curve": rows,
+        })
+    if "fa" in parts:
+        n_fa, n_long, n_width = false_alarms(args.fa_minutes * 60.0, progress)
+        result.update({
+            "false_alarms_per_tag_per_10min": n_fa / 20.0 / (args.fa_minutes / 10.0),
+            "false_alarm_tag_minutes": 20.0 * args.fa_minutes,
+            "noise_events_rejected_long": n_long,
+            "noise_events_rejected_width": n_width,
+            # K = 1 over noise with the CW carriers of the K = 4 run
+            "false_alarms_per_tag_per_10min_cw":
+                fold_false_alarms(args.fa_minutes * 60.0, 1, True, progress)[0],
+        })
+    if "fold" in parts:
+        fold_grid = [float(v) for v in args.fold_grid.split(",")]
+        for K in (2, 4, 8):
+            seconds = args.pd_seconds + 2.0 * (K - 1)
+            frows, fdet = fold_sensitivity(K, fold_grid, seconds, 2026, progress)
+            trials = fdet.fold_trials_per_second()
+            g = theory.k_pulse_threshold(6.0, trials, K)
+            fold[K] = dict(curve=frows, threshold_db=fdet.fold_threshold_db(), trials_per_second=trials,
+                           search=list(fdet.fold_search_size()),
+                           en0_db_for_pd90=en0_at_pd(frows, 0.9),
+                           theory_en0_db_for_pd90=theory.k_pulse_en0_db_for_pd(0.9, g, K),
+                           ideal_en0_db_for_pd90_no_search=theory.k_pulse_en0_db_for_pd(
+                               0.9, theory.k_pulse_threshold(6.0, theory.independent_cells_per_second(TOL, WIDTH), K), K))
+        for K in (2, 4, 8):
+            result[f"en0_db_for_pd90_k{K}"] = fold[K]["en0_db_for_pd90"]
+            result[f"theory_en0_db_for_pd90_k{K}"] = fold[K]["theory_en0_db_for_pd90"]
+        at8 = next(r for r in fold[4]["curve"] if r["en0_db"] == 8.0) if 8.0 in fold_grid else {}
+        result.update({
+            "false_alarms_per_tag_per_10min_k4": fold_false_alarms(args.fa_minutes * 60.0, 4, False, progress)[0],
+            "false_alarms_per_tag_per_10min_k4_cw": fold_false_alarms(args.fa_minutes * 60.0, 4, True, progress)[0],
+            "false_alarms_per_tag_per_10min_k8": fold_false_alarms(args.fa_minutes * 60.0, 8, False, progress)[0],
+            "rssi_bias_db_at_8db": at8.get("rssi_bias_db"),
+            "rssi_rms_error_db_at_8db": at8.get("rssi_rms_error_db"),
+            "rssi_sigma_reported_db_at_8db": at8.get("rssi_sigma_reported_db"),
+            "fold": {f"k{K}": v for K, v in fold.items()},
+        })
+    if rows is not None:
+        png = os.path.join(args.out, "pd_vs_en0.png")
+        plot(rows, threshold_db, fold, png)
+        progress(f"wrote {png}")
+    write_json_atomic(os.path.join(args.out, "bench_detector.json"), result)
     summary = {k: v for k, v in result.items() if k not in ("curve", "fold")}
     for k, v in summary.items():
         print(f"{k:42s} {v:.3f}" if isinstance(v, float) else f"{k:42s} {v}")
     if args.json:
         print(json.dumps(result))
     return 0
+
+
+def write_json_atomic(path, obj):
+    """Write, flush, rename: a reader never sees half a file."""
+    tmp = f"{path}.tmp{os.getpid()}"
+    with open(tmp, "w") as f:
+        json.dump(obj, f, indent=1)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
 
 
 if __name__ == "__main__":

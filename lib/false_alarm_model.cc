@@ -18,11 +18,12 @@ double single_pulse_threshold_db(double false_alarms_per_hour,
 {
     // Under noise alone |Y|^2 / floor is exponential(1) in each cell. The
     // searched band has B = 2 tol + 1/T independent time-frequency cells
-    // per second; the dense search grid (hop N2/8, zero padding >= 2x)
-    // samples the chi-square field finely, so exceedances of gamma arrive
-    // at about c gamma B exp(-gamma) per second, the up-crossing rate of a
-    // smooth field. c = 1.5 covers the rates measured with
-    // examples/bench_detector.py (1.0 at 3 MS/s, 1.44 at 250 kS/s).
+    // per second; the second stage (docs/detector.md step 5) maximises the
+    // statistic over every arrival time and between cells, so exceedances
+    // of gamma arrive at about c gamma B exp(-gamma) per second, the
+    // up-crossing rate of a smooth field. c = 6 covers the rates measured
+    // at the default threshold (docs/detector.md step 7: 4.7 at 250 kS/s,
+    // 3.4 at 3 MS/s; the hop grid alone gave 1.44 and 1.0).
     const double c = FALSE_ALARM_FIELD_FACTOR;
     const double B = 2.0 * freq_tolerance + 1.0 / pulse_width;
     const double target_per_s = false_alarms_per_hour / 3600.0;

@@ -50,6 +50,14 @@ constexpr double BROADBAND_FLATNESS = 0.01;
 // a pulse is missing (noise reaches 5 in ~2 % of windows)
 constexpr double FOLD_MIN_TERM = 3.0;
 constexpr double FOLD_MIN_TERM_CARRIED = 5.0;
+// Two stages (docs/detector.md step 5): an event starts where the hop grid's
+// best cell crosses the threshold lowered by this, and is a pulse where its
+// refined power (every channel sample of arrival time, the carrier between
+// cells) reaches the threshold. The grid loses up to 0.56 dB to the hop (a
+// window h / 2 = N2 / 16 off the pulse) and 0.58 dB between cells (0.21 / T
+// off, M2 >= 2 N2): together 1.14 dB at most, so every pulse the refinement
+// would accept is a candidate.
+constexpr double CANDIDATE_MARGIN_DB = 1.25;
 
 [[noreturn]] void bad_param(const std::string& name, const std::string& why)
 {
@@ -113,7 +121,7 @@ void check_config(const detector_config& cfg, double half_band)
         if (!(cfg.false_alarms_per_hour > 0.0) || !(cfg.false_alarms_per_hour <= max_per_hour))
             bad_param("false_alarms_per_hour",
                       "must be in (0, " + fmt_g(max_per_hour) +
-                          "] (3600 x 1.5 B / e, B = 2 freq_tolerance + 1/pulse_width: more "
+                          "] (3600 x 6 B / e, B = 2 freq_tolerance + 1/pulse_width: more "
                           "gives no finite threshold) when threshold_db <= 0 selects the "
                           "threshold from it");
     }
@@ -222,6 +230,7 @@ struct pulse_detector_core::tag_channel {
     int event_hops = 0;
     int quiet_hops = 0;
     double peak_gamma = 0.0;
+    double peak_floor = 0.0; // the floor the peak cell was tested over (|Y|^2)
     int64_t peak_end = 0; // window end (inclusive global index)
     int peak_cell = 0;
     int64_t event_start_row = 0;
@@ -280,6 +289,7 @@ pulse_detector_core::pulse_detector_core(const detector_config& cfg)
         single.false_alarms_per_hour *= 1.0 - FOLD_BUDGET_SHARE;
     d_threshold_db = solve_threshold_db(single);
     d_threshold_lin = std::pow(10.0, d_threshold_db / 10.0);
+    d_candidate_lin = std::pow(10.0, (d_threshold_db - CANDIDATE_MARGIN_DB) / 10.0);
 }
 
 // How long a pulse is held in K-pulse mode for a fold plan: its reach (the
@@ -488,6 +498,8 @@ void pulse_detector_core::stage2_hop(tag_channel& ch, std::vector<detection>& ou
         best_c = ch.mask.update(pw, pn, ch.floor.mean());
     }
     const double best = (best_c >= 0) ? double(pn[best_c]) : 0.0;
+    // (the floor of the best cell: the noise mean, or the cell's own)
+    const double best_floor = best > 0.0 ? double(pw[best_c]) / best : ch.floor.mean();
     // (both may recompute cell powers into the scratch pw points to: the
     // fold row takes its cells first)
     if (ch.fold) {
@@ -495,7 +507,7 @@ void pulse_detector_core::stage2_hop(tag_channel& ch, std::vector<detection>& ou
         fold_row(ch, row, pn, out);
     }
     unit_clock::scope t(d_clock, unit_clock::EVENTS);
-    advance_event(ch, end, best_c, best, out);
+    advance_event(ch, end, best_c, best, best_floor, out);
 }
 
 // |Y|^2 of the in-band cells of the window ending at `end` (inclusive), in
@@ -520,10 +532,11 @@ void pulse_detector_core::advance_event(tag_channel& ch,
                                         int64_t end,
                                         int best_c,
                                         double gamma,
+                                        double floor,
                                         std::vector<detection>& out)
 {
     const int64_t row = row_of(end);
-    if (best_c >= 0 && gamma >= d_threshold_lin) {
+    if (best_c >= 0 && gamma >= d_candidate_lin) {
         if (!ch.in_event) {
             ch.in_event = true;
             ch.event_hops = 0;
@@ -534,11 +547,13 @@ void pulse_detector_core::advance_event(tag_channel& ch,
         ch.quiet_hops = 0;
         if (gamma > ch.peak_gamma) {
             ch.peak_gamma = gamma;
+            ch.peak_floor = floor;
             ch.peak_end = end;
             ch.peak_cell = best_c;
         }
-        // a carrier in progress: its rows are not folded (K-pulse mode)
-        if (ch.fold && ch.event_hops > d_max_event_hops)
+        // a carrier in progress: its rows are not folded (K-pulse mode);
+        // (one under the threshold itself is no crossing, as below)
+        if (ch.fold && ch.event_hops > d_max_event_hops && ch.peak_gamma >= d_threshold_lin)
             exclude_rows(ch, ch.event_start_row - d_fold.x, row + d_fold.x, fold_rows::EXCLUDED);
     } else if (ch.in_event) {
         // near the threshold the statistic can dip below it inside one pulse:
@@ -560,14 +575,23 @@ void pulse_detector_core::close_event(tag_channel& ch, int64_t last_row,
     const int64_t last = last_row + d_fold.x;
     ch.in_event = false;
     ch.quiet_hops = 0;
-    bool accepted = false;
-    if (ch.event_hops > d_max_event_hops) {
+    event_outcome outcome = REJECTED;
+    if (ch.event_hops > d_max_event_hops && ch.peak_gamma < d_threshold_lin) {
+        // a long candidate the grid never saw over the threshold (a weak
+        // carrier under the CW mask): no crossing, not a rejection
+        d_candidates_below++;
+        outcome = BELOW_THRESHOLD;
+    } else if (ch.event_hops > d_max_event_hops) {
         d_rejected_long++; // a carrier that stayed on: not a pulse
         ch.rejected++;
     } else {
-        accepted = finish_event(ch, out);
+        outcome = finish_event(ch, out);
     }
-    exclude_rows(ch, first, last, accepted ? fold_rows::CAPPED : fold_rows::EXCLUDED);
+    // (a candidate under the threshold once refined is no crossing: its rows
+    // stay free for the folds, where a weak pulse counts)
+    if (outcome != BELOW_THRESHOLD)
+        exclude_rows(ch, first, last,
+                     outcome == EMITTED ? fold_rows::CAPPED : fold_rows::EXCLUDED);
 }
 
 // A hop over invalid input: the noise floor, the CW mask and the warm-up are
@@ -604,6 +628,7 @@ std::map<std::string, uint64_t> pulse_detector_core::defect_counts() const
              { "rejected_width", d_rejected_width },
              { "rejected_long", d_rejected_long },
              { "rejected_broadband", d_rejected_broadband },
+             { "candidates_below_threshold", d_candidates_below },
              { "implausible_noise_floor_channels", implausible } };
 }
 std::vector<std::string> pulse_detector_core::defects() const
@@ -691,23 +716,42 @@ std::vector<std::string> pulse_detector_core::defects() const
     return out;
 }
 
-bool pulse_detector_core::finish_event(tag_channel& ch, std::vector<detection>& out)
+pulse_detector_core::event_outcome pulse_detector_core::finish_event(tag_channel& ch,
+                                                                    std::vector<detection>& out)
 {
+    // the second stage: the candidate is a pulse when its refined power
+    // (every window end within half a hop, the carrier between cells)
+    // reaches the threshold over the peak cell's floor
+    if (!refine_reaches_threshold(ch)) {
+        d_candidates_below++;
+        return BELOW_THRESHOLD;
+    }
     if (broadband_peak(ch, ch.peak_end)) {
         d_rejected_broadband++;
         ch.rejected++;
-        return false;
+        return REJECTED;
     }
     detection det;
     if (!measure_pulse(ch, ch.peak_end, ch.peak_cell, d_N2 / 2, true, det))
-        return false;
+        return REJECTED;
     // K-pulse mode: the weak pulses before it, found by a fold anchored on
     // it, leave first (per tag in time order)
     if (ch.fold)
         anchored_fold(ch, row_of(ch.peak_end), ch.peak_cell, out);
     emit(ch, det, out);
     d_accepted++;
-    return true;
+    return EMITTED;
+}
+
+// The second stage (docs/detector.md step 5): an event of the hop grid over
+// the candidate threshold is a pulse when the refined power at its peak
+// (pulse_measure's refined_power over +-h/2 of window ends and between cells)
+// reaches the threshold over the peak cell's floor.
+bool pulse_detector_core::refine_reaches_threshold(const tag_channel& ch) const
+{
+    const double f0 = ch.cells.q[size_t(ch.peak_cell)] * d_mf.cell_hz();
+    const double p = refined_power(d_mf, ch.view(), ch.peak_end, f0, d_hop2 / 2);
+    return p >= d_threshold_lin * ch.peak_floor;
 }
 
 // An impulse or a click lifts every cell of its hops about alike; a tag's

@@ -138,11 +138,13 @@ private:
     const float* cell_powers(const tag_channel& ch, int64_t end);
     bool window_invalid(int64_t end) const;
     void skip_invalid_hop(tag_channel& ch, std::vector<detection>& out);
-    void advance_event(tag_channel& ch, int64_t end, int best_cell, double gamma,
+    void advance_event(tag_channel& ch, int64_t end, int best_cell, double gamma, double floor,
                        std::vector<detection>& out);
     void close_event(tag_channel& ch, int64_t last_row, std::vector<detection>& out);
-    bool finish_event(tag_channel& ch, std::vector<detection>& out);
+    enum event_outcome { EMITTED, REJECTED, BELOW_THRESHOLD };
+    event_outcome finish_event(tag_channel& ch, std::vector<detection>& out);
     bool broadband_peak(const tag_channel& ch, int64_t end);
+    bool refine_reaches_threshold(const tag_channel& ch) const;
     bool measure_pulse(tag_channel& ch, int64_t peak_end, int peak_cell,
                        int64_t search_half, bool single, detection& det);
     void record_emitted(tag_channel& ch, const detection& det);
@@ -164,6 +166,7 @@ private:
 
     detector_config d_cfg;
     double d_threshold_db, d_threshold_lin;
+    double d_candidate_lin; // the first stage's threshold (CANDIDATE_MARGIN_DB under)
     int d_N2, d_M2, d_hop2, d_warmup_hops, d_max_event_hops;
 
     channeliser d_chan;
@@ -187,6 +190,7 @@ private:
 
     uint64_t d_rejected_long = 0, d_rejected_width = 0, d_rejected_broadband = 0;
     uint64_t d_accepted = 0;            // events measured and emitted
+    uint64_t d_candidates_below = 0;    // events under the threshold once refined
     double d_rejected_log_width = 0.0;  // sum of ln(width / T) of width rejections
 
     unit_clock d_clock;

@@ -141,5 +141,41 @@ pulse_measurement measure_pulse(const matched_filter& mf,
     return out;
 }
 
+double refined_power(const matched_filter& mf,
+                     const channel_view& ch,
+                     int64_t peak_end,
+                     double f0,
+                     int64_t half)
+{
+    const int N2 = mf.window();
+    const int64_t lo = std::max(peak_end - half, ch.base + N2 - 1);
+    const int64_t hi = std::min(peak_end + half, ch.count() - 1);
+    if (hi < lo)
+        return 0.0;
+    // time: every window end of the span at the cell's frequency
+    const std::vector<std::complex<double>> w0 = mf.phasors(f0);
+    int64_t best_e = lo;
+    double best_p = -1.0;
+    for (int64_t e = lo; e <= hi; e++) {
+        const double p = mf.window_power(ch.at(e - N2 + 1), w0.data());
+        if (p > best_p) {
+            best_p = p;
+            best_e = e;
+        }
+    }
+    // frequency: the vertex of a parabola through the log power one cell
+    // either side (a tone's main lobe is near a parabola in dB there)
+    const double df2 = mf.cell_hz();
+    const gr_complex* x = ch.at(best_e - N2 + 1);
+    const double lm = std::log(mf.window_power(x, f0 - df2, nullptr) + 1e-30);
+    const double l0 = std::log(best_p + 1e-30);
+    const double lp = std::log(mf.window_power(x, f0 + df2, nullptr) + 1e-30);
+    const double den = lm - 2.0 * l0 + lp;
+    if (!(den < 0.0))
+        return best_p;
+    const double shift = std::clamp(0.5 * (lm - lp) / den, -1.0, 1.0);
+    return std::max(best_p, mf.window_power(x, f0 + shift * df2, nullptr));
+}
+
 } // namespace gyrocopter
 } // namespace gr

@@ -93,3 +93,29 @@ BOOST_AUTO_TEST_CASE(a_pulse_touching_invalid_input_is_dropped)
                                         2.0).status),
                       int(pulse_measurement::OK));
 }
+
+BOOST_AUTO_TEST_CASE(refined_power_recovers_the_grid_straddle_loss)
+{
+    matched_filter mf(FS_D, T);
+    const int N2 = mf.window();
+    const int half = mf.hop() / 2;
+    const int64_t start = 1500;
+    // half a cell off the grid in frequency, half a hop in time: the grid
+    // point sees (1 - h / (2 N2))^2 sinc^2(cell / 2 T) = 0.83 of the energy
+    const double f0 = 7.0 * mf.cell_hz();
+    const double f = f0 + 0.5 * mf.cell_hz();
+    const float A = 0.2f;
+    const auto x = channel(start, N2, f, A);
+    const channel_view ch{ x.data(), 0, int64_t(x.size()) };
+    const double ideal = double(A) * A * N2 * N2;
+    const int64_t grid_end = start + N2 - 1 + half;
+    const double grid = mf.window_power(ch.at(grid_end - N2 + 1), f0, nullptr);
+    BOOST_CHECK_LT(grid, 0.87 * ideal);
+    const double refined = refined_power(mf, ch, grid_end, f0, half);
+    // (the noise moves it by ~1 %)
+    BOOST_CHECK_CLOSE(refined, ideal, 2.5);
+    // and never below the grid point's own power
+    BOOST_CHECK_GE(refined, grid);
+    // a span not buffered: nothing
+    BOOST_CHECK_EQUAL(refined_power(mf, ch, int64_t(x.size()) + N2, f0, half), 0.0);
+}

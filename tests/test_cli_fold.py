@@ -24,7 +24,7 @@ from gnuradio.gyrocopter.sim.recording import generate_recording
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DURATION_S = 12.0
 # the steady weak tag: E/N0 9.8-9.9 dB per pulse (checked below). Ideal P_d
-# (analysis.detection_theory) there: one pulse 0.05 (threshold 12.73 dB in
+# (analysis.detection_theory) there: one pulse 0.03 (threshold 13.05 dB in
 # K-pulse mode), the K = 4 sum 0.87 (threshold 15.07 dB); the block needs
 # 9.76 dB for 0.9 at K = 4 (docs/detector.md)
 TAG_DISTANCE_M = 1900.0

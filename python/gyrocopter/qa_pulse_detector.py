@@ -94,8 +94,10 @@ class qa_pulse_detector(gr_unittest.TestCase):
 
     def test_003_false_alarm_rate_follows_threshold_model(self):
         # noise only, 20 tag channels, a low threshold so events are plentiful:
-        # the count must follow c gamma B exp(-gamma) with c in [0.8, 1.8]
-        # (the model behind the automatic threshold); a biased noise floor or
+        # the count must follow c gamma B exp(-gamma) with c in [2, 4] (the
+        # model behind the automatic threshold, docs/detector.md step 7: 2.9
+        # measured at 10 dB, c grows with gamma to 4.7 at the default
+        # threshold, the model's c = 6 covers it); a biased noise floor or
         # statistic would move it by orders of magnitude.
         rng = np.random.default_rng(3)
         offsets = list(np.linspace(-100e3, 100e3, 20))
@@ -107,8 +109,8 @@ class qa_pulse_detector(gr_unittest.TestCase):
         B = theory.independent_cells_per_second(2000.0, WIDTH)
         per_c = gamma * B * math.exp(-gamma) * 20 * (dur - 0.3)
         n = len(pulses) + det.rejected_width()
-        self.assertGreater(n, 0.8 * per_c - 3 * math.sqrt(per_c))
-        self.assertLess(n, 1.8 * per_c + 3 * math.sqrt(per_c))
+        self.assertGreater(n, 2.0 * per_c - 3 * math.sqrt(2.0 * per_c))
+        self.assertLess(n, 4.0 * per_c + 3 * math.sqrt(4.0 * per_c))
 
     def test_004_default_threshold_false_alarms(self):
         rng = np.random.default_rng(4)
