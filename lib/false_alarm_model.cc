@@ -22,8 +22,8 @@ double single_pulse_threshold_db(double false_alarms_per_hour,
     // statistic over every arrival time and between cells, so exceedances
     // of gamma arrive at about c gamma B exp(-gamma) per second, the
     // up-crossing rate of a smooth field. c = 6 covers the rates measured
-    // at the default threshold (docs/detector.md step 7: 4.7 at 250 kS/s,
-    // 3.4 at 3 MS/s; the hop grid alone gave 1.44 and 1.0).
+    // at the default threshold (docs/detector.md step 7: 5.3 at 250 kS/s,
+    // 4.2 at 3 MS/s; the hop grid alone gave 1.44 and 1.0).
     const double c = FALSE_ALARM_FIELD_FACTOR;
     const double B = 2.0 * freq_tolerance + 1.0 / pulse_width;
     const double target_per_s = false_alarms_per_hour / 3600.0;

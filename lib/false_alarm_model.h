@@ -17,7 +17,7 @@ namespace gr {
 namespace gyrocopter {
 
 // c in the single-pulse model c gamma B exp(-gamma) (docs/detector.md, step 7):
-// what the refined statistic measured at 250 kS/s (4.7) with a margin
+// what the refined statistic measured at 250 kS/s (5.3) with a margin
 constexpr double FALSE_ALARM_FIELD_FACTOR = 6.0;
 // the folds' model (fold_search_model): c and a fitted to the false folds
 // counted on noise (docs/detector.md, "K-pulse mode")

@@ -20,8 +20,11 @@
 namespace gr {
 namespace gyrocopter {
 
-matched_filter::matched_filter(double fs_d, double pulse_width) : d_fs_d(fs_d)
+matched_filter::matched_filter(double fs_d, double pulse_width, int hops_per_window)
+    : d_fs_d(fs_d)
 {
+    if (hops_per_window < 1)
+        throw std::invalid_argument("matched_filter: hops_per_window must be at least 1");
     d_N2 = int(std::lround(pulse_width * fs_d));
     if (d_N2 < 4)
         throw std::invalid_argument(
@@ -37,11 +40,19 @@ matched_filter::matched_filter(double fs_d, double pulse_width) : d_fs_d(fs_d)
         throw std::invalid_argument(s.str());
     }
     d_M2 = int(m2);
-    d_hop = std::max(1, d_N2 / 8);
+    d_hop = std::max(1, d_N2 / hops_per_window);
     d_fft = std::make_unique<gr::fft::fft_complex_fwd>(d_M2);
     // the zero padding [N2, M2) is written once: the out-of-place plan
     // leaves its input alone
     std::fill(d_fft->get_inbuf(), d_fft->get_inbuf() + d_M2, gr_complex(0, 0));
+}
+
+double matched_filter::grid_loss_db() const
+{
+    const double hop_amplitude = 1.0 - 0.5 * double(d_hop) / d_N2;
+    const double x = PI * 0.5 * double(d_N2) / d_M2; // half a cell x T, in radians
+    const double sinc = std::sin(x) / x;
+    return -20.0 * std::log10(hop_amplitude) - 20.0 * std::log10(sinc);
 }
 
 cell_set matched_filter::cells(double delta_f, double tol) const

@@ -34,15 +34,20 @@ struct cell_set {
 class matched_filter
 {
 public:
-    //! channel rate fs_d, pulse width T (s)
-    matched_filter(double fs_d, double pulse_width);
+    //! channel rate fs_d, pulse width T (s), hops_per_window hops per N2
+    //! (the hop h = N2 / hops_per_window, at least 1 sample)
+    matched_filter(double fs_d, double pulse_width, int hops_per_window = 8);
 
     int window() const { return d_N2; }    // N2
     int transform() const { return d_M2; } // M2
-    int hop() const { return d_hop; }       // h = N2 / 8
+    int hop() const { return d_hop; }       // h = N2 / hops_per_window
     double fs_d() const { return d_fs_d; }
     double cell_hz() const { return d_fs_d / d_M2; }
     double hops_per_s() const { return d_fs_d / d_hop; }
+    //! what the grid can lose to a pulse at worst (dB): its window half a hop
+    //! off (an amplitude of 1 - h / (2 N2)) and its carrier half a cell off
+    //! (sinc^2 of half a cell in 1/T)
+    double grid_loss_db() const;
 
     //! the cells within +-tol of delta_f (Hz from the channel's centre)
     cell_set cells(double delta_f, double tol) const;

@@ -51,13 +51,18 @@ constexpr double BROADBAND_FLATNESS = 0.01;
 constexpr double FOLD_MIN_TERM = 3.0;
 constexpr double FOLD_MIN_TERM_CARRIED = 5.0;
 // Two stages (docs/detector.md step 5): an event starts where the hop grid's
-// best cell crosses the threshold lowered by this, and is a pulse where its
-// refined power (every channel sample of arrival time, the carrier between
-// cells) reaches the threshold. The grid loses up to 0.56 dB to the hop (a
-// window h / 2 = N2 / 16 off the pulse) and 0.58 dB between cells (0.21 / T
-// off, M2 >= 2 N2): together 1.14 dB at most, so every pulse the refinement
+// best cell crosses the threshold lowered by what the grid can lose to a
+// pulse (matched_filter::grid_loss_db: half a hop and half a cell off, 1.17
+// dB at 3 MS/s with h = N2 / 8, 1.76 dB with N2 / 4) and this slack, and is
+// a pulse where its refined power (every channel sample of arrival time, the
+// carrier between cells) reaches the threshold: every pulse the refinement
 // would accept is a candidate.
-constexpr double CANDIDATE_MARGIN_DB = 1.25;
+constexpr double CANDIDATE_SLACK_DB = 0.1;
+// Hops per matched-filter window (docs/detector.md step 2): the second stage
+// recovers what a coarser hop loses, so single pulses are searched every
+// N2 / 4; the folds sum the grid's cells without refinement and keep N2 / 8.
+constexpr int SINGLE_HOPS_PER_WINDOW = 4;
+constexpr int FOLD_HOPS_PER_WINDOW = 8;
 
 [[noreturn]] void bad_param(const std::string& name, const std::string& why)
 {
@@ -258,7 +263,8 @@ pulse_detector_core::pulse_detector_core(const detector_config& cfg)
       d_chan(cfg.samp_rate, tag_half_band(cfg)),
       d_plan(d_chan.plan()),
       d_screen(d_plan.decim, d_plan.P),
-      d_mf(d_plan.fs_d, cfg.pulse_width)
+      d_mf(d_plan.fs_d, cfg.pulse_width,
+           cfg.fold_pulses > 1 ? FOLD_HOPS_PER_WINDOW : SINGLE_HOPS_PER_WINDOW)
 {
     d_N2 = d_mf.window();
     d_M2 = d_mf.transform();
@@ -289,7 +295,8 @@ pulse_detector_core::pulse_detector_core(const detector_config& cfg)
         single.false_alarms_per_hour *= 1.0 - FOLD_BUDGET_SHARE;
     d_threshold_db = solve_threshold_db(single);
     d_threshold_lin = std::pow(10.0, d_threshold_db / 10.0);
-    d_candidate_lin = std::pow(10.0, (d_threshold_db - CANDIDATE_MARGIN_DB) / 10.0);
+    d_candidate_lin =
+        std::pow(10.0, (d_threshold_db - d_mf.grid_loss_db() - CANDIDATE_SLACK_DB) / 10.0);
 }
 
 // How long a pulse is held in K-pulse mode for a fold plan: its reach (the
@@ -745,12 +752,14 @@ pulse_detector_core::event_outcome pulse_detector_core::finish_event(tag_channel
 
 // The second stage (docs/detector.md step 5): an event of the hop grid over
 // the candidate threshold is a pulse when the refined power at its peak
-// (pulse_measure's refined_power over +-h/2 of window ends and between cells)
-// reaches the threshold over the peak cell's floor.
+// (pulse_measure's refined_power over +-h of window ends, and between cells)
+// reaches the threshold over the peak cell's floor. (+-h, not the h/2 the
+// grid's spacing needs: noise can put the grid's peak a hop off the pulse's;
+// bench_detector's E/N0 for P_d 0.9 was 0.04 dB higher with h/2.)
 bool pulse_detector_core::refine_reaches_threshold(const tag_channel& ch) const
 {
     const double f0 = ch.cells.q[size_t(ch.peak_cell)] * d_mf.cell_hz();
-    const double p = refined_power(d_mf, ch.view(), ch.peak_end, f0, d_hop2 / 2);
+    const double p = refined_power(d_mf, ch.view(), ch.peak_end, f0, d_hop2);
     return p >= d_threshold_lin * ch.peak_floor;
 }
 

@@ -166,7 +166,7 @@ private:
 
     detector_config d_cfg;
     double d_threshold_db, d_threshold_lin;
-    double d_candidate_lin; // the first stage's threshold (CANDIDATE_MARGIN_DB under)
+    double d_candidate_lin; // the first stage's threshold (the grid's loss and a slack under)
     int d_N2, d_M2, d_hop2, d_warmup_hops, d_max_event_hops;
 
     channeliser d_chan;

@@ -64,8 +64,9 @@ pulse_measurement measure_pulse(const matched_filter& mf,
 //! |S|^2 over the window ends peak_end - half .. peak_end + half (every channel
 //! sample) at cell frequency f0, then at the carrier of a parabola through the
 //! log power one cell either side (never less than at f0); 0 when the span is
-//! not buffered. With half = h / 2 it recovers what the hop grid loses
-//! between hops and cells (up to 0.56 + 0.58 dB at h = N2 / 8, M2 >= 2 N2).
+//! not buffered. With half >= h / 2 it recovers what the hop grid loses
+//! between hops and cells (matched_filter::grid_loss_db); the detector
+//! searches half = h, the grid's peak hop being one off in noise.
 double refined_power(const matched_filter& mf,
                      const channel_view& ch,
                      int64_t peak_end,

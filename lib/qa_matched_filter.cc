@@ -101,3 +101,29 @@ BOOST_AUTO_TEST_CASE(phasor_table_gives_the_same_bits)
         BOOST_CHECK_EQUAL(mf.window_power(x.data(), w.data()), mf.window_power(x.data(), f, nullptr));
     }
 }
+
+BOOST_AUTO_TEST_CASE(the_hop_and_its_grid_loss)
+{
+    // a tone half a cell off the grid, the window half a hop off the pulse:
+    // the grid's worst point, which grid_loss_db bounds from above (the two
+    // losses taken apart; over the shorter overlap the sinc is a little wider)
+    for (int hops : { 8, 4 }) {
+        matched_filter mf(FS_D, T, hops);
+        const int N2 = mf.window(), h = mf.hop();
+        BOOST_CHECK_EQUAL(h, N2 / hops);
+        BOOST_CHECK_CLOSE(mf.hops_per_s(), FS_D / h, 1e-9);
+        const double f = 0.5 * mf.cell_hz();
+        std::vector<gr_complex> x(size_t(2 * N2), gr_complex(0, 0));
+        for (int n = 0; n < N2; n++)
+            x[size_t(n)] = std::polar(1.0f, float(2.0 * PI * f * n / FS_D));
+        // the window ending h / 2 after the pulse's last sample, at cell 0
+        const double p = mf.window_power(x.data() + h / 2, 0.0, nullptr);
+        const double loss_db = -10.0 * std::log10(p / (double(N2) * N2));
+        BOOST_CHECK_LE(loss_db, mf.grid_loss_db() + 1e-9);
+        BOOST_CHECK_GT(loss_db, mf.grid_loss_db() - 0.15);
+    }
+    // a coarser hop loses more
+    BOOST_CHECK_GT(matched_filter(FS_D, T, 4).grid_loss_db(),
+                   matched_filter(FS_D, T, 8).grid_loss_db() + 0.4);
+    BOOST_CHECK_THROW(matched_filter(FS_D, T, 0), std::invalid_argument);
+}

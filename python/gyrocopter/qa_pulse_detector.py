@@ -95,8 +95,8 @@ class qa_pulse_detector(gr_unittest.TestCase):
     def test_003_false_alarm_rate_follows_threshold_model(self):
         # noise only, 20 tag channels, a low threshold so events are plentiful:
         # the count must follow c gamma B exp(-gamma) with c in [2, 4] (the
-        # model behind the automatic threshold, docs/detector.md step 7: 2.9
-        # measured at 10 dB, c grows with gamma to 4.7 at the default
+        # model behind the automatic threshold, docs/detector.md step 7: 2.6
+        # measured at 10 dB, c grows with gamma to 5.3 at the default
         # threshold, the model's c = 6 covers it); a biased noise floor or
         # statistic would move it by orders of magnitude.
         rng = np.random.default_rng(3)
