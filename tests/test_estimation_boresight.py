@@ -29,8 +29,12 @@ def test_likelihood_of_posterior_undoes_a_gaussian_product():
     var = 1.0 / (1 / prior[1] + 1 / lik[1])
     mean = var * (prior[0] / prior[1] + lik[0] / lik[1])
     np.testing.assert_allclose(likelihood_of_posterior(mean, var, *prior), lik)
-    # a posterior no tighter than its prior said nothing
+    # a posterior no tighter than its prior said nothing; one less than twice as
+    # tight says too little for the division (its likelihood would be 3x as wide
+    # as the prior, centred wherever the particles' noise put it)
     assert likelihood_of_posterior(0.1, 0.04, *prior) is None
+    assert likelihood_of_posterior(-0.2, 0.03, *prior) is None
+    assert likelihood_of_posterior(-0.2, 0.019, *prior) is not None
 
 
 def test_the_vehicle_belief_multiplies_contributions_and_widens_by_tau():

@@ -21,7 +21,7 @@ the tags that are localized (each contributes once, when it is localized: its
 b's posterior divided by the prior it started from), and gives the prior of the
 others: N(mu_v, s_v^2 + tau^2). A tag not localized yet keeps its particles;
 its weights are multiplied by the ratio of the new prior to the old one
-(``reweight_log_ratio``), which replaces the prior under the data it has seen.
+(``gaussian_log_ratio``), which replaces the prior under the data it has seen.
 """
 from __future__ import annotations
 
@@ -39,9 +39,12 @@ def gaussian_log_ratio(b, new, old):
 def likelihood_of_posterior(mean, var, prior_mean, prior_var):
     """The Gaussian likelihood (mean, var) a posterior N(mean, var) had under the
     prior N(prior_mean, prior_var) (Gaussian division), or None when the posterior
-    is no tighter than the prior (the data said nothing about b)."""
+    is not at least twice as tight as the prior: the data said little about b,
+    and the division of two nearly equal Gaussians is dominated by the particles'
+    sampling noise (measured: a contribution of -68 deg +- 14 deg from a posterior
+    of 5.9 deg sd under a 5 deg prior)."""
     precision = 1.0 / var - 1.0 / prior_var
-    if not precision > 1e-12:
+    if not precision >= 1.0 / prior_var:
         return None
     return (mean / var - prior_mean / prior_var) / precision, 1.0 / precision
 

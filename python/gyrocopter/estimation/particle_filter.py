@@ -264,13 +264,18 @@ class ParticleFilter:
             self._roughen_states()
 
     def _roughen_states(self):
-        """The kernel jitter of ``roughen`` on each static state, scaled by its own spread."""
-        h = self._h_opt * self.regularization
+        """The kernel jitter of ``roughen`` on each static state, scaled by its own
+        spread and shrunk towards the mean by sqrt(1 - h^2) (Liu and West's kernel):
+        the jitter keeps the values diverse without widening their spread, so a
+        static state does not become a random walk over many resamplings."""
+        h = min(self._h_opt * self.regularization, 1.0)
+        shrink = math.sqrt(1.0 - h * h)
         for name in self.state_draws:
             value = self.aux[name]
-            sd = float(np.std(value))
+            mean, sd = float(np.mean(value)), float(np.std(value))
             if sd > 0.0 and math.isfinite(sd):
-                self.aux[name] = value + (h * sd) * self.rng.standard_normal(self.n)
+                self.aux[name] = (mean + shrink * (value - mean)
+                                  + (h * sd) * self.rng.standard_normal(self.n))
 
     def mix_in(self, new_particles):
         """Keep N - k particles of the cloud (systematic resampling) and add the k

@@ -79,7 +79,8 @@ DEFAULT_SILENCE_RANGE_M = 200.0
 # one pulse may not leave fewer than 2 % of the particles effective (ParticleFilter._tempered)
 DEFAULT_MIN_ESS_FRACTION = 0.02
 # prior sd (deg) of the boresight error of pseudo_bearing_offset (docs/tracker.md
-# "Boresight error"): an antenna heading error common to all of a tag's pulses
+# "Boresight error"): an antenna heading error common to all of a tag's pulses. Off:
+# measured to remove a heading error's confident misses and to make them in rough terrain
 DEFAULT_BORESIGHT_SD_DEG = 0.0
 DEFAULT_BORESIGHT_TAG_SD_DEG = 2.0  # tau: the part of it that differs between tags
 # Localization decision (docs/tracker.md "Localization"): det(cov) < N_th must hold on this
