@@ -25,6 +25,7 @@ set(gyrocopter_detector_units
     false_alarm_model.cc
     fold_search.cc
     pulse_detector_core.cc
+    pose_interpolator.cc
 )
 add_library(gyrocopter-detector-units OBJECT ${gyrocopter_detector_units})
 set_target_properties(gyrocopter-detector-units PROPERTIES POSITION_INDEPENDENT_CODE ON)
@@ -37,7 +38,6 @@ target_link_libraries(gyrocopter_profile_detector gyrocopter-detector-units)
 
 list(APPEND gyrocopter_sources
     pulse_detector_impl.cc
-    pose_interpolator.cc
 )
 
 set(gyrocopter_sources "${gyrocopter_sources}" PARENT_SCOPE)
@@ -94,6 +94,7 @@ list(APPEND test_gyrocopter_sources
     qa_rssi_posterior.cc
     qa_false_alarm_model.cc
     qa_fold_search.cc
+    qa_pose_interpolator.cc
 )
 # Anything we need to link to for the unit tests go here: the units' objects
 # (the module's shared library hides them)

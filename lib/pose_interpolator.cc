@@ -78,7 +78,33 @@ bool pose_interpolator::at(double t, pose_sample& out) const
     out.yaw = wrap_pi(lo->yaw + f * delta);
     out.yaw_rate = delta / dt;
     out.has_yaw_rate = true;
+    out.has_attitude = lo->has_attitude && hi->has_attitude;
+    out.roll = out.has_attitude ? lo->roll + f * (hi->roll - lo->roll) : 0.0;
+    out.pitch = out.has_attitude ? lo->pitch + f * (hi->pitch - lo->pitch) : 0.0;
     return true;
+}
+
+attitude antenna_attitude(double yaw, double roll, double pitch, double mount_offset)
+{
+    // the airframe's nose, right and up axes in ENU (east, north, up): the columns
+    // of Rz(yaw) Ry(pitch) Rx(roll) in north-east-down (core/frames.py body_axes)
+    const double sh = std::sin(yaw), ch = std::cos(yaw);
+    const double sr = std::sin(roll), cr = std::cos(roll);
+    const double sp = std::sin(pitch), cp = std::cos(pitch);
+    const double n[3] = { sh * cp, ch * cp, sp };
+    const double r[3] = { sh * sp * sr + ch * cr, ch * sp * sr - sh * cr, -cp * sr };
+    const double u[3] = { r[1] * n[2] - r[2] * n[1], r[2] * n[0] - r[0] * n[2],
+                          r[0] * n[1] - r[1] * n[0] };
+    // the antenna's boresight: the nose turned clockwise by the offset
+    const double c = std::cos(mount_offset), s = std::sin(mount_offset);
+    const double a[3] = { c * n[0] + s * r[0], c * n[1] + s * r[1], c * n[2] + s * r[2] };
+    // its right axis = boresight x up; roll from its vertical part against up's
+    const double a_right_up = a[0] * u[1] - a[1] * u[0];
+    attitude out;
+    out.pitch = std::asin(std::max(-1.0, std::min(1.0, a[2])));
+    out.yaw = wrap_pi(std::atan2(a[0], a[1]));
+    out.roll = std::atan2(-a_right_up, u[2]);
+    return out;
 }
 
 } // namespace gyrocopter

@@ -7,7 +7,10 @@
 
 // Recent vehicle poses and their interpolation at a pulse time: position
 // linearly, heading on the circle (the shortest arc, or the branch implied by
-// the reported yaw rate when the vehicle spins fast between poses).
+// the reported yaw rate when the vehicle spins fast between poses), roll and
+// pitch (when both bracketing poses have them) linearly. antenna_attitude
+// turns the airframe's attitude into the antenna frame's (docs/architecture.md
+// "Attitude").
 
 #ifndef INCLUDED_GYROCOPTER_POSE_INTERPOLATOR_H
 #define INCLUDED_GYROCOPTER_POSE_INTERPOLATOR_H
@@ -22,7 +25,23 @@ struct pose_sample {
     double time, x, y, z, yaw;
     double yaw_rate;
     bool has_yaw_rate;
+    // MAVLink ATTITUDE's Z-Y-X Euler angles (rad): roll right side down, pitch nose up
+    double roll = 0.0, pitch = 0.0;
+    bool has_attitude = false;
 };
+
+//! Largest plausible roll or pitch of a surveying multirotor (rad, 60 deg)
+constexpr double MAX_TILT_RAD = 1.0471975511965976;
+
+struct attitude {
+    double yaw, roll, pitch;
+};
+
+//! The antenna frame's Euler angles (x along the boresight, level in the airframe
+//! at mount_offset rad clockwise from the nose) for the airframe's: its axes
+//! turned by the offset about the airframe's own vertical. Level: (yaw + offset,
+//! 0, 0), yaw wrapped to [-pi, pi).
+attitude antenna_attitude(double yaw, double roll, double pitch, double mount_offset);
 
 class pose_interpolator
 {

@@ -148,6 +148,21 @@ void pulse_detector_impl::handle_pose(const pmt::pmt_t& msg)
         }
     }
     p.has_yaw_rate = dict_number(msg, "yaw_rate", p.yaw_rate);
+    // the airframe's attitude (MAVLink ATTITUDE's roll and pitch): both or neither,
+    // each finite and at most MAX_TILT_RAD
+    const bool has_roll = pmt::dict_has_key(msg, pmt::mp("roll"));
+    const bool has_pitch = pmt::dict_has_key(msg, pmt::mp("pitch"));
+    if (has_roll || has_pitch) {
+        if (!(has_roll && has_pitch && dict_number(msg, "roll", p.roll) &&
+              dict_number(msg, "pitch", p.pitch) && std::abs(p.roll) <= MAX_TILT_RAD &&
+              std::abs(p.pitch) <= MAX_TILT_RAD)) {
+            d_logger->warn("pose message dropped: 'roll' and 'pitch' must both be finite "
+                           "numbers of at most {} rad",
+                           MAX_TILT_RAD);
+            return;
+        }
+        p.has_attitude = true;
+    }
     std::lock_guard<std::mutex> lock(d_mutex);
     d_poses.add(p);
     d_pose_seen = true;
@@ -253,8 +268,17 @@ void pulse_detector_impl::emit(const pending_pulse& p)
         m = pmt::dict_add(m, pmt::mp("x"), pmt::from_double(ps.x));
         m = pmt::dict_add(m, pmt::mp("y"), pmt::from_double(ps.y));
         m = pmt::dict_add(m, pmt::mp("z"), pmt::from_double(ps.z));
-        // antenna heading = vehicle heading + mounting offset
-        m = pmt::dict_add(m, pmt::mp("yaw"), pmt::from_double(wrap_pi(ps.yaw + d_mount_offset_rad)));
+        if (ps.has_attitude) {
+            // the antenna frame's Euler angles (docs/architecture.md "Attitude")
+            const attitude a = antenna_attitude(ps.yaw, ps.roll, ps.pitch, d_mount_offset_rad);
+            m = pmt::dict_add(m, pmt::mp("yaw"), pmt::from_double(a.yaw));
+            m = pmt::dict_add(m, pmt::mp("roll"), pmt::from_double(a.roll));
+            m = pmt::dict_add(m, pmt::mp("pitch"), pmt::from_double(a.pitch));
+        } else {
+            // antenna heading = vehicle heading + mounting offset
+            m = pmt::dict_add(m, pmt::mp("yaw"),
+                              pmt::from_double(wrap_pi(ps.yaw + d_mount_offset_rad)));
+        }
     }
     message_port_pub(d_port_pulses, m);
     d_pulses_out++;

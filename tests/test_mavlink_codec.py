@@ -7,9 +7,8 @@ import os
 import pytest
 
 from gnuradio.gyrocopter.core import frames
-from gnuradio.gyrocopter.mavlink.codec import (PoseAssembler, TelemetryEncoder, clamp_int,
-                                               setpoint_from_ned, setpoint_to_ned,
-                                               tilt_from_acceleration)
+from gnuradio.gyrocopter.mavlink.codec import (MAX_TILT_RAD, PoseAssembler, TelemetryEncoder,
+                                               clamp_int, setpoint_from_ned, setpoint_to_ned)
 from gnuradio.gyrocopter.mavlink.link import dialect
 from gnuradio.gyrocopter.mavlink import modes
 
@@ -51,14 +50,21 @@ def test_integer_fields_are_clamped_never_unpackable():
     assert list(clamp_int([1e40, -1e40, float("inf"), 2.5], (-5, 5))) == [5, -5, 5, 2]
 
 
-def test_roll_pitch_are_the_tilt_of_the_acceleration():
-    # both encoders report the tilt a multirotor needs to accelerate (the
-    # vehicle used to report 0): 1 g forward while facing east -> nose down 45 deg
-    roll, pitch = tilt_from_acceleration(9.80665, 0.0, math.pi / 2)
-    assert float(pitch) == pytest.approx(-math.pi / 4)
-    assert float(roll) == pytest.approx(0.0, abs=1e-12)
-    roll, _ = tilt_from_acceleration(0.0, -9.80665, math.pi / 2)      # accelerating south = right
-    assert float(roll) == pytest.approx(math.pi / 4)
+def test_attitude_roll_and_pitch_reach_the_pose_and_a_wild_one_is_dropped():
+    # the airframe's tilt goes to the pulses (docs/architecture.md "Attitude"), as
+    # ATTITUDE has it; an ATTITUDE tilted beyond MAX_TILT_RAD is corrupt: dropped, counted
+    enc = TelemetryEncoder(ORIGIN)
+    _, (_, gpi, att) = _roundtrip(enc, x=10.0, y=20.0, z=60.0, yaw=0.3, vx=8.0, vy=0.0, vz=0.0,
+                                  yaw_rate=0.7, roll=0.12, pitch=-0.21)
+    asm = PoseAssembler(origin=ORIGIN)
+    asm.feed(gpi, 100.0)
+    pose = asm.feed(att, 100.0)
+    assert (pose["roll"], pose["pitch"]) == pytest.approx((0.12, -0.21), abs=1e-6)
+    _, (_, _, wild) = _roundtrip(enc, x=10.0, y=20.0, z=60.0, yaw=0.3, vx=8.0, vy=0.0, vz=0.0,
+                                 yaw_rate=0.7, roll=MAX_TILT_RAD + 0.05, pitch=0.0)
+    bad = asm.n_bad
+    assert asm.feed(wild, 100.1) is None
+    assert asm.n_bad == bad + 1
 
 
 def test_heading_centidegrees_in_frames():

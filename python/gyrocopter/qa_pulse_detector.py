@@ -212,6 +212,30 @@ class qa_pulse_detector(gr_unittest.TestCase):
         self.assertAlmostEqual(d["y"], -4.0 * frac, delta=0.01)
         self.assertAlmostEqual(d["z"], 30.0 + 2.0 * frac, delta=0.01)
 
+    def test_008b_attitude_reaches_the_pulse_in_the_antenna_frame(self):
+        # the airframe's roll and pitch interpolate between the poses and leave in the
+        # antenna's frame (mount offset 90 deg: the airframe's roll is its pitch);
+        # a pose with one of them, or a tilt beyond 60 deg, is dropped
+        from gnuradio.gyrocopter.core.frames import antenna_attitude
+        t = 1.5
+        x = self._single_pulse(t)
+        poses = [dict(time=t - 0.05, x=0.0, y=0.0, z=30.0, yaw=0.4, roll=0.10, pitch=-0.05),
+                 dict(time=t + 0.05, x=0.0, y=0.0, z=30.0, yaw=0.4, roll=0.20, pitch=-0.05)]
+        pulses, _, _ = detect_samples(x, FS, CF, [CF + 15e3], poses=poses, mount_offset_deg=90.0)
+        d = pulses[0]
+        frac = (d["time"] - (t - 0.05)) / 0.1
+        want = antenna_attitude(0.4, 0.10 + 0.10 * frac, -0.05, math.pi / 2)
+        for key, value in zip(("yaw", "roll", "pitch"), want):
+            self.assertAlmostEqual(math.remainder(d[key] - float(value), 2 * math.pi), 0.0,
+                                   delta=1e-6, msg=key)
+        self.assertLess(d["pitch"], -0.1)          # the right wing down: the antenna looks down
+        for bad in (dict(roll=0.1), dict(roll=0.1, pitch=float("nan")), dict(roll=1.2, pitch=0.0)):
+            poses = [dict(time=t - 0.05, x=0.0, y=0.0, z=30.0, yaw=0.4, **bad),
+                     dict(time=t + 0.05, x=0.0, y=0.0, z=30.0, yaw=0.4, **bad)]
+            pulses, _, _ = detect_samples(x, FS, CF, [CF + 15e3], poses=poses)
+            self.assertFalse(pulses[0]["pose_valid"], bad)
+            self.assertNotIn("roll", pulses[0], bad)
+
     def test_009_yaw_rate_selects_the_long_way_round(self):
         t = 1.5
         x = self._single_pulse(t)

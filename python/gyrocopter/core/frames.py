@@ -8,6 +8,11 @@ Conventions (docs/architecture.md):
   heading ``theta``: ``Phi = atan2(p_x - u_x, p_y - u_y) - theta`` (paper,
   after eq. 1). ``Phi = 0`` is the antenna boresight when the mounting offset
   is zero; ``Phi`` grows clockwise.
+* Attitude ``roll``, ``pitch`` in radians as MAVLink ATTITUDE reports them
+  (Z-Y-X Euler angles after the heading: roll positive right side down, pitch
+  positive nose up). With them, the relative bearing is the source's azimuth
+  in the airframe's own level plane, clockwise from the nose
+  (``body_relative_bearing``); level flight gives the paper's Phi.
 * MAVLink LOCAL_NED (x north, y east, z down) and geodetic coordinates are
   converted here, and used only at the boundaries (MAVLink, files).
 """
@@ -34,6 +39,58 @@ def bearing_to(px, py, ux, uy):
 def relative_bearing(px, py, ux, uy, heading):
     """Paper's Phi(x, u) = atan2(p_x - u_x, p_y - u_y) - theta, wrapped to [-pi, pi)."""
     return wrap_pi(bearing_to(px, py, ux, uy) - heading)
+
+
+def body_axes(heading, roll, pitch):
+    """The airframe's nose and right-wing unit vectors in ENU, each (east, north, up),
+    for Z-Y-X Euler angles (heading clockwise from north, roll, pitch; MAVLink
+    ATTITUDE's convention): the columns of R = Rz(heading) Ry(pitch) Rx(roll) in
+    north-east-down, rewritten in ENU."""
+    sh, ch = np.sin(heading), np.cos(heading)
+    sr, cr = np.sin(roll), np.cos(roll)
+    sp, cp = np.sin(pitch), np.cos(pitch)
+    nose = (sh * cp, ch * cp, sp)
+    right = (sh * sp * sr + ch * cr, ch * sp * sr - sh * cr, -cp * sr)
+    return nose, right
+
+
+def body_relative_bearing(px, py, pz, ux, uy, uz, heading, roll, pitch):
+    """Azimuth (rad, clockwise from the nose, in [-pi, pi]) of a source at (px, py, pz)
+    in the level plane of an airframe at (ux, uy, uz) with the given attitude: the
+    angle its antenna, level in the airframe, sees the source at. Roll = pitch = 0
+    gives ``relative_bearing`` (the source's height then does not matter)."""
+    (nx, ny, nz), (rx, ry, rz) = body_axes(heading, roll, pitch)
+    dx, dy, dz = np.asarray(px) - ux, np.asarray(py) - uy, np.asarray(pz) - uz
+    return np.arctan2(dx * rx + dy * ry + dz * rz, dx * nx + dy * ny + dz * nz)
+
+
+def attitude_from_axes(nose, up):
+    """(heading, roll, pitch) of an airframe whose nose and up axes are the given
+    ENU unit vectors (each (east, north, up)): the inverse of ``body_axes``."""
+    nx, ny, nz = nose
+    ux, uy, uz = up
+    pitch = np.arcsin(np.clip(nz, -1.0, 1.0))
+    heading = np.arctan2(nx, ny)
+    # right = nose x up; roll from its vertical part against the up axis's
+    rz = nx * uy - ny * ux
+    roll = np.arctan2(-rz, uz)
+    return heading, roll, pitch
+
+
+def antenna_attitude(heading, roll, pitch, mount_offset):
+    """(heading, roll, pitch) of the antenna's frame (x along its boresight, level in
+    the airframe at ``mount_offset`` rad clockwise from the nose) for the
+    airframe's Euler angles: the airframe's axes turned by the offset about its
+    own vertical. Level flight gives (heading + mount_offset, 0, 0); tilted, the
+    offset mixes roll and pitch (at 90 deg the airframe's roll is the antenna's
+    pitch)."""
+    (nx, ny, nz), (rx, ry, rz) = body_axes(heading, roll, pitch)
+    c, s = np.cos(mount_offset), np.sin(mount_offset)
+    nose = (c * nx + s * rx, c * ny + s * ry, c * nz + s * rz)
+    # up = right x nose of the airframe (unchanged by a turn about it)
+    up = (ry * nz - rz * ny, rz * nx - rx * nz, rx * ny - ry * nx)
+    a_heading, a_roll, a_pitch = attitude_from_axes(nose, up)
+    return wrap_pi(a_heading), a_roll, a_pitch
 
 
 def heading_to_unit(heading):

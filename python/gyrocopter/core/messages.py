@@ -20,7 +20,10 @@ class MessageError(ValueError):
 
 # key -> kind: 'float', 'int', 'bool', 'vec' (f64vector), 'str'
 POSE = {"time": "float", "x": "float", "y": "float", "z": "float", "yaw": "float"}
-POSE_OPTIONAL = {"vx": "float", "vy": "float", "vz": "float", "yaw_rate": "float"}
+# the airframe's attitude (rad, MAVLink ATTITUDE's roll and pitch; core/frames.py),
+# both or neither: on a pulse, the antenna frame's (docs/architecture.md "Attitude")
+ATTITUDE = {"roll": "float", "pitch": "float"}
+POSE_OPTIONAL = {"vx": "float", "vy": "float", "vz": "float", "yaw_rate": "float", **ATTITUDE}
 
 PULSE = {"tag": "int", "freq_hz": "float", "time": "float", "rssi_db": "float",
          "snr_db": "float", "noise_db": "float", "width_s": "float", "pose_valid": "bool"}
@@ -122,14 +125,23 @@ def validate(msg, required, name, optional=None):
     return msg
 
 
+def _attitude_pair(msg, name):
+    """Roll and pitch come together: one without the other is malformed."""
+    present = [k for k in ATTITUDE if k in msg]
+    if len(present) == 1:
+        missing = "pitch" if present[0] == "roll" else "roll"
+        raise MessageError(f"{name}: key '{present[0]}' without '{missing}' (attitude needs both)")
+    return msg
+
+
 def validate_pose(msg):
-    return validate(msg, POSE, "pose", POSE_OPTIONAL)
+    return _attitude_pair(validate(msg, POSE, "pose", POSE_OPTIONAL), "pose")
 
 
 def validate_pulse(msg):
     validate(msg, PULSE, "pulse")
     if msg["pose_valid"]:
-        validate(msg, PULSE_POSE, "pulse")
+        _attitude_pair(validate(msg, PULSE_POSE, "pulse", ATTITUDE), "pulse")
     return msg
 
 

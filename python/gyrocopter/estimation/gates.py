@@ -30,7 +30,9 @@ Bounds (module constants, each a keyword of ``MultiTagTracker``):
 * poses: x, y within ``DEFAULT_POSITION_MARGIN_M`` of the search area, |z| at
   most ``DEFAULT_MAX_ABS_Z_M``, |yaw| at most ``DEFAULT_MAX_ABS_YAW_RAD``
   (headings are wrapped to [-pi, pi) by convention; a few unwrapped turns
-  are tolerated).
+  are tolerated), roll and pitch (when given) at most ``DEFAULT_MAX_TILT_RAD``
+  (60 deg: a multirotor leaning further is not flying a survey; reason
+  ``attitude_range``).
 * tags: with ``n_tags`` unset, at most ``DEFAULT_MAX_TAGS`` filters (a flood of
   bogus tag indices would otherwise cost memory without bound).
 """
@@ -51,6 +53,7 @@ DEFAULT_RSSI_LIMITS_DB = (-200.0, 100.0)
 DEFAULT_POSITION_MARGIN_M = 10000.0
 DEFAULT_MAX_ABS_Z_M = 10000.0
 DEFAULT_MAX_ABS_YAW_RAD = 4.0 * math.pi
+DEFAULT_MAX_TILT_RAD = math.radians(60.0)
 DEFAULT_MAX_TAGS = 64            # filters when n_tags is unset
 
 # the pulse_detector keyword arguments max_late_for_fold_s reads
@@ -73,7 +76,8 @@ def max_late_for_fold_s(fold_pulses, fold_period_s=1.0, fold_period_tolerance_s=
 
 # why a message was dropped (keys of MultiTagTracker.rejections)
 REASONS = ("malformed", "unknown_tag", "tag_cap", "time_absurd", "time_late", "time_ahead",
-           "rssi_range", "position_range", "non_finite_update", "handler_error")
+           "rssi_range", "position_range", "attitude_range", "non_finite_update",
+           "handler_error")
 
 
 class ImplausibleMessage(MessageError):
@@ -169,6 +173,10 @@ class ValueGates:
             if not (np.all(v >= lo) and np.all(v <= hi)):
                 raise ImplausibleMessage("position_range", f"key '{key}' outside the plausible "
                                          f"range [{lo:g}, {hi:g}]: {msg[key]!r}")
+        for key in ("roll", "pitch"):
+            if key in msg and not abs(float(msg[key])) <= DEFAULT_MAX_TILT_RAD:
+                raise ImplausibleMessage("attitude_range", f"key '{key}' beyond the plausible "
+                                         f"tilt {DEFAULT_MAX_TILT_RAD:.3f} rad: {msg[key]!r}")
 
     def check(self, msg, kind, dual=False):
         """kind: "pulse" (pose only if pose_valid; ``rssi_omni_db`` too if ``dual``),

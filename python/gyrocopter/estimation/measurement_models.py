@@ -32,7 +32,7 @@ import math
 import numpy as np
 
 from ..core.antenna import AntennaPattern
-from ..core.frames import bearing_to, wrap_pi
+from ..core.frames import bearing_to, body_relative_bearing, wrap_pi
 
 LOG_2PI = math.log(2.0 * math.pi)
 GAIN_TABLE_BITS = 14  # 16384 bins: 0.022 deg, < 0.03 dB error on the H antenna's steepest slope
@@ -80,6 +80,39 @@ class GainTable:
         idx = bearing.astype(np.intp)
         idx &= self._mask
         return self.table[idx]
+
+
+    def gain_from_attitude(self, px, py, pz, ux, uy, uz, yaw, roll, pitch):
+        """Gain (dB) of a source at each particle (px, py, height pz) seen from a pose
+        with the airframe tilted: the pattern at the source's azimuth in the
+        antenna's tilted plane (core.frames.body_relative_bearing; docs/tracker.md
+        "Attitude"). The pattern's elevation dependence is not modelled: over a
+        rotation it changes little (the tilt follows the velocity, not the yaw) and
+        the differenced or offset models absorb what is common."""
+        return self.gain_db(body_relative_bearing(px, py, pz, ux, uy, uz, yaw, roll, pitch))
+
+
+def pulse_is_tilted(pulse, config):
+    """True when the pulse's antenna was tilted (``roll`` or ``pitch`` not 0) and the
+    tracker reads the attitude (``config["use_attitude"]``). A level attitude, as a
+    simulated level airframe's tlog reports it, gives the paper's bearing exactly:
+    the level path is then taken, and the bearing needs no tag height."""
+    return bool(config.get("use_attitude", True) and (pulse.get("roll") or pulse.get("pitch")))
+
+
+def pulse_gain_function(gain, pulse, config, tag_z=None):
+    """f(px, py, yaw) -> the antenna gain (dB) of each particle for one pulse: with
+    the tilted airframe's bearing when the pulse carries ``roll`` and ``pitch`` and
+    ``config["use_attitude"]`` holds (the tag at height ``config["tag_z"]``), the
+    paper's level bearing otherwise. ``yaw`` is an argument so that a per-particle
+    boresight error can be added to it."""
+    ux, uy = pulse["x"], pulse["y"]
+    if pulse_is_tilted(pulse, config):
+        uz, roll, pitch = pulse["z"], pulse["roll"], pulse["pitch"]
+        tag_z = config["tag_z"] if tag_z is None else tag_z
+        return lambda px, py, yaw: gain.gain_from_attitude(px, py, tag_z, ux, uy, uz, yaw,
+                                                           roll, pitch)
+    return lambda px, py, yaw: gain.gain_from(px, py, ux, uy, yaw)
 
 
 def window_gains(table, px, py, x, y, yaw):

@@ -52,7 +52,8 @@ from .boresight import BoresightBelief, gaussian_log_ratio
 from .consistency import ConsistencyTest, NoiseScale, predictive_normal_score
 from .measurement_models import (GainTable, OffsetInnovations, bearing_loglik,
                                  differenced_window_loglik, dual_antenna_loglik,
-                                 log_distance_rssi, rssi_loglik, window_gains)
+                                 log_distance_rssi, pulse_gain_function, pulse_is_tilted,
+                                 rssi_loglik, window_gains)
 from .gates import (DEFAULT_MAX_AHEAD_S, DEFAULT_MAX_LATE_S, DEFAULT_MAX_TAGS,
                     DEFAULT_POSITION_MARGIN_M, DEFAULT_RSSI_LIMITS_DB, FOLD_LATENESS_KEYS,
                     ImplausibleMessage, TrackerClock, ValueGates, max_late_for_fold_s)
@@ -83,6 +84,11 @@ DEFAULT_MIN_ESS_FRACTION = 0.02
 # measured to remove a heading error's confident misses and to make them in rough terrain
 DEFAULT_BORESIGHT_SD_DEG = 0.0
 DEFAULT_BORESIGHT_TAG_SD_DEG = 2.0  # tau: the part of it that differs between tags
+# the per-particle static states a checkpoint carries (ParticleFilter.add_state)
+STATIC_STATES = ("boresight", "tag_z")
+# prior sd (m) of a tag's height about tag_z, in the tilted airframe's bearing
+# (docs/tracker.md "Attitude"): the ground's relief under the survey
+DEFAULT_TAG_HEIGHT_SD_M = 40.0
 # Localization decision (docs/tracker.md "Localization"): det(cov) < N_th must hold on this
 # many consecutive updates of a cloud that is not bimodal along its major axis (bimodality
 # coefficient at most that of a uniform distribution, 5/9), so neither a transient dip of
@@ -443,6 +449,17 @@ class OffsetTagFilter(PulseTagFilter):
             # (estimation/boresight.py, docs/tracker.md "Boresight error")
             self.pf.add_state("boresight", lambda k, rng: rng.normal(*self.boresight_prior, k))
 
+    def ensure_height_state(self):
+        """The tag's height, a static state of N(tag_z, tag_height_sd_m^2) per particle
+        (docs/tracker.md "Attitude"), drawn when the first pulse with an attitude
+        comes (a level pulse does not depend on it: the level filter's random
+        numbers stay as they were). None when the option is off."""
+        c = self.config
+        if "tag_z" not in self.pf.aux and c.get("tag_height_sd_m", 0.0) > 0.0:
+            mean, sd = c["tag_z"], c["tag_height_sd_m"]
+            self.pf.add_state("tag_z", lambda k, rng: rng.normal(mean, sd, k))
+        return self.pf.aux.get("tag_z")
+
     def set_boresight_prior(self, mean, sd, fresh=False):
         """Replace the prior of the tag's boresight error b by N(mean, sd^2): the
         weights are multiplied by the ratio of the new prior to the old one under
@@ -538,11 +555,15 @@ class OffsetTagFilter(PulseTagFilter):
 
         lam = 1.0 if self.noise_scale is None else self.noise_scale.value
 
+        tilted = pulse_is_tilted(pulse, self.config)
+        gain_of = pulse_gain_function(self.gain, pulse, self.config,
+                                      self.ensure_height_state() if tilted else None)
+
         def loglik(px, py):
             yaw = pulse["yaw"]
             if "boresight" in self.pf.aux:
                 yaw = yaw + self.pf.aux["boresight"]
-            residual = z - self.gain.gain_from(px, py, pulse["x"], pulse["y"], yaw)
+            residual = z - gain_of(px, py, yaw)
             ll, self.pf.aux["offset"] = self.offset.update(
                 residual, self.pf.aux.get("offset"), t, pulse_var, lam, self._score(lam))
             return ll
@@ -564,13 +585,14 @@ class RssiTagFilter(PulseTagFilter):
         self._last_pulse_time = pulse["time"]
         z = pulse["rssi_db"]
         ux, uy, uz, yaw = pulse["x"], pulse["y"], pulse["z"], pulse["yaw"]
+        gain_of = pulse_gain_function(self.gain, pulse, c)
 
         def loglik(px, py):
             if c["rssi_mean_fn"] is not None:  # a caller-supplied exact model (e.g. with terrain)
                 h = c["rssi_mean_fn"](px, py, pulse)
             else:
                 h = log_distance_rssi(px, py, ux, uy, uz, c["rssi_power_dbm"], c["rssi_pathloss_n"],
-                                      c["rssi_d0"], c["tag_z"]) + self.gain.gain_from(px, py, ux, uy, yaw)
+                                      c["rssi_d0"], c["tag_z"]) + gain_of(px, py, yaw)
             return rssi_loglik(z, h, sigma)
 
         return self._apply(pulse["time"], loglik)
@@ -649,7 +671,12 @@ class TrackerConfig:
     outlier_prob : pseudo_bearing_offset: prior probability that an innovation is an
         outlier from a 5x wider Gaussian (robust likelihood; 0 = plain Gaussian).
     rssi_power_dbm, rssi_pathloss_n, rssi_d0 : the rssi model's P (dB at d0), n, d0 (m).
-    tag_z : tag height (m) used in distances.
+    tag_z : tag height (m) used in distances, and in the tag's elevation when a
+        pulse carries the attitude.
+    use_attitude : pulses with ``roll`` and ``pitch`` (the antenna frame's attitude)
+        are read with the bearing in the airframe's tilted plane
+        (core.frames.body_relative_bearing; docs/tracker.md "Attitude") by the
+        pseudo_bearing_offset and rssi models; False: the level bearing, always.
     rssi_mean_fn : optional f(px, py, pulse) -> predicted RSSI (dB) per particle,
         replacing the log-distance model of ``rssi`` (e.g. the simulator's own
         propagation with terrain, the paper's "exact model" baseline).
@@ -712,6 +739,8 @@ class TrackerConfig:
     boresight_sd_deg: float = DEFAULT_BORESIGHT_SD_DEG
     boresight_tag_sd_deg: float = DEFAULT_BORESIGHT_TAG_SD_DEG
     boresight_shared: bool = True
+    use_attitude: bool = True
+    tag_height_sd_m: float = DEFAULT_TAG_HEIGHT_SD_M
 
     def __post_init__(self):
         def put(name, value):
@@ -762,6 +791,10 @@ class TrackerConfig:
         if not isinstance(self.boresight_shared, (bool, np.bool_)):
             raise ValueError(f"boresight_shared must be true or false, got {self.boresight_shared!r}")
         put("boresight_shared", bool(self.boresight_shared))
+        if not isinstance(self.use_attitude, (bool, np.bool_)):
+            raise ValueError(f"use_attitude must be true or false, got {self.use_attitude!r}")
+        put("use_attitude", bool(self.use_attitude))
+        put("tag_height_sd_m", checks.non_negative("tag_height_sd_m", self.tag_height_sd_m))
         put("noise_scale_max", checks.finite("noise_scale_max", self.noise_scale_max))
         if self.noise_scale_max < 1.0:
             raise ValueError(f"noise_scale_max must be >= 1, got {self.noise_scale_max!r}")
@@ -892,6 +925,8 @@ class MultiTagTracker:
             "consistency_alpha": config.consistency_alpha,
             "min_ess_fraction": config.min_ess_fraction,
             "boresight_sd_deg": config.boresight_sd_deg,
+            "use_attitude": config.use_attitude,
+            "tag_height_sd_m": config.tag_height_sd_m,
         }
         # the vehicle's boresight error, shared between tags (estimation/boresight.py)
         self.boresight = (BoresightBelief(math.radians(config.boresight_sd_deg),
@@ -1218,7 +1253,8 @@ class MultiTagTracker:
         (N,), "time", "last_time", "localized_time", "n_updates", "n_below"}},
         "boresight"}; with a boresight state (docs/tracker.md "Boresight error")
         each tag also has "boresight" (N,) and "boresight_prior" [mean, sd], and
-        "boresight" is the vehicle's belief (``BoresightBelief.state``)."""
+        "boresight" is the vehicle's belief (``BoresightBelief.state``); with a
+        height state ("Attitude") "tag_z" (N,)."""
         tags = {}
         for tag, f in self._filters.items():
             pf = f.pf
@@ -1226,9 +1262,11 @@ class MultiTagTracker:
                               "last_time": f.last_time, "localized_time": f.localized_time,
                               "n_updates": int(pf.n_updates), "n_below": int(f._n_below),
                               "judgement": f.judgement_state()}
+            for name in STATIC_STATES:
+                if name in pf.aux:
+                    tags[int(tag)][name] = pf.aux[name]
             if "boresight" in pf.aux:
-                tags[int(tag)].update(boresight=pf.aux["boresight"],
-                                      boresight_prior=list(f.boresight_prior))
+                tags[int(tag)]["boresight_prior"] = list(f.boresight_prior)
         return {"model": self.model, "n_particles": int(self.config["n_particles"]),
                 "area": list(self.config["area"]), "tags": tags,
                 "boresight": None if self.boresight is None else self.boresight.state()}
@@ -1252,12 +1290,14 @@ class MultiTagTracker:
                 raise ValueError(f"checkpoint: tag {tag}: particles must be 2 x N finite "
                                  f"numbers with N log-weights")
             pf = f.pf
-            b = t.get("boresight")
-            if b is not None:
-                b = np.asarray(b, dtype=float)
-                if b.shape != lw.shape or not np.all(np.isfinite(b)):
-                    raise ValueError(f"checkpoint: tag {tag}: boresight must be N finite "
-                                     f"numbers, one per particle")
+            states = {}
+            for name in STATIC_STATES:
+                if t.get(name) is not None:
+                    v = np.asarray(t[name], dtype=float)
+                    if v.shape != lw.shape or not np.all(np.isfinite(v)):
+                        raise ValueError(f"checkpoint: tag {tag}: {name} must be N finite "
+                                         f"numbers, one per particle")
+                    states[name] = v
             if xy.shape[1] != pf.n:      # another particle count: resample to this one
                 from .particle_filter import systematic_resample_indices
                 w = np.exp(lw - lw.max())
@@ -1265,17 +1305,18 @@ class MultiTagTracker:
                     else pf.rng.choice(w.size, pf.n, p=w / w.sum())
                 idx = idx[:pf.n]
                 xy, lw = xy[:, idx], np.full(pf.n, -math.log(pf.n))
-                b = None if b is None else b[idx]
+                states = {name: v[idx] for name, v in states.items()}
             pf.particles = xy.T
             pf.log_weights = lw
-            if "boresight" in pf.aux:
+            if "boresight" in pf.aux and "boresight" in states:
                 # a checkpoint without the state (boresight off when it was written)
                 # keeps the b this filter drew from its prior
-                if b is not None:
-                    pf.aux["boresight"] = b
-                    prior = t.get("boresight_prior")
-                    if prior is not None:
-                        f.boresight_prior = (float(prior[0]), float(prior[1]))
+                pf.aux["boresight"] = states["boresight"]
+                prior = t.get("boresight_prior")
+                if prior is not None:
+                    f.boresight_prior = (float(prior[0]), float(prior[1]))
+            if "tag_z" in states and f.ensure_height_state() is not None:
+                pf.aux["tag_z"] = states["tag_z"]
             moved = (lambda v: None if v is None else float(v) + shift)
             pf.time = moved(t["time"])
             pf.n_updates = int(t["n_updates"])

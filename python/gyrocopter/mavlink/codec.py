@@ -11,9 +11,11 @@ clockwise from north, so only its range is normalised.
   GLOBAL_POSITION_INT messages of a pose (``recordings.tlog_io.write_tlog``
   and the simulated vehicle both use it). Integer fields are clamped to
   their MAVLink type (int16 cm/s, int32 mm): a value out of range cannot be
-  packed, and a sender must never die of one. Roll and pitch are the tilt a
-  multirotor needs for its horizontal acceleration (small-angle model,
-  ``tilt_from_acceleration``), not zero: a real autopilot reports them.
+  packed, and a sender must never die of one. Roll and pitch are the
+  airframe's as the simulated radio saw it (level unless the scenario leans
+  the airframe into its speed, sim.conditions.lean_attitude): the decoder
+  hands them to the pulses (docs/architecture.md "Attitude"), so a simulated
+  tlog must not report a tilt the radio did not have.
 * ``PoseAssembler``: received messages -> ENU poses on the receiver clock
   (mavlink.clock).
 * ``setpoint_to_ned`` / ``setpoint_from_ned``: the commander's velocity +
@@ -32,7 +34,6 @@ from .clock import LinkClock
 from .link import MAV_AUTOPILOT_INVALID, dialect
 from .motion_gate import MotionGate
 
-GRAVITY = 9.80665
 INT16 = (-32768, 32767)
 INT32 = (-2 ** 31, 2 ** 31 - 1)
 NOT_A_VEHICLE = (6, 18, 26, 27, 30)   # MAV_TYPE GCS, ONBOARD_CONTROLLER, GIMBAL, ADSB, CAMERA
@@ -44,14 +45,9 @@ def clamp_int(values, bounds):
     return np.clip(np.round(v), bounds[0], bounds[1]).astype(np.int64)
 
 
-def tilt_from_acceleration(accel_east, accel_north, heading):
-    """Roll and pitch (rad) of a multirotor accelerating horizontally: it tilts its
-    thrust vector (small-angle model; roll right-positive, pitch nose-up positive)."""
-    ae, an = np.asarray(accel_east, dtype=float), np.asarray(accel_north, dtype=float)
-    cy, sy = np.cos(heading), np.sin(heading)
-    forward = an * cy + ae * sy
-    right = -an * sy + ae * cy
-    return np.arctan2(right, GRAVITY), -np.arctan2(forward, GRAVITY)
+# the largest roll or pitch a surveying multirotor reports (estimation.gates, the
+# pulse_detector's MAX_TILT_RAD): beyond it an ATTITUDE is dropped as corrupt
+MAX_TILT_RAD = math.radians(60.0)
 
 
 class TelemetryEncoder:
@@ -327,10 +323,14 @@ class PoseAssembler:
                 self.n_stale += 1
                 return None
             values = (t, x + vx * age, y + vy * age, z + vz * age,
-                      float(wrap_pi(msg.yaw)), vx, vy, vz, float(msg.yawspeed))
-            if not all(math.isfinite(v) for v in values):
+                      float(wrap_pi(msg.yaw)), vx, vy, vz, float(msg.yawspeed),
+                      float(msg.roll), float(msg.pitch))
+            if not all(math.isfinite(v) for v in values) \
+                    or not max(abs(values[-2]), abs(values[-1])) <= MAX_TILT_RAD:
                 self.n_bad += 1
                 return None
             self.n_poses += 1
-            return dict(zip(("time", "x", "y", "z", "yaw", "vx", "vy", "vz", "yaw_rate"), values))
+            # roll and pitch as ATTITUDE has them (docs/architecture.md "Attitude")
+            return dict(zip(("time", "x", "y", "z", "yaw", "vx", "vy", "vz", "yaw_rate",
+                             "roll", "pitch"), values))
         return None

@@ -67,7 +67,7 @@ import math
 import time
 
 from ..sim.vehicle import Battery, MultirotorModel
-from .codec import TelemetryEncoder, position_from_ned, setpoint_from_ned, tilt_from_acceleration
+from .codec import TelemetryEncoder, position_from_ned, setpoint_from_ned
 from .link import (BootClock, SigningPolicy, StreamingThread, bad_data_kind, import_mavutil,
                    open_connection)
 from .modes import (CONTROL_MODES, PX4_MAIN_AUTO, PX4_MAIN_OFFBOARD, PX4_SUB_AUTO_LOITER,
@@ -235,7 +235,6 @@ class MavlinkVehicle(StreamingThread):
         self.encoder = TelemetryEncoder(self.origin)
         self._boot = None
         self._times = None
-        self._last_telemetry_v = None      # (time, vx, vy) for the reported tilt
         self._pilot_next = 0
         self._heartbeat_loss_until = None
         self._link_loss = []               # (until, link indices or None)
@@ -511,12 +510,9 @@ class MavlinkVehicle(StreamingThread):
 
     def _telemetry_messages(self, now):
         mdl = self.model
-        roll = pitch = 0.0
-        if self._last_telemetry_v is not None and now > self._last_telemetry_v[0]:
-            t0, vx0, vy0 = self._last_telemetry_v
-            roll, pitch = tilt_from_acceleration((mdl.vx - vx0) / (now - t0),
-                                                 (mdl.vy - vy0) / (now - t0), mdl.yaw)
-        self._last_telemetry_v = (now, mdl.vx, mdl.vy)
+        # the attitude the simulated radio sees: the scenario's lean, else level
+        pose = mdl.pose()
+        roll, pitch = pose.get("roll", 0.0), pose.get("pitch", 0.0)
         fields = self.encoder.fields(self._boot.ms(now), mdl.x, mdl.y, mdl.z, mdl.yaw, mdl.vx,
                                      mdl.vy, mdl.vz, mdl.yaw_rate, roll, pitch)
         return self.encoder.messages(fields)

@@ -50,9 +50,11 @@ def newest_time(tracker_state):
     return max(times) if times else None
 
 
-# per-particle arrays of a tag's checkpoint -> their .npz name prefix (the boresight
-# error only with the tracker's boresight_sd_deg > 0, docs/tracker.md "Boresight error")
-_PARTICLE_ARRAYS = {"xy": "xy", "log_weights": "lw", "boresight": "bs"}
+# per-particle arrays of a tag's checkpoint -> their .npz name prefix (the static
+# states only where the tracker has them: the boresight error with boresight_sd_deg
+# > 0, docs/tracker.md "Boresight error"; the tag's height once a pulse carried the
+# attitude, "Attitude")
+_PARTICLE_ARRAYS = {"xy": "xy", "log_weights": "lw", "boresight": "bs", "tag_z": "tz"}
 
 
 def write_tracker_checkpoint(path, state, clock_epoch):

@@ -131,7 +131,6 @@ class FlightRecord:
         self._jsonl = {k: JsonLinesWriter(self.paths[k], force=True, sync_s=sync_s, clock=clock)
                        for k in self.streams}
         self._tlog = self._tlog_file = None
-        self._last_pose = None
         if tlog is not None:
             from .tlog_io import TlogWriter
             origin, start_epoch = tlog
@@ -213,20 +212,14 @@ class FlightRecord:
 
     def pose(self, pose):
         """Append one pose (docs/architecture.md pose keys) to the tlog, when the
-        record writes one. Roll and pitch follow from the change of velocity."""
+        record writes one. Roll and pitch are the pose's (level without them: the
+        tlog reports the attitude the simulated radio saw)."""
         if self._tlog is None:
             return False
         with self._lock:
             t = float(pose["time"])
             vx, vy = float(pose.get("vx", 0.0)), float(pose.get("vy", 0.0))
-            roll = pitch = 0.0
-            prev = self._last_pose
-            if prev is not None and t > prev[0]:
-                from ..mavlink.codec import tilt_from_acceleration
-                dt = t - prev[0]
-                roll, pitch = (float(v) for v in tilt_from_acceleration(
-                    (vx - prev[1]) / dt, (vy - prev[2]) / dt, float(pose.get("yaw", 0.0))))
-            self._last_pose = (t, vx, vy)
+            roll, pitch = float(pose.get("roll", 0.0)), float(pose.get("pitch", 0.0))
             try:
                 self._tlog.write(t, float(pose["x"]), float(pose["y"]), float(pose.get("z", 0.0)),
                                  float(pose.get("yaw", 0.0)), vx, vy, float(pose.get("vz", 0.0)),

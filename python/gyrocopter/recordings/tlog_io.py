@@ -27,19 +27,20 @@ import struct
 import numpy as np
 
 from ..core.files import atomic_write, not_a_file, refuse_overwrite
-from ..mavlink.codec import FrameDecoder, PoseAssembler, TelemetryEncoder, frame_length, \
-    tilt_from_acceleration
+from ..mavlink.codec import FrameDecoder, PoseAssembler, TelemetryEncoder, frame_length
 from ..mavlink.link import dialect
 from ..mavlink.modes import ARDUCOPTER_GUIDED
 
-def _track_tilt(track):
-    """Roll and pitch (rad) for the track's horizontal acceleration (codec.tilt_from_acceleration)."""
-    if len(track) < 3:
+def _track_tilt(track, lean=None):
+    """Roll and pitch (rad) of the track's airframe: ``lean(heading, vx, vy)`` (the
+    simulated airframe's, sim.conditions.lean_attitude) or level. A simulated tlog
+    reports the attitude the simulated radio saw, so that a replay reads the
+    bearings the radio made (docs/architecture.md "Attitude")."""
+    if lean is None:
         z = np.zeros(len(track))
         return z, z
     vx, vy, _, _ = track.velocity(track.time)
-    return tilt_from_acceleration(np.gradient(vx, track.time), np.gradient(vy, track.time),
-                                  track.yaw)
+    return lean(track.yaw, vx, vy)
 
 
 class TlogWriter:
@@ -91,7 +92,7 @@ class TlogWriter:
 
 
 def write_tlog(path, track, origin, start_epoch, force=False, system_id=1, component_id=1,
-               boot_offset_s=30.0):
+               boot_offset_s=30.0, lean=None):
     """Write the PoseTrack ``track`` (times on the receiver clock, 0 = recording
     start) as a MAVLink 2 .tlog (all or nothing, ``core.files.atomic_write``).
 
@@ -99,12 +100,13 @@ def write_tlog(path, track, origin, start_epoch, force=False, system_id=1, compo
     ``start_epoch``: UNIX time of receiver time 0; record timestamps are
     start_epoch + t. ``boot_offset_s``: the autopilot booted this long before
     the recording started (time_boot_ms = (t + boot_offset_s) * 1000).
+    ``lean``: f(heading, vx, vy) -> (roll, pitch) of the airframe (None: level).
     Returns the number of messages written.
     """
     refuse_overwrite(path, force, what="a telemetry log")
     t = track.time
     vx, vy, vz, yaw_rate = track.velocity(t)
-    roll, pitch = _track_tilt(track)
+    roll, pitch = _track_tilt(track, lean)
     with atomic_write(path, "wb") as f:
         writer = TlogWriter(f, origin, start_epoch, system_id, component_id, boot_offset_s)
         writer.write(t, track.x, track.y, track.z, track.yaw, vx, vy, vz, yaw_rate, roll, pitch)

@@ -26,7 +26,7 @@ import math
 
 import numpy as np
 
-from ..core.frames import wrap_pi
+from ..core.frames import antenna_attitude, body_axes, body_relative_bearing, wrap_pi
 from ..core.polygon import in_polygon_or_margin
 from ..core.terrain import Terrain
 
@@ -121,42 +121,57 @@ def tilt_rad(attitude, cruise_speed_m_s, vx, vy):
     return np.minimum(tilt, math.radians(attitude.max_tilt_deg))
 
 
-def tilted_gain_db(pattern, attitude, cruise_speed_m_s, tx, ty, tz, ux, uy, uz, heading,
-                   vx, vy):
-    """Antenna gain (dB) towards the tag with the airframe tilted into its velocity.
-
-    The body's up axis leans by the tilt towards the velocity's direction v (a
-    rotation about z x v); the antenna's boresight, level in the body, turns with
-    it. The gain is the pattern's at the tag's azimuth in the tilted plane (from
-    the tilted boresight, clockwise) plus 10 elevation_exponent log10(cos e) for
-    the tag's elevation e off that plane, floored at -elevation_floor_db.
-    """
+def lean_attitude(attitude, cruise_speed_m_s, heading, vx, vy):
+    """(roll, pitch) rad of the airframe at ``heading`` leaning by the tilt
+    (``tilt_rad``) towards its horizontal velocity (vx, vy): its up axis is
+    (sin t v_hat, cos t) in ENU, v_hat the velocity's direction, and in Z-Y-X
+    Euler angles (core.frames.body_axes) the lean's right part is sin(roll), its
+    forward part -sin(pitch) cos(roll) (leaning forward is nose down)."""
     tau = tilt_rad(attitude, cruise_speed_m_s, vx, vy)
     speed = np.hypot(vx, vy)
     # unit velocity direction (east, north); any direction when hovering (tau = 0 there)
     vhx = np.where(speed > 1e-9, vx / np.maximum(speed, 1e-9), 0.0)
     vhy = np.where(speed > 1e-9, vy / np.maximum(speed, 1e-9), 1.0)
-    kx, ky = -vhy, vhx                          # rotation axis z x v (horizontal)
-    c, s = np.cos(tau), np.sin(tau)
+    sh, ch = np.sin(heading), np.cos(heading)
+    forward = np.sin(tau) * (vhx * sh + vhy * ch)
+    right = np.sin(tau) * (vhx * ch - vhy * sh)
+    roll = np.arcsin(np.clip(right, -1.0, 1.0))
+    pitch = -np.arcsin(np.clip(forward / np.cos(roll), -1.0, 1.0))
+    return roll, pitch
 
-    def rotate(wx, wy, wz):
-        """Rodrigues rotation by tau about (kx, ky, 0)."""
-        kw = kx * wx + ky * wy
-        cx, cy, cz = ky * wz, -kx * wz, kx * wy - ky * wx     # k x w
-        return (wx * c + cx * s + kx * kw * (1 - c), wy * c + cy * s + ky * kw * (1 - c),
-                wz * c + cz * s)
 
-    bx, by, bz = rotate(np.sin(heading), np.cos(heading), np.zeros_like(heading))
-    upx, upy, upz = rotate(np.zeros_like(tau), np.zeros_like(tau), np.ones_like(tau))
-    rx, ry, rz = by * upz - bz * upy, bz * upx - bx * upz, bx * upy - by * upx   # b x up
+def tilted_gain_db(pattern, attitude, cruise_speed_m_s, tx, ty, tz, ux, uy, uz, vehicle_yaw,
+                   mount_offset, vx, vy):
+    """Antenna gain (dB) towards the tag with the airframe leaning into its velocity.
+
+    The airframe's attitude is ``lean_attitude``'s; the antenna, level in the
+    airframe at ``mount_offset`` rad from the nose, turns with it
+    (core.frames.antenna_attitude). The gain is the pattern's at the tag's
+    azimuth in the tilted plane (core.frames.body_relative_bearing) plus 10
+    elevation_exponent log10(cos e) for the tag's elevation e off that plane,
+    floored at -elevation_floor_db.
+    """
+    roll, pitch = lean_attitude(attitude, cruise_speed_m_s, vehicle_yaw, vx, vy)
+    heading, a_roll, a_pitch = antenna_attitude(vehicle_yaw, roll, pitch, mount_offset)
+    phi = body_relative_bearing(tx, ty, tz, ux, uy, uz, heading, a_roll, a_pitch)
+    (nx, ny, nz), (rx, ry, rz) = body_axes(heading, a_roll, a_pitch)
+    upx, upy, upz = ry * nz - rz * ny, rz * nx - rx * nz, rx * ny - ry * nx
     dx, dy, dz = tx - ux, ty - uy, tz - uz
     norm = np.maximum(np.sqrt(dx * dx + dy * dy + dz * dz), 1e-9)
-    dx, dy, dz = dx / norm, dy / norm, dz / norm
-    phi = np.arctan2(dx * rx + dy * ry + dz * rz, dx * bx + dy * by + dz * bz)
-    sin_e = np.clip(dx * upx + dy * upy + dz * upz, -1.0, 1.0)
+    sin_e = np.clip((dx * upx + dy * upy + dz * upz) / norm, -1.0, 1.0)
     cos_e = np.sqrt(1.0 - sin_e ** 2)
     elevation = 10.0 * attitude.elevation_exponent * np.log10(np.maximum(cos_e, 1e-12))
     return pattern.gain_db(phi) + np.maximum(elevation, -attitude.elevation_floor_db)
+
+
+def reported_attitude(attitude, cruise_speed_m_s, antenna_yaw, mount_offset, vx, vy):
+    """(yaw, roll, pitch) a pulse is stamped with on a leaning airframe: the antenna
+    frame's Euler angles (docs/architecture.md "Attitude") for the airframe at
+    heading ``antenna_yaw - mount_offset`` (the reported antenna heading less the
+    mount offset the pipeline applies)."""
+    vehicle_yaw = antenna_yaw - mount_offset
+    roll, pitch = lean_attitude(attitude, cruise_speed_m_s, vehicle_yaw, vx, vy)
+    return antenna_attitude(vehicle_yaw, roll, pitch, mount_offset)
 
 
 # --- shadowing and fading ---------------------------------------------------

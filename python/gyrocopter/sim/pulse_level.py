@@ -344,7 +344,7 @@ class PulseLevelSimulator:
             vx, vy = pose_velocity(pose, t)
             tilted = conditions.tilted_gain_db(
                 self.pattern, self.attitude, self.scenario.vehicle.speed_m_s,
-                tx, ty, tz, ux, uy, uz, heading, vx, vy)
+                tx, ty, tz, ux, uy, uz, vehicle_yaw, self.mount_offset, vx, vy)
         true_rssi, gain, loss, distance, phi, iso = self.received_power_dbm(
             tag, tx, ty, tz, ux, uy, uz, heading, gain_db=tilted)
         n = t.size
@@ -364,11 +364,20 @@ class PulseLevelSimulator:
         px, py, pz, pyaw = ux, uy, uz, heading          # the pose each pulse is stamped with
         if self.telemetry_errors:
             px, py, pz, pyaw = conditions.reported_pose(self.scenario, pose_fn, t, self.rng)
+        attitude = {}
+        if self.attitude is not None:
+            # the autopilot reports the tilted airframe's Euler angles; the stamp is the
+            # antenna frame's (docs/architecture.md "Attitude")
+            pyaw, roll, pitch = conditions.reported_attitude(
+                self.attitude, self.scenario.vehicle.speed_m_s, pyaw,
+                math.radians(conditions.believed_mount_offset_deg(self.scenario)), vx, vy)
+            attitude = {"roll": roll, "pitch": pitch}
         return {
             "tag": tag, "freq_hz": freq_est, "time": t, "rssi_db": rssi,
             "snr_db": rssi - self.noise_dbm + self._proc_gain_db[tag],
             "noise_db": np.full(n, self.noise_dbm), "width_s": self._width[tag],
             "pose_valid": np.ones(n, dtype=bool), "x": px, "y": py, "z": pz, "yaw": pyaw,
+            **attitude,
             "detected": detected, "emitted": sent, "true_x": tx, "true_y": ty, "true_z": tz,
             "true_rssi_db": true_rssi, "true_bearing": phi,
             "true_azimuth": bearing_to(tx, ty, ux, uy), "distance_m": distance,

@@ -28,6 +28,7 @@ from .iq_level import IQSynthesizer
 from .pulse_level import PulseLevelSimulator
 from ..recordings.sigmf_io import RECORDER, SigMFWriter
 from ..recordings.tlog_io import write_tlog
+from .vehicle import scenario_lean
 from ..recordings.truth import pulse_table, track_table, write_truth
 from .vehicle import scripted_track
 
@@ -128,7 +129,8 @@ def generate_recording(scenario, out_dir, duration_s=None, datatype=None, force=
 
     summary["tlog_messages"] = write_tlog(
         paths["tlog"], track, (scenario.origin.lat_deg, scenario.origin.lon_deg,
-                               scenario.origin.alt_m), scenario.start_epoch, force=force)
+                               scenario.origin.alt_m), scenario.start_epoch, force=force,
+        lean=scenario_lean(scenario))
     info = {
         "scenario": scenario.name, "scenario_source": scenario.source,
         "start_time": scenario.start_time, "start_epoch": scenario.start_epoch,

@@ -99,11 +99,14 @@ class MultirotorModel:
 
     ``battery``: a ``Battery`` drained by ``step`` with the flight's mean
     horizontal speed and yaw rate over the step, or None (endless).
+    ``lean``: f(heading, vx, vy) -> (roll, pitch) of the airframe leaning into its
+    speed (``scenario_lean``), reported in its poses; None: level, and the poses
+    carry no attitude.
     """
 
     def __init__(self, x=0.0, y=0.0, z=30.0, yaw=0.0, max_speed=15.0, max_accel=4.0,
                  velocity_tau_s=0.6, yaw_rate_tau_s=0.3, max_yaw_rate_deg=200.0, t=0.0,
-                 battery=None):
+                 battery=None, lean=None):
         for name, value in (("max_speed", max_speed), ("max_accel", max_accel),
                             ("velocity_tau_s", velocity_tau_s),
                             ("yaw_rate_tau_s", yaw_rate_tau_s),
@@ -123,6 +126,7 @@ class MultirotorModel:
         self._cmd = np.zeros(3)
         self._cmd_yaw_rate = 0.0
         self.battery = battery
+        self.lean = lean
 
     # -- setpoints --------------------------------------------------------
     def command(self, vx, vy, vz, yaw_rate):
@@ -202,8 +206,12 @@ class MultirotorModel:
     # -- output -----------------------------------------------------------
     def pose(self):
         """Pose message dict (docs/architecture.md pose schema, with velocities and yaw rate)."""
-        return {"time": self.t, "x": self.x, "y": self.y, "z": self.z, "yaw": self.yaw,
+        pose = {"time": self.t, "x": self.x, "y": self.y, "z": self.z, "yaw": self.yaw,
                 "vx": self.vx, "vy": self.vy, "vz": self.vz, "yaw_rate": self.yaw_rate}
+        if self.lean is not None:
+            roll, pitch = self.lean(self.yaw, self.vx, self.vy)
+            pose.update(roll=float(roll), pitch=float(pitch))
+        return pose
 
     def __repr__(self):
         return (f"MultirotorModel(t={self.t:.2f}, x={self.x:.1f}, y={self.y:.1f}, z={self.z:.1f}, "
@@ -331,7 +339,19 @@ def vehicle_from_scenario(scenario, speed=None, yaw_rate_deg=None, min_yaw_rate_
                            yaw_rate_tau_s=v.yaw_rate_tau_s,
                            max_yaw_rate_deg=max(v.max_yaw_rate_deg_s, abs(float(gyration)),
                                                 float(min_yaw_rate_deg)),
-                           t=0.0)
+                           t=0.0, lean=scenario_lean(scenario))
+
+
+def scenario_lean(scenario):
+    """f(heading, vx, vy) -> (roll, pitch) of the scenario's airframe leaning into its
+    speed (``vehicle.attitude``, sim.conditions.lean_attitude: the attitude the
+    simulated radio sees), or None for a level airframe (no attitude section)."""
+    attitude = scenario.vehicle.attitude
+    if attitude is None:
+        return None
+    from .conditions import lean_attitude
+    cruise = scenario.vehicle.speed_m_s
+    return lambda heading, vx, vy: lean_attitude(attitude, cruise, heading, vx, vy)
 
 
 def scripted_path_from_scenario(scenario):

@@ -1,7 +1,9 @@
 # Scenario suite (docs/simulator.md "Scenario suite"): vehicle attitude
 # The airframe leans 15 deg into its 10 m/s cruise (tan(tilt) ~ v^2), tilting the
 # antenna's pattern plane, and the pattern loses 10 x 3 log10(cos e) dB off that
-# plane; the estimator keeps its level, azimuth-only pattern.
+# plane; the poses and pulses report the lean (roll, pitch) as an autopilot would,
+# and the estimator reads the bearing in the tilted plane with its azimuth-only
+# pattern, not knowing the ground's height (docs/tracker.md "Attitude").
 name: attitude
 description: >-
   Suite: airframe tilted 15 deg at cruise, antenna pattern tilted with it.
