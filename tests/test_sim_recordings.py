@@ -263,3 +263,43 @@ def test_cli_bad_scenario_names_the_file(tmp_path, capsys):
     rc = cli_main(["simulate", str(bad), "-o", str(tmp_path / "x"), "--quiet"])
     assert rc == 2
     assert "bad.yaml" in capsys.readouterr().err
+
+
+# --- scenario.yaml loads back (issue 23, item 5) ------------------------------------
+
+def test_the_scenario_yaml_of_a_recording_from_scenario_from_dict_loads_back(tmp_path):
+    """A scenario built in memory (no file to copy) is saved with to_dict: a path with
+    no waypoints used to be written with ``loop: true``, which the loader refuses."""
+    import yaml
+    from gnuradio.gyrocopter.core.paths import data_path
+    from gnuradio.gyrocopter.core.scenario import load_scenario, scenario_from_dict
+    d = yaml.safe_load(open(data_path("scenarios/suite/ci_fast_small.yaml")))
+    d["area"] = {"polygon": [[0, 0], [500, 0], [500, 500], [0, 500]],
+                 "no_fly": [[[200, 120], [300, 120], [300, 200], [200, 200]]]}
+    sc = scenario_from_dict(d)
+    assert sc.vehicle.path.waypoints == [] and sc.vehicle.path.loop is True
+    generate_recording(sc, str(tmp_path), duration_s=2.0, iq=False)
+    again = load_scenario(str(tmp_path / "scenario.yaml"))
+    assert again.to_dict() == sc.to_dict()
+    assert again.vehicle.path.loop is True and again.area.no_fly == sc.area.no_fly
+    # a looping path with waypoints keeps its loop; loop: false without waypoints too
+    for path in ({"waypoints": [[0, 0], [100, 0]], "loop": True}, {"loop": False}):
+        d2 = dict(d, vehicle=dict(d["vehicle"], path=path))
+        s2 = scenario_from_dict(d2)
+        back = scenario_from_dict(yaml.safe_load(yaml.safe_dump(s2.to_dict())))
+        assert back.vehicle.path.loop == path["loop"] and back.to_dict() == s2.to_dict()
+
+
+def test_every_bundled_scenario_round_trips_through_yaml():
+    import glob
+    import yaml
+    from gnuradio.gyrocopter.core.paths import data_path
+    from gnuradio.gyrocopter.core.scenario import load_scenario, scenario_from_dict
+    files = sorted(glob.glob(os.path.join(data_path("scenarios"), "**", "*.yaml"),
+                             recursive=True))
+    assert len(files) >= 10
+    for f in files:
+        sc = load_scenario(f)
+        back = scenario_from_dict(yaml.safe_load(yaml.safe_dump(sc.to_dict(), sort_keys=False)),
+                                  source=f)
+        assert back.to_dict() == sc.to_dict(), f

@@ -45,7 +45,8 @@ def _spec(kind, *, default=dataclasses.MISSING, minimum=None, above=None, maximu
     """Dataclass field with validation metadata.
 
     kind: 'float' | 'int' | 'bool' | 'str' | 'floats' (list of numbers) |
-    'waypoints' (list of [x, y] or [x, y, z]) | 'dict' (free-form mapping)
+    'waypoints' (list of [x, y] or [x, y, z]) | 'polygons' (list of such lists) |
+    'dict' (free-form mapping)
     """
     meta = {"kind": kind, "min": minimum, "above": above, "max": maximum,
             "choices": choices, "optional": optional, "doc": doc}
@@ -183,9 +184,9 @@ def _segments_cross(a, b, c, d):
     return (side(a, b, c) * side(a, b, d) < 0) and (side(c, d, a) * side(c, d, b) < 0)
 
 
-def _check_polygon(polygon, source):
-    """A polygon area: >= 3 [x, y] vertices, no crossing edges, a positive area."""
-    key = "area.polygon"
+def _check_polygon(polygon, source, key="area.polygon"):
+    """A polygon area (or no-fly zone, ``key``): >= 3 [x, y] vertices, no crossing
+    edges, a positive area."""
     if len(polygon) < 3:
         _fail(source, key, f"needs at least 3 [x, y] vertices, got {len(polygon)}")
     for i, v in enumerate(polygon):
@@ -209,6 +210,8 @@ def _check_area_shape(sc, area_raw, source):
     a = sc.area
     given = [k for k in ("xmin", "xmax", "ymin", "ymax")
              if isinstance(area_raw, dict) and k in area_raw]
+    for j, zone in enumerate(a.no_fly):
+        _check_polygon(zone, source, f"area.no_fly[{j}]")
     if a.polygon is not None:
         _check_polygon(a.polygon, source)
         xs, ys = [v[0] for v in a.polygon], [v[1] for v in a.polygon]
@@ -259,6 +262,8 @@ class Area:
     # issue 21: a non-rectangular area and tags just outside it (_check_area_shape)
     polygon: Optional[list] = _spec("waypoints", default=None, optional=True)
     tag_margin_m: float = _spec("float", default=0.0, minimum=0.0)
+    # zones the planner keeps out of (planning/region.py), each a polygon [[x, y], ...]
+    no_fly: list = _spec("polygons", default=[])
 
     def as_tuple(self):
         return (self.xmin, self.xmax, self.ymin, self.ymax)
@@ -506,8 +511,14 @@ class Scenario:
         return dataclasses.replace(copy.deepcopy(self), **changes)
 
     def to_dict(self):
+        """The scenario as a mapping ``scenario_from_dict`` loads back to an equal one."""
         d = dataclasses.asdict(self)
         d.pop("source", None)
+        path = d.get("vehicle", {}).get("path") or {}
+        if not path.get("waypoints") and path.get("loop", True):
+            # no waypoints: the default loop hovers in place, but an explicit
+            # ``loop: true`` without waypoints is refused (_check_path), so leave it out
+            path.pop("loop", None)
         return d
 
 
@@ -543,6 +554,11 @@ def _convert(value, meta, key, source):
     elif kind == "str":
         if not isinstance(value, str):
             _fail(source, key, f"must be a string, got {value!r}")
+    elif kind == "polygons":
+        if not isinstance(value, list):
+            _fail(source, key, "must be a list of polygons, each a list of [x, y] points")
+        value = [_convert(v, {"kind": "waypoints"}, f"{key}[{j}]", source)
+                 for j, v in enumerate(value)]
     elif kind == "waypoints":
         if not isinstance(value, list):
             _fail(source, key, "must be a list of [x, y] or [x, y, z] points")

@@ -303,6 +303,9 @@ class MissionSetup:
                    "area": sc.area.as_tuple(), "altitude": v.altitude_m,
                    "max_accel": v.max_accel_m_s2, "sigma_q": sc.estimator.sigma_q_m,
                    "n_tags": len(sc.tags), "pose_timeout_s": PLANNER_POSE_TIMEOUT_S}
+        if sc.area.polygon is not None or sc.area.no_fly:
+            # fly the polygon less its no-fly zones, not only its bounding box (planning/region.py)
+            planner.update(polygon=sc.area.polygon, no_fly=sc.area.no_fly or None)
         if planner_mode == "informative":
             # the information-driven planner scores flights with the tracker's own
             # model: its threshold, noise, offset drift and antenna (planning/informative.py)

@@ -301,6 +301,7 @@ class InformativePlanner(Planner):
         self._task = None
         self._first_since = (None, 0.0)   # (tour's first tag, since when it has been first)
         self.n_stalled = 0                # decisions that flew at a stalled tag's mean
+        self.n_routed = 0                 # decisions that flew a route around the region's edge
 
     def stalled(self, tag, now):
         """The tour's first tag has been first for ``stall_s`` without being localized:
@@ -537,11 +538,33 @@ class InformativePlanner(Planner):
             finish[late] = t_end + rest / self.speed
         return finish
 
+    def keep_in_region(self, position, velocities, scores):
+        """Scores with the candidates the region's setpoint guard would change (their
+        flight over the look-ahead comes too near the polygon's edge or a no-fly zone)
+        set to -inf, unless that leaves none (the guard then turns the best)."""
+        if self.region is None:
+            return scores
+        p = np.asarray(position, float)
+        ends = p[None, :] + velocities * self.fence_lookahead_s
+        need = min(self.region.hard_m, float(self.region.clearance(p))) - 1e-6
+        ok = self.region.segment_clearance(np.repeat(p[None], len(ends), 0), ends) >= need
+        if not np.any(ok & np.isfinite(scores)):
+            return scores
+        return np.where(ok, scores, -np.inf)
+
     def _plan_informative(self, position, now, beliefs):
         means, covs = self._beliefs_now(beliefs, now)
         sit = self.situation(position, means, covs)
         first = sit["first"]
-        velocities = self.candidate_velocities(position, means[first], sit["radii"][first])
+        # with a polygon / no-fly zones: the scores know nothing of the boundary, so
+        # while the tour's first tag is out of sight (behind a zone or a concave
+        # corner) fly the route to it; score candidates once the way is clear
+        goal = self.via(position, means[first])
+        if self.region is not None and not np.allclose(goal, self.reachable(means[first])):
+            self.n_routed += 1
+            return (INFORMATIVE_MODE, beliefs[first].tag,
+                    continuous_action(position, goal, self.speed), now + self.replan_s)
+        velocities = self.candidate_velocities(position, goal, sit["radii"][first])
         if self.rollout_s > 0:
             # fastest predicted completion; the one-horizon score breaks ties
             finish = self.rollout(position, velocities, sit)
@@ -550,17 +573,18 @@ class InformativePlanner(Planner):
             scores = self.score(position, velocities, sit)
         with np.errstate(invalid="ignore"):
             scores = np.where(np.isfinite(scores), scores, -np.inf)
+        scores = self.keep_in_region(position, velocities, scores)
         if not np.isfinite(scores).any():
             # beliefs too extreme to score (e.g. a schema-valid 1e308 covariance): fly
             # Algorithm 1's action toward the tour's first tag rather than an arbitrary
             # candidate (np.argmax of NaNs is candidate 0)
             self.n_unscored += 1
             return (INFORMATIVE_MODE, beliefs[first].tag,
-                    continuous_action(position, means[first], self.speed), now + self.replan_s)
+                    continuous_action(position, goal, self.speed), now + self.replan_s)
         if self.stalled(beliefs[first].tag, now):
             self.n_stalled += 1
             return (INFORMATIVE_MODE, beliefs[first].tag,
-                    continuous_action(position, means[first], self.speed), now + self.replan_s)
+                    continuous_action(position, goal, self.speed), now + self.replan_s)
         best = int(np.argmax(scores))
         return (INFORMATIVE_MODE, beliefs[first].tag, velocities[best], now + self.replan_s)
 

@@ -35,6 +35,12 @@ Around the paper's algorithm:
   area plus ``geofence_margin`` within the look-ahead time
   ``max(speed / max_accel, replan_s)`` (per axis: the velocity is clipped so
   that ``p + v T`` stays inside; outside the fence this forces it back in);
+* a polygon area and no-fly zones (``polygon``, ``no_fly``; planning/region.py):
+  the search lanes are clipped to the polygon less the zones, every goal (a
+  tag's predicted mean, a waypoint, home) is projected into it and reached by
+  a route around concave corners and zones, and the setpoint guard turns or
+  slows any velocity whose flight over the look-ahead time would come within
+  ``region_inset_m / 2`` of the boundary;
 * speed limit ``speed``, acceleration limit ``max_accel`` on the commanded
   horizontal velocity, altitude hold at ``altitude`` (proportional climb
   rate, limited to ``max_climb``);
@@ -61,6 +67,7 @@ import numpy as np
 
 from ..core.messages import MessageError, validate_estimate, validate_pose
 from ..core.validate import check_area, finite, non_negative, positive
+from .region import SurveyRegion
 from .search import SEARCH_PATTERNS, search_waypoints
 
 ALGORITHM1_MODES = ("continuous", "discretized")
@@ -160,6 +167,17 @@ def clip_to_geofence(velocity, position, fence, lookahead_s):
     return np.array([vx, vy])
 
 
+def survey_region(area, polygon=None, no_fly=None, inset_m=10.0):
+    """The SurveyRegion of a polygon (default: the rectangle ``area``) less ``no_fly``,
+    or None when neither is given (the rectangle and its geofence alone)."""
+    if polygon is None and not no_fly:
+        return None
+    if polygon is None:
+        xmin, xmax, ymin, ymax = area
+        polygon = [[xmin, ymin], [xmax, ymin], [xmax, ymax], [xmin, ymax]]
+    return SurveyRegion(polygon, no_fly or (), inset_m=inset_m)
+
+
 def limit_norm(vector, limit):
     """Scale ``vector`` down (direction kept) so that its norm is at most ``limit``."""
     n = float(np.hypot(*vector))
@@ -222,6 +240,11 @@ class Planner:
         ``reserve_s`` it sends the vehicle home in time (``_plan_reserve``);
         ``update_battery`` refines it with the autopilot's own time remaining
     reserve_s : flight time to land with (s), over the flight home at cruise
+    polygon : [[x, y], ...] the survey polygon (ENU m; ``area`` is then its bounding
+        box or larger); None = the rectangle ``area`` alone
+    no_fly : list of polygons the vehicle must not enter (with or without ``polygon``)
+    region_inset_m : how far inside the polygon / outside the zones goals, lanes and
+        routes are kept (m); the setpoint guard keeps half of it
     """
 
     MODES = ALGORITHM1_MODES   # what this class implements (subclasses add theirs)
@@ -233,7 +256,7 @@ class Planner:
                  sigma_q=2.0, n_tags=None, orbit_radius_m=0.0,
                  estimate_margin_m=DEFAULT_ESTIMATE_MARGIN_M, silent_timeout_s=None,
                  silent_radius_m=100.0, target_max_sd_m=None, flight_time_s=None,
-                 reserve_s=60.0):
+                 reserve_s=60.0, polygon=None, no_fly=None, region_inset_m=10.0):
         if mode not in self.MODES:
             raise ValueError(f"mode must be one of {self.MODES}, got {mode!r}")
         if search not in SEARCH_PATTERNS:
@@ -279,6 +302,7 @@ class Planner:
         self.flight_time_s = None if flight_time_s is None else positive("flight_time_s",
                                                                          flight_time_s)
         self.reserve_s = non_negative("reserve_s", reserve_s)
+        self.region = survey_region(self.area, polygon, no_fly, region_inset_m)
         self.reset()
 
     # -- state ---------------------------------------------------------
@@ -428,24 +452,30 @@ class Planner:
         ends = position + self.speed * self.step_s * np.column_stack(
             (np.sin(DISCRETE_HEADINGS), np.cos(DISCRETE_HEADINGS)))
         xmin, xmax, ymin, ymax = self.fence
-        return (ends[:, 0] >= xmin) & (ends[:, 0] <= xmax) & (ends[:, 1] >= ymin) & (ends[:, 1] <= ymax)
+        ok = (ends[:, 0] >= xmin) & (ends[:, 0] <= xmax) & (ends[:, 1] >= ymin) & (ends[:, 1] <= ymax)
+        if self.region is not None:
+            ok &= self.region.segment_clearance(np.repeat(position[None], len(ends), 0),
+                                                ends) >= self.region.hard_m
+        return ok
 
     def _plan_tracking(self, position, now, target):
         if self.mode == "discretized":
             mean, _ = self.predicted_target(target, now, self.step_s)
+            mean = self.via(position, mean)
             k = discretized_action(position, mean, self.speed, self.step_s,
                                    self._heading_allowed(position))
             h = DISCRETE_HEADINGS[k]
             velocity = self.speed * np.array([math.sin(h), math.cos(h)])
             return ("discretized", target.tag, velocity, now + self.step_s)
         mean, _ = self.predicted_target(target, now, self.replan_s)
-        velocity = orbit_action(position, mean, self.speed, self.orbit_radius_m)
+        goal = self.via(position, mean)
+        velocity = (orbit_action(position, mean, self.speed, self.orbit_radius_m)
+                    if goal is mean else continuous_action(position, goal, self.speed))
         return ("continuous", target.tag, velocity, now + self.replan_s)
 
     def _plan_search(self, position, now):
         if self._waypoints is None:
-            self._waypoints = search_waypoints(self.search, self.area, tuple(position),
-                                               self.search_spacing_m)
+            self._waypoints = self.search_pattern(tuple(position))
             self._waypoint_index = 0
         capture = max(self.speed * self.replan_s, 5.0)
         for _ in range(len(self._waypoints)):
@@ -453,20 +483,45 @@ class Planner:
             if np.hypot(*(wp - position)) > capture:
                 break
             self._waypoint_index = (self._waypoint_index + 1) % len(self._waypoints)
-        wp = np.asarray(self._waypoints[self._waypoint_index])
+        wp = self.via(position, np.asarray(self._waypoints[self._waypoint_index]))
         return ("search", -1, continuous_action(position, wp, self.speed), now + self.replan_s)
+
+    # -- the polygon and its no-fly zones (planning/region.py) -----------------------
+    def search_pattern(self, start):
+        """The search's waypoints from ``start``: the pattern over the rectangle, or with
+        a region its lanes clipped to it (lawnmower) / its waypoints projected into it."""
+        if self.region is None:
+            return search_waypoints(self.search, self.area, start, self.search_spacing_m)
+        if self.search == "lawnmower":
+            return self.region.lawnmower(self.search_spacing_m, start)
+        return [tuple(float(v) for v in self.region.project(w))
+                for w in search_waypoints(self.search, self.region.box, start,
+                                          self.search_spacing_m)]
+
+    def reachable(self, goal):
+        """``goal`` moved into the region (``SurveyRegion.project``); itself without one."""
+        return goal if self.region is None else self.region.project(goal)
+
+    def via(self, position, goal):
+        """Where to fly now to reach ``goal``: itself without a region (the same object,
+        so callers can tell), else the next waypoint of the route to its projection."""
+        if self.region is None:
+            return goal
+        capture = max(self.speed * self.replan_s, 5.0)
+        return self.region.route(position, self.region.project(goal), capture)
 
     def _plan_mission_end(self, position, now):
         if self._done_since is None:
             self._done_since = now
-        home = None if self._home is None else np.asarray(self._home[:2])
+        home = None if self._home is None else self.reachable(np.asarray(self._home[:2]))
         if (not self.return_home or home is None or now - self._done_since < self.hold_s
                 or np.hypot(*(home - position)) <= self.home_radius_m):
             return ("hold", -1, np.zeros(2), now + self.replan_s)
         # Slow down on the final approach so the vehicle stops at launch.
         dist = float(np.hypot(*(home - position)))
         speed = min(self.speed, dist / self.fence_lookahead_s)
-        return ("return", -1, continuous_action(position, home, speed), now + self.replan_s)
+        return ("return", -1, continuous_action(position, self.via(position, home), speed),
+                now + self.replan_s)
 
     def _decide(self, position, now):
         """Desired (mode, target, velocity, replan_at), replanning only when due:
@@ -532,13 +587,14 @@ class Planner:
             if reserve is None or reserve > self.reserve_s:
                 return None
             self.reserve_since = float(now)
-        home = np.asarray(self._home[:2])
+        home = self.reachable(np.asarray(self._home[:2]))
         dist = float(np.hypot(*(home - position)))
         self._at_home = dist <= self.home_radius_m
         if self._at_home:
             return ("hold", -1, np.zeros(2), now + self.replan_s)
         speed = min(self.speed, dist / self.fence_lookahead_s)
-        return ("return", -1, continuous_action(position, home, speed), now + self.replan_s)
+        return ("return", -1, continuous_action(position, self.via(position, home), speed),
+                now + self.replan_s)
 
     def _track(self, position, now):
         """Algorithm 1's action toward the nearest target, or None without one.
@@ -627,6 +683,8 @@ class Planner:
             dt = max(0.0, now - self._last_cmd[0])
         velocity = previous + limit_norm(velocity - previous, self.max_accel * dt)
         velocity = clip_to_geofence(velocity, position, self.fence, self.fence_lookahead_s)
+        if self.region is not None:
+            velocity = self.region.limit_velocity(position, velocity, self.fence_lookahead_s)
         velocity = limit_norm(velocity, self.speed)
         self._last_cmd = (now, velocity)
         return velocity

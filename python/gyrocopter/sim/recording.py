@@ -21,7 +21,7 @@ import time
 import numpy as np
 import yaml
 
-from ..core.files import refuse_overwrite
+from ..core.files import refuse_overwrite, write_text_atomic
 from ..core.scenario import check_cost
 from ..core.validate import positive
 from .iq_level import IQSynthesizer
@@ -148,8 +148,7 @@ def generate_recording(scenario, out_dir, duration_s=None, datatype=None, force=
         if os.path.abspath(scenario.source) != os.path.abspath(paths["scenario"]):
             shutil.copyfile(scenario.source, paths["scenario"])
     else:
-        with open(paths["scenario"], "w") as f:
-            yaml.safe_dump(scenario.to_dict(), f, sort_keys=False)
+        write_text_atomic(paths["scenario"], yaml.safe_dump(scenario.to_dict(), sort_keys=False))
     t_end = time.perf_counter()
     summary["timing_s"] = {"pulse_level": t_sim - t_start, "iq": t_iq - t_sim,
                            "tlog_truth": t_end - t_iq, "total": t_end - t_start}
