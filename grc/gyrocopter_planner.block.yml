@@ -167,6 +167,16 @@ parameters:
   dtype: real
   default: '60.0'
   hide: part
+- id: polygon_enu
+  label: Survey polygon (x,y;x,y;... m ENU, '' = the area)
+  dtype: string
+  default: ''
+  hide: part
+- id: no_fly_enu
+  label: No-fly zones (x,y;...|x,y;... m ENU)
+  dtype: string
+  default: ''
+  hide: part
 inputs:
 - domain: message
   id: estimates
@@ -208,7 +218,8 @@ templates:
         offset_drift_db=${offset_drift_db}, pattern=${pattern}, horizon_s=${horizon_s},
         resume_from=${resume_from}, checkpoint_path=${checkpoint_path},
         checkpoint_s=${checkpoint_s}, clock_epoch=${clock_epoch},
-        flight_time_s=${flight_time_s}, reserve_s=${reserve_s})
+        flight_time_s=${flight_time_s}, reserve_s=${reserve_s},
+        polygon_enu=${polygon_enu}, no_fly_enu=${no_fly_enu})
 
 asserts:
 - ${ speed > 0 }
@@ -257,6 +268,8 @@ documentation: |-
   clock_epoch: UNIX time (UTC) of receiver time 0; 0 when the receiver clock is UNIX time (UHD with PC-clock sync, as in the B200mini flowgraphs); the simulator's start_epoch in a simulation.
   flight_time_s: the sortie's flight-time budget, s (0: none, the paper's planner): the planner flies home in time to land with reserve_s left, measured from the first pose; the autopilot's BATTERY_STATUS time remaining (the MAVLink Commander's battery reports on the status port) refines it (docs/planner.md "Endurance").
   reserve_s: flight time to land with, s, after the flight home at cruise speed; reaching it sends the vehicle home (return, then hold at home) and publishes "flight-time reserve reached, flying home" on the gcs port (connect it to the commander's gcs: a STATUSTEXT).
+  polygon_enu: the survey polygon, metres ENU, vertices "x,y" separated by ";" (gyrocopter fly passes the site file's); empty: the area rectangle. The search lanes are clipped to it, goals (a tag's predicted mean, home) are moved inside it and reached around its concave corners, and no setpoint's flight over the look-ahead time comes within 5 m of its edge (docs/planner.md "Polygon areas and no-fly zones"); area stays the geofence rectangle (its bounding box).
+  no_fly_enu: no-fly zones, each a polygon as polygon_enu, separated by "|": kept out of the same way (routes go around them).
   Ports: estimates (in), pose (in), status (in: the MAVLink Commander's status; the plan is held while the companion is not in control), command (in: the operator's commands, e.g. from the Web Map's planner_commands: {cmd: set_aside | bring_back | choose | forget, tag: N} or {cmd: pause | resume}; a set-aside tag is no target until brought back, pause holds in place until resume (resume never overrides the commander's hold), a chosen tag is the target until it is localized or set aside; a malformed command is dropped with a warning and counted, one that cannot be done is refused with a warning; docs/planner.md "Operator commands"), setpoints (out), gcs (out: the reserve announcement), state (out: after each command and whenever it changes, paused / held / chosen / set_aside / silent and the command's answer, for the Web Map's planner_state).
 
 file_format: 1

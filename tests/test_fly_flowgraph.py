@@ -8,6 +8,7 @@ import shlex
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from gnuradio.gyrocopter.cli.main import main
@@ -33,7 +34,8 @@ def test_generated_script_help_works_without_a_radio(compiled):
     assert proc.returncode == 0, proc.stderr
     for option in ("--carriers", "--gain-db", "--antenna", "--mount-offset-deg",
                    "--telemetry-link", "--command-link", "--enable-commander", "--area-enu",
-                   "--origin-lla", "--signing-key-file", "--record-to"):
+                   "--origin-lla", "--signing-key-file", "--record-to", "--area-polygon-enu",
+                   "--no-fly-enu"):
         assert option in proc.stdout, option
     assert "No devices found" not in proc.stdout + proc.stderr
 
@@ -53,6 +55,14 @@ def test_fly_passes_the_site_to_the_flowgraph(compiled):
     assert args.telemetry_link == site.mavlink["telemetry_link"]
     assert args.yaw_rate_deg == 40.0 and args.altitude == 40.0
     assert args.record_to == str(compiled / "recording") and args.signing_key_file == ""
+    # the polygon and its no-fly zones reach the planner block (planning/region.py)
+    from gnuradio.gyrocopter.planner_block import region_options
+    region = region_options(args.area_polygon_enu, args.no_fly_enu)
+    np.testing.assert_allclose(region["polygon"], site.area_polygon, atol=0.06)
+    assert len(region["no_fly"]) == len(site.no_fly) == 1
+    np.testing.assert_allclose(region["no_fly"][0], site.no_fly[0], atol=0.06)
+    script = (compiled / "gyrocopter_b200mini.py").read_text()
+    assert "polygon_enu=area_polygon_enu" in script and "no_fly_enu=no_fly_enu" in script
 
 
 def test_fly_passes_the_operator_page_options(compiled, tmp_path):

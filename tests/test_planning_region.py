@@ -241,3 +241,22 @@ def test_area_no_fly_round_trips_and_bad_zones_are_refused_naming_the_key():
         with pytest.raises(ScenarioError) as err:
             polygon_scenario({"polygon": POLY, "no_fly": bad})
         assert f"key '{key}'" in str(err.value) and "\n" not in str(err.value)
+
+
+# --- the flowgraph's option strings ------------------------------------------------------
+
+def test_polygon_option_strings_round_trip_and_bad_ones_name_the_option():
+    from gnuradio.gyrocopter.core.polygon import format_polygons_enu, parse_polygons_enu
+    from gnuradio.gyrocopter.planner_block import region_options
+    text = format_polygons_enu([ZONE, POLY])
+    assert parse_polygons_enu(text, "no_fly_enu") == [[[float(a), float(b)] for a, b in p]
+                                                     for p in (ZONE, POLY)]
+    assert parse_polygons_enu("", "no_fly_enu") == []
+    opts = region_options(format_polygons_enu([POLY]), format_polygons_enu([ZONE]))
+    p = make_planner(mode="continuous", area=AREA, **opts)
+    assert p.region is not None and len(p.region.zones) == 1
+    assert make_planner(mode="continuous", area=AREA, **region_options("", "")).region is None
+    for poly, zones, name in (("0,0;1,x;0,1", "", "polygon_enu"), ("", "0,0;1,0", "no_fly_enu"),
+                              (format_polygons_enu([POLY, ZONE]), "", "polygon_enu")):
+        with pytest.raises(ValueError, match=name):
+            region_options(poly, zones)

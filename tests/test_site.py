@@ -157,3 +157,39 @@ def test_file_errors_name_the_file(tmp_path, example):
 def test_reach_is_the_farthest_vertex_from_home():
     site = load_site(EXAMPLE)
     assert site.reach_m() == pytest.approx(math.hypot(1002.0, 998.4), abs=3.0)
+
+
+def test_the_planner_of_the_example_site_searches_its_polygon_and_keeps_out_of_its_zone():
+    """What `gyrocopter fly` hands the planner block (planner_block.region_options of the
+    options cli/fly.py writes): the search flies the polygon and around the no-fly zone;
+    the check says so (site items pass)."""
+    import numpy as np
+    from gnuradio.gyrocopter.analysis.preflight import site_items
+    from gnuradio.gyrocopter.cli.fly import flowgraph_options
+    from gnuradio.gyrocopter.planner_block import region_options
+    from gnuradio.gyrocopter.core.polygon import point_in_polygon as inside
+    from gnuradio.gyrocopter.planning.informative import make_planner
+    from gnuradio.gyrocopter.sim.vehicle import MultirotorModel
+    site = load_site(EXAMPLE)
+    opts = dict(o[2:].split("=", 1) for o in flowgraph_options(site, "rec"))
+    planner = make_planner(mode="informative", speed=10.0, area=site.area,
+                           altitude=40.0, **region_options(opts["area-polygon-enu"],
+                                                           opts["no-fly-enu"]))
+    zone = planner.region.zones[0]
+    v = MultirotorModel(x=0.0, y=0.0, z=40.0)          # take-off at home, the polygon's corner
+    xy = []
+    for k in range(7000):                              # 700 s of search
+        t = 0.1 * k
+        sp = planner.setpoint(dict(v.pose(), time=t), t)
+        v.command(sp["vx"], sp["vy"], sp["vz"], sp["yaw_rate"])
+        v.step(0.1)
+        xy.append((v.x, v.y))
+    xy = np.array(xy)
+    assert not np.any(inside(xy[:, 0], xy[:, 1], zone))
+    assert planner.region.clearance(xy[30:]).min() > 0.0       # inside once off the corner
+    # the lane through the zone (x = 900 m) was flown on both sides of it
+    lane = np.abs(xy[:, 0] - 900.0) < 5.0
+    assert np.any(lane & (xy[:, 1] > 950.0)) and np.any(lane & (xy[:, 1] < 770.0))
+    items = {i["item"]: i for i in site_items(site)}
+    assert items["area"]["status"] == "pass" and items["no-fly 0"]["status"] == "pass"
+    assert "keeps out" in items["no-fly 0"]["detail"]

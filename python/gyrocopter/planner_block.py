@@ -24,6 +24,10 @@ built by ``planning.informative.make_planner``. Ports:
   (``Planner.operator_state``: paused, held, chosen, set_aside, silent) with the
   command's answer (``command``: id, cmd, tag, ok, text), for the web_map block's
   ``planner_state`` input;
+* ``polygon_enu`` / ``no_fly_enu`` (optional): the survey polygon and the no-fly
+  zones, ENU m, as ``x,y;x,y;...`` (zones separated by ``|``; core.polygon): the
+  planner's lanes, goals and setpoints stay inside the polygon and out of the
+  zones (planning/region.py); ``area`` stays the geofence rectangle;
 * ``setpoints`` out: docs/architecture.md setpoints (ENU velocity, yaw rate in rad/s);
 * ``gcs`` out (optional): "flight-time reserve reached, flying home", once per
   sortie, for the commander's ``gcs`` port (a STATUSTEXT). With
@@ -63,6 +67,7 @@ import pmt
 from gnuradio import gr
 
 from .core.messages import MessageError
+from .core.polygon import parse_polygons_enu
 from .planning.informative import INFORMATIVE_MODE, make_planner
 from .pmtdict import from_pmt, to_pmt
 
@@ -74,6 +79,17 @@ PORT_GCS = pmt.intern("gcs")
 PORT_COMMAND = pmt.intern("command")
 PORT_STATE = pmt.intern("state")
 PLANNING_STATES = ("engaged", "disabled")
+
+
+def region_options(polygon_enu, no_fly_enu):
+    """Planner keywords of the survey polygon and no-fly zones given as option strings
+    (core.polygon.parse_polygons_enu; '' = none): the planner keeps inside the polygon
+    and out of the zones (planning/region.py)."""
+    polygons = parse_polygons_enu(polygon_enu, "polygon_enu")
+    if len(polygons) > 1:
+        raise ValueError(f"polygon_enu: one polygon, got {len(polygons)}")
+    return {"polygon": polygons[0] if polygons else None,
+            "no_fly": parse_polygons_enu(no_fly_enu, "no_fly_enu") or None}
 
 
 class planner(gr.basic_block):
@@ -95,7 +111,7 @@ class planner(gr.basic_block):
                  localized_det=2e4, sigma_db=2.0, offset_drift_db=1.3, pattern="default",
                  horizon_s=20.0, silent_timeout_s=0.0, silent_radius_m=100.0, target_max_sd_m=0.0,
                  checkpoint_path="", checkpoint_s=5.0, clock_epoch=0.0, resume_from="",
-                 flight_time_s=0.0, reserve_s=60.0):
+                 flight_time_s=0.0, reserve_s=60.0, polygon_enu="", no_fly_enu=""):
         gr.basic_block.__init__(self, name="planner", in_sig=None, out_sig=None)
         if not (output_rate_hz > 0):
             raise ValueError(f"output_rate_hz must be > 0, got {output_rate_hz!r}")
@@ -109,7 +125,8 @@ class planner(gr.basic_block):
             silent_timeout_s=None if not silent_timeout_s else silent_timeout_s,
             silent_radius_m=silent_radius_m,
             target_max_sd_m=None if not target_max_sd_m else target_max_sd_m,
-            flight_time_s=None if not flight_time_s else flight_time_s, reserve_s=reserve_s)
+            flight_time_s=None if not flight_time_s else flight_time_s, reserve_s=reserve_s,
+            **region_options(polygon_enu, no_fly_enu))
         if mode == INFORMATIVE_MODE:
             options.update(localized_det=localized_det, sigma_db=sigma_db,
                            offset_drift_db=offset_drift_db,

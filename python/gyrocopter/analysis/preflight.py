@@ -30,7 +30,6 @@ GPS_3D_FIX = 3
 BATTERY_FULL_PCT = 90.0          # a charged pack reads 90-100 %
 BATTERY_FAIL_PCT = 50.0          # below this, do not take off
 HOME_WARN_M = 30.0               # home this far from the site's origin: the frames differ
-POLYGON_FILL_WARN = 0.9          # the planner's rectangle this much larger than the polygon
 STREAM_RATE_FAIL = 0.9           # fewer samples than this fraction of the rate: not streaming
 CONTROL_MODES = {"ardupilot": "GUIDED", "px4": "OFFBOARD"}
 FENCE_VERTEX_INCLUSION = 5001    # MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION
@@ -210,19 +209,18 @@ def fence_check(site, count, items, tolerance_m=None):
 def site_items(site):
     out = []
     fill = site.polygon_fill()
-    out.append(item("site", "area", PASS if fill >= POLYGON_FILL_WARN else WARN,
+    out.append(item("site", "area", PASS,
                     f"{abs(site.area[1] - site.area[0]):.0f} x {abs(site.area[3] - site.area[2]):.0f}"
-                    f" m; the polygon fills {fill:.0%} of the planner's rectangle"
-                    + ("" if fill >= POLYGON_FILL_WARN else
-                       ": the planner may search outside the polygon")))
+                    f" m; the polygon fills {fill:.0%} of its bounding rectangle (the "
+                    f"commander's geofence); the planner flies the polygon itself"))
     for i, zone in enumerate(site.no_fly):
         inside = any(point_in_polygon(x, y, site.area_polygon) for x, y in zone)
         home_in = point_in_polygon(0.0, 0.0, zone)
-        status = FAIL if home_in else (WARN if inside else PASS)
+        status = FAIL if home_in else PASS
         out.append(item("site", f"no-fly {i}", status,
                         "covers home" if home_in else
-                        ("inside the area: the planner does not avoid it, fence it on the "
-                         "autopilot" if inside else "outside the area")))
+                        ("inside the area: the planner keeps out of it; fence it on the "
+                         "autopilot too (an exclusion polygon)" if inside else "outside the area")))
     out.append(item("site", "flight time", PASS,
                     f"budget {site.planner['flight_time_s']:.0f} s"))
     return out

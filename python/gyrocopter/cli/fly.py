@@ -24,6 +24,7 @@ import sys
 import time
 
 from . import options
+from ..core.polygon import format_polygons_enu
 
 EXIT_CHECK_FAILED = 1
 SIM_PULSE_DBM = -95.0          # a collar on the bench, a few metres away
@@ -260,6 +261,8 @@ def flowgraph_options(site, record_base, web=None):
         "telemetry-link": m["telemetry_link"], "command-link": m["command_link"],
         "enable-commander": "1" if m["enable_commander"] else "0",
         "autopilot": m["autopilot"], "area-enu": ",".join(f"{v:.3f}" for v in site.area),
+        "area-polygon-enu": format_polygons_enu([site.area_polygon]),
+        "no-fly-enu": format_polygons_enu(site.no_fly),
         "origin-lla": ",".join(f"{v:.7f}" for v in site.origin),
         "speed": f"{p['speed']:g}", "yaw-rate-deg": f"{p['yaw_rate_deg']:g}",
         "altitude": f"{site.altitude_m:g}", "signing-key-file": m["signing_key_file"],

@@ -39,3 +39,32 @@ def in_polygon_or_margin(x, y, polygon, margin_m=0.0):
     if margin_m > 0.0:
         inside = inside | (distance_to_polygon_edge(x, y, polygon) <= margin_m)
     return inside
+
+
+def parse_polygons_enu(text, name):
+    """Polygons from one option string (the flowgraphs' ``area_polygon_enu`` /
+    ``no_fly_enu``, what ``format_polygons_enu`` writes): vertices ``x,y`` (ENU m)
+    separated by ``;``, polygons by ``|``; [] for an empty string. ValueError naming
+    ``name`` for a vertex that is not two finite numbers or a polygon of < 3 vertices."""
+    polygons = []
+    for j, part in enumerate(p for p in str(text).split("|") if p.strip()):
+        poly = []
+        for vertex in (v for v in part.split(";") if v.strip()):
+            try:
+                xy = [float(c) for c in vertex.split(",")]
+            except ValueError:
+                xy = []
+            if len(xy) != 2 or not all(np.isfinite(xy)):
+                raise ValueError(f"{name}: polygon {j}: vertex {vertex.strip()!r} is not 'x,y' "
+                                 f"(two finite numbers, ENU m)")
+            poly.append(xy)
+        if len(poly) < 3:
+            raise ValueError(f"{name}: polygon {j} has {len(poly)} vertices, needs at least 3")
+        polygons.append(poly)
+    return polygons
+
+
+def format_polygons_enu(polygons):
+    """The option string of polygons [[[x, y], ...], ...] (``parse_polygons_enu``), to 0.1 m."""
+    return "|".join(";".join(f"{float(x):.1f},{float(y):.1f}" for x, y in poly)
+                    for poly in polygons)
