@@ -11,6 +11,19 @@ from gnuradio import gr
 from .pmtdict import from_pmt
 
 
+def drain_queued(block, port, handler):
+    """Hand the messages still queued on ``block``'s input ``port`` to ``handler``
+    (once the flowgraph has stopped: what a block's stop() published after the
+    receiving block's thread had ended); returns how many."""
+    bb = block.to_basic_block()
+    name = pmt.intern(port)
+    n = 0
+    while bb.nmsgs(name):
+        handler(bb.delete_head_nowait(name))
+        n += 1
+    return n
+
+
 class message_collector(gr.basic_block):
     """Appends each message on port `in` to ``items`` (dicts); messages that
     are not PMT dicts are counted in ``n_bad`` and dropped."""
@@ -28,13 +41,7 @@ class message_collector(gr.basic_block):
         block's stop() can publish (the pulse detector's held folds and
         pose-waiting pulses), after this block's thread has ended. Call it
         once tb.run() (or wait()) has returned; returns the number handled."""
-        bb = self.to_basic_block()
-        port = pmt.intern("in")
-        n = 0
-        while bb.nmsgs(port):
-            self._on_msg(bb.delete_head_nowait(port))
-            n += 1
-        return n
+        return drain_queued(self, "in", self._on_msg)
 
     def _on_msg(self, msg):
         try:

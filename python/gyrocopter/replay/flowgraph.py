@@ -234,10 +234,24 @@ class ReplayFlowgraph:
             waiter.join(10.0)
             raise
         waiter.join()
+        self._drain_after_stop()
         self.wall_s = time.perf_counter() - t0
         if progress is not None:
             progress(self.clock.stream_time)
         return self.wall_s
+
+    def _drain_after_stop(self):
+        """The detector's stop() publishes the pulses it still held after the
+        other blocks' threads ended: the tag_state block handles them here, then
+        the record and the collectors take what is still queued for them, so
+        the replay's tag states match the mission's (one per pulse it uses)."""
+        from ..message_collector import drain_queued
+        drain_queued(self.tag_state, "pulses", self.tag_state._on_pulse)
+        self.tag_states.drain()
+        if self.record is not None:
+            for kind in ("pulses", "estimates", "tag_states"):
+                if kind in self.record.record.streams:
+                    drain_queued(self.record, kind, getattr(self.record, f"_on_{kind}"))
 
     # -- results -------------------------------------------------------------
     def pulse_list(self):
