@@ -84,6 +84,10 @@ parameters:
   label: Configuration
   dtype: raw
   default: '{}'
+- id: check_file
+  label: Pre-flight check (check.json)
+  dtype: string
+  default: ''
 - id: force
   label: Overwrite
   dtype: bool
@@ -124,6 +128,10 @@ inputs:
   domain: message
   id: clock_offset
   optional: true
+- label: actions
+  domain: message
+  id: actions
+  optional: true
 
 templates:
   imports: from gnuradio.gyrocopter.flight_record_block import flight_record
@@ -132,13 +140,14 @@ templates:
         folder=${folder}, record_iq=${record_iq}, write_tlog=${write_tlog}, config=${config},
         datatype=${repr(datatype)}, rssi_offset_db=${rssi_offset_db}, force=${force}, hw=${hw},
         tag_names=${tag_names}, gain_db=${gain_db}, mount_offset_deg=${mount_offset_deg},
-        antenna_pattern=${antenna_pattern}, origin=${origin}, start_epoch=${start_epoch})
+        antenna_pattern=${antenna_pattern}, origin=${origin}, start_epoch=${start_epoch},
+        check_file=${check_file})
 
 asserts:
 - ${ samp_rate > 0 }
 
 documentation: |-
-  Writes one folder per flight, valid at every instant (a kill or a power cut loses at most the last second): a new <base_dir>/flights/<UTC>/ each time the flowgraph starts (docs/field.md "The flight record"). It holds the IQ as SigMF (this block is the SigMF Sink, with its rx_time, geolocation and clock-offset handling; docs/sigmf.md), pulses.jsonl, estimates.jsonl, setpoints.jsonl, commander.jsonl and tag_states.jsonl (one JSON object per message on the ports of those names, flushed per line, fsync'ed every second), flight.log (the record's events, UTC first) and flight.json (module version, UTC start and end, the block's parameters and the flowgraph's configuration, the files, counts, write errors, and complete: false until the flowgraph stops normally). The telemetry log is MAVProxy's: start it with --logfile pointing into the flight folder (its path is logged when the flowgraph starts) or give `gyrocopter replay --tlog`. In simulation, Write poses as tlog writes the poses on the pose port as recording.tlog, so the record replays like a flight. Replay a record with `gyrocopter replay <folder>`. A write error (a full disk) is logged naming the file and noted in flight.json; the flight goes on. Malformed messages are dropped with a warning and counted.
+  Writes one folder per flight, valid at every instant (a kill or a power cut loses at most the last second): a new <base_dir>/flights/<UTC>/ each time the flowgraph starts (docs/field.md "The flight record"). It holds the IQ as SigMF (this block is the SigMF Sink, with its rx_time, geolocation and clock-offset handling; docs/sigmf.md), pulses.jsonl, estimates.jsonl, setpoints.jsonl, commander.jsonl, tag_states.jsonl and actions.jsonl (one JSON object per message on the ports of those names, flushed per line, fsync'ed every second), check.json (the pre-flight check, check_file), flight.log (the record's events, UTC first) and flight.json (module version, UTC start and end, the block's parameters and the flowgraph's configuration, the files, counts, write errors, and complete: false until the flowgraph stops normally). The telemetry log is MAVProxy's: start it with --logfile pointing into the flight folder (its path is logged when the flowgraph starts) or give `gyrocopter replay --tlog`. In simulation, Write poses as tlog writes the poses on the pose port as recording.tlog, so the record replays like a flight. Replay a record with `gyrocopter replay <folder>`. A write error (a full disk) is logged naming the file and noted in flight.json; the flight goes on. Malformed messages are dropped with a warning and counted.
 
   base_dir: absolute folder (~ is expanded) under which flights/<UTC>/ is made for each run; a relative path is refused, since the flowgraph's working folder can be anything. Default ~/gyrocopter.
   folder: the flight's folder itself, instead of base_dir/flights/<UTC>/ (the IQ-level mission passes its output folder); empty = use base_dir.
@@ -157,10 +166,12 @@ documentation: |-
   write_tlog: Yes = write the poses of the pose port as recording.tlog (simulation; needs origin and start_epoch). No in the field: MAVProxy writes the autopilot's tlog.
   start_epoch: UNIX time of sample 0 for a stream without rx_time tags (a simulated radio), and of the tlog's receiver time 0; None: the rx_time tag or the host clock.
   config: a dict of the flowgraph's settings (e.g. dict(speed=speed, yaw_rate_deg=yaw_rate_deg, area=area)), stored in flight.json beside the block's own parameters.
+  check_file: the check.json of the pre-flight check the flight starts from (`gyrocopter fly` runs it first and passes it): copied into the record as check.json, its verdict in flight.json's check; '' = none (flight.json says check: null). A file that cannot be read or is not a check stops the flowgraph at start, naming it.
   force: overwrite an existing record in folder.
   pulses, estimates, setpoints, commander, tag_states (message in, optional): the pulse_detector's pulses, the tracker's estimates, the planner's setpoints, the MAVLink Commander's status (its states and mode changes), the Tag State block's tag states (each tag's carrier, period and collar rate) -> <port>.jsonl.
   pose (message in, optional): the telemetry's poses; the first gives the geolocation, and with write_tlog every one goes to the tlog.
   clock_offset (message in, optional): the MAVLink Telemetry block's clock reports -> gyrocopter:clock_offset_s.
+  actions (message in, optional): the Web Map's actions port: each operator action on the page (forget, reset, set aside, bring back, pause, resume, choose), with the flight's UTC -> actions.jsonl and flight.log.
   Ports: in (complex stream).
 
 file_format: 1

@@ -49,6 +49,11 @@ parameters:
   dtype: real
   default: '0.0'
   hide: part
+- id: detector
+  label: Detector settings (dict or None)
+  dtype: raw
+  default: None
+  hide: part
 
 inputs:
 - domain: message
@@ -69,6 +74,9 @@ inputs:
 - domain: message
   id: planner_state
   optional: true
+- domain: message
+  id: channel_state
+  optional: true
 
 outputs:
 - domain: message
@@ -80,12 +88,15 @@ outputs:
 - domain: message
   id: planner_commands
   optional: true
+- domain: message
+  id: actions
+  optional: true
 
 templates:
   imports: from gnuradio.gyrocopter.web_map_block import web_map
   make: web_map(${origin_lat}, ${origin_lon}, origin_alt=${origin_alt}, bind=${bind}, port=${port},
     tag_names=${tag_names}, tag_freqs=${tag_freqs}, actions=${actions}, token_file=${token_file},
-    utc_offset_s=${utc_offset_s})
+    utc_offset_s=${utc_offset_s}, detector=${detector})
 
 asserts:
 - ${ origin_lat is None or -90 <= origin_lat <= 90 }
@@ -103,6 +114,7 @@ documentation: |-
   actions: False = read-only page (default). True = the operator may forget or reset a tag, set a tag aside or bring it back, pause or resume the planner and choose the next tag from the page (the planner's actions only while planner_commands is connected to the Planner's command port; its answers come back on planner_state); the request needs the token printed when the flowgraph starts (or read from token_file), sent by POST in a header, from the page itself (another site's page is refused). Connect commands to the tracker's command port and gcs to the commander's gcs port (each action is announced as STATUSTEXT).
   token_file: a file whose first line is the token (at least 16 characters); '' = a new random token each run, printed in the log.
   utc_offset_s: flight UTC minus the messages' receiver time; 0 when the receiver clock is UNIX time (live, and the project's recordings). Last heard is shown in the flight's UTC.
-  Ports: pulses, estimates, pose, setpoints, status (message; connect any of them; status takes the commander's status port), planner_state (the Planner's state port). Outputs commands (tracker's command port), planner_commands (the Planner's command port) and gcs (commander's gcs port). A malformed message is dropped with a warning and counted.
+  detector: the Pulse Detector's settings shown beside the channels, a dict with any of pulse_width_s, freq_tolerance_hz, threshold_db (0 = auto), false_alarms_per_hour, min_width_factor, max_width_factor, fold_pulses (each checked for range); None = not shown.
+  Ports: pulses, estimates, pose, setpoints, status (message; connect any of them; status takes the commander's status port), planner_state (the Planner's state port: its flight time left too), channel_state (the Pulse Detector's channel_state port: each channel's noise floor, CW mask, pulses and false-alarm budget). Outputs commands (tracker's command port), planner_commands (the Planner's command port), gcs (commander's gcs port) and actions (each accepted action with the flight's UTC, for the Flight Record's actions port). A malformed message is dropped with a warning and counted.
 
 file_format: 1

@@ -35,7 +35,7 @@ def test_generated_script_help_works_without_a_radio(compiled):
     for option in ("--carriers", "--gain-db", "--antenna", "--mount-offset-deg",
                    "--telemetry-link", "--command-link", "--enable-commander", "--area-enu",
                    "--origin-lla", "--signing-key-file", "--record-to", "--area-polygon-enu",
-                   "--no-fly-enu"):
+                   "--no-fly-enu", "--check-file", "--flight-time-s"):
         assert option in proc.stdout, option
     assert "No devices found" not in proc.stdout + proc.stderr
 
@@ -55,6 +55,9 @@ def test_fly_passes_the_site_to_the_flowgraph(compiled):
     assert args.telemetry_link == site.mavlink["telemetry_link"]
     assert args.yaw_rate_deg == 40.0 and args.altitude == 40.0
     assert args.record_to == str(compiled / "recording") and args.signing_key_file == ""
+    # the planner's flight-time budget (the page counts it down); a dry run checks nothing
+    assert args.flight_time_s == site.planner["flight_time_s"] == 1200.0
+    assert args.check_file == "" and not (compiled / "check.json").exists()
     # the polygon and its no-fly zones reach the planner block (planning/region.py)
     from gnuradio.gyrocopter.planner_block import region_options
     region = region_options(args.area_polygon_enu, args.no_fly_enu)
@@ -63,6 +66,20 @@ def test_fly_passes_the_site_to_the_flowgraph(compiled):
     np.testing.assert_allclose(region["no_fly"][0], site.no_fly[0], atol=0.06)
     script = (compiled / "gyrocopter_b200mini.py").read_text()
     assert "polygon_enu=area_polygon_enu" in script and "no_fly_enu=no_fly_enu" in script
+    assert "flight_time_s=flight_time_s" in script and "check_file=check_file" in script
+    assert "detector=detector_settings" in script
+
+
+def test_fly_passes_an_earlier_check_to_the_flight_record(compiled, tmp_path):
+    import json
+    check = tmp_path / "check.json"
+    check.write_text(json.dumps({"status": "pass", "items": [
+        {"group": "radio", "item": "streaming", "status": "pass", "detail": "ok"}]}))
+    out = tmp_path / "flight"
+    assert main(["fly", "example", "--dry-run", "-o", str(out), "--quiet",
+                 "--check-file", str(check)]) == 0
+    argv = shlex.split((out / "command.txt").read_text())
+    assert f"--check-file={check}" in argv
 
 
 def test_fly_passes_the_operator_page_options(compiled, tmp_path):
@@ -132,8 +149,21 @@ def test_the_b200mini_flowgraphs_serve_the_operator_page(name):
               ("commander", "status", "web_page", "status"),
               ("tracker", "estimates", "web_page", "estimates"),
               ("detector", "pulses", "web_page", "pulses"),
-              ("telemetry", "pose", "web_page", "pose")):
+              ("telemetry", "pose", "web_page", "pose"),
+              ("detector", "channel_state", "web_page", "channel_state"),
+              ("detector", "channel_state", "zmq_pub", "in"),
+              ("web_page", "actions", "recorder", "actions")):
         assert c in conns, c
+    # the page shows the detector's own settings: one dict feeds both
+    assert page["parameters"]["detector"] == "detector_settings"
+    settings = eval(blocks["detector_settings"]["parameters"]["value"])
+    det = blocks["detector"]["parameters"]
+    assert eval(det["pulse_width"], {"detector_settings": settings}) == settings["pulse_width_s"]
+    assert eval(det["false_alarms_per_hour"], {"detector_settings": settings}) == 6.0
+    from gnuradio.gyrocopter.web.feed import check_detector_settings
+    assert check_detector_settings(settings) == settings
+    assert blocks["recorder"]["parameters"]["check_file"] == "check_file"
+    assert blocks["planner"]["parameters"]["flight_time_s"] == "flight_time_s"
 
 
 def test_the_web_map_is_off_without_an_origin():

@@ -84,11 +84,15 @@ def test_vehicle_and_commander_status_are_checked_and_shown():
     assert feed.update_vehicle({"battery_pct": 76.0, "gps_fix": 3})
     v = feed.snapshot()["vehicle"]
     assert v == {"mode": "LOITER", "armed": True, "battery_pct": 76.0, "gps_fix": 3,
-                 "commander_state": "pilot", "commander_text": "pilot in control"}
+                 "commander_state": "pilot", "commander_text": "pilot in control",
+                 "battery_time_left_s": None, "flight_time_left_s": None,
+                 "flight_time_left_from": None}
     for bad in ({"battery_pct": float("nan")}, {"battery_pct": 140.0}, {"gps_fix": 9},
-                {"gps_fix": True}, "LOITER"):
+                {"gps_fix": True}, "LOITER", {"battery": {"time_left_s": float("inf")}},
+                {"battery": {"time_left_s": -5.0}}, {"battery": {"remaining_pct": 101.0}},
+                {"battery": 12.0}):
         assert feed.update_vehicle(bad) is False
-    assert feed.snapshot()["vehicle"] == v and feed.n_dropped == 5
+    assert feed.snapshot()["vehicle"] == v and feed.n_dropped == 9
 
 
 def test_actions_over_http_need_the_token_json_and_the_same_origin():

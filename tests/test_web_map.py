@@ -634,7 +634,7 @@ def test_web_map_block_yaml_compiles_with_grcc(tmp_path):
     script = (tmp_path / "web_map_fg.py").read_text()
     assert ("web_map(-35.47, 138.47, origin_alt=150.0, bind='127.0.0.1', port=0, "
             "tag_names=['possum'], tag_freqs=None, actions=False, token_file='', "
-            "utc_offset_s=0.0)") in script
+            "utc_offset_s=0.0, detector=None)") in script
     # the generated flowgraph runs: starts the server, drops the strobe's non-dict, stops
     run = subprocess.run([sys.executable, str(tmp_path / "web_map_fg.py")], env=grc_env(),
                          stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=120)

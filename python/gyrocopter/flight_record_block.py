@@ -12,7 +12,14 @@ in the same folder:
   ``core:geolocation``; with ``write_tlog`` (simulation) every pose is also
   written to ``recording.tlog``, so the record replays like a flight (in
   the field MAVProxy writes the autopilot's tlog);
-* ``clock_offset`` (mavlink_telemetry): ``gyrocopter:clock_offset_s``.
+* ``clock_offset`` (mavlink_telemetry): ``gyrocopter:clock_offset_s``;
+* ``actions`` (web_map's ``actions``): the operator's actions on the page,
+  each with the flight's UTC -> ``actions.jsonl`` and flight.log.
+
+``check_file``: the check.json of the pre-flight check the flight starts
+from (``gyrocopter fly`` runs it first), copied into the record as
+``check.json`` with its verdict in flight.json (a file that cannot be read
+or is not a check is an error naming the parameter and the file).
 
 The folder is ``folder`` when given (the mission's output folder), else a
 new ``<base_dir>/flights/<UTC>/`` (``base_dir`` absolute, default
@@ -30,7 +37,7 @@ from gnuradio import gr
 
 from .pmtdict import from_pmt
 from .recordings.flight_record import DEFAULT_BASE, RECORDING, STREAMS, FlightRecord, \
-    new_flight_dir
+    new_flight_dir, read_check_file
 from .sigmf_sink_block import sigmf_sink
 
 PORT_POSE = pmt.intern("pose")
@@ -62,12 +69,18 @@ class _RecordPorts:
     def _on_tag_states(self, msg):
         self._on_stream("tag_states", msg)
 
+    def _on_actions(self, msg):
+        self._on_stream("actions", msg)
+
     def _on_stream(self, kind, msg):
         try:
             d = from_pmt(msg)
             if not isinstance(d, dict):
                 raise ValueError(f"expected a dict, got {type(d).__name__}")
-            self.record.write(kind, d)
+            if kind == "actions":
+                self.record.action(d)        # checked, with its flight UTC in the log
+            else:
+                self.record.write(kind, d)
         except Exception as exc:   # a bad message is dropped, never fatal
             self.n_dropped += 1
             self.logger.warn(f"{kind}: dropping a message: {exc}")
@@ -88,6 +101,7 @@ class flight_record(sigmf_sink, _RecordPorts):
         origin and start_epoch). In the field MAVProxy writes the tlog.
     config : mapping of the flowgraph's settings, stored in flight.json.
     force : overwrite an existing record in ``folder``.
+    check_file : the pre-flight check's check.json to copy into the record, or ''.
     """
 
     BLOCK_NAME = "flight_record"
@@ -96,7 +110,13 @@ class flight_record(sigmf_sink, _RecordPorts):
                  record_iq=True, write_tlog=False, config=None, datatype="ci16_le",
                  rssi_offset_db=0.0, force=False, description="", hw="", tag_names=(),
                  gain_db=None, mount_offset_deg=0.0, antenna_pattern="default", origin=None,
-                 start_epoch=None):
+                 start_epoch=None, check_file=""):
+        check = None
+        if check_file:                       # read before anything is made: a bad one stops here
+            try:
+                check = read_check_file(os.path.expanduser(str(check_file)))[0]
+            except ValueError as exc:
+                raise ValueError(f"check_file: {exc}") from None
         if folder:
             directory = os.path.abspath(os.path.expanduser(str(folder)))
         else:
@@ -122,6 +142,8 @@ class flight_record(sigmf_sink, _RecordPorts):
                                                       **dict(config or {})},
                                    tlog=tlog, iq=bool(record_iq), force=force,
                                    allow="the Overwrite parameter")
+        if check is not None:
+            self.record.write_check(check, source=os.path.abspath(os.path.expanduser(check_file)))
         self.directory = directory
         self.stopped_early = None    # why the flight was cut short (set before stop), or None
         self.logger.info(f"flight record: {directory}")

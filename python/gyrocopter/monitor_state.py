@@ -15,8 +15,9 @@ from collections import deque
 
 from .core.validate import finite
 from .mission.result import check_origin, format_tag_table, tag_result
-from .core.messages import (MESSAGE_KINDS, MessageError, classify, validate_estimate,
-                            validate_pose, validate_pulse, validate_setpoint, validate_tag_state,
+from .core.messages import (MESSAGE_KINDS, MessageError, classify, validate_channel_state,
+                            validate_estimate, validate_pose, validate_pulse, validate_setpoint,
+                            validate_tag_state,
                             validate_window)
 from .pmtwire import MAX_FRAME_BYTES, FrameError, decode_dict
 
@@ -24,7 +25,7 @@ BAD_FRAME_REASONS = ("oversize", "undecodable", "invalid", "tag_cap")
 MAX_TAGS = 256                           # tags shown; a frame for a further tag is bad
 VALIDATORS = {"pulse": validate_pulse, "estimate": validate_estimate,
               "setpoint": validate_setpoint, "pose": validate_pose, "window": validate_window,
-              "tag_state": validate_tag_state}
+              "tag_state": validate_tag_state, "channel_state": validate_channel_state}
 
 
 class MonitorState:

@@ -23,7 +23,9 @@ built by ``planning.informative.make_planner``. Ports:
 * ``state`` out: after each command, the planner's operator state
   (``Planner.operator_state``: paused, held, chosen, set_aside, silent) with the
   command's answer (``command``: id, cmd, tag, ok, text), for the web_map block's
-  ``planner_state`` input;
+  ``planner_state`` input; when the planner has a flight-time budget or battery
+  reports, also every BUDGET_PERIOD_S of pose time with ``flight_time_left_s``
+  and the pose time it holds at (``budget_time``);
 * ``polygon_enu`` / ``no_fly_enu`` (optional): the survey polygon and the no-fly
   zones, ENU m, as ``x,y;x,y;...`` (zones separated by ``|``; core.polygon): the
   planner's lanes, goals and setpoints stay inside the polygon and out of the
@@ -78,6 +80,7 @@ PORT_STATUS = pmt.intern("status")
 PORT_GCS = pmt.intern("gcs")
 PORT_COMMAND = pmt.intern("command")
 PORT_STATE = pmt.intern("state")
+BUDGET_PERIOD_S = 5.0       # pose s between two reports of the flight time left
 PLANNING_STATES = ("engaged", "disabled")
 
 
@@ -159,6 +162,7 @@ class planner(gr.basic_block):
         self.set_msg_handler(PORT_COMMAND, self._on_command)
         self.n_refused = 0      # valid operator commands that could not be carried out
         self._last_state = self.planner.operator_state()
+        self._budget_sent = None        # pose time the flight time left was last sent at
         self._init_checkpoints(checkpoint_path, checkpoint_s, clock_epoch, resume_from)
 
     def _init_checkpoints(self, checkpoint_path, checkpoint_s, clock_epoch, resume_from):
@@ -236,7 +240,7 @@ class planner(gr.basic_block):
                 raise MessageError(f"command: key 'id' must be an integer, got {cid!r}")
             with self._lock:
                 ok, text = self.planner.command(command)
-                state = self.planner.operator_state()
+                state = dict(self.planner.operator_state(), **self._budget())
         except (MessageError, ValueError, TypeError) as exc:
             self._drop("command", exc)
             return
@@ -253,17 +257,37 @@ class planner(gr.basic_block):
                             "tag": int(tag) if isinstance(tag, (int, float)) else -1,
                             "ok": bool(ok), "text": text}
         with self._lock:
-            self._last_state = {k: v for k, v in state.items() if k != "command"}
+            self._last_state = {k: v for k, v in state.items()
+                                if k not in ("command", "flight_time_left_s", "budget_time")}
             self.message_port_pub(PORT_STATE, to_pmt(state))
 
     def _state_changed(self):
         """Under the lock: publish the operator state when it changed without a
         command (a chosen tag localized, a tag set aside as silent, the commander's
-        hold), so the page never shows a stale choice."""
+        hold), so the page never shows a stale choice; and every BUDGET_PERIOD_S of
+        pose time with the flight time left (``_budget``), which the page counts
+        down in between."""
         state = self.planner.operator_state()
-        if state != self._last_state:
+        budget = self._budget()
+        due = bool(budget) and (self._budget_sent is None
+                                or abs(budget["budget_time"] - self._budget_sent) >= BUDGET_PERIOD_S)
+        if state != self._last_state or due:
             self._last_state = state
-            self.message_port_pub(PORT_STATE, to_pmt(state))
+            if budget:
+                self._budget_sent = budget["budget_time"]
+            self.message_port_pub(PORT_STATE, to_pmt(dict(state, **budget)))
+
+    def _budget(self):
+        """Under the lock: ``{flight_time_left_s, budget_time}``, the planner's flight
+        time left (its budget or the battery's figure, docs/planner.md "Endurance")
+        at the last pose's time, or {} without a pose or a budget."""
+        if self._last_pose is None:
+            return {}
+        now = float(self._last_pose["time"])
+        left = self.planner.flight_time_left_s(now)
+        if left is None or not math.isfinite(left):
+            return {}
+        return {"flight_time_left_s": max(0.0, float(left)), "budget_time": now}
 
     def _on_pose(self, msg):
         try:

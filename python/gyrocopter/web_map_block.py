@@ -7,6 +7,9 @@ feed, which validates it, converts ENU to lat/lon about the configured
 origin and pushes it to every open page over server-sent events. The
 ``status`` input takes the commander's status (who is in control, mode,
 armed) and vehicle status (battery_pct, gps_fix) for the page's vehicle line.
+The ``channel_state`` input takes the pulse detector's channel states
+(once a second per tag channel: noise floor, CW mask, pulses, false-alarm
+budget), shown per channel beside the detector's settings (``detector``).
 The page is read-only unless ``actions`` is set: then the operator may
 forget or reset a tag (published on ``commands``, for the tracker's
 ``command`` port, and as ``forget`` on ``planner_commands``, so the planner
@@ -16,7 +19,8 @@ resume the planner and choose the next tag (published on
 refused with 501 while that port is not connected); the planner's answer
 and state come back on ``planner_state`` and are shown on the page. Each
 action is announced on ``gcs`` (for the commander's ``gcs`` port:
-STATUSTEXT) and logged; the token the page needs is printed
+STATUSTEXT), published on ``actions`` with the flight's UTC (for the
+flight_record block's ``actions`` port: actions.jsonl) and logged; the token the page needs is printed
 at start (or read from ``token_file``; web/actions.py). The server binds
 when the block is made (a port in use is an error naming it), serves from
 ``start()`` and stops in ``stop()``.
@@ -40,6 +44,7 @@ PORT_COMMANDS = pmt.intern("commands")
 PORT_GCS = pmt.intern("gcs")
 PORT_PLANNER_COMMANDS = pmt.intern("planner_commands")
 PORT_PLANNER_STATE = pmt.intern("planner_state")
+PORT_ACTIONS = pmt.intern("actions")
 
 class web_map(gr.basic_block):
     """Live map in the browser (see module docstring).
@@ -58,11 +63,13 @@ class web_map(gr.basic_block):
     actions : accept the operator's actions (token-protected POST).
     token_file : read the token from this file ("" = make one and print it).
     utc_offset_s : flight UTC minus receiver time (0: the receiver clock is UNIX time).
+    detector : the pulse detector's settings for the page (web.feed.DETECTOR_SETTINGS
+        keys: pulse_width_s, freq_tolerance_hz, threshold_db, ...), or None.
     """
 
     def __init__(self, origin_lat, origin_lon, origin_alt=0.0, bind=DEFAULT_BIND,
                  port=DEFAULT_PORT, tag_names=None, tag_freqs=None, actions=False,
-                 token_file="", utc_offset_s=0.0):
+                 token_file="", utc_offset_s=0.0, detector=None):
         gr.basic_block.__init__(self, name="web_map", in_sig=None, out_sig=None)
         self.n_undecodable = 0
         # no origin (a flowgraph flying about the autopilot's EKF origin, whose
@@ -70,14 +77,17 @@ class web_map(gr.basic_block):
         self.off = origin_lat is None or origin_lon is None
         self.feed = None if self.off else Feed((origin_lat, origin_lon, origin_alt),
                                                tag_names=tag_names, tag_freqs=tag_freqs,
-                                               utc_offset_s=utc_offset_s)
+                                               utc_offset_s=utc_offset_s,
+                                               detector=detector)
         self.actions = (self._make_actions(token_file, tag_freqs, tag_names)
                         if actions and not self.off else None)
         self.server = None if self.off else WebMapServer(self.feed, bind=bind, port=port,
-                                                         actions=self.actions)
+                                                         actions=self.actions,
+                                                         on_action=self._record_action)
         # (GNU Radio calls a Python handler by its method name: one method per port)
         for port_name, handler in (("pulses", self._on_pulse), ("estimates", self._on_estimate),
-                                   ("pose", self._on_pose), ("setpoints", self._on_setpoint)):
+                                   ("pose", self._on_pose), ("setpoints", self._on_setpoint),
+                                   ("channel_state", self._on_channel_state)):
             p = pmt.intern(port_name)
             self.message_port_register_in(p)
             self.set_msg_handler(p, handler)
@@ -88,6 +98,7 @@ class web_map(gr.basic_block):
         self.message_port_register_in(PORT_PLANNER_STATE)
         self.set_msg_handler(PORT_PLANNER_STATE, self._on_planner_state)
         self.message_port_register_out(PORT_PLANNER_COMMANDS)
+        self.message_port_register_out(PORT_ACTIONS)
         if self.off:
             self.logger.warn("web map off: no origin (give the ENU origin's latitude and "
                              "longitude, e.g. origin_lla, to serve the page)")
@@ -107,7 +118,8 @@ class web_map(gr.basic_block):
         return None if self.off else self.server.url
 
     def handle(self, kind, msg):
-        """One message of ``kind`` (pulse, estimate, pose, setpoint) as a PMT; never raises."""
+        """One message of ``kind`` (pulse, estimate, pose, setpoint, channel_state) as a
+        PMT; never raises."""
         if self.off:
             return
         try:
@@ -129,6 +141,9 @@ class web_map(gr.basic_block):
 
     def _on_setpoint(self, msg):
         self.handle("setpoint", msg)
+
+    def _on_channel_state(self, msg):
+        self.handle("channel_state", msg)
 
     def _on_status(self, msg):
         self._to_feed("status", self.feed.update_vehicle if not self.off else None, msg)
@@ -179,6 +194,12 @@ class web_map(gr.basic_block):
             d["tag"] = int(tag)
         self.message_port_pub(PORT_PLANNER_COMMANDS, to_pmt(d))
         return {"id": cid}
+
+    def _record_action(self, record):
+        """An accepted action, stamped with the flight clock, for the flight record
+        (PMT has no null: unknown values are left out)."""
+        self.message_port_pub(PORT_ACTIONS, to_pmt({k: v for k, v in record.items()
+                                                    if v is not None}))
 
     def _announce(self, text):
         self.message_port_pub(PORT_GCS, to_pmt({"text": "gyrocopter: " + text,

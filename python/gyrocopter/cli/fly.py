@@ -11,8 +11,13 @@ fix, battery and the parameters docs/field.md requires (PARAM_REQUEST_READ),
 and compares the site with the autopilot's fence and home. It prints one
 line per item and the verdict, writes check.json, check.txt and scan.png to
 the output folder, and exits 0 on pass or warn, 1 on fail. It never
-commands the vehicle. Without --check, the flowgraph is compiled (grcc)
-into the output folder and run with the site's options until Ctrl-C.
+commands the vehicle. Without --check, the check runs first into the
+flight's folder (which is the flight record, docs/field.md "The flight
+record"): a failing check stops there (exit 1); otherwise the flowgraph is
+compiled (grcc) into the folder and run with the site's options until
+Ctrl-C, its flight_record block copying check.json into the record.
+--check-file uses an earlier check instead, --skip-check none (the record
+says so); --dry-run runs no check.
 """
 from __future__ import annotations
 
@@ -65,6 +70,12 @@ def add_arguments(parser):
                         help="turn the page's actions on with a new token printed at start")
     options.add_output(parser, "out/check-<UTC time>/ (the check), out/fly-<UTC time>/ (a flight)")
     parser.add_argument("--force", action="store_true", help="write into an existing folder")
+    parser.add_argument("--check-file", type=options.existing_file, default=None, metavar="JSON",
+                        help="without --check: fly on this earlier check.json (of fly --check) "
+                             "instead of running the check first")
+    parser.add_argument("--skip-check", action="store_true",
+                        help="without --check: fly without a pre-flight check (the flight "
+                             "record says check: null)")
     parser.add_argument("--dry-run", action="store_true",
                         help="without --check: compile the flowgraph and print its command line, "
                              "do not run it")
@@ -208,13 +219,15 @@ def prepare_output(args, command):
     return out
 
 
-def run_check(args, site):
+def run_check(args, site, out=None):
+    """The pre-flight check into ``out`` (default: a new check folder); returns
+    (exit status, check.json's path)."""
     from ..analysis.channel_scan import plot_scan
     from ..analysis.preflight import checklist, format_checklist
     from ..mavlink.params import requirements
     from ..mavlink.preflight import read_autopilot
     started = time.monotonic()
-    out = prepare_output(args, "check")
+    out = out or prepare_output(args, "check")
     radio, scan = capture(args, site)
     names = [r.name for r in requirements(site.mavlink["autopilot"])]
     obs = read_autopilot(args.link or site.mavlink["telemetry_link"], names,
@@ -243,14 +256,15 @@ def run_check(args, site):
     print("wrote " + ", ".join(files))
     if args.json:
         print(json.dumps(result))
-    return EXIT_CHECK_FAILED if result["status"] == "fail" else 0
+    return (EXIT_CHECK_FAILED if result["status"] == "fail" else 0), files[-1]
 
 
 # -- the flight -------------------------------------------------------------------
-def flowgraph_options(site, record_base, web=None):
+def flowgraph_options(site, record_base, web=None, check_file=""):
     """The site as gyrocopter_b200mini.py's options (its GRC Parameter blocks), each
     ``--name=value`` so a negative latitude or an empty value stays one argument;
-    ``web``: the operator page's {bind, port, token_file, actions} (fly's --web-*)."""
+    ``web``: the operator page's {bind, port, token_file, actions} (fly's --web-*);
+    ``check_file``: the pre-flight check's check.json for the flight record."""
     r, m, p = site.radio, site.mavlink, site.planner
     values = {
         "samp-rate": f"{r['samp_rate']:g}", "center-freq": f"{r['center_freq_hz']:.1f}",
@@ -266,7 +280,8 @@ def flowgraph_options(site, record_base, web=None):
         "origin-lla": ",".join(f"{v:.7f}" for v in site.origin),
         "speed": f"{p['speed']:g}", "yaw-rate-deg": f"{p['yaw_rate_deg']:g}",
         "altitude": f"{site.altitude_m:g}", "signing-key-file": m["signing_key_file"],
-        "record-to": record_base}
+        "record-to": record_base, "flight-time-s": f"{p['flight_time_s']:g}",
+        "check-file": check_file}
     web = web or {}
     values.update({"web-bind": web.get("bind", "127.0.0.1"), "web-port": str(web.get("port", 8080)),
                    "web-token-file": web.get("token_file", ""),
@@ -277,14 +292,16 @@ def flowgraph_options(site, record_base, web=None):
 def installed_flowgraph():
     """gyrocopter_b200mini.grc: the source tree's, else the installed example."""
     from ..core.paths import DATA_DIR
-    here = os.path.dirname(os.path.abspath(__file__))
+    # realpath: under GYRO_DEV the package is a symlink, and abspath would fold
+    # its '..' textually into build/devpy/examples
+    here = os.path.dirname(os.path.realpath(__file__))
     candidates = [os.path.join(here, *[os.pardir] * 3, "examples", "gyrocopter_b200mini.grc")]
     prefix = os.path.abspath(os.path.join(DATA_DIR, *[os.pardir] * 6))
     candidates.append(os.path.join(prefix, "share", "gr-gyrocopter", "examples",
                                    "gyrocopter_b200mini.grc"))
     for path in candidates:
         if os.path.isfile(path):
-            return os.path.abspath(path)
+            return os.path.realpath(path)
     raise OSError(f"gyrocopter_b200mini.grc not found (looked in {', '.join(candidates)})")
 
 
@@ -299,13 +316,38 @@ def compile_flowgraph(grc, out):
     return script
 
 
+def preflight_for_flight(args, site, out):
+    """The check a flight starts from: (exit status, check.json or ''). Runs it into
+    the flight's folder unless --check-file (an earlier one, checked here so a bad
+    file stops before the flowgraph), --skip-check or --dry-run."""
+    from ..recordings.flight_record import read_check_file
+    if args.check_file:
+        result, _ = read_check_file(args.check_file)
+        if result["status"] == "fail":
+            print(f"{args.check_file}: the pre-flight check failed; not flying", flush=True)
+            return EXIT_CHECK_FAILED, ""
+        return 0, os.path.abspath(args.check_file)
+    if args.skip_check or args.dry_run:
+        if args.skip_check:
+            print("WARNING: flying without a pre-flight check (--skip-check)", flush=True)
+        return 0, ""
+    rc, check_json = run_check(args, site, out)
+    if rc != 0:
+        print("the pre-flight check failed; not flying (fix the failing items, or "
+              "--skip-check)", flush=True)
+    return rc, check_json
+
+
 def run_flight(args, site):
     out = prepare_output(args, "fly")
+    rc, check_json = preflight_for_flight(args, site, out)
+    if rc != 0:
+        return rc
     script = compile_flowgraph(installed_flowgraph(), out)
     web = {"bind": args.web_bind, "port": args.web_port, "token_file": args.web_token_file,
            "actions": args.web_actions}
     argv = [sys.executable, "-u", script] + flowgraph_options(
-        site, os.path.join(out, "recording"), web)
+        site, os.path.join(out, "recording"), web, check_json)
     print(f"site {site.name}: {len(site.tags)} tags, area {site.area[1] - site.area[0]:.0f} x "
           f"{site.area[3] - site.area[2]:.0f} m, commander "
           f"{'ENABLED' if site.mavlink['enable_commander'] else 'disabled'}; operator page "
@@ -325,5 +367,5 @@ def run(args) -> int:
     from ..core.site import load_site
     site = load_site(resolve_site(args.site))
     if args.check:
-        return run_check(args, site)
+        return run_check(args, site)[0]
     return run_flight(args, site)

@@ -18,9 +18,14 @@ A ``FlightRecord`` is the writer every flight shares: the live flowgraph
 * ``pulses.jsonl``, ``estimates.jsonl``, ``setpoints.jsonl``,
   ``commander.jsonl`` (the commander's states and mode changes),
   ``tag_states.jsonl`` (each tag's carrier, period and collar rate, the
-  tag_state block's; docs/detector.md "Tags characterized in flight"): one JSON
-  object per message (core.jsonlines: flushed per line, fsync'ed every
-  second, a torn last line skipped on reading);
+  tag_state block's; docs/detector.md "Tags characterized in flight") and
+  ``actions.jsonl`` (the operator's actions on the page, each with the
+  flight's UTC; ``action``): one JSON object per message (core.jsonlines:
+  flushed per line, fsync'ed every second, a torn last line skipped on
+  reading);
+* ``check.json``: the pre-flight check this flight started from
+  (``write_check``; analysis.preflight's checklist), written atomically, its
+  verdict in flight.json's ``check``;
 * ``flight.log``: the record's log, one line per event, UTC first.
 
 A write error (a full disk) never stops the flight: it is logged, noted in
@@ -30,6 +35,7 @@ it hit stops. Nothing existing is overwritten unless ``force``.
 from __future__ import annotations
 
 import logging
+import math
 import os
 import threading
 import time
@@ -45,7 +51,9 @@ META = "flight.json"
 LOG = "flight.log"
 RECORDING = "recording"            # SigMF base name inside the folder
 TLOG = "recording.tlog"
-STREAMS = ("pulses", "estimates", "setpoints", "commander", "tag_states")
+STREAMS = ("pulses", "estimates", "setpoints", "commander", "tag_states", "actions")
+CHECK = "check.json"
+CHECK_STATUSES = ("pass", "warn", "fail")
 # the live flowgraph's flights: <base>/flights/<UTC>/ (docs/field.md)
 DEFAULT_BASE = "~/gyrocopter"
 SYNC_S = 1.0
@@ -85,6 +93,86 @@ def record_paths(directory):
     out = {"meta": os.path.join(d, META), "log": os.path.join(d, LOG),
            "recording": os.path.join(d, RECORDING), "tlog": os.path.join(d, TLOG)}
     out.update({k: os.path.join(d, f"{k}.jsonl") for k in STREAMS})
+    out["check"] = os.path.join(d, CHECK)
+    return out
+
+
+def check_result(result, source="check"):
+    """A pre-flight check's result (analysis.preflight.checklist: status, items,
+    counts) checked before it enters a record: ``status`` pass / warn / fail, every
+    item a dict with a text ``item`` and a ``status``, and the verdict the items
+    give (fail if one fails, else warn if one warns). ValueError naming ``source``
+    and the key; returns the counts recomputed from the items."""
+    if not isinstance(result, dict):
+        raise ValueError(f"{source}: a pre-flight check must be a JSON object, "
+                         f"got {type(result).__name__}")
+    status = result.get("status")
+    if status not in CHECK_STATUSES:
+        raise ValueError(f"{source}: key 'status' must be one of {', '.join(CHECK_STATUSES)}, "
+                         f"got {status!r}")
+    items = result.get("items")
+    if not isinstance(items, list) or not items:
+        raise ValueError(f"{source}: key 'items' must be a non-empty list of check items")
+    for k, it in enumerate(items):
+        if not isinstance(it, dict) or not isinstance(it.get("item"), str) \
+                or it.get("status") not in CHECK_STATUSES:
+            raise ValueError(f"{source}: key 'items[{k}]' must have a text 'item' and a "
+                             f"'status' of {', '.join(CHECK_STATUSES)}")
+    counts = {s: sum(1 for it in items if it["status"] == s) for s in CHECK_STATUSES}
+    verdict = "fail" if counts["fail"] else ("warn" if counts["warn"] else "pass")
+    if verdict != status:
+        raise ValueError(f"{source}: key 'status' is {status!r} but its items say {verdict!r}")
+    return counts
+
+
+def read_check_file(path):
+    """A check.json of ``gyrocopter fly --check`` -> (result, counts); ValueError naming the file."""
+    import json
+    try:
+        with open(path, encoding="utf-8") as f:
+            result = json.load(f)
+    except OSError as exc:
+        raise ValueError(f"{path}: {exc.strerror or exc}") from None
+    except ValueError as exc:
+        raise ValueError(f"{path}: not JSON ({exc})") from None
+    return result, check_result(result, source=path)
+
+
+def action_entry(record):
+    """An operator action (web.actions.Actions' reply as the page's feed notes it:
+    action, tag, text, unix_s, flight_time, flight_utc, and a planner command's id)
+    checked for the record; ValueError naming the key."""
+    from ..web.actions import ACTIONS
+    if not isinstance(record, dict):
+        raise ValueError(f"action: expected a dict, got {type(record).__name__}")
+    name = record.get("action")
+    if name not in ACTIONS:
+        raise ValueError(f"action: key 'action' must be one of {', '.join(ACTIONS)}, got {name!r}")
+    out = {"action": name}
+    tag = record.get("tag")
+    if isinstance(tag, float) and tag.is_integer():
+        tag = int(tag)
+    if tag is not None and (isinstance(tag, bool) or not isinstance(tag, int) or tag < 0):
+        raise ValueError(f"action: key 'tag' must be a tag index or null, got {tag!r}")
+    out["tag"] = tag
+    for key in ("unix_s", "flight_time"):
+        v = record.get(key)
+        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))
+                              or not math.isfinite(v)):
+            raise ValueError(f"action: key '{key}' must be a finite number or null, got {v!r}")
+        out[key] = None if v is None else float(v)
+    for key in ("flight_utc", "text"):
+        v = record.get(key)
+        if v is not None and not isinstance(v, str):
+            raise ValueError(f"action: key '{key}' must be a text or null, got {v!r}")
+        out[key] = None if v is None else v[:160]
+    if "id" in record:
+        cid = record["id"]
+        if isinstance(cid, float) and cid.is_integer():
+            cid = int(cid)
+        if isinstance(cid, bool) or not isinstance(cid, int) or cid < 0:
+            raise ValueError(f"action: key 'id' must be an integer >= 0, got {cid!r}")
+        out["id"] = cid
     return out
 
 
@@ -126,6 +214,7 @@ class FlightRecord:
         self.config = to_jsonable(dict(config or {}))
         self.iq = bool(iq)
         self.notes = {}
+        self.check = None                  # the pre-flight check's verdict (write_check)
         self._write_meta()
         self._log = open(self.paths["log"], "w", encoding="utf-8")
         self._jsonl = {k: JsonLinesWriter(self.paths[k], force=True, sync_s=sync_s, clock=clock)
@@ -148,7 +237,9 @@ class FlightRecord:
                 "complete": self.complete, "iq": self.iq,
                 "files": {k: os.path.basename(p) for k, p in self.paths.items()
                           if k in ("meta", "log", *self.streams)
-                          or (k == "tlog" and self._has_tlog) or (k == "recording" and self.iq)},
+                          or (k == "tlog" and self._has_tlog) or (k == "recording" and self.iq)
+                          or (k == "check" and getattr(self, "check", None) is not None)},
+                "check": getattr(self, "check", None),
                 "counts": dict(self.counts, poses=self.n_poses), "errors": list(self.errors),
                 "notes": to_jsonable(self.notes), "config": self.config}
 
@@ -169,6 +260,41 @@ class FlightRecord:
         with self._lock:
             self.notes.update(items)
             self._write_meta()
+
+    # -- the pre-flight check ------------------------------------------------------
+    def write_check(self, result, source="check"):
+        """The pre-flight check this flight starts from -> ``check.json`` (atomic) and
+        its verdict in flight.json's ``check`` ({status, counts, utc, source}) and the
+        log. ValueError (check_result) for a malformed one, written nowhere."""
+        import json
+        counts = check_result(result, source)
+        text = json.dumps(to_jsonable(result), indent=1, allow_nan=False) + "\n"
+        with self._lock:
+            try:
+                with atomic_write(self.paths["check"], "w") as f:
+                    f.write(text)
+            except OSError as exc:
+                self._error(exc)
+                self._write_meta()
+                return False
+            self.check = {"status": result["status"], "counts": counts,
+                          "utc": result.get("utc") if isinstance(result.get("utc"), str)
+                          else None, "source": str(source)}
+            self._write_meta()
+        self.log(f"pre-flight check: {result['status']} ({counts['pass']} pass, "
+                 f"{counts['warn']} warn, {counts['fail']} fail) from {source}",
+                 level="warn" if result["status"] != "pass" else "info")
+        return True
+
+    def action(self, record):
+        """One operator action (``action_entry``) -> ``actions.jsonl`` and the log;
+        ValueError for a malformed one (nothing written)."""
+        entry = action_entry(record)
+        written = self.write("actions", entry)
+        if written:
+            self.log(f"operator action: {entry['text'] or entry['action']} "
+                     f"(flight {entry['flight_utc'] or 'time unknown'})")
+        return written
 
     # -- errors and the log ------------------------------------------------------
     def _error(self, exc, log=True):

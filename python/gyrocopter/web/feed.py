@@ -38,7 +38,7 @@ from ..core.jsonutil import to_jsonable
 
 log = logging.getLogger("gyrocopter.web")
 
-KINDS = ("pulse", "estimate", "pose", "setpoint", "tag_state")
+KINDS = ("pulse", "estimate", "pose", "setpoint", "tag_state", "channel_state")
 # kinds that are valid messages but not drawn (the monitor also sees rssi windows)
 IGNORED_KINDS = ("window",)
 STATUSES = ("searching", "tracking", "localized")
@@ -52,7 +52,17 @@ MAX_SIGMA_Q = 100.0          # m per sqrt(s): a random walk beyond this is no an
 ELLIPSE_POINTS = 48
 _VALIDATORS = {"pulse": messages.validate_pulse, "estimate": messages.validate_estimate,
                "pose": messages.validate_pose, "setpoint": messages.validate_setpoint,
-               "tag_state": messages.validate_tag_state}
+               "tag_state": messages.validate_tag_state,
+               "channel_state": messages.validate_channel_state}
+# a noise floor outside this (dBFS + the RSSI offset) is no receiver's
+NOISE_DB_RANGE = (-300.0, 100.0)
+MAX_FLIGHT_TIME_S = 86400.0
+# the pulse detector's settings the page shows (docs/detector.md), each checked
+# finite within these bounds where it enters (the block's parameter ranges)
+DETECTOR_SETTINGS = {"pulse_width_s": (1e-4, 1.0), "freq_tolerance_hz": (0.0, 1e6),
+                     "threshold_db": (0.0, 60.0), "false_alarms_per_hour": (1e-6, 1e6),
+                     "min_width_factor": (0.0, 10.0), "max_width_factor": (0.0, 100.0),
+                     "fold_pulses": (1, 1000)}
 
 
 def check_origin(origin):
@@ -119,13 +129,18 @@ class Feed:
         receiver clock is UNIX time, as live and in the project's recordings);
         "last heard" is the flight's UTC of the pulse, not the host's clock,
         so a paced replay shows when the tag was heard in the flight.
+    detector : the pulse detector's settings shown beside the channels
+        (``check_detector_settings``: pulse_width_s, freq_tolerance_hz,
+        threshold_db, false_alarms_per_hour, ...), or None (not known, e.g.
+        the monitor of a ZMQ feed).
     """
 
     def __init__(self, origin, tag_names=None, track_len=3000, pulses_len=1000,
                  pose_interval_s=0.1, queue_len=2000, clock=time.time, tag_freqs=None,
-                 utc_offset_s=0.0):
+                 utc_offset_s=0.0, detector=None):
         self.origin = check_origin(origin)
         self._init_operator(tag_freqs, utc_offset_s)
+        self.detector = None if detector is None else check_detector_settings(detector)
         self.tag_names = list(tag_names) if tag_names else []
         self.pose_interval_s = float(pose_interval_s)
         self.queue_len = int(queue_len)
@@ -138,6 +153,7 @@ class Feed:
         self.dropped = collections.Counter()      # reason -> count
         self.slow_clients = 0
         self.tags = {}                            # tag -> row dict
+        self.channels = {}                        # tag -> the detector's channel state
         self.estimates = {}                       # tag -> last estimate event
         self.pose = None                          # last pose event
         self.setpoint = None
@@ -146,6 +162,8 @@ class Feed:
         self._last_pose_time = None
         for k in range(min(len(self.tag_names), MAX_TAGS)):
             self._tag_row(k)        # expected tags are listed, "searching", before first heard
+        for k in range(min(len(self.tag_freqs), MAX_TAGS)):
+            self._channel_row(k)    # and their channels, "waiting" for the detector's state
 
     # -- input ------------------------------------------------------------
 
@@ -280,7 +298,35 @@ class Feed:
             row = self._tag_row(int(msg["tag"]))
             row.update(carrier_offset_hz=float(msg["carrier_offset_hz"]),
                        period_s=float(msg["period_s"]), off_nominal=bool(msg["off_nominal"]))
+        elif kind == "channel_state":
+            self._channel_state(msg)
+            return None        # folded into the state (it comes once a second anyway)
         return event
+
+    def _channel_row(self, tag):
+        tag = _tag_index("tag", tag)
+        if tag not in self.channels:
+            name = self.tag_names[tag] if tag < len(self.tag_names) else f"tag{tag}"
+            self.channels[tag] = {
+                "tag": tag, "name": name,
+                "freq_hz": self.tag_freqs[tag] if tag < len(self.tag_freqs) else None,
+                "time": None, "detecting": False, "noise_db": None, "masked": False,
+                "masked_cells": 0, "pulses": 0, "pulses_last_s": 0, "rejected_events": 0,
+                "false_alarm_budget_used": 0.0}
+        return self.channels[tag]
+
+    def _channel_state(self, msg):
+        """One channel_state (validated): the channel's row, its noise floor checked for range."""
+        noise = msg.get("noise_db")
+        if noise is not None and not NOISE_DB_RANGE[0] <= noise <= NOISE_DB_RANGE[1]:
+            raise ValueError(f"key 'noise_db' = {noise!r} dB is outside {NOISE_DB_RANGE}")
+        row = self._channel_row(int(msg["tag"]))
+        row.update(time=float(msg["time"]), detecting=bool(msg["detecting"]),
+                   noise_db=None if noise is None else float(noise),
+                   masked=bool(msg["masked"]), masked_cells=int(msg["masked_cells"]),
+                   pulses=int(msg["pulses"]), pulses_last_s=int(msg["pulses_last_s"]),
+                   rejected_events=int(msg["rejected_events"]),
+                   false_alarm_budget_used=float(msg["false_alarm_budget_used"]))
 
     # -- output -----------------------------------------------------------
 
@@ -338,7 +384,8 @@ class Feed:
         self.utc_offset_s = float(utc_offset_s)
         self.flight_time = None                   # latest receiver time of any message
         self.vehicle = {"mode": None, "armed": None, "battery_pct": None, "gps_fix": None,
-                        "commander_state": None, "commander_text": None}
+                        "commander_state": None, "commander_text": None,
+                        "battery_time_left_s": None}
         self.actions_enabled = False
         self.action_log = collections.deque(maxlen=50)
         self.planner = None                       # the planner's operator state (update_planner)
@@ -402,8 +449,33 @@ class Feed:
         return {"flight_time": self.flight_time,
                 "flight_utc": None if self.flight_time is None
                 else self._flight_utc(self.flight_time),
-                "vehicle": dict(self.vehicle), "actions_enabled": self.actions_enabled,
-                "actions": list(self.action_log), "planner": self.planner}
+                "vehicle": dict(self.vehicle, **self._flight_time_left()),
+                "actions_enabled": self.actions_enabled,
+                "actions": list(self.action_log), "planner": self.planner,
+                "channels": [self._channel_now(self.channels[k]) for k in sorted(self.channels)],
+                "detector": self.detector}
+
+    def _channel_now(self, row):
+        out = dict(row)
+        out["age_s"] = (None if row["time"] is None or self.flight_time is None
+                        else max(0.0, self.flight_time - row["time"]))
+        return out
+
+    def _flight_time_left(self):
+        """The vehicle's flight time left (s) at the flight clock: the planner's
+        budget (its flight-time budget or the battery's figure, whichever is lower,
+        docs/planner.md "Endurance") counted down from when it said it, else the
+        autopilot's own battery figure; None when neither is known."""
+        p = self.planner
+        if p is not None and p.get("flight_time_left_s") is not None:
+            said = p["budget_time"]
+            now = said if self.flight_time is None else max(said, self.flight_time)
+            return {"flight_time_left_s": max(0.0, p["flight_time_left_s"] - (now - said)),
+                    "flight_time_left_from": "planner"}
+        left = self.vehicle.get("battery_time_left_s")
+        if left is not None:
+            return {"flight_time_left_s": left, "flight_time_left_from": "battery"}
+        return {"flight_time_left_s": None, "flight_time_left_from": None}
 
     def update_vehicle(self, status):
         """Vehicle status (any of mode, armed, battery_pct, gps_fix) or the
@@ -421,6 +493,19 @@ class Feed:
                     v["mode"] = str(status["mode"])[:32]
                 if "armed" in status:
                     v["armed"] = bool(status["armed"])
+                battery = status.get("battery")
+                if battery is not None:                     # the commander's BATTERY_STATUS
+                    if not isinstance(battery, dict):
+                        raise ValueError("key 'battery' must be a dict")
+                    if battery.get("remaining_pct") is not None:
+                        status = dict(status, battery_pct=battery["remaining_pct"])
+                    left = battery.get("time_left_s")
+                    if left is not None:
+                        left = float(left)
+                        if not (math.isfinite(left) and 0.0 <= left <= MAX_FLIGHT_TIME_S):
+                            raise ValueError(f"key 'battery.time_left_s' = {left!r} is not "
+                                             f"0..{MAX_FLIGHT_TIME_S:g} s")
+                        v["battery_time_left_s"] = left
                 if status.get("battery_pct") is not None:
                     pct = float(status["battery_pct"])
                     if not (math.isfinite(pct) and 0.0 <= pct <= 100.0):
@@ -439,9 +524,14 @@ class Feed:
             return False
 
     def note_action(self, record):
-        """An operator action (web/actions.py) for the page's log, fanned out as an event."""
+        """An operator action (web/actions.py) for the page's log, fanned out as an
+        event; stamped with the flight clock (``flight_time``, receiver s, and
+        ``flight_utc``) the page showed when it was taken, for the flight record."""
         with self._lock:
-            self.action_log.append(dict(record))
+            t = self.flight_time
+            record = dict(record, flight_time=t,
+                          flight_utc=None if t is None else self._flight_utc(t))
+            self.action_log.append(record)
             self.seq += 1
             event = dict(record, kind="action", seq=self.seq)
             line = json.dumps(to_jsonable(event), allow_nan=False, separators=(",", ":"))
@@ -495,6 +585,28 @@ def _tag_index(key, v, allow_none=False):
     return v
 
 
+def check_detector_settings(settings):
+    """The pulse detector's settings for the page -> a checked copy (known keys of
+    DETECTOR_SETTINGS only, each finite within its bounds); ValueError naming the key."""
+    if not isinstance(settings, dict):
+        raise ValueError(f"detector: expected a dict of settings, got {type(settings).__name__}")
+    unknown = sorted(set(settings) - set(DETECTOR_SETTINGS))
+    if unknown:
+        raise ValueError(f"detector: unknown setting(s) {', '.join(map(str, unknown))} "
+                         f"(known: {', '.join(DETECTOR_SETTINGS)})")
+    out = {}
+    for key, (lo, hi) in DETECTOR_SETTINGS.items():
+        if key not in settings:
+            continue
+        v = settings[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) \
+                or not (math.isfinite(v) and lo <= v <= hi):
+            raise ValueError(f"detector: key '{key}' must be a finite number in [{lo:g}, {hi:g}], "
+                             f"got {v!r}")
+        out[key] = int(v) if key == "fold_pulses" else float(v)
+    return out
+
+
 def check_planner_state(state):
     """The planner block's state dict -> a checked copy (ValueError naming the key)."""
     if not isinstance(state, dict):
@@ -512,6 +624,17 @@ def check_planner_state(state):
             raise ValueError(f"key '{key}' must be a list of tag indices")
         out[key] = sorted(_tag_index(key, float(v)) for v in values)
     out["choice_ended"] = str(state.get("choice_ended", ""))[:120]
+    left = state.get("flight_time_left_s")
+    out["flight_time_left_s"] = out["budget_time"] = None
+    if left is not None:                  # the planner's budget at its time budget_time
+        for key in ("flight_time_left_s", "budget_time"):
+            v = state.get(key)
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) \
+                    or not math.isfinite(v):
+                raise ValueError(f"key '{key}' must be a finite number, got {v!r}")
+        if not 0.0 <= left <= MAX_FLIGHT_TIME_S:
+            raise ValueError(f"key 'flight_time_left_s' = {left!r} is not 0..{MAX_FLIGHT_TIME_S:g} s")
+        out["flight_time_left_s"], out["budget_time"] = float(left), float(state["budget_time"])
     cmd = state.get("command")
     if cmd is None:
         out["command"] = None

@@ -121,7 +121,9 @@ class _Handler(BaseHTTPRequestHandler):
         else:
             status, reply = actions.perform(self.rfile.read(int(length)))
             if status == 200:
-                self.app.feed.note_action(reply)
+                event = self.app.feed.note_action(reply)
+                reply = {k: v for k, v in event.items() if k not in ("kind", "seq")}
+                self.app.action_taken(reply)
         self.close_connection = True
         self._send(status, json.dumps(reply).encode(), "application/json")
     do_CONNECT = do_TRACE = do_PROPFIND = _refuse
@@ -206,13 +208,16 @@ class _Handler(BaseHTTPRequestHandler):
 class WebMapServer:
     """The web map's HTTP server over a ``Feed`` (see module docstring).
 
-    Binding happens here (a port in use is a ValueError naming it);
+    ``on_action``: called with each accepted action as the feed noted it
+    (action, tag, text, unix_s, flight_time, flight_utc; web_map's ``actions``
+    port to the flight record). Binding happens here (a port in use is a
+    ValueError naming it);
     ``start()`` serves in a daemon thread, ``close()`` ends every stream and
     frees the port. ``port`` 0 picks a free one (read it back from ``port``).
     """
 
     def __init__(self, feed, bind=DEFAULT_BIND, port=DEFAULT_PORT, state_period_s=1.0,
-                 leaflet_dir=LEAFLET_DIR, static_dir=STATIC_DIR, actions=None):
+                 leaflet_dir=LEAFLET_DIR, static_dir=STATIC_DIR, actions=None, on_action=None):
         port_f = validate.in_range("port", port, 0, 65535)
         if port_f != int(port_f):
             raise ValueError(f"port must be an integer in [0, 65535], got {port!r}")
@@ -221,6 +226,7 @@ class WebMapServer:
         self.state_period_s = validate.in_range("state_period_s", state_period_s, 0.05, 1.0)
         self.feed = feed
         self.actions = actions              # web.actions.Actions, or None: read-only
+        self.on_action = on_action          # callable(record) per accepted action (the record)
         feed.actions_enabled = actions is not None
         self.leaflet_dir = leaflet_dir
         self.static_dir = static_dir
@@ -292,6 +298,16 @@ class WebMapServer:
         except ValueError:
             pass
         return host in self._names
+
+    def action_taken(self, record):
+        """Hand an accepted action (with its flight time) to ``on_action``; never raises."""
+        if self.on_action is None:
+            return
+        try:
+            self.on_action(record)
+        except Exception:  # noqa: BLE001  (nothing escapes a handler thread)
+            self.handler_errors += 1
+            log.warning("web map: recording an action failed", exc_info=True)
 
     def static_file(self, name):
         if name not in self._static_cache:

@@ -1,5 +1,6 @@
-// gr-gyrocopter operator panel (docs/web_map.md "Operator"): the vehicle, the
-// tags' carrier / SNR / pulses / age, and, when the flowgraph allows them,
+// gr-gyrocopter operator panel (docs/web_map.md "Operator"): the vehicle and its
+// flight time left, the tags' carrier / SNR / pulses / age, each channel's noise
+// floor beside the detector's settings, and, when the flowgraph allows them,
 // actions sent by POST with the token in a header (never in a URL).
 (function () {
   "use strict";
@@ -27,10 +28,16 @@
   var actions = el("div", "op-actions");
   actions.id = "op-actions";
   actions.hidden = true;
+  var detector = el("div", "op-detector", "Detector: \u2013");
+  detector.id = "op-detector";
+  var channels = el("table", "op-tags op-channels");
+  channels.id = "op-channels";
   panel.appendChild(vehicle);
   panel.appendChild(planner);
   panel.appendChild(details);
   panel.appendChild(actions);
+  panel.appendChild(detector);
+  panel.appendChild(channels);
   panel.hidden = false;
 
   var token = el("input", "op-token");
@@ -88,16 +95,56 @@
     });
   }
 
+  function clock(s) {          // seconds -> m:ss
+    if (s === null || s === undefined) return "\u2013";
+    var t = Math.max(0, Math.round(s));
+    return Math.floor(t / 60) + ":" + ("0" + (t % 60)).slice(-2);
+  }
+
+  function renderDetector(st) {
+    var d = st.detector;
+    if (!d) {
+      detector.textContent = "Detector: settings not known here";
+    } else {
+      var parts = [];
+      if (d.pulse_width_s !== undefined) parts.push("pulse " + fmt(d.pulse_width_s * 1e3, 0, " ms"));
+      if (d.freq_tolerance_hz !== undefined) parts.push("\u00b1" + fmt(d.freq_tolerance_hz / 1e3, 1, " kHz"));
+      if (d.threshold_db !== undefined) parts.push("threshold " + (d.threshold_db > 0 ? fmt(d.threshold_db, 1, " dB") : "auto"));
+      if (d.false_alarms_per_hour !== undefined) parts.push(fmt(d.false_alarms_per_hour, 1) + " false alarms/h");
+      if (d.min_width_factor !== undefined && d.max_width_factor !== undefined)
+        parts.push("width " + fmt(d.min_width_factor, 1) + "\u2013" + fmt(d.max_width_factor, 1) + "\u00d7");
+      if (d.fold_pulses !== undefined) parts.push(d.fold_pulses > 1 ? "folds " + d.fold_pulses + " pulses" : "no folding");
+      detector.textContent = "Detector: " + parts.join(" \u00b7 ");
+    }
+    while (channels.firstChild) channels.removeChild(channels.firstChild);
+    var head = el("tr");
+    ["Channel", "MHz", "Noise dB", "CW", "Pulses/s", "FA budget"].forEach(function (h) { head.appendChild(el("th", "", h)); });
+    channels.appendChild(head);
+    (st.channels || []).forEach(function (c) {
+      var tr = el("tr", c.masked || c.false_alarm_budget_used >= 1 ? "op-ch-warn" : "");
+      tr.dataset.tag = c.tag;
+      tr.appendChild(el("td", "op-name", c.name));
+      tr.appendChild(el("td", "op-ch-freq num", c.freq_hz ? (c.freq_hz / 1e6).toFixed(4) : "\u2013"));
+      tr.appendChild(el("td", "op-ch-noise num", c.detecting ? fmt(c.noise_db, 1) : (c.time === null ? "waiting" : "warming up")));
+      tr.appendChild(el("td", "op-ch-cw", c.masked ? "masked (" + c.masked_cells + ")" : "none"));
+      tr.appendChild(el("td", "op-ch-pulses num", String(c.pulses_last_s)));
+      tr.appendChild(el("td", "op-ch-budget num", fmt(c.false_alarm_budget_used * 100, 0, " %")));
+      channels.appendChild(tr);
+    });
+  }
+
   function render(st) {
     var v = st.vehicle || {};
     vehicle.textContent = "Vehicle: " + (v.mode || "\u2013") +
       (v.armed === null || v.armed === undefined ? "" : (v.armed ? " armed" : " disarmed")) +
       " \u00b7 battery " + fmt(v.battery_pct, 0, " %") + " \u00b7 GPS fix " +
       (v.gps_fix === null || v.gps_fix === undefined ? "\u2013" : v.gps_fix) +
+      " \u00b7 flight left " + clock(v.flight_time_left_s) +
       " \u00b7 commander " + (v.commander_state || "\u2013") +
       (v.commander_text ? " (" + v.commander_text + ")" : "") +
       (st.flight_utc ? " \u00b7 flight " + st.flight_utc.slice(11, 19) + " UTC" : "");
     renderPlanner(st);
+    renderDetector(st);
     while (details.firstChild) details.removeChild(details.firstChild);
     var head = el("tr");
     ["Tag", "MHz", "SNR dB", "Pulses", "Age s", "Planner"].forEach(function (h) { head.appendChild(el("th", "", h)); });
