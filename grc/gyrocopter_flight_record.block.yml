@@ -132,6 +132,10 @@ inputs:
   domain: message
   id: actions
   optional: true
+- label: channel_iq
+  domain: message
+  id: channel_iq
+  optional: true
 
 templates:
   imports: from gnuradio.gyrocopter.flight_record_block import flight_record
@@ -147,7 +151,7 @@ asserts:
 - ${ samp_rate > 0 }
 
 documentation: |-
-  Writes one folder per flight, valid at every instant (a kill or a power cut loses at most the last second): a new <base_dir>/flights/<UTC>/ each time the flowgraph starts (docs/field.md "The flight record"). It holds the IQ as SigMF (this block is the SigMF Sink, with its rx_time, geolocation and clock-offset handling; docs/sigmf.md), pulses.jsonl, estimates.jsonl, setpoints.jsonl, commander.jsonl, tag_states.jsonl and actions.jsonl (one JSON object per message on the ports of those names, flushed per line, fsync'ed every second), check.json (the pre-flight check, check_file), flight.log (the record's events, UTC first) and flight.json (module version, UTC start and end, the block's parameters and the flowgraph's configuration, the files, counts, write errors, and complete: false until the flowgraph stops normally). The telemetry log is MAVProxy's: start it with --logfile pointing into the flight folder (its path is logged when the flowgraph starts) or give `gyrocopter replay --tlog`. In simulation, Write poses as tlog writes the poses on the pose port as recording.tlog, so the record replays like a flight. Replay a record with `gyrocopter replay <folder>`. A write error (a full disk) is logged naming the file and noted in flight.json; the flight goes on. Malformed messages are dropped with a warning and counted.
+  Writes one folder per flight, valid at every instant (a kill or a power cut loses at most the last second): a new <base_dir>/flights/<UTC>/ each time the flowgraph starts (docs/field.md "The flight record"). It holds the IQ as SigMF (this block is the SigMF Sink, with its rx_time, geolocation and clock-offset handling; docs/sigmf.md), pulses.jsonl, estimates.jsonl, setpoints.jsonl, commander.jsonl, tag_states.jsonl and actions.jsonl (one JSON object per message on the ports of those names, flushed per line, fsync'ed every second), clips/ and clips.jsonl (each tag's first detection as audio and spectrogram, channel_iq), check.json (the pre-flight check, check_file), flight.log (the record's events, UTC first) and flight.json (module version, UTC start and end, the block's parameters and the flowgraph's configuration, the files, counts, write errors, and complete: false until the flowgraph stops normally). The telemetry log is MAVProxy's: start it with --logfile pointing into the flight folder (its path is logged when the flowgraph starts) or give `gyrocopter replay --tlog`. In simulation, Write poses as tlog writes the poses on the pose port as recording.tlog, so the record replays like a flight. Replay a record with `gyrocopter replay <folder>`. A write error (a full disk) is logged naming the file and noted in flight.json; the flight goes on. Malformed messages are dropped with a warning and counted.
 
   base_dir: absolute folder (~ is expanded) under which flights/<UTC>/ is made for each run; a relative path is refused, since the flowgraph's working folder can be anything. Default ~/gyrocopter.
   folder: the flight's folder itself, instead of base_dir/flights/<UTC>/ (the IQ-level mission passes its output folder); empty = use base_dir.
@@ -171,6 +175,7 @@ documentation: |-
   pulses, estimates, setpoints, commander, tag_states (message in, optional): the pulse_detector's pulses, the tracker's estimates, the planner's setpoints, the MAVLink Commander's status (its states and mode changes), the Tag State block's tag states (each tag's carrier, period and collar rate) -> <port>.jsonl.
   pose (message in, optional): the telemetry's poses; the first gives the geolocation, and with write_tlog every one goes to the tlog.
   clock_offset (message in, optional): the MAVLink Telemetry block's clock reports -> gyrocopter:clock_offset_s.
+  channel_iq (message in, optional): the Pulse Detector's channel_iq port: with the pulses, the confirmation clip of each tag's first detection (from 1 s before its first pulse, 5 s) -> clips/tag<N>_<s>s.wav and .png, listed in clips.jsonl.
   actions (message in, optional): the Web Map's actions port: each operator action on the page (forget, reset, set aside, bring back, pause, resume, choose), with the flight's UTC -> actions.jsonl and flight.log.
   Ports: in (complex stream).
 

@@ -115,6 +115,10 @@ outputs:
   domain: message
   id: channel_state
   optional: true
+- label: channel_iq
+  domain: message
+  id: channel_iq
+  optional: true
 
 templates:
   imports: from gnuradio import gyrocopter
@@ -142,7 +146,7 @@ documentation: |-
 
   The band is channelised once with an FFT filter bank; each tag's channel is searched with a matched filter for an unmodulated pulse of the given width at an unknown carrier within +-tolerance and unknown phase (a zero-padded sliding FFT). A robust noise floor per channel (median-based, follows slow gain changes, not pulled up by pulses) sets the threshold; continuous carriers are masked and events far from the pulse width are rejected. Each pulse is stamped with the receiver time (UHD rx_time tags when present, else Start Time + sample / rate) and with the vehicle pose interpolated at that time from the 'pose' messages (position linearly, heading on the circle), plus the mounting offset.
 
-  Ports: 'pulses' sends one message per pulse; 'channel_state' one per tag channel once a second of input: its noise floor (noise_db, once detecting), the cells masked as continuous carriers (masked, masked_cells), the pulses heard (pulses, pulses_last_s) and the threshold crossings it rejected against what the false-alarm budget allows (rejected_events, false_alarm_budget_used), docs/detector.md "Channel state". The 'tag_state' input takes the Tag State block's messages: each tag's channel then follows its tracked carrier (retuned by whole channeliser bins between pulses) and, with Fold pulses K > 1, its folds' period hypotheses the tracked period (docs/detector.md "Tags characterized in flight").
+  Ports: 'pulses' sends one message per pulse; 'channel_state' one per tag channel once a second of input: its noise floor (noise_db, once detecting), the cells masked as continuous carriers (masked, masked_cells), the pulses heard (pulses, pulses_last_s) and the threshold crossings it rejected against what the false-alarm budget allows (rejected_events, false_alarm_budget_used), docs/detector.md "Channel state"; 'channel_iq' each tag channel's samples as the channeliser made them, half a second at a time (tag, time of the first sample, rate, carrier_offset_hz from the channel's centre, iq), for the confirmation clip of the Web Map and the Flight Record; kept only while something is connected to it (docs/detector.md "Channel IQ"). The 'tag_state' input takes the Tag State block's messages: each tag's channel then follows its tracked carrier (retuned by whole channeliser bins between pulses) and, with Fold pulses K > 1, its folds' period hypotheses the tracked period (docs/detector.md "Tags characterized in flight").
 
   Parameters:
   Sample Rate: input rate in Hz (> 0).

@@ -77,6 +77,9 @@ inputs:
 - domain: message
   id: channel_state
   optional: true
+- domain: message
+  id: channel_iq
+  optional: true
 
 outputs:
 - domain: message
@@ -115,6 +118,6 @@ documentation: |-
   token_file: a file whose first line is the token (at least 16 characters); '' = a new random token each run, printed in the log.
   utc_offset_s: flight UTC minus the messages' receiver time; 0 when the receiver clock is UNIX time (live, and the project's recordings). Last heard is shown in the flight's UTC.
   detector: the Pulse Detector's settings shown beside the channels, a dict with any of pulse_width_s, freq_tolerance_hz, threshold_db (0 = auto), false_alarms_per_hour, min_width_factor, max_width_factor, fold_pulses (each checked for range); None = not shown.
-  Ports: pulses, estimates, pose, setpoints, status (message; connect any of them; status takes the commander's status port), planner_state (the Planner's state port: its flight time left too), channel_state (the Pulse Detector's channel_state port: each channel's noise floor, CW mask, pulses and false-alarm budget). Outputs commands (tracker's command port), planner_commands (the Planner's command port), gcs (commander's gcs port) and actions (each accepted action with the flight's UTC, for the Flight Record's actions port). A malformed message is dropped with a warning and counted.
+  Ports: pulses, estimates, pose, setpoints, status (message; connect any of them; status takes the commander's status port), planner_state (the Planner's state port: its flight time left too), channel_state (the Pulse Detector's channel_state port: each channel's noise floor, CW mask, pulses and false-alarm budget), channel_iq (the Pulse Detector's channel_iq port: the page's Listen plays the last 5 s of a selected tag's channel as a receiver would sound it and shows its spectrogram). Outputs commands (tracker's command port), planner_commands (the Planner's command port), gcs (commander's gcs port) and actions (each accepted action with the flight's UTC, for the Flight Record's actions port). A malformed message is dropped with a warning and counted.
 
 file_format: 1

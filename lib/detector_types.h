@@ -11,6 +11,7 @@
 #ifndef INCLUDED_GYROCOPTER_DETECTOR_TYPES_H
 #define INCLUDED_GYROCOPTER_DETECTOR_TYPES_H
 
+#include <gnuradio/gr_complex.h>
 #include <cstdint>
 #include <vector>
 
@@ -61,6 +62,17 @@ struct channel_state {
     uint64_t pulses_last = 0;       // of which since the last report
     uint64_t rejected_events = 0;   // threshold crossings rejected (long, width, broadband)
     double false_alarm_budget_used = 0.0; // rejected_events / what false_alarms_per_hour allows
+};
+
+// A stretch of one tag's channel as the channeliser gave it (the confirmation
+// clip's input, docs/detector.md "Channel IQ"): channel samples first ..
+// first + iq.size() - 1 at channel_rate, centred on the channel's bin; the
+// tag's nominal carrier sits carrier_offset_hz from that centre.
+struct channel_chunk {
+    int tag = 0;
+    int64_t first = 0;              // channel sample index of iq[0]
+    double carrier_offset_hz = 0.0; // nominal carrier relative to the channel centre
+    std::vector<gr_complex> iq;
 };
 
 } // namespace gyrocopter

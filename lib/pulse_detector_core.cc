@@ -236,6 +236,9 @@ struct pulse_detector_core::tag_channel {
     double last_released = -1e300;
     // channel state (report_channel_states)
     uint64_t pulses_out = 0, pulses_reported = 0, rejected = 0;
+    // the channel tap (set_channel_tap): samples not yet taken, from tap_first
+    std::vector<gr_complex> tap;
+    int64_t tap_first = 0;
     std::unique_ptr<fold_rows> fold; // K-pulse mode only
 
     tag_channel(int nc, double hops_per_s) : floor(hops_per_s), mask(nc, hops_per_s) {}
@@ -390,6 +393,11 @@ void pulse_detector_core::run_block(std::vector<detection>& out)
             size_t old = ch.buf.size();
             ch.buf.resize(old + nout);
             d_chan.extract(ch.slice, &ch.buf[old]);
+            if (d_tap_on) {
+                if (ch.tap.empty())
+                    ch.tap_first = ch.base + int64_t(old);
+                ch.tap.insert(ch.tap.end(), ch.buf.begin() + old, ch.buf.end());
+            }
         }
         while (ch.count() >= ch.next_hop_end) {
             stage2_hop(ch, out);
@@ -440,6 +448,35 @@ void pulse_detector_core::report_channel_states(int64_t sample)
         s.rejected_events = ch.rejected;
         s.false_alarm_budget_used = allowed > 0.0 ? double(ch.rejected) / allowed : 0.0;
         d_states.push_back(s);
+    }
+}
+
+void pulse_detector_core::set_channel_tap(bool on, double chunk_s)
+{
+    if (!(std::isfinite(chunk_s) && chunk_s > 0.0 && chunk_s <= 60.0))
+        bad_param("chunk_s", "must be in (0, 60] s");
+    d_tap_on = on;
+    d_tap_chunk = std::max<int64_t>(1, int64_t(std::llround(chunk_s * d_plan.fs_d)));
+    if (!on)
+        for (auto& chp : d_tags)
+            chp->tap.clear();
+}
+
+void pulse_detector_core::take_channel_iq(std::vector<channel_chunk>& out, bool flush)
+{
+    for (auto& chp : d_tags) {
+        tag_channel& ch = *chp;
+        if (ch.tap.empty() || (!flush && int64_t(ch.tap.size()) < d_tap_chunk))
+            continue;
+        channel_chunk c;
+        c.tag = ch.index;
+        c.first = ch.tap_first;
+        // the channel is centred on its slice's bin (retuned with the carrier)
+        c.carrier_offset_hz = d_cfg.tag_freqs[size_t(ch.index)] - d_cfg.center_freq -
+                              double(ch.slice.k0) * d_plan.fs / d_plan.N;
+        c.iq.swap(ch.tap);
+        ch.tap.clear();
+        out.push_back(std::move(c));
     }
 }
 

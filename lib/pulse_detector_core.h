@@ -55,6 +55,17 @@ public:
     //! once a second of input), appended to out
     void take_channel_states(std::vector<channel_state>& out);
 
+    //! keep each tag's channel samples for take_channel_iq (off by default:
+    //! the confirmation clip's tap, docs/detector.md "Channel IQ"), handed
+    //! out in chunks of at least chunk_s seconds
+    void set_channel_tap(bool on, double chunk_s = 0.5);
+    bool channel_tap() const { return d_tap_on; }
+    //! the tapped channel samples of every tag with a full chunk, appended to
+    //! out (all of them when flush)
+    void take_channel_iq(std::vector<channel_chunk>& out, bool flush = false);
+    //! input sample index of channel sample m (the channeliser's delay included)
+    double input_sample_of(double m) const { return m * d_plan.decim - 0.5 * (d_plan.P - 1); }
+
     double threshold_db() const { return d_threshold_db; }
     int decimation() const { return d_plan.decim; }
     double channel_rate() const { return d_plan.fs_d; }
@@ -194,6 +205,9 @@ private:
     int64_t d_reports = 0;                // channel-state reports so far
 
     uint64_t d_retunes = 0, d_fold_replans = 0; // the tag_state fed back
+
+    bool d_tap_on = false;             // channel samples kept for take_channel_iq
+    int64_t d_tap_chunk = 0;           // channel samples per chunk
 
     // bad input (the screen's counters are its own)
     uint64_t d_skipped_hops = 0;       // of tag channel 0 (all share the hop grid)

@@ -14,6 +14,9 @@
 namespace gr {
 namespace gyrocopter {
 
+// seconds of each tag channel per channel_iq message
+constexpr double CHANNEL_IQ_CHUNK_S = 0.5;
+
 namespace {
 bool dict_number(const pmt::pmt_t& dict, const char* key, double& out)
 {
@@ -108,10 +111,12 @@ pulse_detector_impl::pulse_detector_impl(const detector_config& cfg,
       d_port_pulses(pmt::mp("pulses")),
       d_port_pose(pmt::mp("pose")),
       d_port_channel_state(pmt::mp("channel_state")),
-      d_port_tag_state(pmt::mp("tag_state"))
+      d_port_tag_state(pmt::mp("tag_state")),
+      d_port_channel_iq(pmt::mp("channel_iq"))
 {
     message_port_register_out(d_port_pulses);
     message_port_register_out(d_port_channel_state);
+    message_port_register_out(d_port_channel_iq);
     message_port_register_in(d_port_pose);
     set_msg_handler(d_port_pose, [this](const pmt::pmt_t& msg) { this->handle_pose(msg); });
     message_port_register_in(d_port_tag_state);
@@ -339,6 +344,7 @@ int pulse_detector_impl::work(int noutput_items,
     d_stream_time = sample_time(double(n0 + noutput_items));
     flush_pending(d_stream_time, false);
     publish_channel_states();
+    publish_channel_iq(false);
     warn_bad_input(n0 + noutput_items);
     return noutput_items;
 }
@@ -367,9 +373,42 @@ void pulse_detector_impl::warn_bad_input(uint64_t stream_samples)
     d_warned_at = stream_samples;
 }
 
+// The channel tap costs a copy of every tag channel: on only when something
+// listens on channel_iq (the confirmation clip: web_map, flight_record).
+bool pulse_detector_impl::start()
+{
+    std::lock_guard<std::mutex> lock(d_mutex);
+    d_core.set_channel_tap(pmt::is_pair(message_subscribers(d_port_channel_iq)),
+                           CHANNEL_IQ_CHUNK_S);
+    return true;
+}
+
+// Each tag channel's samples (docs/detector.md "Channel IQ"), CHANNEL_IQ_CHUNK_S
+// at a time: tag, time (receiver time of iq[0]), rate (channel samples/s),
+// carrier_offset_hz (the nominal carrier from the channel's centre), iq.
+void pulse_detector_impl::publish_channel_iq(bool flush)
+{
+    if (!d_core.channel_tap())
+        return;
+    d_chunks.clear();
+    d_core.take_channel_iq(d_chunks, flush);
+    for (const auto& c : d_chunks) {
+        pmt::pmt_t m = pmt::make_dict();
+        m = pmt::dict_add(m, pmt::mp("tag"), pmt::from_long(c.tag));
+        m = pmt::dict_add(m,
+                          pmt::mp("time"),
+                          pmt::from_double(sample_time(d_core.input_sample_of(double(c.first)))));
+        m = pmt::dict_add(m, pmt::mp("rate"), pmt::from_double(d_core.channel_rate()));
+        m = pmt::dict_add(m, pmt::mp("carrier_offset_hz"), pmt::from_double(c.carrier_offset_hz));
+        m = pmt::dict_add(m, pmt::mp("iq"), pmt::init_c32vector(c.iq.size(), c.iq.data()));
+        message_port_pub(d_port_channel_iq, m);
+    }
+}
+
 bool pulse_detector_impl::stop()
 {
     std::lock_guard<std::mutex> lock(d_mutex);
+    publish_channel_iq(true);
     // the pulses the folds still hold (K-pulse mode), then all that waits for poses
     d_dets.clear();
     d_core.flush(d_dets);

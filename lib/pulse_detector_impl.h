@@ -49,7 +49,9 @@ private:
     mutable std::mutex d_mutex;
     // tag_state messages fed back: all, used, dropped as malformed or out of range
     uint64_t d_states_received = 0, d_states_used = 0, d_states_dropped = 0;
-    const pmt::pmt_t d_port_pulses, d_port_pose, d_port_channel_state, d_port_tag_state;
+    const pmt::pmt_t d_port_pulses, d_port_pose, d_port_channel_state, d_port_tag_state,
+        d_port_channel_iq;
+    std::vector<channel_chunk> d_chunks;
 
     double sample_time(double sample) const;
     void handle_pose(const pmt::pmt_t& msg);
@@ -59,6 +61,7 @@ private:
     void flush_pending(double stream_time, bool final);
     void emit(const pending_pulse& p);
     void publish_channel_states();
+    void publish_channel_iq(bool flush);
     void warn_bad_input(uint64_t stream_samples);
 
 public:
@@ -71,6 +74,7 @@ public:
                         bool expect_pose);
     ~pulse_detector_impl() override;
 
+    bool start() override;
     bool stop() override;
     int work(int noutput_items,
              gr_vector_const_void_star& input_items,

@@ -152,6 +152,31 @@ def test_an_iq_mission_writes_its_flight_record(mission_record):
         assert json.load(f)["global"]["gyrocopter:recording_complete"] is True
 
 
+def test_an_iq_mission_record_holds_each_tags_first_detection_clip(mission_record):
+    """The clip of each tag's first detection (docs/field.md "The flight record"),
+    cut from the detector's channel output: from 1 s before the tag's first pulse
+    (or the channel's start), 5 s; its loudest 20 ms is a pulse of that tag."""
+    import wave
+    from gnuradio.gyrocopter.analysis.clip import AUDIO_RATE
+    meta, streams, _ = read_flight_record(str(mission_record))
+    pulses = streams["pulses"]
+    heard = sorted({p["tag"] for p in pulses})
+    clips = {c["tag"]: c for c in streams["clips"]}
+    assert sorted(clips) == heard and meta["counts"]["clips"] == len(heard) >= 3
+    for tag, c in clips.items():
+        times = sorted(p["time"] for p in pulses if p["tag"] == tag)
+        assert c["first_pulse_time"] == times[0]
+        assert c["start_time"] == pytest.approx(max(0.0, times[0] - 1.0), abs=0.01)
+        assert c["seconds"] == pytest.approx(5.0 - max(0.0, 1.0 - times[0]), abs=0.01)
+        with wave.open(str(mission_record / c["wav"])) as w:
+            audio = np.frombuffer(w.readframes(w.getnframes()), dtype="<i2").astype(float)
+        frame = AUDIO_RATE // 50
+        energy = [np.sum(audio[i:i + frame] ** 2) for i in range(0, audio.size - frame, frame // 2)]
+        loudest = c["start_time"] + np.argmax(energy) * (frame // 2) / AUDIO_RATE + 0.01
+        assert min(abs(loudest - t) for t in times) < 0.03, (tag, loudest, times[:6])
+        assert (mission_record / c["png"]).stat().st_size > 1000
+
+
 def test_an_iq_mission_record_replays_like_a_flight(mission_record, tmp_path):
     out = tmp_path / "replay"
     proc = subprocess.run([*CLI, "replay", str(mission_record), "-o", str(out), "--quiet",

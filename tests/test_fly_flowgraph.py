@@ -152,7 +152,10 @@ def test_the_b200mini_flowgraphs_serve_the_operator_page(name):
               ("telemetry", "pose", "web_page", "pose"),
               ("detector", "channel_state", "web_page", "channel_state"),
               ("detector", "channel_state", "zmq_pub", "in"),
-              ("web_page", "actions", "recorder", "actions")):
+              ("web_page", "actions", "recorder", "actions"),
+              # the confirmation clip: the page's Listen and the record's clips/
+              ("detector", "channel_iq", "web_page", "channel_iq"),
+              ("detector", "channel_iq", "recorder", "channel_iq")):
         assert c in conns, c
     # the page shows the detector's own settings: one dict feeds both
     assert page["parameters"]["detector"] == "detector_settings"

@@ -31,28 +31,91 @@ counted (``n_dropped``); a write error is logged and noted, never fatal.
 from __future__ import annotations
 
 import os
+import queue
+import threading
 
 import pmt
 from gnuradio import gr
 
 from .pmtdict import from_pmt
-from .recordings.flight_record import DEFAULT_BASE, RECORDING, STREAMS, FlightRecord, \
+from .analysis.channel_clips import ChannelHistory, FirstDetectionClips
+from .recordings.flight_record import DEFAULT_BASE, MESSAGE_STREAMS, RECORDING, FlightRecord, \
     new_flight_dir, read_check_file
 from .sigmf_sink_block import sigmf_sink
 
 PORT_POSE = pmt.intern("pose")
+PORT_CHANNEL_IQ = pmt.intern("channel_iq")
 
 
 class _RecordPorts:
     """The JSON-lines message ports of a flight record (shared by both blocks)."""
 
-    def _register_streams(self):
+    def _register_streams(self, tag_names=()):
         self.n_dropped = 0
         # GNU Radio's Python gateway calls a handler by its name on the block,
         # so each port gets a named method (no lambda)
-        for kind in STREAMS:
+        for kind in MESSAGE_STREAMS:
             self.message_port_register_in(pmt.intern(kind))
             self.set_msg_handler(pmt.intern(kind), getattr(self, f"_on_{kind}"))
+        # the clip of each tag's first detection, from the detector's channel_iq
+        # (analysis.channel_clips; clips/ and clips.jsonl)
+        self.clip_names = list(tag_names or ())
+        self.first_clips = (FirstDetectionClips(ChannelHistory())
+                            if "clips" in self.record.streams else None)
+        self.n_bad_channel_iq = 0
+        self._clip_queue = queue.Queue()
+        self._clip_thread = None
+        self.message_port_register_in(PORT_CHANNEL_IQ)
+        self.set_msg_handler(PORT_CHANNEL_IQ, self._on_channel_iq)
+
+    def _on_channel_iq(self, msg):
+        if self.first_clips is None:
+            return
+        try:
+            self.first_clips.history.add(from_pmt(msg))
+        except Exception as exc:   # a bad message is dropped, never fatal
+            self.n_bad_channel_iq += 1
+            if self.n_bad_channel_iq <= 10 or self.n_bad_channel_iq % 100 == 0:
+                self.logger.warn(f"channel_iq: dropping a message ({self.n_bad_channel_iq} so "
+                                 f"far): {exc}")
+            return
+        self._write_clips(self.first_clips.ready())
+
+    def _write_clips(self, clips):
+        """Hand clips to the writer thread: drawing a spectrogram takes a few
+        hundred ms, which the handler (the IQ sink's thread) must not wait for."""
+        if not clips:
+            return
+        if self._clip_thread is None:
+            self._clip_thread = threading.Thread(target=self._clip_writer, daemon=True,
+                                                 name="flight_record-clips")
+            self._clip_thread.start()
+        for item in clips:
+            self._clip_queue.put(item)
+
+    def _clip_writer(self):
+        while True:
+            item = self._clip_queue.get()
+            if item is None:
+                return
+            clip, first = item
+            try:
+                name = (self.clip_names[clip.tag] if clip.tag < len(self.clip_names)
+                        else f"tag{clip.tag}")
+                self.record.write_clip(clip, name, first)
+            except Exception as exc:  # noqa: BLE001  (never out of the thread)
+                self.logger.error(f"clip of tag {clip.tag}: not written: {exc!r}")
+
+    def flush_clips(self):
+        """At the flight's end: the first detections' clips not yet written, cut
+        to the channel there is; waits until every clip is written."""
+        if self.first_clips is None:
+            return
+        self._write_clips(self.first_clips.flush())
+        if self._clip_thread is not None:
+            self._clip_queue.put(None)
+            self._clip_thread.join()
+            self._clip_thread = None
 
     def _on_pulses(self, msg):
         self._on_stream("pulses", msg)
@@ -81,6 +144,9 @@ class _RecordPorts:
                 self.record.action(d)        # checked, with its flight UTC in the log
             else:
                 self.record.write(kind, d)
+            if kind == "pulses" and self.first_clips is not None \
+                    and isinstance(d.get("tag"), int) and isinstance(d.get("time"), float):
+                self.first_clips.pulse(d["tag"], d["time"])
         except Exception as exc:   # a bad message is dropped, never fatal
             self.n_dropped += 1
             self.logger.warn(f"{kind}: dropping a message: {exc}")
@@ -147,7 +213,7 @@ class flight_record(sigmf_sink, _RecordPorts):
         self.directory = directory
         self.stopped_early = None    # why the flight was cut short (set before stop), or None
         self.logger.info(f"flight record: {directory}")
-        self._register_streams()
+        self._register_streams(tag_names)
         self.set_msg_handler(PORT_POSE, self._on_pose)
 
     def _on_pose(self, msg):
@@ -165,6 +231,7 @@ class flight_record(sigmf_sink, _RecordPorts):
 
     def stop(self):
         sigmf_sink.stop(self)
+        self.flush_clips()
         if self.write_error:
             self.record.errors.append(self.write_error)
         if self.stopped_early:

@@ -28,6 +28,8 @@ def _value_to_pmt(value):
         return pmt.from_double(float(value))
     if isinstance(value, str):
         return pmt.intern(value)
+    if isinstance(value, np.ndarray) and np.iscomplexobj(value):   # samples (channel_iq)
+        return pmt.init_c32vector(value.size, np.asarray(value, dtype=np.complex64).ravel())
     if isinstance(value, (list, tuple, np.ndarray)):
         return pmt.init_f64vector(len(value), np.asarray(value, dtype=np.float64).tolist())
     if isinstance(value, dict):
@@ -60,6 +62,9 @@ def _value_from_pmt(v):
         return float(pmt.to_double(v))
     if pmt.is_symbol(v):
         return pmt.symbol_to_string(v)
+    if pmt.is_c32vector(v) or pmt.is_c64vector(v):       # samples (channel_iq) stay complex
+        return np.asarray(pmt.to_python(v),
+                          dtype=np.complex64 if pmt.is_c32vector(v) else np.complex128)
     if pmt.is_f64vector(v) or pmt.is_f32vector(v) or pmt.is_uniform_vector(v):
         return np.asarray(pmt.to_python(v), dtype=float)
     if pmt.is_dict(v):

@@ -7,6 +7,10 @@ feed, which validates it, converts ENU to lat/lon about the configured
 origin and pushes it to every open page over server-sent events. The
 ``status`` input takes the commander's status (who is in control, mode,
 armed) and vehicle status (battery_pct, gps_fix) for the page's vehicle line.
+The ``channel_iq`` input takes the pulse detector's channel samples
+(``channel_iq`` port): the page plays the last CLIP_S seconds of a
+selected tag's channel as a receiver would sound them and shows their
+spectrogram (``/clip/<tag>.wav``, ``.png``; analysis.channel_clips).
 The ``channel_state`` input takes the pulse detector's channel states
 (once a second per tag channel: noise floor, CW mask, pulses, false-alarm
 budget), shown per channel beside the detector's settings (``detector``).
@@ -34,6 +38,7 @@ import itertools
 import pmt
 from gnuradio import gr
 
+from .analysis.channel_clips import ChannelHistory
 from .pmtdict import from_pmt, to_pmt
 from .web import Feed, WebMapServer
 from .web.actions import PLANNER_ACTIONS, Actions, token_notice
@@ -45,6 +50,9 @@ PORT_GCS = pmt.intern("gcs")
 PORT_PLANNER_COMMANDS = pmt.intern("planner_commands")
 PORT_PLANNER_STATE = pmt.intern("planner_state")
 PORT_ACTIONS = pmt.intern("actions")
+PORT_CHANNEL_IQ = pmt.intern("channel_iq")
+CLIP_S = 5.0                # the page's clip: the last seconds of the channel
+CLIP_HISTORY_S = 10.0
 
 class web_map(gr.basic_block):
     """Live map in the browser (see module docstring).
@@ -81,9 +89,14 @@ class web_map(gr.basic_block):
                                                detector=detector)
         self.actions = (self._make_actions(token_file, tag_freqs, tag_names)
                         if actions and not self.off else None)
+        # the last seconds of each tag's channel (the detector's channel_iq), for
+        # the page's confirmation clip (analysis.channel_clips)
+        self.clip_history = None if self.off else ChannelHistory(CLIP_HISTORY_S)
+        self.n_bad_channel_iq = 0
         self.server = None if self.off else WebMapServer(self.feed, bind=bind, port=port,
                                                          actions=self.actions,
-                                                         on_action=self._record_action)
+                                                         on_action=self._record_action,
+                                                         clips=self._clip)
         # (GNU Radio calls a Python handler by its method name: one method per port)
         for port_name, handler in (("pulses", self._on_pulse), ("estimates", self._on_estimate),
                                    ("pose", self._on_pose), ("setpoints", self._on_setpoint),
@@ -93,6 +106,8 @@ class web_map(gr.basic_block):
             self.set_msg_handler(p, handler)
         self.message_port_register_in(PORT_STATUS)
         self.set_msg_handler(PORT_STATUS, self._on_status)
+        self.message_port_register_in(PORT_CHANNEL_IQ)
+        self.set_msg_handler(PORT_CHANNEL_IQ, self._on_channel_iq)
         self.message_port_register_out(PORT_COMMANDS)
         self.message_port_register_out(PORT_GCS)
         self.message_port_register_in(PORT_PLANNER_STATE)
@@ -150,6 +165,29 @@ class web_map(gr.basic_block):
 
     def _on_planner_state(self, msg):
         self._to_feed("planner state", self.feed.update_planner if not self.off else None, msg)
+
+    def _on_channel_iq(self, msg):
+        if self.off:
+            return
+        try:
+            self.clip_history.add(from_pmt(msg))
+        except Exception as exc:  # noqa: BLE001  (no exception leaves a handler)
+            self.n_bad_channel_iq += 1
+            if self.n_bad_channel_iq <= 10 or self.n_bad_channel_iq % 100 == 0:
+                self.logger.warn(f"dropping channel_iq message ({self.n_bad_channel_iq} so far): "
+                                 f"{exc}")
+
+    def _clip(self, tag, kind):
+        """The page's confirmation clip of ``tag``: the last CLIP_S of its channel as
+        WAV or as a spectrogram PNG (bytes), None before the channel has any."""
+        clip = self.clip_history.clip(tag, CLIP_S)
+        if clip is None:
+            return None
+        if kind == "wav":
+            return clip.wav_bytes()
+        name = next((r["name"] for r in self.feed.snapshot(full=False)["tags"]
+                     if r["tag"] == tag), f"tag{tag}")
+        return clip.png_bytes(f"{name}: the last {clip.seconds:.1f} s of its channel")
 
     def _to_feed(self, what, update, msg):
         """Hand a status-like message to the feed's ``update``; never raises."""

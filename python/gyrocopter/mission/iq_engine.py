@@ -429,6 +429,8 @@ class IQMission:
         tb.msg_connect(p["tracker"], "estimates", rec, "estimates")
         tb.msg_connect(p["planner"], "setpoints", rec, "setpoints")
         tb.msg_connect(p["tag_state"], "tag_state", rec, "tag_states")
+        # each tag's channel: the clip of its first detection (clips/)
+        tb.msg_connect(p["detector"], "channel_iq", rec, "channel_iq")
         return rec
 
     def _drain_record(self):

@@ -23,6 +23,9 @@ A ``FlightRecord`` is the writer every flight shares: the live flowgraph
   flight's UTC; ``action``): one JSON object per message (core.jsonlines:
   flushed per line, fsync'ed every second, a torn last line skipped on
   reading);
+* ``clips/`` and ``clips.jsonl``: the confirmation clip of each tag's first
+  detection (``write_clip``; analysis.channel_clips), a WAV and a
+  spectrogram PNG each, listed one JSON line per clip;
 * ``check.json``: the pre-flight check this flight started from
   (``write_check``; analysis.preflight's checklist), written atomically, its
   verdict in flight.json's ``check``;
@@ -51,7 +54,10 @@ META = "flight.json"
 LOG = "flight.log"
 RECORDING = "recording"            # SigMF base name inside the folder
 TLOG = "recording.tlog"
-STREAMS = ("pulses", "estimates", "setpoints", "commander", "tag_states", "actions")
+STREAMS = ("pulses", "estimates", "setpoints", "commander", "tag_states", "actions", "clips")
+# the streams a message port writes (clips.jsonl is written by write_clip)
+MESSAGE_STREAMS = STREAMS[:-1]
+CLIP_DIR = "clips"
 CHECK = "check.json"
 CHECK_STATUSES = ("pass", "warn", "fail")
 # the live flowgraph's flights: <base>/flights/<UTC>/ (docs/field.md)
@@ -94,6 +100,7 @@ def record_paths(directory):
            "recording": os.path.join(d, RECORDING), "tlog": os.path.join(d, TLOG)}
     out.update({k: os.path.join(d, f"{k}.jsonl") for k in STREAMS})
     out["check"] = os.path.join(d, CHECK)
+    out["clip_dir"] = os.path.join(d, CLIP_DIR)
     return out
 
 
@@ -294,6 +301,43 @@ class FlightRecord:
         if written:
             self.log(f"operator action: {entry['text'] or entry['action']} "
                      f"(flight {entry['flight_utc'] or 'time unknown'})")
+        return written
+
+    # -- confirmation clips --------------------------------------------------------
+    def write_clip(self, clip, name, first_pulse_time):
+        """The clip of a tag's first detection (an analysis.channel_clips.Clip) ->
+        ``clips/tag<N>_<start>s.wav`` and ``.png`` (each written under a temporary
+        name and renamed) and a line of ``clips.jsonl``: tag, name, first_pulse_time,
+        start_time, seconds, rate, carrier_offset_hz, wav, png (paths in the
+        record). False when not written (a write error, logged and noted)."""
+        if "clips" not in self.streams:
+            return False
+        base = f"tag{clip.tag}_{max(0.0, clip.start_s):.1f}s"
+        rel = {ext: os.path.join(CLIP_DIR, base + "." + ext) for ext in ("wav", "png")}
+        try:
+            wav = clip.wav_bytes()
+            png = clip.png_bytes(f"{name} first heard at {first_pulse_time:.2f} s")
+        except ValueError as exc:       # a channel too narrow for the audio band
+            self.log(f"clip of {name}: not made: {exc}", level="warn")
+            return False
+        try:
+            os.makedirs(self.paths["clip_dir"], exist_ok=True)
+            for ext, body in (("wav", wav), ("png", png)):
+                with atomic_write(os.path.join(self.directory, rel[ext]), "wb") as f:
+                    f.write(body)
+        except OSError as exc:
+            with self._lock:
+                self._error(exc)
+                self._write_meta()
+            return False
+        entry = {"tag": int(clip.tag), "name": str(name), "first_pulse_time": float(first_pulse_time),
+                 "start_time": float(clip.start_s), "seconds": float(clip.seconds),
+                 "rate": float(clip.rate), "carrier_offset_hz": float(clip.carrier_offset_hz),
+                 "wav": rel["wav"], "png": rel["png"]}
+        written = self.write("clips", entry)
+        if written:
+            self.log(f"clip of {name}'s first detection: {rel['wav']} ({clip.seconds:.1f} s "
+                     f"from {clip.start_s:.1f} s)")
         return written
 
     # -- errors and the log ------------------------------------------------------

@@ -387,6 +387,7 @@ class Feed:
                         "commander_state": None, "commander_text": None,
                         "battery_time_left_s": None}
         self.actions_enabled = False
+        self.clips_enabled = False                # the server serves /clip/<tag>.wav (.png)
         self.action_log = collections.deque(maxlen=50)
         self.planner = None                       # the planner's operator state (update_planner)
         self._grown = {}                          # tag -> what its ellipse is grown from
@@ -450,7 +451,7 @@ class Feed:
                 "flight_utc": None if self.flight_time is None
                 else self._flight_utc(self.flight_time),
                 "vehicle": dict(self.vehicle, **self._flight_time_left()),
-                "actions_enabled": self.actions_enabled,
+                "actions_enabled": self.actions_enabled, "clips_enabled": self.clips_enabled,
                 "actions": list(self.action_log), "planner": self.planner,
                 "channels": [self._channel_now(self.channels[k]) for k in sorted(self.channels)],
                 "detector": self.detector}

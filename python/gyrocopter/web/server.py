@@ -51,6 +51,9 @@ _STATIC = {"/": ("index.html", "text/html; charset=utf-8"),
 MAX_ACTION_BODY = 4096
 _TYPES = {".js": "text/javascript; charset=utf-8", ".css": "text/css; charset=utf-8",
           ".png": "image/png", ".svg": "image/svg+xml"}
+# the confirmation clip of a tag (docs/web_map.md "Confirmation clip")
+_CLIP_NAME = re.compile(r"^/clip/([0-9]{1,2})\.(wav|png)$")
+_CLIP_TYPES = {"wav": "audio/wav", "png": "image/png"}
 _LEAFLET_NAME = re.compile(r"^/leaflet/((?:images/)?[A-Za-z0-9_-]+(?:\.[A-Za-z0-9]+)+)$")
 _HEADERS = {"Content-Security-Policy": "default-src 'self'; img-src 'self' data:; "
                                        "style-src 'self'; connect-src 'self'",
@@ -159,6 +162,9 @@ class _Handler(BaseHTTPRequestHandler):
         if path == "/status":               # the state without track and pulses (the panel)
             return self._send(200, self.app.feed.snapshot_json(full=False).encode(),
                               "application/json")
+        m = _CLIP_NAME.match(path)
+        if m:
+            return self._clip(int(m.group(1)), m.group(2))
         m = _LEAFLET_NAME.match(path)
         if m:
             body = self.app.leaflet_file(m.group(1))
@@ -168,6 +174,20 @@ class _Handler(BaseHTTPRequestHandler):
             return self._send(200, body, _TYPES.get(os.path.splitext(path)[1],
                                                     "application/octet-stream"))
         return self._not_found()
+
+    def _clip(self, tag, kind):
+        if self.app.clips is None:
+            return self._not_found("this flowgraph has no channel audio (connect the pulse "
+                                   "detector's channel_iq to the web map)")
+        try:
+            body = self.app.clips(tag, kind)
+        except Exception:  # noqa: BLE001  (a clip that cannot be made is a 500, never a crash)
+            self.app.handler_errors += 1
+            log.warning("web map: the clip of tag %d failed", tag, exc_info=True)
+            return self._send(500, b"the clip could not be made\n", "text/plain; charset=utf-8")
+        if body is None:
+            return self._not_found(f"no channel audio of tag {tag} yet")
+        return self._send(200, body, _CLIP_TYPES[kind])
 
     def _events(self):
         app = self.app
@@ -208,6 +228,9 @@ class _Handler(BaseHTTPRequestHandler):
 class WebMapServer:
     """The web map's HTTP server over a ``Feed`` (see module docstring).
 
+    ``clips``: callable(tag, "wav" | "png") -> the bytes of the tag's
+    confirmation clip (the last seconds of its channel) or None (not heard
+    yet), served at ``/clip/<tag>.wav`` and ``.png``; None: no clips (404).
     ``on_action``: called with each accepted action as the feed noted it
     (action, tag, text, unix_s, flight_time, flight_utc; web_map's ``actions``
     port to the flight record). Binding happens here (a port in use is a
@@ -217,7 +240,8 @@ class WebMapServer:
     """
 
     def __init__(self, feed, bind=DEFAULT_BIND, port=DEFAULT_PORT, state_period_s=1.0,
-                 leaflet_dir=LEAFLET_DIR, static_dir=STATIC_DIR, actions=None, on_action=None):
+                 leaflet_dir=LEAFLET_DIR, static_dir=STATIC_DIR, actions=None, on_action=None,
+                 clips=None):
         port_f = validate.in_range("port", port, 0, 65535)
         if port_f != int(port_f):
             raise ValueError(f"port must be an integer in [0, 65535], got {port!r}")
@@ -227,6 +251,9 @@ class WebMapServer:
         self.feed = feed
         self.actions = actions              # web.actions.Actions, or None: read-only
         self.on_action = on_action          # callable(record) per accepted action (the record)
+        # callable(tag, "wav" | "png") -> bytes or None: the tag's confirmation clip
+        self.clips = clips
+        feed.clips_enabled = clips is not None
         feed.actions_enabled = actions is not None
         self.leaflet_dir = leaflet_dir
         self.static_dir = static_dir

@@ -38,6 +38,36 @@
   panel.appendChild(actions);
   panel.appendChild(detector);
   panel.appendChild(channels);
+  // the confirmation clip: the last seconds of a tag's channel, heard and seen
+  var clipBox = el("div", "op-clip");
+  clipBox.id = "op-clip";
+  clipBox.hidden = true;
+  var clipTag = el("select", "op-tag");
+  clipTag.id = "op-clip-tag";
+  var listen = el("button", "op-btn", "Listen");
+  listen.id = "op-listen"; listen.type = "button";
+  var clipText = el("div", "op-clip-text", "");
+  clipText.id = "op-clip-text";
+  var clipAudio = el("audio", "op-clip-audio");
+  clipAudio.id = "op-clip-audio"; clipAudio.controls = true; clipAudio.preload = "auto";
+  var clipImg = el("img", "op-clip-img");
+  clipImg.id = "op-clip-img"; clipImg.alt = "spectrogram of the clip";
+  clipImg.hidden = true;
+  [el("span", "", "Confirmation clip: "), clipTag, listen, clipText, clipAudio, clipImg]
+    .forEach(function (e) { clipBox.appendChild(e); });
+  panel.appendChild(clipBox);
+  listen.addEventListener("click", function () {
+    var tag = Number(clipTag.value), at = Date.now();
+    var name = clipTag.options[clipTag.selectedIndex] ? clipTag.options[clipTag.selectedIndex].text : "tag" + tag;
+    op.clipAsked = tag;
+    clipText.textContent = name + ": the last seconds of its channel – loading";
+    clipImg.onload = function () { clipImg.hidden = false; clipText.textContent = name + ": the last seconds of its channel"; };
+    clipImg.onerror = function () { clipImg.hidden = true; clipText.textContent = name + ": no channel audio yet"; };
+    clipImg.src = "clip/" + tag + ".png?at=" + at;
+    clipAudio.src = "clip/" + tag + ".wav?at=" + at;
+    var p = clipAudio.play();
+    if (p && p.catch) p.catch(function () { /* no audio device (a headless test): the controls stay */ });
+  });
   panel.hidden = false;
 
   var token = el("input", "op-token");
@@ -167,6 +197,15 @@
     });
     if (keep) select.value = keep;
     actions.hidden = !st.actions_enabled;
+    var keepClip = clipTag.value;
+    while (clipTag.firstChild) clipTag.removeChild(clipTag.firstChild);
+    (st.tags || []).forEach(function (r) {
+      var o = el("option", "", r.name);
+      o.value = String(r.tag);
+      clipTag.appendChild(o);
+    });
+    if (keepClip) clipTag.value = keepClip;
+    clipBox.hidden = !st.clips_enabled;
   }
 
   function tagName(st, tag) {
