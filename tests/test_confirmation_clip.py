@@ -292,7 +292,8 @@ def test_listen_plays_the_clip_and_shows_its_spectrogram_in_headless_chromium(pa
         wait_for(driver, "return document.getElementById('op-clip-audio').readyState >= 1",
                  what="the audio loaded")
         duration = driver.execute_script("return document.getElementById('op-clip-audio').duration")
-        assert duration == pytest.approx(5.0, abs=1.5)
+        first, last = wm.clip_history.span(1)
+        assert duration == pytest.approx(min(5.0, last - first), abs=0.01)    # the whole clip
         src = driver.execute_script("return document.getElementById('op-clip-audio').src")
         assert "/clip/1.wav" in src
         assert driver.find_element("id", "op-clip-text").text == \
