@@ -1,7 +1,9 @@
 """PMT dict <-> Python dict, the one place messages cross into GNU Radio.
 
 Keys are symbols; floats become doubles, ints longs, bools PMT bools,
-strings symbols and numpy/list vectors f64vectors (docs/architecture.md, "Messages").
+strings symbols and numpy/list vectors f64vectors, except complex numpy vectors
+(samples: the pulse detector's channel_iq), which are c32vectors and come back
+complex64 (docs/architecture.md, "Messages").
 """
 from __future__ import annotations
 
