@@ -162,3 +162,15 @@ def test_a_checkpoint_keeps_each_particle_tag_height(tmp_path):
     # a level flight never draws the height (its bearing does not depend on it)
     level = track_tag([dict(p, roll=0.0, pitch=0.0) for p in pulses], 0)
     assert "tag_z" not in level.filter(2).pf.aux
+
+
+def test_a_scenario_sets_the_attitude_options_and_bad_ones_name_their_key():
+    from gnuradio.gyrocopter.core.scenario import ScenarioError, scenario_from_dict
+    from gnuradio.gyrocopter.mission.setup import tracker_config
+    d = load_scenario("suite/attitude").to_dict()
+    d["estimator"].update(use_attitude=False, tag_height_sd_m=10.0)
+    config = tracker_config(scenario_from_dict(d), "pseudo_bearing")
+    assert config.use_attitude is False and config.tag_height_sd_m == 10.0
+    d["estimator"]["tag_height_sd_m"] = -1.0
+    with pytest.raises(ScenarioError, match="estimator.tag_height_sd_m"):
+        scenario_from_dict(d)

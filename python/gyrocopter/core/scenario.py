@@ -502,11 +502,17 @@ class EstimatorSpec:
                                               minimum=0.0, maximum=45.0)
     boresight_tag_sd_deg: Optional[float] = _spec("float", default=None, optional=True,
                                                   minimum=0.0, maximum=45.0)
+    # the bearing in the tilted airframe's plane and the tags' height spread there
+    # (docs/tracker.md "Attitude")
+    use_attitude: Optional[bool] = _spec("bool", default=None, optional=True)
+    tag_height_sd_m: Optional[float] = _spec("float", default=None, optional=True,
+                                             minimum=0.0, maximum=1000.0)
 
     # the TrackerConfig fields a scenario may set (estimation.tracker.TrackerConfig)
     TRACKER_OPTIONS = ("model", "n_particles", "m", "max_gap", "offset_drift_db",
                        "outlier_prob", "localize_updates", "localize_max_bimodality",
-                       "boresight_sd_deg", "boresight_tag_sd_deg")
+                       "boresight_sd_deg", "boresight_tag_sd_deg", "use_attitude",
+                       "tag_height_sd_m")
 
     def tracker_options(self):
         """TrackerConfig fields this section sets beyond the paper's model (nulls left out)."""
