@@ -174,3 +174,22 @@ def test_a_scenario_sets_the_attitude_options_and_bad_ones_name_their_key():
     d["estimator"]["tag_height_sd_m"] = -1.0
     with pytest.raises(ScenarioError, match="estimator.tag_height_sd_m"):
         scenario_from_dict(d)
+
+
+def test_windows_carry_the_attitude_to_the_tracker():
+    # the IQ chain and the flowgraphs feed the tracker windows (rssi_differencer):
+    # the attitude must survive the windowing, a level pulse reading as roll = pitch = 0
+    from gnuradio.gyrocopter.core.messages import validate_window
+    from gnuradio.gyrocopter.estimation.tracker import pulses_of_window
+    from gnuradio.gyrocopter.estimation.windows import window_from_pulses
+    base = dict(tag=1, rssi_db=-60.0, x=10.0, y=20.0, z=60.0, yaw=0.3)
+    pulses = [dict(base, time=1.0, roll=0.1, pitch=-0.2), dict(base, time=2.0)]
+    window = validate_window(window_from_pulses(pulses))
+    np.testing.assert_array_equal(window["roll"], [0.1, 0.0])
+    back = pulses_of_window(window)
+    assert [(p["roll"], p["pitch"]) for p in back] == [(0.1, -0.2), (0.0, 0.0)]
+    assert "roll" not in window_from_pulses([dict(base, time=1.0), dict(base, time=2.0)])
+    with pytest.raises(MessageError, match="'roll'"):
+        validate_window(dict(window, roll=np.array([0.1, 0.0, 0.2])))
+    with pytest.raises(MessageError, match="'pitch'"):
+        validate_window({k: v for k, v in window.items() if k != "pitch"})

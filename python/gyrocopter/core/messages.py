@@ -150,7 +150,9 @@ def validate_window(msg):
     m = msg["m"]
     if m < 2:
         raise MessageError(f"window: key 'm' must be >= 2, got {m}")
-    for key in ("rssi_db", "time_s", "x", "y", "z", "yaw"):
+    validate(msg, {}, "window", {"roll": "vec", "pitch": "vec"})
+    _attitude_pair(msg, "window")
+    for key in ("rssi_db", "time_s", "x", "y", "z", "yaw") + tuple(k for k in ATTITUDE if k in msg):
         if len(msg[key]) != m:
             raise MessageError(f"window: key '{key}' has length {len(msg[key])}, expected m={m}")
     if len(msg["diff_db"]) != m - 1:

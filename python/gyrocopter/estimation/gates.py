@@ -174,7 +174,8 @@ class ValueGates:
                 raise ImplausibleMessage("position_range", f"key '{key}' outside the plausible "
                                          f"range [{lo:g}, {hi:g}]: {msg[key]!r}")
         for key in ("roll", "pitch"):
-            if key in msg and not abs(float(msg[key])) <= DEFAULT_MAX_TILT_RAD:
+            if key in msg and not np.all(np.abs(np.asarray(msg[key], dtype=float))
+                                         <= DEFAULT_MAX_TILT_RAD):
                 raise ImplausibleMessage("attitude_range", f"key '{key}' beyond the plausible "
                                          f"tilt {DEFAULT_MAX_TILT_RAD:.3f} rad: {msg[key]!r}")
 

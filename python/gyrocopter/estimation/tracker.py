@@ -119,7 +119,7 @@ def validate_dual_pulse(msg):
 
 def pulses_of_window(window):
     """The m pulses (dicts with tag, time, rssi_db, x, y, z, yaw and, when the
-    window carries it, rssi_sigma_db) a window was built from."""
+    window carries them, rssi_sigma_db, roll and pitch) a window was built from."""
     sig = window.get("rssi_sigma_db")
     out = [{"tag": window["tag"], "time": float(window["time_s"][k]),
             "rssi_db": float(window["rssi_db"][k]), "pose_valid": True,
@@ -129,6 +129,9 @@ def pulses_of_window(window):
     if sig is not None and len(sig) == len(out):
         for p, s in zip(out, sig):
             p["rssi_sigma_db"] = float(s)
+    if "roll" in window and "pitch" in window:
+        for p, r, q in zip(out, window["roll"], window["pitch"]):
+            p["roll"], p["pitch"] = float(r), float(q)
     return out
 
 

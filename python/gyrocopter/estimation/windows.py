@@ -59,7 +59,7 @@ def window_from_pulses(pulses, tag=None):
     if len(pulses) < 2:
         raise ValueError("a window needs at least 2 pulses")
     rssi = np.array([p["rssi_db"] for p in pulses], dtype=float)
-    return {
+    window = {
         "tag": int(pulses[-1]["tag"] if tag is None else tag),
         "time": float(pulses[-1]["time"]),
         "m": len(pulses),
@@ -74,6 +74,12 @@ def window_from_pulses(pulses, tag=None):
         # low SNR"), 0 where a pulse has none: the tracker adds it to sigma_db
         "rssi_sigma_db": np.array([p.get("rssi_sigma_db", 0.0) for p in pulses], dtype=float),
     }
+    if any("roll" in p for p in pulses):
+        # the antenna's attitude (docs/architecture.md "Conventions"); a pulse without
+        # it was level
+        for key in ("roll", "pitch"):
+            window[key] = np.array([p.get(key, 0.0) for p in pulses], dtype=float)
+    return window
 
 
 class RssiWindower:
