@@ -62,6 +62,7 @@ import numpy as np
 from ..core.messages import MessageError, validate_estimate, validate_pose
 from ..core.validate import check_area, finite, non_negative, positive
 from .search import SEARCH_PATTERNS, search_waypoints
+from .sortie import choose_sortie_tags
 
 ALGORITHM1_MODES = ("continuous", "discretized")
 # every mode a mission or the planner block can ask for; "informative" is
@@ -166,6 +167,13 @@ def limit_norm(vector, limit):
     return vector * (limit / n) if n > limit else vector
 
 
+DEFAULT_SORTIE_WORK_S = 30.0   # s of localization per tag once reached (docs/planner.md)
+DEFAULT_SORTIE_MARGIN_S = 30.0  # s a sortie's tags must fit with to be taken up
+DEFAULT_SORTIE_REACH_M = 100.0  # m from a tag's mean a sortie must come to localize it
+RETURN_RESERVE = "reserve"     # return_reason: the flight-time reserve was reached
+RETURN_NOTHING_IN_REACH = "nothing in reach"   # no tag left this battery can do
+
+
 class _Belief:
     __slots__ = ("tag", "mean", "cov", "time", "localized", "n_updates")
 
@@ -222,6 +230,16 @@ class Planner:
         ``reserve_s`` it sends the vehicle home in time (``_plan_reserve``);
         ``update_battery`` refines it with the autopilot's own time remaining
     reserve_s : flight time to land with (s), over the flight home at cruise
+    sortie_work_s : with a budget, the seconds of localization one tag is
+        expected to need once reached; a sortie works only on the tags it can
+        reach, localize and come back from with the reserve (``_choose_sortie``,
+        planning/sortie.py), and turns home early when none of the tags left fits
+        what this battery has left but one would fit a fresh battery
+        (docs/planner.md "Endurance")
+    sortie_margin_s : with a budget, the seconds to spare a sortie's tags must fit
+        with to be taken up (once taken, kept while they fit without)
+    sortie_reach_m : with a budget, how near a tag's mean (m) a sortie must come
+        to localize it (its ``sortie_work_s`` counts from there)
     """
 
     MODES = ALGORITHM1_MODES   # what this class implements (subclasses add theirs)
@@ -233,7 +251,8 @@ class Planner:
                  sigma_q=2.0, n_tags=None, orbit_radius_m=0.0,
                  estimate_margin_m=DEFAULT_ESTIMATE_MARGIN_M, silent_timeout_s=None,
                  silent_radius_m=100.0, target_max_sd_m=None, flight_time_s=None,
-                 reserve_s=60.0):
+                 reserve_s=60.0, sortie_work_s=DEFAULT_SORTIE_WORK_S,
+                 sortie_margin_s=DEFAULT_SORTIE_MARGIN_S, sortie_reach_m=DEFAULT_SORTIE_REACH_M):
         if mode not in self.MODES:
             raise ValueError(f"mode must be one of {self.MODES}, got {mode!r}")
         if search not in SEARCH_PATTERNS:
@@ -279,6 +298,9 @@ class Planner:
         self.flight_time_s = None if flight_time_s is None else positive("flight_time_s",
                                                                          flight_time_s)
         self.reserve_s = non_negative("reserve_s", reserve_s)
+        self.sortie_work_s = non_negative("sortie_work_s", sortie_work_s)
+        self.sortie_margin_s = non_negative("sortie_margin_s", sortie_margin_s)
+        self.sortie_reach_m = non_negative("sortie_reach_m", sortie_reach_m)
         self.reset()
 
     # -- state ---------------------------------------------------------
@@ -299,6 +321,7 @@ class Planner:
         self._battery = None         # (time, flight seconds left) from the autopilot
         self.reserve_since = None    # time the reserve was reached (flying home since)
         self._at_home = False
+        self._reset_sortie_choice()
         self._reset_operator()
 
     # -- checkpoints (resume across a reboot or a battery swap, docs/planner.md) ---------
@@ -380,16 +403,20 @@ class Planner:
         heard = [b for b in self._beliefs.values() if b.n_updates > 0 or b.localized]
         return bool(heard) and all(b.localized for b in heard)
 
-    def _candidates(self):
+    def _candidates(self, sortie=True):
         """Tags heard but not localized: the set X of Algorithm 1, less those set
         aside as silent (``silent_timeout_s``) and not updated since, or by the
         operator, and those whose belief is broader than ``target_max_sd_m``;
-        only the operator's chosen tag while there is one (``command``)."""
+        only the operator's chosen tag while there is one (``command``). With a
+        flight-time budget (and ``sortie``) only the sortie's tags
+        (``_choose_sortie``)."""
         chosen = self._chosen_target()
         if chosen is not None:
             return [chosen]
+        keep = self._sortie_tags if sortie else None
         return [b for b in self._beliefs.values() if not b.localized and b.n_updates > 0
                 and not b.time <= self._silent.get(b.tag, -math.inf)
+                and (keep is None or b.tag in keep)
                 and (self.target_max_sd_m is None
                      or float(np.linalg.eigvalsh(b.cov)[-1]) < self.target_max_sd_m ** 2)]
 
@@ -473,6 +500,8 @@ class Planner:
         the mission end, else the tracking action of the mode (``_track``), else
         the search. Every mode shares this order and the silent-target rule."""
         reserve = self._plan_reserve(position, now)
+        if reserve is None:
+            reserve = self._choose_sortie(position, now)
         if reserve is not None:
             return reserve
         if self.mission_complete() or self._only_set_aside_left():
@@ -494,6 +523,7 @@ class Planner:
         self._battery = None
         self.reserve_since = None
         self._at_home = False
+        self._reset_sortie_choice()
 
     def update_battery(self, now, time_left_s):
         """The autopilot's flight time remaining (BATTERY_STATUS time_remaining, s) at ``now``."""
@@ -532,6 +562,11 @@ class Planner:
             if reserve is None or reserve > self.reserve_s:
                 return None
             self.reserve_since = float(now)
+            self.return_reason = RETURN_RESERVE
+        return self._fly_home(position, now)
+
+    def _fly_home(self, position, now):
+        """The sortie's flight home (``reserve_since`` latched), then a hold there."""
         home = np.asarray(self._home[:2])
         dist = float(np.hypot(*(home - position)))
         self._at_home = dist <= self.home_radius_m
@@ -539,6 +574,84 @@ class Planner:
             return ("hold", -1, np.zeros(2), now + self.replan_s)
         speed = min(self.speed, dist / self.fence_lookahead_s)
         return ("return", -1, continuous_action(position, home, speed), now + self.replan_s)
+
+    def _reset_sortie_choice(self):
+        self.return_reason = None    # why the sortie turned home (RETURN_*), or None
+        self._sortie_tags = None     # tags this sortie works on (None: no budget, any)
+        self._sortie_choice_at = -math.inf   # when the choice is due again
+        self._sortie_heard = None    # the candidates it was made from
+        self._arrived = {}           # tag -> when the vehicle came within sortie_reach_m
+
+    @property
+    def sortie_tags(self):
+        """The tags this sortie works on (sorted), or None: any (no budget, or best effort)."""
+        return None if self._sortie_tags is None else sorted(self._sortie_tags)
+
+    def sortie_work_left_s(self, tag, distance_m, now):
+        """Localization seconds a tag still needs: ``sortie_work_s`` less the time
+        the vehicle has spent within ``sortie_reach_m`` of it this sortie."""
+        if distance_m > self.sortie_reach_m:
+            self._arrived.pop(tag, None)
+            return self.sortie_work_s
+        return max(0.0, self.sortie_work_s - (now - self._arrived.setdefault(tag, now)))
+
+    def _choose_sortie(self, position, now):
+        """Which heard tags this sortie works on (``_sortie_tags``), chosen again
+        every ``replan_s`` and when the candidates change: the most that fit in one
+        flight from here, over them (``sortie_work_s`` at each, less the time
+        already spent near it) and home with ``reserve_s`` left (planning/sortie.py),
+        with ``sortie_margin_s`` to spare; the tags already chosen are kept while
+        they fit without it (the model's errors, e.g. the hover drain at take-off
+        or a curved approach, must not make the sortie drop a tag half done).
+        When none fits but one would fit a fresh battery from home (with the
+        margin), the sortie turns home now (a ``return`` action, ``return_reason``
+        RETURN_NOTHING_IN_REACH), unless it has flown less than ``sortie_work_s``
+        (then a fresh battery would do no better: it works on those tags); when
+        none would fit even a fresh battery, any tag is a target (best effort;
+        the reserve brings it home). docs/planner.md "Endurance"."""
+        left = self.flight_time_left_s(now)
+        if left is None or self._home is None:
+            self._sortie_tags = None
+            return None
+        heard = self._candidates(sortie=False)
+        key = tuple(sorted(b.tag for b in heard))
+        if now < self._sortie_choice_at and key == self._sortie_heard:
+            return None
+        self._sortie_choice_at, self._sortie_heard = now + self.replan_s, key
+        if not heard or self._chosen_target() is not None:
+            self._sortie_tags = None
+            return None
+        home = np.asarray(self._home[:2])
+        means = np.array([predict_gaussian(b.mean, b.cov, now - b.time, self.sigma_q)[0]
+                          for b in heard])
+        dist = np.hypot(*(means - position).T)
+        work = np.array([self.sortie_work_left_s(b.tag, d, now) for b, d in zip(heard, dist)])
+        budget = left - self.reserve_s
+        reach = self.sortie_reach_m
+        chosen, _ = choose_sortie_tags(position, home, means, work,
+                                       budget - self.sortie_margin_s, self.speed, reach)
+        kept = [i for i, b in enumerate(heard) if self._sortie_tags and b.tag in self._sortie_tags]
+        if len(kept) > len(chosen):
+            fits, _ = choose_sortie_tags(position, home, means[kept], work[kept], budget,
+                                         self.speed, reach)
+            if len(fits) > len(chosen):
+                chosen = [kept[i] for i in fits]
+        if chosen:
+            self._sortie_tags = {heard[i].tag for i in chosen}
+            return None
+        # a fresh battery at today's drain: what is left plus what this sortie has flown
+        flown = now - self._sortie_start
+        fresh = (2.0 * np.maximum(np.hypot(*(means - home).T) - reach, 0.0) / self.speed
+                 + self.sortie_work_s)
+        later = np.flatnonzero(fresh + self.sortie_margin_s <= left + flown - self.reserve_s)
+        if later.size and flown >= self.sortie_work_s:
+            self.reserve_since = float(now)
+            self.return_reason = RETURN_NOTHING_IN_REACH
+            return self._fly_home(position, now)
+        # just took off (a fresh battery would do no better: a model error) or
+        # nothing a fresh battery could do either: best effort
+        self._sortie_tags = {heard[i].tag for i in later} or None
+        return None
 
     def _track(self, position, now):
         """Algorithm 1's action toward the nearest target, or None without one.
