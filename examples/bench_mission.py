@@ -48,7 +48,10 @@ survey_flights_mean, survey_flight_time_s (airborne, all flights, mean over
 the seeds), survey_min_reserve_s (the least left on any landing),
 survey_error_mean_m, single_mission_time_s, single_error_mean_m and their
 ratio survey_airborne_ratio (issue targets: 1.0, -, <= 1.3 x single, >=
-the reserve, <= single + 3 m).
+the reserve, <= single + 3 m), survey_localized_per_flight (tags localized
+in flight 1, 2, ..., mean over the seeds) and
+survey_later_flights_localizing_mean (flights after the first that localized
+a tag); ``--sortie-choice`` turns on the planner's sortie choice.
 """
 import argparse
 import json
@@ -58,7 +61,8 @@ import time
 import numpy as np
 
 
-def survey_benchmark(scenario, seeds, flight_time_s, reserve_s, swap_s, particles):
+def survey_benchmark(scenario, seeds, flight_time_s, reserve_s, swap_s, particles,
+                     sortie_choice=False):
     """The survey keys (module docstring) over seeds 0..seeds-1, pulse level."""
     from gnuradio.gyrocopter.mission.pulse_engine import run_mission
     from gnuradio.gyrocopter.mission.survey import run_survey
@@ -68,14 +72,16 @@ def survey_benchmark(scenario, seeds, flight_time_s, reserve_s, swap_s, particle
     for seed in range(int(seeds)):
         single = run_mission(scenario, seed=seed, max_time_s=20000.0, tracker_overrides=overrides)
         result, s = run_survey(scenario, flight_time_s, reserve_s=reserve_s, swap_s=swap_s,
-                               seed=seed, tracker_overrides=overrides)
+                               seed=seed, tracker_overrides=overrides,
+                               planner_kwargs={"sortie_choice": bool(sortie_choice)})
         landings = [f["reserve_left_s"] for f in s["flights"][:-1]] or [s["flights"][-1]["reserve_left_s"]]
         rows.append({"seed": seed, "complete": bool(s["all_localized"]), "flights": s["n_flights"],
                      "airborne_s": s["airborne_s"], "min_reserve_s": min(landings),
                      "error_m": result.mean_error_m, "single_s": single.mission_time_s,
                      "single_error_m": single.mean_error_m,
                      "single_complete": bool(single.all_localized),
-                     "tag_flight": s["tag_flight"]})
+                     "tag_flight": s["tag_flight"],
+                     "localized_per_flight": [f["n_localized"] for f in s["flights"]]})
     mean = lambda key: float(np.mean([r[key] for r in rows if r[key] is not None]))  # noqa: E731
     out = {"survey_scenario": scenario.name, "survey_seeds": int(seeds),
            "survey_flight_time_budget_s": flight_time_s, "survey_reserve_s": reserve_s,
@@ -88,6 +94,14 @@ def survey_benchmark(scenario, seeds, flight_time_s, reserve_s, swap_s, particle
            "single_completion_rate": float(np.mean([r["single_complete"] for r in rows]))}
     out["survey_airborne_ratio"] = out["survey_flight_time_s"] / out["single_mission_time_s"]
     out["single_over_flight_time"] = out["single_mission_time_s"] / flight_time_s
+    # tags localized in flight k (1, 2, ...), mean over the seeds (a survey that ended
+    # sooner counts 0), and how many flights after the first localized any
+    longest = max(len(r["localized_per_flight"]) for r in rows)
+    per = np.array([r["localized_per_flight"] + [0] * (longest - len(r["localized_per_flight"]))
+                    for r in rows], float)
+    out["survey_localized_per_flight"] = [float(v) for v in per.mean(axis=0)]
+    out["survey_later_flights_localizing_mean"] = float(np.mean((per[:, 1:] > 0).sum(axis=1)))
+    out["survey_sortie_choice"] = bool(sortie_choice)
     out["survey_runs"] = rows
     return out
 
@@ -146,6 +160,8 @@ def main(argv=None):
     parser.add_argument("--flight-time", type=float, default=240.0, metavar="S")
     parser.add_argument("--reserve", type=float, default=30.0, metavar="S")
     parser.add_argument("--swap", type=float, default=60.0, metavar="S")
+    parser.add_argument("--sortie-choice", action="store_true",
+                        help="survey: the planner's sortie_choice (docs/planner.md \"Endurance\")")
     parser.add_argument("--json", action="store_true", help="print the JSON summary last")
     args = parser.parse_args(argv)
 
@@ -161,7 +177,7 @@ def main(argv=None):
     if args.survey:
         out = survey_benchmark(load_scenario(args.survey_scenario), args.survey_seeds,
                                args.flight_time, args.reserve, args.swap,
-                               args.particles or 2000)
+                               args.particles or 2000, args.sortie_choice)
         for k, v in out.items():
             print(f"{k}: {v}")
         if args.json:

@@ -87,3 +87,9 @@ def test_bench_mission_survey_reports_the_issue_keys_from_its_runs():
     assert out["survey_min_reserve_s"] >= out["survey_reserve_s"]
     assert out["survey_airborne_ratio"] == pytest.approx(run["airborne_s"] / run["single_s"])
     assert out["survey_error_mean_m"] == pytest.approx(run["error_m"])
+    # tags localized per flight (issue 22): they add up to the tags localized
+    assert sum(run["localized_per_flight"]) == sum(f is not None for f in run["tag_flight"])
+    assert out["survey_localized_per_flight"] == [float(v) for v in run["localized_per_flight"]]
+    assert out["survey_later_flights_localizing_mean"] == \
+        sum(1 for v in run["localized_per_flight"][1:] if v > 0)
+    assert out["survey_sortie_choice"] is False

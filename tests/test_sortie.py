@@ -1,27 +1,12 @@
 """Which tags a sortie works on, chosen with the budget left (issue 22; docs/planner.md
-"Endurance"): planning/sortie.py against brute force, and both planners skipping a
-tag this battery cannot finish and turning home when none fits."""
-import itertools
-
+"Endurance"): planning/sortie.py's flight time, both planners skipping a tag this
+battery cannot finish, keeping a tag taken up, and putting all the work on one tag
+when none fits."""
 import numpy as np
 import pytest
 
 from gnuradio.gyrocopter.planning.informative import make_planner
-from gnuradio.gyrocopter.planning.planner import RETURN_NOTHING_IN_REACH
-from gnuradio.gyrocopter.planning.sortie import (EXACT_SUBSETS_MAX, choose_sortie_tags,
-                                                  sortie_flight_s)
-
-
-def brute_force(start, home, points, work, budget, speed, reach=0.0):
-    """(count, seconds) of the best sortie by trying every order of every subset."""
-    best = (0, sortie_flight_s(start, home, np.zeros((0, 2)), 0.0, speed))
-    for r in range(1, len(points) + 1):
-        for sub in itertools.combinations(range(len(points)), r):
-            t = min(sortie_flight_s(start, home, points[list(p)], work[list(p)], speed, reach)
-                    for p in itertools.permutations(sub))
-            if t <= budget and (r > best[0] or (r == best[0] and t < best[1])):
-                best = (r, t)
-    return best
+from gnuradio.gyrocopter.planning.sortie import sortie_flight_s
 
 
 def test_sortie_flight_s_is_the_legs_at_speed_plus_the_work():
@@ -31,68 +16,16 @@ def test_sortie_flight_s_is_the_legs_at_speed_plus_the_work():
     assert sortie_flight_s([0, 0], [30, 40], np.zeros((0, 2)), 7.0, 10.0) == pytest.approx(5.0)
 
 
-def test_the_exact_choice_is_brute_force_on_small_cases():
-    rng = np.random.default_rng(22)
-    for _ in range(60):
-        n = int(rng.integers(1, 7))
-        points = rng.uniform(0.0, 1000.0, (n, 2))
-        start, home = rng.uniform(0.0, 1000.0, 2), rng.uniform(0.0, 1000.0, 2)
-        work = rng.uniform(0.0, 50.0, n)
-        budget = float(rng.uniform(50.0, 400.0))
-        chosen, seconds = choose_sortie_tags(start, home, points, work, budget, 10.0)
-        count, best = brute_force(start, home, points, work, budget, 10.0)
-        assert len(chosen) == count
-        assert seconds == pytest.approx(best, abs=1e-9)
-        if chosen:        # the indices are the tour's: its best order is that long
-            t = min(sortie_flight_s(start, home, points[list(p)], work[list(p)], 10.0)
-                    for p in itertools.permutations(chosen))
-            assert t == pytest.approx(seconds) and t <= budget
-
-
-def test_the_reach_shortens_every_leg_at_a_tag_and_the_choice_is_still_exact():
+def test_the_reach_shortens_every_leg_at_a_tag():
     # 0,0 -> 300,400 (500 - 100 m) -> 300,0 (400 - 200 m) -> home (300 - 100 m)
     t = sortie_flight_s([0, 0], [0, 0], [[300, 400], [300, 0]], 0.0, 10.0, reach_m=100.0)
     assert t == pytest.approx((400.0 + 200.0 + 200.0) / 10.0)
     # two tags 150 m apart seen from 100 m: no leg between them (never below 0)
     assert sortie_flight_s([0, 0], [0, 0], [[500, 0], [650, 0]], 0.0, 10.0, 100.0) == \
         pytest.approx((400.0 + 0.0 + 550.0) / 10.0)
-    rng = np.random.default_rng(23)
-    for _ in range(40):
-        n = int(rng.integers(1, 6))
-        points = rng.uniform(0.0, 1000.0, (n, 2))
-        start, home = rng.uniform(0.0, 1000.0, 2), rng.uniform(0.0, 1000.0, 2)
-        work = rng.uniform(0.0, 50.0, n)
-        budget, reach = float(rng.uniform(50.0, 300.0)), float(rng.uniform(0.0, 200.0))
-        chosen, seconds = choose_sortie_tags(start, home, points, work, budget, 10.0, reach)
-        count, best = brute_force(start, home, points, work, budget, 10.0, reach)
-        assert len(chosen) == count and seconds == pytest.approx(best, abs=1e-9)
-
-
-def test_most_tags_first_then_the_shortest_flight():
-    # two tags near home (2 x 100 m out and back) beat one slightly nearer the vehicle
-    start = home = [0.0, 0.0]
-    points = [[100.0, 0.0], [-100.0, 0.0], [0.0, 90.0]]
-    chosen, seconds = choose_sortie_tags(start, home, points, 0.0, 45.0, 10.0)
-    # best pair: (0, 2) or (1, 2): 10 + 13.45 + 9 = 32.45 s; all three need 50 s
-    assert len(chosen) == 2 and 2 in chosen
-    assert seconds == pytest.approx(10.0 + np.hypot(100.0, 90.0) / 10.0 + 9.0)
-
-
-def test_nothing_fits_gives_no_tags_and_the_flight_home():
-    chosen, seconds = choose_sortie_tags([0, 0], [300, 400], [[2000, 0]], 30.0, 100.0, 10.0)
-    assert chosen == [] and seconds == pytest.approx(50.0)
-    assert choose_sortie_tags([0, 0], [0, 0], np.zeros((0, 2)), 30.0, 100.0, 10.0)[0] == []
-
-
-def test_beyond_the_exact_size_the_greedy_choice_fits_and_takes_the_near_ones():
-    # tags every 100 m along a line from home: k of them need 2 * 100 k / 10 + 10 k s
-    n = EXACT_SUBSETS_MAX + 4
-    points = np.column_stack((100.0 * np.arange(1, n + 1), np.zeros(n)))
-    for k in (1, 3, 7, n):
-        budget = 20.0 * k + 10.0 * k + 1e-6
-        chosen, seconds = choose_sortie_tags([0, 0], [0, 0], points, 10.0, budget, 10.0)
-        assert chosen == list(range(k)), (k, chosen)
-        assert seconds == pytest.approx(30.0 * k) and seconds <= budget
+    # one reach per point
+    assert sortie_flight_s([0, 0], [0, 0], [[500, 0]], 5.0, 10.0, [50.0]) == \
+        pytest.approx(90.0 + 5.0)
 
 
 # -- both planners: the sortie's tags are those this battery can finish ------------------
@@ -118,8 +51,8 @@ def planner(mode, flight_time_s=400.0, tags=((0, 1300.0, 100.0), (1, 600.0, 100.
     is 300 m from there but 1200 m from home; tag 1 400 m from there, 500 m from home.
     Heard before take-off (a sortie chosen then) or just after it."""
     pl = make_planner(mode, area=AREA, speed=10.0, flight_time_s=flight_time_s,
-                      reserve_s=30.0, sortie_work_s=30.0, sortie_margin_s=30.0,
-                      sortie_reach_m=0.0)
+                      reserve_s=30.0, sortie_choice=True, sortie_work_s=30.0,
+                      sortie_margin_s=30.0, sortie_reach_m=0.0)
     if not heard_at_take_off:
         pl.setpoint(pose(*HOME, 0.0), 0.0)
     for tag, x, y in tags:
@@ -144,57 +77,55 @@ def test_a_sortie_skips_the_nearest_tag_when_this_battery_cannot_finish_it(mode)
 
 
 @pytest.mark.parametrize("mode", ["continuous", "informative"])
-def test_a_chosen_tag_is_kept_while_it_fits_without_the_margin(mode):
-    # at 225 s: 145 s to spend, 115 s with the margin; tag 1 needs 120 s
-    pl = planner(mode, heard_at_take_off=False)
-    pl.setpoint(pose(1000.0, 100.0, 200.0), 200.0)            # tag 1 taken up
-    assert pl.sortie_tags == [1]
-    sp = pl.setpoint(pose(1000.0, 100.0, 225.0), 225.0)
-    assert sp["target_tag"] == 1 and pl.reserve_since is None
-    fresh = planner(mode, heard_at_take_off=False)             # never took it up: home
-    sp = fresh.setpoint(pose(1000.0, 100.0, 225.0), 225.0)
-    assert sp["mode"] == "return" and fresh.return_reason == RETURN_NOTHING_IN_REACH
-
-
-@pytest.mark.parametrize("mode", ["continuous", "informative"])
-def test_a_sortie_turns_home_when_no_tag_left_fits_but_one_fits_a_fresh_battery(mode):
-    # only tag 0: 180 s > 140 s; a fresh battery from home: 2 x 120 + 30 + 30 = 300 s
-    # <= 400 - 30 s. Home now (900 m), not at the reserve (200 - 90 s = 110 s > 30 s).
-    pl = planner(mode, tags=((0, 1300.0, 100.0),))
+def test_a_tag_taken_up_is_kept_while_it_fits_without_the_margin(mode):
+    # at (1000, 100): tag 2 at (1000, 300) needs 20 + 30 + 92.2 = 142 s, tag 1 at
+    # (600, 100) 40 + 30 + 50 = 120 s. At 200 s (170 s to spend, 140 with the
+    # margin) only tag 2 is heard: it fits only without the margin, and is taken up
+    # rather than left. At 219 s (151 s, 121 with the margin) tag 1 is heard: it fits
+    # with the margin, tag 2 only without: tag 2 is kept beside it, and a planner
+    # that never took tag 2 up leaves it.
+    pl = planner(mode, tags=((2, 1000.0, 300.0),), heard_at_take_off=False)
     sp = pl.setpoint(pose(1000.0, 100.0, 200.0), 200.0)
-    assert sp["mode"] == "return" and sp["vx"] < 0.0
-    assert pl.return_reason == RETURN_NOTHING_IN_REACH and pl.reserve_since == 200.0
-    assert pl.setpoint(pose(1000.0, 100.0, 201.0), 201.0)["mode"] == "return"  # latched
-    assert pl.setpoint(pose(*HOME, 300.0), 300.0)["mode"] == "hold" and pl.sortie_over
-    pl.new_sortie(400.0)                    # the next battery goes for it from home
-    assert pl.return_reason is None
-    sp = pl.setpoint(pose(*HOME, 400.0), 400.0)
-    assert sp["mode"] == mode and sp["target_tag"] == 0
+    assert pl.sortie_tags == [2] and sp["target_tag"] == 2 and pl.reserve_since is None
+    pl.update_estimate(estimate(1, 600.0, 100.0))
+    sp = pl.setpoint(pose(1000.0, 100.0, 219.0), 219.0)
+    assert pl.sortie_tags == [1, 2]
+    fresh = planner(mode, tags=((2, 1000.0, 300.0), (1, 600.0, 100.0)), heard_at_take_off=False)
+    sp = fresh.setpoint(pose(1000.0, 100.0, 219.0), 219.0)   # never took tag 2 up
+    assert fresh.sortie_tags == [1] and sp["target_tag"] == 1 and fresh.reserve_since is None
 
 
 @pytest.mark.parametrize("mode", ["continuous", "informative"])
-def test_no_early_return_just_after_take_off_nor_for_a_tag_no_battery_can_do(mode):
-    # 100 s batteries: tag 0 needs 2 x 120 + 30 s from home, more than any battery
-    pl = planner(mode, flight_time_s=100.0, tags=((0, 1300.0, 100.0),))
-    sp = pl.setpoint(pose(*HOME, 10.0), 10.0)
-    assert sp["mode"] == mode and sp["target_tag"] == 0 and pl.reserve_since is None
-    # with 320 s left the model says tag 0 (270 s from home, 300 s with the margin)
-    # fits only a fresh battery (320 + flown - 30 s): 20 s after take-off, less than
-    # sortie_work_s flown, a fresh one would do no better, so it works on it; 31 s
-    # after, with the battery's figure as low, the sortie turns home
-    pl = planner(mode, tags=((0, 1300.0, 100.0),))
-    pl.update_battery(20.0, 320.0)
-    sp = pl.setpoint(pose(*HOME, 20.0), 20.0)
-    assert sp["mode"] == mode and sp["target_tag"] == 0 and pl.reserve_since is None
-    pl.update_battery(31.0, 299.5)
-    pl.setpoint(pose(*HOME, 31.0), 31.0)
-    assert pl.reserve_since == 31.0 and pl.return_reason == RETURN_NOTHING_IN_REACH
+def test_when_no_tag_fits_all_the_work_goes_to_the_one_this_flight_does_quickest(mode):
+    # at (1000, 100) at 260 s: 140 s left, 110 to spend. Tag 0 at (1150, 100), the
+    # nearest: 15 + 30 + 105 = 150 s; tag 1 at (650, 100): 35 + 30 + 55 = 120 s. Neither
+    # fits: the sortie works on tag 1 (west), not on both nor the nearest, and flies
+    # on (home is 90 s away: 50 s over the reserve) until the reserve sends it home.
+    pl = planner(mode, tags=((0, 1150.0, 100.0), (1, 650.0, 100.0)), heard_at_take_off=False)
+    sp = pl.setpoint(pose(1000.0, 100.0, 260.0), 260.0)
+    assert pl.sortie_tags == [1] and sp["target_tag"] == 1 and sp["vx"] < 0.0
+    assert sp["mode"] == mode and pl.reserve_since is None
+    endless = planner(mode, flight_time_s=None, tags=((0, 1150.0, 100.0), (1, 650.0, 100.0)),
+                      heard_at_take_off=False)
+    if mode == "continuous":                  # Algorithm 1 alone: the nearest, east
+        sp = endless.setpoint(pose(1000.0, 100.0, 260.0), 260.0)
+        assert sp["target_tag"] == 0 and sp["vx"] > 0.0
+    sp = pl.setpoint(pose(700.0, 100.0, 340.0), 340.0)   # 60 s left, 60 s home: the reserve
+    assert sp["mode"] == "return" and pl.reserve_since == 340.0
 
 
-def test_without_a_budget_there_is_no_sortie_choice():
+def test_without_a_budget_or_the_option_there_is_no_sortie_choice():
     pl = planner("continuous", flight_time_s=None)
     sp = pl.setpoint(pose(1000.0, 100.0, 5000.0), 5000.0)
-    assert sp["target_tag"] == 0 and pl.return_reason is None
+    assert sp["target_tag"] == 0 and pl.sortie_tags is None
+    off = make_planner("continuous", area=AREA, speed=10.0, flight_time_s=400.0, reserve_s=30.0)
+    for tag, x, y in ((0, 1300.0, 100.0), (1, 600.0, 100.0)):
+        off.update_estimate(estimate(tag, x, y))
+    off.setpoint(pose(*HOME, 0.0), 0.0)
+    sp = off.setpoint(pose(1000.0, 100.0, 200.0), 200.0)     # the nearest, as ever
+    assert sp["target_tag"] == 0 and off.sortie_tags is None
+    with pytest.raises(ValueError, match="sortie_choice"):
+        make_planner("continuous", sortie_choice="yes")
     with pytest.raises(ValueError, match="sortie_margin_s"):
         make_planner("continuous", sortie_margin_s=-1.0)
     with pytest.raises(ValueError, match="sortie_work_s"):

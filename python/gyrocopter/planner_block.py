@@ -64,7 +64,6 @@ from gnuradio import gr
 
 from .core.messages import MessageError
 from .planning.informative import INFORMATIVE_MODE, make_planner
-from .planning.planner import RETURN_NOTHING_IN_REACH
 from .pmtdict import from_pmt, to_pmt
 
 PORT_ESTIMATES = pmt.intern("estimates")
@@ -285,17 +284,13 @@ class planner(gr.basic_block):
             self.planner.update_battery(float(self._last_pose["time"]), float(left))
 
     def _announce_reserve(self):
-        """Once per sortie, when the reserve (or a sortie with no tag left in its reach,
-        planning.planner RETURN_NOTHING_IN_REACH) sends the vehicle home: a STATUSTEXT
-        (through the commander's ``gcs`` port) and the log."""
+        """Once per sortie, when the reserve sends the vehicle home: a STATUSTEXT (through
+        the commander's ``gcs`` port) and the log."""
         since = self.planner.reserve_since
         if since is None or since == self._reserve_announced:
             return
         self._reserve_announced = since
-        if self.planner.return_reason == RETURN_NOTHING_IN_REACH:
-            text = "gyrocopter: no tag left this battery can reach and finish, flying home"
-        else:
-            text = "gyrocopter: flight-time reserve reached, flying home"
+        text = "gyrocopter: flight-time reserve reached, flying home"
         self.logger.warn(text)
         self.message_port_pub(PORT_GCS, to_pmt({"text": text, "severity": "warning"}))
 

@@ -11,6 +11,7 @@ survey with the flight in which each tag was localized, and writes
 DIR/survey.json (DIR: -o, default out/survey-<UTC time>/). Pulse level only.
 
   gyrocopter survey paper_sim --flight-time 300 --reserve 60 --json
+  gyrocopter survey survey_ring --flight-time 120 --reserve 30 --sortie-choice
 """
 from __future__ import annotations
 
@@ -39,6 +40,10 @@ def add_arguments(parser):
                         help="planner (default: the scenario's, else informative; the "
                              "survey across batteries is measured with continuous, "
                              "docs/planner.md \"Endurance\")")
+    parser.add_argument("--sortie-choice", action="store_true",
+                        help="each sortie works only on the tags it can reach, localize and "
+                             "come back from, else all on the one it does quickest (for "
+                             "short batteries, docs/planner.md \"Endurance\")")
     parser.add_argument("--seed", type=options.seed, default=0, help="seed (default 0)")
     parser.add_argument("--particles", type=options.particles, default=None,
                         help="particles per tag (default: the tracker's)")
@@ -65,7 +70,9 @@ def run(args) -> int:
     result, survey = run_survey(scenario, args.flight_time, reserve_s=args.reserve,
                                 swap_s=args.swap, max_flights=args.max_flights,
                                 max_time_s=args.max_time, seed=args.seed,
-                                planner_mode=args.planner, tracker_overrides=overrides)
+                                planner_mode=args.planner, tracker_overrides=overrides,
+                                planner_kwargs={"sortie_choice": True} if args.sortie_choice
+                                else None)
     d = result.to_dict()
     d["survey"] = survey
     for rec, flight in zip(d["results"], survey["tag_flight"]):

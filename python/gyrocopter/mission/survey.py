@@ -11,7 +11,8 @@ home with the plan held; that time is not airborne), and the next sortie
 starts with everything the tracker and the planner knew. The survey ends
 when every tag is localized, after ``max_flights`` sorties or at
 ``max_time_s``. The result is the mission's, plus ``survey``: the flights
-(airborne time, reserve left on landing), and each tag's flight.
+(airborne time, reserve left on landing, tags localized in it:
+``n_localized``), and each tag's flight.
 """
 from __future__ import annotations
 
@@ -76,6 +77,8 @@ def run_survey(scenario, flight_time_s, reserve_s=DEFAULT_RESERVE_S, swap_s=DEFA
     last.setdefault("airborne_s", airborne)
     last.setdefault("reserve_left_s", battery.remaining_s)
     last.setdefault("reserve_reached_s", planner.reserve_since)
+    for f in flights:
+        f["n_localized"] = sum(1 for fl in tag_flight.values() if fl == f["flight"])
     result = mission.result(_time.perf_counter() - wall0)
     survey = {"flight_time_s": flight_time_s, "reserve_s": reserve_s, "swap_s": swap_s,
               "flights": flights, "n_flights": len(flights),

@@ -62,7 +62,7 @@ import numpy as np
 from ..core.messages import MessageError, validate_estimate, validate_pose
 from ..core.validate import check_area, finite, non_negative, positive
 from .search import SEARCH_PATTERNS, search_waypoints
-from .sortie import choose_sortie_tags
+from .sortie import sortie_flight_s
 
 ALGORITHM1_MODES = ("continuous", "discretized")
 # every mode a mission or the planner block can ask for; "informative" is
@@ -170,8 +170,6 @@ def limit_norm(vector, limit):
 DEFAULT_SORTIE_WORK_S = 30.0   # s of localization per tag once reached (docs/planner.md)
 DEFAULT_SORTIE_MARGIN_S = 30.0  # s a sortie's tags must fit with to be taken up
 DEFAULT_SORTIE_REACH_M = 100.0  # m from a tag's mean a sortie must come to localize it
-RETURN_RESERVE = "reserve"     # return_reason: the flight-time reserve was reached
-RETURN_NOTHING_IN_REACH = "nothing in reach"   # no tag left this battery can do
 
 
 class _Belief:
@@ -230,15 +228,17 @@ class Planner:
         ``reserve_s`` it sends the vehicle home in time (``_plan_reserve``);
         ``update_battery`` refines it with the autopilot's own time remaining
     reserve_s : flight time to land with (s), over the flight home at cruise
-    sortie_work_s : with a budget, the seconds of localization one tag is
-        expected to need once reached; a sortie works only on the tags it can
-        reach, localize and come back from with the reserve (``_choose_sortie``,
-        planning/sortie.py), and turns home early when none of the tags left fits
-        what this battery has left but one would fit a fresh battery
+    sortie_choice : with a budget, a sortie works only on the tags it can reach,
+        localize and come back from with the reserve (``_choose_sortie``,
+        planning/sortie.py), and when none fits on the one it does quickest.
+        Off by default: measured to finish surveys with short batteries that
+        otherwise never finish, and to cost airborne time with longer ones
         (docs/planner.md "Endurance")
-    sortie_margin_s : with a budget, the seconds to spare a sortie's tags must fit
+    sortie_work_s : with ``sortie_choice``, the seconds of localization one tag
+        is expected to need once reached
+    sortie_margin_s : with ``sortie_choice``, the seconds to spare a sortie's tags must fit
         with to be taken up (once taken, kept while they fit without)
-    sortie_reach_m : with a budget, how near a tag's mean (m) a sortie must come
+    sortie_reach_m : with ``sortie_choice``, how near a tag's mean (m) a sortie must come
         to localize it (its ``sortie_work_s`` counts from there)
     """
 
@@ -251,7 +251,7 @@ class Planner:
                  sigma_q=2.0, n_tags=None, orbit_radius_m=0.0,
                  estimate_margin_m=DEFAULT_ESTIMATE_MARGIN_M, silent_timeout_s=None,
                  silent_radius_m=100.0, target_max_sd_m=None, flight_time_s=None,
-                 reserve_s=60.0, sortie_work_s=DEFAULT_SORTIE_WORK_S,
+                 reserve_s=60.0, sortie_choice=False, sortie_work_s=DEFAULT_SORTIE_WORK_S,
                  sortie_margin_s=DEFAULT_SORTIE_MARGIN_S, sortie_reach_m=DEFAULT_SORTIE_REACH_M):
         if mode not in self.MODES:
             raise ValueError(f"mode must be one of {self.MODES}, got {mode!r}")
@@ -298,6 +298,9 @@ class Planner:
         self.flight_time_s = None if flight_time_s is None else positive("flight_time_s",
                                                                          flight_time_s)
         self.reserve_s = non_negative("reserve_s", reserve_s)
+        if not isinstance(sortie_choice, bool):
+            raise ValueError(f"sortie_choice must be true or false, got {sortie_choice!r}")
+        self.sortie_choice = sortie_choice
         self.sortie_work_s = non_negative("sortie_work_s", sortie_work_s)
         self.sortie_margin_s = non_negative("sortie_margin_s", sortie_margin_s)
         self.sortie_reach_m = non_negative("sortie_reach_m", sortie_reach_m)
@@ -500,10 +503,9 @@ class Planner:
         the mission end, else the tracking action of the mode (``_track``), else
         the search. Every mode shares this order and the silent-target rule."""
         reserve = self._plan_reserve(position, now)
-        if reserve is None:
-            reserve = self._choose_sortie(position, now)
         if reserve is not None:
             return reserve
+        self._choose_sortie(position, now)
         if self.mission_complete() or self._only_set_aside_left():
             return self._plan_mission_end(position, now)
         self._done_since = None
@@ -562,7 +564,6 @@ class Planner:
             if reserve is None or reserve > self.reserve_s:
                 return None
             self.reserve_since = float(now)
-            self.return_reason = RETURN_RESERVE
         return self._fly_home(position, now)
 
     def _fly_home(self, position, now):
@@ -576,7 +577,6 @@ class Planner:
         return ("return", -1, continuous_action(position, home, speed), now + self.replan_s)
 
     def _reset_sortie_choice(self):
-        self.return_reason = None    # why the sortie turned home (RETURN_*), or None
         self._sortie_tags = None     # tags this sortie works on (None: no budget, any)
         self._sortie_choice_at = -math.inf   # when the choice is due again
         self._sortie_heard = None    # the candidates it was made from
@@ -584,7 +584,8 @@ class Planner:
 
     @property
     def sortie_tags(self):
-        """The tags this sortie works on (sorted), or None: any (no budget, or best effort)."""
+        """The tags this sortie works on (sorted), or None: any (no budget or no
+        ``sortie_choice``)."""
         return None if self._sortie_tags is None else sorted(self._sortie_tags)
 
     def sortie_work_left_s(self, tag, distance_m, now):
@@ -597,61 +598,48 @@ class Planner:
 
     def _choose_sortie(self, position, now):
         """Which heard tags this sortie works on (``_sortie_tags``), chosen again
-        every ``replan_s`` and when the candidates change: the most that fit in one
-        flight from here, over them (``sortie_work_s`` at each, less the time
-        already spent near it) and home with ``reserve_s`` left (planning/sortie.py),
-        with ``sortie_margin_s`` to spare; the tags already chosen are kept while
-        they fit without it (the model's errors, e.g. the hover drain at take-off
-        or a curved approach, must not make the sortie drop a tag half done).
-        When none fits but one would fit a fresh battery from home (with the
-        margin), the sortie turns home now (a ``return`` action, ``return_reason``
-        RETURN_NOTHING_IN_REACH), unless it has flown less than ``sortie_work_s``
-        (then a fresh battery would do no better: it works on those tags); when
-        none would fit even a fresh battery, any tag is a target (best effort;
-        the reserve brings it home). docs/planner.md "Endurance"."""
+        every ``replan_s`` and when the candidates change: each tag whose sortie
+        from here fits the flight time left (planning/sortie.py
+        ``sortie_flight_s``: to within ``sortie_reach_m`` of its predicted mean,
+        ``sortie_work_s`` there less the time already spent that near it, then
+        home at cruise speed with ``reserve_s`` left) with ``sortie_margin_s`` to
+        spare; a tag already taken up is kept while it fits without the margin
+        (the model's errors, e.g. the hover drain at take-off or a curved
+        approach, must not make the sortie drop a tag half done); when none fits
+        with the margin, those that fit without it. When none fits at all, the
+        one tag this flight does quickest (all the work on one: a belief spreads
+        between sorties, sigma_q, so work spread over several tags that no
+        battery can finish finishes none; the reserve brings the vehicle home).
+        Without ``sortie_choice`` or a budget: any tag (None). docs/planner.md
+        "Endurance"."""
         left = self.flight_time_left_s(now)
-        if left is None or self._home is None:
+        if not self.sortie_choice or left is None or self._home is None:
             self._sortie_tags = None
-            return None
+            return
         heard = self._candidates(sortie=False)
         key = tuple(sorted(b.tag for b in heard))
         if now < self._sortie_choice_at and key == self._sortie_heard:
-            return None
+            return
         self._sortie_choice_at, self._sortie_heard = now + self.replan_s, key
         if not heard or self._chosen_target() is not None:
             self._sortie_tags = None
-            return None
+            return
         home = np.asarray(self._home[:2])
-        means = np.array([predict_gaussian(b.mean, b.cov, now - b.time, self.sigma_q)[0]
-                          for b in heard])
-        dist = np.hypot(*(means - position).T)
-        work = np.array([self.sortie_work_left_s(b.tag, d, now) for b, d in zip(heard, dist)])
+        seconds = np.empty(len(heard))
+        for i, b in enumerate(heard):
+            mean, _ = predict_gaussian(b.mean, b.cov, now - b.time, self.sigma_q)
+            work = self.sortie_work_left_s(b.tag, float(np.hypot(*(mean - position))), now)
+            seconds[i] = sortie_flight_s(position, home, mean, work, self.speed,
+                                         self.sortie_reach_m)
         budget = left - self.reserve_s
-        reach = self.sortie_reach_m
-        chosen, _ = choose_sortie_tags(position, home, means, work,
-                                       budget - self.sortie_margin_s, self.speed, reach)
-        kept = [i for i, b in enumerate(heard) if self._sortie_tags and b.tag in self._sortie_tags]
-        if len(kept) > len(chosen):
-            fits, _ = choose_sortie_tags(position, home, means[kept], work[kept], budget,
-                                         self.speed, reach)
-            if len(fits) > len(chosen):
-                chosen = [kept[i] for i in fits]
-        if chosen:
-            self._sortie_tags = {heard[i].tag for i in chosen}
-            return None
-        # a fresh battery at today's drain: what is left plus what this sortie has flown
-        flown = now - self._sortie_start
-        fresh = (2.0 * np.maximum(np.hypot(*(means - home).T) - reach, 0.0) / self.speed
-                 + self.sortie_work_s)
-        later = np.flatnonzero(fresh + self.sortie_margin_s <= left + flown - self.reserve_s)
-        if later.size and flown >= self.sortie_work_s:
-            self.reserve_since = float(now)
-            self.return_reason = RETURN_NOTHING_IN_REACH
-            return self._fly_home(position, now)
-        # just took off (a fresh battery would do no better: a model error) or
-        # nothing a fresh battery could do either: best effort
-        self._sortie_tags = {heard[i].tag for i in later} or None
-        return None
+        begun = np.array([self._sortie_tags is not None and b.tag in self._sortie_tags
+                          for b in heard])
+        take = (seconds <= budget - self.sortie_margin_s) | (begun & (seconds <= budget))
+        if not take.any():
+            take = seconds <= budget
+        if not take.any():
+            take = np.arange(len(heard)) == int(np.argmin(seconds))
+        self._sortie_tags = {b.tag for b, t in zip(heard, take) if t}
 
     def _track(self, position, now):
         """Algorithm 1's action toward the nearest target, or None without one.
