@@ -100,6 +100,15 @@ def test_the_survey_command_prints_each_tags_flight(tmp_path):
     with open(tmp_path / "s" / "survey.json") as f:
         d = json.load(f)
     assert [r["flight"] for r in d["results"]] == summary["tag_flight"]
+    assert summary["localized_per_flight"] == [
+        sum(1 for f in summary["tag_flight"] if f == k) for k in range(1, summary["n_flights"] + 1)]
+    assert "localized" in proc.stdout.splitlines()[-3]
+    short = subprocess.run([*CLI, "survey", "--flight-time", "120", "--reserve", "30",
+                            "--sortie-choice", "--max-time", "20", "--particles", "500",
+                            "-o", str(tmp_path / "c"), "--json"],
+                           capture_output=True, text=True, timeout=600)
+    assert short.returncode == 0, short.stderr
+    assert json.loads(short.stdout.strip().splitlines()[-1])["n_flights"] == 1
     bad = subprocess.run([*CLI, "survey", "--flight-time", "50", "--reserve", "60"],
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "reserve_s" in bad.stderr

@@ -87,12 +87,14 @@ def run(args) -> int:
             print(f"{rec['tag']:3d}  {rec['flight'] if rec['flight'] is not None else '-'}")
         for fl in survey["flights"]:
             print(f"flight {fl['flight']}: {fl['airborne_s']:.0f} s airborne, "
-                  f"{fl['reserve_left_s']:.0f} s left on landing")
+                  f"{fl['reserve_left_s']:.0f} s left on landing, "
+                  f"{fl['n_localized']} localized")
         print(f"wrote {path}")
     if args.json:
         print(json.dumps(to_jsonable({
             "all_localized": survey["all_localized"], "n_flights": survey["n_flights"],
             "airborne_s": survey["airborne_s"], "min_reserve_left_s": survey["min_reserve_left_s"],
             "mean_error_m": d["mean_error_m"], "tag_flight": survey["tag_flight"],
+            "localized_per_flight": [f["n_localized"] for f in survey["flights"]],
             "file": path})))
     return 0
