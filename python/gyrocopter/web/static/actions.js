@@ -1,5 +1,6 @@
-// gr-gyrocopter operator panel (docs/web_map.md "Operator"): the vehicle, the
-// tags' carrier / SNR / pulses / age, and, when the flowgraph allows them,
+// gr-gyrocopter operator panel (docs/web_map.md "Operator"): the vehicle and its
+// flight time left, the tags' carrier / SNR / pulses / age, each channel's noise
+// floor beside the detector's settings, and, when the flowgraph allows them,
 // actions sent by POST with the token in a header (never in a URL).
 (function () {
   "use strict";
@@ -27,10 +28,46 @@
   var actions = el("div", "op-actions");
   actions.id = "op-actions";
   actions.hidden = true;
+  var detector = el("div", "op-detector", "Detector: \u2013");
+  detector.id = "op-detector";
+  var channels = el("table", "op-tags op-channels");
+  channels.id = "op-channels";
   panel.appendChild(vehicle);
   panel.appendChild(planner);
   panel.appendChild(details);
   panel.appendChild(actions);
+  panel.appendChild(detector);
+  panel.appendChild(channels);
+  // the confirmation clip: the last seconds of a tag's channel, heard and seen
+  var clipBox = el("div", "op-clip");
+  clipBox.id = "op-clip";
+  clipBox.hidden = true;
+  var clipTag = el("select", "op-tag");
+  clipTag.id = "op-clip-tag";
+  var listen = el("button", "op-btn", "Listen");
+  listen.id = "op-listen"; listen.type = "button";
+  var clipText = el("div", "op-clip-text", "");
+  clipText.id = "op-clip-text";
+  var clipAudio = el("audio", "op-clip-audio");
+  clipAudio.id = "op-clip-audio"; clipAudio.controls = true; clipAudio.preload = "auto";
+  var clipImg = el("img", "op-clip-img");
+  clipImg.id = "op-clip-img"; clipImg.alt = "spectrogram of the clip";
+  clipImg.hidden = true;
+  [el("span", "", "Confirmation clip: "), clipTag, listen, clipText, clipAudio, clipImg]
+    .forEach(function (e) { clipBox.appendChild(e); });
+  panel.appendChild(clipBox);
+  listen.addEventListener("click", function () {
+    var tag = Number(clipTag.value), at = Date.now();
+    var name = clipTag.options[clipTag.selectedIndex] ? clipTag.options[clipTag.selectedIndex].text : "tag" + tag;
+    op.clipAsked = tag;
+    clipText.textContent = name + ": the last seconds of its channel – loading";
+    clipImg.onload = function () { clipImg.hidden = false; clipText.textContent = name + ": the last seconds of its channel"; };
+    clipImg.onerror = function () { clipImg.hidden = true; clipText.textContent = name + ": no channel audio yet"; };
+    clipImg.src = "clip/" + tag + ".png?at=" + at;
+    clipAudio.src = "clip/" + tag + ".wav?at=" + at;
+    var p = clipAudio.play();
+    if (p && p.catch) p.catch(function () { /* no audio device (a headless test): the controls stay */ });
+  });
   panel.hidden = false;
 
   var token = el("input", "op-token");
@@ -88,16 +125,56 @@
     });
   }
 
+  function clock(s) {          // seconds -> m:ss
+    if (s === null || s === undefined) return "\u2013";
+    var t = Math.max(0, Math.round(s));
+    return Math.floor(t / 60) + ":" + ("0" + (t % 60)).slice(-2);
+  }
+
+  function renderDetector(st) {
+    var d = st.detector;
+    if (!d) {
+      detector.textContent = "Detector: settings not known here";
+    } else {
+      var parts = [];
+      if (d.pulse_width_s !== undefined) parts.push("pulse " + fmt(d.pulse_width_s * 1e3, 0, " ms"));
+      if (d.freq_tolerance_hz !== undefined) parts.push("\u00b1" + fmt(d.freq_tolerance_hz / 1e3, 1, " kHz"));
+      if (d.threshold_db !== undefined) parts.push("threshold " + (d.threshold_db > 0 ? fmt(d.threshold_db, 1, " dB") : "auto"));
+      if (d.false_alarms_per_hour !== undefined) parts.push(fmt(d.false_alarms_per_hour, 1) + " false alarms/h");
+      if (d.min_width_factor !== undefined && d.max_width_factor !== undefined)
+        parts.push("width " + fmt(d.min_width_factor, 1) + "\u2013" + fmt(d.max_width_factor, 1) + "\u00d7");
+      if (d.fold_pulses !== undefined) parts.push(d.fold_pulses > 1 ? "folds " + d.fold_pulses + " pulses" : "no folding");
+      detector.textContent = "Detector: " + parts.join(" \u00b7 ");
+    }
+    while (channels.firstChild) channels.removeChild(channels.firstChild);
+    var head = el("tr");
+    ["Channel", "MHz", "Noise dB", "CW", "Pulses/s", "FA budget"].forEach(function (h) { head.appendChild(el("th", "", h)); });
+    channels.appendChild(head);
+    (st.channels || []).forEach(function (c) {
+      var tr = el("tr", c.masked || c.false_alarm_budget_used >= 1 ? "op-ch-warn" : "");
+      tr.dataset.tag = c.tag;
+      tr.appendChild(el("td", "op-name", c.name));
+      tr.appendChild(el("td", "op-ch-freq num", c.freq_hz ? (c.freq_hz / 1e6).toFixed(4) : "\u2013"));
+      tr.appendChild(el("td", "op-ch-noise num", c.detecting ? fmt(c.noise_db, 1) : (c.time === null ? "waiting" : "warming up")));
+      tr.appendChild(el("td", "op-ch-cw", c.masked ? "masked (" + c.masked_cells + ")" : "none"));
+      tr.appendChild(el("td", "op-ch-pulses num", String(c.pulses_last_s)));
+      tr.appendChild(el("td", "op-ch-budget num", fmt(c.false_alarm_budget_used * 100, 0, " %")));
+      channels.appendChild(tr);
+    });
+  }
+
   function render(st) {
     var v = st.vehicle || {};
     vehicle.textContent = "Vehicle: " + (v.mode || "\u2013") +
       (v.armed === null || v.armed === undefined ? "" : (v.armed ? " armed" : " disarmed")) +
       " \u00b7 battery " + fmt(v.battery_pct, 0, " %") + " \u00b7 GPS fix " +
       (v.gps_fix === null || v.gps_fix === undefined ? "\u2013" : v.gps_fix) +
+      " \u00b7 flight left " + clock(v.flight_time_left_s) +
       " \u00b7 commander " + (v.commander_state || "\u2013") +
       (v.commander_text ? " (" + v.commander_text + ")" : "") +
       (st.flight_utc ? " \u00b7 flight " + st.flight_utc.slice(11, 19) + " UTC" : "");
     renderPlanner(st);
+    renderDetector(st);
     while (details.firstChild) details.removeChild(details.firstChild);
     var head = el("tr");
     ["Tag", "MHz", "SNR dB", "Pulses", "Age s", "Planner"].forEach(function (h) { head.appendChild(el("th", "", h)); });
@@ -120,6 +197,15 @@
     });
     if (keep) select.value = keep;
     actions.hidden = !st.actions_enabled;
+    var keepClip = clipTag.value;
+    while (clipTag.firstChild) clipTag.removeChild(clipTag.firstChild);
+    (st.tags || []).forEach(function (r) {
+      var o = el("option", "", r.name);
+      o.value = String(r.tag);
+      clipTag.appendChild(o);
+    });
+    if (keepClip) clipTag.value = keepClip;
+    clipBox.hidden = !st.clips_enabled;
   }
 
   function tagName(st, tag) {
