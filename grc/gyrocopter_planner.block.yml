@@ -167,6 +167,11 @@ parameters:
   dtype: real
   default: '60.0'
   hide: part
+- id: sortie_choice
+  label: Sortie's tags by the budget
+  dtype: bool
+  default: 'False'
+  hide: part
 - id: polygon_enu
   label: Survey polygon (x,y;x,y;... m ENU, '' = the area)
   dtype: string
@@ -219,7 +224,7 @@ templates:
         resume_from=${resume_from}, checkpoint_path=${checkpoint_path},
         checkpoint_s=${checkpoint_s}, clock_epoch=${clock_epoch},
         flight_time_s=${flight_time_s}, reserve_s=${reserve_s},
-        polygon_enu=${polygon_enu}, no_fly_enu=${no_fly_enu})
+        polygon_enu=${polygon_enu}, no_fly_enu=${no_fly_enu}, sortie_choice=${sortie_choice})
 
 asserts:
 - ${ speed > 0 }
@@ -267,6 +272,7 @@ documentation: |-
   checkpoint_s: wall seconds between checkpoints.
   clock_epoch: UNIX time (UTC) of receiver time 0; 0 when the receiver clock is UNIX time (UHD with PC-clock sync, as in the B200mini flowgraphs); the simulator's start_epoch in a simulation.
   flight_time_s: the sortie's flight-time budget, s (0: none, the paper's planner): the planner flies home in time to land with reserve_s left, measured from the first pose; the autopilot's BATTERY_STATUS time remaining (the MAVLink Commander's battery reports on the status port) refines it (docs/planner.md "Endurance").
+  sortie_choice: with a flight-time budget, each sortie works only on the tags it can reach, localize and come back from with the reserve, else all on the one it does quickest; off by default (measured to help only with short batteries, docs/planner.md "Endurance").
   reserve_s: flight time to land with, s, after the flight home at cruise speed; reaching it sends the vehicle home (return, then hold at home) and publishes "flight-time reserve reached, flying home" on the gcs port (connect it to the commander's gcs: a STATUSTEXT).
   polygon_enu: the survey polygon, metres ENU, vertices "x,y" separated by ";" (gyrocopter fly passes the site file's); empty: the area rectangle. The search lanes are clipped to it, goals (a tag's predicted mean, home) are moved inside it and reached around its concave corners, and no setpoint's flight over the look-ahead time comes within 5 m of its edge (docs/planner.md "Polygon areas and no-fly zones"); area stays the geofence rectangle (its bounding box).
   no_fly_enu: no-fly zones, each a polygon as polygon_enu, separated by "|": kept out of the same way (routes go around them).

@@ -191,3 +191,11 @@ def test_with_short_batteries_the_sortie_choice_finishes_what_every_tag_a_target
     later = {f for f in s["tag_flight"] if f >= 2}
     assert len(later) >= 3, s["tag_flight"]        # measured 5 sorties after the first
     assert all(f["reserve_left_s"] >= 30.0 for f in s["flights"][:-1]), s["flights"]
+
+
+def test_the_planner_block_takes_the_sortie_choice():
+    from gnuradio.gyrocopter import planner
+    blk = planner(area=(0.0, 2000.0, 0.0, 2000.0), flight_time_s=300.0, watchdog=False,
+                  sortie_choice=True)
+    assert blk.planner.sortie_choice is True
+    assert planner(watchdog=False).planner.sortie_choice is False

@@ -36,7 +36,8 @@ built by ``planning.informative.make_planner``. Ports:
   ``flight_time_s`` > 0 the planner keeps ``reserve_s`` of flight after the
   flight home (docs/planner.md "Endurance"); battery reports of the commander
   (``{"battery": {"time_left_s", ...}}`` on the ``status`` port, from the
-  autopilot's BATTERY_STATUS) refine the budget.
+  autopilot's BATTERY_STATUS) refine the budget; ``sortie_choice`` makes each
+  sortie work only on the tags it can finish with the budget left (Planner).
 
 Checkpoints (docs/field.md "Resume"): ``checkpoint_path``, ``checkpoint_s``,
 ``clock_epoch`` and ``resume_from`` as the tracker block's: the planner's
@@ -114,7 +115,8 @@ class planner(gr.basic_block):
                  localized_det=2e4, sigma_db=2.0, offset_drift_db=1.3, pattern="default",
                  horizon_s=20.0, silent_timeout_s=0.0, silent_radius_m=100.0, target_max_sd_m=0.0,
                  checkpoint_path="", checkpoint_s=5.0, clock_epoch=0.0, resume_from="",
-                 flight_time_s=0.0, reserve_s=60.0, polygon_enu="", no_fly_enu=""):
+                 flight_time_s=0.0, reserve_s=60.0, polygon_enu="", no_fly_enu="",
+                 sortie_choice=False):
         gr.basic_block.__init__(self, name="planner", in_sig=None, out_sig=None)
         if not (output_rate_hz > 0):
             raise ValueError(f"output_rate_hz must be > 0, got {output_rate_hz!r}")
@@ -129,7 +131,7 @@ class planner(gr.basic_block):
             silent_radius_m=silent_radius_m,
             target_max_sd_m=None if not target_max_sd_m else target_max_sd_m,
             flight_time_s=None if not flight_time_s else flight_time_s, reserve_s=reserve_s,
-            **region_options(polygon_enu, no_fly_enu))
+            sortie_choice=bool(sortie_choice), **region_options(polygon_enu, no_fly_enu))
         if mode == INFORMATIVE_MODE:
             options.update(localized_det=localized_det, sigma_db=sigma_db,
                            offset_drift_db=offset_drift_db,
