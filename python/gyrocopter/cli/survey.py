@@ -11,6 +11,7 @@ survey with the flight in which each tag was localized, and writes
 DIR/survey.json (DIR: -o, default out/survey-<UTC time>/). Pulse level only.
 
   gyrocopter survey paper_sim --flight-time 300 --reserve 60 --json
+  gyrocopter survey survey_ring --flight-time 120 --reserve 30 --sortie-choice
 """
 from __future__ import annotations
 
@@ -39,6 +40,10 @@ def add_arguments(parser):
                         help="planner (default: the scenario's, else informative; the "
                              "survey across batteries is measured with continuous, "
                              "docs/planner.md \"Endurance\")")
+    parser.add_argument("--sortie-choice", action="store_true",
+                        help="each sortie works only on the tags it can reach, localize and "
+                             "come back from, else all on the one it does quickest (for "
+                             "short batteries, docs/planner.md \"Endurance\")")
     parser.add_argument("--seed", type=options.seed, default=0, help="seed (default 0)")
     parser.add_argument("--particles", type=options.particles, default=None,
                         help="particles per tag (default: the tracker's)")
@@ -65,7 +70,9 @@ def run(args) -> int:
     result, survey = run_survey(scenario, args.flight_time, reserve_s=args.reserve,
                                 swap_s=args.swap, max_flights=args.max_flights,
                                 max_time_s=args.max_time, seed=args.seed,
-                                planner_mode=args.planner, tracker_overrides=overrides)
+                                planner_mode=args.planner, tracker_overrides=overrides,
+                                planner_kwargs={"sortie_choice": True} if args.sortie_choice
+                                else None)
     d = result.to_dict()
     d["survey"] = survey
     for rec, flight in zip(d["results"], survey["tag_flight"]):
@@ -80,12 +87,14 @@ def run(args) -> int:
             print(f"{rec['tag']:3d}  {rec['flight'] if rec['flight'] is not None else '-'}")
         for fl in survey["flights"]:
             print(f"flight {fl['flight']}: {fl['airborne_s']:.0f} s airborne, "
-                  f"{fl['reserve_left_s']:.0f} s left on landing")
+                  f"{fl['reserve_left_s']:.0f} s left on landing, "
+                  f"{fl['n_localized']} localized")
         print(f"wrote {path}")
     if args.json:
         print(json.dumps(to_jsonable({
             "all_localized": survey["all_localized"], "n_flights": survey["n_flights"],
             "airborne_s": survey["airborne_s"], "min_reserve_left_s": survey["min_reserve_left_s"],
             "mean_error_m": d["mean_error_m"], "tag_flight": survey["tag_flight"],
+            "localized_per_flight": [f["n_localized"] for f in survey["flights"]],
             "file": path})))
     return 0
