@@ -12,7 +12,14 @@ in the same folder:
   ``core:geolocation``; with ``write_tlog`` (simulation) every pose is also
   written to ``recording.tlog``, so the record replays like a flight (in
   the field MAVProxy writes the autopilot's tlog);
-* ``clock_offset`` (mavlink_telemetry): ``gyrocopter:clock_offset_s``.
+* ``clock_offset`` (mavlink_telemetry): ``gyrocopter:clock_offset_s``;
+* ``actions`` (web_map's ``actions``): the operator's actions on the page,
+  each with the flight's UTC -> ``actions.jsonl`` and flight.log.
+
+``check_file``: the check.json of the pre-flight check the flight starts
+from (``gyrocopter fly`` runs it first), copied into the record as
+``check.json`` with its verdict in flight.json (a file that cannot be read
+or is not a check is an error naming the parameter and the file).
 
 The folder is ``folder`` when given (the mission's output folder), else a
 new ``<base_dir>/flights/<UTC>/`` (``base_dir`` absolute, default
@@ -24,28 +31,91 @@ counted (``n_dropped``); a write error is logged and noted, never fatal.
 from __future__ import annotations
 
 import os
+import queue
+import threading
 
 import pmt
 from gnuradio import gr
 
 from .pmtdict import from_pmt
-from .recordings.flight_record import DEFAULT_BASE, RECORDING, STREAMS, FlightRecord, \
-    new_flight_dir
+from .analysis.channel_clips import ChannelHistory, FirstDetectionClips
+from .recordings.flight_record import DEFAULT_BASE, MESSAGE_STREAMS, RECORDING, FlightRecord, \
+    new_flight_dir, read_check_file
 from .sigmf_sink_block import sigmf_sink
 
 PORT_POSE = pmt.intern("pose")
+PORT_CHANNEL_IQ = pmt.intern("channel_iq")
 
 
 class _RecordPorts:
     """The JSON-lines message ports of a flight record (shared by both blocks)."""
 
-    def _register_streams(self):
+    def _register_streams(self, tag_names=()):
         self.n_dropped = 0
         # GNU Radio's Python gateway calls a handler by its name on the block,
         # so each port gets a named method (no lambda)
-        for kind in STREAMS:
+        for kind in MESSAGE_STREAMS:
             self.message_port_register_in(pmt.intern(kind))
             self.set_msg_handler(pmt.intern(kind), getattr(self, f"_on_{kind}"))
+        # the clip of each tag's first detection, from the detector's channel_iq
+        # (analysis.channel_clips; clips/ and clips.jsonl)
+        self.clip_names = list(tag_names or ())
+        self.first_clips = (FirstDetectionClips(ChannelHistory())
+                            if "clips" in self.record.streams else None)
+        self.n_bad_channel_iq = 0
+        self._clip_queue = queue.Queue()
+        self._clip_thread = None
+        self.message_port_register_in(PORT_CHANNEL_IQ)
+        self.set_msg_handler(PORT_CHANNEL_IQ, self._on_channel_iq)
+
+    def _on_channel_iq(self, msg):
+        if self.first_clips is None:
+            return
+        try:
+            self.first_clips.history.add(from_pmt(msg))
+        except Exception as exc:   # a bad message is dropped, never fatal
+            self.n_bad_channel_iq += 1
+            if self.n_bad_channel_iq <= 10 or self.n_bad_channel_iq % 100 == 0:
+                self.logger.warn(f"channel_iq: dropping a message ({self.n_bad_channel_iq} so "
+                                 f"far): {exc}")
+            return
+        self._write_clips(self.first_clips.ready())
+
+    def _write_clips(self, clips):
+        """Hand clips to the writer thread: drawing a spectrogram takes a few
+        hundred ms, which the handler (the IQ sink's thread) must not wait for."""
+        if not clips:
+            return
+        if self._clip_thread is None:
+            self._clip_thread = threading.Thread(target=self._clip_writer, daemon=True,
+                                                 name="flight_record-clips")
+            self._clip_thread.start()
+        for item in clips:
+            self._clip_queue.put(item)
+
+    def _clip_writer(self):
+        while True:
+            item = self._clip_queue.get()
+            if item is None:
+                return
+            clip, first = item
+            try:
+                name = (self.clip_names[clip.tag] if clip.tag < len(self.clip_names)
+                        else f"tag{clip.tag}")
+                self.record.write_clip(clip, name, first)
+            except Exception as exc:  # noqa: BLE001  (never out of the thread)
+                self.logger.error(f"clip of tag {clip.tag}: not written: {exc!r}")
+
+    def flush_clips(self):
+        """At the flight's end: the first detections' clips not yet written, cut
+        to the channel there is; waits until every clip is written."""
+        if self.first_clips is None:
+            return
+        self._write_clips(self.first_clips.flush())
+        if self._clip_thread is not None:
+            self._clip_queue.put(None)
+            self._clip_thread.join()
+            self._clip_thread = None
 
     def _on_pulses(self, msg):
         self._on_stream("pulses", msg)
@@ -62,12 +132,21 @@ class _RecordPorts:
     def _on_tag_states(self, msg):
         self._on_stream("tag_states", msg)
 
+    def _on_actions(self, msg):
+        self._on_stream("actions", msg)
+
     def _on_stream(self, kind, msg):
         try:
             d = from_pmt(msg)
             if not isinstance(d, dict):
                 raise ValueError(f"expected a dict, got {type(d).__name__}")
-            self.record.write(kind, d)
+            if kind == "actions":
+                self.record.action(d)        # checked, with its flight UTC in the log
+            else:
+                self.record.write(kind, d)
+            if kind == "pulses" and self.first_clips is not None \
+                    and isinstance(d.get("tag"), int) and isinstance(d.get("time"), float):
+                self.first_clips.pulse(d["tag"], d["time"])
         except Exception as exc:   # a bad message is dropped, never fatal
             self.n_dropped += 1
             self.logger.warn(f"{kind}: dropping a message: {exc}")
@@ -88,6 +167,7 @@ class flight_record(sigmf_sink, _RecordPorts):
         origin and start_epoch). In the field MAVProxy writes the tlog.
     config : mapping of the flowgraph's settings, stored in flight.json.
     force : overwrite an existing record in ``folder``.
+    check_file : the pre-flight check's check.json to copy into the record, or ''.
     """
 
     BLOCK_NAME = "flight_record"
@@ -96,7 +176,13 @@ class flight_record(sigmf_sink, _RecordPorts):
                  record_iq=True, write_tlog=False, config=None, datatype="ci16_le",
                  rssi_offset_db=0.0, force=False, description="", hw="", tag_names=(),
                  gain_db=None, mount_offset_deg=0.0, antenna_pattern="default", origin=None,
-                 start_epoch=None):
+                 start_epoch=None, check_file=""):
+        check = None
+        if check_file:                       # read before anything is made: a bad one stops here
+            try:
+                check = read_check_file(os.path.expanduser(str(check_file)))[0]
+            except ValueError as exc:
+                raise ValueError(f"check_file: {exc}") from None
         if folder:
             directory = os.path.abspath(os.path.expanduser(str(folder)))
         else:
@@ -122,10 +208,12 @@ class flight_record(sigmf_sink, _RecordPorts):
                                                       **dict(config or {})},
                                    tlog=tlog, iq=bool(record_iq), force=force,
                                    allow="the Overwrite parameter")
+        if check is not None:
+            self.record.write_check(check, source=os.path.abspath(os.path.expanduser(check_file)))
         self.directory = directory
         self.stopped_early = None    # why the flight was cut short (set before stop), or None
         self.logger.info(f"flight record: {directory}")
-        self._register_streams()
+        self._register_streams(tag_names)
         self.set_msg_handler(PORT_POSE, self._on_pose)
 
     def _on_pose(self, msg):
@@ -143,6 +231,7 @@ class flight_record(sigmf_sink, _RecordPorts):
 
     def stop(self):
         sigmf_sink.stop(self)
+        self.flush_clips()
         if self.write_error:
             self.record.errors.append(self.write_error)
         if self.stopped_early:

@@ -35,6 +35,12 @@ Around the paper's algorithm:
   area plus ``geofence_margin`` within the look-ahead time
   ``max(speed / max_accel, replan_s)`` (per axis: the velocity is clipped so
   that ``p + v T`` stays inside; outside the fence this forces it back in);
+* a polygon area and no-fly zones (``polygon``, ``no_fly``; planning/region.py):
+  the search lanes are clipped to the polygon less the zones, every goal (a
+  tag's predicted mean, a waypoint, home) is projected into it and reached by
+  a route around concave corners and zones, and the setpoint guard turns or
+  slows any velocity whose flight over the look-ahead time would come within
+  ``region_inset_m / 2`` of the boundary;
 * speed limit ``speed``, acceleration limit ``max_accel`` on the commanded
   horizontal velocity, altitude hold at ``altitude`` (proportional climb
   rate, limited to ``max_climb``);
@@ -61,7 +67,9 @@ import numpy as np
 
 from ..core.messages import MessageError, validate_estimate, validate_pose
 from ..core.validate import check_area, finite, non_negative, positive
+from .region import SurveyRegion
 from .search import SEARCH_PATTERNS, search_waypoints
+from .sortie import sortie_flight_s
 
 ALGORITHM1_MODES = ("continuous", "discretized")
 # every mode a mission or the planner block can ask for; "informative" is
@@ -160,10 +168,26 @@ def clip_to_geofence(velocity, position, fence, lookahead_s):
     return np.array([vx, vy])
 
 
+def survey_region(area, polygon=None, no_fly=None, inset_m=10.0):
+    """The SurveyRegion of a polygon (default: the rectangle ``area``) less ``no_fly``,
+    or None when neither is given (the rectangle and its geofence alone)."""
+    if polygon is None and not no_fly:
+        return None
+    if polygon is None:
+        xmin, xmax, ymin, ymax = area
+        polygon = [[xmin, ymin], [xmax, ymin], [xmax, ymax], [xmin, ymax]]
+    return SurveyRegion(polygon, no_fly or (), inset_m=inset_m)
+
+
 def limit_norm(vector, limit):
     """Scale ``vector`` down (direction kept) so that its norm is at most ``limit``."""
     n = float(np.hypot(*vector))
     return vector * (limit / n) if n > limit else vector
+
+
+DEFAULT_SORTIE_WORK_S = 30.0   # s of localization per tag once reached (docs/planner.md)
+DEFAULT_SORTIE_MARGIN_S = 30.0  # s a sortie's tags must fit with to be taken up
+DEFAULT_SORTIE_REACH_M = 100.0  # m from a tag's mean a sortie must come to localize it
 
 
 class _Belief:
@@ -222,6 +246,23 @@ class Planner:
         ``reserve_s`` it sends the vehicle home in time (``_plan_reserve``);
         ``update_battery`` refines it with the autopilot's own time remaining
     reserve_s : flight time to land with (s), over the flight home at cruise
+    sortie_choice : with a budget, a sortie works only on the tags it can reach,
+        localize and come back from with the reserve (``_choose_sortie``,
+        planning/sortie.py), and when none fits on the one it does quickest.
+        Off by default: measured to finish surveys with short batteries that
+        otherwise never finish, and to cost airborne time with longer ones
+        (docs/planner.md "Endurance")
+    sortie_work_s : with ``sortie_choice``, the seconds of localization one tag
+        is expected to need once reached
+    sortie_margin_s : with ``sortie_choice``, the seconds to spare a sortie's tags must fit
+        with to be taken up (once taken, kept while they fit without)
+    sortie_reach_m : with ``sortie_choice``, how near a tag's mean (m) a sortie must come
+        to localize it (its ``sortie_work_s`` counts from there)
+    polygon : [[x, y], ...] the survey polygon (ENU m; ``area`` is then its bounding
+        box or larger); None = the rectangle ``area`` alone
+    no_fly : list of polygons the vehicle must not enter (with or without ``polygon``)
+    region_inset_m : how far inside the polygon / outside the zones goals, lanes and
+        routes are kept (m); the setpoint guard keeps half of it
     """
 
     MODES = ALGORITHM1_MODES   # what this class implements (subclasses add theirs)
@@ -233,7 +274,9 @@ class Planner:
                  sigma_q=2.0, n_tags=None, orbit_radius_m=0.0,
                  estimate_margin_m=DEFAULT_ESTIMATE_MARGIN_M, silent_timeout_s=None,
                  silent_radius_m=100.0, target_max_sd_m=None, flight_time_s=None,
-                 reserve_s=60.0):
+                 reserve_s=60.0, polygon=None, no_fly=None, region_inset_m=10.0,
+                 sortie_choice=False, sortie_work_s=DEFAULT_SORTIE_WORK_S,
+                 sortie_margin_s=DEFAULT_SORTIE_MARGIN_S, sortie_reach_m=DEFAULT_SORTIE_REACH_M):
         if mode not in self.MODES:
             raise ValueError(f"mode must be one of {self.MODES}, got {mode!r}")
         if search not in SEARCH_PATTERNS:
@@ -279,6 +322,13 @@ class Planner:
         self.flight_time_s = None if flight_time_s is None else positive("flight_time_s",
                                                                          flight_time_s)
         self.reserve_s = non_negative("reserve_s", reserve_s)
+        if not isinstance(sortie_choice, bool):
+            raise ValueError(f"sortie_choice must be true or false, got {sortie_choice!r}")
+        self.sortie_choice = sortie_choice
+        self.sortie_work_s = non_negative("sortie_work_s", sortie_work_s)
+        self.sortie_margin_s = non_negative("sortie_margin_s", sortie_margin_s)
+        self.sortie_reach_m = non_negative("sortie_reach_m", sortie_reach_m)
+        self.region = survey_region(self.area, polygon, no_fly, region_inset_m)
         self.reset()
 
     # -- state ---------------------------------------------------------
@@ -299,6 +349,7 @@ class Planner:
         self._battery = None         # (time, flight seconds left) from the autopilot
         self.reserve_since = None    # time the reserve was reached (flying home since)
         self._at_home = False
+        self._reset_sortie_choice()
         self._reset_operator()
 
     # -- checkpoints (resume across a reboot or a battery swap, docs/planner.md) ---------
@@ -380,16 +431,20 @@ class Planner:
         heard = [b for b in self._beliefs.values() if b.n_updates > 0 or b.localized]
         return bool(heard) and all(b.localized for b in heard)
 
-    def _candidates(self):
+    def _candidates(self, sortie=True):
         """Tags heard but not localized: the set X of Algorithm 1, less those set
         aside as silent (``silent_timeout_s``) and not updated since, or by the
         operator, and those whose belief is broader than ``target_max_sd_m``;
-        only the operator's chosen tag while there is one (``command``)."""
+        only the operator's chosen tag while there is one (``command``). With
+        ``sortie_choice`` and a flight-time budget (and ``sortie``) only the
+        sortie's tags (``_choose_sortie``)."""
         chosen = self._chosen_target()
         if chosen is not None:
             return [chosen]
+        keep = self._sortie_tags if sortie else None
         return [b for b in self._beliefs.values() if not b.localized and b.n_updates > 0
                 and not b.time <= self._silent.get(b.tag, -math.inf)
+                and (keep is None or b.tag in keep)
                 and (self.target_max_sd_m is None
                      or float(np.linalg.eigvalsh(b.cov)[-1]) < self.target_max_sd_m ** 2)]
 
@@ -428,24 +483,30 @@ class Planner:
         ends = position + self.speed * self.step_s * np.column_stack(
             (np.sin(DISCRETE_HEADINGS), np.cos(DISCRETE_HEADINGS)))
         xmin, xmax, ymin, ymax = self.fence
-        return (ends[:, 0] >= xmin) & (ends[:, 0] <= xmax) & (ends[:, 1] >= ymin) & (ends[:, 1] <= ymax)
+        ok = (ends[:, 0] >= xmin) & (ends[:, 0] <= xmax) & (ends[:, 1] >= ymin) & (ends[:, 1] <= ymax)
+        if self.region is not None:
+            ok &= self.region.segment_clearance(np.repeat(position[None], len(ends), 0),
+                                                ends) >= self.region.hard_m
+        return ok
 
     def _plan_tracking(self, position, now, target):
         if self.mode == "discretized":
             mean, _ = self.predicted_target(target, now, self.step_s)
+            mean = self.via(position, mean)
             k = discretized_action(position, mean, self.speed, self.step_s,
                                    self._heading_allowed(position))
             h = DISCRETE_HEADINGS[k]
             velocity = self.speed * np.array([math.sin(h), math.cos(h)])
             return ("discretized", target.tag, velocity, now + self.step_s)
         mean, _ = self.predicted_target(target, now, self.replan_s)
-        velocity = orbit_action(position, mean, self.speed, self.orbit_radius_m)
+        goal = self.via(position, mean)
+        velocity = (orbit_action(position, mean, self.speed, self.orbit_radius_m)
+                    if goal is mean else continuous_action(position, goal, self.speed))
         return ("continuous", target.tag, velocity, now + self.replan_s)
 
     def _plan_search(self, position, now):
         if self._waypoints is None:
-            self._waypoints = search_waypoints(self.search, self.area, tuple(position),
-                                               self.search_spacing_m)
+            self._waypoints = self.search_pattern(tuple(position))
             self._waypoint_index = 0
         capture = max(self.speed * self.replan_s, 5.0)
         for _ in range(len(self._waypoints)):
@@ -453,20 +514,45 @@ class Planner:
             if np.hypot(*(wp - position)) > capture:
                 break
             self._waypoint_index = (self._waypoint_index + 1) % len(self._waypoints)
-        wp = np.asarray(self._waypoints[self._waypoint_index])
+        wp = self.via(position, np.asarray(self._waypoints[self._waypoint_index]))
         return ("search", -1, continuous_action(position, wp, self.speed), now + self.replan_s)
+
+    # -- the polygon and its no-fly zones (planning/region.py) -----------------------
+    def search_pattern(self, start):
+        """The search's waypoints from ``start``: the pattern over the rectangle, or with
+        a region its lanes clipped to it (lawnmower) / its waypoints projected into it."""
+        if self.region is None:
+            return search_waypoints(self.search, self.area, start, self.search_spacing_m)
+        if self.search == "lawnmower":
+            return self.region.lawnmower(self.search_spacing_m, start)
+        return [tuple(float(v) for v in self.region.project(w))
+                for w in search_waypoints(self.search, self.region.box, start,
+                                          self.search_spacing_m)]
+
+    def reachable(self, goal):
+        """``goal`` moved into the region (``SurveyRegion.project``); itself without one."""
+        return goal if self.region is None else self.region.project(goal)
+
+    def via(self, position, goal):
+        """Where to fly now to reach ``goal``: itself without a region (the same object,
+        so callers can tell), else the next waypoint of the route to its projection."""
+        if self.region is None:
+            return goal
+        capture = max(self.speed * self.replan_s, 5.0)
+        return self.region.route(position, self.region.project(goal), capture)
 
     def _plan_mission_end(self, position, now):
         if self._done_since is None:
             self._done_since = now
-        home = None if self._home is None else np.asarray(self._home[:2])
+        home = None if self._home is None else self.reachable(np.asarray(self._home[:2]))
         if (not self.return_home or home is None or now - self._done_since < self.hold_s
                 or np.hypot(*(home - position)) <= self.home_radius_m):
             return ("hold", -1, np.zeros(2), now + self.replan_s)
         # Slow down on the final approach so the vehicle stops at launch.
         dist = float(np.hypot(*(home - position)))
         speed = min(self.speed, dist / self.fence_lookahead_s)
-        return ("return", -1, continuous_action(position, home, speed), now + self.replan_s)
+        return ("return", -1, continuous_action(position, self.via(position, home), speed),
+                now + self.replan_s)
 
     def _decide(self, position, now):
         """Desired (mode, target, velocity, replan_at), replanning only when due:
@@ -475,6 +561,7 @@ class Planner:
         reserve = self._plan_reserve(position, now)
         if reserve is not None:
             return reserve
+        self._choose_sortie(position, now)
         if self.mission_complete() or self._only_set_aside_left():
             return self._plan_mission_end(position, now)
         self._done_since = None
@@ -494,6 +581,7 @@ class Planner:
         self._battery = None
         self.reserve_since = None
         self._at_home = False
+        self._reset_sortie_choice()
 
     def update_battery(self, now, time_left_s):
         """The autopilot's flight time remaining (BATTERY_STATUS time_remaining, s) at ``now``."""
@@ -532,13 +620,79 @@ class Planner:
             if reserve is None or reserve > self.reserve_s:
                 return None
             self.reserve_since = float(now)
-        home = np.asarray(self._home[:2])
+        home = self.reachable(np.asarray(self._home[:2]))
         dist = float(np.hypot(*(home - position)))
         self._at_home = dist <= self.home_radius_m
         if self._at_home:
             return ("hold", -1, np.zeros(2), now + self.replan_s)
         speed = min(self.speed, dist / self.fence_lookahead_s)
-        return ("return", -1, continuous_action(position, home, speed), now + self.replan_s)
+        return ("return", -1, continuous_action(position, self.via(position, home), speed),
+                now + self.replan_s)
+
+    def _reset_sortie_choice(self):
+        self._sortie_tags = None     # tags this sortie works on (None: no budget, any)
+        self._sortie_choice_at = -math.inf   # when the choice is due again
+        self._sortie_heard = None    # the candidates it was made from
+        self._arrived = {}           # tag -> when the vehicle came within sortie_reach_m
+
+    @property
+    def sortie_tags(self):
+        """The tags this sortie works on (sorted), or None: any (no budget or no
+        ``sortie_choice``)."""
+        return None if self._sortie_tags is None else sorted(self._sortie_tags)
+
+    def sortie_work_left_s(self, tag, distance_m, now):
+        """Localization seconds a tag still needs: ``sortie_work_s`` less the time
+        the vehicle has spent within ``sortie_reach_m`` of it this sortie."""
+        if distance_m > self.sortie_reach_m:
+            self._arrived.pop(tag, None)
+            return self.sortie_work_s
+        return max(0.0, self.sortie_work_s - (now - self._arrived.setdefault(tag, now)))
+
+    def _choose_sortie(self, position, now):
+        """Which heard tags this sortie works on (``_sortie_tags``), chosen again
+        every ``replan_s`` and when the candidates change: each tag whose sortie
+        from here fits the flight time left (planning/sortie.py
+        ``sortie_flight_s``: to within ``sortie_reach_m`` of its predicted mean,
+        ``sortie_work_s`` there less the time already spent that near it, then
+        home at cruise speed with ``reserve_s`` left) with ``sortie_margin_s`` to
+        spare; a tag already taken up is kept while it fits without the margin
+        (the model's errors, e.g. the hover drain at take-off or a curved
+        approach, must not make the sortie drop a tag half done); when none fits
+        with the margin, those that fit without it. When none fits at all, the
+        one tag this flight does quickest (all the work on one: a belief spreads
+        between sorties, sigma_q, so work spread over several tags that no
+        battery can finish finishes none; the reserve brings the vehicle home).
+        Without ``sortie_choice`` or a budget: any tag (None). docs/planner.md
+        "Endurance"."""
+        left = self.flight_time_left_s(now)
+        if not self.sortie_choice or left is None or self._home is None:
+            self._sortie_tags = None
+            return
+        heard = self._candidates(sortie=False)
+        key = tuple(sorted(b.tag for b in heard))
+        if now < self._sortie_choice_at and key == self._sortie_heard:
+            return
+        self._sortie_choice_at, self._sortie_heard = now + self.replan_s, key
+        if not heard or self._chosen_target() is not None:
+            self._sortie_tags = None
+            return
+        home = np.asarray(self._home[:2])
+        seconds = np.empty(len(heard))
+        for i, b in enumerate(heard):
+            mean, _ = predict_gaussian(b.mean, b.cov, now - b.time, self.sigma_q)
+            work = self.sortie_work_left_s(b.tag, float(np.hypot(*(mean - position))), now)
+            seconds[i] = sortie_flight_s(position, home, mean, work, self.speed,
+                                         self.sortie_reach_m)
+        budget = left - self.reserve_s
+        begun = np.array([self._sortie_tags is not None and b.tag in self._sortie_tags
+                          for b in heard])
+        take = (seconds <= budget - self.sortie_margin_s) | (begun & (seconds <= budget))
+        if not take.any():
+            take = seconds <= budget
+        if not take.any():
+            take = np.arange(len(heard)) == int(np.argmin(seconds))
+        self._sortie_tags = {b.tag for b, t in zip(heard, take) if t}
 
     def _track(self, position, now):
         """Algorithm 1's action toward the nearest target, or None without one.
@@ -627,6 +781,8 @@ class Planner:
             dt = max(0.0, now - self._last_cmd[0])
         velocity = previous + limit_norm(velocity - previous, self.max_accel * dt)
         velocity = clip_to_geofence(velocity, position, self.fence, self.fence_lookahead_s)
+        if self.region is not None:
+            velocity = self.region.limit_velocity(position, velocity, self.fence_lookahead_s)
         velocity = limit_norm(velocity, self.speed)
         self._last_cmd = (now, velocity)
         return velocity

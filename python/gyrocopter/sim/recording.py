@@ -21,13 +21,14 @@ import time
 import numpy as np
 import yaml
 
-from ..core.files import refuse_overwrite
+from ..core.files import refuse_overwrite, write_text_atomic
 from ..core.scenario import check_cost
 from ..core.validate import positive
 from .iq_level import IQSynthesizer
 from .pulse_level import PulseLevelSimulator
 from ..recordings.sigmf_io import RECORDER, SigMFWriter
 from ..recordings.tlog_io import write_tlog
+from .vehicle import scenario_lean
 from ..recordings.truth import pulse_table, track_table, write_truth
 from .vehicle import scripted_track
 
@@ -128,7 +129,8 @@ def generate_recording(scenario, out_dir, duration_s=None, datatype=None, force=
 
     summary["tlog_messages"] = write_tlog(
         paths["tlog"], track, (scenario.origin.lat_deg, scenario.origin.lon_deg,
-                               scenario.origin.alt_m), scenario.start_epoch, force=force)
+                               scenario.origin.alt_m), scenario.start_epoch, force=force,
+        lean=scenario_lean(scenario))
     info = {
         "scenario": scenario.name, "scenario_source": scenario.source,
         "start_time": scenario.start_time, "start_epoch": scenario.start_epoch,
@@ -148,8 +150,7 @@ def generate_recording(scenario, out_dir, duration_s=None, datatype=None, force=
         if os.path.abspath(scenario.source) != os.path.abspath(paths["scenario"]):
             shutil.copyfile(scenario.source, paths["scenario"])
     else:
-        with open(paths["scenario"], "w") as f:
-            yaml.safe_dump(scenario.to_dict(), f, sort_keys=False)
+        write_text_atomic(paths["scenario"], yaml.safe_dump(scenario.to_dict(), sort_keys=False))
     t_end = time.perf_counter()
     summary["timing_s"] = {"pulse_level": t_sim - t_start, "iq": t_iq - t_sim,
                            "tlog_truth": t_end - t_iq, "total": t_end - t_start}
