@@ -132,5 +132,33 @@ double matched_filter::window_power(const gr_complex* c, const std::complex<doub
     return std::norm(acc);
 }
 
+void matched_filter::window_powers(const gr_complex* x,
+                                   int64_t n,
+                                   const std::complex<double>* w,
+                                   double* out) const
+{
+    // S_k = sum_i x[k + i] w^i with w^i = phasors[i] = step^i, so
+    // S_{k+1} = (S_k - x[k] + x[k + N2] step^N2) / step
+    if (n <= 0)
+        return;
+    const std::complex<double> step = d_N2 > 1 ? w[1] : std::complex<double>(1, 0);
+    const std::complex<double> inv_step = std::conj(step); // |step| = 1
+    const std::complex<double> step_n2 = w[d_N2 - 1] * step;
+    std::complex<double> acc(0, 0);
+    for (int64_t k = 0; k < n; k++) {
+        const gr_complex* c = x + k;
+        if (k % SLIDE_RESTART == 0) {
+            acc = std::complex<double>(0, 0);
+            for (int i = 0; i < d_N2; i++)
+                acc += std::complex<double>(c[i].real(), c[i].imag()) * w[i];
+        } else {
+            const std::complex<double> gone(c[-1].real(), c[-1].imag());
+            const std::complex<double> come(c[d_N2 - 1].real(), c[d_N2 - 1].imag());
+            acc = (acc - gone + come * step_n2) * inv_step;
+        }
+        out[k] = std::norm(acc);
+    }
+}
+
 } // namespace gyrocopter
 } // namespace gr

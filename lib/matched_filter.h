@@ -17,6 +17,7 @@
 #include <gnuradio/fft/fft.h>
 #include <gnuradio/gr_complex.h>
 #include <complex>
+#include <cstdint>
 #include <memory>
 #include <vector>
 
@@ -62,6 +63,16 @@ public:
     //! the work when many windows are searched at one frequency
     std::vector<std::complex<double>> phasors(double f) const;
     double window_power(const gr_complex* x, const std::complex<double>* phasors) const;
+    //! the powers of the n consecutive windows starting at x, x + 1, ..., x +
+    //! n - 1 (x[0 .. n - 1 + N2) read) at the frequency of `phasors`, into
+    //! out[0 .. n): the first by the direct sum, each next one by sliding the
+    //! sum one sample (O(1) a window instead of O(N2)), summed directly
+    //! again every SLIDE_RESTART windows so rounding cannot accumulate
+    void window_powers(const gr_complex* x,
+                       int64_t n,
+                       const std::complex<double>* phasors,
+                       double* out) const;
+    static constexpr int SLIDE_RESTART = 64;
 
 private:
     double d_fs_d;

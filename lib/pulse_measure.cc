@@ -44,11 +44,14 @@ pulse_measurement measure_pulse(const matched_filter& mf,
     int64_t best_e = std::clamp(peak_end, lo, hi);
     double best_p = -1.0;
     const std::vector<std::complex<double>> w0 = mf.phasors(f0);
-    for (int64_t e = lo; e <= hi; e++) {
-        double p = mf.window_power(ch.at(e - N2 + 1), w0.data());
-        if (p > best_p) {
-            best_p = p;
-            best_e = e;
+    {
+        std::vector<double> p(size_t(hi - lo + 1));
+        mf.window_powers(ch.at(lo - N2 + 1), int64_t(p.size()), w0.data(), p.data());
+        for (int64_t e = lo; e <= hi; e++) {
+            if (p[size_t(e - lo)] > best_p) {
+                best_p = p[size_t(e - lo)];
+                best_e = e;
+            }
         }
     }
     // 2. frequency: parabola through log power at f0 - df2, f0, f0 + df2
@@ -154,12 +157,13 @@ double refined_power(const matched_filter& mf,
         return 0.0;
     // time: every window end of the span at the cell's frequency
     const std::vector<std::complex<double>> w0 = mf.phasors(f0);
+    std::vector<double> pw(size_t(hi - lo + 1));
+    mf.window_powers(ch.at(lo - N2 + 1), int64_t(pw.size()), w0.data(), pw.data());
     int64_t best_e = lo;
     double best_p = -1.0;
     for (int64_t e = lo; e <= hi; e++) {
-        const double p = mf.window_power(ch.at(e - N2 + 1), w0.data());
-        if (p > best_p) {
-            best_p = p;
+        if (pw[size_t(e - lo)] > best_p) {
+            best_p = pw[size_t(e - lo)];
             best_e = e;
         }
     }

@@ -127,3 +127,25 @@ BOOST_AUTO_TEST_CASE(the_hop_and_its_grid_loss)
                    matched_filter(FS_D, T, 8).grid_loss_db() + 0.4);
     BOOST_CHECK_THROW(matched_filter(FS_D, T, 0), std::invalid_argument);
 }
+
+BOOST_AUTO_TEST_CASE(sliding_window_powers_match_the_direct_sums)
+{
+    matched_filter mf(FS_D, T);
+    const int N2 = mf.window();
+    const int n = 300; // past several restarts of the sliding sum
+    std::vector<gr_complex> x(size_t(n + N2));
+    uint32_t s = 12345;
+    auto u = [&s]() { // (a fixed LCG: the same samples on every platform)
+        s = s * 1664525u + 1013904223u;
+        return float(s >> 8) / float(1u << 24) - 0.5f;
+    };
+    for (size_t i = 0; i < x.size(); i++)
+        x[i] = gr_complex(u(), u()) + std::polar(0.3f, float(2.0 * PI * 123.0 * double(i) / FS_D));
+    for (double f : { 0.0, 123.0, -777.7 }) {
+        const auto w = mf.phasors(f);
+        std::vector<double> p(static_cast<size_t>(n));
+        mf.window_powers(x.data(), n, w.data(), p.data());
+        for (int k = 0; k < n; k++)
+            BOOST_CHECK_CLOSE(p[size_t(k)], mf.window_power(x.data() + k, w.data()), 1e-8);
+    }
+}
