@@ -42,8 +42,11 @@ def test_level_flight_gives_the_paper_bearing_whatever_the_height():
 
 def test_attitude_from_axes_inverts_body_axes():
     heading, roll, pitch, _ = random_attitudes(300)
-    (nx, ny, nz), (rx, ry, rz) = frames.body_axes(heading, roll, pitch)
-    up = (ry * nz - rz * ny, rz * nx - rx * nz, rx * ny - ry * nx)
+    (nx, ny, nz), (rx, ry, rz), up = frames.body_axes(heading, roll, pitch)
+    # the up axis is right x nose, a unit vector
+    np.testing.assert_allclose(up, (ry * nz - rz * ny, rz * nx - rx * nz, rx * ny - ry * nx),
+                               atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(np.stack(up), axis=0), 1.0, atol=1e-12)
     h, r, p = frames.attitude_from_axes((nx, ny, nz), up)
     np.testing.assert_allclose(frames.wrap_pi(h - heading), 0.0, atol=1e-12)
     np.testing.assert_allclose(r, roll, atol=1e-12)

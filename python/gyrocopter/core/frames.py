@@ -42,16 +42,17 @@ def relative_bearing(px, py, ux, uy, heading):
 
 
 def body_axes(heading, roll, pitch):
-    """The airframe's nose and right-wing unit vectors in ENU, each (east, north, up),
-    for Z-Y-X Euler angles (heading clockwise from north, roll, pitch; MAVLink
+    """The airframe's nose, right-wing and up unit vectors in ENU, each (east, north,
+    up), for Z-Y-X Euler angles (heading clockwise from north, roll, pitch; MAVLink
     ATTITUDE's convention): the columns of R = Rz(heading) Ry(pitch) Rx(roll) in
-    north-east-down, rewritten in ENU."""
+    north-east-down, rewritten in ENU (up = right x nose)."""
     sh, ch = np.sin(heading), np.cos(heading)
     sr, cr = np.sin(roll), np.cos(roll)
     sp, cp = np.sin(pitch), np.cos(pitch)
-    nose = (sh * cp, ch * cp, sp)
-    right = (sh * sp * sr + ch * cr, ch * sp * sr - sh * cr, -cp * sr)
-    return nose, right
+    nx, ny, nz = sh * cp, ch * cp, sp
+    rx, ry, rz = sh * sp * sr + ch * cr, ch * sp * sr - sh * cr, -cp * sr
+    up = (ry * nz - rz * ny, rz * nx - rx * nz, rx * ny - ry * nx)
+    return (nx, ny, nz), (rx, ry, rz), up
 
 
 def body_relative_bearing(px, py, pz, ux, uy, uz, heading, roll, pitch):
@@ -59,7 +60,7 @@ def body_relative_bearing(px, py, pz, ux, uy, uz, heading, roll, pitch):
     in the level plane of an airframe at (ux, uy, uz) with the given attitude: the
     angle its antenna, level in the airframe, sees the source at. Roll = pitch = 0
     gives ``relative_bearing`` (the source's height then does not matter)."""
-    (nx, ny, nz), (rx, ry, rz) = body_axes(heading, roll, pitch)
+    (nx, ny, nz), (rx, ry, rz), _ = body_axes(heading, roll, pitch)
     dx, dy, dz = np.asarray(px) - ux, np.asarray(py) - uy, np.asarray(pz) - uz
     return np.arctan2(dx * rx + dy * ry + dz * rz, dx * nx + dy * ny + dz * nz)
 
@@ -84,11 +85,10 @@ def antenna_attitude(heading, roll, pitch, mount_offset):
     own vertical. Level flight gives (heading + mount_offset, 0, 0); tilted, the
     offset mixes roll and pitch (at 90 deg the airframe's roll is the antenna's
     pitch)."""
-    (nx, ny, nz), (rx, ry, rz) = body_axes(heading, roll, pitch)
+    (nx, ny, nz), (rx, ry, rz), up = body_axes(heading, roll, pitch)
     c, s = np.cos(mount_offset), np.sin(mount_offset)
     nose = (c * nx + s * rx, c * ny + s * ry, c * nz + s * rz)
-    # up = right x nose of the airframe (unchanged by a turn about it)
-    up = (ry * nz - rz * ny, rz * nx - rx * nz, rx * ny - ry * nx)
+    # the airframe's up axis is unchanged by a turn about it
     a_heading, a_roll, a_pitch = attitude_from_axes(nose, up)
     return wrap_pi(a_heading), a_roll, a_pitch
 

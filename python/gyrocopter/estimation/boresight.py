@@ -36,6 +36,14 @@ def gaussian_log_ratio(b, new, old):
     return (math.log(s0 / s1) - 0.5 * ((b - m1) / s1) ** 2 + 0.5 * ((b - m0) / s0) ** 2)
 
 
+def weighted_mean_var(values, weights):
+    """(mean, variance) of per-particle values under normalised weights."""
+    w = np.asarray(weights, dtype=float)
+    v = np.asarray(values, dtype=float)
+    mean = float(np.dot(w, v))
+    return mean, max(float(np.dot(w, (v - mean) ** 2)), 0.0)
+
+
 def likelihood_of_posterior(mean, var, prior_mean, prior_var):
     """The Gaussian likelihood (mean, var) a posterior N(mean, var) had under the
     prior N(prior_mean, prior_var) (Gaussian division), or None when the posterior
@@ -83,10 +91,7 @@ class BoresightBelief:
         from ``started_from`` (mean, sd) become its contribution to b_vehicle (the
         likelihood of its own data, widened by tau: one tag sees b_vehicle + delta).
         Returns True if it said something about b."""
-        w = np.asarray(weights, dtype=float)
-        b = np.asarray(values, dtype=float)
-        mean = float(np.dot(w, b))
-        var = float(np.dot(w, (b - mean) ** 2))
+        mean, var = weighted_mean_var(values, weights)
         if not (math.isfinite(mean) and math.isfinite(var) and var > 0.0):
             return False
         lik = likelihood_of_posterior(mean, var, started_from[0], started_from[1] ** 2)

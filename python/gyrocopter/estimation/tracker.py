@@ -48,7 +48,7 @@ import numpy as np
 from ..core import validate as checks
 from ..core.messages import (MessageError, validate, validate_pose, validate_pulse,
                              validate_window)
-from .boresight import BoresightBelief, gaussian_log_ratio
+from .boresight import BoresightBelief, gaussian_log_ratio, weighted_mean_var
 from .consistency import ConsistencyTest, NoiseScale, predictive_normal_score
 from .measurement_models import (GainTable, OffsetInnovations, bearing_loglik,
                                  differenced_window_loglik, dual_antenna_loglik,
@@ -482,9 +482,8 @@ class OffsetTagFilter(PulseTagFilter):
         b = self.pf.aux.get("boresight")
         if b is None:
             return None
-        w = self.pf.weights
-        mean = float(np.dot(w, b))
-        return mean, math.sqrt(max(float(np.dot(w, (b - mean) ** 2)), 0.0))
+        mean, var = weighted_mean_var(b, self.pf.weights)
+        return mean, math.sqrt(var)
 
     def _formulation_state(self):
         return (self._last_pulse_time, self.offset.var, self.offset.time,

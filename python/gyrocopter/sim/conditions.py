@@ -154,8 +154,7 @@ def tilted_gain_db(pattern, attitude, cruise_speed_m_s, tx, ty, tz, ux, uy, uz, 
     roll, pitch = lean_attitude(attitude, cruise_speed_m_s, vehicle_yaw, vx, vy)
     heading, a_roll, a_pitch = antenna_attitude(vehicle_yaw, roll, pitch, mount_offset)
     phi = body_relative_bearing(tx, ty, tz, ux, uy, uz, heading, a_roll, a_pitch)
-    (nx, ny, nz), (rx, ry, rz) = body_axes(heading, a_roll, a_pitch)
-    upx, upy, upz = ry * nz - rz * ny, rz * nx - rx * nz, rx * ny - ry * nx
+    _, _, (upx, upy, upz) = body_axes(heading, a_roll, a_pitch)
     dx, dy, dz = tx - ux, ty - uy, tz - uz
     norm = np.maximum(np.sqrt(dx * dx + dy * dy + dz * dz), 1e-9)
     sin_e = np.clip((dx * upx + dy * upy + dz * upz) / norm, -1.0, 1.0)
