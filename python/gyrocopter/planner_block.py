@@ -64,13 +64,13 @@ from __future__ import annotations
 import math
 import threading
 import time
-import traceback
 
 import pmt
 from gnuradio import gr
 
 from .core.messages import MessageError
 from .core.polygon import parse_polygons_enu
+from .handler_log import drop_malformed, traceback_text
 from .planning.informative import INFORMATIVE_MODE, make_planner
 from .pmtdict import from_pmt, to_pmt
 
@@ -185,15 +185,13 @@ class planner(gr.basic_block):
             c.submit(state)
 
     def _drop(self, what, exc):
-        self.n_dropped += 1
-        if self.n_dropped <= 20 or self.n_dropped % 100 == 0:  # rate-limited warnings
-            self.logger.warn(f"dropping malformed {what} ({self.n_dropped} so far): {exc}")
+        drop_malformed(self, what, exc)
 
     def _fail(self, what, exc):
         """An unexpected exception: log it with its traceback, count it, keep running."""
         self.n_errors += 1
-        tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__, limit=4))
-        self.logger.error(f"error in the {what} (handler continues): {exc!r}\n{tb}")
+        self.logger.error(f"error in the {what} (handler continues): {exc!r}\n"
+                          f"{traceback_text(exc)}")
 
     def _publish(self, setpoint):
         self.n_setpoints += 1

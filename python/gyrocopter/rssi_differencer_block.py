@@ -11,13 +11,12 @@ goes on with the next pulse.
 """
 from __future__ import annotations
 
-import traceback
-
 import pmt
 from gnuradio import gr
 
 from .core.messages import MessageError
 from .estimation.windows import DEFAULT_M, DEFAULT_MAX_GAP_S, RssiWindower
+from .handler_log import drop_malformed, drop_on_error
 from .pmtdict import from_pmt, to_pmt
 
 PORT_IN = pmt.intern("pulses")
@@ -45,9 +44,6 @@ class rssi_differencer(gr.basic_block):
         self.message_port_register_out(PORT_OUT)
         self.set_msg_handler(PORT_IN, self._on_pulse)
 
-    WARN_FIRST = 20   # warn on every one of the first drops, then on one in WARN_EVERY
-    WARN_EVERY = 100
-
     def _on_pulse(self, msg):
         try:
             windows = self.windower.push(from_pmt(msg))
@@ -55,11 +51,6 @@ class rssi_differencer(gr.basic_block):
                 self.n_windows += 1
                 self.message_port_pub(PORT_OUT, to_pmt(window))
         except (MessageError, ValueError, TypeError) as exc:
-            self.n_dropped += 1
-            if self.n_dropped <= self.WARN_FIRST or self.n_dropped % self.WARN_EVERY == 0:
-                self.logger.warn(f"dropping malformed pulse ({self.n_dropped} so far): {exc}")
+            drop_malformed(self, "pulse", exc)
         except Exception as exc:  # noqa: BLE001  (a handler must never die)
-            self.n_dropped += 1
-            self.n_errors += 1
-            tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__, limit=4))
-            self.logger.error(f"error handling a pulse (dropped, handler continues): {exc!r}\n{tb}")
+            drop_on_error(self, "pulse", exc)

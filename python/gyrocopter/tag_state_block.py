@@ -13,13 +13,12 @@ counted (``n_dropped``); no exception leaves the handler.
 """
 from __future__ import annotations
 
-import traceback
-
 import pmt
 from gnuradio import gr
 
 from .core.messages import MessageError, validate_pulse
 from .estimation.tag_state import DEFAULT_TOLERANCE_HZ, TagCharacterizer, models_for
+from .handler_log import drop_malformed, drop_on_error
 from .pmtdict import from_pmt, to_pmt
 
 PORT_IN = pmt.intern("pulses")
@@ -37,9 +36,6 @@ class tag_state(gr.basic_block):
         tell (a site file's collar rates).
     freq_tolerance : the pulse_detector's carrier tolerance (Hz).
     """
-
-    WARN_FIRST = 20
-    WARN_EVERY = 100
 
     def __init__(self, tag_freqs=(150.1e6,), rates=(1.0,), freq_tolerance=DEFAULT_TOLERANCE_HZ):
         gr.basic_block.__init__(self, name="tag_state", in_sig=None, out_sig=None)
@@ -64,14 +60,9 @@ class tag_state(gr.basic_block):
             self.n_states += 1
             self.message_port_pub(PORT_OUT, to_pmt(state))
         except (MessageError, ValueError, TypeError, KeyError) as exc:
-            self.n_dropped += 1
-            if self.n_dropped <= self.WARN_FIRST or self.n_dropped % self.WARN_EVERY == 0:
-                self.logger.warn(f"dropping malformed pulse ({self.n_dropped} so far): {exc}")
+            drop_malformed(self, "pulse", exc)
         except Exception as exc:  # noqa: BLE001  (a handler must never die)
-            self.n_dropped += 1
-            self.n_errors += 1
-            tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__, limit=4))
-            self.logger.error(f"error handling a pulse (dropped, handler continues): {exc!r}\n{tb}")
+            drop_on_error(self, "pulse", exc)
 
     def _announce(self, state):
         tag = state["tag"]

@@ -33,10 +33,9 @@ from __future__ import annotations
 import pmt
 from gnuradio import gr
 
-import traceback
-
 from .core.messages import MessageError
 from .estimation.tracker import MultiTagTracker
+from .handler_log import traceback_text, warn_now
 from .pmtdict import from_pmt, to_pmt
 
 PORT_WINDOWS = pmt.intern("windows")
@@ -76,10 +75,6 @@ class tracker(gr.basic_block):
         self.set_msg_handler(PORT_POSE, self._on_pose)
         self.n_poses = 0
 
-    # warnings per drop reason: every one of the first WARN_FIRST, then one in WARN_EVERY
-    WARN_FIRST = 20
-    WARN_EVERY = 100
-
     def _drop(self, what, exc, counted=False):
         """Count (unless the tracker did: it counts every MessageError it raises) and warn."""
         self.n_dropped += 1
@@ -87,7 +82,7 @@ class tracker(gr.basic_block):
         if not counted:
             self.tracker.rejections[reason] += 1
         n = self.tracker.rejections[reason]
-        if n <= self.WARN_FIRST or n % self.WARN_EVERY == 0:
+        if warn_now(n):    # per drop reason (handler_log)
             kind = "malformed" if reason == "malformed" else f"implausible ({reason}, {n} so far)"
             self.logger.warn(f"dropping {kind} {what}: {exc}")
 
@@ -95,8 +90,8 @@ class tracker(gr.basic_block):
         """An unexpected exception in a handler: log it with its traceback, keep running."""
         self.n_dropped += 1
         self.tracker.rejections["handler_error"] += 1
-        tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__, limit=4))
-        self.logger.error(f"error handling a {what} (dropped, handler continues): {exc!r}\n{tb}")
+        self.logger.error(f"error handling a {what} (dropped, handler continues): {exc!r}\n"
+                          f"{traceback_text(exc)}")
 
     def drop_counts(self):
         """Dropped messages per reason (estimation.gates.REASONS), for scripts and tests."""
