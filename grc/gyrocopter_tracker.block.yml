@@ -121,7 +121,24 @@ parameters:
 - id: boresight_sd_deg
   label: Boresight error prior sd (deg, 0 off)
   dtype: real
-  default: '0.0'
+  default: '5.0'
+  hide: part
+- id: boresight_shared
+  label: Boresight shared between tags
+  dtype: bool
+  default: 'False'
+  options: ['True', 'False']
+  option_labels: ['Yes', 'No']
+  hide: part
+- id: offset_rate_sd_db_s
+  label: Offset rate prior sd (dB/s, 0 off)
+  dtype: real
+  default: '1.0'
+  hide: part
+- id: offset_rate_drift
+  label: Offset rate drift (dB/s per sqrt(s))
+  dtype: real
+  default: '0.3'
   hide: part
 - id: resume_from
   label: Resume from (record or file)
@@ -171,14 +188,15 @@ templates:
         pattern=None if ${pattern} in ("", "default") else ${pattern},
         localized_det=${localized_det}, seed=None if ${seed} < 0 else ${seed},
         m=${m}, max_gap=${max_gap},
-        offset_drift_db=${offset_drift_db}, rssi_power_dbm=${rssi_power_dbm},
+        offset_drift_db=${offset_drift_db}, offset_rate_sd_db_s=${offset_rate_sd_db_s},
+        offset_rate_drift=${offset_rate_drift}, rssi_power_dbm=${rssi_power_dbm},
         rssi_pathloss_n=${rssi_pathloss_n}, rssi_d0=${rssi_d0}, tag_z=${tag_z},
         omni_gain_db=${omni_gain_db}, n_tags=None if ${n_tags} <= 0 else ${n_tags},
         outlier_prob=${outlier_prob}, max_late_s=${max_late_s},
         noise_scale_window=${noise_scale_window}, consistency_window=${consistency_window},
         silence_range_m=None if ${silence_range_m} <= 0 else ${silence_range_m},
         silence_period_s=${silence_period_s}, silence_delay_s=${silence_delay_s},
-        boresight_sd_deg=${boresight_sd_deg},
+        boresight_sd_deg=${boresight_sd_deg}, boresight_shared=${boresight_shared},
         resume_from=${resume_from}, checkpoint_path=${checkpoint_path},
         checkpoint_s=${checkpoint_s}, clock_epoch=${clock_epoch})
 
@@ -193,6 +211,8 @@ asserts:
 - ${ silence_period_s > 0 }
 - ${ silence_delay_s >= 0 }
 - ${ 0 <= boresight_sd_deg <= 45 }
+- ${ offset_rate_sd_db_s >= 0 }
+- ${ offset_rate_drift >= 0 }
 
 documentation: |-
   One particle filter per tag turns differenced-RSSI windows (or pulses) into a position belief and publishes the tag's estimate (tag, time, x, y, cov [xx, xy, yx, yy], det_cov, localized, n_eff, n_updates) after each update; a tag is localized once det(cov_xy) falls below the threshold (GyroCopter paper, "Object State Estimation"). Models: pseudo_bearing (the project default, every pulse used once through a per-particle filter over the unknown RSSI offset; docs/tracker.md has the measured comparison), pseudo_bearing_rolling (the paper's rolling window as written), pseudo_bearing_disjoint (non-overlapping windows), rssi (log-distance with given P, n and d0, no terrain; from Python the block also takes rssi_mean_fn, a per-particle predicted-RSSI function such as the simulator's exact model with terrain), bearing (bearing measurements {tag, time, x, y, bearing_rad, sigma_rad} on the pulses port), dual_antenna (pulses with rssi_omni_db). Malformed messages are dropped with a warning and leave every filter unchanged. The command port takes {cmd: "reset" | "forget", tag: N} (tag -1: every tag).
@@ -221,7 +241,11 @@ documentation: |-
   silence_range_m: the missed-detection likelihood's half-detection range, metres: a tag not heard for 1.5 periods while the vehicle is where its belief says it would be heard moves away from there (docs/tracker.md "Not hearing"); needs the pose port connected; 0 = off.
   silence_period_s: the tags' pulse period, seconds (one not-heard update per period at most).
   silence_delay_s: a pose is judged for silence only this long after it came, seconds: at least the detector's latency (K-pulse folds: their lateness, set automatically).
-  boresight_sd_deg: prior sd (degrees, at most 45) of an antenna heading error common to the vehicle's pulses (a mount offset known only roughly, a biased compass, late poses) that the pseudo-bearing tracker then estimates with each tag and shares between tags; 0 = off (the default: in rough terrain it was measured to trade terrain loss for heading and give confident misses; turn it on for a new or re-mounted antenna over gentle ground; docs/tracker.md "Boresight error").
+  boresight_sd_deg: prior sd (degrees, at most 45) of an antenna heading error common to a tag's pulses (a mount offset known only roughly, a biased compass, late poses) that the pseudo-bearing tracker estimates with each tag's position; 0 = off. Default 5, each tag its own (measured on the scenario suite together with the offset's rate: it removes a heading error's confident misses; docs/tracker.md "Boresight error").
+
+  boresight_shared: a localized tag passes what it learnt of the boresight error to the tags not yet localized (a random-effects model). Off by default: in rough terrain it spread one tag's error to the others (docs/tracker.md "Boresight error").
+
+  offset_rate_sd_db_s, offset_rate_drift: the RSSI offset's rate, a local linear trend beside its random walk (prior sd at the start of a segment in dB/s, and its drift in dB/s per sqrt(s)); 0 = the random walk alone. Default 1.0 and 0.3: without it a tag heard only on the main lobe gives a bearing bias that follows the yaw direction (docs/tracker.md "Offset trend").
   Estimates also carry suspect (bool), sigma_q (the random walk, for growing the ellipse to the time it is shown), noise_scale and consistency_nis.
   resume_from: a checkpoint file (checkpoint_tracker.npz) or a flight record's folder holding one: start from the saved tag beliefs (particles, localized flags), its times moved onto this flight's receiver clock through clock_epoch (docs/field.md "Resume"); empty = start fresh.
   checkpoint_path: write the tag beliefs (particles, localized flags) there (atomically, by a worker thread: the handler only hands over references) at most every checkpoint_s seconds and when the flowgraph stops; empty = no checkpoints. In a flight record: <folder>/checkpoint_tracker.npz.

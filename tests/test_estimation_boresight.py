@@ -132,7 +132,8 @@ def test_without_a_bias_the_boresight_state_costs_little_accuracy():
 
 def test_a_localized_tag_shares_what_it_learnt_with_the_next_tag():
     # two passes: with b unknown one pass leaves the ellipse wider than N_th
-    tr = fly(1, 10.0, biased_flyby(1, passes=2), boresight_tag_sd_deg=2.0)
+    tr = fly(1, 10.0, biased_flyby(1, passes=2), boresight_tag_sd_deg=2.0,
+             boresight_shared=True)
     assert tr.estimate(0)["localized"]
     assert 0 in tr.boresight.contributions
     mean, sd = tr.boresight.tag_prior()
@@ -144,19 +145,19 @@ def test_a_localized_tag_shares_what_it_learnt_with_the_next_tag():
     tr.reset(0)
     assert 0 not in tr.boresight.contributions
     assert tr.filter(1).boresight_prior == pytest.approx((0.0, math.radians(10.0)))
-    unshared = fly(1, 10.0, biased_flyby(1, passes=2), boresight_shared=False)
+    unshared = fly(1, 10.0, biased_flyby(1, passes=2))     # the default: each tag its own
     assert unshared.boresight is None
     assert unshared.filter(1).boresight_prior == pytest.approx((0.0, math.radians(10.0)))
 
 
 def test_a_checkpoint_keeps_each_particle_boresight_and_the_vehicle_belief(tmp_path):
-    tr = fly(2, 10.0, biased_flyby(2, passes=2))
+    tr = fly(2, 10.0, biased_flyby(2, passes=2), boresight_shared=True)
     assert tr.boresight.contributions
     path = str(tmp_path / ckpt.TRACKER_FILE)
     ckpt.write_tracker_checkpoint(path, tr.checkpoint_state(), clock_epoch=1.7e9)
     state, _ = ckpt.read_tracker_checkpoint(path)
     back = MultiTagTracker(TrackerConfig(n_particles=2000, area=AREA, seed=9,
-                                         boresight_sd_deg=10.0))
+                                         boresight_sd_deg=10.0, boresight_shared=True))
     back.restore_state(state)
     np.testing.assert_array_equal(back.filter(0).pf.aux["boresight"],
                                   tr.filter(0).pf.aux["boresight"])

@@ -58,7 +58,10 @@ POISONS = [("pseudo_bearing", "time", 1e5), ("pseudo_bearing", "time", 1e12),
 @pytest.mark.parametrize("model, key, value", POISONS)
 def test_a_poison_pulse_first_then_49_valid_ones_are_all_used(model, key, value):
     pulses = valid_pulses()
-    kw = RSSI_KW if model == "rssi" else {}
+    # 49 pulses of one pass localize the tag only without the nuisance states of the
+    # defaults (offset rate, boresight: docs/tracker.md "Offset trend"), which one pass
+    # cannot pin down; the gates are the same with or without them
+    kw = RSSI_KW if model == "rssi" else {"offset_rate_sd_db_s": 0.0, "boresight_sd_deg": 0.0}
     clean = MultiTagTracker(model=model, n_particles=2000, area=AREA, seed=0, **kw)
     clean_out, _ = feed(clean, pulses[1:])
     poisoned = MultiTagTracker(model=model, n_particles=2000, area=AREA, seed=0, **kw)

@@ -9,7 +9,7 @@ from scipy import integrate, stats
 
 from gnuradio.gyrocopter.core.antenna import AntennaPattern
 from gnuradio.gyrocopter.estimation.measurement_models import (
-    GainTable, OffsetInnovations, bearing_loglik, differenced_window_loglik,
+    GainTable, OffsetInnovations, OffsetTrendInnovations, bearing_loglik, differenced_window_loglik,
     log_distance_rssi, rssi_loglik, tridiagonal_precision_loglik, window_gains)
 
 
@@ -93,6 +93,63 @@ def test_offset_drift_inflates_innovation_variance():
     p = (-q2 + math.sqrt(q2 * q2 + 4 * q2 * s2)) / 2  # posterior variance fixed point
     assert b.var == pytest.approx(p, rel=1e-3)
     assert a.var == pytest.approx(s2 / 20, rel=1e-9)
+
+
+def test_offset_trend_without_a_rate_is_the_random_walk():
+    """A rate known to be 0 (prior sd and drift ~0): the same log-likelihoods and
+    offsets as the random-walk filter, pulse by pulse."""
+    rng = np.random.default_rng(5)
+    walk = OffsetInnovations(2.0, 1.3)
+    trend = OffsetTrendInnovations(2.0, 1.3, 1e-9, 0.0)
+    gains = rng.uniform(-20, 6, size=(12, 30))
+    rssi = rng.normal(-60, 5, size=12)
+    off, means = None, None
+    for j, t in enumerate(np.cumsum(rng.uniform(0.5, 2.0, size=12))):
+        ll_w, off = walk.update(rssi[j] - gains[j], off, float(t), pulse_var=0.3)
+        ll_t, means = trend.update(rssi[j] - gains[j], means, float(t), pulse_var=0.3)
+        np.testing.assert_allclose(ll_t, ll_w, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(means[:, 0], off, rtol=1e-9)
+    assert trend.cov[0, 0] == pytest.approx(walk.var, rel=1e-9)
+
+
+def _innovations(model, z, times):
+    out, means = [], None
+
+    def keep(v, s):
+        out.append(float(v[0]) / math.sqrt(s))
+    for zk, t in zip(z, times):
+        _, means = model.update(np.array([zk]), means, float(t), on_innovation=keep)
+    return np.array(out)
+
+
+def test_offset_trend_follows_a_ramp_that_the_random_walk_lags():
+    """An offset rising 1 dB/s (the vehicle closing in, docs/tracker.md "Offset
+    trend") on top of the random walk both filters expect (1.3 dB per sqrt(s)),
+    sigma 2 dB, a pulse a second. The random walk's standardized innovations
+    settle at +a / (K sqrt(s)) ~ +0.8 (steady-state gain K = 0.47, s = 7.6 dB^2);
+    the trend filter's have mean 0 and unit variance. 400 pulses: the mean's sd
+    is 0.05, so the margins (0.2 and 0.3) are 4 and 6 sd."""
+    rng = np.random.default_rng(11)
+    t = np.arange(400.0)
+    z = 1.0 * t + np.cumsum(rng.normal(0.0, 1.3, t.size)) + rng.normal(0.0, 2.0, t.size)
+    walk = _innovations(OffsetInnovations(2.0, 1.3), z, t)[50:]
+    trend = _innovations(OffsetTrendInnovations(2.0, 1.3, 1.0, 0.3), z, t)[50:]
+    assert walk.mean() > 0.5
+    assert abs(trend.mean()) < 0.2
+    assert 0.8 < np.mean(trend ** 2) < 1.25
+
+
+def test_offset_trend_state_restores():
+    model = OffsetTrendInnovations(2.0, 1.3, 1.0, 0.3)
+    _, means = model.update(np.array([1.0, 2.0]), None, 0.0)
+    _, means = model.update(np.array([1.5, 2.5]), means, 1.0)
+    saved = model.state()
+    ll1, m1 = model.update(np.array([2.0, 3.5]), means, 2.0)
+    model.restore(saved)
+    ll2, m2 = model.update(np.array([2.0, 3.5]), means, 2.0)
+    np.testing.assert_array_equal(ll1, ll2)
+    np.testing.assert_array_equal(m1, m2)
+    assert m1.shape == (2, 2)
 
 
 def test_rssi_model_is_log_distance_plus_gain():

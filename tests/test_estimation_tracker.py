@@ -35,6 +35,10 @@ def flyby(seed, power_db=20.0, n=3.0, sigma_q=0.0, n_pulses=N_PULSES, dual=False
     return flyby_pulses(track, poses, times, synth, tag=tag, dual=dual), track
 
 
+# the offset a random walk and no heading error: the model flyby() draws from
+RANDOM_WALK_ONLY = {"offset_rate_sd_db_s": 0.0, "boresight_sd_deg": 0.0}
+
+
 def run(model, pulses, seed, n_particles=2000, **kw):
     """Feed pulses; return (estimate at first localization or last, index of that pulse)."""
     tr = MultiTagTracker(TrackerConfig(model=model, n_particles=n_particles, area=AREA, seed=seed,
@@ -94,13 +98,15 @@ def test_result_does_not_depend_on_truth_power_and_exponent():
 
 def test_nees_at_localization_within_chi_square_band():
     """Data drawn from the filter's own model (tag random walk sigma_Q = 2 m/sqrt(s), offset
-    random walk 1.5 dB/sqrt(s)): the mean NEES over seeds of a consistent filter lies in
-    chi2(2K)/K. 99% band: the seeds are fixed, so this is a regression check whose margin
-    is the theory's spread."""
+    random walk 1.5 dB/sqrt(s), no heading error): the mean NEES over seeds of a consistent
+    filter lies in chi2(2K)/K. 99% band: the seeds are fixed, so this is a regression check
+    whose margin is the theory's spread. The filter is the one whose model drew the data:
+    no offset rate, no boresight state (the defaults add both, docs/tracker.md "Offset trend")."""
     values = []
     for seed in range(40):
         pulses, track = flyby(100 + seed, sigma_q=2.0, shadow=SHADOW)
-        est, k = run("pseudo_bearing", pulses, seed, 1500, offset_drift_db=SHADOW["shadow_drift_db"])
+        est, k = run("pseudo_bearing", pulses, seed, 1500, offset_drift_db=SHADOW["shadow_drift_db"],
+                     **RANDOM_WALK_ONLY)
         if k is not None:
             values.append(nees(est, track[k]))
     assert len(values) >= 36

@@ -490,6 +490,11 @@ class EstimatorSpec:
                                        maximum=1000000)
     m: Optional[int] = _spec("int", default=None, optional=True, minimum=2, maximum=1000)
     offset_drift_db: Optional[float] = _spec("float", default=None, optional=True, minimum=0.0)
+    # the offset's rate: its prior sd (dB/s) and drift (docs/tracker.md "Offset trend")
+    offset_rate_sd_db_s: Optional[float] = _spec("float", default=None, optional=True,
+                                                 minimum=0.0, maximum=100.0)
+    offset_rate_drift: Optional[float] = _spec("float", default=None, optional=True,
+                                               minimum=0.0, maximum=100.0)
     outlier_prob: Optional[float] = _spec("float", default=None, optional=True, minimum=0.0,
                                           maximum=1.0)
     localize_updates: Optional[int] = _spec("int", default=None, optional=True, minimum=1)
@@ -502,6 +507,7 @@ class EstimatorSpec:
                                               minimum=0.0, maximum=45.0)
     boresight_tag_sd_deg: Optional[float] = _spec("float", default=None, optional=True,
                                                   minimum=0.0, maximum=45.0)
+    boresight_shared: Optional[bool] = _spec("bool", default=None, optional=True)
     # the bearing in the tilted airframe's plane and the tags' height spread there
     # (docs/tracker.md "Attitude")
     use_attitude: Optional[bool] = _spec("bool", default=None, optional=True)
@@ -510,9 +516,10 @@ class EstimatorSpec:
 
     # the TrackerConfig fields a scenario may set (estimation.tracker.TrackerConfig)
     TRACKER_OPTIONS = ("model", "n_particles", "m", "max_gap", "offset_drift_db",
+                       "offset_rate_sd_db_s", "offset_rate_drift",
                        "outlier_prob", "localize_updates", "localize_max_bimodality",
-                       "boresight_sd_deg", "boresight_tag_sd_deg", "use_attitude",
-                       "tag_height_sd_m")
+                       "boresight_sd_deg", "boresight_tag_sd_deg", "boresight_shared",
+                       "use_attitude", "tag_height_sd_m")
 
     def tracker_options(self):
         """TrackerConfig fields this section sets beyond the paper's model (nulls left out)."""

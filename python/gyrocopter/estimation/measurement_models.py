@@ -291,6 +291,90 @@ class OffsetInnovations:
         self.var = (1.0 - gain) * prior_var
         return loglik, offset + gain * innovation
 
+    def state(self):
+        """The shared part of the filter (its variance and time), for a revert."""
+        return (self.var, self.time)
+
+    def restore(self, state):
+        self.var, self.time = state
+
+
+class OffsetTrendInnovations:
+    """Per-particle Kalman filter over the RSSI offset b and its rate r (a local
+    linear trend), Rao-Blackwellised like ``OffsetInnovations``.
+
+    Model per pulse k (paper eq. (full_rssi_meas) with h_d lumped into b):
+        z_k = b_k + G_r(Phi(x, u_k)) + w_k,          w_k ~ N(0, sigma^2),
+        b_k = b_{k-1} + r_{k-1} dt + nu_k,            nu_k ~ N(0, q^2 dt),
+        r_k = r_{k-1} + mu_k,                         mu_k ~ N(0, q_r^2 dt).
+    Why a rate (docs/tracker.md "Offset trend"): where a tag is heard only on the
+    antenna's main lobe (a valley, a far tag), each turn gives two or three pulses
+    and the random walk forgets the offset between turns. The offset's trend as the
+    vehicle closes in (path loss, the terrain opening up) is then indistinguishable,
+    within a turn, from a bearing shifted in the direction of rotation: a bias of
+    several degrees whose sign follows the yaw direction (measured). The rate is
+    learnt across turns and predicts the trend within one.
+
+    The first pulse of a segment sets b = z_1 - g_1 (flat prior) and r ~ N(0,
+    rate_sd^2). H = [1, 0] is the same for every particle, so the 2 x 2 covariance
+    is shared; the means are an (N, 2) array [b, r] (``offset`` in the particle
+    filter's auxiliary arrays, resampled with the particles).
+    """
+
+    OUTLIER_SCALE = OffsetInnovations.OUTLIER_SCALE
+
+    def __init__(self, sigma_db, drift_db_per_sqrt_s, rate_sd_db_s, rate_drift,
+                 outlier_prob=0.0):
+        self.sigma2 = float(sigma_db) ** 2
+        self.q2 = float(drift_db_per_sqrt_s) ** 2
+        self.rate_var0 = float(rate_sd_db_s) ** 2
+        self.qr2 = float(rate_drift) ** 2
+        self.outlier_prob = float(outlier_prob)
+        self.cov = None   # 2 x 2, shared by all particles
+        self.time = None
+
+    def restart(self):
+        self.cov = None
+        self.time = None
+
+    def state(self):
+        return (self.cov, self.time)
+
+    def restore(self, state):
+        self.cov, self.time = state
+
+    def predicted_cov(self, dt):
+        """F P F^T + Q over dt for the local linear trend (b, r)."""
+        (pbb, pbr), (_, prr) = self.cov
+        q, qr = self.q2, self.qr2
+        return np.array([[pbb + 2.0 * dt * pbr + dt * dt * prr + q * dt + qr * dt ** 3 / 3.0,
+                          pbr + dt * prr + qr * dt * dt / 2.0],
+                         [pbr + dt * prr + qr * dt * dt / 2.0, prr + qr * dt]])
+
+    def update(self, residual, means, time, pulse_var=0.0, scale=1.0, on_innovation=None):
+        """Log-likelihood per particle of residual e = z - g, and the new (N, 2) means.
+        Arguments as ``OffsetInnovations.update``; ``means`` is None at the start of
+        a segment."""
+        r2 = self.sigma2 + pulse_var
+        if self.time is None or means is None or self.cov is None:
+            self.cov = np.array([[r2, 0.0], [0.0, self.rate_var0]])
+            self.time = time
+            return np.zeros_like(residual), np.column_stack([residual, np.zeros_like(residual)])
+        dt = max(time - self.time, 0.0)
+        self.time = time
+        pred = self.predicted_cov(dt)
+        s = pred[0, 0] + r2
+        b = means[:, 0] + dt * means[:, 1]
+        innovation = residual - b
+        if on_innovation is not None:
+            on_innovation(innovation, s)
+        loglik = robust_gaussian_loglik(innovation, scale * s, self.outlier_prob,
+                                        self.OUTLIER_SCALE)
+        gain = pred[:, 0] / s
+        self.cov = pred - np.outer(gain, gain) * s
+        return loglik, np.column_stack([b + gain[0] * innovation,
+                                        means[:, 1] + gain[1] * innovation])
+
 
 # --- baselines -------------------------------------------------------------
 

@@ -50,7 +50,7 @@ from ..core.messages import (MessageError, validate, validate_pose, validate_pul
                              validate_window)
 from .boresight import BoresightBelief, gaussian_log_ratio, weighted_mean_var
 from .consistency import ConsistencyTest, NoiseScale, predictive_normal_score
-from .measurement_models import (GainTable, OffsetInnovations, bearing_loglik,
+from .measurement_models import (GainTable, OffsetInnovations, OffsetTrendInnovations, bearing_loglik,
                                  differenced_window_loglik, dual_antenna_loglik,
                                  log_distance_rssi, pulse_gain_function, pulse_is_tilted,
                                  rssi_loglik, window_gains)
@@ -67,6 +67,11 @@ MODELS = ("pseudo_bearing", "pseudo_bearing_rolling", "pseudo_bearing_disjoint",
 BEARING = {"tag": "int", "time": "float", "x": "float", "y": "float",
            "bearing_rad": "float", "sigma_rad": "float"}
 DEFAULT_OFFSET_DRIFT = 1.3  # dB per sqrt(s): NEES-consistent on the default scenario, docs/tracker.md
+# the offset's rate (docs/tracker.md "Offset trend"): prior sd 1 dB/s (the path-loss
+# trend closing in at 10 m/s from 100-300 m, n = 3, is 0.4-1.3 dB/s) and a drift of
+# 0.3 dB/s per sqrt(s); 0 = the random walk alone
+DEFAULT_OFFSET_RATE_SD = 1.0
+DEFAULT_OFFSET_RATE_DRIFT = 0.3
 DEFAULT_OUTLIER_PROB = 0.01  # robust innovations, docs/tracker.md
 DEFAULT_LOCALIZED_DET = 2e4  # m^4, the paper's N_th
 # Consistency and not hearing (docs/tracker.md "Honest in rough terrain"), chosen on
@@ -80,9 +85,11 @@ DEFAULT_SILENCE_RANGE_M = 200.0
 # one pulse may not leave fewer than 2 % of the particles effective (ParticleFilter._tempered)
 DEFAULT_MIN_ESS_FRACTION = 0.02
 # prior sd (deg) of the boresight error of pseudo_bearing_offset (docs/tracker.md
-# "Boresight error"): an antenna heading error common to all of a tag's pulses. Off:
-# measured to remove a heading error's confident misses and to make them in rough terrain
-DEFAULT_BORESIGHT_SD_DEG = 0.0
+# "Boresight error"): an antenna heading error common to all of a tag's pulses, each
+# tag its own. With the offset's rate (below) measured on the scenario suite to remove
+# a heading error's confident misses without making them in rough terrain (alone, or
+# shared between tags, it made them there)
+DEFAULT_BORESIGHT_SD_DEG = 5.0
 DEFAULT_BORESIGHT_TAG_SD_DEG = 2.0  # tau: the part of it that differs between tags
 # the per-particle static states a checkpoint carries (ParticleFilter.add_state)
 STATIC_STATES = ("boresight", "tag_z")
@@ -438,7 +445,11 @@ class OffsetTagFilter(PulseTagFilter):
     def _setup(self):
         super()._setup()
         c = self.config
-        self.offset = OffsetInnovations(c["sigma_db"], c["offset_drift_db"], c["outlier_prob"])
+        self.offset = (OffsetTrendInnovations(c["sigma_db"], c["offset_drift_db"],
+                                              c["offset_rate_sd_db_s"], c["offset_rate_drift"],
+                                              c["outlier_prob"])
+                       if c.get("offset_rate_sd_db_s", 0.0) > 0.0 else
+                       OffsetInnovations(c["sigma_db"], c["offset_drift_db"], c["outlier_prob"]))
         self.pf.aux.pop("offset", None)
         self.noise_scale = (NoiseScale(c["noise_scale_window"], c["noise_scale_max"])
                             if c["noise_scale_window"] else None)
@@ -486,12 +497,13 @@ class OffsetTagFilter(PulseTagFilter):
         return mean, math.sqrt(var)
 
     def _formulation_state(self):
-        return (self._last_pulse_time, self.offset.var, self.offset.time,
+        return (self._last_pulse_time, self.offset.state(),
                 None if self.noise_scale is None else self.noise_scale.state(),
                 None if self.test is None else self.test.state())
 
     def _restore_formulation(self, state):
-        (self._last_pulse_time, self.offset.var, self.offset.time, scale, test) = state
+        (self._last_pulse_time, offset, scale, test) = state
+        self.offset.restore(offset)
         if self.noise_scale is not None:
             self.noise_scale.restore(scale)
         if self.test is not None:
@@ -670,6 +682,14 @@ class TrackerConfig:
     m, max_gap : window policy (pulses, seconds) of the pseudo-bearing models;
         max_gap also restarts the offset of ``pseudo_bearing_offset``.
     offset_drift_db : drift of the RSSI offset, dB per sqrt(s) (pseudo_bearing_offset).
+    boresight_sd_deg, boresight_tag_sd_deg, boresight_shared : pseudo_bearing_offset:
+        prior sd (deg) of the antenna heading error each particle carries, the part
+        of it that differs between tags, and whether a localized tag passes what it
+        learnt to the others (docs/tracker.md "Boresight error"; 0 = no such state).
+    offset_rate_sd_db_s, offset_rate_drift : pseudo_bearing_offset: prior sd (dB/s) of
+        the offset's rate at the start of a segment and its drift (dB/s per sqrt(s)),
+        a local linear trend (measurement_models.OffsetTrendInnovations; docs/tracker.md
+        "Offset trend"); 0 = no rate state, the offset a random walk.
     outlier_prob : pseudo_bearing_offset: prior probability that an innovation is an
         outlier from a 5x wider Gaussian (robust likelihood; 0 = plain Gaussian).
     rssi_power_dbm, rssi_pathloss_n, rssi_d0 : the rssi model's P (dB at d0), n, d0 (m).
@@ -711,6 +731,8 @@ class TrackerConfig:
     m: int = DEFAULT_M
     max_gap: float = DEFAULT_MAX_GAP_S
     offset_drift_db: float = DEFAULT_OFFSET_DRIFT
+    offset_rate_sd_db_s: float = DEFAULT_OFFSET_RATE_SD
+    offset_rate_drift: float = DEFAULT_OFFSET_RATE_DRIFT
     outlier_prob: float = DEFAULT_OUTLIER_PROB
     rssi_power_dbm: float = 10.0
     rssi_pathloss_n: float = 2.0
@@ -740,7 +762,7 @@ class TrackerConfig:
     min_ess_fraction: float = DEFAULT_MIN_ESS_FRACTION
     boresight_sd_deg: float = DEFAULT_BORESIGHT_SD_DEG
     boresight_tag_sd_deg: float = DEFAULT_BORESIGHT_TAG_SD_DEG
-    boresight_shared: bool = True
+    boresight_shared: bool = False
     use_attitude: bool = True
     tag_height_sd_m: float = DEFAULT_TAG_HEIGHT_SD_M
 
@@ -768,6 +790,10 @@ class TrackerConfig:
         put("max_gap", float(self.max_gap))
         put("offset_drift_db", checks.non_negative("offset_drift_db (dB per sqrt(s))",
                                                      self.offset_drift_db))
+        put("offset_rate_sd_db_s", checks.non_negative("offset_rate_sd_db_s (dB/s)",
+                                                         self.offset_rate_sd_db_s))
+        put("offset_rate_drift", checks.non_negative("offset_rate_drift (dB/s per sqrt(s))",
+                                                       self.offset_rate_drift))
         outlier = checks.finite("outlier_prob", self.outlier_prob)
         if not 0.0 <= outlier < 1.0:
             raise ValueError(f"outlier_prob must be in [0, 1), got {self.outlier_prob!r}")
@@ -914,7 +940,9 @@ class MultiTagTracker:
             "localized_det": config.localized_det, "m": config.m, "max_gap": config.max_gap,
             "localize_updates": config.resolved_localize_updates,
             "localize_max_bimodality": config.localize_max_bimodality,
-            "offset_drift_db": config.offset_drift_db, "rssi_power_dbm": config.rssi_power_dbm,
+            "offset_drift_db": config.offset_drift_db,
+            "offset_rate_sd_db_s": config.offset_rate_sd_db_s,
+            "offset_rate_drift": config.offset_rate_drift, "rssi_power_dbm": config.rssi_power_dbm,
             "rssi_pathloss_n": config.rssi_pathloss_n, "rssi_d0": config.rssi_d0,
             "tag_z": config.tag_z, "omni_gain_db": config.omni_gain_db,
             "bearing_distribution": config.bearing_distribution,
