@@ -122,6 +122,11 @@ parameters:
   dtype: bool
   default: 'False'
   hide: part
+- id: guided_limits
+  label: ArduPilot guided limits (s, m, m, m | auto)
+  dtype: raw
+  default: None
+  hide: part
 
 inputs:
 - domain: message
@@ -152,7 +157,7 @@ templates:
         target_component=${target_component}, source_system=${source_system},
         source_component=${source_component}, baud=${baud}, allow_remote=${allow_remote},
         signing_key_file=${signing_key_file}, gcs_rate_hz=${gcs_rate_hz},
-        gcs_when_disabled=${gcs_when_disabled})
+        gcs_when_disabled=${gcs_when_disabled}, guided_limits=${guided_limits})
 
 asserts:
 - ${ rate_hz >= 5 }
@@ -168,6 +173,8 @@ documentation: |-
   Mode gate: motion setpoints are sent only while the autopilot's own heartbeat (target system/component) shows it armed in GUIDED / OFFBOARD and the pilot handed over (switched into that mode) while the flowgraph runs. Outside it nothing is sent to ArduCopter and only zero-velocity holds to PX4 (which refuses OFFBOARD without a setpoint stream). On a pilot takeover, or when the heartbeat is missing for the heartbeat timeout, motion stops within one heartbeat period, the change is announced on the status port, in the log and as a MAVLink STATUSTEXT, and the mode is never requested again. It never arms. Set mode (off by default) requests GUIDED / OFFBOARD once at start, only if the vehicle is armed in the hand-over mode.
 
   Limits: every setpoint is clamped to the airframe's speed, climb and yaw-rate limits (non-finite: hold), and kept inside the geofence (area + margin) with the braking distance v^2/(2 max_decel) from the latest pose (pose port; without a fresh pose only holds are sent). No exception stops the streaming thread: it logs, sends a hold and goes on.
+
+  Guided limits (ArduPilot only; None = not sent): at each hand-over to GUIDED the commander sends MAV_CMD_DO_GUIDED_LIMITS (param1 the longest time under external control in s, param2 / param3 the altitude band in m, param4 the largest horizontal distance in m from the hand-over point; 0 = no limit), given as (timeout_s, alt_min_m, alt_max_m, horiz_max_m) or "timeout,min,max,auto": auto takes the farthest corner of area + margin from the hand-over point plus 20 m. The COMMAND_ACK is logged and announced on the status port (guided_limits); a refusal (ArduCopter answers UNSUPPORTED outside an AUTO mission's NAV_GUIDED_ENABLE) is a warning and a STATUSTEXT, never a stop: the autopilot's fence stays the backstop (docs/field.md "Autopilot backstops").
 
   Peers: only the target's heartbeats and ACKs count; the link stays on 127.0.0.1 unless Allow remote; optional MAVLink 2 signing with the passphrase in a file. Heartbeats as a companion computer (MAV_TYPE_ONBOARD_CONTROLLER, the vehicle's system id, component 191).
 

@@ -903,3 +903,105 @@ def test_vehicle_cli_refuses_bad_options(capsys):
         assert code == 2, argv
         err = capsys.readouterr().err
         assert "Traceback" not in err and err.strip(), argv
+
+
+# --- ArduPilot's second fence: MAV_CMD_DO_GUIDED_LIMITS at each hand-over ---------------
+
+LIMITS = (1200.0, 10.0, 60.0, None)     # the site's: budget, altitude band, area-derived
+
+
+def test_guided_limits_sent_at_each_handover_and_acknowledged(flight):
+    reports = []
+    f = flight(vehicle_kw=pilot("2.05:GUIDED", "6.05:LOITER", "9.05:GUIDED"),
+               commander_kw={"guided_limits": LIMITS,
+                             "on_status": lambda s: reports.append(s)})
+    f.run(12.0)
+    sent = [c for c in f.vehicle.commands_log if c[2] == 222]
+    # once per hand-over, from the commander (component 191), each accepted
+    assert [(c[1], c[3]) for c in sent] == [((1, 191), 0), ((1, 191), 0)]
+    assert [2.05 < t - f.t0 <= 2.05 + 1.2 for t, *_ in sent[:1]] == [True]
+    assert 9.05 < sent[1][0] - f.t0 <= 9.05 + 1.2
+    timeout, alt_min, alt_max, horiz = f.vehicle.guided_limits
+    assert (timeout, alt_min, alt_max) == (1200.0, 10.0, 60.0)
+    # the farthest corner of area + 50 m margin from the hand-over point (100, 100),
+    # plus 20 m; the vehicle had flown a few metres by the second hand-over
+    assert math.hypot(950.0, 950.0) + 20.0 - 30.0 < horiz < math.hypot(950.0, 950.0) + 20.0 + 30.0
+    assert [r["outcome"] for r in f.commander.limits_log] == ["sent", "accepted"] * 2
+    assert f.commander.stats["guided_limits_accepted"] == 2
+    # announced on the status port with the gate's state (the planner keeps planning)
+    limits = [r for r in reports if "guided_limits" in r]
+    assert [r["state"] for r in limits] == ["engaged"] * 4
+    assert limits[1]["guided_limits"]["text"].startswith("guided limits accepted: 1200 s")
+    assert f.commander.faults == 0
+
+
+def test_guided_limits_refused_is_a_warning_never_a_stop(flight):
+    f = flight(vehicle_kw=dict(pilot("2.05:GUIDED"), refuse_guided_limits=True),
+               commander_kw={"guided_limits": LIMITS})
+    f.run(8.0)
+    assert [c[3] for c in f.vehicle.commands_log if c[2] == 222] == [3]     # UNSUPPORTED
+    assert f.vehicle.guided_limits is None
+    assert [r["outcome"] for r in f.commander.limits_log] == ["sent", "refused"]
+    assert f.commander.limits_log[1]["result"] == "UNSUPPORTED"
+    assert any(level == "warn" and "guided limits refused (UNSUPPORTED)" in text
+               for level, text in f.logs)
+    texts = [t for _, sender, _, t in f.vehicle.statustexts if sender == (1, 191)]
+    assert any("guided limits refused" in t for t in texts)
+    # motion goes on after the refusal, and nothing is resent
+    assert f.commander.state == "engaged"
+    assert max(t for t, _, _ in f.motion()) > 7.5
+    assert f.commander.stats["guided_limits_sent"] == 1
+    assert f.commander.faults == 0
+
+
+def test_guided_limits_never_to_px4_nor_without_a_handover(flight):
+    px4 = flight(autopilot="px4", vehicle_kw=pilot("2.05:OFFBOARD"),
+                 commander_kw={"guided_limits": LIMITS})
+    px4.run(5.0)
+    assert px4.states()[-1] == "engaged"
+    assert not any(c[2] == 222 for c in px4.vehicle.commands_log)
+    assert any("not sent to PX4" in text for _, text in px4.logs)
+    # already in GUIDED when the commander starts: no hand-over, no limits
+    restarted = flight(vehicle_kw={"mode": "GUIDED"}, commander_kw={"guided_limits": LIMITS})
+    restarted.run(4.0)
+    assert restarted.states()[-1] == "standby"
+    assert not any(c[2] == 222 for c in restarted.vehicle.commands_log)
+
+
+def test_guided_limits_unanswered_after_three_tries():
+    clock = VirtualClock()
+    logs, sent = [], []
+
+    class Mav:
+        def command_long_send(self, *args):
+            sent.append((clock.t, args[2], args[4:8]))
+
+        def statustext_send(self, severity, text):
+            sent.append((clock.t, "statustext", text))
+
+    c = SetpointCommander(enable=True, clock=clock, guided_limits={"timeout_s": 600,
+                          "alt_min_m": 0, "alt_max_m": 50, "horiz_max_m": 700},
+                          log=lambda level, text: logs.append((level, text)))
+    c._link = type("Link", (), {"mav": Mav()})()
+    c._announce("engaged", clock.t)
+    c._limits_step(clock.t)                   # no pose yet: the hand-over point is unknown
+    assert [s for s in sent if s[1] == 222] == []
+    c.submit_pose({"time": 0.0, "x": 10.0, "y": 20.0, "z": 30.0, "yaw": 0.0}, clock.t)
+    for _ in range(40):
+        c._limits_step(clock.t)
+        clock.t = round(clock.t + 0.1, 9)
+    commands = [s for s in sent if s[1] == 222]
+    assert [round(t - 1000.0, 1) for t, *_ in commands] == [0.0, 1.0, 2.0]
+    assert commands[0][2] == (600.0, 0.0, 50.0, 700.0)      # an explicit horizontal limit
+    assert [r["outcome"] for r in c.limits_log] == ["sent", "no answer"]
+    assert any("unanswered after 3 tries" in str(s[2]) for s in sent if s[1] == "statustext")
+    assert c._limits["state"] == "no answer"
+
+
+@pytest.mark.parametrize("bad, word", [((1, 2), "3 or 4"), ({"timeout": 1}, "unknown key"),
+                                       ((10, 60, 50), "below"), ((-1, 0, 50), "timeout_s"),
+                                       (("x", 0, 50), "not a number")])
+def test_guided_limits_bad_values_name_the_key(bad, word):
+    with pytest.raises(ValueError, match="guided_limits") as err:
+        SetpointCommander(enable=True, guided_limits=bad)
+    assert word in str(err.value)

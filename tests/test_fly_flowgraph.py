@@ -35,7 +35,7 @@ def test_generated_script_help_works_without_a_radio(compiled):
     for option in ("--carriers", "--gain-db", "--antenna", "--mount-offset-deg",
                    "--telemetry-link", "--command-link", "--enable-commander", "--area-enu",
                    "--origin-lla", "--signing-key-file", "--record-to", "--area-polygon-enu",
-                   "--no-fly-enu", "--check-file", "--flight-time-s"):
+                   "--no-fly-enu", "--check-file", "--flight-time-s", "--guided-limits"):
         assert option in proc.stdout, option
     assert "No devices found" not in proc.stdout + proc.stderr
 
@@ -68,6 +68,15 @@ def test_fly_passes_the_site_to_the_flowgraph(compiled):
     assert "polygon_enu=area_polygon_enu" in script and "no_fly_enu=no_fly_enu" in script
     assert "flight_time_s=flight_time_s" in script and "check_file=check_file" in script
     assert "detector=detector_settings" in script
+    # ArduPilot's second fence: the site's limits reach the commander (example.yaml
+    # gives horiz_max_m 1500; "auto" would take it from the area at the hand-over)
+    assert site.mavlink["autopilot"] == "ardupilot"
+    assert args.guided_limits == "1200,10,60,1500"
+    assert "guided_limits=guided_limits" in script
+    from gnuradio.gyrocopter.mavlink.limits import GuidedLimits
+    assert GuidedLimits.from_value(args.guided_limits) == GuidedLimits(1200.0, 10.0, 60.0, 1500.0)
+    assert GuidedLimits.from_value("600,0,50,auto").horiz_max_m is None
+    assert GuidedLimits.from_value("") is None
 
 
 def test_fly_passes_an_earlier_check_to_the_flight_record(compiled, tmp_path):
@@ -167,6 +176,10 @@ def test_the_b200mini_flowgraphs_serve_the_operator_page(name):
     assert check_detector_settings(settings) == settings
     assert blocks["recorder"]["parameters"]["check_file"] == "check_file"
     assert blocks["planner"]["parameters"]["flight_time_s"] == "flight_time_s"
+    # DO_GUIDED_LIMITS from the site, reported on the status port to the record and page
+    assert blocks["commander"]["parameters"]["guided_limits"] == "guided_limits"
+    assert blocks["guided_limits"]["parameters"]["value"] == ""
+    assert ("commander", "status", "recorder", "commander") in conns
 
 
 def test_the_web_map_is_off_without_an_origin():

@@ -3,6 +3,7 @@
 with a NAK, GPS_RAW_INT and SYS_STATUS, a new peer greeted at once, and the
 options that make each pre-flight check fail. pymavlink over loopback UDP
 (and MAVProxy, when requirements-mavproxy.txt is installed)."""
+import json
 import os
 import shutil
 import subprocess
@@ -207,6 +208,38 @@ def test_cli_param_reaches_the_wire():
                           "--param", "GUID_TIMEOUT=x", "--duration", "1"],
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "--param" in bad.stderr and len(bad.stderr.splitlines()) == 1
+
+
+@pytest.mark.parametrize("refuse, result", [(False, 0), (True, 3)])
+def test_cli_answers_guided_limits_or_refuses_them(refuse, result):
+    # ArduPilot's MAV_CMD_DO_GUIDED_LIMITS (222): accepted, or UNSUPPORTED as ArduCopter
+    # answers it in GUIDED outside a mission (docs/field.md "Autopilot backstops")
+    port = free_udp_port()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gnuradio.gyrocopter.cli.main", "vehicle", "--json",
+         "--listen", f"udpin:127.0.0.1:{port}", "--duration", "20"]
+        + (["--refuse-guided-limits"] if refuse else []),
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=GCS)
+    try:
+        ack = None
+        end = time.monotonic() + 15
+        while ack is None and time.monotonic() < end:
+            hello(gcs)
+            gcs.mav.command_long_send(1, 1, 222, 0, 1200, 10, 60, 1363.5, 0, 0, 0)
+            ack = receive(gcs, "COMMAND_ACK", timeout=0.5, where=lambda m: m.command == 222)
+        assert ack is not None, "no COMMAND_ACK for DO_GUIDED_LIMITS from gyrocopter vehicle"
+        assert ack.result == result
+    finally:
+        gcs.close()
+        proc.send_signal(2)                  # SIGINT: the summary is printed
+        out, _ = proc.communicate(timeout=20)
+    summary = json.loads(out.strip().splitlines()[-1])
+    if refuse:
+        assert summary["guided_limits"] is None
+    else:
+        assert summary["guided_limits"] == {"timeout_s": 1200.0, "alt_min_m": 10.0,
+                                            "alt_max_m": 60.0, "horiz_max_m": 1363.5}
 
 
 MAVPROXY = shutil.which("mavproxy.py") or (

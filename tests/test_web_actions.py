@@ -86,13 +86,21 @@ def test_vehicle_and_commander_status_are_checked_and_shown():
     assert v == {"mode": "LOITER", "armed": True, "battery_pct": 76.0, "gps_fix": 3,
                  "commander_state": "pilot", "commander_text": "pilot in control",
                  "battery_time_left_s": None, "flight_time_left_s": None,
-                 "flight_time_left_from": None}
+                 "flight_time_left_from": None, "guided_limits": None}
     for bad in ({"battery_pct": float("nan")}, {"battery_pct": 140.0}, {"gps_fix": 9},
                 {"gps_fix": True}, "LOITER", {"battery": {"time_left_s": float("inf")}},
                 {"battery": {"time_left_s": -5.0}}, {"battery": {"remaining_pct": 101.0}},
                 {"battery": 12.0}):
         assert feed.update_vehicle(bad) is False
     assert feed.snapshot()["vehicle"] == v and feed.n_dropped == 9
+    # ArduPilot's DO_GUIDED_LIMITS report: its own line, the gate's text kept
+    assert feed.update_vehicle({"state": "pilot", "guided_limits": {
+        "outcome": "refused", "text": "guided limits refused (UNSUPPORTED): the autopilot "
+                                      "fence is the backstop"}})
+    v2 = feed.snapshot()["vehicle"]
+    assert v2["guided_limits"].startswith("guided limits refused (UNSUPPORTED)")
+    assert v2["commander_text"] == "pilot in control"
+    assert feed.update_vehicle({"state": "pilot", "guided_limits": "refused"}) is False
 
 
 def test_actions_over_http_need_the_token_json_and_the_same_origin():

@@ -144,6 +144,12 @@ class _RecordPorts:
                 self.record.action(d)        # checked, with its flight UTC in the log
             else:
                 self.record.write(kind, d)
+            if kind == "commander" and isinstance(d.get("guided_limits"), dict):
+                # ArduPilot's DO_GUIDED_LIMITS and its answer, in flight.log too
+                limits = d["guided_limits"]
+                self.record.log(str(limits.get("text", "guided limits")),
+                                level="warn" if limits.get("outcome") in ("refused", "no answer")
+                                else "info")
             if kind == "pulses" and self.first_clips is not None \
                     and isinstance(d.get("tag"), int) and isinstance(d.get("time"), float):
                 self.first_clips.pulse(d["tag"], d["time"])

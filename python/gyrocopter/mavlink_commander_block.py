@@ -13,8 +13,12 @@ MAVLink logic and its reasons; docs/field.md, "Flight safety"). Ports:
   never a setpoint);
 * ``status`` out: each change of who is in control ({"state": "engaged" |
   "pilot" | "lost" | "standby" | "disarmed" | "waiting" | "disabled",
-  "engaged", "text", "mode", "armed", ...}); connect it to the planner's
-  ``status`` port so the planner holds its plan while the pilot flies.
+  "engaged", "text", "mode", "armed", ...}; also ``{"state", "battery"}``
+  and, with ``guided_limits`` on ArduPilot, ``{"state", "guided_limits":
+  {outcome, text, result, timeout_s, alt_min_m, alt_max_m, horiz_max_m}}``
+  for each DO_GUIDED_LIMITS sent and its answer); connect it to the
+  planner's ``status`` port so the planner holds its plan while the pilot
+  flies, and to the flight record and the page.
 
 The commander's own thread streams between ``start()`` and ``stop()`` of
 the flowgraph. Malformed messages are dropped with a warning and counted.
@@ -49,7 +53,7 @@ class mavlink_commander(gr.basic_block):
                  area=(0.0, 1000.0, 0.0, 1000.0), geofence_margin=50.0,
                  target_system=1, target_component=1, source_system=0, source_component=191,
                  baud=57600, allow_remote=False, signing_key_file="", gcs_rate_hz=1.0,
-                 gcs_when_disabled=False):
+                 gcs_when_disabled=False, guided_limits=None):
         gr.basic_block.__init__(self, name="mavlink_commander", in_sig=None, out_sig=None)
         self.n_dropped = 0
         self.message_port_register_out(PORT_STATUS)
@@ -63,7 +67,8 @@ class mavlink_commander(gr.basic_block):
             target_system=target_system, target_component=target_component,
             source_system=source_system, source_component=source_component, baud=baud,
             allow_remote=allow_remote, signing_key_file=signing_key_file,
-            gcs_rate_hz=gcs_rate_hz, gcs_when_disabled=gcs_when_disabled, log=self._log,
+            gcs_rate_hz=gcs_rate_hz, gcs_when_disabled=gcs_when_disabled,
+            guided_limits=guided_limits, log=self._log,
             on_status=self._publish_status)
         for port, handler in ((PORT_SETPOINTS, self._on_setpoint), (PORT_POSE, self._on_pose),
                               (PORT_GCS, self._on_gcs)):

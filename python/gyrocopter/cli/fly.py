@@ -281,12 +281,23 @@ def flowgraph_options(site, record_base, web=None, check_file=""):
         "speed": f"{p['speed']:g}", "yaw-rate-deg": f"{p['yaw_rate_deg']:g}",
         "altitude": f"{site.altitude_m:g}", "signing-key-file": m["signing_key_file"],
         "record-to": record_base, "flight-time-s": f"{p['flight_time_s']:g}",
-        "check-file": check_file}
+        "check-file": check_file, "guided-limits": guided_limits_option(site)}
     web = web or {}
     values.update({"web-bind": web.get("bind", "127.0.0.1"), "web-port": str(web.get("port", 8080)),
                    "web-token-file": web.get("token_file", ""),
                    "web-actions": "1" if web.get("actions") else "0"})
     return [f"--{k}={v}" for k, v in values.items()]
+
+
+def guided_limits_option(site):
+    """The site's ``limits`` as the commander's ArduPilot DO_GUIDED_LIMITS
+    ("timeout_s,alt_min_m,alt_max_m,horiz_max_m", horiz "auto" = from the area at the
+    hand-over; docs/field.md "Autopilot backstops"); "" for PX4, which has no such command."""
+    if site.mavlink["autopilot"] != "ardupilot":
+        return ""
+    lim = site.limits
+    horiz = "auto" if lim["horiz_max_m"] is None else f"{lim['horiz_max_m']:g}"
+    return f"{lim['timeout_s']:g},{lim['alt_min_m']:g},{lim['alt_max_m']:g},{horiz}"
 
 
 def installed_flowgraph():

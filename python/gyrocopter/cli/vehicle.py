@@ -12,7 +12,8 @@ listener (e.g. `mavlink_telemetry` on udpin:127.0.0.1:14551). A scripted
 pilot (``--pilot``) switches modes or drops heartbeats or the link. For a
 rehearsal with a ground station it answers parameter requests, reports an
 empty mission, refuses FTP cleanly and sends GPS and battery status;
-``--param``, ``--gps-fix``, ``--battery-pct`` and ``--no-heartbeat`` make
+answers ArduPilot's MAV_CMD_DO_GUIDED_LIMITS (``--refuse-guided-limits``: UNSUPPORTED, as
+ArduCopter in GUIDED); ``--param``, ``--gps-fix``, ``--battery-pct`` and ``--no-heartbeat`` make
 the pre-flight check fail on purpose (docs/site.md):
 
     gyrocopter vehicle --listen udpin:127.0.0.1:14550 --listen udpout:127.0.0.1:14551 \\
@@ -81,6 +82,9 @@ def add_arguments(parser):
                            help="battery level in SYS_STATUS (%%, default 100)")
     rehearsal.add_argument("--no-heartbeat", action="store_true",
                            help="send no HEARTBEAT at all (an autopilot that is not there)")
+    rehearsal.add_argument("--refuse-guided-limits", action="store_true",
+                           help="answer MAV_CMD_DO_GUIDED_LIMITS with UNSUPPORTED, as ArduCopter "
+                                "does in GUIDED outside a mission (default: accept them)")
     parser.add_argument("--duration", type=options.positive, default=None,
                         help="stop after this many wall-clock seconds (default: until Ctrl-C)")
     options.add_quiet_json(
@@ -106,7 +110,7 @@ def run(args) -> int:
             max_yaw_rate_deg=args.max_yaw_rate_deg, pilot=pilot,
             allow_remote=args.allow_remote, signing_key_file=args.signing_key_file,
             params=params, gps_fix=args.gps_fix, battery_pct=args.battery_pct,
-            heartbeat=not args.no_heartbeat,
+            heartbeat=not args.no_heartbeat, refuse_guided_limits=args.refuse_guided_limits,
             log=(lambda level, text: None) if quiet else
                 (lambda level, text: print(f"vehicle: {text}", file=sys.stderr, flush=True)))
         vehicle.open()                 # a port in use fails here, before "serving"

@@ -426,9 +426,13 @@ def _limits(source, raw, altitude_m, flight_time_s):
         "alt_min_m": _number(source, "limits.alt_min_m", raw.get("alt_min_m", 0.0), 0.0, 10000.0),
         "alt_max_m": _number(source, "limits.alt_max_m", raw.get("alt_max_m", altitude_m + 20.0),
                              0.0, 10000.0),
-        "horiz_max_m": _number(source, "limits.horiz_max_m", raw.get("horiz_max_m", 0.0),
-                               0.0, 100000.0),
+        # None ("auto", the default): the commander takes it from the area at the hand-over
+        "horiz_max_m": (None if raw.get("horiz_max_m", "auto") in (None, "auto") else
+                        _number(source, "limits.horiz_max_m", raw["horiz_max_m"], 0.0, 100000.0)),
     }
+    if out["alt_max_m"] and out["alt_min_m"] >= out["alt_max_m"]:
+        _fail(source, "limits.alt_min_m", f"{out['alt_min_m']:g} m is not below alt_max_m "
+                                          f"{out['alt_max_m']:g} m")
     if out["alt_max_m"] and out["alt_max_m"] <= altitude_m:
         _fail(source, "limits.alt_max_m", f"{out['alt_max_m']:g} m is not above the flight "
                                           f"altitude {altitude_m:g} m")

@@ -53,6 +53,16 @@ and why (docs/field.md, "Flight safety" and "MAVLink facts"):
   of 2; a value of a name already waiting replaces it (the plot wants the
   latest), and past 20 waiting the oldest value, else the oldest text, is
   dropped.
+* **A second fence on ArduPilot**: with ``guided_limits``, each hand-over
+  to GUIDED sends MAV_CMD_DO_GUIDED_LIMITS once (the site's time, altitude
+  band and a horizontal limit covering the area from the hand-over point;
+  mavlink.limits.GuidedLimits), resent at most twice while unanswered. Its
+  COMMAND_ACK is logged and announced on ``on_status`` (``guided_limits``)
+  and the flight record; a refusal (ArduCopter treats the command as a
+  mission item and answers UNSUPPORTED to it in GUIDED, docs/field.md
+  "Autopilot backstops") is a warning and a STATUSTEXT, never a reason to
+  stop: the autopilot fence stays the backstop. PX4 has no such command and
+  gets none.
 * ``enable=False`` (the default): no connection, nothing sent at all;
   unless ``gcs_when_disabled``: then the link is opened for the
   ground-station messages alone (with heartbeats as a companion computer),
@@ -68,7 +78,7 @@ import time
 from ..core.messages import MessageError, validate_pose, validate_setpoint
 from ..core.validate import non_negative, positive
 from .codec import setpoint_to_ned
-from .limits import Airframe, Geofence, clamp_setpoint, is_finite_setpoint
+from .limits import Airframe, Geofence, GuidedLimits, clamp_setpoint, is_finite_setpoint
 from .link import (MAV_AUTOPILOT_INVALID, MAV_STATE_ACTIVE, MAV_TYPE_ONBOARD_CONTROLLER,
                    BootClock, PeerFilter, SigningPolicy, StreamingThread, bad_data_kind,
                    open_connection)
@@ -79,6 +89,11 @@ TYPE_MASK_VELOCITY_YAW_RATE = 0x5C7      # 1479: velocity + yaw rate
 MIN_RATE_HZ = 5.0
 MAV_FRAME_LOCAL_NED = 1
 MAV_CMD_DO_SET_MODE = 176
+MAV_CMD_DO_GUIDED_LIMITS = 222
+GUIDED_LIMITS_TRIES = 3
+GUIDED_LIMITS_RETRY_S = 1.0
+MAV_RESULT_NAMES = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED",
+                    4: "FAILED", 5: "IN_PROGRESS", 6: "CANCELLED"}
 MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
 MAV_MODE_FLAG_SAFETY_ARMED = 128
 MAV_RESULT_ACCEPTED = 0
@@ -137,6 +152,10 @@ class SetpointCommander(StreamingThread):
     gcs_rate_hz : ground-station messages per second at most
     gcs_when_disabled : with enable=False, still send ground-station messages
         (and heartbeats), never a setpoint
+    guided_limits : ArduPilot's DO_GUIDED_LIMITS at each hand-over: None (not
+        sent), or (timeout_s, alt_min_m, alt_max_m, horiz_max_m) / a dict of
+        those keys, horiz_max_m None = from ``area`` at the hand-over
+        (mavlink.limits.GuidedLimits)
     log : callable(level, text); on_status : callable(dict) for each gate change
     clock : monotonic clock (s) of the streaming thread (tests drive ``step``)
     """
@@ -148,7 +167,8 @@ class SetpointCommander(StreamingThread):
                  area=(0.0, 1000.0, 0.0, 1000.0), geofence_margin=50.0,
                  target_system=1, target_component=1, source_system=0, source_component=191,
                  baud=57600, allow_remote=False, signing_key_file="", gcs_rate_hz=1.0,
-                 log=None, on_status=None, clock=None, gcs_when_disabled=False):
+                 log=None, on_status=None, clock=None, gcs_when_disabled=False,
+                 guided_limits=None):
         if not isinstance(connection, str) or not connection:
             raise ValueError(f"connection must be a pymavlink connection string, got {connection!r}")
         check_autopilot(autopilot)
@@ -172,6 +192,10 @@ class SetpointCommander(StreamingThread):
         self.pose_timeout_s = positive("pose_timeout_s", pose_timeout_s)
         self.airframe = Airframe(max_speed_h, max_speed_v, max_yaw_rate_deg, max_decel)
         self.geofence = Geofence.from_area(area, geofence_margin, self.airframe.max_decel)
+        self.guided_limits = GuidedLimits.from_value(guided_limits)
+        if self.guided_limits is not None and autopilot != "ardupilot":
+            self.log("warn", "mavlink_commander: guided_limits is ArduPilot's "
+                             "(MAV_CMD_DO_GUIDED_LIMITS); not sent to PX4")
         self.peer = PeerFilter(target_system, target_component)
         self.target_system = self.peer.system
         self.target_component = self.peer.component
@@ -198,12 +222,14 @@ class SetpointCommander(StreamingThread):
         self._reset_state()
         self.state = "disabled" if not self.enable else "waiting"
         self.status_log = []           # every status dict announced, in order
+        self.limits_log = []           # every DO_GUIDED_LIMITS report, in order
         self.stats = {"received": 0, "sent": 0, "motion_sent": 0, "hold_sent": 0,
                       "heartbeats": 0, "mode_requests": 0, "non_finite": 0, "malformed": 0,
                       "clamped": 0, "fenced": 0, "pose_stale": 0, "poses": 0, "strangers": 0,
                       "bad_data": 0, "unsigned": 0, "bad_signature": 0, "send_errors": 0,
                       "statustext_sent": 0, "gcs_sent": 0, "gcs_dropped": 0,
-                      "gcs_replaced": 0, "autopilot_mismatch": 0}
+                      "gcs_replaced": 0, "autopilot_mismatch": 0, "guided_limits_sent": 0,
+                      "guided_limits_accepted": 0, "guided_limits_refused": 0}
         self.acks = {}                 # command id -> last MAV_RESULT from the target
         self.vehicle = {}              # latest message of each type from the target
         self.battery = None            # the latest battery_report, or None
@@ -217,6 +243,7 @@ class SetpointCommander(StreamingThread):
         self._next_heartbeat = None
         self._streaming_since = None
         self._last_motion = None
+        self._limits = None            # None | dict(state, tries, next, params) per hand-over
 
     # -- inputs (any thread) ----------------------------------------------------
     def submit(self, setpoint, now=None):
@@ -334,6 +361,8 @@ class SetpointCommander(StreamingThread):
             self._on_heartbeat(msg, now)
         elif kind == "COMMAND_ACK":
             self.acks[int(msg.command)] = int(msg.result)
+            if int(msg.command) == MAV_CMD_DO_GUIDED_LIMITS:
+                self._on_limits_ack(int(msg.result), now)
         elif kind == "BATTERY_STATUS":
             self._on_battery(msg)
         self.vehicle[kind] = msg
@@ -407,6 +436,10 @@ class SetpointCommander(StreamingThread):
     def _announce(self, state, now):
         previous = self.state
         self.state = state
+        if state == "engaged":
+            self._plan_limits(now)
+        elif self._limits is not None and self._limits["state"] == "pending":
+            self._limits = None        # the hand-over ended before the limits went out
         hb = self._hb
         mode = None if hb is None else mode_name(self.autopilot, hb[1])
         text = STATES[state]
@@ -431,6 +464,80 @@ class SetpointCommander(StreamingThread):
         if self.on_status is not None:
             try:
                 self.on_status(dict(status))
+            except Exception as exc:  # noqa: BLE001
+                self.log("error", f"mavlink_commander: status consumer failed: {exc}")
+
+    # -- ArduPilot's second fence: DO_GUIDED_LIMITS at each hand-over --------------------
+    def _plan_limits(self, now):
+        if self.guided_limits is None or self.autopilot != "ardupilot":
+            return
+        self._limits = {"state": "pending", "tries": 0, "next": now, "params": None}
+
+    def _limits_step(self, now):
+        req = self._limits
+        if req is None or req["state"] != "pending" or self.state != "engaged" \
+                or now < req["next"]:
+            return
+        if req["tries"] >= GUIDED_LIMITS_TRIES:
+            req["state"] = "no answer"
+            self._report_limits("no answer", None, now)
+            return
+        if req["params"] is None:
+            with self._lock:
+                pose = self._pose
+            if pose is None or now - pose[0] > self.pose_timeout_s:
+                return                  # the hand-over point is not known yet
+            req["params"] = self.guided_limits.params(self.geofence.fence,
+                                                      float(pose[1]["x"]), float(pose[1]["y"]))
+        p1, p2, p3, p4 = req["params"]
+        self._link.mav.command_long_send(self.target_system, self.target_component,
+                                         MAV_CMD_DO_GUIDED_LIMITS, 0, p1, p2, p3, p4, 0, 0, 0)
+        self.stats["guided_limits_sent"] += 1
+        if req["tries"] == 0:
+            self._report_limits("sent", None, now)
+        req["tries"] += 1
+        req["next"] = now + GUIDED_LIMITS_RETRY_S
+
+    def _on_limits_ack(self, result, now):
+        req = self._limits
+        if req is None or req["state"] != "pending" or req["params"] is None:
+            return                      # an answer to nothing we asked (a late duplicate)
+        if result == 5:                 # MAV_RESULT_IN_PROGRESS: the final answer follows
+            return
+        accepted = result == MAV_RESULT_ACCEPTED
+        req["state"] = "accepted" if accepted else "refused"
+        self.stats["guided_limits_accepted" if accepted else "guided_limits_refused"] += 1
+        self._report_limits(req["state"], result, now)
+
+    def _report_limits(self, outcome, result, now):
+        """Log, announce on ``on_status`` and (refused / no answer) tell the ground
+        station what became of the hand-over's DO_GUIDED_LIMITS."""
+        params = (self._limits or {}).get("params") or (0.0, 0.0, 0.0, 0.0)
+        numbers = (f"{params[0]:g} s, altitude {params[1]:g}-{params[2]:g} m, "
+                   f"{params[3]:.0f} m from the hand-over")
+        name = MAV_RESULT_NAMES.get(result, str(result)) if result is not None else ""
+        if outcome == "sent":
+            text = f"guided limits sent: {numbers}"
+        elif outcome == "accepted":
+            text = f"guided limits accepted: {numbers}"
+        elif outcome == "refused":
+            text = f"guided limits refused ({name}): the autopilot fence is the backstop"
+        else:
+            text = (f"guided limits unanswered after {GUIDED_LIMITS_TRIES} tries: the "
+                    f"autopilot fence is the backstop")
+        level = "warn" if outcome in ("refused", "no answer") else "info"
+        self.log(level, f"mavlink_commander: {text}")
+        if level == "warn" and self._link is not None:
+            self.guarded("statustext", self._send_statustext, MAV_SEVERITY["warning"],
+                         "gyrocopter: " + text)
+        report = {"outcome": outcome, "text": text, "result": name,
+                  "timeout_s": params[0], "alt_min_m": params[1], "alt_max_m": params[2],
+                  "horiz_max_m": params[3]}
+        self.limits_log.append(dict(report))
+        if self.on_status is not None:
+            try:
+                self.on_status({"time": time.time(), "state": self.state or "waiting",
+                                "guided_limits": report})
             except Exception as exc:  # noqa: BLE001
                 self.log("error", f"mavlink_commander: status consumer failed: {exc}")
 
@@ -565,6 +672,7 @@ class SetpointCommander(StreamingThread):
         self._update_gate(now)
         self.guarded("setpoint", self._stream, now)
         self.guarded("mode request", self._mode_step, now)
+        self.guarded("guided limits", self._limits_step, now)
         self.guarded("ground-station message", self._send_gcs, now)
 
     def on_fault(self, where, exc, now):

@@ -140,3 +140,96 @@ def planner_warnings(airframe, speed=None, max_accel=None, max_climb=None, yaw_r
         out.append(f"planner max_accel {max_accel:g} m/s^2 > the airframe's {accel:g} m/s^2: its "
                    f"own geofence look-ahead is too short (the commander's fence still holds)")
     return out
+
+
+# -- ArduPilot MAV_CMD_DO_GUIDED_LIMITS: the autopilot's second fence (docs/field.md,
+# "Autopilot backstops"). Its params: 1 the longest time under external control (s),
+# 2 / 3 the lowest / highest altitude (m), 4 the largest horizontal distance (m) from
+# where external control began; 0 = no limit for each.
+GUIDED_LIMITS_EXTRA_M = 20.0     # beyond the commander's own fence, as the polygon fence
+GUIDED_LIMIT_KEYS = ("timeout_s", "alt_min_m", "alt_max_m", "horiz_max_m")
+
+
+@dataclass(frozen=True)
+class GuidedLimits:
+    """The numbers of a DO_GUIDED_LIMITS (s, m, m, m; 0 = no limit).
+
+    ``horiz_max_m`` None: taken from the area at the hand-over, the farthest
+    corner of the commander's geofence (area + margin) from the hand-over
+    point plus ``GUIDED_LIMITS_EXTRA_M``, so the autopilot's limit lies
+    beyond every place the commander may fly and still catches a companion
+    that flies off.
+    """
+    timeout_s: float = 0.0
+    alt_min_m: float = 0.0
+    alt_max_m: float = 0.0
+    horiz_max_m: float = None
+
+    def __post_init__(self):
+        for name in ("timeout_s", "alt_min_m", "alt_max_m"):
+            object.__setattr__(self, name, non_negative(f"guided_limits.{name}",
+                                                        getattr(self, name)))
+        if self.horiz_max_m is not None:
+            object.__setattr__(self, "horiz_max_m",
+                               non_negative("guided_limits.horiz_max_m", self.horiz_max_m))
+        if self.alt_max_m and self.alt_min_m >= self.alt_max_m:
+            raise ValueError(f"guided_limits: alt_min_m {self.alt_min_m:g} m must be below "
+                             f"alt_max_m {self.alt_max_m:g} m")
+
+    @classmethod
+    def from_value(cls, value):
+        """None / "" / {} (not sent), a GuidedLimits, a dict of GUIDED_LIMIT_KEYS, or a
+        sequence (timeout_s, alt_min_m, alt_max_m[, horiz_max_m]); horiz_max_m None,
+        "auto" or a negative number: from the area at the hand-over."""
+        if value is None or isinstance(value, cls):
+            return value
+        if isinstance(value, str):
+            if not value.strip():
+                return None
+            value = [v.strip() for v in value.split(",")]
+        if isinstance(value, dict):
+            if not value:
+                return None
+            unknown = set(value) - set(GUIDED_LIMIT_KEYS)
+            if unknown:
+                raise ValueError(f"guided_limits: unknown key {sorted(unknown)[0]!r}; "
+                                 f"give {', '.join(GUIDED_LIMIT_KEYS)}")
+            value = [value.get(k) for k in GUIDED_LIMIT_KEYS]
+        try:
+            items = list(value)
+        except TypeError:
+            raise ValueError(f"guided_limits: expected (timeout_s, alt_min_m, alt_max_m, "
+                             f"horiz_max_m), got {value!r}") from None
+        if not 3 <= len(items) <= 4:
+            raise ValueError(f"guided_limits: expected 3 or 4 numbers, got {len(items)}")
+        items += [None] * (4 - len(items))
+        horiz = items[3]
+        if isinstance(horiz, str) and horiz.lower() in ("", "auto"):
+            horiz = None
+        numbers = []
+        for name, v in zip(GUIDED_LIMIT_KEYS, items[:3] + [horiz]):
+            if v is None and name == "horiz_max_m":
+                numbers.append(None)
+                continue
+            try:
+                f = float(v if v is not None else 0.0)
+            except (TypeError, ValueError):
+                raise ValueError(f"guided_limits.{name}: not a number: {v!r}") from None
+            if not math.isfinite(f):
+                raise ValueError(f"guided_limits.{name}: must be finite, got {v!r}")
+            numbers.append(None if name == "horiz_max_m" and f < 0 else f)
+        return cls(*numbers)
+
+    def horizontal_limit(self, fence, x, y):
+        """param4 (m) for a hand-over at ENU (x, y) inside ``fence`` (xmin, xmax, ymin,
+        ymax: the commander's area + margin)."""
+        if self.horiz_max_m is not None:
+            return self.horiz_max_m
+        xmin, xmax, ymin, ymax = fence
+        far = max(math.hypot(cx - x, cy - y) for cx in (xmin, xmax) for cy in (ymin, ymax))
+        return far + GUIDED_LIMITS_EXTRA_M
+
+    def params(self, fence, x, y):
+        """(param1, param2, param3, param4) of the COMMAND_LONG."""
+        return (self.timeout_s, self.alt_min_m, self.alt_max_m,
+                self.horizontal_limit(fence, x, y))

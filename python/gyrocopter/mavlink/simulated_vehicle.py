@@ -76,6 +76,7 @@ from .modes import (CONTROL_MODES, PX4_MAIN_AUTO, PX4_MAIN_OFFBOARD, PX4_SUB_AUT
 TYPE_MASK_VELOCITY_YAW_RATE = 0x5C7   # 1479
 TYPE_MASK_POSITION_YAW_RATE = 0x5F8   # 1528
 MAX_TAKEOFF_ALT_M = 1000.0
+MAV_CMD_DO_GUIDED_LIMITS = 222           # ArduPilot: limits on external (GUIDED) control
 MAX_POSITION_M = 1e6                  # a position setpoint further than this is refused
 LOG_LENGTH = 100_000                  # entries kept in each of the vehicle's logs
 PILOT_ACTIONS = ("mode", "heartbeat_loss", "link_loss")
@@ -159,6 +160,10 @@ class MavlinkVehicle(StreamingThread):
     heartbeat : False: send no HEARTBEAT at all (a check must fail)
     fence : the uploaded polygon fence, [(lat_deg, lon_deg), ...] (one inclusion
         polygon, served as the fence mission list); None: no fence
+    refuse_guided_limits : answer MAV_CMD_DO_GUIDED_LIMITS with UNSUPPORTED, as
+        ArduCopter does outside a mission (docs/field.md "Autopilot backstops");
+        otherwise an ArduPilot vehicle accepts and keeps them (``guided_limits``),
+        a PX4 one refuses them (UNSUPPORTED) always
     """
 
     def __init__(self, connections=("udpin:127.0.0.1:14550",), autopilot="ardupilot",
@@ -169,7 +174,7 @@ class MavlinkVehicle(StreamingThread):
                  allow_remote=False, signing_key_file="", model_kwargs=None, clock=None,
                  log=None, utc_offset_s=0.0, gps_time=True, answer_timesync=True,
                  host_clock=None, params=None, gps_fix=3, battery_pct=100.0, heartbeat=True,
-                 fence=None):
+                 fence=None, refuse_guided_limits=False):
         check_autopilot(autopilot)
         if isinstance(connections, str):
             connections = (connections,)
@@ -243,6 +248,8 @@ class MavlinkVehicle(StreamingThread):
             b = self.model.battery
             b.remaining_s = b.capacity_s * self.battery_pct / 100.0
         self.fence = self._check_fence(fence)
+        self.refuse_guided_limits = bool(refuse_guided_limits)
+        self.guided_limits = None          # (timeout_s, alt_min_m, alt_max_m, horiz_max_m) taken
 
     # -- modes -----------------------------------------------------------
     @property
@@ -368,6 +375,13 @@ class MavlinkVehicle(StreamingThread):
                 result = m.MAV_RESULT_DENIED
             else:
                 self._position_target = (self.model.x, self.model.y, float(alt))
+        elif msg.command == MAV_CMD_DO_GUIDED_LIMITS:
+            if self.autopilot != "ardupilot" or self.refuse_guided_limits:
+                result = m.MAV_RESULT_UNSUPPORTED
+            elif not all(math.isfinite(p) and p >= 0.0 for p in params[:4]):
+                result = m.MAV_RESULT_DENIED
+            else:
+                self.guided_limits = tuple(float(p) for p in params[:4])
         elif msg.command in (m.MAV_CMD_REQUEST_MESSAGE, m.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES):
             result = self._on_request_message(link, msg.command, params[0], now)
         elif msg.command == m.MAV_CMD_SET_MESSAGE_INTERVAL:
@@ -793,4 +807,7 @@ class MavlinkVehicle(StreamingThread):
         return {"pose": {k: float(v) for k, v in pose.items()}, "stats": dict(self.stats),
                 "custom_mode": self.custom_mode, "mode": self.mode, "armed": self.armed,
                 "faults": self.faults,
-                "control_mode": CONTROL_MODES[self.autopilot]}
+                "control_mode": CONTROL_MODES[self.autopilot],
+                "guided_limits": (None if self.guided_limits is None
+                                  else dict(zip(("timeout_s", "alt_min_m", "alt_max_m",
+                                                 "horiz_max_m"), self.guided_limits)))}

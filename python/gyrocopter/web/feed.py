@@ -385,7 +385,7 @@ class Feed:
         self.flight_time = None                   # latest receiver time of any message
         self.vehicle = {"mode": None, "armed": None, "battery_pct": None, "gps_fix": None,
                         "commander_state": None, "commander_text": None,
-                        "battery_time_left_s": None}
+                        "battery_time_left_s": None, "guided_limits": None}
         self.actions_enabled = False
         self.clips_enabled = False                # the server serves /clip/<tag>.wav (.png)
         self.action_log = collections.deque(maxlen=50)
@@ -489,7 +489,13 @@ class Feed:
                 v = dict(self.vehicle)
                 if "state" in status:                       # mavlink_commander's status port
                     v["commander_state"] = str(status["state"])[:32]
-                    v["commander_text"] = str(status.get("text", ""))[:120]
+                if "text" in status:                        # a gate change (not a report)
+                    v["commander_text"] = str(status["text"])[:120]
+                limits = status.get("guided_limits")
+                if limits is not None:                      # ArduPilot's DO_GUIDED_LIMITS
+                    if not isinstance(limits, dict):
+                        raise ValueError("key 'guided_limits' must be a dict")
+                    v["guided_limits"] = str(limits.get("text", ""))[:120]
                 if status.get("mode"):
                     v["mode"] = str(status["mode"])[:32]
                 if "armed" in status:

@@ -172,6 +172,7 @@
       " \u00b7 flight left " + clock(v.flight_time_left_s) +
       " \u00b7 commander " + (v.commander_state || "\u2013") +
       (v.commander_text ? " (" + v.commander_text + ")" : "") +
+      (v.guided_limits ? " \u00b7 " + v.guided_limits : "") +
       (st.flight_utc ? " \u00b7 flight " + st.flight_utc.slice(11, 19) + " UTC" : "");
     renderPlanner(st);
     renderDetector(st);
