@@ -306,3 +306,102 @@ def test_listen_plays_the_clip_and_shows_its_spectrogram_in_headless_chromium(pa
                  what="no audio yet")
     finally:
         driver.quit()
+
+
+# -- the remote page: `gyrocopter monitor --web` fed over ZMQ ---------------------------------
+
+def test_pmtwire_decodes_a_channel_chunk_as_pmtdict_does(detector_output):
+    from gnuradio.gyrocopter.pmtdict import to_pmt
+    from gnuradio.gyrocopter.pmtwire import decode_dict
+    chunk = detector_output[0][0]
+    d = decode_dict(pmt.serialize_str(to_pmt(chunk)))
+    assert d["iq"].dtype == np.complex64 and np.array_equal(d["iq"], chunk["iq"])
+    assert {k: d[k] for k in ("tag", "time", "rate", "carrier_offset_hz")} == \
+        {k: chunk[k] for k in ("tag", "time", "rate", "carrier_offset_hz")}
+    assert check_channel_iq(d)[0] == chunk["tag"]
+
+
+def free_port(kind):
+    import socket
+    with socket.socket(socket.AF_INET, kind) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_listen_works_on_the_monitor_page_fed_over_zmq(detector_output):
+    """The detector's pulses and channel_iq as a flowgraph's zeromq.pub_msg_sink
+    publishes them (serialized PMT frames), read by `gyrocopter monitor --web` in
+    its own process: the page's Listen plays the tag's channel and shows it."""
+    import socket
+    import subprocess
+    import time
+    import zmq
+    from gnuradio.gyrocopter.pmtdict import to_pmt
+    chunks, pulses, _ = detector_output
+    zmq_port, web_port = free_port(socket.SOCK_STREAM), free_port(socket.SOCK_STREAM)
+    pub = zmq.Context.instance().socket(zmq.PUB)
+    pub.bind(f"tcp://127.0.0.1:{zmq_port}")
+    url = f"http://127.0.0.1:{web_port}/"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gnuradio.gyrocopter.cli.main", "monitor",
+         f"tcp://127.0.0.1:{zmq_port}", "--web", "--port", str(web_port), "--quiet",
+         "--origin=" + ",".join(str(v) for v in ORIGIN), "--duration", "120"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    driver = None
+    try:
+        # until the monitor is subscribed (ZMQ drops what a PUB sends before), the
+        # pulses are sent again; then every channel chunk once, in order
+        deadline = time.monotonic() + 60
+        while True:
+            for p in pulses:
+                pub.send(pmt.serialize_str(to_pmt(p)))
+            try:
+                state = json.loads(get(url + "status")[2])
+                if {r["tag"] for r in state["tags"]} >= {0, 1}:
+                    break
+            except (OSError, ValueError, KeyError):
+                pass
+            assert time.monotonic() < deadline, "the monitor never showed the tags"
+            time.sleep(0.2)
+        assert state["clips_enabled"] is True
+        status, _, body = get(url + "clip/0.wav")
+        assert status == 404 and b"no channel audio of tag 0 yet" in body
+        for c in chunks:
+            pub.send(pmt.serialize_str(to_pmt(c)))
+        deadline = time.monotonic() + 30
+        while get(url + "clip/1.wav")[0] != 200:
+            assert time.monotonic() < deadline, "no clip from the ZMQ feed"
+            time.sleep(0.1)
+        time.sleep(0.5)               # the last chunks (the monitor reads in batches)
+        status, ctype, body = get(url + "clip/0.wav")
+        assert status == 200 and ctype == "audio/wav"
+        with wave.open(io.BytesIO(body)) as w:
+            audio = np.frombuffer(w.readframes(w.getnframes()), dtype="<i2")
+        last = max(c["time"] + c["iq"].size / c["rate"] for c in chunks if c["tag"] == 0)
+        first = min(c["time"] for c in chunks if c["tag"] == 0)
+        start = max(first, last - 5.0)
+        assert audio.size == pytest.approx((last - start) * AUDIO_RATE, abs=2)
+        noise = window_rms(audio, start, 0.4, 1.1)
+        for t0 in PULSES:             # the tag's pulses, heard at their times
+            assert window_rms(audio, start, t0 + 0.003, t0 + 0.015) > 10 * noise
+        driver = _chrome()
+        driver.get(url)
+        wait_for(driver, "return !document.getElementById('op-clip').hidden && "
+                 "document.querySelectorAll('#op-clip-tag option').length === 2",
+                 what="the clip controls")
+        driver.execute_script("document.getElementById('op-clip-tag').value = '0';")
+        driver.find_element("id", "op-listen").click()
+        wait_for(driver, "var i = document.getElementById('op-clip-img');"
+                 "return !i.hidden && i.complete && i.naturalWidth > 100",
+                 what="the spectrogram shown")
+        wait_for(driver, "return document.getElementById('op-clip-audio').readyState >= 1",
+                 what="the audio loaded")
+        duration = driver.execute_script("return document.getElementById('op-clip-audio').duration")
+        assert duration == pytest.approx(last - start, abs=0.01)
+    finally:
+        if driver is not None:
+            driver.quit()
+        pub.close()
+        proc.send_signal(2)
+        out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 0, err

@@ -205,3 +205,24 @@ def test_an_iq_mission_record_replays_like_a_flight(mission_record, tmp_path):
         assert r["pulses"] == s["pulses"] and r["rate_period_s"] == s["rate_period_s"]
         assert abs(r["period_s"] - s["period_s"]) < 1e-4
         assert abs(r["carrier_hz"] - s["carrier_hz"]) < 5.0
+    # the replay's record keeps each tag's first-detection clip as the flight's did:
+    # the same tags, first pulses and windows, and the clip sounds the same channel
+    # (ci16 quantization aside: the two WAVs correlate above 0.99)
+    import wave
+    flown = {c["tag"]: c for c in mission["clips"]}
+    again = {c["tag"]: c for c in replayed["clips"]}
+    assert sorted(again) == sorted(flown) and len(again) >= 3
+    for tag, c in flown.items():
+        r = again[tag]
+        assert r["first_pulse_time"] == pytest.approx(c["first_pulse_time"], abs=1e-4)
+        assert r["start_time"] == pytest.approx(c["start_time"], abs=1e-3)
+        assert r["seconds"] == pytest.approx(c["seconds"], abs=1e-3)
+        audio = []
+        for folder, clip in ((mission_record, c), (out, r)):
+            with wave.open(str(folder / clip["wav"])) as w:
+                audio.append(np.frombuffer(w.readframes(w.getnframes()), dtype="<i2")
+                             .astype(float))
+        n = min(a.size for a in audio)
+        assert abs(audio[0].size - audio[1].size) <= 2
+        assert np.corrcoef(audio[0][:n], audio[1][:n])[0, 1] > 0.99, tag
+        assert (out / r["png"]).stat().st_size > 1000

@@ -164,7 +164,9 @@ def test_the_b200mini_flowgraphs_serve_the_operator_page(name):
               ("web_page", "actions", "recorder", "actions"),
               # the confirmation clip: the page's Listen and the record's clips/
               ("detector", "channel_iq", "web_page", "channel_iq"),
-              ("detector", "channel_iq", "recorder", "channel_iq")):
+              ("detector", "channel_iq", "recorder", "channel_iq"),
+              # and for a remote `gyrocopter monitor --web`'s Listen, on its own endpoint
+              ("detector", "channel_iq", "zmq_iq_pub", "in")):
         assert c in conns, c
     # the page shows the detector's own settings: one dict feeds both
     assert page["parameters"]["detector"] == "detector_settings"
@@ -176,6 +178,9 @@ def test_the_b200mini_flowgraphs_serve_the_operator_page(name):
     assert check_detector_settings(settings) == settings
     assert blocks["recorder"]["parameters"]["check_file"] == "check_file"
     assert blocks["planner"]["parameters"]["flight_time_s"] == "flight_time_s"
+    assert blocks["zmq_iq_pub"]["parameters"]["address"] == "zmq_iq_endpoint"
+    assert blocks["zmq_iq_endpoint"]["parameters"]["value"] == "tcp://127.0.0.1:5556"
+    assert ("detector", "channel_iq", "zmq_pub", "in") not in conns     # the feed stays light
     # DO_GUIDED_LIMITS from the site, reported on the status port to the record and page
     assert blocks["commander"]["parameters"]["guided_limits"] == "guided_limits"
     assert blocks["guided_limits"]["parameters"]["value"] == ""

@@ -126,3 +126,21 @@ def test_nesting_limit():
         decode(nested + b"\x06" * (MAX_DEPTH + 4))
     ok = to_pmt({"a": {"b": {"c": 1.0}}})
     assert decode_dict(pmt.serialize_str(ok)) == {"a": {"b": {"c": 1.0}}}
+
+
+def test_complex_vectors_decode_as_pmtdict_gives_them_and_stay_bounded():
+    # the pulse detector's channel_iq: a c32vector of channel samples
+    iq = (np.arange(6) + 1j * np.arange(6)[::-1]).astype(np.complex64) / 7.0
+    msg = {"tag": 1, "time": 2.5, "rate": 15625.0, "carrier_offset_hz": 12.0, "iq": iq}
+    frame = pmt.serialize_str(to_pmt(msg))
+    got = decode_dict(frame)
+    assert same(got, from_pmt(pmt.deserialize_str(frame)))
+    assert got["iq"].dtype == np.complex64 and np.array_equal(got["iq"], iq)
+    c64 = pmt.serialize_str(pmt.init_c64vector(2, [1 + 2j, -3j]))
+    assert np.array_equal(decode(c64), np.array([1 + 2j, -3j])) and decode(c64).dtype == np.complex128
+    # a cut frame, and a length claim beyond the frame, are refused before anything
+    # is allocated (1e8 complex samples claimed in a 7-byte frame)
+    with pytest.raises(FrameError, match="truncated"):
+        decode_dict(frame[:-9])
+    with pytest.raises(FrameError, match="claims 100000000 elements"):
+        decode(b"\x0a\x0a" + (10 ** 8).to_bytes(4, "big") + b"\x00")

@@ -248,9 +248,12 @@ class flight_record(sigmf_sink, _RecordPorts):
 
 class flight_record_messages(gr.basic_block, _RecordPorts):
     """The JSON-lines part of a flight record alone (no IQ, no tlog): the replay's
-    output folder. ``record``: an open FlightRecord, closed by the caller."""
+    output folder, with the first detections' clips when the record keeps
+    ``clips`` (its ``channel_iq`` input; ``flush_clips`` at the end, before the
+    record is closed). ``record``: an open FlightRecord, closed by the caller;
+    ``tag_names``: the clips' names (``tag<N>`` otherwise)."""
 
-    def __init__(self, record):
+    def __init__(self, record, tag_names=()):
         gr.basic_block.__init__(self, name="flight_record_messages", in_sig=None, out_sig=None)
         self.record = record
-        self._register_streams()
+        self._register_streams(tag_names)

@@ -13,6 +13,7 @@ import json
 import math
 from collections import deque
 
+from .analysis.channel_clips import ChannelHistory, is_channel_iq
 from .core.validate import finite
 from .mission.result import check_origin, format_tag_table, tag_result
 from .core.messages import (MESSAGE_KINDS, MessageError, classify, validate_channel_state,
@@ -23,6 +24,7 @@ from .pmtwire import MAX_FRAME_BYTES, FrameError, decode_dict
 
 BAD_FRAME_REASONS = ("oversize", "undecodable", "invalid", "tag_cap")
 MAX_TAGS = 256                           # tags shown; a frame for a further tag is bad
+CLIP_HISTORY_S = 10.0                    # seconds of each tag's channel kept for the page
 VALIDATORS = {"pulse": validate_pulse, "estimate": validate_estimate,
               "setpoint": validate_setpoint, "pose": validate_pose, "window": validate_window,
               "tag_state": validate_tag_state, "channel_state": validate_channel_state}
@@ -58,6 +60,10 @@ class MonitorState:
         self.setpoint = None
         self.t_first = None
         self.t_last = None
+        # the detector's channel_iq (not a classify kind): the last seconds of each
+        # tag's channel, for the web page's confirmation clip (analysis.channel_clips)
+        self.clip_history = ChannelHistory(CLIP_HISTORY_S)
+        self.n_channel_iq = 0
         for k in range(min(len(self.tag_freqs), self.max_tags)):
             self._tag(k)
 
@@ -88,7 +94,12 @@ class MonitorState:
 
     def add(self, d):
         """Add one decoded message; MessageError (nothing changed) unless it follows the
-        schema of its kind."""
+        schema of its kind. A channel_iq message (the detector's channel samples) goes to
+        ``clip_history`` (ValueError naming the key if malformed) as kind "channel_iq"."""
+        if is_channel_iq(d):
+            self.clip_history.add(d)
+            self.n_channel_iq += 1
+            return "channel_iq"
         kind = classify(d)
         validator = VALIDATORS.get(kind)
         if validator is not None:
@@ -163,7 +174,8 @@ class MonitorState:
         return "\n".join(lines)
 
     def to_dict(self):
-        return {"counts": dict(self.counts), "bad_frames": self.bad_frames,
+        return {"counts": dict(self.counts), "channel_iq": self.n_channel_iq,
+                "bad_frames": self.bad_frames,
                 "bad_frame_reasons": dict(self.bad_reasons), "links_dropped": self.links_dropped,
                 "time_span": [self.t_first, self.t_last], "pose": self.pose,
                 "setpoint": self.setpoint,

@@ -15,9 +15,10 @@ allocation:
 * only the types the module's messages use are accepted, with the values
   ``pmtdict.from_pmt`` gives: dict -> dict (symbol keys), bool, int32/int64/
   uint64 -> int, double -> float, symbol -> str, real uniform vectors ->
-  float ndarray, nil (the empty dict) -> {}, generic vectors and tuples ->
-  list, pairs -> 2-tuples; complex
-  numbers and complex vectors are refused.
+  float ndarray, complex uniform vectors (c32 / c64: the pulse detector's
+  ``channel_iq``) -> complex64 / complex128 ndarray, nil (the empty dict) ->
+  {}, generic vectors and tuples -> list, pairs -> 2-tuples; complex
+  numbers are refused.
 
 Anything else raises ``FrameError`` (a ValueError) saying where and why, so
 a subscriber counts the frame and goes on. No GNU Radio import: a client
@@ -37,9 +38,10 @@ MAX_DICT_ENTRIES = 1024
 PST_TRUE, PST_FALSE, PST_SYMBOL, PST_INT32, PST_DOUBLE, PST_COMPLEX = 0x00, 0x01, 0x02, 0x03, 0x04, 0x05
 PST_NULL, PST_PAIR, PST_VECTOR, PST_DICT, PST_UNIFORM_VECTOR = 0x06, 0x07, 0x08, 0x09, 0x0A
 PST_UINT64, PST_TUPLE, PST_INT64 = 0x0B, 0x0C, 0x0D
-# uniform-vector subtypes -> big-endian numpy dtype (complex ones refused)
+# uniform-vector subtypes -> big-endian numpy dtype; the complex ones (c32, c64: each
+# element its real then imaginary part) for the detector's channel_iq
 UVI_DTYPES = {0x00: ">u1", 0x01: ">i1", 0x02: ">u2", 0x03: ">i2", 0x04: ">u4", 0x05: ">i4",
-              0x06: ">u8", 0x07: ">i8", 0x08: ">f4", 0x09: ">f8"}
+              0x06: ">u8", 0x07: ">i8", 0x08: ">f4", 0x09: ">f8", 0x0A: ">c8", 0x0B: ">c16"}
 
 
 class FrameError(ValueError):
@@ -172,4 +174,7 @@ def _uniform_vector_body(r):
     r.take(npad)
     if n * size > r.left():
         raise FrameError(f"uniform vector of {n} x {size} bytes, only {r.left()} bytes left")
-    return np.frombuffer(r.take(n * size), dtype=dtype).astype(float)
+    values = np.frombuffer(r.take(n * size), dtype=dtype)
+    if values.dtype.kind == "c":      # channel_iq's samples stay complex (as pmtdict keeps them)
+        return values.astype(np.complex64 if size == 8 else np.complex128)
+    return values.astype(float)

@@ -38,7 +38,7 @@ import itertools
 import pmt
 from gnuradio import gr
 
-from .analysis.channel_clips import ChannelHistory
+from .analysis.channel_clips import ChannelHistory, clip_bytes
 from .pmtdict import from_pmt, to_pmt
 from .web import Feed, WebMapServer
 from .web.actions import PLANNER_ACTIONS, Actions, token_notice
@@ -180,14 +180,7 @@ class web_map(gr.basic_block):
     def _clip(self, tag, kind):
         """The page's confirmation clip of ``tag``: the last CLIP_S of its channel as
         WAV or as a spectrogram PNG (bytes), None before the channel has any."""
-        clip = self.clip_history.clip(tag, CLIP_S)
-        if clip is None:
-            return None
-        if kind == "wav":
-            return clip.wav_bytes()
-        name = next((r["name"] for r in self.feed.snapshot(full=False)["tags"]
-                     if r["tag"] == tag), f"tag{tag}")
-        return clip.png_bytes(f"{name}: the last {clip.seconds:.1f} s of its channel")
+        return clip_bytes(self.clip_history, tag, kind, self.feed.tag_name(tag), CLIP_S)
 
     def _to_feed(self, what, update, msg):
         """Hand a status-like message to the feed's ``update``; never raises."""

@@ -38,6 +38,28 @@ DURATION_S = 5.0
 MIN_CLIP_S = 0.2             # shorter is no clip (too few spectrogram frames to hear or see)
 
 
+CHANNEL_IQ_KEYS = ("tag", "time", "rate", "carrier_offset_hz", "iq")
+
+
+def is_channel_iq(msg):
+    """A dict with a channel_iq message's keys (not a ``core.messages.classify`` kind:
+    docs/architecture.md "Messages"); its values are checked by ``check_channel_iq``."""
+    return isinstance(msg, dict) and all(k in msg for k in CHANNEL_IQ_KEYS)
+
+
+def clip_bytes(history, tag, kind, name, seconds=DURATION_S):
+    """The operator page's confirmation clip of ``tag``: the last ``seconds`` of its
+    channel in ``history`` as WAV (``kind`` "wav") or spectrogram PNG bytes titled with
+    ``name``; None before the channel holds MIN_CLIP_S. Shared by the web_map block
+    and ``gyrocopter monitor --web`` (docs/web_map.md "Confirmation clip")."""
+    clip = history.clip(tag, seconds)
+    if clip is None:
+        return None
+    if kind == "wav":
+        return clip.wav_bytes()
+    return clip.png_bytes(f"{name}: the last {clip.seconds:.1f} s of its channel")
+
+
 def check_channel_iq(msg):
     """One channel_iq message -> (tag, time, rate, carrier_offset_hz, complex64 iq);
     ValueError naming the key."""

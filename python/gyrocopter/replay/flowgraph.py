@@ -5,7 +5,7 @@
     file_source (+ interleaved_short_to_complex for ci16_le)
       -> pulse_detector --pulses--> rssi_differencer --windows--> tracker
       -> stream_clock  --clock--> mavlink_telemetry --pose--> pulse_detector, stream_clock
-    pulses, estimates (and poses) -> collectors, optional zeromq.pub_msg_sink
+    pulses, estimates (and poses, channel_iq) -> collectors, optional zeromq.pub_msg_sink
 
 The same blocks as ``examples/gyrocopter_replay.grc``; this builder adds
 what a script needs: the recording checks (``recordings.recording``), the
@@ -81,12 +81,14 @@ class ReplayFlowgraph:
         and ``n_tags`` (the recording's tag count) fill in what is missing.
     m, max_gap : rssi_differencer window policy when ``tracker`` is a mapping
         (a TrackerConfig's own m and max_gap drive the differencer).
-    zmq_endpoint : publish pulses, estimates and poses there (PUB, bind), or None.
+    zmq_endpoint : publish pulses, estimates, poses and the detector's channel_iq
+        there (PUB, bind), or None.
     buffer_items : IQ stream buffer (items; None: default_buffer_items).
     exact_wait : give stream_clock the scanned pose times (exact waiting);
         False = its wall-clock stall heuristic, as in the GRC flowgraph.
     record : a recordings.flight_record.FlightRecord that takes the pulses and
-        estimates (and tag states, when it keeps them) as JSON lines while the
+        estimates (and tag states, and each tag's first-detection clip from the
+        detector's channel_iq, when it keeps them) as JSON lines while the
         replay runs (the output folder's), or None.
     tag_rates : the periods (s) each tag's collar may pulse at, for the
         tag_state block (docs/detector.md "Tags characterized in flight");
@@ -194,17 +196,22 @@ class ReplayFlowgraph:
             tb.msg_connect(self.tracker, "estimates", self.zmq, "in")
             if self.telemetry is not None:
                 tb.msg_connect(self.telemetry, "pose", self.zmq, "in")
+            # the tags' channels: `gyrocopter monitor --web`'s Listen (docs/web_map.md)
+            tb.msg_connect(self.detector, "channel_iq", self.zmq, "in")
         self.wall_s = None
 
     def attach_record(self, record):
         """Write the pulses and estimates to ``record`` (a FlightRecord) as they come;
         before ``run``."""
         from ..flight_record_block import flight_record_messages
-        self.record = flight_record_messages(record)
+        self.record = flight_record_messages(record, self.rec.tag_names or ())
         self.tb.msg_connect(self.detector, "pulses", self.record, "pulses")
         self.tb.msg_connect(self.tracker, "estimates", self.record, "estimates")
         if "tag_states" in record.streams:
             self.tb.msg_connect(self.tag_state, "tag_state", self.record, "tag_states")
+        if "clips" in record.streams:
+            # each tag's first-detection clip, as a live flight's record keeps it
+            self.tb.msg_connect(self.detector, "channel_iq", self.record, "channel_iq")
 
     def _telemetry_ended(self):
         from ..pmtdict import to_pmt
@@ -252,6 +259,11 @@ class ReplayFlowgraph:
             for kind in ("pulses", "estimates", "tag_states"):
                 if kind in self.record.record.streams:
                     drain_queued(self.record, kind, getattr(self.record, f"_on_{kind}"))
+            if "clips" in self.record.record.streams:
+                # the channel the detector sent at stop, then every clip not yet
+                # written (cut to the channel there is), before the record closes
+                drain_queued(self.record, "channel_iq", self.record._on_channel_iq)
+                self.record.flush_clips()
 
     # -- results -------------------------------------------------------------
     def pulse_list(self):

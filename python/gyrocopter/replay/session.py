@@ -103,7 +103,8 @@ def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_b
     ``keep_partial``: see the module docstring (ReplayIncomplete).
     ``record_dir``: write the pulses and estimates there as JSON lines while
     the replay runs (recordings.flight_record, the output folder's
-    pulses.jsonl / estimates.jsonl / flight.json / flight.log; ``force``
+    pulses.jsonl / estimates.jsonl / flight.json / flight.log, and each tag's
+    first-detection clip in clips/ and clips.jsonl, as a flight's; ``force``
     overwrites them), so a replay killed midway keeps what it found.
     ``target_system``/``target_component``: the vehicle in the tlog
     (recordings.telemetry_scan.select_vehicle; None: the autopilot that sends
@@ -144,7 +145,7 @@ def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_b
     record = None
     if record_dir is not None:         # after the flowgraph: a bad option leaves no file
         from ..recordings.flight_record import FlightRecord
-        record = FlightRecord(record_dir, streams=("pulses", "estimates", "tag_states"),
+        record = FlightRecord(record_dir, streams=("pulses", "estimates", "tag_states", "clips"),
                               force=force,
                               allow="--force", config={"replay": {
                                   "recording": rec.meta_path, "tlog": rec.tlog_path,
@@ -170,6 +171,8 @@ def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_b
             fg.tb.wait()
         wall = time.perf_counter() - t_run
     if record is not None:
+        if stopped is not None:       # cut short: the clips the channel has so far
+            fg.record.flush_clips()
         record.close(complete=stopped is None)
 
     pulses = fg.pulse_list()

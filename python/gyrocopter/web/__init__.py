@@ -46,15 +46,25 @@ def serve_monitor(state, origin, bind=DEFAULT_BIND, port=DEFAULT_PORT, utc_offse
     records also reaches the page; the monitor's own decoding, counting and
     table are untouched. ``utc_offset_s``: flight UTC minus the feed's
     receiver time (a replay's recording start; 0 live), for "last heard".
+    The page's confirmation clips (Listen) come from the channel_iq messages
+    of the feed (``state.clip_history``): a flowgraph that publishes its
+    detector's ``channel_iq`` on ZMQ (docs/web_map.md "Confirmation clip").
     """
     feed = Feed(parse_origin(origin) if origin is None or isinstance(origin, str)
                 else check_origin(origin), utc_offset_s=utc_offset_s)
-    server = WebMapServer(feed, bind=bind, port=port).start()
+    from ..analysis.channel_clips import clip_bytes
+
+    def clips(tag, kind):
+        # the feed's channel_iq (the detector's, over ZMQ) that the monitor keeps
+        return clip_bytes(state.clip_history, tag, kind, feed.tag_name(tag))
+
+    server = WebMapServer(feed, bind=bind, port=port, clips=clips).start()
     record = state.add
 
     def add_and_publish(d):
         kind = record(d)
-        feed.publish(kind, d)
+        if kind != "channel_iq":         # kept by the state for the clips, not a feed event
+            feed.publish(kind, d)
         return kind
 
     state.add = add_and_publish

@@ -478,6 +478,12 @@ class Feed:
             return {"flight_time_left_s": left, "flight_time_left_from": "battery"}
         return {"flight_time_left_s": None, "flight_time_left_from": None}
 
+    def tag_name(self, tag):
+        """The name the page shows for ``tag`` (``tag<N>`` when it has none yet)."""
+        with self._lock:
+            row = self.tags.get(tag)
+            return str(row["name"]) if row and row.get("name") else f"tag{tag}"
+
     def update_vehicle(self, status):
         """Vehicle status (any of mode, armed, battery_pct, gps_fix) or the
         commander's status message (state, text, mode, armed); never raises:
