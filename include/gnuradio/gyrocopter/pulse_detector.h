@@ -36,8 +36,26 @@ namespace gyrocopter {
  * time from the messages received on port \p pose (position linearly,
  * heading on the circle), plus the antenna mounting offset. Pulse schema
  * (PMT dict): tag, freq_hz, time, rssi_db, rssi_sigma_db, snr_db, noise_db,
- * width_s, folded, pose_valid and, when valid, x, y, z, yaw; fold_id when
- * folded (docs/architecture.md).
+ * width_s, folded, pose_valid and, when valid, x, y, z, yaw (and roll,
+ * pitch, the antenna frame's attitude, when the poses carried them);
+ * fold_id when folded (docs/architecture.md).
+ *
+ * Port \p channel_state (docs/detector.md "Channel state"): one PMT dict
+ * per tag channel once a second of input: tag, time, detecting, noise_db
+ * (while detecting), masked, masked_cells, pulses, pulses_last_s,
+ * rejected_events, false_alarm_budget_used; for the tracker's
+ * missed-detection likelihood, the operator's page and the pre-flight check.
+ *
+ * Port \p channel_iq (docs/detector.md "Channel IQ"): each tag's channel as
+ * the channeliser made it, half a second at a time, a PMT dict of tag, time
+ * (receiver time of the first sample: channel sample m is input sample
+ * m D - (P - 1) / 2, the prototype filter's delay, as for the pulses), rate
+ * (the channel rate, channel_rate(), e.g. 15,625 S/s at 250 kS/s),
+ * carrier_offset_hz (the tag's nominal carrier from the channel's centre),
+ * and iq (a c32vector); for the confirmation clips of the Web Map, the
+ * Flight Record and a remote monitor over ZMQ. The channel is copied only
+ * when something is connected to the port at start (it costs nothing
+ * otherwise); what is left is sent at stop.
  *
  * K-pulse mode (fold_pulses = K > 1, docs/detector.md "K-pulse mode"):
  * per tag, the matched-filter outputs of the last K periods are summed

@@ -12,7 +12,7 @@
 /* BINDTOOL_GEN_AUTOMATIC(0)                                                       */
 /* BINDTOOL_USE_PYGCCXML(0)                                                        */
 /* BINDTOOL_HEADER_FILE(pulse_detector.h)                                        */
-/* BINDTOOL_HEADER_FILE_HASH(4ab838a608a8815544e0aa5682d2526b)                     */
+/* BINDTOOL_HEADER_FILE_HASH(1100436a6c7fdc98e8e1a1a300b62b34)                     */
 /***********************************************************************************/
 
 #include <pybind11/complex.h>
