@@ -117,6 +117,8 @@ def edit(example, path, value):
     (("origin", ), KeyError, "origin", "missing"),
     (("area", "polygon", 1), [-34.44, 1148.73], "area.polygon[1]", "<= 180"),
     (("limits", "alt_max_m"), 30, "limits.alt_max_m", "not above the flight altitude"),
+    (("limits", "alt_min_m"), 60, "limits.alt_min_m", "not below alt_max_m"),
+    (("limits", "horiz_max_m"), "far", "limits.horiz_max_m", "number"),
 ])
 def test_bad_values_are_one_line_errors_naming_the_key(example, path, value, key, words):
     with pytest.raises(SiteError) as err:
@@ -193,3 +195,16 @@ def test_the_planner_of_the_example_site_searches_its_polygon_and_keeps_out_of_i
     items = {i["item"]: i for i in site_items(site)}
     assert items["area"]["status"] == "pass" and items["no-fly 0"]["status"] == "pass"
     assert "keeps out" in items["no-fly 0"]["detail"]
+
+
+def test_guided_limits_horizontal_is_auto_unless_given(example):
+    # ArduPilot's DO_GUIDED_LIMITS (docs/field.md "Autopilot backstops"): the example
+    # gives 1500 m; without it the commander takes it from the area at the hand-over
+    assert site_from_dict(example, "site.yaml").limits["horiz_max_m"] == 1500.0
+    for value in (KeyError, "auto"):
+        site = site_from_dict(edit(example, ("limits", "horiz_max_m"), value), "site.yaml")
+        assert site.limits["horiz_max_m"] is None
+    from gnuradio.gyrocopter.cli.fly import guided_limits_option
+    assert guided_limits_option(site) == "1200,10,60,auto"
+    px4 = site_from_dict(edit(example, ("mavlink", "autopilot"), "px4"), "site.yaml")
+    assert guided_limits_option(px4) == ""
