@@ -179,7 +179,7 @@ def test_the_b200mini_flowgraphs_serve_the_operator_page(name):
     assert blocks["recorder"]["parameters"]["check_file"] == "check_file"
     assert blocks["planner"]["parameters"]["flight_time_s"] == "flight_time_s"
     assert blocks["zmq_iq_pub"]["parameters"]["address"] == "zmq_iq_endpoint"
-    assert blocks["zmq_iq_endpoint"]["parameters"]["value"] == "tcp://127.0.0.1:5556"
+    assert blocks["zmq_iq_endpoint"]["parameters"]["value"] == "tcp://127.0.0.1:5557"
     assert ("detector", "channel_iq", "zmq_pub", "in") not in conns     # the feed stays light
     # DO_GUIDED_LIMITS from the site, reported on the status port to the record and page
     assert blocks["commander"]["parameters"]["guided_limits"] == "guided_limits"
