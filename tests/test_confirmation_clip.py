@@ -368,19 +368,20 @@ def test_listen_works_on_the_monitor_page_fed_over_zmq(detector_output):
         assert status == 404 and b"no channel audio of tag 0 yet" in body
         for c in chunks:
             pub.send(pmt.serialize_str(to_pmt(c)))
-        deadline = time.monotonic() + 30
-        while get(url + "clip/1.wav")[0] != 200:
-            assert time.monotonic() < deadline, "no clip from the ZMQ feed"
-            time.sleep(0.1)
-        time.sleep(0.5)               # the last chunks (the monitor reads in batches)
-        status, ctype, body = get(url + "clip/0.wav")
-        assert status == 200 and ctype == "audio/wav"
-        with wave.open(io.BytesIO(body)) as w:
-            audio = np.frombuffer(w.readframes(w.getnframes()), dtype="<i2")
         last = max(c["time"] + c["iq"].size / c["rate"] for c in chunks if c["tag"] == 0)
         first = min(c["time"] for c in chunks if c["tag"] == 0)
         start = max(first, last - 5.0)
-        assert audio.size == pytest.approx((last - start) * AUDIO_RATE, abs=2)
+        deadline = time.monotonic() + 30
+        while True:                   # until the monitor has read the last chunk too
+            status, ctype, body = get(url + "clip/0.wav")
+            if status == 200:
+                with wave.open(io.BytesIO(body)) as w:
+                    audio = np.frombuffer(w.readframes(w.getnframes()), dtype="<i2")
+                if abs(audio.size - (last - start) * AUDIO_RATE) <= 2:
+                    break
+            assert time.monotonic() < deadline, "the ZMQ feed's channel never arrived whole"
+            time.sleep(0.1)
+        assert ctype == "audio/wav"
         noise = window_rms(audio, start, 0.4, 1.1)
         for t0 in PULSES:             # the tag's pulses, heard at their times
             assert window_rms(audio, start, t0 + 0.003, t0 + 0.015) > 10 * noise

@@ -919,7 +919,8 @@ def test_guided_limits_sent_at_each_handover_and_acknowledged(flight):
     sent = [c for c in f.vehicle.commands_log if c[2] == 222]
     # once per hand-over, from the commander (component 191), each accepted
     assert [(c[1], c[3]) for c in sent] == [((1, 191), 0), ((1, 191), 0)]
-    assert [2.05 < t - f.t0 <= 2.05 + 1.2 for t, *_ in sent[:1]] == [True]
+    # at the heartbeat that shows the hand-over (virtual clock: exact)
+    assert 2.05 < sent[0][0] - f.t0 <= 2.05 + 1.2
     assert 9.05 < sent[1][0] - f.t0 <= 9.05 + 1.2
     timeout, alt_min, alt_max, horiz = f.vehicle.guided_limits
     assert (timeout, alt_min, alt_max) == (1200.0, 10.0, 60.0)
