@@ -144,6 +144,12 @@ class _RecordPorts:
                 self.record.action(d)        # checked, with its flight UTC in the log
             else:
                 self.record.write(kind, d)
+            if kind == "commander" and isinstance(d.get("guided_limits"), dict):
+                # ArduPilot's DO_GUIDED_LIMITS and its answer, in flight.log too
+                limits = d["guided_limits"]
+                self.record.log(str(limits.get("text", "guided limits")),
+                                level="warn" if limits.get("outcome") in ("refused", "no answer")
+                                else "info")
             if kind == "pulses" and self.first_clips is not None \
                     and isinstance(d.get("tag"), int) and isinstance(d.get("time"), float):
                 self.first_clips.pulse(d["tag"], d["time"])
@@ -242,9 +248,12 @@ class flight_record(sigmf_sink, _RecordPorts):
 
 class flight_record_messages(gr.basic_block, _RecordPorts):
     """The JSON-lines part of a flight record alone (no IQ, no tlog): the replay's
-    output folder. ``record``: an open FlightRecord, closed by the caller."""
+    output folder, with the first detections' clips when the record keeps
+    ``clips`` (its ``channel_iq`` input; ``flush_clips`` at the end, before the
+    record is closed). ``record``: an open FlightRecord, closed by the caller;
+    ``tag_names``: the clips' names (``tag<N>`` otherwise)."""
 
-    def __init__(self, record):
+    def __init__(self, record, tag_names=()):
         gr.basic_block.__init__(self, name="flight_record_messages", in_sig=None, out_sig=None)
         self.record = record
-        self._register_streams()
+        self._register_streams(tag_names)
