@@ -509,7 +509,7 @@ def test_small_suite_scenarios_run_at_pulse_level(name):
 # default 1 of 16 (seed 6; mean error 7.4 m); on ci_fast_small seeds 0-3 the paper's
 # configuration completed 0.5 of the tags, the default all 8, no miss either way.
 PAPER_CONFIG = {"noise_scale_window": 0, "consistency_window": 0, "silence_range_m": None,
-                "min_ess_fraction": 0.0}
+                "min_ess_fraction": 0.0, "offset_rate_sd_db_s": 0.0, "boresight_sd_deg": 0.0}
 
 
 def _small_suite_runs(name, seeds, paper=False):

@@ -164,6 +164,12 @@ def test_the_commander_reports_the_battery_and_the_planner_block_announces_the_r
     assert [g["text"] for g in gcs.items] == ["gyrocopter: flight-time reserve reached, flying home"]
 
 
+# the tracker measured when the sortie choice was (no offset rate, no boresight state):
+# its nuisance states (docs/tracker.md "Offset trend") make a tag take longer than the
+# ~10 s a 120 s battery leaves at it, which no sortie choice can give back
+RANDOM_WALK_TRACKER = {"offset_rate_sd_db_s": 0.0, "boresight_sd_deg": 0.0}
+
+
 def test_with_short_batteries_the_sortie_choice_finishes_what_every_tag_a_target_does_not():
     """survey_ring with 120 s batteries (96 s at cruise with the gyration, 30 s reserve:
     ~10 s at a tag 380 m out after the flights out and home). A belief spreads between
@@ -179,7 +185,7 @@ def test_with_short_batteries_the_sortie_choice_finishes_what_every_tag_a_target
     def fly(choice):
         return run_survey(load_scenario("survey_ring"), flight_time_s=120.0, reserve_s=30.0,
                           swap_s=60.0, seed=1, max_flights=8,
-                          tracker_overrides={"n_particles": 2000},
+                          tracker_overrides={"n_particles": 2000, **RANDOM_WALK_TRACKER},
                           planner_kwargs={"sortie_choice": choice})
     result, s = fly(True)
     _, without = fly(False)
