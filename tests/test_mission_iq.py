@@ -87,6 +87,22 @@ def test_tracker_block_gets_rssi_d0_and_the_exact_model(two_tags):
         build_mission(two_tags, max_time_s=1.0, tracker_overrides={"bogus": 1})
 
 
+def test_a_polygon_scenario_reaches_the_planner_block_as_its_option_strings():
+    """The IQ mission's planner block gets a scenario's polygon and no-fly zones as its
+    polygon_enu / no_fly_enu strings (it used to get the Planner's ``polygon`` keyword
+    and refuse it: `gyrocopter bench --suite` stopped at polygon_area's IQ seed)."""
+    from gnuradio.gyrocopter.mission.iq_engine import build_mission, planner_block_options
+    from gnuradio.gyrocopter.core.scenario import load_scenario
+    sc = load_scenario("suite/polygon_area")
+    parts = build_mission(sc, max_time_s=1.0, tracker_overrides={"n_particles": 100}).parts
+    region = parts["planner"].planner.region
+    np.testing.assert_allclose(region.outer, np.asarray(sc.area.polygon, dtype=float))
+    opts = planner_block_options({"polygon": [[0, 0], [10, 0], [0, 10]],
+                                  "no_fly": [[[1, 1], [2, 1], [1, 2]]], "speed": 5.0})
+    assert opts == {"polygon_enu": "0.0,0.0;10.0,0.0;0.0,10.0",
+                    "no_fly_enu": "1.0,1.0;2.0,1.0;1.0,2.0", "speed": 5.0}
+
+
 def test_same_seed_same_iq_mission(two_tags, iq_result):
     """Back-pressure (mission/lockstep.py): sample time never runs ahead of the
     tracker and planner, so the same seed gives the same mission, estimate for

@@ -72,6 +72,20 @@ def _nmsgs(block, port):
     return block.to_basic_block().nmsgs(port)
 
 
+
+def planner_block_options(options):
+    """The planner block's keyword arguments from the mission's Planner options: the
+    block takes the survey polygon and no-fly zones as its GRC option strings
+    (``polygon_enu`` / ``no_fly_enu``, core.polygon), the Planner as vertex lists."""
+    from ..core.polygon import format_polygons_enu
+    out = dict(options)
+    polygon, no_fly = out.pop("polygon", None), out.pop("no_fly", None)
+    if polygon is not None:
+        out["polygon_enu"] = format_polygons_enu([polygon])
+    if no_fly:
+        out["no_fly_enu"] = format_polygons_enu(no_fly)
+    return out
+
 class _mission_monitor(gr.basic_block):
     """Feeds the mission's MissionLog with the estimates and the detector's pulses."""
 
@@ -231,7 +245,7 @@ class IQMission:
         trk = tracker(tracker_config, **({"checkpoint_path": trk_ckpt} if record_dir else {}),
                       **ckpt_kw, **resume_kw)
         pl = planner(watchdog=False, **({"checkpoint_path": pl_ckpt} if record_dir else {}),
-                     **ckpt_kw, **resume_kw, **setup.planner)
+                     **ckpt_kw, **resume_kw, **planner_block_options(setup.planner))
         # a folded pulse is heard (K - 1) fold periods after it came: the
         # released samples bound the stream's time when its message arrives
         mon = _mission_monitor(self.log, notify,
