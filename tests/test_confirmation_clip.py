@@ -34,6 +34,22 @@ NEIGHBOUR = (1.70,)                  # tag 1's, 60 kHz away
 ORIGIN = (-35.0, 149.0, 600.0)
 
 
+def listen_to(driver, tag, n_options):
+    """Choose ``tag`` on the page's clip controls (``n_options`` tags listed), press
+    Listen, wait for the spectrogram and the audio; the audio's duration (s)."""
+    wait_for(driver, "return !document.getElementById('op-clip').hidden && "
+             f"document.querySelectorAll('#op-clip-tag option').length === {int(n_options)}",
+             what="the clip controls")
+    driver.execute_script(f"document.getElementById('op-clip-tag').value = '{int(tag)}';")
+    driver.find_element("id", "op-listen").click()
+    wait_for(driver, "var i = document.getElementById('op-clip-img');"
+             "return !i.hidden && i.complete && i.naturalWidth > 100",
+             what="the spectrogram shown")
+    wait_for(driver, "return document.getElementById('op-clip-audio').readyState >= 1",
+             what="the audio loaded")
+    return driver.execute_script("return document.getElementById('op-clip-audio').duration")
+
+
 def synthetic_iq(seconds=4.5, seed=5):
     rng = np.random.default_rng(seed)
     n = int(seconds * FS)
@@ -281,17 +297,7 @@ def test_listen_plays_the_clip_and_shows_its_spectrogram_in_headless_chromium(pa
     driver = _chrome()
     try:
         driver.get(wm.url)
-        wait_for(driver, "return !document.getElementById('op-clip').hidden && "
-                 "document.querySelectorAll('#op-clip-tag option').length === 3",
-                 what="the clip controls")
-        driver.execute_script("document.getElementById('op-clip-tag').value = '1';")
-        driver.find_element("id", "op-listen").click()
-        wait_for(driver, "var i = document.getElementById('op-clip-img');"
-                 "return !i.hidden && i.complete && i.naturalWidth > 100",
-                 what="the spectrogram shown")
-        wait_for(driver, "return document.getElementById('op-clip-audio').readyState >= 1",
-                 what="the audio loaded")
-        duration = driver.execute_script("return document.getElementById('op-clip-audio').duration")
+        duration = listen_to(driver, tag=1, n_options=3)
         first, last = wm.clip_history.span(1)
         assert duration == pytest.approx(min(5.0, last - first), abs=0.01)    # the whole clip
         src = driver.execute_script("return document.getElementById('op-clip-audio').src")
@@ -387,17 +393,7 @@ def test_listen_works_on_the_monitor_page_fed_over_zmq(detector_output):
             assert window_rms(audio, start, t0 + 0.003, t0 + 0.015) > 10 * noise
         driver = _chrome()
         driver.get(url)
-        wait_for(driver, "return !document.getElementById('op-clip').hidden && "
-                 "document.querySelectorAll('#op-clip-tag option').length === 2",
-                 what="the clip controls")
-        driver.execute_script("document.getElementById('op-clip-tag').value = '0';")
-        driver.find_element("id", "op-listen").click()
-        wait_for(driver, "var i = document.getElementById('op-clip-img');"
-                 "return !i.hidden && i.complete && i.naturalWidth > 100",
-                 what="the spectrogram shown")
-        wait_for(driver, "return document.getElementById('op-clip-audio').readyState >= 1",
-                 what="the audio loaded")
-        duration = driver.execute_script("return document.getElementById('op-clip-audio').duration")
+        duration = listen_to(driver, tag=0, n_options=2)
         assert duration == pytest.approx(last - start, abs=0.01)
     finally:
         if driver is not None:
