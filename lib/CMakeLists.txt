@@ -24,6 +24,7 @@ set(gyrocopter_detector_units
     rssi_posterior.cc
     false_alarm_model.cc
     fold_search.cc
+    pulse_hold.cc
     pulse_detector_core.cc
     pose_interpolator.cc
 )
@@ -94,6 +95,7 @@ list(APPEND test_gyrocopter_sources
     qa_rssi_posterior.cc
     qa_false_alarm_model.cc
     qa_fold_search.cc
+    qa_pulse_hold.cc
     qa_pose_interpolator.cc
 )
 # Anything we need to link to for the unit tests go here: the units' objects

@@ -51,6 +51,7 @@ fold_plan plan_fold(const detector_config& cfg,
     p.window_hops = N2 / hop2;
     p.lag = max_event_hops + N2 / (2 * hop2) + 1 + p.x + 2;
     p.rows = max_off + 2 * p.w + 4;
+    p.hold_rows = max_off + 2 * p.w + p.lag + max_event_hops + N2 / (2 * hop2) + 4;
 
     // hypotheses per second, counted as independent trials: the newest
     // pulse's time-frequency cells (B = 2 tol + 1/T per second, as for a

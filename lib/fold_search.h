@@ -54,6 +54,11 @@ struct fold_plan {
     int x = 0;        // rows a pulse spans in the sliding window
     int window_hops = 0; // N2 / h2
     int64_t rows = 0; // rows of the long ring (the K periods)
+    //! the fold's reach in rows: a fold emits no pulse older than this many
+    //! rows before the row being written (its oldest pulse's offset and
+    //! window, the rows' lag, a fold event's length and closing quiet), so a
+    //! pulse held that long has nothing older still to come ("Held folds")
+    int64_t hold_rows = 0;
     double threshold = 0.0; // of the fold sum (x one term's noise mean)
     double cap = 0.0;       // a capped row's cell powers at most this
     double anchor = 0.0;    // threshold of the K - 1 terms of an anchored fold

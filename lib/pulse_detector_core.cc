@@ -246,8 +246,7 @@ struct pulse_detector_core::tag_channel {
     double last_emitted = -1e300;
     // K-pulse mode: pulses held until no fold can emit an older one (in time
     // order when released), and the latest centre out
-    std::vector<detection> held;
-    double last_released = -1e300;
+    pulse_hold hold;
     // channel state (report_channel_states)
     uint64_t pulses_out = 0, pulses_reported = 0, rejected = 0;
     // the channel tap (set_channel_tap): samples not yet taken, from tap_first
@@ -285,10 +284,9 @@ pulse_detector_core::pulse_detector_core(const detector_config& cfg)
         d_fold_trials = d_fold.model.trials_per_second();
         d_fold_threshold_db = 10.0 * std::log10(d_fold.threshold);
         // K-pulse mode: a pulse is held until every fold that could emit a
-        // constituent before it has been tested: the fold's reach (its oldest
-        // pulse's offset and window), the rows' lag and a fold event's
-        // length and closing quiet (docs/detector.md "Held folds")
-        d_hold_rows = hold_rows_of(d_fold);
+        // constituent before it has been tested (plan_fold's hold_rows,
+        // docs/detector.md "Held folds")
+        d_hold_rows = d_fold.hold_rows;
     }
     for (size_t i = 0; i < cfg.tag_freqs.size(); i++)
         d_tags.push_back(setup_tag_channel(int(i)));
@@ -300,17 +298,6 @@ pulse_detector_core::pulse_detector_core(const detector_config& cfg)
     d_threshold_lin = std::pow(10.0, d_threshold_db / 10.0);
     d_candidate_lin =
         std::pow(10.0, (d_threshold_db - d_mf.grid_loss_db() - CANDIDATE_SLACK_DB) / 10.0);
-}
-
-// How long a pulse is held in K-pulse mode for a fold plan: its reach (the
-// oldest pulse's offset and window), the rows' lag and a fold event's length
-// and closing quiet (docs/detector.md "Held folds")
-int64_t pulse_detector_core::hold_rows_of(const fold_plan& plan) const
-{
-    int64_t max_off = 0;
-    for (const auto& off : plan.offsets)
-        max_off = std::max(max_off, off.back());
-    return max_off + 2 * plan.w + plan.lag + d_max_event_hops + d_N2 / (2 * d_hop2) + 4;
 }
 
 // One tag's slice of the big FFT and its stage-2 frequency cells within
@@ -418,7 +405,7 @@ void pulse_detector_core::run_block(std::vector<detection>& out)
         }
         while (ch.count() >= ch.next_hop_end) {
             stage2_hop(ch, out);
-            if (!ch.held.empty())
+            if (ch.hold.held())
                 release_held(ch, row_of(ch.next_hop_end - 1), false, out);
             ch.next_hop_end += d_hop2;
         }
@@ -1019,8 +1006,9 @@ void pulse_detector_core::emit_constituents(tag_channel& ch,
         // (the pulses held are not out yet: a constituent joins them in time
         // order; only what has left bounds it)
         const double last =
-            dets.empty() ? ch.last_released
-                         : (dets.back().center_sample + 0.5 * (d_plan.P - 1)) / d_plan.decim;
+            !dets.empty()        ? (dets.back().center_sample + 0.5 * (d_plan.P - 1)) / d_plan.decim
+            : ch.hold.any_left() ? (ch.hold.last_left() + 0.5 * (d_plan.P - 1)) / d_plan.decim
+                                 : -1e300;
         if (centre < last + half) {
             d_fold_order++;
             continue;
@@ -1055,7 +1043,7 @@ void pulse_detector_core::emit(tag_channel& ch, const detection& det, std::vecto
 {
     record_emitted(ch, det);
     if (ch.fold) {
-        ch.held.push_back(det);
+        ch.hold.hold(det);
         d_held_groups++;
         return;
     }
@@ -1065,8 +1053,7 @@ void pulse_detector_core::emit(tag_channel& ch, const detection& det, std::vecto
 // A pulse leaves the core: per tag in time order
 void pulse_detector_core::output(tag_channel& ch, const detection& det, std::vector<detection>& out)
 {
-    ch.last_released =
-        std::max(ch.last_released, (det.center_sample + 0.5 * (d_plan.P - 1)) / d_plan.decim);
+    ch.hold.left(det);
     ch.pulses_out++;
     out.push_back(det);
 }
@@ -1080,13 +1067,10 @@ void pulse_detector_core::release_held(tag_channel& ch, int64_t row, bool all,
     // can no longer be preceded by a constituent of a fold still to come)
     const double bound = (double(end_of(row - d_hold_rows)) - 0.5 * (d_N2 - 1)) * d_plan.decim -
                          0.5 * (d_plan.P - 1);
-    std::stable_sort(ch.held.begin(), ch.held.end(), [](const detection& a, const detection& b) {
-        return a.center_sample < b.center_sample;
-    });
-    size_t n = 0;
-    while (n < ch.held.size() && (all || ch.held[n].center_sample <= bound))
-        output(ch, ch.held[n++], out);
-    ch.held.erase(ch.held.begin(), ch.held.begin() + long(n));
+    std::vector<detection> released;
+    ch.hold.release(bound, all, released);
+    for (const auto& det : released)
+        output(ch, det, out);
 }
 
 // -- the tag_state fed back (docs/detector.md "Tags characterized in flight") --
@@ -1140,7 +1124,7 @@ bool pulse_detector_core::set_tracked_period(int tag, double period_s)
     ch.plan_period_s = fold_period;
     d_hold_rows = 0;
     for (const auto& c : d_tags)
-        d_hold_rows = std::max(d_hold_rows, hold_rows_of(*c->plan));
+        d_hold_rows = std::max(d_hold_rows, c->plan->hold_rows);
     d_fold_replans++;
     return true;
 }
@@ -1222,7 +1206,7 @@ void pulse_detector_core::follow_carrier(tag_channel& ch)
 void pulse_detector_core::flush(std::vector<detection>& out)
 {
     for (auto& ch : d_tags)
-        if (!ch->held.empty())
+        if (ch->hold.held())
             release_held(*ch, 0, true, out);
 }
 

@@ -16,6 +16,7 @@
 //   pulse_measure    refinement of time, carrier, amplitude and width
 //   rssi_posterior   RSSI and its sigma at low SNR
 //   fold_search      K-pulse fold rows and test (false_alarm_model: thresholds)
+//   pulse_hold       K-pulse mode: a tag's pulses held for the folds' reach
 // The core holds the per-tag state, runs the hop (events), emits pulses and
 // folds' constituents in time order and keeps the counters.
 
@@ -29,6 +30,7 @@
 #include "input_screen.h"
 #include "matched_filter.h"
 #include "noise_floor.h"
+#include "pulse_hold.h"
 #include "unit_clock.h"
 #include <gnuradio/gr_complex.h>
 #include <cstdint>
@@ -164,7 +166,6 @@ private:
     void report_channel_states(int64_t sample);
     void follow_carrier(tag_channel& ch);
     bool shift_allowed(const tag_channel& ch, int64_t bins) const;
-    int64_t hold_rows_of(const fold_plan& plan) const;
     void release_held(tag_channel& ch, int64_t row, bool all, std::vector<detection>& out);
     // K-pulse fold steps
     int64_t row_of(int64_t end) const { return (end - (d_N2 - 1)) / d_hop2; }

@@ -156,3 +156,42 @@ BOOST_AUTO_TEST_CASE(fold_event_closes_after_quiet_with_its_peak)
     BOOST_CHECK_EQUAL(peak.cell, 1);
     BOOST_CHECK(!long_event);
 }
+
+BOOST_AUTO_TEST_CASE(the_hold_covers_a_folds_reach)
+{
+    // a train on the longest period hypothesis, its oldest pulse at the far
+    // edge of its window, each pulse over as many rows as a pulse spans: the
+    // fold closes at row `closed`; a pulse held hold_rows rows is released
+    // at most up to row closed - hold_rows, which must leave the oldest
+    // constituent half a pulse width (the core's order rule) and the hop its
+    // measurement may move it, later
+    for (double period : { 1.0, 9.0 }) {
+        const fold_plan p = plan(4, period);
+        fold_rows f(p, 20);
+        const auto& off = p.offsets.back();
+        const int64_t newest = off[3] + p.w + 50;
+        std::vector<int64_t> starts;
+        for (int k = 0; k < 4; k++)
+            starts.push_back(newest - off[size_t(k)] - (k == 3 ? p.w : 0));
+        std::vector<float> row(20);
+        fold_rows::hit peak;
+        int64_t peak_row = -1, closed = -1;
+        bool long_event = false;
+        for (int64_t r = 0; r <= newest + p.lag + p.w + 4 * p.x + MAX_EVENT && closed < 0; r++) {
+            std::fill(row.begin(), row.end(), 0.0f);
+            for (int64_t q : starts)
+                if (r >= q && r < q + p.x)
+                    row[5] = float(p.threshold / 3.0);
+            f.write(r, row.data(), nullptr);
+            const int64_t t = f.advance(r);
+            if (t < 0)
+                continue;
+            if (f.event(f.test(t), t, N2 / (2 * HOP2), MAX_EVENT, peak, peak_row, long_event))
+                closed = r;
+        }
+        BOOST_REQUIRE_GE(closed, 0);
+        BOOST_CHECK(!long_event);
+        const int64_t oldest = starts[3];
+        BOOST_CHECK_GE(oldest - (closed - p.hold_rows), N2 / (2 * HOP2) + 1);
+    }
+}
