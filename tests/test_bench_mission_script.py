@@ -53,7 +53,37 @@ def test_bench_mission_weak_tags_folds_one_gyration_apart_and_prints_the_tour_bo
     assert out["weak_tag_tour_bound_radius_m"] == 0.0
     assert out["weak_tag_tour_bound_s"] == pytest.approx(best / 10.0, rel=1e-3)
     assert out["weak_tag_mission_time_ratio_k4_k1"] == pytest.approx(1.0)
+    # 40 s is shorter than the tour: no time above the bound to compare
+    assert out["weak_tag_time_above_bound_ratio_k4_k1"] is None
     assert out["targets"]["met"] is False
+
+
+def test_weak_tag_lanes_come_from_the_folds_reach():
+    # folded one gyration apart, K = 4's lanes are twice the fold's own reach
+    # through the median gain, 10^(dB saved / 30) x K = 1's on the weak_tags
+    # link budget (n = 3); folded one period apart, the windowed range
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("bench_mission", SCRIPT)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    from gnuradio.gyrocopter import pulse_detector
+    from gnuradio.gyrocopter.analysis import detection_theory as theory
+    from gnuradio.gyrocopter.core.scenario import load_scenario
+    from gnuradio.gyrocopter.mission.setup import detector_fold_kwargs
+    sc = load_scenario("weak_tags")
+    k1 = bench.weak_tag_spacing(sc, 1)
+    windowed = bench.weak_tag_spacing(sc, 4)
+    reach = bench.weak_tag_spacing(sc, 4, fold_period="gyration")
+    rx = sc.receiver
+    det1 = pulse_detector(rx.samp_rate, rx.center_freq, list(sc.tag_freqs))
+    det4 = pulse_detector(rx.samp_rate, rx.center_freq, list(sc.tag_freqs),
+                          **detector_fold_kwargs(sc, 4))
+    saved = (theory.en0_db_for_pd(0.9, 10 ** (det1.threshold_db() / 10))
+             - theory.k_pulse_en0_db_for_pd(0.9, 10 ** (det4.fold_threshold_db() / 10), 4))
+    n = sc.tags[0].pathloss_n
+    assert reach / k1 == pytest.approx(10 ** (saved / (10 * n)), rel=1e-6)
+    assert 1.35 < reach / k1 < 1.5
+    assert 1.2 < windowed / k1 < 1.3
 
 
 def test_weak_scale_stretches_the_area_and_the_tags_not_the_start():
