@@ -1033,6 +1033,11 @@ void pulse_detector_core::emit_constituents(tag_channel& ch,
     d_folds++;
     for (auto& det : dets) {
         det.fold_id = id;
+        // (one noise explains, a constituent at an antenna null, does not
+        // make the tag's pulses wait: the windows skip it, docs/detector.md
+        // "RSSI at low SNR")
+        if (det.noise_p <= FOLD_ANCHOR_FALSE)
+            ch.hold.fold_found(f.rows_written() - 1);
         emit(ch, det, out);
         d_fold_pulses_out++;
     }
@@ -1064,8 +1069,11 @@ void pulse_detector_core::release_held(tag_channel& ch, int64_t row, bool all,
                                        std::vector<detection>& out)
 {
     // (input samples of the pulses' centres; what is older than the bound
-    // can no longer be preceded by a constituent of a fold still to come)
-    const double bound = (double(end_of(row - d_hold_rows)) - 0.5 * (d_N2 - 1)) * d_plan.decim -
+    // can no longer be preceded by a constituent of a fold still to come;
+    // the wait is the folds' reach only while they find pulses,
+    // pulse_hold::wait_rows)
+    const int64_t wait = ch.hold.wait_rows(row, d_hold_rows);
+    const double bound = (double(end_of(row - wait)) - 0.5 * (d_N2 - 1)) * d_plan.decim -
                          0.5 * (d_plan.P - 1);
     std::vector<detection> released;
     ch.hold.release(bound, all, released);

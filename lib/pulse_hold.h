@@ -8,15 +8,21 @@
 // Unit "pulse hold" (docs/detector.md "Held folds"): one tag channel's pulses
 // in K-pulse mode. A fold emits pulses up to its reach old, older than pulses
 // emitted before it (a strong pulse, the fold of a neighbouring antenna
-// angle); per tag the pulses must leave in time order. So every pulse is held
-// until no fold can still emit one before it, then the held ones leave in
-// time order: overlapping folds leave as their union, nothing dropped.
+// angle); per tag the pulses must leave in time order. So while a tag is
+// heard through its folds every pulse is held until no fold can still emit
+// one before it, then the held ones leave in time order: overlapping folds
+// leave as their union. A tag its folds add nothing to (heard by single
+// pulses alone, near the vehicle) gets its pulses at once: the hold's delay
+// of the folds' reach (27 s folded one gyration apart) would hold back the
+// tracker where it localizes.
 
 #ifndef INCLUDED_GYROCOPTER_PULSE_HOLD_H
 #define INCLUDED_GYROCOPTER_PULSE_HOLD_H
 
 #include "detector_types.h"
 #include <cstddef>
+#include <cstdint>
+#include <limits>
 #include <vector>
 
 namespace gr {
@@ -25,6 +31,18 @@ namespace gyrocopter {
 class pulse_hold
 {
 public:
+    //! a fold found, at row `row`, a pulse that noise does not explain
+    void fold_found(int64_t row) { d_fold_row = row; }
+    //! rows a pulse must wait at row `row` for a fold whose reach is `reach`
+    //! rows: the reach while a fold found a pulse within it (the tag is heard
+    //! through its folds: one may still emit a pulse older than any held),
+    //! else none (a tag heard by single pulses alone gets them at once; a fold
+    //! that finds one again may then lose the constituents older than the
+    //! last pulse out, counted by the core)
+    int64_t wait_rows(int64_t row, int64_t reach) const
+    {
+        return row - d_fold_row <= reach ? reach : 0;
+    }
     //! a pulse joins the held ones
     void hold(const detection& det) { d_held.push_back(det); }
     //! the held pulses whose centres (input samples) are at or before `bound`
@@ -40,6 +58,7 @@ public:
 
 private:
     std::vector<detection> d_held;
+    int64_t d_fold_row = std::numeric_limits<int64_t>::min() / 2;
     bool d_any_left = false;
     double d_last_left = 0.0;
 };

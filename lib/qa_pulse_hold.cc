@@ -36,11 +36,11 @@ detection at(double centre, int tag = 0)
 // Two folds of K = 4 pulses one gyration (9 s) apart, the second (a
 // neighbouring antenna angle) `lag_s` after the first: each fold's pulses are
 // held when it closes (`delay` rows after its newest pulse's row, what
-// fold_rows takes to decide), pulses are released `hold_rows` rows after
-// their own row, and a pulse joins the output only if it comes at least half
-// a pulse width after the last one out (the core's order rule). Rows stand in
-// for sample times. Returns the pulses out in order; `dropped` counts those
-// the order rule refused.
+// fold_rows takes to decide; the fold found them, fold_found), pulses are
+// released once they are wait_rows(row, hold_rows) old, and a pulse joins the
+// output only if it comes at least half a pulse width after the last one out
+// (the core's order rule). Rows stand in for sample times. Returns the pulses
+// out in order; `dropped` counts those the order rule refused.
 std::vector<double> two_folds(const fold_plan& p, int64_t hold_rows, double lag_s, int& dropped)
 {
     const auto& off = p.offsets[p.offsets.size() / 2];
@@ -65,9 +65,10 @@ std::vector<double> two_folds(const fold_plan& p, int64_t hold_rows, double lag_
                 hold.hold(at(c));
                 last = c;
             }
+            hold.fold_found(row);
         }
         std::vector<detection> released;
-        hold.release(double(row - hold_rows), false, released);
+        hold.release(double(row - hold.wait_rows(row, hold_rows)), false, released);
         for (const auto& d : released) {
             hold.left(d);
             out.push_back(d.center_sample);
@@ -132,4 +133,24 @@ BOOST_AUTO_TEST_CASE(overlapping_gyration_folds_leave_as_their_union)
         two_folds(p, 0, lag_s, dropped_unheld);
         BOOST_CHECK_EQUAL(dropped_unheld, 3);
     }
+}
+
+BOOST_AUTO_TEST_CASE(pulses_wait_only_while_folds_find_them)
+{
+    const int64_t reach = 1000;
+    pulse_hold h;
+    // a tag heard by single pulses alone: no wait
+    BOOST_CHECK_EQUAL(h.wait_rows(0, reach), 0);
+    BOOST_CHECK_EQUAL(h.wait_rows(50000, reach), 0);
+    h.hold(at(49990.0));
+    std::vector<detection> out;
+    BOOST_CHECK_EQUAL(h.release(double(50000 - h.wait_rows(50000, reach)), false, out), 1u);
+    // once a fold found a pulse, the reach, for the reach
+    h.fold_found(60000);
+    BOOST_CHECK_EQUAL(h.wait_rows(60000, reach), reach);
+    BOOST_CHECK_EQUAL(h.wait_rows(60000 + reach, reach), reach);
+    BOOST_CHECK_EQUAL(h.wait_rows(60001 + reach, reach), 0);
+    h.hold(at(60500.0));
+    BOOST_CHECK_EQUAL(h.release(double(60600 - h.wait_rows(60600, reach)), false, out), 0u);
+    BOOST_CHECK_EQUAL(h.release(double(61500 - h.wait_rows(61500, reach)), false, out), 1u);
 }

@@ -818,16 +818,19 @@ class qa_pulse_detector(gr_unittest.TestCase):
     def test_030_overlapping_folds_keep_every_constituent(self):
         # folds one long period (3 s) apart: a fold's oldest pulse is 6 s old
         # when it fires, older than pulses other folds (and single pulses)
-        # emitted before; every pulse is held until no fold can emit an older
-        # one (docs/detector.md "Held folds"), so the per-tag time order drops
-        # (almost) no constituent: 24 of 59 were dropped before, on this stream
-        dur, period = 16.0, 3.0
+        # emitted before; while a tag's folds find pulses, its pulses are held
+        # until no fold can emit an older one (docs/detector.md "Held folds"),
+        # so the per-tag time order drops no constituent of overlapping folds:
+        # 24 of 59 were dropped without the hold, on this stream. What it
+        # still drops are the older constituents of a tag's first fold, behind
+        # the single pulses that left at once before it: at most K - 1 per tag
+        dur, period, K = 16.0, 3.0, 3
         x, truth, offsets = self._weak_train(30, 10.0, dur, offsets=self.OFFSETS20[::5])
-        pulses, det, _ = detect_samples(x, FS, CF, tag_freqs(offsets), fold_pulses=3,
+        pulses, det, _ = detect_samples(x, FS, CF, tag_freqs(offsets), fold_pulses=K,
                                         fold_period_s=period, fold_period_tolerance_s=0.006)
         counts = det.fold_counts()
         dropped = counts["constituents_dropped_out_of_order"]
-        self.assertLessEqual(dropped, 0.02 * (counts["fold_pulses"] + dropped), counts)
+        self.assertLessEqual(dropped, (K - 1) * len(offsets), counts)
         self.assertEqual(counts["pulses_held"], len(pulses))   # every pulse, held then out
         for tag in range(len(offsets)):
             ts = [d["time"] for d in pulses if d["tag"] == tag]
