@@ -22,6 +22,7 @@ import yaml
 
 from gnuradio.gyrocopter.core.jsonlines import read_json_lines
 from gnuradio.gyrocopter.core.scenario import default_scenario
+from gnuradio.gyrocopter.recordings.checkpoint import read_planner_checkpoint
 from gnuradio.gyrocopter.recordings.flight_record import read_flight_record
 
 CLI = [sys.executable, "-m", "gnuradio.gyrocopter.cli.main"]
@@ -48,18 +49,29 @@ def last_pulse_time(folder):
     return max((p["time"] for p in rows), default=-1.0)
 
 
+def checkpoint_time(folder):
+    """The mission time of the planner checkpoint's last pose (-1: none yet)."""
+    path = os.path.join(folder, "checkpoint_planner.json")
+    if not os.path.isfile(path):
+        return -1.0
+    state, _ = read_planner_checkpoint(path)
+    return float((state.get("last_pose") or {}).get("time", -1.0))
+
+
 def fly_and_kill(argv, folder, at_s, timeout=600):
-    """Run the mission; SIGKILL it once its record holds a checkpoint and a pulse
-    at or after ``at_s`` of its own mission time."""
+    """Run the mission; SIGKILL it once its record holds a pulse and a checkpoint
+    at or after ``at_s`` of its own mission time. The checkpoints fall every 2 s of
+    mission time (mission/iq_engine.py CHECKPOINT_S) wherever the machine's load
+    is, so the flight resumes from the first one after ``at_s`` unless this poll
+    lags 2 mission seconds (0.2 s of wall time at the mission's pace)."""
     proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     deadline = time.monotonic() + timeout
     try:
         while time.monotonic() < deadline:
             assert proc.poll() is None, proc.stderr.read().decode()[-2000:]
-            if (os.path.isfile(os.path.join(folder, "checkpoint_planner.json"))
-                    and last_pulse_time(folder) >= at_s):
+            if checkpoint_time(folder) >= at_s and last_pulse_time(folder) >= at_s:
                 break
-            time.sleep(0.05)
+            time.sleep(0.02)
         else:
             raise AssertionError(f"{folder}: the mission never reached {at_s:.1f} s")
         proc.send_signal(signal.SIGKILL)
@@ -106,6 +118,7 @@ def test_a_mission_killed_five_times_resumes_to_the_uninterrupted_result(scenari
     rng = np.random.default_rng(22)
     kill_at = rng.uniform(6.0, 20.0, size=KILLS)     # mission seconds into each flight
     previous = None
+    resumed_at = []                                  # each flight's resume point
     for k, at_s in enumerate(kill_at):
         folder = str(tmp_path / f"flight{k}")
         if previous is None:
@@ -113,6 +126,7 @@ def test_a_mission_killed_five_times_resumes_to_the_uninterrupted_result(scenari
         else:
             argv = [*CLI, "mission", "--resume", previous]
         fly_and_kill([*argv, "-o", folder, *COMMON], folder, at_s)
+        resumed_at.append(checkpoint_time(folder))
         check_replays(folder, tmp_path)
         previous = folder
 
@@ -122,21 +136,29 @@ def test_a_mission_killed_five_times_resumes_to_the_uninterrupted_result(scenari
     assert proc.returncode == 0, proc.stderr[-2000:]
     with open(last / "mission.json") as f:
         resumed = json.load(f)
-    print(f"kill test: kills at {np.round(kill_at, 1).tolist()} s, mean error {resumed['mean_error_m']:.2f} m "
+    print(f"kill test: kills at {np.round(kill_at, 1).tolist()} s, resumed at "
+          f"{np.round(resumed_at, 2).tolist()} s, mean error {resumed['mean_error_m']:.2f} m "
           f"resumed vs {reference['mean_error_m']:.2f} m uninterrupted, flown before the last "
           f"flight {resumed['resume']['flown_before_s']:.1f} s")
     assert resumed["all_localized"], resumed["tags"]
-    # each resume starts from a checkpoint at most a few seconds older than its kill
-    assert sum(kill_at) - KILLS * 6.0 < resumed["resume"]["flown_before_s"] <= sum(kill_at)
+    # each flight resumes from the first checkpoint at or after its kill instant
+    # (checkpoints 2 mission seconds apart), whatever the machine's load
+    assert all(a <= r < a + 2.5 for a, r in zip(kill_at, resumed_at)), (kill_at, resumed_at)
+    assert resumed["resume"]["flown_before_s"] == pytest.approx(sum(resumed_at), abs=1e-6)
     # The issue's target is 5 m above the uninterrupted mission; it is printed above.
-    # The kills are polled on wall time, so where each lands (and the checkpoint it
-    # resumes from) depends on the machine's load, and the resumed flights hear other
-    # pulses than the uninterrupted one: the resumed mean error is a draw of its own.
-    # Measured over five loaded runs: 7.5, 10.4, 11.3, 13.8 and 21.1 m (mean 12.8 m,
-    # sd 4.9 m) against the uninterrupted 5.1 m, so a guard at +10 m failed one run
-    # in five. It guards at +22 m, the uninterrupted error plus the resumed runs'
-    # mean + 3 sd over it; every tag's NEES must stay under the chi-square 99.9 %
-    # point (an honest belief carried across the kills, not merely a close one).
+    # The kills and the checkpoints now fall on mission time, so this chain is the
+    # same on every run (resumed 20.83 m against 5.22 m, twice, on a loaded machine;
+    # before, polled on wall time: 7.5-21.1 m over five runs). Seed 3's uninterrupted
+    # 5.2 m is a lucky draw: seeds 0-5 give 18.3, 10.2, 4.4, 5.2, 6.9, 18.4 m (mean
+    # 10.6), and the resumed chains on the same seeds 17.2, 8.5, 14.8, 20.8, 12.6,
+    # 21.0 m (mean 15.8; paired +5.3 m, sd 6.8 m, standard error 2.8 m; with every
+    # flight on the first flight's seeds, as before, 13.8 m, paired +3.2 m, sd 9.9 m):
+    # the issue's +5 m is not met on seed 3, and on the mean of six seeds missed by
+    # 0.3 m, well within its standard error (docs/field.md "Resume after a
+    # reboot"). The guard stays at +22 m (the largest paired difference, +15.6 m,
+    # with room for a change of the code to move this one chain); every tag's NEES
+    # must stay under the chi-square 99.9 % point (an honest belief carried across
+    # the kills, not merely a close one; the largest over the twelve chains: 8.2).
     assert resumed["mean_error_m"] <= reference["mean_error_m"] + 22.0, (
         resumed["mean_error_m"], reference["mean_error_m"])
     assert all(t["nees"] <= 13.8 for t in resumed["tags"]), [t["nees"] for t in resumed["tags"]]

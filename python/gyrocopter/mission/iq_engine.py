@@ -58,8 +58,11 @@ SOURCE_BUFFER_ITEMS = 1 << 17
 # pose after it) plus the detector's delay: pulses emitted in the last second
 # before the end are not counted at IQ level (MissionLog.result)
 REPORT_LATENCY_S = 1.0
-# wall seconds between checkpoints of an IQ mission (~10 s of mission time at its pace)
-CHECKPOINT_S = 1.0
+# mission seconds between checkpoints of an IQ mission, counted on its sample time (on
+# wall time, 1 s then, they fell ~10 mission seconds apart and wherever the machine's
+# load put them: a flight killed 6-20 s in resumed from up to 10 s before the kill,
+# and from elsewhere on every run; tests/test_kill_resume.py)
+CHECKPOINT_S = 2.0
 PORT_POSE = pmt.intern("pose")
 # SeedSequence([seed, key]) of the detector's telemetry errors (sim.conditions.PoseReporter)
 TELEMETRY_SEED_KEY = 0x7E1E
@@ -168,7 +171,7 @@ class IQMission:
         the configuration; docs/field.md), for ``gyrocopter replay``;
         ``record_force`` overwrites an earlier record there. With a record,
         the tracker and the planner checkpoint into it every ``checkpoint_s``
-        wall seconds (recordings/checkpoint.py); ``resume_from``: a record
+        seconds of mission time (recordings/checkpoint.py); ``resume_from``: a record
         whose checkpoints they start from (mission/resume.py builds the
         continued scenario; ``resume`` is its description, for the record).
         ``fold_pulses``: the detector's K-pulse mode (docs/detector.md), with
@@ -236,6 +239,9 @@ class IQMission:
         # released samples bound the stream's time when its message arrives
         mon = _mission_monitor(self.log, notify,
                                clock=lambda: self.gate.released / self.samp_rate)
+        for blk in (trk, pl):
+            if blk.checkpointer is not None:
+                blk.checkpointer.use_clock(lambda: self.gate.released / self.samp_rate)
 
         tb = self.tb = gr.top_block("gyrocopter_mission")
         tb.connect(src, det)

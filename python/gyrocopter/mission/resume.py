@@ -15,7 +15,14 @@ restarted in the air or the next battery's flight would:
   moved onto the new clock (``clock_epoch``), so each belief is propagated
   by the motion model across the gap at its next update;
 * the remaining time budget is the original ``max_time_s`` less the time
-  already flown.
+  already flown;
+* the new flight draws fresh random streams: its ``seed`` and ``truth_seed``
+  are derived from the killed flight's and the survey time it resumes at
+  (``resumed_seeds``). With the killed flight's own seeds every flight of a
+  chain replayed the same receiver noise, pulse jitter and particle-filter
+  draws over its first seconds, so the errors of the short flights before a
+  kill were one error repeated rather than independent ones
+  (tests/test_kill_resume.py, docs/field.md "Resume after a reboot").
 """
 from __future__ import annotations
 
@@ -24,12 +31,26 @@ import json
 import math
 import os
 
+import numpy as np
+
 from ..core.scenario import scenario_from_dict
 from ..core.timebase import iso_utc
 from ..recordings import checkpoint as ckpt
 from ..recordings.flight_record import record_paths
 
 MIN_REMAINING_S = 10.0
+# SeedSequence([seed, KEY, survey ms]) of a resumed flight's seed and truth_seed
+RESUME_SEED_KEY = 0x2E5E
+RESUME_TRUTH_SEED_KEY = 0x2E57
+
+
+def resumed_seeds(seed, truth_seed, flown_before_s):
+    """(seed, truth_seed) of the flight resumed ``flown_before_s`` into a survey whose
+    killed flight had ``seed`` and ``truth_seed``: independent streams, the same for the
+    same instant (a resumed mission is as reproducible as the first)."""
+    ms = int(round(float(flown_before_s) * 1000.0))
+    return tuple(int(np.random.SeedSequence([int(s), key, ms]).generate_state(1)[0])
+                 for s, key in ((seed, RESUME_SEED_KEY), (truth_seed, RESUME_TRUTH_SEED_KEY)))
 
 
 def resume_point(record_dir):
@@ -86,8 +107,10 @@ def resume_arguments(record_dir, max_time_s=None):
     if remaining < MIN_REMAINING_S:
         raise ValueError(f"{record_dir}: the mission had flown {t:.0f} of its "
                          f"{opts['max_time_s']:g} s; nothing left to resume (give --max-time)")
-    kwargs = dict(method=m["method"], planner_mode=m["planner_mode"], seed=m["seed"],
-                  truth_seed=m["truth_seed"], max_time_s=remaining,
+    flown_before = float(opts.get("flown_before_s", 0.0)) + t
+    seed, truth_seed = resumed_seeds(m["seed"], m["truth_seed"], flown_before)
+    kwargs = dict(method=m["method"], planner_mode=m["planner_mode"], seed=seed,
+                  truth_seed=truth_seed, max_time_s=remaining,
                   yaw_rate_deg=opts["yaw_rate_deg"], speed=opts["speed"], m=opts["m"],
                   tracker_overrides={"n_particles": opts["n_particles"]},
                   planner_kwargs=opts.get("planner_kwargs"),
@@ -95,4 +118,5 @@ def resume_arguments(record_dir, max_time_s=None):
                   fold_pulses=opts["fold_pulses"], fold_period_s=opts["fold_period_s"])
     return scenario, kwargs, {"resumed_from": os.path.abspath(str(record_dir)),
                               "resumed_at_s": t,
-                              "flown_before_s": float(opts.get("flown_before_s", 0.0)) + t}
+                              "flown_before_s": flown_before,
+                              "seeds_of_resumed": [int(m["seed"]), int(m["truth_seed"])]}

@@ -190,6 +190,13 @@ class CheckpointWriter:
     def due(self):
         return self._clock() - self._last_submit >= self.period_s
 
+    def use_clock(self, clock):
+        """Count ``period_s`` on ``clock`` from now on (a simulated mission's time, so
+        that where its checkpoints fall does not depend on the machine's load)."""
+        with self._cond:
+            self._clock = clock
+            self._last_submit = -float("inf")
+
     def submit(self, state):
         with self._cond:
             self._pending = state
