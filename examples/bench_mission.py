@@ -40,7 +40,7 @@ and mean error, wall time, and the process's resident memory (RSS) after the
 first 10 s of the mission and at its end (growth = end - first).
 
 ``--survey`` runs only the survey benchmark (issue 22): on ``--survey-seeds``
-seeds (default 3) of ``--survey-scenario`` (default survey_ring), the
+seeds (default 3) of ``--survey-scenario`` (default survey_petals, 370 s batteries), the
 pulse-level survey (mission/survey.py: sorties of ``--flight-time`` s with
 ``--reserve`` s left on landing and ``--swap`` s swaps) beside the same
 mission in one endless flight, and reports survey_completion_rate,
@@ -51,7 +51,7 @@ ratio survey_airborne_ratio (issue targets: 1.0, -, <= 1.3 x single, >=
 the reserve, <= single + 3 m), survey_localized_per_flight (tags localized
 in flight 1, 2, ..., mean over the seeds) and
 survey_later_flights_localizing_mean (flights after the first that localized
-a tag); ``--sortie-choice`` turns on the planner's sortie choice.
+a tag); the planner's sortie choice is on (``--no-sortie-choice``: off).
 """
 import argparse
 import json
@@ -156,12 +156,16 @@ def main(argv=None):
     parser.add_argument("--survey", action="store_true",
                         help="run only the survey benchmark (sorties with battery swaps)")
     parser.add_argument("--survey-seeds", type=int, default=3, metavar="N")
-    parser.add_argument("--survey-scenario", default="survey_ring")
-    parser.add_argument("--flight-time", type=float, default=240.0, metavar="S")
+    parser.add_argument("--survey-scenario", default="survey_petals")
+    parser.add_argument("--flight-time", type=float, default=370.0, metavar="S",
+                        help="survey: hover seconds of one battery (default 370; one flight "
+                             "over survey_petals needs 2.5-6.9 x that on seeds 0-2)")
     parser.add_argument("--reserve", type=float, default=30.0, metavar="S")
     parser.add_argument("--swap", type=float, default=60.0, metavar="S")
-    parser.add_argument("--sortie-choice", action="store_true",
-                        help="survey: the planner's sortie_choice (docs/planner.md \"Endurance\")")
+    parser.add_argument("--no-sortie-choice", dest="sortie_choice", action="store_false",
+                        help="survey: without the planner's sortie_choice (on by default: "
+                             "survey_petals 0.96 x the single flight's airborne time with it, "
+                             "0.99 x without; docs/planner.md \"Endurance\")")
     parser.add_argument("--json", action="store_true", help="print the JSON summary last")
     args = parser.parse_args(argv)
 

@@ -164,33 +164,32 @@ def test_the_commander_reports_the_battery_and_the_planner_block_announces_the_r
     assert [g["text"] for g in gcs.items] == ["gyrocopter: flight-time reserve reached, flying home"]
 
 
-def test_with_short_batteries_the_sortie_choice_finishes_what_every_tag_a_target_does_not():
-    """survey_ring with 120 s batteries (96 s at cruise with the gyration, 30 s reserve:
-    ~10 s at a tag 380 m out after the flights out and home). A belief spreads between
-    sorties (sigma_q over the swap and the flights), so a tag must be finished within
-    one. With every tag a target the sorties after the first localize a tag now and
-    then and the survey does not finish in 8 flights; with ``sortie_choice`` each
-    sortie works on the tags it can finish, else all on the one it does quickest, and
-    the later sorties localize the tags the first did not reach (docs/planner.md
-    "Endurance"; seed 1: 6 flights, tags by flights 2, 5, 4, 3, 6, 2, against tag 4
-    still missing after 8)."""
+def test_with_short_batteries_the_sortie_choice_finishes_the_survey_above_the_reserve():
+    """survey_ring with 140 s batteries (112 s at cruise with the gyration, 30 s reserve:
+    ~6 s at a tag 380 m out after the flights out and home). The planner reads the
+    battery at the drain of the flight home; 120 s batteries, for which the sortie choice
+    once finished what every tag a target did not, reach no tag and come back with the
+    reserve at that drain (96 - 30 s < 76 s out and back), and finish neither way in 12
+    flights (the advantage came from the reading at the drain of the moment, which
+    landed up to 2.2 s under the reserve). Measured, seed 1: 5 flights both ways, tags by
+    flights 2, 4, 3, 3, 5, 2 with the choice (docs/planner.md "Endurance")."""
     from gnuradio.gyrocopter.core.scenario import load_scenario
 
     def fly(choice):
-        return run_survey(load_scenario("survey_ring"), flight_time_s=120.0, reserve_s=30.0,
+        return run_survey(load_scenario("survey_ring"), flight_time_s=140.0, reserve_s=30.0,
                           swap_s=60.0, seed=1, max_flights=8,
                           tracker_overrides={"n_particles": 2000},
                           planner_kwargs={"sortie_choice": choice})
     result, s = fly(True)
     _, without = fly(False)
-    print(f"survey_ring, 120 s batteries: {s['n_flights']} flights, tag flights "
+    print(f"survey_ring, 140 s batteries: {s['n_flights']} flights, tag flights "
           f"{s['tag_flight']}; every tag a target: {without['n_flights']} flights, "
           f"{without['tag_flight']}")
-    assert s["all_localized"] and result.all_localized
-    assert s["n_flights"] < without["n_flights"]     # 6 against 8, unfinished
+    assert s["all_localized"] and result.all_localized and without["all_localized"]
     later = {f for f in s["tag_flight"] if f >= 2}
-    assert len(later) >= 3, s["tag_flight"]        # measured 5 sorties after the first
-    assert all(f["reserve_left_s"] >= 30.0 for f in s["flights"][:-1]), s["flights"]
+    assert len(later) >= 3, s["tag_flight"]        # measured 4 sorties after the first
+    for survey in (s, without):
+        assert all(f["reserve_left_s"] >= 30.0 for f in survey["flights"][:-1]), survey["flights"]
 
 
 def test_the_planner_block_takes_the_sortie_choice():

@@ -4,7 +4,8 @@
 with a battery on the vehicle (sim.vehicle.Battery, ``flight_time_s`` of
 hover) and the planner's flight-time budget and reserve
 (planning.planner.Planner ``flight_time_s``, ``reserve_s``; the battery's
-time remaining reaches the planner each step, as BATTERY_STATUS would):
+time remaining at the drain of the flight home reaches the planner each
+step, as BATTERY_STATUS would):
 when the reserve is reached the planner flies home and holds; the sortie
 ends there, the battery is swapped during ``swap_s`` (the vehicle waits at
 home with the plan held; that time is not airborne), and the next sortie
@@ -50,9 +51,10 @@ def run_survey(scenario, flight_time_s, reserve_s=DEFAULT_RESERVE_S, swap_s=DEFA
     airborne = 0.0
     next_report = 1.0
     while not mission.done:
-        pose = vehicle.pose()
-        planner.update_battery(mission.t, battery.time_left_s(
-            (pose["vx"] ** 2 + pose["vy"] ** 2) ** 0.5, pose["yaw_rate"]))
+        # the time left at the drain of the flight home (cruise speed, gyrating), not at
+        # this instant's: a battery read while hovering near a tag overstated it, and the
+        # landings came in up to 2.2 s under the reserve (docs/planner.md "Endurance")
+        planner.update_battery(mission.t, battery.time_left_s(planner.speed, planner.yaw_rate))
         mission.step()
         airborne += mission.dt
         for i, loc in enumerate(mission.localized):
