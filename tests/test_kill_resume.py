@@ -149,16 +149,16 @@ def test_a_mission_killed_five_times_resumes_to_the_uninterrupted_result(scenari
     # The kills and the checkpoints now fall on mission time, so this chain is the
     # same on every run (resumed 20.83 m against 5.22 m, twice, on a loaded machine;
     # before, polled on wall time: 7.5-21.1 m over five runs). Seed 3's uninterrupted
-    # 5.2 m is a lucky draw: seeds 0-5 give 18.3, 10.2, 4.4, 5.2, 6.9, 18.4 m (mean
-    # 10.6), and the resumed chains on the same seeds 17.2, 8.5, 14.8, 20.8, 12.6,
-    # 21.0 m (mean 15.8; paired +5.3 m, sd 6.8 m, standard error 2.8 m; with every
-    # flight on the first flight's seeds, as before, 13.8 m, paired +3.2 m, sd 9.9 m):
-    # the issue's +5 m is not met on seed 3, and on the mean of six seeds missed by
-    # 0.3 m, well within its standard error (docs/field.md "Resume after a
+    # 5.2 m is a lucky draw: seeds 0-9 give 18.3, 10.2, 4.4, 5.2, 6.9, 18.4, 9.8, 20.7,
+    # 8.6, 9.4 m (mean 11.2), and the resumed chains on the same seeds 17.2, 8.5, 14.8,
+    # 20.8, 12.6, 21.0, 8.5, 15.2, 10.2, 3.1 m (mean 13.2; paired +2.0 m, sd 6.9 m,
+    # standard error 2.2 m, median +0.3 m; on seeds 0-5 with every flight on the first
+    # flight's seeds, as before: paired +3.2 m, sd 9.9 m): the issue's +5 m holds on the
+    # mean of ten seeds, not on seed 3 (docs/field.md "Resume after a
     # reboot"). The guard stays at +22 m (the largest paired difference, +15.6 m,
     # with room for a change of the code to move this one chain); every tag's NEES
     # must stay under the chi-square 99.9 % point (an honest belief carried across
-    # the kills, not merely a close one; the largest over the twelve chains: 8.2).
+    # the kills, not merely a close one; the largest over the sixteen chains: 8.3).
     assert resumed["mean_error_m"] <= reference["mean_error_m"] + 22.0, (
         resumed["mean_error_m"], reference["mean_error_m"])
     assert all(t["nees"] <= 13.8 for t in resumed["tags"]), [t["nees"] for t in resumed["tags"]]
