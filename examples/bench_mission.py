@@ -42,7 +42,7 @@ and mean error, wall time, and the process's resident memory (RSS) after the
 first 10 s of the mission and at its end (growth = end - first).
 
 ``--survey`` runs only the survey benchmark (issue 22): on ``--survey-seeds``
-seeds (default 3) of ``--survey-scenario`` (default survey_petals, 370 s batteries), the
+seeds (default 3) of ``--survey-scenario`` (default survey_petals, 480 s batteries), the
 pulse-level survey (mission/survey.py: sorties of ``--flight-time`` s with
 ``--reserve`` s left on landing and ``--swap`` s swaps) beside the same
 mission in one endless flight, and reports survey_completion_rate,
@@ -159,9 +159,9 @@ def main(argv=None):
                         help="run only the survey benchmark (sorties with battery swaps)")
     parser.add_argument("--survey-seeds", type=int, default=3, metavar="N")
     parser.add_argument("--survey-scenario", default="survey_petals")
-    parser.add_argument("--flight-time", type=float, default=370.0, metavar="S",
-                        help="survey: hover seconds of one battery (default 370; one flight "
-                             "over survey_petals needs 2.5-6.9 x that on seeds 0-2)")
+    parser.add_argument("--flight-time", type=float, default=480.0, metavar="S",
+                        help="survey: hover seconds of one battery (default 480; one flight "
+                             "over survey_petals needs 2.4-3.1 x that on seeds 0-2)")
     parser.add_argument("--reserve", type=float, default=30.0, metavar="S")
     parser.add_argument("--swap", type=float, default=60.0, metavar="S")
     parser.add_argument("--no-sortie-choice", dest="sortie_choice", action="store_false",

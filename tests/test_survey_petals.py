@@ -1,14 +1,15 @@
 """The bundled survey scenario (issue 22): survey_petals needs several batteries.
 
-Every tag is one sortie of a 370 s battery (out, localized, home with the
+Every tag is one sortie of a 480 s battery (out, localized, home with the
 30 s reserve), one endless flight needs at least 2.5 batteries, and a
 survey with the planner's sortie choice finishes with every landing above
 the reserve and within 3 m of the single flight's error (docs/planner.md
-"Endurance", examples/bench_mission.py --survey). Seed 0, 2000 particles:
-the survey 5 flights, 1270 s airborne, 10.1 m, least reserve on landing
-32.5 s; the single flight 935 s (2.53 batteries), 9.8 m. The survey's
-airborne time is 1.36 x the single flight's on this seed (the issue's 1.3 x
-holds for the bench's means over seeds 0-2, 0.96 x, not on seeds 0 and 1).
+"Endurance", examples/bench_mission.py --survey). Seed 0, 2000 particles,
+the default tracker: the farthest tags alone 76-284 s to localize (a sortie
+of up to 466 s with the flight home and the reserve); the survey 5 flights,
+1650 s airborne, 11.4 m, least reserve on landing 33.5 s; the single flight
+1352 s (2.8 batteries), 8.5 m; 1.22 x airborne (the bench's seeds 0-2:
+1.18-1.22 x).
 """
 import math
 
@@ -19,7 +20,7 @@ from gnuradio.gyrocopter.mission.pulse_engine import run_mission
 from gnuradio.gyrocopter.mission.survey import run_survey
 from gnuradio.gyrocopter.sim.vehicle import Battery
 
-FLIGHT_TIME_S, RESERVE_S, SWAP_S = 370.0, 30.0, 60.0
+FLIGHT_TIME_S, RESERVE_S, SWAP_S = 480.0, 30.0, 60.0
 OVERRIDES = {"n_particles": 2000}
 
 
@@ -50,7 +51,7 @@ def test_every_tag_is_one_sortie_of_a_battery(scenario):
 def test_a_survey_of_several_batteries_finishes_as_well_as_one_endless_flight(scenario):
     single = run_mission(scenario, seed=0, max_time_s=20000.0, tracker_overrides=OVERRIDES)
     assert single.all_localized
-    assert single.mission_time_s >= 2.5 * FLIGHT_TIME_S       # measured 935 s, 2.53 x
+    assert single.mission_time_s >= 2.5 * FLIGHT_TIME_S       # measured 1352 s, 2.8 x
     result, s = run_survey(scenario, FLIGHT_TIME_S, reserve_s=RESERVE_S, swap_s=SWAP_S, seed=0,
                            tracker_overrides=OVERRIDES, planner_kwargs={"sortie_choice": True})
     print(f"survey_petals seed 0: {s['n_flights']} flights, {s['airborne_s']:.0f} s airborne, "
@@ -60,5 +61,5 @@ def test_a_survey_of_several_batteries_finishes_as_well_as_one_endless_flight(sc
     assert s["all_localized"] and result.all_localized
     assert s["n_flights"] >= 3                                # measured 5
     assert all(f["reserve_left_s"] >= RESERVE_S for f in s["flights"][:-1]), s["flights"]
-    assert s["airborne_s"] <= 1.5 * single.mission_time_s     # measured 1.36 x
+    assert s["airborne_s"] <= 1.5 * single.mission_time_s     # measured 1.22 x
     assert result.mean_error_m <= single.mean_error_m + 3.0

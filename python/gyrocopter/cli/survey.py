@@ -11,7 +11,7 @@ survey with the flight in which each tag was localized, and writes
 DIR/survey.json (DIR: -o, default out/survey-<UTC time>/). Pulse level only.
 
   gyrocopter survey paper_sim --flight-time 300 --reserve 60 --json
-  gyrocopter survey survey_petals --flight-time 370 --reserve 30 --swap 60 --sortie-choice
+  gyrocopter survey survey_petals --flight-time 480 --reserve 30 --swap 60 --sortie-choice
 """
 from __future__ import annotations
 

@@ -3,12 +3,12 @@
 # middle of a 2 km x 2 km area, 250, 450 and 650 m out. One flight to all of them is
 # long (a petal is flown out and back, the tags pulse every 2 s and a tag counts as
 # localized only at det(cov) < 5e3 m^4, an 8.4 m round belief), while every tag is
-# one sortie of a 370 s battery (the farthest: 65 s out, localized, 65 s back at
+# one sortie of a 480 s battery (the farthest: 65 s out, localized, 65 s back at
 # 10 m/s with the gyration's drain, and the 30 s reserve): the case where a survey
-# is several flights (`gyrocopter survey survey_petals --flight-time 370 --reserve
-# 30 --swap 60 --sortie-choice`). Measured (docs/planner.md "Endurance",
-# bench_mission.py --survey): one endless flight needs 935, 971 and 2545 s on
-# seeds 0-2, 2.5-6.9 x (mean 4.0 x) the 370 s battery. Everything else is survey_ring's
+# is several flights (`gyrocopter survey survey_petals --flight-time 480 --reserve
+# 30 --swap 60 --sortie-choice`). Measured with the default tracker (docs/planner.md
+# "Endurance", bench_mission.py --survey): one endless flight needs 1352, 1157 and
+# 1486 s on seeds 0-2, 2.4-3.1 x (mean 2.8 x) the 480 s battery. Everything else is survey_ring's
 # (paper_sim's radio and terrain model).
 #
 # Units are in the key names; positions are ENU metres (x east, y north, z up)
@@ -17,7 +17,7 @@
 name: survey_petals
 description: >-
   Survey: 24 tags on 8 petals (250, 450, 650 m out) around the launch point in
-  2 km x 2 km, 2 s pulses, localized at det 5e3 m^4; one flight needs 2.5-6.9 batteries of 370 s.
+  2 km x 2 km, 2 s pulses, localized at det 5e3 m^4; one flight needs 2.4-3.1 batteries of 480 s.
 seed: 1                 # master seed: terrain, tag tracks, noise (sim/pulse_level.py)
 duration_s: 300         # default length of a `gyrocopter simulate` recording (s)
 start_time: "2026-03-01T22:00:00Z"   # UTC of receiver time 0 (SigMF core:datetime, tlog clock)
