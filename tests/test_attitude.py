@@ -137,18 +137,30 @@ def track_tag(pulses, seed, **options):
 SEEDS = range(3)
 
 
+# the filter the attitude was measured with: the offset a random walk, no boresight
+# state (which, on by default, takes up part of a lean's bias as a heading error:
+# docs/tracker.md "Offset trend"), so the comparison is the attitude's alone
+RANDOM_WALK_ONLY = {"offset_rate_sd_db_s": 0.0, "boresight_sd_deg": 0.0}
+
+
 def test_reading_the_attitude_keeps_a_leaning_survey_honest():
     # measured, seeds 0-3: with the attitude 4.9-10.2 m, NEES 0.2-1.1; the level
     # bearing 25.9-28.4 m, NEES 8.7-13.1 (a tight ellipse beside the tag)
     for seed in SEEDS:
         pulses, truth = tilted_pass(seed)
-        tilted = track_tag(pulses, seed).estimate(2)
-        level = track_tag(pulses, seed, use_attitude=False).estimate(2)
+        tilted = track_tag(pulses, seed, **RANDOM_WALK_ONLY).estimate(2)
+        level = track_tag(pulses, seed, use_attitude=False, **RANDOM_WALK_ONLY).estimate(2)
         err = math.hypot(tilted["x"] - truth[0], tilted["y"] - truth[1])
         err_level = math.hypot(level["x"] - truth[0], level["y"] - truth[1])
         assert err < 16.0 and nees(tilted, truth) < 9.21, (seed, err)     # chi2(2) 99 %
         assert err_level > 18.0, (seed, err_level)
         assert err_level > 2.0 * err
+    # the default filter, with the attitude: as honest on the same passes
+    for seed in SEEDS:
+        pulses, truth = tilted_pass(seed)
+        est = track_tag(pulses, seed).estimate(2)
+        assert math.hypot(est["x"] - truth[0], est["y"] - truth[1]) < 16.0
+        assert nees(est, truth) < 9.21
 
 
 def test_a_checkpoint_keeps_each_particle_tag_height(tmp_path):

@@ -39,6 +39,7 @@ from gnuradio import gr
 
 from .pmtdict import from_pmt
 from .analysis.channel_clips import ChannelHistory, FirstDetectionClips
+from .message_collector import drain_queued
 from .recordings.flight_record import DEFAULT_BASE, MESSAGE_STREAMS, RECORDING, FlightRecord, \
     new_flight_dir, read_check_file
 from .sigmf_sink_block import sigmf_sink
@@ -71,6 +72,15 @@ class _RecordPorts:
     def _on_channel_iq(self, msg):
         if self.first_clips is None:
             return
+        try:
+            # the pulses queued so far first: GNU Radio hands a block one port's
+            # whole queue before the next's, and a replay running faster than real
+            # time floods channel_iq, so its history could drop a first pulse's
+            # window before that pulse was noted (the detector publishes a pulse
+            # before the channel that follows it)
+            drain_queued(self, "pulses", self._on_pulses)
+        except Exception as exc:  # noqa: BLE001  (never out of a handler)
+            self.logger.warn(f"channel_iq: the queued pulses not read first: {exc!r}")
         try:
             self.first_clips.history.add(from_pmt(msg))
         except Exception as exc:   # a bad message is dropped, never fatal
