@@ -58,14 +58,20 @@ def test_bench_mission_weak_tags_folds_one_gyration_apart_and_prints_the_tour_bo
     assert out["targets"]["met"] is False
 
 
-def test_weak_tag_lanes_come_from_the_folds_reach():
-    # folded one gyration apart, K = 4's lanes are twice the fold's own reach
-    # through the median gain, 10^(dB saved / 30) x K = 1's on the weak_tags
-    # link budget (n = 3); folded one period apart, the windowed range
+def bench_module():
+    """examples/bench_mission.py imported as a module (its functions, not its CLI)."""
     import importlib.util
     spec = importlib.util.spec_from_file_location("bench_mission", SCRIPT)
     bench = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bench)
+    return bench
+
+
+def test_weak_tag_lanes_come_from_the_folds_reach():
+    # folded one gyration apart, K = 4's lanes are twice the fold's own reach
+    # through the median gain, 10^(dB saved / 30) x K = 1's on the weak_tags
+    # link budget (n = 3); folded one period apart, the windowed range
+    bench = bench_module()
     from gnuradio.gyrocopter import pulse_detector
     from gnuradio.gyrocopter.analysis import detection_theory as theory
     from gnuradio.gyrocopter.core.scenario import load_scenario
@@ -87,10 +93,7 @@ def test_weak_tag_lanes_come_from_the_folds_reach():
 
 
 def test_weak_scale_stretches_the_area_and_the_tags_not_the_start():
-    import importlib.util
-    spec = importlib.util.spec_from_file_location("bench_mission", SCRIPT)
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    bench = bench_module()
     from gnuradio.gyrocopter.core.scenario import load_scenario
     base = load_scenario("weak_tags")
     big = bench.scaled_area(base, 2.0)
