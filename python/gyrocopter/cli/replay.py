@@ -23,6 +23,15 @@ stopped early (Ctrl-C or an error) still writes what it processed, marked
 (docs/detector.md); the tracker then admits pulses up to
 max_late_for_fold_s late (docs/replay.md "Folding in a replay").
 
+A survey's flight records (`gyrocopter survey --fidelity iq`: the survey
+folder, or its flight-N folders given in flight order) replay as the survey
+flew them: each into OUT/flight-N/ (OUT default SURVEY/replay/), the tracker
+of each starting from the previous one's last checkpoint, and one tag table
+for the survey in OUT/survey_replay.json with the flight whose replay
+localized each tag (replay.session.replay_survey, docs/replay.md).
+
+  gyrocopter replay out/survey-X/            # or: gyrocopter replay F1/ F2/ ...
+
 Mounting offset, origin and tags come from the recording itself (the
 gyrocopter SigMF extension, docs/sigmf.md); the options override them.
 """
@@ -54,8 +63,9 @@ def check_zmq_bind(endpoint, option="--zmq"):
 
 
 def add_arguments(p):
-    p.add_argument("recording", metavar="RECORDING",
-                   help="recording directory, SigMF base path, .sigmf-meta or .sigmf-data")
+    p.add_argument("recording", metavar="RECORDING", nargs="+",
+                   help="recording directory, SigMF base path, .sigmf-meta or .sigmf-data; "
+                        "or a survey's folder, or its flight records in flight order")
     p.add_argument("--tlog", metavar="FILE", type=options.existing_file,
                    help="MAVLink telemetry log (default: the .tlog beside the recording)")
     p.add_argument("--no-telemetry", action="store_true",
@@ -102,6 +112,11 @@ def run(args) -> int:
     from ..recordings.recording import open_recording
     from ..replay.session import ReplayIncomplete, check_outputs, format_table, replay, write_outputs
 
+    from ..replay.session import survey_records
+    records = survey_records(args.recording)
+    if records:
+        return _run_survey(args, records)
+    args.recording = args.recording[0]
     # check the options, the recording and the output directory before the long part
     tags = args.tags or None
     origin = args.origin
@@ -183,4 +198,61 @@ def run(args) -> int:
         print(f"  {kind:9s} {path}")
     if args.json:
         print(json.dumps(to_jsonable(s)))
+    return 0
+
+
+def _run_survey(args, records):
+    """A survey's flight records, replayed in a chain (replay.session.replay_survey)."""
+    from ..core.jsonutil import to_jsonable
+    from ..mission.result import format_tag_table
+    from ..recordings.recording import open_recording
+    from ..replay.session import SURVEY_REPLAY_FILE, replay_survey
+
+    for name in ("tlog", "zmq"):
+        if getattr(args, name):
+            raise ValueError(f"--{name}: not with a survey's flight records (each has its own)")
+    for record in records:            # each opens before the long part (one line naming it)
+        open_recording(record, tag_freqs=args.tags or None, mount_offset_deg=args.mount_offset,
+                       origin=args.origin)
+    options.warn_unused_fold_options(args, "gyrocopter replay")
+    if len(args.recording) == 1:
+        base = os.path.abspath(args.recording[0])
+    else:
+        base = os.path.dirname(os.path.abspath(records[0]))
+    out_dir = args.output or os.path.join(base, "replay")
+
+    def progress(k, t, duration):
+        if not args.quiet:
+            print(f"\rflight {k}/{len(records)}: {t:.0f}/{duration:.0f} s", end="",
+                  file=sys.stderr, flush=True)
+
+    with options.naming_detector_options(args):
+        results, doc = replay_survey(
+            records, out_dir, seed=args.seed, force=args.force, map_png=not args.no_map,
+            allow="--force", progress=progress, tags=args.tags or None,
+            particles=args.particles, model=args.model, sigma_db=args.sigma_db,
+            area=args.area, pace=args.pace, no_telemetry=args.no_telemetry,
+            mount_offset_deg=args.mount_offset, origin=args.origin,
+            target_system=args.target_system, target_component=args.target_component,
+            detector=options.fold_detector_kwargs(args))
+    if not args.quiet:
+        print(file=sys.stderr)
+    survey = doc["survey_replay"]
+    if not args.quiet:
+        print(format_tag_table(doc["results"], title=f"replay of a survey: "
+                               f"{survey['n_flights']} flights"))
+        print("tag  flight")
+        for rec in doc["results"]:
+            print(f"{rec['tag']:3d}  {rec['flight'] if rec['flight'] is not None else '-'}")
+        for fl in survey["flights"]:
+            print(f"flight {fl['flight']}: {fl['duration_s']:.0f} s, {fl['pulses']} pulses, "
+                  f"{fl['tags_localized']} localized by its end ({fl['replay']})")
+            for issue in fl["issues"]:
+                print(f"  warning: {issue}")
+        print(f"wrote {os.path.join(out_dir, SURVEY_REPLAY_FILE)}")
+    if args.json:
+        print(json.dumps(to_jsonable({"tag_flight": survey["tag_flight"],
+                                      "tags_localized": survey["tags_localized"],
+                                      "n_flights": survey["n_flights"],
+                                      "file": os.path.join(out_dir, SURVEY_REPLAY_FILE)})))
     return 0

@@ -8,10 +8,18 @@ next sortie, which continues with everything the tracker and the planner
 knew (mission/survey.py). Ends when every tag is localized, after
 --max-flights sorties, or at --max-time. Prints one tag table for the
 survey with the flight in which each tag was localized, and writes
-DIR/survey.json (DIR: -o, default out/survey-<UTC time>/). Pulse level only.
+DIR/survey.json (DIR: -o, default out/survey-<UTC time>/).
+
+--fidelity iq flies each sortie as an IQ-level mission (the GNU Radio chain on
+simulated IQ, mission/iq_engine.py) with its own flight record, DIR/flight-1/,
+DIR/flight-2/, ... (SigMF, the simulated vehicle's tlog, pulses, estimates,
+checkpoints, mission.json; docs/field.md "Flight record"); each sortie after the
+first resumes the previous one's record across the swap (mission/survey.py
+``run_iq_survey``), and `gyrocopter replay DIR` replays them in order.
 
   gyrocopter survey paper_sim --flight-time 300 --reserve 60 --json
   gyrocopter survey survey_petals --flight-time 480 --reserve 30 --swap 60 --sortie-choice
+  gyrocopter survey two_tags.yaml --flight-time 220 --reserve 20 --swap 30 --fidelity iq
 """
 from __future__ import annotations
 
@@ -47,8 +55,12 @@ def add_arguments(parser):
     parser.add_argument("--seed", type=options.seed, default=0, help="seed (default 0)")
     parser.add_argument("--particles", type=options.particles, default=None,
                         help="particles per tag (default: the tracker's)")
-    parser.add_argument("--fidelity", choices=("pulse",), default="pulse",
-                        help="pulse (the only one so far)")
+    parser.add_argument("--fidelity", choices=("pulse", "iq"), default="pulse",
+                        help="pulse (default) or iq: each sortie an IQ-level mission with "
+                             "its flight record DIR/flight-N/")
+    parser.add_argument("--track-after-localized", action="store_true",
+                        help="iq: keep updating localized tags with every window (as a "
+                             "replay does); default: only windows heard near the estimate")
     options.add_output(parser, "out/survey-<UTC time>/")
     parser.add_argument("--force", action="store_true", help="overwrite DIR/survey.json")
     options.add_quiet_json(parser)
@@ -65,18 +77,27 @@ def run(args) -> int:
     directory = args.output or options.default_output_dir("survey")
     path = os.path.join(directory, "survey.json")
     refuse_overwrite(path, args.force, "--force", what="a survey")
+    if args.fidelity == "iq":
+        from ..mission.survey import SORTIE_FOLDER
+        refuse_overwrite(os.path.join(directory, SORTIE_FOLDER.format(1)), args.force, "--force",
+                         what="a survey's flight record")
+    elif args.track_after_localized:
+        raise ValueError("--track-after-localized: only with --fidelity iq")
     os.makedirs(directory, exist_ok=True)
     overrides = {"n_particles": args.particles} if args.particles else None
-    result, survey = run_survey(scenario, args.flight_time, reserve_s=args.reserve,
-                                swap_s=args.swap, max_flights=args.max_flights,
-                                max_time_s=args.max_time, seed=args.seed,
-                                planner_mode=args.planner, tracker_overrides=overrides,
-                                planner_kwargs={"sortie_choice": True} if args.sortie_choice
-                                else None)
-    d = result.to_dict()
-    d["survey"] = survey
-    for rec, flight in zip(d["results"], survey["tag_flight"]):
-        rec["flight"] = flight
+    planner_kwargs = {"sortie_choice": True} if args.sortie_choice else None
+    if args.fidelity == "iq":
+        d, survey = _iq_survey(args, scenario, directory, overrides, planner_kwargs)
+    else:
+        result, survey = run_survey(scenario, args.flight_time, reserve_s=args.reserve,
+                                    swap_s=args.swap, max_flights=args.max_flights,
+                                    max_time_s=args.max_time, seed=args.seed,
+                                    planner_mode=args.planner, tracker_overrides=overrides,
+                                    planner_kwargs=planner_kwargs)
+        d = result.to_dict()
+        d["survey"] = survey
+        for rec, flight in zip(d["results"], survey["tag_flight"]):
+            rec["flight"] = flight
     with atomic_write(path, "w") as f:
         json.dump(to_jsonable(d), f, indent=1)
     if not args.quiet:
@@ -96,5 +117,32 @@ def run(args) -> int:
             "airborne_s": survey["airborne_s"], "min_reserve_left_s": survey["min_reserve_left_s"],
             "mean_error_m": d["mean_error_m"], "tag_flight": survey["tag_flight"],
             "localized_per_flight": [f["n_localized"] for f in survey["flights"]],
-            "file": path})))
+            "file": path, **({"records": [f["record"] for f in survey["flights"]]}
+                             if args.fidelity == "iq" else {})})))
     return 0
+
+
+def _iq_survey(args, scenario, directory, overrides, planner_kwargs):
+    """The IQ-level survey: one flight record per sortie (mission.survey.run_iq_survey),
+    each with its mission.json; returns (survey.json's dict, survey dict)."""
+    from ..core.files import atomic_write
+    from ..mission.survey import run_iq_survey, survey_mean_error_m, survey_tag_records
+
+    results, survey = run_iq_survey(
+        scenario, args.flight_time, directory, reserve_s=args.reserve, swap_s=args.swap,
+        max_flights=args.max_flights, max_time_s=args.max_time, seed=args.seed,
+        planner_mode=args.planner, tracker_overrides=overrides, planner_kwargs=planner_kwargs,
+        track_after_localized=args.track_after_localized,
+        record_options={"record_datatype": "ci16_le", "record_force": args.force})
+    for result, flight in zip(results, survey["flights"]):
+        with atomic_write(os.path.join(flight["record"], "mission.json"), "w") as f:
+            json.dump(result.to_dict(), f, indent=1)
+    last = results[-1].to_dict()
+    d = {k: last[k] for k in ("method", "planner_mode", "seed", "truth_seed", "scenario",
+                              "fidelity", "origin", "start_epoch", "start_utc")}
+    d.update(results=survey_tag_records(results, survey["tag_flight"], survey["flights"]),
+             all_localized=survey["all_localized"],
+             tags_localized=sum(f is not None for f in survey["tag_flight"]),
+             mean_error_m=survey_mean_error_m(results, survey["tag_flight"]),
+             mission_time_s=survey["flights"][-1]["end_s"], survey=survey)
+    return d, survey

@@ -68,6 +68,7 @@ PORT_POSE = pmt.intern("pose")
 TELEMETRY_SEED_KEY = 0x7E1E
 PORT_SETPOINTS = pmt.intern("setpoints")
 PORT_ESTIMATES = pmt.intern("estimates")
+PORT_STATUS = pmt.intern("status")
 
 
 def _nmsgs(block, port):
@@ -177,7 +178,8 @@ class IQMission:
     def __init__(self, setup, progress=None, track_after_localized=False, stall_s=STALL_S,
                  record_dir=None, record_datatype="cf32_le", fold_pulses=1,
                  fold_period_s=None, refine_localized_m=REFINE_LOCALIZED_M, record_iq=True,
-                 record_force=False, checkpoint_s=CHECKPOINT_S, resume_from=None, resume=None):
+                 record_force=False, checkpoint_s=CHECKPOINT_S, resume_from=None, resume=None,
+                 battery=None):
         """``record_dir``: write the flight record there as a real flight's is
         written (the flight_record block of the B200mini flowgraph on the
         simulated radio: IQ unless not ``record_iq``, the vehicle's poses as a
@@ -193,7 +195,13 @@ class IQMission:
         (None: the tags' own; "gyration": one turn at the mission's yaw rate;
         mission.setup.detector_fold_kwargs). The tracker then
         admits pulses as late as the folds emit them (TrackerConfig.
-        admitting_folds) unless its config asks for more."""
+        admitting_folds) unless its config asks for more. ``battery``: a
+        sim.vehicle.Battery on the simulated vehicle (drained by its flight);
+        before each pose the planner gets the battery's time left at the drain
+        of the flight home, as the commander's BATTERY_STATUS report (the
+        planner block's ``status`` port), and the mission ends when the planner
+        is home after its reserve was reached (a sortie of a survey,
+        mission/survey.py ``run_iq_survey``)."""
         from .. import (planner, pulse_detector, rssi_differencer, tag_state, tracker,
                         vehicle_simulator)
 
@@ -278,6 +286,11 @@ class IQMission:
         self._trk_handled = HandledCounter(trk, "windows", notify)
         self._pl_pose_handled = HandledCounter(pl, "pose", notify)
         self._trk_pose_handled = HandledCounter(trk, "pose", notify)
+        self.battery = battery
+        if battery is not None:
+            veh.model.battery = battery
+            self._pl_status_handled = HandledCounter(pl, "status", notify)
+            self._n_status = 0
         self.parts = {"source": src, "detector": det, "vehicle": veh, "differencer": diff,
                       "tracker": trk, "planner": pl, "monitor": mon, "window_gate": wgate,
                       "pose_tap": tap, "setup": setup, "log": self.log, "tag_state": ts}
@@ -352,15 +365,36 @@ class IQMission:
         until(lambda: p["monitor"].n_estimates >= trk.n_estimates
               and _nmsgs(pl, PORT_ESTIMATES) == 0,
               lambda: f"the log and the planner to take {trk.n_estimates} estimates")
+        if self.battery is not None:
+            self._report_battery(pl)
         pl.to_basic_block()._post(PORT_POSE, msg)
         until(lambda: self._pl_pose_handled.n >= n,
               lambda: f"the planner to handle pose {n}")
         until(lambda: _nmsgs(veh, PORT_SETPOINTS) == 0 and _nmsgs(det, PORT_POSE) == 0,
               lambda: "the vehicle to take its setpoint and the detector its pose")
 
+    def _report_battery(self, pl):
+        """The battery's time left, at the drain of the flight home (cruise speed,
+        gyrating; the pulse-level survey's figure, docs/planner.md "Endurance"), to
+        the planner as the commander's status report; waits until it is handled."""
+        planner = pl.planner
+        left = self.battery.time_left_s(planner.speed, planner.yaw_rate)
+        pl.to_basic_block()._post(PORT_STATUS, to_pmt(
+            {"state": "engaged", "battery": {"time_left_s": float(left)}}))
+        self._n_status += 1
+        n = self._n_status
+        self.waiter.until(lambda: self._pl_status_handled.n >= n,
+                          lambda: f"the planner to handle battery report {n}")
+
+    @property
+    def sortie_over(self):
+        """With a battery: the planner is home after its reserve was reached."""
+        return self.battery is not None and self.parts["planner"].planner.sortie_over
+
     @property
     def done(self):
-        return self.t >= self.setup.max_time_s - 1e-9 or self.log.all_localized
+        return (self.t >= self.setup.max_time_s - 1e-9 or self.log.all_localized
+                or self.sortie_over)
 
     def run(self):
         """Fly the mission to its end; returns the MissionResult (fidelity "iq")."""
@@ -470,12 +504,13 @@ def build_mission(scenario, method="pseudo_bearing", planner_mode=None, seed=0,
                   truth_seed=None, max_time_s=900.0, yaw_rate_deg=None, speed=None, m=None,
                   tracker_overrides=None, planner_kwargs=None, progress=None, random_start=False,
                   track_after_localized=False, record_dir=None, fold_pulses=1,
-                  fold_period_s=None, record_options=None, resume_from=None, resume=None):
+                  fold_period_s=None, record_options=None, resume_from=None, resume=None,
+                  battery=None):
     """The IQMission of a scenario and the options of MissionSetup.from_scenario;
     ``record_dir``: write the flight record there (``record_options``: IQMission's
     record_iq, record_datatype, record_force), ``fold_pulses``, ``fold_period_s``:
     the detector's K-pulse mode, ``resume_from``, ``resume``: the checkpoints to
-    start from (IQMission)."""
+    start from, ``battery``: the vehicle's (IQMission)."""
     if isinstance(scenario, str):
         scenario = load_scenario(scenario)
     setup = MissionSetup.from_scenario(
@@ -485,7 +520,8 @@ def build_mission(scenario, method="pseudo_bearing", planner_mode=None, seed=0,
         random_start=random_start)
     return IQMission(setup, progress=progress, track_after_localized=track_after_localized,
                      record_dir=record_dir, fold_pulses=fold_pulses, fold_period_s=fold_period_s,
-                     resume_from=resume_from, resume=resume, **(record_options or {}))
+                     resume_from=resume_from, resume=resume, battery=battery,
+                     **(record_options or {}))
 
 
 def run_iq_mission(scenario, method="pseudo_bearing", planner_mode=None, seed=0,

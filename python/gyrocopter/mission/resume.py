@@ -35,6 +35,7 @@ import numpy as np
 
 from ..core.scenario import scenario_from_dict
 from ..core.timebase import iso_utc
+from ..core.validate import non_negative
 from ..recordings import checkpoint as ckpt
 from ..recordings.flight_record import record_paths
 
@@ -89,10 +90,12 @@ def resumed_scenario(scenario, simulator, t, pose):
                             start_time=iso_utc(scenario.start_epoch + t))
 
 
-def resume_arguments(record_dir, max_time_s=None):
+def resume_arguments(record_dir, max_time_s=None, gap_s=0.0):
     """(scenario, build_mission keyword arguments, description) that resume the
-    mission of ``record_dir`` for ``max_time_s`` (None: the time it had left);
-    raises ValueError naming the file when it cannot."""
+    mission of ``record_dir`` for ``max_time_s`` (None: the time it had left),
+    ``gap_s`` seconds after its newest checkpoint (a battery swap: the tags go on
+    moving, the new flight's clock starts that much later in UTC); raises
+    ValueError naming the file when it cannot."""
     from .setup import MissionSetup
     t, state, meta = resume_point(record_dir)
     m = meta["config"]["mission"]
@@ -102,12 +105,13 @@ def resume_arguments(record_dir, max_time_s=None):
         original, method=m["method"], planner_mode=m["planner_mode"], fidelity="iq",
         seed=m["seed"], truth_seed=m["truth_seed"], max_time_s=opts["max_time_s"],
         random_start=opts["random_start"])
-    scenario = resumed_scenario(original, setup.simulator, t, state["last_pose"])
+    gap_s = non_negative("gap_s", gap_s)
+    scenario = resumed_scenario(original, setup.simulator, t + gap_s, state["last_pose"])
     remaining = float(opts["max_time_s"]) - t if max_time_s is None else float(max_time_s)
     if remaining < MIN_REMAINING_S:
         raise ValueError(f"{record_dir}: the mission had flown {t:.0f} of its "
                          f"{opts['max_time_s']:g} s; nothing left to resume (give --max-time)")
-    flown_before = float(opts.get("flown_before_s", 0.0)) + t
+    flown_before = float(opts.get("flown_before_s", 0.0)) + t + gap_s
     seed, truth_seed = resumed_seeds(m["seed"], m["truth_seed"], flown_before)
     kwargs = dict(method=m["method"], planner_mode=m["planner_mode"], seed=seed,
                   truth_seed=truth_seed, max_time_s=remaining,
@@ -117,6 +121,6 @@ def resume_arguments(record_dir, max_time_s=None):
                   track_after_localized=opts["track_after_localized"],
                   fold_pulses=opts["fold_pulses"], fold_period_s=opts["fold_period_s"])
     return scenario, kwargs, {"resumed_from": os.path.abspath(str(record_dir)),
-                              "resumed_at_s": t,
+                              "resumed_at_s": t, "gap_s": gap_s,
                               "flown_before_s": flown_before,
                               "seeds_of_resumed": [int(m["seed"]), int(m["truth_seed"])]}

@@ -97,11 +97,14 @@ class ReplayFlowgraph:
         follows the carrier, its folds the period). Off by default: the
         feedback's timing depends on the threads, so a replay with it is not
         reproducible to the bit.
+    checkpoint_path, resume_from : the tracker block's: write its beliefs there
+        (at the end at least), start from a checkpoint (a file or a folder holding
+        checkpoint_tracker.npz), its times moved onto this recording's clock
     """
 
     def __init__(self, rec, scan=None, pace=0.0, detector=None, tracker=None, m=4, max_gap=2.5,
                  zmq_endpoint=None, buffer_items=None, exact_wait=True, record=None,
-                 tag_rates=None, tag_feedback=False):
+                 tag_rates=None, tag_feedback=False, checkpoint_path=None, resume_from=None):
         from .. import mavlink_telemetry, rssi_differencer, tag_state
         from .. import tracker as tracker_block
         from ..stream_clock_block import stream_clock
@@ -140,7 +143,11 @@ class ReplayFlowgraph:
         config = config.admitting_folds(det_kw)
         self.tracker_config = config
         self.differencer = rssi_differencer(m=config.m, max_gap=config.max_gap)
-        self.tracker = tracker_block(config)
+        # checkpoints on the recording's clock (its UTC start), as the mission's: a
+        # survey's flights replay in a chain (replay.session.replay_survey)
+        self.tracker = tracker_block(config, checkpoint_path=checkpoint_path or "",
+                                     clock_epoch=float(rec.start_epoch or 0.0),
+                                     resume_from=resume_from or "")
         if use_tlog and config.silence_range_m is not None:
             # the tlog's whole track, judged in message order (deterministic replays)
             self.tracker.tracker.set_pose_track(scan.poses["time"], scan.poses["x"],

@@ -95,7 +95,8 @@ def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_b
            seed=0, m=4, max_gap=2.5, sigma_db=None, area=None, zmq_endpoint=None,
            progress=None, no_telemetry=False, detector=None, exact_wait=True,
            mount_offset_deg=None, origin=None, keep_partial=False, target_system=None,
-           target_component=None, record_dir=None, force=False):
+           target_component=None, record_dir=None, force=False, checkpoint_path=None,
+           resume_from=None):
     """Replay a recording; see the module docstring. ``progress(t_s, duration_s)``.
 
     ``tags`` (Hz), ``mount_offset_deg`` and ``origin`` (lat, lon[, alt])
@@ -108,7 +109,9 @@ def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_b
     overwrites them), so a replay killed midway keeps what it found.
     ``target_system``/``target_component``: the vehicle in the tlog
     (recordings.telemetry_scan.select_vehicle; None: the autopilot that sends
-    the most position messages).
+    the most position messages). ``checkpoint_path``, ``resume_from``: the
+    tracker's checkpoint file and the checkpoint it starts from
+    (``replay_survey``).
     """
     from .flowgraph import ReplayFlowgraph, localization_times
 
@@ -141,7 +144,8 @@ def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_b
     if particles:
         trk["n_particles"] = int(particles)
     fg = ReplayFlowgraph(rec, scan, pace=pace, tracker=trk, m=m, max_gap=max_gap,
-                         zmq_endpoint=zmq_endpoint, detector=detector, exact_wait=exact_wait)
+                         zmq_endpoint=zmq_endpoint, detector=detector, exact_wait=exact_wait,
+                         checkpoint_path=checkpoint_path, resume_from=resume_from)
     record = None
     if record_dir is not None:         # after the flowgraph: a bad option leaves no file
         from ..recordings.flight_record import FlightRecord
@@ -152,7 +156,8 @@ def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_b
                                   "tracker": trk, "m": m, "max_gap": max_gap, "pace": pace,
                                   "detector": detector or {}, "no_telemetry": no_telemetry,
                                   "tags": rec.tag_freqs, "origin": rec.origin,
-                                  "mount_offset_deg": rec.mount_offset_deg}})
+                                  "mount_offset_deg": rec.mount_offset_deg,
+                                  "resume_from": resume_from}})
         fg.attach_record(record)
     cb = None if progress is None else (lambda t: progress(t, rec.duration_s))
     setup_s = time.perf_counter() - t_begin     # checks, tlog scan, flowgraph build
@@ -264,6 +269,82 @@ def replay(path, tlog=None, pace=0.0, tags=None, particles=None, model="pseudo_b
                       f"{duration:.1f} s; the results cover only that part")
         raise ReplayIncomplete(result, stopped) from stopped
     return result
+
+
+SURVEY_REPLAY_FILE = "survey_replay.json"
+
+
+def survey_records(paths):
+    """The flight records a replay of a survey takes, in flight order: one survey
+    folder (its ``flight-1``, ``flight-2``, ... from `gyrocopter survey --fidelity
+    iq`) or several record folders as given; [] when ``paths`` is one recording."""
+    from ..mission.survey import sortie_folders
+    paths = [str(p) for p in paths]
+    if len(paths) > 1:
+        for p in paths:
+            if not os.path.isdir(p):
+                raise FileNotFoundError(2, "a survey's flight record must be a folder", p)
+        return paths
+    return sortie_folders(paths[0]) if os.path.isdir(paths[0]) else []
+
+
+def replay_survey(records, out_dir, seed=0, force=False, map_png=True, allow="force=True",
+                  progress=None, **replay_kwargs):
+    """Replay a survey's flight records in order, each into ``out_dir/flight-N/``
+    (``write_outputs``' files and the flight record's JSON lines), the tracker of
+    each starting from the previous replay's last checkpoint (its beliefs moved
+    across the swap by the clocks' UTC, as the live survey's; tracker seed
+    ``seed + N - 1``, a fresh stream per flight as the survey's); writes
+    ``out_dir/survey_replay.json`` (each tag's final estimate, the flight whose
+    replay localized it first, the flights' summaries) and returns
+    (list of ReplayResults, that dict)."""
+    from ..mission.survey import SORTIE_FOLDER
+    from ..recordings.checkpoint import TRACKER_FILE
+
+    if not records:
+        raise ValueError("no flight records to replay")
+    summary_path = os.path.join(out_dir, SURVEY_REPLAY_FILE)
+    refuse_overwrite(summary_path, force, allow, what="a survey's replay")
+    folders = [os.path.join(out_dir, SORTIE_FOLDER.format(k)) for k in range(1, len(records) + 1)]
+    for folder in folders:       # before the long part
+        check_outputs(folder, force, allow)
+        refuse_overwrite(os.path.join(folder, TRACKER_FILE), force, allow,
+                         what="a checkpoint")
+    results, flights, first_localized = [], [], {}
+    previous = None
+    for k, (record, folder) in enumerate(zip(records, folders), start=1):
+        checkpoint = os.path.join(folder, TRACKER_FILE)
+        if force and os.path.exists(checkpoint):
+            os.remove(checkpoint)
+        r = replay(record, seed=int(seed) + k - 1, record_dir=folder, force=force,
+                   checkpoint_path=checkpoint, resume_from=previous,
+                   progress=None if progress is None else
+                   (lambda t, d, k=k: progress(k, t, d)), **replay_kwargs)
+        write_outputs(r, folder, force=force, map_png=map_png, allow=allow)
+        results.append(r)
+        for row in r.summary["per_tag"]:
+            if row["localized"]:
+                first_localized.setdefault(row["tag"], k)
+        s = r.summary
+        flights.append({"flight": k, "record": os.path.abspath(record), "replay": folder,
+                        "duration_s": s["duration_s"], "pulses": s["pulses"],
+                        "estimates": s["estimates"], "tags_localized": s["tags_localized"],
+                        "start_utc": s["start_utc"], "issues": s["issues"]})
+        previous = checkpoint
+    last = results[-1]
+    tags = []
+    for rec_row, row in zip(last.summary["results"], last.summary["per_tag"]):
+        tags.append(dict(rec_row, flight=first_localized.get(row["tag"]),
+                         estimate=row["estimate"], localized=row["localized"]))
+    doc = {"survey_replay": {"n_flights": len(records), "flights": flights,
+                             "tag_flight": [first_localized.get(i)
+                                            for i in range(last.summary["n_tags"])],
+                             "tags_localized": sum(t["localized"] for t in tags),
+                             "n_tags": last.summary["n_tags"]},
+           "results": tags}
+    with atomic_write(summary_path, "w") as f:
+        json.dump(to_jsonable(doc), f, indent=1)
+    return results, doc
 
 
 def fold_summary(det, detector_kwargs=None):
