@@ -84,8 +84,8 @@ def test_grammar_of(command, helps):
     assert not outputs, outputs
     if command in TAKE_SCENARIO:
         assert "[SCENARIO]" in usage, usage
-    if command in TAKE_RECORDING:
-        assert re.search(r"\sRECORDING\s*$", usage), usage
+    if command in TAKE_RECORDING:       # replay also takes a survey's records, in order
+        assert re.search(r"\sRECORDING( \[RECORDING \.\.\.\])?\s*$", usage), usage
 
 
 def test_renamed_flags_say_what_replaced_them():

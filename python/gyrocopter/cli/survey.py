@@ -78,7 +78,7 @@ def run(args) -> int:
     path = os.path.join(directory, "survey.json")
     refuse_overwrite(path, args.force, "--force", what="a survey")
     if args.fidelity == "iq":
-        from ..mission.survey import SORTIE_FOLDER
+        from ..recordings.flight_record import SORTIE_FOLDER
         refuse_overwrite(os.path.join(directory, SORTIE_FOLDER.format(1)), args.force, "--force",
                          what="a survey's flight record")
     elif args.track_after_localized:

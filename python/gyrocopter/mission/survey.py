@@ -34,6 +34,7 @@ import os
 import time as _time
 
 from ..core.validate import non_negative, positive
+from ..recordings.flight_record import SORTIE_FOLDER, sortie_folders  # noqa: F401 (re-exported)
 from ..sim.vehicle import Battery
 from .pulse_engine import ClosedLoopMission
 
@@ -113,19 +114,6 @@ def _swap(mission, swap_s):
     while mission.t < end - 1e-9 and mission.t < mission.max_time_s - 1e-9:
         mission.step()
     planner.hold_plan(False)
-
-
-SORTIE_FOLDER = "flight-{}"
-
-
-def sortie_folders(directory):
-    """The flight records of a survey folder, in flight order (``flight-1``, ...)."""
-    out = []
-    k = 1
-    while os.path.isdir(os.path.join(str(directory), SORTIE_FOLDER.format(k))):
-        out.append(os.path.join(str(directory), SORTIE_FOLDER.format(k)))
-        k += 1
-    return out
 
 
 def run_iq_survey(scenario, flight_time_s, directory, reserve_s=DEFAULT_RESERVE_S,

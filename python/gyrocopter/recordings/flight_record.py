@@ -451,6 +451,20 @@ class FlightRecord:
         return False
 
 
+# a survey's flight records under its folder (mission/survey.py run_iq_survey), in order
+SORTIE_FOLDER = "flight-{}"
+
+
+def sortie_folders(directory):
+    """The flight records of a survey folder, in flight order (``flight-1``, ...)."""
+    out = []
+    k = 1
+    while os.path.isdir(os.path.join(str(directory), SORTIE_FOLDER.format(k))):
+        out.append(os.path.join(str(directory), SORTIE_FOLDER.format(k)))
+        k += 1
+    return out
+
+
 def read_flight_record(directory):
     """flight.json of a record (a dict), and its JSON-lines streams read with
     torn last lines skipped: returns (meta, {kind: [messages]}, issues)."""

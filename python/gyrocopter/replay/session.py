@@ -278,7 +278,7 @@ def survey_records(paths):
     """The flight records a replay of a survey takes, in flight order: one survey
     folder (its ``flight-1``, ``flight-2``, ... from `gyrocopter survey --fidelity
     iq`) or several record folders as given; [] when ``paths`` is one recording."""
-    from ..mission.survey import sortie_folders
+    from ..recordings.flight_record import sortie_folders
     paths = [str(p) for p in paths]
     if len(paths) > 1:
         for p in paths:
@@ -298,7 +298,7 @@ def replay_survey(records, out_dir, seed=0, force=False, map_png=True, allow="fo
     ``out_dir/survey_replay.json`` (each tag's final estimate, the flight whose
     replay localized it first, the flights' summaries) and returns
     (list of ReplayResults, that dict)."""
-    from ..mission.survey import SORTIE_FOLDER
+    from ..recordings.flight_record import SORTIE_FOLDER
     from ..recordings.checkpoint import TRACKER_FILE
 
     if not records:
