@@ -161,7 +161,7 @@ def main(argv=None):
     parser.add_argument("--survey-scenario", default="survey_petals")
     parser.add_argument("--flight-time", type=float, default=480.0, metavar="S",
                         help="survey: hover seconds of one battery (default 480; one flight "
-                             "over survey_petals needs 2.4-3.1 x that on seeds 0-2)")
+                             "over survey_petals needs 3.1-3.2 x that on seeds 0-2)")
     parser.add_argument("--reserve", type=float, default=30.0, metavar="S")
     parser.add_argument("--swap", type=float, default=60.0, metavar="S")
     parser.add_argument("--no-sortie-choice", dest="sortie_choice", action="store_false",

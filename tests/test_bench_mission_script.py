@@ -109,7 +109,7 @@ def test_weak_scale_stretches_the_area_and_the_tags_not_the_start():
 
 def test_bench_mission_survey_reports_the_issue_keys_from_its_runs():
     # survey_ring with 240 s batteries keeps this quick (the default, survey_petals with
-    # 480 s batteries and the sortie choice, takes ~3-5 minutes over its 3 seeds)
+    # 480 s batteries and the sortie choice, takes 7 minutes over its 3 seeds on a loaded machine)
     proc = subprocess.run([sys.executable, SCRIPT, "--survey", "--survey-seeds", "1", "--json",
                            "--survey-scenario", "survey_ring", "--flight-time", "240",
                            "--no-sortie-choice"],

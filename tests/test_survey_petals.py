@@ -5,11 +5,11 @@ Every tag is one sortie of a 480 s battery (out, localized, home with the
 survey with the planner's sortie choice finishes with every landing above
 the reserve and within 3 m of the single flight's error (docs/planner.md
 "Endurance", examples/bench_mission.py --survey). Seed 0, 2000 particles,
-the default tracker: the farthest tags alone 76-284 s to localize (a sortie
-of up to 466 s with the flight home and the reserve); the survey 5 flights,
-1650 s airborne, 11.4 m, least reserve on landing 33.5 s; the single flight
-1352 s (2.8 batteries), 8.5 m; 1.22 x airborne (the bench's seeds 0-2:
-1.18-1.22 x).
+the default tracker: the farthest tags alone 76-282 s to localize (a sortie
+of up to 464 s with the flight home and the reserve); the survey 6 flights,
+1933 s airborne, 8.2 m, least reserve on landing 34.3 s; the single flight
+1500 s (3.1 batteries), 9.3 m; 1.29 x airborne (the bench's seeds 0-2:
+1.16-1.36 x, 1.27 x on the mean).
 """
 import math
 
@@ -51,7 +51,7 @@ def test_every_tag_is_one_sortie_of_a_battery(scenario):
 def test_a_survey_of_several_batteries_finishes_as_well_as_one_endless_flight(scenario):
     single = run_mission(scenario, seed=0, max_time_s=20000.0, tracker_overrides=OVERRIDES)
     assert single.all_localized
-    assert single.mission_time_s >= 2.5 * FLIGHT_TIME_S       # measured 1352 s, 2.8 x
+    assert single.mission_time_s >= 2.5 * FLIGHT_TIME_S       # measured 1500 s, 3.1 x
     result, s = run_survey(scenario, FLIGHT_TIME_S, reserve_s=RESERVE_S, swap_s=SWAP_S, seed=0,
                            tracker_overrides=OVERRIDES, planner_kwargs={"sortie_choice": True})
     print(f"survey_petals seed 0: {s['n_flights']} flights, {s['airborne_s']:.0f} s airborne, "
@@ -59,7 +59,7 @@ def test_a_survey_of_several_batteries_finishes_as_well_as_one_endless_flight(sc
           f"{[round(f['reserve_left_s'], 1) for f in s['flights'][:-1]]}; "
           f"single {single.mission_time_s:.0f} s, {single.mean_error_m:.1f} m")
     assert s["all_localized"] and result.all_localized
-    assert s["n_flights"] >= 3                                # measured 5
+    assert s["n_flights"] >= 3                                # measured 6
     assert all(f["reserve_left_s"] >= RESERVE_S for f in s["flights"][:-1]), s["flights"]
-    assert s["airborne_s"] <= 1.5 * single.mission_time_s     # measured 1.22 x
+    assert s["airborne_s"] <= 1.5 * single.mission_time_s     # measured 1.29 x
     assert result.mean_error_m <= single.mean_error_m + 3.0

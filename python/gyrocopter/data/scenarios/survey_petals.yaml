@@ -1,14 +1,16 @@
 # Survey scenario (issue 22; docs/simulator.md "Scenario files", docs/planner.md
 # "Endurance"): 24 tags on 8 petals, lines 45 deg apart from a launch point in the
-# middle of a 2 km x 2 km area, 250, 450 and 650 m out. One flight to all of them is
+# middle of a 2 km x 2 km area, 250, 450 and 650 m out, and 8 between the petals
+# 350 m out (with the 24 alone one seed's single flight needed only 2.4 batteries;
+# these are nearer than the farthest, so every tag stays one sortie). One flight to all of them is
 # long (a petal is flown out and back, the tags pulse every 2 s and a tag counts as
 # localized only at det(cov) < 5e3 m^4, an 8.4 m round belief), while every tag is
 # one sortie of a 480 s battery (the farthest: 65 s out, localized, 65 s back at
 # 10 m/s with the gyration's drain, and the 30 s reserve): the case where a survey
 # is several flights (`gyrocopter survey survey_petals --flight-time 480 --reserve
 # 30 --swap 60 --sortie-choice`). Measured with the default tracker (docs/planner.md
-# "Endurance", bench_mission.py --survey): one endless flight needs 1352, 1157 and
-# 1486 s on seeds 0-2, 2.4-3.1 x (mean 2.8 x) the 480 s battery. Everything else is survey_ring's
+# "Endurance", bench_mission.py --survey): one endless flight needs 1500, 1501 and
+# 1525 s on seeds 0-2, 3.1-3.2 x the 480 s battery. Everything else is survey_ring's
 # (paper_sim's radio and terrain model).
 #
 # Units are in the key names; positions are ENU metres (x east, y north, z up)
@@ -16,8 +18,9 @@
 # load (core/scenario.py); docs/simulator.md is the reference.
 name: survey_petals
 description: >-
-  Survey: 24 tags on 8 petals (250, 450, 650 m out) around the launch point in
-  2 km x 2 km, 2 s pulses, localized at det 5e3 m^4; one flight needs 2.4-3.1 batteries of 480 s.
+  Survey: 24 tags on 8 petals (250, 450, 650 m out) and 8 between them (350 m)
+  around the launch point in 2 km x 2 km, 2 s pulses, localized at det 5e3 m^4;
+  one flight needs 3.1-3.2 batteries of 480 s.
 seed: 1                 # master seed: terrain, tag tracks, noise (sim/pulse_level.py)
 duration_s: 300         # default length of a `gyrocopter simulate` recording (s)
 start_time: "2026-03-01T22:00:00Z"   # UTC of receiver time 0 (SigMF core:datetime, tlog clock)
@@ -51,29 +54,38 @@ tag_defaults:           # applied to every tag unless the tag overrides the key
 tags:                   # carriers must lie inside center_freq +- samp_rate/2
   # petal k (bearing 45 k deg) holds tags 3k, 3k+1, 3k+2 at 250, 450, 650 m from the launch point
   - {name: tag0, freq_hz: 150020000.000, x: 1000.0, y: 1250.0, freq_offset_hz: 100.0}
-  - {name: tag1, freq_hz: 150026956.522, x: 1000.0, y: 1450.0, freq_offset_hz: -137.0}
-  - {name: tag2, freq_hz: 150033913.043, x: 1000.0, y: 1650.0, freq_offset_hz: 174.0}
-  - {name: tag3, freq_hz: 150040869.565, x: 1176.8, y: 1176.8, freq_offset_hz: -211.0}
-  - {name: tag4, freq_hz: 150047826.087, x: 1318.2, y: 1318.2, freq_offset_hz: 248.0}
-  - {name: tag5, freq_hz: 150054782.609, x: 1459.6, y: 1459.6, freq_offset_hz: -285.0}
-  - {name: tag6, freq_hz: 150061739.130, x: 1250.0, y: 1000.0, freq_offset_hz: 322.0}
-  - {name: tag7, freq_hz: 150068695.652, x: 1450.0, y: 1000.0, freq_offset_hz: -359.0}
-  - {name: tag8, freq_hz: 150075652.174, x: 1650.0, y: 1000.0, freq_offset_hz: 396.0}
-  - {name: tag9, freq_hz: 150082608.696, x: 1176.8, y: 823.2, freq_offset_hz: -433.0}
-  - {name: tag10, freq_hz: 150089565.217, x: 1318.2, y: 681.8, freq_offset_hz: 470.0}
-  - {name: tag11, freq_hz: 150096521.739, x: 1459.6, y: 540.4, freq_offset_hz: -507.0}
-  - {name: tag12, freq_hz: 150103478.261, x: 1000.0, y: 750.0, freq_offset_hz: 544.0}
-  - {name: tag13, freq_hz: 150110434.783, x: 1000.0, y: 550.0, freq_offset_hz: -581.0}
-  - {name: tag14, freq_hz: 150117391.304, x: 1000.0, y: 350.0, freq_offset_hz: 618.0}
-  - {name: tag15, freq_hz: 150124347.826, x: 823.2, y: 823.2, freq_offset_hz: -655.0}
-  - {name: tag16, freq_hz: 150131304.348, x: 681.8, y: 681.8, freq_offset_hz: 692.0}
-  - {name: tag17, freq_hz: 150138260.870, x: 540.4, y: 540.4, freq_offset_hz: -729.0}
-  - {name: tag18, freq_hz: 150145217.391, x: 750.0, y: 1000.0, freq_offset_hz: 766.0}
-  - {name: tag19, freq_hz: 150152173.913, x: 550.0, y: 1000.0, freq_offset_hz: -803.0}
-  - {name: tag20, freq_hz: 150159130.435, x: 350.0, y: 1000.0, freq_offset_hz: 840.0}
-  - {name: tag21, freq_hz: 150166086.957, x: 823.2, y: 1176.8, freq_offset_hz: -877.0}
-  - {name: tag22, freq_hz: 150173043.478, x: 681.8, y: 1318.2, freq_offset_hz: 914.0}
-  - {name: tag23, freq_hz: 150180000.000, x: 540.4, y: 1459.6, freq_offset_hz: -951.0}
+  - {name: tag1, freq_hz: 150025161.290, x: 1000.0, y: 1450.0, freq_offset_hz: -137.0}
+  - {name: tag2, freq_hz: 150030322.581, x: 1000.0, y: 1650.0, freq_offset_hz: 174.0}
+  - {name: tag3, freq_hz: 150035483.871, x: 1176.8, y: 1176.8, freq_offset_hz: -211.0}
+  - {name: tag4, freq_hz: 150040645.161, x: 1318.2, y: 1318.2, freq_offset_hz: 248.0}
+  - {name: tag5, freq_hz: 150045806.452, x: 1459.6, y: 1459.6, freq_offset_hz: -285.0}
+  - {name: tag6, freq_hz: 150050967.742, x: 1250.0, y: 1000.0, freq_offset_hz: 322.0}
+  - {name: tag7, freq_hz: 150056129.032, x: 1450.0, y: 1000.0, freq_offset_hz: -359.0}
+  - {name: tag8, freq_hz: 150061290.323, x: 1650.0, y: 1000.0, freq_offset_hz: 396.0}
+  - {name: tag9, freq_hz: 150066451.613, x: 1176.8, y: 823.2, freq_offset_hz: -433.0}
+  - {name: tag10, freq_hz: 150071612.903, x: 1318.2, y: 681.8, freq_offset_hz: 470.0}
+  - {name: tag11, freq_hz: 150076774.194, x: 1459.6, y: 540.4, freq_offset_hz: -507.0}
+  - {name: tag12, freq_hz: 150081935.484, x: 1000.0, y: 750.0, freq_offset_hz: 544.0}
+  - {name: tag13, freq_hz: 150087096.774, x: 1000.0, y: 550.0, freq_offset_hz: -581.0}
+  - {name: tag14, freq_hz: 150092258.065, x: 1000.0, y: 350.0, freq_offset_hz: 618.0}
+  - {name: tag15, freq_hz: 150097419.355, x: 823.2, y: 823.2, freq_offset_hz: -655.0}
+  - {name: tag16, freq_hz: 150102580.645, x: 681.8, y: 681.8, freq_offset_hz: 692.0}
+  - {name: tag17, freq_hz: 150107741.935, x: 540.4, y: 540.4, freq_offset_hz: -729.0}
+  - {name: tag18, freq_hz: 150112903.226, x: 750.0, y: 1000.0, freq_offset_hz: 766.0}
+  - {name: tag19, freq_hz: 150118064.516, x: 550.0, y: 1000.0, freq_offset_hz: -803.0}
+  - {name: tag20, freq_hz: 150123225.806, x: 350.0, y: 1000.0, freq_offset_hz: 840.0}
+  - {name: tag21, freq_hz: 150128387.097, x: 823.2, y: 1176.8, freq_offset_hz: -877.0}
+  - {name: tag22, freq_hz: 150133548.387, x: 681.8, y: 1318.2, freq_offset_hz: 914.0}
+  - {name: tag23, freq_hz: 150138709.677, x: 540.4, y: 1459.6, freq_offset_hz: -951.0}
+  # between the petals (bearing 22.5 + 45 k deg), 350 m out: tags 24-31
+  - {name: tag24, freq_hz: 150143870.968, x: 1133.9, y: 1323.4, freq_offset_hz: 80.0}
+  - {name: tag25, freq_hz: 150149032.258, x: 1323.4, y: 1133.9, freq_offset_hz: -117.0}
+  - {name: tag26, freq_hz: 150154193.548, x: 1323.4, y: 866.1, freq_offset_hz: 154.0}
+  - {name: tag27, freq_hz: 150159354.839, x: 1133.9, y: 676.6, freq_offset_hz: -191.0}
+  - {name: tag28, freq_hz: 150164516.129, x: 866.1, y: 676.6, freq_offset_hz: 228.0}
+  - {name: tag29, freq_hz: 150169677.419, x: 676.6, y: 866.1, freq_offset_hz: -265.0}
+  - {name: tag30, freq_hz: 150174838.710, x: 676.6, y: 1133.9, freq_offset_hz: 302.0}
+  - {name: tag31, freq_hz: 150180000.000, x: 866.1, y: 1323.4, freq_offset_hz: -339.0}
 
 receiver:               # USRP B200mini-like SDR; calibration in docs/simulator.md "Levels"
   samp_rate: 250000.0   # complex samples per second
@@ -114,7 +126,7 @@ vehicle:
 
 impairments:            # IQ-level realism; missed pulses also at pulse level
   missed_pulse_prob: 0.0
-  cw_interferer: null   # e.g. {freq_hz: 150.1e6, power_dbm: -95}
+  cw_interferer: null   # e.g. {freq_hz: 150143870.968e6, power_dbm: -95}
   impulsive: null       # e.g. {rate_hz: 5, power_dbm: -60, width_s: 1e-4}
 
 estimator:              # what the estimator assumes (not used by the simulator)
