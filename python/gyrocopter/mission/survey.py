@@ -34,7 +34,7 @@ import os
 import time as _time
 
 from ..core.validate import non_negative, positive
-from ..recordings.flight_record import SORTIE_FOLDER, sortie_folders  # noqa: F401 (re-exported)
+from ..recordings.flight_record import SORTIE_FOLDER
 from ..sim.vehicle import Battery
 from .pulse_engine import ClosedLoopMission
 
