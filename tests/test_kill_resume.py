@@ -146,19 +146,19 @@ def test_a_mission_killed_five_times_resumes_to_the_uninterrupted_result(scenari
     assert all(a <= r < a + 2.5 for a, r in zip(kill_at, resumed_at)), (kill_at, resumed_at)
     assert resumed["resume"]["flown_before_s"] == pytest.approx(sum(resumed_at), abs=1e-6)
     # The issue's target is 5 m above the uninterrupted mission; it is printed above.
-    # The kills and the checkpoints now fall on mission time, so this chain is the
-    # same on every run (resumed 20.83 m against 5.22 m, twice, on a loaded machine;
-    # before, polled on wall time: 7.5-21.1 m over five runs). Seed 3's uninterrupted
-    # 5.2 m is a lucky draw: seeds 0-9 give 18.3, 10.2, 4.4, 5.2, 6.9, 18.4, 9.8, 20.7,
-    # 8.6, 9.4 m (mean 11.2), and the resumed chains on the same seeds 17.2, 8.5, 14.8,
-    # 20.8, 12.6, 21.0, 8.5, 15.2, 10.2, 3.1 m (mean 13.2; paired +2.0 m, sd 6.9 m,
-    # standard error 2.2 m, median +0.3 m; on seeds 0-5 with every flight on the first
-    # flight's seeds, as before: paired +3.2 m, sd 9.9 m): the issue's +5 m holds on the
-    # mean of ten seeds, not on seed 3 (docs/field.md "Resume after a
-    # reboot"). The guard stays at +22 m (the largest paired difference, +15.6 m,
-    # with room for a change of the code to move this one chain); every tag's NEES
-    # must stay under the chi-square 99.9 % point (an honest belief carried across
-    # the kills, not merely a close one; the largest over the sixteen chains: 8.3).
-    assert resumed["mean_error_m"] <= reference["mean_error_m"] + 22.0, (
+    # The kills and the checkpoints fall on mission time, so this chain is the same on
+    # every run. With the default tracker of issue 21 (offset rate, per-tag boresight)
+    # seed 3 gives 19.0 m resumed against 13.9 m uninterrupted (+5.1 m). Seeds 0-9:
+    # uninterrupted 9.8, 1.9, 12.1, 13.9, 14.5, 9.6, 11.1, 11.9, 10.5, 6.9 m (mean
+    # 10.2), the resumed chains 12.0, 1.6, 19.0, 19.0, 19.9, 10.1, 10.9, 13.4, 9.7,
+    # 8.6 m (mean 12.4): paired +2.2 m (sd 2.7 m, standard error 0.8 m, median +1.6 m,
+    # largest +6.8 m on seed 2), every tag localized, largest NEES 9.0. The issue's
+    # +5 m holds on the mean of ten seeds, not on seeds 2-4 (+6.8, +5.1, +5.3 m;
+    # docs/field.md "Resume after a reboot"). The guard is +10 m: the largest paired
+    # difference, +6.8 m, plus about one sd, room for a change of the code to re-draw
+    # this one chain (it was +22 m with the tracker before, whose largest was +15.6 m);
+    # every tag's NEES must stay under the chi-square 99.9 % point (an honest belief
+    # carried across the kills, not merely a close one).
+    assert resumed["mean_error_m"] <= reference["mean_error_m"] + 10.0, (
         resumed["mean_error_m"], reference["mean_error_m"])
     assert all(t["nees"] <= 13.8 for t in resumed["tags"]), [t["nees"] for t in resumed["tags"]]
