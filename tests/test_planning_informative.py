@@ -194,6 +194,84 @@ def test_information_per_pulse_peaks_at_the_belief_spread():
         assert crlb.most_informative_standoff_m(s, min_radius_m=2 * s) == 2 * s
 
 
+def test_boresight_information_has_the_position_block_of_the_standoff_information():
+    rng = np.random.default_rng(11)
+    dx, dy = rng.uniform(-400.0, 400.0, (2, 30))
+    spread = rng.uniform(0.0, 80.0, 30)
+    j3 = crlb.standoff_bearing_boresight_information(60.0, dx, dy, spread)
+    assert j3.shape == (30, 3, 3) and np.allclose(j3, np.swapaxes(j3, 1, 2))
+    assert np.allclose(j3[:, :2, :2], crlb.standoff_bearing_information(60.0, dx, dy, spread))
+    # a boresight error b looks like a shift of rho b across the line of sight, so the
+    # direction (d_perp, -1) of (position, b) is unobserved by each view
+    blind = np.stack((dy, -dx, -np.ones_like(dx)), axis=1)
+    assert np.allclose(np.einsum("nij,nj->ni", j3, blind), 0.0, atol=1e-12)
+
+
+def test_marginal_information_without_boresight_doubt_is_todays():
+    """sd -> 0: the Schur complement is the position information alone (the planner's
+    information before the boresight state), and the planner scores the same."""
+    rng = np.random.default_rng(12)
+    dx, dy = rng.uniform(-300.0, 300.0, (2, 20))
+    j3 = crlb.standoff_bearing_boresight_information(60.0, dx, dy, 40.0).sum(axis=0)
+    j2 = crlb.standoff_bearing_information(60.0, dx, dy, 40.0).sum(axis=0)
+    assert np.allclose(crlb.marginal_position_information(j3, 0.0), j2, rtol=1e-12, atol=0)
+    assert np.allclose(crlb.marginal_position_information(j3, 1e-7), j2, rtol=1e-6)
+    # a prior on b can only lose position information, never add it
+    for sd_deg in (1.0, 5.0, 30.0):
+        lost = j2 - crlb.marginal_position_information(j3, math.radians(sd_deg))
+        assert np.linalg.eigvalsh(lost)[0] > -1e-12
+    here = np.array([500.0, 100.0])
+    means = np.array([[500.0, 800.0], [200.0, 300.0]])
+    covs = np.array([np.diag([3600.0, 900.0]), np.diag([400.0, 2500.0])])
+    velocities = np.array([[0.0, 10.0], [0.0, -10.0], [10.0, 0.0], [-7.0, 7.0]])
+    plain = InformativePlanner(area=AREA, altitude=30.0)
+    tiny = InformativePlanner(area=AREA, altitude=30.0, boresight_sd_deg=1e-6)
+    for pl in (plain, tiny):
+        pl.override_command(0.0, 0.0, 0.0)
+    sit = plain.situation(here, means, covs)
+    assert np.allclose(tiny.rollout(here, velocities, sit), plain.rollout(here, velocities, sit),
+                       rtol=1e-6)
+    assert np.allclose(tiny.score(here, velocities, sit), plain.score(here, velocities, sit),
+                       rtol=1e-6, atol=1e-9)
+
+
+def test_with_a_boresight_doubt_views_from_one_side_say_less_than_from_two():
+    """A source at the origin seen from 100 m: ten pulses from the south only, or five
+    from the south and five from the north. Without b both carry the same information
+    about x (across both lines of sight); with b 20 deg uncertain, the one-sided views
+    cannot tell a shift in x from b, the two-sided ones can (b turns them opposite ways)."""
+    south = crlb.standoff_bearing_boresight_information(50.0, 0.0, 100.0, 0.0)
+    north = crlb.standoff_bearing_boresight_information(50.0, 0.0, -100.0, 0.0)
+    one_side, two_sides = 10 * south, 5 * south + 5 * north
+    sd = math.radians(20.0)
+    assert one_side[0, 0] == pytest.approx(two_sides[0, 0])
+    one = crlb.marginal_position_information(one_side, sd)[0, 0]
+    two = crlb.marginal_position_information(two_sides, sd)[0, 0]
+    assert two == pytest.approx(two_sides[0, 0], rel=1e-9)      # b cancels out
+    assert one < 0.1 * two
+    # closer range separates them too: half the pulses from 50 m, half from 100 m
+    near = crlb.standoff_bearing_boresight_information(50.0, 0.0, 50.0, 0.0)
+    mixed = crlb.marginal_position_information(5 * south + 5 * near, sd)[0, 0]
+    assert one < mixed
+
+
+def test_rollout_with_a_boresight_doubt_predicts_a_later_localization():
+    """The same beliefs and candidates: marginalising b removes information, so the
+    predicted completion (in whole rollout steps) can only come later and the
+    one-horizon information gain is smaller."""
+    here = np.array([500.0, 100.0])
+    means = np.array([[500.0, 600.0]])
+    covs = np.array([np.diag([3600.0, 3600.0])])
+    velocities = np.array([[0.0, 10.0], [10.0, 0.0], [0.0, -10.0]])
+    plain = InformativePlanner(area=AREA, altitude=30.0)
+    doubt = InformativePlanner(area=AREA, altitude=30.0, boresight_sd_deg=5.0)
+    sit = plain.situation(here, means, covs)
+    t_plain, t_doubt = plain.rollout(here, velocities, sit), doubt.rollout(here, velocities, sit)
+    assert np.all(np.isfinite(t_doubt)) and np.all(t_doubt >= t_plain - 1e-9)
+    s_plain, s_doubt = plain.score(here, velocities, sit), doubt.score(here, velocities, sit)
+    assert np.all(s_doubt <= s_plain + 1e-12) and s_doubt[1] < s_plain[1]
+
+
 def test_bearing_information_per_sample_of_the_bundled_antenna():
     kappa = crlb.bearing_information_per_sample(None)
     assert math.isfinite(kappa) and kappa > 0.0

@@ -672,3 +672,39 @@ def most_informative_standoff_m(spread_m, min_radius_m=0.0):
     per pulse: the belief's spread, at least ``min_radius_m`` (e.g. the turn radius
     v^2 / a_max the vehicle can circle at cruise speed)."""
     return max(float(spread_m), float(min_radius_m))
+
+
+def standoff_bearing_boresight_information(kappa, dx, dy, spread_m):
+    """FIMs (..., 3, 3) of one pulse about (p_x, p_y, b): the source's position and a
+    boresight (heading) error b (rad) that turns every bearing the filter sees by the
+    same angle (docs/tracker.md "Boresight error"). The measurement is the relative
+    bearing, whose gradient is d_perp / rho^2 in position and 1 in b, with the same
+    information kappa (rho^2 / (rho^2 + s^2))^2 as ``standoff_bearing_information``:
+
+        J = w h h^T,  h = (dy, -dx, rho^2),  w = kappa / (rho^2 + s^2)^2,
+
+    whose position block is ``standoff_bearing_information``. One view cannot tell b
+    from a shift across the line of sight of rho b; views from other sides, or from
+    another range, can (``marginal_position_information``)."""
+    dx = np.asarray(dx, float)
+    dy = np.asarray(dy, float)
+    s2 = np.asarray(spread_m, float) ** 2
+    rho2 = dx * dx + dy * dy
+    w = kappa / (rho2 + s2) ** 2
+    h = np.stack(np.broadcast_arrays(dy, -dx, rho2), axis=-1)
+    return w[..., None, None] * h[..., :, None] * h[..., None, :]
+
+
+def marginal_position_information(fim3, boresight_sd_rad):
+    """(..., 2, 2) the position information of summed (p_x, p_y, b) FIMs (..., 3, 3) once
+    the boresight error b (prior N(0, sd^2), independent of the position) is
+    marginalised: the Schur complement J_pp - J_pb J_bp / (J_bb + 1 / sd^2). sd 0 (b
+    known) gives the position block; the larger sd, the less a view that cannot tell b
+    from position is worth."""
+    fim3 = np.asarray(fim3, float)
+    j_pp = fim3[..., :2, :2]
+    if not boresight_sd_rad > 0.0:
+        return j_pp.copy()
+    j_pb = fim3[..., :2, 2]
+    j_bb = fim3[..., 2, 2] + 1.0 / float(boresight_sd_rad) ** 2
+    return j_pp - j_pb[..., :, None] * j_pb[..., None, :] / j_bb[..., None, None]

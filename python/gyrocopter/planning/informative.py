@@ -240,6 +240,10 @@ class InformativePlanner(Planner):
     pattern, sigma_db, offset_drift_db : the tracker's antenna pattern, RSSI noise (dB)
         and offset drift (dB per sqrt(s)), for kappa (analysis.crlb)
     bearing_kappa : kappa (rad^-2 per pulse) to use instead of the CRLB's
+    boresight_sd_deg : prior sd (deg) of a per-tag boresight error b the tracker
+        estimates beside the position (its ``boresight_sd_deg``); > 0 scores the
+        position information left once b is marginalised (docs/planner.md
+        "Boresight error"), 0 the position information alone
     choose_yaw_rate, max_yaw_rate_deg : gyrate at the CRLB's most informative rate
         within the airframe's limit instead of ``yaw_rate_deg``
     """
@@ -252,8 +256,9 @@ class InformativePlanner(Planner):
                  bearing_kappa=None, choose_yaw_rate=False, max_yaw_rate_deg=200.0,
                  objective="maxeig", standoff_sigmas=1.0, done_nats=0.05,
                  rollout_s=120.0, rollout_step_s=2.0, rollout_done="trace", rollout_done_scale=0.8,
-                 shape_weight_s=1.0, stall_s=60.0, **base):
+                 shape_weight_s=1.0, stall_s=60.0, boresight_sd_deg=0.0, **base):
         super().__init__(mode=mode, **base)
+        self.boresight_sd = math.radians(non_negative("boresight_sd_deg", boresight_sd_deg))
         self.stall_s = None if stall_s is None else positive("stall_s", stall_s)
         if objective not in OBJECTIVES:
             raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
@@ -372,9 +377,15 @@ class InformativePlanner(Planner):
         return paths
 
     def information(self, paths, means, spreads):
-        """(C, T, 2, 2): Fisher information of the pulses along each path for each tag."""
+        """(C, T, 2, 2): Fisher information of the pulses along each path for each tag
+        about its position; with ``boresight_sd_deg`` > 0, what is left of it once the
+        tag's boresight error is marginalised (analysis.crlb.marginal_position_information)."""
         dx = means[None, None, :, 0] - paths[:, :, None, 0]     # (C, K, T)
         dy = means[None, None, :, 1] - paths[:, :, None, 1]
+        if self.boresight_sd > 0.0:
+            fim3 = crlb.standoff_bearing_boresight_information(self.kappa, dx, dy,
+                                                               spreads[None, None, :])
+            return crlb.marginal_position_information(fim3.sum(axis=1), self.boresight_sd)
         fim = crlb.standoff_bearing_information(self.kappa, dx, dy, spreads[None, None, :])
         return fim.sum(axis=1)
 
@@ -458,6 +469,13 @@ class InformativePlanner(Planner):
         cyy = np.repeat(sit["covs"][None, :, 1, 1], n_c, axis=0)
         cxy = np.repeat(sit["covs"][None, :, 0, 1], n_c, axis=0)
         mx, my = means[:, 0], means[:, 1]
+        nuisance = self.boresight_sd > 0.0
+        if nuisance:
+            # the boresight error b as a third state, independent of the position at
+            # first: its variance and its covariances with x and y (C, T)
+            cbb = np.full_like(cxx, self.boresight_sd ** 2)
+            cxb = np.zeros_like(cxx)
+            cyb = np.zeros_like(cxx)
         done = np.repeat((sit["deficit0"] <= self.done_nats)[None, :], n_c, axis=0)
         if done.all():
             done[:] = False
@@ -509,13 +527,24 @@ class InformativePlanner(Planner):
             spread_now = spread2
             dx = mx[None, :] - midx[:, None]
             dy = my[None, :] - midy[:, None]
-            w = kappa / (dx * dx + dy * dy + spread2) ** 2
-            det = axx * ayy - cxy * cxy
-            ixx = ayy / det + w * dy * dy           # inverse of the prior plus J
-            iyy = axx / det + w * dx * dx
-            ixy = -cxy / det - w * dx * dy
-            idet = ixx * iyy - ixy * ixy
-            cxx, cyy, cxy = iyy / idet, ixx / idet, -ixy / idet
+            rho2 = dx * dx + dy * dy
+            w = kappa / (rho2 + spread2) ** 2
+            if nuisance:
+                # the rank-one update of (x, y, b) by J = w h h^T, h = (dy, -dx, rho^2)
+                # (analysis.crlb.standoff_bearing_boresight_information): P - u u^T / S
+                ux = axx * dy - cxy * dx + cxb * rho2
+                uy = cxy * dy - ayy * dx + cyb * rho2
+                ub = cxb * dy - cyb * dx + cbb * rho2
+                inv_s = 1.0 / (1.0 / w + ux * dy - uy * dx + ub * rho2)
+                cxx, cyy, cxy = axx - ux * ux * inv_s, ayy - uy * uy * inv_s, cxy - ux * uy * inv_s
+                cxb, cyb, cbb = cxb - ux * ub * inv_s, cyb - uy * ub * inv_s, cbb - ub * ub * inv_s
+            else:
+                det = axx * ayy - cxy * cxy
+                ixx = ayy / det + w * dy * dy           # inverse of the prior plus J
+                iyy = axx / det + w * dx * dx
+                ixy = -cxy / det - w * dx * dy
+                idet = ixx * iyy - ixy * ixy
+                cxx, cyy, cxy = iyy / idet, ixx / idet, -ixy / idet
             if self.rollout_done == "logdet":
                 below = cxx * cyy - cxy * cxy <= level
             elif self.rollout_done == "trace":
