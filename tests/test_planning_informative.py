@@ -314,6 +314,8 @@ def test_most_informative_rotation_stays_within_its_bounds():
     ({"rollout_step_s": 0.0}, "rollout_step_s"), ({"bearing_kappa": 0.0}, "bearing_kappa"),
     ({"choose_yaw_rate": True, "max_yaw_rate_deg": 0.0}, "max_yaw_rate_deg"),
     ({"done_nats": -0.1}, "done_nats"), ({"speed": 0.0}, "speed"),
+    ({"boresight_sd_deg": -1.0}, "boresight_sd_deg"),
+    ({"boresight_sd_deg": float("nan")}, "boresight_sd_deg"),
     ({"mode": "continuous"}, "mode")])
 def test_bad_parameters_name_the_parameter(kw, name):
     with pytest.raises(ValueError, match=name):
