@@ -18,12 +18,13 @@ import time
 
 import numpy as np
 import pytest
-import yaml
 
 from gnuradio.gyrocopter.core.jsonlines import read_json_lines
-from gnuradio.gyrocopter.core.scenario import default_scenario
 from gnuradio.gyrocopter.recordings.checkpoint import read_planner_checkpoint
 from gnuradio.gyrocopter.recordings.flight_record import read_flight_record
+
+sys.path.insert(0, os.path.dirname(__file__))
+from two_tag_scenario import write_two_tag_scenario  # noqa: E402
 
 CLI = [sys.executable, "-m", "gnuradio.gyrocopter.cli.main"]
 KILLS = 5
@@ -33,12 +34,7 @@ COMMON = ["--particles", "2000", "--no-map", "--quiet", "--seed", "3"]
 
 @pytest.fixture(scope="module")
 def scenario_file(tmp_path_factory):
-    sc = default_scenario()
-    sc = sc.replace(tags=sc.tags[2:4], name="two_tags")
-    path = tmp_path_factory.mktemp("scenario") / "two_tags.yaml"
-    with open(path, "w") as f:
-        yaml.safe_dump(sc.to_dict(), f, sort_keys=False)
-    return str(path)
+    return write_two_tag_scenario(tmp_path_factory.mktemp("scenario"))
 
 
 def last_pulse_time(folder):

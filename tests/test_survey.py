@@ -50,15 +50,27 @@ def test_without_a_budget_the_planner_never_returns_for_a_reserve():
     assert pl.flight_time_left_s(5000.0) is None
 
 
-@pytest.fixture(scope="module")
-def survey():
+def fly_survey(seed):
     # Algorithm 1: 400 s batteries are not enough for its mission here. (The informative
     # planner, the default, localizes every tag within one 400 s battery; with shorter
     # ones its sorties after the first swap localize nothing yet: a known limitation,
     # docs/planner.md "Endurance".)
-    sc = default_scenario()
-    return run_survey(sc, flight_time_s=400.0, reserve_s=60.0, swap_s=60.0, seed=0,
-                      planner_mode="continuous", tracker_overrides={"n_particles": 2000})
+    return run_survey(default_scenario(), flight_time_s=400.0, reserve_s=60.0, swap_s=60.0,
+                      seed=seed, planner_mode="continuous",
+                      tracker_overrides={"n_particles": 2000})
+
+
+COMPARED_SEEDS = (0, 1, 2)
+
+
+@pytest.fixture(scope="module")
+def surveys():
+    return {seed: fly_survey(seed) for seed in COMPARED_SEEDS}
+
+
+@pytest.fixture(scope="module")
+def survey(surveys):
+    return surveys[0]
 
 
 def test_a_survey_flies_sorties_until_every_tag_is_localized(survey):
@@ -72,20 +84,28 @@ def test_a_survey_flies_sorties_until_every_tag_is_localized(survey):
     assert sorted(set(s["tag_flight"])) == list(range(1, s["n_flights"] + 1))[:len(set(s["tag_flight"]))]
 
 
-def test_a_survey_finds_the_tags_as_well_as_one_endless_flight(survey):
-    """Error within 3 m of the single flight's; the survey's extra airborne time
-    (the flights home and back out) is measured, not bounded here: 1.41 x on
-    paper_sim with 400 s batteries, above the issue's 1.3 x target for its
-    survey scenario (docs/planner.md "Endurance")."""
-    result, s = survey
-    single = run_mission(default_scenario(), seed=0, tracker_overrides={"n_particles": 2000})
-    assert single.all_localized
-    print(f"survey: {s['n_flights']} flights, {s['airborne_s']:.0f} s airborne, error "
-          f"{result.mean_error_m:.1f} m; single flight {single.mission_time_s:.0f} s, error "
-          f"{single.mean_error_m:.1f} m")
-    # the sorties fly home and back out: more airborne time than one flight, never less
-    assert single.mission_time_s < s["airborne_s"]
-    assert result.mean_error_m <= single.mean_error_m + 3.0
+def test_a_survey_finds_the_tags_as_well_as_one_endless_flight(surveys):
+    """Mean error over three seeds within 3 m of the single flights' with the same
+    planner (Algorithm 1; the issue's
+    bench target, which is also a mean over seeds: one seed's error moves by
+    several metres with one tag, e.g. seed 0: 6.5 or 16.0 m as one pulse's noise
+    scale differs); the survey's extra airborne time (the flights home and back
+    out) is measured, not bounded here: 1.41 x on paper_sim with 400 s batteries,
+    above the issue's 1.3 x target for its survey scenario (docs/planner.md
+    "Endurance")."""
+    survey_errors, single_errors = [], []
+    for seed, (result, s) in surveys.items():
+        single = run_mission(default_scenario(), seed=seed, planner_mode="continuous",
+                             tracker_overrides={"n_particles": 2000})
+        assert single.all_localized and result.all_localized
+        print(f"seed {seed}: survey {s['n_flights']} flights, {s['airborne_s']:.0f} s "
+              f"airborne, error {result.mean_error_m:.1f} m; single flight "
+              f"{single.mission_time_s:.0f} s, error {single.mean_error_m:.1f} m")
+        # the sorties fly home and back out: more airborne time than one flight, never less
+        assert single.mission_time_s < s["airborne_s"]
+        survey_errors.append(result.mean_error_m)
+        single_errors.append(single.mean_error_m)
+    assert np.mean(survey_errors) <= np.mean(single_errors) + 3.0
 
 
 def test_the_survey_command_prints_each_tags_flight(tmp_path):

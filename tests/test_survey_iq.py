@@ -28,13 +28,13 @@ import sys
 
 import numpy as np
 import pytest
-import yaml
 
 gyrocopter = pytest.importorskip("gnuradio.gyrocopter")
 if not hasattr(gyrocopter, "pulse_detector"):
     pytest.skip("C++ pulse_detector not built", allow_module_level=True)
 
-from gnuradio.gyrocopter.core.scenario import default_scenario  # noqa: E402
+sys.path.insert(0, os.path.dirname(__file__))
+from two_tag_scenario import write_two_tag_scenario  # noqa: E402
 from gnuradio.gyrocopter.recordings.flight_record import sortie_folders  # noqa: E402
 from gnuradio.gyrocopter.recordings.flight_record import read_flight_record  # noqa: E402
 from gnuradio.gyrocopter.recordings.recording import open_recording  # noqa: E402
@@ -47,12 +47,7 @@ CLI = [sys.executable, "-m", "gnuradio.gyrocopter.cli.main"]
 
 @pytest.fixture(scope="module")
 def scenario_file(tmp_path_factory):
-    sc = default_scenario()
-    sc = sc.replace(tags=sc.tags[2:4], name="two_tags")
-    path = tmp_path_factory.mktemp("scenario") / "two_tags.yaml"
-    with open(path, "w") as f:
-        yaml.safe_dump(sc.to_dict(), f, sort_keys=False)
-    return str(path)
+    return write_two_tag_scenario(tmp_path_factory.mktemp("scenario"))
 
 
 @pytest.fixture(scope="module")

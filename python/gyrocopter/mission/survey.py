@@ -42,11 +42,9 @@ DEFAULT_RESERVE_S = 60.0
 DEFAULT_SWAP_S = 120.0
 
 
-def run_survey(scenario, flight_time_s, reserve_s=DEFAULT_RESERVE_S, swap_s=DEFAULT_SWAP_S,
-               max_flights=10, max_time_s=20000.0, progress=None, planner_kwargs=None,
-               **mission_kwargs):
-    """Fly the survey; returns (MissionResult, survey dict). ``mission_kwargs``:
-    ClosedLoopMission's (method, seed, truth_seed, tracker_overrides, ...)."""
+def checked_survey_times(flight_time_s, reserve_s, swap_s, max_flights):
+    """(flight_time_s, reserve_s, swap_s) checked, or ValueError naming the argument:
+    one battery's flight time > 0, the reserve below it, the swap >= 0, at least one flight."""
     flight_time_s = positive("flight_time_s", flight_time_s)
     reserve_s = non_negative("reserve_s", reserve_s)
     swap_s = non_negative("swap_s", swap_s)
@@ -55,6 +53,16 @@ def run_survey(scenario, flight_time_s, reserve_s=DEFAULT_RESERVE_S, swap_s=DEFA
                          f"({flight_time_s:g} s)")
     if int(max_flights) < 1:
         raise ValueError(f"max_flights must be >= 1, got {max_flights!r}")
+    return flight_time_s, reserve_s, swap_s
+
+
+def run_survey(scenario, flight_time_s, reserve_s=DEFAULT_RESERVE_S, swap_s=DEFAULT_SWAP_S,
+               max_flights=10, max_time_s=20000.0, progress=None, planner_kwargs=None,
+               **mission_kwargs):
+    """Fly the survey; returns (MissionResult, survey dict). ``mission_kwargs``:
+    ClosedLoopMission's (method, seed, truth_seed, tracker_overrides, ...)."""
+    flight_time_s, reserve_s, swap_s = checked_survey_times(flight_time_s, reserve_s, swap_s,
+                                                            max_flights)
     planner_kwargs = dict(planner_kwargs or {}, flight_time_s=flight_time_s, reserve_s=reserve_s)
     mission = ClosedLoopMission(scenario, max_time_s=max_time_s, planner_kwargs=planner_kwargs,
                                 **mission_kwargs)
@@ -127,14 +135,8 @@ def run_iq_survey(scenario, flight_time_s, directory, reserve_s=DEFAULT_RESERVE_
     from .iq_engine import build_mission
     from .resume import MIN_REMAINING_S, resume_arguments
 
-    flight_time_s = positive("flight_time_s", flight_time_s)
-    reserve_s = non_negative("reserve_s", reserve_s)
-    swap_s = non_negative("swap_s", swap_s)
-    if reserve_s >= flight_time_s:
-        raise ValueError(f"reserve_s ({reserve_s:g} s) must be below flight_time_s "
-                         f"({flight_time_s:g} s)")
-    if int(max_flights) < 1:
-        raise ValueError(f"max_flights must be >= 1, got {max_flights!r}")
+    flight_time_s, reserve_s, swap_s = checked_survey_times(flight_time_s, reserve_s, swap_s,
+                                                            max_flights)
     planner_kwargs = dict(planner_kwargs or {}, flight_time_s=flight_time_s, reserve_s=reserve_s)
     results, flights = [], []
     tag_flight = {}
