@@ -769,6 +769,10 @@ pulse_detector_core::event_outcome pulse_detector_core::finish_event(tag_channel
     // it, leave first (per tag in time order)
     if (ch.fold)
         anchored_fold(ch, row_of(ch.peak_end), ch.peak_cell, out);
+    // (a pulse near its threshold: the tag's next folds may find pulses
+    // older than it, so its pulses wait for them, pulse_hold::weak_single)
+    if (ch.fold && det.snr_db < d_threshold_db + HOLD_WEAK_SINGLE_DB)
+        ch.hold.weak_single(ch.fold->rows_written() - 1);
     emit(ch, det, out);
     d_accepted++;
     return EMITTED;

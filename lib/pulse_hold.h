@@ -14,12 +14,16 @@
 // leave as their union. A tag its folds add nothing to (heard by single
 // pulses alone, near the vehicle) gets its pulses at once: the hold's delay
 // of the folds' reach (27 s folded one gyration apart) would hold back the
-// tracker where it localizes.
+// tracker where it localizes. A weak single pulse (within HOLD_WEAK_SINGLE_DB
+// of its threshold) holds them too: its tag is at the edge of single-pulse
+// range, where the next fold may find pulses older than it (a tag leaving
+// the vehicle lost up to K - 1 constituents a fold that way).
 
 #ifndef INCLUDED_GYROCOPTER_PULSE_HOLD_H
 #define INCLUDED_GYROCOPTER_PULSE_HOLD_H
 
 #include "detector_types.h"
+#include <algorithm>
 #include <cstddef>
 #include <cstdint>
 #include <limits>
@@ -28,11 +32,22 @@
 namespace gr {
 namespace gyrocopter {
 
+// a single pulse whose snr_db is under the single-pulse threshold + this holds
+// its tag's pulses for the folds' reach (pulse_hold::weak_single). Measured on
+// the weak-tag flight (docs/detector.md "Held folds"): with 3 dB, 0.015 of the
+// constituents dropped out of order (0.122 without) and the mission 777 s
+// (802 s)
+constexpr double HOLD_WEAK_SINGLE_DB = 3.0;
+
 class pulse_hold
 {
 public:
     //! a fold found, at row `row`, a pulse that noise does not explain
     void fold_found(int64_t row) { d_fold_row = row; }
+    //! a single pulse within HOLD_WEAK_SINGLE_DB of the single-pulse threshold
+    //! left at row `row`: the tag's other pulses may need its folds (they
+    //! hold too, as after fold_found)
+    void weak_single(int64_t row) { d_fold_row = std::max(d_fold_row, row); }
     //! rows a pulse must wait at row `row` for a fold whose reach is `reach`
     //! rows: the reach while a fold found a pulse within it (the tag is heard
     //! through its folds: one may still emit a pulse older than any held),

@@ -154,3 +154,22 @@ BOOST_AUTO_TEST_CASE(pulses_wait_only_while_folds_find_them)
     BOOST_CHECK_EQUAL(h.release(double(60600 - h.wait_rows(60600, reach)), false, out), 0u);
     BOOST_CHECK_EQUAL(h.release(double(61500 - h.wait_rows(61500, reach)), false, out), 1u);
 }
+
+// A weak single pulse holds the tag's pulses for the reach, as a fold that
+// found one does; a later one extends it, an earlier one cannot shorten it
+BOOST_AUTO_TEST_CASE(a_weak_single_pulse_holds_like_a_fold)
+{
+    const int64_t reach = 1000;
+    pulse_hold h;
+    BOOST_CHECK_EQUAL(h.wait_rows(20000, reach), 0);
+    h.weak_single(20000);
+    BOOST_CHECK_EQUAL(h.wait_rows(20500, reach), reach);
+    h.fold_found(20800);
+    h.weak_single(20100); // (older than the fold's row: the hold runs from the fold's)
+    BOOST_CHECK_EQUAL(h.wait_rows(21700, reach), reach);
+    BOOST_CHECK_EQUAL(h.wait_rows(21801, reach), 0);
+    h.hold(at(21500.0));
+    std::vector<detection> out;
+    BOOST_CHECK_EQUAL(h.release(double(21600 - h.wait_rows(21600, reach)), false, out), 0u);
+    BOOST_CHECK_EQUAL(h.release(double(21900 - h.wait_rows(21900, reach)), false, out), 1u);
+}
