@@ -51,31 +51,6 @@ def test_noise_scale_recovers_how_much_wider_the_innovations_are(true_scale):
     assert ns.value >= 1.0
 
 
-def test_noise_scale_widens_a_particle_mixture_until_its_predictive_is_as_wide_as_the_data():
-    # a mixture of N(mu_i, lambda s) with the particles' means spread by c: the
-    # predictive's variance is lambda s + c, and the data's is V. Pushing the
-    # scores taken at the lambda in use converges to lambda s + c = V
-    # (estimation/consistency.py); the score at lambda = 1 would give V / (s + c).
-    rng = np.random.default_rng(5)
-    s, c, V, n = 1.0, 1.0, 5.0, 2000
-    mu = math.sqrt(c) * rng.standard_normal(400)
-    w = np.full(mu.size, 1.0 / mu.size)
-    ns = NoiseScale(window=n, max_scale=25.0, prior_scores=3.0)
-    late = []
-    for i in range(3 * n):
-        lam = ns.value
-        y = math.sqrt(V) * rng.standard_normal()
-        q = predictive_normal_score(y - mu, lam * s, w)
-        ns.push(q, lam)
-        if i >= 2 * n:
-            late.append(q * q)
-    target = (V - c) / s                     # 4, where the old estimate sits at 2.5
-    # the mean of 2000 scaled chi-square(1): sd ~ sqrt(2 / 2000) = 3 %; 4 sd
-    assert ns.value == pytest.approx(target, rel=4 * math.sqrt(2 / n))
-    # and the scores at the lambda in use are standard: mean square 1 (same margin)
-    assert np.mean(late) == pytest.approx(1.0, rel=4 * math.sqrt(2 / n))
-
-
 def test_noise_scale_never_sharpens_and_starts_from_its_prior():
     ns = NoiseScale(window=30, prior_scores=3.0)
     assert ns.value == 1.0

@@ -72,20 +72,9 @@ class ScoreWindow:
 
 class NoiseScale(ScoreWindow):
     """lambda: how much wider the innovations are than the model's s: the mean
-    of lambda_k q_k^2 over the last ``window`` pulses, q_k the normal score taken
-    at the lambda_k in use for pulse k, with ``prior_scores`` pseudo-scores of 1
-    (so the first wild pulses widen s at once, and a few calm ones cannot
-    sharpen it), clipped to [1, max_scale].
-
-    Why lambda_k q_k^2 and not the score at lambda = 1: the predictive of a
-    particle mixture is wider than s by the particles' own spread c, which
-    lambda does not scale. With innovations of true variance V, the score at
-    lambda has q^2 ~ V / (lambda s + c), so lambda q^2 ~ lambda V / (lambda s
-    + c): its fixed point is lambda s + c = V, the widened predictive as wide
-    as the data (docs/tracker.md "Noise scale at its fixed point"). The score
-    at lambda = 1 gives V / (s + c) instead, short of it by c (fading_shadowing:
-    the scores at the lambda in use had a mean square of 1.46). Where lambda
-    stays 1 the two are the same number."""
+    square of the last ``window`` normal scores taken at lambda = 1, with
+    ``prior_scores`` pseudo-scores of 1 (so the first wild pulses widen s at
+    once, and a few calm ones cannot sharpen it), clipped to [1, max_scale]."""
 
     def __init__(self, window=30, max_scale=25.0, prior_scores=3.0):
         if window < 2 or prior_scores < 0 or max_scale < 1.0:
@@ -93,10 +82,6 @@ class NoiseScale(ScoreWindow):
         super().__init__(window)
         self.max_scale = float(max_scale)
         self.prior_scores = float(prior_scores)
-
-    def push(self, score, scale=1.0):
-        """The normal score of one pulse taken at the noise scale ``scale`` in use for it."""
-        self.scores2.append(scale * score * score)
 
     @property
     def value(self):

@@ -537,19 +537,21 @@ class OffsetTagFilter(PulseTagFilter):
         return out
 
     def _score(self, lam):
-        """on_innovation hook: the pulse's predictive normal score at the lambda in
-        use, before the update, for the noise scale (with that lambda: its fixed
-        point, estimation/consistency.py) and for the test."""
+        """on_innovation hook: the pulse's predictive normal scores, before the update
+        (estimation/consistency.py): at lambda = 1 for the noise scale, at the
+        lambda in use for the test."""
         if self.noise_scale is None and self.test is None:
             return None
         eps, k = self.config["outlier_prob"], OffsetInnovations.OUTLIER_SCALE
 
         def push(innovation, s):
-            q = predictive_normal_score(innovation, lam * s, self.pf.weights, eps, k)
+            w = self.pf.weights
+            q1 = predictive_normal_score(innovation, s, w, eps, k)
             if self.noise_scale is not None:
-                self.noise_scale.push(q, lam)
+                self.noise_scale.push(q1)
             if self.test is not None:
-                self.test.push(q)
+                self.test.push(q1 if lam == 1.0 else
+                               predictive_normal_score(innovation, lam * s, w, eps, k))
         return push
 
     def _forget_formulation_time(self):
