@@ -6,10 +6,9 @@
  */
 
 // Unit "RSSI" (docs/detector.md, "RSSI at low SNR"): from z = |S|^2 / noise
-// mean at a pulse's refined point, the posterior mean of 10 log10 rho
-// (rho = E/N0) under a log-uniform prior on rho >= 1, z first lowered by the
-// search's own gain, and that estimate's spread over pulses of one rho, at the
-// rho it estimates.
+// mean at a pulse's refined point, the posterior mean and standard deviation
+// of 10 log10 rho (rho = E/N0) under a log-uniform prior on rho >= 1, z first
+// lowered by the search's own gain.
 
 #ifndef INCLUDED_GYROCOPTER_RSSI_POSTERIOR_H
 #define INCLUDED_GYROCOPTER_RSSI_POSTERIOR_H
@@ -30,18 +29,12 @@ constexpr double DB_PER_NEPER_AMPLITUDE = 8.685889638065035;
 struct rssi_estimate {
     double snr_db;     // raw 10 log10(z - 1)
     double rho_db;     // posterior mean of 10 log10 rho
-    double rho_sd_db;  // the standard deviation of rho_db over pulses of one rho, at rho =
-                       // rho_db (rssi_spread_db): the spread of a tag's pulses at one range
-    double rho_posterior_sd_db; // the posterior's standard deviation (over tags at any distance)
+    double rho_sd_db;  // its posterior standard deviation
     double noise_p;    // e^-z: noise alone reaching z at a single pulse's position
 };
 
 //! the estimate from z = |S|^2 / (noise mean of |S|^2)
 rssi_estimate rssi_from_power(double z);
-
-//! the standard deviation (dB) of rssi_from_power's rho_db over z of pulses
-//! whose true 10 log10 rho is rho_db (z the search gain plus a Rician of rho)
-double rssi_spread_db(double rho_db);
 
 } // namespace gyrocopter
 } // namespace gr

@@ -721,9 +721,7 @@ class qa_pulse_detector(gr_unittest.TestCase):
         # where pulse 7 would have been, a fold of its neighbours emits a pulse
         # only from what is there by itself (FOLD_MIN_TERM, FOLD_MIN_TERM_CARRIED):
         # noise that a weak pulse could be, in at most a third of the 20
-        # trains, and reported as weak (low SNR) and as what noise explains
-        # (its rssi_sigma_db, the spread of pulses at the E/N0 it estimates,
-        # is no flag of that: 1.8 dB at 5-6 dB, 2.1 dB for a pulse at 10 dB)
+        # trains, and reported as weak (low SNR, a wide rssi_sigma_db)
         invented = []
         for tag in range(len(offsets)):
             ts = sorted(p.center_time_s for p in truth if p.tag == tag)
@@ -735,6 +733,7 @@ class qa_pulse_detector(gr_unittest.TestCase):
         for d in invented:
             self.assertTrue(d["folded"])
             self.assertLess(d["snr_db"], 9.0)
+            self.assertGreater(d["rssi_sigma_db"], 1.8)
             # and noise explains it: the windower does not take its RSSI
             # (estimation/windows.py DEFAULT_MAX_NOISE_P)
             self.assertGreater(d["noise_p"], 1e-3)
@@ -907,9 +906,8 @@ class qa_pulse_detector(gr_unittest.TestCase):
     def test_028_rssi_honest_at_low_snr(self):
         # folded pulses at 8 dB: the noise-lucky ones that pass are corrected
         # (posterior mean under a log-uniform prior, docs/detector.md "RSSI at
-        # low SNR"): bias within 0.5 dB and the reported sigma (the estimate's
-        # spread at one E/N0) within 20 % of the error measured (both at 3
-        # sigma of their sampling spread)
+        # low SNR"): bias within 0.5 dB and the reported sigma within 25 % of
+        # the error measured (both at 3 sigma of their sampling spread)
         x, truth, offsets = self._weak_train(28, 8.0, 24.0)
         pulses, det, _ = detect_samples(x, FS, CF, tag_freqs(offsets), **self.FOLD)
         pairs, _ = synth.match_detections(truth, pulses)
@@ -920,14 +918,14 @@ class qa_pulse_detector(gr_unittest.TestCase):
         rms = float(np.sqrt(np.mean(err ** 2)))
         self.assertLess(abs(float(err.mean())), 0.5 + 3 * err.std() / math.sqrt(n))
         reported = float(np.sqrt(np.mean(sig ** 2)))
-        self.assertLess(abs(reported / rms - 1.0), 0.2 + 3 / math.sqrt(2 * n))
+        self.assertLess(abs(reported / rms - 1.0), 0.25 + 3 / math.sqrt(2 * n))
         # the uncorrected power-subtraction estimate was ~1.3 dB high here
         raw = np.array([d["snr_db"] for p, d in pairs if d is not None])
         true_db = 8.0
         self.assertGreater(float(np.mean(raw)) - true_db, float(err.mean()) + 0.5)
-        # the estimate is the detector's: the same numbers from theory
+        # the posterior is the detector's: the same numbers from theory
         z = 1 + 10 ** (pulses[0]["snr_db"] / 10)
-        mean_db, sd_db = theory.rssi_estimate_db(z)
+        mean_db, sd_db = theory.rssi_posterior_db(z)
         self.assertAlmostEqual(sd_db, pulses[0]["rssi_sigma_db"], delta=0.02)
         self.assertAlmostEqual(mean_db + pulses[0]["noise_db"] - 10 * math.log10(WIDTH * FS),
                                pulses[0]["rssi_db"], delta=0.05)

@@ -127,14 +127,12 @@ def k_pulse_en0_db_for_pd(pd, gamma, pulses):
 
 
 def rssi_posterior_db(z, prior_min_snr=1.0, search_gain=1.0, n=256):
-    """(mean, sd) of the posterior of 10 log10 E/N0 given the matched filter's
-    z = |S|^2 / noise mean (docs/detector.md, "RSSI at low SNR"): Rician
-    likelihood exp(-(z + rho)) I0(2 sqrt(z rho)), log-uniform prior on
-    rho >= prior_min_snr, z lowered by the search's own gain first: 1, half a
-    noise mean for each of the two parameters (arrival time, carrier) z is
-    maximised over (Wilks). The mean is the detector's rssi_db - noise; the sd
-    is the spread over tags at any distance (rssi_estimate_db gives what the
-    detector reports as rssi_sigma_db)."""
+    """(mean, sd) of 10 log10 E/N0 given the matched filter's z = |S|^2 / noise
+    mean, as the detector reports rssi_db - noise and rssi_sigma_db
+    (docs/detector.md, "RSSI at low SNR"): Rician likelihood
+    exp(-(z + rho)) I0(2 sqrt(z rho)), log-uniform prior on rho >= prior_min_snr,
+    z lowered by the search's own gain first: 1, half a noise mean for each of
+    the two parameters (arrival time, carrier) z is maximised over (Wilks)."""
     from scipy import special
     ze = max(float(z) - search_gain, 1e-3)
     lr = np.linspace(math.log(prior_min_snr), math.log(max(4.0 * ze + 40.0, 2.0 * prior_min_snr)), n)
@@ -146,42 +144,6 @@ def rssi_posterior_db(z, prior_min_snr=1.0, search_gain=1.0, n=256):
     db = 10.0 * lr / math.log(10.0)
     mean = float(np.sum(w * db))
     return mean, float(math.sqrt(max(np.sum(w * (db - mean) ** 2), 0.0)))
-
-
-def rssi_spread_db(rho_db, search_gain=1.0, n=256):
-    """Standard deviation (dB) of rssi_posterior_db's mean over the z of pulses
-    whose true 10 log10 E/N0 is rho_db (z = the search gain plus a Rician of
-    rho): the spread of one tag's pulses at one range (docs/detector.md, "RSSI
-    at low SNR"; the detector's rssi_spread_db)."""
-    from scipy import special
-    rho = 10.0 ** (rho_db / 10.0)
-    if rho + 1.0 > 2000.0:   # the closed form of the detector's narrow posterior
-        return 8.685889638065035 / math.sqrt(2.0 * rho) * math.sqrt(1.0 + 0.5 / rho)
-    mu, s = 1.0 + rho, math.sqrt(1.0 + 2.0 * rho)
-    u = np.linspace(max(0.0, mu - 9.0 * s), mu + 12.0 * s, n)
-    x = 2.0 * np.sqrt(u * rho)
-    lp = -(u + rho) + np.log(special.i0e(x)) + x
-    w = np.exp(lp - lp.max())
-    w /= w.sum()
-    m = np.array([10.0 * math.log10(v - 1.0) if v > 2000.0 else rssi_posterior_db(v + search_gain)[0]
-                  for v in u])
-    mean = float(np.sum(w * m))
-    return float(math.sqrt(max(np.sum(w * (m - mean) ** 2), 0.0)))
-
-
-def rssi_estimate_db(z, search_gain=1.0):
-    """(rssi_db - noise, rssi_sigma_db) as the detector reports them from z:
-    the posterior mean, and its spread over pulses of one E/N0 at the E/N0 it
-    estimates (rssi_spread_db). Near the threshold the posterior's own sd is
-    wider: it spans tags at every distance, not one tag's pulses; at 8 dB the
-    benchmark measured it 1.21x the error of the pulses found."""
-    ze = float(z) - search_gain
-    if ze > 2000.0:
-        rho = ze - 1.0
-        return (10.0 * math.log10(rho),
-                8.685889638065035 / math.sqrt(2.0 * rho) * math.sqrt(1.0 + 0.5 / rho))
-    mean, _ = rssi_posterior_db(z, search_gain=search_gain)
-    return mean, rssi_spread_db(mean, search_gain)
 
 
 # -- search lanes from the link budget (docs/planner.md "Search spacing") --

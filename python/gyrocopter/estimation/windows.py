@@ -31,9 +31,8 @@ from .gates import DEFAULT_MAX_ABS_TIME_S, DEFAULT_RSSI_LIMITS_DB, ImplausibleMe
 DEFAULT_M = 4
 DEFAULT_MAX_GAP_S = 2.5  # one missed pulse at 1 Hz is bridged, two are not
 # a pulse whose own RSSI sigma (rssi_sigma_db, from its SNR) is over this is
-# skipped like one without a pose (the pulse_detector's stays under 2.3 dB:
-# the spread of its estimate, docs/detector.md "RSSI at low SNR"; other
-# sources may report more)
+# skipped like one without a pose (the pulse_detector's posterior sd stays
+# under 2.7 dB: its prior starts at 0 dB; other sources may report more)
 DEFAULT_MAX_PULSE_SIGMA_DB = 3.0
 # a pulse whose noise_p (the chance that noise alone reaches its power in its
 # search, pulse_detector) is over this is skipped too: a K-pulse fold's
