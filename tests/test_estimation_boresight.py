@@ -171,3 +171,45 @@ def test_a_checkpoint_keeps_each_particle_boresight_and_the_vehicle_belief(tmp_p
                                          boresight_sd_deg=10.0))
     back.restore_state(state)
     assert back.filter(0).pf.aux["boresight"].shape == (2000,)
+
+
+# -- the heading error as a random walk (boresight_drift_deg; docs/tracker.md
+# "Boresight drift") ------------------------------------------------------------
+
+def test_a_drifting_state_spreads_by_its_drift_squared_times_dt_and_a_static_one_does_not():
+    from gnuradio.gyrocopter.estimation.particle_filter import ParticleFilter
+    pf = ParticleFilter(20000, (0.0, 1000.0, 0.0, 1000.0), sigma_q=0.0,
+                        rng=np.random.default_rng(4))
+    pf.add_state("walk", lambda k, rng: np.zeros(k), drift=0.5)
+    pf.add_state("still", lambda k, rng: np.zeros(k))
+    pf.predict(16.0)
+    # var 0.25 x 16 = 4; the sample variance of 20000 normals has sd 4 sqrt(2 / 20000) = 1 %
+    assert np.var(pf.aux["walk"]) == pytest.approx(4.0, rel=4 * math.sqrt(2 / 20000))
+    assert np.all(pf.aux["still"] == 0.0)
+
+
+@pytest.mark.parametrize("bad", [-0.1, float("nan"), 11.0])
+def test_a_bad_boresight_drift_is_refused_naming_it(bad):
+    from gnuradio.gyrocopter.estimation.tracker import TrackerConfig
+    with pytest.raises(ValueError, match="boresight_drift_deg"):
+        TrackerConfig(boresight_drift_deg=bad)
+
+
+def test_with_a_drift_the_tags_heading_error_is_forgotten_between_pulses():
+    # the same two pulses 100 s apart: with a drift of 0.3 deg per sqrt(s) the
+    # boresight's spread grows by 0.3^2 x 100 = 9 deg^2 (5 deg prior: 25 -> ~34)
+    from gnuradio.gyrocopter.estimation.tracker import MultiTagTracker
+    sds = {}
+    for drift in (0.0, 0.3):
+        tr = MultiTagTracker(n_particles=20000, area=(0.0, 1000.0, 0.0, 1000.0), seed=1,
+                             boresight_drift_deg=drift)
+        for t in (10.0, 110.0):
+            tr.process_pulse({"tag": 0, "time": t, "rssi_db": -60.0, "freq_hz": 150.0e6,
+                              "snr_db": 20.0, "noise_db": -80.0, "width_s": 0.02,
+                              "pose_valid": True,
+                              "x": 500.0, "y": 500.0,
+                              "z": 100.0, "yaw": 0.0})
+        mean, sd = tr._filters[0].boresight_summary()
+        sds[drift] = math.degrees(sd)
+    assert sds[0.0] == pytest.approx(5.0, rel=0.05)
+    assert sds[0.3] == pytest.approx(math.sqrt(25.0 + 9.0), rel=0.05)

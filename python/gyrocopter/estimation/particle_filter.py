@@ -102,6 +102,7 @@ class ParticleFilter:
         # optimal Gaussian-kernel bandwidth factor for d = 2
         self._h_opt = (4.0 / (self.n * (STATE_DIM + 2))) ** (1.0 / (STATE_DIM + 4))
         self.state_draws = {}    # static state name -> draw(k, rng), see add_state
+        self.state_drifts = {}   # state name -> random-walk sd per sqrt(s), see add_state
         self.reset(prior)
 
     # -- state ----------------------------------------------------------
@@ -167,10 +168,13 @@ class ParticleFilter:
         w = self.weights
         return float(1.0 / np.dot(w, w))
 
-    def add_state(self, name, draw):
-        """A static per-particle state ``aux[name]``, drawn now by ``draw(k, rng)``
-        (k values from its prior) and again at reset and for new particles."""
+    def add_state(self, name, draw, drift=0.0):
+        """A per-particle state ``aux[name]``, drawn now by ``draw(k, rng)`` (k values
+        from its prior) and again at reset and for new particles: static, or with
+        ``drift`` > 0 a random walk of that sd per sqrt(s), stepped by ``predict``."""
         self.state_draws[name] = draw
+        if drift > 0.0:
+            self.state_drifts[name] = float(drift)
         self.aux[name] = np.asarray(draw(self.n, self.rng), dtype=float)
 
     # -- prediction (paper eq. (bayesian_predict)) ------------------------
@@ -181,6 +185,11 @@ class ParticleFilter:
             step *= self.sigma_q * math.sqrt(dt)
             self._xy = self._xy + step  # a new array: snapshots keep the old one
             self._summary = None
+        if dt > 0.0:
+            for name, drift in self.state_drifts.items():
+                if name in self.aux:   # (a new array: snapshots keep the old one)
+                    self.aux[name] = self.aux[name] + self.rng.normal(0.0, drift * math.sqrt(dt),
+                                                                      self.n)
 
     def predict_to(self, time):
         """Predict to an absolute time (no-op if the filter has no time yet or time is older)."""

@@ -461,7 +461,8 @@ class OffsetTagFilter(PulseTagFilter):
             # the antenna's true heading is the pose's yaw plus an unknown error b
             # common to the tag's pulses, each particle carrying its own b
             # (estimation/boresight.py, docs/tracker.md "Boresight error")
-            self.pf.add_state("boresight", lambda k, rng: rng.normal(*self.boresight_prior, k))
+            self.pf.add_state("boresight", lambda k, rng: rng.normal(*self.boresight_prior, k),
+                              drift=math.radians(c.get("boresight_drift_deg", 0.0)))
 
     def ensure_height_state(self):
         """The tag's height, a static state of N(tag_z, tag_height_sd_m^2) per particle
@@ -686,6 +687,9 @@ class TrackerConfig:
         prior sd (deg) of the antenna heading error each particle carries, the part
         of it that differs between tags, and whether a localized tag passes what it
         learnt to the others (docs/tracker.md "Boresight error"; 0 = no such state).
+    boresight_drift_deg : pseudo_bearing_offset with boresight_sd_deg > 0: the heading
+        error as a random walk of this sd (deg per sqrt(s)) instead of a constant
+        (0, the default; docs/tracker.md "Boresight drift").
     offset_rate_sd_db_s, offset_rate_drift : pseudo_bearing_offset: prior sd (dB/s) of
         the offset's rate at the start of a segment and its drift (dB/s per sqrt(s)),
         a local linear trend (measurement_models.OffsetTrendInnovations; docs/tracker.md
@@ -763,6 +767,7 @@ class TrackerConfig:
     boresight_sd_deg: float = DEFAULT_BORESIGHT_SD_DEG
     boresight_tag_sd_deg: float = DEFAULT_BORESIGHT_TAG_SD_DEG
     boresight_shared: bool = False
+    boresight_drift_deg: float = 0.0
     use_attitude: bool = True
     tag_height_sd_m: float = DEFAULT_TAG_HEIGHT_SD_M
 
@@ -816,6 +821,11 @@ class TrackerConfig:
             put(name, checks.non_negative(name, getattr(self, name)))
             if getattr(self, name) > 45.0:
                 raise ValueError(f"{name} must be in [0, 45] deg, got {getattr(self, name)!r}")
+        put("boresight_drift_deg", checks.non_negative("boresight_drift_deg (deg per sqrt(s))",
+                                                       self.boresight_drift_deg))
+        if self.boresight_drift_deg > 10.0:
+            raise ValueError(f"boresight_drift_deg must be in [0, 10] deg per sqrt(s), "
+                             f"got {self.boresight_drift_deg!r}")
         if not isinstance(self.boresight_shared, (bool, np.bool_)):
             raise ValueError(f"boresight_shared must be true or false, got {self.boresight_shared!r}")
         put("boresight_shared", bool(self.boresight_shared))
@@ -955,6 +965,7 @@ class MultiTagTracker:
             "consistency_alpha": config.consistency_alpha,
             "min_ess_fraction": config.min_ess_fraction,
             "boresight_sd_deg": config.boresight_sd_deg,
+            "boresight_drift_deg": config.boresight_drift_deg,
             "use_attitude": config.use_attitude,
             "tag_height_sd_m": config.tag_height_sd_m,
         }
