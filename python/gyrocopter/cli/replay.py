@@ -204,7 +204,7 @@ def run(args) -> int:
 def _run_survey(args, records):
     """A survey's flight records, replayed in a chain (replay.session.replay_survey)."""
     from ..core.jsonutil import to_jsonable
-    from ..mission.result import format_tag_table
+    from ..mission.result import format_tag_flights, format_tag_table
     from ..recordings.recording import open_recording
     from ..replay.session import SURVEY_REPLAY_FILE, replay_survey
 
@@ -241,9 +241,7 @@ def _run_survey(args, records):
     if not args.quiet:
         print(format_tag_table(doc["results"], title=f"replay of a survey: "
                                f"{survey['n_flights']} flights"))
-        print("tag  flight")
-        for rec in doc["results"]:
-            print(f"{rec['tag']:3d}  {rec['flight'] if rec['flight'] is not None else '-'}")
+        print(format_tag_flights(doc["results"]))
         for fl in survey["flights"]:
             print(f"flight {fl['flight']}: {fl['duration_s']:.0f} s, {fl['pulses']} pulses, "
                   f"{fl['tags_localized']} localized by its end ({fl['replay']})")

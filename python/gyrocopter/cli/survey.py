@@ -70,7 +70,7 @@ def run(args) -> int:
     from ..core.files import atomic_write, refuse_overwrite
     from ..core.jsonutil import to_jsonable
     from ..core.scenario import load_scenario
-    from ..mission.result import format_tag_table
+    from ..mission.result import format_tag_flights, format_tag_table
     from ..mission.survey import run_survey
 
     scenario = load_scenario(args.scenario)
@@ -103,9 +103,7 @@ def run(args) -> int:
     if not args.quiet:
         print(format_tag_table(d["results"], title=f"{d['scenario']}: survey, "
                                f"{survey['n_flights']} flights of {args.flight_time:g} s"))
-        print("tag  flight")
-        for rec in d["results"]:
-            print(f"{rec['tag']:3d}  {rec['flight'] if rec['flight'] is not None else '-'}")
+        print(format_tag_flights(d["results"]))
         for fl in survey["flights"]:
             print(f"flight {fl['flight']}: {fl['airborne_s']:.0f} s airborne, "
                   f"{fl['reserve_left_s']:.0f} s left on landing, "

@@ -213,6 +213,15 @@ def table_cells(rec):
     return cells
 
 
+def format_tag_flights(records):
+    """Which flight of a survey localized each tag (its ``flight``, or '-'), as text:
+    ``gyrocopter survey`` and the replay of a survey print it under the tag table."""
+    lines = ["tag  flight"]
+    lines += [f"{rec['tag']:3d}  {rec['flight'] if rec['flight'] is not None else '-'}"
+              for rec in records]
+    return "\n".join(lines)
+
+
 def format_tag_table(records, title=None):
     """The tag table as text: one line per record (``table_cells``), a header,
     and a line naming the UTC date and the confidence level."""
